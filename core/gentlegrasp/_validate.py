@@ -1,0 +1,66 @@
+"""Small input checks shared by the value types: every message names the field, what was
+expected and what arrived."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def _shape_str(shape: Sequence[int | None]) -> str:
+    return "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+
+
+def check_array(
+    name: str,
+    value: object,
+    *,
+    shape: Sequence[int | None],
+    dtype: type | np.dtype | tuple[type | np.dtype, ...],
+) -> np.ndarray:
+    """Return ``value`` as an ndarray after checking its shape and dtype.
+
+    ``shape`` uses ``None`` for "any size". ``dtype`` is one dtype or a tuple of allowed dtypes.
+    Raises ``ValueError`` that names ``name``, the expected and the received shape/dtype.
+    """
+    if not isinstance(value, np.ndarray):
+        raise ValueError(f"{name}: expected a numpy array, got {type(value).__name__}")
+    if value.ndim != len(shape) or any(
+        s is not None and s != v for s, v in zip(shape, value.shape, strict=False)
+    ):
+        raise ValueError(
+            f"{name}: expected shape {_shape_str(shape)}, got {tuple(value.shape)}"
+        )
+    allowed = dtype if isinstance(dtype, tuple) else (dtype,)
+    if not any(value.dtype == np.dtype(d) for d in allowed):
+        names = " or ".join(str(np.dtype(d)) for d in allowed)
+        raise ValueError(f"{name}: expected dtype {names}, got {value.dtype}")
+    return value
+
+
+def check_pose(name: str, value: object) -> np.ndarray:
+    """Check a 4x4 float64 rigid transform (rotation orthonormal, last row 0 0 0 1)."""
+    T = check_array(name, value, shape=(4, 4), dtype=np.float64)
+    if not np.all(np.isfinite(T)):
+        raise ValueError(f"{name}: pose contains NaN or inf")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ValueError(f"{name}: the 3x3 block is not a rotation matrix")
+    return T
+
+
+def check_range(name: str, arr: np.ndarray, lo: float, hi: float) -> None:
+    """Check that the finite values of ``arr`` lie in [lo, hi]."""
+    finite = arr[np.isfinite(arr)]
+    if finite.size and (finite.min() < lo or finite.max() > hi):
+        raise ValueError(
+            f"{name}: values must lie in [{lo}, {hi}], got [{finite.min():.4g}, {finite.max():.4g}]"
+        )
+
+
+def check_positive(name: str, value: float) -> None:
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")

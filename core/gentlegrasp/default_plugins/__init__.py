@@ -1,0 +1,1 @@
+"""The core's default plugins, registered like third-party ones."""

@@ -1,0 +1,62 @@
+"""Atomic file writes (temp file + rename) so an interrupted run never leaves a half-written file."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["atomic_write_bytes", "atomic_write_text", "write_png", "read_png"]
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Write an (H, W) uint8/uint16 or (H, W, 3) uint8 RGB image as PNG, atomically."""
+    import cv2
+
+    img = image
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise ValueError(f"{path}: could not encode PNG from array {image.shape} {image.dtype}")
+    atomic_write_bytes(path, buf.tobytes())
+
+
+def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
+    """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file."""
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{p}: file not found")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED if flags is None else flags)
+    if img is None:
+        raise ValueError(f"{p}: not a readable image")
+    if img.ndim == 3:
+        img = cv2.cvtColor(img[..., :3], cv2.COLOR_BGR2RGB)
+    return img

@@ -1,0 +1,421 @@
+"""Value objects that travel between pipeline stages.
+
+Every array documents its shape, dtype and units; constructors validate and raise ``ValueError``
+naming the field, what was expected and what arrived. Poses are 4x4 float64 homogeneous
+transforms ``T_a_b`` that map points in frame ``b`` to frame ``a``. Camera frames follow the
+OpenCV convention: x right, y down, z forward (depth = z in metres).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._validate import check_array, check_pose, check_positive, check_range
+
+__all__ = [
+    "CameraIntrinsics",
+    "Frame",
+    "GraspCandidate",
+    "GraspOutcome",
+    "GripperSpec",
+    "ItemPose",
+    "RenderOutput",
+    "SceneSpec",
+    "SceneState",
+    "StiffnessMap",
+]
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics of a ``width`` x ``height`` image (pixels); principal point (cx, cy)."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v <= 0:
+                raise ValueError(f"CameraIntrinsics.{name}: expected a positive integer, got {v!r}")
+        for name in ("fx", "fy"):
+            check_positive(f"CameraIntrinsics.{name}", float(getattr(self, name)))
+        for name in ("cx", "cy"):
+            if not math.isfinite(float(getattr(self, name))):
+                raise ValueError(f"CameraIntrinsics.{name}: expected a finite number")
+
+    @classmethod
+    def from_fov(cls, width: int, height: int, hfov_deg: float, vfov_deg: float) -> CameraIntrinsics:
+        """Intrinsics from horizontal/vertical field of view in degrees, centred principal point."""
+        fx = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        fy = (height / 2.0) / math.tan(math.radians(vfov_deg) / 2.0)
+        return cls(width, height, fx, fy, (width - 1) / 2.0, (height - 1) / 2.0)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The 3x3 float64 camera matrix K."""
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    @property
+    def fov_deg(self) -> tuple[float, float]:
+        """(horizontal, vertical) field of view in degrees."""
+        return (
+            math.degrees(2 * math.atan(self.width / (2 * self.fx))),
+            math.degrees(2 * math.atan(self.height / (2 * self.fy))),
+        )
+
+    def resized(self, width: int, height: int) -> CameraIntrinsics:
+        """Intrinsics of the same camera after resizing the image to ``width`` x ``height``."""
+        sx, sy = width / self.width, height / self.height
+        return CameraIntrinsics(
+            width, height, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in ("width", "height", "fx", "fy", "cx", "cy")}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> CameraIntrinsics:
+        try:
+            return cls(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]))
+        except KeyError as e:
+            raise ValueError(f"CameraIntrinsics: missing key {e.args[0]!r}") from None
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One camera observation.
+
+    Attributes:
+        rgb: (H, W, 3) uint8 colour image.
+        depth: (H, W) float32 depth along the optical axis in metres; NaN marks missing pixels.
+        intrinsics: camera intrinsics with ``width == W`` and ``height == H``.
+        T_world_cam: (4, 4) float64 camera pose in the world frame.
+        segmentation: optional (H, W) int32 item labels; 0 = background (table, bin, robot),
+            ``i + 1`` = the i-th item of the scene.
+        stiffness_gt: optional (H, W) float32 ground-truth stiffness in [0, 1] of the surface
+            point seen (0 on background), carried from simulation for oracles and metrics.
+        depth_ideal: optional (H, W) float32 noise-free depth in metres (simulation only).
+        meta: free-form JSON-serialisable metadata (backend, seed, item names, ...).
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    intrinsics: CameraIntrinsics
+    T_world_cam: np.ndarray
+    segmentation: np.ndarray | None = None
+    stiffness_gt: np.ndarray | None = None
+    depth_ideal: np.ndarray | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        H, W = self.intrinsics.height, self.intrinsics.width
+        check_array("Frame.rgb", self.rgb, shape=(H, W, 3), dtype=np.uint8)
+        check_array("Frame.depth", self.depth, shape=(H, W), dtype=np.float32)
+        if np.isinf(self.depth).any():
+            raise ValueError("Frame.depth: contains inf; mark missing pixels with NaN")
+        finite = self.depth[np.isfinite(self.depth)]
+        if finite.size and finite.min() < 0:
+            raise ValueError(f"Frame.depth: depth must be >= 0 m, got minimum {finite.min():.4g}")
+        check_pose("Frame.T_world_cam", self.T_world_cam)
+        if self.segmentation is not None:
+            check_array("Frame.segmentation", self.segmentation, shape=(H, W), dtype=np.int32)
+        if self.stiffness_gt is not None:
+            check_array("Frame.stiffness_gt", self.stiffness_gt, shape=(H, W), dtype=np.float32)
+            check_range("Frame.stiffness_gt", self.stiffness_gt, 0.0, 1.0)
+        if self.depth_ideal is not None:
+            check_array("Frame.depth_ideal", self.depth_ideal, shape=(H, W), dtype=np.float32)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W)."""
+        return (self.intrinsics.height, self.intrinsics.width)
+
+    def replace(self, **changes: Any) -> Frame:
+        """A copy with some fields replaced (validated again)."""
+        values = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        values.update(changes)
+        return Frame(**values)
+
+
+@dataclass(frozen=True, eq=False)
+class StiffnessMap:
+    """Per-pixel stiffness score.
+
+    Attributes:
+        values: (H, W) float32 in [0, 1]; larger = harder to deform. NaN is not allowed.
+        source: name of the estimator that produced it.
+    """
+
+    values: np.ndarray
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        check_array("StiffnessMap.values", self.values, shape=(None, None), dtype=np.float32)
+        if not np.all(np.isfinite(self.values)):
+            raise ValueError("StiffnessMap.values: contains NaN or inf")
+        check_range("StiffnessMap.values", self.values, 0.0, 1.0)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.values.shape)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """A parallel two-finger gripper, in metres and newtons.
+
+    Defaults are the Robotiq 2F-140: 0-140 mm stroke, 10-125 N grip force; the fingertip pads are
+    modelled as boxes ``finger_width`` wide (across the closing direction) and
+    ``finger_thickness`` thick (along it). ``grasp_depth`` is how far the pads reach below the
+    level they descend to when the fingers close.
+    """
+
+    max_opening: float = 0.140
+    min_opening: float = 0.0
+    finger_width: float = 0.027
+    finger_thickness: float = 0.010
+    finger_length: float = 0.065
+    grasp_depth: float = 0.020
+    force_min: float = 10.0
+    force_max: float = 125.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_opening", "finger_width", "finger_thickness", "finger_length", "grasp_depth"):
+            check_positive(f"GripperSpec.{name}", float(getattr(self, name)))
+        if not 0 <= self.min_opening < self.max_opening:
+            raise ValueError(
+                f"GripperSpec.min_opening: expected 0 <= min_opening < max_opening ({self.max_opening}), got {self.min_opening}"
+            )
+        if not 0 < self.force_min <= self.force_max:
+            raise ValueError(
+                f"GripperSpec.force_min/force_max: expected 0 < min <= max, got {self.force_min}, {self.force_max}"
+            )
+
+    def check_force(self, force: float) -> float:
+        if not self.force_min <= force <= self.force_max:
+            raise ValueError(
+                f"grip force: expected {self.force_min}-{self.force_max} N for this gripper, got {force}"
+            )
+        return float(force)
+
+
+@dataclass(frozen=True, eq=False)
+class GraspCandidate:
+    """A 4-DoF top-down grasp found in an image.
+
+    Attributes:
+        row, col: pixel of the grasp centre (image row, column).
+        angle: rotation of the closing direction in the image plane, radians in [0, pi), measured
+            from the image +x (column) axis towards +y (row).
+        opening: finger opening before closing, metres.
+        depth: camera depth of the fingertip level, metres.
+        score: the scorer's value (larger is better).
+        pose_cam: (4, 4) float64 gripper pose in the camera frame (z = approach direction,
+            x = closing direction), or None when the frame had no intrinsics.
+        pose_world: (4, 4) float64 gripper pose in the world frame.
+        info: extra scorer-specific numbers (JSON-serialisable).
+    """
+
+    row: int
+    col: int
+    angle: float
+    opening: float
+    depth: float
+    score: float
+    pose_cam: np.ndarray | None = None
+    pose_world: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.score):
+            raise ValueError(f"GraspCandidate.score: expected a finite number, got {self.score}")
+        if not 0 <= self.angle < math.pi + 1e-9:
+            raise ValueError(f"GraspCandidate.angle: expected [0, pi) radians, got {self.angle}")
+        check_positive("GraspCandidate.opening", float(self.opening))
+        if self.pose_cam is not None:
+            check_pose("GraspCandidate.pose_cam", self.pose_cam)
+        if self.pose_world is not None:
+            check_pose("GraspCandidate.pose_world", self.pose_world)
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "row": int(self.row),
+            "col": int(self.col),
+            "angle_rad": float(self.angle),
+            "angle_deg": math.degrees(self.angle),
+            "opening_m": float(self.opening),
+            "depth_m": float(self.depth),
+            "score": float(self.score),
+        }
+        if self.pose_cam is not None:
+            d["pose_cam"] = self.pose_cam.tolist()
+        if self.pose_world is not None:
+            d["pose_world"] = self.pose_world.tolist()
+        d["info"] = _jsonable(self.info)
+        return d
+
+
+@dataclass(frozen=True)
+class GraspOutcome:
+    """What happened when a grasp was executed.
+
+    Attributes:
+        success: the item was lifted and still held at the end.
+        lifted_item: index of the item held (into the scene's items), or None.
+        l_c: finger opening at first contact, metres.
+        l_g: finger opening after closing at ``force``, metres.
+        force: commanded grip force, newtons.
+        info: backend-specific details.
+    """
+
+    success: bool
+    lifted_item: int | None
+    l_c: float | None
+    l_g: float | None
+    force: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def deformation_rate(self) -> float | None:
+        """Paper eq. (15): (l_c - l_g) / l_c * 100, in percent; None without contact."""
+        if self.l_c is None or self.l_g is None or self.l_c <= 0:
+            return None
+        return (self.l_c - self.l_g) / self.l_c * 100.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "success": bool(self.success),
+            "lifted_item": self.lifted_item,
+            "l_c_m": self.l_c,
+            "l_g_m": self.l_g,
+            "force_n": self.force,
+            "deformation_rate_pct": self.deformation_rate,
+            "info": _jsonable(self.info),
+        }
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """What scene a backend should build.
+
+    Attributes:
+        mode: ``"table"`` (items on a table) or ``"bin"`` (items dropped into a white bin).
+        items: catalog item names (see :mod:`gentlegrasp.world.catalog`); empty = pick at random
+            from ``split``.
+        split: ``"train"`` or ``"unknown"`` when items are drawn at random.
+        num_items: how many items to draw when ``items`` is empty.
+        seed: seeds drop poses and random draws; a seed and backend give the same scene.
+    """
+
+    mode: str = "table"
+    items: tuple[str, ...] = ()
+    split: str = "unknown"
+    num_items: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("table", "bin"):
+            raise ValueError(f"SceneSpec.mode: expected 'table' or 'bin', got {self.mode!r}")
+        if self.split not in ("train", "unknown"):
+            raise ValueError(f"SceneSpec.split: expected 'train' or 'unknown', got {self.split!r}")
+        if not self.items and self.num_items < 1:
+            raise ValueError(f"SceneSpec.num_items: expected >= 1, got {self.num_items}")
+
+
+@dataclass(frozen=True, eq=False)
+class ItemPose:
+    """One item of a settled scene: catalog ``name`` at ``pose`` (4x4 float64, world frame)."""
+
+    name: str
+    pose: np.ndarray
+
+    def __post_init__(self) -> None:
+        check_pose(f"ItemPose({self.name}).pose", self.pose)
+
+
+@dataclass(frozen=True, eq=False)
+class SceneState:
+    """A settled scene that any backend can load: the mode and every item's pose."""
+
+    mode: str
+    items: tuple[ItemPose, ...]
+    seed: int = 0
+    backend: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": "gentlegrasp.scene/1",
+            "mode": self.mode,
+            "seed": self.seed,
+            "backend": self.backend,
+            "items": [{"name": it.name, "pose": it.pose.tolist()} for it in self.items],
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], *, source: str = "scene") -> SceneState:
+        if not isinstance(d, dict) or d.get("format") != "gentlegrasp.scene/1":
+            raise ValueError(f"{source}: not a gentlegrasp scene file (expected format 'gentlegrasp.scene/1')")
+        try:
+            items = tuple(
+                ItemPose(str(it["name"]), np.asarray(it["pose"], dtype=np.float64)) for it in d["items"]
+            )
+            return cls(mode=str(d["mode"]), items=items, seed=int(d.get("seed", 0)), backend=str(d.get("backend", "")))
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"{source}: malformed scene file ({e})") from None
+
+    def save(self, path: str | Path) -> None:
+        from .io import atomic_write_text
+
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
+
+    @classmethod
+    def load(cls, path: str | Path) -> SceneState:
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"{p}: scene file not found")
+        try:
+            d = json.loads(p.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"{p}: corrupt scene file ({e})") from None
+        return cls.from_dict(d, source=str(p))
+
+
+@dataclass(frozen=True, eq=False)
+class RenderOutput:
+    """An ideal (noise-free) render from a backend.
+
+    Attributes:
+        rgb: (H, W, 3) uint8.
+        depth: (H, W) float32 metres; NaN where nothing is within the far plane.
+        segmentation: (H, W) int32; 0 = background, i + 1 = i-th scene item.
+        stiffness: (H, W) float32 in [0, 1], the stiffness field of the surface point seen,
+            0 on background.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    segmentation: np.ndarray
+    stiffness: np.ndarray
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    return x

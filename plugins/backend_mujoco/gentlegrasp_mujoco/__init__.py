@@ -1,0 +1,1 @@
+"""gentlegrasp_mujoco plugin package."""

@@ -1,0 +1,1 @@
+"""Entry point of gentlegrasp_mujoco: hook implementations (registers nothing yet)."""

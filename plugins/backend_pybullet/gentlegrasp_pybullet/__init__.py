@@ -1,0 +1,1 @@
+"""gentlegrasp_pybullet plugin package."""

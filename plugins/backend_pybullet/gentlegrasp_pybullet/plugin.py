@@ -1,0 +1,1 @@
+"""Entry point of gentlegrasp_pybullet: hook implementations (registers nothing yet)."""

@@ -1,0 +1,1 @@
+"""gentlegrasp_fge plugin package."""

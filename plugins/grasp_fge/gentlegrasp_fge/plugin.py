@@ -1,0 +1,1 @@
+"""Entry point of gentlegrasp_fge: hook implementations (registers nothing yet)."""

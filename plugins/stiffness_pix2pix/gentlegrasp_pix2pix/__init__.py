@@ -1,0 +1,1 @@
+"""gentlegrasp_pix2pix plugin package."""

@@ -1,0 +1,1 @@
+"""Entry point of gentlegrasp_pix2pix: hook implementations (registers nothing yet)."""
