@@ -29,9 +29,7 @@ def check_array(
     if value.ndim != len(shape) or any(
         s is not None and s != v for s, v in zip(shape, value.shape, strict=False)
     ):
-        raise ValueError(
-            f"{name}: expected shape {_shape_str(shape)}, got {tuple(value.shape)}"
-        )
+        raise ValueError(f"{name}: expected shape {_shape_str(shape)}, got {tuple(value.shape)}")
     allowed = dtype if isinstance(dtype, tuple) else (dtype,)
     if not any(value.dtype == np.dtype(d) for d in allowed):
         names = " or ".join(str(np.dtype(d)) for d in allowed)

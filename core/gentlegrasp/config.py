@@ -44,8 +44,8 @@ def _loc_str(prefix: str, loc: tuple[Any, ...]) -> str:
 
 def format_validation_error(exc: ValidationError, model: type[BaseModel], *, where: str) -> str:
     """Turn a pydantic error into lines ``where.key: message (got VALUE)``."""
-    file, _, keyprefix = where.partition(": ")
-    if not keyprefix:
+    file, sep, keyprefix = where.partition(": ")
+    if not sep:
         file, keyprefix = "", where
     lines = []
     fields = list(model.model_fields)
@@ -71,7 +71,9 @@ def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> Bas
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping of options, got {type(data).__name__} {data!r}")
+        raise ConfigError(
+            f"{where}: expected a mapping of options, got {type(data).__name__} {data!r}"
+        )
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -90,11 +92,11 @@ class StageConfig(BaseModel):
 
 
 class PreprocessConfig(StrictModel):
-    """Paper §5: fast digital inpainting of missing depth, then contrast emphasis."""
+    """Paper §5, first half: fast digital inpainting of missing depth before the estimator and
+    scorer see the frame (contrast emphasis is the estimator's own input normalisation)."""
 
     inpaint: bool = True
     inpaint_iterations: int = Field(default=100, ge=1, le=10000)
-    contrast: bool = True
 
 
 class SceneConfig(StrictModel):
@@ -177,7 +179,9 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: top level must be a mapping of sections, got {type(data).__name__}")
+        raise ConfigError(
+            f"{source}: top level must be a mapping of sections, got {type(data).__name__}"
+        )
     cfg = validate_model(PipelineConfig, data, where=f"{source}: ")
     reg = registry if registry is not None else get_registry()
     for section, family in _STAGE_FAMILIES.items():
@@ -188,7 +192,9 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
         if entry.config is not None:
             validate_model(entry.config, stage.options, where=f"{source}: {section}")
         elif stage.options:
-            raise ConfigError(f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}")
+            raise ConfigError(
+                f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
+            )
     return cfg
 
 

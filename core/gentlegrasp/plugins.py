@@ -52,7 +52,6 @@ FAMILIES: dict[str, str] = {
 DEFAULT_PLUGINS: tuple[str, ...] = (
     "gentlegrasp.default_plugins.estimators",
     "gentlegrasp.default_plugins.sensors",
-    "gentlegrasp.default_plugins.commands",
 )
 
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_\-]*$")
@@ -147,8 +146,13 @@ class Registry:
         if defaults:
             for modpath in DEFAULT_PLUGINS:
                 name = modpath.rsplit(".", 1)[-1]
-                rec = PluginRecord(name=f"gentlegrasp.{name}", distribution="gentlegrasp",
-                                   version=_dist_version("gentlegrasp"), module=modpath, builtin=True)
+                rec = PluginRecord(
+                    name=f"gentlegrasp.{name}",
+                    distribution="gentlegrasp",
+                    version=_dist_version("gentlegrasp"),
+                    module=modpath,
+                    builtin=True,
+                )
                 if rec.name in disabled or name in disabled:
                     rec.disabled = True
                     self.records[rec.name] = rec
@@ -201,8 +205,12 @@ class Registry:
         """
         if record is None:
             pname = name or getattr(plugin, "__name__", None) or type(plugin).__name__
-            record = PluginRecord(name=pname, distribution=None, version=None,
-                                  module=getattr(plugin, "__name__", repr(plugin)))
+            record = PluginRecord(
+                name=pname,
+                distribution=None,
+                version=None,
+                module=getattr(plugin, "__name__", repr(plugin)),
+            )
         self.records[record.name] = record
         try:
             self.pm.register(plugin, name=record.name)
@@ -222,7 +230,9 @@ class Registry:
                 self._entries[fam].pop(n, None)
             record.registered = {}
             record.error = (
-                str(exc) if isinstance(exc, PluginError) else f"registration failed: {_short_error(exc)}"
+                str(exc)
+                if isinstance(exc, PluginError)
+                else f"registration failed: {_short_error(exc)}"
             )
             self.pm.unregister(plugin)
         return record
@@ -238,7 +248,9 @@ class Registry:
                 del self._entries[fam][n]
         del rec
 
-    def _register_cb(self, family: str, record: PluginRecord, added: list[tuple[str, str]]) -> Callable[..., None]:
+    def _register_cb(
+        self, family: str, record: PluginRecord, added: list[tuple[str, str]]
+    ) -> Callable[..., None]:
         def register(
             name: str,
             factory: Callable[..., Any],
@@ -251,19 +263,27 @@ class Registry:
                 )
             if not callable(factory):
                 raise PluginError(f"{family} {name!r}: factory is not callable ({factory!r})")
-            if config is not None and not (isinstance(config, type) and issubclass(config, BaseModel)):
-                raise PluginError(f"{family} {name!r}: config must be a pydantic BaseModel subclass, got {config!r}")
+            if config is not None and not (
+                isinstance(config, type) and issubclass(config, BaseModel)
+            ):
+                raise PluginError(
+                    f"{family} {name!r}: config must be a pydantic BaseModel subclass, got {config!r}"
+                )
             existing = self._entries[family].get(name)
             if existing is not None:
                 other = self.records.get(existing.plugin)
-                other_desc = f"{existing.plugin} ({other.distribution})" if other else existing.plugin
+                other_desc = (
+                    f"{existing.plugin} ({other.distribution})" if other else existing.plugin
+                )
                 raise PluginError(
                     f"duplicate {family} name {name!r}: registered by {other_desc} and by "
                     f"{record.name} ({record.distribution})"
                 )
             if not description and factory.__doc__:
                 description = factory.__doc__.strip().splitlines()[0]
-            self._entries[family][name] = Registration(family, name, factory, config, description, record.name)
+            self._entries[family][name] = Registration(
+                family, name, factory, config, description, record.name
+            )
             record.registered[family].append(name)
             added.append((family, name))
 
@@ -294,9 +314,13 @@ class Registry:
         entries = self._entries[_check_family(family)]
         if name in entries:
             return entries[name]
-        raise ConfigError(unknown_name_message(where, family, name, list(entries), self.failed_plugins()))
+        raise ConfigError(
+            unknown_name_message(where, family, name, list(entries), self.failed_plugins())
+        )
 
-    def create(self, family: str, name: str, options: dict[str, Any] | None = None, *, where: str = "") -> Any:
+    def create(
+        self, family: str, name: str, options: dict[str, Any] | None = None, *, where: str = ""
+    ) -> Any:
         return self.get(family, name, where=where).build(options, where=where)
 
     def failed_plugins(self) -> list[PluginRecord]:

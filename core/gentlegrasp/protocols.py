@@ -61,8 +61,7 @@ class Sensor(Protocol):
 class StiffnessEstimator(Protocol):
     """Estimates a per-pixel stiffness map in [0, 1] from a frame."""
 
-    def estimate(self, frame: Frame) -> StiffnessMap:
-        ...
+    def estimate(self, frame: Frame) -> StiffnessMap: ...
 
 
 @runtime_checkable
@@ -71,5 +70,4 @@ class GraspScorer(Protocol):
 
     def score(
         self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
-    ) -> list[GraspCandidate]:
-        ...
+    ) -> list[GraspCandidate]: ...

@@ -55,7 +55,9 @@ class CameraIntrinsics:
                 raise ValueError(f"CameraIntrinsics.{name}: expected a finite number")
 
     @classmethod
-    def from_fov(cls, width: int, height: int, hfov_deg: float, vfov_deg: float) -> CameraIntrinsics:
+    def from_fov(
+        cls, width: int, height: int, hfov_deg: float, vfov_deg: float
+    ) -> CameraIntrinsics:
         """Intrinsics from horizontal/vertical field of view in degrees, centred principal point."""
         fx = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         fy = (height / 2.0) / math.tan(math.radians(vfov_deg) / 2.0)
@@ -78,7 +80,12 @@ class CameraIntrinsics:
         """Intrinsics of the same camera after resizing the image to ``width`` x ``height``."""
         sx, sy = width / self.width, height / self.height
         return CameraIntrinsics(
-            width, height, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5
+            width,
+            height,
+            self.fx * sx,
+            self.fy * sy,
+            (self.cx + 0.5) * sx - 0.5,
+            (self.cy + 0.5) * sy - 0.5,
         )
 
     def to_dict(self) -> dict[str, float]:
@@ -87,7 +94,14 @@ class CameraIntrinsics:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CameraIntrinsics:
         try:
-            return cls(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]))
+            return cls(
+                int(d["width"]),
+                int(d["height"]),
+                float(d["fx"]),
+                float(d["fy"]),
+                float(d["cx"]),
+                float(d["cy"]),
+            )
         except KeyError as e:
             raise ValueError(f"CameraIntrinsics: missing key {e.args[0]!r}") from None
 
@@ -191,7 +205,13 @@ class GripperSpec:
     force_max: float = 125.0
 
     def __post_init__(self) -> None:
-        for name in ("max_opening", "finger_width", "finger_thickness", "finger_length", "grasp_depth"):
+        for name in (
+            "max_opening",
+            "finger_width",
+            "finger_thickness",
+            "finger_length",
+            "grasp_depth",
+        ):
             check_positive(f"GripperSpec.{name}", float(getattr(self, name)))
         if not 0 <= self.min_opening < self.max_opening:
             raise ValueError(
@@ -365,12 +385,20 @@ class SceneState:
     @classmethod
     def from_dict(cls, d: dict[str, Any], *, source: str = "scene") -> SceneState:
         if not isinstance(d, dict) or d.get("format") != "gentlegrasp.scene/1":
-            raise ValueError(f"{source}: not a gentlegrasp scene file (expected format 'gentlegrasp.scene/1')")
+            raise ValueError(
+                f"{source}: not a gentlegrasp scene file (expected format 'gentlegrasp.scene/1')"
+            )
         try:
             items = tuple(
-                ItemPose(str(it["name"]), np.asarray(it["pose"], dtype=np.float64)) for it in d["items"]
+                ItemPose(str(it["name"]), np.asarray(it["pose"], dtype=np.float64))
+                for it in d["items"]
             )
-            return cls(mode=str(d["mode"]), items=items, seed=int(d.get("seed", 0)), backend=str(d.get("backend", "")))
+            return cls(
+                mode=str(d["mode"]),
+                items=items,
+                seed=int(d.get("seed", 0)),
+                backend=str(d.get("backend", "")),
+            )
         except (KeyError, TypeError) as e:
             raise ValueError(f"{source}: malformed scene file ({e})") from None
 

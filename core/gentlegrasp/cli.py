@@ -1,0 +1,149 @@
+"""The ``gentlegrasp`` command line. Core commands: ``plugins``, ``validate``, ``run``; plugins add
+more through the ``register_commands`` hook (``train``, ``evaluate``, ``detect``, ``generate``,
+``demo``, ...)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .errors import UserError
+from .plugins import FAMILIES, get_registry
+
+__all__ = ["cli", "main"]
+
+
+class _Group(click.Group):
+    """Loads plugin commands on first use, so ``--help`` lists them."""
+
+    _loaded = False
+
+    def _ensure(self) -> None:
+        if not self._loaded:
+            type(self)._loaded = True
+            get_registry().add_commands(self)
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        self._ensure()
+        return super().list_commands(ctx)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        self._ensure()
+        return super().get_command(ctx, name)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="gentlegrasp")
+def cli() -> None:
+    """gentlegrasp: grasp deformable daily items without crushing them.
+
+    Compose pipelines from a YAML config (backend, sensor, estimator, scorer), run them, and use
+    the plugin commands below. `gentlegrasp demo` runs the main job on embedded defaults.
+    """
+
+
+@cli.command("plugins")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def plugins_cmd(as_json: bool) -> None:
+    """List plugins, what each registered, and any load errors."""
+    reg = get_registry()
+    cli_group = click.get_current_context().find_root().command
+    if isinstance(cli_group, _Group):
+        cli_group._ensure()
+    records = sorted(reg.records.values(), key=lambda r: (not r.builtin, r.name))
+    if as_json:
+        click.echo(json.dumps({"plugins": [r.to_dict() for r in records]}, indent=1))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="gentlegrasp plugins")
+    for col in ("plugin", "distribution", "version", "status", "registered"):
+        table.add_column(col)
+    for r in records:
+        d = r.to_dict()
+        regd = "; ".join(f"{fam}: {', '.join(names)}" for fam, names in d["registered"].items())
+        if d["commands"]:
+            regd += ("; " if regd else "") + f"commands: {', '.join(d['commands'])}"
+        status = {"ok": "[green]ok[/]", "disabled": "[yellow]disabled[/]"}.get(
+            d["status"], f"[red]error[/]: {r.error}"
+        )
+        table.add_row(r.name, r.distribution or "-", r.version or "-", status, regd or "-")
+    Console().print(table)
+    for fam in FAMILIES:
+        click.echo(f"{fam}: {', '.join(reg.names(fam)) or '(none)'}")
+
+
+@cli.command("validate")
+@click.argument("config", type=click.Path(path_type=Path))
+def validate_cmd(config: Path) -> None:
+    """Check a pipeline CONFIG (YAML): stage names and every option."""
+    from .config import load_config
+
+    cfg = load_config(config)
+    stages = ", ".join(
+        f"{s}={getattr(cfg, s).type}"
+        for s in ("backend", "sensor", "estimator", "scorer")
+        if getattr(cfg, s)
+    )
+    click.echo(f"{config}: ok ({stages})")
+
+
+@cli.command("run")
+@click.argument("config", type=click.Path(path_type=Path))
+@click.option(
+    "--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Output folder."
+)
+@click.option("--no-execute", is_flag=True, help="Plan the grasp but do not execute it.")
+def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
+    """Run the pipeline of CONFIG and write OUT/result.json plus pictures."""
+    from .config import load_config
+    from .pipeline import Pipeline
+
+    cfg = load_config(config)
+    with Pipeline.from_config(cfg, source=str(config)) as pipe:
+        result = pipe.run(execute=False if no_execute else None)
+        path = pipe.write(result, out_dir)
+    c = result.chosen
+    if c is None:
+        click.echo("no grasp candidate found")
+    else:
+        click.echo(
+            f"chosen grasp: pixel ({c.row}, {c.col}), angle {c.to_dict()['angle_deg']:.1f} deg, "
+            f"opening {c.opening * 1000:.1f} mm, score {c.score:.4f}"
+        )
+    if result.outcome is not None:
+        o = result.outcome
+        dr = o.deformation_rate
+        click.echo(
+            f"outcome: success={o.success}, deformation rate "
+            f"{'n/a' if dr is None else f'{dr:.2f} %'}"
+        )
+    click.echo(f"wrote {path}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: user errors print one clear message and exit with status 2."""
+    try:
+        cli.main(args=argv, prog_name="gentlegrasp", standalone_mode=False)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+    except click.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(130)
+    except click.ClickException as e:
+        e.show()
+        sys.exit(2 if isinstance(e, click.UsageError) else e.exit_code)
+    except UserError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(e.exit_code)
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""Value types validate their inputs and say what was expected and what arrived."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gentlegrasp import (
+    CameraIntrinsics,
+    Frame,
+    GraspCandidate,
+    GraspOutcome,
+    GripperSpec,
+    ItemPose,
+    SceneSpec,
+    SceneState,
+    StiffnessMap,
+)
+
+K = CameraIntrinsics.from_fov(8, 6, 69.0, 54.0)
+
+
+def _frame(**kw):
+    args = dict(
+        rgb=np.zeros((6, 8, 3), np.uint8),
+        depth=np.ones((6, 8), np.float32),
+        intrinsics=K,
+        T_world_cam=np.eye(4),
+    )
+    args.update(kw)
+    return Frame(**args)
+
+
+def test_intrinsics_from_fov_matches_closed_form():
+    k = CameraIntrinsics.from_fov(640, 480, 69.0, 54.0)
+    assert k.fx == pytest.approx(320 / math.tan(math.radians(34.5)))
+    assert k.fov_deg == pytest.approx((69.0, 54.0))
+    r = k.resized(256, 256)
+    assert r.fov_deg[0] == pytest.approx(69.0, abs=1e-9)
+    assert r.matrix.shape == (3, 3)
+
+
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        (
+            dict(depth=np.ones((6, 8), np.float64)),
+            "Frame.depth: expected dtype float32, got float64",
+        ),
+        (dict(depth=np.ones((5, 8), np.float32)), "Frame.depth: expected shape (6, 8), got (5, 8)"),
+        (dict(rgb=np.zeros((6, 8), np.uint8)), "Frame.rgb: expected shape (6, 8, 3), got (6, 8)"),
+        (dict(depth=np.full((6, 8), np.inf, np.float32)), "Frame.depth: contains inf"),
+        (dict(depth=-np.ones((6, 8), np.float32)), "depth must be >= 0"),
+        (dict(T_world_cam=np.eye(3)), "Frame.T_world_cam: expected shape (4, 4), got (3, 3)"),
+        (dict(T_world_cam=np.diag([2.0, 1, 1, 1])), "not a rotation matrix"),
+        (dict(segmentation=np.zeros((6, 8), np.uint8)), "Frame.segmentation: expected dtype int32"),
+        (
+            dict(stiffness_gt=np.full((6, 8), 1.5, np.float32)),
+            "Frame.stiffness_gt: values must lie in [0.0, 1.0]",
+        ),
+    ],
+)
+def test_frame_validation(kw, msg):
+    with pytest.raises(ValueError) as e:
+        _frame(**kw)
+    assert msg in str(e.value)
+
+
+def test_frame_nan_depth_is_missing_not_error():
+    d = np.ones((6, 8), np.float32)
+    d[0, 0] = np.nan
+    f = _frame(depth=d)
+    assert f.shape == (6, 8)
+    g = f.replace(depth=np.ones((6, 8), np.float32))
+    assert not np.isnan(g.depth).any() and np.isnan(f.depth[0, 0])
+
+
+def test_stiffness_map_range_and_nan():
+    with pytest.raises(ValueError, match="contains NaN"):
+        StiffnessMap(np.full((2, 2), np.nan, np.float32))
+    with pytest.raises(ValueError, match=r"values must lie in \[0.0, 1.0\], got \[-0.1"):
+        StiffnessMap(np.array([[-0.1, 0.5]], np.float32))
+    assert StiffnessMap(np.zeros((3, 4), np.float32)).shape == (3, 4)
+
+
+def test_gripper_spec_defaults_are_2f140_and_validate():
+    g = GripperSpec()
+    assert g.max_opening == pytest.approx(0.140) and (g.force_min, g.force_max) == (10.0, 125.0)
+    with pytest.raises(ValueError, match="GripperSpec.finger_width"):
+        GripperSpec(finger_width=-1)
+    with pytest.raises(ValueError, match="grip force: expected 10.0-125.0 N"):
+        g.check_force(200)
+
+
+def test_grasp_candidate_and_outcome():
+    c = GraspCandidate(3, 4, math.pi / 4, 0.05, 0.4, 0.7, pose_cam=np.eye(4))
+    d = c.to_dict()
+    assert d["angle_deg"] == pytest.approx(45.0) and d["pose_cam"][0][0] == 1.0
+    with pytest.raises(ValueError, match="GraspCandidate.angle"):
+        GraspCandidate(0, 0, 4.0, 0.05, 0.4, 0.1)
+    with pytest.raises(ValueError, match="GraspCandidate.score"):
+        GraspCandidate(0, 0, 0.0, 0.05, 0.4, float("nan"))
+    o = GraspOutcome(True, 0, l_c=0.080, l_g=0.070, force=62.5)
+    assert o.deformation_rate == pytest.approx(12.5)  # eq. 15
+    assert GraspOutcome(False, None, None, None, 62.5).deformation_rate is None
+
+
+def test_scene_roundtrip_and_errors(tmp_path):
+    T = np.eye(4)
+    T[:3, 3] = [0.1, 0.2, 0.03]
+    s = SceneState("bin", (ItemPose("bottle_a", T),), seed=3, backend="x")
+    p = tmp_path / "scene.json"
+    s.save(p)
+    back = SceneState.load(p)
+    assert (
+        back.items[0].name == "bottle_a" and np.allclose(back.items[0].pose, T) and back.seed == 3
+    )
+    p.write_text("{not json")
+    with pytest.raises(ValueError, match="corrupt scene file"):
+        SceneState.load(p)
+    with pytest.raises(ValueError, match="scene file not found"):
+        SceneState.load(tmp_path / "nope.json")
+    p.write_text('{"format": "other"}')
+    with pytest.raises(ValueError, match="not a gentlegrasp scene file"):
+        SceneState.load(p)
+    with pytest.raises(ValueError, match="SceneSpec.mode"):
+        SceneSpec(mode="floor")
