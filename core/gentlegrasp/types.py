@@ -311,7 +311,9 @@ class GraspOutcome:
         """Paper eq. (15): (l_c - l_g) / l_c * 100, in percent; None without contact."""
         if self.l_c is None or self.l_g is None or self.l_c <= 0:
             return None
-        return (self.l_c - self.l_g) / self.l_c * 100.0
+        from .metrics import deformation_rate
+
+        return deformation_rate(self.l_c, self.l_g)
 
     def to_dict(self) -> dict[str, Any]:
         return {

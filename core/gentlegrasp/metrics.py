@@ -1,0 +1,62 @@
+"""Scorer-neutral evaluation metrics of the paper.
+
+- :func:`mean_of_stiffness` (eqs 13-14): the mean ground-truth stiffness over the object pixels of
+  the grasp region (the rectangle between the two fingers).
+- :func:`deformation_rate` (eq 15): ``(l_c - l_g) / l_c * 100``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._validate import check_array
+from .types import GraspCandidate
+
+__all__ = ["deformation_rate", "grasp_region_mask", "mean_of_stiffness"]
+
+
+def grasp_region_mask(
+    shape: tuple[int, int], candidate: GraspCandidate, *, px_per_m: float, finger_width: float
+) -> np.ndarray:
+    """Boolean (H, W) mask of the grasp region: pixel centres inside the rectangle spanned by
+    the open fingers (``candidate.opening`` long along the closing direction ``candidate.angle``,
+    ``finger_width`` wide across it), centred on ``(candidate.row, candidate.col)``."""
+    H, W = shape
+    rows, cols = np.mgrid[0:H, 0:W]
+    dx, dy = cols - candidate.col, rows - candidate.row
+    ca, sa = math.cos(candidate.angle), math.sin(candidate.angle)
+    along = dx * ca + dy * sa
+    across = -dx * sa + dy * ca
+    half_len = candidate.opening * px_per_m / 2.0
+    half_w = finger_width * px_per_m / 2.0
+    return (np.abs(along) <= half_len + 1e-9) & (np.abs(across) <= half_w + 1e-9)
+
+
+def mean_of_stiffness(
+    candidate: GraspCandidate, stiffness_gt: np.ndarray, *, px_per_m: float, finger_width: float
+) -> float:
+    """Paper eqs 13-14: ``sum(s_k) / R`` over the L pixels of the grasp region, where
+    ``R = #{k : s_k > 0}`` is the object's part of the region. 0.0 when the region holds no object.
+
+    Args:
+        candidate: the grasp.
+        stiffness_gt: (H, W) float32 ground-truth stiffness in [0, 1], 0 on background.
+        px_per_m: image scale at the grasp depth (``fx / depth``).
+        finger_width: finger width across the closing direction, metres.
+    """
+    check_array("stiffness_gt", stiffness_gt, shape=(None, None), dtype=(np.float32, np.float64))
+    region = grasp_region_mask(
+        stiffness_gt.shape, candidate, px_per_m=px_per_m, finger_width=finger_width
+    )
+    s = stiffness_gt[region]
+    R = int(np.count_nonzero(s > 0))
+    return float(s.sum() / R) if R else 0.0
+
+
+def deformation_rate(l_c: float, l_g: float) -> float:
+    """Paper eq 15, percent: ``(l_c - l_g) / l_c * 100``; ``l_c`` must be positive."""
+    if not l_c > 0:
+        raise ValueError(f"deformation_rate: l_c must be > 0 m, got {l_c}")
+    return (l_c - l_g) / l_c * 100.0
