@@ -1,0 +1,213 @@
+"""Checkpoints: safetensors for every tensor + JSON for everything else. Nothing is pickled.
+
+A checkpoint is ``NAME.safetensors`` with
+
+* tensors ``G.<param>`` (generator state dict), and for training states also ``D.<param>``,
+  ``optimizer_G.<index>.<slot>`` / ``optimizer_D.<index>.<slot>`` (Adam ``step``, ``exp_avg``,
+  ``exp_avg_sq`` per parameter index) and ``rng.torch`` (the torch CPU generator state);
+* header metadata ``format`` = ``gentlegrasp.pix2stiffness/1``, ``kind`` (``model`` or
+  ``train_state``) and ``info``: a JSON string with the model config (and for training states
+  the training config, epoch/step counters, numpy and Python RNG states).
+
+Next to it ``NAME.json`` holds the same ``info`` (pretty-printed, for people) plus the file's
+SHA-256. Loading reads the safetensors file only, so a stale or missing JSON cannot mislead it.
+Both files are written atomically (temp file + rename), the tensors first.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ._config import ModelConfig
+
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "Checkpoint",
+    "load_checkpoint",
+    "resolve_checkpoint_path",
+    "save_checkpoint",
+]
+
+CHECKPOINT_FORMAT = "gentlegrasp.pix2stiffness/1"
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint: ``tensors`` by prefixed name, ``info`` the JSON metadata."""
+
+    path: Path
+    kind: str
+    info: dict[str, Any]
+    tensors: dict[str, torch.Tensor] = field(repr=False)
+
+    @property
+    def model_config(self) -> ModelConfig:
+        try:
+            return ModelConfig.model_validate(self.info["model"])
+        except (KeyError, ValueError) as e:
+            raise ValueError(
+                f"{self.path}: invalid model config in checkpoint metadata: {e}"
+            ) from None
+
+    def group(self, prefix: str) -> dict[str, torch.Tensor]:
+        """Tensors whose names start with ``prefix + '.'``, with the prefix removed."""
+        p = prefix + "."
+        return {k[len(p) :]: v for k, v in self.tensors.items() if k.startswith(p)}
+
+
+def resolve_checkpoint_path(path: str | Path) -> Path:
+    """A run folder -> its ``model.safetensors``; ``X.json`` -> ``X.safetensors``."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "model.safetensors"
+    elif p.suffix == ".json":
+        p = p.with_suffix(".safetensors")
+    return p
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    return x
+
+
+def save_checkpoint(
+    path: str | Path, tensors: dict[str, torch.Tensor], info: dict[str, Any], *, kind: str
+) -> Path:
+    """Write ``tensors`` + ``info`` to ``path`` (.safetensors) and its ``.json`` sidecar."""
+    from safetensors.torch import save
+
+    from gentlegrasp.io import atomic_write_bytes, atomic_write_text
+
+    path = Path(path)
+    if path.suffix != ".safetensors":
+        raise ValueError(f"{path}: checkpoint file name must end in .safetensors")
+    info = _jsonable(info)
+    clean = {k: v.detach().to("cpu").contiguous().clone() for k, v in tensors.items()}
+    meta = {"format": CHECKPOINT_FORMAT, "kind": kind, "info": json.dumps(info, sort_keys=True)}
+    data = save(clean, metadata=meta)
+    atomic_write_bytes(path, data)
+    side = {
+        "format": CHECKPOINT_FORMAT,
+        "kind": kind,
+        "tensors_file": path.name,
+        "sha256": hashlib.sha256(data).hexdigest(),
+        "bytes": len(data),
+        **info,
+    }
+    atomic_write_text(path.with_suffix(".json"), json.dumps(side, indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def load_checkpoint(
+    path: str | Path, *, kinds: tuple[str, ...] = ("model", "train_state")
+) -> Checkpoint:
+    """Read a checkpoint (safetensors only; never unpickles). Errors name the file and problem."""
+    from safetensors import SafetensorError, safe_open
+
+    p = resolve_checkpoint_path(path)
+    if not p.is_file():
+        raise ValueError(f"{p}: checkpoint not found")
+    try:
+        with safe_open(str(p), framework="pt", device="cpu") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - safe_open API
+    except (SafetensorError, OSError, RuntimeError, ValueError) as e:
+        raise ValueError(
+            f"{p}: not a readable safetensors checkpoint (truncated or corrupt?): {e}"
+        ) from None
+    if meta.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(
+            f"{p}: not a pix2stiffness checkpoint (metadata format {meta.get('format')!r}, "
+            f"expected {CHECKPOINT_FORMAT!r})"
+        )
+    kind = meta.get("kind", "")
+    if kind not in kinds:
+        raise ValueError(f"{p}: checkpoint kind {kind!r}, expected one of {', '.join(kinds)}")
+    try:
+        info = json.loads(meta.get("info", ""))
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{p}: corrupt checkpoint metadata ({e})") from None
+    ck = Checkpoint(p, kind, info, tensors)
+    ck.model_config  # noqa: B018 - validate early, error names the file
+    return ck
+
+
+def load_state_into(
+    module: torch.nn.Module, state: dict[str, torch.Tensor], *, source: Path, what: str
+) -> None:
+    """``module.load_state_dict(state)`` with a readable error on any key or shape mismatch."""
+    own = module.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    shapes = [
+        f"{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(v.shape)}"
+        for k, v in own.items()
+        if k in state and tuple(state[k].shape) != tuple(v.shape)
+    ]
+    if missing or unexpected or shapes:
+        parts = []
+        if shapes:
+            parts.append(
+                "shape mismatch " + "; ".join(shapes[:3]) + (" ..." if len(shapes) > 3 else "")
+            )
+        if missing:
+            parts.append(f"{len(missing)} missing tensor(s), e.g. {missing[0]!r}")
+        if unexpected:
+            parts.append(f"{len(unexpected)} unexpected tensor(s), e.g. {unexpected[0]!r}")
+        raise ValueError(
+            f"{source}: {what} weights do not match the configuration stored with them "
+            f"(another configuration or a damaged file): " + "; ".join(parts)
+        )
+    cast = {k: v.to(dtype=own[k].dtype) for k, v in state.items()}
+    module.load_state_dict(cast, strict=True)
+
+
+def optimizer_tensors(opt: torch.optim.Optimizer, prefix: str) -> dict[str, torch.Tensor]:
+    """Flatten an optimizer's per-parameter state into ``prefix.<index>.<slot>`` tensors."""
+    out: dict[str, torch.Tensor] = {}
+    for idx, st in opt.state_dict()["state"].items():
+        for slot, val in st.items():
+            if not isinstance(val, torch.Tensor):
+                val = torch.tensor(val)
+            out[f"{prefix}.{idx}.{slot}"] = val
+    return out
+
+
+def load_optimizer_tensors(
+    opt: torch.optim.Optimizer, flat: dict[str, torch.Tensor], *, source: Path, what: str
+) -> None:
+    """Inverse of :func:`optimizer_tensors`; hyper-parameters (param_groups) stay as built."""
+    sd = opt.state_dict()
+    n_params = len(sd["param_groups"][0]["params"]) if sd["param_groups"] else 0
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for key, val in flat.items():
+        idx_s, _, slot = key.partition(".")
+        try:
+            idx = int(idx_s)
+        except ValueError:
+            raise ValueError(f"{source}: malformed optimizer tensor name {what}.{key}") from None
+        if idx >= n_params:
+            raise ValueError(
+                f"{source}: {what} state for parameter {idx}, but the model has {n_params}"
+            )
+        state.setdefault(idx, {})[slot] = val
+    params = [p for g in opt.param_groups for p in g["params"]]
+    for idx, st in state.items():
+        for slot in ("exp_avg", "exp_avg_sq"):
+            if slot in st and st[slot].shape != params[idx].shape:
+                raise ValueError(
+                    f"{source}: {what} state {idx}.{slot} has shape {tuple(st[slot].shape)}, "
+                    f"parameter has {tuple(params[idx].shape)}"
+                )
+    opt.load_state_dict({"state": state, "param_groups": sd["param_groups"]})

@@ -1,0 +1,212 @@
+"""Option models of pix2stiffness (pydantic, no torch import) and the named presets.
+
+Names follow pytorch-CycleGAN-and-pix2pix (``ngf``, ``ndf``, ``n_layers_D``, ``norm``,
+``num_downs``, ``lambda_L1``, ``lr``, ``beta1``, ``n_epochs``, ``n_epochs_decay``,
+``use_dropout``, ``gan_mode``, ``init_type``, ``init_gain``) so users of that code know them.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field, model_validator
+
+from gentlegrasp.config import StrictModel
+
+__all__ = [
+    "INPUT_CHANNELS",
+    "PRESETS",
+    "AugmentConfig",
+    "ModelConfig",
+    "PreprocessOptions",
+    "TrainConfig",
+    "model_config_from_preset",
+]
+
+#: Input modality -> number of generator input channels (output is always 1 channel).
+INPUT_CHANNELS: dict[str, int] = {"depth": 1, "rgb": 3, "rgbd": 4}
+
+
+class PreprocessOptions(StrictModel):
+    """Depth preprocessing (paper §5), applied identically in training and inference.
+
+    Missing pixels (NaN, or 0 in a dataset PNG) are filled by Oliveira's fast digital
+    inpainting (``inpaint``), then the depth is contrast-emphasised to [0, 1], near = 1
+    (``contrast``); without contrast emphasis the depth is mapped linearly with
+    ``(depth_far - d) / (depth_far - depth_near)`` and clipped.
+    """
+
+    inpaint: bool = True
+    inpaint_iterations: int = Field(default=100, ge=1, le=10000)
+    contrast: bool = True
+    depth_near: float = Field(default=0.2, ge=0.0, description="m, used when contrast is off")
+    depth_far: float = Field(default=1.0, gt=0.0, description="m, used when contrast is off")
+
+    @model_validator(mode="after")
+    def _check_range(self) -> PreprocessOptions:
+        if self.depth_far <= self.depth_near:
+            raise ValueError(
+                f"depth_far ({self.depth_far}) must exceed depth_near ({self.depth_near})"
+            )
+        return self
+
+
+class ModelConfig(StrictModel):
+    """What defines a pix2stiffness network; stored in every checkpoint.
+
+    ``size`` is the square working resolution (frames are resized to it and the prediction
+    resized back); it must be a multiple of ``2 ** num_downs``.
+    """
+
+    preset: str | None = None
+    input: Literal["depth", "rgb", "rgbd"] = "depth"
+    size: int = Field(default=256, ge=32, le=2048)
+    ngf: int = Field(default=64, ge=1, le=512)
+    ndf: int = Field(default=64, ge=1, le=512)
+    num_downs: int = Field(default=8, ge=5, le=10)
+    n_layers_D: int = Field(default=3, ge=1, le=6)
+    norm: Literal["batch", "instance", "none"] = "batch"
+    use_dropout: bool = True
+    dropout_scope: Literal["inner", "all"] = Field(
+        default="inner",
+        description="inner: dropout in the num_downs-5 innermost ngf*8 decoder blocks "
+        "(reference); all: in every decoder block except the outermost (paper's wording)",
+    )
+    init_type: Literal["normal", "xavier", "kaiming", "orthogonal"] = "normal"
+    init_gain: float = Field(default=0.02, gt=0.0)
+    preprocess: PreprocessOptions = Field(default_factory=PreprocessOptions)
+
+    @property
+    def input_nc(self) -> int:
+        return INPUT_CHANNELS[self.input]
+
+    @property
+    def output_nc(self) -> int:
+        return 1
+
+    @model_validator(mode="after")
+    def _check_size(self) -> ModelConfig:
+        step = 2**self.num_downs
+        if self.size % step:
+            raise ValueError(
+                f"size {self.size} must be a multiple of 2**num_downs = {step} "
+                f"(e.g. {max(step, round(self.size / step) * step)})"
+            )
+        return self
+
+
+#: Named presets (partial ModelConfig values). ``unet_256`` is the reference's netG
+#: unet_256 + netD basic; ``paper`` is the seven-layer encoder/decoder at 256x256 with dropout
+#: in all decoder blocks; ``cpu`` is the small default that trains on 2 CPU cores.
+PRESETS: dict[str, dict[str, Any]] = {
+    "unet_256": {
+        "size": 256,
+        "ngf": 64,
+        "ndf": 64,
+        "num_downs": 8,
+        "norm": "batch",
+        "use_dropout": True,
+    },
+    "unet_128": {
+        "size": 128,
+        "ngf": 64,
+        "ndf": 64,
+        "num_downs": 7,
+        "norm": "batch",
+        "use_dropout": True,
+    },
+    "paper": {
+        "size": 256,
+        "ngf": 64,
+        "ndf": 64,
+        "num_downs": 7,
+        "norm": "batch",
+        "use_dropout": True,
+        "dropout_scope": "all",
+    },
+    "cpu": {
+        "size": 128,
+        "ngf": 16,
+        "ndf": 16,
+        "num_downs": 7,
+        "norm": "batch",
+        "use_dropout": True,
+    },
+    "tiny": {"size": 32, "ngf": 4, "ndf": 4, "num_downs": 5, "n_layers_D": 2, "norm": "batch"},
+}
+
+
+def model_config_from_preset(preset: str | None = None, **overrides: Any) -> ModelConfig:
+    """A ModelConfig from a preset name plus explicit overrides (unknown preset: ValueError)."""
+    values: dict[str, Any] = {}
+    if preset is not None:
+        if preset not in PRESETS:
+            raise ValueError(
+                f"unknown pix2stiffness preset {preset!r}; choose one of {', '.join(PRESETS)}"
+            )
+        values.update(PRESETS[preset])
+        values["preset"] = preset
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    return ModelConfig.model_validate(values)
+
+
+class AugmentConfig(StrictModel):
+    """Training augmentation (per-sample random draws seeded by (seed, epoch, index)).
+
+    Geometric ops act on input and target alike. ``holes_prob``: chance of punching
+    1..``holes_max`` elliptic dropout holes (radius up to ``holes_radius`` of the image side)
+    into the depth before inpainting, like an SR305 loses returns. ``depth_scale`` /
+    ``depth_offset``: after contrast emphasis the [0, 1] depth is mapped
+    ``x * U(1 - s, 1 + s) + U(-o, o)`` and clipped (before it, they would cancel out in the
+    percentile stretch). ``rgb_jitter``: brightness/contrast jitter of RGB inputs.
+    """
+
+    enabled: bool = True
+    hflip: bool = True
+    vflip: bool = True
+    rot90: bool = True
+    holes_prob: float = Field(default=0.5, ge=0.0, le=1.0)
+    holes_max: int = Field(default=4, ge=0, le=64)
+    holes_radius: float = Field(default=0.06, ge=0.0, le=0.5)
+    depth_scale: float = Field(default=0.05, ge=0.0, le=0.5)
+    depth_offset: float = Field(default=0.03, ge=0.0, le=0.5)
+    rgb_jitter: float = Field(default=0.1, ge=0.0, le=0.5)
+
+
+class TrainConfig(StrictModel):
+    """Everything about a training run (stored in the run's checkpoints)."""
+
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    gan_mode: Literal["vanilla", "lsgan"] = "vanilla"
+    lambda_L1: float = Field(default=100.0, ge=0.0)
+    lr: float = Field(default=2e-4, gt=0.0)
+    beta1: float = Field(default=0.5, ge=0.0, lt=1.0)
+    beta2: float = Field(default=0.999, ge=0.0, lt=1.0)
+    n_epochs: int = Field(default=100, ge=0, description="epochs at the initial learning rate")
+    n_epochs_decay: int = Field(default=100, ge=0, description="epochs of linear decay to 0")
+    batch_size: int = Field(default=1, ge=1, le=1024)
+    seed: int = 0
+    depth_source: Literal["auto", "noisy", "ideal"] = Field(
+        default="auto",
+        description="depth_noisy.png (noisy), depth.png (ideal), auto: noisy if present",
+    )
+    max_samples: int | None = Field(default=None, ge=1)
+    augment: AugmentConfig = Field(default_factory=AugmentConfig)
+    save_every_steps: int | None = Field(default=None, ge=1)
+    sample_images: int = Field(
+        default=4, ge=0, le=32, description="rows in each epoch's sample PNG"
+    )
+
+    @property
+    def total_epochs(self) -> int:
+        return self.n_epochs + self.n_epochs_decay
+
+    @model_validator(mode="after")
+    def _check_epochs(self) -> TrainConfig:
+        if self.total_epochs < 1:
+            raise ValueError("n_epochs + n_epochs_decay must be at least 1")
+        return self
+
+
+#: TrainConfig keys that may change when a run is resumed (extending or re-paced training).
+RESUMABLE_CHANGES = frozenset({"n_epochs", "n_epochs_decay", "save_every_steps", "sample_images"})

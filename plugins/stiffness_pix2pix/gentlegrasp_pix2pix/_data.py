@@ -1,0 +1,304 @@
+"""Input preprocessing shared by training and inference, the dataset reader and augmentation.
+
+Every network input is built by :func:`build_input` from an RGB image and/or a depth image in
+metres (NaN = missing): depth -> inpainting -> contrast emphasis -> [0, 1] (paper §5), resized to
+the model's working size. Training runs the very same functions on dataset PNGs.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ._config import AugmentConfig, ModelConfig, PreprocessOptions
+
+__all__ = [
+    "StiffnessDataset",
+    "build_input",
+    "depth_to_unit",
+    "resize_plane",
+]
+
+DATASET_FORMAT = "gentlegrasp.dataset/1"
+
+
+def _inpaint(depth: np.ndarray, iterations: int) -> np.ndarray:
+    from gentlegrasp.preprocess import inpaint_depth
+
+    return inpaint_depth(depth, iterations=iterations)
+
+
+def _contrast(depth: np.ndarray) -> np.ndarray:
+    from gentlegrasp.preprocess import contrast_emphasis
+
+    return contrast_emphasis(depth)
+
+
+def fill_depth(depth: np.ndarray, opts: PreprocessOptions, *, name: str = "depth") -> np.ndarray:
+    """Inpaint the missing (NaN) pixels of ``depth`` ((H, W) float32 metres) when
+    ``opts.inpaint``; an image with no valid pixel is an error naming ``name``."""
+    depth = np.asarray(depth, dtype=np.float32)
+    if depth.ndim != 2:
+        raise ValueError(f"{name}: expected an (H, W) depth image, got shape {depth.shape}")
+    if not np.isfinite(depth).any():
+        raise ValueError(f"{name}: every depth pixel is missing (NaN); nothing to estimate from")
+    return _inpaint(depth, opts.inpaint_iterations) if opts.inpaint else depth
+
+
+def unit_from_filled(depth: np.ndarray, opts: PreprocessOptions) -> np.ndarray:
+    """(H, W) metres (NaN allowed only if not inpainted) -> (H, W) float32 in [0, 1], near = 1."""
+    if opts.contrast:
+        return _contrast(depth)
+    out = (opts.depth_far - depth) / (opts.depth_far - opts.depth_near)
+    return np.clip(np.nan_to_num(out, nan=0.0), 0.0, 1.0).astype(np.float32)
+
+
+def depth_to_unit(depth: np.ndarray, opts: PreprocessOptions, *, name: str = "depth") -> np.ndarray:
+    """Paper §5 preprocessing: (H, W) float32 metres, NaN = missing -> (H, W) float32 in [0, 1]."""
+    return unit_from_filled(fill_depth(depth, opts, name=name), opts)
+
+
+def resize_plane(img: np.ndarray, size: int | tuple[int, int]) -> np.ndarray:
+    """Resize an (H, W) or (H, W, C) float image to ``size`` (side, or (H, W)): area averaging
+    when shrinking, bilinear when enlarging; unchanged when already that size."""
+    h, w = (size, size) if isinstance(size, int) else size
+    if img.shape[:2] == (h, w):
+        return img
+    shrink = h * w < img.shape[0] * img.shape[1]
+    interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+    out = cv2.resize(img, (w, h), interpolation=interp)
+    if img.ndim == 3 and out.ndim == 2:
+        out = out[..., None]
+    return out
+
+
+def build_input(
+    cfg: ModelConfig,
+    *,
+    rgb: np.ndarray | None = None,
+    depth_unit: np.ndarray | None = None,
+    resize: bool = True,
+) -> np.ndarray:
+    """Stack the channels the model expects: (C, S, S) float32 in [0, 1].
+
+    Args:
+        cfg: the model config (``cfg.input`` picks depth (1), rgb (3) or rgbd (4) channels).
+        rgb: (H, W, 3) uint8, needed for rgb/rgbd.
+        depth_unit: (H, W) float32 in [0, 1] from :func:`depth_to_unit`, needed for depth/rgbd.
+        resize: resize to (cfg.size, cfg.size); otherwise the native H x W is kept.
+    """
+    planes: list[np.ndarray] = []
+    if cfg.input in ("rgb", "rgbd"):
+        if rgb is None:
+            raise ValueError(f"input {cfg.input!r} needs an RGB image")
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise ValueError(f"rgb: expected (H, W, 3) uint8, got shape {rgb.shape}")
+        planes.append(rgb.astype(np.float32) / 255.0)
+    if cfg.input in ("depth", "rgbd"):
+        if depth_unit is None:
+            raise ValueError(f"input {cfg.input!r} needs a depth image")
+        planes.append(depth_unit.astype(np.float32)[..., None])
+    img = np.concatenate(planes, axis=2)
+    if resize:
+        img = resize_plane(img, cfg.size)
+    return np.ascontiguousarray(img.transpose(2, 0, 1))
+
+
+# --------------------------------------------------------------------------------- dataset
+@dataclass
+class _Raw:
+    rgb: np.ndarray | None
+    depth: np.ndarray | None  # metres, NaN missing, inpainted when preprocessing says so
+    target: np.ndarray  # (H, W) float32 [0, 1]
+
+
+def _read_png(path: Path, *, dtypes: tuple[type, ...], channels: int) -> np.ndarray:
+    from gentlegrasp.io import read_png
+
+    img = read_png(path)
+    if img.dtype not in [np.dtype(d) for d in dtypes]:
+        raise ValueError(
+            f"{path}: expected {'/'.join(np.dtype(d).name for d in dtypes)} PNG, got {img.dtype}"
+        )
+    got = 1 if img.ndim == 2 else img.shape[2]
+    if got != channels:
+        raise ValueError(f"{path}: expected {channels} channel(s), got {got} (shape {img.shape})")
+    return img
+
+
+class StiffnessDataset:
+    """Reads a ``gentlegrasp.dataset/1`` folder (see docs/pix2stiffness.md).
+
+    Sample ``i`` yields ``(x, y)``: x (C, S, S) float32 in [0, 1] built by :func:`build_input`,
+    y (1, S, S) float32 in [0, 1] from ``stiffness.png / 255`` (S = ``cfg.size``).
+    Preprocessed inputs are cached in memory; augmentation draws from the generator passed in.
+
+    Args:
+        root: dataset folder (with ``dataset.json`` and ``samples/``).
+        cfg: model config (input modality, size, preprocessing).
+        depth_source: ``noisy`` (depth_noisy.png), ``ideal`` (depth.png) or ``auto`` (noisy if
+            the first sample has it).
+        max_samples: use only the first N samples (sorted by name).
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        cfg: ModelConfig,
+        *,
+        depth_source: str = "auto",
+        max_samples: int | None = None,
+        cache: bool = True,
+    ) -> None:
+        self.root = Path(root)
+        self.cfg = cfg
+        meta_path = self.root / "dataset.json"
+        if not self.root.is_dir():
+            raise ValueError(f"{self.root}: dataset folder not found")
+        if not meta_path.is_file():
+            raise ValueError(
+                f"{meta_path}: missing; not a gentlegrasp dataset (expected format {DATASET_FORMAT!r})"
+            )
+        try:
+            self.meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"{meta_path}: not valid JSON ({e})") from None
+        if not isinstance(self.meta, dict) or self.meta.get("format") != DATASET_FORMAT:
+            got = self.meta.get("format") if isinstance(self.meta, dict) else None
+            raise ValueError(f"{meta_path}: format {got!r}, expected {DATASET_FORMAT!r}")
+        self.depth_scale_m = float(self.meta.get("depth_scale_mm", 1.0)) / 1000.0
+        sdir = self.root / "samples"
+        dirs = (
+            sorted(p for p in sdir.iterdir() if p.is_dir() and not p.name.startswith("."))
+            if sdir.is_dir()
+            else []
+        )
+        if not dirs:
+            raise ValueError(f"{sdir}: no samples found")
+        if max_samples is not None:
+            dirs = dirs[:max_samples]
+        self.dirs = dirs
+        if depth_source == "auto":
+            depth_source = "noisy" if (dirs[0] / "depth_noisy.png").is_file() else "ideal"
+        if depth_source not in ("noisy", "ideal"):
+            raise ValueError(f"depth_source: expected auto, noisy or ideal, got {depth_source!r}")
+        self.depth_source = depth_source
+        self.depth_file = "depth_noisy.png" if depth_source == "noisy" else "depth.png"
+        self._cache_enabled = cache
+        self._raw: dict[int, _Raw] = {}
+        self._base: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def __len__(self) -> int:
+        return len(self.dirs)
+
+    @property
+    def uses_depth(self) -> bool:
+        return self.cfg.input in ("depth", "rgbd")
+
+    @property
+    def uses_rgb(self) -> bool:
+        return self.cfg.input in ("rgb", "rgbd")
+
+    def read_depth_m(self, i: int) -> np.ndarray:
+        """Sample ``i``'s depth in metres, (H, W) float32, NaN where the PNG holds 0."""
+        path = self.dirs[i] / self.depth_file
+        raw = _read_png(path, dtypes=(np.uint16,), channels=1)
+        d = raw.astype(np.float32) * np.float32(self.depth_scale_m)
+        d[raw == 0] = np.nan
+        return d
+
+    def read_target(self, i: int) -> np.ndarray:
+        """Sample ``i``'s stiffness.png as (H, W) uint8 (0-255)."""
+        return _read_png(self.dirs[i] / "stiffness.png", dtypes=(np.uint8,), channels=1)
+
+    def read_rgb(self, i: int) -> np.ndarray:
+        return _read_png(self.dirs[i] / "rgb.png", dtypes=(np.uint8,), channels=3)
+
+    def _raw_sample(self, i: int) -> _Raw:
+        if i in self._raw:
+            return self._raw[i]
+        target_u8 = self.read_target(i)
+        rgb = self.read_rgb(i) if self.uses_rgb else None
+        depth = None
+        if self.uses_depth:
+            depth = fill_depth(
+                self.read_depth_m(i), self.cfg.preprocess, name=str(self.dirs[i] / self.depth_file)
+            )
+        for name, arr in (("rgb.png", rgb), (self.depth_file, depth)):
+            if arr is not None and arr.shape[:2] != target_u8.shape:
+                raise ValueError(
+                    f"{self.dirs[i] / name}: size {arr.shape[1]}x{arr.shape[0]} differs from "
+                    f"stiffness.png {target_u8.shape[1]}x{target_u8.shape[0]}"
+                )
+        raw = _Raw(rgb, depth, target_u8.astype(np.float32) / 255.0)
+        if self._cache_enabled:
+            self._raw[i] = raw
+        return raw
+
+    def base(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Un-augmented ``(x, y)`` of sample ``i`` (what inference would see)."""
+        if i in self._base:
+            return self._base[i]
+        raw = self._raw_sample(i)
+        du = unit_from_filled(raw.depth, self.cfg.preprocess) if raw.depth is not None else None
+        x = build_input(self.cfg, rgb=raw.rgb, depth_unit=du)
+        y = resize_plane(raw.target, self.cfg.size)[None].astype(np.float32)
+        if self._cache_enabled:
+            self._base[i] = (x, y)
+        return x, y
+
+    def get(
+        self, i: int, rng: np.random.Generator | None, aug: AugmentConfig | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, y)`` of sample ``i``, augmented with ``rng`` when both are given."""
+        if rng is None or aug is None or not aug.enabled:
+            return self.base(i)
+        x, y = self.base(i)
+        raw = self._raw_sample(i)
+        # Draw every random number in a fixed order so results never depend on the options'
+        # side effects (e.g. whether holes were punched).
+        u_holes = rng.random()
+        n_holes = int(rng.integers(1, max(aug.holes_max, 1) + 1))
+        hole_params = rng.random((max(aug.holes_max, 1), 5))
+        scale = 1.0 + aug.depth_scale * (2.0 * rng.random() - 1.0)
+        offset = aug.depth_offset * (2.0 * rng.random() - 1.0)
+        rgb_gain = 1.0 + aug.rgb_jitter * (2.0 * rng.random() - 1.0)
+        rgb_bias = 0.5 * aug.rgb_jitter * (2.0 * rng.random() - 1.0)
+        do_h, do_v = rng.random() < 0.5, rng.random() < 0.5
+        k_rot = int(rng.integers(0, 4))
+
+        x = x.copy()
+        if self.uses_depth and raw.depth is not None:
+            dch = x.shape[0] - 1
+            if aug.holes_max > 0 and aug.holes_radius > 0 and u_holes < aug.holes_prob:
+                d = raw.depth.copy()
+                d[_hole_mask(d.shape, hole_params[:n_holes], aug.holes_radius)] = np.nan
+                if np.isfinite(d).any():
+                    du = unit_from_filled(fill_depth(d, self.cfg.preprocess), self.cfg.preprocess)
+                    x[dch] = resize_plane(du, self.cfg.size)
+            x[dch] = np.clip(x[dch] * scale + offset, 0.0, 1.0)
+        if self.uses_rgb:
+            x[:3] = np.clip((x[:3] - 0.5) * rgb_gain + 0.5 + rgb_bias, 0.0, 1.0)
+        y = y.copy()
+        if aug.hflip and do_h:
+            x, y = x[:, :, ::-1], y[:, :, ::-1]
+        if aug.vflip and do_v:
+            x, y = x[:, ::-1, :], y[:, ::-1, :]
+        if aug.rot90 and k_rot:
+            x, y = np.rot90(x, k_rot, axes=(1, 2)), np.rot90(y, k_rot, axes=(1, 2))
+        return np.ascontiguousarray(x, dtype=np.float32), np.ascontiguousarray(y, dtype=np.float32)
+
+
+def _hole_mask(shape: tuple[int, int], params: np.ndarray, radius: float) -> np.ndarray:
+    """Boolean mask of elliptic holes; each row of ``params`` in [0,1)^5 = (cy, cx, ry, rx, angle)."""
+    h, w = shape
+    mask = np.zeros((h, w), np.uint8)
+    side = min(h, w)
+    for cy, cx, ry, rx, ang in params:
+        axes = (max(1, int(round(rx * radius * side))), max(1, int(round(ry * radius * side))))
+        cv2.ellipse(mask, (int(cx * w), int(cy * h)), axes, float(ang * 180.0), 0, 360, 1, -1)
+    return mask.astype(bool)

@@ -1,0 +1,137 @@
+"""The ``pix2stiffness`` stiffness estimator: Frame -> StiffnessMap (paper §3.1, §5)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from gentlegrasp.config import StrictModel
+from gentlegrasp.types import Frame, StiffnessMap
+
+from ._config import ModelConfig
+
+__all__ = ["DEFAULT_CHECKPOINT", "Pix2StiffnessConfig", "Pix2StiffnessEstimator"]
+
+#: The shipped checkpoint the estimator uses when no ``checkpoint`` option is given.
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "weights" / "default.safetensors"
+
+
+class Pix2StiffnessConfig(StrictModel):
+    """Options of the ``pix2stiffness`` estimator.
+
+    ``checkpoint``: a ``.safetensors`` file (or a training run folder, meaning its
+    ``model.safetensors``); None = the shipped ``weights/default.safetensors``.
+    ``resize``: ``resize`` = frames of any size are resized to the model's square working
+    size and the map resized back; ``error`` = frames must already have that size.
+    """
+
+    checkpoint: str | None = None
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    batch_size: int = Field(default=8, ge=1, le=1024)
+    resize: Literal["resize", "error"] = "resize"
+
+
+class Pix2StiffnessEstimator:
+    """Predicts S_pre in [0, 1] with a pix2pix generator loaded from a safetensors checkpoint.
+
+    The frame's depth ((H, W) float32 metres, NaN = missing; give it raw or already inpainted,
+    never contrast-emphasised) is inpainted and contrast-emphasised as stored in the
+    checkpoint's config, exactly as during training; RGB is scaled to [0, 1].
+    """
+
+    def __init__(self, config: Pix2StiffnessConfig | None = None) -> None:
+        import torch
+
+        from ._checkpoint import load_checkpoint, load_state_into
+        from ._networks import define_G
+        from ._train import resolve_device
+
+        self.config = config or Pix2StiffnessConfig()
+        path = Path(self.config.checkpoint) if self.config.checkpoint else DEFAULT_CHECKPOINT
+        if self.config.checkpoint is None and not path.is_file():
+            raise ValueError(
+                f"pix2stiffness: no checkpoint given and the shipped default {path} is missing. "
+                "Train one with `gentlegrasp train --data DATASET --input depth --out RUN` and pass "
+                "`checkpoint: RUN/model.safetensors` (or copy it and its .json to that path)."
+            )
+        ck = load_checkpoint(path)
+        self.checkpoint_path = ck.path
+        self.checkpoint_info = ck.info
+        self.model_config: ModelConfig = ck.model_config
+        self.device = resolve_device(self.config.device)
+        G = define_G(self.model_config, init=False)
+        load_state_into(G, ck.group("G"), source=ck.path, what="generator")
+        self.G = G.to(self.device).eval()
+        self._torch = torch
+
+    # ----------------------------------------------------------------- building blocks
+    @property
+    def size(self) -> int:
+        return self.model_config.size
+
+    def prepare(self, frame: Frame) -> np.ndarray:
+        """The network input of ``frame``: (C, S, S) float32 in [0, 1]."""
+        from ._data import build_input, depth_to_unit
+
+        cfg = self.model_config
+        h, w = frame.shape
+        if self.config.resize == "error" and (h, w) != (cfg.size, cfg.size):
+            raise ValueError(
+                f"pix2stiffness ({self.checkpoint_path.name}): frame is {w}x{h}, the model works at "
+                f"{cfg.size}x{cfg.size} and resize is 'error' (set resize: resize)"
+            )
+        du = None
+        if cfg.input in ("depth", "rgbd"):
+            du = depth_to_unit(frame.depth, cfg.preprocess, name="frame.depth")
+        return build_input(cfg, rgb=frame.rgb if cfg.input != "depth" else None, depth_unit=du)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """Run the generator on a batch.
+
+        Args:
+            x: (N, C, S, S) float32 in [0, 1] (C = 1 depth, 3 rgb, 4 rgbd; S = model size).
+
+        Returns:
+            (N, S, S) float32 stiffness in [0, 1] (tanh output mapped by (y + 1) / 2).
+        """
+        torch = self._torch
+        cfg = self.model_config
+        x = np.asarray(x, dtype=np.float32)
+        want = (cfg.input_nc, cfg.size, cfg.size)
+        if x.ndim != 4 or tuple(x.shape[1:]) != want:
+            raise ValueError(
+                f"pix2stiffness ({self.checkpoint_path.name}, input {cfg.input!r}): expected a batch "
+                f"(N, {want[0]}, {want[1]}, {want[2]}), got {tuple(x.shape)}"
+            )
+        if not np.all(np.isfinite(x)):
+            raise ValueError("pix2stiffness: network input contains NaN or inf")
+        outs = []
+        with torch.inference_mode():
+            for s in range(0, len(x), self.config.batch_size):
+                xb = torch.from_numpy(x[s : s + self.config.batch_size]).to(self.device) * 2 - 1
+                yb = self.G(xb)[:, 0].float().cpu().numpy()
+                outs.append(np.clip((yb + 1.0) * 0.5, 0.0, 1.0))
+        return np.concatenate(outs, axis=0).astype(np.float32)
+
+    # ----------------------------------------------------------------- Protocol
+    def estimate(self, frame: Frame) -> StiffnessMap:
+        """(H, W) float32 stiffness in [0, 1] for ``frame``, same H x W as the frame."""
+        return self.estimate_batch([frame])[0]
+
+    def estimate_batch(self, frames: Sequence[Frame]) -> list[StiffnessMap]:
+        """:meth:`estimate` for several frames, run through the network ``batch_size`` at a time."""
+        from ._data import resize_plane
+
+        if not frames:
+            return []
+        x = np.stack([self.prepare(f) for f in frames])
+        y = self.predict(x)
+        maps = []
+        for f, yi in zip(frames, y, strict=True):
+            v = np.clip(resize_plane(yi, f.shape), 0.0, 1.0).astype(np.float32)
+            maps.append(StiffnessMap(v, source="pix2stiffness"))
+        return maps

@@ -1,0 +1,546 @@
+"""pix2stiffness training (pix2pix objective, paper eqs 1-3) with exact resume.
+
+Run folder layout::
+
+    RUN/config.json                 the TrainConfig (what was asked for)
+    RUN/loss_log.csv                one row per step: epoch, iter, step, lr, G_GAN, G_L1, D_real, D_fake, sec
+    RUN/samples/epoch_NNN.png       rows of input | prediction | ground truth
+    RUN/checkpoints/last.safetensors (+ .json)  full training state for --resume
+    RUN/model.safetensors (+ .json) generator only: what the estimator and evaluate load
+    RUN/tensorboard/                only when tensorboard is importable
+
+Determinism: data order is a permutation drawn from ``(seed, epoch)``, each sample's
+augmentation from ``(seed, epoch, index)``, so both depend on nothing carried between steps;
+the torch generator (dropout) and numpy / Python global states are saved in every checkpoint.
+On CPU, an interrupted-and-resumed run therefore reproduces the uninterrupted run's losses.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import random
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ._checkpoint import (
+    load_checkpoint,
+    load_optimizer_tensors,
+    load_state_into,
+    optimizer_tensors,
+    save_checkpoint,
+)
+from ._config import RESUMABLE_CHANGES, TrainConfig
+from ._data import StiffnessDataset
+from ._networks import GANLoss, define_D, define_G
+
+__all__ = ["TrainResult", "config_differences", "lr_factor", "resolve_device", "train"]
+
+LOG_FIELDS = ["epoch", "iter", "step", "lr", "G_GAN", "G_L1", "D_real", "D_fake", "sec"]
+LOSS_NAMES = ["G_GAN", "G_L1", "D_real", "D_fake"]
+
+
+@dataclass
+class TrainResult:
+    """What a call to :func:`train` did."""
+
+    out: Path
+    steps: int  # global steps completed in total (including earlier runs)
+    epochs_done: int
+    interrupted: bool
+    seconds: float  # wall time of this call
+    model_path: Path
+    state_path: Path
+    last_losses: dict[str, float] = field(default_factory=dict)
+
+
+def resolve_device(device: str) -> torch.device:
+    """``auto`` -> cuda if available else cpu; ``cuda`` without a GPU is a clear error."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' requested but torch sees no CUDA GPU (use 'auto' or 'cpu')")
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"device: expected auto, cpu or cuda, got {device!r}")
+    return torch.device(device)
+
+
+def lr_factor(epoch: int, n_epochs: int, n_epochs_decay: int) -> float:
+    """The reference's linear policy (epoch 0-based): constant for ``n_epochs`` epochs, then
+    linearly to 1/(n_epochs_decay+1) over ``n_epochs_decay`` epochs."""
+    return 1.0 - max(0, epoch + 1 - n_epochs) / float(n_epochs_decay + 1)
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def config_differences(saved: TrainConfig, new: TrainConfig) -> list[str]:
+    """``key: saved -> new`` for every setting that differs and may not change on resume."""
+    a, b = _flatten(saved.model_dump(mode="json")), _flatten(new.model_dump(mode="json"))
+    return [
+        f"{k}: {a.get(k)!r} -> {b.get(k)!r}"
+        for k in sorted(set(a) | set(b))
+        if a.get(k) != b.get(k) and k not in RESUMABLE_CHANGES and k != "model.preset"
+    ]
+
+
+class _StopFlag:
+    """SIGINT/SIGTERM set a flag (the current step finishes, then a checkpoint is saved);
+    a second signal raises KeyboardInterrupt at once."""
+
+    def __init__(self, console: Any) -> None:
+        self.requested = False
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
+        self._console = console
+
+    def _handler(self, signum: int, _frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        self.signum = signum
+        if self._console is not None:
+            self._console.print(
+                "[yellow]interrupt: finishing this step and saving a checkpoint (again to abort)[/]"
+            )
+
+    def __enter__(self) -> _StopFlag:
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _rng_info() -> dict[str, Any]:
+    np_state = np.random.get_state()
+    return {
+        "numpy": {
+            "kind": np_state[0],
+            "keys": [int(v) for v in np_state[1]],
+            "pos": int(np_state[2]),
+            "has_gauss": int(np_state[3]),
+            "cached_gaussian": float(np_state[4]),
+        },
+        "python": [random.getstate()[0], list(random.getstate()[1]), random.getstate()[2]],
+    }
+
+
+def _restore_rng(info: dict[str, Any], tensors: dict[str, torch.Tensor]) -> None:
+    torch.set_rng_state(tensors["rng.torch"])
+    if "rng.cuda" in tensors and torch.cuda.is_available():
+        torch.cuda.set_rng_state(tensors["rng.cuda"])
+    n = info["numpy"]
+    np.random.set_state(
+        (
+            n["kind"],
+            np.array(n["keys"], dtype=np.uint32),
+            n["pos"],
+            n["has_gauss"],
+            n["cached_gaussian"],
+        )
+    )
+    p = info["python"]
+    random.setstate((p[0], tuple(p[1]), p[2]))
+
+
+def _sample_png(
+    G: torch.nn.Module, ds: StiffnessDataset, n: int, device: torch.device
+) -> np.ndarray | None:
+    if n <= 0:
+        return None
+    rows = []
+    was_training = G.training
+    G.eval()
+    with torch.no_grad():
+        for i in range(min(n, len(ds))):
+            x, y = ds.base(i)
+            pred = G(torch.from_numpy(x)[None].to(device) * 2 - 1)[0, 0].float().cpu().numpy()
+            pred = (pred + 1) / 2
+            vis_in = (
+                x[:3].transpose(1, 2, 0) if ds.uses_rgb else np.repeat(x[-1][..., None], 3, axis=2)
+            )
+            gray = lambda a: np.repeat(np.clip(a, 0, 1)[..., None], 3, axis=2)  # noqa: E731
+            rows.append(np.concatenate([vis_in, gray(pred), gray(y[0])], axis=1))
+    G.train(was_training)
+    return (np.concatenate(rows, axis=0) * 255 + 0.5).astype(np.uint8)
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def train(
+    data: str | Path,
+    out: str | Path,
+    config: TrainConfig,
+    *,
+    resume: bool = False,
+    device: str = "auto",
+    threads: int | None = None,
+    progress: bool = True,
+    export_dtype: str = "float32",
+    on_step: Callable[[int, dict[str, float]], None] | None = None,
+) -> TrainResult:
+    """Train pix2stiffness on a dataset folder; write the run into ``out``.
+
+    Args:
+        data: dataset folder (format ``gentlegrasp.dataset/1``).
+        out: run folder (created). Without ``resume`` it must not hold a checkpoint yet.
+        config: the full training configuration. With ``resume`` it must match the saved one
+            except for n_epochs, n_epochs_decay, save_every_steps and sample_images.
+        resume: continue from ``out/checkpoints/last.safetensors`` (starts fresh if absent).
+        device: auto, cpu or cuda.
+        threads: torch intra-op threads (None: leave torch's setting).
+        progress: show a rich progress bar and per-epoch lines.
+        export_dtype: dtype of the generator weights in ``model.safetensors`` (float32 or
+            float16; loading casts back to float32).
+        on_step: called as ``on_step(global_step, losses)`` after every step (tests use it).
+
+    Returns:
+        :class:`TrainResult`. Ctrl-C / SIGTERM finish the current step, save a checkpoint and
+        return with ``interrupted=True``.
+    """
+    from gentlegrasp.io import atomic_write_text, write_png
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    ckpt_dir = out / "checkpoints"
+    state_path = ckpt_dir / "last.safetensors"
+    model_path = out / "model.safetensors"
+    log_path = out / "loss_log.csv"
+    if export_dtype not in ("float32", "float16"):
+        raise ValueError(f"export_dtype: expected float32 or float16, got {export_dtype!r}")
+    if state_path.exists() and not resume:
+        raise ValueError(
+            f"{out}: already holds a training run ({state_path}); pass --resume or choose a new --out"
+        )
+    dev = resolve_device(device)
+    if threads is not None:
+        torch.set_num_threads(threads)
+
+    console = None
+    if progress:
+        from rich.console import Console
+
+        console = Console(stderr=True)
+
+    mcfg = config.model
+    ds = StiffnessDataset(
+        data, mcfg, depth_source=config.depth_source, max_samples=config.max_samples
+    )
+    n = len(ds)
+    bs = config.batch_size
+    n_batches = math.ceil(n / bs)
+
+    # --- networks (initialised from the seed), losses, optimisers
+    torch.manual_seed(config.seed)
+    np.random.seed(config.seed % 2**32)
+    random.seed(config.seed)
+    G = define_G(mcfg).to(dev)
+    D = define_D(mcfg).to(dev)
+    criterion_gan = GANLoss(config.gan_mode).to(dev)
+    criterion_l1 = torch.nn.L1Loss()
+    opt_G = torch.optim.Adam(G.parameters(), lr=config.lr, betas=(config.beta1, config.beta2))
+    opt_D = torch.optim.Adam(D.parameters(), lr=config.lr, betas=(config.beta1, config.beta2))
+
+    epoch, batch_i, step = 0, 0, 0
+    if resume and state_path.exists():
+        ck = load_checkpoint(state_path, kinds=("train_state",))
+        try:
+            saved_cfg = TrainConfig.model_validate(ck.info["train"])
+        except (KeyError, ValueError) as e:
+            raise ValueError(f"{state_path}: invalid training config in checkpoint: {e}") from None
+        diffs = config_differences(saved_cfg, config)
+        if diffs:
+            raise ValueError(
+                f"{state_path}: cannot resume with a different configuration: " + "; ".join(diffs)
+            )
+        st = ck.info["state"]
+        if st["n_samples"] != n:
+            raise ValueError(
+                f"{state_path}: the run was trained on {st['n_samples']} samples, {data} gives {n}; "
+                "resume on the same data"
+            )
+        load_state_into(G, ck.group("G"), source=state_path, what="generator")
+        load_state_into(D, ck.group("D"), source=state_path, what="discriminator")
+        load_optimizer_tensors(
+            opt_G, ck.group("optimizer_G"), source=state_path, what="optimizer_G"
+        )
+        load_optimizer_tensors(
+            opt_D, ck.group("optimizer_D"), source=state_path, what="optimizer_D"
+        )
+        _restore_rng(st["rng"], ck.tensors)
+        epoch, batch_i, step = int(st["epoch"]), int(st["batch"]), int(st["step"])
+        if console:
+            console.print(f"resuming {out} at epoch {epoch + 1}, iteration {batch_i}, step {step}")
+        _truncate_log(log_path, step)
+    elif resume and console:
+        console.print(f"no checkpoint in {ckpt_dir}; starting a new run")
+
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(
+        out / "config.json", json.dumps(config.model_dump(mode="json"), indent=1) + "\n"
+    )
+    if step == 0 and log_path.exists():
+        log_path.unlink()
+
+    tb = None
+    try:
+        from torch.utils.tensorboard import SummaryWriter  # type: ignore[attr-defined]
+
+        tb = SummaryWriter(str(out / "tensorboard"), purge_step=step if step else None)
+    except Exception:  # noqa: BLE001 - tensorboard is optional
+        tb = None
+
+    def save_state() -> None:
+        tensors: dict[str, torch.Tensor] = {}
+        tensors.update({f"G.{k}": v for k, v in G.state_dict().items()})
+        tensors.update({f"D.{k}": v for k, v in D.state_dict().items()})
+        tensors.update(optimizer_tensors(opt_G, "optimizer_G"))
+        tensors.update(optimizer_tensors(opt_D, "optimizer_D"))
+        tensors["rng.torch"] = torch.get_rng_state()
+        if dev.type == "cuda":
+            tensors["rng.cuda"] = torch.cuda.get_rng_state()
+        info = {
+            "model": mcfg.model_dump(mode="json"),
+            "train": config.model_dump(mode="json"),
+            "state": {
+                "epoch": epoch,
+                "batch": batch_i,
+                "step": step,
+                "n_samples": n,
+                "data": str(Path(data).resolve()),
+                "rng": _rng_info(),
+            },
+        }
+        save_checkpoint(state_path, tensors, info, kind="train_state")
+
+    def save_model() -> None:
+        dt = torch.float16 if export_dtype == "float16" else torch.float32
+        tensors = {
+            f"G.{k}": (v.to(dt) if v.is_floating_point() else v) for k, v in G.state_dict().items()
+        }
+        info = {
+            "model": mcfg.model_dump(mode="json"),
+            "trained": {
+                "epochs_done": epoch,
+                "step": step,
+                "n_samples": n,
+                "data": str(Path(data).resolve()),
+                "dataset_meta": {
+                    k: ds.meta.get(k)
+                    for k in ("backend", "split", "mode", "size", "scenes", "seed")
+                },
+                "depth_source": ds.depth_source,
+                "gan_mode": config.gan_mode,
+                "lambda_L1": config.lambda_L1,
+                "batch_size": bs,
+                "dtype": export_dtype,
+            },
+        }
+        save_checkpoint(model_path, tensors, info, kind="model")
+
+    log_file = log_path.open("a", newline="", encoding="utf-8")
+    writer = csv.writer(log_file)
+    if log_path.stat().st_size == 0:
+        writer.writerow(LOG_FIELDS)
+        log_file.flush()
+
+    prog = None
+    task = None
+    total_steps = config.total_epochs * n_batches
+    if progress:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        prog = Progress(
+            TextColumn("[bold]train[/] {task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=console,
+            transient=False,
+        )
+        prog.start()
+        task = prog.add_task("", total=total_steps, completed=step)
+
+    interrupted = False
+    last: dict[str, float] = {}
+    G.train()
+    D.train()
+    try:
+        with _StopFlag(console) as stop:
+            while epoch < config.total_epochs:
+                lr = config.lr * lr_factor(epoch, config.n_epochs, config.n_epochs_decay)
+                for opt in (opt_G, opt_D):
+                    for g in opt.param_groups:
+                        g["lr"] = lr
+                order = np.random.default_rng([config.seed, epoch]).permutation(n)
+                epoch_sums = dict.fromkeys(LOSS_NAMES, 0.0)
+                epoch_count = 0
+                t_epoch = time.perf_counter()
+                while batch_i < n_batches:
+                    t0 = time.perf_counter()
+                    idx = order[batch_i * bs : (batch_i + 1) * bs]
+                    xs, ys = [], []
+                    for i in idx:
+                        rng = np.random.default_rng([config.seed, epoch, int(i), 1])
+                        x, y = ds.get(int(i), rng, config.augment)
+                        xs.append(x)
+                        ys.append(y)
+                    real_A = torch.from_numpy(np.stack(xs)).to(dev) * 2 - 1
+                    real_B = torch.from_numpy(np.stack(ys)).to(dev) * 2 - 1
+
+                    fake_B = G(real_A)
+                    # D: real pairs -> 1, generated pairs -> 0
+                    for p in D.parameters():
+                        p.requires_grad_(True)
+                    opt_D.zero_grad(set_to_none=True)
+                    loss_D_fake = criterion_gan(D(torch.cat([real_A, fake_B.detach()], 1)), False)
+                    loss_D_real = criterion_gan(D(torch.cat([real_A, real_B], 1)), True)
+                    ((loss_D_fake + loss_D_real) * 0.5).backward()
+                    opt_D.step()
+                    # G: fool D + lambda * L1
+                    for p in D.parameters():
+                        p.requires_grad_(False)
+                    opt_G.zero_grad(set_to_none=True)
+                    loss_G_GAN = criterion_gan(D(torch.cat([real_A, fake_B], 1)), True)
+                    loss_G_L1 = criterion_l1(fake_B, real_B) * config.lambda_L1
+                    (loss_G_GAN + loss_G_L1).backward()
+                    opt_G.step()
+
+                    batch_i += 1
+                    step += 1
+                    last = {
+                        "G_GAN": float(loss_G_GAN),
+                        "G_L1": float(loss_G_L1),
+                        "D_real": float(loss_D_real),
+                        "D_fake": float(loss_D_fake),
+                    }
+                    for k in LOSS_NAMES:
+                        epoch_sums[k] += last[k]
+                    epoch_count += 1
+                    writer.writerow(
+                        [epoch + 1, batch_i, step, _fmt(lr)]
+                        + [_fmt(last[k]) for k in LOSS_NAMES]
+                        + [f"{time.perf_counter() - t0:.4f}"]
+                    )
+                    log_file.flush()
+                    if tb is not None:
+                        for k, v in last.items():
+                            tb.add_scalar(f"loss/{k}", v, step)
+                    if prog is not None:
+                        prog.update(
+                            task,
+                            completed=step,
+                            description=f"epoch {epoch + 1}/{config.total_epochs} "
+                            + " ".join(f"{k} {last[k]:.3f}" for k in LOSS_NAMES),
+                        )
+                    if on_step is not None:
+                        on_step(step, dict(last))
+                    if stop.requested:
+                        break
+                    if (
+                        config.save_every_steps
+                        and step % config.save_every_steps == 0
+                        and batch_i < n_batches
+                    ):
+                        save_state()
+                if stop.requested and batch_i < n_batches:
+                    save_state()
+                    interrupted = True
+                    break
+                # epoch complete
+                epoch += 1
+                batch_i = 0
+                save_state()
+                save_model()
+                img = _sample_png(G, ds, config.sample_images, dev)
+                if img is not None:
+                    write_png(out / "samples" / f"epoch_{epoch:03d}.png", img)
+                if console is not None and epoch_count:
+                    means = " ".join(f"{k} {epoch_sums[k] / epoch_count:.4f}" for k in LOSS_NAMES)
+                    console.print(
+                        f"epoch {epoch}/{config.total_epochs}  lr {lr:.2e}  {means}  "
+                        f"({time.perf_counter() - t_epoch:.1f} s)"
+                    )
+                if stop.requested:
+                    interrupted = epoch < config.total_epochs
+                    break
+    finally:
+        if prog is not None:
+            prog.stop()
+        log_file.close()
+        if tb is not None:
+            tb.close()
+    if not model_path.exists() and step > 0:
+        save_model()
+    result = TrainResult(
+        out=out,
+        steps=step,
+        epochs_done=epoch,
+        interrupted=interrupted,
+        seconds=time.perf_counter() - t_start,
+        model_path=model_path,
+        state_path=state_path,
+        last_losses=last,
+    )
+    if console is not None:
+        if interrupted:
+            console.print(
+                f"[yellow]interrupted[/] after step {step}; checkpoint {state_path}. "
+                "Continue with the same command plus --resume."
+            )
+        else:
+            console.print(
+                f"done: {step} steps, {result.seconds:.1f} s; generator weights {model_path}"
+            )
+    return result
+
+
+def _truncate_log(log_path: Path, step: int) -> None:
+    """Drop log rows past ``step`` (written after the checkpoint being resumed)."""
+    from gentlegrasp.io import atomic_write_text
+
+    if not log_path.exists():
+        return
+    with log_path.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return
+    head, body = rows[0], rows[1:]
+    keep = [r for r in body if r and r[2].isdigit() and int(r[2]) <= step]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(head)
+    w.writerows(keep)
+    atomic_write_text(log_path, buf.getvalue())

@@ -1,0 +1,1 @@
+"""Shipped pix2stiffness weights (default.safetensors + default.json) live here."""
