@@ -125,6 +125,58 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
     click.echo(f"wrote {path}")
 
 
+@cli.command("generate")
+@click.option("--backend", required=True, help="Simulator backend, e.g. pybullet or mujoco.")
+@click.option(
+    "--split", type=click.Choice(["train", "unknown"]), default="train", show_default=True
+)
+@click.option("--scenes", type=int, required=True, help="Number of scenes (one sample each).")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True)
+@click.option("--workers", type=int, default=1, show_default=True, help="Worker processes.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--size", type=int, default=256, show_default=True, help="Square image size in pixels."
+)
+@click.option("--mode", type=click.Choice(["bin", "table"]), default="bin", show_default=True)
+@click.option("--items-per-scene", type=int, default=4, show_default=True)
+@click.option(
+    "--export-aligned",
+    type=click.Choice(["depth", "rgb"]),
+    default=None,
+    help="Also write pix2pix's aligned A|B images (A = this input, B = stiffness).",
+)
+def generate_cmd(
+    backend: str,
+    split: str,
+    scenes: int,
+    out_dir: Path,
+    workers: int,
+    seed: int,
+    size: int,
+    mode: str,
+    items_per_scene: int,
+    export_aligned: str | None,
+) -> None:
+    """Generate a paired RGB / depth / stiffness dataset (paper §3.1.1). Resumable: run the same
+    command again after an interruption and it finishes the missing samples."""
+    from .dataset import GenerateArgs, generate
+    from .dataset import export_aligned as export
+
+    args = GenerateArgs(
+        backend=backend,
+        split=split,
+        scenes=scenes,
+        seed=seed,
+        size=size,
+        mode=mode,
+        items_per_scene=items_per_scene,
+    )
+    info = generate(args, out_dir, workers=workers)
+    click.echo(f"{out_dir}: {info['scenes']} samples ({backend}, {split}, {size}x{size})")
+    if export_aligned:
+        click.echo(f"aligned A|B images in {export(out_dir, input=export_aligned)}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors print one clear message and exit with status 2."""
     try:
