@@ -441,10 +441,10 @@ def train(
                     batch_i += 1
                     step += 1
                     last = {
-                        "G_GAN": float(loss_G_GAN),
-                        "G_L1": float(loss_G_L1),
-                        "D_real": float(loss_D_real),
-                        "D_fake": float(loss_D_fake),
+                        "G_GAN": float(loss_G_GAN.detach()),
+                        "G_L1": float(loss_G_L1.detach()),
+                        "D_real": float(loss_D_real.detach()),
+                        "D_fake": float(loss_D_fake.detach()),
                     }
                     for k in LOSS_NAMES:
                         epoch_sums[k] += last[k]
