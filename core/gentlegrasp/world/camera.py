@@ -76,7 +76,7 @@ class DepthNoiseParams:
     quantum: float = 0.000125
     edge_jump: float = 0.006
     edge_rel: float = 0.01
-    edge_width_px: float = 2.0
+    edge_width_px: float = 3.0
     edge_drop_far: float = 0.85
     edge_drop_near: float = 0.35
     oblique_start_deg: float = 68.0

@@ -387,7 +387,7 @@ ARM_LINKS: tuple[LinkGeometry, ...] = (
         LINK_MASSES[1],
         (
             _cyl((0, 0, _SHOULDER_OFF - 0.06), (0, 0, _SHOULDER_OFF + 0.06), 0.06, _BLUE),
-            _cyl((-0.05, 0, _SHOULDER_OFF), (_A2 + 0.05, 0, _SHOULDER_OFF), 0.054, _GREY),
+            _cyl((0, 0, _SHOULDER_OFF), (_A2, 0, _SHOULDER_OFF), 0.054, _GREY),
         ),
     ),
     LinkGeometry(
@@ -395,7 +395,7 @@ ARM_LINKS: tuple[LinkGeometry, ...] = (
         LINK_MASSES[2],
         (
             _cyl((0, 0, _ELBOW_OFF - 0.05), (0, 0, _SHOULDER_OFF - 0.065), 0.055, _BLUE),
-            _cyl((-0.05, 0, _ELBOW_OFF), (_A3 + 0.04, 0, _ELBOW_OFF), 0.04, _GREY),
+            _cyl((0, 0, _ELBOW_OFF), (_A3, 0, _ELBOW_OFF), 0.04, _GREY),
         ),
     ),
     LinkGeometry(

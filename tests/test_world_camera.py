@@ -1,0 +1,116 @@
+"""SR305 intrinsics and the seeded depth-noise model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gentlegrasp.world import DepthNoiseParams, apply_depth_noise, sr305_intrinsics, surface_normals
+
+
+def test_intrinsics_fov_and_resize():
+    K = sr305_intrinsics()
+    assert (K.width, K.height) == (640, 480)
+    h, v = K.fov_deg
+    assert h == pytest.approx(69.0) and v == pytest.approx(54.0)
+    K2 = sr305_intrinsics(256, 256)
+    assert (K2.width, K2.height) == (256, 256)
+    assert K2.fov_deg[0] == pytest.approx(69.0, abs=1e-6)
+    assert K2.fov_deg[1] == pytest.approx(54.0, abs=1e-6)
+
+
+def _plane(K, z0, tilt_deg=0.0):
+    """Depth of a plane through (0, 0, z0) tilted about the camera y axis (closed form)."""
+    t = math.radians(tilt_deg)
+    n = np.array([math.sin(t), 0.0, -math.cos(t)])
+    u = np.arange(K.width)[None, :]
+    v = np.arange(K.height)[:, None]
+    rx = (u - K.cx) / K.fx
+    ry = (v - K.cy) / K.fy
+    denom = n[0] * rx + n[1] * ry + n[2]
+    z = (n[2] * z0) / denom
+    return np.broadcast_to(z, (K.height, K.width)).astype(np.float32).copy()
+
+
+def test_normals_of_tilted_plane():
+    K = sr305_intrinsics(160, 120)
+    d = _plane(K, 0.5, 30.0)
+    n = surface_normals(d, K)
+    centre = n[60, 80]
+    t = math.radians(30)
+    expected = -np.array([math.sin(t), 0, -math.cos(t)])
+    expected = expected if expected[2] < 0 else -expected
+    np.testing.assert_allclose(centre, expected, atol=1e-6)
+
+
+def test_noise_is_seeded_and_distance_dependent():
+    K = sr305_intrinsics(320, 240)
+    p = DepthNoiseParams(dropout=0.0, holes_per_image=0.0)
+    stds = []
+    for z0 in (0.4, 1.0):
+        d = np.full((240, 320), z0, np.float32)
+        a = apply_depth_noise(d, K, 7, p)
+        b = apply_depth_noise(d, K, 7, p)
+        np.testing.assert_array_equal(a, b)
+        c = apply_depth_noise(d, K, 8, p)
+        assert not np.array_equal(a, c)
+        err = (a - d)[20:-20, 20:-20]
+        stds.append(float(np.nanstd(err)))
+        assert float(np.nanstd(err)) == pytest.approx(p.sigma(z0), rel=0.25)
+        assert abs(float(np.nanmean(err))) < 0.3 * p.sigma(z0)
+    assert stds[1] > 3 * stds[0]
+
+
+def test_out_of_range_and_dropout_are_nan():
+    K = sr305_intrinsics(64, 48)
+    d = np.full((48, 64), 0.5, np.float32)
+    d[:, :10] = 0.1  # too near
+    d[:, -10:] = 2.0  # too far
+    d[0, 20] = np.nan
+    out = apply_depth_noise(d, K, 0, DepthNoiseParams(dropout=0.0, holes_per_image=0.0))
+    assert np.isnan(out[:, :10]).all() and np.isnan(out[:, -10:]).all()
+    assert np.isnan(out[0, 20])
+    assert out.dtype == np.float32
+    frac = np.isnan(
+        apply_depth_noise(
+            np.full((48, 64), 0.5, np.float32),
+            K,
+            1,
+            DepthNoiseParams(dropout=0.1, holes_per_image=0),
+        )
+    ).mean()
+    assert 0.06 < frac < 0.16
+
+
+def test_missing_pixels_at_discontinuities_and_oblique_surfaces():
+    K = sr305_intrinsics(320, 240)
+    d = np.full((240, 320), 0.55, np.float32)
+    d[80:160, 100:220] = 0.45  # a 10 cm box top
+    out = apply_depth_noise(d, K, 3, DepthNoiseParams(dropout=0.0, holes_per_image=0.0))
+    miss = np.isnan(out)
+    band = np.zeros_like(miss)
+    band[77:83, 96:224] = True
+    band[157:163, 96:224] = True
+    flat = np.zeros_like(miss)
+    flat[100:140, 130:190] = True
+    flat[190:230, 20:300] = True
+    assert miss[band].mean() > 0.3
+    assert miss[flat].mean() < 0.01
+    # steep plane (80 deg) loses most pixels, a 20 deg plane almost none
+    steep = apply_depth_noise(
+        _plane(K, 0.6, 80.0), K, 4, DepthNoiseParams(dropout=0.0, holes_per_image=0.0)
+    )
+    mild = apply_depth_noise(
+        _plane(K, 0.6, 20.0), K, 4, DepthNoiseParams(dropout=0.0, holes_per_image=0.0)
+    )
+    inner = (slice(10, -10), slice(10, -10))
+    assert np.isnan(steep[inner]).mean() > 0.5
+    assert np.isnan(mild[inner]).mean() < 0.01
+
+
+def test_noise_rejects_bad_shape():
+    K = sr305_intrinsics(64, 48)
+    with pytest.raises(ValueError, match="expected shape"):
+        apply_depth_noise(np.zeros((10, 10), np.float32), K, 0)
