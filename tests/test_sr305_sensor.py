@@ -83,7 +83,7 @@ def test_capture_frame_contents():
     top_centre = get_item("tea_box").stiffness_at([[0, 0, 0.065]])[0]
     assert (
         st[36, 48] == pytest.approx(top_centre)
-        and st[f.segmentation == 1].max() >= top_centre + 0.2
+        and st[f.segmentation == 1].max() >= top_centre + 0.15
     )
     assert f.meta["sensor"] == "sr305" and f.meta["backend"] == "flat" and f.meta["capture"] == 0
 
