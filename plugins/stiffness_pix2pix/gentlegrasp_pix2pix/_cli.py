@@ -197,9 +197,10 @@ def train_cmd(
 ) -> None:
     """Train pix2stiffness (pix2pix: U-Net G + 70x70 PatchGAN D, L_GAN + lambda_L1 * L1).
 
-    Writes RUN/model.safetensors (generator, for `evaluate` and the estimator), RUN/checkpoints/
-    last.safetensors (full state for --resume), RUN/loss_log.csv and RUN/samples/. Ctrl-C saves
-    a checkpoint; run the same command with --resume to continue.
+    Writes RUN/model.safetensors (generator, for `evaluate` and the estimator),
+    RUN/checkpoints/last.safetensors (full state for --resume), RUN/loss_log.csv and
+    RUN/samples/. Ctrl-C saves a checkpoint; run the same command with --resume to continue.
+    Options given on the command line override the --config file, which overrides the preset.
     """
     from ._checkpoint import load_checkpoint
     from ._train import train
@@ -315,7 +316,12 @@ def evaluate_stiffness_cmd(
     depth_source: str | None,
     threads: int | None,
 ) -> None:
-    """RMSE (eq. 11, 0-255), MSSIM over 10x10 regions (eq. 12) and sliding-window SSIM."""
+    """Table-1 metrics of a checkpoint: RMSE on 0-255, MSSIM over 100 regions, SSIM.
+
+    RMSE is eq. 11, MSSIM eq. 12 (10x10 evenly divided regions, SSIM from each region's global
+    statistics), SSIM the standard sliding-window one (Gaussian 11x11, sigma 1.5). Repeat
+    --checkpoint to compare runs (e.g. RGB vs depth). Writes OUT/stiffness_metrics.json.
+    """
     from rich.console import Console
     from rich.table import Table
 
@@ -357,7 +363,7 @@ def evaluate_stiffness_cmd(
     for r in results:
         m = r["metrics"]
         table.add_row(
-            str(r["checkpoint"]),
+            "/".join(Path(r["checkpoint"]).parts[-2:]),
             r["input"],
             f"{m['rmse']:.2f}",
             f"{m['mssim']:.4f}",

@@ -200,6 +200,7 @@ def train(
     device: str = "auto",
     threads: int | None = None,
     progress: bool = True,
+    verbose: bool = True,
     export_dtype: str = "float32",
     on_step: Callable[[int, dict[str, float]], None] | None = None,
 ) -> TrainResult:
@@ -213,7 +214,8 @@ def train(
         resume: continue from ``out/checkpoints/last.safetensors`` (starts fresh if absent).
         device: auto, cpu or cuda.
         threads: torch intra-op threads (None: leave torch's setting).
-        progress: show a rich progress bar and per-epoch lines.
+        progress: show a rich progress bar.
+        verbose: print per-epoch summary lines (stderr).
         export_dtype: dtype of the generator weights in ``model.safetensors`` (float32 or
             float16; loading casts back to float32).
         on_step: called as ``on_step(global_step, losses)`` after every step (tests use it).
@@ -240,11 +242,9 @@ def train(
     if threads is not None:
         torch.set_num_threads(threads)
 
-    console = None
-    if progress:
-        from rich.console import Console
+    from rich.console import Console
 
-        console = Console(stderr=True)
+    console = Console(stderr=True) if verbose else None
 
     mcfg = config.model
     ds = StiffnessDataset(
@@ -371,7 +371,7 @@ def train(
     prog = None
     task = None
     total_steps = config.total_epochs * n_batches
-    if progress:
+    if progress and console is not None:
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
