@@ -354,6 +354,16 @@ def test_bad_inputs(dataset: Path, full_run: Path, tmp_path: Path) -> None:
         ValueError, match=r"other\.safetensors: generator weights do not match.*shape mismatch"
     ):
         Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(other)))
+    # through the registered factory a bad checkpoint is a user error (no traceback)
+    from gentlegrasp.errors import ConfigError
+
+    got: dict[str, tuple] = {}
+    p2p_plugin.register_stiffness_estimators(
+        lambda name, factory, config=None, description="": got.update({name: (factory, config)})
+    )
+    factory, config_model = got["pix2stiffness"]
+    with pytest.raises(ConfigError, match="trunc.safetensors"):
+        factory(config_model(checkpoint=str(trunc)))
     # frames: resize policy, NaN depth, wrong channel count
     est = Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(good), resize="error"))
     with pytest.raises(ValueError, match="frame is 40x40, the model works at 32x32"):

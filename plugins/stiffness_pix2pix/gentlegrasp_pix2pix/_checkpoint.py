@@ -10,7 +10,8 @@ A checkpoint is ``NAME.safetensors`` with
   the training config, epoch/step counters, numpy and Python RNG states).
 
 Next to it ``NAME.json`` holds the same ``info`` (pretty-printed, for people) plus the file's
-SHA-256. Loading reads the safetensors file only, so a stale or missing JSON cannot mislead it.
+SHA-256 (no file name, so the pair can be copied or renamed together). Loading reads the
+safetensors file only, so a stale or missing JSON cannot mislead it.
 Both files are written atomically (temp file + rename), the tensors first.
 """
 
@@ -100,7 +101,6 @@ def save_checkpoint(
     side = {
         "format": CHECKPOINT_FORMAT,
         "kind": kind,
-        "tensors_file": path.name,
         "sha256": hashlib.sha256(data).hexdigest(),
         "bytes": len(data),
         **info,

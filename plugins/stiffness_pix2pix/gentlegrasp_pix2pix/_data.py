@@ -113,7 +113,7 @@ def build_input(
 class _Raw:
     rgb: np.ndarray | None
     depth: np.ndarray | None  # metres, NaN missing, inpainted when preprocessing says so
-    target: np.ndarray  # (H, W) float32 [0, 1]
+    target: np.ndarray  # (H, W) uint8 0-255 (kept small in the cache)
 
 
 def _read_png(path: Path, *, dtypes: tuple[type, ...], channels: int) -> np.ndarray:
@@ -234,7 +234,7 @@ class StiffnessDataset:
                     f"{self.dirs[i] / name}: size {arr.shape[1]}x{arr.shape[0]} differs from "
                     f"stiffness.png {target_u8.shape[1]}x{target_u8.shape[0]}"
                 )
-        raw = _Raw(rgb, depth, target_u8.astype(np.float32) / 255.0)
+        raw = _Raw(rgb, depth, target_u8)
         if self._cache_enabled:
             self._raw[i] = raw
         return raw
@@ -246,7 +246,9 @@ class StiffnessDataset:
         raw = self._raw_sample(i)
         du = unit_from_filled(raw.depth, self.cfg.preprocess) if raw.depth is not None else None
         x = build_input(self.cfg, rgb=raw.rgb, depth_unit=du)
-        y = resize_plane(raw.target, self.cfg.size)[None].astype(np.float32)
+        y = resize_plane(raw.target.astype(np.float32) / 255.0, self.cfg.size)[None].astype(
+            np.float32
+        )
         if self._cache_enabled:
             self._base[i] = (x, y)
         return x, y

@@ -10,9 +10,14 @@ from gentlegrasp import hookimpl
 
 def _make_estimator(config: Any) -> Any:
     """pix2pix stiffness map from depth / RGB / RGB-D (paper §3.1), safetensors checkpoint."""
+    from gentlegrasp.errors import ConfigError
+
     from ._estimator import Pix2StiffnessEstimator
 
-    return Pix2StiffnessEstimator(config)
+    try:
+        return Pix2StiffnessEstimator(config)
+    except ValueError as e:  # bad checkpoint / device: a user error, shown without traceback
+        raise ConfigError(str(e)) from None
 
 
 @hookimpl
