@@ -1,1 +1,73 @@
-"""gentlegrasp_fge plugin package."""
+"""gentlegrasp_fge: Fast Graspability Evaluation and stiffness-weighted FGE (paper §3.2).
+
+Scorers ``fge`` and ``stiffness_fge`` (registered by :mod:`gentlegrasp_fge.plugin`) and a
+pure-numpy API usable without Frames::
+
+    T = make_templates(GripperSpec(), px_per_m=400.0, orientations=16)
+    I_t, I_c = contact_collision_images(depth, tip_depth=0.48, grasp_depth=0.02)
+    maps = fge_maps(I_t, I_c, T, sigma_px=6.0)          # or stiffness=S, score="g_st"
+    best = maps.best()
+    mean_of_stiffness(candidate, S_gt)                   # paper eqs 13-14
+
+The math, template definitions and benchmark are in docs/fge.md.
+"""
+
+from __future__ import annotations
+
+from ._engine import (
+    FGEMaps,
+    LevelSpec,
+    MapData,
+    Peak,
+    encode_levels,
+    evaluate,
+    fge_maps,
+    quantize_stiffness,
+)
+from ._images import (
+    auto_tip_depth,
+    check_depth,
+    clutter_tip_depths,
+    contact_collision_images,
+    support_depth,
+)
+from ._lattice import (
+    lattice_source_pixel,
+    lattice_to_image,
+    orientation_angles,
+    quantized_rotation,
+)
+from ._metric import GraspRegion, mean_of_stiffness
+from ._options import FGEOptions, StiffnessFGEOptions
+from ._scorer import FGEScorer, StiffnessFGEScorer, grasp_pose_cam
+from ._templates import HandTemplates, gaussian_weights, make_templates
+
+__all__ = [
+    "FGEMaps",
+    "FGEOptions",
+    "FGEScorer",
+    "GraspRegion",
+    "HandTemplates",
+    "LevelSpec",
+    "MapData",
+    "Peak",
+    "StiffnessFGEOptions",
+    "StiffnessFGEScorer",
+    "auto_tip_depth",
+    "check_depth",
+    "clutter_tip_depths",
+    "contact_collision_images",
+    "encode_levels",
+    "evaluate",
+    "fge_maps",
+    "gaussian_weights",
+    "grasp_pose_cam",
+    "lattice_source_pixel",
+    "lattice_to_image",
+    "make_templates",
+    "mean_of_stiffness",
+    "orientation_angles",
+    "quantize_stiffness",
+    "quantized_rotation",
+    "support_depth",
+]

@@ -1,1 +1,42 @@
-"""Entry point of gentlegrasp_fge: hook implementations (registers nothing yet)."""
+"""Entry point of gentlegrasp_fge: registers the ``fge`` / ``stiffness_fge`` scorers and the
+``gentlegrasp detect`` command. Heavy modules (cv2, the engine) load only when used."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from gentlegrasp.hookspecs import hookimpl
+
+from ._options import FGEOptions, StiffnessFGEOptions
+
+
+def _make_fge(options: FGEOptions):
+    """Fast Graspability Evaluation (Domae et al.), stiffness-blind (paper §3.2.1)."""
+    from ._scorer import FGEScorer
+
+    return FGEScorer(options)
+
+
+def _make_stiffness_fge(options: StiffnessFGEOptions):
+    """Stiffness-weighted FGE (paper §3.2.2, eqs 6-10): grasps the hard part of an item."""
+    from ._scorer import StiffnessFGEScorer
+
+    return StiffnessFGEScorer(options)
+
+
+@hookimpl
+def register_grasp_scorers(register) -> None:
+    register("fge", _make_fge, config=FGEOptions, description=_make_fge.__doc__)
+    register(
+        "stiffness_fge",
+        _make_stiffness_fge,
+        config=StiffnessFGEOptions,
+        description=_make_stiffness_fge.__doc__,
+    )
+
+
+@hookimpl
+def register_commands(cli: Any) -> None:
+    from ._detect import detect_command
+
+    cli.add_command(detect_command, name="detect")

@@ -1,0 +1,607 @@
+"""Exact and fast evaluation of the FGE / stiffness-FGE maps (paper eqs 4-10, 13-14).
+
+Per orientation the image is resampled once onto the orientation's lattice (see
+:mod:`._lattice`); on the lattice the templates are axis-aligned rectangles, so eqs (4), (5) and
+(7) are box filters (running sums, O(1) per pixel) instead of convolutions with rotated kernels.
+All sums are of integers (0/1 images, stiffness quantised to 1/65535) and therefore exact, and
+the Gaussian of FGE uses integer weights (:func:`._templates.gaussian_weights`), so the fast path
+returns bit-identical maxima to a brute-force evaluation of the same definition.
+
+Only lattice points whose contact template can touch a contact pixel are evaluated (a crop that
+changes nothing), and per map only the candidates that can still make the global top-k after
+non-maximum suppression are kept (a block bound, see :func:`_keep_threshold`), so memory stays
+small whatever the number of orientations and heights.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ._lattice import (
+    image_to_lattice,
+    lattice_source_pixel,
+    orientation_angles,
+    quantized_rotation,
+    warp_to_lattice,
+)
+from ._templates import HandTemplates, gaussian_weights
+
+__all__ = [
+    "INSIDE",
+    "Q_STIFFNESS",
+    "FGEMaps",
+    "LevelSpec",
+    "MapData",
+    "Peak",
+    "ScoreKind",
+    "encode_levels",
+    "evaluate",
+    "fge_maps",
+    "quantize_stiffness",
+    "template_cells",
+]
+
+INSIDE = 1 << 15  # code bit: the pixel is inside the image
+Q_STIFFNESS = 65535  # stiffness is quantised to multiples of 1 / Q_STIFFNESS
+ScoreKind = Literal["graspability", "g_st", "mean_stiffness"]
+
+
+@dataclass(frozen=True)
+class LevelSpec:
+    """One grasp height: its templates, minimum contact (cells) and Gaussian sigma (pixels)."""
+
+    templates: HandTemplates
+    min_contact_px: int = 1
+    sigma_px: float = 3.0
+    tip_depth: float | None = None
+
+
+@dataclass(frozen=True)
+class Peak:
+    """One grasp on the lattice of orientation ``angle_index`` at height ``level``.
+
+    ``y, x`` is the exact image position (pixels, row/column coordinates) of lattice point
+    ``(li, lj)``; ``row, col`` the pixel it samples.
+    """
+
+    level: int
+    angle_index: int
+    angle: float
+    li: int
+    lj: int
+    y: float
+    x: float
+    score: float
+    row: int
+    col: int
+
+
+@dataclass
+class MapData:
+    """Full maps of one (level, orientation) on lattice rows ``li0..`` and columns ``lj0..``.
+
+    ``score``: float64, -1 where the grasp is not possible (no contact, collision, outside the
+    image, slippage); ``contact`` = A_t (eq 4), ``collision`` = A_c (eq 5), ``stiffness_sum`` =
+    ``Q_STIFFNESS * (T_t conv I_st)`` (eq 7, integers), ``stiffness_count`` = R (eq 13).
+    """
+
+    level: int
+    angle_index: int
+    li0: int
+    lj0: int
+    score: np.ndarray
+    contact: np.ndarray
+    collision: np.ndarray
+    stiffness_sum: np.ndarray | None = None
+    stiffness_count: np.ndarray | None = None
+
+
+def quantize_stiffness(stiffness: np.ndarray) -> np.ndarray:
+    """(H, W) float in [0, 1] -> uint16 ``round(s * 65535)``; raises for NaN or out-of-range."""
+    s = np.asarray(stiffness)
+    if s.ndim != 2 or s.dtype.kind not in "fui":
+        raise ValueError(
+            f"stiffness: expected an (H, W) array of values in [0, 1], got {s.dtype} {s.shape}"
+        )
+    s = s.astype(np.float64)
+    if not np.all(np.isfinite(s)) or s.min() < 0 or s.max() > 1:
+        raise ValueError("stiffness: values must be finite and in [0, 1]")
+    return np.rint(s * Q_STIFFNESS).astype(np.uint16)
+
+
+def encode_levels(contacts: Sequence[np.ndarray], collisions: Sequence[np.ndarray]) -> np.ndarray:
+    """Pack per-level I_t / I_c (each (H, W) bool) into one (H, W) uint16 code image.
+
+    Bit ``2l`` = contact at level ``l``, bit ``2l + 1`` = collision at level ``l``, bit 15 =
+    inside the image. At most 7 levels.
+    """
+    if len(contacts) != len(collisions) or not 1 <= len(contacts) <= 7:
+        raise ValueError(
+            f"expected 1-7 levels of (contact, collision) images, got {len(contacts)}/{len(collisions)}"
+        )
+    shape = contacts[0].shape
+    codes = np.full(shape, INSIDE, np.uint16)
+    for level, (it, ic) in enumerate(zip(contacts, collisions, strict=True)):
+        if it.shape != shape or ic.shape != shape:
+            raise ValueError(
+                f"contact/collision images: expected shape {shape} at every level, got {it.shape}/{ic.shape}"
+            )
+        codes |= it.astype(np.uint16) << (2 * level)
+        codes |= ic.astype(np.uint16) << (2 * level + 1)
+    return codes
+
+
+def template_cells(
+    templates: HandTemplates,
+    angle_index: int,
+    li: int,
+    lj: int,
+    shape: tuple[int, int],
+    part: Literal["contact", "collision"] = "contact",
+) -> tuple[np.ndarray, np.ndarray]:
+    """Image pixels ``(rows, cols)`` sampled by the template cells at lattice point ``(li, lj)``.
+
+    One entry per cell (a pixel can appear twice, as in the box sums); entries may lie outside
+    the image.
+    """
+    h, g, t = templates.half_opening, templates.half_width, templates.thickness
+    if part == "contact":
+        b = np.arange(-h, h + 1)
+    elif part == "collision":
+        b = np.concatenate([np.arange(-h - t, -h), np.arange(h + 1, h + t + 1)])
+    else:
+        raise ValueError(f"part: expected 'contact' or 'collision', got {part!r}")
+    a = np.arange(-g, g + 1)
+    A, Bm = np.meshgrid(a, b, indexing="ij")
+    cq, sq = quantized_rotation(float(templates.angles[angle_index]))
+    r, c = lattice_source_pixel(li + A.ravel(), lj + Bm.ravel(), cq, sq, shape)
+    return r, c
+
+
+# ---------------------------------------------------------------------------------- the engine
+def _lattice_box(y0, y1, x0, x1, cq, sq, shape):
+    """Integer lattice box [I0, I1) x [J0, J1) covering the image rectangle [y0, y1] x [x0, x1]."""
+    ys = np.array([y0, y0, y1, y1], dtype=np.float64)
+    xs = np.array([x0, x1, x0, x1], dtype=np.float64)
+    li, lj = image_to_lattice(ys, xs, cq, sq, shape)
+    return (
+        math.floor(li.min()) - 1,
+        math.ceil(li.max()) + 2,
+        math.floor(lj.min()) - 1,
+        math.ceil(lj.max()) + 2,
+    )
+
+
+def _box(src: np.ndarray, kw: int, kh: int, anchor: tuple[int, int], max_sum: int) -> np.ndarray:
+    import cv2
+
+    if src.dtype == np.uint8:
+        ddepth = cv2.CV_16U if max_sum <= 65535 else cv2.CV_32S
+    else:
+        ddepth = cv2.CV_32S if max_sum < 2**31 else cv2.CV_64F
+    return cv2.boxFilter(
+        src, ddepth, (kw, kh), anchor=anchor, normalize=False, borderType=cv2.BORDER_CONSTANT
+    )
+
+
+def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    import cv2
+
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    if w == 0 or h == 0:
+        return None
+    return y, y + h, x, x + w
+
+
+def _keep_threshold(score: np.ndarray, top_k: int, block: int) -> tuple[float, int] | None:
+    """Bound on the candidates of this map that can still make the global top-k.
+
+    Blocks of ``block`` x ``block`` lattice points are chosen greedily by their maximum, skipping
+    the 8 neighbours of chosen blocks; representatives (each chosen block's first maximum in
+    row-major order) of non-adjacent blocks are more than ``2 * nms_radius`` apart. If ``top_k``
+    representatives exist, every candidate ranked below all of them (score below ``tau``, or
+    equal to ``tau`` and later in row-major order than ``pos``) is preceded by ``top_k`` picks of
+    the global greedy NMS (each representative is picked or suppressed by a different earlier
+    pick, since a suppression disk holds at most one of them) and cannot be returned.
+
+    Returns ``(tau, pos)`` with ``pos`` the largest row-major index among the representatives
+    scoring ``tau``, or None (keep every valid candidate) when fewer than ``top_k`` exist.
+    """
+    n_i, n_j = score.shape
+    bi, bj = -(-n_i // block), -(-n_j // block)
+    if bi * bj < top_k:
+        return None
+    if bi * block == n_i and bj * block == n_j:
+        padded = score
+    else:
+        padded = np.full((bi * block, bj * block), -2.0)
+        padded[:n_i, :n_j] = score
+    blocks = padded.reshape(bi, block, bj, block).max(axis=(1, 3))
+    tau, pos = 0.0, -1
+    for _ in range(top_k):
+        idx = int(np.argmax(blocks))
+        v = float(blocks.flat[idx])
+        if v < 0:
+            return None
+        r, c = divmod(idx, bj)
+        cell = padded[r * block : (r + 1) * block, c * block : (c + 1) * block]
+        a, b = divmod(int(np.argmax(cell == v)), block)
+        p = (r * block + a) * n_j + (c * block + b)
+        if v < tau or pos < 0:
+            tau, pos = v, p
+        elif v == tau:
+            pos = max(pos, p)
+        blocks[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = -3.0
+    return tau, pos
+
+
+@dataclass
+class _Pool:
+    score: list = field(default_factory=list)
+    level: list = field(default_factory=list)
+    angle: list = field(default_factory=list)
+    li: list = field(default_factory=list)
+    lj: list = field(default_factory=list)
+    bound: float = -1.0  # candidates scoring below this can never be returned
+
+    def add(
+        self,
+        window: np.ndarray,
+        li0: int,
+        lj0: int,
+        level: int,
+        k: int,
+        keep: tuple[float, int] | None,
+    ) -> None:
+        flat = window.ravel()
+        if keep is None or keep[0] < self.bound:
+            idx = np.flatnonzero(flat >= max(self.bound, 0.0))
+        else:
+            tau, pos = keep
+            self.bound = tau
+            eq = np.flatnonzero(flat == tau)
+            idx = np.concatenate([np.flatnonzero(flat > tau), eq[eq <= pos]])
+        if idx.size == 0:
+            return
+        n_j = window.shape[1]
+        self.score.append(flat[idx])
+        self.li.append((li0 + idx // n_j).astype(np.int64))
+        self.lj.append((lj0 + idx % n_j).astype(np.int64))
+        self.level.append(np.full(idx.size, level, np.int64))
+        self.angle.append(np.full(idx.size, k, np.int64))
+
+
+def evaluate(
+    codes: np.ndarray,
+    levels: Sequence[LevelSpec],
+    *,
+    kind: ScoreKind = "graspability",
+    stiffness_q: np.ndarray | None = None,
+    slip_max_ratio: float | None = None,
+    outside_collision: bool = True,
+    top_k: int = 5,
+    nms_radius_px: float = 0.0,
+    keep_maps: bool = False,
+) -> tuple[list[Peak], list[MapData] | None]:
+    """Evaluate all orientations and levels and return the top-k peaks after NMS.
+
+    Args:
+        codes: (H, W) uint16 from :func:`encode_levels`.
+        levels: one :class:`LevelSpec` per encoded level (same orientation count).
+        kind: ``"graspability"`` (FGE: integer Gaussian of the collision-free contact region,
+            divided by its weight sum), ``"g_st"`` (eq 8: A_st / |T_t| on collision-free contact
+            points), ``"mean_stiffness"`` (eqs 13-14: sum of I_st / R over the grasp region).
+        stiffness_q: (H, W) uint16 from :func:`quantize_stiffness`, needed by the stiffness kinds.
+        slip_max_ratio: reject grasps with ``n_c - A_t > ratio * n_c`` where ``n_c`` counts
+            collision-image cells inside the contact template (§5.2 slippage filter).
+        outside_collision: lattice cells sampling outside the image collide (else free).
+        top_k: number of peaks returned.
+        nms_radius_px: peaks are at least this far apart (image pixels).
+        keep_maps: also return every (level, orientation) map over its whole evaluated region.
+
+    Returns:
+        ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
+        first); ``maps`` is None unless ``keep_maps``.
+    """
+    import cv2
+
+    if codes.dtype != np.uint16 or codes.ndim != 2:
+        raise ValueError(
+            f"codes: expected an (H, W) uint16 code image, got {codes.dtype} {codes.shape}"
+        )
+    if not levels:
+        raise ValueError("levels: expected at least one level")
+    K = levels[0].templates.orientations
+    if any(lv.templates.orientations != K for lv in levels):
+        raise ValueError("levels: every level must use the same number of orientations")
+    if kind not in ("graspability", "g_st", "mean_stiffness"):
+        raise ValueError(f"kind: expected 'graspability', 'g_st' or 'mean_stiffness', got {kind!r}")
+    if kind != "graspability" and stiffness_q is None:
+        raise ValueError(f"kind {kind!r} needs a stiffness map")
+    if stiffness_q is not None and stiffness_q.shape != codes.shape:
+        raise ValueError(f"stiffness: expected shape {codes.shape}, got {stiffness_q.shape}")
+    H, W = codes.shape
+    L = len(levels)
+    contact_any = np.zeros(codes.shape, bool)
+    for level in range(L):
+        contact_any |= (codes & (1 << (2 * level))) != 0
+    bb = _bbox(contact_any)
+    maps: list[MapData] | None = [] if keep_maps else None
+    if bb is None:
+        return [], maps
+    y0, y1, x0, x1 = bb[0], bb[1] - 1, bb[2], bb[3] - 1
+    outside_code = sum(1 << (2 * level + 1) for level in range(L)) if outside_collision else 0
+    mg = max(lv.templates.half_width for lv in levels)
+    mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
+    reach = max(lv.templates.reach for lv in levels)
+    gauss = [gaussian_weights(lv.sigma_px) if kind == "graspability" else None for lv in levels]
+    pool = _Pool()
+    r_px = float(nms_radius_px)
+    angles = orientation_angles(K)
+    rot = [quantized_rotation(float(a)) for a in angles]
+
+    for k in range(K):
+        cq, sq = rot[k]
+        dn = math.hypot(cq, sq) / 512.0
+        R1 = reach * dn + 0.75
+        I0, I1, J0, J1 = _lattice_box(y0 - R1, y1 + R1, x0 - R1, x1 + R1, cq, sq, (H, W))
+        A0, A1, B0, B1 = _lattice_box(-1.0, H, -1.0, W, cq, sq, (H, W))
+        I0, I1, J0, J1 = max(I0, A0), min(I1, A1), max(J0, B0), min(J1, B1)
+        nI, nJ = I1 - I0, J1 - J0
+        if nI <= 0 or nJ <= 0:
+            continue
+        canvas = warp_to_lattice(
+            codes, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, outside_code
+        )
+        inside = (canvas[mg : mg + nI, mc : mc + nJ] & INSIDE) != 0
+        scan = None
+        if stiffness_q is not None and kind != "graspability":
+            scan = warp_to_lattice(
+                stiffness_q, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, 0
+            )
+        block = max(1, int(math.floor(2.0 * r_px / dn)) + 1)
+
+        for level, lv in enumerate(levels):
+            T = lv.templates
+            h, g, t = T.half_opening, T.half_width, T.thickness
+            # this level's view: region plus its own template margins
+            rs, cs = mg - g, mc - h - t
+            sub = canvas[rs : rs + nI + 2 * g, cs : cs + nJ + 2 * (h + t)]
+            ct = ((sub & (1 << (2 * level))) != 0).view(np.uint8)
+            cc = ((sub & (1 << (2 * level + 1))) != 0).view(np.uint8)
+            area = T.contact_area
+            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area)[g : g + nI, h + t : h + t + nJ]
+            F = _box(cc, t, 2 * g + 1, (0, g), t * (2 * g + 1))
+            right = F[g : g + nI, 2 * h + t + 1 : 2 * h + t + 1 + nJ]
+            left = F[g : g + nI, 0:nJ]
+            C = inside & (At >= max(1, lv.min_contact_px)) & (right == 0) & (left == 0)
+            if slip_max_ratio is not None:
+                n_c = _box(cc, 2 * h + 1, 2 * g + 1, (-1, -1), area)[g : g + nI, h + t : h + t + nJ]
+                C &= (n_c.astype(np.float64) - At) <= slip_max_ratio * n_c.astype(np.float64)
+            if keep_maps:
+                win = (0, nI, 0, nJ)
+            else:
+                win = _bbox(C)
+                if win is None:
+                    continue
+            wi0, wi1, wj0, wj1 = win
+            Cw = C[wi0:wi1, wj0:wj1]
+            st_sum = st_cnt = None
+            if kind == "graspability":
+                w, norm = gauss[level]
+                R = len(w) // 2
+                pi0, pi1 = max(0, wi0 - R), min(nI, wi1 + R)
+                pj0, pj1 = max(0, wj0 - R), min(nJ, wj1 + R)
+                Cf = C[pi0:pi1, pj0:pj1].astype(np.float32)
+                G = cv2.sepFilter2D(Cf, cv2.CV_32F, w, w, borderType=cv2.BORDER_CONSTANT)
+                G = G[wi0 - pi0 : wi1 - pi0, wj0 - pj0 : wj1 - pj0]
+                score = np.where(Cw, G.astype(np.float64) / norm, -1.0)
+            else:
+                # I_st = S o I_t (eq 6) on this window plus the contact-template margins
+                ssub = scan[rs + wi0 : rs + wi1 + 2 * g, cs + wj0 : cs + wj1 + 2 * (h + t)]
+                cts = ct[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)]
+                ist = cv2.bitwise_and(ssub, ssub, mask=cts)
+                st_sum = _box(ist, 2 * h + 1, 2 * g + 1, (-1, -1), area * 65535)
+                st_sum = st_sum[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0].astype(np.int64)
+                if kind == "g_st":
+                    score = np.where(Cw, st_sum / float(Q_STIFFNESS * area), -1.0)
+                if kind == "mean_stiffness" or keep_maps:
+                    pos = (ist > 0).view(np.uint8)
+                    st_cnt = _box(pos, 2 * h + 1, 2 * g + 1, (-1, -1), area)
+                    st_cnt = st_cnt[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0].astype(np.int64)
+                if kind == "mean_stiffness":
+                    qr = (Q_STIFFNESS * st_cnt).astype(np.float64)
+                    mean = np.divide(
+                        st_sum.astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
+                    )
+                    score = np.where(Cw, mean, -1.0)
+            if keep_maps:
+                maps.append(
+                    MapData(
+                        level,
+                        k,
+                        I0,
+                        J0,
+                        score,
+                        At.astype(np.int64),
+                        (left.astype(np.int64) + right),
+                        st_sum,
+                        st_cnt,
+                    )
+                )
+                keep = None
+            else:
+                keep = _keep_threshold(score, top_k, block)
+            pool.add(score, I0 + wi0, J0 + wj0, level, k, keep)
+
+    peaks = _greedy_nms(pool, rot, angles, (H, W), top_k, r_px)
+    return peaks, maps
+
+
+def _greedy_nms(pool: _Pool, rot, angles, shape, top_k: int, r_px: float) -> list[Peak]:
+    """Greedy NMS: repeatedly take the best remaining candidate (ties: lower level, orientation,
+    lattice row, column) and drop every candidate closer than ``r_px`` to it."""
+    if not pool.score:
+        return []
+    score = np.concatenate(pool.score)
+    keep = score >= pool.bound
+    score = score[keep]
+    level = np.concatenate(pool.level)[keep]
+    ang = np.concatenate(pool.angle)[keep]
+    li = np.concatenate(pool.li)[keep]
+    lj = np.concatenate(pool.lj)[keep]
+    cq = np.array([r[0] for r in rot], np.int64)[ang]
+    sq = np.array([r[1] for r in rot], np.int64)[ang]
+    H, W = shape
+    x = (W // 2) + (lj * cq - li * sq) / 512.0 + 2.0**-10
+    y = (H // 2) + (lj * sq + li * cq) / 512.0 + 2.0**-10
+    alive = np.ones(score.shape, bool)
+    r2 = r_px * r_px
+    out: list[Peak] = []
+    while len(out) < top_k:
+        s = np.where(alive, score, -np.inf)
+        m = s.max() if s.size else -np.inf
+        if m == -np.inf:
+            break
+        ties = np.flatnonzero(s == m)
+        i = (
+            int(ties[np.lexsort((lj[ties], li[ties], ang[ties], level[ties]))[0]])
+            if ties.size > 1
+            else int(ties[0])
+        )
+        alive[i] = False
+        if r_px > 0:
+            alive &= (y - y[i]) ** 2 + (x - x[i]) ** 2 >= r2
+        yy, xx = float(y[i]), float(x[i])
+        out.append(
+            Peak(
+                level=int(level[i]),
+                angle_index=int(ang[i]),
+                angle=float(angles[ang[i]]),
+                li=int(li[i]),
+                lj=int(lj[i]),
+                y=yy,
+                x=xx,
+                score=float(score[i]),
+                row=int(min(H - 1, max(0, math.floor(yy + 0.5)))),
+                col=int(min(W - 1, max(0, math.floor(xx + 0.5)))),
+            )
+        )
+    return out
+
+
+# ------------------------------------------------------------------------------ public maps API
+@dataclass
+class FGEMaps:
+    """Result of :func:`fge_maps`: per-orientation maps on the rotated lattices."""
+
+    templates: HandTemplates
+    shape: tuple[int, int]
+    kind: ScoreKind
+    maps: list[MapData]
+    peaks_all: list[Peak]
+
+    def map(self, angle_index: int) -> MapData | None:
+        """The maps of orientation ``angle_index`` (None: no contact anywhere)."""
+        for m in self.maps:
+            if m.angle_index == angle_index:
+                return m
+        return None
+
+    def best(self) -> Peak | None:
+        """The argmax over position and orientation (eq 10), or None."""
+        return self.peaks_all[0] if self.peaks_all else None
+
+    def peaks(self, top_k: int = 5, nms_radius_px: float = 0.0) -> list[Peak]:
+        """Top-k distinct peaks (greedy NMS, at least ``nms_radius_px`` apart)."""
+        pool = _Pool()
+        for m in self.maps:
+            pool.add(m.score, m.li0, m.lj0, m.level, m.angle_index, None)
+        rot = [quantized_rotation(float(a)) for a in self.templates.angles]
+        return _greedy_nms(pool, rot, self.templates.angles, self.shape, top_k, nms_radius_px)
+
+    def to_image(self, angle_index: int, what: str = "score") -> np.ndarray:
+        """(H, W) float64 view of one map in the image grid (nearest lattice point; -1 / 0 outside)."""
+        H, W = self.shape
+        m = self.map(angle_index)
+        fill = -1.0 if what == "score" else 0.0
+        out = np.full((H, W), fill)
+        if m is None:
+            return out
+        arr = getattr(m, what if what != "collision" else "collision")
+        if arr is None:
+            raise ValueError(f"what: map {what!r} was not computed for kind {self.kind!r}")
+        cq, sq = quantized_rotation(float(self.templates.angles[angle_index]))
+        yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+        li, lj = image_to_lattice(yy, xx, cq, sq, (H, W))
+        ii = np.rint(li).astype(np.int64) - m.li0
+        jj = np.rint(lj).astype(np.int64) - m.lj0
+        ok = (ii >= 0) & (ii < arr.shape[0]) & (jj >= 0) & (jj < arr.shape[1])
+        out[ok] = arr[ii[ok], jj[ok]]
+        return out
+
+
+def fge_maps(
+    contact: np.ndarray,
+    collision: np.ndarray,
+    templates: HandTemplates,
+    *,
+    stiffness: np.ndarray | None = None,
+    score: ScoreKind = "graspability",
+    sigma_px: float = 3.0,
+    min_contact_px: int = 1,
+    slip_max_ratio: float | None = None,
+    outside: Literal["collision", "free"] = "collision",
+) -> FGEMaps:
+    """FGE / stiffness-FGE maps of one grasp height for every orientation (pure numpy).
+
+    Args:
+        contact: (H, W) bool contact image I_t (e.g. from :func:`contact_collision_images`, or
+            an object mask for the paper's §4.2 evaluation).
+        collision: (H, W) bool collision image I_c.
+        templates: from :func:`make_templates`.
+        stiffness: (H, W) float stiffness S_pre in [0, 1] (quantised to 1/65535); needed by the
+            stiffness scores.
+        score: ``"graspability"`` (FGE), ``"g_st"`` (eqs 6-9) or ``"mean_stiffness"`` (eqs 13-14).
+        sigma_px: Gaussian sigma of FGE's graspability, pixels.
+        min_contact_px: least contact cells (A_t) of a grasp.
+        slip_max_ratio: optional §5.2 slippage filter (see :func:`evaluate`).
+        outside: template cells outside the image are ``"collision"`` or ``"free"``.
+
+    Returns:
+        :class:`FGEMaps` with, per orientation, the score / A_t / A_c (/ A_st, R) maps on its
+        lattice; ``.best()`` is eq (10)'s argmax, ``.peaks(k, r)`` the top-k after NMS.
+    """
+    c = np.asarray(contact)
+    d = np.asarray(collision)
+    if c.ndim != 2 or c.shape != d.shape:
+        raise ValueError(
+            f"contact/collision: expected two (H, W) images of one shape, got {c.shape} and {d.shape}"
+        )
+    sq = None
+    if stiffness is not None:
+        if np.shape(stiffness) != c.shape:
+            raise ValueError(
+                f"stiffness: expected shape {c.shape} (the contact image), got {np.shape(stiffness)}"
+            )
+        sq = quantize_stiffness(stiffness)
+    if outside not in ("collision", "free"):
+        raise ValueError(f"outside: expected 'collision' or 'free', got {outside!r}")
+    codes = encode_levels([c.astype(bool)], [d.astype(bool)])
+    level = LevelSpec(templates, min_contact_px=min_contact_px, sigma_px=sigma_px)
+    peaks, maps = evaluate(
+        codes,
+        [level],
+        kind=score,
+        stiffness_q=sq,
+        slip_max_ratio=slip_max_ratio,
+        outside_collision=outside == "collision",
+        top_k=1,
+        keep_maps=True,
+    )
+    return FGEMaps(templates, c.shape, score, maps or [], peaks)

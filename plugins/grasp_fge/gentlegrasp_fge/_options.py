@@ -1,0 +1,112 @@
+"""Option models of the ``fge`` and ``stiffness_fge`` scorers (pydantic only: cheap to import)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from gentlegrasp.config import StrictModel
+
+__all__ = ["FGEOptions", "StiffnessFGEOptions"]
+
+
+class FGEOptions(StrictModel):
+    """Options of the ``fge`` scorer (Domae et al.'s Fast Graspability Evaluation, paper §3.2.1).
+
+    Lengths are metres; they are converted to pixels at the grasp depth with the frame's
+    intrinsics (``f / z``, ``f = sqrt(fx * fy)``) unless ``px_per_m`` is given.
+    """
+
+    orientations: int = Field(
+        default=16, ge=1, le=720, description="hand orientations over 180 degrees"
+    )
+    opening: float | None = Field(
+        default=None, gt=0, description="finger opening in m (default: the gripper's max_opening)"
+    )
+    mode: Literal["single", "clutter"] = Field(
+        default="single",
+        description="single: one automatic grasp height (§5.1); clutter: height search (§5.2)",
+    )
+    contact_source: Literal["depth", "segmentation"] = Field(
+        default="depth",
+        description="depth: I_t/I_c from depth thresholds; segmentation: I_t = I_c = Frame.segmentation > 0 (§4.2)",
+    )
+    tip_depth: float | None = Field(
+        default=None,
+        gt=0,
+        description="fixed camera depth of the fingertip level in m (single mode); overrides the automatic height",
+    )
+    height_below_top: float = Field(
+        default=0.02,
+        ge=0,
+        description="single mode: contact level this far below the highest point, m",
+    )
+    support_percentile: float | None = Field(
+        default=99.0,
+        gt=0,
+        le=100,
+        description="percentile of the finite depth taken as the support (table / bin floor); None: no support clamp",
+    )
+    support_clearance: float = Field(
+        default=0.005, ge=0, description="fingertips stay at least this far above the support, m"
+    )
+    clutter_step: float = Field(default=0.010, gt=0, description="clutter mode: height step, m")
+    clutter_levels: int = Field(
+        default=6, ge=1, le=7, description="clutter mode: heights searched (first + 5 lower)"
+    )
+    clutter_min_area: float = Field(
+        default=0.0004,
+        gt=0,
+        description="clutter mode: item area (m^2) in the contact image that starts the search",
+    )
+    min_contact: float = Field(
+        default=0.0,
+        ge=0,
+        lt=1,
+        description="minimum fraction of the contact template that must be contact",
+    )
+    gaussian_sigma: float = Field(default=0.015, gt=0, description="graspability Gaussian sigma, m")
+    top_k: int = Field(default=5, ge=1, le=1000, description="candidates returned")
+    nms_radius: float = Field(
+        default=0.02, ge=0, description="candidates are at least this far apart, m"
+    )
+    missing: Literal["collision", "free"] = Field(
+        default="collision",
+        description="missing depth (NaN) and pixels outside the image: collision or free space",
+    )
+    slip_max_ratio: float | None = Field(
+        default=None,
+        ge=0,
+        le=1,
+        description="clutter mode: reject grasps whose (collision - contact) area in the grasp region exceeds this fraction of the collision area",
+    )
+    px_per_m: float | None = Field(
+        default=None,
+        gt=0,
+        description="fixed image scale (orthographic height maps); default: from the intrinsics",
+    )
+
+    @model_validator(mode="after")
+    def _check_modes(self) -> FGEOptions:
+        if self.mode == "clutter" and self.contact_source == "segmentation":
+            raise ValueError(
+                "contact_source 'segmentation' works with mode 'single' only (the paper's §4.2 evaluation); "
+                "clutter mode searches heights in the depth image"
+            )
+        return self
+
+
+class StiffnessFGEOptions(FGEOptions):
+    """Options of the ``stiffness_fge`` scorer (paper §3.2.2, eqs 6-10; clutter re-scoring §5.2)."""
+
+    slip_max_ratio: float | None = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="clutter mode: reject grasps whose (collision - contact) area in the grasp region exceeds this fraction of the collision area",
+    )
+    clutter_score: Literal["mean_stiffness", "g_st"] = Field(
+        default="mean_stiffness",
+        description="clutter mode score: mean of stiffness (eqs 13-14, the paper) or G_st (eq 8)",
+    )

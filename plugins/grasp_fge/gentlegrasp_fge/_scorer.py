@@ -1,0 +1,270 @@
+"""The ``fge`` and ``stiffness_fge`` grasp scorers: Frame -> ranked GraspCandidates."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
+
+from ._engine import LevelSpec, Peak, encode_levels, evaluate, quantize_stiffness, template_cells
+from ._images import (
+    auto_tip_depth,
+    check_depth,
+    clutter_tip_depths,
+    contact_collision_images,
+    support_depth,
+)
+from ._metric import GraspRegion, mean_of_stiffness
+from ._options import FGEOptions, StiffnessFGEOptions
+from ._templates import make_templates
+
+__all__ = ["FGEScorer", "StiffnessFGEScorer", "grasp_pose_cam"]
+
+
+def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame) -> np.ndarray:
+    """4x4 gripper pose in the camera frame for a top-down grasp at image position (x=col, y=row).
+
+    Origin: the back-projection of (x, y) at ``depth`` (the fingertip level); z = the camera's
+    optical axis (approach), x = the closing direction ``(cos angle, sin angle, 0)``, y = z cross x.
+    """
+    K = frame.intrinsics
+    T = np.eye(4)
+    c, s = math.cos(angle), math.sin(angle)
+    T[:3, 0] = (c, s, 0.0)
+    T[:3, 1] = (-s, c, 0.0)
+    T[:3, 2] = (0.0, 0.0, 1.0)
+    T[:3, 3] = ((x - K.cx) / K.fx * depth, (y - K.cy) / K.fy * depth, depth)
+    return T
+
+
+class FGEScorer:
+    """Fast Graspability Evaluation (Domae et al.; paper §3.2.1): stiffness-blind."""
+
+    name = "fge"
+    needs_stiffness = False
+
+    def __init__(self, options: FGEOptions | None = None) -> None:
+        self.options = options if options is not None else self._default_options()
+
+    @staticmethod
+    def _default_options() -> FGEOptions:
+        return FGEOptions()
+
+    # ------------------------------------------------------------------ helpers
+    def _kind(self) -> str:
+        return "graspability"
+
+    def _check_inputs(
+        self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
+    ) -> np.ndarray | None:
+        if not isinstance(frame, Frame):
+            raise ValueError(
+                f"{self.name}: expected a gentlegrasp Frame, got {type(frame).__name__}"
+            )
+        if not isinstance(gripper, GripperSpec):
+            raise ValueError(f"{self.name}: expected a GripperSpec, got {type(gripper).__name__}")
+        if stiffness is None:
+            if self.needs_stiffness:
+                raise ValueError(
+                    f"{self.name}: needs a stiffness map (got None); configure a stiffness estimator "
+                    "or use the stiffness-blind scorer 'fge'"
+                )
+            return None
+        values = stiffness.values if isinstance(stiffness, StiffnessMap) else np.asarray(stiffness)
+        if tuple(values.shape) != tuple(frame.shape):
+            raise ValueError(
+                f"{self.name}: stiffness map shape {tuple(values.shape)} differs from the frame's "
+                f"depth shape {tuple(frame.shape)}"
+            )
+        return values
+
+    def _scale(self, frame: Frame, tip: float, gripper: GripperSpec) -> float:
+        if self.options.px_per_m is not None:
+            return float(self.options.px_per_m)
+        K = frame.intrinsics
+        z = tip - gripper.grasp_depth / 2.0  # middle of the finger pads
+        if z <= 0:
+            raise ValueError(f"{self.name}: grasp level at depth {z:.4g} m is behind the camera")
+        return math.sqrt(K.fx * K.fy) / z
+
+    # ------------------------------------------------------------------ main
+    def score(
+        self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
+    ) -> list[GraspCandidate]:
+        """Ranked grasps, best first; ``[]`` for an empty scene. See docs/fge.md."""
+        o = self.options
+        S = self._check_inputs(frame, stiffness, gripper)
+        depth = check_depth(frame.depth, name="Frame.depth")
+        gd = gripper.grasp_depth
+        support = None
+        if o.support_percentile is not None:
+            support = support_depth(depth, o.support_percentile)
+
+        # ---- heights and contact / collision images
+        if o.contact_source == "segmentation":
+            if frame.segmentation is None:
+                raise ValueError(
+                    f"{self.name}: contact_source 'segmentation' needs Frame.segmentation (got None)"
+                )
+            mask = frame.segmentation > 0
+            if not mask.any():
+                return []
+            tip = o.tip_depth
+            if tip is None:
+                tip = auto_tip_depth(
+                    depth,
+                    grasp_depth=gd,
+                    height_below_top=o.height_below_top,
+                    support_percentile=o.support_percentile,
+                    support_clearance=o.support_clearance,
+                    mask=mask,
+                )
+            if tip is None:  # no depth on the mask: still score the silhouette at the median depth
+                tip = float(np.nanmedian(depth)) + gd
+            tips = [float(tip)]
+            contacts, collisions = [mask], [mask]
+        else:
+            if o.mode == "single":
+                tip = o.tip_depth
+                if tip is None:
+                    tip = auto_tip_depth(
+                        depth,
+                        grasp_depth=gd,
+                        height_below_top=o.height_below_top,
+                        support_percentile=o.support_percentile,
+                        support_clearance=o.support_clearance,
+                    )
+                tips = [] if tip is None else [float(tip)]
+            else:
+                tips = clutter_tip_depths(
+                    depth,
+                    grasp_depth=gd,
+                    step=o.clutter_step,
+                    levels=o.clutter_levels,
+                    min_area_px=lambda t: o.clutter_min_area * self._scale(frame, t, gripper) ** 2,
+                    support_percentile=o.support_percentile,
+                    support_clearance=o.support_clearance,
+                )
+            if not tips:
+                return []
+            contacts, collisions = [], []
+            for t in tips:
+                it, ic = contact_collision_images(depth, t, grasp_depth=gd, missing=o.missing)
+                contacts.append(it)
+                collisions.append(ic)
+
+        levels = []
+        for t in tips:
+            ppm = self._scale(frame, t, gripper)
+            T = make_templates(
+                gripper, px_per_m=ppm, orientations=o.orientations, opening=o.opening
+            )
+            levels.append(
+                LevelSpec(
+                    T,
+                    min_contact_px=max(1, math.ceil(o.min_contact * T.contact_area)),
+                    sigma_px=o.gaussian_sigma * ppm,
+                    tip_depth=t,
+                )
+            )
+        kind = self._kind()
+        slip = o.slip_max_ratio if o.mode == "clutter" else None
+        sq = quantize_stiffness(S) if (S is not None and kind != "graspability") else None
+        peaks, _ = evaluate(
+            encode_levels(contacts, collisions),
+            levels,
+            kind=kind,
+            stiffness_q=sq,
+            slip_max_ratio=slip,
+            outside_collision=o.missing == "collision",
+            top_k=o.top_k,
+            nms_radius_px=o.nms_radius * levels[0].templates.px_per_m,
+        )
+        return [
+            self._candidate(
+                p,
+                levels[p.level],
+                frame,
+                S,
+                contacts[p.level],
+                collisions[p.level],
+                support,
+                kind,
+                gd,
+            )
+            for p in peaks
+        ]
+
+    def _candidate(
+        self, p: Peak, lv: LevelSpec, frame, S, contact, collision, support, kind, gd
+    ) -> GraspCandidate:
+        T = lv.templates
+        tip = float(lv.tip_depth)
+        H, W = frame.shape
+        region = GraspRegion(p.angle, p.li, p.lj, T.half_opening, T.half_width, (H, W))
+        rows, cols = region.cells()
+        ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
+        n_t = int(contact[rows[ok], cols[ok]].sum())
+        n_c = int(collision[rows[ok], cols[ok]].sum()) + (
+            int((~ok).sum()) if self.options.missing == "collision" else 0
+        )
+        fr, fc = template_cells(T, p.angle_index, p.li, p.lj, (H, W), "collision")
+        fok = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
+        info: dict = {
+            "scorer": self.name,
+            "score_kind": kind,
+            "level": p.level,
+            "angle_index": p.angle_index,
+            "center_xy": [p.x, p.y],
+            "tip_depth_m": tip,
+            "contact_depth_m": tip - gd,
+            "px_per_m": T.px_per_m,
+            "contact_area": n_t,
+            "contact_area_m2": n_t / T.px_per_m**2,
+            "collision_in_grasp_region": n_c,
+            "finger_collision": int(collision[fr[fok], fc[fok]].sum()),
+            "template_px": {
+                "half_opening": T.half_opening,
+                "half_width": T.half_width,
+                "thickness": T.thickness,
+            },
+            "region": region.to_dict(),
+        }
+        if support is not None:
+            info["support_depth_m"] = support
+            info["height"] = support - tip
+        else:
+            info["height"] = None
+        if S is not None:
+            info["mean_stiffness"] = mean_of_stiffness(region, S, contact=contact)
+        pose_cam = grasp_pose_cam(p.x, p.y, p.angle, tip, frame)
+        return GraspCandidate(
+            row=p.row,
+            col=p.col,
+            angle=p.angle,
+            opening=T.opening,
+            depth=tip,
+            score=p.score,
+            pose_cam=pose_cam,
+            pose_world=frame.T_world_cam @ pose_cam,
+            info=info,
+        )
+
+
+class StiffnessFGEScorer(FGEScorer):
+    """Stiffness-weighted FGE (paper §3.2.2, eqs 6-10): grasps the hard part of deformable items."""
+
+    name = "stiffness_fge"
+    needs_stiffness = True
+    options: StiffnessFGEOptions
+
+    @staticmethod
+    def _default_options() -> StiffnessFGEOptions:
+        return StiffnessFGEOptions()
+
+    def _kind(self) -> str:
+        if self.options.mode == "clutter":
+            return self.options.clutter_score
+        return "g_st"

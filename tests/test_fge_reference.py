@@ -1,0 +1,358 @@
+"""FGE / stiffness-FGE against a brute-force reference written from the definitions in docs/fge.md.
+
+The reference loops explicitly over orientations and lattice points (pixels of the rotated
+grid); for each it gathers the template cells with the documented integer formula, sums them,
+applies the integer Gaussian by another explicit loop, and runs greedy NMS over a fully sorted
+list. It shares no code with the package. Scenes are small (boxes, lying cylinders, clutter,
+missing pixels) so the loops stay fast.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gentlegrasp import GripperSpec
+from gentlegrasp_fge import (
+    HandTemplates,
+    LevelSpec,
+    _lattice,
+    contact_collision_images,
+    encode_levels,
+    evaluate,
+    fge_maps,
+    quantize_stiffness,
+)
+
+# ----------------------------------------------------------------------------- scene generator
+SMALL_GRIPPER = GripperSpec(
+    max_opening=0.040,
+    finger_width=0.012,
+    finger_thickness=0.006,
+    finger_length=0.03,
+    grasp_depth=0.010,
+)
+
+
+def make_scene(
+    rng: np.random.Generator,
+    H: int,
+    W: int,
+    kind: str,
+    *,
+    ppm: float = 300.0,
+    table: float = 0.5,
+    holes: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (H, W) float32 m of boxes / lying cylinders on a table, and a stiffness map.
+
+    ``kind``: "box", "cylinder" or "clutter" (3-4 mixed items). Distances in metres at ``ppm``.
+    """
+    depth = np.full((H, W), table, np.float64)
+    stiff = np.zeros((H, W), np.float64)
+    yy, xx = np.mgrid[0:H, 0:W]
+    X = (xx - W / 2) / ppm
+    Y = (yy - H / 2) / ppm
+    n = {"box": 1, "cylinder": 1, "clutter": int(rng.integers(3, 5))}[kind]
+    for i in range(n):
+        item = kind if kind != "clutter" else ("box", "cylinder")[i % 2]
+        cx, cy = rng.uniform(-0.3, 0.3) * W / ppm, rng.uniform(-0.3, 0.3) * H / ppm
+        yaw = rng.uniform(0, math.pi)
+        u = (X - cx) * math.cos(yaw) + (Y - cy) * math.sin(yaw)
+        v = -(X - cx) * math.sin(yaw) + (Y - cy) * math.cos(yaw)
+        if item == "box":
+            a, b = rng.uniform(0.008, 0.025), rng.uniform(0.004, 0.012)
+            top = rng.uniform(0.015, 0.05)
+            inside = (np.abs(u) <= a) & (np.abs(v) <= b)
+            height = np.where(inside, top, 0.0)
+        else:
+            r, length = rng.uniform(0.004, 0.010), rng.uniform(0.015, 0.04)
+            inside = (np.abs(u) <= length) & (np.abs(v) <= r)
+            height = np.where(inside, r + np.sqrt(np.clip(r * r - v * v, 0, None)), 0.0)
+        z = table - height
+        closer = inside & (z < depth)
+        depth[closer] = z[closer]
+        # stiffness: an 8-bit gradient along the item's axis (a hard and a soft end)
+        s = np.clip(0.5 + 0.5 * u / max(1e-6, np.abs(u[inside]).max()), 0, 1)
+        stiff[closer] = np.round(s[closer] * 255) / 255
+    if holes:
+        depth[rng.random((H, W)) < holes] = np.nan
+    return depth.astype(np.float32), stiff.astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- the reference
+def ref_rotation(k: int, K: int) -> tuple[int, int]:
+    th = k * math.pi / K
+    return round(512 * math.cos(th)), round(512 * math.sin(th))
+
+
+def ref_source(li: int, lj: int, cq: int, sq: int, H: int, W: int) -> tuple[int, int]:
+    X = ((W // 2) << 10) + 2 * (lj * cq - li * sq) + 1 + 512
+    Y = ((H // 2) << 10) + 2 * (lj * sq + li * cq) + 1 + 512
+    return Y >> 10, X >> 10
+
+
+def ref_position(li: int, lj: int, cq: int, sq: int, H: int, W: int) -> tuple[float, float]:
+    return (H // 2) + (lj * sq + li * cq) / 512 + 2**-10, (W // 2) + (
+        lj * cq - li * sq
+    ) / 512 + 2**-10
+
+
+def ref_gauss(sigma: float) -> tuple[list[int], int]:
+    R = max(1, math.ceil(3 * sigma))
+    e = [math.exp(-(k * k) / (2 * sigma * sigma)) for k in range(-R, R + 1)]
+    w0 = math.floor((4095 - (2 * R + 1) / 2) / sum(e))
+    w = [round(w0 * v) for v in e]
+    while w and w[0] == 0:
+        w.pop(0)
+        w.pop()
+    return w, sum(w) ** 2
+
+
+def ref_maps(
+    contact,
+    collision,
+    h,
+    g,
+    t,
+    K,
+    *,
+    kind="graspability",
+    sigma=2.0,
+    Sq=None,
+    min_contact=1,
+    outside_collision=True,
+    slip=None,
+):
+    """Per orientation: dict (li, lj) -> (score or -1, A_t, A_c) over every lattice point that
+    samples a pixel inside the image."""
+    H, W = contact.shape
+    D = math.ceil(math.hypot(H, W) / 2) + 2
+    a_idx = np.arange(-g, g + 1)
+    b_contact = np.arange(-h, h + 1)
+    b_fingers = np.concatenate([np.arange(-h - t, -h), np.arange(h + 1, h + t + 1)])
+    area = (2 * h + 1) * (2 * g + 1)
+    out = []
+    for k in range(K):
+        cq, sq = ref_rotation(k, K)
+
+        def gather(img, li, lj, bs, outside_value, cq=cq, sq=sq):
+            A, B = np.meshgrid(a_idx, bs, indexing="ij")
+            LI, LJ = li + A.ravel(), lj + B.ravel()
+            X = ((W // 2) << 10) + 2 * (LJ * cq - LI * sq) + 1 + 512
+            Y = ((H // 2) << 10) + 2 * (LJ * sq + LI * cq) + 1 + 512
+            r, c = Y >> 10, X >> 10
+            ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+            vals = np.full(r.shape, outside_value, np.int64)
+            vals[ok] = img[r[ok], c[ok]]
+            return vals
+
+        cells = {}
+        for li in range(-D, D + 1):
+            for lj in range(-D, D + 1):
+                r, c = ref_source(li, lj, cq, sq, H, W)
+                if not (0 <= r < H and 0 <= c < W):
+                    continue
+                it = gather(contact.astype(np.int64), li, lj, b_contact, 0)
+                At = int(it.sum())
+                Ac = int(
+                    gather(
+                        collision.astype(np.int64), li, lj, b_fingers, int(outside_collision)
+                    ).sum()
+                )
+                ok = At >= max(1, min_contact) and Ac == 0
+                if slip is not None and ok:
+                    nc = int(
+                        gather(
+                            collision.astype(np.int64), li, lj, b_contact, int(outside_collision)
+                        ).sum()
+                    )
+                    ok = (nc - At) <= slip * nc
+                extra = None
+                if Sq is not None:
+                    s = gather(Sq.astype(np.int64), li, lj, b_contact, 0) * it
+                    extra = (int(s.sum()), int((s > 0).sum()))
+                cells[(li, lj)] = [ok, At, Ac, extra]
+        scores = {}
+        if kind == "graspability":
+            w, norm = ref_gauss(sigma)
+            R = len(w) // 2
+            for (li, lj), (ok, At, Ac, _) in cells.items():
+                if not ok:
+                    scores[(li, lj)] = (-1.0, At, Ac)
+                    continue
+                G = 0
+                for u in range(-R, R + 1):
+                    for v in range(-R, R + 1):
+                        q = cells.get((li + u, lj + v))
+                        if q is not None and q[0]:
+                            G += w[u + R] * w[v + R]
+                scores[(li, lj)] = (G / norm, At, Ac)
+        else:
+            for (li, lj), (ok, At, Ac, (ssum, cnt)) in cells.items():
+                if not ok:
+                    sc = -1.0
+                elif kind == "g_st":
+                    sc = ssum / (65535 * area)
+                else:
+                    sc = ssum / (65535 * cnt) if cnt else 0.0
+                scores[(li, lj)] = (sc, At, Ac)
+        out.append(scores)
+    return out
+
+
+def ref_peaks(levels_maps, K, H, W, top_k, r_px):
+    """Greedy NMS over all valid candidates of all levels, fully sorted by the documented key."""
+    cands = []
+    for level, maps in enumerate(levels_maps):
+        for k, scores in enumerate(maps):
+            for (li, lj), (sc, _, _) in scores.items():
+                if sc >= 0:
+                    cands.append((-sc, level, k, li, lj))
+    cands.sort()
+    picks = []
+    for neg, level, k, li, lj in cands:
+        if len(picks) == top_k:
+            break
+        y, x = ref_position(li, lj, *ref_rotation(k, K), H, W)
+        if r_px == 0 or all((y - py) ** 2 + (x - px) ** 2 >= r_px * r_px for *_, py, px in picks):
+            picks.append((-neg, level, k, li, lj, y, x))
+    return picks
+
+
+# ----------------------------------------------------------------------------- tests
+CASES = [
+    # kind, scene, H, W, K, (h, g, t), sigma, holes, outside
+    ("graspability", "box", 30, 34, 6, (6, 1, 1), 1.5, 0.0, "collision"),
+    ("graspability", "cylinder", 32, 28, 8, (7, 1, 2), 2.0, 0.0, "free"),
+    ("graspability", "clutter", 34, 34, 4, (7, 2, 1), 1.2, 0.03, "collision"),
+    ("g_st", "box", 30, 30, 6, (6, 1, 1), 1.0, 0.0, "collision"),
+    ("g_st", "clutter", 32, 34, 5, (7, 1, 2), 1.0, 0.02, "free"),
+    ("mean_stiffness", "cylinder", 30, 32, 6, (6, 2, 1), 1.0, 0.0, "collision"),
+    ("mean_stiffness", "clutter", 34, 30, 4, (7, 1, 1), 1.0, 0.03, "collision"),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[f"{c[0]}-{c[1]}" for c in CASES])
+def test_maps_and_best_match_bruteforce(case):
+    kind, scene, H, W, K, (h, g, t), sigma, holes, outside = case
+    rng = np.random.default_rng(CASES.index(case) + 7)
+    depth, stiff = make_scene(rng, H, W, scene, holes=holes)
+    top = float(np.nanmin(depth))
+    tip = min(top + 0.4 * (0.5 - top) + 0.004, 0.5 - 0.002)
+    It, Ic = contact_collision_images(depth, tip, grasp_depth=0.004, missing=outside)
+    assert It.any()
+    T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+    res = fge_maps(
+        It,
+        Ic,
+        T,
+        stiffness=stiff if kind != "graspability" else None,
+        score=kind,
+        sigma_px=sigma,
+        outside=outside,
+    )
+    Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
+    ref = ref_maps(
+        It,
+        Ic,
+        h,
+        g,
+        t,
+        K,
+        kind=kind,
+        sigma=sigma,
+        Sq=Sq if kind != "graspability" else None,
+        outside_collision=outside == "collision",
+    )
+    n_valid = 0
+    for k in range(K):
+        m = res.map(k)
+        for (li, lj), (sc, At, Ac) in ref[k].items():
+            i, j = li - m.li0, lj - m.lj0
+            inside = 0 <= i < m.score.shape[0] and 0 <= j < m.score.shape[1]
+            if not inside:
+                assert sc < 0 and At == 0, "a valid lattice point fell outside the evaluated region"
+                continue
+            assert m.contact[i, j] == At
+            assert m.collision[i, j] == Ac
+            assert m.score[i, j] == pytest.approx(sc, abs=1e-12), (k, li, lj)
+            n_valid += sc >= 0
+    assert n_valid > 20, n_valid
+    best = ref_peaks([ref], K, H, W, 1, 0.0)[0]
+    got = res.best()
+    assert (got.level, got.angle_index, got.li, got.lj) == best[1:5]
+    assert abs(got.score - best[0]) < 1e-6
+
+
+@pytest.mark.parametrize("kind", ["graspability", "mean_stiffness"])
+def test_clutter_levels_topk_nms_match_bruteforce(kind):
+    """Several heights in one evaluation + top-k with NMS, against the reference."""
+    rng = np.random.default_rng(3 if kind == "graspability" else 4)
+    H, W, K = 34, 36, 4
+    depth, stiff = make_scene(rng, H, W, "clutter", holes=0.01)
+    top = float(np.nanmin(depth))
+    tips = [min(top + 0.008 + 0.003 * i, 0.498) for i in range(3)]
+    specs = [(6, 1, 1, 1.2), (7, 1, 1, 1.5), (7, 2, 2, 1.5)]
+    contacts, collisions, levels, refs = [], [], [], []
+    Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
+    for tip, (h, g, t, sig) in zip(tips, specs, strict=True):
+        It, Ic = contact_collision_images(depth, tip, grasp_depth=0.004)
+        contacts.append(It)
+        collisions.append(Ic)
+        T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+        levels.append(LevelSpec(T, min_contact_px=2, sigma_px=sig))
+        refs.append(
+            ref_maps(
+                It,
+                Ic,
+                h,
+                g,
+                t,
+                K,
+                kind=kind,
+                sigma=sig,
+                Sq=Sq,
+                min_contact=2,
+                slip=0.6 if kind == "mean_stiffness" else None,
+            )
+        )
+    for top_k, r in ((5, 3.0), (8, 0.0), (3, 7.5)):
+        peaks, _ = evaluate(
+            encode_levels(contacts, collisions),
+            levels,
+            kind=kind,
+            stiffness_q=quantize_stiffness(stiff),
+            slip_max_ratio=0.6 if kind == "mean_stiffness" else None,
+            top_k=top_k,
+            nms_radius_px=r,
+        )
+        want = ref_peaks(refs, K, H, W, top_k, r)
+        assert len(peaks) == len(want) > 0
+        for p, w in zip(peaks, want, strict=True):
+            assert (p.level, p.angle_index, p.li, p.lj) == w[1:5]
+            assert abs(p.score - w[0]) < 1e-6
+            assert (p.y, p.x) == (w[5], w[6])
+        for i, p in enumerate(peaks):  # distinct
+            for q in peaks[:i]:
+                assert math.hypot(p.y - q.y, p.x - q.x) >= r
+
+
+def test_warp_fallback_is_identical(monkeypatch):
+    """The cv2.remap fallback samples exactly the same pixels as the warpAffine fast path."""
+    rng = np.random.default_rng(11)
+    src = rng.integers(0, 65535, (41, 57)).astype(np.uint16)
+    assert _lattice._warp_affine_is_exact()
+    for k in range(7):
+        cq, sq = _lattice.quantized_rotation(k * math.pi / 7)
+        a = _lattice.warp_to_lattice(src, cq, sq, -40, -35, 80, 90, 7)
+        monkeypatch.setattr(_lattice, "_FORCE_REMAP", True)
+        b = _lattice.warp_to_lattice(src, cq, sq, -40, -35, 80, 90, 7)
+        monkeypatch.setattr(_lattice, "_FORCE_REMAP", False)
+        assert np.array_equal(a, b)
+        li, lj = np.meshgrid(np.arange(-40, 40), np.arange(-35, 55), indexing="ij")
+        for i, j in [(0, 0), (13, 77), (79, 89), (40, 45)]:
+            r, c = ref_source(int(li[i, j]), int(lj[i, j]), cq, sq, 41, 57)
+            assert a[i, j] == (src[r, c] if 0 <= r < 41 and 0 <= c < 57 else 7)
