@@ -327,7 +327,9 @@ def test_registered_estimator_and_cli(dataset: Path, full_run: Path, tmp_path: P
     )
 
 
-def test_bad_inputs(dataset: Path, full_run: Path, tmp_path: Path) -> None:
+def test_bad_inputs(
+    dataset: Path, full_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     good = full_run / "model.safetensors"
     data = good.read_bytes()
     trunc = tmp_path / "trunc.safetensors"
@@ -375,18 +377,15 @@ def test_bad_inputs(dataset: Path, full_run: Path, tmp_path: Path) -> None:
         ValueError, match=r"expected a batch \(N, 1, 32, 32\), got \(1, 3, 32, 32\)"
     ):
         est.predict(np.zeros((1, 3, 32, 32), np.float32))
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA GPU"):
+            Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(good), device="cuda"))
     # no shipped default: a clear message on how to train one
     import gentlegrasp_pix2pix._estimator as est_mod
 
-    old = est_mod.DEFAULT_CHECKPOINT
-    est_mod.DEFAULT_CHECKPOINT = tmp_path / "weights" / "default.safetensors"
-    try:
-        if not old.exists():
-            est_mod.DEFAULT_CHECKPOINT = old
-        with pytest.raises(ValueError, match="gentlegrasp train --data"):
-            Pix2StiffnessEstimator(Pix2StiffnessConfig())
-    finally:
-        est_mod.DEFAULT_CHECKPOINT = old
+    monkeypatch.setattr(est_mod, "DEFAULT_CHECKPOINT", tmp_path / "weights" / "default.safetensors")
+    with pytest.raises(ValueError, match="gentlegrasp train --data"):
+        Pix2StiffnessEstimator(Pix2StiffnessConfig())
     # dataset errors name the file
     bad = tmp_path / "bad"
     (bad / "samples").mkdir(parents=True)

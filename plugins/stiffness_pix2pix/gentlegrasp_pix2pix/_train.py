@@ -293,7 +293,12 @@ def train(
         )
         _restore_rng(st["rng"], ck.tensors)
         epoch, batch_i, step = int(st["epoch"]), int(st["batch"]), int(st["step"])
-        if console:
+        if console and epoch >= config.total_epochs:
+            console.print(
+                f"{out}: already trained for {epoch} of {config.total_epochs} epochs; "
+                "pass a larger --epochs (or --n-epochs/--n-epochs-decay) to continue"
+            )
+        elif console:
             console.print(f"resuming {out} at epoch {epoch + 1}, iteration {batch_i}, step {step}")
         _truncate_log(log_path, step)
     elif resume and console:
