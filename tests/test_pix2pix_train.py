@@ -404,3 +404,29 @@ def test_sources_never_unpickle() -> None:
             "import pickle" not in text and "pickle.load" not in text and "torch.save(" not in text
         ), f
         assert "torch.load(" not in text or "weights_only=True" in text, f
+
+
+def test_crash_then_resume_from_periodic_checkpoint(
+    dataset: Path, full_run: Path, tmp_path: Path
+) -> None:
+    """A hard crash (no interrupt handling) loses at most the steps since the last periodic
+    checkpoint; the log rows written after it are dropped on resume."""
+    out = tmp_path / "crashed"
+
+    def crash_at_5(step: int, _losses: dict[str, float]) -> None:
+        if step == 5:
+            raise RuntimeError("simulated crash")
+
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(
+            dataset,
+            out,
+            tiny_config(save_every_steps=2),
+            device="cpu",
+            progress=False,
+            on_step=crash_at_5,
+        )
+    assert len(losses(out)) == 5
+    assert load_checkpoint(out / "checkpoints" / "last.safetensors").info["state"]["step"] == 4
+    train(dataset, out, tiny_config(save_every_steps=2), resume=True, device="cpu", progress=False)
+    assert losses(out) == losses(full_run)
