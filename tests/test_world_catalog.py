@@ -72,6 +72,11 @@ def test_item_sizes_masses_and_mesh(name):
     assert ev.min() > 0
     # bottles and boxes are symmetric about the z axis in x, y
     assert abs(com2[0]) < 1e-6 and abs(com2[1]) < 1e-6
+    # the collision mesh is the same shape, coarser (vertices on the rendered surface)
+    cm = it.collision_mesh()
+    assert len(cm.vertices) < len(it.mesh().vertices)
+    np.testing.assert_allclose(cm.vertices.max(0) - cm.vertices.min(0), it.extents, atol=5e-4)
+    assert cm.mass_properties()[0] == pytest.approx(vol, rel=0.03)
     # parts cover the whole surface
     assert sum(len(p.mesh.faces) for p in it.parts()) == len(it.mesh().faces)
 
@@ -153,7 +158,7 @@ def test_obj_files(tmp_path):
     text = files["collision"].read_text().splitlines()
     nv = sum(1 for ln in text if ln.startswith("v "))
     nf = sum(1 for ln in text if ln.startswith("f "))
-    assert (nv, nf) == (len(it.mesh().vertices), len(it.mesh().faces))
+    assert (nv, nf) == (len(it.collision_mesh().vertices), len(it.collision_mesh().faces))
     # the same definition reuses the file
     assert it.write_meshes(tmp_path) == files
     p = write_obj(tmp_path / "x.obj", it.mesh())

@@ -14,6 +14,8 @@ Modules:
     * :mod:`~gentlegrasp.world.groundtruth`: per-pixel ground-truth stiffness images.
     * :mod:`~gentlegrasp.world.urdf` / :mod:`~gentlegrasp.world.mjcf`: model files for the
       simulators.
+    * :mod:`~gentlegrasp.world.physics`: friction, grasp motion constants and the per-contact
+      compliance rule.
     * :mod:`~gentlegrasp.world.transforms`: pose helpers.
 
 Units: metres, kilograms, newtons, radians; poses are (4, 4) float64 ``T_a_b``.
@@ -54,6 +56,16 @@ from .catalog import (
 )
 from .groundtruth import stiffness_image
 from .mjcf import item_mjcf_parts, robot_mjcf_body, scene_mjcf
+from .physics import (
+    APPROACH_DISTANCE,
+    CLOSE_SPEED,
+    ENV_FRICTION,
+    ITEM_FRICTION,
+    LIFT_HEIGHT,
+    PAD_FRICTION,
+    combined_pad_stiffness,
+    per_point_stiffness,
+)
 from .robot import (
     ARM_JOINT_NAMES,
     ARM_LINKS,
@@ -99,6 +111,14 @@ from .transforms import invert, make_pose, mat_from_quat, quat_from_mat, quat_wx
 from .urdf import ROBOT_LINK_ORDER, environment_urdf, item_urdf, robot_urdf
 
 __all__ = [
+    "APPROACH_DISTANCE",
+    "CLOSE_SPEED",
+    "ENV_FRICTION",
+    "ITEM_FRICTION",
+    "LIFT_HEIGHT",
+    "PAD_FRICTION",
+    "combined_pad_stiffness",
+    "per_point_stiffness",
     "ARM_JOINT_NAMES",
     "ARM_LINKS",
     "BIN",

@@ -207,15 +207,19 @@ def _lathe(profile: list[tuple[float, float]], n_az: int, ratio: float) -> TriMe
 
 
 def _rounded_box(
-    size: tuple[float, float, float], bevel: float, extra: dict[int, list[float]]
+    size: tuple[float, float, float],
+    bevel: float,
+    extra: dict[int, list[float]],
+    spacing: float | None = 0.012,
 ) -> TriMesh:
     """A box of full ``size`` (x, y, z) centred in x, y with z in [0, size_z]; edges rounded with
-    radius ``bevel``; ``extra`` adds grid lines (local coordinate values) per axis."""
+    radius ``bevel``; ``extra`` adds grid lines (local coordinate values) per axis; ``spacing``
+    is the grid step on flat faces (None: no inner grid lines, for collision hulls)."""
     h = np.asarray(size, dtype=np.float64) / 2
     b = float(bevel)
     axes_vals = []
     for ax in range(3):
-        n = max(4, int(math.ceil(2 * h[ax] / 0.012)))
+        n = 1 if spacing is None else max(4, int(math.ceil(2 * h[ax] / spacing)))
         vals = list(np.linspace(-h[ax], h[ax], n + 1))
         if b > 0:
             vals += list(np.linspace(-h[ax], -h[ax] + b, 4)) + list(
@@ -298,17 +302,22 @@ class BottleShape:
     def z_cap(self) -> float:
         return self.z_neck + self.neck_height
 
-    def profile(self, label: tuple[float, float] | None) -> list[tuple[float, float]]:
+    def profile(
+        self, label: tuple[float, float] | None, *, coarse: bool = False
+    ) -> list[tuple[float, float]]:
+        """Lathe profile [(r, z)] from the bottom centre to the top centre (straight parts are
+        not subdivided except at the label band); ``coarse`` uses fewer rings on curved parts
+        and no label rings (collision hull)."""
         R, f = self.radius, self.base_fillet
         prof = [(0.0, 0.0), (R - f, 0.0)]
-        for t in np.linspace(0, np.pi / 2, 5)[1:]:
+        for t in np.linspace(0, np.pi / 2, 3 if coarse else 5)[1:]:
             prof.append((R - f + f * math.sin(t), f - f * math.cos(t)))
-        zs = list(np.arange(f, self.body_height, 0.01)[1:]) + [self.body_height]
-        if label:
+        zs = [self.body_height]
+        if label and not coarse:
             zs += [z for z in label if f < z < self.body_height]
         prof += [(R, z) for z in sorted(set(np.round(zs, 6)))]
         rn = self.neck_radius
-        for t in np.linspace(0, 1, 9)[1:]:
+        for t in np.linspace(0, 1, 5 if coarse else 9)[1:]:
             s = 0.5 - 0.5 * math.cos(math.pi * t)
             prof.append((R + (rn - R) * s, self.body_height + t * self.shoulder_height))
         prof.append((rn, self.z_cap))
@@ -437,9 +446,21 @@ class Item:
             if isinstance(self.shape, BottleShape):
                 m = _lathe(self.shape.profile(lab), 40, self.shape.oval)
             else:
-                m = _rounded_box(self.shape.size, self.shape.bevel, {2: list(lab)})
+                m = _rounded_box(self.shape.size, self.shape.bevel, {2: list(lab)}, spacing=None)
             self._cache["mesh"] = m
         return self._cache["mesh"]
+
+    def collision_mesh(self) -> TriMesh:
+        """A coarser closed mesh of the same shape for collision (both simulators use its convex
+        hull): 24-gon bottle sections without the subdividing rings, boxes without inner grid
+        lines. Its vertices lie on the rendered surface (within 0.5 mm)."""
+        if "cmesh" not in self._cache:
+            if isinstance(self.shape, BottleShape):
+                m = _lathe(self.shape.profile(None, coarse=True), 24, self.shape.oval)
+            else:
+                m = _rounded_box(self.shape.size, self.shape.bevel, {}, spacing=None)
+            self._cache["cmesh"] = m
+        return self._cache["cmesh"]
 
     def parts(self) -> list[MeshPart]:
         """Coloured rendering parts (body, label, cap) covering the mesh."""
@@ -552,13 +573,13 @@ class Item:
 
     # ---- files
     def write_meshes(self, cache_dir: str | Path | None = None) -> dict[str, Path]:
-        """Write the collision mesh (``"collision"``) and the rendering parts as OBJ files under
+        """Write the collision mesh (``"collision"``, :meth:`collision_mesh`) and the rendering parts as OBJ files under
         ``cache_dir`` (default :func:`world_cache_dir`); returns {part name: path}. Files are
         reused when present (names carry a hash of the item's definition)."""
         d = world_cache_dir(cache_dir) / "items"
         tag = self.digest()
         out: dict[str, Path] = {}
-        meshes = [("collision", self.mesh())] + [(p.name, p.mesh) for p in self.parts()]
+        meshes = [("collision", self.collision_mesh())] + [(p.name, p.mesh) for p in self.parts()]
         for part, mesh in meshes:
             path = d / f"{self.name}-{part}-{tag}.obj"
             if not path.is_file():

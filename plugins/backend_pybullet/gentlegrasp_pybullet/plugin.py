@@ -1,1 +1,24 @@
-"""Entry point of gentlegrasp_pybullet: hook implementations (registers nothing yet)."""
+"""Entry point of gentlegrasp_pybullet: registers the ``pybullet`` backend."""
+
+from __future__ import annotations
+
+from gentlegrasp.hookspecs import hookimpl
+
+from ._config import PyBulletConfig
+
+
+def _make_backend(config: PyBulletConfig):
+    """UR5 + 2F-140 + SR305 world in PyBullet (headless TinyRenderer), locally compliant items."""
+    from ._backend import PyBulletBackend
+
+    return PyBulletBackend(config)
+
+
+@hookimpl
+def register_backends(register) -> None:
+    register(
+        "pybullet",
+        _make_backend,
+        config=PyBulletConfig,
+        description=_make_backend.__doc__.splitlines()[0],
+    )

@@ -1,0 +1,514 @@
+"""The PyBullet backend: builds :mod:`gentlegrasp.world` in PyBullet and grasps with local
+compliance.
+
+Local compliance: while the fingers close, every step each pad's contact points with the item
+are looked up in the item's stiffness field; the pad link gets PyBullet's ``contactStiffness``
+``K`` so that the pad obeys ``F = k(s) * depth`` (:func:`gentlegrasp.world.per_point_stiffness`;
+PyBullet's soft contact makes each of the n points a spring, F = K * sum(depth_i)). A grip at
+constant force F thus closes by F / k(s_left) + F / k(s_right).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils import bullet_client
+
+from gentlegrasp.types import (
+    CameraIntrinsics,
+    GraspCandidate,
+    GraspOutcome,
+    ItemPose,
+    RenderOutput,
+    SceneSpec,
+    SceneState,
+)
+from gentlegrasp.world import (
+    APPROACH_DISTANCE,
+    CAMERA_FROM_FLANGE,
+    CLOSE_SPEED,
+    ENV_FRICTION,
+    GRIPPER,
+    HOME_Q,
+    ITEM_FRICTION,
+    PAD_FRICTION,
+    PARK_Q,
+    ROBOT_LINK_ORDER,
+    T_WORLD_BASE,
+    TCP_FROM_FLANGE,
+    check_scene_state,
+    combined_pad_stiffness,
+    environment_urdf,
+    finger_joint_range,
+    fk,
+    flange_from_camera,
+    flange_from_tcp,
+    get_item,
+    ik,
+    invert,
+    item_urdf,
+    mat_from_quat,
+    observation_camera_pose,
+    per_point_stiffness,
+    quat_from_mat,
+    robot_urdf,
+    sample_drop_poses,
+    stiffness_image,
+)
+
+from ._config import PyBulletConfig
+
+__all__ = ["PyBulletBackend", "projection_matrix", "view_matrix"]
+
+_NEAR, _FAR = 0.05, 5.0
+_K_RIGID = 2.0e6  # N/m per point: pads against anything but an item
+_PAD_MASS = 0.08
+
+
+def projection_matrix(
+    K: CameraIntrinsics, near: float = _NEAR, far: float = _FAR, *, renderer: str = "tiny"
+) -> list[float]:
+    """OpenGL projection (column-major 16 floats) reproducing the pinhole ``K`` exactly: image
+    pixel (row v, column u) sees the ray through ``((u - cx) / fx, (v - cy) / fy, 1)``.
+
+    TinyRenderer samples pixel ``i`` at window coordinate ``i`` (rows flipped: output row ``r``
+    is window row ``H - 1 - r``); OpenGL samples at ``i + 0.5``. Verified against a ray-cast
+    box in the tests for ``"tiny"``.
+    """
+    W, H = K.width, K.height
+    ox, oy = (0.0, 1.0) if renderer == "tiny" else (0.5, 0.5)
+    P = np.zeros((4, 4))
+    P[0, 0] = 2 * K.fx / W
+    P[0, 2] = 1 - 2 * (K.cx + ox) / W
+    P[1, 1] = 2 * K.fy / H
+    P[1, 2] = 2 * (K.cy + oy) / H - 1
+    P[2, 2] = -(far + near) / (far - near)
+    P[2, 3] = -2 * far * near / (far - near)
+    P[3, 2] = -1.0
+    return P.T.reshape(-1).tolist()
+
+
+def view_matrix(T_world_cam: np.ndarray) -> list[float]:
+    """OpenGL view matrix (column-major) of an OpenCV camera pose (x right, y down, z forward)."""
+    T_gl = np.asarray(T_world_cam, dtype=np.float64) @ np.diag([1.0, -1.0, -1.0, 1.0])
+    return invert(T_gl).T.reshape(-1).tolist()
+
+
+def _pose(pos, quat) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = mat_from_quat(quat)
+    T[:3, 3] = pos
+    return T
+
+
+class PyBulletBackend:
+    """UR5 + Robotiq 2F-140 + wrist SR305 and catalog items in PyBullet (see module docs)."""
+
+    name = "pybullet"
+
+    def __init__(self, config: PyBulletConfig | None = None) -> None:
+        self.cfg = config or PyBulletConfig()
+        if self.cfg.renderer == "opengl" and not self.cfg.gui:
+            raise ValueError(
+                "backend 'pybullet': renderer 'opengl' needs gui: true (headless runs use renderer 'tiny')"
+            )
+        mode = pb.GUI if self.cfg.gui else pb.DIRECT
+        try:
+            self._p: Any = bullet_client.BulletClient(connection_mode=mode)
+        except Exception as e:  # pragma: no cover - depends on the display
+            raise ValueError(
+                f"backend 'pybullet': cannot start PyBullet ({'GUI' if self.cfg.gui else 'DIRECT'}): {e}"
+            ) from None
+        self._closed = False
+        self._robot: int | None = None
+        self._items: list[int] = []
+        self._names: list[str] = []
+        self._com: list[np.ndarray] = []
+        self._mode = "table"
+        self._seed = 0
+        self._q = HOME_Q.copy()
+        self._link: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ world building
+    def _build(self, mode: str) -> None:
+        p, cfg = self._p, self.cfg
+        p.resetSimulation()
+        p.setGravity(0, 0, -9.81)
+        p.setTimeStep(cfg.time_step)
+        p.setPhysicsEngineParameter(
+            numSolverIterations=cfg.solver_iterations, deterministicOverlappingPairs=1
+        )
+        env = p.loadURDF(str(environment_urdf(mode, cfg.cache_dir)), useFixedBase=True)
+        p.changeDynamics(env, -1, lateralFriction=ENV_FRICTION)
+        self._env = env
+        pos, quat = T_WORLD_BASE[:3, 3].tolist(), quat_from_mat(T_WORLD_BASE[:3, :3]).tolist()
+        self._robot = p.loadURDF(
+            str(robot_urdf(cfg.cache_dir)),
+            pos,
+            quat,
+            useFixedBase=True,
+            flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_INITIALIZE_SAT_FEATURES,
+        )
+        self._link = {n: i for i, n in enumerate(ROBOT_LINK_ORDER)}
+        self._arm = list(range(6))
+        self._fingers = [self._link["left_finger"], self._link["right_finger"]]
+        for j in self._fingers:
+            p.changeDynamics(self._robot, j, lateralFriction=PAD_FRICTION)
+            self._set_pad_stiffness(j, None)
+        self._items, self._names, self._com = [], [], []
+        self._mode = mode
+        self._set_arm(PARK_Q)
+        self._set_fingers(finger_joint_range()[1])
+
+    def _set_pad_stiffness(self, link: int, k_point: float | None) -> None:
+        K = _K_RIGID if k_point is None else float(k_point)
+        damping = 2.0 * math.sqrt(K * _PAD_MASS)
+        self._p.changeDynamics(self._robot, link, contactStiffness=K, contactDamping=damping)
+
+    def _set_arm(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        for i, j in enumerate(self._arm):
+            self._p.resetJointState(
+                self._robot, j, float(q[i]), 0.0 if qd is None else float(qd[i])
+            )
+        self._q = np.array(q, dtype=np.float64)
+
+    def _set_fingers(self, half_opening: float) -> None:
+        lo, hi = finger_joint_range()
+        h = float(np.clip(half_opening, lo, hi))
+        for j in self._fingers:
+            self._p.resetJointState(self._robot, j, h, 0.0)
+            self._p.setJointMotorControl2(
+                self._robot, j, pb.POSITION_CONTROL, targetPosition=h, force=GRIPPER.force_max
+            )
+
+    def _add_item(self, name: str, T_world_item: np.ndarray) -> None:
+        p = self._p
+        item = get_item(name)
+        com = item.mass_properties()[1]
+        bid = p.loadURDF(
+            str(item_urdf(name, self.cfg.cache_dir)),
+            flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_INITIALIZE_SAT_FEATURES,
+        )
+        p.changeDynamics(
+            bid, -1, lateralFriction=ITEM_FRICTION, rollingFriction=0.0005, spinningFriction=0.001
+        )
+        self._items.append(bid)
+        self._names.append(name)
+        self._com.append(com)
+        self._set_item_pose(len(self._items) - 1, T_world_item)
+
+    def _set_item_pose(self, i: int, T_world_item: np.ndarray) -> None:
+        T = np.asarray(T_world_item, dtype=np.float64)
+        pos = T[:3, :3] @ self._com[i] + T[:3, 3]
+        self._p.resetBasePositionAndOrientation(
+            self._items[i], pos.tolist(), quat_from_mat(T[:3, :3]).tolist()
+        )
+        self._p.resetBaseVelocity(self._items[i], [0, 0, 0], [0, 0, 0])
+
+    def _item_pose(self, i: int) -> np.ndarray:
+        pos, quat = self._p.getBasePositionAndOrientation(self._items[i])
+        T = _pose(pos, quat)
+        T[:3, 3] -= T[:3, :3] @ self._com[i]
+        return T
+
+    def _settle(self) -> int:
+        p, cfg = self._p, self.cfg
+        for step in range(cfg.settle_steps):
+            p.stepSimulation()
+            if step % 24 == 23 and step >= 47:
+                v = [p.getBaseVelocity(b) for b in self._items]
+                if all(
+                    np.linalg.norm(lin) < cfg.settle_velocity
+                    and np.linalg.norm(ang) < 10 * cfg.settle_velocity
+                    for lin, ang in v
+                ):
+                    return step + 1
+        return cfg.settle_steps
+
+    def _require_scene(self) -> None:
+        if self._closed:
+            raise ValueError("backend 'pybullet': already closed")
+        if self._robot is None:
+            raise ValueError("backend 'pybullet': call reset(scene) first")
+
+    # ------------------------------------------------------------------ Backend protocol
+    def reset(self, scene: SceneSpec | SceneState) -> SceneState:
+        """Build ``scene``: a :class:`SceneSpec` is drawn (seeded), dropped and settled; a
+        :class:`SceneState` is loaded at its saved poses as they are. Returns the state."""
+        if self._closed:
+            raise ValueError("backend 'pybullet': already closed")
+        if isinstance(scene, SceneState):
+            check_scene_state(scene)
+            self._build(scene.mode)
+            for it in scene.items:
+                self._add_item(it.name, it.pose)
+            self._seed = scene.seed
+            self._settled_steps = 0
+        elif isinstance(scene, SceneSpec):
+            poses = sample_drop_poses(scene)
+            self._build(scene.mode)
+            for it in poses:
+                self._add_item(it.name, it.pose)
+            self._seed = scene.seed
+            self._settled_steps = self._settle()
+        else:
+            raise TypeError(f"reset: expected SceneSpec or SceneState, got {type(scene).__name__}")
+        return self.state()
+
+    def state(self) -> SceneState:
+        """The current scene (item poses read from the simulation)."""
+        self._require_scene()
+        items = tuple(ItemPose(n, self._item_pose(i)) for i, n in enumerate(self._names))
+        return SceneState(mode=self._mode, items=items, seed=self._seed, backend=self.name)
+
+    def observation_pose(self) -> np.ndarray:
+        """Move the arm (IK, kinematically) so the wrist camera looks straight down from
+        ``observation_height`` above the workspace centre; returns T_world_cam (4, 4)."""
+        self._require_scene()
+        T_cam = observation_camera_pose(height=self.cfg.observation_height)
+        q = ik(flange_from_camera(T_cam), HOME_Q, base=T_WORLD_BASE)
+        self._set_arm(q)
+        self._set_fingers(finger_joint_range()[1])
+        return fk(q, base=T_WORLD_BASE) @ CAMERA_FROM_FLANGE
+
+    def render(self, intrinsics: CameraIntrinsics, T_world_cam: np.ndarray) -> RenderOutput:
+        """Ideal render with TinyRenderer: RGB (H, W, 3) uint8, metric depth (H, W) float32 (NaN
+        beyond the far plane), segmentation (item i -> i + 1, 0 otherwise) and ground-truth
+        stiffness from :func:`gentlegrasp.world.stiffness_image`."""
+        self._require_scene()
+        K = intrinsics
+        T = np.asarray(T_world_cam, dtype=np.float64)
+        renderer = (
+            pb.ER_TINY_RENDERER if self.cfg.renderer == "tiny" else pb.ER_BULLET_HARDWARE_OPENGL
+        )
+        _, _, rgba, zbuf, seg = self._p.getCameraImage(
+            K.width,
+            K.height,
+            view_matrix(T),
+            projection_matrix(K, renderer=self.cfg.renderer),
+            shadow=0,
+            lightDirection=[0.3, -0.2, 1.0],
+            renderer=renderer,
+        )
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(K.height, K.width, 4)
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(K.height, K.width)
+        seg = np.asarray(seg, dtype=np.int64).reshape(K.height, K.width)
+        depth = _FAR * _NEAR / (_FAR - (_FAR - _NEAR) * zbuf)
+        depth[zbuf >= 1.0 - 1e-7] = np.nan
+        labels = np.zeros((K.height, K.width), np.int32)
+        for i, bid in enumerate(self._items):
+            labels[seg == bid] = i + 1
+        depth = depth.astype(np.float32)
+        stiff = stiffness_image(depth, labels, K, T, list(self.state().items))
+        return RenderOutput(np.ascontiguousarray(rgba[..., :3]), depth, labels, stiff)
+
+    # ------------------------------------------------------------------ grasping
+    def _opening(self) -> float:
+        return float(sum(self._p.getJointState(self._robot, j)[0] for j in self._fingers))
+
+    def _pad_contacts(self, link: int) -> list[tuple[int, float, np.ndarray]]:
+        """(item index, penetration depth m, point on the item (world)) of a pad's contacts."""
+        out = []
+        for c in self._p.getContactPoints(bodyA=self._robot, linkIndexA=link):
+            if c[1] == self._robot and c[3] == link:
+                other, pt = c[2], c[6]
+            else:
+                other, pt = c[1], c[5]
+            if other in self._items:
+                out.append((self._items.index(other), -float(c[8]), np.asarray(pt)))
+        return out
+
+    def _pad_score(self, contacts) -> tuple[float, float]:
+        """(stiffness k N/m, mean score) of a pad's contacts from the items' fields."""
+        scores, depths = [], []
+        for i, d, pt in contacts:
+            T = self._item_pose(i)
+            local = invert(T)[:3, :3] @ pt + invert(T)[:3, 3]
+            scores.append(float(get_item(self._names[i]).stiffness_at(local[None])[0]))
+            depths.append(d)
+        return combined_pad_stiffness(np.array(scores), np.array(depths)), float(np.mean(scores))
+
+    def _update_compliance(self) -> list[tuple[float, float, int] | None]:
+        info: list[tuple[float, float, int] | None] = []
+        for link in self._fingers:
+            cs = self._pad_contacts(link)
+            if not cs:
+                self._set_pad_stiffness(link, None)
+                info.append(None)
+                continue
+            k_pad, s = self._pad_score(cs)
+            self._set_pad_stiffness(
+                link, per_point_stiffness(k_pad, np.array([d for _, d, _ in cs]))
+            )
+            info.append((k_pad, s, len(cs)))
+        return info
+
+    def _hold_arm(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Kinematic arm: joints reset to ``q`` and driven at ``qd`` (rad/s) by stiff velocity
+        motors for the coming step, so the pads carry the arm's velocity into friction."""
+        self._set_arm(q, qd)
+        vel = [0.0] * 6 if qd is None else [float(v) for v in qd]
+        self._p.setJointMotorControlArray(
+            self._robot, self._arm, pb.VELOCITY_CONTROL, targetVelocities=vel, forces=[1.0e4] * 6
+        )
+
+    def _move_arm(self, qs: list[np.ndarray]) -> None:
+        dt = self.cfg.time_step
+        prev = self._q
+        for q in qs:
+            self._hold_arm(q, (q - prev) / dt)
+            self._update_compliance()
+            self._p.stepSimulation()
+            prev = q
+        self._hold_arm(prev)
+
+    def _cartesian_path(
+        self, T0: np.ndarray, T1: np.ndarray, steps: int, q0: np.ndarray
+    ) -> list[np.ndarray]:
+        qs, q = [], q0
+        for k in range(1, steps + 1):
+            a = 0.5 - 0.5 * math.cos(math.pi * k / steps)  # smooth start and stop
+            T = T1.copy()
+            T[:3, 3] = (1 - a) * T0[:3, 3] + a * T1[:3, 3]
+            q = ik(flange_from_tcp(T), q, base=T_WORLD_BASE)
+            qs.append(q)
+        return qs
+
+    def _close_at_force(self, force: float) -> dict[str, Any]:
+        """Close both fingers at constant ``force`` until they stop; returns measurements."""
+        p = self._p
+        l_c = None
+        contact_info = None
+        still = 0
+        held: int | None = None
+        steps = 0
+        for steps in range(1, self.cfg.close_steps + 1):  # noqa: B007 - reported below
+            for j in self._fingers:
+                p.setJointMotorControl2(
+                    self._robot, j, pb.VELOCITY_CONTROL, targetVelocity=-CLOSE_SPEED, force=force
+                )
+            self._hold_arm(self._q)
+            info = self._update_compliance()
+            before = self._opening()
+            p.stepSimulation()
+            cs = [self._pad_contacts(j) for j in self._fingers]
+            if l_c is None and cs[0] and cs[1]:
+                # contacts were found at the start of the step (opening ``before``): the surface
+                # width there is the opening plus the penetration (or minus the gap) of each pad
+                l_c = before + max(d for _, d, _ in cs[0]) + max(d for _, d, _ in cs[1])
+                held = cs[0][0][0]
+            vel = max(abs(p.getJointState(self._robot, j)[1]) for j in self._fingers)
+            if l_c is not None:
+                contact_info = info if all(x is not None for x in info) else contact_info
+                still = still + 1 if vel < 2e-4 else 0
+                if still >= 30:
+                    break
+            elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
+                break  # closed on nothing
+        depths = [max((d for _, d, _ in self._pad_contacts(j)), default=0.0) for j in self._fingers]
+        out: dict[str, Any] = {
+            "close_steps": steps,
+            "l_c": l_c,
+            "l_g": self._opening() if l_c is not None else None,
+            "item": held,
+            "pad_depth_m": depths,
+        }
+        if contact_info is not None:
+            out["pad_k_n_per_m"] = [ci[0] for ci in contact_info]
+            out["pad_scores"] = [ci[1] for ci in contact_info]
+            out["pad_contact_points"] = [ci[2] for ci in contact_info]
+            out["predicted_closure_m"] = sum(force / ci[0] for ci in contact_info)
+        return out
+
+    def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:
+        """Approach ``grasp.pose_world`` from above (kinematic arm), open to ``grasp.opening``,
+        close at constant ``force`` (N), measure l_c (opening at first contact of both pads)
+        and l_g (opening after closing), lift by ``lift_height`` and report."""
+        self._require_scene()
+        F = GRIPPER.check_force(force)
+        if grasp.pose_world is None:
+            raise ValueError("execute: grasp.pose_world is None (the scorer must give world poses)")
+        T_tcp = np.asarray(grasp.pose_world, dtype=np.float64)
+        half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
+        T_pre = T_tcp.copy()
+        T_pre[:3, 3] -= APPROACH_DISTANCE * T_tcp[:3, 2]
+        try:
+            q_pre = ik(flange_from_tcp(T_pre), self._q, base=T_WORLD_BASE)
+            descend = self._cartesian_path(T_pre, T_tcp, 48, q_pre)
+        except ValueError as e:
+            return GraspOutcome(False, None, None, None, F, {"reason": f"unreachable: {e}"})
+        self._set_arm(q_pre)
+        self._set_fingers(half)
+        self._move_arm(descend)
+        m = self._close_at_force(F)
+        z0 = [self._item_pose(i)[2, 3] for i in range(len(self._items))]
+        T_up = T_tcp.copy()
+        T_up[2, 3] += self.cfg.lift_height
+        success, lifted = False, None
+        try:
+            lift = self._cartesian_path(
+                T_tcp, T_up, max(2, int(0.75 / self.cfg.time_step)), self._q
+            )
+        except ValueError:
+            lift = []
+            m["reason"] = "lift out of reach"
+        if lift and m["l_c"] is not None:
+            for j in self._fingers:
+                self._p.setJointMotorControl2(
+                    self._robot, j, pb.VELOCITY_CONTROL, targetVelocity=-CLOSE_SPEED, force=F
+                )
+            self._move_arm(lift)
+            for _ in range(int(0.25 / self.cfg.time_step)):
+                self._hold_arm(self._q)
+                self._update_compliance()
+                self._p.stepSimulation()
+            for i in range(len(self._items)):
+                rise = self._item_pose(i)[2, 3] - z0[i]
+                touching = all(any(c[0] == i for c in self._pad_contacts(j)) for j in self._fingers)
+                if touching and rise > 0.5 * self.cfg.lift_height:
+                    success, lifted = True, i
+                    break
+        if m["l_c"] is None:
+            m.setdefault("reason", "no contact")
+        elif not success:
+            m.setdefault("reason", "dropped or not lifted")
+        l_c, l_g = m.pop("l_c"), m.pop("l_g")
+        if lifted is not None:
+            m["lifted_name"] = self._names[lifted]
+        m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
+        return GraspOutcome(success, lifted, l_c, l_g, F, m)
+
+    def press_pad(self, item: int, *, force: float, steps: int = 240) -> dict[str, float]:
+        """Calibration helper: with the fingers already around ``item``, close at ``force`` and
+        report the measured closure (l_c - l_g) and the compliance law's prediction."""
+        self._require_scene()
+        m = self._close_at_force(GRIPPER.check_force(force))
+        if m["l_c"] is None:
+            raise ValueError("press_pad: the pads did not touch the item")
+        return {
+            "closure_m": m["l_c"] - m["l_g"],
+            "predicted_m": m.get("predicted_closure_m", float("nan")),
+            "scores": m.get("pad_scores"),
+            "k": m.get("pad_k_n_per_m"),
+        }
+
+    def close(self) -> None:
+        """Disconnect from PyBullet (idempotent)."""
+        if not self._closed:
+            with contextlib.suppress(Exception):  # already gone
+                self._p.disconnect()
+            self._closed = True
+
+    def __enter__(self) -> PyBulletBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        with contextlib.suppress(Exception):
+            self.close()
