@@ -209,8 +209,7 @@ def test_soft_wall_deforms_more_than_cap_region(backend):
         s = it.stiffness_at([[it.shape.radius, 0, z_local]])[0]
         assert out.info["pad_scores"] == pytest.approx([s, s])
         closure = out.l_c - out.l_g
-        # polygonal hull (24-gon) of a cylinder: within 20 % of 2 F / k
-        assert closure == pytest.approx(2 * 62.5 / k_of_score(s), rel=0.2)
+        assert closure == pytest.approx(2 * 62.5 / k_of_score(s), rel=0.15)
     assert res["water_bottle"].deformation_rate > 3 * res["vitamin_bottle"].deformation_rate
 
 

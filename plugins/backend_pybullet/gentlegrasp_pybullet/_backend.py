@@ -15,8 +15,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pybullet as pb
-from pybullet_utils import bullet_client
 
 from gentlegrasp.types import (
     CameraIntrinsics,
@@ -61,6 +59,11 @@ from gentlegrasp.world import (
 )
 
 from ._config import PyBulletConfig
+from ._quiet import quiet_c_output
+
+with quiet_c_output():
+    import pybullet as pb
+    from pybullet_utils import bullet_client
 
 __all__ = ["PyBulletBackend", "projection_matrix", "view_matrix"]
 
@@ -118,7 +121,8 @@ class PyBulletBackend:
             )
         mode = pb.GUI if self.cfg.gui else pb.DIRECT
         try:
-            self._p: Any = bullet_client.BulletClient(connection_mode=mode)
+            with quiet_c_output():
+                self._p: Any = bullet_client.BulletClient(connection_mode=mode)
         except Exception as e:  # pragma: no cover - depends on the display
             raise ValueError(
                 f"backend 'pybullet': cannot start PyBullet ({'GUI' if self.cfg.gui else 'DIRECT'}): {e}"
@@ -384,6 +388,7 @@ class PyBulletBackend:
         l_c = None
         contact_info = None
         still = 0
+        history: list[float] = []
         held: int | None = None
         steps = 0
         for steps in range(1, self.cfg.close_steps + 1):  # noqa: B007 - reported below
@@ -401,11 +406,14 @@ class PyBulletBackend:
                 # width there is the opening plus the penetration (or minus the gap) of each pad
                 l_c = before + max(d for _, d, _ in cs[0]) + max(d for _, d, _ in cs[1])
                 held = cs[0][0][0]
-            vel = max(abs(p.getJointState(self._robot, j)[1]) for j in self._fingers)
+            history.append(self._opening())
             if l_c is not None:
                 contact_info = info if all(x is not None for x in info) else contact_info
-                still = still + 1 if vel < 2e-4 else 0
-                if still >= 30:
+                # at rest: the opening moved less than 20 um over the last 30 steps
+                still = (
+                    still + 1 if len(history) > 30 and abs(history[-1] - history[-31]) < 2e-5 else 0
+                )
+                if still >= 10:
                     break
             elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
                 break  # closed on nothing
