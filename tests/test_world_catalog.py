@@ -77,6 +77,10 @@ def test_item_sizes_masses_and_mesh(name):
     assert len(cm.vertices) < len(it.mesh().vertices)
     np.testing.assert_allclose(cm.vertices.max(0) - cm.vertices.min(0), it.extents, atol=5e-4)
     assert cm.mass_properties()[0] == pytest.approx(vol, rel=0.03)
+    pieces = it.collision_meshes()
+    allv = np.concatenate([p.vertices for p in pieces])
+    np.testing.assert_allclose(allv.max(0) - allv.min(0), it.extents, atol=5e-4)
+    assert sum(p.mass_properties()[0] for p in pieces) == pytest.approx(vol, rel=0.05)
     # parts cover the whole surface
     assert sum(len(p.mesh.faces) for p in it.parts()) == len(it.mesh().faces)
 
@@ -154,8 +158,13 @@ def test_unknown_item_did_you_mean():
 def test_obj_files(tmp_path):
     it = get_item("tea_box")
     files = it.write_meshes(tmp_path)
-    assert set(files) == {"collision", "body", "label"}
-    text = files["collision"].read_text().splitlines()
+    assert set(files) == {"collision_0", "body", "label"}
+    assert list(get_item("water_bottle").write_meshes(tmp_path))[:3] == [
+        "collision_0",
+        "collision_1",
+        "collision_2",
+    ]
+    text = files["collision_0"].read_text().splitlines()
     nv = sum(1 for ln in text if ln.startswith("v "))
     nf = sum(1 for ln in text if ln.startswith("f "))
     assert (nv, nf) == (len(it.collision_mesh().vertices), len(it.collision_mesh().faces))

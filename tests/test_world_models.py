@@ -142,7 +142,7 @@ def test_items_agree_between_simulators(tmp_path, pb, name):
     lo, hi = pybullet.getAABB(bid, physicsClientId=pb)
     ext_pb = np.array(hi) - np.array(lo)
     np.testing.assert_allclose(ext_pb, it.extents, atol=0.01)  # PyBullet adds a small margin
-    g = m.geom("item_0_collision")
+    g = m.geom("item_0_collision_0")
     assert m.mesh_vertnum[g.dataid[0]] > 50
 
 

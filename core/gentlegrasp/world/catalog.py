@@ -451,9 +451,9 @@ class Item:
         return self._cache["mesh"]
 
     def collision_mesh(self) -> TriMesh:
-        """A coarser closed mesh of the same shape for collision (both simulators use its convex
-        hull): 24-gon bottle sections without the subdividing rings, boxes without inner grid
-        lines. Its vertices lie on the rendered surface (within 0.5 mm)."""
+        """A coarser closed mesh of the whole shape (24-gon bottle sections, boxes without inner
+        grid lines; vertices on the rendered surface within 0.5 mm). Physics uses the convex
+        pieces of :meth:`collision_meshes` instead (a bottle's hull would fill its neck)."""
         if "cmesh" not in self._cache:
             if isinstance(self.shape, BottleShape):
                 m = _lathe(self.shape.profile(None, coarse=True), 24, self.shape.oval)
@@ -461,6 +461,36 @@ class Item:
                 m = _rounded_box(self.shape.size, self.shape.bevel, {}, spacing=None)
             self._cache["cmesh"] = m
         return self._cache["cmesh"]
+
+    def collision_meshes(self) -> list[TriMesh]:
+        """Convex pieces for physics (each simulator takes each piece's convex hull; the item is
+        their union): a box is one piece; a bottle is body + shoulder, neck and cap, so the
+        fingers meet the real neck and cap instead of the hull spanning shoulder to cap."""
+        if "cpieces" not in self._cache:
+            sh = self.shape
+            if isinstance(sh, BottleShape):
+                body = [p for p in sh.profile(None, coarse=True) if p[1] <= sh.z_neck + 1e-9]
+                body.append((0.0, sh.z_neck))
+                ov = min(0.002, sh.shoulder_height / 4)
+                neck = [
+                    (0.0, sh.z_neck - ov),
+                    (sh.neck_radius, sh.z_neck - ov),
+                    (sh.neck_radius, sh.z_cap),
+                    (0.0, sh.z_cap),
+                ]
+                cf = min(0.002, sh.cap_height / 4)
+                cap = [
+                    (0.0, sh.z_cap),
+                    (sh.cap_radius, sh.z_cap),
+                    (sh.cap_radius, sh.height - cf),
+                    (sh.cap_radius - cf, sh.height),
+                    (0.0, sh.height),
+                ]
+                pieces = [_lathe(prof, 24, sh.oval) for prof in (body, neck, cap)]
+            else:
+                pieces = [self.collision_mesh()]
+            self._cache["cpieces"] = pieces
+        return self._cache["cpieces"]
 
     def parts(self) -> list[MeshPart]:
         """Coloured rendering parts (body, label, cap) covering the mesh."""
@@ -573,13 +603,16 @@ class Item:
 
     # ---- files
     def write_meshes(self, cache_dir: str | Path | None = None) -> dict[str, Path]:
-        """Write the collision mesh (``"collision"``, :meth:`collision_mesh`) and the rendering parts as OBJ files under
-        ``cache_dir`` (default :func:`world_cache_dir`); returns {part name: path}. Files are
-        reused when present (names carry a hash of the item's definition)."""
+        """Write the convex collision pieces (``"collision_0"``, ``"collision_1"``, ...:
+        :meth:`collision_meshes`) and the rendering parts (``"body"``, ``"label"``, ``"cap"``:
+        :meth:`parts`) as OBJ files under ``cache_dir`` (default :func:`world_cache_dir`);
+        returns {name: path}, collision pieces first. Files are reused when present (names carry
+        a hash of the item's definition)."""
         d = world_cache_dir(cache_dir) / "items"
         tag = self.digest()
         out: dict[str, Path] = {}
-        meshes = [("collision", self.collision_mesh())] + [(p.name, p.mesh) for p in self.parts()]
+        meshes = [(f"collision_{k}", m) for k, m in enumerate(self.collision_meshes())]
+        meshes += [(p.name, p.mesh) for p in self.parts()]
         for part, mesh in meshes:
             path = d / f"{self.name}-{part}-{tag}.obj"
             if not path.is_file():

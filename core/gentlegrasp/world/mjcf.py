@@ -7,8 +7,8 @@ the URDF files of :mod:`gentlegrasp.world.urdf`. Names a backend can rely on:
   ``right_finger_joint`` (slides, value = half opening in m);
 * bodies ``base_link`` .. ``wrist_3_link``, ``gripper_base``, ``left_finger``, ``right_finger``,
   ``item_0`` .. ``item_{n-1}`` (free joints ``item_{i}_joint``);
-* geoms ``left_pad`` / ``right_pad`` (finger pads), ``item_{i}_collision`` (the item's convex
-  hull, ``group`` 3) and visual geoms ``item_{i}_{part}`` (``group`` 2, no contacts); table and bin
+* geoms ``left_pad`` / ``right_pad`` (finger pads), ``item_{i}_collision_{k}`` (the item's
+  convex collision pieces, :meth:`Item.collision_meshes`, ``group`` 3, mass from ``<inertial>``) and visual geoms ``item_{i}_{part}`` (``group`` 2, no contacts); table and bin
   geoms ``table``, ``bin_floor``, ``bin_wall_*``;
 * sites ``flange``, ``tcp``; camera ``sr305`` (MuJoCo cameras look along -z with y up, so its
   frame is the OpenCV camera frame rotated by pi about x);
@@ -128,8 +128,13 @@ def item_mjcf_parts(
         f'<body name="item_{index}" {_posquat(T)}>',
         f'<freejoint name="item_{index}_joint"/>',
         f'<inertial pos="{_f(com)}" mass="{mass:.9g}" fullinertia="{full}"/>',
-        f'<geom name="item_{index}_collision" type="mesh" mesh="{item.name}_collision" group="3" rgba="1 1 1 0"/>',
     ]
+    for key in files:
+        if key.startswith("collision_"):
+            body.append(
+                f'<geom name="item_{index}_{key}" type="mesh" mesh="{item.name}_{key}" group="3" '
+                'rgba="1 1 1 0" mass="0"/>'
+            )
     for part in item.parts():
         body.append(
             f'<geom name="item_{index}_{part.name}" type="mesh" mesh="{item.name}_{part.name}" '

@@ -3,8 +3,8 @@
 The robot file reproduces :mod:`gentlegrasp.world.robot` joint by joint (joint origins =
 :data:`~gentlegrasp.world.robot.JOINT_ORIGINS`, axes = local z), so PyBullet's link poses equal
 :func:`~gentlegrasp.world.robot.fk`. Item files reference the OBJ meshes written by
-:meth:`Item.write_meshes` (collision = the closed mesh, which PyBullet turns into its convex
-hull, as MuJoCo does). Every file goes to :func:`~gentlegrasp.world.catalog.world_cache_dir`
+:meth:`Item.write_meshes` (collision = the convex pieces of :meth:`Item.collision_meshes`, one
+``<collision>`` each; PyBullet and MuJoCo both use each piece's convex hull). Every file goes to :func:`~gentlegrasp.world.catalog.world_cache_dir`
 (or a ``cache_dir`` you pass), is written atomically and named by a hash of its content.
 """
 
@@ -167,7 +167,7 @@ def item_urdf(name: str, cache_dir: str | Path | None = None) -> Path:
     """Write the URDF of catalog item ``name`` (meshes alongside); returns its path.
 
     One link ``item``: inertial from :meth:`Item.mass_properties`, one coloured visual per
-    :meth:`Item.parts` entry, the closed mesh as collision (convex hull in PyBullet).
+    :meth:`Item.parts` entry, one collision per convex piece of :meth:`Item.collision_meshes`.
     """
     item = get_item(name)
     files = item.write_meshes(cache_dir)
@@ -184,10 +184,12 @@ def item_urdf(name: str, cache_dir: str | Path | None = None) -> Path:
             f'scale="1 1 1"/></geometry><material name="{item.name}_{part.name}"><color rgba="{_rgba(part.rgba)}"/>'
             "</material></visual>"
         )
-    out.append(
-        f'<collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename={quoteattr(str(files["collision"]))} '
-        'scale="1 1 1"/></geometry></collision>'
-    )
+    for key, path in files.items():
+        if key.startswith("collision_"):
+            out.append(
+                f'<collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename={quoteattr(str(path))} '
+                'scale="1 1 1"/></geometry></collision>'
+            )
     out += ["</link>", "</robot>"]
     return _write(cache_dir, item.name, "\n".join(out) + "\n")
 
