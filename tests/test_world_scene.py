@@ -159,3 +159,19 @@ def test_ground_truth_bad_inputs():
         stiffness_image(d, seg, K, observation_camera_pose(), [ItemPose("tea_box", np.eye(4))])
     with pytest.raises(ValueError, match="expected shape"):
         stiffness_image(d[:3], seg, K, observation_camera_pose(), [])
+
+
+def test_item_in_bin_and_redrop():
+    from gentlegrasp.world import item_in_bin, sample_redrop_pose
+
+    inside = make_pose(t=(0.0, 0.0, BIN.floor_z))
+    assert item_in_bin("tea_box", inside)
+    assert not item_in_bin("tea_box", make_pose(t=(0.4, 0.0, 0.0)))  # on the table next to it
+    assert not item_in_bin("tea_box", make_pose(t=(0.0, 0.0, -0.05)))  # under the floor
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        T = sample_redrop_pose("water_bottle", rng)
+        V = get_item("water_bottle").mesh().vertices @ T[:3, :3].T + T[:3, 3]
+        assert V[:, 2].min() == pytest.approx(BIN.height + 0.1)
+        c = (V.max(0) + V.min(0)) / 2
+        assert abs(c[0]) <= BIN.inner[0] / 4 + 1e-9 and abs(c[1]) <= BIN.inner[1] / 4 + 1e-9

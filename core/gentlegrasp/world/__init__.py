@@ -101,10 +101,12 @@ from .scene import (
     BinSpec,
     TableSpec,
     check_scene_state,
+    item_in_bin,
     load_scene,
     observation_camera_pose,
     resolve_items,
     sample_drop_poses,
+    sample_redrop_pose,
     save_scene,
 )
 from .transforms import invert, make_pose, mat_from_quat, quat_from_mat, quat_wxyz, transform_points
@@ -171,6 +173,7 @@ __all__ = [
     "ik",
     "ik_analytic",
     "invert",
+    "item_in_bin",
     "item_mjcf_parts",
     "item_names",
     "item_urdf",
@@ -187,6 +190,7 @@ __all__ = [
     "robot_mjcf_body",
     "robot_urdf",
     "sample_drop_poses",
+    "sample_redrop_pose",
     "save_scene",
     "scene_mjcf",
     "score_of_k",

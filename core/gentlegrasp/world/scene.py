@@ -28,10 +28,12 @@ __all__ = [
     "BinSpec",
     "TableSpec",
     "check_scene_state",
+    "item_in_bin",
     "load_scene",
     "observation_camera_pose",
     "resolve_items",
     "sample_drop_poses",
+    "sample_redrop_pose",
     "save_scene",
 ]
 
@@ -176,6 +178,31 @@ def sample_drop_poses(spec: SceneSpec, rng: np.random.Generator | None = None) -
             z += (hi - lo)[2] + 0.01
             poses.append(ItemPose(name, T))
     return poses
+
+
+def item_in_bin(name: str, pose: np.ndarray, *, tol: float = 0.005) -> bool:
+    """Whether item ``name`` at ``pose`` (4, 4) lies in the bin: its bounding-box centre over
+    the inner floor and no vertex below the floor by more than ``tol`` m."""
+    V = get_item(name).mesh().vertices @ pose[:3, :3].T + pose[:3, 3]
+    c = (V.max(0) + V.min(0)) / 2
+    ix, iy = BIN.inner
+    return bool(abs(c[0]) < ix / 2 and abs(c[1]) < iy / 2 and V[:, 2].min() > BIN.floor_z - tol)
+
+
+def sample_redrop_pose(
+    name: str, rng: np.random.Generator, *, z: float | None = None
+) -> np.ndarray:
+    """A new drop pose (4, 4) for an item that fell out of the bin: random orientation, x/y
+    within the central half of the bin, lowest point at ``z`` (default 0.1 m above the rim)."""
+    item = get_item(name)
+    R = random_rotation(rng)
+    V = item.mesh().vertices @ R.T
+    lo, hi = V.min(0), V.max(0)
+    ix, iy = BIN.inner
+    x, y = rng.uniform(-ix / 4, ix / 4), rng.uniform(-iy / 4, iy / 4)
+    c = (lo + hi) / 2
+    z0 = BIN.height + 0.1 if z is None else z
+    return make_pose(R, (x - c[0], y - c[1], z0 - lo[2]))
 
 
 def check_scene_state(state: SceneState, *, source: str = "scene") -> SceneState:

@@ -48,6 +48,7 @@ from gentlegrasp.world import (
     get_item,
     ik,
     invert,
+    item_in_bin,
     item_urdf,
     mat_from_quat,
     observation_camera_pose,
@@ -55,6 +56,7 @@ from gentlegrasp.world import (
     quat_from_mat,
     robot_urdf,
     sample_drop_poses,
+    sample_redrop_pose,
     stiffness_image,
 )
 
@@ -233,6 +235,22 @@ class PyBulletBackend:
                     return step + 1
         return cfg.settle_steps
 
+    def _redrop_strays(self, rng: np.random.Generator, tries: int = 3) -> None:
+        """Drop items that bounced out of the bin again (seeded); remove those still outside."""
+        for _ in range(tries):
+            out = [i for i, n in enumerate(self._names) if not item_in_bin(n, self._item_pose(i))]
+            if not out:
+                return
+            for i in out:
+                self._set_item_pose(i, sample_redrop_pose(self._names[i], rng))
+            self._settled_steps += self._settle()
+        for i in sorted(
+            (i for i, n in enumerate(self._names) if not item_in_bin(n, self._item_pose(i))),
+            reverse=True,
+        ):
+            self._p.removeBody(self._items[i])
+            del self._items[i], self._names[i], self._com[i]
+
     def _require_scene(self) -> None:
         if self._closed:
             raise ValueError("backend 'pybullet': already closed")
@@ -253,12 +271,15 @@ class PyBulletBackend:
             self._seed = scene.seed
             self._settled_steps = 0
         elif isinstance(scene, SceneSpec):
-            poses = sample_drop_poses(scene)
+            rng = np.random.default_rng(scene.seed)
+            poses = sample_drop_poses(scene, rng)
             self._build(scene.mode)
             for it in poses:
                 self._add_item(it.name, it.pose)
             self._seed = scene.seed
             self._settled_steps = self._settle()
+            if scene.mode == "bin":
+                self._redrop_strays(rng)
         else:
             raise TypeError(f"reset: expected SceneSpec or SceneState, got {type(scene).__name__}")
         return self.state()
