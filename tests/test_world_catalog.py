@@ -112,7 +112,7 @@ def test_stiffness_field_is_inhomogeneous_and_follows_the_rules():
     wall = b.stiffness_at([[sh.radius, 0, 0.08]])[0]
     bottom = b.stiffness_at([[0.0, 0, 0.0]])[0]
     assert cap == 1.0 and neck >= 0.8 and bottom >= 0.7 and wall <= 0.3
-    assert len(set(b.stiffness_at(b.mesh().vertices))) >= 5
+    assert len(set(b.stiffness_at(b.mesh().sample_surface(5000, 0)))) >= 5
     box = get_item("tissue_box")
     sx, sy, sz = box.shape.size
     centre = box.stiffness_at([[0, -sy / 2, sz / 2]])[0]
@@ -130,7 +130,7 @@ def test_appearance_does_not_encode_stiffness():
     # each coloured part spans several stiffness tones, and equal tones appear in several colours
     for it in CATALOG.values():
         body = next(p for p in it.parts() if p.name == "body")
-        tones = set(it.stiffness_at(body.mesh.vertices))
+        tones = set(it.stiffness_at(body.mesh.sample_surface(4000, 1)))
         assert len(tones) >= 2, it.name
     colours = {tuple(get_item(n).appearance.body) for n in CATALOG}
     assert len(colours) >= 15
@@ -172,6 +172,17 @@ def test_obj_files(tmp_path):
     assert it.write_meshes(tmp_path) == files
     p = write_obj(tmp_path / "x.obj", it.mesh())
     assert p.read_text().startswith("# gentlegrasp")
+
+
+def test_surface_samples_lie_on_the_mesh():
+    it = get_item("tea_box")
+    p = it.mesh().sample_surface(2000, 3)
+    h = np.array(it.shape.size) / 2
+    q = np.abs(p - [0, 0, h[2]])
+    # every point is on some face plane (within the 2 mm bevel band)
+    assert np.all(np.min(h - q, axis=1) < 2.1e-3)
+    lo, hi = it.stiffness_range()
+    assert lo <= 0.5 and hi >= 0.8
 
 
 def test_box_shape_field_symmetry():

@@ -116,6 +116,18 @@ class TriMesh:
         n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
 
+    def sample_surface(self, n: int, rng: np.random.Generator | int = 0) -> np.ndarray:
+        """(n, 3) points drawn uniformly (by area) on the surface."""
+        rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+        v = self.vertices[self.faces]
+        area = np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+        f = rng.choice(len(area), size=n, p=area / area.sum())
+        a, b = rng.random((2, n))
+        flip = a + b > 1
+        a[flip], b[flip] = 1 - a[flip], 1 - b[flip]
+        t = v[f]
+        return t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
+
     def vertex_normals(self) -> np.ndarray:
         """(V, 3) area-weighted unit vertex normals."""
         v = self.vertices[self.faces]
@@ -538,8 +550,9 @@ class Item:
         return hardness_to_score(self.hardness_at(points_local))
 
     def stiffness_range(self) -> tuple[float, float]:
-        """(min, max) score over the mesh vertices."""
-        s = self.stiffness_at(self.mesh().vertices)
+        """(min, max) score over 20000 surface points (seeded) and the mesh vertices."""
+        pts = np.concatenate([self.mesh().sample_surface(20000, 0), self.mesh().vertices])
+        s = self.stiffness_at(pts)
         return float(s.min()), float(s.max())
 
     # ---- placement
