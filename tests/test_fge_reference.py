@@ -111,6 +111,22 @@ def ref_gauss(sigma: float) -> tuple[list[int], int]:
     return w, sum(w) ** 2
 
 
+def ref_box3(sigma: float) -> tuple[list[int], int]:
+    """Three odd boxes wl / wl + 2 whose variances (w^2 - 1) / 12 add up closest to sigma^2."""
+    wl = max(1, math.floor(math.sqrt(4 * sigma * sigma + 1)))
+    wl -= wl % 2 == 0
+    best = None
+    for m in range(4):
+        widths = [wl] * m + [wl + 2] * (3 - m)
+        err = abs(math.sqrt(sum((w * w - 1) / 12 for w in widths)) - sigma)
+        if best is None or err < best[0]:
+            best = (err, widths)
+    k = [1]
+    for w in best[1]:
+        k = [sum(k[i - j] for j in range(w) if 0 <= i - j < len(k)) for i in range(len(k) + w - 1)]
+    return k, sum(k) ** 2
+
+
 def ref_maps(
     contact,
     collision,
@@ -125,6 +141,7 @@ def ref_maps(
     min_contact=1,
     outside_collision=True,
     slip=None,
+    smoothing="gaussian",
 ):
     """Per orientation: dict (li, lj) -> (score or -1, A_t, A_c) over every lattice point that
     samples a pixel inside the image."""
@@ -177,7 +194,7 @@ def ref_maps(
                 cells[(li, lj)] = [ok, At, Ac, extra]
         scores = {}
         if kind == "graspability":
-            w, norm = ref_gauss(sigma)
+            w, norm = ref_gauss(sigma) if smoothing == "gaussian" else ref_box3(sigma)
             R = len(w) // 2
             for (li, lj), (ok, At, Ac, _) in cells.items():
                 if not ok:
@@ -228,6 +245,8 @@ CASES = [
     ("graspability", "box", 30, 34, 6, (6, 1, 1), 1.5, 0.0, "collision"),
     ("graspability", "cylinder", 32, 28, 8, (7, 1, 2), 2.0, 0.0, "free"),
     ("graspability", "clutter", 34, 34, 4, (7, 2, 1), 1.2, 0.03, "collision"),
+    ("box3", "box", 32, 30, 6, (6, 1, 1), 2.3, 0.0, "collision"),
+    ("box3", "clutter", 34, 34, 5, (7, 2, 1), 1.7, 0.02, "free"),
     ("g_st", "box", 30, 30, 6, (6, 1, 1), 1.0, 0.0, "collision"),
     ("g_st", "clutter", 32, 34, 5, (7, 1, 2), 1.0, 0.02, "free"),
     ("mean_stiffness", "cylinder", 30, 32, 6, (6, 2, 1), 1.0, 0.0, "collision"),
@@ -238,6 +257,8 @@ CASES = [
 @pytest.mark.parametrize("case", CASES, ids=[f"{c[0]}-{c[1]}" for c in CASES])
 def test_maps_and_best_match_bruteforce(case):
     kind, scene, H, W, K, (h, g, t), sigma, holes, outside = case
+    smoothing = "box3" if kind == "box3" else "gaussian"
+    kind = "graspability" if kind == "box3" else kind
     rng = np.random.default_rng(CASES.index(case) + 7)
     depth, stiff = make_scene(rng, H, W, scene, holes=holes)
     top = float(np.nanmin(depth))
@@ -253,6 +274,7 @@ def test_maps_and_best_match_bruteforce(case):
         score=kind,
         sigma_px=sigma,
         outside=outside,
+        smoothing=smoothing,
     )
     Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
     ref = ref_maps(
@@ -266,6 +288,7 @@ def test_maps_and_best_match_bruteforce(case):
         sigma=sigma,
         Sq=Sq if kind != "graspability" else None,
         outside_collision=outside == "collision",
+        smoothing=smoothing,
     )
     n_valid = 0
     for k in range(K):
@@ -287,12 +310,18 @@ def test_maps_and_best_match_bruteforce(case):
     assert abs(got.score - best[0]) < 1e-6
 
 
-@pytest.mark.parametrize("kind", ["graspability", "mean_stiffness"])
+@pytest.mark.parametrize("kind", ["graspability", "box3", "mean_stiffness", "g_st_uniform"])
 def test_clutter_levels_topk_nms_match_bruteforce(kind):
-    """Several heights in one evaluation + top-k with NMS, against the reference."""
-    rng = np.random.default_rng(3 if kind == "graspability" else 4)
+    """Several heights in one evaluation + top-k with NMS, against the reference (with plateaus
+    of exactly tied scores in the uniform-stiffness case)."""
+    rng = np.random.default_rng(["graspability", "box3", "mean_stiffness", "g_st_uniform"].index(kind) + 3)
+    smoothing = "box3" if kind == "box3" else "gaussian"
+    uniform = kind == "g_st_uniform"
+    kind = {"box3": "graspability", "g_st_uniform": "g_st"}.get(kind, kind)
     H, W, K = 34, 36, 4
     depth, stiff = make_scene(rng, H, W, "clutter", holes=0.01)
+    if uniform:
+        stiff = np.where(stiff > 0, np.float32(0.6), np.float32(0)).astype(np.float32)
     top = float(np.nanmin(depth))
     tips = [min(top + 0.008 + 0.003 * i, 0.498) for i in range(3)]
     specs = [(6, 1, 1, 1.2), (7, 1, 1, 1.5), (7, 2, 2, 1.5)]
@@ -303,7 +332,7 @@ def test_clutter_levels_topk_nms_match_bruteforce(kind):
         contacts.append(It)
         collisions.append(Ic)
         T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
-        levels.append(LevelSpec(T, min_contact_px=2, sigma_px=sig))
+        levels.append(LevelSpec(T, min_contact_px=2, sigma_px=sig, smoothing=smoothing))
         refs.append(
             ref_maps(
                 It,
@@ -317,6 +346,7 @@ def test_clutter_levels_topk_nms_match_bruteforce(kind):
                 Sq=Sq,
                 min_contact=2,
                 slip=0.6 if kind == "mean_stiffness" else None,
+                smoothing=smoothing,
             )
         )
     for top_k, r in ((5, 3.0), (8, 0.0), (3, 7.5)):

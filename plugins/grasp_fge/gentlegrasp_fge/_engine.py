@@ -29,10 +29,9 @@ from ._lattice import (
     quantized_rotation,
     warp_to_lattice,
 )
-from ._templates import HandTemplates, gaussian_weights
+from ._templates import HandTemplates, box3_widths, gaussian_weights
 
 __all__ = [
-    "INSIDE",
     "Q_STIFFNESS",
     "FGEMaps",
     "LevelSpec",
@@ -42,11 +41,11 @@ __all__ = [
     "encode_levels",
     "evaluate",
     "fge_maps",
+    "inside_bit",
     "quantize_stiffness",
     "template_cells",
 ]
 
-INSIDE = 1 << 15  # code bit: the pixel is inside the image
 Q_STIFFNESS = 65535  # stiffness is quantised to multiples of 1 / Q_STIFFNESS
 ScoreKind = Literal["graspability", "g_st", "mean_stiffness"]
 
@@ -59,6 +58,7 @@ class LevelSpec:
     min_contact_px: int = 1
     sigma_px: float = 3.0
     tip_depth: float | None = None
+    smoothing: Literal["gaussian", "box3"] = "gaussian"
 
 
 @dataclass(frozen=True)
@@ -115,25 +115,31 @@ def quantize_stiffness(stiffness: np.ndarray) -> np.ndarray:
 
 
 def encode_levels(contacts: Sequence[np.ndarray], collisions: Sequence[np.ndarray]) -> np.ndarray:
-    """Pack per-level I_t / I_c (each (H, W) bool) into one (H, W) uint16 code image.
+    """Pack per-level I_t / I_c (each (H, W) bool) into one (H, W) code image.
 
-    Bit ``2l`` = contact at level ``l``, bit ``2l + 1`` = collision at level ``l``, bit 15 =
-    inside the image. At most 7 levels.
+    Bit ``2l`` = contact at level ``l``, bit ``2l + 1`` = collision at level ``l``, the top bit
+    (:func:`inside_bit`) = inside the image. uint8 for up to 3 levels, uint16 for up to 7.
     """
     if len(contacts) != len(collisions) or not 1 <= len(contacts) <= 7:
         raise ValueError(
             f"expected 1-7 levels of (contact, collision) images, got {len(contacts)}/{len(collisions)}"
         )
     shape = contacts[0].shape
-    codes = np.full(shape, INSIDE, np.uint16)
+    dtype = np.uint8 if len(contacts) <= 3 else np.uint16
+    codes = np.full(shape, inside_bit(dtype), dtype)
     for level, (it, ic) in enumerate(zip(contacts, collisions, strict=True)):
         if it.shape != shape or ic.shape != shape:
             raise ValueError(
                 f"contact/collision images: expected shape {shape} at every level, got {it.shape}/{ic.shape}"
             )
-        codes |= it.astype(np.uint16) << (2 * level)
-        codes |= ic.astype(np.uint16) << (2 * level + 1)
+        codes |= np.asarray(it, bool).astype(dtype) << dtype(2 * level)
+        codes |= np.asarray(ic, bool).astype(dtype) << dtype(2 * level + 1)
     return codes
+
+
+def inside_bit(dtype) -> int:
+    """The code bit that marks pixels inside the image: 0x80 (uint8 codes) or 0x8000 (uint16)."""
+    return 0x80 if np.dtype(dtype) == np.uint8 else 0x8000
 
 
 def template_cells(
@@ -166,15 +172,34 @@ def template_cells(
 # ---------------------------------------------------------------------------------- the engine
 def _lattice_box(y0, y1, x0, x1, cq, sq, shape):
     """Integer lattice box [I0, I1) x [J0, J1) covering the image rectangle [y0, y1] x [x0, x1]."""
-    ys = np.array([y0, y0, y1, y1], dtype=np.float64)
-    xs = np.array([x0, x1, x0, x1], dtype=np.float64)
-    li, lj = image_to_lattice(ys, xs, cq, sq, shape)
+    H, W = shape
+    c, s = cq / 512.0, sq / 512.0
+    n2 = c * c + s * s
+    ox, oy = (W // 2) + 2.0**-10, (H // 2) + 2.0**-10
+    lis, ljs = [], []
+    for y in (y0, y1):
+        for x in (x0, x1):
+            X, Y = x - ox, y - oy
+            lis.append((-s * X + c * Y) / n2)
+            ljs.append((c * X + s * Y) / n2)
     return (
-        math.floor(li.min()) - 1,
-        math.ceil(li.max()) + 2,
-        math.floor(lj.min()) - 1,
-        math.ceil(lj.max()) + 2,
+        math.floor(min(lis)) - 1,
+        math.ceil(max(lis)) + 2,
+        math.floor(min(ljs)) - 1,
+        math.ceil(max(ljs)) + 2,
     )
+
+
+def _box_inside(I0, I1, J0, J1, cq, sq, shape) -> bool:
+    """True when every lattice point of the box samples a pixel inside the image."""
+    H, W = shape
+    for li in (I0, I1 - 1):
+        for lj in (J0, J1 - 1):
+            X = ((W // 2) << 10) + 2 * (lj * cq - li * sq) + 1 + 512
+            Y = ((H // 2) << 10) + 2 * (lj * sq + li * cq) + 1 + 512
+            if not (0 <= (X >> 10) < W and 0 <= (Y >> 10) < H):
+                return False
+    return True  # the image and the lattice box are convex
 
 
 def _box(src: np.ndarray, kw: int, kh: int, anchor: tuple[int, int], max_sum: int) -> np.ndarray:
@@ -198,6 +223,20 @@ def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     return y, y + h, x, x + w
 
 
+def _block_max(a: np.ndarray, block: int, axis: int) -> np.ndarray:
+    """Maxima of consecutive runs of ``block`` entries along ``axis`` (the last run may be short)."""
+    if axis == 1:
+        return _block_max(a.T, block, 0).T
+    n = a.shape[0]
+    full = n // block
+    parts = []
+    if full:
+        parts.append(a[: full * block].reshape(full, block, *a.shape[1:]).max(axis=1))
+    if n > full * block:
+        parts.append(a[full * block :].max(axis=0, keepdims=True))
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
 def _keep_threshold(score: np.ndarray, top_k: int, block: int) -> tuple[float, int] | None:
     """Bound on the candidates of this map that can still make the global top-k.
 
@@ -214,64 +253,97 @@ def _keep_threshold(score: np.ndarray, top_k: int, block: int) -> tuple[float, i
     """
     n_i, n_j = score.shape
     bi, bj = -(-n_i // block), -(-n_j // block)
-    if bi * bj < top_k:
+    if ((bi + 1) // 2) * ((bj + 1) // 2) < top_k:
+        return None  # fewer than top_k pairwise non-adjacent blocks exist
+    blocks = np.ascontiguousarray(_block_max(_block_max(score, block, 0), block, 1))
+    flat = blocks.ravel()  # a view: suppressing blocks below updates it
+    if int(np.count_nonzero(flat >= 0)) < top_k:
         return None
-    if bi * block == n_i and bj * block == n_j:
-        padded = score
-    else:
-        padded = np.full((bi * block, bj * block), -2.0)
-        padded[:n_i, :n_j] = score
-    blocks = padded.reshape(bi, block, bj, block).max(axis=(1, 3))
     tau, pos = 0.0, -1
     for _ in range(top_k):
-        idx = int(np.argmax(blocks))
-        v = float(blocks.flat[idx])
+        idx = int(np.argmax(flat))
+        v = float(flat[idx])
         if v < 0:
             return None
         r, c = divmod(idx, bj)
-        cell = padded[r * block : (r + 1) * block, c * block : (c + 1) * block]
-        a, b = divmod(int(np.argmax(cell == v)), block)
-        p = (r * block + a) * n_j + (c * block + b)
         if v < tau or pos < 0:
-            tau, pos = v, p
-        elif v == tau:
-            pos = max(pos, p)
+            tau, pos = v, -1
+        if v == tau:
+            cell = score[r * block : (r + 1) * block, c * block : (c + 1) * block]
+            a, b = divmod(int(np.argmax(cell == v)), cell.shape[1])
+            pos = max(pos, (r * block + a) * n_j + (c * block + b))
         blocks[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = -3.0
     return tau, pos
 
 
+def _smoother(lv: LevelSpec):
+    """(how, radius, 2-D normaliser) of a level's graspability smoothing (exact integers)."""
+    if lv.smoothing == "box3":
+        widths = box3_widths(lv.sigma_px)
+        prod = 1
+        for w in widths:
+            prod *= w
+        return ("box3", widths, prod * prod < 2**31), sum((w - 1) // 2 for w in widths), prod * prod
+    if lv.smoothing != "gaussian":
+        raise ValueError(f"smoothing: expected 'gaussian' or 'box3', got {lv.smoothing!r}")
+    w, norm = gaussian_weights(lv.sigma_px)
+    return ("gaussian", w, True), len(w) // 2, norm
+
+
+def _smooth(C: np.ndarray, sm) -> np.ndarray:
+    """Filter the 0/1 map C with the level's integer kernel, zero outside (exact integers)."""
+    import cv2
+
+    how, param, small = sm
+    if how == "gaussian":
+        return cv2.sepFilter2D(
+            C.astype(np.float32), cv2.CV_32F, param, param, borderType=cv2.BORDER_CONSTANT
+        )
+    ddepth = cv2.CV_32S if small else cv2.CV_64F
+    G = C.view(np.uint8)
+    for w in param:
+        G = cv2.boxFilter(G, ddepth, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    return G
+
+
+def _min_raw(bound: float, norm: float, integer: bool) -> float:
+    """Smallest raw value r (integer if ``integer``) with ``r / norm >= bound``."""
+    if bound <= 0:
+        return 0
+    if not integer:
+        return bound if norm == 1.0 else bound * norm
+    r = max(0, math.floor(bound * norm) - 2)
+    while r / norm < bound:
+        r += 1
+    return r
+
+
 @dataclass
 class _Pool:
+    """Candidates that may still make the top-k: normalised score, level, orientation, lattice."""
+
     score: list = field(default_factory=list)
     level: list = field(default_factory=list)
     angle: list = field(default_factory=list)
     li: list = field(default_factory=list)
     lj: list = field(default_factory=list)
-    bound: float = -1.0  # candidates scoring below this can never be returned
+    bound: float = 0.0  # candidates scoring below this can never be returned
 
-    def add(
-        self,
-        window: np.ndarray,
-        li0: int,
-        lj0: int,
-        level: int,
-        k: int,
-        keep: tuple[float, int] | None,
-    ) -> None:
-        flat = window.ravel()
-        if keep is None or keep[0] < self.bound:
-            idx = np.flatnonzero(flat >= max(self.bound, 0.0))
-        else:
+    def add(self, raw, norm, integer, li0, lj0, level, k, keep) -> None:
+        flat = raw.ravel()
+        if keep is not None and keep[0] / norm >= self.bound:
             tau, pos = keep
-            self.bound = tau
+            self.bound = tau / norm
             eq = np.flatnonzero(flat == tau)
             idx = np.concatenate([np.flatnonzero(flat > tau), eq[eq <= pos]])
+        else:
+            idx = np.flatnonzero(flat >= _min_raw(self.bound, norm, integer))
         if idx.size == 0:
             return
-        n_j = window.shape[1]
-        self.score.append(flat[idx])
-        self.li.append((li0 + idx // n_j).astype(np.int64))
-        self.lj.append((lj0 + idx % n_j).astype(np.int64))
+        n_j = raw.shape[1]
+        self.score.append(flat[idx].astype(np.float64) / norm)
+        self.li.append(li0 + idx // n_j)
+        self.lj.append(lj0 + idx % n_j)
         self.level.append(np.full(idx.size, level, np.int64))
         self.angle.append(np.full(idx.size, k, np.int64))
 
@@ -291,11 +363,11 @@ def evaluate(
     """Evaluate all orientations and levels and return the top-k peaks after NMS.
 
     Args:
-        codes: (H, W) uint16 from :func:`encode_levels`.
+        codes: (H, W) uint8 / uint16 code image from :func:`encode_levels`.
         levels: one :class:`LevelSpec` per encoded level (same orientation count).
-        kind: ``"graspability"`` (FGE: integer Gaussian of the collision-free contact region,
-            divided by its weight sum), ``"g_st"`` (eq 8: A_st / |T_t| on collision-free contact
-            points), ``"mean_stiffness"`` (eqs 13-14: sum of I_st / R over the grasp region).
+        kind: ``"graspability"`` (FGE: integer-kernel smoothing of the collision-free contact
+            region, divided by the kernel sum), ``"g_st"`` (eq 8: A_st / |T_t| on collision-free
+            contact points), ``"mean_stiffness"`` (eqs 13-14: sum of I_st / R over the grasp region).
         stiffness_q: (H, W) uint16 from :func:`quantize_stiffness`, needed by the stiffness kinds.
         slip_max_ratio: reject grasps with ``n_c - A_t > ratio * n_c`` where ``n_c`` counts
             collision-image cells inside the contact template (§5.2 slippage filter).
@@ -310,12 +382,16 @@ def evaluate(
     """
     import cv2
 
-    if codes.dtype != np.uint16 or codes.ndim != 2:
+    if codes.ndim != 2 or codes.dtype not in (np.uint8, np.uint16):
         raise ValueError(
-            f"codes: expected an (H, W) uint16 code image, got {codes.dtype} {codes.shape}"
+            f"codes: expected an (H, W) uint8/uint16 code image, got {codes.dtype} {codes.shape}"
         )
     if not levels:
         raise ValueError("levels: expected at least one level")
+    L = len(levels)
+    cap = 3 if codes.dtype == np.uint8 else 7
+    if cap < L:
+        raise ValueError(f"codes: {codes.dtype} codes hold at most {cap} levels, got {L}")
     K = levels[0].templates.orientations
     if any(lv.templates.orientations != K for lv in levels):
         raise ValueError("levels: every level must use the same number of orientations")
@@ -326,11 +402,13 @@ def evaluate(
     if stiffness_q is not None and stiffness_q.shape != codes.shape:
         raise ValueError(f"stiffness: expected shape {codes.shape}, got {stiffness_q.shape}")
     H, W = codes.shape
-    L = len(levels)
-    contact_any = np.zeros(codes.shape, bool)
-    for level in range(L):
-        contact_any |= (codes & (1 << (2 * level))) != 0
-    bb = _bbox(contact_any)
+    INS = inside_bit(codes.dtype)
+    contact_mask = sum(1 << (2 * level) for level in range(L))
+    bb = _bbox(
+        cv2.bitwise_and(codes, contact_mask)
+        if codes.dtype == np.uint8
+        else (codes & contact_mask) != 0
+    )
     maps: list[MapData] | None = [] if keep_maps else None
     if bb is None:
         return [], maps
@@ -339,7 +417,16 @@ def evaluate(
     mg = max(lv.templates.half_width for lv in levels)
     mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
     reach = max(lv.templates.reach for lv in levels)
-    gauss = [gaussian_weights(lv.sigma_px) if kind == "graspability" else None for lv in levels]
+    smoothers = [_smoother(lv) if kind == "graspability" else None for lv in levels]
+    norms: list[float] = []
+    for level, lv in enumerate(levels):
+        if kind == "graspability":
+            norms.append(float(smoothers[level][2]))
+        elif kind == "g_st":
+            norms.append(float(Q_STIFFNESS * lv.templates.contact_area))
+        else:
+            norms.append(1.0)
+    integer = kind != "mean_stiffness"
     pool = _Pool()
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
@@ -358,7 +445,10 @@ def evaluate(
         canvas = warp_to_lattice(
             codes, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, outside_code
         )
-        inside = (canvas[mg : mg + nI, mc : mc + nJ] & INSIDE) != 0
+        if _box_inside(I0, I1, J0, J1, cq, sq, (H, W)):
+            inside = None  # every evaluated lattice point samples the image
+        else:
+            inside = cv2.bitwise_and(canvas[mg : mg + nI, mc : mc + nJ], INS) != 0
         scan = None
         if stiffness_q is not None and kind != "graspability":
             scan = warp_to_lattice(
@@ -369,20 +459,28 @@ def evaluate(
         for level, lv in enumerate(levels):
             T = lv.templates
             h, g, t = T.half_opening, T.half_width, T.thickness
+            area = T.contact_area
+            cbit, dbit = 1 << (2 * level), 1 << (2 * level + 1)
             # this level's view: region plus its own template margins
             rs, cs = mg - g, mc - h - t
             sub = canvas[rs : rs + nI + 2 * g, cs : cs + nJ + 2 * (h + t)]
-            ct = ((sub & (1 << (2 * level))) != 0).view(np.uint8)
-            cc = ((sub & (1 << (2 * level + 1))) != 0).view(np.uint8)
-            area = T.contact_area
-            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area)[g : g + nI, h + t : h + t + nJ]
-            F = _box(cc, t, 2 * g + 1, (0, g), t * (2 * g + 1))
+            ct = cv2.bitwise_and(sub, cbit)  # 0 / cbit: box sums are cbit x the counts
+            cc = cv2.bitwise_and(sub, dbit)
+            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area * cbit)[
+                g : g + nI, h + t : h + t + nJ
+            ]
+            F = _box(cc, t, 2 * g + 1, (0, g), t * (2 * g + 1) * dbit)
             right = F[g : g + nI, 2 * h + t + 1 : 2 * h + t + 1 + nJ]
             left = F[g : g + nI, 0:nJ]
-            C = inside & (At >= max(1, lv.min_contact_px)) & (right == 0) & (left == 0)
+            C = (At >= max(1, lv.min_contact_px) * cbit) & (np.bitwise_or(right, left) == 0)
+            if inside is not None:
+                C &= inside
             if slip_max_ratio is not None:
-                n_c = _box(cc, 2 * h + 1, 2 * g + 1, (-1, -1), area)[g : g + nI, h + t : h + t + nJ]
-                C &= (n_c.astype(np.float64) - At) <= slip_max_ratio * n_c.astype(np.float64)
+                n_c = _box(cc, 2 * h + 1, 2 * g + 1, (-1, -1), area * dbit)[
+                    g : g + nI, h + t : h + t + nJ
+                ]
+                n_c = n_c.astype(np.float64) / dbit
+                C &= (n_c - At.astype(np.float64) / cbit) <= slip_max_ratio * n_c
             if keep_maps:
                 win = (0, nI, 0, nJ)
             else:
@@ -393,33 +491,34 @@ def evaluate(
             Cw = C[wi0:wi1, wj0:wj1]
             st_sum = st_cnt = None
             if kind == "graspability":
-                w, norm = gauss[level]
-                R = len(w) // 2
+                sm, R, _ = smoothers[level]
                 pi0, pi1 = max(0, wi0 - R), min(nI, wi1 + R)
                 pj0, pj1 = max(0, wj0 - R), min(nJ, wj1 + R)
-                Cf = C[pi0:pi1, pj0:pj1].astype(np.float32)
-                G = cv2.sepFilter2D(Cf, cv2.CV_32F, w, w, borderType=cv2.BORDER_CONSTANT)
+                G = _smooth(C[pi0:pi1, pj0:pj1], sm)
                 G = G[wi0 - pi0 : wi1 - pi0, wj0 - pj0 : wj1 - pj0]
-                score = np.where(Cw, G.astype(np.float64) / norm, -1.0)
+                raw = np.where(Cw, G, G.dtype.type(-1))
             else:
                 # I_st = S o I_t (eq 6) on this window plus the contact-template margins
                 ssub = scan[rs + wi0 : rs + wi1 + 2 * g, cs + wj0 : cs + wj1 + 2 * (h + t)]
                 cts = ct[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)]
-                ist = cv2.bitwise_and(ssub, ssub, mask=cts)
+                ist = cv2.bitwise_and(
+                    ssub, ssub, mask=cts if ct.dtype == np.uint8 else (cts != 0).view(np.uint8)
+                )
                 st_sum = _box(ist, 2 * h + 1, 2 * g + 1, (-1, -1), area * 65535)
-                st_sum = st_sum[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0].astype(np.int64)
+                st_sum = st_sum[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
                 if kind == "g_st":
-                    score = np.where(Cw, st_sum / float(Q_STIFFNESS * area), -1.0)
+                    raw = np.where(Cw, st_sum, st_sum.dtype.type(-1))
                 if kind == "mean_stiffness" or keep_maps:
                     pos = (ist > 0).view(np.uint8)
                     st_cnt = _box(pos, 2 * h + 1, 2 * g + 1, (-1, -1), area)
-                    st_cnt = st_cnt[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0].astype(np.int64)
+                    st_cnt = st_cnt[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
                 if kind == "mean_stiffness":
-                    qr = (Q_STIFFNESS * st_cnt).astype(np.float64)
+                    qr = Q_STIFFNESS * st_cnt.astype(np.float64)
                     mean = np.divide(
                         st_sum.astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
                     )
-                    score = np.where(Cw, mean, -1.0)
+                    raw = np.where(Cw, mean, -1.0)
+            norm = norms[level]
             if keep_maps:
                 maps.append(
                     MapData(
@@ -427,17 +526,19 @@ def evaluate(
                         k,
                         I0,
                         J0,
-                        score,
-                        At.astype(np.int64),
-                        (left.astype(np.int64) + right),
-                        st_sum,
-                        st_cnt,
+                        np.where(raw >= 0, raw.astype(np.float64) / norm, -1.0),
+                        At.astype(np.int64) // cbit,
+                        (left.astype(np.int64) + right) // dbit,
+                        None if st_sum is None else st_sum.astype(np.int64),
+                        None if st_cnt is None else st_cnt.astype(np.int64),
                     )
                 )
                 keep = None
             else:
-                keep = _keep_threshold(score, top_k, block)
-            pool.add(score, I0 + wi0, J0 + wj0, level, k, keep)
+                if raw.max() / norm < pool.bound:
+                    continue  # nothing here can make the top-k
+                keep = _keep_threshold(raw, top_k, block)
+            pool.add(raw, norm, integer, I0 + wi0, J0 + wj0, level, k, keep)
 
     peaks = _greedy_nms(pool, rot, angles, (H, W), top_k, r_px)
     return peaks, maps
@@ -453,8 +554,8 @@ def _greedy_nms(pool: _Pool, rot, angles, shape, top_k: int, r_px: float) -> lis
     score = score[keep]
     level = np.concatenate(pool.level)[keep]
     ang = np.concatenate(pool.angle)[keep]
-    li = np.concatenate(pool.li)[keep]
-    lj = np.concatenate(pool.lj)[keep]
+    li = np.concatenate(pool.li)[keep].astype(np.int64)
+    lj = np.concatenate(pool.lj)[keep].astype(np.int64)
     cq = np.array([r[0] for r in rot], np.int64)[ang]
     sq = np.array([r[1] for r in rot], np.int64)[ang]
     H, W = shape
@@ -521,7 +622,7 @@ class FGEMaps:
         """Top-k distinct peaks (greedy NMS, at least ``nms_radius_px`` apart)."""
         pool = _Pool()
         for m in self.maps:
-            pool.add(m.score, m.li0, m.lj0, m.level, m.angle_index, None)
+            pool.add(m.score, 1.0, False, m.li0, m.lj0, m.level, m.angle_index, None)
         rot = [quantized_rotation(float(a)) for a in self.templates.angles]
         return _greedy_nms(pool, rot, self.templates.angles, self.shape, top_k, nms_radius_px)
 
@@ -557,6 +658,7 @@ def fge_maps(
     min_contact_px: int = 1,
     slip_max_ratio: float | None = None,
     outside: Literal["collision", "free"] = "collision",
+    smoothing: Literal["gaussian", "box3"] = "gaussian",
 ) -> FGEMaps:
     """FGE / stiffness-FGE maps of one grasp height for every orientation (pure numpy).
 
@@ -569,6 +671,8 @@ def fge_maps(
             stiffness scores.
         score: ``"graspability"`` (FGE), ``"g_st"`` (eqs 6-9) or ``"mean_stiffness"`` (eqs 13-14).
         sigma_px: Gaussian sigma of FGE's graspability, pixels.
+        smoothing: ``"gaussian"`` (sampled integer Gaussian) or ``"box3"`` (three box filters,
+            the O(1)-per-pixel Gaussian approximation with the same sigma).
         min_contact_px: least contact cells (A_t) of a grasp.
         slip_max_ratio: optional §5.2 slippage filter (see :func:`evaluate`).
         outside: template cells outside the image are ``"collision"`` or ``"free"``.
@@ -593,7 +697,9 @@ def fge_maps(
     if outside not in ("collision", "free"):
         raise ValueError(f"outside: expected 'collision' or 'free', got {outside!r}")
     codes = encode_levels([c.astype(bool)], [d.astype(bool)])
-    level = LevelSpec(templates, min_contact_px=min_contact_px, sigma_px=sigma_px)
+    level = LevelSpec(
+        templates, min_contact_px=min_contact_px, sigma_px=sigma_px, smoothing=smoothing
+    )
     peaks, maps = evaluate(
         codes,
         [level],

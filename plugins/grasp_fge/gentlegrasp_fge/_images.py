@@ -68,10 +68,15 @@ def contact_collision_images(
         raise ValueError(f"grasp_depth: expected > 0 m, got {grasp_depth}")
     if missing not in ("collision", "free"):
         raise ValueError(f"missing: expected 'collision' or 'free', got {missing!r}")
+    return _threshold(d, tip_depth, grasp_depth, np.isnan(d) if missing == "collision" else None)
+
+
+def _threshold(d: np.ndarray, tip_depth: float, grasp_depth: float, nan: np.ndarray | None):
+    """The thresholds of :func:`contact_collision_images` on validated float32 depth."""
     contact = d < np.float32(tip_depth - grasp_depth)
     collision = d < np.float32(tip_depth)
-    if missing == "collision":
-        collision |= np.isnan(d)
+    if nan is not None:
+        collision |= nan
     return contact, collision
 
 
@@ -103,20 +108,24 @@ def auto_tip_depth(
     support_percentile: float | None = 99.0,
     support_clearance: float = 0.005,
     mask: np.ndarray | None = None,
+    support: float | None = None,
 ) -> float | None:
     """Fingertip depth (m) for a single item (paper §5.1 sets it by hand; this chooses it).
 
     The contact level is ``height_below_top`` below the highest point (``min(depth)``, over
     ``mask`` when given) and the fingertips ``grasp_depth`` below that; the fingertips are then
     raised, if needed, to stay ``support_clearance`` above the support (:func:`support_depth`).
-    Returns None when nothing rises above the contact level (an empty scene).
+    Returns None when nothing rises above the contact level (an empty scene). ``support``
+    (m) skips the percentile computation when the caller already has it.
     """
     top = _top_depth(depth, mask)
     if top is None:
         return None
     tip = top + height_below_top + grasp_depth
     if support_percentile is not None:
-        tip = min(tip, support_depth(depth, support_percentile) - support_clearance)
+        if support is None:
+            support = support_depth(depth, support_percentile)
+        tip = min(tip, support - support_clearance)
     if tip - grasp_depth <= top:  # contact level at or above the highest point: no contact
         return None
     return float(tip)
@@ -131,6 +140,7 @@ def clutter_tip_depths(
     min_area_px,
     support_percentile: float | None = 99.0,
     support_clearance: float = 0.005,
+    support: float | None = None,
 ) -> list[float]:
     """Fingertip depths (m) of the clutter-mode height search (paper §5.2).
 
@@ -147,7 +157,9 @@ def clutter_tip_depths(
         return []
     floor = math.inf
     if support_percentile is not None:
-        floor = support_depth(depth, support_percentile) - support_clearance
+        if support is None:
+            support = support_depth(depth, support_percentile)
+        floor = support - support_clearance
     deepest = float(np.nanmax(depth))
     k = 1
     while True:

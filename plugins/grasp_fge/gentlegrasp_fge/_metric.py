@@ -131,6 +131,12 @@ def mean_of_stiffness(
     if contact is not None and np.shape(contact) != S.shape:
         raise ValueError(f"contact: expected shape {S.shape}, got {np.shape(contact)}")
     rows, cols = region.cells()
+    return _mean_on_cells(rows, cols, S, contact)
+
+
+def _mean_on_cells(
+    rows: np.ndarray, cols: np.ndarray, S: np.ndarray, contact: np.ndarray | None
+) -> float:
     H, W = S.shape
     ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
     s = np.zeros(rows.shape, np.float64)

@@ -66,7 +66,11 @@ class FGEOptions(StrictModel):
         lt=1,
         description="minimum fraction of the contact template that must be contact",
     )
-    gaussian_sigma: float = Field(default=0.015, gt=0, description="graspability Gaussian sigma, m")
+    gaussian_sigma: float = Field(default=0.025, gt=0, description="graspability Gaussian sigma, m")
+    smoothing: Literal["box3", "gaussian"] = Field(
+        default="box3",
+        description="graspability filter: box3 (3 box passes, O(1)/pixel Gaussian approximation) or gaussian (sampled)",
+    )
     top_k: int = Field(default=5, ge=1, le=1000, description="candidates returned")
     nms_radius: float = Field(
         default=0.02, ge=0, description="candidates are at least this far apart, m"

@@ -9,14 +9,8 @@ import numpy as np
 from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
 
 from ._engine import LevelSpec, Peak, encode_levels, evaluate, quantize_stiffness, template_cells
-from ._images import (
-    auto_tip_depth,
-    check_depth,
-    clutter_tip_depths,
-    contact_collision_images,
-    support_depth,
-)
-from ._metric import GraspRegion, mean_of_stiffness
+from ._images import _threshold, auto_tip_depth, check_depth, clutter_tip_depths, support_depth
+from ._metric import GraspRegion, _mean_on_cells
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._templates import make_templates
 
@@ -119,6 +113,7 @@ class FGEScorer:
                     height_below_top=o.height_below_top,
                     support_percentile=o.support_percentile,
                     support_clearance=o.support_clearance,
+                    support=support,
                     mask=mask,
                 )
             if tip is None:  # no depth on the mask: still score the silhouette at the median depth
@@ -135,6 +130,7 @@ class FGEScorer:
                         height_below_top=o.height_below_top,
                         support_percentile=o.support_percentile,
                         support_clearance=o.support_clearance,
+                        support=support,
                     )
                 tips = [] if tip is None else [float(tip)]
             else:
@@ -146,12 +142,14 @@ class FGEScorer:
                     min_area_px=lambda t: o.clutter_min_area * self._scale(frame, t, gripper) ** 2,
                     support_percentile=o.support_percentile,
                     support_clearance=o.support_clearance,
+                    support=support,
                 )
             if not tips:
                 return []
             contacts, collisions = [], []
+            nan = np.isnan(depth) if o.missing == "collision" else None
             for t in tips:
-                it, ic = contact_collision_images(depth, t, grasp_depth=gd, missing=o.missing)
+                it, ic = _threshold(depth, t, gd, nan)
                 contacts.append(it)
                 collisions.append(ic)
 
@@ -167,6 +165,7 @@ class FGEScorer:
                     min_contact_px=max(1, math.ceil(o.min_contact * T.contact_area)),
                     sigma_px=o.gaussian_sigma * ppm,
                     tip_depth=t,
+                    smoothing=o.smoothing,
                 )
             )
         kind = self._kind()
@@ -238,7 +237,7 @@ class FGEScorer:
         else:
             info["height"] = None
         if S is not None:
-            info["mean_stiffness"] = mean_of_stiffness(region, S, contact=contact)
+            info["mean_stiffness"] = _mean_on_cells(rows, cols, S, contact)
         pose_cam = grasp_pose_cam(p.x, p.y, p.angle, tip, frame)
         return GraspCandidate(
             row=p.row,

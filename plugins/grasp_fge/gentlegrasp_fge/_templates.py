@@ -11,7 +11,7 @@ from gentlegrasp.types import GripperSpec
 
 from ._lattice import orientation_angles
 
-__all__ = ["HandTemplates", "gaussian_weights", "make_templates"]
+__all__ = ["HandTemplates", "box3_widths", "gaussian_weights", "make_templates", "smoothing_kernel"]
 
 
 @dataclass(frozen=True)
@@ -134,3 +134,43 @@ def gaussian_weights(sigma_px: float) -> tuple[np.ndarray, int]:
     total = int(w.sum())
     assert total * total < 2**24
     return w.astype(np.float32), total * total
+
+
+def box3_widths(sigma_px: float) -> tuple[int, int, int]:
+    """Odd widths of three box filters whose composition has a standard deviation near ``sigma_px``.
+
+    A box of odd width w has variance (w^2 - 1) / 12; three passes add their variances. The
+    widths are ``wl`` or ``wl + 2`` (``wl`` the largest odd width <= sqrt(4 sigma^2 + 1)), mixed to
+    get closest to ``sigma_px`` (the 3-fold box filter is the classic O(1)-per-pixel Gaussian
+    approximation, a quadratic B-spline kernel).
+    """
+    if not (math.isfinite(sigma_px) and sigma_px > 0):
+        raise ValueError(f"smoothing sigma: expected a positive number of pixels, got {sigma_px}")
+    if sigma_px > 300:
+        raise ValueError(f"smoothing sigma: {sigma_px:.4g} px is too large (max 300 px)")
+    ideal = math.sqrt(4.0 * sigma_px**2 + 1.0)
+    wl = max(1, int(math.floor(ideal)))
+    if wl % 2 == 0:
+        wl -= 1
+    wu = wl + 2
+    vl, vu = (wl * wl - 1) / 12.0, (wu * wu - 1) / 12.0
+    best = min(range(4), key=lambda m: abs(math.sqrt(m * vl + (3 - m) * vu) - sigma_px))
+    return tuple([wl] * best + [wu] * (3 - best))  # type: ignore[return-value]
+
+
+def smoothing_kernel(sigma_px: float, smoothing: str = "gaussian") -> tuple[np.ndarray, int]:
+    """The 1-D integer kernel ``w`` (2-D kernel ``w w^T``) of FGE's graspability smoothing and
+    its 2-D normaliser ``sum(w)**2``.
+
+    ``"gaussian"``: :func:`gaussian_weights`. ``"box3"``: the convolution of three all-ones boxes
+    of :func:`box3_widths` (computed as three box filters).
+    """
+    if smoothing == "gaussian":
+        return gaussian_weights(sigma_px)
+    if smoothing == "box3":
+        k = np.ones(1)
+        for w in box3_widths(sigma_px):
+            k = np.convolve(k, np.ones(w))
+        total = int(k.sum())
+        return k.astype(np.float64), total * total
+    raise ValueError(f"smoothing: expected 'gaussian' or 'box3', got {smoothing!r}")
