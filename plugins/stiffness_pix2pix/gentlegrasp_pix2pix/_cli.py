@@ -86,6 +86,10 @@ def build_train_config(
         fit = int(math.log2(m["size"] & -m["size"])) if m["size"] > 0 else nd
         if fit < nd:
             m["num_downs"] = fit
+            click.echo(
+                f"note: --size {m['size']} is not a multiple of 2**{nd}; using num_downs {fit}",
+                err=True,
+            )
     return validate_model(TrainConfig, values, where=where)
 
 
@@ -379,7 +383,10 @@ def evaluate_stiffness_cmd(
             "",
             "",
         )
-    Console().print(table)
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=120)  # logs and pipes: do not squeeze the table to 80 columns
+    console.print(table)
     out.mkdir(parents=True, exist_ok=True)
     payload: Any = results[0] if len(results) == 1 else {"results": results}
     path = out / "stiffness_metrics.json"
