@@ -18,6 +18,7 @@ from gentlegrasp import GripperSpec
 from gentlegrasp_fge import (
     HandTemplates,
     LevelSpec,
+    _engine,
     _lattice,
     contact_collision_images,
     encode_levels,
@@ -310,11 +311,16 @@ def test_maps_and_best_match_bruteforce(case):
     assert abs(got.score - best[0]) < 1e-6
 
 
+@pytest.mark.parametrize("bounded", [False, True], ids=["pool-all", "pool-bounded"])
 @pytest.mark.parametrize("kind", ["graspability", "box3", "mean_stiffness", "g_st_uniform"])
-def test_clutter_levels_topk_nms_match_bruteforce(kind):
+def test_clutter_levels_topk_nms_match_bruteforce(kind, bounded, monkeypatch):
     """Several heights in one evaluation + top-k with NMS, against the reference (with plateaus
     of exactly tied scores in the uniform-stiffness case)."""
-    rng = np.random.default_rng(["graspability", "box3", "mean_stiffness", "g_st_uniform"].index(kind) + 3)
+    if bounded:  # exercise the per-map top-k bound on these small maps too
+        monkeypatch.setattr(_engine, "_BOUND_MIN_SIZE", 0)
+    rng = np.random.default_rng(
+        ["graspability", "box3", "mean_stiffness", "g_st_uniform"].index(kind) + 3
+    )
     smoothing = "box3" if kind == "box3" else "gaussian"
     uniform = kind == "g_st_uniform"
     kind = {"box3": "graspability", "g_st_uniform": "g_st"}.get(kind, kind)

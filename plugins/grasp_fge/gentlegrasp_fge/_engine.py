@@ -47,6 +47,9 @@ __all__ = [
 ]
 
 Q_STIFFNESS = 65535  # stiffness is quantised to multiples of 1 / Q_STIFFNESS
+_BOUND_MIN_SIZE = (
+    4096  # maps with fewer lattice points go to the NMS pool unbounded (tests lower it)
+)
 ScoreKind = Literal["graspability", "g_st", "mean_stiffness"]
 
 
@@ -259,20 +262,22 @@ def _keep_threshold(score: np.ndarray, top_k: int, block: int) -> tuple[float, i
     flat = blocks.ravel()  # a view: suppressing blocks below updates it
     if int(np.count_nonzero(flat >= 0)) < top_k:
         return None
-    tau, pos = 0.0, -1
+    chosen: list[tuple[int, float]] = []
     for _ in range(top_k):
         idx = int(np.argmax(flat))
         v = float(flat[idx])
         if v < 0:
             return None
+        chosen.append((idx, v))
         r, c = divmod(idx, bj)
-        if v < tau or pos < 0:
-            tau, pos = v, -1
+        blocks[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = -3
+    tau, pos = chosen[-1][1], -1
+    for idx, v in chosen:
         if v == tau:
+            r, c = divmod(idx, bj)
             cell = score[r * block : (r + 1) * block, c * block : (c + 1) * block]
             a, b = divmod(int(np.argmax(cell == v)), cell.shape[1])
             pos = max(pos, (r * block + a) * n_j + (c * block + b))
-        blocks[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = -3.0
     return tau, pos
 
 
@@ -537,7 +542,8 @@ def evaluate(
             else:
                 if raw.max() / norm < pool.bound:
                     continue  # nothing here can make the top-k
-                keep = _keep_threshold(raw, top_k, block)
+                # bounding the pool only pays off for maps with many valid candidates
+                keep = _keep_threshold(raw, top_k, block) if raw.size > _BOUND_MIN_SIZE else None
             pool.add(raw, norm, integer, I0 + wi0, J0 + wj0, level, k, keep)
 
     peaks = _greedy_nms(pool, rot, angles, (H, W), top_k, r_px)
