@@ -177,6 +177,71 @@ def generate_cmd(
         click.echo(f"aligned A|B images in {export(out_dir, input=export_aligned)}")
 
 
+@cli.command("demo")
+@click.option(
+    "--out", "out_dir", type=click.Path(path_type=Path), default=Path("out/demo"), show_default=True
+)
+@click.option(
+    "--config",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Demo config (YAML); default: embedded.",
+)
+@click.option("--backend", default=None, help="Override the simulator backend (pybullet, mujoco).")
+@click.option(
+    "--item", "items", multiple=True, help="Items to use (repeatable); default: all unknown items."
+)
+@click.option("--seed", type=int, default=None)
+@click.option(
+    "--checkpoint", default=None, help="pix2stiffness checkpoint (default: the shipped one)."
+)
+@click.option(
+    "--execute/--no-execute", default=None, help="Execute the grasps to measure deformation."
+)
+def demo_cmd(
+    out_dir: Path,
+    config: Path | None,
+    backend: str | None,
+    items: tuple[str, ...],
+    seed: int | None,
+    checkpoint: str | None,
+    execute: bool | None,
+) -> None:
+    """The main job: the paper's Table 2 / Figure 6 on the unknown items, proposed vs FGE."""
+    from .demo import run_demo
+
+    res = run_demo(
+        out=out_dir,
+        config=config,
+        backend=backend,
+        items=list(items) or None,
+        seed=seed,
+        execute=execute,
+        checkpoint=checkpoint,
+        echo=click.echo,
+    )
+    s = res["summary"]
+    click.echo("")
+    click.echo(
+        f"{'mean':>14}: mean of stiffness  proposed {_f(s['proposed']['mean_of_stiffness'])}  "
+        f"fge {_f(s['baseline']['mean_of_stiffness'])}   (paper Table 2: 0.7374 vs 0.6220)"
+    )
+    if s["proposed"]["deformation_rate_pct"] is not None:
+        click.echo(
+            f"{'':>14}  deformation rate   proposed {_f(s['proposed']['deformation_rate_pct'], '.2f')} %  "
+            f"fge {_f(s['baseline']['deformation_rate_pct'], '.2f')} %; success "
+            f"{_f(s['proposed']['success_rate'], '.0%')} vs {_f(s['baseline']['success_rate'], '.0%')}"
+        )
+    click.echo(
+        f"finished in {res['seconds']:.1f} s; pictures: {out_dir / res['figure']}, "
+        f"numbers: {out_dir / 'demo.json'}"
+    )
+
+
+def _f(x: float | None, spec: str = ".4f") -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors print one clear message and exit with status 2."""
     try:
