@@ -15,10 +15,13 @@ def test_intrinsics_fov_and_resize():
     assert (K.width, K.height) == (640, 480)
     h, v = K.fov_deg
     assert h == pytest.approx(69.0) and v == pytest.approx(54.0)
-    K2 = sr305_intrinsics(256, 256)
+    K2 = sr305_intrinsics(256, 256)  # centre crop 480x480 -> 256x256
     assert (K2.width, K2.height) == (256, 256)
-    assert K2.fov_deg[0] == pytest.approx(69.0, abs=1e-6)
     assert K2.fov_deg[1] == pytest.approx(54.0, abs=1e-6)
+    assert K2.fx / K2.fy == pytest.approx(K.fx / K.fy)  # pixel aspect kept (square-ish)
+    assert (K2.cx, K2.cy) == pytest.approx((127.5, 127.5))
+    K3 = sr305_intrinsics(320, 240)  # same aspect: plain resize
+    assert K3.fov_deg == pytest.approx((69.0, 54.0))
 
 
 def _plane(K, z0, tilt_deg=0.0):

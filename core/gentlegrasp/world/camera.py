@@ -38,15 +38,20 @@ SR305_RANGE_M = (0.2, 1.5)
 
 
 def sr305_intrinsics(width: int = 640, height: int = 480) -> CameraIntrinsics:
-    """SR305 depth intrinsics at 640x480 (FOV 69 x 54 deg), resized to ``width`` x ``height``.
+    """SR305 depth intrinsics at 640x480 (FOV 69 x 54 deg), scaled to ``width`` x ``height``.
 
-    A different aspect ratio (e.g. 256x256) keeps the native focal lengths scaled per axis, as
-    a plain image resize does.
+    Another aspect ratio (e.g. 256x256) is a centre crop of the native image followed by a
+    uniform resize, as pix2pix-style data pipelines do: pixels stay (nearly) square, so a metre
+    spans the same number of pixels along both image axes (the grasp templates rely on that).
     """
     native = CameraIntrinsics.from_fov(*SR305_SIZE, *SR305_FOV_DEG)
     if (width, height) == SR305_SIZE:
         return native
-    return native.resized(int(width), int(height))
+    W, H = int(width), int(height)
+    s = max(W / SR305_SIZE[0], H / SR305_SIZE[1])  # scale so the resized image covers the crop
+    cx = (native.cx + 0.5) * s - 0.5 - (SR305_SIZE[0] * s - W) / 2.0
+    cy = (native.cy + 0.5) * s - 0.5 - (SR305_SIZE[1] * s - H) / 2.0
+    return CameraIntrinsics(W, H, native.fx * s, native.fy * s, cx, cy)
 
 
 @dataclass(frozen=True)
