@@ -462,6 +462,9 @@ class PyBulletBackend:
         if grasp.pose_world is None:
             raise ValueError("execute: grasp.pose_world is None (the scorer must give world poses)")
         T_tcp = np.asarray(grasp.pose_world, dtype=np.float64)
+        # Every grasp starts from the observation pose (look, then grasp): the IK seed, and so
+        # the arm configuration of the approach, does not depend on what ran before.
+        self.observation_pose()
         half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
         T_pre = T_tcp.copy()
         T_pre[:3, 3] -= APPROACH_DISTANCE * T_tcp[:3, 2]
