@@ -137,7 +137,13 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
 @click.option(
     "--size", type=int, default=256, show_default=True, help="Square image size in pixels."
 )
-@click.option("--mode", type=click.Choice(["bin", "table"]), default="bin", show_default=True)
+@click.option(
+    "--mode",
+    type=click.Choice(["bin", "table", "mixed"]),
+    default="bin",
+    show_default=True,
+    help="bin: items dropped into the bin; table: items on a table; mixed: 30 % single items on the table, 70 % bin scenes of 1..N items.",
+)
 @click.option("--items-per-scene", type=int, default=4, show_default=True)
 @click.option(
     "--export-aligned",

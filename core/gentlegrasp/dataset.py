@@ -34,6 +34,7 @@ import numpy as np
 
 from .errors import UserError
 from .io import atomic_write_text, write_png
+from .types import SceneSpec
 
 __all__ = [
     "DATASET_FORMAT",
@@ -83,6 +84,20 @@ def stiffness_u8(s: np.ndarray) -> np.ndarray:
     return np.clip(np.round(np.nan_to_num(s, nan=0.0) * 255.0), 0, 255).astype(np.uint8)
 
 
+def scene_spec_for(args: GenerateArgs, seed: int) -> SceneSpec:
+    """The scene of one sample. ``mixed`` draws, from the scene's seed alone, a single item on
+    the table (30 %) or 1..items_per_scene items dropped into the bin (70 %)."""
+    if args.mode != "mixed":
+        return SceneSpec(
+            mode=args.mode, split=args.split, num_items=args.items_per_scene, seed=seed
+        )
+    rng = np.random.default_rng(seed)
+    if rng.random() < 0.3:
+        return SceneSpec(mode="table", split=args.split, num_items=1, seed=seed)
+    n = int(rng.integers(1, args.items_per_scene + 1))
+    return SceneSpec(mode="bin", split=args.split, num_items=n, seed=seed)
+
+
 # ---------------------------------------------------------------------------------- workers
 _WORKER: dict[str, Any] = {}
 
@@ -99,13 +114,11 @@ def _worker_init(args: GenerateArgs) -> None:
 
 
 def _make_sample(index: int, out: str) -> int:
-    from .types import SceneSpec
-
     args: GenerateArgs = _WORKER["args"]
     reg = _WORKER["registry"]
     backend = _WORKER["backend"]
     seed = scene_seed(args.seed, index)
-    spec = SceneSpec(mode=args.mode, split=args.split, num_items=args.items_per_scene, seed=seed)
+    spec = scene_spec_for(args, seed)
     state = backend.reset(spec)
     sensor = reg.create(
         "sensors", "sr305", {"width": args.size, "height": args.size, "seed": seed}, where="sensor"
@@ -130,7 +143,7 @@ def _make_sample(index: int, out: str) -> int:
         "index": index,
         "seed": seed,
         "backend": args.backend,
-        "mode": args.mode,
+        "mode": state.mode,
         "split": args.split,
         "intrinsics": frame.intrinsics.to_dict(),
         "T_world_cam": frame.T_world_cam.tolist(),
