@@ -66,7 +66,7 @@ class FGEOptions(StrictModel):
         lt=1,
         description="minimum fraction of the contact template that must be contact",
     )
-    gaussian_sigma: float = Field(default=0.025, gt=0, description="graspability Gaussian sigma, m")
+    gaussian_sigma: float = Field(default=0.04, gt=0, description="graspability Gaussian sigma, m")
     smoothing: Literal["box3", "gaussian"] = Field(
         default="box3",
         description="graspability filter: box3 (3 box passes, O(1)/pixel Gaussian approximation) or gaussian (sampled)",

@@ -1,0 +1,339 @@
+"""Behaviour of the fge / stiffness_fge scorers on synthetic frames with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gentlegrasp import CameraIntrinsics, Frame, GripperSpec, StiffnessMap
+from gentlegrasp.config import validate_model
+from gentlegrasp.errors import ConfigError
+from gentlegrasp.plugins import Registry
+from gentlegrasp_fge import (
+    FGEOptions,
+    FGEScorer,
+    GraspRegion,
+    StiffnessFGEOptions,
+    StiffnessFGEScorer,
+    clutter_tip_depths,
+    contact_collision_images,
+    fge_maps,
+    make_templates,
+    mean_of_stiffness,
+)
+
+TABLE = 0.50
+F = 140.0  # focal length (px) of the 128 x 128 test camera: ~300 px/m at the grasp depth
+
+
+def camera(H=128, W=128, f=F) -> CameraIntrinsics:
+    return CameraIntrinsics(W, H, f, f, W // 2 + 2**-10, H // 2 + 2**-10)
+
+
+def frame_of(depth, *, seg=None, stiff_gt=None, T=None, f=F) -> Frame:
+    H, W = depth.shape
+    return Frame(
+        rgb=np.zeros((H, W, 3), np.uint8),
+        depth=depth.astype(np.float32),
+        intrinsics=camera(H, W, f),
+        T_world_cam=np.eye(4) if T is None else T,
+        segmentation=seg,
+        stiffness_gt=stiff_gt,
+    )
+
+
+def bar_scene(phi_deg: float, *, length=0.10, width=0.03, height=0.04, H=128, W=128, hard_end=None):
+    """A box of ``length`` x ``width`` (m) whose long axis points at phi (image x towards y),
+    centred on pixel (H // 2, W // 2). Optional hard end: stiffness 0.9 on the last ``hard_end``
+    metres of the +axis side, 0.3 elsewhere."""
+    z = TABLE - height
+    ppm = F / z
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    u = (
+        (xx - W // 2) * math.cos(math.radians(phi_deg))
+        + (yy - H // 2) * math.sin(math.radians(phi_deg))
+    ) / ppm
+    v = (
+        -(xx - W // 2) * math.sin(math.radians(phi_deg))
+        + (yy - H // 2) * math.cos(math.radians(phi_deg))
+    ) / ppm
+    m = (np.abs(u) <= length / 2) & (np.abs(v) <= width / 2)
+    depth = np.where(m, z, TABLE).astype(np.float32)
+    stiff = np.zeros((H, W), np.float32)
+    stiff[m] = 0.3
+    if hard_end is not None:
+        stiff[m & (u >= length / 2 - hard_end)] = 0.9
+    stiff = (np.round(stiff * 255) / 255).astype(np.float32)
+    return depth, stiff, m, ppm
+
+
+GRIPPER = GripperSpec()
+
+
+@pytest.mark.parametrize("phi", [0, 45, 90])
+def test_rotation_known_answer(phi):
+    """Closing across a 100 x 30 mm bar at its centre: angle = phi + 90 deg (mod 180).
+
+    8 orientations (22.5 deg apart): FGE's graspability is not sharply angle-selective, with 16
+    the 11.25 deg neighbours of the perpendicular score within a few percent of it.
+    """
+    depth, _, _, ppm = bar_scene(phi)
+    cands = FGEScorer(FGEOptions(orientations=8)).score(frame_of(depth), None, GRIPPER)
+    assert len(cands) == 5
+    best = cands[0]
+    for c in cands:
+        assert math.degrees(c.angle) == pytest.approx((phi + 90) % 180, abs=1e-9)
+    cx, cy = best.info["center_xy"]
+    assert math.hypot(cx - 64, cy - 64) <= 0.01, (cx, cy)
+    assert best.opening == pytest.approx(GRIPPER.max_opening)
+    # angles are in [0, pi) and the image pixel is the rounded centre
+    assert all(0 <= c.angle < math.pi for c in cands)
+    assert (best.row, best.col) == (math.floor(cy + 0.5), math.floor(cx + 0.5))
+
+
+def test_pose_and_fields():
+    depth, _, _, _ = bar_scene(30)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # camera looking down the world -z axis
+    T[:3, 3] = (0.1, -0.2, 0.9)
+    fr = frame_of(depth, T=T)
+    c = FGEScorer().score(fr, None, GRIPPER)[0]
+    K = fr.intrinsics
+    cx, cy = c.info["center_xy"]
+    z = c.depth
+    assert z == pytest.approx(c.info["tip_depth_m"])
+    np.testing.assert_allclose(
+        c.pose_cam[:3, 3], [(cx - K.cx) / K.fx * z, (cy - K.cy) / K.fy * z, z]
+    )
+    np.testing.assert_allclose(c.pose_cam[:3, 2], [0, 0, 1])  # approach along the optical axis
+    np.testing.assert_allclose(c.pose_cam[:3, 0], [math.cos(c.angle), math.sin(c.angle), 0])
+    np.testing.assert_allclose(c.pose_world, T @ c.pose_cam)
+    np.testing.assert_allclose(c.pose_world[:3, 2], [0, 0, -1], atol=1e-12)  # top-down in the world
+    # automatic height: contact level height_below_top under the top, or the support clamp
+    top = float(np.nanmin(depth))
+    assert c.depth == pytest.approx(min(top + 0.02 + GRIPPER.grasp_depth, TABLE - 0.005))
+    assert c.info["height"] == pytest.approx(TABLE - c.depth)
+    assert c.info["contact_area"] > 0 and c.info["finger_collision"] == 0
+    d = c.to_dict()
+    assert set(d) >= {
+        "row",
+        "col",
+        "angle_rad",
+        "opening_m",
+        "depth_m",
+        "score",
+        "pose_cam",
+        "pose_world",
+        "info",
+    }
+
+
+def test_stiffness_fge_prefers_the_hard_end():
+    # a 180 x 50 mm block, longer than the 140 mm opening; its +x half is hard (0.9), the rest soft
+    length, hard = 0.18, 0.09
+    depth, stiff, mask, ppm = bar_scene(0, length=length, width=0.05, hard_end=hard)
+    fr = frame_of(depth, stiff_gt=stiff, seg=mask.astype(np.int32))
+    S = StiffnessMap(stiff)
+    fge = FGEScorer().score(fr, S, GRIPPER)[0]
+    sfge = StiffnessFGEScorer().score(fr, S, GRIPPER)[0]
+    hard_start_px = 64 + (length / 2 - hard) * ppm
+    assert sfge.info["center_xy"][0] >= hard_start_px + sfge.info["template_px"]["half_width"]
+    assert abs(fge.info["center_xy"][0] - 64) <= 1.5  # FGE: the centre of the graspable region
+    # Table-2 style metric with the ground truth (eqs 13-14): proposed > FGE
+    m_fge = mean_of_stiffness(fge, stiff)
+    m_sfge = mean_of_stiffness(sfge, stiff)
+    assert m_sfge >= 0.8
+    assert m_sfge > m_fge + 0.15
+    assert sfge.info["mean_stiffness"] == pytest.approx(m_sfge, abs=1e-6)
+
+
+def test_segmentation_contact_source_matches_mask_maps():
+    """§4.2 evaluation: I_t = I_c = the object mask."""
+    depth, stiff, mask, _ = bar_scene(20, length=0.16, hard_end=0.04)
+    fr = frame_of(depth, seg=mask.astype(np.int32), stiff_gt=stiff)
+    opts = StiffnessFGEOptions(contact_source="segmentation")
+    c = StiffnessFGEScorer(opts).score(fr, StiffnessMap(stiff), GRIPPER)[0]
+    T = make_templates(GRIPPER, px_per_m=c.info["px_per_m"], orientations=16)
+    best = fge_maps(mask, mask, T, stiffness=stiff, score="g_st").best()
+    assert (best.angle_index, best.li, best.lj) == (
+        c.info["angle_index"],
+        c.info["region"]["li"],
+        c.info["region"]["lj"],
+    )
+    assert best.score == pytest.approx(c.score, abs=1e-12)
+    with pytest.raises(ValueError, match="needs Frame.segmentation"):
+        StiffnessFGEScorer(opts).score(frame_of(depth), StiffnessMap(stiff), GRIPPER)
+    empty = frame_of(depth, seg=np.zeros(mask.shape, np.int32))
+    assert StiffnessFGEScorer(opts).score(empty, StiffnessMap(stiff), GRIPPER) == []
+
+
+def test_nms_distinct_and_topk():
+    depth = np.full((128, 128), TABLE, np.float32)
+    for r0, c0 in ((30, 30), (30, 95), (95, 40), (90, 100)):
+        depth[r0 - 6 : r0 + 6, c0 - 9 : c0 + 9] = TABLE - 0.05
+    fr = frame_of(depth)
+    for radius in (0.01, 0.03, 0.06):
+        cands = FGEScorer(FGEOptions(top_k=8, nms_radius=radius)).score(fr, None, GRIPPER)
+        r_px = radius * cands[0].info["px_per_m"]
+        assert 1 < len(cands) <= 8
+        xy = np.array([c.info["center_xy"] for c in cands])
+        d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+        assert d[np.triu_indices(len(cands), 1)].min() >= r_px
+        assert [c.score for c in cands] == sorted((c.score for c in cands), reverse=True)
+    few = FGEScorer(FGEOptions(top_k=3, nms_radius=0.0)).score(fr, None, GRIPPER)
+    assert len(few) == 3
+
+
+@pytest.mark.parametrize(
+    "scorer", [FGEScorer(), StiffnessFGEScorer(), FGEScorer(FGEOptions(mode="clutter"))]
+)
+def test_empty_scene_returns_no_candidate(scorer):
+    rng = np.random.default_rng(0)
+    flat = (TABLE + rng.normal(0, 0.001, (96, 96))).astype(np.float32)
+    flat[rng.random(flat.shape) < 0.02] = np.nan
+    S = StiffnessMap(np.zeros(flat.shape, np.float32))
+    assert scorer.score(frame_of(flat), S, GRIPPER) == []
+
+
+def test_clutter_heights_follow_section_5_2():
+    """10 mm steps from where an item's region first appears in the contact image, 5 steps down."""
+    depth = np.full((128, 128), TABLE, np.float32)
+    depth[40:80, 40:80] = TABLE - 0.115  # a tall item, 40 x 40 px, top at 0.385 m
+    depth[20:22, 100:102] = TABLE - 0.20  # a thin spike (4 px < the area threshold) above it
+    gd = GRIPPER.grasp_depth
+    tips = clutter_tip_depths(depth, grasp_depth=gd, step=0.01, levels=6, min_area_px=lambda t: 100)
+    top = TABLE - 0.20
+    # contact levels top + k * 10 mm: the spike alone until the item's top (0.385 m) is passed
+    k0 = next(k for k in range(1, 30) if top + k * 0.01 > TABLE - 0.115)
+    assert k0 == 9
+    assert tips == pytest.approx([top + (k0 + i) * 0.01 + gd for i in range(6)])
+    # the scorer searches these heights and reports them
+    cands = FGEScorer(FGEOptions(mode="clutter", top_k=20, nms_radius=0.0)).score(
+        frame_of(depth), None, GRIPPER
+    )
+    used = {round(c.info["tip_depth_m"], 9) for c in cands}
+    assert used <= {round(t, 9) for t in tips}
+    # levels whose fingertips would reach the table are dropped
+    low = np.full((64, 64), TABLE, np.float32)
+    low[20:40, 20:40] = TABLE - 0.05
+    tips = clutter_tip_depths(low, grasp_depth=gd, step=0.01, levels=6, min_area_px=lambda t: 50)
+    assert tips and max(tips) <= TABLE - 0.005 + 1e-9 and len(tips) < 6
+
+
+def test_clutter_stiffness_score_is_mean_of_stiffness_and_slip_filter():
+    rng = np.random.default_rng(5)
+    depth = np.full((128, 128), TABLE, np.float32)
+    stiff = np.zeros((128, 128), np.float32)
+    yy, xx = np.mgrid[0:128, 0:128]
+    for r0, c0, rad in ((40, 40, 14), (85, 80, 12), (45, 95, 10)):
+        d2 = (yy - r0) ** 2 + (xx - c0) ** 2
+        dome = np.sqrt(np.clip(rad**2 - d2, 0, None)) / 300.0  # hemispheres: sloped sides
+        m = dome > 0
+        depth[m] = np.minimum(depth[m], TABLE - dome[m] - 0.02)
+        stiff[m] = np.round(rng.uniform(0.2, 1.0) * 255) / 255
+    fr = frame_of(depth)
+    S = StiffnessMap(stiff)
+    sc = StiffnessFGEScorer(StiffnessFGEOptions(mode="clutter", top_k=6))
+    cands = sc.score(fr, S, GRIPPER)
+    assert cands
+    gd = GRIPPER.grasp_depth
+    for c in cands:
+        It, Ic = contact_collision_images(depth, c.depth, grasp_depth=gd)
+        assert c.score == pytest.approx(mean_of_stiffness(c, stiff, contact=It), abs=1e-6)
+        n_t, n_c = c.info["contact_area"], c.info["collision_in_grasp_region"]
+        assert n_c - n_t <= 0.5 * n_c  # the §5.2 slippage filter (default 0.5)
+    strict = StiffnessFGEScorer(
+        StiffnessFGEOptions(mode="clutter", top_k=6, slip_max_ratio=0.0)
+    ).score(fr, S, GRIPPER)
+    for c in strict:
+        assert c.info["collision_in_grasp_region"] == c.info["contact_area"]
+
+
+def test_mean_of_stiffness_by_hand():
+    S = np.zeros((20, 20), np.float32)
+    S[8:12, 5:15] = 0.5
+    S[8:12, 10:15] = 1.0
+    region = GraspRegion(
+        0.0, 0, 0, half_opening=6, half_width=1, shape=(20, 20)
+    )  # rows 9-11, cols 4-16
+    rows, cols = region.cells()
+    assert sorted(set(rows.tolist())) == [9, 10, 11] and sorted(set(cols.tolist())) == list(
+        range(4, 17)
+    )
+    # R counts cells with s > 0: cols 5..14 in 3 rows; sum = 3 * (5 * 0.5 + 5 * 1.0)
+    assert mean_of_stiffness(region, S) == pytest.approx(3 * 7.5 / 30)
+    contact = np.zeros((20, 20), bool)
+    contact[:, 10:] = True
+    assert mean_of_stiffness(region, S, contact=contact) == pytest.approx(1.0)
+    assert mean_of_stiffness(GraspRegion(0.0, -9, -9, 1, 1, (20, 20)), S) == 0.0
+    near = GraspRegion.from_center(10.0, 10.0, 0.0, opening_px=13, width_px=3, shape=(20, 20))
+    assert (near.li, near.lj, near.half_opening, near.half_width) == (0, 0, 6, 1)
+    with pytest.raises(ValueError, match="expected shape"):
+        mean_of_stiffness(region, np.zeros((5, 5)))
+    with pytest.raises(ValueError, match="no 'region'"):
+        from gentlegrasp import GraspCandidate
+
+        mean_of_stiffness(GraspCandidate(1, 1, 0.0, 0.1, 0.5, 1.0), S)
+
+
+# ------------------------------------------------------------------------------- bad inputs
+def test_bad_inputs_raise_clear_errors():
+    depth, stiff, _, _ = bar_scene(0)
+    fr = frame_of(depth)
+    with pytest.raises(ValueError, match="needs a stiffness map"):
+        StiffnessFGEScorer().score(fr, None, GRIPPER)
+    with pytest.raises(
+        ValueError,
+        match=r"stiffness map shape \(64, 64\) differs from the frame's depth shape \(128, 128\)",
+    ):
+        StiffnessFGEScorer().score(fr, StiffnessMap(np.zeros((64, 64), np.float32)), GRIPPER)
+    nan = frame_of(np.full((32, 32), np.nan, np.float32))
+    with pytest.raises(ValueError, match="no valid pixel"):
+        FGEScorer().score(nan, None, GRIPPER)
+    with pytest.raises(ValueError, match="opening: expected 0.0-0.14 m"):
+        FGEScorer(FGEOptions(opening=0.2)).score(fr, None, GRIPPER)
+    inf = depth.copy()
+    inf[0, 0] = np.inf
+    with pytest.raises(ValueError, match="inf"):
+        contact_collision_images(inf, 0.48, grasp_depth=0.02)
+    with pytest.raises(ValueError, match="float depth"):
+        contact_collision_images(np.zeros((4, 4), np.uint16), 0.48, grasp_depth=0.02)
+    with pytest.raises(ValueError, match="px_per_m"):
+        make_templates(GRIPPER, px_per_m=-3.0)
+    with pytest.raises(ValueError, match="at least one pixel"):
+        make_templates(GRIPPER, px_per_m=1.0)
+    with pytest.raises(ValueError, match="fx"):
+        CameraIntrinsics(128, 128, -100.0, 100.0, 64, 64)
+
+
+@pytest.mark.parametrize(
+    "opts, key",
+    [
+        ({"orientations": 0}, "orientations"),
+        ({"gaussian_sigma": -0.01}, "gaussian_sigma"),
+        ({"top_k": 0}, "top_k"),
+        ({"nms_radius": -1}, "nms_radius"),
+        ({"opening": 0}, "opening"),
+        ({"mode": "bin"}, "mode"),
+        ({"orientation": 8}, "did you mean 'orientations'"),
+        ({"mode": "clutter", "contact_source": "segmentation"}, "works with mode 'single' only"),
+    ],
+)
+def test_options_are_validated(opts, key):
+    with pytest.raises(ConfigError, match=key):
+        validate_model(FGEOptions, opts, where="scorer")
+
+
+def test_plugin_registers_both_scorers():
+    from gentlegrasp_fge import plugin
+
+    reg = Registry()
+    rec = reg.register_plugin(plugin, name="fge-test")
+    assert rec.error is None, rec.error
+    assert {"fge", "stiffness_fge"} <= set(reg.names("grasp_scorers"))
+    sc = reg.create("grasp_scorers", "stiffness_fge", {"orientations": 8, "mode": "clutter"})
+    assert isinstance(sc, StiffnessFGEScorer) and sc.options.orientations == 8
+    with pytest.raises(ConfigError, match="orientations"):
+        reg.create("grasp_scorers", "fge", {"orientations": -1}, where="cfg.yaml: scorer")
