@@ -131,6 +131,7 @@ def run_detect(
     height_scale: float | None = None,
     camera_height: float = 1.0,
     top_k: int | None = None,
+    inpaint: bool = False,
 ) -> dict[str, Any]:
     """Run a scorer on image files; writes ``out/candidates.json`` and ``out/grasps.png``.
 
@@ -151,6 +152,11 @@ def run_detect(
     )
     H, W = d.shape
     K = _load_intrinsics(intrinsics, px_per_m, (H, W), d)
+    n_missing = int(np.isnan(d).sum())
+    if inpaint and n_missing:
+        from gentlegrasp.preprocess import inpaint_depth
+
+        d = inpaint_depth(d)
     opts, gripper_opts = _load_config(config, scorer)
     if px_per_m is not None:
         opts.setdefault("px_per_m", px_per_m)
@@ -202,6 +208,8 @@ def run_detect(
         "scorer": scorer,
         "depth_file": str(depth),
         "depth_kind": depth_kind,
+        "missing_pixels": n_missing,
+        "inpainted": bool(inpaint and n_missing),
         "stiffness_file": None if stiffness is None else str(stiffness),
         "intrinsics": K.to_dict(),
         "options": options.model_dump(),
@@ -274,6 +282,9 @@ def run_detect(
     type=click.IntRange(min=1),
     default=None,
     help="number of grasps (default: the scorer's top_k)",
+)
+@click.option(
+    "--inpaint", is_flag=True, help="fill missing depth first (paper §5 fast digital inpainting)"
 )
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="output folder")
 def detect_command(**kwargs: Any) -> None:
