@@ -165,11 +165,10 @@ def template_cells(
         b = np.concatenate([np.arange(-h - t, -h), np.arange(h + 1, h + t + 1)])
     else:
         raise ValueError(f"part: expected 'contact' or 'collision', got {part!r}")
-    a = np.arange(-g, g + 1)
-    A, Bm = np.meshgrid(a, b, indexing="ij")
+    a = np.arange(li - g, li + g + 1)[:, None]
     cq, sq = quantized_rotation(float(templates.angles[angle_index]))
-    r, c = lattice_source_pixel(li + A.ravel(), lj + Bm.ravel(), cq, sq, shape)
-    return r, c
+    r, c = lattice_source_pixel(a, lj + b[None, :], cq, sq, shape)
+    return r.ravel(), c.ravel()
 
 
 # ---------------------------------------------------------------------------------- the engine

@@ -29,13 +29,14 @@ def check_depth(depth: object, *, name: str = "depth") -> np.ndarray:
             f"{name}: expected float depth in metres (NaN = missing), got dtype {depth.dtype}"
         )
     d = depth.astype(np.float32, copy=False)
-    if np.isinf(d).any():
+    flat = d.ravel()
+    lo, hi = float(np.fmin.reduce(flat)), float(np.fmax.reduce(flat))  # NaN-ignoring
+    if math.isinf(lo) or math.isinf(hi):
         raise ValueError(f"{name}: contains inf; mark missing pixels with NaN")
-    finite = np.isfinite(d)
-    if not finite.any():
+    if math.isnan(lo):
         raise ValueError(f"{name}: no valid pixel (all NaN): nothing to grasp from")
-    if d[finite].min() < 0:
-        raise ValueError(f"{name}: depth must be >= 0 m, got minimum {d[finite].min():.4g}")
+    if lo < 0:
+        raise ValueError(f"{name}: depth must be >= 0 m, got minimum {lo:.4g}")
     return d
 
 

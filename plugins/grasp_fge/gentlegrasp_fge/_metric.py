@@ -32,11 +32,11 @@ class GraspRegion:
 
     def cells(self) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols) int64 of the pixel sampled by each cell (may lie outside the image)."""
-        a = np.arange(-self.half_width, self.half_width + 1)
-        b = np.arange(-self.half_opening, self.half_opening + 1)
-        A, B = np.meshgrid(a, b, indexing="ij")
+        a = np.arange(self.li - self.half_width, self.li + self.half_width + 1)[:, None]
+        b = np.arange(self.lj - self.half_opening, self.lj + self.half_opening + 1)[None, :]
         cq, sq = quantized_rotation(self.angle)
-        return lattice_source_pixel(self.li + A.ravel(), self.lj + B.ravel(), cq, sq, self.shape)
+        r, c = lattice_source_pixel(a, b, cq, sq, self.shape)
+        return r.ravel(), c.ravel()
 
     def to_dict(self) -> dict[str, Any]:
         return {
