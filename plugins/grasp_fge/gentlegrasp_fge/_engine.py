@@ -431,6 +431,13 @@ def evaluate(
         else:
             norms.append(1.0)
     integer = kind != "mean_stiffness"
+    slip_need = []
+    if (
+        slip_max_ratio is not None
+    ):  # need[n] = n - floor(ratio * n): the least A_t allowed for n_c = n
+        for lv in levels:
+            n = np.arange(lv.templates.contact_area + 1, dtype=np.float64)
+            slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int64))
     pool = _Pool()
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
@@ -479,12 +486,6 @@ def evaluate(
             C = (At >= max(1, lv.min_contact_px) * cbit) & (np.bitwise_or(right, left) == 0)
             if inside is not None:
                 C &= inside
-            if slip_max_ratio is not None:
-                n_c = _box(cc, 2 * h + 1, 2 * g + 1, (-1, -1), area * dbit)[
-                    g : g + nI, h + t : h + t + nJ
-                ]
-                n_c = n_c.astype(np.float64) / dbit
-                C &= (n_c - At.astype(np.float64) / cbit) <= slip_max_ratio * n_c
             if keep_maps:
                 win = (0, nI, 0, nJ)
             else:
@@ -492,6 +493,24 @@ def evaluate(
                 if win is None:
                     continue
             wi0, wi1, wj0, wj1 = win
+            if slip_max_ratio is not None:
+                # slippage (§5.2): keep n_c - A_t <= ratio * n_c, i.e. A_t >= need[n_c], on the window
+                n_c = (
+                    _box(
+                        cc[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)],
+                        2 * h + 1,
+                        2 * g + 1,
+                        (-1, -1),
+                        area * dbit,
+                    )[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
+                    // dbit
+                )
+                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] // cbit) >= slip_need[level][n_c]
+                if not keep_maps:
+                    win = _bbox(C)
+                    if win is None:
+                        continue
+                    wi0, wi1, wj0, wj1 = win
             Cw = C[wi0:wi1, wj0:wj1]
             st_sum = st_cnt = None
             if kind == "graspability":
