@@ -337,3 +337,44 @@ def test_plugin_registers_both_scorers():
     assert isinstance(sc, StiffnessFGEScorer) and sc.options.orientations == 8
     with pytest.raises(ConfigError, match="orientations"):
         reg.create("grasp_scorers", "fge", {"orientations": -1}, where="cfg.yaml: scorer")
+
+
+@pytest.mark.parametrize("mode", ["single", "clutter"])
+def test_targets_segmentation_ignores_bin_walls(mode):
+    """A bin wall (label 0) higher than the item: with targets 'segmentation' only the item is
+    grasped and the wall stays an obstacle."""
+    depth = np.full((128, 128), TABLE, np.float32)
+    seg = np.zeros((128, 128), np.int32)
+    depth[4:124, 4:10] = depth[4:124, 118:124] = TABLE - 0.12  # two bin walls, 12 cm
+    depth[50:78, 55:73] = TABLE - 0.06  # the item
+    seg[50:78, 55:73] = 1
+    fr = frame_of(depth, seg=seg)
+    gd = GRIPPER.grasp_depth
+
+    def on_item(c):
+        It, _ = contact_collision_images(depth, c.depth, grasp_depth=gd)
+        rows, cols = GraspRegion.from_candidate(c).cells()
+        ok = (rows >= 0) & (rows < 128) & (cols >= 0) & (cols < 128)
+        touched = It[rows[ok], cols[ok]]
+        return touched.any() and (seg[rows[ok], cols[ok]][touched] > 0).all()
+
+    walls = FGEScorer(FGEOptions(mode=mode)).score(fr, None, GRIPPER)
+    assert walls and not on_item(walls[0])  # the highest surface is the wall
+    items = FGEScorer(FGEOptions(mode=mode, targets="segmentation")).score(fr, None, GRIPPER)
+    assert items and all(on_item(c) for c in items)
+    assert all(c.info["finger_collision"] == 0 for c in items)
+    with pytest.raises(ValueError, match="targets 'segmentation' needs Frame.segmentation"):
+        FGEScorer(FGEOptions(targets="segmentation")).score(frame_of(depth), None, GRIPPER)
+
+
+def test_min_contact_rejects_grazing_grasps():
+    depth, _, _, _ = bar_scene(0, length=0.16, width=0.12)
+    fr = frame_of(depth)
+    for frac in (0.0, 0.05, 0.3):
+        cands = FGEScorer(FGEOptions(min_contact=frac, top_k=20, nms_radius=0.0)).score(
+            fr, None, GRIPPER
+        )
+        area = [c.info["contact_area"] for c in cands]
+        T = cands[0].info["template_px"]
+        full = (2 * T["half_opening"] + 1) * (2 * T["half_width"] + 1)
+        assert min(area) >= max(1, math.ceil(frac * full))

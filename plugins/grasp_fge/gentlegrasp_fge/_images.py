@@ -142,18 +142,24 @@ def clutter_tip_depths(
     support_percentile: float | None = 99.0,
     support_clearance: float = 0.005,
     support: float | None = None,
+    labels: np.ndarray | None = None,
 ) -> list[float]:
     """Fingertip depths (m) of the clutter-mode height search (paper §5.2).
 
     Contact levels ``top + k * step`` (k = 1, 2, ...) are tried from the highest point down; the
-    first level at which one 8-connected region of the contact image reaches
-    ``min_area_px(tip_depth)`` pixels starts the search, which takes that level and the next
-    ``levels - 1`` lower ones. Levels whose fingertips would come closer than
-    ``support_clearance`` to the support are dropped. Empty list: no item found.
+    first level at which one item's region of the contact image reaches ``min_area_px(tip_depth)``
+    pixels starts the search, which takes that level and the next ``levels - 1`` lower ones.
+    Levels whose fingertips would come closer than ``support_clearance`` to the support are
+    dropped. Empty list: no item found.
+
+    An item's region is an 8-connected component of the contact image or, with ``labels``
+    ((H, W) int item labels, 0 = background such as a bin), the contact pixels of one label; then
+    only labelled pixels count and the highest point is the highest item point.
     """
     import cv2
 
-    top = _top_depth(depth, None)
+    mask = None if labels is None else labels > 0
+    top = _top_depth(depth, mask)
     if top is None:
         return []
     floor = math.inf
@@ -170,10 +176,16 @@ def clutter_tip_depths(
             return []
         need = float(min_area_px(tip))
         It = depth < np.float32(contact_level)
+        if mask is not None:
+            It &= mask
         if It.sum() >= need:
-            n, _, stats, _ = cv2.connectedComponentsWithStats(It.view(np.uint8), connectivity=8)
-            if n > 1 and stats[1:, cv2.CC_STAT_AREA].max() >= need:
-                break
+            if labels is not None:
+                if np.bincount(labels[It].astype(np.int64)).max() >= need:
+                    break
+            else:
+                n, _, stats, _ = cv2.connectedComponentsWithStats(It.view(np.uint8), connectivity=8)
+                if n > 1 and stats[1:, cv2.CC_STAT_AREA].max() >= need:
+                    break
         k += 1
     tips = [top + (k + i) * step + grasp_depth for i in range(levels)]
     return [float(t) for t in tips if t <= floor]

@@ -32,6 +32,10 @@ class FGEOptions(StrictModel):
         default="depth",
         description="depth: I_t/I_c from depth thresholds; segmentation: I_t = I_c = Frame.segmentation > 0 (§4.2)",
     )
+    targets: Literal["all", "segmentation"] = Field(
+        default="all",
+        description="what may be grasped: all surfaces, or only items of Frame.segmentation > 0 (bin walls and table stay obstacles)",
+    )
     tip_depth: float | None = Field(
         default=None,
         gt=0,
@@ -61,7 +65,7 @@ class FGEOptions(StrictModel):
         description="clutter mode: item area (m^2) in the contact image that starts the search",
     )
     min_contact: float = Field(
-        default=0.0,
+        default=0.05,
         ge=0,
         lt=1,
         description="minimum fraction of the contact template that must be contact",

@@ -121,6 +121,16 @@ class FGEScorer:
             tips = [float(tip)]
             contacts, collisions = [mask], [mask]
         else:
+            labels = item = None
+            if o.targets == "segmentation":
+                if frame.segmentation is None:
+                    raise ValueError(
+                        f"{self.name}: targets 'segmentation' needs Frame.segmentation (got None)"
+                    )
+                labels = frame.segmentation
+                item = labels > 0
+                if not item.any():
+                    return []
             if o.mode == "single":
                 tip = o.tip_depth
                 if tip is None:
@@ -131,6 +141,7 @@ class FGEScorer:
                         support_percentile=o.support_percentile,
                         support_clearance=o.support_clearance,
                         support=support,
+                        mask=item,
                     )
                 tips = [] if tip is None else [float(tip)]
             else:
@@ -143,6 +154,7 @@ class FGEScorer:
                     support_percentile=o.support_percentile,
                     support_clearance=o.support_clearance,
                     support=support,
+                    labels=labels,
                 )
             if not tips:
                 return []
@@ -150,6 +162,8 @@ class FGEScorer:
             nan = np.isnan(depth) if o.missing == "collision" else None
             for t in tips:
                 it, ic = _threshold(depth, t, gd, nan)
+                if item is not None:
+                    it &= item  # only items are targets; everything else stays an obstacle
                 contacts.append(it)
                 collisions.append(ic)
 
