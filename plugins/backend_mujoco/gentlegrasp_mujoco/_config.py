@@ -1,0 +1,43 @@
+"""Options of the ``mujoco`` backend (no MuJoCo import here: keeps ``--help`` fast)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from gentlegrasp.config import StrictModel
+
+
+class MuJoCoConfig(StrictModel):
+    """Options of the ``mujoco`` backend.
+
+    Step counts are in physics steps of ``timestep`` seconds (the defaults cover the same
+    simulated time as the PyBullet backend's: 3 s to settle, 3 s to close).
+    """
+
+    timestep: float = Field(default=0.002, gt=0.0, le=0.005, description="physics step (s)")
+    solver_iterations: int = Field(
+        default=50, ge=5, le=1000, description="MuJoCo constraint solver iterations per step"
+    )
+    settle_steps: int = Field(
+        default=1500, ge=0, le=50000, description="most steps to let dropped items come to rest"
+    )
+    settle_velocity: float = Field(
+        default=0.01, gt=0.0, description="items count as settled below this speed (m/s)"
+    )
+    observation_height: float = Field(
+        default=0.5, gt=0.2, lt=1.5, description="camera height above the table (m), SR305 range"
+    )
+    close_steps: int = Field(default=1500, ge=10, le=50000, description="most steps for closing")
+    lift_height: float = Field(default=0.15, ge=0.0, le=0.4, description="lift after closing (m)")
+    render: Literal["offscreen"] = Field(
+        default="offscreen",
+        description="MuJoCo's offscreen OpenGL renderer (headless; the only mode so far)",
+    )
+    gl: Literal["auto", "egl", "osmesa", "glfw"] = Field(
+        default="auto",
+        description="OpenGL platform: 'auto' = $MUJOCO_GL, else 'egl' (headless); "
+        "'osmesa' = software; 'glfw' needs a display",
+    )
+    cache_dir: str | None = Field(default=None, description="folder for generated model files")
