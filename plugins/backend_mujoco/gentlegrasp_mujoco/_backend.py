@@ -467,6 +467,7 @@ class MuJoCoBackend:
                     break
             elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
                 break  # closed on nothing
+        forces = self.pad_forces()  # from the last step's constraint forces
         cs = self._contacts()
         depths = [max((c[1] for c in side if c[0] >= 0), default=0.0) for side in cs]
         out: dict[str, Any] = {
@@ -475,6 +476,7 @@ class MuJoCoBackend:
             "l_g": self._opening() if l_c is not None else None,
             "item": held,
             "pad_depth_m": depths,
+            "pad_force_n": forces,
         }
         if contact_info is not None:
             out["pad_k_n_per_m"] = [c[0] for c in contact_info]

@@ -4,7 +4,7 @@ MuJoCo's soft contacts are not springs in N/m. For a contact row with penetratio
 (positive), impedance ``d`` (``solimp`` with ``dmin = dmax = d``) and a direct ``solref =
 (-K_ref, -B_ref)``, the solver uses the reference acceleration ``aref = -b v - k d r`` with
 ``k = K_ref / d**2``, ``b = B_ref / d``, and the regulariser ``R = (1 - d) / d * A`` where ``A``
-is the row's ``efc_diagApprox`` (for a contact, the summed translational inverse weights
+is the row's ``efc_diagA`` (for a contact, the summed translational inverse weights
 ``body_invweight0`` of the two bodies, a constant of the pair). At rest every active row has zero
 constraint-space acceleration, so its force is ``f = aref / R = K_ref r / ((1 - d) A)`` exactly,
 whatever the coupling between rows. Hence
@@ -50,7 +50,7 @@ def pad_solref_solimp(
     Args:
         k_pad: the pad's stiffness (N/m), e.g. ``combined_pad_stiffness`` of its contacts.
         depths: (N,) penetration depths (m, positive = penetrating) of the pad's contact points.
-        inv_weight: ``A``, the contact rows' ``efc_diagApprox`` (1/kg).
+        inv_weight: ``A``, the contact rows' ``efc_diagA`` (1/kg).
         timestep: physics step (s).
         damping_ratio: ``zeta`` of the pad's oscillation on the item.
 

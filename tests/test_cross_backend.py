@@ -1,0 +1,99 @@
+"""PyBullet and MuJoCo run the same world: a scene settled in one backend is saved, loaded into
+the other, and both render the same depth (median |difference| on item pixels <= 2 mm) and the
+same labels; the same grasp closes the same way in both."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+pytest.importorskip("mujoco")
+
+from gentlegrasp.plugins import Registry  # noqa: E402
+from gentlegrasp.types import GraspCandidate, ItemPose, SceneSpec, SceneState  # noqa: E402
+from gentlegrasp.world import (  # noqa: E402
+    k_of_score,
+    load_scene,
+    make_pose,
+    save_scene,
+    sr305_intrinsics,
+)
+
+R_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+@pytest.fixture(scope="module")
+def backends(tmp_path_factory):
+    cache = str(tmp_path_factory.mktemp("ggcache"))
+    reg = Registry().load()
+    made = {
+        "pybullet": reg.create("backends", "pybullet", {"cache_dir": cache, "settle_steps": 360}),
+        "mujoco": reg.create("backends", "mujoco", {"cache_dir": cache, "settle_steps": 750}),
+    }
+    yield made
+    for be in made.values():
+        be.close()
+
+
+def _compare(a, b):
+    """(median |depth a - depth b| on pixels that are items in both, label agreement on all
+    pixels, IoU of the item pixels)."""
+    both = (a.segmentation > 0) & (b.segmentation > 0)
+    either = (a.segmentation > 0) | (b.segmentation > 0)
+    med = float(np.median(np.abs(a.depth - b.depth)[both]))
+    agree = float((a.segmentation == b.segmentation).mean())
+    iou = float(((a.segmentation == b.segmentation) & either).sum() / either.sum())
+    return med, agree, iou
+
+
+@pytest.mark.parametrize("settle_in,load_in", [("mujoco", "pybullet"), ("pybullet", "mujoco")])
+def test_saved_scene_renders_the_same_in_both(backends, tmp_path, settle_in, load_in):
+    src, dst = backends[settle_in], backends[load_in]
+    spec = SceneSpec(mode="bin", split="train", num_items=4, seed=7)
+    state = src.reset(spec)
+    assert state.backend == settle_in and len(state.items) >= 3
+    path = tmp_path / "scene.json"
+    save_scene(state, path)
+    loaded = load_scene(path)
+    back = dst.reset(loaded)
+    assert back.backend == load_in
+    for x, y in zip(state.items, back.items, strict=True):
+        assert x.name == y.name
+        np.testing.assert_allclose(y.pose, x.pose, atol=1e-9)  # loaded exactly, not settled
+    K = sr305_intrinsics(128, 96)
+    renders = {}
+    for name, be in backends.items():
+        T = be.observation_pose()
+        renders[name] = be.render(K, T)
+    T_pb = backends["pybullet"].observation_pose()
+    T_mj = backends["mujoco"].observation_pose()
+    np.testing.assert_allclose(T_pb, T_mj, atol=1e-12)
+    a, b = renders["pybullet"], renders["mujoco"]
+    med, agree, iou = _compare(a, b)
+    assert med <= 0.002  # the issue's bound; measured ~1e-7 m
+    assert med < 1e-4
+    assert agree > 0.995 and iou > 0.99
+    assert set(np.unique(a.segmentation)) == set(np.unique(b.segmentation))
+    items = (a.segmentation > 0) & (a.segmentation == b.segmentation)
+    assert (a.stiffness[items] == b.stiffness[items]).mean() > 0.99
+    bg = (a.segmentation == 0) & (b.segmentation == 0)
+    assert np.nanmedian(np.abs(a.depth - b.depth)[bg]) < 1e-4  # table and bin too
+
+
+def test_same_grasp_same_closure_in_both(backends):
+    """A soft carton face (score 0.4) pressed at 62.5 N: both backends give l_c, l_g and the
+    closure 2 F / k to within a few per cent of each other."""
+    res = {}
+    for name, be in backends.items():
+        be.reset(SceneState("table", (ItemPose("juice_carton", np.eye(4)),)))
+        g = GraspCandidate(0, 0, 0.0, 0.13, 0.5, 1.0, pose_world=make_pose(R_DOWN, (0, 0, 0.095)))
+        res[name] = be.execute(g, force=62.5)
+        assert res[name].success, (name, res[name].info)
+    pb, mj = res["pybullet"], res["mujoco"]
+    assert mj.l_c == pytest.approx(pb.l_c, abs=5e-4)
+    assert mj.l_g == pytest.approx(pb.l_g, abs=5e-4)
+    expected = 2 * 62.5 / k_of_score(0.4)
+    for out in (pb, mj):
+        assert out.l_c - out.l_g == pytest.approx(expected, rel=0.05)
+    assert mj.deformation_rate == pytest.approx(pb.deformation_rate, rel=0.05)
