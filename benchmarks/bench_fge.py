@@ -65,6 +65,7 @@ def make_frame(
     ppm = f / table
     depth = np.full((H, W), table, np.float64)
     stiff = np.zeros((H, W), np.float64)
+    seg = np.zeros((H, W), np.int32)
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
     spread = 0.32 if not bin_walls else 0.30
     for i in range(n_items):
@@ -89,10 +90,12 @@ def make_frame(
         closer = m & (z < depth)
         depth[closer] = z[closer]
         stiff[closer] = np.clip(s[closer], 0, 1)
+        seg[closer] = i + 1
     if bin_walls:
         wall = max(3, int(0.015 * ppm))
         depth[:wall, :] = depth[-wall:, :] = table - 0.12
         depth[:, :wall] = depth[:, -wall:] = table - 0.12
+        seg[:wall, :] = seg[-wall:, :] = seg[:, :wall] = seg[:, -wall:] = 0
     depth += rng.normal(0, 0.001, depth.shape)
     depth[rng.random(depth.shape) < 0.002] = np.nan
     stiff = np.round(stiff * 255) / 255
@@ -101,6 +104,7 @@ def make_frame(
         depth=depth.astype(np.float32),
         intrinsics=K,
         T_world_cam=np.eye(4),
+        segmentation=seg,
     )
     return frame, StiffnessMap(stiff.astype(np.float32), source="synthetic")
 
@@ -212,9 +216,12 @@ def baseline_for(scorer, frame, stiffness, gripper):
     depth = frame.depth
     gd = gripper.grasp_depth
     support = support_depth(depth, o.support_percentile)
+    labels = frame.segmentation if o.targets == "segmentation" else None
+    item = None if labels is None else labels > 0
     if o.mode == "single":
         tip = auto_tip_depth(
             depth,
+            mask=item,
             grasp_depth=gd,
             height_below_top=o.height_below_top,
             support_percentile=o.support_percentile,
@@ -232,11 +239,14 @@ def baseline_for(scorer, frame, stiffness, gripper):
             support_percentile=o.support_percentile,
             support_clearance=o.support_clearance,
             support=support,
+            labels=labels,
         )
     nan = np.isnan(depth) if o.missing == "collision" else None
     contacts, collisions, levels = [], [], []
     for tp in tips:
         a, b = _threshold(depth, tp, gd, nan)
+        if item is not None:
+            a &= item
         contacts.append(a)
         collisions.append(b)
         ppm = scorer._scale(frame, tp, gripper)
@@ -307,8 +317,14 @@ def run(repeats: int, baseline_repeats: int, quick: bool) -> dict:
     for name, H, W, n, walls, mode, seed in scenes:
         frame, stiff = make_frame(H, W, n, seed=seed, bin_walls=walls)
         for sname, scorer in (
-            ("fge", FGEScorer(FGEOptions(mode=mode))),
-            ("stiffness_fge", StiffnessFGEScorer(StiffnessFGEOptions(mode=mode))),
+            # bin scenes: only the items are targets, the bin walls (label 0) stay obstacles
+            ("fge", FGEScorer(FGEOptions(mode=mode, targets="segmentation" if walls else "all"))),
+            (
+                "stiffness_fge",
+                StiffnessFGEScorer(
+                    StiffnessFGEOptions(mode=mode, targets="segmentation" if walls else "all")
+                ),
+            ),
         ):
             cands = scorer.score(frame, stiff, gripper)
             ours = _time(lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper), repeats)

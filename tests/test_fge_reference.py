@@ -311,13 +311,10 @@ def test_maps_and_best_match_bruteforce(case):
     assert abs(got.score - best[0]) < 1e-6
 
 
-@pytest.mark.parametrize("bounded", [False, True], ids=["pool-all", "pool-bounded"])
 @pytest.mark.parametrize("kind", ["graspability", "box3", "mean_stiffness", "g_st_uniform"])
-def test_clutter_levels_topk_nms_match_bruteforce(kind, bounded, monkeypatch):
+def test_clutter_levels_topk_nms_match_bruteforce(kind, monkeypatch):
     """Several heights in one evaluation + top-k with NMS, against the reference (with plateaus
     of exactly tied scores in the uniform-stiffness case)."""
-    if bounded:  # exercise the per-map top-k bound on these small maps too
-        monkeypatch.setattr(_engine, "_BOUND_MIN_SIZE", 0)
     rng = np.random.default_rng(
         ["graspability", "box3", "mean_stiffness", "g_st_uniform"].index(kind) + 3
     )
@@ -355,7 +352,11 @@ def test_clutter_levels_topk_nms_match_bruteforce(kind, bounded, monkeypatch):
                 smoothing=smoothing,
             )
         )
-    for top_k, r in ((5, 3.0), (8, 0.0), (3, 7.5)):
+    # bound_min 0: exercise the per-map top-k bound (used on large maps) on these small maps too
+    for bound_min, top_k, r in [
+        (b, k, r) for b in (10**9, 0) for k, r in ((5, 3.0), (8, 0.0), (3, 7.5))
+    ]:
+        monkeypatch.setattr(_engine, "_BOUND_MIN_SIZE", bound_min)
         peaks, _ = evaluate(
             encode_levels(contacts, collisions),
             levels,
