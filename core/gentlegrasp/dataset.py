@@ -60,6 +60,8 @@ class GenerateArgs:
     mode: str = "bin"
     items_per_scene: int = 4
     backend_options: tuple[tuple[str, Any], ...] = ()
+    #: image height in pixels; None = ``size`` (square images). Width is always ``size``.
+    height: int | None = None
 
     def identity(self) -> dict[str, Any]:
         """What must match for a resumed run to continue the same dataset."""
@@ -121,7 +123,10 @@ def _make_sample(index: int, out: str) -> int:
     spec = scene_spec_for(args, seed)
     state = backend.reset(spec)
     sensor = reg.create(
-        "sensors", "sr305", {"width": args.size, "height": args.size, "seed": seed}, where="sensor"
+        "sensors",
+        "sr305",
+        {"width": args.size, "height": args.height or args.size, "seed": seed},
+        where="sensor",
     )
     frame = sensor.capture(backend)
     samples = Path(out) / "samples"
@@ -211,6 +216,8 @@ def generate(
         raise UserError(f"--workers: expected >= 1, got {workers}")
     if args.size < 16 or args.size > 2048:
         raise UserError(f"--size: expected 16-2048 pixels, got {args.size}")
+    if args.height is not None and not 16 <= args.height <= 2048:
+        raise UserError(f"height: expected 16-2048 pixels, got {args.height}")
     reg = get_registry()
     reg.get("backends", args.backend, where="--backend")
     reg.get("sensors", "sr305", where="sensor")
@@ -226,7 +233,7 @@ def generate(
         "backend": args.backend,
         "split": args.split,
         "mode": args.mode,
-        "size": [args.size, args.size],
+        "size": [args.size, args.height or args.size],
         "seed": args.seed,
         "depth_scale_mm": 1.0,
         "stiffness_tones": 10,
