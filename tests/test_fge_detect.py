@@ -232,9 +232,12 @@ def test_detect_registers_on_the_root_cli(files):
     assert all(math.isclose(c["opening_m"], 0.1) for c in doc["candidates"])
 
 
-def test_gentlegrasp_main_exit_status(files, capsys):
+def test_gentlegrasp_main_exit_status(files, capsys, monkeypatch):
     """Through the real console entry point: a user error exits 2 with one clear line."""
-    from gentlegrasp.cli import main
+    from gentlegrasp.cli import cli, main
+
+    # other tests may have loaded the root CLI against a registry without this plugin
+    monkeypatch.setitem(cli.commands, "detect", detect_command)
 
     with pytest.raises(SystemExit) as e:
         main(["detect", "--depth", str(files / "depth.png"), "--out", str(files / "m")])

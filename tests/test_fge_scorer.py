@@ -289,6 +289,9 @@ def test_bad_inputs_raise_clear_errors():
         match=r"stiffness map shape \(64, 64\) differs from the frame's depth shape \(128, 128\)",
     ):
         StiffnessFGEScorer().score(fr, StiffnessMap(np.zeros((64, 64), np.float32)), GRIPPER)
+    # fge ignores stiffness: a map of another shape is not used (and not an error)
+    c = FGEScorer().score(fr, StiffnessMap(np.zeros((64, 64), np.float32)), GRIPPER)
+    assert c and "mean_stiffness" not in c[0].info
     nan = frame_of(np.full((32, 32), np.nan, np.float32))
     with pytest.raises(ValueError, match="no valid pixel"):
         FGEScorer().score(nan, None, GRIPPER)

@@ -4,8 +4,9 @@ Per orientation the image is resampled once onto the orientation's lattice (see
 :mod:`._lattice`); on the lattice the templates are axis-aligned rectangles, so eqs (4), (5) and
 (7) are box filters (running sums, O(1) per pixel) instead of convolutions with rotated kernels.
 All sums are of integers (0/1 images, stiffness quantised to 1/65535) and therefore exact, and
-the Gaussian of FGE uses integer weights (:func:`._templates.gaussian_weights`), so the fast path
-returns bit-identical maxima to a brute-force evaluation of the same definition.
+FGE's smoothing uses integer kernels (:func:`._templates.smoothing_kernel`: a sampled Gaussian or
+three box filters), so the fast path returns bit-identical maxima to a brute-force evaluation of
+the same definition.
 
 Only lattice points whose contact template can touch a contact pixel are evaluated (a crop that
 changes nothing), and per map only the candidates that can still make the global top-k after
@@ -47,9 +48,8 @@ __all__ = [
 ]
 
 Q_STIFFNESS = 65535  # stiffness is quantised to multiples of 1 / Q_STIFFNESS
-_BOUND_MIN_SIZE = (
-    4096  # maps with fewer lattice points go to the NMS pool unbounded (tests lower it)
-)
+# maps with fewer lattice points go to the NMS pool unbounded (tests lower it)
+_BOUND_MIN_SIZE = 4096
 ScoreKind = Literal["graspability", "g_st", "mean_stiffness"]
 
 
@@ -658,7 +658,11 @@ class FGEMaps:
         out = np.full((H, W), fill)
         if m is None:
             return out
-        arr = getattr(m, what if what != "collision" else "collision")
+        if what not in ("score", "contact", "collision", "stiffness_sum", "stiffness_count"):
+            raise ValueError(
+                f"what: expected score, contact, collision, stiffness_sum or stiffness_count, got {what!r}"
+            )
+        arr = getattr(m, what)
         if arr is None:
             raise ValueError(f"what: map {what!r} was not computed for kind {self.kind!r}")
         cq, sq = quantized_rotation(float(self.templates.angles[angle_index]))

@@ -68,6 +68,8 @@ class FGEScorer:
             return None
         values = stiffness.values if isinstance(stiffness, StiffnessMap) else np.asarray(stiffness)
         if tuple(values.shape) != tuple(frame.shape):
+            if not self.needs_stiffness:
+                return None  # fge ignores stiffness (it only reports info["mean_stiffness"])
             raise ValueError(
                 f"{self.name}: stiffness map shape {tuple(values.shape)} differs from the frame's "
                 f"depth shape {tuple(frame.shape)}"
