@@ -23,6 +23,7 @@ from ._engine import (
     evaluate,
     fge_maps,
     quantize_stiffness,
+    template_cells,
 )
 from ._images import (
     auto_tip_depth,
@@ -40,7 +41,13 @@ from ._lattice import (
 from ._metric import GraspRegion, mean_of_stiffness
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._scorer import FGEScorer, StiffnessFGEScorer, grasp_pose_cam
-from ._templates import HandTemplates, gaussian_weights, make_templates
+from ._templates import (
+    HandTemplates,
+    box3_widths,
+    gaussian_weights,
+    make_templates,
+    smoothing_kernel,
+)
 
 __all__ = [
     "FGEMaps",
@@ -54,6 +61,7 @@ __all__ = [
     "StiffnessFGEOptions",
     "StiffnessFGEScorer",
     "auto_tip_depth",
+    "box3_widths",
     "check_depth",
     "clutter_tip_depths",
     "contact_collision_images",
@@ -69,5 +77,7 @@ __all__ = [
     "orientation_angles",
     "quantize_stiffness",
     "quantized_rotation",
+    "smoothing_kernel",
     "support_depth",
+    "template_cells",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -138,7 +139,7 @@ def clutter_tip_depths(
     grasp_depth: float,
     step: float = 0.010,
     levels: int = 6,
-    min_area_px,
+    min_area_px: Callable[[float], float],
     support_percentile: float | None = 99.0,
     support_clearance: float = 0.005,
     support: float | None = None,
