@@ -1,0 +1,245 @@
+"""Dataset-generator speed per backend: samples per second at 256x256 and 640x480 with 1 and 2
+worker processes, plus the per-frame render time and the scene reset (drop + settle) time of
+each backend, all measured in one run.
+
+    python benchmarks/bench_dataset.py                      # pybullet + mujoco, 4 scenes each
+    python benchmarks/bench_dataset.py --scenes 6 --workers 1 2 --backends mujoco
+
+Each configuration runs ``gentlegrasp.dataset.generate`` into a fresh temporary folder (bin
+scenes of ``--items`` items), so the rate includes starting the worker processes and the
+backend; model files are written to a shared cache before timing. Writes a table and
+benchmarks/results/dataset.json (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+SIZES = {"256x256": (256, 256), "640x480": (640, 480)}
+
+
+def _versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for pkg in ("mujoco", "pybullet", "numpy", "opencv-python-headless"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "-"
+    return out
+
+
+def _warm_cache(cache: str) -> None:
+    """Write every model file once (item meshes, URDFs) so no timed run pays for it."""
+    from gentlegrasp.world import environment_urdf, item_names, item_urdf, robot_urdf
+
+    robot_urdf(cache)
+    for mode in ("table", "bin"):
+        environment_urdf(mode, cache)
+    for name in item_names():
+        item_urdf(name, cache)  # also writes the OBJ meshes the MJCF uses
+
+
+def bench_frames(backend: str, cache: str, items: int, repeats: int) -> dict[str, Any]:
+    """Median reset (bin scene, drop + settle) and render times of one backend, in process."""
+    from gentlegrasp.plugins import get_registry
+    from gentlegrasp.types import SceneSpec
+    from gentlegrasp.world import sr305_intrinsics, stiffness_image
+
+    be = get_registry().create("backends", backend, {"cache_dir": cache})
+    try:
+        resets = []
+        for seed in range(repeats):
+            t = time.perf_counter()
+            be.reset(SceneSpec(mode="bin", split="train", num_items=items, seed=seed))
+            resets.append(time.perf_counter() - t)
+        T = be.observation_pose()
+        out: dict[str, Any] = {"backend": backend, "reset_bin_ms": 1e3 * statistics.median(resets)}
+        for label, (W, H) in SIZES.items():
+            K = sr305_intrinsics(W, H)
+            be.render(K, T)  # warm-up (GL context, buffers)
+            ts, gt = [], []
+            items = list(be.state().items)
+            for _ in range(repeats):
+                t = time.perf_counter()
+                r = be.render(K, T)
+                ts.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                stiffness_image(r.depth, r.segmentation, K, T, items)
+                gt.append(time.perf_counter() - t)
+            out[f"render_{label}_ms"] = 1e3 * statistics.median(ts)
+            out[f"stiffness_gt_{label}_ms"] = 1e3 * statistics.median(gt)
+    finally:
+        be.close()
+    return out
+
+
+def _startup_s(args: Any, workers: int) -> float:
+    """Seconds to start ``workers`` generator workers with their backend (no samples): the
+    in-process backend for 1 worker, spawned processes for more (as ``generate`` does)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from gentlegrasp import dataset
+
+    t = time.perf_counter()
+    if workers == 1:
+        dataset._worker_init(args)
+        dataset._WORKER.pop("backend").close()
+        return time.perf_counter() - t
+    nap = 0.3  # each worker runs the initializer before its first task
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=get_context("spawn"),
+        initializer=dataset._worker_init,
+        initargs=(args,),
+    ) as pool:
+        list(pool.map(time.sleep, [nap] * workers))
+    return time.perf_counter() - t - nap
+
+
+def bench_generate(
+    backend: str, size: tuple[int, int], workers: int, scenes: int, items: int, cache: str
+) -> dict[str, Any]:
+    """Wall time of ``generate`` for ``scenes`` bin scenes into a fresh folder."""
+    from gentlegrasp.dataset import GenerateArgs, generate
+
+    W, H = size
+    args = GenerateArgs(
+        backend=backend,
+        split="train",
+        scenes=scenes,
+        seed=0,
+        size=W,
+        height=H,
+        mode="bin",
+        items_per_scene=items,
+        backend_options=(("cache_dir", cache),),
+    )
+    with tempfile.TemporaryDirectory(prefix="gg-bench-") as tmp:
+        t = time.perf_counter()
+        generate(args, Path(tmp) / "ds", workers=workers, progress=False)
+        wall = time.perf_counter() - t
+        n = len(list((Path(tmp) / "ds" / "samples").glob("[0-9]" * 6)))
+    if n != scenes:
+        raise RuntimeError(f"{backend} {W}x{H} x{workers}: {n} samples written, expected {scenes}")
+    start = _startup_s(args, workers)
+    return {
+        "backend": backend,
+        "size": f"{W}x{H}",
+        "workers": workers,
+        "scenes": scenes,
+        "wall_s": wall,
+        "samples_per_s": scenes / wall,
+        "startup_s": start,
+        "samples_per_s_after_startup": scenes / max(wall - start, 1e-3),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--backends", nargs="+", default=["pybullet", "mujoco"])
+    ap.add_argument("--sizes", nargs="+", default=list(SIZES), choices=list(SIZES))
+    ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--scenes", type=int, default=4, help="scenes per configuration")
+    ap.add_argument("--items", type=int, default=4, help="items per bin scene")
+    ap.add_argument("--repeats", type=int, default=5, help="renders/resets timed per backend")
+    ap.add_argument("--out", default="benchmarks/results/dataset.json")
+    a = ap.parse_args(argv)
+    if a.scenes < 1 or a.items < 1 or a.repeats < 1 or min(a.workers) < 1:
+        ap.error("--scenes, --items, --repeats and --workers must be >= 1")
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from gentlegrasp.plugins import get_registry
+
+    known = get_registry().names("backends")
+    for b in a.backends:
+        if b not in known:
+            ap.error(f"--backends: unknown backend {b!r}; registered: {', '.join(known)}")
+    console = Console()
+    cache = tempfile.mkdtemp(prefix="gg-bench-cache-")
+    _warm_cache(cache)
+    frames = []
+    for b in a.backends:
+        console.print(f"[bold]{b}[/]: reset and render times ...")
+        frames.append(bench_frames(b, cache, a.items, a.repeats))
+    runs = []
+    for b in a.backends:
+        for s in a.sizes:
+            for w in a.workers:
+                console.print(f"[bold]{b}[/] {s}, {w} worker(s): generating {a.scenes} scenes ...")
+                runs.append(bench_generate(b, SIZES[s], w, a.scenes, a.items, cache))
+
+    t1 = Table(title=f"Dataset generator: bin scenes of {a.items} items, {a.scenes} per row")
+    t1.caption = "start = worker + backend start-up (timed alone); net/s = scenes / (wall - start)"
+    for col in ("backend", "size", "workers", "wall s", "samples/s", "vs 1w", "start s", "net/s"):
+        t1.add_column(col, justify="right" if col not in ("backend", "size") else "left")
+    base = {(r["backend"], r["size"]): r for r in runs if r["workers"] == 1}
+    for r in runs:
+        b1 = base.get((r["backend"], r["size"]))
+        ratio = r["samples_per_s"] / b1["samples_per_s"] if b1 else float("nan")
+        r["speedup_vs_1_worker"] = ratio
+        t1.add_row(
+            r["backend"],
+            r["size"],
+            str(r["workers"]),
+            f"{r['wall_s']:.2f}",
+            f"{r['samples_per_s']:.2f}",
+            f"{ratio:.2f}x",
+            f"{r['startup_s']:.2f}",
+            f"{r['samples_per_s_after_startup']:.2f}",
+        )
+    t2 = Table(title=f"Per frame, in process (median of {a.repeats}, ms)")
+    t2.caption = "ms; GT = ground-truth stiffness image (world.stiffness_image), part of render"
+    cols = ["backend", "reset bin"]
+    cols += [f"render {s}" for s in SIZES] + [f"GT {s}" for s in SIZES]
+    for col in cols:
+        t2.add_column(col, justify="left" if col == "backend" else "right")
+    for f in frames:
+        t2.add_row(
+            f["backend"],
+            f"{f['reset_bin_ms']:.1f}",
+            *[f"{f[f'render_{s}_ms']:.1f}" for s in SIZES],
+            *[f"{f[f'stiffness_gt_{s}_ms']:.1f}" for s in SIZES],
+        )
+    console.print(t1)
+    console.print(t2)
+    result = {
+        "benchmark": "dataset",
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "mujoco_gl": os.environ.get("MUJOCO_GL", ""),
+            **_versions(),
+        },
+        "args": vars(a),
+        "generate": runs,
+        "frames": frames,
+        "notes": "samples/s include starting the worker processes and the backend; start-up "
+        "is timed separately (same workers, no samples) and 'after start-up' subtracts it; "
+        "render times include the ground-truth stiffness image (gentlegrasp.world."
+        "stiffness_image), also timed alone",
+    }
+    from gentlegrasp.io import atomic_write_text
+
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, json.dumps(result, indent=1))
+    console.print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
