@@ -272,6 +272,7 @@ def test_compliance_closure_is_f_over_k(backend, name, z_tcp):
     assert out.info["pad_scores"] == pytest.approx([s, s])
     assert out.info["pad_force_n"] == pytest.approx([F, F], rel=0.01)  # constant grip force
     assert out.success and out.lifted_item == 0
+    assert out.info["lift_rise_m"] == pytest.approx(0.15, abs=0.001)  # held without slipping
 
 
 def test_soft_wall_deforms_more_than_hard_jar(backend):

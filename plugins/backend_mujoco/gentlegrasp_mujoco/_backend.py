@@ -503,6 +503,17 @@ class MuJoCoBackend:
             descend = self._cartesian_path(T_pre, T_tcp, max(2, round(0.2 / dt)), q_pre)
         except ValueError as e:
             return GraspOutcome(False, None, None, None, F, {"reason": f"unreachable: {e}"})
+        self._m.opt.noslip_iterations = self.cfg.noslip_iterations
+        try:
+            return self._execute(T_tcp, q_pre, descend, half, F)
+        finally:
+            self._m.opt.noslip_iterations = 0
+            self._open_fingers()
+
+    def _execute(
+        self, T_tcp: np.ndarray, q_pre: np.ndarray, descend: list, half: float, F: float
+    ) -> GraspOutcome:
+        dt = self._m.opt.timestep
         self._set_arm(q_pre)
         self._hold_fingers(half)
         self._move_arm(descend, hold=half)
@@ -528,6 +539,7 @@ class MuJoCoBackend:
                 touching = all(any(c[0] == i for c in side) for side in cs)
                 if touching and rise > 0.5 * self.cfg.lift_height:
                     success, lifted = True, i
+                    m["lift_rise_m"] = float(rise)  # = lift_height when nothing slips
                     break
         if m["l_c"] is None:
             m.setdefault("reason", "no contact")
@@ -537,14 +549,17 @@ class MuJoCoBackend:
         if lifted is not None:
             m["lifted_name"] = self._names[lifted]
         m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        self._open_fingers()
         return GraspOutcome(success, lifted, l_c, l_g, F, m)
 
     def press_pad(self, item: int, *, force: float) -> dict[str, Any]:
         """Calibration helper: with the fingers already around ``item``, close at ``force`` and
         report the measured closure (l_c - l_g) and the compliance law's prediction."""
         self._require_scene()
-        m = self._close_at_force(GRIPPER.check_force(force))
+        self._m.opt.noslip_iterations = self.cfg.noslip_iterations
+        try:
+            m = self._close_at_force(GRIPPER.check_force(force))
+        finally:
+            self._m.opt.noslip_iterations = 0
         if m["l_c"] is None:
             raise ValueError("press_pad: the pads did not touch the item")
         return {

@@ -29,6 +29,13 @@ class MuJoCoConfig(StrictModel):
     observation_height: float = Field(
         default=0.5, gt=0.2, lt=1.5, description="camera height above the table (m), SR305 range"
     )
+    noslip_iterations: int = Field(
+        default=10,
+        ge=0,
+        le=1000,
+        description="MuJoCo noslip iterations while grasping (hard friction: no creep of a "
+        "held item; 0 = off)",
+    )
     close_steps: int = Field(default=1500, ge=10, le=50000, description="most steps for closing")
     lift_height: float = Field(default=0.15, ge=0.0, le=0.4, description="lift after closing (m)")
     render: Literal["offscreen"] = Field(

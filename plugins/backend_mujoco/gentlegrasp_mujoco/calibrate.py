@@ -100,6 +100,7 @@ def calibrate(force: float = 62.5, *, cache_dir: str | None = None) -> dict[str,
                         (ob.l_c - ob.l_g) / pred if ob.l_c is not None and ob.l_g else None
                     ),
                     "lifted": out.success,
+                    "lift_rise_mm": 1e3 * out.info.get("lift_rise_m", float("nan")),
                     "execute_s": wall,
                 }
             )
