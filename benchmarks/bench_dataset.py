@@ -1,6 +1,7 @@
 """Dataset-generator speed per backend: samples per second at 256x256 and 640x480 with 1 and 2
 worker processes, plus the per-frame render time and the scene reset (drop + settle) time of
-each backend, all measured in one run.
+each backend, all measured in one run; with both backends also the depth and label
+difference of the same saved scenes rendered in each.
 
     python benchmarks/bench_dataset.py                      # pybullet + mujoco, 4 scenes each
     python benchmarks/bench_dataset.py --scenes 6 --workers 1 2 --backends mujoco
@@ -82,6 +83,46 @@ def bench_frames(backend: str, cache: str, items: int, repeats: int) -> dict[str
     finally:
         be.close()
     return out
+
+
+def compare_backends(cache: str, items: int, scenes: int = 3) -> list[dict[str, Any]]:
+    """Settle bin scenes in one backend, load them into the other, render both at 256x256:
+    depth difference on pixels that are items in both, label agreement, item IoU."""
+    import numpy as np
+
+    from gentlegrasp.plugins import get_registry
+    from gentlegrasp.types import SceneSpec
+    from gentlegrasp.world import sr305_intrinsics
+
+    reg = get_registry()
+    be = {n: reg.create("backends", n, {"cache_dir": cache}) for n in ("pybullet", "mujoco")}
+    K = sr305_intrinsics(256, 256)
+    rows = []
+    try:
+        for src, dst in (("mujoco", "pybullet"), ("pybullet", "mujoco")):
+            for seed in range(scenes):
+                spec = SceneSpec(mode="bin", split="train", num_items=items, seed=seed)
+                be[dst].reset(be[src].reset(spec))
+                a, b = (be[n].render(K, be[n].observation_pose()) for n in ("pybullet", "mujoco"))
+                both = (a.segmentation > 0) & (b.segmentation > 0)
+                either = (a.segmentation > 0) | (b.segmentation > 0)
+                diff = np.abs(a.depth - b.depth)[both]
+                same = a.segmentation == b.segmentation
+                rows.append(
+                    {
+                        "settled_in": src,
+                        "seed": seed,
+                        "item_px": int(both.sum()),
+                        "median_abs_depth_diff_mm": float(np.median(diff) * 1e3),
+                        "p99_abs_depth_diff_mm": float(np.percentile(diff, 99) * 1e3),
+                        "label_agreement": float(same.mean()),
+                        "item_iou": float((same & either).sum() / either.sum()),
+                    }
+                )
+    finally:
+        for b_ in be.values():
+            b_.close()
+    return rows
 
 
 def _startup_s(args: Any, workers: int) -> float:
@@ -175,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
     for b in a.backends:
         console.print(f"[bold]{b}[/]: reset and render times ...")
         frames.append(bench_frames(b, cache, a.items, a.repeats))
+    cross = []
+    if {"pybullet", "mujoco"} <= set(a.backends):
+        console.print("cross-backend renders of the same saved scenes ...")
+        cross = compare_backends(cache, a.items)
     runs = []
     for b in a.backends:
         for s in a.sizes:
@@ -216,6 +261,22 @@ def main(argv: list[str] | None = None) -> int:
         )
     console.print(t1)
     console.print(t2)
+    if cross:
+        t3 = Table(title="Same saved scene rendered in PyBullet and MuJoCo (256x256)")
+        t3.caption = "depth differences on pixels that are items in both renders"
+        for col in ("settled in", "seed", "item px", "median mm", "p99 mm", "labels", "IoU"):
+            t3.add_column(col, justify="left" if col == "settled in" else "right")
+        for r in cross:
+            t3.add_row(
+                r["settled_in"],
+                str(r["seed"]),
+                str(r["item_px"]),
+                f"{r['median_abs_depth_diff_mm']:.5f}",
+                f"{r['p99_abs_depth_diff_mm']:.4f}",
+                f"{100 * r['label_agreement']:.3f} %",
+                f"{r['item_iou']:.4f}",
+            )
+        console.print(t3)
     result = {
         "benchmark": "dataset",
         "machine": {
@@ -227,6 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         "args": vars(a),
         "generate": runs,
         "frames": frames,
+        "cross_backend": cross,
         "notes": "samples/s include starting the worker processes and the backend; start-up "
         "is timed separately (same workers, no samples) and 'after start-up' subtracts it; "
         "render times include the ground-truth stiffness image (gentlegrasp.world."

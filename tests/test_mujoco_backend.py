@@ -19,6 +19,7 @@ from gentlegrasp.types import GraspCandidate, ItemPose, SceneSpec, SceneState  #
 from gentlegrasp.world import (  # noqa: E402
     BIN,
     get_item,
+    item_in_bin,
     k_of_score,
     make_pose,
     sr305_intrinsics,
@@ -139,6 +140,24 @@ def test_bin_scene_settles_inside_the_bin_deterministically(backend):
     again = backend.reset(spec)  # whatever was simulated before
     for x, y in zip(st.items, again.items, strict=True):
         np.testing.assert_array_equal(x.pose, y.pose)
+
+
+def test_items_out_of_the_bin_are_redropped_then_removed(cache):
+    """Seed 2 with 8 items: one item stays outside after 3 seeded re-drops and is removed (the
+    model is rebuilt from the settled poses); the rest lie in the bin and render with their
+    labels."""
+    be = MuJoCoBackend(MuJoCoConfig(cache_dir=cache))
+    try:
+        st = be.reset(SceneSpec(mode="bin", split="train", num_items=8, seed=2))
+        assert len(st.items) == 7
+        assert all(item_in_bin(i.name, i.pose) for i in st.items)
+        assert be._settled_steps > be.cfg.settle_steps  # it was dropped again
+        out = be.render(sr305_intrinsics(64, 48), be.observation_pose())
+        assert set(np.unique(out.segmentation)) <= set(range(8))
+        assert out.segmentation.max() >= 5
+        np.testing.assert_allclose(be.state().items[0].pose, st.items[0].pose, atol=1e-12)
+    finally:
+        be.close()
 
 
 def test_saved_state_loads_exactly(backend):
