@@ -23,7 +23,7 @@ class _Group(click.Group):
 
     def _ensure(self) -> None:
         if not self._loaded:
-            type(self)._loaded = True
+            self._loaded = True
             get_registry().add_commands(self)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
@@ -226,21 +226,24 @@ def demo_cmd(
         checkpoint=checkpoint,
         echo=click.echo,
     )
-    s = res["summary"]
-    click.echo("")
-    click.echo(
-        f"{'mean':>14}: mean of stiffness  proposed {_f(s['proposed']['mean_of_stiffness'])}  "
-        f"fge {_f(s['baseline']['mean_of_stiffness'])}   (paper Table 2: 0.7374 vs 0.6220)"
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(
+        title=f"Mean over {len(res['items'])} unknown items (paper Table 2: FGE 0.6220, proposed 0.7374)"
     )
-    if s["proposed"]["deformation_rate_pct"] is not None:
-        click.echo(
-            f"{'':>14}  deformation rate   proposed {_f(s['proposed']['deformation_rate_pct'], '.2f')} %  "
-            f"fge {_f(s['baseline']['deformation_rate_pct'], '.2f')} %; success "
-            f"{_f(s['proposed']['success_rate'], '.0%')} vs {_f(s['baseline']['success_rate'], '.0%')}"
+    for col in ("scorer", "mean of stiffness ↑", "deformation rate % ↓", "success"):
+        table.add_column(col, justify="right" if col != "scorer" else "left")
+    for label, s in res["summary"].items():
+        table.add_row(
+            label,
+            _f(s["mean_of_stiffness"]),
+            _f(s["deformation_rate_pct"], ".2f"),
+            _f(s["success_rate"], ".0%"),
         )
+    Console(width=110).print(table)
     click.echo(
-        f"finished in {res['seconds']:.1f} s; pictures: {out_dir / res['figure']}, "
-        f"numbers: {out_dir / 'demo.json'}"
+        f"finished in {res['seconds']:.1f} s; picture: {out_dir / res['figure']}, numbers: {out_dir / 'demo.json'}"
     )
 
 

@@ -1,10 +1,11 @@
 """``gentlegrasp demo``: the paper's single-object evaluation (§4.2, Table 2, Figure 6).
 
 For every unknown item, one scene with the item on a table: SR305 capture (noisy depth) ->
-inpainting -> stiffness estimator (pix2stiffness by default) -> the proposed scorer
-(``stiffness_fge``) and the baseline (``fge``) -> the mean of ground-truth stiffness under each
-chosen grasp (eqs 13-14), optionally the deformation rate when the grasp is executed (eq 15).
-Prints a Table-2-like table and writes a Figure-6-like picture.
+inpainting -> stiffness estimator (pix2stiffness by default) -> every scorer of the config (ours
+``scorer`` plus the ``compare`` ones, e.g. FGE and the paper's eq-8 stiffness-FGE) -> the mean
+of ground-truth stiffness under each chosen grasp (eqs 13-14) and, when executed, the
+deformation rate (eq 15) and success. Prints a Table-2-like table and writes a Figure-6-like
+picture.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
+from pydantic import Field
 
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
 from .io import atomic_write_text, write_png
@@ -25,36 +28,50 @@ from .plugins import Registry, get_registry
 from .protocols import GraspScorer
 from .types import SceneSpec
 
-__all__ = ["DemoConfig", "default_demo_config", "run_demo"]
+__all__ = ["DemoConfig", "default_demo_config", "load_demo_config", "run_demo"]
+
+OURS = "ours"
+#: Grasp colours in the figure (RGB): ours red, then blue (FGE), yellow, magenta.
+COLORS = [(255, 30, 30), (40, 90, 255), (255, 210, 0), (230, 0, 230)]
 
 
 class DemoConfig(PipelineConfig):
-    """A pipeline config plus the ``baseline`` scorer it is compared with."""
+    """A pipeline config plus the scorers ``scorer`` is compared with (label -> stage)."""
 
-    baseline: StageConfig
+    compare: dict[str, StageConfig] = Field(default_factory=dict)
 
 
 def default_demo_config() -> dict[str, Any]:
-    text = resources.files("gentlegrasp.configs").joinpath("demo.yaml").read_text()
-    import yaml
-
-    return yaml.safe_load(text)
+    """The embedded defaults (``gentlegrasp/configs/demo.yaml``)."""
+    return yaml.safe_load(resources.files("gentlegrasp.configs").joinpath("demo.yaml").read_text())
 
 
 def load_demo_config(
     path: str | Path | None, overrides: dict[str, Any], registry: Registry
 ) -> DemoConfig:
+    """Load (or take the embedded) demo config, apply ``overrides`` per section, validate all."""
     data = default_demo_config() if path is None else load_yaml(path)
     source = "demo defaults" if path is None else str(path)
     if not isinstance(data, dict):
         data = {}
     for section, value in overrides.items():
-        data[section] = {**data.get(section, {}), **value} if isinstance(value, dict) else value
-    baseline = data.pop("baseline", {"type": "fge"})
+        data[section] = {**(data.get(section) or {}), **value} if isinstance(value, dict) else value
+    compare = data.pop("compare", None) or {}
     validate_config(data, source=source, registry=registry)
-    cfg = validate_model(DemoConfig, {**data, "baseline": baseline}, where=f"{source}: ")
-    registry.get("grasp_scorers", cfg.baseline.type, where=f"{source}: baseline.type")
+    cfg = validate_model(DemoConfig, {**data, "compare": compare}, where=f"{source}: ")
+    for label, stage in cfg.compare.items():
+        reg = registry.get("grasp_scorers", stage.type, where=f"{source}: compare.{label}.type")
+        if reg.config is not None:
+            validate_model(reg.config, stage.options, where=f"{source}: compare.{label}")
+    if OURS in cfg.compare:
+        raise validate_error(source, f"compare.{OURS}: the label {OURS!r} is reserved for `scorer`")
     return cfg  # type: ignore[return-value]
+
+
+def validate_error(source: str, msg: str) -> Exception:
+    from .errors import ConfigError
+
+    return ConfigError(f"{source}: {msg}")
 
 
 def run_demo(
@@ -69,7 +86,7 @@ def run_demo(
     registry: Registry | None = None,
     echo: Any = print,
 ) -> dict[str, Any]:
-    """Run the demo; returns the summary written to ``out/demo.json``."""
+    """Run the demo; returns what it writes to ``out/demo.json``."""
     from .world import item_names, validate_item_names
 
     reg = registry or get_registry()
@@ -89,69 +106,52 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
 
     t_start = time.perf_counter()
-    rows: list[dict[str, Any]] = []
-    figure_cols: list[list[np.ndarray]] = []
     pipe = Pipeline.from_config(cfg, registry=reg, source="demo")
-    baseline: GraspScorer = reg.create(
-        "grasp_scorers", cfg.baseline.type, cfg.baseline.options, where="demo: baseline"
-    )
+    scorers: dict[str, GraspScorer] = {OURS: pipe.scorer}
+    for label, stage in cfg.compare.items():
+        scorers[label] = reg.create(
+            "grasp_scorers", stage.type, stage.options, where=f"demo: compare.{label}"
+        )
+    rows: list[dict[str, Any]] = []
+    columns: list[list[np.ndarray]] = []
     try:
         for i, name in enumerate(names):
             t0 = time.perf_counter()
-            pipe.backend.reset(
-                SceneSpec(mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i)
-            )
+            spec = SceneSpec(mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i)
+            pipe.backend.reset(spec)
             frame = pipe.sensor.capture(pipe.backend)
             frame_pp = pipe.preprocess(frame)
             S = pipe.estimator.estimate(frame_pp) if pipe.estimator is not None else None
+            row: dict[str, Any] = {"item": name, "scorers": {}}
             chosen = {}
-            for label, scorer in (("proposed", pipe.scorer), ("baseline", baseline)):
+            for label, scorer in scorers.items():
                 cands = scorer.score(frame_pp, S, pipe.gripper)
                 c = cands[0] if cands else None
-                row: dict[str, Any] = {
+                res: dict[str, Any] = {
                     "grasp": c.to_dict() if c else None,
                     "mean_of_stiffness": None,
                 }
                 if c is not None and frame.stiffness_gt is not None:
-                    row["mean_of_stiffness"] = mean_of_stiffness(
+                    res["mean_of_stiffness"] = mean_of_stiffness(
                         c,
                         frame.stiffness_gt,
                         px_per_m=px_per_m(frame, c.depth),
                         finger_width=pipe.gripper.finger_width,
                     )
                 if c is not None and cfg.execute.enabled:
-                    pipe.backend.reset(
-                        SceneSpec(mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i)
-                    )
-                    o = pipe.backend.execute(c, force=cfg.execute.force)
-                    row["outcome"] = o.to_dict()
-                chosen[label] = (c, row)
-            rows.append(
-                {
-                    "item": name,
-                    "proposed": chosen["proposed"][1],
-                    "baseline": chosen["baseline"][1],
-                    "seconds": round(time.perf_counter() - t0, 3),
-                }
-            )
-            figure_cols.append(
-                _figure_column(
-                    frame,
-                    frame_pp,
-                    S,
-                    chosen["proposed"][0],
-                    chosen["baseline"][0],
-                    pipe.gripper,
-                    name,
-                )
-            )
-            _echo_row(echo, rows[-1])
+                    pipe.backend.reset(spec)  # every scorer grasps the same, untouched scene
+                    res["outcome"] = pipe.backend.execute(c, force=cfg.execute.force).to_dict()
+                row["scorers"][label] = res
+                chosen[label] = c
+            row["seconds"] = round(time.perf_counter() - t0, 3)
+            rows.append(row)
+            columns.append(_figure_column(frame, frame_pp, S, chosen, pipe.gripper, name))
+            _echo_row(echo, row)
     finally:
         pipe.close()
 
-    summary = _summarise(rows)
-    est_name = cfg.estimator.type if cfg.estimator else "no estimator"
-    fig = _assemble_figure(figure_cols, est_name, cfg.scorer.type, cfg.baseline.type)
+    summary = {label: _summarise([r["scorers"][label] for r in rows]) for label in scorers}
+    fig = _assemble_figure(columns, cfg, list(scorers))
     write_png(out / "figure6.png", fig)
     result = {
         "format": "gentlegrasp.demo/1",
@@ -170,13 +170,13 @@ def _fmt(x: float | None, spec: str = ".4f") -> str:
 
 
 def _echo_row(echo: Any, row: dict[str, Any]) -> None:
-    p, b = row["proposed"], row["baseline"]
-    msg = f"{row['item']:>14}: mean of stiffness  proposed {_fmt(p['mean_of_stiffness'])}  fge {_fmt(b['mean_of_stiffness'])}"
-    if "outcome" in p or "outcome" in b:
-        dp = (p.get("outcome") or {}).get("deformation_rate_pct")
-        db = (b.get("outcome") or {}).get("deformation_rate_pct")
-        msg += f"   deformation rate  proposed {_fmt(dp, '.2f')} %  fge {_fmt(db, '.2f')} %"
-    echo(msg)
+    parts = []
+    for label, r in row["scorers"].items():
+        dr = (r.get("outcome") or {}).get("deformation_rate_pct")
+        ok = (r.get("outcome") or {}).get("success")
+        tail = "" if "outcome" not in r else f" ({_fmt(dr, '.1f')} %{'' if ok else ', failed'})"
+        parts.append(f"{label} {_fmt(r['mean_of_stiffness'])}{tail}")
+    echo(f"{row['item']:>16}  mean of stiffness (deformation): " + "   ".join(parts))
 
 
 def _mean(vals: list[float | None]) -> float | None:
@@ -184,44 +184,32 @@ def _mean(vals: list[float | None]) -> float | None:
     return float(np.mean(v)) if v else None
 
 
-def _summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for label in ("proposed", "baseline"):
-        out[label] = {
-            "mean_of_stiffness": _mean([r[label]["mean_of_stiffness"] for r in rows]),
-            "deformation_rate_pct": _mean(
-                [(r[label].get("outcome") or {}).get("deformation_rate_pct") for r in rows]
-            ),
-            "success_rate": _mean(
-                [
-                    float(r[label]["outcome"]["success"])
-                    for r in rows
-                    if r[label].get("outcome") is not None
-                ]
-            ),
-        }
-    return out
+def _summarise(results: list[dict[str, Any]]) -> dict[str, Any]:
+    outcomes = [r["outcome"] for r in results if r.get("outcome") is not None]
+    return {
+        "mean_of_stiffness": _mean([r["mean_of_stiffness"] for r in results]),
+        "deformation_rate_pct": _mean(
+            [o["deformation_rate_pct"] for o in outcomes if o["success"]]
+        ),
+        "success_rate": _mean([float(o["success"]) for o in outcomes]) if outcomes else None,
+        "grasps": len(results),
+    }
 
 
-def _figure_column(frame, frame_pp, S, c_prop, c_base, gripper, name: str) -> list[np.ndarray]:
+def _figure_column(frame, frame_pp, S, chosen: dict, gripper, name: str) -> list[np.ndarray]:
     from . import viz
 
     top = viz.colorize_depth(frame_pp.depth)
-    cands, colors = [], []
-    if c_base is not None:
-        cands.append(c_base)
-        colors.append((40, 90, 255))  # blue = FGE
-    if c_prop is not None:
-        cands.append(c_prop)
-        colors.append((255, 30, 30))  # red = proposed
-    if cands:
+    items = [(c, COLORS[k % len(COLORS)]) for k, c in enumerate(chosen.values()) if c is not None]
+    items.reverse()  # ours drawn last, on top
+    if items:
         top = viz.draw_grasps(
             top,
-            cands,
-            px_per_m=[px_per_m(frame, c.depth) for c in cands],
+            [c for c, _ in items],
+            px_per_m=[px_per_m(frame, c.depth) for c, _ in items],
             finger_width=gripper.finger_width,
             finger_thickness=gripper.finger_thickness,
-            colors=colors,
+            colors=[col for _, col in items],
         )
     mask = frame.segmentation > 0 if frame.segmentation is not None else None
     mid = viz.colorize_stiffness(S.values, mask) if S is not None else np.zeros_like(top)
@@ -234,19 +222,19 @@ def _figure_column(frame, frame_pp, S, c_prop, c_base, gripper, name: str) -> li
 
 
 def _assemble_figure(
-    cols: list[list[np.ndarray]], estimator: str, scorer: str, baseline: str
+    cols: list[list[np.ndarray]], cfg: DemoConfig, labels: list[str]
 ) -> np.ndarray:
     from . import viz
 
-    rows = []
+    names = ["red", "blue", "yellow", "magenta"]
+    legend = ", ".join(f"{names[k % 4]}: {label}" for k, label in enumerate(labels))
+    est = cfg.estimator.type if cfg.estimator else "no estimator"
     titles = [
-        f"grasps on inpainted depth (red: {scorer}, blue: {baseline})",
-        f"estimated stiffness ({estimator})",
+        f"grasps on inpainted depth ({legend})",
+        f"estimated stiffness ({est})",
         "ground-truth stiffness",
     ]
-    for r, title in enumerate(titles):
-        row = viz.panel_row([c[r] for c in cols])
-        rows.append(viz.label(row, title))
+    rows = [viz.label(viz.panel_row([c[r] for c in cols]), t) for r, t in enumerate(titles)]
     width = max(r.shape[1] for r in rows)
     rows = [
         np.hstack([r, np.full((r.shape[0], width - r.shape[1], 3), 255, np.uint8)]) for r in rows

@@ -114,6 +114,20 @@ class StiffnessFGEOptions(FGEOptions):
         le=1,
         description="clutter mode: reject grasps whose (collision - contact) area in the grasp region exceeds this fraction of the collision area",
     )
+    single_score: Literal["g_st", "mean_stiffness", "graspability"] = Field(
+        default="g_st",
+        description="single mode score: G_st (eq 8, the paper: stiffness summed over the template, "
+        "so larger contact areas weigh more), the mean of stiffness over the object's part of the "
+        "grasp region (eqs 13-14, the metric itself; min_contact guards against edge grasps), or "
+        "FGE's graspability (stiffness-blind; useful as the pool of `rerank`)",
+    )
+    rerank: Literal["none", "mean_stiffness"] = Field(
+        default="none",
+        description="single mode: take the best `rerank_pool` distinct grasps by `single_score`, "
+        "then order them by their mean of stiffness (as §5.2 does in clutter): stable grasps "
+        "from the pool, the hardest of them first",
+    )
+    rerank_pool: int = Field(default=10, ge=1, le=1000, description="candidates re-ranked")
     clutter_score: Literal["mean_stiffness", "g_st"] = Field(
         default="mean_stiffness",
         description="clutter mode score: mean of stiffness (eqs 13-14, the paper) or G_st (eq 8)",

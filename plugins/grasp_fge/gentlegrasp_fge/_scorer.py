@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -282,4 +283,19 @@ class StiffnessFGEScorer(FGEScorer):
     def _kind(self) -> str:
         if self.options.mode == "clutter":
             return self.options.clutter_score
-        return "g_st"
+        return self.options.single_score
+
+    def score(
+        self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
+    ) -> list[GraspCandidate]:
+        o = self.options
+        if o.mode != "single" or o.rerank == "none":
+            return super().score(frame, stiffness, gripper)
+        pool_opts = o.model_copy(update={"top_k": max(o.rerank_pool, o.top_k), "rerank": "none"})
+        pool = StiffnessFGEScorer(pool_opts).score(frame, stiffness, gripper)
+        ranked = sorted(enumerate(pool), key=lambda ic: (-ic[1].info["mean_stiffness"], ic[0]))
+        out = []
+        for pool_rank, c in ranked[: o.top_k]:
+            info = {**c.info, "pool_score": c.score, "pool_rank": pool_rank}
+            out.append(dataclasses.replace(c, score=float(c.info["mean_stiffness"]), info=info))
+        return out
