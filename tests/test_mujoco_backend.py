@@ -73,6 +73,9 @@ def test_plugin_options_and_errors(cache, monkeypatch):
     with pytest.raises(ConfigError, match="render"):
         reg.create("backends", "mujoco", {"render": "window"})
     be = reg.create("backends", "mujoco", {"cache_dir": cache})
+    from gentlegrasp.protocols import Backend
+
+    assert isinstance(be, Backend)
     try:
         with pytest.raises(ValueError, match="call reset"):
             be.observation_pose()
