@@ -204,6 +204,13 @@ def generate_cmd(
 @click.option(
     "--execute/--no-execute", default=None, help="Execute the grasps to measure deformation."
 )
+@click.option(
+    "--poses",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Scenes (random poses) per item; the paper used 7.",
+)
 def demo_cmd(
     out_dir: Path,
     config: Path | None,
@@ -212,6 +219,7 @@ def demo_cmd(
     seed: int | None,
     checkpoint: str | None,
     execute: bool | None,
+    poses: int,
 ) -> None:
     """The main job: the paper's Table 2 / Figure 6 on the unknown items, proposed vs FGE."""
     from .demo import run_demo
@@ -224,24 +232,35 @@ def demo_cmd(
         seed=seed,
         execute=execute,
         checkpoint=checkpoint,
+        poses=poses,
         echo=click.echo,
     )
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(
-        title=f"Mean over {len(res['items'])} unknown items (paper Table 2: FGE 0.6220, proposed 0.7374)"
+    labels = list(res["summary"])
+    t2 = Table(title=f"Table 2: mean of stiffness (eqs 13-14), {res['poses']} pose(s)/item")
+    t2.add_column("item")
+    for label in labels:
+        t2.add_column(label, justify="right")
+    for name, per in res["per_item"].items():
+        t2.add_row(name, *[_f(per[label]["mean_of_stiffness"]) for label in labels])
+    t2.add_row(
+        "[bold]mean[/]",
+        *[f"[bold]{_f(res['summary'][label]['mean_of_stiffness'])}[/]" for label in labels],
     )
-    for col in ("scorer", "mean of stiffness ↑", "deformation rate % ↓", "success"):
-        table.add_column(col, justify="right" if col != "scorer" else "left")
-    for label, s in res["summary"].items():
-        table.add_row(
-            label,
-            _f(s["mean_of_stiffness"]),
-            _f(s["deformation_rate_pct"], ".2f"),
-            _f(s["success_rate"], ".0%"),
-        )
-    Console(width=110).print(table)
+    t2.caption = "paper Table 2 (simulation): FGE 0.6220, proposed 0.7374"
+    t3 = Table(title="Grasps executed: deformation rate (eq 15) and success")
+    t3.add_column("scorer")
+    t3.add_column("deformation rate %", justify="right")
+    t3.add_column("success", justify="right")
+    for label in labels:
+        sm = res["summary"][label]
+        t3.add_row(label, _f(sm["deformation_rate_pct"], ".2f"), _f(sm["success_rate"], ".0%"))
+    console = Console(width=120)
+    console.print(t2)
+    if any(res["summary"][label]["success_rate"] is not None for label in labels):
+        console.print(t3)
     click.echo(
         f"finished in {res['seconds']:.1f} s; picture: {out_dir / res['figure']}, numbers: {out_dir / 'demo.json'}"
     )

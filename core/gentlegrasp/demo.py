@@ -83,10 +83,11 @@ def run_demo(
     seed: int | None = None,
     execute: bool | None = None,
     checkpoint: str | None = None,
+    poses: int = 1,
     registry: Registry | None = None,
     echo: Any = print,
 ) -> dict[str, Any]:
-    """Run the demo; returns what it writes to ``out/demo.json``."""
+    """Run the demo on ``poses`` scenes per item; returns what it writes to ``out/demo.json``."""
     from .world import item_names, validate_item_names
 
     reg = registry or get_registry()
@@ -102,6 +103,8 @@ def run_demo(
     cfg = load_demo_config(config, overrides, reg)
     names = list(items) if items else item_names(cfg.scene.split)
     validate_item_names(names)
+    if poses < 1:
+        raise validate_error("--poses", f"expected >= 1, got {poses}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -115,54 +118,72 @@ def run_demo(
     rows: list[dict[str, Any]] = []
     columns: list[list[np.ndarray]] = []
     try:
-        for i, name in enumerate(names):
-            t0 = time.perf_counter()
-            spec = SceneSpec(mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i)
-            pipe.backend.reset(spec)
-            frame = pipe.sensor.capture(pipe.backend)
-            frame_pp = pipe.preprocess(frame)
-            S = pipe.estimator.estimate(frame_pp) if pipe.estimator is not None else None
-            row: dict[str, Any] = {"item": name, "scorers": {}}
-            chosen = {}
-            for label, scorer in scorers.items():
-                cands = scorer.score(frame_pp, S, pipe.gripper)
-                c = cands[0] if cands else None
-                res: dict[str, Any] = {
-                    "grasp": c.to_dict() if c else None,
-                    "mean_of_stiffness": None,
-                }
-                if c is not None and frame.stiffness_gt is not None:
-                    res["mean_of_stiffness"] = mean_of_stiffness(
-                        c,
-                        frame.stiffness_gt,
-                        px_per_m=px_per_m(frame, c.depth),
-                        finger_width=pipe.gripper.finger_width,
-                    )
-                if c is not None and cfg.execute.enabled:
-                    pipe.backend.reset(spec)  # every scorer grasps the same, untouched scene
-                    res["outcome"] = pipe.backend.execute(c, force=cfg.execute.force).to_dict()
-                row["scorers"][label] = res
-                chosen[label] = c
-            row["seconds"] = round(time.perf_counter() - t0, 3)
-            rows.append(row)
-            columns.append(_figure_column(frame, frame_pp, S, chosen, pipe.gripper, name))
-            _echo_row(echo, row)
+        for k in range(poses):
+            for i, name in enumerate(names):
+                t0 = time.perf_counter()
+                spec = SceneSpec(
+                    mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i + 1000 * k
+                )
+                row, frame, frame_pp, S, chosen = _one_scene(pipe, scorers, spec, cfg)
+                row.update(
+                    item=name, pose=k, seed=spec.seed, seconds=round(time.perf_counter() - t0, 3)
+                )
+                rows.append(row)
+                if k == 0:
+                    columns.append(_figure_column(frame, frame_pp, S, chosen, pipe.gripper, name))
+                _echo_row(echo, row)
     finally:
         pipe.close()
 
     summary = {label: _summarise([r["scorers"][label] for r in rows]) for label in scorers}
+    per_item = {
+        name: {
+            label: _summarise([r["scorers"][label] for r in rows if r["item"] == name])
+            for label in scorers
+        }
+        for name in names
+    }
     fig = _assemble_figure(columns, cfg, list(scorers))
     write_png(out / "figure6.png", fig)
     result = {
         "format": "gentlegrasp.demo/1",
         "config": cfg.model_dump(mode="json"),
+        "poses": poses,
         "items": rows,
+        "per_item": per_item,
         "summary": summary,
         "seconds": round(time.perf_counter() - t_start, 2),
         "figure": "figure6.png",
     }
     atomic_write_text(out / "demo.json", json.dumps(result, indent=1))
     return result
+
+
+def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec, cfg: DemoConfig):
+    """Build the scene, capture, estimate, and let every scorer grasp the same untouched scene."""
+    pipe.backend.reset(spec)
+    frame = pipe.sensor.capture(pipe.backend)
+    frame_pp = pipe.preprocess(frame)
+    S = pipe.estimator.estimate(frame_pp) if pipe.estimator is not None else None
+    row: dict[str, Any] = {"scorers": {}}
+    chosen = {}
+    for label, scorer in scorers.items():
+        cands = scorer.score(frame_pp, S, pipe.gripper)
+        c = cands[0] if cands else None
+        res: dict[str, Any] = {"grasp": c.to_dict() if c else None, "mean_of_stiffness": None}
+        if c is not None and frame.stiffness_gt is not None:
+            res["mean_of_stiffness"] = mean_of_stiffness(
+                c,
+                frame.stiffness_gt,
+                px_per_m=px_per_m(frame, c.depth),
+                finger_width=pipe.gripper.finger_width,
+            )
+        if c is not None and cfg.execute.enabled:
+            pipe.backend.reset(spec)
+            res["outcome"] = pipe.backend.execute(c, force=cfg.execute.force).to_dict()
+        row["scorers"][label] = res
+        chosen[label] = c
+    return row, frame, frame_pp, S, chosen
 
 
 def _fmt(x: float | None, spec: str = ".4f") -> str:
