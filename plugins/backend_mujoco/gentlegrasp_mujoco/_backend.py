@@ -11,7 +11,6 @@ F / k(s_left) + F / k(s_right), as in the PyBullet backend.
 from __future__ import annotations
 
 import contextlib
-import math
 from typing import Any
 
 import numpy as np
@@ -26,7 +25,6 @@ from gentlegrasp.types import (
     SceneState,
 )
 from gentlegrasp.world import (
-    APPROACH_DISTANCE,
     ARM_JOINT_NAMES,
     CAMERA_FROM_FLANGE,
     CLOSE_SPEED,
@@ -44,7 +42,6 @@ from gentlegrasp.world import (
     finger_joint_range,
     fk,
     flange_from_camera,
-    flange_from_tcp,
     get_item,
     ik,
     invert,
@@ -56,6 +53,7 @@ from gentlegrasp.world import (
     scene_mjcf,
     stiffness_image,
 )
+from gentlegrasp.world.motion import cartesian_path, plan_approach
 
 from ._compliance import pad_solref_solimp
 from ._config import MuJoCoConfig
@@ -413,18 +411,6 @@ class MuJoCoBackend:
             prev = q
         self._set_arm(prev)
 
-    def _cartesian_path(
-        self, T0: np.ndarray, T1: np.ndarray, steps: int, q0: np.ndarray
-    ) -> list[np.ndarray]:
-        qs, q = [], q0
-        for k in range(1, steps + 1):
-            a = 0.5 - 0.5 * math.cos(math.pi * k / steps)  # smooth start and stop
-            T = T1.copy()
-            T[:3, 3] = (1 - a) * T0[:3, 3] + a * T1[:3, 3]
-            q = ik(flange_from_tcp(T), q, base=T_WORLD_BASE)
-            qs.append(q)
-        return qs
-
     def _grip(self, force: float, *, damped: bool) -> None:
         """Both finger motors push closed with ``force``; while ``damped``, joint damping
         F / CLOSE_SPEED caps the free closing speed at CLOSE_SPEED (implicit, so stable)."""
@@ -495,12 +481,12 @@ class MuJoCoBackend:
             raise ValueError("execute: grasp.pose_world is None (the scorer must give world poses)")
         dt = self._m.opt.timestep
         T_tcp = np.asarray(grasp.pose_world, dtype=np.float64)
+        # Every grasp starts from the observation pose (look, then grasp): the IK seed, and so
+        # the arm configuration of the approach, does not depend on what ran before.
+        self.observation_pose()
         half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
-        T_pre = T_tcp.copy()
-        T_pre[:3, 3] -= APPROACH_DISTANCE * T_tcp[:3, 2]
         try:
-            q_pre = ik(flange_from_tcp(T_pre), self._q, base=T_WORLD_BASE)
-            descend = self._cartesian_path(T_pre, T_tcp, max(2, round(0.2 / dt)), q_pre)
+            q_pre, descend = plan_approach(T_tcp, self._q, max(2, round(0.2 / dt)))
         except ValueError as e:
             return GraspOutcome(False, None, None, None, F, {"reason": f"unreachable: {e}"})
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
@@ -523,7 +509,7 @@ class MuJoCoBackend:
         T_up[2, 3] += self.cfg.lift_height
         success, lifted = False, None
         try:
-            lift = self._cartesian_path(T_tcp, T_up, max(2, round(0.75 / dt)), self._q)
+            lift = cartesian_path(T_tcp, T_up, max(2, round(0.75 / dt)), self._q)
         except ValueError:
             lift = []
             m["reason"] = "lift out of reach"

@@ -26,7 +26,6 @@ from gentlegrasp.types import (
     SceneState,
 )
 from gentlegrasp.world import (
-    APPROACH_DISTANCE,
     CAMERA_FROM_FLANGE,
     CLOSE_SPEED,
     ENV_FRICTION,
@@ -44,7 +43,6 @@ from gentlegrasp.world import (
     finger_joint_range,
     fk,
     flange_from_camera,
-    flange_from_tcp,
     get_item,
     ik,
     invert,
@@ -59,6 +57,7 @@ from gentlegrasp.world import (
     sample_redrop_pose,
     stiffness_image,
 )
+from gentlegrasp.world.motion import cartesian_path, plan_approach
 
 from ._config import PyBulletConfig
 from ._quiet import quiet_c_output
@@ -391,18 +390,6 @@ class PyBulletBackend:
             prev = q
         self._hold_arm(prev)
 
-    def _cartesian_path(
-        self, T0: np.ndarray, T1: np.ndarray, steps: int, q0: np.ndarray
-    ) -> list[np.ndarray]:
-        qs, q = [], q0
-        for k in range(1, steps + 1):
-            a = 0.5 - 0.5 * math.cos(math.pi * k / steps)  # smooth start and stop
-            T = T1.copy()
-            T[:3, 3] = (1 - a) * T0[:3, 3] + a * T1[:3, 3]
-            q = ik(flange_from_tcp(T), q, base=T_WORLD_BASE)
-            qs.append(q)
-        return qs
-
     def _close_at_force(self, force: float) -> dict[str, Any]:
         """Close both fingers at constant ``force`` until they stop; returns measurements."""
         p = self._p
@@ -466,11 +453,8 @@ class PyBulletBackend:
         # the arm configuration of the approach, does not depend on what ran before.
         self.observation_pose()
         half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
-        T_pre = T_tcp.copy()
-        T_pre[:3, 3] -= APPROACH_DISTANCE * T_tcp[:3, 2]
         try:
-            q_pre = ik(flange_from_tcp(T_pre), self._q, base=T_WORLD_BASE)
-            descend = self._cartesian_path(T_pre, T_tcp, 48, q_pre)
+            q_pre, descend = plan_approach(T_tcp, self._q, 48)
         except ValueError as e:
             return GraspOutcome(False, None, None, None, F, {"reason": f"unreachable: {e}"})
         self._set_arm(q_pre)
@@ -482,9 +466,7 @@ class PyBulletBackend:
         T_up[2, 3] += self.cfg.lift_height
         success, lifted = False, None
         try:
-            lift = self._cartesian_path(
-                T_tcp, T_up, max(2, int(0.75 / self.cfg.time_step)), self._q
-            )
+            lift = cartesian_path(T_tcp, T_up, max(2, int(0.75 / self.cfg.time_step)), self._q)
         except ValueError:
             lift = []
             m["reason"] = "lift out of reach"
