@@ -90,7 +90,21 @@ class HighestPointScorer:
         d = np.nan_to_num(frame.depth, nan=np.inf)
         w = -d + (stiffness.values * 1e-3 if stiffness is not None else 0)
         r, c = np.unravel_index(np.argmax(w), w.shape)
-        return [GraspCandidate(int(r), int(c), 0.0, 0.05, float(d[r, c]), float(w[r, c]))]
+        K, z = frame.intrinsics, float(d[r, c])
+        pose_cam = np.eye(4)
+        pose_cam[:3, 3] = ((c - K.cx) / K.fx * z, (r - K.cy) / K.fy * z, z)
+        return [
+            GraspCandidate(
+                int(r),
+                int(c),
+                0.0,
+                0.05,
+                z,
+                float(w[r, c]),
+                pose_cam=pose_cam,
+                pose_world=frame.T_world_cam @ pose_cam,
+            )
+        ]
 
 
 class FakePlugin:

@@ -125,6 +125,22 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
     click.echo(f"wrote {path}")
 
 
+@cli.command("view")
+@click.argument("folder", type=click.Path(path_type=Path))
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Interface to bind (local only by default).",
+)
+@click.option("--port", type=int, default=8080, show_default=True)
+def view_cmd(folder: Path, host: str, port: int) -> None:
+    """Browse the grasp candidates of a `gentlegrasp run --out FOLDER` in the browser (viser)."""
+    from .viewer import serve
+
+    serve(folder, host=host, port=port)
+
+
 @cli.command("generate")
 @click.option("--backend", required=True, help="Simulator backend, e.g. pybullet or mujoco.")
 @click.option(

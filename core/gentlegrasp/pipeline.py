@@ -6,6 +6,7 @@ through the plugin registry, so any plugin can stand in for any stage.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from contextlib import contextmanager
@@ -16,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .config import PipelineConfig
-from .io import atomic_write_text, write_png
+from .io import atomic_write_bytes, atomic_write_text, write_png
 from .plugins import Registry, get_registry
 from .preprocess import inpaint_depth
 from .protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
@@ -189,9 +190,35 @@ class Pipeline:
             d["images"] = write_result_images(
                 result, out, self.gripper, top_k=self.config.output.top_k
             )
+        d["frame"] = "frame.npz"
+        write_frame(out / "frame.npz", result.frame, result.stiffness)
+        d["gripper"] = dataclasses.asdict(self.gripper)
         path = out / "result.json"
         atomic_write_text(path, json.dumps(d, indent=1))
         return path
+
+
+def write_frame(path: Path, frame: Frame, stiffness: StiffnessMap | None = None) -> None:
+    """Save a frame's arrays (and the estimated stiffness) as a plain ``.npz`` (no pickles):
+    ``rgb``, ``depth`` (m, NaN missing), ``K`` (3x3), ``size`` (W, H), ``T_world_cam`` and, when
+    present, ``segmentation``, ``stiffness_gt``, ``stiffness``."""
+    import io
+
+    arrays = {
+        "rgb": frame.rgb,
+        "depth": frame.depth,
+        "K": frame.intrinsics.matrix,
+        "size": np.array([frame.intrinsics.width, frame.intrinsics.height]),
+        "T_world_cam": frame.T_world_cam,
+    }
+    for name in ("segmentation", "stiffness_gt"):
+        if getattr(frame, name) is not None:
+            arrays[name] = getattr(frame, name)
+    if stiffness is not None:
+        arrays["stiffness"] = stiffness.values
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def px_per_m(frame: Frame, depth: float) -> float:
