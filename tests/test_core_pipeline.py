@@ -76,3 +76,19 @@ def test_contrast_emphasis_range():
     d = np.array([[0.5, 0.6], [0.55, np.nan]], np.float32)
     c = contrast_emphasis(d, low_pct=0, high_pct=100)
     assert c[0, 0] == pytest.approx(1.0) and c[0, 1] == pytest.approx(0.0) and c[1, 1] == 0.0
+
+
+def test_height_emphasis_keeps_metric_heights():
+    from gentlegrasp.preprocess import height_emphasis
+
+    d = np.full((20, 20), 0.5, np.float32)  # table 0.5 m away
+    d[5:10, 5:10] = 0.44  # 6 cm box
+    d[12:15, 12:15] = 0.35  # 15 cm bottle
+    d[0, 0] = np.nan
+    h = height_emphasis(d, range_m=0.3)
+    assert h[7, 7] == pytest.approx(0.2) and h[13, 13] == pytest.approx(0.5) and h[19, 19] == 0.0
+    assert h[0, 0] == 0.0
+    # the same scene seen from 10 cm further away maps to the same image
+    assert np.allclose(height_emphasis(d + np.float32(0.1), range_m=0.3), h, atol=1e-5)
+    with pytest.raises(ValueError, match="range_m"):
+        height_emphasis(d, range_m=0)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ._validate import check_array
 
-__all__ = ["contrast_emphasis", "inpaint_depth", "preprocess_depth"]
+__all__ = ["contrast_emphasis", "height_emphasis", "inpaint_depth", "preprocess_depth"]
 
 # Oliveira et al., "Fast Digital Image Inpainting" (2001): diffusion kernel with a = 0.073235,
 # b = 0.176765 (zero centre), iterated over the missing region only.
@@ -85,6 +85,34 @@ def contrast_emphasis(
     out = (float(hi) - depth) / span
     out = np.clip(np.nan_to_num(out, nan=0.0), 0.0, 1.0)
     return out.astype(np.float32)
+
+
+def height_emphasis(
+    depth: np.ndarray, *, range_m: float = 0.3, support_pct: float = 95.0
+) -> np.ndarray:
+    """Height above the support, stretched over ``range_m`` metres to [0, 1] (near = 1).
+
+    The support (table or bin floor) is the ``support_pct`` percentile of the finite depth. Unlike
+    :func:`contrast_emphasis` the scale is fixed in metres, so a box top and a bottle cap keep
+    their true heights whatever else is in view, while the camera height still cancels out.
+
+    Args:
+        depth: (H, W) float32 metres (NaN allowed: mapped to 0).
+        range_m: heights from 0 to ``range_m`` above the support map to 0..1 (clipped).
+        support_pct: percentile of the finite depth taken as the support.
+
+    Returns:
+        (H, W) float32 in [0, 1].
+    """
+    check_array("depth", depth, shape=(None, None), dtype=np.float32)
+    if not range_m > 0:
+        raise ValueError(f"range_m: expected a positive height in metres, got {range_m}")
+    finite = np.isfinite(depth)
+    if not finite.any():
+        return np.zeros_like(depth)
+    support = float(np.percentile(depth[finite], support_pct))
+    out = (support - np.nan_to_num(depth, nan=support)) / range_m
+    return np.clip(out, 0.0, 1.0).astype(np.float32)
 
 
 def preprocess_depth(

@@ -39,6 +39,14 @@ class PreprocessOptions(StrictModel):
     inpaint: bool = True
     inpaint_iterations: int = Field(default=100, ge=1, le=10000)
     contrast: bool = True
+    contrast_mode: Literal["percentile", "height"] = Field(
+        default="percentile",
+        description="percentile: 1-99 percentile stretch of the image (scale-free); height: "
+        "height above the support over `height_range` metres (keeps absolute heights)",
+    )
+    height_range: float = Field(
+        default=0.3, gt=0.0, le=2.0, description="m, for contrast_mode height"
+    )
     depth_near: float = Field(default=0.2, ge=0.0, description="m, used when contrast is off")
     depth_far: float = Field(default=1.0, gt=0.0, description="m, used when contrast is off")
 

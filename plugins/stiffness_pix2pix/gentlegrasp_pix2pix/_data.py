@@ -32,9 +32,11 @@ def _inpaint(depth: np.ndarray, iterations: int) -> np.ndarray:
     return inpaint_depth(depth, iterations=iterations)
 
 
-def _contrast(depth: np.ndarray) -> np.ndarray:
-    from gentlegrasp.preprocess import contrast_emphasis
+def _contrast(depth: np.ndarray, opts: PreprocessOptions) -> np.ndarray:
+    from gentlegrasp.preprocess import contrast_emphasis, height_emphasis
 
+    if opts.contrast_mode == "height":
+        return height_emphasis(depth, range_m=opts.height_range)
     return contrast_emphasis(depth)
 
 
@@ -52,7 +54,7 @@ def fill_depth(depth: np.ndarray, opts: PreprocessOptions, *, name: str = "depth
 def unit_from_filled(depth: np.ndarray, opts: PreprocessOptions) -> np.ndarray:
     """(H, W) metres (NaN allowed only if not inpainted) -> (H, W) float32 in [0, 1], near = 1."""
     if opts.contrast:
-        return _contrast(depth)
+        return _contrast(depth, opts)
     out = (opts.depth_far - depth) / (opts.depth_far - opts.depth_near)
     return np.clip(np.nan_to_num(out, nan=0.0), 0.0, 1.0).astype(np.float32)
 
