@@ -62,3 +62,32 @@ def per_point_stiffness(k_pad: float, depths: np.ndarray) -> float:
     if d.size == 0 or d.sum() <= 1e-9:
         return float(k_pad / n)
     return float(k_pad * d.max() / d.sum())
+
+
+def close_report(
+    *,
+    steps: int,
+    l_c: float | None,
+    l_g: float | None,
+    item: int | None,
+    pad_depths: list[float],
+    contact_info: list[tuple[float, float, int]] | None,
+    force: float,
+) -> dict:
+    """The measurements of one constant-force close, as both backends report them:
+    ``l_c`` / ``l_g`` (m), the held item, each pad's penetration and, from the compliance rule
+    at first contact (``contact_info`` = per pad ``(k N/m, score, contact points)``), the pads'
+    stiffness, scores and the predicted closure ``sum(F / k)``."""
+    out: dict = {
+        "close_steps": steps,
+        "l_c": l_c,
+        "l_g": l_g,
+        "item": item,
+        "pad_depth_m": pad_depths,
+    }
+    if contact_info is not None:
+        out["pad_k_n_per_m"] = [c[0] for c in contact_info]
+        out["pad_scores"] = [c[1] for c in contact_info]
+        out["pad_contact_points"] = [c[2] for c in contact_info]
+        out["predicted_closure_m"] = sum(force / c[0] for c in contact_info)
+    return out

@@ -54,6 +54,7 @@ from gentlegrasp.world import (
     stiffness_image,
 )
 from gentlegrasp.world.motion import cartesian_path, plan_approach
+from gentlegrasp.world.physics import close_report
 
 from ._compliance import pad_solref_solimp
 from ._config import MuJoCoConfig
@@ -456,19 +457,16 @@ class MuJoCoBackend:
         forces = self.pad_forces()  # from the last step's constraint forces
         cs = self._contacts()
         depths = [max((c[1] for c in side if c[0] >= 0), default=0.0) for side in cs]
-        out: dict[str, Any] = {
-            "close_steps": steps,
-            "l_c": l_c,
-            "l_g": self._opening() if l_c is not None else None,
-            "item": held,
-            "pad_depth_m": depths,
-            "pad_force_n": forces,
-        }
-        if contact_info is not None:
-            out["pad_k_n_per_m"] = [c[0] for c in contact_info]
-            out["pad_scores"] = [c[1] for c in contact_info]
-            out["pad_contact_points"] = [c[2] for c in contact_info]
-            out["predicted_closure_m"] = sum(force / c[0] for c in contact_info)
+        out = close_report(
+            steps=steps,
+            l_c=l_c,
+            l_g=self._opening() if l_c is not None else None,
+            item=held,
+            pad_depths=depths,
+            contact_info=contact_info,
+            force=force,
+        )
+        out["pad_force_n"] = forces
         return out
 
     def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:

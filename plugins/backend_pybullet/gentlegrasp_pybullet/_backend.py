@@ -58,6 +58,7 @@ from gentlegrasp.world import (
     stiffness_image,
 )
 from gentlegrasp.world.motion import cartesian_path, plan_approach
+from gentlegrasp.world.physics import close_report
 
 from ._config import PyBulletConfig
 from ._quiet import quiet_c_output
@@ -426,19 +427,15 @@ class PyBulletBackend:
             elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
                 break  # closed on nothing
         depths = [max((d for _, d, _ in self._pad_contacts(j)), default=0.0) for j in self._fingers]
-        out: dict[str, Any] = {
-            "close_steps": steps,
-            "l_c": l_c,
-            "l_g": self._opening() if l_c is not None else None,
-            "item": held,
-            "pad_depth_m": depths,
-        }
-        if contact_info is not None:
-            out["pad_k_n_per_m"] = [ci[0] for ci in contact_info]
-            out["pad_scores"] = [ci[1] for ci in contact_info]
-            out["pad_contact_points"] = [ci[2] for ci in contact_info]
-            out["predicted_closure_m"] = sum(force / ci[0] for ci in contact_info)
-        return out
+        return close_report(
+            steps=steps,
+            l_c=l_c,
+            l_g=self._opening() if l_c is not None else None,
+            item=held,
+            pad_depths=depths,
+            contact_info=contact_info,
+            force=force,
+        )
 
     def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:
         """Approach ``grasp.pose_world`` from above (kinematic arm), open to ``grasp.opening``,
