@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 need_apt=()
-for pkg in libosmesa6 libegl1 libgl1 libglib2.0-0; do
+for pkg in libosmesa6 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libglib2.0-0; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
 done
 if [ "${GENTLEGRASP_WITH_BROWSER:-0}" = "1" ]; then
