@@ -42,14 +42,12 @@ from gentlegrasp_fge import (  # noqa: E402
     FGEScorer,
     StiffnessFGEOptions,
     StiffnessFGEScorer,
-    clutter_tip_depths,
     quantize_stiffness,
     quantized_rotation,
-    support_depth,
 )
 from gentlegrasp_fge._engine import Q_STIFFNESS  # noqa: E402
 from gentlegrasp_fge._lattice import warp_to_lattice  # noqa: E402
-from gentlegrasp_fge._templates import make_templates, smoothing_kernel  # noqa: E402
+from gentlegrasp_fge._templates import smoothing_kernel  # noqa: E402
 
 SR305_FX_640 = 466.0  # SR305 depth at 640 x 480: ~69 x 54 degree field of view
 
@@ -208,60 +206,15 @@ def baseline_best(contacts, collisions, levels, kind, S_q, *, outside_collision,
 
 
 def baseline_for(scorer, frame, stiffness, gripper):
-    """Rebuild the scorer's heights and images, then run :func:`baseline_best`."""
-    from gentlegrasp_fge._engine import LevelSpec
-    from gentlegrasp_fge._images import _threshold, auto_tip_depth
-
+    """The scorer's own heights and images (:meth:`FGEScorer.prepare`), evaluated by
+    :func:`baseline_best`."""
     o = scorer.options
-    depth = frame.depth
-    gd = gripper.grasp_depth
-    support = support_depth(depth, o.support_percentile)
-    labels = frame.segmentation if o.targets == "segmentation" else None
-    item = None if labels is None else labels > 0
-    if o.mode == "single":
-        tip = auto_tip_depth(
-            depth,
-            mask=item,
-            grasp_depth=gd,
-            height_below_top=o.height_below_top,
-            support_percentile=o.support_percentile,
-            support_clearance=o.support_clearance,
-            support=support,
-        )
-        tips = [tip]
-    else:
-        tips = clutter_tip_depths(
-            depth,
-            grasp_depth=gd,
-            step=o.clutter_step,
-            levels=o.clutter_levels,
-            min_area_px=lambda t: o.clutter_min_area * scorer._scale(frame, t, gripper) ** 2,
-            support_percentile=o.support_percentile,
-            support_clearance=o.support_clearance,
-            support=support,
-            labels=labels,
-        )
-    nan = np.isnan(depth) if o.missing == "collision" else None
-    contacts, collisions, levels = [], [], []
-    for tp in tips:
-        a, b = _threshold(depth, tp, gd, nan)
-        if item is not None:
-            a &= item
-        contacts.append(a)
-        collisions.append(b)
-        ppm = scorer._scale(frame, tp, gripper)
-        T = make_templates(gripper, px_per_m=ppm, orientations=o.orientations, opening=o.opening)
-        levels.append(
-            LevelSpec(
-                T,
-                max(1, math.ceil(o.min_contact * T.contact_area)),
-                o.gaussian_sigma * ppm,
-                tp,
-                o.smoothing,
-            )
-        )
+    prep = scorer.prepare(frame, stiffness, gripper)
+    if prep is None:
+        return None
+    contacts, collisions, levels = prep.contacts, prep.collisions, prep.levels
     kind = scorer._kind()
-    S_q = quantize_stiffness(stiffness.values) if kind != "graspability" else None
+    S_q = quantize_stiffness(prep.stiffness) if kind != "graspability" else None
     slip = o.slip_max_ratio if o.mode == "clutter" else None
     return baseline_best(
         contacts,

@@ -15,7 +15,24 @@ from ._metric import GraspRegion, _mean_on_cells
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._templates import make_templates
 
-__all__ = ["FGEScorer", "StiffnessFGEScorer", "grasp_pose_cam"]
+__all__ = ["FGEScorer", "Prepared", "StiffnessFGEScorer", "grasp_pose_cam"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Prepared:
+    """What a scorer evaluates for one frame (see :meth:`FGEScorer.prepare`).
+
+    ``stiffness`` (H, W) float32 or None; ``depth`` the checked depth; ``support`` the support
+    depth (m) or None; per grasp height: ``tips`` (fingertip depth, m), ``contacts`` /
+    ``collisions`` (bool I_t / I_c) and ``levels`` (templates and thresholds)."""
+
+    stiffness: np.ndarray | None
+    depth: np.ndarray
+    support: float | None
+    tips: list[float]
+    contacts: list[np.ndarray]
+    collisions: list[np.ndarray]
+    levels: list[LevelSpec]
 
 
 def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame) -> np.ndarray:
@@ -87,10 +104,11 @@ class FGEScorer:
         return math.sqrt(K.fx * K.fy) / z
 
     # ------------------------------------------------------------------ main
-    def score(
+    def prepare(
         self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
-    ) -> list[GraspCandidate]:
-        """Ranked grasps, best first; ``[]`` for an empty scene. See docs/fge.md."""
+    ) -> Prepared | None:
+        """Checked inputs, grasp heights, contact / collision images and templates of one
+        frame (everything :meth:`score` evaluates); None when there is nothing to grasp."""
         o = self.options
         S = self._check_inputs(frame, stiffness, gripper)
         depth = check_depth(frame.depth, name="Frame.depth")
@@ -107,7 +125,7 @@ class FGEScorer:
                 )
             mask = frame.segmentation > 0
             if not mask.any():
-                return []
+                return None
             tip = o.tip_depth
             if tip is None:
                 tip = auto_tip_depth(
@@ -133,7 +151,7 @@ class FGEScorer:
                 labels = frame.segmentation
                 item = labels > 0
                 if not item.any():
-                    return []
+                    return None
             if o.mode == "single":
                 tip = o.tip_depth
                 if tip is None:
@@ -160,7 +178,7 @@ class FGEScorer:
                     labels=labels,
                 )
             if not tips:
-                return []
+                return None
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
             for t in tips:
@@ -185,6 +203,24 @@ class FGEScorer:
                     smoothing=o.smoothing,
                 )
             )
+        return Prepared(S, depth, support, tips, contacts, collisions, levels)
+
+    def score(
+        self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
+    ) -> list[GraspCandidate]:
+        """Ranked grasps, best first; ``[]`` for an empty scene. See docs/fge.md."""
+        o = self.options
+        prep = self.prepare(frame, stiffness, gripper)
+        if prep is None:
+            return []
+        S, support, contacts, collisions, levels = (
+            prep.stiffness,
+            prep.support,
+            prep.contacts,
+            prep.collisions,
+            prep.levels,
+        )
+        gd = gripper.grasp_depth
         kind = self._kind()
         slip = o.slip_max_ratio if o.mode == "clutter" else None
         sq = quantize_stiffness(S) if (S is not None and kind != "graspability") else None
