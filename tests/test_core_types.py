@@ -104,7 +104,7 @@ def test_grasp_candidate_and_outcome():
         GraspCandidate(0, 0, 0.0, 0.05, 0.4, float("nan"))
     o = GraspOutcome(True, 0, l_c=0.080, l_g=0.070, force=62.5)
     assert o.deformation_rate == pytest.approx(12.5)  # eq. 15
-    assert GraspOutcome(False, None, None, None, 62.5).deformation_rate is None
+    assert GraspOutcome(False, None, None, None, 62.5, reason="no_contact").deformation_rate is None
 
 
 def test_scene_roundtrip_and_errors(tmp_path):

@@ -323,9 +323,9 @@ def test_execute_errors_and_misses(backend):
     with pytest.raises(ValueError, match="pose_world is None"):
         backend.execute(g, force=62.5)
     miss = backend.execute(_grasp(0.25, 0.25, 0.02), force=62.5)  # nothing there
-    assert not miss.success and miss.l_c is None and miss.info["reason"] == "no contact"
+    assert not miss.success and miss.l_c is None and miss.reason == "no_contact"
     far = backend.execute(_grasp(1.5, 0.0, 0.02), force=62.5)
-    assert not far.success and far.info["reason"].startswith("unreachable")
+    assert not far.success and far.reason == "unreachable"
 
 
 def test_osmesa_renders_like_egl(tmp_path):

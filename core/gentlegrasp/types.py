@@ -25,7 +25,10 @@ __all__ = [
     "GraspOutcome",
     "GripperSpec",
     "ItemPose",
+    "OUTCOME_REASONS",
     "RenderOutput",
+    "SLIP_ROTATION_RAD",
+    "SLIP_TRANSLATION_M",
     "SceneSpec",
     "SceneState",
     "StiffnessMap",
@@ -286,17 +289,40 @@ class GraspCandidate:
         return d
 
 
+#: Why a grasp ended the way it did (:attr:`GraspOutcome.reason`).
+OUTCOME_REASONS = ("ok", "unreachable", "no_contact", "slipped", "dropped", "sim_unstable")
+
+#: Slip thresholds: an item that moved more than this relative to the pads (translation in
+#: metres, rotation in radians), between first contact and rest or during the lift, slipped.
+SLIP_TRANSLATION_M = 0.003
+SLIP_ROTATION_RAD = 0.10
+
+
 @dataclass(frozen=True)
 class GraspOutcome:
     """What happened when a grasp was executed.
 
+    The deformation rate (eq 15) is defined only for a grasp in which both pads touched the
+    item, the item did not slip relative to the pads, and the simulation stayed stable: a
+    closure that comes from the pads sliding onto a narrower part is slip, not deformation.
+
     Attributes:
         success: the item was lifted and still held at the end.
         lifted_item: index of the item held (into the scene's items), or None.
-        l_c: finger opening at first contact, metres.
-        l_g: finger opening after closing at ``force``, metres.
+        l_c: finger opening at first contact of both pads, metres (None: no two-pad contact).
+        l_g: finger opening after closing at ``force``, metres; ``0 <= l_g <= l_c``.
         force: commanded grip force, newtons.
         info: backend-specific details.
+        predicted_closure: ``sum over pads of F / k(patch)``, metres: the closure the
+            compliance law predicts from the item's stiffness averaged over each pad's patch.
+        slip_close: item translation relative to the pads from first contact to rest, metres
+            (the along-axis shift the compliance explains is not counted).
+        slip_close_rot: item rotation relative to the pads over the same interval, radians.
+        slip_lift: item translation relative to the pads during the lift, metres.
+        slip_lift_rot: item rotation relative to the pads during the lift, radians.
+        dropped: the item was held after closing but not at the end of the lift.
+        reason: one of :data:`OUTCOME_REASONS`; ``"ok"`` exactly when ``success`` is true.
+        item_name: catalog name of the item the pads closed on, or None.
     """
 
     success: bool
@@ -305,23 +331,75 @@ class GraspOutcome:
     l_g: float | None
     force: float
     info: dict[str, Any] = field(default_factory=dict)
+    predicted_closure: float | None = None
+    slip_close: float | None = None
+    slip_close_rot: float | None = None
+    slip_lift: float | None = None
+    slip_lift_rot: float | None = None
+    dropped: bool = False
+    reason: str = "ok"
+    item_name: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.reason not in OUTCOME_REASONS:
+            raise ValueError(
+                f"GraspOutcome.reason must be one of {OUTCOME_REASONS}, got {self.reason!r}"
+            )
+        if bool(self.success) != (self.reason == "ok"):
+            raise ValueError(
+                f"GraspOutcome: success={self.success} contradicts reason={self.reason!r} "
+                "(reason is 'ok' exactly for a successful grasp)"
+            )
+        for name in ("l_c", "l_g", "predicted_closure", "slip_close", "slip_close_rot",
+                     "slip_lift", "slip_lift_rot"):  # fmt: skip
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"GraspOutcome.{name} must be a finite value >= 0, got {v!r}")
+        if (self.l_c is None) != (self.l_g is None):
+            raise ValueError("GraspOutcome: l_c and l_g are given together or not at all")
+        if self.l_c is not None and self.l_g > self.l_c + 1e-9:
+            raise ValueError(f"GraspOutcome: l_g = {self.l_g} m exceeds l_c = {self.l_c} m")
+
+    @property
+    def contact(self) -> bool:
+        """Both pads touched the item (l_c was measured)."""
+        return self.l_c is not None and self.l_c > 0
+
+    @property
+    def slipped(self) -> bool:
+        """The item moved relative to the pads beyond :data:`SLIP_TRANSLATION_M` /
+        :data:`SLIP_ROTATION_RAD`, while closing or during the lift."""
+        return bool(
+            (self.slip_close or 0.0) > SLIP_TRANSLATION_M
+            or (self.slip_lift or 0.0) > SLIP_TRANSLATION_M
+            or (self.slip_close_rot or 0.0) > SLIP_ROTATION_RAD
+            or (self.slip_lift_rot or 0.0) > SLIP_ROTATION_RAD
+        )
 
     @property
     def deformation_rate(self) -> float | None:
-        """Paper eq. (15): (l_c - l_g) / l_c * 100, in percent; None without contact."""
-        if self.l_c is None or self.l_g is None or self.l_c <= 0:
+        """Paper eq. (15): (l_c - l_g) / l_c * 100, in percent; None without two-pad contact,
+        for a grasp that slipped and for an unstable simulation."""
+        if not self.contact or self.slipped or self.reason == "sim_unstable":
             return None
-        from .metrics import deformation_rate
-
-        return deformation_rate(self.l_c, self.l_g)
+        return 100.0 * (self.l_c - self.l_g) / self.l_c
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "success": bool(self.success),
+            "reason": self.reason,
             "lifted_item": self.lifted_item,
+            "item_name": self.item_name,
             "l_c_m": self.l_c,
             "l_g_m": self.l_g,
             "force_n": self.force,
+            "predicted_closure_m": self.predicted_closure,
+            "slip_close_m": self.slip_close,
+            "slip_close_rad": self.slip_close_rot,
+            "slip_lift_m": self.slip_lift,
+            "slip_lift_rad": self.slip_lift_rot,
+            "slipped": self.slipped,
+            "dropped": bool(self.dropped),
             "deformation_rate_pct": self.deformation_rate,
             "info": _jsonable(self.info),
         }

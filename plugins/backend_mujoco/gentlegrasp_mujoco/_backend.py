@@ -486,7 +486,9 @@ class MuJoCoBackend:
         try:
             q_pre, descend = plan_approach(T_tcp, self._q, max(2, round(0.2 / dt)))
         except ValueError as e:
-            return GraspOutcome(False, None, None, None, F, {"reason": f"unreachable: {e}"})
+            return GraspOutcome(
+                False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
+            )
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
         try:
             return self._execute(T_tcp, q_pre, descend, half, F)
@@ -533,7 +535,18 @@ class MuJoCoBackend:
         if lifted is not None:
             m["lifted_name"] = self._names[lifted]
         m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        return GraspOutcome(success, lifted, l_c, l_g, F, m)
+        reason = "ok" if success else ("no_contact" if l_c is None else "dropped")
+        return GraspOutcome(
+            success,
+            lifted,
+            l_c,
+            l_g,
+            F,
+            m,
+            predicted_closure=m.get("predicted_closure_m"),
+            reason=reason,
+            item_name=m.get("lifted_name"),
+        )
 
     def press_pad(self, item: int, *, force: float) -> dict[str, Any]:
         """Calibration helper: with the fingers already around ``item``, close at ``force`` and

@@ -453,7 +453,9 @@ class PyBulletBackend:
         try:
             q_pre, descend = plan_approach(T_tcp, self._q, 48)
         except ValueError as e:
-            return GraspOutcome(False, None, None, None, F, {"reason": f"unreachable: {e}"})
+            return GraspOutcome(
+                False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
+            )
         self._set_arm(q_pre)
         self._set_fingers(half)
         self._move_arm(descend)
@@ -491,7 +493,18 @@ class PyBulletBackend:
         if lifted is not None:
             m["lifted_name"] = self._names[lifted]
         m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        return GraspOutcome(success, lifted, l_c, l_g, F, m)
+        reason = "ok" if success else ("no_contact" if l_c is None else "dropped")
+        return GraspOutcome(
+            success,
+            lifted,
+            l_c,
+            l_g,
+            F,
+            m,
+            predicted_closure=m.get("predicted_closure_m"),
+            reason=reason,
+            item_name=m.get("lifted_name"),
+        )
 
     def press_pad(self, item: int, *, force: float, steps: int = 240) -> dict[str, float]:
         """Calibration helper: with the fingers already around ``item``, close at ``force`` and
