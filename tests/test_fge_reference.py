@@ -84,6 +84,29 @@ def make_scene(
 
 
 # ----------------------------------------------------------------------------- the reference
+def ref_images(
+    depth: np.ndarray, tip: float, grasp_depth: float, missing: str = "collision"
+) -> tuple[np.ndarray, np.ndarray]:
+    """I_t, I_c from the documented depth thresholds, pixel by pixel (docs/fge.md): a surface
+    nearer than the fingertip level collides, one nearer than tip level + grasp depth is contact;
+    a missing (NaN) pixel is never contact and collides unless ``missing == "free"``. Thresholds
+    in float32, like the depth."""
+    H, W = depth.shape
+    It = np.zeros((H, W), bool)
+    Ic = np.zeros((H, W), bool)
+    t_c = np.float32(tip - grasp_depth)
+    t_f = np.float32(tip)
+    for r in range(H):
+        for c in range(W):
+            z = depth[r, c]
+            if math.isnan(z):
+                Ic[r, c] = missing == "collision"
+            else:
+                It[r, c] = z < t_c
+                Ic[r, c] = z < t_f
+    return It, Ic
+
+
 def ref_rotation(k: int, K: int) -> tuple[int, int]:
     th = k * math.pi / K
     return round(512 * math.cos(th)), round(512 * math.sin(th))
@@ -255,6 +278,19 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("missing", ["collision", "free"])
+def test_images_match_the_thresholds(missing):
+    """I_t / I_c against the pixel loop, on a lying cylinder with 5 % missing pixels and a tip
+    level that puts some of its (curved) surface in each class."""
+    depth, _ = make_scene(np.random.default_rng(2), 30, 36, "cylinder", holes=0.05)
+    top = float(np.nanmin(depth))
+    It, Ic = contact_collision_images(depth, top + 0.008, grasp_depth=0.004, missing=missing)
+    rt, rc = ref_images(depth, top + 0.008, 0.004, missing)
+    assert rt.any() and (rc & ~rt & ~np.isnan(depth)).any()
+    np.testing.assert_array_equal(It, rt)
+    np.testing.assert_array_equal(Ic, rc)
+
+
 @pytest.mark.parametrize("case", CASES, ids=[f"{c[0]}-{c[1]}" for c in CASES])
 def test_maps_and_best_match_bruteforce(case):
     kind, scene, H, W, K, (h, g, t), sigma, holes, outside = case
@@ -264,12 +300,15 @@ def test_maps_and_best_match_bruteforce(case):
     depth, stiff = make_scene(rng, H, W, scene, holes=holes)
     top = float(np.nanmin(depth))
     tip = min(top + 0.4 * (0.5 - top) + 0.004, 0.5 - 0.002)
-    It, Ic = contact_collision_images(depth, tip, grasp_depth=0.004, missing=outside)
+    # the package makes its images from the depth; the reference builds its own
+    pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004, missing=outside)
+    It, Ic = ref_images(depth, tip, 0.004, outside)
     assert It.any()
+    assert np.isnan(depth).any() == (holes > 0)
     T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
     res = fge_maps(
-        It,
-        Ic,
+        pt,
+        pc,
         T,
         stiffness=stiff if kind != "graspability" else None,
         score=kind,
@@ -331,9 +370,10 @@ def test_clutter_levels_topk_nms_match_bruteforce(kind, monkeypatch):
     contacts, collisions, levels, refs = [], [], [], []
     Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
     for tip, (h, g, t, sig) in zip(tips, specs, strict=True):
-        It, Ic = contact_collision_images(depth, tip, grasp_depth=0.004)
-        contacts.append(It)
-        collisions.append(Ic)
+        pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
+        contacts.append(pt)
+        collisions.append(pc)
+        It, Ic = ref_images(depth, tip, 0.004)
         T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
         levels.append(LevelSpec(T, min_contact_px=2, sigma_px=sig, smoothing=smoothing))
         refs.append(
