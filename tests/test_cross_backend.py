@@ -4,15 +4,15 @@ same labels; the same grasp closes the same way in both."""
 
 from __future__ import annotations
 
+import mujoco  # noqa: F401  hard dependencies: missing must fail, not skip
 import numpy as np
+import pybullet  # noqa: F401
 import pytest
-
-pytest.importorskip("pybullet")
-pytest.importorskip("mujoco")
 
 from gentlegrasp.plugins import Registry  # noqa: E402
 from gentlegrasp.types import GraspCandidate, ItemPose, SceneSpec, SceneState  # noqa: E402
 from gentlegrasp.world import (  # noqa: E402
+    item_in_bin,
     k_of_score,
     load_scene,
     make_pose,
@@ -52,7 +52,9 @@ def test_saved_scene_renders_the_same_in_both(backends, tmp_path, settle_in, loa
     src, dst = backends[settle_in], backends[load_in]
     spec = SceneSpec(mode="bin", split="train", num_items=4, seed=7)
     state = src.reset(spec)
-    assert state.backend == settle_in and len(state.items) >= 3
+    # strays are re-dropped and, if still out, removed: every item left is in the bin
+    assert state.backend == settle_in and 1 <= len(state.items) <= spec.num_items
+    assert all(item_in_bin(it.name, it.pose) for it in state.items)
     path = tmp_path / "scene.json"
     save_scene(state, path)
     loaded = load_scene(path)
@@ -71,8 +73,12 @@ def test_saved_scene_renders_the_same_in_both(backends, tmp_path, settle_in, loa
     np.testing.assert_allclose(T_pb, T_mj, atol=1e-12)
     a, b = renders["pybullet"], renders["mujoco"]
     med, agree, iou = _compare(a, b)
-    assert med <= 0.002  # the issue's bound; measured ~1e-7 m
-    assert med < 1e-4
+    assert med <= 0.002  # the issue's bound
+    # Same meshes, same poses, same camera (above): only the depth buffers differ. A 24-bit
+    # buffer with planes n, f resolves z^2 (f - n) / (f n 2^24) at depth z (~3e-7 m at 0.5 m,
+    # n = 0.05 m, f = 5 m, both backends' planes); allow 100 such steps.
+    n, f, z = 0.05, 5.0, 0.5
+    assert med <= 100 * z * z * (f - n) / (f * n * 2**24)
     assert agree > 0.995 and iou > 0.99
     assert set(np.unique(a.segmentation)) == set(np.unique(b.segmentation))
     items = (a.segmentation > 0) & (a.segmentation == b.segmentation)

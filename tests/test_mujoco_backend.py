@@ -8,10 +8,9 @@ import os
 import subprocess
 import sys
 
+import mujoco  # a hard dependency of the mujoco backend: missing must fail, not skip
 import numpy as np
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
 
 from gentlegrasp.errors import ConfigError  # noqa: E402
 from gentlegrasp.plugins import Registry  # noqa: E402

@@ -4,10 +4,9 @@ a box pad on a slide pushed with a constant force against a box, checked against
 
 from __future__ import annotations
 
+import mujoco  # a hard dependency: missing must fail, not skip
 import numpy as np
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
 
 from gentlegrasp.world import per_point_stiffness  # noqa: E402
 from gentlegrasp_mujoco._compliance import pad_solref_solimp, static_row_force  # noqa: E402

@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pybullet  # noqa: F401  a hard dependency: missing must fail, not skip
 import pytest
-
-pytest.importorskip("pybullet")
 
 from gentlegrasp.errors import ConfigError  # noqa: E402
 from gentlegrasp.plugins import Registry  # noqa: E402

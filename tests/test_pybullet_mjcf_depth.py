@@ -1,6 +1,7 @@
 """One description, two simulators: a settled PyBullet bin scene, loaded into the MJCF model
 from gentlegrasp.world and rendered by MuJoCo, gives the same depth (issue 3: <= 2 mm median on
-item pixels). Runs MuJoCo in a subprocess with MUJOCO_GL=egl; skipped where EGL is missing."""
+item pixels). Runs MuJoCo in a subprocess with MUJOCO_GL=egl (EGL is part of the test
+environment: a missing or failing renderer, or a hang, fails the test)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,9 @@ import subprocess
 import sys
 import textwrap
 
+import mujoco  # noqa: F401  hard dependencies: missing must fail, not skip
+import pybullet  # noqa: F401
 import pytest
-
-pytest.importorskip("pybullet")
-pytest.importorskip("mujoco")
 
 SCRIPT = textwrap.dedent(
     """
@@ -60,18 +60,13 @@ def test_pybullet_scene_renders_the_same_in_mujoco(tmp_path):
         res = subprocess.run(
             [sys.executable, "-c", SCRIPT, str(tmp_path)],
             env=env,
-            capture_output=True,
+            capture_output=True,  # run() reads both pipes to the end: no pipe-buffer deadlock
             text=True,
             timeout=240,
         )
-    except subprocess.TimeoutExpired:
-        pytest.skip("MuJoCo EGL rendering timed out")
-    if res.returncode != 0:
-        if "EGL" in res.stderr or "gl" in res.stderr.lower():
-            pytest.skip(
-                f"MuJoCo offscreen rendering unavailable: {res.stderr.strip().splitlines()[-1]}"
-            )
-        raise AssertionError(res.stderr)
+    except subprocess.TimeoutExpired as e:
+        pytest.fail(f"PyBullet + MuJoCo EGL rendering did not finish in {e.timeout} s")
+    assert res.returncode == 0, f"rendering subprocess failed (rc {res.returncode}):\n{res.stderr}"
     r = json.loads(res.stdout.strip().splitlines()[-1])
     assert r["items_px"] > 500
     assert r["cam_err_m"] < 1e-9

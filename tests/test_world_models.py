@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
+import mujoco  # hard dependencies: missing must fail, not skip
 import numpy as np
+import pybullet
 import pytest
 
 from gentlegrasp.world import (
@@ -22,9 +24,6 @@ from gentlegrasp.world import (
     scene_mjcf,
 )
 from gentlegrasp.world.transforms import mat_from_quat
-
-pybullet = pytest.importorskip("pybullet")
-mujoco = pytest.importorskip("mujoco")
 
 Q = np.array([0.4, -1.3, 1.0, -0.6, 0.8, 0.3])
 
