@@ -11,7 +11,11 @@ from gentlegrasp import GraspCandidate
 from gentlegrasp.metrics import deformation_rate, grasp_region_mask, mean_of_stiffness
 
 
-def _brute_mean(c: GraspCandidate, S: np.ndarray, ppm: float, fw: float) -> float:
+def _brute_mean(c: GraspCandidate, S: np.ndarray, ppm: float, fw: float, contact=None) -> float:
+    """Eqs 13-14 by loops: s = S (times I_t when given) over the pixels whose centres lie in the
+    rectangle between the open fingers."""
+    if contact is not None:
+        S = S * contact
     total, R = 0.0, 0
     for r in range(S.shape[0]):
         for q in range(S.shape[1]):
@@ -32,6 +36,9 @@ def test_mean_of_stiffness_matches_loops(angle_deg):
     c = GraspCandidate(20, 25, math.radians(angle_deg), 0.06, 0.4, 1.0)
     got = mean_of_stiffness(c, S, px_per_m=400, finger_width=0.02)
     assert got == pytest.approx(_brute_mean(c, S, 400, 0.02), abs=1e-6)
+    It = rng.random(S.shape) < 0.7
+    got = mean_of_stiffness(c, S, px_per_m=400, finger_width=0.02, contact=It)
+    assert got == pytest.approx(_brute_mean(c, S, 400, 0.02, It), abs=1e-6)
 
 
 def test_region_shape_and_known_answer():
@@ -43,6 +50,10 @@ def test_region_shape_and_known_answer():
     S[:, 10:16] = 0.0
     assert mean_of_stiffness(c, S, px_per_m=1000, finger_width=0.004) == pytest.approx(0.4)
     assert mean_of_stiffness(c, np.zeros_like(S), px_per_m=1000, finger_width=0.004) == 0.0
+    with pytest.raises(ValueError, match="contact: expected shape"):
+        mean_of_stiffness(c, S, px_per_m=1000, finger_width=0.004, contact=np.ones((3, 3), bool))
+    with pytest.raises(ValueError, match="finger_width"):
+        mean_of_stiffness(c, S, px_per_m=1000, finger_width=-0.004)
 
 
 def test_deformation_rate():

@@ -2,12 +2,29 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from gentlegrasp import CameraIntrinsics, Frame, GripperSpec, StiffnessMap
-from gentlegrasp.metrics import mean_of_stiffness
 from gentlegrasp.plugins import Registry
+
+
+def _rect_mean(c, S, ppm, fw, contact) -> float:
+    """Eqs 13-14 by loops: pixels whose centres lie in the rectangle between the open fingers
+    (``c.opening`` along ``c.angle``, ``fw`` across, centred on pixel (c.row, c.col)), s = S * I_t."""
+    total, R = 0.0, 0
+    ca, sa = math.cos(c.angle), math.sin(c.angle)
+    for r in range(S.shape[0]):
+        for q in range(S.shape[1]):
+            a = (q - c.col) * ca + (r - c.row) * sa
+            b = -(q - c.col) * sa + (r - c.row) * ca
+            if abs(a) <= c.opening * ppm / 2 + 1e-9 and abs(b) <= fw * ppm / 2 + 1e-9:
+                s = float(S[r, q]) * bool(contact[r, q])
+                total += s
+                R += s > 0
+    return total / R if R else 0.0
 
 
 def _bar_scene():
@@ -50,10 +67,10 @@ def test_rerank_orders_the_fge_pool_by_mean_stiffness(registry):
     for c in ours:
         assert c.score == pytest.approx(c.info["mean_stiffness"])
         assert pool[c.info["pool_rank"]].col == c.col
-        # the scorer's own mean agrees with the core's scorer-neutral metric
-        ppm = frame.intrinsics.fx / c.depth
-        ref = mean_of_stiffness(c, S.values, px_per_m=ppm, finger_width=g.finger_width)
-        assert c.score == pytest.approx(ref, abs=0.05)
+        # the key is eqs 13-14 on I_st = S o I_t at the template's scale (loops, I_t by threshold)
+        It = frame.depth < np.float32(c.depth - g.grasp_depth)
+        ref = _rect_mean(c, S.values, c.info["px_per_m"], g.finger_width, It)
+        assert c.score == pytest.approx(ref, abs=1e-9)
     # FGE alone grasps near the middle (soft); the re-ranked choice is on the hard end
     assert pool[0].info["mean_stiffness"] < 0.5
     assert ours[0].col < 80 and ours[0].score > 0.9

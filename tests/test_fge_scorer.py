@@ -72,6 +72,54 @@ def bar_scene(phi_deg: float, *, length=0.10, width=0.03, height=0.04, H=128, W=
 GRIPPER = GripperSpec()
 
 
+# ------------------------------------------------- references written from the definitions
+def ref_rect_mean(c, S, ppm, fw, contact=None) -> float:
+    """Eqs 13-14 over the pixels whose centres lie in the rectangle between the open fingers
+    (``c.opening`` along ``c.angle``, ``fw`` across, centred on pixel (c.row, c.col)), each once;
+    ``s_k = S * I_t`` when a contact image is given. Plain loops."""
+    total, R = 0.0, 0
+    ca, sa = math.cos(c.angle), math.sin(c.angle)
+    for r in range(S.shape[0]):
+        for q in range(S.shape[1]):
+            a = (q - c.col) * ca + (r - c.row) * sa
+            b = -(q - c.col) * sa + (r - c.row) * ca
+            if abs(a) <= c.opening * ppm / 2 + 1e-9 and abs(b) <= fw * ppm / 2 + 1e-9:
+                s = float(S[r, q]) * (1.0 if contact is None else float(contact[r, q]))
+                total += s
+                R += s > 0
+    return total / R if R else 0.0
+
+
+def ref_cells(c, along) -> list[tuple[int, int]]:
+    """Pixels sampled by the lattice cells (a, b), |a| <= half_width, b in ``along``, of the
+    candidate's region (docs/fge.md: integer rotation (round(512 cos), round(512 sin)), source
+    pixel ``((W // 2) << 10) + 2 (lj cq - li sq) + 1 + 512 >> 10``, likewise rows)."""
+    reg = c.info["region"]
+    H, W = reg["shape"]
+    cq, sq = round(512 * math.cos(reg["angle"])), round(512 * math.sin(reg["angle"]))
+    out = []
+    for a in range(-reg["half_width"], reg["half_width"] + 1):
+        for b in along:
+            li, lj = reg["li"] + a, reg["lj"] + b
+            x = ((W // 2) << 10) + 2 * (lj * cq - li * sq) + 1 + 512
+            y = ((H // 2) << 10) + 2 * (lj * sq + li * cq) + 1 + 512
+            out.append((y >> 10, x >> 10))
+    return out
+
+
+def ref_lattice_mean(c, S, contact) -> float:
+    """The engine's "mean_stiffness" score: eqs 13-14 over the (2h + 1) x (2g + 1) T_t cells
+    (a pixel sampled twice counts twice, cells outside the image are 0)."""
+    h = c.info["region"]["half_opening"]
+    H, W = S.shape
+    vals = [
+        float(S[r, q]) * bool(contact[r, q]) if 0 <= r < H and 0 <= q < W else 0.0
+        for r, q in ref_cells(c, range(-h, h + 1))
+    ]
+    R = sum(v > 0 for v in vals)
+    return sum(vals) / R if R else 0.0
+
+
 @pytest.mark.parametrize("phi", [0, 45, 90])
 def test_rotation_known_answer(phi):
     """Closing across a 100 x 30 mm bar at its centre: angle = phi + 90 deg (mod 180).
@@ -141,12 +189,14 @@ def test_stiffness_fge_prefers_the_hard_end():
     hard_start_px = 64 + (length / 2 - hard) * ppm
     assert sfge.info["center_xy"][0] >= hard_start_px + sfge.info["template_px"]["half_width"]
     assert abs(fge.info["center_xy"][0] - 64) <= 1.5  # FGE: the centre of the graspable region
-    # Table-2 style metric with the ground truth (eqs 13-14): proposed > FGE
-    m_fge = mean_of_stiffness(fge, stiff)
-    m_sfge = mean_of_stiffness(sfge, stiff)
+    # Table-2 style metric with the ground truth (eqs 13-14, by loops): proposed > FGE
+    fw = GRIPPER.finger_width
+    m_fge = ref_rect_mean(fge, stiff, fge.info["px_per_m"], fw)
+    m_sfge = ref_rect_mean(sfge, stiff, sfge.info["px_per_m"], fw)
     assert m_sfge >= 0.8
     assert m_sfge > m_fge + 0.15
     assert sfge.info["mean_stiffness"] == pytest.approx(m_sfge, abs=1e-6)
+    assert fge.info["mean_stiffness"] == pytest.approx(m_fge, abs=1e-6)
 
 
 def test_segmentation_contact_source_matches_mask_maps():
@@ -240,9 +290,18 @@ def test_clutter_stiffness_score_is_mean_of_stiffness_and_slip_filter():
     assert cands
     gd = GRIPPER.grasp_depth
     for c in cands:
-        It, Ic = contact_collision_images(depth, c.depth, grasp_depth=gd)
-        assert c.score == pytest.approx(mean_of_stiffness(c, stiff, contact=It), abs=1e-6)
-        n_t, n_c = c.info["contact_area"], c.info["collision_in_grasp_region"]
+        It = depth < np.float32(c.depth - gd)  # the contact threshold (no missing pixels here)
+        Ic = depth < np.float32(c.depth)
+        # the score: the engine's lattice mean; info: the metric (eqs 13-14 on I_st = S o I_t)
+        assert c.score == pytest.approx(ref_lattice_mean(c, stiff, It), abs=1e-6)
+        ppm = c.info["px_per_m"]
+        want = ref_rect_mean(c, stiff, ppm, GRIPPER.finger_width, contact=It)
+        assert c.info["mean_stiffness"] == pytest.approx(want, abs=1e-6)
+        h = c.info["region"]["half_opening"]
+        cells = ref_cells(c, range(-h, h + 1))
+        n_t = sum(bool(It[r, q]) for r, q in cells if 0 <= r < 128 and 0 <= q < 128)
+        n_c = sum(bool(Ic[r, q]) if 0 <= r < 128 and 0 <= q < 128 else True for r, q in cells)
+        assert (c.info["contact_area"], c.info["collision_in_grasp_region"]) == (n_t, n_c)
         assert n_c - n_t <= 0.5 * n_c  # the §5.2 slippage filter (default 0.5)
     strict = StiffnessFGEScorer(
         StiffnessFGEOptions(mode="clutter", top_k=6, slip_max_ratio=0.0)
@@ -252,6 +311,10 @@ def test_clutter_stiffness_score_is_mean_of_stiffness_and_slip_filter():
 
 
 def test_mean_of_stiffness_by_hand():
+    from gentlegrasp import GraspCandidate
+    from gentlegrasp.metrics import mean_of_stiffness as core_mean
+
+    assert mean_of_stiffness is core_mean  # one definition of eqs 13-14
     S = np.zeros((20, 20), np.float32)
     S[8:12, 5:15] = 0.5
     S[8:12, 10:15] = 1.0
@@ -262,20 +325,53 @@ def test_mean_of_stiffness_by_hand():
     assert sorted(set(rows.tolist())) == [9, 10, 11] and sorted(set(cols.tolist())) == list(
         range(4, 17)
     )
+    # the same rectangle as a candidate: 13 x 3 px at 1000 px/m, centred on pixel (10, 10)
+    c = GraspCandidate(10, 10, 0.0, 0.013, 0.5, 1.0)
+    kw = {"px_per_m": 1000.0, "finger_width": 0.003}
     # R counts cells with s > 0: cols 5..14 in 3 rows; sum = 3 * (5 * 0.5 + 5 * 1.0)
-    assert mean_of_stiffness(region, S) == pytest.approx(3 * 7.5 / 30)
+    assert mean_of_stiffness(c, S, **kw) == pytest.approx(3 * 7.5 / 30)
     contact = np.zeros((20, 20), bool)
     contact[:, 10:] = True
-    assert mean_of_stiffness(region, S, contact=contact) == pytest.approx(1.0)
-    assert mean_of_stiffness(GraspRegion(0.0, -9, -9, 1, 1, (20, 20)), S) == 0.0
+    assert mean_of_stiffness(c, S, contact=contact, **kw) == pytest.approx(1.0)
+    assert mean_of_stiffness(GraspCandidate(0, 0, 0.0, 0.003, 0.5, 1.0), S, **kw) == 0.0
     near = GraspRegion.from_center(10.0, 10.0, 0.0, opening_px=13, width_px=3, shape=(20, 20))
     assert (near.li, near.lj, near.half_opening, near.half_width) == (0, 0, 6, 1)
-    with pytest.raises(ValueError, match="expected shape"):
-        mean_of_stiffness(region, np.zeros((5, 5)))
+    with pytest.raises(ValueError, match="contact: expected shape"):
+        mean_of_stiffness(c, S, contact=np.zeros((5, 5), bool), **kw)
+    with pytest.raises(ValueError, match="px_per_m"):
+        mean_of_stiffness(c, S, px_per_m=0.0, finger_width=0.003)
     with pytest.raises(ValueError, match="no 'region'"):
-        from gentlegrasp import GraspCandidate
+        GraspRegion.from_candidate(c)
 
-        mean_of_stiffness(GraspCandidate(1, 1, 0.0, 0.1, 0.5, 1.0), S)
+
+def test_metric_and_lattice_mean_coincide_axis_aligned():
+    """docs/fge.md: at 0 and 90 degrees, with odd whole-pixel template sizes, the lattice cells are
+    the rectangle's pixels, so the engine's score equals the metric (both by loops here)."""
+    rng = np.random.default_rng(4)
+    H = W = 64
+    depth = np.full((H, W), TABLE, np.float32)
+    depth[26:38, 24:40] = TABLE - 0.04  # 12 x 16 px: graspable at 0 and 90 degrees
+    stiff = np.zeros((H, W), np.float32)
+    stiff[26:38, 24:40] = np.round(rng.uniform(0.1, 1.0, (12, 16)) * 255) / 255
+    tip = TABLE - 0.01
+    g = GripperSpec(max_opening=0.105, finger_width=0.025)
+    f = 200.0 * (tip - g.grasp_depth / 2)  # 200 px/m at mid-pad: 105 mm = 21 px, 25 mm = 5 px
+    fr = frame_of(depth, f=f)
+    It = depth < np.float32(tip - g.grasp_depth)
+    angles = set()
+    for n in (1, 2):  # 0 degrees only; then 0 and 90
+        opts = StiffnessFGEOptions(
+            single_score="mean_stiffness", orientations=n, tip_depth=tip, top_k=12, nms_radius=0.0
+        )
+        cands = StiffnessFGEScorer(opts).score(fr, StiffnessMap(stiff), g)
+        assert len(cands) == 12
+        for c in cands:
+            angles.add(round(math.degrees(c.angle)))
+            assert c.info["px_per_m"] == pytest.approx(200.0)
+            m = ref_rect_mean(c, stiff, 200.0, g.finger_width, contact=It)
+            assert c.score == pytest.approx(m, abs=1e-6)
+            assert c.info["mean_stiffness"] == pytest.approx(m, abs=1e-6)
+    assert angles == {0, 90}
 
 
 # ------------------------------------------------------------------------------- bad inputs
@@ -355,11 +451,11 @@ def test_targets_segmentation_ignores_bin_walls(mode):
     gd = GRIPPER.grasp_depth
 
     def on_item(c):
-        It, _ = contact_collision_images(depth, c.depth, grasp_depth=gd)
-        rows, cols = GraspRegion.from_candidate(c).cells()
-        ok = (rows >= 0) & (rows < 128) & (cols >= 0) & (cols < 128)
-        touched = It[rows[ok], cols[ok]]
-        return touched.any() and (seg[rows[ok], cols[ok]][touched] > 0).all()
+        It = depth < np.float32(c.depth - gd)
+        h = c.info["region"]["half_opening"]
+        cells = [(r, q) for r, q in ref_cells(c, range(-h, h + 1)) if 0 <= r < 128 and 0 <= q < 128]
+        touched = [seg[r, q] > 0 for r, q in cells if It[r, q]]
+        return bool(touched) and all(touched)
 
     walls = FGEScorer(FGEOptions(mode=mode)).score(fr, None, GRIPPER)
     assert walls and not on_item(walls[0])  # the highest surface is the wall
@@ -381,3 +477,26 @@ def test_min_contact_rejects_grazing_grasps():
         T = cands[0].info["template_px"]
         full = (2 * T["half_opening"] + 1) * (2 * T["half_width"] + 1)
         assert min(area) >= max(1, math.ceil(frac * full))
+
+
+def test_missing_depth_is_an_obstacle_for_the_fingers():
+    """A 100 x 30 mm bar whose centre is flanked by two bands of missing depth where FGE's fingers
+    would go. Default ``missing: collision``: no returned grasp puts a finger cell on a NaN pixel
+    (checked with the documented lattice formula); with ``missing: free`` the best grasp does."""
+    depth, _, _, _ = bar_scene(0)
+    T = make_templates(GRIPPER, px_per_m=F / (TABLE - 0.04), orientations=8)
+    h, t = T.half_opening, T.thickness
+    for side in (-1, 1):  # rows of the finger bands of a closing across the bar at (64, 64)
+        r0 = 64 + side * (h + 1)
+        depth[min(r0, r0 + side * (t + 2)) : max(r0, r0 + side * (t + 2)) + 1, 44:85] = np.nan
+    fr = frame_of(depth)
+
+    def fingers_on_nan(c):
+        hh, tt = c.info["region"]["half_opening"], c.info["template_px"]["thickness"]
+        cells = ref_cells(c, [*range(-hh - tt, -hh), *range(hh + 1, hh + tt + 1)])
+        return any(0 <= r < 128 and 0 <= q < 128 and np.isnan(depth[r, q]) for r, q in cells)
+
+    safe = FGEScorer(FGEOptions(orientations=8, top_k=10, nms_radius=0.0)).score(fr, None, GRIPPER)
+    assert safe and not any(fingers_on_nan(c) for c in safe)
+    free = FGEScorer(FGEOptions(orientations=8, missing="free")).score(fr, None, GRIPPER)
+    assert free and fingers_on_nan(free[0])

@@ -3,6 +3,13 @@
 - :func:`mean_of_stiffness` (eqs 13-14): the mean ground-truth stiffness over the object pixels of
   the grasp region (the rectangle between the two fingers).
 - :func:`deformation_rate` (eq 15): ``(l_c - l_g) / l_c * 100``.
+
+:func:`mean_of_stiffness` is the project's one definition of eqs 13-14: the demo, the benchmarks,
+the evaluation harness and the fge scorers' ``info["mean_stiffness"]`` (and so stiffness_fge's
+re-ranking) all call it (``gentlegrasp_fge.mean_of_stiffness`` is this function). The grasp region
+is the set of image pixels whose centres lie in the rectangle between the open fingers, each
+pixel counted once: it depends only on the candidate's geometry, not on how a scorer searched,
+so FGE's and the proposed method's grasps are measured alike.
 """
 
 from __future__ import annotations
@@ -35,22 +42,42 @@ def grasp_region_mask(
 
 
 def mean_of_stiffness(
-    candidate: GraspCandidate, stiffness_gt: np.ndarray, *, px_per_m: float, finger_width: float
+    candidate: GraspCandidate,
+    stiffness_gt: np.ndarray,
+    *,
+    px_per_m: float,
+    finger_width: float,
+    contact: np.ndarray | None = None,
 ) -> float:
-    """Paper eqs 13-14: ``sum(s_k) / R`` over the L pixels of the grasp region, where
-    ``R = #{k : s_k > 0}`` is the object's part of the region. 0.0 when the region holds no object.
+    """Paper eqs 13-14: ``sum(s_k) / R`` over the L pixels of the grasp region
+    (:func:`grasp_region_mask`) cropped from ``I_st = S o I_t``, where ``R = #{k : s_k > 0}`` is
+    the object's part of the region. 0.0 when the region holds no object.
 
     Args:
-        candidate: the grasp.
-        stiffness_gt: (H, W) float32 ground-truth stiffness in [0, 1], 0 on background.
-        px_per_m: image scale at the grasp depth (``fx / depth``).
+        candidate: the grasp (its ``row``, ``col``, ``angle`` and ``opening``).
+        stiffness_gt: (H, W) float32 / float64 stiffness in [0, 1], 0 on background (the ground
+            truth for the paper's Table 2; a scorer passes its estimated map).
+        px_per_m: image scale at the grasp depth (``fx / depth``), pixels per metre.
         finger_width: finger width across the closing direction, metres.
+        contact: optional (H, W) bool contact image ``I_t``; without it ``I_st = S`` (right when
+            S is 0 off the object, as the paper's evaluation with the segmentation as I_t).
     """
     check_array("stiffness_gt", stiffness_gt, shape=(None, None), dtype=(np.float32, np.float64))
+    if not (math.isfinite(px_per_m) and px_per_m > 0):
+        raise ValueError(f"px_per_m: expected a positive image scale (pixels / m), got {px_per_m}")
+    if not (math.isfinite(finger_width) and finger_width > 0):
+        raise ValueError(f"finger_width: expected > 0 m, got {finger_width}")
+    if contact is not None and np.shape(contact) != stiffness_gt.shape:
+        raise ValueError(
+            f"contact: expected shape {stiffness_gt.shape} (the stiffness map's), "
+            f"got {np.shape(contact)}"
+        )
     region = grasp_region_mask(
         stiffness_gt.shape, candidate, px_per_m=px_per_m, finger_width=finger_width
     )
-    s = stiffness_gt[region]
+    if contact is not None:
+        region &= np.asarray(contact, bool)
+    s = stiffness_gt[region].astype(np.float64)
     R = int(np.count_nonzero(s > 0))
     return float(s.sum() / R) if R else 0.0
 

@@ -7,12 +7,14 @@ pure-numpy API usable without Frames::
     I_t, I_c = contact_collision_images(depth, tip_depth=0.48, grasp_depth=0.02)
     maps = fge_maps(I_t, I_c, T, sigma_px=6.0)          # or stiffness=S, score="g_st"
     best = maps.best()
-    mean_of_stiffness(candidate, S_gt)                   # paper eqs 13-14
+    mean_of_stiffness(candidate, S_gt, px_per_m=400.0, finger_width=0.027)  # eqs 13-14 (core)
 
 The math, template definitions and benchmark are in docs/fge.md.
 """
 
 from __future__ import annotations
+
+from gentlegrasp.metrics import mean_of_stiffness  # the one definition of eqs 13-14
 
 from ._engine import (
     FGEMaps,
@@ -38,7 +40,7 @@ from ._lattice import (
     orientation_angles,
     quantized_rotation,
 )
-from ._metric import GraspRegion, mean_of_stiffness
+from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._scorer import FGEScorer, StiffnessFGEScorer, grasp_pose_cam
 from ._templates import (

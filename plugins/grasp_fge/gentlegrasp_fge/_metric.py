@@ -1,4 +1,10 @@
-"""The grasp region of a candidate and the paper's *mean of stiffness* (eqs 13-14)."""
+"""The lattice grasp region (contact template cells) of a candidate.
+
+The paper's *mean of stiffness* (eqs 13-14) has one definition, :func:`gentlegrasp.metrics.
+mean_of_stiffness` (re-exported as ``gentlegrasp_fge.mean_of_stiffness``); the scorers call it for
+``info["mean_stiffness"]``. The engine's ``"mean_stiffness"`` score kind is the search statistic
+on this lattice region (see docs/fge.md for how the two relate).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +18,7 @@ from gentlegrasp.types import GraspCandidate
 
 from ._lattice import image_to_lattice, lattice_source_pixel, quantized_rotation
 
-__all__ = ["GraspRegion", "mean_of_stiffness"]
+__all__ = ["GraspRegion"]
 
 
 @dataclass(frozen=True)
@@ -101,47 +107,3 @@ class GraspRegion:
             max(0, int(round((width_px - 1) / 2))),
             (int(shape[0]), int(shape[1])),
         )
-
-
-def mean_of_stiffness(
-    grasp: GraspCandidate | GraspRegion,
-    stiffness: np.ndarray,
-    *,
-    contact: np.ndarray | None = None,
-) -> float:
-    """Mean of stiffness of a grasp (paper eqs 13-14).
-
-    The grasp region (:class:`GraspRegion`, L cells) is cropped from ``I_st = S o I_t``; with
-    ``s_k`` its values, ``R = #{k : s_k > 0}`` and the result is ``sum(s_k) / R`` (0.0 when
-    ``R == 0``). Cells outside the image count as 0.
-
-    Args:
-        grasp: a candidate from an fge scorer (its ``info["region"]``) or a :class:`GraspRegion`.
-        stiffness: (H, W) stiffness in [0, 1] (e.g. the ground truth ``Frame.stiffness_gt``, 0 on
-            background, for the paper's Table 2).
-        contact: optional (H, W) bool contact image ``I_t`` (e.g. the object mask); without it
-            ``I_st = S`` (right when S is 0 off the object).
-    """
-    region = grasp if isinstance(grasp, GraspRegion) else GraspRegion.from_candidate(grasp)
-    S = np.asarray(stiffness)
-    if S.ndim != 2 or tuple(S.shape) != tuple(region.shape):
-        raise ValueError(
-            f"stiffness: expected shape {tuple(region.shape)} (the grasp's image), got {S.shape}"
-        )
-    if contact is not None and np.shape(contact) != S.shape:
-        raise ValueError(f"contact: expected shape {S.shape}, got {np.shape(contact)}")
-    rows, cols = region.cells()
-    return _mean_on_cells(rows, cols, S, contact)
-
-
-def _mean_on_cells(
-    rows: np.ndarray, cols: np.ndarray, S: np.ndarray, contact: np.ndarray | None
-) -> float:
-    H, W = S.shape
-    ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
-    s = np.zeros(rows.shape, np.float64)
-    s[ok] = S[rows[ok], cols[ok]]
-    if contact is not None:
-        s[ok] *= np.asarray(contact)[rows[ok], cols[ok]].astype(bool)
-    R = int(np.count_nonzero(s > 0))
-    return float(s.sum() / R) if R else 0.0

@@ -7,11 +7,12 @@ import math
 
 import numpy as np
 
+from gentlegrasp.metrics import mean_of_stiffness
 from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
 
 from ._engine import LevelSpec, Peak, encode_levels, evaluate, quantize_stiffness, template_cells
 from ._images import _threshold, auto_tip_depth, check_depth, clutter_tip_depths, support_depth
-from ._metric import GraspRegion, _mean_on_cells
+from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._templates import make_templates
 
@@ -245,12 +246,13 @@ class FGEScorer:
                 support,
                 kind,
                 gd,
+                gripper.finger_width,
             )
             for p in peaks
         ]
 
     def _candidate(
-        self, p: Peak, lv: LevelSpec, frame, S, contact, collision, support, kind, gd
+        self, p: Peak, lv: LevelSpec, frame, S, contact, collision, support, kind, gd, finger_width
     ) -> GraspCandidate:
         T = lv.templates
         tip = float(lv.tip_depth)
@@ -289,10 +291,8 @@ class FGEScorer:
             info["height"] = support - tip
         else:
             info["height"] = None
-        if S is not None:
-            info["mean_stiffness"] = _mean_on_cells(rows, cols, S, contact)
         pose_cam = grasp_pose_cam(p.x, p.y, p.angle, tip, frame)
-        return GraspCandidate(
+        cand = GraspCandidate(
             row=p.row,
             col=p.col,
             angle=p.angle,
@@ -303,6 +303,11 @@ class FGEScorer:
             pose_world=frame.T_world_cam @ pose_cam,
             info=info,
         )
+        if S is not None:  # eqs 13-14, the one definition (gentlegrasp.metrics), on I_st = S o I_t
+            info["mean_stiffness"] = mean_of_stiffness(
+                cand, S, px_per_m=T.px_per_m, finger_width=finger_width, contact=contact
+            )
+        return cand
 
 
 class StiffnessFGEScorer(FGEScorer):
