@@ -3,12 +3,37 @@
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 
+from gentlegrasp import GripperSpec
 from gentlegrasp.demo import run_demo
 from gentlegrasp.errors import ConfigError, UserError
 from gentlegrasp.io import read_png
+from gentlegrasp.plugins import Registry
+from gentlegrasp.types import SceneSpec
+
+#: the vitamin jar's stiffness scores in the catalog (world/catalog.py, "Bottle 3"): body wall
+#: 0.70; shoulder 0.80, bottom 0.86, neck 0.90 and cap 0.95 are harder
+WALL, SHOULDER = 0.70, 0.80
+
+
+def _rect_mean(g: dict, S: np.ndarray, ppm: float, fw: float) -> float:
+    """Eqs 13-14 by loops over the pixels whose centres lie in the rectangle between the open
+    fingers of the saved grasp ``g`` (demo.json's ``grasp``)."""
+    ca, sa = math.cos(g["angle_rad"]), math.sin(g["angle_rad"])
+    total, R = 0.0, 0
+    for r in range(S.shape[0]):
+        for q in range(S.shape[1]):
+            a = (q - g["col"]) * ca + (r - g["row"]) * sa
+            b = -(q - g["col"]) * sa + (r - g["row"]) * ca
+            if abs(a) <= g["opening_m"] * ppm / 2 + 1e-9 and abs(b) <= fw * ppm / 2 + 1e-9:
+                total += float(S[r, q])
+                R += S[r, q] > 0
+    return total / R if R else 0.0
+
 
 CFG = """
 backend: {type: pybullet}
@@ -30,15 +55,32 @@ def test_demo_writes_table_numbers_and_figure(tmp_path):
     res = run_demo(out=tmp_path / "out", config=cfg, items=["vitamin_bottle"], echo=lines.append)
     assert set(res["summary"]) == {"ours", "fge"}
     row = res["items"][0]
+    # the ground truth of the same scene, rendered again (the demo does not store it)
+    reg = Registry().load()
+    be = reg.create("backends", "pybullet", {})
+    try:
+        be.reset(SceneSpec(mode="table", items=("vitamin_bottle",), seed=row["seed"]))
+        frame = reg.create("sensors", "sr305", {"width": 96, "height": 96}).capture(be)
+    finally:
+        be.close()
+    S_gt = frame.stiffness_gt
+    assert S_gt[frame.segmentation > 0].min() >= WALL - 1e-6  # the catalog's softest part
+    fw = GripperSpec().finger_width
+    got = {}
     for label in ("ours", "fge"):
         r = row["scorers"][label]
-        assert 0.0 < r["mean_of_stiffness"] <= 1.0
-        assert "outcome" in r and r["outcome"]["force_n"] == 62.5
-    # with the oracle map, re-ranking FGE's pool by stiffness cannot do worse than FGE's best
-    assert (
-        row["scorers"]["ours"]["mean_of_stiffness"]
-        >= row["scorers"]["fge"]["mean_of_stiffness"] - 1e-9
-    )
+        g = r["grasp"]
+        got[label] = _rect_mean(g, S_gt, frame.intrinsics.fx / g["depth_m"], fw)
+        assert r["mean_of_stiffness"] == pytest.approx(got[label], abs=1e-6), label
+        o = r["outcome"]
+        assert o["force_n"] == 62.5
+        assert o["deformation_rate_pct"] == pytest.approx(
+            (o["l_c_m"] - o["l_g_m"]) / o["l_c_m"] * 100, rel=1e-9
+        )  # eq 15
+    # with the oracle map the re-ranked grasp is on the jar's hard end (shoulder, neck, cap:
+    # >= 0.80), not on its 0.70 wall; it is one of the pool's grasps, re-scored
+    assert got["ours"] >= SHOULDER, got
+    assert "pool_rank" in row["scorers"]["ours"]["grasp"]["info"]
     saved = json.loads((tmp_path / "out" / "demo.json").read_text())
     assert saved["summary"] == res["summary"]
     fig = read_png(tmp_path / "out" / "figure6.png")
