@@ -48,22 +48,38 @@ def test_normals_of_tilted_plane():
     np.testing.assert_allclose(centre, expected, atol=1e-6)
 
 
+#: The SR305 axial noise the model is meant to reproduce (docs/world.md): std 0.5 mm + 2.5 mm/m^2
+#: z^2 (1.1 mm at 0.5 m, 6.1 mm at 1.5 m) for a surface facing the ray, divided by cos(incidence).
+SPEC_SIGMA0_M, SPEC_SIGMA2_M_PER_M2 = 0.5e-3, 2.5e-3
+
+
 def test_noise_is_seeded_and_distance_dependent():
+    """A fronto-parallel plane z = z0: a pixel's view ray meets it at cos = 1 / sqrt(1 + x^2 + y^2)
+    (x, y the normalised image coordinates), so the error's std over the window is the spec's
+    sigma(z0) times the RMS of sqrt(1 + x^2 + y^2) (~1.09 here). Tolerance 4 %: the white part's
+    sample std is within 0.5 % on ~56 k pixels, the smooth part (16 x 16 control values, unit std
+    over the whole image) moves the std of the cropped window by a few per cent; 1/8 mm
+    quantisation adds (0.125 mm)^2 / 12 to the variance (< 0.1 %)."""
     K = sr305_intrinsics(320, 240)
     p = DepthNoiseParams(dropout=0.0, holes_per_image=0.0)
-    stds = []
-    for z0 in (0.4, 1.0):
+    win = (slice(20, -20), slice(20, -20))
+    u = np.arange(K.width)[None, :]
+    v = np.arange(K.height)[:, None]
+    inv_cos2 = 1 + ((u - K.cx) / K.fx) ** 2 + ((v - K.cy) / K.fy) ** 2
+    rms_gain = math.sqrt(float(inv_cos2[win].mean()))
+    for z0 in (0.5, 1.0, 1.4):
+        spec = (SPEC_SIGMA0_M + SPEC_SIGMA2_M_PER_M2 * z0 * z0) * rms_gain
         d = np.full((240, 320), z0, np.float32)
         a = apply_depth_noise(d, K, 7, p)
         b = apply_depth_noise(d, K, 7, p)
         np.testing.assert_array_equal(a, b)
         c = apply_depth_noise(d, K, 8, p)
         assert not np.array_equal(a, c)
-        err = (a - d)[20:-20, 20:-20]
-        stds.append(float(np.nanstd(err)))
-        assert float(np.nanstd(err)) == pytest.approx(p.sigma(z0), rel=0.25)
-        assert abs(float(np.nanmean(err))) < 0.3 * p.sigma(z0)
-    assert stds[1] > 3 * stds[0]
+        for out in (a, c):
+            err = (out.astype(np.float64) - z0)[win]
+            assert np.isfinite(err).all()
+            assert float(np.std(err)) == pytest.approx(spec, rel=0.04), z0
+            assert abs(float(np.mean(err))) < 0.2 * spec  # unbiased
 
 
 def test_out_of_range_and_dropout_are_nan():
