@@ -22,7 +22,6 @@ from gentlegrasp.world import (  # noqa: E402
     k_of_score,
     make_pose,
     sr305_intrinsics,
-    stiffness_image,
 )
 from gentlegrasp.world.transforms import rot_y, rot_z  # noqa: E402
 from gentlegrasp_mujoco import MuJoCoConfig, plugin  # noqa: E402
@@ -233,8 +232,14 @@ def test_render_matches_ray_casting_and_closed_form(backend):
     core[[0, -1]] = False
     core[:, [0, -1]] = False
     np.testing.assert_allclose(out.depth[core], ref_top[core], atol=2e-4)
-    S = stiffness_image(out.depth, out.segmentation, K, T_cam, [ItemPose("tea_box", T_item)])
-    np.testing.assert_array_equal(out.stiffness, S)
+    # ground truth: the item's analytic field at the closed-form top-face points (item frame)
+    T_item_cam = np.linalg.inv(T_item) @ T_cam
+    u, v = np.meshgrid(np.arange(K.width), np.arange(K.height))
+    ray = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(u.shape)], -1)
+    pts = T_item_cam[:3, 3] + ref_top[..., None] * (ray @ T_item_cam[:3, :3].T)
+    want = item.stiffness_at(pts[core])
+    assert want.max() - want.min() > 0.1  # the field varies over the face
+    np.testing.assert_allclose(out.stiffness[core], want, atol=1e-6)  # float32 storage
     assert out.stiffness[~seg].max() == 0 and len(np.unique(out.stiffness[seg])) >= 2
     assert out.rgb[seg].mean(0).tolist() != out.rgb[~seg].mean(0).tolist()
 

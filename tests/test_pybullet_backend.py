@@ -17,7 +17,6 @@ from gentlegrasp.world import (  # noqa: E402
     k_of_score,
     make_pose,
     sr305_intrinsics,
-    stiffness_image,
 )
 from gentlegrasp.world.transforms import rot_y, rot_z  # noqa: E402
 from gentlegrasp_pybullet import PyBulletConfig, plugin  # noqa: E402
@@ -137,18 +136,24 @@ def test_render_matches_closed_form(backend):
     out = backend.render(K, T_cam)
     assert out.rgb.shape == (72, 96, 3) and out.rgb.dtype == np.uint8
     assert out.depth.dtype == np.float32 and out.segmentation.dtype == np.int32
-    ref_depth, inside = _raycast_top(K, T_cam, T_item, item.shape.size)
+    ref_top, inside = _raycast_top(K, T_cam, T_item, item.shape.size)
     seg = out.segmentation == 1
     assert (inside & ~seg).sum() <= 2 and (seg & ~inside).sum() <= 2  # same pixels, no offset
     core = inside.copy()  # away from the 2 mm bevels at the rim
     core[1:-1, 1:-1] &= inside[:-2, 1:-1] & inside[2:, 1:-1] & inside[1:-1, :-2] & inside[1:-1, 2:]
     core[[0, -1]] = False
     core[:, [0, -1]] = False
-    np.testing.assert_allclose(out.depth[core], ref_depth[core], atol=5e-4)
+    np.testing.assert_allclose(out.depth[core], ref_top[core], atol=5e-4)
     # table top: depth = camera height exactly (far from the box)
     assert out.depth[0, 0] == pytest.approx(0.5, abs=1e-4)
-    S = stiffness_image(out.depth, out.segmentation, K, T_cam, [ItemPose("tea_box", T_item)])
-    np.testing.assert_array_equal(out.stiffness, S)
+    # ground truth: the item's analytic field at the closed-form top-face points (item frame)
+    T_item_cam = np.linalg.inv(T_item) @ T_cam
+    u, v = np.meshgrid(np.arange(K.width), np.arange(K.height))
+    ray = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(u.shape)], -1)
+    pts = T_item_cam[:3, 3] + ref_top[..., None] * (ray @ T_item_cam[:3, :3].T)
+    want = item.stiffness_at(pts[core])
+    assert want.max() - want.min() > 0.1  # the field varies over the face
+    np.testing.assert_allclose(out.stiffness[core], want, atol=1e-6)  # float32 storage
     assert out.stiffness[~seg].max() == 0 and len(np.unique(out.stiffness[seg])) >= 2
     assert out.rgb[seg].mean(0).tolist() != out.rgb[~seg].mean(0).tolist()
 
