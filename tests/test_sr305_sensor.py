@@ -85,6 +85,15 @@ def test_capture_frame_contents():
         st[36, 48] == pytest.approx(top_centre)
         and st[f.segmentation == 1].max() >= top_centre + 0.15
     )
+    # every item pixel: the analytic field at the closed-form top-face point (item at the origin;
+    # world x = camera y, world y = camera x for this camera)
+    sz = get_item("tea_box").shape.size[2]
+    v, u = np.nonzero(f.segmentation == 1)
+    zc = T[2, 3] - sz
+    pts = np.column_stack([(v - K.cy) / K.fy * zc, (u - K.cx) / K.fx * zc, np.full(v.size, sz)])
+    want = get_item("tea_box").stiffness_at(pts)
+    assert want.max() - want.min() > 0.15
+    np.testing.assert_allclose(st[v, u], want, atol=1e-6)
     assert f.meta["sensor"] == "sr305" and f.meta["backend"] == "flat" and f.meta["capture"] == 0
 
 
