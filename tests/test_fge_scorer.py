@@ -355,6 +355,7 @@ def test_metric_and_lattice_mean_coincide_axis_aligned():
     stiff[26:38, 24:40] = np.round(rng.uniform(0.1, 1.0, (12, 16)) * 255) / 255
     tip = TABLE - 0.01
     g = GripperSpec(max_opening=0.105, finger_width=0.025)
+    depth[26:38, 35:40] = tip - g.grasp_depth / 2  # a lower step: collision, not contact (s o I_t)
     f = 200.0 * (tip - g.grasp_depth / 2)  # 200 px/m at mid-pad: 105 mm = 21 px, 25 mm = 5 px
     fr = frame_of(depth, f=f)
     It = depth < np.float32(tip - g.grasp_depth)
