@@ -38,7 +38,22 @@ ARGS = [
 ]
 
 
-def _gen(out: Path, scenes: int, *extra: str) -> subprocess.Popen:
+def _env(site: Path | None = None) -> dict[str, str]:
+    """The subprocess environment: this checkout's code first (PYTHONPATH is inherited), plus a
+    folder with a ``sitecustomize.py`` that patches the generator, when given."""
+    env = dict(os.environ)
+    if site is not None:
+        env["PYTHONPATH"] = os.pathsep.join(
+            [str(site)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+        )
+    return env
+
+
+def _gen(
+    out: Path, scenes: int, *extra: str, site: Path | None = None, log: Path | None = None
+) -> subprocess.Popen:
+    """Start ``gentlegrasp generate`` on ARGS; output goes to ``log`` (a file, never an unread
+    pipe that could fill up and block the child)."""
     cmd = [
         sys.executable,
         "-m",
@@ -49,9 +64,12 @@ def _gen(out: Path, scenes: int, *extra: str) -> subprocess.Popen:
         str(scenes),
         "--out",
         str(out),
+        "--no-progress",
         *extra,
     ]
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    log = log or out.with_name(out.name + ".log")
+    with open(log, "wb") as f:
+        return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=_env(site))
 
 
 def _tree(root: Path) -> dict[str, bytes]:
@@ -60,27 +78,147 @@ def _tree(root: Path) -> dict[str, bytes]:
     }
 
 
-@pytest.mark.slow
-def test_sigkill_then_rerun_gives_the_uninterrupted_dataset(tmp_path):
+#: a sitecustomize that SIGKILLs the generating process while it writes sample 3: its five
+#: PNGs are in the temporary folder, meta.json is not; so the kill lands mid-sample every time
+KILL_AT_SAMPLE_3 = """
+import os, signal
+from pathlib import Path
+import gentlegrasp.dataset as d
+_orig = d.atomic_write_text
+def _write(path, text):
+    p = Path(path)
+    if p.name == "meta.json" and p.parent.name.startswith(".tmp-000003-"):
+        os.kill(os.getpid(), signal.SIGKILL)
+    _orig(path, text)
+d.atomic_write_text = _write
+"""
+
+
+def test_sigkill_mid_sample_then_rerun_gives_the_uninterrupted_dataset(tmp_path):
     n = 6
-    ref, cut = tmp_path / "ref", tmp_path / "cut"
+    ref, cut, site = tmp_path / "ref", tmp_path / "cut", tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(KILL_AT_SAMPLE_3)
     assert _gen(ref, n).wait(timeout=300) == 0
-    proc = _gen(cut, n)
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list((cut / "samples").glob("[0-9]*"))) < 2:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    done = list((cut / "samples").glob("[0-9]*"))
-    assert 0 < len(done) < n, "kill should land mid-run"
-    for d in done:  # whatever survived a SIGKILL is complete
+    proc = _gen(cut, n, site=site)
+    assert proc.wait(timeout=300) == -signal.SIGKILL
+    samples = cut / "samples"
+    assert sorted(d.name for d in samples.glob("[0-9]*")) == ["000000", "000001", "000002"]
+    for d in samples.glob("[0-9]*"):  # whatever survived a SIGKILL is complete
         assert all((d / f).is_file() for f in SAMPLE_FILES)
+    (partial,) = samples.glob(".tmp-000003-*")  # the half-written sample is not visible
+    assert (partial / "rgb.png").is_file() and not (partial / "meta.json").exists()
+    assert [d.name for d in iter_samples(cut)] == ["000000", "000001", "000002"]
     assert _gen(cut, n, "--workers", "2").wait(timeout=300) == 0
     a, b = _tree(ref), _tree(cut)
     assert sorted(a) == sorted(b)
     assert not any(".tmp" in k for k in b)
     for k in a:
         assert a[k] == b[k], f"{k} differs after resume"
+
+
+def _proc_stat(pid: int) -> tuple[str, int, str] | None:
+    """(state, parent pid, start time) of a live process from /proc, None when gone."""
+    try:
+        raw = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = raw[raw.rindex(")") + 2 :].split()
+    return fields[0], int(fields[1]), fields[19]
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    """Live (non-zombie) descendants of ``pid``: {pid: start time}."""
+    children: dict[int, list[int]] = {}
+    starts: dict[int, str] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and (st := _proc_stat(int(d.name))) and st[0] != "Z":
+            children.setdefault(st[1], []).append(int(d.name))
+            starts[int(d.name)] = st[2]
+    out, todo = {}, [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out[c] = starts[c]
+            todo.append(c)
+    return out
+
+
+def _alive(procs: dict[int, str]) -> list[int]:
+    """Those of ``procs`` that still run (same start time: not a reused pid; not a zombie)."""
+    return [p for p, t in procs.items() if (st := _proc_stat(p)) and st[0] != "Z" and st[2] == t]
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_sigkilled_parent_takes_its_workers_and_resource_tracker_along(tmp_path):
+    out = tmp_path / "d"
+    proc = _gen(out, 400, "--workers", "2", "--size", "32")
+    kids: dict[int, str] = {}
+    try:
+        deadline = time.time() + 120
+        # 2 workers + the resource tracker, and the workers are working (a sample is done)
+        while time.time() < deadline and proc.poll() is None:
+            kids = _descendants(proc.pid)
+            if len(kids) >= 3 and any((out / "samples").glob("[0-9]*")):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None and len(kids) >= 3, (kids, proc.poll())
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        deadline = time.time() + 10
+        while time.time() < deadline and _alive(kids):
+            time.sleep(0.1)
+        assert _alive(kids) == [], "worker or resource tracker outlived the killed parent"
+    finally:
+        for pid in _alive(kids):  # the processes this test started, by id
+            os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_resume_identity_covers_every_generating_argument(tmp_path):
+    """A folder made with some arguments refuses a command that differs in any one of them (the
+    stored identity is written out by hand here, not by the code under test), and accepts more
+    scenes of the same arguments."""
+    import json
+
+    out = tmp_path / "d"
+    base = dict(backend="pybullet", split="train", seed=0, size=32, mode="table")
+    generate(GenerateArgs(scenes=1, items_per_scene=1, **base), out, progress=False)
+    stored = json.loads((out / "dataset.json").read_text())["args"]
+    assert stored == {
+        "backend": "pybullet",
+        "split": "train",
+        "seed": 0,
+        "size": 32,
+        "mode": "table",
+        "items_per_scene": 1,
+        "backend_options": {},
+        "height": None,
+    }
+    changes = [
+        ("backend", dict(backend="mujoco"), "'pybullet'", "'mujoco'"),
+        ("split", dict(split="unknown"), "'train'", "'unknown'"),
+        ("seed", dict(seed=5), "0", "5"),
+        ("size", dict(size=40), "32", "40"),
+        ("mode", dict(mode="bin"), "'table'", "'bin'"),
+        ("items_per_scene", dict(items_per_scene=2), "1", "2"),
+        ("height", dict(height=24), "None", "24"),
+        (
+            "backend_options",
+            dict(backend_options=(("settle_steps", 50),)),
+            "{}",
+            "{'settle_steps': 50}",
+        ),
+    ]
+    for key, change, was, asked in changes:
+        kw = {**base, "items_per_scene": 1, **change}
+        with pytest.raises(UserError) as e:
+            generate(GenerateArgs(scenes=1, **kw), out, progress=False)
+        assert f"other arguments ({key}: folder has {was}, command asks {asked})" in str(e.value)
+    assert sorted(p.name for p in (out / "samples").iterdir()) == ["000000"]
+    info = generate(GenerateArgs(scenes=2, items_per_scene=1, **base), out, progress=False)
+    assert info["scenes"] == 2 and [d.name for d in iter_samples(out)] == ["000000", "000001"]
 
 
 def test_sample_content(tmp_path):
@@ -140,7 +278,7 @@ def test_refuses_foreign_and_mismatched_folders(tmp_path):
 @pytest.mark.parametrize(
     "kw, msg",
     [
-        (dict(scenes=0), "--scenes: expected >= 1, got 0"),
+        (dict(scenes=0), "--scenes: expected 1-1000000, got 0"),
         (dict(backend="bulletpy"), "unknown backend 'bulletpy'; did you mean 'pybullet'"),
         (dict(size=4), "--size: expected 16-2048"),
     ],

@@ -160,7 +160,14 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
     show_default=True,
     help="bin: items dropped into the bin; table: items on a table; mixed: 30 % single items on the table, 70 % bin scenes of 1..N items.",
 )
-@click.option("--items-per-scene", type=int, default=4, show_default=True)
+@click.option(
+    "--items-per-scene",
+    type=int,
+    default=4,
+    show_default=True,
+    help="Items per scene, 1-20 (mixed: at most this many).",
+)
+@click.option("--no-progress", is_flag=True, help="Do not show the progress bar.")
 @click.option(
     "--export-aligned",
     type=click.Choice(["depth", "rgb"]),
@@ -177,10 +184,13 @@ def generate_cmd(
     size: int,
     mode: str,
     items_per_scene: int,
+    no_progress: bool,
     export_aligned: str | None,
 ) -> None:
     """Generate a paired RGB / depth / stiffness dataset (paper §3.1.1). Resumable: run the same
-    command again after an interruption and it finishes the missing samples."""
+    command again after an interruption and it finishes the missing samples. Bad arguments, a
+    folder that is not writable and a full disk end with a one-line error (exit 2) and leave
+    only complete samples."""
     from .dataset import GenerateArgs, generate
     from .dataset import export_aligned as export
 
@@ -193,7 +203,7 @@ def generate_cmd(
         mode=mode,
         items_per_scene=items_per_scene,
     )
-    info = generate(args, out_dir, workers=workers)
+    info = generate(args, out_dir, workers=workers, progress=not no_progress)
     click.echo(f"{out_dir}: {info['scenes']} samples ({backend}, {split}, {size}x{size})")
     if export_aligned:
         click.echo(f"aligned A|B images in {export(out_dir, input=export_aligned)}")

@@ -15,14 +15,22 @@ Layout (``gentlegrasp.dataset/1``)::
 Each sample is written into ``samples/.tmp-NNNNNN-PID`` and renamed into place, so a run killed
 at any moment (even SIGKILL) leaves only complete samples; running the same command again skips
 them and finishes the rest. Every scene's seed is derived from ``(seed, index)`` alone, so the
-dataset does not depend on the number of workers or on interruptions.
+dataset does not depend on the number of workers or on interruptions. A write error (disk full,
+read-only folder) stops the run with a :class:`UserError` and removes the half-written sample.
+Worker processes die with the parent (``PR_SET_PDEATHSIG`` on Linux, plus a watchdog thread), so
+a SIGKILLed ``generate --workers N`` leaves no process behind.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
+import signal
+import sys
+import tempfile
+import threading
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -46,6 +54,12 @@ __all__ = [
 ]
 
 DATASET_FORMAT = "gentlegrasp.dataset/1"
+#: sample folders are named with 6 digits
+MAX_SCENES = 1_000_000
+#: the scene config's limit (``scene.num_items``)
+MAX_ITEMS_PER_SCENE = 20
+MODES = ("bin", "table", "mixed")
+SPLITS = ("train", "unknown")
 SAMPLE_FILES = ("rgb.png", "depth.png", "depth_noisy.png", "stiffness.png", "seg.png", "meta.json")
 _ALLOWED_TOP = {"dataset.json", "samples", "aligned"}
 
@@ -104,6 +118,39 @@ def scene_spec_for(args: GenerateArgs, seed: int) -> SceneSpec:
 _WORKER: dict[str, Any] = {}
 
 
+def _watch_parent(parent_pid: int, period_s: float = 0.5) -> None:
+    """Exit this process as soon as ``parent_pid`` is no longer its parent (it died)."""
+    while True:
+        if os.getppid() != parent_pid:
+            os._exit(1)
+        threading.Event().wait(period_s)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Make this worker process end when the generating process dies, even by SIGKILL.
+
+    On Linux the kernel sends SIGKILL (``prctl(PR_SET_PDEATHSIG)``); a daemon thread that polls
+    ``os.getppid()`` every 0.5 s covers other systems and the race of a parent that died before
+    the ``prctl`` call. Once the workers are gone, multiprocessing's resource tracker sees its
+    pipe close and exits too."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+
+
+def _pool_worker_init(args: GenerateArgs, parent_pid: int) -> None:
+    """Initializer of a pool worker: die with the parent, leave Ctrl-C to it, build the backend."""
+    _die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker_init(args)
+
+
 def _worker_init(args: GenerateArgs) -> None:
     from .plugins import get_registry
 
@@ -135,6 +182,22 @@ def _make_sample(index: int, out: str) -> int:
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
+    try:
+        _write_sample(tmp, frame, state, args, index, seed)
+        if final.exists():  # another worker finished it first: keep the one in place
+            shutil.rmtree(tmp)
+        else:
+            os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return index
+
+
+def _write_sample(
+    tmp: Path, frame: Any, state: Any, args: GenerateArgs, index: int, seed: int
+) -> None:
+    """Write one sample's files into its temporary folder ``tmp``."""
     write_png(tmp / "rgb.png", frame.rgb)
     write_png(
         tmp / "depth.png",
@@ -155,25 +218,62 @@ def _make_sample(index: int, out: str) -> int:
         "items": [{"name": it.name, "pose": it.pose.tolist()} for it in state.items],
     }
     atomic_write_text(tmp / "meta.json", json.dumps(meta, indent=1))
-    if final.exists():  # another worker finished it first: keep the one in place
-        shutil.rmtree(tmp)
-    else:
-        os.replace(tmp, final)
-    return index
 
 
 # ---------------------------------------------------------------------------------- driver
-def _check_out_dir(out: Path, args: GenerateArgs) -> None:
+_JSON_TYPES = {dict: "object", list: "array", str: "string", int: "number", float: "number",
+               bool: "boolean", type(None): "null"}  # fmt: skip
+
+
+def _json_type(x: Any) -> str:
+    return _JSON_TYPES.get(type(x), type(x).__name__)
+
+
+def _read_info(info: Path) -> dict[str, Any]:
+    """The content of an existing ``dataset.json``; a :class:`UserError` naming the file if it
+    is unreadable, not JSON, or not a ``gentlegrasp.dataset/1`` object."""
+    try:
+        existing = json.loads(info.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise UserError(f"{info}: corrupt dataset.json ({e})") from None
+    except OSError as e:
+        raise UserError(f"{info}: cannot read dataset.json ({e.strerror or e})") from None
+    if not isinstance(existing, dict):
+        raise UserError(
+            f"{info}: expected a JSON object with 'format': {DATASET_FORMAT!r} and 'args', "
+            f"got a JSON {_json_type(existing)}"
+        )
+    if existing.get("format") != DATASET_FORMAT:
+        raise UserError(
+            f"{info}: not a {DATASET_FORMAT} dataset (format: {existing.get('format')!r})"
+        )
+    if not isinstance(existing.get("args"), dict):
+        raise UserError(
+            f"{info}: 'args' must be an object of the generating arguments, "
+            f"got a JSON {_json_type(existing.get('args'))}"
+        )
+    scenes = existing.get("scenes", 0)
+    if not isinstance(scenes, int) or isinstance(scenes, bool) or scenes < 0:
+        raise UserError(f"{info}: 'scenes' must be an integer >= 0, got {scenes!r}")
+    return existing
+
+
+def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
+    """Check that ``out`` is new, empty, or a dataset of the same arguments; returns the
+    existing ``dataset.json`` content (None for a new or empty folder)."""
     if out.exists() and not out.is_dir():
-        raise UserError(f"{out}: exists and is not a folder")
+        raise UserError(f"--out {out}: exists and is not a folder")
     if not out.exists():
-        return
-    for leftover in out.glob(".dataset.json.*.tmp"):  # an interrupted atomic write
-        leftover.unlink()
-    entries = {p.name for p in out.iterdir()}
+        return None
+    try:
+        for leftover in out.glob(".dataset.json.*.tmp"):  # an interrupted atomic write
+            leftover.unlink()
+        entries = {p.name for p in out.iterdir()}
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot use the folder ({e.strerror or e})") from None
     info = out / "dataset.json"
     if not entries:
-        return
+        return None
     if "dataset.json" not in entries:
         raise UserError(
             f"{out}: folder is not empty and holds no dataset.json ({', '.join(sorted(entries)[:5])}...); "
@@ -184,16 +284,11 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> None:
         raise UserError(
             f"{out}: holds foreign files next to the dataset: {', '.join(sorted(foreign))}"
         )
-    try:
-        existing = json.loads(info.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise UserError(f"{info}: corrupt dataset.json ({e})") from None
-    if existing.get("format") != DATASET_FORMAT:
-        raise UserError(f"{info}: not a {DATASET_FORMAT} dataset")
+    existing = _read_info(info)
     mismatch = {
-        k: (existing.get("args", {}).get(k), v)
+        k: (existing["args"].get(k), v)
         for k, v in args.identity().items()
-        if existing.get("args", {}).get(k) != v
+        if existing["args"].get(k) != v
     }
     if mismatch:
         desc = ", ".join(
@@ -202,31 +297,113 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> None:
         raise UserError(
             f"{out}: holds a dataset made with other arguments ({desc}); use another --out"
         )
+    return existing
+
+
+def _check_args(args: GenerateArgs, workers: int) -> None:
+    """Range checks of every argument, each a one-line :class:`UserError` naming the option."""
+
+    def integer(x: Any) -> bool:
+        return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+    if not integer(args.scenes) or not 1 <= args.scenes <= MAX_SCENES:
+        raise UserError(f"--scenes: expected 1-{MAX_SCENES}, got {args.scenes!r}")
+    max_workers = max(64, os.cpu_count() or 1)
+    if not integer(workers) or not 1 <= workers <= max_workers:
+        raise UserError(f"--workers: expected 1-{max_workers}, got {workers!r}")
+    if not integer(args.seed) or args.seed < 0:
+        raise UserError(f"--seed: expected an integer >= 0, got {args.seed!r}")
+    if not integer(args.size) or not 16 <= args.size <= 2048:
+        raise UserError(f"--size: expected 16-2048 pixels, got {args.size!r}")
+    if args.height is not None and (not integer(args.height) or not 16 <= args.height <= 2048):
+        raise UserError(f"height: expected 16-2048 pixels, got {args.height!r}")
+    if not integer(args.items_per_scene) or not 1 <= args.items_per_scene <= MAX_ITEMS_PER_SCENE:
+        raise UserError(
+            f"--items-per-scene: expected 1-{MAX_ITEMS_PER_SCENE} (the scene limit), "
+            f"got {args.items_per_scene!r}"
+        )
+    if args.mode not in MODES:
+        raise UserError(f"--mode: expected one of {', '.join(MODES)}, got {args.mode!r}")
+    if args.split not in SPLITS:
+        raise UserError(f"--split: expected one of {', '.join(SPLITS)}, got {args.split!r}")
+
+
+def _prepare_out(out: Path) -> Path:
+    """Create ``out/samples`` and prove it writable (root ignores mode bits, so try it), then
+    remove what an interrupted run left; returns the samples folder."""
+    samples = out / "samples"
+    try:
+        samples.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".tmp-probe-", dir=samples)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        where = f"{e.filename}: " if e.filename and str(e.filename) != str(out) else ""
+        raise UserError(
+            f"--out {out}: cannot write there ({where}{e.strerror or e}); choose a writable folder"
+        ) from None
+    _remove_partial(samples)
+    return samples
+
+
+def _remove_partial(samples: Path) -> None:
+    """Remove half-written samples (``.tmp-*``) that an interrupted or failed run left."""
+    for stale in samples.glob(".tmp-*"):
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                stale.unlink()
+
+
+def _os_error(e: OSError, out: Path) -> UserError:
+    """A one-line error for an OSError met while generating (disk full, folder turned
+    read-only, a file the backend could not read)."""
+    name = str(e.filename) if e.filename else ""
+    reason = e.strerror or str(e)
+    if not name or Path(name).resolve().is_relative_to(out.resolve()):
+        return UserError(
+            f"--out {out}: cannot write {name or 'the dataset'} ({reason}); the complete samples "
+            "are kept, run the same command again to finish"
+        )
+    return UserError(f"{name}: {reason}")
+
+
+def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, advance: Any) -> None:
+    """Make the samples ``todo`` in ``workers`` spawned processes that die with this one. On
+    any error the queued samples are cancelled and the running ones finish before it propagates."""
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=get_context("spawn"),
+        initializer=_pool_worker_init,
+        initargs=(args, os.getpid()),
+    )
+    try:
+        for _ in pool.map(_make_sample, todo, [str(out)] * len(todo), chunksize=1):
+            advance()
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def generate(
     args: GenerateArgs, out: str | Path, *, workers: int = 1, progress: bool = True
 ) -> dict[str, Any]:
-    """Generate (or finish) the dataset of ``args`` in ``out``; returns the dataset.json content."""
+    """Generate (or finish) the dataset of ``args`` in ``out``; returns the dataset.json content.
+
+    Raises :class:`UserError` (one line naming the option, file or value) on bad arguments, a
+    folder that is foreign, of other arguments or not writable, and on write errors such as a
+    full disk; nothing half-written is left visible then."""
     from .plugins import get_registry
 
-    if args.scenes < 1:
-        raise UserError(f"--scenes: expected >= 1, got {args.scenes}")
-    if workers < 1:
-        raise UserError(f"--workers: expected >= 1, got {workers}")
-    if args.size < 16 or args.size > 2048:
-        raise UserError(f"--size: expected 16-2048 pixels, got {args.size}")
-    if args.height is not None and not 16 <= args.height <= 2048:
-        raise UserError(f"height: expected 16-2048 pixels, got {args.height}")
+    _check_args(args, workers)
     reg = get_registry()
     reg.get("backends", args.backend, where="--backend")
     reg.get("sensors", "sr305", where="sensor")
     out = Path(out)
-    _check_out_dir(out, args)
-    samples = out / "samples"
-    samples.mkdir(parents=True, exist_ok=True)
-    for stale in samples.glob(".tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+    existing = _check_out_dir(out, args)
+    samples = _prepare_out(out)
     info = {
         "format": DATASET_FORMAT,
         "args": args.identity(),
@@ -239,45 +416,39 @@ def generate(
         "stiffness_tones": 10,
         "created_by": "gentlegrasp generate",
     }
+    info["scenes"] = max(args.scenes, existing.get("scenes", 0) if existing else 0)
     info_path = out / "dataset.json"
-    if info_path.exists():
-        info["scenes"] = max(args.scenes, json.loads(info_path.read_text()).get("scenes", 0))
-    else:
-        info["scenes"] = args.scenes
-    atomic_write_text(info_path, json.dumps(info, indent=1))
-    todo = [i for i in range(args.scenes) if not (samples / f"{i:06d}" / "meta.json").exists()]
-    done0 = args.scenes - len(todo)
+    try:
+        atomic_write_text(info_path, json.dumps(info, indent=1))
+        todo = [i for i in range(args.scenes) if not (samples / f"{i:06d}" / "meta.json").exists()]
+        done0 = args.scenes - len(todo)
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        disable=not progress,
-    ) as bar:
-        task = bar.add_task(f"{args.backend}/{args.split}", total=args.scenes, completed=done0)
-        if workers == 1 or len(todo) <= 1:
-            _worker_init(args)
-            try:
-                for i in todo:
-                    _make_sample(i, str(out))
-                    bar.advance(task)
-            finally:
-                _WORKER.pop("backend").close()
-        else:
-            with ProcessPoolExecutor(
-                max_workers=workers,
-                mp_context=get_context("spawn"),
-                initializer=_worker_init,
-                initargs=(args,),
-            ) as pool:
-                for _ in pool.map(_make_sample, todo, [str(out)] * len(todo), chunksize=1):
-                    bar.advance(task)
-    first = load_sample(samples / f"{0:06d}")
-    info["intrinsics"] = first["meta"]["intrinsics"]
-    atomic_write_text(info_path, json.dumps(info, indent=1))
+        with Progress(
+            "[progress.description]{task.description}",
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            disable=not progress,
+        ) as bar:
+            task = bar.add_task(f"{args.backend}/{args.split}", total=args.scenes, completed=done0)
+            if workers == 1 or len(todo) <= 1:
+                _worker_init(args)
+                try:
+                    for i in todo:
+                        _make_sample(i, str(out))
+                        bar.advance(task)
+                finally:
+                    _WORKER.pop("backend").close()
+            else:
+                _run_pool(args, out, todo, workers, lambda: bar.advance(task))
+        first = load_sample(samples / f"{0:06d}")
+        info["intrinsics"] = first["meta"]["intrinsics"]
+        atomic_write_text(info_path, json.dumps(info, indent=1))
+    except OSError as e:
+        _remove_partial(samples)
+        raise _os_error(e, out) from None
     return info
 
 
