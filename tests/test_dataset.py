@@ -109,7 +109,8 @@ def test_sigkill_mid_sample_then_rerun_gives_the_uninterrupted_dataset(tmp_path)
     (partial,) = samples.glob(".tmp-000003-*")  # the half-written sample is not visible
     assert (partial / "rgb.png").is_file() and not (partial / "meta.json").exists()
     assert [d.name for d in iter_samples(cut)] == ["000000", "000001", "000002"]
-    assert _gen(cut, n, "--workers", "2").wait(timeout=300) == 0
+    assert _gen(cut, n, "--workers", "2", log=tmp_path / "resume.log").wait(timeout=300) == 0
+    assert "Traceback" not in (tmp_path / "resume.log").read_text()  # workers exit quietly
     a, b = _tree(ref), _tree(cut)
     assert sorted(a) == sorted(b)
     assert not any(".tmp" in k for k in b)

@@ -145,10 +145,22 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def _pool_worker_init(args: GenerateArgs, parent_pid: int) -> None:
-    """Initializer of a pool worker: die with the parent, leave Ctrl-C to it, build the backend."""
+    """Initializer of a pool worker: die with the parent, leave Ctrl-C to it, build the backend
+    and close it when the worker exits (before interpreter teardown, which the simulators'
+    finalizers do not survive quietly)."""
+    import atexit
+
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_init(args)
+    atexit.register(_close_worker_backend)
+
+
+def _close_worker_backend() -> None:
+    backend = _WORKER.pop("backend", None)
+    if backend is not None:
+        with contextlib.suppress(Exception):
+            backend.close()
 
 
 def _worker_init(args: GenerateArgs) -> None:
