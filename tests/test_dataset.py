@@ -149,10 +149,24 @@ def _alive(procs: dict[int, str]) -> list[int]:
     return [p for p, t in procs.items() if (st := _proc_stat(p)) and st[0] != "Z" and st[2] == t]
 
 
+#: a sitecustomize that makes prctl unavailable, so only the watchdog thread is left
+NO_PRCTL = """
+import ctypes
+def _no_cdll(*a, **k):
+    raise OSError("no prctl in this test")
+ctypes.CDLL = _no_cdll
+"""
+
+
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
-def test_sigkilled_parent_takes_its_workers_and_resource_tracker_along(tmp_path):
-    out = tmp_path / "d"
-    proc = _gen(out, 400, "--workers", "2", "--size", "32")
+@pytest.mark.parametrize("how", ["prctl", "watchdog"])
+def test_sigkilled_parent_takes_its_workers_and_resource_tracker_along(tmp_path, how):
+    out, site = tmp_path / "d", None
+    if how == "watchdog":
+        site = tmp_path / "site"
+        site.mkdir()
+        (site / "sitecustomize.py").write_text(NO_PRCTL)
+    proc = _gen(out, 400, "--workers", "2", "--size", "32", site=site)
     kids: dict[int, str] = {}
     try:
         deadline = time.time() + 120
