@@ -52,7 +52,10 @@ def test_register_and_unregister_in_finally():
     assert reg.pm.get_plugin("extra") is None
 
 
-def test_duplicate_name_is_an_error_naming_both(registry: Registry):
+def test_duplicate_name_is_a_conflict_naming_both(registry: Registry):
+    """Neither plugin wins by load order: the shared name is unusable (an error naming both
+    plugins), the newcomer's other names stay, and removing one plugin resolves it."""
+
     class Dup:
         @hookimpl
         def register_backends(self, register):
@@ -60,11 +63,51 @@ def test_duplicate_name_is_an_error_naming_both(registry: Registry):
             register("fake", object)
 
     rec = registry.register_plugin(Dup(), name="dup-plugin")
-    assert rec.error is not None
-    assert "fake" in rec.error and "fake-world" in rec.error and "dup-plugin" in rec.error
-    # nothing of the failed plugin stays registered, the first plugin keeps its name
-    assert "other_ok" not in registry.names("backends")
+    assert rec.error is None and rec.failed and rec.status == "conflict"
+    assert "fake-world" in rec.conflicts[0] and "dup-plugin" in rec.conflicts[0]
+    assert registry.records["fake-world"].conflicts == rec.conflicts
+    assert "other_ok" in registry.names("backends")
+    with pytest.raises(ConfigError) as e:
+        registry.get("backends", "fake", where="cfg.yaml: backend.type")
+    msg = str(e.value)
+    assert msg.startswith("cfg.yaml: backend.type: backend 'fake' is registered by 2 plugins")
+    assert "fake-world" in msg and "dup-plugin" in msg
+    assert "GENTLEGRASP_DISABLE_PLUGINS=dup-plugin" in msg
+    registry.unregister_plugin("dup-plugin")
     assert registry.get("backends", "fake").plugin == "fake-world"
+    assert registry.records["fake-world"].conflicts == [] and registry.records["fake-world"].ok
+
+
+def test_same_plugin_registering_a_name_twice_fails(registry: Registry):
+    class Twice:
+        @hookimpl
+        def register_sensors(self, register):
+            register("twice", object)
+            register("twice", object)
+
+    rec = registry.register_plugin(Twice(), name="twice")
+    assert "registered twice" in rec.error and "twice" not in registry.names("sensors")
+
+
+def test_misspelled_or_undecorated_hook_is_a_warning(registry: Registry):
+    class Typo:
+        @hookimpl
+        def register_stiffness_estimator(self, register):  # missing "s"
+            register("never", object)
+
+        def register_backends(self, register):  # no @hookimpl
+            register("never_either", object)
+
+    rec = registry.register_plugin(Typo(), name="typo")
+    assert rec.status == "warning" and rec.error is None
+    assert any(
+        "unknown hook 'register_stiffness_estimator'" in w
+        and "did you mean 'register_stiffness_estimators'" in w
+        for w in rec.warnings
+    ), rec.warnings
+    assert any("'register_backends' is not decorated with @hookimpl" in w for w in rec.warnings)
+    # a correct plugin has no warnings
+    assert registry.records["fake-world"].warnings == []
 
 
 def test_register_validates_arguments(registry: Registry):

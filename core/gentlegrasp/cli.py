@@ -5,13 +5,17 @@ more through the ``register_commands`` hook (``train``, ``evaluate``, ``detect``
 from __future__ import annotations
 
 import json
+import os
+import shlex
 import sys
+import time
+import traceback
 from pathlib import Path
 
 import click
 
 from .errors import UserError
-from .plugins import FAMILIES, get_registry
+from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry
 
 __all__ = ["cli", "main"]
 
@@ -48,7 +52,10 @@ def cli() -> None:
 @cli.command("plugins")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def plugins_cmd(as_json: bool) -> None:
-    """List plugins, what each registered, and any load errors."""
+    """List plugins, what each registered (with descriptions), and any load errors.
+
+    Exits with status 1 when a plugin failed to load or shares a name with another plugin.
+    """
     reg = get_registry()
     cli_group = click.get_current_context().find_root().command
     if isinstance(cli_group, _Group):
@@ -56,31 +63,76 @@ def plugins_cmd(as_json: bool) -> None:
     records = sorted(reg.records.values(), key=lambda r: (not r.builtin, r.name))
     if as_json:
         click.echo(json.dumps({"plugins": [r.to_dict() for r in records]}, indent=1))
-        return
+    elif sys.stdout.isatty():
+        _plugins_table(records)
+    else:  # plain lines: nothing cut, easy to grep
+        for r in records:
+            for line in _plugin_lines(r):
+                click.echo(line)
+    if not as_json:
+        for fam in FAMILIES:
+            click.echo(f"{fam}: {', '.join(reg.names(fam)) or '(none)'}")
+    failed = [r for r in records if r.failed]
+    if failed:
+        click.echo(
+            f"error: {len(failed)} plugin(s) failed or conflict: "
+            f"{', '.join(r.label for r in failed)}; skip one with {DISABLE_ENV}=NAME",
+            err=True,
+        )
+        raise click.exceptions.Exit(1)
+
+
+def _plugin_lines(r: PluginRecord) -> list[str]:
+    d = r.to_dict()
+    dist = " ".join(x for x in (r.distribution, r.version) if x) or "-"
+    lines = [f"{r.name}  [{d['status']}]  {dist}  ({r.module})"]
+    for fam, names in d["registered"].items():
+        for n in names:
+            desc = d["descriptions"].get(fam, {}).get(n, "")
+            lines.append(f"    {fam[:-1]} {n}" + (f": {desc}" if desc else ""))
+    lines += [f"    command {c}" for c in d["commands"]]
+    if r.error:
+        lines.append(f"    error: {r.error}")
+    lines += [f"    conflict: {c}" for c in r.conflicts]
+    lines += [f"    warning: {w}" for w in r.warnings]
+    return lines
+
+
+def _plugins_table(records: list[PluginRecord]) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title="gentlegrasp plugins")
-    for col in ("plugin", "distribution", "version", "status", "registered"):
-        table.add_column(col)
+    for col in ("plugin", "distribution", "status", "registered"):
+        table.add_column(col, overflow="fold")
     for r in records:
         d = r.to_dict()
-        regd = "; ".join(f"{fam}: {', '.join(names)}" for fam, names in d["registered"].items())
-        if d["commands"]:
-            regd += ("; " if regd else "") + f"commands: {', '.join(d['commands'])}"
-        status = {"ok": "[green]ok[/]", "disabled": "[yellow]disabled[/]"}.get(
-            d["status"], f"[red]error[/]: {r.error}"
-        )
-        table.add_row(r.name, r.distribution or "-", r.version or "-", status, regd or "-")
+        regd = [
+            f"{fam[:-1]} [bold]{escape(n)}[/]"
+            + (
+                f": {escape(d['descriptions'][fam][n])}"
+                if d["descriptions"].get(fam, {}).get(n)
+                else ""
+            )
+            for fam, names in d["registered"].items()
+            for n in names
+        ]
+        regd += [f"command [bold]{escape(c)}[/]" for c in d["commands"]]
+        colour = {"ok": "green", "disabled": "yellow", "warning": "yellow"}.get(d["status"], "red")
+        status = [f"[{colour}]{d['status']}[/]"]
+        status += [escape(x) for x in ([r.error] if r.error else []) + r.conflicts + r.warnings]
+        dist = " ".join(x for x in (r.distribution, r.version) if x) or "-"
+        table.add_row(escape(r.name), escape(dist), "\n".join(status), "\n".join(regd) or "-")
     Console().print(table)
-    for fam in FAMILIES:
-        click.echo(f"{fam}: {', '.join(reg.names(fam)) or '(none)'}")
 
 
 @cli.command("validate")
 @click.argument("config", type=click.Path(path_type=Path))
 def validate_cmd(config: Path) -> None:
-    """Check a pipeline CONFIG (YAML): stage names and every option."""
+    """Check a pipeline CONFIG (YAML) without running it: stage names (unknown or registered by
+    two plugins) and every option, the scene's items or saved scene file, the gripper's ranges
+    and the grip force."""
     from .config import load_config
 
     cfg = load_config(config)
@@ -99,13 +151,23 @@ def validate_cmd(config: Path) -> None:
 )
 @click.option("--no-execute", is_flag=True, help="Plan the grasp but do not execute it.")
 def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
-    """Run the pipeline of CONFIG and write OUT/result.json plus pictures."""
+    """Run the pipeline of CONFIG and write OUT/result.json, OUT/frame.npz and pictures.
+
+    Each step prints its time as it finishes; browse the result with `gentlegrasp view OUT`.
+    """
     from .config import load_config
-    from .pipeline import Pipeline
+    from .pipeline import Pipeline, check_out_dir
 
     cfg = load_config(config)
+    check_out_dir(out_dir)  # before any simulation
+    t0 = time.perf_counter()
+
+    def progress(step: str, seconds: float) -> None:
+        click.echo(f"  {step:<10} {seconds:7.2f} s")
+
+    click.echo(f"{config}: running")
     with Pipeline.from_config(cfg, source=str(config)) as pipe:
-        result = pipe.run(execute=False if no_execute else None)
+        result = pipe.run(execute=False if no_execute else None, progress=progress)
         path = pipe.write(result, out_dir)
     c = result.chosen
     if c is None:
@@ -122,7 +184,8 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
             f"outcome: success={o.success}, deformation rate "
             f"{'n/a' if dr is None else f'{dr:.2f} %'}"
         )
-    click.echo(f"wrote {path}")
+    click.echo(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
+    click.echo(f"view it: gentlegrasp view {shlex.quote(str(out_dir))}")
 
 
 @cli.command("view")
@@ -286,20 +349,35 @@ def _f(x: float | None, spec: str = ".4f") -> str:
     return "n/a" if x is None else format(x, spec)
 
 
+def _one_line(msg: str) -> str:
+    msg = " ".join(str(msg).split())
+    return msg[6:].lstrip() if msg.lower().startswith("error:") else msg
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: user errors print one clear message and exit with status 2."""
+    """Console entry point: user errors print one line ``error: ...`` on stderr and exit with
+    status 2 (1 for a plugin fault that is not the input's); no traceback unless
+    ``GENTLEGRASP_TRACEBACK=1``."""
     try:
-        cli.main(args=argv, prog_name="gentlegrasp", standalone_mode=False)
+        rc = cli.main(args=argv, prog_name="gentlegrasp", standalone_mode=False)
+        if isinstance(rc, int) and not isinstance(rc, bool) and rc != 0:
+            sys.exit(rc)  # click returns ctx.exit(code) instead of raising in this mode
     except click.exceptions.Exit as e:
         sys.exit(e.exit_code)
     except click.Abort:
         click.echo("aborted", err=True)
         sys.exit(130)
+    except click.UsageError as e:
+        where = f" (see `{e.ctx.command_path} --help`)" if e.ctx is not None else ""
+        click.echo(f"error: {_one_line(e.format_message())}{where}", err=True)
+        sys.exit(2)
     except click.ClickException as e:
-        e.show()
-        sys.exit(2 if isinstance(e, click.UsageError) else e.exit_code)
+        click.echo(f"error: {_one_line(e.format_message())}", err=True)
+        sys.exit(e.exit_code)
     except UserError as e:
-        click.echo(f"error: {e}", err=True)
+        if os.environ.get("GENTLEGRASP_TRACEBACK"):
+            traceback.print_exception(e)
+        click.echo(f"error: {_one_line(str(e))}", err=True)
         sys.exit(e.exit_code)
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)

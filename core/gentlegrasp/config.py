@@ -1,19 +1,32 @@
 """YAML pipeline configs, validated with pydantic; every error names the file, key path, value
-and what is allowed, and never shows a traceback."""
+and what is allowed, and never shows a traceback.
+
+Input files are read through :func:`load_yaml_file` / :func:`load_json_file`, which bound what a
+hostile file can cost: at most :data:`MAX_FILE_BYTES` bytes are read, nesting deeper than
+:data:`MAX_DEPTH` and alias expansion beyond :data:`MAX_NODES` nodes are refused, duplicate
+mapping keys are errors, and values echoed in messages are truncated.
+"""
 
 from __future__ import annotations
 
 import difflib
+import json
+import reprlib
+import typing
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import ConfigError
 
 __all__ = [
+    "MAX_DEPTH",
+    "MAX_FILE_BYTES",
+    "MAX_NODES",
     "ExecuteConfig",
+    "GripperConfig",
     "OutputConfig",
     "PipelineConfig",
     "PreprocessConfig",
@@ -21,9 +34,39 @@ __all__ = [
     "StageConfig",
     "format_validation_error",
     "load_config",
+    "load_json_file",
     "load_yaml",
+    "load_yaml_file",
+    "read_text_file",
+    "clip",
+    "short_repr",
+    "validate_config",
     "validate_model",
 ]
+
+#: Largest input file read (bytes); a config is a few hundred bytes.
+MAX_FILE_BYTES = 1 << 20
+#: Deepest nesting of mappings / sequences accepted in a YAML or JSON file.
+MAX_DEPTH = 32
+#: Most YAML nodes after alias expansion ("billion laughs" protection).
+MAX_NODES = 100_000
+
+_repr = reprlib.Repr()
+_repr.maxstring = 60
+_repr.maxother = 60
+_repr.maxlist = _repr.maxtuple = _repr.maxset = _repr.maxdict = 6
+_repr.maxlevel = 3
+
+
+def short_repr(value: Any, limit: int = 80) -> str:
+    """``repr(value)`` bounded in cost and length (for echoing user input in one-line errors)."""
+    r = _repr.repr(value)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
+
+
+def clip(text: str, limit: int = 160) -> str:
+    """``text`` cut to ``limit`` characters (``...`` marks the cut)."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class StrictModel(BaseModel):
@@ -42,28 +85,83 @@ def _loc_str(prefix: str, loc: tuple[Any, ...]) -> str:
     return ".".join(parts)
 
 
+def _model_in(tp: Any) -> type[BaseModel] | None:
+    """The first pydantic model inside an annotation (``X``, ``X | None``, ``list[X]``...)."""
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return tp
+    for arg in typing.get_args(tp):
+        m = _model_in(arg)
+        if m is not None:
+            return m
+    return None
+
+
+def _model_at(model: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The (nested) model that holds the keys at ``loc`` (``()`` is ``model`` itself)."""
+    cur: type[BaseModel] | None = model
+    for part in loc:
+        if cur is None:
+            return None
+        if isinstance(part, int):
+            continue
+        f = cur.model_fields.get(str(part))
+        if f is None:
+            return None
+        cur = _model_in(f.annotation)
+    return cur
+
+
+def _allowed_keys(m: type[BaseModel] | None) -> str:
+    return ", ".join(m.model_fields) if m is not None else "?"
+
+
+def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix: str) -> str:
+    loc = tuple(err.get("loc", ()))
+    path = _loc_str(keyprefix.rstrip(": ").strip(), loc)
+    head = f"{file}: {path}" if file and path else (file or path or "<config>")
+    etype = err["type"]
+    if etype == "extra_forbidden":
+        key = str(loc[-1]) if loc else "?"
+        owner = _model_at(model, loc[:-1])
+        fields = list(owner.model_fields) if owner is not None else []
+        close = difflib.get_close_matches(key[:100], fields, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else "."
+        return f"{head}: unknown option{hint} Allowed: {', '.join(fields) or '(none)'}."
+    if etype == "missing":
+        return f"{head}: required option is missing"
+    if etype in ("model_type", "model_attributes_type", "dict_type"):
+        owner = _model_at(model, loc)
+        return (
+            f"{head}: expected a mapping of options (allowed: {_allowed_keys(owner)}), "
+            f"got {type(err.get('input')).__name__} {short_repr(err.get('input'))}"
+        )
+    msg = str(err.get("msg", "invalid value"))
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    got = err.get("input")
+    if isinstance(got, dict | list | tuple) and etype == "value_error":
+        return f"{head}: {msg}"
+    return f"{head}: {msg} (got {short_repr(got)})"
+
+
 def format_validation_error(exc: ValidationError, model: type[BaseModel], *, where: str) -> str:
-    """Turn a pydantic error into lines ``where.key: message (got VALUE)``."""
+    """Turn a pydantic error into one line ``where.key: message (got VALUE)``.
+
+    ``where`` is ``"FILE: KEYPREFIX"`` (either part may be empty). Unknown keys list the keys
+    allowed at that level of nesting, with a did-you-mean. When several values are wrong, the
+    first is described and the others' key paths are listed.
+    """
     file, sep, keyprefix = where.partition(": ")
     if not sep:
         file, keyprefix = "", where
-    lines = []
-    fields = list(model.model_fields)
-    for err in exc.errors():
-        loc = tuple(err.get("loc", ()))
-        path = _loc_str(keyprefix, loc)
-        head = f"{file}: {path}" if file else path
-        if err["type"] == "extra_forbidden":
-            key = str(loc[-1]) if loc else "?"
-            close = difflib.get_close_matches(key, fields, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            lines.append(f"{head}: unknown option{hint} Allowed: {', '.join(fields)}.")
-        elif err["type"] == "missing":
-            lines.append(f"{head}: required option is missing")
-        else:
-            got = err.get("input")
-            lines.append(f"{head}: {err['msg']} (got {got!r})")
-    return "\n".join(lines)
+    errs = exc.errors()
+    first = _one_error(errs[0], model, file, keyprefix)
+    if len(errs) > 1:
+        others = [_loc_str(keyprefix.strip(), tuple(e.get("loc", ()))) or "?" for e in errs[1:]]
+        uniq = list(dict.fromkeys(others))
+        more = ", ".join(uniq[:5]) + (", ..." if len(uniq) > 5 else "")
+        first += f" (and {len(errs) - 1} more: {more})"
+    return first
 
 
 def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> BaseModel:
@@ -72,12 +170,211 @@ def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> Bas
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(
-            f"{where}: expected a mapping of options, got {type(data).__name__} {data!r}"
+            f"{where.rstrip(': ') or '<config>'}: expected a mapping of options "
+            f"(allowed: {_allowed_keys(model)}), got {type(data).__name__} {short_repr(data)}"
         )
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(format_validation_error(exc, model, where=where)) from None
+
+
+# ---------------------------------------------------------------------------- bounded file input
+def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
+    """Read a UTF-8 text file of at most ``max_bytes`` bytes.
+
+    Every problem (missing, a folder, a device or pipe, unreadable, too large, not UTF-8) raises
+    :class:`ConfigError` naming the file and ``what`` was expected; nothing unbounded is read.
+    """
+    p = Path(path)
+    try:
+        if not p.exists():
+            raise ConfigError(f"{p}: {what} not found")
+        if p.is_dir():
+            raise ConfigError(f"{p}: is a directory, expected a {what}")
+        if not p.is_file():
+            raise ConfigError(f"{p}: not a regular file (a device or pipe?), expected a {what}")
+        size = p.stat().st_size
+        if size > max_bytes:
+            raise ConfigError(
+                f"{p}: {size} bytes is larger than the {_human(max_bytes)} allowed for a {what}"
+            )
+        with p.open("rb") as f:
+            raw = f.read(max_bytes + 1)
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ConfigError(f"{clip(str(p))}: cannot read the {what}: {clip(reason)}") from None
+    if len(raw) > max_bytes:
+        raise ConfigError(f"{p}: larger than the {_human(max_bytes)} allowed for a {what}")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not a UTF-8 text file (expected a {what})") from None
+
+
+def _human(n: int) -> str:
+    return f"{n >> 20} MiB" if n >= 1 << 20 and n % (1 << 20) == 0 else f"{n} bytes"
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate mapping keys (YAML says keys are unique; PyYAML keeps
+    the last silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, yaml.Node] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.get(key)
+            except TypeError:
+                continue  # unhashable key: SafeLoader reports it below
+            if first is not None:
+                m = key_node.start_mark
+                raise ConfigError(
+                    f"{getattr(self, 'gg_path', '<yaml>')}: duplicate key {short_repr(key)} at "
+                    f"line {m.line + 1} (first given at line {first.start_mark.line + 1}); "
+                    "each key may appear once"
+                )
+            seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_error(p: str, exc: yaml.YAMLError) -> ConfigError:
+    mark = getattr(exc, "problem_mark", None)
+    at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return ConfigError(f"{p}: YAML syntax error{at}: {clip(str(problem))}")
+
+
+def _check_events(p: str, text: str) -> None:
+    """Refuse nesting deeper than MAX_DEPTH (PyYAML's composer recurses per level)."""
+    depth = 0
+    for ev in yaml.parse(text, Loader=_StrictLoader):
+        if isinstance(ev, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_DEPTH:
+                m = ev.start_mark
+                raise ConfigError(
+                    f"{p}: nested deeper than {MAX_DEPTH} levels at line {m.line + 1}, "
+                    f"column {m.column + 1}"
+                )
+        elif isinstance(ev, yaml.CollectionEndEvent):
+            depth -= 1
+
+
+def _check_expansion(p: str, root: yaml.Node) -> None:
+    """Refuse recursive aliases and documents that alias-expand beyond MAX_NODES nodes."""
+    size: dict[int, int] = {}
+    active: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        nid = id(node)
+        children: list[yaml.Node]
+        if isinstance(node, yaml.MappingNode):
+            children = [n for kv in node.value for n in kv]
+        elif isinstance(node, yaml.SequenceNode):
+            children = list(node.value)
+        else:
+            children = []
+        if done:
+            active.discard(nid)
+            total = 1 + sum(size[id(c)] for c in children)
+            if total > MAX_NODES:
+                m = node.start_mark
+                raise ConfigError(
+                    f"{p}: expands to more than {MAX_NODES} values through aliases "
+                    f"(at line {m.line + 1}); write the values out or use fewer aliases"
+                )
+            size[nid] = total
+            continue
+        if nid in size:
+            continue
+        active.add(nid)
+        stack.append((node, True))
+        for c in children:
+            if id(c) in active:
+                m = c.start_mark
+                raise ConfigError(f"{p}: recursive alias at line {m.line + 1}")
+            if id(c) not in size:
+                stack.append((c, False))
+
+
+def load_yaml_file(path: str | Path, *, what: str = "config file") -> Any:
+    """Read one YAML document safely and return plain Python data (``None`` when empty).
+
+    Bounded: at most :data:`MAX_FILE_BYTES` bytes, :data:`MAX_DEPTH` levels of nesting and
+    :data:`MAX_NODES` nodes after alias expansion; duplicate keys are refused. Every problem is
+    a one-line :class:`ConfigError` naming the file (and line where known). ``what`` names the
+    kind of file in messages (e.g. ``"detect config"``).
+    """
+    p = str(path)
+    text = read_text_file(path, what=what)
+    try:
+        _check_events(p, text)
+        loader = _StrictLoader(text)
+        loader.gg_path = p  # type: ignore[attr-defined]
+        try:
+            root = loader.get_single_node()
+            if root is None:
+                return None
+            _check_expansion(p, root)
+            return loader.construct_document(root)
+        finally:
+            loader.dispose()
+    except yaml.YAMLError as exc:
+        raise _yaml_error(p, exc) from None
+    except RecursionError:
+        raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None
+    except (ValueError, OverflowError, TypeError) as exc:  # e.g. an int of 5000 digits, bad date
+        raise ConfigError(f"{p}: invalid value in the {what}: {clip(str(exc))}") from None
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Read a YAML config file (see :func:`load_yaml_file`)."""
+    return load_yaml_file(path)
+
+
+def load_json_file(path: str | Path, *, what: str = "JSON file") -> Any:
+    """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth)."""
+    p = str(path)
+    text = read_text_file(path, what=what)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(
+            f"{p}: not valid JSON (truncated or corrupt?) at line {exc.lineno}, column "
+            f"{exc.colno}: {exc.msg}"
+        ) from None
+    except RecursionError:
+        raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None
+    except ValueError as exc:
+        raise ConfigError(f"{p}: invalid value in the {what}: {clip(str(exc))}") from None
+    if _json_depth(data) > MAX_DEPTH:
+        raise ConfigError(f"{p}: nested deeper than {MAX_DEPTH} levels")
+    return data
+
+
+def _json_depth(data: Any) -> int:
+    depth, level = 0, [data]
+    while level:
+        nxt: list[Any] = []
+        for v in level:
+            if isinstance(v, dict):
+                nxt.extend(v.values())
+            elif isinstance(v, list):
+                nxt.extend(v)
+        if not nxt and not any(isinstance(v, dict | list) for v in level):
+            break
+        depth += 1
+        if depth > MAX_DEPTH:
+            return depth
+        level = nxt
+    return depth
 
 
 class StageConfig(BaseModel):
@@ -100,12 +397,30 @@ class PreprocessConfig(StrictModel):
 
 
 class SceneConfig(StrictModel):
+    """Which scene the backend builds: catalog ``items`` (or ``num_items`` drawn from ``split``),
+    or a saved scene file ``load``."""
+
     mode: Literal["table", "bin"] = "table"
-    items: list[str] = Field(default_factory=list)
+    items: list[str] = Field(default_factory=list, max_length=20)
     split: Literal["train", "unknown"] = "unknown"
     num_items: int = Field(default=1, ge=1, le=20)
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
     load: str | None = Field(default=None, description="saved scene JSON to load instead")
+
+    @field_validator("items")
+    @classmethod
+    def _known_items(cls, items: list[str]) -> list[str]:
+        from .world.catalog import CATALOG
+
+        for i, name in enumerate(items):
+            if name not in CATALOG:
+                close = difflib.get_close_matches(name[:100], list(CATALOG), n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ValueError(
+                    f"unknown catalog item {short_repr(name)} (entry {i}){hint} "
+                    f"Known items: {', '.join(CATALOG)}."
+                )
+        return items
 
 
 class ExecuteConfig(StrictModel):
@@ -119,14 +434,29 @@ class OutputConfig(StrictModel):
 
 
 class GripperConfig(StrictModel):
-    max_opening: float = Field(default=0.140, gt=0)
+    """A parallel gripper in metres and newtons (defaults: Robotiq 2F-140)."""
+
+    max_opening: float = Field(default=0.140, gt=0, le=1.0)
     min_opening: float = Field(default=0.0, ge=0)
-    finger_width: float = Field(default=0.027, gt=0)
-    finger_thickness: float = Field(default=0.010, gt=0)
-    finger_length: float = Field(default=0.065, gt=0)
-    grasp_depth: float = Field(default=0.020, gt=0)
-    force_min: float = Field(default=10.0, gt=0)
-    force_max: float = Field(default=125.0, gt=0)
+    finger_width: float = Field(default=0.027, gt=0, le=1.0)
+    finger_thickness: float = Field(default=0.010, gt=0, le=1.0)
+    finger_length: float = Field(default=0.065, gt=0, le=1.0)
+    grasp_depth: float = Field(default=0.020, gt=0, le=1.0)
+    force_min: float = Field(default=10.0, gt=0, allow_inf_nan=False)
+    force_max: float = Field(default=125.0, gt=0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _ranges(self) -> GripperConfig:
+        if self.min_opening >= self.max_opening:
+            raise ValueError(
+                f"min_opening ({self.min_opening} m) must be smaller than max_opening "
+                f"({self.max_opening} m)"
+            )
+        if self.force_min > self.force_max:
+            raise ValueError(
+                f"force_min ({self.force_min} N) must not exceed force_max ({self.force_max} N)"
+            )
+        return self
 
 
 class PipelineConfig(StrictModel):
@@ -144,43 +474,26 @@ class PipelineConfig(StrictModel):
     output: OutputConfig = Field(default_factory=OutputConfig)
 
 
-def load_yaml(path: str | Path) -> Any:
-    """Read a YAML file; a missing file or a syntax error raises ConfigError naming the file."""
-    p = Path(path)
-    if not p.exists():
-        raise ConfigError(f"{p}: config file not found")
-    if p.is_dir():
-        raise ConfigError(f"{p}: is a directory, expected a YAML config file")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text file (expected YAML)") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{p}: YAML syntax error{at}: {problem}") from None
-
-
 def load_config(path: str | Path, registry: Any = None) -> PipelineConfig:
-    """Load and fully validate a pipeline config (stage names and their options).
+    """Load and fully validate a pipeline config: stage names and their options, the scene
+    (catalog items, a saved scene file), the gripper's ranges and the grip force.
 
     ``registry`` defaults to the process-wide plugin registry.
     """
-    data = load_yaml(path)
+    data = load_yaml_file(path, what="config file")
     return validate_config(data, source=str(path), registry=registry)
 
 
 def validate_config(data: Any, *, source: str = "<config>", registry: Any = None) -> PipelineConfig:
+    """Validate config ``data`` (a mapping) as :func:`load_config` does; ``source`` names it."""
     from .plugins import get_registry
 
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(
-            f"{source}: top level must be a mapping of sections, got {type(data).__name__}"
+            f"{source}: top level must be a mapping of sections "
+            f"(backend, sensor, estimator, scorer, ...), got {type(data).__name__}"
         )
     cfg = validate_model(PipelineConfig, data, where=f"{source}: ")
     reg = registry if registry is not None else get_registry()
@@ -195,7 +508,31 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             raise ConfigError(
                 f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
             )
+    g, force = cfg.gripper, cfg.execute.force
+    if not g.force_min <= force <= g.force_max:
+        raise ConfigError(
+            f"{source}: execute.force: {force} N is outside the gripper's force range "
+            f"{g.force_min}-{g.force_max} N (gripper.force_min / gripper.force_max)"
+        )
+    if cfg.scene.load is not None:
+        check_scene_file(cfg.scene.load, where=f"{source}: scene.load")
     return cfg
+
+
+def check_scene_file(path: str | Path, *, where: str) -> Any:
+    """Check a saved scene file (``gentlegrasp.scene/1``) without building a simulator: a
+    readable, bounded JSON file with a known mode, at least one item, catalog item names and
+    4x4 rigid poses. Returns the :class:`~gentlegrasp.types.SceneState`."""
+    from .types import SceneState
+    from .world.scene import check_scene_state
+
+    try:
+        data = load_json_file(path, what="scene file (gentlegrasp.scene/1 JSON)")
+        state = SceneState.from_dict(data, source=str(path))
+        check_scene_state(state, source=str(path))
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"{where}: {clip(str(exc), 300)}") from None
+    return state
 
 
 _STAGE_FAMILIES = {

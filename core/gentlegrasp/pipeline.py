@@ -1,24 +1,31 @@
 """The pipeline: backend.reset -> sensor.capture -> preprocess -> estimator -> scorer -> execute.
 
 It talks to the Protocols of :mod:`gentlegrasp.protocols` only and builds every stage by name
-through the plugin registry, so any plugin can stand in for any stage.
+through the plugin registry, so any plugin can stand in for any stage. Every call into a stage is
+wrapped: an exception or a wrongly typed return value becomes a one-line :class:`StageError`
+naming the stage, the registered name, the plugin and its distribution.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import os
+import shutil
+import tempfile
 import time
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .config import PipelineConfig
+from .config import PipelineConfig, check_scene_file, clip
+from .errors import ConfigError, UserError
 from .io import atomic_write_bytes, atomic_write_text, write_png
-from .plugins import Registry, get_registry
+from .plugins import Registration, Registry, get_registry
 from .preprocess import inpaint_depth
 from .protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
 from .types import (
@@ -31,7 +38,46 @@ from .types import (
     StiffnessMap,
 )
 
-__all__ = ["Pipeline", "PipelineResult"]
+__all__ = ["STAGES", "Pipeline", "PipelineResult", "StageError", "check_out_dir"]
+
+#: The steps of :meth:`Pipeline.run`, in order (``estimate`` / ``execute`` may be skipped).
+STAGES = ("reset", "capture", "preprocess", "estimate", "score", "execute")
+
+#: Exceptions from a stage that point at its input (options, files, data): exit status 2.
+_USER_SIDE = (UserError, ValueError, OSError)
+
+
+class StageError(UserError):
+    """A stage (a plugin's object) failed or returned the wrong thing; the message names the
+    stage, the registered name, the plugin and its distribution. ``exit_code`` is 2 when the
+    cause looks like bad input (``ValueError``, ``OSError``, a user error) and 1 otherwise."""
+
+    def __init__(self, message: str, *, exit_code: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+def check_out_dir(out: str | Path, *, option: str = "--out") -> Path:
+    """Fail early (before any simulation) when ``out`` cannot become an output folder: it is an
+    existing file, lies under a file, or its nearest existing folder is not writable. Creates
+    nothing."""
+    out = Path(out)
+    try:
+        if out.exists() and not out.is_dir():
+            raise UserError(f"{option} {out}: exists and is not a folder")
+        anc = out if out.exists() else out.parent
+        while not anc.exists() and anc != anc.parent:
+            anc = anc.parent
+        if not anc.is_dir():
+            raise UserError(f"{option} {out}: {anc} is a file, not a folder")
+        probe = tempfile.mkdtemp(prefix=".gentlegrasp-write-test-", dir=anc)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise UserError(
+            f"{option} {clip(str(out))}: cannot write in {clip(str(anc))} "
+            f"({exc.strerror or exc}); choose a writable folder"
+        ) from None
+    return out
 
 
 @dataclass
@@ -63,14 +109,14 @@ class PipelineResult:
         }
 
 
-def _check(obj: Any, proto: type, section: str, name: str) -> Any:
-    if not isinstance(obj, proto):
-        missing = [m for m in dir(proto) if not m.startswith("_") and not hasattr(obj, m)]
-        raise TypeError(
-            f"{section} {name!r} built {type(obj).__name__}, which does not satisfy "
-            f"{proto.__name__} (missing: {', '.join(missing) or '?'})"
-        )
-    return obj
+def _stage_failure(who: str, step: str, exc: BaseException) -> StageError:
+    user_side = isinstance(exc, _USER_SIDE)
+    detail = str(exc) if isinstance(exc, UserError) else f"{type(exc).__name__}: {exc}"
+    detail = " ".join(detail.split())  # one line
+    hint = "" if user_side else " (a bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"
+    return StageError(
+        f"{who} failed in {step}: {clip(detail, 400)}{hint}", exit_code=2 if user_side else 1
+    )
 
 
 class Pipeline:
@@ -86,30 +132,63 @@ class Pipeline:
         scorer: GraspScorer,
         gripper: GripperSpec,
         config: PipelineConfig,
+        who: dict[str, str] | None = None,
+        source: str = "config",
     ) -> None:
         self.backend, self.sensor, self.estimator, self.scorer = backend, sensor, estimator, scorer
-        self.gripper, self.config = gripper, config
+        self.gripper, self.config, self.source = gripper, config, source
+        #: Per section, ``"section 'name' (plugin P (DIST VERSION))"`` for error messages.
+        self.who: dict[str, str] = dict(who or {})
 
     @classmethod
     def from_config(
         cls, cfg: PipelineConfig, *, registry: Registry | None = None, source: str = "config"
     ) -> Pipeline:
         reg = registry or get_registry()
+        who: dict[str, str] = {}
+        built: list[Any] = []
 
         def build(section: str, family: str, proto: type) -> Any:
             stage = getattr(cfg, section)
-            obj = reg.create(family, stage.type, stage.options, where=f"{source}: {section}")
-            return _check(obj, proto, section, stage.type)
+            where = f"{source}: {section}"
+            entry: Registration = reg.get(family, stage.type, where=f"{where}.type")
+            who[section] = f"{section} {stage.type!r} ({reg.describe(entry)})"
+            try:
+                obj = entry.build(stage.options, where=where)
+            except ConfigError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+                raise _stage_failure(who[section], "its factory", exc) from exc
+            if not isinstance(obj, proto):
+                missing = [m for m in dir(proto) if not m.startswith("_") and not hasattr(obj, m)]
+                raise StageError(
+                    f"{who[section]}: the factory built {type(obj).__name__}, which does not "
+                    f"satisfy {proto.__name__} (missing: {', '.join(missing) or '?'})",
+                    exit_code=1,
+                )
+            built.append(obj)
+            return obj
 
-        estimator = (
-            build("estimator", "stiffness_estimators", StiffnessEstimator)
-            if cfg.estimator
-            else None
-        )
-        scorer = build("scorer", "grasp_scorers", GraspScorer)
-        sensor = build("sensor", "sensors", Sensor)
-        backend = build("backend", "backends", Backend)
-        gripper = GripperSpec(**cfg.gripper.model_dump())
+        try:
+            gripper = GripperSpec(**cfg.gripper.model_dump())
+        except ValueError as exc:
+            raise ConfigError(f"{source}: gripper: {exc}") from None
+        try:
+            estimator = (
+                build("estimator", "stiffness_estimators", StiffnessEstimator)
+                if cfg.estimator
+                else None
+            )
+            scorer = build("scorer", "grasp_scorers", GraspScorer)
+            sensor = build("sensor", "sensors", Sensor)
+            backend = build("backend", "backends", Backend)
+        except BaseException:
+            for obj in built:  # free what was built (a backend may hold a simulator)
+                close = getattr(obj, "close", None)
+                if callable(close):
+                    with contextlib.suppress(Exception):  # already failing
+                        close()
+            raise
         return cls(
             backend=backend,
             sensor=sensor,
@@ -117,6 +196,8 @@ class Pipeline:
             scorer=scorer,
             gripper=gripper,
             config=cfg,
+            who=who,
+            source=source,
         )
 
     def __enter__(self) -> Pipeline:
@@ -128,10 +209,34 @@ class Pipeline:
     def close(self) -> None:
         self.backend.close()
 
+    def _call(self, section: str, step: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        """Call a stage method; its failure becomes a StageError naming the plugin."""
+        try:
+            return fn(*args, **kw)
+        except KeyboardInterrupt:
+            raise
+        except StageError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+            who = self.who.get(section, section)
+            raise _stage_failure(who, step, exc) from exc
+
+    def _expect(self, section: str, step: str, value: Any, kind: type | tuple[type, ...]) -> Any:
+        if not isinstance(value, kind):
+            names = (
+                " or ".join(k.__name__ for k in kind) if isinstance(kind, tuple) else kind.__name__
+            )
+            raise StageError(
+                f"{self.who.get(section, section)}: {step} returned {type(value).__name__}, "
+                f"expected {names}",
+                exit_code=1,
+            )
+        return value
+
     def scene_request(self) -> SceneSpec | SceneState:
         sc = self.config.scene
         if sc.load:
-            return SceneState.load(sc.load)
+            return check_scene_file(sc.load, where=f"{self.source}: scene.load")
         return SceneSpec(
             mode=sc.mode,
             items=tuple(sc.items),
@@ -146,44 +251,79 @@ class Pipeline:
             return frame
         return frame.replace(depth=inpaint_depth(frame.depth, iterations=pp.inpaint_iterations))
 
-    def run(self, *, execute: bool | None = None) -> PipelineResult:
+    def run(
+        self,
+        *,
+        execute: bool | None = None,
+        progress: Callable[[str, float], None] | None = None,
+    ) -> PipelineResult:
+        """Run every stage once. ``progress(step, seconds)`` is called as each step of
+        :data:`STAGES` finishes."""
         timings: dict[str, float] = {}
 
-        @contextmanager
-        def timed(name: str):
+        def step(section: str, name: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
             t = time.perf_counter()
-            yield
-            timings[name] = round(time.perf_counter() - t, 6)
+            value = self._call(section, name, fn, *args, **kw)
+            key = _STEP_KEY[name]
+            timings[key] = round(time.perf_counter() - t, 6)
+            if progress is not None:
+                progress(key, timings[key])
+            return value
 
-        with timed("reset"):
-            state = self.backend.reset(self.scene_request())
-        with timed("capture"):
-            frame = self.sensor.capture(self.backend)
-        with timed("preprocess"):
-            frame_pp = self.preprocess(frame)
+        request = self.scene_request()
+        state = step("backend", "backend.reset()", self.backend.reset, request)
+        self._expect("backend", "reset()", state, SceneState)
+        frame = step("sensor", "sensor.capture()", self.sensor.capture, self.backend)
+        self._expect("sensor", "capture()", frame, Frame)
+        frame_pp = step("preprocess", "preprocessing", self.preprocess, frame)
         stiffness = None
         if self.estimator is not None:
-            with timed("estimate"):
-                stiffness = self.estimator.estimate(frame_pp)
+            stiffness = step("estimator", "estimator.estimate()", self.estimator.estimate, frame_pp)
+            self._expect("estimator", "estimate()", stiffness, StiffnessMap)
             if stiffness.shape != frame.shape:
-                raise ValueError(
-                    f"estimator returned a {stiffness.shape} stiffness map for a {frame.shape} frame"
+                raise StageError(
+                    f"{self.who.get('estimator', 'estimator')}: estimate() returned a "
+                    f"{stiffness.shape} stiffness map for a {frame.shape} frame",
+                    exit_code=1,
                 )
-        with timed("score"):
-            cands = self.scorer.score(frame_pp, stiffness, self.gripper)
+        cands = step(
+            "scorer", "scorer.score()", self.scorer.score, frame_pp, stiffness, self.gripper
+        )
+        self._expect("scorer", "score()", cands, list)
+        for c in cands:
+            self._expect("scorer", "score()", c, GraspCandidate)
         outcome = None
         do_exec = self.config.execute.enabled if execute is None else execute
         if do_exec and cands:
-            with timed("execute"):
-                outcome = self.backend.execute(
-                    cands[0], force=self.gripper.check_force(self.config.execute.force)
-                )
+            force = self.gripper.check_force(self.config.execute.force)
+            outcome = step(
+                "backend", "backend.execute()", self.backend.execute, cands[0], force=force
+            )
+            self._expect("backend", "execute()", outcome, GraspOutcome)
         return PipelineResult(state, frame, frame_pp, stiffness, cands, outcome, timings)
 
     def write(self, result: PipelineResult, out_dir: str | Path) -> Path:
-        """Write ``result.json`` and pictures into ``out_dir``; returns the JSON path."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        """Write ``result.json``, ``frame.npz`` and pictures into ``out_dir``; returns the JSON
+        path. Everything is written to a temporary sibling folder first and moved in at the
+        end (``result.json`` last), so a failure leaves no half-written output."""
+        out = check_out_dir(out_dir)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+        try:
+            self._write_into(result, tmp)
+            if not out.exists():
+                os.replace(tmp, out)
+            else:
+                files = sorted(tmp.iterdir(), key=lambda f: (f.name == "result.json", f.name))
+                for f in files:
+                    os.replace(f, out / f.name)
+                tmp.rmdir()
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return out / "result.json"
+
+    def _write_into(self, result: PipelineResult, out: Path) -> None:
         d = result.to_dict(top_k=self.config.output.top_k)
         d["config"] = self.config.model_dump(mode="json")
         if self.config.output.images:
@@ -193,9 +333,17 @@ class Pipeline:
         d["frame"] = "frame.npz"
         write_frame(out / "frame.npz", result.frame, result.stiffness)
         d["gripper"] = dataclasses.asdict(self.gripper)
-        path = out / "result.json"
-        atomic_write_text(path, json.dumps(d, indent=1))
-        return path
+        atomic_write_text(out / "result.json", json.dumps(d, indent=1))
+
+
+_STEP_KEY = {
+    "backend.reset()": "reset",
+    "sensor.capture()": "capture",
+    "preprocessing": "preprocess",
+    "estimator.estimate()": "estimate",
+    "scorer.score()": "score",
+    "backend.execute()": "execute",
+}
 
 
 def write_frame(path: Path, frame: Frame, stiffness: StiffnessMap | None = None) -> None:

@@ -6,6 +6,19 @@ loaded one at a time: a plugin that fails to import, register or validate is rec
 distribution, version and error and never stops the others (pluggy's own
 ``load_setuptools_entrypoints`` aborts on the first failure). ``GENTLEGRASP_DISABLE_PLUGINS``
 holds a comma-separated list of plugin (entry-point) or distribution names to skip.
+
+Safety rules:
+
+- gentlegrasp's own entry points load first, so a third-party entry point of the same name
+  (``fge``) loads beside the bundled one (as ``fge@DIST``) instead of knocking it out.
+- A factory name registered by two plugins is a *conflict*: neither wins silently; using the name
+  (``validate``, ``run``) is an error naming both plugins and their distributions.
+- A ``@hookimpl`` whose name is not a hook (a typo) is a warning on the plugin's record.
+- ``register_commands`` may add commands but not replace or remove existing ones (the core's
+  ``plugins`` / ``validate`` / ``run`` or another plugin's).
+- An import that takes longer than :data:`SLOW_IMPORT_S` prints a warning naming the plugin and
+  ``GENTLEGRASP_DISABLE_PLUGINS``; one that takes longer than ``GENTLEGRASP_PLUGIN_TIMEOUT``
+  seconds (default :data:`DEFAULT_IMPORT_TIMEOUT_S`) is abandoned and recorded as an error.
 """
 
 from __future__ import annotations
@@ -15,6 +28,9 @@ import importlib
 import importlib.metadata as md
 import os
 import re
+import signal
+import sys
+import threading
 import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -29,6 +45,7 @@ from .errors import ConfigError, PluginError
 __all__ = [
     "DEFAULT_PLUGINS",
     "DISABLE_ENV",
+    "TIMEOUT_ENV",
     "ENTRY_POINT_GROUP",
     "FAMILIES",
     "PluginRecord",
@@ -39,6 +56,13 @@ __all__ = [
 
 ENTRY_POINT_GROUP = "gentlegrasp"
 DISABLE_ENV = "GENTLEGRASP_DISABLE_PLUGINS"
+TIMEOUT_ENV = "GENTLEGRASP_PLUGIN_TIMEOUT"
+#: Seconds after which a plugin import prints a "still importing" warning.
+SLOW_IMPORT_S = 3.0
+#: Seconds after which a plugin import is abandoned (override with GENTLEGRASP_PLUGIN_TIMEOUT).
+DEFAULT_IMPORT_TIMEOUT_S = 30.0
+#: The distribution whose entry points load first (the bundled plugins).
+CORE_DISTRIBUTION = "gentlegrasp"
 
 #: Families of named factories and the hook that fills each.
 FAMILIES: dict[str, str] = {
@@ -97,13 +121,37 @@ class PluginRecord:
     module: str
     builtin: bool = False
     registered: dict[str, list[str]] = field(default_factory=dict)
+    descriptions: dict[str, dict[str, str]] = field(default_factory=dict)
     commands: list[str] = field(default_factory=list)
     error: str | None = None
     disabled: bool = False
+    warnings: list[str] = field(default_factory=list)
+    conflicts: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
-        return self.error is None and not self.disabled
+        return self.error is None and not self.disabled and not self.conflicts
+
+    @property
+    def failed(self) -> bool:
+        """Failed to load, or shares a factory name with another plugin."""
+        return self.error is not None or bool(self.conflicts)
+
+    @property
+    def status(self) -> str:
+        if self.disabled:
+            return "disabled"
+        if self.error:
+            return "error"
+        if self.conflicts:
+            return "conflict"
+        return "warning" if self.warnings else "ok"
+
+    @property
+    def label(self) -> str:
+        """``NAME (DISTRIBUTION VERSION)`` for messages."""
+        dist = " ".join(x for x in (self.distribution, self.version) if x)
+        return f"{self.name} ({dist})" if dist else self.name
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -112,10 +160,15 @@ class PluginRecord:
             "version": self.version,
             "module": self.module,
             "builtin": self.builtin,
-            "status": "disabled" if self.disabled else ("error" if self.error else "ok"),
+            "status": self.status,
             "registered": {fam: sorted(names) for fam, names in self.registered.items() if names},
+            "descriptions": {
+                fam: dict(sorted(d.items())) for fam, d in self.descriptions.items() if d
+            },
             "commands": sorted(self.commands),
             "error": self.error,
+            "conflicts": list(self.conflicts),
+            "warnings": list(self.warnings),
         }
 
 
@@ -138,6 +191,7 @@ class Registry:
         self.pm.add_hookspecs(hookspecs)
         self.records: dict[str, PluginRecord] = {}
         self._entries: dict[str, dict[str, Registration]] = {fam: {} for fam in FAMILIES}
+        self._conflicts: dict[str, dict[str, list[Registration]]] = {fam: {} for fam in FAMILIES}
 
     # ------------------------------------------------------------------ loading
     def load(self, *, defaults: bool = True, entry_points: bool = True) -> Registry:
@@ -159,28 +213,39 @@ class Registry:
                     continue
                 self._load_module(rec)
         if entry_points:
-            for ep in sorted(md.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+            eps = []
+            for ep in md.entry_points(group=ENTRY_POINT_GROUP):
                 dist = getattr(ep, "dist", None)
+                dname = dist.metadata["Name"] if dist is not None else None
+                eps.append((dname != CORE_DISTRIBUTION, ep.name, dname or "", ep, dist))
+            for _, _, dname, ep, dist in sorted(eps, key=lambda t: t[:3]):
+                name = ep.name
+                if name in self.records:  # same entry-point name from another distribution
+                    name = f"{ep.name}@{dname or ep.value}"
+                    if name in self.records:
+                        continue  # the same distribution seen twice on sys.path
                 rec = PluginRecord(
-                    name=ep.name,
-                    distribution=dist.metadata["Name"] if dist is not None else None,
+                    name=name,
+                    distribution=dname or None,
                     version=dist.version if dist is not None else None,
                     module=ep.value,
                 )
-                if ep.name in self.records:
-                    rec.error = f"plugin name {ep.name!r} is already taken by {self.records[ep.name].module}"
-                    self.records[f"{ep.name}@{rec.distribution}"] = rec
-                    continue
-                if ep.name in disabled or (rec.distribution and rec.distribution in disabled):
+                if {ep.name, name} & disabled or (
+                    rec.distribution and rec.distribution in disabled
+                ):
                     rec.disabled = True
-                    self.records[ep.name] = rec
+                    self.records[name] = rec
                     continue
                 try:
-                    obj = ep.load()
+                    obj = _timed_import(ep.load, rec)
                 except BaseException as exc:  # noqa: BLE001 - a broken plugin must not stop others
                     if isinstance(exc, KeyboardInterrupt):
                         raise
-                    rec.error = f"import failed: {_short_error(exc)}"
+                    rec.error = (
+                        str(exc)
+                        if isinstance(exc, _ImportTimeout)
+                        else f"import failed: {_short_error(exc)}"
+                    )
                     self.records[rec.name] = rec
                     continue
                 self.register_plugin(obj, record=rec)
@@ -217,6 +282,7 @@ class Registry:
         except (ValueError, pluggy.PluginValidationError) as exc:
             record.error = f"validation failed: {exc}"
             return record
+        record.warnings.extend(self._hook_warnings(plugin))
         added: list[tuple[str, str]] = []
         try:
             for fam, hook in FAMILIES.items():
@@ -226,9 +292,10 @@ class Registry:
                         continue
                     impl.function(register=self._register_cb(fam, record, added))
         except Exception as exc:  # noqa: BLE001
-            for fam, n in added:
-                self._entries[fam].pop(n, None)
+            self._forget(record.name)
             record.registered = {}
+            record.descriptions = {}
+            record.conflicts = []
             record.error = (
                 str(exc)
                 if isinstance(exc, PluginError)
@@ -237,16 +304,55 @@ class Registry:
             self.pm.unregister(plugin)
         return record
 
+    def _hook_warnings(self, plugin: object) -> list[str]:
+        """Hook implementations that are never called: unknown hook names (typos) and functions
+        named like a hook but not marked with ``@hookimpl``."""
+        known = [*FAMILIES.values(), "register_commands"]
+        out = []
+        for caller in self.pm.get_hookcallers(plugin) or []:
+            if not caller.has_spec():
+                close = difflib.get_close_matches(caller.name, known, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                out.append(
+                    f"unknown hook {caller.name!r}{hint} It is never called. Hooks: "
+                    f"{', '.join(known)}."
+                )
+        marker = f"{hookspecs.PROJECT}_impl"
+        for attr in dir(plugin):
+            if attr.startswith("_") or not (
+                attr in known or difflib.get_close_matches(attr, known, n=1, cutoff=0.9)
+            ):
+                continue
+            fn = getattr(plugin, attr, None)
+            if callable(fn) and not hasattr(fn, marker):
+                out.append(f"{attr!r} is not decorated with @hookimpl; it is never called.")
+        return out
+
+    def _forget(self, plugin_name: str) -> None:
+        """Drop every registration (and conflict entry) of ``plugin_name``."""
+        for fam in FAMILIES:
+            for n, regs in list(self._conflicts[fam].items()):
+                regs[:] = [r for r in regs if r.plugin != plugin_name]
+                if len(regs) <= 1:
+                    del self._conflicts[fam][n]
+                    for r in regs:
+                        self._entries[fam][n] = r
+                        self._clear_conflict(r.plugin, fam, n)
+            for n in [n for n, r in self._entries[fam].items() if r.plugin == plugin_name]:
+                del self._entries[fam][n]
+
+    def _clear_conflict(self, plugin_name: str, family: str, name: str) -> None:
+        rec = self.records.get(plugin_name)
+        if rec is not None:
+            rec.conflicts = [c for c in rec.conflicts if not c.startswith(f"{family} {name!r}")]
+
     def unregister_plugin(self, name: str) -> None:
         """Remove a plugin and everything it registered (used by tests)."""
-        rec = self.records.pop(name, None)
+        self._forget(name)
+        self.records.pop(name, None)
         plugin = self.pm.get_plugin(name)
         if plugin is not None:
             self.pm.unregister(plugin)
-        for fam in FAMILIES:
-            for n in [n for n, r in self._entries[fam].items() if r.plugin == name]:
-                del self._entries[fam][n]
-        del rec
 
     def _register_cb(
         self, family: str, record: PluginRecord, added: list[tuple[str, str]]
@@ -269,54 +375,100 @@ class Registry:
                 raise PluginError(
                     f"{family} {name!r}: config must be a pydantic BaseModel subclass, got {config!r}"
                 )
-            existing = self._entries[family].get(name)
-            if existing is not None:
-                other = self.records.get(existing.plugin)
-                other_desc = (
-                    f"{existing.plugin} ({other.distribution})" if other else existing.plugin
-                )
-                raise PluginError(
-                    f"duplicate {family} name {name!r}: registered by {other_desc} and by "
-                    f"{record.name} ({record.distribution})"
-                )
             if not description and factory.__doc__:
                 description = factory.__doc__.strip().splitlines()[0]
-            self._entries[family][name] = Registration(
-                family, name, factory, config, description, record.name
-            )
+            reg = Registration(family, name, factory, config, str(description), record.name)
+            existing = self._entries[family].get(name)
+            if existing is not None and existing.plugin == record.name:
+                raise PluginError(f"{family} {name!r} registered twice by {record.name}")
+            if existing is not None:
+                regs = self._conflicts[family].setdefault(name, [existing])
+                regs.append(reg)
+                owners = ", ".join(self._label(r.plugin) for r in regs)
+                note = f"{family} {name!r} is registered by several plugins: {owners}"
+                for r in regs:
+                    rec = self.records.get(r.plugin)
+                    if rec is not None:
+                        rec.conflicts = [
+                            c for c in rec.conflicts if not c.startswith(f"{family} {name!r}")
+                        ]
+                        rec.conflicts.append(note)
+            else:
+                self._entries[family][name] = reg
             record.registered[family].append(name)
+            record.descriptions.setdefault(family, {})[name] = reg.description
             added.append((family, name))
 
         return register
 
     # ------------------------------------------------------------------ commands
     def add_commands(self, cli: Any) -> None:
-        """Let every loaded plugin add CLI sub-commands; a failing plugin is recorded, not fatal."""
+        """Let every loaded plugin add CLI sub-commands; a failing plugin is recorded, not fatal.
+
+        A plugin may add commands but not replace or remove an existing one (the core's or an
+        earlier plugin's): such a change is undone and recorded as the plugin's error.
+        """
+        commands: dict[str, Any] = getattr(cli, "commands", {})
+        owners = dict.fromkeys(commands, "the core")
         for impl in self.pm.hook.register_commands.get_hookimpls():
             name = self.pm.get_name(impl.plugin)
             rec = self.records.get(name)
-            before = set(getattr(cli, "commands", {}))
+            before = dict(commands)
             try:
                 impl.function(cli=cli)
             except Exception as exc:  # noqa: BLE001
                 if rec is not None:
                     rec.error = f"register_commands failed: {_short_error(exc)}"
+                commands.clear()
+                commands.update(before)
                 continue
+            taken = sorted(c for c, obj in before.items() if commands.get(c) is not obj)
+            for c in taken:
+                commands[c] = before[c]
+            if taken and rec is not None:
+                rec.error = "register_commands tried to replace " + ", ".join(
+                    f"the command {c!r} of {owners[c]}" for c in taken
+                )
+            new = sorted(set(commands) - set(before))
+            for c in new:
+                owners[c] = f"plugin {self._label(name)}"
             if rec is not None:
-                rec.commands = sorted(set(getattr(cli, "commands", {})) - before)
+                rec.commands = new
 
     # ------------------------------------------------------------------ lookup
     def names(self, family: str) -> list[str]:
         return sorted(self._entries[_check_family(family)])
 
     def get(self, family: str, name: str, *, where: str = "") -> Registration:
-        """The registration of ``name``; an unknown name lists the registered ones."""
+        """The registration of ``name``; an unknown name lists the registered ones and a name
+        that two plugins registered is an error naming both."""
         entries = self._entries[_check_family(family)]
-        if name in entries:
+        if name in self._conflicts[family]:
+            regs = self._conflicts[family][name]
+            kind = family[:-1].replace("_", " ")
+            owners = " and ".join(self._label(r.plugin) for r in regs)
+            skip = ",".join(r.plugin for r in regs[1:])
+            raise ConfigError(
+                f"{where}: {kind} {name!r} is registered by {len(regs)} plugins: {owners}; "
+                f"uninstall all but one, or skip the others with {DISABLE_ENV}={skip}"
+            )
+        if isinstance(name, str) and name in entries:
             return entries[name]
         raise ConfigError(
             unknown_name_message(where, family, name, list(entries), self.failed_plugins())
         )
+
+    def _label(self, plugin_name: str) -> str:
+        rec = self.records.get(plugin_name)
+        return rec.label if rec is not None else plugin_name
+
+    def describe(self, registration: Registration) -> str:
+        """``plugin NAME (DISTRIBUTION VERSION)`` of a registration, for error messages."""
+        return f"plugin {self._label(registration.plugin)}"
+
+    def conflicts(self, family: str) -> dict[str, list[Registration]]:
+        """Names of ``family`` registered by more than one plugin."""
+        return {n: list(r) for n, r in self._conflicts[_check_family(family)].items()}
 
     def create(
         self, family: str, name: str, options: dict[str, Any] | None = None, *, where: str = ""
@@ -324,7 +476,8 @@ class Registry:
         return self.get(family, name, where=where).build(options, where=where)
 
     def failed_plugins(self) -> list[PluginRecord]:
-        return [r for r in self.records.values() if r.error]
+        """Plugins that failed to load or that share a factory name with another plugin."""
+        return [r for r in self.records.values() if r.failed]
 
     def registrations(self, family: str) -> list[Registration]:
         return [self._entries[_check_family(family)][n] for n in self.names(family)]
@@ -333,17 +486,76 @@ class Registry:
 def unknown_name_message(
     where: str, family: str, name: object, known: Iterable[str], failed: Iterable[PluginRecord] = ()
 ) -> str:
+    from .config import clip, short_repr
+
     known = sorted(known)
     kind = family[:-1].replace("_", " ")
-    msg = f"{where}: unknown {kind} {name!r}" if where else f"unknown {kind} {name!r}"
-    close = difflib.get_close_matches(str(name), known, n=1)
+    shown = short_repr(name)
+    msg = f"{where}: unknown {kind} {shown}" if where else f"unknown {kind} {shown}"
+    close = difflib.get_close_matches(clip(str(name), 100), known, n=1)
     if close:
         msg += f"; did you mean {close[0]!r}?"
     msg += f" Registered: {', '.join(known) if known else '(none)'}."
-    bad = [r.name for r in failed]
+    bad = [r.name for r in failed if r.error]
     if bad:
         msg += f" (Plugins that failed to load: {', '.join(bad)}; see `gentlegrasp plugins`.)"
     return msg
+
+
+class _ImportTimeout(BaseException):
+    """Raised into a plugin import that ran past its time (BaseException: a plugin's own
+    ``except Exception`` cannot swallow it)."""
+
+
+def _import_timeout() -> float:
+    raw = os.environ.get(TIMEOUT_ENV, "")
+    try:
+        t = float(raw) if raw.strip() else DEFAULT_IMPORT_TIMEOUT_S
+    except ValueError:
+        t = DEFAULT_IMPORT_TIMEOUT_S
+    return t if t > 0 else DEFAULT_IMPORT_TIMEOUT_S
+
+
+def _timed_import(load: Callable[[], Any], rec: PluginRecord) -> Any:
+    """Run ``load()`` (an entry point's import) with a "still importing" warning after
+    :data:`SLOW_IMPORT_S` and, in the main thread where no other alarm is set, a hard timeout."""
+    skip = f"{DISABLE_ENV}={rec.name}"
+    timeout = _import_timeout()
+
+    def warn() -> None:
+        print(
+            f"warning: still importing plugin {rec.label} after {SLOW_IMPORT_S:.0f} s; "
+            f"if it hangs, press Ctrl-C and skip it with {skip} (gives up after {timeout:.0f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    timer = threading.Timer(min(SLOW_IMPORT_S, timeout * 0.5), warn)
+    timer.daemon = True
+    use_alarm = (
+        hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+        and signal.getitimer(signal.ITIMER_REAL)[0] == 0
+    )
+    old_handler = None
+    if use_alarm:
+
+        def on_alarm(signum: int, frame: Any) -> None:
+            raise _ImportTimeout(
+                f"import timed out after {timeout:g} s (hangs?); skip it with {skip} "
+                f"or allow longer with {TIMEOUT_ENV}=SECONDS"
+            )
+
+        old_handler = signal.signal(signal.SIGALRM, on_alarm)
+        signal.setitimer(signal.ITIMER_REAL, timeout)
+    timer.start()
+    try:
+        return load()
+    finally:
+        timer.cancel()
+        if use_alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old_handler)
 
 
 def _check_family(family: str) -> str:
