@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import gentlegrasp.plugins as plugins_mod
+from gentlegrasp import StiffnessMap, hookimpl
 from gentlegrasp.cli import main
-from gentlegrasp.config import load_config
+from gentlegrasp.config import StrictModel, load_config
+from gentlegrasp.plugins import PluginRecord
 
 GOOD = """
 backend: {type: fake}
@@ -135,3 +139,180 @@ def test_run_writes_result_and_images(tmp_path, capsys):
     assert res["outcome"]["deformation_rate_pct"] == pytest.approx(5.0)
     for name in ("rgb", "depth", "stiffness", "stiffness_gt", "grasps", "overview"):
         assert (out / f"{name}.png").stat().st_size > 0
+
+
+NESTED_TYPOS = [
+    ("execute: {force: 62.5}", "execute: {forse: 62.5}", "execute.forse", "force", "enabled, force"),
+    ("", "gripper: {max_openin: 0.1}\n", "gripper.max_openin", "max_opening", "min_opening"),
+    ("scene: {mode: table, seed: 1}", "scene: {mode: table, sed: 1}", "scene.sed", "seed", "num_items"),
+    ("", "preprocess: {inpaint_iteration: 5}\n", "preprocess.inpaint_iteration", "inpaint_iterations", "inpaint,"),
+    ("", "output: {top: 3}\n", "output.top", "top_k", "images, top_k"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("old, new, path, suggestion, allowed", NESTED_TYPOS)
+def test_nested_typo_lists_that_sections_keys(
+    tmp_path, capsys, old, new, path, suggestion, allowed
+):
+    text = GOOD.replace(old, new) if old else GOOD + new
+    code, _, err = _exit_and_stderr(capsys, "validate", str(_write(tmp_path, text)))
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert f"cfg.yaml: {path}: unknown option; did you mean {suggestion!r}?" in err
+    assert allowed in err
+    assert "backend, sensor" not in err  # not the top-level keys
+
+
+VALIDATE_CATCHES = [
+    # (replace in GOOD / append, expected substrings): all of these used to pass validate and fail in run
+    (("seed: 1}", "seed: 1, items: [snak_box]}"), ["scene.items", "'snak_box'", "did you mean 'snack_box'", "juice_bottle"]),
+    (("seed: 1", "seed: -1"), ["scene.seed", "greater than or equal to 0", "got -1"]),
+    ((None, "gripper: {force_min: 130, force_max: 20}\n"), ["cfg.yaml: gripper:", "force_min (130.0 N) must not exceed force_max (20.0 N)"]),
+    ((None, "gripper: {min_opening: 0.2, max_opening: 0.1}\n"), ["cfg.yaml: gripper:", "min_opening (0.2 m) must be smaller than max_opening (0.1 m)"]),
+    ((None, "gripper: {force_max: 50}\n"), ["execute.force: 62.5 N is outside the gripper's force range 10.0-50.0 N"]),
+    (("seed: 1}", "seed: 1, load: LOAD/missing.json}"), ["scene.load", "missing.json: scene file", "not found"]),
+    (("seed: 1}", "seed: 1, load: LOAD}"), ["scene.load", "is a directory"]),
+    (("seed: 1}", "seed: 1, load: LOAD/truncated.json}"), ["scene.load", "not valid JSON (truncated or corrupt?)"]),
+    (("seed: 1}", "seed: 1, load: LOAD/wrong.json}"), ["scene.load", "not a gentlegrasp scene file"]),
+    (("seed: 1}", "seed: 1, load: LOAD/unknown_item.json}"), ["scene.load", "unknown catalog item 'no_such_item'"]),
+    (("seed: 1}", "seed: 1, load: LOAD/bad_pose.json}"), ["scene.load", "pose"]),
+    ((None, "scene: {seed: 1}\n"), ["duplicate key 'scene' at line 8 (first given at line 6)"]),
+]  # fmt: skip
+
+
+def _scene_files(folder: Path) -> None:
+    good = {"format": "gentlegrasp.scene/1", "mode": "table", "seed": 0, "backend": "x",
+            "items": [{"name": "snack_box", "pose": np.eye(4).tolist()}]}  # fmt: skip
+    (folder / "good.json").write_text(json.dumps(good))
+    (folder / "truncated.json").write_text(json.dumps(good)[:40])
+    (folder / "wrong.json").write_text(json.dumps({"format": "something/else"}))
+    (folder / "unknown_item.json").write_text(
+        json.dumps({**good, "items": [{"name": "no_such_item", "pose": np.eye(4).tolist()}]})
+    )
+    (folder / "bad_pose.json").write_text(
+        json.dumps({**good, "items": [{"name": "snack_box", "pose": [[1, 2], [3, 4]]}]})
+    )
+
+
+@pytest.mark.parametrize("edit, expected", VALIDATE_CATCHES)
+def test_validate_catches_what_run_would_fail_on(tmp_path, capsys, edit, expected):
+    scenes = tmp_path / "scenes"
+    scenes.mkdir()
+    _scene_files(scenes)
+    old, new = edit
+    text = GOOD.replace(old, new) if old else GOOD + new
+    text = text.replace("LOAD", str(scenes))
+    code, _, err = _exit_and_stderr(capsys, "validate", str(_write(tmp_path, text)))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    for s in expected:
+        assert s in err, f"{s!r} not in {err!r}"
+
+
+def test_saved_scene_file_validates_and_runs(tmp_path, capsys):
+    _scene_files(tmp_path)
+    p = _write(tmp_path, GOOD.replace("seed: 1}", f"seed: 1, load: {tmp_path / 'good.json'}}}"))
+    main(["validate", str(p)])
+    assert "ok" in capsys.readouterr().out
+
+
+def test_run_checks_the_output_folder_before_running(tmp_path, capsys, monkeypatch):
+    import gentlegrasp.pipeline as pipeline_mod
+
+    p = _write(tmp_path, GOOD)
+    ran = []
+    monkeypatch.setattr(
+        pipeline_mod.Pipeline, "run", lambda self, **kw: ran.append(1) or pytest.fail("ran")
+    )
+    existing = tmp_path / "a_file"
+    existing.write_text("keep me")
+    for out, expected in [
+        (existing, "exists and is not a folder"),
+        (existing / "sub", "is a file, not a folder"),
+    ]:
+        code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(out))
+        assert code == 2 and expected in err and f"--out {out}" in err, err
+    assert existing.read_text() == "keep me" and not ran
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into read-only folders")
+def test_run_refuses_a_read_only_output_folder(tmp_path, capsys):
+    p = _write(tmp_path, GOOD)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(ro / "out"))
+    finally:
+        ro.chmod(0o755)
+    assert code == 2 and "cannot write in" in err
+
+
+@pytest.mark.skipif(not os.path.isdir("/sys/kernel"), reason="needs Linux sysfs")
+def test_run_refuses_an_unwritable_output_folder_even_as_root(tmp_path, capsys):
+    # sysfs refuses new folders for every user, root included
+    p = _write(tmp_path, GOOD)
+    code, out, err = _exit_and_stderr(capsys, "run", str(p), "--out", "/sys/kernel/gg_out")
+    assert code == 2 and "cannot write in /sys/kernel" in err and "reset" not in out
+
+
+def test_run_prints_progress_and_the_view_hint(tmp_path, capsys):
+    p = _write(tmp_path, GOOD)
+    out = tmp_path / "my out"
+    main(["run", str(p), "--out", str(out)])
+    printed = capsys.readouterr().out.splitlines()
+    steps = [line.split()[0] for line in printed if line.startswith("  ")]
+    assert steps == ["reset", "capture", "preprocess", "estimate", "score", "execute"]
+    assert printed[-1] == f"view it: gentlegrasp view '{out}'"
+    # written atomically: no temporary folder is left beside the output
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["cfg.yaml", "my out"]
+
+
+def test_a_failed_write_leaves_nothing_half_written(tmp_path, capsys, monkeypatch):
+    import gentlegrasp.pipeline as pipeline_mod
+
+    def boom(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pipeline_mod, "write_frame", boom)
+    p = _write(tmp_path, GOOD)
+    with pytest.raises(OSError):
+        main(["run", str(p), "--out", str(tmp_path / "out")])
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["cfg.yaml"]
+
+
+class _BadLevel(StrictModel):
+    level: float = 0.5  # no bounds: the factory's map can fall outside [0, 1]
+
+
+class _FlatFromPlugin:
+    def __init__(self, options: _BadLevel) -> None:
+        self.level = options.level
+
+    def estimate(self, frame):
+        return StiffnessMap(np.full(frame.shape, self.level, np.float32), source="flat")
+
+
+class _BadDataPlugin:
+    @hookimpl
+    def register_stiffness_estimators(self, register):
+        register("flat", _FlatFromPlugin, config=_BadLevel)
+
+
+def test_plugin_returning_bad_data_names_stage_plugin_and_distribution(tmp_path, capsys, registry):
+    rec = PluginRecord(name="flat-plugin", distribution="gg-flat", version="1.2.3", module="m")
+    registry.register_plugin(_BadDataPlugin(), record=rec)
+    p = _write(tmp_path, GOOD.replace("{type: constant, value: 0.4}", "{type: flat, level: 1.5}"))
+    code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(tmp_path / "out"))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith(
+        "error: estimator 'flat' (plugin flat-plugin (gg-flat 1.2.3)) failed in "
+        "estimator.estimate(): ValueError: StiffnessMap.values: values must lie in [0.0, 1.0]"
+    ), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_usage_errors_are_one_lower_case_line(capsys):
+    code, _, err = _exit_and_stderr(capsys, "validate")
+    assert code == 2 and err.startswith("error: Missing argument 'CONFIG'")
+    assert len(err.strip().splitlines()) == 1 and "gentlegrasp validate --help" in err
+    code, _, err = _exit_and_stderr(capsys, "no-such-command")
+    assert code == 2 and err.startswith("error: No such command") and "Error" not in err

@@ -57,7 +57,9 @@ def test_stage_not_satisfying_protocol_is_reported(registry):
 
     registry.register_plugin(P(), name="p")
     cfg = validate_config({**CFG, "scorer": {"type": "not_a_scorer"}}, registry=registry)
-    with pytest.raises(StageError, match="scorer 'not_a_scorer' .plugin p.: .*does not satisfy GraspScorer"):
+    with pytest.raises(
+        StageError, match="scorer 'not_a_scorer' .plugin p.: .*does not satisfy GraspScorer"
+    ):
         Pipeline.from_config(cfg, registry=registry)
 
 

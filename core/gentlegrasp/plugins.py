@@ -455,7 +455,13 @@ class Registry:
         if isinstance(name, str) and name in entries:
             return entries[name]
         raise ConfigError(
-            unknown_name_message(where, family, name, list(entries), self.failed_plugins())
+            unknown_name_message(
+                where,
+                family,
+                name,
+                list(entries),
+                [r for r in self.records.values() if r.error or r.warnings],
+            )
         )
 
     def _label(self, plugin_name: str) -> str:
@@ -496,9 +502,13 @@ def unknown_name_message(
     if close:
         msg += f"; did you mean {close[0]!r}?"
     msg += f" Registered: {', '.join(known) if known else '(none)'}."
+    failed = list(failed)
     bad = [r.name for r in failed if r.error]
     if bad:
         msg += f" (Plugins that failed to load: {', '.join(bad)}; see `gentlegrasp plugins`.)"
+    warned = [r.name for r in failed if not r.error and r.warnings]
+    if warned:
+        msg += f" (Plugins with warnings, e.g. a misspelled hook: {', '.join(warned)}; see `gentlegrasp plugins`.)"
     return msg
 
 
