@@ -49,6 +49,15 @@ def cli() -> None:
     """
 
 
+class _PathParam(click.Path):
+    """click.Path that refuses what ``os.stat`` cannot take (a NUL byte) with a usage error."""
+
+    def convert(self, value: object, param: click.Parameter | None, ctx: click.Context | None):
+        if isinstance(value, str) and "\x00" in value:
+            self.fail("path contains a NUL byte", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 @cli.command("plugins")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def plugins_cmd(as_json: bool) -> None:
@@ -128,7 +137,7 @@ def _plugins_table(records: list[PluginRecord]) -> None:
 
 
 @cli.command("validate")
-@click.argument("config", type=click.Path(path_type=Path))
+@click.argument("config", type=_PathParam(path_type=Path))
 def validate_cmd(config: Path) -> None:
     """Check a pipeline CONFIG (YAML) without running it: stage names (unknown or registered by
     two plugins) and every option, the scene's items or saved scene file, the gripper's ranges
@@ -145,9 +154,9 @@ def validate_cmd(config: Path) -> None:
 
 
 @cli.command("run")
-@click.argument("config", type=click.Path(path_type=Path))
+@click.argument("config", type=_PathParam(path_type=Path))
 @click.option(
-    "--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Output folder."
+    "--out", "out_dir", type=_PathParam(path_type=Path), required=True, help="Output folder."
 )
 @click.option("--no-execute", is_flag=True, help="Plan the grasp but do not execute it.")
 def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:

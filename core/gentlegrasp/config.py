@@ -243,11 +243,21 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def _yaml_error(p: str, exc: yaml.YAMLError) -> ConfigError:
+def _yaml_error(p: str, exc: yaml.YAMLError, text: str = "") -> ConfigError:
     mark = getattr(exc, "problem_mark", None)
     at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    if isinstance(exc, yaml.reader.ReaderError):  # a forbidden character: no mark, a position
+        line = text[: exc.position].count("\n") + 1
+        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        at = f" at line {line}, column {col}"
+        return ConfigError(
+            f"{p}: YAML syntax error{at}: unacceptable character {exc.character!r} "
+            "(control characters are not allowed)"
+        )
     problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-    return ConfigError(f"{p}: YAML syntax error{at}: {clip(str(problem))}")
+    context = getattr(exc, "context", None)
+    what = f"{problem} ({context})" if context else str(problem)
+    return ConfigError(f"{p}: YAML syntax error{at}: {clip(what, 240)}")
 
 
 def _check_events(p: str, text: str) -> None:
@@ -327,7 +337,7 @@ def load_yaml_file(path: str | Path, *, what: str = "config file") -> Any:
         finally:
             loader.dispose()
     except yaml.YAMLError as exc:
-        raise _yaml_error(p, exc) from None
+        raise _yaml_error(p, exc, text) from None
     except RecursionError:
         raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None
     except (ValueError, OverflowError, TypeError) as exc:  # e.g. an int of 5000 digits, bad date
