@@ -218,7 +218,11 @@ def _human(n: int) -> str:
     return f"{n >> 20} MiB" if n >= 1 << 20 and n % (1 << 20) == 0 else f"{n} bytes"
 
 
-class _StrictLoader(yaml.SafeLoader):
+# libyaml's parser when present: the pure-Python one needs ~20 s for a 1 MiB list of numbers.
+_SafeLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _StrictLoader(_SafeLoader):  # type: ignore[misc, valid-type]
     """SafeLoader that refuses duplicate mapping keys (YAML says keys are unique; PyYAML keeps
     the last silently)."""
 
@@ -261,8 +265,9 @@ def _yaml_error(p: str, exc: yaml.YAMLError, text: str = "") -> ConfigError:
 
 
 def _check_events(p: str, text: str) -> None:
-    """Refuse nesting deeper than MAX_DEPTH (PyYAML's composer recurses per level)."""
-    depth = 0
+    """Refuse nesting deeper than MAX_DEPTH (the composer recurses per level) and more than
+    MAX_NODES values, before anything is composed (the parser itself is iterative)."""
+    depth = nodes = 0
     for ev in yaml.parse(text, Loader=_StrictLoader):
         if isinstance(ev, yaml.CollectionStartEvent):
             depth += 1
@@ -274,6 +279,12 @@ def _check_events(p: str, text: str) -> None:
                 )
         elif isinstance(ev, yaml.CollectionEndEvent):
             depth -= 1
+            continue
+        elif not isinstance(ev, yaml.NodeEvent):
+            continue
+        nodes += 1
+        if nodes > MAX_NODES:
+            raise ConfigError(f"{p}: more than {MAX_NODES} values; this is not a config file")
 
 
 def _check_expansion(p: str, root: yaml.Node) -> None:

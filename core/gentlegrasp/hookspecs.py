@@ -14,7 +14,14 @@ Each ``register_*`` hook receives a ``register`` callback::
 
 ``factory`` is called with the validated config model (or with nothing when ``config`` is None)
 and returns an object that satisfies the family's Protocol in :mod:`gentlegrasp.protocols`.
-Names are global per family: two plugins registering the same name is an error naming both.
+``description`` (default: the first line of the factory's docstring) is shown by
+``gentlegrasp plugins``. Give the config model's fields bounds so ``gentlegrasp validate`` can
+reject a bad value before anything runs.
+
+Names are global per family. When two plugins register the same name neither wins: the name is
+a conflict, and a config that uses it fails (in ``validate`` and ``run``) with an error naming
+both plugins and their distributions. A ``@hookimpl`` function whose name is not one of the hooks
+below is never called; ``gentlegrasp plugins`` shows it as a warning.
 """
 
 from __future__ import annotations
