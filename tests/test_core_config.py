@@ -274,9 +274,16 @@ def test_a_failed_write_leaves_nothing_half_written(tmp_path, capsys, monkeypatc
 
     monkeypatch.setattr(pipeline_mod, "write_frame", boom)
     p = _write(tmp_path, GOOD)
-    with pytest.raises(OSError):
-        main(["run", str(p), "--out", str(tmp_path / "out")])
+    code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(tmp_path / "out"))
+    assert code == 2 and "writing the results failed (No space left on device)" in err
     assert sorted(x.name for x in tmp_path.iterdir()) == ["cfg.yaml"]
+    # into an existing folder: its old files stay as they were
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "result.json").write_text("old")
+    code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(tmp_path / "out"))
+    assert code == 2 and (tmp_path / "out" / "result.json").read_text() == "old"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["cfg.yaml", "out"]
+    assert [x.name for x in (tmp_path / "out").iterdir()] == ["result.json"]
 
 
 class _BadLevel(StrictModel):
@@ -316,3 +323,27 @@ def test_usage_errors_are_one_lower_case_line(capsys):
     assert len(err.strip().splitlines()) == 1 and "gentlegrasp validate --help" in err
     code, _, err = _exit_and_stderr(capsys, "no-such-command")
     assert code == 2 and err.startswith("error: No such command") and "Error" not in err
+
+
+class _CrashingScorer:
+    def score(self, frame, stiffness, gripper):
+        raise RuntimeError("index bookkeeping went wrong")
+
+
+class _CrashPlugin:
+    @hookimpl
+    def register_grasp_scorers(self, register):
+        register("crashes", _CrashingScorer)
+
+
+def test_plugin_bug_is_exit_1_and_traceback_on_request(tmp_path, capsys, registry, monkeypatch):
+    registry.register_plugin(_CrashPlugin(), name="crash-plugin")
+    p = _write(tmp_path, GOOD.replace("{type: highest}", "{type: crashes}"))
+    code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(tmp_path / "out"))
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert "scorer 'crashes' (plugin crash-plugin) failed in scorer.score(): RuntimeError" in err
+    assert "GENTLEGRASP_TRACEBACK=1" in err and "Traceback" not in err
+    monkeypatch.setenv("GENTLEGRASP_TRACEBACK", "1")
+    code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(tmp_path / "out"))
+    assert code == 1 and "Traceback" in err and "index bookkeeping went wrong" in err
+    assert not (tmp_path / "out").exists()

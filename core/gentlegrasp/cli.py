@@ -151,6 +151,17 @@ def validate_cmd(config: Path) -> None:
         if getattr(cfg, s)
     )
     click.echo(f"{config}: ok ({stages})")
+    _warn_failed_plugins()
+
+
+def _warn_failed_plugins() -> None:
+    failed = get_registry().failed_plugins()
+    if failed:
+        click.echo(
+            f"warning: {len(failed)} plugin(s) failed to load or conflict: "
+            f"{', '.join(r.name for r in failed)}; see `gentlegrasp plugins`",
+            err=True,
+        )
 
 
 @cli.command("run")
@@ -177,7 +188,13 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
     click.echo(f"{config}: running")
     with Pipeline.from_config(cfg, source=str(config)) as pipe:
         result = pipe.run(execute=False if no_execute else None, progress=progress)
-        path = pipe.write(result, out_dir)
+        try:
+            path = pipe.write(result, out_dir)
+        except OSError as exc:  # disk full, permissions changed meanwhile: nothing was left
+            raise UserError(
+                f"--out {out_dir}: writing the results failed ({exc.strerror or exc}); "
+                "nothing was written"
+            ) from exc
     c = result.chosen
     if c is None:
         click.echo("no grasp candidate found")
@@ -195,6 +212,7 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
         )
     click.echo(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
     click.echo(f"view it: gentlegrasp view {shlex.quote(str(out_dir))}")
+    _warn_failed_plugins()
 
 
 @cli.command("view")
