@@ -75,6 +75,9 @@ CORPUS: list[tuple[str, str | bytes, list[str]]] = [
     ("huge-int", sub("seed: 1", "seed: " + "9" * 6000), ["invalid value in the config file", "Exceeds the limit"]),
     ("bad-date", sub("seed: 1", "seed: 2001-13-45"), ["invalid value in the config file"]),
     # --- sections and stages
+    ("number-key", GOOD + "1: 2\n", ["key 1 is not a name; keys must be strings (allowed here: backend, sensor"]),
+    ("null-key-in-stage", sub("{type: fake}", "{type: fake, ~: 3}"), ["backend: key None is not a name"]),
+    ("merge-key-unknown", sub("{type: fake}", "{type: fake, <<: {a: 1}}"), ["backend: 'fake' takes no options, got ['a']"]),
     ("unknown-section", GOOD + "scorr: {type: x}\n", ["scorr: unknown option; did you mean 'scorer'?"]),
     ("stage-is-string", sub("backend: {type: fake}", "backend: fake"), ["backend: expected a mapping of options (allowed: type)"]),
     ("stage-is-list", sub("backend: {type: fake}", "backend: [fake]"), ["backend: expected a mapping"]),

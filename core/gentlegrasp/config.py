@@ -129,6 +129,14 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
         return f"{head}: unknown option{hint} Allowed: {', '.join(fields) or '(none)'}."
     if etype == "missing":
         return f"{head}: required option is missing"
+    if etype == "invalid_key":
+        parent = _loc_str(keyprefix.rstrip(": ").strip(), loc[:-1])
+        where_ = f"{file}: {parent}" if file and parent else (file or parent or "<config>")
+        owner = _model_at(model, loc[:-1])
+        return (
+            f"{where_}: key {short_repr(err.get('input'))} is not a name; keys must be strings "
+            f"(allowed here: {_allowed_keys(owner) if owner is not None else 'option names'})"
+        )
     if etype in ("model_type", "model_attributes_type", "dict_type"):
         owner = _model_at(model, loc)
         return (
