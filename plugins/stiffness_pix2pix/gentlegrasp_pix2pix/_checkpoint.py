@@ -29,13 +29,20 @@ from ._config import ModelConfig
 
 __all__ = [
     "CHECKPOINT_FORMAT",
+    "MAX_ABS_WEIGHT",
     "Checkpoint",
+    "check_finite_tensors",
     "load_checkpoint",
     "resolve_checkpoint_path",
     "save_checkpoint",
 ]
 
 CHECKPOINT_FORMAT = "gentlegrasp.pix2stiffness/1"
+
+#: Largest weight magnitude a checkpoint may hold. Trained pix2pix weights are O(1) (the
+#: shipped default's largest value, a BatchNorm running variance, is 54); values beyond this
+#: bound make float32 activations overflow to inf and the outputs NaN, so they are refused.
+MAX_ABS_WEIGHT = 1e6
 
 
 @dataclass
@@ -51,7 +58,7 @@ class Checkpoint:
     def model_config(self) -> ModelConfig:
         try:
             return ModelConfig.model_validate(self.info["model"])
-        except (KeyError, ValueError) as e:
+        except (KeyError, TypeError, ValueError) as e:
             raise ValueError(
                 f"{self.path}: invalid model config in checkpoint metadata: {e}"
             ) from None
@@ -138,9 +145,42 @@ def load_checkpoint(
         info = json.loads(meta.get("info", ""))
     except json.JSONDecodeError as e:
         raise ValueError(f"{p}: corrupt checkpoint metadata ({e})") from None
+    if not isinstance(info, dict):
+        raise ValueError(
+            f"{p}: corrupt checkpoint metadata: 'info' must be a JSON object, "
+            f"got {type(info).__name__}"
+        )
+    if not isinstance(info.get("model"), dict):
+        raise ValueError(
+            f"{p}: corrupt checkpoint metadata: 'info.model' must be a JSON object, "
+            f"got {type(info.get('model')).__name__}"
+        )
+    check_finite_tensors(tensors, source=p)
     ck = Checkpoint(p, kind, info, tensors)
     ck.model_config  # noqa: B018 - validate early, error names the file
     return ck
+
+
+def check_finite_tensors(
+    tensors: dict[str, torch.Tensor], *, source: Path, max_abs: float = MAX_ABS_WEIGHT
+) -> None:
+    """Refuse floating tensors holding NaN / inf or values beyond ``max_abs`` (a damaged or
+    diverged checkpoint would otherwise give NaN stiffness maps). RNG states are bytes, skipped."""
+    for name, t in tensors.items():
+        if not t.is_floating_point() or t.numel() == 0:
+            continue
+        bad = ~torch.isfinite(t)
+        if bool(bad.any()):
+            raise ValueError(
+                f"{source}: tensor {name} holds {int(bad.sum())} non-finite value(s) (NaN/inf); "
+                "the checkpoint is damaged or its training diverged"
+            )
+        big = float(t.abs().max())
+        if big > max_abs:
+            raise ValueError(
+                f"{source}: tensor {name} holds a value of magnitude {big:.3g}, beyond the "
+                f"plausible bound {max_abs:g} for trained weights (damaged or diverged checkpoint)"
+            )
 
 
 def load_state_into(

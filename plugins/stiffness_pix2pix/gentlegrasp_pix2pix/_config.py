@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from gentlegrasp.config import StrictModel
 
@@ -26,6 +26,10 @@ __all__ = [
 #: Input modality -> number of generator input channels (output is always 1 channel).
 INPUT_CHANNELS: dict[str, int] = {"depth": 1, "rgb": 3, "rgbd": 4}
 
+#: Every option model here refuses NaN and +-inf for float options (``lambda_L1: inf`` would
+#: otherwise pass ``ge=0`` and make every weight non-finite after one step).
+_FINITE = ConfigDict(allow_inf_nan=False)
+
 
 class PreprocessOptions(StrictModel):
     """Depth preprocessing (paper §5), applied identically in training and inference.
@@ -35,6 +39,8 @@ class PreprocessOptions(StrictModel):
     (``contrast``); without contrast emphasis the depth is mapped linearly with
     ``(depth_far - d) / (depth_far - depth_near)`` and clipped.
     """
+
+    model_config = _FINITE
 
     inpaint: bool = True
     inpaint_iterations: int = Field(default=100, ge=1, le=10000)
@@ -65,6 +71,8 @@ class ModelConfig(StrictModel):
     ``size`` is the square working resolution (frames are resized to it and the prediction
     resized back); it must be a multiple of ``2 ** num_downs``.
     """
+
+    model_config = _FINITE
 
     preset: str | None = None
     input: Literal["depth", "rgb", "rgbd"] = "depth"
@@ -169,6 +177,8 @@ class AugmentConfig(StrictModel):
     percentile stretch). ``rgb_jitter``: brightness/contrast jitter of RGB inputs.
     """
 
+    model_config = _FINITE
+
     enabled: bool = True
     hflip: bool = True
     vflip: bool = True
@@ -183,6 +193,8 @@ class AugmentConfig(StrictModel):
 
 class TrainConfig(StrictModel):
     """Everything about a training run (stored in the run's checkpoints)."""
+
+    model_config = _FINITE
 
     model: ModelConfig = Field(default_factory=ModelConfig)
     gan_mode: Literal["vanilla", "lsgan"] = "vanilla"

@@ -18,6 +18,7 @@ from ._config import AugmentConfig, ModelConfig, PreprocessOptions
 
 __all__ = [
     "StiffnessDataset",
+    "histogram_median",
     "build_input",
     "depth_to_unit",
     "resize_plane",
@@ -197,6 +198,38 @@ class StiffnessDataset:
     def __len__(self) -> int:
         return len(self.dirs)
 
+    def fingerprint(self) -> str:
+        """SHA-256 (hex) identifying the data this dataset yields, without reading images:
+        ``dataset.json``'s bytes (generator, split, seed, scene count, ...), then per used
+        sample its folder name and the byte sizes of its target, depth and RGB files. A
+        re-generated dataset of the same size but another seed or content differs; copying
+        or moving the folder does not change it."""
+        import hashlib
+
+        h = hashlib.sha256()
+        h.update((self.root / "dataset.json").read_bytes())
+        files = ["stiffness.png"]
+        if self.uses_depth:
+            files.append(self.depth_file)
+        if self.uses_rgb:
+            files.append("rgb.png")
+        for d in self.dirs:
+            h.update(d.name.encode())
+            for f in files:
+                p = d / f
+                h.update(f"{f}={p.stat().st_size if p.is_file() else -1};".encode())
+        return h.hexdigest()
+
+    def item_stiffness_histogram(self) -> np.ndarray:
+        """(256,) int64 counts of ``stiffness.png`` values over every item pixel (value > 0)
+        of every used sample, at the native resolution."""
+        hist = np.zeros(256, np.int64)
+        for i in range(len(self)):
+            t = self._raw[i].target if i in self._raw else self.read_target(i)
+            hist += np.bincount(t.ravel(), minlength=256)
+        hist[0] = 0
+        return hist
+
     @property
     def uses_depth(self) -> bool:
         return self.cfg.input in ("depth", "rgbd")
@@ -295,6 +328,19 @@ class StiffnessDataset:
         if aug.rot90 and k_rot:
             x, y = np.rot90(x, k_rot, axes=(1, 2)), np.rot90(y, k_rot, axes=(1, 2))
         return np.ascontiguousarray(x, dtype=np.float32), np.ascontiguousarray(y, dtype=np.float32)
+
+
+def histogram_median(hist: np.ndarray) -> float | None:
+    """Median of the values ``0..len(hist)-1`` counted by ``hist`` (``np.median`` semantics:
+    the mean of the two middle values for an even count); None when ``hist`` is all zeros."""
+    hist = np.asarray(hist, dtype=np.int64)
+    n = int(hist.sum())
+    if n == 0:
+        return None
+    cum = np.cumsum(hist)
+    lo = int(np.searchsorted(cum, (n - 1) // 2 + 1))  # value at 0-based position (n-1)//2
+    hi = int(np.searchsorted(cum, n // 2 + 1))  # value at position n//2
+    return 0.5 * (lo + hi)
 
 
 def _hole_mask(shape: tuple[int, int], params: np.ndarray, radius: float) -> np.ndarray:

@@ -97,6 +97,9 @@ class Pix2StiffnessEstimator:
 
         Returns:
             (N, S, S) float32 stiffness in [0, 1] (tanh output mapped by (y + 1) / 2).
+
+        Raises:
+            ValueError: on a wrong shape, a non-finite input, or a non-finite network output.
         """
         torch = self._torch
         cfg = self.model_config
@@ -114,6 +117,11 @@ class Pix2StiffnessEstimator:
             for s in range(0, len(x), self.config.batch_size):
                 xb = torch.from_numpy(x[s : s + self.config.batch_size]).to(self.device) * 2 - 1
                 yb = self.G(xb)[:, 0].float().cpu().numpy()
+                if not np.all(np.isfinite(yb)):
+                    raise ValueError(
+                        f"{self.checkpoint_path}: the generator produced NaN/inf stiffness "
+                        "(damaged or diverged weights)"
+                    )
                 outs.append(np.clip((yb + 1.0) * 0.5, 0.0, 1.0))
         return np.concatenate(outs, axis=0).astype(np.float32)
 

@@ -4,7 +4,9 @@ Run folder layout::
 
     RUN/config.json                 the TrainConfig (what was asked for)
     RUN/loss_log.csv                one row per step: epoch, iter, step, lr, G_GAN, G_L1, D_real, D_fake, sec
-    RUN/samples/epoch_NNN.png       rows of input | prediction | ground truth
+    RUN/samples/epoch_NNN.png       rows of input | estimate | ground truth (per epoch)
+    RUN/loss.png                    loss curves (per step and per-epoch means), every epoch
+    RUN/index.html                  the loss curves and every epoch's sample sheet, newest first
     RUN/checkpoints/last.safetensors (+ .json)  full training state for --resume
     RUN/model.safetensors (+ .json) generator only: what the estimator and evaluate load
     RUN/tensorboard/                only when tensorboard is importable
@@ -44,10 +46,57 @@ from ._config import RESUMABLE_CHANGES, TrainConfig
 from ._data import StiffnessDataset
 from ._networks import GANLoss, define_D, define_G
 
-__all__ = ["TrainResult", "config_differences", "lr_factor", "resolve_device", "train"]
+__all__ = [
+    "NonFiniteLossError",
+    "TrainResult",
+    "config_differences",
+    "format_duration",
+    "lr_factor",
+    "resolve_device",
+    "train",
+]
 
 LOG_FIELDS = ["epoch", "iter", "step", "lr", "G_GAN", "G_L1", "D_real", "D_fake", "sec"]
 LOSS_NAMES = ["G_GAN", "G_L1", "D_real", "D_fake"]
+
+
+class NonFiniteLossError(ValueError):
+    """A loss became NaN or inf; training stopped before that update was applied."""
+
+
+def format_duration(seconds: float) -> str:
+    """``3 h 05 min`` / ``12 min 30 s`` / ``45 s``."""
+    s = int(round(seconds))
+    if s >= 3600:
+        return f"{s // 3600} h {(s % 3600) // 60:02d} min"
+    if s >= 60:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s} s"
+
+
+def _check_losses(losses: dict[str, torch.Tensor], *, step: int, epoch: int, it: int) -> None:
+    bad = {k: float(v.detach()) for k, v in losses.items() if not bool(torch.isfinite(v).all())}
+    if bad:
+        what = ", ".join(f"{k} = {v}" for k, v in bad.items())
+        raise NonFiniteLossError(
+            f"training stopped at step {step} (epoch {epoch}, iteration {it}): loss {what} is "
+            "not finite, so this update was not applied; lower --lr / --lambda-L1 or check the "
+            "data"
+        )
+
+
+def _saved_train_state(ck: Any, path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(train, state)`` of a training-state checkpoint, checked for shape (readable errors)."""
+    train_info, st = ck.info.get("train"), ck.info.get("state")
+    if not isinstance(train_info, dict) or not isinstance(train_info.get("model"), dict):
+        raise ValueError(f"{path}: corrupt training state: 'info.train' is not a training config")
+    need = {"epoch": int, "batch": int, "step": int, "n_samples": int, "rng": dict}
+    if not isinstance(st, dict) or any(not isinstance(st.get(k), t) for k, t in need.items()):
+        raise ValueError(
+            f"{path}: corrupt training state: 'info.state' needs integer epoch, batch, step, "
+            "n_samples and an rng object"
+        )
+    return train_info, st
 
 
 @dataclass
@@ -203,6 +252,7 @@ def train(
     verbose: bool = True,
     export_dtype: str = "float32",
     on_step: Callable[[int, dict[str, float]], None] | None = None,
+    console: Any | None = None,
 ) -> TrainResult:
     """Train pix2stiffness on a dataset folder; write the run into ``out``.
 
@@ -219,10 +269,18 @@ def train(
         export_dtype: dtype of the generator weights in ``model.safetensors`` (float32 or
             float16; loading casts back to float32).
         on_step: called as ``on_step(global_step, losses)`` after every step (tests use it).
+        console: a ``rich.console.Console`` for messages and the progress bar (default: a
+            new one on stderr when ``verbose``).
 
     Returns:
         :class:`TrainResult`. Ctrl-C / SIGTERM finish the current step, save a checkpoint and
         return with ``interrupted=True``.
+
+    Raises:
+        NonFiniteLossError: a loss became NaN/inf; the update was not applied and the last
+            checkpoint (end of the previous epoch or ``save_every_steps``) is left as it was.
+        ValueError: bad data, configuration, or a checkpoint that does not fit (``--resume``
+            on another dataset: its fingerprint, see :meth:`StiffnessDataset.fingerprint`).
     """
     from gentlegrasp.io import atomic_write_text, write_png
 
@@ -244,7 +302,13 @@ def train(
 
     from rich.console import Console
 
-    console = Console(stderr=True) if verbose else None
+    from ._data import histogram_median
+    from ._report import write_run_report
+
+    if console is None and verbose:
+        console = Console(stderr=True)
+    if not verbose:
+        console = None
 
     mcfg = config.model
     ds = StiffnessDataset(
@@ -253,6 +317,7 @@ def train(
     n = len(ds)
     bs = config.batch_size
     n_batches = math.ceil(n / bs)
+    fingerprint = ds.fingerprint()
 
     # --- networks (initialised from the seed), losses, optimisers
     torch.manual_seed(config.seed)
@@ -268,20 +333,27 @@ def train(
     epoch, batch_i, step = 0, 0, 0
     if resume and state_path.exists():
         ck = load_checkpoint(state_path, kinds=("train_state",))
+        train_info, st = _saved_train_state(ck, state_path)
         try:
-            saved_cfg = TrainConfig.model_validate(ck.info["train"])
-        except (KeyError, ValueError) as e:
+            saved_cfg = TrainConfig.model_validate(train_info)
+        except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"{state_path}: invalid training config in checkpoint: {e}") from None
         diffs = config_differences(saved_cfg, config)
         if diffs:
             raise ValueError(
                 f"{state_path}: cannot resume with a different configuration: " + "; ".join(diffs)
             )
-        st = ck.info["state"]
         if st["n_samples"] != n:
             raise ValueError(
                 f"{state_path}: the run was trained on {st['n_samples']} samples, {data} gives {n}; "
                 "resume on the same data"
+            )
+        saved_fp = st.get("data_fingerprint")
+        if saved_fp is not None and saved_fp != fingerprint:
+            raise ValueError(
+                f"{state_path}: the run was trained on other data ({st.get('data')}, fingerprint "
+                f"{str(saved_fp)[:12]}), {data} has fingerprint {fingerprint[:12]} (dataset.json "
+                "or sample files differ); resume on the same data"
             )
         load_state_into(G, ck.group("G"), source=state_path, what="generator")
         load_state_into(D, ck.group("D"), source=state_path, what="discriminator")
@@ -304,6 +376,7 @@ def train(
     elif resume and console:
         console.print(f"no checkpoint in {ckpt_dir}; starting a new run")
 
+    created_out = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(
         out / "config.json", json.dumps(config.model_dump(mode="json"), indent=1) + "\n"
@@ -337,10 +410,13 @@ def train(
                 "step": step,
                 "n_samples": n,
                 "data": str(Path(data).resolve()),
+                "data_fingerprint": fingerprint,
                 "rng": _rng_info(),
             },
         }
         save_checkpoint(state_path, tensors, info, kind="train_state")
+
+    item_median_u8 = histogram_median(ds.item_stiffness_histogram())
 
     def save_model() -> None:
         dt = torch.float16 if export_dtype == "float16" else torch.float32
@@ -354,6 +430,10 @@ def train(
                 "step": step,
                 "n_samples": n,
                 "data": str(Path(data).resolve()),
+                "data_fingerprint": fingerprint,
+                "item_stiffness_median": (
+                    None if item_median_u8 is None else round(item_median_u8 / 255.0, 6)
+                ),
                 "dataset_meta": {
                     k: ds.meta.get(k)
                     for k in ("backend", "split", "mode", "size", "scenes", "seed")
@@ -388,20 +468,33 @@ def train(
 
         prog = Progress(
             TextColumn("[bold]train[/] {task.description}"),
-            BarColumn(),
+            BarColumn(bar_width=12 if console.width <= 100 else 30),
             MofNCompleteColumn(),
             TimeElapsedColumn(),
+            TextColumn("eta"),
             TimeRemainingColumn(),
+            TextColumn("{task.fields[loss]}"),
             console=console,
             transient=False,
+            expand=False,
         )
         prog.start()
-        task = prog.add_task("", total=total_steps, completed=step)
+        task = prog.add_task(
+            f"ep {epoch + 1}/{config.total_epochs}", total=total_steps, completed=step, loss=""
+        )
+    if console is not None:
+        console.print(
+            f"training {n} samples x {config.total_epochs} epochs at batch {bs} = {total_steps} "
+            f"steps on {dev.type} ({total_steps - step} to go)"
+        )
+    eta_at = step + 3  # estimate the time from steps 2..3 of this call (step 1 warms up)
+    t_eta: float | None = None
 
     interrupted = False
     last: dict[str, float] = {}
     G.train()
     D.train()
+    failed: BaseException | None = None
     try:
         with _StopFlag(console) as stop:
             while epoch < config.total_epochs:
@@ -426,12 +519,14 @@ def train(
                     real_B = torch.from_numpy(np.stack(ys)).to(dev) * 2 - 1
 
                     fake_B = G(real_A)
+                    where = {"step": step + 1, "epoch": epoch + 1, "it": batch_i + 1}
                     # D: real pairs -> 1, generated pairs -> 0
                     for p in D.parameters():
                         p.requires_grad_(True)
                     opt_D.zero_grad(set_to_none=True)
                     loss_D_fake = criterion_gan(D(torch.cat([real_A, fake_B.detach()], 1)), False)
                     loss_D_real = criterion_gan(D(torch.cat([real_A, real_B], 1)), True)
+                    _check_losses({"D_fake": loss_D_fake, "D_real": loss_D_real}, **where)
                     ((loss_D_fake + loss_D_real) * 0.5).backward()
                     opt_D.step()
                     # G: fool D + lambda * L1
@@ -440,6 +535,7 @@ def train(
                     opt_G.zero_grad(set_to_none=True)
                     loss_G_GAN = criterion_gan(D(torch.cat([real_A, fake_B], 1)), True)
                     loss_G_L1 = criterion_l1(fake_B, real_B) * config.lambda_L1
+                    _check_losses({"G_GAN": loss_G_GAN, "G_L1": loss_G_L1}, **where)
                     (loss_G_GAN + loss_G_L1).backward()
                     opt_G.step()
 
@@ -467,8 +563,17 @@ def train(
                         prog.update(
                             task,
                             completed=step,
-                            description=f"epoch {epoch + 1}/{config.total_epochs} "
-                            + " ".join(f"{k} {last[k]:.3f}" for k in LOSS_NAMES),
+                            description=f"ep {epoch + 1}/{config.total_epochs}",
+                            loss=f"L1 {last['G_L1']:.3g}",
+                        )
+                    if console is not None and step == eta_at - 2:
+                        t_eta = time.perf_counter()
+                    if console is not None and step == eta_at and t_eta is not None:
+                        per_step = (time.perf_counter() - t_eta) / 2
+                        console.print(
+                            f"about {per_step * 1000:.0f} ms/step: estimated "
+                            f"{format_duration(per_step * (total_steps - step))} for the "
+                            f"remaining {total_steps - step} steps"
                         )
                     if on_step is not None:
                         on_step(step, dict(last))
@@ -492,6 +597,8 @@ def train(
                 img = _sample_png(G, ds, config.sample_images, dev)
                 if img is not None:
                     write_png(out / "samples" / f"epoch_{epoch:03d}.png", img)
+                log_file.flush()
+                write_run_report(out, title=f"pix2stiffness {out.name}", console=console)
                 if console is not None and epoch_count:
                     means = " ".join(f"{k} {epoch_sums[k] / epoch_count:.4f}" for k in LOSS_NAMES)
                     console.print(
@@ -501,12 +608,25 @@ def train(
                 if stop.requested:
                     interrupted = epoch < config.total_epochs
                     break
+    except NonFiniteLossError as e:
+        failed = e
     finally:
         if prog is not None:
             prog.stop()
         log_file.close()
         if tb is not None:
             tb.close()
+    if failed is not None:
+        if created_out and not state_path.exists():
+            import shutil
+
+            shutil.rmtree(out, ignore_errors=True)  # this call made it; nothing worth keeping
+            raise NonFiniteLossError(f"{failed} (removed the new run folder {out})") from None
+        raise NonFiniteLossError(
+            f"{failed}; the last checkpoint {state_path} is left as it was"
+            if state_path.exists()
+            else str(failed)
+        ) from None
     if not model_path.exists() and step > 0:
         save_model()
     result = TrainResult(
