@@ -8,7 +8,8 @@ Public API (torch is imported only when a torch-backed name is first used)::
         UnetGenerator, UnetSkipConnectionBlock, NLayerDiscriminator, GANLoss, init_weights,
         define_G, define_D, get_norm_layer,
         train, TrainResult, evaluate_checkpoint,
-        rmse_255, mssim_regions, ssim_gaussian, region_ssim,
+        rmse_255, mssim_regions, ssim_gaussian, region_ssim, rmse_items, ssim_items,
+        ssim_gaussian_map, evaluate_baselines, item_median_from_data, bootstrap_pooled_rmse,
         load_checkpoint, save_checkpoint, StiffnessDataset, build_input, depth_to_unit,
     )
 """
@@ -48,6 +49,12 @@ _LAZY = {
     "mssim_regions": "_metrics",
     "ssim_gaussian": "_metrics",
     "region_ssim": "_metrics",
+    "rmse_items": "_metrics",
+    "ssim_items": "_metrics",
+    "ssim_gaussian_map": "_metrics",
+    "evaluate_baselines": "_evaluate",
+    "item_median_from_data": "_evaluate",
+    "bootstrap_pooled_rmse": "_evaluate",
     "load_checkpoint": "_checkpoint",
     "save_checkpoint": "_checkpoint",
     "Checkpoint": "_checkpoint",

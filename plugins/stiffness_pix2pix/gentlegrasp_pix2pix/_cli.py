@@ -15,6 +15,50 @@ from ._config import PRESETS
 
 DEFAULT_PRESET = "cpu"
 
+#: What ``gentlegrasp train`` uses where neither the options nor a --config file say
+#: otherwise (the reference's 200 epochs at batch 1 take hours on a CPU; this is 20 epochs at
+#: batch 4: with the cpu preset about 18 ms/sample on 2 cores, so 1,000 scenes take ~6 min).
+CLI_TRAIN_DEFAULTS: dict[str, Any] = {"n_epochs": 10, "n_epochs_decay": 10, "batch_size": 4}
+
+
+def _number(
+    kind: type,
+    *,
+    lo: float | None = None,
+    lo_open: bool = False,
+) -> Any:
+    """A click callback parsing an int / finite float option; a bad value is a one-line
+    :class:`UserError` (``--lr: expected a finite number > 0, got 'nan'``), exit status 2."""
+
+    def callback(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+        if value is None:
+            return None
+        name = param.opts[0] if param.opts else str(param.name)
+        what = "an integer" if kind is int else "a finite number"
+        if lo is not None:
+            what += f" {'>' if lo_open else '>='} {lo:g}"
+        try:
+            v = kind(value)
+        except (TypeError, ValueError):
+            raise UserError(f"{name}: expected {what}, got {value!r}") from None
+        if kind is float and not math.isfinite(v):
+            raise UserError(f"{name}: expected {what}, got {value!r}")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise UserError(f"{name}: expected {what}, got {value!r}")
+        return v
+
+    return callback
+
+
+def _int_opt(*decls: str, lo: int | None = None, **kw: Any) -> Any:
+    return click.option(*decls, type=str, metavar="N", callback=_number(int, lo=lo), **kw)
+
+
+def _float_opt(*decls: str, lo: float | None = None, lo_open: bool = False, **kw: Any) -> Any:
+    return click.option(
+        *decls, type=str, metavar="X", callback=_number(float, lo=lo, lo_open=lo_open), **kw
+    )
+
 
 def _user_errors(fn: Any) -> Any:
     import functools
@@ -74,7 +118,7 @@ def build_train_config(
         name = preset or (file_cfg.get("model") or {}).get("preset") or DEFAULT_PRESET
         if name not in PRESETS:
             raise UserError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-        values = {"model": {**PRESETS[name], "preset": name}}
+        values = {"model": {**PRESETS[name], "preset": name}, **CLI_TRAIN_DEFAULTS}
     values = _deep_update(values, file_cfg)
     if preset is not None and saved is None:
         values["model"]["preset"] = preset
@@ -120,44 +164,35 @@ def build_train_config(
     type=click.Path(path_type=Path),
     help="YAML/JSON file of TrainConfig options",
 )
-@click.option(
+@_int_opt(
     "--epochs",
-    type=click.IntRange(min=1),
-    help="total epochs: half at lr, half decaying (sets n_epochs/n_epochs_decay)",
+    lo=1,
+    help="total epochs: half at lr, half decaying (sets n_epochs/n_epochs_decay) [20]",
 )
-@click.option("--n-epochs", type=click.IntRange(min=0), help="epochs at the initial learning rate")
-@click.option("--n-epochs-decay", type=click.IntRange(min=0), help="epochs of linear decay to 0")
-@click.option(
-    "--size",
-    type=click.IntRange(min=32),
-    help="square working resolution (multiple of 2**num_downs)",
-)
-@click.option("--batch-size", type=click.IntRange(min=1))
-@click.option("--seed", type=int)
-@click.option("--max-samples", type=click.IntRange(min=1), help="use only the first N samples")
-@click.option("--ngf", type=click.IntRange(min=1))
-@click.option("--ndf", type=click.IntRange(min=1))
-@click.option("--num-downs", type=click.IntRange(min=5))
-@click.option("--n-layers-D", "n_layers_D", type=click.IntRange(min=1))
+@_int_opt("--n-epochs", lo=0, help="epochs at the initial learning rate")
+@_int_opt("--n-epochs-decay", lo=0, help="epochs of linear decay to 0")
+@_int_opt("--size", lo=32, help="square working resolution (multiple of 2**num_downs)")
+@_int_opt("--batch-size", lo=1, help="[4]")
+@_int_opt("--seed")
+@_int_opt("--max-samples", lo=1, help="use only the first N samples")
+@_int_opt("--ngf", lo=1)
+@_int_opt("--ndf", lo=1)
+@_int_opt("--num-downs", lo=5)
+@_int_opt("--n-layers-D", "n_layers_D", lo=1)
 @click.option("--norm", type=click.Choice(["batch", "instance", "none"]))
 @click.option("--dropout/--no-dropout", "use_dropout", default=None)
 @click.option("--gan-mode", type=click.Choice(["vanilla", "lsgan"]))
-@click.option("--lambda-L1", "lambda_L1", type=float)
-@click.option("--lr", type=float)
-@click.option("--beta1", type=float)
+@_float_opt("--lambda-L1", "lambda_L1", lo=0, help="weight of the L1 term [100]")
+@_float_opt("--lr", lo=0, lo_open=True, help="Adam learning rate [2e-4]")
+@_float_opt("--beta1", lo=0, help="Adam beta1, below 1 [0.5]")
 @click.option("--depth-source", type=click.Choice(["auto", "noisy", "ideal"]))
 @click.option("--augment/--no-augment", default=None, help="training augmentation [on]")
-@click.option(
-    "--save-every",
-    "save_every_steps",
-    type=click.IntRange(min=1),
-    help="also checkpoint every N steps",
-)
+@_int_opt("--save-every", "save_every_steps", lo=1, help="also checkpoint every N steps")
 @click.option("--resume", is_flag=True, help="continue the run in --out from its last checkpoint")
 @click.option(
     "--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True
 )
-@click.option("--threads", type=click.IntRange(min=1), help="torch CPU threads")
+@_int_opt("--threads", lo=1, help="torch CPU threads")
 @click.option(
     "--export-dtype",
     type=click.Choice(["float32", "float16"]),
@@ -205,6 +240,8 @@ def train_cmd(
     RUN/checkpoints/last.safetensors (full state for --resume), RUN/loss_log.csv and
     RUN/samples/. Ctrl-C saves a checkpoint; run the same command with --resume to continue.
     Options given on the command line override the --config file, which overrides the preset.
+    Without either, 20 epochs (10 at lr, 10 decaying) at batch 4; the plan and an estimate of
+    the time are printed once the first steps are timed.
     """
     from ._checkpoint import load_checkpoint
     from ._train import train
@@ -250,8 +287,15 @@ def train_cmd(
         train_opts["augment"] = {"enabled": augment}
     saved = None
     state = out / "checkpoints" / "last.safetensors"
+    if not Path(data).is_dir():
+        raise UserError(
+            f"--data {data}: dataset folder not found; make one with "
+            f"`gentlegrasp generate --backend pybullet --scenes 1000 --out {data}`"
+        )
     if resume and state.exists():
-        saved = load_checkpoint(state, kinds=("train_state",)).info["train"]
+        from ._train import _saved_train_state
+
+        saved, _ = _saved_train_state(load_checkpoint(state, kinds=("train_state",)), state)
         if preset is not None and preset != saved["model"].get("preset"):
             raise UserError(
                 f"{state}: the run used preset {saved['model'].get('preset')!r}, not {preset!r}"
@@ -282,7 +326,7 @@ def evaluate_group() -> None:
     """Evaluate components against ground truth."""
 
 
-@evaluate_group.command("stiffness")
+@click.command("stiffness")
 @click.option(
     "--data",
     required=True,
@@ -297,6 +341,12 @@ def evaluate_group() -> None:
     help="model .safetensors or run folder; repeat to compare (e.g. RGB vs depth) [shipped default]",
 )
 @click.option(
+    "--train-data",
+    type=click.Path(path_type=Path),
+    help="training dataset folder: its median item stiffness is the constant baseline "
+    "[the median recorded in the checkpoint]",
+)
+@click.option(
     "--out",
     type=click.Path(path_type=Path),
     default=Path("out/evaluate_stiffness"),
@@ -305,14 +355,15 @@ def evaluate_group() -> None:
 @click.option(
     "--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True
 )
-@click.option("--batch-size", type=click.IntRange(min=1), default=8, show_default=True)
-@click.option("--max-samples", type=click.IntRange(min=1))
+@_int_opt("--batch-size", lo=1, default="8", show_default=True)
+@_int_opt("--max-samples", lo=1)
 @click.option("--depth-source", type=click.Choice(["auto", "noisy", "ideal"]), help="[as trained]")
-@click.option("--threads", type=click.IntRange(min=1), help="torch CPU threads")
+@_int_opt("--threads", lo=1, help="torch CPU threads")
 @_user_errors
 def evaluate_stiffness_cmd(
     data: Path,
     checkpoints: tuple[Path, ...],
+    train_data: Path | None,
     out: Path,
     device: str,
     batch_size: int,
@@ -320,11 +371,15 @@ def evaluate_stiffness_cmd(
     depth_source: str | None,
     threads: int | None,
 ) -> None:
-    """Table-1 metrics of a checkpoint: RMSE on 0-255, MSSIM over 100 regions, SSIM.
+    """Table-1 metrics of a checkpoint, item-pixel metrics and baselines on the same data.
 
     RMSE is eq. 11, MSSIM eq. 12 (10x10 evenly divided regions, SSIM from each region's global
-    statistics), SSIM the standard sliding-window one (Gaussian 11x11, sigma 1.5). Repeat
-    --checkpoint to compare runs (e.g. RGB vs depth). Writes OUT/stiffness_metrics.json.
+    statistics), SSIM the standard sliding-window one (Gaussian 11x11, sigma 1.5). "items"
+    columns use only ground-truth item pixels (stiffness > 0): RMSE over them (with a bootstrap
+    95 % interval over scenes) and the SSIM map averaged over them. Baseline rows: all zeros,
+    and the training set's median item stiffness painted on the true item mask (from
+    --train-data, else from the checkpoint's metadata). Repeat --checkpoint to compare runs.
+    Writes OUT/stiffness_metrics.json.
     """
     from rich.console import Console
     from rich.table import Table
@@ -332,66 +387,113 @@ def evaluate_stiffness_cmd(
     from gentlegrasp.io import atomic_write_text
 
     from ._estimator import DEFAULT_CHECKPOINT
-    from ._evaluate import PAPER_TABLE1, evaluate_checkpoint
+    from ._evaluate import (
+        PAPER_TABLE1,
+        check_data_folder,
+        evaluate_baselines,
+        evaluate_checkpoint,
+        item_median_from_data,
+    )
 
+    check_data_folder(data)  # missing: says how to make it (`generate --split unknown`)
+    if train_data is not None and not train_data.is_dir():
+        raise UserError(f"--train-data {train_data}: dataset folder not found")
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
     paths = list(checkpoints) or [DEFAULT_CHECKPOINT]
-    results = []
-    for ck in paths:
-        results.append(
-            evaluate_checkpoint(
-                data,
-                ck,
-                device=device,
-                batch_size=batch_size,
-                max_samples=max_samples,
-                depth_source=depth_source,
-                progress=True,
-            )
+    results = [
+        evaluate_checkpoint(
+            data,
+            ck,
+            device=device,
+            batch_size=batch_size,
+            max_samples=max_samples,
+            depth_source=depth_source,
+            progress=True,
         )
+        for ck in paths
+    ]
+    median, source = None, None
+    if train_data is not None:
+        median, source = item_median_from_data(train_data), f"median of --train-data {train_data}"
+    else:
+        for r in results:
+            if r["item_median"] is not None:
+                median = r["item_median"]
+                source = f"median recorded in {Path(r['checkpoint']).name}"
+                break
+    baselines = evaluate_baselines(data, item_median=median, max_samples=max_samples)
+
+    def f(v: float | None, spec: str) -> str:
+        return "-" if v is None else format(v, spec)
+
+    def ci(m: dict[str, Any]) -> str:
+        c = m.get("rmse_items_ci95")
+        return "" if not c else f" [{c[0]:.1f}, {c[1]:.1f}]"
+
     table = Table(
-        title=f"pix2stiffness on {data} ({results[0]['n']} images, split {results[0]['dataset_split']})"
+        title=f"pix2stiffness on {data} ({results[0]['n']} images, split "
+        f"{results[0]['dataset_split']}); items = ground-truth pixels with s > 0"
     )
     for col in (
-        "checkpoint",
+        "checkpoint / baseline",
         "input",
-        "RMSE (0-255)",
-        "MSSIM (N=100)",
-        "SSIM (11x11 Gauss)",
-        "RMSE items",
+        "RMSE",
+        "MSSIM",
+        "SSIM",
+        "RMSE items [95% CI]",
+        "MSSIM items",
     ):
-        table.add_column(col, justify="left" if col in ("checkpoint", "input") else "right")
+        table.add_column(
+            col, justify="left" if col in ("checkpoint / baseline", "input") else "right"
+        )
+
+    def row(name: str, inp: str, m: dict[str, Any], style: str = "") -> None:
+        cells = [
+            f(m.get("rmse"), ".2f"),
+            f(m.get("mssim"), ".4f"),
+            f(m.get("ssim"), ".4f"),
+            f(m.get("rmse_items"), ".2f") + ci(m),
+            f(m.get("mssim_items"), ".4f"),
+        ]
+        if style:
+            cells = [f"[{style}]{c}[/]" if c else c for c in cells]
+        table.add_row(name, inp, *cells)
+
     for r in results:
-        m = r["metrics"]
-        table.add_row(
-            "/".join(Path(r["checkpoint"]).parts[-2:]),
-            r["input"],
-            f"{m['rmse']:.2f}",
-            f"{m['mssim']:.4f}",
-            f"{m['ssim']:.4f}",
-            "-" if m["rmse_items"] is None else f"{m['rmse_items']:.2f}",
-        )
+        row("/".join(Path(r["checkpoint"]).parts[-2:]), r["input"], r["metrics"])
+    for b in baselines:
+        name = "baseline: all zeros"
+        if b["baseline"] == "median_on_items":
+            name = f"baseline: {b['value']:.3f} on true items"
+        row(name, "-", b["metrics"], style="cyan")
     for name, v in PAPER_TABLE1.items():
-        table.add_row(
-            "[dim]paper Table 1[/]",
-            f"[dim]{name}[/]",
-            f"[dim]{v['rmse']:.2f}[/]",
-            f"[dim]{v['mssim']:.4f}[/]",
-            "",
-            "",
-        )
+        row("[dim]paper Table 1[/]", f"[dim]{name}[/]", v, style="dim")
     console = Console()
     if not console.is_terminal:
-        console = Console(width=120)  # logs and pipes: do not squeeze the table to 80 columns
+        console = Console(width=130)  # logs and pipes: do not squeeze the table to 80 columns
     console.print(table)
+    if median is None:
+        click.echo(
+            "note: no training-set median item stiffness (the checkpoint predates recording it); "
+            "pass --train-data TRAIN_SPLIT for the constant-on-items baseline"
+        )
+    else:
+        click.echo(f"constant baseline {median:.3f} = {source}")
     out.mkdir(parents=True, exist_ok=True)
-    payload: Any = results[0] if len(results) == 1 else {"results": results}
+    payload = {
+        "results": results,
+        "baselines": baselines,
+        "item_median": {"value": median, "source": source},
+    }
     path = out / "stiffness_metrics.json"
     atomic_write_text(path, json.dumps(payload, indent=1) + "\n")
     click.echo(f"wrote {path}")
+
+
+evaluate_group.add_command(evaluate_stiffness_cmd)
 
 
 def register(cli: click.Group) -> None:

@@ -1,4 +1,14 @@
-"""Table-1 evaluation of a checkpoint on a dataset folder (paper §4.1)."""
+"""Table-1 evaluation of a checkpoint on a dataset folder (paper §4.1), with item-pixel
+metrics and baselines computed on the same data.
+
+Whole-image metrics reward a clean background: a constant painted on the true item mask
+scores nearly the model's whole-image MSSIM. The item-pixel columns (``rmse_items``,
+``mssim_items``) and the baseline rows (all zeros; the training set's median item stiffness
+painted on the true item mask) make a model's real skill visible.
+
+Item pixels are the ground-truth pixels with stiffness > 0 (``stiffness.png``: every item has
+a tone of at least 1/10, the background is 0).
+"""
 
 from __future__ import annotations
 
@@ -8,12 +18,110 @@ from typing import Any
 
 import numpy as np
 
-from ._metrics import mssim_regions, rmse_255, ssim_gaussian
+from ._metrics import mssim_regions, rmse_255, ssim_gaussian, ssim_items
 
-__all__ = ["PAPER_TABLE1", "evaluate_checkpoint"]
+__all__ = [
+    "PAPER_TABLE1",
+    "DEFINITIONS",
+    "bootstrap_pooled_rmse",
+    "check_data_folder",
+    "evaluate_baselines",
+    "evaluate_checkpoint",
+    "item_median_from_data",
+    "score_image",
+]
 
 #: Paper Table 1 (RMSE on 0-255, MSSIM over N = 100 regions).
 PAPER_TABLE1 = {"rgb": {"rmse": 47.68, "mssim": 0.7250}, "depth": {"rmse": 32.91, "mssim": 0.8552}}
+
+DEFINITIONS = {
+    "rmse": "eq. 11 on 0-255, mean over images",
+    "rmse_pooled": "eq. 11 on 0-255 over all pixels of all images",
+    "rmse_items": "eq. 11 on 0-255 over all ground-truth item pixels (s > 0) of all images",
+    "rmse_items_ci95": "2.5 and 97.5 percentiles of rmse_items over 2000 bootstrap resamples "
+    "of the images (scenes), seed 0",
+    "mssim": "eq. 12: mean SSIM of 10x10 = 100 evenly divided regions, global region statistics, "
+    "C1=(0.01*255)^2, C2=(0.03*255)^2, population variances; mean over images",
+    "ssim": "Wang et al. 2004 sliding-window SSIM: Gaussian 11x11, sigma 1.5, population covariance, "
+    "same C1/C2, mean over valid windows (= skimage gaussian_weights=True, use_sample_covariance=False); "
+    "mean over images",
+    "mssim_items": "the ssim map (same window and constants) averaged over the ground-truth item "
+    "pixels (s > 0) whose 11x11 window lies inside the image; mean over images with such pixels",
+}
+
+N_BOOT = 2000
+
+
+def score_image(gt: np.ndarray, pred: np.ndarray) -> dict[str, Any]:
+    """Per-image metrics of ``pred`` against ``gt`` ((H, W) float on 0-255); item pixels are
+    ``gt > 0``. ``sq_items`` / ``px_items`` (sum of squared item errors, item pixel count)
+    let :func:`bootstrap_pooled_rmse` pool over images."""
+    d2 = (gt - pred) ** 2
+    items = gt > 0
+    n_items = int(items.sum())
+    return {
+        "rmse": rmse_255(gt, pred),
+        "mssim": mssim_regions(gt, pred),
+        "ssim": ssim_gaussian(gt, pred),
+        "rmse_items": float(np.sqrt(d2[items].mean())) if n_items else None,
+        "mssim_items": ssim_items(gt, pred, items),
+        "sq": float(d2.sum()),
+        "px": int(d2.size),
+        "sq_items": float(d2[items].sum()),
+        "px_items": n_items,
+    }
+
+
+def bootstrap_pooled_rmse(
+    sq: np.ndarray, px: np.ndarray, *, n_boot: int = N_BOOT, seed: int = 0
+) -> tuple[float, float] | None:
+    """95 % percentile interval of ``sqrt(sum sq / sum px)`` over bootstrap resamples of the
+    images (each resample draws len(sq) images with replacement). None for fewer than 2
+    images or no item pixel."""
+    sq, px = np.asarray(sq, dtype=np.float64), np.asarray(px, dtype=np.float64)
+    if len(sq) < 2 or px.sum() == 0:
+        return None
+    idx = np.random.default_rng(seed).integers(0, len(sq), (n_boot, len(sq)))
+    den = px[idx].sum(axis=1)
+    vals = np.sqrt(sq[idx].sum(axis=1)[den > 0] / den[den > 0])
+    lo, hi = np.percentile(vals, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def _aggregate(per: list[dict[str, Any]]) -> dict[str, Any]:
+    sq = np.array([p["sq_items"] for p in per])
+    px = np.array([p["px_items"] for p in per])
+    items_ssim = [p["mssim_items"] for p in per if p["mssim_items"] is not None]
+    ci = bootstrap_pooled_rmse(sq, px)
+    return {
+        "rmse": float(np.mean([p["rmse"] for p in per])),
+        "rmse_pooled": float(np.sqrt(sum(p["sq"] for p in per) / sum(p["px"] for p in per))),
+        "rmse_items": float(np.sqrt(sq.sum() / px.sum())) if px.sum() else None,
+        "rmse_items_ci95": None if ci is None else list(ci),
+        "mssim": float(np.mean([p["mssim"] for p in per])),
+        "ssim": float(np.mean([p["ssim"] for p in per])),
+        "mssim_items": float(np.mean(items_ssim)) if items_ssim else None,
+    }
+
+
+def _public(p: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in p.items() if k not in ("sq", "px", "sq_items")}
+
+
+def check_data_folder(data: str | Path) -> None:
+    """A missing evaluation folder is an error that says how to make one."""
+    if not Path(data).is_dir():
+        raise ValueError(
+            f"{data}: dataset folder not found; make a test split with "
+            f"`gentlegrasp generate --backend pybullet --split unknown --scenes 200 --out {data}`"
+        )
+
+
+def _open_dataset(data: str | Path, cfg: Any, **kw: Any) -> Any:
+    from ._data import StiffnessDataset
+
+    check_data_folder(data)
+    return StiffnessDataset(data, cfg, **kw)
 
 
 def evaluate_checkpoint(
@@ -33,12 +141,12 @@ def evaluate_checkpoint(
     rounded). ``depth_source`` defaults to the one the checkpoint was trained with.
 
     Returns:
-        ``{"checkpoint", "data", "input", "n", "depth_source", "seconds", "metrics":
-        {"rmse", "rmse_pooled", "rmse_items", "mssim", "ssim"}, "per_sample": [...]}``;
-        ``rmse``/``mssim``/``ssim`` are means of the per-image values, ``rmse_pooled`` is eq. 11
-        over all pixels of all images, ``rmse_items`` over ground-truth item pixels (s > 0).
+        ``{"checkpoint", "data", "input", "n", "depth_source", "seconds", "item_median",
+        "metrics": {"rmse", "rmse_pooled", "rmse_items", "rmse_items_ci95", "mssim", "ssim",
+        "mssim_items"}, "per_sample": [...]}`` (see :data:`DEFINITIONS`); ``item_median`` is the
+        training set's median item stiffness in [0, 1] recorded in the checkpoint (or None).
     """
-    from ._data import StiffnessDataset, resize_plane
+    from ._data import resize_plane
     from ._estimator import Pix2StiffnessConfig, Pix2StiffnessEstimator
 
     t0 = time.perf_counter()
@@ -46,11 +154,13 @@ def evaluate_checkpoint(
         Pix2StiffnessConfig(checkpoint=str(checkpoint), device=device, batch_size=batch_size)
     )  # type: ignore[arg-type]
     cfg = est.model_config
-    trained = est.checkpoint_info.get("trained", {})
+    trained = est.checkpoint_info.get("trained")
+    trained = trained if isinstance(trained, dict) else {}
     src = depth_source or trained.get("depth_source") or "auto"
-    ds = StiffnessDataset(data, cfg, depth_source=src, max_samples=max_samples, cache=False)
+    if src not in ("auto", "noisy", "ideal"):
+        src = "auto"
+    ds = _open_dataset(data, cfg, depth_source=src, max_samples=max_samples, cache=False)
     per: list[dict[str, Any]] = []
-    sq_sum, px, sq_items, px_items = 0.0, 0, 0.0, 0
     prog = None
     if progress:
         from rich.progress import Progress
@@ -66,33 +176,13 @@ def evaluate_checkpoint(
             for i, yi in zip(idx, y, strict=True):
                 gt = ds.read_target(i).astype(np.float64)
                 pred = np.clip(resize_plane(yi, gt.shape), 0.0, 1.0).astype(np.float64) * 255.0
-                d2 = (gt - pred) ** 2
-                items = gt > 0
-                sq_sum += float(d2.sum())
-                px += d2.size
-                sq_items += float(d2[items].sum())
-                px_items += int(items.sum())
-                per.append(
-                    {
-                        "sample": ds.dirs[i].name,
-                        "rmse": rmse_255(gt, pred),
-                        "mssim": mssim_regions(gt, pred),
-                        "ssim": ssim_gaussian(gt, pred),
-                        "rmse_items": float(np.sqrt(d2[items].mean())) if items.any() else None,
-                    }
-                )
+                per.append({"sample": ds.dirs[i].name, **score_image(gt, pred)})
             if prog is not None:
                 prog.update(task, advance=len(idx))
     finally:
         if prog is not None:
             prog.stop()
-    metrics = {
-        "rmse": float(np.mean([p["rmse"] for p in per])),
-        "rmse_pooled": float(np.sqrt(sq_sum / px)),
-        "rmse_items": float(np.sqrt(sq_items / px_items)) if px_items else None,
-        "mssim": float(np.mean([p["mssim"] for p in per])),
-        "ssim": float(np.mean([p["ssim"] for p in per])),
-    }
+    median = trained.get("item_stiffness_median")
     return {
         "checkpoint": str(est.checkpoint_path),
         "data": str(Path(data)),
@@ -102,16 +192,53 @@ def evaluate_checkpoint(
         "n": len(per),
         "depth_source": ds.depth_source,
         "seconds": time.perf_counter() - t0,
-        "metrics": metrics,
-        "definitions": {
-            "rmse": "eq. 11 on 0-255, mean over images",
-            "rmse_pooled": "eq. 11 on 0-255 over all pixels of all images",
-            "rmse_items": "eq. 11 on 0-255 over ground-truth pixels with s > 0",
-            "mssim": "eq. 12: mean SSIM of 10x10 = 100 evenly divided regions, global region statistics, "
-            "C1=(0.01*255)^2, C2=(0.03*255)^2, population variances; mean over images",
-            "ssim": "Wang et al. 2004 sliding-window SSIM: Gaussian 11x11, sigma 1.5, population covariance, "
-            "same C1/C2, mean over valid windows (= skimage gaussian_weights=True, use_sample_covariance=False); "
-            "mean over images",
-        },
-        "per_sample": per,
+        "item_median": float(median) if isinstance(median, (int, float)) else None,
+        "metrics": _aggregate(per),
+        "definitions": DEFINITIONS,
+        "per_sample": [_public(p) for p in per],
     }
+
+
+def item_median_from_data(data: str | Path, *, max_samples: int | None = None) -> float:
+    """Median stiffness (in [0, 1]) over every item pixel (s > 0) of a dataset folder."""
+    from ._config import ModelConfig
+    from ._data import histogram_median
+
+    ds = _open_dataset(data, ModelConfig(), max_samples=max_samples, cache=False)
+    med = histogram_median(ds.item_stiffness_histogram())
+    if med is None:
+        raise ValueError(f"{data}: no item pixel (stiffness > 0) in any sample")
+    return med / 255.0
+
+
+def evaluate_baselines(
+    data: str | Path, *, item_median: float | None, max_samples: int | None = None
+) -> list[dict[str, Any]]:
+    """The same metrics for maps that need no model, on the same samples:
+
+    * ``zeros``: 0 everywhere;
+    * ``median_on_items`` (when ``item_median`` is given, in [0, 1]): ``255 * item_median`` on
+      the ground-truth item pixels (s > 0), 0 elsewhere — an oracle segmentation with no
+      stiffness skill.
+    """
+    from ._config import ModelConfig
+
+    ds = _open_dataset(data, ModelConfig(), max_samples=max_samples, cache=False)
+    names = ["zeros"] + ([] if item_median is None else ["median_on_items"])
+    per: dict[str, list[dict[str, Any]]] = {k: [] for k in names}
+    for i in range(len(ds)):
+        gt = ds.read_target(i).astype(np.float64)
+        for name in names:
+            pred = np.zeros_like(gt)
+            if name == "median_on_items":
+                pred[gt > 0] = 255.0 * float(item_median)  # type: ignore[arg-type]
+            per[name].append({"sample": ds.dirs[i].name, **score_image(gt, pred)})
+    return [
+        {
+            "baseline": name,
+            "value": None if name == "zeros" else float(item_median),  # type: ignore[arg-type]
+            "n": len(per[name]),
+            "metrics": _aggregate(per[name]),
+        }
+        for name in names
+    ]

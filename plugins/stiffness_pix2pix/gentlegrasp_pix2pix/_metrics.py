@@ -14,13 +14,27 @@
   covariance, same C1/C2, mean over the pixels whose window lies inside the image. Equal to
   ``skimage.metrics.structural_similarity(a, b, data_range=255, gaussian_weights=True,
   sigma=1.5, use_sample_covariance=False)``.
+* :func:`ssim_items` — "MSSIM inside item masks": the same sliding-window SSIM map, averaged
+  only over the item pixels (ground-truth mask) whose 11x11 window lies inside the image. It
+  is the window-centred SSIM at each item pixel, so edges of items count (the window there
+  straddles item and background) while the background's easy zeros do not. Equal to
+  ``S[r:-r, r:-r][mask[r:-r, r:-r]].mean()`` of skimage's ``full=True`` map (r = 5).
+* :func:`rmse_items` — eq. (11) restricted to the item pixels.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["region_ssim", "mssim_regions", "rmse_255", "ssim_gaussian"]
+__all__ = [
+    "mssim_regions",
+    "region_ssim",
+    "rmse_255",
+    "rmse_items",
+    "ssim_gaussian",
+    "ssim_gaussian_map",
+    "ssim_items",
+]
 
 K1, K2 = 0.01, 0.03
 
@@ -88,15 +102,17 @@ def _filter_valid(img: np.ndarray, k: np.ndarray) -> np.ndarray:
     return sum(k[j] * tmp[:, j : w - n + 1 + j] for j in range(n))
 
 
-def ssim_gaussian(
+def ssim_gaussian_map(
     gt: np.ndarray,
     pred: np.ndarray,
     *,
     data_range: float = 255.0,
     sigma: float = 1.5,
     truncate: float = 3.5,
-) -> float:
-    """Sliding-window SSIM (Gaussian 11x11, sigma 1.5) averaged over the valid window positions."""
+) -> np.ndarray:
+    """SSIM map (Gaussian window) at the window centres that lie ``r`` pixels or more inside
+    the image: (H - 2r, W - 2r) float64, r = int(truncate * sigma + 0.5) = 5; entry (i, j)
+    belongs to pixel (i + r, j + r)."""
     a, b = _pair(gt, pred)
     k = _gaussian_kernel(sigma, truncate)
     if min(a.shape) < len(k):
@@ -108,5 +124,47 @@ def ssim_gaussian(
     vx = _filter_valid(a * a, k) - mx * mx
     vy = _filter_valid(b * b, k) - my * my
     cxy = _filter_valid(a * b, k) - mx * my
-    s = ((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2))
-    return float(s.mean())
+    return ((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2))
+
+
+def ssim_gaussian(
+    gt: np.ndarray,
+    pred: np.ndarray,
+    *,
+    data_range: float = 255.0,
+    sigma: float = 1.5,
+    truncate: float = 3.5,
+) -> float:
+    """Sliding-window SSIM (Gaussian 11x11, sigma 1.5) averaged over the valid window positions."""
+    return float(
+        ssim_gaussian_map(gt, pred, data_range=data_range, sigma=sigma, truncate=truncate).mean()
+    )
+
+
+def ssim_items(
+    gt: np.ndarray,
+    pred: np.ndarray,
+    mask: np.ndarray,
+    *,
+    data_range: float = 255.0,
+    sigma: float = 1.5,
+    truncate: float = 3.5,
+) -> float | None:
+    """Mean of :func:`ssim_gaussian_map` over the item pixels ``mask`` ((H, W) bool) whose
+    window lies inside the image; None when there is no such pixel."""
+    s = ssim_gaussian_map(gt, pred, data_range=data_range, sigma=sigma, truncate=truncate)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != np.shape(gt):
+        raise ValueError(f"ssim_items: mask {mask.shape} differs from the images {np.shape(gt)}")
+    r = (mask.shape[0] - s.shape[0]) // 2
+    inner = mask[r : r + s.shape[0], r : r + s.shape[1]]
+    return float(s[inner].mean()) if inner.any() else None
+
+
+def rmse_items(gt: np.ndarray, pred: np.ndarray, mask: np.ndarray) -> float | None:
+    """Eq. (11) over the pixels of ``mask`` ((H, W) bool); None when the mask is empty."""
+    a, b = _pair(gt, pred)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != a.shape:
+        raise ValueError(f"rmse_items: mask {mask.shape} differs from the images {a.shape}")
+    return float(np.sqrt(np.mean((a[mask] - b[mask]) ** 2))) if mask.any() else None
