@@ -321,7 +321,9 @@ def test_registered_estimator_and_cli(dataset: Path, full_run: Path, tmp_path: P
     assert res.exit_code == 0, res.output
     assert "RMSE" in res.output and "MSSIM" in res.output
     payload = json.loads((ev / "stiffness_metrics.json").read_text())
-    assert len(payload["results"]) == 2 and [b["baseline"] for b in payload["baselines"]][0] == "zeros"
+    assert (
+        len(payload["results"]) == 2 and [b["baseline"] for b in payload["baselines"]][0] == "zeros"
+    )
     assert payload["results"][1]["metrics"]["rmse"] == pytest.approx(
         evaluate_checkpoint(dataset, full_run, device="cpu")["metrics"]["rmse"]
     )
