@@ -128,6 +128,12 @@ def build_train_config(
         # fit num_downs to an explicitly requested size (largest power of two dividing it)
         nd = int(m.get("num_downs", 8))
         fit = int(math.log2(m["size"] & -m["size"])) if m["size"] > 0 else nd
+        if fit < 5:
+            lo = m["size"] // 32 * 32
+            raise UserError(
+                f"--size {m['size']}: must be a multiple of 2**5 = 32 (the U-Net has at least "
+                f"5 levels), e.g. {max(lo, 32)} or {lo + 32}"
+            )
         if fit < nd:
             m["num_downs"] = fit
             click.echo(

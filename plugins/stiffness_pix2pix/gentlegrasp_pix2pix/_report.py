@@ -128,16 +128,20 @@ def _index_html(out: Path, title: str, means: list[dict[str, float]], has_plot: 
     return "\n".join(parts) + "\n"
 
 
-def write_run_report(out: Path, *, title: str = "", console: Any | None = None) -> None:
-    """Rewrite ``out/loss.png`` and ``out/index.html`` from ``out/loss_log.csv`` and
-    ``out/samples/``. A plotting failure is reported (when ``console``) and never stops
-    training."""
+def write_run_report(
+    out: Path, *, title: str = "", console: Any | None = None, plot: bool = True
+) -> None:
+    """Rewrite ``out/index.html`` (and with ``plot`` ``out/loss.png``) from
+    ``out/loss_log.csv`` and ``out/samples/``. A plotting failure is reported (when
+    ``console``) and never stops training."""
     from gentlegrasp.io import atomic_write_text
 
     out = Path(out)
     log = read_loss_log(out / "loss_log.csv")
     try:
-        has_plot = write_loss_plot(log, out / "loss.png", title=title)
+        has_plot = (out / "loss.png").is_file()
+        if plot:
+            has_plot = write_loss_plot(log, out / "loss.png", title=title) or has_plot
     except Exception as exc:  # noqa: BLE001 - a report must never end a training run
         has_plot = (out / "loss.png").is_file()
         if console is not None:

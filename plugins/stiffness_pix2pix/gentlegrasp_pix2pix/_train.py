@@ -5,7 +5,8 @@ Run folder layout::
     RUN/config.json                 the TrainConfig (what was asked for)
     RUN/loss_log.csv                one row per step: epoch, iter, step, lr, G_GAN, G_L1, D_real, D_fake, sec
     RUN/samples/epoch_NNN.png       rows of input | estimate | ground truth (per epoch)
-    RUN/loss.png                    loss curves (per step and per-epoch means), every epoch
+    RUN/loss.png                    loss curves (per step and per-epoch means), redrawn after
+                                    an epoch at most every 30 s and after the last one
     RUN/index.html                  the loss curves and every epoch's sample sheet, newest first
     RUN/checkpoints/last.safetensors (+ .json)  full training state for --resume
     RUN/model.safetensors (+ .json) generator only: what the estimator and evaluate load
@@ -58,6 +59,9 @@ __all__ = [
 
 LOG_FIELDS = ["epoch", "iter", "step", "lr", "G_GAN", "G_L1", "D_real", "D_fake", "sec"]
 LOSS_NAMES = ["G_GAN", "G_L1", "D_real", "D_fake"]
+#: loss.png is redrawn after an epoch only if this many seconds passed since the last drawing
+#: (drawing takes ~0.3 s), and always after the last epoch; index.html after every epoch.
+PLOT_INTERVAL_S = 30.0
 
 
 class NonFiniteLossError(ValueError):
@@ -487,6 +491,7 @@ def train(
             f"training {n} samples x {config.total_epochs} epochs at batch {bs} = {total_steps} "
             f"steps on {dev.type} ({total_steps - step} to go)"
         )
+    t_plot = time.perf_counter()
     eta_at = step + 3  # estimate the time from steps 2..3 of this call (step 1 warms up)
     t_eta: float | None = None
 
@@ -598,7 +603,11 @@ def train(
                 if img is not None:
                     write_png(out / "samples" / f"epoch_{epoch:03d}.png", img)
                 log_file.flush()
-                write_run_report(out, title=f"pix2stiffness {out.name}", console=console)
+                final = epoch >= config.total_epochs or stop.requested
+                plot = final or time.perf_counter() - t_plot >= PLOT_INTERVAL_S
+                write_run_report(out, title=f"pix2stiffness {out.name}", console=console, plot=plot)
+                if plot:
+                    t_plot = time.perf_counter()
                 if console is not None and epoch_count:
                     means = " ".join(f"{k} {epoch_sums[k] / epoch_count:.4f}" for k in LOSS_NAMES)
                     console.print(

@@ -1,0 +1,283 @@
+"""Hostile input to `gentlegrasp train` / `evaluate stiffness` and to checkpoint loading:
+every case exits with status 2 and one line starting with 'error:' (no traceback), and
+leaves nothing behind (no run / output folder, an existing run untouched)."""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import save as st_save
+from test_pix2pix_train import tiny_config, write_dataset
+
+import gentlegrasp
+import gentlegrasp_pix2pix
+from gentlegrasp.cli import main
+from gentlegrasp_pix2pix import (
+    Pix2StiffnessConfig,
+    Pix2StiffnessEstimator,
+    load_checkpoint,
+    train,
+)
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("hostile")
+    data = write_dataset(root / "data", n=3)
+    run = root / "run"
+    train(data, run, tiny_config(n_epochs=1, n_epochs_decay=0), device="cpu", progress=False)
+    empty = root / "empty"
+    empty.mkdir()
+    nosamples = root / "nosamples"
+    nosamples.mkdir()
+    (nosamples / "dataset.json").write_text(json.dumps({"format": "gentlegrasp.dataset/1"}))
+    return {"root": root, "data": data, "run": run, "empty": empty, "nosamples": nosamples}
+
+
+def _tree(p: Path) -> dict[str, tuple[int, int]]:
+    return {
+        str(f.relative_to(p)): (f.stat().st_size, f.stat().st_mtime_ns)
+        for f in p.rglob("*")
+        if f.is_file()
+    }
+
+
+def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    """The real console entry point in-process: (exit status, stderr + stdout)."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as ei:
+        main(args)
+    cap = capsys.readouterr()
+    code = ei.value.code if isinstance(ei.value.code, int) else 1
+    return code, cap.err + cap.out
+
+
+def assert_one_line_error(code: int, text: str, *needles: str) -> None:
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    assert code == 2, text
+    assert len(lines) == 1 and lines[0].startswith("error: "), text
+    assert "Traceback" not in text
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+
+
+TRAIN_BAD = [
+    (["--lr", "nan"], "--lr: expected a finite number > 0, got 'nan'"),
+    (["--lr", "inf"], "--lr: expected a finite number > 0"),
+    (["--lr", "-1e-4"], "--lr: expected a finite number > 0"),
+    (["--lr", "0"], "--lr"),
+    (["--lambda-L1", "inf"], "--lambda-L1: expected a finite number >= 0, got 'inf'"),
+    (["--lambda-L1", "-1"], "--lambda-L1"),
+    (["--beta1", "1.5"], "beta1"),
+    (["--epochs", "0"], "--epochs: expected an integer >= 1, got '0'"),
+    (["--epochs", "two"], "--epochs: expected an integer"),
+    (["--n-epochs", "0", "--n-epochs-decay", "0"], "n_epochs + n_epochs_decay"),
+    (["--batch-size", "0"], "--batch-size"),
+    (["--size", "48"], "--size 48: must be a multiple of 2**5 = 32"),
+]
+
+
+@pytest.mark.parametrize(("extra", "needle"), TRAIN_BAD, ids=[" ".join(a) for a, _ in TRAIN_BAD])
+def test_train_bad_numbers(
+    setup: dict[str, Path], capsys: pytest.CaptureFixture[str], extra: list[str], needle: str
+) -> None:
+    out = setup["root"] / "never"
+    code, text = run_cli(
+        ["train", "--data", str(setup["data"]), "--out", str(out), "--preset", "tiny", *extra],
+        capsys,
+    )
+    assert_one_line_error(code, text, needle)
+    assert not out.exists()
+
+
+def test_train_bad_data_folders(setup: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    out = setup["root"] / "never"
+    cases = [
+        (
+            setup["root"] / "missing",
+            "dataset folder not found; make one with `gentlegrasp generate",
+        ),
+        (setup["empty"], "dataset.json: missing"),
+        (setup["nosamples"], "no samples found"),
+    ]
+    for data, needle in cases:
+        code, text = run_cli(["train", "--data", str(data), "--out", str(out)], capsys)
+        assert_one_line_error(code, text, needle)
+        assert not out.exists()
+
+
+def test_resume_with_damaged_state_leaves_run_untouched(
+    setup: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(setup["run"], run)
+    state = run / "checkpoints" / "last.safetensors"
+    state.write_bytes(state.read_bytes()[:1000])  # truncated
+    before = _tree(run)
+    code, text = run_cli(
+        ["train", "--data", str(setup["data"]), "--out", str(run), "--resume", "--epochs", "3"],
+        capsys,
+    )
+    assert_one_line_error(code, text, "last.safetensors: not a readable safetensors checkpoint")
+    assert _tree(run) == before
+
+
+def _write_raw_checkpoint(path: Path, tensors: dict[str, torch.Tensor], info: str) -> Path:
+    """A safetensors file written without the code under test (safetensors' own writer)."""
+    meta = {"format": "gentlegrasp.pix2stiffness/1", "kind": "model", "info": info}
+    path.write_bytes(st_save(tensors, metadata=meta))
+    return path
+
+
+@pytest.fixture(scope="module")
+def bad_checkpoints(setup: dict[str, Path]) -> dict[str, tuple[Path, str]]:
+    root = setup["root"] / "bad"
+    root.mkdir()
+    good = setup["run"] / "model.safetensors"
+    ck = load_checkpoint(good)
+    info = json.dumps(ck.info)
+    g = {k: v.clone() for k, v in ck.tensors.items()}
+    key = "G.model.model.0.weight"
+
+    def with_value(v: float) -> dict[str, torch.Tensor]:
+        t = {k: v_.clone() for k, v_ in g.items()}
+        t[key].view(-1)[3] = v
+        return t
+
+    (root / "folder").mkdir()
+    trunc = root / "trunc.safetensors"
+    trunc.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    junk = root / "junk.safetensors"
+    junk.write_bytes(np.random.default_rng(0).bytes(4096))
+    pkl = root / "weights.pt"
+    pkl.write_bytes(pickle.dumps({"G.model.model.0.weight": [1.0, 2.0]}))
+    other = root / "other.safetensors"
+    other.write_bytes(st_save({"x": torch.zeros(2)}, metadata={"format": "someone/else"}))
+    return {
+        "folder": (root / "folder", "folder/model.safetensors: checkpoint not found"),
+        "missing": (root / "nope.safetensors", "nope.safetensors: checkpoint not found"),
+        "truncated": (trunc, "trunc.safetensors: not a readable safetensors checkpoint"),
+        "junk": (junk, "junk.safetensors: not a readable safetensors checkpoint"),
+        "pickle": (pkl, "weights.pt: not a readable safetensors checkpoint"),
+        "foreign": (other, "not a pix2stiffness checkpoint"),
+        "info_list": (
+            _write_raw_checkpoint(root / "info_list.safetensors", g, "[1, 2]"),
+            "'info' must be a JSON object, got list",
+        ),
+        "info_model_int": (
+            _write_raw_checkpoint(root / "info_model.safetensors", g, '{"model": 3}'),
+            "'info.model' must be a JSON object, got int",
+        ),
+        "info_not_json": (
+            _write_raw_checkpoint(root / "info_bad.safetensors", g, "{model"),
+            "corrupt checkpoint metadata",
+        ),
+        "nan": (
+            _write_raw_checkpoint(root / "nan.safetensors", with_value(float("nan")), info),
+            f"tensor {key} holds 1 non-finite value(s)",
+        ),
+        "inf": (
+            _write_raw_checkpoint(root / "inf.safetensors", with_value(float("inf")), info),
+            "non-finite",
+        ),
+        "huge": (
+            _write_raw_checkpoint(root / "huge.safetensors", with_value(1e30), info),
+            "magnitude 1e+30, beyond the plausible bound",
+        ),
+    }
+
+
+CASES = [
+    "folder",
+    "missing",
+    "truncated",
+    "junk",
+    "pickle",
+    "foreign",
+    "info_list",
+    "info_model_int",
+    "info_not_json",
+    "nan",
+    "inf",
+    "huge",
+]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_evaluate_bad_checkpoints(
+    setup: dict[str, Path],
+    bad_checkpoints: dict[str, tuple[Path, str]],
+    capsys: pytest.CaptureFixture[str],
+    case: str,
+) -> None:
+    path, needle = bad_checkpoints[case]
+    out = setup["root"] / "ev_never"
+    args = ["evaluate", "stiffness", "--data", str(setup["data"]), "--checkpoint", str(path)]
+    code, text = run_cli([*args, "--out", str(out), "--device", "cpu"], capsys)
+    assert_one_line_error(code, text, needle)
+    assert not out.exists()
+    # the Python API raises ValueError with the same message (the estimator factory too)
+    with pytest.raises(ValueError, match="checkpoint|metadata|tensor"):
+        Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(path), device="cpu"))
+
+
+def test_evaluate_bad_options_and_data(
+    setup: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = setup["root"] / "ev_never"
+    ck = str(setup["run"])
+    base = ["evaluate", "stiffness", "--checkpoint", ck, "--out", str(out), "--device", "cpu"]
+    missing = setup["root"] / "unknown_split"
+    cases = [
+        (["--data", str(missing)], "`gentlegrasp generate --backend pybullet --split unknown"),
+        (["--data", str(setup["empty"])], "dataset.json: missing"),
+        (["--data", str(setup["nosamples"])], "no samples found"),
+        (["--data", str(setup["data"]), "--batch-size", "0"], "--batch-size: expected an integer"),
+        (["--data", str(setup["data"]), "--max-samples", "x"], "--max-samples"),
+        (["--data", str(setup["data"]), "--train-data", str(missing)], "--train-data"),
+    ]
+    for extra, needle in cases:
+        code, text = run_cli([*base, *extra], capsys)
+        assert_one_line_error(code, text, needle)
+        assert not out.exists()
+
+
+def test_nonfinite_network_output_is_an_error(setup: dict[str, Path]) -> None:
+    est = Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(setup["run"]), device="cpu"))
+    x = np.zeros((1, 1, 32, 32), np.float32)
+    assert np.isfinite(est.predict(x)).all()
+    est.G = lambda t: torch.full((t.shape[0], 1, 32, 32), float("nan"))  # type: ignore[assignment]
+    with pytest.raises(ValueError, match="produced NaN/inf stiffness"):
+        est.predict(x)
+
+
+def test_real_process_prints_one_line(setup: dict[str, Path], tmp_path: Path) -> None:
+    """The console script itself (not CliRunner): one stderr line, status 2."""
+    roots = {Path(gentlegrasp.__file__).parents[1], Path(gentlegrasp_pix2pix.__file__).parents[1]}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
+    out = tmp_path / "never"
+    args = ["train", "--data", str(setup["data"]), "--out", str(out), "--lambda-L1", "inf"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "gentlegrasp.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "error: --lambda-L1: expected a finite number >= 0, got 'inf'"
+    ]
+    assert not out.exists()
