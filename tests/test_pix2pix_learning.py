@@ -150,3 +150,22 @@ def test_item_stiffness_median_recorded(tmp_path: Path) -> None:
     want = float(np.median(vals[vals > 0])) / 255
     got = load_checkpoint(out / "model.safetensors").info["trained"]["item_stiffness_median"]
     assert got == pytest.approx(want, abs=1e-6)
+
+
+def test_diverged_weights_are_never_saved(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A finite loss can still give an absurd update; the checkpoint writer refuses it."""
+    data = write_dataset(tmp_path / "data", n=2)
+    real = torch.optim.Adam
+
+    class Exploding(real):  # type: ignore[misc, valid-type]
+        def step(self, closure=None):  # type: ignore[no-untyped-def]
+            out = super().step(closure)
+            with torch.no_grad():
+                self.param_groups[0]["params"][0].view(-1)[0] = 1e30
+            return out
+
+    monkeypatch.setattr(train_mod.torch.optim, "Adam", Exploding)
+    out = tmp_path / "run"
+    with pytest.raises(train_mod.NonFiniteLossError, match=r"after step 1: .*magnitude 1e\+30"):
+        train(data, out, tiny_config(batch_size=2), device="cpu", progress=False)
+    assert not out.exists()

@@ -164,8 +164,10 @@ def load_checkpoint(
 def check_finite_tensors(
     tensors: dict[str, torch.Tensor], *, source: Path, max_abs: float = MAX_ABS_WEIGHT
 ) -> None:
-    """Refuse floating tensors holding NaN / inf or values beyond ``max_abs`` (a damaged or
-    diverged checkpoint would otherwise give NaN stiffness maps). RNG states are bytes, skipped."""
+    """Refuse floating tensors holding NaN / inf, and network tensors (``G.*``, ``D.*``:
+    weights and BatchNorm statistics) with values beyond ``max_abs`` (a damaged or diverged
+    checkpoint would otherwise give NaN stiffness maps). Optimizer moments may be large and
+    get only the finiteness check; RNG states are bytes, skipped."""
     for name, t in tensors.items():
         if not t.is_floating_point() or t.numel() == 0:
             continue
@@ -175,6 +177,8 @@ def check_finite_tensors(
                 f"{source}: tensor {name} holds {int(bad.sum())} non-finite value(s) (NaN/inf); "
                 "the checkpoint is damaged or its training diverged"
             )
+        if not name.startswith(("G.", "D.")):
+            continue
         big = float(t.abs().max())
         if big > max_abs:
             raise ValueError(

@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from ._checkpoint import (
+    check_finite_tensors,
     load_checkpoint,
     load_optimizer_tensors,
     load_state_into,
@@ -396,7 +397,20 @@ def train(
     except Exception:  # noqa: BLE001 - tensorboard is optional
         tb = None
 
+    def check_weights() -> None:
+        """Never write diverged weights: a finite loss can still give an inf or absurd update
+        (the same bounds as loading, :func:`check_finite_tensors`)."""
+        tensors = {f"G.{k}": v for k, v in G.state_dict().items()}
+        tensors.update({f"D.{k}": v for k, v in D.state_dict().items()})
+        try:
+            check_finite_tensors(tensors, source=out)
+        except ValueError as e:
+            raise NonFiniteLossError(
+                f"training stopped after step {step}: {e}; lower --lr or check the data"
+            ) from None
+
     def save_state() -> None:
+        check_weights()
         tensors: dict[str, torch.Tensor] = {}
         tensors.update({f"G.{k}": v for k, v in G.state_dict().items()})
         tensors.update({f"D.{k}": v for k, v in D.state_dict().items()})
@@ -423,6 +437,7 @@ def train(
     item_median_u8 = histogram_median(ds.item_stiffness_histogram())
 
     def save_model() -> None:
+        check_weights()
         dt = torch.float16 if export_dtype == "float16" else torch.float32
         tensors = {
             f"G.{k}": (v.to(dt) if v.is_floating_point() else v) for k, v in G.state_dict().items()
