@@ -46,6 +46,14 @@ def test_progress_fits_80_columns_and_eta_is_printed(run: tuple[Path, str]) -> N
     assert re.search(r"ep 2/2 .*6/6 0:00:\d\d eta 0:00:00 L1 \d", bars[-1]), bars[-1]
     assert "…" not in bars[-1]
     assert "training 6 samples x 2 epochs at batch 2 = 6 steps on cpu" in text
+    # each epoch's summary is one unwrapped line
+    for ep in (1, 2):
+        assert any(
+            re.fullmatch(
+                rf"epoch {ep}/2 lr \S+ G_GAN \S+ G_L1 \S+ D_real \S+ D_fake \S+ \d+\.\ds", ln
+            )
+            for ln in lines
+        ), lines
     assert re.search(r"about \d+ ms/step: estimated .* for the remaining 3 steps", text), text
 
 

@@ -624,10 +624,17 @@ def train(
                 if plot:
                     t_plot = time.perf_counter()
                 if console is not None and epoch_count:
-                    means = " ".join(f"{k} {epoch_sums[k] / epoch_count:.4f}" for k in LOSS_NAMES)
+                    # one line that fits 80 columns: epoch, lr, mean losses, seconds
+                    means = " ".join(
+                        f"{k} {epoch_sums[k] / epoch_count:{'.4g' if k == 'G_L1' else '.3f'}}"
+                        for k in LOSS_NAMES
+                    )
+                    lr_s = f"{lr:.1e}".replace("e-0", "e-").replace("e+0", "e+")
                     console.print(
-                        f"epoch {epoch}/{config.total_epochs}  lr {lr:.2e}  {means}  "
-                        f"({time.perf_counter() - t_epoch:.1f} s)"
+                        f"epoch {epoch}/{config.total_epochs} lr {lr_s} {means} "
+                        f"{time.perf_counter() - t_epoch:.1f}s",
+                        overflow="ellipsis",
+                        no_wrap=True,
                     )
                 if stop.requested:
                     interrupted = epoch < config.total_epochs
