@@ -265,7 +265,9 @@ def test_nonfinite_network_output_is_an_error(setup: dict[str, Path]) -> None:
 
 def test_real_process_prints_one_line(setup: dict[str, Path], tmp_path: Path) -> None:
     """The console script itself (not CliRunner): one stderr line, status 2."""
-    roots = {Path(gentlegrasp.__file__).parents[1], Path(gentlegrasp_pix2pix.__file__).parents[1]}
+    core = Path(gentlegrasp.__file__).parents[1]
+    plugins = Path(gentlegrasp_pix2pix.__file__).parents[2]  # this checkout's plugins/
+    roots = [core, *sorted(p for p in plugins.iterdir() if p.is_dir())]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
     out = tmp_path / "never"
     args = ["train", "--data", str(setup["data"]), "--out", str(out), "--lambda-L1", "inf"]

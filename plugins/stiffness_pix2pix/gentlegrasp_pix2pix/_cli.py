@@ -243,8 +243,8 @@ def train_cmd(
     """Train pix2stiffness (pix2pix: U-Net G + 70x70 PatchGAN D, L_GAN + lambda_L1 * L1).
 
     Writes RUN/model.safetensors (generator, for `evaluate` and the estimator),
-    RUN/checkpoints/last.safetensors (full state for --resume), RUN/loss_log.csv and
-    RUN/samples/. Ctrl-C saves a checkpoint; run the same command with --resume to continue.
+    RUN/checkpoints/last.safetensors (full state for --resume), RUN/loss_log.csv, the loss
+    curves RUN/loss.png, per-epoch sample sheets RUN/samples/ and RUN/index.html showing both. Ctrl-C saves a checkpoint; run the same command with --resume to continue.
     Options given on the command line override the --config file, which overrides the preset.
     Without either, 20 epochs (10 at lr, 10 decaying) at batch 4; the plan and an estimate of
     the time are printed once the first steps are timed.
