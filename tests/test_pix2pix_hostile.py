@@ -9,8 +9,10 @@ import os
 import pickle
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
+import click
 import numpy as np
 import pytest
 import torch
@@ -18,6 +20,7 @@ from safetensors.torch import save as st_save
 from test_pix2pix_train import tiny_config, write_dataset
 
 import gentlegrasp
+import gentlegrasp.cli
 import gentlegrasp_pix2pix
 from gentlegrasp.cli import main
 from gentlegrasp_pix2pix import (
@@ -26,6 +29,7 @@ from gentlegrasp_pix2pix import (
     load_checkpoint,
     train,
 )
+from gentlegrasp_pix2pix import plugin as p2p_plugin
 
 torch.set_num_threads(1)
 
@@ -52,8 +56,20 @@ def _tree(p: Path) -> dict[str, tuple[int, int]]:
     }
 
 
-def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    """The real console entry point in-process: (exit status, stderr + stdout)."""
+@pytest.fixture
+def run_cli(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> Callable[[list[str]], tuple[int, str]]:
+    """The console entry point ``gentlegrasp.cli.main`` in-process (its error handling), on a
+    root group holding just this plugin's commands (the global group's plugin state depends
+    on which tests ran before): returns (exit status, stderr + stdout)."""
+    root = click.Group("gentlegrasp")
+    p2p_plugin.register_commands(root)
+    monkeypatch.setattr(gentlegrasp.cli, "cli", root)
+    return lambda args: _run(args, capsys)
+
+
+def _run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
     capsys.readouterr()
     with pytest.raises(SystemExit) as ei:
         main(args)
@@ -89,18 +105,22 @@ TRAIN_BAD = [
 
 @pytest.mark.parametrize(("extra", "needle"), TRAIN_BAD, ids=[" ".join(a) for a, _ in TRAIN_BAD])
 def test_train_bad_numbers(
-    setup: dict[str, Path], capsys: pytest.CaptureFixture[str], extra: list[str], needle: str
+    setup: dict[str, Path],
+    run_cli: Callable[[list[str]], tuple[int, str]],
+    extra: list[str],
+    needle: str,
 ) -> None:
     out = setup["root"] / "never"
     code, text = run_cli(
-        ["train", "--data", str(setup["data"]), "--out", str(out), "--preset", "tiny", *extra],
-        capsys,
+        ["train", "--data", str(setup["data"]), "--out", str(out), "--preset", "tiny", *extra]
     )
     assert_one_line_error(code, text, needle)
     assert not out.exists()
 
 
-def test_train_bad_data_folders(setup: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+def test_train_bad_data_folders(
+    setup: dict[str, Path], run_cli: Callable[[list[str]], tuple[int, str]]
+) -> None:
     out = setup["root"] / "never"
     cases = [
         (
@@ -111,13 +131,13 @@ def test_train_bad_data_folders(setup: dict[str, Path], capsys: pytest.CaptureFi
         (setup["nosamples"], "no samples found"),
     ]
     for data, needle in cases:
-        code, text = run_cli(["train", "--data", str(data), "--out", str(out)], capsys)
+        code, text = run_cli(["train", "--data", str(data), "--out", str(out)])
         assert_one_line_error(code, text, needle)
         assert not out.exists()
 
 
 def test_resume_with_damaged_state_leaves_run_untouched(
-    setup: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+    setup: dict[str, Path], run_cli: Callable[[list[str]], tuple[int, str]], tmp_path: Path
 ) -> None:
     import shutil
 
@@ -127,8 +147,7 @@ def test_resume_with_damaged_state_leaves_run_untouched(
     state.write_bytes(state.read_bytes()[:1000])  # truncated
     before = _tree(run)
     code, text = run_cli(
-        ["train", "--data", str(setup["data"]), "--out", str(run), "--resume", "--epochs", "3"],
-        capsys,
+        ["train", "--data", str(setup["data"]), "--out", str(run), "--resume", "--epochs", "3"]
     )
     assert_one_line_error(code, text, "last.safetensors: not a readable safetensors checkpoint")
     assert _tree(run) == before
@@ -219,13 +238,13 @@ CASES = [
 def test_evaluate_bad_checkpoints(
     setup: dict[str, Path],
     bad_checkpoints: dict[str, tuple[Path, str]],
-    capsys: pytest.CaptureFixture[str],
+    run_cli: Callable[[list[str]], tuple[int, str]],
     case: str,
 ) -> None:
     path, needle = bad_checkpoints[case]
     out = setup["root"] / "ev_never"
     args = ["evaluate", "stiffness", "--data", str(setup["data"]), "--checkpoint", str(path)]
-    code, text = run_cli([*args, "--out", str(out), "--device", "cpu"], capsys)
+    code, text = run_cli([*args, "--out", str(out), "--device", "cpu"])
     assert_one_line_error(code, text, needle)
     assert not out.exists()
     # the Python API raises ValueError with the same message (the estimator factory too)
@@ -234,7 +253,7 @@ def test_evaluate_bad_checkpoints(
 
 
 def test_evaluate_bad_options_and_data(
-    setup: dict[str, Path], capsys: pytest.CaptureFixture[str]
+    setup: dict[str, Path], run_cli: Callable[[list[str]], tuple[int, str]]
 ) -> None:
     out = setup["root"] / "ev_never"
     ck = str(setup["run"])
@@ -249,7 +268,7 @@ def test_evaluate_bad_options_and_data(
         (["--data", str(setup["data"]), "--train-data", str(missing)], "--train-data"),
     ]
     for extra, needle in cases:
-        code, text = run_cli([*base, *extra], capsys)
+        code, text = run_cli([*base, *extra])
         assert_one_line_error(code, text, needle)
         assert not out.exists()
 
