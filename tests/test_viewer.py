@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import socket
 import urllib.request
 
 import numpy as np
@@ -44,14 +43,9 @@ def test_point_cloud_is_the_backprojected_depth(run_dir):
         point_cloud(data.arrays, color_by="heat")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_serves_on_loopback_with_candidates(run_dir):
-    server = serve(run_dir, port=_free_port(), block=False)
+    # port 0: the OS picks a free port at bind time (no probe-then-bind race between tests)
+    server = serve(run_dir, port=0, block=False)
     try:
         port = server.get_port()
         html = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).read()

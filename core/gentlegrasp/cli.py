@@ -131,9 +131,15 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
     "--host",
     default="127.0.0.1",
     show_default=True,
-    help="Interface to bind (local only by default).",
+    help="IP address to bind (local only by default; another one warns: no authentication).",
 )
-@click.option("--port", type=int, default=8080, show_default=True)
+@click.option(
+    "--port",
+    type=click.IntRange(0, 65535),
+    default=8080,
+    show_default=True,
+    help="TCP port (0 = any free port); if taken, the next free one is used, with a warning.",
+)
 def view_cmd(folder: Path, host: str, port: int) -> None:
     """Browse the grasp candidates of a `gentlegrasp run --out FOLDER` in the browser (viser)."""
     from .viewer import serve

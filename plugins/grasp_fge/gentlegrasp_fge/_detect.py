@@ -89,7 +89,11 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
         raise UserError(f"--{what} {path}: cannot read ({e.strerror})") from None
     if not head.startswith(_PNG_SIGNATURE):
         kind = next((name for magic, name in _MAGIC if head.startswith(magic)), None)
-        got = f"a {kind} file" if kind else ("an empty file" if not head else "not an image")
+        got = (
+            f"a {kind} file"
+            if kind
+            else ("an empty file" if not head else "a file that is not an image")
+        )
         raise UserError(f"--{what} {path}: expected a PNG file, got {got}")
     if len(head) < 33 or head[12:16] != b"IHDR":
         raise UserError(f"--{what} {path}: broken PNG (no IHDR header)")
