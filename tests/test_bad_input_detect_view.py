@@ -544,6 +544,21 @@ def test_view_accepts_the_hand_written_result(tmp_path):
     assert data.result["candidates"][0]["score"] == 0.9
 
 
+def test_view_serves_a_candidate_without_a_pose(tmp_path):
+    """A candidate without ``pose_world`` (allowed by the schema) is listed but not drawn."""
+    from gentlegrasp.viewer import build_scene, load_result, serve
+
+    r = good_result()
+    r["candidates"].append({k: v for k, v in r["candidates"][0].items() if k != "pose_world"})
+    folder = write_result(tmp_path / "run", result=r)
+    server = serve(folder, port=0, block=False)
+    try:
+        handles = build_scene(server, load_result(folder))
+    finally:
+        server.stop()
+    assert len(handles["grasps"]) == 1 and len(handles["pick"].options) == 2
+
+
 def _env() -> dict[str, str]:
     paths = ["core"] + [
         f"plugins/{p}"

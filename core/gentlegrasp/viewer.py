@@ -312,7 +312,7 @@ def build_scene(server: Any, data: ViewerData) -> dict[str, Any]:
     cands = data.result.get("candidates", [])
     handles = []
     for i, c in enumerate(cands):
-        if "pose_world" not in c:
+        if c.get("pose_world") is None:
             continue
         P = np.asarray(c["pose_world"])
         color = (255, 40, 40) if i == 0 else (255, 200, 0)
