@@ -187,7 +187,7 @@ DETECT_CASES = [
     ("top_k_zero", ["--depth", D, "--px-per-m", 300, "--top-k", 0], ["--top-k"]),
     ("top_k_huge", ["--depth", D, "--px-per-m", 300, "--top-k", 10**9], ["top_k"]),
     # --intrinsics
-    ("K_folder", ["--depth", D, "--intrinsics", "{d}"], ["--intrinsics", "folder"]),
+    ("K_folder", ["--depth", D, "--intrinsics", "{d}"], ["--intrinsics", "is a folder"]),
     (
         "K_missing_file",
         ["--depth", D, "--intrinsics", "{d}/nope.json"],
@@ -213,8 +213,12 @@ DETECT_CASES = [
     ("K_binary", ["--depth", D, "--intrinsics", "{d}/K_binary.json"], ["K_binary.json", "text"]),
     # --depth files
     ("depth_missing", ["--depth", "{d}/nope.png", "--px-per-m", 300], ["--depth", "not found"]),
-    ("depth_folder", ["--depth", "{d}/a_folder.png", "--px-per-m", 300], ["--depth", "folder"]),
-    ("depth_empty", ["--depth", "{d}/empty.png", "--px-per-m", 300], ["--depth", "empty"]),
+    (
+        "depth_folder",
+        ["--depth", "{d}/a_folder.png", "--px-per-m", 300],
+        ["--depth", "is a folder"],
+    ),
+    ("depth_empty", ["--depth", "{d}/empty.png", "--px-per-m", 300], ["--depth", "an empty file"]),
     ("depth_noise", ["--depth", "{d}/noise.png", "--px-per-m", 300], ["--depth", "not an image"]),
     ("depth_jpeg", ["--depth", "{d}/depth.jpg", "--px-per-m", 300], ["--depth", "JPEG"]),
     ("depth_tiff", ["--depth", "{d}/float.tiff", "--px-per-m", 300], ["--depth", "TIFF"]),
@@ -237,7 +241,11 @@ DETECT_CASES = [
         ["--depth", "{d}/grey_alpha.png", "--px-per-m", 300],
         ["--depth", "grey + alpha (2 channels)"],
     ),
-    ("depth_palette", ["--depth", "{d}/palette.png", "--px-per-m", 300], ["--depth", "palette"]),
+    (
+        "depth_palette",
+        ["--depth", "{d}/palette.png", "--px-per-m", 300],
+        ["--depth", "palette (indexed colour)"],
+    ),
     ("depth_1bit", ["--depth", "{d}/one_bit.png", "--px-per-m", 300], ["--depth", "1-bit"]),
     ("depth_all_missing", ["--depth", "{d}/zeros.png", "--px-per-m", 300], ["no valid pixel"]),
     # --stiffness
@@ -346,9 +354,7 @@ def test_detect_out_read_only_for_real(d, tmp_path, monkeypatch, capsys):
     assert "not writable" in line and listing(ro) == []
 
 
-def test_detect_accepts_the_hand_written_png_and_whole_number_floats_stay_errors(
-    d, tmp_path, monkeypatch, capsys
-):
+def test_detect_reads_hand_written_16_bit_pngs(d, tmp_path, monkeypatch, capsys):
     """Positive control for the corpus: the hand-written PNG writer makes files detect reads
     (so the channel / bit-depth cases fail for the stated reason), and a 16-bit stiffness
     map is value / 65535."""
