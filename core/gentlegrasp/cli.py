@@ -1,4 +1,5 @@
-"""The ``gentlegrasp`` command line. Core commands: ``plugins``, ``validate``, ``run``; plugins add
+"""The ``gentlegrasp`` command line. Core commands: ``plugins``, ``validate``, ``run``,
+``evaluate grasps``, ...; plugins add
 more through the ``register_commands`` hook (``train``, ``evaluate``, ``detect``, ``generate``,
 ``demo``, ...)."""
 
@@ -280,6 +281,13 @@ def demo_cmd(
     click.echo(
         f"finished in {res['seconds']:.1f} s; picture: {out_dir / res['figure']}, numbers: {out_dir / 'demo.json'}"
     )
+
+
+# `evaluate` is the core's group: `evaluate grasps` lives here, plugins add their own
+# sub-commands to it (the pix2pix plugin adds `evaluate stiffness`).
+from .evaluation._cli import evaluate_group  # noqa: E402
+
+cli.add_command(evaluate_group)
 
 
 def _f(x: float | None, spec: str = ".4f") -> str:

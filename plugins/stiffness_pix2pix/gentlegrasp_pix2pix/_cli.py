@@ -395,16 +395,13 @@ def evaluate_stiffness_cmd(
 
 
 def register(cli: click.Group) -> None:
-    """Add ``train`` and ``evaluate stiffness`` to the root group (joining an existing
-    ``evaluate`` group if another plugin made one)."""
+    """Add ``train`` to the root group and ``stiffness`` to the core's ``evaluate`` group."""
     if "train" not in cli.commands:
         cli.add_command(train_cmd)
-    existing = cli.commands.get("evaluate")
-    if existing is None:
-        group = click.Group("evaluate", help=evaluate_group.help)
-        group.add_command(evaluate_stiffness_cmd)
-        cli.add_command(group)
-    elif isinstance(existing, click.Group):
-        existing.add_command(evaluate_stiffness_cmd)
-    else:
-        raise click.ClickException("`evaluate` already exists and is not a command group")
+    group = cli.commands.get("evaluate")
+    if not isinstance(group, click.Group):
+        raise click.ClickException(
+            "the core's `evaluate` command group is missing; this plugin needs gentlegrasp with "
+            "`evaluate grasps`"
+        )
+    group.add_command(evaluate_stiffness_cmd)

@@ -1,0 +1,57 @@
+"""Grasp evaluation (paper §4.2 and §5.2; Tables 2-4, Figures 6 and 8).
+
+``gentlegrasp evaluate grasps`` runs every scorer and estimator on the same seeded scenes of one
+backend, in single-item mode (one grasp per scene) or clutter mode (a bin emptied grasp by
+grasp, up to a cap), and writes per-attempt records, bootstrap-interval summaries and figures.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Loaded on first use, so that `gentlegrasp --help` does not import cv2 and the plugins.
+_WHERE = {
+    "Stages": "_episode",
+    "attempt_record": "_episode",
+    "grasp_mean_of_stiffness": "_episode",
+    "run_clutter_episode": "_episode",
+    "run_single_scene": "_episode",
+    "EVAL_FORMAT": "_runner",
+    "EvalArgs": "_runner",
+    "run_evaluation": "_runner",
+    "scene_seed": "_runner",
+    "SCORER_PRESETS": "_stages",
+    "StageSpec": "_stages",
+    "parse_stage": "_stages",
+    "scorer_preset": "_stages",
+    "bootstrap_indices": "_summary",
+    "bootstrap_ratio": "_summary",
+    "summarise": "_summary",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = [
+    "EVAL_FORMAT",
+    "EvalArgs",
+    "SCORER_PRESETS",
+    "StageSpec",
+    "Stages",
+    "attempt_record",
+    "bootstrap_indices",
+    "bootstrap_ratio",
+    "grasp_mean_of_stiffness",
+    "parse_stage",
+    "run_clutter_episode",
+    "run_evaluation",
+    "run_single_scene",
+    "scene_seed",
+    "scorer_preset",
+    "summarise",
+]

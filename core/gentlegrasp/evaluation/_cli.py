@@ -1,0 +1,236 @@
+"""The ``evaluate`` command group of the core and its ``grasps`` command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..errors import UserError
+
+__all__ = ["build_args", "evaluate_group", "grasps_cmd"]
+
+
+@click.group("evaluate")
+def evaluate_group() -> None:
+    """Evaluate grasps (`evaluate grasps`) and, from plugins, stiffness estimators."""
+
+
+def build_args(
+    *,
+    backend: str,
+    scorers: tuple[str, ...] | list[str],
+    estimators: tuple[str, ...] | list[str],
+    mode: str = "single",
+    scenes: int = 7,
+    seed: int = 0,
+    split: str = "unknown",
+    items: tuple[str, ...] | list[str] = (),
+    num_items: int = 8,
+    cap: int | None = None,
+    contact_source: str | None = None,
+    size: int = 256,
+    force: float = 62.5,
+    inpaint_iterations: int = 100,
+    registry=None,
+):
+    """Validate the command's values and resolve every stage (nothing runs, nothing is written).
+
+    Raises :class:`~gentlegrasp.errors.UserError` (or ``ConfigError``) naming the option."""
+    from ..plugins import get_registry
+    from ..world import validate_item_names
+    from ._runner import EvalArgs
+    from ._stages import parse_stage
+
+    reg = registry or get_registry()
+    if mode not in ("single", "clutter"):
+        raise UserError(f"--mode: expected 'single' or 'clutter', got {mode!r}")
+    if scenes < 1:
+        raise UserError(f"--scenes: expected >= 1, got {scenes}")
+    if not 16 <= size <= 2048:
+        raise UserError(f"--size: expected 16-2048 pixels, got {size}")
+    if not 10.0 <= force <= 125.0:
+        raise UserError(f"--force: expected 10-125 N (the 2F-140's range), got {force}")
+    if inpaint_iterations < 0:
+        raise UserError(f"--inpaint-iterations: expected >= 0, got {inpaint_iterations}")
+    if not scorers:
+        raise UserError("--scorer: give at least one (e.g. --scorer fge --scorer rerank)")
+    cs = contact_source or ("segmentation" if mode == "single" else "depth")
+    if cs not in ("segmentation", "depth"):
+        raise UserError(f"--contact-source: expected 'segmentation' or 'depth', got {cs!r}")
+    names: tuple[str, ...] = ()
+    if items:
+        try:
+            names = tuple(validate_item_names(list(items)))
+        except ValueError as e:
+            raise UserError(f"--item: {e}") from None
+    if mode == "clutter":
+        if not 1 <= num_items <= 20:
+            raise UserError(f"--bin-items: expected 1-20 items per bin, got {num_items}")
+        if names:
+            num_items = len(names)
+        cap = 3 * num_items if cap is None else cap
+        if cap < 1:
+            raise UserError(f"--cap: expected >= 1 attempts, got {cap}")
+    else:
+        cap = 3 * num_items if cap is None else cap
+    sc = tuple(
+        parse_stage(v, "grasp_scorers", reg, option="--scorer", mode=mode, contact_source=cs)
+        for v in scorers
+    )
+    es = tuple(
+        parse_stage(v, "stiffness_estimators", reg, option="--estimator")
+        for v in (estimators or ("pix2stiffness",))
+    )
+    be = parse_stage(backend, "backends", reg, option="--backend")
+    for what, stages in (("--scorer", sc), ("--estimator", es)):
+        seen: set[str] = set()
+        for st in stages:
+            if st.label in seen:
+                raise UserError(
+                    f"{what}: label {st.label!r} given twice; name them apart with LABEL=VALUE"
+                )
+            seen.add(st.label)
+    return EvalArgs(
+        backend=be,
+        scorers=sc,
+        estimators=es,
+        mode=mode,
+        scenes=scenes,
+        seed=seed,
+        split=split,
+        items=names,
+        num_items=num_items,
+        cap=cap,
+        contact_source=cs,
+        size=size,
+        force=force,
+        inpaint_iterations=inpaint_iterations,
+    )
+
+
+@evaluate_group.command("grasps")
+@click.option("--backend", required=True, help="Backend name (pybullet, mujoco) or YAML file.")
+@click.option(
+    "--scorer",
+    "scorers",
+    multiple=True,
+    required=True,
+    help="Repeatable. A preset (fge, eq8, rerank), a registered scorer, a YAML file "
+    "{type: NAME, ...options}, or LABEL=any of these. The first is the paired reference.",
+)
+@click.option(
+    "--estimator",
+    "estimators",
+    multiple=True,
+    help="Repeatable: pix2stiffness (default), ground_truth (oracle), constant (blind), a YAML "
+    "file, or LABEL=any of these.",
+)
+@click.option(
+    "--mode", type=click.Choice(["single", "clutter"]), default="single", show_default=True
+)
+@click.option(
+    "--scenes", type=int, default=7, show_default=True, help="Scenes (clutter: episodes)."
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--workers", type=int, default=1, show_default=True, help="Worker processes.")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True)
+@click.option(
+    "--split", type=click.Choice(["train", "unknown"]), default="unknown", show_default=True
+)
+@click.option(
+    "--item",
+    "items",
+    multiple=True,
+    help="Single: items cycled over the scenes (default: all of --split); clutter: the bin's items.",
+)
+@click.option(
+    "--bin-items",
+    "num_items",
+    type=int,
+    default=8,
+    show_default=True,
+    help="Clutter: items per bin.",
+)
+@click.option("--cap", type=int, default=None, help="Clutter: attempts per episode [3 x items].")
+@click.option(
+    "--contact-source",
+    type=click.Choice(["segmentation", "depth"]),
+    default=None,
+    help="Contact images from the segmentation (Table 2, the paper's §4.2) or from depth "
+    "[single: segmentation, clutter: depth].",
+)
+@click.option("--size", type=int, default=256, show_default=True, help="Image size, pixels.")
+@click.option("--force", type=float, default=62.5, show_default=True, help="Grip force, N.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+def grasps_cmd(
+    backend: str,
+    scorers: tuple[str, ...],
+    estimators: tuple[str, ...],
+    mode: str,
+    scenes: int,
+    seed: int,
+    workers: int,
+    out_dir: Path,
+    split: str,
+    items: tuple[str, ...],
+    num_items: int,
+    cap: int | None,
+    contact_source: str | None,
+    size: int,
+    force: float,
+    no_progress: bool,
+) -> None:
+    """Paired grasp evaluation (Tables 2-4, Figures 6 and 8): every scorer and estimator on the
+    same seeded scenes; writes attempts.jsonl, summary.json/.md/.csv and figures into OUT.
+    Resumable: the same command continues an interrupted run."""
+    from ._runner import run_evaluation
+
+    if workers < 1:
+        raise UserError(f"--workers: expected >= 1, got {workers}")
+    args = build_args(
+        backend=backend,
+        scorers=scorers,
+        estimators=estimators,
+        mode=mode,
+        scenes=scenes,
+        seed=seed,
+        split=split,
+        items=items,
+        num_items=num_items,
+        cap=cap,
+        contact_source=contact_source,
+        size=size,
+        force=force,
+    )
+    summary = run_evaluation(
+        args, out_dir, workers=workers, progress=not no_progress, echo=click.echo
+    )
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{mode}: {summary['scenes']} scene(s), {summary['attempts']} attempt(s)")
+    for col in ("scorer", "estimator", "mean of stiffness", "deformation %", "slip", "success"):
+        t.add_column(col, justify="left" if col in ("scorer", "estimator") else "right")
+
+    def f(e, spec):
+        return (
+            "n/a"
+            if e["value"] is None
+            else f"{format(e['value'], spec)} [{format(e['lo'], spec)}, {format(e['hi'], spec)}]"
+        )
+
+    for c in summary["configs"]:
+        o = c["overall"]
+        t.add_row(
+            c["scorer"],
+            c["estimator"],
+            f(o["mean_of_stiffness"], ".3f"),
+            f(o["deformation_rate_pct"], ".2f"),
+            f(o["slip_rate"], ".0%"),
+            f(o["success_rate"], ".0%"),
+        )
+    Console(width=140).print(t)
+    click.echo(
+        f"wrote {out_dir / 'summary.md'} (and .json, .csv), {out_dir / 'attempts.jsonl'}, figures"
+    )

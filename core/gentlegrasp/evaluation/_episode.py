@@ -1,0 +1,334 @@
+"""One evaluation scene: the single-item protocol (§4.2, Tables 2/3) and the clutter episode
+(§5.2, Table 4).
+
+Both talk to the Protocols only. A :class:`Stages` bundle holds what a worker built once
+(backend, estimators, scorers) and how to make a scene's sensor (seeded per scene, so every
+scorer sees the same noisy capture).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..metrics import mean_of_stiffness
+from ..preprocess import inpaint_depth
+from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
+from ..types import (
+    Frame,
+    GraspCandidate,
+    GraspOutcome,
+    GripperSpec,
+    SceneSpec,
+    SceneState,
+    StiffnessMap,
+)
+
+__all__ = [
+    "Stages",
+    "attempt_record",
+    "grasp_mean_of_stiffness",
+    "run_clutter_episode",
+    "run_single_scene",
+]
+
+#: Reason recorded when the scorer returned no candidate (nothing was executed).
+NO_GRASP = "no_grasp"
+
+
+@dataclass
+class Stages:
+    """What one scene needs.
+
+    Attributes:
+        backend: the world (reset deterministically for a seed).
+        make_sensor: ``make_sensor(seed) -> Sensor``: a fresh sensor whose noise is seeded by
+            the scene seed (the k-th capture uses ``(seed, k)``).
+        estimators: label -> estimator (None = the scorer gets no stiffness map).
+        scorers: label -> scorer.
+        gripper: the gripper the scorers plan for.
+        force: grip force, newtons.
+        inpaint_iterations: depth inpainting iterations (0 = no inpainting).
+    """
+
+    backend: Backend
+    make_sensor: Callable[[int], Sensor]
+    estimators: dict[str, StiffnessEstimator | None]
+    scorers: dict[str, GraspScorer]
+    gripper: GripperSpec
+    force: float = 62.5
+    inpaint_iterations: int = 100
+
+    def preprocess(self, frame: Frame) -> Frame:
+        """Paper §5: inpaint missing depth before the estimator and scorer see the frame."""
+        if self.inpaint_iterations <= 0:
+            return frame
+        return frame.replace(depth=inpaint_depth(frame.depth, iterations=self.inpaint_iterations))
+
+
+def _px_per_m(frame: Frame, depth: float) -> float:
+    return float(frame.intrinsics.fx / max(depth, 1e-6))
+
+
+def grasp_mean_of_stiffness(
+    candidate: GraspCandidate, frame: Frame, gripper: GripperSpec
+) -> float | None:
+    """Eqs 13-14 for ``candidate`` on the frame's ground-truth stiffness map (None without one)."""
+    if frame.stiffness_gt is None:
+        return None
+    return mean_of_stiffness(
+        candidate,
+        frame.stiffness_gt,
+        px_per_m=_px_per_m(frame, candidate.depth),
+        finger_width=gripper.finger_width,
+    )
+
+
+def _mm(x: float | None) -> float | None:
+    return None if x is None else 1000.0 * float(x)
+
+
+def _target_item(frame: Frame, c: GraspCandidate, state: SceneState) -> str | None:
+    """The item under the grasp centre in the segmentation image (labels are item index + 1)."""
+    if frame.segmentation is None:
+        return None
+    H, W = frame.shape
+    r, col = min(max(int(c.row), 0), H - 1), min(max(int(c.col), 0), W - 1)
+    lab = int(frame.segmentation[r, col])
+    return state.items[lab - 1].name if 1 <= lab <= len(state.items) else None
+
+
+def attempt_record(
+    c: GraspCandidate | None,
+    outcome: GraspOutcome | None,
+    frame: Frame,
+    state: SceneState,
+    gripper: GripperSpec,
+) -> dict[str, Any]:
+    """The per-attempt numbers (lengths in mm, deformation in percent; None = not defined)."""
+    target = _target_item(frame, c, state) if c is not None else None
+    rec: dict[str, Any] = {
+        "item": None,
+        "target_item": target,
+        "success": False,
+        "slipped": False,
+        "dropped": False,
+        "reason": NO_GRASP,
+        "l_c_mm": None,
+        "l_g_mm": None,
+        "predicted_closure_mm": None,
+        "deformation_rate_pct": None,
+        "slip_close_mm": None,
+        "slip_lift_mm": None,
+        "mean_of_stiffness": None,
+        "grasp": None,
+    }
+    if c is None:
+        return rec
+    rec["mean_of_stiffness"] = grasp_mean_of_stiffness(c, frame, gripper)
+    rec["grasp"] = {
+        "row": int(c.row),
+        "col": int(c.col),
+        "angle_deg": round(math.degrees(c.angle), 4),
+        "opening_mm": round(1000.0 * c.opening, 4),
+        "depth_m": round(float(c.depth), 6),
+        "score": float(c.score),
+    }
+    if outcome is None:
+        return rec
+    rec.update(
+        item=outcome.item_name or target,
+        success=bool(outcome.success),
+        slipped=bool(outcome.slipped),
+        dropped=bool(outcome.dropped),
+        reason=outcome.reason,
+        l_c_mm=_mm(outcome.l_c),
+        l_g_mm=_mm(outcome.l_g),
+        predicted_closure_mm=_mm(outcome.predicted_closure),
+        deformation_rate_pct=outcome.deformation_rate,
+        slip_close_mm=_mm(outcome.slip_close),
+        slip_lift_mm=_mm(outcome.slip_lift),
+    )
+    return rec
+
+
+def _cand_key(c: GraspCandidate) -> tuple:
+    pose = c.pose_world.tobytes() if c.pose_world is not None else b""
+    return (c.row, c.col, c.angle, c.opening, c.depth, pose)
+
+
+def run_single_scene(
+    stages: Stages, spec: SceneSpec, *, keep_images: bool = False
+) -> tuple[list[dict[str, Any]], dict[str, Any] | None]:
+    """The single-item protocol on one scene: one capture, every estimator, every scorer, and
+    each chosen grasp executed on the freshly reset scene.
+
+    Every (estimator, scorer) sees the same capture; the scene is reset from ``spec`` before
+    each execution (deterministic for a seed). A grasp identical to one already executed in this
+    scene (e.g. FGE under several estimators) reuses that outcome (``reused_outcome``).
+
+    Returns ``(records, images)``: one record per (estimator, scorer), in that order, and, with
+    ``keep_images``, the arrays of the Figure-6 sheet (preprocessed depth, segmentation,
+    ground-truth and estimated stiffness).
+    """
+    b = stages.backend
+    state = b.reset(spec)
+    frame = stages.make_sensor(spec.seed).capture(b)
+    pp = stages.preprocess(frame)
+    records: list[dict[str, Any]] = []
+    done: dict[tuple, GraspOutcome] = {}
+    images: dict[str, Any] | None = _images(pp, frame) if keep_images else None
+    for est_label, est in stages.estimators.items():
+        t0 = time.perf_counter()
+        S = est.estimate(pp) if est is not None else None
+        _check_map(S, frame, est_label)
+        if images is not None and S is not None:
+            images[f"est/{est_label}"] = S.values
+        t_est = time.perf_counter() - t0
+        for sc_label, scorer in stages.scorers.items():
+            t1 = time.perf_counter()
+            cands = scorer.score(pp, S, stages.gripper)
+            c = cands[0] if cands else None
+            outcome, reused = None, False
+            if c is not None:
+                key = _cand_key(c)
+                if key in done:
+                    outcome, reused = done[key], True
+                else:
+                    b.reset(spec)
+                    outcome = b.execute(c, force=stages.force)
+                    done[key] = outcome
+            rec = attempt_record(c, outcome, frame, state, stages.gripper)
+            rec.update(
+                estimator=est_label,
+                scorer=sc_label,
+                attempt=0,
+                item=rec["item"] or state.items[0].name,
+                reused_outcome=reused,
+                seconds=round(time.perf_counter() - t1 + t_est, 4),
+            )
+            t_est = 0.0
+            records.append(rec)
+    return records, images
+
+
+def _images(pp: Frame, frame: Frame) -> dict[str, Any]:
+    out: dict[str, Any] = {"depth": pp.depth, "fx": np.float64(frame.intrinsics.fx)}
+    if frame.segmentation is not None:
+        out["segmentation"] = frame.segmentation
+    if frame.stiffness_gt is not None:
+        out["stiffness_gt"] = frame.stiffness_gt
+    return out
+
+
+def _check_map(S: StiffnessMap | None, frame: Frame, label: str) -> None:
+    if S is not None and S.shape != frame.shape:
+        raise ValueError(
+            f"estimator {label!r} returned a {S.shape} stiffness map for a {frame.shape} frame"
+        )
+
+
+def run_clutter_episode(
+    stages: Stages,
+    spec: SceneSpec,
+    estimator: str,
+    scorer: str,
+    *,
+    cap: int,
+    keep_images: bool = False,
+) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any] | None]:
+    """The clutter protocol (§5.2) for one (estimator, scorer) from the initial scene ``spec``:
+    capture -> preprocess -> estimate -> score -> execute, until the bin is empty or ``cap``
+    attempts were made.
+
+    After each executed attempt the scene is read back (``backend.state()``); a lifted item is
+    removed, and so is every item that left the bin (counted as removed, not picked); when
+    something was removed the backend is reset to the remaining items at their poses.
+
+    Returns ``(records, episode, images)``: one record per attempt (with ``items_before``,
+    ``picked`` and ``fell_out``), the episode summary (initial, picked, fell-out and left item
+    names, attempts, whether the cap was reached) and, with ``keep_images``, the Figure-6 arrays
+    of the first capture.
+    """
+    from ..world import item_in_bin
+
+    b = stages.backend
+    state_fn = getattr(b, "state", None)
+    if not callable(state_fn):
+        raise ValueError(
+            f"clutter mode needs a backend with state() (the scene read back after a grasp); "
+            f"{type(b).__name__} has none"
+        )
+    est = stages.estimators[estimator]
+    sc = stages.scorers[scorer]
+    state = b.reset(spec)
+    initial = [it.name for it in state.items]
+    sensor = stages.make_sensor(spec.seed)
+    records: list[dict[str, Any]] = []
+    picked: list[str] = []
+    fell: list[str] = []
+    images: dict[str, Any] | None = None
+    while state.items and len(records) < cap:
+        t0 = time.perf_counter()
+        frame = sensor.capture(b)
+        pp = stages.preprocess(frame)
+        S = est.estimate(pp) if est is not None else None
+        _check_map(S, frame, estimator)
+        if keep_images and images is None:
+            images = _images(pp, frame)
+            if S is not None:
+                images[f"est/{estimator}"] = S.values
+        cands = sc.score(pp, S, stages.gripper)
+        c = cands[0] if cands else None
+        outcome = b.execute(c, force=stages.force) if c is not None else None
+        rec = attempt_record(c, outcome, frame, state, stages.gripper)
+        removed_picked: list[str] = []
+        removed_out: list[str] = []
+        items_before = len(state.items)
+        if outcome is not None:
+            after = state_fn()
+            drop: set[int] = set()
+            if outcome.success and outcome.lifted_item is not None:
+                drop.add(int(outcome.lifted_item))
+                removed_picked.append(after.items[int(outcome.lifted_item)].name)
+            for j, it in enumerate(after.items):
+                if j not in drop and not item_in_bin(it.name, it.pose):
+                    drop.add(j)
+                    removed_out.append(it.name)
+            state = SceneState(
+                mode=after.mode,
+                items=tuple(it for j, it in enumerate(after.items) if j not in drop),
+                seed=after.seed,
+                backend=after.backend,
+            )
+            if drop and state.items:
+                state = b.reset(state)
+        picked += removed_picked
+        fell += removed_out
+        rec.update(
+            estimator=estimator,
+            scorer=scorer,
+            attempt=len(records),
+            items_before=items_before,
+            picked=removed_picked,
+            fell_out=removed_out,
+            seconds=round(time.perf_counter() - t0, 4),
+        )
+        records.append(rec)
+    episode = {
+        "estimator": estimator,
+        "scorer": scorer,
+        "initial": initial,
+        "picked": picked,
+        "fell_out": fell,
+        "left": [it.name for it in state.items],
+        "attempts": len(records),
+        "failed_attempts": sum(not r["success"] for r in records),
+        "reached_cap": bool(state.items) and len(records) >= cap,
+    }
+    return records, episode, images

@@ -1,0 +1,437 @@
+"""``gentlegrasp evaluate grasps``: scenes x scorers x estimators on one backend, resumable.
+
+Layout of ``--out`` (``gentlegrasp.evaluate/1``)::
+
+    manifest.json        the run's arguments (resolved stages); a folder made with other
+                         arguments is refused
+    scenes/NNNNNN.json   one file per scene, written atomically when the scene is complete
+    scenes/NNNNNN.npz    arrays of the Figure-6 sheet (first scenes only)
+    attempts.jsonl       one record per attempt, in (scene, estimator, scorer, attempt) order
+    summary.json/.md/.csv, figure8.png, figure6.png
+    run.json             wall time of every invocation (the only file that depends on timing)
+
+Every scene's seed is a function of ``(--seed, index)``; every (scorer, estimator) starts from
+the same scene (and, in single mode, the same capture), so the comparison is paired. A run
+killed at any moment (even SIGKILL) keeps its complete scenes; the same command continues, and
+the summary does not depend on ``--workers`` or on interruptions.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import UserError
+from ..io import atomic_write_bytes, atomic_write_text
+from ..types import GripperSpec, SceneSpec
+from ._stages import StageSpec
+
+__all__ = ["EVAL_FORMAT", "EvalArgs", "run_evaluation", "scene_seed"]
+
+EVAL_FORMAT = "gentlegrasp.evaluate/1"
+#: Scenes whose images are kept for the Figure-6 sheet.
+FIGURE_SCENES = 4
+_ALLOWED = {
+    "manifest.json",
+    "scenes",
+    "attempts.jsonl",
+    "summary.json",
+    "summary.md",
+    "summary.csv",
+    "figure8.png",
+    "figure6.png",
+    "run.json",
+}
+
+
+def scene_seed(seed: int, index: int) -> int:
+    """The seed of scene ``index``: a function of ``(seed, index)`` only."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+@dataclass(frozen=True)
+class EvalArgs:
+    """Everything that defines an evaluation run (``workers`` and ``out`` do not).
+
+    Attributes:
+        backend: the world.
+        scorers, estimators: the compared stages; the first scorer is the reference of the
+            paired win/tie/loss counts.
+        mode: ``single`` (one item on the table per scene, one grasp) or ``clutter`` (a bin of
+            ``num_items`` items, grasps until empty or ``cap`` attempts).
+        scenes: number of scenes (single) or episodes' initial scenes (clutter).
+        seed: seeds every scene (and the bootstrap).
+        split: the catalog split items are drawn from.
+        items: single mode: the items cycled over the scenes (default: all of ``split``);
+            clutter: the bin's items (default: ``num_items`` drawn per scene).
+        num_items: clutter: items per bin.
+        cap: clutter: attempts per episode (default 3 x items).
+        contact_source: contact images from ``segmentation`` or ``depth``.
+        size: square image size of the SR305 capture, pixels.
+        force: grip force, newtons.
+        inpaint_iterations: depth inpainting iterations (0 = none).
+    """
+
+    backend: StageSpec
+    scorers: tuple[StageSpec, ...]
+    estimators: tuple[StageSpec, ...]
+    mode: str = "single"
+    scenes: int = 7
+    seed: int = 0
+    split: str = "unknown"
+    items: tuple[str, ...] = ()
+    num_items: int = 8
+    cap: int = 24
+    contact_source: str = "segmentation"
+    size: int = 256
+    force: float = 62.5
+    inpaint_iterations: int = 100
+
+    def identity(self) -> dict[str, Any]:
+        """What must match for a resumed run to continue the same evaluation."""
+        return {
+            "backend": self.backend.to_dict(),
+            "scorers": [s.to_dict() for s in self.scorers],
+            "estimators": [e.to_dict() for e in self.estimators],
+            "mode": self.mode,
+            "scenes": self.scenes,
+            "seed": self.seed,
+            "split": self.split,
+            "items": list(self.items),
+            "num_items": self.num_items if self.mode == "clutter" else None,
+            "cap": self.cap if self.mode == "clutter" else None,
+            "contact_source": self.contact_source,
+            "size": self.size,
+            "force": self.force,
+            "inpaint_iterations": self.inpaint_iterations,
+        }
+
+    def scene_spec(self, index: int) -> SceneSpec:
+        """The initial scene of scene ``index``."""
+        from ..world import item_names
+
+        seed = scene_seed(self.seed, index)
+        if self.mode == "single":
+            names = list(self.items) or item_names(self.split)
+            return SceneSpec(mode="table", items=(names[index % len(names)],), seed=seed)
+        return SceneSpec(
+            mode="bin", items=self.items, split=self.split, num_items=self.num_items, seed=seed
+        )
+
+
+# ---------------------------------------------------------------------------------- workers
+_WORKER: dict[str, Any] = {}
+
+
+def _limit_threads() -> int | None:
+    """One intra-op thread for torch (if loaded): results then do not depend on the number of
+    workers sharing the cores. Returns the previous count."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        return None
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    return prev
+
+
+def _build_stages(args: EvalArgs):
+    from ..plugins import get_registry
+    from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
+    from ._episode import Stages
+
+    reg = get_registry()
+
+    def make(family: str, st: StageSpec, proto: type, what: str) -> Any:
+        obj = reg.create(family, st.type, st.options, where=f"{what} {st.label}")
+        if not isinstance(obj, proto):
+            raise UserError(
+                f"{what} {st.label}: {st.type!r} built {type(obj).__name__}, which does not "
+                f"satisfy {proto.__name__}"
+            )
+        return obj
+
+    estimators = {
+        e.label: make("stiffness_estimators", e, StiffnessEstimator, "--estimator")
+        for e in args.estimators
+    }
+    scorers = {s.label: make("grasp_scorers", s, GraspScorer, "--scorer") for s in args.scorers}
+    backend = make("backends", args.backend, Backend, "--backend")
+
+    def make_sensor(seed: int) -> Any:
+        return make(
+            "sensors",
+            StageSpec("sr305", "sr305", {"width": args.size, "height": args.size, "seed": seed}),
+            Sensor,
+            "sensor",
+        )
+
+    _limit_threads()
+    return Stages(
+        backend=backend,
+        make_sensor=make_sensor,
+        estimators=estimators,
+        scorers=scorers,
+        gripper=GripperSpec(),
+        force=args.force,
+        inpaint_iterations=args.inpaint_iterations,
+    )
+
+
+def _worker_init(args: EvalArgs) -> None:
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    _WORKER["args"] = args
+    _WORKER["stages"] = _build_stages(args)
+
+
+def _scene_path(out: Path, index: int) -> Path:
+    return out / "scenes" / f"{index:06d}.json"
+
+
+def _run_scene(index: int, out: str) -> tuple[int, int]:
+    """Evaluate scene ``index`` and write its file; returns (index, attempts)."""
+    from ._episode import run_clutter_episode, run_single_scene
+
+    args: EvalArgs = _WORKER["args"]
+    stages = _WORKER["stages"]
+    spec = args.scene_spec(index)
+    keep = index < FIGURE_SCENES
+    t0 = time.perf_counter()
+    images: dict[str, Any] = {}
+    episodes: list[dict[str, Any]] = []
+    if args.mode == "single":
+        records, im = run_single_scene(stages, spec, keep_images=keep)
+        images.update(im or {})
+    else:
+        records = []
+        for e in args.estimators:
+            for s in args.scorers:
+                recs, ep, im = run_clutter_episode(
+                    stages, spec, e.label, s.label, cap=args.cap, keep_images=keep
+                )
+                records += recs
+                episodes.append({"scene": index, **ep})
+                for k, v in (im or {}).items():
+                    images.setdefault(k, v)
+    common = {
+        "scene": index,
+        "seed": spec.seed,
+        "mode": args.mode,
+        "backend": args.backend.label,
+    }
+    records = [{**common, **r} for r in records]
+    result = {
+        "scene": index,
+        "seed": spec.seed,
+        "items": list(episodes[0]["initial"]) if episodes else list(spec.items),
+        "attempts": records,
+        "episodes": episodes,
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
+    if keep and images:
+        import io
+
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **{k.replace("/", "__"): np.asarray(v) for k, v in images.items()})
+        atomic_write_bytes(_scene_path(Path(out), index).with_suffix(".npz"), buf.getvalue())
+    atomic_write_text(_scene_path(Path(out), index), json.dumps(result, indent=1))
+    return index, len(records)
+
+
+# ---------------------------------------------------------------------------------- driver
+def check_out_dir(out: Path, args: EvalArgs) -> None:
+    """Refuse a folder that holds anything but an evaluation made with the same arguments."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    if not out.exists():
+        return
+    entries = {
+        p.name for p in out.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))
+    }
+    if not entries:
+        return
+    manifest = out / "manifest.json"
+    if "manifest.json" not in entries:
+        raise UserError(
+            f"--out {out}: folder is not empty and holds no manifest.json "
+            f"({', '.join(sorted(entries)[:5])}); choose a new or empty folder"
+        )
+    foreign = entries - _ALLOWED
+    if foreign:
+        raise UserError(f"--out {out}: holds foreign files: {', '.join(sorted(foreign))}")
+    try:
+        existing = json.loads(manifest.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise UserError(f"{manifest}: corrupt manifest ({e})") from None
+    if not isinstance(existing, dict) or existing.get("format") != EVAL_FORMAT:
+        raise UserError(f"{manifest}: not a {EVAL_FORMAT} run")
+    have, want = existing.get("args", {}), args.identity()
+    diff = [k for k in want if have.get(k) != want[k]]
+    if diff:
+        desc = "; ".join(
+            f"{k}: folder has {json.dumps(have.get(k))}, command asks {json.dumps(want[k])}"
+            for k in diff
+        )
+        raise UserError(
+            f"--out {out}: holds an evaluation made with other arguments ({desc})"[:1500]
+            + "; use another --out"
+        )
+
+
+def _load_scene_npz(path: Path) -> dict[str, Any]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k.replace("__", "/"): z[k] for k in z.files}
+
+
+def _cleanup_tmp(folder: Path) -> None:
+    for p in folder.glob(".*.tmp"):
+        p.unlink(missing_ok=True)
+
+
+def run_evaluation(
+    args: EvalArgs,
+    out: str | Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    echo: Any = print,
+) -> dict[str, Any]:
+    """Run (or finish) the evaluation of ``args`` in ``out``; returns the summary."""
+    from ._summary import summarise, summary_csv, summary_markdown
+
+    if workers < 1:
+        raise UserError(f"--workers: expected >= 1, got {workers}")
+    out = Path(out)
+    check_out_dir(out, args)
+    (out / "scenes").mkdir(parents=True, exist_ok=True)
+    _cleanup_tmp(out)
+    _cleanup_tmp(out / "scenes")
+    manifest = {"format": EVAL_FORMAT, "args": args.identity()}
+    if not (out / "manifest.json").exists():
+        atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
+    todo = [i for i in range(args.scenes) if not _scene_path(out, i).is_file()]
+    done0 = args.scenes - len(todo)
+    if done0:
+        echo(f"{out}: resuming, {done0}/{args.scenes} scenes already done")
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    t0 = time.perf_counter()
+    attempts_run = 0
+    n_workers = max(1, min(workers, len(todo)))
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        disable=not progress,
+    ) as bar:
+        task = bar.add_task(
+            f"{args.mode} / {args.backend.label}", total=args.scenes, completed=done0
+        )
+        if n_workers == 1 and todo:
+            prev = _limit_threads()
+            _WORKER["args"] = args
+            _WORKER["stages"] = _build_stages(args)
+            try:
+                for i in todo:
+                    attempts_run += _run_scene(i, str(out))[1]
+                    bar.advance(task)
+            finally:
+                _WORKER.pop("stages").backend.close()
+                if prev is not None:
+                    sys.modules["torch"].set_num_threads(prev)
+        elif todo:
+            with ProcessPoolExecutor(
+                max_workers=n_workers,
+                mp_context=get_context("spawn"),
+                initializer=_worker_init,
+                initargs=(args,),
+            ) as pool:
+                futures = [pool.submit(_run_scene, i, str(out)) for i in todo]
+                for f in as_completed(futures):
+                    attempts_run += f.result()[1]
+                    bar.advance(task)
+    wall = time.perf_counter() - t0
+
+    scenes = [json.loads(_scene_path(out, i).read_text()) for i in range(args.scenes)]
+    records = [r for s in scenes for r in s["attempts"]]
+    episodes = [e for s in scenes for e in s["episodes"]]
+    lines = "".join(json.dumps(r, sort_keys=True) + "\n" for r in records)
+    atomic_write_text(out / "attempts.jsonl", lines)
+    summary = summarise(
+        records,
+        episodes,
+        scenes=list(range(args.scenes)),
+        scorers=[s.label for s in args.scorers],
+        estimators=[e.label for e in args.estimators],
+        items=[it for s in scenes for it in s["items"]],
+        mode=args.mode,
+        seed=args.seed,
+    )
+    summary["args"] = args.identity()
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True))
+    atomic_write_text(out / "summary.md", summary_markdown(summary))
+    atomic_write_text(out / "summary.csv", summary_csv(summary))
+    _figures(out, args, scenes, summary)
+    runs = []
+    if (out / "run.json").is_file():
+        try:
+            runs = json.loads((out / "run.json").read_text()).get("runs", [])
+        except (json.JSONDecodeError, AttributeError):
+            runs = []
+    run = {
+        "wall_s": round(wall, 3),
+        "workers": n_workers,
+        "scenes_run": len(todo),
+        "attempts_run": attempts_run,
+        "s_per_attempt": round(wall / attempts_run, 4) if attempts_run else None,
+        "scenes_done_before": done0,
+    }
+    atomic_write_text(out / "run.json", json.dumps({"runs": [*runs, run]}, indent=1))
+    per = f", {run['s_per_attempt']:.3f} s per attempt" if attempts_run else ""
+    echo(
+        f"{len(todo)} scene(s), {attempts_run} attempt(s) in {wall:.1f} s wall with "
+        f"{n_workers} worker(s){per}; {len(records)} attempts in total"
+    )
+    return summary
+
+
+def _figures(out: Path, args: EvalArgs, scenes: list[dict[str, Any]], summary: dict) -> None:
+    from ._figures import figure6, figure8
+
+    figure8(summary, out / "figure8.png")
+    est0 = args.estimators[0].label
+    sheet = []
+    for s in scenes[:FIGURE_SCENES]:
+        npz = _scene_path(out, s["scene"]).with_suffix(".npz")
+        if not npz.is_file():
+            continue
+        grasps = {
+            r["scorer"]: r["grasp"]
+            for r in s["attempts"]
+            if r["estimator"] == est0 and r["attempt"] == 0
+        }
+        title = f"scene {s['scene']}: " + ", ".join(s["items"])[:40]
+        sheet.append(
+            {"scene": s["scene"], "title": title, "images": _load_scene_npz(npz), "grasps": grasps}
+        )
+    if sheet:
+        g = GripperSpec()
+        figure6(
+            sheet,
+            out / "figure6.png",
+            scorers=[sc.label for sc in args.scorers],
+            estimators=[e.label for e in args.estimators],
+            finger_width=g.finger_width,
+            finger_thickness=g.finger_thickness,
+        )

@@ -1,0 +1,150 @@
+"""Named scorer presets and the parsing of ``--scorer`` / ``--estimator`` / ``--backend`` values.
+
+A value is one of
+
+* ``LABEL=VALUE``: the same, shown under ``LABEL`` in every table;
+* a preset name (scorers only, :data:`SCORER_PRESETS`): ``fge`` (the baseline, FGE [17]),
+  ``eq8`` (``stiffness_fge`` exactly as eqs 6-10: the template-summed G_st), ``rerank`` (FGE's
+  best ``rerank_pool`` distinct grasps re-ordered by their estimated mean of stiffness);
+* a registered plugin name (any third-party plugin), built with its default options;
+* a YAML file ``{type: NAME, ...options}``; the label is the file's stem.
+
+Every stage is validated against the plugin's own option model before anything runs, so an
+unknown name or a bad option fails at once with the file / key / value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..config import load_yaml, validate_model
+from ..errors import ConfigError
+from ..plugins import Registry
+
+__all__ = ["SCORER_PRESETS", "StageSpec", "parse_stage", "scorer_preset"]
+
+_LABEL_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_\-]*)=(.+)$")
+
+#: Scorer presets (type and options; ``contact_source`` and ``mode`` follow the run).
+SCORER_PRESETS: dict[str, dict[str, Any]] = {
+    # The baseline: Domae et al.'s Fast Graspability Evaluation, stiffness-blind.
+    "fge": {"type": "fge"},
+    # The paper's eq 8 exactly: G_st = graspability weighted by stiffness summed over the
+    # contact template (single mode); in clutter the same G_st re-scores the candidates.
+    "eq8": {"type": "stiffness_fge", "single_score": "g_st", "clutter_score": "g_st"},
+    # The re-rank variant: FGE's 10 best distinct grasps, ordered by their estimated mean of
+    # stiffness (eqs 13-14); in clutter the paper's §5.2 mean-of-stiffness re-scoring.
+    "rerank": {
+        "type": "stiffness_fge",
+        "single_score": "graspability",
+        "rerank": "mean_stiffness",
+        "rerank_pool": 10,
+        "clutter_score": "mean_stiffness",
+    },
+}
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """One resolved stage: the label shown in tables, the plugin name and its options."""
+
+    label: str
+    type: str
+    options: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"label": self.label, "type": self.type, "options": self.options}
+
+    def key(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+
+def scorer_preset(
+    name: str, *, mode: str = "single", contact_source: str = "segmentation"
+) -> dict[str, Any]:
+    """The stage config ``{type, ...options}`` of preset ``name`` for a run in ``mode``
+    (``single`` or ``clutter``) with contact images from ``contact_source``
+    (``segmentation`` or ``depth``). Clutter runs with depth contacts use the scorer's clutter
+    mode (height search, §5.2); segmentation contacts use its single mode (§4.2)."""
+    if name not in SCORER_PRESETS:
+        raise ConfigError(f"unknown scorer preset {name!r}; presets: {', '.join(SCORER_PRESETS)}")
+    d = dict(SCORER_PRESETS[name])
+    d["contact_source"] = contact_source
+    d["mode"] = "clutter" if (mode == "clutter" and contact_source == "depth") else "single"
+    return d
+
+
+def _run_defaults(model: Any, mode: str, contact_source: str | None) -> dict[str, Any]:
+    """Options a scorer gets from the run when it has them and the user did not set them."""
+    if model is None or contact_source is None:
+        return {}
+    fields = getattr(model, "model_fields", {})
+    out: dict[str, Any] = {}
+    if "contact_source" in fields:
+        out["contact_source"] = contact_source
+    if "mode" in fields:
+        out["mode"] = "clutter" if (mode == "clutter" and contact_source == "depth") else "single"
+    return out
+
+
+def parse_stage(
+    value: str,
+    family: str,
+    registry: Registry,
+    *,
+    option: str,
+    mode: str = "single",
+    contact_source: str | None = None,
+) -> StageSpec:
+    """Resolve one ``--scorer`` / ``--estimator`` / ``--backend`` value (see the module doc)
+    into a validated :class:`StageSpec`; raises :class:`ConfigError` naming ``option``."""
+    text = value.strip()
+    label: str | None = None
+    m = _LABEL_RE.match(text)
+    if m and not Path(text).exists():
+        label, text = m.group(1), m.group(2).strip()
+    path = Path(text)
+    is_file = text.endswith((".yaml", ".yml")) or path.is_file()
+    source = f"{option} {value}"
+    if is_file:
+        data = load_yaml(path)
+        source = str(path)
+        if not isinstance(data, dict) or not isinstance(data.get("type"), str):
+            raise ConfigError(
+                f"{path}: expected a mapping with a 'type' key naming a registered "
+                f"{family[:-1].replace('_', ' ')} (and its options), got {data!r}"[:300]
+            )
+        data = dict(data)
+        stype = data.pop("type")
+        reg = registry.get(family, stype, where=f"{path}: type")
+        options = {**_run_defaults(reg.config, mode, contact_source), **data}
+        label = label or path.stem
+    elif family == "grasp_scorers" and text in SCORER_PRESETS:
+        d = scorer_preset(text, mode=mode, contact_source=contact_source or "segmentation")
+        stype = d.pop("type")
+        reg = registry.get(family, stype, where=source)
+        options = d
+        label = label or text
+    else:
+        try:
+            reg = registry.get(family, text, where=option)
+        except ConfigError as e:
+            extra = f" Presets: {', '.join(SCORER_PRESETS)}." if family == "grasp_scorers" else ""
+            raise ConfigError(
+                f"{e}{extra} Or give a YAML file {{type: NAME, ...options}}."
+            ) from None
+        stype = text
+        options = _run_defaults(reg.config, mode, contact_source)
+        label = label or text
+    if reg.config is not None:
+        validate_model(
+            reg.config, options, where=f"{source}: " if is_file else f"{source}: options"
+        )
+    elif options:
+        raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
+    return StageSpec(label=label, type=stype, options=options, source=source)
