@@ -7,7 +7,8 @@ A value is one of
   ``eq8`` (``stiffness_fge`` exactly as eqs 6-10: the template-summed G_st), ``rerank`` (FGE's
   best ``rerank_pool`` distinct grasps re-ordered by their estimated mean of stiffness);
 * a registered plugin name (any third-party plugin), built with its default options;
-* a YAML file ``{type: NAME, ...options}``; the label is the file's stem.
+* a YAML file ``{type: NAME, ...options}`` (NAME may be a preset, whose options the file's
+  then override); the label is the file's stem.
 
 Every stage is validated against the plugin's own option model before anything runs, so an
 unknown name or a bad option fails at once with the file / key / value and what is allowed.
@@ -121,8 +122,12 @@ def parse_stage(
             )
         data = dict(data)
         stype = data.pop("type")
+        base: dict[str, Any] = {}
+        if family == "grasp_scorers" and stype in SCORER_PRESETS:
+            base = scorer_preset(stype, mode=mode, contact_source=contact_source or "segmentation")
+            stype = base.pop("type")
         reg = registry.get(family, stype, where=f"{path}: type")
-        options = {**_run_defaults(reg.config, mode, contact_source), **data}
+        options = {**_run_defaults(reg.config, mode, contact_source), **base, **data}
         label = label or path.stem
     elif family == "grasp_scorers" and text in SCORER_PRESETS:
         d = scorer_preset(text, mode=mode, contact_source=contact_source or "segmentation")

@@ -1,0 +1,104 @@
+"""The bootstrap intervals of the evaluation summary against a plain NumPy resampling written
+here, and against the normal approximation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gentlegrasp.evaluation import bootstrap_indices, bootstrap_ratio, summarise
+
+
+def _plain_bootstrap(num, den, *, seed, resamples):
+    """Resample scenes one resample at a time; pooled ratio; 2.5 / 97.5 percentiles."""
+    rng = np.random.default_rng(seed)
+    n = len(num)
+    stats = []
+    for _ in range(resamples):
+        pick = rng.integers(0, n, size=n)
+        s_num = sum(num[k] for k in pick)
+        s_den = sum(den[k] for k in pick)
+        if s_den > 0:
+            stats.append(s_num / s_den)
+    stats = np.sort(np.array(stats))
+    return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
+
+
+def test_mean_interval_matches_a_plain_resampling():
+    x = np.random.default_rng(1).normal(5.0, 2.0, size=23)
+    one = np.ones_like(x)
+    v, lo, hi = bootstrap_ratio(x, one, bootstrap_indices(23, resamples=500, seed=7))
+    assert v == np.mean(x)
+    ref = _plain_bootstrap(x, one, seed=7, resamples=500)
+    assert np.allclose((lo, hi), ref, rtol=0, atol=1e-12)
+
+
+def test_pooled_ratio_with_empty_scenes_matches_a_plain_resampling():
+    rng = np.random.default_rng(2)
+    den = rng.integers(0, 4, size=15).astype(float)  # some scenes contribute nothing
+    num = np.array([rng.uniform(0, 50, size=int(d)).sum() for d in den])
+    v, lo, hi = bootstrap_ratio(num, den, bootstrap_indices(15, resamples=300, seed=0))
+    assert np.isclose(v, num.sum() / den.sum())
+    assert np.allclose((lo, hi), _plain_bootstrap(num, den, seed=0, resamples=300), atol=1e-12)
+
+
+def test_interval_agrees_with_the_normal_approximation():
+    x = np.random.default_rng(3).exponential(1.0, size=400)
+    v, lo, hi = bootstrap_ratio(x, np.ones_like(x), bootstrap_indices(400, seed=1))
+    half = 1.96 * x.std(ddof=1) / np.sqrt(len(x))
+    assert abs((hi - lo) / 2 - half) < 0.1 * half
+    assert lo < v < hi
+
+
+def test_no_data_gives_no_interval():
+    assert bootstrap_ratio(np.zeros(3), np.zeros(3), bootstrap_indices(3, seed=0)) == (
+        None,
+        None,
+        None,
+    )
+
+
+def _rec(scene, scorer, dr, ms, ok, slipped=False):
+    return {
+        "scene": scene,
+        "scorer": scorer,
+        "estimator": "e",
+        "item": f"item{scene % 2}",
+        "deformation_rate_pct": dr,
+        "mean_of_stiffness": ms,
+        "success": ok,
+        "slipped": slipped,
+        "dropped": False,
+        "l_c_mm": 40.0 if dr is not None or slipped else None,
+    }
+
+
+def test_summary_statistics_are_paired_and_match_hand_counts():
+    recs = [
+        _rec(0, "a", 10.0, 0.5, True),
+        _rec(0, "b", 5.0, 0.7, True),
+        _rec(1, "a", None, 0.6, False, slipped=True),
+        _rec(1, "b", 20.0, 0.6, False),
+        _rec(2, "a", 30.0, 0.9, True),
+        _rec(2, "b", 30.0, 0.2, True),
+    ]
+    s = summarise(
+        recs, [], scenes=[0, 1, 2], scorers=["a", "b"], estimators=["e"], items=[],
+        mode="single", seed=5, resamples=400,
+    )  # fmt: skip
+    a, b = s["configs"]
+    # deformation only on non-slipping contacts: a has scenes 0 and 2
+    assert a["overall"]["deformation_rate_pct"]["value"] == 20.0
+    assert a["overall"]["deformation_rate_pct"]["n"] == 2
+    assert a["overall"]["slip_rate"]["value"] == 1 / 3
+    assert np.isclose(b["overall"]["success_rate"]["value"], 2 / 3)
+    num = np.array([10.0, 0.0, 30.0])
+    den = np.array([1.0, 0.0, 1.0])
+    lo, hi = _plain_bootstrap(num, den, seed=5, resamples=400)
+    assert np.isclose(a["overall"]["deformation_rate_pct"]["lo"], lo)
+    assert np.isclose(a["overall"]["deformation_rate_pct"]["hi"], hi)
+    # b vs a per scene: stiffness 0.7>0.5 win, 0.6=0.6 tie, 0.2<0.9 loss;
+    # deformation (lower wins) 5<10 win, scene 1 undefined for a, 30=30 tie
+    assert b["vs_first"]["mean_of_stiffness"] == {"win": 1, "tie": 1, "loss": 1}
+    assert b["vs_first"]["deformation_rate_pct"] == {"win": 1, "tie": 1, "loss": 0}
+    assert set(b["per_item"]) == {"item0", "item1"}
+    assert b["per_item"]["item1"]["deformation_rate_pct"]["value"] == 20.0

@@ -1,0 +1,169 @@
+"""`gentlegrasp evaluate grasps` end to end on PyBullet: what it writes, that every scorer sees
+the same scenes, SIGKILL + restart (with another worker count) gives the uninterrupted summary,
+and bad input fails with one clear line, exit 2, nothing written or overwritten."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gentlegrasp.cli import main
+from gentlegrasp.io import read_png
+from gentlegrasp.world import item_names
+
+REQUIRED = {
+    "scene", "seed", "mode", "backend", "scorer", "estimator", "item", "success", "slipped",
+    "dropped", "reason", "l_c_mm", "l_g_mm", "predicted_closure_mm", "deformation_rate_pct",
+    "mean_of_stiffness",
+}  # fmt: skip
+
+
+def _configs(tmp: Path) -> list[str]:
+    (tmp / "fge8.yaml").write_text("{type: fge, orientations: 8}\n")
+    (tmp / "eq8_8.yaml").write_text("{type: eq8, orientations: 8}\n")
+    return ["--scorer", str(tmp / "fge8.yaml"), "--scorer", str(tmp / "eq8_8.yaml")]
+
+
+def _argv(tmp: Path, out: Path, *extra: str) -> list[str]:
+    return [
+        "evaluate", "grasps", "--backend", "pybullet", "--mode", "single", "--scenes", "3",
+        *_configs(tmp), "--estimator", "ground_truth", "--size", "96", "--no-progress",
+        "--out", str(out), *extra,
+    ]  # fmt: skip
+
+
+def _spawn(argv: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "gentlegrasp.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _attempts(out: Path) -> list[dict]:
+    rows = [json.loads(line) for line in (out / "attempts.jsonl").read_text().splitlines()]
+    for r in rows:
+        r.pop("seconds")  # timing is the only thing allowed to differ
+    return rows
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("ev")
+    out = tmp / "ref"
+    p = _spawn(_argv(tmp, out))
+    stdout, stderr = p.communicate(timeout=280)
+    assert p.returncode == 0, stderr
+    return tmp, out, stdout
+
+
+def test_writes_records_summary_and_figures(reference_run):
+    tmp, out, stdout = reference_run
+    rows = _attempts(out)
+    assert len(rows) == 3 * 2
+    for r in rows:
+        assert set(r) >= REQUIRED
+        assert r["success"] == (r["reason"] == "ok")
+        if r["deformation_rate_pct"] is not None:
+            assert not r["slipped"] and r["l_c_mm"] > 0
+            assert r["deformation_rate_pct"] == pytest.approx(
+                100 * (r["l_c_mm"] - r["l_g_mm"]) / r["l_c_mm"]
+            )
+    # paired: both scorers on the same three scenes, the unknown items in catalog order
+    by = {s: [(r["scene"], r["seed"], r["item"]) for r in rows if r["scorer"] == s]
+          for s in ("fge8", "eq8_8")}  # fmt: skip
+    assert by["fge8"] == by["eq8_8"]
+    assert [it for _, _, it in by["fge8"]] == item_names("unknown")[:3]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [(c["scorer"], c["estimator"]) for c in summary["configs"]] == [
+        ("fge8", "ground_truth"),
+        ("eq8_8", "ground_truth"),
+    ]
+    wtl = summary["configs"][1]["vs_first"]["mean_of_stiffness"]
+    assert sum(wtl.values()) == 3
+    md = (out / "summary.md").read_text()
+    assert "| fge8 | ground_truth | 3 |" in md
+    assert (out / "summary.csv").read_text().startswith("scorer,estimator,item,statistic")
+    for fig in ("figure8.png", "figure6.png"):
+        assert read_png(out / fig).ndim == 3
+    assert "s per attempt" in stdout
+    run = json.loads((out / "run.json").read_text())["runs"][-1]
+    assert run["attempts_run"] == 6 and run["wall_s"] > 0
+
+
+@pytest.mark.slow
+def test_sigkill_and_restart_resume_to_the_uninterrupted_summary(reference_run):
+    tmp, ref, _ = reference_run
+    cut = tmp / "cut"
+    p = _spawn(_argv(tmp, cut))
+    deadline = time.time() + 120
+    while time.time() < deadline and not (cut / "scenes" / "000000.json").exists():
+        time.sleep(0.02)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    done = sorted((cut / "scenes").glob("*.json"))
+    assert 0 < len(done) < 3, "the kill should land mid-run"
+    first = done[0].read_bytes()
+    p = _spawn(_argv(tmp, cut, "--workers", "2"))
+    stdout, stderr = p.communicate(timeout=280)
+    assert p.returncode == 0, stderr
+    assert f"resuming, {len(done)}/3 scenes already done" in stdout
+    assert done[0].read_bytes() == first  # kept, not redone
+    assert (cut / "summary.json").read_bytes() == (ref / "summary.json").read_bytes()
+    assert _attempts(cut) == _attempts(ref)
+
+
+def _fails(argv: list[str], capsys) -> str:
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err
+    return err
+
+
+def test_bad_input_is_refused_clearly(tmp_path, capsys):
+    out = tmp_path / "o"
+    base = ["evaluate", "grasps", "--backend", "pybullet", "--out", str(out)]
+    err = _fails([*base, "--scorer", "fgee"], capsys)
+    assert "--scorer: unknown grasp scorer 'fgee'; did you mean 'fge'" in err
+    assert "Presets: fge, eq8, rerank" in err
+    err = _fails([*base, "--scorer", "fge", "--estimator", "pix2stifness"], capsys)
+    assert "unknown stiffness estimator 'pix2stifness'; did you mean 'pix2stiffness'" in err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("{type: fge, orientatons: 8}\n")
+    err = _fails([*base, "--scorer", str(bad)], capsys)
+    assert f"{bad}: orientatons: unknown option; did you mean 'orientations'" in err
+    bad.write_text("{type: fge, orientations: 8\n")
+    assert "YAML syntax error" in _fails([*base, "--scorer", str(bad)], capsys)
+    bad.write_text("{type: stiffness_fge, rerank: sometimes}\n")
+    assert "rerank" in _fails([*base, "--scorer", str(bad)], capsys)
+    err = _fails([*base, "--scorer", "fge", "--scenes", "0"], capsys)
+    assert err == "error: --scenes: expected >= 1, got 0"
+    assert not out.exists()  # nothing was written for bad input
+    (out).mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert "holds no manifest.json" in _fails([*base, "--scorer", "fge"], capsys)
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_a_folder_made_with_other_arguments_is_refused(reference_run, capsys):
+    tmp, ref, _ = reference_run
+    before = {p: p.read_bytes() for p in sorted(ref.rglob("*")) if p.is_file()}
+    err = _fails(_argv(tmp, ref, "--seed", "1"), capsys)
+    assert (
+        "holds an evaluation made with other arguments (seed: folder has 0, command asks 1)" in err
+    )
+    argv = _argv(tmp, ref)
+    (tmp / "fge8.yaml").write_text("{type: fge, orientations: 4}\n")  # same path, new content
+    err = _fails(argv, capsys)
+    assert "other arguments (scorers:" in err
+    after = {p: p.read_bytes() for p in sorted(ref.rglob("*")) if p.is_file()}
+    assert after == before

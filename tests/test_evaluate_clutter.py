@@ -1,0 +1,188 @@
+"""The clutter protocol: lifted items leave the bin, items knocked out are removed but not
+picked, the loop stops when the bin is empty or at the attempt cap (scripted world, reference
+written by hand), and on the real PyBullet backend the bookkeeping matches the simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gentlegrasp import (
+    CameraIntrinsics,
+    Frame,
+    GraspCandidate,
+    GraspOutcome,
+    GripperSpec,
+    ItemPose,
+    SceneSpec,
+    SceneState,
+)
+from gentlegrasp.evaluation import Stages, run_clutter_episode
+
+NAMES = ("vitamin_bottle", "soap_box", "gift_box")
+
+
+def _in_bin(x: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = (x, 0.0, 0.06)  # above the bin floor, centre inside the bin
+    return T
+
+
+class ScriptedBackend:
+    """Items in the bin; each execute() follows the next step of ``script``:
+    ("pick", name): lifted and held; ("knock", name): pushed out of the bin, no grasp;
+    ("miss",): nothing touched."""
+
+    name = "scripted"
+
+    def __init__(self, script: list[tuple[str, ...]]) -> None:
+        self.script = list(script)
+        self.items: list[ItemPose] = []
+        self.resets: list[tuple[str, ...]] = []
+        self.executed = 0
+
+    def reset(self, scene):
+        if isinstance(scene, SceneSpec):
+            self.items = [ItemPose(n, _in_bin(0.05 * (k - 1))) for k, n in enumerate(scene.items)]
+        else:
+            self.items = list(scene.items)
+            self.resets.append(tuple(it.name for it in scene.items))
+        return self.state()
+
+    def state(self) -> SceneState:
+        return SceneState(mode="bin", items=tuple(self.items), seed=0, backend=self.name)
+
+    def observation_pose(self):
+        return np.eye(4)
+
+    def render(self, intrinsics, T_world_cam):  # pragma: no cover - the sensor does not render
+        raise AssertionError
+
+    def execute(self, grasp, *, force):
+        self.executed += 1
+        step = self.script.pop(0) if self.script else ("miss",)
+        names = [it.name for it in self.items]
+        if step[0] == "pick":
+            i = names.index(step[1])
+            T = self.items[i].pose.copy()
+            T[2, 3] += 0.15  # in the air
+            self.items[i] = ItemPose(step[1], T)
+            return GraspOutcome(True, i, 0.05, 0.049, force, item_name=step[1])
+        if step[0] == "knock":
+            i = names.index(step[1])
+            T = self.items[i].pose.copy()
+            T[0, 3] = 0.6  # on the table beside the bin
+            T[2, 3] = 0.04
+            self.items[i] = ItemPose(step[1], T)
+        return GraspOutcome(False, None, None, None, force, reason="no_contact")
+
+    def close(self):
+        pass
+
+
+class Cam:
+    intrinsics = CameraIntrinsics.from_fov(16, 16, 69.0, 54.0)
+
+    def capture(self, backend, T_world_cam=None):
+        n = len(backend.items)
+        seg = np.zeros((16, 16), np.int32)
+        seg[4:12, 4:12] = 1 if n else 0
+        z = np.full((16, 16), 0.5, np.float32)
+        return Frame(np.zeros((16, 16, 3), np.uint8), z, self.intrinsics, np.eye(4), seg)
+
+
+class OneGrasp:
+    def __init__(self, none: bool = False) -> None:
+        self.none = none
+
+    def score(self, frame, stiffness, gripper):
+        if self.none:
+            return []
+        return [GraspCandidate(8, 8, 0.0, 0.08, 0.45, 1.0, pose_world=np.eye(4))]
+
+
+def _stages(backend, scorer=None) -> Stages:
+    return Stages(
+        backend=backend,
+        make_sensor=lambda seed: Cam(),
+        estimators={"none": None},
+        scorers={"s": scorer or OneGrasp()},
+        gripper=GripperSpec(),
+        inpaint_iterations=0,
+    )
+
+
+SPEC = SceneSpec(mode="bin", items=NAMES, seed=3)
+
+
+def test_lifted_and_knocked_out_items_leave_the_bin_and_the_loop_stops_when_empty():
+    b = ScriptedBackend(
+        [("miss",), ("pick", "soap_box"), ("knock", "gift_box"), ("pick", "vitamin_bottle")]
+    )
+    recs, ep, _ = run_clutter_episode(_stages(b), SPEC, "none", "s", cap=10)
+    assert [r["success"] for r in recs] == [False, True, False, True]
+    assert [r["items_before"] for r in recs] == [3, 3, 2, 1]
+    assert [r["picked"] for r in recs] == [[], ["soap_box"], [], ["vitamin_bottle"]]
+    assert [r["fell_out"] for r in recs] == [[], [], ["gift_box"], []]
+    assert ep["picked"] == ["soap_box", "vitamin_bottle"]
+    assert ep["fell_out"] == ["gift_box"]
+    assert ep["left"] == [] and not ep["reached_cap"]
+    assert ep["attempts"] == 4 and ep["failed_attempts"] == 2
+    # the world was rebuilt without each removed item; never for an empty bin
+    assert b.resets == [("vitamin_bottle", "gift_box"), ("vitamin_bottle",)]
+    assert b.executed == 4
+
+
+def test_the_loop_stops_at_the_cap_and_reports_what_is_left():
+    b = ScriptedBackend([("pick", "gift_box")])
+    recs, ep, _ = run_clutter_episode(_stages(b), SPEC, "none", "s", cap=3)
+    assert len(recs) == 3 and b.executed == 3
+    assert ep["picked"] == ["gift_box"]
+    assert ep["left"] == ["vitamin_bottle", "soap_box"] and ep["reached_cap"]
+
+
+def test_no_candidate_counts_as_a_failed_attempt_without_execution():
+    b = ScriptedBackend([])
+    recs, ep, _ = run_clutter_episode(_stages(b, OneGrasp(none=True)), SPEC, "none", "s", cap=2)
+    assert [r["reason"] for r in recs] == ["no_grasp", "no_grasp"]
+    assert b.executed == 0 and ep["left"] == list(NAMES) and ep["reached_cap"]
+
+
+@pytest.fixture(scope="module")
+def pybullet_stages():
+    from gentlegrasp.evaluation import EvalArgs
+    from gentlegrasp.evaluation._runner import _build_stages
+    from gentlegrasp.evaluation._stages import StageSpec
+
+    args = EvalArgs(
+        backend=StageSpec("pybullet", "pybullet"),
+        scorers=(StageSpec("fge", "fge", {"mode": "clutter", "orientations": 8}),),
+        estimators=(StageSpec("ground_truth", "ground_truth"),),
+        mode="clutter",
+        size=96,
+    )
+    st = _build_stages(args)
+    yield st
+    st.backend.close()
+
+
+def test_pybullet_episode_bookkeeping_matches_the_simulator(pybullet_stages):
+    spec = SceneSpec(mode="bin", split="unknown", num_items=3, seed=11)
+    b = pybullet_stages.backend
+    recs, ep, images = run_clutter_episode(
+        pybullet_stages, spec, "ground_truth", "fge", cap=3, keep_images=True
+    )
+    assert 1 <= len(recs) <= 3
+    assert sorted(ep["picked"] + ep["fell_out"] + ep["left"]) == sorted(ep["initial"])
+    assert len(ep["initial"]) == 3
+    if ep["left"]:
+        assert len(recs) == 3 and ep["reached_cap"]
+        # what the episode says is left is what the simulator holds
+        assert sorted(it.name for it in b.state().items) == sorted(ep["left"])
+    for r in recs:
+        assert r["success"] == (r["reason"] == "ok")
+        assert r["success"] == bool(r["picked"])
+        if r["deformation_rate_pct"] is not None:
+            assert r["l_c_mm"] > 0 and 0 <= r["deformation_rate_pct"] < 100
+    assert images is not None and images["depth"].shape == (96, 96)
+    assert images["est/ground_truth"].shape == (96, 96)
