@@ -62,6 +62,8 @@ class ScriptedBackend:
         self.executed += 1
         step = self.script.pop(0) if self.script else ("miss",)
         names = [it.name for it in self.items]
+        if step[0] == "raise":
+            raise ValueError("GraspOutcome.l_g must be a finite value >= 0, got -0.0002")
         if step[0] == "pick":
             i = names.index(step[1])
             T = self.items[i].pose.copy()
@@ -139,6 +141,15 @@ def test_the_loop_stops_at_the_cap_and_reports_what_is_left():
     assert len(recs) == 3 and b.executed == 3
     assert ep["picked"] == ["gift_box"]
     assert ep["left"] == ["vitamin_bottle", "soap_box"] and ep["reached_cap"]
+
+
+def test_a_backend_error_is_a_recorded_failed_attempt_and_the_episode_goes_on():
+    b = ScriptedBackend([("raise",), ("pick", "gift_box")])
+    recs, ep, _ = run_clutter_episode(_stages(b), SPEC, "none", "s", cap=2)
+    assert recs[0]["reason"] == "backend_error" and "l_g must be" in recs[0]["error"]
+    assert not recs[0]["success"] and recs[1]["success"]
+    assert b.resets[0] == NAMES  # the world was rebuilt after the error
+    assert ep["picked"] == ["gift_box"]
 
 
 def test_no_candidate_counts_as_a_failed_attempt_without_execution():

@@ -39,6 +39,17 @@ __all__ = [
 
 #: Reason recorded when the scorer returned no candidate (nothing was executed).
 NO_GRASP = "no_grasp"
+#: Reason recorded when ``backend.execute`` raised (the message is kept in ``error``).
+BACKEND_ERROR = "backend_error"
+
+
+def _execute(b: Backend, c: GraspCandidate, force: float) -> tuple[GraspOutcome | None, str | None]:
+    """``b.execute(c)``; an exception raised inside the backend becomes a recorded failed
+    attempt (``backend_error``) instead of ending a long run."""
+    try:
+        return b.execute(c, force=force), None
+    except Exception as e:  # noqa: BLE001 - a backend's failure is data here, not a crash
+        return None, f"{type(e).__name__}: {e}"[:500]
 
 
 @dataclass
@@ -109,8 +120,10 @@ def attempt_record(
     frame: Frame,
     state: SceneState,
     gripper: GripperSpec,
+    error: str | None = None,
 ) -> dict[str, Any]:
-    """The per-attempt numbers (lengths in mm, deformation in percent; None = not defined)."""
+    """The per-attempt numbers (lengths in mm, deformation in percent; None = not defined).
+    ``error``: the backend raised while executing ``c`` (reason ``backend_error``)."""
     target = _target_item(frame, c, state) if c is not None else None
     rec: dict[str, Any] = {
         "item": None,
@@ -139,6 +152,8 @@ def attempt_record(
         "depth_m": round(float(c.depth), 6),
         "score": float(c.score),
     }
+    if error is not None:
+        rec.update(reason=BACKEND_ERROR, error=error)
     if outcome is None:
         return rec
     rec.update(
@@ -181,7 +196,7 @@ def run_single_scene(
     frame = stages.make_sensor(spec.seed).capture(b)
     pp = stages.preprocess(frame)
     records: list[dict[str, Any]] = []
-    done: dict[tuple, GraspOutcome] = {}
+    done: dict[tuple, tuple[GraspOutcome | None, str | None]] = {}
     images: dict[str, Any] | None = _images(pp, frame) if keep_images else None
     for est_label, est in stages.estimators.items():
         t0 = time.perf_counter()
@@ -194,16 +209,16 @@ def run_single_scene(
             t1 = time.perf_counter()
             cands = scorer.score(pp, S, stages.gripper)
             c = cands[0] if cands else None
-            outcome, reused = None, False
+            outcome, reused, error = None, False, None
             if c is not None:
                 key = _cand_key(c)
                 if key in done:
-                    outcome, reused = done[key], True
+                    (outcome, error), reused = done[key], True
                 else:
                     b.reset(spec)
-                    outcome = b.execute(c, force=stages.force)
-                    done[key] = outcome
-            rec = attempt_record(c, outcome, frame, state, stages.gripper)
+                    outcome, error = _execute(b, c, stages.force)
+                    done[key] = (outcome, error)
+            rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
             rec.update(
                 estimator=est_label,
                 scorer=sc_label,
@@ -285,15 +300,15 @@ def run_clutter_episode(
                 images[f"est/{estimator}"] = S.values
         cands = sc.score(pp, S, stages.gripper)
         c = cands[0] if cands else None
-        outcome = b.execute(c, force=stages.force) if c is not None else None
-        rec = attempt_record(c, outcome, frame, state, stages.gripper)
+        outcome, error = _execute(b, c, stages.force) if c is not None else (None, None)
+        rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
         removed_picked: list[str] = []
         removed_out: list[str] = []
         items_before = len(state.items)
-        if outcome is not None:
+        if outcome is not None or error is not None:
             after = state_fn()
             drop: set[int] = set()
-            if outcome.success and outcome.lifted_item is not None:
+            if outcome is not None and outcome.success and outcome.lifted_item is not None:
                 drop.add(int(outcome.lifted_item))
                 removed_picked.append(after.items[int(outcome.lifted_item)].name)
             for j, it in enumerate(after.items):
@@ -306,8 +321,8 @@ def run_clutter_episode(
                 seed=after.seed,
                 backend=after.backend,
             )
-            if drop and state.items:
-                state = b.reset(state)
+            if (drop or error is not None) and state.items:
+                state = b.reset(state)  # after an error: a clean world at the read-back poses
         picked += removed_picked
         fell += removed_out
         rec.update(

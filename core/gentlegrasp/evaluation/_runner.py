@@ -398,6 +398,13 @@ def run_evaluation(
         "scenes_done_before": done0,
     }
     atomic_write_text(out / "run.json", json.dumps({"runs": [*runs, run]}, indent=1))
+    errors = [r for r in records if r["reason"] == "backend_error"]
+    if errors:
+        echo(
+            f"warning: {len(errors)} attempt(s) raised inside the backend (reason "
+            f"'backend_error', counted as failed grasps); first: scene {errors[0]['scene']}, "
+            f"{errors[0]['scorer']}/{errors[0]['estimator']}: {errors[0]['error']}"
+        )
     per = f", {run['s_per_attempt']:.3f} s per attempt" if attempts_run else ""
     echo(
         f"{len(todo)} scene(s), {attempts_run} attempt(s) in {wall:.1f} s wall with "

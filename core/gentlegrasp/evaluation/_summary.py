@@ -101,7 +101,10 @@ def _entry(value, lo, hi, n) -> dict[str, Any]:
 def _stats_block(
     records: list[dict[str, Any]], scenes: list[int], idx: np.ndarray
 ) -> dict[str, Any]:
-    out: dict[str, Any] = {"attempts": len(records)}
+    out: dict[str, Any] = {
+        "attempts": len(records),
+        "backend_errors": sum(r["reason"] == "backend_error" for r in records),
+    }
     for name, f in METRICS.items():
         num, den = _per_scene(records, scenes, f)
         out[name] = _entry(*bootstrap_ratio(num, den, idx), den.sum())
