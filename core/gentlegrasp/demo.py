@@ -22,7 +22,6 @@ from pydantic import Field
 
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
 from .io import atomic_write_text, write_png
-from .metrics import mean_of_stiffness
 from .pipeline import Pipeline, px_per_m
 from .plugins import Registry, get_registry
 from .protocols import GraspScorer
@@ -57,6 +56,13 @@ def load_demo_config(
     for section, value in overrides.items():
         data[section] = {**(data.get(section) or {}), **value} if isinstance(value, dict) else value
     compare = data.pop("compare", None) or {}
+    # Scorer presets (fge, eq8, rerank) are shared with `gentlegrasp evaluate grasps`.
+    if isinstance(data.get("scorer"), dict):
+        data["scorer"] = expand_scorer_preset(data["scorer"])
+    if isinstance(compare, dict):
+        compare = {
+            k: expand_scorer_preset(v) if isinstance(v, dict) else v for k, v in compare.items()
+        }
     validate_config(data, source=source, registry=registry)
     cfg = validate_model(DemoConfig, {**data, "compare": compare}, where=f"{source}: ")
     for label, stage in cfg.compare.items():
@@ -66,6 +72,19 @@ def load_demo_config(
     if OURS in cfg.compare:
         raise validate_error(source, f"compare.{OURS}: the label {OURS!r} is reserved for `scorer`")
     return cfg  # type: ignore[return-value]
+
+
+def expand_scorer_preset(stage: dict[str, Any]) -> dict[str, Any]:
+    """``{type: PRESET, ...overrides}`` -> the preset's stage with the overrides applied
+    (single mode; contact images from the segmentation unless the stage says otherwise)."""
+    from .evaluation import SCORER_PRESETS, scorer_preset
+
+    name = stage.get("type")
+    if name not in SCORER_PRESETS:
+        return stage
+    rest = {k: v for k, v in stage.items() if k != "type"}
+    cs = rest.get("contact_source", "segmentation")
+    return {**scorer_preset(name, mode="single", contact_source=cs), **rest}
 
 
 def validate_error(source: str, msg: str) -> Exception:
@@ -161,6 +180,8 @@ def run_demo(
 
 def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec, cfg: DemoConfig):
     """Build the scene, capture, estimate, and let every scorer grasp the same untouched scene."""
+    from .evaluation import grasp_mean_of_stiffness
+
     pipe.backend.reset(spec)
     frame = pipe.sensor.capture(pipe.backend)
     frame_pp = pipe.preprocess(frame)
@@ -171,13 +192,8 @@ def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec,
         cands = scorer.score(frame_pp, S, pipe.gripper)
         c = cands[0] if cands else None
         res: dict[str, Any] = {"grasp": c.to_dict() if c else None, "mean_of_stiffness": None}
-        if c is not None and frame.stiffness_gt is not None:
-            res["mean_of_stiffness"] = mean_of_stiffness(
-                c,
-                frame.stiffness_gt,
-                px_per_m=px_per_m(frame, c.depth),
-                finger_width=pipe.gripper.finger_width,
-            )
+        if c is not None:
+            res["mean_of_stiffness"] = grasp_mean_of_stiffness(c, frame, pipe.gripper)
         if c is not None and cfg.execute.enabled:
             pipe.backend.reset(spec)
             res["outcome"] = pipe.backend.execute(c, force=cfg.execute.force).to_dict()

@@ -4,11 +4,12 @@
 backend: {type: pybullet}
 sensor: {type: sr305, width: 256, height: 256}
 estimator: {type: pix2stiffness}
-# ours: FGE proposes its 10 best distinct grasps, the estimated mean of stiffness picks one.
-scorer: {type: stiffness_fge, contact_source: segmentation, single_score: graspability,
-         rerank: mean_stiffness, rerank_pool: 10}
+# Scorer presets (shared with `gentlegrasp evaluate grasps`; options given here override them):
+# ours = `rerank`: FGE proposes its 10 best distinct grasps, the estimated mean of stiffness
+# picks one (stiffness_fge, single_score: graspability, rerank: mean_stiffness, rerank_pool: 10).
+scorer: {type: rerank, contact_source: segmentation}
 compare:
   fge: {type: fge, contact_source: segmentation}                  # the baseline, FGE [17]
-  paper: {type: stiffness_fge, contact_source: segmentation}      # eqs 6-10 exactly (G_st)
+  paper: {type: eq8, contact_source: segmentation}                # eqs 6-10 exactly (G_st)
 scene: {mode: table, split: unknown, seed: 0}
 execute: {enabled: true, force: 62.5}

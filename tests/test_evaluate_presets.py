@@ -1,0 +1,61 @@
+"""Scorer presets and the parsing of --scorer / --estimator values; the demo builds its scorers
+from the same presets."""
+
+from __future__ import annotations
+
+import pytest
+
+from gentlegrasp.demo import load_demo_config
+from gentlegrasp.errors import ConfigError
+from gentlegrasp.evaluation import parse_stage
+from gentlegrasp.plugins import get_registry
+
+
+def test_presets_resolve_to_the_paper_scorers():
+    reg = get_registry()
+    fge = parse_stage("fge", "grasp_scorers", reg, option="--scorer", contact_source="segmentation")
+    assert (fge.type, fge.options) == ("fge", {"contact_source": "segmentation", "mode": "single"})
+    eq8 = parse_stage("eq8", "grasp_scorers", reg, option="--scorer", contact_source="segmentation")
+    assert eq8.type == "stiffness_fge" and eq8.options["single_score"] == "g_st"
+    rr = parse_stage(
+        "ours=rerank", "grasp_scorers", reg, option="--scorer", mode="clutter",
+        contact_source="depth",
+    )  # fmt: skip
+    assert rr.label == "ours" and rr.type == "stiffness_fge"
+    assert rr.options["mode"] == "clutter" and rr.options["clutter_score"] == "mean_stiffness"
+    assert (rr.options["rerank"], rr.options["rerank_pool"]) == ("mean_stiffness", 10)
+
+
+def test_yaml_stage_starts_from_a_preset_and_third_party_names_work(tmp_path, registry):
+    f = tmp_path / "mine.yaml"
+    f.write_text("{type: eq8, orientations: 8, contact_source: depth}\n")
+    st = parse_stage(str(f), "grasp_scorers", get_registry(), option="--scorer",
+                     contact_source="segmentation")  # fmt: skip
+    assert st.label == "mine" and st.type == "stiffness_fge"
+    assert st.options["orientations"] == 8 and st.options["contact_source"] == "depth"
+    assert st.options["single_score"] == "g_st"
+    # a third-party scorer without options (the test plugin's 'highest')
+    hp = parse_stage("highest", "grasp_scorers", registry, option="--scorer",
+                     contact_source="segmentation")  # fmt: skip
+    assert (hp.type, hp.options) == ("highest", {})
+    est = parse_stage("blind=constant", "stiffness_estimators", registry, option="--estimator")
+    assert (est.label, est.type) == ("blind", "constant")
+    with pytest.raises(ConfigError, match="did you mean 'ground_truth'"):
+        parse_stage("ground_truht", "stiffness_estimators", registry, option="--estimator")
+
+
+def test_demo_defaults_are_the_presets():
+    cfg = load_demo_config(None, {}, get_registry())
+    ours = cfg.scorer
+    assert ours.type == "stiffness_fge"
+    assert {
+        k: ours.options[k] for k in ("contact_source", "single_score", "rerank", "rerank_pool")
+    } == {
+        "contact_source": "segmentation",
+        "single_score": "graspability",
+        "rerank": "mean_stiffness",
+        "rerank_pool": 10,
+    }
+    paper = cfg.compare["paper"]
+    assert paper.type == "stiffness_fge" and paper.options["single_score"] == "g_st"
+    assert cfg.compare["fge"].options["contact_source"] == "segmentation"
