@@ -167,3 +167,28 @@ def test_a_folder_made_with_other_arguments_is_refused(reference_run, capsys):
     assert "other arguments (scorers:" in err
     after = {p: p.read_bytes() for p in sorted(ref.rglob("*")) if p.is_file()}
     assert after == before
+
+
+def test_clutter_run_reports_episodes_consistent_with_its_attempts(tmp_path, capsys):
+    out = tmp_path / "c"
+    (tmp_path / "fge8.yaml").write_text("{type: fge, orientations: 8}\n")
+    main([
+        "evaluate", "grasps", "--backend", "pybullet", "--mode", "clutter", "--scenes", "1",
+        "--bin-items", "2", "--cap", "2", "--scorer", str(tmp_path / "fge8.yaml"),
+        "--estimator", "ground_truth", "--size", "96", "--no-progress", "--out", str(out),
+    ])  # fmt: skip
+    rows = _attempts(out)
+    assert 1 <= len(rows) <= 2 and all(r["mode"] == "clutter" for r in rows)
+    scene = json.loads((out / "scenes" / "000000.json").read_text())
+    (ep,) = scene["episodes"]
+    assert len(ep["initial"]) == 2 and scene["items"] == ep["initial"]
+    k = json.loads((out / "summary.json").read_text())["configs"][0]["clutter"]
+    assert k["attempts_per_item"]["value"] == len(rows) / 2
+    assert k["failed_attempts"]["value"] == sum(not r["success"] for r in rows)
+    assert k["items_picked"] == sum(len(r["picked"]) for r in rows)
+    assert k["items_left"] == 2 - k["items_picked"] - k["items_fell_out"]
+    if k["items_left"]:
+        assert len(rows) == 2 and k["episodes_at_cap"] == 1
+        assert "left" in (out / "summary.md").read_text()
+    assert "## Clutter episodes" in (out / "summary.md").read_text()
+    assert read_png(out / "figure6.png").ndim == 3

@@ -174,7 +174,7 @@ def _build_stages(args: EvalArgs):
             "sensor",
         )
 
-    _limit_threads()
+    _WORKER["torch_threads"] = _limit_threads()
     return Stages(
         backend=backend,
         make_sensor=make_sensor,
@@ -312,12 +312,12 @@ def run_evaluation(
         raise UserError(f"--workers: expected >= 1, got {workers}")
     out = Path(out)
     check_out_dir(out, args)
+    manifest = {"format": EVAL_FORMAT, "args": args.identity()}
+    if not (out / "manifest.json").exists():  # first, so the folder is always recognised
+        atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
     (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
     _cleanup_tmp(out / "scenes")
-    manifest = {"format": EVAL_FORMAT, "args": args.identity()}
-    if not (out / "manifest.json").exists():
-        atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
     todo = [i for i in range(args.scenes) if not _scene_path(out, i).is_file()]
     done0 = args.scenes - len(todo)
     if done0:
@@ -339,7 +339,6 @@ def run_evaluation(
             f"{args.mode} / {args.backend.label}", total=args.scenes, completed=done0
         )
         if n_workers == 1 and todo:
-            prev = _limit_threads()
             _WORKER["args"] = args
             _WORKER["stages"] = _build_stages(args)
             try:
@@ -348,7 +347,8 @@ def run_evaluation(
                     bar.advance(task)
             finally:
                 _WORKER.pop("stages").backend.close()
-                if prev is not None:
+                prev = _WORKER.pop("torch_threads", None)
+                if prev is not None:  # give the caller its torch threads back
                     sys.modules["torch"].set_num_threads(prev)
         elif todo:
             with ProcessPoolExecutor(
