@@ -192,3 +192,40 @@ def test_clutter_run_reports_episodes_consistent_with_its_attempts(tmp_path, cap
         assert "left" in (out / "summary.md").read_text()
     assert "## Clutter episodes" in (out / "summary.md").read_text()
     assert read_png(out / "figure6.png").ndim == 3
+
+
+def test_the_core_owns_the_evaluate_group_and_plugins_join_it():
+    from gentlegrasp.cli import cli
+
+    group = cli.get_command(None, "evaluate")
+    assert {"grasps", "stiffness"} <= set(group.commands)
+
+
+def test_a_third_party_scorer_is_evaluated_like_the_bundled_ones(tmp_path, capsys):
+    from conftest import HighestPointScorer
+
+    from gentlegrasp import hookimpl
+    from gentlegrasp.plugins import get_registry
+
+    class ThirdParty:
+        @hookimpl
+        def register_grasp_scorers(self, register):
+            register("highest_point", HighestPointScorer)
+
+    reg = get_registry()
+    reg.register_plugin(ThirdParty(), name="third-party-test")
+    try:
+        out = tmp_path / "tp"
+        (tmp_path / "fge8.yaml").write_text("{type: fge, orientations: 8}\n")
+        main([
+            "evaluate", "grasps", "--backend", "pybullet", "--scenes", "1", "--size", "96",
+            "--scorer", str(tmp_path / "fge8.yaml"), "--scorer", "highest_point",
+            "--estimator", "constant", "--no-progress", "--out", str(out),
+        ])  # fmt: skip
+    finally:
+        reg.unregister_plugin("third-party-test")
+    rows = _attempts(out)
+    assert [r["scorer"] for r in rows] == ["fge8", "highest_point"]
+    assert rows[1]["grasp"] is not None and rows[1]["reason"] in (
+        "ok", "unreachable", "no_contact", "slipped", "dropped", "sim_unstable", "backend_error",
+    )  # fmt: skip
