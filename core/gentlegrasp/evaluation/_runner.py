@@ -428,7 +428,8 @@ def _figures(out: Path, args: EvalArgs, scenes: list[dict[str, Any]], summary: d
             for r in s["attempts"]
             if r["estimator"] == est0 and r["attempt"] == 0
         }
-        title = f"scene {s['scene']}: " + ", ".join(s["items"])[:40]
+        items = s["items"]
+        title = f"scene {s['scene']}: " + (items[0] if len(items) == 1 else f"{len(items)} items")
         sheet.append(
             {"scene": s["scene"], "title": title, "images": _load_scene_npz(npz), "grasps": grasps}
         )
