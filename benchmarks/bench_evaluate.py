@@ -54,6 +54,8 @@ def _run(backend: str, mode: str, scenes: int, workers: int, bin_items: int) -> 
         "wall_s": round(wall, 2),
         "s_per_attempt": round(wall / max(1, summary["attempts"]), 3),
         "scene_wall_s": run["wall_s"],
+        "cpu_s": run["cpu_s"],
+        "cpu_s_per_attempt": run["cpu_s_per_attempt"],
         "summary": text,
     }
 
@@ -73,7 +75,8 @@ def main() -> None:
         for w in a.workers:
             rows.append(_run(be, "single", a.scenes, w, a.bin_items))
             print(f"{be:9s} single  workers {w}: {rows[-1]['attempts']:3d} attempts, "
-                  f"{rows[-1]['wall_s']:7.1f} s, {rows[-1]['s_per_attempt']:.2f} s/attempt", flush=True)  # fmt: skip
+                  f"{rows[-1]['wall_s']:7.1f} s, {rows[-1]['s_per_attempt']:.2f} s/attempt, "
+                  f"{rows[-1]['cpu_s_per_attempt']:.2f} CPU s/attempt", flush=True)  # fmt: skip
         rows.append(_run(be, "clutter", 1, 1, a.bin_items))
         print(f"{be:9s} clutter workers 1: {rows[-1]['attempts']:3d} attempts, "
               f"{rows[-1]['wall_s']:7.1f} s, {rows[-1]['s_per_attempt']:.2f} s/attempt", flush=True)  # fmt: skip

@@ -287,6 +287,17 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
         )
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and its finished worker processes (user + system)."""
+    import resource
+
+    own, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _load_scene_npz(path: Path) -> dict[str, Any]:
     with np.load(path, allow_pickle=False) as z:
         return {k.replace("__", "/"): z[k] for k in z.files}
@@ -326,6 +337,7 @@ def run_evaluation(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
     t0 = time.perf_counter()
+    cpu0 = _cpu_seconds()
     attempts_run = 0
     n_workers = max(1, min(workers, len(todo)))
     with Progress(
@@ -362,6 +374,7 @@ def run_evaluation(
                     attempts_run += f.result()[1]
                     bar.advance(task)
     wall = time.perf_counter() - t0
+    cpu = _cpu_seconds() - cpu0
 
     scenes = [json.loads(_scene_path(out, i).read_text()) for i in range(args.scenes)]
     records = [r for s in scenes for r in s["attempts"]]
@@ -391,6 +404,8 @@ def run_evaluation(
             runs = []
     run = {
         "wall_s": round(wall, 3),
+        "cpu_s": round(cpu, 3),
+        "cpu_s_per_attempt": round(cpu / attempts_run, 4) if attempts_run else None,
         "workers": n_workers,
         "scenes_run": len(todo),
         "attempts_run": attempts_run,
@@ -405,7 +420,11 @@ def run_evaluation(
             f"'backend_error', counted as failed grasps); first: scene {errors[0]['scene']}, "
             f"{errors[0]['scorer']}/{errors[0]['estimator']}: {errors[0]['error']}"
         )
-    per = f", {run['s_per_attempt']:.3f} s per attempt" if attempts_run else ""
+    per = (
+        f", {run['s_per_attempt']:.3f} s per attempt ({run['cpu_s_per_attempt']:.3f} CPU s)"
+        if attempts_run
+        else ""
+    )
     echo(
         f"{len(todo)} scene(s), {attempts_run} attempt(s) in {wall:.1f} s wall with "
         f"{n_workers} worker(s){per}; {len(records)} attempts in total"
