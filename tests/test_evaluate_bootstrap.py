@@ -66,6 +66,7 @@ def _rec(scene, scorer, dr, ms, ok, slipped=False):
         "deformation_rate_pct": dr,
         "mean_of_stiffness": ms,
         "success": ok,
+        "reason": "ok" if ok else ("slipped" if slipped else "dropped"),
         "slipped": slipped,
         "dropped": False,
         "l_c_mm": 40.0 if dr is not None or slipped else None,
