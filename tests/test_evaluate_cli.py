@@ -195,10 +195,18 @@ def test_clutter_run_reports_episodes_consistent_with_its_attempts(tmp_path, cap
 
 
 def test_the_core_owns_the_evaluate_group_and_plugins_join_it():
-    from gentlegrasp.cli import cli
+    import click
 
-    group = cli.get_command(None, "evaluate")
-    assert {"grasps", "stiffness"} <= set(group.commands)
+    from gentlegrasp.cli import cli
+    from gentlegrasp.evaluation._cli import evaluate_group
+    from gentlegrasp.plugins import get_registry
+
+    assert cli.commands["evaluate"] is evaluate_group  # the core's, before any plugin loads
+    root = click.Group("root")
+    root.add_command(evaluate_group)
+    get_registry().add_commands(root)  # what the root command does on first use
+    assert root.commands["evaluate"] is evaluate_group
+    assert {"grasps", "stiffness"} <= set(evaluate_group.commands)
 
 
 def test_a_third_party_scorer_is_evaluated_like_the_bundled_ones(tmp_path, capsys):

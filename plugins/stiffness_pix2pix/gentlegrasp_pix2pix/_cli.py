@@ -395,13 +395,14 @@ def evaluate_stiffness_cmd(
 
 
 def register(cli: click.Group) -> None:
-    """Add ``train`` to the root group and ``stiffness`` to the core's ``evaluate`` group."""
+    """Add ``train`` to the root group and ``stiffness`` to the core's ``evaluate`` group (a
+    root group without one, e.g. a bare group in a test, gets a new ``evaluate`` group)."""
     if "train" not in cli.commands:
         cli.add_command(train_cmd)
     group = cli.commands.get("evaluate")
+    if group is None:
+        group = click.Group("evaluate", help=evaluate_group.help)
+        cli.add_command(group)
     if not isinstance(group, click.Group):
-        raise click.ClickException(
-            "the core's `evaluate` command group is missing; this plugin needs gentlegrasp with "
-            "`evaluate grasps`"
-        )
+        raise click.ClickException("`evaluate` already exists and is not a command group")
     group.add_command(evaluate_stiffness_cmd)
