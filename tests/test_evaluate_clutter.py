@@ -197,3 +197,57 @@ def test_pybullet_episode_bookkeeping_matches_the_simulator(pybullet_stages):
             assert r["l_c_mm"] > 0 and 0 <= r["deformation_rate_pct"] < 100
     assert images is not None and images["depth"].shape == (96, 96)
     assert images["est/ground_truth"].shape == (96, 96)
+
+
+def test_single_scene_every_scorer_sees_the_same_capture_and_a_fresh_scene():
+    from conftest import FakeBackend, FakeSensor, FakeSensorConfig, HighestPointScorer
+
+    from gentlegrasp.default_plugins.estimators import ConstantEstimator, GroundTruthEstimator
+    from gentlegrasp.evaluation import run_single_scene
+
+    seen: list[tuple[str, bytes]] = []
+
+    class Recording(HighestPointScorer):
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def score(self, frame, stiffness, gripper):
+            seen.append((self.name, frame.depth.tobytes()))
+            return super().score(frame, stiffness, gripper)
+
+    class CountingBackend(FakeBackend):
+        resets = executes = 0
+
+        def reset(self, scene):
+            CountingBackend.resets += 1
+            return super().reset(scene)
+
+        def execute(self, grasp, *, force):
+            CountingBackend.executes += 1
+            return super().execute(grasp, force=force)
+
+    captures: list[int] = []
+
+    def make_sensor(seed: int):
+        captures.append(seed)
+        return FakeSensor(FakeSensorConfig())
+
+    st = Stages(
+        backend=CountingBackend(),
+        make_sensor=make_sensor,
+        estimators={"blind": ConstantEstimator(), "oracle": GroundTruthEstimator()},
+        scorers={"a": Recording("a"), "b": Recording("b")},
+        gripper=GripperSpec(),
+    )
+    recs, images = run_single_scene(
+        st, SceneSpec(items=("vitamin_bottle",), seed=5), keep_images=True
+    )
+    assert [(r["estimator"], r["scorer"]) for r in recs] == [
+        ("blind", "a"), ("blind", "b"), ("oracle", "a"), ("oracle", "b"),
+    ]  # fmt: skip
+    assert captures == [5]  # one capture, seeded by the scene
+    assert len({d for _, d in seen}) == 1 and len(seen) == 4
+    # the highest-point scorer picks the same pixel whatever the map: executed once, reused
+    assert CountingBackend.executes == 1 and CountingBackend.resets == 2
+    assert [r["reused_outcome"] for r in recs] == [False, True, True, True]
+    assert set(images) >= {"depth", "segmentation", "stiffness_gt", "est/blind", "est/oracle"}
