@@ -147,6 +147,9 @@ def test_bad_input_is_refused_clearly(tmp_path, capsys):
     assert "rerank" in _fails([*base, "--scorer", str(bad)], capsys)
     err = _fails([*base, "--scorer", "fge", "--scenes", "0"], capsys)
     assert err == "error: --scenes: expected >= 1, got 0"
+    bad.write_text("{type: pix2stiffness, checkpoint: nowhere.safetensors}\n")
+    err = _fails([*base, "--scorer", "fge", "--estimator", str(bad)], capsys)
+    assert "nowhere.safetensors" in err  # found when the stages are built: the run is undone
     assert not out.exists()  # nothing was written for bad input
     (out).mkdir()
     (out / "notes.txt").write_text("mine")

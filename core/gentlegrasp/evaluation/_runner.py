@@ -317,15 +317,37 @@ def run_evaluation(
     echo: Any = print,
 ) -> dict[str, Any]:
     """Run (or finish) the evaluation of ``args`` in ``out``; returns the summary."""
-    from ._summary import summarise, summary_csv, summary_markdown
 
     if workers < 1:
         raise UserError(f"--workers: expected >= 1, got {workers}")
     out = Path(out)
     check_out_dir(out, args)
+    fresh_dir = not out.exists()
+    fresh = not (out / "manifest.json").exists()
     manifest = {"format": EVAL_FORMAT, "args": args.identity()}
-    if not (out / "manifest.json").exists():  # first, so the folder is always recognised
+    if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
+    try:
+        return _run(args, out, workers, progress, echo)
+    except BaseException:
+        if fresh and not any((out / "scenes").glob("*.json")):
+            _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint: no trace
+        raise
+
+
+def _remove_new_run(out: Path, *, remove_dir: bool) -> None:
+    """Undo a run that failed before its first scene: its manifest and empty scene folder."""
+    import shutil
+
+    shutil.rmtree(out / "scenes", ignore_errors=True)
+    (out / "manifest.json").unlink(missing_ok=True)
+    if remove_dir and out.is_dir() and not any(out.iterdir()):
+        out.rmdir()
+
+
+def _run(args: EvalArgs, out: Path, workers: int, progress: bool, echo: Any) -> dict[str, Any]:
+    from ._summary import summarise, summary_csv, summary_markdown
+
     (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
     _cleanup_tmp(out / "scenes")
