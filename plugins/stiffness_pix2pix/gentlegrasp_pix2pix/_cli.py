@@ -503,16 +503,14 @@ evaluate_group.add_command(evaluate_stiffness_cmd)
 
 
 def register(cli: click.Group) -> None:
-    """Add ``train`` and ``evaluate stiffness`` to the root group (joining an existing
-    ``evaluate`` group if another plugin made one)."""
+    """Add ``train`` to the root group and ``stiffness`` to the core's ``evaluate`` group (a
+    root group without one, e.g. a bare group in a test, gets a new ``evaluate`` group)."""
     if "train" not in cli.commands:
         cli.add_command(train_cmd)
-    existing = cli.commands.get("evaluate")
-    if existing is None:
+    group = cli.commands.get("evaluate")
+    if group is None:
         group = click.Group("evaluate", help=evaluate_group.help)
-        group.add_command(evaluate_stiffness_cmd)
         cli.add_command(group)
-    elif isinstance(existing, click.Group):
-        existing.add_command(evaluate_stiffness_cmd)
-    else:
+    if not isinstance(group, click.Group):
         raise click.ClickException("`evaluate` already exists and is not a command group")
+    group.add_command(evaluate_stiffness_cmd)
