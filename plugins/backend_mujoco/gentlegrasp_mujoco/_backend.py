@@ -51,9 +51,18 @@ from gentlegrasp.world import (
     sample_drop_poses,
     sample_redrop_pose,
     scene_mjcf,
+    score_of_k,
     stiffness_image,
 )
 from gentlegrasp.world.motion import cartesian_path, plan_approach
+from gentlegrasp.world.outcome import (
+    PatchCache,
+    SlipTracker,
+    StabilityMonitor,
+    grasp_outcome,
+    no_close,
+    pad_frame,
+)
 from gentlegrasp.world.physics import close_report
 
 from ._compliance import pad_solref_solimp
@@ -104,6 +113,9 @@ class MuJoCoBackend:
         self._seed = 0
         self._q = HOME_Q.copy()
         self._settled_steps = 0
+        self._tcp_q: np.ndarray | None = None
+        self._T_tcp = np.eye(4)
+        self._patches = PatchCache(GRIPPER)
 
     # ------------------------------------------------------------------ world building
     def _build(self, mode: str, items: list[ItemPose]) -> None:
@@ -364,31 +376,51 @@ class MuJoCoBackend:
     def _update_compliance(
         self, contacts: list[list[tuple[int, float, np.ndarray, int]]]
     ) -> list[tuple[float, float, int] | None]:
-        """Set each pad's contact parameters from the field at its contact points; returns
-        (k N/m, mean score, points) per pad, None for a pad not touching an item."""
+        """Set each pad's contact parameters from the item's field averaged over the patch the
+        pad presses (:func:`gentlegrasp.world.outcome.pad_patch`; the contact points' field
+        when no patch is found); returns (k N/m, score, patch points) per pad, None for a pad
+        not touching an item."""
         m = self._m
         info: list[tuple[float, float, int] | None] = []
+        T_tcp = None
         for side, cs in enumerate(contacts):
             items = [c for c in cs if c[0] >= 0]
             if not items:
                 self._set_pad_rigid(side)
                 info.append(None)
                 continue
-            scores, depths = [], []
-            for i, dep, pt, _ in items:
-                T = self._item_pose(i)
-                local = invert(T)[:3, :3] @ pt + invert(T)[:3, 3]
-                scores.append(float(get_item(self._names[i]).stiffness_at(local[None])[0]))
-                depths.append(dep)
-            k_pad = combined_pad_stiffness(np.array(scores), np.array(depths))
+            depths = np.array([c[1] for c in items])
             deepest = items[int(np.argmax(depths))]
-            w = float(m.body_invweight0[self._pad_body[side], 0] + m.body_invweight0[deepest[3], 0])
-            solref, solimp, _ = pad_solref_solimp(
-                k_pad, np.array(depths), w, timestep=m.opt.timestep
+            i = deepest[0]
+            if T_tcp is None:
+                T_tcp = self._tcp()
+            patch = self._patches.get(
+                get_item(self._names[i]),
+                self._item_pose(i),
+                T_tcp,
+                side,
+                float(self._d.qpos[self._fq[side]]),
             )
+            if patch is not None:
+                k_pad, score, n = patch.k, patch.score, patch.points
+            else:
+                scores = []
+                for j, _, pt, _ in items:
+                    T = invert(self._item_pose(j))
+                    scores.append(
+                        float(
+                            get_item(self._names[j]).stiffness_at(
+                                (T[:3, :3] @ pt + T[:3, 3])[None]
+                            )[0]
+                        )
+                    )
+                k_pad = combined_pad_stiffness(np.array(scores), depths)
+                score, n = float(score_of_k(k_pad)), 0
+            w = float(m.body_invweight0[self._pad_body[side], 0] + m.body_invweight0[deepest[3], 0])
+            solref, solimp, _ = pad_solref_solimp(k_pad, depths, w, timestep=m.opt.timestep)
             m.geom_solref[self._pads[side]] = solref
             m.geom_solimp[self._pads[side]] = solimp
-            info.append((k_pad, float(np.mean(scores)), len(items)))
+            info.append((k_pad, score, n))
         return info
 
     def _step(self) -> tuple[list, list]:
@@ -399,17 +431,44 @@ class MuJoCoBackend:
         mujoco.mj_step(self._m, self._d)
         return cs, info
 
-    def _move_arm(self, qs: list[np.ndarray], *, hold: float | None = None) -> None:
+    def _tcp(self) -> np.ndarray:
+        """T_world_tcp (4, 4) of the (kinematic) arm's current configuration."""
+        if self._tcp_q is None or not np.array_equal(self._tcp_q, self._q):
+            self._tcp_q = self._q.copy()
+            self._T_tcp = fk(self._q, base=T_WORLD_BASE) @ TCP_FROM_FLANGE
+        return self._T_tcp
+
+    def _pad_frame(self) -> np.ndarray:
+        ql, qr = (float(x) for x in self._d.qpos[self._fq])
+        return pad_frame(self._tcp(), ql, qr)
+
+    def _monitor_items(self, mon: StabilityMonitor) -> bool:
+        """Check every item's position and velocity; returns whether all are sane."""
+        d = self._d
+        pos = np.array([d.qpos[a : a + 3] for a in self._item_q]).reshape(-1, 3)
+        v = np.array([d.qvel[a : a + 6] for a in self._item_v]).reshape(-1, 6)
+        return mon.check(pos, v[:, :3], v[:, 3:])
+
+    def _move_arm(
+        self,
+        qs: list[np.ndarray],
+        *,
+        hold: float | None = None,
+        mon: StabilityMonitor | None = None,
+    ) -> None:
         """Kinematic arm along ``qs`` (one per step, driven at the planned velocity so the pads
-        carry it into friction); fingers held at half opening ``hold`` when given."""
+        carry it into friction); fingers held at half opening ``hold`` when given; stops early
+        when ``mon`` finds the simulation unstable."""
         dt = self._m.opt.timestep
         prev = self._q
-        for q in qs:
+        for n, q in enumerate(qs):
             self._set_arm(q, (q - prev) / dt)
             if hold is not None:
                 self._hold_fingers(hold)
             self._step()
             prev = q
+            if mon is not None and n % 4 == 3 and not self._monitor_items(mon):
+                break
         self._set_arm(prev)
 
     def _grip(self, force: float, *, damped: bool) -> None:
@@ -418,8 +477,16 @@ class MuJoCoBackend:
         self._d.ctrl[self._fact] = -force
         self._m.dof_damping[self._fv] = force / CLOSE_SPEED if damped else 0.0
 
-    def _close_at_force(self, force: float) -> dict[str, Any]:
-        """Close both fingers at constant ``force`` until they stop; returns measurements."""
+    def _close_at_force(
+        self,
+        force: float,
+        mon: StabilityMonitor | None = None,
+        slip: SlipTracker | None = None,
+    ) -> dict[str, Any]:
+        """Close both fingers at constant ``force`` until they stop; returns measurements
+        (records the item's pose relative to the pads at first contact and at rest in
+        ``slip``; stops early when ``mon`` finds the simulation unstable)."""
+        mon = mon or StabilityMonitor()
         dt = self._m.opt.timestep
         window = max(2, round(0.125 / dt))  # rest: < 20 um over 0.125 s ...
         need = max(1, round(0.042 / dt))  # ... for 0.042 s in a row
@@ -441,7 +508,11 @@ class MuJoCoBackend:
                 l_c = before + max(c[1] for c in ci[0]) + max(c[1] for c in ci[1])
                 held = ci[0][0][0]
                 self._grip(force, damped=False)
+                if slip is not None:
+                    slip.contact(self._pad_frame(), self._item_pose(held))
             history.append(self._opening())
+            if steps % 4 == 0 and not self._monitor_items(mon):
+                break
             if l_c is not None:
                 if all(x is not None for x in info):
                     contact_info = info
@@ -457,6 +528,8 @@ class MuJoCoBackend:
         forces = self.pad_forces()  # from the last step's constraint forces
         cs = self._contacts()
         depths = [max((c[1] for c in side if c[0] >= 0), default=0.0) for side in cs]
+        if slip is not None and held is not None:
+            slip.rest(self._pad_frame(), self._item_pose(held))
         out = close_report(
             steps=steps,
             l_c=l_c,
@@ -467,12 +540,14 @@ class MuJoCoBackend:
             force=force,
         )
         out["pad_force_n"] = forces
+        out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
         return out
 
     def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:
         """Approach ``grasp.pose_world`` from above (kinematic arm), open to ``grasp.opening``,
         close at constant ``force`` (N), measure l_c (opening at first contact of both pads)
-        and l_g (opening after closing), lift by ``lift_height`` and report."""
+        and l_g (opening after closing), lift by ``lift_height`` and report, with slip,
+        stability and the reason (:mod:`gentlegrasp.world.outcome`)."""
         self._require_scene()
         F = GRIPPER.check_force(force)
         if grasp.pose_world is None:
@@ -500,52 +575,42 @@ class MuJoCoBackend:
         self, T_tcp: np.ndarray, q_pre: np.ndarray, descend: list, half: float, F: float
     ) -> GraspOutcome:
         dt = self._m.opt.timestep
+        mon, slip = StabilityMonitor(), SlipTracker()
         self._set_arm(q_pre)
         self._hold_fingers(half)
-        self._move_arm(descend, hold=half)
-        m = self._close_at_force(F)
-        z0 = [self._item_pose(i)[2, 3] for i in range(len(self._names))]
+        self._move_arm(descend, hold=half, mon=mon)
+        m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
+        held = m["item"]
         T_up = T_tcp.copy()
         T_up[2, 3] += self.cfg.lift_height
-        success, lifted = False, None
+        lifted = None
+        lift_ok = True
         try:
             lift = cartesian_path(T_tcp, T_up, max(2, round(0.75 / dt)), self._q)
         except ValueError:
-            lift = []
-            m["reason"] = "lift out of reach"
-        if lift and m["l_c"] is not None:
+            lift, lift_ok = [], False
+        if lift and m["l_c"] is not None and not mon.unstable:
+            z0 = [self._item_pose(i)[2, 3] for i in range(len(self._names))]
             self._grip(F, damped=False)
-            self._move_arm(lift)
-            for _ in range(round(0.25 / dt)):
+            self._move_arm(lift, mon=mon)
+            for n in range(round(0.25 / dt)):
                 self._set_arm(self._q)
                 self._step()
+                if n % 4 == 3 and not self._monitor_items(mon):
+                    break
+            slip.lift(self._pad_frame(), self._item_pose(held))
             cs = self._contacts()
             for i in range(len(self._names)):
                 rise = self._item_pose(i)[2, 3] - z0[i]
                 touching = all(any(c[0] == i for c in side) for side in cs)
                 if touching and rise > 0.5 * self.cfg.lift_height:
-                    success, lifted = True, i
+                    lifted = i
                     m["lift_rise_m"] = float(rise)  # = lift_height when nothing slips
                     break
-        if m["l_c"] is None:
-            m.setdefault("reason", "no contact")
-        elif not success:
-            m.setdefault("reason", "dropped or not lifted")
-        l_c, l_g = m.pop("l_c"), m.pop("l_g")
-        if lifted is not None:
-            m["lifted_name"] = self._names[lifted]
+        self._monitor_items(mon)
         m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        reason = "ok" if success else ("no_contact" if l_c is None else "dropped")
-        return GraspOutcome(
-            success,
-            lifted,
-            l_c,
-            l_g,
-            F,
-            m,
-            predicted_closure=m.get("predicted_closure_m"),
-            reason=reason,
-            item_name=m.get("lifted_name"),
+        return grasp_outcome(
+            m, F, mon, slip, lifted=lifted, lift_reachable=lift_ok, names=self._names
         )
 
     def press_pad(self, item: int, *, force: float) -> dict[str, Any]:

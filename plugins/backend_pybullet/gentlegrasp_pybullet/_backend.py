@@ -55,9 +55,18 @@ from gentlegrasp.world import (
     robot_urdf,
     sample_drop_poses,
     sample_redrop_pose,
+    score_of_k,
     stiffness_image,
 )
 from gentlegrasp.world.motion import cartesian_path, plan_approach
+from gentlegrasp.world.outcome import (
+    PatchCache,
+    SlipTracker,
+    StabilityMonitor,
+    grasp_outcome,
+    no_close,
+    pad_frame,
+)
 from gentlegrasp.world.physics import close_report
 
 from ._config import PyBulletConfig
@@ -138,6 +147,9 @@ class PyBulletBackend:
         self._seed = 0
         self._q = HOME_Q.copy()
         self._link: dict[str, int] = {}
+        self._tcp_q: np.ndarray | None = None
+        self._T_tcp = np.eye(4)
+        self._patches = PatchCache(GRIPPER)
 
     # ------------------------------------------------------------------ world building
     def _build(self, mode: str) -> None:
@@ -335,6 +347,16 @@ class PyBulletBackend:
     def _opening(self) -> float:
         return float(sum(self._p.getJointState(self._robot, j)[0] for j in self._fingers))
 
+    def _finger_q(self) -> tuple[float, float]:
+        return tuple(float(self._p.getJointState(self._robot, j)[0]) for j in self._fingers)
+
+    def _tcp(self) -> np.ndarray:
+        """T_world_tcp (4, 4) of the (kinematic) arm's current configuration."""
+        if self._tcp_q is None or not np.array_equal(self._tcp_q, self._q):
+            self._tcp_q = self._q.copy()
+            self._T_tcp = fk(self._q, base=T_WORLD_BASE) @ TCP_FROM_FLANGE
+        return self._T_tcp
+
     def _pad_contacts(self, link: int) -> list[tuple[int, float, np.ndarray]]:
         """(item index, penetration depth m, point on the item (world)) of a pad's contacts."""
         out = []
@@ -347,29 +369,43 @@ class PyBulletBackend:
                 out.append((self._items.index(other), -float(c[8]), np.asarray(pt)))
         return out
 
-    def _pad_score(self, contacts) -> tuple[float, float]:
-        """(stiffness k N/m, mean score) of a pad's contacts from the items' fields."""
+    def _pad_stiffness(self, side: int, contacts) -> tuple[float, float, int]:
+        """(stiffness k N/m, score, patch points) of a pad: the item's field averaged over the
+        patch the pad presses (:func:`gentlegrasp.world.outcome.pad_patch`); the contact
+        points' field when the patch cannot be found."""
+        counts: dict[int, int] = {}
+        for i, _, _ in contacts:
+            counts[i] = counts.get(i, 0) + 1
+        i = max(counts, key=counts.get)
+        q = self._finger_q()[side]
+        patch = self._patches.get(
+            get_item(self._names[i]), self._item_pose(i), self._tcp(), side, q
+        )
+        if patch is not None:
+            return patch.k, patch.score, patch.points
         scores, depths = [], []
-        for i, d, pt in contacts:
-            T = self._item_pose(i)
-            local = invert(T)[:3, :3] @ pt + invert(T)[:3, 3]
-            scores.append(float(get_item(self._names[i]).stiffness_at(local[None])[0]))
+        for j, d, pt in contacts:
+            T = invert(self._item_pose(j))
+            scores.append(
+                float(get_item(self._names[j]).stiffness_at((T[:3, :3] @ pt + T[:3, 3])[None])[0])
+            )
             depths.append(d)
-        return combined_pad_stiffness(np.array(scores), np.array(depths)), float(np.mean(scores))
+        k = combined_pad_stiffness(np.array(scores), np.array(depths))
+        return k, float(score_of_k(k)), 0
 
     def _update_compliance(self) -> list[tuple[float, float, int] | None]:
         info: list[tuple[float, float, int] | None] = []
-        for link in self._fingers:
+        for side, link in enumerate(self._fingers):
             cs = self._pad_contacts(link)
             if not cs:
                 self._set_pad_stiffness(link, None)
                 info.append(None)
                 continue
-            k_pad, s = self._pad_score(cs)
+            k_pad, s, n = self._pad_stiffness(side, cs)
             self._set_pad_stiffness(
                 link, per_point_stiffness(k_pad, np.array([d for _, d, _ in cs]))
             )
-            info.append((k_pad, s, len(cs)))
+            info.append((k_pad, s, n))
         return info
 
     def _hold_arm(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
@@ -381,19 +417,44 @@ class PyBulletBackend:
             self._robot, self._arm, pb.VELOCITY_CONTROL, targetVelocities=vel, forces=[1.0e4] * 6
         )
 
-    def _move_arm(self, qs: list[np.ndarray]) -> None:
+    def _monitor_items(self, mon: StabilityMonitor) -> bool:
+        """Check every item's position and velocity; returns whether all are sane."""
+        p = self._p
+        pos = [p.getBasePositionAndOrientation(b)[0] for b in self._items]
+        vel = [p.getBaseVelocity(b) for b in self._items]
+        return mon.check(
+            np.array(pos).reshape(-1, 3),
+            np.array([v[0] for v in vel]).reshape(-1, 3),
+            np.array([v[1] for v in vel]).reshape(-1, 3),
+        )
+
+    def _move_arm(self, qs: list[np.ndarray], mon: StabilityMonitor | None = None) -> None:
         dt = self.cfg.time_step
         prev = self._q
-        for q in qs:
+        for n, q in enumerate(qs):
             self._hold_arm(q, (q - prev) / dt)
             self._update_compliance()
             self._p.stepSimulation()
             prev = q
+            if mon is not None and n % 4 == 3 and not self._monitor_items(mon):
+                break
         self._hold_arm(prev)
 
-    def _close_at_force(self, force: float) -> dict[str, Any]:
-        """Close both fingers at constant ``force`` until they stop; returns measurements."""
+    def _pad_frame(self) -> np.ndarray:
+        ql, qr = self._finger_q()
+        return pad_frame(self._tcp(), ql, qr)
+
+    def _close_at_force(
+        self,
+        force: float,
+        mon: StabilityMonitor | None = None,
+        slip: SlipTracker | None = None,
+    ) -> dict[str, Any]:
+        """Close both fingers at constant ``force`` until they stop; returns measurements
+        (records the item's pose relative to the pads at first contact and at rest in
+        ``slip``; stops early when ``mon`` finds the simulation unstable)."""
         p = self._p
+        mon = mon or StabilityMonitor()
         l_c = None
         contact_info = None
         still = 0
@@ -415,7 +476,11 @@ class PyBulletBackend:
                 # width there is the opening plus the penetration (or minus the gap) of each pad
                 l_c = before + max(d for _, d, _ in cs[0]) + max(d for _, d, _ in cs[1])
                 held = cs[0][0][0]
+                if slip is not None:
+                    slip.contact(self._pad_frame(), self._item_pose(held))
             history.append(self._opening())
+            if steps % 4 == 0 and not self._monitor_items(mon):
+                break
             if l_c is not None:
                 contact_info = info if all(x is not None for x in info) else contact_info
                 # at rest: the opening moved less than 20 um over the last 30 steps
@@ -426,8 +491,11 @@ class PyBulletBackend:
                     break
             elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
                 break  # closed on nothing
-        depths = [max((d for _, d, _ in self._pad_contacts(j)), default=0.0) for j in self._fingers]
-        return close_report(
+        cs = [self._pad_contacts(j) for j in self._fingers]
+        depths = [max((d for _, d, _ in c), default=0.0) for c in cs]
+        if slip is not None and held is not None:
+            slip.rest(self._pad_frame(), self._item_pose(held))
+        out = close_report(
             steps=steps,
             l_c=l_c,
             l_g=self._opening() if l_c is not None else None,
@@ -436,11 +504,14 @@ class PyBulletBackend:
             contact_info=contact_info,
             force=force,
         )
+        out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
+        return out
 
     def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:
         """Approach ``grasp.pose_world`` from above (kinematic arm), open to ``grasp.opening``,
         close at constant ``force`` (N), measure l_c (opening at first contact of both pads)
-        and l_g (opening after closing), lift by ``lift_height`` and report."""
+        and l_g (opening after closing), lift by ``lift_height`` and report, with slip,
+        stability and the reason (:mod:`gentlegrasp.world.outcome`)."""
         self._require_scene()
         F = GRIPPER.check_force(force)
         if grasp.pose_world is None:
@@ -456,54 +527,57 @@ class PyBulletBackend:
             return GraspOutcome(
                 False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
             )
+        mon, slip = StabilityMonitor(), SlipTracker()
         self._set_arm(q_pre)
         self._set_fingers(half)
-        self._move_arm(descend)
-        m = self._close_at_force(F)
-        z0 = [self._item_pose(i)[2, 3] for i in range(len(self._items))]
+        self._move_arm(descend, mon)
+        m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
+        held = m["item"]
         T_up = T_tcp.copy()
         T_up[2, 3] += self.cfg.lift_height
-        success, lifted = False, None
+        lifted = None
+        lift_ok = True
         try:
             lift = cartesian_path(T_tcp, T_up, max(2, int(0.75 / self.cfg.time_step)), self._q)
         except ValueError:
-            lift = []
-            m["reason"] = "lift out of reach"
-        if lift and m["l_c"] is not None:
+            lift, lift_ok = [], False
+        if lift and m["l_c"] is not None and not mon.unstable:
+            z0 = [self._item_pose(i)[2, 3] for i in range(len(self._items))]
             for j in self._fingers:
                 self._p.setJointMotorControl2(
                     self._robot, j, pb.VELOCITY_CONTROL, targetVelocity=-CLOSE_SPEED, force=F
                 )
-            self._move_arm(lift)
-            for _ in range(int(0.25 / self.cfg.time_step)):
+            self._move_arm(lift, mon)
+            for n in range(int(0.25 / self.cfg.time_step)):
                 self._hold_arm(self._q)
                 self._update_compliance()
                 self._p.stepSimulation()
+                if n % 4 == 3 and not self._monitor_items(mon):
+                    break
+            self._monitor_items(mon)
+            slip.lift(self._pad_frame(), self._item_pose(held))
             for i in range(len(self._items)):
                 rise = self._item_pose(i)[2, 3] - z0[i]
                 touching = all(any(c[0] == i for c in self._pad_contacts(j)) for j in self._fingers)
                 if touching and rise > 0.5 * self.cfg.lift_height:
-                    success, lifted = True, i
+                    lifted = i
+                    m["lift_rise_m"] = float(rise)
                     break
-        if m["l_c"] is None:
-            m.setdefault("reason", "no contact")
-        elif not success:
-            m.setdefault("reason", "dropped or not lifted")
-        l_c, l_g = m.pop("l_c"), m.pop("l_g")
-        if lifted is not None:
-            m["lifted_name"] = self._names[lifted]
+        return self._outcome(m, F, mon, slip, lifted, lift_ok)
+
+    def _outcome(
+        self,
+        m: dict[str, Any],
+        F: float,
+        mon: StabilityMonitor,
+        slip: SlipTracker,
+        lifted: int | None,
+        lift_ok: bool,
+    ) -> GraspOutcome:
+        self._monitor_items(mon)
         m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        reason = "ok" if success else ("no_contact" if l_c is None else "dropped")
-        return GraspOutcome(
-            success,
-            lifted,
-            l_c,
-            l_g,
-            F,
-            m,
-            predicted_closure=m.get("predicted_closure_m"),
-            reason=reason,
-            item_name=m.get("lifted_name"),
+        return grasp_outcome(
+            m, F, mon, slip, lifted=lifted, lift_reachable=lift_ok, names=self._names
         )
 
     def press_pad(self, item: int, *, force: float, steps: int = 240) -> dict[str, float]:
