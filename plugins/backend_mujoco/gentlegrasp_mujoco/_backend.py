@@ -10,7 +10,6 @@ F / k(s_left) + F / k(s_right), as in the PyBullet backend.
 
 from __future__ import annotations
 
-import contextlib
 from typing import Any
 
 import numpy as np
@@ -79,6 +78,13 @@ __all__ = ["MuJoCoBackend"]
 
 #: Pads against anything but an item (table, bin): a stiff spring, N/m per pad.
 K_RIGID = 2.0e6
+#: Guarded approach: the descent stops when the gripper presses anything deeper than this (m).
+GUARD_DEPTH = 0.0005
+#: A finger without an item contact closing faster than this (m/s) gets its speed-capping
+#: damping back (an item squeezed out must not let the fingers slam into their limit).
+MAX_FREE_CLOSE_SPEED = 2 * CLOSE_SPEED
+#: Contact bit of the finger geoms (they collide with everything but each other).
+_FINGER_BIT = 2
 #: Arm joints are moved kinematically; this armature (kg m^2) keeps contact reactions and
 #: gravity from accelerating them within a step (so a squeezed item is at rest in the solver).
 ARM_ARMATURE = 1.0e4
@@ -113,6 +119,7 @@ class MuJoCoBackend:
         self._seed = 0
         self._q = HOME_Q.copy()
         self._settled_steps = 0
+        self._grip_force = 0.0
         self._tcp_q: np.ndarray | None = None
         self._T_tcp = np.eye(4)
         self._patches = PatchCache(GRIPPER)
@@ -152,6 +159,12 @@ class MuJoCoBackend:
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("left_pad", "right_pad")]
         )
         self._pad_body = m.geom_bodyid[self._pads]
+        self._gripper_bodies = np.array(
+            [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
+                for n in ("gripper_base", "left_finger", "right_finger")
+            ]
+        )
         # friction: the pad's and the table's values win (priority), so every pair gets the
         # product of the two materials' coefficients, as PyBullet combines them
         m.geom_priority[self._pads] = 2
@@ -183,6 +196,17 @@ class MuJoCoBackend:
             self._geom_item[gs] = i
         coll = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         m.geom_friction[(self._geom_item >= 0) & coll, 0] = ITEM_FRICTION * ITEM_FRICTION
+        # the two fingers never touch each other (a pad that crossed the other one was held
+        # there by their contact, past the joint limit: l_g = -36 mm): finger geoms get their own
+        # contact bit, which every other colliding geom accepts
+        fingers = np.isin(m.geom_bodyid, self._pad_body)
+        m.geom_conaffinity[coll & ~fingers] |= _FINGER_BIT
+        m.geom_contype[fingers & coll] = _FINGER_BIT
+        m.geom_conaffinity[fingers & coll] = 0
+        # stiffer finger joint limits than MuJoCo's default (which gave way by 1 mm at 125 N)
+        fj = m.dof_jntid[self._fv]
+        m.jnt_solref[fj] = (max(0.004, 2 * m.opt.timestep), 1.0)
+        m.jnt_solimp[fj] = (0.95, 0.99, 0.001, 0.5, 2.0)
         self._m = m
         self._d = mujoco.MjData(m)
         self._names = [it.name for it in items]
@@ -221,12 +245,14 @@ class MuJoCoBackend:
         d.qvel[self._fv] = 0.0
         d.ctrl[self._fact] = HOLD_OPEN_FORCE
         self._m.dof_damping[self._fv] = 0.0
+        self._grip_force = 0.0
 
     def _hold_fingers(self, half: float) -> None:
         lo, hi = finger_joint_range()
         self._d.qpos[self._fq] = float(np.clip(half, lo, hi))
         self._d.qvel[self._fv] = 0.0
         self._d.ctrl[self._fact] = 0.0
+        self._grip_force = 0.0
 
     def _settle(self) -> int:
         m, d, cfg = self._m, self._d, self.cfg
@@ -340,7 +366,10 @@ class MuJoCoBackend:
 
     # ------------------------------------------------------------------ grasping
     def _opening(self) -> float:
-        return float(self._d.qpos[self._fq].sum())
+        """Opening (m): the sum of the finger joint values clipped to the joint range (MuJoCo's
+        soft joint limit gives way by up to ~0.6 mm at 125 N; the finger stands at its stop)."""
+        lo, hi = finger_joint_range()
+        return float(np.clip(self._d.qpos[self._fq], lo, hi).sum())
 
     def _contacts(self) -> list[list[tuple[int, float, np.ndarray, int]]]:
         """Per pad: (item index or -1, penetration depth m, point on the other surface (world),
@@ -425,9 +454,15 @@ class MuJoCoBackend:
 
     def _step(self) -> tuple[list, list]:
         """One physics step with compliance set from the contacts at the current positions;
-        returns (contacts before the step, compliance info)."""
+        returns (contacts before the step, compliance info). A gripping finger that has lost
+        its item and closes faster than MAX_FREE_CLOSE_SPEED is damped to CLOSE_SPEED again."""
         cs = self._contacts()
         info = self._update_compliance(cs)
+        if self._grip_force and not self._m.dof_damping[self._fv[0]]:
+            free = [not any(c[0] >= 0 for c in side) for side in cs]
+            v = -self._d.qvel[self._fv]
+            if any(f and x > MAX_FREE_CLOSE_SPEED for f, x in zip(free, v, strict=True)):
+                self._grip(self._grip_force, damped=True)
         mujoco.mj_step(self._m, self._d)
         return cs, info
 
@@ -439,7 +474,8 @@ class MuJoCoBackend:
         return self._T_tcp
 
     def _pad_frame(self) -> np.ndarray:
-        ql, qr = (float(x) for x in self._d.qpos[self._fq])
+        lo, hi = finger_joint_range()
+        ql, qr = (float(x) for x in np.clip(self._d.qpos[self._fq], lo, hi))
         return pad_frame(self._tcp(), ql, qr)
 
     def _monitor_items(self, mon: StabilityMonitor) -> bool:
@@ -449,33 +485,54 @@ class MuJoCoBackend:
         v = np.array([d.qvel[a : a + 6] for a in self._item_v]).reshape(-1, 6)
         return mon.check(pos, v[:, :3], v[:, 3:])
 
+    def _gripper_penetration(self) -> float:
+        """Deepest penetration (m) of the gripper (base, fingers) into an item or the
+        environment, from the last collision detection."""
+        d = self._d
+        n = d.ncon
+        if n == 0:
+            return 0.0
+        g = d.contact.geom[:n]
+        b = self._m.geom_bodyid[g]
+        mine = np.isin(b, self._gripper_bodies)
+        hit = mine.any(axis=1) & ~mine.all(axis=1)
+        return float(max(0.0, -d.contact.dist[:n][hit].min())) if hit.any() else 0.0
+
     def _move_arm(
         self,
         qs: list[np.ndarray],
         *,
         hold: float | None = None,
         mon: StabilityMonitor | None = None,
-    ) -> None:
+        guard: bool = False,
+    ) -> int:
         """Kinematic arm along ``qs`` (one per step, driven at the planned velocity so the pads
         carry it into friction); fingers held at half opening ``hold`` when given; stops early
-        when ``mon`` finds the simulation unstable."""
+        when ``mon`` finds the simulation unstable or, with ``guard`` (a guarded approach),
+        when the gripper presses into anything deeper than GUARD_DEPTH. Returns the number of
+        steps moved."""
         dt = self._m.opt.timestep
         prev = self._q
-        for n, q in enumerate(qs):
+        n = 0
+        for n, q in enumerate(qs, 1):  # noqa: B007 - returned
             self._set_arm(q, (q - prev) / dt)
             if hold is not None:
                 self._hold_fingers(hold)
             self._step()
             prev = q
-            if mon is not None and n % 4 == 3 and not self._monitor_items(mon):
+            if mon is not None and n % 4 == 0 and not self._monitor_items(mon):
+                break
+            if guard and self._gripper_penetration() > GUARD_DEPTH:
                 break
         self._set_arm(prev)
+        return n
 
     def _grip(self, force: float, *, damped: bool) -> None:
         """Both finger motors push closed with ``force``; while ``damped``, joint damping
         F / CLOSE_SPEED caps the free closing speed at CLOSE_SPEED (implicit, so stable)."""
         self._d.ctrl[self._fact] = -force
         self._m.dof_damping[self._fv] = force / CLOSE_SPEED if damped else 0.0
+        self._grip_force = force
 
     def _close_at_force(
         self,
@@ -558,14 +615,14 @@ class MuJoCoBackend:
         # the arm configuration of the approach, does not depend on what ran before.
         self.observation_pose()
         half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
-        try:
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             q_pre, descend = plan_approach(T_tcp, self._q, max(2, round(0.2 / dt)))
         except ValueError as e:
             return GraspOutcome(
                 False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
             )
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
-        try:
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             return self._execute(T_tcp, q_pre, descend, half, F)
         finally:
             self._m.opt.noslip_iterations = 0
@@ -578,15 +635,18 @@ class MuJoCoBackend:
         mon, slip = StabilityMonitor(), SlipTracker()
         self._set_arm(q_pre)
         self._hold_fingers(half)
-        self._move_arm(descend, hold=half, mon=mon)
+        moved = self._move_arm(descend, hold=half, mon=mon, guard=True)
         m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
+        if moved < len(descend):
+            m["approach_stopped_m"] = float(np.linalg.norm(self._tcp()[:3, 3] - T_tcp[:3, 3]))
         held = m["item"]
-        T_up = T_tcp.copy()
+        T_from = self._tcp().copy()  # where the (guarded) approach ended
+        T_up = T_from.copy()
         T_up[2, 3] += self.cfg.lift_height
         lifted = None
         lift_ok = True
-        try:
-            lift = cartesian_path(T_tcp, T_up, max(2, round(0.75 / dt)), self._q)
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
+            lift = cartesian_path(T_from, T_up, max(2, round(0.75 / dt)), self._q)
         except ValueError:
             lift, lift_ok = [], False
         if lift and m["l_c"] is not None and not mon.unstable:
@@ -618,7 +678,7 @@ class MuJoCoBackend:
         report the measured closure (l_c - l_g) and the compliance law's prediction."""
         self._require_scene()
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
-        try:
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             m = self._close_at_force(GRIPPER.check_force(force))
         finally:
             self._m.opt.noslip_iterations = 0
@@ -647,10 +707,13 @@ class MuJoCoBackend:
         return out
 
     def close(self) -> None:
-        """Free the renderer and the model (idempotent)."""
-        if not self._closed:
-            with contextlib.suppress(Exception):
+        """Free the renderer and the model (idempotent). Uses no module globals: it also runs
+        from ``__del__`` at interpreter shutdown, when they may already be None."""
+        if not getattr(self, "_closed", True):
+            try:  # noqa: SIM105 - contextlib may be None at shutdown
                 self._renderer.close()
+            except Exception:
+                pass
             self._m = self._d = None
             self._closed = True
 
@@ -661,8 +724,10 @@ class MuJoCoBackend:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort
-        with contextlib.suppress(Exception):
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             self.close()
+        except Exception:
+            pass
 
 
 def _check_camera_pose(T_world_cam: Any) -> np.ndarray:

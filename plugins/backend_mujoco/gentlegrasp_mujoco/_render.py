@@ -21,7 +21,6 @@ nothing lies closer than the far plane.
 
 from __future__ import annotations
 
-import contextlib
 from typing import Any
 
 import numpy as np
@@ -165,16 +164,20 @@ class OffscreenRenderer:
 
     def _free_con(self) -> None:
         if self._con is not None:
-            with contextlib.suppress(Exception):
+            try:  # noqa: SIM105 - contextlib may be None at shutdown
                 self._ctx.make_current()
                 self._con.free()
+            except Exception:
+                pass
             self._con = None
 
     def close(self) -> None:
         """Free the MuJoCo render context and the GL context (idempotent)."""
         self._free_con()
         if self._ctx is not None:
-            with contextlib.suppress(Exception):
+            try:  # noqa: SIM105 - contextlib may be None at shutdown
                 self._ctx.free()
+            except Exception:
+                pass
             self._ctx = None
         self._model = None

@@ -81,6 +81,8 @@ __all__ = ["PyBulletBackend", "projection_matrix", "view_matrix"]
 _NEAR, _FAR = 0.05, 5.0
 _K_RIGID = 2.0e6  # N/m per point: pads against anything but an item
 _PAD_MASS = 0.08
+#: Guarded approach: the descent stops when the gripper presses anything deeper than this (m).
+GUARD_DEPTH = 0.0005
 
 
 def projection_matrix(
@@ -345,10 +347,16 @@ class PyBulletBackend:
 
     # ------------------------------------------------------------------ grasping
     def _opening(self) -> float:
-        return float(sum(self._p.getJointState(self._robot, j)[0] for j in self._fingers))
+        """Opening (m): the sum of the finger joint values (see :meth:`_finger_q`)."""
+        return float(sum(self._finger_q()))
 
     def _finger_q(self) -> tuple[float, float]:
-        return tuple(float(self._p.getJointState(self._robot, j)[0]) for j in self._fingers)
+        """Finger joint values (m), clipped to the joint range: PyBullet's joint limit gives
+        way by up to ~0.4 mm under the grip force; the finger stands at its stop."""
+        lo, hi = finger_joint_range()
+        return tuple(
+            float(np.clip(self._p.getJointState(self._robot, j)[0], lo, hi)) for j in self._fingers
+        )
 
     def _tcp(self) -> np.ndarray:
         """T_world_tcp (4, 4) of the (kinematic) arm's current configuration."""
@@ -428,17 +436,35 @@ class PyBulletBackend:
             np.array([v[1] for v in vel]).reshape(-1, 3),
         )
 
-    def _move_arm(self, qs: list[np.ndarray], mon: StabilityMonitor | None = None) -> None:
+    def _gripper_penetration(self) -> float:
+        """Deepest penetration (m) of the gripper (base, fingers) into anything else."""
+        links = (self._link["gripper_base"], *self._fingers)
+        deepest = 0.0
+        for c in self._p.getContactPoints(bodyA=self._robot):
+            if c[3] in links and c[2] != self._robot:
+                deepest = max(deepest, -float(c[8]))
+        return deepest
+
+    def _move_arm(
+        self, qs: list[np.ndarray], mon: StabilityMonitor | None = None, *, guard: bool = False
+    ) -> int:
+        """Kinematic arm along ``qs`` (one per step); stops early when ``mon`` finds the
+        simulation unstable or, with ``guard`` (a guarded approach), when the gripper presses
+        into anything deeper than GUARD_DEPTH. Returns the number of steps moved."""
         dt = self.cfg.time_step
         prev = self._q
-        for n, q in enumerate(qs):
+        n = 0
+        for n, q in enumerate(qs, 1):  # noqa: B007 - returned
             self._hold_arm(q, (q - prev) / dt)
             self._update_compliance()
             self._p.stepSimulation()
             prev = q
-            if mon is not None and n % 4 == 3 and not self._monitor_items(mon):
+            if mon is not None and n % 4 == 0 and not self._monitor_items(mon):
+                break
+            if guard and self._gripper_penetration() > GUARD_DEPTH:
                 break
         self._hold_arm(prev)
+        return n
 
     def _pad_frame(self) -> np.ndarray:
         ql, qr = self._finger_q()
@@ -530,15 +556,18 @@ class PyBulletBackend:
         mon, slip = StabilityMonitor(), SlipTracker()
         self._set_arm(q_pre)
         self._set_fingers(half)
-        self._move_arm(descend, mon)
+        moved = self._move_arm(descend, mon, guard=True)
         m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
+        if moved < len(descend):
+            m["approach_stopped_m"] = float(np.linalg.norm(self._tcp()[:3, 3] - T_tcp[:3, 3]))
         held = m["item"]
-        T_up = T_tcp.copy()
+        T_from = self._tcp().copy()  # where the (guarded) approach ended
+        T_up = T_from.copy()
         T_up[2, 3] += self.cfg.lift_height
         lifted = None
         lift_ok = True
         try:
-            lift = cartesian_path(T_tcp, T_up, max(2, int(0.75 / self.cfg.time_step)), self._q)
+            lift = cartesian_path(T_from, T_up, max(2, int(0.75 / self.cfg.time_step)), self._q)
         except ValueError:
             lift, lift_ok = [], False
         if lift and m["l_c"] is not None and not mon.unstable:

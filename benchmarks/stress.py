@@ -1,0 +1,234 @@
+"""Stress run of a physics backend: random scenes, one FGE grasp each, every outcome checked.
+
+    python benchmarks/stress.py --backend pybullet --attempts 1000 --seed 0 --out out/stress_pb
+
+Attempt ``i`` draws (seeded by ``(seed, i)``) a mode (table / bin), 1-5 items of either split
+and a scene seed, then runs ``reset`` (drop and settle) -> SR305 ``capture`` (seeded noise) ->
+inpainting -> the plain ``fge`` scorer (no stiffness) -> ``execute`` of the best grasp at
+``--force`` N. Each attempt is classified:
+
+* ``clean``: a finite outcome within physical bounds (0 <= l_g <= l_c <= max opening) and every
+  item finite and inside :data:`gentlegrasp.world.outcome.SANE_BOX` after reset and after the
+  grasp; ``sim_unstable`` outcomes are counted apart (a blow-up detected and not reported as a
+  result is what the backends must do when one happens);
+* ``explosion``: an item outside the sane box or non-finite that the outcome did not flag;
+* ``nan``: a non-finite value in the outcome;
+* ``out_of_bounds``: an opening outside the bounds in an outcome not flagged unstable;
+* ``error``: an exception (its message is recorded);
+* ``no_candidate``: the scorer found no grasp (nothing executed; counted as clean).
+
+Writes ``OUT/attempts.jsonl`` (one line per attempt, appended: rerunning with the same
+arguments resumes after the last finished attempt) and ``OUT/summary.json``; prints a table.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections import Counter  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from gentlegrasp.io import atomic_write_text  # noqa: E402
+from gentlegrasp.types import SceneSpec  # noqa: E402
+from gentlegrasp.world import GRIPPER  # noqa: E402
+from gentlegrasp.world.outcome import SANE_BOX, opening_ok  # noqa: E402
+
+BACKENDS = ("pybullet", "mujoco")
+CATEGORIES = ("clean", "explosion", "nan", "out_of_bounds", "error")
+
+
+def make_backend(name: str, cache_dir: str | None = None) -> Any:
+    """A fresh backend of ``name`` with default options."""
+    if name == "pybullet":
+        from gentlegrasp_pybullet import PyBulletConfig
+        from gentlegrasp_pybullet._backend import PyBulletBackend
+
+        return PyBulletBackend(PyBulletConfig(cache_dir=cache_dir))
+    from gentlegrasp_mujoco import MuJoCoConfig
+    from gentlegrasp_mujoco._backend import MuJoCoBackend
+
+    return MuJoCoBackend(MuJoCoConfig(cache_dir=cache_dir))
+
+
+def draw_scene(seed: int, i: int) -> SceneSpec:
+    """Attempt ``i``'s random scene (seeded by ``(seed, i)``)."""
+    rng = np.random.default_rng([seed, i])
+    return SceneSpec(
+        mode=str(rng.choice(["table", "bin"])),
+        split=str(rng.choice(["train", "unknown"])),
+        num_items=int(rng.integers(1, 6)),
+        seed=int(rng.integers(0, 2**31 - 1)),
+    )
+
+
+def _items_sane(state: Any) -> str:
+    """'' when every item's pose is finite and inside the sane box, else what is wrong."""
+    for it in state.items:
+        p = np.asarray(it.pose)
+        if not np.all(np.isfinite(p)):
+            return f"{it.name}: non-finite pose"
+        t = p[:3, 3]
+        if np.any(t < SANE_BOX[0]) or np.any(t > SANE_BOX[1]):
+            return f"{it.name} at {np.round(t, 3).tolist()} m"
+    return ""
+
+
+def classify_attempt(outcome: Any, state_issue: str) -> str:
+    """The attempt's category (see module docs) from its outcome (or None) and the item check."""
+    if outcome is not None:
+        vals = [outcome.l_c, outcome.l_g, outcome.predicted_closure, outcome.slip_close]
+        if any(v is not None and not math.isfinite(v) for v in vals):
+            return "nan"
+    if state_issue and (outcome is None or outcome.reason != "sim_unstable"):
+        return "explosion"
+    if outcome is not None and outcome.reason != "sim_unstable":
+        cap = GRIPPER.max_opening
+        lc, lg = outcome.l_c, outcome.l_g
+        if not (opening_ok(lc, cap) and opening_ok(lg, cap)):
+            return "out_of_bounds"
+        if lc is not None and (lg is None or lg > lc):
+            return "out_of_bounds"
+    return "clean"
+
+
+def run_attempt(backend: Any, seed: int, i: int, force: float) -> dict[str, Any]:
+    """One attempt; returns its JSON record."""
+    from gentlegrasp.default_plugins.sensors import SR305Config, SR305Sensor
+    from gentlegrasp.preprocess import inpaint_depth
+    from gentlegrasp_fge import FGEScorer
+
+    spec = draw_scene(seed, i)
+    rec: dict[str, Any] = {"i": i, "scene": spec.__dict__ | {"items": list(spec.items)}}
+    t0 = time.perf_counter()
+    outcome = None
+    try:
+        state = backend.reset(spec)
+        issue = _items_sane(state)
+        rec["items"] = [it.name for it in state.items]
+        if issue:
+            rec["reset_issue"] = issue
+        frame = SR305Sensor(SR305Config(seed=spec.seed)).capture(backend)
+        frame = frame.replace(depth=inpaint_depth(frame.depth))
+        cands = FGEScorer().score(frame, None, GRIPPER)
+        if not cands:
+            rec["reason"] = "no_candidate"
+        else:
+            t1 = time.perf_counter()
+            outcome = backend.execute(cands[0], force=force)
+            rec["execute_s"] = round(time.perf_counter() - t1, 3)
+            rec["outcome"] = outcome.to_dict()
+            rec["reason"] = outcome.reason
+            issue = issue or _items_sane(backend.state())
+        rec["category"] = classify_attempt(outcome, issue)
+        if issue:
+            rec["state_issue"] = issue
+    except Exception as e:  # recorded, the run goes on
+        rec["category"] = "error"
+        rec["error"] = f"{type(e).__name__}: {e}"
+    rec["seconds"] = round(time.perf_counter() - t0, 3)
+    return rec
+
+
+def summarise(records: list[dict[str, Any]], backend: str) -> dict[str, Any]:
+    cats = Counter(r["category"] for r in records)
+    reasons = Counter(r.get("reason", "-") for r in records if r["category"] != "error")
+    ex = [r["execute_s"] for r in records if "execute_s" in r]
+    return {
+        "backend": backend,
+        "attempts": len(records),
+        "categories": {c: cats.get(c, 0) for c in CATEGORIES},
+        "reasons": dict(sorted(reasons.items())),
+        "sim_unstable": reasons.get("sim_unstable", 0),
+        "mean_execute_s": round(float(np.mean(ex)), 3) if ex else None,
+        "mean_attempt_s": round(float(np.mean([r["seconds"] for r in records])), 3)
+        if records
+        else None,
+        "bad": [
+            {k: r.get(k) for k in ("i", "category", "reason", "state_issue", "error")}
+            for r in records
+            if r["category"] != "clean"
+        ],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--backend", required=True, help="pybullet or mujoco")
+    ap.add_argument("--attempts", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--force", type=float, default=62.5, help="grip force (N)")
+    ap.add_argument("--out", type=Path, required=True, help="output folder")
+    ap.add_argument("--cache-dir", default=None, help="folder for generated model files")
+    a = ap.parse_args(argv)
+    if a.backend not in BACKENDS:
+        print(f"--backend: expected one of {BACKENDS}, got {a.backend!r}", file=sys.stderr)
+        return 2
+    if a.attempts < 1:
+        print(f"--attempts: expected >= 1, got {a.attempts}", file=sys.stderr)
+        return 2
+    try:
+        GRIPPER.check_force(a.force)
+    except ValueError as e:
+        print(f"--force: {e}", file=sys.stderr)
+        return 2
+    a.out.mkdir(parents=True, exist_ok=True)
+    log = a.out / "attempts.jsonl"
+    records: list[dict[str, Any]] = []
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut off by an interrupted run: redone
+            if isinstance(r, dict) and r.get("i", -1) < a.attempts:
+                records.append(r)
+    done = {r["i"] for r in records}
+    backend = make_backend(a.backend, a.cache_dir)
+    t0 = time.perf_counter()
+    try:
+        with log.open("a") as f:
+            for i in range(a.attempts):
+                if i in done:
+                    continue
+                r = run_attempt(backend, a.seed, i, a.force)
+                records.append(r)
+                f.write(json.dumps(r) + "\n")
+                f.flush()
+                n = len(records)
+                bad = sum(x["category"] != "clean" for x in records)
+                el = time.perf_counter() - t0
+                print(
+                    f"\r[{n}/{a.attempts}] not clean {bad}  {el:.0f} s",
+                    end="",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    finally:
+        backend.close()
+        print(file=sys.stderr)
+    records.sort(key=lambda r: r["i"])
+    s = summarise(records, a.backend) | {"seed": a.seed, "force_n": a.force}
+    atomic_write_text(a.out / "summary.json", json.dumps(s, indent=1))
+    print(f"backend {a.backend}: {s['attempts']} attempts, seed {a.seed}, {a.force} N")
+    for c in CATEGORIES:
+        print(f"  {c:14s} {s['categories'][c]}")
+    print(f"  reasons: {s['reasons']}")
+    print(f"  mean execute {s['mean_execute_s']} s, mean attempt {s['mean_attempt_s']} s")
+    for b in s["bad"][:20]:
+        print(f"  ! {b}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
