@@ -9,8 +9,9 @@ inpainting -> the plain ``fge`` scorer (no stiffness) -> ``execute`` of the best
 
 * ``clean``: a finite outcome within physical bounds (0 <= l_g <= l_c <= max opening) and every
   item finite and inside :data:`gentlegrasp.world.outcome.SANE_BOX` after reset and after the
-  grasp; ``sim_unstable`` outcomes are counted apart (a blow-up detected and not reported as a
-  result is what the backends must do when one happens);
+  grasp;
+* ``sim_unstable``: the backend detected a blow-up and reported the grasp as ``sim_unstable``
+  (no openings, not a result) -- what a backend must do when one still happens;
 * ``explosion``: an item outside the sane box or non-finite that the outcome did not flag;
 * ``nan``: a non-finite value in the outcome;
 * ``out_of_bounds``: an opening outside the bounds in an outcome not flagged unstable;
@@ -45,7 +46,7 @@ from gentlegrasp.world import GRIPPER  # noqa: E402
 from gentlegrasp.world.outcome import SANE_BOX, opening_ok  # noqa: E402
 
 BACKENDS = ("pybullet", "mujoco")
-CATEGORIES = ("clean", "explosion", "nan", "out_of_bounds", "error")
+CATEGORIES = ("clean", "sim_unstable", "explosion", "nan", "out_of_bounds", "error")
 
 
 def make_backend(name: str, cache_dir: str | None = None) -> Any:
@@ -90,9 +91,11 @@ def classify_attempt(outcome: Any, state_issue: str) -> str:
         vals = [outcome.l_c, outcome.l_g, outcome.predicted_closure, outcome.slip_close]
         if any(v is not None and not math.isfinite(v) for v in vals):
             return "nan"
-    if state_issue and (outcome is None or outcome.reason != "sim_unstable"):
+    if outcome is not None and outcome.reason == "sim_unstable":
+        return "sim_unstable"
+    if state_issue:
         return "explosion"
-    if outcome is not None and outcome.reason != "sim_unstable":
+    if outcome is not None:
         cap = GRIPPER.max_opening
         lc, lg = outcome.l_c, outcome.l_g
         if not (opening_ok(lc, cap) and opening_ok(lg, cap)):
@@ -149,7 +152,6 @@ def summarise(records: list[dict[str, Any]], backend: str) -> dict[str, Any]:
         "attempts": len(records),
         "categories": {c: cats.get(c, 0) for c in CATEGORIES},
         "reasons": dict(sorted(reasons.items())),
-        "sim_unstable": reasons.get("sim_unstable", 0),
         "mean_execute_s": round(float(np.mean(ex)), 3) if ex else None,
         "mean_attempt_s": round(float(np.mean([r["seconds"] for r in records])), 3)
         if records

@@ -64,8 +64,8 @@ __all__ = [
     "pad_patch",
 ]
 
-#: Grid over the pad face: points across its width x along its length (~3 mm spacing).
-PATCH_GRID = (9, 21)
+#: Grid over the pad face: cell centres across its width x along its length (~2.3 mm cells).
+PATCH_GRID = (12, 28)
 #: A surface point within this distance (m) of the pad face counts as pressed.
 PATCH_SLACK = 0.001
 #: Axis-aligned box (world, m) every item must stay in: the table (x -1.0..0.6, y -0.6..0.6,
@@ -116,6 +116,76 @@ def _tri_cache(item: Item) -> np.ndarray:
     return c["outcome_tris"]
 
 
+@dataclass(frozen=True)
+class _Hits:
+    """Where the pad's grid rays meet the item: surface x (TCP frame, m; NaN = miss) of each
+    ray, the grid (y, z) (N, 2) and the item pose in the TCP frame."""
+
+    xs: np.ndarray
+    yz: np.ndarray
+    T_tcp_item: np.ndarray
+    cell: float
+
+
+def _ray_hits(
+    item: Item, T_tcp_item: np.ndarray, side: int, g: GripperSpec, grid: tuple[int, int]
+) -> _Hits:
+    sgn = -1.0 if side == 0 else 1.0
+    R, t = T_tcp_item[:3, :3], T_tcp_item[:3, 3]
+    hw, L = g.finger_width / 2, g.finger_length
+    ys = -hw + (np.arange(grid[0]) + 0.5) * (2 * hw / grid[0])  # cell centres
+    zs = -L + (np.arange(grid[1]) + 0.5) * (L / grid[1])
+    Y, Z = np.meshgrid(ys, zs, indexing="ij")
+    P = np.stack([Y.ravel(), Z.ravel()], 1)  # (N, 2)
+    cell = (2 * hw / grid[0]) * (L / grid[1])
+    xs = np.full(len(P), np.nan)
+    tris = _tri_cache(item) @ R.T + t  # (T, 3, 3) in the TCP frame
+    # cull triangles whose (y, z) bounding box misses the pad rectangle, and edge-on ones
+    y, z = tris[:, :, 1], tris[:, :, 2]
+    keep = (y.max(1) >= -hw) & (y.min(1) <= hw) & (z.max(1) >= -L) & (z.min(1) <= 0.0)
+    tr = tris[keep]
+    e1 = tr[:, 1, 1:] - tr[:, 0, 1:]
+    e2 = tr[:, 2, 1:] - tr[:, 0, 1:]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    ok = np.abs(det) > 1e-14
+    tr, e1, e2, det = tr[ok], e1[ok], e2[ok], det[ok]
+    if len(det) == 0:
+        return _Hits(xs, P, T_tcp_item, cell)
+    a, b, c = tr[:, 0], tr[:, 1], tr[:, 2]
+    d = P[:, None, :] - a[None, :, 1:]  # (N, T, 2)
+    u = (d[..., 0] * e2[None, :, 1] - d[..., 1] * e2[None, :, 0]) / det
+    v = (e1[None, :, 0] * d[..., 1] - e1[None, :, 1] * d[..., 0]) / det
+    inside = (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
+    x = a[None, :, 0] + u * (b[None, :, 0] - a[None, :, 0]) + v * (c[None, :, 0] - a[None, :, 0])
+    # first hit from the pad's side: the left pad looks along +x (smallest x), the right along -x
+    first = np.where(inside, sgn * x, -np.inf).max(1) * sgn
+    xs = np.where(np.isfinite(first), first, np.nan)
+    return _Hits(xs, P, T_tcp_item, cell)
+
+
+def _patch_from_hits(item: Item, hits: _Hits, side: int, q: float, slack: float) -> PadPatch | None:
+    hit = np.isfinite(hits.xs)
+    if not hit.any():
+        return None
+    sgn = -1.0 if side == 0 else 1.0
+    pen = np.where(hit, sgn * (hits.xs - sgn * q), -np.inf)  # > 0: surface past the pad face
+    pmax = float(pen.max())
+    thr = -slack if pmax >= 0 else pmax - slack
+    pressed = pen >= thr
+    pts = np.column_stack([hits.xs[pressed], hits.yz[pressed]])  # TCP frame
+    R, t = hits.T_tcp_item[:3, :3], hits.T_tcp_item[:3, 3]
+    s = item.stiffness_at((pts - t) @ R)  # item frame
+    k = float(np.mean(k_of_score(s)))
+    return PadPatch(
+        k=k,
+        score=float(score_of_k(k)),
+        mean_score=float(np.mean(s)),
+        area=float(pressed.sum() * hits.cell),
+        points=int(pressed.sum()),
+        depth=pmax,
+    )
+
+
 def pad_patch(
     item: Item,
     T_world_item: np.ndarray,
@@ -129,74 +199,32 @@ def pad_patch(
 ) -> PadPatch | None:
     """Stiffness of what pad ``side`` (0 = left, 1 = right, face at joint value ``q`` m) presses
     on ``item`` at ``T_world_item`` (see module docs); None when no grid ray hits the item."""
-    g = gripper or GripperSpec()
-    sgn = -1.0 if side == 0 else 1.0
     T_tcp_item = invert(np.asarray(T_world_tcp, dtype=np.float64)) @ np.asarray(
         T_world_item, dtype=np.float64
     )
-    R, t = T_tcp_item[:3, :3], T_tcp_item[:3, 3]
-    tris = _tri_cache(item) @ R.T + t  # (T, 3, 3) in the TCP frame
-    hw, L = g.finger_width / 2, g.finger_length
-    ys = np.linspace(-hw, hw, grid[0])
-    zs = np.linspace(-L, 0.0, grid[1])
-    # cull triangles whose (y, z) bounding box misses the pad rectangle
-    y, z = tris[:, :, 1], tris[:, :, 2]
-    keep = (y.max(1) >= -hw) & (y.min(1) <= hw) & (z.max(1) >= -L) & (z.min(1) <= 0.0)
-    tr = tris[keep]
-    if len(tr) == 0:
-        return None
-    Y, Z = np.meshgrid(ys, zs, indexing="ij")
-    P = np.stack([Y.ravel(), Z.ravel()], 1)  # (N, 2)
-    a, b, c = tr[:, 0], tr[:, 1], tr[:, 2]
-    e1 = b[:, 1:] - a[:, 1:]
-    e2 = c[:, 1:] - a[:, 1:]
-    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    ok = np.abs(det) > 1e-14
-    a, b, c, e1, e2, det = a[ok], b[ok], c[ok], e1[ok], e2[ok], det[ok]
-    if len(det) == 0:
-        return None
-    d = P[:, None, :] - a[None, :, 1:]  # (N, T, 2)
-    u = (d[..., 0] * e2[None, :, 1] - d[..., 1] * e2[None, :, 0]) / det
-    v = (e1[None, :, 0] * d[..., 1] - e1[None, :, 1] * d[..., 0]) / det
-    inside = (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
-    x = a[None, :, 0] + u * (b[None, :, 0] - a[None, :, 0]) + v * (c[None, :, 0] - a[None, :, 0])
-    # first hit from the pad's side: left pad looks along +x (smallest x), right along -x
-    xs = np.where(inside, sgn * x, -np.inf).max(1) * sgn  # (N,)
-    hit = np.isfinite(xs)
-    if not hit.any():
-        return None
-    face = sgn * q
-    pen = sgn * (xs - face)  # > 0: the surface lies past the pad face (penetrated)
-    pen = np.where(hit, pen, -np.inf)
-    pmax = float(pen.max())
-    thr = -slack if pmax >= 0 else pmax - slack
-    pressed = pen >= thr
-    pts = np.column_stack([xs[pressed], P[pressed, 0], P[pressed, 1]])  # TCP frame
-    local = (pts - t) @ R  # item frame
-    s = item.stiffness_at(local)
-    k = float(np.mean(k_of_score(s)))
-    cell = (2 * hw / max(1, grid[0] - 1)) * (L / max(1, grid[1] - 1))
-    return PadPatch(
-        k=k,
-        score=float(score_of_k(k)),
-        mean_score=float(np.mean(s)),
-        area=float(pressed.sum() * cell),
-        points=int(pressed.sum()),
-        depth=pmax,
-    )
+    hits = _ray_hits(item, T_tcp_item, side, gripper or GripperSpec(), grid)
+    return _patch_from_hits(item, hits, side, q, slack)
 
 
 class PatchCache:
-    """Memo of :func:`pad_patch` keyed on the item, the pad and the item's pose relative to the
-    TCP quantised to ``pos_q`` m / ``rot_q`` rad and the joint value to ``pos_q`` m (a patch
-    changes only when the pad moves relative to the item)."""
+    """Memo of :func:`pad_patch`: the rays' hits are kept per item, pad and item pose relative
+    to the TCP (quantised to ``pos_q`` m / ``rot_q`` rad), so a closing pad (only ``q``
+    changing) costs one threshold and one field look-up per call; an item that keeps moving
+    relative to the pads is re-cast at most every ``every`` calls (bounded cost per step)."""
 
     def __init__(
-        self, gripper: GripperSpec | None = None, *, pos_q: float = 2.5e-4, rot_q: float = 0.005
+        self,
+        gripper: GripperSpec | None = None,
+        *,
+        pos_q: float = 2.5e-4,
+        rot_q: float = 0.005,
+        every: int = 8,
     ) -> None:
         self.gripper = gripper or GripperSpec()
-        self.pos_q, self.rot_q = pos_q, rot_q
-        self._memo: dict[tuple, PadPatch | None] = {}
+        self.pos_q, self.rot_q, self.every = pos_q, rot_q, every
+        self._hits: dict[tuple, _Hits] = {}
+        self._patch: dict[tuple, PadPatch | None] = {}
+        self._last: dict[tuple, tuple[tuple, int]] = {}  # (item, side) -> (key, calls since)
 
     def get(
         self, item: Item, T_world_item: np.ndarray, T_world_tcp: np.ndarray, side: int, q: float
@@ -207,17 +235,27 @@ class PatchCache:
         key = (
             item.name,
             side,
-            round(q / self.pos_q),
             *np.round(T_rel[:3, 3] / self.pos_q).astype(int).tolist(),
             *np.round(T_rel[:3, :3].ravel() / self.rot_q).astype(int).tolist(),
         )
-        if key not in self._memo:
-            if len(self._memo) > 4096:
-                self._memo.clear()
-            self._memo[key] = pad_patch(
-                item, T_world_item, T_world_tcp, side, q, gripper=self.gripper
-            )
-        return self._memo[key]
+        if len(self._hits) > 512:
+            self._hits.clear()
+            self._patch.clear()
+            self._last.clear()
+        if key not in self._hits:
+            # an item moving relative to the pads (sliding, tumbling) is re-cast at most every
+            # ``every`` calls; in between its last patch geometry is used
+            last = self._last.get((item.name, side))
+            if last is not None and last[1] < self.every and last[0] in self._hits:
+                self._last[(item.name, side)] = (last[0], last[1] + 1)
+                key = last[0]
+            else:
+                self._hits[key] = _ray_hits(item, T_rel, side, self.gripper, PATCH_GRID)
+                self._last[(item.name, side)] = (key, 0)
+        pkey = (*key, round(q / (self.pos_q / 5)))
+        if pkey not in self._patch:
+            self._patch[pkey] = _patch_from_hits(item, self._hits[key], side, q, PATCH_SLACK)
+        return self._patch[pkey]
 
 
 # --------------------------------------------------------------------------- slip

@@ -78,7 +78,8 @@ __all__ = ["MuJoCoBackend"]
 
 #: Pads against anything but an item (table, bin): a stiff spring, N/m per pad.
 K_RIGID = 2.0e6
-#: Guarded approach: the descent stops when the gripper presses anything deeper than this (m).
+#: Guarded approach: the descent stops when the robot presses an item deeper than this (m)
+#: (the kinematic arm would push an item through the table with unbounded force).
 GUARD_DEPTH = 0.0005
 #: A finger without an item contact closing faster than this (m/s) gets its speed-capping
 #: damping back (an item squeezed out must not let the fingers slam into their limit).
@@ -159,12 +160,8 @@ class MuJoCoBackend:
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("left_pad", "right_pad")]
         )
         self._pad_body = m.geom_bodyid[self._pads]
-        self._gripper_bodies = np.array(
-            [
-                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
-                for n in ("gripper_base", "left_finger", "right_finger")
-            ]
-        )
+        base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link")
+        self._robot_bodies = np.where(m.body_rootid == m.body_rootid[base])[0]
         # friction: the pad's and the table's values win (priority), so every pair gets the
         # product of the two materials' coefficients, as PyBullet combines them
         m.geom_priority[self._pads] = 2
@@ -485,17 +482,18 @@ class MuJoCoBackend:
         v = np.array([d.qvel[a : a + 6] for a in self._item_v]).reshape(-1, 6)
         return mon.check(pos, v[:, :3], v[:, 3:])
 
-    def _gripper_penetration(self) -> float:
-        """Deepest penetration (m) of the gripper (base, fingers) into an item or the
-        environment, from the last collision detection."""
+    def _robot_penetration(self) -> float:
+        """Deepest penetration (m) of any robot body (arm, gripper, fingers) into an item, from
+        the last collision detection (the fixed table and bin cannot be pushed: the kinematic
+        arm may pass them)."""
         d = self._d
         n = d.ncon
         if n == 0:
             return 0.0
         g = d.contact.geom[:n]
-        b = self._m.geom_bodyid[g]
-        mine = np.isin(b, self._gripper_bodies)
-        hit = mine.any(axis=1) & ~mine.all(axis=1)
+        mine = np.isin(self._m.geom_bodyid[g], self._robot_bodies)
+        item = self._geom_item[g] >= 0
+        hit = (mine[:, 0] & item[:, 1]) | (mine[:, 1] & item[:, 0])
         return float(max(0.0, -d.contact.dist[:n][hit].min())) if hit.any() else 0.0
 
     def _move_arm(
@@ -509,7 +507,7 @@ class MuJoCoBackend:
         """Kinematic arm along ``qs`` (one per step, driven at the planned velocity so the pads
         carry it into friction); fingers held at half opening ``hold`` when given; stops early
         when ``mon`` finds the simulation unstable or, with ``guard`` (a guarded approach),
-        when the gripper presses into anything deeper than GUARD_DEPTH. Returns the number of
+        when the robot (arm or gripper) presses into an item deeper than GUARD_DEPTH. Returns the number of
         steps moved."""
         dt = self._m.opt.timestep
         prev = self._q
@@ -522,7 +520,7 @@ class MuJoCoBackend:
             prev = q
             if mon is not None and n % 4 == 0 and not self._monitor_items(mon):
                 break
-            if guard and self._gripper_penetration() > GUARD_DEPTH:
+            if guard and self._robot_penetration() > GUARD_DEPTH:
                 break
         self._set_arm(prev)
         return n

@@ -81,7 +81,8 @@ __all__ = ["PyBulletBackend", "projection_matrix", "view_matrix"]
 _NEAR, _FAR = 0.05, 5.0
 _K_RIGID = 2.0e6  # N/m per point: pads against anything but an item
 _PAD_MASS = 0.08
-#: Guarded approach: the descent stops when the gripper presses anything deeper than this (m).
+#: Guarded approach: the descent stops when the robot presses an item deeper than this (m)
+#: (the kinematic arm would push an item through the table with unbounded force).
 GUARD_DEPTH = 0.0005
 
 
@@ -436,12 +437,13 @@ class PyBulletBackend:
             np.array([v[1] for v in vel]).reshape(-1, 3),
         )
 
-    def _gripper_penetration(self) -> float:
-        """Deepest penetration (m) of the gripper (base, fingers) into anything else."""
-        links = (self._link["gripper_base"], *self._fingers)
+    def _robot_penetration(self) -> float:
+        """Deepest penetration (m) of any robot link (arm, gripper, fingers) into an item (the
+        fixed table and bin cannot be pushed: the kinematic arm may pass them)."""
         deepest = 0.0
+        items = set(self._items)
         for c in self._p.getContactPoints(bodyA=self._robot):
-            if c[3] in links and c[2] != self._robot:
+            if c[2] in items:
                 deepest = max(deepest, -float(c[8]))
         return deepest
 
@@ -449,8 +451,8 @@ class PyBulletBackend:
         self, qs: list[np.ndarray], mon: StabilityMonitor | None = None, *, guard: bool = False
     ) -> int:
         """Kinematic arm along ``qs`` (one per step); stops early when ``mon`` finds the
-        simulation unstable or, with ``guard`` (a guarded approach), when the gripper presses
-        into anything deeper than GUARD_DEPTH. Returns the number of steps moved."""
+        simulation unstable or, with ``guard`` (a guarded approach), when the robot (arm or
+        gripper) presses into an item deeper than GUARD_DEPTH. Returns the number of steps moved."""
         dt = self.cfg.time_step
         prev = self._q
         n = 0
@@ -461,7 +463,7 @@ class PyBulletBackend:
             prev = q
             if mon is not None and n % 4 == 0 and not self._monitor_items(mon):
                 break
-            if guard and self._gripper_penetration() > GUARD_DEPTH:
+            if guard and self._robot_penetration() > GUARD_DEPTH:
                 break
         self._hold_arm(prev)
         return n

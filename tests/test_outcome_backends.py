@@ -1,0 +1,111 @@
+"""Both backends: a grasp that slips is flagged and its closure is not reported as deformation;
+MuJoCo: the fingers never go below their joint limits, and a run ends without shutdown noise."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gentlegrasp.types import SLIP_TRANSLATION_M, GraspCandidate, ItemPose, SceneState
+from gentlegrasp.world import get_item, make_pose
+from gentlegrasp.world.transforms import rot_y
+
+R_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _backend(name, cache):
+    if name == "pybullet":
+        from gentlegrasp_pybullet import PyBulletConfig
+        from gentlegrasp_pybullet._backend import PyBulletBackend
+
+        return PyBulletBackend(PyBulletConfig(cache_dir=cache, settle_steps=240))
+    from gentlegrasp_mujoco import MuJoCoConfig
+    from gentlegrasp_mujoco._backend import MuJoCoBackend
+
+    return MuJoCoBackend(MuJoCoConfig(cache_dir=cache))
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("ggcache"))
+
+
+@pytest.mark.parametrize("backend_name", ["pybullet", "mujoco"])
+def test_pads_sliding_from_the_shoulder_onto_the_neck_is_slip_not_deformation(backend_name, cache):
+    """A lying lotion bottle grasped where its 80 mm body narrows to the 24 mm neck: the pads
+    first touch the shoulder (~30 mm apart), the bottle is squeezed along its axis and the pads
+    end on the neck (~16 mm). The closure is ~10x what the compliance explains."""
+    it = get_item("lotion_bottle")
+    T = it.rest_pose(rot_y(math.pi / 2), (0.0, 0.0), 0.0, z_surface=0.0)
+    p = T[:3, :3] @ [0.0, 0.0, 0.16] + T[:3, 3]
+    be = _backend(backend_name, cache)
+    try:
+        be.reset(SceneState("table", (ItemPose("lotion_bottle", T),)))
+        g = GraspCandidate(
+            0, 0, 0.0, 0.13, 0.5, 1.0, pose_world=make_pose(R_DOWN, (p[0], p[1], p[2] - 0.02))
+        )
+        o = be.execute(g, force=62.5)
+    finally:
+        be.close()
+    assert o.contact and o.reason != "sim_unstable"
+    closure = o.l_c - o.l_g
+    assert closure > 3 * o.predicted_closure  # far more than the compliance explains ...
+    assert o.slip_close > SLIP_TRANSLATION_M  # ... because the bottle slid
+    assert o.slipped and o.deformation_rate is None
+    assert o.to_dict()["deformation_rate_pct"] is None and o.to_dict()["slipped"]
+
+
+def test_mujoco_fingers_stay_at_their_limits(cache):
+    """Closing on nothing at the full 125 N, then holding: the finger joints stay within 1.5 mm
+    of their lower limit (the issue's grasps ended at l_g = -36 mm: the pads crossed and held
+    each other past the limit), and a grasp never reports an opening below 0."""
+    be = _backend("mujoco", cache)
+    try:
+        be.reset(SceneState("table", (ItemPose("soap_box", make_pose(t=(0.3, 0.3, 0.0))),)))
+        be.observation_pose()
+        for damped in (True, False):
+            be._grip(125.0, damped=damped)
+            low = 0.07
+            for _ in range(600):
+                be._step()
+                low = min(low, float(be._d.qpos[be._fq].min()))
+            assert low > -0.0015, (damped, low)
+            be.observation_pose()
+        o = be.execute(
+            GraspCandidate(0, 0, 0.0, 0.13, 0.5, 1.0, pose_world=make_pose(R_DOWN, (0, 0, 0.02))),
+            force=125.0,
+        )
+        assert o.reason == "no_contact"
+    finally:
+        be.close()
+
+
+def test_mujoco_run_ends_without_shutdown_noise(tmp_path):
+    """A backend left open at exit (no close()) is finalised silently: no 'Exception ignored
+    in MuJoCoBackend.__del__' on stderr."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        str(ROOT / p)
+        for p in ("core", "plugins/backend_mujoco", "plugins/backend_pybullet", "plugins/grasp_fge")
+    ) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    code = (
+        "from gentlegrasp_mujoco import MuJoCoConfig\n"
+        "from gentlegrasp_mujoco._backend import MuJoCoBackend\n"
+        "from gentlegrasp.types import SceneSpec\n"
+        f"be = MuJoCoBackend(MuJoCoConfig(cache_dir={str(tmp_path)!r}, settle_steps=10))\n"
+        "be.reset(SceneSpec(seed=1))\n"
+        "import gentlegrasp_mujoco._backend as b; assert b.__file__.startswith("
+        f"{str(ROOT)!r}), b.__file__\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.strip() == "", r.stderr
