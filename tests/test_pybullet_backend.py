@@ -174,6 +174,19 @@ def _flat_patch_scores(item, z_tcp, bevel):
     return item.stiffness_at(np.array(pts))
 
 
+def _patch_k(item, z_tcp, side):
+    """Mean k_of_score over the 27 x 65 mm pad rectangle clipped to the box (at the origin),
+    on its face y = side * sy / 2: the stiffness the pad presses, by plain geometry."""
+    sx, sy, sz = item.shape.size
+    X, Z = np.meshgrid(
+        np.linspace(-0.0135, 0.0135, 200),
+        np.linspace(max(z_tcp, 0.0), min(z_tcp + 0.065, sz), 200),
+        indexing="ij",
+    )
+    P = np.column_stack([X.ravel(), np.full(X.size, side * sy / 2), Z.ravel()])
+    return float(np.mean(k_of_score(item.stiffness_at(P))))
+
+
 @pytest.mark.parametrize(
     "name,z_tcp,pose_z",
     [("juice_carton", 0.095, 0.0), ("cookie_tin", 0.004, 0.0)],  # a soft and a hard flat part
@@ -181,16 +194,19 @@ def _flat_patch_scores(item, z_tcp, bevel):
 def test_compliance_closure_is_f_over_k(backend, name, z_tcp, pose_z):
     item = get_item(name)
     scores = _flat_patch_scores(item, z_tcp, item.shape.bevel)
-    assert len(set(scores)) == 1  # the pads press a region of one tone
+    assert len(set(scores)) == 1  # the patch corners (contact points) share one tone ...
     s = float(scores[0])
     backend.reset(SceneState("table", (ItemPose(name, make_pose(t=(0, 0, pose_z))),)))
     F = 62.5
     out = backend.execute(_grasp(0.0, 0.0, z_tcp), force=F)
     assert out.l_c == pytest.approx(item.shape.size[1], abs=0.002)
     closure = out.l_c - out.l_g
-    expected = 2 * F / k_of_score(s)  # each pad sinks in by F / k(s)
-    assert closure == pytest.approx(expected, rel=0.15), (name, s, closure, expected)
-    assert out.info["pad_scores"] == pytest.approx([s, s])
+    # each pad sinks in by F / k, k = the field's stiffness averaged over the pressed patch
+    k = [_patch_k(item, z_tcp, -1.0), _patch_k(item, z_tcp, 1.0)]
+    expected = F / k[0] + F / k[1]
+    assert closure == pytest.approx(expected, rel=0.10), (name, s, closure, expected)
+    assert closure == pytest.approx(out.predicted_closure, rel=0.02)
+    assert out.info["pad_k_n_per_m"] == pytest.approx(k, rel=0.05)
     assert out.success and out.lifted_item == 0
 
 
