@@ -13,6 +13,7 @@ pytest.importorskip("mujoco")
 from gentlegrasp.plugins import Registry  # noqa: E402
 from gentlegrasp.types import GraspCandidate, ItemPose, SceneSpec, SceneState  # noqa: E402
 from gentlegrasp.world import (  # noqa: E402
+    get_item,
     k_of_score,
     load_scene,
     make_pose,
@@ -82,8 +83,8 @@ def test_saved_scene_renders_the_same_in_both(backends, tmp_path, settle_in, loa
 
 
 def test_same_grasp_same_closure_in_both(backends):
-    """A soft carton face (score 0.4) pressed at 62.5 N: both backends give l_c, l_g and the
-    closure 2 F / k to within a few per cent of each other."""
+    """A soft carton face pressed at 62.5 N: both backends give l_c, l_g and the closure
+    2 F / k(patch) to within a few per cent of each other."""
     res = {}
     for name, be in backends.items():
         be.reset(SceneState("table", (ItemPose("juice_carton", np.eye(4)),)))
@@ -93,7 +94,15 @@ def test_same_grasp_same_closure_in_both(backends):
     pb, mj = res["pybullet"], res["mujoco"]
     assert mj.l_c == pytest.approx(pb.l_c, abs=5e-4)
     assert mj.l_g == pytest.approx(pb.l_g, abs=5e-4)
-    expected = 2 * 62.5 / k_of_score(0.4)
+    # each pad presses the carton face over the 27 x 65 mm pad rectangle clipped to the box:
+    # its stiffness is the field's k averaged over that patch (plain geometry, fine grid)
+    it = get_item("juice_carton")
+    sx, sy, sz = it.shape.size
+    X, Z = np.meshgrid(
+        np.linspace(-0.0135, 0.0135, 200), np.linspace(0.095, min(0.16, sz), 200), indexing="ij"
+    )
+    P = np.column_stack([X.ravel(), np.full(X.size, sy / 2), Z.ravel()])
+    expected = 2 * 62.5 / float(np.mean(k_of_score(it.stiffness_at(P))))
     for out in (pb, mj):
         assert out.l_c - out.l_g == pytest.approx(expected, rel=0.05)
     assert mj.deformation_rate == pytest.approx(pb.deformation_rate, rel=0.05)
