@@ -338,7 +338,10 @@ def test_execute_errors_and_misses(backend):
     g = GraspCandidate(0, 0, 0.0, 0.1, 0.5, 1.0)
     with pytest.raises(ValueError, match="pose_world is None"):
         backend.execute(g, force=62.5)
-    miss = backend.execute(_grasp(0.25, 0.25, 0.02), force=62.5)  # nothing there
+    # on the way down to (0.25, 0.25) the robot runs into the box: the guarded approach stops
+    blocked = backend.execute(_grasp(0.25, 0.25, 0.02), force=62.5)
+    assert blocked.reason == "unreachable" and "approach blocked" in blocked.info["detail"]
+    miss = backend.execute(_grasp(0.25, -0.25, 0.02), force=62.5)  # nothing there
     assert not miss.success and miss.l_c is None and miss.reason == "no_contact"
     far = backend.execute(_grasp(1.5, 0.0, 0.02), force=62.5)
     assert not far.success and far.reason == "unreachable"

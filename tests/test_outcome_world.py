@@ -146,6 +146,8 @@ def test_reasons_first_cause_first():
     assert classify(**kw) == "ok"
     assert classify(**kw | {"unstable": True}) == "sim_unstable"
     assert classify(**kw | {"l_c": None}) == "no_contact"
+    assert classify(**kw | {"l_c": None, "approach_blocked": True}) == "unreachable"
+    assert classify(**kw | {"approach_blocked": True}) == "ok"  # closed where it stopped
     assert classify(**kw | {"lift_reachable": False}) == "unreachable"
     assert classify(**kw | {"lifted": False}) == "dropped"
     assert classify(**kw | {"lifted": False, "close_slip": (0.01, 0.0)}) == "slipped"

@@ -397,16 +397,18 @@ def classify(
     close_slip: tuple[float, float] | None,
     unstable: bool,
     lift_reachable: bool = True,
+    approach_blocked: bool = False,
 ) -> str:
     """The outcome's reason (:data:`gentlegrasp.types.OUTCOME_REASONS`), first cause first:
-    ``sim_unstable`` > ``no_contact`` (no two-pad contact) > ``unreachable`` (lift path out of
-    reach) > ``ok`` (lifted and held) > ``slipped`` (moved beyond the slip thresholds while
+    ``sim_unstable`` > ``unreachable`` (no two-pad contact because the guarded approach was
+    blocked by an item) > ``no_contact`` (no two-pad contact) > ``unreachable`` (lift path out
+    of reach) > ``ok`` (lifted and held) > ``slipped`` (moved beyond the slip thresholds while
     closing, or lost both-pad contact before the lift) > ``dropped`` (held at rest, lost in the
     lift)."""
     if unstable:
         return "sim_unstable"
     if l_c is None:
-        return "no_contact"
+        return "unreachable" if approach_blocked else "no_contact"
     if not lift_reachable:
         return "unreachable"
     if lifted:
@@ -460,6 +462,7 @@ def grasp_outcome(
         close_slip=cs,
         unstable=mon.unstable,
         lift_reachable=lift_reachable,
+        approach_blocked=m.get("approach_stopped_m") is not None,
     )
     m["max_item_speed_m_s"] = mon.max_speed
     m["max_item_spin_rad_s"] = mon.max_spin
@@ -467,6 +470,11 @@ def grasp_outcome(
         m["detail"] = f"sim unstable: {mon.detail}"
     elif not lift_reachable and l_c is not None:
         m["detail"] = "lift out of reach"
+    elif reason == "unreachable":
+        m["detail"] = (
+            f"approach blocked: the robot pressed an item {m['approach_stopped_m'] * 1000:.0f} mm"
+            " short of the grasp pose"
+        )
     held = m.get("item")
     name = names[held] if held is not None and 0 <= held < len(names) else None
     if reason == "sim_unstable":
