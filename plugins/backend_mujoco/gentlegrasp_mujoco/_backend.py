@@ -10,7 +10,6 @@ F / k(s_left) + F / k(s_right), as in the PyBullet backend.
 
 from __future__ import annotations
 
-import contextlib
 from typing import Any
 
 import numpy as np
@@ -51,9 +50,18 @@ from gentlegrasp.world import (
     sample_drop_poses,
     sample_redrop_pose,
     scene_mjcf,
+    score_of_k,
     stiffness_image,
 )
 from gentlegrasp.world.motion import cartesian_path, plan_approach
+from gentlegrasp.world.outcome import (
+    PatchCache,
+    SlipTracker,
+    StabilityMonitor,
+    grasp_outcome,
+    no_close,
+    pad_frame,
+)
 from gentlegrasp.world.physics import close_report
 
 from ._compliance import pad_solref_solimp
@@ -70,6 +78,14 @@ __all__ = ["MuJoCoBackend"]
 
 #: Pads against anything but an item (table, bin): a stiff spring, N/m per pad.
 K_RIGID = 2.0e6
+#: Guarded approach: the descent stops when the robot presses an item deeper than this (m)
+#: (the kinematic arm would push an item through the table with unbounded force).
+GUARD_DEPTH = 0.0005
+#: A finger without an item contact closing faster than this (m/s) gets its speed-capping
+#: damping back (an item squeezed out must not let the fingers slam into their limit).
+MAX_FREE_CLOSE_SPEED = 2 * CLOSE_SPEED
+#: Contact bit of the finger geoms (they collide with everything but each other).
+_FINGER_BIT = 2
 #: Arm joints are moved kinematically; this armature (kg m^2) keeps contact reactions and
 #: gravity from accelerating them within a step (so a squeezed item is at rest in the solver).
 ARM_ARMATURE = 1.0e4
@@ -104,6 +120,10 @@ class MuJoCoBackend:
         self._seed = 0
         self._q = HOME_Q.copy()
         self._settled_steps = 0
+        self._grip_force = 0.0
+        self._tcp_q: np.ndarray | None = None
+        self._T_tcp = np.eye(4)
+        self._patches = PatchCache(GRIPPER)
 
     # ------------------------------------------------------------------ world building
     def _build(self, mode: str, items: list[ItemPose]) -> None:
@@ -140,6 +160,8 @@ class MuJoCoBackend:
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("left_pad", "right_pad")]
         )
         self._pad_body = m.geom_bodyid[self._pads]
+        base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link")
+        self._robot_bodies = np.where(m.body_rootid == m.body_rootid[base])[0]
         # friction: the pad's and the table's values win (priority), so every pair gets the
         # product of the two materials' coefficients, as PyBullet combines them
         m.geom_priority[self._pads] = 2
@@ -171,6 +193,17 @@ class MuJoCoBackend:
             self._geom_item[gs] = i
         coll = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         m.geom_friction[(self._geom_item >= 0) & coll, 0] = ITEM_FRICTION * ITEM_FRICTION
+        # the two fingers never touch each other (a pad that crossed the other one was held
+        # there by their contact, past the joint limit: l_g = -36 mm): finger geoms get their own
+        # contact bit, which every other colliding geom accepts
+        fingers = np.isin(m.geom_bodyid, self._pad_body)
+        m.geom_conaffinity[coll & ~fingers] |= _FINGER_BIT
+        m.geom_contype[fingers & coll] = _FINGER_BIT
+        m.geom_conaffinity[fingers & coll] = 0
+        # stiffer finger joint limits than MuJoCo's default (which gave way by 1 mm at 125 N)
+        fj = m.dof_jntid[self._fv]
+        m.jnt_solref[fj] = (max(0.004, 2 * m.opt.timestep), 1.0)
+        m.jnt_solimp[fj] = (0.95, 0.99, 0.001, 0.5, 2.0)
         self._m = m
         self._d = mujoco.MjData(m)
         self._names = [it.name for it in items]
@@ -209,12 +242,14 @@ class MuJoCoBackend:
         d.qvel[self._fv] = 0.0
         d.ctrl[self._fact] = HOLD_OPEN_FORCE
         self._m.dof_damping[self._fv] = 0.0
+        self._grip_force = 0.0
 
     def _hold_fingers(self, half: float) -> None:
         lo, hi = finger_joint_range()
         self._d.qpos[self._fq] = float(np.clip(half, lo, hi))
         self._d.qvel[self._fv] = 0.0
         self._d.ctrl[self._fact] = 0.0
+        self._grip_force = 0.0
 
     def _settle(self) -> int:
         m, d, cfg = self._m, self._d, self.cfg
@@ -328,7 +363,10 @@ class MuJoCoBackend:
 
     # ------------------------------------------------------------------ grasping
     def _opening(self) -> float:
-        return float(self._d.qpos[self._fq].sum())
+        """Opening (m): the sum of the finger joint values clipped to the joint range (MuJoCo's
+        soft joint limit gives way by up to ~0.6 mm at 125 N; the finger stands at its stop)."""
+        lo, hi = finger_joint_range()
+        return float(np.clip(self._d.qpos[self._fq], lo, hi).sum())
 
     def _contacts(self) -> list[list[tuple[int, float, np.ndarray, int]]]:
         """Per pad: (item index or -1, penetration depth m, point on the other surface (world),
@@ -364,62 +402,146 @@ class MuJoCoBackend:
     def _update_compliance(
         self, contacts: list[list[tuple[int, float, np.ndarray, int]]]
     ) -> list[tuple[float, float, int] | None]:
-        """Set each pad's contact parameters from the field at its contact points; returns
-        (k N/m, mean score, points) per pad, None for a pad not touching an item."""
+        """Set each pad's contact parameters from the item's field averaged over the patch the
+        pad presses (:func:`gentlegrasp.world.outcome.pad_patch`; the contact points' field
+        when no patch is found); returns (k N/m, score, patch points) per pad, None for a pad
+        not touching an item."""
         m = self._m
         info: list[tuple[float, float, int] | None] = []
+        T_tcp = None
         for side, cs in enumerate(contacts):
             items = [c for c in cs if c[0] >= 0]
             if not items:
                 self._set_pad_rigid(side)
                 info.append(None)
                 continue
-            scores, depths = [], []
-            for i, dep, pt, _ in items:
-                T = self._item_pose(i)
-                local = invert(T)[:3, :3] @ pt + invert(T)[:3, 3]
-                scores.append(float(get_item(self._names[i]).stiffness_at(local[None])[0]))
-                depths.append(dep)
-            k_pad = combined_pad_stiffness(np.array(scores), np.array(depths))
+            depths = np.array([c[1] for c in items])
             deepest = items[int(np.argmax(depths))]
-            w = float(m.body_invweight0[self._pad_body[side], 0] + m.body_invweight0[deepest[3], 0])
-            solref, solimp, _ = pad_solref_solimp(
-                k_pad, np.array(depths), w, timestep=m.opt.timestep
+            i = deepest[0]
+            if T_tcp is None:
+                T_tcp = self._tcp()
+            patch = self._patches.get(
+                get_item(self._names[i]),
+                self._item_pose(i),
+                T_tcp,
+                side,
+                float(self._d.qpos[self._fq[side]]),
             )
+            if patch is not None:
+                k_pad, score, n = patch.k, patch.score, patch.points
+            else:
+                scores = []
+                for j, _, pt, _ in items:
+                    T = invert(self._item_pose(j))
+                    scores.append(
+                        float(
+                            get_item(self._names[j]).stiffness_at(
+                                (T[:3, :3] @ pt + T[:3, 3])[None]
+                            )[0]
+                        )
+                    )
+                k_pad = combined_pad_stiffness(np.array(scores), depths)
+                score, n = float(score_of_k(k_pad)), 0
+            w = float(m.body_invweight0[self._pad_body[side], 0] + m.body_invweight0[deepest[3], 0])
+            solref, solimp, _ = pad_solref_solimp(k_pad, depths, w, timestep=m.opt.timestep)
             m.geom_solref[self._pads[side]] = solref
             m.geom_solimp[self._pads[side]] = solimp
-            info.append((k_pad, float(np.mean(scores)), len(items)))
+            info.append((k_pad, score, n))
         return info
 
     def _step(self) -> tuple[list, list]:
         """One physics step with compliance set from the contacts at the current positions;
-        returns (contacts before the step, compliance info)."""
+        returns (contacts before the step, compliance info). A gripping finger that has lost
+        its item and closes faster than MAX_FREE_CLOSE_SPEED is damped to CLOSE_SPEED again."""
         cs = self._contacts()
         info = self._update_compliance(cs)
+        if self._grip_force and not self._m.dof_damping[self._fv[0]]:
+            free = [not any(c[0] >= 0 for c in side) for side in cs]
+            v = -self._d.qvel[self._fv]
+            if any(f and x > MAX_FREE_CLOSE_SPEED for f, x in zip(free, v, strict=True)):
+                self._grip(self._grip_force, damped=True)
         mujoco.mj_step(self._m, self._d)
         return cs, info
 
-    def _move_arm(self, qs: list[np.ndarray], *, hold: float | None = None) -> None:
+    def _tcp(self) -> np.ndarray:
+        """T_world_tcp (4, 4) of the (kinematic) arm's current configuration."""
+        if self._tcp_q is None or not np.array_equal(self._tcp_q, self._q):
+            self._tcp_q = self._q.copy()
+            self._T_tcp = fk(self._q, base=T_WORLD_BASE) @ TCP_FROM_FLANGE
+        return self._T_tcp
+
+    def _pad_frame(self) -> np.ndarray:
+        lo, hi = finger_joint_range()
+        ql, qr = (float(x) for x in np.clip(self._d.qpos[self._fq], lo, hi))
+        return pad_frame(self._tcp(), ql, qr)
+
+    def _monitor_items(self, mon: StabilityMonitor) -> bool:
+        """Check every item's position and velocity; returns whether all are sane."""
+        d = self._d
+        pos = np.array([d.qpos[a : a + 3] for a in self._item_q]).reshape(-1, 3)
+        v = np.array([d.qvel[a : a + 6] for a in self._item_v]).reshape(-1, 6)
+        return mon.check(pos, v[:, :3], v[:, 3:])
+
+    def _robot_penetration(self) -> float:
+        """Deepest penetration (m) of any robot body (arm, gripper, fingers) into an item, from
+        the last collision detection (the fixed table and bin cannot be pushed: the kinematic
+        arm may pass them)."""
+        d = self._d
+        n = d.ncon
+        if n == 0:
+            return 0.0
+        g = d.contact.geom[:n]
+        mine = np.isin(self._m.geom_bodyid[g], self._robot_bodies)
+        item = self._geom_item[g] >= 0
+        hit = (mine[:, 0] & item[:, 1]) | (mine[:, 1] & item[:, 0])
+        return float(max(0.0, -d.contact.dist[:n][hit].min())) if hit.any() else 0.0
+
+    def _move_arm(
+        self,
+        qs: list[np.ndarray],
+        *,
+        hold: float | None = None,
+        mon: StabilityMonitor | None = None,
+        guard: bool = False,
+    ) -> int:
         """Kinematic arm along ``qs`` (one per step, driven at the planned velocity so the pads
-        carry it into friction); fingers held at half opening ``hold`` when given."""
+        carry it into friction); fingers held at half opening ``hold`` when given; stops early
+        when ``mon`` finds the simulation unstable or, with ``guard`` (a guarded approach),
+        when the robot (arm or gripper) presses into an item deeper than GUARD_DEPTH. Returns the number of
+        steps moved."""
         dt = self._m.opt.timestep
         prev = self._q
-        for q in qs:
+        n = 0
+        for n, q in enumerate(qs, 1):  # noqa: B007 - returned
             self._set_arm(q, (q - prev) / dt)
             if hold is not None:
                 self._hold_fingers(hold)
             self._step()
             prev = q
+            if mon is not None and n % 4 == 0 and not self._monitor_items(mon):
+                break
+            if guard and self._robot_penetration() > GUARD_DEPTH:
+                break
         self._set_arm(prev)
+        return n
 
     def _grip(self, force: float, *, damped: bool) -> None:
         """Both finger motors push closed with ``force``; while ``damped``, joint damping
         F / CLOSE_SPEED caps the free closing speed at CLOSE_SPEED (implicit, so stable)."""
         self._d.ctrl[self._fact] = -force
         self._m.dof_damping[self._fv] = force / CLOSE_SPEED if damped else 0.0
+        self._grip_force = force
 
-    def _close_at_force(self, force: float) -> dict[str, Any]:
-        """Close both fingers at constant ``force`` until they stop; returns measurements."""
+    def _close_at_force(
+        self,
+        force: float,
+        mon: StabilityMonitor | None = None,
+        slip: SlipTracker | None = None,
+    ) -> dict[str, Any]:
+        """Close both fingers at constant ``force`` until they stop; returns measurements
+        (records the item's pose relative to the pads at first contact and at rest in
+        ``slip``; stops early when ``mon`` finds the simulation unstable)."""
+        mon = mon or StabilityMonitor()
         dt = self._m.opt.timestep
         window = max(2, round(0.125 / dt))  # rest: < 20 um over 0.125 s ...
         need = max(1, round(0.042 / dt))  # ... for 0.042 s in a row
@@ -441,7 +563,11 @@ class MuJoCoBackend:
                 l_c = before + max(c[1] for c in ci[0]) + max(c[1] for c in ci[1])
                 held = ci[0][0][0]
                 self._grip(force, damped=False)
+                if slip is not None:
+                    slip.contact(self._pad_frame(), self._item_pose(held))
             history.append(self._opening())
+            if steps % 4 == 0 and not self._monitor_items(mon):
+                break
             if l_c is not None:
                 if all(x is not None for x in info):
                     contact_info = info
@@ -457,6 +583,8 @@ class MuJoCoBackend:
         forces = self.pad_forces()  # from the last step's constraint forces
         cs = self._contacts()
         depths = [max((c[1] for c in side if c[0] >= 0), default=0.0) for side in cs]
+        if slip is not None and held is not None:
+            slip.rest(self._pad_frame(), self._item_pose(held))
         out = close_report(
             steps=steps,
             l_c=l_c,
@@ -467,12 +595,14 @@ class MuJoCoBackend:
             force=force,
         )
         out["pad_force_n"] = forces
+        out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
         return out
 
     def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:
         """Approach ``grasp.pose_world`` from above (kinematic arm), open to ``grasp.opening``,
         close at constant ``force`` (N), measure l_c (opening at first contact of both pads)
-        and l_g (opening after closing), lift by ``lift_height`` and report."""
+        and l_g (opening after closing), lift by ``lift_height`` and report, with slip,
+        stability and the reason (:mod:`gentlegrasp.world.outcome`)."""
         self._require_scene()
         F = GRIPPER.check_force(force)
         if grasp.pose_world is None:
@@ -483,14 +613,14 @@ class MuJoCoBackend:
         # the arm configuration of the approach, does not depend on what ran before.
         self.observation_pose()
         half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
-        try:
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             q_pre, descend = plan_approach(T_tcp, self._q, max(2, round(0.2 / dt)))
         except ValueError as e:
             return GraspOutcome(
                 False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
             )
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
-        try:
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             return self._execute(T_tcp, q_pre, descend, half, F)
         finally:
             self._m.opt.noslip_iterations = 0
@@ -500,52 +630,45 @@ class MuJoCoBackend:
         self, T_tcp: np.ndarray, q_pre: np.ndarray, descend: list, half: float, F: float
     ) -> GraspOutcome:
         dt = self._m.opt.timestep
+        mon, slip = StabilityMonitor(), SlipTracker()
         self._set_arm(q_pre)
         self._hold_fingers(half)
-        self._move_arm(descend, hold=half)
-        m = self._close_at_force(F)
-        z0 = [self._item_pose(i)[2, 3] for i in range(len(self._names))]
-        T_up = T_tcp.copy()
+        moved = self._move_arm(descend, hold=half, mon=mon, guard=True)
+        m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
+        if moved < len(descend):
+            m["approach_stopped_m"] = float(np.linalg.norm(self._tcp()[:3, 3] - T_tcp[:3, 3]))
+        held = m["item"]
+        T_from = self._tcp().copy()  # where the (guarded) approach ended
+        T_up = T_from.copy()
         T_up[2, 3] += self.cfg.lift_height
-        success, lifted = False, None
-        try:
-            lift = cartesian_path(T_tcp, T_up, max(2, round(0.75 / dt)), self._q)
+        lifted = None
+        lift_ok = True
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
+            lift = cartesian_path(T_from, T_up, max(2, round(0.75 / dt)), self._q)
         except ValueError:
-            lift = []
-            m["reason"] = "lift out of reach"
-        if lift and m["l_c"] is not None:
+            lift, lift_ok = [], False
+        if lift and m["l_c"] is not None and not mon.unstable:
+            z0 = [self._item_pose(i)[2, 3] for i in range(len(self._names))]
             self._grip(F, damped=False)
-            self._move_arm(lift)
-            for _ in range(round(0.25 / dt)):
+            self._move_arm(lift, mon=mon)
+            for n in range(round(0.25 / dt)):
                 self._set_arm(self._q)
                 self._step()
+                if n % 4 == 3 and not self._monitor_items(mon):
+                    break
+            slip.lift(self._pad_frame(), self._item_pose(held))
             cs = self._contacts()
             for i in range(len(self._names)):
                 rise = self._item_pose(i)[2, 3] - z0[i]
                 touching = all(any(c[0] == i for c in side) for side in cs)
                 if touching and rise > 0.5 * self.cfg.lift_height:
-                    success, lifted = True, i
+                    lifted = i
                     m["lift_rise_m"] = float(rise)  # = lift_height when nothing slips
                     break
-        if m["l_c"] is None:
-            m.setdefault("reason", "no contact")
-        elif not success:
-            m.setdefault("reason", "dropped or not lifted")
-        l_c, l_g = m.pop("l_c"), m.pop("l_g")
-        if lifted is not None:
-            m["lifted_name"] = self._names[lifted]
+        self._monitor_items(mon)
         m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        reason = "ok" if success else ("no_contact" if l_c is None else "dropped")
-        return GraspOutcome(
-            success,
-            lifted,
-            l_c,
-            l_g,
-            F,
-            m,
-            predicted_closure=m.get("predicted_closure_m"),
-            reason=reason,
-            item_name=m.get("lifted_name"),
+        return grasp_outcome(
+            m, F, mon, slip, lifted=lifted, lift_reachable=lift_ok, names=self._names
         )
 
     def press_pad(self, item: int, *, force: float) -> dict[str, Any]:
@@ -553,7 +676,7 @@ class MuJoCoBackend:
         report the measured closure (l_c - l_g) and the compliance law's prediction."""
         self._require_scene()
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
-        try:
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             m = self._close_at_force(GRIPPER.check_force(force))
         finally:
             self._m.opt.noslip_iterations = 0
@@ -582,10 +705,13 @@ class MuJoCoBackend:
         return out
 
     def close(self) -> None:
-        """Free the renderer and the model (idempotent)."""
-        if not self._closed:
-            with contextlib.suppress(Exception):
+        """Free the renderer and the model (idempotent). Uses no module globals: it also runs
+        from ``__del__`` at interpreter shutdown, when they may already be None."""
+        if not getattr(self, "_closed", True):
+            try:  # noqa: SIM105 - contextlib may be None at shutdown
                 self._renderer.close()
+            except Exception:
+                pass
             self._m = self._d = None
             self._closed = True
 
@@ -596,8 +722,10 @@ class MuJoCoBackend:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort
-        with contextlib.suppress(Exception):
+        try:  # noqa: SIM105 - contextlib may be None at shutdown
             self.close()
+        except Exception:
+            pass
 
 
 def _check_camera_pose(T_world_cam: Any) -> np.ndarray:
