@@ -74,9 +74,12 @@ def test_demo_writes_table_numbers_and_figure(tmp_path):
         assert r["mean_of_stiffness"] == pytest.approx(got[label], abs=1e-6), label
         o = r["outcome"]
         assert o["force_n"] == 62.5
-        assert o["deformation_rate_pct"] == pytest.approx(
-            (o["l_c_m"] - o["l_g_m"]) / o["l_c_m"] * 100, rel=1e-9
-        )  # eq 15
+        if o["l_c_m"] is None or o["slipped"] or o["reason"] == "sim_unstable":
+            assert o["deformation_rate_pct"] is None  # slip is never reported as deformation
+        else:
+            assert o["deformation_rate_pct"] == pytest.approx(
+                (o["l_c_m"] - o["l_g_m"]) / o["l_c_m"] * 100, rel=1e-9
+            )  # eq 15
     # with the oracle map the re-ranked grasp is on the jar's hard end (shoulder, neck, cap:
     # >= 0.80), not on its 0.70 wall; it is one of the pool's grasps, re-scored
     assert got["ours"] >= SHOULDER, got
