@@ -127,3 +127,28 @@ def test_scene_roundtrip_and_errors(tmp_path):
         SceneState.load(p)
     with pytest.raises(ValueError, match="SceneSpec.mode"):
         SceneSpec(mode="floor")
+
+
+def test_outcome_deformation_only_without_slip_while_closing():
+    """eq 15 is measured between first contact and rest: slip there voids it; slip in the lift
+    (after l_g was read) is counted as slip but keeps the deformation; thresholds are exclusive."""
+    from gentlegrasp.types import SLIP_ROTATION_RAD, SLIP_TRANSLATION_M
+
+    base = dict(success=False, lifted_item=None, l_c=0.05, l_g=0.045, force=62.5)
+    lift = GraspOutcome(**base, slip_lift=0.02, dropped=True, reason="dropped")
+    assert lift.slipped and lift.slipped_lift and not lift.slipped_closing
+    assert lift.deformation_rate == pytest.approx(10.0)
+    close = GraspOutcome(**base, slip_close=SLIP_TRANSLATION_M + 1e-4, reason="slipped")
+    assert close.slipped_closing and close.deformation_rate is None
+    turn = GraspOutcome(**base, slip_close_rot=SLIP_ROTATION_RAD + 1e-3, reason="slipped")
+    assert turn.deformation_rate is None
+    edge = GraspOutcome(**base, slip_close=SLIP_TRANSLATION_M, reason="dropped")
+    assert not edge.slipped and edge.deformation_rate == pytest.approx(10.0)
+    unstable = GraspOutcome(**base, reason="sim_unstable")
+    assert unstable.deformation_rate is None
+    with pytest.raises(ValueError, match="l_g"):
+        GraspOutcome(False, None, 0.04, 0.05, 62.5, reason="dropped")
+    with pytest.raises(ValueError, match="reason"):
+        GraspOutcome(True, 0, 0.05, 0.04, 62.5, reason="dropped")
+    with pytest.raises(ValueError, match=">= 0"):
+        GraspOutcome(False, None, 0.05, -0.001, 62.5, reason="dropped")

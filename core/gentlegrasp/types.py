@@ -303,8 +303,11 @@ class GraspOutcome:
     """What happened when a grasp was executed.
 
     The deformation rate (eq 15) is defined only for a grasp in which both pads touched the
-    item, the item did not slip relative to the pads, and the simulation stayed stable: a
+    item, the item did not slip relative to the pads while they closed (first contact to rest,
+    the interval over which l_c and l_g are measured), and the simulation stayed stable: a
     closure that comes from the pads sliding onto a narrower part is slip, not deformation.
+    Slip during the lift happens after l_g is measured; it counts in :attr:`slipped` (and so in
+    the slip rate) but does not void the grasp's deformation.
 
     Attributes:
         success: the item was lifted and still held at the end.
@@ -366,21 +369,33 @@ class GraspOutcome:
         return self.l_c is not None and self.l_c > 0
 
     @property
-    def slipped(self) -> bool:
+    def slipped_closing(self) -> bool:
         """The item moved relative to the pads beyond :data:`SLIP_TRANSLATION_M` /
-        :data:`SLIP_ROTATION_RAD`, while closing or during the lift."""
+        :data:`SLIP_ROTATION_RAD` between first contact and rest (while l_c -> l_g)."""
         return bool(
             (self.slip_close or 0.0) > SLIP_TRANSLATION_M
-            or (self.slip_lift or 0.0) > SLIP_TRANSLATION_M
             or (self.slip_close_rot or 0.0) > SLIP_ROTATION_RAD
+        )
+
+    @property
+    def slipped_lift(self) -> bool:
+        """The item moved relative to the pads beyond the thresholds during the lift."""
+        return bool(
+            (self.slip_lift or 0.0) > SLIP_TRANSLATION_M
             or (self.slip_lift_rot or 0.0) > SLIP_ROTATION_RAD
         )
 
     @property
+    def slipped(self) -> bool:
+        """Slip while closing or during the lift (:attr:`slipped_closing`,
+        :attr:`slipped_lift`)."""
+        return self.slipped_closing or self.slipped_lift
+
+    @property
     def deformation_rate(self) -> float | None:
         """Paper eq. (15): (l_c - l_g) / l_c * 100, in percent; None without two-pad contact,
-        for a grasp that slipped and for an unstable simulation."""
-        if not self.contact or self.slipped or self.reason == "sim_unstable":
+        for a grasp that slipped while closing and for an unstable simulation."""
+        if not self.contact or self.slipped_closing or self.reason == "sim_unstable":
             return None
         return 100.0 * (self.l_c - self.l_g) / self.l_c
 
@@ -399,6 +414,8 @@ class GraspOutcome:
             "slip_lift_m": self.slip_lift,
             "slip_lift_rad": self.slip_lift_rot,
             "slipped": self.slipped,
+            "slipped_closing": self.slipped_closing,
+            "slipped_lift": self.slipped_lift,
             "dropped": bool(self.dropped),
             "deformation_rate_pct": self.deformation_rate,
             "info": _jsonable(self.info),
