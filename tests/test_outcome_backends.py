@@ -109,3 +109,33 @@ def test_mujoco_run_ends_without_shutdown_noise(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert r.stderr.strip() == "", r.stderr
+
+
+@pytest.mark.parametrize("backend_name", ["pybullet", "mujoco"])
+def test_an_outcome_does_not_depend_on_the_grasps_before_it(backend_name, cache):
+    """Paired and resumable evaluations need every grasp to be a function of (scene, grasp):
+    the same grasp on the same reset scene gives the same outcome in a fresh backend and in one
+    that executed a different grasp on a different scene first (no memo, no leftover state)."""
+    scene = SceneState("table", (ItemPose("cracker_box", np.eye(4)),))
+    g = GraspCandidate(0, 0, 0.0, 0.13, 0.5, 1.0, pose_world=make_pose(R_DOWN, (0.0, 0.0, 0.005)))
+    lotion = get_item("lotion_bottle")
+    T = lotion.rest_pose(rot_y(math.pi / 2), (0.0, 0.0), 0.0, z_surface=0.0)
+    other = SceneState("table", (ItemPose("lotion_bottle", T),))
+    g_other = GraspCandidate(
+        0, 0, 0.0, 0.13, 0.5, 1.0, pose_world=make_pose(R_DOWN, (0.0, 0.0, T[2, 3] - 0.01))
+    )
+    outcomes = []
+    for warm_up in (False, True):
+        be = _backend(backend_name, cache)
+        try:
+            if warm_up:
+                be.reset(other)
+                be.execute(g_other, force=100.0)
+                be.reset(scene)  # the same box and grasp at another force: nearby pad poses
+                be.execute(g, force=120.0)
+            be.reset(scene)
+            outcomes.append(be.execute(g, force=62.5).to_dict())
+        finally:
+            be.close()
+    assert outcomes[0]["l_c_m"] is not None
+    assert outcomes[0] == outcomes[1]

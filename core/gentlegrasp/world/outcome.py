@@ -226,6 +226,13 @@ class PatchCache:
         self._patch: dict[tuple, PadPatch | None] = {}
         self._last: dict[tuple, tuple[tuple, int]] = {}  # (item, side) -> (key, calls since)
 
+    def clear(self) -> None:
+        """Forget every memo: a backend calls this at the start of each grasp so an outcome
+        never depends on the grasps that ran before it (paired, resumable evaluations)."""
+        self._hits.clear()
+        self._patch.clear()
+        self._last.clear()
+
     def get(
         self, item: Item, T_world_item: np.ndarray, T_world_tcp: np.ndarray, side: int, q: float
     ) -> PadPatch | None:
@@ -239,9 +246,7 @@ class PatchCache:
             *np.round(T_rel[:3, :3].ravel() / self.rot_q).astype(int).tolist(),
         )
         if len(self._hits) > 512:
-            self._hits.clear()
-            self._patch.clear()
-            self._last.clear()
+            self.clear()
         if key not in self._hits:
             # an item moving relative to the pads (sliding, tumbling) is re-cast at most every
             # ``every`` calls; in between its last patch geometry is used

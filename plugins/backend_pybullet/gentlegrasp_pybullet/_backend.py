@@ -541,6 +541,7 @@ class PyBulletBackend:
         and l_g (opening after closing), lift by ``lift_height`` and report, with slip,
         stability and the reason (:mod:`gentlegrasp.world.outcome`)."""
         self._require_scene()
+        self._patches.clear()  # no memo carried over from an earlier grasp
         F = GRIPPER.check_force(force)
         if grasp.pose_world is None:
             raise ValueError("execute: grasp.pose_world is None (the scorer must give world poses)")

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The runs behind docs/results.md (Tables 1-4 in simulation). Each run is resumable: start the
+# script again after an interruption and every finished scene is kept. Then
+#   .venv/bin/python benchmarks/make_results.py       # writes docs/results.md from out/results/
+# Usage: bash benchmarks/results.sh [RUN ...]   (default: all runs, in this order)
+# Environment: WORKERS (default 2), SCENES (single, default 49), EPISODES (clutter, default 10).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+GG=".venv/bin/gentlegrasp"
+W="${WORKERS:-2}"
+N="${SCENES:-49}"
+E="${EPISODES:-10}"
+OUT=out/results
+ALL=(single_pybullet single_mujoco depth_pybullet depth_mujoco clutter_pybullet clutter_mujoco
+     stress_pybullet stress_mujoco)
+runs=("$@")
+[ ${#runs[@]} -gt 0 ] || runs=("${ALL[@]}")
+three_scorers=(--scorer fge --scorer eq8 --scorer rerank)
+three_maps=(--estimator pix2stiffness --estimator oracle=ground_truth --estimator blind=constant)
+for r in "${runs[@]}"; do
+  case "$r" in
+    single_pybullet|single_mujoco)
+      $GG evaluate grasps --backend "${r#single_}" --mode single --scenes "$N" --seed 0 \
+        "${three_scorers[@]}" "${three_maps[@]}" --workers "$W" --out "$OUT/$r" ;;
+    depth_pybullet|depth_mujoco)
+      $GG evaluate grasps --backend "${r#depth_}" --mode single --scenes "$N" --seed 0 \
+        --contact-source depth "${three_scorers[@]}" --estimator pix2stiffness \
+        --workers "$W" --out "$OUT/$r" ;;
+    clutter_pybullet|clutter_mujoco)
+      $GG evaluate grasps --backend "${r#clutter_}" --mode clutter --scenes "$E" --bin-items 8 \
+        --seed 0 "${three_scorers[@]}" "${three_maps[@]}" --workers "$W" --out "$OUT/$r" ;;
+    stress_pybullet|stress_mujoco)
+      .venv/bin/python benchmarks/stress.py --backend "${r#stress_}" --attempts 1000 --seed 0 \
+        --out "$OUT/$r" ;;
+    *) echo "error: unknown run '$r' (known: ${ALL[*]})" >&2; exit 2 ;;
+  esac
+done
