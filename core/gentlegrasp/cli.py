@@ -292,6 +292,185 @@ def demo_cmd(
     )
 
 
+@cli.group("items", invoke_without_command=True)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.option(
+    "--split", type=click.Choice(["train", "unknown"]), default=None, help="Only one split."
+)
+@click.pass_context
+def items_cmd(ctx: click.Context, as_json: bool, split: str | None) -> None:
+    """List the catalog items (shipped, $GENTLEGRASP_ITEMS, the user folder, plugins) with
+    their split and source. `gentlegrasp items add MESH ...` adds your own mesh."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from .world.catalog import get_item, item_names
+
+    try:
+        names = item_names(split)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    rows = []
+    for n in names:
+        it = get_item(n)
+        geometry = type(it.shape).__name__.removesuffix("Shape").lower()
+        rows.append(
+            {
+                "name": n,
+                "split": it.split,
+                "category": it.category,
+                "geometry": geometry,
+                "mass_kg": round(float(it.mass), 6),
+                "title": it.title,
+                "source": it.source,
+            }
+        )
+    if as_json:
+        click.echo(json.dumps({"items": rows}, indent=1))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"gentlegrasp items ({len(rows)})")
+    for col in ("name", "split", "category", "geometry", "mass kg", "source"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(
+            r["name"], r["split"], r["category"], r["geometry"], f"{r['mass_kg']:g}", r["source"]
+        )
+    Console().print(table)
+
+
+def _parse_stiffness(text: str) -> dict:
+    """--stiffness: a reading (uniform), a YAML file, or an inline YAML mapping."""
+    import yaml
+
+    try:
+        return {"default": float(text)} if text.strip() else {}
+    except ValueError:
+        pass
+    p = Path(text)
+    if p.suffix.lower() in (".yaml", ".yml") or p.is_file():
+        if not p.is_file():
+            raise UserError(f"--stiffness: file not found: {text}")
+        text = p.read_text(encoding="utf-8")
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise UserError(
+            f"--stiffness: not a number, file or YAML mapping ({exc})".splitlines()[0]
+        ) from None
+    if not isinstance(data, dict):
+        raise UserError(
+            f"--stiffness: expected a reading 0-100, a YAML file or a mapping like "
+            f"'{{default: 30, regions: [{{band: [0, 0.01], hardness: 80}}]}}', got {text!r}"
+        )
+    return data
+
+
+@items_cmd.command("add")
+@click.argument("mesh", type=click.Path(path_type=Path))
+@click.option("--name", required=True, help="Item name: lower-case letters, digits, '_'.")
+@click.option(
+    "--stiffness",
+    "stiffness",
+    required=True,
+    help="Shore-like hardness annotation: a reading 0-100 for the whole item, a YAML file, or "
+    "an inline mapping, e.g. '{default: 30, regions: [{band: [0, 0.01], hardness: 80}]}' "
+    "(docs/catalog.md).",
+)
+@click.option(
+    "--split", type=click.Choice(["train", "unknown"]), default="unknown", show_default=True
+)
+@click.option(
+    "--category", type=click.Choice(["bottle", "box", "other"]), default="other", show_default=True
+)
+@click.option("--mass", type=float, default=None, help="Mass in kg (or give --density).")
+@click.option("--density", type=float, default=None, help="Density in kg/m^3 (uniform solid).")
+@click.option("--units", type=click.Choice(["m", "cm", "mm", "in"]), default="m", show_default=True)
+@click.option(
+    "--up", type=click.Choice(["z", "y", "-y", "x", "-x", "-z"]), default="z", show_default=True
+)
+@click.option("--colour", default="b0bec5", show_default=True, help="Body colour, hex RRGGBB.")
+@click.option("--title", default="", help="Human-readable title.")
+@click.option(
+    "--decomposition",
+    type=click.Choice(["auto", "hull", "coacd"]),
+    default="auto",
+    show_default=True,
+    help="Collision pieces: auto = the convex hull if it adds < 3 % volume, else CoACD.",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Catalog folder (default: the user folder, found automatically).",
+)
+@click.option("--force", is_flag=True, help="Replace an existing item folder.")
+def items_add_cmd(
+    mesh: Path,
+    name: str,
+    stiffness: str,
+    split: str,
+    category: str,
+    mass: float | None,
+    density: float | None,
+    units: str,
+    up: str,
+    colour: str,
+    title: str,
+    decomposition: str,
+    out_dir: Path | None,
+    force: bool,
+) -> None:
+    """Turn MESH (OBJ / STL / PLY / GLB) into a catalog item for both backends: checks it is
+    watertight and of a graspable size in the given units, computes convex collision pieces and
+    the mass (--mass, or --density x volume), and writes OUT/NAME/item.yaml."""
+    import re
+
+    from .world.catalog import CATALOG, item_names, reload_items, user_items_dir
+    from .world.mesh_import import add_mesh_item
+
+    if not re.fullmatch(r"[a-z][a-z0-9_]{0,63}", name):
+        raise UserError(
+            f"--name: use lower-case letters, digits and '_' (start with a letter), got {name!r}"
+        )
+    if (mass is None) == (density is None):
+        raise UserError("--mass / --density: give exactly one (kg, or kg/m^3)")
+    item_names()  # load every source, so that a clash is caught
+    out = out_dir if out_dir is not None else user_items_dir()
+    if name in CATALOG and not (
+        force
+        and (out / name / "item.yaml").resolve()
+        == Path(CATALOG[name].source.split(": ", 1)[-1]).resolve()
+    ):
+        raise UserError(f"--name: {name!r} is already an item ({CATALOG[name].source})")
+    dest = add_mesh_item(
+        mesh,
+        name=name,
+        hardness=_parse_stiffness(stiffness),
+        out_dir=out,
+        split=split,
+        category=category,
+        mass=mass,
+        density=density,
+        units=units,
+        up=up,
+        colour=colour,
+        title=title,
+        decomposition=decomposition,
+        force=force,
+    )
+    n_pieces = len(list(dest.glob("collision_*.obj")))
+    click.echo(f"{dest / 'item.yaml'}: item {name!r} ({split}, {n_pieces} convex collision pieces)")
+    if out_dir is not None:
+        reload_items()
+        if name not in CATALOG:
+            click.echo(
+                f"note: {out_dir} is not searched; add it to $GENTLEGRASP_ITEMS to use {name!r}"
+            )
+
+
 def _f(x: float | None, spec: str = ".4f") -> str:
     return "n/a" if x is None else format(x, spec)
 

@@ -84,6 +84,25 @@ def register_backends(register: Register) -> None:
 
 
 @hookspec
+def register_items(register: Register) -> None:
+    """Register item sets: catalog items a plugin contributes (family ``item_sets``).
+
+    ``factory()`` (no config) returns a catalog file path (``gentlegrasp.items/1`` YAML, see
+    docs/catalog.md), a list of such paths, or a list of
+    :class:`gentlegrasp.world.catalog.Item` objects. The items join the shipped ones: ``scene.items``,
+    ``generate --items`` and the random draws of their split accept them, and
+    ``gentlegrasp items`` lists them with the plugin as their source. Item names are global: a
+    name defined twice is an error naming both sources.
+
+    Example::
+
+        @hookimpl
+        def register_items(register):
+            register("kitchen", lambda: [Path(__file__).parent / "kitchen.yaml"])
+    """
+
+
+@hookspec
 def register_commands(cli: Any) -> None:
     """Add sub-commands to the ``gentlegrasp`` command line.
 

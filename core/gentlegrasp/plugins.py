@@ -25,6 +25,7 @@ from pydantic import BaseModel
 
 from . import hookspecs
 from .errors import ConfigError, PluginError
+from .validation import validate_model
 
 __all__ = [
     "DEFAULT_PLUGINS",
@@ -46,6 +47,7 @@ FAMILIES: dict[str, str] = {
     "stiffness_estimators": "register_stiffness_estimators",
     "grasp_scorers": "register_grasp_scorers",
     "backends": "register_backends",
+    "item_sets": "register_items",
 }
 
 #: The core's own plugins, registered exactly like third-party ones.
@@ -73,8 +75,6 @@ class Registration:
 
         ``where`` prefixes error messages (e.g. ``"config.yaml: scorer"``).
         """
-        from .config import validate_model
-
         options = dict(options or {})
         if self.config is None:
             if options:

@@ -22,7 +22,6 @@ Compliance law used by both physics backends (:func:`k_of_score`):
 from __future__ import annotations
 
 import difflib
-import functools
 import hashlib
 import math
 import os
@@ -32,6 +31,10 @@ from typing import Literal
 
 import numpy as np
 
+from ..errors import ConfigError
+from ._catalog_schema import ItemEntry, validate_catalog_data
+from .mesh import MeshShape, file_sha256
+from .surface import MeshPart, TriMesh, world_cache_dir, write_obj
 from .transforms import make_pose, rot_x, rot_y, rot_z
 
 __all__ = [
@@ -44,19 +47,28 @@ __all__ = [
     "BoxShape",
     "Item",
     "MeshPart",
+    "MeshShape",
     "TriMesh",
+    "builtin_item_files",
     "get_item",
     "hardness_to_score",
+    "item_from_entry",
     "item_names",
+    "item_sources",
     "k_of_score",
+    "load_item_file",
     "quantize_score",
+    "reload_items",
     "score_of_k",
+    "user_items_dir",
     "validate_item_names",
     "world_cache_dir",
     "write_obj",
 ]
 
 STIFFNESS_TONES = 10
+#: widest a resting item may be across (m) to count as graspable
+GRASPABLE_WIDTH = 0.13
 K_SOFT = 4000.0  # N/m at score 0.1
 K_HARD = 80000.0  # N/m at score 1.0
 
@@ -91,105 +103,6 @@ def score_of_k(k: np.ndarray | float) -> np.ndarray | float:
     a = np.asarray(k, dtype=np.float64)
     s = 0.1 + 0.9 * np.log(a / K_SOFT) / math.log(K_HARD / K_SOFT)
     return float(s) if s.ndim == 0 else s
-
-
-# --------------------------------------------------------------------------- meshes
-@dataclass(frozen=True, eq=False)
-class TriMesh:
-    """A triangle mesh: ``vertices`` (V, 3) float64 metres, ``faces`` (F, 3) int64 indices,
-    counter-clockwise seen from outside (outward normals)."""
-
-    vertices: np.ndarray
-    faces: np.ndarray
-
-    def submesh(self, face_mask: np.ndarray) -> TriMesh:
-        """The faces selected by a boolean (F,) mask, with unused vertices dropped."""
-        f = self.faces[face_mask]
-        used, inv = np.unique(f, return_inverse=True)
-        return TriMesh(self.vertices[used], inv.reshape(f.shape).astype(np.int64))
-
-    def face_centroids(self) -> np.ndarray:
-        return self.vertices[self.faces].mean(axis=1)
-
-    def face_normals(self) -> np.ndarray:
-        v = self.vertices[self.faces]
-        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
-
-    def sample_surface(self, n: int, rng: np.random.Generator | int = 0) -> np.ndarray:
-        """(n, 3) points drawn uniformly (by area) on the surface."""
-        rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
-        v = self.vertices[self.faces]
-        area = np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
-        f = rng.choice(len(area), size=n, p=area / area.sum())
-        a, b = rng.random((2, n))
-        flip = a + b > 1
-        a[flip], b[flip] = 1 - a[flip], 1 - b[flip]
-        t = v[f]
-        return t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
-
-    def vertex_normals(self) -> np.ndarray:
-        """(V, 3) area-weighted unit vertex normals."""
-        v = self.vertices[self.faces]
-        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        vn = np.zeros_like(self.vertices)
-        for k in range(3):
-            np.add.at(vn, self.faces[:, k], n)
-        return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-18)
-
-    def mass_properties(self, density: float = 1.0) -> tuple[float, np.ndarray, np.ndarray]:
-        """(volume m^3, centroid (3,), inertia (3, 3) about the centroid for ``density``) of the
-        closed surface as a solid (signed tetrahedra to the origin)."""
-        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
-        vol6 = np.einsum("ij,ij->i", a, np.cross(b, c))
-        vol = vol6.sum() / 6.0
-        com = (vol6[:, None] * (a + b + c)).sum(0) / (24.0 * vol)
-        # second moments: integral of x x^T over the solid
-        S = np.zeros((3, 3))
-        for i in range(3):
-            for j in range(3):
-                S[i, j] = (
-                    np.sum(
-                        vol6
-                        * (
-                            2 * (a[:, i] * a[:, j] + b[:, i] * b[:, j] + c[:, i] * c[:, j])
-                            + a[:, i] * b[:, j]
-                            + a[:, j] * b[:, i]
-                            + a[:, i] * c[:, j]
-                            + a[:, j] * c[:, i]
-                            + b[:, i] * c[:, j]
-                            + b[:, j] * c[:, i]
-                        )
-                    )
-                    / 120.0
-                )
-        S = S * density
-        m = density * vol
-        S_c = S - m * np.outer(com, com)
-        inertia = np.trace(S_c) * np.eye(3) - S_c
-        return float(vol), com, inertia
-
-
-@dataclass(frozen=True, eq=False)
-class MeshPart:
-    """A coloured part of an item's surface (for rendering): ``name``, mesh and RGBA in [0, 1]."""
-
-    name: str
-    mesh: TriMesh
-    rgba: tuple[float, float, float, float]
-
-
-def write_obj(path: str | Path, mesh: TriMesh, *, name: str = "mesh") -> Path:
-    """Write ``mesh`` as a Wavefront OBJ with smooth vertex normals, atomically; returns the path."""
-    from ..io import atomic_write_text
-
-    vn = mesh.vertex_normals()
-    lines = [f"# gentlegrasp world mesh {name}", f"o {name}"]
-    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in mesh.vertices]
-    lines += [f"vn {x:.5f} {y:.5f} {z:.5f}" for x, y, z in vn]
-    lines += [f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in mesh.faces + 1]
-    atomic_write_text(path, "\n".join(lines) + "\n")
-    return Path(path)
 
 
 def _lathe(profile: list[tuple[float, float]], n_az: int, ratio: float) -> TriMesh:
@@ -270,6 +183,19 @@ def _rounded_box(
         V = np.where(n > 1e-12, inner + b * d / np.maximum(n, 1e-12), V)
     V[:, 2] += h[2]
     return TriMesh(V, np.concatenate(F_all).astype(np.int64))
+
+
+def _axis_rotations(sx: float, sy: float, sz: float) -> list[tuple[np.ndarray, float]]:
+    """The six rotations that rest a (sx, sy, sz) bounding box on one of its faces, each with
+    the footprint area (m^2) of that face."""
+    return [
+        (np.eye(3), sx * sy),
+        (rot_x(math.pi), sx * sy),
+        (rot_x(math.pi / 2), sx * sz),
+        (rot_x(-math.pi / 2), sx * sz),
+        (rot_y(math.pi / 2), sy * sz),
+        (rot_y(-math.pi / 2), sy * sz),
+    ]
 
 
 # --------------------------------------------------------------------------- shapes
@@ -425,13 +351,15 @@ class Item:
     """
 
     name: str
-    category: Literal["bottle", "box"]
+    category: Literal["bottle", "box", "other"]
     split: Literal["train", "unknown"]
     mass: float
-    shape: BottleShape | BoxShape
+    shape: BottleShape | BoxShape | MeshShape
     appearance: Appearance
     title: str = ""
     _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
+    #: where the item is defined (a catalog file, a plugin); not part of its digest
+    source: str = field(default="", compare=False, repr=False)
 
     # ---- geometry
     @property
@@ -455,7 +383,9 @@ class Item:
         """The closed surface mesh in item coordinates (cached)."""
         if "mesh" not in self._cache:
             lab = self.appearance.label
-            if isinstance(self.shape, BottleShape):
+            if isinstance(self.shape, MeshShape):
+                m = self.shape.surface()
+            elif isinstance(self.shape, BottleShape):
                 m = _lathe(self.shape.profile(lab), 40, self.shape.oval)
             else:
                 m = _rounded_box(self.shape.size, self.shape.bevel, {2: list(lab)}, spacing=None)
@@ -467,7 +397,9 @@ class Item:
         grid lines; vertices on the rendered surface within 0.5 mm). Physics uses the convex
         pieces of :meth:`collision_meshes` instead (a bottle's hull would fill its neck)."""
         if "cmesh" not in self._cache:
-            if isinstance(self.shape, BottleShape):
+            if isinstance(self.shape, MeshShape):
+                m = self.shape.surface()
+            elif isinstance(self.shape, BottleShape):
                 m = _lathe(self.shape.profile(None, coarse=True), 24, self.shape.oval)
             else:
                 m = _rounded_box(self.shape.size, self.shape.bevel, {}, spacing=None)
@@ -477,10 +409,13 @@ class Item:
     def collision_meshes(self) -> list[TriMesh]:
         """Convex pieces for physics (each simulator takes each piece's convex hull; the item is
         their union): a box is one piece; a bottle is body + shoulder, neck and cap, so the
-        fingers meet the real neck and cap instead of the hull spanning shoulder to cap."""
+        fingers meet the real neck and cap instead of the hull spanning shoulder to cap. A mesh
+        item has its hull or its convex decomposition (:meth:`MeshShape.collision_pieces`)."""
         if "cpieces" not in self._cache:
             sh = self.shape
-            if isinstance(sh, BottleShape):
+            if isinstance(sh, MeshShape):
+                pieces = sh.collision_pieces()
+            elif isinstance(sh, BottleShape):
                 body = [p for p in sh.profile(None, coarse=True) if p[1] <= sh.z_neck + 1e-9]
                 body.append((0.0, sh.z_neck))
                 ov = min(0.002, sh.shoulder_height / 4)
@@ -507,6 +442,9 @@ class Item:
     def parts(self) -> list[MeshPart]:
         """Coloured rendering parts (body, label, cap) covering the mesh."""
         if "parts" in self._cache:
+            return self._cache["parts"]
+        if isinstance(self.shape, MeshShape):
+            self._cache["parts"] = self.shape.parts(self.appearance.body)
             return self._cache["parts"]
         m = self.mesh()
         c = m.face_centroids()
@@ -555,6 +493,30 @@ class Item:
         s = self.stiffness_at(pts)
         return float(s.min()), float(s.max())
 
+    def check(self) -> Item:
+        """Build everything the backends need (meshes, collision pieces, parts, mass, rest
+        poses, stiffness) and check it is usable: closed mesh, positive volume, a density of a
+        real object (20-3000 kg/m^3), a graspable resting side. Returns the item.
+
+        Raises:
+            ConfigError: naming the item's source and the problem.
+        """
+        where = f"{self.source or 'item'}: {self.name!r}"
+        vol = self.volume
+        if not vol > 0:
+            raise ConfigError(f"{where}: the mesh encloses no volume ({vol:.3g} m^3)")
+        rho = self.mass / vol
+        if not 20 <= rho <= 3000:
+            raise ConfigError(
+                f"{where}: mass {self.mass:.4g} kg in {vol * 1e6:.4g} cm^3 is a density of "
+                f"{rho:.4g} kg/m^3; expected 20-3000 (check mass / density and units)"
+            )
+        self.collision_meshes()
+        self.parts()
+        self.rest_rotations()
+        self.stiffness_at(self.mesh().vertices[:1])
+        return self
+
     # ---- placement
     def rest_rotations(self) -> list[tuple[np.ndarray, float]]:
         """Stable resting orientations on a plane as ((3, 3) rotation, weight) pairs, before a
@@ -570,6 +532,19 @@ class Item:
                 out += [(flat, 0.375), (rot_x(-math.pi / 2), 0.375)]
             else:
                 out += [(lying, 0.75)]
+        elif isinstance(self.shape, MeshShape):
+            # the six axis-aligned faces of the bounding box, by footprint; graspable ones only
+            sx, sy, sz = self.extents
+            for R, area in _axis_rotations(sx, sy, sz):
+                ext = np.abs(R) @ np.array([sx, sy, sz])
+                if min(ext[0], ext[1]) <= GRASPABLE_WIDTH:
+                    out.append((R, area))
+            if not out:
+                raise ConfigError(
+                    f"{self.source or self.name}: item {self.name!r}: no resting side is narrower "
+                    f"than {GRASPABLE_WIDTH} m (size {sx:.3f} x {sy:.3f} x {sz:.3f} m); the "
+                    "gripper opens 0.14 m"
+                )
         else:
             sx, sy, sz = self.shape.size
             cands = [
@@ -640,475 +615,278 @@ class Item:
         ]
 
 
-def world_cache_dir(cache_dir: str | Path | None = None) -> Path:
-    """Folder for generated meshes and model files: ``cache_dir``, else ``$GENTLEGRASP_CACHE``,
-    else ``~/.cache/gentlegrasp``, plus ``/world``. Created on demand."""
-    base = (
-        Path(cache_dir)
-        if cache_dir is not None
-        else Path(os.environ.get("GENTLEGRASP_CACHE", Path.home() / ".cache" / "gentlegrasp"))
-    )
-    d = base / "world"
-    d.mkdir(parents=True, exist_ok=True)
-    return d
-
-
 # --------------------------------------------------------------------------- the catalog
 def _rgb(hexstr: str, a: float = 1.0) -> tuple[float, float, float, float]:
     h = hexstr.lstrip("#")
     return (int(h[0:2], 16) / 255, int(h[2:4], 16) / 255, int(h[4:6], 16) / 255, a)
 
 
-def _bottle(name, split, mass, title, body, label_rgba, label, cap_rgb, **shape) -> Item:
-    return Item(
-        name,
-        "bottle",
-        split,
-        mass,
-        BottleShape(**shape),
-        Appearance(_rgb(body), _rgb(label_rgba), label, _rgb(cap_rgb)),
-        title,
+#: environment variable: extra catalog files or folders (os.pathsep-separated)
+ITEMS_ENV = "GENTLEGRASP_ITEMS"
+
+_ITEMS_DIR = Path(__file__).resolve().parent / "items"
+
+
+def builtin_item_files() -> list[Path]:
+    """The shipped catalog files (package data), in load order."""
+    return [_ITEMS_DIR / "train.yaml", _ITEMS_DIR / "unknown.yaml"]
+
+
+def user_items_dir() -> Path:
+    """Where ``gentlegrasp items add`` puts items by default and where they are found:
+    ``$XDG_DATA_HOME/gentlegrasp/items`` (default ``~/.local/share/gentlegrasp/items``)."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "gentlegrasp" / "items"
+
+
+def _read_yaml(path: Path) -> object:
+    import yaml
+
+    if not path.is_file():
+        raise ConfigError(f"{path}: catalog file not found")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read the catalog file ({exc})") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{path}: invalid YAML{at}: {problem}") from None
+
+
+def _mesh_shape(entry: ItemEntry, hard: object, base_dir: Path, where: str) -> MeshShape:
+    g = entry.geometry
+
+    def rel(p: str, key: str) -> Path:
+        q = Path(p)
+        q = q if q.is_absolute() else base_dir / q
+        if not q.is_file():
+            raise ConfigError(f"{where}.{key}: file not found: {p!r} (looked for {q})")
+        return q.resolve()
+
+    mesh_file = rel(g.file, "geometry.file")
+    coll = (
+        tuple(str(rel(c, f"geometry.collision[{k}]")) for k, c in enumerate(g.collision))
+        if g.collision is not None
+        else None
+    )
+    paint = rel(hard.vertex_map, "hardness.vertex_map") if hard.vertex_map else None
+    sha = hashlib.sha256()
+    for f in (mesh_file, *(coll or ()), *((paint,) if paint else ())):
+        sha.update(file_sha256(f).encode())
+    regions = []
+    for r in hard.regions:
+        if r.band is not None:
+            regions.append(("band", tuple(r.band), float(r.max_angle), float(r.hardness)))
+        elif r.facing is not None:
+            regions.append(("facing", tuple(r.facing), float(r.max_angle), float(r.hardness)))
+        elif r.group is not None:
+            regions.append(("group", r.group, float(r.max_angle), float(r.hardness)))
+        else:
+            regions.append(("all", True, float(r.max_angle), float(r.hardness)))
+    return MeshShape(
+        file=str(mesh_file),
+        sha=sha.hexdigest()[:16],
+        units=g.units,
+        scale=float(g.scale),
+        up=g.up,
+        collision=coll,
+        decomposition=g.decomposition,
+        coacd_threshold=float(g.coacd_threshold),
+        default=float(hard.default),
+        regions=tuple(regions),
+        paint=str(paint) if paint else None,
+        group_rgba=tuple((k, _rgb(v)) for k, v in entry.appearance.groups.items()),
+        name=entry.name,
     )
 
 
-def _boxi(name, split, mass, title, body, label_rgba, label, **shape) -> Item:
-    return Item(
-        name,
-        "box",
-        split,
-        mass,
-        BoxShape(**shape),
-        Appearance(_rgb(body), _rgb(label_rgba), label),
-        title,
+def _build(entry: ItemEntry, hard: object, base_dir: Path, source: str, where: str) -> Item:
+    g = entry.geometry
+    ap = entry.appearance
+    if g.type == "mesh":
+        shape: BottleShape | BoxShape | MeshShape = _mesh_shape(entry, hard, base_dir, where)
+        appearance = Appearance(_rgb(ap.body), _rgb(ap.body), (0.0, 0.0))
+    else:
+        geo = g.model_dump(exclude_unset=True, exclude={"type"})
+        hd = hard.model_dump(exclude_unset=True)
+        if "ribs" in hd:
+            hd["ribs"] = tuple((r["z"], r["half_width"], r["hardness"]) for r in hd["ribs"])
+        if "size" in geo:
+            geo["size"] = tuple(geo["size"])
+        shape = (BottleShape if g.type == "bottle" else BoxShape)(**geo, **hd)
+        label = tuple(ap.label_band)
+        if g.type == "bottle":
+            appearance = Appearance(_rgb(ap.body), _rgb(ap.label), label, _rgb(ap.cap))
+        else:
+            appearance = Appearance(_rgb(ap.body), _rgb(ap.label), label)
+    mass = entry.mass
+    item = Item(
+        entry.name,
+        entry.category,
+        entry.split,
+        0.0 if mass is None else mass,
+        shape,
+        appearance,
+        entry.title,
+        source=source,
     )
+    if mass is None:  # density (mesh items): mass of the uniform solid
+        object.__setattr__(item, "mass", float(entry.density) * item.volume)
+    return item
 
 
-_ITEMS: tuple[Item, ...] = (
-    # ---------------- training bottles
-    _bottle(
-        "water_bottle",
-        "train",
-        0.52,
-        "500 ml water bottle",
-        "b9d9ec",
-        "1f6fb2",
-        (0.05, 0.10),
-        "2a5bd7",
-        radius=0.033,
-        body_height=0.13,
-        shoulder_height=0.045,
-        neck_radius=0.0135,
-        neck_height=0.015,
-        cap_radius=0.015,
-        cap_height=0.02,
-        wall=18,
-        bottom=70,
-        shoulder=55,
-        ribs=((0.035, 0.004, 45), (0.115, 0.004, 45)),
-    ),
-    _bottle(
-        "soda_bottle",
-        "train",
-        1.2,
-        "1.5 l soda bottle",
-        "c8e6c9",
-        "c62828",
-        (0.08, 0.16),
-        "b71c1c",
-        radius=0.045,
-        body_height=0.22,
-        shoulder_height=0.06,
-        neck_radius=0.0135,
-        neck_height=0.02,
-        cap_radius=0.015,
-        cap_height=0.022,
-        wall=30,
-        bottom=82,
-        shoulder=62,
-        neck=88,
-    ),
-    _bottle(
-        "shampoo_bottle",
-        "train",
-        0.35,
-        "oval shampoo bottle",
-        "f8bbd0",
-        "6a1b9a",
-        (0.03, 0.11),
-        "ffffff",
-        radius=0.035,
-        oval=0.6,
-        body_height=0.15,
-        shoulder_height=0.02,
-        neck_radius=0.012,
-        neck_height=0.012,
-        cap_radius=0.016,
-        cap_height=0.03,
-        wall=38,
-        flat_soft=16,
-        bottom=70,
-        shoulder=62,
-        neck=82,
-        cap=92,
-    ),
-    _bottle(
-        "detergent_bottle",
-        "train",
-        0.9,
-        "flat-oval detergent bottle",
-        "ffe082",
-        "0d47a1",
-        (0.04, 0.13),
-        "1565c0",
-        radius=0.05,
-        oval=0.7,
-        body_height=0.18,
-        shoulder_height=0.04,
-        neck_radius=0.017,
-        neck_height=0.015,
-        cap_radius=0.022,
-        cap_height=0.035,
-        wall=46,
-        flat_soft=12,
-        bottom=76,
-        shoulder=66,
-    ),
-    _bottle(
-        "juice_bottle",
-        "train",
-        1.0,
-        "1 l juice bottle",
-        "ffcc80",
-        "2e7d32",
-        (0.06, 0.12),
-        "2e7d32",
-        radius=0.04,
-        body_height=0.17,
-        shoulder_height=0.05,
-        neck_radius=0.017,
-        neck_height=0.02,
-        cap_radius=0.019,
-        cap_height=0.02,
-        wall=27,
-        bottom=76,
-        shoulder=60,
-        ribs=((0.05, 0.005, 52), (0.13, 0.005, 52)),
-    ),
-    _bottle(
-        "milk_jug",
-        "train",
-        0.8,
-        "HDPE milk bottle",
-        "fafafa",
-        "1e88e5",
-        (0.05, 0.11),
-        "43a047",
-        radius=0.042,
-        body_height=0.14,
-        shoulder_height=0.035,
-        neck_radius=0.018,
-        neck_height=0.025,
-        cap_radius=0.02,
-        cap_height=0.02,
-        wall=40,
-        bottom=76,
-        shoulder=63,
-        cap=90,
-    ),
-    _bottle(
-        "sauce_bottle",
-        "train",
-        0.35,
-        "squeeze sauce bottle",
-        "e53935",
-        "fff59d",
-        (0.03, 0.09),
-        "fbc02d",
-        radius=0.028,
-        body_height=0.12,
-        shoulder_height=0.03,
-        neck_radius=0.012,
-        neck_height=0.01,
-        cap_radius=0.02,
-        cap_height=0.035,
-        wall=12,
-        bottom=60,
-        shoulder=45,
-        neck=72,
-        cap=90,
-    ),
-    _bottle(
-        "sports_bottle",
-        "train",
-        0.6,
-        "sports drink bottle",
-        "80deea",
-        "ff6f00",
-        (0.09, 0.14),
-        "ff6f00",
-        radius=0.036,
-        body_height=0.15,
-        shoulder_height=0.035,
-        neck_radius=0.016,
-        neck_height=0.02,
-        cap_radius=0.018,
-        cap_height=0.025,
-        wall=24,
-        bottom=72,
-        shoulder=58,
-        ribs=((0.05, 0.004, 56), (0.065, 0.004, 56), (0.08, 0.004, 56)),
-    ),
-    # ---------------- training boxes
-    _boxi(
-        "tissue_box",
-        "train",
-        0.15,
-        "tissue box",
-        "90caf9",
-        "ffffff",
-        (0.03, 0.06),
-        size=(0.235, 0.118, 0.085),
-        bevel=0.003,
-        face=18,
-        top=24,
-        edge=74,
-        corner=90,
-    ),
-    _boxi(
-        "tea_box",
-        "train",
-        0.10,
-        "tea box",
-        "a5d6a7",
-        "33691e",
-        (0.02, 0.045),
-        size=(0.125, 0.075, 0.065),
-        bevel=0.002,
-        face=40,
-        top=46,
-        edge=80,
-        corner=93,
-    ),
-    _boxi(
-        "cracker_box",
-        "train",
-        0.25,
-        "cracker box",
-        "ef9a9a",
-        "ffeb3b",
-        (0.015, 0.04),
-        size=(0.21, 0.115, 0.055),
-        bevel=0.002,
-        face=24,
-        top=30,
-        edge=70,
-        corner=86,
-    ),
-    _boxi(
-        "pasta_box",
-        "train",
-        0.50,
-        "pasta box",
-        "1565c0",
-        "ffffff",
-        (0.012, 0.033),
-        size=(0.195, 0.08, 0.045),
-        bevel=0.002,
-        face=34,
-        top=38,
-        edge=76,
-        corner=90,
-    ),
-    _boxi(
-        "toothpaste_box",
-        "train",
-        0.12,
-        "toothpaste box",
-        "ffffff",
-        "d32f2f",
-        (0.01, 0.035),
-        size=(0.19, 0.045, 0.045),
-        bevel=0.0015,
-        face=45,
-        top=48,
-        edge=82,
-        corner=92,
-    ),
-    _boxi(
-        "cookie_tin",
-        "train",
-        0.40,
-        "cookie tin",
-        "b0bec5",
-        "4e342e",
-        (0.02, 0.04),
-        size=(0.16, 0.11, 0.06),
-        bevel=0.01,
-        face=74,
-        top=76,
-        edge=92,
-        corner=97,
-        falloff=0.015,
-    ),
-    _boxi(
-        "juice_carton",
-        "train",
-        1.0,
-        "1 l juice carton",
-        "fff9c4",
-        "f57f17",
-        (0.06, 0.14),
-        size=(0.07, 0.07, 0.19),
-        bevel=0.004,
-        face=28,
-        top=66,
-        edge=80,
-        corner=92,
-    ),
-    # ---------------- unknown bottles (validation shapes)
-    _bottle(
-        "flask_bottle",
-        "unknown",
-        0.6,
-        "Bottle 1: long-neck flask",
-        "d7ccc8",
-        "5d4037",
-        (0.03, 0.08),
-        "3e2723",
-        radius=0.038,
-        body_height=0.11,
-        shoulder_height=0.06,
-        neck_radius=0.013,
-        neck_height=0.04,
-        cap_radius=0.014,
-        cap_height=0.018,
-        wall=30,
-        bottom=76,
-        shoulder=62,
-    ),
-    _bottle(
-        "lotion_bottle",
-        "unknown",
-        0.4,
-        "Bottle 2: flat lotion bottle",
-        "e1bee7",
-        "00897b",
-        (0.04, 0.1),
-        "fafafa",
-        radius=0.04,
-        oval=0.5,
-        body_height=0.14,
-        shoulder_height=0.015,
-        neck_radius=0.012,
-        neck_height=0.01,
-        cap_radius=0.018,
-        cap_height=0.04,
-        wall=32,
-        flat_soft=16,
-        bottom=68,
-        shoulder=60,
-    ),
-    _bottle(
-        "vitamin_bottle",
-        "unknown",
-        0.25,
-        "Bottle 3: hard vitamin jar",
-        "fff3e0",
-        "bf360c",
-        (0.02, 0.06),
-        "ffffff",
-        radius=0.03,
-        body_height=0.08,
-        shoulder_height=0.015,
-        neck_radius=0.024,
-        neck_height=0.006,
-        cap_radius=0.028,
-        cap_height=0.02,
-        wall=70,
-        bottom=86,
-        shoulder=80,
-        neck=90,
-        falloff=0.01,
-    ),
-    _bottle(
-        "big_water_bottle",
-        "unknown",
-        1.4,
-        "Bottle 4: 2 l water bottle",
-        "e3f2fd",
-        "0277bd",
-        (0.1, 0.18),
-        "0277bd",
-        radius=0.05,
-        body_height=0.24,
-        shoulder_height=0.06,
-        neck_radius=0.0135,
-        neck_height=0.02,
-        cap_radius=0.015,
-        cap_height=0.02,
-        wall=20,
-        bottom=78,
-        shoulder=56,
-        ribs=((0.04, 0.004, 44), (0.07, 0.004, 44), (0.2, 0.004, 44), (0.225, 0.004, 44)),
-    ),
-    # ---------------- unknown boxes
-    _boxi(
-        "gift_box",
-        "unknown",
-        0.20,
-        "Box 1: gift box",
-        "f48fb1",
-        "fce4ec",
-        (0.035, 0.05),
-        size=(0.15, 0.10, 0.08),
-        bevel=0.005,
-        face=28,
-        top=34,
-        edge=80,
-        corner=92,
-    ),
-    _boxi(
-        "snack_box",
-        "unknown",
-        0.10,
-        "Box 2: snack box",
-        "ffb74d",
-        "3949ab",
-        (0.012, 0.03),
-        size=(0.17, 0.09, 0.042),
-        bevel=0.0015,
-        face=22,
-        top=26,
-        edge=70,
-        corner=88,
-    ),
-    _boxi(
-        "soap_box",
-        "unknown",
-        0.13,
-        "Box 3: soap box",
-        "80cbc4",
-        "ffffff",
-        (0.012, 0.03),
-        size=(0.095, 0.065, 0.042),
-        bevel=0.002,
-        face=52,
-        top=55,
-        edge=86,
-        corner=95,
-    ),
-)
+def item_from_entry(data: dict, *, base_dir: str | Path, source: str) -> Item:
+    """One :class:`Item` from a catalog entry mapping (file paths relative to ``base_dir``)."""
+    [(entry, hard)] = validate_catalog_data(
+        {"format": "gentlegrasp.items/1", "items": [data]}, source=source
+    )
+    return _build(entry, hard, Path(base_dir), source, f"{source}: items[0] ({entry.name})")
 
-#: All items by name, training items first.
-CATALOG: dict[str, Item] = {it.name: it for it in _ITEMS}
+
+def load_item_file(path: str | Path, *, source: str | None = None) -> list[Item]:
+    """The items of one catalog file (format ``gentlegrasp.items/1``, docs/catalog.md).
+
+    Raises:
+        ConfigError: the file, key path and value of every problem.
+    """
+    p = Path(path)
+    entries = validate_catalog_data(_read_yaml(p), source=str(p))
+    out, seen = [], {}
+    for i, (entry, hard) in enumerate(entries):
+        where = f"{p}: items[{i}] ({entry.name})"
+        if entry.name in seen:
+            raise ConfigError(f"{where}.name: {entry.name!r} is already items[{seen[entry.name]}]")
+        seen[entry.name] = i
+        out.append(_build(entry, hard, p.parent, source or str(p), where))
+    return out
+
+
+def _load_builtin() -> dict[str, Item]:
+    out: dict[str, Item] = {}
+    for f in builtin_item_files():
+        for it in load_item_file(f, source=f"gentlegrasp:{f.name}"):
+            out[it.name] = it
+    return out
+
+
+#: All items by name: the shipped ones (training first), then those of $GENTLEGRASP_ITEMS, the
+#: user folder and plugins (added on first lookup, see :func:`reload_items`).
+CATALOG: dict[str, Item] = _load_builtin()
+_BUILTIN: tuple[str, ...] = tuple(CATALOG)
+_EXTRAS = {"loaded": False, "loading": False}
+
+
+def _extra_files() -> list[tuple[Path, str]]:
+    files: list[tuple[Path, str]] = []
+    for raw in filter(None, os.environ.get(ITEMS_ENV, "").split(os.pathsep)):
+        p = Path(raw).expanduser()
+        if p.is_dir():
+            files += [(f, f"${ITEMS_ENV}: {f}") for f in _yaml_in(p)]
+        elif p.is_file():
+            files.append((p, f"${ITEMS_ENV}: {p}"))
+        else:
+            raise ConfigError(f"${ITEMS_ENV}: {raw!r} is neither a catalog file nor a folder")
+    d = user_items_dir()
+    if d.is_dir():
+        files += [(f, f"user: {f}") for f in _yaml_in(d)]
+    return files
+
+
+def _yaml_in(d: Path) -> list[Path]:
+    """``*.yaml`` in ``d`` and ``*/item.yaml`` one level down (as written by ``items add``)."""
+    return sorted(d.glob("*.yaml")) + sorted(d.glob("*/item.yaml"))
+
+
+def _plugin_items(registry: object | None) -> list[Item]:
+    """Items of every registered item set (``register_items`` hook)."""
+    if registry is None:
+        from ..plugins import get_registry
+
+        registry = get_registry()
+    try:
+        regs = registry.registrations("item_sets")
+    except (ValueError, KeyError):  # a registry without the family
+        return []
+    out: list[Item] = []
+    for reg in regs:
+        where = f"plugin {reg.plugin}: item set {reg.name!r}"
+        try:
+            got = reg.build()
+        except ConfigError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a plugin bug is reported as such
+            raise ConfigError(f"{where}: failed ({type(exc).__name__}: {exc})") from None
+        for obj in got if isinstance(got, (list, tuple)) else [got]:
+            if isinstance(obj, Item):
+                out.append(obj if obj.source else _with_source(obj, f"{where}"))
+            elif isinstance(obj, (str, Path)):
+                out += load_item_file(obj, source=f"{where}: {obj}")
+            else:
+                raise ConfigError(
+                    f"{where}: expected catalog file paths or Item objects, got {type(obj).__name__}"
+                )
+    return out
+
+
+def _with_source(it: Item, source: str) -> Item:
+    object.__setattr__(it, "source", source)
+    return it
+
+
+def reload_items(*, registry: object | None = None, plugins: bool = True) -> dict[str, Item]:
+    """(Re)load the items beyond the shipped ones: ``$GENTLEGRASP_ITEMS`` files / folders, the
+    user folder (:func:`user_items_dir`) and, with ``plugins``, the item sets of ``registry``
+    (default: the process-wide plugin registry). Returns :data:`CATALOG`.
+
+    Raises:
+        ConfigError: a bad file (file, key, value) or a name defined twice (both sources).
+    """
+    builtin = {n: CATALOG[n] for n in _BUILTIN}
+    _EXTRAS["loading"] = True
+    try:
+        extra: list[Item] = []
+        for f, src in _extra_files():
+            extra += load_item_file(f, source=src)
+        if plugins:
+            extra += _plugin_items(registry)
+        new = dict(builtin)
+        for it in extra:
+            if it.name in new:
+                raise ConfigError(
+                    f"{it.source}: item {it.name!r} is already defined by {new[it.name].source}"
+                )
+            new[it.name] = it
+    finally:
+        _EXTRAS["loading"] = False
+    CATALOG.clear()
+    CATALOG.update(new)
+    _EXTRAS["loaded"] = True
+    return CATALOG
+
+
+def _ensure_extras() -> None:
+    if not _EXTRAS["loaded"] and not _EXTRAS["loading"]:
+        reload_items()
+
+
+def item_sources() -> dict[str, str]:
+    """{name: where it is defined} for every item (shipped, files, user folder, plugins)."""
+    _ensure_extras()
+    return {n: it.source for n, it in CATALOG.items()}
 
 
 def item_names(split: str | None = None, category: str | None = None) -> list[str]:
-    """Catalog names, optionally only one ``split`` ("train"/"unknown") or ``category``."""
+    """Catalog names, optionally only one ``split`` ("train"/"unknown") or ``category``
+    ("bottle"/"box"/"other"); shipped items first, then files, user folder and plugins."""
     if split not in (None, "train", "unknown"):
         raise ValueError(f"split: expected 'train' or 'unknown', got {split!r}")
-    if category not in (None, "bottle", "box"):
-        raise ValueError(f"category: expected 'bottle' or 'box', got {category!r}")
+    if category not in (None, "bottle", "box", "other"):
+        raise ValueError(f"category: expected 'bottle', 'box' or 'other', got {category!r}")
+    _ensure_extras()
     return [
         n
         for n, it in CATALOG.items()
@@ -1122,9 +900,16 @@ def get_item(name: str) -> Item:
         return CATALOG[name]
     except (KeyError, TypeError):
         pass
+    if not _EXTRAS["loaded"] and not _EXTRAS["loading"]:
+        _ensure_extras()
+        if isinstance(name, str) and name in CATALOG:
+            return CATALOG[name]
     close = difflib.get_close_matches(str(name), list(CATALOG), n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
-    raise ValueError(f"unknown catalog item {name!r}{hint} Known items: {', '.join(CATALOG)}.")
+    raise ValueError(
+        f"unknown catalog item {name!r}{hint} Known items: {', '.join(CATALOG)}. "
+        "(`gentlegrasp items` lists them with their source.)"
+    )
 
 
 def validate_item_names(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:
@@ -1132,6 +917,5 @@ def validate_item_names(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:
     return tuple(get_item(n).name for n in names)
 
 
-@functools.lru_cache(maxsize=1)
 def _catalog_digest() -> str:
-    return hashlib.sha1("".join(it.digest() for it in _ITEMS).encode()).hexdigest()[:10]
+    return hashlib.sha1("".join(it.digest() for it in CATALOG.values()).encode()).hexdigest()[:10]

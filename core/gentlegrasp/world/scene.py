@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..types import ItemPose, SceneSpec, SceneState
-from .catalog import get_item, item_names, validate_item_names
+from .catalog import BottleShape, get_item, item_names, validate_item_names
 from .transforms import make_pose, random_rotation, rot_z
 
 __all__ = [
@@ -121,7 +121,11 @@ def _choose_rest(item, rng: np.random.Generator) -> np.ndarray:
     w = np.array([wt for _, wt in rests])
     k = int(rng.choice(len(rests), p=w / w.sum()))
     R = rests[k][0]
-    if item.category == "bottle" and item.shape.oval >= 0.95 and not np.allclose(R, np.eye(3)):
+    if (
+        isinstance(item.shape, BottleShape)
+        and item.shape.oval >= 0.95
+        and not np.allclose(R, np.eye(3))
+    ):
         # a round bottle lying on its side may roll to any angle about its own axis
         axis = R @ np.array([0.0, 0.0, 1.0])
         a = rng.uniform(0, 2 * math.pi)

@@ -1,0 +1,332 @@
+"""The catalog file format ``gentlegrasp.items/1`` (YAML), validated with pydantic.
+
+One file holds a list of items; each item has a name, split, category, mass (or density),
+appearance, geometry (procedural ``bottle`` / ``box`` or a ``mesh`` file) and a hardness
+annotation (Shore-like durometer readings, 0-100, over named regions). The full description with
+examples is docs/catalog.md. Errors name the file, the key path (``items[3] (water_bottle).
+geometry.radius``), the value and what is allowed.
+
+Numbers keep their YAML type (``18`` stays an int, ``18.0`` a float): item digests, and so the
+mesh cache names, are the same as for the Python literals the shipped items came from.
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictFloat,
+    StrictInt,
+    StringConstraints,
+    ValidationError,
+    model_validator,
+)
+
+from ..errors import ConfigError
+
+__all__ = [
+    "FORMAT",
+    "BottleGeometry",
+    "BottleHardness",
+    "BoxGeometry",
+    "BoxHardness",
+    "CatalogFile",
+    "ItemEntry",
+    "MeshGeometry",
+    "MeshHardness",
+    "Region",
+    "validate_catalog_data",
+]
+
+FORMAT = "gentlegrasp.items/1"
+
+#: A number as written in YAML (no strings, no booleans).
+Num = StrictInt | StrictFloat
+Hardness = Annotated[Num, Field(ge=0, le=100)]
+Positive = Annotated[Num, Field(gt=0)]
+NonNeg = Annotated[Num, Field(ge=0)]
+HexColour = Annotated[str, StringConstraints(pattern=r"^#?[0-9a-fA-F]{6}$")]
+ItemName = Annotated[str, StringConstraints(pattern=r"^[a-z][a-z0-9_]*$", max_length=64)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# ------------------------------------------------------------------------------ geometry
+class BottleGeometry(_Strict):
+    """A lathe bottle (metres): straight body, shoulder, neck and cap (see BottleShape)."""
+
+    type: Literal["bottle"]
+    radius: Positive
+    body_height: Positive
+    shoulder_height: Positive
+    neck_radius: Positive
+    neck_height: Positive
+    cap_radius: Positive
+    cap_height: Positive
+    oval: Annotated[Num, Field(gt=0, le=1)] = 1.0
+    base_fillet: NonNeg = 0.006
+
+
+class BoxGeometry(_Strict):
+    """A cuboid of full ``size`` (x, y, z) m with edges rounded by ``bevel`` m."""
+
+    type: Literal["box"]
+    size: tuple[Positive, Positive, Positive]
+    bevel: NonNeg = 0.002
+
+
+class MeshGeometry(_Strict):
+    """A triangle mesh file (OBJ / STL / PLY / GLB / GLTF, read with trimesh).
+
+    ``file`` and ``collision`` are relative to the catalog file. The mesh is scaled by
+    ``units`` x ``scale`` to metres, turned so that ``up`` becomes +z and placed with the centre
+    of its bounding box's bottom face at the item origin. ``collision`` lists convex pieces in
+    the item frame (metres, as written by ``gentlegrasp items add``); without it the pieces come
+    from ``decomposition``: ``hull`` (the convex hull), ``coacd`` (approximate convex
+    decomposition, cached) or ``auto`` (the hull when it adds under 3 % volume, else coacd).
+    """
+
+    type: Literal["mesh"]
+    file: str
+    units: Literal["m", "cm", "mm", "in"] = "m"
+    scale: Positive = 1.0
+    up: Literal["z", "y", "-y", "x", "-x", "-z"] = "z"
+    collision: list[str] | None = None
+    decomposition: Literal["auto", "hull", "coacd"] = "auto"
+    coacd_threshold: Annotated[Num, Field(ge=0.01, le=1.0)] = 0.05
+
+
+# ------------------------------------------------------------------------------ hardness
+class Rib(_Strict):
+    """A stiffening ring of a bottle body at height ``z`` m (Gaussian, ``half_width`` m)."""
+
+    z: NonNeg
+    half_width: Positive
+    hardness: Hardness
+
+
+class BottleHardness(_Strict):
+    """Shore-like readings of a bottle's parts (see BottleShape.hardness)."""
+
+    wall: Hardness = 25.0
+    flat_soft: Hardness = 0.0
+    bottom: Hardness = 75.0
+    shoulder: Hardness = 60.0
+    neck: Hardness = 85.0
+    cap: Hardness = 95.0
+    falloff: Positive = 0.015
+    ribs: list[Rib] = Field(default_factory=list)
+
+
+class BoxHardness(_Strict):
+    """Shore-like readings of a box: face centres, top/bottom centres, edges, corners."""
+
+    face: Hardness = 30.0
+    top: Hardness = 35.0
+    edge: Hardness = 80.0
+    corner: Hardness = 92.0
+    falloff: Positive = 0.012
+
+
+class Region(_Strict):
+    """One named region of a mesh item with its reading; exactly one selector:
+
+    * ``band: [z_min, z_max]``: a height band (m, item frame, standing upright);
+    * ``facing: [x, y, z]`` (+ ``max_angle`` degrees, default 45): surface facing that way
+      (e.g. ``[0, 0, 1]`` the top faces, the cap);
+    * ``group: NAME``: a named part (vertex group) of the mesh file (a GLB / GLTF mesh or node
+      name, an OBJ object);
+    * ``all: true``: the whole surface.
+    """
+
+    hardness: Hardness
+    name: str | None = None
+    band: tuple[Num, Num] | None = None
+    facing: tuple[Num, Num, Num] | None = None
+    max_angle: Annotated[Num, Field(gt=0, le=180)] = 45
+    group: str | None = None
+    all: Literal[True] | None = None
+
+    @model_validator(mode="after")
+    def _one_selector(self) -> Region:
+        given = [k for k in ("band", "facing", "group", "all") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "a region needs exactly one of band, facing, group, all"
+                + (f" (got {', '.join(given)})" if given else "")
+            )
+        if self.band is not None and not self.band[0] < self.band[1]:
+            raise ValueError(f"band: expected [z_min, z_max] with z_min < z_max, got {self.band}")
+        if self.facing is not None and not any(self.facing):
+            raise ValueError("facing: the direction must not be zero")
+        return self
+
+
+class MeshHardness(_Strict):
+    """A mesh item's readings: ``default`` everywhere, then each of ``regions`` in order (a later
+    region wins where they overlap), then ``vertex_map`` (a text file, relative to the catalog
+    file, with one reading per vertex of the mesh file, in file order; NaN = keep)."""
+
+    default: Hardness
+    regions: list[Region] = Field(default_factory=list)
+    vertex_map: str | None = None
+
+
+# ------------------------------------------------------------------------------ item
+class AppearanceEntry(_Strict):
+    """Colours (hex RRGGBB) of the body, the label band ``label_band`` (z_min, z_max) m and the
+    cap; ``groups`` colours named mesh groups of a mesh item. Colours never encode stiffness."""
+
+    body: HexColour
+    label: HexColour | None = None
+    label_band: tuple[Num, Num] | None = None
+    cap: HexColour | None = None
+    groups: dict[str, HexColour] = Field(default_factory=dict)
+
+
+_HARDNESS_MODEL: dict[str, type[BaseModel]] = {
+    "bottle": BottleHardness,
+    "box": BoxHardness,
+    "mesh": MeshHardness,
+}
+
+
+class ItemEntry(_Strict):
+    """One item of a catalog file."""
+
+    name: ItemName
+    split: Literal["train", "unknown"]
+    category: Literal["bottle", "box", "other"]
+    title: str = ""
+    mass: Positive | None = Field(default=None, description="kg")
+    density: Positive | None = Field(default=None, description="kg/m^3, mesh items only")
+    appearance: AppearanceEntry
+    geometry: Annotated[BottleGeometry | BoxGeometry | MeshGeometry, Field(discriminator="type")]
+    hardness: dict[str, Any]
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ItemEntry:
+        kind = self.geometry.type
+        if (self.mass is None) == (self.density is None):
+            raise ValueError("give exactly one of mass (kg) or density (kg/m^3)")
+        if self.density is not None and kind != "mesh":
+            raise ValueError(f"density is for mesh items; a {kind} item takes mass (kg)")
+        if kind in ("bottle", "box") and self.category != kind:
+            raise ValueError(f"category: a {kind} geometry needs category {kind!r}")
+        if kind in ("bottle", "box"):
+            if self.appearance.label is None or self.appearance.label_band is None:
+                raise ValueError(f"appearance: a {kind} item needs label and label_band")
+            if kind == "bottle" and self.appearance.cap is None:
+                raise ValueError("appearance: a bottle needs a cap colour")
+        return self
+
+
+class CatalogFile(_Strict):
+    """A catalog file: ``format: gentlegrasp.items/1`` and its ``items``."""
+
+    format: Literal["gentlegrasp.items/1"]
+    items: list[dict[str, Any]]
+
+
+# ------------------------------------------------------------------------------ errors
+def _model_at(model: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The pydantic model that owns the last key of ``loc`` (for did-you-mean)."""
+    cur: Any = model
+    for key in loc[:-1]:
+        if isinstance(key, int) or cur is None:
+            continue
+        if key in ("bottle", "box", "mesh") and cur is ItemEntry:
+            continue
+        f = getattr(cur, "model_fields", {}).get(key)
+        if f is None:
+            if key in ("bottle", "box", "mesh"):
+                continue
+            return None
+        ann = f.annotation
+        cur = _first_model(ann)
+    return cur if isinstance(cur, type) and issubclass(cur, BaseModel) else None
+
+
+def _first_model(ann: Any) -> Any:
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return ann
+    for a in getattr(ann, "__args__", ()) or ():
+        m = _first_model(a)
+        if m is not None:
+            return m
+    return None
+
+
+def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
+    """``where.key.path: message (got VALUE)`` lines; unknown keys get a did-you-mean."""
+    lines = []
+    for err in exc.errors():
+        loc = tuple(err.get("loc", ()))
+        # drop the discriminator tag pydantic inserts ("geometry.bottle.radius")
+        shown = [p for p in loc if p not in ("bottle", "box", "mesh")]
+        path = where
+        for p in shown:
+            path = f"{path}[{p}]" if isinstance(p, int) else f"{path}.{p}"
+        if err["type"] == "extra_forbidden":
+            owner = _model_at(model, loc)
+            allowed = list(owner.model_fields) if owner else []
+            close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            lines.append(f"{path}: unknown key{hint} Allowed: {', '.join(allowed)}.")
+        elif err["type"] == "missing":
+            lines.append(f"{path}: required key is missing")
+        elif err["type"] == "union_tag_invalid":
+            lines.append(
+                f"{path}.type: expected 'bottle', 'box' or 'mesh', got {err.get('input')!r}"
+            )
+        else:
+            msg = re.sub(r"^Value error, ", "", err["msg"])
+            inp = err.get("input")
+            got = "" if isinstance(inp, dict) else f" (got {inp!r})"
+            lines.append(f"{path}: {msg}{got}")
+    return "\n".join(lines)
+
+
+def validate_catalog_data(data: Any, *, source: str) -> list[tuple[ItemEntry, BaseModel]]:
+    """Validate a parsed catalog file; returns (entry, hardness model) per item.
+
+    Raises:
+        ConfigError: one line per problem, ``SOURCE: items[i] (name).key: message (got v)``.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{source}: expected a mapping with 'format: {FORMAT}' and 'items', "
+            f"got {type(data).__name__}"
+        )
+    try:
+        cat = CatalogFile.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format(exc, CatalogFile, f"{source}:")) from None
+    out: list[tuple[ItemEntry, BaseModel]] = []
+    problems: list[str] = []
+    for i, raw in enumerate(cat.items):
+        label = f"{source}: items[{i}]"
+        if isinstance(raw, dict) and isinstance(raw.get("name"), str):
+            label += f" ({raw['name']})"
+        try:
+            entry = ItemEntry.model_validate(raw)
+        except ValidationError as exc:
+            problems.append(_format(exc, ItemEntry, label))
+            continue
+        hmodel = _HARDNESS_MODEL[entry.geometry.type]
+        try:
+            hard = hmodel.model_validate(entry.hardness)
+        except ValidationError as exc:
+            problems.append(_format(exc, hmodel, f"{label}.hardness"))
+            continue
+        out.append((entry, hard))
+    if problems:
+        raise ConfigError("\n".join(problems))
+    return out

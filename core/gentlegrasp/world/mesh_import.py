@@ -1,0 +1,94 @@
+"""``gentlegrasp items add``: turn a mesh file into a catalog item folder (checked, with
+precomputed convex collision pieces)."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+from .catalog import item_from_entry
+from .surface import write_obj
+
+__all__ = ["add_mesh_item"]
+
+
+def add_mesh_item(
+    mesh_file: str | Path,
+    *,
+    name: str,
+    hardness: dict[str, Any],
+    out_dir: str | Path,
+    split: str = "unknown",
+    category: str = "other",
+    mass: float | None = None,
+    density: float | None = None,
+    units: str = "m",
+    up: str = "z",
+    colour: str = "b0bec5",
+    title: str = "",
+    decomposition: str = "auto",
+    force: bool = False,
+) -> Path:
+    """Check a mesh file and write a catalog folder ``out_dir/name/`` (the mesh copy,
+    ``collision_K.obj`` convex pieces in the item frame and ``item.yaml``); returns the folder.
+
+    Every check of :mod:`gentlegrasp.world.mesh` runs first (readable, watertight, size and units,
+    graspable, hardness annotation valid); on any error nothing is written. ``force`` replaces an
+    existing folder.
+
+    Raises:
+        ConfigError: naming the file, option and value.
+    """
+    import yaml
+
+    src = Path(mesh_file)
+    if not src.is_file():
+        raise ConfigError(f"{src}: mesh file not found")
+    out_root = Path(out_dir)
+    dest = out_root / name
+    if dest.exists() and not force:
+        raise ConfigError(f"{dest}: already exists (use --force to replace it)")
+    entry: dict[str, Any] = {
+        "name": name,
+        "title": title or name.replace("_", " "),
+        "category": category,
+        "split": split,
+        "appearance": {"body": colour.lstrip("#")},
+        "geometry": {"type": "mesh", "file": src.name, "units": units, "up": up},
+        "hardness": hardness,
+    }
+    if mass is not None:
+        entry["mass"] = mass
+    if density is not None:
+        entry["density"] = density
+    # validate and load from the source location (all checks; nothing written yet)
+    entry_src = dict(entry, geometry=dict(entry["geometry"], file=str(src.resolve())))
+    if decomposition != "auto":
+        entry_src["geometry"]["decomposition"] = decomposition
+    item = item_from_entry(entry_src, base_dir=src.parent, source=f"{src}")
+    item.check()
+    pieces = item.collision_meshes()
+    out_root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_root))
+    try:
+        shutil.copyfile(src, tmp / src.name)
+        names = []
+        for k, p in enumerate(pieces):
+            write_obj(tmp / f"collision_{k}.obj", p, name=f"{name}_collision_{k}")
+            names.append(f"collision_{k}.obj")
+        entry["geometry"]["collision"] = names
+        text = (
+            f"# {name}: made by `gentlegrasp items add` from {src.name}. Format: docs/catalog.md\n"
+            + yaml.safe_dump({"format": "gentlegrasp.items/1", "items": [entry]}, sort_keys=False)
+        )
+        (tmp / "item.yaml").write_text(text)
+        if dest.exists():
+            shutil.rmtree(dest)
+        tmp.replace(dest)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return dest
