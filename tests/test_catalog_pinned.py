@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _catalog_helpers import isolated_catalog  # noqa: F401
 
 from gentlegrasp.world import catalog as C
 
@@ -317,7 +318,7 @@ def _fingerprint(it: C.Item) -> dict[str, str]:
     }
 
 
-def test_shipped_names_and_order():
+def test_shipped_names_and_order(isolated_catalog):
     assert C.item_names() == list(REFERENCE)
 
 
@@ -337,7 +338,7 @@ def _tree_hash(root: Path) -> str:
 
 
 @pytest.mark.parametrize(("backend", "split"), list(DATASETS))
-def test_tiny_dataset_byte_identical(tmp_path, monkeypatch, backend, split):
+def test_tiny_dataset_byte_identical(isolated_catalog, tmp_path, monkeypatch, backend, split):
     from gentlegrasp.dataset import GenerateArgs, generate
 
     monkeypatch.setenv("GENTLEGRASP_CACHE", str(tmp_path / "cache"))

@@ -264,16 +264,28 @@ def _first_model(ann: Any) -> Any:
     return None
 
 
+_NUMBER_TAGS = ("int", "float", "constrained-int", "constrained-float")
+_UNION_TAGS = ("bottle", "box", "mesh", *_NUMBER_TAGS)
+
+
 def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
     """``where.key.path: message (got VALUE)`` lines; unknown keys get a did-you-mean."""
-    lines = []
+    lines: list[str] = []
+    seen: set[str] = set()
     for err in exc.errors():
         loc = tuple(err.get("loc", ()))
-        # drop the discriminator tag pydantic inserts ("geometry.bottle.radius")
-        shown = [p for p in loc if p not in ("bottle", "box", "mesh")]
+        # drop the tags pydantic inserts for unions ("geometry.bottle.radius", "mass.int")
+        number = bool(loc) and loc[-1] in _NUMBER_TAGS
+        shown = [p for p in loc if p not in _UNION_TAGS]
         path = where
         for p in shown:
             path = f"{path}[{p}]" if isinstance(p, int) else f"{path}.{p}"
+        if path in seen:
+            continue
+        seen.add(path)
+        if number and err["type"] in ("int_type", "float_type"):
+            lines.append(f"{path}: expected a number (got {err.get('input')!r})")
+            continue
         if err["type"] == "extra_forbidden":
             owner = _model_at(model, loc)
             allowed = list(owner.model_fields) if owner else []
@@ -283,9 +295,8 @@ def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
         elif err["type"] == "missing":
             lines.append(f"{path}: required key is missing")
         elif err["type"] == "union_tag_invalid":
-            lines.append(
-                f"{path}.type: expected 'bottle', 'box' or 'mesh', got {err.get('input')!r}"
-            )
+            tag = (err.get("ctx") or {}).get("tag")
+            lines.append(f"{path}.type: expected 'bottle', 'box' or 'mesh', got {tag!r}")
         else:
             msg = re.sub(r"^Value error, ", "", err["msg"])
             inp = err.get("input")

@@ -465,10 +465,18 @@ class Item:
         return parts
 
     def mass_properties(self) -> tuple[float, np.ndarray, np.ndarray]:
-        """(mass kg, centre of mass (3,) m, inertia (3, 3) kg m^2 about it) as a uniform solid."""
+        """(mass kg, centre of mass (3,) m, inertia (3, 3) kg m^2 about it) as a uniform solid.
+
+        A mesh item's inertia keeps only its diagonal (the products of inertia are dropped):
+        PyBullet turns a link's inertial frame to the principal axes of a full tensor, which the
+        backends' item poses do not follow, so an asymmetric item (an L-shaped block) would be
+        drawn rotated there. The shipped bottles and boxes are symmetric (diagonal already).
+        """
         if "mp" not in self._cache:
             vol, com, _ = self.mesh().mass_properties()
             _, _, inertia = self.mesh().mass_properties(density=self.mass / vol)
+            if isinstance(self.shape, MeshShape):
+                inertia = np.diag(np.diag(inertia))
             self._cache["mp"] = (self.mass, com, inertia)
         return self._cache["mp"]
 

@@ -1,0 +1,248 @@
+"""Catalog files (gentlegrasp.items/1): the shipped files are package data and valid; errors
+name the file, the key path and the value; the register_items hook, $GENTLEGRASP_ITEMS and the
+`gentlegrasp items` / `items add` commands."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from _catalog_helpers import EXAMPLES, ROOT, example_items, isolated_catalog  # noqa: F401
+
+from gentlegrasp import hookimpl
+from gentlegrasp.errors import ConfigError
+from gentlegrasp.plugins import Registry
+from gentlegrasp.types import SceneSpec
+from gentlegrasp.world import catalog
+from gentlegrasp.world.scene import resolve_items
+
+BOTTLE = {
+    "name": "test_bottle",
+    "split": "train",
+    "category": "bottle",
+    "mass": 0.5,
+    "appearance": {"body": "ffffff", "label": "000000", "label_band": [0.05, 0.1], "cap": "ff0000"},
+    "geometry": {
+        "type": "bottle",
+        "radius": 0.033,
+        "body_height": 0.13,
+        "shoulder_height": 0.045,
+        "neck_radius": 0.0135,
+        "neck_height": 0.015,
+        "cap_radius": 0.015,
+        "cap_height": 0.02,
+    },
+    "hardness": {"wall": 18, "ribs": [{"z": 0.035, "half_width": 0.004, "hardness": 45}]},
+}
+
+
+def _file(tmp_path: Path, items: list, name: str = "cat.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump({"format": "gentlegrasp.items/1", "items": items}))
+    return p
+
+
+def _error(path: Path) -> str:
+    with pytest.raises(ConfigError) as e:
+        catalog.load_item_file(path)
+    return str(e.value)
+
+
+def test_shipped_files_are_package_data_and_hold_all_items():
+    import tomllib
+
+    files = catalog.builtin_item_files()
+    assert all(f.is_file() for f in files)
+    names = [it.name for f in files for it in catalog.load_item_file(f)]
+    assert names == list(catalog._BUILTIN) and len(names) == 22
+    pkg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    globs = pkg["package-data"]["gentlegrasp"]
+    core = ROOT / "core" / "gentlegrasp"
+    covered = {p for g in globs for p in core.glob(g)}
+    assert set(files) <= covered
+
+
+def test_a_file_entry_equals_the_shipped_values(tmp_path):
+    [it] = catalog.load_item_file(_file(tmp_path, [BOTTLE]))
+    ref = catalog.get_item("water_bottle")
+    # same geometry and hardness parameters as water_bottle -> the same field and mesh shape
+    assert it.shape.wall == 18 and it.shape.ribs == ((0.035, 0.004, 45),)
+    assert it.shape.radius == ref.shape.radius and it.height == ref.height
+    assert it.source == str(tmp_path / "cat.yaml")
+
+
+@pytest.mark.parametrize(
+    ("patch", "expected"),
+    [
+        (
+            {"geometry": {**BOTTLE["geometry"], "radus": 0.03}},
+            "items[0] (test_bottle).geometry.radus: unknown key; did you mean 'radius'?",
+        ),
+        (
+            {"hardness": {"wall": 120}},
+            "items[0] (test_bottle).hardness.wall: Input should be less than or equal to 100 (got 120)",
+        ),
+        (
+            {"hardness": {"wal": 20}},
+            "items[0] (test_bottle).hardness.wal: unknown key; did you mean 'wall'?",
+        ),
+        ({"mass": "heavy"}, "items[0] (test_bottle).mass: expected a number (got 'heavy')"),
+        ({"split": "test"}, "items[0] (test_bottle).split: Input should be 'train' or 'unknown' (got 'test')"),
+        ({"geometry": {"type": "cone"}}, "items[0] (test_bottle).geometry.type: expected 'bottle', 'box' or 'mesh', got 'cone'"),
+        ({"name": "Big Bottle"}, "items[0] (Big Bottle).name: String should match pattern"),
+        ({"appearance": {"body": "red"}}, "items[0] (test_bottle).appearance.body: String should match pattern"),
+        ({"category": "box"}, "items[0] (test_bottle): category: a bottle geometry needs category 'bottle'"),
+        ({"density": 500}, "items[0] (test_bottle): give exactly one of mass (kg) or density"),
+    ],
+)
+def test_errors_name_file_key_and_value(tmp_path, patch, expected):
+    f = _file(tmp_path, [{**BOTTLE, **patch}])
+    msg = _error(f)
+    assert msg.startswith(f"{f}: ") and expected in msg, msg
+    assert "\n" not in msg  # one problem, one line
+
+
+def test_file_level_errors(tmp_path):
+    assert _error(tmp_path / "none.yaml") == f"{tmp_path / 'none.yaml'}: catalog file not found"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("format: gentlegrasp.items/1\nitems: [\n")
+    assert _error(bad).startswith(f"{bad}: invalid YAML at line")
+    old = tmp_path / "old.yaml"
+    old.write_text("format: gentlegrasp.items/0\nitems: []\n")
+    assert "format: Input should be 'gentlegrasp.items/1'" in _error(old)
+    dup = _file(tmp_path, [BOTTLE, BOTTLE], "dup.yaml")
+    assert "items[1] (test_bottle).name: 'test_bottle' is already items[0]" in _error(dup)
+
+
+def test_region_needs_one_selector(tmp_path):
+    f = _catalog_mesh(tmp_path, "{default: 30, regions: [{hardness: 50, band: [0, 0.01], group: a}]}")
+    assert "hardness.regions[0]: a region needs exactly one of band, facing, group, all (got band, group)" in _error(f)
+
+
+def _catalog_mesh(tmp_path, hardness):
+    p = tmp_path / "m.yaml"
+    p.write_text(
+        "format: gentlegrasp.items/1\nitems:\n"
+        f"  - {{name: m, split: unknown, category: other, mass: 0.05, appearance: {{body: 'ffffff'}},\n"
+        f"     geometry: {{type: mesh, file: {EXAMPLES / 'l_block.obj'}, units: cm}}, hardness: {hardness}}}\n"
+    )
+    return p
+
+
+# ---------------------------------------------------------------------------- sources
+class _ItemsPlugin:
+    def __init__(self, files):
+        self.files = files
+
+    @hookimpl
+    def register_items(self, register):
+        register("examples", lambda: self.files, description="test item set")
+
+
+def test_register_items_hook_adds_a_set_with_its_source(isolated_catalog):
+    reg = Registry().load(defaults=False, entry_points=False)
+    rec = reg.register_plugin(_ItemsPlugin([EXAMPLES / "examples.yaml"]), name="myitems")
+    assert rec.ok and rec.registered["item_sets"] == ["examples"]
+    catalog.reload_items(registry=reg)
+    assert catalog.get_item("peanut_toy").source.startswith("plugin myitems: item set 'examples'")
+    assert catalog.item_names("unknown")[-3:] == ["soft_ball", "peanut_toy", "foam_l_block"]
+    # scene.items and random draws accept them
+    spec = SceneSpec(mode="table", items=("peanut_toy",), seed=0)
+    import numpy as np
+
+    assert resolve_items(spec, np.random.default_rng(0)) == ("peanut_toy",)
+
+
+def test_a_name_defined_twice_names_both_sources(isolated_catalog, tmp_path):
+    clash = _file(tmp_path, [{**BOTTLE, "name": "water_bottle"}])
+    reg = Registry().load(defaults=False, entry_points=False)
+    reg.register_plugin(_ItemsPlugin([clash]), name="clashing")
+    with pytest.raises(ConfigError) as e:
+        catalog.reload_items(registry=reg)
+    msg = str(e.value)
+    assert "item 'water_bottle' is already defined by gentlegrasp:train.yaml" in msg
+    assert msg.startswith("plugin clashing: item set 'examples'")
+
+
+def test_environment_variable_and_did_you_mean(example_items):
+    assert catalog.get_item("soft_ball").source.startswith("$GENTLEGRASP_ITEMS: ")
+    with pytest.raises(ValueError, match="unknown catalog item 'soft_bal'; did you mean 'soft_ball'"):
+        catalog.get_item("soft_bal")
+
+
+# ---------------------------------------------------------------------------- CLI
+def _cli(*args, env_extra=None, tmp):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        str(ROOT / p)
+        for p in (
+            "core",
+            "plugins/stiffness_pix2pix",
+            "plugins/grasp_fge",
+            "plugins/backend_pybullet",
+            "plugins/backend_mujoco",
+        )
+    )
+    env["XDG_DATA_HOME"] = str(tmp / "xdg")
+    env["GENTLEGRASP_CACHE"] = str(tmp / "cache")
+    env.pop("GENTLEGRASP_ITEMS", None)
+    env.update(env_extra or {})
+    return subprocess.run(
+        [sys.executable, "-m", "gentlegrasp.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+
+
+def test_items_json_lists_split_and_source(tmp_path):
+    r = _cli("items", "--json", tmp=tmp_path, env_extra={"GENTLEGRASP_ITEMS": str(EXAMPLES)})
+    assert r.returncode == 0, r.stderr
+    rows = {x["name"]: x for x in json.loads(r.stdout)["items"]}
+    assert len(rows) == 25
+    assert rows["water_bottle"]["source"] == "gentlegrasp:train.yaml"
+    assert rows["soda_bottle"]["split"] == "train" and rows["gift_box"]["split"] == "unknown"
+    assert rows["foam_l_block"]["geometry"] == "mesh"
+    assert rows["foam_l_block"]["source"] == f"$GENTLEGRASP_ITEMS: {EXAMPLES / 'examples.yaml'}"
+
+
+def test_items_add_then_use(tmp_path):
+    r = _cli(
+        "items", "add", str(EXAMPLES / "l_block.obj"), "--name", "my_block", "--units", "cm",
+        "--mass", "0.03", "--stiffness", "{default: 22, regions: [{facing: [0, 0, 1], hardness: 35}]}",
+        tmp=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    folder = tmp_path / "xdg" / "gentlegrasp" / "items" / "my_block"
+    assert (folder / "item.yaml").is_file() and (folder / "l_block.obj").is_file()
+    assert len(list(folder.glob("collision_*.obj"))) >= 2  # the L is not convex
+    r = _cli("items", "--json", "--split", "unknown", tmp=tmp_path)
+    rows = {x["name"]: x for x in json.loads(r.stdout)["items"]}
+    assert rows["my_block"]["source"] == f"user: {folder / 'item.yaml'}"
+    # a second add of the same name is refused, nothing changed
+    r = _cli("items", "add", str(EXAMPLES / "l_block.obj"), "--name", "my_block", "--units", "cm", "--mass", "0.03", "--stiffness", "30", tmp=tmp_path)  # fmt: skip
+    assert r.returncode == 2 and "already" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--units", "m", "--mass", "0.03", "--stiffness", "30"], "set units: cm"),
+        (["--units", "cm", "--mass", "0.03", "--stiffness", "130"], "hardness.default: Input should be less than or equal to 100 (got 130.0)"),
+        (["--units", "cm", "--stiffness", "30"], "--mass / --density: give exactly one"),
+        (["--units", "cm", "--mass", "30", "--stiffness", "30"], "density of"),
+        (["--units", "cm", "--mass", "0.03", "--stiffness", "[1, 2]"], "--stiffness: expected a reading 0-100"),
+    ],
+)
+def test_items_add_errors_are_one_line(tmp_path, args, expected):
+    r = _cli("items", "add", str(EXAMPLES / "l_block.obj"), "--name", "blk", *args, tmp=tmp_path)
+    assert r.returncode == 2, r.stdout
+    assert expected in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "xdg" / "gentlegrasp" / "items" / "blk").exists()
