@@ -92,11 +92,23 @@ def test_a_file_entry_equals_the_shipped_values(tmp_path):
             "items[0] (test_bottle).hardness.wal: unknown key; did you mean 'wall'?",
         ),
         ({"mass": "heavy"}, "items[0] (test_bottle).mass: expected a number (got 'heavy')"),
-        ({"split": "test"}, "items[0] (test_bottle).split: Input should be 'train' or 'unknown' (got 'test')"),
-        ({"geometry": {"type": "cone"}}, "items[0] (test_bottle).geometry.type: expected 'bottle', 'box' or 'mesh', got 'cone'"),
+        (
+            {"split": "test"},
+            "items[0] (test_bottle).split: Input should be 'train' or 'unknown' (got 'test')",
+        ),
+        (
+            {"geometry": {"type": "cone"}},
+            "items[0] (test_bottle).geometry.type: expected 'bottle', 'box' or 'mesh', got 'cone'",
+        ),
         ({"name": "Big Bottle"}, "items[0] (Big Bottle).name: String should match pattern"),
-        ({"appearance": {"body": "red"}}, "items[0] (test_bottle).appearance.body: String should match pattern"),
-        ({"category": "box"}, "items[0] (test_bottle): category: a bottle geometry needs category 'bottle'"),
+        (
+            {"appearance": {"body": "red"}},
+            "items[0] (test_bottle).appearance.body: String should match pattern",
+        ),
+        (
+            {"category": "box"},
+            "items[0] (test_bottle): category: a bottle geometry needs category 'bottle'",
+        ),
         ({"density": 500}, "items[0] (test_bottle): give exactly one of mass (kg) or density"),
     ],
 )
@@ -120,8 +132,13 @@ def test_file_level_errors(tmp_path):
 
 
 def test_region_needs_one_selector(tmp_path):
-    f = _catalog_mesh(tmp_path, "{default: 30, regions: [{hardness: 50, band: [0, 0.01], group: a}]}")
-    assert "hardness.regions[0]: a region needs exactly one of band, facing, group, all (got band, group)" in _error(f)
+    f = _catalog_mesh(
+        tmp_path, "{default: 30, regions: [{hardness: 50, band: [0, 0.01], group: a}]}"
+    )
+    assert (
+        "hardness.regions[0]: a region needs exactly one of band, facing, group, all (got band, group)"
+        in _error(f)
+    )
 
 
 def _catalog_mesh(tmp_path, hardness):
@@ -144,7 +161,8 @@ class _ItemsPlugin:
         register("examples", lambda: self.files, description="test item set")
 
 
-def test_register_items_hook_adds_a_set_with_its_source(isolated_catalog):
+@pytest.mark.usefixtures("isolated_catalog")
+def test_register_items_hook_adds_a_set_with_its_source():
     reg = Registry().load(defaults=False, entry_points=False)
     rec = reg.register_plugin(_ItemsPlugin([EXAMPLES / "examples.yaml"]), name="myitems")
     assert rec.ok and rec.registered["item_sets"] == ["examples"]
@@ -158,7 +176,8 @@ def test_register_items_hook_adds_a_set_with_its_source(isolated_catalog):
     assert resolve_items(spec, np.random.default_rng(0)) == ("peanut_toy",)
 
 
-def test_a_name_defined_twice_names_both_sources(isolated_catalog, tmp_path):
+@pytest.mark.usefixtures("isolated_catalog")
+def test_a_name_defined_twice_names_both_sources(tmp_path):
     clash = _file(tmp_path, [{**BOTTLE, "name": "water_bottle"}])
     reg = Registry().load(defaults=False, entry_points=False)
     reg.register_plugin(_ItemsPlugin([clash]), name="clashing")
@@ -169,9 +188,12 @@ def test_a_name_defined_twice_names_both_sources(isolated_catalog, tmp_path):
     assert msg.startswith("plugin clashing: item set 'examples'")
 
 
-def test_environment_variable_and_did_you_mean(example_items):
+@pytest.mark.usefixtures("example_items")
+def test_environment_variable_and_did_you_mean():
     assert catalog.get_item("soft_ball").source.startswith("$GENTLEGRASP_ITEMS: ")
-    with pytest.raises(ValueError, match="unknown catalog item 'soft_bal'; did you mean 'soft_ball'"):
+    with pytest.raises(
+        ValueError, match="unknown catalog item 'soft_bal'; did you mean 'soft_ball'"
+    ):
         catalog.get_item("soft_bal")
 
 
@@ -234,10 +256,16 @@ def test_items_add_then_use(tmp_path):
     ("args", "expected"),
     [
         (["--units", "m", "--mass", "0.03", "--stiffness", "30"], "set units: cm"),
-        (["--units", "cm", "--mass", "0.03", "--stiffness", "130"], "hardness.default: Input should be less than or equal to 100 (got 130.0)"),
+        (
+            ["--units", "cm", "--mass", "0.03", "--stiffness", "130"],
+            "hardness.default: Input should be less than or equal to 100 (got 130.0)",
+        ),
         (["--units", "cm", "--stiffness", "30"], "--mass / --density: give exactly one"),
         (["--units", "cm", "--mass", "30", "--stiffness", "30"], "density of"),
-        (["--units", "cm", "--mass", "0.03", "--stiffness", "[1, 2]"], "--stiffness: expected a reading 0-100"),
+        (
+            ["--units", "cm", "--mass", "0.03", "--stiffness", "[1, 2]"],
+            "--stiffness: expected a reading 0-100",
+        ),
     ],
 )
 def test_items_add_errors_are_one_line(tmp_path, args, expected):

@@ -25,7 +25,8 @@ def _hull_volume(m) -> float:
     return float(trimesh.Trimesh(m.vertices, m.faces).convex_hull.volume)
 
 
-def test_l_block_size_units_placement_and_volume(example_items):
+@pytest.mark.usefixtures("example_items")
+def test_l_block_size_units_placement_and_volume():
     it = catalog.get_item("foam_l_block").check()
     V = it.mesh().vertices
     # the file is 8 x 9 x 4 cm with units: cm; bottom-face centre at the origin
@@ -37,7 +38,8 @@ def test_l_block_size_units_placement_and_volume(example_items):
     assert it.mass == 0.03 and it.category == "other" and it.split == "unknown"
 
 
-def test_soft_ball_mass_from_density_and_painted_valve(example_items):
+@pytest.mark.usefixtures("example_items")
+def test_soft_ball_mass_from_density_and_painted_valve():
     it = catalog.get_item("soft_ball").check()
     # density 60 kg/m^3 x the enclosed volume (icosphere of a 70 x 70 x 60 mm ellipsoid)
     ellipsoid = 4 / 3 * math.pi * 0.035 * 0.035 * 0.030
@@ -49,7 +51,8 @@ def test_soft_ball_mass_from_density_and_painted_valve(example_items):
     assert len(it.collision_meshes()) == 1  # convex: its hull
 
 
-def test_peanut_groups_bands_up_axis_and_coacd(example_items):
+@pytest.mark.usefixtures("example_items")
+def test_peanut_groups_bands_up_axis_and_coacd():
     it = catalog.get_item("peanut_toy").check()
     ext = it.extents
     # the glTF file is +Y up; as an item the 124 mm long axis is z
@@ -72,7 +75,8 @@ def test_peanut_groups_bands_up_axis_and_coacd(example_items):
         assert (p.vertices >= lo - 2e-3).all() and (p.vertices <= hi + 2e-3).all()
 
 
-def test_auto_decomposition_of_the_l_block_is_not_its_hull(example_items):
+@pytest.mark.usefixtures("example_items")
+def test_auto_decomposition_of_the_l_block_is_not_its_hull():
     it = catalog.get_item("foam_l_block")
     pieces = it.collision_meshes()
     assert len(pieces) >= 2
@@ -94,7 +98,8 @@ def _catalog_with(tmp_path, mesh_name, geometry_extra="", hardness="{default: 30
     )
 
 
-def test_open_mesh_is_rejected_naming_the_file(isolated_catalog, tmp_path):
+@pytest.mark.usefixtures("isolated_catalog")
+def test_open_mesh_is_rejected_naming_the_file(tmp_path):
     import trimesh
 
     box = trimesh.creation.box((0.05, 0.05, 0.05))
@@ -105,13 +110,15 @@ def test_open_mesh_is_rejected_naming_the_file(isolated_catalog, tmp_path):
         it.mesh()
 
 
-def test_wrong_units_suggest_the_right_ones(isolated_catalog, tmp_path):
+@pytest.mark.usefixtures("isolated_catalog")
+def test_wrong_units_suggest_the_right_ones(tmp_path):
     [it] = catalog.load_item_file(_catalog_with(tmp_path, str(EXAMPLES / "l_block.obj")))
     with pytest.raises(ConfigError, match=r"l_block\.obj: size 8 x 9 x 4 m .*set units: cm"):
         it.mesh()
 
 
-def test_unknown_group_is_named(isolated_catalog, tmp_path):
+@pytest.mark.usefixtures("isolated_catalog")
+def test_unknown_group_is_named(tmp_path):
     f = _catalog_with(
         tmp_path,
         str(EXAMPLES / "peanut.glb"),
@@ -123,11 +130,14 @@ def test_unknown_group_is_named(isolated_catalog, tmp_path):
         it.stiffness_at(np.zeros((1, 3)))
 
 
-def test_missing_mesh_file_names_key_and_value(isolated_catalog, tmp_path):
+@pytest.mark.usefixtures("isolated_catalog")
+def test_missing_mesh_file_names_key_and_value(tmp_path):
     f = _catalog_with(tmp_path, "nope.stl")
     with pytest.raises(ConfigError) as e:
         catalog.load_item_file(f)
-    assert str(e.value).startswith(f"{f}: items[0] (thing).geometry.file: file not found: 'nope.stl'")
+    assert str(e.value).startswith(
+        f"{f}: items[0] (thing).geometry.file: file not found: 'nope.stl'"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -145,12 +155,17 @@ def backends(tmp_path_factory):
         be.close()
 
 
-def test_mesh_items_render_the_same_in_both_backends(example_items, backends):
+@pytest.mark.usefixtures("example_items")
+def test_mesh_items_render_the_same_in_both_backends(backends):
     """The same scene (the three mesh items on the table at fixed rest poses) renders within the
     cross-backend bound of tests/test_cross_backend.py: median |depth difference| on item
     pixels <= 2 mm (and the depth-buffer bound), the same labels, the same stiffness."""
     poses = []
-    for name, xy in (("foam_l_block", (-0.07, 0.0)), ("soft_ball", (0.06, 0.05)), ("peanut_toy", (0.05, -0.06))):
+    for name, xy in (
+        ("foam_l_block", (-0.07, 0.0)),
+        ("soft_ball", (0.06, 0.05)),
+        ("peanut_toy", (0.05, -0.06)),
+    ):
         it = catalog.get_item(name)
         R = it.rest_rotations()[0][0]
         poses.append(ItemPose(name, it.rest_pose(R, xy, yaw=0.3, z_surface=0.0)))

@@ -318,7 +318,8 @@ def _fingerprint(it: C.Item) -> dict[str, str]:
     }
 
 
-def test_shipped_names_and_order(isolated_catalog):
+@pytest.mark.usefixtures("isolated_catalog")
+def test_shipped_names_and_order():
     assert C.item_names() == list(REFERENCE)
 
 
@@ -337,8 +338,9 @@ def _tree_hash(root: Path) -> str:
     return m.hexdigest()[:16]
 
 
+@pytest.mark.usefixtures("isolated_catalog")
 @pytest.mark.parametrize(("backend", "split"), list(DATASETS))
-def test_tiny_dataset_byte_identical(isolated_catalog, tmp_path, monkeypatch, backend, split):
+def test_tiny_dataset_byte_identical(tmp_path, monkeypatch, backend, split):
     from gentlegrasp.dataset import GenerateArgs, generate
 
     monkeypatch.setenv("GENTLEGRASP_CACHE", str(tmp_path / "cache"))
