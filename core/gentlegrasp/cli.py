@@ -169,6 +169,13 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
 )
 @click.option("--no-progress", is_flag=True, help="Do not show the progress bar.")
 @click.option(
+    "--items",
+    "item_list",
+    multiple=True,
+    help="Draw the items from these catalog names (comma-separated or repeated) instead of "
+    "--split; any registered item (`gentlegrasp items`).",
+)
+@click.option(
     "--export-aligned",
     type=click.Choice(["depth", "rgb"]),
     default=None,
@@ -186,6 +193,7 @@ def generate_cmd(
     items_per_scene: int,
     no_progress: bool,
     export_aligned: str | None,
+    item_list: tuple[str, ...] = (),
 ) -> None:
     """Generate a paired RGB / depth / stiffness dataset (paper §3.1.1). Resumable: run the same
     command again after an interruption and it finishes the missing samples. Bad arguments, a
@@ -202,6 +210,7 @@ def generate_cmd(
         size=size,
         mode=mode,
         items_per_scene=items_per_scene,
+        items=tuple(n.strip() for raw in item_list for n in raw.split(",") if n.strip()),
     )
     info = generate(args, out_dir, workers=workers, progress=not no_progress)
     click.echo(f"{out_dir}: {info['scenes']} samples ({backend}, {split}, {size}x{size})")

@@ -76,12 +76,18 @@ class GenerateArgs:
     backend_options: tuple[tuple[str, Any], ...] = ()
     #: image height in pixels; None = ``size`` (square images). Width is always ``size``.
     height: int | None = None
+    #: draw each scene's items from these catalog names instead of ``split`` (``--items``)
+    items: tuple[str, ...] = ()
 
     def identity(self) -> dict[str, Any]:
         """What must match for a resumed run to continue the same dataset."""
         d = asdict(self)
         d.pop("scenes")
         d["backend_options"] = dict(self.backend_options)
+        if self.items:
+            d["items"] = list(self.items)
+        else:  # datasets made before --items existed keep their identity
+            d.pop("items")
         return d
 
 
@@ -104,14 +110,26 @@ def scene_spec_for(args: GenerateArgs, seed: int) -> SceneSpec:
     """The scene of one sample. ``mixed`` draws, from the scene's seed alone, a single item on
     the table (30 %) or 1..items_per_scene items dropped into the bin (70 %)."""
     if args.mode != "mixed":
-        return SceneSpec(
-            mode=args.mode, split=args.split, num_items=args.items_per_scene, seed=seed
-        )
-    rng = np.random.default_rng(seed)
-    if rng.random() < 0.3:
-        return SceneSpec(mode="table", split=args.split, num_items=1, seed=seed)
-    n = int(rng.integers(1, args.items_per_scene + 1))
-    return SceneSpec(mode="bin", split=args.split, num_items=n, seed=seed)
+        mode, n = args.mode, args.items_per_scene
+    else:
+        rng = np.random.default_rng(seed)
+        if rng.random() < 0.3:
+            mode, n = "table", 1
+        else:
+            mode, n = "bin", int(rng.integers(1, args.items_per_scene + 1))
+    return SceneSpec(
+        mode=mode, split=args.split, num_items=n, seed=seed, items=_draw_items(args, seed, n)
+    )
+
+
+def _draw_items(args: GenerateArgs, seed: int, n: int) -> tuple[str, ...]:
+    """``n`` names from ``args.items`` (without replacement while the list allows), from the
+    scene's seed alone; () without ``--items`` (the scene draws from its split)."""
+    if not args.items:
+        return ()
+    rng = np.random.default_rng([seed, 1])
+    idx = rng.choice(len(args.items), size=n, replace=n > len(args.items))
+    return tuple(args.items[int(i)] for i in idx)
 
 
 # ---------------------------------------------------------------------------------- workers
@@ -338,6 +356,13 @@ def _check_args(args: GenerateArgs, workers: int) -> None:
         raise UserError(f"--mode: expected one of {', '.join(MODES)}, got {args.mode!r}")
     if args.split not in SPLITS:
         raise UserError(f"--split: expected one of {', '.join(SPLITS)}, got {args.split!r}")
+    if args.items:
+        from .world.catalog import validate_item_names
+
+        try:
+            validate_item_names(args.items)
+        except ValueError as e:
+            raise UserError(f"--items: {e}") from None
 
 
 def _prepare_out(out: Path) -> Path:
