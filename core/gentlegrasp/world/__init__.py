@@ -8,8 +8,12 @@ Modules:
     * :mod:`~gentlegrasp.world.robot`: DH kinematics (``fk``, ``ik``), link and gripper geometry,
       TCP and camera mounts.
     * :mod:`~gentlegrasp.world.camera`: SR305 intrinsics and the seeded depth-noise model.
-    * :mod:`~gentlegrasp.world.catalog`: 15 training + 7 unknown bottles and boxes, their meshes,
-      stiffness fields and the compliance law ``k_of_score``.
+    * :mod:`~gentlegrasp.world.catalog`: 15 training + 7 unknown bottles and boxes (YAML files
+      under ``world/items/``, docs/catalog.md), items from ``$GENTLEGRASP_ITEMS``, the user
+      folder and plugins (``register_items``), their meshes, stiffness fields and the compliance
+      law ``k_of_score``.
+    * :mod:`~gentlegrasp.world.mesh` / :mod:`~gentlegrasp.world.mesh_import`: mesh items (OBJ /
+      STL / GLB) and ``gentlegrasp items add``.
     * :mod:`~gentlegrasp.world.scene`: table, white bin, drop poses, scene files.
     * :mod:`~gentlegrasp.world.groundtruth`: per-pixel ground-truth stiffness images.
     * :mod:`~gentlegrasp.world.urdf` / :mod:`~gentlegrasp.world.mjcf`: model files for the
@@ -43,12 +47,16 @@ from .catalog import (
     BoxShape,
     Item,
     MeshPart,
+    MeshShape,
     TriMesh,
     get_item,
     hardness_to_score,
     item_names,
+    item_sources,
     k_of_score,
+    load_item_file,
     quantize_score,
+    reload_items,
     score_of_k,
     validate_item_names,
     world_cache_dir,
@@ -113,6 +121,10 @@ from .transforms import invert, make_pose, mat_from_quat, quat_from_mat, quat_wx
 from .urdf import ROBOT_LINK_ORDER, environment_urdf, item_urdf, robot_urdf
 
 __all__ = [
+    "reload_items",
+    "load_item_file",
+    "item_sources",
+    "MeshShape",
     "APPROACH_DISTANCE",
     "CLOSE_SPEED",
     "ENV_FRICTION",
