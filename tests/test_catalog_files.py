@@ -274,3 +274,25 @@ def test_items_add_errors_are_one_line(tmp_path, args, expected):
     assert expected in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "xdg" / "gentlegrasp" / "items" / "blk").exists()
+
+
+@pytest.mark.usefixtures("example_items")
+def test_pipeline_config_scene_items_accept_mesh_items_and_name_typos(tmp_path):
+    from gentlegrasp.config import validate_config
+
+    reg = Registry().load()
+    base = {
+        "backend": {"type": "pybullet"},
+        "sensor": {"type": "sr305"},
+        "estimator": {"type": "ground_truth"},
+        "scorer": {"type": "fge"},
+    }
+    cfg = validate_config(
+        {**base, "scene": {"items": ["foam_l_block", "water_bottle"]}}, registry=reg
+    )
+    assert cfg.scene.items == ["foam_l_block", "water_bottle"]
+    with pytest.raises(ConfigError) as e:
+        validate_config({**base, "scene": {"items": ["water_bottle", "foam_l_blok"]}}, source="c.yaml", registry=reg)  # fmt: skip
+    assert str(e.value).startswith(
+        "c.yaml: scene.items[1]: unknown catalog item 'foam_l_blok'; did you mean 'foam_l_block'?"
+    )

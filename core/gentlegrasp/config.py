@@ -141,7 +141,19 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             raise ConfigError(
                 f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
             )
+    _check_scene_items(cfg, source)
     return cfg
+
+
+def _check_scene_items(cfg: PipelineConfig, source: str) -> None:
+    """Every ``scene.items`` name is a catalog item (shipped, files, user folder, plugins)."""
+    from .world.catalog import get_item
+
+    for i, name in enumerate(cfg.scene.items):
+        try:
+            get_item(name)
+        except ValueError as e:
+            raise ConfigError(f"{source}: scene.items[{i}]: {e}") from None
 
 
 _STAGE_FAMILIES = {
