@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from _catalog_helpers import isolated_catalog  # noqa: F401
 
 from gentlegrasp.world import (
     CATALOG,
@@ -20,6 +21,9 @@ from gentlegrasp.world import (
     validate_item_names,
     write_obj,
 )
+
+# the shipped items only: no $GENTLEGRASP_ITEMS, no user folder
+pytestmark = pytest.mark.usefixtures("isolated_catalog")
 
 
 def test_counts_and_categories():

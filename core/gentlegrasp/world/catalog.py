@@ -733,19 +733,12 @@ def _build(entry: ItemEntry, hard: object, base_dir: Path, source: str, where: s
         else:
             appearance = Appearance(_rgb(ap.body), _rgb(ap.label), label)
     mass = entry.mass
-    item = Item(
-        entry.name,
-        entry.category,
-        entry.split,
-        0.0 if mass is None else mass,
-        shape,
-        appearance,
-        entry.title,
-        source=source,
+    if mass is None:  # density (mesh items only, schema-checked): mass of the uniform solid
+        assert isinstance(shape, MeshShape)
+        mass = float(entry.density) * shape.surface().mass_properties()[0]
+    return Item(
+        entry.name, entry.category, entry.split, mass, shape, appearance, entry.title, source=source
     )
-    if mass is None:  # density (mesh items): mass of the uniform solid
-        object.__setattr__(item, "mass", float(entry.density) * item.volume)
-    return item
 
 
 def item_from_entry(data: dict, *, base_dir: str | Path, source: str) -> Item:

@@ -63,6 +63,19 @@ def file_sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
+def _need(module: str) -> Any:
+    """Import one of the [mesh] extra's modules, or a one-line error saying how to get it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ConfigError(
+            f"mesh items need {module.split('.')[0]} (the [mesh] extra): "
+            "pip install 'gentlegrasp[mesh]'"
+        ) from None
+
+
 def _up_rotation(up: str) -> np.ndarray:
     """(3, 3) rotation taking the file's ``up`` axis to +z."""
     R = {
@@ -171,7 +184,7 @@ def _slug(s: str) -> str:
 
 def _read_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
     """(vertices (V, 3), faces (F, 3), face group (F,), group names) in file units, merged."""
-    import trimesh
+    trimesh = _need("trimesh")
 
     if not path.is_file():
         raise ConfigError(f"{path}: mesh file not found")
@@ -257,8 +270,8 @@ def _place(path: Path, V: np.ndarray, units: str, scale: float, up: str) -> np.n
 
 @functools.lru_cache(maxsize=64)
 def _load(shape: MeshShape) -> _Loaded:
-    import trimesh
-    from scipy.spatial import cKDTree
+    trimesh = _need("trimesh")
+    cKDTree = _need("scipy.spatial").cKDTree
 
     path = Path(shape.file)
     V, F, G, names = _read_mesh_file(path)
@@ -353,7 +366,7 @@ def _read_piece(path: Path) -> TriMesh:
 
 
 def _coacd(surface: TriMesh, threshold: float) -> list[TriMesh]:
-    import coacd
+    coacd = _need("coacd")
 
     coacd.set_log_level("error")
     parts = coacd.run_coacd(
