@@ -190,3 +190,22 @@ def test_mesh_items_render_the_same_in_both_backends(backends):
     assert (a.stiffness[items] == b.stiffness[items]).mean() > 0.99
     # several tones are visible: the regions reached the ground truth
     assert len(np.unique(np.round(a.stiffness[items], 3))) >= 3
+
+
+@pytest.mark.usefixtures("isolated_catalog")
+def test_obj_objects_are_vertex_groups(tmp_path):
+    # a closed tetrahedron (outward winding) whose faces are in two OBJ objects
+    (tmp_path / "tetra.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\no base\nf 1 3 2\nf 1 2 4\no side\nf 1 4 3\nf 2 3 4\n"
+    )
+    f = _catalog_with(
+        tmp_path, "tetra.obj", ", units: cm, scale: 5", "{default: 20, regions: [{group: side, hardness: 80}]}"
+    )  # fmt: skip
+    [it] = catalog.load_item_file(f)
+    it.check()
+    assert it.volume == pytest.approx(0.05**3 / 6, rel=1e-9)
+    # face centres (item frame: bounding-box bottom centre at the origin, 5 cm sides)
+    off = np.array([0.025, 0.025, 0.0])
+    base_z0 = np.array([1 / 3, 1 / 3, 0]) * 0.05 - off  # on the z = 0 face (object base)
+    side_x0 = np.array([0, 1 / 3, 1 / 3]) * 0.05 - off  # on the x = 0 face (object side)
+    np.testing.assert_array_equal(it.stiffness_at(np.array([base_z0, side_x0])), [0.2, 0.8])

@@ -142,7 +142,7 @@ class Region(_Strict):
     * ``facing: [x, y, z]`` (+ ``max_angle`` degrees, default 45): surface facing that way
       (e.g. ``[0, 0, 1]`` the top faces, the cap);
     * ``group: NAME``: a named part (vertex group) of the mesh file (a GLB / GLTF mesh or node
-      name, an OBJ object);
+      name, an OBJ ``o`` / ``g`` object);
     * ``all: true``: the whole surface.
     """
 

@@ -192,33 +192,91 @@ def _read_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, tup
         raise ConfigError(
             f"{path}: unsupported mesh format {path.suffix!r}; expected {', '.join(MESH_SUFFIXES)}"
         )
-    try:
-        scene = trimesh.load(str(path), force="scene")
-        meshes = [g for g in scene.dump(concatenate=False) if isinstance(g, trimesh.Trimesh)]
-    except Exception as exc:  # noqa: BLE001 - any parser error is the file's problem
-        raise ConfigError(f"{path}: cannot read the mesh ({type(exc).__name__}: {exc})") from None
-    meshes = [m for m in meshes if len(m.faces)]
-    if not meshes:
-        raise ConfigError(f"{path}: the file has no triangles")
-    names: list[str] = []
-    V, F, G = [], [], []
-    off = 0
-    for k, m in enumerate(meshes):
-        n = str(m.metadata.get("name") or f"part{k}")
-        if n in names:
-            n = f"{n}_{k}"
-        names.append(n)
-        V.append(np.asarray(m.vertices, dtype=np.float64))
-        F.append(np.asarray(m.faces, dtype=np.int64) + off)
-        G.append(np.full(len(m.faces), k, dtype=np.int64))
-        off += len(m.vertices)
-    V, F, G = np.concatenate(V), np.concatenate(F), np.concatenate(G)
+    if path.suffix.lower() == ".obj":
+        # our own reader: trimesh merges OBJ objects, and the objects are the groups
+        V, F, G, names = _read_obj(path)
+    else:
+        try:
+            scene = trimesh.load(str(path), force="scene")
+            meshes = [g for g in scene.dump(concatenate=False) if isinstance(g, trimesh.Trimesh)]
+        except Exception as exc:  # noqa: BLE001 - any parser error is the file's problem
+            raise ConfigError(
+                f"{path}: cannot read the mesh ({type(exc).__name__}: {exc})"
+            ) from None
+        meshes = [m for m in meshes if len(m.faces)]
+        if not meshes:
+            raise ConfigError(f"{path}: the file has no triangles")
+        name_list: list[str] = []
+        Vs, Fs, Gs = [], [], []
+        off = 0
+        for k, m in enumerate(meshes):
+            n = str(m.metadata.get("name") or f"part{k}")
+            if n in name_list:
+                n = f"{n}_{k}"
+            name_list.append(n)
+            Vs.append(np.asarray(m.vertices, dtype=np.float64))
+            Fs.append(np.asarray(m.faces, dtype=np.int64) + off)
+            Gs.append(np.full(len(m.faces), k, dtype=np.int64))
+            off += len(m.vertices)
+        V, F, G = np.concatenate(Vs), np.concatenate(Fs), np.concatenate(Gs)
+        names = tuple(name_list)
     # merge coincident vertices (groups share their boundary) -- exact up to 1e-9 file units
     key = np.round(V, 9)
     uniq, inv = np.unique(key, axis=0, return_inverse=True)
     F = inv.reshape(-1)[F]
     keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])
     return uniq, F[keep], G[keep], tuple(names)
+
+
+def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Vertices, triangles (polygons fanned), face group and group names of a Wavefront OBJ;
+    ``o`` and ``g`` lines start groups (faces before any are group ``mesh``)."""
+    verts: list[list[float]] = []
+    faces: list[list[int]] = []
+    groups: list[int] = []
+    names: list[str] = []
+    current = -1
+    try:
+        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the mesh ({exc})") from None
+    for lineno, line in enumerate(lines, 1):
+        tok = line.split()
+        if not tok or tok[0].startswith("#"):
+            continue
+        try:
+            if tok[0] == "v":
+                verts.append([float(t) for t in tok[1:4]])
+            elif tok[0] in ("o", "g"):
+                name = " ".join(tok[1:]) or f"part{len(names)}"
+                if name not in names:
+                    names.append(name)
+                current = names.index(name)
+            elif tok[0] == "f":
+                idx = [int(t.split("/")[0]) for t in tok[1:]]
+                idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
+                if len(idx) < 3 or min(idx) < 0 or max(idx) >= len(verts):
+                    raise ValueError("face index out of range")
+                if current < 0:
+                    names.append("mesh")
+                    current = len(names) - 1
+                for k in range(1, len(idx) - 1):
+                    faces.append([idx[0], idx[k], idx[k + 1]])
+                    groups.append(current)
+        except (ValueError, IndexError) as exc:
+            raise ConfigError(
+                f"{path}: line {lineno}: cannot read {line.strip()!r} ({exc})"
+            ) from None
+    if not faces:
+        raise ConfigError(f"{path}: the file has no triangles")
+    used = sorted(set(groups))
+    remap = {g: k for k, g in enumerate(used)}
+    return (
+        np.asarray(verts, dtype=np.float64),
+        np.asarray(faces, dtype=np.int64),
+        np.asarray([remap[g] for g in groups], dtype=np.int64),
+        tuple(names[g] for g in used),
+    )
 
 
 def _check_closed(path: Path, V: np.ndarray, F: np.ndarray) -> np.ndarray:
