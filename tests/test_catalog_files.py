@@ -296,3 +296,34 @@ def test_pipeline_config_scene_items_accept_mesh_items_and_name_typos(tmp_path):
     assert str(e.value).startswith(
         "c.yaml: scene.items[1]: unknown catalog item 'foam_l_blok'; did you mean 'foam_l_block'?"
     )
+
+
+@pytest.mark.usefixtures("isolated_catalog")
+def test_add_mesh_item_copies_mesh_and_painted_map_and_loads_back(tmp_path):
+    from gentlegrasp.world.mesh_import import add_mesh_item
+
+    pytest.importorskip("coacd")
+    dest = add_mesh_item(
+        EXAMPLES / "soft_ball.stl",
+        name="ball2",
+        hardness={"default": 12, "vertex_map": "soft_ball_paint.txt"},
+        out_dir=tmp_path / "cat",
+        units="mm",
+        density=60,
+    )
+    assert sorted(p.name for p in dest.iterdir()) == [
+        "collision_0.obj",
+        "item.yaml",
+        "soft_ball.stl",
+        "soft_ball_paint.txt",
+    ]
+    [it] = catalog.load_item_file(dest / "item.yaml")
+    ref = catalog.item_from_entry(
+        yaml.safe_load((EXAMPLES / "examples.yaml").read_text())["items"][0],
+        base_dir=EXAMPLES,
+        source="ref",
+    )
+    assert it.mass == pytest.approx(ref.mass, rel=1e-12)
+    pts = it.mesh().vertices
+    assert (it.stiffness_at(pts) == ref.stiffness_at(pts)).all()
+    assert set(it.stiffness_at(pts)) == {0.1, 0.8}

@@ -37,7 +37,8 @@ def add_mesh_item(
 
     Every check of :mod:`gentlegrasp.world.mesh` runs first (readable, watertight, size and units,
     graspable, hardness annotation valid); on any error nothing is written. ``force`` replaces an
-    existing folder.
+    existing folder. A ``vertex_map`` in ``hardness`` is relative to the mesh file's folder and is
+    copied along. A ``.gltf`` with external buffers is not supported (use ``.glb``).
 
     Raises:
         ConfigError: naming the file, option and value.
@@ -51,6 +52,14 @@ def add_mesh_item(
     dest = out_root / name
     if dest.exists() and not force:
         raise ConfigError(f"{dest}: already exists (use --force to replace it)")
+    if src.suffix.lower() == ".gltf":
+        raise ConfigError(f"{src}: .gltf files refer to other files; export a .glb instead")
+    hardness = dict(hardness)
+    paint: Path | None = None
+    if isinstance(hardness.get("vertex_map"), str):
+        paint = Path(hardness["vertex_map"])
+        paint = paint if paint.is_absolute() else src.parent / paint
+        hardness["vertex_map"] = paint.name
     entry: dict[str, Any] = {
         "name": name,
         "title": title or name.replace("_", " "),
@@ -66,6 +75,8 @@ def add_mesh_item(
         entry["density"] = density
     # validate and load from the source location (all checks; nothing written yet)
     entry_src = dict(entry, geometry=dict(entry["geometry"], file=str(src.resolve())))
+    if paint is not None:
+        entry_src["hardness"] = dict(hardness, vertex_map=str(paint.resolve()))
     if decomposition != "auto":
         entry_src["geometry"]["decomposition"] = decomposition
     item = item_from_entry(entry_src, base_dir=src.parent, source=f"{src}")
@@ -75,6 +86,8 @@ def add_mesh_item(
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_root))
     try:
         shutil.copyfile(src, tmp / src.name)
+        if paint is not None:
+            shutil.copyfile(paint, tmp / paint.name)
         names = []
         for k, p in enumerate(pieces):
             write_obj(tmp / f"collision_{k}.obj", p, name=f"{name}_collision_{k}")
