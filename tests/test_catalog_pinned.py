@@ -349,3 +349,24 @@ def test_tiny_dataset_byte_identical(tmp_path, monkeypatch, backend, split):
     )
     generate(args, tmp_path / "ds", workers=1, progress=False)
     assert _tree_hash(tmp_path / "ds") == DATASETS[(backend, split)]
+
+
+if __name__ == "__main__":
+    # Print fresh hashes (e.g. the dataset ones after an intended backend change):
+    #   PYTHONPATH=core:plugins/... python tests/test_catalog_pinned.py
+    import json
+    import os
+    import tempfile
+
+    from gentlegrasp.dataset import GenerateArgs, generate
+
+    print(json.dumps({n: _fingerprint(C.get_item(n)) for n in C.item_names()}, indent=1))
+    for backend, split in DATASETS:
+        with tempfile.TemporaryDirectory() as d:
+            os.environ["GENTLEGRASP_CACHE"] = os.path.join(d, "cache")
+            args = GenerateArgs(
+                backend=backend, split=split, scenes=2, seed=0, size=64, mode="mixed",
+                items_per_scene=3,
+            )  # fmt: skip
+            generate(args, Path(d) / "ds", workers=1, progress=False)
+            print(backend, split, _tree_hash(Path(d) / "ds"))
