@@ -1,9 +1,15 @@
-"""The object catalog: procedurally defined bottles and boxes with inhomogeneous stiffness.
+"""The object catalog: bottles, boxes and mesh items with inhomogeneous stiffness.
 
-Every item is defined by a few dimensions (metres), a mass (kg), an appearance and a hardness
-field. From these come its triangle mesh (:meth:`Item.mesh`, OBJ files via
-:meth:`Item.write_meshes`), its mass properties and its stiffness field
-:meth:`Item.stiffness_at`, evaluated analytically in item-local coordinates.
+Items are data: catalog files (YAML, format ``gentlegrasp.items/1``, schema in
+:mod:`gentlegrasp.world._catalog_schema`, guide in docs/catalog.md). The 22 shipped items are
+``world/items/train.yaml`` and ``unknown.yaml``; more come from ``$GENTLEGRASP_ITEMS``, the user
+folder (:func:`user_items_dir`) and plugins (``register_items``, family ``item_sets``), loaded on
+the first lookup that needs them (:func:`reload_items`).
+
+A procedural item is defined by a few dimensions (metres), a mass (kg), an appearance and a
+hardness field; a mesh item by a mesh file and hardness regions (:mod:`gentlegrasp.world.mesh`).
+From these come its triangle mesh (:meth:`Item.mesh`, OBJ files via :meth:`Item.write_meshes`),
+its mass properties and its stiffness field :meth:`Item.stiffness_at` in item-local coordinates.
 
 Item frame: origin at the centre of the bottom face, z up along the bottle axis / box height.
 
