@@ -11,15 +11,20 @@ from __future__ import annotations
 
 import difflib
 import json
-import reprlib
-import typing
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .errors import ConfigError
+from .validation import (
+    StrictModel,
+    clip,
+    format_validation_error,
+    short_repr,
+    validate_model,
+)
 
 __all__ = [
     "MAX_DEPTH",
@@ -50,141 +55,6 @@ MAX_FILE_BYTES = 1 << 20
 MAX_DEPTH = 32
 #: Most YAML nodes after alias expansion ("billion laughs" protection).
 MAX_NODES = 100_000
-
-_repr = reprlib.Repr()
-_repr.maxstring = 60
-_repr.maxother = 60
-_repr.maxlist = _repr.maxtuple = _repr.maxset = _repr.maxdict = 6
-_repr.maxlevel = 3
-
-
-def short_repr(value: Any, limit: int = 80) -> str:
-    """``repr(value)`` bounded in cost and length (for echoing user input in one-line errors)."""
-    r = _repr.repr(value)
-    return r if len(r) <= limit else r[: limit - 3] + "..."
-
-
-def clip(text: str, limit: int = 160) -> str:
-    """``text`` cut to ``limit`` characters (``...`` marks the cut)."""
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-class StrictModel(BaseModel):
-    """Base for option models: unknown keys are errors, values are not silently coerced."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-def _loc_str(prefix: str, loc: tuple[Any, ...]) -> str:
-    parts = [prefix] if prefix else []
-    for p in loc:
-        if isinstance(p, int):
-            parts[-1:] = [f"{parts[-1]}[{p}]"] if parts else [f"[{p}]"]
-        else:
-            parts.append(str(p))
-    return ".".join(parts)
-
-
-def _model_in(tp: Any) -> type[BaseModel] | None:
-    """The first pydantic model inside an annotation (``X``, ``X | None``, ``list[X]``...)."""
-    if isinstance(tp, type) and issubclass(tp, BaseModel):
-        return tp
-    for arg in typing.get_args(tp):
-        m = _model_in(arg)
-        if m is not None:
-            return m
-    return None
-
-
-def _model_at(model: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
-    """The (nested) model that holds the keys at ``loc`` (``()`` is ``model`` itself)."""
-    cur: type[BaseModel] | None = model
-    for part in loc:
-        if cur is None:
-            return None
-        if isinstance(part, int):
-            continue
-        f = cur.model_fields.get(str(part))
-        if f is None:
-            return None
-        cur = _model_in(f.annotation)
-    return cur
-
-
-def _allowed_keys(m: type[BaseModel] | None) -> str:
-    return ", ".join(m.model_fields) if m is not None else "?"
-
-
-def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix: str) -> str:
-    loc = tuple(err.get("loc", ()))
-    path = _loc_str(keyprefix.rstrip(": ").strip(), loc)
-    head = f"{file}: {path}" if file and path else (file or path or "<config>")
-    etype = err["type"]
-    if etype == "extra_forbidden":
-        key = str(loc[-1]) if loc else "?"
-        owner = _model_at(model, loc[:-1])
-        fields = list(owner.model_fields) if owner is not None else []
-        close = difflib.get_close_matches(key[:100], fields, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else "."
-        return f"{head}: unknown option{hint} Allowed: {', '.join(fields) or '(none)'}."
-    if etype == "missing":
-        return f"{head}: required option is missing"
-    if etype == "invalid_key":
-        parent = _loc_str(keyprefix.rstrip(": ").strip(), loc[:-1])
-        where_ = f"{file}: {parent}" if file and parent else (file or parent or "<config>")
-        owner = _model_at(model, loc[:-1])
-        return (
-            f"{where_}: key {short_repr(err.get('input'))} is not a name; keys must be strings "
-            f"(allowed here: {_allowed_keys(owner) if owner is not None else 'option names'})"
-        )
-    if etype in ("model_type", "model_attributes_type", "dict_type"):
-        owner = _model_at(model, loc)
-        return (
-            f"{head}: expected a mapping of options (allowed: {_allowed_keys(owner)}), "
-            f"got {type(err.get('input')).__name__} {short_repr(err.get('input'))}"
-        )
-    msg = str(err.get("msg", "invalid value"))
-    if msg.startswith("Value error, "):
-        msg = msg[len("Value error, ") :]
-    got = err.get("input")
-    if isinstance(got, dict | list | tuple) and etype == "value_error":
-        return f"{head}: {msg}"
-    return f"{head}: {msg} (got {short_repr(got)})"
-
-
-def format_validation_error(exc: ValidationError, model: type[BaseModel], *, where: str) -> str:
-    """Turn a pydantic error into one line ``where.key: message (got VALUE)``.
-
-    ``where`` is ``"FILE: KEYPREFIX"`` (either part may be empty). Unknown keys list the keys
-    allowed at that level of nesting, with a did-you-mean. When several values are wrong, the
-    first is described and the others' key paths are listed.
-    """
-    file, sep, keyprefix = where.partition(": ")
-    if not sep:
-        file, keyprefix = "", where
-    errs = exc.errors()
-    first = _one_error(errs[0], model, file, keyprefix)
-    if len(errs) > 1:
-        others = [_loc_str(keyprefix.strip(), tuple(e.get("loc", ()))) or "?" for e in errs[1:]]
-        uniq = list(dict.fromkeys(others))
-        more = ", ".join(uniq[:5]) + (", ..." if len(uniq) > 5 else "")
-        first += f" (and {len(errs) - 1} more: {more})"
-    return first
-
-
-def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> BaseModel:
-    """Validate ``data`` against ``model``; raise :class:`ConfigError` with a readable message."""
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(
-            f"{where.rstrip(': ') or '<config>'}: expected a mapping of options "
-            f"(allowed: {_allowed_keys(model)}), got {type(data).__name__} {short_repr(data)}"
-        )
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, model, where=where)) from None
 
 
 # ---------------------------------------------------------------------------- bounded file input
@@ -439,15 +309,16 @@ class SceneConfig(StrictModel):
     @field_validator("items")
     @classmethod
     def _known_items(cls, items: list[str]) -> list[str]:
-        from .world.catalog import CATALOG
+        from .world.catalog import item_names
 
+        known = item_names()  # shipped, item files, the user folder and plugins' item sets
         for i, name in enumerate(items):
-            if name not in CATALOG:
-                close = difflib.get_close_matches(name[:100], list(CATALOG), n=1)
+            if name not in known:
+                close = difflib.get_close_matches(name[:100], known, n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ""
                 raise ValueError(
                     f"unknown catalog item {short_repr(name)} (entry {i}){hint} "
-                    f"Known items: {', '.join(CATALOG)}."
+                    f"Known items: {', '.join(known)}. (`gentlegrasp items` lists them.)"
                 )
         return items
 

@@ -41,6 +41,7 @@ from pydantic import BaseModel
 
 from . import hookspecs
 from .errors import ConfigError, PluginError
+from .validation import validate_model
 
 __all__ = [
     "DEFAULT_PLUGINS",
@@ -70,6 +71,7 @@ FAMILIES: dict[str, str] = {
     "stiffness_estimators": "register_stiffness_estimators",
     "grasp_scorers": "register_grasp_scorers",
     "backends": "register_backends",
+    "item_sets": "register_items",
 }
 
 #: The core's own plugins, registered exactly like third-party ones.
@@ -97,8 +99,6 @@ class Registration:
 
         ``where`` prefixes error messages (e.g. ``"config.yaml: scorer"``).
         """
-        from .config import validate_model
-
         options = dict(options or {})
         if self.config is None:
             if options:
@@ -492,7 +492,7 @@ class Registry:
 def unknown_name_message(
     where: str, family: str, name: object, known: Iterable[str], failed: Iterable[PluginRecord] = ()
 ) -> str:
-    from .config import clip, short_repr
+    from .validation import clip, short_repr
 
     known = sorted(known)
     kind = family[:-1].replace("_", " ")
