@@ -82,10 +82,13 @@ def d(tmp_path_factory) -> Path:
     height[20:28, 15:50] = 40
     cv2.imwrite(str(p / "height.png"), height)
     cv2.imwrite(str(p / "zeros.png"), np.zeros((H, W), np.uint16))
-    cv2.imwrite(str(p / "rgb.png"), np.zeros((H, W, 3), np.uint8))
+    rgb = np.zeros((H, W, 3), np.uint8)
+    rgb[..., 1] = 90  # a colour picture (a grey one saved as RGB has 3 equal channels)
+    cv2.imwrite(str(p / "rgb.png"), rgb)
     cv2.imwrite(str(p / "rgba.png"), np.full((H, W, 4), 500, np.uint16))
     cv2.imwrite(str(p / "small.png"), np.zeros((10, 10), np.uint8))
     cv2.imwrite(str(p / "float.tiff"), np.full((H, W), 3.5, np.float32))
+    (p / "broken.tiff").write_bytes(b"II*\x00" + b"\x00" * 60)  # TIFF magic, no image
     cv2.imwrite(str(p / "depth.jpg"), np.full((H, W), 128, np.uint8))
     (p / "grey_alpha.png").write_bytes(png_bytes(W, H, 8, 4, raw_rows(W, H, 2, 200)))
     (p / "palette.png").write_bytes(png_bytes(W, H, 8, 3, raw_rows(W, H, 1), palette=True))
@@ -221,7 +224,7 @@ DETECT_CASES = [
     ("depth_empty", ["--depth", "{d}/empty.png", "--px-per-m", 300], ["--depth", "an empty file"]),
     ("depth_noise", ["--depth", "{d}/noise.png", "--px-per-m", 300], ["--depth", "not an image"]),
     ("depth_jpeg", ["--depth", "{d}/depth.jpg", "--px-per-m", 300], ["--depth", "JPEG"]),
-    ("depth_tiff", ["--depth", "{d}/float.tiff", "--px-per-m", 300], ["--depth", "TIFF"]),
+    ("depth_tiff", ["--depth", "{d}/broken.tiff", "--px-per-m", 300], ["--depth", "broken TIFF"]),
     ("depth_truncated", ["--depth", "{d}/truncated.png", "--px-per-m", 300], ["--depth", "broken"]),
     ("depth_zero_size", ["--depth", "{d}/zero_size.png", "--px-per-m", 300], ["--depth", "0x10"]),
     (

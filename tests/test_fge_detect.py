@@ -125,7 +125,7 @@ def test_detect_empty_scene(files):
     "make, args, message",
     [
         (None, ["--depth", "nope.png", "--px-per-m", 300], "file not found"),
-        ("rgb", ["--depth", "rgb.png", "--px-per-m", 300], "single-channel"),
+        ("rgb", ["--depth", "rgb.png", "--px-per-m", 300], "different channels"),
         ("zeros", ["--depth", "zeros.png", "--px-per-m", 300], "no valid pixel"),
         (None, ["--depth", "height.png", "--px-per-m", 300], "needs --height-scale"),
         (None, ["--depth", "depth.png"], "--intrinsics FILE"),
@@ -164,7 +164,9 @@ def test_detect_empty_scene(files):
 )
 def test_detect_bad_input(files, make, args, message):
     if make == "rgb":
-        cv2.imwrite(str(files / "rgb.png"), np.zeros((H, W, 3), np.uint8))
+        colour = np.zeros((H, W, 3), np.uint8)
+        colour[..., 2] = 200  # a colour picture; a grey one saved as RGB is accepted
+        cv2.imwrite(str(files / "rgb.png"), colour)
     elif make == "zeros":
         cv2.imwrite(str(files / "zeros.png"), np.zeros((H, W), np.uint16))
     elif make == "badK":

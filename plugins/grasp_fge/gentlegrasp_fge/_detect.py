@@ -1,9 +1,12 @@
 """``gentlegrasp detect``: grasps from a depth image file, no simulator needed.
 
 Every input is checked before the heavy work and a bad one raises :class:`UserError` naming the
-option, file and what is allowed: image sizes come from the PNG header before decoding (at most
+option, file and what is allowed (the files are read by :mod:`gentlegrasp.depthio`, shared
+with the ``files`` sensor): image sizes come from the file header before decoding (at most
 :data:`MAX_PIXELS` pixels), the ``--intrinsics`` JSON is schema-checked (integer sizes, finite
 positive focal lengths), float options must be finite, and ``--out`` must be a writable folder.
+``--estimator NAME`` builds a registered stiffness estimator through the core registry (this
+plugin imports no other plugin) and runs it on the image, with its own preprocessing.
 Nothing is written unless the run succeeds (``grasps.png`` first, ``candidates.json`` last).
 """
 
@@ -12,42 +15,24 @@ from __future__ import annotations
 import json
 import math
 import os
-import struct
 from pathlib import Path
 from typing import Any
 
 import click
 
+from gentlegrasp.depthio import (  # re-exported for callers of this module
+    MAX_INTRINSICS_BYTES,
+    MAX_PIXELS,
+    MAX_PX_PER_M,
+    read_depth,
+    read_grey_png,
+    read_intrinsics,
+    read_png_header,
+    read_rgb,
+)
 from gentlegrasp.errors import UserError
 
 __all__ = ["MAX_PIXELS", "MAX_INTRINSICS_BYTES", "detect_command", "read_png_header", "run_detect"]
-
-#: Largest image ``detect`` accepts, in pixels (8 MP, e.g. 3840 x 2160 or 4096 x 2048). A
-#: 3840 x 2160 depth PNG takes about 2 s and 0.45 GB; cost grows with the pixel count.
-MAX_PIXELS = 8 * 1024 * 1024
-#: Largest image scale (pixels per metre, ``--px-per-m`` or ``fx``, ``fy``) accepted.
-MAX_PX_PER_M = 1e9
-#: An intrinsics JSON is six numbers; anything much larger is not one.
-MAX_INTRINSICS_BYTES = 64 * 1024
-
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-_PNG_COLOUR = {
-    0: (1, "grey"),
-    2: (3, "RGB"),
-    3: (3, "palette (indexed colour)"),
-    4: (2, "grey + alpha"),
-    6: (4, "RGBA"),
-}
-_MAGIC = (
-    (b"II*\x00", "TIFF"),
-    (b"MM\x00*", "TIFF"),
-    (b"\xff\xd8\xff", "JPEG"),
-    (b"BM", "BMP"),
-    (b"GIF8", "GIF"),
-    (b"RIFF", "WebP"),
-    (b"\x93NUMPY", "NumPy .npy"),
-    (b"PK\x03\x04", "zip / .npz"),
-)
 
 
 class PositiveFinite(click.ParamType):
@@ -74,196 +59,6 @@ class PositiveFinite(click.ParamType):
         return x
 
 
-def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
-    """``(width, height, bit_depth, channels, colour_name)`` from a PNG's IHDR chunk, without
-    decoding the pixels. Raises UserError naming ``--what`` for a missing file, a folder, or a
-    file that is not a PNG (naming its real format when it is a common one)."""
-    if not path.exists():
-        raise UserError(f"--{what} {path}: file not found")
-    if not path.is_file():
-        raise UserError(f"--{what} {path}: is a folder, expected a PNG file")
-    try:
-        with open(path, "rb") as f:
-            head = f.read(33)
-    except OSError as e:
-        raise UserError(f"--{what} {path}: cannot read ({e.strerror})") from None
-    if not head.startswith(_PNG_SIGNATURE):
-        kind = next((name for magic, name in _MAGIC if head.startswith(magic)), None)
-        got = (
-            f"a {kind} file"
-            if kind
-            else ("an empty file" if not head else "a file that is not an image")
-        )
-        raise UserError(f"--{what} {path}: expected a PNG file, got {got}")
-    if len(head) < 33 or head[12:16] != b"IHDR":
-        raise UserError(f"--{what} {path}: broken PNG (no IHDR header)")
-    width, height, bit_depth, colour = struct.unpack(">IIBB", head[16:26])
-    if width == 0 or height == 0 or colour not in _PNG_COLOUR:
-        raise UserError(
-            f"--{what} {path}: broken PNG header ({width}x{height}, colour type {colour})"
-        )
-    channels, name = _PNG_COLOUR[colour]
-    return width, height, bit_depth, channels, name
-
-
-def _read_png(path: Path, what: str, *, expect: tuple[int, int] | None = None):
-    """Decode a single-channel 8- or 16-bit PNG after checking its header: size at most
-    :data:`MAX_PIXELS` (and ``expect == (H, W)`` when given), one channel, 8 or 16 bits."""
-    import cv2
-    import numpy as np
-
-    W, H, bits, channels, colour = read_png_header(path, what)
-    if W * H > MAX_PIXELS:
-        raise UserError(
-            f"--{what} {path}: {W}x{H} is {W * H} pixels, above the limit of {MAX_PIXELS} "
-            "(8 MP, e.g. 3840x2160); downscale the image (and the intrinsics or --px-per-m with it)"
-        )
-    if expect is not None and expect != (H, W):
-        raise UserError(
-            f"--{what} {path}: {W}x{H} differs from the depth image {expect[1]}x{expect[0]}; "
-            "expected the same size"
-        )
-    if channels != 1:
-        raise UserError(
-            f"--{what} {path}: expected a single-channel (grey) PNG, got {colour} "
-            f"({channels} channels)"
-        )
-    if bits not in (8, 16):
-        raise UserError(f"--{what} {path}: expected an 8- or 16-bit grey PNG, got {bits}-bit")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None or img.shape[:2] != (H, W):
-        raise UserError(f"--{what} {path}: broken PNG (the pixel data cannot be decoded)")
-    if img.ndim != 2:  # e.g. a grey PNG with a transparency chunk
-        raise UserError(
-            f"--{what} {path}: expected a single-channel (grey) PNG, got {img.shape[2]} channels"
-        )
-    expected = np.uint16 if bits == 16 else np.uint8
-    if img.dtype != expected:
-        raise UserError(f"--{what} {path}: expected an 8- or 16-bit grey PNG, got {img.dtype}")
-    return img
-
-
-def _load_depth(
-    path: Path, *, depth_scale: float, height_scale: float | None, camera_height: float
-):
-    """(H, W) float32 depth in metres (NaN = missing) and a description of how it was read."""
-    import numpy as np
-
-    img = _read_png(path, "depth")
-    if img.dtype == np.uint16:
-        if height_scale is not None:
-            raise UserError(
-                f"--depth {path}: a 16-bit PNG is a depth image in --depth-scale units; drop --height-scale"
-            )
-        with np.errstate(over="ignore", invalid="ignore"):
-            depth = (img.astype(np.float64) * depth_scale).astype(np.float32)
-        if not np.isfinite(depth).all() or (depth[img > 0] <= 0).any():
-            raise UserError(
-                f"--depth-scale {depth_scale}: depth {int(img.max())} x {depth_scale} m is out of "
-                "float32 range; expected metres per unit, e.g. 0.001"
-            )
-        depth[img == 0] = np.nan
-        kind = f"16-bit depth x {depth_scale} m, 0 = missing"
-    else:
-        if height_scale is None:
-            raise UserError(
-                f"--depth {path}: an 8-bit PNG is read as a height map and needs --height-scale "
-                "(metres per grey level); for depth use a 16-bit PNG in millimetres"
-            )
-        with np.errstate(over="ignore", invalid="ignore"):
-            depth = (camera_height - img.astype(np.float64) * height_scale).astype(np.float32)
-        if not np.isfinite(depth).all():
-            raise UserError(
-                f"--height-scale {height_scale} / --camera-height {camera_height}: heights overflow"
-            )
-        if (depth <= 0).any():
-            raise UserError(
-                f"--depth {path}: heights up to {img.max() * height_scale:.4g} m reach the camera at "
-                f"--camera-height {camera_height} m; raise --camera-height"
-            )
-        kind = f"8-bit height map x {height_scale} m, camera {camera_height} m above level 0"
-    if not np.isfinite(depth).any():
-        raise UserError(f"--depth {path}: no valid pixel (every pixel is 0 = missing)")
-    return depth, kind
-
-
-_INTRINSICS_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
-
-
-def _check_intrinsics(
-    data: dict[str, Any], where: str
-) -> tuple[int, int, float, float, float, float]:
-    """Schema of the ``--intrinsics`` JSON: ``width`` / ``height`` whole numbers of pixels
-    (1 ... 1e6), ``fx`` / ``fy`` positive finite pixels, ``cx`` / ``cy`` finite pixels; no other
-    keys. Raises UserError naming the first bad key, its value and what is allowed."""
-    unknown = [k for k in data if k not in _INTRINSICS_KEYS]
-    if unknown:
-        raise UserError(
-            f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(_INTRINSICS_KEYS)}"
-        )
-    missing = [k for k in _INTRINSICS_KEYS if k not in data]
-    if missing:
-        raise UserError(
-            f"{where}: missing key {missing[0]!r} (needs {', '.join(_INTRINSICS_KEYS)})"
-        )
-    vals: list[Any] = []
-    for k in _INTRINSICS_KEYS:
-        v = data[k]
-        number = isinstance(v, (int, float)) and not isinstance(v, bool)
-        if k in ("width", "height"):
-            if not (number and isinstance(v, int) and 1 <= v <= 1_000_000):
-                raise UserError(
-                    f"{where}: {k} {v!r} is not allowed; expected a whole number of pixels, 1 to 1000000"
-                )
-        elif k in ("fx", "fy"):
-            if not (number and math.isfinite(v) and 0 < v <= MAX_PX_PER_M):
-                raise UserError(
-                    f"{where}: {k} {v!r} is not allowed; expected a focal length in pixels, "
-                    f"above 0 and at most {MAX_PX_PER_M:g}"
-                )
-        elif not (number and math.isfinite(v)):
-            raise UserError(
-                f"{where}: {k} {v!r} is not allowed; expected a finite number of pixels"
-            )
-        vals.append(v)
-    w, h, fx, fy, cx, cy = vals
-    return int(w), int(h), float(fx), float(fy), float(cx), float(cy)
-
-
-def _read_intrinsics(path: Path):
-    """Parse and schema-check an intrinsics JSON file; returns :class:`CameraIntrinsics`."""
-    from gentlegrasp.types import CameraIntrinsics
-
-    if not path.exists():
-        raise UserError(f"--intrinsics {path}: file not found")
-    if not path.is_file():
-        raise UserError(f"--intrinsics {path}: is a folder, expected a JSON file")
-    try:
-        size = path.stat().st_size
-        if size > MAX_INTRINSICS_BYTES:
-            raise UserError(
-                f"--intrinsics {path}: {size} bytes is too large for an intrinsics JSON "
-                f"(at most {MAX_INTRINSICS_BYTES} bytes)"
-            )
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise UserError(f"--intrinsics {path}: cannot read ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise UserError(f"--intrinsics {path}: not a text file (expected JSON)") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise UserError(f"--intrinsics {path}: not valid JSON ({e})") from None
-    except RecursionError:
-        raise UserError(f"--intrinsics {path}: JSON nested too deeply") from None
-    if not isinstance(data, dict):
-        raise UserError(
-            f"--intrinsics {path}: expected a JSON object {{width, height, fx, fy, cx, cy}}, "
-            f"got a {type(data).__name__}"
-        )
-    return CameraIntrinsics(*_check_intrinsics(data, f"--intrinsics {path}"))
-
-
 def _intrinsics(path: Path | None, px_per_m: float | None, shape, depth):
     import numpy as np
 
@@ -277,7 +72,7 @@ def _intrinsics(path: Path | None, px_per_m: float | None, shape, depth):
             "the image scale is unknown: give --intrinsics FILE (JSON {width,height,fx,fy,cx,cy}) or --px-per-m N"
         )
     if path is not None:
-        K = _read_intrinsics(Path(path))
+        K = read_intrinsics(Path(path))
         if (K.height, K.width) != (H, W):
             raise UserError(
                 f"--intrinsics {path}: intrinsics are for {K.width}x{K.height} but the depth image is {W}x{H}"
@@ -327,12 +122,41 @@ def _load_config(path: Path | None, scorer: str) -> tuple[dict[str, Any], dict[s
     return data, gripper
 
 
+def _build_estimator(name: str, checkpoint: Path | None) -> Any:
+    """Build a registered stiffness estimator by name through the core registry (so this
+    plugin never imports another plugin). ``checkpoint`` becomes its ``checkpoint`` option."""
+    from gentlegrasp.plugins import get_registry
+
+    entry = get_registry().get("stiffness_estimators", name, where="--estimator")
+    options: dict[str, Any] = {}
+    if checkpoint is not None:
+        fields = entry.config.model_fields if entry.config is not None else {}
+        if "checkpoint" not in fields:
+            raise UserError(
+                f"--checkpoint {checkpoint}: estimator {name!r} takes no checkpoint "
+                "(give --checkpoint with an estimator that loads one, e.g. pix2stiffness)"
+            )
+        if not Path(checkpoint).exists():
+            raise UserError(f"--checkpoint {checkpoint}: file not found")
+        options["checkpoint"] = str(checkpoint)
+    try:
+        return entry.build(options, where=f"--estimator {name}")
+    except UserError:
+        raise
+    except (ValueError, OSError) as e:
+        detail = " ".join(str(e).split())
+        raise UserError(f"--estimator {name}: {detail}") from None
+
+
 def run_detect(
     *,
     depth: Path,
     out: Path,
     scorer: str = "fge",
     stiffness: Path | None = None,
+    estimator: str | None = None,
+    checkpoint: Path | None = None,
+    rgb: Path | None = None,
     intrinsics: Path | None = None,
     px_per_m: float | None = None,
     config: Path | None = None,
@@ -342,7 +166,14 @@ def run_detect(
     top_k: int | None = None,
     inpaint: bool = False,
 ) -> dict[str, Any]:
-    """Run a scorer on image files; writes ``out/candidates.json`` and ``out/grasps.png``.
+    """Run a scorer (and optionally a stiffness estimator) on image files.
+
+    Writes ``out/grasps.png`` and ``out/candidates.json``; with ``estimator`` also the
+    estimated stiffness map as ``out/stiffness.png`` (8-bit, value / 255) and
+    ``out/stiffness.npy`` ((H, W) float32 in [0, 1]). The estimator gets the raw depth (NaN =
+    missing) and runs its own preprocessing (for pix2stiffness: the inpainting and contrast /
+    height emphasis stored in its checkpoint); the scorer gets the inpainted depth when
+    ``inpaint`` is set.
 
     Returns the JSON document written. Raises :class:`UserError` for bad input, before any
     heavy work and before anything is written.
@@ -367,15 +198,25 @@ def run_detect(
         raise UserError(f"--px-per-m {px_per_m!r}: expected at most {MAX_PX_PER_M:g}")
     out = Path(out)
     _check_out(out)
-    if stiffness is None and scorer == "stiffness_fge":
+    if stiffness is not None and estimator is not None:
+        raise UserError("give either --stiffness FILE or --estimator NAME, not both")
+    if checkpoint is not None and estimator is None:
+        raise UserError("--checkpoint needs --estimator (e.g. --estimator pix2stiffness)")
+    if stiffness is None and estimator is None and scorer == "stiffness_fge":
         raise UserError(
-            "--scorer stiffness_fge needs --stiffness FILE (8-bit PNG, stiffness = value / 255)"
+            "--scorer stiffness_fge needs --stiffness FILE (8-bit PNG, stiffness = value / 255) "
+            "or --estimator NAME (e.g. pix2stiffness) to estimate one from the depth image"
         )
-    d, depth_kind = _load_depth(
-        Path(depth), depth_scale=depth_scale, height_scale=height_scale, camera_height=camera_height
+    d, depth_kind = read_depth(
+        Path(depth),
+        what="--depth",
+        depth_scale=depth_scale,
+        height_scale=height_scale,
+        camera_height=camera_height,
     )
     H, W = d.shape
     K = _intrinsics(intrinsics, px_per_m, (H, W), d)
+    colour = read_rgb(Path(rgb), what="--rgb", expect=(H, W)) if rgb is not None else None
     opts, gripper_opts = _load_config(config, scorer)
     if px_per_m is not None:
         opts.setdefault("px_per_m", px_per_m)
@@ -393,11 +234,12 @@ def run_detect(
 
     S = None
     if stiffness is not None:
-        simg = _read_png(Path(stiffness), "stiffness", expect=(H, W))
+        simg = read_grey_png(Path(stiffness), "--stiffness", expect=(H, W))
         full = 255.0 if simg.dtype == np.uint8 else 65535.0
         S = StiffnessMap(
             (simg.astype(np.float32) / np.float32(full)).astype(np.float32), source=str(stiffness)
         )
+    est = _build_estimator(estimator, checkpoint) if estimator is not None else None
 
     # the heavy part: all inputs are valid from here on
     import cv2
@@ -405,18 +247,29 @@ def run_detect(
     from ._draw import depth_to_rgb, draw_grasps
     from ._scorer import FGEScorer, StiffnessFGEScorer
 
-    n_missing = int(np.isnan(d).sum())
-    if inpaint and n_missing:
-        from gentlegrasp.preprocess import inpaint_depth
-
-        d = inpaint_depth(d)
-    frame = Frame(
-        rgb=np.zeros((H, W, 3), np.uint8),
+    raw_frame = Frame(
+        rgb=colour if colour is not None else np.zeros((H, W, 3), np.uint8),
         depth=d,
         intrinsics=K,
         T_world_cam=np.eye(4),
         meta={"source": str(depth)},
     )
+    if est is not None:
+        try:
+            S = est.estimate(raw_frame)
+        except (ValueError, OSError) as e:
+            raise UserError(f"--estimator {estimator}: {' '.join(str(e).split())}") from None
+        if not isinstance(S, StiffnessMap) or S.shape != (H, W):
+            raise UserError(
+                f"--estimator {estimator}: estimate() returned {type(S).__name__} "
+                f"{getattr(S, 'shape', '')}, expected a StiffnessMap of {(H, W)}"
+            )
+    n_missing = int(np.isnan(d).sum())
+    if inpaint and n_missing:
+        from gentlegrasp.preprocess import inpaint_depth
+
+        d = inpaint_depth(d)
+    frame = raw_frame.replace(depth=d)
     sc = StiffnessFGEScorer(options) if scorer == "stiffness_fge" else FGEScorer(options)
     try:
         cands = sc.score(frame, S, gripper)
@@ -424,6 +277,7 @@ def run_detect(
         raise UserError(f"{scorer}: {e}") from None
 
     picture = out / "grasps.png"
+    files: dict[str, bytes] = {}
     doc = {
         "format": "gentlegrasp.candidates/1",
         "scorer": scorer,
@@ -431,13 +285,30 @@ def run_detect(
         "depth_kind": depth_kind,
         "missing_pixels": n_missing,
         "inpainted": bool(inpaint and n_missing),
+        "rgb_file": None if rgb is None else str(rgb),
         "stiffness_file": None if stiffness is None else str(stiffness),
+        "estimator": estimator,
+        "checkpoint": None if checkpoint is None else str(checkpoint),
         "intrinsics": K.to_dict(),
         "options": options.model_dump(),
         "gripper": g.model_dump(),
         "picture": str(picture),
         "candidates": [c.to_dict() for c in cands],
     }
+    if est is not None and S is not None:
+        import io
+
+        vals = np.clip(S.values.astype(np.float32), 0.0, 1.0)
+        ok, spng = cv2.imencode(".png", np.rint(vals * 255.0).astype(np.uint8))
+        if not ok:
+            raise RuntimeError("could not encode stiffness.png")
+        files["stiffness.png"] = spng.tobytes()
+        buf = io.BytesIO()
+        np.save(buf, vals, allow_pickle=False)
+        files["stiffness.npy"] = buf.getvalue()
+        doc["stiffness_png"] = str(out / "stiffness.png")
+        doc["stiffness_npy"] = str(out / "stiffness.npy")
+        doc["stiffness_source"] = S.source
     text = json.dumps(doc, indent=1)
     ok, png = cv2.imencode(
         ".png", cv2.cvtColor(draw_grasps(depth_to_rgb(d), cands), cv2.COLOR_RGB2BGR)
@@ -446,7 +317,10 @@ def run_detect(
         raise RuntimeError("could not encode grasps.png")
     try:
         out.mkdir(parents=True, exist_ok=True)
-        # the picture first, the JSON (which names it) last: a failure leaves no JSON behind
+        # the pictures and maps first, the JSON (which names them) last: a failure leaves no
+        # JSON behind
+        for name, data in files.items():
+            atomic_write_bytes(out / name, data)
         atomic_write_bytes(picture, png.tobytes())
         atomic_write_text(out / "candidates.json", text)
     except OSError as e:
@@ -460,7 +334,26 @@ def run_detect(
     "depth",
     type=click.Path(path_type=Path),
     required=True,
-    help="16-bit depth PNG in millimetres (0 = missing), or an 8-bit height map with --height-scale",
+    help="depth image: 16-bit grey PNG in --depth-scale units (default mm, 0 = missing), .npy / "
+    ".npz / float TIFF in metres (NaN = missing), or an 8-bit grey height map with --height-scale",
+)
+@click.option(
+    "--rgb",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="colour image of the same size (PNG / JPEG), for estimators that use RGB",
+)
+@click.option(
+    "--estimator",
+    default=None,
+    help="registered stiffness estimator run on the image (e.g. pix2stiffness, constant); "
+    "writes stiffness.png and stiffness.npy",
+)
+@click.option(
+    "--checkpoint",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="the estimator's checkpoint (pix2stiffness: a .safetensors; default: the shipped one)",
 )
 @click.option(
     "--scorer", type=click.Choice(["fge", "stiffness_fge"]), default="fge", show_default=True
