@@ -11,6 +11,7 @@ import sys
 import time
 import traceback
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -150,6 +151,11 @@ def validate_cmd(config: Path) -> None:
         for s in ("backend", "sensor", "estimator", "scorer")
         if getattr(cfg, s)
     )
+    if cfg.backend is None:
+        stages += (
+            "; perception only, no simulator: no grasp execution, ground-truth stiffness, "
+            "segmentation or simulated sensor"
+        )
     click.echo(f"{config}: ok ({stages})")
     _warn_failed_plugins()
 
@@ -171,7 +177,9 @@ def _warn_failed_plugins() -> None:
 )
 @click.option("--no-execute", is_flag=True, help="Plan the grasp but do not execute it.")
 def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
-    """Run the pipeline of CONFIG and write OUT/result.json, OUT/frame.npz and pictures.
+    """Run the pipeline of CONFIG and write OUT/result.json, OUT/frame.npz, OUT/depth_mm.png
+    and pictures. A sensor that replays several recorded frames (``files``, no backend) writes
+    them to OUT/frame_000/, OUT/frame_001/, ...
 
     Each step prints its time as it finishes; browse the result with `gentlegrasp view OUT`.
     """
@@ -187,17 +195,35 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
 
     click.echo(f"{config}: running")
     with Pipeline.from_config(cfg, source=str(config)) as pipe:
-        result = pipe.run(execute=False if no_execute else None, progress=progress)
-        try:
-            path = pipe.write(result, out_dir)
-        except OSError as exc:  # disk full, permissions changed meanwhile: nothing was left
-            raise UserError(
-                f"--out {out_dir}: writing the results failed ({exc.strerror or exc}); "
-                "nothing was written"
-            ) from exc
+        n = pipe.num_frames
+        for i in range(n):
+            if n > 1:  # a recorded sequence: OUT/frame_000/, OUT/frame_001/, ...
+                click.echo(f"frame {i + 1}/{n}")
+            result = pipe.run(execute=False if no_execute else None, progress=progress)
+            folder = out_dir / f"frame_{i:03d}" if n > 1 else out_dir
+            try:
+                path = pipe.write(result, folder)
+            except OSError as exc:  # disk full, permissions changed meanwhile: nothing was left
+                raise UserError(
+                    f"--out {folder}: writing the results failed ({exc.strerror or exc}); "
+                    "nothing was written"
+                ) from exc
+            _echo_result(result)
+    click.echo(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
+    if n > 1:
+        out_view = out_dir / "frame_000"
+        click.echo(f"{n} frames in {out_dir}/frame_000 ... frame_{n - 1:03d}")
+    else:
+        out_view = out_dir
+    click.echo(f"view it: gentlegrasp view {shlex.quote(str(out_view))}")
+    _warn_failed_plugins()
+
+
+def _echo_result(result: Any) -> None:
+    src = result.frame.meta.get("depth_file")
     c = result.chosen
     if c is None:
-        click.echo("no grasp candidate found")
+        click.echo("no grasp candidate found" + (f" in {src}" if src else ""))
     else:
         click.echo(
             f"chosen grasp: pixel ({c.row}, {c.col}), angle {c.to_dict()['angle_deg']:.1f} deg, "
@@ -210,9 +236,6 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
             f"outcome: success={o.success}, deformation rate "
             f"{'n/a' if dr is None else f'{dr:.2f} %'}"
         )
-    click.echo(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
-    click.echo(f"view it: gentlegrasp view {shlex.quote(str(out_dir))}")
-    _warn_failed_plugins()
 
 
 @cli.command("view")

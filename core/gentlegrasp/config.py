@@ -492,7 +492,8 @@ class PipelineConfig(StrictModel):
     """The whole pipeline: one stage per family plus scene, preprocessing and output settings."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    backend: StageConfig
+    #: None (or ``{type: none}``): perception only, no simulator (``execute.enabled: false``).
+    backend: StageConfig | None = None
     sensor: StageConfig
     estimator: StageConfig | None = None
     scorer: StageConfig
@@ -501,6 +502,17 @@ class PipelineConfig(StrictModel):
     gripper: GripperConfig = Field(default_factory=GripperConfig)
     execute: ExecuteConfig = Field(default_factory=ExecuteConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @field_validator("backend", mode="before")
+    @classmethod
+    def _no_backend(cls, v: Any) -> Any:
+        if isinstance(v, dict) and v.get("type") == "none":
+            if len(v) > 1:
+                raise ValueError(
+                    f"backend type 'none' takes no options, got {sorted(k for k in v if k != 'type')}"
+                )
+            return None
+        return v
 
 
 def load_config(path: str | Path, registry: Any = None) -> PipelineConfig:
@@ -537,6 +549,8 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             raise ConfigError(
                 f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
             )
+    if cfg.backend is None:
+        _check_without_backend(cfg, source, reg)
     g, force = cfg.gripper, cfg.execute.force
     if not g.force_min <= force <= g.force_max:
         raise ConfigError(
@@ -546,6 +560,39 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
     if cfg.scene.load is not None:
         check_scene_file(cfg.scene.load, where=f"{source}: scene.load")
     return cfg
+
+
+def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:
+    """A config without a simulator (perception only) cannot execute grasps, render through
+    the backend (sensor ``sr305``), use ground-truth stiffness or segmentation (stages whose
+    factory sets ``needs_backend = True``, or scorer options set to ``'segmentation'``)."""
+    how = "(no backend: perception only; give a simulator backend, e.g. `backend: {type: pybullet}`"
+    if cfg.execute.enabled:
+        raise ConfigError(
+            f"{source}: execute.enabled: executing a grasp needs a simulator backend; without "
+            "one (perception only) set `execute: {enabled: false}`"
+        )
+    for section, family in (("sensor", "sensors"), ("estimator", "stiffness_estimators")):
+        stage = getattr(cfg, section)
+        if stage is None:
+            continue
+        entry = reg.get(family, stage.type, where=f"{source}: {section}.type")
+        if getattr(entry.factory, "needs_backend", section == "sensor"):
+            alt = (
+                "use sensor `files` to replay recorded images"
+                if section == "sensor"
+                else "use an estimator that works on images, e.g. pix2stiffness"
+            )
+            raise ConfigError(
+                f"{source}: {section}.type: {stage.type!r} needs a simulator backend {how}, "
+                f"or {alt})"
+            )
+    for key, value in cfg.scorer.options.items():
+        if value == "segmentation":
+            raise ConfigError(
+                f"{source}: scorer.{key}: 'segmentation' needs the simulator's segmentation "
+                f"image {how}, or set scorer.{key}: depth / all)"
+            )
 
 
 def check_scene_file(path: str | Path, *, where: str) -> Any:

@@ -1,5 +1,9 @@
 """The pipeline: backend.reset -> sensor.capture -> preprocess -> estimator -> scorer -> execute.
 
+Without a backend (``backend: {type: none}``, perception only) ``reset`` and ``execute`` are
+skipped and the sensor (e.g. ``files``) captures with ``backend=None``; :attr:`Pipeline.num_frames`
+says how many frames such a sensor replays.
+
 It talks to the Protocols of :mod:`gentlegrasp.protocols` only and builds every stage by name
 through the plugin registry, so any plugin can stand in for any stage. Every call into a stage is
 wrapped: an exception or a wrongly typed return value becomes a one-line :class:`StageError`
@@ -23,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .config import PipelineConfig, check_scene_file, clip
+from .depthio import write_depth_png
 from .errors import ConfigError, UserError
 from .io import atomic_write_bytes, atomic_write_text, write_png
 from .plugins import Registration, Registry, get_registry
@@ -84,7 +89,7 @@ def check_out_dir(out: str | Path, *, option: str = "--out") -> Path:
 class PipelineResult:
     """Everything one run produced."""
 
-    scene: SceneState
+    scene: SceneState | None
     frame: Frame
     frame_preprocessed: Frame
     stiffness: StiffnessMap | None
@@ -99,7 +104,7 @@ class PipelineResult:
     def to_dict(self, *, top_k: int = 5) -> dict[str, Any]:
         return {
             "format": "gentlegrasp.result/1",
-            "scene": self.scene.to_dict(),
+            "scene": self.scene.to_dict() if self.scene is not None else None,
             "num_candidates": len(self.candidates),
             "candidates": [c.to_dict() for c in self.candidates[:top_k]],
             "chosen": self.chosen.to_dict() if self.chosen else None,
@@ -126,7 +131,7 @@ class Pipeline:
     def __init__(
         self,
         *,
-        backend: Backend,
+        backend: Backend | None,
         sensor: Sensor,
         estimator: StiffnessEstimator | None,
         scorer: GraspScorer,
@@ -181,7 +186,7 @@ class Pipeline:
             )
             scorer = build("scorer", "grasp_scorers", GraspScorer)
             sensor = build("sensor", "sensors", Sensor)
-            backend = build("backend", "backends", Backend)
+            backend = build("backend", "backends", Backend) if cfg.backend else None
         except BaseException:
             for obj in built:  # free what was built (a backend may hold a simulator)
                 close = getattr(obj, "close", None)
@@ -207,7 +212,16 @@ class Pipeline:
         self.close()
 
     def close(self) -> None:
-        self.backend.close()
+        if self.backend is not None:
+            self.backend.close()
+
+    @property
+    def num_frames(self) -> int:
+        """Frames one ``gentlegrasp run`` processes: a backend-free sensor's length (e.g. the
+        ``files`` sensor's file count), else 1."""
+        if self.backend is None and hasattr(self.sensor, "__len__"):
+            return max(int(len(self.sensor)), 1)  # type: ignore[arg-type]
+        return 1
 
     def _call(self, section: str, step: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
         """Call a stage method; its failure becomes a StageError naming the plugin."""
@@ -270,9 +284,11 @@ class Pipeline:
                 progress(key, timings[key])
             return value
 
-        request = self.scene_request()
-        state = step("backend", "backend.reset()", self.backend.reset, request)
-        self._expect("backend", "reset()", state, SceneState)
+        state = None
+        if self.backend is not None:
+            request = self.scene_request()
+            state = step("backend", "backend.reset()", self.backend.reset, request)
+            self._expect("backend", "reset()", state, SceneState)
         frame = step("sensor", "sensor.capture()", self.sensor.capture, self.backend)
         self._expect("sensor", "capture()", frame, Frame)
         frame_pp = step("preprocess", "preprocessing", self.preprocess, frame)
@@ -294,7 +310,7 @@ class Pipeline:
             self._expect("scorer", "score()", c, GraspCandidate)
         outcome = None
         do_exec = self.config.execute.enabled if execute is None else execute
-        if do_exec and cands:
+        if do_exec and cands and self.backend is not None:
             force = self.gripper.check_force(self.config.execute.force)
             outcome = step(
                 "backend", "backend.execute()", self.backend.execute, cands[0], force=force
@@ -332,6 +348,9 @@ class Pipeline:
             )
         d["frame"] = "frame.npz"
         write_frame(out / "frame.npz", result.frame, result.stiffness)
+        # the captured depth as a 16-bit PNG in mm: `gentlegrasp detect --depth` reads it
+        write_depth_png(out / "depth_mm.png", result.frame.depth)
+        d["depth_mm"] = "depth_mm.png"
         d["gripper"] = dataclasses.asdict(self.gripper)
         atomic_write_text(out / "result.json", json.dumps(d, indent=1))
 

@@ -27,6 +27,9 @@ class ConstantEstimator:
 class GroundTruthEstimator:
     """The simulator's ground-truth stiffness map carried on the frame: the oracle."""
 
+    #: Needs Frame.stiffness_gt, which only a simulated sensor on a backend provides.
+    needs_backend = True
+
     def estimate(self, frame: Frame) -> StiffnessMap:
         if frame.stiffness_gt is None:
             raise ValueError(

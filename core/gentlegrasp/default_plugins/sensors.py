@@ -1,11 +1,13 @@
-"""Default sensor: the Intel RealSense SR305 on the UR5 wrist (ideal render + seeded noise)."""
+"""Default sensors: the Intel RealSense SR305 on the UR5 wrist (ideal render + seeded noise),
+and ``files``, which replays recorded depth images (no simulator needed)."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from ..config import StrictModel
 from ..hookspecs import hookimpl
@@ -30,6 +32,9 @@ class SR305Sensor:
     SR305's intrinsics resized to it, then applies :func:`gentlegrasp.world.apply_depth_noise`
     (seeded: the k-th capture of a sensor uses the seed sequence ``(seed, k)``).
     """
+
+    #: Renders through the backend: a pipeline with this sensor needs a simulator.
+    needs_backend = True
 
     def __init__(self, config: SR305Config | None = None) -> None:
         from ..world.camera import sr305_intrinsics
@@ -107,8 +112,169 @@ class SR305Sensor:
         )
 
 
+# ----------------------------------------------------------------------------- files
+def _expand(pattern: str, *, key: str) -> list[Path]:
+    """The files a ``files`` sensor option names, sorted by name: one file, a glob pattern, or
+    a folder (its depth-image files, see :data:`gentlegrasp.depthio.DEPTH_SUFFIXES`)."""
+    import glob
+
+    from ..depthio import DEPTH_SUFFIXES
+
+    p = Path(pattern).expanduser()
+    if any(ch in pattern for ch in "*?["):
+        found = sorted(Path(f) for f in glob.glob(str(p), recursive=True) if Path(f).is_file())
+        if not found:
+            raise ValueError(f"{key}: the pattern {pattern!r} matches no file")
+        return found
+    if p.is_dir():
+        suffixes = _RGB_SUFFIXES if key == "rgb" else DEPTH_SUFFIXES
+        found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in suffixes)
+        if not found:
+            raise ValueError(f"{key}: the folder {pattern!r} holds no image file")
+        return found
+    if not p.is_file():
+        raise ValueError(
+            f"{key}: {pattern!r}: file not found (expected a file, a glob or a folder)"
+        )
+    return [p]
+
+
+_RGB_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+class FilesConfig(StrictModel):
+    """Options of the ``files`` sensor. Relative paths are relative to the working folder."""
+
+    depth: str = Field(
+        description="depth image file, glob pattern (e.g. 'rec/depth_*.png') or folder; frames "
+        "are replayed in file-name order"
+    )
+    intrinsics: str = Field(description="camera intrinsics JSON {width, height, fx, fy, cx, cy}")
+    rgb: str | None = Field(
+        default=None, description="colour images (file, glob or folder), one per depth image"
+    )
+    depth_scale: float = Field(
+        default=0.001,
+        gt=0.0,
+        le=1e3,
+        allow_inf_nan=False,
+        description="metres per unit of integer depth",
+    )
+    pose: list[list[float]] | None = Field(
+        default=None,
+        description="camera pose T_world_cam, a 4x4 rigid transform (default: identity)",
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> FilesConfig:
+        from ..depthio import read_intrinsics
+        from ..errors import UserError
+
+        depth = _expand(self.depth, key="depth")
+        if self.rgb is not None:
+            rgb = _expand(self.rgb, key="rgb")
+            if len(rgb) != len(depth):
+                raise ValueError(
+                    f"rgb: {len(rgb)} colour image(s) for {len(depth)} depth image(s); expected "
+                    "one per depth image"
+                )
+        try:
+            read_intrinsics(self.intrinsics, what="intrinsics")
+        except UserError as e:
+            raise ValueError(str(e)) from None
+        if self.pose is not None:
+            T = np.asarray(self.pose, dtype=np.float64)
+            if T.shape != (4, 4) or not np.isfinite(T).all():
+                raise ValueError(
+                    f"pose: expected a 4x4 matrix of finite numbers, got shape {T.shape}"
+                )
+            R = T[:3, :3]
+            if not (np.allclose(R.T @ R, np.eye(3), atol=1e-4) and np.allclose(T[3], [0, 0, 0, 1])):
+                raise ValueError(
+                    "pose: expected a rigid transform (orthonormal rotation, last row 0 0 0 1)"
+                )
+        return self
+
+
+class FilesSensor:
+    """Replays recorded depth images (16-bit PNG mm, .npy / .npz / TIFF metres) with intrinsics.
+
+    No simulator is needed (``capture`` ignores the backend, which may be None): the k-th call
+    returns the k-th file in name order, read by :func:`gentlegrasp.depthio.read_depth`, with
+    the optional matching RGB image, the intrinsics of the JSON (which must match every image's
+    size) and the configured camera pose. ``Frame.meta`` names the files. Frames carry no
+    segmentation or ground-truth stiffness.
+    """
+
+    #: This sensor works without a simulator backend (``backend: {type: none}``).
+    needs_backend = False
+
+    def __init__(self, config: FilesConfig) -> None:
+        from ..depthio import read_intrinsics
+
+        self.config = config
+        self.depth_files = _expand(config.depth, key="depth")
+        self.rgb_files = _expand(config.rgb, key="rgb") if config.rgb is not None else None
+        self.intrinsics: CameraIntrinsics = read_intrinsics(config.intrinsics, what="intrinsics")
+        self.pose = (
+            np.asarray(config.pose, dtype=np.float64) if config.pose is not None else np.eye(4)
+        )
+        self._captures = 0
+
+    def __len__(self) -> int:
+        """Number of frames (depth files)."""
+        return len(self.depth_files)
+
+    def capture(self, backend: Any = None, T_world_cam: np.ndarray | None = None) -> Frame:
+        """The next recorded frame: depth (H, W) float32 m (NaN = missing), RGB (H, W, 3) uint8
+        (zeros without ``rgb``), the intrinsics and ``T_world_cam`` (argument, else the config's
+        ``pose``). Raises ValueError when every file has been replayed."""
+        from ..depthio import read_depth, read_rgb
+        from ..errors import UserError
+
+        k = self._captures
+        if k >= len(self.depth_files):
+            raise ValueError(
+                f"files: all {len(self.depth_files)} frame(s) of {self.config.depth!r} were replayed"
+            )
+        self._captures += 1
+        path = self.depth_files[k]
+        try:
+            depth, kind = read_depth(path, what="sensor.depth", depth_scale=self.config.depth_scale)
+            H, W = depth.shape
+            K = self.intrinsics
+            if (K.width, K.height) != (W, H):
+                raise UserError(
+                    f"sensor.intrinsics {self.config.intrinsics}: intrinsics are for "
+                    f"{K.width}x{K.height} but {path} is {W}x{H}"
+                )
+            rgb_path = self.rgb_files[k] if self.rgb_files is not None else None
+            rgb = (
+                read_rgb(rgb_path, what="sensor.rgb", expect=(H, W))
+                if rgb_path is not None
+                else np.zeros((H, W, 3), np.uint8)
+            )
+        except UserError as e:
+            raise ValueError(str(e)) from None
+        T = self.pose if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise ValueError(f"files: T_world_cam must be a (4, 4) pose, got shape {T.shape}")
+        meta = {
+            "sensor": "files",
+            "capture": k,
+            "frames": len(self.depth_files),
+            "depth_file": str(path),
+            "depth_kind": kind,
+            "rgb_file": None if rgb_path is None else str(rgb_path),
+        }
+        return Frame(rgb=rgb, depth=depth, intrinsics=K, T_world_cam=T.copy(), meta=meta)
+
+
 @hookimpl
 def register_sensors(register) -> None:
     register(
         "sr305", SR305Sensor, config=SR305Config, description=SR305Sensor.__doc__.splitlines()[0]
+    )
+    register(
+        "files", FilesSensor, config=FilesConfig, description=FilesSensor.__doc__.splitlines()[0]
     )
