@@ -8,7 +8,14 @@ import numpy as np
 
 from ._validate import check_array
 
-__all__ = ["contrast_emphasis", "height_emphasis", "inpaint_depth", "preprocess_depth"]
+__all__ = [
+    "contrast_emphasis",
+    "fit_support_plane",
+    "height_emphasis",
+    "inpaint_depth",
+    "preprocess_depth",
+    "support_depth",
+]
 
 # Oliveira et al., "Fast Digital Image Inpainting" (2001): diffusion kernel with a = 0.073235,
 # b = 0.176765 (zero centre), iterated over the missing region only.
@@ -87,19 +94,93 @@ def contrast_emphasis(
     return out.astype(np.float32)
 
 
+def fit_support_plane(
+    depth: np.ndarray,
+    *,
+    far_pct: float = 70.0,
+    tol_m: float = 0.01,
+    iterations: int = 6,
+    max_points: int = 6000,
+) -> np.ndarray:
+    """Robust fit of the support plane (table or bin floor) seen in a depth image.
+
+    A plane seen by a pinhole camera has an inverse depth that is affine in the pixel
+    coordinates, ``1 / z = a u + b v + c``, whatever the intrinsics or the camera's tilt, so the
+    fit needs no calibration. It starts from the farthest ``100 - far_pct`` % of the valid
+    pixels (the support lies behind the items) and then refits on the pixels within ``tol_m``
+    metres (or 3 robust standard deviations of the residual, if larger) of the current plane,
+    ``iterations`` times; items, walls and outliers drop out. At most ``max_points`` pixels (a
+    regular subsample) are used.
+
+    Args:
+        depth: (H, W) float32 metres (NaN = missing).
+
+    Returns:
+        (3,) float64 ``(a, b, c)`` of the inverse depth in 1/m per pixel (``u`` = column,
+        ``v`` = row); the plane's depth at pixel (v, u) is ``1 / (a u + b v + c)``. A constant
+        plane at the median depth when fewer than 3 valid pixels make the fit ill-posed.
+    """
+    check_array("depth", depth, shape=(None, None), dtype=np.float32)
+    H, W = depth.shape
+    step = max(1, int(np.ceil(np.sqrt(H * W / max_points))))
+    sub = depth[::step, ::step]
+    vv, uu = np.mgrid[0:H:step, 0:W:step]
+    ok = np.isfinite(sub) & (sub > 0)
+    z = sub[ok].astype(np.float64)
+    if z.size < 3:
+        med = float(np.nanmedian(depth)) if np.isfinite(depth).any() else 1.0
+        return np.array([0.0, 0.0, 1.0 / max(med, 1e-6)])
+    A = np.stack([uu[ok], vv[ok], np.ones(z.size)], axis=1).astype(np.float64)
+    w = 1.0 / z
+    sel = z >= np.percentile(z, far_pct)
+    coef = np.array([0.0, 0.0, float(np.median(w[sel]))])
+    for _ in range(iterations + 1):
+        if sel.sum() < 3:
+            break
+        coef, *_ = np.linalg.lstsq(A[sel], w[sel], rcond=None)
+        wp = A @ coef
+        zp = np.where(wp > 1e-9, 1.0 / np.maximum(wp, 1e-9), np.inf)
+        r = z - zp  # > 0 behind the plane, < 0 in front of it (items)
+        mad = float(np.median(np.abs(r[sel] - np.median(r[sel])))) * 1.4826
+        new = np.abs(r) < max(tol_m, 3.0 * mad)
+        if new.sum() < 3 or np.array_equal(new, sel):
+            break
+        sel = new
+    return coef
+
+
+def support_depth(depth: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    """(H, W) float32 depth (m) of the plane :func:`fit_support_plane` returned, per pixel."""
+    H, W = depth.shape
+    u = np.arange(W, dtype=np.float32)[None, :]
+    v = np.arange(H, dtype=np.float32)[:, None]
+    wp = np.float32(coef[0]) * u + np.float32(coef[1]) * v + np.float32(coef[2])
+    return (1.0 / np.maximum(wp, np.float32(1e-6))).astype(np.float32)
+
+
 def height_emphasis(
-    depth: np.ndarray, *, range_m: float = 0.3, support_pct: float = 95.0
+    depth: np.ndarray,
+    *,
+    range_m: float = 0.3,
+    support_pct: float = 95.0,
+    support: str = "plane",
 ) -> np.ndarray:
     """Height above the support, stretched over ``range_m`` metres to [0, 1] (near = 1).
 
-    The support (table or bin floor) is the ``support_pct`` percentile of the finite depth. Unlike
-    :func:`contrast_emphasis` the scale is fixed in metres, so a box top and a bottle cap keep
-    their true heights whatever else is in view, while the camera height still cancels out.
+    The support (table or bin floor) is found in the image itself, so the emphasis adapts to the
+    camera it is given (height, tilt, intrinsics, resolution): with ``support="plane"`` a
+    robust plane fit (:func:`fit_support_plane`) gives the support's depth per pixel, and the
+    ``support_pct`` percentile of the depth relative to that plane sets its offset (for a level
+    camera this is exactly the ``support_pct`` percentile of the depth, as with
+    ``support="percentile"``, the earlier rule, which assumes the camera looks straight down).
+    Unlike :func:`contrast_emphasis` the scale is fixed in metres, so a box top and a bottle cap
+    keep their true heights whatever else is in view, while the camera distance cancels out.
 
     Args:
         depth: (H, W) float32 metres (NaN allowed: mapped to 0).
         range_m: heights from 0 to ``range_m`` above the support map to 0..1 (clipped).
-        support_pct: percentile of the finite depth taken as the support.
+        support_pct: percentile of the (plane-relative) depth taken as the support.
+        support: ``"plane"`` (tilt-aware, default) or ``"percentile"`` (a level support).
 
     Returns:
         (H, W) float32 in [0, 1].
@@ -107,11 +188,19 @@ def height_emphasis(
     check_array("depth", depth, shape=(None, None), dtype=np.float32)
     if not range_m > 0:
         raise ValueError(f"range_m: expected a positive height in metres, got {range_m}")
+    if support not in ("plane", "percentile"):
+        raise ValueError(f"support: expected 'plane' or 'percentile', got {support!r}")
     finite = np.isfinite(depth)
     if not finite.any():
         return np.zeros_like(depth)
-    support = float(np.percentile(depth[finite], support_pct))
-    out = (support - np.nan_to_num(depth, nan=support)) / range_m
+    if support == "plane":
+        base = support_depth(depth, fit_support_plane(depth))
+        rel = depth - base
+        base = base + np.float32(np.percentile(rel[finite], support_pct))
+        out = (base - np.where(finite, depth, base)) / np.float32(range_m)
+    else:
+        level = float(np.percentile(depth[finite], support_pct))
+        out = (level - np.nan_to_num(depth, nan=level)) / range_m
     return np.clip(out, 0.0, 1.0).astype(np.float32)
 
 
