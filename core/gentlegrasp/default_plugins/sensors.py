@@ -115,7 +115,8 @@ class SR305Sensor:
 # ----------------------------------------------------------------------------- files
 def _expand(pattern: str, *, key: str) -> list[Path]:
     """The files a ``files`` sensor option names, sorted by name: one file, a glob pattern, or
-    a folder (its depth-image files, see :data:`gentlegrasp.depthio.DEPTH_SUFFIXES`)."""
+    a folder (its image files, see :data:`gentlegrasp.depthio.DEPTH_SUFFIXES`; only those with
+    ``depth`` (or, for ``rgb``, ``rgb``) in their name when some have it)."""
     import glob
 
     from ..depthio import DEPTH_SUFFIXES
@@ -129,6 +130,11 @@ def _expand(pattern: str, *, key: str) -> list[Path]:
     if p.is_dir():
         suffixes = _RGB_SUFFIXES if key == "rgb" else DEPTH_SUFFIXES
         found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in suffixes)
+        # a recording folder often holds colour and depth images side by side: when some names
+        # say which is which, keep those
+        tag = "rgb" if key == "rgb" else "depth"
+        named = [f for f in found if tag in f.name.lower()]
+        found = named or found
         if not found:
             raise ValueError(f"{key}: the folder {pattern!r} holds no image file")
         return found
