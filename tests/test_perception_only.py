@@ -142,3 +142,13 @@ def test_one_file_writes_the_usual_layout_and_feeds_detect(tmp_path, capsys):
     best, chosen = det["candidates"][0], res["chosen"]
     assert (best["row"], best["col"]) == (chosen["row"], chosen["col"])
     assert best["angle_deg"] == pytest.approx(chosen["angle_deg"])
+
+
+def test_documented_example_config_runs_from_the_repo_root(tmp_path, capsys, monkeypatch):
+    repo = DATA.parents[2]
+    monkeypatch.chdir(repo)
+    code, out, err = call(["validate", "docs/examples/real_images.yaml"], capsys)
+    assert code == 0 and "sensor=files" in out, out + err
+    code, out, err = call(["run", "docs/examples/real_images.yaml", "--out", tmp_path / "r"], capsys)
+    assert code == 0, out + err
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["frame_000", "frame_001"]
