@@ -149,6 +149,8 @@ def test_documented_example_config_runs_from_the_repo_root(tmp_path, capsys, mon
     monkeypatch.chdir(repo)
     code, out, err = call(["validate", "docs/examples/real_images.yaml"], capsys)
     assert code == 0 and "sensor=files" in out, out + err
-    code, out, err = call(["run", "docs/examples/real_images.yaml", "--out", tmp_path / "r"], capsys)
+    code, out, err = call(
+        ["run", "docs/examples/real_images.yaml", "--out", tmp_path / "r"], capsys
+    )
     assert code == 0, out + err
     assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["frame_000", "frame_001"]

@@ -123,3 +123,48 @@ def test_plane_fit_recovers_a_tilted_table():
     # the old rule (a level support) turns the tilted table into a ramp of fake heights
     old = height_emphasis(noisy, range_m=0.3, support="percentile")
     assert np.percentile(old[table], 95) > 0.3
+
+
+def test_inpainting_of_scattered_holes_is_exact_on_a_plane():
+    """SR305-like scattered holes take the holes-only path; Oliveira's kernel is symmetric with
+    weights summing to 1, so a linear ramp is its fixed point and must come back (to float32
+    precision) inside single pixels and small clusters; at the image border (repeated pixels) a
+    constant image must."""
+    from gentlegrasp.preprocess import inpaint_depth
+
+    H, W = 60, 80
+    v, u = np.mgrid[0:H, 0:W]
+    ramp = (0.5 + 0.001 * u + 0.0005 * v).astype(np.float32)
+    rng = np.random.default_rng(1)
+    holes = rng.random((H, W)) < 0.03
+    holes[20:23, 30:33] = True  # a 3 x 3 cluster
+    holes[0, :] = holes[-1, :] = False  # the border stays valid here
+    holes[:, 0] = holes[:, -1] = False
+    d = ramp.copy()
+    d[holes] = np.nan
+    out = inpaint_depth(d, iterations=300)
+    assert np.array_equal(out[~holes], ramp[~holes])
+    assert np.abs(out - ramp).max() < 1e-5
+    flat = np.full((H, W), 0.7, np.float32)
+    flat[0, :5] = flat[-1, -3:] = flat[7, 0] = np.nan
+    assert np.abs(inpaint_depth(flat) - 0.7).max() < 1e-6
+
+
+def test_holes_only_diffusion_matches_the_papers_filter():
+    """The holes-only path against Oliveira's filter written out here (a = 0.073235,
+    b = 0.176765, zero centre, repeated border), a few passes from the same seed."""
+    from gentlegrasp.preprocess import _diffuse_sparse
+
+    a, b = 0.073235, 0.176765
+    kernel = np.array([[a, b, a], [b, 0, b], [a, b, a]], np.float32)
+    rng = np.random.default_rng(2)
+    img = rng.random((30, 40)).astype(np.float32)
+    holes = rng.random((30, 40)) < 0.05
+    holes[0, 3] = holes[29, 39] = True  # border holes too
+    ref = img.copy()
+    for _ in range(4):
+        blurred = cv2.filter2D(ref, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+        ref[holes] = blurred[holes]
+    got = img.copy()
+    _diffuse_sparse(got, *np.nonzero(holes), 4)
+    np.testing.assert_allclose(got, ref, atol=1e-6)

@@ -53,6 +53,9 @@ def inpaint_depth(depth: np.ndarray, *, iterations: int = 100) -> np.ndarray:
     lut[lab_of_valid] = depth.ravel()[valid_idx]
     out[missing] = lut[labels[missing]]
     ys, xs = np.nonzero(missing)
+    if ys.size * 9 < missing.size:  # scattered holes (SR305 noise): update only the holes
+        _diffuse_sparse(out, ys, xs, iterations)
+        return out
     y0, y1 = max(ys.min() - 1, 0), min(ys.max() + 2, depth.shape[0])
     x0, x1 = max(xs.min() - 1, 0), min(xs.max() + 2, depth.shape[1])
     sub, m = out[y0:y1, x0:x1], missing[y0:y1, x0:x1]
@@ -61,6 +64,29 @@ def inpaint_depth(depth: np.ndarray, *, iterations: int = 100) -> np.ndarray:
         sub[m] = blurred[m]
     out[y0:y1, x0:x1] = sub
     return out
+
+
+def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations: int) -> None:
+    """The same Jacobi iteration as ``cv2.filter2D(out, -1, _KERNEL, BORDER_REPLICATE)``
+    restricted to the hole pixels ``(ys, xs)``, in place: each pass sets every hole pixel to the
+    kernel-weighted sum of its 8 neighbours from the previous pass (border pixels repeat)."""
+    H, W = out.shape
+    flat = out.reshape(-1)
+    nbrs, weights = [], []
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            w = _KERNEL[dy + 1, dx + 1]
+            if w == 0:
+                continue
+            yy = np.clip(ys + dy, 0, H - 1)
+            xx = np.clip(xs + dx, 0, W - 1)
+            nbrs.append(yy * W + xx)
+            weights.append(w)
+    idx = np.stack(nbrs)  # (8, n) flat indices of each hole pixel's neighbours
+    wts = np.asarray(weights, dtype=np.float32)
+    holes = ys * W + xs
+    for _ in range(iterations):
+        flat[holes] = wts @ np.take(flat, idx)
 
 
 def contrast_emphasis(
