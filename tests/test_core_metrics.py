@@ -60,3 +60,15 @@ def test_deformation_rate():
     assert deformation_rate(0.1, 0.09) == pytest.approx(10.0)
     with pytest.raises(ValueError, match="l_c must be > 0"):
         deformation_rate(0.0, 0.0)
+
+
+@pytest.mark.parametrize("row, col", [(1, 2), (38, 48), (0, 49), (20, 0)])
+@pytest.mark.parametrize("angle_deg", [0, 17, 60, 90, 151])
+def test_regions_cut_by_the_image_border_match_loops(row, col, angle_deg):
+    """The region is evaluated on its bounding box only: near the border the box is clipped."""
+    rng = np.random.default_rng(row * 100 + col)
+    S = rng.uniform(0, 1, (40, 50)).astype(np.float32)
+    S[S < 0.3] = 0
+    c = GraspCandidate(row, col, math.radians(angle_deg), 0.05, 0.4, 1.0)
+    got = mean_of_stiffness(c, S, px_per_m=500, finger_width=0.013)
+    assert got == pytest.approx(_brute_mean(c, S, 500, 0.013), abs=1e-6)

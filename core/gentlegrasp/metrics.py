@@ -24,21 +24,39 @@ from .types import GraspCandidate
 __all__ = ["deformation_rate", "grasp_region_mask", "mean_of_stiffness"]
 
 
+def _region_box(
+    shape: tuple[int, int], candidate: GraspCandidate, *, px_per_m: float, finger_width: float
+) -> tuple[slice, slice, np.ndarray]:
+    """The grasp region's bounding box (rows, cols slices) and its mask inside that box."""
+    H, W = shape
+    ca, sa = math.cos(candidate.angle), math.sin(candidate.angle)
+    half_len = candidate.opening * px_per_m / 2.0
+    half_w = finger_width * px_per_m / 2.0
+    # the rectangle's half extents along the image axes, plus a pixel of margin
+    ex = abs(half_len * ca) + abs(half_w * sa) + 1.0
+    ey = abs(half_len * sa) + abs(half_w * ca) + 1.0
+    r0 = min(max(int(math.floor(candidate.row - ey)), 0), H)
+    r1 = min(max(int(math.ceil(candidate.row + ey)) + 1, 0), H)
+    c0 = min(max(int(math.floor(candidate.col - ex)), 0), W)
+    c1 = min(max(int(math.ceil(candidate.col + ex)) + 1, 0), W)
+    rows, cols = np.mgrid[r0:r1, c0:c1]
+    dx, dy = cols - candidate.col, rows - candidate.row
+    along = dx * ca + dy * sa
+    across = -dx * sa + dy * ca
+    mask = (np.abs(along) <= half_len + 1e-9) & (np.abs(across) <= half_w + 1e-9)
+    return slice(r0, r1), slice(c0, c1), mask
+
+
 def grasp_region_mask(
     shape: tuple[int, int], candidate: GraspCandidate, *, px_per_m: float, finger_width: float
 ) -> np.ndarray:
     """Boolean (H, W) mask of the grasp region: pixel centres inside the rectangle spanned by
     the open fingers (``candidate.opening`` long along the closing direction ``candidate.angle``,
     ``finger_width`` wide across it), centred on ``(candidate.row, candidate.col)``."""
-    H, W = shape
-    rows, cols = np.mgrid[0:H, 0:W]
-    dx, dy = cols - candidate.col, rows - candidate.row
-    ca, sa = math.cos(candidate.angle), math.sin(candidate.angle)
-    along = dx * ca + dy * sa
-    across = -dx * sa + dy * ca
-    half_len = candidate.opening * px_per_m / 2.0
-    half_w = finger_width * px_per_m / 2.0
-    return (np.abs(along) <= half_len + 1e-9) & (np.abs(across) <= half_w + 1e-9)
+    rs, cs, box = _region_box(shape, candidate, px_per_m=px_per_m, finger_width=finger_width)
+    mask = np.zeros(shape, bool)
+    mask[rs, cs] = box
+    return mask
 
 
 def mean_of_stiffness(
@@ -72,12 +90,13 @@ def mean_of_stiffness(
             f"contact: expected shape {stiffness_gt.shape} (the stiffness map's), "
             f"got {np.shape(contact)}"
         )
-    region = grasp_region_mask(
+    # only the region's bounding box is looked at (the same pixels as grasp_region_mask)
+    rs, cs, region = _region_box(
         stiffness_gt.shape, candidate, px_per_m=px_per_m, finger_width=finger_width
     )
     if contact is not None:
-        region &= np.asarray(contact, bool)
-    s = stiffness_gt[region].astype(np.float64)
+        region = region & np.asarray(contact, bool)[rs, cs]
+    s = stiffness_gt[rs, cs][region].astype(np.float64)
     R = int(np.count_nonzero(s > 0))
     return float(s.sum() / R) if R else 0.0
 
