@@ -7,9 +7,10 @@ emphasis + the shipped network) and the stiffness-weighted FGE scorer. The input
 SR305 render from the PyBullet backend (made once, not timed), saved as a PNG.
 
 Cold = the first frame after building the stages (weights loaded, nothing warm); warm = the
-median of ``--iters`` further frames. Threads: ``--threads`` (torch and OpenCV), default 2.
+median of ``--iters`` further frames. Threads: ``--threads`` (torch and OpenCV), default 2
+then 1 (on a loaded machine a 2-thread run can be slower than 1 thread).
 
-    python benchmarks/bench_pipeline.py                   # 640x480 and 256x256, 2 threads
+    python benchmarks/bench_pipeline.py                   # 640x480 and 256x256, 2 and 1 threads
     python benchmarks/bench_pipeline.py --sizes 640x480 --iters 20
 
 Writes a table and benchmarks/results/pipeline.json (``--out``). Issue 15's target: warm
@@ -108,32 +109,37 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="640x480,256x256", help="comma-separated WxH")
     ap.add_argument("--iters", type=int, default=15)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--threads", default="2,1", help="comma-separated torch / OpenCV thread counts to run"
+    )
     ap.add_argument(
         "--out", type=Path, default=Path(__file__).resolve().parent / "results" / "pipeline.json"
     )
     a = ap.parse_args()
-    torch.set_num_threads(a.threads)
-    cv2.setNumThreads(a.threads)
+    threads = [int(t) for t in a.threads.split(",")]
     load0 = round(os.getloadavg()[0], 2)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        files = []
         for spec in a.sizes.split(","):
             W, H = (int(x) for x in spec.lower().split("x"))
-            path, K = make_file(Path(tmp), W, H)
-            rows.append(bench(path, K, a.iters))
-    print(f"perception latency, {a.threads} thread(s), median of {a.iters} warm frames (ms)")
-    print(f"{'size':>9} {'':5} " + " ".join(f"{s:>9}" for s in (*STAGES, "total")))
+            files.append(make_file(Path(tmp), W, H))
+        for n in threads:
+            torch.set_num_threads(n)
+            cv2.setNumThreads(n)
+            for path, K in files:
+                rows.append({"threads": n, **bench(path, K, a.iters)})
+    print(f"perception latency, median of {a.iters} warm frames (ms)")
+    print(f"{'thr':>3} {'size':>9} {'':5} " + " ".join(f"{s:>9}" for s in (*STAGES, "total")))
     for r in rows:
         for kind in ("cold", "warm"):
             v = r[f"{kind}_ms"]
             print(
-                f"{r['size'][0]:>4}x{r['size'][1]:<4} {kind:5} "
+                f"{r['threads']:>3} {r['size'][0]:>4}x{r['size'][1]:<4} {kind:5} "
                 + " ".join(f"{v[s]:9.1f}" for s in (*STAGES, "total"))
             )
     doc = {
         "benchmark": "bench_pipeline",
-        "threads": a.threads,
         "machine": {
             "cpu": platform.processor() or platform.machine(),
             "python": platform.python_version(),
