@@ -257,3 +257,26 @@ def test_gentlegrasp_main_exit_status(files, capsys, monkeypatch):
         ]
     )
     assert (files / "m" / "candidates.json").is_file()
+
+
+def test_draw_top_limits_the_picture_not_the_candidates(files):
+    """--draw-top N: grasps.png shows the N best; candidates.json keeps top_k. The picture with
+    0 drawn is the plain depth picture, with 1 it differs from it only where the best grasp is."""
+    pics = {}
+    (files / "o4.yaml").write_text("orientations: 4\n")
+    for n in (0, 1, 5):
+        r = invoke(
+            ["--depth", files / "depth.png", "--intrinsics", files / "K.json", "--top-k", 5]
+            + ["--config", files / "o4.yaml", "--draw-top", n, "--out", files / f"d{n}"]
+        )
+        assert r.exit_code == 0, r.output + repr(r.exception)
+        doc = json.loads((files / f"d{n}" / "candidates.json").read_text())
+        assert len(doc["candidates"]) == 5 and doc["drawn"] == n
+        pics[n] = cv2.imread(str(files / f"d{n}" / "grasps.png"))
+    grey = pics[0]
+    assert np.array_equal(grey[..., 0], grey[..., 1]) and np.array_equal(grey[..., 1], grey[..., 2])
+    assert not np.array_equal(pics[1], pics[0]) and not np.array_equal(pics[5], pics[1])
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--draw-top", -1, "--out", files / "x"]
+    )
+    assert r.exit_code == 2 and "--draw-top" in r.output

@@ -165,6 +165,7 @@ def run_detect(
     camera_height: float = 1.0,
     top_k: int | None = None,
     inpaint: bool = False,
+    draw_top: int = 5,
 ) -> dict[str, Any]:
     """Run a scorer (and optionally a stiffness estimator) on image files.
 
@@ -196,6 +197,8 @@ def run_detect(
             raise UserError(f"{name} {v!r}: expected a positive finite number")
     if px_per_m is not None and px_per_m > MAX_PX_PER_M:
         raise UserError(f"--px-per-m {px_per_m!r}: expected at most {MAX_PX_PER_M:g}")
+    if isinstance(draw_top, bool) or not isinstance(draw_top, int) or draw_top < 0:
+        raise UserError(f"--draw-top {draw_top!r}: expected a whole number >= 0")
     out = Path(out)
     _check_out(out)
     if stiffness is not None and estimator is not None:
@@ -293,6 +296,7 @@ def run_detect(
         "options": options.model_dump(),
         "gripper": g.model_dump(),
         "picture": str(picture),
+        "drawn": min(draw_top, len(cands)),
         "candidates": [c.to_dict() for c in cands],
     }
     if est is not None and S is not None:
@@ -311,7 +315,7 @@ def run_detect(
         doc["stiffness_source"] = S.source
     text = json.dumps(doc, indent=1)
     ok, png = cv2.imencode(
-        ".png", cv2.cvtColor(draw_grasps(depth_to_rgb(d), cands), cv2.COLOR_RGB2BGR)
+        ".png", cv2.cvtColor(draw_grasps(depth_to_rgb(d), cands[:draw_top]), cv2.COLOR_RGB2BGR)
     )
     if not ok:
         raise RuntimeError("could not encode grasps.png")
@@ -410,6 +414,13 @@ def run_detect(
 )
 @click.option(
     "--inpaint", is_flag=True, help="fill missing depth first (paper §5 fast digital inpainting)"
+)
+@click.option(
+    "--draw-top",
+    type=click.IntRange(min=0),
+    default=5,
+    show_default=True,
+    help="grasps drawn in grasps.png (the best first); candidates.json keeps all",
 )
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="output folder")
 def detect_command(**kwargs: Any) -> None:
