@@ -52,8 +52,8 @@ SCENE = "scene: {mode: table, seed: 1}"
 # (id, file content (str or bytes), substrings the one-line message must contain)
 CORPUS: list[tuple[str, str | bytes, list[str]]] = [
     # --- the file itself
-    ("empty", "", ["backend: required option is missing"]),
-    ("only-comments", "# nothing here\n", ["backend: required option is missing"]),
+    ("empty", "", ["sensor: required option is missing"]),
+    ("only-comments", "# nothing here\n", ["sensor: required option is missing"]),
     ("top-level-list", "- a\n- b\n", ["top level must be a mapping"]),
     ("top-level-scalar", "hello\n", ["top level must be a mapping", "str"]),
     ("binary", b"\x00\xff\xfe\x89PNG\r\n", ["not a UTF-8 text file"]),
