@@ -408,7 +408,7 @@ def write_result_images(
 
     rgb = put("rgb", f.rgb)
     depth = put("depth", viz.colorize_depth(f.depth))
-    panels, titles = [rgb, depth], ["RGB", "depth (SR305)"]
+    panels, titles = [rgb, depth], ["RGB", f"depth ({f.meta.get('sensor', 'sensor')})"]
     if result.stiffness is not None:
         panels.append(
             put(
