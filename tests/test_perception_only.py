@@ -119,7 +119,12 @@ def test_run_writes_each_frame_and_view_loads_it(tmp_path, capsys):
     assert "view it: gentlegrasp view" in stdout
 
 
-def test_one_file_writes_the_usual_layout_and_feeds_detect(tmp_path, capsys):
+def test_one_file_writes_the_usual_layout_and_feeds_detect(tmp_path, capsys, monkeypatch):
+    from gentlegrasp.cli import cli
+    from gentlegrasp_fge._detect import detect_command
+
+    # other tests may have loaded the root CLI against a registry without the fge plugin
+    monkeypatch.setitem(cli.commands, "detect", detect_command)
     shutil.copy(DATA / "depth_000.png", tmp_path / "one.png")
     cfg = _cfg(
         tmp_path,
