@@ -125,7 +125,7 @@ def test_detect_empty_scene(files):
     "make, args, message",
     [
         (None, ["--depth", "nope.png", "--px-per-m", 300], "file not found"),
-        ("rgb", ["--depth", "rgb.png", "--px-per-m", 300], "single-channel"),
+        ("rgb", ["--depth", "rgb.png", "--px-per-m", 300], "different channels"),
         ("zeros", ["--depth", "zeros.png", "--px-per-m", 300], "no valid pixel"),
         (None, ["--depth", "height.png", "--px-per-m", 300], "needs --height-scale"),
         (None, ["--depth", "depth.png"], "--intrinsics FILE"),
@@ -164,7 +164,9 @@ def test_detect_empty_scene(files):
 )
 def test_detect_bad_input(files, make, args, message):
     if make == "rgb":
-        cv2.imwrite(str(files / "rgb.png"), np.zeros((H, W, 3), np.uint8))
+        colour = np.zeros((H, W, 3), np.uint8)
+        colour[..., 2] = 200  # a colour picture; a grey one saved as RGB is accepted
+        cv2.imwrite(str(files / "rgb.png"), colour)
     elif make == "zeros":
         cv2.imwrite(str(files / "zeros.png"), np.zeros((H, W), np.uint16))
     elif make == "badK":
@@ -255,3 +257,26 @@ def test_gentlegrasp_main_exit_status(files, capsys, monkeypatch):
         ]
     )
     assert (files / "m" / "candidates.json").is_file()
+
+
+def test_draw_top_limits_the_picture_not_the_candidates(files):
+    """--draw-top N: grasps.png shows the N best; candidates.json keeps top_k. The picture with
+    0 drawn is the plain depth picture, with 1 it differs from it only where the best grasp is."""
+    pics = {}
+    (files / "o4.yaml").write_text("orientations: 4\n")
+    for n in (0, 1, 5):
+        r = invoke(
+            ["--depth", files / "depth.png", "--intrinsics", files / "K.json", "--top-k", 5]
+            + ["--config", files / "o4.yaml", "--draw-top", n, "--out", files / f"d{n}"]
+        )
+        assert r.exit_code == 0, r.output + repr(r.exception)
+        doc = json.loads((files / f"d{n}" / "candidates.json").read_text())
+        assert len(doc["candidates"]) == 5 and doc["drawn"] == n
+        pics[n] = cv2.imread(str(files / f"d{n}" / "grasps.png"))
+    grey = pics[0]
+    assert np.array_equal(grey[..., 0], grey[..., 1]) and np.array_equal(grey[..., 1], grey[..., 2])
+    assert not np.array_equal(pics[1], pics[0]) and not np.array_equal(pics[5], pics[1])
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--draw-top", -1, "--out", files / "x"]
+    )
+    assert r.exit_code == 2 and "--draw-top" in r.output
