@@ -11,14 +11,22 @@ W="${WORKERS:-2}"
 N="${SCENES:-49}"
 E="${EPISODES:-10}"
 OUT=out/results
-ALL=(single_pybullet single_mujoco depth_pybullet depth_mujoco clutter_pybullet clutter_mujoco
-     stress_pybullet stress_mujoco)
+ALL=(table1_pybullet table1_mujoco single_pybullet single_mujoco depth_pybullet depth_mujoco
+     clutter_pybullet clutter_mujoco stress_pybullet stress_mujoco)
 runs=("$@")
 [ ${#runs[@]} -gt 0 ] || runs=("${ALL[@]}")
 three_scorers=(--scorer fge --scorer eq8 --scorer rerank)
 three_maps=(--estimator pix2stiffness --estimator oracle=ground_truth --estimator blind=constant)
 for r in "${runs[@]}"; do
   case "$r" in
+    table1_pybullet|table1_mujoco)
+      b="${r#table1_}"
+      $GG generate --backend "$b" --split unknown --scenes 200 --mode mixed --items-per-scene 5 \
+        --size 256 --seed 2 --out "$OUT/data_unknown_$b" --no-progress
+      $GG generate --backend "$b" --split train --scenes 100 --mode mixed --items-per-scene 5 \
+        --size 256 --seed 1 --out "$OUT/data_train_$b" --no-progress
+      $GG evaluate stiffness --data "$OUT/data_unknown_$b" --train-data "$OUT/data_train_$b" \
+        --out "$OUT/$r" ;;
     single_pybullet|single_mujoco)
       $GG evaluate grasps --backend "${r#single_}" --mode single --scenes "$N" --seed 0 \
         "${three_scorers[@]}" "${three_maps[@]}" --workers "$W" --out "$OUT/$r" ;;

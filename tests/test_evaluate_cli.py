@@ -72,7 +72,7 @@ def test_writes_records_summary_and_figures(reference_run):
         assert set(r) >= REQUIRED
         assert r["success"] == (r["reason"] == "ok")
         if r["deformation_rate_pct"] is not None:
-            assert not r["slipped"] and r["l_c_mm"] > 0
+            assert not r["slipped_closing"] and r["l_c_mm"] > 0  # lift slip comes after l_g
             assert r["deformation_rate_pct"] == pytest.approx(
                 100 * (r["l_c_mm"] - r["l_g_mm"]) / r["l_c_mm"]
             )
