@@ -152,3 +152,25 @@ def test_outcome_deformation_only_without_slip_while_closing():
         GraspOutcome(True, 0, 0.05, 0.04, 62.5, reason="dropped")
     with pytest.raises(ValueError, match=">= 0"):
         GraspOutcome(False, None, 0.05, -0.001, 62.5, reason="dropped")
+
+
+def test_a_closure_the_compliance_cannot_explain_is_slip_not_deformation():
+    """In simulation only the contact compliance gives, so closing far past F/k (pads sliding
+    off a cap's rim down to l_g = 0, seen in the harness) voids eq 15; a closure within the
+    bound keeps it; the bound is CLOSURE_FACTOR x predicted + CLOSURE_SLACK_M."""
+    from gentlegrasp.types import CLOSURE_FACTOR, CLOSURE_SLACK_M
+
+    pred = 0.002
+    edge = CLOSURE_FACTOR * pred + CLOSURE_SLACK_M
+    kw = dict(success=False, lifted_item=None, force=62.5, predicted_closure=pred)
+    off = GraspOutcome(l_c=0.0146, l_g=0.0, reason="dropped", **kw)
+    assert off.closure_unexplained and off.slipped_closing and off.deformation_rate is None
+    ok = GraspOutcome(l_c=0.05, l_g=0.05 - edge + 1e-5, reason="dropped", **kw)
+    assert not ok.closure_unexplained and ok.deformation_rate == pytest.approx(
+        100 * (edge - 1e-5) / 0.05
+    )
+    over = GraspOutcome(l_c=0.05, l_g=0.05 - edge - 1e-5, reason="dropped", **kw)
+    assert over.closure_unexplained and over.deformation_rate is None
+    unknown = GraspOutcome(False, None, 0.05, 0.0, 62.5, reason="dropped")  # no prediction
+    assert not unknown.closure_unexplained
+    assert off.to_dict()["closure_unexplained"] is True

@@ -74,7 +74,7 @@ def test_demo_writes_table_numbers_and_figure(tmp_path):
         assert r["mean_of_stiffness"] == pytest.approx(got[label], abs=1e-6), label
         o = r["outcome"]
         assert o["force_n"] == 62.5
-        if o["l_c_m"] is None or o["slipped"] or o["reason"] == "sim_unstable":
+        if o["l_c_m"] is None or o["slipped_closing"] or o["reason"] == "sim_unstable":
             assert o["deformation_rate_pct"] is None  # slip is never reported as deformation
         else:
             assert o["deformation_rate_pct"] == pytest.approx(

@@ -25,6 +25,8 @@ __all__ = [
     "GraspOutcome",
     "GripperSpec",
     "ItemPose",
+    "CLOSURE_FACTOR",
+    "CLOSURE_SLACK_M",
     "OUTCOME_REASONS",
     "RenderOutput",
     "SLIP_ROTATION_RAD",
@@ -296,6 +298,13 @@ OUTCOME_REASONS = ("ok", "unreachable", "no_contact", "slipped", "dropped", "sim
 #: metres, rotation in radians), between first contact and rest or during the lift, slipped.
 SLIP_TRANSLATION_M = 0.003
 SLIP_ROTATION_RAD = 0.10
+#: A closure the compliance cannot explain: more than ``CLOSURE_FACTOR * predicted +
+#: CLOSURE_SLACK_M``. In simulation the pads' contact compliance is the only way an item gives,
+#: so such a closure means the pads slid over or past the surface (e.g. off a cap's rim, to
+#: l_g = 0) even where the item itself barely moved: it is slip while closing, not deformation.
+#: Clean grasps close by 0.99-1.03 x the prediction (tests/test_patch_compliance.py).
+CLOSURE_FACTOR = 1.5
+CLOSURE_SLACK_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -369,12 +378,23 @@ class GraspOutcome:
         return self.l_c is not None and self.l_c > 0
 
     @property
+    def closure_unexplained(self) -> bool:
+        """The pads closed by more than the compliance explains (:data:`CLOSURE_FACTOR` x the
+        predicted closure + :data:`CLOSURE_SLACK_M`); False when either is unknown."""
+        if not self.contact or self.predicted_closure is None:
+            return False
+        closure = self.l_c - self.l_g  # type: ignore[operator]
+        return closure > CLOSURE_FACTOR * self.predicted_closure + CLOSURE_SLACK_M
+
+    @property
     def slipped_closing(self) -> bool:
-        """The item moved relative to the pads beyond :data:`SLIP_TRANSLATION_M` /
-        :data:`SLIP_ROTATION_RAD` between first contact and rest (while l_c -> l_g)."""
+        """Slip between first contact and rest (while l_c -> l_g): the item moved relative to
+        the pads beyond :data:`SLIP_TRANSLATION_M` / :data:`SLIP_ROTATION_RAD`, or the pads
+        closed by more than the compliance explains (:attr:`closure_unexplained`)."""
         return bool(
             (self.slip_close or 0.0) > SLIP_TRANSLATION_M
             or (self.slip_close_rot or 0.0) > SLIP_ROTATION_RAD
+            or self.closure_unexplained
         )
 
     @property
@@ -415,6 +435,7 @@ class GraspOutcome:
             "slip_lift_rad": self.slip_lift_rot,
             "slipped": self.slipped,
             "slipped_closing": self.slipped_closing,
+            "closure_unexplained": self.closure_unexplained,
             "slipped_lift": self.slipped_lift,
             "dropped": bool(self.dropped),
             "deformation_rate_pct": self.deformation_rate,
