@@ -121,7 +121,8 @@ class ViewerData:
     gripper: GripperSpec
 
 
-def _read_result_json(rj: Path) -> dict[str, Any]:
+def _read_json_object(rj: Path) -> dict[str, Any]:
+    """A JSON object from ``rj`` (size-capped); UserError names the file."""
     size = rj.stat().st_size
     if size > MAX_RESULT_BYTES:
         raise UserError(f"{rj}: {size} bytes is too large (at most {MAX_RESULT_BYTES} bytes)")
@@ -135,6 +136,11 @@ def _read_result_json(rj: Path) -> dict[str, Any]:
         raise UserError(
             f"{rj}: expected a JSON object (a gentlegrasp result), got a {type(result).__name__}"
         )
+    return result
+
+
+def _read_result_json(rj: Path) -> dict[str, Any]:
+    result = _read_json_object(rj)
     if result.get("format") != "gentlegrasp.result/1":
         got = result.get("format")
         raise UserError(
@@ -214,13 +220,27 @@ def load_result(folder: str | Path) -> ViewerData:
         raise UserError(
             f"{folder}: not a folder; `gentlegrasp view` takes the --out folder of `gentlegrasp run`"
         )
-    rj, fz = folder / "result.json", folder / "frame.npz"
+    return load_pair(folder / "result.json", folder / "frame.npz")
+
+
+def load_pair(rj: Path, fz: Path | None) -> ViewerData:
+    """Check and load a ``result.json`` and (unless ``fz`` is None: ``arrays`` is then empty) a
+    ``frame.npz``; see :func:`load_result`."""
     for p in (rj, fz):
-        if not p.is_file():
+        if p is not None and not p.is_file():
             raise UserError(
                 f"{p}: not found; `gentlegrasp view` takes the --out folder of `gentlegrasp run`"
             )
     result = _read_result_json(rj)
+    arrays = {} if fz is None else _load_frame(fz)
+    try:
+        gripper = GripperSpec(**result["gripper"])
+    except ValueError as e:
+        raise UserError(f"{rj}: gripper: {e}") from None
+    return ViewerData(result, arrays, gripper)
+
+
+def _load_frame(fz: Path) -> dict[str, np.ndarray]:
     headers = _npz_headers(fz)
     missing = {"rgb", "depth", "K", "T_world_cam"} - set(headers)
     if missing:
@@ -240,45 +260,27 @@ def load_result(folder: str | Path) -> ViewerData:
     except Exception as e:  # noqa: BLE001 - any decoding failure is a broken file
         raise UserError(f"{fz}: unreadable ({type(e).__name__}: {e})") from None
     _check_arrays(fz, arrays)
-    try:
-        gripper = GripperSpec(**result["gripper"])
-    except ValueError as e:
-        raise UserError(f"{rj}: gripper: {e}") from None
-    return ViewerData(result, arrays, gripper)
+    return arrays
 
 
 def point_cloud(
-    arrays: dict[str, np.ndarray], *, color_by: str = "rgb", stride: int = 1
+    arrays: dict[str, np.ndarray], *, color_by: str = "rgb"
 ) -> tuple[np.ndarray, np.ndarray]:
     """World-frame points (N, 3) float32 and colours (N, 3) uint8 of the valid depth pixels.
 
-    ``color_by``: ``rgb``, ``stiffness`` (estimated) or ``stiffness_gt``.
+    ``color_by``: ``rgb``, ``stiffness`` (estimated), ``stiffness_gt`` or ``error``
+    (|estimated - truth|); stiffness in viridis (see :mod:`gentlegrasp._viewer.scene`).
     """
-    depth = arrays["depth"][::stride, ::stride]
-    K = arrays["K"]
-    H, W = arrays["depth"].shape
-    v, u = np.mgrid[0:H:stride, 0:W:stride]
-    ok = np.isfinite(depth) & (depth > 0)
-    z = depth[ok]
-    x = (u[ok] - K[0, 2]) / K[0, 0] * z
-    y = (v[ok] - K[1, 2]) / K[1, 1] * z
-    pts_cam = np.stack([x, y, z, np.ones_like(z)], axis=1)
-    pts = (arrays["T_world_cam"] @ pts_cam.T).T[:, :3].astype(np.float32)
-    if color_by == "rgb":
-        cols = arrays["rgb"][::stride, ::stride][ok]
-    elif color_by in ("stiffness", "stiffness_gt"):
-        if color_by not in arrays:
-            raise UserError(f"colour by {color_by!r}: this result has no {color_by} map")
-        from .viz import colorize_stiffness
+    from ._viewer.scene import COLOUR_MODES, _backproject, colour_image, modes_of
 
-        img = colorize_stiffness(arrays[color_by])
-        cols = img[::stride, ::stride][ok]
-        bg = np.all(cols == 0, axis=1)
-        cols[bg] = (90, 90, 90)
-    else:
+    if color_by not in COLOUR_MODES:
         raise UserError(
-            f"colour by: expected 'rgb', 'stiffness' or 'stiffness_gt', got {color_by!r}"
+            f"colour by: expected 'rgb', 'stiffness', 'stiffness_gt' or 'error', got {color_by!r}"
         )
+    if color_by not in modes_of(arrays):
+        raise UserError(f"colour by {color_by!r}: this result has no map for it")
+    pts, ok = _backproject(arrays)
+    cols = colour_image(arrays, color_by)[ok]
     return pts, np.ascontiguousarray(cols, dtype=np.uint8)
 
 
@@ -289,92 +291,29 @@ def _wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
     return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
-def build_scene(server: Any, data: ViewerData) -> dict[str, Any]:
-    """Populate a ``viser.ViserServer`` with the cloud, the candidates and the GUI; returns the
-    handles (for tests)."""
-    arrays, g = data.arrays, data.gripper
-    modes = ["rgb"] + [m for m in ("stiffness", "stiffness_gt") if m in arrays]
-    pts, cols = point_cloud(arrays, color_by="rgb")
-    cloud = server.scene.add_point_cloud(
-        "/cloud", pts, cols, point_size=0.002, point_shape="square"
-    )
-    T = arrays["T_world_cam"]
-    size = arrays.get("size", np.array(arrays["depth"].shape[::-1]))
-    K = arrays["K"]
-    server.scene.add_camera_frustum(
-        "/camera",
-        fov=float(2 * np.arctan(size[1] / (2 * K[1, 1]))),
-        aspect=float(size[0] / size[1]),
-        scale=0.05,
-        wxyz=_wxyz(T[:3, :3]),
-        position=tuple(T[:3, 3]),
-    )
-    cands = data.result.get("candidates", [])
-    handles = []
-    for i, c in enumerate(cands):
-        if c.get("pose_world") is None:
-            continue
-        P = np.asarray(c["pose_world"])
-        color = (255, 40, 40) if i == 0 else (255, 200, 0)
-        frame = server.scene.add_frame(
-            f"/grasps/{i}", wxyz=_wxyz(P[:3, :3]), position=tuple(P[:3, 3]), show_axes=False
-        )
-        half = c["opening_m"] / 2 + g.finger_thickness / 2
-        dims = (g.finger_thickness, g.finger_width, g.finger_length)
-        for side in (-1, 1):
-            server.scene.add_box(
-                f"/grasps/{i}/pad{side:+d}",
-                color=color,
-                dimensions=dims,
-                position=(side * half, 0.0, -g.finger_length / 2 + g.grasp_depth),
-                opacity=0.85 if i == 0 else 0.5,
-            )
-        server.scene.add_line_segments(
-            f"/grasps/{i}/line",
-            points=np.array([[[-half, 0, 0], [half, 0, 0]]], np.float32),
-            colors=color,
-            thickness=2.0,
-            thickness_units="screen",
-        )
-        handles.append(frame)
-    labels = [f"#{i}: score {c['score']:.3f}" for i, c in enumerate(cands)] or ["(no candidates)"]
-    color_dd = server.gui.add_dropdown("Colour by", modes, initial_value="rgb")
-    pick = server.gui.add_dropdown("Candidate", labels, initial_value=labels[0])
-    only = server.gui.add_checkbox("Show chosen only", initial_value=False)
-    info = server.gui.add_markdown(
-        _describe(cands[0]) if cands else "No grasp candidate was found."
-    )
+def build_scene(server: Any, data: ViewerData | Any) -> dict[str, Any]:
+    """Populate a ``viser.ViserServer`` (replacing what it showed) with a result
+    (:class:`ViewerData`) or an opened folder (``_viewer.sources.Collection``); returns the
+    handles (for tests): ``cloud``, ``grasps`` (the drawn grippers), ``colour``, ``rank``,
+    ``pick``, ``only``, ``info``, ``outcome`` and ``view`` (the state object)."""
+    from ._viewer.scene import build
+    from ._viewer.sources import Collection, Pick, Scene
 
-    @color_dd.on_update
-    def _(_event: Any) -> None:
-        p, c = point_cloud(arrays, color_by=color_dd.value)
-        cloud.points, cloud.colors = p, c
-
-    @pick.on_update
-    def _(_event: Any) -> None:
-        k = labels.index(pick.value)
-        if cands:
-            info.content = _describe(cands[k])
-
-    @only.on_update
-    def _(_event: Any) -> None:
-        k = labels.index(pick.value)
-        for i, h in enumerate(handles):
-            h.visible = (not only.value) or i == k
-
-    return {"cloud": cloud, "grasps": handles, "colour": color_dd, "pick": pick, "info": info}
-
-
-def _describe(c: dict[str, Any]) -> str:
-    ms = c.get("info", {}).get("mean_stiffness")
-    lines = [
-        f"**score** {c['score']:.4f}",
-        f"**pixel** ({c['row']}, {c['col']}), **angle** {c['angle_deg']:.1f} deg",
-        f"**opening** {c['opening_m'] * 1000:.1f} mm, **depth** {c['depth_m'] * 1000:.1f} mm",
-    ]
-    if ms is not None:
-        lines.append(f"**mean stiffness (estimated)** {ms:.3f}")
-    return "  \n".join(lines)
+    if isinstance(data, ViewerData):
+        sc = Scene("result", data.arrays, data.gripper, {"result": Pick("result", data.result)})
+        data = Collection("run", Path("."), ["result"], {"result": lambda: sc})
+    v = build(server, data)
+    return {
+        "cloud": v.cloud,
+        "grasps": [h for h in v.grasps if h is not None],
+        "colour": v.colour,
+        "rank": v.rank,
+        "pick": v.pick,
+        "only": v.only,
+        "info": v.info,
+        "outcome": v.outcome,
+        "view": v,
+    }
 
 
 def _warn(msg: str) -> None:
@@ -433,8 +372,10 @@ def serve(
     before the server starts. Warns on stderr when the port was taken and another one is used,
     and when ``host`` is not a loopback address (the viewer has no authentication).
     """
+    from ._viewer.sources import open_folder
+
     free, loopback = check_bind(host, port)
-    data = load_result(folder)
+    data = open_folder(folder)
     import viser
 
     server = viser.ViserServer(host=host, port=free, verbose=False)
@@ -448,7 +389,7 @@ def serve(
             "default 127.0.0.1 (with an SSH tunnel for remote viewing) unless that is intended"
         )
     try:
-        build_scene(server, data)
+        server.gentlegrasp = build_scene(server, data)  # the handles, for tests and `run --view`
     except BaseException:
         server.stop()
         raise

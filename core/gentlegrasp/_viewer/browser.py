@@ -1,0 +1,84 @@
+"""Headless Chromium for the viewer's browser test and benchmark (Debian's ``chromium``,
+driven by Python ``playwright``; never a downloaded browser)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Software WebGL (SwiftShader) flags for a machine without a GPU.
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--ignore-gpu-blocklist",
+]
+
+
+def find_chromium() -> str:
+    """Path of the system Chromium (``$GENTLEGRASP_CHROMIUM``, else ``chromium`` /
+    ``chromium-browser`` on PATH); RuntimeError naming what to install when there is none."""
+    env = os.environ.get("GENTLEGRASP_CHROMIUM")
+    if env:
+        if not Path(env).is_file():
+            raise RuntimeError(f"GENTLEGRASP_CHROMIUM={env}: no such file")
+        return env
+    for name in ("chromium", "chromium-browser"):
+        p = shutil.which(name)
+        if p:
+            return p
+    raise RuntimeError(
+        "Chromium is not installed: the viewer's browser test needs Debian's `chromium` "
+        "(bash scripts/setup.sh installs it with GENTLEGRASP_WITH_BROWSER=1, which "
+        "scripts/test.sh sets; or: sudo apt-get install chromium)"
+    )
+
+
+class Browser:
+    """A headless Chromium page (context manager) with a fresh profile folder."""
+
+    def __init__(self, *, width: int = 1000, height: int = 700) -> None:
+        self.size = (width, height)
+
+    def __enter__(self) -> Browser:
+        from playwright.sync_api import sync_playwright
+
+        exe = find_chromium()
+        self._profile = tempfile.mkdtemp(prefix="gentlegrasp-chromium-")
+        self._pw = sync_playwright().start()
+        try:
+            self.context = self._pw.chromium.launch_persistent_context(
+                self._profile,
+                executable_path=exe,
+                args=CHROMIUM_ARGS,
+                headless=True,
+                viewport={"width": self.size[0], "height": self.size[1]},
+            )
+        except BaseException:
+            self._pw.stop()
+            shutil.rmtree(self._profile, ignore_errors=True)
+            raise
+        self.page = self.context.pages[0] if self.context.pages else self.context.new_page()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self.context.close()
+        finally:
+            self._pw.stop()
+            shutil.rmtree(self._profile, ignore_errors=True)
+
+
+def screenshot(page: Any, path: str | Path | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 RGB screenshot of the page (also saved to ``path`` when given)."""
+    import cv2
+
+    png = page.screenshot(path=str(path) if path else None)
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)

@@ -1,0 +1,515 @@
+"""The viser scene of ``gentlegrasp view``: a framed point cloud, the 2F-140 drawn for every
+candidate (coloured by score, the selected one opaque, the others faded), camera buttons, the
+stiffness colourings with legends and 2D maps, and the outcome panel."""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Any
+
+import numpy as np
+
+from ..types import GraspCandidate
+from . import colors
+from .geometry import camera_views, gripper_mesh, transform
+from .sources import Collection, Scene
+
+#: Scene background (RGB): a dark blue-grey that contrasts with the white bin and the table.
+BACKGROUND = (38, 44, 58)
+#: Opacity of the candidates that are not selected.
+FADED = 0.22
+#: Vertical field of view of the viewer's camera, radians.
+VIEW_FOV = math.radians(50.0)
+#: What the cloud can be coloured by: value -> (label, array needed).
+COLOUR_MODES = {
+    "rgb": ("RGB", None),
+    "stiffness": ("stiffness: estimated", "stiffness"),
+    "stiffness_gt": ("stiffness: ground truth", "stiffness_gt"),
+    "error": ("stiffness: |estimated - truth|", ("stiffness", "stiffness_gt")),
+}
+ALL = "all scorers (side by side)"
+
+
+def _wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
+    from ..world.transforms import quat_wxyz
+
+    q = quat_wxyz(R)
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+
+
+def item_mask(arrays: dict[str, np.ndarray]) -> np.ndarray | None:
+    """(H, W) bool: pixels of items (segmentation > 0, else ground truth > 0), or None."""
+    if "segmentation" in arrays:
+        return arrays["segmentation"] > 0
+    if "stiffness_gt" in arrays:
+        return np.nan_to_num(arrays["stiffness_gt"]) > 0
+    return None
+
+
+def error_scale(arrays: dict[str, np.ndarray]) -> float:
+    """Upper end of the |error| colour scale: the 99th percentile on items, at least 0.05."""
+    err = stiffness_values(arrays, "error")
+    v = err[np.isfinite(err)]
+    return max(0.05, float(np.percentile(v, 99))) if v.size else 1.0
+
+
+def stiffness_values(arrays: dict[str, np.ndarray], mode: str) -> np.ndarray:
+    """(H, W) float values of a colouring mode (NaN = no value: off the items)."""
+    mask = item_mask(arrays)
+    if mode == "error":
+        v = np.abs(arrays["stiffness"].astype(float) - arrays["stiffness_gt"].astype(float))
+    else:
+        v = arrays[mode].astype(float).copy()
+    if mask is not None:
+        v[~mask] = np.nan
+    return v
+
+
+def colour_image(arrays: dict[str, np.ndarray], mode: str) -> np.ndarray:
+    """(H, W, 3) uint8 colours of ``mode``: the RGB image, or viridis stiffness on [0, 1]
+    (|error| on [0, :func:`error_scale`]) with off-item pixels in :data:`colors.NO_VALUE`."""
+    if mode == "rgb":
+        return arrays["rgb"]
+    hi = error_scale(arrays) if mode == "error" else 1.0
+    return colors.apply(colors.VIRIDIS, stiffness_values(arrays, mode), 0.0, hi)
+
+
+def modes_of(arrays: dict[str, np.ndarray]) -> list[str]:
+    out = []
+    for m, (_, need) in COLOUR_MODES.items():
+        needs = (need,) if isinstance(need, str) else (need or ())
+        if all(n in arrays for n in needs):
+            out.append(m)
+    return out
+
+
+def to_candidate(c: dict[str, Any]) -> GraspCandidate:
+    """A result.json candidate dict as a GraspCandidate (for drawing and metrics)."""
+    ang = c.get("angle_rad")
+    ang = math.radians(c["angle_deg"]) if not isinstance(ang, (int, float)) else float(ang)
+    return GraspCandidate(
+        int(c["row"]),
+        int(c["col"]),
+        min(max(ang, 0.0), math.pi * (1 - 1e-12)),
+        max(float(c["opening_m"]), 1e-6),
+        float(c["depth_m"]),
+        float(c["score"]),
+    )
+
+
+def _fmt(v: Any, scale: float = 1.0, unit: str = "", spec: str = ".2f") -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)) and math.isfinite(v):
+        return f"{v * scale:{spec}}{unit}"
+    return "n/a" if v is None else str(v)[:60]
+
+
+def describe_outcome(o: dict[str, Any] | None) -> str:
+    """Markdown of a GraspOutcome.to_dict (or why there is none)."""
+    if not isinstance(o, dict):
+        return "**outcome**: not executed (only the chosen grasp, rank 0, of a run is executed)"
+    return "  \n".join(
+        [
+            f"**success** {_fmt(o.get('success'))} (reason: {_fmt(o.get('reason'))})",
+            f"**l_c** {_fmt(o.get('l_c_m'), 1000, ' mm')}, **l_g** {_fmt(o.get('l_g_m'), 1000, ' mm')}",
+            f"**deformation** {_fmt(o.get('deformation_rate_pct'), 1, ' %')}",
+            f"**slip** close {_fmt(o.get('slip_close_m'), 1000, ' mm')}, "
+            f"lift {_fmt(o.get('slip_lift_m'), 1000, ' mm')} (slipped: {_fmt(o.get('slipped'))})",
+            f"**force** {_fmt(o.get('force_n'), 1, ' N', '.1f')}, "
+            f"**item** {_fmt(o.get('item_name'))}",
+        ]
+    )
+
+
+class SceneView:
+    """The viewer state on one viser server (one per server, shared by its clients)."""
+
+    def __init__(self, server: Any, col: Collection) -> None:
+        self.server, self.col = server, col
+        self.lock = threading.RLock()
+        self.grasps: list[Any] = []
+        self.entries: list[dict[str, Any]] = []
+        self.scene: Scene | None = None
+        self.views: dict[str, Any] = {}
+        self._sel_line: Any = None
+        self.selected = -1
+        server.scene.reset()
+        server.gui.reset()
+        server.gui.configure_theme(dark_mode=True, show_share_button=False, control_width="medium")
+        server.scene.set_background_image(np.full((4, 4, 3), BACKGROUND, np.uint8), format="png")
+        self._build_gui()
+        self.load_scene(col.names[0])
+
+    # ---------------------------------------------------------------- GUI
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        col = self.col
+        with gui.add_folder("Data"):
+            self.scene_dd = gui.add_dropdown("Scene", col.names, initial_value=col.names[0])
+            self.scorer_dd = gui.add_dropdown("Scorer", [ALL], initial_value=ALL)
+            self.note = gui.add_markdown(f"{col.kind}: `{col.root}`")
+        with gui.add_folder("View"):
+            self.view_btn = gui.add_button_group("Camera", ["framed", "top", "side", "sensor"])
+            self.frustum_cb = gui.add_checkbox("Camera frustum", initial_value=True)
+            self.colour = gui.add_dropdown("Colour by", ["rgb"], initial_value="rgb")
+            self.psize = gui.add_slider("Point size", 0.25, 4.0, 0.25, 1.0)
+        with gui.add_folder("Candidates"):
+            self.rank = gui.add_slider("Rank", 0, 1, 1, 0)
+            self.pick = gui.add_dropdown("Candidate", ["(none)"], initial_value="(none)")
+            self.only = gui.add_checkbox("Show selected only", initial_value=False)
+            self.score_bar = gui.add_image(colors.colour_bar(colors.PLASMA), label="score")
+            self.score_legend = gui.add_markdown("")
+            self.info = gui.add_markdown("")
+        with gui.add_folder("Outcome"):
+            self.outcome = gui.add_markdown("")
+        with gui.add_folder("Stiffness", expand_by_default=True):
+            self.stiff_bar = gui.add_image(colors.colour_bar(colors.VIRIDIS), label="viridis")
+            self.stiff_legend = gui.add_markdown("")
+            blank = np.zeros((8, 8, 3), np.uint8)
+            self.maps = {
+                m: gui.add_image(blank, label=COLOUR_MODES[m][0], visible=False)
+                for m in ("stiffness", "stiffness_gt", "error")
+            }
+
+        self.scene_dd.on_update(lambda _e: self.load_scene(self.scene_dd.value))
+        self.scorer_dd.on_update(lambda _e: self._show_entries())
+        self.rank.on_update(lambda _e: self.select(int(self.rank.value)))
+        self.pick.on_update(self._on_pick)
+        self.only.on_update(lambda _e: self._restyle())
+        self.colour.on_update(lambda _e: self._recolour())
+        self.psize.on_update(lambda _e: self._resize())
+        self.frustum_cb.on_update(
+            lambda _e: setattr(self.frustum, "visible", self.frustum_cb.value)
+        )
+
+        @self.view_btn.on_click
+        def _(event: Any) -> None:
+            self.set_view(event.target.value, [event.client] if event.client else None)
+
+    def _on_pick(self, _e: Any) -> None:
+        labels = list(self.pick.options)
+        if self.pick.value in labels and self.entries:
+            self.rank.value = labels.index(self.pick.value)
+
+    # ---------------------------------------------------------------- scene
+    def load_scene(self, name: str) -> None:
+        """Show scene ``name``: cloud, frustum, framing, stiffness maps, candidates."""
+        from ..errors import UserError
+
+        with self.lock:
+            try:
+                sc = self.col.scene(name)
+            except UserError as e:
+                self.note.content = f"**cannot show {name}**: {e}"
+                return
+            self.scene = sc
+            a = sc.arrays
+            sc_scene = self.server.scene
+            self.modes = modes_of(a)
+            self.colour.options = self.modes
+            if self.colour.value not in self.modes:
+                self.colour.value = "rgb"
+            self.pts, ok = _backproject(a)
+            self.ok = ok
+            K = a["K"]
+            H, W = a["depth"].shape
+            z = (
+                np.nanmedian(a["depth"][np.isfinite(a["depth"])])
+                if np.isfinite(a["depth"]).any()
+                else 0.5
+            )
+            self.base_size = float(1.3 * z / K[0, 0])
+            self.cloud = sc_scene.add_point_cloud(
+                "/cloud",
+                self.pts,
+                self._cloud_colours(),
+                point_size=self.base_size * float(self.psize.value),
+                point_shape="square",
+            )
+            T = a["T_world_cam"]
+            self.frustum = sc_scene.add_camera_frustum(
+                "/camera",
+                fov=float(2 * np.arctan(H / (2 * K[1, 1]))),
+                aspect=float(W / H),
+                scale=float(0.15 * z),
+                thickness=1.5,
+                thickness_units="screen",
+                color=(210, 210, 225),
+                wxyz=_wxyz(T[:3, :3]),
+                position=tuple(map(float, T[:3, 3])),
+                visible=bool(self.frustum_cb.value),
+            )
+            self.views = camera_views(self.pts, T, fov=VIEW_FOV, aspect=16 / 10)
+            ic = self.server.initial_camera
+            v = self.views["initial"]
+            ic.fov = VIEW_FOV
+            ic.position, ic.look_at, ic.up = v.position, v.look_at, v.up
+            self.set_view("framed")
+            self._legend()
+            picks = list(sc.picks)
+            opts = ([ALL] if len(picks) > 1 else []) + picks
+            self.scorer_dd.options = opts
+            self.scorer_dd.visible = len(opts) > 1
+            if self.scorer_dd.value != opts[0]:
+                self.scorer_dd.value = opts[0]  # calls _show_entries
+            else:
+                self._show_entries()
+            self.note.content = f"{self.col.kind}: `{self.col.root}`" + (
+                f"  \n{sc.note}" if sc.note else ""
+            )
+
+    def set_view(self, which: str, clients: list[Any] | None = None) -> None:
+        v = self.views.get("initial" if which == "framed" else which)
+        if v is None:
+            return
+        for c in clients if clients is not None else self.server.get_clients().values():
+            with c.atomic():
+                c.camera.fov = VIEW_FOV
+                c.camera.position = v.position
+                c.camera.look_at = v.look_at
+                c.camera.up_direction = v.up
+
+    def _cloud_colours(self) -> np.ndarray:
+        img = colour_image(
+            self.scene.arrays, self.colour.value if self.colour.value in self.modes else "rgb"
+        )
+        return np.ascontiguousarray(img[self.ok], dtype=np.uint8)
+
+    def _recolour(self) -> None:
+        with self.lock:
+            self.cloud.colors = self._cloud_colours()
+            self._legend()
+
+    def _resize(self) -> None:
+        self.cloud.point_size = self.base_size * float(self.psize.value)
+
+    def _legend(self) -> None:
+        a = self.scene.arrays
+        has = [m for m in ("stiffness", "stiffness_gt", "error") if m in self.modes]
+        self.stiff_bar.visible = bool(has)
+        if not has:
+            self.stiff_legend.content = "no stiffness map in this result"
+        else:
+            e = f"; |error| 0 to {error_scale(a):.2f}" if "error" in has else ""
+            self.stiff_legend.content = (
+                "viridis: stiffness 0 (soft, left) to 1 (hard, right)"
+                + e
+                + "; grey = background (no item)"
+            )
+        self._draw_maps()
+
+    def _draw_maps(self) -> None:
+        from .. import viz
+
+        a = self.scene.arrays
+        sel = self.entries[self.selected] if self.entries and hasattr(self, "selected") else None
+        for m, h in self.maps.items():
+            if m not in self.modes:
+                h.visible = False
+                continue
+            img = colour_image(a, m)
+            if sel is not None:
+                c = to_candidate(sel["c"])
+                img = viz.draw_grasps(
+                    img,
+                    [c],
+                    px_per_m=float(a["K"][0, 0] / max(c.depth, 1e-6)),
+                    finger_width=self.scene.gripper.finger_width,
+                    finger_thickness=self.scene.gripper.finger_thickness,
+                    colors=[(255, 60, 60)],
+                )
+            h.image = img
+            h.visible = True
+
+    # ---------------------------------------------------------------- candidates
+    def _show_entries(self) -> None:
+        """(Re)draw the candidates of the scorer dropdown's choice: every candidate of one
+        scorer coloured by score, or each scorer's pick (rank 0) in the scorer's colour."""
+        with self.lock:
+            for h in self.grasps:
+                if h is not None:
+                    h.remove()
+            self.grasps, self.entries = [], []
+            sc = self.scene
+            mode = self.scorer_dd.value
+            labels = (
+                list(sc.picks)
+                if mode == ALL
+                else [mode if mode in sc.picks else next(iter(sc.picks))]
+            )
+            for k, lab in enumerate(labels):
+                p = sc.picks[lab]
+                cands = p.result.get("candidates", [])
+                for r, c in enumerate(cands if mode != ALL else cands[:1]):
+                    self.entries.append(
+                        {
+                            "label": lab,
+                            "rank": r,
+                            "c": c,
+                            "outcome": p.result.get("outcome") if r == 0 else None,
+                            "colour_index": k,
+                        }
+                    )
+            scores = np.array([e["c"]["score"] for e in self.entries], float)
+            lo, hi = (float(scores.min()), float(scores.max())) if len(scores) else (0.0, 1.0)
+            for i, e in enumerate(self.entries):
+                if mode == ALL:
+                    e["colour"] = colors.SCORER_COLORS[
+                        e["colour_index"] % len(colors.SCORER_COLORS)
+                    ]
+                else:
+                    e["colour"] = tuple(
+                        int(x)
+                        for x in colors.apply(
+                            colors.PLASMA, e["c"]["score"], lo, hi if hi > lo else lo + 1
+                        )
+                    )
+                self.grasps.append(self._add_gripper(i, e))
+            if mode == ALL:
+                self.score_bar.visible = False
+                names = ["red", "blue", "yellow", "magenta", "cyan", "orange"]
+                self.score_legend.content = "each scorer's pick: " + ", ".join(
+                    f"{names[k % 6]} = {lab}" for k, lab in enumerate(labels)
+                )
+            else:
+                self.score_bar.visible = bool(self.entries)
+                self.score_legend.content = (
+                    f"plasma: score {lo:.4g} (left) to {hi:.4g} (right)" if self.entries else ""
+                )
+            n = len(self.entries)
+            opts = [self._label(i) for i in range(n)] or ["(none)"]
+            self.pick.options = opts
+            self.rank.max = max(n - 1, 1)
+            self.rank.disabled = n <= 1
+            self.selected = -1
+            if int(self.rank.value) != 0:
+                self.rank.value = 0  # calls select(0)
+            else:
+                self.select(0)
+
+    def _label(self, i: int) -> str:
+        e = self.entries[i]
+        return f"#{i}: {e['label']} rank {e['rank']}, score {e['c']['score']:.4f}"
+
+    def _add_gripper(self, i: int, e: dict[str, Any]) -> Any | None:
+        c = e["c"]
+        if c.get("pose_world") is None:
+            return None
+        P = np.asarray(c["pose_world"], float)
+        V, F = gripper_mesh(float(c["opening_m"]), self.scene.gripper)
+        h = self.server.scene.add_mesh_simple(
+            f"/grasps/{i}",
+            V,
+            F,
+            color=e["colour"],
+            opacity=FADED,
+            flat_shading=True,
+            wxyz=_wxyz(P[:3, :3]),
+            position=tuple(map(float, P[:3, 3])),
+        )
+
+        @h.on_click
+        def _(_event: Any) -> None:
+            self.rank.value = i
+
+        return h
+
+    def select(self, i: int) -> None:
+        """Highlight candidate ``i`` (of the shown ones) and describe it."""
+        with self.lock:
+            n = len(self.entries)
+            if n == 0:
+                self.selected = -1
+                self.info.content = "No grasp candidate was found."
+                self.outcome.content = describe_outcome(None)
+                self._draw_maps()
+                return
+            i = int(min(max(i, 0), n - 1))
+            self.selected = i
+            if self.pick.value != self._label(i):
+                self.pick.value = self._label(i)
+            self._restyle()
+            e = self.entries[i]
+            self.info.content = self._describe(e)
+            self.outcome.content = (
+                describe_outcome(e["outcome"])
+                if e["rank"] == 0
+                else ("**outcome**: not executed (only the chosen grasp, rank 0, is executed)")
+            )
+            self._draw_maps()
+
+    def _restyle(self) -> None:
+        for k, h in enumerate(self.grasps):
+            if h is None:
+                continue
+            on = k == self.selected
+            h.opacity = 1.0 if on else FADED
+            h.visible = on or not self.only.value
+        sel = self.entries[self.selected] if 0 <= self.selected < len(self.entries) else None
+        if sel is not None and sel["c"].get("pose_world") is not None:
+            P = np.asarray(sel["c"]["pose_world"], float)
+            half = float(sel["c"]["opening_m"]) / 2
+            pts = transform(P, np.array([[-half, 0, 0], [half, 0, 0]], float))
+            self._sel_line = self.server.scene.add_line_segments(
+                "/selected_line",
+                points=pts[None].astype(np.float32),
+                colors=(255, 255, 255),
+                thickness=2.0,
+                thickness_units="screen",
+            )
+        elif self._sel_line is not None:
+            self._sel_line.remove()
+            self._sel_line = None
+
+    def _describe(self, e: dict[str, Any]) -> str:
+        from ..metrics import mean_of_stiffness
+
+        c, a = e["c"], self.scene.arrays
+        lines = [
+            f"**{e['label']}**, rank {e['rank']}: **score** {c['score']:.4f}",
+            f"**pixel** ({c['row']}, {c['col']}), **angle** {c['angle_deg']:.1f} deg",
+            f"**opening** {c['opening_m'] * 1000:.1f} mm, **fingertip depth** {c['depth_m'] * 1000:.1f} mm",
+        ]
+        info = c.get("info") or {}
+        nums = [
+            f"{k} {v:.4g}"
+            for k, v in info.items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        ]
+        if nums:
+            lines.append("**scorer info** " + ", ".join(nums[:8]))
+        cand = to_candidate(c)
+        ppm = float(a["K"][0, 0] / max(cand.depth, 1e-6))
+        for key, what in (("stiffness", "estimated"), ("stiffness_gt", "true")):
+            if key in a:
+                try:
+                    m = mean_of_stiffness(
+                        cand,
+                        np.nan_to_num(a[key]).astype(np.float32),
+                        px_per_m=ppm,
+                        finger_width=self.scene.gripper.finger_width,
+                    )
+                    lines.append(f"**mean of stiffness ({what})** {m:.3f}")
+                except (ValueError, IndexError):
+                    pass
+        return "  \n".join(lines)
+
+
+def _backproject(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, 3) float32 of the valid depth pixels and the (H, W) validity mask."""
+    depth, K = a["depth"], a["K"]
+    H, W = depth.shape
+    v, u = np.mgrid[0:H, 0:W]
+    ok = np.isfinite(depth) & (depth > 0)
+    z = depth[ok].astype(np.float64)
+    x = (u[ok] - K[0, 2]) / K[0, 0] * z
+    y = (v[ok] - K[1, 2]) / K[1, 1] * z
+    pts = np.stack([x, y, z], axis=1)
+    return transform(a["T_world_cam"].astype(np.float64), pts).astype(np.float32), ok
+
+
+def build(server: Any, col: Collection) -> SceneView:
+    """Populate ``server`` with the viewer for ``col``; returns the state (its GUI handles)."""
+    return SceneView(server, col)
