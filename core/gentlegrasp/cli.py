@@ -170,10 +170,25 @@ def _warn_failed_plugins() -> None:
     "--out", "out_dir", type=_PathParam(path_type=Path), required=True, help="Output folder."
 )
 @click.option("--no-execute", is_flag=True, help="Plan the grasp but do not execute it.")
-def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
+@click.option(
+    "--view",
+    "view",
+    is_flag=True,
+    help="Serve the viewer on 127.0.0.1 while the pipeline runs (each stage shown as it "
+    "finishes) and keep serving the result until Ctrl-C.",
+)
+@click.option(
+    "--view-port",
+    type=click.IntRange(0, 65535),
+    default=8080,
+    show_default=True,
+    help="Port of --view (0 = any free port; a taken one moves to the next free one).",
+)
+def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port: int) -> None:
     """Run the pipeline of CONFIG and write OUT/result.json, OUT/frame.npz and pictures.
 
-    Each step prints its time as it finishes; browse the result with `gentlegrasp view OUT`.
+    Each step prints its time as it finishes; browse the result with `gentlegrasp view OUT`
+    (or watch it happen with --view).
     """
     from .config import load_config
     from .pipeline import Pipeline, check_out_dir
@@ -182,12 +197,25 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
     check_out_dir(out_dir)  # before any simulation
     t0 = time.perf_counter()
 
+    live = None
+
     def progress(step: str, seconds: float) -> None:
         click.echo(f"  {step:<10} {seconds:7.2f} s")
+        if live is not None:
+            live.progress(step, seconds)
 
     click.echo(f"{config}: running")
     with Pipeline.from_config(cfg, source=str(config)) as pipe:
-        result = pipe.run(execute=False if no_execute else None, progress=progress)
+        if view:
+            from ._viewer.live import LiveView
+
+            live = LiveView(pipe.gripper, port=view_port)
+            click.echo(f"gentlegrasp viewer: {live.url}  (shows each stage as it finishes)")
+        result = pipe.run(
+            execute=False if no_execute else None,
+            progress=progress,
+            observe=None if live is None else live.observe,
+        )
         try:
             path = pipe.write(result, out_dir)
         except OSError as exc:  # disk full, permissions changed meanwhile: nothing was left
@@ -211,8 +239,15 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
             f"{'n/a' if dr is None else f'{dr:.2f} %'}"
         )
     click.echo(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
-    click.echo(f"view it: gentlegrasp view {shlex.quote(str(out_dir))}")
     _warn_failed_plugins()
+    if live is not None:
+        from .viewer import wait_forever
+
+        live.show_folder(out_dir)
+        click.echo(f"gentlegrasp viewer: {live.url}  (the result; Ctrl-C to stop)")
+        wait_forever(live.server)
+    else:
+        click.echo(f"view it: gentlegrasp view {shlex.quote(str(out_dir))}")
 
 
 @cli.command("view")
@@ -231,7 +266,11 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
     help="TCP port (0 = any free port); if taken, the next free one is used, with a warning.",
 )
 def view_cmd(folder: Path, host: str, port: int) -> None:
-    """Browse the grasp candidates of a `gentlegrasp run --out FOLDER` in the browser (viser)."""
+    """Browse the output FOLDER of `run`, `demo`, `detect` or an evaluation in the browser.
+
+    The 3D scene (point cloud, every candidate as a 2F-140 gripper), the stiffness maps and
+    the outcome; see docs/viewer.md. Local only (127.0.0.1) unless --host says otherwise.
+    """
     from .viewer import serve
 
     serve(folder, host=host, port=port)

@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 from pydantic import Field
 
+from ._viewer.layout import safe_name, write_scene_folder
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
 from .io import atomic_write_text, write_png
 from .metrics import mean_of_stiffness
@@ -124,10 +125,15 @@ def run_demo(
                 spec = SceneSpec(
                     mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i + 1000 * k
                 )
-                row, frame, frame_pp, S, chosen = _one_scene(pipe, scorers, spec, cfg)
+                row, frame, frame_pp, S, chosen, picks = _one_scene(pipe, scorers, spec, cfg)
                 row.update(
                     item=name, pose=k, seed=spec.seed, seconds=round(time.perf_counter() - t0, 3)
                 )
+                scene_dir = f"scenes/{safe_name(name)}-p{k}"
+                write_scene_folder(  # for `gentlegrasp view OUT`
+                    out / scene_dir, frame, S, picks, pipe.gripper, extra={"item": name, "pose": k}
+                )
+                row["scene_folder"] = scene_dir
                 rows.append(row)
                 if k == 0:
                     columns.append(_figure_column(frame, frame_pp, S, chosen, pipe.gripper, name))
@@ -167,6 +173,7 @@ def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec,
     S = pipe.estimator.estimate(frame_pp) if pipe.estimator is not None else None
     row: dict[str, Any] = {"scorers": {}}
     chosen = {}
+    picks = {}
     for label, scorer in scorers.items():
         cands = scorer.score(frame_pp, S, pipe.gripper)
         c = cands[0] if cands else None
@@ -183,7 +190,8 @@ def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec,
             res["outcome"] = pipe.backend.execute(c, force=cfg.execute.force).to_dict()
         row["scorers"][label] = res
         chosen[label] = c
-    return row, frame, frame_pp, S, chosen
+        picks[label] = (cands[: cfg.output.top_k], res.get("outcome"))
+    return row, frame, frame_pp, S, chosen, picks
 
 
 def _fmt(x: float | None, spec: str = ".4f") -> str:

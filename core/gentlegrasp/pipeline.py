@@ -256,9 +256,12 @@ class Pipeline:
         *,
         execute: bool | None = None,
         progress: Callable[[str, float], None] | None = None,
+        observe: Callable[[str, Any], None] | None = None,
     ) -> PipelineResult:
         """Run every stage once. ``progress(step, seconds)`` is called as each step of
-        :data:`STAGES` finishes."""
+        :data:`STAGES` finishes, then ``observe(step, value)`` with what the step returned
+        (the scene state, frame, preprocessed frame, stiffness map, candidates, outcome), e.g.
+        for ``gentlegrasp run --view``."""
         timings: dict[str, float] = {}
 
         def step(section: str, name: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
@@ -268,6 +271,8 @@ class Pipeline:
             timings[key] = round(time.perf_counter() - t, 6)
             if progress is not None:
                 progress(key, timings[key])
+            if observe is not None:
+                observe(key, value)
             return value
 
         request = self.scene_request()

@@ -363,19 +363,10 @@ def check_bind(host: str, port: int, *, tries: int = 100) -> tuple[int, bool]:
     raise UserError(f"--port {port}: ports {port} to {p} are all in use; give a free port, or 0")
 
 
-def serve(
-    folder: str | Path, *, host: str = "127.0.0.1", port: int = 8080, block: bool = True
-) -> Any:
-    """Start a viser server showing the result in ``folder``; returns the server.
-
-    Everything is checked first (host, port, the result files): bad input raises UserError
-    before the server starts. Warns on stderr when the port was taken and another one is used,
-    and when ``host`` is not a loopback address (the viewer has no authentication).
-    """
-    from ._viewer.sources import open_folder
-
+def start_server(host: str, port: int) -> tuple[Any, str]:
+    """Check ``host`` / ``port`` (:func:`check_bind`), start a viser server with the viewer's
+    theme and print the warnings (port moved, non-loopback host); returns ``(server, url)``."""
     free, loopback = check_bind(host, port)
-    data = open_folder(folder)
     import viser
 
     server = viser.ViserServer(host=host, port=free, verbose=False)
@@ -388,21 +379,47 @@ def serve(
             f"authentication, anyone who can reach port {actual} here can see it; use the "
             "default 127.0.0.1 (with an SSH tunnel for remote viewing) unless that is intended"
         )
+    shown = f"[{host}]" if ":" in host else host
+    return server, f"http://{shown}:{actual}"
+
+
+def serve(
+    folder: str | Path, *, host: str = "127.0.0.1", port: int = 8080, block: bool = True
+) -> Any:
+    """Start a viser server showing the output in ``folder`` (any layout of
+    :mod:`gentlegrasp._viewer.sources`); returns the server (its handles in
+    ``server.gentlegrasp``).
+
+    Everything is checked first (host, port, the first scene's files): bad input raises
+    UserError before the server starts. Warns on stderr when the port was taken and another one
+    is used, and when ``host`` is not a loopback address (the viewer has no authentication).
+    The server sends the scene over its websocket; over HTTP it serves only viser's own client
+    files, no file of ``folder`` or anywhere else.
+    """
+    from ._viewer.sources import open_folder
+
+    check_bind(host, port)
+    data = open_folder(folder)
+    server, url = start_server(host, port)
     try:
         server.gentlegrasp = build_scene(server, data)  # the handles, for tests and `run --view`
     except BaseException:
         server.stop()
         raise
     if block:
-        import time
-
-        shown = f"[{host}]" if ":" in host else host
-        print(f"gentlegrasp viewer: http://{shown}:{actual}  (Ctrl-C to stop)", flush=True)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.stop()
+        print(f"gentlegrasp viewer: {url}  (Ctrl-C to stop)", flush=True)
+        wait_forever(server)
     return server
+
+
+def wait_forever(server: Any) -> None:
+    """Block until Ctrl-C, then stop ``server``."""
+    import time
+
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()

@@ -249,7 +249,7 @@ class SceneView:
             self.set_view("framed")
             self._legend()
             picks = list(sc.picks)
-            opts = ([ALL] if len(picks) > 1 else []) + picks
+            opts = ([ALL] if len(picks) > 1 else []) + picks or ["(none)"]
             self.scorer_dd.options = opts
             self.scorer_dd.visible = len(opts) > 1
             if self.scorer_dd.value != opts[0]:
@@ -334,11 +334,10 @@ class SceneView:
             self.grasps, self.entries = [], []
             sc = self.scene
             mode = self.scorer_dd.value
-            labels = (
-                list(sc.picks)
-                if mode == ALL
-                else [mode if mode in sc.picks else next(iter(sc.picks))]
-            )
+            if mode == ALL or not sc.picks:
+                labels = list(sc.picks)
+            else:
+                labels = [mode if mode in sc.picks else next(iter(sc.picks))]
             for k, lab in enumerate(labels):
                 p = sc.picks[lab]
                 cands = p.result.get("candidates", [])

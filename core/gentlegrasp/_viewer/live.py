@@ -1,0 +1,101 @@
+"""``gentlegrasp run CONFIG --view``: a viewer served while the pipeline runs, updated as each
+stage finishes (the captured cloud, then the stiffness map, the candidates and the outcome),
+and switched to the written result folder at the end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..types import Frame, GraspCandidate, GraspOutcome, GripperSpec, StiffnessMap
+from .sources import Collection, Pick, Scene
+
+
+def frame_arrays(frame: Frame, stiffness: StiffnessMap | None) -> dict[str, np.ndarray]:
+    """The arrays ``pipeline.write_frame`` saves, in memory."""
+    a = {
+        "rgb": frame.rgb,
+        "depth": frame.depth,
+        "K": frame.intrinsics.matrix,
+        "size": np.array([frame.intrinsics.width, frame.intrinsics.height]),
+        "T_world_cam": frame.T_world_cam,
+    }
+    for name in ("segmentation", "stiffness_gt"):
+        if getattr(frame, name) is not None:
+            a[name] = getattr(frame, name)
+    if stiffness is not None:
+        a["stiffness"] = stiffness.values
+    return a
+
+
+class LiveView:
+    """A viser server showing a pipeline run as it progresses."""
+
+    def __init__(self, gripper: GripperSpec, *, host: str = "127.0.0.1", port: int = 8080):
+        from ..viewer import start_server
+
+        self.server, self.url = start_server(host, port)
+        self.gripper = gripper
+        self.frame: Frame | None = None
+        self.stiffness: StiffnessMap | None = None
+        self.cands: list[GraspCandidate] = []
+        self.outcome: GraspOutcome | None = None
+        self.log: list[str] = []
+        self.status: Any = None
+        self.view: Any = None
+        self._status("waiting for the first stage")
+
+    def _status(self, line: str) -> None:
+        self.log.append(line)
+        text = "**run**  \n" + "  \n".join(self.log[-12:])
+        if self.status is None:
+            self.status = self.server.gui.add_markdown(text, order=-1)
+        else:
+            self.status.content = text
+
+    def progress(self, step: str, seconds: float) -> None:
+        self._status(f"{step} done in {seconds:.2f} s")
+
+    def observe(self, step: str, value: Any) -> None:
+        """Keep the stage's output and redraw (never raises: the run goes on)."""
+        try:
+            if step == "capture" and isinstance(value, Frame):
+                self.frame = value
+            elif step == "estimate" and isinstance(value, StiffnessMap):
+                self.stiffness = value
+            elif step == "score" and isinstance(value, list):
+                self.cands = [c for c in value if isinstance(c, GraspCandidate)]
+            elif step == "execute" and isinstance(value, GraspOutcome):
+                self.outcome = value
+            else:
+                return
+            if self.frame is not None:
+                self._redraw()
+        except Exception as e:  # noqa: BLE001 - the viewer must not break the run
+            self._status(f"(viewer: could not show {step}: {type(e).__name__}: {e})")
+
+    def _redraw(self) -> None:
+        from ..viewer import build_scene
+
+        assert self.frame is not None
+        result = {
+            "candidates": [c.to_dict() for c in self.cands[:20]],
+            "outcome": self.outcome.to_dict() if self.outcome else None,
+        }
+        sc = Scene("live", frame_arrays(self.frame, self.stiffness), self.gripper,
+                   {"run": Pick("run", result)})  # fmt: skip
+        col = Collection("run (live)", Path("."), ["live"], {"live": lambda: sc})
+        self.view = build_scene(self.server, col)["view"]
+        self.status = None
+        self._status(self.log.pop() if self.log else "")
+
+    def show_folder(self, folder: str | Path) -> None:
+        """Switch to the written result folder."""
+        from ..viewer import build_scene
+        from .sources import open_folder
+
+        self.view = build_scene(self.server, open_folder(folder))["view"]
+        self.status = None
+        self._status(f"finished: showing {folder}")
