@@ -1,16 +1,29 @@
-"""The web viewer: loads a run's output, builds the viser scene, serves it on loopback."""
+"""The web viewer: loading every output layout, the gripper geometry at the fingertip depth,
+camera framing, colour maps, the scene state behind the GUI (selection, fading, colourings,
+outcome), `run --view`, and what the HTTP server serves. The real-browser checks are in
+tests/test_viewer_browser.py."""
 
 from __future__ import annotations
 
+import json
+import math
+import shutil
+import urllib.error
 import urllib.request
 
 import numpy as np
 import pytest
 
 import gentlegrasp.plugins as plugins_mod
+from gentlegrasp._viewer import colors
+from gentlegrasp._viewer.geometry import camera_views, gripper_boxes, gripper_mesh, transform
+from gentlegrasp._viewer.scene import FADED
+from gentlegrasp._viewer.sources import open_folder
+from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.cli import main
 from gentlegrasp.errors import UserError
-from gentlegrasp.viewer import build_scene, load_result, point_cloud, serve
+from gentlegrasp.types import GripperSpec
+from gentlegrasp.viewer import load_result, point_cloud, serve
 
 CFG = """
 backend: {type: fake}
@@ -30,6 +43,20 @@ def run_dir(tmp_path, registry, monkeypatch):
     return out
 
 
+@pytest.fixture
+def server_of():
+    servers = []
+
+    def make(folder):
+        s = serve(folder, port=0, block=False)
+        servers.append(s)
+        return s, s.gentlegrasp
+
+    yield make
+    for s in servers:
+        s.stop()
+
+
 def test_point_cloud_is_the_backprojected_depth(run_dir):
     data = load_result(run_dir)
     pts, cols = point_cloud(data.arrays)
@@ -38,29 +65,257 @@ def test_point_cloud_is_the_backprojected_depth(run_dir):
     # the fake camera looks straight down from 0.5 m: world z = 0.5 - depth
     assert np.allclose(np.sort(pts[:, 2]), np.sort(0.5 - d[np.isfinite(d)]), atol=1e-5)
     _, c2 = point_cloud(data.arrays, color_by="stiffness_gt")
-    assert c2.shape == cols.shape
-    with pytest.raises(UserError, match="expected 'rgb', 'stiffness' or 'stiffness_gt'"):
+    assert c2.shape == cols.shape and not np.array_equal(c2, cols)
+    with pytest.raises(UserError, match="expected 'rgb', 'stiffness', 'stiffness_gt' or 'error'"):
         point_cloud(data.arrays, color_by="heat")
 
 
-def test_serves_on_loopback_with_candidates(run_dir):
-    # port 0: the OS picks a free port at bind time (no probe-then-bind race between tests)
-    server = serve(run_dir, port=0, block=False)
-    try:
-        port = server.get_port()
-        html = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).read()
-        assert b"<html" in html.lower() or b"<!doctype" in html.lower()
-        handles = build_scene(server, load_result(run_dir))
-        assert len(handles["grasps"]) == 1 and handles["colour"].value == "rgb"
-        assert "score" in handles["info"].content
-    finally:
+def test_fingertips_are_at_the_candidates_depth(run_dir):
+    """The pads' bottom faces lie at the fingertip level depth_m, back-projected from the
+    candidate's pixel with K and T_world_cam (not from pose_world), and the pads' inner faces
+    are opening_m apart. The old viewer drew them grasp_depth (20 mm) deeper."""
+    data = load_result(run_dir)
+    g = data.gripper
+    c = data.result["candidates"][0]
+    K, T = data.arrays["K"], data.arrays["T_world_cam"]
+    z = c["depth_m"]
+    p_cam = np.array([(c["col"] - K[0, 2]) / K[0, 0] * z, (c["row"] - K[1, 2]) / K[1, 1] * z, z])
+    tip_world = T[:3, :3] @ p_cam + T[:3, 3]
+    P = np.asarray(c["pose_world"])
+    pads = [b for b in gripper_boxes(c["opening_m"], g) if b.part == "pad"]
+    assert len(pads) == 2
+    bottoms = []
+    for b in pads:
+        lo = np.asarray(b.centre) + np.asarray(b.size) / 2 * [0, 0, 1]  # bottom face centre
+        bottoms.append(transform(P, lo[None])[0])
+    # fake camera straight down: the fingertips' world height is 0.5 - depth_m
+    assert [round(p[2], 6) for p in bottoms] == [round(0.5 - z, 6)] * 2
+    np.testing.assert_allclose((bottoms[0] + bottoms[1]) / 2, tip_world, atol=1e-3)
+    inner = [abs(b.centre[0]) - b.size[0] / 2 for b in pads]
+    assert inner == pytest.approx([c["opening_m"] / 2] * 2)
+    # the whole gripper stays above the fingertips (nothing below the table)
+    V, F = gripper_mesh(c["opening_m"], g)
+    assert V[:, 2].max() == pytest.approx(0.0, abs=1e-7) and F.max() == len(V) - 1
+    assert {b.part for b in gripper_boxes(0.05, g)} == {"pad", "finger", "palm", "stem"}
+
+
+def _project(view, fov, aspect, pts):
+    """Normalised image coords (x, y in [-1, 1] inside) of world points for a look-at camera."""
+    pos, at, up = (np.asarray(a, float) for a in (view.position, view.look_at, view.up))
+    f = (at - pos) / np.linalg.norm(at - pos)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    rel = pts - pos
+    zc = rel @ f
+    t = math.tan(fov / 2)
+    return np.stack([(rel @ r) / zc / (t * aspect), (rel @ u) / zc / t], 1), zc
+
+
+def test_every_view_frames_the_cloud(run_dir):
+    data = load_result(run_dir)
+    pts, _ = point_cloud(data.arrays)
+    fov, aspect = math.radians(50), 1.6
+    views = camera_views(pts, data.arrays["T_world_cam"], fov=fov, aspect=aspect)
+    assert set(views) == {"initial", "top", "side", "sensor"}
+    lo, hi = np.percentile(pts, [1, 99], axis=0)
+    for name in ("initial", "top", "side"):
+        xy, zc = _project(views[name], fov, aspect, pts)
+        assert (zc > 0).all(), name
+        inside = (np.abs(xy) <= 1).all(axis=1).mean()
+        assert inside > 0.97, (name, inside)
+        span = xy.max(0) - xy.min(0)  # of 2 per axis
+        assert span.max() > 0.8, (name, span)  # fills a good part of the view, not a speck
+        np.testing.assert_allclose(views[name].look_at, (lo + hi) / 2, atol=1e-9)
+    assert np.allclose(views["sensor"].position, data.arrays["T_world_cam"][:3, 3])
+
+
+def test_colour_maps_match_matplotlib_viridis_and_plasma():
+    # reference values: matplotlib 3.x viridis / plasma, x 255
+    assert tuple(colors.apply(colors.VIRIDIS, 0.0)) == (68, 1, 84)
+    assert np.abs(colors.apply(colors.VIRIDIS, 0.5).astype(int) - (33, 145, 140)).max() <= 1
+    assert np.abs(colors.apply(colors.VIRIDIS, 1.0).astype(int) - (253, 231, 37)).max() <= 1
+    assert np.abs(colors.apply(colors.PLASMA, 1.0).astype(int) - (240, 249, 33)).max() <= 1
+    assert tuple(colors.apply(colors.VIRIDIS, np.nan)) == colors.NO_VALUE
+    bar = colors.colour_bar(colors.VIRIDIS, width=64)
+    assert bar.shape == (14, 64, 3) and (bar[0, 0] != bar[0, -1]).any()
+
+
+def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
+    folder = write_synthetic_run(tmp_path / "syn", width=160, height=120, n=6)
+    _, h = server_of(folder)
+    v, grasps = h["view"], h["grasps"]
+    assert len(grasps) == 6 and h["rank"].max == 5
+
+    def opacities():
+        return [g.opacity for g in grasps]
+
+    assert opacities() == [1.0] + [FADED] * 5
+    assert "success** yes" in h["outcome"].content and "l_c** 81.00 mm" in h["outcome"].content
+    h["rank"].value = 3
+    assert opacities() == [FADED] * 3 + [1.0] + [FADED] * 2
+    assert h["pick"].value.startswith("#3:") and "rank 3" in h["info"].content
+    assert "not executed" in h["outcome"].content  # only rank 0 was executed
+    h["only"].value = True
+    assert [g.visible for g in grasps] == [False, False, False, True, False, False]
+    h["pick"].value = h["pick"].options[1]  # the dropdown drives the same selection
+    assert h["rank"].value == 1 and grasps[1].visible and not grasps[3].visible
+    # colourings: each changes the cloud's colours; the panel's 2D maps are shown
+    seen = []
+    for mode in ("rgb", "stiffness", "stiffness_gt", "error"):
+        h["colour"].value = mode
+        seen.append(h["cloud"].colors.copy())
+    assert all(not np.array_equal(a, b) for i, a in enumerate(seen) for b in seen[i + 1 :])
+    assert all(m.visible for m in v.maps.values())
+    assert "viridis" in v.stiff_legend.content and "plasma" in v.score_legend.content
+
+
+def _copy_run(src, dst, label, shift=0.0):
+    dst.mkdir(parents=True)
+    r = json.loads((src / "result.json").read_text())
+    r["scorer"] = label
+    for c in r["candidates"]:
+        c["score"] += shift
+    (dst / "result.json").write_text(json.dumps(r))
+    return dst
+
+
+def test_collection_scene_picker_and_scorers_side_by_side(tmp_path, server_of):
+    syn = write_synthetic_run(tmp_path / "syn", width=96, height=72, n=4)
+    ev = tmp_path / "eval"
+    # scene A: two scorers sharing one frame; scene B: a plain run folder
+    for lab, shift in (("fge", 0.0), ("ours", 0.5)):
+        _copy_run(syn, ev / "A" / lab, lab, shift)
+    shutil.copy(syn / "frame.npz", ev / "A" / "frame.npz")
+    shutil.copytree(syn, ev / "B")
+    (ev / "notes").mkdir()  # not a scene: ignored
+    col = open_folder(ev)
+    assert col.kind == "collection" and col.names == ["A", "B"]
+    _, h = server_of(ev)
+    v = h["view"]
+    assert v.scene_dd.options == ("A", "B")
+    assert v.scorer_dd.options[1:] == ("fge", "ours")
+    assert len(v.entries) == 2 and [e["label"] for e in v.entries] == ["fge", "ours"]
+    assert len({tuple(e["colour"]) for e in v.entries}) == 2  # one colour per scorer
+    v.scorer_dd.value = "ours"
+    assert len(v.entries) == 4 and v.entries[0]["c"]["score"] == pytest.approx(1.5)
+    v.scene_dd.value = "B"
+    assert v.scene.name == "B" and len(v.entries) == 4
+
+
+def test_demo_output_opens_as_its_scenes(tmp_path):
+    from gentlegrasp._viewer.layout import write_scene_folder
+    from gentlegrasp.types import CameraIntrinsics, Frame, GraspCandidate
+
+    K = CameraIntrinsics.from_fov(32, 24, 60.0, 45.0)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 0.5
+    frame = Frame(
+        rgb=np.zeros((24, 32, 3), np.uint8),
+        depth=np.full((24, 32), 0.5, np.float32),
+        intrinsics=K,
+        T_world_cam=T,
+    )
+    c = GraspCandidate(12, 16, 0.0, 0.05, 0.48, 0.7, pose_world=np.eye(4))
+    out = tmp_path / "demo"
+    out.mkdir()
+    (out / "demo.json").write_text('{"format": "gentlegrasp.demo/1"}')
+    with pytest.raises(UserError, match="no scenes/ folder"):
+        open_folder(out)
+    write_scene_folder(out / "scenes" / "mug-p0", frame, None, {"ours": ([c], None),
+                       "fge": ([], None)}, GripperSpec())  # fmt: skip
+    col = open_folder(out)
+    sc = col.scene("mug-p0")
+    assert col.kind == "demo" and set(sc.picks) == {"ours", "fge"}
+    assert sc.picks["ours"].result["candidates"][0]["score"] == 0.7
+
+
+def test_detect_output_with_and_without_the_depth_file(tmp_path):
+    import cv2
+
+    H, W = 24, 32
+    depth_mm = np.full((H, W), 500, np.uint16)
+    depth_mm[8:16, 10:20] = 450
+    src = tmp_path / "depth.png"
+    cv2.imwrite(str(src), depth_mm)
+    out = tmp_path / "det"
+    out.mkdir()
+    cv2.imwrite(str(out / "grasps.png"), np.full((H, W, 3), 99, np.uint8))
+    doc = {
+        "format": "gentlegrasp.candidates/1",
+        "scorer": "fge",
+        "depth_file": str(src),
+        "depth_kind": "16-bit depth x 0.001 m, 0 = missing",
+        "intrinsics": {"width": W, "height": H, "fx": 30.0, "fy": 30.0, "cx": 15.5, "cy": 11.5},
+        "gripper": {},
+        "candidates": [{"row": 12, "col": 15, "angle_deg": 0.0, "opening_m": 0.05,
+                        "depth_m": 0.47, "score": 1.0, "pose_world": np.eye(4).tolist()}],
+    }  # fmt: skip
+    (out / "candidates.json").write_text(json.dumps(doc))
+    sc = open_folder(out).scene("detect")
+    assert sc.arrays["depth"][12, 15] == pytest.approx(0.45) and "depth from" in sc.note
+    assert (sc.arrays["rgb"] == 99).all()
+    src.unlink()  # the input is gone: an image plane at the candidates' depth
+    sc = open_folder(out).scene("detect")
+    assert np.allclose(sc.arrays["depth"], 0.47) and "image plane" in sc.note
+    doc["format"] = "nope"
+    (out / "candidates.json").write_text(json.dumps(doc))
+    with pytest.raises(UserError, match="candidates.json: not a gentlegrasp detect output"):
+        open_folder(out)
+
+
+def test_unknown_folder_names_the_layouts(tmp_path):
+    with pytest.raises(UserError, match="no result.json found.*`demo`.*`detect`.*evaluation"):
+        open_folder(tmp_path)
+
+
+def test_http_serves_no_file_of_the_folder_or_outside_it(run_dir, tmp_path, server_of):
+    secret = "gentlegrasp-secret-4711"
+    (run_dir / "notes.txt").write_text(secret)
+    (tmp_path / "outside.txt").write_text(secret)
+    server, _ = server_of(run_dir)
+    base = f"http://127.0.0.1:{server.get_port()}"
+    for path in ("/result.json", "/notes.txt", "/../outside.txt", "/%2e%2e/outside.txt",
+                 "/..%2f..%2f..%2fetc%2fpasswd", "/../../../../etc/passwd",
+                 f"/{tmp_path}/outside.txt"):  # fmt: skip
+        try:
+            body = urllib.request.urlopen(base + path, timeout=10).read()
+        except urllib.error.HTTPError as e:
+            body = e.read()
+        assert secret.encode() not in body and b"root:x:0:0" not in body, path
+        assert b'"gentlegrasp.result/1"' not in body, path
+
+
+def test_run_view_serves_each_stage_then_the_result(tmp_path, registry, monkeypatch, capsys):
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
+    import gentlegrasp._viewer.live as live_mod
+    import gentlegrasp.viewer as viewer_mod
+
+    seen: list[tuple[str, int, int]] = []
+    real = live_mod.LiveView.observe
+
+    def spy(self, step, value):
+        real(self, step, value)
+        v = self.view
+        seen.append((step, 0 if v is None else len(v.pts), 0 if v is None else len(v.entries)))
+
+    got = {}
+
+    def stop(server):  # instead of blocking until Ctrl-C
+        got["handles"] = server.gentlegrasp
         server.stop()
 
-
-def test_bad_folder_errors(tmp_path):
-    with pytest.raises(UserError, match="result.json: not found"):
-        load_result(tmp_path)
-    (tmp_path / "result.json").write_text('{"format": "gentlegrasp.result/1"}')
-    (tmp_path / "frame.npz").write_bytes(b"garbage")
-    with pytest.raises(UserError, match="frame.npz: unreadable"):
-        load_result(tmp_path)
+    monkeypatch.setattr(live_mod.LiveView, "observe", spy)
+    monkeypatch.setattr(viewer_mod, "wait_forever", stop)
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(CFG)
+    main(["run", str(cfg), "--out", str(tmp_path / "out"), "--view", "--view-port", "0"])
+    steps = [s for s, _, _ in seen]
+    assert steps == ["reset", "capture", "preprocess", "estimate", "score", "execute"]
+    by = {s: (n, k) for s, n, k in seen}
+    assert by["reset"] == (0, 0) and by["capture"][0] > 0 and by["capture"][1] == 0
+    assert by["score"][1] == 1  # the candidates appear when the scorer finishes
+    v = got["handles"]["view"]
+    assert v.col.kind == "run" and "success** yes" in v.outcome.content
+    assert "http://127.0.0.1:" in capsys.readouterr().out

@@ -303,7 +303,7 @@ def build_scene(server: Any, data: ViewerData | Any) -> dict[str, Any]:
         sc = Scene("result", data.arrays, data.gripper, {"result": Pick("result", data.result)})
         data = Collection("run", Path("."), ["result"], {"result": lambda: sc})
     v = build(server, data)
-    return {
+    server.gentlegrasp = handles = {
         "cloud": v.cloud,
         "grasps": [h for h in v.grasps if h is not None],
         "colour": v.colour,
@@ -314,6 +314,7 @@ def build_scene(server: Any, data: ViewerData | Any) -> dict[str, Any]:
         "outcome": v.outcome,
         "view": v,
     }
+    return handles
 
 
 def _warn(msg: str) -> None:
@@ -402,7 +403,7 @@ def serve(
     data = open_folder(folder)
     server, url = start_server(host, port)
     try:
-        server.gentlegrasp = build_scene(server, data)  # the handles, for tests and `run --view`
+        build_scene(server, data)  # its handles in server.gentlegrasp (tests, `run --view`)
     except BaseException:
         server.stop()
         raise

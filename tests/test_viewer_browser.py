@@ -1,0 +1,138 @@
+"""The viewer in a real browser: Debian's Chromium (never a downloaded one), headless with
+software WebGL, driven by Python playwright. Fails (does not skip) when Chromium is missing:
+scripts/setup.sh installs it for scripts/test.sh.
+
+Checked on a synthetic 320 x 240 run with 6 candidates (gentlegrasp._viewer.synthetic):
+the page loads, the 3D canvas is not blank, the scene covers at least SCENE_FRACTION of the
+canvas on load (no zooming), moving the Rank slider with the keyboard changes which gripper is
+highlighted (a pixel difference in the canvas, and back again), and choosing a stiffness
+colour map in the dropdown changes the image. The screenshots are kept as artifacts in
+out/test-artifacts/viewer/ of the repository (or $GENTLEGRASP_ARTIFACTS/viewer/)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gentlegrasp._viewer.browser import Browser, find_chromium, screenshot
+from gentlegrasp._viewer.scene import BACKGROUND
+from gentlegrasp._viewer.synthetic import write_synthetic_run
+from gentlegrasp.viewer import serve
+
+#: Least share of the canvas the scene's bounding box covers on load.
+SCENE_FRACTION = 0.25
+#: A pixel differs from another when its channels differ by more than this in sum.
+DIFF = 40
+#: Hide every overlay (GUI panel, notifications) so that only the 3D canvas is captured.
+CANVAS_ONLY = (
+    "html.gg-canvas-only * {visibility: hidden !important}"
+    " html.gg-canvas-only canvas {visibility: visible !important}"
+)
+
+pytestmark = pytest.mark.timeout(120)
+
+ARTIFACTS = (
+    Path(
+        os.environ.get("GENTLEGRASP_ARTIFACTS")
+        or Path(__file__).resolve().parents[1] / "out" / "test-artifacts"
+    )
+    / "viewer"
+)
+
+
+def _canvas(page, path):
+    page.evaluate("document.documentElement.classList.add('gg-canvas-only')")
+    try:
+        return screenshot(page, path)
+    finally:
+        page.evaluate("document.documentElement.classList.remove('gg-canvas-only')")
+
+
+def _changed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > DIFF
+
+
+def _wait_for(cond, what: str, timeout: float = 30.0) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if cond():
+            return
+        time.sleep(0.2)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def _settled(page, path, *, timeout: float = 20.0) -> np.ndarray:
+    """A canvas screenshot once two in a row agree (the client finished updating)."""
+    prev = _canvas(page, path)
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        time.sleep(0.4)
+        cur = _canvas(page, path)
+        if _changed(prev, cur).mean() < 1e-4:
+            return cur
+        prev = cur
+    return prev
+
+
+def test_viewer_in_chromium(tmp_path):
+    try:
+        find_chromium()
+    except RuntimeError as e:
+        pytest.fail(str(e))
+    folder = write_synthetic_run(tmp_path / "run", width=320, height=240, n=6)
+    server = serve(folder, port=0, block=False)
+    h = server.gentlegrasp
+    shots = tmp_path / "screenshots"
+    shots.mkdir()
+    try:
+        with Browser(width=1000, height=700) as b:
+            page = b.page
+            page.goto(f"http://127.0.0.1:{server.get_port()}/")
+            page.add_style_tag(content=CANVAS_ONLY)
+            page.wait_for_selector("canvas")
+            bg = np.array(BACKGROUND)
+
+            def drawn() -> bool:
+                img = _canvas(page, shots / "load.png")
+                return (np.abs(img.astype(int) - bg).sum(axis=2) > DIFF).mean() > 0.05
+
+            _wait_for(drawn, "the scene to be drawn on the canvas")
+            img0 = _settled(page, shots / "load.png")
+            scene = np.abs(img0.astype(int) - bg).sum(axis=2) > DIFF
+            assert scene.mean() > 0.05, "the canvas is blank (background only)"
+            rows, cols = np.nonzero(scene)
+            box = (rows.max() - rows.min() + 1) * (cols.max() - cols.min() + 1) / scene.size
+            assert box >= SCENE_FRACTION, f"scene covers {box:.0%} of the canvas on load"
+
+            # the Rank slider, moved with the keyboard: the highlight moves to candidate 1
+            rank = page.get_by_role("slider").nth(1)  # the second slider (Point size is first)
+            rank.focus()  # hiding the overlays for a screenshot blurs it: focus every time
+            page.keyboard.press("ArrowRight")
+            _wait_for(lambda: h["rank"].value == 1, "the Rank slider to reach the server")
+            img1 = _settled(page, shots / "rank1.png")
+            moved = _changed(img0, img1).mean()
+            assert moved > 0.002, f"moving the slider changed {moved:.2%} of the canvas"
+            rank.focus()
+            page.keyboard.press("ArrowLeft")
+            _wait_for(lambda: h["rank"].value == 0, "the Rank slider back to 0")
+            back = _changed(img0, _settled(page, shots / "rank0.png")).mean()
+            assert back < moved / 5, f"rank 0 again differs from the first view by {back:.2%}"
+
+            # the colour map, chosen in the dropdown
+            for mode in ("stiffness_gt", "error"):
+                page.get_by_role("combobox", name="Colour by").click()
+                page.get_by_role("option", name=mode, exact=True).click()
+                _wait_for(lambda m=mode: h["colour"].value == m, f"colour {mode} at the server")
+                img2 = _settled(page, shots / f"colour_{mode}.png")
+                d = _changed(img0, img2).mean()
+                assert d > 0.02, f"colouring by {mode} changed only {d:.2%} of the canvas"
+            screenshot(page, shots / "panel.png")  # with the GUI, for a person to look at
+    finally:
+        server.stop()
+        shutil.copytree(shots, ARTIFACTS, dirs_exist_ok=True)
+        print(f"viewer screenshots: {ARTIFACTS}")
