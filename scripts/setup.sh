@@ -10,7 +10,10 @@
 #                                 project, e.g. PyTorch's CPU-only wheel index; without it pip
 #                                 takes torch from the configured indexes, which on PyPI is the
 #                                 CUDA build plus ~18 nvidia-* packages (several GB)
-#   GENTLEGRASP_WITH_BROWSER=1    also install Chromium (the viewer's browser tests)
+#   GENTLEGRASP_WITH_BROWSER=1    also install Debian's Chromium for the viewer's browser test
+#                                 (tests/test_viewer_browser.py, driven by Python playwright
+#                                 with executable_path; never a downloaded browser).
+#                                 scripts/test.sh sets it; scripts/demo.sh does not
 #   GENTLEGRASP_SETUP_DRY_RUN=1   print what would be installed and run; change nothing
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -136,3 +136,12 @@ def test_viewer_in_chromium(tmp_path):
         server.stop()
         shutil.copytree(shots, ARTIFACTS, dirs_exist_ok=True)
         print(f"viewer screenshots: {ARTIFACTS}")
+
+
+def test_ci_installs_chromium_and_the_demo_does_not():
+    """scripts/test.sh (CI) asks setup for the browser; the demo's setup stays without it."""
+    root = Path(__file__).resolve().parents[1]
+    test_sh = (root / "scripts" / "test.sh").read_text()
+    demo_sh = (root / "scripts" / "demo.sh").read_text()
+    assert "GENTLEGRASP_WITH_BROWSER=1 bash scripts/setup.sh" in test_sh
+    assert "WITH_BROWSER" not in demo_sh and "bash scripts/setup.sh" in demo_sh

@@ -138,6 +138,9 @@ class SceneView:
         server.scene.reset()
         server.gui.reset()
         server.gui.configure_theme(dark_mode=True, show_share_button=False, control_width="medium")
+        # software WebGL: no environment map, no shadow maps (each costs seconds per frame)
+        server.scene.configure_environment_map(None)
+        server.scene.configure_default_lights(True, cast_shadow=False)
         server.scene.set_background_image(np.full((4, 4, 3), BACKGROUND, np.uint8), format="png")
         self._build_gui()
         self.load_scene(col.names[0])
@@ -320,7 +323,7 @@ class SceneView:
                     finger_thickness=self.scene.gripper.finger_thickness,
                     colors=[(255, 60, 60)],
                 )
-            h.image = img
+            h.image = _thumbnail(img)
             h.visible = True
 
     # ---------------------------------------------------------------- candidates
@@ -405,6 +408,8 @@ class SceneView:
             color=e["colour"],
             opacity=FADED,
             flat_shading=True,
+            cast_shadow=False,
+            receive_shadow=False,
             wxyz=_wxyz(P[:3, :3]),
             position=tuple(map(float, P[:3, 3])),
         )
@@ -494,6 +499,21 @@ class SceneView:
                 except (ValueError, IndexError):
                     pass
         return "  \n".join(lines)
+
+
+#: Width of the panel's 2D maps, pixels (the panel is about this wide; smaller = less to send).
+MAP_WIDTH = 280
+
+
+def _thumbnail(img: np.ndarray) -> np.ndarray:
+    """``img`` scaled (nearest) to at most :data:`MAP_WIDTH` pixels wide."""
+    import cv2
+
+    H, W = img.shape[:2]
+    if W <= MAP_WIDTH:
+        return img
+    size = (MAP_WIDTH, max(1, round(H * MAP_WIDTH / W)))
+    return cv2.resize(img, size, interpolation=cv2.INTER_AREA)
 
 
 def _backproject(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,166 @@
+"""Benchmark: how soon the viewer has drawn a 640 x 480 frame with 20 candidates in a browser.
+
+    python benchmarks/bench_viewer.py [--out benchmarks/results/viewer.json] [--loads 3]
+
+Debian's Chromium, headless, software WebGL (SwiftShader), driven by playwright
+(gentlegrasp._viewer.browser). The run folder is synthetic (gentlegrasp._viewer.synthetic:
+a bin with three items, 640 x 480 = 307 200 points, 20 grippers). For each of ``--loads``
+page loads: ``t_load`` = the page's load event (Navigation Timing, from the start of
+navigation). A script injected before the page's own (``PROBE``) keeps the WebGL drawing
+buffer and samples the canvas (64 x 48 points) every 100 ms; once it has not changed for 3 s
+the last sample is the *final* frame, and ``t_drawn`` is the first sample that already equals
+it (under 0.5 % of the sample points differing by more than 40 in the channel sum).
+Target (issue 12): ``t_drawn - t_load`` <= 2 s. Viewport 1024 x 768. The JSON also records
+when the viewer's websocket connected (its console message) and the machine's load average:
+software WebGL shares the CPU, so a busy machine slows every frame. Prints and writes JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gentlegrasp._viewer.browser import Browser, find_chromium
+from gentlegrasp._viewer.synthetic import write_synthetic_run
+from gentlegrasp.io import atomic_write_text
+from gentlegrasp.viewer import serve
+
+TARGET_S = 2.0
+
+
+#: Injected before the page's scripts: WebGL contexts keep their drawing buffer, and every
+#: 100 ms a 64 x 48 sample of the canvas is logged with ``performance.now()`` (ms since the
+#: navigation started).
+PROBE = """
+(() => {
+  const orig = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, attrs) {
+    const gl = type === "webgl2" || type === "webgl";
+    const ctx = orig.call(this, type, gl ? Object.assign({}, attrs || {}, {preserveDrawingBuffer: true}) : attrs);
+    if (gl && ctx && this.width > 8) window.__ggGL = ctx;
+    return ctx;
+  };
+  window.__ggLog = [];
+  setInterval(() => {
+    const gl = window.__ggGL;
+    if (!gl) return;
+    const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+    if (w < 64 || h < 48) return;
+    const buf = new Uint8Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, buf);
+    const sig = [];
+    for (let j = 0; j < 48; j++) for (let i = 0; i < 64; i++) {
+      const k = 4 * (Math.floor((j + 0.5) * h / 48) * w + Math.floor((i + 0.5) * w / 64));
+      sig.push(buf[k], buf[k + 1], buf[k + 2]);
+    }
+    window.__ggLog.push([performance.now(), sig]);
+  }, 100);
+})();
+"""
+
+
+#: The samples of the last ``ms`` milliseconds, or [] while the log is shorter than that.
+RECENT = """(ms) => {
+  const L = window.__ggLog;
+  if (!L.length || L[L.length - 1][0] - L[0][0] < ms) return [];
+  const t = L[L.length - 1][0];
+  return L.filter((x) => x[0] >= t - ms);
+}"""
+
+
+def _diff(a: np.ndarray, b: np.ndarray) -> float:
+    return float((np.abs(a.astype(int) - b.astype(int)).sum(axis=-1) > 40).mean())
+
+
+def one_load(page, url: str, *, settle_s: float = 25.0, quiet_s: float = 3.0) -> dict[str, float]:
+    """Times (s, from the start of navigation) of one page load; see the module docstring."""
+    page.goto("about:blank")
+    page.goto(url, wait_until="load")
+    t_load = page.evaluate("performance.getEntriesByType('navigation')[0].loadEventEnd") / 1000
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < settle_s:  # until the canvas has not changed for quiet_s
+        time.sleep(0.5)
+        recent = page.evaluate(RECENT, quiet_s * 1000)
+        if recent:
+            sig = [np.array(x[1]).reshape(-1, 3) for x in recent]
+            if sig[-1].std() > 5 and all(_diff(s, sig[-1]) < 2e-3 for s in sig):
+                break
+    log = page.evaluate("window.__ggLog")
+    times = [x[0] / 1000 for x in log]
+    sigs = [np.array(x[1]).reshape(-1, 3) for x in log]
+    final = sigs[-1]
+    t_drawn = next(t for t, s in zip(times, sigs, strict=True) if _diff(s, final) < 5e-3)
+    first = next((t for t, s in zip(times, sigs, strict=True) if s.std() > 5), None)
+    return {
+        "t_load_s": round(t_load, 3),
+        "t_first_content_s": None if first is None else round(first, 3),
+        "t_drawn_s": round(t_drawn, 3),
+        "drawn_after_load_s": round(t_drawn - t_load, 3),
+        "samples": len(log),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--loads", type=int, default=3)
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--candidates", type=int, default=20)
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "viewer.json")
+    args = ap.parse_args()
+    exe = find_chromium()
+    load_before = round(os.getloadavg()[0], 2)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = write_synthetic_run(
+            Path(tmp) / "run", width=args.width, height=args.height, n=args.candidates
+        )
+        server = serve(folder, port=0, block=False)
+        try:
+            url = f"http://127.0.0.1:{server.get_port()}/"
+            loads = []
+            with Browser(width=1024, height=768) as b:
+                b.page.add_init_script(PROBE)
+                for _ in range(args.loads):
+                    loads.append(one_load(b.page, url))
+                    print(loads[-1], flush=True)
+        finally:
+            server.stop()
+    worst = max(x["drawn_after_load_s"] for x in loads)
+    report = {
+        "command": "python benchmarks/bench_viewer.py "
+        + " ".join(f"--{k} {v}" for k, v in vars(args).items() if k != "out"),
+        "browser": exe,
+        "webgl": "SwiftShader (software)",
+        "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "load_average_1min_before_after": [load_before, round(os.getloadavg()[0], 2)],
+        "viewport": [1024, 768],
+        "frame": [args.width, args.height],
+        "candidates": args.candidates,
+        "loads": loads,
+        "worst_drawn_after_load_s": worst,
+        "median_drawn_after_load_s": statistics.median(x["drawn_after_load_s"] for x in loads),
+        "target_s": TARGET_S,
+        "meets_target": worst <= TARGET_S,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, json.dumps(report, indent=1))
+    print(
+        f"{args.width}x{args.height}, {args.candidates} candidates: drawn "
+        f"{report['median_drawn_after_load_s']:.2f} s (median), {worst:.2f} s (worst) after the "
+        f"load event; target {TARGET_S} s: {'met' if report['meets_target'] else 'MISSED'}"
+    )
+
+
+if __name__ == "__main__":
+    main()
