@@ -319,3 +319,36 @@ def test_run_view_serves_each_stage_then_the_result(tmp_path, registry, monkeypa
     v = got["handles"]["view"]
     assert v.col.kind == "run" and "success** yes" in v.outcome.content
     assert "http://127.0.0.1:" in capsys.readouterr().out
+
+
+DEMO_CFG = """
+backend: {type: pybullet}
+sensor: {type: sr305, width: 96, height: 96}
+estimator: {type: ground_truth}
+scorer: {type: stiffness_fge, contact_source: segmentation, single_score: graspability,
+         rerank: mean_stiffness, rerank_pool: 10, orientations: 8}
+compare:
+  fge: {type: fge, contact_source: segmentation, orientations: 8}
+scene: {mode: table, split: unknown, seed: 0}
+execute: {enabled: true, force: 62.5}
+"""
+
+
+def test_view_opens_a_real_demo_output(tmp_path, server_of):
+    from gentlegrasp.demo import run_demo
+
+    cfg = tmp_path / "demo.yaml"
+    cfg.write_text(DEMO_CFG)
+    out = tmp_path / "out"
+    res = run_demo(out=out, config=cfg, items=["vitamin_bottle"], echo=lambda _s: None)
+    assert res["items"][0]["scene_folder"] == "scenes/vitamin_bottle-p0"
+    _, h = server_of(out)
+    v = h["view"]
+    assert v.col.kind == "demo" and v.col.names == ["vitamin_bottle-p0"]
+    assert [e["label"] for e in v.entries] == ["fge", "ours"]  # side by side, by folder name
+    for e in v.entries:  # each scorer's pick is the grasp demo.json reports
+        want = res["items"][0]["scorers"][e["label"]]["grasp"]
+        assert (e["c"]["row"], e["c"]["col"]) == (want["row"], want["col"])
+    ours = res["items"][0]["scorers"]["ours"]["outcome"]
+    h["rank"].value = 1
+    assert f"**success** {'yes' if ours['success'] else 'no'}" in h["outcome"].content

@@ -4,7 +4,7 @@ scripts/setup.sh installs it for scripts/test.sh.
 
 Checked on a synthetic 320 x 240 run with 6 candidates (gentlegrasp._viewer.synthetic):
 the page loads, the 3D canvas is not blank, the scene covers at least SCENE_FRACTION of the
-canvas on load (no zooming), moving the Rank slider with the keyboard changes which gripper is
+canvas on load (no zooming), clicking the Rank slider changes which gripper is
 highlighted (a pixel difference in the canvas, and back again), and choosing a stiffness
 colour map in the dropdown changes the image. The screenshots are kept as artifacts in
 out/test-artifacts/viewer/ of the repository (or $GENTLEGRASP_ARTIFACTS/viewer/)."""
@@ -108,17 +108,20 @@ def test_viewer_in_chromium(tmp_path):
             rows, cols = np.nonzero(scene)
             box = (rows.max() - rows.min() + 1) * (cols.max() - cols.min() + 1) / scene.size
             assert box >= SCENE_FRACTION, f"scene covers {box:.0%} of the canvas on load"
+            print(
+                f"on load the scene's box covers {box:.0%} of the canvas, its pixels {scene.mean():.0%}"
+            )
 
-            # the Rank slider, moved with the keyboard: the highlight moves to candidate 1
-            rank = page.get_by_role("slider").nth(1)  # the second slider (Point size is first)
-            rank.focus()  # hiding the overlays for a screenshot blurs it: focus every time
-            page.keyboard.press("ArrowRight")
+            # the Rank slider, clicked with the mouse (arrow keys would also turn the camera)
+            track = page.locator(".mantine-Slider-root").nth(1)  # Point size is the first
+            bb = track.bounding_box()
+            y = bb["y"] + bb["height"] / 2
+            page.mouse.click(bb["x"] + bb["width"] * 0.2, y)  # 1 of 0..5
             _wait_for(lambda: h["rank"].value == 1, "the Rank slider to reach the server")
             img1 = _settled(page, shots / "rank1.png")
             moved = _changed(img0, img1).mean()
             assert moved > 0.002, f"moving the slider changed {moved:.2%} of the canvas"
-            rank.focus()
-            page.keyboard.press("ArrowLeft")
+            page.mouse.click(bb["x"] + 1, y)
             _wait_for(lambda: h["rank"].value == 0, "the Rank slider back to 0")
             back = _changed(img0, _settled(page, shots / "rank0.png")).mean()
             assert back < moved / 5, f"rank 0 again differs from the first view by {back:.2%}"

@@ -108,13 +108,22 @@ def camera_views(
 ) -> dict[str, View]:
     """Framed views of points (N, 3): ``initial`` (3/4 view from the sensor's side), ``top``,
     ``side`` and ``sensor`` (the capturing camera itself). ``fov``: vertical field of view of
-    the viewer, radians; ``aspect`` = width / height. The distance makes the bounding sphere of
-    :func:`scene_bounds` fit the smaller field of view times ``margin``."""
+    the viewer, radians; ``aspect`` = width / height. Each view is the least distance at which
+    all corners of the :func:`scene_bounds` box are in view, times ``margin``."""
     lo, hi = scene_bounds(pts)
     c = (lo + hi) / 2
-    r = max(float(np.linalg.norm(hi - lo)) / 2, 0.02)
-    half = min(fov / 2, np.arctan(np.tan(fov / 2) * aspect))
-    dist = r * margin / np.sin(half)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])]) - c  # fmt: skip
+    ty, tx = np.tan(fov / 2), np.tan(fov / 2) * aspect
+
+    def distance(direction: np.ndarray, up: np.ndarray) -> float:
+        """Least distance from c along ``direction`` at which every bounds corner is in view."""
+        f = -direction  # the camera looks back at c
+        r = _unit(np.cross(f, up))
+        u = np.cross(r, f)
+        need = corners @ f + np.maximum(np.abs(corners @ r) / tx, np.abs(corners @ u) / ty)
+        return max(float(need.max()) * margin, 0.05)
+
     R, t = T_world_cam[:3, :3], T_world_cam[:3, 3]
     cam_up = -R[:, 1]  # image up in the world
     world_up = np.array([0.0, 0.0, 1.0])
@@ -133,8 +142,8 @@ def camera_views(
         return View(tuple(map(float, pos)), tuple(map(float, at)), tuple(map(float, up)))
 
     return {
-        "initial": v(c + oblique * dist, c, world_up),
-        "top": v(c + world_up * dist, c, top_up),
-        "side": v(c + side * dist, c, world_up),
+        "initial": v(c + oblique * distance(oblique, world_up), c, world_up),
+        "top": v(c + world_up * distance(world_up, top_up), c, top_up),
+        "side": v(c + side * distance(side, world_up), c, world_up),
         "sensor": v(t, t + look_dir * depth_c, cam_up),
     }

@@ -141,6 +141,14 @@ class SceneView:
         # software WebGL: no environment map, no shadow maps (each costs seconds per frame)
         server.scene.configure_environment_map(None)
         server.scene.configure_default_lights(True, cast_shadow=False)
+        # a hemisphere light instead of the environment map: no face of a gripper is black
+        server.scene.add_light_hemisphere(
+            "/light",
+            sky_color=(255, 255, 255),
+            ground_color=(140, 140, 150),
+            intensity=1.5,
+            position=(0.0, 0.0, 1.0),
+        )
         server.scene.set_background_image(np.full((4, 4, 3), BACKGROUND, np.uint8), format="png")
         self._build_gui()
         self.load_scene(col.names[0])
@@ -244,7 +252,7 @@ class SceneView:
                 position=tuple(map(float, T[:3, 3])),
                 visible=bool(self.frustum_cb.value),
             )
-            self.views = camera_views(self.pts, T, fov=VIEW_FOV, aspect=16 / 10)
+            self.views = camera_views(self.pts, T, fov=VIEW_FOV, aspect=1.3, margin=1.1)
             ic = self.server.initial_camera
             v = self.views["initial"]
             ic.fov = VIEW_FOV
