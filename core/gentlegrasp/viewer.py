@@ -1,13 +1,16 @@
-"""Browse a run's grasp candidates in the browser (viser): the captured point cloud in the world
-frame, coloured by RGB, estimated or ground-truth stiffness, and every candidate drawn as the two
-finger pads at its 6-DoF pose; pick one to read its numbers.
+"""Browse grasp candidates in the browser (viser): the captured point cloud in the world frame,
+coloured by RGB or by stiffness (estimated, ground truth, |error|; viridis with a legend), every
+candidate drawn as a Robotiq 2F-140 at its 6-DoF pose with the fingertips at ``depth_m``
+(coloured by score; the selected one opaque, the others faded), camera buttons, the selected
+candidate's numbers and the executed grasp's outcome. See docs/viewer.md.
 
-``gentlegrasp view OUT`` serves ``OUT/result.json`` + ``OUT/frame.npz`` (written by
-``gentlegrasp run``) on http://127.0.0.1:8080 by default. Both files are schema-checked before
-the server starts (the npz without pickles, array sizes from its headers first); ``--host`` must
-be an IP address of this machine (a non-loopback one warns: the viewer has no authentication)
-and ``--port`` 0-65535 (0 = any free port; a taken port moves to the next free one, with a
-warning on stderr).
+``gentlegrasp view OUT`` opens the output of ``run`` (``result.json`` + ``frame.npz``),
+``demo``, ``detect`` or an evaluation (folder adapters in :mod:`gentlegrasp._viewer.sources`)
+on http://127.0.0.1:8080 by default. The files are schema-checked before the server starts
+(the npz without pickles, array sizes from its headers first); ``--host`` must be an IP
+address of this machine (a non-loopback one warns: the viewer has no authentication) and
+``--port`` 0-65535 (0 = any free port; a taken port moves to the next free one, with a
+warning on stderr). Over HTTP only viser's client page is served, no file of the folder.
 """
 
 from __future__ import annotations
