@@ -4,7 +4,8 @@
 
 Debian's Chromium, headless, software WebGL (SwiftShader), driven by playwright
 (gentlegrasp._viewer.browser). The run folder is synthetic (gentlegrasp._viewer.synthetic:
-a bin with three items, 640 x 480 = 307 200 points, 20 grippers). For each of ``--loads``
+a bin with three items, 20 grippers; by default the viewer draws every 2nd pixel of a
+640 x 480 frame, 76 800 points, ``MAX_DISPLAY_POINTS``; ``--every-pixel`` draws all 307 200). For each of ``--loads``
 page loads: ``t_load`` = the page's load event (Navigation Timing, from the start of
 navigation). A script injected before the page's own (``PROBE``) keeps the WebGL drawing
 buffer and samples the canvas (64 x 48 points) every 100 ms; once it has not changed for 3 s
@@ -116,6 +117,7 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--candidates", type=int, default=20)
+    ap.add_argument("--every-pixel", action="store_true", help="draw all points of the frame")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "viewer.json")
     args = ap.parse_args()
     exe = find_chromium()
@@ -127,6 +129,10 @@ def main() -> None:
         server = serve(folder, port=0, block=False)
         try:
             url = f"http://127.0.0.1:{server.get_port()}/"
+            view = server.gentlegrasp["view"]
+            if args.every_pixel:
+                view.density.value = "every pixel"
+            drawn = {"points": len(view.pts), "stride": view.stride, "grippers": len(view.grasps)}
             loads = []
             with Browser(width=1024, height=768) as b:
                 b.page.add_init_script(PROBE)
@@ -138,7 +144,11 @@ def main() -> None:
     worst = max(x["drawn_after_load_s"] for x in loads)
     report = {
         "command": "python benchmarks/bench_viewer.py "
-        + " ".join(f"--{k} {v}" for k, v in vars(args).items() if k != "out"),
+        + " ".join(
+            f"--{k.replace('_', '-')} {v}"
+            for k, v in vars(args).items()
+            if k != "out" and v is not False
+        ),
         "browser": exe,
         "webgl": "SwiftShader (software)",
         "machine": platform.processor() or platform.machine(),
@@ -147,6 +157,7 @@ def main() -> None:
         "viewport": [1024, 768],
         "frame": [args.width, args.height],
         "candidates": args.candidates,
+        "drawn": drawn,
         "loads": loads,
         "worst_drawn_after_load_s": worst,
         "median_drawn_after_load_s": statistics.median(x["drawn_after_load_s"] for x in loads),

@@ -352,3 +352,17 @@ def test_view_opens_a_real_demo_output(tmp_path, server_of):
     ours = res["items"][0]["scorers"]["ours"]["outcome"]
     h["rank"].value = 1
     assert f"**success** {'yes' if ours['success'] else 'no'}" in h["outcome"].content
+
+
+def test_large_frames_draw_every_second_pixel_by_default(tmp_path, server_of):
+    from gentlegrasp._viewer.scene import display_stride
+
+    assert display_stride((480, 640)) == 2 and display_stride((240, 320)) == 1
+    assert display_stride((1080, 1920)) == 5  # 216 x 384 = 82 944 points
+    _, h = server_of(write_synthetic_run(tmp_path / "big", width=640, height=480, n=2))
+    v = h["view"]
+    assert len(v.pts) == 240 * 320 and v.density.value == "every 2nd pixel"
+    size2 = v.cloud.point_size
+    v.density.value = "every pixel"
+    assert len(v.pts) == 480 * 640 == len(v.cloud.points) == len(v.cloud.colors)
+    assert v.cloud.point_size == pytest.approx(size2 / 2)

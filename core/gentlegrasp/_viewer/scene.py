@@ -130,6 +130,7 @@ class SceneView:
         self.server, self.col = server, col
         self.lock = threading.RLock()
         self.grasps: list[Any] = []
+        self.cloud: Any = None
         self.entries: list[dict[str, Any]] = []
         self.scene: Scene | None = None
         self.views: dict[str, Any] = {}
@@ -166,6 +167,7 @@ class SceneView:
             self.frustum_cb = gui.add_checkbox("Camera frustum", initial_value=True)
             self.colour = gui.add_dropdown("Colour by", ["rgb"], initial_value="rgb")
             self.psize = gui.add_slider("Point size", 0.25, 4.0, 0.25, 1.0)
+            self.density = gui.add_dropdown("Cloud points", ["every pixel"])
         with gui.add_folder("Candidates"):
             self.rank = gui.add_slider("Rank", 0, 1, 1, 0)
             self.pick = gui.add_dropdown("Candidate", ["(none)"], initial_value="(none)")
@@ -191,6 +193,7 @@ class SceneView:
         self.only.on_update(lambda _e: self._restyle())
         self.colour.on_update(lambda _e: self._recolour())
         self.psize.on_update(lambda _e: self._resize())
+        self.density.on_update(lambda _e: self._redensify() if self.scene is not None else None)
         self.frustum_cb.on_update(
             lambda _e: setattr(self.frustum, "visible", self.frustum_cb.value)
         )
@@ -222,10 +225,13 @@ class SceneView:
             self.colour.options = self.modes
             if self.colour.value not in self.modes:
                 self.colour.value = "rgb"
-            self.pts, ok = _backproject(a)
-            self.ok = ok
             K = a["K"]
             H, W = a["depth"].shape
+            self.auto_stride = display_stride((H, W))
+            self.density.options = _density_options(H, W, self.auto_stride)
+            self.density.value = self.density.options[0]
+            self.stride = self._stride()
+            self.pts, self.ok = _backproject(a, self.stride)
             z = (
                 np.nanmedian(a["depth"][np.isfinite(a["depth"])])
                 if np.isfinite(a["depth"]).any()
@@ -236,7 +242,7 @@ class SceneView:
                 "/cloud",
                 self.pts,
                 self._cloud_colours(),
-                point_size=self.base_size * float(self.psize.value),
+                point_size=self.base_size * self.stride * float(self.psize.value),
                 point_shape="square",
             )
             T = a["T_world_cam"]
@@ -286,7 +292,8 @@ class SceneView:
         img = colour_image(
             self.scene.arrays, self.colour.value if self.colour.value in self.modes else "rgb"
         )
-        return np.ascontiguousarray(img[self.ok], dtype=np.uint8)
+        s = self.stride
+        return np.ascontiguousarray(img[::s, ::s][self.ok], dtype=np.uint8)
 
     def _recolour(self) -> None:
         with self.lock:
@@ -294,7 +301,25 @@ class SceneView:
             self._legend()
 
     def _resize(self) -> None:
-        self.cloud.point_size = self.base_size * float(self.psize.value)
+        self.cloud.point_size = self.base_size * self.stride * float(self.psize.value)
+
+    def _stride(self) -> int:
+        v = str(self.density.value)
+        return (
+            int(v.split()[1].rstrip("stndrh"))
+            if v.startswith("every ") and v != "every pixel"
+            else 1
+        )
+
+    def _redensify(self) -> None:
+        if getattr(self, "cloud", None) is None:  # the first scene is still being built
+            return
+        with self.lock:
+            self.stride = self._stride()
+            self.pts, self.ok = _backproject(self.scene.arrays, self.stride)
+            self.cloud.points = self.pts
+            self.cloud.colors = self._cloud_colours()
+            self._resize()
 
     def _legend(self) -> None:
         a = self.scene.arrays
@@ -509,6 +534,10 @@ class SceneView:
         return "  \n".join(lines)
 
 
+#: Most points drawn by default: software WebGL draws a 640 x 480 cloud (307 200 points) at
+#: about 1.5 frames/s on a busy 2-core machine, 77 000 points at over 20; the *Cloud points*
+#: dropdown shows every pixel.
+MAX_DISPLAY_POINTS = 100_000
 #: Width of the panel's 2D maps, pixels (the panel is about this wide; smaller = less to send).
 MAP_WIDTH = 280
 
@@ -524,17 +553,40 @@ def _thumbnail(img: np.ndarray) -> np.ndarray:
     return cv2.resize(img, size, interpolation=cv2.INTER_AREA)
 
 
-def _backproject(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """World points (N, 3) float32 of the valid depth pixels and the (H, W) validity mask."""
-    depth, K = a["depth"], a["K"]
-    H, W = depth.shape
-    v, u = np.mgrid[0:H, 0:W]
+def display_stride(shape: tuple[int, int], budget: int = MAX_DISPLAY_POINTS) -> int:
+    """Smallest pixel stride s with ceil(H / s) * ceil(W / s) <= ``budget``."""
+    H, W = shape
+    s = 1
+    while -(-H // s) * -(-W // s) > budget:
+        s += 1
+    return s
+
+
+def _backproject(a: dict[str, np.ndarray], stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, 3) float32 of the valid depth pixels on every ``stride``-th row and
+    column, and the validity mask of that (ceil(H / stride), ceil(W / stride)) grid."""
+    K = a["K"]
+    depth = a["depth"][::stride, ::stride]
+    H, W = a["depth"].shape
+    v, u = np.mgrid[0:H:stride, 0:W:stride]
     ok = np.isfinite(depth) & (depth > 0)
     z = depth[ok].astype(np.float64)
     x = (u[ok] - K[0, 2]) / K[0, 0] * z
     y = (v[ok] - K[1, 2]) / K[1, 1] * z
     pts = np.stack([x, y, z], axis=1)
     return transform(a["T_world_cam"].astype(np.float64), pts).astype(np.float32), ok
+
+
+def _density_options(H: int, W: int, auto: int) -> list[str]:
+    """The *Cloud points* choices, the default (``auto`` stride) first."""
+
+    def name(s: int) -> str:
+        if s == 1:
+            return "every pixel"
+        return f"every {s}{'nd' if s == 2 else 'rd' if s == 3 else 'th'} pixel"
+
+    out = [name(auto)] + [name(s) for s in (1, 2, 3, 4) if s != auto]
+    return out
 
 
 def build(server: Any, col: Collection) -> SceneView:
