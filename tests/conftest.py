@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -139,3 +142,32 @@ def fake_frame() -> Frame:
 
 def deg(x: float) -> float:
     return math.radians(x)
+
+
+@pytest.fixture
+def unwritable(tmp_path):
+    """A folder nobody may write into, not even root: ``chattr +i`` (immutable; root ignores
+    mode bits, so chmod would test nothing here). Falls back to chmod 0555 for a non-root user."""
+    d = tmp_path / "ro"
+    d.mkdir()
+    how = None
+    chattr = shutil.which("chattr")
+    if chattr and subprocess.run([chattr, "+i", str(d)], capture_output=True).returncode == 0:
+        how = "chattr"
+    elif os.geteuid() != 0:
+        d.chmod(0o555)
+        how = "chmod"
+    if how is None:
+        pytest.skip("needs chattr +i (root on ext4/xfs/btrfs/tmpfs) or a non-root user")
+    try:
+        (d / "probe").write_text("x")
+        writable = True
+    except OSError:
+        writable = False
+    if writable:
+        pytest.fail(f"{d} is still writable after {how}")
+    yield d
+    if how == "chattr":
+        subprocess.run([chattr, "-i", str(d)], check=True)
+    else:
+        d.chmod(0o755)

@@ -336,22 +336,16 @@ def test_detect_out_not_writable(d, tmp_path, monkeypatch, capsys):
     assert listing(ro) == ["keep.txt"]
 
 
-@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes read-only folders")
-def test_detect_out_read_only_for_real(d, tmp_path, monkeypatch, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        line = error_line(
-            *call(
-                ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ro / "sub"],
-                monkeypatch,
-                capsys,
-            )
+def test_detect_out_read_only_for_real(d, unwritable, monkeypatch, capsys):
+    """A folder nobody may write into (chattr +i, so also as root): refused, nothing created."""
+    line = error_line(
+        *call(
+            ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", unwritable / "sub"],
+            monkeypatch,
+            capsys,
         )
-    finally:
-        ro.chmod(0o700)
-    assert "not writable" in line and listing(ro) == []
+    )
+    assert "--out" in line and "not writable" in line and listing(unwritable) == []
 
 
 def test_detect_reads_hand_written_16_bit_pngs(d, tmp_path, monkeypatch, capsys):

@@ -233,17 +233,17 @@ def test_run_checks_the_output_folder_before_running(tmp_path, capsys, monkeypat
     assert existing.read_text() == "keep me" and not ran
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into read-only folders")
-def test_run_refuses_a_read_only_output_folder(tmp_path, capsys):
+def test_run_refuses_a_read_only_output_folder(tmp_path, unwritable, capsys, monkeypatch):
+    """A folder nobody may write into (chattr +i, so also as root) is refused before the
+    simulation starts, and nothing is created in it."""
+    import gentlegrasp.pipeline as pipeline_mod
+
     p = _write(tmp_path, GOOD)
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(ro / "out"))
-    finally:
-        ro.chmod(0o755)
-    assert code == 2 and "cannot write in" in err
+    ran = []
+    monkeypatch.setattr(pipeline_mod.Pipeline, "run", lambda *a, **k: ran.append(1))
+    code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(unwritable / "out"))
+    assert code == 2 and f"--out {unwritable / 'out'}" in err and "cannot write in" in err, err
+    assert not ran and list(unwritable.iterdir()) == []
 
 
 @pytest.mark.skipif(not os.path.isdir("/sys/kernel"), reason="needs Linux sysfs")

@@ -84,32 +84,7 @@ def test_dataset_json_that_is_a_folder(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ folders that cannot be written
-@pytest.fixture
-def unwritable(tmp_path):
-    """A folder nobody may write into, not even root: ``chattr +i`` (immutable; root ignores
-    mode bits, so chmod would test nothing here). Falls back to chmod 0555 for a non-root user."""
-    d = tmp_path / "ro"
-    d.mkdir()
-    how = None
-    if subprocess.run(["chattr", "+i", str(d)], capture_output=True).returncode == 0:
-        how = "chattr"
-    elif os.geteuid() != 0:
-        d.chmod(0o555)
-        how = "chmod"
-    if how is None:
-        pytest.skip("needs chattr +i (root on ext4/xfs/btrfs/tmpfs) or a non-root user")
-    try:
-        (d / "probe").write_text("x")
-        writable = True
-    except OSError:
-        writable = False
-    if writable:
-        pytest.fail(f"{d} is still writable after {how}")
-    yield d
-    if how == "chattr":
-        subprocess.run(["chattr", "-i", str(d)], check=True)
-    else:
-        d.chmod(0o755)
+# (the `unwritable` fixture lives in conftest.py)
 
 
 def test_unwritable_existing_empty_out(unwritable, capsys):
