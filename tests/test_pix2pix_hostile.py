@@ -302,3 +302,38 @@ def test_real_process_prints_one_line(setup: dict[str, Path], tmp_path: Path) ->
         "error: --lambda-L1: expected a finite number >= 0, got 'inf'"
     ]
     assert not out.exists()
+
+
+VALIDATE_CASES = ["folder", "missing", "truncated", "junk", "pickle", "foreign"]
+
+
+@pytest.mark.parametrize("case", [*VALIDATE_CASES, "empty"])
+def test_validate_checks_the_checkpoint(
+    setup: dict[str, Path],
+    bad_checkpoints: dict[str, tuple[Path, str]],
+    registry,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    case: str,
+) -> None:
+    """`gentlegrasp validate` refuses a checkpoint that `run` could not load (missing, a folder
+    without model.safetensors, not safetensors, another format) without loading torch weights;
+    before, validate said ok and `run` failed after building the simulator."""
+    import gentlegrasp.plugins as plugins_mod
+
+    registry.register_plugin(p2p_plugin, name="pix2pix")
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
+    path, needle = bad_checkpoints[case] if case != "empty" else ("", "empty path")
+    cfg = setup["root"] / f"validate_{case}.yaml"
+    cfg.write_text(
+        "backend: {type: fake}\nsensor: {type: fake_cam}\nscorer: {type: highest}\n"
+        f"estimator: {{type: pix2stiffness, checkpoint: {json.dumps(str(path))}}}\n"
+    )
+    code, text = _run(["validate", str(cfg)], capsys)
+    assert_one_line_error(code, text, f"{cfg}: estimator.checkpoint: ", needle)
+    # the good run folder and its model file pass
+    for good in (setup["run"], setup["run"] / "model.safetensors"):
+        cfg.write_text(cfg.read_text().replace(json.dumps(str(path)), json.dumps(str(good))))
+        main(["validate", str(cfg)])  # returns (no SystemExit) when the config is fine
+        assert ": ok (" in capsys.readouterr().out
+        cfg.write_text(cfg.read_text().replace(json.dumps(str(good)), json.dumps(str(path))))

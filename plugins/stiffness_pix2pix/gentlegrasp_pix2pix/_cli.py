@@ -63,12 +63,17 @@ def _float_opt(*decls: str, lo: float | None = None, lo_open: bool = False, **kw
 def _user_errors(fn: Any) -> Any:
     import functools
 
+    from pydantic import ValidationError
+
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
         except UserError:
             raise
+        except ValidationError as e:  # an options model (e.g. the estimator's checkpoint)
+            msgs = [str(err["msg"]).removeprefix("Value error, ") for err in e.errors()]
+            raise UserError("; ".join(msgs)) from None
         except (ValueError, FileNotFoundError) as e:
             raise UserError(str(e)) from None
 

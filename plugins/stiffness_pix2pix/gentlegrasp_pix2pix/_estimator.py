@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
+import struct
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from gentlegrasp.config import StrictModel
 from gentlegrasp.types import Frame, StiffnessMap
@@ -33,6 +35,78 @@ class Pix2StiffnessConfig(StrictModel):
     device: Literal["auto", "cpu", "cuda"] = "auto"
     batch_size: int = Field(default=8, ge=1, le=1024)
     resize: Literal["resize", "error"] = "resize"
+
+    @field_validator("checkpoint")
+    @classmethod
+    def _checkpoint_exists(cls, v: str | None) -> str | None:
+        if v is not None:
+            check_checkpoint_header(v)
+        return v
+
+
+#: Largest safetensors JSON header read when checking a checkpoint (the shipped one's is 12 kB).
+_MAX_HEADER_BYTES = 16 << 20
+
+
+def check_checkpoint_header(path: str | Path) -> Path:
+    """Check, without torch and without reading the tensors, that ``path`` names a
+    pix2stiffness checkpoint: a ``.safetensors`` file (or a run folder holding
+    ``model.safetensors``) whose header says format ``gentlegrasp.pix2stiffness/1``.
+
+    Returns the resolved file; raises ``ValueError`` naming the path and what is expected, so
+    ``gentlegrasp validate`` catches what loading would refuse later. The tensors themselves
+    (finite, in bounds) are checked when the estimator loads them.
+    """
+    expected = "a .safetensors file written by `gentlegrasp train` or a run folder holding model.safetensors"
+    if str(path).strip() == "":
+        raise ValueError(f"empty path; expected {expected}, or leave it out for the shipped one")
+    p = Path(path).expanduser()
+    try:
+        if p.is_dir():
+            p = p / "model.safetensors"
+        elif p.suffix == ".json":
+            p = p.with_suffix(".safetensors")
+        if not p.exists():
+            raise ValueError(f"{p}: checkpoint not found; expected {expected}")
+        if not p.is_file():
+            raise ValueError(f"{p}: not a regular file; expected {expected}")
+        size = p.stat().st_size
+        with open(p, "rb") as f:
+            head = f.read(8)
+            n = struct.unpack("<Q", head)[0] if len(head) == 8 else -1
+            if not 2 <= n <= _MAX_HEADER_BYTES:
+                raise ValueError(
+                    f"{p}: not a readable safetensors checkpoint (truncated or corrupt?); "
+                    f"expected {expected}"
+                )
+            raw = f.read(n)
+    except OSError as e:
+        raise ValueError(f"{p}: cannot read the checkpoint ({e.strerror or e})") from None
+    try:
+        header = json.loads(raw.decode("utf-8")) if len(raw) == n else None
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        header = None
+    if isinstance(header, dict):  # the tensors' byte ranges must end where the file does
+        ends = [
+            t["data_offsets"][1]
+            for k, t in header.items()
+            if k != "__metadata__" and isinstance(t, dict) and len(t.get("data_offsets", ())) == 2
+        ]
+        if 8 + n + max(ends, default=0) != size:
+            header = None
+    if not isinstance(header, dict):
+        raise ValueError(
+            f"{p}: not a readable safetensors checkpoint (truncated or corrupt?); "
+            f"expected {expected}"
+        )
+    meta = header.get("__metadata__")
+    fmt = meta.get("format") if isinstance(meta, dict) else None
+    if fmt != "gentlegrasp.pix2stiffness/1":
+        raise ValueError(
+            f"{p}: not a pix2stiffness checkpoint (metadata format {fmt!r}, expected "
+            "'gentlegrasp.pix2stiffness/1')"
+        )
+    return p
 
 
 class Pix2StiffnessEstimator:
