@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -214,3 +215,45 @@ def test_disk_full_in_worker_processes(tmp_path):
     assert "depth_noisy.png (No space left on device)" in err
     assert sorted(p.name for p in (out / "samples").iterdir()) == ["000000", "000001"]
     assert _complete(out) == ["000000", "000001"]
+
+
+#: a worker that dies without a Python exception (like a simulator segfault or the OOM killer)
+CRASH_IN_WORKERS = """
+import os
+import gentlegrasp.dataset as d
+_real = d._make_sample
+def _make_sample(index, out):
+    if index == 3:
+        os._exit(139)
+    return _real(index, out)
+d._make_sample = _make_sample
+"""
+
+
+def test_a_crashing_worker_is_one_line_naming_the_scene(tmp_path):
+    """A worker that dies (broken process pool) gives one short line naming the scene, exit 1
+    (not the input's fault), no traceback; complete samples stay, nothing partial."""
+    site, out = tmp_path / "site", tmp_path / "o"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(CRASH_IN_WORKERS)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(site), *filter(None, env.get("PYTHONPATH", "").split(os.pathsep))]
+    )
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", *BASE, "--scenes", "6", "--workers", "2"]
+    with open(tmp_path / "log", "wb") as log:
+        rc = subprocess.run(
+            [*cmd, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=log, env=env, timeout=300
+        ).returncode
+    err = (tmp_path / "log").read_text()
+    assert rc == 1, err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "a worker process died" in err and "--workers 1" in err
+    # names the scenes that were running (at most workers + 1), among them the one that died
+    named = re.search(r"while making (?:scene|one of scenes) ([\d, ]+);", err)
+    assert named, err
+    scenes = [int(x) for x in named.group(1).split(", ")]
+    assert 3 in scenes and len(scenes) <= 3, err
+    done = _complete(out)
+    assert "000003" not in done and set(done) <= {f"{i:06d}" for i in range(6)}
+    assert not [p.name for p in (out / "samples").iterdir() if p.name.startswith(".tmp-")]

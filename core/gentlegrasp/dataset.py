@@ -33,6 +33,7 @@ import tempfile
 import threading
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -390,8 +391,26 @@ def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, adva
         initializer=_pool_worker_init,
         initargs=(args, os.getpid()),
     )
+    futures = [pool.submit(_make_sample, i, str(out)) for i in todo]
     try:
-        for _ in pool.map(_make_sample, todo, [str(out)] * len(todo), chunksize=1):
+        for k, fut in enumerate(futures):
+            try:
+                fut.result()
+            except BrokenProcessPool:
+                pool.shutdown(wait=True, cancel_futures=True)
+                _remove_partial(out / "samples")
+                # the scenes that were running then: the first unfinished ones (a worker may
+                # have taken one more from the call queue)
+                cand = [str(i) for i in todo[k : k + workers + 1]]
+                which = f"scene {cand[0]}" if len(cand) == 1 else f"one of scenes {', '.join(cand)}"
+                err = UserError(
+                    f"generate: a worker process died abruptly (killed, out of memory or a "
+                    f"simulator crash) while making {which}; the complete samples are kept: "
+                    "run the same command again to finish, with --workers 1 to see the scene's "
+                    "own error"
+                )
+                err.exit_code = 1  # not the input's fault
+                raise err from None
             advance()
     except BaseException:
         pool.shutdown(wait=True, cancel_futures=True)
