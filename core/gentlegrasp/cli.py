@@ -411,7 +411,10 @@ def main(argv: list[str] | None = None) -> None:
         click.echo("aborted", err=True)
         sys.exit(130)
     except click.UsageError as e:
-        where = f" (see `{e.ctx.command_path} --help`)" if e.ctx is not None else ""
+        if isinstance(e, getattr(click.exceptions, "NoArgsIsHelpError", ())) and e.ctx:
+            click.echo(e.ctx.get_help())  # a bare group (`gentlegrasp`, `gentlegrasp evaluate`)
+            sys.exit(0)
+        where = f" (see: {e.ctx.command_path} --help)" if e.ctx is not None else ""
         click.echo(f"error: {_one_line(e.format_message())}{where}", err=True)
         sys.exit(2)
     except click.ClickException as e:
