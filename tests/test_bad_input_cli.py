@@ -52,3 +52,90 @@ def test_help_and_bare_groups_print_the_help(capsys, argv):
     code, out, err = _cli(capsys, *argv)
     assert code == 0 and err == "", err
     assert out.startswith("Usage: gentlegrasp") and "Options:" in out
+
+
+def _one_line_error(code: int, err: str) -> str:
+    lines = err.splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
+    return lines[0]
+
+
+GOOD = """\
+backend: {type: fake}
+sensor: {type: fake_cam, width: 64, height: 48}
+estimator: {type: constant, value: 0.4}
+scorer: {type: highest}
+scene: {mode: table, seed: 1}
+"""
+
+
+@pytest.fixture
+def fake_world(registry, monkeypatch, tmp_path):
+    """The fake world as the process-wide registry, a good config and a symlink loop."""
+    import gentlegrasp.plugins as plugins_mod
+
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
+    (tmp_path / "cfg.yaml").write_text(GOOD)
+    (tmp_path / "loop_a").symlink_to(tmp_path / "loop_b")
+    (tmp_path / "loop_b").symlink_to(tmp_path / "loop_a")
+    (tmp_path / "a_file").write_text("keep me")
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    ("out", "needle"),
+    [
+        ("", "Invalid value for '--out': empty path (see: gentlegrasp run --help)"),
+        ("x" * 300, "cannot write in"),  # ENAMETOOLONG: an UnboundLocalError traceback before
+        ("/".join(["y" * 200] * 30), "cannot write in"),  # longer than PATH_MAX
+        ("loop_a", "loop_a is a broken symbolic link (or a link loop)"),
+        ("loop_a/sub", "loop_a is a broken symbolic link (or a link loop)"),
+        ("a_file/sub", "is a file, not a folder"),
+    ],
+    ids=["empty", "long-name", "long-path", "loop", "under-loop", "under-file"],
+)
+def test_run_refuses_bad_out_before_simulating(fake_world, capsys, monkeypatch, out, needle):
+    import gentlegrasp.pipeline as pipeline_mod
+
+    ran = []
+    monkeypatch.setattr(pipeline_mod.Pipeline, "run", lambda *a, **k: ran.append(1))
+    monkeypatch.chdir(fake_world)
+    before = sorted(p.name for p in fake_world.iterdir())
+    line = _one_line_error(*_cli(capsys, "run", "cfg.yaml", "--out", out)[::2])
+    assert needle in line and not ran
+    assert sorted(p.name for p in fake_world.iterdir()) == before  # nothing created
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--out", ""], "Invalid value for '--out': empty path"),
+        (["--out", "a_file"], "--out a_file: exists and is not a folder"),
+        (["--out", "loop_a"], "loop_a is a broken symbolic link"),
+        (["--poses", str(10**9)], "--poses: expected 1-100 scenes per item (the paper used 7)"),
+        (["--poses", "0"], "--poses: expected 1-100"),
+        (["--item", "nope"], "--item: unknown catalog item 'nope'"),
+        (["--item", "snack_box", "--item", "snak_box"], "did you mean 'snack_box'"),
+    ],
+    ids=["out-empty", "out-file", "out-loop", "poses-huge", "poses-0", "item", "item-typo"],
+)
+def test_demo_refuses_bad_arguments_before_simulating(
+    fake_world, capsys, monkeypatch, argv, needle
+):
+    """Before: a FileExistsError / ValueError traceback (exit 1), or --poses 10**9 running for
+    ever; now one line, exit 2, and no output folder is created."""
+    import gentlegrasp.demo as demo_mod
+
+    cfg = fake_world / "demo.yaml"
+    cfg.write_text(GOOD + "compare: {}\n")
+    built = []
+    monkeypatch.setattr(demo_mod.Pipeline, "from_config", lambda *a, **k: built.append(1))
+    monkeypatch.chdir(fake_world)
+    before = sorted(p.name for p in fake_world.iterdir())
+    args = ["demo", "--config", str(cfg), *argv]
+    if "--out" not in argv:
+        args += ["--out", "demo_out"]
+    line = _one_line_error(*_cli(capsys, *args)[::2])
+    assert needle in line and not built
+    assert sorted(p.name for p in fake_world.iterdir()) == before

@@ -55,6 +55,8 @@ class _PathParam(click.Path):
     def convert(self, value: object, param: click.Parameter | None, ctx: click.Context | None):
         if isinstance(value, str) and "\x00" in value:
             self.fail("path contains a NUL byte", param, ctx)
+        if isinstance(value, str) and not value.strip():
+            self.fail("empty path", param, ctx)
         return super().convert(value, param, ctx)
 
 
@@ -216,7 +218,7 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool) -> None:
 
 
 @cli.command("view")
-@click.argument("folder", type=click.Path(path_type=Path))
+@click.argument("folder", type=_PathParam(path_type=Path))
 @click.option(
     "--host",
     default="127.0.0.1",
@@ -243,7 +245,7 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
     "--split", type=click.Choice(["train", "unknown"]), default="train", show_default=True
 )
 @click.option("--scenes", type=int, required=True, help="Number of scenes (one sample each).")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True)
+@click.option("--out", "out_dir", type=_PathParam(path_type=Path), required=True)
 @click.option("--workers", type=int, default=1, show_default=True, help="Worker processes.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
@@ -307,11 +309,11 @@ def generate_cmd(
 
 @cli.command("demo")
 @click.option(
-    "--out", "out_dir", type=click.Path(path_type=Path), default=Path("out/demo"), show_default=True
+    "--out", "out_dir", type=_PathParam(path_type=Path), default=Path("out/demo"), show_default=True
 )
 @click.option(
     "--config",
-    type=click.Path(path_type=Path),
+    type=_PathParam(path_type=Path),
     default=None,
     help="Demo config (YAML); default: embedded.",
 )

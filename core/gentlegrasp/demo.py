@@ -23,7 +23,7 @@ from pydantic import Field
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
 from .io import atomic_write_text, write_png
 from .metrics import mean_of_stiffness
-from .pipeline import Pipeline, px_per_m
+from .pipeline import Pipeline, check_out_dir, px_per_m
 from .plugins import Registry, get_registry
 from .protocols import GraspScorer
 from .types import SceneSpec
@@ -68,6 +68,10 @@ def load_demo_config(
     return cfg  # type: ignore[return-value]
 
 
+#: Most scenes per item ``--poses`` may ask for (each is a full simulation of every item).
+MAX_POSES = 100
+
+
 def validate_error(source: str, msg: str) -> Exception:
     from .errors import ConfigError
 
@@ -102,11 +106,15 @@ def run_demo(
         overrides["estimator"] = {"checkpoint": checkpoint}
     cfg = load_demo_config(config, overrides, reg)
     names = list(items) if items else item_names(cfg.scene.split)
-    validate_item_names(names)
-    if poses < 1:
-        raise validate_error("--poses", f"expected >= 1, got {poses}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        validate_item_names(names)
+    except ValueError as exc:
+        raise validate_error("--item", str(exc)) from None
+    if not 1 <= poses <= MAX_POSES:
+        raise validate_error(
+            "--poses", f"expected 1-{MAX_POSES} scenes per item (the paper used 7), got {poses}"
+        )
+    out = check_out_dir(out)  # before any simulation; created only when the results are ready
 
     t_start = time.perf_counter()
     pipe = Pipeline.from_config(cfg, registry=reg, source="demo")
@@ -144,6 +152,7 @@ def run_demo(
         for name in names
     }
     fig = _assemble_figure(columns, cfg, list(scorers))
+    out.mkdir(parents=True, exist_ok=True)
     write_png(out / "figure6.png", fig)
     result = {
         "format": "gentlegrasp.demo/1",

@@ -61,12 +61,20 @@ def check_out_dir(out: str | Path, *, option: str = "--out") -> Path:
     """Fail early (before any simulation) when ``out`` cannot become an output folder: it is an
     existing file, lies under a file, or its nearest existing folder is not writable. Creates
     nothing."""
+    if str(out).strip() == "":
+        raise UserError(f"{option}: empty path; expected an output folder (new or existing)")
     out = Path(out)
+    anc = out
     try:
         if out.exists() and not out.is_dir():
             raise UserError(f"{option} {out}: exists and is not a folder")
-        anc = out if out.exists() else out.parent
+        anc = out if out.exists() or out.is_symlink() else out.parent
         while not anc.exists() and anc != anc.parent:
+            if anc.is_symlink():
+                raise UserError(
+                    f"{option} {clip(str(out))}: {clip(str(anc))} is a broken symbolic link "
+                    "(or a link loop); expected a folder (new or existing)"
+                )
             anc = anc.parent
         if not anc.is_dir():
             raise UserError(f"{option} {out}: {anc} is a file, not a folder")
