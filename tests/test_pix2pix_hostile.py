@@ -337,3 +337,39 @@ def test_validate_checks_the_checkpoint(
         main(["validate", str(cfg)])  # returns (no SystemExit) when the config is fine
         assert ": ok (" in capsys.readouterr().out
         cfg.write_text(cfg.read_text().replace(json.dumps(str(good)), json.dumps(str(path))))
+
+
+@pytest.mark.parametrize("cmd", ["train", "evaluate"])
+@pytest.mark.parametrize("bad", ["file", "loop", "empty"])
+def test_bad_out_is_refused_before_any_work(
+    setup: dict[str, Path],
+    run_cli: Callable[[list[str]], tuple[int, str]],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    cmd: str,
+    bad: str,
+) -> None:
+    """`--out` an existing file, a symlink loop or '' (= the current folder): one line, exit 2,
+    before training or evaluating (was a FileExistsError traceback after the work, or '' wrote
+    the run into the current folder)."""
+    (tmp_path / "a_file").write_text("keep me")
+    (tmp_path / "loop_a").symlink_to(tmp_path / "loop_b")
+    (tmp_path / "loop_b").symlink_to(tmp_path / "loop_a")
+    out = {"file": str(tmp_path / "a_file"), "loop": str(tmp_path / "loop_a"), "empty": ""}[bad]
+    needle = {
+        "file": "a_file: exists and is not a folder",
+        "loop": "loop_a is a broken symbolic link",
+        "empty": "Invalid value for '--out': empty path",
+    }[bad]
+    data = str(setup["data"])
+    if cmd == "train":
+        args = ["train", "--data", data, "--out", out, "--epochs", "1", "--device", "cpu"]
+    else:
+        args = ["evaluate", "stiffness", "--data", data, "--checkpoint", str(setup["run"])]
+        args += ["--out", out, "--device", "cpu"]
+    monkeypatch.chdir(tmp_path)  # where '' would have put the run
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, text = run_cli(args)
+    assert_one_line_error(code, text, needle)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert (tmp_path / "a_file").read_text() == "keep me"

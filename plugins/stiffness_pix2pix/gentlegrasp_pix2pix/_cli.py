@@ -60,6 +60,15 @@ def _float_opt(*decls: str, lo: float | None = None, lo_open: bool = False, **kw
     )
 
 
+class _NonEmptyPath(click.Path):
+    """click.Path refusing an empty value (``--out ""`` would otherwise mean this folder)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and not value.strip():
+            self.fail("empty path", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def _user_errors(fn: Any) -> Any:
     import functools
 
@@ -153,14 +162,14 @@ def build_train_config(
     "--data",
     "data",
     required=True,
-    type=click.Path(path_type=Path),
+    type=_NonEmptyPath(path_type=Path),
     help="dataset folder (gentlegrasp.dataset/1)",
 )
 @click.option(
     "--out",
     "out",
     required=True,
-    type=click.Path(path_type=Path),
+    type=_NonEmptyPath(path_type=Path),
     help="run folder to create or resume",
 )
 @click.option(
@@ -303,6 +312,9 @@ def train_cmd(
             f"--data {data}: dataset folder not found; make one with "
             f"`gentlegrasp generate --backend pybullet --scenes 1000 --out {data}`"
         )
+    from gentlegrasp.pipeline import check_out_dir
+
+    check_out_dir(out)  # a file, a broken link or an unwritable folder: before any loading
     if resume and state.exists():
         from ._train import _saved_train_state
 
@@ -359,7 +371,7 @@ def evaluate_group() -> None:
 )
 @click.option(
     "--out",
-    type=click.Path(path_type=Path),
+    type=_NonEmptyPath(path_type=Path),
     default=Path("out/evaluate_stiffness"),
     show_default=True,
 )
@@ -396,6 +408,7 @@ def evaluate_stiffness_cmd(
     from rich.table import Table
 
     from gentlegrasp.io import atomic_write_text
+    from gentlegrasp.pipeline import check_out_dir
 
     from ._estimator import DEFAULT_CHECKPOINT
     from ._evaluate import (
@@ -407,6 +420,7 @@ def evaluate_stiffness_cmd(
     )
 
     check_data_folder(data)  # missing: says how to make it (`generate --split unknown`)
+    check_out_dir(out)  # before the (minutes-long) evaluation
     if train_data is not None and not train_data.is_dir():
         raise UserError(f"--train-data {train_data}: dataset folder not found")
     if threads is not None:
