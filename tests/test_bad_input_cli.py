@@ -8,6 +8,7 @@ from __future__ import annotations
 import pytest
 
 from gentlegrasp.cli import main
+from gentlegrasp.errors import UserError
 
 
 def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -139,3 +140,40 @@ def test_demo_refuses_bad_arguments_before_simulating(
     line = _one_line_error(*_cli(capsys, *args)[::2])
     assert needle in line and not built
     assert sorted(p.name for p in fake_world.iterdir()) == before
+
+
+@pytest.mark.parametrize("value", ["abc", "-1", "0", "nan", "inf", "1e400", "1e20"])
+def test_junk_plugin_timeout_is_one_error(capsys, monkeypatch, value):
+    """GENTLEGRASP_PLUGIN_TIMEOUT that is not seconds in (0, 86400]: before, junk silently
+    meant the default and inf / huge values made *every* plugin fail to load (the alarm timer
+    overflowed), so `validate` said the backend was unknown."""
+    from gentlegrasp.plugins import Registry
+
+    monkeypatch.setenv("GENTLEGRASP_PLUGIN_TIMEOUT", value)
+    with pytest.raises(UserError, match=r"GENTLEGRASP_PLUGIN_TIMEOUT=.*expected seconds") as e:
+        Registry().load()
+    assert repr(value) in str(e.value) and "default 30" in str(e.value)
+
+
+@pytest.mark.parametrize("value", ["", " ", "2.5", "86400"])
+def test_good_plugin_timeout_loads_the_plugins(monkeypatch, value):
+    from gentlegrasp.plugins import Registry
+
+    monkeypatch.setenv("GENTLEGRASP_PLUGIN_TIMEOUT", value)
+    reg = Registry().load()
+    assert "fge" in reg.names("grasp_scorers") and not [r for r in reg.failed_plugins() if r.error]
+
+
+def test_disable_plugins_warns_about_names_matching_no_plugin(capsys, monkeypatch):
+    """A typo in GENTLEGRASP_DISABLE_PLUGINS disabled nothing, silently."""
+    from gentlegrasp.plugins import Registry
+
+    monkeypatch.setenv("GENTLEGRASP_DISABLE_PLUGINS", "fge, gentlegrasp_mujoco ,*")
+    reg = Registry().load()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("warning: GENTLEGRASP_DISABLE_PLUGINS"), err
+    assert "names no plugin: '*', 'gentlegrasp_mujoco'" in err and "mujoco" in err.split("(")[1]
+    assert reg.records["fge"].disabled and "mujoco" in reg.names("backends")
+    monkeypatch.setenv("GENTLEGRASP_DISABLE_PLUGINS", "fge,mujoco,gentlegrasp.sensors")
+    Registry().load()
+    assert capsys.readouterr().err == ""  # every name matched: no warning

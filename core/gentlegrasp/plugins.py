@@ -26,6 +26,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import importlib.metadata as md
+import math
 import os
 import re
 import signal
@@ -197,6 +198,8 @@ class Registry:
     def load(self, *, defaults: bool = True, entry_points: bool = True) -> Registry:
         """Register the default plugins and then every ``gentlegrasp`` entry point."""
         disabled = _disabled_names()
+        if entry_points:
+            _import_timeout()  # a junk GENTLEGRASP_PLUGIN_TIMEOUT: one error, not every plugin
         if defaults:
             for modpath in DEFAULT_PLUGINS:
                 name = modpath.rsplit(".", 1)[-1]
@@ -249,7 +252,22 @@ class Registry:
                     self.records[rec.name] = rec
                     continue
                 self.register_plugin(obj, record=rec)
+            self._warn_unknown_disabled(disabled, eps)
         return self
+
+    def _warn_unknown_disabled(self, disabled: set[str], eps: list[tuple[Any, ...]]) -> None:
+        """Warn (stderr) about GENTLEGRASP_DISABLE_PLUGINS names that match no plugin: a typo
+        there silently disabled nothing."""
+        known = set(self.records) | {m.rsplit(".", 1)[-1] for m in DEFAULT_PLUGINS}
+        known |= {t[1] for t in eps} | {t[2] for t in eps if t[2]}
+        unknown = sorted(disabled - known)
+        if unknown:
+            names = sorted(n for n in self.records if "@" not in n)
+            print(
+                f"warning: {DISABLE_ENV} names no plugin: {', '.join(map(repr, unknown))} "
+                f"(plugin names: {', '.join(names)})",
+                file=sys.stderr,
+            )
 
     def _load_module(self, rec: PluginRecord) -> None:
         try:
@@ -517,13 +535,30 @@ class _ImportTimeout(BaseException):
     ``except Exception`` cannot swallow it)."""
 
 
+#: Largest GENTLEGRASP_PLUGIN_TIMEOUT accepted, in seconds (a day; the alarm timer overflows
+#: on much larger values, which used to fail every plugin).
+MAX_IMPORT_TIMEOUT_S = 86400.0
+
+
 def _import_timeout() -> float:
+    """Seconds from GENTLEGRASP_PLUGIN_TIMEOUT (unset or blank: the default); a value that is
+    not a number in (0, 86400] is a :class:`~gentlegrasp.errors.UserError`, not silently the
+    default."""
     raw = os.environ.get(TIMEOUT_ENV, "")
+    if not raw.strip():
+        return DEFAULT_IMPORT_TIMEOUT_S
     try:
-        t = float(raw) if raw.strip() else DEFAULT_IMPORT_TIMEOUT_S
+        t = float(raw)
     except ValueError:
-        t = DEFAULT_IMPORT_TIMEOUT_S
-    return t if t > 0 else DEFAULT_IMPORT_TIMEOUT_S
+        t = math.nan
+    if not 0 < t <= MAX_IMPORT_TIMEOUT_S:  # also NaN
+        from .errors import UserError
+
+        raise UserError(
+            f"{TIMEOUT_ENV}={raw[:40]!r}: expected seconds, a number above 0 and at most "
+            f"{MAX_IMPORT_TIMEOUT_S:g}; unset it for the default {DEFAULT_IMPORT_TIMEOUT_S:g}"
+        )
+    return t
 
 
 def _timed_import(load: Callable[[], Any], rec: PluginRecord) -> Any:
