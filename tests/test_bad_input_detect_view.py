@@ -624,3 +624,29 @@ def test_view_warns_when_not_loopback_and_when_the_port_moved(tmp_path, capsys):
     err = capsys.readouterr().err
     assert moved != taken
     assert f"warning: port {taken} is in use; the viewer moved to port {moved}" in err
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="needs /dev/zero")
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--depth", "/dev/zero", "--px-per-m", 300], "--depth /dev/zero: is not a regular file"),
+        (["--intrinsics", "/dev/null"], "--intrinsics /dev/null: is not a regular file"),
+    ],
+    ids=["depth-device", "intrinsics-device"],
+)
+def test_detect_device_files_are_not_called_folders(d, tmp_path, monkeypatch, capsys, args, needle):
+    """A device (or pipe) was reported as "is a folder", which it is not."""
+    if "--depth" not in args:
+        args = ["--depth", d / "depth.png", *args]
+    line = error_line(*call(["detect", *args, "--out", tmp_path / "o"], monkeypatch, capsys))
+    assert needle in line and "folder" not in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_detect_empty_out_is_refused(d, tmp_path, monkeypatch, capsys):
+    """`--out ""` is the current folder for pathlib: detect wrote its results there."""
+    monkeypatch.chdir(tmp_path)
+    args = ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ""]
+    line = error_line(*call(args, monkeypatch, capsys))
+    assert "Invalid value for '--out': empty path" in line and listing(tmp_path) == []

@@ -74,6 +74,15 @@ class PositiveFinite(click.ParamType):
         return x
 
 
+class _OutPath(click.Path):
+    """click.Path refusing an empty value (``--out ""`` would mean the current folder)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and not value.strip():
+            self.fail("empty path; expected an output folder (new or existing)", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     """``(width, height, bit_depth, channels, colour_name)`` from a PNG's IHDR chunk, without
     decoding the pixels. Raises UserError naming ``--what`` for a missing file, a folder, or a
@@ -81,7 +90,8 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     if not path.exists():
         raise UserError(f"--{what} {path}: file not found")
     if not path.is_file():
-        raise UserError(f"--{what} {path}: is a folder, expected a PNG file")
+        kind = "is a folder" if path.is_dir() else "is not a regular file (a device or pipe?)"
+        raise UserError(f"--{what} {path}: {kind}, expected a PNG file")
     try:
         with open(path, "rb") as f:
             head = f.read(33)
@@ -237,7 +247,8 @@ def _read_intrinsics(path: Path):
     if not path.exists():
         raise UserError(f"--intrinsics {path}: file not found")
     if not path.is_file():
-        raise UserError(f"--intrinsics {path}: is a folder, expected a JSON file")
+        kind = "is a folder" if path.is_dir() else "is not a regular file (a device or pipe?)"
+        raise UserError(f"--intrinsics {path}: {kind}, expected a JSON file")
     try:
         size = path.stat().st_size
         if size > MAX_INTRINSICS_BYTES:
@@ -518,7 +529,7 @@ def run_detect(
 @click.option(
     "--inpaint", is_flag=True, help="fill missing depth first (paper §5 fast digital inpainting)"
 )
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="output folder")
+@click.option("--out", type=_OutPath(path_type=Path), required=True, help="output folder")
 def detect_command(**kwargs: Any) -> None:
     """Detect grasps in a depth image file (at most 8 MP); writes candidates.json and grasps.png
     to --out."""
