@@ -257,3 +257,26 @@ def test_a_crashing_worker_is_one_line_naming_the_scene(tmp_path):
     done = _complete(out)
     assert "000003" not in done and set(done) <= {f"{i:06d}" for i in range(6)}
     assert not [p.name for p in (out / "samples").iterdir() if p.name.startswith(".tmp-")]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes")
+def test_dataset_json_that_is_a_pipe_is_refused_not_waited_on(tmp_path):
+    """A FIFO named dataset.json in --out: reading it blocked for ever (the "resume" check
+    opened it). Run in a subprocess: the timeout is the "does not hang" check."""
+    out = tmp_path / "o"
+    out.mkdir()
+    os.mkfifo(out / "dataset.json")
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", *BASE, "--scenes", "1", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    err = _one_line_error(proc.returncode, proc.stderr)
+    assert "dataset.json: not a regular file (a device or pipe?)" in err
+    assert sorted(p.name for p in out.iterdir()) == ["dataset.json"]
+
+
+def test_huge_dataset_json_is_refused_unread(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    with open(out / "dataset.json", "wb") as f:
+        f.truncate(ds.MAX_INFO_BYTES + 1)  # sparse: no disk used
+    err = _one_line_error(*_cli(capsys, "--scenes", "1", "--out", str(out)))
+    assert "is too large for a dataset.json" in err

@@ -28,6 +28,7 @@ import json
 import os
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 import threading
@@ -242,10 +243,24 @@ def _json_type(x: Any) -> str:
     return _JSON_TYPES.get(type(x), type(x).__name__)
 
 
+#: Largest dataset.json read (a real one is about 1 kB).
+MAX_INFO_BYTES = 1 << 20
+
+
 def _read_info(info: Path) -> dict[str, Any]:
     """The content of an existing ``dataset.json``; a :class:`UserError` naming the file if it
     is unreadable, not JSON, or not a ``gentlegrasp.dataset/1`` object."""
     try:
+        st = info.stat()
+        if not stat.S_ISDIR(st.st_mode) and not stat.S_ISREG(st.st_mode):  # a FIFO blocks
+            raise UserError(
+                f"{info}: not a regular file (a device or pipe?), expected dataset.json"
+            )
+        if st.st_size > MAX_INFO_BYTES:
+            raise UserError(
+                f"{info}: {st.st_size} bytes is too large for a dataset.json "
+                f"(at most {MAX_INFO_BYTES}); not a gentlegrasp dataset"
+            )
         existing = json.loads(info.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise UserError(f"{info}: corrupt dataset.json ({e})") from None
