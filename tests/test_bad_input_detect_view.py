@@ -516,6 +516,8 @@ def test_view_rejects_malformed_results(tmp_path, monkeypatch, capsys, spec, nam
         ("huge_npz", ["frame.npz", "too large"]),
         ("no_folder", ["not a folder"]),
         ("no_result", ["result.json", "not found"]),
+        ("result_folder", ["result.json: not a regular file"]),  # was "not found"
+        ("result_fifo", ["result.json: not a regular file"]),
     ],
 )
 def test_view_rejects_broken_files(tmp_path, monkeypatch, capsys, make, names):
@@ -530,6 +532,12 @@ def test_view_rejects_broken_files(tmp_path, monkeypatch, capsys, make, names):
         folder = tmp_path / "nope"
     elif make == "no_result":
         (folder / "result.json").unlink()
+    elif make == "result_folder":
+        (folder / "result.json").unlink()
+        (folder / "result.json").mkdir()
+    elif make == "result_fifo":
+        (folder / "result.json").unlink()
+        os.mkfifo(folder / "result.json")
     line = error_line(*call(["view", folder], monkeypatch, capsys))
     for name in names:
         assert name in line, line

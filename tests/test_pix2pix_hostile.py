@@ -130,6 +130,11 @@ def test_train_bad_data_folders(
         (setup["empty"], "dataset.json: missing"),
         (setup["nosamples"], "no samples found"),
     ]
+    pipe = setup["root"] / "pipe_data"
+    if hasattr(os, "mkfifo") and not pipe.exists():
+        pipe.mkdir()
+        os.mkfifo(pipe / "dataset.json")  # exists, so "missing" was a lie
+        cases.append((pipe, "dataset.json: not a regular file"))
     for data, needle in cases:
         code, text = run_cli(["train", "--data", str(data), "--out", str(out)])
         assert_one_line_error(code, text, needle)

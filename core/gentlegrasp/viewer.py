@@ -217,8 +217,9 @@ def load_result(folder: str | Path) -> ViewerData:
     rj, fz = folder / "result.json", folder / "frame.npz"
     for p in (rj, fz):
         if not p.is_file():
+            what = "not a regular file" if p.exists() or p.is_symlink() else "not found"
             raise UserError(
-                f"{p}: not found; `gentlegrasp view` takes the --out folder of `gentlegrasp run`"
+                f"{p}: {what}; `gentlegrasp view` takes the --out folder of `gentlegrasp run`"
             )
     result = _read_result_json(rj)
     headers = _npz_headers(fz)

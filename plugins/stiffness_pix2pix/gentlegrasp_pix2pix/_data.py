@@ -164,7 +164,7 @@ class StiffnessDataset:
             raise ValueError(f"{self.root}: dataset folder not found")
         if not meta_path.is_file():
             raise ValueError(
-                f"{meta_path}: missing; not a gentlegrasp dataset (expected format {DATASET_FORMAT!r})"
+                f"{meta_path}: {'not a regular file' if meta_path.exists() else 'missing'}; not a gentlegrasp dataset (expected format {DATASET_FORMAT!r})"
             )
         try:
             self.meta = json.loads(meta_path.read_text(encoding="utf-8"))
