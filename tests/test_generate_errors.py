@@ -280,3 +280,16 @@ def test_huge_dataset_json_is_refused_unread(tmp_path, capsys):
         f.truncate(ds.MAX_INFO_BYTES + 1)  # sparse: no disk used
     err = _one_line_error(*_cli(capsys, "--scenes", "1", "--out", str(out)))
     assert "is too large for a dataset.json" in err
+
+
+def test_resume_remakes_a_sample_missing_a_file(tmp_path, capsys):
+    """A sample folder with meta.json but a deleted image counted as done: the resumed run
+    said "3 samples" with one of them unusable. Now it is made again, identical."""
+    out = tmp_path / "o"
+    assert _cli(capsys, "--scenes", "3", "--out", str(out))[0] == 0
+    s1 = out / "samples" / "000001"
+    want = {f: (s1 / f).read_bytes() for f in SAMPLE_FILES if f != "meta.json"}
+    (s1 / "depth_noisy.png").unlink()
+    assert _cli(capsys, "--scenes", "3", "--out", str(out))[0] == 0
+    assert _complete(out) == ["000000", "000001", "000002"]
+    assert {f: (s1 / f).read_bytes() for f in want} == want

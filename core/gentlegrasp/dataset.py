@@ -176,6 +176,12 @@ def _worker_init(args: GenerateArgs) -> None:
     )
 
 
+def _complete_sample(d: Path) -> bool:
+    """Whether sample folder ``d`` holds every file of :data:`SAMPLE_FILES` (a sample missing
+    one, e.g. deleted by hand, is made again on resume instead of being counted as done)."""
+    return all((d / f).is_file() for f in SAMPLE_FILES)
+
+
 def _make_sample(index: int, out: str) -> int:
     args: GenerateArgs = _WORKER["args"]
     reg = _WORKER["registry"]
@@ -198,9 +204,11 @@ def _make_sample(index: int, out: str) -> int:
     tmp.mkdir(parents=True)
     try:
         _write_sample(tmp, frame, state, args, index, seed)
-        if final.exists():  # another worker finished it first: keep the one in place
+        if _complete_sample(final):  # another worker finished it first: keep the one in place
             shutil.rmtree(tmp)
         else:
+            if final.exists():  # a damaged sample (a file deleted since): make it again
+                shutil.rmtree(final)
             os.replace(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -466,7 +474,7 @@ def generate(
     info_path = out / "dataset.json"
     try:
         atomic_write_text(info_path, json.dumps(info, indent=1))
-        todo = [i for i in range(args.scenes) if not (samples / f"{i:06d}" / "meta.json").exists()]
+        todo = [i for i in range(args.scenes) if not _complete_sample(samples / f"{i:06d}")]
         done0 = args.scenes - len(todo)
 
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
