@@ -192,7 +192,9 @@ INVOCATIONS: list[tuple[str, list[str], list[str]]] = [
     ("validate-two-args", ["validate", "a.yaml", "b.yaml"], ["unexpected extra argument"]),
     ("validate-missing", ["validate", "TMP/absent.yaml"], ["absent.yaml: config file not found"]),
     ("validate-folder", ["validate", "TMP"], ["is a directory, expected a config file"]),
-    ("validate-empty-path", ["validate", ""], ["is a directory"]),
+    ("validate-empty-path", ["validate", ""], ["Invalid value for 'CONFIG': empty path"]),
+    ("run-empty-out", ["run", "TMP/good.yaml", "--out", ""], ["Invalid value for '--out': empty path"]),
+    ("run-blank-out", ["run", "TMP/good.yaml", "--out", "  "], ["Invalid value for '--out': empty path"]),
     ("validate-dev-zero", ["validate", "/dev/zero"], ["/dev/zero: not a regular file"]),
     ("validate-nul-in-path", ["validate", "a\x00b.yaml"], ["Invalid value for 'CONFIG'", "NUL byte"]),
     ("validate-long-path", ["validate", "x" * 5000 + ".yaml"], ["xxx...", "cannot read the config file"]),
@@ -212,6 +214,23 @@ def test_hostile_invocation(tmp_path, capsys, case, args, expected):
     for s in expected:
         assert s in line, f"{s!r} not in {line!r}"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good.yaml"]
+
+
+@pytest.mark.parametrize("kind", ["loop", "dangling"])
+def test_config_behind_a_broken_link_says_so(tmp_path, capsys, kind):
+    """A symlink loop or dangling link was reported as "config file not found" although the
+    name exists; the same for a scene.load path."""
+    link = tmp_path / "cfg.yaml"
+    if kind == "loop":
+        link.symlink_to(tmp_path / "other.yaml")
+        (tmp_path / "other.yaml").symlink_to(link)
+    else:
+        link.symlink_to(tmp_path / "gone.yaml")
+    line = _one_error(capsys, ["validate", str(link)])
+    assert f"{link}: a broken symbolic link (or a link loop), expected a config file" in line
+    (tmp_path / "good.yaml").write_text(GOOD.replace(SCENE, f"scene: {{load: {link}}}"))
+    line = _one_error(capsys, ["validate", str(tmp_path / "good.yaml")])
+    assert f"scene.load: {link}: a broken symbolic link (or a link loop)" in line
 
 
 # ------------------------------------------------------------------ the same in a subprocess

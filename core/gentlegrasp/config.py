@@ -197,6 +197,10 @@ def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX
     p = Path(path)
     try:
         if not p.exists():
+            if p.is_symlink():
+                raise ConfigError(
+                    f"{p}: a broken symbolic link (or a link loop), expected a {what}"
+                )
             raise ConfigError(f"{p}: {what} not found")
         if p.is_dir():
             raise ConfigError(f"{p}: is a directory, expected a {what}")
