@@ -366,8 +366,16 @@ def test_bad_inputs(
         lambda name, factory, config=None, description="": got.update({name: (factory, config)})
     )
     factory, config_model = got["pix2stiffness"]
+    # the options model refuses it already (what `gentlegrasp validate` reports) ...
+    with pytest.raises(ValueError, match=r"trunc\.safetensors: not a readable safetensors"):
+        config_model(checkpoint=str(trunc))
+    # ... and the factory too, for options built without validation
     with pytest.raises(ConfigError, match="trunc.safetensors"):
-        factory(config_model(checkpoint=str(trunc)))
+        factory(
+            config_model.model_construct(
+                **{**config_model().model_dump(), "checkpoint": str(trunc)}
+            )
+        )
     # frames: resize policy, NaN depth, wrong channel count
     est = Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(good), resize="error"))
     with pytest.raises(ValueError, match="frame is 40x40, the model works at 32x32"):
