@@ -263,9 +263,6 @@ def train_cmd(
     Without either, 20 epochs (10 at lr, 10 decaying) at batch 4; the plan and an estimate of
     the time are printed once the first steps are timed.
     """
-    from ._checkpoint import load_checkpoint
-    from ._train import train
-
     model_opts = {
         k: v
         for k, v in dict(
@@ -316,6 +313,7 @@ def train_cmd(
 
     check_out_dir(out)  # a file, a broken link or an unwritable folder: before any loading
     if resume and state.exists():
+        from ._checkpoint import load_checkpoint  # torch: imported only once needed
         from ._train import _saved_train_state
 
         saved, _ = _saved_train_state(load_checkpoint(state, kinds=("train_state",)), state)
@@ -330,6 +328,13 @@ def train_cmd(
         train_opts=train_opts,
         saved=saved,
     )
+    from ._data import StiffnessDataset  # no torch: bad data is reported in about a second
+
+    StiffnessDataset(
+        data, cfg.model, depth_source=cfg.depth_source, max_samples=cfg.max_samples, cache=False
+    )
+    from ._train import train  # imports torch (seconds)
+
     result = train(
         data,
         out,
