@@ -75,6 +75,8 @@ CORPUS: list[tuple[str, str | bytes, list[str]]] = [
     ("huge-int", sub("seed: 1", "seed: " + "9" * 6000), ["invalid value in the config file", "Exceeds the limit"]),
     ("bad-date", sub("seed: 1", "seed: 2001-13-45"), ["invalid value in the config file"]),
     # --- sections and stages
+    ("sensor-seed-negative", GOOD.replace("sensor: {type: fake_cam, width: 64, height: 48}", "sensor: {type: sr305, width: 64, height: 48, seed: -5}"), ["sensor.seed: Input should be greater than or equal to 0 (got -5)"]),
+    ("sensor-seed-huge", GOOD.replace("sensor: {type: fake_cam, width: 64, height: 48}", "sensor: {type: sr305, seed: 4294967296}"), ["sensor.seed: Input should be less than or equal to 4294967295"]),
     ("number-key", GOOD + "1: 2\n", ["key 1 is not a name; keys must be strings (allowed here: backend, sensor"]),
     ("null-key-in-stage", sub("{type: fake}", "{type: fake, ~: 3}"), ["backend: key None is not a name"]),
     ("merge-key-unknown", sub("{type: fake}", "{type: fake, <<: {a: 1}}"), ["backend: 'fake' takes no options, got ['a']"]),

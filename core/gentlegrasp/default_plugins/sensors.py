@@ -19,7 +19,13 @@ class SR305Config(StrictModel):
     height: int = Field(default=480, ge=16, le=2048, description="output image height (px)")
     noise: bool = Field(default=True, description="apply the SR305 depth-noise model")
     noise_scale: float = Field(default=1.0, ge=0.0, le=10.0, description="multiplies the noise std")
-    seed: int = Field(default=0, description="seed of the noise (capture k uses (seed, k))")
+    seed: int = Field(
+        default=0,
+        ge=0,
+        le=2**32 - 1,
+        description="seed of the noise (capture k uses (seed, k)); 0 to 2**32 - 1 like "
+        "scene.seed (a negative one silently aliased seed + 2**32)",
+    )
 
 
 class SR305Sensor:
