@@ -293,3 +293,20 @@ def test_resume_remakes_a_sample_missing_a_file(tmp_path, capsys):
     assert _cli(capsys, "--scenes", "3", "--out", str(out))[0] == 0
     assert _complete(out) == ["000000", "000001", "000002"]
     assert {f: (s1 / f).read_bytes() for f in want} == want
+
+
+@pytest.mark.parametrize("how", ["file", "unwritable"])
+def test_export_aligned_write_error_is_one_line(tmp_path, capsys, unwritable, how):
+    """--export-aligned into an `aligned` that is a file, or a folder nobody may write: a
+    FileExistsError / PermissionError traceback before."""
+    out = tmp_path / "o"
+    assert _cli(capsys, "--scenes", "1", "--out", str(out))[0] == 0
+    if how == "file":
+        (out / "aligned").write_text("x")
+    else:
+        (out / "aligned").symlink_to(unwritable)
+    err = _one_line_error(
+        *_cli(capsys, "--scenes", "1", "--out", str(out), "--export-aligned", "depth")
+    )
+    assert "--export-aligned: cannot write " in err and "the dataset itself is complete" in err
+    assert list(unwritable.iterdir()) == [] and _complete(out) == ["000000"]

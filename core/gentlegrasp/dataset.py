@@ -507,13 +507,29 @@ def generate(
 
 
 def export_aligned(out: str | Path, *, input: str = "depth") -> Path:
-    """Write pix2pix's aligned layout: ``aligned/NNNNNN.png`` = A (input) | B (stiffness), RGB."""
+    """Write pix2pix's aligned layout: ``aligned/NNNNNN.png`` = A (input) | B (stiffness), RGB.
+    A write error (``aligned`` a file, not writable, disk full) is a one-line UserError; each
+    image is written atomically."""
+    out = Path(out)
+    dst = out / "aligned"
+    if input not in ("depth", "rgb"):
+        raise UserError(f"--export-aligned: expected 'depth' or 'rgb', got {input!r}")
+    try:
+        dst.mkdir(exist_ok=True)
+        _export_aligned_into(out, dst, input)
+    except OSError as e:
+        name = e.filename or dst
+        raise UserError(
+            f"--export-aligned: cannot write {name} ({e.strerror or e}); the dataset itself "
+            "is complete, run the same command again once the folder is writable"
+        ) from None
+    return dst
+
+
+def _export_aligned_into(out: Path, dst: Path, input: str) -> None:
     from .io import read_png
     from .preprocess import contrast_emphasis, inpaint_depth
 
-    out = Path(out)
-    dst = out / "aligned"
-    dst.mkdir(exist_ok=True)
     for d in iter_samples(out):
         if input == "depth":
             depth = read_png(d / "depth_noisy.png").astype(np.float32) / 1000.0
@@ -526,7 +542,6 @@ def export_aligned(out: str | Path, *, input: str = "depth") -> Path:
             raise UserError(f"--export-aligned: expected 'depth' or 'rgb', got {input!r}")
         b = np.repeat(read_png(d / "stiffness.png")[..., None], 3, axis=2)
         write_png(dst / f"{d.name}.png", np.hstack([a, b]))
-    return dst
 
 
 def iter_samples(root: str | Path) -> Iterator[Path]:
