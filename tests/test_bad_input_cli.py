@@ -177,3 +177,19 @@ def test_disable_plugins_warns_about_names_matching_no_plugin(capsys, monkeypatc
     monkeypatch.setenv("GENTLEGRASP_DISABLE_PLUGINS", "fge,mujoco,gentlegrasp.sensors")
     Registry().load()
     assert capsys.readouterr().err == ""  # every name matched: no warning
+
+
+def test_disable_plugins_warning_is_printed_once_with_workers(tmp_path):
+    """Each spawned `generate` worker loads the registry again: the warning must not repeat."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "GENTLEGRASP_DISABLE_PLUGINS": "typo"}
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", "generate", "--backend", "pybullet"]
+    cmd += ["--scenes", "2", "--size", "32", "--mode", "table", "--no-progress", "--workers", "2"]
+    proc = subprocess.run(
+        [*cmd, "--out", str(tmp_path / "o")], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("names no plugin: 'typo'") == 1, proc.stderr

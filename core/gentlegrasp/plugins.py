@@ -261,7 +261,9 @@ class Registry:
         known = set(self.records) | {m.rsplit(".", 1)[-1] for m in DEFAULT_PLUGINS}
         known |= {t[1] for t in eps} | {t[2] for t in eps if t[2]}
         unknown = sorted(disabled - known)
-        if unknown:
+        import multiprocessing
+
+        if unknown and multiprocessing.parent_process() is None:  # not again in each worker
             names = sorted(n for n in self.records if "@" not in n)
             print(
                 f"warning: {DISABLE_ENV} names no plugin: {', '.join(map(repr, unknown))} "
