@@ -339,22 +339,16 @@ def test_detect_out_not_writable(d, tmp_path, monkeypatch, capsys):
     assert listing(ro) == ["keep.txt"]
 
 
-@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes read-only folders")
-def test_detect_out_read_only_for_real(d, tmp_path, monkeypatch, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        line = error_line(
-            *call(
-                ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ro / "sub"],
-                monkeypatch,
-                capsys,
-            )
+def test_detect_out_read_only_for_real(d, unwritable, monkeypatch, capsys):
+    """A folder nobody may write into (chattr +i, so also as root): refused, nothing created."""
+    line = error_line(
+        *call(
+            ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", unwritable / "sub"],
+            monkeypatch,
+            capsys,
         )
-    finally:
-        ro.chmod(0o700)
-    assert "not writable" in line and listing(ro) == []
+    )
+    assert "--out" in line and "not writable" in line and listing(unwritable) == []
 
 
 def test_detect_reads_hand_written_16_bit_pngs(d, tmp_path, monkeypatch, capsys):
@@ -525,6 +519,8 @@ def test_view_rejects_malformed_results(tmp_path, monkeypatch, capsys, spec, nam
         ("huge_npz", ["frame.npz", "too large"]),
         ("no_folder", ["not a folder"]),
         ("no_result", ["result.json", "not found"]),
+        ("result_folder", ["result.json: not a regular file"]),  # was "not found"
+        ("result_fifo", ["result.json: not a regular file"]),
     ],
 )
 def test_view_rejects_broken_files(tmp_path, monkeypatch, capsys, make, names):
@@ -539,6 +535,12 @@ def test_view_rejects_broken_files(tmp_path, monkeypatch, capsys, make, names):
         folder = tmp_path / "nope"
     elif make == "no_result":
         (folder / "result.json").unlink()
+    elif make == "result_folder":
+        (folder / "result.json").unlink()
+        (folder / "result.json").mkdir()
+    elif make == "result_fifo":
+        (folder / "result.json").unlink()
+        os.mkfifo(folder / "result.json")
     line = error_line(*call(["view", folder], monkeypatch, capsys))
     for name in names:
         assert name in line, line
@@ -633,3 +635,29 @@ def test_view_warns_when_not_loopback_and_when_the_port_moved(tmp_path, capsys):
     err = capsys.readouterr().err
     assert moved != taken
     assert f"warning: port {taken} is in use; the viewer moved to port {moved}" in err
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="needs /dev/zero")
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--depth", "/dev/zero", "--px-per-m", 300], "--depth /dev/zero: is not a regular file"),
+        (["--intrinsics", "/dev/null"], "--intrinsics /dev/null: is not a regular file"),
+    ],
+    ids=["depth-device", "intrinsics-device"],
+)
+def test_detect_device_files_are_not_called_folders(d, tmp_path, monkeypatch, capsys, args, needle):
+    """A device (or pipe) was reported as "is a folder", which it is not."""
+    if "--depth" not in args:
+        args = ["--depth", d / "depth.png", *args]
+    line = error_line(*call(["detect", *args, "--out", tmp_path / "o"], monkeypatch, capsys))
+    assert needle in line and "folder" not in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_detect_empty_out_is_refused(d, tmp_path, monkeypatch, capsys):
+    """`--out ""` is the current folder for pathlib: detect wrote its results there."""
+    monkeypatch.chdir(tmp_path)
+    args = ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ""]
+    line = error_line(*call(args, monkeypatch, capsys))
+    assert "Invalid value for '--out': empty path" in line and listing(tmp_path) == []

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -84,32 +85,7 @@ def test_dataset_json_that_is_a_folder(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ folders that cannot be written
-@pytest.fixture
-def unwritable(tmp_path):
-    """A folder nobody may write into, not even root: ``chattr +i`` (immutable; root ignores
-    mode bits, so chmod would test nothing here). Falls back to chmod 0555 for a non-root user."""
-    d = tmp_path / "ro"
-    d.mkdir()
-    how = None
-    if subprocess.run(["chattr", "+i", str(d)], capture_output=True).returncode == 0:
-        how = "chattr"
-    elif os.geteuid() != 0:
-        d.chmod(0o555)
-        how = "chmod"
-    if how is None:
-        pytest.skip("needs chattr +i (root on ext4/xfs/btrfs/tmpfs) or a non-root user")
-    try:
-        (d / "probe").write_text("x")
-        writable = True
-    except OSError:
-        writable = False
-    if writable:
-        pytest.fail(f"{d} is still writable after {how}")
-    yield d
-    if how == "chattr":
-        subprocess.run(["chattr", "-i", str(d)], check=True)
-    else:
-        d.chmod(0o755)
+# (the `unwritable` fixture lives in conftest.py)
 
 
 def test_unwritable_existing_empty_out(unwritable, capsys):
@@ -239,3 +215,98 @@ def test_disk_full_in_worker_processes(tmp_path):
     assert "depth_noisy.png (No space left on device)" in err
     assert sorted(p.name for p in (out / "samples").iterdir()) == ["000000", "000001"]
     assert _complete(out) == ["000000", "000001"]
+
+
+#: a worker that dies without a Python exception (like a simulator segfault or the OOM killer)
+CRASH_IN_WORKERS = """
+import os
+import gentlegrasp.dataset as d
+_real = d._make_sample
+def _make_sample(index, out):
+    if index == 3:
+        os._exit(139)
+    return _real(index, out)
+d._make_sample = _make_sample
+"""
+
+
+def test_a_crashing_worker_is_one_line_naming_the_scene(tmp_path):
+    """A worker that dies (broken process pool) gives one short line naming the scene, exit 1
+    (not the input's fault), no traceback; complete samples stay, nothing partial."""
+    site, out = tmp_path / "site", tmp_path / "o"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(CRASH_IN_WORKERS)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(site), *filter(None, env.get("PYTHONPATH", "").split(os.pathsep))]
+    )
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", *BASE, "--scenes", "6", "--workers", "2"]
+    with open(tmp_path / "log", "wb") as log:
+        rc = subprocess.run(
+            [*cmd, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=log, env=env, timeout=300
+        ).returncode
+    err = (tmp_path / "log").read_text()
+    assert rc == 1, err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "a worker process died" in err and "--workers 1" in err
+    # names the scenes that were running (at most workers + 1), among them the one that died
+    named = re.search(r"while making (?:scene|one of scenes) ([\d, ]+);", err)
+    assert named, err
+    scenes = [int(x) for x in named.group(1).split(", ")]
+    assert 3 in scenes and len(scenes) <= 3, err
+    done = _complete(out)
+    assert "000003" not in done and set(done) <= {f"{i:06d}" for i in range(6)}
+    assert not [p.name for p in (out / "samples").iterdir() if p.name.startswith(".tmp-")]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes")
+def test_dataset_json_that_is_a_pipe_is_refused_not_waited_on(tmp_path):
+    """A FIFO named dataset.json in --out: reading it blocked for ever (the "resume" check
+    opened it). Run in a subprocess: the timeout is the "does not hang" check."""
+    out = tmp_path / "o"
+    out.mkdir()
+    os.mkfifo(out / "dataset.json")
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", *BASE, "--scenes", "1", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    err = _one_line_error(proc.returncode, proc.stderr)
+    assert "dataset.json: not a regular file (a device or pipe?)" in err
+    assert sorted(p.name for p in out.iterdir()) == ["dataset.json"]
+
+
+def test_huge_dataset_json_is_refused_unread(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    with open(out / "dataset.json", "wb") as f:
+        f.truncate(ds.MAX_INFO_BYTES + 1)  # sparse: no disk used
+    err = _one_line_error(*_cli(capsys, "--scenes", "1", "--out", str(out)))
+    assert "is too large for a dataset.json" in err
+
+
+def test_resume_remakes_a_sample_missing_a_file(tmp_path, capsys):
+    """A sample folder with meta.json but a deleted image counted as done: the resumed run
+    said "3 samples" with one of them unusable. Now it is made again, identical."""
+    out = tmp_path / "o"
+    assert _cli(capsys, "--scenes", "3", "--out", str(out))[0] == 0
+    s1 = out / "samples" / "000001"
+    want = {f: (s1 / f).read_bytes() for f in SAMPLE_FILES if f != "meta.json"}
+    (s1 / "depth_noisy.png").unlink()
+    assert _cli(capsys, "--scenes", "3", "--out", str(out))[0] == 0
+    assert _complete(out) == ["000000", "000001", "000002"]
+    assert {f: (s1 / f).read_bytes() for f in want} == want
+
+
+@pytest.mark.parametrize("how", ["file", "unwritable"])
+def test_export_aligned_write_error_is_one_line(tmp_path, capsys, unwritable, how):
+    """--export-aligned into an `aligned` that is a file, or a folder nobody may write: a
+    FileExistsError / PermissionError traceback before."""
+    out = tmp_path / "o"
+    assert _cli(capsys, "--scenes", "1", "--out", str(out))[0] == 0
+    if how == "file":
+        (out / "aligned").write_text("x")
+    else:
+        (out / "aligned").symlink_to(unwritable)
+    err = _one_line_error(
+        *_cli(capsys, "--scenes", "1", "--out", str(out), "--export-aligned", "depth")
+    )
+    assert "--export-aligned: cannot write " in err and "the dataset itself is complete" in err
+    assert list(unwritable.iterdir()) == [] and _complete(out) == ["000000"]

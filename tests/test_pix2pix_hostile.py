@@ -130,6 +130,11 @@ def test_train_bad_data_folders(
         (setup["empty"], "dataset.json: missing"),
         (setup["nosamples"], "no samples found"),
     ]
+    pipe = setup["root"] / "pipe_data"
+    if hasattr(os, "mkfifo") and not pipe.exists():
+        pipe.mkdir()
+        os.mkfifo(pipe / "dataset.json")  # exists, so "missing" was a lie
+        cases.append((pipe, "dataset.json: not a regular file"))
     for data, needle in cases:
         code, text = run_cli(["train", "--data", str(data), "--out", str(out)])
         assert_one_line_error(code, text, needle)
@@ -302,3 +307,111 @@ def test_real_process_prints_one_line(setup: dict[str, Path], tmp_path: Path) ->
         "error: --lambda-L1: expected a finite number >= 0, got 'inf'"
     ]
     assert not out.exists()
+
+
+VALIDATE_CASES = ["folder", "missing", "truncated", "junk", "pickle", "foreign"]
+
+
+@pytest.mark.parametrize("case", [*VALIDATE_CASES, "empty"])
+def test_validate_checks_the_checkpoint(
+    setup: dict[str, Path],
+    bad_checkpoints: dict[str, tuple[Path, str]],
+    registry,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    case: str,
+) -> None:
+    """`gentlegrasp validate` refuses a checkpoint that `run` could not load (missing, a folder
+    without model.safetensors, not safetensors, another format) without loading torch weights;
+    before, validate said ok and `run` failed after building the simulator."""
+    import gentlegrasp.plugins as plugins_mod
+
+    registry.register_plugin(p2p_plugin, name="pix2pix")
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
+    path, needle = bad_checkpoints[case] if case != "empty" else ("", "empty path")
+    cfg = setup["root"] / f"validate_{case}.yaml"
+    cfg.write_text(
+        "backend: {type: fake}\nsensor: {type: fake_cam}\nscorer: {type: highest}\n"
+        f"estimator: {{type: pix2stiffness, checkpoint: {json.dumps(str(path))}}}\n"
+    )
+    code, text = _run(["validate", str(cfg)], capsys)
+    assert_one_line_error(code, text, f"{cfg}: estimator.checkpoint: ", needle)
+    # the good run folder and its model file pass
+    for good in (setup["run"], setup["run"] / "model.safetensors"):
+        cfg.write_text(cfg.read_text().replace(json.dumps(str(path)), json.dumps(str(good))))
+        main(["validate", str(cfg)])  # returns (no SystemExit) when the config is fine
+        assert ": ok (" in capsys.readouterr().out
+        cfg.write_text(cfg.read_text().replace(json.dumps(str(good)), json.dumps(str(path))))
+
+
+@pytest.mark.parametrize("cmd", ["train", "evaluate"])
+@pytest.mark.parametrize("bad", ["file", "loop", "empty"])
+def test_bad_out_is_refused_before_any_work(
+    setup: dict[str, Path],
+    run_cli: Callable[[list[str]], tuple[int, str]],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    cmd: str,
+    bad: str,
+) -> None:
+    """`--out` an existing file, a symlink loop or '' (= the current folder): one line, exit 2,
+    before training or evaluating (was a FileExistsError traceback after the work, or '' wrote
+    the run into the current folder)."""
+    (tmp_path / "a_file").write_text("keep me")
+    (tmp_path / "loop_a").symlink_to(tmp_path / "loop_b")
+    (tmp_path / "loop_b").symlink_to(tmp_path / "loop_a")
+    out = {"file": str(tmp_path / "a_file"), "loop": str(tmp_path / "loop_a"), "empty": ""}[bad]
+    needle = {
+        "file": "a_file: exists and is not a folder",
+        "loop": "loop_a is a broken symbolic link",
+        "empty": "Invalid value for '--out': empty path",
+    }[bad]
+    data = str(setup["data"])
+    if cmd == "train":
+        args = ["train", "--data", data, "--out", out, "--epochs", "1", "--device", "cpu"]
+    else:
+        args = ["evaluate", "stiffness", "--data", data, "--checkpoint", str(setup["run"])]
+        args += ["--out", out, "--device", "cpu"]
+    monkeypatch.chdir(tmp_path)  # where '' would have put the run
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, text = run_cli(args)
+    assert_one_line_error(code, text, needle)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert (tmp_path / "a_file").read_text() == "keep me"
+
+
+NO_TORCH_PROBE = """
+import sys
+from gentlegrasp.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit as e:
+    print("exit", e.code)
+print("torch imported:", "torch" in sys.modules)
+"""
+
+
+@pytest.mark.parametrize("bad", ["data", "option"])
+def test_train_reports_bad_data_and_options_before_importing_torch(
+    setup: dict[str, Path], tmp_path: Path, bad: str
+) -> None:
+    """Bad --data / options are reported before torch is imported (seconds on a busy
+    machine): the "within about a second" rule. Checked by module, not by a timer."""
+    core = Path(gentlegrasp.__file__).parents[1]
+    plugins = Path(gentlegrasp_pix2pix.__file__).parents[2]
+    roots = [core, *sorted(p for p in plugins.iterdir() if p.is_dir())]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
+    data = setup["empty"] if bad == "data" else setup["data"]
+    args = ["train", "--data", str(data), "--out", str(tmp_path / "never")]
+    if bad == "option":
+        args += ["--beta1", "1"]
+    proc = subprocess.run(
+        [sys.executable, "-c", NO_TORCH_PROBE, *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert proc.stdout.splitlines() == ["exit 2", "torch imported: False"], proc
+    needle = "dataset.json: missing" if bad == "data" else "beta1"
+    assert proc.stderr.startswith("error: ") and needle in proc.stderr, proc.stderr

@@ -57,6 +57,8 @@ class _PathParam(click.Path):
     def convert(self, value: object, param: click.Parameter | None, ctx: click.Context | None):
         if isinstance(value, str) and "\x00" in value:
             self.fail("path contains a NUL byte", param, ctx)
+        if isinstance(value, str) and not value.strip():
+            self.fail("empty path", param, ctx)
         return super().convert(value, param, ctx)
 
 
@@ -275,7 +277,7 @@ def _echo_result(result: Any) -> None:
 
 
 @cli.command("view")
-@click.argument("folder", type=click.Path(path_type=Path))
+@click.argument("folder", type=_PathParam(path_type=Path))
 @click.option(
     "--host",
     default="127.0.0.1",
@@ -306,7 +308,7 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
     "--split", type=click.Choice(["train", "unknown"]), default="train", show_default=True
 )
 @click.option("--scenes", type=int, required=True, help="Number of scenes (one sample each).")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True)
+@click.option("--out", "out_dir", type=_PathParam(path_type=Path), required=True)
 @click.option("--workers", type=int, default=1, show_default=True, help="Worker processes.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
@@ -379,11 +381,11 @@ def generate_cmd(
 
 @cli.command("demo")
 @click.option(
-    "--out", "out_dir", type=click.Path(path_type=Path), default=Path("out/demo"), show_default=True
+    "--out", "out_dir", type=_PathParam(path_type=Path), default=Path("out/demo"), show_default=True
 )
 @click.option(
     "--config",
-    type=click.Path(path_type=Path),
+    type=_PathParam(path_type=Path),
     default=None,
     help="Demo config (YAML); default: embedded.",
 )
@@ -669,7 +671,10 @@ def main(argv: list[str] | None = None) -> None:
         click.echo("aborted", err=True)
         sys.exit(130)
     except click.UsageError as e:
-        where = f" (see `{e.ctx.command_path} --help`)" if e.ctx is not None else ""
+        if isinstance(e, getattr(click.exceptions, "NoArgsIsHelpError", ())) and e.ctx:
+            click.echo(e.ctx.get_help())  # a bare group (`gentlegrasp`, `gentlegrasp evaluate`)
+            sys.exit(0)
+        where = f" (see: {e.ctx.command_path} --help)" if e.ctx is not None else ""
         click.echo(f"error: {_one_line(e.format_message())}{where}", err=True)
         sys.exit(2)
     except click.ClickException as e:

@@ -28,11 +28,13 @@ import json
 import os
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 import threading
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -192,6 +194,12 @@ def _worker_init(args: GenerateArgs) -> None:
     )
 
 
+def _complete_sample(d: Path) -> bool:
+    """Whether sample folder ``d`` holds every file of :data:`SAMPLE_FILES` (a sample missing
+    one, e.g. deleted by hand, is made again on resume instead of being counted as done)."""
+    return all((d / f).is_file() for f in SAMPLE_FILES)
+
+
 def _make_sample(index: int, out: str) -> int:
     args: GenerateArgs = _WORKER["args"]
     reg = _WORKER["registry"]
@@ -214,9 +222,11 @@ def _make_sample(index: int, out: str) -> int:
     tmp.mkdir(parents=True)
     try:
         _write_sample(tmp, frame, state, args, index, seed)
-        if final.exists():  # another worker finished it first: keep the one in place
+        if _complete_sample(final):  # another worker finished it first: keep the one in place
             shutil.rmtree(tmp)
         else:
+            if final.exists():  # a damaged sample (a file deleted since): make it again
+                shutil.rmtree(final)
             os.replace(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -259,10 +269,24 @@ def _json_type(x: Any) -> str:
     return _JSON_TYPES.get(type(x), type(x).__name__)
 
 
+#: Largest dataset.json read (a real one is about 1 kB).
+MAX_INFO_BYTES = 1 << 20
+
+
 def _read_info(info: Path) -> dict[str, Any]:
     """The content of an existing ``dataset.json``; a :class:`UserError` naming the file if it
     is unreadable, not JSON, or not a ``gentlegrasp.dataset/1`` object."""
     try:
+        st = info.stat()
+        if not stat.S_ISDIR(st.st_mode) and not stat.S_ISREG(st.st_mode):  # a FIFO blocks
+            raise UserError(
+                f"{info}: not a regular file (a device or pipe?), expected dataset.json"
+            )
+        if st.st_size > MAX_INFO_BYTES:
+            raise UserError(
+                f"{info}: {st.st_size} bytes is too large for a dataset.json "
+                f"(at most {MAX_INFO_BYTES}); not a gentlegrasp dataset"
+            )
         existing = json.loads(info.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise UserError(f"{info}: corrupt dataset.json ({e})") from None
@@ -415,8 +439,26 @@ def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, adva
         initializer=_pool_worker_init,
         initargs=(args, os.getpid()),
     )
+    futures = [pool.submit(_make_sample, i, str(out)) for i in todo]
     try:
-        for _ in pool.map(_make_sample, todo, [str(out)] * len(todo), chunksize=1):
+        for k, fut in enumerate(futures):
+            try:
+                fut.result()
+            except BrokenProcessPool:
+                pool.shutdown(wait=True, cancel_futures=True)
+                _remove_partial(out / "samples")
+                # the scenes that were running then: the first unfinished ones (a worker may
+                # have taken one more from the call queue)
+                cand = [str(i) for i in todo[k : k + workers + 1]]
+                which = f"scene {cand[0]}" if len(cand) == 1 else f"one of scenes {', '.join(cand)}"
+                err = UserError(
+                    f"generate: a worker process died abruptly (killed, out of memory or a "
+                    f"simulator crash) while making {which}; the complete samples are kept: "
+                    "run the same command again to finish, with --workers 1 to see the scene's "
+                    "own error"
+                )
+                err.exit_code = 1  # not the input's fault
+                raise err from None
             advance()
     except BaseException:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -457,7 +499,7 @@ def generate(
     info_path = out / "dataset.json"
     try:
         atomic_write_text(info_path, json.dumps(info, indent=1))
-        todo = [i for i in range(args.scenes) if not (samples / f"{i:06d}" / "meta.json").exists()]
+        todo = [i for i in range(args.scenes) if not _complete_sample(samples / f"{i:06d}")]
         done0 = args.scenes - len(todo)
 
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
@@ -490,13 +532,29 @@ def generate(
 
 
 def export_aligned(out: str | Path, *, input: str = "depth") -> Path:
-    """Write pix2pix's aligned layout: ``aligned/NNNNNN.png`` = A (input) | B (stiffness), RGB."""
+    """Write pix2pix's aligned layout: ``aligned/NNNNNN.png`` = A (input) | B (stiffness), RGB.
+    A write error (``aligned`` a file, not writable, disk full) is a one-line UserError; each
+    image is written atomically."""
+    out = Path(out)
+    dst = out / "aligned"
+    if input not in ("depth", "rgb"):
+        raise UserError(f"--export-aligned: expected 'depth' or 'rgb', got {input!r}")
+    try:
+        dst.mkdir(exist_ok=True)
+        _export_aligned_into(out, dst, input)
+    except OSError as e:
+        name = e.filename or dst
+        raise UserError(
+            f"--export-aligned: cannot write {name} ({e.strerror or e}); the dataset itself "
+            "is complete, run the same command again once the folder is writable"
+        ) from None
+    return dst
+
+
+def _export_aligned_into(out: Path, dst: Path, input: str) -> None:
     from .io import read_png
     from .preprocess import contrast_emphasis, inpaint_depth
 
-    out = Path(out)
-    dst = out / "aligned"
-    dst.mkdir(exist_ok=True)
     for d in iter_samples(out):
         if input == "depth":
             depth = read_png(d / "depth_noisy.png").astype(np.float32) / 1000.0
@@ -509,7 +567,6 @@ def export_aligned(out: str | Path, *, input: str = "depth") -> Path:
             raise UserError(f"--export-aligned: expected 'depth' or 'rgb', got {input!r}")
         b = np.repeat(read_png(d / "stiffness.png")[..., None], 3, axis=2)
         write_png(dst / f"{d.name}.png", np.hstack([a, b]))
-    return dst
 
 
 def iter_samples(root: str | Path) -> Iterator[Path]:

@@ -82,7 +82,8 @@ def _head(path: Path, what: str, n: int = 64, expected: str = "file") -> bytes:
     if not path.exists():
         raise UserError(f"{_label(what, path)}: file not found")
     if not path.is_file():
-        raise UserError(f"{_label(what, path)}: is a folder, expected a {expected}")
+        kind = "is a folder" if path.is_dir() else "is not a regular file (a device or pipe?)"
+        raise UserError(f"{_label(what, path)}: {kind}, expected a {expected}")
     try:
         with open(path, "rb") as f:
             return f.read(n)
@@ -487,7 +488,8 @@ def read_intrinsics(path: str | Path, *, what: str = "--intrinsics") -> CameraIn
     if not path.exists():
         raise UserError(f"{where}: file not found")
     if not path.is_file():
-        raise UserError(f"{where}: is a folder, expected a JSON file")
+        kind = "is a folder" if path.is_dir() else "is not a regular file (a device or pipe?)"
+        raise UserError(f"{where}: {kind}, expected a JSON file")
     try:
         size = path.stat().st_size
         if size > MAX_INTRINSICS_BYTES:

@@ -231,8 +231,9 @@ def load_pair(rj: Path, fz: Path | None) -> ViewerData:
     ``frame.npz``; see :func:`load_result`."""
     for p in (rj, fz):
         if p is not None and not p.is_file():
+            what = "not a regular file" if p.exists() or p.is_symlink() else "not found"
             raise UserError(
-                f"{p}: not found; `gentlegrasp view` takes the --out folder of `gentlegrasp run`"
+                f"{p}: {what}; `gentlegrasp view` takes the --out folder of `gentlegrasp run`"
             )
     result = _read_result_json(rj)
     arrays = {} if fz is None else _load_frame(fz)

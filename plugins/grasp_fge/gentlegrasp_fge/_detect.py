@@ -59,6 +59,15 @@ class PositiveFinite(click.ParamType):
         return x
 
 
+class _OutPath(click.Path):
+    """click.Path refusing an empty value (``--out ""`` would mean the current folder)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and not value.strip():
+            self.fail("empty path; expected an output folder (new or existing)", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def _intrinsics(path: Path | None, px_per_m: float | None, shape, depth):
     import numpy as np
 
@@ -422,7 +431,7 @@ def run_detect(
     show_default=True,
     help="grasps drawn in grasps.png (the best first); candidates.json keeps all",
 )
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="output folder")
+@click.option("--out", type=_OutPath(path_type=Path), required=True, help="output folder")
 def detect_command(**kwargs: Any) -> None:
     """Detect grasps in a depth image file (at most 8 MP); writes candidates.json and grasps.png
     to --out."""

@@ -60,8 +60,19 @@ def _float_opt(*decls: str, lo: float | None = None, lo_open: bool = False, **kw
     )
 
 
+class _NonEmptyPath(click.Path):
+    """click.Path refusing an empty value (``--out ""`` would otherwise mean this folder)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and not value.strip():
+            self.fail("empty path", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def _user_errors(fn: Any) -> Any:
     import functools
+
+    from pydantic import ValidationError
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -69,6 +80,9 @@ def _user_errors(fn: Any) -> Any:
             return fn(*args, **kwargs)
         except UserError:
             raise
+        except ValidationError as e:  # an options model (e.g. the estimator's checkpoint)
+            msgs = [str(err["msg"]).removeprefix("Value error, ") for err in e.errors()]
+            raise UserError("; ".join(msgs)) from None
         except (ValueError, FileNotFoundError) as e:
             raise UserError(str(e)) from None
 
@@ -148,14 +162,14 @@ def build_train_config(
     "--data",
     "data",
     required=True,
-    type=click.Path(path_type=Path),
+    type=_NonEmptyPath(path_type=Path),
     help="dataset folder (gentlegrasp.dataset/1)",
 )
 @click.option(
     "--out",
     "out",
     required=True,
-    type=click.Path(path_type=Path),
+    type=_NonEmptyPath(path_type=Path),
     help="run folder to create or resume",
 )
 @click.option(
@@ -249,9 +263,6 @@ def train_cmd(
     Without either, 20 epochs (10 at lr, 10 decaying) at batch 4; the plan and an estimate of
     the time are printed once the first steps are timed.
     """
-    from ._checkpoint import load_checkpoint
-    from ._train import train
-
     model_opts = {
         k: v
         for k, v in dict(
@@ -298,7 +309,11 @@ def train_cmd(
             f"--data {data}: dataset folder not found; make one with "
             f"`gentlegrasp generate --backend pybullet --scenes 1000 --out {data}`"
         )
+    from gentlegrasp.pipeline import check_out_dir
+
+    check_out_dir(out)  # a file, a broken link or an unwritable folder: before any loading
     if resume and state.exists():
+        from ._checkpoint import load_checkpoint  # torch: imported only once needed
         from ._train import _saved_train_state
 
         saved, _ = _saved_train_state(load_checkpoint(state, kinds=("train_state",)), state)
@@ -313,6 +328,13 @@ def train_cmd(
         train_opts=train_opts,
         saved=saved,
     )
+    from ._data import StiffnessDataset  # no torch: bad data is reported in about a second
+
+    StiffnessDataset(
+        data, cfg.model, depth_source=cfg.depth_source, max_samples=cfg.max_samples, cache=False
+    )
+    from ._train import train  # imports torch (seconds)
+
     result = train(
         data,
         out,
@@ -354,7 +376,7 @@ def evaluate_group() -> None:
 )
 @click.option(
     "--out",
-    type=click.Path(path_type=Path),
+    type=_NonEmptyPath(path_type=Path),
     default=Path("out/evaluate_stiffness"),
     show_default=True,
 )
@@ -391,6 +413,7 @@ def evaluate_stiffness_cmd(
     from rich.table import Table
 
     from gentlegrasp.io import atomic_write_text
+    from gentlegrasp.pipeline import check_out_dir
 
     from ._estimator import DEFAULT_CHECKPOINT
     from ._evaluate import (
@@ -402,6 +425,7 @@ def evaluate_stiffness_cmd(
     )
 
     check_data_folder(data)  # missing: says how to make it (`generate --split unknown`)
+    check_out_dir(out)  # before the (minutes-long) evaluation
     if train_data is not None and not train_data.is_dir():
         raise UserError(f"--train-data {train_data}: dataset folder not found")
     if threads is not None:
