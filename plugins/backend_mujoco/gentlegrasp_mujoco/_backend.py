@@ -10,59 +10,32 @@ F / k(s_left) + F / k(s_right), as in the PyBullet backend.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 
-from gentlegrasp.types import (
-    CameraIntrinsics,
-    GraspCandidate,
-    GraspOutcome,
-    ItemPose,
-    RenderOutput,
-    SceneSpec,
-    SceneState,
-)
+from gentlegrasp.types import CameraIntrinsics, GraspOutcome, ItemPose
 from gentlegrasp.world import (
     ARM_JOINT_NAMES,
-    CAMERA_FROM_FLANGE,
     CLOSE_SPEED,
     ENV_FRICTION,
     FINGER_JOINT_NAMES,
-    GRIPPER,
-    HOME_Q,
     ITEM_FRICTION,
     PAD_FRICTION,
     PARK_Q,
-    T_WORLD_BASE,
-    TCP_FROM_FLANGE,
-    check_scene_state,
     combined_pad_stiffness,
     finger_joint_range,
-    fk,
-    flange_from_camera,
     get_item,
-    ik,
     invert,
-    item_in_bin,
-    observation_camera_pose,
     quat_wxyz,
-    sample_drop_poses,
-    sample_redrop_pose,
     scene_mjcf,
     score_of_k,
-    stiffness_image,
 )
-from gentlegrasp.world.motion import cartesian_path, plan_approach
-from gentlegrasp.world.outcome import (
-    PatchCache,
-    SlipTracker,
-    StabilityMonitor,
-    grasp_outcome,
-    no_close,
-    pad_frame,
-)
+from gentlegrasp.world.outcome import SlipTracker, StabilityMonitor
 from gentlegrasp.world.physics import close_report
+from gentlegrasp.world.simbase import GUARD_DEPTH, SimBackend
 
 from ._compliance import pad_solref_solimp
 from ._config import MuJoCoConfig
@@ -74,13 +47,10 @@ from ._render import FAR, NEAR, OffscreenRenderer
 
 # isort: on
 
-__all__ = ["MuJoCoBackend"]
+__all__ = ["GUARD_DEPTH", "MuJoCoBackend"]
 
 #: Pads against anything but an item (table, bin): a stiff spring, N/m per pad.
 K_RIGID = 2.0e6
-#: Guarded approach: the descent stops when the robot presses an item deeper than this (m)
-#: (the kinematic arm would push an item through the table with unbounded force).
-GUARD_DEPTH = 0.0005
 #: A finger without an item contact closing faster than this (m/s) gets its speed-capping
 #: damping back (an item squeezed out must not let the fingers slam into their limit).
 MAX_FREE_CLOSE_SPEED = 2 * CLOSE_SPEED
@@ -103,27 +73,21 @@ def _pose(pos: np.ndarray, quat_wxyz_: np.ndarray) -> np.ndarray:
     return T
 
 
-class MuJoCoBackend:
-    """UR5 + Robotiq 2F-140 + wrist SR305 and catalog items in MuJoCo (see module docs)."""
+class MuJoCoBackend(SimBackend):
+    """UR5 + Robotiq 2F-140 + wrist SR305 and catalog items in MuJoCo (see module docs); the
+    scene, execute and lifetime logic is :class:`gentlegrasp.world.simbase.SimBackend`'s."""
 
     name = "mujoco"
+    cfg: MuJoCoConfig
 
     def __init__(self, config: MuJoCoConfig | None = None) -> None:
-        self.cfg = config or MuJoCoConfig()
-        self._platform = _gl.resolve_platform(self.cfg.gl)
+        cfg = config or MuJoCoConfig()
+        self._platform = _gl.resolve_platform(cfg.gl)
         self._renderer = OffscreenRenderer(self._platform)
-        self._closed = False
+        super().__init__(cfg)
         self._m: Any = None
         self._d: Any = None
-        self._names: list[str] = []
-        self._mode = "table"
-        self._seed = 0
-        self._q = HOME_Q.copy()
-        self._settled_steps = 0
         self._grip_force = 0.0
-        self._tcp_q: np.ndarray | None = None
-        self._T_tcp = np.eye(4)
-        self._patches = PatchCache(GRIPPER)
 
     # ------------------------------------------------------------------ world building
     def _build(self, mode: str, items: list[ItemPose]) -> None:
@@ -217,6 +181,12 @@ class MuJoCoBackend:
         mujoco.mj_forward(self._m, self._d)
         self._renderer.bind(m)
 
+    def _has_scene(self) -> bool:
+        return self._m is not None
+
+    def _sync(self) -> None:
+        mujoco.mj_forward(self._m, self._d)
+
     def _set_item_pose(self, i: int, T: np.ndarray) -> None:
         T = np.asarray(T, dtype=np.float64)
         a = self._item_q[i]
@@ -269,69 +239,10 @@ class MuJoCoBackend:
                 return False
         return True
 
-    def _redrop_strays(self, rng: np.random.Generator, tries: int = 3) -> None:
-        """Drop items that bounced out of the bin again (seeded); remove those still outside."""
-        for _ in range(tries):
-            out = [i for i, n in enumerate(self._names) if not item_in_bin(n, self._item_pose(i))]
-            if not out:
-                return
-            for i in out:
-                self._set_item_pose(i, sample_redrop_pose(self._names[i], rng))
-            mujoco.mj_forward(self._m, self._d)
-            self._settled_steps += self._settle()
-        keep = [
-            ItemPose(n, self._item_pose(i))
-            for i, n in enumerate(self._names)
-            if item_in_bin(n, self._item_pose(i))
-        ]
-        if len(keep) < len(self._names):
-            self._build(self._mode, keep)  # MuJoCo cannot remove bodies: rebuild, settled poses
-
-    def _require_scene(self) -> None:
-        if self._closed:
-            raise ValueError("backend 'mujoco': already closed")
-        if self._m is None:
-            raise ValueError("backend 'mujoco': call reset(scene) first")
-
-    # ------------------------------------------------------------------ Backend protocol
-    def reset(self, scene: SceneSpec | SceneState) -> SceneState:
-        """Build ``scene``: a :class:`SceneSpec` is drawn (seeded), dropped and settled; a
-        :class:`SceneState` is loaded at its saved poses as they are. Returns the state."""
-        if self._closed:
-            raise ValueError("backend 'mujoco': already closed")
-        if isinstance(scene, SceneState):
-            check_scene_state(scene)
-            self._build(scene.mode, list(scene.items))
-            self._seed = scene.seed
-            self._settled_steps = 0
-        elif isinstance(scene, SceneSpec):
-            rng = np.random.default_rng(scene.seed)
-            poses = sample_drop_poses(scene, rng)
-            self._build(scene.mode, poses)
-            self._seed = scene.seed
-            self._settled_steps = self._settle()
-            if scene.mode == "bin":
-                self._redrop_strays(rng)
-        else:
-            raise TypeError(f"reset: expected SceneSpec or SceneState, got {type(scene).__name__}")
-        return self.state()
-
-    def state(self) -> SceneState:
-        """The current scene (item poses read from the simulation)."""
-        self._require_scene()
-        items = tuple(ItemPose(n, self._item_pose(i)) for i, n in enumerate(self._names))
-        return SceneState(mode=self._mode, items=items, seed=self._seed, backend=self.name)
-
-    def observation_pose(self) -> np.ndarray:
-        """Move the arm (IK, kinematically) so the wrist camera looks straight down from
-        ``observation_height`` above the workspace centre; returns T_world_cam (4, 4)."""
-        self._require_scene()
-        T_cam = observation_camera_pose(height=self.cfg.observation_height)
-        q = ik(flange_from_camera(T_cam), HOME_Q, base=T_WORLD_BASE)
-        self._set_arm(q)
-        self._open_fingers()
-        mujoco.mj_forward(self._m, self._d)
-        return fk(q, base=T_WORLD_BASE) @ CAMERA_FROM_FLANGE
+    def _remove_items(self, indices: list[int]) -> None:
+        gone = set(indices)
+        keep = [ItemPose(n, self._item_pose(i)) for i, n in enumerate(self._names) if i not in gone]
+        self._build(self._mode, keep)  # MuJoCo cannot remove bodies: rebuild, settled poses
 
     def camera_pose(self) -> np.ndarray:
         """T_world_cam (4, 4, OpenCV axes) of the model's wrist camera ``sr305`` as MuJoCo
@@ -344,29 +255,31 @@ class MuJoCoBackend:
         T[:3, 3] = self._d.cam_xpos[c]
         return T
 
-    def render(self, intrinsics: CameraIntrinsics, T_world_cam: np.ndarray) -> RenderOutput:
-        """Ideal render with MuJoCo's offscreen OpenGL renderer: RGB (H, W, 3) uint8, metric
-        depth (H, W) float32 (NaN beyond the far plane), segmentation (item i -> i + 1, 0
-        otherwise) and ground-truth stiffness from :func:`gentlegrasp.world.stiffness_image`."""
-        self._require_scene()
-        if not isinstance(intrinsics, CameraIntrinsics):
-            raise ValueError(
-                f"render: intrinsics must be a CameraIntrinsics, got {type(intrinsics).__name__}"
-            )
-        T = _check_camera_pose(T_world_cam)
-        K = intrinsics
+    def _render(
+        self, K: CameraIntrinsics, T: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """MuJoCo's offscreen OpenGL renderer: RGB, metric depth (NaN beyond the far plane) and
+        labels (item i -> i + 1)."""
         mujoco.mj_forward(self._m, self._d)
         rgb, depth, gid = self._renderer.render(self._d, K, T)
-        labels = self._geom_label[gid]
-        stiff = stiffness_image(depth, labels, K, T, list(self.state().items))
-        return RenderOutput(rgb, depth, labels, stiff)
+        return rgb, depth, self._geom_label[gid]
 
     # ------------------------------------------------------------------ grasping
-    def _opening(self) -> float:
-        """Opening (m): the sum of the finger joint values clipped to the joint range (MuJoCo's
-        soft joint limit gives way by up to ~0.6 mm at 125 N; the finger stands at its stop)."""
+    def _finger_q(self) -> tuple[float, float]:
+        """Finger joint values (m) clipped to the joint range (MuJoCo's soft joint limit gives
+        way by up to ~0.6 mm at 125 N; the finger stands at its stop)."""
         lo, hi = finger_joint_range()
-        return float(np.clip(self._d.qpos[self._fq], lo, hi).sum())
+        ql, qr = (float(x) for x in np.clip(self._d.qpos[self._fq], lo, hi))
+        return ql, qr
+
+    def _dt(self) -> float:
+        return float(self._m.opt.timestep)
+
+    def _steps(self, seconds: float) -> int:
+        return round(seconds / self._m.opt.timestep)
+
+    def _approach_steps(self) -> int:
+        return max(2, self._steps(0.2))
 
     def _contacts(self) -> list[list[tuple[int, float, np.ndarray, int]]]:
         """Per pad: (item index or -1, penetration depth m, point on the other surface (world),
@@ -463,18 +376,6 @@ class MuJoCoBackend:
         mujoco.mj_step(self._m, self._d)
         return cs, info
 
-    def _tcp(self) -> np.ndarray:
-        """T_world_tcp (4, 4) of the (kinematic) arm's current configuration."""
-        if self._tcp_q is None or not np.array_equal(self._tcp_q, self._q):
-            self._tcp_q = self._q.copy()
-            self._T_tcp = fk(self._q, base=T_WORLD_BASE) @ TCP_FROM_FLANGE
-        return self._T_tcp
-
-    def _pad_frame(self) -> np.ndarray:
-        lo, hi = finger_joint_range()
-        ql, qr = (float(x) for x in np.clip(self._d.qpos[self._fq], lo, hi))
-        return pad_frame(self._tcp(), ql, qr)
-
     def _monitor_items(self, mon: StabilityMonitor) -> bool:
         """Check every item's position and velocity; returns whether all are sane."""
         d = self._d
@@ -496,36 +397,23 @@ class MuJoCoBackend:
         hit = (mine[:, 0] & item[:, 1]) | (mine[:, 1] & item[:, 0])
         return float(max(0.0, -d.contact.dist[:n][hit].min())) if hit.any() else 0.0
 
-    def _move_arm(
-        self,
-        qs: list[np.ndarray],
-        *,
-        hold: float | None = None,
-        mon: StabilityMonitor | None = None,
-        guard: bool = False,
-    ) -> int:
-        """Kinematic arm along ``qs`` (one per step, driven at the planned velocity so the pads
-        carry it into friction); fingers held at half opening ``hold`` when given; stops early
-        when ``mon`` finds the simulation unstable or, with ``guard`` (a guarded approach),
-        when the robot (arm or gripper) presses into an item deeper than GUARD_DEPTH. Returns the number of
-        steps moved."""
-        dt = self._m.opt.timestep
-        prev = self._q
-        n = 0
-        for n, q in enumerate(qs, 1):  # noqa: B007 - returned
-            self._set_arm(q, (q - prev) / dt)
-            if hold is not None:
-                self._hold_fingers(hold)
-            self._step()
-            prev = q
-            if mon is not None and n % 4 == 0 and not self._monitor_items(mon):
-                break
-            if guard and self._robot_penetration() > GUARD_DEPTH:
-                break
-        self._set_arm(prev)
-        return n
+    def _arm_step(self, q: np.ndarray, qd: np.ndarray, hold: float | None) -> None:
+        self._set_arm(q, qd)
+        if hold is not None:
+            self._hold_fingers(hold)
+        self._step()
 
-    def _grip(self, force: float, *, damped: bool) -> None:
+    def _stop_arm(self, q: np.ndarray) -> None:
+        self._set_arm(q)
+
+    def _hold_step(self) -> None:
+        self._set_arm(self._q)
+        self._step()
+
+    def _touched_items(self) -> list[set[int]]:
+        return [{c[0] for c in side} for side in self._contacts()]
+
+    def _grip(self, force: float, *, damped: bool = False) -> None:
         """Both finger motors push closed with ``force``; while ``damped``, joint damping
         F / CLOSE_SPEED caps the free closing speed at CLOSE_SPEED (implicit, so stable)."""
         self._d.ctrl[self._fact] = -force
@@ -598,97 +486,22 @@ class MuJoCoBackend:
         out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
         return out
 
-    def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:
-        """Approach ``grasp.pose_world`` from above (kinematic arm), open to ``grasp.opening``,
-        close at constant ``force`` (N), measure l_c (opening at first contact of both pads)
-        and l_g (opening after closing), lift by ``lift_height`` and report, with slip,
-        stability and the reason (:mod:`gentlegrasp.world.outcome`)."""
-        self._require_scene()
-        self._patches.clear()  # no memo carried over from an earlier grasp
-        F = GRIPPER.check_force(force)
-        if grasp.pose_world is None:
-            raise ValueError("execute: grasp.pose_world is None (the scorer must give world poses)")
-        dt = self._m.opt.timestep
-        T_tcp = np.asarray(grasp.pose_world, dtype=np.float64)
-        # Every grasp starts from the observation pose (look, then grasp): the IK seed, and so
-        # the arm configuration of the approach, does not depend on what ran before.
-        self.observation_pose()
-        half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
-        try:  # noqa: SIM105 - contextlib may be None at shutdown
-            q_pre, descend = plan_approach(T_tcp, self._q, max(2, round(0.2 / dt)))
-        except ValueError as e:
-            return GraspOutcome(
-                False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
-            )
+    @contextmanager
+    def _grasping(self) -> Iterator[None]:
+        """MuJoCo's noslip iterations (hard friction) for the time of a grasp or a press."""
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
         try:  # noqa: SIM105 - contextlib may be None at shutdown
-            return self._execute(T_tcp, q_pre, descend, half, F)
+            yield
         finally:
             self._m.opt.noslip_iterations = 0
-            self._open_fingers()
 
-    def _execute(
+    def _grasp(
         self, T_tcp: np.ndarray, q_pre: np.ndarray, descend: list, half: float, F: float
     ) -> GraspOutcome:
-        dt = self._m.opt.timestep
-        mon, slip = StabilityMonitor(), SlipTracker()
-        self._set_arm(q_pre)
-        self._hold_fingers(half)
-        moved = self._move_arm(descend, hold=half, mon=mon, guard=True)
-        m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
-        if moved < len(descend):
-            m["approach_stopped_m"] = float(np.linalg.norm(self._tcp()[:3, 3] - T_tcp[:3, 3]))
-        held = m["item"]
-        T_from = self._tcp().copy()  # where the (guarded) approach ended
-        T_up = T_from.copy()
-        T_up[2, 3] += self.cfg.lift_height
-        lifted = None
-        lift_ok = True
         try:  # noqa: SIM105 - contextlib may be None at shutdown
-            lift = cartesian_path(T_from, T_up, max(2, round(0.75 / dt)), self._q)
-        except ValueError:
-            lift, lift_ok = [], False
-        if lift and m["l_c"] is not None and not mon.unstable:
-            z0 = [self._item_pose(i)[2, 3] for i in range(len(self._names))]
-            self._grip(F, damped=False)
-            self._move_arm(lift, mon=mon)
-            for n in range(round(0.25 / dt)):
-                self._set_arm(self._q)
-                self._step()
-                if n % 4 == 3 and not self._monitor_items(mon):
-                    break
-            slip.lift(self._pad_frame(), self._item_pose(held))
-            cs = self._contacts()
-            for i in range(len(self._names)):
-                rise = self._item_pose(i)[2, 3] - z0[i]
-                touching = all(any(c[0] == i for c in side) for side in cs)
-                if touching and rise > 0.5 * self.cfg.lift_height:
-                    lifted = i
-                    m["lift_rise_m"] = float(rise)  # = lift_height when nothing slips
-                    break
-        self._monitor_items(mon)
-        m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        return grasp_outcome(
-            m, F, mon, slip, lifted=lifted, lift_reachable=lift_ok, names=self._names
-        )
-
-    def press_pad(self, item: int, *, force: float) -> dict[str, Any]:
-        """Calibration helper: with the fingers already around ``item``, close at ``force`` and
-        report the measured closure (l_c - l_g) and the compliance law's prediction."""
-        self._require_scene()
-        self._m.opt.noslip_iterations = self.cfg.noslip_iterations
-        try:  # noqa: SIM105 - contextlib may be None at shutdown
-            m = self._close_at_force(GRIPPER.check_force(force))
+            return super()._grasp(T_tcp, q_pre, descend, half, F)
         finally:
-            self._m.opt.noslip_iterations = 0
-        if m["l_c"] is None:
-            raise ValueError("press_pad: the pads did not touch the item")
-        return {
-            "closure_m": m["l_c"] - m["l_g"],
-            "predicted_m": m.get("predicted_closure_m", float("nan")),
-            "scores": m.get("pad_scores"),
-            "k": m.get("pad_k_n_per_m"),
-        }
+            self._open_fingers()
 
     def pad_forces(self) -> list[float]:
         """Normal force (N) on each pad from items, from the last step's constraint forces."""
@@ -705,37 +518,9 @@ class MuJoCoBackend:
                     out[side] += float(f[0])
         return out
 
-    def close(self) -> None:
-        """Free the renderer and the model (idempotent). Uses no module globals: it also runs
-        from ``__del__`` at interpreter shutdown, when they may already be None."""
-        if not getattr(self, "_closed", True):
-            try:  # noqa: SIM105 - contextlib may be None at shutdown
-                self._renderer.close()
-            except Exception:
-                pass
-            self._m = self._d = None
-            self._closed = True
-
-    def __enter__(self) -> MuJoCoBackend:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:  # pragma: no cover - best effort
+    def _release(self) -> None:
         try:  # noqa: SIM105 - contextlib may be None at shutdown
-            self.close()
+            self._renderer.close()
         except Exception:
             pass
-
-
-def _check_camera_pose(T_world_cam: Any) -> np.ndarray:
-    T = np.asarray(T_world_cam, dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise ValueError(f"render: T_world_cam must be a finite (4, 4) pose, got shape {T.shape}")
-    R = T[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise ValueError("render: T_world_cam's 3x3 block is not a rotation matrix")
-    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
-        raise ValueError(f"render: T_world_cam's last row must be [0, 0, 0, 1], got {T[3]}")
-    return T
+        self._m = self._d = None

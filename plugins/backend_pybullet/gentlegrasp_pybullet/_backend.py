@@ -10,7 +10,6 @@ constant force F thus closes by F / k(s_left) + F / k(s_right).
 
 from __future__ import annotations
 
-import contextlib
 import math
 from typing import Any
 
@@ -18,56 +17,32 @@ import numpy as np
 
 from gentlegrasp.types import (
     CameraIntrinsics,
-    GraspCandidate,
-    GraspOutcome,
     ItemPose,
-    RenderOutput,
-    SceneSpec,
-    SceneState,
 )
 from gentlegrasp.world import (
-    CAMERA_FROM_FLANGE,
     CLOSE_SPEED,
     ENV_FRICTION,
     GRIPPER,
-    HOME_Q,
     ITEM_FRICTION,
     PAD_FRICTION,
     PARK_Q,
     ROBOT_LINK_ORDER,
     T_WORLD_BASE,
-    TCP_FROM_FLANGE,
-    check_scene_state,
     combined_pad_stiffness,
     environment_urdf,
     finger_joint_range,
-    fk,
-    flange_from_camera,
     get_item,
-    ik,
     invert,
-    item_in_bin,
     item_urdf,
     mat_from_quat,
-    observation_camera_pose,
     per_point_stiffness,
     quat_from_mat,
     robot_urdf,
-    sample_drop_poses,
-    sample_redrop_pose,
     score_of_k,
-    stiffness_image,
 )
-from gentlegrasp.world.motion import cartesian_path, plan_approach
-from gentlegrasp.world.outcome import (
-    PatchCache,
-    SlipTracker,
-    StabilityMonitor,
-    grasp_outcome,
-    no_close,
-    pad_frame,
-)
+from gentlegrasp.world.outcome import SlipTracker, StabilityMonitor
 from gentlegrasp.world.physics import close_report
+from gentlegrasp.world.simbase import GUARD_DEPTH, SimBackend
 
 from ._config import PyBulletConfig
 from ._quiet import quiet_c_output
@@ -76,14 +51,11 @@ with quiet_c_output():
     import pybullet as pb
     from pybullet_utils import bullet_client
 
-__all__ = ["PyBulletBackend", "projection_matrix", "view_matrix"]
+__all__ = ["GUARD_DEPTH", "PyBulletBackend", "projection_matrix", "view_matrix"]
 
 _NEAR, _FAR = 0.05, 5.0
 _K_RIGID = 2.0e6  # N/m per point: pads against anything but an item
 _PAD_MASS = 0.08
-#: Guarded approach: the descent stops when the robot presses an item deeper than this (m)
-#: (the kinematic arm would push an item through the table with unbounded force).
-GUARD_DEPTH = 0.0005
 
 
 def projection_matrix(
@@ -122,13 +94,15 @@ def _pose(pos, quat) -> np.ndarray:
     return T
 
 
-class PyBulletBackend:
-    """UR5 + Robotiq 2F-140 + wrist SR305 and catalog items in PyBullet (see module docs)."""
+class PyBulletBackend(SimBackend):
+    """UR5 + Robotiq 2F-140 + wrist SR305 and catalog items in PyBullet (see module docs); the
+    scene, execute and lifetime logic is :class:`gentlegrasp.world.simbase.SimBackend`'s."""
 
     name = "pybullet"
+    cfg: PyBulletConfig
 
     def __init__(self, config: PyBulletConfig | None = None) -> None:
-        self.cfg = config or PyBulletConfig()
+        super().__init__(config or PyBulletConfig())
         if self.cfg.renderer == "opengl" and not self.cfg.gui:
             raise ValueError(
                 "backend 'pybullet': renderer 'opengl' needs gui: true (headless runs use renderer 'tiny')"
@@ -141,21 +115,13 @@ class PyBulletBackend:
             raise ValueError(
                 f"backend 'pybullet': cannot start PyBullet ({'GUI' if self.cfg.gui else 'DIRECT'}): {e}"
             ) from None
-        self._closed = False
         self._robot: int | None = None
         self._items: list[int] = []
-        self._names: list[str] = []
         self._com: list[np.ndarray] = []
-        self._mode = "table"
-        self._seed = 0
-        self._q = HOME_Q.copy()
         self._link: dict[str, int] = {}
-        self._tcp_q: np.ndarray | None = None
-        self._T_tcp = np.eye(4)
-        self._patches = PatchCache(GRIPPER)
 
     # ------------------------------------------------------------------ world building
-    def _build(self, mode: str) -> None:
+    def _build(self, mode: str, items: list[ItemPose]) -> None:
         p, cfg = self._p, self.cfg
         p.resetSimulation()
         p.setGravity(0, 0, -9.81)
@@ -184,6 +150,11 @@ class PyBulletBackend:
         self._mode = mode
         self._set_arm(PARK_Q)
         self._set_fingers(finger_joint_range()[1])
+        for it in items:
+            self._add_item(it.name, it.pose)
+
+    def _has_scene(self) -> bool:
+        return self._robot is not None
 
     def _set_pad_stiffness(self, link: int, k_point: float | None) -> None:
         K = _K_RIGID if k_point is None else float(k_point)
@@ -205,6 +176,12 @@ class PyBulletBackend:
             self._p.setJointMotorControl2(
                 self._robot, j, pb.POSITION_CONTROL, targetPosition=h, force=GRIPPER.force_max
             )
+
+    def _open_fingers(self) -> None:
+        self._set_fingers(finger_joint_range()[1])
+
+    def _hold_fingers(self, half: float) -> None:
+        self._set_fingers(half)
 
     def _add_item(self, name: str, T_world_item: np.ndarray) -> None:
         p = self._p
@@ -250,78 +227,17 @@ class PyBulletBackend:
                     return step + 1
         return cfg.settle_steps
 
-    def _redrop_strays(self, rng: np.random.Generator, tries: int = 3) -> None:
-        """Drop items that bounced out of the bin again (seeded); remove those still outside."""
-        for _ in range(tries):
-            out = [i for i, n in enumerate(self._names) if not item_in_bin(n, self._item_pose(i))]
-            if not out:
-                return
-            for i in out:
-                self._set_item_pose(i, sample_redrop_pose(self._names[i], rng))
-            self._settled_steps += self._settle()
-        for i in sorted(
-            (i for i, n in enumerate(self._names) if not item_in_bin(n, self._item_pose(i))),
-            reverse=True,
-        ):
+    def _remove_items(self, indices: list[int]) -> None:
+        for i in sorted(indices, reverse=True):
             self._p.removeBody(self._items[i])
             del self._items[i], self._names[i], self._com[i]
 
-    def _require_scene(self) -> None:
-        if self._closed:
-            raise ValueError("backend 'pybullet': already closed")
-        if self._robot is None:
-            raise ValueError("backend 'pybullet': call reset(scene) first")
-
-    # ------------------------------------------------------------------ Backend protocol
-    def reset(self, scene: SceneSpec | SceneState) -> SceneState:
-        """Build ``scene``: a :class:`SceneSpec` is drawn (seeded), dropped and settled; a
-        :class:`SceneState` is loaded at its saved poses as they are. Returns the state."""
-        if self._closed:
-            raise ValueError("backend 'pybullet': already closed")
-        if isinstance(scene, SceneState):
-            check_scene_state(scene)
-            self._build(scene.mode)
-            for it in scene.items:
-                self._add_item(it.name, it.pose)
-            self._seed = scene.seed
-            self._settled_steps = 0
-        elif isinstance(scene, SceneSpec):
-            rng = np.random.default_rng(scene.seed)
-            poses = sample_drop_poses(scene, rng)
-            self._build(scene.mode)
-            for it in poses:
-                self._add_item(it.name, it.pose)
-            self._seed = scene.seed
-            self._settled_steps = self._settle()
-            if scene.mode == "bin":
-                self._redrop_strays(rng)
-        else:
-            raise TypeError(f"reset: expected SceneSpec or SceneState, got {type(scene).__name__}")
-        return self.state()
-
-    def state(self) -> SceneState:
-        """The current scene (item poses read from the simulation)."""
-        self._require_scene()
-        items = tuple(ItemPose(n, self._item_pose(i)) for i, n in enumerate(self._names))
-        return SceneState(mode=self._mode, items=items, seed=self._seed, backend=self.name)
-
-    def observation_pose(self) -> np.ndarray:
-        """Move the arm (IK, kinematically) so the wrist camera looks straight down from
-        ``observation_height`` above the workspace centre; returns T_world_cam (4, 4)."""
-        self._require_scene()
-        T_cam = observation_camera_pose(height=self.cfg.observation_height)
-        q = ik(flange_from_camera(T_cam), HOME_Q, base=T_WORLD_BASE)
-        self._set_arm(q)
-        self._set_fingers(finger_joint_range()[1])
-        return fk(q, base=T_WORLD_BASE) @ CAMERA_FROM_FLANGE
-
-    def render(self, intrinsics: CameraIntrinsics, T_world_cam: np.ndarray) -> RenderOutput:
-        """Ideal render with TinyRenderer: RGB (H, W, 3) uint8, metric depth (H, W) float32 (NaN
-        beyond the far plane), segmentation (item i -> i + 1, 0 otherwise) and ground-truth
-        stiffness from :func:`gentlegrasp.world.stiffness_image`."""
-        self._require_scene()
-        K = intrinsics
-        T = np.asarray(T_world_cam, dtype=np.float64)
+    # ------------------------------------------------------------------ rendering
+    def _render(
+        self, K: CameraIntrinsics, T: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """TinyRenderer (or the GUI's OpenGL): RGB, metric depth (NaN beyond the far plane) and
+        labels (item i -> i + 1)."""
         renderer = (
             pb.ER_TINY_RENDERER if self.cfg.renderer == "tiny" else pb.ER_BULLET_HARDWARE_OPENGL
         )
@@ -342,14 +258,17 @@ class PyBulletBackend:
         labels = np.zeros((K.height, K.width), np.int32)
         for i, bid in enumerate(self._items):
             labels[seg == bid] = i + 1
-        depth = depth.astype(np.float32)
-        stiff = stiffness_image(depth, labels, K, T, list(self.state().items))
-        return RenderOutput(np.ascontiguousarray(rgba[..., :3]), depth, labels, stiff)
+        return np.ascontiguousarray(rgba[..., :3]), depth.astype(np.float32), labels
 
     # ------------------------------------------------------------------ grasping
-    def _opening(self) -> float:
-        """Opening (m): the sum of the finger joint values (see :meth:`_finger_q`)."""
-        return float(sum(self._finger_q()))
+    def _dt(self) -> float:
+        return self.cfg.time_step
+
+    def _steps(self, seconds: float) -> int:
+        return int(seconds / self.cfg.time_step)
+
+    def _approach_steps(self) -> int:
+        return 48
 
     def _finger_q(self) -> tuple[float, float]:
         """Finger joint values (m), clipped to the joint range: PyBullet's joint limit gives
@@ -358,13 +277,6 @@ class PyBulletBackend:
         return tuple(
             float(np.clip(self._p.getJointState(self._robot, j)[0], lo, hi)) for j in self._fingers
         )
-
-    def _tcp(self) -> np.ndarray:
-        """T_world_tcp (4, 4) of the (kinematic) arm's current configuration."""
-        if self._tcp_q is None or not np.array_equal(self._tcp_q, self._q):
-            self._tcp_q = self._q.copy()
-            self._T_tcp = fk(self._q, base=T_WORLD_BASE) @ TCP_FROM_FLANGE
-        return self._T_tcp
 
     def _pad_contacts(self, link: int) -> list[tuple[int, float, np.ndarray]]:
         """(item index, penetration depth m, point on the item (world)) of a pad's contacts."""
@@ -447,30 +359,28 @@ class PyBulletBackend:
                 deepest = max(deepest, -float(c[8]))
         return deepest
 
-    def _move_arm(
-        self, qs: list[np.ndarray], mon: StabilityMonitor | None = None, *, guard: bool = False
-    ) -> int:
-        """Kinematic arm along ``qs`` (one per step); stops early when ``mon`` finds the
-        simulation unstable or, with ``guard`` (a guarded approach), when the robot (arm or
-        gripper) presses into an item deeper than GUARD_DEPTH. Returns the number of steps moved."""
-        dt = self.cfg.time_step
-        prev = self._q
-        n = 0
-        for n, q in enumerate(qs, 1):  # noqa: B007 - returned
-            self._hold_arm(q, (q - prev) / dt)
-            self._update_compliance()
-            self._p.stepSimulation()
-            prev = q
-            if mon is not None and n % 4 == 0 and not self._monitor_items(mon):
-                break
-            if guard and self._robot_penetration() > GUARD_DEPTH:
-                break
-        self._hold_arm(prev)
-        return n
+    def _arm_step(self, q: np.ndarray, qd: np.ndarray, hold: float | None) -> None:
+        # the fingers keep the position motors _hold_fingers set: ``hold`` needs nothing here
+        self._hold_arm(q, qd)
+        self._update_compliance()
+        self._p.stepSimulation()
 
-    def _pad_frame(self) -> np.ndarray:
-        ql, qr = self._finger_q()
-        return pad_frame(self._tcp(), ql, qr)
+    def _stop_arm(self, q: np.ndarray) -> None:
+        self._hold_arm(q)
+
+    def _hold_step(self) -> None:
+        self._hold_arm(self._q)
+        self._update_compliance()
+        self._p.stepSimulation()
+
+    def _grip(self, force: float) -> None:
+        for j in self._fingers:
+            self._p.setJointMotorControl2(
+                self._robot, j, pb.VELOCITY_CONTROL, targetVelocity=-CLOSE_SPEED, force=force
+            )
+
+    def _touched_items(self) -> list[set[int]]:
+        return [{c[0] for c in self._pad_contacts(j)} for j in self._fingers]
 
     def _close_at_force(
         self,
@@ -490,10 +400,7 @@ class PyBulletBackend:
         held: int | None = None
         steps = 0
         for steps in range(1, self.cfg.close_steps + 1):  # noqa: B007 - reported below
-            for j in self._fingers:
-                p.setJointMotorControl2(
-                    self._robot, j, pb.VELOCITY_CONTROL, targetVelocity=-CLOSE_SPEED, force=force
-                )
+            self._grip(force)
             self._hold_arm(self._q)
             info = self._update_compliance()
             before = self._opening()
@@ -535,110 +442,5 @@ class PyBulletBackend:
         out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
         return out
 
-    def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:
-        """Approach ``grasp.pose_world`` from above (kinematic arm), open to ``grasp.opening``,
-        close at constant ``force`` (N), measure l_c (opening at first contact of both pads)
-        and l_g (opening after closing), lift by ``lift_height`` and report, with slip,
-        stability and the reason (:mod:`gentlegrasp.world.outcome`)."""
-        self._require_scene()
-        self._patches.clear()  # no memo carried over from an earlier grasp
-        F = GRIPPER.check_force(force)
-        if grasp.pose_world is None:
-            raise ValueError("execute: grasp.pose_world is None (the scorer must give world poses)")
-        T_tcp = np.asarray(grasp.pose_world, dtype=np.float64)
-        # Every grasp starts from the observation pose (look, then grasp): the IK seed, and so
-        # the arm configuration of the approach, does not depend on what ran before.
-        self.observation_pose()
-        half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
-        try:
-            q_pre, descend = plan_approach(T_tcp, self._q, 48)
-        except ValueError as e:
-            return GraspOutcome(
-                False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
-            )
-        mon, slip = StabilityMonitor(), SlipTracker()
-        self._set_arm(q_pre)
-        self._set_fingers(half)
-        moved = self._move_arm(descend, mon, guard=True)
-        m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
-        if moved < len(descend):
-            m["approach_stopped_m"] = float(np.linalg.norm(self._tcp()[:3, 3] - T_tcp[:3, 3]))
-        held = m["item"]
-        T_from = self._tcp().copy()  # where the (guarded) approach ended
-        T_up = T_from.copy()
-        T_up[2, 3] += self.cfg.lift_height
-        lifted = None
-        lift_ok = True
-        try:
-            lift = cartesian_path(T_from, T_up, max(2, int(0.75 / self.cfg.time_step)), self._q)
-        except ValueError:
-            lift, lift_ok = [], False
-        if lift and m["l_c"] is not None and not mon.unstable:
-            z0 = [self._item_pose(i)[2, 3] for i in range(len(self._items))]
-            for j in self._fingers:
-                self._p.setJointMotorControl2(
-                    self._robot, j, pb.VELOCITY_CONTROL, targetVelocity=-CLOSE_SPEED, force=F
-                )
-            self._move_arm(lift, mon)
-            for n in range(int(0.25 / self.cfg.time_step)):
-                self._hold_arm(self._q)
-                self._update_compliance()
-                self._p.stepSimulation()
-                if n % 4 == 3 and not self._monitor_items(mon):
-                    break
-            self._monitor_items(mon)
-            slip.lift(self._pad_frame(), self._item_pose(held))
-            for i in range(len(self._items)):
-                rise = self._item_pose(i)[2, 3] - z0[i]
-                touching = all(any(c[0] == i for c in self._pad_contacts(j)) for j in self._fingers)
-                if touching and rise > 0.5 * self.cfg.lift_height:
-                    lifted = i
-                    m["lift_rise_m"] = float(rise)
-                    break
-        return self._outcome(m, F, mon, slip, lifted, lift_ok)
-
-    def _outcome(
-        self,
-        m: dict[str, Any],
-        F: float,
-        mon: StabilityMonitor,
-        slip: SlipTracker,
-        lifted: int | None,
-        lift_ok: bool,
-    ) -> GraspOutcome:
-        self._monitor_items(mon)
-        m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
-        return grasp_outcome(
-            m, F, mon, slip, lifted=lifted, lift_reachable=lift_ok, names=self._names
-        )
-
-    def press_pad(self, item: int, *, force: float, steps: int = 240) -> dict[str, float]:
-        """Calibration helper: with the fingers already around ``item``, close at ``force`` and
-        report the measured closure (l_c - l_g) and the compliance law's prediction."""
-        self._require_scene()
-        m = self._close_at_force(GRIPPER.check_force(force))
-        if m["l_c"] is None:
-            raise ValueError("press_pad: the pads did not touch the item")
-        return {
-            "closure_m": m["l_c"] - m["l_g"],
-            "predicted_m": m.get("predicted_closure_m", float("nan")),
-            "scores": m.get("pad_scores"),
-            "k": m.get("pad_k_n_per_m"),
-        }
-
-    def close(self) -> None:
-        """Disconnect from PyBullet (idempotent)."""
-        if not self._closed:
-            with contextlib.suppress(Exception):  # already gone
-                self._p.disconnect()
-            self._closed = True
-
-    def __enter__(self) -> PyBulletBackend:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:  # pragma: no cover - best effort
-        with contextlib.suppress(Exception):
-            self.close()
+    def _release(self) -> None:
+        self._p.disconnect()
