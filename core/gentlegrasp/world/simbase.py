@@ -43,12 +43,14 @@ from gentlegrasp.types import (
 from .groundtruth import stiffness_image
 from .motion import cartesian_path, plan_approach
 from .outcome import PatchCache, SlipTracker, StabilityMonitor, grasp_outcome, no_close, pad_frame
+from .physics import close_report
 from .robot import (
     CAMERA_FROM_FLANGE,
     GRIPPER,
     HOME_Q,
     T_WORLD_BASE,
     TCP_FROM_FLANGE,
+    finger_joint_range,
     fk,
     flange_from_camera,
     ik,
@@ -183,14 +185,29 @@ class SimBackend(ABC):
         """Both fingers push closed with ``force`` (N) from now on (the lift's grip)."""
 
     @abstractmethod
-    def _close_at_force(
-        self,
-        force: float,
-        mon: StabilityMonitor | None = None,
-        slip: SlipTracker | None = None,
-    ) -> dict[str, Any]:
-        """Close both fingers at constant ``force`` until they stop; the measurements of
-        :func:`gentlegrasp.world.physics.close_report` plus ``held_at_rest``."""
+    def _start_close(self, force: float) -> None:
+        """Both fingers start closing at constant ``force`` (N), their free speed capped."""
+
+    @abstractmethod
+    def _close_step(self) -> tuple[list[list[tuple[int, float]]], list[Any]]:
+        """One closing step (arm held, compliance updated, physics step); returns the pads'
+        item contacts, per pad (item index, penetration depth m), at the start of the step
+        (the simulator's latest contacts) and the compliance info per pad (``(k N/m, score,
+        patch points)`` or None for a pad off the items)."""
+
+    @abstractmethod
+    def _on_contact(self, force: float) -> None:
+        """Both pads touch an item for the first time while closing at ``force``."""
+
+    @abstractmethod
+    def _rest_window(self) -> tuple[int, int]:
+        """(window, need) in steps: the fingers rest once the opening moved < 20 um over
+        ``window`` steps, ``need`` steps in a row."""
+
+    @abstractmethod
+    def _end_close(self) -> tuple[list[list[tuple[int, float]]], dict[str, Any]]:
+        """After closing: the pads' item contacts now (as :meth:`_close_step`) and extra
+        measurements for the report (put before ``held_at_rest``)."""
 
     @abstractmethod
     def _monitor_items(self, mon: StabilityMonitor) -> bool:
@@ -346,6 +363,68 @@ class SimBackend(ABC):
                 break
         self._stop_arm(prev)
         return n
+
+    def _close_at_force(
+        self,
+        force: float,
+        mon: StabilityMonitor | None = None,
+        slip: SlipTracker | None = None,
+    ) -> dict[str, Any]:
+        """Close both fingers at constant ``force`` until they stop; returns measurements
+        (:func:`gentlegrasp.world.physics.close_report`, the hooks' extras and
+        ``held_at_rest``; records the item's pose relative to the pads at first contact and at
+        rest in ``slip``; stops early when ``mon`` finds the simulation unstable)."""
+        mon = mon or StabilityMonitor()
+        window, need = self._rest_window()
+        l_c = None
+        held: int | None = None
+        contact_info = None
+        still = 0
+        history: list[float] = []
+        steps = 0
+        self._start_close(force)
+        for steps in range(1, self.cfg.close_steps + 1):  # noqa: B007 - reported below
+            before = self._opening()
+            ci, info = self._close_step()
+            if l_c is None and ci[0] and ci[1]:
+                # contacts at the start of the step (opening ``before``): the surface width there
+                # is the opening plus the penetration (or minus the gap) of each pad
+                l_c = before + max(c[1] for c in ci[0]) + max(c[1] for c in ci[1])
+                held = ci[0][0][0]
+                self._on_contact(force)
+                if slip is not None:
+                    slip.contact(self._pad_frame(), self._item_pose(held))
+            history.append(self._opening())
+            if steps % 4 == 0 and not self._monitor_items(mon):
+                break
+            if l_c is not None:
+                if all(x is not None for x in info):
+                    contact_info = info
+                still = (
+                    still + 1
+                    if len(history) > window and abs(history[-1] - history[-1 - window]) < 2e-5
+                    else 0
+                )
+                if still >= need:
+                    break
+            elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
+                break  # closed on nothing
+        cs, extra = self._end_close()
+        depths = [max((c[1] for c in side), default=0.0) for side in cs]
+        if slip is not None and held is not None:
+            slip.rest(self._pad_frame(), self._item_pose(held))
+        out = close_report(
+            steps=steps,
+            l_c=l_c,
+            l_g=self._opening() if l_c is not None else None,
+            item=held,
+            pad_depths=depths,
+            contact_info=contact_info,
+            force=force,
+        )
+        out.update(extra)
+        out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
+        return out
 
     # ------------------------------------------------------------------ grasping
     def execute(self, grasp: GraspCandidate, *, force: float) -> GraspOutcome:

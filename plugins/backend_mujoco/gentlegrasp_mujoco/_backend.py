@@ -33,8 +33,7 @@ from gentlegrasp.world import (
     scene_mjcf,
     score_of_k,
 )
-from gentlegrasp.world.outcome import SlipTracker, StabilityMonitor
-from gentlegrasp.world.physics import close_report
+from gentlegrasp.world.outcome import StabilityMonitor
 from gentlegrasp.world.simbase import GUARD_DEPTH, SimBackend
 
 from ._compliance import pad_solref_solimp
@@ -420,71 +419,25 @@ class MuJoCoBackend(SimBackend):
         self._m.dof_damping[self._fv] = force / CLOSE_SPEED if damped else 0.0
         self._grip_force = force
 
-    def _close_at_force(
-        self,
-        force: float,
-        mon: StabilityMonitor | None = None,
-        slip: SlipTracker | None = None,
-    ) -> dict[str, Any]:
-        """Close both fingers at constant ``force`` until they stop; returns measurements
-        (records the item's pose relative to the pads at first contact and at rest in
-        ``slip``; stops early when ``mon`` finds the simulation unstable)."""
-        mon = mon or StabilityMonitor()
-        dt = self._m.opt.timestep
-        window = max(2, round(0.125 / dt))  # rest: < 20 um over 0.125 s ...
-        need = max(1, round(0.042 / dt))  # ... for 0.042 s in a row
-        l_c = None
-        held: int | None = None
-        contact_info = None
-        still = 0
-        history: list[float] = []
-        steps = 0
+    def _start_close(self, force: float) -> None:
         self._grip(force, damped=True)
-        for steps in range(1, self.cfg.close_steps + 1):  # noqa: B007 - reported below
-            self._set_arm(self._q)
-            before = self._opening()
-            cs, info = self._step()
-            ci = [[c for c in side if c[0] >= 0] for side in cs]
-            if l_c is None and ci[0] and ci[1]:
-                # contacts at the start of the step (opening ``before``): the surface width there
-                # is the opening plus the penetration of each pad
-                l_c = before + max(c[1] for c in ci[0]) + max(c[1] for c in ci[1])
-                held = ci[0][0][0]
-                self._grip(force, damped=False)
-                if slip is not None:
-                    slip.contact(self._pad_frame(), self._item_pose(held))
-            history.append(self._opening())
-            if steps % 4 == 0 and not self._monitor_items(mon):
-                break
-            if l_c is not None:
-                if all(x is not None for x in info):
-                    contact_info = info
-                still = (
-                    still + 1
-                    if len(history) > window and abs(history[-1] - history[-1 - window]) < 2e-5
-                    else 0
-                )
-                if still >= need:
-                    break
-            elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
-                break  # closed on nothing
+
+    def _close_step(self) -> tuple[list[list[tuple[int, float]]], list[Any]]:
+        self._set_arm(self._q)
+        cs, info = self._step()
+        return [[(c[0], c[1]) for c in side if c[0] >= 0] for side in cs], info
+
+    def _on_contact(self, force: float) -> None:
+        self._grip(force, damped=False)  # the damping only capped the free closing speed
+
+    def _rest_window(self) -> tuple[int, int]:
+        dt = self._m.opt.timestep
+        return max(2, round(0.125 / dt)), max(1, round(0.042 / dt))  # 0.125 s, 0.042 s
+
+    def _end_close(self) -> tuple[list[list[tuple[int, float]]], dict[str, Any]]:
         forces = self.pad_forces()  # from the last step's constraint forces
         cs = self._contacts()
-        depths = [max((c[1] for c in side if c[0] >= 0), default=0.0) for side in cs]
-        if slip is not None and held is not None:
-            slip.rest(self._pad_frame(), self._item_pose(held))
-        out = close_report(
-            steps=steps,
-            l_c=l_c,
-            l_g=self._opening() if l_c is not None else None,
-            item=held,
-            pad_depths=depths,
-            contact_info=contact_info,
-            force=force,
-        )
-        out["pad_force_n"] = forces
-        out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
-        return out
+        return [[(c[0], c[1]) for c in side if c[0] >= 0] for side in cs], {"pad_force_n": forces}
 
     @contextmanager
     def _grasping(self) -> Iterator[None]:

@@ -40,8 +40,7 @@ from gentlegrasp.world import (
     robot_urdf,
     score_of_k,
 )
-from gentlegrasp.world.outcome import SlipTracker, StabilityMonitor
-from gentlegrasp.world.physics import close_report
+from gentlegrasp.world.outcome import StabilityMonitor
 from gentlegrasp.world.simbase import GUARD_DEPTH, SimBackend
 
 from ._config import PyBulletConfig
@@ -382,65 +381,29 @@ class PyBulletBackend(SimBackend):
     def _touched_items(self) -> list[set[int]]:
         return [{c[0] for c in self._pad_contacts(j)} for j in self._fingers]
 
-    def _close_at_force(
-        self,
-        force: float,
-        mon: StabilityMonitor | None = None,
-        slip: SlipTracker | None = None,
-    ) -> dict[str, Any]:
-        """Close both fingers at constant ``force`` until they stop; returns measurements
-        (records the item's pose relative to the pads at first contact and at rest in
-        ``slip``; stops early when ``mon`` finds the simulation unstable)."""
-        p = self._p
-        mon = mon or StabilityMonitor()
-        l_c = None
-        contact_info = None
-        still = 0
-        history: list[float] = []
-        held: int | None = None
-        steps = 0
-        for steps in range(1, self.cfg.close_steps + 1):  # noqa: B007 - reported below
-            self._grip(force)
-            self._hold_arm(self._q)
-            info = self._update_compliance()
-            before = self._opening()
-            p.stepSimulation()
-            cs = [self._pad_contacts(j) for j in self._fingers]
-            if l_c is None and cs[0] and cs[1]:
-                # contacts were found at the start of the step (opening ``before``): the surface
-                # width there is the opening plus the penetration (or minus the gap) of each pad
-                l_c = before + max(d for _, d, _ in cs[0]) + max(d for _, d, _ in cs[1])
-                held = cs[0][0][0]
-                if slip is not None:
-                    slip.contact(self._pad_frame(), self._item_pose(held))
-            history.append(self._opening())
-            if steps % 4 == 0 and not self._monitor_items(mon):
-                break
-            if l_c is not None:
-                contact_info = info if all(x is not None for x in info) else contact_info
-                # at rest: the opening moved less than 20 um over the last 30 steps
-                still = (
-                    still + 1 if len(history) > 30 and abs(history[-1] - history[-31]) < 2e-5 else 0
-                )
-                if still >= 10:
-                    break
-            elif self._opening() <= finger_joint_range()[0] * 2 + 1e-4:
-                break  # closed on nothing
-        cs = [self._pad_contacts(j) for j in self._fingers]
-        depths = [max((d for _, d, _ in c), default=0.0) for c in cs]
-        if slip is not None and held is not None:
-            slip.rest(self._pad_frame(), self._item_pose(held))
-        out = close_report(
-            steps=steps,
-            l_c=l_c,
-            l_g=self._opening() if l_c is not None else None,
-            item=held,
-            pad_depths=depths,
-            contact_info=contact_info,
-            force=force,
-        )
-        out["held_at_rest"] = held is not None and all(any(c[0] == held for c in x) for x in cs)
-        return out
+    def _item_contacts(self) -> list[list[tuple[int, float]]]:
+        """Per pad: (item index, depth m) of its item contacts (from the last step)."""
+        return [[(i, d) for i, d, _ in self._pad_contacts(j)] for j in self._fingers]
+
+    def _start_close(self, force: float) -> None:
+        self._grip(force)
+
+    def _close_step(self) -> tuple[list[list[tuple[int, float]]], list[Any]]:
+        # PyBullet's contacts come from the step just taken (its contact search runs in the
+        # step): they are the contacts at the start of the next one
+        self._hold_arm(self._q)
+        info = self._update_compliance()
+        self._p.stepSimulation()
+        return self._item_contacts(), info
+
+    def _on_contact(self, force: float) -> None:
+        return
+
+    def _rest_window(self) -> tuple[int, int]:
+        return 30, 10
+
+    def _end_close(self) -> tuple[list[list[tuple[int, float]]], dict[str, Any]]:
+        return self._item_contacts(), {}
 
     def _release(self) -> None:
         self._p.disconnect()
