@@ -9,16 +9,18 @@ methods over a few simulator hooks. What lives here:
 * ``state``, ``observation_pose``, ``render`` (argument checks and ground-truth stiffness),
   ``press_pad``, ``close`` and the context-manager / ``__del__`` plumbing;
 * ``execute``: the preamble (checks, observation pose, approach plan, ``unreachable``) and the
-  grasp sequence: guarded approach, close at constant force, lift, hold, the lifted-item check
-  and the outcome (:func:`gentlegrasp.world.outcome.grasp_outcome`);
+  grasp sequence: guarded approach, close at constant force (first contact, l_c, rest, the
+  report), lift, hold, the lifted-item check and the outcome
+  (:func:`gentlegrasp.world.outcome.grasp_outcome`);
 * the kinematic arm's motion loop (:meth:`SimBackend._move_arm`, with its guard) and the TCP /
   pad frames.
 
 What a backend writes: the hooks marked abstract below (build the world, set and read an item's
-pose, settle, remove items, set the arm and the fingers, one physics step, contacts, the
-renderer, closing at force) and the few that default to nothing (:meth:`_sync`,
-:meth:`_grasping`). Nothing here imports a simulator; the backends keep only their simulator
-calls.
+pose, settle, remove items, set the arm and the fingers, one physics step of each kind with the
+compliance updated, the pads' contacts, the renderer, freeing the simulator) and the two that
+default to nothing (:meth:`SimBackend._sync`, :meth:`SimBackend._grasping`). Step counts come
+from the backend (:meth:`SimBackend._steps`: its own rounding of seconds to steps). Nothing here
+imports a simulator; the backends keep only their simulator calls.
 """
 
 from __future__ import annotations

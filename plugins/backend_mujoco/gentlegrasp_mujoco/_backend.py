@@ -443,7 +443,7 @@ class MuJoCoBackend(SimBackend):
     def _grasping(self) -> Iterator[None]:
         """MuJoCo's noslip iterations (hard friction) for the time of a grasp or a press."""
         self._m.opt.noslip_iterations = self.cfg.noslip_iterations
-        try:  # noqa: SIM105 - contextlib may be None at shutdown
+        try:
             yield
         finally:
             self._m.opt.noslip_iterations = 0
@@ -451,7 +451,7 @@ class MuJoCoBackend(SimBackend):
     def _grasp(
         self, T_tcp: np.ndarray, q_pre: np.ndarray, descend: list, half: float, F: float
     ) -> GraspOutcome:
-        try:  # noqa: SIM105 - contextlib may be None at shutdown
+        try:
             return super()._grasp(T_tcp, q_pre, descend, half, F)
         finally:
             self._open_fingers()
