@@ -25,29 +25,37 @@ def _make(name: str, cache: str):
 
 
 @pytest.mark.parametrize("name", ["pybullet", "mujoco"])
-def test_render_checks_and_lifecycle(tmp_path, name):
-    """Both backends (PyBullet's render used to take any array) refuse a bad camera pose or
-    intrinsics in one line; messages name the backend; close is idempotent."""
+def test_lifecycle_messages_name_the_backend(tmp_path, name):
     be = _make(name, str(tmp_path))
     assert isinstance(be, SimBackend)
     with be:
         with pytest.raises(ValueError, match=f"backend '{name}': call reset"):
             be.state()
+        st = be.reset(SceneState("table", (ItemPose("tea_box", np.eye(4)),)))
+        assert st.backend == name and [it.name for it in st.items] == ["tea_box"]
+    be.close()  # idempotent
+    with pytest.raises(ValueError, match=f"backend '{name}': already closed"):
+        be.reset(SceneState("table", (ItemPose("tea_box", np.eye(4)),)))
+
+
+def test_pybullet_render_checks_its_arguments(tmp_path):
+    """The base's render checks now hold in PyBullet too (its render used to take any array;
+    MuJoCo's are in tests/test_mujoco_backend.py): one-line ValueErrors."""
+    with _make("pybullet", str(tmp_path)) as be:
         be.reset(SceneState("table", (ItemPose("tea_box", np.eye(4)),)))
         K = sr305_intrinsics(32, 24)
-        with pytest.raises(ValueError, match="not a rotation"):
-            be.render(K, np.diag([2.0, 1.0, 1.0, 1.0]))
-        with pytest.raises(ValueError, match=r"\(4, 4\) pose"):
-            be.render(K, np.eye(3))
-        with pytest.raises(ValueError, match="last row"):
-            be.render(K, np.vstack([np.eye(4)[:3], [0.0, 0.0, 1.0, 1.0]]))
+        bad = {
+            "not a rotation": np.diag([2.0, 1.0, 1.0, 1.0]),
+            r"\(4, 4\) pose": np.eye(3),
+            "last row": np.vstack([np.eye(4)[:3], [0.0, 0.0, 1.0, 1.0]]),
+        }
+        for match, T in bad.items():
+            with pytest.raises(ValueError, match=match):
+                be.render(K, T)
         with pytest.raises(ValueError, match="CameraIntrinsics"):
             be.render((32, 24), np.eye(4))
         r = be.render(K, be.observation_pose())
         assert r.depth.shape == (24, 32) and r.stiffness.shape == (24, 32)
-    be.close()  # idempotent
-    with pytest.raises(ValueError, match=f"backend '{name}': already closed"):
-        be.reset(SceneState("table", (ItemPose("tea_box", np.eye(4)),)))
 
 
 def test_camera_pose_check_and_abstract_hooks():
