@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from ._progress import progress_bar
 from .errors import UserError
 from .io import atomic_write_text, write_png
 from .types import SceneSpec
@@ -502,15 +503,7 @@ def generate(
         todo = [i for i in range(args.scenes) if not _complete_sample(samples / f"{i:06d}")]
         done0 = args.scenes - len(todo)
 
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-        with Progress(
-            "[progress.description]{task.description}",
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            disable=not progress,
-        ) as bar:
+        with progress_bar(enabled=progress) as bar:
             task = bar.add_task(f"{args.backend}/{args.split}", total=args.scenes, completed=done0)
             if workers == 1 or len(todo) <= 1:
                 _worker_init(args)

@@ -378,12 +378,10 @@ _STEP_KEY = {
 }
 
 
-def write_frame(path: Path, frame: Frame, stiffness: StiffnessMap | None = None) -> None:
-    """Save a frame's arrays (and the estimated stiffness) as a plain ``.npz`` (no pickles):
+def frame_arrays(frame: Frame, stiffness: StiffnessMap | None = None) -> dict[str, np.ndarray]:
+    """A frame's arrays (and the estimated stiffness) as :func:`write_frame` saves them:
     ``rgb``, ``depth`` (m, NaN missing), ``K`` (3x3), ``size`` (W, H), ``T_world_cam`` and, when
     present, ``segmentation``, ``stiffness_gt``, ``stiffness``."""
-    import io
-
     arrays = {
         "rgb": frame.rgb,
         "depth": frame.depth,
@@ -396,6 +394,14 @@ def write_frame(path: Path, frame: Frame, stiffness: StiffnessMap | None = None)
             arrays[name] = getattr(frame, name)
     if stiffness is not None:
         arrays["stiffness"] = stiffness.values
+    return arrays
+
+
+def write_frame(path: Path, frame: Frame, stiffness: StiffnessMap | None = None) -> None:
+    """Save :func:`frame_arrays` as a plain ``.npz`` (no pickles)."""
+    import io
+
+    arrays = frame_arrays(frame, stiffness)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())

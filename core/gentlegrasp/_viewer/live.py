@@ -7,27 +7,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from ..pipeline import frame_arrays
 from ..types import Frame, GraspCandidate, GraspOutcome, GripperSpec, StiffnessMap
 from .sources import Collection, Pick, Scene
-
-
-def frame_arrays(frame: Frame, stiffness: StiffnessMap | None) -> dict[str, np.ndarray]:
-    """The arrays ``pipeline.write_frame`` saves, in memory."""
-    a = {
-        "rgb": frame.rgb,
-        "depth": frame.depth,
-        "K": frame.intrinsics.matrix,
-        "size": np.array([frame.intrinsics.width, frame.intrinsics.height]),
-        "T_world_cam": frame.T_world_cam,
-    }
-    for name in ("segmentation", "stiffness_gt"):
-        if getattr(frame, name) is not None:
-            a[name] = getattr(frame, name)
-    if stiffness is not None:
-        a["stiffness"] = stiffness.values
-    return a
 
 
 class LiveView:

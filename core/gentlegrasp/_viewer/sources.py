@@ -102,7 +102,7 @@ def _label(result: dict[str, Any], default: str) -> str:
 
 def _run_scene(name: str, picks: list[tuple[str, Path, Path]]) -> Scene:
     """Load picks ``(label, result.json, frame.npz)`` of one scene; the frame of the first."""
-    from ..viewer import load_pair
+    from .files import load_pair
 
     arrays, gripper, out = None, None, {}
     for label, rj, fz in picks:
@@ -194,7 +194,7 @@ def load_detect(root: Path) -> Scene:
 
     from ..config import GripperConfig
     from ..types import CameraIntrinsics
-    from ..viewer import _Candidate, _read_json_object, _schema_error
+    from .files import _Candidate, _read_json_object, _schema_error
 
     cj = root / "candidates.json"
     doc = _read_json_object(cj)

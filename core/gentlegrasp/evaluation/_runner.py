@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .._progress import progress_bar
 from ..errors import UserError
 from ..io import atomic_write_bytes, atomic_write_text
 from ..types import GripperSpec, SceneSpec
@@ -356,19 +357,11 @@ def _run(args: EvalArgs, out: Path, workers: int, progress: bool, echo: Any) -> 
     if done0:
         echo(f"{out}: resuming, {done0}/{args.scenes} scenes already done")
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
     t0 = time.perf_counter()
     cpu0 = _cpu_seconds()
     attempts_run = 0
     n_workers = max(1, min(workers, len(todo)))
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        disable=not progress,
-    ) as bar:
+    with progress_bar(enabled=progress) as bar:
         task = bar.add_task(
             f"{args.mode} / {args.backend.label}", total=args.scenes, completed=done0
         )
