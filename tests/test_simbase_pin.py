@@ -91,7 +91,7 @@ def _record(name: str, cache: str) -> dict[str, Any]:
                 "labels": _hash(r.segmentation),
                 "stiffness": _hash(r.stiffness, 6),
             }
-            rec["grasp"] = be.execute(_grasp_at(st.items[0]), force=40.0).to_dict()
+            rec["grasp"] = _measured(be.execute(_grasp_at(st.items[0]), force=40.0).to_dict())
             rec["after_grasp"] = _poses(be.state())
             # a saved state loads at its poses as they are; the same grasp from there
             back = be.reset(st)
@@ -99,7 +99,9 @@ def _record(name: str, cache: str) -> dict[str, Any]:
                 np.allclose(a.pose, b.pose, rtol=0.0, atol=1e-9)
                 for a, b in zip(st.items, back.items, strict=True)
             )
-            rec["grasp_reloaded"] = be.execute(_grasp_at(st.items[0]), force=40.0).to_dict()
+            rec["grasp_reloaded"] = _measured(
+                be.execute(_grasp_at(st.items[0]), force=40.0).to_dict()
+            )
             out[key] = rec
         # strays: one item put 0.3 m beside the bin is removed without re-drop tries (the others
         # keep their poses), or re-dropped (seeded) into the bin with one try
@@ -117,6 +119,22 @@ def _record(name: str, cache: str) -> dict[str, Any]:
     finally:
         be.close()
     return out
+
+
+#: Outcome keys that GraspOutcome derives from the measured ones (eq 15, the slip flags); their
+#: rules are tested in tests/test_core_types.py, so the pin holds the backend's measurements.
+DERIVED = {"deformation_rate_pct", "slipped", "slipped_closing", "slipped_lift",
+           "closure_unexplained"}  # fmt: skip
+
+
+def _measured(d: Any) -> Any:
+    """``d`` without the :data:`DERIVED` keys of every outcome dict in it."""
+    if isinstance(d, dict):
+        drop = DERIVED if "force_n" in d else set()
+        return {k: _measured(v) for k, v in d.items() if k not in drop}
+    if isinstance(d, list):
+        return [_measured(v) for v in d]
+    return d
 
 
 def _close(got: Any, want: Any, where: str) -> None:
@@ -137,7 +155,7 @@ def _close(got: Any, want: Any, where: str) -> None:
 
 @pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
 def test_backend_pinned(tmp_path, backend):
-    _close(_record(backend, str(tmp_path / "cache")), REFERENCE[backend], backend)
+    _close(_record(backend, str(tmp_path / "cache")), _measured(REFERENCE[backend]), backend)
 
 
 def _reference_text(rec: dict[str, dict[str, Any]]) -> str:
