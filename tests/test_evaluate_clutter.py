@@ -251,3 +251,39 @@ def test_single_scene_every_scorer_sees_the_same_capture_and_a_fresh_scene():
     assert CountingBackend.executes == 1 and CountingBackend.resets == 2
     assert [r["reused_outcome"] for r in recs] == [False, True, True, True]
     assert set(images) >= {"depth", "segmentation", "stiffness_gt", "est/blind", "est/oracle"}
+
+
+class Ranked:
+    """Always the same ranking: the best grasp at (8, 8), a near twin (3 px, 10 deg off) that is
+    the same grasp, then a distinct one at (2, 2) rotated by 90 deg."""
+
+    def __init__(self) -> None:
+        self.chosen: list[tuple[int, int]] = []
+
+    def score(self, frame, stiffness, gripper):
+        return [
+            GraspCandidate(8, 8, 0.0, 0.08, 0.45, 1.0, pose_world=np.eye(4)),
+            GraspCandidate(11, 5, np.radians(10.0), 0.08, 0.45, 0.9, pose_world=np.eye(4)),
+            GraspCandidate(2, 2, np.pi / 2, 0.08, 0.45, 0.8, pose_world=np.eye(4)),
+        ]
+
+
+def test_a_failed_grasp_is_not_repeated_on_the_unchanged_scene():
+    """miss, miss, pick, miss: after the first miss the loop passes over the best grasp and its
+    near twin and takes the distinct one; when all were tried it falls back to the best; a pick
+    changes the scene and the best grasp is allowed again."""
+    be = ScriptedBackend([("miss",), ("miss",), ("pick", "gift_box"), ("miss",)])
+    chosen = []
+    real = be.execute
+
+    def execute(grasp, *, force):
+        chosen.append((grasp.row, grasp.col))
+        return real(grasp, force=force)
+
+    be.execute = execute
+    recs, ep, _ = run_clutter_episode(
+        _stages(be, Ranked()), SceneSpec(mode="bin", items=("gift_box", "soap_box"), seed=3),
+        "none", "s", cap=4,
+    )  # fmt: skip
+    assert chosen == [(8, 8), (2, 2), (8, 8), (8, 8)]
+    assert ep["picked"] == ["gift_box"] and len(recs) == 4

@@ -254,6 +254,32 @@ def _check_map(S: StiffnessMap | None, frame: Frame, label: str) -> None:
         )
 
 
+#: A candidate this close to a grasp that failed on the unchanged scene is the same grasp
+#: again (pixels, radians): :func:`pick_untried` passes over it.
+SAME_GRASP_PX = 8
+SAME_GRASP_RAD = np.radians(15.0)
+
+
+def pick_untried(
+    cands: list[GraspCandidate], failed: list[GraspCandidate]
+) -> GraspCandidate | None:
+    """The best candidate that is not the same grasp (within :data:`SAME_GRASP_PX` pixels and
+    :data:`SAME_GRASP_RAD`, angles modulo pi) as one in ``failed``; the best one when all are.
+    The clutter loop would otherwise repeat a grasp that just failed on a scene it left
+    unchanged (an approach blocked by a neighbour, a miss) until the attempt cap."""
+    if not cands:
+        return None
+    for c in cands:
+        if not any(
+            abs(c.row - f.row) <= SAME_GRASP_PX
+            and abs(c.col - f.col) <= SAME_GRASP_PX
+            and abs((c.angle - f.angle + np.pi / 2) % np.pi - np.pi / 2) <= SAME_GRASP_RAD
+            for f in failed
+        ):
+            return c
+    return cands[0]
+
+
 def run_clutter_episode(
     stages: Stages,
     spec: SceneSpec,
@@ -265,7 +291,8 @@ def run_clutter_episode(
 ) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any] | None]:
     """The clutter protocol (§5.2) for one (estimator, scorer) from the initial scene ``spec``:
     capture -> preprocess -> estimate -> score -> execute, until the bin is empty or ``cap``
-    attempts were made.
+    attempts were made. A grasp that failed is not tried again while the scene is unchanged:
+    the best other candidate is (:func:`pick_untried`).
 
     After each executed attempt the scene is read back (``backend.state()``); a lifted item is
     removed, and so is every item that left the bin (counted as removed, not picked); when
@@ -294,6 +321,7 @@ def run_clutter_episode(
     picked: list[str] = []
     fell: list[str] = []
     images: dict[str, Any] | None = None
+    failed_here: list[GraspCandidate] = []  # failed grasps since the scene last changed
     while state.items and len(records) < cap:
         t0 = time.perf_counter()
         frame = sensor.capture(b)
@@ -305,9 +333,11 @@ def run_clutter_episode(
             if S is not None:
                 images[f"est/{estimator}"] = S.values
         cands = sc.score(pp, S, stages.gripper)
-        c = cands[0] if cands else None
+        c = pick_untried(cands, failed_here)
         outcome, error = _execute(b, c, stages.force) if c is not None else (None, None)
         rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
+        if c is not None and not (outcome is not None and outcome.success):
+            failed_here.append(c)
         removed_picked: list[str] = []
         removed_out: list[str] = []
         items_before = len(state.items)
@@ -329,6 +359,8 @@ def run_clutter_episode(
             )
             if (drop or error is not None) and state.items:
                 state = b.reset(state)  # after an error: a clean world at the read-back poses
+            if drop:
+                failed_here.clear()  # a changed scene: earlier failures say nothing more
         picked += removed_picked
         fell += removed_out
         rec.update(
