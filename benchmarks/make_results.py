@@ -78,6 +78,20 @@ The paper's numbers (its own simulation for Table 2, a real UR5 + 2F-140 + SR305
 """
 
 
+#: Shown above an unfinished clutter run: why Table 4 has no numbers yet (update when fixed).
+CLUTTER_STATUS = """\
+**Clutter status.** A first clutter run (PyBullet, 3 of 10 episodes) picked no item: 216
+attempts per episode set, all at the cap, almost all `unreachable (approach blocked)`. The
+guarded approach stops when any robot link presses an item, and in the bin it is the UR5's
+`forearm_link` that meets tall neighbours (e.g. the gift box at z = 0.15 m, 100 mm above the
+grasp pose). The loop then repeated the same blocked grasp; it now passes over a grasp that
+failed on the unchanged scene (`gentlegrasp.evaluation.pick_untried`), which alone did not
+help (1 episode, fge and rerank: 0 picks in 48 attempts). What is needed: keep the arm out of the
+bin (a base placement / IK branch with the elbow up, or a floating-gripper collision model for
+the arm links, documented), then rerun `bash benchmarks/results.sh clutter_pybullet
+clutter_mujoco`."""
+
+
 def _section(md: str, title: str) -> str:
     """The ``## title`` section of a summary.md (without its heading)."""
     out, on = [], False
@@ -88,6 +102,13 @@ def _section(md: str, title: str) -> str:
         if on:
             out.append(line)
     return "\n".join(out).strip()
+
+
+def _commit_line(run: Path) -> str:
+    """Which commit ran ``run`` (``results.sh`` writes ``out/results/RUN.commit``)."""
+    p = run.parent / f"{run.name}.commit"
+    c = p.read_text().strip() if p.is_file() else ""
+    return f"Run at commit `{c}`." if c else "Commit of this run not recorded."
 
 
 def _wall(run: Path) -> str:
@@ -110,6 +131,7 @@ def _grasp_run(name: str, run: Path) -> list[str]:
     title, cmd = RUNS[name]
     lines = [f"### {title}", "", "```", cmd, "```", ""]
     summ, md = run / "summary.json", run / "summary.md"
+    lines += [_commit_line(run), ""]
     if not summ.is_file() or not md.is_file():
         done = len(list((run / "scenes").glob("*.json"))) if (run / "scenes").is_dir() else 0
         return lines + [
@@ -208,7 +230,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "Produced by `bash benchmarks/results.sh` (all runs, resumable) and then "
         "`python benchmarks/make_results.py`, which writes this page from the runs' own output "
-        f"files. Code: commit `{commit}` when this page was written; machine: {cpu}, "
+        f"files; each run names the commit it ran at (this page was written at `{commit}`); "
+        f"machine: {cpu}, "
         f"{platform.machine()}, 2 cores, no GPU. Wall times are for this shared 2-core machine.",
         "",
         "How to read it: *mean of stiffness* is eqs 13-14 on the ground-truth map under the "
@@ -232,9 +255,12 @@ def main(argv: list[str] | None = None) -> int:
         "",
     ]
     for b in ("pybullet", "mujoco"):
-        L += [f"**{b}**", ""] + _table1(a.results / f"table1_{b}", b)
+        run = a.results / f"table1_{b}"
+        L += [f"**{b}** ({_commit_line(run)[:-1].lower()})", ""] + _table1(run, b)
     L += ["## Tables 2-4: grasping", ""]
     for name in RUNS:
+        if name.startswith("clutter") and not (a.results / name / "summary.json").is_file():
+            L += [CLUTTER_STATUS, ""]
         L += _grasp_run(name, a.results / name)
     L += [
         "## Stress: random scenes, one FGE grasp each, every outcome checked",

@@ -18,6 +18,8 @@ runs=("$@")
 three_scorers=(--scorer fge --scorer eq8 --scorer rerank)
 three_maps=(--estimator pix2stiffness --estimator oracle=ground_truth --estimator blind=constant)
 for r in "${runs[@]}"; do
+  mkdir -p "$OUT"
+  git rev-parse --short HEAD > "$OUT/$r.commit" 2>/dev/null || true  # the code behind the run
   case "$r" in
     table1_pybullet|table1_mujoco)
       b="${r#table1_}"
