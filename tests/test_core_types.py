@@ -171,6 +171,11 @@ def test_a_closure_the_compliance_cannot_explain_is_slip_not_deformation():
     )
     over = GraspOutcome(l_c=0.05, l_g=0.05 - edge - 1e-5, reason="dropped", **kw)
     assert over.closure_unexplained and over.deformation_rate is None
-    unknown = GraspOutcome(False, None, 0.05, 0.0, 62.5, reason="dropped")  # no prediction
-    assert not unknown.closure_unexplained
+    unknown = GraspOutcome(False, None, 0.05, 0.01, 62.5, reason="dropped")  # no prediction
+    assert not unknown.closure_unexplained and unknown.deformation_rate == pytest.approx(80.0)
+    # pads closed completely hold nothing, even where the prediction would allow it (a 7 mm
+    # rim predicted to give 5 mm, seen in clutter)
+    shut = GraspOutcome(False, None, 0.0074, 0.0, 62.5, predicted_closure=0.0051, reason="dropped")
+    assert shut.closure_unexplained and shut.deformation_rate is None
+    assert GraspOutcome(False, None, 0.05, 0.0, 62.5, reason="dropped").deformation_rate is None
     assert off.to_dict()["closure_unexplained"] is True

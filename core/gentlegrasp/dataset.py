@@ -442,15 +442,16 @@ def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, adva
     )
     futures = [pool.submit(_make_sample, i, str(out)) for i in todo]
     try:
-        for k, fut in enumerate(futures):
+        for fut in futures:
             try:
                 fut.result()
             except BrokenProcessPool:
                 pool.shutdown(wait=True, cancel_futures=True)
                 _remove_partial(out / "samples")
-                # the scenes that were running then: the first unfinished ones (a worker may
-                # have taken one more from the call queue)
-                cand = [str(i) for i in todo[k : k + workers + 1]]
+                # the scenes that were running then: the first unfinished ones (scenes finish
+                # out of order, and a worker may have taken one more from the call queue)
+                ok = [f.done() and not f.cancelled() and f.exception() is None for f in futures]
+                cand = [str(i) for i, good in zip(todo, ok, strict=True) if not good][: workers + 1]
                 which = f"scene {cand[0]}" if len(cand) == 1 else f"one of scenes {', '.join(cand)}"
                 err = UserError(
                     f"generate: a worker process died abruptly (killed, out of memory or a "

@@ -25,6 +25,7 @@ __all__ = [
     "GraspOutcome",
     "GripperSpec",
     "ItemPose",
+    "CLOSED_M",
     "CLOSURE_FACTOR",
     "CLOSURE_SLACK_M",
     "OUTCOME_REASONS",
@@ -305,6 +306,8 @@ SLIP_ROTATION_RAD = 0.10
 #: Clean grasps close by 0.99-1.03 x the prediction (tests/test_patch_compliance.py).
 CLOSURE_FACTOR = 1.5
 CLOSURE_SLACK_M = 0.001
+#: Pads this close together at rest (m) hold nothing between them: the item left the grasp.
+CLOSED_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -380,8 +383,14 @@ class GraspOutcome:
     @property
     def closure_unexplained(self) -> bool:
         """The pads closed by more than the compliance explains (:data:`CLOSURE_FACTOR` x the
-        predicted closure + :data:`CLOSURE_SLACK_M`); False when either is unknown."""
-        if not self.contact or self.predicted_closure is None:
+        predicted closure + :data:`CLOSURE_SLACK_M`), or closed completely (l_g below
+        :data:`CLOSED_M`: nothing is left between them); False without contact or, for the
+        first rule, without a prediction."""
+        if not self.contact:
+            return False
+        if self.l_g < CLOSED_M:  # type: ignore[operator]
+            return True
+        if self.predicted_closure is None:
             return False
         closure = self.l_c - self.l_g  # type: ignore[operator]
         return closure > CLOSURE_FACTOR * self.predicted_closure + CLOSURE_SLACK_M
