@@ -86,9 +86,13 @@ guarded approach stops when any robot link presses an item, and in the bin it is
 `forearm_link` that meets tall neighbours (e.g. the gift box at z = 0.15 m, 100 mm above the
 grasp pose). The loop then repeated the same blocked grasp; it now passes over a grasp that
 failed on the unchanged scene (`gentlegrasp.evaluation.pick_untried`), which alone did not
-help (1 episode, fge and rerank: 0 picks in 48 attempts). What is needed: keep the arm out of the
-bin (a base placement / IK branch with the elbow up, or a floating-gripper collision model for
-the arm links, documented), then rerun `bash benchmarks/results.sh clutter_pybullet
+help (1 episode, fge and rerank: 0 picks in 48 attempts). An experiment with the base,
+shoulder, upper arm and forearm taken out of contacts (not committed: it changes pinned
+outcomes) removed most blocked approaches (4 of 48 left) but still picked nothing: 28 slipped,
+10 dropped, 6 no contact, and the clutter-mode candidates open to the full 140 mm. So two things
+are open: keep the arm out of the bin (an IK branch with the elbow up, a base placement, or a
+documented floating-arm collision model), and find why clutter-mode grasps slip (height search,
+opening, contact source). Then rerun `bash benchmarks/results.sh clutter_pybullet
 clutter_mujoco`."""
 
 
