@@ -262,8 +262,9 @@ def main(argv: list[str] | None = None) -> int:
         run = a.results / f"table1_{b}"
         L += [f"**{b}** ({_commit_line(run)[:-1].lower()})", ""] + _table1(run, b)
     L += ["## Tables 2-4: grasping", ""]
+    clutter_done = all((a.results / n / "summary.json").is_file() for n in RUNS if "clutter" in n)
     for name in RUNS:
-        if name.startswith("clutter") and not (a.results / name / "summary.json").is_file():
+        if name == "clutter_pybullet" and not clutter_done:
             L += [CLUTTER_STATUS, ""]
         L += _grasp_run(name, a.results / name)
     L += [
