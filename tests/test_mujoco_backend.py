@@ -342,8 +342,10 @@ def test_execute_errors_and_misses(backend):
     g = GraspCandidate(0, 0, 0.0, 0.1, 0.5, 1.0)
     with pytest.raises(ValueError, match="pose_world is None"):
         backend.execute(g, force=62.5)
-    # on the way down to (0.25, 0.25) the robot runs into the box: the guarded approach stops
-    blocked = backend.execute(_grasp(0.25, 0.25, 0.02), force=62.5)
+    # fingers opened to 50 mm over the box's long side, 30 mm above the table: a finger lands on
+    # the 65 mm high top and the guarded approach stops (this used to be the arm's elbow sweeping
+    # into the box on the way to (0.25, 0.25); IK now keeps the elbow up, above the workspace)
+    blocked = backend.execute(_grasp(0.0, 0.05, 0.03, opening=0.05), force=62.5)
     assert blocked.reason == "unreachable" and "approach blocked" in blocked.info["detail"]
     miss = backend.execute(_grasp(0.25, -0.25, 0.02), force=62.5)  # nothing there
     assert not miss.success and miss.l_c is None and miss.reason == "no_contact"

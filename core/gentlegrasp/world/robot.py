@@ -45,6 +45,7 @@ __all__ = [
     "T_WORLD_BASE",
     "TCP_FROM_FLANGE",
     "dh_transform",
+    "elbow_height",
     "finger_joint_range",
     "fk",
     "fk_all",
@@ -52,6 +53,7 @@ __all__ = [
     "flange_from_tcp",
     "ik",
     "ik_analytic",
+    "ik_solutions",
     "jacobian",
 ]
 
@@ -230,6 +232,25 @@ def _within_limits(q: np.ndarray) -> bool:
     return bool(np.all(q >= JOINT_LIMITS[:, 0] - 1e-9) and np.all(q <= JOINT_LIMITS[:, 1] + 1e-9))
 
 
+def elbow_height(q: np.ndarray | list | tuple) -> float:
+    """Height (m) of the elbow above the straight line from the shoulder to wrist 1 (DH frame
+    origins 1, 2, 3), measured along the base z: > 0 elbow up, < 0 elbow down."""
+    Ts = fk_all(q)
+    s, e, w = Ts[1][:3, 3], Ts[2][:3, 3], Ts[3][:3, 3]
+    d = w - s
+    t = float(np.dot(e - s, d) / max(float(np.dot(d, d)), 1e-12))
+    return float(e[2] - (s[2] + t * d[2]))
+
+
+#: Elbow heights (m) within this of the shoulder-wrist line do not name a branch.
+_ELBOW_SIDE_TOL = 1e-3
+
+
+def _elbow_side(q: np.ndarray) -> int:
+    h = elbow_height(q)
+    return 0 if abs(h) < _ELBOW_SIDE_TOL else (1 if h > 0 else -1)
+
+
 def _dls(T: np.ndarray, q0: np.ndarray, *, iters: int, tol: float) -> tuple[np.ndarray, float]:
     q = q0.copy()
     lam = 1e-3
@@ -246,19 +267,23 @@ def _dls(T: np.ndarray, q0: np.ndarray, *, iters: int, tol: float) -> tuple[np.n
     return q, err
 
 
-def ik(
+def ik_solutions(
     T: np.ndarray,
     q_seed: np.ndarray | list | tuple | None = None,
     *,
     base: np.ndarray | None = None,
     tol: float = 1e-6,
-) -> np.ndarray:
-    """Joint angles (6,) rad that put the flange at ``T`` (4, 4).
+) -> list[np.ndarray]:
+    """Every closed-form solution (6,) rad for flange pose ``T`` (4, 4) within
+    :data:`JOINT_LIMITS`, refined by damped least squares to ``tol`` (m / rad), best first:
+    those on the seed's elbow side (:func:`elbow_height`) before the others, each group by
+    joint-space distance to ``q_seed`` (default :data:`HOME_Q`). ``T`` is in the base frame, or
+    in the world when ``base`` (T_world_base) is given. Empty when none is reachable.
 
-    ``T`` is in the base frame, or in the world when ``base`` (T_world_base) is given. Among the
-    closed-form solutions within :data:`JOINT_LIMITS`, returns the one nearest ``q_seed``
-    (default :data:`HOME_Q`), refined by damped least squares to ``tol`` (m / rad). Raises
-    ``ValueError`` when the pose is out of reach.
+    The elbow side comes first because joint-space distance alone flips the branch: over the
+    bin's far half (x > 0.05 m) the elbow-up solutions with the wrist turned over are farther
+    from the observation pose than the elbow-down ones, whose elbow hangs 0.08-0.2 m above
+    the bin floor, among the items.
     """
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -268,11 +293,37 @@ def ik(
     seed = HOME_Q.copy() if q_seed is None else _check_q(q_seed)
     cands = [_wrap_near(s, seed) for s in ik_analytic(T)]
     cands = [c for c in cands if _within_limits(c)]
-    cands.sort(key=lambda c: float(np.sum((c - seed) ** 2)))
+    side = _elbow_side(seed)
+    cands.sort(
+        key=lambda c: (side != 0 and _elbow_side(c) == -side, float(np.sum((c - seed) ** 2)))
+    )
+    out = []
     for c in cands:
         q, err = _dls(T, c, iters=20, tol=tol)
         if err < max(tol, 1e-6) * 10 and _within_limits(q):
-            return q
+            out.append(q)
+    return out
+
+
+def ik(
+    T: np.ndarray,
+    q_seed: np.ndarray | list | tuple | None = None,
+    *,
+    base: np.ndarray | None = None,
+    tol: float = 1e-6,
+) -> np.ndarray:
+    """Joint angles (6,) rad that put the flange at ``T`` (4, 4): the first of
+    :func:`ik_solutions` (nearest ``q_seed`` on its elbow side), or a numeric solution from
+    the seed near singular configurations. ``T`` is in the base frame, or in the world when
+    ``base`` (T_world_base) is given. Raises ``ValueError`` when the pose is out of reach.
+    """
+    sols = ik_solutions(T, q_seed, base=base, tol=tol)
+    if sols:
+        return sols[0]
+    T = np.asarray(T, dtype=np.float64)
+    if base is not None:
+        T = invert(np.asarray(base, dtype=np.float64)) @ T
+    seed = HOME_Q.copy() if q_seed is None else _check_q(q_seed)
     # numeric fall-back (near singular configurations)
     q, err = _dls(T, seed, iters=300, tol=tol)
     if err < 1e-4 and _within_limits(q):

@@ -445,7 +445,9 @@ class SimBackend(ABC):
         self.observation_pose()
         half = float(np.clip(grasp.opening, 0.0, GRIPPER.max_opening)) / 2
         try:
-            q_pre, descend = plan_approach(T_tcp, self._q, self._approach_steps())
+            q_pre, descend = plan_approach(
+                T_tcp, self._q, self._approach_steps(), lift=self.cfg.lift_height
+            )
         except ValueError as e:
             return GraspOutcome(
                 False, None, None, None, F, {"detail": f"unreachable: {e}"}, reason="unreachable"
