@@ -80,20 +80,22 @@ The paper's numbers (its own simulation for Table 2, a real UR5 + 2F-140 + SR305
 
 #: Shown above an unfinished clutter run: why Table 4 has no numbers yet (update when fixed).
 CLUTTER_STATUS = """\
-**Clutter status.** A first clutter run (PyBullet, 3 of 10 episodes) picked no item: 216
-attempts per episode set, all at the cap, almost all `unreachable (approach blocked)`. The
-guarded approach stops when any robot link presses an item, and in the bin it is the UR5's
-`forearm_link` that meets tall neighbours (e.g. the gift box at z = 0.15 m, 100 mm above the
-grasp pose). The loop then repeated the same blocked grasp; it now passes over a grasp that
-failed on the unchanged scene (`gentlegrasp.evaluation.pick_untried`), which alone did not
-help (1 episode, fge and rerank: 0 picks in 48 attempts). An experiment with the base,
-shoulder, upper arm and forearm taken out of contacts (not committed: it changes pinned
-outcomes) removed most blocked approaches (4 of 48 left) but still picked nothing: 28 slipped,
-10 dropped, 6 no contact, and the clutter-mode candidates open to the full 140 mm. So two things
-are open: keep the arm out of the bin (an IK branch with the elbow up, a base placement, or a
-documented floating-arm collision model), and find why clutter-mode grasps slip (height search,
-opening, contact source). Then rerun `bash benchmarks/results.sh clutter_pybullet
-clutter_mujoco`."""
+**Clutter status.** Not reported yet: in 8-item bins (PyBullet, seed 0) almost no grasp holds.
+- First run, 3 of 10 episodes: every episode reached the 24-attempt cap with no pick, almost
+  all `unreachable (approach blocked)`.
+- Two causes are fixed:
+  - IK chose elbow-down arms over the far half of the bin, and the forearm hit tall neighbours
+    100 mm above the grasp. IK now keeps the seed's elbow side.
+  - The lift could jump IK branches and fling the item; each grasp's descent and lift now stay
+    on one branch.
+- The loop also no longer repeats a grasp that failed on an unchanged scene
+  (`gentlegrasp.evaluation.pick_untried`).
+- With these: 1 pick in 48 attempts (fge and rerank, one episode).
+- The cause that remains: the clutter height search grasps tilted items too shallowly. The pads
+  touch 0-4 mm above their tips on a sloping face, and the item is wedged down and slides out in
+  the lift. The same candidates executed 20 mm lower held 4 of 5 times.
+- Next: a clutter contact margin in the FGE height search, then rerun
+  `bash benchmarks/results.sh clutter_pybullet clutter_mujoco`."""
 
 
 def _section(md: str, title: str) -> str:
