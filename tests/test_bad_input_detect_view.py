@@ -21,8 +21,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from _cli_helpers import run_main
 
-from gentlegrasp.cli import cli, main
+from gentlegrasp.cli import cli
 from gentlegrasp_fge._detect import detect_command
 
 REPO = Path(__file__).resolve().parents[1]
@@ -129,14 +130,7 @@ def call(args: list[str], monkeypatch, capsys) -> tuple[int, str, str]:
     exception other than SystemExit escapes and fails the test with its traceback."""
     # other tests may have loaded the root CLI against a registry without the fge plugin
     monkeypatch.setitem(cli.commands, "detect", detect_command)
-    capsys.readouterr()
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_main(args, capsys)
 
 
 def error_line(code: int, out: str, err: str) -> str:

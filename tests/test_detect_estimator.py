@@ -15,8 +15,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from _cli_helpers import run_main
 
-from gentlegrasp.cli import cli, main
+from gentlegrasp.cli import cli
 from gentlegrasp_fge._detect import detect_command
 
 REPO = Path(__file__).resolve().parents[1]
@@ -25,14 +26,7 @@ DATA = REPO / "tests" / "data" / "real"
 
 def call(args, monkeypatch, capsys) -> tuple[int, str, str]:
     monkeypatch.setitem(cli.commands, "detect", detect_command)
-    capsys.readouterr()
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_main(args, capsys)
 
 
 BASE = ["detect", "--depth", DATA / "depth_000.png", "--intrinsics", DATA / "intrinsics.json"]

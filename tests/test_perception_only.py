@@ -11,8 +11,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from _cli_helpers import run_main
 
-from gentlegrasp.cli import main
 from gentlegrasp.viewer import load_result
 
 DATA = Path(__file__).resolve().parent / "data" / "real"
@@ -28,14 +28,7 @@ SENSOR = "sensor: {{type: files, depth: '{d}/depth_00*', intrinsics: '{d}/intrin
 
 
 def call(args, capsys) -> tuple[int, str, str]:
-    capsys.readouterr()
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_main(args, capsys)
 
 
 @pytest.mark.parametrize(
