@@ -11,6 +11,7 @@ import sys
 import mujoco  # a hard dependency of the mujoco backend: missing must fail, not skip
 import numpy as np
 import pytest
+from _physics_helpers import pad_patch_k
 
 from gentlegrasp.errors import ConfigError  # noqa: E402
 from gentlegrasp.plugins import Registry  # noqa: E402
@@ -278,19 +279,6 @@ def _flat_patch_scores(item, z_tcp, bevel):
     return item.stiffness_at(np.array(pts))
 
 
-def _patch_k(item, z_tcp, side):
-    """Mean k_of_score over the 27 x 65 mm pad rectangle clipped to the box (at the origin),
-    on its face y = side * sy / 2: the stiffness the pad presses, by plain geometry."""
-    sx, sy, sz = item.shape.size
-    X, Z = np.meshgrid(
-        np.linspace(-0.0135, 0.0135, 200),
-        np.linspace(max(z_tcp, 0.0), min(z_tcp + 0.065, sz), 200),
-        indexing="ij",
-    )
-    P = np.column_stack([X.ravel(), np.full(X.size, side * sy / 2), Z.ravel()])
-    return float(np.mean(k_of_score(item.stiffness_at(P))))
-
-
 @pytest.mark.parametrize(
     "name,z_tcp",
     [("juice_carton", 0.095), ("cookie_tin", 0.004)],  # a soft and a hard flat part
@@ -306,7 +294,7 @@ def test_compliance_closure_is_f_over_k(backend, name, z_tcp):
     assert out.l_c == pytest.approx(item.shape.size[1], abs=0.002)
     closure = out.l_c - out.l_g
     # each pad sinks in by F / k, k = the field's stiffness averaged over the pressed patch
-    k = [_patch_k(item, z_tcp, -1.0), _patch_k(item, z_tcp, 1.0)]
+    k = [pad_patch_k(item, side=-1.0, z_tcp=z_tcp), pad_patch_k(item, side=1.0, z_tcp=z_tcp)]
     expected = F / k[0] + F / k[1]
     assert closure == pytest.approx(expected, rel=0.10), (name, s, closure, expected)
     assert closure == pytest.approx(expected, rel=0.05)  # patch grid vs fine grid: 2.5 %

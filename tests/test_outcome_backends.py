@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _physics_helpers import make_backend
 
 from gentlegrasp.types import SLIP_TRANSLATION_M, GraspCandidate, ItemPose, SceneState
 from gentlegrasp.world import get_item, make_pose
@@ -18,18 +19,6 @@ from gentlegrasp.world.transforms import rot_y
 
 R_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _backend(name, cache):
-    if name == "pybullet":
-        from gentlegrasp_pybullet import PyBulletConfig
-        from gentlegrasp_pybullet._backend import PyBulletBackend
-
-        return PyBulletBackend(PyBulletConfig(cache_dir=cache, settle_steps=240))
-    from gentlegrasp_mujoco import MuJoCoConfig
-    from gentlegrasp_mujoco._backend import MuJoCoBackend
-
-    return MuJoCoBackend(MuJoCoConfig(cache_dir=cache))
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +34,7 @@ def test_pads_sliding_from_the_shoulder_onto_the_neck_is_slip_not_deformation(ba
     it = get_item("lotion_bottle")
     T = it.rest_pose(rot_y(math.pi / 2), (0.0, 0.0), 0.0, z_surface=0.0)
     p = T[:3, :3] @ [0.0, 0.0, 0.16] + T[:3, 3]
-    be = _backend(backend_name, cache)
+    be = make_backend(backend_name, cache)
     try:
         be.reset(SceneState("table", (ItemPose("lotion_bottle", T),)))
         g = GraspCandidate(
@@ -66,7 +55,7 @@ def test_mujoco_fingers_stay_at_their_limits(cache):
     """Closing on nothing at the full 125 N, then holding: the finger joints stay within 1.5 mm
     of their lower limit (the issue's grasps ended at l_g = -36 mm: the pads crossed and held
     each other past the limit), and a grasp never reports an opening below 0."""
-    be = _backend("mujoco", cache)
+    be = make_backend("mujoco", cache)
     try:
         be.reset(SceneState("table", (ItemPose("soap_box", make_pose(t=(0.3, 0.3, 0.0))),)))
         be.observation_pose()
@@ -126,7 +115,7 @@ def test_an_outcome_does_not_depend_on_the_grasps_before_it(backend_name, cache)
     )
     outcomes = []
     for warm_up in (False, True):
-        be = _backend(backend_name, cache)
+        be = make_backend(backend_name, cache)
         try:
             if warm_up:
                 be.reset(other)

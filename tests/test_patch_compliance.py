@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _physics_helpers import make_backend, pad_patch_k
 
 from gentlegrasp.types import GraspCandidate, ItemPose, SceneState
 from gentlegrasp.world import get_item, k_of_score, make_pose
@@ -20,38 +21,19 @@ F = 62.5
 Z_TCP = 0.005
 
 
-def _backend(name, cache):
-    if name == "pybullet":
-        from gentlegrasp_pybullet import PyBulletConfig
-        from gentlegrasp_pybullet._backend import PyBulletBackend
-
-        return PyBulletBackend(PyBulletConfig(cache_dir=cache, settle_steps=240))
-    from gentlegrasp_mujoco import MuJoCoConfig
-    from gentlegrasp_mujoco._backend import MuJoCoBackend
-
-    return MuJoCoBackend(MuJoCoConfig(cache_dir=cache))
-
-
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
     return str(tmp_path_factory.mktemp("ggcache"))
 
 
-def _patch_k(item, x_c: float, side: float, n: int = 300) -> float:
-    """Mean k_of_score over the pad rectangle (x_c -+ 13.5 mm, z_tcp .. z_tcp + 65 mm) clipped
-    to the box (lying at the origin, face y = side * sy / 2)."""
-    sx, sy, sz = item.shape.size
-    x0, x1 = max(x_c - 0.0135, -sx / 2), min(x_c + 0.0135, sx / 2)
-    z0, z1 = max(Z_TCP, 0.0), min(Z_TCP + 0.065, sz)
-    X, Z = np.meshgrid(np.linspace(x0, x1, n), np.linspace(z0, z1, n), indexing="ij")
-    P = np.column_stack([X.ravel(), np.full(X.size, side * sy / 2), Z.ravel()])
-    return float(np.mean(k_of_score(item.stiffness_at(P))))
+def _pk(item, x_c: float, side: float) -> float:
+    return pad_patch_k(item, side=side, z_tcp=Z_TCP, x_c=x_c, n=300)
 
 
 @pytest.mark.parametrize("backend_name", ["pybullet", "mujoco"])
 def test_closure_follows_the_patch_average_and_soft_centre_deforms_more(backend_name, cache):
     it = get_item("cracker_box")
-    be = _backend(backend_name, cache)
+    be = make_backend(backend_name, cache)
     try:
         out = {}
         for where, x_c in (("centre", 0.0), ("end", 0.09)):
@@ -61,7 +43,7 @@ def test_closure_follows_the_patch_average_and_soft_centre_deforms_more(backend_
             )
             o = be.execute(g, force=F)
             assert o.success and not o.slipped, (where, o.reason, o.slip_close, o.slip_lift)
-            expected = F / _patch_k(it, x_c, -1.0) + F / _patch_k(it, x_c, 1.0)
+            expected = F / _pk(it, x_c, -1.0) + F / _pk(it, x_c, 1.0)
             closure = o.l_c - o.l_g
             assert closure == pytest.approx(expected, rel=0.10), (where, closure, expected)
             # what the contact points alone (patch corners, on the hard rims) would predict
