@@ -268,11 +268,8 @@ class Ranked:
         ]
 
 
-def test_a_failed_grasp_is_not_repeated_on_the_unchanged_scene():
-    """miss, miss, pick, miss: after the first miss the loop passes over the best grasp and its
-    near twin and takes the distinct one; when all were tried it falls back to the best; a pick
-    changes the scene and the best grasp is allowed again."""
-    be = ScriptedBackend([("miss",), ("miss",), ("pick", "gift_box"), ("miss",)])
+def _run_ranked(script, cap):
+    be = ScriptedBackend(script)
     chosen = []
     real = be.execute
 
@@ -283,7 +280,25 @@ def test_a_failed_grasp_is_not_repeated_on_the_unchanged_scene():
     be.execute = execute
     recs, ep, _ = run_clutter_episode(
         _stages(be, Ranked()), SceneSpec(mode="bin", items=("gift_box", "soap_box"), seed=3),
-        "none", "s", cap=4,
+        "none", "s", cap=cap,
     )  # fmt: skip
-    assert chosen == [(8, 8), (2, 2), (8, 8), (8, 8)]
-    assert ep["picked"] == ["gift_box"] and len(recs) == 4
+    return chosen, recs, ep
+
+
+def test_a_failed_grasp_is_not_repeated_on_the_unchanged_scene():
+    """miss, then pick: after the first miss the loop passes over the best grasp and its near
+    twin and takes the distinct one; a pick changes the scene and the best grasp is allowed
+    again."""
+    chosen, recs, ep = _run_ranked([("miss",), ("pick", "gift_box"), ("miss",)], cap=3)
+    assert chosen == [(8, 8), (2, 2), (8, 8)]
+    assert ep["picked"] == ["gift_box"] and len(recs) == 3
+
+
+def test_when_every_candidate_failed_on_the_unchanged_scene_nothing_is_executed_again():
+    """Four misses: each distinct grasp is tried, then retried once (best first); after that the
+    scene has not changed and every grasp failed twice, so the remaining attempts are
+    ``no_grasp`` (counted against the cap, never executed) instead of repeating them."""
+    chosen, recs, ep = _run_ranked([("miss",)] * 4, cap=6)
+    assert chosen == [(8, 8), (2, 2), (8, 8), (2, 2)]
+    assert [r["reason"] for r in recs][4:] == ["no_grasp", "no_grasp"]
+    assert ep["reached_cap"] and ep["left"] == ["gift_box", "soap_box"]

@@ -17,6 +17,7 @@ from gentlegrasp_fge import (
     GraspRegion,
     StiffnessFGEOptions,
     StiffnessFGEScorer,
+    clutter_levels,
     clutter_tip_depths,
     contact_collision_images,
     fge_maps,
@@ -270,6 +271,35 @@ def test_clutter_heights_follow_section_5_2():
     low[20:40, 20:40] = TABLE - 0.05
     tips = clutter_tip_depths(low, grasp_depth=gd, step=0.01, levels=6, min_area_px=lambda t: 50)
     assert tips and max(tips) <= TABLE - 0.005 + 1e-9 and len(tips) < 6
+
+
+def test_clutter_contact_margin_lowers_the_tips_not_the_contact_levels():
+    """With ``clutter_margin`` the contact levels are those of the paper's search; the tips sit
+    ``margin`` lower (clamped above the support), and the scorer grasps at those tips while its
+    contact image is still taken at the contact level."""
+    depth = np.full((128, 128), TABLE, np.float32)
+    depth[40:80, 40:80] = TABLE - 0.115  # box top at 0.385 m
+    gd, margin = GRIPPER.grasp_depth, 0.02
+    kw = dict(grasp_depth=gd, step=0.01, levels=6, min_area_px=lambda t: 100)
+    top = TABLE - 0.115
+    pairs = clutter_levels(depth, contact_margin=margin, **kw)
+    floor = TABLE - 0.005
+    want_levels = [top + k * 0.01 for k in range(1, 7) if top + k * 0.01 + gd <= floor]
+    assert [c for _, c in pairs] == pytest.approx(want_levels)
+    assert [t for t, _ in pairs] == pytest.approx(
+        [min(c + gd + margin, floor) for c in want_levels]
+    )
+    assert [t for t, _ in clutter_levels(depth, **kw)] == pytest.approx(
+        [c + gd for c in want_levels]
+    )
+    # the scorer's grasps use the lowered tips
+    cands = FGEScorer(
+        FGEOptions(mode="clutter", clutter_margin=margin, top_k=20, nms_radius=0.0)
+    ).score(frame_of(depth), None, GRIPPER)
+    assert cands
+    used = {round(c.info["tip_depth_m"], 9) for c in cands}
+    assert used <= {round(t, 9) for t, _ in pairs}
+    assert min(used) >= top + 0.01 + gd + margin - 1e-6
 
 
 def test_clutter_stiffness_score_is_mean_of_stiffness_and_slip_filter():

@@ -258,17 +258,33 @@ def _check_map(S: StiffnessMap | None, frame: Frame, label: str) -> None:
 #: again (pixels, radians): :func:`pick_untried` passes over it.
 SAME_GRASP_PX = 8
 SAME_GRASP_RAD = np.radians(15.0)
+#: How often one grasp may fail on an unchanged scene before the loop stops trying it.
+SAME_GRASP_TRIES = 2
 
 
 def pick_untried(
     cands: list[GraspCandidate], failed: list[GraspCandidate]
 ) -> GraspCandidate | None:
-    """The best candidate that is not the same grasp (within :data:`SAME_GRASP_PX` pixels and
-    :data:`SAME_GRASP_RAD`, angles modulo pi) as one in ``failed``; the best one when all are.
-    The clutter loop would otherwise repeat a grasp that just failed on a scene it left
-    unchanged (an approach blocked by a neighbour, a miss) until the attempt cap."""
-    if not cands:
-        return None
+    """The best candidate that has failed least often on this unchanged scene (``failed``: the
+    grasps that failed since the scene last changed; the same grasp is within
+    :data:`SAME_GRASP_PX` pixels and :data:`SAME_GRASP_RAD`, angles modulo pi), or None when
+    every candidate already failed :data:`SAME_GRASP_TRIES` times (the attempt is then recorded
+    as ``no_grasp`` and nothing is executed). A failed grasp may nudge the items, so it gets one
+    retry after the other candidates; without the limit the clutter loop would repeat a grasp
+    that fails on a scene it leaves unchanged (a blocked approach, a miss) up to the cap."""
+    best, best_n = None, SAME_GRASP_TRIES
+    for c in cands:
+        n = sum(
+            abs(c.row - f.row) <= SAME_GRASP_PX
+            and abs(c.col - f.col) <= SAME_GRASP_PX
+            and abs((c.angle - f.angle + np.pi / 2) % np.pi - np.pi / 2) <= SAME_GRASP_RAD
+            for f in failed
+        )
+        if n == 0:
+            return c
+        if n < best_n:
+            best, best_n = c, n
+    return best
     for c in cands:
         if not any(
             abs(c.row - f.row) <= SAME_GRASP_PX
@@ -277,7 +293,7 @@ def pick_untried(
             for f in failed
         ):
             return c
-    return cands[0]
+    return None
 
 
 def run_clutter_episode(

@@ -26,7 +26,7 @@ from ..config import load_yaml, validate_model
 from ..errors import ConfigError
 from ..plugins import Registry
 
-__all__ = ["SCORER_PRESETS", "StageSpec", "parse_stage", "scorer_preset"]
+__all__ = ["CLUTTER_PRESET_OPTIONS", "SCORER_PRESETS", "StageSpec", "parse_stage", "scorer_preset"]
 
 _LABEL_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_\-]*)=(.+)$")
 
@@ -46,6 +46,20 @@ SCORER_PRESETS: dict[str, dict[str, Any]] = {
         "rerank_pool": 10,
         "clutter_score": "mean_stiffness",
     },
+}
+
+
+#: What every preset adds in clutter mode (depth contacts, height search). ``targets``: only the
+#: items of the segmentation are grasp targets, so the bin rim -- the highest surface of a
+#: half-empty bin -- neither starts the height search nor is "grasped" (the paper's search starts
+#: where "a certain amount of one object area" shows). ``clutter_margin``: the fingertips 20 mm
+#: below the pads' lower edge at each contact level, so the pads close on a sloping face's wider
+#: section instead of wedging it from above. ``top_k``: enough distinct candidates that the loop
+#: can pass over grasps that failed on the unchanged scene. See docs/evaluation.md.
+CLUTTER_PRESET_OPTIONS: dict[str, Any] = {
+    "targets": "segmentation",
+    "clutter_margin": 0.02,
+    "top_k": 20,
 }
 
 
@@ -77,6 +91,8 @@ def scorer_preset(
     d = dict(SCORER_PRESETS[name])
     d["contact_source"] = contact_source
     d["mode"] = "clutter" if (mode == "clutter" and contact_source == "depth") else "single"
+    if d["mode"] == "clutter":
+        d = {**CLUTTER_PRESET_OPTIONS, **d}
     return d
 
 

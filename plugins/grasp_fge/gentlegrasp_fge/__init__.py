@@ -30,6 +30,7 @@ from ._engine import (
 from ._images import (
     auto_tip_depth,
     check_depth,
+    clutter_levels,
     clutter_tip_depths,
     contact_collision_images,
     support_depth,
@@ -65,6 +66,7 @@ __all__ = [
     "auto_tip_depth",
     "box3_widths",
     "check_depth",
+    "clutter_levels",
     "clutter_tip_depths",
     "contact_collision_images",
     "encode_levels",

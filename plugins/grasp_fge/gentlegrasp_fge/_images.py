@@ -11,6 +11,7 @@ import numpy as np
 __all__ = [
     "auto_tip_depth",
     "check_depth",
+    "clutter_levels",
     "clutter_tip_depths",
     "contact_collision_images",
     "support_depth",
@@ -133,7 +134,7 @@ def auto_tip_depth(
     return float(tip)
 
 
-def clutter_tip_depths(
+def clutter_levels(
     depth: np.ndarray,
     *,
     grasp_depth: float,
@@ -144,8 +145,10 @@ def clutter_tip_depths(
     support_clearance: float = 0.005,
     support: float | None = None,
     labels: np.ndarray | None = None,
-) -> list[float]:
-    """Fingertip depths (m) of the clutter-mode height search (paper §5.2).
+    contact_margin: float = 0.0,
+) -> list[tuple[float, float]]:
+    """``(tip_depth, contact_level)`` pairs (m, camera depth) of the clutter-mode height search
+    (paper §5.2).
 
     Contact levels ``top + k * step`` (k = 1, 2, ...) are tried from the highest point down; the
     first level at which one item's region of the contact image reaches ``min_area_px(tip_depth)``
@@ -156,6 +159,13 @@ def clutter_tip_depths(
     An item's region is an 8-connected component of the contact image or, with ``labels``
     ((H, W) int item labels, 0 = background such as a bin), the contact pixels of one label; then
     only labelled pixels count and the highest point is the highest item point.
+
+    ``contact_margin`` (m) puts the fingertips that far below the pads' lower edge at the contact
+    level (``tip = contact_level + grasp_depth + contact_margin``, clamped to the support
+    clearance), so that on a sloping face -- a lying bottle, a tilted box -- the pads close at
+    the item's widest section instead of wedging it from above; the contact image of a level
+    stays ``depth < contact_level`` and the collision image ``depth < tip``. 0 is the paper's
+    search (the pads' upper edge at the contact level).
     """
     import cv2
 
@@ -188,5 +198,39 @@ def clutter_tip_depths(
                 if n > 1 and stats[1:, cv2.CC_STAT_AREA].max() >= need:
                     break
         k += 1
-    tips = [top + (k + i) * step + grasp_depth for i in range(levels)]
-    return [float(t) for t in tips if t <= floor]
+    out: list[tuple[float, float]] = []
+    for i in range(levels):
+        contact_level = top + (k + i) * step
+        if contact_level + grasp_depth > floor:
+            break
+        tip = min(contact_level + grasp_depth + contact_margin, floor)
+        out.append((float(tip), float(contact_level)))
+    return out
+
+
+def clutter_tip_depths(
+    depth: np.ndarray,
+    *,
+    grasp_depth: float,
+    step: float = 0.010,
+    levels: int = 6,
+    min_area_px: Callable[[float], float],
+    support_percentile: float | None = 99.0,
+    support_clearance: float = 0.005,
+    support: float | None = None,
+    labels: np.ndarray | None = None,
+) -> list[float]:
+    """Fingertip depths (m) of the clutter-mode height search without a contact margin (the
+    pads' upper edge at each contact level); see :func:`clutter_levels`."""
+    pairs = clutter_levels(
+        depth,
+        grasp_depth=grasp_depth,
+        step=step,
+        levels=levels,
+        min_area_px=min_area_px,
+        support_percentile=support_percentile,
+        support_clearance=support_clearance,
+        support=support,
+        labels=labels,
+    )
+    return [t for t, _ in pairs]

@@ -59,6 +59,12 @@ class FGEOptions(StrictModel):
     clutter_levels: int = Field(
         default=6, ge=1, le=7, description="clutter mode: heights searched (first + 5 lower)"
     )
+    clutter_margin: float = Field(
+        default=0.0,
+        ge=0,
+        le=0.1,
+        description="clutter mode: fingertips this far below the pads' lower edge at each contact level, m (clamped above the support); 0 = the paper's search",
+    )
     clutter_min_area: float = Field(
         default=0.0004,
         gt=0,

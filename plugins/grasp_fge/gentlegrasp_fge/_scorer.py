@@ -11,7 +11,7 @@ from gentlegrasp.metrics import mean_of_stiffness
 from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
 
 from ._engine import LevelSpec, Peak, encode_levels, evaluate, quantize_stiffness, template_cells
-from ._images import _threshold, auto_tip_depth, check_depth, clutter_tip_depths, support_depth
+from ._images import _threshold, auto_tip_depth, check_depth, clutter_levels, support_depth
 from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._templates import make_templates
@@ -166,8 +166,9 @@ class FGEScorer:
                         mask=item,
                     )
                 tips = [] if tip is None else [float(tip)]
+                contact_levels = [t - gd for t in tips]
             else:
-                tips = clutter_tip_depths(
+                pairs = clutter_levels(
                     depth,
                     grasp_depth=gd,
                     step=o.clutter_step,
@@ -177,13 +178,16 @@ class FGEScorer:
                     support_clearance=o.support_clearance,
                     support=support,
                     labels=labels,
+                    contact_margin=o.clutter_margin,
                 )
+                tips = [t for t, _ in pairs]
+                contact_levels = [c for _, c in pairs]
             if not tips:
                 return None
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
-            for t in tips:
-                it, ic = _threshold(depth, t, gd, nan)
+            for t, c in zip(tips, contact_levels, strict=True):
+                it, ic = _threshold(depth, t, t - c, nan)
                 if item is not None:
                     it &= item  # only items are targets; everything else stays an obstacle
                 contacts.append(it)
