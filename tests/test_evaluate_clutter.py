@@ -302,3 +302,47 @@ def test_when_every_candidate_failed_on_the_unchanged_scene_nothing_is_executed_
     assert chosen == [(8, 8), (2, 2), (8, 8), (2, 2)]
     assert [r["reason"] for r in recs][4:] == ["no_grasp", "no_grasp"]
     assert ep["reached_cap"] and ep["left"] == ["gift_box", "soap_box"]
+
+
+class Blind(OneGrasp):
+    """A scorer that declares that its ranking never reads the stiffness map."""
+
+    ignores_stiffness = True
+
+
+def test_a_stiffness_blind_scorer_runs_one_clutter_episode_for_all_estimators(tmp_path):
+    """``ignores_stiffness = True``: the episode is run for the first estimator and reused
+    (marked) for the others; a scorer without the flag runs once per estimator."""
+    from gentlegrasp.evaluation import EvalArgs
+    from gentlegrasp.evaluation import _runner as R
+    from gentlegrasp.evaluation._stages import StageSpec
+
+    def run(scorer):
+        be = ScriptedBackend([("pick", "gift_box"), ("miss",)] * 3)
+        st = _stages(be, scorer)
+        st.estimators = {"e1": None, "e2": None}
+        args = EvalArgs(
+            backend=StageSpec("scripted", "scripted"),
+            scorers=(StageSpec("s", "s"),),
+            estimators=(StageSpec("e1", "e1"), StageSpec("e2", "e2")),
+            mode="clutter", items=NAMES, num_items=3, cap=2,
+        )  # fmt: skip
+        R._WORKER.update(args=args, stages=st)
+        (tmp_path / "scenes").mkdir(exist_ok=True)
+        R._run_scene(0, str(tmp_path))
+        import json
+
+        res = json.loads((tmp_path / "scenes" / "000000.json").read_text())
+        return be, res
+
+    be, res = run(Blind())
+    assert be.executed == 2  # one episode of 2 attempts, not two
+    a = res["attempts"]
+    assert [r["estimator"] for r in a] == ["e1", "e1", "e2", "e2"]
+    assert [r["reused_outcome"] for r in a] == [False, False, True, True]
+    strip = ("estimator", "reused_outcome", "seconds")
+    assert [{k: v for k, v in r.items() if k not in strip} for r in a[:2]] == [
+        {k: v for k, v in r.items() if k not in strip} for r in a[2:]
+    ]
+    be, res = run(OneGrasp())
+    assert be.executed == 4 and not any(r["reused_outcome"] for r in res["attempts"])

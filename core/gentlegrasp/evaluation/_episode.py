@@ -386,6 +386,7 @@ def run_clutter_episode(
             items_before=items_before,
             picked=removed_picked,
             fell_out=removed_out,
+            reused_outcome=False,
             seconds=round(time.perf_counter() - t0, 4),
         )
         records.append(rec)

@@ -214,11 +214,20 @@ def _run_scene(index: int, out: str) -> tuple[int, int]:
         images.update(im or {})
     else:
         records = []
+        done: dict[str, tuple[list[dict[str, Any]], dict[str, Any]]] = {}
         for e in args.estimators:
             for s in args.scorers:
-                recs, ep, im = run_clutter_episode(
-                    stages, spec, e.label, s.label, cap=args.cap, keep_images=keep
-                )
+                if s.label in done:  # a stiffness-blind scorer: the same episode, reused
+                    recs0, ep0 = done[s.label]
+                    recs = [{**r, "estimator": e.label, "reused_outcome": True} for r in recs0]
+                    ep = {**ep0, "estimator": e.label, "reused": True}
+                    im = None
+                else:
+                    recs, ep, im = run_clutter_episode(
+                        stages, spec, e.label, s.label, cap=args.cap, keep_images=keep
+                    )
+                    if getattr(stages.scorers[s.label], "ignores_stiffness", False) is True:
+                        done[s.label] = (recs, ep)
                 records += recs
                 episodes.append({"scene": index, **ep})
                 for k, v in (im or {}).items():

@@ -57,6 +57,9 @@ class FGEScorer:
 
     name = "fge"
     needs_stiffness = False
+    #: The ranking never reads the stiffness map (it only reports ``info["mean_stiffness"]``):
+    #: an evaluation may run one clutter episode for all estimators (see docs/evaluation.md).
+    ignores_stiffness = True
 
     def __init__(self, options: FGEOptions | None = None) -> None:
         self.options = options if options is not None else self._default_options()
@@ -319,6 +322,7 @@ class StiffnessFGEScorer(FGEScorer):
 
     name = "stiffness_fge"
     needs_stiffness = True
+    ignores_stiffness = False
     options: StiffnessFGEOptions
 
     @staticmethod
