@@ -133,3 +133,44 @@ def test_noise_rejects_bad_shape():
     K = sr305_intrinsics(64, 48)
     with pytest.raises(ValueError, match="expected shape"):
         apply_depth_noise(np.zeros((10, 10), np.float32), K, 0)
+
+
+def _interleaved_normals_and_cos(depth: np.ndarray, K) -> tuple[np.ndarray, np.ndarray]:
+    """The (H, W, 3) formulation the generator used before its planar rewrite: np.cross,
+    np.linalg.norm and np.sum over the last axis (the reference the rewrite must match bit for
+    bit, or the saved datasets would change)."""
+    H, W = depth.shape
+    u = np.arange(W, dtype=np.float64)[None, :]
+    v = np.arange(H, dtype=np.float64)[:, None]
+    z = depth.astype(np.float64)
+    P = np.stack([(u - K.cx) / K.fx * z, (v - K.cy) / K.fy * z, z], axis=-1)
+    du = np.full_like(P, np.nan)
+    dv = np.full_like(P, np.nan)
+    du[:, 1:-1] = P[:, 2:] - P[:, :-2]
+    dv[1:-1] = P[2:] - P[:-2]
+    n = np.cross(du, dv)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        n[np.sum(n * P, axis=-1) > 0] *= -1
+        ray = P / np.linalg.norm(P, axis=-1, keepdims=True)
+        c = np.abs(np.sum(n * ray, axis=-1))
+    return n, c
+
+
+def test_normals_and_incidence_bitwise_equal_the_interleaved_formulation():
+    """Bumpy surface with holes and steps at two sizes: the planar code gives the very same
+    float64 numbers (not merely close: the noise thresholds and roundings downstream would
+    turn a last-bit difference into a different pixel somewhere in a large dataset)."""
+    from gentlegrasp.world.camera import _incidence_cos
+
+    rng = np.random.default_rng(7)
+    for W, H in ((96, 64), (160, 120)):
+        K = sr305_intrinsics(W, H)
+        yy, xx = np.mgrid[0:H, 0:W]
+        d = 0.5 + 0.03 * np.sin(xx / 5.0) * np.cos(yy / 7.0) + 0.002 * rng.standard_normal((H, W))
+        d[rng.random((H, W)) < 0.05] = np.nan
+        d[:, W // 2 :] -= 0.08  # a depth step
+        d = d.astype(np.float32)
+        n_ref, c_ref = _interleaved_normals_and_cos(d, K)
+        assert np.array_equal(surface_normals(d, K), n_ref, equal_nan=True)
+        assert np.array_equal(_incidence_cos(d.astype(np.float64), K), c_ref, equal_nan=True)

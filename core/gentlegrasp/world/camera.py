@@ -108,30 +108,69 @@ def backproject(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     return np.stack([x, y, z], axis=-1)
 
 
+def _planes(depth: np.ndarray, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, ...]:
+    """The back-projected points of :func:`backproject` as three (H, W) float64 planes x, y, z
+    (the same numbers, without the (H, W, 3) interleaving that makes per-axis work slow)."""
+    H, W = depth.shape
+    u = np.arange(W, dtype=np.float64)[None, :]
+    v = np.arange(H, dtype=np.float64)[:, None]
+    z = depth.astype(np.float64)
+    x = (u - intrinsics.cx) / intrinsics.fx * z
+    y = (v - intrinsics.cy) / intrinsics.fy * z
+    return x, y, z
+
+
+def _normal_planes(P: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Unit normals (three (H, W) float64 planes) of the points ``P`` (planes x, y, z), as
+    :func:`surface_normals` defines them. Every operation is the one ``np.cross``,
+    ``np.linalg.norm`` and ``np.sum`` do, in the same order, so the numbers are identical
+    bit for bit to the interleaved formulation (pinned by ``tests/test_dataset_reference.py``)."""
+    x, y, z = P
+    H, W = x.shape
+    du = [np.full((H, W), np.nan) for _ in range(3)]
+    dv = [np.full((H, W), np.nan) for _ in range(3)]
+    for c, q in enumerate(P):
+        np.subtract(q[:, 2:], q[:, :-2], out=du[c][:, 1:-1])
+        np.subtract(q[2:], q[:-2], out=dv[c][1:-1])
+    # np.cross: cp0 = a1 b2 - a2 b1, cp1 = a2 b0 - a0 b2, cp2 = a0 b1 - a1 b0
+    n0 = du[1] * dv[2] - du[2] * dv[1]
+    n1 = du[2] * dv[0] - du[0] * dv[2]
+    n2 = du[0] * dv[1] - du[1] * dv[0]
+    norm = _norm3(n0, n1, n2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n0 /= norm
+        n1 /= norm
+        n2 /= norm
+    flip = _sum3(n0 * x, n1 * y, n2 * z) > 0
+    for n in (n0, n1, n2):
+        np.negative(n, out=n, where=flip)
+    return n0, n1, n2
+
+
+def _sum3(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``np.sum(stack([a, b, c], -1), axis=-1)`` in the order numpy's reduction adds."""
+    return a + b + c
+
+
+def _norm3(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(stack([a, b, c], -1), axis=-1)`` in the order numpy's reduction adds."""
+    return np.sqrt(_sum3(a * a, b * b, c * c))
+
+
 def surface_normals(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Unit normals (H, W, 3) float64 in the camera frame from the depth gradient (central
     differences of the back-projected points), oriented towards the camera; NaN where a
     neighbour is missing."""
-    P = backproject(depth, intrinsics)
-    du = np.full_like(P, np.nan)
-    dv = np.full_like(P, np.nan)
-    du[:, 1:-1] = P[:, 2:] - P[:, :-2]
-    dv[1:-1] = P[2:] - P[:-2]
-    n = np.cross(du, dv)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n = n / norm
-    flip = np.sum(n * P, axis=-1) > 0
-    n[flip] *= -1
-    return n
+    return np.stack(_normal_planes(_planes(depth, intrinsics)), axis=-1)
 
 
 def _incidence_cos(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
-    P = backproject(depth, intrinsics)
-    n = surface_normals(depth, intrinsics)
+    """|cos| of the angle between the surface normal and the viewing ray, (H, W) float64."""
+    P = _planes(depth, intrinsics)
+    n = _normal_planes(P)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ray = P / np.linalg.norm(P, axis=-1, keepdims=True)
-        c = np.abs(np.sum(n * ray, axis=-1))
+        r = _norm3(*P)
+        c = np.abs(_sum3(n[0] * (P[0] / r), n[1] * (P[1] / r), n[2] * (P[2] / r)))
     return c
 
 
