@@ -84,13 +84,13 @@ KILL_AT_SAMPLE_3 = """
 import os, signal
 from pathlib import Path
 import gentlegrasp.dataset as d
-_orig = d.atomic_write_text
-def _write(path, text):
+_orig = d._write_new
+def _write(path, data):
     p = Path(path)
     if p.name == "meta.json" and p.parent.name.startswith(".tmp-000003-"):
         os.kill(os.getpid(), signal.SIGKILL)
-    _orig(path, text)
-d.atomic_write_text = _write
+    _orig(path, data)
+d._write_new = _write
 """
 
 

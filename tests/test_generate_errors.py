@@ -127,16 +127,17 @@ def test_resume_into_a_dataset_folder_turned_unwritable(tmp_path, capsys):
 
 # ------------------------------------------------------------------ disk full
 def _enospc_on(index: int, name: str):
-    """A write_png that fails like a full disk when writing ``name`` of sample ``index``."""
-    real = ds.write_png
+    """A sample-file writer that fails like a full disk when writing ``name`` of sample
+    ``index``."""
+    real = ds._write_new
 
-    def write_png(path, image):
+    def write_new(path, data):
         p = Path(path)
         if p.name == name and p.parent.name.startswith(f".tmp-{index:06d}-"):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(p))
-        real(path, image)
+        real(path, data)
 
-    return write_png
+    return write_new
 
 
 def _complete(out: Path) -> list[str]:
@@ -145,7 +146,7 @@ def _complete(out: Path) -> list[str]:
 
 def test_disk_full_is_a_clean_error_and_resume_finishes(tmp_path, capsys, monkeypatch):
     out, ref = tmp_path / "o", tmp_path / "ref"
-    monkeypatch.setattr(ds, "write_png", _enospc_on(2, "stiffness.png"))
+    monkeypatch.setattr(ds, "_write_new", _enospc_on(2, "stiffness.png"))
     err = _one_line_error(*_cli(capsys, "--scenes", "4", "--out", str(out)))
     assert "No space left on device" in err and "stiffness.png" in err, err
     assert "run the same command again to finish" in err
@@ -176,13 +177,13 @@ ENOSPC_IN_WORKERS = """
 import errno, os
 from pathlib import Path
 import gentlegrasp.dataset as d
-_real = d.write_png
-def _write_png(path, image):
+_real = d._write_new
+def _write_new(path, data):
     p = Path(path)
     if p.name == "depth_noisy.png" and int(p.parent.name.split("-")[1]) >= 2:
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(p))
-    _real(path, image)
-d.write_png = _write_png
+    _real(path, data)
+d._write_new = _write_new
 """
 
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from ._progress import progress_bar
 from .errors import UserError
-from .io import atomic_write_text, write_png
+from .io import atomic_write_text, encode_png, write_png
 from .types import SceneSpec
 
 __all__ = [
@@ -235,19 +235,28 @@ def _make_sample(index: int, out: str) -> int:
     return index
 
 
+def _write_new(path: Path, data: bytes) -> None:
+    """Write a new file and flush it to disk (``fsync``). No temporary file of its own: it lies
+    in the sample's temporary folder, which becomes visible only by the rename at the end."""
+    with open(path, "xb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
 def _write_sample(
     tmp: Path, frame: Any, state: Any, args: GenerateArgs, index: int, seed: int
 ) -> None:
     """Write one sample's files into its temporary folder ``tmp``."""
-    write_png(tmp / "rgb.png", frame.rgb)
-    write_png(
+    _write_new(tmp / "rgb.png", encode_png(frame.rgb))
+    _write_new(
         tmp / "depth.png",
-        mm_u16(frame.depth_ideal if frame.depth_ideal is not None else frame.depth),
+        encode_png(mm_u16(frame.depth_ideal if frame.depth_ideal is not None else frame.depth)),
     )
-    write_png(tmp / "depth_noisy.png", mm_u16(frame.depth))
-    write_png(tmp / "stiffness.png", stiffness_u8(frame.stiffness_gt))
+    _write_new(tmp / "depth_noisy.png", encode_png(mm_u16(frame.depth)))
+    _write_new(tmp / "stiffness.png", encode_png(stiffness_u8(frame.stiffness_gt)))
     seg = frame.segmentation
-    write_png(tmp / "seg.png", seg.astype(np.uint8 if seg.max() < 256 else np.uint16))
+    _write_new(tmp / "seg.png", encode_png(seg.astype(np.uint8 if seg.max() < 256 else np.uint16)))
     meta = {
         "index": index,
         "seed": seed,
@@ -258,7 +267,7 @@ def _write_sample(
         "T_world_cam": frame.T_world_cam.tolist(),
         "items": [{"name": it.name, "pose": it.pose.tolist()} for it in state.items],
     }
-    atomic_write_text(tmp / "meta.json", json.dumps(meta, indent=1))
+    _write_new(tmp / "meta.json", json.dumps(meta, indent=1).encode("utf-8"))
 
 
 # ---------------------------------------------------------------------------------- driver

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_png", "read_png"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "encode_png", "write_png", "read_png"]
 
 
 def _umask() -> int:
@@ -62,8 +62,9 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def write_png(path: str | Path, image: np.ndarray) -> None:
-    """Write an (H, W) uint8/uint16 or (H, W, 3) uint8 RGB image as PNG, atomically."""
+def encode_png(image: np.ndarray) -> bytes:
+    """The PNG bytes of an (H, W) uint8/uint16 or (H, W, 3) uint8 RGB image (OpenCV's encoder
+    at its default settings, as :func:`write_png` writes them)."""
     import cv2
 
     img = image
@@ -71,8 +72,17 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
         img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
     ok, buf = cv2.imencode(".png", img)
     if not ok:
-        raise ValueError(f"{path}: could not encode PNG from array {image.shape} {image.dtype}")
-    atomic_write_bytes(path, buf.tobytes())
+        raise ValueError(f"could not encode PNG from array {image.shape} {image.dtype}")
+    return buf.tobytes()
+
+
+def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Write an (H, W) uint8/uint16 or (H, W, 3) uint8 RGB image as PNG, atomically."""
+    try:
+        data = encode_png(image)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+    atomic_write_bytes(path, data)
 
 
 def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:

@@ -11,7 +11,6 @@ import numpy as np
 
 from .._validate import check_array, check_pose
 from ..types import CameraIntrinsics, ItemPose
-from .camera import backproject
 from .catalog import get_item
 from .transforms import invert
 
@@ -46,20 +45,43 @@ def stiffness_image(
         )
     check_pose("T_world_cam", np.asarray(T_world_cam, dtype=np.float64))
     out = np.zeros((H, W), np.float32)
-    labels = np.unique(segmentation)
-    labels = labels[(labels > 0)]
+    labels = _labels(segmentation)
     if labels.size and labels.max() > len(items):
         raise ValueError(
             f"segmentation: label {int(labels.max())} but only {len(items)} items given"
         )
-    P = backproject(depth, intrinsics)
+    finite = np.isfinite(depth)
     for lab in labels:
-        mask = (segmentation == lab) & np.isfinite(depth)
-        if not mask.any():
+        mask = (segmentation == lab) & finite
+        rows, cols = np.nonzero(mask)
+        if not rows.size:
             continue
         it = items[int(lab) - 1]
         T_item_cam = invert(it.pose) @ np.asarray(T_world_cam, dtype=np.float64)
-        pc = P[mask]
+        pc = _backproject_pixels(depth[rows, cols], rows, cols, intrinsics)
         pl = pc @ T_item_cam[:3, :3].T + T_item_cam[:3, 3]
-        out[mask] = get_item(it.name).stiffness_at(pl).astype(np.float32)
+        out[rows, cols] = get_item(it.name).stiffness_at(pl).astype(np.float32)
     return out
+
+
+def _labels(segmentation: np.ndarray) -> np.ndarray:
+    """The item labels (> 0) in ``segmentation``, ascending (``np.unique``, by counting where
+    the labels are small non-negative integers)."""
+    if segmentation.dtype.kind in "iu" and segmentation.size:
+        lo, hi = int(segmentation.min()), int(segmentation.max())
+        if lo >= 0 and hi < 1 << 16:
+            present = np.flatnonzero(np.bincount(segmentation.ravel(), minlength=1))
+            return present[present > 0].astype(segmentation.dtype)
+    labels = np.unique(segmentation)
+    return labels[labels > 0]
+
+
+def _backproject_pixels(
+    z: np.ndarray, rows: np.ndarray, cols: np.ndarray, intrinsics: CameraIntrinsics
+) -> np.ndarray:
+    """Camera-frame points (N, 3) float64 of pixels (rows, cols) with depths ``z`` (N,) m: the
+    rows of :func:`~gentlegrasp.world.camera.backproject` for these pixels, computed alike."""
+    z = z.astype(np.float64)
+    x = (cols.astype(np.float64) - intrinsics.cx) / intrinsics.fx * z
+    y = (rows.astype(np.float64) - intrinsics.cy) / intrinsics.fy * z
+    return np.stack([x, y, z], axis=-1)

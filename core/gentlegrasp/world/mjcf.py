@@ -18,6 +18,7 @@ the URDF files of :mod:`gentlegrasp.world.urdf`. Names a backend can rely on:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -162,6 +163,38 @@ def scene_mjcf(
         a, b = item_mjcf_parts(i, name, pose, cache_dir=cache_dir)
         assets.setdefault(name, a)
         bodies.append(b)
+    env, robot, act = _static_parts(mode)
+    return (
+        "\n".join(
+            [
+                '<mujoco model="gentlegrasp">',
+                '<compiler angle="radian" autolimits="true"/>',
+                f'<option timestep="{timestep:.6g}" gravity="0 0 -9.81" cone="elliptic" impratio="5"/>',
+                '<visual><quality shadowsize="0"/></visual>',
+                "<asset>",
+                *assets.values(),
+                "</asset>",
+                "<worldbody>",
+                '<light name="top" pos="0 0 2.0" dir="0 0 -1" directional="true" castshadow="false"/>',
+                *env,
+                robot,
+                *bodies,
+                "</worldbody>",
+                '<contact><exclude body1="base_link" body2="shoulder_link"/></contact>',
+                "<actuator>",
+                *act,
+                "</actuator>",
+                "</mujoco>",
+            ]
+        )
+        + "\n"
+    )
+
+
+@functools.lru_cache(maxsize=2)
+def _static_parts(mode: str) -> tuple[tuple[str, ...], str, tuple[str, ...]]:
+    """(environment geoms, robot body, actuators) of a ``mode`` scene: the same text for every
+    scene (the world description is constant), so made once per process."""
     th, tc = TABLE.box()
     env = [
         f'<geom name="table" type="box" size="{_f(th)}" pos="{_f(tc)}" rgba="{_f(TABLE.rgba)}"/>'
@@ -181,28 +214,4 @@ def scene_mjcf(
         f'<motor name="left_finger_motor" joint="left_finger_joint" gear="1" ctrlrange="{-fmax:g} {fmax:g}"/>',
         f'<motor name="right_finger_motor" joint="right_finger_joint" gear="1" ctrlrange="{-fmax:g} {fmax:g}"/>',
     ]
-    return (
-        "\n".join(
-            [
-                '<mujoco model="gentlegrasp">',
-                '<compiler angle="radian" autolimits="true"/>',
-                f'<option timestep="{timestep:.6g}" gravity="0 0 -9.81" cone="elliptic" impratio="5"/>',
-                '<visual><quality shadowsize="0"/></visual>',
-                "<asset>",
-                *assets.values(),
-                "</asset>",
-                "<worldbody>",
-                '<light name="top" pos="0 0 2.0" dir="0 0 -1" directional="true" castshadow="false"/>',
-                *env,
-                robot_mjcf_body(),
-                *bodies,
-                "</worldbody>",
-                '<contact><exclude body1="base_link" body2="shoulder_link"/></contact>',
-                "<actuator>",
-                *act,
-                "</actuator>",
-                "</mujoco>",
-            ]
-        )
-        + "\n"
-    )
+    return tuple(env), robot_mjcf_body(), tuple(act)

@@ -26,6 +26,7 @@ imports a simulator; the backends keep only their simulator calls.
 from __future__ import annotations
 
 import contextlib
+import functools
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from typing import Any, ClassVar, TypeVar
@@ -302,12 +303,11 @@ class SimBackend(ABC):
         """Move the arm (IK, kinematically) so the wrist camera looks straight down from
         ``observation_height`` above the workspace centre; returns T_world_cam (4, 4)."""
         self._require_scene()
-        T_cam = observation_camera_pose(height=self.cfg.observation_height)
-        q = ik(flange_from_camera(T_cam), HOME_Q, base=T_WORLD_BASE)
-        self._set_arm(q)
+        q, T = _observation_arm(float(self.cfg.observation_height))
+        self._set_arm(q.copy())
         self._open_fingers()
         self._sync()
-        return fk(q, base=T_WORLD_BASE) @ CAMERA_FROM_FLANGE
+        return T.copy()
 
     def render(self, intrinsics: CameraIntrinsics, T_world_cam: np.ndarray) -> RenderOutput:
         """Ideal render from ``T_world_cam`` (4, 4, OpenCV axes): RGB (H, W, 3) uint8, metric
@@ -536,3 +536,15 @@ class SimBackend(ABC):
             self.close()
         except Exception:
             pass
+
+
+@functools.lru_cache(maxsize=8)
+def _observation_arm(height: float) -> tuple[np.ndarray, np.ndarray]:
+    """(arm joints (6,) rad, T_world_cam (4, 4)) of the observation pose at ``height`` m: the
+    same IK problem for every scene, solved once per height (read-only arrays; copy to use)."""
+    T_cam = observation_camera_pose(height=height)
+    q = ik(flange_from_camera(T_cam), HOME_Q, base=T_WORLD_BASE)
+    T = fk(q, base=T_WORLD_BASE) @ CAMERA_FROM_FLANGE
+    q.setflags(write=False)
+    T.setflags(write=False)
+    return q, T

@@ -224,11 +224,19 @@ class MuJoCoBackend(SimBackend):
         m, d, cfg = self._m, self._d, self.cfg
         every = max(1, round(0.1 / cfg.timestep))
         first = round(0.2 / cfg.timestep)
-        for step in range(1, cfg.settle_steps + 1):
-            mujoco.mj_step(m, d)
-            if step % every == 0 and step >= first and self._at_rest():
-                return step
-        return cfg.settle_steps
+        # rest is checked at the multiples of `every` from `first` on; MuJoCo runs the steps
+        # between two checks in one call (the same steps as one call each)
+        step, n = 0, cfg.settle_steps
+        check = max(every, -(-first // every) * every)
+        while step < n:
+            todo = min(check, n) - step
+            mujoco.mj_step(m, d, nstep=todo)
+            step += todo
+            if step == check:
+                if self._at_rest():
+                    return step
+                check += every
+        return n
 
     def _at_rest(self) -> bool:
         v = self.cfg.settle_velocity
