@@ -5,6 +5,12 @@ difference of the same saved scenes rendered in each.
 
     python benchmarks/bench_dataset.py                      # pybullet + mujoco, 4 scenes each
     python benchmarks/bench_dataset.py --scenes 6 --workers 1 2 --backends mujoco
+    python benchmarks/bench_dataset.py --per-core --backends mujoco --scenes 60 --compare ../main
+
+``--per-core`` measures instead samples per second of one pinned core (one process, every
+thread pool at one thread; CPU seconds and wall seconds) for this checkout and each
+``--compare`` source tree, in alternating runs (:mod:`_core_rate`), and writes
+benchmarks/results/dataset_per_core.json.
 
 Each configuration runs ``gentlegrasp.dataset.generate`` into a fresh temporary folder (bin
 scenes of ``--items`` items), so the rate includes starting the worker processes and the
@@ -38,6 +44,13 @@ def _versions() -> dict[str, str]:
         except md.PackageNotFoundError:
             out[pkg] = "-"
     return out
+
+
+def _cpu_model() -> str:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from _core_rate import cpu_model
+
+    return cpu_model()
 
 
 def _warm_cache(cache: str) -> None:
@@ -195,8 +208,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=4, help="scenes per configuration")
     ap.add_argument("--items", type=int, default=4, help="items per bin scene")
     ap.add_argument("--repeats", type=int, default=5, help="renders/resets timed per backend")
-    ap.add_argument("--out", default="benchmarks/results/dataset.json")
+    ap.add_argument("--out", default=None, help="JSON file (default benchmarks/results/...)")
+    ap.add_argument("--per-core", action="store_true", help="samples/s of one pinned core")
+    ap.add_argument("--compare", nargs="*", default=[], help="--per-core: other source trees")
+    ap.add_argument("--mode", default="bin", choices=["bin", "table", "mixed"])
+    ap.add_argument("--size", type=int, default=256, help="--per-core: image size (px)")
     a = ap.parse_args(argv)
+    if a.per_core:
+        return _main_per_core(a)
+    a.out = a.out or "benchmarks/results/dataset.json"
     if a.scenes < 1 or a.items < 1 or a.repeats < 1 or min(a.workers) < 1:
         ap.error("--scenes, --items, --repeats and --workers must be >= 1")
 
@@ -280,6 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "benchmark": "dataset",
         "machine": {
+            "cpu_model": _cpu_model(),
             "cpus": os.cpu_count(),
             "platform": platform.platform(),
             "mujoco_gl": os.environ.get("MUJOCO_GL", ""),
@@ -300,6 +321,71 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, json.dumps(result, indent=1))
     console.print(f"wrote {out}")
+    return 0
+
+
+def _main_per_core(a: Any) -> int:
+    """``--per-core``: this checkout and the ``--compare`` trees, one pinned core each."""
+    from rich.console import Console
+    from rich.table import Table
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from _core_rate import cpu_model, per_core
+
+    here = Path(__file__).resolve().parents[1]
+    trees = [here] + [Path(t).resolve() for t in a.compare]
+    for t in trees:
+        if not (t / "core" / "gentlegrasp" / "__init__.py").is_file():
+            print(f"error: --compare {t}: not a gentlegrasp source tree", file=sys.stderr)
+            return 2
+    cache = tempfile.mkdtemp(prefix="gg-bench-cache-")
+    _warm_cache(cache)
+    rows = per_core(
+        trees,
+        backends=a.backends,
+        scenes=a.scenes,
+        size=a.size,
+        mode=a.mode,
+        items=a.items,
+        repeats=a.repeats,
+        cache=cache,
+    )
+    cpu = cpu_model()
+    t = Table(
+        title=f"generate, one pinned core: {a.mode} scenes of {a.items} items, "
+        f"{a.size}x{a.size}, {a.scenes} scenes x {a.repeats} runs (median)"
+    )
+    t.caption = f"CPU: {cpu}; samples/CPU-s = the rate of a core doing nothing else"
+    for col in ("tree", "backend", "CPU ms/sample", "samples/CPU-s", "samples/wall-s"):
+        t.add_column(col, justify="left" if col in ("tree", "backend") else "right")
+    for r in rows:
+        t.add_row(
+            r["tree"],
+            r["backend"],
+            f"{r['cpu_ms_per_sample']:.1f}",
+            f"{r['per_cpu_s']:.2f}",
+            f"{r['per_wall_s']:.2f}",
+        )
+    Console().print(t)
+    result = {
+        "benchmark": "dataset_per_core",
+        "machine": {
+            "cpu_model": cpu,
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "loadavg": list(os.getloadavg()),
+            "mujoco_gl": os.environ.get("MUJOCO_GL", ""),
+            **_versions(),
+        },
+        "args": vars(a),
+        "rows": rows,
+    }
+    from gentlegrasp.io import atomic_write_text
+
+    out = Path(a.out or "benchmarks/results/dataset_per_core.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, json.dumps(result, indent=1))
+    print(f"wrote {out}")
     return 0
 
 

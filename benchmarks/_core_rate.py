@@ -1,0 +1,141 @@
+"""Samples per second per core of ``gentlegrasp generate``, for one or more source trees in one
+run (``bench_dataset.py --per-core``).
+
+Each measurement is a fresh Python process pinned to one CPU (``sched_setaffinity``) with every
+thread pool at one thread (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``,
+Mesa's ``LP_NUM_THREADS``). It imports gentlegrasp from the tree given (``PYTHONPATH``), makes
+one warm-up scene (imports, GL context, caches), then times ``generate`` of ``--scenes`` scenes
+with one worker. Two rates come back:
+
+* ``per_cpu_s``: samples per CPU-second of the process (all its threads): the rate of one core
+  that does nothing else. On a shared machine this is the fair number.
+* ``per_wall_s``: samples per second of wall time on the pinned core, which other jobs share.
+
+Trees are measured in turns (A B A B ...) so a change of load hits both alike.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+#: the import roots of a source tree (as the project's README sets PYTHONPATH)
+ROOTS = (
+    "core",
+    "plugins/stiffness_pix2pix",
+    "plugins/grasp_fge",
+    "plugins/backend_pybullet",
+    "plugins/backend_mujoco",
+)
+
+CHILD = r"""
+import json, os, sys, tempfile, time
+from pathlib import Path
+cpu, backend, scenes, size, mode, items, cache = sys.argv[1:8]
+os.sched_setaffinity(0, {int(cpu)})
+import gentlegrasp
+from gentlegrasp.dataset import GenerateArgs, generate
+opts = (("cache_dir", cache),)
+def args(n, seed):
+    return GenerateArgs(backend=backend, split="train", scenes=n, seed=seed, size=int(size),
+                        mode=mode, items_per_scene=int(items), backend_options=opts)
+with tempfile.TemporaryDirectory(prefix="gg-core-") as tmp:
+    generate(args(1, 99), Path(tmp) / "warm", progress=False)
+    w, c = time.perf_counter(), time.process_time()
+    generate(args(int(scenes), 0), Path(tmp) / "ds", progress=False)
+    w, c = time.perf_counter() - w, time.process_time() - c
+print(json.dumps({"code": str(Path(gentlegrasp.__file__).parents[2]), "wall_s": w, "cpu_s": c}))
+"""
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _env(tree: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(str(tree / r) for r in ROOTS)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+        env[var] = "1"
+    return env
+
+
+def measure(
+    tree: Path, *, backend: str, scenes: int, size: int, mode: str, items: int, cache: str, cpu: int
+) -> dict[str, Any]:
+    """One pinned child process: wall and CPU seconds for ``scenes`` samples from ``tree``."""
+    cmd = [sys.executable, "-c", CHILD, str(cpu), backend, str(scenes), str(size), mode]
+    cmd += [str(items), cache]
+    r = subprocess.run(cmd, env=_env(tree), capture_output=True, text=True, timeout=3600)
+    if r.returncode != 0:
+        raise RuntimeError(f"{tree}: generate failed ({r.returncode}): {r.stderr.strip()[-800:]}")
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    if Path(out["code"]).resolve() != tree.resolve():
+        raise RuntimeError(f"{tree}: the child imported gentlegrasp from {out['code']}")
+    return out
+
+
+def per_core(
+    trees: list[Path],
+    *,
+    backends: list[str],
+    scenes: int,
+    size: int,
+    mode: str,
+    items: int,
+    repeats: int,
+    cache: str | None = None,
+) -> list[dict[str, Any]]:
+    """Median per-core rates of each (tree, backend) over ``repeats`` alternating runs."""
+    cache = cache or tempfile.mkdtemp(prefix="gg-core-cache-")
+    cpu = sorted(os.sched_getaffinity(0))[-1]
+    rows = []
+    for backend in backends:
+        runs: dict[Path, list[dict[str, Any]]] = {t: [] for t in trees}
+        for _ in range(repeats):
+            for t in trees:
+                runs[t].append(
+                    measure(
+                        t,
+                        backend=backend,
+                        scenes=scenes,
+                        size=size,
+                        mode=mode,
+                        items=items,
+                        cache=cache,
+                        cpu=cpu,
+                    )
+                )
+        for t in trees:
+            rs = runs[t]
+            rows.append(
+                {
+                    "tree": str(t),
+                    "backend": backend,
+                    "size": f"{size}x{size}",
+                    "mode": mode,
+                    "items_per_scene": items,
+                    "scenes": scenes,
+                    "repeats": repeats,
+                    "cpu_ms_per_sample": 1e3 * statistics.median(r["cpu_s"] for r in rs) / scenes,
+                    "per_cpu_s": scenes / statistics.median(r["cpu_s"] for r in rs),
+                    "per_wall_s": scenes / statistics.median(r["wall_s"] for r in rs),
+                    "cpu_s_runs": [r["cpu_s"] for r in rs],
+                    "wall_s_runs": [r["wall_s"] for r in rs],
+                }
+            )
+    return rows
