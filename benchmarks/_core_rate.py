@@ -38,11 +38,11 @@ ROOTS = (
 CHILD = r"""
 import json, os, sys, tempfile, time
 from pathlib import Path
-cpu, backend, scenes, size, mode, items, cache = sys.argv[1:8]
+cpu, backend, scenes, size, mode, items, cache, extra = sys.argv[1:9]
 os.sched_setaffinity(0, {int(cpu)})
 import gentlegrasp
 from gentlegrasp.dataset import GenerateArgs, generate
-opts = (("cache_dir", cache),)
+opts = (("cache_dir", cache),) + tuple(sorted(json.loads(extra).items()))
 def args(n, seed):
     return GenerateArgs(backend=backend, split="train", scenes=n, seed=seed, size=int(size),
                         mode=mode, items_per_scene=int(items), backend_options=opts)
@@ -75,11 +75,21 @@ def _env(tree: Path) -> dict[str, str]:
 
 
 def measure(
-    tree: Path, *, backend: str, scenes: int, size: int, mode: str, items: int, cache: str, cpu: int
+    tree: Path,
+    *,
+    backend: str,
+    scenes: int,
+    size: int,
+    mode: str,
+    items: int,
+    cache: str,
+    cpu: int,
+    options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """One pinned child process: wall and CPU seconds for ``scenes`` samples from ``tree``."""
+    """One pinned child process: wall and CPU seconds for ``scenes`` samples from ``tree``
+    (``options``: extra backend options)."""
     cmd = [sys.executable, "-c", CHILD, str(cpu), backend, str(scenes), str(size), mode]
-    cmd += [str(items), cache]
+    cmd += [str(items), cache, json.dumps(options or {})]
     r = subprocess.run(cmd, env=_env(tree), capture_output=True, text=True, timeout=3600)
     if r.returncode != 0:
         raise RuntimeError(f"{tree}: generate failed ({r.returncode}): {r.stderr.strip()[-800:]}")
@@ -90,7 +100,7 @@ def measure(
 
 
 def per_core(
-    trees: list[Path],
+    trees: list[tuple[Path, dict[str, Any]]],
     *,
     backends: list[str],
     scenes: int,
@@ -100,15 +110,16 @@ def per_core(
     repeats: int,
     cache: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Median per-core rates of each (tree, backend) over ``repeats`` alternating runs."""
+    """Median per-core rates of each (tree, backend options) and backend over ``repeats``
+    alternating runs."""
     cache = cache or tempfile.mkdtemp(prefix="gg-core-cache-")
     cpu = sorted(os.sched_getaffinity(0))[-1]
     rows = []
     for backend in backends:
-        runs: dict[Path, list[dict[str, Any]]] = {t: [] for t in trees}
+        runs: list[list[dict[str, Any]]] = [[] for _ in trees]
         for _ in range(repeats):
-            for t in trees:
-                runs[t].append(
+            for k, (t, opts) in enumerate(trees):
+                runs[k].append(
                     measure(
                         t,
                         backend=backend,
@@ -118,13 +129,14 @@ def per_core(
                         items=items,
                         cache=cache,
                         cpu=cpu,
+                        options=opts,
                     )
                 )
-        for t in trees:
-            rs = runs[t]
+        for (t, opts), rs in zip(trees, runs, strict=True):
             rows.append(
                 {
                     "tree": str(t),
+                    "backend_options": opts,
                     "backend": backend,
                     "size": f"{size}x{size}",
                     "mode": mode,

@@ -211,6 +211,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="JSON file (default benchmarks/results/...)")
     ap.add_argument("--per-core", action="store_true", help="samples/s of one pinned core")
     ap.add_argument("--compare", nargs="*", default=[], help="--per-core: other source trees")
+    ap.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="--per-core: also this checkout with this backend option (JSON value), e.g. "
+        "settle_timestep=0.004; repeat for more variants",
+    )
     ap.add_argument("--mode", default="bin", choices=["bin", "table", "mixed"])
     ap.add_argument("--size", type=int, default=256, help="--per-core: image size (px)")
     a = ap.parse_args(argv)
@@ -333,8 +341,18 @@ def _main_per_core(a: Any) -> int:
     from _core_rate import cpu_model, per_core
 
     here = Path(__file__).resolve().parents[1]
-    trees = [here] + [Path(t).resolve() for t in a.compare]
-    for t in trees:
+    trees: list[tuple[Path, dict[str, Any]]] = [(here, {})]
+    for v in a.variant:
+        key, sep, val = v.partition("=")
+        try:
+            if not sep or not key:
+                raise ValueError
+            trees.append((here, {key: json.loads(val)}))
+        except ValueError:
+            print(f"error: --variant {v!r}: expected KEY=VALUE (VALUE as JSON)", file=sys.stderr)
+            return 2
+    trees += [(Path(t).resolve(), {}) for t in a.compare]
+    for t, _ in trees:
         if not (t / "core" / "gentlegrasp" / "__init__.py").is_file():
             print(f"error: --compare {t}: not a gentlegrasp source tree", file=sys.stderr)
             return 2
@@ -356,11 +374,12 @@ def _main_per_core(a: Any) -> int:
         f"{a.size}x{a.size}, {a.scenes} scenes x {a.repeats} runs (median)"
     )
     t.caption = f"CPU: {cpu}; samples/CPU-s = the rate of a core doing nothing else"
-    for col in ("tree", "backend", "CPU ms/sample", "samples/CPU-s", "samples/wall-s"):
-        t.add_column(col, justify="left" if col in ("tree", "backend") else "right")
+    for col in ("tree", "options", "backend", "CPU ms/sample", "samples/CPU-s", "samples/wall-s"):
+        t.add_column(col, justify="left" if col in ("tree", "options", "backend") else "right")
     for r in rows:
         t.add_row(
             r["tree"],
+            ", ".join(f"{k}={v}" for k, v in r["backend_options"].items()) or "-",
             r["backend"],
             f"{r['cpu_ms_per_sample']:.1f}",
             f"{r['per_cpu_s']:.2f}",

@@ -221,22 +221,35 @@ class MuJoCoBackend(SimBackend):
         self._grip_force = 0.0
 
     def _settle(self) -> int:
+        """Step until the items rest (checked every 0.1 s from 0.2 s on) or ``settle_steps``
+        (of ``timestep``) are used up; returns the steps taken (of ``settle_timestep`` when
+        that option is set: the same simulated time budget in fewer, longer steps)."""
         m, d, cfg = self._m, self._d, self.cfg
-        every = max(1, round(0.1 / cfg.timestep))
-        first = round(0.2 / cfg.timestep)
+        dt0 = float(m.opt.timestep)
+        if cfg.settle_timestep is None:
+            h, n = cfg.timestep, cfg.settle_steps
+        else:
+            h = cfg.settle_timestep
+            n = round(cfg.settle_steps * cfg.timestep / h)
+            m.opt.timestep = h
+        every = max(1, round(0.1 / h))
+        first = round(0.2 / h)
         # rest is checked at the multiples of `every` from `first` on; MuJoCo runs the steps
         # between two checks in one call (the same steps as one call each)
-        step, n = 0, cfg.settle_steps
+        step = 0
         check = max(every, -(-first // every) * every)
-        while step < n:
-            todo = min(check, n) - step
-            mujoco.mj_step(m, d, nstep=todo)
-            step += todo
-            if step == check:
-                if self._at_rest():
-                    return step
-                check += every
-        return n
+        try:
+            while step < n:
+                todo = min(check, n) - step
+                mujoco.mj_step(m, d, nstep=todo)
+                step += todo
+                if step == check:
+                    if self._at_rest():
+                        return step
+                    check += every
+            return n
+        finally:
+            m.opt.timestep = dt0
 
     def _at_rest(self) -> bool:
         v = self.cfg.settle_velocity

@@ -23,6 +23,14 @@ class MuJoCoConfig(StrictModel):
     settle_steps: int = Field(
         default=1500, ge=0, le=50000, description="most steps to let dropped items come to rest"
     )
+    settle_timestep: float | None = Field(
+        default=None,
+        gt=0.0,
+        le=0.005,
+        description="physics step (s) while dropped items settle; None = timestep. A larger "
+        "one (0.004) settles in about half the CPU time but the items come to rest elsewhere: "
+        "another dataset (docs/mujoco.md, 'Data generation speed')",
+    )
     settle_velocity: float = Field(
         default=0.01, gt=0.0, description="items count as settled below this speed (m/s)"
     )
