@@ -40,14 +40,20 @@ def check_array(
 def check_pose(name: str, value: object) -> np.ndarray:
     """Check a 4x4 float64 rigid transform (rotation orthonormal, last row 0 0 0 1)."""
     T = check_array(name, value, shape=(4, 4), dtype=np.float64)
-    if not np.all(np.isfinite(T)):
+    if not np.isfinite(T).all():
         raise ValueError(f"{name}: pose contains NaN or inf")
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+    # np.allclose(a, b, atol) on finite values: |a - b| <= atol + 1e-5 |b|, written out
+    # (allclose's general machinery cost more than the rest of a scene's bookkeeping)
+    if not (np.abs(T[3] - _LAST_ROW) <= 1e-9 + 1e-5 * _LAST_ROW).all():
         raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
     R = T[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if not (np.abs(R @ R.T - _EYE3) <= 1e-6 + 1e-5 * _EYE3).all() or np.linalg.det(R) < 0:
         raise ValueError(f"{name}: the 3x3 block is not a rotation matrix")
     return T
+
+
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_EYE3 = np.eye(3)
 
 
 def check_range(name: str, arr: np.ndarray, lo: float, hi: float) -> None:
