@@ -385,7 +385,7 @@ def _main_per_core(a: Any) -> int:
             f"{r['per_cpu_s']:.2f}",
             f"{r['per_wall_s']:.2f}",
         )
-    Console().print(t)
+    Console(width=max(120, Console().width)).print(t)
     result = {
         "benchmark": "dataset_per_core",
         "machine": {
