@@ -67,10 +67,31 @@ INLINE_MESH = """
 """
 
 
-def test_a_mesh_without_a_file_gets_its_own_context():
-    """A mesh given by its vertices has no file to compile into the library: the model is
-    drawn with a context of its own (and still renders the mesh)."""
-    m = mujoco.MjModel.from_xml_string(INLINE_MESH)
+TET_OBJ = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+
+
+def _model_xml(case: str, tmp_path) -> str:
+    if case == "inline-mesh":  # a mesh without a file
+        return INLINE_MESH
+    if case == "no-mesh":
+        return INLINE_MESH.replace(
+            'type="mesh" mesh="tet"', 'type="box" size="0.05 0.05 0.05"'
+        ).replace('<mesh name="tet" vertex="0 0 0  0.1 0 0  0 0.1 0  0 0 0.1"/>', "")
+    # a file mesh with a material: materials (and their textures) live in the context
+    obj = tmp_path / "tet.obj"
+    obj.write_text(TET_OBJ)
+    return INLINE_MESH.replace(
+        '<mesh name="tet" vertex="0 0 0  0.1 0 0  0 0.1 0  0 0 0.1"/>',
+        f'<mesh name="tet" file="{obj}"/><material name="red" rgba="1 0 0 1"/>',
+    ).replace('mesh="tet"/>', 'mesh="tet" material="red"/>')
+
+
+@pytest.mark.parametrize("case", ["inline-mesh", "material", "no-mesh"])
+def test_models_the_library_cannot_serve_get_their_own_context(case, tmp_path):
+    """A mesh given by its vertices has no file to compile into the library, a material's
+    textures live in the context, a model without meshes needs no library: each is drawn
+    with a context of its own (and still renders its geom)."""
+    m = mujoco.MjModel.from_xml_string(_model_xml(case, tmp_path))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     r = render_mod.OffscreenRenderer(resolve_platform("auto"))
@@ -84,7 +105,9 @@ def test_a_mesh_without_a_file_gets_its_own_context():
         assert (r.binds, r.library_binds) == (1, 0)
         tet = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "tet")
         assert (gid == tet).sum() > 20
-        assert np.nanmin(depth) == pytest.approx(0.5 - 0.12, abs=0.02)  # top of the tet: z 0.12
+        assert m.nmesh == (0 if case == "no-mesh" else 1)
+        top = 0.07 if case == "no-mesh" else 0.12  # the box's top face / the tet's apex
+        assert np.nanmin(depth) == pytest.approx(0.5 - top, abs=0.02)
     finally:
         r.close()
 

@@ -126,7 +126,11 @@ class _MeshLibrary:
 
     @staticmethod
     def keys_of(m: Any) -> list[tuple[str, tuple[float, ...], bool]] | None:
-        """(file, scale, colliding) per mesh of ``m``; None if a mesh has no file."""
+        """(file, scale, colliding) per mesh of ``m``; None if a mesh has no file, or the model
+        has no meshes or anything else the context holds per model (materials, textures, height
+        fields, skins, flexes: the library has none of them)."""
+        if not m.nmesh or m.nmat or m.ntex or m.nhfield or m.nskin or m.nflex:
+            return None
         colliding = np.zeros(m.nmesh, bool)
         mesh_geoms = (m.geom_type == _MESH) & ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
         colliding[m.geom_dataid[mesh_geoms]] = True
@@ -229,7 +233,7 @@ class OffscreenRenderer:
         self._mesh_map = self._library.mapping(model)
         if self._mesh_map is not None:
             self.library_binds += 1
-            self._want: tuple[str, int] = ("library", self._library.version)
+            self._want = ("library", self._library.version)
         else:  # a context of its own, made anew for every model bound
             self._want = ("model", self.binds)
         if self._want != self._con_of:
