@@ -3,16 +3,20 @@
 ``tests/data/dataset_reference.json`` holds the sha256 of every file that main's code at
 commit 87baff2 wrote for three small datasets (MuJoCo bin, MuJoCo mixed with table scenes,
 PyBullet bin), hashed by ``tests/data/hash_dataset.py`` (hashlib and OpenCV only, no
-gentlegrasp code). Caching the compiled MuJoCo model, reusing the renderer or changing how a
+gentlegrasp code). Reusing the renderer's context, rewriting the noise model or changing how a
 sample is written must not change a single byte. The hashes pin one set of simulator and
-library versions; with other versions the simulators may round differently, so the test says
-so and skips rather than fail for a reason that is not the code's.
+library versions and MuJoCo's default EGL platform; with other versions or ``MUJOCO_GL`` the
+simulators and rasterisers may round differently, so the test says so and skips rather than
+fail for a reason that is not the code's. (A different CPU or GL driver can also move a last
+bit; a change meant to alter the data regenerates the hashes: ``gentlegrasp generate`` with the
+``command`` of each case, then ``python tests/data/hash_dataset.py``.)
 """
 
 from __future__ import annotations
 
 import importlib.metadata as md
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -49,6 +53,9 @@ def test_generated_files_match_reference(case: str, tmp_path: Path) -> None:
     if why:
         pytest.skip(f"reference hashes were made with other library versions: {why}")
     ref = REFERENCE["cases"][case]
+    gl = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if ref["args"]["backend"] == "mujoco" and gl not in ("", "egl"):
+        pytest.skip(f"reference renders were made with EGL, MUJOCO_GL is {gl!r}")
     out = tmp_path / "ds"
     generate(GenerateArgs(**ref["args"]), out, workers=1, progress=False)
     got = _hash_dataset(out)
