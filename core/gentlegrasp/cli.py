@@ -16,6 +16,7 @@ from typing import Any
 
 import click
 
+from ._ray import ray_option
 from .errors import UserError
 from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry
 
@@ -309,7 +310,13 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
 )
 @click.option("--scenes", type=int, required=True, help="Number of scenes (one sample each).")
 @click.option("--out", "out_dir", type=_PathParam(path_type=Path), required=True)
-@click.option("--workers", type=int, default=1, show_default=True, help="Worker processes.")
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    help="Worker processes [1]; with --ray: Ray actors [every CPU of the local Ray or cluster].",
+)
+@ray_option
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
     "--size", type=int, default=256, show_default=True, help="Square image size in pixels."
@@ -347,7 +354,8 @@ def generate_cmd(
     split: str,
     scenes: int,
     out_dir: Path,
-    workers: int,
+    workers: int | None,
+    ray: str | None,
     seed: int,
     size: int,
     mode: str,
@@ -373,7 +381,7 @@ def generate_cmd(
         items_per_scene=items_per_scene,
         items=tuple(n.strip() for raw in item_list for n in raw.split(",") if n.strip()),
     )
-    info = generate(args, out_dir, workers=workers, progress=not no_progress)
+    info = generate(args, out_dir, workers=workers, progress=not no_progress, ray=ray)
     click.echo(f"{out_dir}: {info['scenes']} samples ({backend}, {split}, {size}x{size})")
     if export_aligned:
         click.echo(f"aligned A|B images in {export(out_dir, input=export_aligned)}")

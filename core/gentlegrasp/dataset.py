@@ -469,22 +469,47 @@ def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, adva
 
 
 def generate(
-    args: GenerateArgs, out: str | Path, *, workers: int = 1, progress: bool = True
+    args: GenerateArgs,
+    out: str | Path,
+    *,
+    workers: int | None = 1,
+    progress: bool = True,
+    ray: str | None = None,
 ) -> dict[str, Any]:
     """Generate (or finish) the dataset of ``args`` in ``out``; returns the dataset.json content.
+
+    Args:
+        workers: local worker processes; with ``ray``, Ray actors (None: every CPU of the
+            local Ray or of the cluster). None without ``ray`` means 1.
+        ray: run the scenes as Ray tasks: ``"local"`` starts a private local Ray of
+            ``workers`` CPUs, anything else is a cluster address (``HOST:PORT``, ``auto``,
+            ``ray://HOST:10001``). The driver writes every sample, so the files are the local
+            run's byte for byte and no shared filesystem is needed (docs/scaling.md).
 
     Raises :class:`UserError` (one line naming the option, file or value) on bad arguments, a
     folder that is foreign, of other arguments or not writable, and on write errors such as a
     full disk; nothing half-written is left visible then."""
     from .plugins import get_registry
 
-    _check_args(args, workers)
+    if ray is not None:
+        from ._ray import import_ray
+
+        import_ray()  # the missing extra is reported before anything is written
+    elif workers is None:
+        workers = 1
+    _check_args(args, 1 if workers is None else workers)
     reg = get_registry()
     reg.get("backends", args.backend, where="--backend")
     reg.get("sensors", "sr305", where="sensor")
     out = Path(out)
     existing = _check_out_dir(out, args)
-    samples = _prepare_out(out)
+    stack = contextlib.ExitStack()  # the Ray session, if any: before anything is written
+    session = _open_ray(stack, ray, workers, out, args)
+    try:
+        samples = _prepare_out(out)
+    except BaseException:
+        stack.close()
+        raise
     info = {
         "format": DATASET_FORMAT,
         "args": args.identity(),
@@ -506,7 +531,26 @@ def generate(
 
         with progress_bar(enabled=progress) as bar:
             task = bar.add_task(f"{args.backend}/{args.split}", total=args.scenes, completed=done0)
-            if workers == 1 or len(todo) <= 1:
+            if session is not None and todo:
+                from . import _ray
+
+                def write(index: int, files: dict[str, bytes]) -> None:
+                    _ray.write_sample_files(out, index, files)
+                    bar.advance(task)
+
+                _ray.ray_map(
+                    session,
+                    init=_worker_init,
+                    init_args=(args,),
+                    work=_ray.generate_sample_files,
+                    items=todo,
+                    actors=workers or _ray.cluster_cpus(session),
+                    on_result=write,
+                    close=_ray.close_generate_worker,
+                )
+            elif ray is not None:
+                pass  # nothing left to make: no Ray started
+            elif workers == 1 or len(todo) <= 1:
                 _worker_init(args)
                 try:
                     for i in todo:
@@ -522,7 +566,23 @@ def generate(
     except OSError as e:
         _remove_partial(samples)
         raise _os_error(e, out) from None
+    finally:
+        stack.close()
     return info
+
+
+def _open_ray(
+    stack: contextlib.ExitStack, ray: str | None, workers: int | None, out: Path, args: Any
+) -> Any:
+    """The ``ray`` module connected for ``generate --ray`` (closed with ``stack``), or None
+    without ``--ray`` or when every sample is already there (no Ray is started then)."""
+    if ray is None or all(
+        _complete_sample(out / "samples" / f"{i:06d}") for i in range(args.scenes)
+    ):
+        return None
+    from ._ray import ray_session
+
+    return stack.enter_context(ray_session(None if ray == "local" else ray, num_cpus=workers))
 
 
 def export_aligned(out: str | Path, *, input: str = "depth") -> Path:

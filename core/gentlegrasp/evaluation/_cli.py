@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from .._ray import ray_option
 from ..errors import UserError
 
 __all__ = ["build_args", "evaluate_group", "grasps_cmd"]
@@ -133,7 +134,13 @@ def build_args(
     "--scenes", type=int, default=7, show_default=True, help="Scenes (clutter: episodes)."
 )
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--workers", type=int, default=1, show_default=True, help="Worker processes.")
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    help="Worker processes [1]; with --ray: Ray actors [every CPU of the local Ray or cluster].",
+)
+@ray_option
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True)
 @click.option(
     "--split", type=click.Choice(["train", "unknown"]), default="unknown", show_default=True
@@ -170,7 +177,8 @@ def grasps_cmd(
     mode: str,
     scenes: int,
     seed: int,
-    workers: int,
+    workers: int | None,
+    ray: str | None,
     out_dir: Path,
     split: str,
     items: tuple[str, ...],
@@ -186,7 +194,7 @@ def grasps_cmd(
     Resumable: the same command continues an interrupted run."""
     from ._runner import run_evaluation
 
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise UserError(f"--workers: expected >= 1, got {workers}")
     args = build_args(
         backend=backend,
@@ -204,7 +212,7 @@ def grasps_cmd(
         force=force,
     )
     summary = run_evaluation(
-        args, out_dir, workers=workers, progress=not no_progress, echo=click.echo
+        args, out_dir, workers=workers, progress=not no_progress, echo=click.echo, ray=ray
     )
     from rich.console import Console
     from rich.table import Table

@@ -313,23 +313,59 @@ def run_evaluation(
     args: EvalArgs,
     out: str | Path,
     *,
-    workers: int = 1,
+    workers: int | None = 1,
     progress: bool = True,
     echo: Any = print,
+    ray: str | None = None,
 ) -> dict[str, Any]:
-    """Run (or finish) the evaluation of ``args`` in ``out``; returns the summary."""
+    """Run (or finish) the evaluation of ``args`` in ``out``; returns the summary.
 
-    if workers < 1:
+    Args:
+        workers: local worker processes; with ``ray``, Ray actors (None: every CPU of the
+            local Ray or of the cluster). None without ``ray`` means 1.
+        ray: run the scenes as Ray tasks: ``"local"`` starts a private local Ray of
+            ``workers`` CPUs, anything else is a cluster address. The driver writes every
+            scene file, so the summary is the local run's (docs/scaling.md).
+    """
+    import contextlib
+
+    if ray is not None:
+        from .._ray import import_ray
+
+        import_ray()  # the missing extra is reported before anything is written
+    elif workers is None:
+        workers = 1
+    if workers is not None and workers < 1:
         raise UserError(f"--workers: expected >= 1, got {workers}")
     out = Path(out)
     check_out_dir(out, args)
+    with contextlib.ExitStack() as stack:
+        session = None
+        if ray is not None and any(not _scene_path(out, i).is_file() for i in range(args.scenes)):
+            from .._ray import ray_session
+
+            session = stack.enter_context(
+                ray_session(None if ray == "local" else ray, num_cpus=workers)
+            )
+        return _run_evaluation(args, out, workers or 1, progress, echo, session, workers)
+
+
+def _run_evaluation(
+    args: EvalArgs,
+    out: Path,
+    workers: int,
+    progress: bool,
+    echo: Any,
+    session: Any,
+    actors: int | None,
+) -> dict[str, Any]:
     fresh_dir = not out.exists()
     fresh = not (out / "manifest.json").exists()
     manifest = {"format": EVAL_FORMAT, "args": args.identity()}
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
     try:
-        return _run(args, out, workers, progress, echo)
+        return _run(args, out, workers, progress, echo, session, actors)
     except BaseException:
         if fresh and not any((out / "scenes").glob("*.json")):
             _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint: no trace
@@ -346,7 +382,15 @@ def _remove_new_run(out: Path, *, remove_dir: bool) -> None:
         out.rmdir()
 
 
-def _run(args: EvalArgs, out: Path, workers: int, progress: bool, echo: Any) -> dict[str, Any]:
+def _run(
+    args: EvalArgs,
+    out: Path,
+    workers: int,
+    progress: bool,
+    echo: Any,
+    session: Any = None,
+    actors: int | None = None,
+) -> dict[str, Any]:
     from ._summary import summarise, summary_csv, summary_markdown
 
     (out / "scenes").mkdir(parents=True, exist_ok=True)
@@ -360,12 +404,34 @@ def _run(args: EvalArgs, out: Path, workers: int, progress: bool, echo: Any) -> 
     t0 = time.perf_counter()
     cpu0 = _cpu_seconds()
     attempts_run = 0
+    if session is not None:
+        from .. import _ray
+
+        workers = actors or _ray.cluster_cpus(session)
     n_workers = max(1, min(workers, len(todo)))
     with progress_bar(enabled=progress) as bar:
         task = bar.add_task(
             f"{args.mode} / {args.backend.label}", total=args.scenes, completed=done0
         )
-        if n_workers == 1 and todo:
+        if session is not None and todo:
+
+            def write(index: int, result: tuple[int, dict[str, bytes]]) -> None:
+                nonlocal attempts_run
+                _ray.write_scene_files(out, result[1])
+                attempts_run += result[0]
+                bar.advance(task)
+
+            _ray.ray_map(
+                session,
+                init=_worker_init,
+                init_args=(args,),
+                work=_ray.evaluate_scene_files,
+                items=todo,
+                actors=n_workers,
+                on_result=write,
+                close=_ray.close_evaluate_worker,
+            )
+        elif n_workers == 1 and todo:
             _WORKER["args"] = args
             _WORKER["stages"] = _build_stages(args)
             try:
@@ -417,11 +483,16 @@ def _run(args: EvalArgs, out: Path, workers: int, progress: bool, echo: Any) -> 
             runs = json.loads((out / "run.json").read_text()).get("runs", [])
         except (json.JSONDecodeError, AttributeError):
             runs = []
+    if session is not None:  # Ray workers are not this process's children: not measured
+        cpu = None
     run = {
         "wall_s": round(wall, 3),
-        "cpu_s": round(cpu, 3),
-        "cpu_s_per_attempt": round(cpu / attempts_run, 4) if attempts_run else None,
+        "cpu_s": None if cpu is None else round(cpu, 3),
+        "cpu_s_per_attempt": (
+            round(cpu / attempts_run, 4) if attempts_run and cpu is not None else None
+        ),
         "workers": n_workers,
+        "executor": "local" if session is None else "ray",
         "scenes_run": len(todo),
         "attempts_run": attempts_run,
         "s_per_attempt": round(wall / attempts_run, 4) if attempts_run else None,
@@ -435,14 +506,13 @@ def _run(args: EvalArgs, out: Path, workers: int, progress: bool, echo: Any) -> 
             f"'backend_error', counted as failed grasps); first: scene {errors[0]['scene']}, "
             f"{errors[0]['scorer']}/{errors[0]['estimator']}: {errors[0]['error']}"
         )
-    per = (
-        f", {run['s_per_attempt']:.3f} s per attempt ({run['cpu_s_per_attempt']:.3f} CPU s)"
-        if attempts_run
-        else ""
-    )
+    per = f", {run['s_per_attempt']:.3f} s per attempt" if attempts_run else ""
+    if attempts_run and run["cpu_s_per_attempt"] is not None:
+        per += f" ({run['cpu_s_per_attempt']:.3f} CPU s)"
     echo(
         f"{len(todo)} scene(s), {attempts_run} attempt(s) in {wall:.1f} s wall with "
-        f"{n_workers} worker(s){per}; {len(records)} attempts in total"
+        f"{n_workers} {'Ray actor' if session is not None else 'worker'}(s){per}; "
+        f"{len(records)} attempts in total"
     )
     return summary
 

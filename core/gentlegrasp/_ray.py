@@ -1,0 +1,318 @@
+"""Ray execution of the per-scene work of ``generate --ray`` and ``evaluate grasps --ray``.
+
+Workers compute, the driver writes. Each Ray actor (one CPU) builds the stages once with the
+same initialiser as a local worker process, runs the unchanged per-scene function into a
+private temporary folder on its own node, and returns the files that function wrote as bytes.
+The driver writes them into ``--out`` with the local run's layout, atomicity and resume rules.
+So a cluster needs no shared filesystem, the output is byte for byte the local run's (the
+per-scene function and its seed are the same; only the folder it writes into differs), and a
+killed driver leaves exactly what a killed local run leaves: complete scenes, which the same
+command skips. See docs/scaling.md.
+
+Ray is an optional extra (``pip install 'gentlegrasp[ray]'``); it is imported only here, when
+``--ray`` is given.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shutil
+import tempfile
+from collections import deque
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import click
+
+from .errors import UserError
+
+__all__ = [
+    "INSTALL_HINT",
+    "import_ray",
+    "ray_map",
+    "ray_option",
+    "ray_session",
+]
+
+INSTALL_HINT = "pip install 'gentlegrasp[ray]'"
+#: tasks kept queued per actor, so an actor never waits for the driver between two scenes
+_IN_FLIGHT_PER_ACTOR = 2
+
+
+def ray_option(f: Any) -> Any:
+    """``--ray [ADDRESS]``: alone (or ``--ray local``) a private local Ray, else the address
+    of a running cluster; the value reaches the command as ``ray`` (None without the flag)."""
+    return click.option(
+        "--ray",
+        "ray",
+        is_flag=False,
+        flag_value="local",
+        default=None,
+        metavar="[ADDRESS]",
+        help="Run the scenes as Ray tasks (the 'ray' extra): alone, a local Ray of --workers "
+        "CPUs; or a cluster's ADDRESS (HOST:PORT, auto, ray://HOST:10001). The driver writes "
+        "every result (docs/scaling.md).",
+    )(f)
+
+
+def import_ray() -> ModuleType:
+    """The ``ray`` module, or a one-line :class:`UserError` naming the extra to install."""
+    try:
+        import ray
+    except ImportError as e:
+        raise UserError(
+            f"--ray: Ray is not installed ({e}); install the 'ray' extra: {INSTALL_HINT}"
+        ) from None
+    return ray
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[ModuleType]:
+    """Connect to Ray for the duration of the block and disconnect afterwards.
+
+    Args:
+        address: a running cluster (``HOST:PORT``, ``auto``, ``ray://HOST:10001``); None or ""
+            starts a private local Ray limited to ``num_cpus`` CPUs, unless ``RAY_ADDRESS`` is
+            set (``ray job submit`` sets it), which then names the cluster.
+        num_cpus: CPUs of a local Ray (None: ``os.cpu_count()``); ignored for a cluster.
+
+    A session that the caller already opened (``ray.init`` in a notebook, a test, a Ray job's
+    own script) is used as it is and left open.
+    """
+    ray = import_ray()
+    if ray.is_initialized():
+        yield ray
+        return
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    if address is not None:
+        _probe(address)
+    quiet = {"log_to_driver": False, "logging_level": logging.WARNING}
+    try:
+        if address is None:
+            ray.init(
+                num_cpus=num_cpus or os.cpu_count() or 1,
+                include_dashboard=False,
+                **quiet,
+            )
+        else:
+            ray.init(address=address, **quiet)
+    except (ConnectionError, ValueError, RuntimeError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        where = f"--ray {address}" if address else "--ray (a local Ray)"
+        raise UserError(
+            f"{where}: cannot start or connect to Ray ({first}); give the address of a running "
+            "cluster (`ray start --head` prints it) or no address for a local Ray"
+        ) from None
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def _probe(address: str, timeout_s: float = 3.0) -> None:
+    """Refuse within seconds a ``HOST:PORT`` (or ``ray://HOST:PORT``) that accepts no TCP
+    connection; Ray itself would retry for minutes. ``auto`` and the like are left to Ray."""
+    import socket
+
+    hostport = address.removeprefix("ray://").rsplit("/", 1)[0]
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as e:
+        raise UserError(
+            f"--ray {address}: no Ray cluster answers there ({e.strerror or e}); start one with "
+            "`ray start --head` (it prints the address) or give --ray alone for a local Ray"
+        ) from None
+
+
+def cluster_cpus(ray: ModuleType) -> int:
+    """Whole CPUs of the connected Ray cluster (at least 1)."""
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+
+class _Actor:
+    """One Ray worker: ``init(*init_args)`` once, then ``work(item)`` per task; ``close`` at
+    the end (the backend's simulator is closed before the process goes)."""
+
+    def __init__(self, init: Callable[..., None], init_args: tuple[Any, ...]) -> None:
+        init(*init_args)
+
+    def ready(self) -> bool:
+        return True
+
+    def run(self, work: Callable[[int], Any], item: int) -> Any:
+        return work(item)
+
+    def close(self, close: Callable[[], None] | None) -> None:
+        if close is not None:
+            close()
+
+
+def _task_error(ray: ModuleType, e: BaseException) -> BaseException:
+    """The error a failed task should raise in the driver: a worker's :class:`UserError` as
+    itself (one line, exit 2), anything else with its first line and a hint."""
+    cause = getattr(e, "cause", None)
+    if isinstance(cause, UserError):
+        return cause
+    if isinstance(e, ray.exceptions.RayTaskError) and isinstance(cause, BaseException):
+        msg = f"{type(cause).__name__}: {cause}"
+    else:
+        lines = [ln for ln in str(e).splitlines() if ln.strip()]
+        msg = lines[-1] if lines else type(e).__name__
+    err = UserError(
+        f"--ray: a Ray worker failed ({msg}); the complete results are kept, run the same "
+        "command again to finish (without --ray to see the full error)"
+    )
+    err.exit_code = 1  # not the input's fault
+    return err
+
+
+def ray_map(
+    ray: ModuleType,
+    *,
+    init: Callable[..., None],
+    init_args: tuple[Any, ...],
+    work: Callable[[int], Any],
+    items: list[int],
+    actors: int,
+    on_result: Callable[[int, Any], None],
+    close: Callable[[], None] | None = None,
+) -> None:
+    """Run ``work(item)`` for every item on ``actors`` Ray actors of one CPU each.
+
+    ``init``, ``work`` and ``close`` must be module-level functions (Ray sends them by
+    reference: every node needs the same gentlegrasp installed). ``on_result(item, result)``
+    runs in the driver as each task finishes, in completion order. The first failure cancels
+    the rest and is raised (see :func:`_task_error`); the actors are always ended.
+    """
+    if not items:
+        return
+    remote = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_Actor)
+    pool = [remote.remote(init, init_args) for _ in range(max(1, min(actors, len(items))))]
+    queue = deque(items)
+    pending: dict[Any, tuple[Any, int]] = {}
+
+    def submit(actor: Any) -> None:
+        item = queue.popleft()
+        pending[actor.run.remote(work, item)] = (actor, item)
+
+    ok = False
+    try:
+        for _ in range(_IN_FLIGHT_PER_ACTOR):
+            for actor in pool:
+                if queue:
+                    submit(actor)
+        while pending:
+            (ref,), _ = ray.wait(list(pending), num_returns=1)
+            actor, item = pending.pop(ref)
+            try:
+                result = ray.get(ref)
+            except (ray.exceptions.RayError, UserError) as e:
+                raise _task_error(ray, e) from None
+            on_result(item, result)
+            if queue:
+                submit(actor)
+        with contextlib.suppress(ray.exceptions.RayError):
+            ray.get([a.close.remote(close) for a in pool], timeout=60)
+        ok = True
+    finally:
+        if not ok:
+            for ref in pending:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref, force=True)
+        for a in pool:
+            with contextlib.suppress(Exception):
+                ray.kill(a)
+
+
+# ------------------------------------------------------------------------------ generate
+def generate_sample_files(index: int) -> dict[str, bytes]:
+    """Worker side of ``generate --ray``: make sample ``index`` with the local generator's own
+    function into a private temporary folder and return its files, name -> bytes."""
+    from .dataset import _make_sample
+
+    with tempfile.TemporaryDirectory(prefix="gentlegrasp-ray-") as tmp:
+        _make_sample(index, tmp)
+        d = Path(tmp) / "samples" / f"{index:06d}"
+        return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+
+
+def write_sample_files(out: Path, index: int, files: dict[str, bytes]) -> None:
+    """Driver side: write a returned sample like the local generator does, into
+    ``samples/.tmp-NNNNNN-PID`` and renamed into place (a kill leaves it absent, not half)."""
+    from .dataset import _complete_sample
+    from .io import atomic_write_bytes
+
+    samples = out / "samples"
+    final = samples / f"{index:06d}"
+    tmp = samples / f".tmp-{index:06d}-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        for name, data in files.items():
+            if "/" in name or name.startswith("."):
+                raise ValueError(f"unexpected sample file name {name!r} from a Ray worker")
+            atomic_write_bytes(tmp / name, data)
+        if _complete_sample(final):
+            shutil.rmtree(tmp)
+        else:
+            if final.exists():
+                shutil.rmtree(final)
+            os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def close_generate_worker() -> None:
+    """Close a ``generate`` actor's backend."""
+    from .dataset import _close_worker_backend
+
+    _close_worker_backend()
+
+
+# ------------------------------------------------------------------------------ evaluate
+def evaluate_scene_files(index: int) -> tuple[int, dict[str, bytes]]:
+    """Worker side of ``evaluate grasps --ray``: evaluate scene ``index`` with the local run's
+    own function into a private temporary folder; returns (attempts, scene files)."""
+    from .evaluation._runner import _run_scene
+
+    with tempfile.TemporaryDirectory(prefix="gentlegrasp-ray-") as tmp:
+        _, attempts = _run_scene(index, tmp)
+        d = Path(tmp) / "scenes"
+        files = {
+            p.name: p.read_bytes()
+            for p in sorted(d.iterdir())
+            if p.is_file() and not p.name.startswith(".")
+        }
+    return attempts, files
+
+
+def write_scene_files(out: Path, files: dict[str, bytes]) -> None:
+    """Driver side: write a returned scene, each file atomically, the ``.json`` (which marks
+    the scene complete) last."""
+    from .io import atomic_write_bytes
+
+    for name in sorted(files, key=lambda n: (n.endswith(".json"), n)):
+        if "/" in name or name.startswith("."):
+            raise ValueError(f"unexpected scene file name {name!r} from a Ray worker")
+        atomic_write_bytes(out / "scenes" / name, files[name])
+
+
+def close_evaluate_worker() -> None:
+    """Close an ``evaluate`` actor's backend."""
+    from .evaluation._runner import _WORKER
+
+    stages = _WORKER.pop("stages", None)
+    if stages is not None:
+        with contextlib.suppress(Exception):
+            stages.backend.close()

@@ -1,0 +1,170 @@
+"""``generate --ray`` and ``evaluate grasps --ray`` on a local Ray of 2 CPUs: the files of the
+local run byte for byte, resumable after the driver is SIGKILLed, and clear one-line errors
+when Ray is missing or no cluster answers at the address."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _cli_helpers import run_main
+
+from gentlegrasp.dataset import SAMPLE_FILES, GenerateArgs, generate
+
+GEN = ["--backend", "pybullet", "--split", "train", "--size", "48", "--mode", "mixed",
+       "--items-per-scene", "2"]  # fmt: skip
+GEN_ARGS = GenerateArgs(
+    backend="pybullet", split="train", scenes=3, size=48, mode="mixed", items_per_scene=2
+)
+
+#: loaded by the generating subprocess only (its parent is this test process): the driver
+#: SIGKILLs itself as it is about to write its second returned sample
+KILL_DRIVER = """
+import os, signal
+if os.getppid() == int(os.environ.get("GG_TEST_PARENT", "-1")):
+    import gentlegrasp._ray as r
+    _orig, _n = r.write_sample_files, []
+    def _write(out, index, files):
+        if _n:
+            os.kill(os.getpid(), signal.SIGKILL)
+        _n.append(index)
+        _orig(out, index, files)
+    r.write_sample_files = _write
+"""
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+def _ray_processes_of(session_dir_marker: str) -> list[int]:
+    """PIDs of live processes whose command line mentions ``session_dir_marker``."""
+    pids = []
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if session_dir_marker in cmd:
+            pids.append(int(d.name))
+    return pids
+
+
+def test_generate_on_ray_is_the_local_dataset_and_resumes_after_a_killed_driver(tmp_path, capsys):
+    ref, cut, site = tmp_path / "ref", tmp_path / "cut", tmp_path / "site"
+    generate(GEN_ARGS, ref, progress=False)  # the local run, one process
+
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(KILL_DRIVER)
+    env = dict(os.environ, GG_TEST_PARENT=str(os.getpid()))
+    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
+    # this run's own Ray session folder, to find its processes (short: Ray's socket paths)
+    tmp_ray = Path(tempfile.mkdtemp(prefix="ggray-", dir="/tmp"))
+    env["RAY_TMPDIR"] = str(tmp_ray)
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", "generate", *GEN, "--scenes", "3",
+           "--out", str(cut), "--no-progress", "--ray", "--workers", "2"]  # fmt: skip
+    try:
+        with open(tmp_path / "cut.log", "wb") as log:
+            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, timeout=240)
+        # Ray's reaper ends the local cluster of a dead driver: nothing left running
+        deadline = time.time() + 30
+        while _ray_processes_of(str(tmp_ray)) and time.time() < deadline:
+            time.sleep(0.5)
+        assert not _ray_processes_of(str(tmp_ray)), "the killed driver's Ray processes live on"
+    finally:
+        shutil.rmtree(tmp_ray, ignore_errors=True)
+    assert proc.returncode == -signal.SIGKILL, (tmp_path / "cut.log").read_text()
+    samples = cut / "samples"
+    done = sorted(d.name for d in samples.glob("[0-9]*"))
+    assert len(done) == 1  # the driver wrote one sample, then died before the second
+    assert all((samples / done[0] / f).is_file() for f in SAMPLE_FILES)
+    assert (samples / done[0] / "rgb.png").read_bytes() == (
+        ref / "samples" / done[0] / "rgb.png"
+    ).read_bytes()
+    kept = (samples / done[0] / "meta.json").stat().st_mtime_ns
+
+    # the same command finishes the dataset: the local run's files byte for byte
+    argv = ["generate", *GEN, "--scenes", "3", "--out", cut, "--ray", "--workers", "2"]
+    code, out, err = run_main(argv, capsys)
+    assert code == 0, err
+    assert "3/3" in out  # the progress bar counted the kept sample and the two new ones
+    assert (samples / done[0] / "meta.json").stat().st_mtime_ns == kept  # not made again
+    a, b = _tree(ref), _tree(cut)
+    assert sorted(a) == sorted(b)
+    for k in a:
+        assert a[k] == b[k], f"{k} differs from the local run"
+
+
+def _eval_argv(out: Path, *extra: str) -> list[str]:
+    return ["evaluate", "grasps", "--backend", "pybullet", "--mode", "single", "--scenes", "3",
+            "--scorer", "fge", "--scorer", "eq8", "--estimator", "ground_truth", "--size", "64",
+            "--no-progress", "--out", str(out), *extra]  # fmt: skip
+
+
+def _scene(path: Path) -> dict:
+    d = json.loads(path.read_text())
+    d.pop("seconds")
+    for r in d["attempts"]:
+        r.pop("seconds")
+    return d
+
+
+def test_evaluate_on_ray_resumes_a_local_run_to_the_same_summary(tmp_path, capsys):
+    ref, cut = tmp_path / "ref", tmp_path / "cut"
+    code, _, err = run_main(_eval_argv(ref), capsys)
+    assert code == 0, err
+    shutil.copytree(ref, cut)
+    for name in ("000000.json", "000000.npz", "000002.json", "000002.npz", "summary.json"):
+        (cut / "scenes" / name if name != "summary.json" else cut / name).unlink()
+    code, out, err = run_main(_eval_argv(cut, "--ray", "--workers", "2"), capsys)
+    assert code == 0, err
+    assert "resuming, 1/3 scenes already done" in out
+    assert "2 scene(s), 4 attempt(s)" in out and "2 Ray actor(s)" in out
+    assert (cut / "summary.json").read_bytes() == (ref / "summary.json").read_bytes()
+    for i in (0, 2):  # the scenes the Ray workers made, as the driver wrote them
+        assert _scene(cut / "scenes" / f"{i:06d}.json") == _scene(ref / "scenes" / f"{i:06d}.json")
+        assert (cut / "scenes" / f"{i:06d}.npz").read_bytes() == (
+            ref / "scenes" / f"{i:06d}.npz"
+        ).read_bytes()
+    run = json.loads((cut / "run.json").read_text())["runs"][-1]
+    assert run["executor"] == "ray" and run["workers"] == 2 and run["attempts_run"] == 4
+
+
+def test_without_ray_the_flag_names_the_extra(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    for argv in (
+        ["generate", *GEN, "--scenes", "2", "--out", tmp_path / "g", "--ray"],
+        _eval_argv(tmp_path / "e", "--ray"),
+    ):
+        t0 = time.perf_counter()
+        code, _, err = run_main(argv, capsys)
+        assert code == 2
+        assert err.startswith("error: --ray: Ray is not installed")
+        assert "pip install 'gentlegrasp[ray]'" in err and len(err.strip().splitlines()) == 1
+        assert time.perf_counter() - t0 < 5
+    assert not (tmp_path / "g").exists() and not (tmp_path / "e").exists()
+
+
+def test_an_address_where_no_cluster_answers_is_refused_quickly(tmp_path, capsys):
+    with socket.socket() as s:  # a port that was free a moment ago: nothing listens there
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.perf_counter()
+    code, _, err = run_main(
+        ["generate", *GEN, "--scenes", "2", "--out", tmp_path / "g", "--ray", f"127.0.0.1:{port}"],
+        capsys,
+    )
+    assert code == 2
+    assert f"--ray 127.0.0.1:{port}: no Ray cluster answers there" in err
+    assert time.perf_counter() - t0 < 10
+    assert not (tmp_path / "g").exists()
