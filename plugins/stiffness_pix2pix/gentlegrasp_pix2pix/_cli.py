@@ -214,6 +214,26 @@ def build_train_config(
 )
 @_int_opt("--threads", lo=1, help="torch CPU threads")
 @click.option(
+    "--amp",
+    type=click.Choice(["auto", "off", "bf16", "fp16"]),
+    default="auto",
+    show_default=True,
+    help="mixed precision on CUDA: auto = bf16 where the GPU has it, else fp16 with a "
+    "GradScaler; the CPU always trains in float32",
+)
+@click.option(
+    "--channels-last/--no-channels-last",
+    "channels_last",
+    default=None,
+    help="NHWC layout of networks and inputs (CUDA only) [on with mixed precision]",
+)
+@click.option(
+    "--ddp",
+    is_flag=True,
+    help="data-parallel over the processes of `torchrun --nproc_per_node N -m gentlegrasp "
+    "train ...` (on by itself under torchrun); --batch-size is the global batch",
+)
+@click.option(
     "--export-dtype",
     type=click.Choice(["float32", "float16"]),
     default="float32",
@@ -251,6 +271,9 @@ def train_cmd(
     resume: bool,
     device: str,
     threads: int | None,
+    amp: str,
+    channels_last: bool | None,
+    ddp: bool,
     export_dtype: str,
     progress: bool,
 ) -> None:
@@ -344,6 +367,9 @@ def train_cmd(
         threads=threads,
         progress=progress,
         export_dtype=export_dtype,
+        ddp=True if ddp else None,
+        amp=amp,
+        channels_last=channels_last,
     )
     if result.interrupted:
         raise SystemExit(130)

@@ -16,14 +16,20 @@ Determinism: data order is a permutation drawn from ``(seed, epoch)``, each samp
 augmentation from ``(seed, epoch, index)``, so both depend on nothing carried between steps;
 the torch generator (dropout) and numpy / Python global states are saved in every checkpoint.
 On CPU, an interrupted-and-resumed run therefore reproduces the uninterrupted run's losses.
+
+Under torchrun (or ``ddp=True``) the same loop runs data-parallel: ``batch_size`` is the global
+batch, each rank trains on its share of the same batches, and rank 0 alone writes the run
+folder; on CUDA it trains in mixed precision (see :mod:`._dist`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
+import os
 import random
 import signal
 import threading
@@ -46,6 +52,7 @@ from ._checkpoint import (
 )
 from ._config import RESUMABLE_CHANGES, TrainConfig
 from ._data import StiffnessDataset
+from ._dist import Distributed, Precision, launched_by_torchrun, rank_seed, resolve_precision
 from ._networks import GANLoss, define_D, define_G
 
 __all__ = [
@@ -258,6 +265,9 @@ def train(
     export_dtype: str = "float32",
     on_step: Callable[[int, dict[str, float]], None] | None = None,
     console: Any | None = None,
+    ddp: bool | None = None,
+    amp: str = "auto",
+    channels_last: bool | None = None,
 ) -> TrainResult:
     """Train pix2stiffness on a dataset folder; write the run into ``out``.
 
@@ -276,6 +286,11 @@ def train(
         on_step: called as ``on_step(global_step, losses)`` after every step (tests use it).
         console: a ``rich.console.Console`` for messages and the progress bar (default: a
             new one on stderr when ``verbose``).
+        ddp: data-parallel over the processes of a torchrun job (None: exactly when started
+            by torchrun). ``batch_size`` is the global batch; rank 0 writes every file.
+        amp: mixed precision on CUDA: auto (bf16 where supported, else fp16 with a
+            GradScaler), off, bf16 or fp16. The CPU always trains in float32.
+        channels_last: NHWC layout of networks and inputs (None: with mixed precision).
 
     Returns:
         :class:`TrainResult`. Ctrl-C / SIGTERM finish the current step, save a checkpoint and
@@ -287,21 +302,56 @@ def train(
         ValueError: bad data, configuration, or a checkpoint that does not fit (``--resume``
             on another dataset: its fingerprint, see :meth:`StiffnessDataset.fingerprint`).
     """
+    t_start = time.perf_counter()
+    if export_dtype not in ("float32", "float16"):
+        raise ValueError(f"export_dtype: expected float32 or float16, got {export_dtype!r}")
+    dev = resolve_device(device)
+    prec = resolve_precision(dev.type, amp, channels_last)
+    dist_ctx = None
+    if ddp or (ddp is None and launched_by_torchrun()):
+        dist_ctx = Distributed.start(dev)
+        dev = dist_ctx.device
+    try:
+        return _train(
+            data, out, config, resume=resume, dev=dev, threads=threads, progress=progress,
+            verbose=verbose, export_dtype=export_dtype, on_step=on_step, console=console,
+            dist_ctx=dist_ctx, prec=prec, t_start=t_start,
+        )  # fmt: skip
+    finally:
+        if dist_ctx is not None:
+            dist_ctx.close()
+
+
+def _train(
+    data: str | Path,
+    out: str | Path,
+    config: TrainConfig,
+    *,
+    resume: bool,
+    dev: torch.device,
+    threads: int | None,
+    progress: bool,
+    verbose: bool,
+    export_dtype: str,
+    on_step: Callable[[int, dict[str, float]], None] | None,
+    console: Any | None,
+    dist_ctx: Distributed | None,
+    prec: Precision,
+    t_start: float,
+) -> TrainResult:
+    """The body of :func:`train` on a resolved device, process group and precision."""
     from gentlegrasp.io import atomic_write_text, write_png
 
-    t_start = time.perf_counter()
+    main = dist_ctx is None or dist_ctx.is_main
     out = Path(out)
     ckpt_dir = out / "checkpoints"
     state_path = ckpt_dir / "last.safetensors"
     model_path = out / "model.safetensors"
     log_path = out / "loss_log.csv"
-    if export_dtype not in ("float32", "float16"):
-        raise ValueError(f"export_dtype: expected float32 or float16, got {export_dtype!r}")
     if state_path.exists() and not resume:
         raise ValueError(
             f"{out}: already holds a training run ({state_path}); pass --resume or choose a new --out"
         )
-    dev = resolve_device(device)
     if threads is not None:
         torch.set_num_threads(threads)
 
@@ -312,7 +362,7 @@ def train(
 
     if console is None and verbose:
         console = Console(stderr=True)
-    if not verbose:
+    if not verbose or not main:  # rank 0 alone prints
         console = None
 
     mcfg = config.model
@@ -334,6 +384,13 @@ def train(
     criterion_l1 = torch.nn.L1Loss()
     opt_G = torch.optim.Adam(G.parameters(), lr=config.lr, betas=(config.beta1, config.beta2))
     opt_D = torch.optim.Adam(D.parameters(), lr=config.lr, betas=(config.beta1, config.beta2))
+    if prec.channels_last:
+        G = G.to(memory_format=torch.channels_last)
+        D = D.to(memory_format=torch.channels_last)
+    scaler = torch.amp.GradScaler("cuda") if prec.scaler else None
+    world = 1 if dist_ctx is None else dist_ctx.world
+    if dist_ctx is not None and dist_ctx.rank > 0:  # dropout masks of its own
+        torch.manual_seed(rank_seed(config.seed, dist_ctx.rank))
 
     epoch, batch_i, step = 0, 0, 0
     if resume and state_path.exists():
@@ -370,6 +427,14 @@ def train(
         )
         _restore_rng(st["rng"], ck.tensors)
         epoch, batch_i, step = int(st["epoch"]), int(st["batch"]), int(st["step"])
+        if dist_ctx is not None and dist_ctx.rank > 0:
+            own = ck.tensors.get(f"rng.torch.rank{dist_ctx.rank}")
+            if own is not None:
+                torch.set_rng_state(own)
+            else:  # saved by fewer processes: a fresh stream of this rank and step
+                torch.manual_seed(rank_seed(config.seed * 1_000_003 + step, dist_ctx.rank))
+        if scaler is not None and isinstance(st.get("amp_scaler"), dict):
+            scaler.load_state_dict(st["amp_scaler"])
         if console and epoch >= config.total_epochs:
             console.print(
                 f"{out}: already trained for {epoch} of {config.total_epochs} epochs; "
@@ -377,23 +442,26 @@ def train(
             )
         elif console:
             console.print(f"resuming {out} at epoch {epoch + 1}, iteration {batch_i}, step {step}")
-        _truncate_log(log_path, step)
+        if main:
+            _truncate_log(log_path, step)
     elif resume and console:
         console.print(f"no checkpoint in {ckpt_dir}; starting a new run")
 
     created_out = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(
-        out / "config.json", json.dumps(config.model_dump(mode="json"), indent=1) + "\n"
-    )
-    if step == 0 and log_path.exists():
-        log_path.unlink()
+    if main:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(
+            out / "config.json", json.dumps(config.model_dump(mode="json"), indent=1) + "\n"
+        )
+        if step == 0 and log_path.exists():
+            log_path.unlink()
 
     tb = None
     try:
-        from torch.utils.tensorboard import SummaryWriter  # type: ignore[attr-defined]
+        if main:
+            from torch.utils.tensorboard import SummaryWriter  # type: ignore[attr-defined]
 
-        tb = SummaryWriter(str(out / "tensorboard"), purge_step=step if step else None)
+            tb = SummaryWriter(str(out / "tensorboard"), purge_step=step if step else None)
     except Exception:  # noqa: BLE001 - tensorboard is optional
         tb = None
 
@@ -411,7 +479,18 @@ def train(
 
     def save_state() -> None:
         check_weights()
-        tensors: dict[str, torch.Tensor] = {}
+        ranks_rng: dict[str, torch.Tensor] = {}
+        if dist_ctx is not None:  # a collective: every rank takes part, rank 0 writes
+            for r, t in enumerate(dist_ctx.gather_bytes(torch.get_rng_state())):
+                if r:
+                    ranks_rng[f"rng.torch.rank{r}"] = t
+            if dev.type == "cuda":
+                for r, t in enumerate(dist_ctx.gather_bytes(torch.cuda.get_rng_state())):
+                    if r:
+                        ranks_rng[f"rng.cuda.rank{r}"] = t
+        if not main:
+            return
+        tensors: dict[str, torch.Tensor] = dict(ranks_rng)
         tensors.update({f"G.{k}": v for k, v in G.state_dict().items()})
         tensors.update({f"D.{k}": v for k, v in D.state_dict().items()})
         tensors.update(optimizer_tensors(opt_G, "optimizer_G"))
@@ -430,6 +509,8 @@ def train(
                 "data": str(Path(data).resolve()),
                 "data_fingerprint": fingerprint,
                 "rng": _rng_info(),
+                "world_size": world,
+                **({"amp_scaler": scaler.state_dict()} if scaler is not None else {}),
             },
         }
         save_checkpoint(state_path, tensors, info, kind="train_state")
@@ -438,6 +519,8 @@ def train(
 
     def save_model() -> None:
         check_weights()
+        if not main:
+            return
         dt = torch.float16 if export_dtype == "float16" else torch.float32
         tensors = {
             f"G.{k}": (v.to(dt) if v.is_floating_point() else v) for k, v in G.state_dict().items()
@@ -466,9 +549,13 @@ def train(
         }
         save_checkpoint(model_path, tensors, info, kind="model")
 
-    log_file = log_path.open("a", newline="", encoding="utf-8")
+    log_file = (
+        log_path.open("a", newline="", encoding="utf-8")
+        if main
+        else open(os.devnull, "w", newline="", encoding="utf-8")  # noqa: SIM115
+    )
     writer = csv.writer(log_file)
-    if log_path.stat().st_size == 0:
+    if main and log_path.stat().st_size == 0:
         writer.writerow(LOG_FIELDS)
         log_file.flush()
 
@@ -502,9 +589,11 @@ def train(
             f"ep {epoch + 1}/{config.total_epochs}", total=total_steps, completed=step, loss=""
         )
     if console is not None:
+        on = dev.type if dist_ctx is None else f"{world} {dev.type} processes (DDP)"
         console.print(
             f"training {n} samples x {config.total_epochs} epochs at batch {bs} = {total_steps} "
-            f"steps on {dev.type} ({total_steps - step} to go)"
+            f"steps on {on} ({total_steps - step} to go)"
+            + (f"; {prec.label}" if dev.type == "cuda" else "")
         )
     t_plot = time.perf_counter()
     eta_at = step + 3  # estimate the time from steps 2..3 of this call (step 1 warms up)
@@ -514,6 +603,29 @@ def train(
     last: dict[str, float] = {}
     G.train()
     D.train()
+    # what the step calls: the networks themselves, or their DDP wrappers (D is called twice
+    # before its backward, so its buffers are not broadcast; its statistics are never used)
+    G_run, D_run = G, D
+    sampler = None
+    if dist_ctx is not None:
+        G_run = dist_ctx.wrap(G, broadcast_buffers=True)
+        D_run = dist_ctx.wrap(D, broadcast_buffers=False)
+        sampler = dist_ctx.sampler(n, bs, config.seed)
+    autocast = (
+        (lambda: torch.autocast(device_type=dev.type, dtype=prec.autocast))
+        if prec.autocast is not None
+        else contextlib.nullcontext
+    )
+
+    def backward(loss: torch.Tensor, opt: torch.optim.Optimizer) -> None:
+        if scaler is None:
+            loss.backward()
+            opt.step()
+        else:
+            scaler.scale(loss).backward()
+            scaler.step(opt)
+
+    halt = False  # the stop request, the same on every rank
     failed: BaseException | None = None
     try:
         with _StopFlag(console) as stop:
@@ -523,12 +635,18 @@ def train(
                     for g in opt.param_groups:
                         g["lr"] = lr
                 order = np.random.default_rng([config.seed, epoch]).permutation(n)
+                if sampler is not None:  # the same order, each rank's share of each batch
+                    sampler.set_epoch(epoch)
+                    batches = sampler.batches()
                 epoch_sums = dict.fromkeys(LOSS_NAMES, 0.0)
                 epoch_count = 0
                 t_epoch = time.perf_counter()
                 while batch_i < n_batches:
                     t0 = time.perf_counter()
                     idx = order[batch_i * bs : (batch_i + 1) * bs]
+                    share = 1.0  # this rank's part of the global batch
+                    if sampler is not None:
+                        idx, share = sampler.shard(batches[batch_i])
                     xs, ys = [], []
                     for i in idx:
                         rng = np.random.default_rng([config.seed, epoch, int(i), 1])
@@ -537,35 +655,53 @@ def train(
                         ys.append(y)
                     real_A = torch.from_numpy(np.stack(xs)).to(dev) * 2 - 1
                     real_B = torch.from_numpy(np.stack(ys)).to(dev) * 2 - 1
+                    if prec.channels_last:
+                        real_A = real_A.contiguous(memory_format=torch.channels_last)
+                        real_B = real_B.contiguous(memory_format=torch.channels_last)
 
-                    fake_B = G(real_A)
+                    with autocast():
+                        fake_B = G_run(real_A)
                     where = {"step": step + 1, "epoch": epoch + 1, "it": batch_i + 1}
                     # D: real pairs -> 1, generated pairs -> 0
                     for p in D.parameters():
                         p.requires_grad_(True)
                     opt_D.zero_grad(set_to_none=True)
-                    loss_D_fake = criterion_gan(D(torch.cat([real_A, fake_B.detach()], 1)), False)
-                    loss_D_real = criterion_gan(D(torch.cat([real_A, real_B], 1)), True)
-                    _check_losses({"D_fake": loss_D_fake, "D_real": loss_D_real}, **where)
-                    ((loss_D_fake + loss_D_real) * 0.5).backward()
-                    opt_D.step()
-                    # G: fool D + lambda * L1
+                    with autocast():
+                        loss_D_fake = criterion_gan(
+                            D_run(torch.cat([real_A, fake_B.detach()], 1)), False
+                        )
+                        loss_D_real = criterion_gan(D_run(torch.cat([real_A, real_B], 1)), True)
+                    seen_D = {"D_fake": loss_D_fake, "D_real": loss_D_real}
+                    if dist_ctx is not None:  # the global batch's losses, on every rank
+                        seen_D = dict(zip(seen_D, dist_ctx.sum([v * share for v in seen_D.values()]), strict=True))  # fmt: skip
+                    _check_losses({k: torch.as_tensor(v) for k, v in seen_D.items()}, **where)
+                    loss_D = (loss_D_fake + loss_D_real) * 0.5
+                    backward(loss_D if dist_ctx is None else loss_D * (share * world), opt_D)
+                    # G: fool D + lambda * L1 (through D itself: no gradient of D is wanted)
                     for p in D.parameters():
                         p.requires_grad_(False)
                     opt_G.zero_grad(set_to_none=True)
-                    loss_G_GAN = criterion_gan(D(torch.cat([real_A, fake_B], 1)), True)
-                    loss_G_L1 = criterion_l1(fake_B, real_B) * config.lambda_L1
-                    _check_losses({"G_GAN": loss_G_GAN, "G_L1": loss_G_L1}, **where)
-                    (loss_G_GAN + loss_G_L1).backward()
-                    opt_G.step()
+                    with autocast():
+                        loss_G_GAN = criterion_gan(D(torch.cat([real_A, fake_B], 1)), True)
+                        loss_G_L1 = criterion_l1(fake_B, real_B) * config.lambda_L1
+                    seen_G = {"G_GAN": loss_G_GAN, "G_L1": loss_G_L1}
+                    if dist_ctx is not None:  # + the stop request of any rank
+                        *vals, stops = dist_ctx.sum(
+                            [v * share for v in seen_G.values()] + [float(stop.requested)]
+                        )
+                        seen_G = dict(zip(seen_G, vals, strict=True))
+                        halt = stops > 0
+                    _check_losses({k: torch.as_tensor(v) for k, v in seen_G.items()}, **where)
+                    loss_G = loss_G_GAN + loss_G_L1
+                    backward(loss_G if dist_ctx is None else loss_G * (share * world), opt_G)
+                    if scaler is not None:
+                        scaler.update()
 
                     batch_i += 1
                     step += 1
                     last = {
-                        "G_GAN": float(loss_G_GAN.detach()),
-                        "G_L1": float(loss_G_L1.detach()),
-                        "D_real": float(loss_D_real.detach()),
-                        "D_fake": float(loss_D_fake.detach()),
+                        k: float(v.detach()) if isinstance(v, torch.Tensor) else float(v)
+                        for k, v in {**seen_G, **seen_D}.items()
                     }
                     for k in LOSS_NAMES:
                         epoch_sums[k] += last[k]
@@ -597,7 +733,9 @@ def train(
                         )
                     if on_step is not None:
                         on_step(step, dict(last))
-                    if stop.requested:
+                    if dist_ctx is None:
+                        halt = stop.requested
+                    if halt:
                         break
                     if (
                         config.save_every_steps
@@ -605,7 +743,7 @@ def train(
                         and batch_i < n_batches
                     ):
                         save_state()
-                if stop.requested and batch_i < n_batches:
+                if halt and batch_i < n_batches:
                     save_state()
                     interrupted = True
                     break
@@ -614,13 +752,16 @@ def train(
                 batch_i = 0
                 save_state()
                 save_model()
-                img = _sample_png(G, ds, config.sample_images, dev)
+                img = _sample_png(G, ds, config.sample_images, dev) if main else None
                 if img is not None:
                     write_png(out / "samples" / f"epoch_{epoch:03d}.png", img)
                 log_file.flush()
-                final = epoch >= config.total_epochs or stop.requested
+                final = epoch >= config.total_epochs or halt
                 plot = final or time.perf_counter() - t_plot >= PLOT_INTERVAL_S
-                write_run_report(out, title=f"pix2stiffness {out.name}", console=console, plot=plot)
+                if main:
+                    write_run_report(
+                        out, title=f"pix2stiffness {out.name}", console=console, plot=plot
+                    )
                 if plot:
                     t_plot = time.perf_counter()
                 if console is not None and epoch_count:
@@ -636,7 +777,7 @@ def train(
                         overflow="ellipsis",
                         no_wrap=True,
                     )
-                if stop.requested:
+                if halt:
                     interrupted = epoch < config.total_epochs
                     break
     except NonFiniteLossError as e:
@@ -648,7 +789,7 @@ def train(
         if tb is not None:
             tb.close()
     if failed is not None:
-        if created_out and not state_path.exists():
+        if created_out and not state_path.exists() and main:
             import shutil
 
             shutil.rmtree(out, ignore_errors=True)  # this call made it; nothing worth keeping
@@ -658,8 +799,10 @@ def train(
             if state_path.exists()
             else str(failed)
         ) from None
-    if not model_path.exists() and step > 0:
+    if main and not model_path.exists() and step > 0:
         save_model()
+    if dist_ctx is not None:
+        dist_ctx.barrier()  # the files are written before any rank returns
     result = TrainResult(
         out=out,
         steps=step,

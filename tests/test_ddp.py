@@ -1,0 +1,155 @@
+"""Data-parallel training under torchrun (2 CPU processes, gloo) against the single-process run,
+resume of a DDP run, the batch sampler's sharding, and the CUDA precision choice (selection
+logic only: no GPU here)."""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from _cli_helpers import run_main
+from safetensors.torch import load_file
+from test_pix2pix_train import write_dataset
+
+from gentlegrasp_pix2pix._checkpoint import load_checkpoint, load_state_into
+from gentlegrasp_pix2pix._dist import DistributedBatchSampler, resolve_precision
+from gentlegrasp_pix2pix._networks import define_G
+
+#: 7 samples at a global batch of 4: batches of 4 and 3, so the second batch splits 2 + 1
+#: and the share weighting of an uneven batch is exercised. Instance norm and no dropout: the
+#: model has no per-process statistics or random masks, so 2 processes must agree with 1.
+TRAIN = ["--preset", "tiny", "--norm", "instance", "--no-dropout", "--batch-size", "4",
+         "--seed", "3", "--device", "cpu", "--threads", "1", "--no-progress"]  # fmt: skip
+#: per-step losses (relative) and generator outputs in [-1, 1] (absolute): 2 processes vs 1;
+#: only the order of float sums differs (measured: losses within 1e-7 relative)
+RTOL_LOSS, ATOL_OUTPUT = 1e-4, 1e-4
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("ddp") / "data", n=7)
+
+
+def _torchrun(args: list[str], log: Path) -> int:
+    """``torchrun --standalone --nproc_per_node 2 -m gentlegrasp train ARGS``; returns its
+    status (output in ``log``)."""
+    env = dict(os.environ, OMP_NUM_THREADS="1")  # PYTHONPATH (this checkout) is inherited
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node",
+           "2", "-m", "gentlegrasp", "train", *args]  # fmt: skip
+    with open(log, "wb") as f:
+        return subprocess.run(
+            cmd, stdout=f, stderr=subprocess.STDOUT, env=env, timeout=300
+        ).returncode
+
+
+def _generator(path: Path) -> torch.nn.Module:
+    ck = load_checkpoint(path, kinds=("model",))
+    g = define_G(ck.model_config)
+    load_state_into(g, ck.group("G"), source=path, what="generator")
+    return g.eval()
+
+
+def _log(run: Path) -> list[dict[str, str]]:
+    with (run / "loss_log.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_two_processes_resumed_match_one_process(data: Path, tmp_path: Path, capsys) -> None:
+    one, two = tmp_path / "one", tmp_path / "two"
+    code, _, err = run_main(
+        ["train", "--data", data, "--out", one, "--epochs", "2", *TRAIN], capsys
+    )
+    assert code == 0, err
+    # 2 processes: epoch 1 (lr schedule of a 2-epoch run: n_epochs 1), then --resume to 2
+    first = ["--data", str(data), "--out", str(two), "--n-epochs", "1", "--n-epochs-decay", "0"]
+    assert _torchrun([*first, *TRAIN], tmp_path / "a.log") == 0, (tmp_path / "a.log").read_text()
+    assert len(_log(two)) == 2  # rank 0 alone logs: 2 steps, not 4
+    ck = load_file(two / "checkpoints" / "last.safetensors")
+    assert "rng.torch.rank1" in ck  # every rank's generator is kept for the resume
+    resume = [*first[:4], "--n-epochs", "1", "--n-epochs-decay", "1", "--resume", "--ddp"]
+    assert _torchrun([*resume, *TRAIN], tmp_path / "b.log") == 0, (tmp_path / "b.log").read_text()
+    assert "resuming" in (tmp_path / "b.log").read_text()
+
+    a, b = _log(one), _log(two)
+    assert [r["step"] for r in b] == [r["step"] for r in a] == ["1", "2", "3", "4"]
+    for ra, rb in zip(a, b, strict=True):
+        assert ra["lr"] == rb["lr"]
+        for k in ("G_GAN", "G_L1", "D_real", "D_fake"):
+            assert float(rb[k]) == pytest.approx(float(ra[k]), rel=RTOL_LOSS), (ra["step"], k)
+    # the generators compute the same function. (Not every weight agrees: a conv bias right
+    # before an instance norm has a true gradient of 0, so Adam turns float noise of either
+    # run into +-lr steps; such a bias cannot change the output.)
+    ga, gb = _generator(one / "model.safetensors"), _generator(two / "model.safetensors")
+    x = torch.rand(3, 1, 32, 32, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    with torch.no_grad():
+        worst = float((ga(x) - gb(x)).abs().max())
+    assert worst < ATOL_OUTPUT
+    assert a[0]["G_L1"] != a[-1]["G_L1"]  # it trained: the runs compared are not just the init
+    assert not list(two.glob("**/*rank1*"))  # no per-rank files in the run folder
+
+
+def test_sampler_shards_are_the_single_process_batches() -> None:
+    n, bs, seed = 7, 4, 3
+    for world in (1, 2, 3, 5):  # 5 > the last batch of 3: two ranks get nothing of it
+        samplers = [
+            DistributedBatchSampler(n, bs, seed=seed, num_replicas=world, rank=r)
+            for r in range(world)
+        ]
+        for epoch in (0, 1):
+            order = np.random.default_rng([seed, epoch]).permutation(n)  # the run's order
+            want = [order[i : i + bs] for i in range(0, n, bs)]
+            for s in samplers:
+                s.set_epoch(epoch)
+            for b, batch in enumerate(want):
+                parts = [s.shard(s.batches()[b]) for s in samplers]
+                got = np.concatenate([p for p, share in parts if share > 0])
+                assert got.tolist() == batch.tolist()  # every sample once, in order
+                assert sum(share for _, share in parts) == pytest.approx(1.0)
+                for p, share in parts:
+                    assert share == (len(p) / len(batch) if share else 0.0)
+            assert sorted(i for s in samplers for i in s) == list(range(n))
+            assert sum(len(s) for s in samplers) == n
+    s0 = DistributedBatchSampler(n, bs, seed=seed, num_replicas=1, rank=0)
+    s0.set_epoch(0)
+    e0 = list(s0)
+    s0.set_epoch(1)
+    assert list(s0) != e0  # set_epoch reshuffles
+
+
+def test_precision_choice_without_a_gpu() -> None:
+    cpu = resolve_precision("cpu", "auto")
+    assert cpu.autocast is None and not cpu.scaler and not cpu.channels_last
+    for amp in ("bf16", "fp16"):
+        with pytest.raises(ValueError, match=f"--amp {amp}: mixed precision needs --device cuda"):
+            resolve_precision("cpu", amp)
+    with pytest.raises(ValueError, match="--channels-last: only with --device cuda"):
+        resolve_precision("cpu", "auto", True)
+    bf = resolve_precision("cuda", "auto", bf16_supported=True)
+    assert (bf.autocast, bf.scaler, bf.channels_last) == (torch.bfloat16, False, True)
+    fp = resolve_precision("cuda", "auto", bf16_supported=False)  # e.g. a V100 or T4
+    assert (fp.autocast, fp.scaler, fp.channels_last) == (torch.float16, True, True)
+    assert resolve_precision("cuda", "fp16", bf16_supported=True).scaler
+    off = resolve_precision("cuda", "off")
+    assert (off.autocast, off.scaler, off.channels_last) == (None, False, False)
+    assert not resolve_precision("cuda", "bf16", False).channels_last
+    with pytest.raises(ValueError, match="amp: expected one of auto, off, bf16, fp16"):
+        resolve_precision("cuda", "fp8")
+
+
+def test_cli_refuses_gpu_precision_on_cpu_and_ddp_outside_torchrun(
+    data: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    for var in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT"):
+        monkeypatch.delenv(var, raising=False)
+    base = ["train", "--data", data, "--out", tmp_path / "r", *TRAIN]
+    code, _, err = run_main([*base, "--amp", "bf16"], capsys)
+    assert code == 2 and "--amp bf16: mixed precision needs --device cuda" in err
+    code, _, err = run_main([*base, "--ddp"], capsys)
+    assert code == 2 and "--ddp: not started by torchrun" in err
+    assert "Traceback" not in err and not (tmp_path / "r").exists()
