@@ -153,3 +153,42 @@ def test_cli_refuses_gpu_precision_on_cpu_and_ddp_outside_torchrun(
     code, _, err = run_main([*base, "--ddp"], capsys)
     assert code == 2 and "--ddp: not started by torchrun" in err
     assert "Traceback" not in err and not (tmp_path / "r").exists()
+
+
+def test_mixed_precision_step_runs_end_to_end_with_cpu_bf16_standing_in(
+    data: Path, tmp_path: Path
+) -> None:
+    """The CUDA step (autocast, GradScaler, channels-last, scaler state in the checkpoint,
+    resume) on the CPU: CPU autocast does bf16, and the CUDA GradScaler disables itself
+    without CUDA, so only the numbers' precision differs from a GPU run."""
+    import time
+    import warnings
+
+    from gentlegrasp_pix2pix import TrainConfig, model_config_from_preset
+    from gentlegrasp_pix2pix._dist import Precision
+    from gentlegrasp_pix2pix._train import _train
+
+    cfg = TrainConfig(
+        model=model_config_from_preset("tiny", input="depth"),
+        n_epochs=1,
+        n_epochs_decay=1,
+        batch_size=4,
+        seed=3,
+        sample_images=1,
+    )
+    prec = Precision(autocast=torch.bfloat16, scaler=True, channels_last=True)
+    seen: list[dict[str, float]] = []
+    kw = dict(dev=torch.device("cpu"), threads=1, progress=False, verbose=False,
+              export_dtype="float32", console=None, dist_ctx=None, prec=prec)  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "GradScaler is enabled, but CUDA is not available"
+        half = cfg.model_copy(update={"n_epochs_decay": 0})
+        _train(data, tmp_path / "r", half, resume=False, on_step=lambda s, v: seen.append(v),
+               t_start=time.perf_counter(), **kw)  # fmt: skip
+        ck = load_checkpoint(tmp_path / "r" / "checkpoints" / "last.safetensors")
+        assert "amp_scaler" in ck.info["state"]
+        res = _train(data, tmp_path / "r", cfg, resume=True, on_step=lambda s, v: seen.append(v),
+                     t_start=time.perf_counter(), **kw)  # fmt: skip
+    assert res.steps == 4 and res.epochs_done == 2
+    assert len(seen) == 4 and all(np.isfinite(list(v.values())).all() for v in seen)
+    assert len(_log(tmp_path / "r")) == 4
