@@ -168,3 +168,32 @@ def test_an_address_where_no_cluster_answers_is_refused_quickly(tmp_path, capsys
     assert f"--ray 127.0.0.1:{port}: no Ray cluster answers there" in err
     assert time.perf_counter() - t0 < 10
     assert not (tmp_path / "g").exists()
+
+
+def test_worker_errors_reach_the_driver_as_one_line():
+    """A UserError in an actor's set-up or task is the driver's one-line error (exit 2);
+    any other exception becomes a one-line error with exit status 1."""
+    import math
+
+    import pytest
+
+    from gentlegrasp._ray import ray_map, ray_session
+    from gentlegrasp.dataset import _check_args
+    from gentlegrasp.errors import UserError
+
+    bad = GenerateArgs(backend="pybullet", split="train", scenes=0)  # _check_args refuses it
+    got: list[tuple[int, float]] = []
+    with ray_session(None, num_cpus=2) as ray:
+        with pytest.raises(UserError) as e:
+            ray_map(ray, init=_check_args, init_args=(bad, 1), work=math.sqrt, items=[4, 9],
+                    actors=2, on_result=lambda i, r: None)  # fmt: skip
+        assert str(e.value) == "--scenes: expected 1-1000000, got 0" and e.value.exit_code == 2
+        with pytest.raises(UserError) as e:
+            ray_map(ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
+                    items=[4, -1, 9], actors=2, on_result=lambda i, r: got.append((i, r)))  # fmt: skip
+        assert e.value.exit_code == 1
+        assert "a Ray worker failed (ValueError: math domain error)" in str(e.value)
+        got.clear()  # the same actors' functions, working: every result, once
+        ray_map(ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt, items=[4, 9, 16],
+                actors=2, on_result=lambda i, r: got.append((i, r)))  # fmt: skip
+    assert sorted(got) == [(4, 2.0), (9, 3.0), (16, 4.0)]

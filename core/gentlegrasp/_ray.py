@@ -91,6 +91,9 @@ def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[Module
     if address is not None:
         _probe(address)
     quiet = {"log_to_driver": False, "logging_level": logging.WARNING}
+    # the driver reports the first failed task itself; the results of the tasks cancelled
+    # after it would otherwise be printed as "unhandled errors" with their tracebacks
+    os.environ.setdefault("RAY_IGNORE_UNHANDLED_ERRORS", "1")
     try:
         if address is None:
             ray.init(
@@ -143,12 +146,17 @@ class _Actor:
     the end (the backend's simulator is closed before the process goes)."""
 
     def __init__(self, init: Callable[..., None], init_args: tuple[Any, ...]) -> None:
-        init(*init_args)
-
-    def ready(self) -> bool:
-        return True
+        # an error of init is raised by the first task, as a task error that keeps its cause
+        # (Ray reports an actor that died in __init__ with its traceback text only)
+        self._error: Exception | None = None
+        try:
+            init(*init_args)
+        except Exception as e:  # noqa: BLE001 - re-raised by run()
+            self._error = e
 
     def run(self, work: Callable[[int], Any], item: int) -> Any:
+        if self._error is not None:
+            raise self._error
         return work(item)
 
     def close(self, close: Callable[[], None] | None) -> None:
