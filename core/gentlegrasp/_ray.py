@@ -39,6 +39,8 @@ __all__ = [
 ]
 
 INSTALL_HINT = "pip install 'gentlegrasp[ray]'"
+#: object store of a local Ray (``--ray`` without an address)
+LOCAL_OBJECT_STORE_BYTES = 512 * 2**20
 #: tasks kept queued per actor, so an actor never waits for the driver between two scenes
 _IN_FLIGHT_PER_ACTOR = 2
 
@@ -99,6 +101,9 @@ def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[Module
             ray.init(
                 num_cpus=num_cpus or os.cpu_count() or 1,
                 include_dashboard=False,
+                # results are a few scenes' files in flight (~55 kB a 256 px sample): a small
+                # object store instead of Ray's default of 30 % of the RAM
+                object_store_memory=LOCAL_OBJECT_STORE_BYTES,
                 **quiet,
             )
         else:

@@ -495,9 +495,13 @@ def generate(
         from ._ray import import_ray
 
         import_ray()  # the missing extra is reported before anything is written
+        if workers is not None and (
+            not isinstance(workers, (int, np.integer)) or isinstance(workers, bool) or workers < 1
+        ):  # a cluster may have any number of CPUs: no upper bound
+            raise UserError(f"--workers: expected an integer >= 1, got {workers!r}")
     elif workers is None:
         workers = 1
-    _check_args(args, 1 if workers is None else workers)
+    _check_args(args, 1 if ray is not None else workers)
     reg = get_registry()
     reg.get("backends", args.backend, where="--backend")
     reg.get("sensors", "sr305", where="sensor")
