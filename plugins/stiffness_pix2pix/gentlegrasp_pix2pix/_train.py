@@ -673,7 +673,8 @@ def _train(
                         loss_D_real = criterion_gan(D_run(torch.cat([real_A, real_B], 1)), True)
                     seen_D = {"D_fake": loss_D_fake, "D_real": loss_D_real}
                     if dist_ctx is not None:  # the global batch's losses, on every rank
-                        seen_D = dict(zip(seen_D, dist_ctx.sum([v * share for v in seen_D.values()]), strict=True))  # fmt: skip
+                        summed = dist_ctx.sum([v * share for v in seen_D.values()])
+                        seen_D = dict(zip(seen_D, summed, strict=True))
                     _check_losses({k: torch.as_tensor(v) for k, v in seen_D.items()}, **where)
                     loss_D = (loss_D_fake + loss_D_real) * 0.5
                     backward(loss_D if dist_ctx is None else loss_D * (share * world), opt_D)
@@ -756,6 +757,8 @@ def _train(
                 if img is not None:
                     write_png(out / "samples" / f"epoch_{epoch:03d}.png", img)
                 log_file.flush()
+                if dist_ctx is None:  # one process: a request made while saving counts now
+                    halt = stop.requested
                 final = epoch >= config.total_epochs or halt
                 plot = final or time.perf_counter() - t_plot >= PLOT_INTERVAL_S
                 if main:
@@ -777,6 +780,8 @@ def _train(
                         overflow="ellipsis",
                         no_wrap=True,
                     )
+                if dist_ctx is None:
+                    halt = stop.requested
                 if halt:
                     interrupted = epoch < config.total_epochs
                     break
