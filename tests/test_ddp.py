@@ -5,7 +5,9 @@ logic only: no GPU here)."""
 from __future__ import annotations
 
 import csv
+import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -36,16 +38,40 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_dataset(tmp_path_factory.mktemp("ddp") / "data", n=7)
 
 
-def _torchrun(args: list[str], log: Path) -> int:
+#: a sitecustomize for the worker of rank 1 only: SIGTERM itself during step 2 (the 4th loss
+#: check: D, then G, per step)
+SIGTERM_RANK1_AT_STEP_2 = """
+import os, signal
+if os.environ.get("RANK") == "1":
+    import gentlegrasp_pix2pix._train as t
+    _orig, _n = t._check_losses, [0]
+    def _check(*a, **k):
+        _n[0] += 1
+        if _n[0] == 4:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return _orig(*a, **k)
+    t._check_losses = _check
+"""
+
+
+def _torchrun(args: list[str], log: Path, *, site: Path | None = None) -> int:
     """``torchrun --standalone --nproc_per_node 2 -m gentlegrasp train ARGS``; returns its
-    status (output in ``log``)."""
+    status (output in ``log``); ``site`` is put first on the path (a sitecustomize)."""
     env = dict(os.environ, OMP_NUM_THREADS="1")  # PYTHONPATH (this checkout) is inherited
+    if site is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node",
            "2", "-m", "gentlegrasp", "train", *args]  # fmt: skip
-    with open(log, "wb") as f:
-        return subprocess.run(
-            cmd, stdout=f, stderr=subprocess.STDOUT, env=env, timeout=300
-        ).returncode
+    with open(log, "wb") as f:  # its own session: a hung run is killed with all its workers
+        p = subprocess.Popen(
+            cmd, stdout=f, stderr=subprocess.STDOUT, env=env, start_new_session=True
+        )
+        try:
+            return p.wait(timeout=150)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+            raise AssertionError(f"torchrun hung, killed: {log.read_text()[-2000:]}") from None
 
 
 def _generator(path: Path) -> torch.nn.Module:
@@ -60,24 +86,33 @@ def _log(run: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def test_two_processes_resumed_match_one_process(data: Path, tmp_path: Path, capsys) -> None:
-    one, two = tmp_path / "one", tmp_path / "two"
+def test_two_processes_stopped_by_one_rank_and_resumed_match_one_process(
+    data: Path, tmp_path: Path, capsys
+) -> None:
+    one, two, site = tmp_path / "one", tmp_path / "two", tmp_path / "site"
     code, _, err = run_main(
-        ["train", "--data", data, "--out", one, "--epochs", "2", *TRAIN], capsys
+        ["train", "--data", data, "--out", one, "--epochs", "4", *TRAIN], capsys
     )
     assert code == 0, err
-    # 2 processes: epoch 1 (lr schedule of a 2-epoch run: n_epochs 1), then --resume to 2
-    first = ["--data", str(data), "--out", str(two), "--n-epochs", "1", "--n-epochs-decay", "0"]
-    assert _torchrun([*first, *TRAIN], tmp_path / "a.log") == 0, (tmp_path / "a.log").read_text()
-    assert len(_log(two)) == 2  # rank 0 alone logs: 2 steps, not 4
+    # 2 processes; rank 1 alone gets a SIGTERM during step 2: both stop after step 3 (the
+    # request is agreed on at the next step), mid-epoch, and rank 0 saves the checkpoint
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(SIGTERM_RANK1_AT_STEP_2)
+    run = ["--data", str(data), "--out", str(two), "--epochs", "4", *TRAIN]
+    log = tmp_path / "a.log"
+    assert _torchrun(run, log, site=site) != 0  # the workers exit 130 (interrupted)
+    assert "interrupted after step 3" in log.read_text(), log.read_text()  # rank 0's message
+    assert len(_log(two)) == 3  # rank 0 alone logs: 3 rows, not 6
     ck = load_file(two / "checkpoints" / "last.safetensors")
     assert "rng.torch.rank1" in ck  # every rank's generator is kept for the resume
-    resume = [*first[:4], "--n-epochs", "1", "--n-epochs-decay", "1", "--resume", "--ddp"]
-    assert _torchrun([*resume, *TRAIN], tmp_path / "b.log") == 0, (tmp_path / "b.log").read_text()
-    assert "resuming" in (tmp_path / "b.log").read_text()
+    state = json.loads((two / "checkpoints" / "last.json").read_text())["state"]
+    assert (state["step"], state["epoch"], state["batch"], state["world_size"]) == (3, 1, 1, 2)
+    log = tmp_path / "b.log"
+    assert _torchrun([*run, "--resume", "--ddp"], log) == 0, log.read_text()
+    assert "resuming" in log.read_text()
 
     a, b = _log(one), _log(two)
-    assert [r["step"] for r in b] == [r["step"] for r in a] == ["1", "2", "3", "4"]
+    assert [r["step"] for r in b] == [r["step"] for r in a] == [str(i) for i in range(1, 9)]
     for ra, rb in zip(a, b, strict=True):
         assert ra["lr"] == rb["lr"]
         for k in ("G_GAN", "G_L1", "D_real", "D_fake"):
