@@ -15,6 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import pytest
 from _cli_helpers import run_main
 
 from gentlegrasp.dataset import SAMPLE_FILES, GenerateArgs, generate
@@ -119,27 +120,6 @@ def _scene(path: Path) -> dict:
     return d
 
 
-def test_evaluate_on_ray_resumes_a_local_run_to_the_same_summary(tmp_path, capsys):
-    ref, cut = tmp_path / "ref", tmp_path / "cut"
-    code, _, err = run_main(_eval_argv(ref), capsys)
-    assert code == 0, err
-    shutil.copytree(ref, cut)
-    for name in ("000000.json", "000000.npz", "000002.json", "000002.npz", "summary.json"):
-        (cut / "scenes" / name if name != "summary.json" else cut / name).unlink()
-    code, out, err = run_main(_eval_argv(cut, "--ray", "--workers", "2"), capsys)
-    assert code == 0, err
-    assert "resuming, 1/3 scenes already done" in out
-    assert "2 scene(s), 4 attempt(s)" in out and "2 Ray actor(s)" in out
-    assert (cut / "summary.json").read_bytes() == (ref / "summary.json").read_bytes()
-    for i in (0, 2):  # the scenes the Ray workers made, as the driver wrote them
-        assert _scene(cut / "scenes" / f"{i:06d}.json") == _scene(ref / "scenes" / f"{i:06d}.json")
-        assert (cut / "scenes" / f"{i:06d}.npz").read_bytes() == (
-            ref / "scenes" / f"{i:06d}.npz"
-        ).read_bytes()
-    run = json.loads((cut / "run.json").read_text())["runs"][-1]
-    assert run["executor"] == "ray" and run["workers"] == 2 and run["attempts_run"] == 4
-
-
 def test_without_ray_the_flag_names_the_extra(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     for argv in (
@@ -170,30 +150,57 @@ def test_an_address_where_no_cluster_answers_is_refused_quickly(tmp_path, capsys
     assert not (tmp_path / "g").exists()
 
 
-def test_worker_errors_reach_the_driver_as_one_line():
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray of 2 CPUs for the tests below (the CLI uses an open session as it is;
+    the generate test above starts and stops the CLI's own)."""
+    from gentlegrasp._ray import ray_session
+
+    with ray_session(None, num_cpus=2) as ray:
+        yield ray
+
+
+def test_evaluate_on_ray_resumes_a_local_run_to_the_same_summary(tmp_path, capsys, local_ray):
+    ref, cut = tmp_path / "ref", tmp_path / "cut"
+    code, _, err = run_main(_eval_argv(ref), capsys)
+    assert code == 0, err
+    shutil.copytree(ref, cut)
+    for name in ("000000.json", "000000.npz", "000002.json", "000002.npz", "summary.json"):
+        (cut / "scenes" / name if name != "summary.json" else cut / name).unlink()
+    code, out, err = run_main(_eval_argv(cut, "--ray", "--workers", "2"), capsys)
+    assert code == 0, err
+    assert "resuming, 1/3 scenes already done" in out
+    assert "2 scene(s), 4 attempt(s)" in out and "2 Ray actor(s)" in out
+    assert (cut / "summary.json").read_bytes() == (ref / "summary.json").read_bytes()
+    for i in (0, 2):  # the scenes the Ray workers made, as the driver wrote them
+        assert _scene(cut / "scenes" / f"{i:06d}.json") == _scene(ref / "scenes" / f"{i:06d}.json")
+        assert (cut / "scenes" / f"{i:06d}.npz").read_bytes() == (
+            ref / "scenes" / f"{i:06d}.npz"
+        ).read_bytes()
+    run = json.loads((cut / "run.json").read_text())["runs"][-1]
+    assert run["executor"] == "ray" and run["workers"] == 2 and run["attempts_run"] == 4
+
+
+def test_worker_errors_reach_the_driver_as_one_line(local_ray):
     """A UserError in an actor's set-up or task is the driver's one-line error (exit 2);
-    any other exception becomes a one-line error with exit status 1."""
+    any other exception becomes a one-line error with exit status 1. (The generate and
+    evaluate tests above cover the results of tasks that work.)"""
     import math
 
-    import pytest
-
-    from gentlegrasp._ray import ray_map, ray_session
+    from gentlegrasp._ray import ray_map
     from gentlegrasp.dataset import _check_args
     from gentlegrasp.errors import UserError
 
     bad = GenerateArgs(backend="pybullet", split="train", scenes=0)  # _check_args refuses it
     got: list[tuple[int, float]] = []
-    with ray_session(None, num_cpus=2) as ray:
-        with pytest.raises(UserError) as e:
-            ray_map(ray, init=_check_args, init_args=(bad, 1), work=math.sqrt, items=[4, 9],
-                    actors=2, on_result=lambda i, r: None)  # fmt: skip
-        assert str(e.value) == "--scenes: expected 1-1000000, got 0" and e.value.exit_code == 2
-        with pytest.raises(UserError) as e:
-            ray_map(ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
-                    items=[4, -1, 9], actors=2, on_result=lambda i, r: got.append((i, r)))  # fmt: skip
-        assert e.value.exit_code == 1
-        assert "a Ray worker failed (ValueError: math domain error)" in str(e.value)
-        got.clear()  # the same actors' functions, working: every result, once
-        ray_map(ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt, items=[4, 9, 16],
-                actors=2, on_result=lambda i, r: got.append((i, r)))  # fmt: skip
-    assert sorted(got) == [(4, 2.0), (9, 3.0), (16, 4.0)]
+    ray = local_ray
+    with pytest.raises(UserError) as e:
+        ray_map(ray, init=_check_args, init_args=(bad, 1), work=math.sqrt, items=[4, 9],
+                actors=2, on_result=lambda i, r: None)  # fmt: skip
+    assert str(e.value) == "--scenes: expected 1-1000000, got 0" and e.value.exit_code == 2
+    with pytest.raises(UserError) as e:
+        ray_map(ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
+                items=[4, -1, 9], actors=2, on_result=lambda i, r: got.append((i, r)))  # fmt: skip
+    assert e.value.exit_code == 1
+    assert "a Ray worker failed (ValueError: math domain error)" in str(e.value)
+    assert set(got) <= {(4, 2.0), (9, 3.0)}  # what finished before the failure, if anything
