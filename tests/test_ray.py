@@ -31,14 +31,14 @@ GEN_ARGS = GenerateArgs(
 KILL_DRIVER = """
 import os, signal
 if os.getppid() == int(os.environ.get("GG_TEST_PARENT", "-1")):
-    import gentlegrasp._ray as r
-    _orig, _n = r.write_sample_files, []
+    import gentlegrasp.dataset as d
+    _orig, _n = d._write_ray_sample, []
     def _write(out, index, files):
         if _n:
             os.kill(os.getpid(), signal.SIGKILL)
         _n.append(index)
         _orig(out, index, files)
-    r.write_sample_files = _write
+    d._write_ray_sample = _write
 """
 
 

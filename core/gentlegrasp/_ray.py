@@ -10,7 +10,8 @@ killed driver leaves exactly what a killed local run leaves: complete scenes, wh
 command skips. See docs/scaling.md.
 
 Ray is an optional extra (``pip install 'gentlegrasp[ray]'``); it is imported only here, when
-``--ray`` is given.
+``--ray`` is given. This module knows no application: the per-scene functions for Ray and the
+writing of their results live beside the local ones (``dataset``, ``evaluation._runner``).
 """
 
 from __future__ import annotations
@@ -18,11 +19,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import shutil
-import tempfile
 from collections import deque
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -244,88 +242,3 @@ def ray_map(
         for a in pool:
             with contextlib.suppress(Exception):
                 ray.kill(a)
-
-
-# ------------------------------------------------------------------------------ generate
-def generate_sample_files(index: int) -> dict[str, bytes]:
-    """Worker side of ``generate --ray``: make sample ``index`` with the local generator's own
-    function into a private temporary folder and return its files, name -> bytes."""
-    from .dataset import _make_sample
-
-    with tempfile.TemporaryDirectory(prefix="gentlegrasp-ray-") as tmp:
-        _make_sample(index, tmp)
-        d = Path(tmp) / "samples" / f"{index:06d}"
-        return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
-
-
-def write_sample_files(out: Path, index: int, files: dict[str, bytes]) -> None:
-    """Driver side: write a returned sample like the local generator does, into
-    ``samples/.tmp-NNNNNN-PID`` and renamed into place (a kill leaves it absent, not half)."""
-    from .dataset import _complete_sample
-    from .io import atomic_write_bytes
-
-    samples = out / "samples"
-    final = samples / f"{index:06d}"
-    tmp = samples / f".tmp-{index:06d}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    try:
-        for name, data in files.items():
-            if "/" in name or name.startswith("."):
-                raise ValueError(f"unexpected sample file name {name!r} from a Ray worker")
-            atomic_write_bytes(tmp / name, data)
-        if _complete_sample(final):
-            shutil.rmtree(tmp)
-        else:
-            if final.exists():
-                shutil.rmtree(final)
-            os.replace(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
-def close_generate_worker() -> None:
-    """Close a ``generate`` actor's backend."""
-    from .dataset import _close_worker_backend
-
-    _close_worker_backend()
-
-
-# ------------------------------------------------------------------------------ evaluate
-def evaluate_scene_files(index: int) -> tuple[int, dict[str, bytes]]:
-    """Worker side of ``evaluate grasps --ray``: evaluate scene ``index`` with the local run's
-    own function into a private temporary folder; returns (attempts, scene files)."""
-    from .evaluation._runner import _run_scene
-
-    with tempfile.TemporaryDirectory(prefix="gentlegrasp-ray-") as tmp:
-        _, attempts = _run_scene(index, tmp)
-        d = Path(tmp) / "scenes"
-        files = {
-            p.name: p.read_bytes()
-            for p in sorted(d.iterdir())
-            if p.is_file() and not p.name.startswith(".")
-        }
-    return attempts, files
-
-
-def write_scene_files(out: Path, files: dict[str, bytes]) -> None:
-    """Driver side: write a returned scene, each file atomically, the ``.json`` (which marks
-    the scene complete) last."""
-    from .io import atomic_write_bytes
-
-    for name in sorted(files, key=lambda n: (n.endswith(".json"), n)):
-        if "/" in name or name.startswith("."):
-            raise ValueError(f"unexpected scene file name {name!r} from a Ray worker")
-        atomic_write_bytes(out / "scenes" / name, files[name])
-
-
-def close_evaluate_worker() -> None:
-    """Close an ``evaluate`` actor's backend."""
-    from .evaluation._runner import _WORKER
-
-    stages = _WORKER.pop("stages", None)
-    if stages is not None:
-        with contextlib.suppress(Exception):
-            stages.backend.close()

@@ -261,6 +261,44 @@ def _write_sample(
     atomic_write_text(tmp / "meta.json", json.dumps(meta, indent=1))
 
 
+# ---------------------------------------------------------------------------------- Ray
+def _ray_sample_files(index: int) -> dict[str, bytes]:
+    """Worker side of ``generate --ray``: make sample ``index`` with :func:`_make_sample`
+    itself into a private temporary folder and return its files, name -> bytes."""
+    with tempfile.TemporaryDirectory(prefix="gentlegrasp-ray-") as tmp:
+        _make_sample(index, tmp)
+        d = Path(tmp) / "samples" / f"{index:06d}"
+        return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+
+
+def _write_ray_sample(out: Path, index: int, files: dict[str, bytes]) -> None:
+    """Driver side of ``generate --ray``: write a returned sample as :func:`_make_sample`
+    does, into ``samples/.tmp-NNNNNN-PID`` and renamed into place (a kill leaves it absent,
+    never half-written)."""
+    from .io import atomic_write_bytes
+
+    samples = out / "samples"
+    final = samples / f"{index:06d}"
+    tmp = samples / f".tmp-{index:06d}-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        for name, data in files.items():
+            if "/" in name or name.startswith("."):
+                raise ValueError(f"unexpected sample file name {name!r} from a Ray worker")
+            atomic_write_bytes(tmp / name, data)
+        if _complete_sample(final):
+            shutil.rmtree(tmp)
+        else:
+            if final.exists():
+                shutil.rmtree(final)
+            os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
 # ---------------------------------------------------------------------------------- driver
 _JSON_TYPES = {dict: "object", list: "array", str: "string", int: "number", float: "number",
                bool: "boolean", type(None): "null"}  # fmt: skip
@@ -539,18 +577,18 @@ def generate(
                 from . import _ray
 
                 def write(index: int, files: dict[str, bytes]) -> None:
-                    _ray.write_sample_files(out, index, files)
+                    _write_ray_sample(out, index, files)
                     bar.advance(task)
 
                 _ray.ray_map(
                     session,
                     init=_worker_init,
                     init_args=(args,),
-                    work=_ray.generate_sample_files,
+                    work=_ray_sample_files,
                     items=todo,
                     actors=workers or _ray.cluster_cpus(session),
                     on_result=write,
-                    close=_ray.close_generate_worker,
+                    close=_close_worker_backend,
                 )
             elif ray is not None:
                 pass  # nothing left to make: no Ray started

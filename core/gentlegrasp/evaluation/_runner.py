@@ -248,6 +248,41 @@ def _run_scene(index: int, out: str) -> tuple[int, int]:
     return index, len(records)
 
 
+def _ray_scene_files(index: int) -> tuple[int, dict[str, bytes]]:
+    """Worker side of ``evaluate grasps --ray``: evaluate scene ``index`` with
+    :func:`_run_scene` itself into a private temporary folder; returns (attempts, files)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="gentlegrasp-ray-") as tmp:
+        _, attempts = _run_scene(index, tmp)
+        d = Path(tmp) / "scenes"
+        files = {
+            p.name: p.read_bytes()
+            for p in sorted(d.iterdir())
+            if p.is_file() and not p.name.startswith(".")
+        }
+    return attempts, files
+
+
+def _write_ray_scene(out: Path, files: dict[str, bytes]) -> None:
+    """Driver side of ``evaluate grasps --ray``: write a returned scene, each file atomically,
+    its ``.json`` (which marks the scene complete) last."""
+    for name in sorted(files, key=lambda n: (n.endswith(".json"), n)):
+        if "/" in name or name.startswith("."):
+            raise ValueError(f"unexpected scene file name {name!r} from a Ray worker")
+        atomic_write_bytes(out / "scenes" / name, files[name])
+
+
+def _close_ray_worker() -> None:
+    """Close an ``evaluate`` Ray actor's backend."""
+    import contextlib
+
+    stages = _WORKER.pop("stages", None)
+    if stages is not None:
+        with contextlib.suppress(Exception):
+            stages.backend.close()
+
+
 # ---------------------------------------------------------------------------------- driver
 def check_out_dir(out: Path, args: EvalArgs) -> None:
     """Refuse a folder that holds anything but an evaluation made with the same arguments."""
@@ -417,7 +452,7 @@ def _run(
 
             def write(index: int, result: tuple[int, dict[str, bytes]]) -> None:
                 nonlocal attempts_run
-                _ray.write_scene_files(out, result[1])
+                _write_ray_scene(out, result[1])
                 attempts_run += result[0]
                 bar.advance(task)
 
@@ -425,11 +460,11 @@ def _run(
                 session,
                 init=_worker_init,
                 init_args=(args,),
-                work=_ray.evaluate_scene_files,
+                work=_ray_scene_files,
                 items=todo,
                 actors=n_workers,
                 on_result=write,
-                close=_ray.close_evaluate_worker,
+                close=_close_ray_worker,
             )
         elif n_workers == 1 and todo:
             _WORKER["args"] = args
