@@ -270,6 +270,44 @@ def _write_sample(
     _write_new(tmp / "meta.json", json.dumps(meta, indent=1).encode("utf-8"))
 
 
+# ---------------------------------------------------------------------------------- Ray
+def _ray_sample_files(index: int) -> dict[str, bytes]:
+    """Worker side of ``generate --ray``: make sample ``index`` with :func:`_make_sample`
+    itself into a private temporary folder and return its files, name -> bytes."""
+    with tempfile.TemporaryDirectory(prefix="gentlegrasp-ray-") as tmp:
+        _make_sample(index, tmp)
+        d = Path(tmp) / "samples" / f"{index:06d}"
+        return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+
+
+def _write_ray_sample(out: Path, index: int, files: dict[str, bytes]) -> None:
+    """Driver side of ``generate --ray``: write a returned sample as :func:`_make_sample`
+    does, into ``samples/.tmp-NNNNNN-PID`` and renamed into place (a kill leaves it absent,
+    never half-written)."""
+    from .io import atomic_write_bytes
+
+    samples = out / "samples"
+    final = samples / f"{index:06d}"
+    tmp = samples / f".tmp-{index:06d}-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        for name, data in files.items():
+            if "/" in name or name.startswith("."):
+                raise ValueError(f"unexpected sample file name {name!r} from a Ray worker")
+            atomic_write_bytes(tmp / name, data)
+        if _complete_sample(final):
+            shutil.rmtree(tmp)
+        else:
+            if final.exists():
+                shutil.rmtree(final)
+            os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
 # ---------------------------------------------------------------------------------- driver
 _JSON_TYPES = {dict: "object", list: "array", str: "string", int: "number", float: "number",
                bool: "boolean", type(None): "null"}  # fmt: skip
@@ -478,22 +516,51 @@ def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, adva
 
 
 def generate(
-    args: GenerateArgs, out: str | Path, *, workers: int = 1, progress: bool = True
+    args: GenerateArgs,
+    out: str | Path,
+    *,
+    workers: int | None = 1,
+    progress: bool = True,
+    ray: str | None = None,
 ) -> dict[str, Any]:
     """Generate (or finish) the dataset of ``args`` in ``out``; returns the dataset.json content.
+
+    Args:
+        workers: local worker processes; with ``ray``, Ray actors (None: every CPU of the
+            local Ray or of the cluster). None without ``ray`` means 1.
+        ray: run the scenes as Ray tasks: ``"local"`` starts a private local Ray of
+            ``workers`` CPUs, anything else is a cluster address (``HOST:PORT``, ``auto``,
+            ``ray://HOST:10001``). The driver writes every sample, so the files are the local
+            run's byte for byte and no shared filesystem is needed (docs/scaling.md).
 
     Raises :class:`UserError` (one line naming the option, file or value) on bad arguments, a
     folder that is foreign, of other arguments or not writable, and on write errors such as a
     full disk; nothing half-written is left visible then."""
     from .plugins import get_registry
 
-    _check_args(args, workers)
+    if ray is not None:
+        from ._ray import import_ray
+
+        import_ray()  # the missing extra is reported before anything is written
+        if workers is not None and (
+            not isinstance(workers, (int, np.integer)) or isinstance(workers, bool) or workers < 1
+        ):  # a cluster may have any number of CPUs: no upper bound
+            raise UserError(f"--workers: expected an integer >= 1, got {workers!r}")
+    elif workers is None:
+        workers = 1
+    _check_args(args, 1 if ray is not None else workers)
     reg = get_registry()
     reg.get("backends", args.backend, where="--backend")
     reg.get("sensors", "sr305", where="sensor")
     out = Path(out)
     existing = _check_out_dir(out, args)
-    samples = _prepare_out(out)
+    stack = contextlib.ExitStack()  # the Ray session, if any: before anything is written
+    session = _open_ray(stack, ray, workers, out, args)
+    try:
+        samples = _prepare_out(out)
+    except BaseException:
+        stack.close()
+        raise
     info = {
         "format": DATASET_FORMAT,
         "args": args.identity(),
@@ -515,7 +582,26 @@ def generate(
 
         with progress_bar(enabled=progress) as bar:
             task = bar.add_task(f"{args.backend}/{args.split}", total=args.scenes, completed=done0)
-            if workers == 1 or len(todo) <= 1:
+            if session is not None and todo:
+                from . import _ray
+
+                def write(index: int, files: dict[str, bytes]) -> None:
+                    _write_ray_sample(out, index, files)
+                    bar.advance(task)
+
+                _ray.ray_map(
+                    session,
+                    init=_worker_init,
+                    init_args=(args,),
+                    work=_ray_sample_files,
+                    items=todo,
+                    actors=workers or _ray.cluster_cpus(session),
+                    on_result=write,
+                    close=_close_worker_backend,
+                )
+            elif ray is not None:
+                pass  # nothing left to make: no Ray started
+            elif workers == 1 or len(todo) <= 1:
                 _worker_init(args)
                 try:
                     for i in todo:
@@ -531,7 +617,23 @@ def generate(
     except OSError as e:
         _remove_partial(samples)
         raise _os_error(e, out) from None
+    finally:
+        stack.close()
     return info
+
+
+def _open_ray(
+    stack: contextlib.ExitStack, ray: str | None, workers: int | None, out: Path, args: Any
+) -> Any:
+    """The ``ray`` module connected for ``generate --ray`` (closed with ``stack``), or None
+    without ``--ray`` or when every sample is already there (no Ray is started then)."""
+    if ray is None or all(
+        _complete_sample(out / "samples" / f"{i:06d}") for i in range(args.scenes)
+    ):
+        return None
+    from ._ray import ray_session
+
+    return stack.enter_context(ray_session(None if ray == "local" else ray, num_cpus=workers))
 
 
 def export_aligned(out: str | Path, *, input: str = "depth") -> Path:
