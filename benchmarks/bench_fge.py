@@ -1,18 +1,30 @@
-"""Benchmark of the fge / stiffness_fge scorers against a straightforward implementation.
+"""Benchmark of the fge / stiffness_fge scorers against the fair float32 OpenCV baseline.
 
     python benchmarks/bench_fge.py [--out benchmarks/results/fge.json] [--repeats 20] [--quick]
+                                   [--lattice-reference]
 
 Single thread (``cv2.setNumThreads(1)``, BLAS threads 1). For every scene and scorer it times
 ``scorer.score(frame, stiffness, gripper)`` end to end (heights, contact/collision images, all
-orientations and heights, NMS, candidate poses) and the *baseline*: the same template
-definition computed the straightforward way -- for every height and orientation the contact and
-collision images are resampled onto the orientation's lattice over the whole image and
-convolved with the dense templates by ``cv2.filter2D`` (one pass per template per orientation),
-then thresholded, smoothed with the same integer kernel and arg-maxed; no cropping, no box
-filters, no pruning. The best candidate of both must be identical (orientation, lattice point,
-height) with scores within 1e-6. Peak memory is the tracemalloc peak of one call (numpy and
-OpenCV output arrays; OpenCV's internal scratch buffers are not traced) plus the process's
-maximum RSS at the end. Prints a table and writes JSON.
+orientations and heights, NMS, candidate poses) and, in the same run, two baselines that get the
+scorer's own heights and contact / collision images (:meth:`FGEScorer.prepare`, timed with
+them):
+
+* **fair baseline** (:func:`fair_best`, the ratio quoted in the README): FGE the way a competent
+  OpenCV user writes it -- per height and orientation the templates are rotated on the pixel
+  grid, the unrotated float32 images are filtered by ``cv2.filter2D`` (OpenCV picks direct or
+  DFT filtering), thresholded, smoothed by one float32 ``cv2.sepFilter2D`` with the same kernel
+  and arg-maxed. Same candidates (heights, orientations, template sizes, thresholds, smoothing,
+  score); its template cells are rounded around each pixel rather than sampled from our rotated
+  lattice, so the check is that our best grasp is a best grasp of it (same height and
+  orientation, within one pixel, score within 5%: :func:`agrees`).
+* **lattice reference** (``--lattice-reference``, opt-in; the old baseline, handicapped: thin
+  upright kernels by ``filter2D`` on the full rotated canvas, about 1.5x the image, and float64
+  smoothing): exactly our definition, so its best grasp must be bit-identical (orientation,
+  lattice point, height, score within 1e-6).
+
+Peak memory is the tracemalloc peak of one call (numpy and OpenCV output arrays; OpenCV's
+internal scratch buffers are not traced) plus the process's maximum RSS at the end. Prints a
+table (with the CPU model and load average) and writes JSON; exits 1 if a check fails.
 """
 
 from __future__ import annotations
@@ -107,7 +119,135 @@ def make_frame(
     return frame, StiffnessMap(stiff.astype(np.float32), source="synthetic")
 
 
-# ------------------------------------------------------------------------------------ baseline
+# --------------------------------------------------------------------------- the fair baseline
+def rotated_kernels(T, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """The contact template T_t and the two finger footprints T_c rotated onto the *pixel grid*: every template cell ``(a, b)`` (``a``
+    across the fingers, ``b`` along the closing direction) lands on the pixel offset
+    ``round(b d + a n)`` with ``d = (cos, sin)``, ``n = (-sin, cos)``; cells falling on the same
+    pixel add up, so each kernel sums to its template's cell count. float32, odd square size."""
+    h, g, t = T.half_opening, T.half_width, T.thickness
+    R = int(math.ceil(math.hypot(h + t, g))) + 1
+    c, s = math.cos(angle), math.sin(angle)
+    a = np.arange(-g, g + 1, dtype=np.float64)[:, None]
+
+    def kernel(b: np.ndarray) -> np.ndarray:
+        dx = np.rint(b[None, :] * c - a * s).astype(np.int64) + R
+        dy = np.rint(b[None, :] * s + a * c).astype(np.int64) + R
+        k = np.zeros((2 * R + 1, 2 * R + 1), np.float32)
+        np.add.at(k, (dy.ravel(), dx.ravel()), 1.0)
+        return k
+
+    contact = kernel(np.arange(-h, h + 1, dtype=np.float64))
+    fingers = kernel(
+        np.concatenate([np.arange(-h - t, -h), np.arange(h + 1, h + t + 1)]).astype(np.float64)
+    )
+    return contact, fingers
+
+
+def fair_best(prep, kind: str, *, outside_collision: bool, slip: float | None, probe=None):
+    """The straightforward float32 implementation, the way one writes FGE with OpenCV.
+
+    For every height and orientation: rotate the templates on the pixel grid
+    (:func:`rotated_kernels`), correlate the *unrotated* float32 contact / collision images with
+    them by ``cv2.filter2D`` (OpenCV picks direct or DFT filtering by kernel size), threshold
+    (A_t >= min contact, A_c == 0, optional slippage), smooth the collision-free contact map by
+    one float32 ``cv2.sepFilter2D`` with the same 1-D kernel as ours (:func:`smoothing_kernel`),
+    or take the stiffness sums (eqs 6-9, 13-14) by one more ``filter2D``, and arg-max. The image
+    (candidate centres: every pixel) is never rotated or padded beyond the kernel radius (only
+    for ``outside_collision``: a border of collision around the collision image).
+
+    The candidates are the same (heights, orientations, templates, thresholds, smoothing,
+    score) but the template cells are rounded to the pixel grid around each pixel instead of
+    sampled from the rotated lattice, so map values can differ by a rasterisation: the check is
+    that our best grasp is also a best grasp of this baseline (:func:`agrees`).
+
+    Returns ``(score, level, angle_index, row, col)`` (None: nothing graspable) and, with
+    ``probe = (level, angle_index, row, col)``, this baseline's best score within one pixel of
+    there (-1: not graspable).
+    """
+    best = None
+    probed = None
+    stiff = prep.stiffness.astype(np.float32) if prep.stiffness is not None else None
+    for level, lv in enumerate(prep.levels):
+        T = lv.templates
+        it = prep.contacts[level].astype(np.float32)
+        ic = prep.collisions[level].astype(np.float32)
+        H, W = it.shape
+        area = T.contact_area
+        minc = max(1, lv.min_contact_px) - 0.5
+        if kind == "graspability":
+            w, norm = smoothing_kernel(lv.sigma_px, lv.smoothing)
+            w32 = w.astype(np.float32)
+        else:
+            sst = stiff * it
+            pos = (sst > 0).astype(np.float32)
+        R = int(math.ceil(math.hypot(T.half_opening + T.thickness, T.half_width))) + 1
+        icp = cv2.copyMakeBorder(
+            ic, R, R, R, R, cv2.BORDER_CONSTANT, value=1.0 if outside_collision else 0.0
+        )
+        for k in range(T.orientations):
+            Kt, Kc = rotated_kernels(T, float(T.angles[k]))
+            At = cv2.filter2D(it, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)
+            Ac = cv2.filter2D(icp, cv2.CV_32F, Kc, borderType=cv2.BORDER_CONSTANT)[
+                R : R + H, R : R + W
+            ]
+            C = (At > minc) & (Ac < 0.5)
+            if slip is not None:
+                nc = cv2.filter2D(icp, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)[
+                    R : R + H, R : R + W
+                ]
+                C &= (nc - At) <= slip * nc + 1e-3
+            if kind == "graspability":
+                G = cv2.sepFilter2D(
+                    C.astype(np.float32), cv2.CV_32F, w32, w32, borderType=cv2.BORDER_CONSTANT
+                )
+                score = np.where(C, G / np.float32(norm), np.float32(-1))
+            else:
+                Ast = cv2.filter2D(sst, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)
+                if kind == "g_st":
+                    score = np.where(C, Ast / np.float32(area), np.float32(-1))
+                else:
+                    n = cv2.filter2D(pos, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)
+                    mean = np.divide(Ast, n, out=np.zeros_like(Ast), where=n > 0.5)
+                    score = np.where(C, mean, np.float32(-1))
+            if probe is not None and probe[:2] == (level, k):
+                r, c = probe[2], probe[3]
+                probed = float(score[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2].max())
+            idx = int(np.argmax(score))
+            m = float(score.flat[idx])
+            if m < 0:
+                continue
+            cand = (-m, level, k) + divmod(idx, W)
+            if best is None or cand < best:
+                best = cand
+    out = None if best is None else (-best[0],) + best[1:]
+    return out, probed
+
+
+def agrees(ours, fair, probed, tol: float = 0.05) -> bool:
+    """Our best grasp is a best grasp of the fair baseline: at our best's height and
+    orientation, within one pixel of our best's centre (the two rasterisations of a rotated
+    template differ by up to a pixel per cell), the baseline scores within ``tol`` (relative) of
+    its own maximum. Both None when nothing is graspable."""
+    if ours is None or fair is None:
+        return ours is None and fair is None
+    return probed is not None and probed >= fair[0] - tol * max(abs(fair[0]), 1e-9)
+
+
+def fair_for(scorer, frame, stiffness, gripper, probe=None):
+    """The scorer's own heights and images (:meth:`FGEScorer.prepare`), evaluated by
+    :func:`fair_best`."""
+    o = scorer.options
+    prep = scorer.prepare(frame, stiffness, gripper)
+    if prep is None:
+        return None, None
+    slip = o.slip_max_ratio if o.mode == "clutter" else None
+    return fair_best(
+        prep, scorer._kind(), outside_collision=o.missing == "collision", slip=slip, probe=probe
+    )
+
+
+# ------------------------------------------- the exact lattice reference (handicapped, opt-in)
 def _lattice_range(H, W, cq, sq):
     c, s = cq / 512.0, sq / 512.0
     n2 = c * c + s * s
@@ -254,9 +394,23 @@ def _peak_mib(fn) -> float:
     return peak / 2**20
 
 
-def run(repeats: int, baseline_repeats: int, quick: bool) -> dict:
+def _ours_best(cands):
+    if not cands:
+        return None
+    c = cands[0]
+    return (
+        c.score,
+        c.info["level"],
+        c.info["angle_index"],
+        c.info["region"]["li"],
+        c.info["region"]["lj"],
+    )
+
+
+def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool) -> dict:
     cv2.setNumThreads(1)
     gripper = GripperSpec()
+    # name, H, W, items, bin walls, mode, seed
     scenes = [
         ("256x256 table, 1 item", 256, 256, 1, False, "single", 1),
         ("256x256 table, 3 items", 256, 256, 3, False, "single", 2),
@@ -281,76 +435,98 @@ def run(repeats: int, baseline_repeats: int, quick: bool) -> dict:
         ):
             cands = scorer.score(frame, stiff, gripper)
             ours = _time(lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper), repeats)
-            nb = (
-                baseline_repeats
-                if H * W <= 256 * 256 or mode == "single"
-                else max(1, baseline_repeats // 3)
+            ours_best = _ours_best(cands)
+            probe = None if not cands else (ours_best[1], ours_best[2], cands[0].row, cands[0].col)
+            fair_b, probed = fair_for(scorer, frame, stiff, gripper, probe)
+            fair = _time(
+                lambda s=scorer, f=frame, st=stiff: fair_for(s, f, st, gripper), baseline_repeats
             )
-            base_best = baseline_for(scorer, frame, stiff, gripper)
-            base = _time(lambda s=scorer, f=frame, st=stiff: baseline_for(s, f, st, gripper), nb)
-            if cands:
-                c = cands[0]
-                ours_best = (
-                    c.score,
-                    c.info["level"],
-                    c.info["angle_index"],
-                    c.info["region"]["li"],
-                    c.info["region"]["lj"],
+            row = {
+                "scene": name,
+                "image": f"{W}x{H}",
+                "mode": mode,
+                "scorer": sname,
+                "orientations": scorer.options.orientations,
+                "heights": len({cc.info["tip_depth_m"] for cc in cands})
+                if mode == "single"
+                else scorer.options.clutter_levels,
+                "ours": ours,
+                "fair_baseline": fair,
+                "speedup_fair_cpu_min": fair["cpu_min_ms"] / ours["cpu_min_ms"],
+                "speedup_fair_wall_min": fair["wall_min_ms"] / ours["wall_min_ms"],
+                "fair_agrees": agrees(ours_best, fair_b, probed),
+                "fair_same_height_orientation": bool(
+                    (ours_best is None and fair_b is None)
+                    or (
+                        ours_best is not None
+                        and fair_b is not None
+                        and tuple(ours_best[1:3]) == tuple(fair_b[1:3])
+                    )
+                ),
+                "ours_best": None if ours_best is None else list(ours_best),
+                "ours_best_pixel": None if not cands else [cands[0].row, cands[0].col],
+                "fair_best": None if fair_b is None else list(fair_b),
+                "fair_score_at_ours": probed,
+                "n_candidates": len(cands),
+                "peak_mib_ours": _peak_mib(
+                    lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper)
+                ),
+                "peak_mib_fair": _peak_mib(
+                    lambda s=scorer, f=frame, st=stiff: fair_for(s, f, st, gripper)
+                ),
+            }
+            if lattice:
+                lat_b = baseline_for(scorer, frame, stiff, gripper)
+                lat = _time(
+                    lambda s=scorer, f=frame, st=stiff: baseline_for(s, f, st, gripper),
+                    max(1, baseline_repeats // 3),
                 )
-            else:
-                ours_best = None
-            identical = (ours_best is None and base_best is None) or (
-                ours_best is not None
-                and base_best is not None
-                and ours_best[1:] == tuple(base_best[1:])
-                and abs(ours_best[0] - base_best[0]) < 1e-6
-            )
-            rows.append(
-                {
-                    "scene": name,
-                    "image": f"{W}x{H}",
-                    "mode": mode,
-                    "scorer": sname,
-                    "orientations": scorer.options.orientations,
-                    "heights": len({cc.info["tip_depth_m"] for cc in cands})
-                    if mode == "single"
-                    else scorer.options.clutter_levels,
-                    "ours": ours,
-                    "baseline": base,
-                    "speedup_cpu_min": base["cpu_min_ms"] / ours["cpu_min_ms"],
-                    "speedup_wall_min": base["wall_min_ms"] / ours["wall_min_ms"],
-                    "identical_best": bool(identical),
-                    "ours_best": None if ours_best is None else list(ours_best),
-                    "baseline_best": None if base_best is None else list(base_best),
-                    "n_candidates": len(cands),
-                    "peak_mib_ours": _peak_mib(
-                        lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper)
-                    ),
-                    "peak_mib_baseline": _peak_mib(
-                        lambda s=scorer, f=frame, st=stiff: baseline_for(s, f, st, gripper)
-                    ),
-                }
-            )
+                row["lattice_reference"] = lat
+                row["speedup_lattice_cpu_min"] = lat["cpu_min_ms"] / ours["cpu_min_ms"]
+                row["lattice_identical"] = bool(
+                    (ours_best is None and lat_b is None)
+                    or (
+                        ours_best is not None
+                        and lat_b is not None
+                        and ours_best[1:] == tuple(lat_b[1:])
+                        and abs(ours_best[0] - lat_b[0]) < 1e-6
+                    )
+                )
+            rows.append(row)
             print(
-                f"  {name:44s} {sname:14s} ours {ours['cpu_min_ms']:8.2f} ms  baseline {base['cpu_min_ms']:9.1f} ms",
+                f"  {name:44s} {sname:14s} ours {ours['cpu_min_ms']:8.2f} ms  "
+                f"fair baseline {fair['cpu_min_ms']:9.1f} ms",
                 flush=True,
             )
     return {
         "benchmark": "fge",
-        "command": "python benchmarks/bench_fge.py",
+        "command": "python benchmarks/bench_fge.py" + (" --quick" if quick else ""),
         "threads": 1,
         "repeats": repeats,
         "baseline_repeats": baseline_repeats,
-        "machine": {
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-            "opencv": cv2.__version__,
-            "numpy": np.__version__,
-            "cpu_count": os.cpu_count(),
-            "loadavg_1min": os.getloadavg()[0],
-        },
+        "machine": _machine(),
         "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "rows": rows,
+    }
+
+
+def _machine() -> dict:
+    model = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "platform": platform.platform(),
+        "cpu_model": model,
+        "python": platform.python_version(),
+        "opencv": cv2.__version__,
+        "numpy": np.__version__,
+        "cpu_count": os.cpu_count(),
+        "loadavg_1min": os.getloadavg()[0],
     }
 
 
@@ -359,32 +535,37 @@ def print_table(result: dict) -> None:
     from rich.table import Table
 
     tab = Table(title="FGE benchmark (single thread; CPU ms, min of repeats)")
-    for col in (
-        "scene",
-        "scorer",
-        "ours ms",
-        "ours med",
-        "baseline ms",
-        "speed-up",
-        "identical best",
-        "peak MiB ours / base",
-    ):
+    cols = ["scene", "scorer", "ours ms", "ours med", "fair ms", "x fair", "agrees (same h/o)"]
+    lattice = any("lattice_reference" in r for r in result["rows"])
+    if lattice:
+        cols += ["lattice ref ms", "x lattice", "identical"]
+    cols.append("peak MiB ours / fair")
+    for col in cols:
         tab.add_column(col, justify="left" if col in ("scene", "scorer") else "right")
     for r in result["rows"]:
-        tab.add_row(
+        cells = [
             r["scene"],
             r["scorer"],
             f"{r['ours']['cpu_min_ms']:.2f}",
             f"{r['ours']['cpu_median_ms']:.2f}",
-            f"{r['baseline']['cpu_min_ms']:.1f}",
-            f"{r['speedup_cpu_min']:.1f}x",
-            "yes" if r["identical_best"] else "NO",
-            f"{r['peak_mib_ours']:.1f} / {r['peak_mib_baseline']:.1f}",
-        )
-    Console(width=170).print(tab)
+            f"{r['fair_baseline']['cpu_min_ms']:.1f}",
+            f"{r['speedup_fair_cpu_min']:.1f}x",
+            ("yes" if r["fair_agrees"] else "NO")
+            + (" (yes)" if r["fair_same_height_orientation"] else " (no)"),
+        ]
+        if lattice:
+            cells += [
+                f"{r['lattice_reference']['cpu_min_ms']:.1f}",
+                f"{r['speedup_lattice_cpu_min']:.1f}x",
+                "yes" if r["lattice_identical"] else "NO",
+            ]
+        cells.append(f"{r['peak_mib_ours']:.1f} / {r['peak_mib_fair']:.1f}")
+        tab.add_row(*cells)
+    Console(width=190).print(tab)
     m = result["machine"]
     print(
-        f"max RSS {result['max_rss_mib']:.0f} MiB; load average at the end {m['loadavg_1min']:.2f} on {m['cpu_count']} CPUs"
+        f"{m['cpu_model']}; max RSS {result['max_rss_mib']:.0f} MiB; load average at the end "
+        f"{m['loadavg_1min']:.2f} on {m['cpu_count']} CPUs"
     )
 
 
@@ -396,12 +577,18 @@ def main(argv: list[str] | None = None) -> int:
         "--baseline-repeats", type=int, default=3, help="timed runs of the baseline per case"
     )
     ap.add_argument("--quick", action="store_true", help="256x256 scenes only")
+    ap.add_argument(
+        "--lattice-reference",
+        action="store_true",
+        help="also time the exact lattice reference (bit-identical check; handicapped, slow)",
+    )
     args = ap.parse_args(argv)
-    result = run(args.repeats, args.baseline_repeats, args.quick)
+    result = run(args.repeats, args.baseline_repeats, args.quick, args.lattice_reference)
     print_table(result)
     atomic_write_text(args.out, json.dumps(result, indent=1))
     print(f"wrote {args.out}")
-    return 0 if all(r["identical_best"] for r in result["rows"]) else 1
+    ok = all(r["fair_agrees"] and r.get("lattice_identical", True) for r in result["rows"])
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
