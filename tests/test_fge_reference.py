@@ -433,3 +433,55 @@ def test_warp_fallback_is_identical(monkeypatch):
         for i, j in [(0, 0), (13, 77), (79, 89), (40, 45)]:
             r, c = ref_source(int(li[i, j]), int(lj[i, j]), cq, sq, 41, 57)
             assert a[i, j] == (src[r, c] if 0 <= r < 41 and 0 <= c < 57 else 7)
+
+
+@pytest.mark.parametrize(
+    "kind,upper", [("graspability", False), ("mean_stiffness", False), ("graspability", True)]
+)
+def test_many_levels_and_threads_match_bruteforce(kind, upper):
+    """9 heights (more than one uint16 code plane holds) in one evaluation, on 1 and 2 threads,
+    against the reference: same peaks, same order. ``upper``: levels 0-6 have no contact, so
+    every peak comes from the second code plane."""
+    rng = np.random.default_rng(29 if kind == "graspability" else 31)
+    H, W, K = 30, 34, 4
+    depth, stiff = make_scene(rng, H, W, "clutter", holes=0.01)
+    top = float(np.nanmin(depth))
+    tips = [min(top + 0.006 + 0.002 * i, 0.499) for i in range(9)]
+    contacts, collisions, levels, refs = [], [], [], []
+    Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
+    slip = 0.6 if kind == "mean_stiffness" else None
+    for i, tip in enumerate(tips):
+        h, g, t, sig = 5 + i % 3, 1, 1 + i % 2, 1.3
+        pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
+        It, Ic = ref_images(depth, tip, 0.004)
+        if upper and i < 7:
+            pt, It = np.zeros_like(pt), np.zeros_like(It)
+        contacts.append(pt)
+        collisions.append(pc)
+        T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+        levels.append(LevelSpec(T, min_contact_px=2, sigma_px=sig))
+        refs.append(
+            ref_maps(
+                It, Ic, h, g, t, K, kind=kind, sigma=sig, Sq=Sq, min_contact=2, slip=slip,
+                smoothing="gaussian",
+            )
+        )  # fmt: skip
+    codes = encode_levels(contacts, collisions)
+    assert codes.shape == (H, W, 2) and codes.dtype == np.uint16
+    want = ref_peaks(refs, K, H, W, 6, 2.5)
+    assert len(want) > 0 and (not upper or min(w[1] for w in want) >= 7)
+    for threads in (1, 2):
+        peaks, _ = evaluate(
+            codes,
+            levels,
+            kind=kind,
+            stiffness_q=quantize_stiffness(stiff),
+            slip_max_ratio=slip,
+            top_k=6,
+            nms_radius_px=2.5,
+            threads=threads,
+        )
+        assert len(peaks) == len(want)
+        for p, w in zip(peaks, want, strict=True):
+            assert (p.level, p.angle_index, p.li, p.lj) == w[1:5]
+            assert abs(p.score - w[0]) < 1e-6

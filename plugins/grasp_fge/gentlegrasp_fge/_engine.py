@@ -117,27 +117,36 @@ def quantize_stiffness(stiffness: np.ndarray) -> np.ndarray:
     return np.rint(s * Q_STIFFNESS).astype(np.uint16)
 
 
+MAX_LEVELS = 4 * 7  # grasp heights one evaluation takes (4 code planes of 7 levels)
+
+
 def encode_levels(contacts: Sequence[np.ndarray], collisions: Sequence[np.ndarray]) -> np.ndarray:
-    """Pack per-level I_t / I_c (each (H, W) bool) into one (H, W) code image.
+    """Pack per-level I_t / I_c (each (H, W) bool) into one code image.
 
     Bit ``2l`` = contact at level ``l``, bit ``2l + 1`` = collision at level ``l``, the top bit
-    (:func:`inside_bit`) = inside the image. uint8 for up to 3 levels, uint16 for up to 7.
+    (:func:`inside_bit`) = inside the image. (H, W) uint8 for up to 3 levels, uint16 for up to 7;
+    for 8 to :data:`MAX_LEVELS` levels (H, W, P) uint16 with ``P = ceil(levels / 7)`` planes,
+    plane ``p`` holding levels ``7p .. 7p + 6`` (level ``l`` at bits ``2 (l - 7p)`` and
+    ``2 (l - 7p) + 1``) and the inside bit.
     """
-    if len(contacts) != len(collisions) or not 1 <= len(contacts) <= 7:
+    L = len(contacts)
+    if len(collisions) != L or not 1 <= L <= MAX_LEVELS:
         raise ValueError(
-            f"expected 1-7 levels of (contact, collision) images, got {len(contacts)}/{len(collisions)}"
+            f"expected 1-{MAX_LEVELS} levels of (contact, collision) images, got {L}/{len(collisions)}"
         )
     shape = contacts[0].shape
-    dtype = np.uint8 if len(contacts) <= 3 else np.uint16
-    codes = np.full(shape, inside_bit(dtype), dtype)
+    dtype = np.uint8 if L <= 3 else np.uint16
+    planes = [np.full(shape, inside_bit(dtype), dtype) for _ in range(-(-L // 7))]
     for level, (it, ic) in enumerate(zip(contacts, collisions, strict=True)):
         if it.shape != shape or ic.shape != shape:
             raise ValueError(
                 f"contact/collision images: expected shape {shape} at every level, got {it.shape}/{ic.shape}"
             )
-        codes |= np.asarray(it, bool).astype(dtype) << dtype(2 * level)
-        codes |= np.asarray(ic, bool).astype(dtype) << dtype(2 * level + 1)
-    return codes
+        codes = planes[level // 7]
+        b = 2 * (level % 7)
+        codes |= np.asarray(it, bool).astype(dtype) << dtype(b)
+        codes |= np.asarray(ic, bool).astype(dtype) << dtype(b + 1)
+    return planes[0] if len(planes) == 1 else np.ascontiguousarray(np.stack(planes, axis=-1))
 
 
 def inside_bit(dtype) -> int:
@@ -333,6 +342,19 @@ class _Pool:
     lj: list = field(default_factory=list)
     bound: float = 0.0  # candidates scoring below this can never be returned
 
+    @staticmethod
+    def merge(pools: Sequence[_Pool]) -> _Pool:
+        """One pool of the candidates of ``pools`` (each pool's bound holds for all of them)."""
+        out = _Pool()
+        for p in pools:
+            out.score += p.score
+            out.level += p.level
+            out.angle += p.angle
+            out.li += p.li
+            out.lj += p.lj
+            out.bound = max(out.bound, p.bound)
+        return out
+
     def add(self, raw, norm, integer, li0, lj0, level, k, keep) -> None:
         flat = raw.ravel()
         if keep is not None and keep[0] / norm >= self.bound:
@@ -363,11 +385,12 @@ def evaluate(
     top_k: int = 5,
     nms_radius_px: float = 0.0,
     keep_maps: bool = False,
+    threads: int = 1,
 ) -> tuple[list[Peak], list[MapData] | None]:
     """Evaluate all orientations and levels and return the top-k peaks after NMS.
 
     Args:
-        codes: (H, W) uint8 / uint16 code image from :func:`encode_levels`.
+        codes: (H, W) uint8 / uint16 or (H, W, P) uint16 code image from :func:`encode_levels`.
         levels: one :class:`LevelSpec` per encoded level (same orientation count).
         kind: ``"graspability"`` (FGE: integer-kernel smoothing of the collision-free contact
             region, divided by the kernel sum), ``"g_st"`` (eq 8: A_st / |T_t| on collision-free
@@ -379,6 +402,9 @@ def evaluate(
         top_k: number of peaks returned.
         nms_radius_px: peaks are at least this far apart (image pixels).
         keep_maps: also return every (level, orientation) map over its whole evaluated region.
+        threads: orientations are split over this many threads (OpenCV and numpy release the
+            GIL); the result is the same for any number (ties are broken by the documented order,
+            not by the order of evaluation).
 
     Returns:
         ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
@@ -386,14 +412,18 @@ def evaluate(
     """
     import cv2
 
-    if codes.ndim != 2 or codes.dtype not in (np.uint8, np.uint16):
+    planar = codes.ndim == 3 and codes.dtype == np.uint16 and 2 <= codes.shape[2] <= 4
+    if not (planar or (codes.ndim == 2 and codes.dtype in (np.uint8, np.uint16))):
         raise ValueError(
-            f"codes: expected an (H, W) uint8/uint16 code image, got {codes.dtype} {codes.shape}"
+            f"codes: expected an (H, W) uint8/uint16 or (H, W, 2-4) uint16 code image, got "
+            f"{codes.dtype} {codes.shape}"
         )
     if not levels:
         raise ValueError("levels: expected at least one level")
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads: expected a whole number >= 1, got {threads!r}")
     L = len(levels)
-    cap = 3 if codes.dtype == np.uint8 else 7
+    cap = 7 * codes.shape[2] if planar else 3 if codes.dtype == np.uint8 else 7
     if cap < L:
         raise ValueError(f"codes: {codes.dtype} codes hold at most {cap} levels, got {L}")
     K = levels[0].templates.orientations
@@ -403,21 +433,36 @@ def evaluate(
         raise ValueError(f"kind: expected 'graspability', 'g_st' or 'mean_stiffness', got {kind!r}")
     if kind != "graspability" and stiffness_q is None:
         raise ValueError(f"kind {kind!r} needs a stiffness map")
-    if stiffness_q is not None and stiffness_q.shape != codes.shape:
-        raise ValueError(f"stiffness: expected shape {codes.shape}, got {stiffness_q.shape}")
-    H, W = codes.shape
+    if stiffness_q is not None and stiffness_q.shape != codes.shape[:2]:
+        raise ValueError(f"stiffness: expected shape {codes.shape[:2]}, got {stiffness_q.shape}")
+    H, W = codes.shape[:2]
     INS = inside_bit(codes.dtype)
-    contact_mask = sum(1 << (2 * level) for level in range(L))
-    bb = _bbox(
-        cv2.bitwise_and(codes, contact_mask)
-        if codes.dtype == np.uint8
-        else (codes & contact_mask) != 0
-    )
+    n_planes = codes.shape[2] if planar else 1
+    # level l lives in plane l // 7 at bits 2 (l % 7) (contact) and 2 (l % 7) + 1 (collision)
+    in_plane = [range(7 * p, min(L, 7 * p + 7)) for p in range(n_planes)]
+    contact_masks = [sum(1 << (2 * (lv % 7)) for lv in in_plane[p]) for p in range(n_planes)]
+    if planar:
+        any_contact = np.zeros((H, W), bool)
+        for p in range(n_planes):
+            any_contact |= (codes[..., p] & contact_masks[p]) != 0
+        bb = _bbox(any_contact)
+    elif codes.dtype == np.uint8:
+        bb = _bbox(cv2.bitwise_and(codes, contact_masks[0]))
+    else:
+        bb = _bbox((codes & contact_masks[0]) != 0)
     maps: list[MapData] | None = [] if keep_maps else None
     if bb is None:
         return [], maps
     y0, y1, x0, x1 = bb[0], bb[1] - 1, bb[2], bb[3] - 1
-    outside_code = sum(1 << (2 * level + 1) for level in range(L)) if outside_collision else 0
+    outside_codes = [
+        sum(1 << (2 * (lv % 7) + 1) for lv in in_plane[p]) if outside_collision else 0
+        for p in range(n_planes)
+    ]
+    outside_code: float | tuple = (
+        tuple(float(v) for v in outside_codes) + (0.0,) * (4 - n_planes)
+        if planar
+        else outside_codes[0]
+    )
     mg = max(lv.templates.half_width for lv in levels)
     mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
     reach = max(lv.templates.reach for lv in levels)
@@ -438,12 +483,11 @@ def evaluate(
         for lv in levels:
             n = np.arange(lv.templates.contact_area + 1, dtype=np.float64)
             slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int64))
-    pool = _Pool()
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
     rot = [quantized_rotation(float(a)) for a in angles]
 
-    for k in range(K):
+    def orientation(k: int, pool: _Pool, maps: list[MapData] | None) -> None:
         cq, sq = rot[k]
         dn = math.hypot(cq, sq) / 512.0
         R1 = reach * dn + 0.75
@@ -452,14 +496,17 @@ def evaluate(
         I0, I1, J0, J1 = max(I0, A0), min(I1, A1), max(J0, B0), min(J1, B1)
         nI, nJ = I1 - I0, J1 - J0
         if nI <= 0 or nJ <= 0:
-            continue
-        canvas = warp_to_lattice(
+            return
+        warped = warp_to_lattice(
             codes, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, outside_code
+        )
+        planes = (
+            [np.ascontiguousarray(warped[..., p]) for p in range(n_planes)] if planar else [warped]
         )
         if _box_inside(I0, I1, J0, J1, cq, sq, (H, W)):
             inside = None  # every evaluated lattice point samples the image
         else:
-            inside = cv2.bitwise_and(canvas[mg : mg + nI, mc : mc + nJ], INS) != 0
+            inside = cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS) != 0
         scan = None
         if stiffness_q is not None and kind != "graspability":
             scan = warp_to_lattice(
@@ -471,7 +518,8 @@ def evaluate(
             T = lv.templates
             h, g, t = T.half_opening, T.half_width, T.thickness
             area = T.contact_area
-            cbit, dbit = 1 << (2 * level), 1 << (2 * level + 1)
+            canvas = planes[level // 7]
+            cbit, dbit = 1 << (2 * (level % 7)), 1 << (2 * (level % 7) + 1)
             # this level's view: region plus its own template margins
             rs, cs = mg - g, mc - h - t
             sub = canvas[rs : rs + nI + 2 * g, cs : cs + nJ + 2 * (h + t)]
@@ -563,6 +611,29 @@ def evaluate(
                 # bounding the pool only pays off for maps with many valid candidates
                 keep = _keep_threshold(raw, top_k, block) if raw.size > _BOUND_MIN_SIZE else None
             pool.add(raw, norm, integer, I0 + wi0, J0 + wj0, level, k, keep)
+
+    if threads == 1 or K == 1:
+        pool = _Pool()
+        for k in range(K):
+            orientation(k, pool, maps)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        groups = [list(range(t, K, threads)) for t in range(min(threads, K))]
+        pools = [_Pool() for _ in groups]
+        part_maps: list[list[MapData] | None] = [[] if keep_maps else None for _ in groups]
+
+        def run_group(g: int) -> None:
+            for k in groups[g]:
+                orientation(k, pools[g], part_maps[g])
+
+        with ThreadPoolExecutor(len(groups)) as ex:
+            list(ex.map(run_group, range(len(groups))))
+        pool = _Pool.merge(pools)
+        if maps is not None:
+            for pm in part_maps:
+                maps.extend(pm or [])
+            maps.sort(key=lambda m: (m.angle_index, m.level))
 
     peaks = _greedy_nms(pool, rot, angles, (H, W), top_k, r_px)
     return peaks, maps
