@@ -407,31 +407,34 @@ def _ours_best(cands):
     )
 
 
-def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool) -> dict:
+def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads: int = 1) -> dict:
     cv2.setNumThreads(1)
     gripper = GripperSpec()
-    # name, H, W, items, bin walls, mode, seed
+    # name, H, W, items, bin walls, mode, seed, clutter heights; all with SR305-like intrinsics
+    # (69 x 54 degree field of view), 1 mm depth noise and 0.2 % missing pixels
     scenes = [
-        ("256x256 table, 1 item", 256, 256, 1, False, "single", 1),
-        ("256x256 table, 3 items", 256, 256, 3, False, "single", 2),
-        ("640x480 table, 3 items", 480, 640, 3, False, "single", 3),
-        ("256x256 bin, 8 items (clutter, 6 heights)", 256, 256, 8, True, "clutter", 4),
-        ("640x480 bin, 8 items (clutter, 6 heights)", 480, 640, 8, True, "clutter", 5),
+        ("256x256 table, 1 item", 256, 256, 1, False, "single", 1, 6),
+        ("256x256 table, 3 items", 256, 256, 3, False, "single", 2, 6),
+        ("640x480 table, 3 items", 480, 640, 3, False, "single", 3, 6),
+        ("256x256 bin, 8 items (clutter, 6 heights)", 256, 256, 8, True, "clutter", 4, 6),
+        ("640x480 bin, 8 items (clutter, 6 heights)", 480, 640, 8, True, "clutter", 5, 6),
+        ("640x480 bin, 12 items (clutter, 11 heights)", 480, 640, 12, True, "clutter", 6, 11),
     ]
     if quick:
         scenes = scenes[:2] + scenes[3:4]
     rows = []
-    for name, H, W, n, walls, mode, seed in scenes:
+    for name, H, W, n, walls, mode, seed, n_levels in scenes:
         frame, stiff = make_frame(H, W, n, seed=seed, bin_walls=walls)
-        for sname, scorer in (
+        common = {
+            "mode": mode,
             # bin scenes: only the items are targets, the bin walls (label 0) stay obstacles
-            ("fge", FGEScorer(FGEOptions(mode=mode, targets="segmentation" if walls else "all"))),
-            (
-                "stiffness_fge",
-                StiffnessFGEScorer(
-                    StiffnessFGEOptions(mode=mode, targets="segmentation" if walls else "all")
-                ),
-            ),
+            "targets": "segmentation" if walls else "all",
+            "clutter_levels": n_levels,
+            "threads": threads,
+        }
+        for sname, scorer in (
+            ("fge", FGEScorer(FGEOptions(**common))),
+            ("stiffness_fge", StiffnessFGEScorer(StiffnessFGEOptions(**common))),
         ):
             cands = scorer.score(frame, stiff, gripper)
             ours = _time(lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper), repeats)
@@ -501,7 +504,7 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool) -> dict
     return {
         "benchmark": "fge",
         "command": "python benchmarks/bench_fge.py" + (" --quick" if quick else ""),
-        "threads": 1,
+        "threads": threads,
         "repeats": repeats,
         "baseline_repeats": baseline_repeats,
         "machine": _machine(),
@@ -582,8 +585,18 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also time the exact lattice reference (bit-identical check; handicapped, slow)",
     )
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="our scorer's opt-in threads (the baselines stay single-threaded)",
+    )
     args = ap.parse_args(argv)
-    result = run(args.repeats, args.baseline_repeats, args.quick, args.lattice_reference)
+    if args.threads > 1:
+        cv2.setNumThreads(1)  # our threads split orientations; OpenCV stays serial inside each
+    result = run(
+        args.repeats, args.baseline_repeats, args.quick, args.lattice_reference, args.threads
+    )
     print_table(result)
     atomic_write_text(args.out, json.dumps(result, indent=1))
     print(f"wrote {args.out}")

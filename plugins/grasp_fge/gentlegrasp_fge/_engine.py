@@ -303,19 +303,40 @@ def _smoother(lv: LevelSpec):
     return ("gaussian", w, True), len(w) // 2, norm
 
 
-def _smooth(C: np.ndarray, sm) -> np.ndarray:
-    """Filter the 0/1 map C with the level's integer kernel, zero outside (exact integers)."""
+def _smooth_window(Cw: np.ndarray, sm_spec, i0: int, i1: int, j0: int, j1: int, nI: int, nJ: int):
+    """The level's smoothing of the 0/1 map C on its window ``[i0, i1) x [j0, j1)`` of the
+    canvas ``[0, nI) x [0, nJ)``, C being zero outside the window.
+
+    Exactly what filtering the whole canvas map gives there: each box pass treats values
+    outside the canvas as zero, and each pass is computed only where the remaining passes
+    need it (the window grown by their radii, clipped to the canvas).
+    """
     import cv2
 
-    how, param, small = sm
+    (how, param, small), R, _ = sm_spec
+    # zero padding: the window grown by the total radius, clipped to the canvas
+    p0, p1 = max(0, i0 - R), min(nI, i1 + R)
+    q0, q1 = max(0, j0 - R), min(nJ, j1 + R)
+    src = cv2.copyMakeBorder(
+        Cw.view(np.uint8), i0 - p0, p1 - i1, j0 - q0, q1 - j1, cv2.BORDER_CONSTANT, value=0
+    )
     if how == "gaussian":
-        return cv2.sepFilter2D(
-            C.astype(np.float32), cv2.CV_32F, param, param, borderType=cv2.BORDER_CONSTANT
+        G = cv2.sepFilter2D(
+            src.astype(np.float32), cv2.CV_32F, param, param, borderType=cv2.BORDER_CONSTANT
         )
-    ddepth = cv2.CV_32S if small else cv2.CV_64F
-    G = C.view(np.uint8)
-    for w in param:
+        return G[i0 - p0 : i1 - p0, j0 - q0 : j1 - q0]
+    rem = R
+    G = src
+    for n, w in enumerate(param):
+        wide = cv2.CV_32S if small else cv2.CV_64F
+        ddepth = cv2.CV_16U if n == 0 and w * w <= 65535 else wide  # 0/1 sums: exact in 16 bits
         G = cv2.boxFilter(G, ddepth, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        rem -= (w - 1) // 2
+        # what the remaining passes need: the window grown by rem, clipped to the canvas
+        n0, n1 = max(0, i0 - rem), min(nI, i1 + rem)
+        m0, m1 = max(0, j0 - rem), min(nJ, j1 + rem)
+        G = G[n0 - p0 : n1 - p0, m0 - q0 : m1 - q0]
+        p0, q0 = n0, m0
     return G
 
 
@@ -483,6 +504,20 @@ def evaluate(
         for lv in levels:
             n = np.arange(lv.templates.contact_area + 1, dtype=np.float64)
             slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int64))
+    # per level: the contact's bounding box (image rows / columns, inclusive) and, for the
+    # stiffness scores, the largest stiffness under its contact (no score of the level exceeds it)
+    level_box: list[tuple[int, int, int, int] | None] = []
+    level_cap: list[float | None] = []
+    for level in range(L):
+        plane = codes[..., level // 7] if planar else codes
+        it = (plane & (1 << (2 * (level % 7)))) != 0
+        b = _bbox(it)
+        level_box.append(None if b is None else (b[0], b[1] - 1, b[2], b[3] - 1))
+        cap_l = None
+        if b is not None and kind != "graspability" and not keep_maps:
+            s_max = int(stiffness_q[b[0] : b[1], b[2] : b[3]][it[b[0] : b[1], b[2] : b[3]]].max())
+            cap_l = s_max / Q_STIFFNESS
+        level_cap.append(cap_l)
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
     rot = [quantized_rotation(float(a)) for a in angles]
@@ -515,27 +550,45 @@ def evaluate(
         block = max(1, int(math.floor(2.0 * r_px / dn)) + 1)
 
         for level, lv in enumerate(levels):
+            if level_box[level] is None:
+                continue  # no contact at this height
+            if level_cap[level] is not None and level_cap[level] < pool.bound:
+                continue  # the stiffness under its contact cannot reach the top-k
             T = lv.templates
             h, g, t = T.half_opening, T.half_width, T.thickness
             area = T.contact_area
             canvas = planes[level // 7]
             cbit, dbit = 1 << (2 * (level % 7)), 1 << (2 * (level % 7) + 1)
-            # this level's view: region plus its own template margins
-            rs, cs = mg - g, mc - h - t
-            sub = canvas[rs : rs + nI + 2 * g, cs : cs + nJ + 2 * (h + t)]
+            if keep_maps:
+                oi, oj, ni, nj = 0, 0, nI, nJ
+            else:
+                # only lattice points whose contact template can touch this level's contact
+                ly0, ly1, lx0, lx1 = level_box[level]
+                r1 = T.reach * dn + 0.75
+                a0, a1, b0, b1 = _lattice_box(
+                    ly0 - r1, ly1 + r1, lx0 - r1, lx1 + r1, cq, sq, (H, W)
+                )
+                oi, oj = max(a0, I0) - I0, max(b0, J0) - J0
+                ni, nj = min(a1, I1) - I0 - oi, min(b1, J1) - J0 - oj
+                if ni <= 0 or nj <= 0:
+                    continue
+            # this level's view: its region (lattice rows I0 + oi.., columns J0 + oj..) plus
+            # its own template margins
+            rs, cs = mg - g + oi, mc - h - t + oj
+            sub = canvas[rs : rs + ni + 2 * g, cs : cs + nj + 2 * (h + t)]
             ct = cv2.bitwise_and(sub, cbit)  # 0 / cbit: box sums are cbit x the counts
             cc = cv2.bitwise_and(sub, dbit)
             At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area * cbit)[
-                g : g + nI, h + t : h + t + nJ
+                g : g + ni, h + t : h + t + nj
             ]
             F = _box(cc, t, 2 * g + 1, (0, g), t * (2 * g + 1) * dbit)
-            right = F[g : g + nI, 2 * h + t + 1 : 2 * h + t + 1 + nJ]
-            left = F[g : g + nI, 0:nJ]
+            right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
+            left = F[g : g + ni, 0:nj]
             C = (At >= max(1, lv.min_contact_px) * cbit) & (np.bitwise_or(right, left) == 0)
             if inside is not None:
-                C &= inside
+                C &= inside[oi : oi + ni, oj : oj + nj]
             if keep_maps:
-                win = (0, nI, 0, nJ)
+                win = (0, ni, 0, nj)
             else:
                 win = _bbox(C)
                 if win is None:
@@ -562,11 +615,10 @@ def evaluate(
             Cw = C[wi0:wi1, wj0:wj1]
             st_sum = st_cnt = None
             if kind == "graspability":
-                sm, R, _ = smoothers[level]
-                pi0, pi1 = max(0, wi0 - R), min(nI, wi1 + R)
-                pj0, pj1 = max(0, wj0 - R), min(nJ, wj1 + R)
-                G = _smooth(C[pi0:pi1, pj0:pj1], sm)
-                G = G[wi0 - pi0 : wi1 - pi0, wj0 - pj0 : wj1 - pj0]
+                # the window in canvas coordinates; the smoothing sees zeros outside the canvas
+                G = _smooth_window(
+                    Cw, smoothers[level], oi + wi0, oi + wi1, oj + wj0, oj + wj1, nI, nJ
+                )
                 raw = np.where(Cw, G, G.dtype.type(-1))
             else:
                 # I_st = S o I_t (eq 6) on this window plus the contact-template margins
@@ -610,7 +662,7 @@ def evaluate(
                     continue  # nothing here can make the top-k
                 # bounding the pool only pays off for maps with many valid candidates
                 keep = _keep_threshold(raw, top_k, block) if raw.size > _BOUND_MIN_SIZE else None
-            pool.add(raw, norm, integer, I0 + wi0, J0 + wj0, level, k, keep)
+            pool.add(raw, norm, integer, I0 + oi + wi0, J0 + oj + wj0, level, k, keep)
 
     if threads == 1 or K == 1:
         pool = _Pool()

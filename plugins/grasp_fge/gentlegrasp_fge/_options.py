@@ -57,7 +57,24 @@ class FGEOptions(StrictModel):
     )
     clutter_step: float = Field(default=0.010, gt=0, description="clutter mode: height step, m")
     clutter_levels: int = Field(
-        default=6, ge=1, le=7, description="clutter mode: heights searched (first + 5 lower)"
+        default=6,
+        ge=1,
+        le=28,
+        description="clutter mode: heights searched (first + 5 lower), at most 28",
+    )
+    heights: list[float] | None = Field(
+        default=None,
+        min_length=1,
+        max_length=28,
+        description="explicit grasp heights: fingertip levels in m above the support (the "
+        "support_percentile depth, e.g. the table or bin floor), any number up to 28, "
+        "evaluated highest first; replaces the automatic height (single) or height search (clutter)",
+    )
+    threads: int = Field(
+        default=1,
+        ge=1,
+        le=64,
+        description="opt-in: orientations evaluated on this many threads (the same result)",
     )
     clutter_min_area: float = Field(
         default=0.0004,
@@ -97,6 +114,22 @@ class FGEOptions(StrictModel):
 
     @model_validator(mode="after")
     def _check_modes(self) -> FGEOptions:
+        if self.heights is not None:
+            import math
+
+            bad = [h for h in self.heights if not (math.isfinite(h) and h > 0)]
+            if bad:
+                raise ValueError(f"heights: expected positive finite metres, got {bad[0]!r}")
+            if len(set(self.heights)) != len(self.heights):
+                raise ValueError(f"heights: expected distinct values, got {self.heights}")
+            if self.support_percentile is None:
+                raise ValueError(
+                    "heights are measured from the support: they need support_percentile (not None)"
+                )
+            if self.contact_source == "segmentation":
+                raise ValueError("heights work with contact_source 'depth' only")
+            if self.tip_depth is not None:
+                raise ValueError("give either heights or tip_depth, not both")
         if self.mode == "clutter" and self.contact_source == "segmentation":
             raise ValueError(
                 "contact_source 'segmentation' works with mode 'single' only (the paper's §4.2 evaluation); "

@@ -153,7 +153,17 @@ class FGEScorer:
                 item = labels > 0
                 if not item.any():
                     return None
-            if o.mode == "single":
+            if o.heights is not None:
+                if support is None:
+                    support = support_depth(depth, o.support_percentile)
+                tips = [support - h for h in sorted(o.heights, reverse=True)]
+                for h, t in zip(sorted(o.heights, reverse=True), tips, strict=True):
+                    if t - gd <= 0:
+                        raise ValueError(
+                            f"{self.name}: height {h:g} m above the support (depth {support:.4g} m) "
+                            "puts the grasp behind the camera"
+                        )
+            elif o.mode == "single":
                 tip = o.tip_depth
                 if tip is None:
                     tip = auto_tip_depth(
@@ -234,6 +244,7 @@ class FGEScorer:
             outside_collision=o.missing == "collision",
             top_k=o.top_k,
             nms_radius_px=o.nms_radius * levels[0].templates.px_per_m,
+            threads=o.threads,
         )
         return [
             self._candidate(
