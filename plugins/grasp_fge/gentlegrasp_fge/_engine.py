@@ -503,7 +503,7 @@ def evaluate(
     ):  # need[n] = n - floor(ratio * n): the least A_t allowed for n_c = n
         for lv in levels:
             n = np.arange(lv.templates.contact_area + 1, dtype=np.float64)
-            slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int64))
+            slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int32))
     # per level: the contact's bounding box (image rows / columns, inclusive) and, for the
     # stiffness scores, the largest stiffness under its contact (no score of the level exceeds it)
     level_box: list[tuple[int, int, int, int] | None] = []
@@ -541,7 +541,9 @@ def evaluate(
         if _box_inside(I0, I1, J0, J1, cq, sq, (H, W)):
             inside = None  # every evaluated lattice point samples the image
         else:
-            inside = cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS) != 0
+            inside = cv2.compare(
+                cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS), 0, cv2.CMP_NE
+            )
         scan = None
         if stiffness_q is not None and kind != "graspability":
             scan = warp_to_lattice(
@@ -584,9 +586,14 @@ def evaluate(
             F = _box(cc, t, 2 * g + 1, (0, g), t * (2 * g + 1) * dbit)
             right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
             left = F[g : g + ni, 0:nj]
-            C = (At >= max(1, lv.min_contact_px) * cbit) & (np.bitwise_or(right, left) == 0)
+            # C = enough contact, no finger collision, inside the image (0 / 255, then 0 / 1)
+            C8 = cv2.bitwise_and(
+                cv2.compare(At, max(1, lv.min_contact_px) * cbit, cv2.CMP_GE),
+                cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ),
+            )
             if inside is not None:
-                C &= inside[oi : oi + ni, oj : oj + nj]
+                C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
+            C = cv2.bitwise_and(C8, 1).view(bool)
             if keep_maps:
                 win = (0, ni, 0, nj)
             else:
@@ -596,17 +603,17 @@ def evaluate(
             wi0, wi1, wj0, wj1 = win
             if slip_max_ratio is not None:
                 # slippage (§5.2): keep n_c - A_t <= ratio * n_c, i.e. A_t >= need[n_c], on the window
-                n_c = (
-                    _box(
-                        cc[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)],
-                        2 * h + 1,
-                        2 * g + 1,
-                        (-1, -1),
-                        area * dbit,
-                    )[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
-                    // dbit
+                cpos = 2 * (level % 7)  # cbit = 1 << cpos, dbit = 1 << (cpos + 1)
+                n_c = _box(
+                    cc[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)],
+                    2 * h + 1,
+                    2 * g + 1,
+                    (-1, -1),
+                    area * dbit,
+                )[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0] >> (cpos + 1)
+                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] >> cpos) >= np.take(
+                    slip_need[level], n_c
                 )
-                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] // cbit) >= slip_need[level][n_c]
                 if not keep_maps:
                     win = _bbox(C)
                     if win is None:
@@ -624,9 +631,7 @@ def evaluate(
                 # I_st = S o I_t (eq 6) on this window plus the contact-template margins
                 ssub = scan[rs + wi0 : rs + wi1 + 2 * g, cs + wj0 : cs + wj1 + 2 * (h + t)]
                 cts = ct[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)]
-                ist = cv2.bitwise_and(
-                    ssub, ssub, mask=cts if ct.dtype == np.uint8 else (cts != 0).view(np.uint8)
-                )
+                ist = cv2.bitwise_and(ssub, ssub, mask=cv2.compare(cts, 0, cv2.CMP_NE))
                 st_sum = _box(ist, 2 * h + 1, 2 * g + 1, (-1, -1), area * 65535)
                 st_sum = st_sum[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
                 if kind == "g_st":
@@ -636,11 +641,12 @@ def evaluate(
                     st_cnt = _box(pos, 2 * h + 1, 2 * g + 1, (-1, -1), area)
                     st_cnt = st_cnt[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
                 if kind == "mean_stiffness":
-                    qr = Q_STIFFNESS * st_cnt.astype(np.float64)
-                    mean = np.divide(
-                        st_sum.astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
+                    # the mean on the valid points only (0 where no contact cell has stiffness)
+                    raw = np.full(Cw.shape, -1.0)
+                    qr = Q_STIFFNESS * st_cnt[Cw].astype(np.float64)
+                    raw[Cw] = np.divide(
+                        st_sum[Cw].astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
                     )
-                    raw = np.where(Cw, mean, -1.0)
             norm = norms[level]
             if keep_maps:
                 maps.append(
