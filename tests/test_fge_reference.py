@@ -485,3 +485,50 @@ def test_many_levels_and_threads_match_bruteforce(kind, upper):
         for p, w in zip(peaks, want, strict=True):
             assert (p.level, p.angle_index, p.li, p.lj) == w[1:5]
             assert abs(p.score - w[0]) < 1e-6
+
+
+@pytest.mark.parametrize("kind", ["graspability", "g_st"])
+def test_centre_mask_matches_filtered_bruteforce(kind):
+    """A grasp-centre mask (region of interest) keeps the maps and drops the candidates whose
+    lattice point samples a pixel outside it: the reference's candidates filtered the same way."""
+    rng = np.random.default_rng(41 if kind == "graspability" else 43)
+    H, W, K = 32, 34, 5
+    depth, stiff = make_scene(rng, H, W, "clutter")
+    tip = float(np.nanmin(depth)) + 0.008
+    h, g, t, sig = 6, 1, 1, 1.5
+    pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
+    It, Ic = ref_images(depth, tip, 0.004)
+    Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
+    ref = ref_maps(It, Ic, h, g, t, K, kind=kind, sigma=sig, Sq=Sq, min_contact=2, slip=None)
+    T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+    level = LevelSpec(T, min_contact_px=2, sigma_px=sig)
+    free = ref_peaks([ref], K, H, W, 1, 0.0)[0]
+    # a region of interest that leaves out the unrestricted best grasp's pixel
+    r, c = ref_source(free[3], free[4], *ref_rotation(free[2], K), H, W)
+    mask = np.zeros((H, W), bool)
+    mask[:, : W // 2] = True
+    if mask[r, c]:
+        mask = ~mask
+    filtered = []
+    for k, scores in enumerate(ref):
+        cq, sq = ref_rotation(k, K)
+        kept = {}
+        for (li, lj), v in scores.items():
+            rr, cc = ref_source(li, lj, cq, sq, H, W)
+            inside = 0 <= rr < H and 0 <= cc < W and mask[rr, cc]
+            kept[(li, lj)] = v if inside else (-1.0, *v[1:])
+        filtered.append(kept)
+    want = ref_peaks([filtered], K, H, W, 4, 3.0)
+    assert want and (want[0][1:5] != free[1:5])
+    peaks, _ = evaluate(
+        encode_levels([pt], [pc]),
+        [level],
+        kind=kind,
+        stiffness_q=quantize_stiffness(stiff),
+        top_k=4,
+        nms_radius_px=3.0,
+        centres=mask,
+    )
+    assert [(p.level, p.angle_index, p.li, p.lj) for p in peaks] == [w[1:5] for w in want]
+    for p, w in zip(peaks, want, strict=True):
+        assert abs(p.score - w[0]) < 1e-6 and mask[p.row, p.col]

@@ -407,6 +407,7 @@ def evaluate(
     nms_radius_px: float = 0.0,
     keep_maps: bool = False,
     threads: int = 1,
+    centres: np.ndarray | None = None,
 ) -> tuple[list[Peak], list[MapData] | None]:
     """Evaluate all orientations and levels and return the top-k peaks after NMS.
 
@@ -426,6 +427,9 @@ def evaluate(
         threads: orientations are split over this many threads (OpenCV and numpy release the
             GIL); the result is the same for any number (ties are broken by the documented order,
             not by the order of evaluation).
+        centres: optional (H, W) bool mask of the pixels a grasp centre may sample (a region
+            of interest, a border margin): every map is computed as without it, then lattice
+            points sampling other pixels are dropped.
 
     Returns:
         ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
@@ -458,6 +462,16 @@ def evaluate(
         raise ValueError(f"stiffness: expected shape {codes.shape[:2]}, got {stiffness_q.shape}")
     H, W = codes.shape[:2]
     INS = inside_bit(codes.dtype)
+    if centres is not None:
+        centres = np.asarray(centres)
+        if centres.shape != (H, W) or centres.dtype != bool:
+            raise ValueError(
+                f"centres: expected an ({H}, {W}) bool mask, got {centres.dtype} {centres.shape}"
+            )
+        # the bit below the inside bit (free in plane 0) marks the allowed grasp centres
+        codes = codes.copy()
+        first = codes[..., 0] if planar else codes
+        first[centres] |= codes.dtype.type(INS >> 1)
     n_planes = codes.shape[2] if planar else 1
     # level l lives in plane l // 7 at bits 2 (l % 7) (contact) and 2 (l % 7) + 1 (collision)
     in_plane = [range(7 * p, min(L, 7 * p + 7)) for p in range(n_planes)]
@@ -538,6 +552,11 @@ def evaluate(
         planes = (
             [np.ascontiguousarray(warped[..., p]) for p in range(n_planes)] if planar else [warped]
         )
+        centre_ok = None  # 0 / 255: the lattice point samples an allowed grasp centre
+        if centres is not None:
+            centre_ok = cv2.compare(
+                cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS >> 1), 0, cv2.CMP_NE
+            )
         if _box_inside(I0, I1, J0, J1, cq, sq, (H, W)):
             inside = None  # every evaluated lattice point samples the image
         else:
@@ -647,6 +666,8 @@ def evaluate(
                     raw[Cw] = np.divide(
                         st_sum[Cw].astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
                     )
+            if centre_ok is not None:  # scored as without the mask, kept only at allowed centres
+                raw[centre_ok[oi + wi0 : oi + wi1, oj + wj0 : oj + wj1] == 0] = -1
             norm = norms[level]
             if keep_maps:
                 maps.append(

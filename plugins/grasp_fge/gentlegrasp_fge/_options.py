@@ -70,6 +70,14 @@ class FGEOptions(StrictModel):
         "support_percentile depth, e.g. the table or bin floor), any number up to 28, "
         "evaluated highest first; replaces the automatic height (single) or height search (clutter)",
     )
+    roi: tuple[int, int, int, int] | None = Field(
+        default=None,
+        description="region of interest x0, y0, x1, y1 (pixels, end exclusive): grasp centres "
+        "only in columns x0..x1-1 and rows y0..y1-1",
+    )
+    margin: int = Field(
+        default=0, ge=0, description="grasp centres at least this many pixels from the image border"
+    )
     threads: int = Field(
         default=1,
         ge=1,
@@ -114,6 +122,12 @@ class FGEOptions(StrictModel):
 
     @model_validator(mode="after")
     def _check_modes(self) -> FGEOptions:
+        if self.roi is not None:
+            x0, y0, x1, y1 = self.roi
+            if not (0 <= x0 < x1 and 0 <= y0 < y1):
+                raise ValueError(
+                    f"roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got {list(self.roi)}"
+                )
         if self.heights is not None:
             import math
 

@@ -95,6 +95,29 @@ class FGEScorer:
             )
         return values
 
+    def _centres(self, shape: tuple[int, int]) -> np.ndarray | None:
+        """(H, W) bool mask of allowed grasp centres (``roi``, ``margin``), or None: anywhere."""
+        o = self.options
+        if o.roi is None and o.margin == 0:
+            return None
+        H, W = shape
+        x0, y0, x1, y1 = o.roi if o.roi is not None else (0, 0, W, H)
+        if x1 > W or y1 > H:
+            raise ValueError(
+                f"{self.name}: roi {list(o.roi or ())} reaches outside the {W}x{H} image "
+                f"(x1 <= {W}, y1 <= {H})"
+            )
+        m = o.margin
+        r0, r1, c0, c1 = max(y0, m), min(y1, H - m), max(x0, m), min(x1, W - m)
+        if r0 >= r1 or c0 >= c1:
+            raise ValueError(
+                f"{self.name}: margin {m} px leaves no grasp centre in the {W}x{H} image"
+                + ("" if o.roi is None else f" inside roi {list(o.roi)}")
+            )
+        mask = np.zeros((H, W), bool)
+        mask[r0:r1, c0:c1] = True
+        return mask
+
     def _scale(self, frame: Frame, tip: float, gripper: GripperSpec) -> float:
         if self.options.px_per_m is not None:
             return float(self.options.px_per_m)
@@ -245,6 +268,7 @@ class FGEScorer:
             top_k=o.top_k,
             nms_radius_px=o.nms_radius * levels[0].templates.px_per_m,
             threads=o.threads,
+            centres=self._centres(frame.shape),
         )
         return [
             self._candidate(
