@@ -280,3 +280,177 @@ def test_draw_top_limits_the_picture_not_the_candidates(files):
         ["--depth", files / "depth.png", "--px-per-m", 300, "--draw-top", -1, "--out", files / "x"]
     )
     assert r.exit_code == 2 and "--draw-top" in r.output
+
+
+# ------------------------------------------------ templates in pixels, heights, margin, roi
+def _doc(out):
+    return json.loads((out / "candidates.json").read_text())
+
+
+def test_detect_gripper_px_is_exact_at_any_scale(files):
+    """--gripper-px sets the template sizes in pixels whatever the image scale: without
+    intrinsics (nominal 1000 px/m), with --intrinsics (140 px focal at 0.5 m: 280 px/m) and with
+    --px-per-m."""
+    runs = {
+        "nominal": [],
+        "intrinsics": ["--intrinsics", files / "K.json"],
+        "px": ["--px-per-m", 450],
+    }
+    scales = {}
+    for name, extra in runs.items():
+        out = files / f"gpx_{name}"
+        r = invoke(["--depth", files / "depth.png", "--gripper-px", "31,7,3", *extra, "--out", out])
+        assert r.exit_code == 0, r.output + repr(r.exception)
+        doc = _doc(out)
+        assert doc["gripper_px"] == [31, 7, 3]
+        c = doc["candidates"][0]
+        assert c["info"]["template_px"] == {"half_opening": 15, "half_width": 3, "thickness": 3}
+        assert 40 <= c["row"] < 52 and 30 <= c["col"] < 100  # on the bar
+        scales[name] = doc["options"]["px_per_m"]
+    assert scales["nominal"] == 1000.0 and scales["px"] == 450.0
+    assert scales["intrinsics"] == pytest.approx(140.0 / 0.5)
+
+
+@pytest.mark.parametrize(
+    "value",
+    ["31,7", "31,7,3,1", "a,7,3", "0,7,3", "31,-7,3", "31.5,7,3", ""],
+)
+def test_detect_gripper_px_bad_values(files, value):
+    r = invoke(["--depth", files / "depth.png", "--gripper-px", value, "--out", files / "bad"])
+    assert r.exit_code != 0 and isinstance(r.exception, UserError), repr(r.exception)
+    msg = str(r.exception)
+    assert msg.startswith("--gripper-px") and "three whole numbers" in msg and "\n" not in msg
+    assert not (files / "bad").exists()
+
+
+def test_detect_gripper_px_mixed_with_metres(files):
+    (files / "g.yaml").write_text("gripper:\n  max_opening: 0.1\n  grasp_depth: 0.01\n")
+    (files / "s.yaml").write_text("opening: 0.05\n")
+    for cfg, key in (("g.yaml", "max_opening"), ("s.yaml", "opening")):
+        r = invoke(
+            [
+                "--depth",
+                files / "depth.png",
+                "--gripper-px",
+                "31,7,3",
+                "--config",
+                files / cfg,
+                "--out",
+                files / "bad",
+            ]
+        )
+        assert isinstance(r.exception, UserError), repr(r.exception)
+        assert "in pixels" in str(r.exception) and key in str(r.exception)
+    # grasp_depth (along the camera axis) may still come from the config
+    (files / "d.yaml").write_text("gripper:\n  grasp_depth: 0.01\n")
+    out = files / "ok"
+    r = invoke(
+        ["--depth", files / "depth.png", "--gripper-px", "31,7,3", "--config", files / "d.yaml"]
+        + ["--out", out]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    assert _doc(out)["gripper"]["grasp_depth"] == 0.01
+
+
+def test_detect_heights_in_mm_above_the_support(files):
+    """The bar's top is 40 mm above the table (the support). A height is the fingertip level
+    above the support; the pads reach grasp_depth (20 mm) above it, and contact needs the
+    surface above the pads: at 10 mm (pads 10-30 mm) the bar is contact, at 25 and 30 mm (pads
+    up to 45 / 50 mm) it is only a collision."""
+    out = files / "h"
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--heights", "10,30,25"]
+        + ["--top-k", 8, "--out", out]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    doc = _doc(out)
+    assert doc["options"]["heights"] == [0.01, 0.03, 0.025]
+    hs = {round(c["info"]["height"], 6) for c in doc["candidates"]}
+    assert hs == {0.01}
+    for c in doc["candidates"]:
+        assert c["info"]["tip_depth_m"] == pytest.approx(0.5 - c["info"]["height"])
+    # 10 mm alone: the same best grasp; 30 mm alone: nothing to grasp
+    out1 = files / "h1"
+    for value, want in (("10", doc["candidates"][0]), ("30", None)):
+        r = invoke(
+            ["--depth", files / "depth.png", "--px-per-m", 300, "--heights", value, "--out", out1]
+        )
+        assert r.exit_code == 0, r.output + repr(r.exception)
+        cands = _doc(out1)["candidates"]
+        key = ("row", "col", "angle_deg", "score", "depth_m")
+        got = None if not cands else [cands[0][k] for k in key]
+        assert got == (None if want is None else [want[k] for k in key])
+
+
+@pytest.mark.parametrize(
+    "value", ["0", "-5", "a,10", "10,10", ",".join(["5"] * 3), "nan", "", "1e9"]
+)
+def test_detect_heights_bad_values(files, value):
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--heights", value]
+        + ["--out", files / "bad"]
+    )
+    assert isinstance(r.exception, UserError), repr(r.exception)
+    assert str(r.exception).startswith("--heights") and "millimetres" in str(r.exception)
+
+
+def test_detect_heights_any_number(files):
+    levels = ",".join(str(5 + 2 * i) for i in range(12))  # 12 heights: two code planes
+    out = files / "many"
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--heights", levels, "--out", out]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    assert len(_doc(out)["options"]["heights"]) == 12 and _doc(out)["candidates"]
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300]
+        + ["--heights", ",".join(str(1 + i) for i in range(29)), "--out", files / "bad"]
+    )
+    assert isinstance(r.exception, UserError) and "1-28" in str(r.exception)
+
+
+def test_detect_margin_and_roi_restrict_centres(files):
+    out = files / "m"
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--margin", 47, "--top-k", 10]
+        + ["--out", out]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    cands = _doc(out)["candidates"]
+    assert cands and all(47 <= c["row"] < H - 47 and 47 <= c["col"] < W - 47 for c in cands)
+    free = _doc(out)  # without the margin the grasps spread along the whole bar
+    out2 = files / "r"
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--roi", "85,0,128,96", "--top-k", 10]
+        + ["--out", out2]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    doc = _doc(out2)
+    assert doc["options"]["roi"] == [85, 0, 128, 96]
+    assert doc["candidates"] and all(c["col"] >= 85 for c in doc["candidates"])
+    assert free["candidates"][0]["col"] < 85  # the region really changed the answer
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--margin", 48], "leaves no grasp centre in the 128x96 image"),
+        (["--roi", "0,0,129,96"], "for this 128x96 image"),
+        (["--roi", "10,10,5,20"], "0 <= x0 < x1 <= 128"),
+        (["--roi", "1,2,3"], "x0,y0,x1,y1"),
+        (["--roi", "a,0,5,5"], "x0,y0,x1,y1"),
+        (["--roi", "0,0,10,10", "--margin", 10], "inside --roi"),
+    ],
+)
+def test_detect_margin_roi_bad_values(files, args, message):
+    r = invoke(["--depth", files / "depth.png", "--px-per-m", 300, *args, "--out", files / "bad"])
+    assert isinstance(r.exception, UserError), repr(r.exception)
+    assert message in str(r.exception) and "\n" not in str(r.exception)
+    assert not (files / "bad").exists()
+
+
+def test_detect_margin_negative_is_a_usage_error(files):
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--margin", -1, "--out", files / "b"]
+    )
+    assert r.exit_code == 2 and "--margin" in r.output

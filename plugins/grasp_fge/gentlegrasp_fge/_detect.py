@@ -94,6 +94,90 @@ def _intrinsics(path: Path | None, px_per_m: float | None, shape, depth):
     return CameraIntrinsics(W, H, f, f, (W - 1) / 2.0, (H - 1) / 2.0)
 
 
+#: image scale (px / m) of ``--gripper-px`` without --intrinsics / --px-per-m: 1 px = 1 mm
+NOMINAL_PX_PER_M = 1000.0
+_METRE_GRIPPER_KEYS = ("max_opening", "min_opening", "finger_width", "finger_thickness")
+
+
+def _int_list(value: Any, n: int, option: str, what: str) -> tuple[int, ...]:
+    """``value`` ("a,b,c" or a sequence) as ``n`` whole numbers, else a UserError naming
+    ``option`` and what is allowed."""
+    parts = value.split(",") if isinstance(value, str) else list(value)
+    try:
+        nums = []
+        for p in parts:
+            if isinstance(p, bool):
+                raise ValueError
+            if isinstance(p, str):
+                p = p.strip()
+                if not p.lstrip("-").isdigit():
+                    raise ValueError
+            elif not float(p).is_integer():
+                raise ValueError
+            nums.append(int(p))
+    except (TypeError, ValueError):
+        raise UserError(f"{option} {value!r}: expected {what}") from None
+    if len(nums) != n:
+        raise UserError(f"{option} {value!r}: expected {what}")
+    return tuple(nums)
+
+
+def parse_gripper_px(value: Any) -> tuple[int, int, int]:
+    """``--gripper-px open_w,finger_w,finger_h``: opening, finger width (across the closing
+    direction) and finger thickness (along it), whole pixels >= 1."""
+    what = (
+        "three whole numbers of pixels >= 1: opening,finger_width,finger_thickness (e.g. 59,11,4)"
+    )
+    nums = _int_list(value, 3, "--gripper-px", what)
+    if min(nums) < 1:
+        raise UserError(f"--gripper-px {value!r}: expected {what}")
+    return nums  # type: ignore[return-value]
+
+
+def parse_heights(value: Any) -> list[float]:
+    """``--heights``: fingertip heights above the support in millimetres, e.g. ``10,20,30``;
+    returns metres."""
+    what = f"1-{_MAX_HEIGHTS} distinct positive millimetres above the support, e.g. 10,20,30"
+    parts = value.split(",") if isinstance(value, str) else list(value)
+    try:
+        mm = [float(p) for p in parts]
+    except (TypeError, ValueError):
+        raise UserError(f"--heights {value!r}: expected {what}") from None
+    if not mm or len(mm) > _MAX_HEIGHTS or len(set(mm)) != len(mm):
+        raise UserError(f"--heights {value!r}: expected {what}")
+    if not all(math.isfinite(h) and 0 < h <= 10000 for h in mm):
+        raise UserError(f"--heights {value!r}: expected {what} (at most 10000 mm)")
+    return [h / 1000.0 for h in mm]
+
+
+_MAX_HEIGHTS = 28  # the engine's limit (gentlegrasp_fge._engine.MAX_LEVELS)
+
+
+def check_region(roi: Any, margin: int, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
+    """``--roi x0,y0,x1,y1`` (pixels, end exclusive) and ``--margin PX`` against the image size;
+    returns the roi or None."""
+    H, W = shape
+    if isinstance(margin, bool) or not isinstance(margin, int) or margin < 0:
+        raise UserError(f"--margin {margin!r}: expected a whole number of pixels >= 0")
+    box = None
+    if roi is not None:
+        what = (
+            f"x0,y0,x1,y1 with 0 <= x0 < x1 <= {W} and 0 <= y0 < y1 <= {H} (pixels, end exclusive)"
+        )
+        box = _int_list(roi, 4, "--roi", what)
+        x0, y0, x1, y1 = box
+        if not (0 <= x0 < x1 <= W and 0 <= y0 < y1 <= H):
+            raise UserError(f"--roi {roi!r}: expected {what} for this {W}x{H} image")
+    x0, y0, x1, y1 = box if box is not None else (0, 0, W, H)
+    if max(y0, margin) >= min(y1, H - margin) or max(x0, margin) >= min(x1, W - margin):
+        where = "" if box is None else f" inside --roi {roi}"
+        raise UserError(
+            f"--margin {margin}: leaves no grasp centre in the {W}x{H} image{where} "
+            f"(at most {(min(H, W) - 1) // 2} px)"
+        )
+    return box  # type: ignore[return-value]
+
+
 def _check_out(out: Path) -> None:
     """``--out`` must be a folder we can write, or a path whose nearest existing parent is one.
     Creates nothing."""
@@ -175,6 +259,11 @@ def run_detect(
     top_k: int | None = None,
     inpaint: bool = False,
     draw_top: int = 5,
+    gripper_px: Any = None,
+    heights: Any = None,
+    margin: int = 0,
+    roi: Any = None,
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """Run a scorer (and optionally a stiffness estimator) on image files.
 
@@ -184,6 +273,13 @@ def run_detect(
     missing) and runs its own preprocessing (for pix2stiffness: the inpainting and contrast /
     height emphasis stored in its checkpoint); the scorer gets the inpainted depth when
     ``inpaint`` is set.
+
+    ``gripper_px`` (``"open_w,finger_w,finger_h"``) gives the templates in pixels instead of
+    the gripper's metres and the intrinsics: the image scale is then fixed (``px_per_m``, else
+    the intrinsics' ``sqrt(fx fy)`` over the median depth, else :data:`NOMINAL_PX_PER_M`) and
+    the gripper's opening and finger sizes are those pixels at that scale. ``heights``: explicit
+    grasp heights, millimetres above the support (``"10,20,30"``). ``margin`` / ``roi``: where
+    grasp centres may lie (pixels).
 
     Returns the JSON document written. Raises :class:`UserError` for bad input, before any
     heavy work and before anything is written.
@@ -208,6 +304,12 @@ def run_detect(
         raise UserError(f"--px-per-m {px_per_m!r}: expected at most {MAX_PX_PER_M:g}")
     if isinstance(draw_top, bool) or not isinstance(draw_top, int) or draw_top < 0:
         raise UserError(f"--draw-top {draw_top!r}: expected a whole number >= 0")
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 64
+    ):
+        raise UserError(f"--threads {threads!r}: expected a whole number 1-64")
+    gpx = parse_gripper_px(gripper_px) if gripper_px is not None else None
+    heights_m = parse_heights(heights) if heights is not None else None
     out = Path(out)
     _check_out(out)
     if stiffness is not None and estimator is not None:
@@ -227,13 +329,61 @@ def run_detect(
         camera_height=camera_height,
     )
     H, W = d.shape
-    K = _intrinsics(intrinsics, px_per_m, (H, W), d)
+    region = check_region(roi, margin, (H, W))
+    if gpx is not None and intrinsics is None and px_per_m is None:
+        K = _intrinsics(None, NOMINAL_PX_PER_M, (H, W), d)  # nominal: only for the poses
+    else:
+        K = _intrinsics(intrinsics, px_per_m, (H, W), d)
     colour = read_rgb(Path(rgb), what="--rgb", expect=(H, W)) if rgb is not None else None
     opts, gripper_opts = _load_config(config, scorer)
+    if gpx is not None:
+        where = f"{config}: " if config is not None else ""
+        mixed = [k for k in _METRE_GRIPPER_KEYS if k in gripper_opts]
+        mixed += [k for k in ("px_per_m", "opening") if k in opts]
+        if mixed:
+            raise UserError(
+                f"--gripper-px gives the opening and finger sizes in pixels, but {where}"
+                f"{', '.join(mixed)} also set{'s' if len(mixed) == 1 else ''} them in metres; give one of the two"
+            )
+        if px_per_m is not None:
+            scale = float(px_per_m)
+        elif intrinsics is not None:
+            import numpy as np
+
+            scale = math.sqrt(K.fx * K.fy) / float(np.nanmedian(d))
+        else:
+            scale = NOMINAL_PX_PER_M
+        open_w, finger_w, finger_h = gpx
+        gripper_opts = {
+            **gripper_opts,
+            "max_opening": open_w / scale,
+            "min_opening": 0.0,
+            "finger_width": finger_w / scale,
+            "finger_thickness": finger_h / scale,
+        }
+        opts["px_per_m"] = scale
+        for k, v in (
+            ("max_opening", open_w),
+            ("finger_width", finger_w),
+            ("finger_thickness", finger_h),
+        ):
+            if gripper_opts[k] > 1.0:
+                raise UserError(
+                    f"--gripper-px {gripper_px!r}: {v} px at {scale:.4g} px/m is {gripper_opts[k]:.3g} m "
+                    f"({k}); at most 1 m (give --px-per-m or --intrinsics for the image scale)"
+                )
     if px_per_m is not None:
         opts.setdefault("px_per_m", px_per_m)
     if top_k is not None:
         opts["top_k"] = top_k
+    if heights_m is not None:
+        opts["heights"] = heights_m
+    if region is not None:
+        opts["roi"] = list(region)
+    if margin:
+        opts["margin"] = margin
+    if threads is not None:
+        opts["threads"] = threads
     model = StiffnessFGEOptions if scorer == "stiffness_fge" else FGEOptions
     where = f"{config}: scorer" if config is not None else "options"
     options = validate_model(model, opts, where=where)
@@ -303,6 +453,7 @@ def run_detect(
         "checkpoint": None if checkpoint is None else str(checkpoint),
         "intrinsics": K.to_dict(),
         "options": options.model_dump(),
+        "gripper_px": None if gpx is None else list(gpx),
         "gripper": g.model_dump(),
         "picture": str(picture),
         "drawn": min(draw_top, len(cands)),
@@ -430,6 +581,43 @@ def run_detect(
     default=5,
     show_default=True,
     help="grasps drawn in grasps.png (the best first); candidates.json keeps all",
+)
+@click.option(
+    "--gripper-px",
+    "gripper_px",
+    default=None,
+    metavar="OPEN_W,FINGER_W,FINGER_H",
+    help="templates in pixels instead of the gripper's metres: opening, finger width (across "
+    "the closing direction) and finger thickness (along it), e.g. 59,11,4; odd sizes are exact. "
+    "--intrinsics / --px-per-m become optional (they only place the poses); not with metre "
+    "sizes in --config",
+)
+@click.option(
+    "--heights",
+    default=None,
+    metavar="MM,MM,...",
+    help="explicit grasp heights: fingertip levels in MILLIMETRES above the support (the table "
+    "or bin floor), any number up to 28, e.g. 10,20,30 (replaces the automatic height / search)",
+)
+@click.option(
+    "--margin",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    metavar="PX",
+    help="grasp centres at least PX pixels from the image border",
+)
+@click.option(
+    "--roi",
+    default=None,
+    metavar="X0,Y0,X1,Y1",
+    help="grasp centres only in columns X0..X1-1 and rows Y0..Y1-1 (pixels)",
+)
+@click.option(
+    "--threads",
+    type=click.IntRange(min=1, max=64),
+    default=None,
+    help="evaluate the orientations on this many threads (the same grasps; default 1)",
 )
 @click.option("--out", type=_OutPath(path_type=Path), required=True, help="output folder")
 def detect_command(**kwargs: Any) -> None:
