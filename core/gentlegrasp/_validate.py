@@ -3,6 +3,7 @@ expected and what arrived."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -40,12 +41,33 @@ def check_array(
 def check_pose(name: str, value: object) -> np.ndarray:
     """Check a 4x4 float64 rigid transform (rotation orthonormal, last row 0 0 0 1)."""
     T = check_array(name, value, shape=(4, 4), dtype=np.float64)
-    if not np.all(np.isfinite(T)):
+    # plain float arithmetic on 16 numbers (np.allclose's overhead dominated a scorer's
+    # candidates); the tolerances are np.allclose's: |a - b| <= atol + 1e-5 |b|
+    t = T.tolist()
+    if not all(math.isfinite(v) for row in t for v in row):
         raise ValueError(f"{name}: pose contains NaN or inf")
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
-        raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    R = T[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    last = t[3]
+    if (
+        abs(last[0]) > 1e-9
+        or abs(last[1]) > 1e-9
+        or abs(last[2]) > 1e-9
+        or abs(last[3] - 1.0) > 1e-9 + 1e-5
+    ):
+        raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {last}")
+    r0, r1, r2 = t[0][:3], t[1][:3], t[2][:3]
+    rows = (r0, r1, r2)
+    for i in range(3):
+        for j in range(3):
+            dot = rows[i][0] * rows[j][0] + rows[i][1] * rows[j][1] + rows[i][2] * rows[j][2]
+            want = 1.0 if i == j else 0.0
+            if not abs(dot - want) <= 1e-6 + 1e-5 * want:
+                raise ValueError(f"{name}: the 3x3 block is not a rotation matrix")
+    det = (
+        r0[0] * (r1[1] * r2[2] - r1[2] * r2[1])
+        - r0[1] * (r1[0] * r2[2] - r1[2] * r2[0])
+        + r0[2] * (r1[0] * r2[1] - r1[1] * r2[0])
+    )
+    if det < 0:
         raise ValueError(f"{name}: the 3x3 block is not a rotation matrix")
     return T
 
