@@ -168,3 +168,28 @@ def test_holes_only_diffusion_matches_the_papers_filter():
     got = img.copy()
     _diffuse_sparse(got, *np.nonzero(holes), 4)
     np.testing.assert_allclose(got, ref, atol=1e-6)
+
+
+def test_scattered_holes_converge_to_the_papers_filter_fixed_point():
+    """The holes-only path (lone holes: one pass from their valid neighbours; touching holes:
+    seeded, then iterated) reaches the fixed point of Oliveira's filter iterated over every hole
+    from a constant seed, written out here with cv2.filter2D."""
+    from gentlegrasp.preprocess import inpaint_depth
+
+    a, b = 0.073235, 0.176765
+    kernel = np.array([[a, b, a], [b, 0, b], [a, b, a]], np.float32)
+    rng = np.random.default_rng(5)
+    img = (0.5 + 0.1 * rng.random((40, 50))).astype(np.float32)
+    holes = rng.random((40, 50)) < 0.06  # lone holes and touching pairs
+    holes[10:13, 20:24] = True  # a cluster
+    holes[0, 0:2] = holes[39, 49] = True  # at the border
+    assert holes.sum() * 9 < holes.size
+    d = img.copy()
+    d[holes] = np.nan
+    ref = np.where(holes, np.float32(0.5), img)
+    for _ in range(3000):
+        blurred = cv2.filter2D(ref, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+        ref[holes] = blurred[holes]
+    out = inpaint_depth(d, iterations=3000)
+    assert np.array_equal(out[~holes], img[~holes])
+    assert np.abs(out - ref).max() < 2e-6

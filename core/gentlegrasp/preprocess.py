@@ -42,20 +42,25 @@ def inpaint_depth(depth: np.ndarray, *, iterations: int = 100) -> np.ndarray:
     if missing.all():
         return np.zeros_like(depth)
     out = depth.copy()
-    # Seed holes with the nearest valid depth (distance transform labels), then diffuse.
-    _, labels = cv2.distanceTransformWithLabels(
-        missing.astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
-    )
-    valid_idx = np.flatnonzero(~missing.ravel())
-    # labels of valid pixels enumerate them in raster order starting at 1
-    lab_of_valid = labels.ravel()[valid_idx]
-    lut = np.zeros(labels.max() + 1, dtype=np.float32)
-    lut[lab_of_valid] = depth.ravel()[valid_idx]
-    out[missing] = lut[labels[missing]]
     ys, xs = np.nonzero(missing)
     if ys.size * 9 < missing.size:  # scattered holes (SR305 noise): update only the holes
-        _diffuse_sparse(out, ys, xs, iterations)
+        idx, wts = _neighbours(depth.shape, ys, xs)
+        # A hole with no hole among its neighbours (most SR305 noise) reads valid pixels only,
+        # so every pass gives it the same value (its seed is never read): one pass is all its
+        # passes. The other holes never read those (the neighbour relation is symmetric) and
+        # are seeded, then iterate among themselves.
+        lone = ~missing.reshape(-1)[idx].any(axis=0)
+        flat = out.reshape(-1)
+        holes = ys * depth.shape[1] + xs
+        if iterations > 0 and lone.any():
+            flat[holes[lone]] = wts @ np.take(flat, idx[:, lone])
+        if not lone.all():
+            keep = ~lone
+            _seed_nearest(out, depth, missing, ys[keep], xs[keep])
+            if iterations > 0:
+                _jacobi(flat, holes[keep], idx[:, keep], wts, iterations)
         return out
+    _seed_nearest(out, depth, missing, ys, xs)
     y0, y1 = max(ys.min() - 1, 0), min(ys.max() + 2, depth.shape[0])
     x0, x1 = max(xs.min() - 1, 0), min(xs.max() + 2, depth.shape[1])
     sub, m = out[y0:y1, x0:x1], missing[y0:y1, x0:x1]
@@ -66,12 +71,65 @@ def inpaint_depth(depth: np.ndarray, *, iterations: int = 100) -> np.ndarray:
     return out
 
 
-def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations: int) -> None:
-    """The same Jacobi iteration as ``cv2.filter2D(out, -1, _KERNEL, BORDER_REPLICATE)``
-    restricted to the hole pixels ``(ys, xs)``, in place: each pass sets every hole pixel to the
-    kernel-weighted sum of its 8 neighbours from the previous pass (border pixels repeat)."""
-    H, W = out.shape
-    flat = out.reshape(-1)
+def _seed_nearest(
+    out: np.ndarray, depth: np.ndarray, missing: np.ndarray, ys: np.ndarray, xs: np.ndarray
+) -> None:
+    """Set the holes ``(ys, xs)`` of ``out`` to the depth of their nearest valid pixel (OpenCV's
+    distance transform labels, 5x5 L2 mask), in place.
+
+    The transform runs on the holes' bounding box grown by a margin; a hole whose nearest valid
+    pixel there is closer than the box's inner edges has the same nearest pixel in the whole
+    image (up to ties), else the whole image is used."""
+    H, W = missing.shape
+    m = 8
+    boxes = [
+        (
+            max(0, ys.min() - m),
+            min(H, ys.max() + 1 + m),
+            max(0, xs.min() - m),
+            min(W, xs.max() + 1 + m),
+        ),
+        (0, H, 0, W),
+    ]
+    for y0, y1, x0, x1 in boxes:
+        sub = missing[y0:y1, x0:x1]
+        if sub.all():
+            continue
+        dist, labels = cv2.distanceTransformWithLabels(
+            sub.astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+        )
+        ly, lx = ys - y0, xs - x0
+        if (y0, y1, x0, x1) != (0, H, 0, W):
+            inf = np.iinfo(np.int64).max
+            edge = np.minimum.reduce(
+                [
+                    ly + 1 if y0 > 0 else np.full(ly.shape, inf),
+                    (y1 - y0) - ly if y1 < H else np.full(ly.shape, inf),
+                    lx + 1 if x0 > 0 else np.full(lx.shape, inf),
+                    (x1 - x0) - lx if x1 < W else np.full(lx.shape, inf),
+                ]
+            )
+            if not np.all(dist[ly, lx] < edge):
+                continue  # a nearer valid pixel may lie outside the box
+        valid_idx = np.flatnonzero(~sub.ravel())
+        lab = labels[ly, lx]
+        # OpenCV numbers the valid (zero) pixels 1, 2, ... in raster order: a hole's seed is
+        # valid pixel number label - 1 (checked on a few pixels, else a lookup table)
+        probe = valid_idx[[0, valid_idx.size // 2, -1]]
+        if np.array_equal(labels.ravel()[probe], [1, valid_idx.size // 2 + 1, valid_idx.size]):
+            src = valid_idx[lab - 1]
+        else:
+            lut = np.zeros(labels.max() + 1, dtype=np.int64)
+            lut[labels.ravel()[valid_idx]] = valid_idx
+            src = lut[lab]
+        out[ys, xs] = depth[y0 + src // (x1 - x0), x0 + src % (x1 - x0)]
+        return
+
+
+def _neighbours(shape: tuple[int, int], ys: np.ndarray, xs: np.ndarray):
+    """(8, n) flat indices of the 8 neighbours of pixels ``(ys, xs)`` (border pixels repeat)
+    and the (8,) float32 kernel weights of Oliveira's filter for them."""
+    H, W = shape
     nbrs, weights = [], []
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
@@ -82,11 +140,21 @@ def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations:
             xx = np.clip(xs + dx, 0, W - 1)
             nbrs.append(yy * W + xx)
             weights.append(w)
-    idx = np.stack(nbrs)  # (8, n) flat indices of each hole pixel's neighbours
-    wts = np.asarray(weights, dtype=np.float32)
-    holes = ys * W + xs
-    for _ in range(iterations):
+    return np.stack(nbrs), np.asarray(weights, dtype=np.float32)
+
+
+def _jacobi(flat: np.ndarray, holes: np.ndarray, idx: np.ndarray, wts: np.ndarray, n: int) -> None:
+    """``n`` Jacobi passes of the kernel over the flat indices ``holes`` (neighbours ``idx``)."""
+    for _ in range(n):
         flat[holes] = wts @ np.take(flat, idx)
+
+
+def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations: int) -> None:
+    """The same Jacobi iteration as ``cv2.filter2D(out, -1, _KERNEL, BORDER_REPLICATE)``
+    restricted to the hole pixels ``(ys, xs)``, in place: each pass sets every hole pixel to the
+    kernel-weighted sum of its 8 neighbours from the previous pass (border pixels repeat)."""
+    idx, wts = _neighbours(out.shape, ys, xs)
+    _jacobi(out.reshape(-1), ys * out.shape[1] + xs, idx, wts, iterations)
 
 
 def contrast_emphasis(
