@@ -130,22 +130,30 @@ def _warp_remap(src, cq, sq, li0, lj0, n_i, n_j, border):
 
 @functools.lru_cache(maxsize=1)
 def _warp_affine_is_exact() -> bool:
-    """Check once that cv2.warpAffine samples exactly the pixels of :func:`lattice_source_pixel`."""
+    """Check once that cv2.warpAffine samples exactly the pixels of :func:`lattice_source_pixel`.
+
+    Small images in full, and strips of lattice rows across a 641 x 481 image (all columns, the
+    full range of coordinates): 16 + 8 random orientations each, a few milliseconds (the first
+    FGE call pays for it)."""
     rng = np.random.default_rng(12345)
-    for H, W in ((37, 53), (256, 256), (481, 641)):
+    for H, W, strips in ((37, 53, False), (96, 128, False), (481, 641, True)):
         src = np.arange(H * W, dtype=np.float32).reshape(H, W)
         for theta in list(orientation_angles(16)) + list(rng.random(8) * math.pi):
             cq, sq = quantized_rotation(float(theta))
             li0, lj0 = int(rng.integers(-H, 1)), int(rng.integers(-W, 1))
             n_i, n_j = H + 40, W + 40
-            out = _warp_cv(src, cq, sq, li0, lj0, n_i, n_j, -1.0)
-            li = np.arange(li0, li0 + n_i)[:, None]
-            lj = np.arange(lj0, lj0 + n_j)[None, :]
-            r, c = lattice_source_pixel(li, lj, cq, sq, (H, W))
-            inside = (r >= 0) & (r < H) & (c >= 0) & (c < W)
-            ref = np.where(inside, r * W + c, -1).astype(np.float32)
-            if not np.array_equal(out, ref):
-                return False
+            rows = [(li0, n_i)]
+            if strips:  # 3 strips of 4 lattice rows: top, middle and bottom of the range
+                rows = [(li0 + off, 4) for off in (0, n_i // 2, n_i - 4)]
+            for r0, nr in rows:
+                out = _warp_cv(src, cq, sq, r0, lj0, nr, n_j, -1.0)
+                li = np.arange(r0, r0 + nr)[:, None]
+                lj = np.arange(lj0, lj0 + n_j)[None, :]
+                r, c = lattice_source_pixel(li, lj, cq, sq, (H, W))
+                inside = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+                ref = np.where(inside, r * W + c, -1).astype(np.float32)
+                if not np.array_equal(out, ref):
+                    return False
     return True
 
 
