@@ -537,7 +537,10 @@ def print_table(result: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    tab = Table(title="FGE benchmark (single thread; CPU ms, min of repeats)")
+    thr = result["threads"]
+    unit = "cpu_min_ms" if thr == 1 else "wall_min_ms"
+    what = "single thread; CPU ms" if thr == 1 else f"ours on {thr} threads; wall ms"
+    tab = Table(title=f"FGE benchmark ({what}, min of repeats; baselines single-threaded)")
     cols = ["scene", "scorer", "ours ms", "ours med", "fair ms", "x fair", "agrees (same h/o)"]
     lattice = any("lattice_reference" in r for r in result["rows"])
     if lattice:
@@ -549,10 +552,10 @@ def print_table(result: dict) -> None:
         cells = [
             r["scene"],
             r["scorer"],
-            f"{r['ours']['cpu_min_ms']:.2f}",
-            f"{r['ours']['cpu_median_ms']:.2f}",
-            f"{r['fair_baseline']['cpu_min_ms']:.1f}",
-            f"{r['speedup_fair_cpu_min']:.1f}x",
+            f"{r['ours'][unit]:.2f}",
+            f"{r['ours'][unit.replace('min', 'median')]:.2f}",
+            f"{r['fair_baseline'][unit]:.1f}",
+            f"{r['fair_baseline'][unit] / r['ours'][unit]:.1f}x",
             ("yes" if r["fair_agrees"] else "NO")
             + (" (yes)" if r["fair_same_height_orientation"] else " (no)"),
         ]
