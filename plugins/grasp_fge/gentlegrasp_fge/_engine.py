@@ -225,6 +225,13 @@ def _box(src: np.ndarray, kw: int, kh: int, anchor: tuple[int, int], max_sum: in
     )
 
 
+def _bit01(codes: np.ndarray, bit: int) -> np.ndarray:
+    """uint8 0 / 1 image of one bit of a code image (box sums of it are counts in 16 bits)."""
+    import cv2
+
+    return cv2.bitwise_and(cv2.compare(cv2.bitwise_and(codes, bit), 0, cv2.CMP_NE), 1)
+
+
 def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     import cv2
 
@@ -597,17 +604,21 @@ def evaluate(
             # its own template margins
             rs, cs = mg - g + oi, mc - h - t + oj
             sub = canvas[rs : rs + ni + 2 * g, cs : cs + nj + 2 * (h + t)]
-            ct = cv2.bitwise_and(sub, cbit)  # 0 / cbit: box sums are cbit x the counts
-            cc = cv2.bitwise_and(sub, dbit)
-            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area * cbit)[
+            if sub.dtype == np.uint8:  # 0 / bit: box sums are bit x the counts, in 16 bits
+                ct, cc = cv2.bitwise_and(sub, cbit), cv2.bitwise_and(sub, dbit)
+                cshift, dshift = 2 * (level % 7), 2 * (level % 7) + 1
+            else:  # uint8 0 / 1 images: 16-bit box sums instead of 32-bit ones
+                ct, cc = _bit01(sub, cbit), _bit01(sub, dbit)
+                cshift = dshift = 0
+            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area << cshift)[
                 g : g + ni, h + t : h + t + nj
             ]
-            F = _box(cc, t, 2 * g + 1, (0, g), t * (2 * g + 1) * dbit)
+            F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
             right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
             left = F[g : g + ni, 0:nj]
             # C = enough contact, no finger collision, inside the image (0 / 255, then 0 / 1)
             C8 = cv2.bitwise_and(
-                cv2.compare(At, max(1, lv.min_contact_px) * cbit, cv2.CMP_GE),
+                cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE),
                 cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ),
             )
             if inside is not None:
@@ -622,15 +633,17 @@ def evaluate(
             wi0, wi1, wj0, wj1 = win
             if slip_max_ratio is not None:
                 # slippage (§5.2): keep n_c - A_t <= ratio * n_c, i.e. A_t >= need[n_c], on the window
-                cpos = 2 * (level % 7)  # cbit = 1 << cpos, dbit = 1 << (cpos + 1)
-                n_c = _box(
-                    cc[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)],
-                    2 * h + 1,
-                    2 * g + 1,
-                    (-1, -1),
-                    area * dbit,
-                )[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0] >> (cpos + 1)
-                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] >> cpos) >= np.take(
+                n_c = (
+                    _box(
+                        cc[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)],
+                        2 * h + 1,
+                        2 * g + 1,
+                        (-1, -1),
+                        area << dshift,
+                    )[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
+                    >> dshift
+                )
+                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] >> cshift) >= np.take(
                     slip_need[level], n_c
                 )
                 if not keep_maps:
@@ -650,7 +663,7 @@ def evaluate(
                 # I_st = S o I_t (eq 6) on this window plus the contact-template margins
                 ssub = scan[rs + wi0 : rs + wi1 + 2 * g, cs + wj0 : cs + wj1 + 2 * (h + t)]
                 cts = ct[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)]
-                ist = cv2.bitwise_and(ssub, ssub, mask=cv2.compare(cts, 0, cv2.CMP_NE))
+                ist = cv2.bitwise_and(ssub, ssub, mask=cts)  # any non-zero mask value
                 st_sum = _box(ist, 2 * h + 1, 2 * g + 1, (-1, -1), area * 65535)
                 st_sum = st_sum[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
                 if kind == "g_st":
@@ -677,8 +690,8 @@ def evaluate(
                         I0,
                         J0,
                         np.where(raw >= 0, raw.astype(np.float64) / norm, -1.0),
-                        At.astype(np.int64) // cbit,
-                        (left.astype(np.int64) + right) // dbit,
+                        At.astype(np.int64) >> cshift,
+                        (left.astype(np.int64) + right) >> dshift,
                         None if st_sum is None else st_sum.astype(np.int64),
                         None if st_cnt is None else st_cnt.astype(np.int64),
                     )
