@@ -7,7 +7,8 @@ emphasis + the shipped network) and the stiffness-weighted FGE scorer. The input
 SR305 render from the PyBullet backend (made once, not timed), saved as a PNG.
 
 Cold = the first frame after building the stages (weights loaded, nothing warm); warm = the
-median of ``--iters`` further frames. Threads: ``--threads`` (torch and OpenCV), default 2
+median of ``--iters`` further frames; each stage in wall time and in CPU time of the process
+(all its threads; less inflated by other jobs on a shared machine). Threads: ``--threads`` (torch and OpenCV), default 2
 then 1 (on a loaded machine a 2-thread run can be slower than 1 thread).
 
     python benchmarks/bench_pipeline.py                   # 640x480 and 256x256, 2 and 1 threads
@@ -65,33 +66,39 @@ def bench(path: Path, K: Any, iters: int) -> dict[str, Any]:
     build_s = time.perf_counter() - t0
     gripper = GripperSpec()
 
-    def frame_once() -> dict[str, float]:
+    def frame_once() -> tuple[dict[str, float], dict[str, float]]:
+        """Wall and CPU (process) seconds per stage of one frame."""
         t: dict[str, float] = {}
-        s = time.perf_counter()
-        depth, _ = read_depth(path)
-        t["read"] = time.perf_counter() - s
-        s = time.perf_counter()
-        filled = inpaint_depth(depth)
-        t["inpaint"] = time.perf_counter() - s
+        c: dict[str, float] = {}
+
+        def stage(name: str, fn: Any, *args: Any) -> Any:
+            s, cs = time.perf_counter(), time.process_time()
+            out = fn(*args)
+            t[name] = time.perf_counter() - s
+            c[name] = time.process_time() - cs
+            return out
+
+        depth, _ = stage("read", read_depth, path)
+        filled = stage("inpaint", inpaint_depth, depth)
         frame = Frame(
             rgb=np.zeros((*depth.shape, 3), np.uint8),
             depth=filled,
             intrinsics=K,
             T_world_cam=np.eye(4),
         )
-        s = time.perf_counter()
-        S = est.estimate(frame)
-        t["estimate"] = time.perf_counter() - s
-        s = time.perf_counter()
-        cands = sc.score(frame, S, gripper)
-        t["score"] = time.perf_counter() - s
+        S = stage("estimate", est.estimate, frame)
+        cands = stage("score", sc.score, frame, S, gripper)
         assert cands, "no grasp found"
         t["total"] = sum(t[k] for k in STAGES)
-        return t
+        c["total"] = sum(c[k] for k in STAGES)
+        return t, c
 
-    cold = frame_once()
-    warm = [frame_once() for _ in range(iters)]
+    cold, cold_cpu = frame_once()
+    runs = [frame_once() for _ in range(iters)]
+    warm = [r[0] for r in runs]
+    warm_cpu = [r[1] for r in runs]
     med = {k: statistics.median(w[k] for w in warm) for k in (*STAGES, "total")}
+    med_cpu = {k: statistics.median(w[k] for w in warm_cpu) for k in (*STAGES, "total")}
     depth, _ = read_depth(path)
     return {
         "file": path.name,
@@ -101,8 +108,21 @@ def bench(path: Path, K: Any, iters: int) -> dict[str, Any]:
         "cold_ms": {k: round(v * 1e3, 2) for k, v in cold.items()},
         "warm_ms": {k: round(v * 1e3, 2) for k, v in med.items()},
         "warm_total_min_ms": round(min(w["total"] for w in warm) * 1e3, 2),
+        # CPU time of this process (all its threads): less inflated by other jobs than wall time
+        "cold_cpu_ms": {k: round(v * 1e3, 2) for k, v in cold_cpu.items()},
+        "warm_cpu_ms": {k: round(v * 1e3, 2) for k, v in med_cpu.items()},
         "iters": iters,
     }
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def main() -> None:
@@ -130,18 +150,19 @@ def main() -> None:
             for path, K in files:
                 rows.append({"threads": n, **bench(path, K, a.iters)})
     print(f"perception latency, median of {a.iters} warm frames (ms)")
-    print(f"{'thr':>3} {'size':>9} {'':5} " + " ".join(f"{s:>9}" for s in (*STAGES, "total")))
+    print(f"{'thr':>3} {'size':>9} {'':8} " + " ".join(f"{s:>9}" for s in (*STAGES, "total")))
     for r in rows:
-        for kind in ("cold", "warm"):
+        for kind in ("cold", "warm", "cold_cpu", "warm_cpu"):
             v = r[f"{kind}_ms"]
             print(
-                f"{r['threads']:>3} {r['size'][0]:>4}x{r['size'][1]:<4} {kind:5} "
+                f"{r['threads']:>3} {r['size'][0]:>4}x{r['size'][1]:<4} {kind:8} "
                 + " ".join(f"{v[s]:9.1f}" for s in (*STAGES, "total"))
             )
     doc = {
         "benchmark": "bench_pipeline",
         "machine": {
-            "cpu": platform.processor() or platform.machine(),
+            "cpu": _cpu_model(),
+            "cpu_count": os.cpu_count(),
             "python": platform.python_version(),
         },
         "torch": torch.__version__,
