@@ -454,3 +454,28 @@ def test_detect_margin_negative_is_a_usage_error(files):
         ["--depth", files / "depth.png", "--px-per-m", 300, "--margin", -1, "--out", files / "b"]
     )
     assert r.exit_code == 2 and "--margin" in r.output
+
+
+@pytest.mark.parametrize(
+    "yaml, message",
+    [
+        ("heights: [0.01, 0.01]\n", "distinct"),
+        ("heights: [0.01, -0.02]\n", "positive"),
+        ("heights: [0.01]\nsupport_percentile: null\n", "support_percentile"),
+        ("heights: [0.01]\ntip_depth: 0.45\n", "not both"),
+        ("roi: [10, 10, 5, 20]\n", "0 <= x0 < x1"),
+        ("roi: [0, 0, 500, 20]\n", "o.yaml: roi [0, 0, 500, 20]: expected x0,y0,x1,y1"),
+        ("margin: -1\n", "margin"),
+        ("threads: 0\n", "threads"),
+    ],
+)
+def test_detect_config_heights_roi_threads_checked(files, yaml, message):
+    """The same options from a --config file are checked too (one line, exit 2)."""
+    (files / "o.yaml").write_text(yaml)
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--config", files / "o.yaml"]
+        + ["--out", files / "bad"]
+    )
+    assert isinstance(r.exception, UserError), repr(r.exception)
+    assert message in str(r.exception)
+    assert not (files / "bad").exists()

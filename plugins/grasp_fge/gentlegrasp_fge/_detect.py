@@ -153,26 +153,33 @@ def parse_heights(value: Any) -> list[float]:
 _MAX_HEIGHTS = 28  # the engine's limit (gentlegrasp_fge._engine.MAX_LEVELS)
 
 
-def check_region(roi: Any, margin: int, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
+def check_region(
+    roi: Any,
+    margin: int,
+    shape: tuple[int, int],
+    *,
+    roi_name: str = "--roi",
+    margin_name: str = "--margin",
+) -> tuple[int, int, int, int] | None:
     """``--roi x0,y0,x1,y1`` (pixels, end exclusive) and ``--margin PX`` against the image size;
-    returns the roi or None."""
+    returns the roi or None. ``*_name``: how the error names the options."""
     H, W = shape
     if isinstance(margin, bool) or not isinstance(margin, int) or margin < 0:
-        raise UserError(f"--margin {margin!r}: expected a whole number of pixels >= 0")
+        raise UserError(f"{margin_name} {margin!r}: expected a whole number of pixels >= 0")
     box = None
     if roi is not None:
         what = (
             f"x0,y0,x1,y1 with 0 <= x0 < x1 <= {W} and 0 <= y0 < y1 <= {H} (pixels, end exclusive)"
         )
-        box = _int_list(roi, 4, "--roi", what)
+        box = _int_list(roi, 4, roi_name, what)
         x0, y0, x1, y1 = box
         if not (0 <= x0 < x1 <= W and 0 <= y0 < y1 <= H):
-            raise UserError(f"--roi {roi!r}: expected {what} for this {W}x{H} image")
+            raise UserError(f"{roi_name} {roi!r}: expected {what} for this {W}x{H} image")
     x0, y0, x1, y1 = box if box is not None else (0, 0, W, H)
     if max(y0, margin) >= min(y1, H - margin) or max(x0, margin) >= min(x1, W - margin):
-        where = "" if box is None else f" inside --roi {roi}"
+        where = "" if box is None else f" inside {roi_name} {roi}"
         raise UserError(
-            f"--margin {margin}: leaves no grasp centre in the {W}x{H} image{where} "
+            f"{margin_name} {margin}: leaves no grasp centre in the {W}x{H} image{where} "
             f"(at most {(min(H, W) - 1) // 2} px)"
         )
     return box  # type: ignore[return-value]
@@ -387,6 +394,15 @@ def run_detect(
     model = StiffnessFGEOptions if scorer == "stiffness_fge" else FGEOptions
     where = f"{config}: scorer" if config is not None else "options"
     options = validate_model(model, opts, where=where)
+    if config is not None and (options.roi is not None or options.margin):
+        # the region may come from the config file: checked against the image here too
+        check_region(
+            None if options.roi is None else list(options.roi),
+            options.margin,
+            (H, W),
+            roi_name=f"{config}: roi" if region is None else "--roi",
+            margin_name=f"{config}: margin" if not margin else "--margin",
+        )
     gwhere = f"{config}: gripper" if config is not None else "gripper"
     g = validate_model(GripperConfig, gripper_opts, where=gwhere)
     try:
