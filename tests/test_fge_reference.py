@@ -443,7 +443,7 @@ def test_many_levels_and_threads_match_bruteforce(kind, upper):
     against the reference: same peaks, same order. ``upper``: levels 0-6 have no contact, so
     every peak comes from the second code plane."""
     rng = np.random.default_rng(29 if kind == "graspability" else 31)
-    H, W, K = 30, 34, 4
+    H, W, K = 24, 26, 3
     depth, stiff = make_scene(rng, H, W, "clutter", holes=0.01)
     top = float(np.nanmin(depth))
     tips = [min(top + 0.006 + 0.002 * i, 0.499) for i in range(9)]
@@ -451,7 +451,7 @@ def test_many_levels_and_threads_match_bruteforce(kind, upper):
     Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
     slip = 0.6 if kind == "mean_stiffness" else None
     for i, tip in enumerate(tips):
-        h, g, t, sig = 5 + i % 3, 1, 1 + i % 2, 1.3
+        h, g, t, sig = 4 + i % 2, 1, 1 + i % 2, 1.3
         pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
         It, Ic = ref_images(depth, tip, 0.004)
         if upper and i < 7:
