@@ -1,7 +1,11 @@
 """Benchmark of the fge / stiffness_fge scorers against the fair float32 OpenCV baseline.
 
     python benchmarks/bench_fge.py [--out benchmarks/results/fge.json] [--repeats 20] [--quick]
-                                   [--lattice-reference]
+                                   [--lattice-reference] [--threads N]
+
+Scenes: 256 x 256 and 640 x 480 tables (single height), 256 x 256 and 640 x 480 bins with 6
+clutter heights, and a 640 x 480 bin of 12 items with 11 heights (the setting of public FGE
+baselines); all with SR305-like intrinsics, 1 mm depth noise and 0.2 % missing pixels.
 
 Single thread (``cv2.setNumThreads(1)``, BLAS threads 1). For every scene and scorer it times
 ``scorer.score(frame, stiffness, gripper)`` end to end (heights, contact/collision images, all
