@@ -117,27 +117,36 @@ def quantize_stiffness(stiffness: np.ndarray) -> np.ndarray:
     return np.rint(s * Q_STIFFNESS).astype(np.uint16)
 
 
+MAX_LEVELS = 4 * 7  # grasp heights one evaluation takes (4 code planes of 7 levels)
+
+
 def encode_levels(contacts: Sequence[np.ndarray], collisions: Sequence[np.ndarray]) -> np.ndarray:
-    """Pack per-level I_t / I_c (each (H, W) bool) into one (H, W) code image.
+    """Pack per-level I_t / I_c (each (H, W) bool) into one code image.
 
     Bit ``2l`` = contact at level ``l``, bit ``2l + 1`` = collision at level ``l``, the top bit
-    (:func:`inside_bit`) = inside the image. uint8 for up to 3 levels, uint16 for up to 7.
+    (:func:`inside_bit`) = inside the image. (H, W) uint8 for up to 3 levels, uint16 for up to 7;
+    for 8 to :data:`MAX_LEVELS` levels (H, W, P) uint16 with ``P = ceil(levels / 7)`` planes,
+    plane ``p`` holding levels ``7p .. 7p + 6`` (level ``l`` at bits ``2 (l - 7p)`` and
+    ``2 (l - 7p) + 1``) and the inside bit.
     """
-    if len(contacts) != len(collisions) or not 1 <= len(contacts) <= 7:
+    L = len(contacts)
+    if len(collisions) != L or not 1 <= L <= MAX_LEVELS:
         raise ValueError(
-            f"expected 1-7 levels of (contact, collision) images, got {len(contacts)}/{len(collisions)}"
+            f"expected 1-{MAX_LEVELS} levels of (contact, collision) images, got {L}/{len(collisions)}"
         )
     shape = contacts[0].shape
-    dtype = np.uint8 if len(contacts) <= 3 else np.uint16
-    codes = np.full(shape, inside_bit(dtype), dtype)
+    dtype = np.uint8 if L <= 3 else np.uint16
+    planes = [np.full(shape, inside_bit(dtype), dtype) for _ in range(-(-L // 7))]
     for level, (it, ic) in enumerate(zip(contacts, collisions, strict=True)):
         if it.shape != shape or ic.shape != shape:
             raise ValueError(
                 f"contact/collision images: expected shape {shape} at every level, got {it.shape}/{ic.shape}"
             )
-        codes |= np.asarray(it, bool).astype(dtype) << dtype(2 * level)
-        codes |= np.asarray(ic, bool).astype(dtype) << dtype(2 * level + 1)
-    return codes
+        codes = planes[level // 7]
+        b = 2 * (level % 7)
+        codes |= np.asarray(it, bool).astype(dtype) << dtype(b)
+        codes |= np.asarray(ic, bool).astype(dtype) << dtype(b + 1)
+    return planes[0] if len(planes) == 1 else np.ascontiguousarray(np.stack(planes, axis=-1))
 
 
 def inside_bit(dtype) -> int:
@@ -214,6 +223,13 @@ def _box(src: np.ndarray, kw: int, kh: int, anchor: tuple[int, int], max_sum: in
     return cv2.boxFilter(
         src, ddepth, (kw, kh), anchor=anchor, normalize=False, borderType=cv2.BORDER_CONSTANT
     )
+
+
+def _bit01(codes: np.ndarray, bit: int) -> np.ndarray:
+    """uint8 0 / 1 image of one bit of a code image (box sums of it are counts in 16 bits)."""
+    import cv2
+
+    return cv2.bitwise_and(cv2.compare(cv2.bitwise_and(codes, bit), 0, cv2.CMP_NE), 1)
 
 
 def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -294,19 +310,40 @@ def _smoother(lv: LevelSpec):
     return ("gaussian", w, True), len(w) // 2, norm
 
 
-def _smooth(C: np.ndarray, sm) -> np.ndarray:
-    """Filter the 0/1 map C with the level's integer kernel, zero outside (exact integers)."""
+def _smooth_window(Cw: np.ndarray, sm_spec, i0: int, i1: int, j0: int, j1: int, nI: int, nJ: int):
+    """The level's smoothing of the 0/1 map C on its window ``[i0, i1) x [j0, j1)`` of the
+    canvas ``[0, nI) x [0, nJ)``, C being zero outside the window.
+
+    Exactly what filtering the whole canvas map gives there: each box pass treats values
+    outside the canvas as zero, and each pass is computed only where the remaining passes
+    need it (the window grown by their radii, clipped to the canvas).
+    """
     import cv2
 
-    how, param, small = sm
+    (how, param, small), R, _ = sm_spec
+    # zero padding: the window grown by the total radius, clipped to the canvas
+    p0, p1 = max(0, i0 - R), min(nI, i1 + R)
+    q0, q1 = max(0, j0 - R), min(nJ, j1 + R)
+    src = cv2.copyMakeBorder(
+        Cw.view(np.uint8), i0 - p0, p1 - i1, j0 - q0, q1 - j1, cv2.BORDER_CONSTANT, value=0
+    )
     if how == "gaussian":
-        return cv2.sepFilter2D(
-            C.astype(np.float32), cv2.CV_32F, param, param, borderType=cv2.BORDER_CONSTANT
+        G = cv2.sepFilter2D(
+            src.astype(np.float32), cv2.CV_32F, param, param, borderType=cv2.BORDER_CONSTANT
         )
-    ddepth = cv2.CV_32S if small else cv2.CV_64F
-    G = C.view(np.uint8)
-    for w in param:
+        return G[i0 - p0 : i1 - p0, j0 - q0 : j1 - q0]
+    rem = R
+    G = src
+    for n, w in enumerate(param):
+        wide = cv2.CV_32S if small else cv2.CV_64F
+        ddepth = cv2.CV_16U if n == 0 and w * w <= 65535 else wide  # 0/1 sums: exact in 16 bits
         G = cv2.boxFilter(G, ddepth, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        rem -= (w - 1) // 2
+        # what the remaining passes need: the window grown by rem, clipped to the canvas
+        n0, n1 = max(0, i0 - rem), min(nI, i1 + rem)
+        m0, m1 = max(0, j0 - rem), min(nJ, j1 + rem)
+        G = G[n0 - p0 : n1 - p0, m0 - q0 : m1 - q0]
+        p0, q0 = n0, m0
     return G
 
 
@@ -332,6 +369,19 @@ class _Pool:
     li: list = field(default_factory=list)
     lj: list = field(default_factory=list)
     bound: float = 0.0  # candidates scoring below this can never be returned
+
+    @staticmethod
+    def merge(pools: Sequence[_Pool]) -> _Pool:
+        """One pool of the candidates of ``pools`` (each pool's bound holds for all of them)."""
+        out = _Pool()
+        for p in pools:
+            out.score += p.score
+            out.level += p.level
+            out.angle += p.angle
+            out.li += p.li
+            out.lj += p.lj
+            out.bound = max(out.bound, p.bound)
+        return out
 
     def add(self, raw, norm, integer, li0, lj0, level, k, keep) -> None:
         flat = raw.ravel()
@@ -363,11 +413,13 @@ def evaluate(
     top_k: int = 5,
     nms_radius_px: float = 0.0,
     keep_maps: bool = False,
+    threads: int = 1,
+    centres: np.ndarray | None = None,
 ) -> tuple[list[Peak], list[MapData] | None]:
     """Evaluate all orientations and levels and return the top-k peaks after NMS.
 
     Args:
-        codes: (H, W) uint8 / uint16 code image from :func:`encode_levels`.
+        codes: (H, W) uint8 / uint16 or (H, W, P) uint16 code image from :func:`encode_levels`.
         levels: one :class:`LevelSpec` per encoded level (same orientation count).
         kind: ``"graspability"`` (FGE: integer-kernel smoothing of the collision-free contact
             region, divided by the kernel sum), ``"g_st"`` (eq 8: A_st / |T_t| on collision-free
@@ -379,6 +431,12 @@ def evaluate(
         top_k: number of peaks returned.
         nms_radius_px: peaks are at least this far apart (image pixels).
         keep_maps: also return every (level, orientation) map over its whole evaluated region.
+        threads: orientations are split over this many threads (OpenCV and numpy release the
+            GIL); the result is the same for any number (ties are broken by the documented order,
+            not by the order of evaluation).
+        centres: optional (H, W) bool mask of the pixels a grasp centre may sample (a region
+            of interest, a border margin): every map is computed as without it, then lattice
+            points sampling other pixels are dropped.
 
     Returns:
         ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
@@ -386,14 +444,18 @@ def evaluate(
     """
     import cv2
 
-    if codes.ndim != 2 or codes.dtype not in (np.uint8, np.uint16):
+    planar = codes.ndim == 3 and codes.dtype == np.uint16 and 2 <= codes.shape[2] <= 4
+    if not (planar or (codes.ndim == 2 and codes.dtype in (np.uint8, np.uint16))):
         raise ValueError(
-            f"codes: expected an (H, W) uint8/uint16 code image, got {codes.dtype} {codes.shape}"
+            f"codes: expected an (H, W) uint8/uint16 or (H, W, 2-4) uint16 code image, got "
+            f"{codes.dtype} {codes.shape}"
         )
     if not levels:
         raise ValueError("levels: expected at least one level")
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads: expected a whole number >= 1, got {threads!r}")
     L = len(levels)
-    cap = 3 if codes.dtype == np.uint8 else 7
+    cap = 7 * codes.shape[2] if planar else 3 if codes.dtype == np.uint8 else 7
     if cap < L:
         raise ValueError(f"codes: {codes.dtype} codes hold at most {cap} levels, got {L}")
     K = levels[0].templates.orientations
@@ -403,21 +465,46 @@ def evaluate(
         raise ValueError(f"kind: expected 'graspability', 'g_st' or 'mean_stiffness', got {kind!r}")
     if kind != "graspability" and stiffness_q is None:
         raise ValueError(f"kind {kind!r} needs a stiffness map")
-    if stiffness_q is not None and stiffness_q.shape != codes.shape:
-        raise ValueError(f"stiffness: expected shape {codes.shape}, got {stiffness_q.shape}")
-    H, W = codes.shape
+    if stiffness_q is not None and stiffness_q.shape != codes.shape[:2]:
+        raise ValueError(f"stiffness: expected shape {codes.shape[:2]}, got {stiffness_q.shape}")
+    H, W = codes.shape[:2]
     INS = inside_bit(codes.dtype)
-    contact_mask = sum(1 << (2 * level) for level in range(L))
-    bb = _bbox(
-        cv2.bitwise_and(codes, contact_mask)
-        if codes.dtype == np.uint8
-        else (codes & contact_mask) != 0
-    )
+    if centres is not None:
+        centres = np.asarray(centres)
+        if centres.shape != (H, W) or centres.dtype != bool:
+            raise ValueError(
+                f"centres: expected an ({H}, {W}) bool mask, got {centres.dtype} {centres.shape}"
+            )
+        # the bit below the inside bit (free in plane 0) marks the allowed grasp centres
+        codes = codes.copy()
+        first = codes[..., 0] if planar else codes
+        first[centres] |= codes.dtype.type(INS >> 1)
+    n_planes = codes.shape[2] if planar else 1
+    # level l lives in plane l // 7 at bits 2 (l % 7) (contact) and 2 (l % 7) + 1 (collision)
+    in_plane = [range(7 * p, min(L, 7 * p + 7)) for p in range(n_planes)]
+    contact_masks = [sum(1 << (2 * (lv % 7)) for lv in in_plane[p]) for p in range(n_planes)]
+    if planar:
+        any_contact = np.zeros((H, W), bool)
+        for p in range(n_planes):
+            any_contact |= (codes[..., p] & contact_masks[p]) != 0
+        bb = _bbox(any_contact)
+    elif codes.dtype == np.uint8:
+        bb = _bbox(cv2.bitwise_and(codes, contact_masks[0]))
+    else:
+        bb = _bbox((codes & contact_masks[0]) != 0)
     maps: list[MapData] | None = [] if keep_maps else None
     if bb is None:
         return [], maps
     y0, y1, x0, x1 = bb[0], bb[1] - 1, bb[2], bb[3] - 1
-    outside_code = sum(1 << (2 * level + 1) for level in range(L)) if outside_collision else 0
+    outside_codes = [
+        sum(1 << (2 * (lv % 7) + 1) for lv in in_plane[p]) if outside_collision else 0
+        for p in range(n_planes)
+    ]
+    outside_code: float | tuple = (
+        tuple(float(v) for v in outside_codes) + (0.0,) * (4 - n_planes)
+        if planar
+        else outside_codes[0]
+    )
     mg = max(lv.templates.half_width for lv in levels)
     mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
     reach = max(lv.templates.reach for lv in levels)
@@ -437,13 +524,26 @@ def evaluate(
     ):  # need[n] = n - floor(ratio * n): the least A_t allowed for n_c = n
         for lv in levels:
             n = np.arange(lv.templates.contact_area + 1, dtype=np.float64)
-            slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int64))
-    pool = _Pool()
+            slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int32))
+    # per level: the contact's bounding box (image rows / columns, inclusive) and, for the
+    # stiffness scores, the largest stiffness under its contact (no score of the level exceeds it)
+    level_box: list[tuple[int, int, int, int] | None] = []
+    level_cap: list[float | None] = []
+    for level in range(L):
+        plane = codes[..., level // 7] if planar else codes
+        it = (plane & (1 << (2 * (level % 7)))) != 0
+        b = _bbox(it)
+        level_box.append(None if b is None else (b[0], b[1] - 1, b[2], b[3] - 1))
+        cap_l = None
+        if b is not None and kind != "graspability" and not keep_maps:
+            s_max = int(stiffness_q[b[0] : b[1], b[2] : b[3]][it[b[0] : b[1], b[2] : b[3]]].max())
+            cap_l = s_max / Q_STIFFNESS
+        level_cap.append(cap_l)
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
     rot = [quantized_rotation(float(a)) for a in angles]
 
-    for k in range(K):
+    def orientation(k: int, pool: _Pool, maps: list[MapData] | None) -> None:
         cq, sq = rot[k]
         dn = math.hypot(cq, sq) / 512.0
         R1 = reach * dn + 0.75
@@ -452,14 +552,24 @@ def evaluate(
         I0, I1, J0, J1 = max(I0, A0), min(I1, A1), max(J0, B0), min(J1, B1)
         nI, nJ = I1 - I0, J1 - J0
         if nI <= 0 or nJ <= 0:
-            continue
-        canvas = warp_to_lattice(
+            return
+        warped = warp_to_lattice(
             codes, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, outside_code
         )
+        planes = (
+            [np.ascontiguousarray(warped[..., p]) for p in range(n_planes)] if planar else [warped]
+        )
+        centre_ok = None  # 0 / 255: the lattice point samples an allowed grasp centre
+        if centres is not None:
+            centre_ok = cv2.compare(
+                cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS >> 1), 0, cv2.CMP_NE
+            )
         if _box_inside(I0, I1, J0, J1, cq, sq, (H, W)):
             inside = None  # every evaluated lattice point samples the image
         else:
-            inside = cv2.bitwise_and(canvas[mg : mg + nI, mc : mc + nJ], INS) != 0
+            inside = cv2.compare(
+                cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS), 0, cv2.CMP_NE
+            )
         scan = None
         if stiffness_q is not None and kind != "graspability":
             scan = warp_to_lattice(
@@ -468,26 +578,54 @@ def evaluate(
         block = max(1, int(math.floor(2.0 * r_px / dn)) + 1)
 
         for level, lv in enumerate(levels):
+            if level_box[level] is None:
+                continue  # no contact at this height
+            if level_cap[level] is not None and level_cap[level] < pool.bound:
+                continue  # the stiffness under its contact cannot reach the top-k
             T = lv.templates
             h, g, t = T.half_opening, T.half_width, T.thickness
             area = T.contact_area
-            cbit, dbit = 1 << (2 * level), 1 << (2 * level + 1)
-            # this level's view: region plus its own template margins
-            rs, cs = mg - g, mc - h - t
-            sub = canvas[rs : rs + nI + 2 * g, cs : cs + nJ + 2 * (h + t)]
-            ct = cv2.bitwise_and(sub, cbit)  # 0 / cbit: box sums are cbit x the counts
-            cc = cv2.bitwise_and(sub, dbit)
-            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area * cbit)[
-                g : g + nI, h + t : h + t + nJ
-            ]
-            F = _box(cc, t, 2 * g + 1, (0, g), t * (2 * g + 1) * dbit)
-            right = F[g : g + nI, 2 * h + t + 1 : 2 * h + t + 1 + nJ]
-            left = F[g : g + nI, 0:nJ]
-            C = (At >= max(1, lv.min_contact_px) * cbit) & (np.bitwise_or(right, left) == 0)
-            if inside is not None:
-                C &= inside
+            canvas = planes[level // 7]
+            cbit, dbit = 1 << (2 * (level % 7)), 1 << (2 * (level % 7) + 1)
             if keep_maps:
-                win = (0, nI, 0, nJ)
+                oi, oj, ni, nj = 0, 0, nI, nJ
+            else:
+                # only lattice points whose contact template can touch this level's contact
+                ly0, ly1, lx0, lx1 = level_box[level]
+                r1 = T.reach * dn + 0.75
+                a0, a1, b0, b1 = _lattice_box(
+                    ly0 - r1, ly1 + r1, lx0 - r1, lx1 + r1, cq, sq, (H, W)
+                )
+                oi, oj = max(a0, I0) - I0, max(b0, J0) - J0
+                ni, nj = min(a1, I1) - I0 - oi, min(b1, J1) - J0 - oj
+                if ni <= 0 or nj <= 0:
+                    continue
+            # this level's view: its region (lattice rows I0 + oi.., columns J0 + oj..) plus
+            # its own template margins
+            rs, cs = mg - g + oi, mc - h - t + oj
+            sub = canvas[rs : rs + ni + 2 * g, cs : cs + nj + 2 * (h + t)]
+            if sub.dtype == np.uint8:  # 0 / bit: box sums are bit x the counts, in 16 bits
+                ct, cc = cv2.bitwise_and(sub, cbit), cv2.bitwise_and(sub, dbit)
+                cshift, dshift = 2 * (level % 7), 2 * (level % 7) + 1
+            else:  # uint8 0 / 1 images: 16-bit box sums instead of 32-bit ones
+                ct, cc = _bit01(sub, cbit), _bit01(sub, dbit)
+                cshift = dshift = 0
+            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area << cshift)[
+                g : g + ni, h + t : h + t + nj
+            ]
+            F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
+            right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
+            left = F[g : g + ni, 0:nj]
+            # C = enough contact, no finger collision, inside the image (0 / 255, then 0 / 1)
+            C8 = cv2.bitwise_and(
+                cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE),
+                cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ),
+            )
+            if inside is not None:
+                C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
+            C = cv2.bitwise_and(C8, 1).view(bool)
+            if keep_maps:
+                win = (0, ni, 0, nj)
             else:
                 win = _bbox(C)
                 if win is None:
@@ -501,11 +639,13 @@ def evaluate(
                         2 * h + 1,
                         2 * g + 1,
                         (-1, -1),
-                        area * dbit,
+                        area << dshift,
                     )[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
-                    // dbit
+                    >> dshift
                 )
-                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] // cbit) >= slip_need[level][n_c]
+                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] >> cshift) >= np.take(
+                    slip_need[level], n_c
+                )
                 if not keep_maps:
                     win = _bbox(C)
                     if win is None:
@@ -514,19 +654,16 @@ def evaluate(
             Cw = C[wi0:wi1, wj0:wj1]
             st_sum = st_cnt = None
             if kind == "graspability":
-                sm, R, _ = smoothers[level]
-                pi0, pi1 = max(0, wi0 - R), min(nI, wi1 + R)
-                pj0, pj1 = max(0, wj0 - R), min(nJ, wj1 + R)
-                G = _smooth(C[pi0:pi1, pj0:pj1], sm)
-                G = G[wi0 - pi0 : wi1 - pi0, wj0 - pj0 : wj1 - pj0]
+                # the window in canvas coordinates; the smoothing sees zeros outside the canvas
+                G = _smooth_window(
+                    Cw, smoothers[level], oi + wi0, oi + wi1, oj + wj0, oj + wj1, nI, nJ
+                )
                 raw = np.where(Cw, G, G.dtype.type(-1))
             else:
                 # I_st = S o I_t (eq 6) on this window plus the contact-template margins
                 ssub = scan[rs + wi0 : rs + wi1 + 2 * g, cs + wj0 : cs + wj1 + 2 * (h + t)]
                 cts = ct[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)]
-                ist = cv2.bitwise_and(
-                    ssub, ssub, mask=cts if ct.dtype == np.uint8 else (cts != 0).view(np.uint8)
-                )
+                ist = cv2.bitwise_and(ssub, ssub, mask=cts)  # any non-zero mask value
                 st_sum = _box(ist, 2 * h + 1, 2 * g + 1, (-1, -1), area * 65535)
                 st_sum = st_sum[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
                 if kind == "g_st":
@@ -536,11 +673,14 @@ def evaluate(
                     st_cnt = _box(pos, 2 * h + 1, 2 * g + 1, (-1, -1), area)
                     st_cnt = st_cnt[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
                 if kind == "mean_stiffness":
-                    qr = Q_STIFFNESS * st_cnt.astype(np.float64)
-                    mean = np.divide(
-                        st_sum.astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
+                    # the mean on the valid points only (0 where no contact cell has stiffness)
+                    raw = np.full(Cw.shape, -1.0)
+                    qr = Q_STIFFNESS * st_cnt[Cw].astype(np.float64)
+                    raw[Cw] = np.divide(
+                        st_sum[Cw].astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
                     )
-                    raw = np.where(Cw, mean, -1.0)
+            if centre_ok is not None:  # scored as without the mask, kept only at allowed centres
+                raw[centre_ok[oi + wi0 : oi + wi1, oj + wj0 : oj + wj1] == 0] = -1
             norm = norms[level]
             if keep_maps:
                 maps.append(
@@ -550,8 +690,8 @@ def evaluate(
                         I0,
                         J0,
                         np.where(raw >= 0, raw.astype(np.float64) / norm, -1.0),
-                        At.astype(np.int64) // cbit,
-                        (left.astype(np.int64) + right) // dbit,
+                        At.astype(np.int64) >> cshift,
+                        (left.astype(np.int64) + right) >> dshift,
                         None if st_sum is None else st_sum.astype(np.int64),
                         None if st_cnt is None else st_cnt.astype(np.int64),
                     )
@@ -562,7 +702,30 @@ def evaluate(
                     continue  # nothing here can make the top-k
                 # bounding the pool only pays off for maps with many valid candidates
                 keep = _keep_threshold(raw, top_k, block) if raw.size > _BOUND_MIN_SIZE else None
-            pool.add(raw, norm, integer, I0 + wi0, J0 + wj0, level, k, keep)
+            pool.add(raw, norm, integer, I0 + oi + wi0, J0 + oj + wj0, level, k, keep)
+
+    if threads == 1 or K == 1:
+        pool = _Pool()
+        for k in range(K):
+            orientation(k, pool, maps)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        groups = [list(range(t, K, threads)) for t in range(min(threads, K))]
+        pools = [_Pool() for _ in groups]
+        part_maps: list[list[MapData] | None] = [[] if keep_maps else None for _ in groups]
+
+        def run_group(g: int) -> None:
+            for k in groups[g]:
+                orientation(k, pools[g], part_maps[g])
+
+        with ThreadPoolExecutor(len(groups)) as ex:
+            list(ex.map(run_group, range(len(groups))))
+        pool = _Pool.merge(pools)
+        if maps is not None:
+            for pm in part_maps:
+                maps.extend(pm or [])
+            maps.sort(key=lambda m: (m.angle_index, m.level))
 
     peaks = _greedy_nms(pool, rot, angles, (H, W), top_k, r_px)
     return peaks, maps
