@@ -5,7 +5,8 @@ A value is one of
 * ``LABEL=VALUE``: the same, shown under ``LABEL`` in every table;
 * a preset name (scorers only, :data:`SCORER_PRESETS`): ``fge`` (the baseline, FGE [17]),
   ``eq8`` (``stiffness_fge`` exactly as eqs 6-10: the template-summed G_st), ``rerank`` (FGE's
-  best ``rerank_pool`` distinct grasps re-ordered by their estimated mean of stiffness);
+  best ``rerank_pool`` distinct grasps re-ordered by their estimated mean of stiffness),
+  ``stability`` (``stiffness_stability``: FGE's candidates ranked by expected outcome);
 * a registered plugin name (any third-party plugin), built with its default options;
 * a YAML file ``{type: NAME, ...options}`` (NAME may be a preset, whose options the file's
   then override); the label is the file's stem.
@@ -46,6 +47,9 @@ SCORER_PRESETS: dict[str, dict[str, Any]] = {
         "rerank_pool": 10,
         "clutter_score": "mean_stiffness",
     },
+    # Expected outcome: FGE's candidates re-scored by mean pad stiffness, predicted deformation
+    # 2F/k / width, antipodal alignment of the depth normals and the torque arm (docs/fge.md).
+    "stability": {"type": "stiffness_stability"},
 }
 
 

@@ -1,6 +1,6 @@
 """gentlegrasp_fge: Fast Graspability Evaluation and stiffness-weighted FGE (paper §3.2).
 
-Scorers ``fge`` and ``stiffness_fge`` (registered by :mod:`gentlegrasp_fge.plugin`) and a
+Scorers ``fge``, ``stiffness_fge`` and ``stiffness_stability`` (registered by :mod:`gentlegrasp_fge.plugin`) and a
 pure-numpy API usable without Frames::
 
     T = make_templates(GripperSpec(), px_per_m=400.0, orientations=16)
@@ -41,8 +41,9 @@ from ._lattice import (
     quantized_rotation,
 )
 from ._metric import GraspRegion
-from ._options import FGEOptions, StiffnessFGEOptions
+from ._options import FGEOptions, StiffnessFGEOptions, StiffnessStabilityOptions
 from ._scorer import FGEScorer, StiffnessFGEScorer, grasp_pose_cam
+from ._stability import StiffnessStabilityScorer
 from ._templates import (
     HandTemplates,
     box3_widths,
@@ -62,6 +63,8 @@ __all__ = [
     "Peak",
     "StiffnessFGEOptions",
     "StiffnessFGEScorer",
+    "StiffnessStabilityOptions",
+    "StiffnessStabilityScorer",
     "auto_tip_depth",
     "box3_widths",
     "check_depth",

@@ -8,7 +8,7 @@ from pydantic import Field, model_validator
 
 from gentlegrasp.config import StrictModel
 
-__all__ = ["FGEOptions", "StiffnessFGEOptions"]
+__all__ = ["FGEOptions", "StiffnessFGEOptions", "StiffnessStabilityOptions"]
 
 
 class FGEOptions(StrictModel):
@@ -132,3 +132,94 @@ class StiffnessFGEOptions(FGEOptions):
         default="mean_stiffness",
         description="clutter mode score: mean of stiffness (eqs 13-14, the paper) or G_st (eq 8)",
     )
+
+
+class StiffnessStabilityOptions(FGEOptions):
+    """Options of the ``stiffness_stability`` scorer: FGE's candidates ranked by their expected
+    outcome (docs/fge.md, "The stiffness_stability scorer").
+
+    The score of a candidate that passes the gates is ``w_graspability * G + w_pad_stiffness *
+    s_pad + w_region_stiffness * s_region + w_alignment * A + w_contact_ratio * rho -
+    w_deformation * D / deformation_ref - w_torque * r / torque_ref`` (every term in [0, 1] or a
+    ratio to its reference).
+    """
+
+    top_k: int = Field(default=5, ge=1, le=1000, description="candidates returned")
+    pool: int = Field(
+        default=16,
+        ge=1,
+        le=100,
+        description="FGE candidates (by graspability) re-scored per grasp height and orientation",
+    )
+    pool_nms_radius: float = Field(
+        default=0.015, ge=0, description="the pool's candidates are at least this far apart, m"
+    )
+    force: float = Field(
+        default=62.5, gt=0, description="grip force F the closure 2F/k is predicted for, N"
+    )
+    k_soft: float = Field(
+        default=4000.0, gt=0, description="pad-contact stiffness k at score 0.1, N/m"
+    )
+    k_hard: float = Field(
+        default=80000.0, gt=0, description="pad-contact stiffness k at score 1.0, N/m (log-linear)"
+    )
+    pad_depth: float = Field(
+        default=0.004,
+        gt=0,
+        description="a pad presses the surface cells within this distance of its plane, m",
+    )
+    w_graspability: float = Field(default=1.0, ge=0, description="weight of FGE's graspability G")
+    w_pad_stiffness: float = Field(
+        default=0.0, ge=0, description="weight of the mean estimated stiffness under the pads"
+    )
+    w_region_stiffness: float = Field(
+        default=1.0,
+        ge=0,
+        description="weight of the estimated mean of stiffness of the grasp region (eqs 13-14)",
+    )
+    w_alignment: float = Field(
+        default=0.5, ge=0, description="weight of the antipodal alignment A of the pad normals"
+    )
+    w_contact_ratio: float = Field(
+        default=0.0, ge=0, description="weight of contact / collision area rho in the hand"
+    )
+    w_deformation: float = Field(
+        default=1.0, ge=0, description="weight of the predicted deformation D = 2F/k / width"
+    )
+    deformation_ref: float = Field(
+        default=0.05, gt=0, description="predicted deformation (fraction) that costs w_deformation"
+    )
+    w_torque: float = Field(
+        default=0.5, ge=0, description="weight of the torque arm r of the grasp axis"
+    )
+    torque_ref: float = Field(default=0.03, gt=0, description="torque arm (m) that costs w_torque")
+    min_alignment: float = Field(
+        default=0.6,
+        ge=0,
+        le=1,
+        description="gate: both pads' surface normals within acos(min_alignment) of the closing axis",
+    )
+    min_pad_contact: float = Field(
+        default=0.3,
+        ge=0,
+        le=1,
+        description="gate: least fraction of each pad's width that presses the surface",
+    )
+    max_torque_arm: float | None = Field(
+        default=None,
+        gt=0,
+        description="gate: largest torque arm of the grasp axis from the item's centroid, m (None: off)",
+    )
+    min_clearance: float = Field(
+        default=0.004,
+        ge=0,
+        description="gate: predicted width plus this must fit inside the opening, m",
+    )
+
+    @model_validator(mode="after")
+    def _check_law(self) -> StiffnessStabilityOptions:
+        if self.k_hard < self.k_soft:
+            raise ValueError(
+                f"k_hard ({self.k_hard}) must be >= k_soft ({self.k_soft}): stiffer parts have larger k"
+            )
+        return self

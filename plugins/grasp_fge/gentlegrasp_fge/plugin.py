@@ -1,4 +1,5 @@
-"""Entry point of gentlegrasp_fge: registers the ``fge`` / ``stiffness_fge`` scorers and the
+"""Entry point of gentlegrasp_fge: registers the ``fge`` / ``stiffness_fge`` /
+``stiffness_stability`` scorers and the
 ``gentlegrasp detect`` command. Heavy modules (cv2, the engine) load only when used."""
 
 from __future__ import annotations
@@ -7,7 +8,7 @@ from typing import Any
 
 from gentlegrasp.hookspecs import hookimpl
 
-from ._options import FGEOptions, StiffnessFGEOptions
+from ._options import FGEOptions, StiffnessFGEOptions, StiffnessStabilityOptions
 
 
 def _make_fge(options: FGEOptions):
@@ -24,6 +25,13 @@ def _make_stiffness_fge(options: StiffnessFGEOptions):
     return StiffnessFGEScorer(options)
 
 
+def _make_stiffness_stability(options: StiffnessStabilityOptions):
+    """FGE's candidates ranked by expected outcome: stiff pads, small predicted deformation, stable contacts."""
+    from ._stability import StiffnessStabilityScorer
+
+    return StiffnessStabilityScorer(options)
+
+
 @hookimpl
 def register_grasp_scorers(register) -> None:
     register("fge", _make_fge, config=FGEOptions, description=_make_fge.__doc__)
@@ -32,6 +40,12 @@ def register_grasp_scorers(register) -> None:
         _make_stiffness_fge,
         config=StiffnessFGEOptions,
         description=_make_stiffness_fge.__doc__,
+    )
+    register(
+        "stiffness_stability",
+        _make_stiffness_stability,
+        config=StiffnessStabilityOptions,
+        description=_make_stiffness_stability.__doc__,
     )
 
 

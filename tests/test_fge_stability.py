@@ -1,0 +1,198 @@
+"""The ``stiffness_stability`` scorer: its depth / stiffness features against hand-computed
+values of synthetic scenes, and its choice on a bar with a soft middle and a hard end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gentlegrasp import CameraIntrinsics, Frame, GripperSpec, StiffnessMap
+from gentlegrasp.plugins import Registry
+from gentlegrasp.world.catalog import k_of_score as world_k_of_score
+from gentlegrasp_fge import GraspRegion
+from gentlegrasp_fge._options import StiffnessStabilityOptions
+from gentlegrasp_fge._stability import StabilityImages, grasp_features, k_of_score
+
+PPM = 1000.0  # px per m of the orthographic feature scenes: 1 px = 1 mm
+
+
+def _frame(depth: np.ndarray, seg: np.ndarray, S: np.ndarray, f: float = 1000.0) -> Frame:
+    H, W = depth.shape
+    K = CameraIntrinsics(W, H, f, f, (W - 1) / 2, (H - 1) / 2)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 0.5
+    rgb = np.zeros((H, W, 3), np.uint8)
+    return Frame(rgb, depth.astype(np.float32), K, T, seg.astype(np.int32), S.astype(np.float32))
+
+
+def _features(frame: Frame, S: np.ndarray, row: float, col: float, angle: float, tip: float):
+    o = StiffnessStabilityOptions(px_per_m=PPM)
+    g = GripperSpec()
+    region = GraspRegion.from_center(
+        row,
+        col,
+        angle,
+        opening_px=g.max_opening * PPM,
+        width_px=g.finger_width * PPM,
+        shape=frame.shape,
+    )
+    return grasp_features(
+        StabilityImages(frame, o),
+        S.astype(np.float64),
+        region,
+        center_xy=(col, row),
+        tip_depth=tip,
+        grasp_depth=g.grasp_depth,
+        px_per_m=PPM,
+        o=o,
+    )
+
+
+def _box(H=120, W=200, rows=(40, 80), cols=(40, 120), top=0.46, s=0.55):
+    depth = np.full((H, W), 0.5)
+    seg = np.zeros((H, W), int)
+    depth[rows[0] : rows[1], cols[0] : cols[1]] = top
+    seg[rows[0] : rows[1], cols[0] : cols[1]] = 1
+    S = np.where(seg > 0, s, 0.0)
+    return depth, seg, S
+
+
+def test_k_law_is_the_worlds_compliance_law():
+    s = np.array([0.0, 0.1, 0.2, 0.35, 0.55, 0.8, 1.0])
+    assert np.allclose(k_of_score(s), world_k_of_score(s), rtol=1e-12)
+
+
+def test_width_pad_stiffness_closure_and_deformation_of_a_box():
+    depth, seg, S = _box()  # an 80 mm (x) by 40 mm (y) box, uniform score 0.55
+    S[40:80, 40:44] = 1.0  # a 4 mm hard rim under pad 1 (the pad patch is 4 mm deep)
+    frame = _frame(depth, seg, S)
+    f = _features(frame, S, 60.0, 80.0, 0.0, tip=0.48)  # closing along x, centred on the box
+    assert f.width == pytest.approx(0.080, abs=1e-9)  # cols 40..119
+    assert f.pad_contact == (1.0, 1.0)
+    k1, k2 = world_k_of_score(1.0), world_k_of_score(0.55)
+    assert f.pad_k == pytest.approx((k1, k2), rel=1e-9)
+    assert f.pad_score == pytest.approx((1.0, 0.55), abs=1e-9)
+    F = 62.5
+    assert f.closure == pytest.approx(F / k1 + F / k2, rel=1e-9)
+    assert f.deformation == pytest.approx((F / k1 + F / k2) / 0.080, rel=1e-9)
+    # a mean, not a sum: a patch twice as tall (another box row band) keeps k
+    depth2, seg2, S2 = _box(rows=(30, 90))
+    S2[30:90, 40:44] = 1.0
+    f2 = _features(_frame(depth2, seg2, S2), S2, 60.0, 80.0, 0.0, tip=0.48)
+    assert f2.pad_k == pytest.approx(f.pad_k, rel=1e-9)
+
+
+def test_square_walls_align_and_a_tilted_face_scores_lower():
+    depth, seg, S = _box()
+    # the right side is a 45 degree ramp: depth 0.46 at col 120 down to 0.50 at col 160
+    ramp = np.linspace(0.46, 0.50, 41)[1:]
+    depth[40:80, 120:160] = ramp[None, :]
+    seg[40:80, 120:160] = 1
+    S[40:80, 120:160] = 0.55
+    frame = _frame(depth, seg, S)
+    f = _features(frame, S, 60.0, 90.0, 0.0, tip=0.48)
+    slope_step = (0.50 - 0.46) / 2 * PPM  # central difference across the 40 mm step edge
+    slope_ramp = (0.50 - 0.46) / 40 * PPM  # 1 mm per mm: 45 degrees
+    assert f.alignment[0] == pytest.approx(slope_step / math.hypot(1, slope_step), abs=1e-9)
+    assert f.alignment[1] == pytest.approx(slope_ramp / math.hypot(1, slope_ramp), abs=1e-5)
+    assert f.alignment[1] < 0.75 < 0.99 < f.alignment[0]
+    # the ramp crosses the tip level (0.48) half-way: the pad stops at col 139
+    assert f.width == pytest.approx((139 - 40 + 1) / PPM, abs=1e-9)
+    # closing at 90 degrees (along y) both walls are steps again
+    g = _features(frame, S, 60.0, 80.0, math.pi / 2, tip=0.48)
+    assert min(g.alignment) > 0.99
+
+
+def test_torque_arm_is_the_centroid_offset_across_the_grasp_axis():
+    depth, seg, S = _box()  # centroid (x, y) = (79.5, 59.5)
+    frame = _frame(depth, seg, S)
+    f = _features(frame, S, 50.0, 70.0, math.pi / 2, tip=0.48)  # closing along y at x = 70
+    assert f.torque_arm == pytest.approx((79.5 - 70.0) / PPM, abs=1e-9)
+    # an offset along the axis gives no torque about it
+    f0 = _features(frame, S, 50.0, 79.5, math.pi / 2, tip=0.48)
+    assert f0.torque_arm == pytest.approx(0.0, abs=1e-9)
+    # the centroid is height-weighted: a tall half pulls it (heights 0.04 / 0.02 m)
+    depth[40:80, 80:120] = 0.48
+    f2 = _features(_frame(depth, seg, S), S, 50.0, 70.0, math.pi / 2, tip=0.49)
+    cx = (0.04 * 59.5 + 0.02 * 99.5) / 0.06  # the two halves' centroids, weighted by height
+    assert f2.torque_arm == pytest.approx((cx - 70.0) / PPM, abs=1e-7)  # float32 depth
+
+
+def test_contact_ratio_counts_cells_above_the_pad_top():
+    depth, seg, S = _box()
+    depth[40:80, 80:120] = 0.47  # right half below the contact level (tip - 0.02 = 0.46)
+    depth[40:80, 40:80] = 0.45
+    frame = _frame(depth, seg, S)
+    f = _features(frame, S, 60.0, 80.0, 0.0, tip=0.48)
+    assert f.contact_ratio == pytest.approx(0.5, abs=1e-9)
+
+
+def _bar_scene():
+    """A 200 x 30 px bar (0.8 px/mm), 40 mm tall, on a table 0.5 m away; its left 40 % is
+    hard (score 1.0) up to column 110, the rest soft (0.2)."""
+    H, W = 160, 260
+    depth = np.full((H, W), 0.5)
+    seg = np.zeros((H, W), int)
+    depth[65:95, 30:230] = 0.46
+    seg[65:95, 30:230] = 1
+    S = np.where(seg > 0, 0.2, 0.0)
+    S[65:95, 30:110] = 1.0
+    return _frame(depth, seg, S, f=400.0), StiffnessMap(S.astype(np.float32))
+
+
+@pytest.fixture(scope="module")
+def registry():
+    return Registry().load()
+
+
+def test_scorer_picks_the_hard_end_of_a_soft_bar(registry):
+    frame, S = _bar_scene()
+    g = GripperSpec()
+    fge = registry.create("grasp_scorers", "fge", {"orientations": 8}).score(frame, S, g)
+    ours = registry.create(
+        "grasp_scorers", "stiffness_stability", {"orientations": 8, "top_k": 3}
+    ).score(frame, S, g)
+    assert fge and ours
+    assert 120 <= fge[0].col <= 140  # FGE: the middle (soft)
+    best = ours[0]
+    assert best.col < 110 and min(best.info["stability"]["pad_score"]) > 0.9
+    assert best.info["stability"]["gated"] == []
+    assert [c.score for c in ours] == sorted((c.score for c in ours), reverse=True)
+    # the value is the documented weighted sum of the stored features
+    o = StiffnessStabilityOptions()
+    st = best.info["stability"]
+    v = (
+        o.w_graspability * best.info["pool_score"]
+        + o.w_pad_stiffness * sum(st["pad_score"]) / 2
+        + o.w_region_stiffness * best.info["mean_stiffness"]
+        + o.w_alignment * sum(st["alignment"]) / 2
+        + o.w_contact_ratio * st["contact_ratio"]
+        - o.w_deformation * st["deformation"] / o.deformation_ref
+        - o.w_torque * st["torque_arm"] / o.torque_ref
+    )
+    assert best.score == pytest.approx(v, rel=1e-12)
+
+
+def test_scorer_needs_a_map_and_handles_empty_scenes(registry):
+    frame, S = _bar_scene()
+    sc = registry.create("grasp_scorers", "stiffness_stability", {})
+    with pytest.raises(ValueError, match="stiffness map"):
+        sc.score(frame, None, GripperSpec())
+    empty = _frame(np.full((40, 40), 0.5), np.zeros((40, 40), int), np.zeros((40, 40)))
+    assert sc.score(empty, StiffnessMap(np.zeros((40, 40), np.float32)), GripperSpec()) == []
+
+
+def test_options_are_validated_and_the_preset_resolves(registry):
+    from gentlegrasp.errors import ConfigError
+    from gentlegrasp.evaluation import scorer_preset
+
+    with pytest.raises(ConfigError, match="k_hard"):
+        registry.create("grasp_scorers", "stiffness_stability", {"k_hard": 100.0}, where="cfg")
+    with pytest.raises(ConfigError, match="min_alignment"):
+        registry.create("grasp_scorers", "stiffness_stability", {"min_alignment": 2}, where="cfg")
+    with pytest.raises(ConfigError, match="w_torque"):
+        registry.create("grasp_scorers", "stiffness_stability", {"w_torque": -1}, where="cfg")
+    assert scorer_preset("stability")["type"] == "stiffness_stability"
