@@ -388,6 +388,29 @@ def print_table(result: dict) -> None:
     )
 
 
+# ------------------------------------------------------------- stiffness_stability (its own rows)
+def stability_rows(repeats: int, quick: bool) -> list[dict]:
+    """CPU ms of the ``stiffness_stability`` scorer end to end (FGE pool + features), no baseline."""
+    from gentlegrasp_fge import StiffnessStabilityOptions, StiffnessStabilityScorer
+
+    cv2.setNumThreads(1)
+    gripper = GripperSpec()
+    scenes = [
+        ("256x256 table, 1 item", 256, 256, 1, False, "single", 1),
+        ("640x480 table, 3 items", 480, 640, 3, False, "single", 3),
+        ("256x256 bin, 8 items (clutter, 6 heights)", 256, 256, 8, True, "clutter", 4),
+    ]
+    rows = []
+    for name, H, W, n, walls, mode, seed in scenes[:1] + scenes[2:] if quick else scenes:
+        frame, stiff = make_frame(H, W, n, seed=seed, bin_walls=walls)
+        opts = StiffnessStabilityOptions(mode=mode, targets="segmentation" if walls else "all")
+        scorer = StiffnessStabilityScorer(opts)
+        t = _time(lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper), repeats)
+        rows.append({"scene": name, "scorer": "stiffness_stability", "ours": t})
+        print(f"  {name:44s} stiffness_stability {t['cpu_min_ms']:8.2f} ms", flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "fge.json")
@@ -399,6 +422,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     result = run(args.repeats, args.baseline_repeats, args.quick)
     print_table(result)
+    result["stability_rows"] = stability_rows(max(1, args.repeats // 4), args.quick)
     atomic_write_text(args.out, json.dumps(result, indent=1))
     print(f"wrote {args.out}")
     return 0 if all(r["identical_best"] for r in result["rows"]) else 1

@@ -167,7 +167,7 @@ def test_scorer_picks_the_hard_end_of_a_soft_bar(registry):
     v = (
         o.w_graspability * best.info["pool_score"]
         + o.w_pad_stiffness * sum(st["pad_score"]) / 2
-        + o.w_region_stiffness * best.info["mean_stiffness"]
+        + o.w_region_stiffness * st["region_stiffness"]
         + o.w_alignment * sum(st["alignment"]) / 2
         + o.w_contact_ratio * st["contact_ratio"]
         - o.w_deformation * st["deformation"] / o.deformation_ref

@@ -40,7 +40,7 @@ import numpy as np
 
 from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
 
-from ._engine import FGEMaps, fge_maps
+from ._engine import FGEMaps, Peak, fge_maps
 from ._images import check_depth, support_depth
 from ._lattice import quantized_rotation
 from ._metric import GraspRegion
@@ -76,6 +76,7 @@ class GraspFeatures:
     alignment: tuple[float, float]
     torque_arm: float
     contact_ratio: float
+    region_stiffness: float
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -138,8 +139,12 @@ def grasp_features(
     grasp_depth: float,
     px_per_m: float,
     o: StiffnessStabilityOptions,
+    contact: np.ndarray | None = None,
 ) -> GraspFeatures | None:
-    """Measure one grasp (see the module doc); None when nothing lies between the fingers."""
+    """Measure one grasp (see the module doc); None when nothing lies between the fingers.
+
+    ``contact``: the (H, W) bool contact image I_t of the grasp's height for the region's mean
+    of stiffness (default: depth < tip - grasp_depth)."""
     H, W = scene.depth.shape
     n_a, n_b = 2 * region.half_width + 1, 2 * region.half_opening + 1
     rows, cols = region.cells()
@@ -197,7 +202,10 @@ def grasp_features(
         if cen is not None:
             off = (cen[0] - center_xy[0]) * -dy + (cen[1] - center_xy[1]) * dx
             arm = abs(off) / px_per_m
-    contact = ok & (z < tip_depth - grasp_depth)
+    contact_d = ok & (z < tip_depth - grasp_depth)
+    it = contact_d if contact is None else ok & np.asarray(contact, bool)[r, c]
+    ist = S * it  # eqs 13-14 on the lattice cells of the region: mean over R = #(I_st > 0)
+    n_r = int(np.count_nonzero(ist > 0))
     return GraspFeatures(
         width=width,
         pad_contact=(float(touch1.sum()) / n_a, float(touch2.sum()) / n_a),
@@ -207,7 +215,8 @@ def grasp_features(
         deformation=closure / width,
         alignment=(a1, a2),
         torque_arm=arm,
-        contact_ratio=float(contact.sum()) / float(coll.sum()),
+        contact_ratio=float(contact_d.sum()) / float(coll.sum()),
+        region_stiffness=float(ist.sum()) / n_r if n_r else 0.0,
     )
 
 
@@ -223,20 +232,20 @@ class StiffnessStabilityScorer(FGEScorer):
     def _default_options() -> StiffnessStabilityOptions:
         return StiffnessStabilityOptions()
 
-    def _pool(
-        self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
-    ) -> list[GraspCandidate]:
+    def _pool(self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec):
         """FGE's candidates: per grasp height and orientation the ``pool`` best by graspability,
         ``pool_nms_radius`` apart (FGE's own top-k keeps one orientation per place; the pool
         keeps every orientation, so a wide face's long-axis grasp competes with the cross grasp).
-        """
+
+        Returns ``(fge, prep, peaks)``: the FGE scorer, its :class:`Prepared` frame (None: nothing
+        to grasp) and the pool's :class:`Peak` s (``level`` set), best graspability first."""
         o = self.options
         base = {k: getattr(o, k) for k in FGEOptions.model_fields}
         fge = FGEScorer(FGEOptions(**base))
         prep = fge.prepare(frame, stiffness, gripper)
+        peaks: list[Peak] = []
         if prep is None:
-            return []
-        out: list[GraspCandidate] = []
+            return fge, None, peaks
         for level, lv in enumerate(prep.levels):
             maps = fge_maps(
                 prep.contacts[level],
@@ -251,25 +260,12 @@ class StiffnessStabilityScorer(FGEScorer):
             r_px = o.pool_nms_radius * lv.templates.px_per_m
             for m in maps.maps:
                 one = FGEMaps(maps.templates, maps.shape, maps.kind, [m], [])
-                for p in one.peaks(o.pool, r_px):
-                    out.append(
-                        fge._candidate(
-                            dataclasses.replace(p, level=level),
-                            lv,
-                            frame,
-                            prep.stiffness,
-                            prep.contacts[level],
-                            prep.collisions[level],
-                            prep.support,
-                            "graspability",
-                            gripper.grasp_depth,
-                            gripper.finger_width,
-                        )
-                    )
-        out.sort(key=lambda c: -c.score)
-        return out
+                peaks.extend(dataclasses.replace(p, level=level) for p in one.peaks(o.pool, r_px))
+        peaks.sort(key=lambda p: -p.score)
+        return fge, prep, peaks
 
     def _gates(self, f: GraspFeatures, opening: float) -> list[str]:
+        """Names of the gates grasp features ``f`` fail (an empty list: it passes)."""
         o = self.options
         out = []
         if min(f.alignment) < o.min_alignment:
@@ -282,13 +278,14 @@ class StiffnessStabilityScorer(FGEScorer):
             out.append("fit")
         return out
 
-    def _value(self, c: GraspCandidate, f: GraspFeatures) -> float:
+    def _value(self, graspability: float, f: GraspFeatures) -> float:
+        """The expected-outcome value of a grasp (see StiffnessStabilityOptions)."""
         o = self.options
         arm = f.torque_arm if math.isfinite(f.torque_arm) else 10.0 * o.torque_ref
         return float(
-            o.w_graspability * c.score
+            o.w_graspability * graspability
             + o.w_pad_stiffness * (f.pad_score[0] + f.pad_score[1]) / 2.0
-            + o.w_region_stiffness * float(c.info.get("mean_stiffness", 0.0))
+            + o.w_region_stiffness * f.region_stiffness
             + o.w_alignment * (f.alignment[0] + f.alignment[1]) / 2.0
             + o.w_contact_ratio * f.contact_ratio
             - o.w_deformation * f.deformation / o.deformation_ref
@@ -302,46 +299,62 @@ class StiffnessStabilityScorer(FGEScorer):
         o = self.options
         S = self._check_inputs(frame, stiffness, gripper)
         assert S is not None  # needs_stiffness: _check_inputs raised otherwise
-        pool = self._pool(frame, stiffness, gripper)
-        if not pool:
+        fge, prep, pool = self._pool(frame, stiffness, gripper)
+        if prep is None or not pool:
             return []
         scene = StabilityImages(frame, o)
         Sf = np.asarray(S, dtype=np.float64)
-        ranked: list[tuple[tuple[int, float, int], GraspCandidate]] = []
-        for i, c in enumerate(pool):
+        H, W = frame.shape
+        ranked: list[tuple[tuple[bool, float, int], Peak, GraspFeatures, list[str], float]] = []
+        for i, p in enumerate(pool):
+            lv = prep.levels[p.level]
+            T = lv.templates
             f = grasp_features(
                 scene,
                 Sf,
-                GraspRegion.from_candidate(c),
-                center_xy=(float(c.info["center_xy"][0]), float(c.info["center_xy"][1])),
-                tip_depth=float(c.depth),
+                GraspRegion(p.angle, p.li, p.lj, T.half_opening, T.half_width, (H, W)),
+                center_xy=(p.x, p.y),
+                tip_depth=float(prep.tips[p.level]),
                 grasp_depth=gripper.grasp_depth,
-                px_per_m=float(c.info["px_per_m"]),
+                px_per_m=T.px_per_m,
                 o=o,
+                contact=prep.contacts[p.level],
             )
             if f is None:
                 continue
-            gates = self._gates(f, c.opening)
-            v = self._value(c, f)
+            gates = self._gates(f, T.opening)
+            v = self._value(p.score, f)
+            ranked.append(((len(gates) > 0, -v, i), p, f, gates, v))
+        ranked.sort(key=lambda t: t[0])
+        out: list[GraspCandidate] = []
+        kept: list[Peak] = []
+        for (_, _, i), p, f, gates, v in ranked:
+            lv = prep.levels[p.level]
+            r_px = o.nms_radius * lv.templates.px_per_m
+            if any((p.x - k.x) ** 2 + (p.y - k.y) ** 2 < r_px**2 for k in kept):
+                continue
+            kept.append(p)
+            c = fge._candidate(
+                p,
+                lv,
+                frame,
+                prep.stiffness,
+                prep.contacts[p.level],
+                prep.collisions[p.level],
+                prep.support,
+                "graspability",
+                gripper.grasp_depth,
+                gripper.finger_width,
+            )
             info = {
                 **c.info,
                 "scorer": self.name,
                 "score_kind": "stability",
                 "pool_rank": i,
-                "pool_score": c.score,
+                "pool_score": p.score,
                 "stability": {**f.to_dict(), "gated": gates, "value": v},
             }
-            ranked.append(((len(gates) > 0, -v, i), dataclasses.replace(c, score=v, info=info)))
-        ranked.sort(key=lambda t: t[0])
-        out: list[GraspCandidate] = []
-        for _, c in ranked:
-            r_px = o.nms_radius * float(c.info["px_per_m"])
-            x, y = c.info["center_xy"]
-            if all(
-                (x - k.info["center_xy"][0]) ** 2 + (y - k.info["center_xy"][1]) ** 2 >= r_px**2
-                for k in out
-            ):
-                out.append(c)
+            out.append(dataclasses.replace(c, score=v, info=info))
             if len(out) >= o.top_k:
                 break
         return out

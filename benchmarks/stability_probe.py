@@ -1,0 +1,163 @@
+"""Execute many candidates per scene and record the stiffness_stability features with the outcome.
+
+    python benchmarks/stability_probe.py --backend pybullet --scenes 21 --seed 0 \
+        --per-scene 12 --out out/probe_pybullet.jsonl
+
+For each single-mode scene of ``gentlegrasp evaluate grasps`` (same seeds, sensor, inpainting
+and pix2stiffness estimate) the ``stiffness_stability`` scorer measures its whole candidate pool
+(FGE's per-orientation candidates); ``--per-scene`` of them are executed on the freshly reset
+scene: FGE's first choice, the scorer's first choices and a seeded random sample of the rest.
+One JSON line per executed candidate: the scene, the candidate's features (``info.stability``,
+graspability, estimated mean of stiffness) and the attempt record (success, slip, deformation,
+ground-truth mean of stiffness). The lines are the data the scorer's defaults were chosen on
+(docs/eq8.md); the analysis is ``--analyse FILE``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> None:
+    from gentlegrasp.evaluation._episode import _execute, attempt_record
+    from gentlegrasp.evaluation._runner import EvalArgs, _build_stages
+    from gentlegrasp.evaluation._stages import StageSpec
+    from gentlegrasp_fge import FGEOptions, FGEScorer
+    from gentlegrasp_fge._options import StiffnessStabilityOptions
+    from gentlegrasp_fge._stability import StiffnessStabilityScorer
+
+    args = EvalArgs(
+        backend=StageSpec(backend, backend, {}),
+        scorers=(StageSpec("fge", "fge", {"contact_source": "segmentation"}),),
+        estimators=(StageSpec("pix2stiffness", "pix2stiffness", {}),),
+        scenes=scenes,
+        seed=seed,
+    )
+    stages = _build_stages(args)
+    est = stages.estimators["pix2stiffness"]
+    fge = FGEScorer(FGEOptions(contact_source="segmentation"))
+    ours = StiffnessStabilityScorer(
+        StiffnessStabilityOptions(contact_source="segmentation", top_k=1000, nms_radius=0.0)
+    )
+    rng = np.random.default_rng(seed)
+    b = stages.backend
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w") as fh:
+        for index in range(scenes):
+            spec = args.scene_spec(index)
+            state = b.reset(spec)
+            frame = stages.make_sensor(spec.seed).capture(b)
+            pp = stages.preprocess(frame)
+            S = est.estimate(pp)
+            f0 = fge.score(pp, S, stages.gripper)
+            pool = ours.score(pp, S, stages.gripper)
+            chosen: list = []
+            keys: set = set()
+
+            def take(c, why: str, chosen=chosen, keys=keys) -> None:
+                k = (c.row, c.col, round(c.angle, 6))
+                if k not in keys and len(chosen) < per_scene:
+                    keys.add(k)
+                    chosen.append((c, why))
+
+            if f0:
+                match = [
+                    c
+                    for c in pool
+                    if (c.row, c.col, round(c.angle, 6))
+                    == (f0[0].row, f0[0].col, round(f0[0].angle, 6))
+                ]
+                take(match[0] if match else f0[0], "fge")
+            for c in pool[:3]:
+                take(c, "ours")
+            rest = [c for c in pool if (c.row, c.col, round(c.angle, 6)) not in keys]
+            for i in rng.permutation(len(rest)):
+                take(rest[int(i)], "random")
+            for c, why in chosen:
+                b.reset(spec)
+                outcome, error = _execute(b, c, stages.force)
+                rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
+                rec.update(
+                    scene=index,
+                    why=why,
+                    item=rec["item"] or state.items[0].name,
+                    pool_score=c.info.get("pool_score", c.score),
+                    est_mean_stiffness=c.info.get("mean_stiffness"),
+                    stability=c.info.get("stability"),
+                    value=c.score,
+                )
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+            print(f"scene {index}: {len(chosen)} executed", flush=True)
+
+
+def analyse(path: Path) -> None:
+    rows = [json.loads(line) for line in path.open()]
+    rows = [r for r in rows if r.get("stability")]
+    print(f"{len(rows)} executed candidates")
+
+    def table(name, key, edges):
+        print(f"\n{name}: bin | n | success | slip-free deformation % (n)")
+        vals = np.array([key(r) for r in rows], dtype=float)
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            sel = [r for r, v in zip(rows, vals, strict=True) if lo <= v < hi]
+            if not sel:
+                continue
+            succ = np.mean([r["success"] for r in sel])
+            d = [r["deformation_rate_pct"] for r in sel if r["deformation_rate_pct"] is not None]
+            dm = np.mean(d) if d else math.nan
+            print(f"  [{lo:7.3f}, {hi:7.3f}) | {len(sel):3d} | {succ:4.2f} | {dm:5.2f} ({len(d)})")
+
+    st = lambda r: r["stability"]  # noqa: E731
+    table("min alignment", lambda r: min(st(r)["alignment"]), [0, 0.5, 0.7, 0.8, 0.9, 0.95, 1.01])
+    table("min pad contact", lambda r: min(st(r)["pad_contact"]), [0, 0.2, 0.4, 0.6, 0.8, 1.01])
+    table("torque arm m", lambda r: st(r)["torque_arm"], [0, 0.01, 0.02, 0.03, 0.05, 0.08, 1])
+    table("contact ratio", lambda r: st(r)["contact_ratio"], [0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.01])
+    table("width m", lambda r: st(r)["width"], [0, 0.04, 0.06, 0.08, 0.1, 0.12, 0.2])
+    table("pred. deformation", lambda r: st(r)["deformation"], [0, 0.03, 0.05, 0.08, 0.12, 0.2, 9])
+    table("graspability", lambda r: r["pool_score"], [0, 0.1, 0.2, 0.3, 0.4, 0.5, 1.01])
+    d = [
+        (st(r)["deformation"] * 100, r["deformation_rate_pct"])
+        for r in rows
+        if r["deformation_rate_pct"] is not None
+    ]
+    if len(d) > 2:
+        a = np.array(d)
+        print(
+            f"\npredicted vs measured deformation: corr {np.corrcoef(a.T)[0, 1]:.2f} over {len(a)}"
+        )
+    items = sorted({r["item"] for r in rows})
+    print("\nper item: n | success | slip-free deformation %")
+    for it in items:
+        sel = [r for r in rows if r["item"] == it]
+        d = [r["deformation_rate_pct"] for r in sel if r["deformation_rate_pct"] is not None]
+        print(
+            f"  {it:18s} {len(sel):3d} | {np.mean([r['success'] for r in sel]):4.2f} | "
+            f"{np.mean(d) if d else math.nan:5.2f} ({len(d)})"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--backend", default="pybullet")
+    ap.add_argument("--scenes", type=int, default=21)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--per-scene", type=int, default=12)
+    ap.add_argument("--out", type=Path, default=Path("out/probe.jsonl"))
+    ap.add_argument("--analyse", type=Path, default=None, help="analyse a probe file and exit")
+    a = ap.parse_args(argv)
+    if a.analyse is not None:
+        analyse(a.analyse)
+        return 0
+    probe(a.backend, a.scenes, a.seed, a.per_scene, a.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
