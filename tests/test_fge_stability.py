@@ -3,6 +3,7 @@ values of synthetic scenes, and its choice on a bar with a soft middle and a har
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,7 +14,13 @@ from gentlegrasp.plugins import Registry
 from gentlegrasp.world.catalog import k_of_score as world_k_of_score
 from gentlegrasp_fge import GraspRegion
 from gentlegrasp_fge._options import StiffnessStabilityOptions
-from gentlegrasp_fge._stability import StabilityImages, grasp_features, k_of_score
+from gentlegrasp_fge._stability import (
+    GraspFeatures,
+    StabilityImages,
+    StiffnessStabilityScorer,
+    grasp_features,
+    k_of_score,
+)
 
 PPM = 1000.0  # px per m of the orthographic feature scenes: 1 px = 1 mm
 
@@ -196,3 +203,32 @@ def test_options_are_validated_and_the_preset_resolves(registry):
     with pytest.raises(ConfigError, match="w_torque"):
         registry.create("grasp_scorers", "stiffness_stability", {"w_torque": -1}, where="cfg")
     assert scorer_preset("stability")["type"] == "stiffness_stability"
+
+
+def test_each_gate_trips_on_its_own_feature():
+    o = StiffnessStabilityOptions(
+        min_alignment=0.8, min_pad_contact=0.3, min_contact_ratio=0.85, max_torque_arm=0.02
+    )
+    sc = StiffnessStabilityScorer(o)
+    good = GraspFeatures(
+        width=0.06,
+        pad_contact=(1.0, 1.0),
+        pad_score=(0.5, 0.5),
+        pad_k=(1e4, 1e4),
+        closure=0.0125,
+        deformation=0.0125 / 0.06,
+        alignment=(1.0, 1.0),
+        torque_arm=0.0,
+        contact_ratio=1.0,
+        region_stiffness=0.5,
+    )
+    assert sc._gates(good, 0.14) == []
+    for change, gate in (
+        ({"alignment": (1.0, 0.79)}, "alignment"),
+        ({"pad_contact": (0.29, 1.0)}, "pad_contact"),
+        ({"contact_ratio": 0.84}, "contact_ratio"),
+        ({"torque_arm": 0.021}, "torque_arm"),
+        ({"width": 0.137}, "fit"),  # 137 mm + 4 mm clearance > 140 mm
+        ({"closure": 0.07}, "fit"),  # closes by more than the item is wide
+    ):
+        assert sc._gates(dataclasses.replace(good, **change), 0.14) == [gate]

@@ -178,23 +178,23 @@ class StiffnessStabilityOptions(FGEOptions):
         description="weight of the estimated mean of stiffness of the grasp region (eqs 13-14)",
     )
     w_alignment: float = Field(
-        default=0.5, ge=0, description="weight of the antipodal alignment A of the pad normals"
+        default=0.0, ge=0, description="weight of the antipodal alignment A of the pad normals"
     )
     w_contact_ratio: float = Field(
         default=0.0, ge=0, description="weight of contact / collision area rho in the hand"
     )
     w_deformation: float = Field(
-        default=1.0, ge=0, description="weight of the predicted deformation D = 2F/k / width"
+        default=0.5, ge=0, description="weight of the predicted deformation D = 2F/k / width"
     )
     deformation_ref: float = Field(
         default=0.05, gt=0, description="predicted deformation (fraction) that costs w_deformation"
     )
     w_torque: float = Field(
-        default=0.5, ge=0, description="weight of the torque arm r of the grasp axis"
+        default=0.25, ge=0, description="weight of the torque arm r of the grasp axis"
     )
     torque_ref: float = Field(default=0.03, gt=0, description="torque arm (m) that costs w_torque")
     min_alignment: float = Field(
-        default=0.6,
+        default=0.8,
         ge=0,
         le=1,
         description="gate: both pads' surface normals within acos(min_alignment) of the closing axis",
@@ -204,6 +204,12 @@ class StiffnessStabilityOptions(FGEOptions):
         ge=0,
         le=1,
         description="gate: least fraction of each pad's width that presses the surface",
+    )
+    min_contact_ratio: float = Field(
+        default=0.85,
+        ge=0,
+        le=1,
+        description="gate: least contact / collision area rho in the hand (0: off)",
     )
     max_torque_arm: float | None = Field(
         default=None,

@@ -272,6 +272,8 @@ class StiffnessStabilityScorer(FGEScorer):
             out.append("alignment")
         if min(f.pad_contact) < o.min_pad_contact:
             out.append("pad_contact")
+        if f.contact_ratio < o.min_contact_ratio:
+            out.append("contact_ratio")
         if o.max_torque_arm is not None and f.torque_arm > o.max_torque_arm:
             out.append("torque_arm")
         if f.width + o.min_clearance > opening or f.closure >= f.width:
