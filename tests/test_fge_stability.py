@@ -232,3 +232,33 @@ def test_each_gate_trips_on_its_own_feature():
         ({"closure": 0.07}, "fit"),  # closes by more than the item is wide
     ):
         assert sc._gates(dataclasses.replace(good, **change), 0.14) == [gate]
+
+
+def test_clutter_mode_scores_every_height_and_labels_each_item(registry):
+    # two boxes of different heights (40 and 25 mm) on a table 0.5 m away, 1 px per mm
+    H, W = 200, 260
+    depth = np.full((H, W), 0.5)
+    seg = np.zeros((H, W), int)
+    depth[60:100, 40:110], seg[60:100, 40:110] = 0.46, 1
+    depth[120:160, 150:210], seg[120:160, 150:210] = 0.475, 2
+    S = np.where(seg > 0, 0.6, 0.0)
+    frame = _frame(depth, seg, S, f=500.0)
+    sc = registry.create(
+        "grasp_scorers",
+        "stiffness_stability",
+        {"mode": "clutter", "contact_source": "depth", "targets": "segmentation", "top_k": 4},
+    )
+    out = sc.score(frame, StiffnessMap(S.astype(np.float32)), GripperSpec())
+    assert out
+    assert {c.info["scorer"] for c in out} == {"stiffness_stability"}
+    assert out[0].info["stability"]["gated"] == []
+    for c in out:
+        st = c.info["stability"]
+        # the torque arm is measured from the grasped box's own centroid
+        lab = seg[c.row, c.col]
+        cy, cx = ((79.5, 74.5) if lab == 1 else (139.5, 179.5)) if lab else (None, None)
+        if cx is not None:
+            d = (math.cos(c.angle), math.sin(c.angle))
+            x, y = c.info["center_xy"]
+            off = abs((cx - x) * -d[1] + (cy - y) * d[0]) / c.info["px_per_m"]
+            assert st["torque_arm"] == pytest.approx(off, abs=1e-6)
