@@ -184,7 +184,7 @@ class StiffnessStabilityOptions(FGEOptions):
         default=0.0, ge=0, description="weight of contact / collision area rho in the hand"
     )
     w_deformation: float = Field(
-        default=0.5, ge=0, description="weight of the predicted deformation D = 2F/k / width"
+        default=1.0, ge=0, description="weight of the predicted deformation D = 2F/k / width"
     )
     deformation_ref: float = Field(
         default=0.05, gt=0, description="predicted deformation (fraction) that costs w_deformation"
