@@ -134,7 +134,7 @@ def test_bad_input_is_refused_clearly(tmp_path, capsys):
     base = ["evaluate", "grasps", "--backend", "pybullet", "--out", str(out)]
     err = _fails([*base, "--scorer", "fgee"], capsys)
     assert "--scorer: unknown grasp scorer 'fgee'; did you mean 'fge'" in err
-    assert "Presets: fge, eq8, rerank" in err
+    assert "Presets: fge, eq8, rerank, stability" in err
     err = _fails([*base, "--scorer", "fge", "--estimator", "pix2stifness"], capsys)
     assert "unknown stiffness estimator 'pix2stifness'; did you mean 'pix2stiffness'" in err
     bad = tmp_path / "bad.yaml"

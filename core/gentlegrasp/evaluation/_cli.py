@@ -116,7 +116,7 @@ def build_args(
     "scorers",
     multiple=True,
     required=True,
-    help="Repeatable. A preset (fge, eq8, rerank), a registered scorer, a YAML file "
+    help="Repeatable. A preset (fge, eq8, rerank, stability), a registered scorer, a YAML file "
     "{type: NAME, ...options}, or LABEL=any of these. The first is the paired reference.",
 )
 @click.option(
