@@ -262,3 +262,20 @@ def test_clutter_mode_scores_every_height_and_labels_each_item(registry):
             x, y = c.info["center_xy"]
             off = abs((cx - x) * -d[1] + (cy - y) * d[0]) / c.info["px_per_m"]
             assert st["torque_arm"] == pytest.approx(off, abs=1e-6)
+
+
+def test_when_every_grasp_is_gated_the_order_is_fges(registry):
+    frame, S = _bar_scene()
+    g = GripperSpec()
+    fge = registry.create("grasp_scorers", "fge", {"orientations": 8, "top_k": 1})
+    # no grasp has both pads exactly square (alignment 1) and a torque arm of at most 1 um
+    ours = registry.create(
+        "grasp_scorers",
+        "stiffness_stability",
+        {"orientations": 8, "top_k": 3, "max_torque_arm": 1e-6, "min_alignment": 1.0},
+    ).score(frame, S, g)
+    best = fge.score(frame, S, g)[0]
+    assert all(c.info["stability"]["gated"] for c in ours)
+    assert (ours[0].row, ours[0].col, ours[0].angle) == (best.row, best.col, best.angle)
+    pool = [c.info["pool_score"] for c in ours]
+    assert pool == sorted(pool, reverse=True)

@@ -26,8 +26,9 @@ closing direction ``d = (cos angle, sin angle)`` in image (x=col, y=row) coordin
 * contact ratio ``rho``: contact (depth < tip - grasp_depth) over collision (depth < tip) cells
   in the hand (§5.2's slippage predictor).
 
-Gated candidates (alignment, pad contact, torque arm, fit) rank after every ungated one, so the
-scorer returns grasps whenever FGE does.
+Gated candidates (alignment, pad contact, contact ratio, torque arm, fit) rank after every
+ungated one, in FGE's order (graspability): where no candidate passes, the scorer falls back to
+FGE's choice, and it returns grasps whenever FGE does.
 """
 
 from __future__ import annotations
@@ -326,7 +327,8 @@ class StiffnessStabilityScorer(FGEScorer):
                 continue
             gates = self._gates(f, T.opening)
             v = self._value(p.score, f)
-            ranked.append(((len(gates) > 0, -v, i), p, f, gates, v))
+            # ungated grasps by value; when every grasp is gated, FGE's order (graspability)
+            ranked.append(((len(gates) > 0, -p.score if gates else -v, i), p, f, gates, v))
         ranked.sort(key=lambda t: t[0])
         out: list[GraspCandidate] = []
         kept: list[Peak] = []
