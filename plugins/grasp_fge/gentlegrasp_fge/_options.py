@@ -194,7 +194,7 @@ class StiffnessStabilityOptions(FGEOptions):
     )
     torque_ref: float = Field(default=0.03, gt=0, description="torque arm (m) that costs w_torque")
     min_alignment: float = Field(
-        default=0.8,
+        default=0.9,
         ge=0,
         le=1,
         description="gate: both pads' surface normals within acos(min_alignment) of the closing axis",
