@@ -24,6 +24,7 @@ import os
 import platform
 import statistics
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -77,13 +78,86 @@ RECENT = """(ms) => {
 }"""
 
 
+def _tree_cpu_s(root: int) -> float:
+    """CPU seconds (user + system) used so far by process ``root`` and its descendants
+    (Linux /proc; 0 where unreadable). Chromium's renderer and GPU (SwiftShader) processes are
+    children of its browser process."""
+    tick = os.sysconf("SC_CLK_TCK")
+    parent, cpu = {}, {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parent[int(d)] = int(fields[1])
+        cpu[int(d)] = (int(fields[11]) + int(fields[12])) / tick
+    total, todo = 0.0, [root]
+    while todo:
+        p = todo.pop()
+        total += cpu.get(p, 0.0)
+        todo.extend(c for c, pp in parent.items() if pp == p)
+    return total
+
+
+class CpuSampler:
+    """Samples :func:`_tree_cpu_s` of the browser every 50 ms in a thread: ``at(t)`` is the CPU
+    time used between :meth:`start` and ``t`` seconds after it (linear between samples)."""
+
+    def __init__(self, root: int) -> None:
+        self.root, self.samples = root, []
+        self._stop = threading.Event()
+
+    def start(self) -> None:
+        self.t0, self.c0 = time.perf_counter(), _tree_cpu_s(self.root)
+        self.samples = [(0.0, 0.0)]
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.05):
+            self.samples.append((time.perf_counter() - self.t0, _tree_cpu_s(self.root) - self.c0))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def at(self, t: float) -> float:
+        ts, cs = zip(*self.samples, strict=True)
+        return float(np.interp(t, ts, cs))
+
+
+def browser_pid(profile: str) -> int:
+    """Pid of the Chromium browser process started with ``--user-data-dir=profile``."""
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/cmdline", "rb") as f:
+                    cmd = f.read().split(b"\0")
+            except OSError:
+                continue
+            if any(a == f"--user-data-dir={profile}".encode() for a in cmd) and not any(
+                a.startswith(b"--type=") for a in cmd
+            ):
+                return int(d)
+    raise RuntimeError(f"no Chromium process with --user-data-dir={profile}")
+
+
 def _diff(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.abs(a.astype(int) - b.astype(int)).sum(axis=-1) > 40).mean())
 
 
-def one_load(page, url: str, *, settle_s: float = 25.0, quiet_s: float = 3.0) -> dict[str, float]:
-    """Times (s, from the start of navigation) of one page load; see the module docstring."""
+def one_load(
+    page, url: str, cpu: CpuSampler | None = None, *, settle_s: float = 25.0, quiet_s: float = 3.0
+) -> dict[str, float]:
+    """Times (s, from the start of navigation) of one page load; see the module docstring.
+    With ``cpu``: also the browser's CPU seconds from the navigation to the drawn frame."""
     page.goto("about:blank")
+    if cpu is not None:
+        cpu.start()
     page.goto(url, wait_until="load")
     t_load = page.evaluate("performance.getEntriesByType('navigation')[0].loadEventEnd") / 1000
     t0 = time.perf_counter()
@@ -95,6 +169,8 @@ def one_load(page, url: str, *, settle_s: float = 25.0, quiet_s: float = 3.0) ->
             if sig[-1].std() > 5 and all(_diff(s, sig[-1]) < 2e-3 for s in sig):
                 break
     log = page.evaluate("window.__ggLog")
+    if cpu is not None:
+        cpu.stop()
     times = [x[0] / 1000 for x in log]
     sigs = [np.array(x[1]).reshape(-1, 3) for x in log]
     final = sigs[-1]
@@ -106,6 +182,7 @@ def one_load(page, url: str, *, settle_s: float = 25.0, quiet_s: float = 3.0) ->
         "t_drawn_s": round(t_drawn, 3),
         "drawn_after_load_s": round(t_drawn - t_load, 3),
         "samples": len(log),
+        "browser_cpu_to_drawn_s": None if cpu is None else round(cpu.at(t_drawn), 3),
     }
 
 
@@ -132,12 +209,18 @@ def main() -> None:
             view = server.gentlegrasp["view"]
             if args.every_pixel:
                 view.density.value = "every pixel"
-            drawn = {"points": len(view.pts), "stride": view.stride, "grippers": len(view.grasps)}
+            drawn = {
+                "points": len(view.pts),
+                "stride": view.stride,
+                "candidates": len(view.entries),
+                "scene_nodes_for_grippers": len(view.grasps),
+            }
             loads = []
             with Browser(width=1024, height=768) as b:
                 b.page.add_init_script(PROBE)
+                cpu = CpuSampler(browser_pid(b._profile))
                 for _ in range(args.loads):
-                    loads.append(one_load(b.page, url))
+                    loads.append(one_load(b.page, url, cpu))
                     print(loads[-1], flush=True)
         finally:
             server.stop()
@@ -161,6 +244,9 @@ def main() -> None:
         "loads": loads,
         "worst_drawn_after_load_s": worst,
         "median_drawn_after_load_s": statistics.median(x["drawn_after_load_s"] for x in loads),
+        "median_browser_cpu_to_drawn_s": statistics.median(
+            x["browser_cpu_to_drawn_s"] for x in loads
+        ),
         "target_s": TARGET_S,
         "meets_target": worst <= TARGET_S,
     }

@@ -144,22 +144,41 @@ def test_colour_maps_match_matplotlib_viridis_and_plasma():
 def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
     folder = write_synthetic_run(tmp_path / "syn", width=160, height=120, n=6)
     _, h = server_of(folder)
-    v, grasps = h["view"], h["grasps"]
-    assert len(grasps) == 6 and h["rank"].max == 5
+    v = h["view"]
+    others, sel = h["grasps"]  # two batched meshes: every candidate's boxes, the selected's
+    assert len(v.entries) == 6 and h["rank"].max == 5
+    n_box = len(gripper_boxes(0.05, GripperSpec()))
+    assert v.box_owner.tolist() == [i for i in range(6) for _ in range(n_box)]
+    assert len(others.batched_positions) == 6 * n_box and len(sel.batched_positions) == n_box
 
     def opacities():
-        return [g.opacity for g in grasps]
+        """Per candidate: the opacity its boxes are drawn with (all boxes agree)."""
+        o = v.box_opacities()
+        per = [sorted(set(o[v.box_owner == i].tolist())) for i in range(6)]
+        assert all(len(x) == 1 for x in per), per
+        return [x[0] for x in per]
 
-    assert opacities() == [1.0] + [FADED] * 5
+    def selected_pose():
+        return np.asarray(sel.batched_positions).copy()
+
+    assert opacities() == pytest.approx([1.0] + [FADED] * 5)
+    pose0 = selected_pose()
     assert "success** yes" in h["outcome"].content and "l_c** 81.00 mm" in h["outcome"].content
     h["rank"].value = 3
-    assert opacities() == [FADED] * 3 + [1.0] + [FADED] * 2
+    assert opacities() == pytest.approx([FADED] * 3 + [1.0] + [FADED] * 2)
+    # the opaque copy moved to candidate 3's boxes (its pads are at candidate 3's pose)
+    np.testing.assert_allclose(
+        selected_pose(), np.asarray(others.batched_positions)[v.box_owner == 3]
+    )
+    assert not np.allclose(selected_pose(), pose0)
     assert h["pick"].value.startswith("#3:") and "rank 3" in h["info"].content
     assert "not executed" in h["outcome"].content  # only rank 0 was executed
     h["only"].value = True
-    assert [g.visible for g in grasps] == [False, False, False, True, False, False]
+    assert opacities() == [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
     h["pick"].value = h["pick"].options[1]  # the dropdown drives the same selection
-    assert h["rank"].value == 1 and grasps[1].visible and not grasps[3].visible
+    assert h["rank"].value == 1 and opacities() == [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+    h["only"].value = False
+    assert opacities() == pytest.approx([FADED, 1.0] + [FADED] * 4)
     # colourings: each changes the cloud's colours; the panel's 2D maps are shown
     seen = []
     for mode in ("rgb", "stiffness", "stiffness_gt", "error"):

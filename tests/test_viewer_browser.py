@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 
 from gentlegrasp._viewer.browser import Browser, find_chromium, screenshot
-from gentlegrasp._viewer.scene import BACKGROUND
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.viewer import serve
 
@@ -51,6 +50,12 @@ def _canvas(page, path):
         return screenshot(page, path)
     finally:
         page.evaluate("document.documentElement.classList.remove('gg-canvas-only')")
+
+
+def _background(img: np.ndarray) -> np.ndarray:
+    """(3,) the colour of the canvas' border (its outermost rows and columns): the background."""
+    border = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
+    return np.median(border, axis=0).astype(int)
 
 
 def _changed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -95,14 +100,16 @@ def test_viewer_in_chromium(tmp_path):
             page.goto(f"http://127.0.0.1:{server.get_port()}/")
             page.add_style_tag(content=CANVAS_ONLY)
             page.wait_for_selector("canvas")
-            bg = np.array(BACKGROUND)
 
             def drawn() -> bool:
                 img = _canvas(page, shots / "load.png")
-                return (np.abs(img.astype(int) - bg).sum(axis=2) > DIFF).mean() > 0.05
+                return (np.abs(img.astype(int) - _background(img)).sum(axis=2) > DIFF).mean() > 0.05
 
             _wait_for(drawn, "the scene to be drawn on the canvas")
             img0 = _settled(page, shots / "load.png")
+            bg = _background(img0)
+            # viser's dark theme behind a transparent canvas: contrasts with the white bin
+            assert bg.max() < 60, f"the background {bg.tolist()} is not dark"
             scene = np.abs(img0.astype(int) - bg).sum(axis=2) > DIFF
             assert scene.mean() > 0.05, "the canvas is blank (background only)"
             rows, cols = np.nonzero(scene)

@@ -66,6 +66,11 @@ _FACES = np.array(
 )  # fmt: skip
 
 
+#: A unit cube centred on the origin: vertices (8, 3) float32, faces (12, 3) int32; the
+#: viewer draws every gripper box as a scaled, posed instance of it.
+UNIT_CUBE = (_CORNERS.astype(np.float32), _FACES)
+
+
 def gripper_mesh(opening: float, g: GripperSpec) -> tuple[np.ndarray, np.ndarray]:
     """One triangle mesh of :func:`gripper_boxes`: vertices (V, 3) float32 in the gripper frame
     (metres) and faces (F, 3) int32."""

@@ -12,11 +12,9 @@ import numpy as np
 
 from ..types import GraspCandidate
 from . import colors
-from .geometry import camera_views, gripper_mesh, transform
+from .geometry import UNIT_CUBE, camera_views, gripper_boxes, transform
 from .sources import Collection, Scene
 
-#: Scene background (RGB): a dark blue-grey that contrasts with the white bin and the table.
-BACKGROUND = (38, 44, 58)
 #: Opacity of the candidates that are not selected.
 FADED = 0.22
 #: Vertical field of view of the viewer's camera, radians.
@@ -134,15 +132,18 @@ class SceneView:
         self.entries: list[dict[str, Any]] = []
         self.scene: Scene | None = None
         self.views: dict[str, Any] = {}
-        self._sel_line: Any = None
+        self.box_owner = np.zeros(0, int)
+        self.box_arrays: tuple[np.ndarray, ...] | None = None
         self.selected = -1
+        self._loading = False
         server.scene.reset()
         server.gui.reset()
         server.gui.configure_theme(dark_mode=True, show_share_button=False, control_width="medium")
-        # software WebGL: no environment map, no shadow maps (each costs seconds per frame)
+        # software WebGL: no environment map, no shadows, and none of viser's default lights
+        # (cascaded shadow-map lights: every lit shader compiles and shades slower); a
+        # hemisphere light (no face of a gripper is black) and one directional light instead
         server.scene.configure_environment_map(None)
-        server.scene.configure_default_lights(True, cast_shadow=False)
-        # a hemisphere light instead of the environment map: no face of a gripper is black
+        server.scene.configure_default_lights(False, cast_shadow=False)
         server.scene.add_light_hemisphere(
             "/light",
             sky_color=(255, 255, 255),
@@ -150,7 +151,7 @@ class SceneView:
             intensity=1.5,
             position=(0.0, 0.0, 1.0),
         )
-        server.scene.set_background_image(np.full((4, 4, 3), BACKGROUND, np.uint8), format="png")
+        server.scene.add_light_directional("/light_sun", intensity=1.2, position=(0.3, -0.4, 1.0))
         self._build_gui()
         self.load_scene(col.names[0])
 
@@ -172,22 +173,26 @@ class SceneView:
             self.rank = gui.add_slider("Rank", 0, 1, 1, 0)
             self.pick = gui.add_dropdown("Candidate", ["(none)"], initial_value="(none)")
             self.only = gui.add_checkbox("Show selected only", initial_value=False)
-            self.score_bar = gui.add_image(colors.colour_bar(colors.PLASMA), label="score")
+            self.score_bar = gui.add_image(
+                colors.colour_bar(colors.PLASMA), label="score", format="png"
+            )
             self.score_legend = gui.add_markdown("")
             self.info = gui.add_markdown("")
         with gui.add_folder("Outcome"):
             self.outcome = gui.add_markdown("")
         with gui.add_folder("Stiffness", expand_by_default=True):
-            self.stiff_bar = gui.add_image(colors.colour_bar(colors.VIRIDIS), label="viridis")
+            self.stiff_bar = gui.add_image(
+                colors.colour_bar(colors.VIRIDIS), label="viridis", format="png"
+            )
             self.stiff_legend = gui.add_markdown("")
             blank = np.zeros((8, 8, 3), np.uint8)
             self.maps = {
-                m: gui.add_image(blank, label=COLOUR_MODES[m][0], visible=False)
+                m: gui.add_image(blank, label=COLOUR_MODES[m][0], visible=False, format="png")
                 for m in ("stiffness", "stiffness_gt", "error")
             }
 
         self.scene_dd.on_update(lambda _e: self.load_scene(self.scene_dd.value))
-        self.scorer_dd.on_update(lambda _e: self._show_entries())
+        self.scorer_dd.on_update(lambda _e: None if self._loading else self._show_entries())
         self.rank.on_update(lambda _e: self.select(int(self.rank.value)))
         self.pick.on_update(self._on_pick)
         self.only.on_update(lambda _e: self._restyle())
@@ -267,12 +272,14 @@ class SceneView:
             self._legend()
             picks = list(sc.picks)
             opts = ([ALL] if len(picks) > 1 else []) + picks or ["(none)"]
-            self.scorer_dd.options = opts
-            self.scorer_dd.visible = len(opts) > 1
-            if self.scorer_dd.value != opts[0]:
-                self.scorer_dd.value = opts[0]  # calls _show_entries
-            else:
-                self._show_entries()
+            self._loading = True  # the dropdown's callbacks would draw the candidates again
+            try:
+                self.scorer_dd.options = opts
+                self.scorer_dd.visible = len(opts) > 1
+                self.scorer_dd.value = opts[0]
+            finally:
+                self._loading = False
+            self._show_entries()
             self.note.content = f"{self.col.kind}: `{self.col.root}`" + (
                 f"  \n{sc.note}" if sc.note else ""
             )
@@ -365,8 +372,7 @@ class SceneView:
         scorer coloured by score, or each scorer's pick (rank 0) in the scorer's colour."""
         with self.lock:
             for h in self.grasps:
-                if h is not None:
-                    h.remove()
+                h.remove()
             self.grasps, self.entries = [], []
             sc = self.scene
             mode = self.scorer_dd.value
@@ -389,7 +395,7 @@ class SceneView:
                     )
             scores = np.array([e["c"]["score"] for e in self.entries], float)
             lo, hi = (float(scores.min()), float(scores.max())) if len(scores) else (0.0, 1.0)
-            for i, e in enumerate(self.entries):
+            for e in self.entries:
                 if mode == ALL:
                     e["colour"] = colors.SCORER_COLORS[
                         e["colour_index"] % len(colors.SCORER_COLORS)
@@ -401,7 +407,7 @@ class SceneView:
                             colors.PLASMA, e["c"]["score"], lo, hi if hi > lo else lo + 1
                         )
                     )
-                self.grasps.append(self._add_gripper(i, e))
+            self._add_grippers()
             if mode == ALL:
                 self.score_bar.visible = False
                 names = ["red", "blue", "yellow", "magenta", "cyan", "orange"]
@@ -428,30 +434,73 @@ class SceneView:
         e = self.entries[i]
         return f"#{i}: {e['label']} rank {e['rank']}, score {e['c']['score']:.4f}"
 
-    def _add_gripper(self, i: int, e: dict[str, Any]) -> Any | None:
-        c = e["c"]
-        if c.get("pose_world") is None:
-            return None
-        P = np.asarray(c["pose_world"], float)
-        V, F = gripper_mesh(float(c["opening_m"]), self.scene.gripper)
-        h = self.server.scene.add_mesh_simple(
-            f"/grasps/{i}",
-            V,
-            F,
-            color=e["colour"],
-            opacity=FADED,
-            flat_shading=True,
-            cast_shadow=False,
-            receive_shadow=False,
-            wxyz=_wxyz(P[:3, :3]),
-            position=tuple(map(float, P[:3, 3])),
+    def _add_grippers(self) -> None:
+        """Draw every candidate's gripper as boxes of two batched (instanced) unit cubes:
+        ``/grasps/others`` (all candidates, faded; the selected one's boxes at opacity 0) and
+        ``/grasps/selected`` (the selected candidate, opaque). Two scene nodes and two draw
+        calls for any number of candidates; a click on a box selects its candidate."""
+        pos, quat, size, col, owner = [], [], [], [], []
+        for i, e in enumerate(self.entries):
+            c = e["c"]
+            if c.get("pose_world") is None:
+                continue
+            P = np.asarray(c["pose_world"], float)
+            q = _wxyz(P[:3, :3])
+            for b in gripper_boxes(float(c["opening_m"]), self.scene.gripper):
+                pos.append(transform(P, np.asarray(b.centre, float)[None])[0])
+                quat.append(q)
+                size.append(b.size)
+                col.append(e["colour"])
+                owner.append(i)
+        self.box_owner = np.asarray(owner, int)
+        self.box_arrays = None
+        if not owner:
+            return
+        self.box_arrays = (
+            np.asarray(pos, np.float32),
+            np.asarray(quat, np.float32),
+            np.asarray(size, np.float32),
+            np.asarray(col, np.uint8),
+        )
+        P_, Q_, S_, C_ = self.box_arrays
+        common = {
+            "vertices": UNIT_CUBE[0],
+            "faces": UNIT_CUBE[1],
+            "lod": "off",
+            "flat_shading": True,
+            "cast_shadow": False,
+            "receive_shadow": False,
+        }
+        others = self.server.scene.add_batched_meshes_simple(
+            "/grasps/others",
+            batched_wxyzs=Q_,
+            batched_positions=P_,
+            batched_scales=S_,
+            batched_colors=C_,
+            batched_opacities=np.full(len(owner), FADED, np.float32),
+            opacity=1.0,
+            **common,
+        )
+        k = self.box_owner == self.box_owner[0]
+        sel = self.server.scene.add_batched_meshes_simple(
+            "/grasps/selected",
+            batched_wxyzs=Q_[k],
+            batched_positions=P_[k],
+            batched_scales=S_[k],
+            batched_colors=C_[k],
+            **common,
         )
 
-        @h.on_click
-        def _(_event: Any) -> None:
-            self.rank.value = i
+        @others.on_click
+        def _(event: Any) -> None:
+            j = event.instance_index
+            if j is None or not 0 <= j < len(self.box_owner):
+                return
+            if self.only.value:  # the others are hidden: nothing there to click
+                return
+            self.rank.value = int(self.box_owner[j])
 
-        return h
+        self.grasps = [others, sel]
 
     def select(self, i: int) -> None:
         """Highlight candidate ``i`` (of the shown ones) and describe it."""
@@ -477,28 +526,33 @@ class SceneView:
             )
             self._draw_maps()
 
+    def box_opacities(self) -> np.ndarray:
+        """(B,) opacity of every gripper box as drawn: 1 for the selected candidate's boxes
+        (in ``/grasps/selected``), :data:`FADED` or 0 (hidden) for the others'."""
+        if self.box_arrays is None:
+            return np.zeros(0)
+        others, sel = self.grasps
+        on = self.box_owner == self.selected
+        fade = np.asarray(others.batched_opacities) if others.visible else 0.0 * on
+        return np.where(on, 1.0 if sel.visible else 0.0, fade)
+
     def _restyle(self) -> None:
-        for k, h in enumerate(self.grasps):
-            if h is None:
-                continue
-            on = k == self.selected
-            h.opacity = 1.0 if on else FADED
-            h.visible = on or not self.only.value
-        sel = self.entries[self.selected] if 0 <= self.selected < len(self.entries) else None
-        if sel is not None and sel["c"].get("pose_world") is not None:
-            P = np.asarray(sel["c"]["pose_world"], float)
-            half = float(sel["c"]["opening_m"]) / 2
-            pts = transform(P, np.array([[-half, 0, 0], [half, 0, 0]], float))
-            self._sel_line = self.server.scene.add_line_segments(
-                "/selected_line",
-                points=pts[None].astype(np.float32),
-                colors=(255, 255, 255),
-                thickness=2.0,
-                thickness_units="screen",
-            )
-        elif self._sel_line is not None:
-            self._sel_line.remove()
-            self._sel_line = None
+        """Show the selected candidate opaque in ``/grasps/selected`` and fade (or, with
+        *Show selected only*, hide) the others."""
+        if self.box_arrays is None:
+            return
+        others, sel = self.grasps
+        on = self.box_owner == self.selected
+        sel.visible = bool(on.any())
+        if on.any():
+            P_, Q_, S_, C_ = self.box_arrays
+            with self.server.atomic():
+                sel.batched_positions = P_[on]
+                sel.batched_wxyzs = Q_[on]
+                sel.batched_scales = S_[on]
+                sel.batched_colors = C_[on]
+        others.batched_opacities = np.where(on, 0.0, FADED).astype(np.float32)
+        others.visible = not self.only.value
 
     def _describe(self, e: dict[str, Any]) -> str:
         from ..metrics import mean_of_stiffness
