@@ -5,12 +5,14 @@ scripts/setup.sh installs it for scripts/test.sh.
 Checked on a synthetic 320 x 240 run with 6 candidates (gentlegrasp._viewer.synthetic):
 the page loads, the 3D canvas is not blank, the scene covers at least SCENE_FRACTION of the
 canvas on load (no zooming), clicking the Rank slider changes which gripper is
-highlighted (a pixel difference in the canvas, and back again), and choosing a stiffness
+highlighted (a pixel difference in the canvas, and back again), clicking a candidate's
+gripper in the 3D canvas selects it (at the server, in the panel and on the canvas), and choosing a stiffness
 colour map in the dropdown changes the image. The screenshots are kept as artifacts in
 out/test-artifacts/viewer/ of the repository (or $GENTLEGRASP_ARTIFACTS/viewer/)."""
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import time
@@ -20,6 +22,7 @@ import numpy as np
 import pytest
 
 from gentlegrasp._viewer.browser import Browser, find_chromium, screenshot
+from gentlegrasp._viewer.scene import VIEW_FOV
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.viewer import serve
 
@@ -56,6 +59,59 @@ def _background(img: np.ndarray) -> np.ndarray:
     """(3,) the colour of the canvas' border (its outermost rows and columns): the background."""
     border = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
     return np.median(border, axis=0).astype(int)
+
+
+def _screen(view, fov: float, W: int, H: int, pts: np.ndarray) -> np.ndarray:
+    """Pixel coordinates (N, 2) of world points (N, 3) seen by a look-at camera (``view``:
+    position / look_at / up; ``fov`` vertical, radians) on a W x H canvas."""
+    pos, at, up = (np.asarray(a, float) for a in (view.position, view.look_at, view.up))
+    f = (at - pos) / np.linalg.norm(at - pos)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    rel = pts - pos
+    t = math.tan(fov / 2)
+    x = (rel @ r) / (rel @ f) / (t * W / H)
+    yy = (rel @ u) / (rel @ f) / t
+    return np.stack([(x + 1) / 2 * W, (1 - yy) / 2 * H], axis=1)
+
+
+def _rotation(q: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = (float(a) for a in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _exclusive_pixel(v, W: int, H: int) -> tuple[int, tuple[int, int]]:
+    """A candidate k != the selected one and a canvas pixel covered by its gripper's boxes and
+    by no other candidate's (projected with the initial camera, away from the panel on the
+    right): clicking there can only hit candidate k."""
+    import cv2
+
+    P, Q, S, _ = v.box_arrays
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / 2
+    masks = np.zeros((len(v.entries), H, W), np.uint8)
+    for b in range(len(P)):
+        R = _rotation(Q[b])
+        pts = P[b] + (corners * S[b]) @ R.T
+        xy = _screen(v.views["initial"], VIEW_FOV, W, H, pts)
+        cv2.fillConvexPoly(masks[v.box_owner[b]], cv2.convexHull(xy.astype(np.int32)), 1)
+    masks[:, :, int(W * 0.6) :] = 0  # the panel floats over the right of the canvas
+    best = (0.0, -1, (0, 0))
+    for k in range(1, len(v.entries)):
+        own = (masks[k] > 0) & (np.delete(masks, k, axis=0).max(axis=0) == 0)
+        depth = cv2.distanceTransform(own.astype(np.uint8), cv2.DIST_L2, 3)
+        if depth.max() > best[0]:
+            yx = np.unravel_index(int(depth.argmax()), depth.shape)
+            best = (float(depth.max()), k, (int(yx[1]), int(yx[0])))
+    assert best[0] >= 4, f"no candidate has a 4-pixel patch of its own on the canvas: {best}"
+    return best[1], best[2]
 
 
 def _changed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -132,6 +188,18 @@ def test_viewer_in_chromium(tmp_path):
             _wait_for(lambda: h["rank"].value == 0, "the Rank slider back to 0")
             back = _changed(img0, _settled(page, shots / "rank0.png")).mean()
             assert back < moved / 5, f"rank 0 again differs from the first view by {back:.2%}"
+
+            # click-to-select: click a pixel where only candidate k's gripper is drawn
+            k, (px, py) = _exclusive_pixel(h["view"], img0.shape[1], img0.shape[0])
+            page.mouse.click(px, py)
+            _wait_for(lambda: h["rank"].value == k, f"a click on candidate {k} to select it")
+            page.get_by_text(f"rank {k}: score").wait_for(timeout=15_000)  # the panel follows
+            img3 = _settled(page, shots / f"clicked_{k}.png")
+            clicked = _changed(img0, img3).mean()
+            assert clicked > 0.002, f"clicking candidate {k} changed {clicked:.2%} of the canvas"
+            page.mouse.click(bb["x"] + 1, y)  # back to rank 0 for the colourings
+            _wait_for(lambda: h["rank"].value == 0, "the Rank slider back to 0")
+            _settled(page, shots / "rank0.png")
 
             # the colour map, chosen in the dropdown
             for mode in ("stiffness_gt", "error"):
