@@ -185,7 +185,13 @@ def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
         h["colour"].value = mode
         seen.append(h["cloud"].colors.copy())
     assert all(not np.array_equal(a, b) for i, a in enumerate(seen) for b in seen[i + 1 :])
+    # the 2D maps are sent only once asked for, then follow the selection
+    assert not any(m.visible for m in v.maps.values())
+    v.maps_cb.value = True
     assert all(m.visible for m in v.maps.values())
+    before = v.maps["stiffness"].image.copy()
+    h["rank"].value = 4  # the pads drawn on the maps move with the selection
+    assert not np.array_equal(before, v.maps["stiffness"].image)
     assert "viridis" in v.stiff_legend.content and "plasma" in v.score_legend.content
 
 
@@ -373,15 +379,18 @@ def test_view_opens_a_real_demo_output(tmp_path, server_of):
     assert f"**success** {'yes' if ours['success'] else 'no'}" in h["outcome"].content
 
 
-def test_large_frames_draw_every_second_pixel_by_default(tmp_path, server_of):
-    from gentlegrasp._viewer.scene import display_stride
+def test_large_frames_draw_every_third_pixel_by_default(tmp_path, server_of):
+    from gentlegrasp._viewer.scene import MAX_DISPLAY_POINTS, display_stride
 
-    assert display_stride((480, 640)) == 2 and display_stride((240, 320)) == 1
-    assert display_stride((1080, 1920)) == 5  # 216 x 384 = 82 944 points
+    assert MAX_DISPLAY_POINTS == 50_000
+    # 640 x 480: every 2nd pixel would be 76 800 points; every 3rd is 160 x 214 = 34 240
+    assert display_stride((480, 640)) == 3 and display_stride((200, 250)) == 1
+    assert display_stride((240, 320)) == 2  # 120 x 160 = 19 200 (all: 76 800)
+    assert display_stride((1080, 1920)) == 7  # 155 x 275 = 42 625 (every 6th: 57 600)
     _, h = server_of(write_synthetic_run(tmp_path / "big", width=640, height=480, n=2))
     v = h["view"]
-    assert len(v.pts) == 240 * 320 and v.density.value == "every 2nd pixel"
-    size2 = v.cloud.point_size
+    assert len(v.pts) == 160 * 214 and v.density.value == "every 3rd pixel"
+    size3 = v.cloud.point_size
     v.density.value = "every pixel"
     assert len(v.pts) == 480 * 640 == len(v.cloud.points) == len(v.cloud.colors)
-    assert v.cloud.point_size == pytest.approx(size2 / 2)
+    assert v.cloud.point_size == pytest.approx(size3 / 3)

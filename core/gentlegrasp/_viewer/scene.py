@@ -185,6 +185,9 @@ class SceneView:
                 colors.colour_bar(colors.VIRIDIS), label="viridis", format="png"
             )
             self.stiff_legend = gui.add_markdown("")
+            # the 2D maps are sent on demand (not with the first page: less to decode and lay
+            # out before the first frame); once on, they follow the selection
+            self.maps_cb = gui.add_checkbox("2D maps", initial_value=False)
             blank = np.zeros((8, 8, 3), np.uint8)
             self.maps = {
                 m: gui.add_image(blank, label=COLOUR_MODES[m][0], visible=False, format="png")
@@ -197,6 +200,7 @@ class SceneView:
         self.pick.on_update(self._on_pick)
         self.only.on_update(lambda _e: self._restyle())
         self.colour.on_update(lambda _e: self._recolour())
+        self.maps_cb.on_update(lambda _e: self._draw_maps())
         self.psize.on_update(lambda _e: self._resize())
         self.density.on_update(lambda _e: self._redensify() if self.scene is not None else None)
         self.frustum_cb.on_update(
@@ -341,16 +345,18 @@ class SceneView:
                 + e
                 + "; grey = background (no item)"
             )
-        self._draw_maps()
 
     def _draw_maps(self) -> None:
+        """The panel's 2D maps (estimated, true, |error|) with the selected grasp's pads, when
+        the *2D maps* checkbox is on (else hidden, and nothing is sent)."""
         from .. import viz
 
         a = self.scene.arrays
-        sel = self.entries[self.selected] if self.entries and hasattr(self, "selected") else None
+        sel = self.entries[self.selected] if 0 <= self.selected < len(self.entries) else None
         for m, h in self.maps.items():
-            if m not in self.modes:
-                h.visible = False
+            if m not in self.modes or not self.maps_cb.value:
+                if h.visible:
+                    h.visible = False
                 continue
             img = colour_image(a, m)
             if sel is not None:
@@ -591,7 +597,7 @@ class SceneView:
 #: Most points drawn by default: software WebGL draws a 640 x 480 cloud (307 200 points) at
 #: about 1.5 frames/s on a busy 2-core machine, 77 000 points at over 20; the *Cloud points*
 #: dropdown shows every pixel.
-MAX_DISPLAY_POINTS = 100_000
+MAX_DISPLAY_POINTS = 50_000
 #: Width of the panel's 2D maps, pixels (the panel is about this wide; smaller = less to send).
 MAP_WIDTH = 280
 
