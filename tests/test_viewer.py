@@ -281,6 +281,16 @@ def test_detect_output_with_and_without_the_depth_file(tmp_path):
     sc = open_folder(out).scene("detect")
     assert sc.arrays["depth"][12, 15] == pytest.approx(0.45) and "depth from" in sc.note
     assert (sc.arrays["rgb"] == 99).all()
+    # no camera pose in a detect output: seen from straight above, the table (0.5 m) at z = 0,
+    # the candidate posed from its pixel, angle and depth in that world, approaching downwards
+    T = sc.arrays["T_world_cam"]
+    np.testing.assert_allclose(T[:3, 2], [0, 0, -1], atol=1e-12)
+    assert T[2, 3] == pytest.approx(0.5)
+    P = np.asarray(sc.picks["fge"].result["candidates"][0]["pose_world"])
+    want = [(15 - 15.5) / 30 * 0.47, -(12 - 11.5) / 30 * 0.47, 0.5 - 0.47]
+    np.testing.assert_allclose(P[:3, 3], want, atol=1e-9)
+    np.testing.assert_allclose(P[:3, 2], [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(P[:3, 0], [1, 0, 0], atol=1e-12)  # angle 0: along image +x
     src.unlink()  # the input is gone: an image plane at the candidates' depth
     sc = open_folder(out).scene("detect")
     assert np.allclose(sc.arrays["depth"], 0.47) and "image plane" in sc.note
@@ -288,6 +298,102 @@ def test_detect_output_with_and_without_the_depth_file(tmp_path):
     (out / "candidates.json").write_text(json.dumps(doc))
     with pytest.raises(UserError, match="candidates.json: not a gentlegrasp detect output"):
         open_folder(out)
+
+
+def _write_evaluation(root, *, with_frame=True):
+    """A hand-made evaluation folder (the layout of gentlegrasp.evaluation._runner): scene 0
+    with its frame (npz) and two scorers' attempts, scene 1 without a frame."""
+    sd = root / "scenes"
+    sd.mkdir(parents=True)
+    (root / "manifest.json").write_text(json.dumps({"format": "gentlegrasp.evaluate/1"}))
+    H, W, fx = 40, 48, 50.0
+    depth = np.full((H, W), 0.6, np.float32)
+    depth[10:30, 12:36] = 0.5
+    seg = (depth < 0.55).astype(np.int32)
+    if with_frame:
+        np.savez_compressed(
+            sd / "000000.npz", depth=depth, fx=np.float64(fx), segmentation=seg,
+            stiffness_gt=seg * 0.7, est__blind=np.zeros((H, W), np.float32),
+            est__pix2stiffness=seg * 0.6,
+        )  # fmt: skip
+
+    def attempt(scorer, row, col, ang, d, success):
+        return {
+            "scene": 0, "scorer": scorer, "estimator": "pix2stiffness", "attempt": 0,
+            "item": "snack_box", "success": success, "reason": "ok" if success else "dropped",
+            "l_c_mm": 60.0, "l_g_mm": 55.5, "deformation_rate_pct": 7.5, "slip_close_mm": 0.4,
+            "slip_lift_mm": 1.5, "slipped": False, "dropped": not success,
+            "mean_of_stiffness": 0.6,
+            "grasp": {"row": row, "col": col, "angle_deg": ang, "opening_mm": 90.0,
+                      "depth_m": d, "score": 0.5},
+        }  # fmt: skip
+
+    scene0 = {
+        "scene": 0,
+        "items": ["snack_box"],
+        "attempts": [
+            attempt("fge", 20, 24, 90.0, 0.52, True),
+            attempt("eq8", 18, 20, 0.0, 0.52, False),
+        ],
+    }
+    scene1 = {"scene": 1, "items": ["tea_box"], "attempts": [
+        attempt("fge", 5, 6, 45.0, 0.4, True), {**attempt("eq8", 0, 0, 0, 0.4, False),
+                                               "grasp": None}]}  # fmt: skip
+    (sd / "000000.json").write_text(json.dumps(scene0))
+    (sd / "000001.json").write_text(json.dumps(scene1))
+    return H, W, fx
+
+
+def test_evaluation_folder_opens_scenes_attempts_and_outcomes(tmp_path, server_of):
+    ev = tmp_path / "eval"
+    H, W, fx = _write_evaluation(ev)
+    col = open_folder(ev)
+    assert col.kind == "evaluation" and col.names == ["000000 (frame)", "000001"]
+    sc = col.scene("000000 (frame)")
+    assert list(sc.picks) == ["fge / pix2stiffness", "eq8 / pix2stiffness"]
+    assert "snack_box" in sc.note and "estimated stiffness: pix2stiffness" in sc.note
+    np.testing.assert_allclose(sc.arrays["stiffness"], (sc.arrays["segmentation"] > 0) * 0.6)
+    o = sc.picks["eq8 / pix2stiffness"].result["outcome"]
+    assert o["success"] is False and o["l_c_m"] == pytest.approx(0.060)
+    assert o["slip_lift_m"] == pytest.approx(0.0015) and o["reason"] == "dropped"
+    # the fge grasp at pixel (20, 24), depth 0.52 m: the camera looks down from the table's
+    # depth (0.6 m, its 99th percentile), principal point at the image centre
+    c = sc.picks["fge / pix2stiffness"].result["candidates"][0]
+    P = np.asarray(c["pose_world"])
+    cx, cy = (W - 1) / 2, (H - 1) / 2
+    want = [(24 - cx) / fx * 0.52, -(20 - cy) / fx * 0.52, 0.6 - 0.52]
+    np.testing.assert_allclose(P[:3, 3], want, atol=1e-6)
+    # angle 90 deg: closing along image +y, i.e. world -y (the camera's y points to world -y)
+    np.testing.assert_allclose(P[:3, 0], [0, -1, 0], atol=1e-9)
+    assert c["opening_m"] == pytest.approx(0.09)
+    # scene 1 has no frame: a flat plane 2 cm below its grasp; the attempt without a grasp
+    # (none found) is left out
+    s1 = col.scene("000001")
+    assert "no frame was kept" in s1.note and list(s1.picks) == ["fge / pix2stiffness"]
+    P1 = np.asarray(s1.picks["fge / pix2stiffness"].result["candidates"][0]["pose_world"])
+    assert P1[2, 3] == pytest.approx(0.02)
+    # served: both scorers' picks side by side, each with its outcome
+    _, h = server_of(ev)
+    v = h["view"]
+    assert [e["label"] for e in v.entries] == ["fge / pix2stiffness", "eq8 / pix2stiffness"]
+    h["rank"].value = 1
+    assert "**success** no (reason: dropped)" in h["outcome"].content
+    v.scene_dd.value = "000001"
+    assert len(v.entries) == 1 and "no frame was kept" in v.note.content
+
+
+def test_evaluation_folder_errors_name_the_file(tmp_path):
+    ev = tmp_path / "eval"
+    _write_evaluation(ev)
+    (ev / "manifest.json").write_text(json.dumps({"format": "other/1"}))
+    with pytest.raises(UserError, match=r"manifest.json: not an evaluation manifest"):
+        open_folder(ev)
+    (ev / "manifest.json").write_text(json.dumps({"format": "gentlegrasp.evaluate/1"}))
+    bad = json.loads((ev / "scenes" / "000000.json").read_text())
+    del bad["attempts"][0]["grasp"]["row"]
+    (ev / "scenes" / "000000.json").write_text(json.dumps(bad))
+    with pytest.raises(UserError, match=r"000000.json: attempts\[0\].grasp: expected row"):
+        open_folder(ev)
 
 
 def test_unknown_folder_names_the_layouts(tmp_path):

@@ -416,9 +416,9 @@ class SceneView:
             self._add_grippers()
             if mode == ALL:
                 self.score_bar.visible = False
-                names = ["red", "blue", "yellow", "magenta", "cyan", "orange"]
+                names = colors.SCORER_COLOR_NAMES
                 self.score_legend.content = "each scorer's pick: " + ", ".join(
-                    f"{names[k % 6]} = {lab}" for k, lab in enumerate(labels)
+                    f"{names[k % len(names)]} = {lab}" for k, lab in enumerate(labels)
                 )
             else:
                 self.score_bar.visible = bool(self.entries)

@@ -12,6 +12,15 @@ Layouts (see docs/viewer.md):
 * **detect** (``gentlegrasp detect --out``): ``candidates.json`` + ``grasps.png``; the depth is
   re-read from the recorded input file when it is a 16-bit PNG still found there, else the
   candidates are shown above a flat image plane textured with ``grasps.png``.
+* **evaluation** (``gentlegrasp evaluate grasps --out``): ``manifest.json``
+  (``gentlegrasp.evaluate/1``) + ``scenes/NNNNNN.json``; every attempt of a scene (scorer x
+  estimator x attempt) is a pick with its grasp and outcome; the frame comes from
+  ``scenes/NNNNNN.npz`` where the evaluation kept one (its first scenes), else the grasps are
+  drawn above a flat plane.
+
+Frames without a camera pose (detect, evaluation) are shown as seen by a camera looking
+straight down (:func:`topdown_camera`), the table near z = 0; candidates without a
+``pose_world`` are posed from their pixel, angle and depth (:func:`pose_from_pixel`).
 
 Only files inside the opened folder are read (symlinks leading out of it are skipped), except
 the detect input depth file that ``candidates.json`` names.
@@ -19,6 +28,7 @@ the detect input depth file that ``candidates.json`` names.
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -160,6 +170,8 @@ def open_folder(folder: str | Path) -> Collection:
             [root.name or "run"],
             {root.name or "run": lambda: _run_scene(root.name or "run", entry)},
         )
+    elif (root / "manifest.json").is_file() and (root / "scenes").is_dir():
+        col = open_evaluation(root)
     elif (root / "candidates.json").exists():
         col = Collection("detect", root, ["detect"], {"detect": lambda: load_detect(root)})
     elif (root / "demo.json").exists():
@@ -237,14 +249,229 @@ def load_detect(root: Path) -> Scene:
             "the depth input was not found (or is not a 16-bit PNG): the candidates are shown "
             f"above a flat image plane at {z:.3f} m textured with grasps.png"
         )
-    arrays = {
-        "rgb": rgb,
-        "depth": depth,
-        "K": np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1]], float),
-        "size": np.array([W, H]),
-        "T_world_cam": np.eye(4),
-    }
+    Km = np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1]], float)
+    # detect knows no camera pose: a camera looking straight down, the candidates posed from
+    # their camera-frame pose (or pixel) in that world, so that up is up in the viewer
+    T = topdown_camera(depth)
+    for c in cands:
+        pc = c.get("pose_cam")
+        P = np.asarray(pc, float) if isinstance(pc, list) else None
+        if P is not None and P.shape == (4, 4) and np.isfinite(P).all():
+            c["pose_world"] = (T @ P).tolist()
+        else:
+            ang = float(np.radians(c["angle_deg"]))
+            c["pose_world"] = pose_from_pixel(c["row"], c["col"], ang, c["depth_m"], Km, T).tolist()
+    arrays = {"rgb": rgb, "depth": depth, "K": Km, "size": np.array([W, H]), "T_world_cam": T}
     result = {"candidates": cands, "outcome": None, **{k: doc.get(k) for k in ("scorer",)}}
     gripper = GripperSpec(**gcfg.model_dump())
     label = str(doc.get("scorer") or "detect")
     return Scene("detect", arrays, gripper, {label: Pick(label, result)}, note)
+
+
+def topdown_camera(depth: np.ndarray) -> np.ndarray:
+    """(4, 4) T_world_cam of a camera looking straight down (image x = world x, image y =
+    world -y) at the height of the 99th percentile of the finite ``depth`` (metres), so that
+    the farthest surface (the table) lies near z = 0 and up is +z."""
+    v = depth[np.isfinite(depth) & (depth > 0)]
+    h = float(np.percentile(v, 99)) if v.size else 0.5
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = h
+    return T
+
+
+def pose_from_pixel(
+    row: float, col: float, angle: float, depth: float, K: np.ndarray, T_world_cam: np.ndarray
+) -> np.ndarray:
+    """(4, 4) world pose of a top-down grasp at pixel (row, col): origin the back-projection of
+    the pixel at camera depth ``depth`` (the fingertip level, m), z = the camera's optical axis
+    (approach), x = the closing direction (cos angle, sin angle, 0) in the camera frame (angle
+    from image +x towards +y, radians), y = z x x (the convention of ``GraspCandidate``)."""
+    c, s = np.cos(angle), np.sin(angle)
+    P = np.eye(4)
+    P[:3, 0] = (c, s, 0.0)
+    P[:3, 1] = (-s, c, 0.0)
+    P[:3, 2] = (0.0, 0.0, 1.0)
+    P[:3, 3] = ((col - K[0, 2]) / K[0, 0] * depth, (row - K[1, 2]) / K[1, 1] * depth, depth)
+    return T_world_cam @ P
+
+
+EVAL_FORMAT = "gentlegrasp.evaluate/1"
+
+
+def _eval_outcome(a: dict[str, Any]) -> dict[str, Any]:
+    """An attempt record's outcome in ``GraspOutcome.to_dict`` keys (mm -> m)."""
+
+    def m(key: str) -> float | None:
+        v = a.get(key)
+        return float(v) / 1000 if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    return {
+        "success": a.get("success"),
+        "reason": a.get("reason"),
+        "item_name": a.get("item"),
+        "l_c_m": m("l_c_mm"),
+        "l_g_m": m("l_g_mm"),
+        "predicted_closure_m": m("predicted_closure_mm"),
+        "deformation_rate_pct": a.get("deformation_rate_pct"),
+        "slip_close_m": m("slip_close_mm"),
+        "slip_lift_m": m("slip_lift_mm"),
+        "slipped": a.get("slipped"),
+        "dropped": a.get("dropped"),
+    }
+
+
+def _eval_frame(npz: Path | None, fallback: tuple[int, int, float]) -> tuple[dict, str]:
+    """Arrays of an evaluation scene's ``NNNNNN.npz`` (depth, fx, segmentation, stiffness_gt,
+    est__ESTIMATOR maps) in ``frame.npz`` keys, or a flat plane of the ``fallback`` (H, W, fx)
+    camera when there is none; and a note for the panel."""
+    from .files import _npz_headers
+
+    arrays: dict[str, np.ndarray] = {}
+    note = ""
+    if npz is not None:
+        for name, (_, dtype) in _npz_headers(npz).items():
+            if dtype.hasobject:
+                raise UserError(f"{npz}: array {name!r} holds Python objects (not loaded)")
+        try:
+            with np.load(npz, allow_pickle=False) as z:
+                raw = {k: z[k] for k in z.files}
+        except Exception as e:  # noqa: BLE001 - any decoding failure is a broken file
+            raise UserError(f"{npz}: unreadable ({type(e).__name__}: {e})") from None
+        d = raw.get("depth")
+        if d is None or d.ndim != 2 or "fx" not in raw:
+            raise UserError(f"{npz}: expected arrays 'depth' (H, W) and 'fx' (the focal length)")
+        H, W = d.shape
+        fx = float(raw["fx"])
+        arrays["depth"] = d.astype(np.float32)
+        for k in ("segmentation", "stiffness_gt"):
+            if k in raw and raw[k].shape == (H, W):
+                arrays[k] = raw[k]
+        est = sorted(k for k in raw if k.startswith("est__") and raw[k].shape == (H, W))
+        if est:
+            pick = "est__pix2stiffness" if "est__pix2stiffness" in est else est[0]
+            arrays["stiffness"] = raw[pick].astype(np.float32)
+            note = f"estimated stiffness: {pick[5:]} (also kept: {', '.join(e[5:] for e in est)})"
+    else:
+        H, W, fx = fallback
+        note = (
+            "no frame was kept for this scene (an evaluation keeps the first scenes' frames): "
+            "the grasps are drawn above a flat plane at their median depth"
+        )
+    K = np.array([[fx, 0, (W - 1) / 2], [0, fx, (H - 1) / 2], [0, 0, 1]], float)
+    if "depth" not in arrays:
+        arrays["depth"] = np.full((H, W), np.nan, np.float32)
+    d = arrays["depth"]
+    ok = np.isfinite(d) & (d > 0)
+    if ok.any():  # grey by height: near (high) is light
+        lo, hi = np.percentile(d[ok], [1, 99])
+        g = 220 - 150 * np.clip((d - lo) / max(hi - lo, 1e-6), 0, 1)
+        rgb = np.where(ok, np.nan_to_num(g), 60).astype(np.uint8)
+    else:
+        rgb = np.full((H, W), 160, np.uint8)
+    arrays.update(
+        rgb=np.repeat(rgb[..., None], 3, axis=2), K=K, size=np.array([W, H]), T_world_cam=np.eye(4)
+    )
+    return arrays, note
+
+
+def _eval_scene(name: str, sj: Path, npz: Path | None, fallback: tuple[int, int, float]) -> Scene:
+    """One evaluation scene: a pick per attempt (``SCORER / ESTIMATOR``, ``#N`` when a pair
+    made several attempts), the frame from ``npz`` when kept."""
+    from .files import _read_json_object
+
+    doc = _read_json_object(sj)
+    attempts = doc.get("attempts")
+    if not isinstance(attempts, list):
+        raise UserError(f"{sj}: attempts: expected a list of attempt records")
+    arrays, note = _eval_frame(npz, fallback)
+    depths = []
+    for a in attempts:
+        g = a.get("grasp") if isinstance(a, dict) else None
+        if isinstance(g, dict) and isinstance(g.get("depth_m"), (int, float)):
+            depths.append(float(g["depth_m"]))
+    d = arrays["depth"]
+    if not np.isfinite(d).any():  # flat plane just below the grasps
+        d[:] = (float(np.median(depths)) if depths else 0.5) + 0.02
+    T = topdown_camera(d)
+    arrays["T_world_cam"] = T
+    K = arrays["K"]
+    picks: dict[str, Pick] = {}
+    counts: dict[tuple[str, str], int] = {}
+    for k, a in enumerate(attempts):
+        g = a.get("grasp") if isinstance(a, dict) else None
+        where = f"{sj}: attempts[{k}]"
+        try:
+            row, col = int(g["row"]), int(g["col"])
+            ang = float(np.radians(float(g["angle_deg"])))
+            opening, depth, score = (
+                float(g["opening_mm"]) / 1000,
+                float(g["depth_m"]),
+                float(g["score"]),
+            )
+        except (TypeError, KeyError, ValueError):
+            if isinstance(a, dict) and a.get("grasp") is None:
+                continue  # no grasp was found: nothing to draw
+            raise UserError(
+                f"{where}.grasp: expected row, col, angle_deg, opening_mm, depth_m and score"
+            ) from None
+        if not all(np.isfinite([ang, opening, depth, score])):
+            raise UserError(f"{where}.grasp: expected finite numbers")
+        pair = (str(a.get("scorer", "?")), str(a.get("estimator", "?")))
+        counts[pair] = counts.get(pair, 0) + 1
+        label = f"{pair[0]} / {pair[1]}"
+        if counts[pair] > 1 or label in picks:
+            label += f" #{counts[pair]}"
+        cand = {
+            "row": row,
+            "col": col,
+            "angle_rad": ang % np.pi,
+            "angle_deg": float(np.degrees(ang % np.pi)),
+            "opening_m": opening,
+            "depth_m": depth,
+            "score": score,
+            "pose_world": pose_from_pixel(row, col, ang, depth, K, T).tolist(),
+            "info": {"mean_stiffness": a.get("mean_of_stiffness")}
+            if isinstance(a.get("mean_of_stiffness"), (int, float))
+            else {},
+        }
+        picks[label] = Pick(label, {"candidates": [cand], "outcome": _eval_outcome(a)})
+    items = doc.get("items")
+    head = f"scene {doc.get('scene', name)}" + (
+        f": {', '.join(map(str, items))}" if isinstance(items, list) and items else ""
+    )
+    return Scene(name, arrays, GripperSpec(), picks, head + (f"  \n{note}" if note else ""))
+
+
+def open_evaluation(root: Path) -> Collection:
+    """An evaluation folder (``manifest.json`` + ``scenes/NNNNNN.json``), one scene each."""
+    from .files import _read_json_object
+
+    man = _read_json_object(root / "manifest.json")
+    if man.get("format") != EVAL_FORMAT:
+        raise UserError(
+            f"{root / 'manifest.json'}: not an evaluation manifest (format "
+            f"{man.get('format')!r:.60}; expected {EVAL_FORMAT!r})"
+        )
+    sdir = root / "scenes"
+    jsons = sorted(p for p in sdir.glob("[0-9]*.json") if p.is_file() and _inside(root, p))[
+        :MAX_SCENES
+    ]
+    if not jsons:
+        raise UserError(f"{sdir}: no scene (NNNNNN.json) yet; the evaluation has not finished one")
+    npzs = {p.stem: p for p in sdir.glob("[0-9]*.npz") if p.is_file() and _inside(root, p)}
+    fallback = (256, 256, 256.0)
+    for p in sorted(npzs.values())[:1]:  # the camera of a kept frame, for scenes without one
+        from .files import _npz_headers
+
+        h = _npz_headers(p)
+        if "depth" in h and len(h["depth"][0]) == 2:
+            with np.load(p, allow_pickle=False) as z:
+                fx = float(z["fx"]) if "fx" in z.files else float(h["depth"][0][1])
+            fallback = (*h["depth"][0], fx)
+    names, loaders = [], {}
+    for p in jsons:
+        name = p.stem + (" (frame)" if p.stem in npzs else "")
+        names.append(name)
+        loaders[name] = functools.partial(_eval_scene, name, p, npzs.get(p.stem), fallback)
+    return Collection("evaluation", root, names, loaders)
