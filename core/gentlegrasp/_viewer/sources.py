@@ -45,8 +45,8 @@ MAX_SCENES = 10000
 
 USAGE = (
     "expected the --out folder of `gentlegrasp run` (result.json + frame.npz), `demo` "
-    "(demo.json + scenes/), `detect` (candidates.json) or an evaluation folder (subfolders "
-    "holding result.json + frame.npz)"
+    "(demo.json + scenes/), `detect` (candidates.json), `evaluate grasps` (manifest.json + "
+    "scenes/) or a collection (subfolders holding result.json + frame.npz)"
 )
 
 
