@@ -397,7 +397,7 @@ def test_evaluation_folder_errors_name_the_file(tmp_path):
 
 
 def test_unknown_folder_names_the_layouts(tmp_path):
-    with pytest.raises(UserError, match="no result.json found.*`demo`.*`detect`.*evaluation"):
+    with pytest.raises(UserError, match="no result.json found.*`demo`.*`detect`.*`evaluate grasps`"):
         open_folder(tmp_path)
 
 
