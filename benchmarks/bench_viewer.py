@@ -78,6 +78,18 @@ RECENT = """(ms) => {
 }"""
 
 
+def _cpu_model() -> str:
+    """The CPU's model name (Linux /proc/cpuinfo), or '' where unknown."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return ""
+
+
 def _tree_cpu_s(root: int) -> float:
     """CPU seconds (user + system) used so far by process ``root`` and its descendants
     (Linux /proc; 0 where unreadable). Chromium's renderer and GPU (SwiftShader) processes are
@@ -234,7 +246,7 @@ def main() -> None:
         ),
         "browser": exe,
         "webgl": "SwiftShader (software)",
-        "machine": platform.processor() or platform.machine(),
+        "machine": _cpu_model() or platform.processor() or platform.machine(),
         "cpus": os.cpu_count(),
         "load_average_1min_before_after": [load_before, round(os.getloadavg()[0], 2)],
         "viewport": [1024, 768],

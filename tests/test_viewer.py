@@ -338,7 +338,8 @@ def _write_evaluation(root, *, with_frame=True):
     }
     scene1 = {"scene": 1, "items": ["tea_box"], "attempts": [
         attempt("fge", 5, 6, 45.0, 0.4, True), {**attempt("eq8", 0, 0, 0, 0.4, False),
-                                               "grasp": None}]}  # fmt: skip
+                                               "grasp": None},
+        attempt("fge", 30, 40, 0.0, 0.45, False)]}  # fmt: skip
     (sd / "000000.json").write_text(json.dumps(scene0))
     (sd / "000001.json").write_text(json.dumps(scene1))
     return H, W, fx
@@ -353,7 +354,7 @@ def test_evaluation_folder_opens_scenes_attempts_and_outcomes(tmp_path, server_o
     assert list(sc.picks) == ["fge / pix2stiffness", "eq8 / pix2stiffness"]
     assert "snack_box" in sc.note and "estimated stiffness: pix2stiffness" in sc.note
     np.testing.assert_allclose(sc.arrays["stiffness"], (sc.arrays["segmentation"] > 0) * 0.6)
-    o = sc.picks["eq8 / pix2stiffness"].result["outcome"]
+    o = sc.picks["eq8 / pix2stiffness"].result["outcomes"][0]
     assert o["success"] is False and o["l_c_m"] == pytest.approx(0.060)
     assert o["slip_lift_m"] == pytest.approx(0.0015) and o["reason"] == "dropped"
     # the fge grasp at pixel (20, 24), depth 0.52 m: the camera looks down from the table's
@@ -370,8 +371,10 @@ def test_evaluation_folder_opens_scenes_attempts_and_outcomes(tmp_path, server_o
     # (none found) is left out
     s1 = col.scene("000001")
     assert "no frame was kept" in s1.note and list(s1.picks) == ["fge / pix2stiffness"]
-    P1 = np.asarray(s1.picks["fge / pix2stiffness"].result["candidates"][0]["pose_world"])
-    assert P1[2, 3] == pytest.approx(0.02)
+    c1 = s1.picks["fge / pix2stiffness"].result["candidates"]
+    assert [(c["row"], c["col"]) for c in c1] == [(5, 6), (30, 40)]  # its attempts, in order
+    # the plane lies 2 cm below the grasps' median depth (0.425 m)
+    assert np.asarray(c1[0]["pose_world"])[2, 3] == pytest.approx(0.02 + 0.425 - 0.4)
     # served: both scorers' picks side by side, each with its outcome
     _, h = server_of(ev)
     v = h["view"]
@@ -379,7 +382,11 @@ def test_evaluation_folder_opens_scenes_attempts_and_outcomes(tmp_path, server_o
     h["rank"].value = 1
     assert "**success** no (reason: dropped)" in h["outcome"].content
     v.scene_dd.value = "000001"
-    assert len(v.entries) == 1 and "no frame was kept" in v.note.content
+    assert "no frame was kept" in v.note.content and "attempts in order" in v.note.content
+    assert len(v.entries) == 2  # one scorer: its two attempts as ranks, each with its outcome
+    assert "**success** yes" in h["outcome"].content
+    h["rank"].value = 1
+    assert "**success** no (reason: dropped)" in h["outcome"].content
 
 
 def test_evaluation_folder_errors_name_the_file(tmp_path):
@@ -397,7 +404,9 @@ def test_evaluation_folder_errors_name_the_file(tmp_path):
 
 
 def test_unknown_folder_names_the_layouts(tmp_path):
-    with pytest.raises(UserError, match="no result.json found.*`demo`.*`detect`.*`evaluate grasps`"):
+    with pytest.raises(
+        UserError, match="no result.json found.*`demo`.*`detect`.*`evaluate grasps`"
+    ):
         open_folder(tmp_path)
 
 

@@ -121,6 +121,16 @@ def describe_outcome(o: dict[str, Any] | None) -> str:
     )
 
 
+def _outcome_of(result: dict[str, Any], rank: int) -> dict[str, Any] | None:
+    """The outcome of candidate ``rank`` of a pick: ``result["outcomes"][rank]`` when the pick
+    lists one per candidate (an evaluation's attempts in order), else ``result["outcome"]`` for
+    rank 0 (a run executes only its chosen grasp)."""
+    per = result.get("outcomes")
+    if isinstance(per, list):
+        return per[rank] if rank < len(per) and isinstance(per[rank], dict) else None
+    return result.get("outcome") if rank == 0 else None
+
+
 class SceneView:
     """The viewer state on one viser server (one per server, shared by its clients)."""
 
@@ -395,7 +405,7 @@ class SceneView:
                             "label": lab,
                             "rank": r,
                             "c": c,
-                            "outcome": p.result.get("outcome") if r == 0 else None,
+                            "outcome": _outcome_of(p.result, r),
                             "colour_index": k,
                         }
                     )
@@ -527,7 +537,7 @@ class SceneView:
             self.info.content = self._describe(e)
             self.outcome.content = (
                 describe_outcome(e["outcome"])
-                if e["rank"] == 0
+                if e["rank"] == 0 or e["outcome"] is not None
                 else ("**outcome**: not executed (only the chosen grasp, rank 0, is executed)")
             )
             self._draw_maps()

@@ -14,7 +14,8 @@ Layouts (see docs/viewer.md):
   candidates are shown above a flat image plane textured with ``grasps.png``.
 * **evaluation** (``gentlegrasp evaluate grasps --out``): ``manifest.json``
   (``gentlegrasp.evaluate/1``) + ``scenes/NNNNNN.json``; every attempt of a scene (scorer x
-  estimator x attempt) is a pick with its grasp and outcome; the frame comes from
+  estimator) is a pick, its attempts in order its candidates, each with its grasp and outcome;
+  the frame comes from
   ``scenes/NNNNNN.npz`` where the evaluation kept one (its first scenes), else the grasps are
   drawn above a flat plane.
 
@@ -376,8 +377,9 @@ def _eval_frame(npz: Path | None, fallback: tuple[int, int, float]) -> tuple[dic
 
 
 def _eval_scene(name: str, sj: Path, npz: Path | None, fallback: tuple[int, int, float]) -> Scene:
-    """One evaluation scene: a pick per attempt (``SCORER / ESTIMATOR``, ``#N`` when a pair
-    made several attempts), the frame from ``npz`` when kept."""
+    """One evaluation scene: a pick per scorer x estimator (``SCORER / ESTIMATOR``) whose
+    candidates are its attempts in order, each with its outcome; the frame from ``npz`` when
+    kept."""
     from .files import _read_json_object
 
     doc = _read_json_object(sj)
@@ -420,8 +422,6 @@ def _eval_scene(name: str, sj: Path, npz: Path | None, fallback: tuple[int, int,
         pair = (str(a.get("scorer", "?")), str(a.get("estimator", "?")))
         counts[pair] = counts.get(pair, 0) + 1
         label = f"{pair[0]} / {pair[1]}"
-        if counts[pair] > 1 or label in picks:
-            label += f" #{counts[pair]}"
         cand = {
             "row": row,
             "col": col,
@@ -435,11 +435,19 @@ def _eval_scene(name: str, sj: Path, npz: Path | None, fallback: tuple[int, int,
             if isinstance(a.get("mean_of_stiffness"), (int, float))
             else {},
         }
-        picks[label] = Pick(label, {"candidates": [cand], "outcome": _eval_outcome(a)})
+        # one pick per scorer x estimator; its "ranks" are its attempts in order (clutter:
+        # the picks one after the other; the kept frame shows the scene before the first)
+        res = picks.setdefault(label, Pick(label, {"candidates": [], "outcomes": []})).result
+        res["candidates"].append(cand)
+        res["outcomes"].append(_eval_outcome(a))
     items = doc.get("items")
     head = f"scene {doc.get('scene', name)}" + (
         f": {', '.join(map(str, items))}" if isinstance(items, list) and items else ""
     )
+    if any(len(p.result["candidates"]) > 1 for p in picks.values()):
+        note += (
+            "  \n" if note else ""
+        ) + "ranks of a scorer = its attempts in order (each after the previous pick)"
     return Scene(name, arrays, GripperSpec(), picks, head + (f"  \n{note}" if note else ""))
 
 
