@@ -225,7 +225,7 @@ def main() -> None:
                 "points": len(view.pts),
                 "stride": view.stride,
                 "candidates": len(view.entries),
-                "scene_nodes_for_grippers": len(view.grasps),
+                "scene_nodes_for_grippers": len(view.batches),
             }
             loads = []
             with Browser(width=1024, height=768) as b:

@@ -145,8 +145,8 @@ def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
     folder = write_synthetic_run(tmp_path / "syn", width=160, height=120, n=6)
     _, h = server_of(folder)
     v = h["view"]
-    others, sel = h["grasps"]  # two batched meshes: every candidate's boxes, the selected's
-    assert len(v.entries) == 6 and h["rank"].max == 5
+    others, sel = v.batches  # two batched meshes: every candidate's boxes, the selected's
+    assert len(v.entries) == 6 and h["rank"].max == 5 and len(h["grasps"]) == 6
     n_box = len(gripper_boxes(0.05, GripperSpec()))
     assert v.box_owner.tolist() == [i for i in range(6) for _ in range(n_box)]
     assert len(others.batched_positions) == 6 * n_box and len(sel.batched_positions) == n_box
@@ -162,6 +162,7 @@ def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
         return np.asarray(sel.batched_positions).copy()
 
     assert opacities() == pytest.approx([1.0] + [FADED] * 5)
+    assert [g.opacity for g in h["grasps"]] == pytest.approx(opacities())
     pose0 = selected_pose()
     assert "success** yes" in h["outcome"].content and "l_c** 81.00 mm" in h["outcome"].content
     h["rank"].value = 3
@@ -175,6 +176,7 @@ def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
     assert "not executed" in h["outcome"].content  # only rank 0 was executed
     h["only"].value = True
     assert opacities() == [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    assert [g.visible for g in h["grasps"]] == [False, False, False, True, False, False]
     h["pick"].value = h["pick"].options[1]  # the dropdown drives the same selection
     assert h["rank"].value == 1 and opacities() == [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
     h["only"].value = False

@@ -131,13 +131,34 @@ def _outcome_of(result: dict[str, Any], rank: int) -> dict[str, Any] | None:
     return result.get("outcome") if rank == 0 else None
 
 
+class DrawnGripper:
+    """One candidate's gripper as drawn: its boxes are instances of the two batched meshes of
+    :class:`SceneView` (``batches``); ``opacity`` is the one they are drawn with (1 selected,
+    :data:`FADED` the others, 0 hidden), ``visible`` whether they are drawn at all."""
+
+    def __init__(self, view: SceneView, index: int) -> None:
+        self.view, self.index = view, index
+
+    @property
+    def opacity(self) -> float:
+        o = self.view.box_opacities()[self.view.box_owner == self.index]
+        return float(o.max()) if o.size else 0.0
+
+    @property
+    def visible(self) -> bool:
+        return self.opacity > 0
+
+
 class SceneView:
     """The viewer state on one viser server (one per server, shared by its clients)."""
 
     def __init__(self, server: Any, col: Collection) -> None:
         self.server, self.col = server, col
         self.lock = threading.RLock()
-        self.grasps: list[Any] = []
+        #: the two batched meshes of all gripper boxes (others, selected), or [] when none
+        self.batches: list[Any] = []
+        #: one :class:`DrawnGripper` per candidate with a pose (the drawn grippers)
+        self.grasps: list[DrawnGripper] = []
         self.cloud: Any = None
         self.entries: list[dict[str, Any]] = []
         self.scene: Scene | None = None
@@ -387,9 +408,9 @@ class SceneView:
         """(Re)draw the candidates of the scorer dropdown's choice: every candidate of one
         scorer coloured by score, or each scorer's pick (rank 0) in the scorer's colour."""
         with self.lock:
-            for h in self.grasps:
+            for h in self.batches:
                 h.remove()
-            self.grasps, self.entries = [], []
+            self.batches, self.grasps, self.entries = [], [], []
             sc = self.scene
             mode = self.scorer_dd.value
             if mode == ALL or not sc.picks:
@@ -516,7 +537,8 @@ class SceneView:
                 return
             self.rank.value = int(self.box_owner[j])
 
-        self.grasps = [others, sel]
+        self.batches = [others, sel]
+        self.grasps = [DrawnGripper(self, int(i)) for i in dict.fromkeys(self.box_owner.tolist())]
 
     def select(self, i: int) -> None:
         """Highlight candidate ``i`` (of the shown ones) and describe it."""
@@ -547,7 +569,7 @@ class SceneView:
         (in ``/grasps/selected``), :data:`FADED` or 0 (hidden) for the others'."""
         if self.box_arrays is None:
             return np.zeros(0)
-        others, sel = self.grasps
+        others, sel = self.batches
         on = self.box_owner == self.selected
         fade = np.asarray(others.batched_opacities) if others.visible else 0.0 * on
         return np.where(on, 1.0 if sel.visible else 0.0, fade)
@@ -557,7 +579,7 @@ class SceneView:
         *Show selected only*, hide) the others."""
         if self.box_arrays is None:
             return
-        others, sel = self.grasps
+        others, sel = self.batches
         on = self.box_owner == self.selected
         sel.visible = bool(on.any())
         if on.any():
