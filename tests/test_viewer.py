@@ -144,29 +144,56 @@ def test_colour_maps_match_matplotlib_viridis_and_plasma():
 def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
     folder = write_synthetic_run(tmp_path / "syn", width=160, height=120, n=6)
     _, h = server_of(folder)
-    v, grasps = h["view"], h["grasps"]
-    assert len(grasps) == 6 and h["rank"].max == 5
+    v = h["view"]
+    others, sel = v.batches  # two batched meshes: every candidate's boxes, the selected's
+    assert len(v.entries) == 6 and h["rank"].max == 5 and len(h["grasps"]) == 6
+    n_box = len(gripper_boxes(0.05, GripperSpec()))
+    assert v.box_owner.tolist() == [i for i in range(6) for _ in range(n_box)]
+    assert len(others.batched_positions) == 6 * n_box and len(sel.batched_positions) == n_box
 
     def opacities():
-        return [g.opacity for g in grasps]
+        """Per candidate: the opacity its boxes are drawn with (all boxes agree)."""
+        o = v.box_opacities()
+        per = [sorted(set(o[v.box_owner == i].tolist())) for i in range(6)]
+        assert all(len(x) == 1 for x in per), per
+        return [x[0] for x in per]
 
-    assert opacities() == [1.0] + [FADED] * 5
+    def selected_pose():
+        return np.asarray(sel.batched_positions).copy()
+
+    assert opacities() == pytest.approx([1.0] + [FADED] * 5)
+    assert [g.opacity for g in h["grasps"]] == pytest.approx(opacities())
+    pose0 = selected_pose()
     assert "success** yes" in h["outcome"].content and "l_c** 81.00 mm" in h["outcome"].content
     h["rank"].value = 3
-    assert opacities() == [FADED] * 3 + [1.0] + [FADED] * 2
+    assert opacities() == pytest.approx([FADED] * 3 + [1.0] + [FADED] * 2)
+    # the opaque copy moved to candidate 3's boxes (its pads are at candidate 3's pose)
+    np.testing.assert_allclose(
+        selected_pose(), np.asarray(others.batched_positions)[v.box_owner == 3]
+    )
+    assert not np.allclose(selected_pose(), pose0)
     assert h["pick"].value.startswith("#3:") and "rank 3" in h["info"].content
     assert "not executed" in h["outcome"].content  # only rank 0 was executed
     h["only"].value = True
-    assert [g.visible for g in grasps] == [False, False, False, True, False, False]
+    assert opacities() == [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    assert [g.visible for g in h["grasps"]] == [False, False, False, True, False, False]
     h["pick"].value = h["pick"].options[1]  # the dropdown drives the same selection
-    assert h["rank"].value == 1 and grasps[1].visible and not grasps[3].visible
+    assert h["rank"].value == 1 and opacities() == [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+    h["only"].value = False
+    assert opacities() == pytest.approx([FADED, 1.0] + [FADED] * 4)
     # colourings: each changes the cloud's colours; the panel's 2D maps are shown
     seen = []
     for mode in ("rgb", "stiffness", "stiffness_gt", "error"):
         h["colour"].value = mode
         seen.append(h["cloud"].colors.copy())
     assert all(not np.array_equal(a, b) for i, a in enumerate(seen) for b in seen[i + 1 :])
+    # the 2D maps are sent only once asked for, then follow the selection
+    assert not any(m.visible for m in v.maps.values())
+    v.maps_cb.value = True
     assert all(m.visible for m in v.maps.values())
+    before = v.maps["stiffness"].image.copy()
+    h["rank"].value = 4  # the pads drawn on the maps move with the selection
+    assert not np.array_equal(before, v.maps["stiffness"].image)
     assert "viridis" in v.stiff_legend.content and "plasma" in v.score_legend.content
 
 
@@ -256,6 +283,16 @@ def test_detect_output_with_and_without_the_depth_file(tmp_path):
     sc = open_folder(out).scene("detect")
     assert sc.arrays["depth"][12, 15] == pytest.approx(0.45) and "depth from" in sc.note
     assert (sc.arrays["rgb"] == 99).all()
+    # no camera pose in a detect output: seen from straight above, the table (0.5 m) at z = 0,
+    # the candidate posed from its pixel, angle and depth in that world, approaching downwards
+    T = sc.arrays["T_world_cam"]
+    np.testing.assert_allclose(T[:3, 2], [0, 0, -1], atol=1e-12)
+    assert T[2, 3] == pytest.approx(0.5)
+    P = np.asarray(sc.picks["fge"].result["candidates"][0]["pose_world"])
+    want = [(15 - 15.5) / 30 * 0.47, -(12 - 11.5) / 30 * 0.47, 0.5 - 0.47]
+    np.testing.assert_allclose(P[:3, 3], want, atol=1e-9)
+    np.testing.assert_allclose(P[:3, 2], [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(P[:3, 0], [1, 0, 0], atol=1e-12)  # angle 0: along image +x
     src.unlink()  # the input is gone: an image plane at the candidates' depth
     sc = open_folder(out).scene("detect")
     assert np.allclose(sc.arrays["depth"], 0.47) and "image plane" in sc.note
@@ -265,8 +302,113 @@ def test_detect_output_with_and_without_the_depth_file(tmp_path):
         open_folder(out)
 
 
+def _write_evaluation(root, *, with_frame=True):
+    """A hand-made evaluation folder (the layout of gentlegrasp.evaluation._runner): scene 0
+    with its frame (npz) and two scorers' attempts, scene 1 without a frame."""
+    sd = root / "scenes"
+    sd.mkdir(parents=True)
+    (root / "manifest.json").write_text(json.dumps({"format": "gentlegrasp.evaluate/1"}))
+    H, W, fx = 40, 48, 50.0
+    depth = np.full((H, W), 0.6, np.float32)
+    depth[10:30, 12:36] = 0.5
+    seg = (depth < 0.55).astype(np.int32)
+    if with_frame:
+        np.savez_compressed(
+            sd / "000000.npz", depth=depth, fx=np.float64(fx), segmentation=seg,
+            stiffness_gt=seg * 0.7, est__blind=np.zeros((H, W), np.float32),
+            est__pix2stiffness=seg * 0.6,
+        )  # fmt: skip
+
+    def attempt(scorer, row, col, ang, d, success):
+        return {
+            "scene": 0, "scorer": scorer, "estimator": "pix2stiffness", "attempt": 0,
+            "item": "snack_box", "success": success, "reason": "ok" if success else "dropped",
+            "l_c_mm": 60.0, "l_g_mm": 55.5, "deformation_rate_pct": 7.5, "slip_close_mm": 0.4,
+            "slip_lift_mm": 1.5, "slipped": False, "dropped": not success,
+            "mean_of_stiffness": 0.6,
+            "grasp": {"row": row, "col": col, "angle_deg": ang, "opening_mm": 90.0,
+                      "depth_m": d, "score": 0.5},
+        }  # fmt: skip
+
+    scene0 = {
+        "scene": 0,
+        "items": ["snack_box"],
+        "attempts": [
+            attempt("fge", 20, 24, 90.0, 0.52, True),
+            attempt("eq8", 18, 20, 0.0, 0.52, False),
+        ],
+    }
+    scene1 = {"scene": 1, "items": ["tea_box"], "attempts": [
+        attempt("fge", 5, 6, 45.0, 0.4, True), {**attempt("eq8", 0, 0, 0, 0.4, False),
+                                               "grasp": None},
+        attempt("fge", 30, 40, 0.0, 0.45, False)]}  # fmt: skip
+    (sd / "000000.json").write_text(json.dumps(scene0))
+    (sd / "000001.json").write_text(json.dumps(scene1))
+    return H, W, fx
+
+
+def test_evaluation_folder_opens_scenes_attempts_and_outcomes(tmp_path, server_of):
+    ev = tmp_path / "eval"
+    H, W, fx = _write_evaluation(ev)
+    col = open_folder(ev)
+    assert col.kind == "evaluation" and col.names == ["000000 (frame)", "000001"]
+    sc = col.scene("000000 (frame)")
+    assert list(sc.picks) == ["fge / pix2stiffness", "eq8 / pix2stiffness"]
+    assert "snack_box" in sc.note and "estimated stiffness: pix2stiffness" in sc.note
+    np.testing.assert_allclose(sc.arrays["stiffness"], (sc.arrays["segmentation"] > 0) * 0.6)
+    o = sc.picks["eq8 / pix2stiffness"].result["outcomes"][0]
+    assert o["success"] is False and o["l_c_m"] == pytest.approx(0.060)
+    assert o["slip_lift_m"] == pytest.approx(0.0015) and o["reason"] == "dropped"
+    # the fge grasp at pixel (20, 24), depth 0.52 m: the camera looks down from the table's
+    # depth (0.6 m, its 99th percentile), principal point at the image centre
+    c = sc.picks["fge / pix2stiffness"].result["candidates"][0]
+    P = np.asarray(c["pose_world"])
+    cx, cy = (W - 1) / 2, (H - 1) / 2
+    want = [(24 - cx) / fx * 0.52, -(20 - cy) / fx * 0.52, 0.6 - 0.52]
+    np.testing.assert_allclose(P[:3, 3], want, atol=1e-6)
+    # angle 90 deg: closing along image +y, i.e. world -y (the camera's y points to world -y)
+    np.testing.assert_allclose(P[:3, 0], [0, -1, 0], atol=1e-9)
+    assert c["opening_m"] == pytest.approx(0.09)
+    # scene 1 has no frame: a flat plane 2 cm below its grasp; the attempt without a grasp
+    # (none found) is left out
+    s1 = col.scene("000001")
+    assert "no frame was kept" in s1.note and list(s1.picks) == ["fge / pix2stiffness"]
+    c1 = s1.picks["fge / pix2stiffness"].result["candidates"]
+    assert [(c["row"], c["col"]) for c in c1] == [(5, 6), (30, 40)]  # its attempts, in order
+    # the plane lies 2 cm below the grasps' median depth (0.425 m)
+    assert np.asarray(c1[0]["pose_world"])[2, 3] == pytest.approx(0.02 + 0.425 - 0.4)
+    # served: both scorers' picks side by side, each with its outcome
+    _, h = server_of(ev)
+    v = h["view"]
+    assert [e["label"] for e in v.entries] == ["fge / pix2stiffness", "eq8 / pix2stiffness"]
+    h["rank"].value = 1
+    assert "**success** no (reason: dropped)" in h["outcome"].content
+    v.scene_dd.value = "000001"
+    assert "no frame was kept" in v.note.content and "attempts in order" in v.note.content
+    assert len(v.entries) == 2  # one scorer: its two attempts as ranks, each with its outcome
+    assert "**success** yes" in h["outcome"].content
+    h["rank"].value = 1
+    assert "**success** no (reason: dropped)" in h["outcome"].content
+
+
+def test_evaluation_folder_errors_name_the_file(tmp_path):
+    ev = tmp_path / "eval"
+    _write_evaluation(ev)
+    (ev / "manifest.json").write_text(json.dumps({"format": "other/1"}))
+    with pytest.raises(UserError, match=r"manifest.json: not an evaluation manifest"):
+        open_folder(ev)
+    (ev / "manifest.json").write_text(json.dumps({"format": "gentlegrasp.evaluate/1"}))
+    bad = json.loads((ev / "scenes" / "000000.json").read_text())
+    del bad["attempts"][0]["grasp"]["row"]
+    (ev / "scenes" / "000000.json").write_text(json.dumps(bad))
+    with pytest.raises(UserError, match=r"000000.json: attempts\[0\].grasp: expected row"):
+        open_folder(ev)
+
+
 def test_unknown_folder_names_the_layouts(tmp_path):
-    with pytest.raises(UserError, match="no result.json found.*`demo`.*`detect`.*evaluation"):
+    with pytest.raises(
+        UserError, match="no result.json found.*`demo`.*`detect`.*`evaluate grasps`"
+    ):
         open_folder(tmp_path)
 
 
@@ -354,15 +496,18 @@ def test_view_opens_a_real_demo_output(tmp_path, server_of):
     assert f"**success** {'yes' if ours['success'] else 'no'}" in h["outcome"].content
 
 
-def test_large_frames_draw_every_second_pixel_by_default(tmp_path, server_of):
-    from gentlegrasp._viewer.scene import display_stride
+def test_large_frames_draw_every_third_pixel_by_default(tmp_path, server_of):
+    from gentlegrasp._viewer.scene import MAX_DISPLAY_POINTS, display_stride
 
-    assert display_stride((480, 640)) == 2 and display_stride((240, 320)) == 1
-    assert display_stride((1080, 1920)) == 5  # 216 x 384 = 82 944 points
+    assert MAX_DISPLAY_POINTS == 50_000
+    # 640 x 480: every 2nd pixel would be 76 800 points; every 3rd is 160 x 214 = 34 240
+    assert display_stride((480, 640)) == 3 and display_stride((200, 250)) == 1
+    assert display_stride((240, 320)) == 2  # 120 x 160 = 19 200 (all: 76 800)
+    assert display_stride((1080, 1920)) == 7  # 155 x 275 = 42 625 (every 6th: 57 600)
     _, h = server_of(write_synthetic_run(tmp_path / "big", width=640, height=480, n=2))
     v = h["view"]
-    assert len(v.pts) == 240 * 320 and v.density.value == "every 2nd pixel"
-    size2 = v.cloud.point_size
+    assert len(v.pts) == 160 * 214 and v.density.value == "every 3rd pixel"
+    size3 = v.cloud.point_size
     v.density.value = "every pixel"
     assert len(v.pts) == 480 * 640 == len(v.cloud.points) == len(v.cloud.colors)
-    assert v.cloud.point_size == pytest.approx(size2 / 2)
+    assert v.cloud.point_size == pytest.approx(size3 / 3)
