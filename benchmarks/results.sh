@@ -12,7 +12,8 @@ N="${SCENES:-49}"
 E="${EPISODES:-10}"
 OUT=out/results
 ALL=(table1_pybullet table1_mujoco single_pybullet single_mujoco depth_pybullet depth_mujoco
-     clutter_pybullet clutter_mujoco stress_pybullet stress_mujoco)
+     clutter_pybullet clutter_mujoco stress_pybullet stress_mujoco
+     stability_pybullet stability_mujoco stability_clutter_pybullet stability_clutter_mujoco)
 runs=("$@")
 [ ${#runs[@]} -gt 0 ] || runs=("${ALL[@]}")
 three_scorers=(--scorer fge --scorer eq8 --scorer rerank)
@@ -39,6 +40,13 @@ for r in "${runs[@]}"; do
     clutter_pybullet|clutter_mujoco)
       $GG evaluate grasps --backend "${r#clutter_}" --mode clutter --scenes "$E" --bin-items 8 \
         --seed 0 "${three_scorers[@]}" "${three_maps[@]}" --workers "$W" --out "$OUT/$r" ;;
+    stability_pybullet|stability_mujoco)  # issue 10: the stiffness_stability scorer vs FGE
+      $GG evaluate grasps --backend "${r#stability_}" --mode single --scenes "$N" --seed 0 \
+        --scorer fge --scorer stability --estimator pix2stiffness --workers "$W" --out "$OUT/$r" ;;
+    stability_clutter_pybullet|stability_clutter_mujoco)
+      $GG evaluate grasps --backend "${r#stability_clutter_}" --mode clutter --scenes "$E" \
+        --bin-items 8 --seed 0 --scorer fge --scorer stability --estimator pix2stiffness \
+        --workers "$W" --out "$OUT/$r" ;;
     stress_pybullet|stress_mujoco)
       .venv/bin/python benchmarks/stress.py --backend "${r#stress_}" --attempts 1000 --seed 0 \
         --out "$OUT/$r" ;;
