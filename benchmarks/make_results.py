@@ -57,6 +57,24 @@ RUNS: dict[str, tuple[str, str]] = {
         f"gentlegrasp evaluate grasps --backend mujoco --mode clutter --scenes 10 --bin-items 8 "
         f"--seed 0 {S3} {M3} --workers 2 --out out/results/clutter_mujoco",
     ),
+    "stability_pybullet": (
+        "Issue 10: the stiffness_stability scorer vs FGE, single item, PyBullet",
+        "gentlegrasp evaluate grasps --backend pybullet --mode single --scenes 49 --seed 0 "
+        "--scorer fge --scorer stability --estimator pix2stiffness --workers 2 "
+        "--out out/results/stability_pybullet",
+    ),
+    "stability_mujoco": (
+        "Issue 10: the stiffness_stability scorer vs FGE, single item, MuJoCo",
+        "gentlegrasp evaluate grasps --backend mujoco --mode single --scenes 49 --seed 0 "
+        "--scorer fge --scorer stability --estimator pix2stiffness --workers 2 "
+        "--out out/results/stability_mujoco",
+    ),
+    "stability_clutter_pybullet": (
+        "Issue 10: the stiffness_stability scorer vs FGE, clutter, PyBullet",
+        "gentlegrasp evaluate grasps --backend pybullet --mode clutter --scenes 10 --bin-items 8 "
+        "--seed 0 --scorer fge --scorer stability --estimator pix2stiffness --workers 2 "
+        "--out out/results/stability_clutter_pybullet",
+    ),
 }
 STRESS = {
     "stress_pybullet": "python benchmarks/stress.py --backend pybullet --attempts 1000 --seed 0 "
@@ -78,24 +96,41 @@ The paper's numbers (its own simulation for Table 2, a real UR5 + 2F-140 + SR305
 """
 
 
-#: Shown above an unfinished clutter run: why Table 4 has no numbers yet (update when fixed).
-CLUTTER_STATUS = """\
-**Clutter status.** Not reported yet: in 8-item bins (PyBullet, seed 0) almost no grasp holds.
-- First run, 3 of 10 episodes: every episode reached the 24-attempt cap with no pick, almost
-  all `unreachable (approach blocked)`.
-- Two causes are fixed:
-  - IK chose elbow-down arms over the far half of the bin, and the forearm hit tall neighbours
-    100 mm above the grasp. IK now keeps the seed's elbow side.
-  - The lift could jump IK branches and fling the item; each grasp's descent and lift now stay
-    on one branch.
-- The loop also no longer repeats a grasp that failed on an unchanged scene
-  (`gentlegrasp.evaluation.pick_untried`).
-- With these: 1 pick in 48 attempts (fge and rerank, one episode).
-- The cause that remains: the clutter height search grasps tilted items too shallowly. The pads
-  touch 0-4 mm above their tips on a sloping face, and the item is wedged down and slides out in
-  the lift. The same candidates executed 20 mm lower held 4 of 5 times.
-- Next: a clutter contact margin in the FGE height search, then rerun
-  `bash benchmarks/results.sh clutter_pybullet clutter_mujoco`."""
+#: Shown above the clutter runs: how this reproduction runs §5.2 and what limits it.
+CLUTTER_NOTES = """\
+**How clutter runs here** (docs/evaluation.md, "Clutter"). Every preset gets the same clutter
+options (`gentlegrasp.evaluation.CLUTTER_PRESET_OPTIONS`):
+- `targets: segmentation`: only segmented items are targets. Otherwise the bin rim, the highest
+  surface of a half-empty bin, starts the 6-level height search 60 mm above the low items.
+- `clutter_margin: 0.02`: the fingertips go 20 mm below the pads' lower edge at each contact
+  level. With the paper's search (margin 0) the pads met sloping faces 0-4 mm above their tips
+  and wedged the item out in the lift: 1 pick in 48 attempts before this change.
+- `top_k: 20`: a grasp that failed is retried only after the other candidates, and at most twice
+  on an unchanged scene; after that the attempt is `no_grasp` (nothing executed).
+
+FGE ignores the map (`ignores_stiffness`), so its episode is run once and shown under every
+estimator.
+
+**What limits clutter success.** The bins are dense: 8 unknown items, often several 150 x 100 x
+80 mm gift boxes, in a 300 x 400 mm bin. The initial bins of these 10 seeds hold boxes tilted
+more than 20 degrees from lying on a face in 50 % (PyBullet) / 38 % (MuJoCo) of cases
+(`python benchmarks/bin_tilt.py --backend pybullet`). On a tilted box two of the four side faces
+slope. FGE's contact and collision images cannot tell a sloping face from a vertical one, so
+many grasps close on a slope and slip (`slipped`) or never get two-pad contact
+(`no_contact`). The outcome table under each run counts every reason apart."""
+
+
+#: Shown above the stiffness_stability runs.
+STABILITY_NOTES = """\
+`stiffness_stability` (docs/fge.md §11, preset `stability`) re-scores FGE's candidates by their
+expected outcome. It uses the mean of the estimated stiffness under each pad, the predicted
+closure 2F/k against the item's width, how square the pad faces are (depth gradients), the torque
+arm from the item's centroid and the contact ratio inside the hand. Issue 10's targets:
+- success not below FGE;
+- slip-free deformation <= 50 % of FGE's;
+- mean of stiffness >= 1.19 x FGE's.
+
+Read them off the paired rows below. docs/eq8.md explains why eq 8 itself gives no gain here."""
 
 
 def _section(md: str, title: str) -> str:
@@ -153,11 +188,39 @@ def _grasp_run(name: str, run: Path) -> list[str]:
     lines += ["", _section(text, "Overall"), ""]
     if s["mode"] == "clutter":
         lines += ["Clutter episodes:", "", _section(text, "Clutter episodes"), ""]
+    lines += ["Attempts by outcome (reason):", "", *_reasons(run), ""]
     for sec in ("Per item: mean of stiffness", "Per item: deformation %"):
         lines += [f"{sec[10:].capitalize()} per item:", "", _section(text, sec), ""]
     lines += ["Paired per scene against FGE (win / tie / loss):", ""]
     lines += [_section(text, "Paired per scene"), ""]
     return lines
+
+
+def _reasons(run: Path) -> list[str]:
+    """Counts of each attempt outcome (``reason``) per scorer / estimator, from attempts.jsonl
+    (outcomes reused from an identical grasp or episode are counted again, as in the summary)."""
+    p = run / "attempts.jsonl"
+    if not p.is_file():
+        return []
+    counts: dict[tuple[str, str], dict[str, int]] = {}
+    reasons: list[str] = []
+    for line in p.open():
+        r = json.loads(line)
+        k = (r["scorer"], r["estimator"])
+        why = str(r.get("reason"))
+        counts.setdefault(k, {})
+        counts[k][why] = counts[k].get(why, 0) + 1
+        if why not in reasons:
+            reasons.append(why)
+    order = [x for x in ("ok", "slipped", "dropped", "no_contact", "unreachable") if x in reasons]
+    order += sorted(x for x in reasons if x not in order)
+    out = [
+        "| scorer | estimator | " + " | ".join(order) + " |",
+        "|---|---|" + "---|" * len(order),
+    ]
+    for (sc, es), c in counts.items():
+        out.append(f"| {sc} | {es} | " + " | ".join(str(c.get(x, 0)) for x in order) + " |")
+    return out
 
 
 def _stress(name: str, run: Path) -> str:
@@ -264,11 +327,13 @@ def main(argv: list[str] | None = None) -> int:
         run = a.results / f"table1_{b}"
         L += [f"**{b}** ({_commit_line(run)[:-1].lower()})", ""] + _table1(run, b)
     L += ["## Tables 2-4: grasping", ""]
-    clutter_done = all((a.results / n / "summary.json").is_file() for n in RUNS if "clutter" in n)
     for name in RUNS:
-        if name == "clutter_pybullet" and not clutter_done:
-            L += [CLUTTER_STATUS, ""]
-        L += _grasp_run(name, a.results / name)
+        if name == "clutter_pybullet":
+            L += [CLUTTER_NOTES, ""]
+        if name == "stability_pybullet":
+            L += ["## Issue 10: a stiffness-and-stability scorer", "", STABILITY_NOTES, ""]
+        if (a.results / name).is_dir() or not name.startswith("stability"):
+            L += _grasp_run(name, a.results / name)
     L += [
         "## Stress: random scenes, one FGE grasp each, every outcome checked",
         "",
