@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any
+
+from _machine import cpu_model  # noqa: F401 - re-exported for bench_dataset
 
 #: the import roots of a source tree (as the project's README sets PYTHONPATH)
 ROOTS = (
@@ -53,17 +54,6 @@ with tempfile.TemporaryDirectory(prefix="gg-core-") as tmp:
     w, c = time.perf_counter() - w, time.process_time() - c
 print(json.dumps({"code": str(Path(gentlegrasp.__file__).parents[2]), "wall_s": w, "cpu_s": c}))
 """
-
-
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _env(tree: Path) -> dict[str, str]:

@@ -33,6 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 import torch
+from _machine import cpu_model
 
 from gentlegrasp.depthio import read_depth, write_depth_png
 from gentlegrasp.plugins import get_registry
@@ -115,16 +116,6 @@ def bench(path: Path, K: Any, iters: int) -> dict[str, Any]:
     }
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="640x480,256x256", help="comma-separated WxH")
@@ -161,7 +152,7 @@ def main() -> None:
     doc = {
         "benchmark": "bench_pipeline",
         "machine": {
-            "cpu": _cpu_model(),
+            "cpu": cpu_model(),
             "cpu_count": os.cpu_count(),
             "python": platform.python_version(),
         },

@@ -34,15 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+from _machine import cpu_model
 
 
 def _tree(root: Path) -> dict[str, bytes]:
@@ -150,7 +142,7 @@ def main() -> None:
 
     result = {
         "command": "python benchmarks/bench_scaling.py " + " ".join(sys.argv[1:]),
-        "cpu": _cpu_model(),
+        "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),
         "gpu": torch.cuda.get_device_name(0) if gpu else None,
         "load_average_1min": {"start": round(load0, 2), "end": round(os.getloadavg()[0], 2)},

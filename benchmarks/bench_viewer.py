@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import tempfile
 import threading
@@ -29,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _machine import cpu_model
 
 from gentlegrasp._viewer.browser import Browser, find_chromium
 from gentlegrasp._viewer.synthetic import write_synthetic_run
@@ -76,18 +76,6 @@ RECENT = """(ms) => {
   const t = L[L.length - 1][0];
   return L.filter((x) => x[0] >= t - ms);
 }"""
-
-
-def _cpu_model() -> str:
-    """The CPU's model name (Linux /proc/cpuinfo), or '' where unknown."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return ""
 
 
 def _tree_cpu_s(root: int) -> float:
@@ -246,7 +234,7 @@ def main() -> None:
         ),
         "browser": exe,
         "webgl": "SwiftShader (software)",
-        "machine": _cpu_model() or platform.processor() or platform.machine(),
+        "machine": cpu_model(),
         "cpus": os.cpu_count(),
         "load_average_1min_before_after": [load_before, round(os.getloadavg()[0], 2)],
         "viewport": [1024, 768],

@@ -18,6 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from _machine import cpu_model
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # The command of each run, exactly as benchmarks/results.sh runs it (WORKERS=2, SCENES=49,
@@ -286,14 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         ).stdout.strip()  # fmt: skip
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     L = [
         "# Results in simulation: Tables 1-4",
         "",

@@ -44,8 +44,15 @@ _IN_FLIGHT_PER_ACTOR = 2
 
 
 def ray_option(f: Any) -> Any:
-    """``--ray [ADDRESS]``: alone (or ``--ray local``) a private local Ray, else the address
-    of a running cluster; the value reaches the command as ``ray`` (None without the flag)."""
+    """``--workers N`` and ``--ray [ADDRESS]``: alone (or ``--ray local``) a private local Ray,
+    else the address of a running cluster; the values reach the command as ``workers`` (None
+    when not given) and ``ray`` (None without the flag)."""
+    f = click.option(
+        "--workers",
+        type=int,
+        default=None,
+        help="Worker processes [1]; with --ray: Ray actors [every CPU of the local Ray or cluster].",
+    )(f)
     return click.option(
         "--ray",
         "ray",

@@ -310,12 +310,6 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
 )
 @click.option("--scenes", type=int, required=True, help="Number of scenes (one sample each).")
 @click.option("--out", "out_dir", type=_PathParam(path_type=Path), required=True)
-@click.option(
-    "--workers",
-    type=int,
-    default=None,
-    help="Worker processes [1]; with --ray: Ray actors [every CPU of the local Ray or cluster].",
-)
 @ray_option
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(

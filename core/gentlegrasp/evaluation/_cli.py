@@ -134,12 +134,6 @@ def build_args(
     "--scenes", type=int, default=7, show_default=True, help="Scenes (clutter: episodes)."
 )
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option(
-    "--workers",
-    type=int,
-    default=None,
-    help="Worker processes [1]; with --ray: Ray actors [every CPU of the local Ray or cluster].",
-)
 @ray_option
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True)
 @click.option(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -208,29 +208,7 @@ def clutter_levels(
     return out
 
 
-def clutter_tip_depths(
-    depth: np.ndarray,
-    *,
-    grasp_depth: float,
-    step: float = 0.010,
-    levels: int = 6,
-    min_area_px: Callable[[float], float],
-    support_percentile: float | None = 99.0,
-    support_clearance: float = 0.005,
-    support: float | None = None,
-    labels: np.ndarray | None = None,
-) -> list[float]:
-    """Fingertip depths (m) of the clutter-mode height search without a contact margin (the
-    pads' upper edge at each contact level); see :func:`clutter_levels`."""
-    pairs = clutter_levels(
-        depth,
-        grasp_depth=grasp_depth,
-        step=step,
-        levels=levels,
-        min_area_px=min_area_px,
-        support_percentile=support_percentile,
-        support_clearance=support_clearance,
-        support=support,
-        labels=labels,
-    )
-    return [t for t, _ in pairs]
+def clutter_tip_depths(depth: np.ndarray, **kwargs: Any) -> list[float]:
+    """Fingertip depths (m) of the clutter-mode height search: the tips of
+    :func:`clutter_levels` (same keyword arguments)."""
+    return [t for t, _ in clutter_levels(depth, **kwargs)]
