@@ -77,6 +77,12 @@ RUNS: dict[str, tuple[str, str]] = {
         "--seed 0 --scorer fge --scorer stability --estimator pix2stiffness --workers 2 "
         "--out out/results/stability_clutter_pybullet",
     ),
+    "stability_clutter_mujoco": (
+        "Issue 10: the stiffness_stability scorer vs FGE, clutter, MuJoCo",
+        "gentlegrasp evaluate grasps --backend mujoco --mode clutter --scenes 10 --bin-items 8 "
+        "--seed 0 --scorer fge --scorer stability --estimator pix2stiffness --workers 2 "
+        "--out out/results/stability_clutter_mujoco",
+    ),
 }
 STRESS = {
     "stress_pybullet": "python benchmarks/stress.py --backend pybullet --attempts 1000 --seed 0 "
@@ -170,6 +176,32 @@ def _wall(run: Path) -> str:
     )
 
 
+def _summary(run: Path) -> tuple[dict[str, Any], str]:
+    """The run's summary and its markdown, recomputed from the run's scene files with this
+    checkout's ``gentlegrasp.evaluation.summarise`` (the same records; a summary written by an
+    older checkout may lack newer columns, such as the paired difference intervals)."""
+    from gentlegrasp.evaluation import summarise
+    from gentlegrasp.evaluation._summary import summary_markdown
+
+    old = json.loads((run / "summary.json").read_text())
+    a = old["args"]
+    scenes = [
+        json.loads((run / "scenes" / f"{i:06d}.json").read_text()) for i in range(a["scenes"])
+    ]
+    s = summarise(
+        [r for sc in scenes for r in sc["attempts"]],
+        [e for sc in scenes for e in sc["episodes"]],
+        scenes=list(range(a["scenes"])),
+        scorers=[x["label"] for x in a["scorers"]],
+        estimators=[x["label"] for x in a["estimators"]],
+        items=[it for sc in scenes for it in sc["items"]],
+        mode=a["mode"],
+        seed=a["seed"],
+    )
+    s["args"] = a
+    return s, summary_markdown(s)
+
+
 def _grasp_run(name: str, run: Path) -> list[str]:
     title, cmd = RUNS[name]
     lines = [f"### {title}", "", "```", cmd, "```", ""]
@@ -181,8 +213,7 @@ def _grasp_run(name: str, run: Path) -> list[str]:
             f"*Not finished in this session ({done} scenes done); rerun the command.*",
             "",
         ]
-    s = json.loads(summ.read_text())
-    text = md.read_text()
+    s, text = _summary(run)
     lines.append(
         f"{s['mode']} mode, {s['scenes']} scenes, {s['attempts']} attempts; {_wall(run)}; "
         "values with bootstrap 95 % intervals over scenes."
@@ -195,6 +226,8 @@ def _grasp_run(name: str, run: Path) -> list[str]:
         lines += [f"{sec[10:].capitalize()} per item:", "", _section(text, sec), ""]
     lines += ["Paired per scene against FGE (win / tie / loss):", ""]
     lines += [_section(text, "Paired per scene"), ""]
+    lines += ["Paired difference against FGE (this - FGE; bootstrap 95 % interval over scenes):"]
+    lines += ["", _section(text, "Paired difference"), ""]
     return lines
 
 

@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from gentlegrasp.evaluation import bootstrap_indices, bootstrap_ratio, summarise
+from gentlegrasp.evaluation import (
+    bootstrap_indices,
+    bootstrap_paired_difference,
+    bootstrap_ratio,
+    summarise,
+)
 
 
 def _plain_bootstrap(num, den, *, seed, resamples):
@@ -39,6 +44,33 @@ def test_pooled_ratio_with_empty_scenes_matches_a_plain_resampling():
     v, lo, hi = bootstrap_ratio(num, den, bootstrap_indices(15, resamples=300, seed=0))
     assert np.isclose(v, num.sum() / den.sum())
     assert np.allclose((lo, hi), _plain_bootstrap(num, den, seed=0, resamples=300), atol=1e-12)
+
+
+def test_paired_difference_matches_a_plain_paired_resampling():
+    """The same scenes are drawn for both configurations in every resample (paired), so a
+    shared per-scene offset cancels: the interval is much narrower than unpaired."""
+    rng = np.random.default_rng(4)
+    n = 20
+    scene_effect = rng.normal(0, 10, size=n)  # hard and easy scenes, the same for both
+    a = scene_effect + 1.0 + rng.normal(0, 0.5, size=n)
+    b = scene_effect + rng.normal(0, 0.5, size=n)
+    da, db = np.ones(n), np.ones(n)
+    db[3] = 0.0  # a scene where the reference has no value
+    b[3] = 0.0
+    v, lo, hi = bootstrap_paired_difference(
+        a, da, b, db, bootstrap_indices(n, resamples=400, seed=5)
+    )
+    assert np.isclose(v, a.mean() - b.sum() / db.sum())
+    rng = np.random.default_rng(5)
+    stats = []
+    for _ in range(400):
+        pick = rng.integers(0, n, size=n)
+        sa, sb = sum(da[k] for k in pick), sum(db[k] for k in pick)
+        if sa > 0 and sb > 0:
+            stats.append(sum(a[k] for k in pick) / sa - sum(b[k] for k in pick) / sb)
+    assert np.allclose((lo, hi), np.percentile(stats, [2.5, 97.5]), atol=1e-12)
+    assert lo > 0  # paired: the +1 shift is resolved despite the +-10 scene spread
+    assert hi - lo < 2.0
 
 
 def test_interval_agrees_with_the_normal_approximation():

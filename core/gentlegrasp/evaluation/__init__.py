@@ -26,6 +26,7 @@ _WHERE = {
     "parse_stage": "_stages",
     "scorer_preset": "_stages",
     "bootstrap_indices": "_summary",
+    "bootstrap_paired_difference": "_summary",
     "bootstrap_ratio": "_summary",
     "summarise": "_summary",
 }
@@ -45,6 +46,7 @@ __all__ = [
     "Stages",
     "attempt_record",
     "bootstrap_indices",
+    "bootstrap_paired_difference",
     "bootstrap_ratio",
     "grasp_mean_of_stiffness",
     "parse_stage",

@@ -62,6 +62,32 @@ def bootstrap_ratio(
     return value, float(lo), float(hi)
 
 
+def bootstrap_paired_difference(
+    num_a: np.ndarray,
+    den_a: np.ndarray,
+    num_b: np.ndarray,
+    den_b: np.ndarray,
+    idx: np.ndarray,
+    *,
+    level: float = 0.95,
+) -> tuple[float | None, float | None, float | None]:
+    """``(value, lo, hi)`` of the paired difference ``sum(num_a)/sum(den_a) -
+    sum(num_b)/sum(den_b)`` of two configurations on the same scenes: each resample draws the
+    same scenes (``idx``) for both, so the interval is that of the paired difference.
+    Resamples where either denominator is zero are left out; None where one never counts."""
+    arrs = [np.asarray(x, np.float64) for x in (num_a, den_a, num_b, den_b)]
+    na, da, nb, db = arrs
+    if da.sum() <= 0 or db.sum() <= 0:
+        return None, None, None
+    value = float(na.sum() / da.sum() - nb.sum() / db.sum())
+    sa, sb = da[idx].sum(axis=1), db[idx].sum(axis=1)
+    ok = (sa > 0) & (sb > 0)
+    stats = na[idx].sum(axis=1)[ok] / sa[ok] - nb[idx].sum(axis=1)[ok] / sb[ok]
+    a = (1.0 - level) / 2.0 * 100.0
+    lo, hi = np.percentile(stats, [a, 100.0 - a])
+    return value, float(lo), float(hi)
+
+
 def _b(x: Any) -> float:
     return 1.0 if x else 0.0
 
@@ -112,12 +138,21 @@ def _stats_block(
 
 
 def _win_tie_loss(
-    mine: list[dict[str, Any]], ref: list[dict[str, Any]], scenes: list[int]
-) -> dict[str, dict[str, int]]:
-    out: dict[str, dict[str, int]] = {}
+    mine: list[dict[str, Any]],
+    ref: list[dict[str, Any]],
+    scenes: list[int],
+    idx: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Per statistic: scenes won / tied / lost against ``ref`` and, with ``idx``, the paired
+    bootstrap difference (``difference``: this minus the reference, with its interval)."""
+    out: dict[str, Any] = {}
+    diff: dict[str, Any] = {}
     for name in TIE_TOL:
         a_num, a_den = _per_scene(mine, scenes, METRICS[name])
         b_num, b_den = _per_scene(ref, scenes, METRICS[name])
+        if idx is not None:
+            d = bootstrap_paired_difference(a_num, a_den, b_num, b_den, idx)
+            diff[name] = _entry(*d, min(a_den.sum(), b_den.sum()))
         w = t = loss = 0
         for k in range(len(scenes)):
             if a_den[k] == 0 or b_den[k] == 0:
@@ -130,6 +165,8 @@ def _win_tie_loss(
             else:
                 loss += 1
         out[name] = {"win": w, "tie": t, "loss": loss}
+    if idx is not None:
+        out["difference"] = diff
     return out
 
 
@@ -197,7 +234,7 @@ def summarise(
                 }
             if sc != scorers[0]:
                 ref = [r for r in records if r["scorer"] == scorers[0] and r["estimator"] == est]
-                block["vs_first"] = {"against": scorers[0], **_win_tie_loss(mine, ref, scenes)}
+                block["vs_first"] = {"against": scorers[0], **_win_tie_loss(mine, ref, scenes, idx)}
             configs.append(block)
     return {
         "format": "gentlegrasp.evaluate.summary/1",
@@ -290,6 +327,24 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
             lines.append(
                 "| " + " | ".join([c["scorer"], c["estimator"], v["against"], *cells]) + " |"
             )
+        with_diff = [c for c in vs if c["vs_first"].get("difference")]
+        if with_diff:
+            lines += [
+                "",
+                "## Paired difference against the first scorer (this - first, 95 % interval)",
+                "",
+            ]
+            lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            specs = {"mean_of_stiffness": "+.4f", "deformation_rate_pct": "+.2f"}
+            for c in with_diff:
+                v = c["vs_first"]
+                cells = [
+                    _fmt(v["difference"].get(k), specs.get(k, "+.0%"))
+                    for k in TIE_TOL  # success: percentage points
+                ]
+                lines.append(
+                    "| " + " | ".join([c["scorer"], c["estimator"], v["against"], *cells]) + " |"
+                )
     return "\n".join(lines) + "\n"
 
 
