@@ -202,6 +202,47 @@ def _summary(run: Path) -> tuple[dict[str, Any], str]:
     return s, summary_markdown(s)
 
 
+def _glance(results: Path) -> list[str]:
+    """One row per finished run and scorer (estimated map): the three headline numbers next to
+    FGE's on the same scenes, with the paired success difference and, in clutter, picks."""
+    rows = [
+        "| run | scorer | mean of stiffness (x FGE) | deformation % (x FGE) | success "
+        "(paired difference to FGE) | clutter: picked / failed attempts per bin |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in RUNS:
+        run = results / name
+        if not (run / "summary.json").is_file():
+            continue
+        s, _ = _summary(run)
+        cfg = {(c["scorer"], c["estimator"]): c for c in s["configs"]}
+        fge = cfg.get(("fge", "pix2stiffness"))
+        if fge is None:
+            continue
+        f = fge["overall"]
+        for (sc, est), c in cfg.items():
+            if est != "pix2stiffness":
+                continue
+            o = c["overall"]
+            ms, dr, ok = (
+                o[k]["value"] for k in ("mean_of_stiffness", "deformation_rate_pct", "success_rate")
+            )
+            fms, fdr = f["mean_of_stiffness"]["value"], f["deformation_rate_pct"]["value"]
+            cells = [f"{ms:.3f}" + ("" if sc == "fge" else f" (x{ms / fms:.2f})")]
+            cells.append(f"{dr:.1f}" + ("" if sc == "fge" else f" (x{dr / fdr:.2f})"))
+            d = c.get("vs_first", {}).get("difference", {}).get("success_rate")
+            cells.append(
+                f"{ok:.0%}"
+                + (f" ({d['value']:+.0%} [{d['lo']:+.0%}, {d['hi']:+.0%}])" if d else "")
+            )
+            cl = c.get("clutter")
+            cells.append(
+                f"{cl['items_picked']} / {cl['failed_attempts']['value']:.1f}" if cl else ""
+            )
+            rows.append(f"| {name} | {sc} | " + " | ".join(cells) + " |")
+    return rows
+
+
 def _grasp_run(name: str, run: Path) -> list[str]:
     title, cmd = RUNS[name]
     lines = [f"### {title}", "", "```", cmd, "```", ""]
@@ -344,6 +385,13 @@ def main(argv: list[str] | None = None) -> int:
         "mean-of-stiffness re-scoring). See docs/evaluation.md for the protocols.",
         "",
         PAPER,
+        "## At a glance (the estimated map, pix2stiffness; FGE on the same scenes)",
+        "",
+        *_glance(a.results),
+        "",
+        "Clutter: 10 bins of 8 unknown items, at most 24 attempts each, so 80 items per run. "
+        "Details, intervals, oracle and blind rows below.",
+        "",
         "## Table 1: stiffness estimation (unknown split)",
         "",
         "```",
