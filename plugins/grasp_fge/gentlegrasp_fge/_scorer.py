@@ -189,6 +189,7 @@ class FGEScorer:
                             f"{self.name}: height {h:g} m above the support (depth {support:.4g} m) "
                             "puts the grasp behind the camera"
                         )
+                contact_levels = [t - gd for t in tips]
             elif o.mode == "single":
                 tip = o.tip_depth
                 if tip is None:
