@@ -32,7 +32,7 @@ import stat
 import sys
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
@@ -215,24 +215,34 @@ def _make_sample(index: int, out: str) -> int:
         where="sensor",
     )
     frame = sensor.capture(backend)
-    samples = Path(out) / "samples"
+    _publish_sample(
+        Path(out), index, lambda tmp: _write_sample(tmp, frame, state, args, index, seed)
+    )
+    return index
+
+
+def _publish_sample(out: Path, index: int, fill: Callable[[Path], None]) -> None:
+    """Make sample ``index`` of the dataset in ``out``: ``fill(tmp)`` writes its files into
+    ``samples/.tmp-NNNNNN-PID``, which is then renamed into place (a kill leaves the sample
+    absent, never half-written). A complete sample already in place (another worker finished
+    it first) is kept; a damaged one (a file deleted since) is replaced."""
+    samples = out / "samples"
     final = samples / f"{index:06d}"
     tmp = samples / f".tmp-{index:06d}-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
     try:
-        _write_sample(tmp, frame, state, args, index, seed)
-        if _complete_sample(final):  # another worker finished it first: keep the one in place
+        fill(tmp)
+        if _complete_sample(final):
             shutil.rmtree(tmp)
         else:
-            if final.exists():  # a damaged sample (a file deleted since): make it again
+            if final.exists():
                 shutil.rmtree(final)
             os.replace(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return index
 
 
 def _write_new(path: Path, data: bytes) -> None:
@@ -282,30 +292,16 @@ def _ray_sample_files(index: int) -> dict[str, bytes]:
 
 def _write_ray_sample(out: Path, index: int, files: dict[str, bytes]) -> None:
     """Driver side of ``generate --ray``: write a returned sample as :func:`_make_sample`
-    does, into ``samples/.tmp-NNNNNN-PID`` and renamed into place (a kill leaves it absent,
-    never half-written)."""
+    does (:func:`_publish_sample`)."""
     from .io import atomic_write_bytes
 
-    samples = out / "samples"
-    final = samples / f"{index:06d}"
-    tmp = samples / f".tmp-{index:06d}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    try:
+    def fill(tmp: Path) -> None:
         for name, data in files.items():
             if "/" in name or name.startswith("."):
                 raise ValueError(f"unexpected sample file name {name!r} from a Ray worker")
             atomic_write_bytes(tmp / name, data)
-        if _complete_sample(final):
-            shutil.rmtree(tmp)
-        else:
-            if final.exists():
-                shutil.rmtree(final)
-            os.replace(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    _publish_sample(out, index, fill)
 
 
 # ---------------------------------------------------------------------------------- driver

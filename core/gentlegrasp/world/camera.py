@@ -99,13 +99,7 @@ class DepthNoiseParams:
 
 def backproject(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Camera-frame points (H, W, 3) float64 (m) of a depth image (H, W) (NaN stays NaN)."""
-    H, W = depth.shape
-    u = np.arange(W, dtype=np.float64)[None, :]
-    v = np.arange(H, dtype=np.float64)[:, None]
-    z = depth.astype(np.float64)
-    x = (u - intrinsics.cx) / intrinsics.fx * z
-    y = (v - intrinsics.cy) / intrinsics.fy * z
-    return np.stack([x, y, z], axis=-1)
+    return np.stack(_planes(depth, intrinsics), axis=-1)
 
 
 def _planes(depth: np.ndarray, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, ...]:
