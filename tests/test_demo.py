@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from _cli_helpers import RUN_PIPELINE_YAML
 
 from gentlegrasp import GripperSpec
 from gentlegrasp.demo import run_demo
@@ -35,22 +36,9 @@ def _rect_mean(g: dict, S: np.ndarray, ppm: float, fw: float) -> float:
     return total / R if R else 0.0
 
 
-CFG = """
-backend: {type: pybullet}
-sensor: {type: sr305, width: 96, height: 96}
-estimator: {type: ground_truth}
-scorer: {type: stiffness_fge, contact_source: segmentation, single_score: graspability,
-         rerank: mean_stiffness, rerank_pool: 10, orientations: 8}
-compare:
-  fge: {type: fge, contact_source: segmentation, orientations: 8}
-scene: {mode: table, split: unknown, seed: 0}
-execute: {enabled: true, force: 62.5}
-"""
-
-
 def test_demo_writes_table_numbers_and_figure(tmp_path):
     cfg = tmp_path / "demo.yaml"
-    cfg.write_text(CFG)
+    cfg.write_text(RUN_PIPELINE_YAML)
     lines: list[str] = []
     res = run_demo(out=tmp_path / "out", config=cfg, items=["vitamin_bottle"], echo=lines.append)
     assert set(res["summary"]) == {"ours", "fge"}
@@ -93,11 +81,11 @@ def test_demo_writes_table_numbers_and_figure(tmp_path):
 
 def test_demo_rejects_bad_input(tmp_path):
     cfg = tmp_path / "demo.yaml"
-    cfg.write_text(CFG.replace("fge: {type: fge", "fge: {type: fgee"))
+    cfg.write_text(RUN_PIPELINE_YAML.replace("fge: {type: fge", "fge: {type: fgee"))
     with pytest.raises(
         ConfigError, match=r"compare.fge.type: unknown grasp scorer 'fgee'; did you mean 'fge'"
     ):
         run_demo(out=tmp_path / "o", config=cfg)
-    cfg.write_text(CFG)
+    cfg.write_text(RUN_PIPELINE_YAML)
     with pytest.raises((ValueError, UserError), match="vitamin_botle"):
         run_demo(out=tmp_path / "o", config=cfg, items=["vitamin_botle"])

@@ -13,6 +13,8 @@ import urllib.request
 
 import numpy as np
 import pytest
+from _cli_helpers import RUN_PIPELINE_YAML
+from _viewer_helpers import project_look_at
 
 import gentlegrasp.plugins as plugins_mod
 from gentlegrasp._viewer import colors
@@ -99,19 +101,6 @@ def test_fingertips_are_at_the_candidates_depth(run_dir):
     assert {b.part for b in gripper_boxes(0.05, g)} == {"pad", "finger", "palm", "stem"}
 
 
-def _project(view, fov, aspect, pts):
-    """Normalised image coords (x, y in [-1, 1] inside) of world points for a look-at camera."""
-    pos, at, up = (np.asarray(a, float) for a in (view.position, view.look_at, view.up))
-    f = (at - pos) / np.linalg.norm(at - pos)
-    r = np.cross(f, up)
-    r /= np.linalg.norm(r)
-    u = np.cross(r, f)
-    rel = pts - pos
-    zc = rel @ f
-    t = math.tan(fov / 2)
-    return np.stack([(rel @ r) / zc / (t * aspect), (rel @ u) / zc / t], 1), zc
-
-
 def test_every_view_frames_the_cloud(run_dir):
     data = load_result(run_dir)
     pts, _ = point_cloud(data.arrays)
@@ -120,7 +109,7 @@ def test_every_view_frames_the_cloud(run_dir):
     assert set(views) == {"initial", "top", "side", "sensor"}
     lo, hi = np.percentile(pts, [1, 99], axis=0)
     for name in ("initial", "top", "side"):
-        xy, zc = _project(views[name], fov, aspect, pts)
+        xy, zc = project_look_at(views[name], fov, aspect, pts)
         assert (zc > 0).all(), name
         inside = (np.abs(xy) <= 1).all(axis=1).mean()
         assert inside > 0.97, (name, inside)
@@ -463,24 +452,11 @@ def test_run_view_serves_each_stage_then_the_result(tmp_path, registry, monkeypa
     assert "http://127.0.0.1:" in capsys.readouterr().out
 
 
-DEMO_CFG = """
-backend: {type: pybullet}
-sensor: {type: sr305, width: 96, height: 96}
-estimator: {type: ground_truth}
-scorer: {type: stiffness_fge, contact_source: segmentation, single_score: graspability,
-         rerank: mean_stiffness, rerank_pool: 10, orientations: 8}
-compare:
-  fge: {type: fge, contact_source: segmentation, orientations: 8}
-scene: {mode: table, split: unknown, seed: 0}
-execute: {enabled: true, force: 62.5}
-"""
-
-
 def test_view_opens_a_real_demo_output(tmp_path, server_of):
     from gentlegrasp.demo import run_demo
 
     cfg = tmp_path / "demo.yaml"
-    cfg.write_text(DEMO_CFG)
+    cfg.write_text(RUN_PIPELINE_YAML)
     out = tmp_path / "out"
     res = run_demo(out=out, config=cfg, items=["vitamin_bottle"], echo=lambda _s: None)
     assert res["items"][0]["scene_folder"] == "scenes/vitamin_bottle-p0"

@@ -12,7 +12,6 @@ out/test-artifacts/viewer/ of the repository (or $GENTLEGRASP_ARTIFACTS/viewer/)
 
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import time
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _viewer_helpers import project_look_at
 
 from gentlegrasp._viewer.browser import Browser, find_chromium, screenshot
 from gentlegrasp._viewer.scene import VIEW_FOV
@@ -64,15 +64,8 @@ def _background(img: np.ndarray) -> np.ndarray:
 def _screen(view, fov: float, W: int, H: int, pts: np.ndarray) -> np.ndarray:
     """Pixel coordinates (N, 2) of world points (N, 3) seen by a look-at camera (``view``:
     position / look_at / up; ``fov`` vertical, radians) on a W x H canvas."""
-    pos, at, up = (np.asarray(a, float) for a in (view.position, view.look_at, view.up))
-    f = (at - pos) / np.linalg.norm(at - pos)
-    r = np.cross(f, up)
-    r /= np.linalg.norm(r)
-    u = np.cross(r, f)
-    rel = pts - pos
-    t = math.tan(fov / 2)
-    x = (rel @ r) / (rel @ f) / (t * W / H)
-    yy = (rel @ u) / (rel @ f) / t
+    xy, _ = project_look_at(view, fov, W / H, pts)
+    x, yy = xy[:, 0], xy[:, 1]
     return np.stack([(x + 1) / 2 * W, (1 - yy) / 2 * H], axis=1)
 
 
