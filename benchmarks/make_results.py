@@ -11,6 +11,7 @@ Usage: python benchmarks/make_results.py [--results out/results] [--out docs/res
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import platform
 import subprocess
@@ -176,10 +177,12 @@ def _wall(run: Path) -> str:
     )
 
 
+@functools.cache
 def _summary(run: Path) -> tuple[dict[str, Any], str]:
     """The run's summary and its markdown, recomputed from the run's scene files with this
     checkout's ``gentlegrasp.evaluation.summarise`` (the same records; a summary written by an
-    older checkout may lack newer columns, such as the paired difference intervals)."""
+    older checkout may lack newer columns, such as the paired difference intervals). Cached:
+    the at-a-glance table and the run's section read the same summary."""
     from gentlegrasp.evaluation import summarise
     from gentlegrasp.evaluation._summary import summary_markdown
 

@@ -71,12 +71,14 @@ def contact_collision_images(
         raise ValueError(f"grasp_depth: expected > 0 m, got {grasp_depth}")
     if missing not in ("collision", "free"):
         raise ValueError(f"missing: expected 'collision' or 'free', got {missing!r}")
-    return _threshold(d, tip_depth, grasp_depth, np.isnan(d) if missing == "collision" else None)
+    nan = np.isnan(d) if missing == "collision" else None
+    return _threshold(d, tip_depth - grasp_depth, tip_depth, nan)
 
 
-def _threshold(d: np.ndarray, tip_depth: float, grasp_depth: float, nan: np.ndarray | None):
-    """The thresholds of :func:`contact_collision_images` on validated float32 depth."""
-    contact = d < np.float32(tip_depth - grasp_depth)
+def _threshold(d: np.ndarray, contact_level: float, tip_depth: float, nan: np.ndarray | None):
+    """The thresholds of :func:`contact_collision_images` on validated float32 depth: contact
+    above ``contact_level``, collision above ``tip_depth`` (and, with ``nan``, missing depth)."""
+    contact = d < np.float32(contact_level)
     collision = d < np.float32(tip_depth)
     if nan is not None:
         collision |= nan

@@ -224,7 +224,7 @@ class FGEScorer:
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
             for t, c in zip(tips, contact_levels, strict=True):
-                it, ic = _threshold(depth, t, t - c, nan)
+                it, ic = _threshold(depth, c, t, nan)
                 if item is not None:
                     it &= item  # only items are targets; everything else stays an obstacle
                 contacts.append(it)
