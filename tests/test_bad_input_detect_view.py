@@ -184,7 +184,7 @@ DETECT_CASES = [
     ("top_k_zero", ["--depth", D, "--px-per-m", 300, "--top-k", 0], ["--top-k"]),
     ("top_k_huge", ["--depth", D, "--px-per-m", 300, "--top-k", 10**9], ["top_k"]),
     # --intrinsics
-    ("K_folder", ["--depth", D, "--intrinsics", "{d}"], ["--intrinsics", "is a folder"]),
+    ("K_folder", ["--depth", D, "--intrinsics", "{d}"], ["--intrinsics", "is a directory"]),
     (
         "K_missing_file",
         ["--depth", D, "--intrinsics", "{d}/nope.json"],
@@ -205,7 +205,7 @@ DETECT_CASES = [
     ("K_missing_key", ["--depth", D, "--intrinsics", "{d}/K_missing.json"], ["missing key 'cy'"]),
     ("K_list", ["--depth", D, "--intrinsics", "{d}/K_list.json"], ["JSON object", "list"]),
     ("K_deep", ["--depth", D, "--intrinsics", "{d}/K_deep.json"], ["K_deep.json", "nested"]),
-    ("K_big", ["--depth", D, "--intrinsics", "{d}/K_big.json"], ["K_big.json", "too large"]),
+    ("K_big", ["--depth", D, "--intrinsics", "{d}/K_big.json"], ["K_big.json", "larger than"]),
     ("K_bad_json", ["--depth", D, "--intrinsics", "{d}/K_bad.json"], ["K_bad.json", "JSON"]),
     ("K_binary", ["--depth", D, "--intrinsics", "{d}/K_binary.json"], ["K_binary.json", "text"]),
     # --depth files
@@ -636,7 +636,10 @@ def test_view_warns_when_not_loopback_and_when_the_port_moved(tmp_path, capsys):
     ("args", "needle"),
     [
         (["--depth", "/dev/zero", "--px-per-m", 300], "--depth /dev/zero: is not a regular file"),
-        (["--intrinsics", "/dev/null"], "--intrinsics /dev/null: is not a regular file"),
+        (
+            ["--intrinsics", "/dev/null"],
+            "/dev/null: not a regular file (a device or pipe?), expected a camera intrinsics JSON (--intrinsics)",
+        ),
     ],
     ids=["depth-device", "intrinsics-device"],
 )

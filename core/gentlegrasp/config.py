@@ -242,10 +242,13 @@ def load_yaml(path: str | Path) -> Any:
     return load_yaml_file(path)
 
 
-def load_json_file(path: str | Path, *, what: str = "JSON file") -> Any:
-    """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth)."""
+def load_json_file(
+    path: str | Path, *, what: str = "JSON file", max_bytes: int = MAX_FILE_BYTES
+) -> Any:
+    """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth);
+    ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics)."""
     p = str(path)
-    text = read_text_file(path, what=what)
+    text = read_text_file(path, what=what, max_bytes=max_bytes)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -19,7 +19,6 @@ file and what is allowed; sizes are checked from the file header before any pixe
 
 from __future__ import annotations
 
-import json
 import math
 import struct
 import zipfile
@@ -482,32 +481,18 @@ def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
 
 
 def read_intrinsics(path: str | Path, *, what: str = "--intrinsics") -> CameraIntrinsics:
-    """Parse and schema-check an intrinsics JSON file ``{width, height, fx, fy, cx, cy}``."""
+    """Parse and schema-check an intrinsics JSON file ``{width, height, fx, fy, cx, cy}``.
+
+    The file is read by the bounded :func:`gentlegrasp.config.load_json_file` (size capped at
+    ``MAX_INTRINSICS_BYTES``, nesting depth capped), so every error names the file and ``what``.
+    """
+    from .config import load_json_file
+
     path = Path(path)
     where = _label(what, path)
-    if not path.exists():
-        raise UserError(f"{where}: file not found")
-    if not path.is_file():
-        kind = "is a folder" if path.is_dir() else "is not a regular file (a device or pipe?)"
-        raise UserError(f"{where}: {kind}, expected a JSON file")
-    try:
-        size = path.stat().st_size
-        if size > MAX_INTRINSICS_BYTES:
-            raise UserError(
-                f"{where}: {size} bytes is too large for an intrinsics JSON "
-                f"(at most {MAX_INTRINSICS_BYTES} bytes)"
-            )
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise UserError(f"{where}: cannot read ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{where}: not a text file (expected JSON)") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise UserError(f"{where}: not valid JSON ({e})") from None
-    except RecursionError:
-        raise UserError(f"{where}: JSON nested too deeply") from None
+    data = load_json_file(
+        path, what=f"camera intrinsics JSON ({what})", max_bytes=MAX_INTRINSICS_BYTES
+    )
     if not isinstance(data, dict):
         raise UserError(
             f"{where}: expected a JSON object {{width, height, fx, fy, cx, cy}}, "
