@@ -331,6 +331,14 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
 )
 @click.option("--no-progress", is_flag=True, help="Do not show the progress bar.")
 @click.option(
+    "--profile",
+    type=click.Choice(["default", "fast"]),
+    default="default",
+    show_default=True,
+    help="default: the reference dataset; fast (mujoco): about 1.5x the samples per CPU-second, "
+    "another dataset of the same scenes' distribution, no fsync per file (docs/mujoco.md).",
+)
+@click.option(
     "--items",
     "item_list",
     multiple=True,
@@ -357,6 +365,7 @@ def generate_cmd(
     no_progress: bool,
     export_aligned: str | None,
     item_list: tuple[str, ...] = (),
+    profile: str = "default",
 ) -> None:
     """Generate a paired RGB / depth / stiffness dataset (paper §3.1.1). Resumable: run the same
     command again after an interruption and it finishes the missing samples. Bad arguments, a
@@ -374,6 +383,7 @@ def generate_cmd(
         mode=mode,
         items_per_scene=items_per_scene,
         items=tuple(n.strip() for raw in item_list for n in raw.split(",") if n.strip()),
+        profile=profile,
     )
     info = generate(args, out_dir, workers=workers, progress=not no_progress, ray=ray)
     click.echo(f"{out_dir}: {info['scenes']} samples ({backend}, {split}, {size}x{size})")

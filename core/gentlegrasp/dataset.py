@@ -19,11 +19,21 @@ dataset does not depend on the number of workers or on interruptions. A write er
 read-only folder) stops the run with a :class:`UserError` and removes the half-written sample.
 Worker processes die with the parent (``PR_SET_PDEATHSIG`` on Linux, plus a watchdog thread), so
 a SIGKILLed ``generate --workers N`` leaves no process behind.
+
+Profiles (``--profile``): ``default`` makes the reference dataset (pinned byte for byte by
+tests/test_dataset_reference.py). ``fast`` (MuJoCo only) trades that for speed: the backend
+options of :data:`FAST_BACKEND_OPTIONS` (longer settle steps, earlier rest checks, the robot
+left out of the images: another, equally valid dataset of the same scene distribution) and no
+``fsync`` per file; one ``syncfs`` of the dataset's filesystem at the end of the run instead.
+A killed process still leaves only complete samples (the folder rename publishes them); what
+is lost is durability against a power cut or an OS crash *during* the run, which may leave
+the samples of the last seconds with empty files (docs/mujoco.md, "Data generation speed").
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import json
 import os
 import shutil
@@ -49,6 +59,8 @@ from .types import SceneSpec
 
 __all__ = [
     "DATASET_FORMAT",
+    "FAST_BACKEND_OPTIONS",
+    "PROFILES",
     "GenerateArgs",
     "generate",
     "iter_samples",
@@ -63,6 +75,12 @@ MAX_SCENES = 1_000_000
 MAX_ITEMS_PER_SCENE = 20
 MODES = ("bin", "table", "mixed")
 SPLITS = ("train", "unknown")
+#: ``--profile`` values: the reference dataset, or the fast one (see the module notes)
+PROFILES = ("default", "fast")
+#: backend options of the fast profile, per backend that has one (explicit options win)
+FAST_BACKEND_OPTIONS: dict[str, dict[str, Any]] = {
+    "mujoco": {"settle_timestep": 0.004, "settle_check_interval": 0.02, "render_robot": False},
+}
 SAMPLE_FILES = ("rgb.png", "depth.png", "depth_noisy.png", "stiffness.png", "seg.png", "meta.json")
 _ALLOWED_TOP = {"dataset.json", "samples", "aligned"}
 
@@ -81,6 +99,8 @@ class GenerateArgs:
     height: int | None = None
     #: draw each scene's items from these catalog names instead of ``split`` (``--items``)
     items: tuple[str, ...] = ()
+    #: one of :data:`PROFILES` (``--profile``): "default" or "fast" (see the module notes)
+    profile: str = "default"
 
     def identity(self) -> dict[str, Any]:
         """What must match for a resumed run to continue the same dataset."""
@@ -91,7 +111,16 @@ class GenerateArgs:
             d["items"] = list(self.items)
         else:  # datasets made before --items existed keep their identity
             d.pop("items")
+        if self.profile == "default":  # and those made before --profile existed
+            d.pop("profile")
         return d
+
+    def backend_config(self) -> dict[str, Any]:
+        """The options the backend is made with: the profile's preset
+        (:data:`FAST_BACKEND_OPTIONS`), then ``backend_options`` over it."""
+        opts = dict(FAST_BACKEND_OPTIONS.get(self.backend, {})) if self.profile == "fast" else {}
+        opts.update(dict(self.backend_options))
+        return opts
 
 
 def scene_seed(seed: int, index: int) -> int:
@@ -191,7 +220,7 @@ def _worker_init(args: GenerateArgs) -> None:
     _WORKER["args"] = args
     _WORKER["registry"] = reg
     _WORKER["backend"] = reg.create(
-        "backends", args.backend, dict(args.backend_options), where="--backend"
+        "backends", args.backend, args.backend_config(), where="--backend"
     )
 
 
@@ -245,28 +274,49 @@ def _publish_sample(out: Path, index: int, fill: Callable[[Path], None]) -> None
         raise
 
 
-def _write_new(path: Path, data: bytes) -> None:
-    """Write a new file and flush it to disk (``fsync``). No temporary file of its own: it lies
-    in the sample's temporary folder, which becomes visible only by the rename at the end."""
+def _write_new(path: Path, data: bytes, *, sync: bool = True) -> None:
+    """Write a new file and, with ``sync``, flush it to disk (``fsync``). No temporary file of
+    its own: it lies in the sample's temporary folder, which becomes visible only by the rename
+    at the end."""
     with open(path, "xb") as f:
         f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
+        if sync:
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def _sync_filesystem(path: Path) -> None:
+    """Flush the filesystem holding ``path`` to disk (Linux ``syncfs``; ``os.sync`` elsewhere):
+    the fast profile's one flush per run instead of an ``fsync`` per file."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        syncfs = getattr(ctypes.CDLL(None, use_errno=True), "syncfs", None)
+        if syncfs is None or syncfs(fd) != 0:
+            os.sync()
+    finally:
+        os.close(fd)
 
 
 def _write_sample(
     tmp: Path, frame: Any, state: Any, args: GenerateArgs, index: int, seed: int
 ) -> None:
-    """Write one sample's files into its temporary folder ``tmp``."""
-    _write_new(tmp / "rgb.png", encode_png(frame.rgb))
+    """Write one sample's files into its temporary folder ``tmp`` (each ``fsync``ed, except in
+    the fast profile)."""
+    sync = args.profile != "fast"
+    _write_new(tmp / "rgb.png", encode_png(frame.rgb), sync=sync)
     _write_new(
         tmp / "depth.png",
         encode_png(mm_u16(frame.depth_ideal if frame.depth_ideal is not None else frame.depth)),
+        sync=sync,
     )
-    _write_new(tmp / "depth_noisy.png", encode_png(mm_u16(frame.depth)))
-    _write_new(tmp / "stiffness.png", encode_png(stiffness_u8(frame.stiffness_gt)))
+    _write_new(tmp / "depth_noisy.png", encode_png(mm_u16(frame.depth)), sync=sync)
+    _write_new(tmp / "stiffness.png", encode_png(stiffness_u8(frame.stiffness_gt)), sync=sync)
     seg = frame.segmentation
-    _write_new(tmp / "seg.png", encode_png(seg.astype(np.uint8 if seg.max() < 256 else np.uint16)))
+    _write_new(
+        tmp / "seg.png",
+        encode_png(seg.astype(np.uint8 if seg.max() < 256 else np.uint16)),
+        sync=sync,
+    )
     meta = {
         "index": index,
         "seed": seed,
@@ -277,7 +327,7 @@ def _write_sample(
         "T_world_cam": frame.T_world_cam.tolist(),
         "items": [{"name": it.name, "pose": it.pose.tolist()} for it in state.items],
     }
-    _write_new(tmp / "meta.json", json.dumps(meta, indent=1).encode("utf-8"))
+    _write_new(tmp / "meta.json", json.dumps(meta, indent=1).encode("utf-8"), sync=sync)
 
 
 # ---------------------------------------------------------------------------------- Ray
@@ -388,6 +438,9 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
         for k, v in args.identity().items()
         if existing["args"].get(k) != v
     }
+    had = existing["args"].get("profile", "default")  # absent = default (see identity())
+    if had != args.profile:
+        mismatch["profile"] = (had, args.profile)
     if mismatch:
         desc = ", ".join(
             f"{k}: folder has {a!r}, command asks {b!r}" for k, (a, b) in mismatch.items()
@@ -424,6 +477,8 @@ def _check_args(args: GenerateArgs, workers: int) -> None:
         raise UserError(f"--mode: expected one of {', '.join(MODES)}, got {args.mode!r}")
     if args.split not in SPLITS:
         raise UserError(f"--split: expected one of {', '.join(SPLITS)}, got {args.split!r}")
+    if args.profile not in PROFILES:
+        raise UserError(f"--profile: expected one of {', '.join(PROFILES)}, got {args.profile!r}")
     if args.items:
         from .world.catalog import validate_item_names
 
@@ -547,6 +602,11 @@ def generate(
     _check_args(args, 1 if ray is not None else workers)
     reg = get_registry()
     reg.get("backends", args.backend, where="--backend")
+    if args.profile == "fast" and args.backend not in FAST_BACKEND_OPTIONS:
+        raise UserError(
+            f"--profile fast: defined for --backend {', '.join(FAST_BACKEND_OPTIONS)} only, "
+            f"got --backend {args.backend!r}"
+        )
     reg.get("sensors", "sr305", where="sensor")
     out = Path(out)
     existing = _check_out_dir(out, args)
@@ -615,6 +675,9 @@ def generate(
         raise _os_error(e, out) from None
     finally:
         stack.close()
+        if args.profile == "fast":  # the samples were written without fsync: flush them now
+            with contextlib.suppress(OSError):
+                _sync_filesystem(samples)
     return info
 
 

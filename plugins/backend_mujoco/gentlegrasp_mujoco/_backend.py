@@ -125,6 +125,8 @@ class MuJoCoBackend(SimBackend):
         self._pad_body = m.geom_bodyid[self._pads]
         base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link")
         self._robot_bodies = np.where(m.body_rootid == m.body_rootid[base])[0]
+        if not cfg.render_robot:  # group 5 is never drawn (MjvOption.geomgroup[5] = 0)
+            m.geom_group[np.isin(m.geom_bodyid, self._robot_bodies)] = 5
         # friction: the pad's and the table's values win (priority), so every pair gets the
         # product of the two materials' coefficients, as PyBullet combines them
         m.geom_priority[self._pads] = 2
@@ -221,7 +223,8 @@ class MuJoCoBackend(SimBackend):
         self._grip_force = 0.0
 
     def _settle(self) -> int:
-        """Step until the items rest (checked every 0.1 s from 0.2 s on) or ``settle_steps``
+        """Step until the items rest (checked every ``settle_check_interval`` s, 0.1 by
+        default, from 0.2 s on) or ``settle_steps``
         (of ``timestep``) are used up; returns the steps taken (of ``settle_timestep`` when
         that option is set: the same simulated time budget in fewer, longer steps)."""
         m, d, cfg = self._m, self._d, self.cfg
@@ -232,7 +235,7 @@ class MuJoCoBackend(SimBackend):
             h = cfg.settle_timestep
             n = round(cfg.settle_steps * cfg.timestep / h)
             m.opt.timestep = h
-        every = max(1, round(0.1 / h))
+        every = max(1, round(cfg.settle_check_interval / h))
         first = round(0.2 / h)
         # rest is checked at the multiples of `every` from `first` on; MuJoCo runs the steps
         # between two checks in one call (the same steps as one call each)

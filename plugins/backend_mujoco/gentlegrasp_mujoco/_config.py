@@ -34,6 +34,19 @@ class MuJoCoConfig(StrictModel):
     settle_velocity: float = Field(
         default=0.01, gt=0.0, description="items count as settled below this speed (m/s)"
     )
+    settle_check_interval: float = Field(
+        default=0.1,
+        gt=0.0,
+        le=1.0,
+        description="simulated time (s) between two rest checks while items settle (from "
+        "0.2 s on); a shorter one (0.02) stops sooner after the items come to rest but gives "
+        "another dataset (docs/mujoco.md, 'Data generation speed')",
+    )
+    render_robot: bool = Field(
+        default=True,
+        description="draw the robot in rendered images; False leaves it out (the wrist "
+        "camera at the observation pose does not see it: the dataset's fast profile)",
+    )
     observation_height: float = Field(
         default=0.5, gt=0.2, lt=1.5, description="camera height above the table (m), SR305 range"
     )
