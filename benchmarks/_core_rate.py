@@ -43,10 +43,12 @@ cpu, backend, scenes, size, mode, items, cache, extra = sys.argv[1:9]
 os.sched_setaffinity(0, {int(cpu)})
 import gentlegrasp
 from gentlegrasp.dataset import GenerateArgs, generate
-opts = (("cache_dir", cache),) + tuple(sorted(json.loads(extra).items()))
+extra = json.loads(extra)
+prof = {"profile": extra.pop("profile")} if "profile" in extra else {}
+opts = (("cache_dir", cache),) + tuple(sorted(extra.items()))
 def args(n, seed):
     return GenerateArgs(backend=backend, split="train", scenes=n, seed=seed, size=int(size),
-                        mode=mode, items_per_scene=int(items), backend_options=opts)
+                        mode=mode, items_per_scene=int(items), backend_options=opts, **prof)
 with tempfile.TemporaryDirectory(prefix="gg-core-") as tmp:
     generate(args(1, 99), Path(tmp) / "warm", progress=False)
     w, c = time.perf_counter(), time.process_time()
@@ -77,7 +79,7 @@ def measure(
     options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One pinned child process: wall and CPU seconds for ``scenes`` samples from ``tree``
-    (``options``: extra backend options)."""
+    (``options``: extra backend options; the key ``profile`` is ``GenerateArgs.profile``)."""
     cmd = [sys.executable, "-c", CHILD, str(cpu), backend, str(scenes), str(size), mode]
     cmd += [str(items), cache, json.dumps(options or {})]
     r = subprocess.run(cmd, env=_env(tree), capture_output=True, text=True, timeout=3600)

@@ -6,6 +6,7 @@ difference of the same saved scenes rendered in each.
     python benchmarks/bench_dataset.py                      # pybullet + mujoco, 4 scenes each
     python benchmarks/bench_dataset.py --scenes 6 --workers 1 2 --backends mujoco
     python benchmarks/bench_dataset.py --per-core --backends mujoco --scenes 60 --compare ../main
+    python benchmarks/bench_dataset.py --per-core --backends mujoco --variant profile=fast
 
 ``--per-core`` measures instead samples per second of one pinned core (one process, every
 thread pool at one thread; CPU seconds and wall seconds) for this checkout and each
@@ -217,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         metavar="KEY=VALUE",
         help="--per-core: also this checkout with this backend option (JSON value), e.g. "
-        "settle_timestep=0.004; repeat for more variants",
+        "settle_timestep=0.004, or profile=fast (generate --profile); repeat for more variants",
     )
     ap.add_argument("--mode", default="bin", choices=["bin", "table", "mixed"])
     ap.add_argument("--size", type=int, default=256, help="--per-core: image size (px)")

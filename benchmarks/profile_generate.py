@@ -1,6 +1,7 @@
 """Where ``gentlegrasp generate`` spends its CPU time, phase by phase (CPU ms per sample).
 
     python benchmarks/profile_generate.py --backend mujoco --scenes 60
+    python benchmarks/profile_generate.py --backend mujoco --scenes 60 --profile fast
 
 Wraps the generator's phases with CPU-time counters (``time.process_time``: every thread of
 the process, so Mesa's render threads count; other jobs on a shared machine do not) and runs
@@ -91,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "pybullet"])
     ap.add_argument("--scenes", type=int, default=60)
     ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--profile", default="default", choices=["default", "fast"])
     a = ap.parse_args(argv)
     if a.scenes < 1:
         ap.error("--scenes must be >= 1")
@@ -98,16 +100,20 @@ def main(argv: list[str] | None = None) -> int:
 
     _instrument(a.backend)
     with tempfile.TemporaryDirectory(prefix="gg-prof-") as tmp:
-        warm = GenerateArgs(backend=a.backend, split="train", scenes=1, seed=99, size=a.size)
+        kw = {"split": "train", "size": a.size, "profile": a.profile}
+        warm = GenerateArgs(backend=a.backend, scenes=1, seed=99, **kw)
         generate(warm, Path(tmp) / "warm", progress=False)
         T.clear()
-        args = GenerateArgs(backend=a.backend, split="train", scenes=a.scenes, seed=0, size=a.size)
+        args = GenerateArgs(backend=a.backend, scenes=a.scenes, seed=0, **kw)
         c = time.process_time()
         generate(args, Path(tmp) / "ds", progress=False)
         c = time.process_time() - c
     import gentlegrasp
 
-    print(f"{a.backend} {a.size}x{a.size}, {a.scenes} bin scenes, code {gentlegrasp.__file__}")
+    print(
+        f"{a.backend} {a.size}x{a.size}, {a.scenes} bin scenes, profile {a.profile}, "
+        f"code {gentlegrasp.__file__}"
+    )
     print(f"  {'all (generate)':28s} {1e3 * c / a.scenes:7.1f} CPU ms/sample")
     for k in sorted(T, key=lambda k: -T[k]):
         print(f"  {k:28s} {1e3 * T[k] / a.scenes:7.1f}")

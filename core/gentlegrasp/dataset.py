@@ -22,8 +22,9 @@ a SIGKILLed ``generate --workers N`` leaves no process behind.
 
 Profiles (``--profile``): ``default`` makes the reference dataset (pinned byte for byte by
 tests/test_dataset_reference.py). ``fast`` (MuJoCo only) trades that for speed: the backend
-options of :data:`FAST_BACKEND_OPTIONS` (longer settle steps, earlier rest checks, the robot
-left out of the images: another, equally valid dataset of the same scene distribution) and no
+options of :data:`FAST_BACKEND_OPTIONS` (longer settle steps, earlier rest checks, one
+compiled model reused for every scene, the robot left out of the images: another, equally
+valid dataset of the same scene distribution) and no
 ``fsync`` per file; one ``syncfs`` of the dataset's filesystem at the end of the run instead.
 A killed process still leaves only complete samples (the folder rename publishes them); what
 is lost is durability against a power cut or an OS crash *during* the run, which may leave
@@ -79,7 +80,12 @@ SPLITS = ("train", "unknown")
 PROFILES = ("default", "fast")
 #: backend options of the fast profile, per backend that has one (explicit options win)
 FAST_BACKEND_OPTIONS: dict[str, dict[str, Any]] = {
-    "mujoco": {"settle_timestep": 0.004, "settle_check_interval": 0.02, "render_robot": False},
+    "mujoco": {
+        "settle_timestep": 0.004,
+        "settle_check_interval": 0.02,
+        "reuse_model": True,
+        "render_robot": False,
+    },
 }
 SAMPLE_FILES = ("rgb.png", "depth.png", "depth_noisy.png", "stiffness.png", "seg.png", "meta.json")
 _ALLOWED_TOP = {"dataset.json", "samples", "aligned"}

@@ -6,12 +6,19 @@ looks each pad's contact points up in the item's stiffness field, and sets the p
 ``solref`` / ``solimp`` so that the pad obeys ``F = k(s) * depth`` exactly at rest
 (:mod:`gentlegrasp_mujoco._compliance`). A grip at constant force F thus closes by
 F / k(s_left) + F / k(s_right), as in the PyBullet backend.
+
+Reused model (option ``reuse_model``, the dataset's fast profile): instead of compiling a new
+``MjModel`` per scene, one model per (mode, split) holds every catalog item of the split; a
+scene moves its items in (``mj_resetData``, then ``qpos``) and parks the others far away,
+without contacts, gravity or drawing, asleep (MuJoCo's sleeping islands). A scene whose items
+are not all of one split, or that holds an item twice, gets a model of its own as usual.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,6 +36,7 @@ from gentlegrasp.world import (
     finger_joint_range,
     get_item,
     invert,
+    item_names,
     quat_wxyz,
     scene_mjcf,
     score_of_k,
@@ -61,6 +69,34 @@ ARM_ARMATURE = 1.0e4
 #: Force (N) holding open fingers against their upper limit while items settle.
 HOLD_OPEN_FORCE = 5.0
 ENV_GEOMS = ("table", "bin_floor", "bin_wall_px", "bin_wall_nx", "bin_wall_py", "bin_wall_ny")
+#: Geom group MuJoCo's renderer never draws (``MjvOption.geomgroup[5]`` is 0).
+HIDDEN_GROUP = 5
+#: What :meth:`MuJoCoBackend._build_model` derives from a compiled model (restored per scene
+#: when the model is reused).
+_MODEL_ATTRS = (
+    "_m", "_d", "_arm_q", "_arm_v", "_arm_act", "_fq", "_fv", "_fact", "_pads", "_pad_body",
+    "_robot_bodies", "_item_body", "_item_q", "_item_v", "_geom_label", "_geom_item",
+)  # fmt: skip
+
+
+@dataclass
+class _Slots:
+    """A compiled model holding every item of one split (``names``, catalog order) at parking
+    poses, and what a scene needs to move its items in (see the module notes)."""
+
+    names: tuple[str, ...]
+    attrs: dict[str, Any]  # _MODEL_ATTRS of the compiled model
+    contype: np.ndarray  # (ngeom,) as compiled (with the finger bit)
+    conaffinity: np.ndarray
+    group: np.ndarray
+    slot_geoms: list[np.ndarray]  # geom ids per slot
+
+
+def _park_pose(k: int) -> np.ndarray:
+    """Where parked item ``k`` waits: 5 m below the floor, 1 m apart (never near the scene)."""
+    T = np.eye(4)
+    T[:3, 3] = (1.0 * k, 5.0, -5.0)
+    return T
 
 
 def _pose(pos: np.ndarray, quat_wxyz_: np.ndarray) -> np.ndarray:
@@ -87,9 +123,87 @@ class MuJoCoBackend(SimBackend):
         self._m: Any = None
         self._d: Any = None
         self._grip_force = 0.0
+        self._slots: dict[tuple[str, str], _Slots] = {}
 
     # ------------------------------------------------------------------ world building
     def _build(self, mode: str, items: list[ItemPose]) -> None:
+        names = [it.name for it in items]
+        split = get_item(names[0]).split if names else None
+        if (
+            self.cfg.reuse_model
+            and split is not None
+            and len(set(names)) == len(names)
+            and all(get_item(n).split == split for n in names)
+        ):
+            self._build_reused(mode, split, items)
+        else:
+            self._build_model(mode, items)
+
+    def _build_reused(self, mode: str, split: str, items: list[ItemPose]) -> None:
+        """The scene in the reused model of (``mode``, ``split``): its items moved in, every
+        other item of the split parked (no contacts, no gravity, hidden, asleep)."""
+        slots = self._slots.get((mode, split))
+        if slots is None:
+            pool = tuple(item_names(split))
+            self._build_model(mode, [ItemPose(n, _park_pose(k)) for k, n in enumerate(pool)])
+            m = self._m
+            slots = _Slots(
+                names=pool,
+                attrs={a: getattr(self, a) for a in _MODEL_ATTRS},
+                contype=m.geom_contype.copy(),
+                conaffinity=m.geom_conaffinity.copy(),
+                group=m.geom_group.copy(),
+                slot_geoms=[np.where(m.geom_bodyid == b)[0] for b in self._item_body],
+            )
+            m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+            never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+            m.tree_sleep_policy[m.body_treeid[self._robot_bodies[0]]] = never
+            self._slots[(mode, split)] = slots
+        for a, v in slots.attrs.items():
+            setattr(self, a, v)
+        m = self._m
+        slot_of = {n: k for k, n in enumerate(slots.names)}
+        use = [slot_of[it.name] for it in items]
+        body = slots.attrs["_item_body"]
+        m.geom_contype[:] = slots.contype
+        m.geom_conaffinity[:] = slots.conaffinity
+        m.geom_group[:] = slots.group
+        self._geom_label = np.zeros(m.ngeom + 1, np.int32)
+        self._geom_item = np.full(m.ngeom, -1, int)
+        sleep = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER), int(mujoco.mjtSleepPolicy.mjSLEEP_INIT)
+        for k, b in enumerate(body):
+            parked = k not in use
+            m.body_gravcomp[b] = float(parked)
+            m.tree_sleep_policy[m.body_treeid[b]] = sleep[parked]
+            if parked:
+                gs = slots.slot_geoms[k]
+                m.geom_contype[gs] = 0
+                m.geom_conaffinity[gs] = 0
+                m.geom_group[gs] = HIDDEN_GROUP
+        for i, k in enumerate(use):
+            self._geom_label[slots.slot_geoms[k]] = i + 1
+            self._geom_item[slots.slot_geoms[k]] = i
+        self._item_body = np.asarray(body)[use]
+        self._item_q = np.asarray(slots.attrs["_item_q"])[use]
+        self._item_v = np.asarray(slots.attrs["_item_v"])[use]
+        mujoco.mj_resetData(m, self._d)  # parked items at qpos0 (their parking poses), asleep
+        self._names = [it.name for it in items]
+        self._mode = mode
+        self._place(items)
+        self._renderer.bind(m)
+
+    def _place(self, items: list[ItemPose]) -> None:
+        """Items at their poses, arm parked, fingers open, pads rigid; kinematics updated."""
+        for i, it in enumerate(items):
+            self._set_item_pose(i, it.pose)
+        self._set_arm(PARK_Q)
+        self._open_fingers()
+        self._set_pad_rigid(0)
+        self._set_pad_rigid(1)
+        mujoco.mj_forward(self._m, self._d)
+
+    def _build_model(self, mode: str, items: list[ItemPose]) -> None:
+        """A new compiled model of ``mode`` with ``items`` (see "How the model is built")."""
         cfg = self.cfg
         xml = scene_mjcf(items, mode=mode, cache_dir=cfg.cache_dir, timestep=cfg.timestep)
         m = mujoco.MjModel.from_xml_string(xml)
@@ -125,8 +239,8 @@ class MuJoCoBackend(SimBackend):
         self._pad_body = m.geom_bodyid[self._pads]
         base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link")
         self._robot_bodies = np.where(m.body_rootid == m.body_rootid[base])[0]
-        if not cfg.render_robot:  # group 5 is never drawn (MjvOption.geomgroup[5] = 0)
-            m.geom_group[np.isin(m.geom_bodyid, self._robot_bodies)] = 5
+        if not cfg.render_robot:
+            m.geom_group[np.isin(m.geom_bodyid, self._robot_bodies)] = HIDDEN_GROUP
         # friction: the pad's and the table's values win (priority), so every pair gets the
         # product of the two materials' coefficients, as PyBullet combines them
         m.geom_priority[self._pads] = 2
@@ -173,13 +287,7 @@ class MuJoCoBackend(SimBackend):
         self._d = mujoco.MjData(m)
         self._names = [it.name for it in items]
         self._mode = mode
-        for i, it in enumerate(items):
-            self._set_item_pose(i, it.pose)
-        self._set_arm(PARK_Q)
-        self._open_fingers()
-        self._set_pad_rigid(0)
-        self._set_pad_rigid(1)
-        mujoco.mj_forward(self._m, self._d)
+        self._place(items)
         self._renderer.bind(m)
 
     def _has_scene(self) -> bool:

@@ -42,6 +42,12 @@ class MuJoCoConfig(StrictModel):
         "0.2 s on); a shorter one (0.02) stops sooner after the items come to rest but gives "
         "another dataset (docs/mujoco.md, 'Data generation speed')",
     )
+    reuse_model: bool = Field(
+        default=False,
+        description="one compiled model per mode and split holding every item of the split; "
+        "a scene moves its items in and parks the others (no new MjModel per scene): another "
+        "dataset (docs/mujoco.md, 'Data generation speed')",
+    )
     render_robot: bool = Field(
         default=True,
         description="draw the robot in rendered images; False leaves it out (the wrist "
