@@ -124,6 +124,7 @@ class MuJoCoBackend(SimBackend):
         self._d: Any = None
         self._grip_force = 0.0
         self._slots: dict[tuple[str, str], _Slots] = {}
+        self._bound: Any = None  # the model the renderer was last bound to
 
     # ------------------------------------------------------------------ world building
     def _build(self, mode: str, items: list[ItemPose]) -> None:
@@ -190,7 +191,9 @@ class MuJoCoBackend(SimBackend):
         self._names = [it.name for it in items]
         self._mode = mode
         self._place(items)
-        self._renderer.bind(m)
+        if self._bound is not m:  # the mesh mapping of a reused model is made once
+            self._renderer.bind(m)
+            self._bound = m
 
     def _place(self, items: list[ItemPose]) -> None:
         """Items at their poses, arm parked, fingers open, pads rigid; kinematics updated."""
@@ -289,6 +292,7 @@ class MuJoCoBackend(SimBackend):
         self._mode = mode
         self._place(items)
         self._renderer.bind(m)
+        self._bound = m
 
     def _has_scene(self) -> bool:
         return self._m is not None
@@ -609,3 +613,5 @@ class MuJoCoBackend(SimBackend):
         except Exception:
             pass
         self._m = self._d = None
+        self._slots = {}
+        self._bound = None

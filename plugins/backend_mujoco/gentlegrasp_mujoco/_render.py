@@ -227,10 +227,7 @@ class OffscreenRenderer:
 
     def bind(self, model: Any) -> None:
         """Use ``model`` from now on: its meshes come from the mesh library (compiled and
-        uploaded once per new mesh file), else from a context of its own. The model bound
-        already (a reused model) is kept as it is."""
-        if model is self._model:
-            return
+        uploaded once per new mesh file), else from a context of its own."""
         self._model = model
         self.binds += 1
         self._mesh_map = self._library.mapping(model)
