@@ -211,7 +211,9 @@ class OffscreenRenderer:
         self._scn: Any = None
         self._model: Any = None
         self._scn_model_has_extra = False
-        self._size = (640, 480)
+        # offscreen buffer (W, H): grown to the largest image asked for, never larger (clearing
+        # a 640x480 buffer for a 256x256 image cost about 1 ms per frame; same pixels)
+        self._size = (0, 0)
         self._opt = mujoco.MjvOption()
         self._opt.sitegroup[:] = 0  # no site markers in the images
         self._cam = mujoco.MjvCamera()
