@@ -345,13 +345,14 @@ def _main_per_core(a: Any) -> int:
     trees: list[tuple[Path, dict[str, Any]]] = [(here, {})]
     for v in a.variant:
         key, sep, val = v.partition("=")
-        try:
-            if not sep or not key:
-                raise ValueError
-            trees.append((here, {key: json.loads(val)}))
-        except ValueError:
+        if not sep or not key or not val:
             print(f"error: --variant {v!r}: expected KEY=VALUE (VALUE as JSON)", file=sys.stderr)
             return 2
+        try:
+            parsed = json.loads(val)
+        except ValueError:
+            parsed = val  # a plain word: a string (profile=fast)
+        trees.append((here, {key: parsed}))
     trees += [(Path(t).resolve(), {}) for t in a.compare]
     for t, _ in trees:
         if not (t / "core" / "gentlegrasp" / "__init__.py").is_file():

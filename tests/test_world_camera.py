@@ -164,7 +164,7 @@ def test_normals_and_incidence_bitwise_equal_the_interleaved_formulation():
     from gentlegrasp.world.camera import _incidence_cos
 
     rng = np.random.default_rng(7)
-    for W, H in ((96, 64), (160, 120)):
+    for W, H in ((96, 64), (160, 120), (48, 33)):  # 33 rows: a last block of one row
         K = sr305_intrinsics(W, H)
         yy, xx = np.mgrid[0:H, 0:W]
         d = 0.5 + 0.03 * np.sin(xx / 5.0) * np.cos(yy / 7.0) + 0.002 * rng.standard_normal((H, W))

@@ -158,14 +158,31 @@ def surface_normals(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarr
     return np.stack(_normal_planes(_planes(depth, intrinsics)), axis=-1)
 
 
+#: Rows per block of :func:`_incidence_cos` (blocks small enough to stay in the CPU cache).
+_BLOCK_ROWS = 32
+
+
 def _incidence_cos(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
-    """|cos| of the angle between the surface normal and the viewing ray, (H, W) float64."""
+    """|cos| of the angle between the surface normal and the viewing ray, (H, W) float64.
+
+    Computed in blocks of :data:`_BLOCK_ROWS` rows, each with one halo row above and below for
+    the vertical differences: every pixel gets the same operations on the same numbers as on
+    the whole image (elementwise, neighbours within one row), so the result is identical bit for
+    bit, but the temporaries stay in the cache (about 2x faster at 640 x 480)."""
     P = _planes(depth, intrinsics)
-    n = _normal_planes(P)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = _norm3(*P)
-        c = np.abs(_sum3(n[0] * (P[0] / r), n[1] * (P[1] / r), n[2] * (P[2] / r)))
-    return c
+    H = P[0].shape[0]
+    out = np.empty(P[0].shape)
+    for r0 in range(0, H, _BLOCK_ROWS):
+        r1 = min(H, r0 + _BLOCK_ROWS)
+        h0, h1 = max(0, r0 - 1), min(H, r1 + 1)
+        n = _normal_planes(tuple(p[h0:h1] for p in P))
+        rows = slice(r0 - h0, r1 - h0)
+        x, y, z = (p[r0:r1] for p in P)
+        n0, n1, n2 = (q[rows] for q in n)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = _norm3(x, y, z)
+            out[r0:r1] = np.abs(_sum3(n0 * (x / r), n1 * (y / r), n2 * (z / r)))
+    return out
 
 
 def apply_depth_noise(
