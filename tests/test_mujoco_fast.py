@@ -134,6 +134,28 @@ def test_fast_settle_options_rest_the_items(cache):
         be.close()
 
 
+def test_two_rest_checks_in_a_row_settle_later_on_the_same_path(cache):
+    """settle_rest_checks=2 follows the same physics and stops at least one check (5 steps of
+    4 ms) after the first passed check, where the items are still at rest."""
+    steps = []
+    for n in (1, 2):
+        be = MuJoCoBackend(
+            MuJoCoConfig(
+                cache_dir=cache,
+                settle_timestep=0.004,
+                settle_check_interval=0.02,
+                settle_rest_checks=n,
+            )
+        )
+        try:
+            be.reset(SceneSpec(mode="table", split="train", num_items=1, seed=8))
+            steps.append(be._settled_steps)
+            assert be._at_rest()
+        finally:
+            be.close()
+    assert steps[1] >= steps[0] + 5
+
+
 def test_render_robot_false_hides_only_the_robot(cache):
     """The robot's geoms go to the never-drawn group; at the observation pose the wrist camera
     does not see the robot, so the images equal those drawn with it."""
@@ -160,6 +182,7 @@ def test_render_robot_false_hides_only_the_robot(cache):
         ("settle_check_interval", 0.0),
         ("settle_check_interval", 2.0),
         ("settle_check_interval", "often"),
+        ("settle_rest_checks", 0),
         ("reuse_model", "maybe"),
         ("render_robot", "sometimes"),
     ],

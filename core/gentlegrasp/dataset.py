@@ -83,6 +83,7 @@ FAST_BACKEND_OPTIONS: dict[str, dict[str, Any]] = {
     "mujoco": {
         "settle_timestep": 0.004,
         "settle_check_interval": 0.02,
+        "settle_rest_checks": 2,
         "reuse_model": True,
         "render_robot": False,
     },

@@ -336,9 +336,10 @@ class MuJoCoBackend(SimBackend):
 
     def _settle(self) -> int:
         """Step until the items rest (checked every ``settle_check_interval`` s, 0.1 by
-        default, from 0.2 s on) or ``settle_steps``
-        (of ``timestep``) are used up; returns the steps taken (of ``settle_timestep`` when
-        that option is set: the same simulated time budget in fewer, longer steps)."""
+        default, from 0.2 s on; at rest at ``settle_rest_checks`` checks in a row) or
+        ``settle_steps`` (of ``timestep``) are used up; returns the steps taken (of
+        ``settle_timestep`` when that option is set: the same simulated time budget in fewer,
+        longer steps)."""
         m, d, cfg = self._m, self._d, self.cfg
         dt0 = float(m.opt.timestep)
         if cfg.settle_timestep is None:
@@ -353,13 +354,15 @@ class MuJoCoBackend(SimBackend):
         # between two checks in one call (the same steps as one call each)
         step = 0
         check = max(every, -(-first // every) * every)
+        resting = 0
         try:
             while step < n:
                 todo = min(check, n) - step
                 mujoco.mj_step(m, d, nstep=todo)
                 step += todo
                 if step == check:
-                    if self._at_rest():
+                    resting = resting + 1 if self._at_rest() else 0
+                    if resting >= cfg.settle_rest_checks:
                         return step
                     check += every
             return n

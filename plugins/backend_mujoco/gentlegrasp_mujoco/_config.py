@@ -42,6 +42,14 @@ class MuJoCoConfig(StrictModel):
         "0.2 s on); a shorter one (0.02) stops sooner after the items come to rest but gives "
         "another dataset (docs/mujoco.md, 'Data generation speed')",
     )
+    settle_rest_checks: int = Field(
+        default=1,
+        ge=1,
+        le=100,
+        description="rest checks in a row the items must pass to count as settled (2 with a "
+        "short settle_check_interval: an item that only slowed down for a moment does not end "
+        "the settling)",
+    )
     reuse_model: bool = Field(
         default=False,
         description="one compiled model per mode and split holding every item of the split; "
