@@ -53,6 +53,8 @@ def compare_datasets(a: Path, b: Path) -> dict[str, Any]:
     rot_deg: list[float] = []
     depth_frac, depth_diff_mm, label_frac, stiff_frac, noisy_frac = [], [], [], [], []
     bytes_a = bytes_b = 0
+    item_px = {"a": [], "b": []}
+    hist = {"a": np.zeros(256), "b": np.zeros(256)}
     n = 0
     for da in sorted((a / "samples").glob("[0-9]" * 6)):
         db = b / "samples" / da.name
@@ -73,6 +75,10 @@ def compare_datasets(a: Path, b: Path) -> dict[str, Any]:
         both = diff & (za > 0) & (zb > 0)
         depth_diff_mm.extend(np.abs(za - zb)[both].astype(float).tolist())
         label_frac.append(float((_read(da, "seg.png") != _read(db, "seg.png")).mean()))
+        for key, d in (("a", da), ("b", db)):
+            s = _read(d, "stiffness.png")
+            item_px[key].append(float((s > 0).mean()))
+            hist[key] += np.bincount(s[s > 0].ravel(), minlength=256)
         stiff_frac.append(float((_read(da, "stiffness.png") != _read(db, "stiffness.png")).mean()))
         noisy_frac.append(
             float((_read(da, "depth_noisy.png") != _read(db, "depth_noisy.png")).mean())
@@ -96,6 +102,14 @@ def compare_datasets(a: Path, b: Path) -> dict[str, Any]:
         "stiffness_pixels_differing": float(np.mean(stiff_frac)),
         "noisy_depth_pixels_differing": float(np.mean(noisy_frac)),
         "bytes_per_sample": {"a": bytes_a / max(n, 1), "b": bytes_b / max(n, 1)},
+        # the datasets as distributions (a different pile is another draw of the same scene)
+        "item_pixel_fraction": {k: float(np.mean(v)) for k, v in item_px.items()},
+        "item_stiffness_mean_tone": {
+            k: float((h * np.arange(256)).sum() / max(h.sum(), 1)) for k, h in hist.items()
+        },
+        "item_stiffness_histogram_l1": float(
+            np.abs(hist["a"] / max(hist["a"].sum(), 1) - hist["b"] / max(hist["b"].sum(), 1)).sum()
+        ),
     }
 
 
@@ -217,6 +231,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  label pixels differing:            {100 * d['label_pixels_differing']:.1f} %")
     print(f"  stiffness pixels differing:        {100 * d['stiffness_pixels_differing']:.1f} %")
     print(f"  noisy-depth pixels differing:      {100 * d['noisy_depth_pixels_differing']:.1f} %")
+    ip, mt = d["item_pixel_fraction"], d["item_stiffness_mean_tone"]
+    print(
+        f"  item pixels (share of the image):  {100 * ip['a']:.1f} % vs {100 * ip['b']:.1f} %; "
+        f"mean stiffness tone on items {mt['a']:.1f} vs {mt['b']:.1f}; "
+        f"tone histogram L1 {d['item_stiffness_histogram_l1']:.3f}"
+    )
     bb = d["bytes_per_sample"]
     print(f"  bytes per sample:                  {bb['a']:.0f} vs {bb['b']:.0f}")
     for k, v in rest.items():
