@@ -281,15 +281,19 @@ def _publish_sample(out: Path, index: int, fill: Callable[[Path], None]) -> None
         raise
 
 
-def _write_new(path: Path, data: bytes, *, sync: bool = True) -> None:
-    """Write a new file and, with ``sync``, flush it to disk (``fsync``). No temporary file of
-    its own: it lies in the sample's temporary folder, which becomes visible only by the rename
-    at the end."""
+def _write_new(path: Path, data: bytes) -> None:
+    """Write a new file and flush it to disk (``fsync``). No temporary file of its own: it lies
+    in the sample's temporary folder, which becomes visible only by the rename at the end."""
     with open(path, "xb") as f:
         f.write(data)
-        if sync:
-            f.flush()
-            os.fsync(f.fileno())
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _write_new_unsynced(path: Path, data: bytes) -> None:
+    """:func:`_write_new` without the ``fsync`` (the fast profile: one ``syncfs`` per run)."""
+    with open(path, "xb") as f:
+        f.write(data)
 
 
 def _sync_filesystem(path: Path) -> None:
@@ -309,21 +313,16 @@ def _write_sample(
 ) -> None:
     """Write one sample's files into its temporary folder ``tmp`` (each ``fsync``ed, except in
     the fast profile)."""
-    sync = args.profile != "fast"
-    _write_new(tmp / "rgb.png", encode_png(frame.rgb), sync=sync)
-    _write_new(
+    write = _write_new_unsynced if args.profile == "fast" else _write_new
+    write(tmp / "rgb.png", encode_png(frame.rgb))
+    write(
         tmp / "depth.png",
         encode_png(mm_u16(frame.depth_ideal if frame.depth_ideal is not None else frame.depth)),
-        sync=sync,
     )
-    _write_new(tmp / "depth_noisy.png", encode_png(mm_u16(frame.depth)), sync=sync)
-    _write_new(tmp / "stiffness.png", encode_png(stiffness_u8(frame.stiffness_gt)), sync=sync)
+    write(tmp / "depth_noisy.png", encode_png(mm_u16(frame.depth)))
+    write(tmp / "stiffness.png", encode_png(stiffness_u8(frame.stiffness_gt)))
     seg = frame.segmentation
-    _write_new(
-        tmp / "seg.png",
-        encode_png(seg.astype(np.uint8 if seg.max() < 256 else np.uint16)),
-        sync=sync,
-    )
+    write(tmp / "seg.png", encode_png(seg.astype(np.uint8 if seg.max() < 256 else np.uint16)))
     meta = {
         "index": index,
         "seed": seed,
@@ -334,7 +333,7 @@ def _write_sample(
         "T_world_cam": frame.T_world_cam.tolist(),
         "items": [{"name": it.name, "pose": it.pose.tolist()} for it in state.items],
     }
-    _write_new(tmp / "meta.json", json.dumps(meta, indent=1).encode("utf-8"), sync=sync)
+    write(tmp / "meta.json", json.dumps(meta, indent=1).encode("utf-8"))
 
 
 # ---------------------------------------------------------------------------------- Ray
