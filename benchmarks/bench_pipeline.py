@@ -1,21 +1,29 @@
-"""Perception latency on a recorded depth file: read -> inpaint -> estimate -> score.
+"""Perceive -> decide latency of configs/pipeline.yaml on a recorded depth file, per stage.
 
-What a real cell does per frame with the ``files`` sensor (or ``gentlegrasp detect
---estimator pix2stiffness --scorer stiffness_fge --inpaint``): decode a 16-bit depth PNG (mm),
-fill missing pixels (Oliveira's fast digital inpainting), run pix2stiffness (its own height
-emphasis + the shipped network) and the stiffness-weighted FGE scorer. The input is a noisy
-SR305 render from the PyBullet backend (made once, not timed), saved as a PNG.
+What a real cell does per frame: the ``files`` sensor decodes a 16-bit depth PNG (mm), the
+pipeline fills the missing pixels (Oliveira's fast digital inpainting), pix2stiffness runs (its
+own height emphasis, the network, the map resized back) and the stiffness-weighted FGE scorer
+ranks the grasps (contact / collision images and templates, the FGE engine, then the candidates,
+their mean of stiffness and the re-ranking). The estimator, scorer, preprocessing and gripper are
+those of ``--config`` (default configs/pipeline.yaml); its backend and sensor are replaced by the
+``files`` sensor replaying a noisy SR305 render of the config's scene (PyBullet, made once, not
+timed) at each ``--sizes``. The pipeline itself (:class:`gentlegrasp.pipeline.Pipeline`) runs the
+frames.
 
-Cold = the first frame after building the stages (weights loaded, nothing warm); warm = the
-median of ``--iters`` further frames; each stage in wall time and in CPU time of the process
-(all its threads; less inflated by other jobs on a shared machine). Threads: ``--threads`` (torch and OpenCV), default 2
-then 1 (on a loaded machine a 2-thread run can be slower than 1 thread).
+Every (threads, size) row runs in a fresh process, so nothing is warm from an earlier row:
+``import`` = importing torch and gentlegrasp, ``build`` = ``Pipeline.from_config`` (checkpoint
+load and, unless ``warmup: false``, the estimator's warm-up forward), ``cold`` = the first frame
+after that, ``warm`` = the median of ``--iters`` further frames. Each stage and sub-stage is timed
+in wall time and in CPU time of the process (all its threads; less inflated by other jobs on a
+shared machine). ``decide`` = inpaint + estimate + score (perceive -> decide, the file read
+excluded). With ``--no-warmup`` each size also runs once more with the estimator's warm-up off, to
+show what the first frame would pay without it.
 
-    python benchmarks/bench_pipeline.py                   # 640x480 and 256x256, 2 and 1 threads
-    python benchmarks/bench_pipeline.py --sizes 640x480 --iters 20
+    python benchmarks/bench_pipeline.py                   # 256x256 and 640x480, 1 and 2 threads
+    python benchmarks/bench_pipeline.py --sizes 640x480 --iters 30 --threads 1
 
-Writes a table and benchmarks/results/pipeline.json (``--out``). Issue 15's target: warm
-<= 150 ms at 640x480 on 2 cores (issue 11: <= 80 ms at 640x480, <= 20 ms at 256x256).
+Writes a table and benchmarks/results/pipeline.json (``--out``). Issue 11's targets on 2 cores:
+warm decide <= 20 ms at 256 x 256 and <= 80 ms at 640 x 480, cold (first frame) <= 300 ms.
 """
 
 from __future__ import annotations
@@ -24,131 +32,332 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
-import torch
-from _machine import cpu_model
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 
-from gentlegrasp.depthio import read_depth, write_depth_png
-from gentlegrasp.plugins import get_registry
-from gentlegrasp.preprocess import inpaint_depth
-from gentlegrasp.types import Frame, GripperSpec
+#: Stages, in pipeline order; a dotted name is a part of the stage before the dot.
+STAGES = (
+    "read",
+    "inpaint",
+    "estimate",
+    "estimate.emphasis",
+    "estimate.network",
+    "estimate.post",
+    "score",
+    "score.prepare",
+    "score.engine",
+    "score.glue",
+    "decide",
+    "total",
+)
+#: What each stage covers (printed under the table, saved in the JSON).
+STAGE_HELP = {
+    "read": "files sensor: decode the 16-bit PNG to metres",
+    "inpaint": "pipeline preprocessing: Oliveira's fast digital inpainting of the missing pixels",
+    "estimate": "pix2stiffness estimate()",
+    "estimate.emphasis": "the estimator's input: (inpainting), height emphasis, resize to the "
+    "model's working size",
+    "estimate.network": "the generator's forward pass, tensor in and out",
+    "estimate.post": "the map resized back to the frame, StiffnessMap",
+    "score": "stiffness_fge score()",
+    "score.prepare": "grasp heights, contact / collision images, templates",
+    "score.engine": "the FGE engine (gentlegrasp_fge._engine.evaluate)",
+    "score.glue": "the rest: candidates, poses, mean of stiffness, re-ranking",
+    "decide": "perceive -> decide: inpaint + estimate + score",
+    "total": "read + decide",
+}
+#: Issue 11: warm decide (ms) per frame size, and the first frame after start (ms).
+TARGETS_WARM_MS = {(256, 256): 20.0, (640, 480): 80.0}
+TARGET_COLD_MS = 300.0
 
-STAGES = ("read", "inpaint", "estimate", "score")
-SCORER = {"single_score": "graspability", "rerank": "mean_stiffness", "rerank_pool": 10}
+
+# ------------------------------------------------------------------------------ parent side
+def perception_config(raw: dict[str, Any], depth_glob: str, intrinsics: Path) -> dict[str, Any]:
+    """``raw`` (a pipeline config mapping) with its backend and sensor replaced by the ``files``
+    sensor: perception only, nothing executed or drawn."""
+    cfg = {k: v for k, v in raw.items() if k not in ("backend", "sensor", "scene", "execute")}
+    cfg["backend"] = {"type": "none"}
+    cfg["sensor"] = {"type": "files", "depth": depth_glob, "intrinsics": str(intrinsics)}
+    cfg["execute"] = {"enabled": False}
+    cfg["output"] = {**(raw.get("output") or {}), "images": False}
+    return cfg
 
 
-def make_file(folder: Path, W: int, H: int) -> tuple[Path, Any]:
-    """A noisy SR305 render (PyBullet, one unknown item on a table) saved as a 16-bit PNG."""
+def make_recording(folder: Path, raw: dict[str, Any], W: int, H: int, frames: int) -> Path:
+    """``frames`` copies of a noisy SR305 render of ``raw``'s scene (PyBullet) at ``W`` x ``H``
+    as 16-bit PNGs (mm) plus ``intrinsics.json``, in ``folder``."""
+    from gentlegrasp.config import validate_config
     from gentlegrasp.default_plugins.sensors import SR305Config, SR305Sensor
-    from gentlegrasp.types import SceneSpec
+    from gentlegrasp.depthio import write_depth_png
     from gentlegrasp_pybullet import PyBulletBackend, PyBulletConfig
 
-    sensor = SR305Sensor(SR305Config(width=W, height=H, seed=0))
+    cfg = validate_config(raw, source="config")
+    sensor_opts = dict(cfg.sensor.options) if cfg.sensor.type == "sr305" else {}
+    sensor_opts.update(width=W, height=H)
+    sensor = SR305Sensor(SR305Config(**sensor_opts))
+    sc = cfg.scene
+    from gentlegrasp.types import SceneSpec
+
+    spec = SceneSpec(
+        mode=sc.mode, items=tuple(sc.items), split=sc.split, num_items=sc.num_items, seed=sc.seed
+    )
     with PyBulletBackend(PyBulletConfig()) as be:
-        be.reset(SceneSpec(mode="table", items=("snack_box",), seed=0))
+        be.reset(spec)
         f = sensor.capture(be)
-    path = folder / f"depth_{W}x{H}.png"
-    write_depth_png(path, f.depth)
-    return path, sensor.intrinsics
-
-
-def bench(path: Path, K: Any, iters: int) -> dict[str, Any]:
-    reg = get_registry()
-    t0 = time.perf_counter()
-    est = reg.get("stiffness_estimators", "pix2stiffness").build({})
-    sc = reg.get("grasp_scorers", "stiffness_fge").build(dict(SCORER))
-    build_s = time.perf_counter() - t0
-    gripper = GripperSpec()
-
-    def frame_once() -> tuple[dict[str, float], dict[str, float]]:
-        """Wall and CPU (process) seconds per stage of one frame."""
-        t: dict[str, float] = {}
-        c: dict[str, float] = {}
-
-        def stage(name: str, fn: Any, *args: Any) -> Any:
-            s, cs = time.perf_counter(), time.process_time()
-            out = fn(*args)
-            t[name] = time.perf_counter() - s
-            c[name] = time.process_time() - cs
-            return out
-
-        depth, _ = stage("read", read_depth, path)
-        filled = stage("inpaint", inpaint_depth, depth)
-        frame = Frame(
-            rgb=np.zeros((*depth.shape, 3), np.uint8),
-            depth=filled,
-            intrinsics=K,
-            T_world_cam=np.eye(4),
+    folder.mkdir(parents=True, exist_ok=True)
+    first = folder / "depth_0000.png"
+    write_depth_png(first, f.depth)
+    for k in range(1, frames):
+        shutil.copyfile(first, folder / f"depth_{k:04d}.png")
+    K = sensor.intrinsics
+    (folder / "intrinsics.json").write_text(
+        json.dumps(
+            {"width": W, "height": H, "fx": K.fx, "fy": K.fy, "cx": K.cx, "cy": K.cy}, indent=1
         )
-        S = stage("estimate", est.estimate, frame)
-        cands = stage("score", sc.score, frame, S, gripper)
-        assert cands, "no grasp found"
-        t["total"] = sum(t[k] for k in STAGES)
-        c["total"] = sum(c[k] for k in STAGES)
-        return t, c
+    )
+    return folder
 
-    cold, cold_cpu = frame_once()
-    runs = [frame_once() for _ in range(iters)]
-    warm = [r[0] for r in runs]
-    warm_cpu = [r[1] for r in runs]
-    med = {k: statistics.median(w[k] for w in warm) for k in (*STAGES, "total")}
-    med_cpu = {k: statistics.median(w[k] for w in warm_cpu) for k in (*STAGES, "total")}
-    depth, _ = read_depth(path)
-    return {
-        "file": path.name,
+
+def run_row(
+    config: dict[str, Any], folder: Path, threads: int, iters: int, warmup: bool
+) -> dict[str, Any]:
+    """One row in a fresh process (see :func:`child`)."""
+    cfg = perception_config(config, str(folder / "depth_*.png"), folder / "intrinsics.json")
+    if not warmup:
+        est = dict(cfg.get("estimator") or {})
+        if est.get("type") != "pix2stiffness":
+            raise SystemExit("--no-warmup: the config's estimator is not pix2stiffness")
+        cfg["estimator"] = {**est, "warmup": False}
+    job = folder / f"job_{threads}_{int(warmup)}.json"
+    job.write_text(json.dumps({"config": cfg, "threads": threads, "iters": iters}))
+    env = dict(os.environ)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        env[var] = str(threads)
+    load0 = os.getloadavg()[0]
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--child", str(job)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_pipeline: a row failed (threads {threads}):\n{proc.stderr}")
+    row = json.loads(proc.stdout.strip().splitlines()[-1])
+    row["load_average"] = [round(load0, 2), round(os.getloadavg()[0], 2)]
+    return row
+
+
+# ------------------------------------------------------------------------------- child side
+def child(job_path: Path) -> None:
+    """Import, build the pipeline, run ``iters + 1`` frames; print one JSON line."""
+    t_import, c_import = time.perf_counter(), time.process_time()
+    job = json.loads(job_path.read_text())
+    import cv2
+    import torch
+
+    torch.set_num_threads(job["threads"])
+    cv2.setNumThreads(job["threads"])
+    import numpy as np
+
+    from gentlegrasp.config import validate_config
+    from gentlegrasp.pipeline import Pipeline
+    from gentlegrasp_fge import _scorer
+
+    import_s = (time.perf_counter() - t_import, time.process_time() - c_import)
+    wall: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+
+    def timed(key: str, fn: Any) -> Any:
+        def wrapper(*args: Any, **kw: Any) -> Any:
+            s, cs = time.perf_counter(), time.process_time()
+            try:
+                return fn(*args, **kw)
+            finally:
+                wall[key] = wall.get(key, 0.0) + time.perf_counter() - s
+                cpu[key] = cpu.get(key, 0.0) + time.process_time() - cs
+
+        return wrapper
+
+    cfg = validate_config(job["config"], source="bench_pipeline")
+    t0, c0 = time.perf_counter(), time.process_time()
+    pipe = Pipeline.from_config(cfg, source="bench_pipeline")
+    build_s = (time.perf_counter() - t0, time.process_time() - c0)
+
+    # stages: instance attributes shadow the methods the pipeline calls
+    pipe.sensor.capture = timed("read", pipe.sensor.capture)
+    pipe.preprocess = timed("inpaint", pipe.preprocess)
+    est = pipe.estimator
+    if est is not None:
+        est.estimate = timed("estimate", est.estimate)
+        if hasattr(est, "prepare") and hasattr(est, "predict"):  # pix2stiffness
+            est.prepare = timed("estimate.emphasis", est.prepare)
+            est.predict = timed("estimate.network", est.predict)
+    pipe.scorer.score = timed("score", pipe.scorer.score)
+    # the scorer's parts: class / module level (the re-ranking scores through a second scorer)
+    _scorer.FGEScorer.prepare = timed("score.prepare", _scorer.FGEScorer.prepare)
+    _scorer.evaluate = timed("score.engine", _scorer.evaluate)
+
+    def frame() -> tuple[dict[str, float], dict[str, float]]:
+        wall.clear()
+        cpu.clear()
+        res = pipe.run(execute=False)
+        if not res.candidates:
+            raise SystemExit("bench_pipeline: no grasp found")
+        out = []
+        for d in (wall, cpu):
+            r = {k: d.get(k, 0.0) for k in STAGES if k not in ("decide", "total")}
+            if "estimate.emphasis" in d:
+                r["estimate.post"] = r["estimate"] - r["estimate.emphasis"] - r["estimate.network"]
+            r["score.glue"] = r["score"] - r["score.prepare"] - r["score.engine"]
+            r["decide"] = r["inpaint"] + r["estimate"] + r["score"]
+            r["total"] = r["read"] + r["decide"]
+            out.append({k: round(v * 1e3, 3) for k, v in r.items()})
+        return out[0], out[1]
+
+    cold, cold_cpu = frame()
+    runs = [frame() for _ in range(job["iters"])]
+    from gentlegrasp.depthio import read_depth
+
+    depth, _ = read_depth(pipe.sensor.depth_files[0])
+    row = {
+        "threads": job["threads"],
         "size": [int(depth.shape[1]), int(depth.shape[0])],
+        "warmup": bool((job["config"].get("estimator") or {}).get("warmup", True)),
         "missing_pct": round(float(np.isnan(depth).mean() * 100), 2),
-        "build_s": round(build_s, 4),
-        "cold_ms": {k: round(v * 1e3, 2) for k, v in cold.items()},
-        "warm_ms": {k: round(v * 1e3, 2) for k, v in med.items()},
-        "warm_total_min_ms": round(min(w["total"] for w in warm) * 1e3, 2),
-        # CPU time of this process (all its threads): less inflated by other jobs than wall time
-        "cold_cpu_ms": {k: round(v * 1e3, 2) for k, v in cold_cpu.items()},
-        "warm_cpu_ms": {k: round(v * 1e3, 2) for k, v in med_cpu.items()},
-        "iters": iters,
+        "import_s": [round(v, 3) for v in import_s],
+        "build_s": [round(v, 3) for v in build_s],
+        "cold_ms": cold,
+        "cold_cpu_ms": cold_cpu,
+        "warm_ms": {k: round(statistics.median(r[0][k] for r in runs), 3) for k in cold},
+        "warm_cpu_ms": {k: round(statistics.median(r[1][k] for r in runs), 3) for k in cold},
+        "warm_decide_min_ms": round(min(r[0]["decide"] for r in runs), 3),
+        "iters": job["iters"],
     }
+    print(json.dumps(row))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="640x480,256x256", help="comma-separated WxH")
-    ap.add_argument("--iters", type=int, default=15)
-    ap.add_argument(
-        "--threads", default="2,1", help="comma-separated torch / OpenCV thread counts to run"
-    )
-    ap.add_argument(
-        "--out", type=Path, default=Path(__file__).resolve().parent / "results" / "pipeline.json"
-    )
-    a = ap.parse_args()
-    threads = [int(t) for t in a.threads.split(",")]
-    load0 = round(os.getloadavg()[0], 2)
-    rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        files = []
-        for spec in a.sizes.split(","):
-            W, H = (int(x) for x in spec.lower().split("x"))
-            files.append(make_file(Path(tmp), W, H))
-        for n in threads:
-            torch.set_num_threads(n)
-            cv2.setNumThreads(n)
-            for path, K in files:
-                rows.append({"threads": n, **bench(path, K, a.iters)})
-    print(f"perception latency, median of {a.iters} warm frames (ms)")
-    print(f"{'thr':>3} {'size':>9} {'':8} " + " ".join(f"{s:>9}" for s in (*STAGES, "total")))
+# ------------------------------------------------------------------------------------- main
+def _fmt(v: float | None) -> str:
+    return f"{v:8.1f}" if v is not None else f"{'-':>8}"
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    cols = list(STAGES)
+    short = [s.replace("estimate.", "e.").replace("score.", "s.") for s in cols]
+    print(f"{'thr':>3} {'size':>9} {'wu':>2} {'':8} " + " ".join(f"{s:>8}" for s in short))
     for r in rows:
         for kind in ("cold", "warm", "cold_cpu", "warm_cpu"):
             v = r[f"{kind}_ms"]
             print(
-                f"{r['threads']:>3} {r['size'][0]:>4}x{r['size'][1]:<4} {kind:8} "
-                + " ".join(f"{v[s]:9.1f}" for s in (*STAGES, "total"))
+                f"{r['threads']:>3} {r['size'][0]:>4}x{r['size'][1]:<4} "
+                f"{'y' if r['warmup'] else 'n':>2} {kind:8} "
+                + " ".join(_fmt(v.get(s)) for s in cols)
             )
+    print("stages: " + "; ".join(f"{k} = {v}" for k, v in STAGE_HELP.items()))
+
+
+def verdicts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Issue 11's targets against each row's warm and cold decide (wall and CPU)."""
+    out = []
+    for r in rows:
+        if not r["warmup"]:
+            continue
+        tw = TARGETS_WARM_MS.get(tuple(r["size"]))
+        out.append(
+            {
+                "threads": r["threads"],
+                "size": r["size"],
+                "warm_target_ms": tw,
+                "warm_ms": r["warm_ms"]["decide"],
+                "warm_cpu_ms": r["warm_cpu_ms"]["decide"],
+                "warm_met_wall": None if tw is None else r["warm_ms"]["decide"] <= tw,
+                "warm_met_cpu": None if tw is None else r["warm_cpu_ms"]["decide"] <= tw,
+                "cold_target_ms": TARGET_COLD_MS,
+                "cold_ms": r["cold_ms"]["total"],
+                "cold_cpu_ms": r["cold_cpu_ms"]["total"],
+                "cold_met_wall": r["cold_ms"]["total"] <= TARGET_COLD_MS,
+                "build_s": r["build_s"][0],
+                "load_average": r["load_average"],
+            }
+        )
+    return out
+
+
+def main() -> None:
+    if len(sys.argv) == 3 and sys.argv[1] == "--child":
+        child(Path(sys.argv[2]))
+        return
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", type=Path, default=ROOT / "configs" / "pipeline.yaml")
+    ap.add_argument("--sizes", default="256x256,640x480", help="comma-separated WxH")
+    ap.add_argument("--iters", type=int, default=15, help="warm frames per row (median)")
+    ap.add_argument("--threads", default="1,2", help="comma-separated torch / OpenCV threads")
+    ap.add_argument(
+        "--no-warmup",
+        action="store_true",
+        help="also run each size with the estimator's warm-up off (first thread count)",
+    )
+    ap.add_argument("--out", type=Path, default=HERE / "results" / "pipeline.json")
+    a = ap.parse_args()
+    try:
+        sizes = [tuple(int(x) for x in s.lower().split("x")) for s in a.sizes.split(",")]
+        threads = [int(t) for t in a.threads.split(",")]
+        if any(len(s) != 2 or min(s) < 16 for s in sizes) or min(threads) < 1 or a.iters < 1:
+            raise ValueError
+    except ValueError:
+        raise SystemExit(
+            f"bench_pipeline: --sizes {a.sizes!r} / --threads {a.threads!r} / --iters {a.iters}: "
+            "expected e.g. --sizes 256x256,640x480 (>= 16 px), --threads 1,2, --iters >= 1"
+        ) from None
+    from _machine import cpu_model
+
+    from gentlegrasp.config import load_config, load_yaml_file
+
+    load_config(a.config)  # one-line error on a bad config, before any rendering
+    raw = load_yaml_file(a.config, what="config file")
+    load0 = round(os.getloadavg()[0], 2)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folders = [make_recording(Path(tmp) / f"{W}x{H}", raw, W, H, a.iters + 1) for W, H in sizes]
+        for n in threads:
+            for folder in folders:
+                rows.append(run_row(raw, folder, n, a.iters, warmup=True))
+        if a.no_warmup:
+            for folder in folders:
+                rows.append(run_row(raw, folder, threads[0], a.iters, warmup=False))
+    load1 = round(os.getloadavg()[0], 2)
+    print(f"perceive -> decide latency of {a.config.name}, ms (warm: median of {a.iters} frames)")
+    print_table(rows)
+    for r in rows:
+        print(
+            f"{r['threads']} thr {r['size'][0]}x{r['size'][1]} warmup {r['warmup']}: import "
+            f"{r['import_s'][0]:.2f} s, build {r['build_s'][0]:.2f} s wall / "
+            f"{r['build_s'][1]:.2f} s CPU, load {r['load_average'][0]} -> {r['load_average'][1]}"
+        )
+    checks = verdicts(rows)
+    for v in checks:
+        w = (
+            ""
+            if v["warm_target_ms"] is None
+            else f"warm decide {v['warm_ms']:.1f} ms wall / {v['warm_cpu_ms']:.1f} ms CPU "
+            f"(target <= {v['warm_target_ms']:g}: wall {'met' if v['warm_met_wall'] else 'NOT met'}"
+            f", CPU {'met' if v['warm_met_cpu'] else 'NOT met'}); "
+        )
+        print(
+            f"{v['threads']} thr {v['size'][0]}x{v['size'][1]}: {w}cold frame "
+            f"{v['cold_ms']:.1f} ms wall / {v['cold_cpu_ms']:.1f} ms CPU (target <= "
+            f"{TARGET_COLD_MS:g}: {'met' if v['cold_met_wall'] else 'NOT met'})"
+        )
     doc = {
         "benchmark": "bench_pipeline",
         "machine": {
@@ -156,17 +365,31 @@ def main() -> None:
             "cpu_count": os.cpu_count(),
             "python": platform.python_version(),
         },
-        "torch": torch.__version__,
+        "torch": _torch_version(),
+        "config": str(a.config),
+        "estimator": raw.get("estimator"),
+        "scorer": raw.get("scorer"),
+        "preprocess": raw.get("preprocess", {}),
         # other jobs on the machine inflate every number: the 1-minute load before and after
-        "load_average": [load0, round(os.getloadavg()[0], 2)],
-        "scorer": {"type": "stiffness_fge", **SCORER},
-        "estimator": "pix2stiffness (shipped checkpoint)",
+        "load_average": [load0, load1],
+        "stages": STAGE_HELP,
+        "targets": {
+            "warm_decide_ms": {f"{w}x{h}": t for (w, h), t in TARGETS_WARM_MS.items()},
+            "cold_frame_ms": TARGET_COLD_MS,
+        },
+        "verdicts": checks,
         "rows": rows,
     }
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"1-minute load average {load0} -> {doc['load_average'][1]} (other jobs inflate times)")
+    print(f"1-minute load average {load0} -> {load1} (other jobs inflate wall times)")
     print(f"wrote {a.out}")
+
+
+def _torch_version() -> str:
+    from importlib.metadata import version
+
+    return version("torch")
 
 
 if __name__ == "__main__":
