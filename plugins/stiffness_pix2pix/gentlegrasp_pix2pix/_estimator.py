@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import json
 import struct
+import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -15,6 +16,9 @@ from gentlegrasp.config import StrictModel
 from gentlegrasp.types import Frame, StiffnessMap
 
 from ._config import ModelConfig
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["DEFAULT_CHECKPOINT", "Pix2StiffnessConfig", "Pix2StiffnessEstimator"]
 
@@ -29,12 +33,19 @@ class Pix2StiffnessConfig(StrictModel):
     ``model.safetensors``); None = the shipped ``weights/default.safetensors``.
     ``resize``: ``resize`` = frames of any size are resized to the model's square working
     size and the map resized back; ``error`` = frames must already have that size.
+    ``warmup``: one forward pass on a blank input when the estimator is built, so torch's
+    first-run costs (kernel choice, buffers) are paid at build time, not by the first frame.
+    ``threads``: torch's intra-op threads, set once when the estimator is built (for the whole
+    process); None keeps the process's setting. On a shared or loaded machine 1 is often faster
+    than several (their threads wait for each other).
     """
 
     checkpoint: str | None = None
     device: Literal["auto", "cpu", "cuda"] = "auto"
     batch_size: int = Field(default=8, ge=1, le=1024)
     resize: Literal["resize", "error"] = "resize"
+    warmup: bool = True
+    threads: int | None = Field(default=None, ge=1, le=256)
 
     @field_validator("checkpoint")
     @classmethod
@@ -137,10 +148,43 @@ class Pix2StiffnessEstimator:
         self.checkpoint_info = ck.info
         self.model_config: ModelConfig = ck.model_config
         self.device = resolve_device(self.config.device)
+        if self.config.threads is not None:
+            torch.set_num_threads(self.config.threads)
         G = define_G(self.model_config, init=False)
         load_state_into(G, ck.group("G"), source=ck.path, what="generator")
-        self.G = G.to(self.device).eval()
+        G = G.to(self.device).eval()
+        self._cpu = self.device.type == "cpu"
+        if self._cpu:  # faster convolutions on CPU, the same values (see _forward)
+            G = G.to(memory_format=torch.channels_last)
+        self.G = G
         self._torch = torch
+        #: Seconds the warm-up forward took (0.0 without ``warmup``).
+        self.warmup_s = 0.0
+        if self.config.warmup:
+            t = time.perf_counter()
+            cfg = self.model_config
+            with torch.inference_mode():
+                self._forward(torch.zeros(1, cfg.input_nc, cfg.size, cfg.size, device=self.device))
+            self.warmup_s = time.perf_counter() - t
+
+    #: Largest CPU batch run with PyTorch's native convolutions instead of oneDNN's: for one
+    #: frame (the per-frame pipeline) they are about 1.4x faster on the 2-core dev machine, for
+    #: batches of 4 and more oneDNN is as fast or faster.
+    NATIVE_CPU_MAX_BATCH = 2
+
+    def _forward(self, xb: torch.Tensor) -> torch.Tensor:
+        """The generator on one batch, (N, C, S, S) in [-1, 1] -> (N, 1, S, S) (inference mode is the caller's). On CPU the weights are
+        stored channels-last, and small batches bypass oneDNN (``torch.backends.mkldnn``,
+        restored afterwards): other kernels, the same arithmetic up to float rounding (the
+        stiffness differs by < 1e-5 from the default kernels; tests/test_pix2pix_latency.py)."""
+        mk = self._torch.backends.mkldnn
+        if not self._cpu or len(xb) > self.NATIVE_CPU_MAX_BATCH or not mk.enabled:
+            return self.G(xb)
+        mk.enabled = False
+        try:
+            return self.G(xb)
+        finally:
+            mk.enabled = True
 
     # ----------------------------------------------------------------- building blocks
     @property
@@ -190,7 +234,7 @@ class Pix2StiffnessEstimator:
         with torch.inference_mode():
             for s in range(0, len(x), self.config.batch_size):
                 xb = torch.from_numpy(x[s : s + self.config.batch_size]).to(self.device) * 2 - 1
-                yb = self.G(xb)[:, 0].float().cpu().numpy()
+                yb = self._forward(xb)[:, 0].float().cpu().numpy()
                 if not np.all(np.isfinite(yb)):
                     raise ValueError(
                         f"{self.checkpoint_path}: the generator produced NaN/inf stiffness "
