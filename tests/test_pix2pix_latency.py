@@ -1,6 +1,6 @@
-"""pix2stiffness's latency settings change the speed, not the stiffness: the channels-last /
-native-kernel CPU path against the generator run as loaded (default layout, oneDNN), the
-warm-up forward at build, and the ``threads`` option."""
+"""pix2stiffness's latency settings change the speed, not the stiffness: the folded batch norms
+and the channels-last / native-kernel CPU path against the generator run as loaded (default
+layout, oneDNN), the warm-up at build, and the ``threads`` option."""
 
 from __future__ import annotations
 
@@ -57,6 +57,8 @@ def test_fast_cpu_path_gives_the_generators_stiffness(est, n):
     assert got.shape == ref.shape == (n, cfg.size, cfg.size)
     assert float(np.ptp(ref)) > 0.2  # a real map, not a constant one
     assert np.abs(got - ref).max() < 1e-5
+    # the batch norms were folded into the convolutions
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in est.G.modules())
     assert torch.backends.mkldnn.enabled  # restored after the native-kernel forward
 
 

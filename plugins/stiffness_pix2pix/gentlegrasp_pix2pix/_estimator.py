@@ -120,6 +120,46 @@ def check_checkpoint_header(path: str | Path) -> Path:
     return p
 
 
+def _fold_batchnorm(G: torch.nn.Module) -> torch.nn.Module:
+    """Fold every eval-mode ``BatchNorm2d`` that directly follows a (transposed) convolution in
+    an ``nn.Sequential`` of ``G`` into that convolution's weights and bias, in place (the
+    normalisation becomes an identity): one layer less per block at inference, the same
+    function up to float rounding. ``G`` must be in eval mode and is returned."""
+    import torch
+    from torch import nn
+
+    for seq in G.modules():
+        if not isinstance(seq, nn.Sequential):
+            continue
+        for i in range(len(seq) - 1):
+            conv, bn = seq[i], seq[i + 1]
+            if not (
+                isinstance(conv, (nn.Conv2d, nn.ConvTranspose2d))
+                and conv.groups == 1
+                and isinstance(bn, nn.BatchNorm2d)
+                and not bn.training
+                and bn.running_mean is not None
+                and bn.running_var is not None
+            ):
+                continue
+            with torch.no_grad():
+                scale = torch.rsqrt(bn.running_var + bn.eps)
+                if bn.weight is not None:
+                    scale = scale * bn.weight
+                shift = -bn.running_mean * scale
+                if bn.bias is not None:
+                    shift = shift + bn.bias
+                # output channels: dim 0 of Conv2d weights, dim 1 of ConvTranspose2d weights
+                dim = 1 if isinstance(conv, nn.ConvTranspose2d) else 0
+                shape = [1, 1, 1, 1]
+                shape[dim] = -1
+                conv.weight.mul_(scale.view(shape))
+                bias = conv.bias * scale + shift if conv.bias is not None else shift
+                conv.bias = nn.Parameter(bias, requires_grad=False)
+            seq[i + 1] = nn.Identity()
+    return G
+
+
 class Pix2StiffnessEstimator:
     """Predicts S_pre in [0, 1] with a pix2pix generator loaded from a safetensors checkpoint.
 
@@ -152,20 +192,42 @@ class Pix2StiffnessEstimator:
             torch.set_num_threads(self.config.threads)
         G = define_G(self.model_config, init=False)
         load_state_into(G, ck.group("G"), source=ck.path, what="generator")
-        G = G.to(self.device).eval()
+        G = _fold_batchnorm(G.to(self.device).eval())
         self._cpu = self.device.type == "cpu"
         if self._cpu:  # faster convolutions on CPU, the same values (see _forward)
             G = G.to(memory_format=torch.channels_last)
         self.G = G
         self._torch = torch
-        #: Seconds the warm-up forward took (0.0 without ``warmup``).
+        #: Seconds the warm-up took (0.0 without ``warmup``).
         self.warmup_s = 0.0
         if self.config.warmup:
             t = time.perf_counter()
-            cfg = self.model_config
-            with torch.inference_mode():
-                self._forward(torch.zeros(1, cfg.input_nc, cfg.size, cfg.size, device=self.device))
+            self._warm_up()
             self.warmup_s = time.perf_counter() - t
+
+    def _warm_up(self) -> None:
+        """One pass of :meth:`estimate`'s steps on a synthetic frame (a box on a table with a
+        few missing pixels, 1.25 x the model size wide), values discarded and unchecked: the
+        first real frame then finds torch's kernels chosen and buffers allocated and the
+        inpainting / emphasis / resizing code paths (NumPy, LAPACK, OpenCV) loaded."""
+        from gentlegrasp.types import CameraIntrinsics
+
+        from ._data import resize_plane
+
+        torch = self._torch
+        S = self.size
+        H, W = (S, S) if self.config.resize == "error" else (S, S * 5 // 4)
+        depth = np.full((H, W), 0.5, np.float32)
+        depth[H // 4 : H // 2, W // 4 : W // 2] = 0.45
+        depth[H // 8, W // 8] = depth[H // 8, W // 8 + 1] = depth[-1, 3 * W // 4] = np.nan
+        K = CameraIntrinsics(width=W, height=H, fx=float(S), fy=float(S), cx=W / 2, cy=H / 2)
+        frame = Frame(
+            rgb=np.zeros((H, W, 3), np.uint8), depth=depth, intrinsics=K, T_world_cam=np.eye(4)
+        )
+        x = self.prepare(frame)
+        with torch.inference_mode():
+            y = self._forward(torch.from_numpy(x[None]).to(self.device) * 2 - 1)
+            resize_plane(y[0, 0].float().cpu().numpy(), (H, W))
 
     #: Largest CPU batch run with PyTorch's native convolutions instead of oneDNN's: for one
     #: frame (the per-frame pipeline) they are about 1.4x faster on the 2-core dev machine, for
