@@ -3,6 +3,8 @@ emphasis, so noisy real (or SR305-simulated) depth looks like the clean training
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -13,6 +15,7 @@ __all__ = [
     "fit_support_plane",
     "height_emphasis",
     "inpaint_depth",
+    "percentile",
     "preprocess_depth",
     "support_depth",
 ]
@@ -157,6 +160,47 @@ def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations:
     _jacobi(out.reshape(-1), ys * out.shape[1] + xs, idx, wts, iterations)
 
 
+def percentile(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` (its default, linear interpolation) of a 1-D array of finite
+    floats, bit for bit, without partitioning the whole array.
+
+    NumPy's answer depends only on ``x.size``, ``q`` and the two order statistics around rank
+    ``(n - 1) q / 100``. Those are found exactly in a band of values around them: a strided
+    sample of ``x`` brackets the rank, one comparison pass counts the values below the band and
+    only the band (a few percent of ``x``) is partitioned. NumPy then interpolates between the
+    two values exactly as it would have (``np.quantile`` of the pair at the same weight), so
+    the result is the same float. Falls back to ``np.percentile`` for small arrays, ``q`` at 0
+    or 100, or a sample that misses the rank (never wrong, only slower).
+
+    Args:
+        x: (n,) float32 / float64, no NaN.
+        q: percentile in [0, 100].
+
+    Returns:
+        The percentile, of ``x``'s dtype (as NumPy returns it).
+    """
+    n = int(x.size)
+    vi = (n - 1) * (q / 100)  # NumPy's virtual index for the linear method
+    k = math.floor(vi)
+    if x.ndim != 1 or n < 8192 or not 0 <= k < n - 1:
+        return np.percentile(x, q)
+    sample = np.sort(x[:: n // 2048])
+    m = sample.size
+    p = k / (n - 1)
+    pos = p * (m - 1)
+    margin = 6.0 * math.sqrt(m * p * (1.0 - p)) + 2.0  # about 6 sigma of a sampled rank
+    lo = sample[max(int(pos - margin), 0)]
+    hi = sample[min(int(pos + margin) + 1, m - 1)]
+    below = int(np.count_nonzero(x < lo))
+    band = x[(x >= lo) & (x <= hi)]
+    if not below <= k < below + band.size - 1:
+        return np.percentile(x, q)
+    i = k - below
+    band.partition([i, i + 1])
+    pair = np.array([band[i], band[i + 1]], dtype=x.dtype)
+    return np.quantile(pair, vi - k)
+
+
 def contrast_emphasis(
     depth: np.ndarray,
     mask: np.ndarray | None = None,
@@ -181,7 +225,8 @@ def contrast_emphasis(
     sel = finite if mask is None else (finite & mask)
     if not sel.any():
         return np.zeros_like(depth)
-    lo, hi = np.percentile(depth[sel], [low_pct, high_pct])
+    values = depth[sel]
+    lo, hi = percentile(values, low_pct), percentile(values, high_pct)
     span = max(float(hi - lo), 1e-6)
     out = (float(hi) - depth) / span
     out = np.clip(np.nan_to_num(out, nan=0.0), 0.0, 1.0)
@@ -290,10 +335,10 @@ def height_emphasis(
     if support == "plane":
         base = support_depth(depth, fit_support_plane(depth))
         rel = depth - base
-        base = base + np.float32(np.percentile(rel[finite], support_pct))
+        base = base + np.float32(percentile(rel[finite], support_pct))
         out = (base - np.where(finite, depth, base)) / np.float32(range_m)
     else:
-        level = float(np.percentile(depth[finite], support_pct))
+        level = float(percentile(depth[finite], support_pct))
         out = (level - np.nan_to_num(depth, nan=level)) / range_m
     return np.clip(out, 0.0, 1.0).astype(np.float32)
 

@@ -1,0 +1,86 @@
+"""The fast paths of depth preprocessing give NumPy's / the formula's values bit for bit:
+``percentile`` against ``np.percentile``, the emphases against their formulas written out with
+``np.percentile``."""
+
+from __future__ import annotations
+
+from unittest import mock
+
+import numpy as np
+import pytest
+
+from gentlegrasp.preprocess import (
+    contrast_emphasis,
+    fit_support_plane,
+    height_emphasis,
+    percentile,
+    support_depth,
+)
+
+
+def _arrays(rng: np.random.Generator):
+    """Large 1-D arrays of several kinds: uniform, heavy ties, float64, a constant half."""
+    for n in (8192, 20011, 65536, 307200):
+        yield rng.random(n).astype(np.float32)
+        yield np.round(rng.normal(0.5, 0.1, n), 3).astype(np.float32)  # many equal values
+        yield rng.exponential(1.0, n)  # float64, skewed
+        half = np.full(n // 2, 0.7, np.float32)
+        yield np.concatenate([half, rng.random(n - n // 2).astype(np.float32)])
+
+
+def test_percentile_is_numpys_bit_for_bit():
+    rng = np.random.default_rng(3)
+    cases = [
+        (x, q)
+        for x in _arrays(rng)
+        for q in (0.5, 1.0, 50.0, 95.0, 99.0, 99.9, float(rng.uniform(0, 100)))
+    ]
+    want = [np.percentile(x, q) for x, q in cases]
+    with mock.patch.object(np, "percentile", wraps=np.percentile) as fallback:
+        got = [percentile(x, q) for x, q in cases]
+    # every case took the fast path (the comparison would be vacuous otherwise)
+    assert fallback.call_count == 0
+    for (x, q), w, g in zip(cases, want, got, strict=True):
+        assert g == w and np.asarray(g).dtype == np.asarray(w).dtype, (x.size, x.dtype, q)
+
+
+def test_percentile_edges_fall_back_to_numpy():
+    rng = np.random.default_rng(4)
+    small = rng.random(100).astype(np.float32)
+    big = rng.random(10000).astype(np.float32)
+    for x, q in ((small, 95.0), (big, 0.0), (big, 100.0)):
+        assert percentile(x, q) == np.percentile(x, q)
+
+
+def _scene(H: int, W: int, seed: int) -> np.ndarray:
+    """A tilted table at ~0.5 m with two boxes and scattered missing pixels, (H, W) float32 m."""
+    rng = np.random.default_rng(seed)
+    v, u = np.mgrid[0:H, 0:W].astype(np.float32)
+    d = (0.5 + 0.0002 * (v - H / 2) + 0.00005 * (u - W / 2)).astype(np.float32)
+    d[H // 4 : H // 2, W // 4 : W // 2] -= np.float32(0.06)
+    d[H // 2 : 3 * H // 4, W // 2 : 5 * W // 8] -= np.float32(0.15)
+    d += rng.normal(0, 0.001, d.shape).astype(np.float32)
+    d[rng.random(d.shape) < 0.01] = np.nan
+    return d
+
+
+@pytest.mark.parametrize("shape", [(256, 256), (480, 640)])
+def test_height_emphasis_is_its_formula(shape):
+    d = _scene(*shape, seed=1)
+    finite = np.isfinite(d)
+    # plane mode, written out with np.percentile (docs: support offset = the 95th percentile
+    # of the depth relative to the fitted plane)
+    base = support_depth(d, fit_support_plane(d))
+    base = base + np.float32(np.percentile((d - base)[finite], 95.0))
+    want = np.clip((base - np.where(finite, d, base)) / np.float32(0.3), 0.0, 1.0)
+    assert np.array_equal(height_emphasis(d, range_m=0.3), want.astype(np.float32))
+    level = float(np.percentile(d[finite], 95.0))
+    want = np.clip((level - np.nan_to_num(d, nan=level)) / 0.3, 0.0, 1.0).astype(np.float32)
+    assert np.array_equal(height_emphasis(d, range_m=0.3, support="percentile"), want)
+
+
+def test_contrast_emphasis_is_its_formula():
+    d = _scene(240, 320, seed=2)
+    lo, hi = np.percentile(d[np.isfinite(d)], [1.0, 99.0])
+    want = np.clip(np.nan_to_num((float(hi) - d) / max(float(hi - lo), 1e-6), nan=0.0), 0, 1)
+    assert np.array_equal(contrast_emphasis(d), want.astype(np.float32))
