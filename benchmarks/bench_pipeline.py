@@ -133,10 +133,7 @@ def run_row(
     """One row in a fresh process (see :func:`child`)."""
     cfg = perception_config(config, str(folder / "depth_*.png"), folder / "intrinsics.json")
     if not warmup:
-        est = dict(cfg.get("estimator") or {})
-        if est.get("type") != "pix2stiffness":
-            raise SystemExit("--no-warmup: the config's estimator is not pix2stiffness")
-        cfg["estimator"] = {**est, "warmup": False}
+        cfg["estimator"] = {**cfg["estimator"], "warmup": False}
     job = folder / f"job_{threads}_{int(warmup)}.json"
     job.write_text(json.dumps({"config": cfg, "threads": threads, "iters": iters}))
     env = dict(os.environ)
@@ -315,16 +312,23 @@ def main() -> None:
         if any(len(s) != 2 or min(s) < 16 for s in sizes) or min(threads) < 1 or a.iters < 1:
             raise ValueError
     except ValueError:
-        raise SystemExit(
-            f"bench_pipeline: --sizes {a.sizes!r} / --threads {a.threads!r} / --iters {a.iters}: "
-            "expected e.g. --sizes 256x256,640x480 (>= 16 px), --threads 1,2, --iters >= 1"
-        ) from None
+        _fail(
+            f"--sizes {a.sizes!r} / --threads {a.threads!r} / --iters {a.iters}: expected e.g. "
+            "--sizes 256x256,640x480 (>= 16 px), --threads 1,2, --iters >= 1"
+        )
     from _machine import cpu_model
 
     from gentlegrasp.config import load_config, load_yaml_file
+    from gentlegrasp.errors import UserError
 
-    load_config(a.config)  # one-line error on a bad config, before any rendering
-    raw = load_yaml_file(a.config, what="config file")
+    try:  # a bad config fails here in one line, before any rendering
+        load_config(a.config)
+        raw = load_yaml_file(a.config, what="config file")
+    except UserError as e:
+        _fail(str(e))
+    est_type = (raw.get("estimator") or {}).get("type")
+    if a.no_warmup and est_type != "pix2stiffness":
+        _fail(f"--no-warmup: {a.config}'s estimator is {est_type!r}; only pix2stiffness warms up")
     load0 = round(os.getloadavg()[0], 2)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -384,6 +388,12 @@ def main() -> None:
     a.out.write_text(json.dumps(doc, indent=1) + "\n")
     print(f"1-minute load average {load0} -> {load1} (other jobs inflate wall times)")
     print(f"wrote {a.out}")
+
+
+def _fail(message: str) -> None:
+    """One line on stderr, exit status 2 (bad input)."""
+    print(f"bench_pipeline: {message}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def _torch_version() -> str:
