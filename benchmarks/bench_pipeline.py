@@ -17,7 +17,9 @@ after that, ``warm`` = the median of ``--iters`` further frames. Each stage and 
 in wall time and in CPU time of the process (all its threads; less inflated by other jobs on a
 shared machine). ``decide`` = inpaint + estimate + score (perceive -> decide, the file read
 excluded). With ``--no-warmup`` each size also runs once more with the estimator's warm-up off, to
-show what the first frame would pay without it.
+show what the first frame would pay without it; with ``--passive`` each multi-thread row runs
+again with ``OMP_WAIT_POLICY=PASSIVE`` (torch's idle OpenMP threads sleep instead of spinning,
+which on a loaded machine is what makes 2 threads slower than 1).
 
     python benchmarks/bench_pipeline.py                   # 256x256 and 640x480, 1 and 2 threads
     python benchmarks/bench_pipeline.py --sizes 640x480 --iters 30 --threads 1
@@ -128,17 +130,25 @@ def make_recording(folder: Path, raw: dict[str, Any], W: int, H: int, frames: in
 
 
 def run_row(
-    config: dict[str, Any], folder: Path, threads: int, iters: int, warmup: bool
+    config: dict[str, Any],
+    folder: Path,
+    threads: int,
+    iters: int,
+    warmup: bool,
+    passive: bool = False,
 ) -> dict[str, Any]:
-    """One row in a fresh process (see :func:`child`)."""
+    """One row in a fresh process (see :func:`child`); ``passive``: with
+    ``OMP_WAIT_POLICY=PASSIVE`` (idle OpenMP threads sleep instead of spinning)."""
     cfg = perception_config(config, str(folder / "depth_*.png"), folder / "intrinsics.json")
     if not warmup:
         cfg["estimator"] = {**cfg["estimator"], "warmup": False}
-    job = folder / f"job_{threads}_{int(warmup)}.json"
+    job = folder / f"job_{threads}_{int(warmup)}_{int(passive)}.json"
     job.write_text(json.dumps({"config": cfg, "threads": threads, "iters": iters}))
     env = dict(os.environ)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         env[var] = str(threads)
+    if passive:
+        env["OMP_WAIT_POLICY"] = "PASSIVE"
     load0 = os.getloadavg()[0]
     proc = subprocess.run(
         [sys.executable, str(Path(__file__).resolve()), "--child", str(job)],
@@ -151,6 +161,7 @@ def run_row(
         raise SystemExit(f"bench_pipeline: a row failed (threads {threads}):\n{proc.stderr}")
     row = json.loads(proc.stdout.strip().splitlines()[-1])
     row["load_average"] = [round(load0, 2), round(os.getloadavg()[0], 2)]
+    row["omp_wait_policy"] = env.get("OMP_WAIT_POLICY")
     return row
 
 
@@ -248,15 +259,20 @@ def _fmt(v: float | None) -> str:
     return f"{v:8.1f}" if v is not None else f"{'-':>8}"
 
 
+def _thr(r: dict[str, Any]) -> str:
+    """Threads, ``p`` appended when OpenMP waits passively."""
+    return f"{r['threads']}{'p' if (r.get('omp_wait_policy') or '').upper() == 'PASSIVE' else ''}"
+
+
 def print_table(rows: list[dict[str, Any]]) -> None:
     cols = list(STAGES)
     short = [s.replace("estimate.", "e.").replace("score.", "s.") for s in cols]
-    print(f"{'thr':>3} {'size':>9} {'wu':>2} {'':8} " + " ".join(f"{s:>8}" for s in short))
+    print(f"{'thr':>4} {'size':>9} {'wu':>2} {'':8} " + " ".join(f"{s:>8}" for s in short))
     for r in rows:
         for kind in ("cold", "warm", "cold_cpu", "warm_cpu"):
             v = r[f"{kind}_ms"]
             print(
-                f"{r['threads']:>3} {r['size'][0]:>4}x{r['size'][1]:<4} "
+                f"{_thr(r):>4} {r['size'][0]:>4}x{r['size'][1]:<4} "
                 f"{'y' if r['warmup'] else 'n':>2} {kind:8} "
                 + " ".join(_fmt(v.get(s)) for s in cols)
             )
@@ -272,7 +288,7 @@ def verdicts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         tw = TARGETS_WARM_MS.get(tuple(r["size"]))
         out.append(
             {
-                "threads": r["threads"],
+                "threads": _thr(r),
                 "size": r["size"],
                 "warm_target_ms": tw,
                 "warm_ms": r["warm_ms"]["decide"],
@@ -303,6 +319,11 @@ def main() -> None:
         "--no-warmup",
         action="store_true",
         help="also run each size with the estimator's warm-up off (first thread count)",
+    )
+    ap.add_argument(
+        "--passive",
+        action="store_true",
+        help="also run each multi-thread row with OMP_WAIT_POLICY=PASSIVE (shown as e.g. 2p)",
     )
     ap.add_argument("--out", type=Path, default=HERE / "results" / "pipeline.json")
     a = ap.parse_args()
@@ -336,6 +357,10 @@ def main() -> None:
         for n in threads:
             for folder in folders:
                 rows.append(run_row(raw, folder, n, a.iters, warmup=True))
+        if a.passive:
+            for n in (t for t in threads if t > 1):
+                for folder in folders:
+                    rows.append(run_row(raw, folder, n, a.iters, warmup=True, passive=True))
         if a.no_warmup:
             for folder in folders:
                 rows.append(run_row(raw, folder, threads[0], a.iters, warmup=False))
@@ -344,7 +369,7 @@ def main() -> None:
     print_table(rows)
     for r in rows:
         print(
-            f"{r['threads']} thr {r['size'][0]}x{r['size'][1]} warmup {r['warmup']}: import "
+            f"{_thr(r)} thr {r['size'][0]}x{r['size'][1]} warmup {r['warmup']}: import "
             f"{r['import_s'][0]:.2f} s, build {r['build_s'][0]:.2f} s wall / "
             f"{r['build_s'][1]:.2f} s CPU, load {r['load_average'][0]} -> {r['load_average'][1]}"
         )

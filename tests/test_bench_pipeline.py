@@ -56,6 +56,7 @@ def test_bench_pipeline_reports_each_stage(tmp_path):
         assert t["score.prepare"] + t["score.engine"] <= t["score"] + 0.01
         assert abs(t["decide"] - (t["inpaint"] + t["estimate"] + t["score"])) < 0.01
     (v,) = doc["verdicts"]  # one per warmed row, no target at 160x120
+    assert v["threads"] == "1"
     assert v["warm_target_ms"] is None and v["cold_target_ms"] == 300.0
     assert "estimate.network" in proc.stdout and "cold frame" in proc.stdout
 
