@@ -52,6 +52,16 @@ def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame)
     return T
 
 
+def _warm_engine() -> None:
+    """Pay the FGE engine's one-time cost when a scorer is built rather than in its first
+    score(): the process-wide, cached check that ``cv2.warpAffine`` samples exactly the lattice
+    pixels (about 25 ms of CPU on the dev machine, with the NumPy modules it imports). Later
+    calls return at once."""
+    from ._lattice import _warp_affine_is_exact
+
+    _warp_affine_is_exact()
+
+
 class FGEScorer:
     """Fast Graspability Evaluation (Domae et al.; paper §3.2.1): stiffness-blind."""
 
@@ -63,6 +73,7 @@ class FGEScorer:
 
     def __init__(self, options: FGEOptions | None = None) -> None:
         self.options = options if options is not None else self._default_options()
+        _warm_engine()
 
     @staticmethod
     def _default_options() -> FGEOptions:
