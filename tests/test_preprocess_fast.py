@@ -84,3 +84,52 @@ def test_contrast_emphasis_is_its_formula():
     lo, hi = np.percentile(d[np.isfinite(d)], [1.0, 99.0])
     want = np.clip(np.nan_to_num((float(hi) - d) / max(float(hi - lo), 1e-6), nan=0.0), 0, 1)
     assert np.array_equal(contrast_emphasis(d), want.astype(np.float32))
+
+
+def _all_passes(img: np.ndarray, holes: np.ndarray, n: int) -> np.ndarray:
+    """Oliveira's kernel over the hole pixels, all ``n`` Jacobi passes, written out: the 8
+    neighbours in raster order (zero centre skipped), border pixels repeated."""
+    a, b = np.float32(0.073235), np.float32(0.176765)
+    H, W = img.shape
+    ys, xs = np.nonzero(holes)
+    nbrs, wts = [], []
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy == dx == 0:
+                continue
+            nbrs.append(np.clip(ys + dy, 0, H - 1) * W + np.clip(xs + dx, 0, W - 1))
+            wts.append(a if dy and dx else b)
+    idx, w = np.stack(nbrs), np.array(wts, np.float32)
+    out = img.copy()
+    flat, at = out.reshape(-1), ys * W + xs
+    for _ in range(n):
+        flat[at] = w @ np.take(flat, idx)
+    return out
+
+
+@pytest.mark.parametrize(
+    "seed, big, stops",
+    [
+        (0, False, True),  # reaches a float32 fixed point after ~23 passes
+        (11, False, True),  # ends in a 2-cycle of the last bits after ~22 passes
+        (0, True, False),  # a 16 x 20 hole: still moving after 300 passes
+    ],
+)
+def test_diffusion_stops_early_with_the_bits_of_all_passes(seed, big, stops):
+    """The sparse diffusion stops at a repeated state and returns what every pass would."""
+    from gentlegrasp.preprocess import _diffuse_sparse
+
+    rng = np.random.default_rng(seed)
+    img = (0.5 + 0.05 * rng.random((48, 64))).astype(np.float32)
+    holes = rng.random(img.shape) < 0.04
+    holes[5:7, 5:8] = holes[0, 10:12] = holes[47, 63] = True  # small clusters, border holes
+    if big:
+        holes[20:36, 25:45] = True
+    for n in (1, 3, 4, 7, 40, 299, 300):
+        got = img.copy()
+        with mock.patch.object(np, "take", wraps=np.take) as take:
+            _diffuse_sparse(got, *np.nonzero(holes), n)
+        want = _all_passes(img, holes, n)
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), n
+        if n >= 299:  # the early stop was (or was not) taken
+            assert (take.call_count < n) == stops, take.call_count

@@ -147,9 +147,29 @@ def _neighbours(shape: tuple[int, int], ys: np.ndarray, xs: np.ndarray):
 
 
 def _jacobi(flat: np.ndarray, holes: np.ndarray, idx: np.ndarray, wts: np.ndarray, n: int) -> None:
-    """``n`` Jacobi passes of the kernel over the flat indices ``holes`` (neighbours ``idx``)."""
-    for _ in range(n):
-        flat[holes] = wts @ np.take(flat, idx)
+    """``n`` Jacobi passes of the kernel over the flat indices ``holes`` (neighbours ``idx``) of
+    the float32 image ``flat``, in place.
+
+    Each pass is a fixed function of the hole values, so once a state repeats the rest of the
+    sequence is known: every 4th pass compares its result bit for bit with the values it
+    started from (a fixed point: every later pass returns the same bits) and with those of the
+    pass before (a 2-cycle in the last bits: later passes alternate between the two), and the
+    loop stops with exactly the values all ``n`` passes would leave (scattered SR305 holes at
+    256 x 256 reach their float32 fixed point after ~35 of the 100 passes)."""
+    before = None
+    for i in range(n):  # flat holds x_i, the values after i passes
+        new = wts @ np.take(flat, idx)  # x_{i+1}
+        if i % 4 == 2:
+            before = flat[holes]  # x_{i}, the x_{i-1} of the next pass
+        elif i % 4 == 3 and before is not None:
+            now = flat[holes].view(np.uint32)
+            if np.array_equal(new.view(np.uint32), now):
+                return  # x_{i+1} == x_i: x_n == x_i
+            if np.array_equal(new.view(np.uint32), before.view(np.uint32)):
+                if (n - i) % 2:  # x_{i+1} == x_{i-1}: x_n is x_i or x_{i+1} by parity
+                    flat[holes] = new
+                return
+        flat[holes] = new
 
 
 def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations: int) -> None:
