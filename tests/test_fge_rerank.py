@@ -88,3 +88,31 @@ def test_rerank_options_are_validated(registry):
         )
     with pytest.raises(ConfigError, match="rerank"):
         registry.create("grasp_scorers", "stiffness_fge", {"rerank": "hardest"}, where="cfg")
+
+
+def test_rerank_keeps_top_k_of_the_pool_exactly(registry):
+    """With fewer grasps returned than pooled, the re-ranking returns the pool's candidates
+    (built by the plain FGE path) in mean-of-stiffness order, every field unchanged but the
+    score and the pool's rank and score."""
+    frame, S = _bar_scene()
+    g = GripperSpec()
+    common = {"single_score": "graspability", "orientations": 8}
+    pool = registry.create("grasp_scorers", "stiffness_fge", {**common, "top_k": 12}).score(
+        frame, S, g
+    )
+    ours = registry.create(
+        "grasp_scorers",
+        "stiffness_fge",
+        {**common, "top_k": 4, "rerank": "mean_stiffness", "rerank_pool": 12},
+    ).score(frame, S, g)
+    want = sorted(range(len(pool)), key=lambda i: (-pool[i].info["mean_stiffness"], i))[:4]
+    assert [c.info["pool_rank"] for c in ours] == want
+    for c, i in zip(ours, want, strict=True):
+        ref = pool[i]
+        assert c.score == ref.info["mean_stiffness"] and c.info["pool_score"] == ref.score
+        assert {k: v for k, v in c.info.items() if k not in ("pool_score", "pool_rank")} == ref.info
+        d, r = c.to_dict(), ref.to_dict()
+        d.pop("score"), r.pop("score")
+        d.pop("info", None), r.pop("info", None)
+        assert d == r
+        assert np.array_equal(c.pose_world, ref.pose_world)

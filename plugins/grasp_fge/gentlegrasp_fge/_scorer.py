@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,6 +35,16 @@ class Prepared:
     contacts: list[np.ndarray]
     collisions: list[np.ndarray]
     levels: list[LevelSpec]
+
+
+class _Rect(NamedTuple):
+    """What :func:`gentlegrasp.metrics.mean_of_stiffness` reads of a candidate (the grasp's
+    pixel centre, closing angle in radians and opening in metres), before it is built."""
+
+    row: int
+    col: int
+    angle: float
+    opening: float
 
 
 def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame) -> np.ndarray:
@@ -262,23 +273,20 @@ class FGEScorer:
         self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
     ) -> list[GraspCandidate]:
         """Ranked grasps, best first; ``[]`` for an empty scene. See docs/fge.md."""
-        o = self.options
         prep = self.prepare(frame, stiffness, gripper)
         if prep is None:
             return []
-        S, support, contacts, collisions, levels = (
-            prep.stiffness,
-            prep.support,
-            prep.contacts,
-            prep.collisions,
-            prep.levels,
-        )
-        gd = gripper.grasp_depth
+        return [self._candidate_of(p, prep, frame, gripper) for p in self._peaks(frame, prep)]
+
+    def _peaks(self, frame: Frame, prep: Prepared) -> list[Peak]:
+        """The FGE engine's best grasps (``options.top_k``, best first) on a prepared frame."""
+        o = self.options
         kind = self._kind()
+        S, levels = prep.stiffness, prep.levels
         slip = o.slip_max_ratio if o.mode == "clutter" else None
         sq = quantize_stiffness(S) if (S is not None and kind != "graspability") else None
         peaks, _ = evaluate(
-            encode_levels(contacts, collisions),
+            encode_levels(prep.contacts, prep.collisions),
             levels,
             kind=kind,
             stiffness_q=sq,
@@ -289,25 +297,48 @@ class FGEScorer:
             threads=o.threads,
             centres=self._centres(frame.shape),
         )
-        return [
-            self._candidate(
-                p,
-                levels[p.level],
-                frame,
-                S,
-                contacts[p.level],
-                collisions[p.level],
-                support,
-                kind,
-                gd,
-                gripper.finger_width,
-            )
-            for p in peaks
-        ]
+        return peaks
+
+    def _candidate_of(
+        self,
+        p: Peak,
+        prep: Prepared,
+        frame: Frame,
+        gripper: GripperSpec,
+        mean_stiffness: float | None = None,
+    ) -> GraspCandidate:
+        """:meth:`_candidate` of peak ``p`` on the prepared frame ``prep``."""
+        return self._candidate(
+            p,
+            prep.levels[p.level],
+            frame,
+            prep.stiffness,
+            prep.contacts[p.level],
+            prep.collisions[p.level],
+            prep.support,
+            self._kind(),
+            gripper.grasp_depth,
+            gripper.finger_width,
+            mean_stiffness=mean_stiffness,
+        )
 
     def _candidate(
-        self, p: Peak, lv: LevelSpec, frame, S, contact, collision, support, kind, gd, finger_width
+        self,
+        p: Peak,
+        lv: LevelSpec,
+        frame,
+        S,
+        contact,
+        collision,
+        support,
+        kind,
+        gd,
+        finger_width,
+        *,
+        mean_stiffness: float | None = None,
     ) -> GraspCandidate:
+        """The GraspCandidate of peak ``p`` with its ``info``; ``mean_stiffness``: the value of
+        :func:`gentlegrasp.metrics.mean_of_stiffness` for it when already known."""
         T = lv.templates
         tip = float(lv.tip_depth)
         H, W = frame.shape
@@ -358,9 +389,11 @@ class FGEScorer:
             info=info,
         )
         if S is not None:  # eqs 13-14, the one definition (gentlegrasp.metrics), on I_st = S o I_t
-            info["mean_stiffness"] = mean_of_stiffness(
-                cand, S, px_per_m=T.px_per_m, finger_width=finger_width, contact=contact
-            )
+            if mean_stiffness is None:
+                mean_stiffness = mean_of_stiffness(
+                    cand, S, px_per_m=T.px_per_m, finger_width=finger_width, contact=contact
+                )
+            info["mean_stiffness"] = mean_stiffness
         return cand
 
 
@@ -388,10 +421,26 @@ class StiffnessFGEScorer(FGEScorer):
         if o.mode != "single" or o.rerank == "none":
             return super().score(frame, stiffness, gripper)
         pool_opts = o.model_copy(update={"top_k": max(o.rerank_pool, o.top_k), "rerank": "none"})
-        pool = StiffnessFGEScorer(pool_opts).score(frame, stiffness, gripper)
-        ranked = sorted(enumerate(pool), key=lambda ic: (-ic[1].info["mean_stiffness"], ic[0]))
+        pool = StiffnessFGEScorer(pool_opts)
+        prep = pool.prepare(frame, stiffness, gripper)
+        if prep is None:
+            return []
+        peaks = pool._peaks(frame, prep)
+        # the key of each pooled grasp first; full candidates only for the top_k kept
+        means = [
+            mean_of_stiffness(
+                _Rect(p.row, p.col, p.angle, prep.levels[p.level].templates.opening),
+                prep.stiffness,
+                px_per_m=prep.levels[p.level].templates.px_per_m,
+                finger_width=gripper.finger_width,
+                contact=prep.contacts[p.level],
+            )
+            for p in peaks
+        ]
+        ranked = sorted(range(len(peaks)), key=lambda i: (-means[i], i))
         out = []
-        for pool_rank, c in ranked[: o.top_k]:
+        for pool_rank in ranked[: o.top_k]:
+            c = pool._candidate_of(peaks[pool_rank], prep, frame, gripper, means[pool_rank])
             info = {**c.info, "pool_score": c.score, "pool_rank": pool_rank}
-            out.append(dataclasses.replace(c, score=float(c.info["mean_stiffness"]), info=info))
+            out.append(dataclasses.replace(c, score=float(means[pool_rank]), info=info))
         return out
