@@ -33,8 +33,9 @@ class Pix2StiffnessConfig(StrictModel):
     ``model.safetensors``); None = the shipped ``weights/default.safetensors``.
     ``resize``: ``resize`` = frames of any size are resized to the model's square working
     size and the map resized back; ``error`` = frames must already have that size.
-    ``warmup``: one forward pass on a blank input when the estimator is built, so torch's
-    first-run costs (kernel choice, buffers) are paid at build time, not by the first frame.
+    ``warmup``: run :meth:`Pix2StiffnessEstimator.estimate`'s steps once on a synthetic frame
+    when the estimator is built, so torch's first-run costs (kernel choice, buffers) and the
+    preprocessing's first calls are paid at build time, not by the first frame.
     ``threads``: torch's intra-op threads, set once when the estimator is built (for the whole
     process); None keeps the process's setting. On a shared or loaded machine 1 is often faster
     than several (their threads wait for each other).
@@ -235,10 +236,11 @@ class Pix2StiffnessEstimator:
     NATIVE_CPU_MAX_BATCH = 2
 
     def _forward(self, xb: torch.Tensor) -> torch.Tensor:
-        """The generator on one batch, (N, C, S, S) in [-1, 1] -> (N, 1, S, S) (inference mode is the caller's). On CPU the weights are
-        stored channels-last, and small batches bypass oneDNN (``torch.backends.mkldnn``,
-        restored afterwards): other kernels, the same arithmetic up to float rounding (the
-        stiffness differs by < 1e-5 from the default kernels; tests/test_pix2pix_latency.py)."""
+        """The generator on one batch: (N, C, S, S) in [-1, 1] -> (N, 1, S, S); inference mode
+        is the caller's. On CPU the weights are stored channels-last and batches of at most
+        :attr:`NATIVE_CPU_MAX_BATCH` bypass oneDNN (``torch.backends.mkldnn``, restored
+        afterwards): other kernels, the same arithmetic up to float rounding (the stiffness
+        differs by < 1e-5 from the generator as loaded; tests/test_pix2pix_latency.py)."""
         mk = self._torch.backends.mkldnn
         if not self._cpu or len(xb) > self.NATIVE_CPU_MAX_BATCH or not mk.enabled:
             return self.G(xb)
