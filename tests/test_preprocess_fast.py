@@ -64,10 +64,20 @@ def _scene(H: int, W: int, seed: int) -> np.ndarray:
     return d
 
 
-@pytest.mark.parametrize("shape", [(256, 256), (480, 640)])
-def test_height_emphasis_is_its_formula(shape):
+@pytest.mark.parametrize(
+    "shape, holes", [((256, 256), True), ((480, 640), True), ((240, 320), False)]
+)
+def test_height_emphasis_is_its_formula(shape, holes):
     d = _scene(*shape, seed=1)
+    if not holes:  # an inpainted frame: every pixel finite
+        d = np.where(np.isfinite(d), d, np.float32(0.5))
     finite = np.isfinite(d)
+    coef = fit_support_plane(d)
+    H, W = shape
+    u, v = np.arange(W, dtype=np.float32)[None, :], np.arange(H, dtype=np.float32)[:, None]
+    wp = np.float32(coef[0]) * u + np.float32(coef[1]) * v + np.float32(coef[2])
+    plane = (np.float32(1.0) / np.maximum(wp, np.float32(1e-6))).astype(np.float32)
+    assert np.array_equal(support_depth(d, coef), plane)
     # plane mode, written out with np.percentile (docs: support offset = the 95th percentile
     # of the depth relative to the fitted plane)
     base = support_depth(d, fit_support_plane(d))

@@ -313,8 +313,10 @@ def support_depth(depth: np.ndarray, coef: np.ndarray) -> np.ndarray:
     H, W = depth.shape
     u = np.arange(W, dtype=np.float32)[None, :]
     v = np.arange(H, dtype=np.float32)[:, None]
-    wp = np.float32(coef[0]) * u + np.float32(coef[1]) * v + np.float32(coef[2])
-    return (1.0 / np.maximum(wp, np.float32(1e-6))).astype(np.float32)
+    wp = np.float32(coef[0]) * u + np.float32(coef[1]) * v  # (H, W), the one allocation
+    wp += np.float32(coef[2])
+    np.maximum(wp, np.float32(1e-6), out=wp)
+    return np.divide(1.0, wp, out=wp)
 
 
 def height_emphasis(
@@ -353,14 +355,19 @@ def height_emphasis(
     if not finite.any():
         return np.zeros_like(depth)
     if support == "plane":
+        # in-place steps where they compute the same values (full-frame temporaries cost more
+        # than the arithmetic at camera resolutions)
         base = support_depth(depth, fit_support_plane(depth))
-        rel = depth - base
-        base = base + np.float32(percentile(rel[finite], support_pct))
-        out = (base - np.where(finite, depth, base)) / np.float32(range_m)
+        out = np.subtract(depth, base)  # depth relative to the plane
+        all_finite = bool(finite.all())
+        offset = np.float32(percentile(out.ravel() if all_finite else out[finite], support_pct))
+        base += offset
+        np.subtract(base, depth if all_finite else np.where(finite, depth, base), out=out)
+        np.divide(out, np.float32(range_m), out=out)
     else:
         level = float(percentile(depth[finite], support_pct))
         out = (level - np.nan_to_num(depth, nan=level)) / range_m
-    return np.clip(out, 0.0, 1.0).astype(np.float32)
+    return np.clip(out, 0.0, 1.0, out=out).astype(np.float32, copy=False)
 
 
 def preprocess_depth(
