@@ -3,6 +3,8 @@ emphasis, so noisy real (or SR305-simulated) depth looks like the clean training
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -13,6 +15,7 @@ __all__ = [
     "fit_support_plane",
     "height_emphasis",
     "inpaint_depth",
+    "percentile",
     "preprocess_depth",
     "support_depth",
 ]
@@ -144,9 +147,29 @@ def _neighbours(shape: tuple[int, int], ys: np.ndarray, xs: np.ndarray):
 
 
 def _jacobi(flat: np.ndarray, holes: np.ndarray, idx: np.ndarray, wts: np.ndarray, n: int) -> None:
-    """``n`` Jacobi passes of the kernel over the flat indices ``holes`` (neighbours ``idx``)."""
-    for _ in range(n):
-        flat[holes] = wts @ np.take(flat, idx)
+    """``n`` Jacobi passes of the kernel over the flat indices ``holes`` (neighbours ``idx``) of
+    the float32 image ``flat``, in place.
+
+    Each pass is a fixed function of the hole values, so once a state repeats the rest of the
+    sequence is known: every 4th pass compares its result bit for bit with the values it
+    started from (a fixed point: every later pass returns the same bits) and with those of the
+    pass before (a 2-cycle in the last bits: later passes alternate between the two), and the
+    loop stops with exactly the values all ``n`` passes would leave (scattered SR305 holes at
+    256 x 256 reach their float32 fixed point after ~35 of the 100 passes)."""
+    before = None
+    for i in range(n):  # flat holds x_i, the values after i passes
+        new = wts @ np.take(flat, idx)  # x_{i+1}
+        if i % 4 == 2:
+            before = flat[holes]  # x_{i}, the x_{i-1} of the next pass
+        elif i % 4 == 3 and before is not None:
+            now = flat[holes].view(np.uint32)
+            if np.array_equal(new.view(np.uint32), now):
+                return  # x_{i+1} == x_i: x_n == x_i
+            if np.array_equal(new.view(np.uint32), before.view(np.uint32)):
+                if (n - i) % 2:  # x_{i+1} == x_{i-1}: x_n is x_i or x_{i+1} by parity
+                    flat[holes] = new
+                return
+        flat[holes] = new
 
 
 def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations: int) -> None:
@@ -155,6 +178,47 @@ def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations:
     kernel-weighted sum of its 8 neighbours from the previous pass (border pixels repeat)."""
     idx, wts = _neighbours(out.shape, ys, xs)
     _jacobi(out.reshape(-1), ys * out.shape[1] + xs, idx, wts, iterations)
+
+
+def percentile(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` (its default, linear interpolation) of a 1-D array of finite
+    floats, bit for bit, without partitioning the whole array.
+
+    NumPy's answer depends only on ``x.size``, ``q`` and the two order statistics around rank
+    ``(n - 1) q / 100``. Those are found exactly in a band of values around them: a strided
+    sample of ``x`` brackets the rank, one comparison pass counts the values below the band and
+    only the band (a few percent of ``x``) is partitioned. NumPy then interpolates between the
+    two values exactly as it would have (``np.quantile`` of the pair at the same weight), so
+    the result is the same float. Falls back to ``np.percentile`` for small arrays, ``q`` at 0
+    or 100, or a sample that misses the rank (never wrong, only slower).
+
+    Args:
+        x: (n,) float32 / float64, no NaN.
+        q: percentile in [0, 100].
+
+    Returns:
+        The percentile, of ``x``'s dtype (as NumPy returns it).
+    """
+    n = int(x.size)
+    vi = (n - 1) * (q / 100)  # NumPy's virtual index for the linear method
+    k = math.floor(vi)
+    if x.ndim != 1 or n < 8192 or not 0 <= k < n - 1:
+        return np.percentile(x, q)
+    sample = np.sort(x[:: n // 2048])
+    m = sample.size
+    p = k / (n - 1)
+    pos = p * (m - 1)
+    margin = 6.0 * math.sqrt(m * p * (1.0 - p)) + 2.0  # about 6 sigma of a sampled rank
+    lo = sample[max(int(pos - margin), 0)]
+    hi = sample[min(int(pos + margin) + 1, m - 1)]
+    below = int(np.count_nonzero(x < lo))
+    band = x[(x >= lo) & (x <= hi)]
+    if not below <= k < below + band.size - 1:
+        return np.percentile(x, q)
+    i = k - below
+    band.partition([i, i + 1])
+    pair = np.array([band[i], band[i + 1]], dtype=x.dtype)
+    return np.quantile(pair, vi - k)
 
 
 def contrast_emphasis(
@@ -181,7 +245,8 @@ def contrast_emphasis(
     sel = finite if mask is None else (finite & mask)
     if not sel.any():
         return np.zeros_like(depth)
-    lo, hi = np.percentile(depth[sel], [low_pct, high_pct])
+    values = depth[sel]
+    lo, hi = percentile(values, low_pct), percentile(values, high_pct)
     span = max(float(hi - lo), 1e-6)
     out = (float(hi) - depth) / span
     out = np.clip(np.nan_to_num(out, nan=0.0), 0.0, 1.0)
@@ -248,8 +313,10 @@ def support_depth(depth: np.ndarray, coef: np.ndarray) -> np.ndarray:
     H, W = depth.shape
     u = np.arange(W, dtype=np.float32)[None, :]
     v = np.arange(H, dtype=np.float32)[:, None]
-    wp = np.float32(coef[0]) * u + np.float32(coef[1]) * v + np.float32(coef[2])
-    return (1.0 / np.maximum(wp, np.float32(1e-6))).astype(np.float32)
+    wp = np.float32(coef[0]) * u + np.float32(coef[1]) * v  # (H, W), the one allocation
+    wp += np.float32(coef[2])
+    np.maximum(wp, np.float32(1e-6), out=wp)
+    return np.divide(1.0, wp, out=wp)
 
 
 def height_emphasis(
@@ -288,14 +355,19 @@ def height_emphasis(
     if not finite.any():
         return np.zeros_like(depth)
     if support == "plane":
+        # in-place steps where they compute the same values (full-frame temporaries cost more
+        # than the arithmetic at camera resolutions)
         base = support_depth(depth, fit_support_plane(depth))
-        rel = depth - base
-        base = base + np.float32(np.percentile(rel[finite], support_pct))
-        out = (base - np.where(finite, depth, base)) / np.float32(range_m)
+        out = np.subtract(depth, base)  # depth relative to the plane
+        all_finite = bool(finite.all())
+        offset = np.float32(percentile(out.ravel() if all_finite else out[finite], support_pct))
+        base += offset
+        np.subtract(base, depth if all_finite else np.where(finite, depth, base), out=out)
+        np.divide(out, np.float32(range_m), out=out)
     else:
-        level = float(np.percentile(depth[finite], support_pct))
+        level = float(percentile(depth[finite], support_pct))
         out = (level - np.nan_to_num(depth, nan=level)) / range_m
-    return np.clip(out, 0.0, 1.0).astype(np.float32)
+    return np.clip(out, 0.0, 1.0, out=out).astype(np.float32, copy=False)
 
 
 def preprocess_depth(
