@@ -17,8 +17,9 @@ small whatever the number of orientations and heights.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -30,7 +31,7 @@ from ._lattice import (
     quantized_rotation,
     warp_to_lattice,
 )
-from ._templates import HandTemplates, box3_widths, gaussian_weights
+from ._templates import HandTemplates, box3_widths, gaussian_weights, smoothing_kernel
 
 __all__ = [
     "Q_STIFFNESS",
@@ -48,8 +49,9 @@ __all__ = [
 ]
 
 Q_STIFFNESS = 65535  # stiffness is quantised to multiples of 1 / Q_STIFFNESS
-# maps with fewer lattice points go to the NMS pool unbounded (tests lower it)
-_BOUND_MIN_SIZE = 4096
+# the candidate pool bounds itself (and the evaluation stops early) only once it holds more
+# candidates than this (tests raise it to score every map in full)
+_BOUND_MIN_SIZE = 0
 ScoreKind = Literal["graspability", "g_st", "mean_stiffness"]
 
 
@@ -225,13 +227,6 @@ def _box(src: np.ndarray, kw: int, kh: int, anchor: tuple[int, int], max_sum: in
     )
 
 
-def _bit01(codes: np.ndarray, bit: int) -> np.ndarray:
-    """uint8 0 / 1 image of one bit of a code image (box sums of it are counts in 16 bits)."""
-    import cv2
-
-    return cv2.bitwise_and(cv2.compare(cv2.bitwise_and(codes, bit), 0, cv2.CMP_NE), 1)
-
-
 def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     import cv2
 
@@ -241,110 +236,95 @@ def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     return y, y + h, x, x + w
 
 
-def _block_max(a: np.ndarray, block: int, axis: int) -> np.ndarray:
-    """Maxima of consecutive runs of ``block`` entries along ``axis`` (the last run may be short)."""
-    if axis == 1:
-        return _block_max(a.T, block, 0).T
-    n = a.shape[0]
-    full = n // block
-    parts = []
-    if full:
-        parts.append(a[: full * block].reshape(full, block, *a.shape[1:]).max(axis=1))
-    if n > full * block:
-        parts.append(a[full * block :].max(axis=0, keepdims=True))
-    return parts[0] if len(parts) == 1 else np.concatenate(parts)
-
-
-def _keep_threshold(score: np.ndarray, top_k: int, block: int) -> tuple[float, int] | None:
-    """Bound on the candidates of this map that can still make the global top-k.
-
-    Blocks of ``block`` x ``block`` lattice points are chosen greedily by their maximum, skipping
-    the 8 neighbours of chosen blocks; representatives (each chosen block's first maximum in
-    row-major order) of non-adjacent blocks are more than ``2 * nms_radius`` apart. If ``top_k``
-    representatives exist, every candidate ranked below all of them (score below ``tau``, or
-    equal to ``tau`` and later in row-major order than ``pos``) is preceded by ``top_k`` picks of
-    the global greedy NMS (each representative is picked or suppressed by a different earlier
-    pick, since a suppression disk holds at most one of them) and cannot be returned.
-
-    Returns ``(tau, pos)`` with ``pos`` the largest row-major index among the representatives
-    scoring ``tau``, or None (keep every valid candidate) when fewer than ``top_k`` exist.
-    """
-    n_i, n_j = score.shape
-    bi, bj = -(-n_i // block), -(-n_j // block)
-    if ((bi + 1) // 2) * ((bj + 1) // 2) < top_k:
-        return None  # fewer than top_k pairwise non-adjacent blocks exist
-    blocks = np.ascontiguousarray(_block_max(_block_max(score, block, 0), block, 1))
-    flat = blocks.ravel()  # a view: suppressing blocks below updates it
-    if int(np.count_nonzero(flat >= 0)) < top_k:
-        return None
-    chosen: list[tuple[int, float]] = []
-    for _ in range(top_k):
-        idx = int(np.argmax(flat))
-        v = float(flat[idx])
-        if v < 0:
-            return None
-        chosen.append((idx, v))
-        r, c = divmod(idx, bj)
-        blocks[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = -3
-    tau, pos = chosen[-1][1], -1
-    for idx, v in chosen:
-        if v == tau:
-            r, c = divmod(idx, bj)
-            cell = score[r * block : (r + 1) * block, c * block : (c + 1) * block]
-            a, b = divmod(int(np.argmax(cell == v)), cell.shape[1])
-            pos = max(pos, (r * block + a) * n_j + (c * block + b))
-    return tau, pos
-
-
 def _smoother(lv: LevelSpec):
-    """(how, radius, 2-D normaliser) of a level's graspability smoothing (exact integers)."""
+    """(how, radius, 2-D normaliser, count-bound kernel, block) of a level's graspability
+    smoothing (exact integers); see :func:`_count_bound` for the last two."""
     if lv.smoothing == "box3":
         widths = box3_widths(lv.sigma_px)
         prod = 1
         for w in widths:
             prod *= w
-        return ("box3", widths, prod * prod < 2**31), sum((w - 1) // 2 for w in widths), prod * prod
-    if lv.smoothing != "gaussian":
+        spec = ("box3", widths, prod * prod < 2**31)
+        R, norm = sum((w - 1) // 2 for w in widths), prod * prod
+    elif lv.smoothing == "gaussian":
+        w, norm = gaussian_weights(lv.sigma_px)
+        spec, R = ("gaussian", w, True), len(w) // 2
+    else:
         raise ValueError(f"smoothing: expected 'gaussian' or 'box3', got {lv.smoothing!r}")
-    w, norm = gaussian_weights(lv.sigma_px)
-    return ("gaussian", w, True), len(w) // 2, norm
+    k, _ = smoothing_kernel(lv.sigma_px, lv.smoothing)
+    s = min(16, max(2, R // 7))  # about 15 taps for the coarse kernel
+    return spec, R, norm, _coarse_kernel(k, s), s
 
 
-def _smooth_window(Cw: np.ndarray, sm_spec, i0: int, i1: int, j0: int, j1: int, nI: int, nJ: int):
-    """The level's smoothing of the 0/1 map C on its window ``[i0, i1) x [j0, j1)`` of the
-    canvas ``[0, nI) x [0, nJ)``, C being zero outside the window.
+def _coarse_kernel(k: np.ndarray, s: int) -> np.ndarray:
+    """``V[d + D] = max k(o)`` over the offsets ``o`` between a pixel of one block of ``s``
+    pixels and a pixel of the block ``d`` blocks away (``|o - d s| < s``), float64,
+    ``D = ceil(R / s)`` for the 1-D kernel ``k`` of radius ``R``."""
+    k = np.asarray(k, np.float64)
+    R = len(k) // 2
+    D = -(-R // s)
+    V = np.zeros(2 * D + 1)
+    for d in range(-D, D + 1):
+        o = np.arange(d * s - s + 1, d * s + s)
+        o = o[np.abs(o) <= R]
+        if o.size:
+            V[d + D] = k[o + R].max()
+    return V
 
-    Exactly what filtering the whole canvas map gives there: each box pass treats values
-    outside the canvas as zero, and each pass is computed only where the remaining passes
-    need it (the window grown by their radii, clipped to the canvas).
+
+def _count_bound(ys: np.ndarray, xs: np.ndarray, V: np.ndarray, s: int) -> np.ndarray:
+    """Upper bound (float64, exact integers) on the smoothing ``sum_x K(x - p) C(x)`` of the
+    0 / 1 map C with ones at ``(ys, xs)``, at each of those points.
+
+    With blocks of ``s`` x ``s`` points and ``n(b)`` the points in block ``b``: for ``p`` in
+    block ``a``, ``K(x - p) <= V(b_y - a_y) V(b_x - a_x)`` for every ``x`` in ``b`` (the kernel is
+    separable and non-negative), so the smoothing is at most ``sum_b n(b) V V``: one small
+    separable filter of the block counts. Clipping the smoothing anywhere only lowers it.
     """
+    y0, x0 = int(ys.min()), int(xs.min())
+    by, bx = (ys - y0) // s, (xs - x0) // s
+    nby, nbx = int(by.max()) + 1, int(bx.max()) + 1
+    flat = by * nbx + bx
+    cnt = np.bincount(flat, minlength=nby * nbx).astype(np.float64).reshape(nby, nbx)
     import cv2
 
-    (how, param, small), R, _ = sm_spec
-    # zero padding: the window grown by the total radius, clipped to the canvas
-    p0, p1 = max(0, i0 - R), min(nI, i1 + R)
-    q0, q1 = max(0, j0 - R), min(nJ, j1 + R)
-    src = cv2.copyMakeBorder(
-        Cw.view(np.uint8), i0 - p0, p1 - i1, j0 - q0, q1 - j1, cv2.BORDER_CONSTANT, value=0
-    )
+    ub = cv2.sepFilter2D(cnt, cv2.CV_64F, V, V, borderType=cv2.BORDER_CONSTANT)
+    return ub.ravel()[flat]
+
+
+def _smooth(src: np.ndarray, sm_spec) -> np.ndarray:
+    """The level's smoothing of the 0 / 1 uint8 map in ``src`` on its centre, ``src`` without
+    its ``R``-wide border (``R`` the smoothing radius): exact wherever ``src`` holds the map
+    within ``R`` of the centre (values beyond ``src`` are not needed). Each box pass is computed
+    only where the remaining passes need it."""
+    import cv2
+
+    (how, param, small), R = sm_spec[0], sm_spec[1]
+    n_i, n_j = src.shape[0] - 2 * R, src.shape[1] - 2 * R
     if how == "gaussian":
         G = cv2.sepFilter2D(
             src.astype(np.float32), cv2.CV_32F, param, param, borderType=cv2.BORDER_CONSTANT
         )
-        return G[i0 - p0 : i1 - p0, j0 - q0 : j1 - q0]
-    rem = R
+        return G[R : R + n_i, R : R + n_j]
     G = src
     for n, w in enumerate(param):
         wide = cv2.CV_32S if small else cv2.CV_64F
         ddepth = cv2.CV_16U if n == 0 and w * w <= 65535 else wide  # 0/1 sums: exact in 16 bits
         G = cv2.boxFilter(G, ddepth, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
-        rem -= (w - 1) // 2
-        # what the remaining passes need: the window grown by rem, clipped to the canvas
-        n0, n1 = max(0, i0 - rem), min(nI, i1 + rem)
-        m0, m1 = max(0, j0 - rem), min(nJ, j1 + rem)
-        G = G[n0 - p0 : n1 - p0, m0 - q0 : m1 - q0]
-        p0, q0 = n0, m0
+        r = (w - 1) // 2  # the outer r rows / columns saw the border: drop them
+        G = G[r : G.shape[0] - r, r : G.shape[1] - r]
     return G
+
+
+def _smooth_points(ys, xs, sm_spec, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+    """The smoothing of the 0 / 1 map with ones at ``(ys, xs)`` on rows ``r0..r1-1`` and
+    columns ``c0..c1-1``."""
+    R = sm_spec[1]
+    p0, q0 = r0 - R, c0 - R
+    src = np.zeros((r1 - r0 + 2 * R, c1 - c0 + 2 * R), np.uint8)
+    m = (ys >= p0) & (ys < r1 + R) & (xs >= q0) & (xs < c1 + R)
+    src[ys[m] - p0, xs[m] - q0] = 1
+    return _smooth(src, sm_spec)
 
 
 def _min_raw(bound: float, norm: float, integer: bool) -> float:
@@ -359,47 +339,99 @@ def _min_raw(bound: float, norm: float, integer: bool) -> float:
     return r
 
 
-@dataclass
 class _Pool:
-    """Candidates that may still make the top-k: normalised score, level, orientation, lattice."""
+    """Candidates that may still make the top-k, as arrays: normalised score, level,
+    orientation, lattice point and image position (exact, as :func:`_greedy_nms` computes it).
 
-    score: list = field(default_factory=list)
-    level: list = field(default_factory=list)
-    angle: list = field(default_factory=list)
-    li: list = field(default_factory=list)
-    lj: list = field(default_factory=list)
-    bound: float = 0.0  # candidates scoring below this can never be returned
+    ``bound``: candidates scoring below it can never be returned. After each map the pool
+    chooses, greedily by score, representatives at least ``2 * r_px`` apart; with ``top_k`` of
+    them, every candidate scoring below the last is preceded by ``top_k`` picks of the global
+    greedy NMS (each representative is picked or suppressed by a different earlier pick: a
+    suppression disk of radius ``r_px`` holds at most one of them), so that score becomes the
+    bound and lower candidates are dropped. ``add`` holds a lock (threads share one pool).
+    """
 
-    @staticmethod
-    def merge(pools: Sequence[_Pool]) -> _Pool:
-        """One pool of the candidates of ``pools`` (each pool's bound holds for all of them)."""
-        out = _Pool()
-        for p in pools:
-            out.score += p.score
-            out.level += p.level
-            out.angle += p.angle
-            out.li += p.li
-            out.lj += p.lj
-            out.bound = max(out.bound, p.bound)
-        return out
+    def __init__(self, rot, shape: tuple[int, int], top_k: int, r_px: float) -> None:
+        self.rot = np.array(rot, np.int64).reshape(-1, 2)
+        self.shape = shape
+        self.top_k = top_k
+        self.r2 = float(r_px) * float(r_px)
+        self.score = np.empty(0)
+        self.level = np.empty(0, np.int64)
+        self.angle = np.empty(0, np.int64)
+        self.li = np.empty(0, np.int64)
+        self.lj = np.empty(0, np.int64)
+        self.y = np.empty(0)
+        self.x = np.empty(0)
+        self.bound = 0.0
+        self._lock = threading.Lock()
 
-    def add(self, raw, norm, integer, li0, lj0, level, k, keep) -> None:
-        flat = raw.ravel()
-        if keep is not None and keep[0] / norm >= self.bound:
-            tau, pos = keep
-            self.bound = tau / norm
-            eq = np.flatnonzero(flat == tau)
-            idx = np.concatenate([np.flatnonzero(flat > tau), eq[eq <= pos]])
-        else:
-            idx = np.flatnonzero(flat >= _min_raw(self.bound, norm, integer))
-        if idx.size == 0:
+    def add(self, vals, li, lj, norm: float, integer: bool, level: int, k: int) -> None:
+        """Add one map's candidates: raw scores ``vals`` (N,) at lattice points ``li, lj``
+        (N,) int64 of orientation ``k`` and height ``level``; ``score = raw / norm``."""
+        with self._lock:
+            sel = vals >= _min_raw(self.bound, norm, integer)
+            if not sel.any():
+                return
+            n = int(np.count_nonzero(sel))
+            li, lj = li[sel], lj[sel]
+            cq, sq = (int(v) for v in self.rot[k])
+            H, W = self.shape
+            self.score = np.concatenate([self.score, vals[sel].astype(np.float64) / norm])
+            self.level = np.concatenate([self.level, np.full(n, level, np.int64)])
+            self.angle = np.concatenate([self.angle, np.full(n, k, np.int64)])
+            self.li = np.concatenate([self.li, li])
+            self.lj = np.concatenate([self.lj, lj])
+            self.x = np.concatenate([self.x, (W // 2) + (lj * cq - li * sq) / 512.0 + 2.0**-10])
+            self.y = np.concatenate([self.y, (H // 2) + (lj * sq + li * cq) / 512.0 + 2.0**-10])
+            self._raise_bound()
+
+    def _raise_bound(self) -> None:
+        if self.score.size < self.top_k or self.score.size <= _BOUND_MIN_SIZE:
             return
-        n_j = raw.shape[1]
-        self.score.append(flat[idx].astype(np.float64) / norm)
-        self.li.append(li0 + idx // n_j)
-        self.lj.append(lj0 + idx % n_j)
-        self.level.append(np.full(idx.size, level, np.int64))
-        self.angle.append(np.full(idx.size, k, np.int64))
+        s = self.score.copy()
+        four_r2 = 4.0 * self.r2  # exact: squared distances of positions are exact too
+        tau = None
+        for _ in range(self.top_k):
+            i = int(np.argmax(s))
+            if s[i] == -np.inf:
+                return
+            tau = s[i]
+            s[(self.y - self.y[i]) ** 2 + (self.x - self.x[i]) ** 2 < four_r2] = -np.inf
+            s[i] = -np.inf
+        if tau > self.bound:
+            self.bound = float(tau)
+            keep = self.score >= self.bound
+            for name in ("score", "level", "angle", "li", "lj", "y", "x"):
+                setattr(self, name, getattr(self, name)[keep])
+
+    def kth_score(self) -> float:
+        """The ``top_k``-th largest score in the pool (-inf with fewer candidates): no NMS
+        pick of the pool scores more than it as its ``top_k``-th."""
+        if self.score.size < self.top_k:
+            return -math.inf
+        return float(np.partition(self.score, self.score.size - self.top_k)[-self.top_k])
+
+
+@dataclass
+class _MapPoints:
+    """The valid points of one (level, orientation) map, found by phase 1 of :func:`evaluate`.
+
+    ``ys, xs``: (N,) int64 positions on the level's region, whose lattice origin is
+    ``(li0, lj0)``; ``cand``: (N,) bool, which of them may be a grasp centre (None: all);
+    ``at``: A_t at the points (the stiffness kinds' bound); ``ub``: normalised upper bound
+    of the map's scores.
+    """
+
+    level: int
+    k: int
+    li0: int
+    lj0: int
+    ys: np.ndarray
+    xs: np.ndarray
+    cand: np.ndarray | None
+    at: np.ndarray | None
+    ub: float
 
 
 def evaluate(
@@ -415,6 +447,7 @@ def evaluate(
     keep_maps: bool = False,
     threads: int = 1,
     centres: np.ndarray | None = None,
+    stats: dict | None = None,
 ) -> tuple[list[Peak], list[MapData] | None]:
     """Evaluate all orientations and levels and return the top-k peaks after NMS.
 
@@ -431,12 +464,21 @@ def evaluate(
         top_k: number of peaks returned.
         nms_radius_px: peaks are at least this far apart (image pixels).
         keep_maps: also return every (level, orientation) map over its whole evaluated region.
-        threads: orientations are split over this many threads (OpenCV and numpy release the
-            GIL); the result is the same for any number (ties are broken by the documented order,
-            not by the order of evaluation).
+        threads: orientations (then maps) are split over this many threads (OpenCV and numpy
+            release the GIL); the result is the same for any number (ties are broken by the
+            documented order, not by the order of evaluation).
         centres: optional (H, W) bool mask of the pixels a grasp centre may sample (a region
             of interest, a border margin): every map is computed as without it, then lattice
             points sampling other pixels are dropped.
+        stats: optional dict, filled with ``maps`` (maps with a valid point), ``exact`` (maps
+            whose scores were computed) and ``exact_points`` (points scored exactly).
+
+    Without ``keep_maps`` the evaluation has two phases: phase 1 finds every map's valid points
+    (A_t, A_c, thresholds) and an upper bound of its scores (:func:`_count_bound` for the
+    graspability, the largest stiffness under contact times A_t for G_st, that stiffness for the
+    mean); phase 2 scores the maps in decreasing order of their bound, and only the points whose
+    bound reaches the pool's top-k bound (:func:`_keep_threshold`), so most maps are never
+    smoothed. Both phases are exact: the result is the same as scoring every point.
 
     Returns:
         ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
@@ -493,6 +535,8 @@ def evaluate(
     else:
         bb = _bbox((codes & contact_masks[0]) != 0)
     maps: list[MapData] | None = [] if keep_maps else None
+    if stats is not None:
+        stats.update(maps=0, exact=0, exact_points=0)
     if bb is None:
         return [], maps
     y0, y1, x0, x1 = bb[0], bb[1] - 1, bb[2], bb[3] - 1
@@ -526,24 +570,29 @@ def evaluate(
             n = np.arange(lv.templates.contact_area + 1, dtype=np.float64)
             slip_need.append((n - np.floor(float(slip_max_ratio) * n)).astype(np.int32))
     # per level: the contact's bounding box (image rows / columns, inclusive) and, for the
-    # stiffness scores, the largest stiffness under its contact (no score of the level exceeds it)
+    # stiffness scores, the largest quantised stiffness under its contact (no A_st of the level
+    # exceeds it times A_t)
     level_box: list[tuple[int, int, int, int] | None] = []
-    level_cap: list[float | None] = []
+    level_smax: list[int] = []
     for level in range(L):
         plane = codes[..., level // 7] if planar else codes
         it = (plane & (1 << (2 * (level % 7)))) != 0
         b = _bbox(it)
         level_box.append(None if b is None else (b[0], b[1] - 1, b[2], b[3] - 1))
-        cap_l = None
-        if b is not None and kind != "graspability" and not keep_maps:
+        s_max = 0
+        if b is not None and kind != "graspability":
             s_max = int(stiffness_q[b[0] : b[1], b[2] : b[3]][it[b[0] : b[1], b[2] : b[3]]].max())
-            cap_l = s_max / Q_STIFFNESS
-        level_cap.append(cap_l)
+        level_smax.append(s_max)
+    code_planes = (
+        [np.ascontiguousarray(codes[..., p]) for p in range(n_planes)] if planar else [codes]
+    )
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
     rot = [quantized_rotation(float(a)) for a in angles]
 
-    def orientation(k: int, pool: _Pool, maps: list[MapData] | None) -> None:
+    def lattice(k: int):
+        """Orientation k's lattice box over the reachable region, its warped code planes,
+        the inside-the-image and allowed-centre masks (0 / 255, None: everywhere)."""
         cq, sq = rot[k]
         dn = math.hypot(cq, sq) / 512.0
         R1 = reach * dn + 0.75
@@ -552,202 +601,289 @@ def evaluate(
         I0, I1, J0, J1 = max(I0, A0), min(I1, A1), max(J0, B0), min(J1, B1)
         nI, nJ = I1 - I0, J1 - J0
         if nI <= 0 or nJ <= 0:
-            return
+            return None
         warped = warp_to_lattice(
             codes, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, outside_code
         )
-        planes = (
-            [np.ascontiguousarray(warped[..., p]) for p in range(n_planes)] if planar else [warped]
-        )
-        centre_ok = None  # 0 / 255: the lattice point samples an allowed grasp centre
+        # the code bytes: one uint8 image per byte of each code plane (byte 2p + b // 8 holds
+        # bit b of plane p), so each level's bits are one bitwise_and away
+        if warped.dtype == np.uint8:
+            planes = [warped]
+        else:
+            planes = cv2.split(warped.view(np.uint8).reshape(*warped.shape[:2], -1))
+        top = planes[-1 if warped.dtype == np.uint8 else 1][mg : mg + nI, mc : mc + nJ]
+        ins8 = INS if warped.dtype == np.uint8 else INS >> 8  # the inside and centre bits
+        centre_ok = None
         if centres is not None:
-            centre_ok = cv2.compare(
-                cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS >> 1), 0, cv2.CMP_NE
-            )
+            centre_ok = cv2.compare(cv2.bitwise_and(top, ins8 >> 1), 0, cv2.CMP_NE)
         if _box_inside(I0, I1, J0, J1, cq, sq, (H, W)):
             inside = None  # every evaluated lattice point samples the image
         else:
-            inside = cv2.compare(
-                cv2.bitwise_and(planes[0][mg : mg + nI, mc : mc + nJ], INS), 0, cv2.CMP_NE
-            )
-        scan = None
-        if stiffness_q is not None and kind != "graspability":
-            scan = warp_to_lattice(
-                stiffness_q, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, 0
-            )
-        block = max(1, int(math.floor(2.0 * r_px / dn)) + 1)
+            inside = cv2.compare(cv2.bitwise_and(top, ins8), 0, cv2.CMP_NE)
+        return k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok
 
-        for level, lv in enumerate(levels):
-            if level_box[level] is None:
-                continue  # no contact at this height
-            if level_cap[level] is not None and level_cap[level] < pool.bound:
-                continue  # the stiffness under its contact cannot reach the top-k
-            T = lv.templates
-            h, g, t = T.half_opening, T.half_width, T.thickness
-            area = T.contact_area
-            canvas = planes[level // 7]
-            cbit, dbit = 1 << (2 * (level % 7)), 1 << (2 * (level % 7) + 1)
-            if keep_maps:
-                oi, oj, ni, nj = 0, 0, nI, nJ
-            else:
-                # only lattice points whose contact template can touch this level's contact
-                ly0, ly1, lx0, lx1 = level_box[level]
-                r1 = T.reach * dn + 0.75
-                a0, a1, b0, b1 = _lattice_box(
-                    ly0 - r1, ly1 + r1, lx0 - r1, lx1 + r1, cq, sq, (H, W)
-                )
-                oi, oj = max(a0, I0) - I0, max(b0, J0) - J0
-                ni, nj = min(a1, I1) - I0 - oi, min(b1, J1) - J0 - oj
-                if ni <= 0 or nj <= 0:
-                    continue
-            # this level's view: its region (lattice rows I0 + oi.., columns J0 + oj..) plus
-            # its own template margins
-            rs, cs = mg - g + oi, mc - h - t + oj
-            sub = canvas[rs : rs + ni + 2 * g, cs : cs + nj + 2 * (h + t)]
-            if sub.dtype == np.uint8:  # 0 / bit: box sums are bit x the counts, in 16 bits
-                ct, cc = cv2.bitwise_and(sub, cbit), cv2.bitwise_and(sub, dbit)
-                cshift, dshift = 2 * (level % 7), 2 * (level % 7) + 1
-            else:  # uint8 0 / 1 images: 16-bit box sums instead of 32-bit ones
-                ct, cc = _bit01(sub, cbit), _bit01(sub, dbit)
-                cshift = dshift = 0
-            At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area << cshift)[
-                g : g + ni, h + t : h + t + nj
-            ]
-            F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
-            right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
-            left = F[g : g + ni, 0:nj]
-            # C = enough contact, no finger collision, inside the image (0 / 255, then 0 / 1)
-            C8 = cv2.bitwise_and(
-                cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE),
-                cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ),
+    def valid(lat, level: int, full: bool):
+        """A_t, A_c and the valid points C of one (level, orientation) map, on the level's
+        region ``oi.., oj..`` of the orientation's box (the whole box if ``full``)."""
+        k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok = lat
+        nI, nJ = I1 - I0, J1 - J0
+        lv = levels[level]
+        T = lv.templates
+        h, g, t = T.half_opening, T.half_width, T.thickness
+        area = T.contact_area
+        # level l: contact bit b = 2 (l % 7) and collision bit b + 1 of code plane l // 7
+        b = 2 * (level % 7)
+        nb = 1 if codes.dtype == np.uint8 else 2
+        tplane, cplane = (
+            planes[nb * (level // 7) + b // 8],
+            planes[nb * (level // 7) + (b + 1) // 8],
+        )
+        cshift, dshift = b % 8, (b + 1) % 8
+        if full:
+            oi, oj, ni, nj = 0, 0, nI, nJ
+        else:
+            # only lattice points whose contact template can touch this level's contact
+            ly0, ly1, lx0, lx1 = level_box[level]
+            r1 = T.reach * dn + 0.75
+            a0, a1, b0, b1 = _lattice_box(ly0 - r1, ly1 + r1, lx0 - r1, lx1 + r1, cq, sq, (H, W))
+            oi, oj = max(a0, I0) - I0, max(b0, J0) - J0
+            ni, nj = min(a1, I1) - I0 - oi, min(b1, J1) - J0 - oj
+            if ni <= 0 or nj <= 0:
+                return None
+        # this level's view: its region plus its own template margins
+        rs, cs = mg - g + oi, mc - h - t + oj
+        view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
+        # 0 / bit images: box sums are bit x the counts
+        ct = cv2.bitwise_and(tplane[view], 1 << cshift)
+        cc = cv2.bitwise_and(cplane[view], 1 << dshift)
+        At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area << cshift)[
+            g : g + ni, h + t : h + t + nj
+        ]
+        F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
+        right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
+        left = F[g : g + ni, 0:nj]
+        # C = enough contact, no finger collision, inside the image (0 / 255)
+        C8 = cv2.bitwise_and(
+            cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE),
+            cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ),
+        )
+        if inside is not None:
+            C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
+        pts = cv2.findNonZero(C8)
+        if pts is None:
+            ys = xs = np.empty(0, np.int64)
+        else:
+            pts = pts.reshape(-1, 2).astype(np.int64)
+            ys, xs = pts[:, 1], pts[:, 0]
+        if slip_max_ratio is not None and ys.size:
+            # slippage (§5.2): keep n_c - A_t <= ratio * n_c, i.e. A_t >= need[n_c]
+            Ic = cv2.integral(cc, sdepth=cv2.CV_32S)
+            b, r = ys + 2 * g + 1, xs + 2 * (h + t) + 1 - t
+            a, c = ys, xs + t
+            n_c = (Ic[b, r] - Ic[a, r] - Ic[b, c] + Ic[a, c]) >> dshift
+            ok = (At[ys, xs].astype(np.int64) >> cshift) >= slip_need[level][n_c]
+            ys, xs = ys[ok], xs[ok]
+        cand = None
+        if centre_ok is not None and ys.size:
+            cand = centre_ok[oi + ys, oj + xs] != 0
+        return oi, oj, ni, nj, ys, xs, cand, At, left, right, cshift, dshift
+
+    def stiffness_sums(k: int, li0: int, lj0: int, level: int, ys, xs, need_count: bool):
+        """A_st (eq 7, integers) and R (eq 13) at the points ``(ys, xs)`` of the level's
+        region with lattice origin ``(li0, lj0)``: the codes and the stiffness are warped onto
+        the points' box plus the contact template margins, summed by integral images."""
+        cq, sq = rot[k]
+        T = levels[level].templates
+        h, g = T.half_opening, T.half_width
+        r0, r1, c0, c1 = int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1
+        args = (cq, sq, li0 + r0 - g, lj0 + c0 - h, r1 - r0 + 2 * g, c1 - c0 + 2 * h)
+        cw = warp_to_lattice(code_planes[level // 7], *args, 0)
+        ct = cv2.compare(cv2.bitwise_and(cw, 1 << (2 * (level % 7))), 0, cv2.CMP_NE)
+        sw = warp_to_lattice(stiffness_q, *args, 0)
+        ist = cv2.bitwise_and(sw, sw, mask=ct)
+        a, c = ys - r0, xs - c0
+        b, d = a + 2 * g + 1, c + 2 * h + 1
+        Is = cv2.integral(ist, sdepth=cv2.CV_64F)
+        st_sum = (Is[b, d] - Is[a, d] - Is[b, c] + Is[a, c]).astype(np.int64)
+        st_cnt = None
+        if need_count:
+            Ip = cv2.integral(
+                cv2.bitwise_and(cv2.compare(ist, 0, cv2.CMP_GT), 1), sdepth=cv2.CV_32S
             )
-            if inside is not None:
-                C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
-            C = cv2.bitwise_and(C8, 1).view(bool)
-            if keep_maps:
-                win = (0, ni, 0, nj)
-            else:
-                win = _bbox(C)
-                if win is None:
-                    continue
-            wi0, wi1, wj0, wj1 = win
-            if slip_max_ratio is not None:
-                # slippage (§5.2): keep n_c - A_t <= ratio * n_c, i.e. A_t >= need[n_c], on the window
-                n_c = (
-                    _box(
-                        cc[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)],
-                        2 * h + 1,
-                        2 * g + 1,
-                        (-1, -1),
-                        area << dshift,
-                    )[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
-                    >> dshift
-                )
-                C[wi0:wi1, wj0:wj1] &= (At[wi0:wi1, wj0:wj1] >> cshift) >= np.take(
-                    slip_need[level], n_c
-                )
-                if not keep_maps:
-                    win = _bbox(C)
-                    if win is None:
-                        continue
-                    wi0, wi1, wj0, wj1 = win
-            Cw = C[wi0:wi1, wj0:wj1]
-            st_sum = st_cnt = None
-            if kind == "graspability":
-                # the window in canvas coordinates; the smoothing sees zeros outside the canvas
-                G = _smooth_window(
-                    Cw, smoothers[level], oi + wi0, oi + wi1, oj + wj0, oj + wj1, nI, nJ
-                )
-                raw = np.where(Cw, G, G.dtype.type(-1))
-            else:
-                # I_st = S o I_t (eq 6) on this window plus the contact-template margins
-                ssub = scan[rs + wi0 : rs + wi1 + 2 * g, cs + wj0 : cs + wj1 + 2 * (h + t)]
-                cts = ct[wi0 : wi1 + 2 * g, wj0 : wj1 + 2 * (h + t)]
-                ist = cv2.bitwise_and(ssub, ssub, mask=cts)  # any non-zero mask value
-                st_sum = _box(ist, 2 * h + 1, 2 * g + 1, (-1, -1), area * 65535)
-                st_sum = st_sum[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
-                if kind == "g_st":
-                    raw = np.where(Cw, st_sum, st_sum.dtype.type(-1))
-                if kind == "mean_stiffness" or keep_maps:
-                    pos = (ist > 0).view(np.uint8)
-                    st_cnt = _box(pos, 2 * h + 1, 2 * g + 1, (-1, -1), area)
-                    st_cnt = st_cnt[g : g + wi1 - wi0, h + t : h + t + wj1 - wj0]
-                if kind == "mean_stiffness":
-                    # the mean on the valid points only (0 where no contact cell has stiffness)
-                    raw = np.full(Cw.shape, -1.0)
-                    qr = Q_STIFFNESS * st_cnt[Cw].astype(np.float64)
-                    raw[Cw] = np.divide(
-                        st_sum[Cw].astype(np.float64), qr, out=np.zeros(qr.shape), where=qr > 0
-                    )
-            if centre_ok is not None:  # scored as without the mask, kept only at allowed centres
-                raw[centre_ok[oi + wi0 : oi + wi1, oj + wj0 : oj + wj1] == 0] = -1
-            norm = norms[level]
-            if keep_maps:
+            st_cnt = (Ip[b, d] - Ip[a, d] - Ip[b, c] + Ip[a, c]).astype(np.int64)
+        return st_sum, st_cnt
+
+    # ------------------------------------------------------------------ keep_maps: full maps
+    if keep_maps:
+        for k in range(K):
+            lat = lattice(k)
+            if lat is None:
+                continue
+            I0, J0 = lat[4], lat[6]
+            for level in range(L):
+                if level_box[level] is None:
+                    continue  # no contact at this height
+                v = valid(lat, level, True)
+                oi, oj, ni, nj, ys, xs, cand, At, left, right, cshift, dshift = v
+                score = np.full((ni, nj), -1.0)
+                st_sum = st_cnt = None
+                if kind == "graspability":
+                    R = smoothers[level][1]
+                    src = np.zeros((ni + 2 * R, nj + 2 * R), np.uint8)
+                    src[ys + R, xs + R] = 1
+                    G = _smooth(src, smoothers[level])
+                    vals = G[ys, xs].astype(np.float64)
+                else:
+                    yy, xx = np.mgrid[0:ni, 0:nj]
+                    s_all, c_all = stiffness_sums(k, I0, J0, level, yy.ravel(), xx.ravel(), True)
+                    st_sum, st_cnt = s_all.reshape(ni, nj), c_all.reshape(ni, nj)
+                    if kind == "g_st":
+                        vals = st_sum[ys, xs].astype(np.float64)
+                    else:
+                        q = Q_STIFFNESS * st_cnt[ys, xs].astype(np.float64)
+                        vals = np.divide(
+                            st_sum[ys, xs].astype(np.float64), q, out=np.zeros(q.shape), where=q > 0
+                        )
+                if cand is not None:
+                    ys, xs, vals = ys[cand], xs[cand], vals[cand]
+                score[ys, xs] = vals / norms[level]
                 maps.append(
                     MapData(
                         level,
                         k,
                         I0,
                         J0,
-                        np.where(raw >= 0, raw.astype(np.float64) / norm, -1.0),
+                        score,
                         At.astype(np.int64) >> cshift,
                         (left.astype(np.int64) + right) >> dshift,
-                        None if st_sum is None else st_sum.astype(np.int64),
-                        None if st_cnt is None else st_cnt.astype(np.int64),
+                        st_sum,
+                        st_cnt,
                     )
                 )
-                keep = None
-            else:
-                if raw.max() / norm < pool.bound:
-                    continue  # nothing here can make the top-k
-                # bounding the pool only pays off for maps with many valid candidates
-                keep = _keep_threshold(raw, top_k, block) if raw.size > _BOUND_MIN_SIZE else None
-            pool.add(raw, norm, integer, I0 + oi + wi0, J0 + oj + wj0, level, k, keep)
+        peaks = FGEMaps._peaks_of(maps, rot, angles, (H, W), top_k, r_px)
+        return peaks, maps
 
-    if threads == 1 or K == 1:
-        pool = _Pool()
-        for k in range(K):
-            orientation(k, pool, maps)
-    else:
+    # ------------------------------------------------------------------ phase 1: valid points
+    def phase1(k: int) -> list[_MapPoints]:
+        lat = lattice(k)
+        if lat is None:
+            return []
+        I0, J0 = lat[4], lat[6]
+        out = []
+        for level in range(L):
+            if level_box[level] is None:
+                continue  # no contact at this height
+            v = valid(lat, level, False)
+            if v is None:
+                continue
+            oi, oj, _, _, ys, xs, cand, At, _, _, cshift, _ = v
+            if ys.size == 0 or (cand is not None and not cand.any()):
+                continue
+            at = None
+            if kind == "graspability":
+                _, _, norm, V, s = smoothers[level]
+                ub = _count_bound(ys, xs, V, s)
+                ubmax = float(ub.max() if cand is None else ub[cand].max()) / norm
+            else:
+                at = At[ys, xs].astype(np.int64) >> cshift
+                if kind == "g_st":
+                    top = int(at.max() if cand is None else at[cand].max())
+                    ubmax = top * level_smax[level] / norms[level]
+                else:
+                    ubmax = level_smax[level] / Q_STIFFNESS
+            out.append(_MapPoints(level, k, I0 + oi, J0 + oj, ys, xs, cand, at, ubmax))
+        return out
+
+    # ------------------------------------------------------------------ phase 2: exact scores
+    pool = _Pool(rot, (H, W), top_k, r_px)
+
+    def phase2(m: _MapPoints) -> int:
+        """Score map ``m`` where it can still reach the pool; the number of points scored."""
+        level, k = m.level, m.k
+        norm = norms[level]
+        thr = _min_raw(pool.bound, norm, integer)
+        ys, xs, cand = m.ys, m.xs, m.cand
+        if kind == "graspability":
+            sm = smoothers[level]
+            sel = _count_bound(ys, xs, sm[3], sm[4]) >= thr
+            if cand is not None:
+                sel &= cand
+            if not sel.any():
+                return 0
+            r0, r1 = int(ys[sel].min()), int(ys[sel].max()) + 1
+            c0, c1 = int(xs[sel].min()), int(xs[sel].max()) + 1
+            G = _smooth_points(ys, xs, sm, r0, r1, c0, c1)
+            inr = (ys >= r0) & (ys < r1) & (xs >= c0) & (xs < c1)
+            if cand is not None:
+                inr &= cand
+            sy, sx = ys[inr], xs[inr]
+            vals = G[sy - r0, sx - c0]
+        else:
+            sel = cand if cand is not None else np.ones(ys.shape, bool)
+            if kind == "g_st":
+                sel = sel & (m.at * level_smax[level] >= thr)
+            if not sel.any():
+                return 0
+            sy, sx = ys[sel], xs[sel]
+            st_sum, st_cnt = stiffness_sums(
+                k, m.li0, m.lj0, level, sy, sx, kind == "mean_stiffness"
+            )
+            if kind == "g_st":
+                vals = st_sum
+            else:
+                q = Q_STIFFNESS * st_cnt.astype(np.float64)
+                vals = np.divide(st_sum.astype(np.float64), q, out=np.zeros(q.shape), where=q > 0)
+        pool.add(vals, m.li0 + sy, m.lj0 + sx, norm, integer, level, k)
+        return int(vals.size)
+
+    ex = None
+    if threads > 1:
         from concurrent.futures import ThreadPoolExecutor
 
-        groups = [list(range(t, K, threads)) for t in range(min(threads, K))]
-        pools = [_Pool() for _ in groups]
-        part_maps: list[list[MapData] | None] = [[] if keep_maps else None for _ in groups]
+        ex = ThreadPoolExecutor(threads)
+    try:
+        parts = list(ex.map(phase1, range(K))) if ex else [phase1(k) for k in range(K)]
+        records = [m for ms in parts for m in ms]
+        # the most promising maps first, so the pool's bound rises early; in waves of
+        # `threads` maps
+        records.sort(key=lambda m: (-m.ub, m.level, m.k))
+        scored: list[int] = []
+        i = 0
+        while i < len(records) and records[i].ub >= pool.bound:
+            wave = records[i : i + threads]
+            i += len(wave)
+            scored += list(ex.map(phase2, wave)) if ex else [phase2(m) for m in wave]
+            nxt = records[i].ub if i < len(records) else -math.inf
+            # every map left bounds below the pool's top-k picks: they are the answer
+            if nxt < pool.bound or pool.kth_score() < nxt or pool.score.size <= _BOUND_MIN_SIZE:
+                continue
+            picks = _greedy_nms(pool, angles, top_k, r_px)
+            # a map left can tie with the last pick only after every pick scoring as much
+            first = (records[i].level, records[i].k) if i < len(records) else None
+            if len(picks) == top_k and all(
+                p.score > nxt or (p.score == nxt and (p.level, p.angle_index) < first)
+                for p in picks
+            ):
+                break
+    finally:
+        if ex is not None:
+            ex.shutdown()
+    if stats is not None:
+        stats.update(
+            maps=len(records),
+            exact=sum(1 for n in scored if n > 0),
+            exact_points=sum(scored),
+        )
+    return _greedy_nms(pool, angles, top_k, r_px), None
 
-        def run_group(g: int) -> None:
-            for k in groups[g]:
-                orientation(k, pools[g], part_maps[g])
 
-        with ThreadPoolExecutor(len(groups)) as ex:
-            list(ex.map(run_group, range(len(groups))))
-        pool = _Pool.merge(pools)
-        if maps is not None:
-            for pm in part_maps:
-                maps.extend(pm or [])
-            maps.sort(key=lambda m: (m.angle_index, m.level))
-
-    peaks = _greedy_nms(pool, rot, angles, (H, W), top_k, r_px)
-    return peaks, maps
-
-
-def _greedy_nms(pool: _Pool, rot, angles, shape, top_k: int, r_px: float) -> list[Peak]:
+def _greedy_nms(pool: _Pool, angles, top_k: int, r_px: float) -> list[Peak]:
     """Greedy NMS: repeatedly take the best remaining candidate (ties: lower level, orientation,
     lattice row, column) and drop every candidate closer than ``r_px`` to it."""
-    if not pool.score:
-        return []
-    score = np.concatenate(pool.score)
-    keep = score >= pool.bound
-    score = score[keep]
-    level = np.concatenate(pool.level)[keep]
-    ang = np.concatenate(pool.angle)[keep]
-    li = np.concatenate(pool.li)[keep].astype(np.int64)
-    lj = np.concatenate(pool.lj)[keep].astype(np.int64)
-    cq = np.array([r[0] for r in rot], np.int64)[ang]
-    sq = np.array([r[1] for r in rot], np.int64)[ang]
-    H, W = shape
-    x = (W // 2) + (lj * cq - li * sq) / 512.0 + 2.0**-10
-    y = (H // 2) + (lj * sq + li * cq) / 512.0 + 2.0**-10
+    keep = pool.score >= pool.bound
+    score, level, ang = pool.score[keep], pool.level[keep], pool.angle[keep]
+    li, lj, y, x = pool.li[keep], pool.lj[keep], pool.y[keep], pool.x[keep]
+    H, W = pool.shape
     alive = np.ones(score.shape, bool)
     r2 = r_px * r_px
     out: list[Peak] = []
@@ -807,11 +943,19 @@ class FGEMaps:
 
     def peaks(self, top_k: int = 5, nms_radius_px: float = 0.0) -> list[Peak]:
         """Top-k distinct peaks (greedy NMS, at least ``nms_radius_px`` apart)."""
-        pool = _Pool()
-        for m in self.maps:
-            pool.add(m.score, 1.0, False, m.li0, m.lj0, m.level, m.angle_index, None)
         rot = [quantized_rotation(float(a)) for a in self.templates.angles]
-        return _greedy_nms(pool, rot, self.templates.angles, self.shape, top_k, nms_radius_px)
+        return self._peaks_of(
+            self.maps, rot, self.templates.angles, self.shape, top_k, nms_radius_px
+        )
+
+    @staticmethod
+    def _peaks_of(maps: list[MapData], rot, angles, shape, top_k: int, r_px: float) -> list[Peak]:
+        """Greedy NMS over every valid point of full ``maps``."""
+        pool = _Pool(rot, shape, top_k, r_px)
+        for m in maps:
+            ii, jj = np.nonzero(m.score >= 0)
+            pool.add(m.score[ii, jj], m.li0 + ii, m.lj0 + jj, 1.0, False, m.level, m.angle_index)
+        return _greedy_nms(pool, angles, top_k, r_px)
 
     def to_image(self, angle_index: int, what: str = "score") -> np.ndarray:
         """(H, W) float64 view of one map in the image grid (nearest lattice point; -1 / 0 outside)."""
