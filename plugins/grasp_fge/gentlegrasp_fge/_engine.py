@@ -419,8 +419,8 @@ class _MapPoints:
 
     ``ys, xs``: (N,) int64 positions on the level's region, whose lattice origin is
     ``(li0, lj0)``; ``cand``: (N,) bool, which of them may be a grasp centre (None: all);
-    ``at``: A_t at the points (the stiffness kinds' bound); ``ub``: normalised upper bound
-    of the map's scores.
+    ``at``: A_t at the points (the G_st bound); ``ubp``: the graspability's upper bound at the
+    points (raw, :func:`_count_bound`); ``ub``: normalised upper bound of the map's scores.
     """
 
     level: int
@@ -431,6 +431,7 @@ class _MapPoints:
     xs: np.ndarray
     cand: np.ndarray | None
     at: np.ndarray | None
+    ubp: np.ndarray | None
     ub: float
 
 
@@ -586,6 +587,10 @@ def evaluate(
     code_planes = (
         [np.ascontiguousarray(codes[..., p]) for p in range(n_planes)] if planar else [codes]
     )
+    finger_kernels = [
+        np.ones((2 * lv.templates.half_width + 1, lv.templates.thickness), np.uint8)
+        for lv in levels
+    ]
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
     rot = [quantized_rotation(float(a)) for a in angles]
@@ -630,7 +635,6 @@ def evaluate(
         lv = levels[level]
         T = lv.templates
         h, g, t = T.half_opening, T.half_width, T.thickness
-        area = T.contact_area
         # level l: contact bit b = 2 (l % 7) and collision bit b + 1 of code plane l // 7
         b = 2 * (level % 7)
         nb = 1 if codes.dtype == np.uint8 else 2
@@ -656,10 +660,24 @@ def evaluate(
         # 0 / bit images: box sums are bit x the counts
         ct = cv2.bitwise_and(tplane[view], 1 << cshift)
         cc = cv2.bitwise_and(cplane[view], 1 << dshift)
-        At = _box(ct, 2 * h + 1, 2 * g + 1, (-1, -1), area << cshift)[
-            g : g + ni, h + t : h + t + nj
-        ]
-        F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
+        # A_t (times the bit) from the integral image: rows y..y+2g, columns x+t..x+t+2h of sub
+        wide = ct.size << cshift >= 2**31  # int32 sums would overflow (huge images)
+        It = cv2.integral(ct, sdepth=cv2.CV_64F if wide else cv2.CV_32S)
+        r_, c_ = slice(2 * g + 1, 2 * g + 1 + ni), slice(t + 2 * h + 1, t + 2 * h + 1 + nj)
+        At = cv2.subtract(
+            cv2.subtract(It[r_, c_], It[0:ni, c_]),
+            cv2.subtract(It[r_, t : t + nj], It[0:ni, t : t + nj]),
+        )
+        if full:  # the finger sums themselves (A_c)
+            F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
+        else:  # only whether a finger collides: a maximum filter is cheaper than sums
+            F = cv2.dilate(
+                cc,
+                finger_kernels[level],
+                anchor=(0, g),
+                borderType=cv2.BORDER_CONSTANT,
+                borderValue=0,
+            )
         right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
         left = F[g : g + ni, 0:nj]
         # C = enough contact, no finger collision, inside the image (0 / 255)
@@ -779,7 +797,7 @@ def evaluate(
             oi, oj, _, _, ys, xs, cand, At, _, _, cshift, _ = v
             if ys.size == 0 or (cand is not None and not cand.any()):
                 continue
-            at = None
+            at = ub = None
             if kind == "graspability":
                 _, _, norm, V, s = smoothers[level]
                 ub = _count_bound(ys, xs, V, s)
@@ -791,7 +809,7 @@ def evaluate(
                     ubmax = top * level_smax[level] / norms[level]
                 else:
                     ubmax = level_smax[level] / Q_STIFFNESS
-            out.append(_MapPoints(level, k, I0 + oi, J0 + oj, ys, xs, cand, at, ubmax))
+            out.append(_MapPoints(level, k, I0 + oi, J0 + oj, ys, xs, cand, at, ub, ubmax))
         return out
 
     # ------------------------------------------------------------------ phase 2: exact scores
@@ -805,7 +823,7 @@ def evaluate(
         ys, xs, cand = m.ys, m.xs, m.cand
         if kind == "graspability":
             sm = smoothers[level]
-            sel = _count_bound(ys, xs, sm[3], sm[4]) >= thr
+            sel = m.ubp >= thr
             if cand is not None:
                 sel &= cand
             if not sel.any():
@@ -848,6 +866,7 @@ def evaluate(
         # `threads` maps
         records.sort(key=lambda m: (-m.ub, m.level, m.k))
         scored: list[int] = []
+        picks: list[Peak] | None = None
         i = 0
         while i < len(records) and records[i].ub >= pool.bound:
             wave = records[i : i + threads]
@@ -865,6 +884,8 @@ def evaluate(
                 for p in picks
             ):
                 break
+        else:
+            picks = None
     finally:
         if ex is not None:
             ex.shutdown()
@@ -874,7 +895,9 @@ def evaluate(
             exact=sum(1 for n in scored if n > 0),
             exact_points=sum(scored),
         )
-    return _greedy_nms(pool, angles, top_k, r_px), None
+    if picks is None:
+        picks = _greedy_nms(pool, angles, top_k, r_px)
+    return picks, None
 
 
 def _greedy_nms(pool: _Pool, angles, top_k: int, r_px: float) -> list[Peak]:
