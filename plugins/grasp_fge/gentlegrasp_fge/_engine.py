@@ -344,73 +344,103 @@ class _Pool:
     orientation, lattice point and image position (exact, as :func:`_greedy_nms` computes it).
 
     ``bound``: candidates scoring below it can never be returned. After each map the pool
-    chooses, greedily by score, representatives at least ``2 * r_px`` apart; with ``top_k`` of
-    them, every candidate scoring below the last is preceded by ``top_k`` picks of the global
+    chooses, greedily by score among the last representatives and the map's candidates,
+    representatives at least ``2 * r_px`` apart; with ``top_k`` of them, every candidate scoring below the last is preceded by ``top_k`` picks of the global
     greedy NMS (each representative is picked or suppressed by a different earlier pick: a
     suppression disk of radius ``r_px`` holds at most one of them), so that score becomes the
     bound and lower candidates are dropped. ``add`` holds a lock (threads share one pool).
     """
+
+    _FIELDS = ("score", "level", "angle", "li", "lj", "y", "x")
 
     def __init__(self, rot, shape: tuple[int, int], top_k: int, r_px: float) -> None:
         self.rot = np.array(rot, np.int64).reshape(-1, 2)
         self.shape = shape
         self.top_k = top_k
         self.r2 = float(r_px) * float(r_px)
-        self.score = np.empty(0)
-        self.level = np.empty(0, np.int64)
-        self.angle = np.empty(0, np.int64)
-        self.li = np.empty(0, np.int64)
-        self.lj = np.empty(0, np.int64)
-        self.y = np.empty(0)
-        self.x = np.empty(0)
+        self._chunks: list[tuple[np.ndarray, ...]] = []
+        self._arrays: tuple[np.ndarray, ...] | None = None
+        self.size = 0
         self.bound = 0.0
+        self._reps = (np.empty(0), np.empty(0), np.empty(0))  # score, y, x
         self._lock = threading.Lock()
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The candidates, one array per field (score, level, angle, li, lj, y, x)."""
+        if self._arrays is None:
+            if self._chunks:
+                self._arrays = tuple(np.concatenate(c) for c in zip(*self._chunks, strict=True))
+            else:
+                self._arrays = (np.empty(0),) + (np.empty(0, np.int64),) * 4 + (np.empty(0),) * 2
+            self._chunks = [self._arrays]
+        return dict(zip(self._FIELDS, self._arrays, strict=True))
 
     def add(self, vals, li, lj, norm: float, integer: bool, level: int, k: int) -> None:
         """Add one map's candidates: raw scores ``vals`` (N,) at lattice points ``li, lj``
         (N,) int64 of orientation ``k`` and height ``level``; ``score = raw / norm``."""
         with self._lock:
             sel = vals >= _min_raw(self.bound, norm, integer)
-            if not sel.any():
-                return
             n = int(np.count_nonzero(sel))
+            if n == 0:
+                return
             li, lj = li[sel], lj[sel]
             cq, sq = (int(v) for v in self.rot[k])
             H, W = self.shape
-            self.score = np.concatenate([self.score, vals[sel].astype(np.float64) / norm])
-            self.level = np.concatenate([self.level, np.full(n, level, np.int64)])
-            self.angle = np.concatenate([self.angle, np.full(n, k, np.int64)])
-            self.li = np.concatenate([self.li, li])
-            self.lj = np.concatenate([self.lj, lj])
-            self.x = np.concatenate([self.x, (W // 2) + (lj * cq - li * sq) / 512.0 + 2.0**-10])
-            self.y = np.concatenate([self.y, (H // 2) + (lj * sq + li * cq) / 512.0 + 2.0**-10])
-            self._raise_bound()
+            self._chunks.append(
+                (
+                    vals[sel].astype(np.float64) / norm,
+                    np.full(n, level, np.int64),
+                    np.full(n, k, np.int64),
+                    li,
+                    lj,
+                    (H // 2) + (lj * sq + li * cq) / 512.0 + 2.0**-10,
+                    (W // 2) + (lj * cq - li * sq) / 512.0 + 2.0**-10,
+                )
+            )
+            self._arrays = None
+            self.size += n
+            self._raise_bound(*(self._chunks[-1][i] for i in (0, 5, 6)))
 
-    def _raise_bound(self) -> None:
-        if self.score.size < self.top_k or self.score.size <= _BOUND_MIN_SIZE:
-            return
-        s = self.score.copy()
-        four_r2 = 4.0 * self.r2  # exact: squared distances of positions are exact too
-        tau = None
+    def _packing(self, score, y, x) -> list[int]:
+        """Indices of up to ``top_k`` representatives, greedily by score, pairwise at least
+        ``2 * r_px`` apart."""
+        s = score.copy()
+        four_r2 = 4.0 * self.r2  # exact: squared distances of the positions are exact too
+        chosen: list[int] = []
         for _ in range(self.top_k):
             i = int(np.argmax(s))
             if s[i] == -np.inf:
-                return
-            tau = s[i]
-            s[(self.y - self.y[i]) ** 2 + (self.x - self.x[i]) ** 2 < four_r2] = -np.inf
+                break
+            chosen.append(i)
+            s[(y - y[i]) ** 2 + (x - x[i]) ** 2 < four_r2] = -np.inf
             s[i] = -np.inf
-        if tau > self.bound:
-            self.bound = float(tau)
-            keep = self.score >= self.bound
-            for name in ("score", "level", "angle", "li", "lj", "y", "x"):
-                setattr(self, name, getattr(self, name)[keep])
+        return chosen
+
+    def _raise_bound(self, score, y, x) -> None:
+        """Representatives among the last ones and the new candidates ``score, y, x``; with
+        ``top_k`` of them the last one's score bounds the pool."""
+        if self.size < self.top_k or self.size <= _BOUND_MIN_SIZE:
+            return
+        score = np.concatenate([self._reps[0], score])
+        y = np.concatenate([self._reps[1], y])
+        x = np.concatenate([self._reps[2], x])
+        chosen = self._packing(score, y, x)
+        self._reps = (score[chosen], y[chosen], x[chosen])
+        if len(chosen) == self.top_k and score[chosen[-1]] > self.bound:
+            self.bound = float(score[chosen[-1]])
+            a = self.arrays()
+            keep = a["score"] >= self.bound
+            self._arrays = tuple(v[keep] for v in self._arrays)
+            self._chunks = [self._arrays]
+            self.size = int(np.count_nonzero(keep))
 
     def kth_score(self) -> float:
         """The ``top_k``-th largest score in the pool (-inf with fewer candidates): no NMS
         pick of the pool scores more than it as its ``top_k``-th."""
-        if self.score.size < self.top_k:
+        if self.size < self.top_k:
             return -math.inf
-        return float(np.partition(self.score, self.score.size - self.top_k)[-self.top_k])
+        score = self.arrays()["score"]
+        return float(np.partition(score, score.size - self.top_k)[-self.top_k])
 
 
 @dataclass
@@ -874,9 +904,9 @@ def evaluate(
             scored += list(ex.map(phase2, wave)) if ex else [phase2(m) for m in wave]
             nxt = records[i].ub if i < len(records) else -math.inf
             # every map left bounds below the pool's top-k picks: they are the answer
-            if nxt < pool.bound or pool.kth_score() < nxt or pool.score.size <= _BOUND_MIN_SIZE:
+            if nxt < pool.bound or pool.kth_score() < nxt or pool.size <= _BOUND_MIN_SIZE:
                 continue
-            picks = _greedy_nms(pool, angles, top_k, r_px)
+            picks = _greedy_nms(pool, angles, top_k, r_px, floor=nxt)
             # a map left can tie with the last pick only after every pick scoring as much
             first = (records[i].level, records[i].k) if i < len(records) else None
             if len(picks) == top_k and all(
@@ -900,30 +930,35 @@ def evaluate(
     return picks, None
 
 
-def _greedy_nms(pool: _Pool, angles, top_k: int, r_px: float) -> list[Peak]:
+def _greedy_nms(
+    pool: _Pool, angles, top_k: int, r_px: float, floor: float = -math.inf
+) -> list[Peak]:
     """Greedy NMS: repeatedly take the best remaining candidate (ties: lower level, orientation,
-    lattice row, column) and drop every candidate closer than ``r_px`` to it."""
-    keep = pool.score >= pool.bound
-    score, level, ang = pool.score[keep], pool.level[keep], pool.angle[keep]
-    li, lj, y, x = pool.li[keep], pool.lj[keep], pool.y[keep], pool.x[keep]
+    lattice row, column) and drop every candidate closer than ``r_px`` to it.
+
+    Only candidates scoring at least ``floor`` take part: the picks scoring at least ``floor``
+    are the same as without it (they only depend on the candidates ranked before them).
+    """
+    a = pool.arrays()
+    keep = a["score"] >= max(pool.bound, floor)
+    score, level, ang = a["score"][keep], a["level"][keep], a["angle"][keep]
+    li, lj, y, x = a["li"][keep], a["lj"][keep], a["y"][keep], a["x"][keep]
     H, W = pool.shape
-    alive = np.ones(score.shape, bool)
+    order = np.lexsort((lj, li, ang, level, -score))  # the documented ranking
+    sy, sx = y[order], x[order]
+    alive = np.ones(order.size, bool)
     r2 = r_px * r_px
     out: list[Peak] = []
-    while len(out) < top_k:
-        s = np.where(alive, score, -np.inf)
-        m = s.max() if s.size else -np.inf
-        if m == -np.inf:
+    j = 0
+    while len(out) < top_k and j < order.size:
+        j += int(np.argmax(alive[j:]))
+        if not alive[j]:
             break
-        ties = np.flatnonzero(s == m)
-        i = (
-            int(ties[np.lexsort((lj[ties], li[ties], ang[ties], level[ties]))[0]])
-            if ties.size > 1
-            else int(ties[0])
-        )
-        alive[i] = False
+        i = int(order[j])
+        alive[j] = False
         if r_px > 0:
-            alive &= (y - y[i]) ** 2 + (x - x[i]) ** 2 >= r2
+            alive &= (sy - sy[j]) ** 2 + (sx - sx[j]) ** 2 >= r2
+        j += 1
         yy, xx = float(y[i]), float(x[i])
         out.append(
             Peak(
