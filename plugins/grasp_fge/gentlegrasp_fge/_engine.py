@@ -693,11 +693,9 @@ def evaluate(
         # A_t (times the bit) from the integral image: rows y..y+2g, columns x+t..x+t+2h of sub
         wide = ct.size << cshift >= 2**31  # int32 sums would overflow (huge images)
         It = cv2.integral(ct, sdepth=cv2.CV_64F if wide else cv2.CV_32S)
-        r_, c_ = slice(2 * g + 1, 2 * g + 1 + ni), slice(t + 2 * h + 1, t + 2 * h + 1 + nj)
-        At = cv2.subtract(
-            cv2.subtract(It[r_, c_], It[0:ni, c_]),
-            cv2.subtract(It[r_, t : t + nj], It[0:ni, t : t + nj]),
-        )
+        # column sums over rows y..y+2g, then their difference over columns x+t..x+t+2h
+        Vs = cv2.subtract(It[2 * g + 1 : 2 * g + 1 + ni, t:], It[0:ni, t:])
+        At = cv2.subtract(Vs[:, 2 * h + 1 : 2 * h + 1 + nj], Vs[:, 0:nj])
         if full:  # the finger sums themselves (A_c)
             F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
         else:  # only whether a finger collides: a maximum filter is cheaper than sums
