@@ -532,3 +532,86 @@ def test_centre_mask_matches_filtered_bruteforce(kind):
     assert [(p.level, p.angle_index, p.li, p.lj) for p in peaks] == [w[1:5] for w in want]
     for p, w in zip(peaks, want, strict=True):
         assert abs(p.score - w[0]) < 1e-6 and mask[p.row, p.col]
+
+
+# ------------------------------------------------------------------ the pruned top-k evaluation
+def _pruning_scene(seed: int, uniform: bool = False):
+    """A 96 x 104 table with 5-7 items, three heights with slightly different templates
+    (``uniform``: every item has stiffness 0.6, so G_st's bound is tight)."""
+    rng = np.random.default_rng(seed)
+    H, W, K = 96, 104, 8
+    depth, stiff = make_scene(rng, H, W, "clutter", ppm=900.0, holes=0.005)
+    for _ in range(3):  # more items than make_scene's clutter
+        d2, s2 = make_scene(rng, H, W, "box", ppm=900.0)
+        closer = d2 < depth
+        depth[closer], stiff[closer] = d2[closer], s2[closer]
+    if uniform:
+        stiff = np.where(stiff > 0, np.float32(0.6), np.float32(0))
+    top = float(np.nanmin(depth))
+    contacts, collisions, levels = [], [], []
+    for i, (h, g, t, sig) in enumerate([(9, 2, 2, 3.0), (10, 2, 2, 3.2), (10, 3, 2, 3.4)]):
+        tip = min(top + 0.012 + 0.004 * i, 0.497)
+        pt, pc = contact_collision_images(depth, tip, grasp_depth=0.006)
+        contacts.append(pt)
+        collisions.append(pc)
+        T = HandTemplates(h, g, t, K, px_per_m=900.0, opening=(2 * h + 1) / 900.0)
+        levels.append(LevelSpec(T, min_contact_px=4, sigma_px=sig, smoothing="gaussian"))
+    return encode_levels(contacts, collisions), levels, quantize_stiffness(stiff)
+
+
+KINDS = ["graspability", "box3", "g_st", "g_st_uniform", "mean_stiffness"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_pruned_topk_equals_every_point_scored(kind):
+    """The two-phase evaluation (bounds, maps in bound order, early stop) returns exactly the
+    greedy NMS over every valid point of every map (the full maps, which the brute-force tests
+    above pin), on 1 and 2 threads, with and without NMS radius and with the slippage filter;
+    and it does skip maps and points (else these scenes would not test the pruning)."""
+    codes, levels, sq = _pruning_scene(5 + KINDS.index(kind), uniform=kind == "g_st_uniform")
+    if kind == "box3":
+        levels = [LevelSpec(lv.templates, lv.min_contact_px, lv.sigma_px, "box3") for lv in levels]
+    kind = {"box3": "graspability", "g_st_uniform": "g_st"}.get(kind, kind)
+    slip = 0.6 if kind == "mean_stiffness" else None
+    pruned = 0
+    for top_k, r in ((5, 6.0), (3, 0.0), (12, 9.0)):
+        common = dict(kind=kind, stiffness_q=sq, slip_max_ratio=slip, top_k=top_k, nms_radius_px=r)
+        want, maps = evaluate(codes, levels, keep_maps=True, **common)
+        assert len(want) == top_k and len(maps) == 3 * 8
+        n_points = sum(int((m.score >= 0).sum()) for m in maps)
+        for threads in (1, 2):
+            stats: dict = {}
+            got, _ = evaluate(codes, levels, threads=threads, stats=stats, **common)
+            assert [(p.level, p.angle_index, p.li, p.lj, p.score) for p in got] == [
+                (p.level, p.angle_index, p.li, p.lj, p.score) for p in want
+            ]
+            assert stats["exact_points"] <= n_points
+            pruned += stats["exact"] < stats["maps"] or stats["exact_points"] < n_points
+    if kind != "mean_stiffness":  # its bound (the largest stiffness) is never reached here
+        assert pruned >= 4, "the pruning never skipped anything on these scenes"
+
+
+@pytest.mark.parametrize(
+    "smoothing,sigma,s", [("gaussian", 2.5, 2), ("box3", 4.0, 3), ("box3", 9.0, 5)]
+)
+def test_count_bound_is_an_upper_bound(smoothing, sigma, s):
+    """The block-count bound is at least the smoothing at every point (computed here by a
+    direct 2-D correlation with the documented kernel) and not far above it."""
+    rng = np.random.default_rng(int(sigma * 10) + s)
+    C = np.zeros((70, 90), np.int64)
+    for _ in range(9):  # blobs and scattered points
+        y, x = rng.integers(0, 60), rng.integers(0, 80)
+        C[y : y + rng.integers(1, 12), x : x + rng.integers(1, 12)] = 1
+    C[rng.random(C.shape) < 0.01] = 1
+    w, _ = ref_gauss(sigma) if smoothing == "gaussian" else ref_box3(sigma)
+    R = len(w) // 2
+    ys, xs = np.nonzero(C)
+    Cp = np.pad(C, R)
+    K2 = np.outer(w, w)
+    exact = np.array(
+        [(Cp[y : y + 2 * R + 1, x : x + 2 * R + 1] * K2).sum() for y, x in zip(ys, xs, strict=True)]
+    )
+    V = _engine._coarse_kernel(np.array(w, np.float64), s)
+    ub = _engine._count_bound(ys.astype(np.int64), xs.astype(np.int64), V, s)
+    assert (ub >= exact).all()
+    assert ub.max() <= 2 * exact.max()

@@ -502,7 +502,8 @@ def evaluate(
             of interest, a border margin): every map is computed as without it, then lattice
             points sampling other pixels are dropped.
         stats: optional dict, filled with ``maps`` (maps with a valid point), ``exact`` (maps
-            whose scores were computed) and ``exact_points`` (points scored exactly).
+            whose scores were computed), ``exact_points`` (points scored exactly) and
+            ``stopped_early`` (maps were left because the picks could not change).
 
     Without ``keep_maps`` the evaluation has two phases: phase 1 finds every map's valid points
     (A_t, A_c, thresholds) and an upper bound of its scores (:func:`_count_bound` for the
@@ -567,7 +568,7 @@ def evaluate(
         bb = _bbox((codes & contact_masks[0]) != 0)
     maps: list[MapData] | None = [] if keep_maps else None
     if stats is not None:
-        stats.update(maps=0, exact=0, exact_points=0)
+        stats.update(maps=0, exact=0, exact_points=0, stopped_early=False)
     if bb is None:
         return [], maps
     y0, y1, x0, x1 = bb[0], bb[1] - 1, bb[2], bb[3] - 1
@@ -922,6 +923,7 @@ def evaluate(
             maps=len(records),
             exact=sum(1 for n in scored if n > 0),
             exact_points=sum(scored),
+            stopped_early=picks is not None and i < len(records),
         )
     if picks is None:
         picks = _greedy_nms(pool, angles, top_k, r_px)
