@@ -535,9 +535,10 @@ def test_centre_mask_matches_filtered_bruteforce(kind):
 
 
 # ------------------------------------------------------------------ the pruned top-k evaluation
-def _pruning_scene(seed: int, uniform: bool = False):
-    """A 96 x 104 table with 5-7 items, three heights with slightly different templates
-    (``uniform``: every item has stiffness 0.6, so G_st's bound is tight)."""
+def _pruning_scene(seed: int, uniform: bool = False, n_levels: int = 3, reverse: bool = False):
+    """A 96 x 104 table with 5-7 items, ``n_levels`` heights with slightly different templates
+    (``uniform``: every item has stiffness 0.6, so G_st's bound is tight; ``reverse``: the
+    heights from the lowest up, so the collision images are not nested)."""
     rng = np.random.default_rng(seed)
     H, W, K = 96, 104, 8
     depth, stiff = make_scene(rng, H, W, "clutter", ppm=900.0, holes=0.005)
@@ -549,8 +550,9 @@ def _pruning_scene(seed: int, uniform: bool = False):
         stiff = np.where(stiff > 0, np.float32(0.6), np.float32(0))
     top = float(np.nanmin(depth))
     contacts, collisions, levels = [], [], []
-    for i, (h, g, t, sig) in enumerate([(9, 2, 2, 3.0), (10, 2, 2, 3.2), (10, 3, 2, 3.4)]):
-        tip = min(top + 0.012 + 0.004 * i, 0.497)
+    specs = [(9, 2, 2, 3.0), (10, 2, 2, 3.2), (10, 3, 2, 3.4), (11, 3, 2, 3.4), (11, 3, 3, 3.6)]
+    for i, (h, g, t, sig) in enumerate(specs[:n_levels]):
+        tip = min(top + 0.012 + 0.004 * (n_levels - 1 - i if reverse else i), 0.497)
         pt, pc = contact_collision_images(depth, tip, grasp_depth=0.006)
         contacts.append(pt)
         collisions.append(pc)
@@ -560,15 +562,25 @@ def _pruning_scene(seed: int, uniform: bool = False):
 
 
 KINDS = ["graspability", "box3", "g_st", "g_st_uniform", "mean_stiffness"]
+# (kind, heights, reversed): 5 heights take uint16 codes, reversed ones are not nested
+PRUNE_CASES = [(k, 3, False) for k in KINDS] + [
+    ("graspability", 5, False),
+    ("mean_stiffness", 5, False),
+    ("box3", 4, True),
+    ("g_st", 3, True),
+]
 
 
-@pytest.mark.parametrize("kind", KINDS)
-def test_pruned_topk_equals_every_point_scored(kind):
+@pytest.mark.parametrize("kind,n_levels,reverse", PRUNE_CASES)
+def test_pruned_topk_equals_every_point_scored(kind, n_levels, reverse):
     """The two-phase evaluation (bounds, maps in bound order, early stop) returns exactly the
     greedy NMS over every valid point of every map (the full maps, which the brute-force tests
     above pin), on 1 and 2 threads, with and without NMS radius and with the slippage filter;
     and it does skip maps and points (else these scenes would not test the pruning)."""
-    codes, levels, sq = _pruning_scene(5 + KINDS.index(kind), uniform=kind == "g_st_uniform")
+    codes, levels, sq = _pruning_scene(
+        5 + KINDS.index(kind) + n_levels, kind == "g_st_uniform", n_levels, reverse
+    )
+    assert codes.dtype == (np.uint8 if n_levels <= 3 else np.uint16)
     if kind == "box3":
         levels = [LevelSpec(lv.templates, lv.min_contact_px, lv.sigma_px, "box3") for lv in levels]
     kind = {"box3": "graspability", "g_st_uniform": "g_st"}.get(kind, kind)
@@ -577,7 +589,7 @@ def test_pruned_topk_equals_every_point_scored(kind):
     for top_k, r in ((5, 6.0), (3, 0.0), (12, 9.0)):
         common = dict(kind=kind, stiffness_q=sq, slip_max_ratio=slip, top_k=top_k, nms_radius_px=r)
         want, maps = evaluate(codes, levels, keep_maps=True, **common)
-        assert len(want) == top_k and len(maps) == 3 * 8
+        assert len(want) == top_k and len(maps) == n_levels * 8
         n_points = sum(int((m.score >= 0).sum()) for m in maps)
         for threads in (1, 2):
             stats: dict = {}

@@ -2,16 +2,17 @@
 
 Per orientation the image is resampled once onto the orientation's lattice (see
 :mod:`._lattice`); on the lattice the templates are axis-aligned rectangles, so eqs (4), (5) and
-(7) are box filters (running sums, O(1) per pixel) instead of convolutions with rotated kernels.
-All sums are of integers (0/1 images, stiffness quantised to 1/65535) and therefore exact, and
-FGE's smoothing uses integer kernels (:func:`._templates.smoothing_kernel`: a sampled Gaussian or
-three box filters), so the fast path returns bit-identical maxima to a brute-force evaluation of
-the same definition.
+(7) are rectangle sums (integral images, O(1) per pixel) instead of convolutions with rotated
+kernels, and the finger test is a maximum filter. All sums are of integers (0/1 images,
+stiffness quantised to 1/65535) and therefore exact, and FGE's smoothing uses integer kernels
+(:func:`._templates.smoothing_kernel`: a sampled Gaussian or three box filters), so the fast path
+returns bit-identical results to a brute-force evaluation of the same definition.
 
 Only lattice points whose contact template can touch a contact pixel are evaluated (a crop that
-changes nothing), and per map only the candidates that can still make the global top-k after
-non-maximum suppression are kept (a block bound, see :func:`_keep_threshold`), so memory stays
-small whatever the number of orientations and heights.
+changes nothing). The top-k evaluation then runs in two phases (:func:`evaluate`): every map's
+valid points and an upper bound of its scores, then exact scores map by map in decreasing order
+of the bounds, only where the bound reaches the candidate pool's top-k bound (a packing
+argument, :class:`_Pool`), stopping once no map left can change the NMS picks.
 """
 
 from __future__ import annotations
@@ -225,6 +226,14 @@ def _box(src: np.ndarray, kw: int, kh: int, anchor: tuple[int, int], max_sum: in
     return cv2.boxFilter(
         src, ddepth, (kw, kh), anchor=anchor, normalize=False, borderType=cv2.BORDER_CONSTANT
     )
+
+
+def _nested_collisions(codes: np.ndarray, L: int) -> bool:
+    """Whether every pixel colliding at a level collides at every later one (the collision
+    images of increasing fingertip depths of one depth map are nested)."""
+    present = np.flatnonzero(np.bincount(codes.ravel(), minlength=1))
+    bits = (present[:, None] >> (2 * np.arange(L) + 1)[None, :]) & 1
+    return bool(np.all(np.diff(bits, axis=1) >= 0))
 
 
 def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -622,6 +631,19 @@ def evaluate(
         np.ones((2 * lv.templates.half_width + 1, lv.templates.thickness), np.uint8)
         for lv in levels
     ]
+    finger_groups = {
+        (lv.templates.half_width, lv.templates.thickness): finger_kernels[i]
+        for i, lv in enumerate(levels)
+    }
+    first_luts = None
+    if not planar and not keep_maps and L > 1 and _nested_collisions(codes, L):
+        # per code byte: L - (collision bits in byte 0), (collision bits in byte 1)
+        cmask = sum(1 << (2 * lv + 1) for lv in range(L))
+        pop = [
+            np.array([bin(v & ((cmask >> (8 * i)) & 255)).count("1") for v in range(256)])
+            for i in (0, 1)
+        ]
+        first_luts = [(L - pop[0]).astype(np.uint8), pop[1].astype(np.uint8)]
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
     rot = [quantized_rotation(float(a)) for a in angles]
@@ -656,12 +678,26 @@ def evaluate(
             inside = None  # every evaluated lattice point samples the image
         else:
             inside = cv2.compare(cv2.bitwise_and(top, ins8), 0, cv2.CMP_NE)
-        return k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok
+        first_min = None
+        if first_luts is not None:
+            # first(x): the first level at which lattice cell x collides (L: none); with nested
+            # collision images, a finger collides at level l iff the minimum of first over its
+            # cells is <= l, for every level at once
+            first = cv2.LUT(planes[0], first_luts[0])
+            if len(planes) > 1:
+                first = cv2.subtract(first, cv2.LUT(planes[1], first_luts[1]))
+            first_min = {
+                gt: cv2.erode(
+                    first, ker, anchor=(0, gt[0]), borderType=cv2.BORDER_CONSTANT, borderValue=255
+                )
+                for gt, ker in finger_groups.items()
+            }
+        return k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok, first_min
 
     def valid(lat, level: int, full: bool):
         """A_t, A_c and the valid points C of one (level, orientation) map, on the level's
         region ``oi.., oj..`` of the orientation's box (the whole box if ``full``)."""
-        k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok = lat
+        k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok, first_min = lat
         nI, nJ = I1 - I0, J1 - J0
         lv = levels[level]
         T = lv.templates
@@ -690,30 +726,38 @@ def evaluate(
         view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         # 0 / bit images: box sums are bit x the counts
         ct = cv2.bitwise_and(tplane[view], 1 << cshift)
-        cc = cv2.bitwise_and(cplane[view], 1 << dshift)
+        cc = None
+        if full or first_min is None or slip_max_ratio is not None:
+            cc = cv2.bitwise_and(cplane[view], 1 << dshift)
         # A_t (times the bit) from the integral image: rows y..y+2g, columns x+t..x+t+2h of sub
         wide = ct.size << cshift >= 2**31  # int32 sums would overflow (huge images)
         It = cv2.integral(ct, sdepth=cv2.CV_64F if wide else cv2.CV_32S)
         # column sums over rows y..y+2g, then their difference over columns x+t..x+t+2h
         Vs = cv2.subtract(It[2 * g + 1 : 2 * g + 1 + ni, t:], It[0:ni, t:])
         At = cv2.subtract(Vs[:, 2 * h + 1 : 2 * h + 1 + nj], Vs[:, 0:nj])
-        if full:  # the finger sums themselves (A_c)
-            F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
-        else:  # only whether a finger collides: a maximum filter is cheaper than sums
-            F = cv2.dilate(
-                cc,
-                finger_kernels[level],
-                anchor=(0, g),
-                borderType=cv2.BORDER_CONSTANT,
-                borderValue=0,
-            )
-        right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
-        left = F[g : g + ni, 0:nj]
+        left = right = None
+        if first_min is not None and not full:
+            E = first_min[(g, t)]
+            rows = slice(mg + oi, mg + oi + ni)
+            c0 = mc + oj
+            El, Er = E[rows, c0 - h - t : c0 - h - t + nj], E[rows, c0 + h + 1 : c0 + h + 1 + nj]
+            free = cv2.compare(cv2.min(El, Er), level, cv2.CMP_GT)
+        else:
+            if full:  # the finger sums themselves (A_c)
+                F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
+            else:  # only whether a finger collides: a maximum filter is cheaper than sums
+                F = cv2.dilate(
+                    cc,
+                    finger_kernels[level],
+                    anchor=(0, g),
+                    borderType=cv2.BORDER_CONSTANT,
+                    borderValue=0,
+                )
+            right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
+            left = F[g : g + ni, 0:nj]
+            free = cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ)
         # C = enough contact, no finger collision, inside the image (0 / 255)
-        C8 = cv2.bitwise_and(
-            cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE),
-            cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ),
-        )
+        C8 = cv2.bitwise_and(cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE), free)
         if inside is not None:
             C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
         pts = cv2.findNonZero(C8)
