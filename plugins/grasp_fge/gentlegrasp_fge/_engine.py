@@ -518,8 +518,9 @@ def evaluate(
     (A_t, A_c, thresholds) and an upper bound of its scores (:func:`_count_bound` for the
     graspability, the largest stiffness under contact times A_t for G_st, that stiffness for the
     mean); phase 2 scores the maps in decreasing order of their bound, and only the points whose
-    bound reaches the pool's top-k bound (:func:`_keep_threshold`), so most maps are never
-    smoothed. Both phases are exact: the result is the same as scoring every point.
+    bound reaches the pool's top-k bound (:class:`_Pool`), so most maps are never smoothed, and
+    it stops once the pool's NMS picks beat the bound of every map left. Every step is exact:
+    the result is the same as scoring every point.
 
     Returns:
         ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
