@@ -113,7 +113,9 @@ class ModelConfig(StrictModel):
 
 #: Named presets (partial ModelConfig values). ``unet_256`` is the reference's netG
 #: unet_256 + netD basic; ``paper`` is the seven-layer encoder/decoder at 256x256 with dropout
-#: in all decoder blocks; ``cpu`` is the small default that trains on 2 CPU cores.
+#: in all decoder blocks; ``cpu`` is the small default that trains on 2 CPU cores; ``cpu256`` is
+#: ``cpu`` at the paper's 256x256 (the same layers and weight shapes, so the same 10.5 MB, with a
+#: 2x2 bottleneck; about 3x the training time per sample).
 PRESETS: dict[str, dict[str, Any]] = {
     "unet_256": {
         "size": 256,
@@ -142,6 +144,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "cpu": {
         "size": 128,
+        "ngf": 16,
+        "ndf": 16,
+        "num_downs": 7,
+        "norm": "batch",
+        "use_dropout": True,
+    },
+    "cpu256": {
+        "size": 256,
         "ngf": 16,
         "ndf": 16,
         "num_downs": 7,
