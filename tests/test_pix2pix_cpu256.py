@@ -45,3 +45,71 @@ def test_shipped_train_configs_validate(name: str) -> None:
         assert (cfg.model.preset, cfg.model.size, cfg.batch_size) == ("cpu256", 256, 4)
     if name == "depth_height.yaml":
         assert (cfg.model.preset, cfg.model.size) == ("cpu", 128)
+
+
+def _params(g: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Trainable tensors only (BatchNorm running statistics move with every forward pass)."""
+    skip = ("running_mean", "running_var", "num_batches_tracked")
+    return {k: v.float() for k, v in g.items() if not k.endswith(skip)}
+
+
+def test_init_generator_fine_tunes_from_a_checkpoint_at_another_size(tmp_path: Path) -> None:
+    """`init_generator` starts a new run from a checkpoint's generator: trained at 32 px,
+    fine-tuned at 64 px with a negligible learning rate the weights are still the 32 px
+    ones; the same run without it starts from the seeded random init (far from them)."""
+    import hashlib
+
+    from test_pix2pix_train import write_dataset
+
+    from gentlegrasp_pix2pix import TrainConfig, load_checkpoint, train
+
+    data = write_dataset(tmp_path / "data", n=4)
+    kw = {"n_epochs": 1, "n_epochs_decay": 0, "batch_size": 2, "sample_images": 0}
+    small = model_config_from_preset("tiny", input="depth")
+    train(data, tmp_path / "a", TrainConfig(model=small, seed=1, **kw), device="cpu",
+          progress=False, verbose=False)  # fmt: skip
+    a_path = tmp_path / "a" / "model.safetensors"
+    a = _params(load_checkpoint(a_path).group("G"))
+
+    big = model_config_from_preset("tiny", input="depth", size=64)
+    ft = TrainConfig(model=big, seed=2, lr=1e-12, init_generator=str(tmp_path / "a"), **kw)
+    for name, cfg in (("b", ft), ("c", ft.model_copy(update={"init_generator": None}))):
+        train(data, tmp_path / name, cfg, device="cpu", progress=False, verbose=False)
+    ck_b = load_checkpoint(tmp_path / "b")
+    b = _params(ck_b.group("G"))
+    c = _params(load_checkpoint(tmp_path / "c").group("G"))
+    assert ck_b.model_config.size == 64 and b.keys() == a.keys()
+    assert max(float((a[k] - b[k]).abs().max()) for k in a) < 1e-6
+    assert max(float((a[k] - c[k]).abs().max()) for k in a) > 1e-3
+    init = ck_b.info["trained"]["init_generator"]
+    assert init["sha256"] == hashlib.sha256(a_path.read_bytes()).hexdigest()
+    assert init["size"] == 32
+    assert load_checkpoint(tmp_path / "c").info["trained"]["init_generator"] is None
+
+
+def test_init_generator_bad_file_fails_before_writing(tmp_path: Path) -> None:
+    """A missing file or weights of another shape name the file; no run folder is left."""
+    from test_pix2pix_train import write_dataset
+
+    from gentlegrasp_pix2pix import TrainConfig, train
+
+    data = write_dataset(tmp_path / "data", n=2)
+    kw = {"n_epochs": 1, "n_epochs_decay": 0, "batch_size": 2, "sample_images": 0}
+    with pytest.raises(ValueError, match=r"missing\.safetensors: checkpoint not found"):
+        cfg = TrainConfig(
+            model=model_config_from_preset("tiny"),
+            init_generator=str(tmp_path / "missing.safetensors"),
+            **kw,
+        )
+        train(data, tmp_path / "run", cfg, device="cpu", progress=False, verbose=False)
+    assert not (tmp_path / "run").exists()
+    train(data, tmp_path / "ngf4", TrainConfig(model=model_config_from_preset("tiny"), **kw),
+          device="cpu", progress=False, verbose=False)  # fmt: skip
+    other = TrainConfig(
+        model=model_config_from_preset("tiny", ngf=8),
+        init_generator=str(tmp_path / "ngf4"),
+        **kw,
+    )
+    with pytest.raises(ValueError, match=r"ngf4/model\.safetensors: generator weights do not"):
+        train(data, tmp_path / "run2", other, device="cpu", progress=False, verbose=False)
+    assert not (tmp_path / "run2").exists()

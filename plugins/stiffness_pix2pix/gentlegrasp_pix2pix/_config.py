@@ -221,6 +221,12 @@ class TrainConfig(StrictModel):
         description="depth_noisy.png (noisy), depth.png (ideal), auto: noisy if present",
     )
     max_samples: int | None = Field(default=None, ge=1)
+    init_generator: str | None = Field(
+        default=None,
+        description="model .safetensors or run folder whose generator weights start a new run "
+        "(fine-tuning; the U-Net is fully convolutional, so the `cpu` 128 px weights fit "
+        "`cpu256`: same input, ngf and num_downs, any size); not read on resume",
+    )
     augment: AugmentConfig = Field(default_factory=AugmentConfig)
     save_every_steps: int | None = Field(default=None, ge=1)
     sample_images: int = Field(

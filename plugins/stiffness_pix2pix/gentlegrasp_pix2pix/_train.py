@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import hashlib
 import io
 import json
 import math
@@ -393,6 +394,15 @@ def _train(
         torch.manual_seed(rank_seed(config.seed, dist_ctx.rank))
 
     epoch, batch_i, step = 0, 0, 0
+    init_info: dict[str, Any] | None = None  # where the generator's first weights came from
+    if config.init_generator is not None and not (resume and state_path.exists()):
+        init_ck = load_checkpoint(config.init_generator)
+        load_state_into(G, init_ck.group("G"), source=init_ck.path, what="generator")
+        init_info = {
+            "path": str(init_ck.path.resolve()),
+            "sha256": hashlib.sha256(init_ck.path.read_bytes()).hexdigest(),
+            "size": init_ck.model_config.size,
+        }
     if resume and state_path.exists():
         ck = load_checkpoint(state_path, kinds=("train_state",))
         train_info, st = _saved_train_state(ck, state_path)
@@ -427,6 +437,7 @@ def _train(
         )
         _restore_rng(st["rng"], ck.tensors)
         epoch, batch_i, step = int(st["epoch"]), int(st["batch"]), int(st["step"])
+        init_info = st.get("init_generator")
         if dist_ctx is not None and dist_ctx.rank > 0:
             own = ck.tensors.get(f"rng.torch.rank{dist_ctx.rank}")
             if own is not None:
@@ -510,6 +521,7 @@ def _train(
                 "data_fingerprint": fingerprint,
                 "rng": _rng_info(),
                 "world_size": world,
+                "init_generator": init_info,
                 **({"amp_scaler": scaler.state_dict()} if scaler is not None else {}),
             },
         }
@@ -545,6 +557,7 @@ def _train(
                 "lambda_L1": config.lambda_L1,
                 "batch_size": bs,
                 "dtype": export_dtype,
+                "init_generator": init_info,
             },
         }
         save_checkpoint(model_path, tensors, info, kind="model")
