@@ -669,10 +669,21 @@ def _one_line(msg: str) -> str:
     return msg[6:].lstrip() if msg.lower().startswith("error:") else msg
 
 
+def _passive_omp_threads() -> None:
+    """Let idle OpenMP threads sleep instead of spin (``OMP_WAIT_POLICY=PASSIVE``) unless the user
+    chose a policy. torch reads the variable once, when it loads, so this runs before any command
+    imports it. Spinning threads that find no free core made 2-thread training take 1-11 s per step
+    instead of 0.6-2.3 s on the shared 2-core machine, and inference 110-500 ms instead of 46 ms
+    (docs/real_images.md#latency); set ``OMP_WAIT_POLICY=ACTIVE`` on a dedicated machine."""
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors print one line ``error: ...`` on stderr and exit with
     status 2 (1 for a plugin fault that is not the input's); no traceback unless
     ``GENTLEGRASP_TRACEBACK=1``."""
+    _passive_omp_threads()
     try:
         rc = cli.main(args=argv, prog_name="gentlegrasp", standalone_mode=False)
         if isinstance(rc, int) and not isinstance(rc, bool) and rc != 0:
