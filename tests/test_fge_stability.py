@@ -207,7 +207,11 @@ def test_options_are_validated_and_the_preset_resolves(registry):
 
 def test_each_gate_trips_on_its_own_feature():
     o = StiffnessStabilityOptions(
-        min_alignment=0.8, min_pad_contact=0.3, min_contact_ratio=0.85, max_torque_arm=0.02
+        min_alignment=0.8,
+        min_pad_contact=0.3,
+        min_contact_ratio=0.85,
+        max_torque_arm=0.02,
+        max_deformation=0.2,
     )
     sc = StiffnessStabilityScorer(o)
     good = GraspFeatures(
@@ -215,8 +219,8 @@ def test_each_gate_trips_on_its_own_feature():
         pad_contact=(1.0, 1.0),
         pad_score=(0.5, 0.5),
         pad_k=(1e4, 1e4),
-        closure=0.0125,
-        deformation=0.0125 / 0.06,
+        closure=0.003,
+        deformation=0.003 / 0.06,
         alignment=(1.0, 1.0),
         torque_arm=0.0,
         contact_ratio=1.0,
@@ -228,6 +232,7 @@ def test_each_gate_trips_on_its_own_feature():
         ({"pad_contact": (0.29, 1.0)}, "pad_contact"),
         ({"contact_ratio": 0.84}, "contact_ratio"),
         ({"torque_arm": 0.021}, "torque_arm"),
+        ({"deformation": 0.201}, "deformation"),
         ({"width": 0.137}, "fit"),  # 137 mm + 4 mm clearance > 140 mm
         ({"closure": 0.07}, "fit"),  # closes by more than the item is wide
     ):
@@ -279,3 +284,72 @@ def test_when_every_grasp_is_gated_the_order_is_fges(registry):
     assert (ours[0].row, ours[0].col, ours[0].angle) == (best.row, best.col, best.angle)
     pool = [c.info["pool_score"] for c in ours]
     assert pool == sorted(pool, reverse=True)
+
+
+def test_deformation_budget_gates_soft_grasps(registry):
+    # weights that ignore stiffness and pull to the bar's centre: the soft middle wins, unless
+    # the predicted deformation budget (hard end: 2F/k ~ 1.6 mm over 37.5 mm, ~0.04; soft part:
+    # ~22 mm, ~0.6) gates every soft grasp
+    frame, S = _bar_scene()
+    g = GripperSpec()
+    base = {
+        "orientations": 8,
+        "top_k": 3,
+        "w_region_stiffness": 0.0,
+        "w_deformation": 0.0,
+        "w_torque": 2.0,
+        "max_deformation": None,
+    }
+    free = registry.create("grasp_scorers", "stiffness_stability", base).score(frame, S, g)
+    assert free[0].col > 110 and free[0].info["stability"]["deformation"] > 0.3
+    ours = registry.create(
+        "grasp_scorers", "stiffness_stability", {**base, "max_deformation": 0.1}
+    ).score(frame, S, g)
+    best = ours[0]
+    assert best.info["stability"]["gated"] == []
+    assert best.col < 110 and best.info["stability"]["deformation"] <= 0.1
+    assert all(
+        "deformation" in c.info["stability"]["gated"]
+        for c in ours
+        if c.info["stability"]["deformation"] > 0.1
+    )
+
+
+def _two_sided_bar():
+    """The bar of :func:`_bar_scene`, scores by place: left part (to column 110) a hard top
+    edge (1.0, rows 65-69) over a soft bottom edge (0.2, rows 90-94), middle 0.3; right part
+    (from column 150) 0.55 everywhere; 0.3 in between."""
+    frame, _ = _bar_scene()
+    seg = frame.segmentation
+    S = np.where(seg > 0, 0.3, 0.0)
+    S[65:70, 30:110] = 1.0
+    S[90:95, 30:110] = 0.2
+    S[65:95, 150:230] = 0.55
+    return dataclasses.replace(frame, stiffness_gt=S.astype(np.float32)), StiffnessMap(
+        S.astype(np.float32)
+    )
+
+
+def test_pad_combine_min_prefers_two_firm_pads_to_one_hard_one_soft(registry):
+    frame, S = _two_sided_bar()
+    g = GripperSpec()
+    only_pads = {
+        "orientations": 8,
+        "top_k": 3,
+        "w_graspability": 0.0,
+        "w_region_stiffness": 0.0,
+        "w_deformation": 0.0,
+        "w_torque": 0.0,
+        "w_pad_stiffness": 1.0,
+        "max_deformation": None,
+    }
+    mean = registry.create("grasp_scorers", "stiffness_stability", only_pads).score(frame, S, g)
+    low = registry.create(
+        "grasp_scorers", "stiffness_stability", {**only_pads, "pad_combine": "min"}
+    ).score(frame, S, g)
+    pm, pl = mean[0].info["stability"]["pad_score"], low[0].info["stability"]["pad_score"]
+    # a hard pad beside a soft one (mean of (1.0, 0.2-0.3) > 0.55) wins on the mean; on the
+    # softer pad, the right part's two 0.55 pads win
+    assert sum(pm) / 2 > 0.58 and max(pm) > 0.95 and min(pm) < 0.35
+    assert low[0].col >= 150 and min(pl) > 0.5 and sum(pl) / 2 < sum(pm) / 2
+    assert low[0].score == pytest.approx(min(pl), abs=1e-9)

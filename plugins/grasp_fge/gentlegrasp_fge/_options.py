@@ -194,7 +194,8 @@ class StiffnessStabilityOptions(FGEOptions):
     The score of a candidate that passes the gates is ``w_graspability * G + w_pad_stiffness *
     s_pad + w_region_stiffness * s_region + w_alignment * A + w_contact_ratio * rho -
     w_deformation * D / deformation_ref - w_torque * r / torque_ref`` (every term in [0, 1] or a
-    ratio to its reference).
+    ratio to its reference); ``s_pad`` is the mean of the two pads' scores or, with
+    ``pad_combine: min``, the softer pad's.
     """
 
     top_k: int = Field(default=5, ge=1, le=1000, description="candidates returned")
@@ -223,7 +224,12 @@ class StiffnessStabilityOptions(FGEOptions):
     )
     w_graspability: float = Field(default=1.0, ge=0, description="weight of FGE's graspability G")
     w_pad_stiffness: float = Field(
-        default=0.0, ge=0, description="weight of the mean estimated stiffness under the pads"
+        default=0.0, ge=0, description="weight of the estimated stiffness score under the pads"
+    )
+    pad_combine: Literal["mean", "min"] = Field(
+        default="mean",
+        description="how the pad-stiffness term combines the two pads' mean scores: their mean "
+        "or the softer pad's (min)",
     )
     w_region_stiffness: float = Field(
         default=1.0,
@@ -240,7 +246,7 @@ class StiffnessStabilityOptions(FGEOptions):
         default=1.0, ge=0, description="weight of the predicted deformation D = 2F/k / width"
     )
     deformation_ref: float = Field(
-        default=0.05, gt=0, description="predicted deformation (fraction) that costs w_deformation"
+        default=0.02, gt=0, description="predicted deformation (fraction) that costs w_deformation"
     )
     w_torque: float = Field(
         default=0.25, ge=0, description="weight of the torque arm r of the grasp axis"
@@ -268,6 +274,11 @@ class StiffnessStabilityOptions(FGEOptions):
         default=None,
         gt=0,
         description="gate: largest torque arm of the grasp axis from the item's centroid, m (None: off)",
+    )
+    max_deformation: float | None = Field(
+        default=0.15,
+        gt=0,
+        description="gate: largest predicted deformation D = 2F/k / width, a fraction (None: off)",
     )
     min_clearance: float = Field(
         default=0.004,

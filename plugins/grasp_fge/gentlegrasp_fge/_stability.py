@@ -277,6 +277,8 @@ class StiffnessStabilityScorer(FGEScorer):
             out.append("contact_ratio")
         if o.max_torque_arm is not None and f.torque_arm > o.max_torque_arm:
             out.append("torque_arm")
+        if o.max_deformation is not None and f.deformation > o.max_deformation:
+            out.append("deformation")
         if f.width + o.min_clearance > opening or f.closure >= f.width:
             out.append("fit")
         return out
@@ -285,9 +287,13 @@ class StiffnessStabilityScorer(FGEScorer):
         """The expected-outcome value of a grasp (see StiffnessStabilityOptions)."""
         o = self.options
         arm = f.torque_arm if math.isfinite(f.torque_arm) else 10.0 * o.torque_ref
+        if o.pad_combine == "min":
+            s_pad = min(f.pad_score)
+        else:
+            s_pad = (f.pad_score[0] + f.pad_score[1]) / 2.0
         return float(
             o.w_graspability * graspability
-            + o.w_pad_stiffness * (f.pad_score[0] + f.pad_score[1]) / 2.0
+            + o.w_pad_stiffness * s_pad
             + o.w_region_stiffness * f.region_stiffness
             + o.w_alignment * (f.alignment[0] + f.alignment[1]) / 2.0
             + o.w_contact_ratio * f.contact_ratio

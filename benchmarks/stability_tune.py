@@ -1,0 +1,256 @@
+"""Tune the ``stiffness_stability`` scorer's weights and gates offline, on cached outcomes.
+
+Collect (executes grasps; use ``--split train`` for tuning, never the split you report)::
+
+    python benchmarks/stability_tune.py collect --backend pybullet --split train --scenes 49 \
+        --seed 0 --per-scene 14 --out out/tune_pybullet_train.jsonl [--first 0 --last 25]
+
+For each single-mode scene of ``gentlegrasp evaluate grasps`` (same seeds, sensor, inpainting,
+pix2stiffness estimate and segmentation contacts) the scorer's whole candidate pool is measured.
+Every pool candidate is written (its features ``stability``, FGE's graspability ``pool_score``,
+the ground-truth mean of stiffness ``gt_mos``: eqs 13-14 on the simulator's map, exactly as the
+harness records it, so it needs no execution). Up to ``--per-scene`` of them are executed on the
+freshly reset scene (``executed: true`` with the attempt record): FGE's choice, then, in turns,
+the best ungated candidate by each of several rankings (the default value, estimated region
+stiffness, pad stiffness, graspability), then the best gated ones by estimated region stiffness.
+Since re-weighting never changes the pool, any weight or gate setting can be replayed.
+
+Simulate a setting (no simulator; options as JSON, the keys of ``StiffnessStabilityOptions``)::
+
+    python benchmarks/stability_tune.py simulate out/tune_pybullet_train.jsonl \
+        --options '{"w_pad_stiffness": 1.0}' [--options '{...}' ...]
+
+prints, per setting, the scenes whose choice was executed (coverage), success, mean slip-free
+deformation and mean of stiffness against FGE's choice on the same scenes, and the success
+difference's paired 95 % bootstrap interval. A choice that was not executed is left out of
+every statistic of that setting (so coverage must be near 100 % for a number to mean anything).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _key(c: Any) -> tuple[int, int, float]:
+    return (int(c.row), int(c.col), round(float(c.angle), 6))
+
+
+def collect(
+    backend: str,
+    split: str,
+    scenes: int,
+    seed: int,
+    per_scene: int,
+    out: Path,
+    first: int,
+    last: int,
+) -> None:
+    from gentlegrasp.evaluation._episode import _execute, attempt_record, grasp_mean_of_stiffness
+    from gentlegrasp.evaluation._runner import EvalArgs, _build_stages
+    from gentlegrasp.evaluation._stages import StageSpec
+    from gentlegrasp_fge import FGEOptions, FGEScorer
+    from gentlegrasp_fge._options import StiffnessStabilityOptions
+    from gentlegrasp_fge._stability import StiffnessStabilityScorer
+
+    args = EvalArgs(
+        backend=StageSpec(backend, backend, {}),
+        scorers=(StageSpec("fge", "fge", {"contact_source": "segmentation"}),),
+        estimators=(StageSpec("pix2stiffness", "pix2stiffness", {}),),
+        scenes=scenes,
+        seed=seed,
+        split=split,
+    )
+    stages = _build_stages(args)
+    est = stages.estimators["pix2stiffness"]
+    fge = FGEScorer(FGEOptions(contact_source="segmentation"))
+    ours = StiffnessStabilityScorer(
+        StiffnessStabilityOptions(contact_source="segmentation", top_k=1000, nms_radius=0.0)
+    )
+    b = stages.backend
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("a") as fh:
+        for index in range(first, min(last, scenes)):
+            spec = args.scene_spec(index)
+            state = b.reset(spec)
+            frame = stages.make_sensor(spec.seed).capture(b)
+            pp = stages.preprocess(frame)
+            S = est.estimate(pp)
+            f0 = fge.score(pp, S, stages.gripper)
+            pool = ours.score(pp, S, stages.gripper)
+            fk = _key(f0[0]) if f0 else None
+            ungated = [c for c in pool if not c.info["stability"]["gated"]]
+            gated = [c for c in pool if c.info["stability"]["gated"]]
+            rankings = [
+                ungated,  # the default value
+                sorted(ungated, key=lambda c: -c.info["stability"]["region_stiffness"]),
+                sorted(ungated, key=lambda c: -sum(c.info["stability"]["pad_score"])),
+                sorted(ungated, key=lambda c: -c.info["pool_score"]),
+            ]
+            order: list = []
+            seen: set = set()
+            if f0:
+                order.append(("fge", f0[0]))
+                seen.add(fk)
+            for i in range(max((len(r) for r in rankings), default=0)):
+                for r in rankings:
+                    if i < len(r) and _key(r[i]) not in seen:
+                        seen.add(_key(r[i]))
+                        order.append(("ungated", r[i]))
+            for c in sorted(gated, key=lambda c: -c.info["stability"]["region_stiffness"]):
+                if _key(c) not in seen:
+                    seen.add(_key(c))
+                    order.append(("gated", c))
+            run = {_key(c): why for why, c in order[:per_scene]}
+            in_pool = {_key(c) for c in pool}
+            rows = [("fge_only", f0[0])] if f0 and fk not in in_pool else []
+            rows += [("pool", c) for c in pool]
+            for kind, c in rows:
+                rec: dict[str, Any] = {
+                    "scene": index,
+                    "item": state.items[0].name,
+                    "is_fge": _key(c) == fk,
+                    "in_pool": kind == "pool",
+                    "pool_score": c.info.get("pool_score", c.score),
+                    "stability": c.info.get("stability"),
+                    "gt_mos": grasp_mean_of_stiffness(c, frame, stages.gripper),
+                    "grasp": [int(c.row), int(c.col), float(c.angle)],
+                    "opening": float(c.opening),
+                    "executed": _key(c) in run,
+                }
+                if rec["executed"]:
+                    b.reset(spec)
+                    outcome, error = _execute(b, c, stages.force)
+                    a = attempt_record(c, outcome, frame, state, stages.gripper, error)
+                    rec["why"] = run[_key(c)]
+                    rec["attempt"] = {
+                        k: a[k]
+                        for k in ("success", "slipped", "dropped", "reason", "deformation_rate_pct")
+                    }
+                    rec["attempt"]["mean_of_stiffness"] = a["mean_of_stiffness"]
+                fh.write(json.dumps(rec) + "\n")
+            fh.flush()
+            print(f"scene {index}: {len(pool)} in pool, {len(run)} executed", flush=True)
+
+
+def _choose(rows: list[dict], o: Any) -> dict | None:
+    """The scorer's first choice among a scene's pool rows under options ``o``."""
+    from gentlegrasp_fge._stability import GraspFeatures, StiffnessStabilityScorer
+
+    sc = StiffnessStabilityScorer(o)
+    best, best_key = None, None
+    for i, r in enumerate(rows):
+        if not r["in_pool"]:
+            continue
+        st = dict(r["stability"])
+        st.pop("gated")
+        st.pop("value")
+        f = GraspFeatures(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
+        gates = sc._gates(f, r["opening"])
+        v = sc._value(r["pool_score"], f)
+        key = (len(gates) > 0, -r["pool_score"] if gates else -v, i)
+        if best_key is None or key < best_key:
+            best, best_key = r, key
+    return best
+
+
+def _defs(pairs: list, which: int) -> list[float]:
+    """The defined eq-15 deformation rates (%) of element ``which`` of the ``pairs``."""
+    return [
+        p[which]["attempt"]["deformation_rate_pct"]
+        for p in pairs
+        if p[which]["attempt"]["deformation_rate_pct"] is not None
+    ]
+
+
+def _stats(pairs: list, which: int) -> tuple[float, float, float]:
+    """Success rate, mean slip-free deformation (%) and mean of stiffness of element ``which``
+    (2: FGE's choice, 3: the setting's) over the paired scenes."""
+    succ = np.mean([p[which]["attempt"]["success"] for p in pairs])
+    d = _defs(pairs, which)
+    mos = np.mean([p[which]["gt_mos"] for p in pairs if p[which]["gt_mos"] is not None])
+    return float(succ), float(np.mean(d)) if d else math.nan, float(mos)
+
+
+def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
+    from gentlegrasp_fge._options import StiffnessStabilityOptions
+
+    by_scene: dict[int, list[dict]] = {}
+    for line in path.open():
+        r = json.loads(line)
+        by_scene.setdefault(r["scene"], []).append(r)
+    fge = {s: next((r for r in rs if r["is_fge"]), None) for s, rs in by_scene.items()}
+    for text in settings:
+        o = StiffnessStabilityOptions(
+            contact_source="segmentation", **(json.loads(text) if text else {})
+        )
+        pairs = []
+        missing = 0
+        for s, rs in sorted(by_scene.items()):
+            c, f = _choose(rs, o), fge[s]
+            if c is None or f is None or not f.get("executed"):
+                continue
+            if not c.get("executed"):
+                missing += 1
+                continue
+            pairs.append((s, rs[0]["item"], f, c))
+        n = len(pairs)
+        if not n:
+            print(f"{text or '{}'}: no executed choices")
+            continue
+
+        sf, df, mf = _stats(pairs, 2)
+        so, do, mo = _stats(pairs, 3)
+        diff = np.array(
+            [float(p[3]["attempt"]["success"]) - p[2]["attempt"]["success"] for p in pairs]
+        )
+        idx = np.random.default_rng(boot_seed).integers(0, n, size=(2000, n))
+        lo, hi = np.percentile(diff[idx].mean(axis=1), [2.5, 97.5])
+        print(
+            f"{text or '{}'}\n  {n} scenes ({missing} not executed) | success {sf:.2f} -> {so:.2f}"
+            f" [{lo:+.2f}, {hi:+.2f}] | deformation {df:.2f} -> {do:.2f} % (x{do / df:.2f})"
+            f" | mean of stiffness {mf:.3f} -> {mo:.3f} (x{mo / mf:.2f})"
+        )
+        items = sorted({p[1] for p in pairs})
+        for it in items:
+            sel = [p for p in pairs if p[1] == it]
+            d2, d3 = _defs(sel, 2), _defs(sel, 3)
+            print(
+                f"    {it:18s} {len(sel):2d} succ {np.mean([p[2]['attempt']['success'] for p in sel]):.2f}"
+                f"/{np.mean([p[3]['attempt']['success'] for p in sel]):.2f}"
+                f" def {np.mean(d2) if d2 else math.nan:5.2f}/{np.mean(d3) if d3 else math.nan:5.2f}"
+                f" mos {np.mean([p[2]['gt_mos'] for p in sel]):.3f}/{np.mean([p[3]['gt_mos'] for p in sel]):.3f}"
+            )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("collect")
+    c.add_argument("--backend", default="pybullet")
+    c.add_argument("--split", default="train", choices=["train", "unknown"])
+    c.add_argument("--scenes", type=int, default=49)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--per-scene", type=int, default=14)
+    c.add_argument("--first", type=int, default=0)
+    c.add_argument("--last", type=int, default=10**9)
+    c.add_argument("--out", type=Path, required=True)
+    s = sub.add_parser("simulate")
+    s.add_argument("file", type=Path)
+    s.add_argument("--options", action="append", default=None)
+    a = ap.parse_args(argv)
+    if a.cmd == "collect":
+        collect(a.backend, a.split, a.scenes, a.seed, a.per_scene, a.out, a.first, a.last)
+    else:
+        simulate(a.file, a.options or [""])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
