@@ -154,7 +154,7 @@ def _choose(rows: list[dict], o: Any) -> dict | None:
         f = GraspFeatures(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
         gates = sc._gates(f, r["opening"])
         v = sc._value(r["pool_score"], f)
-        key = (len(gates) > 0, -r["pool_score"] if gates else -v, i)
+        key = sc._rank_key(gates, r["pool_score"], v, i)
         if best_key is None or key < best_key:
             best, best_key = r, key
     return best

@@ -26,9 +26,9 @@ closing direction ``d = (cos angle, sin angle)`` in image (x=col, y=row) coordin
 * contact ratio ``rho``: contact (depth < tip - grasp_depth) over collision (depth < tip) cells
   in the hand (§5.2's slippage predictor).
 
-Gated candidates (alignment, pad contact, contact ratio, torque arm, fit) rank after every
-ungated one, in FGE's order (graspability): where no candidate passes, the scorer falls back to
-FGE's choice, and it returns grasps whenever FGE does.
+Gated candidates (alignment, pad contact, contact ratio, torque arm, deformation budget, fit)
+rank after every ungated one, in FGE's order (graspability): where no candidate passes, the
+scorer falls back to FGE's choice, and it returns grasps whenever FGE does.
 """
 
 from __future__ import annotations
@@ -283,6 +283,13 @@ class StiffnessStabilityScorer(FGEScorer):
             out.append("fit")
         return out
 
+    def _rank_key(
+        self, gates: list[str], graspability: float, value: float, index: int
+    ) -> tuple[int, float, int]:
+        """Sort key of a pool candidate (smaller first): ungated ones by value, then the gated
+        ones in FGE's order (graspability), so where every grasp is gated FGE's choice leads."""
+        return (0, -value, index) if not gates else (1, -graspability, index)
+
     def _value(self, graspability: float, f: GraspFeatures) -> float:
         """The expected-outcome value of a grasp (see StiffnessStabilityOptions)."""
         o = self.options
@@ -314,7 +321,7 @@ class StiffnessStabilityScorer(FGEScorer):
         scene = StabilityImages(frame, o)
         Sf = np.asarray(S, dtype=np.float64)
         H, W = frame.shape
-        ranked: list[tuple[tuple[bool, float, int], Peak, GraspFeatures, list[str], float]] = []
+        ranked: list[tuple[tuple[int, float, int], Peak, GraspFeatures, list[str], float]] = []
         for i, p in enumerate(pool):
             lv = prep.levels[p.level]
             T = lv.templates
@@ -333,8 +340,7 @@ class StiffnessStabilityScorer(FGEScorer):
                 continue
             gates = self._gates(f, T.opening)
             v = self._value(p.score, f)
-            # ungated grasps by value; when every grasp is gated, FGE's order (graspability)
-            ranked.append(((len(gates) > 0, -p.score if gates else -v, i), p, f, gates, v))
+            ranked.append((self._rank_key(gates, p.score, v, i), p, f, gates, v))
         ranked.sort(key=lambda t: t[0])
         out: list[GraspCandidate] = []
         kept: list[Peak] = []
