@@ -6,7 +6,10 @@ Pairs the attempts by scene (only scenes in both runs; the runs must share --see
 and --split: the harness seeds scene i the same way whatever --scenes is, so a short tuning run
 pairs with the first scenes of a long baseline run). Prints success, slip-free deformation
 (mean over attempts with a defined eq 15, as the harness's ratio of sums for one attempt per
-scene), mean of stiffness and their ratios, overall and per item.
+scene), mean of stiffness and their ratios, overall and per item; then paired 95 % bootstrap
+intervals over scenes (the harness's resampling, ``numpy.random.default_rng(--seed).integers(0, n,
+size=(2000, n))``) of the success difference, the deformation and mean-of-stiffness ratios and
+the difference of failed attempts per scene (all attempts: also clutter episodes).
 """
 
 from __future__ import annotations
@@ -15,6 +18,59 @@ import argparse
 import json
 import statistics
 from collections import defaultdict
+
+
+def _sums(path: str, scorer: str, estimator: str) -> dict[int, list[float]]:
+    """Per scene: [successes, attempts, deformation sum, defined, stiffness sum, with grasp]."""
+    out: dict[int, list[float]] = defaultdict(lambda: [0.0] * 6)
+    with open(path) as f:
+        for line in f:
+            r = json.loads(line)
+            if r["scorer"] != scorer or r["estimator"] != estimator:
+                continue
+            t = out[r["scene"]]
+            t[0] += float(r["success"])
+            t[1] += 1.0
+            if r["deformation_rate_pct"] is not None:
+                t[2] += r["deformation_rate_pct"]
+                t[3] += 1.0
+            if r["mean_of_stiffness"] is not None:
+                t[4] += r["mean_of_stiffness"]
+                t[5] += 1.0
+    return out
+
+
+def paired_intervals(base: str, new: str, estimator: str, seed: int) -> None:
+    """Print the paired bootstrap intervals (see the module doc) of ``new`` against ``base``."""
+    import numpy as np
+
+    (pb, _, sb), (pn, _, sn) = base.rpartition(":"), new.rpartition(":")
+    b, n = _sums(pb, sb, estimator), _sums(pn, sn, estimator)
+    scenes = sorted(set(b) & set(n))
+    B = np.array([b[s] for s in scenes])
+    N = np.array([n[s] for s in scenes])
+    idx = np.random.default_rng(seed).integers(0, len(scenes), size=(2000, len(scenes)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+
+        def ratio(a: np.ndarray, i: int, j: int) -> np.ndarray:
+            return a[idx, i].sum(axis=1) / a[idx, j].sum(axis=1)
+
+        rows = [
+            ("success difference", N[:, 0].sum() / N[:, 1].sum() - B[:, 0].sum() / B[:, 1].sum(),
+             ratio(N, 0, 1) - ratio(B, 0, 1)),
+            ("deformation ratio", (N[:, 2].sum() / N[:, 3].sum()) / (B[:, 2].sum() / B[:, 3].sum()),
+             ratio(N, 2, 3) / ratio(B, 2, 3)),
+            ("mean of stiffness ratio", (N[:, 4].sum() / N[:, 5].sum()) / (B[:, 4].sum() / B[:, 5].sum()),
+             ratio(N, 4, 5) / ratio(B, 4, 5)),
+            ("failed attempts per scene, difference",
+             ((N[:, 1] - N[:, 0]) - (B[:, 1] - B[:, 0])).mean(),
+             ((N[:, 1] - N[:, 0]) - (B[:, 1] - B[:, 0]))[idx].mean(axis=1)),
+        ]  # fmt: skip
+    print(f"paired over {len(scenes)} scenes (new against base), 95 % bootstrap intervals:")
+    for name, point, boot in rows:
+        lo, hi = np.nanpercentile(boot, [2.5, 97.5])
+        f = "x{:.3f}" if "ratio" in name else "{:+.3f}"
+        print(f"  {name:38s} {f.format(point)} [{f.format(lo)}, {f.format(hi)}]")
 
 
 def _load(spec: str, estimator: str) -> dict[int, dict]:
@@ -47,6 +103,7 @@ def main() -> None:
     ap.add_argument("base")
     ap.add_argument("new")
     ap.add_argument("--estimator", default="pix2stiffness")
+    ap.add_argument("--seed", type=int, default=0, help="the bootstrap's seed (the run's --seed)")
     a = ap.parse_args()
     base, new = _load(a.base, a.estimator), _load(a.new, a.estimator)
     scenes = sorted(set(base) & set(new))
@@ -67,6 +124,7 @@ def main() -> None:
     wins = sum(new[s]["success"] and not base[s]["success"] for s in scenes)
     losses = sum(base[s]["success"] and not new[s]["success"] for s in scenes)
     print(f"success: {wins} scenes won, {losses} lost against the base")
+    paired_intervals(a.base, a.new, a.estimator, a.seed)
 
 
 if __name__ == "__main__":
