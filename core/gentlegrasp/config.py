@@ -10,7 +10,6 @@ mapping keys are errors, and values echoed in messages are truncated.
 from __future__ import annotations
 
 import difflib
-import json
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,6 +17,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .errors import ConfigError
+from .io import MAX_DEPTH, MAX_FILE_BYTES, load_json_file, read_text_file
 from .validation import (
     StrictModel,
     clip,
@@ -49,57 +49,11 @@ __all__ = [
     "validate_model",
 ]
 
-#: Largest input file read (bytes); a config is a few hundred bytes.
-MAX_FILE_BYTES = 1 << 20
-#: Deepest nesting of mappings / sequences accepted in a YAML or JSON file.
-MAX_DEPTH = 32
 #: Most YAML nodes after alias expansion ("billion laughs" protection).
 MAX_NODES = 100_000
 
 
 # ---------------------------------------------------------------------------- bounded file input
-def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
-    """Read a UTF-8 text file of at most ``max_bytes`` bytes.
-
-    Every problem (missing, a folder, a device or pipe, unreadable, too large, not UTF-8) raises
-    :class:`ConfigError` naming the file and ``what`` was expected; nothing unbounded is read.
-    """
-    p = Path(path)
-    try:
-        if not p.exists():
-            if p.is_symlink():
-                raise ConfigError(
-                    f"{p}: a broken symbolic link (or a link loop), expected a {what}"
-                )
-            raise ConfigError(f"{p}: {what} not found")
-        if p.is_dir():
-            raise ConfigError(f"{p}: is a directory, expected a {what}")
-        if not p.is_file():
-            raise ConfigError(f"{p}: not a regular file (a device or pipe?), expected a {what}")
-        size = p.stat().st_size
-        if size > max_bytes:
-            raise ConfigError(
-                f"{p}: {size} bytes is larger than the {_human(max_bytes)} allowed for a {what}"
-            )
-        with p.open("rb") as f:
-            raw = f.read(max_bytes + 1)
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, ConfigError):
-            raise
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise ConfigError(f"{clip(str(p))}: cannot read the {what}: {clip(reason)}") from None
-    if len(raw) > max_bytes:
-        raise ConfigError(f"{p}: larger than the {_human(max_bytes)} allowed for a {what}")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a UTF-8 text file (expected a {what})") from None
-
-
-def _human(n: int) -> str:
-    return f"{n >> 20} MiB" if n >= 1 << 20 and n % (1 << 20) == 0 else f"{n} bytes"
-
-
 # libyaml's parser when present: the pure-Python one needs ~20 s for a 1 MiB list of numbers.
 _SafeLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
@@ -240,47 +194,6 @@ def load_yaml_file(path: str | Path, *, what: str = "config file") -> Any:
 def load_yaml(path: str | Path) -> Any:
     """Read a YAML config file (see :func:`load_yaml_file`)."""
     return load_yaml_file(path)
-
-
-def load_json_file(
-    path: str | Path, *, what: str = "JSON file", max_bytes: int = MAX_FILE_BYTES
-) -> Any:
-    """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth);
-    ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics)."""
-    p = str(path)
-    text = read_text_file(path, what=what, max_bytes=max_bytes)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(
-            f"{p}: not valid JSON (truncated or corrupt?) at line {exc.lineno}, column "
-            f"{exc.colno}: {exc.msg}"
-        ) from None
-    except RecursionError:
-        raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None
-    except ValueError as exc:
-        raise ConfigError(f"{p}: invalid value in the {what}: {clip(str(exc))}") from None
-    if _json_depth(data) > MAX_DEPTH:
-        raise ConfigError(f"{p}: nested deeper than {MAX_DEPTH} levels")
-    return data
-
-
-def _json_depth(data: Any) -> int:
-    depth, level = 0, [data]
-    while level:
-        nxt: list[Any] = []
-        for v in level:
-            if isinstance(v, dict):
-                nxt.extend(v.values())
-            elif isinstance(v, list):
-                nxt.extend(v)
-        if not nxt and not any(isinstance(v, dict | list) for v in level):
-            break
-        depth += 1
-        if depth > MAX_DEPTH:
-            return depth
-        level = nxt
-    return depth
 
 
 class StageConfig(BaseModel):

@@ -483,10 +483,10 @@ def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
 def read_intrinsics(path: str | Path, *, what: str = "--intrinsics") -> CameraIntrinsics:
     """Parse and schema-check an intrinsics JSON file ``{width, height, fx, fy, cx, cy}``.
 
-    The file is read by the bounded :func:`gentlegrasp.config.load_json_file` (size capped at
+    The file is read by the bounded :func:`gentlegrasp.io.load_json_file` (size capped at
     ``MAX_INTRINSICS_BYTES``, nesting depth capped), so every error names the file and ``what``.
     """
-    from .config import load_json_file
+    from .io import load_json_file
 
     path = Path(path)
     where = _label(what, path)

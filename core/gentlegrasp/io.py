@@ -1,16 +1,32 @@
-"""Atomic file writes (temp file + rename) so an interrupted run never leaves a half-written file."""
+"""File input and output: atomic writes (temp file + rename) so an interrupted run never leaves a
+half-written file, and bounded reads (size- and depth-capped text and JSON) for user files."""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import stat
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "encode_png", "write_png", "read_png"]
+from .errors import ConfigError
+from .validation import clip
+
+__all__ = [
+    "MAX_DEPTH",
+    "MAX_FILE_BYTES",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "encode_png",
+    "load_json_file",
+    "read_png",
+    "read_text_file",
+    "write_png",
+]
 
 
 def _umask() -> int:
@@ -98,3 +114,93 @@ def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
     if img.ndim == 3:
         img = cv2.cvtColor(img[..., :3], cv2.COLOR_BGR2RGB)
     return img
+
+
+# ---------------------------------------------------------------------------- bounded file input
+#: Largest input file read (bytes); a config is a few hundred bytes.
+MAX_FILE_BYTES = 1 << 20
+#: Deepest nesting of mappings / sequences accepted in a YAML or JSON file.
+MAX_DEPTH = 32
+
+
+def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
+    """Read a UTF-8 text file of at most ``max_bytes`` bytes.
+
+    Every problem (missing, a folder, a device or pipe, unreadable, too large, not UTF-8) raises
+    :class:`ConfigError` naming the file and ``what`` was expected; nothing unbounded is read.
+    """
+    p = Path(path)
+    try:
+        if not p.exists():
+            if p.is_symlink():
+                raise ConfigError(
+                    f"{p}: a broken symbolic link (or a link loop), expected a {what}"
+                )
+            raise ConfigError(f"{p}: {what} not found")
+        if p.is_dir():
+            raise ConfigError(f"{p}: is a directory, expected a {what}")
+        if not p.is_file():
+            raise ConfigError(f"{p}: not a regular file (a device or pipe?), expected a {what}")
+        size = p.stat().st_size
+        if size > max_bytes:
+            raise ConfigError(
+                f"{p}: {size} bytes is larger than the {_human(max_bytes)} allowed for a {what}"
+            )
+        with p.open("rb") as f:
+            raw = f.read(max_bytes + 1)
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ConfigError(f"{clip(str(p))}: cannot read the {what}: {clip(reason)}") from None
+    if len(raw) > max_bytes:
+        raise ConfigError(f"{p}: larger than the {_human(max_bytes)} allowed for a {what}")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not a UTF-8 text file (expected a {what})") from None
+
+
+def _human(n: int) -> str:
+    return f"{n >> 20} MiB" if n >= 1 << 20 and n % (1 << 20) == 0 else f"{n} bytes"
+
+
+def load_json_file(
+    path: str | Path, *, what: str = "JSON file", max_bytes: int = MAX_FILE_BYTES
+) -> Any:
+    """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth);
+    ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics)."""
+    p = str(path)
+    text = read_text_file(path, what=what, max_bytes=max_bytes)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(
+            f"{p}: not valid JSON (truncated or corrupt?) at line {exc.lineno}, column "
+            f"{exc.colno}: {exc.msg}"
+        ) from None
+    except RecursionError:
+        raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None
+    except ValueError as exc:
+        raise ConfigError(f"{p}: invalid value in the {what}: {clip(str(exc))}") from None
+    if _json_depth(data) > MAX_DEPTH:
+        raise ConfigError(f"{p}: nested deeper than {MAX_DEPTH} levels")
+    return data
+
+
+def _json_depth(data: Any) -> int:
+    depth, level = 0, [data]
+    while level:
+        nxt: list[Any] = []
+        for v in level:
+            if isinstance(v, dict):
+                nxt.extend(v.values())
+            elif isinstance(v, list):
+                nxt.extend(v)
+        if not nxt and not any(isinstance(v, dict | list) for v in level):
+            break
+        depth += 1
+        if depth > MAX_DEPTH:
+            return depth
+        level = nxt
+    return depth
