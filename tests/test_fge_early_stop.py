@@ -1,0 +1,96 @@
+"""Hand-built scenes for the early stop of the pruned top-k evaluation (``_engine.evaluate``).
+
+One orientation (the identity lattice: lattice point ``(li, lj)`` samples pixel
+``(H // 2 + li, W // 2 + lj)``), no collision pixels, stiffness 1 everywhere, so the G_st score
+of a grasp is exactly ``A_t / |T_t|`` and a map's bound (largest A_t over its valid points) is
+exactly its best score. Contact template 3 x 21 cells (63).
+
+Height 1 ("A") holds a 3 x 23 bar (score 63/63 at three centres) and a second bar whose best
+score is ``a / 63``; height 0 ("B") holds one bar whose best score is ``b / 63``, elsewhere. A's
+bound is larger, so A is scored first; after it the picks are (bar 1, A's second bar) and the
+next map's bound is ``b / 63``. With top-k = 2 the right answer is (bar 1, B's bar) whenever
+``b > a`` (B scores more, though A's pick is within 3 % of its bound) or ``b == a`` (an exact
+tie: B's lower height ranks first). Expected picks are written down from the construction.
+
+Mutations this file catches (checked by hand): stopping at picks >= 0.97 x the next bound (with
+the NMS floor loosened alike), dropping the tie clause (``p.score >= nxt``), and skipping maps
+whose bound only equals the pool's bound (``ub > bound``). On 2 threads A and B are scored in
+one wave, so those cases only check the result, not the stop rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gentlegrasp_fge import HandTemplates, LevelSpec, encode_levels, evaluate, quantize_stiffness
+
+H, W = 40, 120
+T = HandTemplates(10, 1, 2, 1, px_per_m=1000.0, opening=21 / 1000.0)  # h=10, g=1, t=2, K=1
+AREA = 3 * 21
+
+
+def _bar(img: np.ndarray, row: int, col0: int, length: int, missing: int) -> None:
+    """Rows ``row-1..row+1``, columns ``col0..col0+length-1``, minus ``missing`` pixels of the
+    middle row taken from its centre outwards (so the best centre stays the bar's middle)."""
+    img[row - 1 : row + 2, col0 : col0 + length] = True
+    mid = col0 + length // 2
+    for i in range(missing):
+        img[row, mid + (i + 1) // 2 * (1 if i % 2 else -1)] = False
+
+
+def _scene(a: int, b: int):
+    """Codes for heights 0 (B: one bar of best A_t ``b``) and 1 (A: a full bar, a bar of best
+    A_t ``a``), and the pixels (row, col) of the three expected centres."""
+    t0 = np.zeros((H, W), bool)
+    t1 = np.zeros((H, W), bool)
+    _bar(t1, 8, 10, 23, 0)  # centres at columns 20, 21, 22 score 63 (the first wins ties)
+    _bar(t1, 30, 10, 21, AREA - a)  # centre column 20
+    _bar(t0, 20, 80, 21, AREA - b)  # centre column 90
+    none = np.zeros((H, W), bool)
+    codes = encode_levels([t0, t1], [none, none])
+    return codes, {"bar1": (8, 20), "A2": (30, 20), "B": (20, 90)}
+
+
+LEVELS = [LevelSpec(T, min_contact_px=1), LevelSpec(T, min_contact_px=1)]
+STIFF = quantize_stiffness(np.ones((H, W)))
+
+
+@pytest.mark.parametrize("a,b", [(61, 62), (62, 62), (60, 61)])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_later_map_that_beats_or_ties_the_picks_wins(a, b, threads):
+    """The map scored last (lower bound) must replace a pick within 3 % of its bound (b > a)
+    and an exactly tied pick of a higher height (b == a); a loosened stop rule (picks >= 0.97
+    x the next bound) or a dropped tie clause returns A's second bar instead of B's bar."""
+    codes, at = _scene(a, b)
+    assert a / b >= 0.97  # the loosened rule would stop before B
+    stats: dict = {}
+    got, _ = evaluate(
+        codes,
+        LEVELS,
+        kind="g_st",
+        stiffness_q=STIFF,
+        top_k=2,
+        nms_radius_px=6.0,
+        threads=threads,
+        stats=stats,
+    )
+    assert [(p.level, (p.row, p.col)) for p in got] == [(1, at["bar1"]), (0, at["B"])]
+    assert got[0].score == 1.0
+    assert got[1].score == pytest.approx(b / AREA, abs=1e-12)
+    assert stats["maps"] == 2 and stats["exact"] == 2  # B really came after A
+    # the full maps give the same picks (every point scored, no early stop)
+    want, _ = evaluate(
+        codes, LEVELS, kind="g_st", stiffness_q=STIFF, top_k=2, nms_radius_px=6.0, keep_maps=True
+    )
+    assert [(p.level, p.row, p.col, p.score) for p in got] == [
+        (p.level, p.row, p.col, p.score) for p in want
+    ]
+
+
+def test_a_later_map_below_the_picks_changes_nothing():
+    """Control: with B's best below A's second bar, the picks are A's two bars."""
+    codes, at = _scene(62, 58)
+    got, _ = evaluate(codes, LEVELS, kind="g_st", stiffness_q=STIFF, top_k=2, nms_radius_px=6.0)
+    assert [(p.level, (p.row, p.col)) for p in got] == [(1, at["bar1"]), (1, at["A2"])]
+    assert got[1].score == pytest.approx(62 / AREA, abs=1e-12)
