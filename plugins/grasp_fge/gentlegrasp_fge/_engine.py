@@ -228,6 +228,12 @@ def _box(src: np.ndarray, kw: int, kh: int, anchor: tuple[int, int], max_sum: in
     )
 
 
+def _gather(a: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """``a[ys, xs]`` of a C-contiguous 2-D array by one flat gather (cheaper than 2-D fancy
+    indexing)."""
+    return a.reshape(-1)[ys * a.shape[1] + xs]
+
+
 def _nested_collisions(codes: np.ndarray, L: int) -> bool:
     """Whether every pixel colliding at a level collides at every later one (the collision
     images of increasing fingertip depths of one depth map are nested)."""
@@ -765,15 +771,18 @@ def evaluate(
         if pts is None:
             ys = xs = np.empty(0, np.int64)
         else:
-            pts = pts.reshape(-1, 2).astype(np.int64)
-            ys, xs = pts[:, 1], pts[:, 0]
+            pts = pts.reshape(-1, 2)
+            ys, xs = pts[:, 1].astype(np.int64), pts[:, 0].astype(np.int64)
         if slip_max_ratio is not None and ys.size:
-            # slippage (§5.2): keep n_c - A_t <= ratio * n_c, i.e. A_t >= need[n_c]
-            Ic = cv2.integral(cc, sdepth=cv2.CV_32S)
-            b, r = ys + 2 * g + 1, xs + 2 * (h + t) + 1 - t
-            a, c = ys, xs + t
-            n_c = (Ic[b, r] - Ic[a, r] - Ic[b, c] + Ic[a, c]) >> dshift
-            ok = (At[ys, xs].astype(np.int64) >> cshift) >= slip_need[level][n_c]
+            # slippage (§5.2): keep n_c - A_t <= ratio * n_c, i.e. A_t >= need[n_c]; n_c is the
+            # box sum over rows y..y+2g, columns x+t..x+2h+t of cc (flat gathers of its integral)
+            Ic = cv2.integral(cc, sdepth=cv2.CV_32S).reshape(-1)
+            st = cc.shape[1] + 1
+            p0 = ys * st + (xs + t)
+            p1 = p0 + (2 * g + 1) * st
+            w = 2 * h + 1
+            n_c = (Ic[p1 + w] - Ic[p0 + w] - Ic[p1] + Ic[p0]) >> dshift
+            ok = (_gather(At, ys, xs).astype(np.int64) >> cshift) >= slip_need[level][n_c]
             ys, xs = ys[ok], xs[ok]
         cand = None
         if centre_ok is not None and ys.size:
@@ -793,16 +802,19 @@ def evaluate(
         ct = cv2.compare(cv2.bitwise_and(cw, 1 << (2 * (level % 7))), 0, cv2.CMP_NE)
         sw = warp_to_lattice(stiffness_q, *args, 0)
         ist = cv2.bitwise_and(sw, sw, mask=ct)
-        a, c = ys - r0, xs - c0
-        b, d = a + 2 * g + 1, c + 2 * h + 1
-        Is = cv2.integral(ist, sdepth=cv2.CV_64F)
-        st_sum = (Is[b, d] - Is[a, d] - Is[b, c] + Is[a, c]).astype(np.int64)
+        # box sums over rows a..a+2g, columns c..c+2h by flat gathers of the integral images
+        st = ist.shape[1] + 1
+        p0 = (ys - r0) * st + (xs - c0)
+        p1 = p0 + (2 * g + 1) * st
+        w = 2 * h + 1
+        Is = cv2.integral(ist, sdepth=cv2.CV_64F).reshape(-1)
+        st_sum = (Is[p1 + w] - Is[p0 + w] - Is[p1] + Is[p0]).astype(np.int64)
         st_cnt = None
         if need_count:
             Ip = cv2.integral(
                 cv2.bitwise_and(cv2.compare(ist, 0, cv2.CMP_GT), 1), sdepth=cv2.CV_32S
-            )
-            st_cnt = (Ip[b, d] - Ip[a, d] - Ip[b, c] + Ip[a, c]).astype(np.int64)
+            ).reshape(-1)
+            st_cnt = (Ip[p1 + w] - Ip[p0 + w] - Ip[p1] + Ip[p0]).astype(np.int64)
         return st_sum, st_cnt
 
     # ------------------------------------------------------------------ keep_maps: full maps
@@ -877,7 +889,7 @@ def evaluate(
                 ub = _count_bound(ys, xs, V, s)
                 ubmax = float(ub.max() if cand is None else ub[cand].max()) / norm
             else:
-                at = At[ys, xs].astype(np.int64) >> cshift
+                at = _gather(At, ys, xs).astype(np.int64) >> cshift
                 if kind == "g_st":
                     top = int(at.max() if cand is None else at[cand].max())
                     ubmax = top * level_smax[level] / norms[level]
