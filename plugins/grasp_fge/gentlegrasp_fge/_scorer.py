@@ -11,8 +11,9 @@ import numpy as np
 from gentlegrasp.metrics import mean_of_stiffness
 from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
 
-from ._engine import LevelSpec, Peak, encode_levels, evaluate, quantize_stiffness, template_cells
+from ._engine import LevelSpec, Peak, encode_levels, evaluate, quantize_stiffness
 from ._images import _threshold, auto_tip_depth, check_depth, clutter_levels, support_depth
+from ._lattice import lattice_source_pixel, quantized_rotation
 from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._templates import make_templates
@@ -342,15 +343,30 @@ class FGEScorer:
         T = lv.templates
         tip = float(lv.tip_depth)
         H, W = frame.shape
-        region = GraspRegion(p.angle, p.li, p.lj, T.half_opening, T.half_width, (H, W))
-        rows, cols = region.cells()
-        ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
-        n_t = int(contact[rows[ok], cols[ok]].sum())
-        n_c = int(collision[rows[ok], cols[ok]].sum()) + (
-            int((~ok).sum()) if self.options.missing == "collision" else 0
+        h, g, t = T.half_opening, T.half_width, T.thickness
+        region = GraspRegion(p.angle, p.li, p.lj, h, g, (H, W))
+        # the pixels of the whole hand template at once (the lattice of the peak's orientation,
+        # as GraspRegion.cells and template_cells compute them): rows |a| <= g, columns
+        # |b| <= h + t; the contact cells are the columns t .. t + 2h, the fingers the others
+        cq, sq = quantized_rotation(p.angle)
+        rows, cols = lattice_source_pixel(
+            np.arange(p.li - g, p.li + g + 1)[:, None],
+            np.arange(p.lj - h - t, p.lj + h + t + 1)[None, :],
+            cq,
+            sq,
+            (H, W),
         )
-        fr, fc = template_cells(T, p.angle_index, p.li, p.lj, (H, W), "collision")
-        fok = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
+        ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
+        rr, cc = np.where(ok, rows, 0), np.where(ok, cols, 0)
+        it, ic = contact[rr, cc] & ok, collision[rr, cc] & ok
+        mid = slice(t, t + 2 * h + 1)
+        n_t = int(np.count_nonzero(it[:, mid]))
+        n_ci = int(np.count_nonzero(ic[:, mid]))
+        n_c = n_ci + (
+            int(ok[:, mid].size - np.count_nonzero(ok[:, mid]))
+            if self.options.missing == "collision"
+            else 0
+        )
         info: dict = {
             "scorer": self.name,
             "score_kind": kind,
@@ -363,7 +379,7 @@ class FGEScorer:
             "contact_area": n_t,
             "contact_area_m2": n_t / T.px_per_m**2,
             "collision_in_grasp_region": n_c,
-            "finger_collision": int(collision[fr[fok], fc[fok]].sum()),
+            "finger_collision": int(np.count_nonzero(ic)) - n_ci,
             "template_px": {
                 "half_opening": T.half_opening,
                 "half_width": T.half_width,

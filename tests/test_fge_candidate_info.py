@@ -1,0 +1,71 @@
+"""The template counts in a candidate's ``info`` (contact area, collision in the grasp region,
+finger collision) against an explicit loop over the template cells, for random contact /
+collision images and hand-placed peaks at every orientation, inside and across the border."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gentlegrasp import CameraIntrinsics, Frame
+from gentlegrasp_fge import FGEOptions, FGEScorer, HandTemplates, LevelSpec
+from gentlegrasp_fge._engine import Peak
+
+H, W = 48, 56
+
+
+def ref_counts(contact, collision, angle, li, lj, h, g, t, missing):
+    """(n_t, n_c, finger, cells outside the image) by looping over the cells (a, b) with the documented integer rotation
+    and source-pixel formula (docs/fge.md)."""
+    cq, sq = round(512 * math.cos(angle)), round(512 * math.sin(angle))
+    n_t = n_c = finger = outside = 0
+    for a in range(-g, g + 1):
+        for b in range(-h - t, h + t + 1):
+            x = ((W // 2) << 10) + 2 * ((lj + b) * cq - (li + a) * sq) + 1 + 512
+            y = ((H // 2) << 10) + 2 * ((lj + b) * sq + (li + a) * cq) + 1 + 512
+            r, c = y >> 10, x >> 10
+            inside = 0 <= r < H and 0 <= c < W
+            outside += not inside
+            if abs(b) <= h:
+                n_t += bool(inside and contact[r, c])
+                n_c += bool(collision[r, c]) if inside else missing == "collision"
+            else:
+                finger += bool(inside and collision[r, c])
+    return n_t, n_c, finger, outside
+
+
+@pytest.mark.parametrize("missing", ["collision", "free"])
+def test_candidate_counts_match_a_loop_over_the_cells(missing):
+    rng = np.random.default_rng(11)
+    contact = rng.random((H, W)) < 0.4
+    collision = contact | (rng.random((H, W)) < 0.2)
+    K, h, g, t = 8, 6, 2, 3
+    T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+    lv = LevelSpec(T, tip_depth=0.5)
+    frame = Frame(
+        rgb=np.zeros((H, W, 3), np.uint8),
+        depth=np.full((H, W), 0.5, np.float32),
+        intrinsics=CameraIntrinsics(W, H, 140.0, 140.0, W // 2, H // 2),
+        T_world_cam=np.eye(4),
+    )
+    scorer = FGEScorer(FGEOptions(missing=missing))
+    seen_finger = seen_outside = 0
+    for k in range(K):
+        angle = float(T.angles[k])
+        for li, lj in ((0, 0), (-3, 5), (-22, 4), (10, -26), (20, 25)):
+            p = Peak(0, k, angle, li, lj, 0.0, 0.0, 0.5, H // 2, W // 2)
+            c = scorer._candidate(
+                p, lv, frame, None, contact, collision, None, "graspability", 0.01, 0.01
+            )
+            want = ref_counts(contact, collision, angle, li, lj, h, g, t, missing)
+            got = (
+                c.info["contact_area"],
+                c.info["collision_in_grasp_region"],
+                c.info["finger_collision"],
+            )
+            assert got == want[:3], (k, li, lj)
+            seen_finger += want[2] > 0
+            seen_outside += want[3] > 0
+    assert seen_finger > 10 and seen_outside > 10  # the cases this test is for
