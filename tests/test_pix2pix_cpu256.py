@@ -110,6 +110,20 @@ def test_init_generator_bad_file_fails_before_writing(tmp_path: Path) -> None:
         init_generator=str(tmp_path / "ngf4"),
         **kw,
     )
-    with pytest.raises(ValueError, match=r"ngf4/model\.safetensors: generator weights do not"):
+    with pytest.raises(
+        ValueError,
+        match=r"init_generator: .*ngf4/model\.safetensors: a generator of another network "
+        r"\(ngf 4\) than this run's \(ngf 8\); only the size may differ",
+    ):
         train(data, tmp_path / "run2", other, device="cpu", progress=False, verbose=False)
     assert not (tmp_path / "run2").exists()
+
+
+def test_init_generator_empty_path_is_refused() -> None:
+    """An empty ``init_generator`` is an error, not the current folder as a run folder (it
+    silently loaded ./model.safetensors)."""
+    from gentlegrasp_pix2pix import TrainConfig
+
+    for v in ("", "  "):
+        with pytest.raises(ValueError, match=r"init_generator\n.*empty path"):
+            TrainConfig(init_generator=v)

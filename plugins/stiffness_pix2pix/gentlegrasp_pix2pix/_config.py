@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from gentlegrasp.config import StrictModel
 
@@ -236,6 +236,15 @@ class TrainConfig(StrictModel):
     @property
     def total_epochs(self) -> int:
         return self.n_epochs + self.n_epochs_decay
+
+    @field_validator("init_generator")
+    @classmethod
+    def _init_generator_not_empty(cls, v: str | None) -> str | None:
+        if v is not None and not v.strip():
+            raise ValueError(
+                "empty path; expected a model .safetensors or a run folder, or leave it out"
+            )
+        return v
 
     @model_validator(mode="after")
     def _check_epochs(self) -> TrainConfig:

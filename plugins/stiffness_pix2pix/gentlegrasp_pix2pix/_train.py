@@ -396,7 +396,20 @@ def _train(
     epoch, batch_i, step = 0, 0, 0
     init_info: dict[str, Any] | None = None  # where the generator's first weights came from
     if config.init_generator is not None and not (resume and state_path.exists()):
-        init_ck = load_checkpoint(config.init_generator)
+        try:
+            init_ck = load_checkpoint(config.init_generator)
+        except ValueError as e:
+            raise ValueError(f"init_generator: {e}") from None
+        net = ("input", "ngf", "num_downs", "norm")  # what the weights' shapes depend on
+        have = {k: getattr(init_ck.model_config, k) for k in net}
+        want = {k: getattr(config.model, k) for k in net}
+        if have != want:
+            raise ValueError(
+                f"init_generator: {init_ck.path}: a generator of another network "
+                f"({', '.join(f'{k} {have[k]!r}' for k in net if have[k] != want[k])}) than "
+                f"this run's ({', '.join(f'{k} {want[k]!r}' for k in net if have[k] != want[k])}"
+                "); only the size may differ"
+            )
         load_state_into(G, init_ck.group("G"), source=init_ck.path, what="generator")
         init_info = {
             "path": str(init_ck.path.resolve()),
