@@ -131,3 +131,17 @@ def test_bad_profile_values_are_one_line_errors(tmp_path, capsys):
 def test_resuming_with_another_profile_is_refused(fast_ds, capsys):
     err = _cli_error(capsys, "--backend", "mujoco", "--seed", "5", "--out", str(fast_ds))
     assert "profile: folder has 'fast', command asks 'default'" in err
+
+
+def test_resume_remakes_a_sample_left_with_empty_files(fast_ds, tmp_path):
+    """What a power cut during a fast run leaves (the sample folder renamed into place, its
+    files not yet on disk: empty) is made again on resume, byte for byte, not counted done."""
+    import shutil
+
+    out = tmp_path / "ds"
+    shutil.copytree(fast_ds, out)
+    want = _files(out)
+    for f in ("rgb.png", "meta.json"):
+        (out / "samples" / "000001" / f).write_bytes(b"")
+    generate(_args(), out, workers=1, progress=False)
+    assert _files(out) == want

@@ -232,9 +232,18 @@ def _worker_init(args: GenerateArgs) -> None:
 
 
 def _complete_sample(d: Path) -> bool:
-    """Whether sample folder ``d`` holds every file of :data:`SAMPLE_FILES` (a sample missing
-    one, e.g. deleted by hand, is made again on resume instead of being counted as done)."""
-    return all((d / f).is_file() for f in SAMPLE_FILES)
+    """Whether sample folder ``d`` holds every file of :data:`SAMPLE_FILES`, none of them empty
+    (a sample missing one, e.g. deleted by hand, or with an empty file, as a power cut during a
+    ``--profile fast`` run leaves them, is made again on resume instead of being counted as
+    done; no sample file is ever empty)."""
+    for f in SAMPLE_FILES:
+        try:
+            st = (d / f).stat()
+        except OSError:
+            return False
+        if not stat.S_ISREG(st.st_mode) or st.st_size == 0:
+            return False
+    return True
 
 
 def _make_sample(index: int, out: str) -> int:
