@@ -75,6 +75,60 @@ def test_native_path_is_taken_for_one_frame(est, monkeypatch):
     assert seen == [False, True]
 
 
+def test_native_path_is_thread_safe_and_keeps_a_users_setting():
+    """Two overlapping one-frame forwards in two threads: oneDNN stays off until the second
+    ends (the first one's end used to switch it back on under the second's feet), then is on
+    again; a user's ``mkldnn.enabled = False`` is never switched on."""
+    import threading
+
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+    seen: dict[str, list[bool]] = {"a": [], "b": []}
+
+    def fake_G(name: str):
+        def G(xb):
+            seen[name].append(torch.backends.mkldnn.enabled)
+            if name == "a":
+                a_in.set()
+                assert b_in.wait(10)
+            else:
+                b_in.set()
+                assert a_out.wait(10)  # a has left _forward
+            seen[name].append(torch.backends.mkldnn.enabled)
+            return xb
+
+        return G
+
+    def est_of(name: str) -> Pix2StiffnessEstimator:
+        e = object.__new__(Pix2StiffnessEstimator)
+        e._cpu, e._torch, e.G = True, torch, fake_G(name)
+        return e
+
+    x = torch.zeros(1, 1, 4, 4)
+
+    def run_a() -> None:
+        est_of("a")._forward(x)
+        a_out.set()
+
+    ta = threading.Thread(target=run_a)
+    ta.start()
+    assert a_in.wait(10)
+    tb = threading.Thread(target=lambda: est_of("b")._forward(x))
+    tb.start()
+    ta.join(10)
+    tb.join(10)
+    assert seen == {"a": [False, False], "b": [False, False]}
+    assert torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = False
+    try:
+        one: list[bool] = []
+        e = object.__new__(Pix2StiffnessEstimator)
+        e._cpu, e._torch, e.G = True, torch, lambda xb: one.append(1) or xb
+        e._forward(x)
+        assert one == [1] and not torch.backends.mkldnn.enabled
+    finally:
+        torch.backends.mkldnn.enabled = True
+
+
 def test_warmup_runs_the_generator_at_build_and_changes_nothing(est):
     cold = Pix2StiffnessEstimator(Pix2StiffnessConfig(device="cpu", warmup=False))
     assert est.warmup_s > 0.0 and cold.warmup_s == 0.0

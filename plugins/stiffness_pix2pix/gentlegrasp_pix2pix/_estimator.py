@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import struct
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -161,6 +163,33 @@ def _fold_batchnorm(G: torch.nn.Module) -> torch.nn.Module:
     return G
 
 
+_NATIVE_LOCK = threading.Lock()
+#: [forwards now inside _native_cpu_kernels, whether they switched oneDNN off]
+_NATIVE_STATE: list[Any] = [0, False]
+
+
+@contextmanager
+def _native_cpu_kernels(torch: Any) -> Iterator[None]:
+    """oneDNN off (``torch.backends.mkldnn.enabled``, a process-wide flag) while the block runs,
+    thread-safe: concurrent forwards share one switch-off, and the flag is restored once, when
+    the last of them ends, to what it was before the first (a user's ``enabled = False`` stays).
+    """
+    mk = torch.backends.mkldnn
+    with _NATIVE_LOCK:
+        if _NATIVE_STATE[0] == 0:
+            _NATIVE_STATE[1] = bool(mk.enabled)
+            if _NATIVE_STATE[1]:
+                mk.enabled = False
+        _NATIVE_STATE[0] += 1
+    try:
+        yield
+    finally:
+        with _NATIVE_LOCK:
+            _NATIVE_STATE[0] -= 1
+            if _NATIVE_STATE[0] == 0 and _NATIVE_STATE[1]:
+                mk.enabled = True
+
+
 class Pix2StiffnessEstimator:
     """Predicts S_pre in [0, 1] with a pix2pix generator loaded from a safetensors checkpoint.
 
@@ -238,17 +267,13 @@ class Pix2StiffnessEstimator:
     def _forward(self, xb: torch.Tensor) -> torch.Tensor:
         """The generator on one batch: (N, C, S, S) in [-1, 1] -> (N, 1, S, S); inference mode
         is the caller's. On CPU the weights are stored channels-last and batches of at most
-        :attr:`NATIVE_CPU_MAX_BATCH` bypass oneDNN (``torch.backends.mkldnn``, restored
+        :attr:`NATIVE_CPU_MAX_BATCH` bypass oneDNN (``torch.backends.mkldnn``, thread-safe and restored
         afterwards): other kernels, the same arithmetic up to float rounding (the stiffness
         differs by < 1e-5 from the generator as loaded; tests/test_pix2pix_latency.py)."""
-        mk = self._torch.backends.mkldnn
-        if not self._cpu or len(xb) > self.NATIVE_CPU_MAX_BATCH or not mk.enabled:
+        if not self._cpu or len(xb) > self.NATIVE_CPU_MAX_BATCH:
             return self.G(xb)
-        mk.enabled = False
-        try:
+        with _native_cpu_kernels(self._torch):
             return self.G(xb)
-        finally:
-            mk.enabled = True
 
     # ----------------------------------------------------------------- building blocks
     @property
