@@ -330,12 +330,16 @@ def main() -> None:
     try:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in a.sizes.split(",")]
         threads = [int(t) for t in a.threads.split(",")]
-        if any(len(s) != 2 or min(s) < 16 for s in sizes) or min(threads) < 1 or a.iters < 1:
+        if (
+            any(len(s) != 2 or min(s) < 16 or max(s) > 2048 for s in sizes)
+            or min(threads) < 1
+            or a.iters < 1
+        ):
             raise ValueError
     except ValueError:
         _fail(
             f"--sizes {a.sizes!r} / --threads {a.threads!r} / --iters {a.iters}: expected e.g. "
-            "--sizes 256x256,640x480 (>= 16 px), --threads 1,2, --iters >= 1"
+            "--sizes 256x256,640x480 (16-2048 px, the sensor's range), --threads 1,2, --iters >= 1"
         )
     from _machine import cpu_model
 

@@ -255,4 +255,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gentlegrasp.errors import UserError
+
+    try:
+        sys.exit(main())
+    except UserError as e:  # a bad --size or --backend-option: one line, no traceback
+        print(f"compare_profiles.py: error: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -66,6 +66,7 @@ def test_bench_pipeline_bad_options_fail_in_one_line(tmp_path):
     bad.write_text("scorer: {type: stiffness_fge}\n")
     for args, words in (
         (("--sizes", "12x12"), "--sizes"),
+        (("--sizes", "4096x64"), "16-2048 px"),  # was a pydantic traceback, exit 1
         (("--threads", "0"), "--threads"),
         (("--config", str(bad)), "sensor"),
         (("--config", str(tmp_path / "none.yaml")), "not found"),
