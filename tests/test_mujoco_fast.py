@@ -118,6 +118,18 @@ def test_scenes_the_reused_model_cannot_hold_get_a_model_of_their_own(reused):
         assert set(np.unique(out.segmentation)) <= {0, 1, 2}
 
 
+def test_an_item_missing_from_the_reused_model_gets_a_model_of_its_own(reused, monkeypatch):
+    """An item of the split that the reused model does not hold (registered after the model
+    was built) builds a model of its own instead of failing with a KeyError."""
+    reused.reset(SceneSpec(mode="bin", items=("tea_box",), seed=4))
+    slots = reused._slots[("bin", "train")]
+    monkeypatch.setattr(slots, "names", tuple(n for n in slots.names if n != "tea_box"))
+    st = reused.reset(SceneSpec(mode="bin", items=("tea_box",), seed=4))
+    assert [it.name for it in st.items] == ["tea_box"]
+    assert reused._m is not slots.attrs["_m"] and reused._m.nbody < slots.attrs["_m"].nbody
+    assert set(np.unique(_render(reused).segmentation)) <= {0, 1}
+
+
 def test_fast_settle_options_rest_the_items(cache):
     """settle_timestep 0.004 with rest checks every 0.02 s: the items rest in the bin, the
     check ran at a multiple of 0.02 s, and the grasping step is back to 2 ms."""

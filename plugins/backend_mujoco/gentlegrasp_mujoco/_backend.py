@@ -160,6 +160,11 @@ class MuJoCoBackend(SimBackend):
             never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
             m.tree_sleep_policy[m.body_treeid[self._robot_bodies[0]]] = never
             self._slots[(mode, split)] = slots
+        if not {it.name for it in items} <= set(slots.names):
+            # an item of the split registered after the model was built (items add, a
+            # plugin, reload_items): not in the model, so the scene gets a model of its own
+            self._build_model(mode, items)
+            return
         for a, v in slots.attrs.items():
             setattr(self, a, v)
         m = self._m
