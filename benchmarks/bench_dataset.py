@@ -333,6 +333,33 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _check_per_core_args(a: Any, options: dict[str, Any]) -> None:
+    """Raise :class:`UserError` where ``generate`` would refuse a ``--per-core`` run of these
+    arguments and variant ``options`` (the key ``profile`` is ``GenerateArgs.profile``)."""
+    from gentlegrasp.dataset import FAST_BACKEND_OPTIONS, GenerateArgs, _check_args
+    from gentlegrasp.errors import UserError
+    from gentlegrasp.plugins import get_registry
+    from gentlegrasp.validation import validate_model
+
+    opts = dict(options)
+    profile = opts.pop("profile", "default")
+    what = "--variant " + ",".join(f"{k}={v!r}" for k, v in options.items()) if options else ""
+    for backend in a.backends:
+        args = GenerateArgs(
+            backend=backend, split="train", scenes=a.scenes, size=a.size, mode=a.mode,
+            items_per_scene=a.items, backend_options=tuple(sorted(opts.items())),
+            profile=str(profile),
+        )  # fmt: skip
+        _check_args(args, 1)
+        if args.profile == "fast" and backend not in FAST_BACKEND_OPTIONS:
+            raise UserError(f"{what}: --profile fast is defined for mujoco only, not {backend!r}")
+        reg = get_registry().get("backends", backend, where="--backends")
+        if reg.config is not None:
+            validate_model(
+                reg.config, args.backend_config(), where=f"{what}: backend" if what else "backend"
+            )
+
+
 def _main_per_core(a: Any) -> int:
     """``--per-core``: this checkout and the ``--compare`` trees, one pinned core each."""
     from rich.console import Console
@@ -358,6 +385,14 @@ def _main_per_core(a: Any) -> int:
         if not (t / "core" / "gentlegrasp" / "__init__.py").is_file():
             print(f"error: --compare {t}: not a gentlegrasp source tree", file=sys.stderr)
             return 2
+    from gentlegrasp.errors import UserError
+
+    try:  # bad values fail here in one line, not as a child's traceback after the warm-up
+        for opts in {json.dumps(o, sort_keys=True): o for _, o in trees}.values():
+            _check_per_core_args(a, opts)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     cache = tempfile.mkdtemp(prefix="gg-bench-cache-")
     _warm_cache(cache)
     rows = per_core(

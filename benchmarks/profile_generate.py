@@ -121,4 +121,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gentlegrasp.errors import UserError
+
+    try:
+        sys.exit(main())
+    except UserError as e:  # e.g. --profile fast with --backend pybullet: one line, no traceback
+        print(f"profile_generate.py: error: {e}", file=sys.stderr)
+        sys.exit(2)
