@@ -178,12 +178,66 @@ def _stats(pairs: list, which: int) -> tuple[float, float, float]:
     return float(succ), float(np.mean(d)) if d else math.nan, float(mos)
 
 
+class BadInput(ValueError):
+    """Bad command-line input or collect file (one line, exit 2)."""
+
+
+#: Keys every collected record has (what ``simulate`` reads).
+_RECORD_KEYS = ("scene", "item", "is_fge", "in_pool", "stability", "pool_score", "opening")
+
+
+def _records(path: Path) -> list[dict]:
+    """The records of a ``collect`` file; :class:`BadInput` naming the file and line otherwise."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise BadInput(f"{path}: cannot read a collect file ({e})") from None
+    out = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            r = json.loads(line)
+        except ValueError as e:
+            raise BadInput(f"{path}:{n}: not a JSON record ({e})") from None
+        missing = [k for k in _RECORD_KEYS if not isinstance(r, dict) or k not in r]
+        if missing:
+            raise BadInput(
+                f"{path}:{n}: not a record of `stability_tune.py collect` (missing "
+                f"{', '.join(missing)})"
+            )
+        out.append(r)
+    return out
+
+
+def _check_settings(settings: list[str]) -> None:
+    """:class:`BadInput` (one line) for an ``--options`` value that is not a JSON object of
+    ``StiffnessStabilityOptions`` keys and values."""
+    from gentlegrasp.errors import UserError
+    from gentlegrasp.validation import validate_model
+    from gentlegrasp_fge._options import StiffnessStabilityOptions
+
+    for text in settings:
+        try:
+            opts = json.loads(text) if text else {}
+        except ValueError as e:
+            raise BadInput(f"--options {text!r}: not JSON ({e})") from None
+        if not isinstance(opts, dict):
+            raise BadInput(f"--options {text!r}: expected a JSON object of scorer options")
+        try:
+            validate_model(
+                StiffnessStabilityOptions, {"contact_source": "segmentation", **opts},
+                where="--options",
+            )  # fmt: skip
+        except UserError as e:
+            raise BadInput(str(e)) from None
+
+
 def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
     from gentlegrasp_fge._options import StiffnessStabilityOptions
 
     by_scene: dict[int, list[dict]] = {}
-    for line in path.open():
-        r = json.loads(line)
+    for r in _records(path):
         by_scene.setdefault(r["scene"], []).append(r)
     fge = {s: next((r for r in rs if r["is_fge"]), None) for s, rs in by_scene.items()}
     for text in settings:
@@ -245,10 +299,22 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("file", type=Path)
     s.add_argument("--options", action="append", default=None)
     a = ap.parse_args(argv)
-    if a.cmd == "collect":
-        collect(a.backend, a.split, a.scenes, a.seed, a.per_scene, a.out, a.first, a.last)
-    else:
-        simulate(a.file, a.options or [""])
+    from gentlegrasp.errors import UserError
+
+    try:
+        if a.cmd == "collect":
+            if a.scenes < 1 or a.per_scene < 1 or not 0 <= a.first <= a.last:
+                raise BadInput(
+                    f"--scenes {a.scenes} / --per-scene {a.per_scene} / --first {a.first} / "
+                    f"--last {a.last}: expected --scenes, --per-scene >= 1, 0 <= --first <= --last"
+                )
+            collect(a.backend, a.split, a.scenes, a.seed, a.per_scene, a.out, a.first, a.last)
+        else:
+            _check_settings(a.options or [""])
+            simulate(a.file, a.options or [""])
+    except (BadInput, UserError) as e:  # bad input: one line, exit 2
+        print(f"stability_tune.py: error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 
