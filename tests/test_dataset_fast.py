@@ -145,3 +145,25 @@ def test_resume_remakes_a_sample_left_with_empty_files(fast_ds, tmp_path):
         (out / "samples" / "000001" / f).write_bytes(b"")
     generate(_args(), out, workers=1, progress=False)
     assert _files(out) == want
+
+
+def test_a_failed_flush_is_an_error_not_silence(monkeypatch, tmp_path):
+    """syncfs failing (a write-back error) raises instead of being ignored, and generate says
+    so in one line instead of reporting a finished dataset; the flush comes before dataset.json
+    is completed (its intrinsics)."""
+    import ctypes
+    import errno
+
+    class Libc:
+        @staticmethod
+        def syncfs(fd: int) -> int:
+            ctypes.set_errno(errno.EIO)
+            return -1
+
+    monkeypatch.setattr(ds.ctypes, "CDLL", lambda *a, **k: Libc())
+    with pytest.raises(OSError) as e:
+        ds._sync_filesystem(tmp_path)
+    assert e.value.errno == errno.EIO
+    with pytest.raises(UserError, match=r"flushing the samples to disk failed \(Input/output"):
+        generate(_args(scenes=1), tmp_path / "ds", workers=1, progress=False)
+    assert "intrinsics" not in json.loads((tmp_path / "ds" / "dataset.json").read_text())

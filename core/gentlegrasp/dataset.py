@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import errno
 import json
 import os
 import shutil
@@ -307,12 +308,19 @@ def _write_new_unsynced(path: Path, data: bytes) -> None:
 
 def _sync_filesystem(path: Path) -> None:
     """Flush the filesystem holding ``path`` to disk (Linux ``syncfs``; ``os.sync`` elsewhere):
-    the fast profile's one flush per run instead of an ``fsync`` per file."""
+    the fast profile's one flush per run instead of an ``fsync`` per file. A failed flush (a
+    write-back error such as EIO; Linux >= 5.8 reports them) raises ``OSError``."""
     fd = os.open(path, os.O_RDONLY)
     try:
         syncfs = getattr(ctypes.CDLL(None, use_errno=True), "syncfs", None)
-        if syncfs is None or syncfs(fd) != 0:
+        if syncfs is None:
             os.sync()
+        elif syncfs(fd) != 0:
+            err = ctypes.get_errno()
+            if err in (errno.ENOSYS, errno.EINVAL):  # no syncfs here: the whole system
+                os.sync()
+            else:
+                raise OSError(err, os.strerror(err), str(path))
     finally:
         os.close(fd)
 
@@ -646,6 +654,7 @@ def generate(
     }
     info["scenes"] = max(args.scenes, existing.get("scenes", 0) if existing else 0)
     info_path = out / "dataset.json"
+    synced = False
     try:
         atomic_write_text(info_path, json.dumps(info, indent=1))
         todo = [i for i in range(args.scenes) if not _complete_sample(samples / f"{i:06d}")]
@@ -682,15 +691,24 @@ def generate(
                     _WORKER.pop("backend").close()
             else:
                 _run_pool(args, out, todo, workers, lambda: bar.advance(task))
+        if args.profile == "fast":  # written without fsync: on disk before dataset.json is
+            try:
+                _sync_filesystem(samples)
+            except OSError as e:
+                raise UserError(
+                    f"--out {out}: flushing the samples to disk failed ({e.strerror or e}); "
+                    "some may be damaged: check the disk, then make them again (a new --out)"
+                ) from None
         first = load_sample(samples / f"{0:06d}")
         info["intrinsics"] = first["meta"]["intrinsics"]
         atomic_write_text(info_path, json.dumps(info, indent=1))
+        synced = True
     except OSError as e:
         _remove_partial(samples)
         raise _os_error(e, out) from None
     finally:
         stack.close()
-        if args.profile == "fast":  # the samples were written without fsync: flush them now
+        if args.profile == "fast" and not synced:  # stopped early: flush what was written
             with contextlib.suppress(OSError):
                 _sync_filesystem(samples)
     return info
