@@ -127,3 +127,37 @@ def test_init_generator_empty_path_is_refused() -> None:
     for v in ("", "  "):
         with pytest.raises(ValueError, match=r"init_generator\n.*empty path"):
             TrainConfig(init_generator=v)
+
+
+def test_cli_init_generator_bad_path_fails_before_torch_loads(tmp_path: Path) -> None:
+    """``gentlegrasp train`` checks the init_generator file (header only) before importing
+    torch, so a wrong path is reported in about a second, not after torch's import."""
+    import os
+    import subprocess
+    import sys
+
+    from test_pix2pix_train import write_dataset
+
+    data = write_dataset(tmp_path / "data", n=2)
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(f"init_generator: {tmp_path / 'missing.safetensors'}\n")
+    root = Path(__file__).resolve().parents[1]
+    code = ["core", "plugins/stiffness_pix2pix"]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root / c) for c in code] + [env.get("PYTHONPATH", "")])
+    probe = (
+        "import sys\n"
+        "from gentlegrasp.cli import main\n"
+        "try:\n"
+        f"    main(['train', '--data', {str(data)!r}, '--out', {str(tmp_path / 'run')!r},\n"
+        f"          '--preset', 'tiny', '--epochs', '1', '--config', {str(cfg)!r}])\n"
+        "except SystemExit as e:\n"
+        "    print('EXIT', e.code, 'torch' in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+        timeout=120, check=False,
+    )  # fmt: skip
+    assert "EXIT 2 False" in out.stdout, out.stdout + out.stderr
+    assert "init_generator:" in out.stderr and "missing.safetensors" in out.stderr
+    assert not (tmp_path / "run").exists()

@@ -356,6 +356,13 @@ def train_cmd(
     StiffnessDataset(
         data, cfg.model, depth_source=cfg.depth_source, max_samples=cfg.max_samples, cache=False
     )
+    if cfg.init_generator is not None and not (resume and state.exists()):
+        from ._estimator import check_checkpoint_header  # no torch: a bad path fails fast
+
+        try:
+            check_checkpoint_header(cfg.init_generator)
+        except ValueError as e:
+            raise UserError(f"init_generator: {e}") from None
     from ._train import train  # imports torch (seconds)
 
     result = train(
