@@ -17,7 +17,9 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 from collections import defaultdict
+from typing import NoReturn
 
 
 def _sums(path: str, scorer: str, estimator: str) -> dict[int, list[float]]:
@@ -73,16 +75,31 @@ def paired_intervals(base: str, new: str, estimator: str, seed: int) -> None:
         print(f"  {name:38s} {f.format(point)} [{f.format(lo)}, {f.format(hi)}]")
 
 
+def _fail(message: str) -> NoReturn:
+    """One line on stderr, exit status 2 (bad input)."""
+    print(f"stability_compare.py: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def _load(spec: str, estimator: str) -> dict[int, dict]:
     path, _, scorer = spec.rpartition(":")
+    if not path or not scorer:
+        _fail(f"{spec!r}: expected FILE:SCORER (an attempts .jsonl and a scorer name)")
     out = {}
-    with open(path) as f:
-        for line in f:
-            r = json.loads(line)
-            if r["scorer"] == scorer and r["estimator"] == estimator and r["attempt"] == 0:
-                out[r["scene"]] = r
+    try:
+        with open(path) as f:
+            for n, line in enumerate(f, 1):
+                try:
+                    r = json.loads(line)
+                    keep = r["scorer"] == scorer and r["estimator"] == estimator
+                    if keep and r["attempt"] == 0:
+                        out[r["scene"]] = r
+                except (ValueError, KeyError, TypeError):
+                    _fail(f"{path}:{n}: not an attempt record of the harness")
+    except (OSError, UnicodeDecodeError) as e:
+        _fail(f"{path}: cannot read ({e})")
     if not out:
-        raise SystemExit(f"{spec}: no attempts of scorer {scorer!r} / estimator {estimator!r}")
+        _fail(f"{spec}: no attempts of scorer {scorer!r} / estimator {estimator!r}")
     return out
 
 
@@ -107,6 +124,8 @@ def main() -> None:
     a = ap.parse_args()
     base, new = _load(a.base, a.estimator), _load(a.new, a.estimator)
     scenes = sorted(set(base) & set(new))
+    if not scenes:
+        _fail(f"{a.base} and {a.new}: no scene in both (same --seed and --split?)")
     groups: dict[str, list[int]] = defaultdict(list)
     for s in scenes:
         groups[base[s]["target_item"] or base[s]["item"]].append(s)

@@ -47,3 +47,31 @@ def test_bad_input_fails_in_one_line(tmp_path, args, words):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], proc.stderr
     assert not (tmp_path / "out.jsonl").exists()
+
+
+@pytest.mark.parametrize(
+    ("spec", "words"),
+    [
+        ("nocolon", "expected FILE:SCORER"),
+        ("{missing}:fge", "cannot read"),
+        ("{garbage}:fge", ":1: not an attempt record"),
+        ("{foreign}:fge", ":1: not an attempt record"),
+    ],
+)
+def test_stability_compare_bad_input_fails_in_one_line(tmp_path, spec, words):
+    """benchmarks/stability_compare.py: a bad FILE:SCORER, a missing or foreign file is one
+    line, exit 2 (were tracebacks, exit 1)."""
+    (tmp_path / "garbage.jsonl").write_text("garbage\n")
+    (tmp_path / "foreign.jsonl").write_text('{"x": 1}\n')
+    names = {
+        "{missing}": str(tmp_path / "none.jsonl"),
+        "{garbage}": str(tmp_path / "garbage.jsonl"),
+        "{foreign}": str(tmp_path / "foreign.jsonl"),
+    }
+    for k, v in names.items():
+        spec = spec.replace(k, v)
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "stability_compare.py"), spec, spec]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], proc.stderr
