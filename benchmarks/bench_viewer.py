@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 from _machine import cpu_model
 
-from gentlegrasp._viewer.browser import Browser, find_chromium
+from gentlegrasp._viewer.browser import GL_ARGS, Browser, find_chromium
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.io import atomic_write_text
 from gentlegrasp.viewer import serve
@@ -332,6 +332,13 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--candidates", type=int, default=20)
     ap.add_argument("--every-pixel", action="store_true", help="draw all points of the frame")
+    ap.add_argument(
+        "--gl",
+        choices=sorted(GL_ARGS),
+        default="swiftshader",
+        help="software WebGL: Chromium's SwiftShader (default, as in the browser tests) or "
+        "Mesa's llvmpipe (ANGLE on EGL)",
+    )
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "viewer.json")
     args = ap.parse_args()
     for opt in ("loads", "browsers", "width", "height", "candidates"):
@@ -361,7 +368,7 @@ def main() -> None:
                 f"window.__ggPoints = {len(view.pts)}; window.__ggBoxes = {len(view.box_owner)};"
             )
             for _ in range(args.browsers):
-                with Browser(width=1024, height=768) as b:  # a new profile folder each
+                with Browser(width=1024, height=768, gl=args.gl) as b:  # a new profile folder each
                     b.page.add_init_script(sizes)
                     b.page.add_init_script(PROBE)
                     cpu = CpuSampler(browser_pid(b._profile))
@@ -379,7 +386,9 @@ def main() -> None:
             if k != "out" and v is not False
         ),
         "browser": exe,
-        "webgl": "SwiftShader (software)",
+        "webgl": {"swiftshader": "SwiftShader (software)", "llvmpipe": "Mesa llvmpipe (software)"}[
+            args.gl
+        ],
         "machine": cpu_model(),
         "cpus": os.cpu_count(),
         "load_average_1min_before_after": [load_before, round(os.getloadavg()[0], 2)],
@@ -401,7 +410,7 @@ def main() -> None:
             r = _summary(runs)
             d, la = r["drawn_after_load_s"], r["load_average_1min"]
             print(
-                f"{args.width}x{args.height}, {args.candidates} candidates, {name}: drawn "
+                f"{args.width}x{args.height}, {args.candidates} candidates, {args.gl}, {name}: drawn "
                 f"{d['median']:.2f} s (median of {len(runs)}), {d['max']:.2f} s (worst) after the "
                 f"load event, browser CPU {r['browser_cpu_to_drawn_s']['median']:.2f} s, load "
                 f"average {la['min']:.1f}-{la['max']:.1f}; target {TARGET_S} s: "

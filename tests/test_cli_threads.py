@@ -23,28 +23,26 @@ def test_the_users_policy_is_kept(monkeypatch):
     assert os.environ["OMP_WAIT_POLICY"] == "ACTIVE"
 
 
-def test_main_sets_it_before_a_command_imports_torch(tmp_path):
-    """End to end in a fresh interpreter: after main() has run a command, the variable is
-    PASSIVE at the moment torch first loads (here: the probe's own import, as a plugin would)."""
+def test_main_sets_it_before_the_command_runs():
+    """End to end in a fresh interpreter: the command main() dispatches to imports torch, as a
+    plugin would; the variable is already PASSIVE at that import (not only after main returns)."""
     probe = (
-        "import os, sys, builtins\n"
+        "import os, sys\n"
+        "from gentlegrasp import cli\n"
         "seen = {}\n"
-        "real = builtins.__import__\n"
-        "def hook(name, *a, **k):\n"
-        "    if name == 'torch' and 'torch' not in sys.modules:\n"
-        "        seen['policy'] = os.environ.get('OMP_WAIT_POLICY')\n"
-        "    return real(name, *a, **k)\n"
-        "builtins.__import__ = hook\n"
-        "from gentlegrasp.cli import main\n"
-        "try:\n"
-        "    main(['plugins'])\n"
-        "except SystemExit:\n"
-        "    pass\n"
-        "import torch\n"
-        "print('POLICY', seen.get('policy', 'torch was loaded before main'))\n"
+        "def command(*a, **k):\n"
+        "    seen['policy'] = os.environ.get('OMP_WAIT_POLICY')\n"
+        "    seen['torch_before'] = 'torch' in sys.modules\n"
+        "    import torch  # noqa: F401\n"
+        "    return 0\n"
+        "cli.cli.main = command\n"
+        "cli.main(['plugins'])\n"
+        "print('POLICY', seen.get('policy'), 'TORCH_BEFORE', seen.get('torch_before'))\n"
     )
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
     out = subprocess.run(
         [sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120
     )
-    assert "POLICY PASSIVE" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "POLICY PASSIVE TORCH_BEFORE False" in out.stdout, (
+        out.stdout[-2000:] + out.stderr[-2000:]
+    )

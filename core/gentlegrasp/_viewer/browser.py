@@ -11,14 +11,24 @@ from typing import Any
 
 import numpy as np
 
-#: Software WebGL (SwiftShader) flags for a machine without a GPU.
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--ignore-gpu-blocklist",
-]
+#: Software WebGL back ends for a machine without a GPU: Chromium's bundled SwiftShader (its
+#: default fallback; the browser tests use it), or Mesa's llvmpipe through ANGLE on EGL (the Mesa
+#: the project's setup installs for MuJoCo; about a quarter less browser CPU on a cold load,
+#: docs/viewer.md).
+GL_ARGS = {
+    "swiftshader": ["--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+    "llvmpipe": ["--use-gl=angle", "--use-angle=gl-egl"],
+}
+
+
+def chromium_args(gl: str = "swiftshader") -> list[str]:
+    """Headless Chromium flags for the software WebGL back end ``gl`` (a key of ``GL_ARGS``)."""
+    if gl not in GL_ARGS:
+        raise ValueError(f"gl {gl!r} is not allowed; expected one of {', '.join(GL_ARGS)}")
+    return ["--headless", "--no-sandbox", *GL_ARGS[gl], "--ignore-gpu-blocklist"]
+
+
+CHROMIUM_ARGS = chromium_args()
 
 
 def find_chromium() -> str:
@@ -43,8 +53,9 @@ def find_chromium() -> str:
 class Browser:
     """A headless Chromium page (context manager) with a fresh profile folder."""
 
-    def __init__(self, *, width: int = 1000, height: int = 700) -> None:
+    def __init__(self, *, width: int = 1000, height: int = 700, gl: str = "swiftshader") -> None:
         self.size = (width, height)
+        self.args = chromium_args(gl)
 
     def __enter__(self) -> Browser:
         from playwright.sync_api import sync_playwright
@@ -56,7 +67,7 @@ class Browser:
             self.context = self._pw.chromium.launch_persistent_context(
                 self._profile,
                 executable_path=exe,
-                args=CHROMIUM_ARGS,
+                args=self.args,
                 headless=True,
                 viewport={"width": self.size[0], "height": self.size[1]},
             )
