@@ -24,8 +24,11 @@ from pathlib import Path
 import numpy as np
 
 
-def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> None:
-    from gentlegrasp.evaluation._episode import _execute, attempt_record
+def probe_stages(backend: str, scenes: int, seed: int, split: str = "unknown"):
+    """The evaluation's own stages for paired probing: ``(args, stages, estimator, fge,
+    stability)``, the FGE and stiffness_stability scorers on segmentation contact images, the
+    latter returning its whole candidate pool (``top_k`` 1000, no NMS). Also used by
+    stability_tune.py."""
     from gentlegrasp.evaluation._runner import EvalArgs, _build_stages
     from gentlegrasp.evaluation._stages import StageSpec
     from gentlegrasp_fge import FGEOptions, FGEScorer
@@ -38,13 +41,20 @@ def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> No
         estimators=(StageSpec("pix2stiffness", "pix2stiffness", {}),),
         scenes=scenes,
         seed=seed,
+        split=split,
     )
     stages = _build_stages(args)
-    est = stages.estimators["pix2stiffness"]
     fge = FGEScorer(FGEOptions(contact_source="segmentation"))
     ours = StiffnessStabilityScorer(
         StiffnessStabilityOptions(contact_source="segmentation", top_k=1000, nms_radius=0.0)
     )
+    return args, stages, stages.estimators["pix2stiffness"], fge, ours
+
+
+def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> None:
+    from gentlegrasp.evaluation._episode import _execute, attempt_record
+
+    args, stages, est, fge, ours = probe_stages(backend, scenes, seed)
     rng = np.random.default_rng(seed)
     b = stages.backend
     out.parent.mkdir(parents=True, exist_ok=True)

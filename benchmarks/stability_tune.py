@@ -52,27 +52,11 @@ def collect(
     first: int,
     last: int,
 ) -> None:
-    from gentlegrasp.evaluation._episode import _execute, attempt_record, grasp_mean_of_stiffness
-    from gentlegrasp.evaluation._runner import EvalArgs, _build_stages
-    from gentlegrasp.evaluation._stages import StageSpec
-    from gentlegrasp_fge import FGEOptions, FGEScorer
-    from gentlegrasp_fge._options import StiffnessStabilityOptions
-    from gentlegrasp_fge._stability import StiffnessStabilityScorer
+    from stability_probe import probe_stages
 
-    args = EvalArgs(
-        backend=StageSpec(backend, backend, {}),
-        scorers=(StageSpec("fge", "fge", {"contact_source": "segmentation"}),),
-        estimators=(StageSpec("pix2stiffness", "pix2stiffness", {}),),
-        scenes=scenes,
-        seed=seed,
-        split=split,
-    )
-    stages = _build_stages(args)
-    est = stages.estimators["pix2stiffness"]
-    fge = FGEScorer(FGEOptions(contact_source="segmentation"))
-    ours = StiffnessStabilityScorer(
-        StiffnessStabilityOptions(contact_source="segmentation", top_k=1000, nms_radius=0.0)
-    )
+    from gentlegrasp.evaluation._episode import _execute, attempt_record, grasp_mean_of_stiffness
+
+    args, stages, est, fge, ours = probe_stages(backend, scenes, seed, split)
     b = stages.backend
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as fh:
