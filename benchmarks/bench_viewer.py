@@ -1,9 +1,11 @@
 """Benchmark: how soon the viewer has drawn a 640 x 480 frame with 20 candidates in a browser.
 
     python benchmarks/bench_viewer.py [--out benchmarks/results/viewer.json] [--loads 3]
-                                      [--browsers 1]
+                                      [--browsers 1] [--gl llvmpipe|swiftshader]
 
-Debian's Chromium, headless, software WebGL (SwiftShader), driven by playwright
+Debian's Chromium, headless, software WebGL (``--gl``: Mesa's llvmpipe through ANGLE on EGL,
+the default since it draws the cold load about 0.9 s sooner on this machine, or Chromium's
+SwiftShader, which the browser tests use), driven by playwright
 (gentlegrasp._viewer.browser). The run folder is synthetic (gentlegrasp._viewer.synthetic:
 a bin with three items, 20 grippers); by default the viewer draws every 3rd pixel of the
 640 x 480 frame (``MAX_DISPLAY_POINTS``; 34 240 valid points), ``--every-pixel`` all of them.
@@ -26,7 +28,7 @@ worker is created), ``t_ws_connected_s`` / ``t_ws_message_batch_s`` the page has
 the websocket's "connected" and first scene messages, ``t_cloud_drawn_s`` /
 ``t_grippers_drawn_s`` the draw calls of the point cloud / of the 20 grippers were issued),
 the browser's CPU seconds from navigation to the drawn frame (all its processes, and by
-process type: the GPU process is SwiftShader) and the machine's load average: software WebGL
+process type: the GPU process does the software WebGL) and the machine's load average: software WebGL
 shares the CPU, so a busy machine slows every frame. Prints and writes JSON.
 """
 
@@ -335,9 +337,9 @@ def main() -> None:
     ap.add_argument(
         "--gl",
         choices=sorted(GL_ARGS),
-        default="swiftshader",
-        help="software WebGL: Chromium's SwiftShader (default, as in the browser tests) or "
-        "Mesa's llvmpipe (ANGLE on EGL)",
+        default="llvmpipe",
+        help="software WebGL: Mesa's llvmpipe (ANGLE on EGL; the default) or Chromium's "
+        "SwiftShader (as in the browser tests)",
     )
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "viewer.json")
     args = ap.parse_args()
