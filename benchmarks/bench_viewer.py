@@ -1,11 +1,11 @@
 """Benchmark: how soon the viewer has drawn a 640 x 480 frame with 20 candidates in a browser.
 
     python benchmarks/bench_viewer.py [--out benchmarks/results/viewer.json] [--loads 3]
-                                      [--browsers 1] [--gl llvmpipe|swiftshader]
+                                      [--browsers 1] [--gl swiftshader|llvmpipe]
 
-Debian's Chromium, headless, software WebGL (``--gl``: Mesa's llvmpipe through ANGLE on EGL,
-the default since it draws the cold load about 0.9 s sooner on this machine, or Chromium's
-SwiftShader, which the browser tests use), driven by playwright
+Debian's Chromium, headless, software WebGL (``--gl``: Chromium's SwiftShader, the default and
+what the browser tests use, or Mesa's llvmpipe through ANGLE on EGL; each fresh browser gets
+an empty profile and an empty Mesa shader cache, so its first load is cold), driven by playwright
 (gentlegrasp._viewer.browser). The run folder is synthetic (gentlegrasp._viewer.synthetic:
 a bin with three items, 20 grippers); by default the viewer draws every 3rd pixel of the
 640 x 480 frame (``MAX_DISPLAY_POINTS``; 34 240 valid points), ``--every-pixel`` all of them.
@@ -337,9 +337,9 @@ def main() -> None:
     ap.add_argument(
         "--gl",
         choices=sorted(GL_ARGS),
-        default="llvmpipe",
-        help="software WebGL: Mesa's llvmpipe (ANGLE on EGL; the default) or Chromium's "
-        "SwiftShader (as in the browser tests)",
+        default="swiftshader",
+        help="software WebGL: Chromium's SwiftShader (the default, as in the browser tests) "
+        "or Mesa's llvmpipe (ANGLE on EGL)",
     )
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "viewer.json")
     args = ap.parse_args()

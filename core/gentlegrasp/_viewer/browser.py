@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 
 #: Software WebGL back ends for a machine without a GPU: Chromium's bundled SwiftShader (its
-#: default fallback; the browser tests use it), or Mesa's llvmpipe through ANGLE on EGL (the Mesa
-#: the project's setup installs for MuJoCo; about a quarter less browser CPU on a cold load,
-#: docs/viewer.md).
+#: default fallback; the tests and the benchmark use it), or Mesa's llvmpipe through ANGLE on EGL
+#: (the Mesa the project's setup installs for MuJoCo). With an empty Mesa shader cache llvmpipe's
+#: first load is slower than SwiftShader's; with a warm one faster (docs/viewer.md).
 GL_ARGS = {
     "swiftshader": ["--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
     "llvmpipe": ["--use-gl=angle", "--use-angle=gl-egl"],
@@ -68,6 +68,9 @@ class Browser:
                 self._profile,
                 executable_path=exe,
                 args=self.args,
+                # Mesa keeps compiled shaders in ~/.cache/mesa_shader_cache across browsers; a
+                # fresh profile gets a fresh, empty cache too, so a first load is really cold
+                env={**os.environ, "MESA_SHADER_CACHE_DIR": str(Path(self._profile) / "mesa")},
                 headless=True,
                 viewport={"width": self.size[0], "height": self.size[1]},
             )
