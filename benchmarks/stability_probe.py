@@ -19,7 +19,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,42 +53,57 @@ def probe_stages(backend: str, scenes: int, seed: int, split: str = "unknown"):
     return args, stages, stages.estimators["pix2stiffness"], fge, ours
 
 
+def grasp_key(c: Any) -> tuple[int, int, float]:
+    """A candidate's place: (row, col, angle rounded to 1e-6 rad)."""
+    return (int(c.row), int(c.col), round(float(c.angle), 6))
+
+
+def scored_scenes(stages_: tuple, indices: Iterable[int]) -> Iterator[tuple]:
+    """For each scene index: reset the backend, capture, preprocess, estimate, and score with
+    FGE and with the stiffness_stability pool; yields ``(index, spec, state, frame, fge
+    candidates, pool)``. ``stages_`` is what :func:`probe_stages` returns."""
+    args, stages, est, fge, ours = stages_
+    for index in indices:
+        spec = args.scene_spec(index)
+        state = stages.backend.reset(spec)
+        frame = stages.make_sensor(spec.seed).capture(stages.backend)
+        pp = stages.preprocess(frame)
+        S = est.estimate(pp)
+        yield (
+            index,
+            spec,
+            state,
+            frame,
+            fge.score(pp, S, stages.gripper),
+            ours.score(pp, S, stages.gripper),
+        )
+
+
 def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> None:
     from gentlegrasp.evaluation._episode import _execute, attempt_record
 
-    args, stages, est, fge, ours = probe_stages(backend, scenes, seed)
+    built = probe_stages(backend, scenes, seed)
+    stages = built[1]
     rng = np.random.default_rng(seed)
     b = stages.backend
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w") as fh:
-        for index in range(scenes):
-            spec = args.scene_spec(index)
-            state = b.reset(spec)
-            frame = stages.make_sensor(spec.seed).capture(b)
-            pp = stages.preprocess(frame)
-            S = est.estimate(pp)
-            f0 = fge.score(pp, S, stages.gripper)
-            pool = ours.score(pp, S, stages.gripper)
+        for index, spec, state, frame, f0, pool in scored_scenes(built, range(scenes)):
             chosen: list = []
             keys: set = set()
 
             def take(c, why: str, chosen=chosen, keys=keys) -> None:
-                k = (c.row, c.col, round(c.angle, 6))
+                k = grasp_key(c)
                 if k not in keys and len(chosen) < per_scene:
                     keys.add(k)
                     chosen.append((c, why))
 
             if f0:
-                match = [
-                    c
-                    for c in pool
-                    if (c.row, c.col, round(c.angle, 6))
-                    == (f0[0].row, f0[0].col, round(f0[0].angle, 6))
-                ]
+                match = [c for c in pool if grasp_key(c) == grasp_key(f0[0])]
                 take(match[0] if match else f0[0], "fge")
             for c in pool[:3]:
                 take(c, "ours")
-            rest = [c for c in pool if (c.row, c.col, round(c.angle, 6)) not in keys]
+            rest = [c for c in pool if grasp_key(c) not in keys]
             for i in rng.permutation(len(rest)):
                 take(rest[int(i)], "random")
             for c, why in chosen:

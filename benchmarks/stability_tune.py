@@ -38,10 +38,6 @@ from typing import Any
 import numpy as np
 
 
-def _key(c: Any) -> tuple[int, int, float]:
-    return (int(c.row), int(c.col), round(float(c.angle), 6))
-
-
 def collect(
     backend: str,
     split: str,
@@ -52,22 +48,19 @@ def collect(
     first: int,
     last: int,
 ) -> None:
-    from stability_probe import probe_stages
+    from stability_probe import grasp_key as _key
+    from stability_probe import probe_stages, scored_scenes
 
     from gentlegrasp.evaluation._episode import _execute, attempt_record, grasp_mean_of_stiffness
 
-    args, stages, est, fge, ours = probe_stages(backend, scenes, seed, split)
+    built = probe_stages(backend, scenes, seed, split)
+    stages = built[1]
     b = stages.backend
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as fh:
-        for index in range(first, min(last, scenes)):
-            spec = args.scene_spec(index)
-            state = b.reset(spec)
-            frame = stages.make_sensor(spec.seed).capture(b)
-            pp = stages.preprocess(frame)
-            S = est.estimate(pp)
-            f0 = fge.score(pp, S, stages.gripper)
-            pool = ours.score(pp, S, stages.gripper)
+        for index, spec, state, frame, f0, pool in scored_scenes(
+            built, range(first, min(last, scenes))
+        ):
             fk = _key(f0[0]) if f0 else None
             ungated = [c for c in pool if not c.info["stability"]["gated"]]
             gated = [c for c in pool if c.info["stability"]["gated"]]
