@@ -205,8 +205,9 @@ class FGEScorer:
             if o.heights is not None:
                 if support is None:
                     support = support_depth(depth, o.support_percentile)
-                tips = [support - h for h in sorted(o.heights, reverse=True)]
-                for h, t in zip(sorted(o.heights, reverse=True), tips, strict=True):
+                heights = sorted(o.heights, reverse=True)
+                tips = [support - h for h in heights]
+                for h, t in zip(heights, tips, strict=True):
                     if t - gd <= 0:
                         raise ValueError(
                             f"{self.name}: height {h:g} m above the support (depth {support:.4g} m) "
