@@ -5,7 +5,6 @@ first). Public through :mod:`gentlegrasp.viewer`; the folder adapters
 
 from __future__ import annotations
 
-import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ..config import GripperConfig
 from ..errors import UserError
+from ..io import load_json_file
 from ..types import GripperSpec
 
 #: Largest depth image the viewer loads, in pixels (8 MP); checked from the ``.npz`` headers
@@ -101,16 +101,9 @@ class ViewerData:
 
 
 def _read_json_object(rj: Path) -> dict[str, Any]:
-    """A JSON object from ``rj`` (size-capped); UserError names the file."""
-    size = rj.stat().st_size
-    if size > MAX_RESULT_BYTES:
-        raise UserError(f"{rj}: {size} bytes is too large (at most {MAX_RESULT_BYTES} bytes)")
-    try:
-        result = json.loads(rj.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise UserError(f"{rj}: not valid JSON ({e})") from None
-    except RecursionError:
-        raise UserError(f"{rj}: JSON nested too deeply") from None
+    """A JSON object from ``rj``, read by the bounded :func:`gentlegrasp.io.load_json_file`
+    (size capped at ``MAX_RESULT_BYTES``, nesting depth capped); UserError names the file."""
+    result = load_json_file(rj, what="gentlegrasp result JSON", max_bytes=MAX_RESULT_BYTES)
     if not isinstance(result, dict):
         raise UserError(
             f"{rj}: expected a JSON object (a gentlegrasp result), got a {type(result).__name__}"
