@@ -134,12 +134,11 @@ def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
     folder = write_synthetic_run(tmp_path / "syn", width=160, height=120, n=6)
     _, h = server_of(folder)
     v = h["view"]
-    (batch,) = v.batches  # one batched mesh: every candidate's boxes, per-box opacities
+    others, sel = v.batches  # two batched meshes: every candidate's boxes, the selected's
     assert len(v.entries) == 6 and h["rank"].max == 5 and len(h["grasps"]) == 6
     n_box = len(gripper_boxes(0.05, GripperSpec()))
     assert v.box_owner.tolist() == [i for i in range(6) for _ in range(n_box)]
-    assert len(batch.batched_positions) == 6 * n_box
-    poses = np.asarray(batch.batched_positions).copy()
+    assert len(others.batched_positions) == 6 * n_box and len(sel.batched_positions) == n_box
 
     def opacities():
         """Per candidate: the opacity its boxes are drawn with (all boxes agree)."""
@@ -148,13 +147,20 @@ def test_selection_highlights_one_and_fades_the_others(tmp_path, server_of):
         assert all(len(x) == 1 for x in per), per
         return [x[0] for x in per]
 
+    def selected_pose():
+        return np.asarray(sel.batched_positions).copy()
+
     assert opacities() == pytest.approx([1.0] + [FADED] * 5)
     assert [g.opacity for g in h["grasps"]] == pytest.approx(opacities())
+    pose0 = selected_pose()
     assert "success** yes" in h["outcome"].content and "l_c** 81.00 mm" in h["outcome"].content
     h["rank"].value = 3
     assert opacities() == pytest.approx([FADED] * 3 + [1.0] + [FADED] * 2)
-    # selecting sends opacities only: every box stays where it was
-    np.testing.assert_array_equal(np.asarray(batch.batched_positions), poses)
+    # the opaque copy moved to candidate 3's boxes (its pads are at candidate 3's pose)
+    np.testing.assert_allclose(
+        selected_pose(), np.asarray(others.batched_positions)[v.box_owner == 3]
+    )
+    assert not np.allclose(selected_pose(), pose0)
     assert h["pick"].value.startswith("#3:") and "rank 3" in h["info"].content
     assert "not executed" in h["outcome"].content  # only rank 0 was executed
     h["only"].value = True

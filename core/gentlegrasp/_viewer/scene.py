@@ -132,7 +132,7 @@ def _outcome_of(result: dict[str, Any], rank: int) -> dict[str, Any] | None:
 
 
 class DrawnGripper:
-    """One candidate's gripper as drawn: its boxes are instances of the batched mesh of
+    """One candidate's gripper as drawn: its boxes are instances of the two batched meshes of
     :class:`SceneView` (``batches``); ``opacity`` is the one they are drawn with (1 selected,
     :data:`FADED` the others, 0 hidden), ``visible`` whether they are drawn at all."""
 
@@ -155,7 +155,7 @@ class SceneView:
     def __init__(self, server: Any, col: Collection) -> None:
         self.server, self.col = server, col
         self.lock = threading.RLock()
-        #: the batched mesh of all gripper boxes (``/grasps``), or [] when none
+        #: the two batched meshes of all gripper boxes (others, selected), or [] when none
         self.batches: list[Any] = []
         #: one :class:`DrawnGripper` per candidate with a pose (the drawn grippers)
         self.grasps: list[DrawnGripper] = []
@@ -472,14 +472,10 @@ class SceneView:
         return f"#{i}: {e['label']} rank {e['rank']}, score {e['c']['score']:.4f}"
 
     def _add_grippers(self) -> None:
-        """Draw every candidate's gripper as boxes of one batched (instanced) unit cube,
-        ``/grasps``: the selected candidate's boxes at opacity 1, the others' at
-        :data:`FADED` (0 with *Show selected only*). One scene node, one draw call and one
-        shader program for any number of candidates (a second, opaque node for the selected
-        one would be a second program: the largest compile of a cold page load in software
-        WebGL); the material is transparent, so its instances are drawn back to front, and
-        selecting a candidate sends only the (B,) opacities. A click on a box selects its
-        candidate."""
+        """Draw every candidate's gripper as boxes of two batched (instanced) unit cubes:
+        ``/grasps/others`` (all candidates, faded; the selected one's boxes at opacity 0) and
+        ``/grasps/selected`` (the selected candidate, opaque). Two scene nodes and two draw
+        calls for any number of candidates; a click on a box selects its candidate."""
         pos, quat, size, col, owner = [], [], [], [], []
         for i, e in enumerate(self.entries):
             c = e["c"]
@@ -512,18 +508,27 @@ class SceneView:
             "cast_shadow": False,
             "receive_shadow": False,
         }
-        batch = self.server.scene.add_batched_meshes_simple(
-            "/grasps",
+        others = self.server.scene.add_batched_meshes_simple(
+            "/grasps/others",
             batched_wxyzs=Q_,
             batched_positions=P_,
             batched_scales=S_,
             batched_colors=C_,
-            batched_opacities=self._opacities(),
+            batched_opacities=np.full(len(owner), FADED, np.float32),
             opacity=1.0,
             **common,
         )
+        k = self.box_owner == self.box_owner[0]
+        sel = self.server.scene.add_batched_meshes_simple(
+            "/grasps/selected",
+            batched_wxyzs=Q_[k],
+            batched_positions=P_[k],
+            batched_scales=S_[k],
+            batched_colors=C_[k],
+            **common,
+        )
 
-        @batch.on_click
+        @others.on_click
         def _(event: Any) -> None:
             j = event.instance_index
             if j is None or not 0 <= j < len(self.box_owner):
@@ -532,7 +537,7 @@ class SceneView:
                 return
             self.rank.value = int(self.box_owner[j])
 
-        self.batches = [batch]
+        self.batches = [others, sel]
         self.grasps = [DrawnGripper(self, int(i)) for i in dict.fromkeys(self.box_owner.tolist())]
 
     def select(self, i: int) -> None:
@@ -559,26 +564,33 @@ class SceneView:
             )
             self._draw_maps()
 
-    def _opacities(self) -> np.ndarray:
-        """(B,) float32 opacity each gripper box should be drawn with: 1 for the selected
-        candidate's boxes, :data:`FADED` for the others' (0 with *Show selected only*)."""
-        on = self.box_owner == self.selected
-        return np.where(on, 1.0, 0.0 if self.only.value else FADED).astype(np.float32)
-
     def box_opacities(self) -> np.ndarray:
-        """(B,) opacity of every gripper box as drawn (in ``/grasps``): 1 for the selected
-        candidate's boxes, :data:`FADED` or 0 (hidden) for the others'."""
-        if self.box_arrays is None or not self.batches:
+        """(B,) opacity of every gripper box as drawn: 1 for the selected candidate's boxes
+        (in ``/grasps/selected``), :data:`FADED` or 0 (hidden) for the others'."""
+        if self.box_arrays is None:
             return np.zeros(0)
-        (batch,) = self.batches
-        return np.asarray(batch.batched_opacities, float) * float(batch.visible)
+        others, sel = self.batches
+        on = self.box_owner == self.selected
+        fade = np.asarray(others.batched_opacities) if others.visible else 0.0 * on
+        return np.where(on, 1.0 if sel.visible else 0.0, fade)
 
     def _restyle(self) -> None:
-        """Show the selected candidate opaque and fade (or, with *Show selected only*,
-        hide) the others: one (B,) opacity array sent to ``/grasps``."""
-        if self.box_arrays is None or not self.batches:
+        """Show the selected candidate opaque in ``/grasps/selected`` and fade (or, with
+        *Show selected only*, hide) the others."""
+        if self.box_arrays is None:
             return
-        self.batches[0].batched_opacities = self._opacities()
+        others, sel = self.batches
+        on = self.box_owner == self.selected
+        sel.visible = bool(on.any())
+        if on.any():
+            P_, Q_, S_, C_ = self.box_arrays
+            with self.server.atomic():
+                sel.batched_positions = P_[on]
+                sel.batched_wxyzs = Q_[on]
+                sel.batched_scales = S_[on]
+                sel.batched_colors = C_[on]
+        others.batched_opacities = np.where(on, 0.0, FADED).astype(np.float32)
+        others.visible = not self.only.value
 
     def _describe(self, e: dict[str, Any]) -> str:
         from ..metrics import mean_of_stiffness
