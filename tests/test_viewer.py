@@ -18,7 +18,13 @@ from _viewer_helpers import project_look_at
 
 import gentlegrasp.plugins as plugins_mod
 from gentlegrasp._viewer import colors
-from gentlegrasp._viewer.geometry import camera_views, gripper_boxes, gripper_mesh, transform
+from gentlegrasp._viewer.geometry import (
+    camera_views,
+    frustum_boxes,
+    gripper_boxes,
+    gripper_mesh,
+    transform,
+)
 from gentlegrasp._viewer.scene import FADED
 from gentlegrasp._viewer.sources import open_folder
 from gentlegrasp._viewer.synthetic import write_synthetic_run
@@ -117,6 +123,44 @@ def test_every_view_frames_the_cloud(run_dir):
         assert span.max() > 0.8, (name, span)  # fills a good part of the view, not a speck
         np.testing.assert_allclose(views[name].look_at, (lo + hi) / 2, atol=1e-9)
     assert np.allclose(views["sensor"].position, data.arrays["T_world_cam"][:3, 3])
+
+
+def _rot_wxyz(q: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of a unit quaternion (w, x, y, z), textbook formula."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def test_frustum_boxes_are_the_edges_of_the_camera_pyramid():
+    fov, aspect, scale, t = math.radians(58.0), 4 / 3, 0.08, 0.002
+    pos, quat, size = frustum_boxes(fov, aspect, scale, t)
+    assert pos.shape == (8, 3) and quat.shape == (8, 4) and size.shape == (8, 3)
+    # each box is a segment along its own z: its two end points
+    ends = []
+    for c, q, sz in zip(pos, quat, size, strict=True):
+        assert sz[0] == pytest.approx(t) and sz[1] == pytest.approx(t)
+        axis = _rot_wxyz(q.astype(float)) @ np.array([0.0, 0.0, sz[2] / 2])
+        ends.append({tuple(np.round(c - axis, 6)), tuple(np.round(c + axis, 6))})
+    # the pyramid, independently: image plane at depth d, corners (+-w, +-h, d) with
+    # h / d = tan(fov / 2), w / h = aspect, its volume (4 w h d / 3) = 4 scale^3
+    hd = math.tan(fov / 2)
+    d = (3 * scale**3 / (aspect * hd * hd)) ** (1 / 3)
+    h, w = hd * d, hd * d * aspect
+    corners = [(-w, -h, d), (w, -h, d), (w, h, d), (-w, h, d)]
+    want = [{(0.0, 0.0, 0.0), c} for c in corners] + [
+        {corners[k], corners[(k + 1) % 4]} for k in range(4)
+    ]
+    rounded = [{tuple(np.round(np.asarray(p), 6)) for p in e} for e in want]
+    for e in rounded:
+        assert any(
+            all(min(np.abs(np.subtract(p, g)).max() for g in got) < 1e-5 for p in e) for got in ends
+        ), e
 
 
 def test_colour_maps_match_matplotlib_viridis_and_plasma():

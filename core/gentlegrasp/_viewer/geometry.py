@@ -8,6 +8,7 @@ above them, a palm bridging the fingers and an approach stem.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +65,45 @@ _FACES = np.array(
     ],
     np.int32,
 )  # fmt: skip
+
+
+def _quat_z_to(d: np.ndarray) -> np.ndarray:
+    """(4,) unit quaternion (w, x, y, z) rotating +z onto the unit vector ``d`` (3,)."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ d)
+    if c < -1 + 1e-9:  # opposite: half a turn about x
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    q = np.array([1.0 + c, *np.cross(z, d)])
+    return q / np.linalg.norm(q)
+
+
+def frustum_boxes(
+    fov: float, aspect: float, scale: float, thickness: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A camera frustum's 8 edges (apex to the 4 image corners, and the image rectangle) as
+    thin boxes in the camera frame (OpenCV: +z forward, +y down), shaped like viser's
+    ``add_camera_frustum``: vertical field of view ``fov`` (rad), ``aspect`` = W / H, its
+    volume set by ``scale`` (m); ``thickness`` (m) is each edge's square cross-section.
+    Returns centres (8, 3), wxyz quaternions (8, 4) and sizes (8, 3), float32."""
+    h = math.tan(fov / 2)
+    w = h * aspect
+    s = (w * h / 3) ** (1 / 3)
+    w, h, d = w / s * scale, h / s * scale, scale / s
+    corners = np.array([[-w, -h, d], [w, -h, d], [w, h, d], [-w, h, d]])
+    apex = np.zeros(3)
+    edges = [(apex, c) for c in corners] + [(corners[k], corners[(k + 1) % 4]) for k in range(4)]
+    pos, quat, size = [], [], []
+    for a, b in edges:
+        v = b - a
+        n = float(np.linalg.norm(v))
+        pos.append((a + b) / 2)
+        quat.append(_quat_z_to(v / n))
+        size.append((thickness, thickness, n))
+    return (
+        np.asarray(pos, np.float32),
+        np.asarray(quat, np.float32),
+        np.asarray(size, np.float32),
+    )
 
 
 #: A unit cube centred on the origin: vertices (8, 3) float32, faces (12, 3) int32; the

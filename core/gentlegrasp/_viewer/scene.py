@@ -12,11 +12,24 @@ import numpy as np
 
 from ..types import GraspCandidate
 from . import colors
-from .geometry import UNIT_CUBE, camera_views, gripper_boxes, transform
+from .geometry import UNIT_CUBE, camera_views, frustum_boxes, gripper_boxes, transform
 from .sources import Collection, Scene
 
 #: Opacity of the candidates that are not selected.
 FADED = 0.22
+#: Colour of the camera frustum's edges (RGB).
+FRUSTUM_COLOUR = (210, 210, 225)
+#: How every box (gripper parts, frustum edges) is drawn: instances of one unit cube, flat
+#: shaded, no shadows. The opaque ones (the selected gripper, the frustum) share one shader
+#: program; the faded grippers (per-instance opacities, transparent) need a second.
+BOX_MATERIAL: dict[str, Any] = {
+    "vertices": UNIT_CUBE[0],
+    "faces": UNIT_CUBE[1],
+    "lod": "off",
+    "flat_shading": True,
+    "cast_shadow": False,
+    "receive_shadow": False,
+}
 #: Vertical field of view of the viewer's camera, radians.
 VIEW_FOV = math.radians(50.0)
 #: What the cloud can be coloured by: value -> (label, array needed).
@@ -286,17 +299,22 @@ class SceneView:
                 point_shape="square",
             )
             T = a["T_world_cam"]
-            self.frustum = sc_scene.add_camera_frustum(
+            # the frustum's edges as thin opaque boxes, drawn with the selected gripper's
+            # material (the same shader program: viser's frustum lines would be one more
+            # program to compile on a cold page load in software WebGL)
+            fp, fq, fs = frustum_boxes(
+                float(2 * np.arctan(H / (2 * K[1, 1]))), float(W / H), 0.15 * z, 0.003 * z
+            )
+            self.frustum = sc_scene.add_batched_meshes_simple(
                 "/camera",
-                fov=float(2 * np.arctan(H / (2 * K[1, 1]))),
-                aspect=float(W / H),
-                scale=float(0.15 * z),
-                thickness=1.5,
-                thickness_units="screen",
-                color=(210, 210, 225),
+                batched_wxyzs=fq,
+                batched_positions=fp,
+                batched_scales=fs,
+                batched_colors=np.tile(np.array(FRUSTUM_COLOUR, np.uint8), (len(fp), 1)),
                 wxyz=_wxyz(T[:3, :3]),
                 position=tuple(map(float, T[:3, 3])),
                 visible=bool(self.frustum_cb.value),
+                **BOX_MATERIAL,
             )
             self.views = camera_views(self.pts, T, fov=VIEW_FOV, aspect=1.3, margin=1.1)
             ic = self.server.initial_camera
@@ -500,14 +518,6 @@ class SceneView:
             np.asarray(col, np.uint8),
         )
         P_, Q_, S_, C_ = self.box_arrays
-        common = {
-            "vertices": UNIT_CUBE[0],
-            "faces": UNIT_CUBE[1],
-            "lod": "off",
-            "flat_shading": True,
-            "cast_shadow": False,
-            "receive_shadow": False,
-        }
         others = self.server.scene.add_batched_meshes_simple(
             "/grasps/others",
             batched_wxyzs=Q_,
@@ -516,7 +526,7 @@ class SceneView:
             batched_colors=C_,
             batched_opacities=np.full(len(owner), FADED, np.float32),
             opacity=1.0,
-            **common,
+            **BOX_MATERIAL,
         )
         k = self.box_owner == self.box_owner[0]
         sel = self.server.scene.add_batched_meshes_simple(
@@ -525,7 +535,7 @@ class SceneView:
             batched_positions=P_[k],
             batched_scales=S_[k],
             batched_colors=C_[k],
-            **common,
+            **BOX_MATERIAL,
         )
 
         @others.on_click
