@@ -21,8 +21,17 @@ navigation). A script injected before the page's own (``PROBE``) samples the Web
 (64 x 48 points) every 100 ms, read back asynchronously (so that sampling does not stall the
 page); once it has not changed for 3 s the last sample is the *final* frame, and
 ``t_drawn`` is the first sample that already equals it (under 0.5 % of the sample points
-differing by more than 40 in the channel sum). Target (issue 12): ``t_drawn - t_load``
-<= 2 s. Viewport 1024 x 768. The JSON also records the milestones of the viewer's start
+differing by more than 40 in the channel sum). The probe runs on the page's main thread, so
+while a script blocks it (the viewer's client compiles the shaders of its default environment
+map right after the scene's first frame: 0.3-0.4 s on a cold load) no sample is taken, and
+``t_drawn`` is late by up to that long. The browser's own record of what it showed is taken
+too: its DevTools screencast (``Screencast``) sends the composited frames of the whole
+viewport with their swap times; ``t_shown`` is the first frame whose 64 x 48 thumbnail
+already equals the last one's (the same test) where the page shows the WebGL canvas
+(``CANVAS_CELLS``: not under the GUI panel, which may still be laying out text). It can only be late (a frame composited while
+the previous one awaits its acknowledgement is not sent), never early. Target (issue 12):
+``t_shown - t_load`` <= 2 s, judged on the worst load; ``t_drawn`` is reported beside it.
+Viewport 1024 x 768. The JSON also records the milestones of the viewer's start
 (seconds from navigation: ``t_client_started_s`` the viewer's app has started (its websocket
 worker is created), ``t_ws_connected_s`` / ``t_ws_message_batch_s`` the page has handled
 the websocket's "connected" and first scene messages, ``t_cloud_drawn_s`` /
@@ -228,6 +237,70 @@ class CpuSampler:
         return out
 
 
+class Screencast:
+    """The frames the browser composites, as its DevTools screencast sends them
+    (``Page.startScreencast``, JPEG): ``frames`` is a list of (swap time, seconds since the
+    epoch; the (48, 64, 3) uint8 thumbnail of the whole viewport). Unlike the in-page probe,
+    it does not wait for the page's main thread, so a script that blocks the page after a
+    frame was drawn (compiling a shader, say) does not delay it. One frame is sent at a time,
+    the next only after the previous one is acknowledged (in playwright's event loop: the
+    caller must keep calling into playwright, e.g. ``page.wait_for_timeout``); frames composited
+    in between are not sent, so the time found can only be late, never early."""
+
+    def __init__(self, page: Any) -> None:
+        self.cdp = page.context.new_cdp_session(page)
+        self.frames: list[tuple[float, np.ndarray]] = []
+        self.cdp.on("Page.screencastFrame", self._on_frame)
+
+    def _on_frame(self, p: dict[str, Any]) -> None:
+        import base64
+
+        import cv2
+
+        self.cdp.send("Page.screencastFrameAck", {"sessionId": p["sessionId"]})
+        im = cv2.imdecode(np.frombuffer(base64.b64decode(p["data"]), np.uint8), cv2.IMREAD_COLOR)
+        if im is not None:
+            thumb = cv2.resize(im, (64, 48), interpolation=cv2.INTER_AREA)
+            self.frames.append((float(p["metadata"]["timestamp"]), thumb))
+
+    def start(self) -> None:
+        self.frames = []
+        self.cdp.send("Page.startScreencast", {"format": "jpeg", "quality": 50})
+
+    def stop(self) -> None:
+        self.cdp.send("Page.stopScreencast")
+
+    def first_final(self, origin_s: float, mask: np.ndarray) -> tuple[float | None, int]:
+        """(seconds from ``origin_s`` (epoch) to the first frame that already shows the last
+        frame's picture in the thumbnail cells ``mask`` (48, 64) bool (as :func:`_diff`
+        judges; cells next to one outside the mask are left out too), number of frames);
+        (None, n) when no frame came or the mask is empty."""
+        # a thumbnail cell averages its pixels: one next to an overlay sees part of it
+        inner = mask.copy()
+        inner[1:] &= mask[:-1]
+        inner[:-1] &= mask[1:]
+        inner[:, 1:] &= inner[:, :-1].copy()
+        inner[:, :-1] &= inner[:, 1:].copy()
+        if not self.frames or not inner.any():
+            return None, len(self.frames)
+        final = self.frames[-1][1][inner]
+        t = next(t for t, im in self.frames if _diff(im[inner], final) < 5e-3)
+        return t - origin_s, len(self.frames)
+
+
+#: (48, 64) cells of the viewport (row-major, from the top) whose centre shows the WebGL
+#: canvas itself, not an element laid over it (the GUI panel, a notification).
+CANVAS_CELLS = """
+(() => {
+  const c = window.__ggGL && window.__ggGL.canvas, out = [];
+  for (let j = 0; j < 48; j++) for (let i = 0; i < 64; i++)
+    out.push(!!c && document.elementFromPoint((i + 0.5) * innerWidth / 64,
+                                              (j + 0.5) * innerHeight / 48) === c);
+  return out;
+})()
+"""
+
+
 def browser_pid(profile: str) -> int:
     """Pid of the Chromium browser process started with ``--user-data-dir=profile``."""
     for d in os.listdir("/proc"):
@@ -249,14 +322,23 @@ def _diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def one_load(
-    page, url: str, cpu: CpuSampler | None = None, *, settle_s: float = 25.0, quiet_s: float = 3.0
+    page,
+    url: str,
+    cpu: CpuSampler | None = None,
+    screencast: Screencast | None = None,
+    *,
+    settle_s: float = 25.0,
+    quiet_s: float = 3.0,
 ) -> dict[str, Any]:
     """Times (s, from the start of navigation) of one page load; see the module docstring.
     With ``cpu``: also the browser's CPU seconds from the navigation to the drawn frame (in
-    all, and by process type)."""
+    all, and by process type). With ``screencast``: also when the browser first composited
+    the final picture (``t_shown_s``)."""
     page.goto("about:blank")
     if cpu is not None:
         cpu.start()
+    if screencast is not None:
+        screencast.start()
     la = os.getloadavg()[0]
     page.goto(url, wait_until="load")
     nav = page.evaluate(
@@ -266,12 +348,19 @@ def one_load(
     t_load = nav[1] / 1000
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < settle_s:  # until the canvas has not changed for quiet_s
-        time.sleep(0.5)
+        page.wait_for_timeout(500)  # (not time.sleep: playwright's events, the screencast's, run)
         if page.evaluate("(ms) => window.__ggQuiet(ms)", quiet_s * 1000):
             break
-    log, marks = page.evaluate("[window.__ggLog, window.__ggMarks]")
+    log, marks, origin_ms = page.evaluate(
+        "[window.__ggLog, window.__ggMarks, performance.timeOrigin]"
+    )
     if cpu is not None:
         cpu.stop()
+    shown, n_frames = None, 0
+    if screencast is not None:
+        screencast.stop()
+        mask = np.array(page.evaluate(CANVAS_CELLS), bool).reshape(48, 64)
+        shown, n_frames = screencast.first_final(origin_ms / 1000, mask)
     if not log:
         raise RuntimeError("no canvas sample was read back (no WebGL2 canvas on the page?)")
     times = [x[0] / 1000 for x in log]
@@ -288,6 +377,9 @@ def one_load(
         "t_first_content_s": None if first is None else round(first, 3),
         "t_drawn_s": round(t_drawn, 3),
         "drawn_after_load_s": round(t_drawn - t_load, 3),
+        "t_shown_s": None if shown is None else round(shown, 3),
+        "shown_after_load_s": None if shown is None else round(shown - t_load, 3),
+        "screencast_frames": n_frames,
         "samples": len(log),
         "browser_cpu_to_drawn_s": None if c is None else round(c["total"], 3),
         "browser_cpu_to_drawn_by_process_s": None
@@ -305,16 +397,20 @@ def _stats(xs: list[float]) -> dict[str, float]:
 
 
 def _summary(loads: list[dict[str, Any]]) -> dict[str, Any]:
-    """Median / min / max of the drawn time (after the load event and from navigation) and
-    of the browser's CPU seconds over ``loads``; whether the worst meets the target."""
-    after = [x["drawn_after_load_s"] for x in loads]
+    """Median / min / max over ``loads`` of when the final picture was shown (composited,
+    the judged time) and drawn (the in-page probe), after the load event and from
+    navigation, and of the browser's CPU seconds; whether the worst shown time meets the
+    target."""
+    shown = [x["shown_after_load_s"] for x in loads]
     return {
         "loads": len(loads),
-        "drawn_after_load_s": _stats(after),
+        "shown_after_load_s": _stats(shown),
+        "drawn_after_load_s": _stats([x["drawn_after_load_s"] for x in loads]),
+        "shown_from_navigation_s": _stats([x["t_shown_s"] for x in loads]),
         "drawn_from_navigation_s": _stats([x["t_drawn_s"] for x in loads]),
         "browser_cpu_to_drawn_s": _stats([x["browser_cpu_to_drawn_s"] for x in loads]),
         "load_average_1min": _stats([x["load_average_1min"] for x in loads]),
-        "meets_target": max(after) <= TARGET_S,
+        "meets_target": max(shown) <= TARGET_S,
     }
 
 
@@ -374,8 +470,9 @@ def main() -> None:
                     b.page.add_init_script(sizes)
                     b.page.add_init_script(PROBE)
                     cpu = CpuSampler(browser_pid(b._profile))
+                    cast = Screencast(b.page)
                     for k in range(args.loads):
-                        (warm if k else cold).append(one_load(b.page, url, cpu))
+                        (warm if k else cold).append(one_load(b.page, url, cpu, cast))
                         print("warm" if k else "COLD", (warm if k else cold)[-1], flush=True)
         finally:
             server.stop()
@@ -401,7 +498,7 @@ def main() -> None:
         "target_s": TARGET_S,
         "cold": _summary(cold),
         "warm": _summary(warm) if warm else None,
-        "meets_target": all(x["drawn_after_load_s"] <= TARGET_S for x in loads),
+        "meets_target": all(x["shown_after_load_s"] <= TARGET_S for x in loads),
         "cold_loads": cold,
         "warm_loads": warm,
     }
@@ -410,12 +507,13 @@ def main() -> None:
     for name, runs in (("cold (fresh profile)", cold), ("warm", warm)):
         if runs:
             r = _summary(runs)
-            d, la = r["drawn_after_load_s"], r["load_average_1min"]
+            sh, d, la = r["shown_after_load_s"], r["drawn_after_load_s"], r["load_average_1min"]
             print(
-                f"{args.width}x{args.height}, {args.candidates} candidates, {args.gl}, {name}: drawn "
-                f"{d['median']:.2f} s (median of {len(runs)}), {d['max']:.2f} s (worst) after the "
-                f"load event, browser CPU {r['browser_cpu_to_drawn_s']['median']:.2f} s, load "
-                f"average {la['min']:.1f}-{la['max']:.1f}; target {TARGET_S} s: "
+                f"{args.width}x{args.height}, {args.candidates} candidates, {args.gl}, {name}: shown "
+                f"{sh['median']:.2f} s (median of {len(runs)}), {sh['max']:.2f} s (worst) after the "
+                f"load event (in-page probe: drawn {d['median']:.2f} / {d['max']:.2f} s), browser "
+                f"CPU {r['browser_cpu_to_drawn_s']['median']:.2f} s, load average "
+                f"{la['min']:.1f}-{la['max']:.1f}; target {TARGET_S} s: "
                 f"{'met' if r['meets_target'] else 'MISSED'}"
             )
 

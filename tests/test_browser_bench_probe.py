@@ -130,3 +130,45 @@ def test_probe_reads_the_canvas_asynchronously():
         assert before and all((s == _expected(WHITE)).all() for _, s in before)
         time.sleep(1.2)
         assert b.page.evaluate("window.__ggQuiet(1000)")
+
+
+def test_screencast_times_the_canvas_and_ignores_overlays():
+    """The benchmark's screencast time of a canvas change: not before the change (swap
+    times, not capture times), and judged only where the canvas shows: a DOM overlay that
+    changes later moves the time only when the mask is dropped."""
+    bench = _bench()
+    overlay = (
+        '<div id="o" style="position:fixed;left:0;top:0;width:120px;height:80px;'
+        'background:#0f0"></div>'
+    )
+    url = "data:text/html," + urllib.parse.quote(PAGE.replace("</body>", overlay + "</body>"))
+    with Browser(width=W + 40, height=H + 40) as b:
+        b.page.add_init_script(bench.PROBE)
+        cast = bench.Screencast(b.page)
+        cast.start()
+        b.page.goto(url)
+        b.page.wait_for_timeout(1000)
+        origin = b.page.evaluate("performance.timeOrigin") / 1000
+        changed = origin + b.page.evaluate("window.change(); window.changedAt") / 1000
+        b.page.wait_for_timeout(800)
+        moved = (
+            origin
+            + b.page.evaluate(
+                "document.getElementById('o').style.background = '#f0f'; performance.now()"
+            )
+            / 1000
+        )
+        b.page.wait_for_timeout(1000)
+        cast.stop()
+        mask = np.array(b.page.evaluate(bench.CANVAS_CELLS), bool).reshape(48, 64)
+    # the overlay (top-left 120 x 80 px of the 360 x 280 viewport) and the body margin
+    # outside the 320 x 240 canvas are not canvas; the rest is
+    ys, xs = np.mgrid[0:48, 0:64]
+    px, py = (xs + 0.5) * (W + 40) / 64, (ys + 0.5) * (H + 40) / 48
+    on_canvas = (px < W) & (py < H) & ~((px < 120) & (py < 80))
+    assert (mask == on_canvas).mean() > 0.97, mask.astype(int)
+    t_masked, n = cast.first_final(0.0, mask)
+    assert n >= 2
+    assert changed - 0.02 <= t_masked < moved, (changed, t_masked, moved)
+    t_all, _ = cast.first_final(0.0, np.ones((48, 64), bool))
+    assert t_all >= moved - 0.02, (t_all, moved)
