@@ -466,18 +466,21 @@ class _MapPoints:
     ``(li0, lj0)``; ``cand``: (N,) bool, which of them may be a grasp centre (None: all);
     ``at``: A_t at the points (the G_st bound); ``ubp``: the graspability's upper bound at the
     points (raw, :func:`_count_bound`); ``ub``: normalised upper bound of the map's scores.
+    ``pending``: a placeholder whose phase 1 is deferred to phase 2 (the mean of stiffness,
+    whose bound does not depend on the map's points); only ``level``, ``k`` and ``ub`` are set.
     """
 
     level: int
     k: int
     li0: int
     lj0: int
-    ys: np.ndarray
-    xs: np.ndarray
+    ys: np.ndarray | None
+    xs: np.ndarray | None
     cand: np.ndarray | None
     at: np.ndarray | None
     ubp: np.ndarray | None
     ub: float
+    pending: bool = False  # phase 1 has not run yet (``ub`` is the level's bound)
 
 
 def evaluate(
@@ -516,14 +519,15 @@ def evaluate(
         centres: optional (H, W) bool mask of the pixels a grasp centre may sample (a region
             of interest, a border margin): every map is computed as without it, then lattice
             points sampling other pixels are dropped.
-        stats: optional dict, filled with ``maps`` (maps with a valid point), ``exact`` (maps
+        stats: optional dict, filled with ``maps`` (maps with a valid point; for the mean of
+            stiffness, whose phase 1 is deferred, maps with contact at their height), ``exact`` (maps
             whose scores were computed), ``exact_points`` (points scored exactly) and
             ``stopped_early`` (maps were left because the picks could not change).
 
     Without ``keep_maps`` the evaluation has two phases: phase 1 finds every map's valid points
     (A_t, A_c, thresholds) and an upper bound of its scores (:func:`_count_bound` for the
     graspability, the largest stiffness under contact times A_t for G_st, that stiffness for the
-    mean); phase 2 scores the maps in decreasing order of their bound, and only the points whose
+    mean, which needs no points: its phase 1 runs in phase 2, only for the maps reached); phase 2 scores the maps in decreasing order of their bound, and only the points whose
     bound reaches the pool's top-k bound (:class:`_Pool`), so most maps are never smoothed, and
     it stops once the pool's NMS picks beat the bound of every map left. Every step is exact:
     the result is the same as scoring every point.
@@ -868,35 +872,57 @@ def evaluate(
         return peaks, maps
 
     # ------------------------------------------------------------------ phase 1: valid points
+    lat_cache: dict[int, tuple | None] = {}
+    lat_locks = [threading.Lock() for _ in range(K)]
+    lat_users = [sum(b is not None for b in level_box)] * K  # pending maps per orientation
+
+    def lattice_once(k: int):
+        """:func:`lattice` of orientation k for one pending map: computed once (threads may
+        ask together), dropped after its last pending map."""
+        with lat_locks[k]:
+            lat = lat_cache[k] if k in lat_cache else lattice(k)
+            lat_users[k] -= 1
+            if lat_users[k] > 0:
+                lat_cache[k] = lat
+            else:
+                lat_cache.pop(k, None)
+            return lat
+
     def phase1(k: int) -> list[_MapPoints]:
         lat = lattice(k)
         if lat is None:
             return []
-        I0, J0 = lat[4], lat[6]
         out = []
         for level in range(L):
-            if level_box[level] is None:
-                continue  # no contact at this height
-            v = valid(lat, level, False)
-            if v is None:
-                continue
-            oi, oj, _, _, ys, xs, cand, At, _, _, cshift, _ = v
-            if ys.size == 0 or (cand is not None and not cand.any()):
-                continue
-            at = ub = None
-            if kind == "graspability":
-                _, _, norm, V, s = smoothers[level]
-                ub = _count_bound(ys, xs, V, s)
-                ubmax = float(ub.max() if cand is None else ub[cand].max()) / norm
-            else:
-                at = _gather(At, ys, xs).astype(np.int64) >> cshift
-                if kind == "g_st":
-                    top = int(at.max() if cand is None else at[cand].max())
-                    ubmax = top * level_smax[level] / norms[level]
-                else:
-                    ubmax = level_smax[level] / Q_STIFFNESS
-            out.append(_MapPoints(level, k, I0 + oi, J0 + oj, ys, xs, cand, at, ub, ubmax))
+            m = map_points(lat, level)
+            if m is not None:
+                out.append(m)
         return out
+
+    def map_points(lat, level: int) -> _MapPoints | None:
+        """Phase 1 of one map: its valid points and bound (None: no valid point)."""
+        k, I0, J0 = lat[0], lat[4], lat[6]
+        if level_box[level] is None:
+            return None  # no contact at this height
+        v = valid(lat, level, False)
+        if v is None:
+            return None
+        oi, oj, _, _, ys, xs, cand, At, _, _, cshift, _ = v
+        if ys.size == 0 or (cand is not None and not cand.any()):
+            return None
+        at = ub = None
+        if kind == "graspability":
+            _, _, norm, V, s = smoothers[level]
+            ub = _count_bound(ys, xs, V, s)
+            ubmax = float(ub.max() if cand is None else ub[cand].max()) / norm
+        else:
+            at = _gather(At, ys, xs).astype(np.int64) >> cshift
+            if kind == "g_st":
+                top = int(at.max() if cand is None else at[cand].max())
+                ubmax = top * level_smax[level] / norms[level]
+            else:
+                ubmax = level_smax[level] / Q_STIFFNESS
+        return _MapPoints(level, k, I0 + oi, J0 + oj, ys, xs, cand, at, ub, ubmax)
 
     # ------------------------------------------------------------------ phase 2: exact scores
     pool = _Pool(rot, (H, W), top_k, r_px)
@@ -904,6 +930,12 @@ def evaluate(
     def phase2(m: _MapPoints) -> int:
         """Score map ``m`` where it can still reach the pool; the number of points scored."""
         level, k = m.level, m.k
+        if m.pending:  # its phase 1 now
+            lat = lattice_once(k)
+            got = None if lat is None else map_points(lat, level)
+            if got is None:
+                return 0
+            m = got
         norm = norms[level]
         thr = _min_raw(pool.bound, norm, integer)
         ys, xs, cand = m.ys, m.xs, m.cand
@@ -946,8 +978,18 @@ def evaluate(
 
         ex = ThreadPoolExecutor(threads)
     try:
-        parts = list(ex.map(phase1, range(K))) if ex else [phase1(k) for k in range(K)]
-        records = [m for ms in parts for m in ms]
+        if kind == "mean_stiffness":
+            # the bound of a map is its level's largest stiffness whatever its points: phase 1
+            # runs only for the maps phase 2 reaches (those the early stop skips never run it)
+            records = [
+                _MapPoints(level, k, 0, 0, None, None, None, None, None, smax / Q_STIFFNESS, True)
+                for k in range(K)
+                for level, smax in enumerate(level_smax)
+                if level_box[level] is not None
+            ]
+        else:
+            parts = list(ex.map(phase1, range(K))) if ex else [phase1(k) for k in range(K)]
+            records = [m for ms in parts for m in ms]
         # the most promising maps first, so the pool's bound rises early; in waves of
         # `threads` maps
         records.sort(key=lambda m: (-m.ub, m.level, m.k))
