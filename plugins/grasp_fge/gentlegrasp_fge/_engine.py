@@ -737,6 +737,22 @@ def evaluate(
         view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         # 0 / bit images: box sums are bit x the counts
         ct = cv2.bitwise_and(tplane[view], 1 << cshift)
+        if not full:
+            # only points whose contact template holds a contact cell (A_t > 0): region row i
+            # sums view rows i..i+2g and columns j+t..j+t+2h, so the region shrinks to the
+            # contact's bounding box in the view, less its margins (the lattice box of the
+            # image box above keeps a whole template reach on every side)
+            x, y, w, hh = cv2.boundingRect(ct)
+            if w == 0:
+                return None
+            i0, i1 = max(0, y - 2 * g), min(ni, y + hh)
+            j0, j1 = max(0, x - t - 2 * h), min(nj, x + w - t)
+            if i1 <= i0 or j1 <= j0:
+                return None
+            ct = ct[i0 : i1 + 2 * g, j0 : j1 + 2 * (h + t)]
+            oi, oj, ni, nj = oi + i0, oj + j0, i1 - i0, j1 - j0
+            rs, cs = mg - g + oi, mc - h - t + oj
+            view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         cc = None
         if full or first_min is None or slip_max_ratio is not None:
             cc = cv2.bitwise_and(cplane[view], 1 << dshift)
