@@ -581,17 +581,25 @@ def evaluate(
         any_contact = np.zeros((H, W), bool)
         for p in range(n_planes):
             any_contact |= (codes[..., p] & contact_masks[p]) != 0
-        bb = _bbox(any_contact)
     elif codes.dtype == np.uint8:
-        bb = _bbox(cv2.bitwise_and(codes, contact_masks[0]))
+        any_contact = cv2.bitwise_and(codes, contact_masks[0])
     else:
-        bb = _bbox((codes & contact_masks[0]) != 0)
+        any_contact = (codes & contact_masks[0]) != 0
+    bb = _bbox(any_contact)
     maps: list[MapData] | None = [] if keep_maps else None
     if stats is not None:
         stats.update(maps=0, exact=0, exact_points=0, stopped_early=False)
     if bb is None:
         return [], maps
     y0, y1, x0, x1 = bb[0], bb[1] - 1, bb[2], bb[3] - 1
+    # the first and last contact pixel of every row: the convex hull of the contact is theirs,
+    # so they give the extent of the contact along any direction (each orientation's box)
+    crop = any_contact[bb[0] : bb[1], bb[2] : bb[3]].view(np.uint8) != 0
+    first_col = crop.argmax(axis=1)
+    last_col = crop.shape[1] - 1 - crop[:, ::-1].argmax(axis=1)
+    ext_y = np.concatenate([np.arange(y0, y1 + 1)] * 2).astype(np.float64)
+    ext_x = np.concatenate([first_col, last_col]).astype(np.float64) + x0
+    ext_y, ext_x = ext_y - (H // 2) - 2.0**-10, ext_x - (W // 2) - 2.0**-10
     outside_codes = [
         sum(1 << (2 * (lv % 7) + 1) for lv in in_plane[p]) if outside_collision else 0
         for p in range(n_planes)
@@ -604,6 +612,7 @@ def evaluate(
     mg = max(lv.templates.half_width for lv in levels)
     mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
     reach = max(lv.templates.reach for lv in levels)
+    hg_max = (mg, max(lv.templates.half_opening for lv in levels))  # contact reach: rows, columns
     smoothers = [_smoother(lv) if kind == "graspability" else None for lv in levels]
     norms: list[float] = []
     for level, lv in enumerate(levels):
@@ -664,8 +673,23 @@ def evaluate(
         the inside-the-image and allowed-centre masks (0 / 255, None: everywhere)."""
         cq, sq = rot[k]
         dn = math.hypot(cq, sq) / 512.0
-        R1 = reach * dn + 0.75
-        I0, I1, J0, J1 = _lattice_box(y0 - R1, y1 + R1, x0 - R1, x1 + R1, cq, sq, (H, W))
+        if keep_maps:
+            R1 = reach * dn + 0.75
+            I0, I1, J0, J1 = _lattice_box(y0 - R1, y1 + R1, x0 - R1, x1 + R1, cq, sq, (H, W))
+        else:
+            # lattice points whose contact template can hold a contact cell: a cell samples a
+            # pixel within 0.71 / dn lattice units of its own position, and the template
+            # reaches g rows and h columns (the lattice coordinates of the pixel centres
+            # ``(-s X + c Y, c X + s Y) / (c^2 + s^2)``, extremes at the rows' end pixels)
+            c, s = cq / 512.0, sq / 512.0
+            n2 = c * c + s * s
+            u = (-s * ext_x + c * ext_y) / n2
+            v = (c * ext_x + s * ext_y) / n2
+            e = 0.75 / dn
+            I0 = math.floor(float(u.min()) - e) - hg_max[0] - 1
+            I1 = math.ceil(float(u.max()) + e) + hg_max[0] + 2
+            J0 = math.floor(float(v.min()) - e) - hg_max[1] - 1
+            J1 = math.ceil(float(v.max()) + e) + hg_max[1] + 2
         A0, A1, B0, B1 = _lattice_box(-1.0, H, -1.0, W, cq, sq, (H, W))
         I0, I1, J0, J1 = max(I0, A0), min(I1, A1), max(J0, B0), min(J1, B1)
         nI, nJ = I1 - I0, J1 - J0
