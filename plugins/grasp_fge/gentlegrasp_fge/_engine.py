@@ -520,17 +520,20 @@ def evaluate(
             of interest, a border margin): every map is computed as without it, then lattice
             points sampling other pixels are dropped.
         stats: optional dict, filled with ``maps`` (maps with a valid point; for the mean of
-            stiffness, whose phase 1 is deferred, maps with contact at their height), ``exact`` (maps
-            whose scores were computed), ``exact_points`` (points scored exactly) and
-            ``stopped_early`` (maps were left because the picks could not change).
+            stiffness, whose phase 1 is deferred, maps with contact at their height),
+            ``exact`` (maps whose scores were computed), ``exact_points`` (points scored
+            exactly) and ``stopped_early`` (maps were left because the picks could not change).
 
     Without ``keep_maps`` the evaluation has two phases: phase 1 finds every map's valid points
     (A_t, A_c, thresholds) and an upper bound of its scores (:func:`_count_bound` for the
     graspability, the largest stiffness under contact times A_t for G_st, that stiffness for the
-    mean, which needs no points: its phase 1 runs in phase 2, only for the maps reached); phase 2 scores the maps in decreasing order of their bound, and only the points whose
-    bound reaches the pool's top-k bound (:class:`_Pool`), so most maps are never smoothed, and
-    it stops once the pool's NMS picks beat the bound of every map left. Every step is exact:
-    the result is the same as scoring every point.
+    mean, which needs no points: its phase 1 runs in phase 2, only for the maps reached); phase
+    2 scores the maps in decreasing order of their bound, and only the points whose bound
+    reaches the pool's top-k bound (:class:`_Pool`), so most maps are never smoothed, and it
+    stops once the pool's NMS picks beat the bound of every map left. Every step is exact: the
+    result is the same as scoring every point. Phase 1 looks only where a contact template can
+    touch contact: per orientation the contact's extent on its lattice plus the template's
+    reach, per map its height's contact bounding box there.
 
     Returns:
         ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
