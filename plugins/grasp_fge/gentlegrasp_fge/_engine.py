@@ -466,18 +466,21 @@ class _MapPoints:
     ``(li0, lj0)``; ``cand``: (N,) bool, which of them may be a grasp centre (None: all);
     ``at``: A_t at the points (the G_st bound); ``ubp``: the graspability's upper bound at the
     points (raw, :func:`_count_bound`); ``ub``: normalised upper bound of the map's scores.
+    ``pending``: a placeholder whose phase 1 is deferred to phase 2 (the mean of stiffness,
+    whose bound does not depend on the map's points); only ``level``, ``k`` and ``ub`` are set.
     """
 
     level: int
     k: int
     li0: int
     lj0: int
-    ys: np.ndarray
-    xs: np.ndarray
+    ys: np.ndarray | None
+    xs: np.ndarray | None
     cand: np.ndarray | None
     at: np.ndarray | None
     ubp: np.ndarray | None
     ub: float
+    pending: bool = False  # phase 1 has not run yet (``ub`` is the level's bound)
 
 
 def evaluate(
@@ -516,17 +519,21 @@ def evaluate(
         centres: optional (H, W) bool mask of the pixels a grasp centre may sample (a region
             of interest, a border margin): every map is computed as without it, then lattice
             points sampling other pixels are dropped.
-        stats: optional dict, filled with ``maps`` (maps with a valid point), ``exact`` (maps
-            whose scores were computed), ``exact_points`` (points scored exactly) and
-            ``stopped_early`` (maps were left because the picks could not change).
+        stats: optional dict, filled with ``maps`` (maps with a valid point; for the mean of
+            stiffness, whose phase 1 is deferred, maps with contact at their height),
+            ``exact`` (maps whose scores were computed), ``exact_points`` (points scored
+            exactly) and ``stopped_early`` (maps were left because the picks could not change).
 
     Without ``keep_maps`` the evaluation has two phases: phase 1 finds every map's valid points
     (A_t, A_c, thresholds) and an upper bound of its scores (:func:`_count_bound` for the
     graspability, the largest stiffness under contact times A_t for G_st, that stiffness for the
-    mean); phase 2 scores the maps in decreasing order of their bound, and only the points whose
-    bound reaches the pool's top-k bound (:class:`_Pool`), so most maps are never smoothed, and
-    it stops once the pool's NMS picks beat the bound of every map left. Every step is exact:
-    the result is the same as scoring every point.
+    mean, which needs no points: its phase 1 runs in phase 2, only for the maps reached); phase
+    2 scores the maps in decreasing order of their bound, and only the points whose bound
+    reaches the pool's top-k bound (:class:`_Pool`), so most maps are never smoothed, and it
+    stops once the pool's NMS picks beat the bound of every map left. Every step is exact: the
+    result is the same as scoring every point. Phase 1 looks only where a contact template can
+    touch contact: per orientation the contact's extent on its lattice plus the template's
+    reach, per map its height's contact bounding box there.
 
     Returns:
         ``(peaks, maps)``: peaks best first (ties: lower level, orientation, lattice row, column
@@ -577,17 +584,25 @@ def evaluate(
         any_contact = np.zeros((H, W), bool)
         for p in range(n_planes):
             any_contact |= (codes[..., p] & contact_masks[p]) != 0
-        bb = _bbox(any_contact)
     elif codes.dtype == np.uint8:
-        bb = _bbox(cv2.bitwise_and(codes, contact_masks[0]))
+        any_contact = cv2.bitwise_and(codes, contact_masks[0])
     else:
-        bb = _bbox((codes & contact_masks[0]) != 0)
+        any_contact = (codes & contact_masks[0]) != 0
+    bb = _bbox(any_contact)
     maps: list[MapData] | None = [] if keep_maps else None
     if stats is not None:
         stats.update(maps=0, exact=0, exact_points=0, stopped_early=False)
     if bb is None:
         return [], maps
     y0, y1, x0, x1 = bb[0], bb[1] - 1, bb[2], bb[3] - 1
+    # the first and last contact pixel of every row: the convex hull of the contact is theirs,
+    # so they give the extent of the contact along any direction (each orientation's box)
+    crop = any_contact[bb[0] : bb[1], bb[2] : bb[3]].view(np.uint8) != 0
+    first_col = crop.argmax(axis=1)
+    last_col = crop.shape[1] - 1 - crop[:, ::-1].argmax(axis=1)
+    ext_y = np.concatenate([np.arange(y0, y1 + 1)] * 2).astype(np.float64)
+    ext_x = np.concatenate([first_col, last_col]).astype(np.float64) + x0
+    ext_y, ext_x = ext_y - (H // 2) - 2.0**-10, ext_x - (W // 2) - 2.0**-10
     outside_codes = [
         sum(1 << (2 * (lv % 7) + 1) for lv in in_plane[p]) if outside_collision else 0
         for p in range(n_planes)
@@ -600,6 +615,7 @@ def evaluate(
     mg = max(lv.templates.half_width for lv in levels)
     mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
     reach = max(lv.templates.reach for lv in levels)
+    hg_max = (mg, max(lv.templates.half_opening for lv in levels))  # contact reach: rows, columns
     smoothers = [_smoother(lv) if kind == "graspability" else None for lv in levels]
     norms: list[float] = []
     for level, lv in enumerate(levels):
@@ -660,8 +676,23 @@ def evaluate(
         the inside-the-image and allowed-centre masks (0 / 255, None: everywhere)."""
         cq, sq = rot[k]
         dn = math.hypot(cq, sq) / 512.0
-        R1 = reach * dn + 0.75
-        I0, I1, J0, J1 = _lattice_box(y0 - R1, y1 + R1, x0 - R1, x1 + R1, cq, sq, (H, W))
+        if keep_maps:
+            R1 = reach * dn + 0.75
+            I0, I1, J0, J1 = _lattice_box(y0 - R1, y1 + R1, x0 - R1, x1 + R1, cq, sq, (H, W))
+        else:
+            # lattice points whose contact template can hold a contact cell: a cell samples a
+            # pixel within 0.71 / dn lattice units of its own position, and the template
+            # reaches g rows and h columns (the lattice coordinates of the pixel centres
+            # ``(-s X + c Y, c X + s Y) / (c^2 + s^2)``, extremes at the rows' end pixels)
+            c, s = cq / 512.0, sq / 512.0
+            n2 = c * c + s * s
+            u = (-s * ext_x + c * ext_y) / n2
+            v = (c * ext_x + s * ext_y) / n2
+            e = 0.75 / dn
+            I0 = math.floor(float(u.min()) - e) - hg_max[0] - 1
+            I1 = math.ceil(float(u.max()) + e) + hg_max[0] + 2
+            J0 = math.floor(float(v.min()) - e) - hg_max[1] - 1
+            J1 = math.ceil(float(v.max()) + e) + hg_max[1] + 2
         A0, A1, B0, B1 = _lattice_box(-1.0, H, -1.0, W, cq, sq, (H, W))
         I0, I1, J0, J1 = max(I0, A0), min(I1, A1), max(J0, B0), min(J1, B1)
         nI, nJ = I1 - I0, J1 - J0
@@ -733,6 +764,22 @@ def evaluate(
         view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         # 0 / bit images: box sums are bit x the counts
         ct = cv2.bitwise_and(tplane[view], 1 << cshift)
+        if not full:
+            # only points whose contact template holds a contact cell (A_t > 0): region row i
+            # sums view rows i..i+2g and columns j+t..j+t+2h, so the region shrinks to the
+            # contact's bounding box in the view, less its margins (the lattice box of the
+            # image box above keeps a whole template reach on every side)
+            x, y, w, hh = cv2.boundingRect(ct)
+            if w == 0:
+                return None
+            i0, i1 = max(0, y - 2 * g), min(ni, y + hh)
+            j0, j1 = max(0, x - t - 2 * h), min(nj, x + w - t)
+            if i1 <= i0 or j1 <= j0:
+                return None
+            ct = ct[i0 : i1 + 2 * g, j0 : j1 + 2 * (h + t)]
+            oi, oj, ni, nj = oi + i0, oj + j0, i1 - i0, j1 - j0
+            rs, cs = mg - g + oi, mc - h - t + oj
+            view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         cc = None
         if full or first_min is None or slip_max_ratio is not None:
             cc = cv2.bitwise_and(cplane[view], 1 << dshift)
@@ -868,35 +915,57 @@ def evaluate(
         return peaks, maps
 
     # ------------------------------------------------------------------ phase 1: valid points
+    lat_cache: dict[int, tuple | None] = {}
+    lat_locks = [threading.Lock() for _ in range(K)]
+    lat_users = [sum(b is not None for b in level_box)] * K  # pending maps per orientation
+
+    def lattice_once(k: int):
+        """:func:`lattice` of orientation k for one pending map: computed once (threads may
+        ask together), dropped after its last pending map."""
+        with lat_locks[k]:
+            lat = lat_cache[k] if k in lat_cache else lattice(k)
+            lat_users[k] -= 1
+            if lat_users[k] > 0:
+                lat_cache[k] = lat
+            else:
+                lat_cache.pop(k, None)
+            return lat
+
     def phase1(k: int) -> list[_MapPoints]:
         lat = lattice(k)
         if lat is None:
             return []
-        I0, J0 = lat[4], lat[6]
         out = []
         for level in range(L):
-            if level_box[level] is None:
-                continue  # no contact at this height
-            v = valid(lat, level, False)
-            if v is None:
-                continue
-            oi, oj, _, _, ys, xs, cand, At, _, _, cshift, _ = v
-            if ys.size == 0 or (cand is not None and not cand.any()):
-                continue
-            at = ub = None
-            if kind == "graspability":
-                _, _, norm, V, s = smoothers[level]
-                ub = _count_bound(ys, xs, V, s)
-                ubmax = float(ub.max() if cand is None else ub[cand].max()) / norm
-            else:
-                at = _gather(At, ys, xs).astype(np.int64) >> cshift
-                if kind == "g_st":
-                    top = int(at.max() if cand is None else at[cand].max())
-                    ubmax = top * level_smax[level] / norms[level]
-                else:
-                    ubmax = level_smax[level] / Q_STIFFNESS
-            out.append(_MapPoints(level, k, I0 + oi, J0 + oj, ys, xs, cand, at, ub, ubmax))
+            m = map_points(lat, level)
+            if m is not None:
+                out.append(m)
         return out
+
+    def map_points(lat, level: int) -> _MapPoints | None:
+        """Phase 1 of one map: its valid points and bound (None: no valid point)."""
+        k, I0, J0 = lat[0], lat[4], lat[6]
+        if level_box[level] is None:
+            return None  # no contact at this height
+        v = valid(lat, level, False)
+        if v is None:
+            return None
+        oi, oj, _, _, ys, xs, cand, At, _, _, cshift, _ = v
+        if ys.size == 0 or (cand is not None and not cand.any()):
+            return None
+        at = ub = None
+        if kind == "graspability":
+            _, _, norm, V, s = smoothers[level]
+            ub = _count_bound(ys, xs, V, s)
+            ubmax = float(ub.max() if cand is None else ub[cand].max()) / norm
+        else:
+            at = _gather(At, ys, xs).astype(np.int64) >> cshift
+            if kind == "g_st":
+                top = int(at.max() if cand is None else at[cand].max())
+                ubmax = top * level_smax[level] / norms[level]
+            else:
+                ubmax = level_smax[level] / Q_STIFFNESS
+        return _MapPoints(level, k, I0 + oi, J0 + oj, ys, xs, cand, at, ub, ubmax)
 
     # ------------------------------------------------------------------ phase 2: exact scores
     pool = _Pool(rot, (H, W), top_k, r_px)
@@ -904,6 +973,12 @@ def evaluate(
     def phase2(m: _MapPoints) -> int:
         """Score map ``m`` where it can still reach the pool; the number of points scored."""
         level, k = m.level, m.k
+        if m.pending:  # its phase 1 now
+            lat = lattice_once(k)
+            got = None if lat is None else map_points(lat, level)
+            if got is None:
+                return 0
+            m = got
         norm = norms[level]
         thr = _min_raw(pool.bound, norm, integer)
         ys, xs, cand = m.ys, m.xs, m.cand
@@ -946,8 +1021,18 @@ def evaluate(
 
         ex = ThreadPoolExecutor(threads)
     try:
-        parts = list(ex.map(phase1, range(K))) if ex else [phase1(k) for k in range(K)]
-        records = [m for ms in parts for m in ms]
+        if kind == "mean_stiffness":
+            # the bound of a map is its level's largest stiffness whatever its points: phase 1
+            # runs only for the maps phase 2 reaches (those the early stop skips never run it)
+            records = [
+                _MapPoints(level, k, 0, 0, None, None, None, None, None, smax / Q_STIFFNESS, True)
+                for k in range(K)
+                for level, smax in enumerate(level_smax)
+                if level_box[level] is not None
+            ]
+        else:
+            parts = list(ex.map(phase1, range(K))) if ex else [phase1(k) for k in range(K)]
+            records = [m for ms in parts for m in ms]
         # the most promising maps first, so the pool's bound rises early; in waves of
         # `threads` maps
         records.sort(key=lambda m: (-m.ub, m.level, m.k))
