@@ -2,8 +2,13 @@
 run (``bench_dataset.py --per-core``).
 
 Each measurement is a fresh Python process pinned to one CPU (``sched_setaffinity``) with every
-thread pool at one thread (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``,
-Mesa's ``LP_NUM_THREADS``). It imports gentlegrasp from the tree given (``PYTHONPATH``), makes
+thread pool at one thread (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``).
+Mesa's ``LP_NUM_THREADS`` is removed from the child's environment, not set: one core with
+nothing else running is measured as ``generate`` runs there by itself (this tree's generator sets
+0, rasterising in the calling thread; Mesa's own default on a process pinned to one CPU is also
+0). Setting it to 1, as this benchmark did before, added a rasteriser thread that shares the one
+core (about 0.9 CPU ms more per frame), for every tree alike; each row records the value the
+child ran with (``lp_num_threads``). It imports gentlegrasp from the tree given (``PYTHONPATH``), makes
 one warm-up scene (imports, GL context, caches), then times ``generate`` of ``--scenes`` scenes
 with one worker. Two rates come back:
 
@@ -54,15 +59,17 @@ with tempfile.TemporaryDirectory(prefix="gg-core-") as tmp:
     w, c = time.perf_counter(), time.process_time()
     generate(args(int(scenes), 0), Path(tmp) / "ds", progress=False)
     w, c = time.perf_counter() - w, time.process_time() - c
-print(json.dumps({"code": str(Path(gentlegrasp.__file__).parents[2]), "wall_s": w, "cpu_s": c}))
+print(json.dumps({"code": str(Path(gentlegrasp.__file__).parents[2]), "wall_s": w, "cpu_s": c,
+                  "lp_num_threads": os.environ.get("LP_NUM_THREADS")}))
 """
 
 
 def _env(tree: Path) -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(str(tree / r) for r in ROOTS)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         env[var] = "1"
+    env.pop("LP_NUM_THREADS", None)  # the generator's own choice (see the module notes)
     return env
 
 
@@ -140,6 +147,7 @@ def per_core(
                     "per_wall_s": scenes / statistics.median(r["wall_s"] for r in rs),
                     "cpu_s_runs": [r["cpu_s"] for r in rs],
                     "wall_s_runs": [r["wall_s"] for r in rs],
+                    "lp_num_threads": sorted({str(r.get("lp_num_threads")) for r in rs}),
                 }
             )
     return rows

@@ -8,7 +8,8 @@ the process, so Mesa's render threads count; other jobs on a shared machine do n
 ``generate`` of ``--scenes`` bin scenes of 4 items at 256 x 256 after one warm-up scene. The
 phases nest: ``reset`` = ``build`` + ``settle`` + ``redrop``; ``render (GL)`` includes
 ``render context``; ``sample`` is everything. MuJoCo-only rows stay empty for PyBullet.
-Set OMP_NUM_THREADS=1 LP_NUM_THREADS=1 and pin with ``taskset -c N`` for a per-core figure.
+Set OMP_NUM_THREADS=1 and pin with ``taskset -c N`` for a per-core figure; leave
+LP_NUM_THREADS unset (``generate`` sets 0: Mesa rasterises in the calling thread).
 """
 
 from __future__ import annotations

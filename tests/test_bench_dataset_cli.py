@@ -43,3 +43,17 @@ def test_bad_values_fail_in_one_line(tmp_path, script, args, words):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], proc.stderr
     assert not out.exists()
+
+
+def test_per_core_child_leaves_mesa_threads_to_the_generator(monkeypatch):
+    """The per-core child runs with every thread pool at 1 but without ``LP_NUM_THREADS`` (a
+    user's value, or the old forced 1, would measure a rasteriser thread sharing the one core
+    instead of what ``generate`` does by itself)."""
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import _core_rate
+
+    monkeypatch.setenv("LP_NUM_THREADS", "1")
+    env = _core_rate._env(ROOT)
+    assert "LP_NUM_THREADS" not in env
+    assert env["OMP_NUM_THREADS"] == env["OPENBLAS_NUM_THREADS"] == "1"
+    assert env["PYTHONPATH"].split(os.pathsep)[0] == str(ROOT / "core")

@@ -221,9 +221,31 @@ def _close_worker_backend() -> None:
             backend.close()
 
 
+#: Mesa's llvmpipe rasteriser threads in a process that renders for ``generate`` (unless the
+#: user set ``LP_NUM_THREADS``): 0 = rasterise in the calling thread
+GENERATE_LP_NUM_THREADS = "0"
+
+
+def _one_core_rendering() -> None:
+    """Let Mesa's software rasteriser (llvmpipe) draw in the calling thread
+    (``LP_NUM_THREADS=0``) unless the user chose a thread count.
+
+    A generator process is one worker per core: with Mesa's default (one rasteriser thread per
+    CPU of the process, here and in every other worker) each frame is handed to helper threads
+    that compete for the same cores; drawing in the calling thread saved about 0.9 CPU ms per
+    256 x 256 frame on one core, same pixels (docs/mujoco.md, "Data generation speed"). Mesa
+    reads the variable when a process makes its first GL context, so this runs before the
+    backend is made; it changes nothing in a process that has already drawn (its rasteriser
+    keeps its threads) and nothing for a GPU driver."""
+    os.environ.setdefault("LP_NUM_THREADS", GENERATE_LP_NUM_THREADS)
+
+
 def _worker_init(args: GenerateArgs) -> None:
+    """Make this process's backend (in process, a pool worker or a Ray actor), after
+    :func:`_one_core_rendering`."""
     from .plugins import get_registry
 
+    _one_core_rendering()
     reg = get_registry()
     _WORKER["args"] = args
     _WORKER["registry"] = reg
