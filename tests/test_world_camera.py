@@ -174,3 +174,115 @@ def test_normals_and_incidence_bitwise_equal_the_interleaved_formulation():
         n_ref, c_ref = _interleaved_normals_and_cos(d, K)
         assert np.array_equal(surface_normals(d, K), n_ref, equal_nan=True)
         assert np.array_equal(_incidence_cos(d.astype(np.float64), K), c_ref, equal_nan=True)
+
+
+def _reference_erf(x: np.ndarray) -> np.ndarray:
+    s = np.sign(x)
+    a = np.abs(x)
+    t = 1.0 / (1.0 + 0.3275911 * a)
+    y = 1.0 - (
+        ((((1.061405429 * t - 1.453152027) * t) + 1.421413741) * t - 0.284496736) * t + 0.254829592
+    ) * t * np.exp(-a * a)
+    return s * y
+
+
+def _reference_depth_noise(depth, K, seed, p):
+    """The noise model as first written (whole-image temporaries, the interleaved normals
+    above): the reference the in-place, blocked implementation must match bit for bit."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    H, W = depth.shape
+    scale = W / 640
+    z = depth.astype(np.float64)
+    valid = np.isfinite(z) & (z > 0)
+    zf = np.where(valid, z, p.far * 2).astype(np.float32)
+    w = max(1, int(round(p.edge_width_px * scale)))
+    k = np.ones((2 * w + 1, 2 * w + 1), np.uint8)
+    zmax = cv2.dilate(zf, k)
+    zmin = cv2.erode(zf, k)
+    jump = zmax - zmin
+    edge = jump > (p.edge_jump + p.edge_rel * zmin)
+    far_side = (zf - zmin) > 0.5 * jump
+    prob_edge = np.where(far_side, p.edge_drop_far, p.edge_drop_near) * edge
+    cosang = _interleaved_normals_and_cos(depth, K)[1]
+    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(cosang, nan=1.0), 0.0, 1.0)))
+    prob_obl = np.clip(
+        (ang - p.oblique_start_deg) / (p.oblique_full_deg - p.oblique_start_deg), 0, 1
+    )
+    u = rng.random((H, W)).astype(np.float32)
+    u = cv2.GaussianBlur(u, (0, 0), max(0.5, 0.8 * scale))
+    u = (u - u.mean()) / max(float(u.std()), 1e-6)
+    u = 0.5 * (1 + _reference_erf(u / math.sqrt(2)))
+    missing = u < np.maximum(prob_edge, prob_obl)
+    cos_c = np.clip(np.nan_to_num(cosang, nan=1.0), 0.25, 1.0)
+    sigma = p.sigma(zf) / cos_c
+    white = rng.standard_normal((H, W))
+    lh, lw = max(2, H // 16), max(2, W // 16)
+    low = cv2.resize(
+        rng.standard_normal((lh, lw)).astype(np.float32), (W, H), interpolation=cv2.INTER_CUBIC
+    )
+    low = low / max(float(low.std()), 1e-6)
+    r = p.lowfreq_ratio
+    noisy = z + sigma * (math.sqrt(1 - r * r) * white + r * low)
+    if p.quantum > 0:
+        noisy = np.round(noisy / p.quantum) * p.quantum
+    missing |= rng.random((H, W)) < p.dropout
+    n_holes = rng.poisson(p.holes_per_image)
+    if n_holes:
+        hole = np.zeros((H, W), np.uint8)
+        for _ in range(n_holes):
+            cx, cy = int(rng.integers(0, W)), int(rng.integers(0, H))
+            rad = max(1, int(round(rng.uniform(1.0, p.hole_radius_px) * scale)))
+            cv2.circle(hole, (cx, cy), rad, 1, -1)
+        missing |= hole.astype(bool)
+    out = np.where(valid & ~missing, noisy, np.nan)
+    with np.errstate(invalid="ignore"):
+        out[(out < p.near) | (out > p.far)] = np.nan
+    return out.astype(np.float32)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        DepthNoiseParams(),
+        DepthNoiseParams(oblique_start_deg=30.0, oblique_full_deg=40.0, quantum=0.0),
+        DepthNoiseParams(oblique_start_deg=0.2),  # a ramp from 0 degrees: no shortcut
+        DepthNoiseParams(oblique_start_deg=80.0, oblique_full_deg=70.0),  # a falling ramp
+        DepthNoiseParams(dropout=0.3, holes_per_image=20.0, near=0.45, far=0.52),
+    ],
+)
+def test_noise_bitwise_equals_the_reference_formulation(params):
+    """Bumpy, stepped, holed surfaces and a steep plane (grazing angles near the ramp's start),
+    float32 and float64 input, several seeds: the very same float32 bits (NaN where missing).
+    The dataset rounds depth to millimetres, so only this catches a last-bit change."""
+    rng = np.random.default_rng(3)
+    for W, H in ((96, 64), (48, 33), (131, 70)):
+        K = sr305_intrinsics(W, H)
+        yy, xx = np.mgrid[0:H, 0:W]
+        bumpy = 0.5 + 0.03 * np.sin(xx / 5.0) * np.cos(yy / 7.0)
+        bumpy = bumpy + 0.002 * rng.standard_normal((H, W))
+        bumpy[rng.random((H, W)) < 0.05] = np.nan
+        bumpy[:, W // 2 :] -= 0.08
+        bumpy[0, 0], bumpy[-1, -1] = 0.0, -1.0
+        t = math.radians(68.2)
+        steep = 0.6 / (math.cos(t) - math.sin(t) * (xx - K.cx) / K.fx)
+        steep = np.where(steep > 0, steep, np.nan)
+        for d in (bumpy.astype(np.float32), steep.astype(np.float32), bumpy):
+            for seed in range(3):
+                ref = _reference_depth_noise(d, K, seed, params)
+                got = apply_depth_noise(d, K, seed, params)
+                assert got.dtype == np.float32
+                assert np.array_equal(got, ref, equal_nan=True), (W, H, d.dtype, seed)
+
+
+def test_inplace_erf_bitwise_equals_the_reference():
+    """The noise model's in-place erf gives the reference's float32 bits (a last-bit change
+    there rarely moves a pixel across its drop threshold, so the noise test alone misses it)."""
+    from gentlegrasp.world.camera import _erf_inplace
+
+    x = np.random.default_rng(0).standard_normal(10_001).astype(np.float32) * 3
+    x[:5] = (0.0, -0.0, 1e-30, 9.0, -9.0)
+    ref = _reference_erf(x)
+    got = _erf_inplace(x.copy())
+    assert got.dtype == np.float32 and np.array_equal(got.view(np.uint32), ref.view(np.uint32))

@@ -159,30 +159,73 @@ def surface_normals(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarr
 
 
 #: Rows per block of :func:`_incidence_cos` (blocks small enough to stay in the CPU cache).
-_BLOCK_ROWS = 32
+_BLOCK_ROWS = 64
 
 
 def _incidence_cos(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
-    """|cos| of the angle between the surface normal and the viewing ray, (H, W) float64.
+    """|cos| of the angle between the surface normal and the viewing ray, (H, W) float64; NaN
+    on the one-pixel border and where a neighbour is missing.
 
-    Computed in blocks of :data:`_BLOCK_ROWS` rows, each with one halo row above and below for
-    the vertical differences: every pixel gets the same operations on the same numbers as on
-    the whole image (elementwise, neighbours within one row), so the result is identical bit for
-    bit, but the temporaries stay in the cache (about 2x faster at 640 x 480)."""
-    P = _planes(depth, intrinsics)
-    H = P[0].shape[0]
-    out = np.empty(P[0].shape)
-    for r0 in range(0, H, _BLOCK_ROWS):
-        r1 = min(H, r0 + _BLOCK_ROWS)
-        h0, h1 = max(0, r0 - 1), min(H, r1 + 1)
-        n = _normal_planes(tuple(p[h0:h1] for p in P))
-        rows = slice(r0 - h0, r1 - h0)
-        x, y, z = (p[r0:r1] for p in P)
-        n0, n1, n2 = (q[rows] for q in n)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r = _norm3(x, y, z)
-            out[r0:r1] = np.abs(_sum3(n0 * (x / r), n1 * (y / r), n2 * (z / r)))
+    The numbers are those of the (H, W, 3) formulation (``np.cross``, ``np.linalg.norm``,
+    ``np.sum``; pinned bit for bit by ``tests/test_world_camera.py``): every pixel gets the same
+    IEEE operations on the same numbers, in the same order. What differs is only work whose
+    result cannot change: the normal's orientation towards the camera is skipped (negating
+    every term negates their sum exactly, and the absolute value takes it off again); the
+    border, where a central difference has no neighbour and every term is NaN, is set to NaN
+    without arithmetic; and the interior is done in blocks of :data:`_BLOCK_ROWS` rows into
+    preallocated buffers (``out=``), so the temporaries stay in the cache."""
+    x, y, z = _planes(depth, intrinsics)
+    H, W = x.shape
+    out = np.full((H, W), np.nan)
+    if H < 3 or W < 3:
+        return out
+    br = min(_BLOCK_ROWS, H - 2)
+    du0, du1, du2, dv0, dv1, dv2, n0, n1, n2, t = np.empty((10, br, W - 2))
+    mul, sub, add, div = np.multiply, np.subtract, np.add, np.divide
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for r0 in range(1, H - 1, br):
+            r1 = min(H - 1, r0 + br)
+            k = r1 - r0
+            a0, a1, a2, b0, b1, b2 = (q[:k] for q in (du0, du1, du2, dv0, dv1, dv2))
+            c0, c1, c2, tt = n0[:k], n1[:k], n2[:k], t[:k]
+            rows, up, down = slice(r0, r1), slice(r0 - 1, r1 - 1), slice(r0 + 1, r1 + 1)
+            for q, du, dv in ((x, a0, b0), (y, a1, b1), (z, a2, b2)):
+                sub(q[rows, 2:], q[rows, :-2], out=du)  # central differences along u
+                sub(q[down, 1:-1], q[up, 1:-1], out=dv)  # and along v
+            # np.cross: cp0 = a1 b2 - a2 b1, cp1 = a2 b0 - a0 b2, cp2 = a0 b1 - a1 b0
+            for c, (p, q, r, s) in ((c0, (a1, b2, a2, b1)), (c1, (a2, b0, a0, b2)),
+                                    (c2, (a0, b1, a1, b0))):  # fmt: skip
+                mul(p, q, out=c)
+                mul(r, s, out=tt)
+                sub(c, tt, out=c)
+            norm = a0  # the differences are used up: their buffers hold what follows
+            _norm3_into(c0, c1, c2, norm, tt)
+            for c in (c0, c1, c2):
+                div(c, norm, out=c)
+            xi, yi, zi = x[rows, 1:-1], y[rows, 1:-1], z[rows, 1:-1]
+            ray = a1
+            _norm3_into(xi, yi, zi, ray, tt)
+            acc, term = a2, b0
+            div(xi, ray, out=acc)
+            mul(c0, acc, out=acc)  # n0 * (x / r) + n1 * (y / r) + n2 * (z / r)
+            for c, q in ((c1, yi), (c2, zi)):
+                div(q, ray, out=term)
+                mul(c, term, out=term)
+                add(acc, term, out=acc)
+            np.abs(acc, out=out[rows, 1:-1])
     return out
+
+
+def _norm3_into(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, out: np.ndarray, tmp: np.ndarray
+) -> None:
+    """:func:`_norm3` (``sqrt(a a + b b + c c)``, added in that order) into ``out``."""
+    np.multiply(a, a, out=out)
+    np.multiply(b, b, out=tmp)
+    np.add(out, tmp, out=out)
+    np.multiply(c, c, out=tmp)
+    np.add(out, tmp, out=out)
+    np.sqrt(out, out=out)
 
 
 def apply_depth_noise(
@@ -201,6 +244,11 @@ def apply_depth_noise(
 
     Returns:
         (H, W) float32 depth in metres with NaN for missing pixels.
+
+    The arithmetic is pinned bit for bit (``tests/test_world_camera.py`` against the
+    straightforward formulation kept there, ``tests/test_dataset_reference.py``): the
+    speed-ups only reuse buffers (``out=``), draw the random numbers in the same order, and
+    evaluate the grazing-angle ramp only where it can be above zero.
     """
     check_array(
         "depth", depth, shape=(intrinsics.height, intrinsics.width), dtype=(np.float32, np.float64)
@@ -212,8 +260,9 @@ def apply_depth_noise(
     H, W = depth.shape
     scale = W / SR305_SIZE[0]
     z = depth.astype(np.float64)
-    valid = np.isfinite(z) & (z > 0)
-    zf = np.where(valid, z, p.far * 2).astype(np.float32)
+    valid = np.isfinite(depth)
+    valid &= depth > 0
+    zf = np.where(valid, depth, p.far * 2).astype(np.float32, copy=False)
 
     # (ii) discontinuities: local max - min over a (2w+1) window
     w = max(1, int(round(p.edge_width_px * scale)))
@@ -223,34 +272,57 @@ def apply_depth_noise(
     jump = zmax - zmin
     edge = jump > (p.edge_jump + p.edge_rel * zmin)
     far_side = (zf - zmin) > 0.5 * jump
-    prob_edge = np.where(far_side, p.edge_drop_far, p.edge_drop_near) * edge
+    # the drop probability max(edge, oblique): edge band first (0 off the band) ...
+    thr = np.zeros((H, W))
+    thr[edge & far_side] = p.edge_drop_far
+    thr[edge & ~far_side] = p.edge_drop_near
     # (iii) grazing angles
-    cosang = _incidence_cos(z, intrinsics)
-    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(cosang, nan=1.0), 0.0, 1.0)))
-    prob_obl = np.clip(
-        (ang - p.oblique_start_deg) / (p.oblique_full_deg - p.oblique_start_deg), 0, 1
-    )
+    cos1 = np.nan_to_num(_incidence_cos(z, intrinsics), copy=False, nan=1.0)
+    # ... then the oblique ramp, clip((angle - start) / (full - start), 0, 1), which is 0 for
+    # every angle up to `start`: it is evaluated (the same operations) only where the cosine
+    # lies below cos(start) by far more than any rounding, elsewhere it is 0 and max() keeps
+    # the edge value
+    if p.oblique_full_deg > p.oblique_start_deg > 0.5:
+        cand = cos1 < math.cos(math.radians(p.oblique_start_deg - 0.5))
+    else:  # a ramp from (near) 0 degrees, or falling: evaluated everywhere
+        cand = np.ones((H, W), bool)
+    if cand.any():
+        ang = np.degrees(np.arccos(np.clip(cos1[cand], 0.0, 1.0)))
+        prob_obl = np.clip(
+            (ang - p.oblique_start_deg) / (p.oblique_full_deg - p.oblique_start_deg), 0, 1
+        )
+        thr[cand] = np.maximum(thr[cand], prob_obl)
     # blobby (not salt-and-pepper) missing regions: threshold a slightly smoothed uniform field
     u = rng.random((H, W)).astype(np.float32)
     sig = max(0.5, 0.8 * scale)
     u = cv2.GaussianBlur(u, (0, 0), sig)
     u = (u - u.mean()) / max(float(u.std()), 1e-6)
-    u = 0.5 * (1 + _erf(u / math.sqrt(2)))  # back to ~uniform
-    missing = u < np.maximum(prob_edge, prob_obl)
+    np.divide(u, math.sqrt(2), out=u)
+    u = _erf_inplace(u)
+    np.add(u, 1, out=u)
+    np.multiply(u, 0.5, out=u)  # back to ~uniform: 0.5 * (1 + erf(u / sqrt 2))
+    missing = u < thr
 
     # (i) noise: distance-dependent, larger at grazing angles, partly low-frequency
-    cos_c = np.clip(np.nan_to_num(cosang, nan=1.0), 0.25, 1.0)
+    cos_c = np.clip(cos1, 0.25, 1.0, out=cos1)
     sigma = p.sigma(zf) / cos_c
-    white = rng.standard_normal((H, W))
+    noisy = rng.standard_normal((H, W))  # the white part, scaled in place below
     lh, lw = max(2, H // 16), max(2, W // 16)
     low = cv2.resize(
         rng.standard_normal((lh, lw)).astype(np.float32), (W, H), interpolation=cv2.INTER_CUBIC
     )
     low = low / max(float(low.std()), 1e-6)
     r = p.lowfreq_ratio
-    noisy = z + sigma * (math.sqrt(1 - r * r) * white + r * low)
+    # z + sigma * (sqrt(1 - r r) white + r low), each operation as written, in place
+    np.multiply(noisy, math.sqrt(1 - r * r), out=noisy)
+    np.multiply(low, r, out=low)
+    np.add(noisy, low, out=noisy)
+    np.multiply(noisy, sigma, out=noisy)
+    np.add(noisy, z, out=noisy)
     if p.quantum > 0:
-        noisy = np.round(noisy / p.quantum) * p.quantum
+        np.divide(noisy, p.quantum, out=noisy)
+        np.rint(noisy, out=noisy)
+        np.multiply(noisy, p.quantum, out=noisy)
 
     # (v) dropouts and small holes
     missing |= rng.random((H, W)) < p.dropout
@@ -261,13 +333,17 @@ def apply_depth_noise(
             cx, cy = int(rng.integers(0, W)), int(rng.integers(0, H))
             rad = max(1, int(round(rng.uniform(1.0, p.hole_radius_px) * scale)))
             cv2.circle(hole, (cx, cy), rad, 1, -1)
-        missing |= hole.astype(bool)
+        missing |= hole.view(bool)
 
     # (iv) range
-    out = np.where(valid & ~missing, noisy, np.nan)
+    keep = ~missing
+    keep &= valid
     with np.errstate(invalid="ignore"):
-        out[(out < p.near) | (out > p.far)] = np.nan
-    return out.astype(np.float32)
+        keep &= noisy >= p.near
+        keep &= noisy <= p.far
+    out = noisy.astype(np.float32)
+    out[~keep] = np.nan
+    return out
 
 
 def _erf(x: np.ndarray) -> np.ndarray:
@@ -279,3 +355,24 @@ def _erf(x: np.ndarray) -> np.ndarray:
         ((((1.061405429 * t - 1.453152027) * t) + 1.421413741) * t - 0.284496736) * t + 0.254829592
     ) * t * np.exp(-a * a)
     return s * y
+
+
+def _erf_inplace(x: np.ndarray) -> np.ndarray:
+    """:func:`_erf` of ``x`` into ``x`` itself (the same operations, in the same order and
+    dtype, on three buffers instead of a dozen temporaries); returns ``x``."""
+    a = np.abs(x)
+    e = np.negative(a)
+    np.multiply(e, a, out=e)
+    np.exp(e, out=e)  # exp(-a a)
+    t = np.multiply(a, 0.3275911, out=a)
+    np.add(t, 1.0, out=t)
+    np.divide(1.0, t, out=t)  # t = 1 / (1 + 0.3275911 a)
+    y = np.multiply(t, 1.061405429)
+    for c in (-1.453152027, 1.421413741, -0.284496736, 0.254829592):
+        np.add(y, c, out=y)  # (... - 1.453152027) etc.: adding the negative is the same
+        np.multiply(y, t, out=y)
+    np.multiply(y, e, out=y)
+    np.subtract(1.0, y, out=y)
+    np.sign(x, out=x)
+    np.multiply(x, y, out=x)
+    return x
