@@ -321,11 +321,16 @@ class BoxShape:
         h = np.asarray(self.size) / 2
         q = p - np.array([0.0, 0.0, h[2]])
         u = np.clip(h - np.abs(q), 0, None)  # distance to each face plane (inside >= 0)
-        order = np.argsort(u, axis=1)
-        us = np.take_along_axis(u, order, axis=1)
-        on_z = order[:, 0] == 2
+        # the three distances sorted per point (a stable argsort of each row, without sorting):
+        # the nearest face is z's only where z is strictly nearer than x and y (a tie goes to
+        # the lower axis), then the middle and the largest distance
+        ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
+        on_z = (uz < ux) & (uz < uy)
+        lo, hi = np.minimum(ux, uy), np.maximum(ux, uy)
+        mid = np.maximum(lo, np.minimum(hi, uz))
+        top = np.maximum(hi, uz)
         base = np.where(on_z, self.top, self.face)
-        d_edge, d_corner = us[:, 1], np.hypot(us[:, 1], us[:, 2])
+        d_edge, d_corner = mid, np.hypot(mid, top)
         H = np.maximum(base, base + (self.edge - base) * np.exp(-d_edge / self.falloff))
         H = np.maximum(H, base + (self.corner - base) * np.exp(-d_corner / self.falloff))
         return H

@@ -50,17 +50,27 @@ def stiffness_image(
         raise ValueError(
             f"segmentation: label {int(labels.max())} but only {len(items)} items given"
         )
-    finite = np.isfinite(depth)
-    for lab in labels:
-        mask = (segmentation == lab) & finite
-        rows, cols = np.nonzero(mask)
-        if not rows.size:
+    if not labels.size:
+        return out
+    # the item pixels with a finite depth, grouped by label in one pass (a stable sort keeps
+    # each label's pixels in row-major order, as np.nonzero of its mask lists them)
+    seg = segmentation.ravel()
+    flat = np.flatnonzero((seg > 0) & np.isfinite(depth).ravel())
+    by_label = flat[np.argsort(seg[flat], kind="stable")]
+    bounds = np.searchsorted(seg[by_label], labels, side="left")
+    ends = np.searchsorted(seg[by_label], labels, side="right")
+    out_flat = out.reshape(-1)
+    z_flat = depth.reshape(-1)
+    for lab, lo, hi in zip(labels, bounds, ends, strict=True):
+        if hi == lo:
             continue
+        idx = by_label[lo:hi]
+        rows, cols = np.divmod(idx, W)
         it = items[int(lab) - 1]
         T_item_cam = invert(it.pose) @ np.asarray(T_world_cam, dtype=np.float64)
-        pc = _backproject_pixels(depth[rows, cols], rows, cols, intrinsics)
+        pc = _backproject_pixels(z_flat[idx], rows, cols, intrinsics)
         pl = pc @ T_item_cam[:3, :3].T + T_item_cam[:3, 3]
-        out[rows, cols] = get_item(it.name).stiffness_at(pl).astype(np.float32)
+        out_flat[idx] = get_item(it.name).stiffness_at(pl).astype(np.float32)
     return out
 
 
