@@ -7,6 +7,8 @@ closure still follows F / k of the item's field (the world's law, as in test_muj
 
 from __future__ import annotations
 
+import types
+
 import mujoco
 import numpy as np
 import pytest
@@ -35,9 +37,16 @@ def plain(cache):
     be.close()
 
 
+def _reused_config(cache: str) -> MuJoCoConfig:
+    """The reused model as the fast profile runs it: the parked robot sleeps while items settle."""
+    return MuJoCoConfig(
+        cache_dir=cache, settle_steps=400, reuse_model=True, settle_robot_sleep=True
+    )
+
+
 @pytest.fixture(scope="module")
 def reused(cache):
-    be = MuJoCoBackend(MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True))
+    be = MuJoCoBackend(_reused_config(cache))
     yield be
     be.close()
 
@@ -97,7 +106,7 @@ def test_reused_model_settles_deterministically_whatever_came_before(cache, reus
     g = GraspCandidate(0, 0, 0.0, 0.13, 0.5, 1.0, pose_world=make_pose(R_DOWN, p))
     reused.execute(g, force=40.0)
     after = reused.reset(spec)
-    fresh = MuJoCoBackend(MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True))
+    fresh = MuJoCoBackend(_reused_config(cache))
     try:
         alone = fresh.reset(spec)
     finally:
@@ -214,3 +223,53 @@ def test_parked_items_are_asleep_and_without_contacts(reused):
         gs = m.geom_bodyid == b
         assert not m.geom_contype[gs].any() and not m.geom_conaffinity[gs].any()
         assert (m.geom_group[gs] == HIDDEN_GROUP).all()
+
+
+def test_the_robot_sleeps_while_items_settle_and_is_awake_after(reused, monkeypatch):
+    """settle_robot_sleep: the robot's tree fell asleep during the settle (seen just before it
+    is woken), and after reset it is awake with the policy 'never' again: its fingers close when
+    driven (those of an asleep tree would not move: its actuators are not computed)."""
+    seen = []
+    wake = MuJoCoBackend._wake_robot
+
+    def record(self, tree):
+        seen.append((tree, int(self._d.tree_asleep[tree])))
+        wake(self, tree)
+
+    monkeypatch.setattr(MuJoCoBackend, "_wake_robot", record)
+    reused.reset(SceneSpec(mode="bin", split="train", num_items=2, seed=11))
+    m, d = reused._m, reused._d
+    tree = reused._robot_tree
+    assert tree == max(m.body_treeid[b] for b in reused._robot_bodies) >= 0
+    assert seen and all(t == tree and asleep >= 0 for t, asleep in seen)
+    assert d.tree_asleep[tree] < 0
+    assert m.tree_sleep_policy[tree] == int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+    q0 = d.qpos[reused._fq].copy()
+    d.ctrl[reused._fact] = -20.0  # close the (force-driven) fingers: they move
+    mujoco.mj_step(m, d, nstep=50)
+    assert (d.qpos[reused._fq] < q0 - 1e-3).all()
+
+
+def test_without_robot_sleep_the_robot_never_sleeps(cache):
+    """reuse_model alone: the robot's tree (not the last item's: the base has no tree) has the
+    policy 'never' while items settle, as before settle_robot_sleep existed."""
+    be = MuJoCoBackend(MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True))
+    try:
+        policies = []
+        settle = MuJoCoBackend._settle
+
+        def record(self):
+            policies.append(int(self._m.tree_sleep_policy[self._robot_tree]))
+            return settle(self)
+
+        be._settle = types.MethodType(record, be)
+        be.reset(SceneSpec(mode="bin", split="train", num_items=2, seed=11))
+        assert policies and set(policies) == {int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)}
+        assert be._d.tree_asleep[be._robot_tree] < 0
+    finally:
+        be.close()
+
+
+def test_robot_sleep_needs_the_reused_model():
+    with pytest.raises(ConfigError, match="settle_robot_sleep: true needs reuse_model: true"):
+        get_registry().create("backends", "mujoco", {"settle_robot_sleep": True})

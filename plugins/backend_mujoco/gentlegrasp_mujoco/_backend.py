@@ -90,6 +90,7 @@ class _Slots:
     conaffinity: np.ndarray
     group: np.ndarray
     slot_geoms: list[np.ndarray]  # geom ids per slot
+    robot_tree: int  # the kinematic tree of the arm and gripper
 
 
 def _park_pose(k: int) -> np.ndarray:
@@ -124,6 +125,8 @@ class MuJoCoBackend(SimBackend):
         self._d: Any = None
         self._grip_force = 0.0
         self._slots: dict[tuple[str, str], _Slots] = {}
+        #: the robot's tree in a reused model (sleeping allowed), None in a model of its own
+        self._robot_tree: int | None = None
         self._bound: Any = None  # the model the renderer was last bound to
 
     # ------------------------------------------------------------------ world building
@@ -155,10 +158,11 @@ class MuJoCoBackend(SimBackend):
                 conaffinity=m.geom_conaffinity.copy(),
                 group=m.geom_group.copy(),
                 slot_geoms=[np.where(m.geom_bodyid == b)[0] for b in self._item_body],
+                # the robot's fixed base has no tree (-1): the tree of its jointed bodies
+                robot_tree=int(max(m.body_treeid[b] for b in self._robot_bodies)),
             )
             m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
-            never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
-            m.tree_sleep_policy[m.body_treeid[self._robot_bodies[0]]] = never
+            m.tree_sleep_policy[slots.robot_tree] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
             self._slots[(mode, split)] = slots
         if not {it.name for it in items} <= set(slots.names):
             # an item of the split registered after the model was built (items add, a
@@ -167,6 +171,7 @@ class MuJoCoBackend(SimBackend):
             return
         for a, v in slots.attrs.items():
             setattr(self, a, v)
+        self._robot_tree = slots.robot_tree
         m = self._m
         slot_of = {n: k for k, n in enumerate(slots.names)}
         use = [slot_of[it.name] for it in items]
@@ -213,6 +218,7 @@ class MuJoCoBackend(SimBackend):
     def _build_model(self, mode: str, items: list[ItemPose]) -> None:
         """A new compiled model of ``mode`` with ``items`` (see "How the model is built")."""
         cfg = self.cfg
+        self._robot_tree = None
         xml = scene_mjcf(items, mode=mode, cache_dir=cfg.cache_dir, timestep=cfg.timestep)
         m = mujoco.MjModel.from_xml_string(xml)
         m.opt.iterations = cfg.solver_iterations
@@ -360,6 +366,9 @@ class MuJoCoBackend(SimBackend):
         step = 0
         check = max(every, -(-first // every) * every)
         resting = 0
+        robot = self._robot_tree if cfg.settle_robot_sleep else None
+        if robot is not None:  # the parked robot may fall asleep while the items settle
+            m.tree_sleep_policy[robot] = int(mujoco.mjtSleepPolicy.mjSLEEP_ALLOWED)
         try:
             while step < n:
                 todo = min(check, n) - step
@@ -373,6 +382,18 @@ class MuJoCoBackend(SimBackend):
             return n
         finally:
             m.opt.timestep = dt0
+            if robot is not None:
+                self._wake_robot(robot)
+
+    def _wake_robot(self, tree: int) -> None:
+        """Forbid the robot's tree to sleep again and wake it if it sleeps: MuJoCo's position
+        stage (here ``mj_forward``) wakes a sleeping tree whose policy is 'never', with the zero
+        velocity it slept with (an asleep actuated tree's actuators are not computed, so it
+        must be awake before anything drives it)."""
+        m, d = self._m, self._d
+        m.tree_sleep_policy[tree] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+        if d.tree_asleep[tree] >= 0:
+            mujoco.mj_forward(m, d)
 
     def _at_rest(self) -> bool:
         v = self.cfg.settle_velocity

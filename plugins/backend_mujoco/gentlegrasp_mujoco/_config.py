@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from gentlegrasp.config import StrictModel
 
@@ -56,6 +56,13 @@ class MuJoCoConfig(StrictModel):
         "a scene moves its items in and parks the others (no new MjModel per scene): another "
         "dataset (docs/mujoco.md, 'Data generation speed')",
     )
+    settle_robot_sleep: bool = Field(
+        default=False,
+        description="with reuse_model: the parked robot may sleep (MuJoCo's sleeping islands) "
+        "while dropped items settle, and is woken for everything after; about 13 % fewer CPU "
+        "ms per settle step, but the solver sees other constraint sets, so the items come to "
+        "rest elsewhere: another dataset (docs/mujoco.md, 'Data generation speed')",
+    )
     render_robot: bool = Field(
         default=True,
         description="draw the robot in rendered images; False leaves it out (the wrist "
@@ -83,3 +90,12 @@ class MuJoCoConfig(StrictModel):
         "'osmesa' = software; 'glfw' needs a display",
     )
     cache_dir: str | None = Field(default=None, description="folder for generated model files")
+
+    @model_validator(mode="after")
+    def _robot_sleep_needs_reuse(self) -> MuJoCoConfig:
+        if self.settle_robot_sleep and not self.reuse_model:
+            raise ValueError(
+                "settle_robot_sleep: true needs reuse_model: true (sleeping is enabled in the "
+                "reused model only)"
+            )
+        return self
