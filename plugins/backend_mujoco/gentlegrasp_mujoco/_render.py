@@ -33,6 +33,7 @@ from __future__ import annotations
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
+import cv2
 import numpy as np
 
 from gentlegrasp.types import CameraIntrinsics
@@ -70,6 +71,23 @@ def linearize_depth(buf: np.ndarray, near: float, far: float) -> np.ndarray:
         z = (n * f / (f - n)) / (b + n / (f - n))
     z[(b <= 0.0) | ~np.isfinite(z) | (z >= f * (1 - 1e-6))] = np.nan
     return z.astype(np.float32)
+
+
+def decode_labels(seg: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """Geom ids (H, W) int32 of a segmentation render (H, W, 3) uint8: each pixel's colour is
+    the id ``r | g << 8 | b << 16`` (0 = background), mapped through ``lut`` (int32, index
+    0 = background, ids past its end count as background). Where no colour reaches past the
+    red byte and ``lut`` has at most 256 entries, one 8-bit table lookup (OpenCV) does it;
+    otherwise the ids are assembled in int64. Both give the same array."""
+    n = len(lut)
+    if n <= 256 and not seg[..., 1:].any():
+        table = np.full(256, lut[0], np.int32)
+        table[:n] = lut
+        return cv2.LUT(np.ascontiguousarray(seg[..., 0]), table)
+    wide = seg.astype(np.int64)
+    segid = wide[..., 0] | (wide[..., 1] << 8) | (wide[..., 2] << 16)
+    segid[(segid < 0) | (segid >= n)] = 0
+    return lut[segid]
 
 
 def _mesh_path(m: Any, i: int) -> str:
@@ -323,17 +341,13 @@ class OffscreenRenderer:
         # window rows run bottom-up
         rgb = np.ascontiguousarray(rgb[::-1])
         depth = linearize_depth(buf[::-1], NEAR, FAR)
-        seg = seg[::-1].astype(np.int64)
-        segid = seg[..., 0] | (seg[..., 1] << 8) | (seg[..., 2] << 16)
         lut = np.full(scn.ngeom + 1, -1, np.int32)  # 0 = background, k + 1 = scene geom k
         geom_t = int(mujoco.mjtObj.mjOBJ_GEOM)
         for k in range(scn.ngeom):
             g = scn.geoms[k]
             if g.objtype == geom_t and 0 <= g.segid < scn.ngeom:
                 lut[g.segid + 1] = g.objid
-        segid[(segid < 0) | (segid > scn.ngeom)] = 0
-        gid = lut[segid]
-        return rgb, depth, gid
+        return rgb, depth, decode_labels(seg[::-1], lut)
 
     def _free_con(self) -> None:
         if self._con is not None:
