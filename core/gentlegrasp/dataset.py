@@ -348,6 +348,28 @@ def _sync_filesystem(path: Path) -> None:
         os.close(fd)
 
 
+#: zlib strategy (OpenCV's ``IMWRITE_PNG_STRATEGY_*``) of the fast profile's depth PNGs: the same
+#: pixels (PNG is lossless), fewer CPU ms and smaller files than OpenCV's default (30 fast
+#: samples at 256 x 256: depth 0.62 -> 0.50 ms and 16.0 -> 9.0 kB, noisy depth 1.45 -> 1.27 ms
+#: and 44.9 -> 43.2 kB; the other images gain nothing and keep the default)
+FAST_PNG_STRATEGY = {"depth.png": "FILTERED", "depth_noisy.png": "HUFFMAN_ONLY"}
+
+
+def _png(name: str, image: np.ndarray, profile: str) -> bytes:
+    """The PNG bytes of sample file ``name``: :func:`~gentlegrasp.io.encode_png` (OpenCV's
+    defaults), or in the fast profile the zlib strategy of :data:`FAST_PNG_STRATEGY`."""
+    strategy = FAST_PNG_STRATEGY.get(name) if profile == "fast" else None
+    if strategy is None:
+        return encode_png(image)
+    import cv2
+
+    flag = getattr(cv2, f"IMWRITE_PNG_STRATEGY_{strategy}")
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_STRATEGY, flag])
+    if not ok:
+        raise ValueError(f"could not encode PNG from array {image.shape} {image.dtype}")
+    return buf.tobytes()
+
+
 def _write_sample(
     tmp: Path, frame: Any, state: Any, args: GenerateArgs, index: int, seed: int
 ) -> None:
@@ -355,11 +377,9 @@ def _write_sample(
     the fast profile)."""
     write = _write_new_unsynced if args.profile == "fast" else _write_new
     write(tmp / "rgb.png", encode_png(frame.rgb))
-    write(
-        tmp / "depth.png",
-        encode_png(mm_u16(frame.depth_ideal if frame.depth_ideal is not None else frame.depth)),
-    )
-    write(tmp / "depth_noisy.png", encode_png(mm_u16(frame.depth)))
+    ideal = frame.depth_ideal if frame.depth_ideal is not None else frame.depth
+    write(tmp / "depth.png", _png("depth.png", mm_u16(ideal), args.profile))
+    write(tmp / "depth_noisy.png", _png("depth_noisy.png", mm_u16(frame.depth), args.profile))
     write(tmp / "stiffness.png", encode_png(stiffness_u8(frame.stiffness_gt)))
     seg = frame.segmentation
     write(tmp / "seg.png", encode_png(seg.astype(np.uint8 if seg.max() < 256 else np.uint16)))
