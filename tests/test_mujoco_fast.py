@@ -39,9 +39,7 @@ def plain(cache):
 
 def _reused_config(cache: str) -> MuJoCoConfig:
     """The reused model as the fast profile runs it: the parked robot sleeps while items settle."""
-    return MuJoCoConfig(
-        cache_dir=cache, settle_steps=400, reuse_model=True, settle_robot_sleep=True
-    )
+    return MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True, settle_sleep=True)
 
 
 @pytest.fixture(scope="module")
@@ -225,25 +223,30 @@ def test_parked_items_are_asleep_and_without_contacts(reused):
         assert (m.geom_group[gs] == HIDDEN_GROUP).all()
 
 
-def test_the_robot_sleeps_while_items_settle_and_is_awake_after(reused, monkeypatch):
-    """settle_robot_sleep: the robot's tree fell asleep during the settle (seen just before it
-    is woken), and after reset it is awake with the policy 'never' again: its fingers close when
+def test_robot_and_resting_items_sleep_while_items_settle_and_are_awake_after(reused, monkeypatch):
+    """settle_sleep: the robot's tree and the items' trees fell asleep during the settle (seen
+    just before they are woken; the items come to rest and sleep before the last rest check),
+    and after reset every one is awake with the policy 'never' again: the fingers close when
     driven (those of an asleep tree would not move: its actuators are not computed)."""
     seen = []
-    wake = MuJoCoBackend._wake_robot
+    wake = MuJoCoBackend._wake
 
-    def record(self, tree):
-        seen.append((tree, int(self._d.tree_asleep[tree])))
-        wake(self, tree)
+    def record(self, trees):
+        seen.append({t: int(self._d.tree_asleep[t]) for t in trees})
+        wake(self, trees)
 
-    monkeypatch.setattr(MuJoCoBackend, "_wake_robot", record)
+    monkeypatch.setattr(MuJoCoBackend, "_wake", record)
     reused.reset(SceneSpec(mode="bin", split="train", num_items=2, seed=11))
     m, d = reused._m, reused._d
     tree = reused._robot_tree
+    items = [int(m.body_treeid[b]) for b in reused._item_body]
     assert tree == max(m.body_treeid[b] for b in reused._robot_bodies) >= 0
-    assert seen and all(t == tree and asleep >= 0 for t, asleep in seen)
-    assert d.tree_asleep[tree] < 0
-    assert m.tree_sleep_policy[tree] == int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+    assert seen and all(set(s) == {tree, *items} for s in seen)
+    assert seen[0][tree] >= 0  # the robot slept
+    assert any(s[t] >= 0 for s in seen for t in items)  # and resting items did
+    never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+    for t in (tree, *items):
+        assert d.tree_asleep[t] < 0 and m.tree_sleep_policy[t] == never
     q0 = d.qpos[reused._fq].copy()
     d.ctrl[reused._fact] = -20.0  # close the (force-driven) fingers: they move
     mujoco.mj_step(m, d, nstep=50)
@@ -252,7 +255,7 @@ def test_the_robot_sleeps_while_items_settle_and_is_awake_after(reused, monkeypa
 
 def test_without_robot_sleep_the_robot_never_sleeps(cache):
     """reuse_model alone: the robot's tree (not the last item's: the base has no tree) has the
-    policy 'never' while items settle, as before settle_robot_sleep existed."""
+    policy 'never' while items settle, as before settle_sleep existed (and the items' trees too)."""
     be = MuJoCoBackend(MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True))
     try:
         policies = []
@@ -265,11 +268,13 @@ def test_without_robot_sleep_the_robot_never_sleeps(cache):
         be._settle = types.MethodType(record, be)
         be.reset(SceneSpec(mode="bin", split="train", num_items=2, seed=11))
         assert policies and set(policies) == {int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)}
-        assert be._d.tree_asleep[be._robot_tree] < 0
+        m = be._m
+        for t in (be._robot_tree, *(m.body_treeid[b] for b in be._item_body)):
+            assert be._d.tree_asleep[t] < 0
     finally:
         be.close()
 
 
 def test_robot_sleep_needs_the_reused_model():
-    with pytest.raises(ConfigError, match="settle_robot_sleep: true needs reuse_model: true"):
-        get_registry().create("backends", "mujoco", {"settle_robot_sleep": True})
+    with pytest.raises(ConfigError, match="settle_sleep: true needs reuse_model: true"):
+        get_registry().create("backends", "mujoco", {"settle_sleep": True})

@@ -86,7 +86,7 @@ FAST_BACKEND_OPTIONS: dict[str, dict[str, Any]] = {
         "settle_check_interval": 0.02,
         "settle_rest_checks": 2,
         "reuse_model": True,
-        "settle_robot_sleep": True,
+        "settle_sleep": True,
         "render_robot": False,
     },
 }

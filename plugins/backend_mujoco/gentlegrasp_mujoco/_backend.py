@@ -366,9 +366,9 @@ class MuJoCoBackend(SimBackend):
         step = 0
         check = max(every, -(-first // every) * every)
         resting = 0
-        robot = self._robot_tree if cfg.settle_robot_sleep else None
-        if robot is not None:  # the parked robot may fall asleep while the items settle
-            m.tree_sleep_policy[robot] = int(mujoco.mjtSleepPolicy.mjSLEEP_ALLOWED)
+        sleepers = self._settle_sleepers() if cfg.settle_sleep else []
+        for t in sleepers:  # the parked robot and items at rest may sleep while items settle
+            m.tree_sleep_policy[t] = int(mujoco.mjtSleepPolicy.mjSLEEP_ALLOWED)
         try:
             while step < n:
                 todo = min(check, n) - step
@@ -382,17 +382,26 @@ class MuJoCoBackend(SimBackend):
             return n
         finally:
             m.opt.timestep = dt0
-            if robot is not None:
-                self._wake_robot(robot)
+            if sleepers:
+                self._wake(sleepers)
 
-    def _wake_robot(self, tree: int) -> None:
-        """Forbid the robot's tree to sleep again and wake it if it sleeps: MuJoCo's position
-        stage (here ``mj_forward``) wakes a sleeping tree whose policy is 'never', with the zero
-        velocity it slept with (an asleep actuated tree's actuators are not computed, so it
-        must be awake before anything drives it)."""
+    def _settle_sleepers(self) -> list[int]:
+        """The trees that may sleep while items settle (``settle_sleep``): the robot's and the
+        scene items' in a reused model; none in a model of its own (no sleeping there)."""
+        if self._robot_tree is None:
+            return []
+        m = self._m
+        return [self._robot_tree, *(int(m.body_treeid[b]) for b in self._item_body)]
+
+    def _wake(self, trees: list[int]) -> None:
+        """Forbid ``trees`` to sleep again and wake those asleep: MuJoCo's position stage
+        (here ``mj_forward``) wakes a sleeping tree whose policy is 'never', with the zero
+        velocity it slept with (an asleep actuated tree's actuators are not computed, so the
+        robot must be awake before anything drives it)."""
         m, d = self._m, self._d
-        m.tree_sleep_policy[tree] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
-        if d.tree_asleep[tree] >= 0:
+        for t in trees:
+            m.tree_sleep_policy[t] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+        if any(d.tree_asleep[t] >= 0 for t in trees):
             mujoco.mj_forward(m, d)
 
     def _at_rest(self) -> bool:

@@ -56,12 +56,13 @@ class MuJoCoConfig(StrictModel):
         "a scene moves its items in and parks the others (no new MjModel per scene): another "
         "dataset (docs/mujoco.md, 'Data generation speed')",
     )
-    settle_robot_sleep: bool = Field(
+    settle_sleep: bool = Field(
         default=False,
-        description="with reuse_model: the parked robot may sleep (MuJoCo's sleeping islands) "
-        "while dropped items settle, and is woken for everything after; about 13 % fewer CPU "
-        "ms per settle step, but the solver sees other constraint sets, so the items come to "
-        "rest elsewhere: another dataset (docs/mujoco.md, 'Data generation speed')",
+        description="with reuse_model: while dropped items settle, the parked robot and the "
+        "items that came to rest may sleep (MuJoCo's sleeping islands: skipped until touched); "
+        "all are woken after. About 20 % fewer CPU ms per settle, but the solver sees other "
+        "constraint sets and resting velocities are zeroed, so the items come to rest "
+        "elsewhere: another dataset (docs/mujoco.md, 'Data generation speed')",
     )
     render_robot: bool = Field(
         default=True,
@@ -93,9 +94,9 @@ class MuJoCoConfig(StrictModel):
 
     @model_validator(mode="after")
     def _robot_sleep_needs_reuse(self) -> MuJoCoConfig:
-        if self.settle_robot_sleep and not self.reuse_model:
+        if self.settle_sleep and not self.reuse_model:
             raise ValueError(
-                "settle_robot_sleep: true needs reuse_model: true (sleeping is enabled in the "
+                "settle_sleep: true needs reuse_model: true (sleeping is enabled in the "
                 "reused model only)"
             )
         return self
