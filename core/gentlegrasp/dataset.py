@@ -23,8 +23,10 @@ a SIGKILLed ``generate --workers N`` leaves no process behind.
 Profiles (``--profile``): ``default`` makes the reference dataset (pinned byte for byte by
 tests/test_dataset_reference.py). ``fast`` (MuJoCo only) trades that for speed: the backend
 options of :data:`FAST_BACKEND_OPTIONS` (longer settle steps, earlier rest checks, one
-compiled model reused for every scene, the robot left out of the images: another, equally
-valid dataset of the same scene distribution) and no
+compiled model reused for every scene, the parked robot and resting items asleep while items
+settle, the robot left out of the images: another, equally valid dataset of the same scene
+distribution), depth PNGs with other zlib strategies (:data:`FAST_PNG_STRATEGY`: the same
+pixels, other bytes) and no
 ``fsync`` per file; one ``syncfs`` of the dataset's filesystem at the end of the run instead.
 A killed process still leaves only complete samples (the folder rename publishes them); what
 is lost is durability against a power cut or an OS crash *during* the run, which may leave

@@ -11,7 +11,9 @@ Reused model (option ``reuse_model``, the dataset's fast profile): instead of co
 ``MjModel`` per scene, one model per (mode, split) holds every catalog item of the split; a
 scene moves its items in (``mj_resetData``, then ``qpos``) and parks the others far away,
 without contacts, gravity or drawing, asleep (MuJoCo's sleeping islands). A scene whose items
-are not all of one split, or that holds an item twice, gets a model of its own as usual.
+are not all of one split, or that holds an item twice, gets a model of its own as usual. With
+``settle_sleep`` the parked robot and the items at rest may sleep too while items settle; they
+are woken when the settle ends.
 """
 
 from __future__ import annotations
