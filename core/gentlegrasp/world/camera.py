@@ -298,7 +298,8 @@ def apply_depth_noise(
     u = cv2.GaussianBlur(u, (0, 0), sig)
     u = (u - u.mean()) / max(float(u.std()), 1e-6)
     np.divide(u, math.sqrt(2), out=u)
-    u = _erf_inplace(u)
+    for r0 in range(0, H, _BLOCK_ROWS):  # in row blocks that stay in the cache (elementwise)
+        _erf_inplace(u[r0 : r0 + _BLOCK_ROWS])
     np.add(u, 1, out=u)
     np.multiply(u, 0.5, out=u)  # back to ~uniform: 0.5 * (1 + erf(u / sqrt 2))
     missing = u < thr
