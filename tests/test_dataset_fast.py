@@ -169,22 +169,24 @@ def test_a_failed_flush_is_an_error_not_silence(monkeypatch, tmp_path):
     assert "intrinsics" not in json.loads((tmp_path / "ds" / "dataset.json").read_text())
 
 
-def test_fast_profile_depth_pngs_hold_the_same_pixels(fast_ds):
-    """The fast profile's depth PNGs use another zlib strategy (other bytes than OpenCV's
-    default encoding of the same image) and decode to the very same pixels; the default
-    profile's bytes are OpenCV's default."""
+def test_fast_profile_pngs_hold_the_same_pixels(fast_ds):
+    """The fast profile's RGB and depth PNGs use another row filter and zlib strategy (other
+    bytes than OpenCV's default encoding of the same image) and decode to the very same
+    pixels; the default profile's bytes are OpenCV's default."""
     import cv2
 
-    from gentlegrasp.io import encode_png
+    from gentlegrasp.io import encode_png, read_png
 
     for d in iter_samples(fast_ds):
-        for name in ds.FAST_PNG_STRATEGY:
+        for name in ds.FAST_PNG:
             data = (d / name).read_bytes()
-            img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-            assert img.dtype == np.uint16 and img.shape == (SIZE, SIZE) and img.any()
+            img = read_png(d / name)  # RGB for rgb.png, as load_sample reads it
+            assert img.shape[:2] == (SIZE, SIZE) and img.any()
             assert data != encode_png(img)
             assert data == ds._png(name, img, "fast")
             assert ds._png(name, img, "default") == encode_png(img)
             for enc in (ds._png(name, img, "fast"), encode_png(img)):  # both lossless
                 back = cv2.imdecode(np.frombuffer(enc, np.uint8), cv2.IMREAD_UNCHANGED)
+                if back.ndim == 3:
+                    back = cv2.cvtColor(back, cv2.COLOR_BGR2RGB)
                 assert back.dtype == img.dtype and np.array_equal(back, img)

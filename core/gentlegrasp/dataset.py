@@ -25,8 +25,8 @@ tests/test_dataset_reference.py). ``fast`` (MuJoCo only) trades that for speed: 
 options of :data:`FAST_BACKEND_OPTIONS` (longer settle steps, earlier rest checks, one
 compiled model reused for every scene, the parked robot and resting items asleep while items
 settle, the robot left out of the images: another, equally valid dataset of the same scene
-distribution), depth PNGs with other zlib strategies (:data:`FAST_PNG_STRATEGY`: the same
-pixels, other bytes) and no
+distribution), RGB and depth PNGs with other filters and zlib strategies (:data:`FAST_PNG`: the
+same pixels, other bytes) and no
 ``fsync`` per file; one ``syncfs`` of the dataset's filesystem at the end of the run instead.
 A killed process still leaves only complete samples (the folder rename publishes them); what
 is lost is durability against a power cut or an OS crash *during* the run, which may leave
@@ -350,23 +350,31 @@ def _sync_filesystem(path: Path) -> None:
         os.close(fd)
 
 
-#: zlib strategy (OpenCV's ``IMWRITE_PNG_STRATEGY_*``) of the fast profile's depth PNGs: the same
-#: pixels (PNG is lossless), fewer CPU ms and smaller files than OpenCV's default (30 fast
-#: samples at 256 x 256: depth 0.62 -> 0.50 ms and 16.0 -> 9.0 kB, noisy depth 1.45 -> 1.27 ms
-#: and 44.9 -> 43.2 kB; the other images gain nothing and keep the default)
-FAST_PNG_STRATEGY = {"depth.png": "FILTERED", "depth_noisy.png": "HUFFMAN_ONLY"}
+#: PNG row filter and zlib strategy (OpenCV's ``IMWRITE_PNG_FILTER_*`` and
+#: ``IMWRITE_PNG_STRATEGY_*``) of the fast profile's RGB and depth files: the same pixels (PNG is
+#: lossless), fewer CPU ms and smaller files than OpenCV's defaults (30 fast samples at 256 x
+#: 256: RGB 0.88 -> 0.78 ms and 26.7 -> 22.8 kB, depth 0.62 -> 0.42 ms and 16.0 -> 9.8 kB, noisy
+#: depth 1.35 -> 1.18 ms and 44.9 -> 43.8 kB); stiffness and labels gain nothing and keep them
+FAST_PNG = {
+    "rgb.png": ("NONE", "FILTERED"),
+    "depth.png": ("NONE", "FILTERED"),
+    "depth_noisy.png": ("UP", "HUFFMAN_ONLY"),
+}
 
 
 def _png(name: str, image: np.ndarray, profile: str) -> bytes:
-    """The PNG bytes of sample file ``name``: :func:`~gentlegrasp.io.encode_png` (OpenCV's
-    defaults), or in the fast profile the zlib strategy of :data:`FAST_PNG_STRATEGY`."""
-    strategy = FAST_PNG_STRATEGY.get(name) if profile == "fast" else None
-    if strategy is None:
+    """The PNG bytes of sample file ``name`` ((H, W) or RGB (H, W, 3)):
+    :func:`~gentlegrasp.io.encode_png` (OpenCV's defaults), or in the fast profile the row
+    filter and zlib strategy of :data:`FAST_PNG`."""
+    choice = FAST_PNG.get(name) if profile == "fast" else None
+    if choice is None:
         return encode_png(image)
     import cv2
 
-    flag = getattr(cv2, f"IMWRITE_PNG_STRATEGY_{strategy}")
-    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_STRATEGY, flag])
+    img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    params = [cv2.IMWRITE_PNG_FILTER, getattr(cv2, f"IMWRITE_PNG_FILTER_{choice[0]}")]
+    params += [cv2.IMWRITE_PNG_STRATEGY, getattr(cv2, f"IMWRITE_PNG_STRATEGY_{choice[1]}")]
+    ok, buf = cv2.imencode(".png", img, params)
     if not ok:
         raise ValueError(f"could not encode PNG from array {image.shape} {image.dtype}")
     return buf.tobytes()
@@ -378,7 +386,7 @@ def _write_sample(
     """Write one sample's files into its temporary folder ``tmp`` (each ``fsync``ed, except in
     the fast profile)."""
     write = _write_new_unsynced if args.profile == "fast" else _write_new
-    write(tmp / "rgb.png", encode_png(frame.rgb))
+    write(tmp / "rgb.png", _png("rgb.png", frame.rgb, args.profile))
     ideal = frame.depth_ideal if frame.depth_ideal is not None else frame.depth
     write(tmp / "depth.png", _png("depth.png", mm_u16(ideal), args.profile))
     write(tmp / "depth_noisy.png", _png("depth_noisy.png", mm_u16(frame.depth), args.profile))
