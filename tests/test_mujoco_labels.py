@@ -36,3 +36,24 @@ def test_decode_labels_equals_the_int64_formulation(n, wide):
     assert got.dtype == np.int32 and got.shape == (40, 30)
     assert np.array_equal(got, _reference(view, lut))
     assert (got >= 0).any() and (got == -1).any()
+
+
+def test_linearize_depth_equals_the_plain_formula():
+    """The in-place depth linearisation gives the formula's float32 bits: z = (n f / (f - n)) /
+    (b + n / (f - n)), NaN where the buffer is <= 0, not finite, or at the far plane."""
+    from gentlegrasp_mujoco._render import FAR, NEAR, linearize_depth
+
+    rng = np.random.default_rng(0)
+    buf = rng.random((33, 40)).astype(np.float32)
+    buf[::5, ::3] = 0.0
+    buf[1, :4] = (-1.0, 1e-30, np.nan, 1.0)
+    buf[2, :2] = (1e-6, 1.1e-6)  # near the far plane: z >= f (1 - 1e-6) is NaN
+    n, f = float(np.float32(NEAR)), float(np.float32(FAR))
+    b = buf[::-1].astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (n * f / (f - n)) / (b + n / (f - n))
+    z[(b <= 0.0) | ~np.isfinite(z) | (z >= f * (1 - 1e-6))] = np.nan
+    ref = z.astype(np.float32)
+    got = linearize_depth(buf[::-1], NEAR, FAR)
+    assert got.dtype == np.float32 and np.isnan(got).any() and np.isfinite(got).any()
+    assert np.array_equal(got, ref, equal_nan=True)

@@ -66,10 +66,14 @@ def frustum(K: CameraIntrinsics, near: float) -> tuple[float, float, float, floa
 def linearize_depth(buf: np.ndarray, near: float, far: float) -> np.ndarray:
     """Metric depth (float32, m) from a reversed-Z depth buffer in [0, 1]; NaN at the far plane."""
     n, f = float(np.float32(near)), float(np.float32(far))
-    b = buf.astype(np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = (n * f / (f - n)) / (b + n / (f - n))
-    z[(b <= 0.0) | ~np.isfinite(z) | (z >= f * (1 - 1e-6))] = np.nan
+    z = buf.astype(np.float64)
+    bad = z <= 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):  # the same operations, in place
+        np.add(z, n / (f - n), out=z)
+        np.divide(n * f / (f - n), z, out=z)
+    bad |= ~np.isfinite(z)
+    bad |= z >= f * (1 - 1e-6)
+    z[bad] = np.nan
     return z.astype(np.float32)
 
 
