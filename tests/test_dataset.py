@@ -328,3 +328,21 @@ def test_cli_reports_user_errors_with_status_2(tmp_path):
     assert (
         r.returncode == 2 and "unknown backend 'nope'" in r.stderr and "Traceback" not in r.stderr
     )
+
+
+def test_png_conversions_equal_the_plain_formulas():
+    """mm_u16 and stiffness_u8 give clip(round(nan_to_num(x) * scale), 0, top) exactly, for
+    float32 and float64 input with NaN, infinities, negatives, halves and overflow."""
+    from gentlegrasp.dataset import mm_u16, stiffness_u8
+
+    rng = np.random.default_rng(0)
+    for dtype in (np.float32, np.float64):
+        d = (rng.random((20, 30)) * 70).astype(dtype)
+        d.flat[:8] = (np.nan, np.inf, -np.inf, -0.3, 0.0005, 0.0015, 65.5354, 70.0)
+        with np.errstate(over="ignore"):  # nan_to_num's largest float times 1000
+            ref = np.clip(np.round(np.nan_to_num(d, nan=0.0) * 1000.0), 0, 65535)
+        assert np.array_equal(mm_u16(d), ref.astype(np.uint16))
+        s = rng.random((20, 30)).astype(dtype)
+        s.flat[:6] = (np.nan, 0.5 / 255, 1.5 / 255, 1.0, 1.2, -0.1)
+        ref = np.clip(np.round(np.nan_to_num(s, nan=0.0) * 255.0), 0, 255).astype(np.uint8)
+        assert np.array_equal(stiffness_u8(s), ref)

@@ -140,13 +140,24 @@ def scene_seed(seed: int, index: int) -> int:
 
 
 def mm_u16(depth_m: np.ndarray) -> np.ndarray:
-    """float32 metres (NaN = missing) -> uint16 millimetres (0 = missing)."""
-    mm = np.round(np.nan_to_num(depth_m, nan=0.0) * 1000.0)
-    return np.clip(mm, 0, 65535).astype(np.uint16)
+    """float32 metres (NaN = missing) -> uint16 millimetres (0 = missing): the values of
+    ``clip(round(nan_to_num(d) * 1000), 0, 65535)``, computed in place (infinities saturate
+    alike: nan_to_num's largest float times 1000 overflows to infinity)."""
+    return _scaled_uint(depth_m, 1000.0, 65535, np.uint16)
 
 
 def stiffness_u8(s: np.ndarray) -> np.ndarray:
-    return np.clip(np.round(np.nan_to_num(s, nan=0.0) * 255.0), 0, 255).astype(np.uint8)
+    """Scores in [0, 1] (NaN = background) -> uint8 ``round(255 s)`` (0 = background)."""
+    return _scaled_uint(s, 255.0, 255, np.uint8)
+
+
+def _scaled_uint(x: np.ndarray, scale: float, top: int, dtype: type) -> np.ndarray:
+    """``clip(round(nan_to_num(x, nan=0) * scale), 0, top).astype(dtype)`` with one buffer."""
+    v = np.multiply(x, scale)
+    np.rint(v, out=v)
+    v[np.isnan(v)] = 0
+    np.clip(v, 0, top, out=v)
+    return v.astype(dtype)
 
 
 def scene_spec_for(args: GenerateArgs, seed: int) -> SceneSpec:
