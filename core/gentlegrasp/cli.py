@@ -335,7 +335,7 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
     type=click.Choice(["default", "fast"]),
     default="default",
     show_default=True,
-    help="default: the reference dataset; fast (mujoco): about 1.6x the samples per CPU-second, "
+    help="default: the reference dataset; fast (mujoco): about 2x the samples per CPU-second, "
     "another dataset of the same scenes' distribution, no fsync per file (docs/mujoco.md).",
 )
 @click.option(
