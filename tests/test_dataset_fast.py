@@ -133,6 +133,22 @@ def test_resuming_with_another_profile_is_refused(fast_ds, capsys):
     assert "profile: folder has 'fast', command asks 'default'" in err
 
 
+def test_a_fast_dataset_of_an_older_revision_is_not_resumed(fast_ds, tmp_path):
+    """A fast dataset made before FAST_PROFILE_VERSION (no such key in its dataset.json: the
+    piles of the earlier fast profile) is refused in one line; the current one resumes."""
+    import shutil
+
+    out = tmp_path / "old"
+    shutil.copytree(fast_ds, out)
+    info = json.loads((out / "dataset.json").read_text())
+    assert info["args"]["fast_profile"] == ds.FAST_PROFILE_VERSION
+    generate(_args(scenes=4), out, workers=1, progress=False)  # the current revision resumes
+    del info["args"]["fast_profile"]
+    (out / "dataset.json").write_text(json.dumps(info))
+    with pytest.raises(UserError, match=r"fast_profile: folder has None, command asks 2"):
+        generate(_args(scenes=5), out, workers=1, progress=False)
+
+
 def test_resume_remakes_a_sample_left_with_empty_files(fast_ds, tmp_path):
     """What a power cut during a fast run leaves (the sample folder renamed into place, its
     files not yet on disk: empty) is made again on resume, byte for byte, not counted done."""

@@ -92,6 +92,10 @@ FAST_BACKEND_OPTIONS: dict[str, dict[str, Any]] = {
         "render_robot": False,
     },
 }
+#: revision of what the fast profile does (its options and file settings); a fast dataset of an
+#: older revision is not resumed (its piles would differ from the new samples'): 2 = with
+#: ``settle_sleep`` and the PNG settings of :data:`FAST_PNG`
+FAST_PROFILE_VERSION = 2
 SAMPLE_FILES = ("rgb.png", "depth.png", "depth_noisy.png", "stiffness.png", "seg.png", "meta.json")
 _ALLOWED_TOP = {"dataset.json", "samples", "aligned"}
 
@@ -124,6 +128,8 @@ class GenerateArgs:
             d.pop("items")
         if self.profile == "default":  # and those made before --profile existed
             d.pop("profile")
+        else:
+            d["fast_profile"] = FAST_PROFILE_VERSION
         return d
 
     def backend_config(self) -> dict[str, Any]:
