@@ -133,6 +133,22 @@ def test_resuming_with_another_profile_is_refused(fast_ds, capsys):
     assert "profile: folder has 'fast', command asks 'default'" in err
 
 
+def test_a_fast_dataset_of_an_older_revision_is_not_resumed(fast_ds, tmp_path):
+    """A fast dataset made before FAST_PROFILE_VERSION (no such key in its dataset.json: the
+    piles of the earlier fast profile) is refused in one line; the current one resumes."""
+    import shutil
+
+    out = tmp_path / "old"
+    shutil.copytree(fast_ds, out)
+    info = json.loads((out / "dataset.json").read_text())
+    assert info["args"]["fast_profile"] == ds.FAST_PROFILE_VERSION
+    generate(_args(scenes=4), out, workers=1, progress=False)  # the current revision resumes
+    del info["args"]["fast_profile"]
+    (out / "dataset.json").write_text(json.dumps(info))
+    with pytest.raises(UserError, match=r"fast_profile: folder has None, command asks 2"):
+        generate(_args(scenes=5), out, workers=1, progress=False)
+
+
 def test_resume_remakes_a_sample_left_with_empty_files(fast_ds, tmp_path):
     """What a power cut during a fast run leaves (the sample folder renamed into place, its
     files not yet on disk: empty) is made again on resume, byte for byte, not counted done."""
@@ -167,3 +183,26 @@ def test_a_failed_flush_is_an_error_not_silence(monkeypatch, tmp_path):
     with pytest.raises(UserError, match=r"flushing the samples to disk failed \(Input/output"):
         generate(_args(scenes=1), tmp_path / "ds", workers=1, progress=False)
     assert "intrinsics" not in json.loads((tmp_path / "ds" / "dataset.json").read_text())
+
+
+def test_fast_profile_pngs_hold_the_same_pixels(fast_ds):
+    """The fast profile's RGB and depth PNGs use another row filter and zlib strategy (other
+    bytes than OpenCV's default encoding of the same image) and decode to the very same
+    pixels; the default profile's bytes are OpenCV's default."""
+    import cv2
+
+    from gentlegrasp.io import encode_png, read_png
+
+    for d in iter_samples(fast_ds):
+        for name in ds.FAST_PNG:
+            data = (d / name).read_bytes()
+            img = read_png(d / name)  # RGB for rgb.png, as load_sample reads it
+            assert img.shape[:2] == (SIZE, SIZE) and img.any()
+            assert data != encode_png(img)
+            assert data == ds._png(name, img, "fast")
+            assert ds._png(name, img, "default") == encode_png(img)
+            for enc in (ds._png(name, img, "fast"), encode_png(img)):  # both lossless
+                back = cv2.imdecode(np.frombuffer(enc, np.uint8), cv2.IMREAD_UNCHANGED)
+                if back.ndim == 3:
+                    back = cv2.cvtColor(back, cv2.COLOR_BGR2RGB)
+                assert back.dtype == img.dtype and np.array_equal(back, img)

@@ -7,6 +7,8 @@ closure still follows F / k of the item's field (the world's law, as in test_muj
 
 from __future__ import annotations
 
+import types
+
 import mujoco
 import numpy as np
 import pytest
@@ -35,9 +37,14 @@ def plain(cache):
     be.close()
 
 
+def _reused_config(cache: str) -> MuJoCoConfig:
+    """The reused model as the fast profile runs it: the parked robot sleeps while items settle."""
+    return MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True, settle_sleep=True)
+
+
 @pytest.fixture(scope="module")
 def reused(cache):
-    be = MuJoCoBackend(MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True))
+    be = MuJoCoBackend(_reused_config(cache))
     yield be
     be.close()
 
@@ -97,7 +104,7 @@ def test_reused_model_settles_deterministically_whatever_came_before(cache, reus
     g = GraspCandidate(0, 0, 0.0, 0.13, 0.5, 1.0, pose_world=make_pose(R_DOWN, p))
     reused.execute(g, force=40.0)
     after = reused.reset(spec)
-    fresh = MuJoCoBackend(MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True))
+    fresh = MuJoCoBackend(_reused_config(cache))
     try:
         alone = fresh.reset(spec)
     finally:
@@ -214,3 +221,60 @@ def test_parked_items_are_asleep_and_without_contacts(reused):
         gs = m.geom_bodyid == b
         assert not m.geom_contype[gs].any() and not m.geom_conaffinity[gs].any()
         assert (m.geom_group[gs] == HIDDEN_GROUP).all()
+
+
+def test_robot_and_resting_items_sleep_while_items_settle_and_are_awake_after(reused, monkeypatch):
+    """settle_sleep: the robot's tree and the items' trees fell asleep during the settle (seen
+    just before they are woken; the items come to rest and sleep before the last rest check),
+    and after reset every one is awake with the policy 'never' again: the fingers close when
+    driven (those of an asleep tree would not move: its actuators are not computed)."""
+    seen = []
+    wake = MuJoCoBackend._wake
+
+    def record(self, trees):
+        seen.append({t: int(self._d.tree_asleep[t]) for t in trees})
+        wake(self, trees)
+
+    monkeypatch.setattr(MuJoCoBackend, "_wake", record)
+    reused.reset(SceneSpec(mode="bin", split="train", num_items=2, seed=11))
+    m, d = reused._m, reused._d
+    tree = reused._robot_tree
+    items = [int(m.body_treeid[b]) for b in reused._item_body]
+    assert tree == max(m.body_treeid[b] for b in reused._robot_bodies) >= 0
+    assert seen and all(set(s) == {tree, *items} for s in seen)
+    assert seen[0][tree] >= 0  # the robot slept
+    assert any(s[t] >= 0 for s in seen for t in items)  # and resting items did
+    never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+    for t in (tree, *items):
+        assert d.tree_asleep[t] < 0 and m.tree_sleep_policy[t] == never
+    q0 = d.qpos[reused._fq].copy()
+    d.ctrl[reused._fact] = -20.0  # close the (force-driven) fingers: they move
+    mujoco.mj_step(m, d, nstep=50)
+    assert (d.qpos[reused._fq] < q0 - 1e-3).all()
+
+
+def test_without_robot_sleep_the_robot_never_sleeps(cache):
+    """reuse_model alone: the robot's tree (not the last item's: the base has no tree) has the
+    policy 'never' while items settle, as before settle_sleep existed (and the items' trees too)."""
+    be = MuJoCoBackend(MuJoCoConfig(cache_dir=cache, settle_steps=400, reuse_model=True))
+    try:
+        policies = []
+        settle = MuJoCoBackend._settle
+
+        def record(self):
+            policies.append(int(self._m.tree_sleep_policy[self._robot_tree]))
+            return settle(self)
+
+        be._settle = types.MethodType(record, be)
+        be.reset(SceneSpec(mode="bin", split="train", num_items=2, seed=11))
+        assert policies and set(policies) == {int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)}
+        m = be._m
+        for t in (be._robot_tree, *(m.body_treeid[b] for b in be._item_body)):
+            assert be._d.tree_asleep[t] < 0
+    finally:
+        be.close()
+
+
+def test_robot_sleep_needs_the_reused_model():
+    with pytest.raises(ConfigError, match="settle_sleep: true needs reuse_model: true"):
+        get_registry().create("backends", "mujoco", {"settle_sleep": True})

@@ -23,8 +23,10 @@ a SIGKILLed ``generate --workers N`` leaves no process behind.
 Profiles (``--profile``): ``default`` makes the reference dataset (pinned byte for byte by
 tests/test_dataset_reference.py). ``fast`` (MuJoCo only) trades that for speed: the backend
 options of :data:`FAST_BACKEND_OPTIONS` (longer settle steps, earlier rest checks, one
-compiled model reused for every scene, the robot left out of the images: another, equally
-valid dataset of the same scene distribution) and no
+compiled model reused for every scene, the parked robot and resting items asleep while items
+settle, the robot left out of the images: another, equally valid dataset of the same scene
+distribution), RGB and depth PNGs with other filters and zlib strategies (:data:`FAST_PNG`: the
+same pixels, other bytes) and no
 ``fsync`` per file; one ``syncfs`` of the dataset's filesystem at the end of the run instead.
 A killed process still leaves only complete samples (the folder rename publishes them); what
 is lost is durability against a power cut or an OS crash *during* the run, which may leave
@@ -86,9 +88,14 @@ FAST_BACKEND_OPTIONS: dict[str, dict[str, Any]] = {
         "settle_check_interval": 0.02,
         "settle_rest_checks": 2,
         "reuse_model": True,
+        "settle_sleep": True,
         "render_robot": False,
     },
 }
+#: revision of what the fast profile does (its options and file settings); a fast dataset of an
+#: older revision is not resumed (its piles would differ from the new samples'): 2 = with
+#: ``settle_sleep`` and the PNG settings of :data:`FAST_PNG`
+FAST_PROFILE_VERSION = 2
 SAMPLE_FILES = ("rgb.png", "depth.png", "depth_noisy.png", "stiffness.png", "seg.png", "meta.json")
 _ALLOWED_TOP = {"dataset.json", "samples", "aligned"}
 
@@ -121,6 +128,8 @@ class GenerateArgs:
             d.pop("items")
         if self.profile == "default":  # and those made before --profile existed
             d.pop("profile")
+        else:
+            d["fast_profile"] = FAST_PROFILE_VERSION
         return d
 
     def backend_config(self) -> dict[str, Any]:
@@ -137,13 +146,24 @@ def scene_seed(seed: int, index: int) -> int:
 
 
 def mm_u16(depth_m: np.ndarray) -> np.ndarray:
-    """float32 metres (NaN = missing) -> uint16 millimetres (0 = missing)."""
-    mm = np.round(np.nan_to_num(depth_m, nan=0.0) * 1000.0)
-    return np.clip(mm, 0, 65535).astype(np.uint16)
+    """float32 metres (NaN = missing) -> uint16 millimetres (0 = missing): the values of
+    ``clip(round(nan_to_num(d) * 1000), 0, 65535)``, computed in place (infinities saturate
+    alike: nan_to_num's largest float times 1000 overflows to infinity)."""
+    return _scaled_uint(depth_m, 1000.0, 65535, np.uint16)
 
 
 def stiffness_u8(s: np.ndarray) -> np.ndarray:
-    return np.clip(np.round(np.nan_to_num(s, nan=0.0) * 255.0), 0, 255).astype(np.uint8)
+    """Scores in [0, 1] (NaN = background) -> uint8 ``round(255 s)`` (0 = background)."""
+    return _scaled_uint(s, 255.0, 255, np.uint8)
+
+
+def _scaled_uint(x: np.ndarray, scale: float, top: int, dtype: type) -> np.ndarray:
+    """``clip(round(nan_to_num(x, nan=0) * scale), 0, top).astype(dtype)`` with one buffer."""
+    v = np.multiply(x, scale)
+    np.rint(v, out=v)
+    v[np.isnan(v)] = 0
+    np.clip(v, 0, top, out=v)
+    return v.astype(dtype)
 
 
 def scene_spec_for(args: GenerateArgs, seed: int) -> SceneSpec:
@@ -221,9 +241,31 @@ def _close_worker_backend() -> None:
             backend.close()
 
 
+#: Mesa's llvmpipe rasteriser threads in a process that renders for ``generate`` (unless the
+#: user set ``LP_NUM_THREADS``): 0 = rasterise in the calling thread
+GENERATE_LP_NUM_THREADS = "0"
+
+
+def _one_core_rendering() -> None:
+    """Let Mesa's software rasteriser (llvmpipe) draw in the calling thread
+    (``LP_NUM_THREADS=0``) unless the user chose a thread count.
+
+    A generator process is one worker per core: with Mesa's default (one rasteriser thread per
+    CPU of the process, here and in every other worker) each frame is handed to helper threads
+    that compete for the same cores; drawing in the calling thread saved about 0.9 CPU ms per
+    256 x 256 frame on one core, same pixels (docs/mujoco.md, "Data generation speed"). Mesa
+    reads the variable when a process makes its first GL context, so this runs before the
+    backend is made; it changes nothing in a process that has already drawn (its rasteriser
+    keeps its threads) and nothing for a GPU driver."""
+    os.environ.setdefault("LP_NUM_THREADS", GENERATE_LP_NUM_THREADS)
+
+
 def _worker_init(args: GenerateArgs) -> None:
+    """Make this process's backend (in process, a pool worker or a Ray actor), after
+    :func:`_one_core_rendering`."""
     from .plugins import get_registry
 
+    _one_core_rendering()
     reg = get_registry()
     _WORKER["args"] = args
     _WORKER["registry"] = reg
@@ -325,18 +367,46 @@ def _sync_filesystem(path: Path) -> None:
         os.close(fd)
 
 
+#: PNG row filter and zlib strategy (OpenCV's ``IMWRITE_PNG_FILTER_*`` and
+#: ``IMWRITE_PNG_STRATEGY_*``) of the fast profile's RGB and depth files: the same pixels (PNG is
+#: lossless), fewer CPU ms and smaller files than OpenCV's defaults (30 fast samples at 256 x
+#: 256: RGB 0.88 -> 0.78 ms and 26.7 -> 22.8 kB, depth 0.62 -> 0.42 ms and 16.0 -> 9.8 kB, noisy
+#: depth 1.35 -> 1.18 ms and 44.9 -> 43.8 kB); stiffness and labels gain nothing and keep them
+FAST_PNG = {
+    "rgb.png": ("NONE", "FILTERED"),
+    "depth.png": ("NONE", "FILTERED"),
+    "depth_noisy.png": ("UP", "HUFFMAN_ONLY"),
+}
+
+
+def _png(name: str, image: np.ndarray, profile: str) -> bytes:
+    """The PNG bytes of sample file ``name`` ((H, W) or RGB (H, W, 3)):
+    :func:`~gentlegrasp.io.encode_png` (OpenCV's defaults), or in the fast profile the row
+    filter and zlib strategy of :data:`FAST_PNG`."""
+    choice = FAST_PNG.get(name) if profile == "fast" else None
+    if choice is None:
+        return encode_png(image)
+    import cv2
+
+    img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    params = [cv2.IMWRITE_PNG_FILTER, getattr(cv2, f"IMWRITE_PNG_FILTER_{choice[0]}")]
+    params += [cv2.IMWRITE_PNG_STRATEGY, getattr(cv2, f"IMWRITE_PNG_STRATEGY_{choice[1]}")]
+    ok, buf = cv2.imencode(".png", img, params)
+    if not ok:
+        raise ValueError(f"could not encode PNG from array {image.shape} {image.dtype}")
+    return buf.tobytes()
+
+
 def _write_sample(
     tmp: Path, frame: Any, state: Any, args: GenerateArgs, index: int, seed: int
 ) -> None:
     """Write one sample's files into its temporary folder ``tmp`` (each ``fsync``ed, except in
     the fast profile)."""
     write = _write_new_unsynced if args.profile == "fast" else _write_new
-    write(tmp / "rgb.png", encode_png(frame.rgb))
-    write(
-        tmp / "depth.png",
-        encode_png(mm_u16(frame.depth_ideal if frame.depth_ideal is not None else frame.depth)),
-    )
-    write(tmp / "depth_noisy.png", encode_png(mm_u16(frame.depth)))
+    write(tmp / "rgb.png", _png("rgb.png", frame.rgb, args.profile))
+    ideal = frame.depth_ideal if frame.depth_ideal is not None else frame.depth
+    write(tmp / "depth.png", _png("depth.png", mm_u16(ideal), args.profile))
+    write(tmp / "depth_noisy.png", _png("depth_noisy.png", mm_u16(frame.depth), args.profile))
     write(tmp / "stiffness.png", encode_png(stiffness_u8(frame.stiffness_gt)))
     seg = frame.segmentation
     write(tmp / "seg.png", encode_png(seg.astype(np.uint8 if seg.max() < 256 else np.uint16)))

@@ -11,7 +11,9 @@ Reused model (option ``reuse_model``, the dataset's fast profile): instead of co
 ``MjModel`` per scene, one model per (mode, split) holds every catalog item of the split; a
 scene moves its items in (``mj_resetData``, then ``qpos``) and parks the others far away,
 without contacts, gravity or drawing, asleep (MuJoCo's sleeping islands). A scene whose items
-are not all of one split, or that holds an item twice, gets a model of its own as usual.
+are not all of one split, or that holds an item twice, gets a model of its own as usual. With
+``settle_sleep`` the parked robot and the items at rest may sleep too while items settle; they
+are woken when the settle ends.
 """
 
 from __future__ import annotations
@@ -90,6 +92,7 @@ class _Slots:
     conaffinity: np.ndarray
     group: np.ndarray
     slot_geoms: list[np.ndarray]  # geom ids per slot
+    robot_tree: int  # the kinematic tree of the arm and gripper
 
 
 def _park_pose(k: int) -> np.ndarray:
@@ -124,6 +127,8 @@ class MuJoCoBackend(SimBackend):
         self._d: Any = None
         self._grip_force = 0.0
         self._slots: dict[tuple[str, str], _Slots] = {}
+        #: the robot's tree in a reused model (sleeping allowed), None in a model of its own
+        self._robot_tree: int | None = None
         self._bound: Any = None  # the model the renderer was last bound to
 
     # ------------------------------------------------------------------ world building
@@ -155,10 +160,11 @@ class MuJoCoBackend(SimBackend):
                 conaffinity=m.geom_conaffinity.copy(),
                 group=m.geom_group.copy(),
                 slot_geoms=[np.where(m.geom_bodyid == b)[0] for b in self._item_body],
+                # the robot's fixed base has no tree (-1): the tree of its jointed bodies
+                robot_tree=int(max(m.body_treeid[b] for b in self._robot_bodies)),
             )
             m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
-            never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
-            m.tree_sleep_policy[m.body_treeid[self._robot_bodies[0]]] = never
+            m.tree_sleep_policy[slots.robot_tree] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
             self._slots[(mode, split)] = slots
         if not {it.name for it in items} <= set(slots.names):
             # an item of the split registered after the model was built (items add, a
@@ -167,6 +173,7 @@ class MuJoCoBackend(SimBackend):
             return
         for a, v in slots.attrs.items():
             setattr(self, a, v)
+        self._robot_tree = slots.robot_tree
         m = self._m
         slot_of = {n: k for k, n in enumerate(slots.names)}
         use = [slot_of[it.name] for it in items]
@@ -213,6 +220,7 @@ class MuJoCoBackend(SimBackend):
     def _build_model(self, mode: str, items: list[ItemPose]) -> None:
         """A new compiled model of ``mode`` with ``items`` (see "How the model is built")."""
         cfg = self.cfg
+        self._robot_tree = None
         xml = scene_mjcf(items, mode=mode, cache_dir=cfg.cache_dir, timestep=cfg.timestep)
         m = mujoco.MjModel.from_xml_string(xml)
         m.opt.iterations = cfg.solver_iterations
@@ -360,6 +368,9 @@ class MuJoCoBackend(SimBackend):
         step = 0
         check = max(every, -(-first // every) * every)
         resting = 0
+        sleepers = self._settle_sleepers() if cfg.settle_sleep else []
+        for t in sleepers:  # the parked robot and items at rest may sleep while items settle
+            m.tree_sleep_policy[t] = int(mujoco.mjtSleepPolicy.mjSLEEP_ALLOWED)
         try:
             while step < n:
                 todo = min(check, n) - step
@@ -373,6 +384,27 @@ class MuJoCoBackend(SimBackend):
             return n
         finally:
             m.opt.timestep = dt0
+            if sleepers:
+                self._wake(sleepers)
+
+    def _settle_sleepers(self) -> list[int]:
+        """The trees that may sleep while items settle (``settle_sleep``): the robot's and the
+        scene items' in a reused model; none in a model of its own (no sleeping there)."""
+        if self._robot_tree is None:
+            return []
+        m = self._m
+        return [self._robot_tree, *(int(m.body_treeid[b]) for b in self._item_body)]
+
+    def _wake(self, trees: list[int]) -> None:
+        """Forbid ``trees`` to sleep again and wake those asleep: MuJoCo's position stage
+        (here ``mj_forward``) wakes a sleeping tree whose policy is 'never', with the zero
+        velocity it slept with (an asleep actuated tree's actuators are not computed, so the
+        robot must be awake before anything drives it)."""
+        m, d = self._m, self._d
+        for t in trees:
+            m.tree_sleep_policy[t] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+        if any(d.tree_asleep[t] >= 0 for t in trees):
+            mujoco.mj_forward(m, d)
 
     def _at_rest(self) -> bool:
         v = self.cfg.settle_velocity
