@@ -561,6 +561,32 @@ def _pruning_scene(seed: int, uniform: bool = False, n_levels: int = 3, reverse:
     return encode_levels(contacts, collisions), levels, quantize_stiffness(stiff)
 
 
+def _nms_over_maps(maps, K: int, H: int, W: int, top_k: int, r_px: float) -> list[tuple]:
+    """Greedy NMS written here (not the engine's): every valid point (score >= 0) of every
+    map, ranked by the documented key (score descending; then lower level, orientation,
+    lattice row, column), taken in turn unless closer than ``r_px`` to a pick, at the image
+    position :func:`ref_position` gives. (level, orientation, li, lj, score) per pick."""
+    cols = {k: [] for k in ("score", "level", "k", "li", "lj")}
+    for m in maps:
+        ii, jj = np.nonzero(m.score >= 0)
+        cols["score"].append(m.score[ii, jj])
+        cols["level"].append(np.full(ii.size, m.level))
+        cols["k"].append(np.full(ii.size, m.angle_index))
+        cols["li"].append(ii + m.li0)
+        cols["lj"].append(jj + m.lj0)
+    c = {k: np.concatenate(v) for k, v in cols.items()}
+    order = np.lexsort((c["lj"], c["li"], c["k"], c["level"], -c["score"]))
+    picks: list[tuple] = []
+    for n in order:
+        if len(picks) == top_k:
+            break
+        li, lj, k = int(c["li"][n]), int(c["lj"][n]), int(c["k"][n])
+        y, x = ref_position(li, lj, *ref_rotation(k, K), H, W)
+        if all((y - py) ** 2 + (x - px) ** 2 >= r_px * r_px for *_, py, px in picks):
+            picks.append((int(c["level"][n]), k, li, lj, float(c["score"][n]), y, x))
+    return [p[:5] for p in picks]
+
+
 KINDS = ["graspability", "box3", "g_st", "g_st_uniform", "mean_stiffness"]
 # (kind, heights, reversed): 5 heights take uint16 codes, reversed ones are not nested
 PRUNE_CASES = [(k, 3, False) for k in KINDS] + [
@@ -585,18 +611,21 @@ def test_pruned_topk_equals_every_point_scored(kind, n_levels, reverse):
         levels = [LevelSpec(lv.templates, lv.min_contact_px, lv.sigma_px, "box3") for lv in levels]
     kind = {"box3": "graspability", "g_st_uniform": "g_st"}.get(kind, kind)
     slip = 0.6 if kind == "mean_stiffness" else None
+    H, W = codes.shape[:2]
     pruned = 0
     for top_k, r in ((5, 6.0), (3, 0.0), (12, 9.0)):
         common = dict(kind=kind, stiffness_q=sq, slip_max_ratio=slip, top_k=top_k, nms_radius_px=r)
-        want, maps = evaluate(codes, levels, keep_maps=True, **common)
-        assert len(want) == top_k and len(maps) == n_levels * 8
+        full, maps = evaluate(codes, levels, keep_maps=True, **common)
+        assert len(maps) == n_levels * 8
+        # the reference: this test's own greedy NMS over every valid point of the full maps
+        want = _nms_over_maps(maps, 8, H, W, top_k, r)
+        assert len(want) == top_k
+        assert [(p.level, p.angle_index, p.li, p.lj, p.score) for p in full] == want
         n_points = sum(int((m.score >= 0).sum()) for m in maps)
         for threads in (1, 2):
             stats: dict = {}
             got, _ = evaluate(codes, levels, threads=threads, stats=stats, **common)
-            assert [(p.level, p.angle_index, p.li, p.lj, p.score) for p in got] == [
-                (p.level, p.angle_index, p.li, p.lj, p.score) for p in want
-            ]
+            assert [(p.level, p.angle_index, p.li, p.lj, p.score) for p in got] == want
             assert stats["exact_points"] <= n_points
             pruned += stats["exact"] < stats["maps"] or stats["exact_points"] < n_points
     if kind != "mean_stiffness":  # its bound (the largest stiffness) is never reached here
