@@ -47,3 +47,18 @@ def test_the_first_grasp_touching_a_short_bar_is_on_the_margin(row, col0, length
         assert got[0].score == pytest.approx(length / 147, abs=1e-12)
     else:
         assert got[0].score == 1.0
+
+
+@pytest.mark.parametrize("where", [(6, 8), (6, 0), (0, 8), (12, 16)])
+def test_one_cell_templates_keep_the_whole_box(where):
+    """A template of one lattice cell (h = g = 0: an opening under 2 px) takes the uncropped
+    boxes: the pruned top-k equals the full maps' for a single contact pixel anywhere, also
+    at the border (the contact-cropped boxes once returned points without any contact)."""
+    con = np.zeros((13, 17), bool)
+    con[where] = True
+    codes = encode_levels([con], [np.zeros_like(con)])
+    lv = [LevelSpec(HandTemplates(0, 0, 2, 1, 1000.0, 1e-3))]
+    full, _ = evaluate(codes, lv, top_k=3, outside_collision=False, keep_maps=True)
+    got, _ = evaluate(codes, lv, top_k=3, outside_collision=False)
+    assert [(p.li, p.lj, p.score) for p in got] == [(p.li, p.lj, p.score) for p in full]
+    assert len(full) == 1

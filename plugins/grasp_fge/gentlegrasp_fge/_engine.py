@@ -616,6 +616,12 @@ def evaluate(
     mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
     reach = max(lv.templates.reach for lv in levels)
     hg_max = (mg, max(lv.templates.half_opening for lv in levels))  # contact reach: rows, columns
+    # a template without a half opening or half width (an opening or a finger of one lattice
+    # cell) keeps the whole reachable box per orientation and map: the contact-cropped boxes
+    # below are derived (and tested) for h, g >= 1 only
+    degenerate = any(
+        lv.templates.half_opening == 0 or lv.templates.half_width == 0 for lv in levels
+    )
     smoothers = [_smoother(lv) if kind == "graspability" else None for lv in levels]
     norms: list[float] = []
     for level, lv in enumerate(levels):
@@ -676,7 +682,7 @@ def evaluate(
         the inside-the-image and allowed-centre masks (0 / 255, None: everywhere)."""
         cq, sq = rot[k]
         dn = math.hypot(cq, sq) / 512.0
-        if keep_maps:
+        if keep_maps or degenerate:
             R1 = reach * dn + 0.75
             I0, I1, J0, J1 = _lattice_box(y0 - R1, y1 + R1, x0 - R1, x1 + R1, cq, sq, (H, W))
         else:
@@ -764,7 +770,7 @@ def evaluate(
         view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         # 0 / bit images: box sums are bit x the counts
         ct = cv2.bitwise_and(tplane[view], 1 << cshift)
-        if not full:
+        if not full and not degenerate:
             # only points whose contact template holds a contact cell (A_t > 0): region row i
             # sums view rows i..i+2g and columns j+t..j+t+2h, so the region shrinks to the
             # contact's bounding box in the view, less its margins (the lattice box of the
