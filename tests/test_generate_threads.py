@@ -85,7 +85,8 @@ def _rasterisers(via: str) -> str:
 def test_generate_renders_without_rasteriser_threads_end_to_end():
     """In a fresh interpreter with the variable unset: a backend made directly gets Mesa's
     default (one rasteriser thread per CPU, the control), the same frame drawn by generate none
-    (the variable reached Mesa before its first GL context)."""
+    (the variable reached Mesa before its first GL context), and the caller's environment is
+    as before once generate returns (the variable does not leak into what it starts later)."""
     lp, n = _rasterisers("direct").split()[1::2]
     assert lp == "None" and int(n) >= 2
-    assert _rasterisers("generate") == "LP 0 RASTERISERS 0"
+    assert _rasterisers("generate") == "LP None RASTERISERS 0"

@@ -252,11 +252,12 @@ def _one_core_rendering() -> None:
 
     A generator process is one worker per core: with Mesa's default (one rasteriser thread per
     CPU of the process, here and in every other worker) each frame is handed to helper threads
-    that compete for the same cores; drawing in the calling thread saved about 0.9 CPU ms per
-    256 x 256 frame on one core, same pixels (docs/mujoco.md, "Data generation speed"). Mesa
-    reads the variable when a process makes its first GL context, so this runs before the
-    backend is made; it changes nothing in a process that has already drawn (its rasteriser
-    keeps its threads) and nothing for a GPU driver."""
+    that compete for the same cores; drawing in the calling thread saved 0.1-0.9 CPU ms per
+    256 x 256 frame on one core in two measurements, same pixels (docs/mujoco.md, "Data
+    generation speed"). Mesa reads the variable when a process makes its first GL context, so
+    this runs before the backend is made; it changes nothing in a process that has already
+    drawn (its rasteriser keeps its threads) and nothing for a GPU driver. The in-process run
+    (one worker) removes the variable again when it ends if the user had not set it."""
     os.environ.setdefault("LP_NUM_THREADS", GENERATE_LP_NUM_THREADS)
 
 
@@ -752,13 +753,20 @@ def generate(
             elif ray is not None:
                 pass  # nothing left to make: no Ray started
             elif workers == 1 or len(todo) <= 1:
-                _worker_init(args)
+                # in the caller's process: its environment is given back as it was (the
+                # variable is read once, when this process makes its first GL context)
+                lp_unset = "LP_NUM_THREADS" not in os.environ
                 try:
-                    for i in todo:
-                        _make_sample(i, str(out))
-                        bar.advance(task)
+                    _worker_init(args)
+                    try:
+                        for i in todo:
+                            _make_sample(i, str(out))
+                            bar.advance(task)
+                    finally:
+                        _WORKER.pop("backend").close()
                 finally:
-                    _WORKER.pop("backend").close()
+                    if lp_unset:
+                        os.environ.pop("LP_NUM_THREADS", None)
             else:
                 _run_pool(args, out, todo, workers, lambda: bar.advance(task))
         if args.profile == "fast":  # written without fsync: on disk before dataset.json is
