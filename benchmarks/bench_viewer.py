@@ -28,8 +28,12 @@ map right after the scene's first frame: 0.3-0.4 s on a cold load) no sample is 
 too: its DevTools screencast (``Screencast``) sends the composited frames of the whole
 viewport with their swap times; ``t_shown`` is the first frame whose 64 x 48 thumbnail
 already equals the last one's (the same test) where the page shows the WebGL canvas
-(``CANVAS_CELLS``: not under the GUI panel, which may still be laying out text). It can only be late (a frame composited while
-the previous one awaits its acknowledgement is not sent), never early. Target (issue 12):
+(``CANVAS_CELLS``: not under the GUI panel, which may still be laying out text). The frames
+it gets can only make it late (a frame composited while the previous one awaits its
+acknowledgement is not sent); like the probe's, its test tells apart only changes of at least
+0.5 % of the judged cells (a last change smaller than that, a 40 x 40 px patch of a 1024 x 768
+canvas, counts as final already), and an overlay that ignores the pointer
+(``pointer-events: none``) counts as canvas. Target (issue 12):
 ``t_shown - t_load`` <= 2 s, judged on the worst load; ``t_drawn`` is reported beside it.
 Viewport 1024 x 768. The JSON also records the milestones of the viewer's start
 (seconds from navigation: ``t_client_started_s`` the viewer's app has started (its websocket
@@ -245,7 +249,8 @@ class Screencast:
     frame was drawn (compiling a shader, say) does not delay it. One frame is sent at a time,
     the next only after the previous one is acknowledged (in playwright's event loop: the
     caller must keep calling into playwright, e.g. ``page.wait_for_timeout``); frames composited
-    in between are not sent, so the time found can only be late, never early."""
+    in between are not sent, so the frames sent can only make the time late (the judging, in
+    :meth:`first_final`, ignores changes under 0.5 % of the cells)."""
 
     def __init__(self, page: Any) -> None:
         self.cdp = page.context.new_cdp_session(page)
@@ -401,16 +406,19 @@ def _summary(loads: list[dict[str, Any]]) -> dict[str, Any]:
     the judged time) and drawn (the in-page probe), after the load event and from
     navigation, and of the browser's CPU seconds; whether the worst shown time meets the
     target."""
-    shown = [x["shown_after_load_s"] for x in loads]
+    shown = [x["shown_after_load_s"] for x in loads if x["shown_after_load_s"] is not None]
+    nav = [x["t_shown_s"] for x in loads if x["t_shown_s"] is not None]
+    missing = len(loads) - len(shown)  # no screencast frame came: judged as not met
     return {
         "loads": len(loads),
-        "shown_after_load_s": _stats(shown),
+        "loads_without_shown_time": missing,
+        "shown_after_load_s": _stats(shown) if shown else None,
         "drawn_after_load_s": _stats([x["drawn_after_load_s"] for x in loads]),
-        "shown_from_navigation_s": _stats([x["t_shown_s"] for x in loads]),
+        "shown_from_navigation_s": _stats(nav) if nav else None,
         "drawn_from_navigation_s": _stats([x["t_drawn_s"] for x in loads]),
         "browser_cpu_to_drawn_s": _stats([x["browser_cpu_to_drawn_s"] for x in loads]),
         "load_average_1min": _stats([x["load_average_1min"] for x in loads]),
-        "meets_target": max(shown) <= TARGET_S,
+        "meets_target": not missing and max(shown) <= TARGET_S,
     }
 
 
@@ -498,7 +506,10 @@ def main() -> None:
         "target_s": TARGET_S,
         "cold": _summary(cold),
         "warm": _summary(warm) if warm else None,
-        "meets_target": all(x["shown_after_load_s"] <= TARGET_S for x in loads),
+        "meets_target": all(
+            x["shown_after_load_s"] is not None and x["shown_after_load_s"] <= TARGET_S
+            for x in loads
+        ),
         "cold_loads": cold,
         "warm_loads": warm,
     }
@@ -508,9 +519,17 @@ def main() -> None:
         if runs:
             r = _summary(runs)
             sh, d, la = r["shown_after_load_s"], r["drawn_after_load_s"], r["load_average_1min"]
+            shown = (
+                f"shown {sh['median']:.2f} s (median of {len(runs) - r['loads_without_shown_time']}),"
+                f" {sh['max']:.2f} s (worst)"
+                if sh
+                else "no screencast frame came"
+            )
+            if sh and r["loads_without_shown_time"]:
+                shown += f", {r['loads_without_shown_time']} load(s) without a screencast frame"
             print(
-                f"{args.width}x{args.height}, {args.candidates} candidates, {args.gl}, {name}: shown "
-                f"{sh['median']:.2f} s (median of {len(runs)}), {sh['max']:.2f} s (worst) after the "
+                f"{args.width}x{args.height}, {args.candidates} candidates, {args.gl}, {name}: "
+                f"{shown} after the "
                 f"load event (in-page probe: drawn {d['median']:.2f} / {d['max']:.2f} s), browser "
                 f"CPU {r['browser_cpu_to_drawn_s']['median']:.2f} s, load average "
                 f"{la['min']:.1f}-{la['max']:.1f}; target {TARGET_S} s: "
