@@ -169,7 +169,10 @@ def test_viewer_in_chromium(tmp_path):
             )
 
             # the Rank slider, clicked with the mouse (arrow keys would also turn the camera)
-            track = page.locator(".mantine-Slider-root").nth(1)  # Point size is the first
+            # (its track container: the slider's root is a few pixels larger on every side,
+            # and a press there outside the track container moves nothing)
+            slider = page.locator(".mantine-Slider-root").nth(1)  # Point size is the first
+            track = slider.locator(".mantine-Slider-trackContainer")
             bb = track.bounding_box()
             y = bb["y"] + bb["height"] / 2
             page.mouse.click(bb["x"] + bb["width"] * 0.2, y)  # 1 of 0..5
