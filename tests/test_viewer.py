@@ -531,3 +531,28 @@ def test_large_frames_draw_every_third_pixel_by_default(tmp_path, server_of):
     v.density.value = "every pixel"
     assert len(v.pts) == 480 * 640 == len(v.cloud.points) == len(v.cloud.colors)
     assert v.cloud.point_size == pytest.approx(size3 / 3)
+
+
+def test_panel_text_is_escaped_html_of_the_markdown_subset():
+    from gentlegrasp._viewer.text import markdown_html
+
+    got = markdown_html("**success** yes  \n`a<b>&c` and <script>x</script> **b**")
+    body = got[got.index(">") + 1 : got.rindex("</div>")]
+    assert body == (
+        "<b>success</b> yes<br><code>a&lt;b&gt;&amp;c</code> and "
+        "&lt;script&gt;x&lt;/script&gt; <b>b</b>"
+    )
+    # bold markers inside code stay literal; an unpaired marker is text
+    assert "<b>" not in markdown_html("`**x**`") and "**" in markdown_html("`**x**`")
+    assert markdown_html("a ** b").count("<b>") == 0
+
+
+def test_panel_texts_are_sent_as_html(tmp_path, server_of):
+    folder = write_synthetic_run(tmp_path / "syn", width=160, height=120, n=3)
+    _, h = server_of(folder)
+    v = h["view"]
+    assert "**success** yes" in v.outcome.content  # what the viewer wrote (markdown subset)
+    shown = v.outcome.handle.content  # what the browser gets: viser's HTML element
+    assert "<b>success</b> yes" in shown and "**" not in shown
+    h["rank"].value = 1
+    assert "<b>outcome</b>: not executed" in v.outcome.handle.content

@@ -10,6 +10,7 @@ from typing import Any
 from ..pipeline import frame_arrays
 from ..types import Frame, GraspCandidate, GraspOutcome, GripperSpec, StiffnessMap
 from .sources import Collection, Pick, Scene
+from .text import PanelText
 
 
 class LiveView:
@@ -33,7 +34,7 @@ class LiveView:
         self.log.append(line)
         text = "**run**  \n" + "  \n".join(self.log[-12:])
         if self.status is None:
-            self.status = self.server.gui.add_markdown(text, order=-1)
+            self.status = PanelText(self.server.gui, text, order=-1)
         else:
             self.status.content = text
 

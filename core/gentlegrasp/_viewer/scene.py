@@ -14,6 +14,7 @@ from ..types import GraspCandidate
 from . import colors
 from .geometry import UNIT_CUBE, camera_views, frustum_boxes, gripper_boxes, transform
 from .sources import Collection, Scene
+from .text import PanelText
 
 #: Opacity of the candidates that are not selected.
 FADED = 0.22
@@ -206,7 +207,7 @@ class SceneView:
         with gui.add_folder("Data"):
             self.scene_dd = gui.add_dropdown("Scene", col.names, initial_value=col.names[0])
             self.scorer_dd = gui.add_dropdown("Scorer", [ALL], initial_value=ALL)
-            self.note = gui.add_markdown(f"{col.kind}: `{col.root}`")
+            self.note = PanelText(gui, f"{col.kind}: `{col.root}`")
         with gui.add_folder("View"):
             self.view_btn = gui.add_button_group("Camera", ["framed", "top", "side", "sensor"])
             self.frustum_cb = gui.add_checkbox("Camera frustum", initial_value=True)
@@ -220,15 +221,15 @@ class SceneView:
             self.score_bar = gui.add_image(
                 colors.colour_bar(colors.PLASMA), label="score", format="png"
             )
-            self.score_legend = gui.add_markdown("")
-            self.info = gui.add_markdown("")
+            self.score_legend = PanelText(gui)
+            self.info = PanelText(gui)
         with gui.add_folder("Outcome"):
-            self.outcome = gui.add_markdown("")
+            self.outcome = PanelText(gui)
         with gui.add_folder("Stiffness", expand_by_default=True):
             self.stiff_bar = gui.add_image(
                 colors.colour_bar(colors.VIRIDIS), label="viridis", format="png"
             )
-            self.stiff_legend = gui.add_markdown("")
+            self.stiff_legend = PanelText(gui)
             # the 2D maps are sent on demand (not with the first page: less to decode and lay
             # out before the first frame); once on, they follow the selection
             self.maps_cb = gui.add_checkbox("2D maps", initial_value=False)
