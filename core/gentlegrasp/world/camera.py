@@ -347,20 +347,12 @@ def apply_depth_noise(
     return out
 
 
-def _erf(x: np.ndarray) -> np.ndarray:
-    """Vectorised error function (Abramowitz-Stegun 7.1.26, |error| < 1.5e-7)."""
-    s = np.sign(x)
-    a = np.abs(x)
-    t = 1.0 / (1.0 + 0.3275911 * a)
-    y = 1.0 - (
-        ((((1.061405429 * t - 1.453152027) * t) + 1.421413741) * t - 0.284496736) * t + 0.254829592
-    ) * t * np.exp(-a * a)
-    return s * y
-
-
 def _erf_inplace(x: np.ndarray) -> np.ndarray:
-    """:func:`_erf` of ``x`` into ``x`` itself (the same operations, in the same order and
-    dtype, on three buffers instead of a dozen temporaries); returns ``x``."""
+    """The error function of ``x`` (Abramowitz-Stegun 7.1.26, |error| < 1.5e-7) into ``x``
+    itself: ``sign(x) (1 - poly(t) t exp(-a a))`` with ``a = |x|``, ``t = 1 / (1 + 0.3275911 a)``,
+    the operations of the plain formula in the same order and dtype (pinned bit for bit by
+    ``tests/test_world_camera.py``), on three buffers instead of a dozen temporaries; returns
+    ``x``."""
     a = np.abs(x)
     e = np.negative(a)
     np.multiply(e, a, out=e)
