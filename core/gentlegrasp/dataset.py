@@ -389,13 +389,9 @@ def _png(name: str, image: np.ndarray, profile: str) -> bytes:
         return encode_png(image)
     import cv2
 
-    img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
     params = [cv2.IMWRITE_PNG_FILTER, getattr(cv2, f"IMWRITE_PNG_FILTER_{choice[0]}")]
     params += [cv2.IMWRITE_PNG_STRATEGY, getattr(cv2, f"IMWRITE_PNG_STRATEGY_{choice[1]}")]
-    ok, buf = cv2.imencode(".png", img, params)
-    if not ok:
-        raise ValueError(f"could not encode PNG from array {image.shape} {image.dtype}")
-    return buf.tobytes()
+    return encode_png(image, params)
 
 
 def _write_sample(

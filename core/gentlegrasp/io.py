@@ -8,6 +8,7 @@ import json
 import os
 import stat
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,15 +79,16 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def encode_png(image: np.ndarray) -> bytes:
-    """The PNG bytes of an (H, W) uint8/uint16 or (H, W, 3) uint8 RGB image (OpenCV's encoder
-    at its default settings, as :func:`write_png` writes them)."""
+def encode_png(image: np.ndarray, params: Sequence[int] = ()) -> bytes:
+    """The PNG bytes of an (H, W) uint8/uint16 or (H, W, 3) uint8 RGB image: OpenCV's encoder
+    at its default settings (as :func:`write_png` writes them), or with ``params``, OpenCV's
+    ``imencode`` flags (``IMWRITE_PNG_*`` name / value pairs)."""
     import cv2
 
     img = image
     if img.ndim == 3:
         img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", img)
+    ok, buf = cv2.imencode(".png", img, list(params)) if params else cv2.imencode(".png", img)
     if not ok:
         raise ValueError(f"could not encode PNG from array {image.shape} {image.dtype}")
     return buf.tobytes()
