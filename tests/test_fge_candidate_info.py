@@ -69,3 +69,30 @@ def test_candidate_counts_match_a_loop_over_the_cells(missing):
             seen_finger += want[2] > 0
             seen_outside += want[3] > 0
     assert seen_finger > 10 and seen_outside > 10  # the cases this test is for
+
+
+def test_template_cells_are_the_cells_of_the_documented_formula():
+    """``template_cells`` (contact, then finger cells) and ``hand_cells`` (the whole hand) give
+    the pixels of the loop above, in its order (rows a, then columns b)."""
+    from gentlegrasp_fge import template_cells
+    from gentlegrasp_fge._engine import hand_cells
+
+    h, g, t, K = 3, 2, 2, 6
+    T = HandTemplates(h, g, t, K, 1000.0, (2 * h + 1) / 1000.0)
+    for k in range(K):
+        angle = float(T.angles[k])
+        cq, sq = round(512 * math.cos(angle)), round(512 * math.sin(angle))
+        for li, lj in ((0, 0), (-20, 25), (21, -27)):
+            want: dict[str, list[tuple[int, int]]] = {"contact": [], "collision": [], "hand": []}
+            for a in range(-g, g + 1):
+                for b in range(-h - t, h + t + 1):
+                    x = ((W // 2) << 10) + 2 * ((lj + b) * cq - (li + a) * sq) + 1 + 512
+                    y = ((H // 2) << 10) + 2 * ((lj + b) * sq + (li + a) * cq) + 1 + 512
+                    want["contact" if abs(b) <= h else "collision"].append((y >> 10, x >> 10))
+                    want["hand"].append((y >> 10, x >> 10))
+            for part in ("contact", "collision"):
+                r, c = template_cells(T, k, li, lj, (H, W), part)
+                assert list(zip(r.tolist(), c.tolist(), strict=True)) == want[part]
+            r, c = hand_cells(T, angle, li, lj, (H, W))
+            assert r.shape == (2 * g + 1, 2 * (h + t) + 1)
+            assert list(zip(r.ravel().tolist(), c.ravel().tolist(), strict=True)) == want["hand"]

@@ -44,6 +44,7 @@ __all__ = [
     "encode_levels",
     "evaluate",
     "fge_maps",
+    "hand_cells",
     "inside_bit",
     "quantize_stiffness",
     "template_cells",
@@ -157,6 +158,25 @@ def inside_bit(dtype) -> int:
     return 0x80 if np.dtype(dtype) == np.uint8 else 0x8000
 
 
+def hand_cells(
+    templates: HandTemplates, angle: float, li: int, lj: int, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Image pixels ``(rows, cols)``, each (2g + 1, 2(h + t) + 1), sampled by the whole hand
+    template (contact cells and both fingers) at lattice point ``(li, lj)`` of orientation
+    ``angle`` (rad): lattice rows ``li - g .. li + g`` by columns ``lj - h - t .. lj + h + t``;
+    columns ``t .. t + 2h`` are the contact cells, the others the fingers. Entries may lie
+    outside the image."""
+    h, g, t = templates.half_opening, templates.half_width, templates.thickness
+    cq, sq = quantized_rotation(float(angle))
+    return lattice_source_pixel(
+        np.arange(li - g, li + g + 1)[:, None],
+        np.arange(lj - h - t, lj + h + t + 1)[None, :],
+        cq,
+        sq,
+        shape,
+    )
+
+
 def template_cells(
     templates: HandTemplates,
     angle_index: int,
@@ -170,17 +190,15 @@ def template_cells(
     One entry per cell (a pixel can appear twice, as in the box sums); entries may lie outside
     the image.
     """
-    h, g, t = templates.half_opening, templates.half_width, templates.thickness
+    h, t = templates.half_opening, templates.thickness
     if part == "contact":
-        b = np.arange(-h, h + 1)
+        sel = np.arange(t, t + 2 * h + 1)
     elif part == "collision":
-        b = np.concatenate([np.arange(-h - t, -h), np.arange(h + 1, h + t + 1)])
+        sel = np.r_[0:t, t + 2 * h + 1 : 2 * (h + t) + 1]
     else:
         raise ValueError(f"part: expected 'contact' or 'collision', got {part!r}")
-    a = np.arange(li - g, li + g + 1)[:, None]
-    cq, sq = quantized_rotation(float(templates.angles[angle_index]))
-    r, c = lattice_source_pixel(a, lj + b[None, :], cq, sq, shape)
-    return r.ravel(), c.ravel()
+    r, c = hand_cells(templates, float(templates.angles[angle_index]), li, lj, shape)
+    return r[:, sel].ravel(), c[:, sel].ravel()
 
 
 # ---------------------------------------------------------------------------------- the engine

@@ -11,9 +11,8 @@ import numpy as np
 from gentlegrasp.metrics import mean_of_stiffness
 from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
 
-from ._engine import LevelSpec, Peak, encode_levels, evaluate, quantize_stiffness
+from ._engine import LevelSpec, Peak, encode_levels, evaluate, hand_cells, quantize_stiffness
 from ._images import _threshold, auto_tip_depth, check_depth, clutter_levels, support_depth
-from ._lattice import lattice_source_pixel, quantized_rotation
 from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._templates import make_templates
@@ -346,17 +345,9 @@ class FGEScorer:
         H, W = frame.shape
         h, g, t = T.half_opening, T.half_width, T.thickness
         region = GraspRegion(p.angle, p.li, p.lj, h, g, (H, W))
-        # the pixels of the whole hand template at once (the lattice of the peak's orientation,
-        # as GraspRegion.cells and template_cells compute them): rows |a| <= g, columns
-        # |b| <= h + t; the contact cells are the columns t .. t + 2h, the fingers the others
-        cq, sq = quantized_rotation(p.angle)
-        rows, cols = lattice_source_pixel(
-            np.arange(p.li - g, p.li + g + 1)[:, None],
-            np.arange(p.lj - h - t, p.lj + h + t + 1)[None, :],
-            cq,
-            sq,
-            (H, W),
-        )
+        # the pixels of the whole hand template at once: the contact cells are the columns
+        # t .. t + 2h, the fingers the others
+        rows, cols = hand_cells(T, p.angle, p.li, p.lj, (H, W))
         ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
         rr, cc = np.where(ok, rows, 0), np.where(ok, cols, 0)
         it, ic = contact[rr, cc] & ok, collision[rr, cc] & ok
