@@ -16,6 +16,9 @@ from typing import Any
 
 _CODE = re.compile(r"`([^`]*)`")
 _BOLD = re.compile(r"\*\*(.+?)\*\*", re.S)
+_BREAK = re.compile(r" {2}\n|\n")
+#: The block's style: the panel's font size and line height, with the markdown elements' padding.
+STYLE = "font-size: 0.875em; line-height: 1.45; padding: 0 0.75em 0.5em; overflow-wrap: anywhere"
 
 
 def markdown_html(text: str) -> str:
@@ -31,14 +34,10 @@ def markdown_html(text: str) -> str:
     return f'<div style="{STYLE}">' + "".join(out) + "</div>"
 
 
-#: The block's style: the panel's font size and line height, with the markdown elements' padding.
-STYLE = "font-size: 0.875em; line-height: 1.45; padding: 0 0.75em 0.5em; overflow-wrap: anywhere"
-
-
 def _inline(s: str) -> str:
     s = html.escape(s, quote=False)
     s = _BOLD.sub(r"<b>\1</b>", s)
-    return re.sub(r" {2}\n|\n", "<br>", s)
+    return _BREAK.sub("<br>", s)
 
 
 class PanelText:
