@@ -221,6 +221,71 @@ def test_parked_items_are_asleep_and_without_contacts(reused):
         gs = m.geom_bodyid == b
         assert not m.geom_contype[gs].any() and not m.geom_conaffinity[gs].any()
         assert (m.geom_group[gs] == HIDDEN_GROUP).all()
+        assert m.body_contype[b] == 0 and m.body_conaffinity[b] == 0  # out of the broadphase
+    slots = reused._slots[("bin", "train")]
+    for b in reused._item_body:  # the scene's items keep the compiler's masks
+        assert m.body_contype[b] == slots.body_contype[b] != 0
+        assert m.body_conaffinity[b] == slots.body_conaffinity[b] != 0
+
+
+def test_parked_bodies_out_of_the_broadphase_change_no_pile(cache, monkeypatch):
+    """Zeroing the parked bodies' broadphase masks gives the same settled poses, bit for bit, as
+    keeping the compiler's masks (the reference: the masks put back before every settle), over
+    bin scenes of 4 items, one with a re-drop; and the same contacts at the end."""
+    specs = [SceneSpec(mode="bin", split="train", num_items=4, seed=s) for s in (0, 1, 2, 7)]
+    cfg = _reused_config(cache)
+    fast = MuJoCoBackend(cfg)
+    try:
+        got = [fast.reset(sp) for sp in specs]
+        got_con = [sorted(map(tuple, fast._d.contact.geom[: fast._d.ncon].tolist()))]
+    finally:
+        fast.close()
+    settle = MuJoCoBackend._settle
+
+    def compiled_masks(self):
+        slots = self._slots[(self._mode, "train")]
+        self._m.body_contype[:] = slots.body_contype
+        self._m.body_conaffinity[:] = slots.body_conaffinity
+        return settle(self)
+
+    monkeypatch.setattr(MuJoCoBackend, "_settle", compiled_masks)
+    ref_be = MuJoCoBackend(cfg)
+    try:
+        ref = [ref_be.reset(sp) for sp in specs]
+        m = ref_be._m
+        parked = [b for b in range(m.nbody) if m.body_gravcomp[b] == 1.0]
+        assert all(m.body_contype[b] != 0 for b in parked)  # the reference really kept them
+        ref_con = [sorted(map(tuple, ref_be._d.contact.geom[: ref_be._d.ncon].tolist()))]
+    finally:
+        ref_be.close()
+    for a, b in zip(got, ref, strict=True):
+        assert [it.name for it in a.items] == [it.name for it in b.items]
+        for x, y in zip(a.items, b.items, strict=True):
+            np.testing.assert_array_equal(x.pose, y.pose)
+    assert got_con == ref_con
+
+
+@pytest.mark.parametrize("moving", [None, 0, 1, 2, 3])
+def test_rest_check_decides_as_numpy_norm(reused, moving):
+    """_at_rest gives np.linalg.norm's decision (the reference written here) for speeds at,
+    just below and just above the thresholds, linear and angular, on each item."""
+    reused.reset(SceneSpec(mode="bin", split="train", num_items=4, seed=6))
+    d, v = reused._d, reused.cfg.settle_velocity
+    rng = np.random.default_rng(0)
+    for trial in range(200):
+        d.qvel[:] = 0.0
+        for i, a in enumerate(reused._item_v):
+            lim = v if trial % 2 else 10 * v
+            dirn = rng.normal(size=3)
+            dirn /= np.linalg.norm(dirn)
+            scale = lim * (1 + rng.choice([-1, 0, 1]) * 1e-16 * rng.integers(0, 4))
+            vec = dirn * (scale if i == moving else 0.5 * lim)
+            d.qvel[a + (3 if trial % 2 == 0 else 0) : a + (6 if trial % 2 == 0 else 3)] = vec
+        want = all(
+            np.linalg.norm(d.qvel[a : a + 3]) < v and np.linalg.norm(d.qvel[a + 3 : a + 6]) < 10 * v
+            for a in reused._item_v
+        )
+        assert reused._at_rest() == want
 
 
 def test_robot_and_resting_items_sleep_while_items_settle_and_are_awake_after(reused, monkeypatch):

@@ -108,7 +108,7 @@ def _planes(depth: np.ndarray, intrinsics: CameraIntrinsics) -> tuple[np.ndarray
     H, W = depth.shape
     u = np.arange(W, dtype=np.float64)[None, :]
     v = np.arange(H, dtype=np.float64)[:, None]
-    z = depth.astype(np.float64)
+    z = np.asarray(depth, dtype=np.float64)  # read only: float64 input is not copied
     x = (u - intrinsics.cx) / intrinsics.fx * z
     y = (v - intrinsics.cy) / intrinsics.fy * z
     return x, y, z
