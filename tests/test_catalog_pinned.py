@@ -8,16 +8,25 @@ or rest pose of any shipped item fails :func:`test_item_pinned`; a changed datas
 :func:`test_tiny_dataset_byte_identical`. The dataset hashes also depend on the two physics
 backends and the sensor: when one of those changes on purpose, recompute the dataset hashes
 (not the item hashes) from a checkout with the old catalog and say so in the commit.
+
+The dataset hashes are the Intel Xeon's; another CPU moves last bits of the simulators. When
+they do not match, the test generates the same dataset with a378770's own code on this machine
+(``tests/_reference_code.py``: running this file with ``--datasets``) and compares with that;
+without that commit in git (a shallow clone) it skips and says why.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from _catalog_helpers import isolated_catalog  # noqa: F401
+from _reference_code import ReferenceUnavailable, run_python
 
 from gentlegrasp.world import catalog as C
 
@@ -348,25 +357,57 @@ def test_tiny_dataset_byte_identical(tmp_path, monkeypatch, backend, split):
         backend=backend, split=split, scenes=2, seed=0, size=64, mode="mixed", items_per_scene=3
     )
     generate(args, tmp_path / "ds", workers=1, progress=False)
-    assert _tree_hash(tmp_path / "ds") == DATASETS[(backend, split)]
+    got = _tree_hash(tmp_path / "ds")
+    if got != DATASETS[(backend, split)]:
+        # another CPU than the stored hashes': the reference commit's code run here decides
+        assert got == _datasets_made_here()[f"{backend} {split}"], "dataset bytes changed"
+
+
+#: the code :data:`DATASETS` was computed from (the catalog as Python literals)
+REFERENCE_COMMIT = "a378770d8bab81fe741f8ad587e2066f1f6f382d"
+_HERE: dict[str, str] = {}
+
+
+def _datasets_made_here() -> dict[str, str]:
+    """``{"backend split": hash}`` of the datasets :data:`REFERENCE_COMMIT`'s code writes here."""
+    if not _HERE:
+        with tempfile.TemporaryDirectory() as d:
+            env: dict[str, str | None] = {
+                "GENTLEGRASP_CACHE": d,
+                "XDG_DATA_HOME": d,
+                "GENTLEGRASP_ITEMS": None,
+            }
+            try:
+                out = run_python(REFERENCE_COMMIT, [__file__, "--datasets"], env=env)
+            except ReferenceUnavailable as e:
+                pytest.skip(
+                    f"the stored hashes do not match and the reference code is not at hand: {e}"
+                )
+        _HERE.update(json.loads(out))
+    return _HERE
+
+
+def _datasets(out: Path) -> dict[str, str]:
+    from gentlegrasp.dataset import GenerateArgs, generate
+
+    hashes = {}
+    for backend, split in DATASETS:
+        args = GenerateArgs(
+            backend=backend, split=split, scenes=2, seed=0, size=64, mode="mixed", items_per_scene=3
+        )
+        generate(args, out / f"{backend}_{split}", workers=1, progress=False)
+        hashes[f"{backend} {split}"] = _tree_hash(out / f"{backend}_{split}")
+    return hashes
 
 
 if __name__ == "__main__":
     # Print fresh hashes (e.g. the dataset ones after an intended backend change):
-    #   PYTHONPATH=core:plugins/... python tests/test_catalog_pinned.py
-    import json
-    import os
-    import tempfile
+    #   PYTHONPATH=core:plugins/... python tests/test_catalog_pinned.py [--datasets]
+    # (--datasets: only the datasets' hashes, as JSON; the reference code run by the test)
+    import sys
 
-    from gentlegrasp.dataset import GenerateArgs, generate
-
-    print(json.dumps({n: _fingerprint(C.get_item(n)) for n in C.item_names()}, indent=1))
-    for backend, split in DATASETS:
-        with tempfile.TemporaryDirectory() as d:
-            os.environ["GENTLEGRASP_CACHE"] = os.path.join(d, "cache")
-            args = GenerateArgs(
-                backend=backend, split=split, scenes=2, seed=0, size=64, mode="mixed",
-                items_per_scene=3,
-            )  # fmt: skip
-            generate(args, Path(d) / "ds", workers=1, progress=False)
-            print(backend, split, _tree_hash(Path(d) / "ds"))
+    with tempfile.TemporaryDirectory() as d:
+        os.environ["GENTLEGRASP_CACHE"] = os.path.join(d, "cache")
+        if "--datasets" not in sys.argv:
+            print(json.dumps({n: _fingerprint(C.get_item(n)) for n in C.item_names()}, indent=1))
+        print(json.dumps(_datasets(Path(d)), indent=1))

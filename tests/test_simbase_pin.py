@@ -10,6 +10,11 @@ preamble) by running this file: ``PYTHONPATH=core:plugins/... python tests/test_
 prints them afresh. Floats compare to 1e-9 relative (1e-12 absolute); images compare by the
 SHA-256 of their bytes (depth and stiffness rounded to 1 um / 1e-6 first). A change of the
 physics on purpose needs a fresh reference, said so in the commit.
+
+The stored values are the Intel Xeon's; another CPU moves last bits (an AMD EPYC settles one
+MuJoCo pile 2e-9 m elsewhere with c65783f's own code). When they do not match, the test runs
+this file with c65783f's code on this machine (``tests/_reference_code.py``) and compares with
+that; without that commit in git (a shallow clone) it skips and says why.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import mujoco  # noqa: F401  hard dependencies: missing must fail, not skip
 import numpy as np
 import pybullet  # noqa: F401
 import pytest
+from _reference_code import ReferenceUnavailable, run_python
 
 from gentlegrasp.types import GraspCandidate, ItemPose, SceneSpec, SceneState
 from gentlegrasp.world import BIN, get_item, make_pose, sr305_intrinsics
@@ -153,9 +159,31 @@ def _close(got: Any, want: Any, where: str) -> None:
         assert got == want, f"{where}: {got!r} != {want!r}"
 
 
+#: the code :data:`REFERENCE` was computed from (before the simulator-base refactor)
+REFERENCE_COMMIT = "c65783f11db32ba7669eea2a7aa062a941a55a6c"
+_HERE: dict[str, Any] = {}
+
+
+def _reference_made_here() -> dict[str, Any]:
+    """This file's record made with :data:`REFERENCE_COMMIT`'s code on this machine."""
+    if not _HERE:
+        try:
+            _HERE.update(json.loads(run_python(REFERENCE_COMMIT, [__file__])))
+        except ReferenceUnavailable as e:
+            pytest.skip(
+                f"the stored values do not match and the reference code is not at hand: {e}"
+            )
+    return _HERE
+
+
 @pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
 def test_backend_pinned(tmp_path, backend):
-    _close(_record(backend, str(tmp_path / "cache")), _measured(REFERENCE[backend]), backend)
+    got = _record(backend, str(tmp_path / "cache"))
+    try:
+        _close(got, _measured(REFERENCE[backend]), backend)
+    except AssertionError:
+        # another CPU than the stored values': the reference commit's code run here decides
+        _close(got, _measured(_reference_made_here()[backend]), f"{backend} (reference run here)")
 
 
 def _reference_text(rec: dict[str, dict[str, Any]]) -> str:

@@ -18,30 +18,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
-import shutil
-import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 from typing import Any
 
 DATA = Path(__file__).parent
-ROOT = DATA.parent.parent
 REFERENCE_FILE = DATA / "dataset_reference.json"
-PLUGIN_PATHS = (
-    "core",
-    "plugins/stiffness_pix2pix",
-    "plugins/grasp_fge",
-    "plugins/backend_pybullet",
-    "plugins/backend_mujoco",
-)
+sys.path.insert(0, str(DATA.parent))
+from _reference_code import ReferenceUnavailable, run_python  # noqa: E402
 
-
-class ReferenceUnavailable(RuntimeError):
-    """The reference commit's tree cannot be had here (no git, or a shallow clone)."""
+sys.path.remove(str(DATA.parent))
+__all__ = ["ReferenceUnavailable", "cpu_model", "generate_reference"]
 
 
 def cpu_model() -> str:
@@ -54,25 +43,6 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _export(commit: str, dest: Path) -> None:
-    """Write ``commit``'s tree into ``dest`` with ``git archive`` (the work tree is untouched)."""
-    if shutil.which("git") is None:
-        raise ReferenceUnavailable("git is not installed")
-    tar = dest / "tree.tar"
-    proc = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", "--format=tar", "-o", str(tar), commit],
-        capture_output=True,
-        text=True,
-    )
-    if proc.returncode != 0:
-        raise ReferenceUnavailable(
-            f"git cannot export commit {commit[:12]} (a shallow clone?): {proc.stderr.strip()}"
-        )
-    with tarfile.open(tar) as t:
-        t.extractall(dest / "tree", filter="data")
-    tar.unlink()
-
-
 def generate_reference(cases: dict[str, Any], commit: str) -> dict[str, dict[str, Any]]:
     """``{case: hashes}`` of the datasets that ``commit``'s code writes on this machine."""
     sys.path.insert(0, str(DATA))
@@ -80,25 +50,13 @@ def generate_reference(cases: dict[str, Any], commit: str) -> dict[str, dict[str
         from hash_dataset import hash_dataset
     finally:
         sys.path.remove(str(DATA))
+    out: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory(prefix="gg-reference-") as tmp:
-        tmp_path = Path(tmp)
-        _export(commit, tmp_path)
-        tree = tmp_path / "tree"
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(str(tree / p) for p in PLUGIN_PATHS)
-        env["OMP_NUM_THREADS"] = "1"
-        out: dict[str, dict[str, Any]] = {}
         for name, case in sorted(cases.items()):
-            ds = tmp_path / name
-            cmd = [sys.executable, "-m", "gentlegrasp", *case["command"].split(), "--out", str(ds)]
-            proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(
-                    f"the reference commit's generate failed for {name} "
-                    f"(rc {proc.returncode}): {proc.stderr.strip()[-2000:]}"
-                )
+            ds = Path(tmp) / name
+            run_python(commit, ["-m", "gentlegrasp", *case["command"].split(), "--out", str(ds)])
             out[name] = hash_dataset(ds)
-        return out
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
