@@ -263,6 +263,108 @@ def test_collection_scene_picker_and_scorers_side_by_side(tmp_path, server_of):
     assert v.scene.name == "B" and len(v.entries) == 4
 
 
+def test_a_new_page_gets_the_scene_before_the_panel(tmp_path, server_of):
+    """viser sends a page that connects its buffered messages in the order they were queued:
+    the 3D scene's (cloud, frustum, camera, grippers) all come before the first of the panel's,
+    so the scene's first frame does not wait for the panel on a cold load (docs/viewer.md)."""
+    server, h = server_of(write_synthetic_run(tmp_path / "syn", width=160, height=120, n=4))
+    buf = server._websock_server._broadcast_buffer  # what a page connecting now is sent
+    msgs = [m for _, m in sorted(buf.message_from_id.items())]
+    kinds = [type(m).__name__ for m in msgs]
+    scene = [
+        i
+        for i, m in enumerate(msgs)
+        if str(getattr(m, "name", "")).startswith(("/cloud", "/camera", "/grasps"))
+        or kinds[i].startswith("SetCamera")
+    ]
+    panel = [i for i, k in enumerate(kinds) if k.startswith("Gui") and "Panel" not in k]
+    assert {"PointCloudMessage", "BatchedMeshesMessage", "SetCameraPositionMessage"} <= {
+        kinds[i] for i in scene
+    }
+    assert {"GuiFolderMessage", "GuiSliderMessage", "GuiHtmlMessage"} <= {kinds[i] for i in panel}
+    assert max(scene) < min(panel), [kinds[i] for i in range(min(panel), max(scene) + 1)]
+    # the widgets are created with the scene's values: none is re-sent on the first page
+    assert not [
+        m.updates
+        for m in msgs
+        if kinds[msgs.index(m)] == "GuiUpdateMessage" and set(m.updates) - {"_data"}
+    ]
+    v = h["view"]
+    assert v.rank.max == 3 and v.rank.value == 0 and v.pick.value.startswith("#0:")
+    assert "rank 0" in v.info.content and "success** yes" in v.outcome.content
+
+
+def test_a_scene_switch_keeps_the_view_settings_and_resets_density_and_scorer(tmp_path, server_of):
+    syn = write_synthetic_run(tmp_path / "syn", width=96, height=72, n=4)
+    ev = tmp_path / "eval"
+    for lab, shift in (("fge", 0.0), ("ours", 0.5)):
+        _copy_run(syn, ev / "A" / lab, lab, shift)
+    shutil.copy(syn / "frame.npz", ev / "A" / "frame.npz")
+    shutil.copytree(syn, ev / "B")
+    _, h = server_of(ev)
+    v = h["view"]
+    all_scorers = v.scorer_dd.value
+    assert all_scorers == v.scorer_dd.options[0] and len(v.entries) == 2
+    v.colour.value = "stiffness"
+    v.psize.value = 2.0
+    v.frustum_cb.value = False
+    v.density.value = "every 2nd pixel"
+    v.scorer_dd.value = "ours"
+    v.rank.value = 2
+    assert len(v.pts) == 36 * 48 and len(v.entries) == 4 and v.selected == 2
+    v.scene_dd.value = "B"
+    assert v.scene.name == "B"
+    # kept: the colouring (the cloud in it), the point size, the frustum switched off
+    assert v.colour.value == "stiffness"
+    pts, cols = point_cloud(v.scene.arrays, color_by="stiffness")  # every pixel (96 x 72)
+    np.testing.assert_array_equal(v.pts, pts)  # (viser keeps them as float16)
+    assert len(v.cloud.points) == len(pts)
+    np.testing.assert_array_equal(v.cloud.colors, cols)
+    size2 = v.cloud.point_size
+    v.psize.value = 1.0
+    assert v.cloud.point_size == pytest.approx(size2 / 2)
+    assert v.frustum_cb.value is False and v.frustum.visible is False
+    # reset: the density to the default, the scorer to the scene's first, the selection to 0
+    assert v.density.value == v.density.options[0] == "every pixel"
+    assert v.scorer_dd.options == (v.scorer_dd.value,) and v.scorer_dd.visible is False
+    assert len(v.entries) == 4 and v.rank.value == 0 and v.pick.value.startswith("#0:")
+    assert v.rank.max == 3 and "rank 0" in v.info.content
+    assert v.box_opacities()[v.box_owner == 0].tolist() == [1.0] * int((v.box_owner == 0).sum())
+    v.scene_dd.value = "A"
+    assert v.scorer_dd.value == all_scorers and v.scorer_dd.visible is True
+    assert len(v.entries) == 2 and "each scorer's pick" in v.score_legend.content
+
+
+def test_a_scene_that_cannot_be_opened_leaves_the_panel_usable(tmp_path):
+    from gentlegrasp._viewer.sources import Collection
+    from gentlegrasp.viewer import build_scene, start_server
+
+    good = open_folder(write_synthetic_run(tmp_path / "syn", width=96, height=72, n=3))
+
+    def bad():
+        raise UserError("bad/frame.npz: not a frame")
+
+    col = Collection(
+        "collection",
+        tmp_path,
+        ["bad", "good"],
+        {"bad": bad, "good": lambda: good.scene(good.names[0])},
+    )
+    server, _ = start_server("127.0.0.1", 0)
+    try:
+        v = build_scene(server, col)["view"]
+        assert v.scene is None and v.cloud is None and v.entries == []
+        assert "cannot show bad" in v.note.content and "not a frame" in v.note.content
+        v.frustum_cb.value = False  # the widgets work with nothing drawn
+        v.colour.value = "rgb"
+        v.scene_dd.value = "good"
+        assert v.scene is not None and len(v.entries) == 3 and v.cloud is not None
+        assert v.frustum.visible is False and "rank 0" in v.info.content
+        assert "cannot show" not in v.note.content
+    finally:
+        server.stop()
+
+
 def test_demo_output_opens_as_its_scenes(tmp_path):
     from gentlegrasp._viewer.layout import write_scene_folder
     from gentlegrasp.types import CameraIntrinsics, Frame, GraspCandidate

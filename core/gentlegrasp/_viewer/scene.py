@@ -164,7 +164,16 @@ class DrawnGripper:
 
 
 class SceneView:
-    """The viewer state on one viser server (one per server, shared by its clients)."""
+    """The viewer state on one viser server (one per server, shared by its clients).
+
+    The 3D scene is drawn from the view's own state (``colour_mode``, ``point_scale``,
+    ``stride``, ``frustum_on``, ``scorer_mode``, ``only_selected``, ``selected``), never from
+    the panel's widgets: the widgets show that state and their callbacks change it. So the
+    first scene is drawn before the panel is built, with the panel's widgets created at their
+    final values: a page that connects gets the scene's messages first and the panel's after
+    them (viser replays its messages in the order they were sent), and no widget update is
+    re-sent (docs/viewer.md, "Where a load's time goes": the order did not change the cold load
+    time measurably)."""
 
     def __init__(self, server: Any, col: Collection) -> None:
         self.server, self.col = server, col
@@ -174,13 +183,26 @@ class SceneView:
         #: one :class:`DrawnGripper` per candidate with a pose (the drawn grippers)
         self.grasps: list[DrawnGripper] = []
         self.cloud: Any = None
+        self.frustum: Any = None
         self.entries: list[dict[str, Any]] = []
         self.scene: Scene | None = None
         self.views: dict[str, Any] = {}
         self.box_owner = np.zeros(0, int)
         self.box_arrays: tuple[np.ndarray, ...] | None = None
         self.selected = -1
-        self._loading = False
+        # what the scene is drawn with (the panel's widgets start from these values)
+        self.modes = ["rgb"]
+        self.colour_mode = "rgb"
+        self.point_scale = 1.0
+        self.frustum_on = True
+        self.only_selected = False
+        self.stride = 1
+        self.density_options = ["every pixel"]
+        self.scorer_options = [ALL]
+        self.scorer_mode = ALL
+        self.entry_scorers: list[str] = []
+        self.score_range = (0.0, 1.0)
+        self._syncing = False  # the panel is being set from the state: its callbacks wait
         server.scene.reset()
         server.gui.reset()
         server.gui.configure_theme(dark_mode=True, show_share_button=False, control_width="medium")
@@ -197,39 +219,56 @@ class SceneView:
             position=(0.0, 0.0, 1.0),
         )
         server.scene.add_light_directional("/light_sun", intensity=1.2, position=(0.3, -0.4, 1.0))
+        sc, error = self._open(col.names[0])
+        if sc is not None:
+            self._draw_scene(sc)  # the 3D scene first, then the panel (see the class docstring)
         self._build_gui()
-        self.load_scene(col.names[0])
+        if sc is None:
+            self.note.content = error
 
     # ---------------------------------------------------------------- GUI
     def _build_gui(self) -> None:
+        """The panel, its widgets created with the values the scene is drawn with."""
         gui = self.server.gui
         col = self.col
         with gui.add_folder("Data"):
             self.scene_dd = gui.add_dropdown("Scene", col.names, initial_value=col.names[0])
-            self.scorer_dd = gui.add_dropdown("Scorer", [ALL], initial_value=ALL)
-            self.note = PanelText(gui, f"{col.kind}: `{col.root}`")
+            self.scorer_dd = gui.add_dropdown(
+                "Scorer",
+                self.scorer_options,
+                initial_value=self.scorer_mode,
+                visible=len(self.scorer_options) > 1,
+            )
+            self.note = PanelText(gui, self._note_text())
         with gui.add_folder("View"):
             self.view_btn = gui.add_button_group("Camera", ["framed", "top", "side", "sensor"])
-            self.frustum_cb = gui.add_checkbox("Camera frustum", initial_value=True)
-            self.colour = gui.add_dropdown("Colour by", ["rgb"], initial_value="rgb")
-            self.psize = gui.add_slider("Point size", 0.25, 4.0, 0.25, 1.0)
-            self.density = gui.add_dropdown("Cloud points", ["every pixel"])
+            self.frustum_cb = gui.add_checkbox("Camera frustum", initial_value=self.frustum_on)
+            self.colour = gui.add_dropdown("Colour by", self.modes, initial_value=self.colour_mode)
+            self.psize = gui.add_slider("Point size", 0.25, 4.0, 0.25, self.point_scale)
+            self.density = gui.add_dropdown(
+                "Cloud points", self.density_options, initial_value=self.density_options[0]
+            )
+        n = len(self.entries)
+        sel = max(self.selected, 0)
         with gui.add_folder("Candidates"):
-            self.rank = gui.add_slider("Rank", 0, 1, 1, 0)
-            self.pick = gui.add_dropdown("Candidate", ["(none)"], initial_value="(none)")
-            self.only = gui.add_checkbox("Show selected only", initial_value=False)
+            self.rank = gui.add_slider("Rank", 0, max(n - 1, 1), 1, sel, disabled=n <= 1)
+            labels = self._labels()
+            self.pick = gui.add_dropdown("Candidate", labels, initial_value=labels[sel])
+            self.only = gui.add_checkbox("Show selected only", initial_value=self.only_selected)
+            bar, legend = self._score_legend()
             self.score_bar = gui.add_image(
-                colors.colour_bar(colors.PLASMA), label="score", format="png"
+                colors.colour_bar(colors.PLASMA), label="score", format="png", visible=bar
             )
-            self.score_legend = PanelText(gui)
-            self.info = PanelText(gui)
+            self.score_legend = PanelText(gui, legend)
+            self.info = PanelText(gui, self._info_text())
         with gui.add_folder("Outcome"):
-            self.outcome = PanelText(gui)
+            self.outcome = PanelText(gui, self._outcome_text())
         with gui.add_folder("Stiffness", expand_by_default=True):
+            bar, legend = self._stiffness_legend()
             self.stiff_bar = gui.add_image(
-                colors.colour_bar(colors.VIRIDIS), label="viridis", format="png"
+                colors.colour_bar(colors.VIRIDIS), label="viridis", format="png", visible=bar
             )
-            self.stiff_legend = PanelText(gui)
+            self.stiff_legend = PanelText(gui, legend)
             # the 2D maps are sent on demand (not with the first page: less to decode and lay
             # out before the first frame); once on, they follow the selection
             self.maps_cb = gui.add_checkbox("2D maps", initial_value=False)
@@ -239,104 +278,188 @@ class SceneView:
                 for m in ("stiffness", "stiffness_gt", "error")
             }
 
-        self.scene_dd.on_update(lambda _e: self.load_scene(self.scene_dd.value))
-        self.scorer_dd.on_update(lambda _e: None if self._loading else self._show_entries())
-        self.rank.on_update(lambda _e: self.select(int(self.rank.value)))
-        self.pick.on_update(self._on_pick)
-        self.only.on_update(lambda _e: self._restyle())
-        self.colour.on_update(lambda _e: self._recolour())
-        self.maps_cb.on_update(lambda _e: self._draw_maps())
-        self.psize.on_update(lambda _e: self._resize())
-        self.density.on_update(lambda _e: self._redensify() if self.scene is not None else None)
-        self.frustum_cb.on_update(
-            lambda _e: setattr(self.frustum, "visible", self.frustum_cb.value)
-        )
+        on = self._on_update
+        on(self.scene_dd, lambda: self.load_scene(self.scene_dd.value))
+        on(self.scorer_dd, self._on_scorer)
+        on(self.rank, lambda: self.select(int(self.rank.value)))
+        on(self.pick, self._on_pick)
+        on(self.only, self._on_only)
+        on(self.colour, self._on_colour)
+        on(self.maps_cb, self._draw_maps)
+        on(self.psize, self._on_point_size)
+        on(self.density, self._on_density)
+        on(self.frustum_cb, self._on_frustum)
 
         @self.view_btn.on_click
         def _(event: Any) -> None:
             self.set_view(event.target.value, [event.client] if event.client else None)
 
-    def _on_pick(self, _e: Any) -> None:
+    def _on_update(self, handle: Any, fn: Any) -> None:
+        """Call ``fn()`` when ``handle`` changes, except while the panel is being set from the
+        view's state (:meth:`_sync_panel`: the scene is drawn already)."""
+
+        def cb(_e: Any) -> None:
+            with self.lock:
+                if not self._syncing:
+                    fn()
+
+        handle.on_update(cb)
+
+    def _on_pick(self) -> None:
         labels = list(self.pick.options)
         if self.pick.value in labels and self.entries:
             self.rank.value = labels.index(self.pick.value)
 
+    def _on_scorer(self) -> None:
+        if self.scene is None or self.scorer_dd.value == self.scorer_mode:
+            return
+        self.scorer_mode = self.scorer_dd.value
+        self._draw_candidates()
+        self._sync_candidates_panel()
+
+    def _on_only(self) -> None:
+        self.only_selected = bool(self.only.value)
+        self._restyle()
+
+    def _on_colour(self) -> None:
+        if self.colour.value in self.modes and self.colour.value != self.colour_mode:
+            self.colour_mode = self.colour.value
+            self._recolour()
+
+    def _on_point_size(self) -> None:
+        self.point_scale = float(self.psize.value)
+        if self.cloud is not None:
+            self._resize()
+
+    def _on_density(self) -> None:
+        stride = _stride_of(str(self.density.value))
+        if self.scene is not None and stride != self.stride:
+            self.stride = stride
+            self._redensify()
+
+    def _on_frustum(self) -> None:
+        self.frustum_on = bool(self.frustum_cb.value)
+        if self.frustum is not None:
+            self.frustum.visible = self.frustum_on
+
+    def _sync_panel(self) -> None:
+        """Set every widget and text of the panel from the view's state (after a scene was
+        drawn); the widgets' callbacks do not draw anything meanwhile."""
+        self._syncing = True
+        try:
+            self.colour.options = self.modes
+            self.colour.value = self.colour_mode
+            self.density.options = self.density_options
+            self.density.value = self.density_options[0]
+            self.scorer_dd.options = self.scorer_options
+            self.scorer_dd.visible = len(self.scorer_options) > 1
+            self.scorer_dd.value = self.scorer_mode
+        finally:
+            self._syncing = False
+        self._legend()
+        self._sync_candidates_panel()
+        self.note.content = self._note_text()
+
+    def _sync_candidates_panel(self) -> None:
+        """The *Candidates* and *Outcome* folders from the drawn candidates and selection."""
+        n = len(self.entries)
+        self._syncing = True
+        try:
+            self.pick.options = self._labels()
+            self.rank.max = max(n - 1, 1)
+            self.rank.disabled = n <= 1
+            self.rank.value = max(self.selected, 0)
+            self.pick.value = self._labels()[max(self.selected, 0)]
+        finally:
+            self._syncing = False
+        bar, legend = self._score_legend()
+        self.score_bar.visible = bar
+        self.score_legend.content = legend
+        self._describe_selected()
+
+    def _note_text(self) -> str:
+        sc = self.scene
+        return f"{self.col.kind}: `{self.col.root}`" + (
+            f"  \n{sc.note}" if sc is not None and sc.note else ""
+        )
+
     # ---------------------------------------------------------------- scene
-    def load_scene(self, name: str) -> None:
-        """Show scene ``name``: cloud, frustum, framing, stiffness maps, candidates."""
+    def _open(self, name: str) -> tuple[Scene | None, str]:
+        """(scene ``name``, "") or (None, why it cannot be shown)."""
         from ..errors import UserError
 
+        try:
+            return self.col.scene(name), ""
+        except UserError as e:
+            return None, f"**cannot show {name}**: {e}"
+
+    def load_scene(self, name: str) -> None:
+        """Show scene ``name``: cloud, frustum, framing, stiffness maps, candidates (the
+        colouring, point size and frustum kept, the density and scorer reset)."""
         with self.lock:
-            try:
-                sc = self.col.scene(name)
-            except UserError as e:
-                self.note.content = f"**cannot show {name}**: {e}"
+            sc, error = self._open(name)
+            if sc is None:
+                self.note.content = error
                 return
-            self.scene = sc
-            a = sc.arrays
-            sc_scene = self.server.scene
-            self.modes = modes_of(a)
-            self.colour.options = self.modes
-            if self.colour.value not in self.modes:
-                self.colour.value = "rgb"
-            K = a["K"]
-            H, W = a["depth"].shape
-            self.auto_stride = display_stride((H, W))
-            self.density.options = _density_options(H, W, self.auto_stride)
-            self.density.value = self.density.options[0]
-            self.stride = self._stride()
-            self.pts, self.ok = _backproject(a, self.stride)
-            z = (
-                np.nanmedian(a["depth"][np.isfinite(a["depth"])])
-                if np.isfinite(a["depth"]).any()
-                else 0.5
-            )
-            self.base_size = float(1.3 * z / K[0, 0])
-            self.cloud = sc_scene.add_point_cloud(
-                "/cloud",
-                self.pts,
-                self._cloud_colours(),
-                point_size=self.base_size * self.stride * float(self.psize.value),
-                point_shape="square",
-            )
-            T = a["T_world_cam"]
-            # the frustum's edges as thin opaque boxes, drawn with the selected gripper's
-            # material (the same shader program: viser's frustum lines would be one more
-            # program to compile on a cold page load in software WebGL)
-            fp, fq, fs = frustum_boxes(
-                float(2 * np.arctan(H / (2 * K[1, 1]))), float(W / H), 0.15 * z, 0.003 * z
-            )
-            self.frustum = sc_scene.add_batched_meshes_simple(
-                "/camera",
-                batched_wxyzs=fq,
-                batched_positions=fp,
-                batched_scales=fs,
-                batched_colors=np.tile(np.array(FRUSTUM_COLOUR, np.uint8), (len(fp), 1)),
-                wxyz=_wxyz(T[:3, :3]),
-                position=tuple(map(float, T[:3, 3])),
-                visible=bool(self.frustum_cb.value),
-                **BOX_MATERIAL,
-            )
-            self.views = camera_views(self.pts, T, fov=VIEW_FOV, aspect=1.3, margin=1.1)
-            ic = self.server.initial_camera
-            v = self.views["initial"]
-            ic.fov = VIEW_FOV
-            ic.position, ic.look_at, ic.up = v.position, v.look_at, v.up
-            self.set_view("framed")
-            self._legend()
-            picks = list(sc.picks)
-            opts = ([ALL] if len(picks) > 1 else []) + picks or ["(none)"]
-            self._loading = True  # the dropdown's callbacks would draw the candidates again
-            try:
-                self.scorer_dd.options = opts
-                self.scorer_dd.visible = len(opts) > 1
-                self.scorer_dd.value = opts[0]
-            finally:
-                self._loading = False
-            self._show_entries()
-            self.note.content = f"{self.col.kind}: `{self.col.root}`" + (
-                f"  \n{sc.note}" if sc.note else ""
-            )
+            self._draw_scene(sc)
+            self._sync_panel()
+
+    def _draw_scene(self, sc: Scene) -> None:
+        """Draw scene ``sc`` in 3D (cloud, frustum, framing, the first scorer's candidates)
+        from the view's state; reads no widget."""
+        self.scene = sc
+        a = sc.arrays
+        sc_scene = self.server.scene
+        self.modes = modes_of(a)
+        if self.colour_mode not in self.modes:
+            self.colour_mode = "rgb"
+        K = a["K"]
+        H, W = a["depth"].shape
+        self.auto_stride = display_stride((H, W))
+        self.density_options = _density_options(H, W, self.auto_stride)
+        self.stride = self.auto_stride
+        self.pts, self.ok = _backproject(a, self.stride)
+        z = (
+            np.nanmedian(a["depth"][np.isfinite(a["depth"])])
+            if np.isfinite(a["depth"]).any()
+            else 0.5
+        )
+        self.base_size = float(1.3 * z / K[0, 0])
+        self.cloud = sc_scene.add_point_cloud(
+            "/cloud",
+            self.pts,
+            self._cloud_colours(),
+            point_size=self._point_size(),
+            point_shape="square",
+        )
+        T = a["T_world_cam"]
+        # the frustum's edges as thin opaque boxes, drawn with the selected gripper's
+        # material (the same shader program: viser's frustum lines would be one more
+        # program to compile on a cold page load in software WebGL)
+        fp, fq, fs = frustum_boxes(
+            float(2 * np.arctan(H / (2 * K[1, 1]))), float(W / H), 0.15 * z, 0.003 * z
+        )
+        self.frustum = sc_scene.add_batched_meshes_simple(
+            "/camera",
+            batched_wxyzs=fq,
+            batched_positions=fp,
+            batched_scales=fs,
+            batched_colors=np.tile(np.array(FRUSTUM_COLOUR, np.uint8), (len(fp), 1)),
+            wxyz=_wxyz(T[:3, :3]),
+            position=tuple(map(float, T[:3, 3])),
+            visible=self.frustum_on,
+            **BOX_MATERIAL,
+        )
+        self.views = camera_views(self.pts, T, fov=VIEW_FOV, aspect=1.3, margin=1.1)
+        ic = self.server.initial_camera
+        v = self.views["initial"]
+        ic.fov = VIEW_FOV
+        ic.position, ic.look_at, ic.up = v.position, v.look_at, v.up
+        self.set_view("framed")
+        picks = list(sc.picks)
+        self.scorer_options = ([ALL] if len(picks) > 1 else []) + picks or ["(none)"]
+        self.scorer_mode = self.scorer_options[0]
+        self._draw_candidates()
 
     def set_view(self, which: str, clients: list[Any] | None = None) -> None:
         v = self.views.get("initial" if which == "framed" else which)
@@ -350,11 +473,12 @@ class SceneView:
                 c.camera.up_direction = v.up
 
     def _cloud_colours(self) -> np.ndarray:
-        img = colour_image(
-            self.scene.arrays, self.colour.value if self.colour.value in self.modes else "rgb"
-        )
+        img = colour_image(self.scene.arrays, self.colour_mode)
         s = self.stride
         return np.ascontiguousarray(img[::s, ::s][self.ok], dtype=np.uint8)
+
+    def _point_size(self) -> float:
+        return self.base_size * self.stride * self.point_scale
 
     def _recolour(self) -> None:
         with self.lock:
@@ -362,45 +486,41 @@ class SceneView:
             self._legend()
 
     def _resize(self) -> None:
-        self.cloud.point_size = self.base_size * self.stride * float(self.psize.value)
-
-    def _stride(self) -> int:
-        v = str(self.density.value)
-        return (
-            int(v.split()[1].rstrip("stndrh"))
-            if v.startswith("every ") and v != "every pixel"
-            else 1
-        )
+        self.cloud.point_size = self._point_size()
 
     def _redensify(self) -> None:
-        if getattr(self, "cloud", None) is None:  # the first scene is still being built
-            return
         with self.lock:
-            self.stride = self._stride()
             self.pts, self.ok = _backproject(self.scene.arrays, self.stride)
             self.cloud.points = self.pts
             self.cloud.colors = self._cloud_colours()
             self._resize()
 
-    def _legend(self) -> None:
-        a = self.scene.arrays
+    def _stiffness_legend(self) -> tuple[bool, str]:
+        """(whether the viridis bar is shown, the legend's text) of the drawn scene."""
         has = [m for m in ("stiffness", "stiffness_gt", "error") if m in self.modes]
-        self.stiff_bar.visible = bool(has)
+        if self.scene is None:
+            return False, ""
         if not has:
-            self.stiff_legend.content = "no stiffness map in this result"
-        else:
-            e = f"; |error| 0 to {error_scale(a):.2f}" if "error" in has else ""
-            self.stiff_legend.content = (
-                "viridis: stiffness 0 (soft, left) to 1 (hard, right)"
-                + e
-                + "; grey = background (no item)"
-            )
+            return False, "no stiffness map in this result"
+        e = f"; |error| 0 to {error_scale(self.scene.arrays):.2f}" if "error" in has else ""
+        return True, (
+            "viridis: stiffness 0 (soft, left) to 1 (hard, right)"
+            + e
+            + "; grey = background (no item)"
+        )
+
+    def _legend(self) -> None:
+        bar, text = self._stiffness_legend()
+        self.stiff_bar.visible = bar
+        self.stiff_legend.content = text
 
     def _draw_maps(self) -> None:
         """The panel's 2D maps (estimated, true, |error|) with the selected grasp's pads, when
         the *2D maps* checkbox is on (else hidden, and nothing is sent)."""
         from .. import viz
 
+        if self.scene is None:
+            return
         a = self.scene.arrays
         sel = self.entries[self.selected] if 0 <= self.selected < len(self.entries) else None
         for m, h in self.maps.items():
@@ -423,19 +543,20 @@ class SceneView:
             h.visible = True
 
     # ---------------------------------------------------------------- candidates
-    def _show_entries(self) -> None:
-        """(Re)draw the candidates of the scorer dropdown's choice: every candidate of one
-        scorer coloured by score, or each scorer's pick (rank 0) in the scorer's colour."""
+    def _draw_candidates(self) -> None:
+        """(Re)draw the candidates of ``scorer_mode``: every candidate of one scorer coloured
+        by score, or each scorer's pick (rank 0) in the scorer's colour; the first selected."""
         with self.lock:
             for h in self.batches:
                 h.remove()
             self.batches, self.grasps, self.entries = [], [], []
             sc = self.scene
-            mode = self.scorer_dd.value
+            mode = self.scorer_mode
             if mode == ALL or not sc.picks:
                 labels = list(sc.picks)
             else:
                 labels = [mode if mode in sc.picks else next(iter(sc.picks))]
+            self.entry_scorers = labels
             for k, lab in enumerate(labels):
                 p = sc.picks[lab]
                 cands = p.result.get("candidates", [])
@@ -451,6 +572,7 @@ class SceneView:
                     )
             scores = np.array([e["c"]["score"] for e in self.entries], float)
             lo, hi = (float(scores.min()), float(scores.max())) if len(scores) else (0.0, 1.0)
+            self.score_range = (lo, hi)
             for e in self.entries:
                 if mode == ALL:
                     e["colour"] = colors.SCORER_COLORS[
@@ -464,27 +586,25 @@ class SceneView:
                         )
                     )
             self._add_grippers()
-            if mode == ALL:
-                self.score_bar.visible = False
-                names = colors.SCORER_COLOR_NAMES
-                self.score_legend.content = "each scorer's pick: " + ", ".join(
-                    f"{names[k % len(names)]} = {lab}" for k, lab in enumerate(labels)
-                )
-            else:
-                self.score_bar.visible = bool(self.entries)
-                self.score_legend.content = (
-                    f"plasma: score {lo:.4g} (left) to {hi:.4g} (right)" if self.entries else ""
-                )
-            n = len(self.entries)
-            opts = [self._label(i) for i in range(n)] or ["(none)"]
-            self.pick.options = opts
-            self.rank.max = max(n - 1, 1)
-            self.rank.disabled = n <= 1
-            self.selected = -1
-            if int(self.rank.value) != 0:
-                self.rank.value = 0  # calls select(0)
-            else:
-                self.select(0)
+            self.selected = 0 if self.entries else -1
+            self._restyle()
+
+    def _score_legend(self) -> tuple[bool, str]:
+        """(whether the plasma bar is shown, the legend's text) of the drawn candidates."""
+        if self.scene is None:
+            return False, ""
+        if self.scorer_mode == ALL:
+            names = colors.SCORER_COLOR_NAMES
+            return False, "each scorer's pick: " + ", ".join(
+                f"{names[k % len(names)]} = {lab}" for k, lab in enumerate(self.entry_scorers)
+            )
+        if not self.entries:
+            return False, ""
+        lo, hi = self.score_range
+        return True, f"plasma: score {lo:.4g} (left) to {hi:.4g} (right)"
+
+    def _labels(self) -> list[str]:
+        return [self._label(i) for i in range(len(self.entries))] or ["(none)"]
 
     def _label(self, i: int) -> str:
         e = self.entries[i]
@@ -544,7 +664,7 @@ class SceneView:
             j = event.instance_index
             if j is None or not 0 <= j < len(self.box_owner):
                 return
-            if self.only.value:  # the others are hidden: nothing there to click
+            if self.only_selected:  # the others are hidden: nothing there to click
                 return
             self.rank.value = int(self.box_owner[j])
 
@@ -555,25 +675,36 @@ class SceneView:
         """Highlight candidate ``i`` (of the shown ones) and describe it."""
         with self.lock:
             n = len(self.entries)
-            if n == 0:
-                self.selected = -1
-                self.info.content = "No grasp candidate was found."
-                self.outcome.content = describe_outcome(None)
-                self._draw_maps()
-                return
-            i = int(min(max(i, 0), n - 1))
-            self.selected = i
-            if self.pick.value != self._label(i):
-                self.pick.value = self._label(i)
+            self.selected = int(min(max(i, 0), n - 1)) if n else -1
             self._restyle()
-            e = self.entries[i]
-            self.info.content = self._describe(e)
-            self.outcome.content = (
-                describe_outcome(e["outcome"])
-                if e["rank"] == 0 or e["outcome"] is not None
-                else ("**outcome**: not executed (only the chosen grasp, rank 0, is executed)")
-            )
-            self._draw_maps()
+            if n and self.pick.value != self._label(self.selected):
+                self.pick.value = self._label(self.selected)
+            self._describe_selected()
+
+    def _describe_selected(self) -> None:
+        """The panel's text about the selected candidate, its outcome and 2D maps."""
+        self.info.content = self._info_text()
+        self.outcome.content = self._outcome_text()
+        self._draw_maps()
+
+    def _info_text(self) -> str:
+        if self.scene is None:
+            return ""
+        if not self.entries:
+            return "No grasp candidate was found."
+        return self._describe(self.entries[self.selected])
+
+    def _outcome_text(self) -> str:
+        if self.scene is None:
+            return ""
+        if not self.entries:
+            return describe_outcome(None)
+        e = self.entries[self.selected]
+        return (
+            describe_outcome(e["outcome"])
+            if e["rank"] == 0 or e["outcome"] is not None
+            else ("**outcome**: not executed (only the chosen grasp, rank 0, is executed)")
+        )
 
     def box_opacities(self) -> np.ndarray:
         """(B,) opacity of every gripper box as drawn: 1 for the selected candidate's boxes
@@ -601,7 +732,7 @@ class SceneView:
                 sel.batched_scales = S_[on]
                 sel.batched_colors = C_[on]
         others.batched_opacities = np.where(on, 0.0, FADED).astype(np.float32)
-        others.visible = not self.only.value
+        others.visible = not self.only_selected
 
     def _describe(self, e: dict[str, Any]) -> str:
         from ..metrics import mean_of_stiffness
@@ -678,6 +809,15 @@ def _backproject(a: dict[str, np.ndarray], stride: int = 1) -> tuple[np.ndarray,
     y = (v[ok] - K[1, 2]) / K[1, 1] * z
     pts = np.stack([x, y, z], axis=1)
     return transform(a["T_world_cam"].astype(np.float64), pts).astype(np.float32), ok
+
+
+def _stride_of(choice: str) -> int:
+    """The pixel stride of a *Cloud points* choice (``every pixel``, ``every 3rd pixel``, ...)."""
+    return (
+        int(choice.split()[1].rstrip("stndrh"))
+        if choice.startswith("every ") and choice != "every pixel"
+        else 1
+    )
 
 
 def _density_options(H: int, W: int, auto: int) -> list[str]:
