@@ -18,6 +18,7 @@ argument, :class:`_Pool`), stopping once no map left can change the NMS picks.
 from __future__ import annotations
 
 import math
+import os
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -1039,11 +1040,7 @@ def evaluate(
         pool.add(vals, m.li0 + sy, m.lj0 + sx, norm, integer, level, k)
         return int(vals.size)
 
-    ex = None
-    if threads > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        ex = ThreadPoolExecutor(threads)
+    ex = _executor(threads - 1) if threads > 1 else None
     try:
         if kind == "mean_stiffness":
             # the bound of a map is its level's largest stiffness whatever its points: phase 1
@@ -1055,7 +1052,10 @@ def evaluate(
                 if level_box[level] is not None
             ]
         else:
-            parts = list(ex.map(phase1, range(K))) if ex else [phase1(k) for k in range(K)]
+            # one chunk of orientations per thread (every threads-th one: the diagonal
+            # lattices are the larger), the calling thread runs the first
+            chunks = [range(c, K, threads) for c in range(min(threads, K))]
+            parts = _in_parallel(ex, lambda ks: [m for k in ks for m in phase1(k)], chunks)
             records = [m for ms in parts for m in ms]
         # the most promising maps first, so the pool's bound rises early; in waves of
         # `threads` maps
@@ -1066,7 +1066,7 @@ def evaluate(
         while i < len(records) and records[i].ub >= pool.bound:
             wave = records[i : i + threads]
             i += len(wave)
-            scored += list(ex.map(phase2, wave)) if ex else [phase2(m) for m in wave]
+            scored += _in_parallel(ex, phase2, wave)
             nxt = records[i].ub if i < len(records) else -math.inf
             # every map left bounds below the pool's top-k picks: they are the answer
             if nxt < pool.bound or pool.kth_score() < nxt or pool.size <= _BOUND_MIN_SIZE:
@@ -1083,7 +1083,7 @@ def evaluate(
             picks = None
     finally:
         if ex is not None:
-            ex.shutdown()
+            ex.release()
     if stats is not None:
         stats.update(
             maps=len(records),
@@ -1094,6 +1094,60 @@ def evaluate(
     if picks is None:
         picks = _greedy_nms(pool, angles, top_k, r_px)
     return picks, None
+
+
+class _Workers:
+    """Worker threads lent to one :func:`evaluate` call (see :func:`_executor`)."""
+
+    def __init__(self, ex, key) -> None:
+        self.ex, self.key = ex, key
+
+    def release(self) -> None:
+        with _EXECUTORS_LOCK:
+            if self.key is None or self.key in _EXECUTORS:
+                self.ex.shutdown()  # a private pool, or one that lost its slot
+            else:
+                _EXECUTORS[self.key] = self.ex  # back on the shelf, its threads kept warm
+
+
+_EXECUTORS: dict[tuple[int, int], object] = {}
+_EXECUTORS_LOCK = threading.Lock()
+_WORKER_PREFIX = "gentlegrasp-fge-worker"
+
+
+def _executor(n: int) -> _Workers:
+    """``n`` worker threads for one evaluation. Kept between calls (per process and size:
+    starting threads each call cost more than a 256 x 256 frame's work, and a warm thread
+    keeps its malloc arena); a call that finds the pool in use (another thread evaluating at
+    the same time), a call from a worker itself, and a forked child each get their own."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    key = (os.getpid(), n)
+    nested = threading.current_thread().name.startswith(_WORKER_PREFIX)
+    with _EXECUTORS_LOCK:
+        ex = None if nested else _EXECUTORS.pop(key, None)
+        if ex is None and not nested:
+            for k in [k for k in _EXECUTORS if k[0] != key[0]]:
+                del _EXECUTORS[k]  # inherited from the parent process: its threads are gone
+    if ex is not None:
+        return _Workers(ex, key)
+    ex = ThreadPoolExecutor(n, thread_name_prefix=_WORKER_PREFIX)
+    return _Workers(ex, None if nested else key)
+
+
+def _in_parallel(workers: _Workers | None, fn, items) -> list:
+    """``[fn(x) for x in items]``, the first in the calling thread and the others on the
+    workers at the same time; every call has finished when it returns (or raises)."""
+    if workers is None or len(items) < 2:
+        return [fn(x) for x in items]
+    from concurrent.futures import wait
+
+    futures = [workers.ex.submit(fn, x) for x in items[1:]]
+    try:
+        first = fn(items[0])
+    finally:
+        wait(futures)
+    return [first] + [f.result() for f in futures]
 
 
 def _greedy_nms(

@@ -1,0 +1,124 @@
+"""The opt-in threads of ``_engine.evaluate``: the worker pool kept between calls.
+
+The pool is lent to one call at a time; a second call at the same time, a call from a worker
+thread and a forked child get pools of their own, and every case returns what one thread
+returns (the candidates themselves are checked against the brute force, on 1 and 2 threads, in
+tests/test_fge_reference.py).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+
+import numpy as np
+import pytest
+
+from gentlegrasp.types import GripperSpec
+from gentlegrasp_fge import LevelSpec, _engine, encode_levels, evaluate, make_templates
+
+
+def _scene(seed: int = 3):
+    """Three heights of random blobs on a 96 x 128 image (nested collision images)."""
+    rng = np.random.default_rng(seed)
+    depth = 0.5 - 0.06 * (rng.random((12, 16)) > 0.6)
+    depth = np.kron(depth, np.ones((8, 8))) + rng.normal(0, 0.002, (96, 128))
+    tips = [0.49, 0.5, 0.51]
+    contacts = [depth < t - 0.02 for t in tips]
+    collisions = [depth < t for t in tips]
+    T = make_templates(GripperSpec(), px_per_m=300.0, orientations=6)
+    levels = [LevelSpec(T, min_contact_px=3, sigma_px=4.0, smoothing="box3") for _ in tips]
+    return encode_levels(contacts, collisions), levels
+
+
+def _run(codes, levels, threads):
+    peaks, _ = evaluate(codes, levels, top_k=4, nms_radius_px=6.0, threads=threads)
+    return [(p.level, p.angle_index, p.li, p.lj, p.score) for p in peaks]
+
+
+def test_pool_is_kept_and_results_match_one_thread():
+    codes, levels = _scene()
+    want = _run(codes, levels, 1)
+    assert want  # the scene has grasps
+    assert _run(codes, levels, 2) == want
+    key = (os.getpid(), 1)
+    ex = _engine._EXECUTORS.get(key)
+    assert ex is not None  # the worker of threads=2 went back on the shelf
+    assert _run(codes, levels, 2) == want
+    assert _engine._EXECUTORS.get(key) is ex  # and was lent again, not replaced
+    assert _run(codes, levels, 3) == want
+
+
+def test_concurrent_calls_each_get_workers():
+    codes, levels = _scene()
+    want = _run(codes, levels, 1)
+    got: list = [None] * 4
+    start = threading.Barrier(4)
+
+    def call(i):
+        start.wait()
+        for _ in range(3):
+            got[i] = _run(codes, levels, 2)
+
+    ts = [threading.Thread(target=call, args=(i,)) for i in range(4)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join(timeout=60)
+    assert all(not t.is_alive() for t in ts)
+    assert got == [want] * 4
+
+
+def test_call_from_a_worker_thread_does_not_wait_on_itself():
+    codes, levels = _scene()
+    want = _run(codes, levels, 1)
+    workers = _engine._executor(1)
+    try:
+        fut = workers.ex.submit(_run, codes, levels, 2)
+        assert fut.result(timeout=60) == want
+    finally:
+        workers.release()
+
+
+def test_in_parallel_waits_for_every_item_and_raises():
+    workers = _engine._executor(2)
+    done = []
+    lock = threading.Lock()
+
+    def fn(x):
+        if x == 1:
+            raise RuntimeError("item 1")
+        with lock:
+            done.append(x)
+        return x * 10
+
+    try:
+        assert _engine._in_parallel(workers, lambda x: x * 10, [0, 1, 2]) == [0, 10, 20]
+        with pytest.raises(RuntimeError, match="item 1"):
+            _engine._in_parallel(workers, fn, [0, 1, 2])
+        assert sorted(done) == [0, 2]  # the others ran to the end before the raise
+    finally:
+        workers.release()
+
+
+def _child(q):
+    codes, levels = _scene()
+    q.put(_run(codes, levels, 2))
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_forked_child_gets_its_own_workers():
+    codes, levels = _scene()
+    want = _run(codes, levels, 2)  # the parent's pool exists when the child is forked
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child, args=(q,))
+    p.start()
+    try:
+        got = q.get(timeout=60)
+    finally:
+        p.join(timeout=60)
+        if p.is_alive():
+            p.kill()
+    assert got == want
