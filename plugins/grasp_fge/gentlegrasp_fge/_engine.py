@@ -861,17 +861,28 @@ def evaluate(
             cand = centre_ok[oi + ys, oj + xs] != 0
         return oi, oj, ni, nj, ys, xs, cand, At, left, right, cshift, dshift
 
-    def stiffness_sums(k: int, li0: int, lj0: int, level: int, ys, xs, need_count: bool):
+    def stiffness_sums(k: int, li0: int, lj0: int, level: int, ys, xs, need_count: bool, lat=None):
         """A_st (eq 7, integers) and R (eq 13) at the points ``(ys, xs)`` of the level's
-        region with lattice origin ``(li0, lj0)``: the codes and the stiffness are warped onto
-        the points' box plus the contact template margins, summed by integral images."""
+        region with lattice origin ``(li0, lj0)``: the stiffness (and, without the
+        orientation's :func:`lattice` ``lat``, the codes) is warped onto the points' box plus
+        the contact template margins, summed by integral images."""
         cq, sq = rot[k]
         T = levels[level].templates
         h, g = T.half_opening, T.half_width
         r0, r1, c0, c1 = int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1
         args = (cq, sq, li0 + r0 - g, lj0 + c0 - h, r1 - r0 + 2 * g, c1 - c0 + 2 * h)
-        cw = warp_to_lattice(code_planes[level // 7], *args, 0)
-        ct = cv2.compare(cv2.bitwise_and(cw, 1 << (2 * (level % 7))), 0, cv2.CMP_NE)
+        b = 2 * (level % 7)
+        if lat is None:
+            cw = warp_to_lattice(code_planes[level // 7], *args, 0)
+            ct = cv2.compare(cv2.bitwise_and(cw, 1 << b), 0, cv2.CMP_NE)
+        else:
+            # the same cells of the orientation's warped codes (their border, outside the
+            # image, has no contact bit either): a slice of its byte plane
+            I0, J0, planes = lat[4], lat[6], lat[8]
+            nb = 1 if codes.dtype == np.uint8 else 2
+            a0, b0 = args[2] - (I0 - mg), args[3] - (J0 - mc)
+            byte = planes[nb * (level // 7) + b // 8][a0 : a0 + args[4], b0 : b0 + args[5]]
+            ct = cv2.compare(cv2.bitwise_and(byte, 1 << (b % 8)), 0, cv2.CMP_NE)
         sw = warp_to_lattice(stiffness_q, *args, 0)
         ist = cv2.bitwise_and(sw, sw, mask=ct)
         # box sums over rows a..a+2g, columns c..c+2h by flat gathers of the integral images
@@ -911,7 +922,9 @@ def evaluate(
                     vals = G[ys, xs].astype(np.float64)
                 else:
                     yy, xx = np.mgrid[0:ni, 0:nj]
-                    s_all, c_all = stiffness_sums(k, I0, J0, level, yy.ravel(), xx.ravel(), True)
+                    s_all, c_all = stiffness_sums(
+                        k, I0, J0, level, yy.ravel(), xx.ravel(), True, lat
+                    )
                     st_sum, st_cnt = s_all.reshape(ni, nj), c_all.reshape(ni, nj)
                     if kind == "g_st":
                         vals = st_sum[ys, xs].astype(np.float64)
@@ -998,6 +1011,7 @@ def evaluate(
     def phase2(m: _MapPoints) -> int:
         """Score map ``m`` where it can still reach the pool; the number of points scored."""
         level, k = m.level, m.k
+        lat = None
         if m.pending:  # its phase 1 now
             lat = lattice_once(k)
             got = None if lat is None else map_points(lat, level)
@@ -1030,7 +1044,7 @@ def evaluate(
                 return 0
             sy, sx = ys[sel], xs[sel]
             st_sum, st_cnt = stiffness_sums(
-                k, m.li0, m.lj0, level, sy, sx, kind == "mean_stiffness"
+                k, m.li0, m.lj0, level, sy, sx, kind == "mean_stiffness", lat
             )
             if kind == "g_st":
                 vals = st_sum
