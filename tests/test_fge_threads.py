@@ -122,3 +122,27 @@ def test_forked_child_gets_its_own_workers():
         if p.is_alive():
             p.kill()
     assert got == want
+
+
+@pytest.mark.parametrize("L", [2, 3, 5, 7])
+def test_nested_collisions_matches_per_pixel_definition(L):
+    """``_nested_collisions``: no pixel collides at a level and not at the next one."""
+    rng = np.random.default_rng(L)
+    for trial in range(30):
+        depth = rng.random((9, 11))
+        tips = np.sort(rng.random(L))
+        collisions = [depth < t for t in tips]  # nested by construction
+        if trial % 2:  # break the nesting at one pixel of one level (or not, by chance)
+            lv = int(rng.integers(0, L - 1))
+            r, c = int(rng.integers(0, 9)), int(rng.integers(0, 11))
+            collisions[lv][r, c] = True
+            collisions[lv + 1][r, c] = bool(rng.integers(0, 2))
+        contacts = [rng.random((9, 11)) < 0.3 for _ in range(L)]
+        codes = encode_levels(contacts, collisions)
+        want = all(
+            not (collisions[lv][r, c] and not collisions[lv + 1][r, c])
+            for lv in range(L - 1)
+            for r in range(9)
+            for c in range(11)
+        )
+        assert _engine._nested_collisions(codes, L) == want

@@ -17,6 +17,7 @@ argument, :class:`_Pool`), stopping once no map left can change the NMS picks.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import threading
@@ -255,10 +256,16 @@ def _gather(a: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
 
 def _nested_collisions(codes: np.ndarray, L: int) -> bool:
     """Whether every pixel colliding at a level collides at every later one (the collision
-    images of increasing fingertip depths of one depth map are nested)."""
-    present = np.flatnonzero(np.bincount(codes.ravel(), minlength=1))
-    bits = (present[:, None] >> (2 * np.arange(L) + 1)[None, :]) & 1
-    return bool(np.all(np.diff(bits, axis=1) >= 0))
+    images of increasing fingertip depths of one depth map are nested): no pixel has the
+    collision bit ``2l + 1`` of a level ``l < L - 1`` without the next level's bit ``2l + 3``."""
+    import cv2
+
+    below = sum(1 << (2 * lv + 1) for lv in range(L - 1))  # levels 0 .. L-2
+    # a pixel's collision bits of levels 0..L-2, moved onto those of levels 1..L-1, less its
+    # own bits there: nonzero where a level collides and the next does not (no bit leaves the
+    # dtype: bit 2 (L - 2) + 3 <= 13 for uint16 codes of <= 7 levels, <= 5 for uint8 of <= 3)
+    up = cv2.bitwise_and(codes, below) << codes.dtype.type(2)
+    return cv2.countNonZero(cv2.bitwise_and(up, cv2.bitwise_not(codes))) == 0
 
 
 def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -272,22 +279,33 @@ def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
 
 def _smoother(lv: LevelSpec):
     """(how, radius, 2-D normaliser, count-bound kernel, block) of a level's graspability
-    smoothing (exact integers); see :func:`_count_bound` for the last two."""
-    if lv.smoothing == "box3":
-        widths = box3_widths(lv.sigma_px)
+    smoothing (exact integers); see :func:`_count_bound` for the last two. Read-only arrays,
+    shared by the levels and calls of one sigma."""
+    return _smoother_of(float(lv.sigma_px), lv.smoothing)
+
+
+@functools.lru_cache(maxsize=256)
+def _smoother_of(sigma_px: float, smoothing: str):
+    """:func:`_smoother` of one sigma (pixels) and smoothing."""
+    if smoothing == "box3":
+        widths = box3_widths(sigma_px)
         prod = 1
         for w in widths:
             prod *= w
         spec = ("box3", widths, prod * prod < 2**31)
         R, norm = sum((w - 1) // 2 for w in widths), prod * prod
-    elif lv.smoothing == "gaussian":
-        w, norm = gaussian_weights(lv.sigma_px)
+    elif smoothing == "gaussian":
+        w, norm = gaussian_weights(sigma_px)
         spec, R = ("gaussian", w, True), len(w) // 2
     else:
-        raise ValueError(f"smoothing: expected 'gaussian' or 'box3', got {lv.smoothing!r}")
-    k, _ = smoothing_kernel(lv.sigma_px, lv.smoothing)
+        raise ValueError(f"smoothing: expected 'gaussian' or 'box3', got {smoothing!r}")
+    k, _ = smoothing_kernel(sigma_px, smoothing)
     s = min(16, max(2, R // 7))  # about 15 taps for the coarse kernel
-    return spec, R, norm, _coarse_kernel(k, s), s
+    V = _coarse_kernel(k, s)
+    for a in (V, spec[1]):
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return spec, R, norm, V, s
 
 
 def _coarse_kernel(k: np.ndarray, s: int) -> np.ndarray:
