@@ -39,8 +39,10 @@ def _region_box(
     r1 = min(max(int(math.ceil(candidate.row + ey)) + 1, 0), H)
     c0 = min(max(int(math.floor(candidate.col - ex)), 0), W)
     c1 = min(max(int(math.ceil(candidate.col + ex)) + 1, 0), W)
-    rows, cols = np.mgrid[r0:r1, c0:c1]
-    dx, dy = cols - candidate.col, rows - candidate.row
+    # pixel offsets as a row (columns) and a column (rows): broadcasting gives each pixel the
+    # same products and sums as full grids would, at the cost of one row and one column
+    dx = np.arange(c0, c1)[None, :] - candidate.col
+    dy = np.arange(r0, r1)[:, None] - candidate.row
     along = dx * ca + dy * sa
     across = -dx * sa + dy * ca
     mask = (np.abs(along) <= half_len + 1e-9) & (np.abs(across) <= half_w + 1e-9)

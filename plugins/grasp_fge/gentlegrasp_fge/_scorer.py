@@ -349,14 +349,23 @@ class FGEScorer:
         # t .. t + 2h, the fingers the others
         rows, cols = hand_cells(T, p.angle, p.li, p.lj, (H, W))
         ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
-        rr, cc = np.where(ok, rows, 0), np.where(ok, cols, 0)
-        it, ic = contact[rr, cc] & ok, collision[rr, cc] & ok
         mid = slice(t, t + 2 * h + 1)
+        # one flat gather per image (a view of the C-contiguous images; cells outside the
+        # image read pixel 0 and are masked)
+        flat = rows * W + cols
+        inside = bool(ok.all())
+        if not inside:
+            flat = np.where(ok, flat, 0)
+        it = contact.reshape(-1)[flat]
+        ic = collision.reshape(-1)[flat]
+        if not inside:
+            it &= ok
+            ic &= ok
         n_t = int(np.count_nonzero(it[:, mid]))
         n_ci = int(np.count_nonzero(ic[:, mid]))
         n_c = n_ci + (
             int(ok[:, mid].size - np.count_nonzero(ok[:, mid]))
-            if self.options.missing == "collision"
+            if self.options.missing == "collision" and not inside
             else 0
         )
         info: dict = {
