@@ -146,3 +146,42 @@ def test_nested_collisions_matches_per_pixel_definition(L):
             for c in range(11)
         )
         assert _engine._nested_collisions(codes, L) == want
+
+
+def test_scorer_shares_only_large_maps(monkeypatch):
+    """The scorer passes its ``threads`` to the engine only for large maps (the mean contact box
+    of its heights grown by the template's reach), and the candidates are the same."""
+    from gentlegrasp import CameraIntrinsics, Frame
+    from gentlegrasp_fge import FGEOptions, FGEScorer, _scorer
+
+    H, W = 120, 160
+    depth = np.full((H, W), 0.5, np.float32)
+    depth[40:70, 50:120] = 0.44  # one box, 30 x 70 pixels
+    frame = Frame(
+        rgb=np.zeros((H, W, 3), np.uint8),
+        depth=depth,
+        intrinsics=CameraIntrinsics(W, H, 120.0, 120.0, (W - 1) / 2, (H - 1) / 2),
+        T_world_cam=np.eye(4),
+    )
+    gripper = GripperSpec()
+    seen = []
+    real = _engine.evaluate
+    monkeypatch.setattr(
+        _scorer, "evaluate", lambda *a, **k: seen.append(k["threads"]) or real(*a, **k)
+    )
+    one = FGEScorer(FGEOptions()).score(frame, None, gripper)
+    assert one
+    scorer = FGEScorer(FGEOptions(threads=2))
+    prep = scorer.prepare(frame, None, gripper)
+    T = prep.levels[0].templates
+    ones = np.argwhere(prep.contacts[0])
+    (r0, c0), (r1, c1) = ones.min(axis=0), ones.max(axis=0)
+    points = (r1 - r0 + 1 + 2 * T.reach) * (c1 - c0 + 1 + 2 * T.reach)
+    for limit, want in ((points, 2), (points + 1, 1)):  # at the limit: shared
+        monkeypatch.setattr(_scorer, "THREADS_MIN_MAP_POINTS", limit)
+        seen.clear()
+        got = scorer.score(frame, None, gripper)
+        assert seen == [want]
+        assert [(c.row, c.col, c.angle, c.score) for c in got] == [
+            (c.row, c.col, c.angle, c.score) for c in one
+        ]

@@ -63,6 +63,30 @@ def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame)
     return T
 
 
+#: ``threads`` apply only when an evaluated map has at least this many lattice points on
+#: average (a height's contact box grown by the template's reach on every side): smaller maps
+#: are too little work to share between Python threads (on the 2-core dev machine two threads
+#: ran the 256 x 256 benchmark frames, about 12 000-40 000 points a map, 0.6-0.9x as fast as
+#: one; the 640 x 480 ones, 150 000-210 000, 1.1-1.3x). The candidates are the same either way.
+THREADS_MIN_MAP_POINTS = 80_000
+
+
+def _threads_for(prep: Prepared, threads: int) -> int:
+    """The threads the engine gets for a prepared frame: ``threads``, or 1 when its maps are
+    small (:data:`THREADS_MIN_MAP_POINTS`)."""
+    if threads <= 1:
+        return threads
+    import cv2
+
+    sizes = []
+    for it, lv in zip(prep.contacts, prep.levels, strict=True):
+        _, _, w, h = cv2.boundingRect(it.view(np.uint8))
+        if w and h:
+            r = 2 * lv.templates.reach
+            sizes.append((h + r) * (w + r))
+    return threads if sizes and sum(sizes) / len(sizes) >= THREADS_MIN_MAP_POINTS else 1
+
+
 def _warm_engine() -> None:
     """Pay the FGE engine's one-time cost when a scorer is built rather than in its first
     score(): the process-wide, cached check that ``cv2.warpAffine`` samples exactly the lattice
@@ -295,7 +319,7 @@ class FGEScorer:
             outside_collision=o.missing == "collision",
             top_k=o.top_k,
             nms_radius_px=o.nms_radius * levels[0].templates.px_per_m,
-            threads=o.threads,
+            threads=_threads_for(prep, o.threads),
             centres=self._centres(frame.shape),
         )
         return peaks
