@@ -26,6 +26,10 @@ them):
   smoothing): exactly our definition, so its best grasp must be bit-identical (orientation,
   lattice point, height, score within 1e-6).
 
+With ``--threads N`` (N > 1) our scorer runs on N threads, and the same scorer on one thread is
+timed just before it in the same process (``ours_1_thread``, ``speedup_threads_wall_min``); the
+two must return identical candidates (``threads_identical``).
+
 Peak memory is the tracemalloc peak of one call (numpy and OpenCV output arrays; OpenCV's
 internal scratch buffers are not traced) plus the process's maximum RSS at the end. Prints a
 table (with the CPU model and load average) and writes JSON; exits 1 if a check fails.
@@ -411,6 +415,25 @@ def _ours_best(cands):
     )
 
 
+def _same_candidates(a, b) -> bool:
+    """Bit-identical candidate lists (every field, poses and info included)."""
+
+    def key(c):
+        return (
+            c.row,
+            c.col,
+            c.angle,
+            c.opening,
+            c.depth,
+            c.score,
+            c.pose_cam.tobytes(),
+            c.pose_world.tobytes(),
+            json.dumps(c.info, sort_keys=True),
+        )
+
+    return [key(c) for c in a] == [key(c) for c in b]
+
+
 def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads: int = 1) -> dict:
     cv2.setNumThreads(1)
     gripper = GripperSpec()
@@ -441,6 +464,11 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
             ("stiffness_fge", StiffnessFGEScorer(StiffnessFGEOptions(**common))),
         ):
             cands = scorer.score(frame, stiff, gripper)
+            one = None
+            if threads > 1:  # the same scorer on one thread, timed just before, same process
+                one = type(scorer)(scorer.options.model_copy(update={"threads": 1}))
+                one_cands = one.score(frame, stiff, gripper)
+                ours_1 = _time(lambda s=one, f=frame, st=stiff: s.score(f, st, gripper), repeats)
             ours = _time(lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper), repeats)
             ours_best = _ours_best(cands)
             probe = None if not cands else (ours_best[1], ours_best[2], cands[0].row, cands[0].col)
@@ -482,6 +510,10 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
                     lambda s=scorer, f=frame, st=stiff: fair_for(s, f, st, gripper)
                 ),
             }
+            if one is not None:
+                row["ours_1_thread"] = ours_1
+                row["speedup_threads_wall_min"] = ours_1["wall_min_ms"] / ours["wall_min_ms"]
+                row["threads_identical"] = _same_candidates(cands, one_cands)
             if lattice:
                 lat_b = baseline_for(scorer, frame, stiff, gripper)
                 lat = _time(
@@ -507,7 +539,9 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
             )
     return {
         "benchmark": "fge",
-        "command": "python benchmarks/bench_fge.py" + (" --quick" if quick else ""),
+        "command": "python benchmarks/bench_fge.py"
+        + (" --quick" if quick else "")
+        + (f" --threads {threads}" if threads > 1 else ""),
         "threads": threads,
         "repeats": repeats,
         "baseline_repeats": baseline_repeats,
@@ -549,6 +583,8 @@ def print_table(result: dict) -> None:
     lattice = any("lattice_reference" in r for r in result["rows"])
     if lattice:
         cols += ["lattice ref ms", "x lattice", "identical"]
+    if thr > 1:
+        cols += ["1 thread ms", "x 1 thread", "same cands"]
     cols.append("peak MiB ours / fair")
     for col in cols:
         tab.add_column(col, justify="left" if col in ("scene", "scorer") else "right")
@@ -568,6 +604,12 @@ def print_table(result: dict) -> None:
                 f"{r['lattice_reference']['cpu_min_ms']:.1f}",
                 f"{r['speedup_lattice_cpu_min']:.1f}x",
                 "yes" if r["lattice_identical"] else "NO",
+            ]
+        if thr > 1:
+            cells += [
+                f"{r['ours_1_thread']['wall_min_ms']:.2f}",
+                f"{r['speedup_threads_wall_min']:.2f}x",
+                "yes" if r["threads_identical"] else "NO",
             ]
         cells.append(f"{r['peak_mib_ours']:.1f} / {r['peak_mib_fair']:.1f}")
         tab.add_row(*cells)
@@ -631,7 +673,10 @@ def main(argv: list[str] | None = None) -> int:
     result["stability_rows"] = stability_rows(max(1, args.repeats // 4), args.quick)
     atomic_write_text(args.out, json.dumps(result, indent=1))
     print(f"wrote {args.out}")
-    ok = all(r["fair_agrees"] and r.get("lattice_identical", True) for r in result["rows"])
+    ok = all(
+        r["fair_agrees"] and r.get("lattice_identical", True) and r.get("threads_identical", True)
+        for r in result["rows"]
+    )
     return 0 if ok else 1
 
 
