@@ -17,7 +17,9 @@ argument, :class:`_Pool`), stopping once no map left can change the NMS picks.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -254,10 +256,16 @@ def _gather(a: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
 
 def _nested_collisions(codes: np.ndarray, L: int) -> bool:
     """Whether every pixel colliding at a level collides at every later one (the collision
-    images of increasing fingertip depths of one depth map are nested)."""
-    present = np.flatnonzero(np.bincount(codes.ravel(), minlength=1))
-    bits = (present[:, None] >> (2 * np.arange(L) + 1)[None, :]) & 1
-    return bool(np.all(np.diff(bits, axis=1) >= 0))
+    images of increasing fingertip depths of one depth map are nested): no pixel has the
+    collision bit ``2l + 1`` of a level ``l < L - 1`` without the next level's bit ``2l + 3``."""
+    import cv2
+
+    below = sum(1 << (2 * lv + 1) for lv in range(L - 1))  # levels 0 .. L-2
+    # a pixel's collision bits of levels 0..L-2, moved onto those of levels 1..L-1, less its
+    # own bits there: nonzero where a level collides and the next does not (no bit leaves the
+    # dtype: bit 2 (L - 2) + 3 <= 13 for uint16 codes of <= 7 levels, <= 5 for uint8 of <= 3)
+    up = cv2.bitwise_and(codes, below) << codes.dtype.type(2)
+    return cv2.countNonZero(cv2.bitwise_and(up, cv2.bitwise_not(codes))) == 0
 
 
 def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -271,22 +279,33 @@ def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
 
 def _smoother(lv: LevelSpec):
     """(how, radius, 2-D normaliser, count-bound kernel, block) of a level's graspability
-    smoothing (exact integers); see :func:`_count_bound` for the last two."""
-    if lv.smoothing == "box3":
-        widths = box3_widths(lv.sigma_px)
+    smoothing (exact integers); see :func:`_count_bound` for the last two. Read-only arrays,
+    shared by the levels and calls of one sigma."""
+    return _smoother_of(float(lv.sigma_px), lv.smoothing)
+
+
+@functools.lru_cache(maxsize=256)
+def _smoother_of(sigma_px: float, smoothing: str):
+    """:func:`_smoother` of one sigma (pixels) and smoothing."""
+    if smoothing == "box3":
+        widths = box3_widths(sigma_px)
         prod = 1
         for w in widths:
             prod *= w
         spec = ("box3", widths, prod * prod < 2**31)
         R, norm = sum((w - 1) // 2 for w in widths), prod * prod
-    elif lv.smoothing == "gaussian":
-        w, norm = gaussian_weights(lv.sigma_px)
+    elif smoothing == "gaussian":
+        w, norm = gaussian_weights(sigma_px)
         spec, R = ("gaussian", w, True), len(w) // 2
     else:
-        raise ValueError(f"smoothing: expected 'gaussian' or 'box3', got {lv.smoothing!r}")
-    k, _ = smoothing_kernel(lv.sigma_px, lv.smoothing)
+        raise ValueError(f"smoothing: expected 'gaussian' or 'box3', got {smoothing!r}")
+    k, _ = smoothing_kernel(sigma_px, smoothing)
     s = min(16, max(2, R // 7))  # about 15 taps for the coarse kernel
-    return spec, R, norm, _coarse_kernel(k, s), s
+    V = _coarse_kernel(k, s)
+    for a in (V, spec[1]):
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return spec, R, norm, V, s
 
 
 def _coarse_kernel(k: np.ndarray, s: int) -> np.ndarray:
@@ -860,17 +879,28 @@ def evaluate(
             cand = centre_ok[oi + ys, oj + xs] != 0
         return oi, oj, ni, nj, ys, xs, cand, At, left, right, cshift, dshift
 
-    def stiffness_sums(k: int, li0: int, lj0: int, level: int, ys, xs, need_count: bool):
+    def stiffness_sums(k: int, li0: int, lj0: int, level: int, ys, xs, need_count: bool, lat=None):
         """A_st (eq 7, integers) and R (eq 13) at the points ``(ys, xs)`` of the level's
-        region with lattice origin ``(li0, lj0)``: the codes and the stiffness are warped onto
-        the points' box plus the contact template margins, summed by integral images."""
+        region with lattice origin ``(li0, lj0)``: the stiffness (and, without the
+        orientation's :func:`lattice` ``lat``, the codes) is warped onto the points' box plus
+        the contact template margins, summed by integral images."""
         cq, sq = rot[k]
         T = levels[level].templates
         h, g = T.half_opening, T.half_width
         r0, r1, c0, c1 = int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1
         args = (cq, sq, li0 + r0 - g, lj0 + c0 - h, r1 - r0 + 2 * g, c1 - c0 + 2 * h)
-        cw = warp_to_lattice(code_planes[level // 7], *args, 0)
-        ct = cv2.compare(cv2.bitwise_and(cw, 1 << (2 * (level % 7))), 0, cv2.CMP_NE)
+        b = 2 * (level % 7)
+        if lat is None:
+            cw = warp_to_lattice(code_planes[level // 7], *args, 0)
+            ct = cv2.compare(cv2.bitwise_and(cw, 1 << b), 0, cv2.CMP_NE)
+        else:
+            # the same cells of the orientation's warped codes (their border, outside the
+            # image, has no contact bit either): a slice of its byte plane
+            I0, J0, planes = lat[4], lat[6], lat[8]
+            nb = 1 if codes.dtype == np.uint8 else 2
+            a0, b0 = args[2] - (I0 - mg), args[3] - (J0 - mc)
+            byte = planes[nb * (level // 7) + b // 8][a0 : a0 + args[4], b0 : b0 + args[5]]
+            ct = cv2.compare(cv2.bitwise_and(byte, 1 << (b % 8)), 0, cv2.CMP_NE)
         sw = warp_to_lattice(stiffness_q, *args, 0)
         ist = cv2.bitwise_and(sw, sw, mask=ct)
         # box sums over rows a..a+2g, columns c..c+2h by flat gathers of the integral images
@@ -910,7 +940,9 @@ def evaluate(
                     vals = G[ys, xs].astype(np.float64)
                 else:
                     yy, xx = np.mgrid[0:ni, 0:nj]
-                    s_all, c_all = stiffness_sums(k, I0, J0, level, yy.ravel(), xx.ravel(), True)
+                    s_all, c_all = stiffness_sums(
+                        k, I0, J0, level, yy.ravel(), xx.ravel(), True, lat
+                    )
                     st_sum, st_cnt = s_all.reshape(ni, nj), c_all.reshape(ni, nj)
                     if kind == "g_st":
                         vals = st_sum[ys, xs].astype(np.float64)
@@ -997,6 +1029,7 @@ def evaluate(
     def phase2(m: _MapPoints) -> int:
         """Score map ``m`` where it can still reach the pool; the number of points scored."""
         level, k = m.level, m.k
+        lat = None
         if m.pending:  # its phase 1 now
             lat = lattice_once(k)
             got = None if lat is None else map_points(lat, level)
@@ -1029,7 +1062,7 @@ def evaluate(
                 return 0
             sy, sx = ys[sel], xs[sel]
             st_sum, st_cnt = stiffness_sums(
-                k, m.li0, m.lj0, level, sy, sx, kind == "mean_stiffness"
+                k, m.li0, m.lj0, level, sy, sx, kind == "mean_stiffness", lat
             )
             if kind == "g_st":
                 vals = st_sum
@@ -1039,11 +1072,7 @@ def evaluate(
         pool.add(vals, m.li0 + sy, m.lj0 + sx, norm, integer, level, k)
         return int(vals.size)
 
-    ex = None
-    if threads > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        ex = ThreadPoolExecutor(threads)
+    ex = _executor(threads - 1) if threads > 1 else None
     try:
         if kind == "mean_stiffness":
             # the bound of a map is its level's largest stiffness whatever its points: phase 1
@@ -1055,7 +1084,10 @@ def evaluate(
                 if level_box[level] is not None
             ]
         else:
-            parts = list(ex.map(phase1, range(K))) if ex else [phase1(k) for k in range(K)]
+            # one chunk of orientations per thread (every threads-th one: the diagonal
+            # lattices are the larger), the calling thread runs the first
+            chunks = [range(c, K, threads) for c in range(min(threads, K))]
+            parts = _in_parallel(ex, lambda ks: [m for k in ks for m in phase1(k)], chunks)
             records = [m for ms in parts for m in ms]
         # the most promising maps first, so the pool's bound rises early; in waves of
         # `threads` maps
@@ -1066,7 +1098,7 @@ def evaluate(
         while i < len(records) and records[i].ub >= pool.bound:
             wave = records[i : i + threads]
             i += len(wave)
-            scored += list(ex.map(phase2, wave)) if ex else [phase2(m) for m in wave]
+            scored += _in_parallel(ex, phase2, wave)
             nxt = records[i].ub if i < len(records) else -math.inf
             # every map left bounds below the pool's top-k picks: they are the answer
             if nxt < pool.bound or pool.kth_score() < nxt or pool.size <= _BOUND_MIN_SIZE:
@@ -1083,7 +1115,7 @@ def evaluate(
             picks = None
     finally:
         if ex is not None:
-            ex.shutdown()
+            ex.release()
     if stats is not None:
         stats.update(
             maps=len(records),
@@ -1094,6 +1126,60 @@ def evaluate(
     if picks is None:
         picks = _greedy_nms(pool, angles, top_k, r_px)
     return picks, None
+
+
+class _Workers:
+    """Worker threads lent to one :func:`evaluate` call (see :func:`_executor`)."""
+
+    def __init__(self, ex, key) -> None:
+        self.ex, self.key = ex, key
+
+    def release(self) -> None:
+        with _EXECUTORS_LOCK:
+            if self.key is None or self.key in _EXECUTORS:
+                self.ex.shutdown()  # a private pool, or one that lost its slot
+            else:
+                _EXECUTORS[self.key] = self.ex  # back on the shelf, its threads kept warm
+
+
+_EXECUTORS: dict[tuple[int, int], object] = {}
+_EXECUTORS_LOCK = threading.Lock()
+_WORKER_PREFIX = "gentlegrasp-fge-worker"
+
+
+def _executor(n: int) -> _Workers:
+    """``n`` worker threads for one evaluation. Kept between calls (per process and size:
+    starting threads each call cost more than a 256 x 256 frame's work, and a warm thread
+    keeps its malloc arena); a call that finds the pool in use (another thread evaluating at
+    the same time), a call from a worker itself, and a forked child each get their own."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    key = (os.getpid(), n)
+    nested = threading.current_thread().name.startswith(_WORKER_PREFIX)
+    with _EXECUTORS_LOCK:
+        ex = None if nested else _EXECUTORS.pop(key, None)
+        if ex is None and not nested:
+            for k in [k for k in _EXECUTORS if k[0] != key[0]]:
+                del _EXECUTORS[k]  # inherited from the parent process: its threads are gone
+    if ex is not None:
+        return _Workers(ex, key)
+    ex = ThreadPoolExecutor(n, thread_name_prefix=_WORKER_PREFIX)
+    return _Workers(ex, None if nested else key)
+
+
+def _in_parallel(workers: _Workers | None, fn, items) -> list:
+    """``[fn(x) for x in items]``, the first in the calling thread and the others on the
+    workers at the same time; every call has finished when it returns (or raises)."""
+    if workers is None or len(items) < 2:
+        return [fn(x) for x in items]
+    from concurrent.futures import wait
+
+    futures = [workers.ex.submit(fn, x) for x in items[1:]]
+    try:
+        first = fn(items[0])
+    finally:
+        wait(futures)
+    return [first] + [f.result() for f in futures]
 
 
 def _greedy_nms(
