@@ -24,6 +24,18 @@ from gentlegrasp.config import StrictModel
 from gentlegrasp.plugins import Registry
 
 
+@pytest.fixture(autouse=True)
+def _environ_restored():
+    """Each test sees the environment the session started with: the CLI run in-process sets
+    variables for itself (``OMP_WAIT_POLICY``, ``LP_NUM_THREADS``), which must not leak into a
+    later test's subprocesses (a benchmark then reported its '1' row as '1p')."""
+    saved = dict(os.environ)
+    yield
+    if dict(os.environ) != saved:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
 def top_down_pose(height: float) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # camera looks down -z world
