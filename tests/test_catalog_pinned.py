@@ -9,10 +9,12 @@ or rest pose of any shipped item fails :func:`test_item_pinned`; a changed datas
 backends and the sensor: when one of those changes on purpose, recompute the dataset hashes
 (not the item hashes) from a checkout with the old catalog and say so in the commit.
 
-The dataset hashes are the Intel Xeon's; another CPU moves last bits of the simulators. When
-they do not match, the test generates the same dataset with a378770's own code on this machine
-(``tests/_reference_code.py``: running this file with ``--datasets``) and compares with that;
-without that commit in git (a shallow clone) it skips and says why.
+The dataset hashes are the Intel Xeon's (:data:`DATASETS`) and, per CPU key, other CPUs'
+(:data:`DATASETS_BY_CPU`), all made with a378770's code: another CPU moves last bits of the
+simulators. On a CPU with stored hashes the datasets must match them; on another the test
+generates the same datasets with a378770's own code here (``tests/_reference_code.py``, running
+this file with ``--datasets``) and compares with that; without that commit in git it fails and
+says why.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _catalog_helpers import isolated_catalog  # noqa: F401
-from _reference_code import ReferenceUnavailable, run_python
+from _reference_code import expected, made_here, write_reference_json
 
 from gentlegrasp.world import catalog as C
 
@@ -357,12 +359,19 @@ def test_tiny_dataset_byte_identical(tmp_path, monkeypatch, backend, split):
         backend=backend, split=split, scenes=2, seed=0, size=64, mode="mixed", items_per_scene=3
     )
     generate(args, tmp_path / "ds", workers=1, progress=False)
-    got = _tree_hash(tmp_path / "ds")
-    if got != DATASETS[(backend, split)]:
-        # another CPU than the stored hashes': the reference commit's code run here decides
-        assert got == _datasets_made_here()[f"{backend} {split}"], "dataset bytes changed"
+    stored = {"Intel(R) Xeon(R) Processor": {f"{b} {s}": h for (b, s), h in DATASETS.items()}}
+    want = expected({**stored, **DATASETS_BY_CPU}, "catalog datasets", _datasets_made_here)
+    assert _tree_hash(tmp_path / "ds") == want[f"{backend} {split}"], "dataset bytes changed"
 
 
+#: other CPUs' hashes of the same datasets, made with a378770's code on them (``python
+#: tests/test_catalog_pinned.py --datasets`` run by :func:`_datasets_made_here`)
+DATASETS_BY_CPU: dict[str, dict[str, str]] = {
+    "AMD EPYC [avx2 fma avx512f]": {
+        "pybullet train": "173f7548a314968a",
+        "mujoco unknown": "00c06ab75a58ba43",
+    },
+}
 #: the code :data:`DATASETS` was computed from (the catalog as Python literals)
 REFERENCE_COMMIT = "a378770d8bab81fe741f8ad587e2066f1f6f382d"
 _HERE: dict[str, str] = {}
@@ -371,19 +380,7 @@ _HERE: dict[str, str] = {}
 def _datasets_made_here() -> dict[str, str]:
     """``{"backend split": hash}`` of the datasets :data:`REFERENCE_COMMIT`'s code writes here."""
     if not _HERE:
-        with tempfile.TemporaryDirectory() as d:
-            env: dict[str, str | None] = {
-                "GENTLEGRASP_CACHE": d,
-                "XDG_DATA_HOME": d,
-                "GENTLEGRASP_ITEMS": None,
-            }
-            try:
-                out = run_python(REFERENCE_COMMIT, [__file__, "--datasets"], env=env)
-            except ReferenceUnavailable as e:
-                pytest.skip(
-                    f"the stored hashes do not match and the reference code is not at hand: {e}"
-                )
-        _HERE.update(json.loads(out))
+        _HERE.update(made_here(REFERENCE_COMMIT, __file__, ["--datasets"]))
     return _HERE
 
 
@@ -410,4 +407,6 @@ if __name__ == "__main__":
         os.environ["GENTLEGRASP_CACHE"] = os.path.join(d, "cache")
         if "--datasets" not in sys.argv:
             print(json.dumps({n: _fingerprint(C.get_item(n)) for n in C.item_names()}, indent=1))
-        print(json.dumps(_datasets(Path(d)), indent=1))
+        hashes = _datasets(Path(d))
+        if not write_reference_json(hashes):
+            print(json.dumps(hashes, indent=1))

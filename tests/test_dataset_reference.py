@@ -11,13 +11,12 @@ fail for a reason that is not the code's.
 
 A different CPU also moves last bits (the reference commit's own code wrote other ``meta.json``
 digits and one other MuJoCo pile on an AMD EPYC than on the Intel Xeon of the first hashes), so
-each case keeps one hash set per CPU it was made on, all by the reference commit's code
-(``other_machines``), and the output must equal one of them. On a machine none of them
-matches, the test runs the reference commit's own code here (``tests/data/make_reference.py``:
-its tree from ``git archive``, its ``generate`` in a subprocess) and the output must equal
-that; without the commit in git (a shallow clone) it skips and says why. A change meant to
-alter the data regenerates the hashes with ``make_reference.py`` after moving
-``made_with_commit``.
+each case keeps one hash set per CPU (``by_cpu``), all written by the reference commit's code.
+On a CPU with a stored set the output must equal it; on any other the test runs the reference
+commit's own code here (``tests/_reference_code.py``) and the output must equal that; without
+that commit in git it fails and says why (``GENTLEGRASP_PIN_UNAVAILABLE=skip`` skips instead).
+``python tests/data/make_reference.py --store`` stores this CPU's sets; a change meant to alter
+the data moves ``made_with_commit`` and stores the sets afresh.
 """
 
 from __future__ import annotations
@@ -30,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from _reference_code import expected
 
 from gentlegrasp.dataset import GenerateArgs, generate
 
@@ -55,12 +55,9 @@ def _reference_made_here(case: str) -> dict:
             import make_reference
         finally:
             sys.path.remove(str(DATA))
-        try:
-            _HERE.update(
-                make_reference.generate_reference(REFERENCE["cases"], REFERENCE["made_with_commit"])
-            )
-        except make_reference.ReferenceUnavailable as e:
-            pytest.skip(f"no stored hash set matches and the reference code is not at hand: {e}")
+        _HERE.update(
+            make_reference.generate_reference(REFERENCE["cases"], REFERENCE["made_with_commit"])
+        )
     return _HERE[case]
 
 
@@ -75,7 +72,7 @@ def _same_versions() -> str | None:
 
 
 @pytest.mark.parametrize("case", sorted(REFERENCE["cases"]))
-def test_generated_files_match_reference(case: str, tmp_path: Path) -> None:
+def test_generated_files_match_reference(case: str, tmp_path: Path, monkeypatch) -> None:
     why = _same_versions()
     if why:
         pytest.skip(f"reference hashes were made with other library versions: {why}")
@@ -83,11 +80,15 @@ def test_generated_files_match_reference(case: str, tmp_path: Path) -> None:
     gl = os.environ.get("MUJOCO_GL", "").strip().lower()
     if ref["args"]["backend"] == "mujoco" and gl not in ("", "egl"):
         pytest.skip(f"reference renders were made with EGL, MUJOCO_GL is {gl!r}")
+    # a private mesh cache: mesh files are named by the item's digest, not their content, so a
+    # shared cache would hand this run (or the reference run) meshes another code wrote
+    monkeypatch.setenv("GENTLEGRASP_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
+    monkeypatch.delenv("GENTLEGRASP_ITEMS", raising=False)
     out = tmp_path / "ds"
     generate(GenerateArgs(**ref["args"]), out, workers=1, progress=False)
     got = _hash_dataset(out)
-    known = [ref["files"], *(m["files"] for m in ref.get("other_machines", []))]
-    want = got if got in known else _reference_made_here(case)
+    want = expected(ref["by_cpu"], f"dataset reference {case}", lambda: _reference_made_here(case))
     assert sorted(got) == sorted(want), "different files written"
     arrays = [f for f in want if "array_sha256" in want[f]]
     diff_pixels = [f for f in arrays if got[f]["array_sha256"] != want[f]["array_sha256"]]

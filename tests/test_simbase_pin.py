@@ -11,10 +11,13 @@ prints them afresh. Floats compare to 1e-9 relative (1e-12 absolute); images com
 SHA-256 of their bytes (depth and stiffness rounded to 1 um / 1e-6 first). A change of the
 physics on purpose needs a fresh reference, said so in the commit.
 
-The stored values are the Intel Xeon's; another CPU moves last bits (an AMD EPYC settles one
-MuJoCo pile 2e-9 m elsewhere with c65783f's own code). When they do not match, the test runs
-this file with c65783f's code on this machine (``tests/_reference_code.py``) and compares with
-that; without that commit in git (a shallow clone) it skips and says why.
+The stored values are the Intel Xeon's (:data:`REFERENCE`) and, per CPU key, other CPUs'
+(``tests/data/simbase_pin_by_cpu.json``), all made with c65783f's code: another CPU moves last
+bits (an AMD EPYC settles one MuJoCo pile 2e-9 m elsewhere). On a CPU with stored values the
+record must match them; on another the test runs this file with c65783f's code here
+(``tests/_reference_code.py``) and compares with that; without that commit in git it fails and
+says why. ``python tests/test_simbase_pin.py --store`` runs c65783f's code here and stores this
+CPU's values.
 """
 
 from __future__ import annotations
@@ -22,13 +25,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import mujoco  # noqa: F401  hard dependencies: missing must fail, not skip
 import numpy as np
 import pybullet  # noqa: F401
 import pytest
-from _reference_code import ReferenceUnavailable, run_python
+from _reference_code import cpu_key, expected, made_here, write_reference_json
 
 from gentlegrasp.types import GraspCandidate, ItemPose, SceneSpec, SceneState
 from gentlegrasp.world import BIN, get_item, make_pose, sr305_intrinsics
@@ -167,23 +171,24 @@ _HERE: dict[str, Any] = {}
 def _reference_made_here() -> dict[str, Any]:
     """This file's record made with :data:`REFERENCE_COMMIT`'s code on this machine."""
     if not _HERE:
-        try:
-            _HERE.update(json.loads(run_python(REFERENCE_COMMIT, [__file__])))
-        except ReferenceUnavailable as e:
-            pytest.skip(
-                f"the stored values do not match and the reference code is not at hand: {e}"
-            )
+        _HERE.update(made_here(REFERENCE_COMMIT, __file__, []))
     return _HERE
+
+
+BY_CPU_FILE = Path(__file__).parent / "data" / "simbase_pin_by_cpu.json"
+
+
+def _stored() -> dict[str, Any]:
+    """``{cpu key: record}``: the Xeon's :data:`REFERENCE` and the other CPUs' stored values."""
+    other = json.loads(BY_CPU_FILE.read_text()) if BY_CPU_FILE.exists() else {}
+    return {"Intel(R) Xeon(R) Processor": REFERENCE, **other}
 
 
 @pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
 def test_backend_pinned(tmp_path, backend):
     got = _record(backend, str(tmp_path / "cache"))
-    try:
-        _close(got, _measured(REFERENCE[backend]), backend)
-    except AssertionError:
-        # another CPU than the stored values': the reference commit's code run here decides
-        _close(got, _measured(_reference_made_here()[backend]), f"{backend} (reference run here)")
+    want = expected(_stored(), "simbase pin", _reference_made_here)
+    _close(got, _measured(want[backend]), backend)
 
 
 def _reference_text(rec: dict[str, dict[str, Any]]) -> str:
@@ -219,7 +224,17 @@ REFERENCE: dict[str, Any] = json.loads(
 
 
 if __name__ == "__main__":
+    # print the record of the code on PYTHONPATH; --store: run c65783f's code here and store it
+    import sys
     import tempfile
 
+    if "--store" in sys.argv:
+        stored = json.loads(BY_CPU_FILE.read_text()) if BY_CPU_FILE.exists() else {}
+        stored[cpu_key()] = made_here(REFERENCE_COMMIT, __file__, [])
+        BY_CPU_FILE.write_text(json.dumps(stored, indent=1) + "\n")
+        print(f"stored the values of {cpu_key()!r} in {BY_CPU_FILE}")
+        raise SystemExit(0)
     with tempfile.TemporaryDirectory() as d:
-        print(_reference_text({b: _record(b, d) for b in ("pybullet", "mujoco")}))
+        rec = {b: _record(b, d) for b in ("pybullet", "mujoco")}
+    if not write_reference_json(rec):
+        print(_reference_text(rec))
