@@ -367,6 +367,7 @@ def _main_per_core(a: Any) -> int:
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _core_rate import cpu_model, per_core
+    from _machine import SPEED_PROBE_NOTE, speed_probe
 
     here = Path(__file__).resolve().parents[1]
     trees: list[tuple[Path, dict[str, Any]]] = [(here, {})]
@@ -395,6 +396,7 @@ def _main_per_core(a: Any) -> int:
         return 2
     cache = tempfile.mkdtemp(prefix="gg-bench-cache-")
     _warm_cache(cache)
+    probe_before = speed_probe()
     rows = per_core(
         trees,
         backends=a.backends,
@@ -406,11 +408,17 @@ def _main_per_core(a: Any) -> int:
         cache=cache,
     )
     cpu = cpu_model()
+    probe_after = speed_probe()
     t = Table(
         title=f"generate, one pinned core: {a.mode} scenes of {a.items} items, "
         f"{a.size}x{a.size}, {a.scenes} scenes x {a.repeats} runs (median)"
     )
-    t.caption = f"CPU: {cpu}; samples/CPU-s = the rate of a core doing nothing else"
+    t.caption = (
+        f"CPU: {cpu}; samples/CPU-s = the rate of a core doing nothing else; machine speed "
+        f"probe, CPU ms before / after: python {probe_before['python_cpu_ms']} / "
+        f"{probe_after['python_cpu_ms']}, opencv {probe_before['opencv_cpu_ms']} / "
+        f"{probe_after['opencv_cpu_ms']}"
+    )
     for col in ("tree", "options", "backend", "CPU ms/sample", "samples/CPU-s", "samples/wall-s"):
         t.add_column(col, justify="left" if col in ("tree", "options", "backend") else "right")
     for r in rows:
@@ -432,6 +440,8 @@ def _main_per_core(a: Any) -> int:
             "loadavg": list(os.getloadavg()),
             "mujoco_gl": os.environ.get("MUJOCO_GL", ""),
             **_versions(),
+            "speed_probe_before_after": [probe_before, probe_after],
+            "speed_probe_note": SPEED_PROBE_NOTE,
         },
         "args": vars(a),
         "rows": rows,

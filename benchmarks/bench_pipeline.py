@@ -341,7 +341,7 @@ def main() -> None:
             f"--sizes {a.sizes!r} / --threads {a.threads!r} / --iters {a.iters}: expected e.g. "
             "--sizes 256x256,640x480 (16-2048 px, the sensor's range), --threads 1,2, --iters >= 1"
         )
-    from _machine import cpu_model
+    from _machine import SPEED_PROBE_NOTE, cpu_model, speed_probe
 
     from gentlegrasp.config import load_config, load_yaml_file
     from gentlegrasp.errors import UserError
@@ -396,6 +396,8 @@ def main() -> None:
         "machine": {
             "cpu": cpu_model(),
             "cpu_count": os.cpu_count(),
+            "speed_probe_after": speed_probe(),
+            "speed_probe_note": SPEED_PROBE_NOTE,
             "python": platform.python_version(),
         },
         "torch": _torch_version(),

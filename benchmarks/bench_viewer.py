@@ -58,7 +58,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _machine import cpu_model
+from _machine import SPEED_PROBE_NOTE, cpu_model, speed_probe
 
 from gentlegrasp._viewer.browser import GL_ARGS, Browser, find_chromium
 from gentlegrasp._viewer.synthetic import write_synthetic_run
@@ -452,6 +452,7 @@ def main() -> None:
             ap.error(f"--{opt} {getattr(args, opt)}: expected a whole number >= 1")
     exe = find_chromium()
     load_before = round(os.getloadavg()[0], 2)
+    probe_before = speed_probe()
     cold, warm = [], []
     with tempfile.TemporaryDirectory() as tmp:
         folder = write_synthetic_run(
@@ -498,6 +499,8 @@ def main() -> None:
         ],
         "machine": cpu_model(),
         "cpus": os.cpu_count(),
+        "speed_probe_before_after": [probe_before, speed_probe()],
+        "speed_probe_note": SPEED_PROBE_NOTE,
         "load_average_1min_before_after": [load_before, round(os.getloadavg()[0], 2)],
         "viewport": [1024, 768],
         "frame": [args.width, args.height],
@@ -535,6 +538,12 @@ def main() -> None:
                 f"{la['min']:.1f}-{la['max']:.1f}; target {TARGET_S} s: "
                 f"{'met' if r['meets_target'] else 'MISSED'}"
             )
+    pb, pa = report["speed_probe_before_after"]
+    print(
+        f"machine speed probe (CPU ms, before / after; {cpu_model()}): python "
+        f"{pb['python_cpu_ms']} / {pa['python_cpu_ms']}, opencv {pb['opencv_cpu_ms']} / "
+        f"{pa['opencv_cpu_ms']}"
+    )
 
 
 if __name__ == "__main__":
