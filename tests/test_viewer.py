@@ -10,6 +10,7 @@ import math
 import shutil
 import urllib.error
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -240,14 +241,19 @@ def _copy_run(src, dst, label, shift=0.0):
     return dst
 
 
-def test_collection_scene_picker_and_scorers_side_by_side(tmp_path, server_of):
+def _two_scene_collection(tmp_path: Path) -> Path:
+    """Scene A: two scorers (fge, ours with scores + 0.5) sharing one frame; B: a plain run."""
     syn = write_synthetic_run(tmp_path / "syn", width=96, height=72, n=4)
     ev = tmp_path / "eval"
-    # scene A: two scorers sharing one frame; scene B: a plain run folder
     for lab, shift in (("fge", 0.0), ("ours", 0.5)):
         _copy_run(syn, ev / "A" / lab, lab, shift)
     shutil.copy(syn / "frame.npz", ev / "A" / "frame.npz")
     shutil.copytree(syn, ev / "B")
+    return ev
+
+
+def test_collection_scene_picker_and_scorers_side_by_side(tmp_path, server_of):
+    ev = _two_scene_collection(tmp_path)
     (ev / "notes").mkdir()  # not a scene: ignored
     col = open_folder(ev)
     assert col.kind == "collection" and col.names == ["A", "B"]
@@ -295,12 +301,7 @@ def test_a_new_page_gets_the_scene_before_the_panel(tmp_path, server_of):
 
 
 def test_a_scene_switch_keeps_the_view_settings_and_resets_density_and_scorer(tmp_path, server_of):
-    syn = write_synthetic_run(tmp_path / "syn", width=96, height=72, n=4)
-    ev = tmp_path / "eval"
-    for lab, shift in (("fge", 0.0), ("ours", 0.5)):
-        _copy_run(syn, ev / "A" / lab, lab, shift)
-    shutil.copy(syn / "frame.npz", ev / "A" / "frame.npz")
-    shutil.copytree(syn, ev / "B")
+    ev = _two_scene_collection(tmp_path)
     _, h = server_of(ev)
     v = h["view"]
     all_scorers = v.scorer_dd.value
