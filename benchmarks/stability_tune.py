@@ -47,14 +47,17 @@ def collect(
     out: Path,
     first: int,
     last: int,
+    order_kind: str = "default",
 ) -> None:
     from stability_probe import grasp_key as _key
     from stability_probe import probe_stages, scored_scenes
 
     from gentlegrasp.evaluation._episode import _execute, attempt_record, grasp_mean_of_stiffness
+    from gentlegrasp.types import StiffnessMap
 
     built = probe_stages(backend, scenes, seed, split)
     stages = built[1]
+    ours = built[4]
     b = stages.backend
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as fh:
@@ -62,6 +65,16 @@ def collect(
             built, range(first, min(last, scenes))
         ):
             fk = _key(f0[0]) if f0 else None
+            gt = {_key(c): grasp_mean_of_stiffness(c, frame, stages.gripper) for c in pool}
+            gt_feat: dict = {}
+            if order_kind == "oracle" and frame.stiffness_gt is not None:
+                # the same pool's features on the simulator's true map (the pool does not
+                # depend on the map): the true predicted deformation, for the oracle rankings
+                pp = stages.preprocess(frame)
+                S_gt = StiffnessMap(frame.stiffness_gt.astype(np.float32), source="ground_truth")
+                gt_feat = {
+                    _key(c): c.info["stability"] for c in ours.score(pp, S_gt, stages.gripper)
+                }
             ungated = [c for c in pool if not c.info["stability"]["gated"]]
             gated = [c for c in pool if c.info["stability"]["gated"]]
             rankings = [
@@ -70,11 +83,25 @@ def collect(
                 sorted(ungated, key=lambda c: -sum(c.info["stability"]["pad_score"])),
                 sorted(ungated, key=lambda c: -c.info["pool_score"]),
             ]
+            if order_kind == "oracle":
+                rankings = _oracle_rankings(pool, ungated, gated, gt, gt_feat, _key)
             order: list = []
             seen: set = set()
             if f0:
                 order.append(("fge", f0[0]))
                 seen.add(fk)
+            if order_kind == "oracle":
+                # in turns, each ranking's best candidate not yet taken (named by that ranking)
+                its = list(zip(ORACLE_RANKINGS, map(iter, rankings), strict=True))
+                while its and len(order) < per_scene:
+                    live = []
+                    for name, it in its:
+                        c = next((x for x in it if _key(x) not in seen), None)
+                        if c is not None:
+                            seen.add(_key(c))
+                            order.append((name, c))
+                            live.append((name, it))
+                    its = live
             for i in range(max((len(r) for r in rankings), default=0)):
                 for r in rankings:
                     if i < len(r) and _key(r[i]) not in seen:
@@ -96,11 +123,15 @@ def collect(
                     "in_pool": kind == "pool",
                     "pool_score": c.info.get("pool_score", c.score),
                     "stability": c.info.get("stability"),
-                    "gt_mos": grasp_mean_of_stiffness(c, frame, stages.gripper),
+                    "gt_mos": gt.get(_key(c))
+                    if kind == "pool"
+                    else grasp_mean_of_stiffness(c, frame, stages.gripper),
                     "grasp": [int(c.row), int(c.col), float(c.angle)],
                     "opening": float(c.opening),
                     "executed": _key(c) in run,
                 }
+                if gt_feat:
+                    rec["stability_gt"] = gt_feat.get(_key(c))
                 if rec["executed"]:
                     b.reset(spec)
                     outcome, error = _execute(b, c, stages.force)
@@ -114,6 +145,52 @@ def collect(
                 fh.write(json.dumps(rec) + "\n")
             fh.flush()
             print(f"scene {index}: {len(pool)} in pool, {len(run)} executed", flush=True)
+
+
+#: Names of the ``--order oracle`` rankings, in the order of :func:`_oracle_rankings`.
+ORACLE_RANKINGS = (
+    "default",
+    "gt_stiff_plausible",
+    "gt_stiff",
+    "gt_deform_plausible",
+    "gated_stiff",
+    "est_deform",
+    "ungated_stiff",
+)
+
+
+def _plausible(st: dict) -> bool:
+    """A grasp the probe's tables give a fair chance to hold (torque arm < 30 mm, contact ratio
+    >= 0.5, both pads pressing >= 20 % of their width); for the oracle rankings only."""
+    return st["torque_arm"] < 0.03 and st["contact_ratio"] >= 0.5 and min(st["pad_contact"]) >= 0.2
+
+
+def _oracle_rankings(pool, ungated, gated, gt, gt_feat, key) -> list[list]:
+    """The ``--order oracle`` rankings (see :data:`ORACLE_RANKINGS`): the default value, the
+    ground-truth mean of stiffness (all; plausible ones), the true-map predicted deformation
+    (plausible ones, lowest first), the gated ones by estimated region stiffness, the ungated
+    ones by estimated predicted deformation (lowest first) and by estimated region stiffness.
+    The ground truth is used only to choose what to execute (an oracle bound), never by a scorer."""
+
+    def g(c):
+        v = gt.get(key(c))
+        return -1.0 if v is None else v
+
+    def gdef(c):
+        f = gt_feat.get(key(c))
+        return math.inf if f is None else f["deformation"]
+
+    st = lambda c: c.info["stability"]  # noqa: E731
+    plaus = [c for c in pool if _plausible(st(c))]
+    return [
+        ungated,
+        sorted(plaus, key=lambda c: -g(c)),
+        sorted(pool, key=lambda c: -g(c)),
+        sorted(plaus, key=gdef),
+        sorted(gated, key=lambda c: -st(c)["region_stiffness"]),
+        sorted(ungated, key=lambda c: st(c)["deformation"]),
+        sorted(ungated, key=lambda c: -st(c)["region_stiffness"]),
+    ]
 
 
 def _choose(rows: list[dict], o: Any) -> dict | None:
@@ -210,12 +287,87 @@ def _check_settings(settings: list[str]) -> None:
             raise BadInput(str(e)) from None
 
 
+def _by_scene(path: Path) -> dict[int, list[dict]]:
+    """A collect file's records per scene, in pool order; a candidate recorded again by ``fill``
+    (executed) replaces its first, unexecuted record in place."""
+    by_scene: dict[int, list[dict]] = {}
+    where: dict[tuple, int] = {}
+    for r in _records(path):
+        rs = by_scene.setdefault(r["scene"], [])
+        k = (r["scene"], tuple(r.get("grasp") or ()), r["in_pool"])
+        if r.get("grasp") is not None and k in where:
+            if r.get("executed") and not rs[where[k]].get("executed"):
+                rs[where[k]] = r
+            continue
+        where[k] = len(rs)
+        rs.append(r)
+    return by_scene
+
+
+def fill(
+    backend: str,
+    split: str,
+    scenes: int,
+    seed: int,
+    path: Path,
+    settings: list[str],
+    first: int,
+    last: int,
+) -> None:
+    """Execute every setting's first choice that ``path`` holds unexecuted (appends records)."""
+    from stability_probe import grasp_key as _key
+    from stability_probe import probe_stages, scored_scenes
+
+    from gentlegrasp.evaluation._episode import _execute, attempt_record
+    from gentlegrasp_fge._options import StiffnessStabilityOptions
+
+    by_scene = _by_scene(path)
+    opts = [
+        StiffnessStabilityOptions(contact_source="segmentation", **(json.loads(t) if t else {}))
+        for t in settings
+    ]
+    todo: dict[int, set] = {}
+    for sc, rs in by_scene.items():
+        if not first <= sc < min(last, scenes):
+            continue
+        for o in opts:
+            c = _choose(rs, o)
+            if c is not None and not c.get("executed"):
+                todo.setdefault(sc, set()).add(tuple(c["grasp"]))
+    if not todo:
+        print("nothing to execute")
+        return
+    built = probe_stages(backend, scenes, seed, split)
+    stages = built[1]
+    b = stages.backend
+    with path.open("a") as fh:
+        for index, spec, state, frame, _f0, pool in scored_scenes(built, sorted(todo)):
+            want = {(g[0], g[1], round(g[2], 6)) for g in todo[index]}
+            old = {tuple(r["grasp"]): r for r in by_scene[index] if r["in_pool"]}
+            n = 0
+            for c in pool:
+                if _key(c) not in want:
+                    continue
+                rec = dict(old[(int(c.row), int(c.col), float(c.angle))])
+                b.reset(spec)
+                outcome, error = _execute(b, c, stages.force)
+                a = attempt_record(c, outcome, frame, state, stages.gripper, error)
+                rec.update(executed=True, why="fill")
+                rec["attempt"] = {
+                    k: a[k]
+                    for k in ("success", "slipped", "dropped", "reason", "deformation_rate_pct")
+                }
+                rec["attempt"]["mean_of_stiffness"] = a["mean_of_stiffness"]
+                fh.write(json.dumps(rec) + "\n")
+                n += 1
+            fh.flush()
+            print(f"scene {index}: {n} of {len(want)} filled", flush=True)
+
+
 def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
     from gentlegrasp_fge._options import StiffnessStabilityOptions
 
-    by_scene: dict[int, list[dict]] = {}
-    for r in _records(path):
-        by_scene.setdefault(r["scene"], []).append(r)
+    by_scene = _by_scene(path)
     fge = {s: next((r for r in rs if r["is_fge"]), None) for s, rs in by_scene.items()}
     for text in settings:
         o = StiffnessStabilityOptions(
@@ -260,6 +412,107 @@ def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
             )
 
 
+def _att(r: dict) -> dict:
+    return r["attempt"]
+
+
+def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> None:
+    """Per-scene oracle bounds on the executed grasps of a collect file (see ``oracle`` in the
+    module doc): what the best executed grasp per scene reaches against FGE's own choice."""
+    by_scene = {s: [r for r in rs if r.get("executed")] for s, rs in _by_scene(path).items()}
+    fge = {s: next((r for r in rs if r["is_fge"]), None) for s, rs in by_scene.items()}
+    scenes = [s for s in sorted(by_scene) if fge[s] is not None]
+    n_exec = sum(len(by_scene[s]) for s in scenes)
+    print(f"{len(scenes)} scenes with FGE's choice executed, {n_exec} executed grasps")
+
+    def mos(r: dict) -> float:
+        return -1.0 if r["gt_mos"] is None else r["gt_mos"]
+
+    def dfm(r: dict) -> float:
+        d = _att(r)["deformation_rate_pct"]
+        return math.inf if d is None else d
+
+    def stiff_keep(rs: list[dict], f: dict) -> dict:
+        ok = [r for r in rs if _att(r)["success"]]
+        return max(ok or rs, key=mos)
+
+    def stiff_succ(rs: list[dict], f: dict) -> dict:
+        ok = [r for r in rs if _att(r)["success"]]
+        return max(ok, key=mos) if ok else f
+
+    def deform_succ(rs: list[dict], f: dict) -> dict:
+        ok = [r for r in rs if _att(r)["success"] and _att(r)["deformation_rate_pct"] is not None]
+        return min(ok, key=dfm) if ok else f
+
+    def joint(lam: float):
+        def pick(rs: list[dict], f: dict) -> dict:
+            ok = [
+                r for r in rs if _att(r)["success"] and _att(r)["deformation_rate_pct"] is not None
+            ]
+            return max(ok, key=lambda r: mos(r) - lam * dfm(r)) if ok else f
+
+        return pick
+
+    def report(name: str, pick) -> None:
+        pairs = [(fge[s], pick(by_scene[s], fge[s])) for s in scenes]
+        sf, df, mf = _stats([(0, 0, f, c) for f, c in pairs], 2)
+        so, do, mo = _stats([(0, 0, f, c) for f, c in pairs], 3)
+        gated = [c for _, c in pairs if c["stability"]["gated"]]
+        why: dict[str, int] = {}
+        for c in gated:
+            for g in c["stability"]["gated"]:
+                why[g] = why.get(g, 0) + 1
+        print(
+            f"  {name:34s} success {sf:.2f} -> {so:.2f} | deformation {df:.2f} -> {do:.2f} %"
+            f" (x{do / df:.2f}) | mean of stiffness {mf:.3f} -> {mo:.3f} (x{mo / mf:.2f})"
+            f" | {len(gated)}/{len(pairs)} gated {why}"
+        )
+
+    def in_total(better, ok_key):
+        """Per scene the executed grasp best by ``better`` (a key, larger is better); then, while
+        fewer scenes succeed than FGE's, the scenes whose best successful grasp loses least take
+        it instead: success not below FGE's in total, the loosest reading of the target."""
+        need = sum(bool(_att(fge[s])["success"]) for s in scenes)
+        pick = {}
+        swaps = []
+        for s in scenes:
+            rs = [r for r in by_scene[s] if ok_key(r)] or [fge[s]]
+            a = max(rs, key=better)
+            pick[s] = a
+            ok = [r for r in rs if _att(r)["success"]]
+            if ok and not _att(a)["success"]:
+                b = max(ok, key=better)
+                swaps.append((better(a) - better(b), s, b))
+        have = sum(bool(_att(r)["success"]) for r in pick.values())
+        for _, s, b in sorted(swaps, key=lambda t: t[0]):
+            if have >= need:
+                break
+            pick[s] = b
+            have += 1
+        return lambda rs, f: pick[rs[0]["scene"]]
+
+    report("stiffest, success kept per scene", stiff_keep)
+    report("stiffest, success kept in total", in_total(mos, lambda r: True))
+    report(
+        "least deformation, success in total",
+        in_total(lambda r: -dfm(r), lambda r: _att(r)["deformation_rate_pct"] is not None),
+    )
+    report("stiffest successful (else FGE's)", stiff_succ)
+    report("least deformation, successful", deform_succ)
+    for lam in lambdas:
+        report(f"max mos - {lam} x deformation %", joint(lam))
+    print("  executed grasps by the ranking that chose them: n, success, mean of stiffness")
+    whys: dict[str, list[dict]] = {}
+    for s in scenes:
+        for r in by_scene[s]:
+            whys.setdefault(r.get("why", "?"), []).append(r)
+    for w, rs in sorted(whys.items()):
+        print(
+            f"    {w:20s} {len(rs):4d} {np.mean([_att(r)['success'] for r in rs]):.2f}"
+            f" {np.mean([mos(r) for r in rs]):.3f}"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -272,6 +525,24 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--first", type=int, default=0)
     c.add_argument("--last", type=int, default=10**9)
     c.add_argument("--out", type=Path, required=True)
+    c.add_argument(
+        "--order",
+        default="default",
+        choices=["default", "oracle"],
+        help="which candidates to execute: default (FGE, then four estimated rankings in turns)"
+        " or oracle (also the ground-truth stiffness and true-map deformation rankings)",
+    )
+    fl = sub.add_parser("fill")
+    fl.add_argument("file", type=Path)
+    fl.add_argument("--backend", default="pybullet")
+    fl.add_argument("--split", default="train", choices=["train", "unknown"])
+    fl.add_argument("--scenes", type=int, default=49)
+    fl.add_argument("--seed", type=int, default=0)
+    fl.add_argument("--first", type=int, default=0)
+    fl.add_argument("--last", type=int, default=10**9)
+    fl.add_argument("--options", action="append", default=None)
+    orc = sub.add_parser("oracle")
+    orc.add_argument("file", type=Path)
     s = sub.add_parser("simulate")
     s.add_argument("file", type=Path)
     s.add_argument("--options", action="append", default=None)
@@ -285,7 +556,22 @@ def main(argv: list[str] | None = None) -> int:
                     f"--scenes {a.scenes} / --per-scene {a.per_scene} / --first {a.first} / "
                     f"--last {a.last}: expected --scenes, --per-scene >= 1, 0 <= --first <= --last"
                 )
-            collect(a.backend, a.split, a.scenes, a.seed, a.per_scene, a.out, a.first, a.last)
+            collect(
+                a.backend,
+                a.split,
+                a.scenes,
+                a.seed,
+                a.per_scene,
+                a.out,
+                a.first,
+                a.last,
+                a.order,
+            )
+        elif a.cmd == "fill":
+            _check_settings(a.options or [""])
+            fill(a.backend, a.split, a.scenes, a.seed, a.file, a.options or [""], a.first, a.last)
+        elif a.cmd == "oracle":
+            oracle(a.file)
         else:
             _check_settings(a.options or [""])
             simulate(a.file, a.options or [""])
