@@ -4,6 +4,7 @@ exit 1; ``collect --scenes 0`` wrote an empty file and exited 0)."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -75,3 +76,77 @@ def test_stability_compare_bad_input_fails_in_one_line(tmp_path, spec, words):
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], proc.stderr
+
+
+def _rec(scene, grasp, *, fge=False, executed=True, success=False, mos=0.5, dfm=None, g=0.5):
+    st = {
+        "width": 0.06, "pad_contact": [1.0, 1.0], "pad_score": [0.5, 0.5],
+        "pad_k": [1e4, 1e4], "closure": 0.01, "deformation": 0.1, "alignment": [1.0, 1.0],
+        "torque_arm": 0.0, "contact_ratio": 1.0, "region_stiffness": 0.5,
+        "gated": [], "value": 0.0,
+    }  # fmt: skip
+    r = {
+        "scene": scene, "item": "x", "is_fge": fge, "in_pool": True, "pool_score": g,
+        "stability": st, "gt_mos": mos, "grasp": [10, grasp, 0.0], "opening": 0.14,
+        "executed": executed,
+    }  # fmt: skip
+    if executed:
+        r["attempt"] = {"success": success, "deformation_rate_pct": dfm}
+    return r
+
+
+def test_oracle_bounds_and_fill_merge(tmp_path):
+    """``oracle`` picks per scene the stiffest executed grasp that held (else the stiffest one),
+    and "in total" trades a scene's success back only as far as FGE's success count needs, the
+    cheapest scene first; a ``fill`` record (executed) replaces its unexecuted first record.
+    Scene 0: FGE fails at 0.9, A holds at 0.5 (5 %), B holds at 0.7 (8 %), C is unexecuted at
+    first (0.95) and filled later as a success. Scene 1: FGE holds at 0.6 (10 %), D fails at 1.0."""
+    rows = [
+        _rec(0, 1, fge=True, mos=0.9),
+        _rec(0, 2, success=True, mos=0.5, dfm=5.0),
+        _rec(0, 3, success=True, mos=0.7, dfm=8.0),
+        _rec(0, 4, executed=False, mos=0.95, g=0.9),
+        _rec(1, 1, fge=True, success=True, mos=0.6, dfm=10.0),
+        _rec(1, 2, mos=1.0, dfm=3.0),
+    ]
+    f = tmp_path / "c.jsonl"
+    f.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / p) for p in CODE] + [env.get("PYTHONPATH", "")])
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "stability_tune.py")]
+
+    def run() -> dict[str, str]:
+        p = subprocess.run(
+            [*cmd, "oracle", str(f)], env=env, capture_output=True, text=True, timeout=120,
+            check=True,
+        )  # fmt: skip
+        return {ln[2:36].strip(): ln for ln in p.stdout.splitlines() if ln.startswith("  ")}
+
+    def simulate() -> str:
+        p = subprocess.run(
+            [*cmd, "simulate", str(f)], env=env, capture_output=True, text=True, timeout=120,
+            check=True,
+        )  # fmt: skip
+        return p.stdout.splitlines()[1]
+
+    out = run()
+    # per scene: B (0.7) and FGE (0.6) -> 0.65 against FGE's 0.75; success 0.5 -> 1.0
+    assert "success 0.50 -> 1.00" in out["stiffest, success kept per scene"]
+    assert "mean of stiffness 0.750 -> 0.650 (x0.87)" in out["stiffest, success kept per scene"]
+    # in total (1 success needed): scene 0 swaps FGE (0.9) for B (0.7, cost 0.2), scene 1 keeps
+    # D (1.0, swap cost 0.4) -> 0.85
+    assert "success 0.50 -> 0.50" in out["stiffest, success kept in total"]
+    assert "mean of stiffness 0.750 -> 0.850 (x1.13)" in out["stiffest, success kept in total"]
+    # least deformation among successful: A (5 %) and FGE (10 %) -> 7.5 % against 10 %
+    assert "deformation 10.00 -> 7.50 % (x0.75)" in out["least deformation, successful"]
+    # the default setting chooses C (highest graspability) in scene 0, FGE in scene 1 (a tie)
+    assert "2 scenes (1 not executed)" not in simulate()
+    assert "1 scenes (1 not executed)" in simulate()
+    # fill: C executed as a success at 0.95 replaces its unexecuted record (also for simulate,
+    # whose ties go to the first record)
+    with f.open("a") as fh:
+        fh.write(json.dumps(_rec(0, 4, success=True, mos=0.95, dfm=6.0, g=0.9)) + "\n")
+    out = run()
+    assert "mean of stiffness 0.750 -> 0.775 (x1.03)" in out["stiffest, success kept per scene"]
+    sim = simulate()
+    assert "2 scenes (0 not executed) | success 0.50 -> 1.00" in sim, sim
