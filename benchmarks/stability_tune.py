@@ -425,6 +425,17 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
     n_exec = sum(len(by_scene[s]) for s in scenes)
     print(f"{len(scenes)} scenes with FGE's choice executed, {n_exec} executed grasps")
 
+    from gentlegrasp_fge._options import StiffnessStabilityOptions
+    from gentlegrasp_fge._stability import GraspFeatures, StiffnessStabilityScorer
+
+    sc = StiffnessStabilityScorer(StiffnessStabilityOptions(contact_source="segmentation"))
+
+    def gates_now(r: dict) -> list[str]:
+        """The gates the current defaults apply to record ``r``."""
+        st = {k: v for k, v in r["stability"].items() if k not in ("gated", "value")}
+        f = GraspFeatures(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
+        return sc._gates(f, r["opening"])
+
     def mos(r: dict) -> float:
         return -1.0 if r["gt_mos"] is None else r["gt_mos"]
 
@@ -457,15 +468,15 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
         pairs = [(fge[s], pick(by_scene[s], fge[s])) for s in scenes]
         sf, df, mf = _stats([(0, 0, f, c) for f, c in pairs], 2)
         so, do, mo = _stats([(0, 0, f, c) for f, c in pairs], 3)
-        gated = [c for _, c in pairs if c["stability"]["gated"]]
+        gated = [g for g in (gates_now(c) for _, c in pairs) if g]
         why: dict[str, int] = {}
-        for c in gated:
-            for g in c["stability"]["gated"]:
+        for gs in gated:
+            for g in gs:
                 why[g] = why.get(g, 0) + 1
         print(
             f"  {name:34s} success {sf:.2f} -> {so:.2f} | deformation {df:.2f} -> {do:.2f} %"
             f" (x{do / df:.2f}) | mean of stiffness {mf:.3f} -> {mo:.3f} (x{mo / mf:.2f})"
-            f" | {len(gated)}/{len(pairs)} gated {why}"
+            f" | {len(gated)}/{len(pairs)} gated by the defaults {why}"
         )
 
     def in_total(better, ok_key):
