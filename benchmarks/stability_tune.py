@@ -14,6 +14,20 @@ freshly reset scene (``executed: true`` with the attempt record): FGE's choice, 
 the best ungated candidate by each of several rankings (the default value, estimated region
 stiffness, pad stiffness, graspability), then the best gated ones by estimated region stiffness.
 Since re-weighting never changes the pool, any weight or gate setting can be replayed.
+``--order oracle`` executes, after FGE's choice, each of :data:`ORACLE_RANKINGS`' next untaken
+candidate in turns (among them the ground-truth mean of stiffness and the predicted deformation on
+the true map, whose features are recorded as ``stability_gt``), for the oracle bounds below.
+
+Fill (executes, on the same scenes, every setting's first choice that a collect file holds
+unexecuted, and appends it; on reading, the executed record replaces the unexecuted one)::
+
+    python benchmarks/stability_tune.py fill out/tune_pybullet_train.jsonl --backend pybullet \
+        --split train --options '{"max_torque_arm": 0.04}' [--options ...] [--first 0 --last 25]
+
+Oracle bounds (no simulator): per scene the executed grasp best for one metric (the stiffest
+that held, the least-deforming that held, ...) against FGE's own choice::
+
+    python benchmarks/stability_tune.py oracle out/tune_pybullet_train.jsonl
 
 Simulate a setting (no simulator; options as JSON, the keys of ``StiffnessStabilityOptions``)::
 
