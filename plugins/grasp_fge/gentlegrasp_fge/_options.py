@@ -259,19 +259,19 @@ class StiffnessStabilityOptions(FGEOptions):
         description="gate: both pads' surface normals within acos(min_alignment) of the closing axis",
     )
     min_pad_contact: float = Field(
-        default=0.2,
+        default=0.3,
         ge=0,
         le=1,
         description="gate: least fraction of each pad's width that presses the surface",
     )
     min_contact_ratio: float = Field(
-        default=0.7,
+        default=0.85,
         ge=0,
         le=1,
         description="gate: least contact / collision area rho in the hand (0: off)",
     )
     max_torque_arm: float | None = Field(
-        default=0.04,
+        default=None,
         gt=0,
         description="gate: largest torque arm of the grasp axis from the item's centroid, m (None: off)",
     )
