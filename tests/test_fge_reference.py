@@ -656,3 +656,49 @@ def test_count_bound_is_an_upper_bound(smoothing, sigma, s):
     ub = _engine._count_bound(ys.astype(np.int64), xs.astype(np.int64), V, s)
     assert (ub >= exact).all()
     assert ub.max() <= 2 * exact.max()
+
+
+@pytest.mark.parametrize(
+    "smoothing,sigma,s,shape",
+    [("gaussian", 2.5, 2, (70, 90)), ("box3", 4.0, 3, (71, 89)), ("box3", 9.0, 5, (68, 93))],
+)
+def test_block_bound_is_an_upper_bound(smoothing, sigma, s, shape):
+    """The block path's bound (block counts from the image C, blocks from its origin, partial
+    blocks at the far edges) is at least the smoothing at every point of C, its maximum is
+    taken over blocks holding a point, and the phase-2 points it selects are scored exactly
+    (the direct 2-D correlation with the documented kernel)."""
+    rng = np.random.default_rng(int(sigma * 10) + s)
+    C = np.zeros(shape, np.int64)
+    for _ in range(9):  # blobs and scattered points
+        y, x = rng.integers(0, shape[0] - 10), rng.integers(0, shape[1] - 10)
+        C[y : y + rng.integers(1, 12), x : x + rng.integers(1, 12)] = 1
+    C[rng.random(C.shape) < 0.01] = 1
+    C[-1, -1] = 1  # a point in the last, partial block
+    w, _ = ref_gauss(sigma) if smoothing == "gaussian" else ref_box3(sigma)
+    R = len(w) // 2
+    ys, xs = np.nonzero(C)
+    Cp = np.pad(C, R)
+    K2 = np.outer(w, w)
+    exact = np.array(
+        [(Cp[y : y + 2 * R + 1, x : x + 2 * R + 1] * K2).sum() for y, x in zip(ys, xs, strict=True)]
+    )
+    sm = _engine._smoother_of(float(sigma), smoothing)
+    V = _engine._coarse_kernel(np.array(w, np.float64), s)
+    C8 = (C * 255).astype(np.uint8)
+    ub, ubmax = _engine._block_bound(C8, V, s)
+    at_points = ub[ys // s, xs // s]
+    assert (at_points >= exact).all()
+    assert ubmax == at_points.max() and ubmax <= 2 * exact.max()
+    assert _engine._block_bound(np.zeros(shape, np.uint8), V, s) is None
+    # phase 2 at a threshold between the smallest and largest bound: every point whose block
+    # reaches it is scored, with the exact value (the module's own kernel of this sigma)
+    sm = (sm[0], sm[1], sm[2], V, s)
+    thr = float(np.median(at_points))
+    ky, kx, vals = _engine._block_points(C8, ub, sm, thr)
+    got_pts = zip(ky.tolist(), kx.tolist(), strict=True)
+    got = dict(zip(got_pts, np.asarray(vals, np.float64).tolist(), strict=True))
+    want_pts = zip(ys.tolist(), xs.tolist(), strict=True)
+    want = dict(zip(want_pts, exact.astype(np.float64).tolist(), strict=True))
+    assert all(got[p] == want[p] for p in got)
+    assert all(p in got for p, u in zip(want, at_points, strict=True) if u >= thr)
+    assert _engine._block_points(C8, ub, sm, float(ub.max()) + 1) is None

@@ -344,6 +344,67 @@ def _count_bound(ys: np.ndarray, xs: np.ndarray, V: np.ndarray, s: int) -> np.nd
     return ub.ravel()[flat]
 
 
+def _block_bound(C8: np.ndarray, V: np.ndarray, s: int):
+    """:func:`_count_bound` from the image ``C8`` (0 / 255) of a map's valid points, with
+    blocks of ``s`` x ``s`` points from the image's origin: ``(ub, max)``, ``ub`` the (nby,
+    nbx) float64 bound of each block's points (raw, exact integers), ``max`` the largest over
+    the blocks holding a point; None when C is empty."""
+    import cv2
+
+    # block sums of C (times 255): an s x s box sum anchored at each block's first point
+    sums = cv2.boxFilter(
+        C8,
+        cv2.CV_16U if s * s * 255 <= 65535 else cv2.CV_32S,
+        (s, s),
+        anchor=(0, 0),
+        normalize=False,
+        borderType=cv2.BORDER_CONSTANT,
+    )
+    cnt = sums[::s, ::s] / 255.0  # exact: whole multiples of 255
+    occupied = cnt > 0
+    if not occupied.any():
+        return None
+    ub = cv2.sepFilter2D(cnt, cv2.CV_64F, V, V, borderType=cv2.BORDER_CONSTANT)
+    return ub, float(ub[occupied].max())
+
+
+def _block_points(C8: np.ndarray, ubb: np.ndarray, sm_spec, thr: float):
+    """Phase 2 of a block-path map: the exact smoothing at the points of ``C8`` (0 / 255) in
+    the bounding box of the points of the blocks whose bound ``ubb`` reaches ``thr`` (raw):
+    ``(ys, xs, raw values)``, or None when no block reaches ``thr``."""
+    import cv2
+
+    R, s = sm_spec[1], sm_spec[4]
+    ni, nj = C8.shape
+    reach = ubb >= thr
+    rows, cols = np.flatnonzero(reach.any(axis=1)), np.flatnonzero(reach.any(axis=0))
+    if rows.size == 0:
+        return None
+    # the reaching blocks' bounding box, shrunk to its points' (a box holding every point of
+    # a reaching block: exact scores of more points than needed change nothing)
+    q0, p0 = int(rows[0]) * s, int(cols[0]) * s
+    q1, p1 = min(ni, (int(rows[-1]) + 1) * s), min(nj, (int(cols[-1]) + 1) * s)
+    x, y, w, h = cv2.boundingRect(C8[q0:q1, p0:p1])
+    if w == 0:
+        return None
+    r0, r1, c0, c1 = q0 + y, q0 + y + h, p0 + x, p0 + x + w
+    # C on rows r0 - R .. r1 + R, columns c0 - R .. c1 + R (zero outside the region)
+    a0, a1, b0, b1 = max(0, r0 - R), min(ni, r1 + R), max(0, c0 - R), min(nj, c1 + R)
+    src = cv2.copyMakeBorder(
+        cv2.bitwise_and(C8[a0:a1, b0:b1], 1),
+        a0 - (r0 - R),
+        r1 + R - a1,
+        b0 - (c0 - R),
+        c1 + R - b1,
+        cv2.BORDER_CONSTANT,
+        value=0,
+    )
+    G = _smooth(src, sm_spec)
+    pts = cv2.findNonZero(C8[r0:r1, c0:c1]).reshape(-1, 2)
+    sy, sx = pts[:, 1].astype(np.int64), pts[:, 0].astype(np.int64)
+    return sy + r0, sx + c0, G[sy, sx]
+
+
 def _smooth(src: np.ndarray, sm_spec) -> np.ndarray:
     """The level's smoothing of the 0 / 1 uint8 map in ``src`` on its centre, ``src`` without
     its ``R``-wide border (``R`` the smoothing radius): exact wherever ``src`` holds the map
@@ -459,7 +520,7 @@ class _Pool:
         s = score.copy()
         four_r2 = 4.0 * self.r2  # exact: squared distances of the positions are exact too
         chosen: list[int] = []
-        for _ in range(self.top_k):
+        for _ in range(min(self.top_k, s.size)):
             i = int(np.argmax(s))
             if s[i] == -np.inf:
                 break
@@ -476,6 +537,11 @@ class _Pool:
         score = np.concatenate([self._reps[0], score])
         y = np.concatenate([self._reps[1], y])
         x = np.concatenate([self._reps[2], x])
+        if self.bound > 0:
+            # only candidates above the bound can raise it: the greedy choice takes them
+            # first, and a raise needs top_k of them
+            above = score > self.bound
+            score, y, x = score[above], y[above], x[above]
         chosen = self._packing(score, y, x)
         self._reps = (score[chosen], y[chosen], x[chosen])
         if len(chosen) == self.top_k and score[chosen[-1]] > self.bound:
@@ -518,6 +584,8 @@ class _MapPoints:
     ubp: np.ndarray | None
     ub: float
     pending: bool = False  # phase 1 has not run yet (``ub`` is the level's bound)
+    cmap: np.ndarray | None = None  # the valid points C (0 / 255) on the region (block path)
+    ubb: np.ndarray | None = None  # the block path's per-block bound (raw, :func:`_block_bound`)
 
 
 def evaluate(
@@ -710,6 +778,9 @@ def evaluate(
             for i in (0, 1)
         ]
         first_luts = [(L - pop[0]).astype(np.uint8), pop[1].astype(np.uint8)]
+    # graspability without slippage filter or centre mask: phase 1 bounds a map from the block
+    # counts of its image C and finds its points only if phase 2 scores it
+    block_path = kind == "graspability" and slip_max_ratio is None and centres is None
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
     rot = [quantized_rotation(float(a)) for a in angles]
@@ -775,9 +846,10 @@ def evaluate(
             }
         return k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok, first_min
 
-    def valid(lat, level: int, full: bool):
+    def valid(lat, level: int, full: bool, points: bool = True):
         """A_t, A_c and the valid points C of one (level, orientation) map, on the level's
-        region ``oi.., oj..`` of the orientation's box (the whole box if ``full``)."""
+        region ``oi.., oj..`` of the orientation's box (the whole box if ``full``). Without
+        ``points`` (no slippage filter) ``ys`` is None and ``xs`` the image C (0 / 255)."""
         k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok, first_min = lat
         nI, nJ = I1 - I0, J1 - J0
         lv = levels[level]
@@ -857,6 +929,8 @@ def evaluate(
         C8 = cv2.bitwise_and(cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE), free)
         if inside is not None:
             C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
+        if not points:
+            return oi, oj, ni, nj, None, C8, None, At, None, None, cshift, dshift
         pts = cv2.findNonZero(C8)
         if pts is None:
             ys = xs = np.empty(0, np.int64)
@@ -1003,10 +1077,30 @@ def evaluate(
         k, I0, J0 = lat[0], lat[4], lat[6]
         if level_box[level] is None:
             return None  # no contact at this height
-        v = valid(lat, level, False)
+        v = valid(lat, level, False, not block_path)
         if v is None:
             return None
         oi, oj, _, _, ys, xs, cand, At, _, _, cshift, _ = v
+        if ys is None:  # the block path: the bound from C's block counts, no points yet
+            _, _, norm, V, s = smoothers[level]
+            got = _block_bound(xs, V, s)
+            if got is None:
+                return None
+            ubb, ubmax = got
+            return _MapPoints(
+                level,
+                k,
+                I0 + oi,
+                J0 + oj,
+                None,
+                None,
+                None,
+                None,
+                None,
+                ubmax / norm,
+                cmap=xs,
+                ubb=ubb,
+            )
         if ys.size == 0 or (cand is not None and not cand.any()):
             return None
         at = ub = None
@@ -1039,7 +1133,12 @@ def evaluate(
         norm = norms[level]
         thr = _min_raw(pool.bound, norm, integer)
         ys, xs, cand = m.ys, m.xs, m.cand
-        if kind == "graspability":
+        if m.cmap is not None:
+            got = _block_points(m.cmap, m.ubb, smoothers[level], thr)
+            if got is None:
+                return 0
+            sy, sx, vals = got
+        elif kind == "graspability":
             sm = smoothers[level]
             sel = m.ubp >= thr
             if cand is not None:
