@@ -702,3 +702,17 @@ def test_block_bound_is_an_upper_bound(smoothing, sigma, s, shape):
     assert all(got[p] == want[p] for p in got)
     assert all(p in got for p, u in zip(want, at_points, strict=True) if u >= thr)
     assert _engine._block_points(C8, ub, sm, float(ub.max()) + 1) is None
+
+
+@pytest.mark.parametrize(
+    "kind,n_levels,reverse",
+    [c for c in PRUNE_CASES if c[0] == "box3"]
+    + [("graspability", 3, False), ("graspability", 5, False)],
+)
+@pytest.mark.parametrize("block_max", [0, 10**9])
+def test_pruned_topk_either_graspability_path(kind, n_levels, reverse, block_max, monkeypatch):
+    """The graspability's two phase-1 paths (points and :func:`_count_bound` for large maps,
+    block counts of C for small ones: ``BLOCK_PATH_MAX_POINTS``) each give the result of
+    scoring every point (the test above, with every map on one path)."""
+    monkeypatch.setattr(_engine, "BLOCK_PATH_MAX_POINTS", block_max)
+    test_pruned_topk_equals_every_point_scored(kind, n_levels, reverse)

@@ -123,6 +123,11 @@ def quantize_stiffness(stiffness: np.ndarray) -> np.ndarray:
     return np.rint(s * Q_STIFFNESS).astype(np.uint16)
 
 
+#: the graspability's block path (:func:`_block_bound`, :func:`_block_points`) for maps of at
+#: most this many lattice points; larger maps find their points in phase 1 (:func:`_count_bound`).
+#: On the 640 x 480 bins (maps of 150 000-210 000 points, sparse valid points, 96 maps each
+#: kept until phase 2) the block path was 1.06-1.2x slower; on the 256 x 256 frames faster.
+BLOCK_PATH_MAX_POINTS = 65_536
 MAX_LEVELS = 4 * 7  # grasp heights one evaluation takes (4 code planes of 7 levels)
 
 
@@ -778,8 +783,8 @@ def evaluate(
             for i in (0, 1)
         ]
         first_luts = [(L - pop[0]).astype(np.uint8), pop[1].astype(np.uint8)]
-    # graspability without slippage filter or centre mask: phase 1 bounds a map from the block
-    # counts of its image C and finds its points only if phase 2 scores it
+    # graspability without slippage filter or centre mask: phase 1 bounds a small map from the
+    # block counts of its image C and finds its points only if phase 2 scores it
     block_path = kind == "graspability" and slip_max_ratio is None and centres is None
     r_px = float(nms_radius_px)
     angles = orientation_angles(K)
@@ -849,7 +854,8 @@ def evaluate(
     def valid(lat, level: int, full: bool, points: bool = True):
         """A_t, A_c and the valid points C of one (level, orientation) map, on the level's
         region ``oi.., oj..`` of the orientation's box (the whole box if ``full``). Without
-        ``points`` (no slippage filter) ``ys`` is None and ``xs`` the image C (0 / 255)."""
+        ``points`` (no slippage filter), on a region of at most :data:`BLOCK_PATH_MAX_POINTS`
+        points, ``ys`` is None and ``xs`` the image C (0 / 255)."""
         k, cq, sq, dn, I0, I1, J0, J1, planes, inside, centre_ok, first_min = lat
         nI, nJ = I1 - I0, J1 - J0
         lv = levels[level]
@@ -929,7 +935,7 @@ def evaluate(
         C8 = cv2.bitwise_and(cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE), free)
         if inside is not None:
             C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
-        if not points:
+        if not points and ni * nj <= BLOCK_PATH_MAX_POINTS:
             return oi, oj, ni, nj, None, C8, None, At, None, None, cshift, dshift
         pts = cv2.findNonZero(C8)
         if pts is None:
