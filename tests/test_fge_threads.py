@@ -124,6 +124,26 @@ def test_forked_child_gets_its_own_workers():
     assert got == want
 
 
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_child_forked_while_another_thread_holds_the_pool_lock_does_not_hang():
+    """Another thread inside ``_executor`` / ``release`` at the fork leaves the parent's lock
+    held in the child for ever: the child must start with a lock of its own."""
+    codes, levels = _scene()
+    want = _run(codes, levels, 2)
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    with _engine._EXECUTORS_LOCK:  # as if a worker-lending thread were in there
+        p = ctx.Process(target=_child, args=(q,))
+        p.start()
+    try:
+        got = q.get(timeout=60)
+    finally:
+        p.join(timeout=60)
+        if p.is_alive():
+            p.kill()
+    assert got == want
+
+
 @pytest.mark.parametrize("L", [2, 3, 5, 7])
 def test_nested_collisions_matches_per_pixel_definition(L):
     """``_nested_collisions``: no pixel collides at a level and not at the next one."""

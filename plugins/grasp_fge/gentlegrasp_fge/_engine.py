@@ -1241,15 +1241,29 @@ class _Workers:
 
     def release(self) -> None:
         with _EXECUTORS_LOCK:
-            if self.key is None or self.key in _EXECUTORS:
-                self.ex.shutdown()  # a private pool, or one that lost its slot
-            else:
+            shelve = self.key is not None and self.key not in _EXECUTORS
+            if shelve:
                 _EXECUTORS[self.key] = self.ex  # back on the shelf, its threads kept warm
+        if not shelve:
+            self.ex.shutdown()  # a private pool, or one that lost its slot (outside the lock)
 
 
 _EXECUTORS: dict[tuple[int, int], object] = {}
 _EXECUTORS_LOCK = threading.Lock()
 _WORKER_PREFIX = "gentlegrasp-fge-worker"
+
+
+def _after_fork_in_child() -> None:
+    """A forked child starts with a fresh lock (the parent's may have been held by another
+    thread at the fork, and would stay locked here for ever) and no inherited pools (their
+    threads did not survive the fork)."""
+    global _EXECUTORS_LOCK
+    _EXECUTORS_LOCK = threading.Lock()
+    _EXECUTORS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def _executor(n: int) -> _Workers:
