@@ -51,6 +51,8 @@ def speed_probe(repeats: int = 5) -> dict[str, float]:
 
     out = {}
     for name, fn in (("python", py), ("opencv", ocv)):
+        fn()  # discarded: a process's first passes read 10-80 % slow (review), later ones agree
+        fn()
         best = float("inf")
         for _ in range(repeats):
             t = time.process_time()

@@ -343,6 +343,7 @@ def main() -> None:
         )
     from _machine import SPEED_PROBE_NOTE, cpu_model, speed_probe
 
+    probe_before = speed_probe()
     from gentlegrasp.config import load_config, load_yaml_file
     from gentlegrasp.errors import UserError
 
@@ -396,7 +397,7 @@ def main() -> None:
         "machine": {
             "cpu": cpu_model(),
             "cpu_count": os.cpu_count(),
-            "speed_probe_after": speed_probe(),
+            "speed_probe_before_after": [probe_before, speed_probe()],
             "speed_probe_note": SPEED_PROBE_NOTE,
             "python": platform.python_version(),
         },

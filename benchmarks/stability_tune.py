@@ -246,6 +246,17 @@ def _stats(pairs: list, which: int) -> tuple[float, float, float]:
     return float(succ), float(np.mean(d)) if d else math.nan, float(mos)
 
 
+def _mean_known(xs: list) -> str:
+    """The mean of the values that are not None, to three places ("n/a" if none is)."""
+    known = [x for x in xs if x is not None]
+    return f"{np.mean(known):.3f}" if known else "n/a"
+
+
+def _ratio(a: float, b: float) -> str:
+    """``a / b`` to two places, or "n/a" where ``b`` is 0 or either is not a number."""
+    return f"{a / b:.2f}" if b and math.isfinite(a) and math.isfinite(b) else "n/a"
+
+
 class BadInput(ValueError):
     """Bad command-line input or collect file (one line, exit 2)."""
 
@@ -411,8 +422,8 @@ def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
         lo, hi = np.percentile(diff[idx].mean(axis=1), [2.5, 97.5])
         print(
             f"{text or '{}'}\n  {n} scenes ({missing} not executed) | success {sf:.2f} -> {so:.2f}"
-            f" [{lo:+.2f}, {hi:+.2f}] | deformation {df:.2f} -> {do:.2f} % (x{do / df:.2f})"
-            f" | mean of stiffness {mf:.3f} -> {mo:.3f} (x{mo / mf:.2f})"
+            f" [{lo:+.2f}, {hi:+.2f}] | deformation {df:.2f} -> {do:.2f} % (x{_ratio(do, df)})"
+            f" | mean of stiffness {mf:.3f} -> {mo:.3f} (x{_ratio(mo, mf)})"
         )
         items = sorted({p[1] for p in pairs})
         for it in items:
@@ -436,6 +447,16 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
     by_scene = {s: [r for r in rs if r.get("executed")] for s, rs in _by_scene(path).items()}
     fge = {s: next((r for r in rs if r["is_fge"]), None) for s, rs in by_scene.items()}
     scenes = [s for s in sorted(by_scene) if fge[s] is not None]
+    if not scenes:
+        raise BadInput(f"{path}: no scene has FGE's choice executed: nothing to compare with")
+    for s in scenes:
+        for r in by_scene[s]:
+            att = r.get("attempt")
+            if not isinstance(att, dict) or "success" not in att or "gt_mos" not in r:
+                raise BadInput(
+                    f"{path}: scene {s}: an executed record without its attempt (success, "
+                    "deformation_rate_pct) or gt_mos: not a file of `stability_tune.py collect`"
+                )
     n_exec = sum(len(by_scene[s]) for s in scenes)
     print(f"{len(scenes)} scenes with FGE's choice executed, {n_exec} executed grasps")
 
@@ -445,9 +466,17 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
     sc = StiffnessStabilityScorer(StiffnessStabilityOptions(contact_source="segmentation"))
 
     def gates_now(r: dict) -> list[str]:
-        """The gates the current defaults apply to record ``r``."""
+        """The gates the current defaults apply to record ``r`` (none for FGE's choice when it
+        was outside the pool: collect records no features for it)."""
+        if not r["stability"]:
+            return []
         st = {k: v for k, v in r["stability"].items() if k not in ("gated", "value")}
-        f = GraspFeatures(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
+        try:
+            f = GraspFeatures(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
+        except TypeError as e:
+            raise BadInput(
+                f"{path}: scene {r['scene']}: stability features unreadable ({e})"
+            ) from None
         return sc._gates(f, r["opening"])
 
     def mos(r: dict) -> float:
@@ -489,7 +518,7 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
                 why[g] = why.get(g, 0) + 1
         print(
             f"  {name:34s} success {sf:.2f} -> {so:.2f} | deformation {df:.2f} -> {do:.2f} %"
-            f" (x{do / df:.2f}) | mean of stiffness {mf:.3f} -> {mo:.3f} (x{mo / mf:.2f})"
+            f" (x{_ratio(do, df)}) | mean of stiffness {mf:.3f} -> {mo:.3f} (x{_ratio(mo, mf)})"
             f" | {len(gated)}/{len(pairs)} gated by the defaults {why}"
         )
 
@@ -534,7 +563,7 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
     for w, rs in sorted(whys.items()):
         print(
             f"    {w:20s} {len(rs):4d} {np.mean([_att(r)['success'] for r in rs]):.2f}"
-            f" {np.mean([mos(r) for r in rs]):.3f}"
+            f" {_mean_known([r['gt_mos'] for r in rs])}"
         )
 
 

@@ -28,12 +28,20 @@ CODE = ["core", *(f"plugins/{p}" for p in ("grasp_fge", "backend_pybullet"))]
         (("simulate", "{foreign}", "--options", '{"max_deformation": -1}'), "max_deformation"),
         (("collect", "--scenes", "0", "--out", "{out}"), "--scenes 0"),
         (("collect", "--per-scene", "0", "--out", "{out}"), "--per-scene 0"),
+        (("oracle", "{nofge}"), "no scene has FGE's choice executed"),
+        (("oracle", "{noatt}"), "an executed record without its attempt"),
     ],
 )
 def test_bad_input_fails_in_one_line(tmp_path, args, words):
     (tmp_path / "garbage.jsonl").write_text("garbage\n")
     (tmp_path / "foreign.jsonl").write_text("\n" + '{"x": 1}\n')
+    (tmp_path / "nofge.jsonl").write_text(json.dumps(_rec(0, 1)) + "\n")
+    noatt = [_rec(0, 1, fge=True), _rec(0, 2)]
+    del noatt[1]["attempt"]
+    (tmp_path / "noatt.jsonl").write_text("".join(json.dumps(r) + "\n" for r in noatt))
     names = {
+        "nofge": tmp_path / "nofge.jsonl",
+        "noatt": tmp_path / "noatt.jsonl",
         "missing": tmp_path / "none.jsonl",
         "garbage": tmp_path / "garbage.jsonl",
         "foreign": tmp_path / "foreign.jsonl",
@@ -150,3 +158,18 @@ def test_oracle_bounds_and_fill_merge(tmp_path):
     assert "mean of stiffness 0.750 -> 0.775 (x1.03)" in out["stiffest, success kept per scene"]
     sim = simulate()
     assert "2 scenes (0 not executed) | success 0.50 -> 1.00" in sim, sim
+
+
+def test_oracle_takes_fge_choices_outside_the_pool(tmp_path):
+    """collect writes FGE's choice with ``stability: null`` when it is outside the pool; the
+    oracle falls back to it where nothing held, and must count it as ungated, not crash."""
+    fge = _rec(0, 1, fge=True, mos=0.9)
+    fge.update(in_pool=False, stability=None)
+    f = tmp_path / "c.jsonl"
+    f.write_text("".join(json.dumps(r) + "\n" for r in (fge, _rec(0, 2, mos=0.5))))
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / p) for p in CODE] + [env.get("PYTHONPATH", "")])
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "stability_tune.py"), "oracle", str(f)]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "1 scenes with FGE's choice executed, 2 executed grasps" in proc.stdout
