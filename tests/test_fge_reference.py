@@ -632,18 +632,17 @@ def test_pruned_topk_equals_every_point_scored(kind, n_levels, reverse):
         assert pruned >= 4, "the pruning never skipped anything on these scenes"
 
 
-@pytest.mark.parametrize(
-    "smoothing,sigma,s", [("gaussian", 2.5, 2), ("box3", 4.0, 3), ("box3", 9.0, 5)]
-)
-def test_count_bound_is_an_upper_bound(smoothing, sigma, s):
-    """The block-count bound is at least the smoothing at every point (computed here by a
-    direct 2-D correlation with the documented kernel) and not far above it."""
-    rng = np.random.default_rng(int(sigma * 10) + s)
-    C = np.zeros((70, 90), np.int64)
+def _blobs_and_exact_smoothing(rng, shape, smoothing, sigma, *, last_corner=False):
+    """A 0/1 image of blobs and scattered points (``last_corner``: also its last pixel), the
+    documented smoothing kernel, the points and the smoothing at each by direct 2-D correlation
+    with that kernel: ``C, w, ys, xs, exact``."""
+    C = np.zeros(shape, np.int64)
     for _ in range(9):  # blobs and scattered points
-        y, x = rng.integers(0, 60), rng.integers(0, 80)
+        y, x = rng.integers(0, shape[0] - 10), rng.integers(0, shape[1] - 10)
         C[y : y + rng.integers(1, 12), x : x + rng.integers(1, 12)] = 1
     C[rng.random(C.shape) < 0.01] = 1
+    if last_corner:
+        C[-1, -1] = 1  # a point in the last, partial block
     w, _ = ref_gauss(sigma) if smoothing == "gaussian" else ref_box3(sigma)
     R = len(w) // 2
     ys, xs = np.nonzero(C)
@@ -651,6 +650,18 @@ def test_count_bound_is_an_upper_bound(smoothing, sigma, s):
     K2 = np.outer(w, w)
     exact = np.array(
         [(Cp[y : y + 2 * R + 1, x : x + 2 * R + 1] * K2).sum() for y, x in zip(ys, xs, strict=True)]
+    )
+    return C, w, ys, xs, exact
+
+
+@pytest.mark.parametrize(
+    "smoothing,sigma,s", [("gaussian", 2.5, 2), ("box3", 4.0, 3), ("box3", 9.0, 5)]
+)
+def test_count_bound_is_an_upper_bound(smoothing, sigma, s):
+    """The block-count bound is at least the smoothing at every point (computed here by a
+    direct 2-D correlation with the documented kernel) and not far above it."""
+    C, w, ys, xs, exact = _blobs_and_exact_smoothing(
+        np.random.default_rng(int(sigma * 10) + s), (70, 90), smoothing, sigma
     )
     V = _engine._coarse_kernel(np.array(w, np.float64), s)
     ub = _engine._count_bound(ys.astype(np.int64), xs.astype(np.int64), V, s)
@@ -667,20 +678,8 @@ def test_block_bound_is_an_upper_bound(smoothing, sigma, s, shape):
     blocks at the far edges) is at least the smoothing at every point of C, its maximum is
     taken over blocks holding a point, and the phase-2 points it selects are scored exactly
     (the direct 2-D correlation with the documented kernel)."""
-    rng = np.random.default_rng(int(sigma * 10) + s)
-    C = np.zeros(shape, np.int64)
-    for _ in range(9):  # blobs and scattered points
-        y, x = rng.integers(0, shape[0] - 10), rng.integers(0, shape[1] - 10)
-        C[y : y + rng.integers(1, 12), x : x + rng.integers(1, 12)] = 1
-    C[rng.random(C.shape) < 0.01] = 1
-    C[-1, -1] = 1  # a point in the last, partial block
-    w, _ = ref_gauss(sigma) if smoothing == "gaussian" else ref_box3(sigma)
-    R = len(w) // 2
-    ys, xs = np.nonzero(C)
-    Cp = np.pad(C, R)
-    K2 = np.outer(w, w)
-    exact = np.array(
-        [(Cp[y : y + 2 * R + 1, x : x + 2 * R + 1] * K2).sum() for y, x in zip(ys, xs, strict=True)]
+    C, w, ys, xs, exact = _blobs_and_exact_smoothing(
+        np.random.default_rng(int(sigma * 10) + s), shape, smoothing, sigma, last_corner=True
     )
     sm = _engine._smoother_of(float(sigma), smoothing)
     V = _engine._coarse_kernel(np.array(w, np.float64), s)

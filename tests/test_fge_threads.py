@@ -108,20 +108,29 @@ def _child(q):
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
-def test_forked_child_gets_its_own_workers():
-    codes, levels = _scene()
-    want = _run(codes, levels, 2)  # the parent's pool exists when the child is forked
+def _forked_child_result(hold_lock: bool = False):
+    """What ``_child`` computes in a forked child (``hold_lock``: forked while the pool lock is
+    held, as if another thread were lending workers at that moment)."""
     ctx = multiprocessing.get_context("fork")
     q = ctx.Queue()
     p = ctx.Process(target=_child, args=(q,))
-    p.start()
+    if hold_lock:
+        with _engine._EXECUTORS_LOCK:
+            p.start()
+    else:
+        p.start()
     try:
-        got = q.get(timeout=60)
+        return q.get(timeout=60)
     finally:
         p.join(timeout=60)
         if p.is_alive():
             p.kill()
-    assert got == want
+
+
+def test_forked_child_gets_its_own_workers():
+    codes, levels = _scene()
+    want = _run(codes, levels, 2)  # the parent's pool exists when the child is forked
+    assert _forked_child_result() == want
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
@@ -130,18 +139,7 @@ def test_child_forked_while_another_thread_holds_the_pool_lock_does_not_hang():
     held in the child for ever: the child must start with a lock of its own."""
     codes, levels = _scene()
     want = _run(codes, levels, 2)
-    ctx = multiprocessing.get_context("fork")
-    q = ctx.Queue()
-    with _engine._EXECUTORS_LOCK:  # as if a worker-lending thread were in there
-        p = ctx.Process(target=_child, args=(q,))
-        p.start()
-    try:
-        got = q.get(timeout=60)
-    finally:
-        p.join(timeout=60)
-        if p.is_alive():
-            p.kill()
-    assert got == want
+    assert _forked_child_result(hold_lock=True) == want
 
 
 @pytest.mark.parametrize("L", [2, 3, 5, 7])
