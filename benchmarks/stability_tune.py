@@ -66,13 +66,12 @@ def collect(
     from stability_probe import grasp_key as _key
     from stability_probe import probe_stages, scored_scenes
 
-    from gentlegrasp.evaluation._episode import _execute, attempt_record, grasp_mean_of_stiffness
+    from gentlegrasp.evaluation._episode import grasp_mean_of_stiffness
     from gentlegrasp.types import StiffnessMap
 
     built = probe_stages(backend, scenes, seed, split)
     stages = built[1]
     ours = built[4]
-    b = stages.backend
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as fh:
         for index, spec, state, frame, f0, pool in scored_scenes(
@@ -147,18 +146,23 @@ def collect(
                 if gt_feat:
                     rec["stability_gt"] = gt_feat.get(_key(c))
                 if rec["executed"]:
-                    b.reset(spec)
-                    outcome, error = _execute(b, c, stages.force)
-                    a = attempt_record(c, outcome, frame, state, stages.gripper, error)
                     rec["why"] = run[_key(c)]
-                    rec["attempt"] = {
-                        k: a[k]
-                        for k in ("success", "slipped", "dropped", "reason", "deformation_rate_pct")
-                    }
-                    rec["attempt"]["mean_of_stiffness"] = a["mean_of_stiffness"]
+                    rec["attempt"] = _executed(stages, spec, state, frame, c)
                 fh.write(json.dumps(rec) + "\n")
             fh.flush()
             print(f"scene {index}: {len(pool)} in pool, {len(run)} executed", flush=True)
+
+
+def _executed(stages, spec, state, frame, c) -> dict:
+    """Execute candidate ``c`` on the freshly reset scene ``spec``: the attempt fields a collect
+    record keeps (success, slip, drop, reason, deformation, mean of stiffness)."""
+    from gentlegrasp.evaluation._episode import _execute, attempt_record
+
+    stages.backend.reset(spec)
+    outcome, error = _execute(stages.backend, c, stages.force)
+    a = attempt_record(c, outcome, frame, state, stages.gripper, error)
+    keys = ("success", "slipped", "dropped", "reason", "deformation_rate_pct", "mean_of_stiffness")
+    return {k: a[k] for k in keys}
 
 
 #: Names of the ``--order oracle`` rankings, in the order of :func:`_oracle_rankings`.
@@ -343,7 +347,6 @@ def fill(
     from stability_probe import grasp_key as _key
     from stability_probe import probe_stages, scored_scenes
 
-    from gentlegrasp.evaluation._episode import _execute, attempt_record
     from gentlegrasp_fge._options import StiffnessStabilityOptions
 
     by_scene = _by_scene(path)
@@ -364,7 +367,6 @@ def fill(
         return
     built = probe_stages(backend, scenes, seed, split)
     stages = built[1]
-    b = stages.backend
     with path.open("a") as fh:
         for index, spec, state, frame, _f0, pool in scored_scenes(built, sorted(todo)):
             want = {(g[0], g[1], round(g[2], 6)) for g in todo[index]}
@@ -374,15 +376,8 @@ def fill(
                 if _key(c) not in want:
                     continue
                 rec = dict(old[(int(c.row), int(c.col), float(c.angle))])
-                b.reset(spec)
-                outcome, error = _execute(b, c, stages.force)
-                a = attempt_record(c, outcome, frame, state, stages.gripper, error)
                 rec.update(executed=True, why="fill")
-                rec["attempt"] = {
-                    k: a[k]
-                    for k in ("success", "slipped", "dropped", "reason", "deformation_rate_pct")
-                }
-                rec["attempt"]["mean_of_stiffness"] = a["mean_of_stiffness"]
+                rec["attempt"] = _executed(stages, spec, state, frame, c)
                 fh.write(json.dumps(rec) + "\n")
                 n += 1
             fh.flush()
