@@ -54,6 +54,7 @@ from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+from _machine import cpu_model  # noqa: E402
 
 from gentlegrasp import CameraIntrinsics, Frame, GripperSpec, StiffnessMap  # noqa: E402
 from gentlegrasp.io import atomic_write_text  # noqa: E402
@@ -552,17 +553,9 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
 
 
 def _machine() -> dict:
-    model = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     return {
         "platform": platform.platform(),
-        "cpu_model": model,
+        "cpu_model": cpu_model(),
         "python": platform.python_version(),
         "opencv": cv2.__version__,
         "numpy": np.__version__,
