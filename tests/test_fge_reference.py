@@ -715,3 +715,93 @@ def test_pruned_topk_either_graspability_path(kind, n_levels, reverse, block_max
     scoring every point (the test above, with every map on one path)."""
     monkeypatch.setattr(_engine, "BLOCK_PATH_MAX_POINTS", block_max)
     test_pruned_topk_equals_every_point_scored(kind, n_levels, reverse)
+
+
+def _tiny_case(rng, H: int, W: int):
+    """A random scene of a few raised boxes on an H x W table, 1-3 heights with templates of
+    half opening 0-2, half width 0-1 (one-cell openings or fingers), random smoothing."""
+    depth = np.full((H, W), 0.5, np.float32)
+    for _ in range(int(rng.integers(1, 4))):
+        y, x = int(rng.integers(0, H)), int(rng.integers(0, W))
+        hh, ww = (int(v) for v in rng.integers(1, 6, 2))
+        depth[y : y + hh, x : x + ww] = rng.uniform(0.40, 0.49)
+    stiff = (rng.random((H, W)) * (rng.random((H, W)) < 0.8)).astype(np.float32)
+    K = int(rng.integers(1, 7))
+    specs = []
+    for tip in sorted(rng.uniform(0.44, 0.5, int(rng.integers(1, 4)))):
+        h, g, t = int(rng.integers(0, 3)), int(rng.integers(0, 2)), int(rng.integers(1, 3))
+        specs.append((float(tip), h, g, t, float(rng.uniform(0.5, 2.0))))
+    return depth, stiff, K, specs
+
+
+# image shapes that OpenCV's Python binding mistakes for a scalar (1 x 1, 4 x 1) and other thin
+# ones; 3 random scenes each, every kind, with and without the slippage filter
+TINY_SHAPES = [(1, 1), (4, 1), (1, 4), (2, 1), (4, 2), (7, 3), (9, 11)]
+
+
+@pytest.mark.parametrize("kind", ["graspability", "g_st", "mean_stiffness"])
+@pytest.mark.parametrize("shape", TINY_SHAPES, ids=[f"{h}x{w}" for h, w in TINY_SHAPES])
+def test_degenerate_templates_and_thin_images_match_bruteforce(kind, shape):
+    """Openings or fingers of one lattice cell and one-pixel-wide images give the reference's
+    picks. They used to crash (``cv2.bitwise_and`` asserting on a 4 x 1 result for a 1 x 1
+    crop) or return wrong picks (a 4 x 1 crop ANDed with the scalar as (v, 0, 0, 0))."""
+    H, W = shape
+    rng = np.random.default_rng(1000 * H + W + ["graspability", "g_st"].count(kind))
+    for case in range(3):
+        depth, stiff, K, specs = _tiny_case(rng, H, W)
+        slip = None if case == 0 else 0.6
+        outside = case != 1
+        smoothing = "box3" if case == 2 else "gaussian"
+        Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
+        contacts, collisions, levels, refs = [], [], [], []
+        for tip, h, g, t, sig in specs:
+            pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
+            contacts.append(pt)
+            collisions.append(pc)
+            It, Ic = ref_images(depth, tip, 0.004)
+            T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+            levels.append(LevelSpec(T, min_contact_px=1, sigma_px=sig, smoothing=smoothing))
+            refs.append(
+                ref_maps(
+                    It,
+                    Ic,
+                    h,
+                    g,
+                    t,
+                    K,
+                    kind=kind,
+                    sigma=sig,
+                    Sq=Sq,
+                    outside_collision=outside,
+                    slip=slip,
+                    smoothing=smoothing,
+                )
+            )
+        peaks, _ = evaluate(
+            encode_levels(contacts, collisions),
+            levels,
+            kind=kind,
+            stiffness_q=quantize_stiffness(stiff),
+            slip_max_ratio=slip,
+            outside_collision=outside,
+            top_k=4,
+            nms_radius_px=1.5,
+        )
+        want = ref_peaks(refs, K, H, W, 4, 1.5)
+        got = [(p.level, p.angle_index, p.li, p.lj) for p in peaks]
+        assert got == [w[1:5] for w in want], (case, specs)
+        for p, w in zip(peaks, want, strict=True):
+            assert abs(p.score - w[0]) < 1e-6
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (4, 1), (3, 1), (1, 4), (5, 6)])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int32])
+def test_scalar_ops_keep_shape_and_values(shape, dtype):
+    """The engine's AND / compare with a scalar equal NumPy's on every shape (OpenCV's Python
+    binding alone returns 4 x 1 for 1 x 1 and ANDs a 4 x 1 array with (v, 0, 0, 0))."""
+    a = np.random.default_rng(3).integers(0, 9, shape).astype(dtype)
+    np.testing.assert_array_equal(_engine._and(a, 4), a & 4)
+    for op, ref in ((0, a == 3), (1, a > 3), (2, a >= 3), (5, a != 3)):
+        got = _engine._cmp(a, 3, op)
+        assert got.dtype == np.uint8 and got.shape == shape
+        np.testing.assert_array_equal(got, ref.astype(np.uint8) * 255)

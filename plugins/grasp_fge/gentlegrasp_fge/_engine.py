@@ -110,6 +110,31 @@ class MapData:
     stiffness_count: np.ndarray | None = None
 
 
+def _and(a: np.ndarray, v: int) -> np.ndarray:
+    """``cv2.bitwise_and(a, v)`` for an int ``v``, also for one-column arrays: OpenCV's Python
+    binding takes a 1 x 1 or 4 x 1 array for the scalar (4 x 1 result, or ``a & (v, 0, 0, 0)``),
+    so those go through NumPy (degenerate templates and tiny images make such crops)."""
+    import cv2
+
+    if a.shape[1] == 1:
+        return np.bitwise_and(a, v)
+    return cv2.bitwise_and(a, v)
+
+
+def _cmp(a: np.ndarray, v, op: int) -> np.ndarray:
+    """``cv2.compare(a, v, op)`` (0 / 255 uint8) for a scalar ``v``, also for one-column arrays
+    (see :func:`_and`)."""
+    import cv2
+
+    if a.shape[1] == 1:
+        return _NP_CMP[op](a, v).view(np.uint8) * np.uint8(255)
+    return cv2.compare(a, v, op)
+
+
+# cv2.CMP_EQ, CMP_GT, CMP_GE, CMP_NE
+_NP_CMP = {0: np.equal, 1: np.greater, 2: np.greater_equal, 5: np.not_equal}
+
+
 def quantize_stiffness(stiffness: np.ndarray) -> np.ndarray:
     """(H, W) float in [0, 1] -> uint16 ``round(s * 65535)``; raises for NaN or out-of-range."""
     s = np.asarray(stiffness)
@@ -269,7 +294,7 @@ def _nested_collisions(codes: np.ndarray, L: int) -> bool:
     # a pixel's collision bits of levels 0..L-2, moved onto those of levels 1..L-1, less its
     # own bits there: nonzero where a level collides and the next does not (no bit leaves the
     # dtype: bit 2 (L - 2) + 3 <= 13 for uint16 codes of <= 7 levels, <= 5 for uint8 of <= 3)
-    up = cv2.bitwise_and(codes, below) << codes.dtype.type(2)
+    up = _and(codes, below) << codes.dtype.type(2)
     return cv2.countNonZero(cv2.bitwise_and(up, cv2.bitwise_not(codes))) == 0
 
 
@@ -396,7 +421,7 @@ def _block_points(C8: np.ndarray, ubb: np.ndarray, sm_spec, thr: float):
     # C on rows r0 - R .. r1 + R, columns c0 - R .. c1 + R (zero outside the region)
     a0, a1, b0, b1 = max(0, r0 - R), min(ni, r1 + R), max(0, c0 - R), min(nj, c1 + R)
     src = cv2.copyMakeBorder(
-        cv2.bitwise_and(C8[a0:a1, b0:b1], 1),
+        _and(C8[a0:a1, b0:b1], 1),
         a0 - (r0 - R),
         r1 + R - a1,
         b0 - (c0 - R),
@@ -695,7 +720,7 @@ def evaluate(
         for p in range(n_planes):
             any_contact |= (codes[..., p] & contact_masks[p]) != 0
     elif codes.dtype == np.uint8:
-        any_contact = cv2.bitwise_and(codes, contact_masks[0])
+        any_contact = _and(codes, contact_masks[0])
     else:
         any_contact = (codes & contact_masks[0]) != 0
     bb = _bbox(any_contact)
@@ -830,11 +855,11 @@ def evaluate(
         ins8 = INS if warped.dtype == np.uint8 else INS >> 8  # the inside and centre bits
         centre_ok = None
         if centres is not None:
-            centre_ok = cv2.compare(cv2.bitwise_and(top, ins8 >> 1), 0, cv2.CMP_NE)
+            centre_ok = _cmp(_and(top, ins8 >> 1), 0, cv2.CMP_NE)
         if _box_inside(I0, I1, J0, J1, cq, sq, (H, W)):
             inside = None  # every evaluated lattice point samples the image
         else:
-            inside = cv2.compare(cv2.bitwise_and(top, ins8), 0, cv2.CMP_NE)
+            inside = _cmp(_and(top, ins8), 0, cv2.CMP_NE)
         first_min = None
         if first_luts is not None:
             # first(x): the first level at which lattice cell x collides (L: none); with nested
@@ -884,7 +909,7 @@ def evaluate(
         rs, cs = mg - g + oi, mc - h - t + oj
         view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         # 0 / bit images: box sums are bit x the counts
-        ct = cv2.bitwise_and(tplane[view], 1 << cshift)
+        ct = _and(tplane[view], 1 << cshift)
         if not full and not degenerate:
             # only points whose contact template holds a contact cell (A_t > 0): region row i
             # sums view rows i..i+2g and columns j+t..j+t+2h, so the region shrinks to the
@@ -903,7 +928,7 @@ def evaluate(
             view = (slice(rs, rs + ni + 2 * g), slice(cs, cs + nj + 2 * (h + t)))
         cc = None
         if full or first_min is None or slip_max_ratio is not None:
-            cc = cv2.bitwise_and(cplane[view], 1 << dshift)
+            cc = _and(cplane[view], 1 << dshift)
         # A_t (times the bit) from the integral image: rows y..y+2g, columns x+t..x+t+2h of sub
         wide = ct.size << cshift >= 2**31  # int32 sums would overflow (huge images)
         It = cv2.integral(ct, sdepth=cv2.CV_64F if wide else cv2.CV_32S)
@@ -916,7 +941,7 @@ def evaluate(
             rows = slice(mg + oi, mg + oi + ni)
             c0 = mc + oj
             El, Er = E[rows, c0 - h - t : c0 - h - t + nj], E[rows, c0 + h + 1 : c0 + h + 1 + nj]
-            free = cv2.compare(cv2.min(El, Er), level, cv2.CMP_GT)
+            free = _cmp(cv2.min(El, Er), level, cv2.CMP_GT)
         else:
             if full:  # the finger sums themselves (A_c)
                 F = _box(cc, t, 2 * g + 1, (0, g), (t * (2 * g + 1)) << dshift)
@@ -930,9 +955,9 @@ def evaluate(
                 )
             right = F[g : g + ni, 2 * h + t + 1 : 2 * h + t + 1 + nj]
             left = F[g : g + ni, 0:nj]
-            free = cv2.compare(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ)
+            free = _cmp(cv2.bitwise_or(right, left), 0, cv2.CMP_EQ)
         # C = enough contact, no finger collision, inside the image (0 / 255)
-        C8 = cv2.bitwise_and(cv2.compare(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE), free)
+        C8 = cv2.bitwise_and(_cmp(At, max(1, lv.min_contact_px) << cshift, cv2.CMP_GE), free)
         if inside is not None:
             C8 = cv2.bitwise_and(C8, inside[oi : oi + ni, oj : oj + nj])
         if not points and ni * nj <= BLOCK_PATH_MAX_POINTS:
@@ -972,7 +997,7 @@ def evaluate(
         b = 2 * (level % 7)
         if lat is None:
             cw = warp_to_lattice(code_planes[level // 7], *args, 0)
-            ct = cv2.compare(cv2.bitwise_and(cw, 1 << b), 0, cv2.CMP_NE)
+            ct = _cmp(_and(cw, 1 << b), 0, cv2.CMP_NE)
         else:
             # the same cells of the orientation's warped codes (their border, outside the
             # image, has no contact bit either): a slice of its byte plane
@@ -980,7 +1005,7 @@ def evaluate(
             nb = 1 if codes.dtype == np.uint8 else 2
             a0, b0 = args[2] - (I0 - mg), args[3] - (J0 - mc)
             byte = planes[nb * (level // 7) + b // 8][a0 : a0 + args[4], b0 : b0 + args[5]]
-            ct = cv2.compare(cv2.bitwise_and(byte, 1 << (b % 8)), 0, cv2.CMP_NE)
+            ct = _cmp(_and(byte, 1 << (b % 8)), 0, cv2.CMP_NE)
         sw = warp_to_lattice(stiffness_q, *args, 0)
         ist = cv2.bitwise_and(sw, sw, mask=ct)
         # box sums over rows a..a+2g, columns c..c+2h by flat gathers of the integral images
@@ -993,7 +1018,7 @@ def evaluate(
         st_cnt = None
         if need_count:
             Ip = cv2.integral(
-                cv2.bitwise_and(cv2.compare(ist, 0, cv2.CMP_GT), 1), sdepth=cv2.CV_32S
+                _and(_cmp(ist, 0, cv2.CMP_GT), 1), sdepth=cv2.CV_32S
             ).reshape(-1)
             st_cnt = (Ip[p1 + w] - Ip[p0 + w] - Ip[p1] + Ip[p0]).astype(np.int64)
         return st_sum, st_cnt
