@@ -1017,9 +1017,7 @@ def evaluate(
         st_sum = (Is[p1 + w] - Is[p0 + w] - Is[p1] + Is[p0]).astype(np.int64)
         st_cnt = None
         if need_count:
-            Ip = cv2.integral(
-                _and(_cmp(ist, 0, cv2.CMP_GT), 1), sdepth=cv2.CV_32S
-            ).reshape(-1)
+            Ip = cv2.integral(_and(_cmp(ist, 0, cv2.CMP_GT), 1), sdepth=cv2.CV_32S).reshape(-1)
             st_cnt = (Ip[p1 + w] - Ip[p0 + w] - Ip[p1] + Ip[p0]).astype(np.int64)
         return st_sum, st_cnt
 
