@@ -54,7 +54,7 @@ from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
-from _machine import cpu_model  # noqa: E402
+from _machine import SPEED_PROBE_NOTE, cpu_model, speed_probe  # noqa: E402
 
 from gentlegrasp import CameraIntrinsics, Frame, GripperSpec, StiffnessMap  # noqa: E402
 from gentlegrasp.io import atomic_write_text  # noqa: E402
@@ -659,11 +659,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.threads > 1:
         cv2.setNumThreads(1)  # our threads split orientations; OpenCV stays serial inside each
+    probe_before = speed_probe()
     result = run(
         args.repeats, args.baseline_repeats, args.quick, args.lattice_reference, args.threads
     )
     print_table(result)
     result["stability_rows"] = stability_rows(max(1, args.repeats // 4), args.quick)
+    probe = [probe_before, speed_probe()]
+    result["machine"]["speed_probe_before_after"] = probe
+    result["machine"]["speed_probe_note"] = SPEED_PROBE_NOTE
+    print(
+        f"machine speed probe (CPU ms, before / after; {result['machine']['cpu_model']}): "
+        + ", ".join(f"{k[:-7]} {probe[0][k]} / {probe[1][k]}" for k in probe[0])
+    )
     atomic_write_text(args.out, json.dumps(result, indent=1))
     print(f"wrote {args.out}")
     ok = all(
