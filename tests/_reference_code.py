@@ -187,14 +187,20 @@ def expected(sets: dict[str, Any], what: str, make_here: Callable[[], Any]) -> A
     stored = stored_for_this_cpu(sets)
     if stored is not None:
         return stored
+    return or_unavailable(
+        f"{what}: no stored values for this CPU ({cpu_key()}; stored: {sorted(sets)}) and",
+        make_here,
+        "Use a full clone, or store this CPU's values (the test's docstring says how).",
+    )
+
+
+def or_unavailable(what: str, run: Callable[[], Any], advice: str = "Use a full clone.") -> Any:
+    """``run()``; if the reference commit's code is not at hand (a shallow clone, no git), the
+    test fails saying so, or skips with ``GENTLEGRASP_PIN_UNAVAILABLE=skip``."""
     try:
-        return make_here()
+        return run()
     except ReferenceUnavailable as e:
-        msg = (
-            f"{what}: no stored values for this CPU ({cpu_key()}; stored: {sorted(sets)}) and "
-            f"the reference commit's code is not at hand: {e}. Use a full clone, or store this "
-            "CPU's values (the test's docstring says how)."
-        )
+        msg = f"{what} the reference commit's code is not at hand: {e}. {advice}"
         if os.environ.get("GENTLEGRASP_PIN_UNAVAILABLE") == "skip":
             pytest.skip(msg)
         pytest.fail(msg)

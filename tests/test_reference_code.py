@@ -7,10 +7,23 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from _reference_code import ROOT, cpu_key, expected, made_here, stored_for_this_cpu
+from _reference_code import (
+    ROOT,
+    cpu_key,
+    expected,
+    or_unavailable,
+    stored_for_this_cpu,
+)
+from _reference_code import made_here as _made_here
 
 #: the simulator-base pin's reference commit: it has no gentlegrasp/depthio.py (added later)
 OLD = "c65783f11db32ba7669eea2a7aa062a941a55a6c"
+
+
+def made_here(commit: str, target: Path, argv: list[str]):
+    """The reference run; in a shallow clone the pin tests' rule (fail with the reason, or
+    skip with ``GENTLEGRASP_PIN_UNAVAILABLE=skip``) instead of an error."""
+    return or_unavailable(f"{Path(target).name}:", lambda: _made_here(commit, target, argv))
 
 
 def _script(tmp_path: Path, body: str) -> Path:
@@ -66,6 +79,7 @@ def test_stored_values_of_this_cpu_win_and_nothing_runs():
 def test_no_stored_values_runs_the_reference_or_fails(monkeypatch):
     from _reference_code import ReferenceUnavailable
 
+    monkeypatch.delenv("GENTLEGRASP_PIN_UNAVAILABLE", raising=False)
     assert expected({"Some Other CPU [avx2]": 1}, "x", lambda: "made here") == "made here"
 
     def unavailable():
