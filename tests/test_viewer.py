@@ -362,6 +362,11 @@ def test_a_scene_that_cannot_be_opened_leaves_the_panel_usable(tmp_path):
         assert v.scene is not None and len(v.entries) == 3 and v.cloud is not None
         assert v.frustum.visible is False and "rank 0" in v.info.content
         assert "cannot show" not in v.note.content
+        # picking the broken scene again keeps the good one on screen and in the dropdown
+        shown = v.scene
+        v.scene_dd.value = "bad"
+        assert v.scene is shown and v.scene_dd.value == "good"
+        assert "cannot show bad" in v.note.content and "still shown: good" in v.note.content
     finally:
         server.stop()
 

@@ -220,7 +220,9 @@ class SceneView:
         )
         server.scene.add_light_directional("/light_sun", intensity=1.2, position=(0.3, -0.4, 1.0))
         sc, error = self._open(col.names[0])
+        self.scene_name: str | None = None  # the name of the scene shown, None before one
         if sc is not None:
+            self.scene_name = col.names[0]
             self._draw_scene(sc)  # the 3D scene first, then the panel (see the class docstring)
         self._build_gui()
         if sc is None:
@@ -399,8 +401,18 @@ class SceneView:
         with self.lock:
             sc, error = self._open(name)
             if sc is None:
-                self.note.content = error
+                # the shown scene stays, and so does its name in the dropdown
+                if self.scene_name is not None and self.scene_dd.value != self.scene_name:
+                    self._syncing = True
+                    try:
+                        self.scene_dd.value = self.scene_name
+                    finally:
+                        self._syncing = False
+                self.note.content = error + (
+                    f"  \nstill shown: {self.scene_name}" if self.scene_name is not None else ""
+                )
                 return
+            self.scene_name = name
             self._draw_scene(sc)
             self._sync_panel()
 
