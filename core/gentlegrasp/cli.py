@@ -17,7 +17,7 @@ from typing import Any
 import click
 
 from ._ray import ray_option
-from .errors import UserError
+from .errors import Terminated, UserError
 from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry
 
 __all__ = ["cli", "main"]
@@ -203,10 +203,11 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
     (or watch it happen with --view).
     """
     from .config import load_config
-    from .pipeline import Pipeline, check_out_dir
+    from .io import output_folder
+    from .pipeline import RUN_MARKERS, Pipeline, check_out_dir
 
     cfg = load_config(config)
-    check_out_dir(out_dir)  # before any simulation
+    check_out_dir(out_dir, replaces=RUN_MARKERS)  # before any simulation
     t0 = time.perf_counter()
 
     live = None
@@ -217,7 +218,12 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
             live.progress(step, seconds)
 
     click.echo(f"{config}: running")
-    with Pipeline.from_config(cfg, source=str(config)) as pipe:
+    # OUT is built next to it and replaces it in one swap at the end: an error or an interrupt
+    # leaves the old OUT as it was, a rerun no stale file of the earlier one
+    with (
+        Pipeline.from_config(cfg, source=str(config)) as pipe,
+        output_folder(out_dir, markers=RUN_MARKERS) as tmp,
+    ):
         if view:
             from ._viewer.live import LiveView
 
@@ -232,15 +238,16 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
                 progress=progress,
                 observe=None if live is None else live.observe,
             )
-            folder = out_dir / f"frame_{i:03d}" if n > 1 else out_dir
+            sub = f"frame_{i:03d}" if n > 1 else ""
             try:
-                path = pipe.write(result, folder)
+                pipe.write_into(result, tmp / sub if sub else tmp)
             except OSError as exc:  # disk full, permissions changed meanwhile: nothing was left
                 raise UserError(
-                    f"--out {folder}: writing the results failed ({exc.strerror or exc}); "
-                    "nothing was written"
+                    f"--out {out_dir / sub if sub else out_dir}: writing the results failed "
+                    f"({exc.strerror or exc}); nothing was written"
                 ) from exc
             _echo_result(result)
+    path = out_dir / (f"frame_{n - 1:03d}/result.json" if n > 1 else "result.json")
     click.echo(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
     if n > 1:
         out_view = out_dir / "frame_000"
@@ -711,6 +718,9 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
         sys.exit(130)
+    except Terminated as e:
+        click.echo("terminated", err=True)
+        sys.exit(e.exit_code)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ picture.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from importlib import resources
@@ -22,7 +23,8 @@ from pydantic import Field
 
 from ._viewer.layout import safe_name, write_scene_folder
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
-from .io import atomic_write_text, write_png
+from .errors import ConfigError, UserError
+from .io import atomic_write_text, output_folder, write_png
 from .pipeline import Pipeline, check_out_dir, px_per_m
 from .plugins import Registry, get_registry
 from .protocols import GraspScorer
@@ -75,6 +77,9 @@ def load_demo_config(
     return cfg  # type: ignore[return-value]
 
 
+#: The file that marks a folder as an earlier demo output (replaced as a whole).
+DEMO_MARKERS = ("demo.json",)
+
 #: Most scenes per item ``--poses`` may ask for (each is a full simulation of every item).
 MAX_POSES = 100
 
@@ -115,26 +120,54 @@ def run_demo(
     from .world import item_names, validate_item_names
 
     reg = registry or get_registry()
+    if backend is not None and backend.strip().lower() == "none":
+        raise validate_error(
+            "--backend none",
+            "the demo simulates its scenes (ground-truth stiffness, grasp execution) and needs "
+            f"a simulator backend ({', '.join(reg.names('backends')) or 'none installed'}); "
+            "for recorded images use `gentlegrasp detect` or `gentlegrasp run` with a `files` "
+            "sensor (docs/real_images.md)",
+        )
     overrides: dict[str, Any] = {}
-    if backend:
+    options: dict[str, str] = {}  # config key -> the option that set it (for error messages)
+    if backend is not None:
         overrides["backend"] = {"type": backend}
+        options["backend.type"] = "--backend"
     if seed is not None:
         overrides["scene"] = {"seed": seed}
+        options["scene.seed"] = "--seed"
     if execute is not None:
         overrides["execute"] = {"enabled": execute}
-    if checkpoint:
+    if checkpoint is not None:
+        if not str(checkpoint).strip():
+            raise validate_error(
+                "--checkpoint", "empty path; give a checkpoint file or leave the option out"
+            )
         overrides["estimator"] = {"checkpoint": checkpoint}
-    cfg = load_demo_config(config, overrides, reg)
+        options["estimator.checkpoint"] = "--checkpoint"
+    try:
+        cfg = load_demo_config(config, overrides, reg)
+    except ConfigError as exc:
+        source = "demo defaults" if config is None else str(config)
+        raise _name_option(exc, source, options) from None
     names = list(items) if items else item_names(cfg.scene.split)
     try:
         validate_item_names(names)
     except ValueError as exc:
         raise validate_error("--item", str(exc)) from None
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:  # one scene folder per item and pose: a repeat would overwrite the first
+        raise validate_error(
+            "--item",
+            f"{', '.join(twice)} given more than once; give each item once "
+            "(--poses N runs N scenes of each)",
+        )
     if not 1 <= poses <= MAX_POSES:
         raise validate_error(
             "--poses", f"expected 1-{MAX_POSES} scenes per item (the paper used 7), got {poses}"
         )
-    out = check_out_dir(out)  # before any simulation; created only when the results are ready
+    # before any simulation; OUT is built next to it and swapped in when the results are ready
+    out = check_out_dir(out, replaces=DEMO_MARKERS)
 
     t_start = time.perf_counter()
     pipe = Pipeline.from_config(cfg, registry=reg, source="demo")
@@ -145,29 +178,68 @@ def run_demo(
         )
     rows: list[dict[str, Any]] = []
     columns: list[list[np.ndarray]] = []
-    try:
-        for k in range(poses):
-            for i, name in enumerate(names):
-                t0 = time.perf_counter()
-                spec = SceneSpec(
-                    mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i + 1000 * k
-                )
-                row, frame, frame_pp, S, chosen, picks = _one_scene(pipe, scorers, spec, cfg)
-                row.update(
-                    item=name, pose=k, seed=spec.seed, seconds=round(time.perf_counter() - t0, 3)
-                )
-                scene_dir = f"scenes/{safe_name(name)}-p{k}"
-                write_scene_folder(  # for `gentlegrasp view OUT`
-                    out / scene_dir, frame, S, picks, pipe.gripper, extra={"item": name, "pose": k}
-                )
-                row["scene_folder"] = scene_dir
-                rows.append(row)
-                if k == 0:
-                    columns.append(_figure_column(frame, frame_pp, S, chosen, pipe.gripper, name))
-                _echo_row(echo, row)
-    finally:
-        pipe.close()
+    # one swap at the end: an error or interrupt leaves OUT as it was (never scene folders of
+    # this run next to demo.json of an earlier one), a rerun no stale scene folder
+    with output_folder(out, markers=DEMO_MARKERS) as tmp:
+        try:
+            for k in range(poses):
+                for i, name in enumerate(names):
+                    t0 = time.perf_counter()
+                    spec = SceneSpec(
+                        mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i + 1000 * k
+                    )
+                    row, frame, frame_pp, S, chosen, picks = _one_scene(pipe, scorers, spec, cfg)
+                    row.update(
+                        item=name,
+                        pose=k,
+                        seed=spec.seed,
+                        seconds=round(time.perf_counter() - t0, 3),
+                    )
+                    scene_dir = f"scenes/{safe_name(name)}-p{k}"
+                    with _writing(out / scene_dir):
+                        write_scene_folder(  # for `gentlegrasp view OUT`
+                            tmp / scene_dir,
+                            frame,
+                            S,
+                            picks,
+                            pipe.gripper,
+                            extra={"item": name, "pose": k},
+                        )
+                    row["scene_folder"] = scene_dir
+                    rows.append(row)
+                    if k == 0:
+                        columns.append(
+                            _figure_column(frame, frame_pp, S, chosen, pipe.gripper, name)
+                        )
+                    _echo_row(echo, row)
+        finally:
+            pipe.close()
+        result = _write_summary(tmp, out, cfg, scorers, names, rows, columns, poses, t_start)
+    return result
 
+
+@contextlib.contextmanager
+def _writing(where: Path):
+    """An ``OSError`` (disk full, permissions) while writing: a one-line ``UserError``."""
+    try:
+        yield
+    except OSError as exc:
+        raise UserError(
+            f"--out {where}: writing the results failed ({exc.strerror or exc}); "
+            "nothing was written"
+        ) from None
+
+
+def _name_option(exc: ConfigError, source: str, options: dict[str, str]) -> ConfigError:
+    """``SOURCE: scene.seed: ...`` -> ``--seed: ...`` when an option set that key."""
+    msg = str(exc)
+    for key, option in options.items():
+        if msg.startswith(f"{source}: {key}:"):
+            return ConfigError(f"{option}:{msg[len(source) + len(key) + 3 :]}")
+    return exc
+
+
+def _write_summary(tmp, out, cfg, scorers, names, rows, columns, poses, t_start) -> dict[str, Any]:
     summary = {label: _summarise([r["scorers"][label] for r in rows]) for label in scorers}
     per_item = {
         name: {
@@ -177,8 +249,8 @@ def run_demo(
         for name in names
     }
     fig = _assemble_figure(columns, cfg, list(scorers))
-    out.mkdir(parents=True, exist_ok=True)
-    write_png(out / "figure6.png", fig)
+    with _writing(out / "figure6.png"):
+        write_png(tmp / "figure6.png", fig)
     result = {
         "format": "gentlegrasp.demo/1",
         "config": cfg.model_dump(mode="json"),
@@ -189,7 +261,8 @@ def run_demo(
         "seconds": round(time.perf_counter() - t_start, 2),
         "figure": "figure6.png",
     }
-    atomic_write_text(out / "demo.json", json.dumps(result, indent=1))
+    with _writing(out / "demo.json"):
+        atomic_write_text(tmp / "demo.json", json.dumps(result, indent=1))
     return result
 
 

@@ -15,3 +15,13 @@ class ConfigError(UserError):
 
 class PluginError(Exception):
     """A plugin failed to import, register or validate."""
+
+
+class Terminated(BaseException):
+    """SIGTERM (or SIGHUP) arrived while an output folder was being built: raised in the main
+    thread so that the half-built folder is removed; the CLI exits with 128 + the signal."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+        self.exit_code = 128 + signum

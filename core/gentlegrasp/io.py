@@ -6,15 +6,19 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
+import signal
 import stat
+import sys
 import tempfile
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, Terminated, UserError
 from .validation import clip
 
 __all__ = [
@@ -22,6 +26,8 @@ __all__ = [
     "MAX_FILE_BYTES",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_replaceable",
+    "output_folder",
     "encode_png",
     "load_json_file",
     "read_png",
@@ -77,6 +83,172 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# ------------------------------------------------------------------------- whole output folders
+#: Signals that end a command: while an output folder is built they raise, so it is removed.
+_END_SIGNALS = tuple(
+    getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)
+)
+
+
+def _raise_terminated(signum: int, _frame: Any) -> None:
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _signals_blocked() -> Iterator[None]:
+    """Hold back SIGINT / SIGTERM / SIGHUP (delivered when the block ends) where POSIX allows."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _END_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def _terminate_raises() -> Iterator[None]:
+    """In the main thread, let SIGTERM / SIGHUP raise :class:`Terminated` (where they would kill
+    the process outright) so that ``finally`` / ``except`` clean-ups run; restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) == signal.SIG_DFL:
+            saved[sig] = signal.signal(sig, _raise_terminated)
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _folder_target(out: str | Path) -> Path:
+    """The absolute path that is replaced: ``out`` itself, or where ``out`` links to."""
+    p = Path(os.path.abspath(out))
+    return Path(os.path.realpath(p)) if p.is_symlink() else p
+
+
+def check_replaceable(out: str | Path, markers: Sequence[str], *, option: str = "--out") -> None:
+    """Refuse (``UserError``) an existing ``out`` that would be replaced but is not a previous
+    output: a non-empty folder holding none of ``markers`` (relative paths of regular files, e.g.
+    ``result.json``), so that a mistyped ``--out ~`` never deletes anyone's files."""
+    p = _folder_target(out)
+    if not p.is_dir():
+        return
+    try:
+        entries = sorted(e.name for e in os.scandir(p))
+    except OSError as exc:
+        raise UserError(f"{option} {out}: cannot list the folder ({exc.strerror or exc})") from None
+    if not entries or any((p / m).is_file() for m in markers):
+        return
+    shown = ", ".join(entries[:3]) + (f" and {len(entries) - 3} more" if len(entries) > 3 else "")
+    raise UserError(
+        f"{option} {out}: not an earlier output (no file {' or '.join(markers)}) and not empty "
+        f"({shown}); it would be replaced as a whole: choose a new or empty folder"
+    )
+
+
+def _dir_mode(target: Path) -> int:
+    """Mode of the new output folder: that of the folder it replaces, else 0o777 less the umask
+    (what ``mkdir`` gives; ``mkdtemp`` alone would give 0o700)."""
+    try:
+        return stat.S_IMODE(os.stat(target).st_mode)
+    except OSError:
+        return 0o777 & ~_umask()
+
+
+def _remove_tree(path: Path) -> bool:
+    """``rmtree`` that makes read-only sub-folders of our own writable first; True when gone."""
+
+    def retry(func: Any, p: str, _exc: Any) -> None:
+        with contextlib.suppress(OSError):
+            os.chmod(os.path.dirname(p), 0o700)
+            func(p)
+
+    shutil.rmtree(path, onerror=retry)
+    return not os.path.lexists(path)
+
+
+@contextlib.contextmanager
+def output_folder(
+    out: str | Path, *, markers: Sequence[str] = (), option: str = "--out"
+) -> Iterator[Path]:
+    """Build an output folder in one go: yields a new, empty temporary folder next to ``out``
+    (``.NAME.xxxx.tmp``) to write into; when the block ends without an error it replaces
+    ``out`` in one swap (the old folder renamed away, the new one renamed in, the old removed),
+    so ``out`` holds exactly one complete output, never a mix with an earlier one. On any error,
+    Ctrl-C, SIGTERM or SIGHUP (which raise :class:`~gentlegrasp.errors.Terminated` meanwhile)
+    the temporary folder is removed and ``out`` is left as it was.
+
+    An existing ``out`` must be empty or hold one of ``markers`` (:func:`check_replaceable`); a
+    symbolic link is followed (its target is replaced). The new folder gets the old one's mode,
+    else 0o777 less the umask. Creating the folder or swapping it in raises ``UserError`` naming
+    ``option``; errors of the block propagate unchanged."""
+    target = _folder_target(out)
+    check_replaceable(out, markers, option=option)
+    tmp: Path | None = None
+    with _terminate_raises():
+        try:
+            try:
+                target.parent.mkdir(parents=True, exist_ok=True)
+                with _signals_blocked():
+                    tmp = Path(
+                        tempfile.mkdtemp(
+                            prefix=f".{target.name}.", suffix=".tmp", dir=target.parent
+                        )
+                    )
+            except OSError as exc:
+                raise UserError(
+                    f"{option} {out}: cannot create a folder in {target.parent} "
+                    f"({exc.strerror or exc}); choose a writable folder"
+                ) from None
+            yield tmp
+            with _signals_blocked():
+                os.chmod(tmp, _dir_mode(target))
+                _swap_in(tmp, target, out, option)
+                tmp = None
+        finally:
+            if tmp is not None:
+                with _signals_blocked():
+                    shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _swap_in(tmp: Path, target: Path, out: str | Path, option: str) -> None:
+    old: Path | None = None
+    try:
+        if os.path.lexists(target):
+            old = Path(
+                tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
+            )
+            os.rename(target, old)  # onto the empty placeholder: one rename
+        try:
+            os.rename(tmp, target)
+        except OSError:
+            if old is not None:
+                os.rename(old, target)
+                old = None
+            raise
+    except OSError as exc:
+        if old is not None and not os.path.lexists(target):
+            with contextlib.suppress(OSError):
+                os.rename(old, target)
+        with contextlib.suppress(OSError):
+            if old is not None and old.is_dir() and not any(old.iterdir()):
+                old.rmdir()
+        raise UserError(
+            f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
+            "the old one is unchanged"
+        ) from None
+    if old is not None and not _remove_tree(old):
+        sys.stderr.write(
+            f"warning: {option} {out}: could not remove the previous output, left in {old}\n"
+        )
 
 
 def encode_png(image: np.ndarray, params: Sequence[int] = ()) -> bytes:

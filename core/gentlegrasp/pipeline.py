@@ -16,10 +16,9 @@ import contextlib
 import dataclasses
 import json
 import os
-import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ import numpy as np
 from .config import PipelineConfig, check_scene_file, clip
 from .depthio import write_depth_png
 from .errors import ConfigError, UserError
-from .io import atomic_write_bytes, atomic_write_text, write_png
+from .io import atomic_write_bytes, atomic_write_text, check_replaceable, output_folder, write_png
 from .plugins import Registration, Registry, get_registry
 from .preprocess import inpaint_depth
 from .protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
@@ -62,10 +61,18 @@ class StageError(UserError):
         self.exit_code = exit_code
 
 
-def check_out_dir(out: str | Path, *, option: str = "--out") -> Path:
+#: Files that mark a folder as an earlier output of `gentlegrasp run` (replaced as a whole).
+RUN_MARKERS = ("result.json", "frame_000/result.json")
+
+
+def check_out_dir(
+    out: str | Path, *, option: str = "--out", replaces: Sequence[str] | None = None
+) -> Path:
     """Fail early (before any simulation) when ``out`` cannot become an output folder: it is an
-    existing file, lies under a file, or its nearest existing folder is not writable. Creates
-    nothing."""
+    existing file, lies under a file, or its nearest existing folder is not writable. With
+    ``replaces`` (marker files; the output is built next to ``out`` and swapped in, see
+    :func:`gentlegrasp.io.output_folder`) the parent must be writable and an existing non-empty
+    ``out`` must be an earlier output holding one of them. Creates nothing."""
     if str(out).strip() == "":
         raise UserError(f"{option}: empty path; expected an output folder (new or existing)")
     out = Path(out)
@@ -74,6 +81,8 @@ def check_out_dir(out: str | Path, *, option: str = "--out") -> Path:
         if out.exists() and not out.is_dir():
             raise UserError(f"{option} {out}: exists and is not a folder")
         anc = out if out.exists() or out.is_symlink() else out.parent
+        if replaces is not None and out.exists():  # built next to it and swapped in
+            anc = Path(os.path.abspath(os.path.realpath(out) if out.is_symlink() else out)).parent
         while not anc.exists() and anc != anc.parent:
             if anc.is_symlink():
                 raise UserError(
@@ -90,6 +99,8 @@ def check_out_dir(out: str | Path, *, option: str = "--out") -> Path:
             f"{option} {clip(str(out))}: cannot write in {clip(str(anc))} "
             f"({exc.strerror or exc}); choose a writable folder"
         ) from None
+    if replaces is not None:
+        check_replaceable(out, replaces, option=option)
     return out
 
 
@@ -333,24 +344,18 @@ class Pipeline:
 
     def write(self, result: PipelineResult, out_dir: str | Path) -> Path:
         """Write ``result.json``, ``frame.npz`` and pictures into ``out_dir``; returns the JSON
-        path. Everything is written to a temporary sibling folder first and moved in at the
-        end (``result.json`` last), so a failure leaves no half-written output."""
-        out = check_out_dir(out_dir)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-        try:
-            self._write_into(result, tmp)
-            if not out.exists():
-                os.replace(tmp, out)
-            else:
-                files = sorted(tmp.iterdir(), key=lambda f: (f.name == "result.json", f.name))
-                for f in files:
-                    os.replace(f, out / f.name)
-                tmp.rmdir()
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+        path. The folder is built next to ``out_dir`` and replaces it in one swap
+        (:func:`gentlegrasp.io.output_folder`), so a failure or an interrupt leaves no
+        half-written output and a rerun no stale file of the earlier one."""
+        out = check_out_dir(out_dir, replaces=RUN_MARKERS)
+        with output_folder(out, markers=RUN_MARKERS) as tmp:
+            self.write_into(result, tmp)
         return out / "result.json"
+
+    def write_into(self, result: PipelineResult, out: Path) -> None:
+        """Write the files of :meth:`write` into the (new) folder ``out`` as they are."""
+        out.mkdir(parents=True, exist_ok=True)
+        self._write_into(result, out)
 
     def _write_into(self, result: PipelineResult, out: Path) -> None:
         d = result.to_dict(top_k=self.config.output.top_k)

@@ -4,15 +4,18 @@ precomputed convex collision pieces)."""
 from __future__ import annotations
 
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
+from ..io import check_replaceable, output_folder
 from .catalog import item_from_entry
 from .surface import write_obj
 
 __all__ = ["add_mesh_item"]
+
+#: The file that marks an item folder (replaced as a whole by ``--force``).
+ITEM_MARKERS = ("item.yaml",)
 
 
 def add_mesh_item(
@@ -52,6 +55,8 @@ def add_mesh_item(
     dest = out_root / name
     if dest.exists() and not force:
         raise ConfigError(f"{dest}: already exists (use --force to replace it)")
+    if dest.exists():
+        check_replaceable(dest, ITEM_MARKERS, option="--force")
     if src.suffix.lower() == ".gltf":
         raise ConfigError(f"{src}: .gltf files refer to other files; export a .glb instead")
     hardness = dict(hardness)
@@ -82,9 +87,8 @@ def add_mesh_item(
     item = item_from_entry(entry_src, base_dir=src.parent, source=f"{src}")
     item.check()
     pieces = item.collision_meshes()
-    out_root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_root))
-    try:
+    # built next to DEST and swapped in at the end: an error or interrupt leaves DEST as it was
+    with output_folder(dest, markers=ITEM_MARKERS) as tmp:
         shutil.copyfile(src, tmp / src.name)
         if paint is not None:
             shutil.copyfile(paint, tmp / paint.name)
@@ -98,10 +102,4 @@ def add_mesh_item(
             + yaml.safe_dump({"format": "gentlegrasp.items/1", "items": [entry]}, sort_keys=False)
         )
         (tmp / "item.yaml").write_text(text)
-        if dest.exists():
-            shutil.rmtree(dest)
-        tmp.replace(dest)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return dest

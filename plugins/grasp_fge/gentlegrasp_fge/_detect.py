@@ -31,8 +31,12 @@ from gentlegrasp.depthio import (  # re-exported for callers of this module
     read_rgb,
 )
 from gentlegrasp.errors import UserError
+from gentlegrasp.io import check_replaceable, output_folder
 
 __all__ = ["MAX_PIXELS", "MAX_INTRINSICS_BYTES", "detect_command", "read_png_header", "run_detect"]
+
+#: The file that marks a folder as an earlier `detect` output (replaced as a whole).
+DETECT_MARKERS = ("candidates.json",)
 
 
 class PositiveFinite(click.ParamType):
@@ -201,6 +205,7 @@ def _check_out(out: Path) -> None:
     if not os.access(p, os.W_OK | os.X_OK):
         where = "" if p == out else f" (its parent {p})"
         raise UserError(f"--out {out}: folder{where} is not writable")
+    check_replaceable(out, DETECT_MARKERS)  # OUT is replaced as a whole
 
 
 def _load_config(path: Path | None, scorer: str) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -496,13 +501,13 @@ def run_detect(
     if not ok:
         raise RuntimeError("could not encode grasps.png")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        # the pictures and maps first, the JSON (which names them) last: a failure leaves no
-        # JSON behind
-        for name, data in files.items():
-            atomic_write_bytes(out / name, data)
-        atomic_write_bytes(picture, png.tobytes())
-        atomic_write_text(out / "candidates.json", text)
+        # built next to OUT and swapped in as a whole: a failure or an interrupt leaves OUT as
+        # it was, a rerun no stale stiffness.* of an earlier one
+        with output_folder(out, markers=DETECT_MARKERS) as tmp:
+            for name, data in files.items():
+                atomic_write_bytes(tmp / name, data)
+            atomic_write_bytes(tmp / picture.name, png.tobytes())
+            atomic_write_text(tmp / "candidates.json", text)
     except OSError as e:
         raise UserError(f"--out {out}: cannot write ({e.strerror or e})") from None
     return doc
