@@ -185,7 +185,8 @@ def test_run_signal_while_writing_leaves_no_temporary_folder(world, capsys, monk
     before = _listing(out)
     monkeypatch.setattr(pipeline_mod, "write_frame", killed_meanwhile)
     code, _, err = _cli(capsys, "run", "cfg.yaml", "--out", out)
-    assert code == 128 + signum and err.strip() in ("terminated", "aborted", "interrupted"), err
+    # one line (before, Ctrl-C: click's empty line, then "aborted")
+    assert (code, err) == (128 + signum, f"{'terminated' if signum == 15 else 'interrupted'}\n")
     assert _listing(out) == before  # the earlier output, whole
     assert _siblings(out) == []  # before: .r.xxxx.tmp left (SIGTERM)
 

@@ -6,6 +6,8 @@ types live in :mod:`gentlegrasp.types`, the Protocols in :mod:`gentlegrasp.proto
 
 from __future__ import annotations
 
+# first: installs a one-line Ctrl-C handler while the command imports the rest (_startup.py)
+from . import _startup  # noqa: F401  # isort: skip
 from .errors import ConfigError, PluginError, UserError
 from .hookspecs import hookimpl, hookspec
 from .types import (

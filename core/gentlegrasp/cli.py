@@ -5,6 +5,7 @@ more through the ``register_commands`` hook (``train``, ``evaluate``, ``detect``
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shlex
@@ -12,10 +13,11 @@ import sys
 import time
 import traceback
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import click
 
+from . import _startup
 from ._ray import ray_option
 from .errors import Terminated, UserError
 from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry
@@ -40,6 +42,16 @@ class _Group(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         self._ensure()
         return super().get_command(ctx, name)
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:  # past click, which would print an empty line first
+            raise _Interrupted from exc
+
+
+class _Interrupted(BaseException):
+    """Ctrl-C in a command, on its way to :func:`main` (one line ``interrupted``, status 130)."""
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -686,13 +698,48 @@ def _passive_omp_threads() -> None:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
+def _on_stdout(exc: OSError) -> bool:
+    """Whether ``exc`` came from writing to stdout (``> /dev/full``, a closed pipe): the frame
+    that raised it wrote to ``sys.stdout`` (click's ``echo(file=...)``, rich's ``self.file``)."""
+    if exc.filename is not None or exc.__traceback__ is None:
+        return False
+    tb = exc.__traceback__
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    local = tb.tb_frame.f_locals
+    stdout = {id(s) for s in (sys.stdout, sys.__stdout__, getattr(sys.stdout, "buffer", None))}
+    used = (local.get("file"), getattr(local.get("self"), "file", None), local.get("self"))
+    return any(u is not None and id(u) in stdout for u in used)
+
+
+def _stdout_error(exc: OSError) -> NoReturn:
+    """One line on stderr, exit 1; stdout goes to /dev/null so that Python does not report the
+    unwritable stream again at exit."""
+    with contextlib.suppress(OSError, ValueError):
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    click.echo(f"error: cannot write the output to stdout ({exc.strerror or exc})", err=True)
+    sys.exit(1)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors print one line ``error: ...`` on stderr and exit with
     status 2 (1 for a plugin fault that is not the input's); no traceback unless
     ``GENTLEGRASP_TRACEBACK=1``."""
-    _passive_omp_threads()
     try:
-        rc = cli.main(args=argv, prog_name="gentlegrasp", standalone_mode=False)
+        _startup.uninstall()  # Ctrl-C raises KeyboardInterrupt again, handled below
+        _passive_omp_threads()
+        try:
+            rc = cli.main(args=argv, prog_name="gentlegrasp", standalone_mode=False)
+        except OSError as exc:
+            if not _on_stdout(exc):
+                raise
+            _stdout_error(exc)
+        try:
+            sys.stdout.flush()  # a full disk or closed pipe on stdout shows here, not at exit
+        except OSError as exc:
+            _stdout_error(exc)
         if isinstance(rc, int) and not isinstance(rc, bool) and rc != 0:
             sys.exit(rc)  # click returns ctx.exit(code) instead of raising in this mode
     except click.exceptions.Exit as e:
@@ -715,7 +762,7 @@ def main(argv: list[str] | None = None) -> None:
             traceback.print_exception(e)
         click.echo(f"error: {_one_line(str(e))}", err=True)
         sys.exit(e.exit_code)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, _Interrupted):
         click.echo("interrupted", err=True)
         sys.exit(130)
     except Terminated as e:
