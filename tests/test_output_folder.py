@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import stat
+from pathlib import Path
 
 import pytest
 from _catalog_helpers import EXAMPLES
@@ -283,3 +284,24 @@ def test_items_add_folder_follows_the_umask_and_force_replaces_it_whole(tmp_path
     add_mesh_item(mesh, decomposition="hull", force=True, **kw)
     assert not (dest / "collision_9.obj").exists() and (dest / "item.yaml").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["blk"]
+
+
+def test_output_folder_on_a_mount_point_exchanges_the_entries(tmp_path, monkeypatch):
+    """A container's volume cannot be renamed away: the new output is built inside it."""
+    import gentlegrasp.io as io_mod
+
+    out = tmp_path / "volume"
+    out.mkdir()
+    (out / "r.json").write_text("old")
+    (out / "stale.png").write_text("x")
+    real = os.path.ismount
+    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
+    with pytest.raises(KeyboardInterrupt), output_folder(out, markers=("r.json",)) as tmp:
+        assert tmp.parent == out
+        (tmp / "r.json").write_text("new")
+        raise KeyboardInterrupt
+    assert _listing(out) == {"r.json": b"old", "stale.png": b"x"}
+    with output_folder(out, markers=("r.json",)) as tmp:
+        (tmp / "r.json").write_text("new")
+    assert _listing(out) == {"r.json": b"new"} and sorted(os.listdir(out)) == ["r.json"]
+    assert sorted(os.listdir(tmp_path)) == ["volume"]

@@ -188,35 +188,66 @@ def output_folder(
 
     An existing ``out`` must be empty or hold one of ``markers`` (:func:`check_replaceable`); a
     symbolic link is followed (its target is replaced). The new folder gets the old one's mode,
-    else 0o777 less the umask. Creating the folder or swapping it in raises ``UserError`` naming
-    ``option``; errors of the block propagate unchanged."""
+    else 0o777 less the umask. A mount point (which cannot be renamed) is built in a hidden folder
+    inside it and its entries are exchanged instead (one rename each). Creating the folder or
+    swapping it in raises ``UserError`` naming ``option``; errors of the block propagate
+    unchanged."""
     target = _folder_target(out)
     check_replaceable(out, markers, option=option)
     tmp: Path | None = None
     with _terminate_raises():
         try:
+            # a mount point (a container's volume) cannot be renamed: built inside it instead
+            mounted = target.is_dir() and os.path.ismount(target)
+            where = target if mounted else target.parent
             try:
-                target.parent.mkdir(parents=True, exist_ok=True)
+                where.mkdir(parents=True, exist_ok=True)
                 with _signals_blocked():
                     tmp = Path(
-                        tempfile.mkdtemp(
-                            prefix=f".{target.name}.", suffix=".tmp", dir=target.parent
-                        )
+                        tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=where)
                     )
             except OSError as exc:
                 raise UserError(
-                    f"{option} {out}: cannot create a folder in {target.parent} "
+                    f"{option} {out}: cannot create a folder in {where} "
                     f"({exc.strerror or exc}); choose a writable folder"
                 ) from None
             yield tmp
             with _signals_blocked():
-                os.chmod(tmp, _dir_mode(target))
-                _swap_in(tmp, target, out, option)
+                if mounted:
+                    _move_in(tmp, target, out, option)
+                else:
+                    os.chmod(tmp, _dir_mode(target))
+                    _swap_in(tmp, target, out, option)
                 tmp = None
         finally:
             if tmp is not None:
                 with _signals_blocked():
                     shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _move_in(tmp: Path, target: Path, out: str | Path, option: str) -> None:
+    """For a mount point: the old entries moved into a hidden folder, the new ones moved in (one
+    rename each, signals held back), then the old ones removed."""
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
+    moved: list[str] = []
+    try:
+        for name in sorted(set(os.listdir(target)) - {tmp.name, old.name}):
+            os.rename(target / name, old / name)
+            moved.append(name)
+        for name in sorted(os.listdir(tmp)):
+            os.rename(tmp / name, target / name)
+    except OSError as exc:
+        for name in moved:  # put back what was there
+            with contextlib.suppress(OSError):
+                os.replace(old / name, target / name)
+        raise UserError(
+            f"{option} {out}: could not put the new output in place ({exc.strerror or exc})"
+        ) from None
+    os.rmdir(tmp)
+    if not _remove_tree(old):
+        sys.stderr.write(
+            f"warning: {option} {out}: could not remove the previous output, left in {old}\n"
+        )
 
 
 def _swap_in(tmp: Path, target: Path, out: str | Path, option: str) -> None:

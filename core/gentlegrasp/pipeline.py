@@ -81,7 +81,7 @@ def check_out_dir(
         if out.exists() and not out.is_dir():
             raise UserError(f"{option} {out}: exists and is not a folder")
         anc = out if out.exists() or out.is_symlink() else out.parent
-        if replaces is not None and out.exists():  # built next to it and swapped in
+        if replaces is not None and out.exists() and not os.path.ismount(out):  # built next to it
             anc = Path(os.path.abspath(os.path.realpath(out) if out.is_symlink() else out)).parent
         while not anc.exists() and anc != anc.parent:
             if anc.is_symlink():
