@@ -123,12 +123,49 @@ def test_file_level_errors(tmp_path):
     assert _error(tmp_path / "none.yaml") == f"{tmp_path / 'none.yaml'}: catalog file not found"
     bad = tmp_path / "bad.yaml"
     bad.write_text("format: gentlegrasp.items/1\nitems: [\n")
-    assert _error(bad).startswith(f"{bad}: invalid YAML at line")
+    assert _error(bad).startswith(f"{bad}: YAML syntax error at line")
     old = tmp_path / "old.yaml"
     old.write_text("format: gentlegrasp.items/0\nitems: []\n")
     assert "format: Input should be 'gentlegrasp.items/1'" in _error(old)
     dup = _file(tmp_path, [BOTTLE, BOTTLE], "dup.yaml")
     assert "items[1] (test_bottle).name: 'test_bottle' is already items[0]" in _error(dup)
+
+
+#: nine levels of ten aliases each: 678 bytes that expand to 10**9 values
+_ALIAS_BOMB = (
+    "[&a0 [1,1,1,1,1,1,1,1,1,1]"
+    + "".join(f", &a{i} [" + ",".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9))
+    + "]"
+)
+
+
+def test_catalog_files_use_the_bounded_loader(tmp_path):
+    """A catalog file is read like a pipeline config: alias bombs, duplicate keys and huge files
+    are one-line errors (the catalog reader used to expand the bomb: 20-40 s, 1.4-3 GB)."""
+    import time
+
+    box = (
+        "{name: my_box, category: box, split: unknown, mass: 0.1, appearance: {body: b0bec5}, "
+        "geometry: {type: box, size: [0.1, 0.05, 0.2]}, hardness: {face: 30, %s}}"
+    )
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text(
+        f"format: gentlegrasp.items/1\nitems:\n  - {box % ('falloff: ' + _ALIAS_BOMB)}\n"
+    )
+    t0 = time.perf_counter()
+    assert _error(bomb).startswith(f"{bomb}: expands to more than 100000 values through aliases")
+    assert time.perf_counter() - t0 < 5
+    dup = tmp_path / "dupkey.yaml"
+    dup.write_text(f"format: gentlegrasp.items/1\nitems:\n  - {box % 'face: 40'}\n")
+    assert _error(dup) == (
+        f"{dup}: duplicate key 'face' at line 3 (first given at line 3); each key may appear once"
+    )
+    big = tmp_path / "big.yaml"
+    big.write_text("format: gentlegrasp.items/1\nitems: []\n" + "#" * (5 << 20) + "\n")
+    assert "is larger than the 1 MiB allowed for a catalog file" in _error(big)
+    folder = tmp_path / "dir.yaml"
+    folder.mkdir()
+    assert _error(folder) == f"{folder}: is a directory, expected a catalog file"
 
 
 def test_region_needs_one_selector(tmp_path):
@@ -250,6 +287,28 @@ def test_items_add_then_use(tmp_path):
     # a second add of the same name is refused, nothing changed
     r = _cli("items", "add", str(EXAMPLES / "l_block.obj"), "--name", "my_block", "--units", "cm", "--mass", "0.03", "--stiffness", "30", tmp=tmp_path)  # fmt: skip
     assert r.returncode == 2 and "already" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_items_add_stiffness_uses_the_bounded_loader(tmp_path):
+    """--stiffness FILE and inline mappings: alias bombs and duplicate keys are refused."""
+    f = tmp_path / "st.yaml"
+    f.write_text(f"default: 30\nx: {_ALIAS_BOMB}\n")
+    cases = [
+        (str(f), f"error: {f}: expands to more than 100000 values through aliases"),
+        (
+            "{default: 30, x: " + _ALIAS_BOMB + "}",
+            "error: --stiffness: expands to more than 100000",
+        ),
+        ("{default: 30, default: 40}", "error: --stiffness: duplicate key 'default' at line 1"),
+        (str(tmp_path), f"error: {tmp_path}: is a directory, expected a --stiffness file"),
+    ]
+    for stiffness, expected in cases:
+        r = _cli(
+            "items", "add", str(EXAMPLES / "l_block.obj"), "--name", "blk", "--units", "cm",
+            "--mass", "0.03", "--stiffness", stiffness, tmp=tmp_path,
+        )  # fmt: skip
+        assert r.returncode == 2 and r.stderr.startswith(expected), r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(

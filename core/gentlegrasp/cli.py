@@ -523,28 +523,29 @@ def items_cmd(ctx: click.Context, as_json: bool, split: str | None) -> None:
 
 
 def _parse_stiffness(text: str) -> dict:
-    """--stiffness: a reading (uniform), a YAML file, or an inline YAML mapping."""
-    import yaml
+    """--stiffness: a reading (uniform), a YAML file, or an inline YAML mapping; files and
+    inline text go through the bounded loader of pipeline configs (size, nesting, aliases,
+    duplicate keys)."""
+    from .config import load_yaml_file, load_yaml_text
+    from .validation import short_repr
 
     try:
         return {"default": float(text)} if text.strip() else {}
     except ValueError:
         pass
     p = Path(text)
-    if p.suffix.lower() in (".yaml", ".yml") or p.is_file():
-        if not p.is_file():
-            raise UserError(f"--stiffness: file not found: {text}")
-        text = p.read_text(encoding="utf-8")
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise UserError(
-            f"--stiffness: not a number, file or YAML mapping ({exc})".splitlines()[0]
-        ) from None
+        is_path = p.suffix.lower() in (".yaml", ".yml") or p.exists()
+    except (OSError, ValueError):  # a long inline mapping: "File name too long"
+        is_path = False
+    if is_path:
+        data = load_yaml_file(p, what="--stiffness file")
+    else:
+        data = load_yaml_text(text, where="--stiffness", what="--stiffness mapping")
     if not isinstance(data, dict):
         raise UserError(
             f"--stiffness: expected a reading 0-100, a YAML file or a mapping like "
-            f"'{{default: 30, regions: [{{band: [0, 0.01], hardness: 80}}]}}', got {text!r}"
+            f"'{{default: 30, regions: [{{band: [0, 0.01], hardness: 80}}]}}', got {short_repr(text)}"
         )
     return data
 

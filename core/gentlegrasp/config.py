@@ -42,6 +42,7 @@ __all__ = [
     "load_json_file",
     "load_yaml",
     "load_yaml_file",
+    "load_yaml_text",
     "read_text_file",
     "clip",
     "short_repr",
@@ -169,8 +170,14 @@ def load_yaml_file(path: str | Path, *, what: str = "config file") -> Any:
     a one-line :class:`ConfigError` naming the file (and line where known). ``what`` names the
     kind of file in messages (e.g. ``"detect config"``).
     """
-    p = str(path)
-    text = read_text_file(path, what=what)
+    return load_yaml_text(read_text_file(path, what=what), where=str(path), what=what)
+
+
+def load_yaml_text(text: str, *, where: str, what: str = "config file") -> Any:
+    """Parse YAML ``text`` with the bounds of :func:`load_yaml_file` (nesting, alias expansion,
+    duplicate keys; the caller bounds its length); messages start with ``where`` (a file name or
+    an option such as ``--stiffness``)."""
+    p = where
     try:
         _check_events(p, text)
         loader = _StrictLoader(text)

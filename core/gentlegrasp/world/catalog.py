@@ -659,22 +659,11 @@ def user_items_dir() -> Path:
 
 
 def _read_yaml(path: Path) -> object:
-    import yaml
+    """A catalog file's data, read through the bounded loader of pipeline configs (size,
+    nesting, alias expansion and duplicate-key checks; one-line errors naming the file)."""
+    from ..config import load_yaml_file
 
-    if not path.is_file():
-        raise ConfigError(f"{path}: catalog file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read the catalog file ({exc})") from None
-    try:
-        # the C loader when PyYAML has it (same results, ~10x faster)
-        return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # noqa: S506
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{path}: invalid YAML{at}: {problem}") from None
+    return load_yaml_file(path, what="catalog file")
 
 
 def _mesh_shape(entry: ItemEntry, hard: object, base_dir: Path, where: str) -> MeshShape:
