@@ -131,14 +131,42 @@ def format_validation_error(exc: ValidationError, model: type[BaseModel], *, whe
     file, sep, keyprefix = where.partition(": ")
     if not sep:
         file, keyprefix = "", where
-    errs = exc.errors()
+    errs = _typo_first(exc.errors(), model)
     first = _one_error(errs[0], model, file, keyprefix)
-    if len(errs) > 1:
-        others = [_loc_str(keyprefix.strip(), tuple(e.get("loc", ()))) or "?" for e in errs[1:]]
-        uniq = list(dict.fromkeys(others))
-        more = ", ".join(uniq[:5]) + (", ..." if len(uniq) > 5 else "")
-        first += f" (and {len(errs) - 1} more: {more})"
-    return first
+    groups: dict[str, list[str]] = {"also missing": [], "unknown key": [], "more": []}
+    for e in errs[1:]:
+        kind = {"missing": "also missing", "extra_forbidden": "unknown key"}.get(e["type"], "more")
+        groups[kind].append(_loc_str(keyprefix.strip(), tuple(e.get("loc", ()))) or "?")
+    parts = []
+    for kind, paths in groups.items():
+        uniq = list(dict.fromkeys(paths))
+        if not uniq:
+            continue
+        listed = ", ".join(uniq[:5]) + (", ..." if len(uniq) > 5 else "")
+        if kind == "more":
+            parts.append(f"and {len(paths)} more invalid: {listed}")
+        else:
+            parts.append(
+                f"{kind}{'s' if kind == 'unknown key' and len(uniq) > 1 else ''}: {listed}"
+            )
+    return f"{first} ({'; '.join(parts)})" if parts else first
+
+
+def _typo_first(errs: list[Any], model: type[BaseModel]) -> list[Any]:
+    """A misspelt key shows as an unknown key plus a missing one: put the unknown key first (its
+    did-you-mean names the missing key) and drop the missing one it explains."""
+    missing = {tuple(e.get("loc", ())): i for i, e in enumerate(errs) if e["type"] == "missing"}
+    for i, e in enumerate(errs):
+        loc = tuple(e.get("loc", ()))
+        if e["type"] != "extra_forbidden" or not loc:
+            continue
+        owner = _model_at(model, loc[:-1])
+        fields = list(owner.model_fields) if owner is not None else []
+        close = difflib.get_close_matches(str(loc[-1])[:100], fields, n=1)
+        j = missing.get((*loc[:-1], close[0])) if close else None
+        if j is not None:
+            return [e, *(x for k, x in enumerate(errs) if k not in (i, j))]
+    return list(errs)
 
 
 def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> BaseModel:
