@@ -96,6 +96,23 @@ BAD = [
         ["cfg.yaml: YAML syntax error at line"],
     ),
     ("- just\n- a list\n", ["top level must be a mapping"]),
+    # the other problems are named by kind: an unknown key is not "more missing options"
+    (
+        GOOD.replace("scorer: {type: highest}", "foo: 1"),
+        ["cfg.yaml: scorer: required option is missing (unknown key: foo)"],
+    ),
+    (
+        "foo: 1\nbar: 2\nscene: {seed: -1, mode: x}\n",
+        [
+            "cfg.yaml: sensor: required option is missing (also missing: scorer; "
+            "unknown keys: foo, bar; and 2 more invalid: scene.mode, scene.seed)"
+        ],
+    ),
+    # a misspelt key is described as the typo (with its did-you-mean), not as a missing key
+    (
+        GOOD.replace("scorer:", "scorr:"),
+        ["cfg.yaml: scorr: unknown option; did you mean 'scorer'?"],
+    ),
     (
         GOOD.replace("type: highest", "type: highest, depth: 3"),
         ["scorer", "'highest' takes no options"],
@@ -175,6 +192,14 @@ VALIDATE_CATCHES = [
     (("seed: 1}", "seed: 1, load: LOAD/wrong.json}"), ["scene.load", "not a gentlegrasp scene file"]),
     (("seed: 1}", "seed: 1, load: LOAD/unknown_item.json}"), ["scene.load", "unknown catalog item 'no_such_item'"]),
     (("seed: 1}", "seed: 1, load: LOAD/bad_pose.json}"), ["scene.load", "pose"]),
+    # a scene file is held to the inline scene's limits, naming the file and the key path
+    (("seed: 1}", "seed: 1, load: LOAD/many.json}"), ["scene.load: LOAD/many.json: items: List should have at most 20 items"]),
+    (("seed: 1}", "seed: 1, load: LOAD/extra.json}"), ["scene.load: LOAD/extra.json: colour: unknown option", "Allowed: format, mode, seed, backend, items"]),
+    (("seed: 1}", "seed: 1, load: LOAD/neg_seed.json}"), ["scene.load: LOAD/neg_seed.json: seed: Input should be greater than or equal to 0 (got -1)"]),
+    (("seed: 1}", "seed: 1, load: LOAD/str_seed.json}"), ["scene.load: LOAD/str_seed.json: seed: Input should be a valid integer", "(got 'x')"]),
+    (("seed: 1}", "seed: 1, load: LOAD/item_key.json}"), ["scene.load: LOAD/item_key.json: items[1].nme: unknown option; did you mean 'name'?"]),
+    (("seed: 1}", "seed: 1, load: LOAD/unknown_item.json}"), ["LOAD/unknown_item.json: items[0].name: unknown catalog item 'no_such_item'"]),
+    (("seed: 1}", "seed: 1, load: LOAD/not_rigid.json}"), ["LOAD/not_rigid.json: items[0].pose: the 3x3 block is not a rotation matrix"]),
     ((None, "scene: {seed: 1}\n"), ["duplicate key 'scene' at line 8 (first given at line 6)"]),
 ]  # fmt: skip
 
@@ -191,6 +216,20 @@ def _scene_files(folder: Path) -> None:
     (folder / "bad_pose.json").write_text(
         json.dumps({**good, "items": [{"name": "snack_box", "pose": [[1, 2], [3, 4]]}]})
     )
+    (folder / "many.json").write_text(json.dumps({**good, "items": good["items"] * 500}))
+    (folder / "extra.json").write_text(json.dumps({**good, "colour": "red"}))
+    (folder / "neg_seed.json").write_text(json.dumps({**good, "seed": -1}))
+    (folder / "str_seed.json").write_text(json.dumps({**good, "seed": "x"}))
+    (folder / "item_key.json").write_text(
+        json.dumps(
+            {**good, "items": [*good["items"], {"nme": "snack_box", "pose": np.eye(4).tolist()}]}
+        )
+    )
+    (folder / "not_rigid.json").write_text(
+        json.dumps(
+            {**good, "items": [{"name": "snack_box", "pose": np.diag([2.0, 1, 1, 1]).tolist()}]}
+        )
+    )
 
 
 @pytest.mark.parametrize("edit, expected", VALIDATE_CATCHES)
@@ -204,7 +243,27 @@ def test_validate_catches_what_run_would_fail_on(tmp_path, capsys, edit, expecte
     code, _, err = _exit_and_stderr(capsys, "validate", str(_write(tmp_path, text)))
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     for s in expected:
+        s = s.replace("LOAD", str(scenes))
         assert s in err, f"{s!r} not in {err!r}"
+
+
+def test_run_refuses_a_scene_file_beyond_the_limits(tmp_path):
+    """`run` checks scene.load before building anything (a 500-item scene file used to pass
+    `validate` and hang `run` loading every item)."""
+    from types import SimpleNamespace
+
+    from gentlegrasp.errors import ConfigError
+    from gentlegrasp.pipeline import Pipeline
+
+    _scene_files(tmp_path)
+    cfg = load_config(_write(tmp_path, GOOD))
+    many = cfg.scene.model_copy(update={"load": str(tmp_path / "many.json")})  # not validated
+    fake = SimpleNamespace(config=cfg.model_copy(update={"scene": many}), source="cfg.yaml")
+    with pytest.raises(ConfigError) as e:
+        Pipeline.scene_request(fake)  # what run calls before the backend's reset
+    assert str(e.value).startswith(
+        f"cfg.yaml: scene.load: {tmp_path / 'many.json'}: items: List should have at most 20"
+    )
 
 
 def test_saved_scene_file_validates_and_runs(tmp_path, capsys):

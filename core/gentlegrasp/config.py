@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import difflib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -30,12 +30,14 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_FILE_BYTES",
     "MAX_NODES",
+    "MAX_SCENE_ITEMS",
     "ExecuteConfig",
     "GripperConfig",
     "OutputConfig",
     "PipelineConfig",
     "PreprocessConfig",
     "SceneConfig",
+    "SceneFileConfig",
     "StageConfig",
     "format_validation_error",
     "load_config",
@@ -52,6 +54,8 @@ __all__ = [
 
 #: Most YAML nodes after alias expansion ("billion laughs" protection).
 MAX_NODES = 100_000
+#: Most items in one scene: ``scene.items``, ``scene.num_items`` and a saved scene file.
+MAX_SCENE_ITEMS = 20
 
 
 # ---------------------------------------------------------------------------- bounded file input
@@ -227,27 +231,71 @@ class SceneConfig(StrictModel):
     or a saved scene file ``load``."""
 
     mode: Literal["table", "bin"] = "table"
-    items: list[str] = Field(default_factory=list, max_length=20)
+    items: list[str] = Field(default_factory=list, max_length=MAX_SCENE_ITEMS)
     split: Literal["train", "unknown"] = "unknown"
-    num_items: int = Field(default=1, ge=1, le=20)
+    num_items: int = Field(default=1, ge=1, le=MAX_SCENE_ITEMS)
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
     load: str | None = Field(default=None, description="saved scene JSON to load instead")
 
     @field_validator("items")
     @classmethod
     def _known_items(cls, items: list[str]) -> list[str]:
-        from .world.catalog import item_names
-
-        known = item_names()  # shipped, item files, the user folder and plugins' item sets
         for i, name in enumerate(items):
-            if name not in known:
-                close = difflib.get_close_matches(name[:100], known, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise ValueError(
-                    f"unknown catalog item {short_repr(name)} (entry {i}){hint} "
-                    f"Known items: {', '.join(known)}. (`gentlegrasp items` lists them.)"
-                )
+            _check_item_name(name, f" (entry {i})")
         return items
+
+
+def _check_item_name(name: str, entry: str = "") -> None:
+    """ValueError unless ``name`` is a catalog item (shipped, item files, the user folder and
+    plugins' item sets), with a did-you-mean and the known names."""
+    from .world.catalog import item_names
+
+    known = item_names()
+    if name not in known:
+        close = difflib.get_close_matches(name[:100], known, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ValueError(
+            f"unknown catalog item {short_repr(name)}{entry}{hint} "
+            f"Known items: {', '.join(known)}. (`gentlegrasp items` lists them.)"
+        )
+
+
+class _SceneFileItem(StrictModel):
+    name: str = Field(max_length=200)
+    pose: list[Annotated[list[float], Field(min_length=4, max_length=4)]] = Field(
+        min_length=4, max_length=4, description="4x4 rigid transform, world frame"
+    )
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, name: str) -> str:
+        _check_item_name(name)
+        return name
+
+    @field_validator("pose")
+    @classmethod
+    def _rigid(cls, pose: list[list[float]]) -> list[list[float]]:
+        import numpy as np
+
+        from ._validate import check_pose
+
+        try:
+            check_pose("pose", np.asarray(pose, dtype=np.float64))
+        except ValueError as exc:
+            raise ValueError(str(exc).removeprefix("pose: ")) from None
+        return pose
+
+
+class SceneFileConfig(StrictModel):
+    """A saved scene file (``gentlegrasp.scene/1`` JSON, ``scene.load``), checked with the
+    limits of an inline ``scene`` section: a known mode, 1 to :data:`MAX_SCENE_ITEMS` catalog
+    items with 4x4 rigid poses, a seed in 0 .. 2**32 - 1, no unknown keys."""
+
+    format: Literal["gentlegrasp.scene/1"]
+    mode: Literal["table", "bin"]
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    backend: str = Field(default="", max_length=64, description="the backend that saved it")
+    items: list[_SceneFileItem] = Field(min_length=1, max_length=MAX_SCENE_ITEMS)
 
 
 class ExecuteConfig(StrictModel):
@@ -393,19 +441,23 @@ def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:
             )
 
 
-def check_scene_file(path: str | Path, *, where: str) -> Any:
+def check_scene_file(path: str | Path, *, where: str = "") -> Any:
     """Check a saved scene file (``gentlegrasp.scene/1``) without building a simulator: a
-    readable, bounded JSON file with a known mode, at least one item, catalog item names and
-    4x4 rigid poses. Returns the :class:`~gentlegrasp.types.SceneState`."""
+    readable, bounded JSON file that passes :class:`SceneFileConfig` (the limits of an inline
+    scene). Errors name ``where``, the file and the key path. Returns the
+    :class:`~gentlegrasp.types.SceneState`."""
     from .types import SceneState
     from .world.scene import check_scene_state
 
     try:
         data = load_json_file(path, what="scene file (gentlegrasp.scene/1 JSON)")
+        if not isinstance(data, dict) or data.get("format") != "gentlegrasp.scene/1":
+            SceneState.from_dict(data, source=str(path))  # raises: not a scene file
+        validate_model(SceneFileConfig, data, where=f"{path}: ")
         state = SceneState.from_dict(data, source=str(path))
         check_scene_state(state, source=str(path))
     except (ConfigError, ValueError) as exc:
-        raise ConfigError(f"{where}: {clip(str(exc), 300)}") from None
+        raise ConfigError(f"{where}: {clip(str(exc), 300)}" if where else str(exc)) from None
     return state
 
 

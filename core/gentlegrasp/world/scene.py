@@ -230,5 +230,13 @@ def save_scene(state: SceneState, path: str | Path) -> None:
 
 
 def load_scene(path: str | Path) -> SceneState:
-    """Read and validate a scene file (missing/corrupt file or unknown items: ValueError)."""
-    return check_scene_state(SceneState.load(path), source=str(path))
+    """Read and validate a scene file like ``scene.load`` does (bounded read, the limits of an
+    inline scene: :func:`gentlegrasp.config.check_scene_file`); any problem is a ValueError
+    naming the file and key."""
+    from ..config import check_scene_file
+    from ..errors import ConfigError
+
+    try:
+        return check_scene_file(path)
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
