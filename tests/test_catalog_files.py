@@ -311,6 +311,116 @@ def test_items_add_stiffness_uses_the_bounded_loader(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1
 
 
+_INTERRUPT_IN_TRIMESH_IMPORT = """
+import os, signal, sys
+class _CtrlC:  # Ctrl-C while trimesh imports its optional parts (inside `except BaseException`)
+    def find_spec(self, name, path=None, target=None):
+        if name == "trimesh.voxel":
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+sys.meta_path.insert(0, _CtrlC())
+from gentlegrasp.cli import main
+main(sys.argv[1:])
+"""
+
+
+def test_items_add_interrupted_in_the_trimesh_import_writes_nothing(tmp_path):
+    """trimesh swallows a KeyboardInterrupt raised during its import (the item used to be
+    written anyway, exit 0); now the interrupt is delivered once the import ends: exit 130, one
+    line, no item folder."""
+    script = tmp_path / "interrupt.py"
+    script.write_text(_INTERRUPT_IN_TRIMESH_IMPORT)
+    out = tmp_path / "cat"
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(str(ROOT / p) for p in ("core", "plugins/grasp_fge")),
+    }
+    env.update(XDG_DATA_HOME=str(tmp_path / "xdg"), GENTLEGRASP_CACHE=str(tmp_path / "cache"))
+    env.pop("GENTLEGRASP_ITEMS", None)
+    r = subprocess.run(
+        [sys.executable, str(script), "items", "add", str(EXAMPLES / "soft_ball.stl"),
+         "--units", "mm", "--name", "ball3", "--stiffness", "30", "--mass", "0.1",
+         "--decomposition", "hull", "--out", str(out)],
+        capture_output=True, text=True, env=env, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 130, (r.returncode, r.stdout, r.stderr)
+    assert r.stderr.strip() in ("aborted", "interrupted") and "Traceback" not in r.stderr
+    assert not out.exists() or not any(out.iterdir())  # no item, no temporary folder
+
+
+@pytest.mark.parametrize(
+    ("out", "expected"),
+    [
+        ("afile", "error: --out {tmp}/afile: exists and is not a folder"),
+        ("afile/sub", "error: --out {tmp}/afile/sub: {tmp}/afile is a file, not a folder"),
+        (
+            None,
+            "error: the user item folder {tmp}/afile/gentlegrasp/items: {tmp}/afile is a file, not a folder",
+        ),
+    ],
+)
+def test_items_add_names_a_bad_output_folder(tmp_path, out, expected):
+    """A file as --out, a path under a file, or $XDG_DATA_HOME a file: one line, exit 2, before
+    the mesh work (they were FileExistsError / NotADirectoryError tracebacks)."""
+    (tmp_path / "afile").write_text("keep")
+    args = ["--out", str(tmp_path / out)] if out else []
+    r = _cli(
+        "items", "add", str(EXAMPLES / "soft_ball.stl"), "--units", "mm", "--name", "x3",
+        "--stiffness", "30", "--mass", "0.1", *args, tmp=tmp_path,
+        env_extra={"XDG_DATA_HOME": str(tmp_path / "afile")},
+    )  # fmt: skip
+    assert r.returncode == 2 and r.stderr.strip() == expected.format(tmp=tmp_path)
+    assert (tmp_path / "afile").read_text() == "keep"
+
+
+def test_items_add_refuses_a_read_only_folder(tmp_path, unwritable):
+    """An unwritable --out (was: PermissionError traceback): one line before the mesh work."""
+    for out in (unwritable, unwritable / "a" / "b"):
+        r = _cli(
+            "items", "add", str(EXAMPLES / "soft_ball.stl"), "--units", "mm", "--name", "x5",
+            "--stiffness", "30", "--mass", "0.1", "--out", str(out), tmp=tmp_path,
+        )  # fmt: skip
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.strip().startswith(f"error: --out {out}: cannot write in {unwritable} (")
+        assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_items_add_says_what_a_mesh_path_is(tmp_path):
+    fifo = tmp_path / "pipe.stl"
+    os.mkfifo(fifo)
+    for mesh, expected in [
+        (tmp_path, f"error: {tmp_path}: is a directory, expected a mesh file"),
+        (fifo, f"error: {fifo}: not a regular file (a device or pipe?), expected a mesh file"),
+        (tmp_path / "none.stl", f"error: {tmp_path / 'none.stl'}: mesh file not found"),
+    ]:
+        r = _cli("items", "add", str(mesh), "--name", "x4", "--stiffness", "30", "--mass", "0.1", tmp=tmp_path)  # fmt: skip
+        assert r.returncode == 2 and r.stderr.strip() == expected, r.stderr
+
+
+@pytest.mark.usefixtures("isolated_catalog")
+def test_add_mesh_item_write_errors_are_config_errors(tmp_path, monkeypatch):
+    """Writing the item folder fails (here: the disk is full): a ConfigError naming the folder,
+    no temporary folder left, and with force the existing item is kept whole."""
+    from gentlegrasp.world import mesh_import
+
+    kw = dict(name="ball4", hardness={"default": 30}, units="mm", mass=0.1, decomposition="hull")
+    out = tmp_path / "cat"
+    first = mesh_import.add_mesh_item(EXAMPLES / "soft_ball.stl", out_dir=out, **kw)
+    before = {p.name: p.read_bytes() for p in first.iterdir()}
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(mesh_import, "write_obj", full)
+    with pytest.raises(ConfigError, match="ball4: cannot write the item folder .No space left"):
+        mesh_import.add_mesh_item(EXAMPLES / "soft_ball.stl", out_dir=out, force=True, **kw)
+    assert sorted(p.name for p in out.iterdir()) == ["ball4"]
+    assert {p.name: p.read_bytes() for p in first.iterdir()} == before
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(ConfigError, match="afile: cannot create the item folder here"):
+        mesh_import.add_mesh_item(EXAMPLES / "soft_ball.stl", out_dir=tmp_path / "afile", **kw)
+
+
 @pytest.mark.parametrize(
     ("args", "expected"),
     [

@@ -622,6 +622,10 @@ def items_add_cmd(
         raise UserError("--mass / --density: give exactly one (kg, or kg/m^3)")
     item_names()  # load every source, so that a clash is caught
     out = out_dir if out_dir is not None else user_items_dir()
+    from .pipeline import check_out_dir
+
+    # before the mesh work: a file, a path under a file or an unwritable folder is one line
+    check_out_dir(out, option="--out" if out_dir is not None else "the user item folder")
     if name in CATALOG and not (
         force
         and (out / name / "item.yaml").resolve()

@@ -22,6 +22,7 @@ __all__ = [
     "MAX_FILE_BYTES",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_input_file",
     "encode_png",
     "load_json_file",
     "read_png",
@@ -125,12 +126,10 @@ MAX_FILE_BYTES = 1 << 20
 MAX_DEPTH = 32
 
 
-def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
-    """Read a UTF-8 text file of at most ``max_bytes`` bytes.
-
-    Every problem (missing, a folder, a device or pipe, unreadable, too large, not UTF-8) raises
-    :class:`ConfigError` naming the file and ``what`` was expected; nothing unbounded is read.
-    """
+def check_input_file(path: str | Path, *, what: str = "file") -> Path:
+    """``path`` as a Path if it is an existing regular file (or a link to one); otherwise a
+    :class:`ConfigError` saying what it is instead: missing, a broken link, a directory, a
+    device or pipe, or not accessible. Opens nothing."""
     p = Path(path)
     try:
         if not p.exists():
@@ -143,6 +142,21 @@ def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX
             raise ConfigError(f"{p}: is a directory, expected a {what}")
         if not p.is_file():
             raise ConfigError(f"{p}: not a regular file (a device or pipe?), expected a {what}")
+    except (OSError, ValueError) as exc:  # e.g. a name too long, a NUL byte, no permission
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ConfigError(f"{clip(str(p))}: cannot read the {what}: {clip(reason)}") from None
+    return p
+
+
+def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
+    """Read a UTF-8 text file of at most ``max_bytes`` bytes.
+
+    Every problem (missing, a folder, a device or pipe, unreadable, too large, not UTF-8) raises
+    :class:`ConfigError` naming the file and ``what`` was expected; nothing unbounded is read.
+    """
+    p = Path(path)
+    try:
+        check_input_file(p, what=what)
         size = p.stat().st_size
         if size > max_bytes:
             raise ConfigError(

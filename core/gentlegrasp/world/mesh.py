@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..io import check_input_file
 from .surface import MeshPart, TriMesh, world_cache_dir
 
 __all__ = [
@@ -64,9 +65,26 @@ def file_sha256(path: str | Path) -> str:
 
 
 def _need(module: str) -> Any:
-    """Import one of the [mesh] extra's modules, or a one-line error saying how to get it."""
-    import importlib
+    """Import one of the [mesh] extra's modules, or a one-line error saying how to get it.
 
+    A Ctrl-C during the first import is held back until the import has finished, then
+    delivered: trimesh wraps its optional imports in ``except BaseException`` and keeps an
+    ``ExceptionWrapper`` in place of the module, so an interrupt there was swallowed (``items
+    add`` went on and wrote the item) or surfaced later as ``TypeError: unsupported operand
+    type(s) for |: 'ExceptionWrapper' and 'NoneType'``."""
+    import importlib
+    import signal
+    import sys
+    import threading
+
+    if module in sys.modules:
+        return sys.modules[module]
+    held: list[int] = []
+    swapped, old = False, None
+    before = set(sys.modules)
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+        swapped = True
     try:
         return importlib.import_module(module)
     except ImportError:
@@ -74,6 +92,15 @@ def _need(module: str) -> Any:
             f"mesh items need {module.split('.')[0]} (the [mesh] extra): "
             "pip install 'gentlegrasp[mesh]'"
         ) from None
+    finally:
+        if swapped:
+            signal.signal(signal.SIGINT, old if old is not None else signal.SIG_DFL)
+            if held:  # forget the package's modules the swallowed interrupt left half-made
+                top = module.split(".")[0]
+                for name in set(sys.modules) - before:
+                    if name == top or name.startswith(top + "."):
+                        del sys.modules[name]
+                signal.raise_signal(signal.SIGINT)  # to the restored handler: KeyboardInterrupt
 
 
 def _up_rotation(up: str) -> np.ndarray:
@@ -186,8 +213,7 @@ def _read_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, tup
     """(vertices (V, 3), faces (F, 3), face group (F,), group names) in file units, merged."""
     trimesh = _need("trimesh")
 
-    if not path.is_file():
-        raise ConfigError(f"{path}: mesh file not found")
+    check_input_file(path, what="mesh file")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise ConfigError(
             f"{path}: unsupported mesh format {path.suffix!r}; expected {', '.join(MESH_SUFFIXES)}"
@@ -281,7 +307,7 @@ def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str
 
 def _check_closed(path: Path, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Faces of a closed, consistently wound, outward mesh (flipped if inward); else an error."""
-    import trimesh
+    trimesh = _need("trimesh")
 
     tm = trimesh.Trimesh(V, F, process=False)
     if not tm.is_watertight:
@@ -405,14 +431,14 @@ def _apply_paint(
 
 # ---------------------------------------------------------------------------- collision
 def _hull(m: TriMesh) -> TriMesh:
-    import trimesh
+    trimesh = _need("trimesh")
 
     h = trimesh.Trimesh(m.vertices, m.faces, process=False).convex_hull
     return TriMesh(np.asarray(h.vertices, np.float64), np.asarray(h.faces, np.int64))
 
 
 def _read_piece(path: Path) -> TriMesh:
-    import trimesh
+    trimesh = _need("trimesh")
 
     if not path.is_file():
         raise ConfigError(f"{path}: collision piece not found")

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
+from ..io import check_input_file
 from .catalog import item_from_entry
 from .surface import write_obj
 
@@ -45,13 +46,13 @@ def add_mesh_item(
     """
     import yaml
 
-    src = Path(mesh_file)
-    if not src.is_file():
-        raise ConfigError(f"{src}: mesh file not found")
+    src = check_input_file(mesh_file, what="mesh file")
     out_root = Path(out_dir)
     dest = out_root / name
-    if dest.exists() and not force:
+    if (dest.exists() or dest.is_symlink()) and not force:
         raise ConfigError(f"{dest}: already exists (use --force to replace it)")
+    if dest.exists() and not dest.is_dir():
+        raise ConfigError(f"{dest}: exists and is not an item folder; not replaced")
     if src.suffix.lower() == ".gltf":
         raise ConfigError(f"{src}: .gltf files refer to other files; export a .glb instead")
     hardness = dict(hardness)
@@ -82,8 +83,15 @@ def add_mesh_item(
     item = item_from_entry(entry_src, base_dir=src.parent, source=f"{src}")
     item.check()
     pieces = item.collision_meshes()
-    out_root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_root))
+    try:
+        out_root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_root))
+    except OSError as exc:
+        raise ConfigError(
+            f"{out_root}: cannot create the item folder here ({exc.strerror or exc}); "
+            "choose a writable folder"
+        ) from None
+    old = out_root / f".{tmp.name[1:]}-old"
     try:
         shutil.copyfile(src, tmp / src.name)
         if paint is not None:
@@ -98,10 +106,17 @@ def add_mesh_item(
             + yaml.safe_dump({"format": "gentlegrasp.items/1", "items": [entry]}, sort_keys=False)
         )
         (tmp / "item.yaml").write_text(text)
-        if dest.exists():
-            shutil.rmtree(dest)
+        if dest.exists():  # --force: the old folder stays whole until the new one is in place
+            dest.replace(old)
         tmp.replace(dest)
-    except BaseException:
+    except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
+        if old.exists() and not dest.exists():
+            old.replace(dest)
+        if isinstance(exc, OSError):
+            raise ConfigError(
+                f"{dest}: cannot write the item folder ({exc.strerror or exc}); nothing was changed"
+            ) from None
         raise
+    shutil.rmtree(old, ignore_errors=True)
     return dest
