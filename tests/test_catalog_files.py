@@ -119,6 +119,79 @@ def test_errors_name_file_key_and_value(tmp_path, patch, expected):
     assert "\n" not in msg  # one problem, one line
 
 
+BOX = {
+    "name": "my_box",
+    "split": "unknown",
+    "category": "box",
+    "mass": 0.1,
+    "appearance": {"body": "b0bec5", "label": "ffffff", "label_band": [0.05, 0.1]},
+    "geometry": {"type": "box", "size": [0.1, 0.05, 0.2]},
+    "hardness": {"face": 30},
+}
+
+
+@pytest.mark.parametrize(
+    ("item", "expected"),
+    [
+        (
+            {**BOX, "geometry": {"type": "box", "size": [1.0e9, 0.05, 0.2]}},
+            "items[0] (my_box).geometry.size[0]: Input should be less than or equal to 0.5 (got 1000000000.0)",
+        ),
+        (
+            {**BOX, "geometry": {"type": "box", "size": [0.001, 0.05, 0.2]}},
+            "items[0] (my_box).geometry.size[0]: Input should be greater than or equal to 0.005",
+        ),
+        (
+            {**BOX, "geometry": {"type": "box", "size": [0.1, 0.05, 0.2], "bevel": 0.03}},
+            "items[0] (my_box).geometry: bevel: 0.03 m must be smaller than half the shortest side",
+        ),
+        (
+            {**BOX, "mass": 1.0e300},
+            "items[0] (my_box).mass: 1e+300 kg is more than the 5 kg the UR5 can carry",
+        ),
+        (
+            {**BOTTLE, "geometry": {**BOTTLE["geometry"], "body_height": 0.45}},
+            "items[0] (test_bottle).geometry: the bottle is 0.53 m tall",
+        ),
+        (
+            {**BOTTLE, "geometry": {**BOTTLE["geometry"], "radius": 3.0}},
+            "items[0] (test_bottle).geometry.radius: Input should be less than or equal to 0.25",
+        ),
+        (
+            {**BOTTLE, "hardness": {"wall": 18, "falloff": 1.0e9}},
+            "items[0] (test_bottle).hardness.falloff: Input should be less than or equal to 0.5",
+        ),
+    ],
+)
+def test_item_dimensions_and_mass_have_physical_limits(tmp_path, item, expected):
+    """A box of size 1.0e+9 used to crash `run` (ValueError from the mesh sampler) and a mass of
+    1.0e+300 was accepted: sides are 5 mm - 0.5 m (as for mesh items), masses at most 5 kg."""
+    f = _file(tmp_path, [item])
+    msg = _error(f)
+    assert msg.startswith(f"{f}: ") and expected in msg, msg
+
+
+def test_yaml_11_numbers_get_a_hint_and_top_level_keys_a_plain_path(tmp_path):
+    f = tmp_path / "e.yaml"
+    f.write_text(
+        "format: gentlegrasp.items/1\nitems:\n  - {name: my_box, split: unknown, category: box, "
+        "mass: 1.0e300, appearance: {body: b0bec5, label: ffffff, label_band: [0.05, 0.1]}, "
+        "geometry: {type: box, size: [0.1, 0.05, 0.2]}, hardness: {face: 30}}\n"
+    )
+    assert _error(f) == (
+        f"{f}: items[0] (my_box).mass: expected a number (got '1.0e300'); YAML 1.1 reads "
+        "'1.0e300' as text: write the exponent with a dot and a sign, e.g. 1.0e+300"
+    )
+    f.write_text(f.read_text().replace("1.0e300", "1e-1"))
+    assert _error(f).endswith(
+        "YAML 1.1 reads '1e-1' as text: write the exponent with a dot and a sign, e.g. 1.0e-1"
+    )
+    f.write_text(f.read_text().replace("1e-1", "heavy"))
+    assert _error(f).endswith("mass: expected a number (got 'heavy')")  # no hint: not a number
+    f.write_text("items: []\n")
+    assert _error(f) == f"{f}: format: required key is missing"  # was 'FILE:.format'
+
+
 def test_file_level_errors(tmp_path):
     assert _error(tmp_path / "none.yaml") == f"{tmp_path / 'none.yaml'}: catalog file not found"
     bad = tmp_path / "bad.yaml"
@@ -430,7 +503,8 @@ def test_add_mesh_item_write_errors_are_config_errors(tmp_path, monkeypatch):
             "hardness.default: Input should be less than or equal to 100 (got 130.0)",
         ),
         (["--units", "cm", "--stiffness", "30"], "--mass / --density: give exactly one"),
-        (["--units", "cm", "--mass", "30", "--stiffness", "30"], "density of"),
+        (["--units", "cm", "--mass", "3", "--stiffness", "30"], "density of"),
+        (["--units", "cm", "--mass", "30", "--stiffness", "30"], "30 kg is more than the 5 kg"),
         (
             ["--units", "cm", "--mass", "0.03", "--stiffness", "[1, 2]"],
             "--stiffness: expected a reading 0-100",

@@ -247,6 +247,48 @@ def test_validate_catches_what_run_would_fail_on(tmp_path, capsys, edit, expecte
         assert s in err, f"{s!r} not in {err!r}"
 
 
+def test_validate_refuses_recorded_images_with_a_simulator(tmp_path, capsys):
+    """`files` replays recordings: with a backend, run used only the first frame and executed a
+    grasp planned on it in an unrelated simulated scene. validate (and so run) refuse it."""
+    root = Path(__file__).resolve().parents[1]
+    files = f"{{type: files, depth: {root / 'tests/data/real'}, intrinsics: {root / 'tests/data/real/intrinsics.json'}}}"
+    text = GOOD.replace("{type: fake_cam, width: 64, height: 48}", files)
+    code, _, err = _exit_and_stderr(capsys, "validate", str(_write(tmp_path, text)))
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert (
+        "cfg.yaml: sensor.type: 'files' replays recorded images, which do not show the scene of backend 'fake'"
+        in err
+    )
+    assert "`backend: {type: none}`" in err
+    perception = text.replace("backend: {type: fake}", "backend: {type: none}")
+    perception = perception.replace("execute: {force: 62.5}", "execute: {enabled: false}")
+    main(["validate", str(_write(tmp_path, perception))])
+    assert "ok (sensor=files" in capsys.readouterr().out
+
+
+def test_validate_refuses_a_stiffness_scorer_without_an_estimator(registry):
+    """stiffness_fge / stiffness_stability with no estimator passed validate and failed in run
+    ("needs a stiffness map") after the simulation had started."""
+    import gentlegrasp_fge.plugin
+    from gentlegrasp.config import validate_config
+    from gentlegrasp.errors import ConfigError
+
+    registry.register_plugin(gentlegrasp_fge.plugin, name="fge-plugin")
+    base = {"backend": {"type": "fake"}, "sensor": {"type": "fake_cam"}}
+    for scorer in ("stiffness_fge", "stiffness_stability"):
+        with pytest.raises(ConfigError) as e:
+            validate_config(
+                {**base, "scorer": {"type": scorer}}, source="c.yaml", registry=registry
+            )
+        assert str(e.value).startswith(
+            f"c.yaml: scorer.type: {scorer!r} ranks grasps by a stiffness map, and the config has "
+            "no estimator; add one"
+        )
+        ok = {**base, "estimator": {"type": "constant"}, "scorer": {"type": scorer}}
+        validate_config(ok, source="c.yaml", registry=registry)
+    validate_config({**base, "scorer": {"type": "fge"}}, source="c.yaml", registry=registry)
+
+
 def test_run_refuses_a_scene_file_beyond_the_limits(tmp_path):
     """`run` checks scene.load before building anything (a 500-item scene file used to pass
     `validate` and hang `run` loading every item)."""

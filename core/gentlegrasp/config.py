@@ -397,6 +397,23 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             )
     if cfg.backend is None:
         _check_without_backend(cfg, source, reg)
+    else:
+        sensor = reg.get("sensors", cfg.sensor.type, where=f"{source}: sensor.type")
+        if getattr(sensor.factory, "recorded", False):
+            raise ConfigError(
+                f"{source}: sensor.type: {cfg.sensor.type!r} replays recorded images, which do not "
+                f"show the scene of backend {cfg.backend.type!r} (a grasp planned on them would be "
+                "executed in an unrelated scene); for recorded images set `backend: {type: none}` "
+                "and `execute: {enabled: false}`, with the simulator use a simulated sensor, e.g. "
+                "`sensor: {type: sr305}`"
+            )
+    scorer = reg.get("grasp_scorers", cfg.scorer.type, where=f"{source}: scorer.type")
+    if cfg.estimator is None and getattr(scorer.factory, "needs_stiffness", False):
+        raise ConfigError(
+            f"{source}: scorer.type: {cfg.scorer.type!r} ranks grasps by a stiffness map, and the "
+            "config has no estimator; add one (e.g. `estimator: {type: pix2stiffness}`, or "
+            "`{type: ground_truth}` in simulation) or use the stiffness-blind scorer 'fge'"
+        )
     g, force = cfg.gripper, cfg.execute.force
     if not g.force_min <= force <= g.force_max:
         raise ConfigError(

@@ -220,6 +220,8 @@ class FilesSensor:
 
     #: This sensor works without a simulator backend (``backend: {type: none}``).
     needs_backend = False
+    #: Its frames are recordings, not views of the backend's scene: refused with a backend.
+    recorded = True
 
     def __init__(self, config: FilesConfig) -> None:
         from ..depthio import read_intrinsics

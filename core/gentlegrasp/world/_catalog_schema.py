@@ -17,6 +17,7 @@ import re
 from typing import Annotated, Any, Literal
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -50,8 +51,28 @@ Num = StrictInt | StrictFloat
 Hardness = Annotated[Num, Field(ge=0, le=100)]
 Positive = Annotated[Num, Field(gt=0)]
 NonNeg = Annotated[Num, Field(ge=0)]
+#: Physical limits of a graspable daily item (those of mesh items: each side 5 mm - 0.5 m; a
+#: mass the UR5 can carry, density 20-3000 kg/m^3): without them a box of size 1.0e+9 crashed
+#: `run` in the mesh sampler and a mass of 1.0e+300 was accepted.
+MAX_SIDE = 0.5
+MIN_SIDE = 0.005
+MAX_MASS = 5.0
+Length = Annotated[Num, Field(gt=0, le=MAX_SIDE)]  # m
+Radius = Annotated[Num, Field(gt=0, le=MAX_SIDE / 2)]  # m
+Side = Annotated[Num, Field(ge=MIN_SIDE, le=MAX_SIDE)]  # m
+Small = Annotated[Num, Field(ge=0, le=0.05)]  # m: bevels, fillets
+Height = Annotated[Num, Field(ge=-MAX_SIDE, le=2 * MAX_SIDE)]  # m, a z in the item frame
 HexColour = Annotated[str, StringConstraints(pattern=r"^#?[0-9a-fA-F]{6}$")]
 ItemName = Annotated[str, StringConstraints(pattern=r"^[a-z][a-z0-9_]*$", max_length=64)]
+
+
+def _carriable(mass: float) -> float:
+    if mass > MAX_MASS:
+        raise ValueError(
+            f"{mass:g} kg is more than the {MAX_MASS:g} kg the UR5 can carry (its payload); "
+            "give the item's mass in kg"
+        )
+    return mass
 
 
 class _Strict(BaseModel):
@@ -63,23 +84,44 @@ class BottleGeometry(_Strict):
     """A lathe bottle (metres): straight body, shoulder, neck and cap (see BottleShape)."""
 
     type: Literal["bottle"]
-    radius: Positive
-    body_height: Positive
-    shoulder_height: Positive
-    neck_radius: Positive
-    neck_height: Positive
-    cap_radius: Positive
-    cap_height: Positive
+    radius: Radius
+    body_height: Length
+    shoulder_height: Length
+    neck_radius: Radius
+    neck_height: Length
+    cap_radius: Radius
+    cap_height: Length
     oval: Annotated[Num, Field(gt=0, le=1)] = 1.0
-    base_fillet: NonNeg = 0.006
+    base_fillet: Small = 0.006
+
+    @model_validator(mode="after")
+    def _size(self) -> BottleGeometry:
+        h = self.body_height + self.shoulder_height + self.neck_height + self.cap_height
+        if not MIN_SIDE <= h <= MAX_SIDE:
+            raise ValueError(
+                f"the bottle is {h:.4g} m tall (body + shoulder + neck + cap heights); "
+                f"expected {MIN_SIDE}-{MAX_SIDE} m"
+            )
+        if not 2 * self.radius >= MIN_SIDE:
+            raise ValueError(f"radius: a bottle at least {MIN_SIDE} m across, got {self.radius}")
+        return self
 
 
 class BoxGeometry(_Strict):
     """A cuboid of full ``size`` (x, y, z) m with edges rounded by ``bevel`` m."""
 
     type: Literal["box"]
-    size: tuple[Positive, Positive, Positive]
-    bevel: NonNeg = 0.002
+    size: tuple[Side, Side, Side]
+    bevel: Small = 0.002
+
+    @model_validator(mode="after")
+    def _bevel(self) -> BoxGeometry:
+        if not self.bevel < min(self.size) / 2:
+            raise ValueError(
+                f"bevel: {self.bevel} m must be smaller than half the shortest side "
+                f"({min(self.size) / 2:.4g} m)"
+            )
+        return self
 
 
 class MeshGeometry(_Strict):
@@ -107,8 +149,8 @@ class MeshGeometry(_Strict):
 class Rib(_Strict):
     """A stiffening ring of a bottle body at height ``z`` m (Gaussian, ``half_width`` m)."""
 
-    z: NonNeg
-    half_width: Positive
+    z: Annotated[Num, Field(ge=0, le=MAX_SIDE)]
+    half_width: Length
     hardness: Hardness
 
 
@@ -121,7 +163,7 @@ class BottleHardness(_Strict):
     shoulder: Hardness = 60.0
     neck: Hardness = 85.0
     cap: Hardness = 95.0
-    falloff: Positive = 0.015
+    falloff: Length = 0.015
     ribs: list[Rib] = Field(default_factory=list)
 
 
@@ -132,7 +174,7 @@ class BoxHardness(_Strict):
     top: Hardness = 35.0
     edge: Hardness = 80.0
     corner: Hardness = 92.0
-    falloff: Positive = 0.012
+    falloff: Length = 0.012
 
 
 class Region(_Strict):
@@ -186,7 +228,7 @@ class AppearanceEntry(_Strict):
 
     body: HexColour
     label: HexColour | None = None
-    label_band: tuple[Num, Num] | None = None
+    label_band: tuple[Height, Height] | None = None
     cap: HexColour | None = None
     groups: dict[str, HexColour] = Field(default_factory=dict)
 
@@ -205,8 +247,12 @@ class ItemEntry(_Strict):
     split: Literal["train", "unknown"]
     category: Literal["bottle", "box", "other"]
     title: str = ""
-    mass: Positive | None = Field(default=None, description="kg")
-    density: Positive | None = Field(default=None, description="kg/m^3, mesh items only")
+    mass: Annotated[Num, Field(gt=0), AfterValidator(_carriable)] | None = Field(
+        default=None, description="kg, at most the UR5's payload"
+    )
+    density: Annotated[Num, Field(ge=20, le=3000)] | None = Field(
+        default=None, description="kg/m^3, mesh items only"
+    )
     appearance: AppearanceEntry
     geometry: Annotated[BottleGeometry | BoxGeometry | MeshGeometry, Field(discriminator="type")]
     hardness: dict[str, Any]
@@ -279,12 +325,15 @@ def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
         shown = [p for p in loc if p not in _UNION_TAGS]
         path = where
         for p in shown:
-            path = f"{path}[{p}]" if isinstance(p, int) else f"{path}.{p}"
+            if isinstance(p, int):
+                path = f"{path}[{p}]"
+            else:  # "FILE: key" at the top level, "FILE: items[0] (x).key" below
+                path = f"{path} {p}" if path.endswith(":") else f"{path}.{p}"
         if path in seen:
             continue
         seen.add(path)
         if number and err["type"] in ("int_type", "float_type"):
-            lines.append(f"{path}: expected a number (got {err.get('input')!r})")
+            lines.append(f"{path}: expected a number (got {err.get('input')!r}){_yaml11(err)}")
             continue
         if err["type"] == "extra_forbidden":
             owner = _model_at(model, loc)
@@ -303,6 +352,25 @@ def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
             got = "" if isinstance(inp, dict) else f" (got {inp!r})"
             lines.append(f"{path}: {msg}{got}")
     return "\n".join(lines)
+
+
+def _yaml11(err: Any) -> str:
+    """The hint for a number YAML 1.1 read as text: ``1.0e300`` and ``1e5`` need a dot and a
+    signed exponent (``1.0e+300``, ``1.0e+5``)."""
+    text = err.get("input")
+    m = (
+        re.fullmatch(r"\s*([-+]?)(\d+)(?:\.(\d*))?[eE]([-+]?)(\d+)\s*", text)
+        if isinstance(text, str)
+        else None
+    )
+    if m is None:
+        return ""
+    sign, whole, frac, esign, exp = m.groups()
+    fixed = f"{sign}{whole}.{frac or '0'}e{esign or '+'}{exp}"
+    return (
+        f"; YAML 1.1 reads {text.strip()!r} as text: write the exponent with a dot and a sign, "
+        f"e.g. {fixed}"
+    )
 
 
 def validate_catalog_data(data: Any, *, source: str) -> list[tuple[ItemEntry, BaseModel]]:

@@ -32,6 +32,11 @@ def _make_stiffness_stability(options: StiffnessStabilityOptions):
     return StiffnessStabilityScorer(options)
 
 
+# read by `gentlegrasp validate`: a config with these scorers and no estimator is refused
+_make_stiffness_fge.needs_stiffness = True  # type: ignore[attr-defined]
+_make_stiffness_stability.needs_stiffness = True  # type: ignore[attr-defined]
+
+
 @hookimpl
 def register_grasp_scorers(register) -> None:
     register("fge", _make_fge, config=FGEOptions, description=_make_fge.__doc__)
