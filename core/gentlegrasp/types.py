@@ -452,6 +452,10 @@ class GraspOutcome:
         }
 
 
+#: Most items in one scene: ``scene.items``, ``scene.num_items`` and a saved scene file.
+MAX_SCENE_ITEMS = 20
+
+
 @dataclass(frozen=True)
 class SceneSpec:
     """What scene a backend should build.

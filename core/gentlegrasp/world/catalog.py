@@ -56,6 +56,7 @@ __all__ = [
     "MeshShape",
     "TriMesh",
     "builtin_item_files",
+    "check_item_name",
     "get_item",
     "hardness_to_score",
     "item_from_entry",
@@ -661,7 +662,7 @@ def user_items_dir() -> Path:
 def _read_yaml(path: Path) -> object:
     """A catalog file's data, read through the bounded loader of pipeline configs (size,
     nesting, alias expansion and duplicate-key checks; one-line errors naming the file)."""
-    from ..config import load_yaml_file
+    from .._yaml import load_yaml_file
 
     return load_yaml_file(path, what="catalog file")
 
@@ -912,6 +913,22 @@ def get_item(name: str) -> Item:
         f"unknown catalog item {name!r}{hint} Known items: {', '.join(CATALOG)}. "
         "(`gentlegrasp items` lists them with their source.)"
     )
+
+
+def check_item_name(name: str, entry: str = "") -> None:
+    """ValueError unless ``name`` is a catalog item (shipped, item files, the user folder and
+    plugins' item sets), with a did-you-mean and the known names (``entry`` goes after the
+    name, e.g. ``" (entry 3)"``)."""
+    from ..validation import short_repr
+
+    known = item_names()
+    if name not in known:
+        close = difflib.get_close_matches(name[:100], known, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ValueError(
+            f"unknown catalog item {short_repr(name)}{entry}{hint} "
+            f"Known items: {', '.join(known)}. (`gentlegrasp items` lists them.)"
+        )
 
 
 def validate_item_names(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:

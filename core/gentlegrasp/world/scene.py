@@ -15,18 +15,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import Field, field_validator
 
-from ..types import ItemPose, SceneSpec, SceneState
-from .catalog import BottleShape, get_item, item_names, validate_item_names
+from .._validate import check_pose
+from ..errors import ConfigError
+from ..io import load_json_file
+from ..types import MAX_SCENE_ITEMS, ItemPose, SceneSpec, SceneState
+from ..validation import StrictModel, clip, validate_model
+from .catalog import BottleShape, check_item_name, get_item, item_names, validate_item_names
 from .transforms import make_pose, random_rotation, rot_z
 
 __all__ = [
     "BIN",
     "TABLE",
     "BinSpec",
+    "SceneFileConfig",
     "TableSpec",
+    "check_scene_file",
     "check_scene_state",
     "item_in_bin",
     "load_scene",
@@ -223,6 +231,59 @@ def check_scene_state(state: SceneState, *, source: str = "scene") -> SceneState
     return state
 
 
+class _SceneFileItem(StrictModel):
+    name: str = Field(max_length=200)
+    pose: list[Annotated[list[float], Field(min_length=4, max_length=4)]] = Field(
+        min_length=4, max_length=4, description="4x4 rigid transform, world frame"
+    )
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, name: str) -> str:
+        check_item_name(name)
+        return name
+
+    @field_validator("pose")
+    @classmethod
+    def _rigid(cls, pose: list[list[float]]) -> list[list[float]]:
+        try:
+            check_pose("pose", np.asarray(pose, dtype=np.float64))
+        except ValueError as exc:
+            raise ValueError(str(exc).removeprefix("pose: ")) from None
+        return pose
+
+
+class SceneFileConfig(StrictModel):
+    """A saved scene file (``gentlegrasp.scene/1`` JSON, ``scene.load``), checked with the
+    limits of an inline ``scene`` section: a known mode, 1 to
+    :data:`~gentlegrasp.types.MAX_SCENE_ITEMS` catalog items with 4x4 rigid poses, a seed in
+    0 .. 2**32 - 1, no unknown keys."""
+
+    format: Literal["gentlegrasp.scene/1"]
+    mode: Literal["table", "bin"]
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    backend: str = Field(default="", max_length=64, description="the backend that saved it")
+    items: list[_SceneFileItem] = Field(min_length=1, max_length=MAX_SCENE_ITEMS)
+
+
+def check_scene_file(path: str | Path, *, where: str = "") -> Any:
+    """Check a saved scene file (``gentlegrasp.scene/1``) without building a simulator: a
+    readable, bounded JSON file that passes :class:`SceneFileConfig` (the limits of an inline
+    scene; ``scene.load`` in ``validate`` and ``run``). Errors are one :class:`ConfigError`
+    line naming ``where`` (e.g. ``"cfg.yaml: scene.load"``), the file and the key path.
+    Returns the :class:`~gentlegrasp.types.SceneState`."""
+    try:
+        data = load_json_file(path, what="scene file (gentlegrasp.scene/1 JSON)")
+        if not isinstance(data, dict) or data.get("format") != "gentlegrasp.scene/1":
+            SceneState.from_dict(data, source=str(path))  # raises: not a scene file
+        validate_model(SceneFileConfig, data, where=f"{path}: ")
+        state = SceneState.from_dict(data, source=str(path))
+        check_scene_state(state, source=str(path))
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"{where}: {clip(str(exc), 300)}" if where else str(exc)) from None
+    return state
+
+
 def save_scene(state: SceneState, path: str | Path) -> None:
     """Write a settled scene as JSON (format ``gentlegrasp.scene/1``), atomically."""
     check_scene_state(state)
@@ -231,11 +292,8 @@ def save_scene(state: SceneState, path: str | Path) -> None:
 
 def load_scene(path: str | Path) -> SceneState:
     """Read and validate a scene file like ``scene.load`` does (bounded read, the limits of an
-    inline scene: :func:`gentlegrasp.config.check_scene_file`); any problem is a ValueError
+    inline scene: :func:`check_scene_file`); any problem is a ValueError
     naming the file and key."""
-    from ..config import check_scene_file
-    from ..errors import ConfigError
-
     try:
         return check_scene_file(path)
     except ConfigError as exc:
