@@ -303,8 +303,9 @@ def test_run_refuses_a_scene_file_beyond_the_limits(tmp_path):
     fake = SimpleNamespace(config=cfg.model_copy(update={"scene": many}), source="cfg.yaml")
     with pytest.raises(ConfigError) as e:
         Pipeline.scene_request(fake)  # what run calls before the backend's reset
-    assert str(e.value).startswith(
-        f"cfg.yaml: scene.load: {tmp_path / 'many.json'}: items: List should have at most 20"
+    assert str(e.value) == (  # the 500 items are not echoed
+        f"cfg.yaml: scene.load: {tmp_path / 'many.json'}: items: List should have at most 20 "
+        "items after validation, not 500"
     )
 
 

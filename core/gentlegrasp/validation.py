@@ -116,7 +116,7 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
     got = err.get("input")
-    if isinstance(got, dict | list | tuple) and etype == "value_error":
+    if isinstance(got, dict | list | tuple) and etype in ("value_error", "too_long", "too_short"):
         return f"{head}: {msg}"
     return f"{head}: {msg} (got {short_repr(got)})"
 
