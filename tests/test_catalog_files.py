@@ -15,7 +15,7 @@ import yaml
 from _catalog_helpers import EXAMPLES, ROOT, example_items, isolated_catalog  # noqa: F401
 
 from gentlegrasp import hookimpl
-from gentlegrasp.errors import ConfigError
+from gentlegrasp.errors import ConfigError, UserError
 from gentlegrasp.plugins import Registry
 from gentlegrasp.types import SceneSpec
 from gentlegrasp.world import catalog
@@ -119,16 +119,126 @@ def test_errors_name_file_key_and_value(tmp_path, patch, expected):
     assert "\n" not in msg  # one problem, one line
 
 
+BOX = {
+    "name": "my_box",
+    "split": "unknown",
+    "category": "box",
+    "mass": 0.1,
+    "appearance": {"body": "b0bec5", "label": "ffffff", "label_band": [0.05, 0.1]},
+    "geometry": {"type": "box", "size": [0.1, 0.05, 0.2]},
+    "hardness": {"face": 30},
+}
+
+
+@pytest.mark.parametrize(
+    ("item", "expected"),
+    [
+        (
+            {**BOX, "geometry": {"type": "box", "size": [1.0e9, 0.05, 0.2]}},
+            "items[0] (my_box).geometry.size[0]: Input should be less than or equal to 0.5 (got 1000000000.0)",
+        ),
+        (
+            {**BOX, "geometry": {"type": "box", "size": [0.001, 0.05, 0.2]}},
+            "items[0] (my_box).geometry.size[0]: Input should be greater than or equal to 0.005",
+        ),
+        (
+            {**BOX, "geometry": {"type": "box", "size": [0.1, 0.05, 0.2], "bevel": 0.03}},
+            "items[0] (my_box).geometry: bevel: 0.03 m must be smaller than half the shortest side",
+        ),
+        (
+            {**BOX, "mass": 1.0e300},
+            "items[0] (my_box).mass: 1e+300 kg is more than the 5 kg the UR5 can carry",
+        ),
+        (
+            {**BOTTLE, "geometry": {**BOTTLE["geometry"], "body_height": 0.45}},
+            "items[0] (test_bottle).geometry: the bottle is 0.53 m tall",
+        ),
+        (
+            {**BOTTLE, "geometry": {**BOTTLE["geometry"], "radius": 3.0}},
+            "items[0] (test_bottle).geometry.radius: Input should be less than or equal to 0.25",
+        ),
+        (
+            {**BOTTLE, "hardness": {"wall": 18, "falloff": 1.0e9}},
+            "items[0] (test_bottle).hardness.falloff: Input should be less than or equal to 0.5",
+        ),
+    ],
+)
+def test_item_dimensions_and_mass_have_physical_limits(tmp_path, item, expected):
+    """A box of size 1.0e+9 used to crash `run` (ValueError from the mesh sampler) and a mass of
+    1.0e+300 was accepted: sides are 5 mm - 0.5 m (as for mesh items), masses at most 5 kg."""
+    f = _file(tmp_path, [item])
+    msg = _error(f)
+    assert msg.startswith(f"{f}: ") and expected in msg, msg
+
+
+def test_yaml_11_numbers_get_a_hint_and_top_level_keys_a_plain_path(tmp_path):
+    f = tmp_path / "e.yaml"
+    f.write_text(
+        "format: gentlegrasp.items/1\nitems:\n  - {name: my_box, split: unknown, category: box, "
+        "mass: 1.0e300, appearance: {body: b0bec5, label: ffffff, label_band: [0.05, 0.1]}, "
+        "geometry: {type: box, size: [0.1, 0.05, 0.2]}, hardness: {face: 30}}\n"
+    )
+    assert _error(f) == (
+        f"{f}: items[0] (my_box).mass: expected a number (got '1.0e300'); YAML 1.1 reads "
+        "'1.0e300' as text: write the exponent with a dot and a sign, e.g. 1.0e+300"
+    )
+    f.write_text(f.read_text().replace("1.0e300", "1e-1"))
+    assert _error(f).endswith(
+        "YAML 1.1 reads '1e-1' as text: write the exponent with a dot and a sign, e.g. 1.0e-1"
+    )
+    f.write_text(f.read_text().replace("1e-1", "heavy"))
+    assert _error(f).endswith("mass: expected a number (got 'heavy')")  # no hint: not a number
+    f.write_text("items: []\n")
+    assert _error(f) == f"{f}: format: required key is missing"  # was 'FILE:.format'
+
+
 def test_file_level_errors(tmp_path):
     assert _error(tmp_path / "none.yaml") == f"{tmp_path / 'none.yaml'}: catalog file not found"
     bad = tmp_path / "bad.yaml"
     bad.write_text("format: gentlegrasp.items/1\nitems: [\n")
-    assert _error(bad).startswith(f"{bad}: invalid YAML at line")
+    assert _error(bad).startswith(f"{bad}: YAML syntax error at line")
     old = tmp_path / "old.yaml"
     old.write_text("format: gentlegrasp.items/0\nitems: []\n")
     assert "format: Input should be 'gentlegrasp.items/1'" in _error(old)
     dup = _file(tmp_path, [BOTTLE, BOTTLE], "dup.yaml")
     assert "items[1] (test_bottle).name: 'test_bottle' is already items[0]" in _error(dup)
+
+
+#: nine levels of ten aliases each: 678 bytes that expand to 10**9 values
+_ALIAS_BOMB = (
+    "[&a0 [1,1,1,1,1,1,1,1,1,1]"
+    + "".join(f", &a{i} [" + ",".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9))
+    + "]"
+)
+
+
+def test_catalog_files_use_the_bounded_loader(tmp_path):
+    """A catalog file is read like a pipeline config: alias bombs, duplicate keys and huge files
+    are one-line errors (the catalog reader used to expand the bomb: 20-40 s, 1.4-3 GB)."""
+    import time
+
+    box = (
+        "{name: my_box, category: box, split: unknown, mass: 0.1, appearance: {body: b0bec5}, "
+        "geometry: {type: box, size: [0.1, 0.05, 0.2]}, hardness: {face: 30, %s}}"
+    )
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text(
+        f"format: gentlegrasp.items/1\nitems:\n  - {box % ('falloff: ' + _ALIAS_BOMB)}\n"
+    )
+    t0 = time.perf_counter()
+    assert _error(bomb).startswith(f"{bomb}: expands to more than 100000 values through aliases")
+    assert time.perf_counter() - t0 < 5
+    dup = tmp_path / "dupkey.yaml"
+    dup.write_text(f"format: gentlegrasp.items/1\nitems:\n  - {box % 'face: 40'}\n")
+    assert _error(dup) == (
+        f"{dup}: duplicate key 'face' at line 3 (first given at line 3); each key may appear once"
+    )
+    big = tmp_path / "big.yaml"
+    big.write_text("format: gentlegrasp.items/1\nitems: []\n" + "#" * (5 << 20) + "\n")
+    assert "is larger than the 1 MiB allowed for a catalog file" in _error(big)
+    folder = tmp_path / "dir.yaml"
+    folder.mkdir()
+    assert _error(folder) == f"{folder}: is a directory, expected a catalog file"
 
 
 def test_region_needs_one_selector(tmp_path):
@@ -252,6 +362,138 @@ def test_items_add_then_use(tmp_path):
     assert r.returncode == 2 and "already" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_items_add_stiffness_uses_the_bounded_loader(tmp_path):
+    """--stiffness FILE and inline mappings: alias bombs and duplicate keys are refused."""
+    f = tmp_path / "st.yaml"
+    f.write_text(f"default: 30\nx: {_ALIAS_BOMB}\n")
+    cases = [
+        (str(f), f"error: {f}: expands to more than 100000 values through aliases"),
+        (
+            "{default: 30, x: " + _ALIAS_BOMB + "}",
+            "error: --stiffness: expands to more than 100000",
+        ),
+        ("{default: 30, default: 40}", "error: --stiffness: duplicate key 'default' at line 1"),
+        (str(tmp_path), f"error: {tmp_path}: is a directory, expected a --stiffness file"),
+    ]
+    for stiffness, expected in cases:
+        r = _cli(
+            "items", "add", str(EXAMPLES / "l_block.obj"), "--name", "blk", "--units", "cm",
+            "--mass", "0.03", "--stiffness", stiffness, tmp=tmp_path,
+        )  # fmt: skip
+        assert r.returncode == 2 and r.stderr.startswith(expected), r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+
+
+_INTERRUPT_IN_TRIMESH_IMPORT = """
+import os, signal, sys
+class _CtrlC:  # Ctrl-C while trimesh imports its optional parts (inside `except BaseException`)
+    def find_spec(self, name, path=None, target=None):
+        if name == "trimesh.voxel":
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+sys.meta_path.insert(0, _CtrlC())
+from gentlegrasp.cli import main
+main(sys.argv[1:])
+"""
+
+
+def test_items_add_interrupted_in_the_trimesh_import_writes_nothing(tmp_path):
+    """trimesh swallows a KeyboardInterrupt raised during its import (the item used to be
+    written anyway, exit 0); now the interrupt is delivered once the import ends: exit 130, one
+    line, no item folder."""
+    script = tmp_path / "interrupt.py"
+    script.write_text(_INTERRUPT_IN_TRIMESH_IMPORT)
+    out = tmp_path / "cat"
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(str(ROOT / p) for p in ("core", "plugins/grasp_fge")),
+    }
+    env.update(XDG_DATA_HOME=str(tmp_path / "xdg"), GENTLEGRASP_CACHE=str(tmp_path / "cache"))
+    env.pop("GENTLEGRASP_ITEMS", None)
+    r = subprocess.run(
+        [sys.executable, str(script), "items", "add", str(EXAMPLES / "soft_ball.stl"),
+         "--units", "mm", "--name", "ball3", "--stiffness", "30", "--mass", "0.1",
+         "--decomposition", "hull", "--out", str(out)],
+        capture_output=True, text=True, env=env, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 130, (r.returncode, r.stdout, r.stderr)
+    assert r.stderr.strip() in ("aborted", "interrupted") and "Traceback" not in r.stderr
+    assert not out.exists() or not any(out.iterdir())  # no item, no temporary folder
+
+
+@pytest.mark.parametrize(
+    ("out", "expected"),
+    [
+        ("afile", "error: --out {tmp}/afile: exists and is not a folder"),
+        ("afile/sub", "error: --out {tmp}/afile/sub: {tmp}/afile is a file, not a folder"),
+        (
+            None,
+            "error: the user item folder {tmp}/afile/gentlegrasp/items: {tmp}/afile is a file, not a folder",
+        ),
+    ],
+)
+def test_items_add_names_a_bad_output_folder(tmp_path, out, expected):
+    """A file as --out, a path under a file, or $XDG_DATA_HOME a file: one line, exit 2, before
+    the mesh work (they were FileExistsError / NotADirectoryError tracebacks)."""
+    (tmp_path / "afile").write_text("keep")
+    args = ["--out", str(tmp_path / out)] if out else []
+    r = _cli(
+        "items", "add", str(EXAMPLES / "soft_ball.stl"), "--units", "mm", "--name", "x3",
+        "--stiffness", "30", "--mass", "0.1", *args, tmp=tmp_path,
+        env_extra={"XDG_DATA_HOME": str(tmp_path / "afile")},
+    )  # fmt: skip
+    assert r.returncode == 2 and r.stderr.strip() == expected.format(tmp=tmp_path)
+    assert (tmp_path / "afile").read_text() == "keep"
+
+
+def test_items_add_refuses_a_read_only_folder(tmp_path, unwritable):
+    """An unwritable --out (was: PermissionError traceback): one line before the mesh work."""
+    for out in (unwritable, unwritable / "a" / "b"):
+        r = _cli(
+            "items", "add", str(EXAMPLES / "soft_ball.stl"), "--units", "mm", "--name", "x5",
+            "--stiffness", "30", "--mass", "0.1", "--out", str(out), tmp=tmp_path,
+        )  # fmt: skip
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.strip().startswith(f"error: --out {out}: cannot write in {unwritable} (")
+        assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_items_add_says_what_a_mesh_path_is(tmp_path):
+    fifo = tmp_path / "pipe.stl"
+    os.mkfifo(fifo)
+    for mesh, expected in [
+        (tmp_path, f"error: {tmp_path}: is a directory, expected a mesh file"),
+        (fifo, f"error: {fifo}: not a regular file (a device or pipe?), expected a mesh file"),
+        (tmp_path / "none.stl", f"error: {tmp_path / 'none.stl'}: mesh file not found"),
+    ]:
+        r = _cli("items", "add", str(mesh), "--name", "x4", "--stiffness", "30", "--mass", "0.1", tmp=tmp_path)  # fmt: skip
+        assert r.returncode == 2 and r.stderr.strip() == expected, r.stderr
+
+
+@pytest.mark.usefixtures("isolated_catalog")
+def test_add_mesh_item_write_errors_are_config_errors(tmp_path, monkeypatch):
+    """Writing the item folder fails (here: the disk is full): a ConfigError naming the folder,
+    no temporary folder left, and with force the existing item is kept whole."""
+    from gentlegrasp.world import mesh_import
+
+    kw = dict(name="ball4", hardness={"default": 30}, units="mm", mass=0.1, decomposition="hull")
+    out = tmp_path / "cat"
+    first = mesh_import.add_mesh_item(EXAMPLES / "soft_ball.stl", out_dir=out, **kw)
+    before = {p.name: p.read_bytes() for p in first.iterdir()}
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(mesh_import, "write_obj", full)
+    with pytest.raises(ConfigError, match="ball4: cannot write the item folder .No space left"):
+        mesh_import.add_mesh_item(EXAMPLES / "soft_ball.stl", out_dir=out, force=True, **kw)
+    assert sorted(p.name for p in out.iterdir()) == ["ball4"]
+    assert {p.name: p.read_bytes() for p in first.iterdir()} == before
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(UserError, match="afile .File exists.; choose a writable folder"):
+        mesh_import.add_mesh_item(EXAMPLES / "soft_ball.stl", out_dir=tmp_path / "afile", **kw)
+
+
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
@@ -261,7 +503,8 @@ def test_items_add_then_use(tmp_path):
             "hardness.default: Input should be less than or equal to 100 (got 130.0)",
         ),
         (["--units", "cm", "--stiffness", "30"], "--mass / --density: give exactly one"),
-        (["--units", "cm", "--mass", "30", "--stiffness", "30"], "density of"),
+        (["--units", "cm", "--mass", "3", "--stiffness", "30"], "density of"),
+        (["--units", "cm", "--mass", "30", "--stiffness", "30"], "30 kg is more than the 5 kg"),
         (
             ["--units", "cm", "--mass", "0.03", "--stiffness", "[1, 2]"],
             "--stiffness: expected a reading 0-100",

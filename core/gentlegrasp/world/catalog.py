@@ -56,6 +56,7 @@ __all__ = [
     "MeshShape",
     "TriMesh",
     "builtin_item_files",
+    "check_item_name",
     "get_item",
     "hardness_to_score",
     "item_from_entry",
@@ -659,22 +660,11 @@ def user_items_dir() -> Path:
 
 
 def _read_yaml(path: Path) -> object:
-    import yaml
+    """A catalog file's data, read through the bounded loader of pipeline configs (size,
+    nesting, alias expansion and duplicate-key checks; one-line errors naming the file)."""
+    from .._yaml import load_yaml_file
 
-    if not path.is_file():
-        raise ConfigError(f"{path}: catalog file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read the catalog file ({exc})") from None
-    try:
-        # the C loader when PyYAML has it (same results, ~10x faster)
-        return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # noqa: S506
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{path}: invalid YAML{at}: {problem}") from None
+    return load_yaml_file(path, what="catalog file")
 
 
 def _mesh_shape(entry: ItemEntry, hard: object, base_dir: Path, where: str) -> MeshShape:
@@ -923,6 +913,22 @@ def get_item(name: str) -> Item:
         f"unknown catalog item {name!r}{hint} Known items: {', '.join(CATALOG)}. "
         "(`gentlegrasp items` lists them with their source.)"
     )
+
+
+def check_item_name(name: str, entry: str = "") -> None:
+    """ValueError unless ``name`` is a catalog item (shipped, item files, the user folder and
+    plugins' item sets), with a did-you-mean and the known names (``entry`` goes after the
+    name, e.g. ``" (entry 3)"``)."""
+    from ..validation import short_repr
+
+    known = item_names()
+    if name not in known:
+        close = difflib.get_close_matches(name[:100], known, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ValueError(
+            f"unknown catalog item {short_repr(name)}{entry}{hint} "
+            f"Known items: {', '.join(known)}. (`gentlegrasp items` lists them.)"
+        )
 
 
 def validate_item_names(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..io import check_replaceable, output_folder
+from ..io import check_input_file, check_replaceable, output_folder
 from .catalog import item_from_entry
 from .surface import write_obj
 
@@ -48,12 +48,10 @@ def add_mesh_item(
     """
     import yaml
 
-    src = Path(mesh_file)
-    if not src.is_file():
-        raise ConfigError(f"{src}: mesh file not found")
+    src = check_input_file(mesh_file, what="mesh file")
     out_root = Path(out_dir)
     dest = out_root / name
-    if dest.exists() and not force:
+    if (dest.exists() or dest.is_symlink()) and not force:
         raise ConfigError(f"{dest}: already exists (use --force to replace it)")
     if dest.exists():
         check_replaceable(dest, ITEM_MARKERS, option="--force")
@@ -88,18 +86,26 @@ def add_mesh_item(
     item.check()
     pieces = item.collision_meshes()
     # built next to DEST and swapped in at the end: an error or interrupt leaves DEST as it was
-    with output_folder(dest, markers=ITEM_MARKERS) as tmp:
-        shutil.copyfile(src, tmp / src.name)
-        if paint is not None:
-            shutil.copyfile(paint, tmp / paint.name)
-        names = []
-        for k, p in enumerate(pieces):
-            write_obj(tmp / f"collision_{k}.obj", p, name=f"{name}_collision_{k}")
-            names.append(f"collision_{k}.obj")
-        entry["geometry"]["collision"] = names
-        text = (
-            f"# {name}: made by `gentlegrasp items add` from {src.name}. Format: docs/catalog.md\n"
-            + yaml.safe_dump({"format": "gentlegrasp.items/1", "items": [entry]}, sort_keys=False)
-        )
-        (tmp / "item.yaml").write_text(text)
+    try:
+        with output_folder(dest, markers=ITEM_MARKERS) as tmp:
+            shutil.copyfile(src, tmp / src.name)
+            if paint is not None:
+                shutil.copyfile(paint, tmp / paint.name)
+            names = []
+            for k, p in enumerate(pieces):
+                write_obj(tmp / f"collision_{k}.obj", p, name=f"{name}_collision_{k}")
+                names.append(f"collision_{k}.obj")
+            entry["geometry"]["collision"] = names
+            text = (
+                f"# {name}: made by `gentlegrasp items add` from {src.name}. "
+                "Format: docs/catalog.md\n"
+                + yaml.safe_dump(
+                    {"format": "gentlegrasp.items/1", "items": [entry]}, sort_keys=False
+                )
+            )
+            (tmp / "item.yaml").write_text(text)
+    except OSError as exc:  # writing the new folder failed: the old one (if any) is untouched
+        raise ConfigError(
+            f"{dest}: cannot write the item folder ({exc.strerror or exc}); nothing was changed"
+        ) from None
     return dest
