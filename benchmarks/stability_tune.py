@@ -43,8 +43,10 @@ every statistic of that setting (so coverage must be near 100 % for a number to 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -69,14 +71,25 @@ def collect(
     from gentlegrasp.evaluation._episode import grasp_mean_of_stiffness
     from gentlegrasp.types import StiffnessMap
 
+    meta = {
+        "backend": backend,
+        "split": split,
+        "seed": seed,
+        "per_scene": per_scene,
+        "order": order_kind,
+    }
+    done = _resume(out, meta)
+    todo = [i for i in range(first, min(last, scenes)) if i not in done]
+    if done:
+        print(f"{out}: {len(done)} scenes already complete, {len(todo)} to collect", flush=True)
+    if not todo:
+        return
     built = probe_stages(backend, scenes, seed, split)
     stages = built[1]
     ours = built[4]
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as fh:
-        for index, spec, state, frame, f0, pool in scored_scenes(
-            built, range(first, min(last, scenes))
-        ):
+        for index, spec, state, frame, f0, pool in scored_scenes(built, todo):
             fk = _key(f0[0]) if f0 else None
             gt = {_key(c): grasp_mean_of_stiffness(c, frame, stages.gripper) for c in pool}
             gt_feat: dict = {}
@@ -128,8 +141,11 @@ def collect(
             in_pool = {_key(c) for c in pool}
             rows = [("fge_only", f0[0])] if f0 and fk not in in_pool else []
             rows += [("pool", c) for c in pool]
+            lines = []
             for kind, c in rows:
                 rec: dict[str, Any] = {
+                    **meta,
+                    "scene_records": len(rows),
                     "scene": index,
                     "item": state.items[0].name,
                     "is_fge": _key(c) == fk,
@@ -148,9 +164,88 @@ def collect(
                 if rec["executed"]:
                     rec["why"] = run[_key(c)]
                     rec["attempt"] = _executed(stages, spec, state, frame, c)
-                fh.write(json.dumps(rec) + "\n")
+                lines.append(json.dumps(rec) + "\n")
+            # a scene's records in one write at its end: an interrupted scene leaves nothing
+            # (or, killed mid-write, a short scene that the next run drops and redoes)
+            fh.write("".join(lines))
             fh.flush()
+            os.fsync(fh.fileno())
             print(f"scene {index}: {len(pool)} in pool, {len(run)} executed", flush=True)
+
+
+#: What defines a collect record's scene and choice of executions (stored in every record):
+#: ``fill`` and a resumed ``collect`` refuse a file made with other values.
+_META_KEYS = ("backend", "split", "seed")
+
+
+def _file_meta(path: Path, rows: list[dict]) -> dict:
+    """The backend, split and seed (and collect's per_scene / order) that every record of a
+    collect file shares; :class:`BadInput` for records without them or with mixed values."""
+    meta: dict = {}
+    for n, r in enumerate(rows, 1):
+        for k in (*_META_KEYS, "per_scene", "order"):
+            if k not in r:
+                if k in _META_KEYS:
+                    raise BadInput(
+                        f"{path}: record {n} has no {k!r} (collected by an older "
+                        "stability_tune.py?): cannot check that it matches this command"
+                    )
+                continue
+            if meta.setdefault(k, r[k]) != r[k]:
+                raise BadInput(
+                    f"{path}: record {n} has {k} {r[k]!r}, earlier records {meta[k]!r}: "
+                    "a file mixes runs"
+                )
+    return meta
+
+
+def _check_meta(path: Path, have: dict, want: dict) -> None:
+    """:class:`BadInput` naming every key whose value in the file differs from the command's."""
+    diff = [k for k in want if k in have and have[k] != want[k]]
+    if diff:
+        raise BadInput(
+            f"{path}: collected with "
+            + ", ".join(f"--{k.replace('_', '-')} {have[k]}" for k in diff)
+            + "; this command asks "
+            + ", ".join(f"--{k.replace('_', '-')} {want[k]}" for k in diff)
+        )
+
+
+def _resume(out: Path, meta: dict) -> set[int]:
+    """The scenes that ``out`` (an earlier, possibly interrupted ``collect`` with the same
+    arguments) holds complete; a last scene cut short is dropped from the file (rewritten
+    atomically). :class:`BadInput` for a file of other arguments or not a collect file."""
+    from gentlegrasp.io import atomic_write_text
+
+    if not out.exists():
+        return set()
+    try:
+        text = out.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise BadInput(f"--out {out}: cannot read the file to resume ({e})") from None
+    lines = text.splitlines(keepends=True)
+    if lines and not lines[-1].endswith("\n"):
+        lines.pop()  # killed mid-write: the last line is cut short
+    rows = _parse(out, "".join(lines))
+    if not rows:
+        if text:
+            atomic_write_text(out, "")
+        return set()
+    _check_meta(out, _file_meta(out, rows), meta)
+    count: dict[int, int] = {}
+    want: dict[int, int] = {}
+    for r in rows:
+        if r.get("why") == "fill":
+            raise BadInput(f"--out {out}: holds fill records; collect more into a new file")
+        count[r["scene"]] = count.get(r["scene"], 0) + 1
+        want[r["scene"]] = r.get("scene_records", -1)
+    done = {s for s in count if count[s] == want[s]}
+    short = set(count) - done
+    if short:
+        keep = [ln for ln in lines if ln.strip() and json.loads(ln)["scene"] in done]
+        atomic_write_text(out, "".join(keep))
+        print(f"{out}: dropped the incomplete scenes {sorted(short)}", flush=True)
+    return done
 
 
 def _executed(stages, spec, state, frame, c) -> dict:
@@ -272,11 +367,24 @@ _RECORD_KEYS = ("scene", "item", "is_fge", "in_pool", "stability", "pool_score",
 def _records(path: Path) -> list[dict]:
     """The records of a ``collect`` file; :class:`BadInput` naming the file and line otherwise."""
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise BadInput(f"{path}: cannot read a collect file ({e})") from None
+    return _parse(path, text)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _parse(path: Path, text: str) -> list[dict]:
+    """The records in ``text`` (the contents of collect file ``path``), each checked for what
+    ``simulate``, ``oracle`` and ``fill`` read; :class:`BadInput` naming the file and line."""
+    from gentlegrasp_fge._stability import GraspFeatures
+
+    features = [f.name for f in dataclasses.fields(GraspFeatures)]
     out = []
-    for n, line in enumerate(lines, 1):
+    for n, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
         try:
@@ -289,6 +397,33 @@ def _records(path: Path) -> list[dict]:
                 f"{path}:{n}: not a record of `stability_tune.py collect` (missing "
                 f"{', '.join(missing)})"
             )
+        st, att = r["stability"], r.get("attempt")
+        bad = None
+        if not isinstance(r["scene"], int) or isinstance(r["scene"], bool) or r["scene"] < 0:
+            bad = f"scene {r['scene']!r} is not a scene index"
+        elif not _is_num(r["pool_score"]) or not _is_num(r["opening"]):
+            bad = "pool_score and opening must be numbers"
+        elif st is None and r["in_pool"]:
+            bad = "stability is null in a pool record (expected the scorer's features)"
+        elif st is not None and not isinstance(st, dict):
+            bad = f"stability is {type(st).__name__} {st!r:.40}, expected an object of features"
+        elif st is not None and [k for k in (*features, "gated", "value") if k not in st]:
+            gone = [k for k in (*features, "gated", "value") if k not in st]
+            bad = f"stability lacks {', '.join(gone)}"
+        elif "gt_mos" in r and r["gt_mos"] is not None and not _is_num(r["gt_mos"]):
+            bad = f"gt_mos {r['gt_mos']!r:.40} is not a number or null"
+        elif r.get("executed") and "gt_mos" not in r:
+            bad = "an executed record without gt_mos"
+        elif r.get("executed") and not isinstance(att, dict):
+            bad = "an executed record without its attempt object"
+        elif r.get("executed") and not isinstance(att.get("success"), bool):
+            bad = "the attempt has no success (true / false)"
+        elif r.get("executed") and not (
+            att.get("deformation_rate_pct") is None or _is_num(att.get("deformation_rate_pct"))
+        ):
+            bad = "the attempt's deformation_rate_pct is not a number or null"
+        if bad:
+            raise BadInput(f"{path}:{n}: {bad}: not a record of `stability_tune.py collect`")
         out.append(r)
     return out
 
@@ -334,21 +469,29 @@ def _by_scene(path: Path) -> dict[int, list[dict]]:
 
 
 def fill(
-    backend: str,
-    split: str,
+    backend: str | None,
+    split: str | None,
     scenes: int,
-    seed: int,
+    seed: int | None,
     path: Path,
     settings: list[str],
     first: int,
     last: int,
 ) -> None:
-    """Execute every setting's first choice that ``path`` holds unexecuted (appends records)."""
+    """Execute every setting's first choice that ``path`` holds unexecuted (appends records).
+    The backend, split and seed default to the file's; other values are refused."""
     from stability_probe import grasp_key as _key
     from stability_probe import probe_stages, scored_scenes
 
     from gentlegrasp_fge._options import StiffnessStabilityOptions
 
+    rows = _records(path)
+    if not rows:
+        raise BadInput(f"{path}: no records: nothing to fill")
+    have = _file_meta(path, rows)
+    asked = {"backend": backend, "split": split, "seed": seed}
+    _check_meta(path, have, {k: v for k, v in asked.items() if v is not None})
+    backend, split, seed = have["backend"], have["split"], have["seed"]
     by_scene = _by_scene(path)
     opts = [
         StiffnessStabilityOptions(contact_source="segmentation", **(json.loads(t) if t else {}))
@@ -367,6 +510,7 @@ def fill(
         return
     built = probe_stages(backend, scenes, seed, split)
     stages = built[1]
+    missed: list[int] = []
     with path.open("a") as fh:
         for index, spec, state, frame, _f0, pool in scored_scenes(built, sorted(todo)):
             want = {(g[0], g[1], round(g[2], 6)) for g in todo[index]}
@@ -382,6 +526,13 @@ def fill(
                 n += 1
             fh.flush()
             print(f"scene {index}: {n} of {len(want)} filled", flush=True)
+            if n != len(want):
+                missed.append(index)
+    if missed:
+        raise BadInput(
+            f"{path}: scenes {missed}: some choices to fill are not in the scene's pool now "
+            "(was the file collected with other code?)"
+        )
 
 
 def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
@@ -389,6 +540,8 @@ def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
 
     by_scene = _by_scene(path)
     fge = {s: next((r for r in rs if r["is_fge"]), None) for s, rs in by_scene.items()}
+    if not any(f is not None and f.get("executed") for f in fge.values()):
+        raise BadInput(f"{path}: no scene has FGE's choice executed: nothing to compare with")
     for text in settings:
         o = StiffnessStabilityOptions(
             contact_source="segmentation", **(json.loads(text) if text else {})
@@ -428,7 +581,7 @@ def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
                 f"    {it:18s} {len(sel):2d} succ {np.mean([p[2]['attempt']['success'] for p in sel]):.2f}"
                 f"/{np.mean([p[3]['attempt']['success'] for p in sel]):.2f}"
                 f" def {np.mean(d2) if d2 else math.nan:5.2f}/{np.mean(d3) if d3 else math.nan:5.2f}"
-                f" mos {np.mean([p[2]['gt_mos'] for p in sel]):.3f}/{np.mean([p[3]['gt_mos'] for p in sel]):.3f}"
+                f" mos {_mean_known([p[2]['gt_mos'] for p in sel])}/{_mean_known([p[3]['gt_mos'] for p in sel])}"
             )
 
 
@@ -562,17 +715,44 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
         )
 
 
+def _check_range(ap: argparse.ArgumentParser, a: argparse.Namespace) -> None:
+    """``collect`` and ``fill``: ``ap.error`` unless ``--first`` < ``--last`` and ``--first`` <
+    ``--scenes`` (an empty range of scenes did nothing and exited 0)."""
+    if not a.first < min(a.last, a.scenes):
+        ap.error(
+            f"--first {a.first} / --last {a.last} / --scenes {a.scenes}: no scene to run; "
+            "expected --first < --last and --first < --scenes"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _args import (
+        ArgumentParser,
+        check_backends,
+        check_out_file,
+        int_range,
+        positive,
+        seed_type,
+    )
+
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("collect")
-    c.add_argument("--backend", default="pybullet")
-    c.add_argument("--split", default="train", choices=["train", "unknown"])
-    c.add_argument("--scenes", type=int, default=49)
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--per-scene", type=int, default=14)
-    c.add_argument("--first", type=int, default=0)
-    c.add_argument("--last", type=int, default=10**9)
+    parsers = {}
+    for name in ("collect", "fill"):
+        c = parsers[name] = sub.add_parser(name)
+        if name == "fill":
+            c.add_argument("file", type=Path)
+        default = "pybullet" if name == "collect" else None
+        c.add_argument("--backend", default=default)
+        default = "train" if name == "collect" else None
+        c.add_argument("--split", default=default, choices=["train", "unknown"])
+        c.add_argument("--scenes", type=positive, default=49)
+        c.add_argument("--seed", type=seed_type, default=0 if name == "collect" else None)
+        c.add_argument("--first", type=int_range(0), default=0)
+        c.add_argument("--last", type=int_range(1), default=10**9)
+    parsers["fill"].set_defaults(per_scene=None, order=None)
+    c = parsers["collect"]
+    c.add_argument("--per-scene", type=positive, default=14)
     c.add_argument("--out", type=Path, required=True)
     c.add_argument(
         "--order",
@@ -581,30 +761,23 @@ def main(argv: list[str] | None = None) -> int:
         help="which candidates to execute: default (FGE, then four estimated rankings in turns)"
         " or oracle (also the ground-truth stiffness and true-map deformation rankings)",
     )
-    fl = sub.add_parser("fill")
-    fl.add_argument("file", type=Path)
-    fl.add_argument("--backend", default="pybullet")
-    fl.add_argument("--split", default="train", choices=["train", "unknown"])
-    fl.add_argument("--scenes", type=int, default=49)
-    fl.add_argument("--seed", type=int, default=0)
-    fl.add_argument("--first", type=int, default=0)
-    fl.add_argument("--last", type=int, default=10**9)
-    fl.add_argument("--options", action="append", default=None)
+    parsers["fill"].add_argument("--options", action="append", default=None)
     orc = sub.add_parser("oracle")
     orc.add_argument("file", type=Path)
     s = sub.add_parser("simulate")
     s.add_argument("file", type=Path)
     s.add_argument("--options", action="append", default=None)
     a = ap.parse_args(argv)
+    if a.cmd in parsers:
+        _check_range(parsers[a.cmd], a)
+        if a.backend is not None:
+            check_backends(parsers[a.cmd], [a.backend])
+    if a.cmd == "collect":
+        check_out_file(parsers["collect"], a.out)
     from gentlegrasp.errors import UserError
 
     try:
         if a.cmd == "collect":
-            if a.scenes < 1 or a.per_scene < 1 or not 0 <= a.first <= a.last:
-                raise BadInput(
-                    f"--scenes {a.scenes} / --per-scene {a.per_scene} / --first {a.first} / "
-                    f"--last {a.last}: expected --scenes, --per-scene >= 1, 0 <= --first <= --last"
-                )
             collect(
                 a.backend,
                 a.split,
@@ -627,6 +800,16 @@ def main(argv: list[str] | None = None) -> int:
     except (BadInput, UserError) as e:  # bad input: one line, exit 2
         print(f"stability_tune.py: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # collect / fill write a scene's records in one piece at its end: what is in the file
+        # is whole, and a rerun of the same collect command resumes after its last scene
+        where = a.out if a.cmd == "collect" else a.file
+        print(
+            f"stability_tune.py: interrupted; {where} holds the scenes completed so far"
+            + ("; rerun the same command to resume" if a.cmd == "collect" else ""),
+            file=sys.stderr,
+        )
+        return 130
     return 0
 
 

@@ -26,8 +26,8 @@ CODE = ["core", *(f"plugins/{p}" for p in ("grasp_fge", "backend_pybullet"))]
         (("simulate", "{foreign}", "--options", "[1]"), "expected a JSON object"),
         (("simulate", "{foreign}", "--options", '{"w_nope": 1}'), "w_nope: unknown option"),
         (("simulate", "{foreign}", "--options", '{"max_deformation": -1}'), "max_deformation"),
-        (("collect", "--scenes", "0", "--out", "{out}"), "--scenes 0"),
-        (("collect", "--per-scene", "0", "--out", "{out}"), "--per-scene 0"),
+        (("collect", "--scenes", "0", "--out", "{out}"), "--scenes: 0: expected an integer >= 1"),
+        (("collect", "--per-scene", "0", "--out", "{out}"), "--per-scene: 0: expected an integer >= 1"),
         (("oracle", "{nofge}"), "no scene has FGE's choice executed"),
         (("oracle", "{noatt}"), "an executed record without its attempt"),
     ],
@@ -173,3 +173,107 @@ def test_oracle_takes_fge_choices_outside_the_pool(tmp_path):
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert "1 scenes with FGE's choice executed, 2 executed grasps" in proc.stdout
+
+
+def _meta(r: dict, **kw) -> dict:
+    return {"backend": "pybullet", "split": "train", "seed": 0, **kw, **r}
+
+
+def _run_tune(tmp_path, *args, timeout=120):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / p) for p in CODE] + [env.get("PYTHONPATH", "")])
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "stability_tune.py"), *map(str, args)]
+    return subprocess.run(
+        cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=timeout, check=False
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (("collect", "--seed", "-1", "--out", "x.jsonl"), "--seed: -1: expected an integer"),
+        (("fill", "c.jsonl", "--seed", "-1"), "--seed: -1: expected an integer"),
+        (("collect", "--scenes", "3", "--first", "5", "--out", "x.jsonl"), "no scene to run"),
+        (("collect", "--first", "4", "--last", "4", "--out", "x.jsonl"), "no scene to run"),
+        (("collect", "--out", "."), "--out .: is a folder"),
+        (("collect", "--out", "afile/x.jsonl"), "afile: exists and is not a folder"),
+        (("collect", "--backend", "bogus", "--out", "x.jsonl"), "unknown backend 'bogus'"),
+        (("fill", "c.jsonl", "--scenes", "0"), "--scenes: 0: expected an integer >= 1"),
+        (("fill", "c.jsonl", "--backend", "mujoco"), "collected with --backend pybullet"),
+        (("fill", "c.jsonl", "--seed", "7", "--split", "unknown"), "--split train, --seed 0"),
+        (("fill", "old.jsonl"), "record 1 has no 'backend'"),
+        (("fill", "mixed.jsonl"), "record 2 has seed 3, earlier records 0"),
+        (("fill", "empty.jsonl"), "no records"),
+        (("simulate", "empty.jsonl"), "no scene has FGE's choice executed"),
+        (("simulate", "stnull.jsonl"), "stnull.jsonl:2: stability is null in a pool record"),
+        (("simulate", "ststr.jsonl"), "ststr.jsonl:2: stability is str"),
+        (("oracle", "ststr.jsonl"), "ststr.jsonl:2: stability is str"),
+        (("simulate", "nosucc.jsonl"), "nosucc.jsonl:1: the attempt has no success"),
+        (("oracle", "mosstr.jsonl"), "mosstr.jsonl:1: gt_mos 'high' is not a number"),
+    ],
+)
+def test_bad_arguments_and_records_fail_in_one_line(tmp_path, args, words):
+    """Each was a traceback (exit 1), a silent exit 0 (``--first`` past ``--scenes``, ``simulate``
+    of an empty file) or, for ``fill`` of another backend / seed / split, records of a different
+    scene appended to the file (MuJoCo executions in a PyBullet file)."""
+    good = [_meta(_rec(0, 1, fge=True)), _meta(_rec(0, 2, executed=False))]
+    files = {
+        "c.jsonl": good,
+        "old.jsonl": [_rec(0, 1, fge=True)],
+        "mixed.jsonl": [good[0], {**good[1], "seed": 3}],
+        "empty.jsonl": [],
+        "stnull.jsonl": [good[0], {**good[1], "stability": None}],
+        "ststr.jsonl": [good[0], {**good[1], "stability": "high"}],
+        "nosucc.jsonl": [{**good[0], "attempt": {"deformation_rate_pct": None}}],
+        "mosstr.jsonl": [{**good[0], "gt_mos": "high"}],
+    }
+    for name, rows in files.items():
+        (tmp_path / name).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (tmp_path / "afile").write_text("")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    proc = _run_tune(tmp_path, *args)
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error:" in lines[0] and words in lines[0], proc.stderr
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+
+
+def test_collect_resumes_after_an_interruption(tmp_path):
+    """Ctrl-C during ``collect`` is one line (exit 130, no traceback) and the file holds whole
+    scenes only; a rerun of the same command skips the complete scenes and drops a scene cut
+    short, so the file ends identical to an uninterrupted run (a rerun appended everything
+    again: scene 0 had 359 records instead of 237)."""
+    import signal
+    import time
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / p) for p in CODE] + [env.get("PYTHONPATH", "")])
+    args = ["collect", "--scenes", "2", "--per-scene", "1"]
+    ref = tmp_path / "ref.jsonl"
+    assert _run_tune(tmp_path, *args, "--out", ref).returncode == 0
+    n0 = sum(json.loads(ln)["scene"] == 0 for ln in ref.read_text().splitlines())
+    out = tmp_path / "int.jsonl"
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "stability_tune.py"), *args, "--out", out]
+    proc = subprocess.Popen(
+        cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout.readline().startswith("scene 0:")
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:  # scene 1 was done before the signal came: nothing to resume
+        pytest.skip("collect finished before the interrupt")
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert len(out.read_text().splitlines()) == n0  # scene 0 whole, nothing of scene 1
+    # a scene cut short (killed mid-write) is dropped and redone
+    lines = ref.read_text().splitlines(keepends=True)
+    out.write_text("".join(lines[: n0 + 5]) + lines[n0 + 5][:20])
+    time.sleep(0.01)
+    again = _run_tune(tmp_path, *args, "--out", out)
+    assert again.returncode == 0, again.stderr
+    assert "dropped the incomplete scenes [1]" in again.stdout
+    assert out.read_bytes() == ref.read_bytes()
+    again = _run_tune(tmp_path, *args, "--out", out)
+    assert "2 scenes already complete, 0 to collect" in again.stdout
+    assert out.read_bytes() == ref.read_bytes()
