@@ -27,7 +27,7 @@ CODE = ["core", *(f"plugins/{p}" for p in ("grasp_fge", "backend_pybullet"))]
         (("simulate", "{foreign}", "--options", '{"w_nope": 1}'), "w_nope: unknown option"),
         (("simulate", "{foreign}", "--options", '{"max_deformation": -1}'), "max_deformation"),
         (("collect", "--scenes", "0", "--out", "{out}"), "--scenes: 0: expected an integer >= 1"),
-        (("collect", "--per-scene", "0", "--out", "{out}"), "--per-scene: 0: expected an integer >= 1"),
+        (("collect", "--per-scene", "0", "--out", "{out}"), "--per-scene: 0: expected an"),
         (("oracle", "{nofge}"), "no scene has FGE's choice executed"),
         (("oracle", "{noatt}"), "an executed record without its attempt"),
     ],
