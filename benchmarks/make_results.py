@@ -10,7 +10,6 @@ Usage: python benchmarks/make_results.py [--results out/results] [--out docs/res
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import platform
@@ -354,10 +353,22 @@ def _table1(run: Path, backend: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    from _args import ArgumentParser, check_out_file
+
+    ap = ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", type=Path, default=ROOT / "out" / "results")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results.md")
     a = ap.parse_args(argv)
+    # a typo in --results must not overwrite the published page with "not run" tables
+    if not a.results.is_dir():
+        ap.error(f"--results {a.results}: no such folder (expected the runs of results.sh)")
+    runs = [*RUNS, "table1_pybullet", "table1_mujoco", *STRESS]
+    if not any((a.results / n).is_dir() for n in runs):
+        ap.error(
+            f"--results {a.results}: holds none of the runs of results.sh "
+            f"({', '.join(runs[:3])}, ...); nothing to write"
+        )
+    check_out_file(ap, a.out)
     try:
         commit = subprocess.run(
             ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
@@ -426,7 +437,9 @@ def main(argv: list[str] | None = None) -> int:
         *(_stress(n, a.results / n) for n in STRESS),
         "",
     ]
-    a.out.write_text("\n".join(L))
+    from gentlegrasp.io import atomic_write_text
+
+    atomic_write_text(a.out, "\n".join(L))
     print(f"wrote {a.out}", file=sys.stderr)
     return 0
 
