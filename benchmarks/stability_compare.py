@@ -14,7 +14,6 @@ the difference of failed attempts per scene (all attempts: also clutter episodes
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import sys
@@ -86,16 +85,29 @@ def _load(spec: str, estimator: str) -> dict[int, dict]:
     if not path or not scorer:
         _fail(f"{spec!r}: expected FILE:SCORER (an attempts .jsonl and a scorer name)")
     out = {}
+    runs: dict[str, tuple] = {}
     try:
         with open(path) as f:
             for n, line in enumerate(f, 1):
                 try:
                     r = json.loads(line)
                     keep = r["scorer"] == scorer and r["estimator"] == estimator
-                    if keep and r["attempt"] == 0:
-                        out[r["scene"]] = r
+                    attempt, scene = r["attempt"], r["scene"]
                 except (ValueError, KeyError, TypeError):
                     _fail(f"{path}:{n}: not an attempt record of the harness")
+                if r.get("mode", "single") != "single":
+                    _fail(
+                        f"{path}:{n}: an attempt of a {r.get('mode')!r} run; this script "
+                        "compares single-mode runs (gentlegrasp evaluate grasps --mode single)"
+                    )
+                run = (r.get("backend"), r.get("mode"))
+                if runs.setdefault("run", run) != run:
+                    _fail(
+                        f"{path}:{n}: backend {run[0]!r}, earlier lines {runs['run'][0]!r}: "
+                        "a file that mixes runs"
+                    )
+                if keep and attempt == 0:
+                    out[scene] = r
     except (OSError, UnicodeDecodeError) as e:
         _fail(f"{path}: cannot read ({e})")
     if not out:
@@ -116,16 +128,29 @@ def _stats(rs: list[dict]) -> tuple[float, float, float, int]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _args import ArgumentParser, seed_type
+
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("base")
     ap.add_argument("new")
     ap.add_argument("--estimator", default="pix2stiffness")
-    ap.add_argument("--seed", type=int, default=0, help="the bootstrap's seed (the run's --seed)")
+    ap.add_argument(
+        "--seed", type=seed_type, default=0, help="the bootstrap's seed (the run's --seed)"
+    )
     a = ap.parse_args()
     base, new = _load(a.base, a.estimator), _load(a.new, a.estimator)
     scenes = sorted(set(base) & set(new))
     if not scenes:
         _fail(f"{a.base} and {a.new}: no scene in both (same --seed and --split?)")
+    for key, what in (("backend", "--backend"), ("seed", "--seed"), ("item", "--split")):
+        # the same scene index of runs with another backend, --seed or --split is another scene
+        diff = [s for s in scenes if base[s].get(key) != new[s].get(key)]
+        if diff:
+            s = diff[0]
+            _fail(
+                f"{a.base} and {a.new}: scene {s} differs ({key} {base[s].get(key)!r} against "
+                f"{new[s].get(key)!r}): runs of another {what} do not pair"
+            )
     groups: dict[str, list[int]] = defaultdict(list)
     for s in scenes:
         groups[base[s]["target_item"] or base[s]["item"]].append(s)
