@@ -11,6 +11,7 @@ stiffness and l_c against FGE's, and how eq8's long grasps end. Numbers for docs
 
 from __future__ import annotations
 
+import argparse
 import json
 import statistics
 import sys
@@ -62,20 +63,28 @@ def report(run: Path) -> None:
         )
 
 
-def main(argv: list[str]) -> int:
-    if not argv:
-        print(__doc__)
-        return 2
-    for a in argv:
-        p = Path(a)
+def main(argv: list[str] | None = None) -> int:
+    from _args import ArgumentParser
+
+    ap = ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "runs", nargs="+", type=Path, help="output folders of `gentlegrasp evaluate grasps`"
+    )
+    a = ap.parse_args(argv)
+    # every folder is checked before any table is printed
+    for p in a.runs:
         if not (p / "attempts.jsonl").is_file():
-            print(
+            ap.error(
                 f"{p}: no attempts.jsonl (expected a `gentlegrasp evaluate grasps` output folder)"
             )
-            return 2
+    for p in a.runs:
         report(p)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())
