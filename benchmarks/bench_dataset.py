@@ -21,7 +21,6 @@ benchmarks/results/dataset.json (``--out``).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -202,7 +201,9 @@ def bench_generate(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _args import ArgumentParser
+
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--backends", nargs="+", default=["pybullet", "mujoco"])
     ap.add_argument("--sizes", nargs="+", default=list(SIZES), choices=list(SIZES))
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
@@ -225,6 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.per_core:
         return _main_per_core(a)
+    if a.variant or a.compare:  # were ignored: a run without the variant asked for
+        ap.error("--variant and --compare apply only with --per-core")
     a.out = a.out or "benchmarks/results/dataset.json"
     if a.scenes < 1 or a.items < 1 or a.repeats < 1 or min(a.workers) < 1:
         ap.error("--scenes, --items, --repeats and --workers must be >= 1")

@@ -14,7 +14,6 @@ average at the start is recorded, since other jobs on the machine slow every num
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -24,12 +23,12 @@ from pathlib import Path
 from typing import Any
 
 
-def _run(backend: str, mode: str, scenes: int, workers: int, bin_items: int) -> dict[str, Any]:
-    from gentlegrasp.evaluation import run_evaluation
+def _args(backend: str, mode: str, scenes: int, bin_items: int) -> Any:
+    """The run's ``EvalArgs`` (``UserError`` / ``ConfigError`` for a bad value)."""
     from gentlegrasp.evaluation._cli import build_args
 
     scorers = ["fge", "eq8"] if mode == "single" else ["fge", "rerank"]
-    args = build_args(
+    return build_args(
         backend=backend,
         scorers=scorers,
         estimators=["pix2stiffness"],
@@ -37,6 +36,12 @@ def _run(backend: str, mode: str, scenes: int, workers: int, bin_items: int) -> 
         scenes=scenes,
         num_items=bin_items,
     )
+
+
+def _run(backend: str, mode: str, scenes: int, workers: int, bin_items: int) -> dict[str, Any]:
+    from gentlegrasp.evaluation import run_evaluation
+
+    args = _args(backend, mode, scenes, bin_items)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         summary = run_evaluation(
@@ -61,13 +66,27 @@ def _run(backend: str, mode: str, scenes: int, workers: int, bin_items: int) -> 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _args import ArgumentParser, check_backends, check_out_file, positive, user_errors
+
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--backends", nargs="+", default=["pybullet", "mujoco"])
-    ap.add_argument("--scenes", type=int, default=7)
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--bin-items", type=int, default=4)
+    ap.add_argument("--scenes", type=positive, default=7)
+    ap.add_argument("--workers", type=positive, nargs="+", default=[1, 2])
+    ap.add_argument("--bin-items", type=positive, default=4)
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "evaluate.json")
     a = ap.parse_args()
+    check_backends(ap, a.backends, "--backends")
+    check_out_file(ap, a.out)
+    with user_errors(ap.prog):
+        for be in a.backends:  # every configuration's values, before the first run
+            _args(be, "single", a.scenes, a.bin_items)
+            _args(be, "clutter", 1, a.bin_items)
+        _main(a)
+
+
+def _main(a: Any) -> None:
+    from gentlegrasp.io import atomic_write_text
+
     os.environ.setdefault("MUJOCO_GL", "egl")
     rows = []
     load = os.getloadavg()[0]
@@ -91,8 +110,8 @@ def main() -> None:
             r["summary_identical_across_workers"] = same
     for r in rows:
         r.pop("summary")
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(
+    atomic_write_text(
+        a.out,
         json.dumps(
             {
                 "benchmark": "evaluate",
@@ -103,7 +122,7 @@ def main() -> None:
             },
             indent=1,
         )
-        + "\n"
+        + "\n",
     )
     print(f"wrote {a.out}")
 

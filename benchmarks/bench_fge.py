@@ -42,7 +42,6 @@ import os
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
@@ -638,11 +637,15 @@ def stability_rows(repeats: int, quick: bool) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _args import ArgumentParser, check_out_file, int_range, positive
+
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "fge.json")
-    ap.add_argument("--repeats", type=int, default=20, help="timed runs of our scorer per case")
     ap.add_argument(
-        "--baseline-repeats", type=int, default=3, help="timed runs of the baseline per case"
+        "--repeats", type=positive, default=20, help="timed runs of our scorer per case"
+    )
+    ap.add_argument(
+        "--baseline-repeats", type=positive, default=3, help="timed runs of the baseline per case"
     )
     ap.add_argument("--quick", action="store_true", help="256x256 scenes only")
     ap.add_argument(
@@ -652,11 +655,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--threads",
-        type=int,
+        type=int_range(1, 64),  # FGEOptions.threads
         default=1,
         help="our scorer's opt-in threads (the baselines stay single-threaded)",
     )
     args = ap.parse_args(argv)
+    check_out_file(ap, args.out)  # before minutes of timing
     if args.threads > 1:
         cv2.setNumThreads(1)  # our threads split orientations; OpenCV stays serial inside each
     probe_before = speed_probe()

@@ -30,7 +30,6 @@ warm decide <= 20 ms at 256 x 256 and <= 80 ms at 640 x 480, cold (first frame) 
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -310,7 +309,9 @@ def main() -> None:
     if len(sys.argv) == 3 and sys.argv[1] == "--child":
         child(Path(sys.argv[2]))
         return
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _args import ArgumentParser, check_out_file
+
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "pipeline.yaml")
     ap.add_argument("--sizes", default="256x256,640x480", help="comma-separated WxH")
     ap.add_argument("--iters", type=int, default=15, help="warm frames per row (median)")
@@ -341,6 +342,7 @@ def main() -> None:
             f"--sizes {a.sizes!r} / --threads {a.threads!r} / --iters {a.iters}: expected e.g. "
             "--sizes 256x256,640x480 (16-2048 px, the sensor's range), --threads 1,2, --iters >= 1"
         )
+    check_out_file(ap, a.out)  # before the rows (minutes)
     from _machine import SPEED_PROBE_NOTE, cpu_model, speed_probe
 
     probe_before = speed_probe()
@@ -416,8 +418,9 @@ def main() -> None:
         "verdicts": checks,
         "rows": rows,
     }
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(doc, indent=1) + "\n")
+    from gentlegrasp.io import atomic_write_text
+
+    atomic_write_text(a.out, json.dumps(doc, indent=1) + "\n")
     print(f"1-minute load average {load0} -> {load1} (other jobs inflate wall times)")
     print(f"wrote {a.out}")
 

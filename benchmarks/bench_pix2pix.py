@@ -157,18 +157,28 @@ def bench_model(
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    ap.add_argument("--preset", default="cpu")
+    from _args import ArgumentParser, check_out_file, int_range, positive
+
+    from gentlegrasp_pix2pix import PRESETS
+
+    ap = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
     ap.add_argument("--input", default="depth", choices=["depth", "rgb", "rgbd"])
-    ap.add_argument("--size", type=int, default=256, help="inference resolution (default 256)")
-    ap.add_argument("--iters", type=int, default=3)
-    ap.add_argument("--train-iters", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--mm-n", type=int, default=1024)
     ap.add_argument(
-        "--train-batch", type=int, default=4, help="also time a training step at this batch size"
+        "--size",
+        type=int,
+        default=256,
+        help="inference resolution (default 256): a multiple of the preset's 2**num_downs",
+    )
+    ap.add_argument("--iters", type=positive, default=3)
+    ap.add_argument("--train-iters", type=int_range(0), default=3, help="0: no training step")
+    ap.add_argument("--threads", type=int_range(1, 1024), default=2)
+    ap.add_argument("--mm-n", type=int_range(1, 16384), default=1024)
+    ap.add_argument(
+        "--train-batch",
+        type=int_range(1, 1024),
+        default=4,
+        help="also time a training step at this batch size",
     )
     ap.add_argument(
         "--candidates",
@@ -178,6 +188,13 @@ def main() -> None:
     ap.add_argument("--no-cuda", action="store_true")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "pix2pix.json")
     args = ap.parse_args()
+    step = 2 ** model_config_from_preset(args.preset, input=args.input).num_downs
+    if not 32 <= args.size <= 2048 or args.size % step:
+        ap.error(
+            f"--size {args.size}: expected a multiple of 2**num_downs = {step} (preset "
+            f"{args.preset}) from 32 to 2048"
+        )
+    check_out_file(ap, args.out)
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
 

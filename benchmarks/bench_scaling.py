@@ -20,7 +20,6 @@ Writes a table and benchmarks/results/scaling.json (``--out``).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -117,15 +116,35 @@ def bench_train(
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    from _args import ArgumentParser, check_backends, check_out_file, int_range, positive
+
+    from gentlegrasp_pix2pix import PRESETS
+
+    ap = ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--backend", default="pybullet")
-    ap.add_argument("--scenes", type=int, default=12)
-    ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--preset", default="cpu", help="training model preset")
-    ap.add_argument("--batch", type=int, default=4, help="global training batch")
-    ap.add_argument("--train-steps", type=int, default=10)
+    ap.add_argument("--scenes", type=positive, default=12)
+    ap.add_argument("--size", type=int_range(16, 2048), default=256)
+    ap.add_argument(
+        "--preset", default="cpu", choices=sorted(PRESETS), help="training model preset"
+    )
+    ap.add_argument(
+        "--batch",
+        type=int_range(2, 1024),
+        default=4,
+        help="global training batch (split over 2 DDP processes: at least 2)",
+    )
+    ap.add_argument("--train-steps", type=positive, default=10)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/scaling.json"))
     a = ap.parse_args()
+    check_backends(ap, [a.backend])
+    check_out_file(ap, a.out)
+    from gentlegrasp.dataset import GenerateArgs, _check_args
+    from gentlegrasp.errors import UserError
+
+    try:  # generate's own range checks, before Ray or any worker starts
+        _check_args(GenerateArgs(backend=a.backend, split="train", scenes=a.scenes, size=a.size), 2)
+    except UserError as e:
+        ap.error(str(e))
 
     import torch
 
@@ -154,8 +173,9 @@ def main() -> None:
         "generate": gen,
         "train": {"preset": a.preset, "global_batch": a.batch, "rows": train},
     }
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(result, indent=1) + "\n")
+    from gentlegrasp.io import atomic_write_text
+
+    atomic_write_text(a.out, json.dumps(result, indent=1) + "\n")
     print(f"CPU: {result['cpu']} ({result['cpu_count']} logical); GPU: {result['gpu'] or 'none'}; "
           f"load average {result['load_average_1min']}")  # fmt: skip
     print(f"\ngenerate ({gen['backend']}, {gen['scenes']} scenes, {gen['size']} px; files "

@@ -10,10 +10,10 @@ nearest-axis angle says nothing about whether it lies flat.
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
+from _args import ArgumentParser, check_backends, positive, seed_type
 
 from gentlegrasp.evaluation._runner import scene_seed
 from gentlegrasp.plugins import get_registry
@@ -21,12 +21,13 @@ from gentlegrasp.types import SceneSpec
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--backend", default="pybullet")
-    ap.add_argument("--scenes", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--bin-items", type=int, default=8)
+    ap.add_argument("--scenes", type=positive, default=10)
+    ap.add_argument("--seed", type=seed_type, default=0)
+    ap.add_argument("--bin-items", type=positive, default=8)
     a = ap.parse_args()
+    check_backends(ap, [a.backend])
     b = get_registry().create("backends", a.backend, {})
     tilts: list[float] = []
     for i in range(a.scenes):
@@ -39,6 +40,9 @@ def main() -> None:
                 tilts.append(float(np.degrees(np.arccos(min(1.0, nz)))))
     b.close()
     t = np.asarray(tilts)
+    if not t.size:
+        # no box in any bin: a median over nothing (was printed as NaN, exit 0)
+        ap.exit(1, f"bin_tilt.py: no box in the {a.scenes} bins; nothing to measure\n")
     out = {
         "backend": a.backend,
         "boxes": int(t.size),

@@ -15,7 +15,6 @@ ground-truth mean of stiffness). The lines are the data the scorer's defaults we
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -81,52 +80,86 @@ def scored_scenes(stages_: tuple, indices: Iterable[int]) -> Iterator[tuple]:
 
 def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> None:
     from gentlegrasp.evaluation._episode import _execute, attempt_record
+    from gentlegrasp.io import atomic_write_text
 
     built = probe_stages(backend, scenes, seed)
     stages = built[1]
     rng = np.random.default_rng(seed)
     b = stages.backend
+
+    written: list[str] = []
+    for index, spec, state, frame, f0, pool in scored_scenes(built, range(scenes)):
+        chosen: list = []
+        keys: set = set()
+
+        def take(c, why: str, chosen=chosen, keys=keys) -> None:
+            k = grasp_key(c)
+            if k not in keys and len(chosen) < per_scene:
+                keys.add(k)
+                chosen.append((c, why))
+
+        if f0:
+            match = [c for c in pool if grasp_key(c) == grasp_key(f0[0])]
+            take(match[0] if match else f0[0], "fge")
+        for c in pool[:3]:
+            take(c, "ours")
+        rest = [c for c in pool if grasp_key(c) not in keys]
+        for i in rng.permutation(len(rest)):
+            take(rest[int(i)], "random")
+        for c, why in chosen:
+            b.reset(spec)
+            outcome, error = _execute(b, c, stages.force)
+            rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
+            rec.update(
+                scene=index,
+                why=why,
+                item=rec["item"] or state.items[0].name,
+                pool_score=c.info.get("pool_score", c.score),
+                est_mean_stiffness=c.info.get("mean_stiffness"),
+                stability=c.info.get("stability"),
+                value=c.score,
+            )
+            written.append(json.dumps(rec) + "\n")
+        print(f"scene {index}: {len(chosen)} executed", flush=True)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w") as fh:
-        for index, spec, state, frame, f0, pool in scored_scenes(built, range(scenes)):
-            chosen: list = []
-            keys: set = set()
+    atomic_write_text(out, "".join(written))  # at the end: an interrupted run leaves the old file
 
-            def take(c, why: str, chosen=chosen, keys=keys) -> None:
-                k = grasp_key(c)
-                if k not in keys and len(chosen) < per_scene:
-                    keys.add(k)
-                    chosen.append((c, why))
 
-            if f0:
-                match = [c for c in pool if grasp_key(c) == grasp_key(f0[0])]
-                take(match[0] if match else f0[0], "fge")
-            for c in pool[:3]:
-                take(c, "ours")
-            rest = [c for c in pool if grasp_key(c) not in keys]
-            for i in rng.permutation(len(rest)):
-                take(rest[int(i)], "random")
-            for c, why in chosen:
-                b.reset(spec)
-                outcome, error = _execute(b, c, stages.force)
-                rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
-                rec.update(
-                    scene=index,
-                    why=why,
-                    item=rec["item"] or state.items[0].name,
-                    pool_score=c.info.get("pool_score", c.score),
-                    est_mean_stiffness=c.info.get("mean_stiffness"),
-                    stability=c.info.get("stability"),
-                    value=c.score,
-                )
-                fh.write(json.dumps(rec) + "\n")
-                fh.flush()
-            print(f"scene {index}: {len(chosen)} executed", flush=True)
+class BadInput(ValueError):
+    """A probe file that cannot be analysed (one line, exit 2)."""
+
+
+def _probe_rows(path: Path) -> list[dict]:
+    """The executed candidates of a probe file that have features; :class:`BadInput` naming the
+    file (and line) for a missing, unreadable, truncated or foreign file."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise BadInput(f"--analyse {path}: cannot read the probe file ({e})") from None
+    keys = ("stability", "success", "deformation_rate_pct", "pool_score", "item")
+    feats = ("alignment", "pad_contact", "torque_arm", "contact_ratio", "width", "deformation")
+    rows = []
+    for n, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            r = json.loads(line)
+        except ValueError as e:
+            raise BadInput(f"{path}:{n}: not a JSON record (truncated?) ({e})") from None
+        if not isinstance(r, dict) or [k for k in keys if k not in r]:
+            raise BadInput(f"{path}:{n}: not a record of `stability_probe.py` (needs {keys})")
+        st = r["stability"]
+        if st and (not isinstance(st, dict) or [k for k in feats if k not in st]):
+            raise BadInput(f"{path}:{n}: stability is not the scorer's features")
+        if st:
+            rows.append(r)
+    if not rows:
+        raise BadInput(f"{path}: no executed candidate with features: nothing to analyse")
+    return rows
 
 
 def analyse(path: Path) -> None:
-    rows = [json.loads(line) for line in path.open()]
-    rows = [r for r in rows if r.get("stability")]
+    rows = _probe_rows(path)
     print(f"{len(rows)} executed candidates")
 
     def table(name, key, edges):
@@ -171,17 +204,24 @@ def analyse(path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _args import ArgumentParser, check_backends, check_out_file, positive, seed_type
+
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--backend", default="pybullet")
-    ap.add_argument("--scenes", type=int, default=21)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--per-scene", type=int, default=12)
+    ap.add_argument("--scenes", type=positive, default=21)
+    ap.add_argument("--seed", type=seed_type, default=0)
+    ap.add_argument("--per-scene", type=positive, default=12)
     ap.add_argument("--out", type=Path, default=Path("out/probe.jsonl"))
     ap.add_argument("--analyse", type=Path, default=None, help="analyse a probe file and exit")
     a = ap.parse_args(argv)
     if a.analyse is not None:
-        analyse(a.analyse)
+        try:
+            analyse(a.analyse)
+        except BadInput as e:
+            ap.exit(2, f"{ap.prog}: error: {e}\n")
         return 0
+    check_backends(ap, [a.backend])
+    check_out_file(ap, a.out)
     probe(a.backend, a.scenes, a.seed, a.per_scene, a.out)
     return 0
 

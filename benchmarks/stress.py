@@ -29,7 +29,6 @@ import os
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
@@ -165,10 +164,15 @@ def summarise(records: list[dict[str, Any]], backend: str) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:  # loaded as a module (tests), not run as a script
+        sys.path.insert(0, here)
+    from _args import ArgumentParser, check_out_folder, seed_type
+
+    ap = ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--backend", required=True, help="pybullet or mujoco")
     ap.add_argument("--attempts", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=seed_type, default=0)
     ap.add_argument("--force", type=float, default=62.5, help="grip force (N)")
     ap.add_argument("--out", type=Path, required=True, help="output folder")
     ap.add_argument("--cache-dir", default=None, help="folder for generated model files")
@@ -184,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"--force: {e}", file=sys.stderr)
         return 2
+    check_out_folder(ap, a.out)  # an existing file or a path under one (was FileExistsError)
     a.out.mkdir(parents=True, exist_ok=True)
     log = a.out / "attempts.jsonl"
     records: list[dict[str, Any]] = []
