@@ -18,8 +18,14 @@ Since re-weighting never changes the pool, any weight or gate setting can be rep
 candidate in turns (among them the ground-truth mean of stiffness and the predicted deformation on
 the true map, whose features are recorded as ``stability_gt``), for the oracle bounds below.
 
+Every record names the backend, split, seed, per-scene count and order it was collected with;
+a scene's records are written in one piece at its end, and rerunning an interrupted collect
+command resumes it (complete scenes are skipped, one cut short is dropped and redone; a file of
+other arguments is refused).
+
 Fill (executes, on the same scenes, every setting's first choice that a collect file holds
-unexecuted, and appends it; on reading, the executed record replaces the unexecuted one)::
+unexecuted, and appends it; on reading, the executed record replaces the unexecuted one; the
+backend, split and seed default to the file's, and other values are refused)::
 
     python benchmarks/stability_tune.py fill out/tune_pybullet_train.jsonl --backend pybullet \
         --split train --options '{"max_torque_arm": 0.04}' [--options ...] [--first 0 --last 25]
