@@ -49,11 +49,14 @@ every statistic of that setting (so coverage must be near 100 % for a number to 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import fcntl
 import json
 import math
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -84,17 +87,18 @@ def collect(
         "per_scene": per_scene,
         "order": order_kind,
     }
-    done = _resume(out, meta)
-    todo = [i for i in range(first, min(last, scenes)) if i not in done]
-    if done:
-        print(f"{out}: {len(done)} scenes already complete, {len(todo)} to collect", flush=True)
-    if not todo:
-        return
-    built = probe_stages(backend, scenes, seed, split)
-    stages = built[1]
-    ours = built[4]
     out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("a") as fh:
+    with out.open("a", encoding="utf-8") as fh:
+        with _locked(fh):
+            done = _resume(out, meta)
+        todo = [i for i in range(first, min(last, scenes)) if i not in done]
+        if done:
+            print(f"{out}: {len(done)} scenes already complete, {len(todo)} to collect")
+        if not todo:
+            return
+        built = probe_stages(backend, scenes, seed, split)
+        stages = built[1]
+        ours = built[4]
         for index, spec, state, frame, f0, pool in scored_scenes(built, todo):
             fk = _key(f0[0]) if f0 else None
             gt = {_key(c): grasp_mean_of_stiffness(c, frame, stages.gripper) for c in pool}
@@ -173,9 +177,10 @@ def collect(
                 lines.append(json.dumps(rec) + "\n")
             # a scene's records in one write at its end: an interrupted scene leaves nothing
             # (or, killed mid-write, a short scene that the next run drops and redoes)
-            fh.write("".join(lines))
-            fh.flush()
-            os.fsync(fh.fileno())
+            with _locked(fh):
+                fh.write("".join(lines))
+                fh.flush()
+                os.fsync(fh.fileno())
             print(f"scene {index}: {len(pool)} in pool, {len(run)} executed", flush=True)
 
 
@@ -217,27 +222,34 @@ def _check_meta(path: Path, have: dict, want: dict) -> None:
         )
 
 
+@contextlib.contextmanager
+def _locked(fh: Any) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the open collect file: two collect commands (chunks of
+    --first / --last) may append to one file; each reads, truncates or writes a scene whole."""
+    fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+    try:
+        yield
+    finally:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
 def _resume(out: Path, meta: dict) -> set[int]:
     """The scenes that ``out`` (an earlier, possibly interrupted ``collect`` with the same
-    arguments) holds complete; a last scene cut short is dropped from the file (rewritten
-    atomically). :class:`BadInput` for a file of other arguments or not a collect file."""
-    from gentlegrasp.io import atomic_write_text
-
-    if not out.exists():
-        return set()
+    arguments) holds complete; a last scene cut short is dropped from the end of the file
+    (truncated in place, so another collect appending to it loses nothing). :class:`BadInput`
+    for a file of other arguments, or not a collect file. Call it holding :func:`_locked`."""
     try:
-        text = out.read_text(encoding="utf-8")
+        raw = out.read_bytes()
+        text = raw.decode("utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise BadInput(f"--out {out}: cannot read the file to resume ({e})") from None
     lines = text.splitlines(keepends=True)
-    if lines and not lines[-1].endswith("\n"):
+    cut = bool(lines) and not lines[-1].endswith("\n")
+    if cut:
         lines.pop()  # killed mid-write: the last line is cut short
     rows = _parse(out, "".join(lines))
-    if not rows:
-        if text:
-            atomic_write_text(out, "")
-        return set()
-    _check_meta(out, _file_meta(out, rows), meta)
+    if rows:
+        _check_meta(out, _file_meta(out, rows), meta)
     count: dict[int, int] = {}
     want: dict[int, int] = {}
     for r in rows:
@@ -247,10 +259,26 @@ def _resume(out: Path, meta: dict) -> set[int]:
         want[r["scene"]] = r.get("scene_records", -1)
     done = {s for s in count if count[s] == want[s]}
     short = set(count) - done
-    if short:
-        keep = [ln for ln in lines if ln.strip() and json.loads(ln)["scene"] in done]
-        atomic_write_text(out, "".join(keep))
-        print(f"{out}: dropped the incomplete scenes {sorted(short)}", flush=True)
+    if short or cut:
+        # one scene is written whole, so only the last write can be short: the incomplete
+        # scenes' records must be the file's tail, dropped from the first of them on
+        offset, keep, pending, middle = 0, 0, set(), set()
+        for ln in lines:
+            offset += len(ln.encode("utf-8"))
+            if not ln.strip():
+                continue
+            if json.loads(ln)["scene"] in done:
+                keep = offset
+                middle |= pending
+            else:
+                pending.add(json.loads(ln)["scene"])
+        if middle:
+            raise BadInput(
+                f"--out {out}: scenes {sorted(middle)} are incomplete in the middle of the file "
+                "(not an interrupted collect); collect into a new file"
+            )
+        os.truncate(out, keep)
+        print(f"{out}: dropped the incomplete scenes {sorted(short)} from its end", flush=True)
     return done
 
 

@@ -210,6 +210,9 @@ def _run_tune(tmp_path, *args, timeout=120):
         (("oracle", "ststr.jsonl"), "ststr.jsonl:2: stability is str"),
         (("simulate", "nosucc.jsonl"), "nosucc.jsonl:1: the attempt has no success"),
         (("oracle", "mosstr.jsonl"), "mosstr.jsonl:1: gt_mos 'high' is not a number"),
+        (("collect", "--out", "c.jsonl", "--seed", "1"), "collected with --seed 0"),
+        (("collect", "--out", "old.jsonl"), "record 1 has no 'backend'"),
+        (("collect", "--out", "middle.jsonl"), "scenes [0] are incomplete in the middle"),
     ],
 )
 def test_bad_arguments_and_records_fail_in_one_line(tmp_path, args, words):
@@ -226,6 +229,10 @@ def test_bad_arguments_and_records_fail_in_one_line(tmp_path, args, words):
         "ststr.jsonl": [good[0], {**good[1], "stability": "high"}],
         "nosucc.jsonl": [{**good[0], "attempt": {"deformation_rate_pct": None}}],
         "mosstr.jsonl": [{**good[0], "gt_mos": "high"}],
+        "middle.jsonl": [
+            {**good[0], "scene_records": 2},
+            {**good[1], "scene": 1, "scene_records": 1},
+        ],
     }
     for name, rows in files.items():
         (tmp_path / name).write_text("".join(json.dumps(r) + "\n" for r in rows))
