@@ -25,8 +25,33 @@ def _mean(xs: list[float]) -> float:
     return statistics.mean(xs) if xs else float("nan")
 
 
-def report(run: Path) -> None:
-    rows = [json.loads(line) for line in (run / "attempts.jsonl").open()]
+#: the attempt record keys the tables read
+KEYS = (
+    "scorer", "estimator", "l_c_mm", "slipped_closing", "slipped", "success",
+    "mean_of_stiffness", "target_item", "item",
+)  # fmt: skip
+
+
+def load(run: Path) -> list[dict]:
+    """The attempt records of run folder ``run``; ``ValueError`` naming the file and line for a
+    line that is not one (a truncated or foreign file)."""
+    path = run / "attempts.jsonl"
+    rows = []
+    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            r = json.loads(line)
+        except ValueError as e:
+            raise ValueError(f"{path}:{n}: not a JSON record (truncated?) ({e})") from None
+        missing = [k for k in KEYS if not isinstance(r, dict) or k not in r]
+        if missing:
+            raise ValueError(f"{path}:{n}: not an attempt record (missing {', '.join(missing)})")
+        rows.append(r)
+    return rows
+
+
+def report(run: Path, rows: list[dict]) -> None:
     by: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for r in rows:
         by[(r["scorer"], r["estimator"])].append(r)
@@ -76,13 +101,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     a = ap.parse_args(argv)
     # every folder is checked before any table is printed
+    loaded = []
     for p in a.runs:
         if not (p / "attempts.jsonl").is_file():
             ap.error(
                 f"{p}: no attempts.jsonl (expected a `gentlegrasp evaluate grasps` output folder)"
             )
-    for p in a.runs:
-        report(p)
+        try:
+            loaded.append((p, load(p)))
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            ap.error(str(e))
+    for p, rows in loaded:
+        report(p, rows)
     return 0
 
 

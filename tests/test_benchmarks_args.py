@@ -171,3 +171,26 @@ def test_int_range_and_output_checks(tmp_path):
     with pytest.raises(SystemExit) as e:
         _args.check_out_file(ap, tmp_path)
     assert e.value.code == 2
+
+
+def test_eq8_analysis_reads_a_run_and_refuses_a_truncated_one(tmp_path):
+    """The parser does not refuse what the script is for (a run folder: both tables, exit 0);
+    a truncated attempts.jsonl is one line naming the file and line, before any table."""
+    extra = {"l_c_mm": 120.0, "slipped_closing": False, "slipped": True}
+    rows = [_attempt(0, **extra), {**_attempt(0, **extra), "scorer": "eq8", "success": False}]
+    (tmp_path / "run").mkdir()
+    _jsonl(tmp_path / "run" / "attempts.jsonl", rows)
+    (tmp_path / "cut").mkdir()
+    (tmp_path / "cut" / "attempts.jsonl").write_text('{"scorer": "fge", "estim')
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / p) for p in CODE] + [env.get("PYTHONPATH", "")])
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "eq8_analysis.py")]
+    ok = subprocess.run([*cmd, "run"], env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert "| eq8 | pix2stiffness | 1 | 120.0 | 1/1 |" in ok.stdout
+    assert "| mug | 120 | 120 | 0.500 | 0.500 | 0 / 1 of 1 |" in ok.stdout
+    bad = subprocess.run(
+        [*cmd, "run", "cut"], env=env, cwd=tmp_path, capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and bad.stdout == ""
+    assert "cut/attempts.jsonl:1: not a JSON record" in bad.stderr.strip()
