@@ -837,12 +837,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         # collect / fill write a scene's records in one piece at its end: what is in the file
         # is whole, and a rerun of the same collect command resumes after its last scene
-        where = a.out if a.cmd == "collect" else a.file
-        print(
-            f"stability_tune.py: interrupted; {where} holds the scenes completed so far"
-            + ("; rerun the same command to resume" if a.cmd == "collect" else ""),
-            file=sys.stderr,
-        )
+        msg = ""
+        if a.cmd == "collect":
+            msg = f"; {a.out} holds the scenes completed so far: rerun the same command to resume"
+        elif a.cmd == "fill":
+            msg = f"; {a.file} holds the choices filled so far: rerun to fill the rest"
+        print(f"stability_tune.py: interrupted{msg}", file=sys.stderr)
         return 130
     return 0
 
