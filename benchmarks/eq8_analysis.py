@@ -11,6 +11,7 @@ stiffness and l_c against FGE's, and how eq8's long grasps end. Numbers for docs
 
 from __future__ import annotations
 
+import argparse
 import json
 import statistics
 import sys
@@ -24,8 +25,33 @@ def _mean(xs: list[float]) -> float:
     return statistics.mean(xs) if xs else float("nan")
 
 
-def report(run: Path) -> None:
-    rows = [json.loads(line) for line in (run / "attempts.jsonl").open()]
+#: the attempt record keys the tables read
+KEYS = (
+    "scorer", "estimator", "l_c_mm", "slipped_closing", "slipped", "success",
+    "mean_of_stiffness", "target_item", "item",
+)  # fmt: skip
+
+
+def load(run: Path) -> list[dict]:
+    """The attempt records of run folder ``run``; ``ValueError`` naming the file and line for a
+    line that is not one (a truncated or foreign file)."""
+    path = run / "attempts.jsonl"
+    rows = []
+    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            r = json.loads(line)
+        except ValueError as e:
+            raise ValueError(f"{path}:{n}: not a JSON record (truncated?) ({e})") from None
+        missing = [k for k in KEYS if not isinstance(r, dict) or k not in r]
+        if missing:
+            raise ValueError(f"{path}:{n}: not an attempt record (missing {', '.join(missing)})")
+        rows.append(r)
+    return rows
+
+
+def report(run: Path, rows: list[dict]) -> None:
     by: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for r in rows:
         by[(r["scorer"], r["estimator"])].append(r)
@@ -62,20 +88,33 @@ def report(run: Path) -> None:
         )
 
 
-def main(argv: list[str]) -> int:
-    if not argv:
-        print(__doc__)
-        return 2
-    for a in argv:
-        p = Path(a)
+def main(argv: list[str] | None = None) -> int:
+    from _args import ArgumentParser
+
+    ap = ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "runs", nargs="+", type=Path, help="output folders of `gentlegrasp evaluate grasps`"
+    )
+    a = ap.parse_args(argv)
+    # every folder is checked before any table is printed
+    loaded = []
+    for p in a.runs:
         if not (p / "attempts.jsonl").is_file():
-            print(
+            ap.error(
                 f"{p}: no attempts.jsonl (expected a `gentlegrasp evaluate grasps` output folder)"
             )
-            return 2
-        report(p)
+        try:
+            loaded.append((p, load(p)))
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            ap.error(str(e))
+    for p, rows in loaded:
+        report(p, rows)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())
