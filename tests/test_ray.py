@@ -204,3 +204,80 @@ def test_worker_errors_reach_the_driver_as_one_line(local_ray):
     assert e.value.exit_code == 1
     assert "a Ray worker failed (ValueError: math domain error)" in str(e.value)
     assert set(got) <= {(4, 2.0), (9, 3.0)}  # what finished before the failure, if anything
+
+
+def _listening_sockets_of(pids: set[int]) -> list[tuple[int, str, int]]:
+    """``(pid, ip, port)`` of every TCP socket in LISTEN state that one of ``pids`` holds
+    (linux ``/proc/net/tcp`` and ``tcp6``, decoded here independently of Ray)."""
+    import ipaddress
+
+    listening: dict[str, tuple[str, int]] = {}  # socket inode -> (ip, port)
+    for name in ("tcp", "tcp6"):
+        path = Path("/proc/net") / name
+        if not path.exists():
+            continue
+        for line in path.read_text().splitlines()[1:]:
+            f = line.split()
+            if f[3] != "0A":  # TCP_LISTEN
+                continue
+            hexip, hexport = f[1].split(":")
+            raw = bytes.fromhex(hexip)  # 32-bit words in host (little-endian) order
+            raw = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
+            ip = ipaddress.ip_address(raw)
+            ip = getattr(ip, "ipv4_mapped", None) or ip  # ::ffff:127.0.0.1 is 127.0.0.1
+            listening[f[9]] = (str(ip), int(hexport, 16))
+    found = []
+    for pid in pids:
+        try:
+            fds = list(Path(f"/proc/{pid}/fd").iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                target = os.readlink(fd)
+            except OSError:
+                continue
+            if target.startswith("socket:[") and target[8:-1] in listening:
+                found.append((pid, *listening[target[8:-1]]))
+    return found
+
+
+def _descendants(root: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        children.setdefault(ppid, []).append(int(d.name))
+    out, todo = {root}, [root]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            if c not in out:
+                out.add(c)
+                todo.append(c)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs linux /proc/net/tcp")
+def test_the_local_ray_listens_on_loopback_only(local_ray):
+    """Ray has no authentication: the local Ray that `--ray` starts (GCS, raylet, agents,
+    the actors and this driver) must not listen on any other interface."""
+    import ipaddress
+    import math
+
+    from gentlegrasp._ray import ray_map
+    from gentlegrasp.dataset import _check_args
+
+    seen: list[list[tuple[int, str, int]]] = []
+
+    def look(_item: int, _result: float) -> None:  # runs while the actors are alive
+        seen.append(_listening_sockets_of(_descendants(os.getpid())))
+
+    ray_map(local_ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
+            items=[4, 9], actors=2, on_result=look)  # fmt: skip
+    socks = [s for found in seen for s in found]
+    pids = {pid for pid, _, _ in socks}
+    assert len(pids) >= 4, socks  # driver, gcs_server, raylet, actors: really looked at them
+    assert [s for s in socks if not ipaddress.ip_address(s[1]).is_loopback] == []

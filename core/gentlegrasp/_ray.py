@@ -103,14 +103,16 @@ def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[Module
     os.environ.setdefault("RAY_IGNORE_UNHANDLED_ERRORS", "1")
     try:
         if address is None:
-            ray.init(
-                num_cpus=num_cpus or os.cpu_count() or 1,
-                include_dashboard=False,
-                # results are a few scenes' files in flight (~55 kB a 256 px sample): a small
-                # object store instead of Ray's default of 30 % of the RAM
-                object_store_memory=LOCAL_OBJECT_STORE_BYTES,
-                **quiet,
-            )
+            with _loopback_only(ray):
+                ray.init(
+                    num_cpus=num_cpus or os.cpu_count() or 1,
+                    include_dashboard=False,
+                    # results are a few scenes' files in flight (~55 kB a 256 px sample): a
+                    # small object store instead of Ray's default of 30 % of the RAM
+                    object_store_memory=LOCAL_OBJECT_STORE_BYTES,
+                    **quiet,
+                )
+            _warn_unless_loopback(ray)
         else:
             ray.init(address=address, **quiet)
     except (ConnectionError, ValueError, RuntimeError) as e:
@@ -124,6 +126,57 @@ def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[Module
         yield ray
     finally:
         ray.shutdown()
+
+
+#: Ray's switch for a node whose IP is the loopback address (its default on macOS / Windows)
+_RAY_CLUSTER_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+@contextlib.contextmanager
+def _loopback_only(ray: ModuleType) -> Iterator[None]:
+    """Start a local Ray on 127.0.0.1 only: its GCS, raylet, agents, workers and the driver
+    listen on loopback instead of every interface (Ray has no authentication).
+
+    Ray's servers bind the wildcard address unless the node's IP is loopback, and
+    ``ray.init(_node_ip_address="127.0.0.1")`` is turned back into the external IP
+    (``resolve_ip_for_localhost``); the node IP is loopback where Ray's cluster support is off
+    (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, read once at import, hence also the module
+    constant). Both are set while the local Ray starts (its processes inherit the variable)
+    and restored afterwards, so a later session in this process may still join a cluster."""
+    consts = getattr(getattr(ray, "_private", None), "ray_constants", None)
+    old_env = os.environ.get(_RAY_CLUSTER_ENV)
+    old_const = getattr(consts, "ENABLE_RAY_CLUSTER", None)
+    os.environ[_RAY_CLUSTER_ENV] = "0"
+    if old_const is not None:
+        consts.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        if old_env is None:
+            os.environ.pop(_RAY_CLUSTER_ENV, None)
+        else:
+            os.environ[_RAY_CLUSTER_ENV] = old_env
+        if old_const is not None:
+            consts.ENABLE_RAY_CLUSTER = old_const
+
+
+def _warn_unless_loopback(ray: ModuleType) -> None:
+    """One warning line if the local Ray did not come up on a loopback address (a Ray version
+    that ignores the switch above): its unauthenticated servers are then reachable from the
+    network."""
+    import ipaddress
+
+    try:
+        ip = ray.util.get_node_ip_address()
+        loopback = ipaddress.ip_address(ip).is_loopback
+    except (AttributeError, ValueError):
+        ip, loopback = "an unknown address", False
+    if not loopback:
+        click.echo(
+            f"warning: --ray: the local Ray listens on {ip}, not only 127.0.0.1; Ray has no "
+            "authentication, so anyone who reaches this machine can run code in it",
+            err=True,
+        )
 
 
 def _probe(address: str, timeout_s: float = 3.0) -> None:
