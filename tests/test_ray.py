@@ -41,6 +41,9 @@ if os.getppid() == int(os.environ.get("GG_TEST_PARENT", "-1")):
     d._write_ray_sample = _write
 """
 
+#: as KILL_DRIVER, but a SIGTERM to itself (what `timeout`, systemd or a batch system send)
+TERM_DRIVER = KILL_DRIVER.replace("signal.SIGKILL", "signal.SIGTERM")
+
 
 def _tree(root: Path) -> dict[str, bytes]:
     return {
@@ -281,3 +284,31 @@ def test_the_local_ray_listens_on_loopback_only(local_ray):
     pids = {pid for pid, _, _ in socks}
     assert len(pids) >= 4, socks  # driver, gcs_server, raylet, actors: really looked at them
     assert [s for s in socks if not ipaddress.ip_address(s[1]).is_loopback] == []
+
+
+def test_sigterm_ends_a_ray_driver_with_one_line_and_resumable_output(tmp_path, capsys):
+    """SIGTERM to `generate --ray` ends it like the local run: exit 143, one line, the
+    complete samples kept, no Ray process left; it was a C++ stack trace and exit 134."""
+    cut, site = tmp_path / "cut", tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(TERM_DRIVER)
+    env = dict(os.environ, GG_TEST_PARENT=str(os.getpid()))
+    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
+    tmp_ray = Path(tempfile.mkdtemp(prefix="ggray-", dir="/tmp"))
+    env["RAY_TMPDIR"] = str(tmp_ray)
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", "generate", *GEN, "--scenes", "3",
+           "--out", str(cut), "--no-progress", "--ray", "--workers", "2"]  # fmt: skip
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
+        deadline = time.time() + 30
+        while _ray_processes_of(str(tmp_ray)) and time.time() < deadline:
+            time.sleep(0.5)
+        assert not _ray_processes_of(str(tmp_ray)), "the driver's Ray processes live on"
+    finally:
+        shutil.rmtree(tmp_ray, ignore_errors=True)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr.strip() == "terminated", proc.stderr
+    done = sorted(d.name for d in (cut / "samples").iterdir())
+    assert 1 <= len(done) <= 3 and all(n.isdigit() for n in done), done  # no temporary left
+    for n in done:
+        assert all((cut / "samples" / n / f).is_file() for f in SAMPLE_FILES)

@@ -19,6 +19,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
+import threading
 from collections import deque
 from collections.abc import Callable, Iterator
 from types import ModuleType
@@ -26,7 +28,7 @@ from typing import Any
 
 import click
 
-from .errors import UserError
+from .errors import Terminated, UserError
 
 __all__ = [
     "INSTALL_HINT",
@@ -101,6 +103,7 @@ def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[Module
     # the driver reports the first failed task itself; the results of the tasks cancelled
     # after it would otherwise be printed as "unhandled errors" with their tracebacks
     os.environ.setdefault("RAY_IGNORE_UNHANDLED_ERRORS", "1")
+    old_sigterm = signal.getsignal(signal.SIGTERM)
     try:
         if address is None:
             with _loopback_only(ray):
@@ -115,6 +118,13 @@ def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[Module
             _warn_unless_loopback(ray)
         else:
             ray.init(address=address, **quiet)
+    except SystemExit as e:  # Ray's own SIGTERM handler, while ray.init runs
+        if e.code != signal.SIGTERM:
+            raise
+        with contextlib.suppress(Exception):
+            ray.shutdown()
+        signal.signal(signal.SIGTERM, old_sigterm)
+        raise Terminated() from None
     except (ConnectionError, ValueError, RuntimeError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         where = f"--ray {address}" if address else "--ray (a local Ray)"
@@ -122,10 +132,52 @@ def ray_session(address: str | None, *, num_cpus: int | None) -> Iterator[Module
             f"{where}: cannot start or connect to Ray ({first}); give the address of a running "
             "cluster (`ray start --head` prints it) or no address for a local Ray"
         ) from None
+    _raise_on_sigterm()
     try:
         yield ray
+    except KeyboardInterrupt:
+        _reraise_sigterm()
+        raise
     finally:
-        ray.shutdown()
+        try:
+            ray.shutdown()
+        finally:
+            if threading.current_thread() is threading.main_thread() and old_sigterm is not None:
+                signal.signal(signal.SIGTERM, old_sigterm)
+
+
+#: set by the driver's SIGTERM handler (see :func:`_raise_on_sigterm`)
+_SIGTERM_CAME = threading.Event()
+
+
+def _reraise_sigterm() -> None:
+    """Called in ``except KeyboardInterrupt``: raise :class:`Terminated` if a SIGTERM, not a
+    Ctrl-C, was the interrupt."""
+    if _SIGTERM_CAME.is_set():
+        raise Terminated() from None
+
+
+def _raise_on_sigterm() -> None:
+    """SIGTERM interrupts the driver like Ctrl-C, so the actors are ended and Ray is shut
+    down; :func:`ray_map` and :func:`ray_session` then raise :class:`Terminated` (one line,
+    status 143, as without ``--ray``).
+
+    ``ray.init`` leaves two handlers of its own: Python's ``sys.exit(15)`` and, once the
+    driver's core worker runs, a C++ failure handler that prints a stack trace and aborts
+    (exit 134). A Python handler installed after ``ray.init`` replaces both. It raises a
+    ``KeyboardInterrupt`` because Ray's blocking calls (``ray.wait``, ``ray.get``) pass that on
+    and turn any other exception of a signal handler into a ``SystemError``. A second SIGTERM
+    during the clean-up ends the process at once (the default action)."""
+    _SIGTERM_CAME.clear()
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def on_sigterm(signum: int, frame: Any) -> None:
+        _SIGTERM_CAME.set()
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_sigterm)
 
 
 #: Ray's switch for a node whose IP is the loopback address (its default on macOS / Windows)
@@ -294,6 +346,9 @@ def ray_map(
         with contextlib.suppress(ray.exceptions.RayError):
             ray.get([a.close.remote(close) for a in pool], timeout=60)
         ok = True
+    except KeyboardInterrupt:
+        _reraise_sigterm()
+        raise
     finally:
         if not ok:
             for ref in pending:

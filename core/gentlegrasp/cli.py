@@ -17,7 +17,7 @@ from typing import Any
 import click
 
 from ._ray import ray_option
-from .errors import UserError
+from .errors import Terminated, UserError
 from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry
 
 __all__ = ["cli", "main"]
@@ -711,6 +711,9 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
         sys.exit(130)
+    except Terminated:
+        click.echo("terminated", err=True)
+        sys.exit(Terminated.exit_code)
 
 
 if __name__ == "__main__":

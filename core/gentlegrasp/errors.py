@@ -15,3 +15,12 @@ class ConfigError(UserError):
 
 class PluginError(Exception):
     """A plugin failed to import, register or validate."""
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised where the process must clean up before it goes (the ``--ray`` driver
+    ends its actors and its local Ray). Not an :class:`Exception`, so no ``except Exception``
+    swallows it, and not a ``KeyboardInterrupt``, which click reports as "aborted". The
+    console entry point prints ``terminated`` and exits with status 143 (128 + SIGTERM)."""
+
+    exit_code = 143
