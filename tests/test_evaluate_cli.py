@@ -146,7 +146,16 @@ def test_bad_input_is_refused_clearly(tmp_path, capsys):
     bad.write_text("{type: stiffness_fge, rerank: sometimes}\n")
     assert "rerank" in _fails([*base, "--scorer", str(bad)], capsys)
     err = _fails([*base, "--scorer", "fge", "--scenes", "0"], capsys)
-    assert err == "error: --scenes: expected >= 1, got 0"
+    assert err == "error: --scenes: expected 1-1000000, got 0"
+    t0 = time.perf_counter()  # was a silent hang of minutes (one stat per asked-for scene)
+    err = _fails([*base, "--scorer", "fge", "--scenes", "1000000000"], capsys)
+    assert err == "error: --scenes: expected 1-1000000, got 1000000000"
+    assert time.perf_counter() - t0 < 5
+    err = _fails([*base, "--scorer", "fge", "--seed", "-1"], capsys)  # was a ValueError traceback
+    assert err == "error: --seed: expected an integer >= 0, got -1"
+    for opt, value in (("--bin-items", "3"), ("--cap", "2")):  # were ignored in single mode
+        err = _fails([*base, "--scorer", "fge", opt, value], capsys)
+        assert err.startswith(f"error: {opt}: only for --mode clutter"), err
     bad.write_text("{type: pix2stiffness, checkpoint: nowhere.safetensors}\n")
     err = _fails([*base, "--scorer", "fge", "--estimator", str(bad)], capsys)
     assert "nowhere.safetensors" in err  # found when the stages are built: the run is undone
@@ -155,6 +164,74 @@ def test_bad_input_is_refused_clearly(tmp_path, capsys):
     (out / "notes.txt").write_text("mine")
     assert "holds no manifest.json" in _fails([*base, "--scorer", "fge"], capsys)
     assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_a_damaged_scene_file_is_named_not_reported_as_ctrl_c(reference_run, tmp_path, capsys):
+    """A 0-byte .npz made NumPy raise EOFError, which click turned into "aborted", exit 130;
+    a corrupt .json gave a JSONDecodeError traceback. Now: one line naming the file, exit 2,
+    before any work, and nothing in the folder changes."""
+    import shutil
+
+    tmp, ref, _ = reference_run
+    for name, damage in (("000001.npz", b""), ("000002.json", b'{"attempts": [')):
+        cut = tmp_path / name
+        shutil.copytree(ref, cut)
+        (cut / "scenes" / name).write_bytes(damage)
+        before = {p: p.read_bytes() for p in sorted(cut.rglob("*")) if p.is_file()}
+        err = _fails(_argv(tmp, cut), capsys)
+        assert err.startswith(f"error: {cut / 'scenes' / name}: damaged scene file ("), err
+        assert f"delete {cut / 'scenes' / name.replace('.npz', '.json')}" in err
+        assert len(err.splitlines()) == 1
+        assert {p: p.read_bytes() for p in sorted(cut.rglob("*")) if p.is_file()} == before
+
+
+def test_an_eof_error_from_a_command_is_an_error_not_an_abort(capsys):
+    """click turns any EOFError into Abort ("aborted", exit 130: a Ctrl-C); one that a
+    command raises while reading data is an error line, exit 2, instead."""
+    import click
+
+    from gentlegrasp.cli import cli
+
+    @click.command("eof-probe")
+    def probe() -> None:
+        raise EOFError("No data left in file")
+
+    cli.add_command(probe)
+    try:
+        err = _fails(["eof-probe"], capsys)
+    finally:
+        cli.commands.pop("eof-probe")
+    assert err.startswith("error: unexpected end of a file while reading it (No data left"), err
+    assert "aborted" not in err
+
+
+def test_the_resume_scan_lists_the_folder_instead_of_one_stat_per_scene(tmp_path, monkeypatch):
+    """Which scenes are done comes from one listing of scenes/, not from 10^6 is_file()
+    calls (10^9 scenes hung for minutes before --scenes was capped)."""
+    from gentlegrasp.evaluation import _runner, run_evaluation
+    from gentlegrasp.evaluation._cli import build_args
+
+    args = build_args(backend="pybullet", scorers=["fge"], estimators=["ground_truth"],
+                      scenes=1_000_000, size=64)  # fmt: skip
+    calls = []
+    real = Path.is_file
+
+    def is_file(p: Path) -> bool:
+        if p.suffix == ".json" and p.parent.name == "scenes":
+            calls.append(p)
+        return real(p)
+
+    class Stop(Exception):
+        pass
+
+    def stop(_args):
+        raise Stop
+
+    monkeypatch.setattr(Path, "is_file", is_file)
+    monkeypatch.setattr(_runner, "_build_stages", stop)  # the scan is done; no scene runs
+    with pytest.raises(Stop):
+        run_evaluation(args, tmp_path / "e", progress=False, echo=lambda *_: None)
+    assert len(calls) < 10
 
 
 def test_a_folder_made_with_other_arguments_is_refused(reference_run, capsys):

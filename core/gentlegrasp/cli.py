@@ -41,6 +41,18 @@ class _Group(click.Group):
         self._ensure()
         return super().get_command(ctx, name)
 
+    def invoke(self, ctx: click.Context) -> Any:
+        # click reports an EOFError as "aborted", exit 130, like Ctrl-C; from a command it is
+        # a cut file that some reader did not name (a 0-byte .npz raises it inside NumPy)
+        try:
+            return super().invoke(ctx)
+        except EOFError as e:
+            raise UserError(
+                f"unexpected end of a file while reading it ({e or 'EOFError'}): a file this "
+                "command reads is empty or cut short; rerun with GENTLEGRASP_TRACEBACK=1 to see "
+                "which"
+            ) from e
+
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="gentlegrasp")

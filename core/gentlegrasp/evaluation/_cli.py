@@ -38,6 +38,7 @@ def build_args(
     """Validate the command's values and resolve every stage (nothing runs, nothing is written).
 
     Raises :class:`~gentlegrasp.errors.UserError` (or ``ConfigError``) naming the option."""
+    from ..dataset import MAX_SCENES
     from ..plugins import get_registry
     from ..world import validate_item_names
     from ._runner import EvalArgs
@@ -46,8 +47,10 @@ def build_args(
     reg = registry or get_registry()
     if mode not in ("single", "clutter"):
         raise UserError(f"--mode: expected 'single' or 'clutter', got {mode!r}")
-    if scenes < 1:
-        raise UserError(f"--scenes: expected >= 1, got {scenes}")
+    if not 1 <= scenes <= MAX_SCENES:
+        raise UserError(f"--scenes: expected 1-{MAX_SCENES}, got {scenes}")
+    if seed < 0:
+        raise UserError(f"--seed: expected an integer >= 0, got {seed}")
     if not 16 <= size <= 2048:
         raise UserError(f"--size: expected 16-2048 pixels, got {size}")
     if not 10.0 <= force <= 125.0:
@@ -146,12 +149,7 @@ def build_args(
     help="Single: items cycled over the scenes (default: all of --split); clutter: the bin's items.",
 )
 @click.option(
-    "--bin-items",
-    "num_items",
-    type=int,
-    default=8,
-    show_default=True,
-    help="Clutter: items per bin.",
+    "--bin-items", "num_items", type=int, default=None, help="Clutter: items per bin [8]."
 )
 @click.option("--cap", type=int, default=None, help="Clutter: attempts per episode [3 x items].")
 @click.option(
@@ -190,6 +188,13 @@ def grasps_cmd(
 
     if workers is not None and workers < 1:
         raise UserError(f"--workers: expected >= 1, got {workers}")
+    if mode == "single":  # one item per scene, one attempt per (scorer, estimator)
+        for opt, value in (("--bin-items", num_items), ("--cap", cap)):
+            if value is not None:
+                raise UserError(
+                    f"{opt}: only for --mode clutter (single mode grasps one item per scene "
+                    "once); drop it or add --mode clutter"
+                )
     args = build_args(
         backend=backend,
         scorers=scorers,
@@ -199,7 +204,7 @@ def grasps_cmd(
         seed=seed,
         split=split,
         items=items,
-        num_items=num_items,
+        num_items=8 if num_items is None else num_items,
         cap=cap,
         contact_source=contact_source,
         size=size,

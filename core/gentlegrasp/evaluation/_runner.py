@@ -198,6 +198,24 @@ def _scene_path(out: Path, index: int) -> Path:
     return out / "scenes" / f"{index:06d}.json"
 
 
+def _done_scenes(out: Path, scenes: int) -> set[int]:
+    """Indices below ``scenes`` whose scene file exists: one listing of ``scenes/``, so a
+    resume costs what the folder holds, not one ``stat`` per asked-for scene."""
+    try:
+        names = os.listdir(out / "scenes")
+    except (FileNotFoundError, NotADirectoryError):
+        return set()
+    done = set()
+    for name in names:
+        stem, _, ext = name.partition(".")
+        if ext != "json" or not stem.isascii() or not stem.isdigit():
+            continue
+        i = int(stem)
+        if i < scenes and _scene_path(out, i).name == name and (out / "scenes" / name).is_file():
+            done.add(i)
+    return done
+
+
 def _run_scene(index: int, out: str) -> tuple[int, int]:
     """Evaluate scene ``index`` and write its file; returns (index, attempts)."""
     from ._episode import run_clutter_episode, run_single_scene
@@ -343,9 +361,41 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
+def _damaged_scene(path: Path, why: str) -> UserError:
+    """The one-line error for a scene file that cannot be read back (the run's own writes are
+    atomic, so this is damage from outside: a disk, a copy, an editor)."""
+    json_path = path.with_suffix(".json")
+    also = f" and {path}" if path != json_path else " and its .npz (if any)"
+    return UserError(
+        f"{path}: damaged scene file ({why}); delete {json_path}{also}, then run the same "
+        f"command again to evaluate scene {int(path.stem)} anew"
+    )
+
+
+def _read_scene(out: Path, index: int) -> dict[str, Any]:
+    """The record of a finished scene, or a :func:`_damaged_scene` error naming its file."""
+    path = _scene_path(out, index)
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise _damaged_scene(path, f"{type(e).__name__}: {e}") from None
+    if not isinstance(record, dict) or not all(
+        isinstance(record.get(k), list) for k in ("attempts", "episodes", "items")
+    ):
+        raise _damaged_scene(path, "not a scene record: no attempts / episodes / items lists")
+    return record
+
+
 def _load_scene_npz(path: Path) -> dict[str, Any]:
-    with np.load(path, allow_pickle=False) as z:
-        return {k.replace("__", "/"): z[k] for k in z.files}
+    """A scene's images (figure scenes only), or a :func:`_damaged_scene` error. A 0-byte or
+    cut file raises ``EOFError`` inside NumPy, which click would report as "aborted"."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k.replace("__", "/"): z[k] for k in z.files}
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:
+        raise _damaged_scene(path, f"{type(e).__name__}: {e or 'empty or cut file'}") from None
 
 
 def _cleanup_tmp(folder: Path) -> None:
@@ -385,7 +435,7 @@ def run_evaluation(
     check_out_dir(out, args)
     with contextlib.ExitStack() as stack:
         session = None
-        if ray is not None and any(not _scene_path(out, i).is_file() for i in range(args.scenes)):
+        if ray is not None and len(_done_scenes(out, args.scenes)) < args.scenes:
             from .._ray import ray_session
 
             session = stack.enter_context(
@@ -440,7 +490,14 @@ def _run(
     (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
     _cleanup_tmp(out / "scenes")
-    todo = [i for i in range(args.scenes) if not _scene_path(out, i).is_file()]
+    done = _done_scenes(out, args.scenes)
+    todo = [i for i in range(args.scenes) if i not in done]
+    # the finished scenes are read back now, so a damaged file stops the run before any work
+    kept = {i: _read_scene(out, i) for i in sorted(done)}
+    for i in sorted(done):
+        npz = _scene_path(out, i).with_suffix(".npz")
+        if i < FIGURE_SCENES and npz.exists():
+            _load_scene_npz(npz)
     done0 = args.scenes - len(todo)
     if done0:
         echo(f"{out}: resuming, {done0}/{args.scenes} scenes already done")
@@ -501,7 +558,7 @@ def _run(
     wall = time.perf_counter() - t0
     cpu = _cpu_seconds() - cpu0
 
-    scenes = [json.loads(_scene_path(out, i).read_text()) for i in range(args.scenes)]
+    scenes = [kept[i] if i in kept else _read_scene(out, i) for i in range(args.scenes)]
     records = [r for s in scenes for r in s["attempts"]]
     episodes = [e for s in scenes for e in s["episodes"]]
     lines = "".join(json.dumps(r, sort_keys=True) + "\n" for r in records)
