@@ -46,6 +46,10 @@ def _one_line_error(code: int, err: str) -> str:
         (["--scenes", "1000001"], "--scenes: expected 1-1000000, got 1000001"),
         (["--workers", "0"], "--workers: expected 1-"),
         (["--size", "4"], "--size: expected 16-2048 pixels, got 4"),
+        # were dropped, and the scenes drawn from --split as if --items had not been given
+        (["--items", ""], "--items: empty item name in ''; give catalog names separated by commas"),
+        (["--items", ","], "--items: empty item name in ','"),
+        (["--items", "soft_ball,,soft_ball"], "--items: empty item name in 'soft_ball,,soft_ball'"),
     ],
 )  # fmt: skip
 def test_bad_option_is_one_line_and_writes_nothing(tmp_path, capsys, argv, msg):

@@ -386,6 +386,13 @@ def generate_cmd(
     from .dataset import GenerateArgs, generate
     from .dataset import export_aligned as export
 
+    names = tuple(n.strip() for raw in item_list for n in raw.split(","))
+    if "" in names:  # `--items ""` or `--items a,,b` was dropped and --split used instead
+        bad = next(raw for raw in item_list if "" in (n.strip() for n in raw.split(",")))
+        raise UserError(
+            f"--items: empty item name in {bad!r}; give catalog names separated by commas "
+            "(`gentlegrasp items` lists them), or leave --items out to draw from --split"
+        )
     args = GenerateArgs(
         backend=backend,
         split=split,
@@ -394,7 +401,7 @@ def generate_cmd(
         size=size,
         mode=mode,
         items_per_scene=items_per_scene,
-        items=tuple(n.strip() for raw in item_list for n in raw.split(",") if n.strip()),
+        items=names,
         profile=profile,
     )
     info = generate(args, out_dir, workers=workers, progress=not no_progress, ray=ray)
