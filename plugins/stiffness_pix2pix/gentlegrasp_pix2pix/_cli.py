@@ -382,6 +382,35 @@ def train_cmd(
         raise SystemExit(130)
 
 
+#: what ``evaluate stiffness`` writes into --out
+METRICS_FILE = "stiffness_metrics.json"
+
+
+def _check_metrics_out(out: Path, data: Path) -> None:
+    """``evaluate stiffness --out`` must be new, empty or an earlier output of the command
+    (its ``stiffness_metrics.json`` alone), and not inside ``--data``: written into a dataset,
+    the file made ``generate`` refuse that folder ("holds foreign files")."""
+    o, d = out.resolve(), data.resolve()
+    if o == d or d in o.parents:
+        raise UserError(
+            f"--out {out}: inside the dataset --data {data}; the metrics would become a foreign "
+            "file of the dataset; choose another --out"
+        )
+    if not out.is_dir():
+        return
+    foreign = sorted(
+        p.name
+        for p in out.iterdir()
+        if p.name != METRICS_FILE and not (p.name.startswith(".") and p.name.endswith(".tmp"))
+    )
+    if foreign:
+        raise UserError(
+            f"--out {out}: folder is not empty and is not an `evaluate stiffness` output "
+            f"({', '.join(foreign[:5])}{', ...' if len(foreign) > 5 else ''}); choose a new or "
+            f"empty folder, or one holding only {METRICS_FILE}"
+        )
+
+
 @click.group("evaluate")
 def evaluate_group() -> None:
     """Evaluate components against ground truth."""
@@ -448,7 +477,7 @@ def evaluate_stiffness_cmd(
     from gentlegrasp.io import atomic_write_text
     from gentlegrasp.pipeline import check_out_dir
 
-    from ._estimator import DEFAULT_CHECKPOINT
+    from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE
     from ._evaluate import (
         PAPER_TABLE1,
         check_data_folder,
@@ -459,6 +488,9 @@ def evaluate_stiffness_cmd(
 
     check_data_folder(data)  # missing: says how to make it (`generate --split unknown`)
     check_out_dir(out)  # before the (minutes-long) evaluation
+    _check_metrics_out(out, data)
+    if batch_size > MAX_BATCH_SIZE:  # the estimator's limit, named here with its option
+        raise UserError(f"--batch-size: expected 1-{MAX_BATCH_SIZE}, got {batch_size}")
     if train_data is not None and not train_data.is_dir():
         raise UserError(f"--train-data {train_data}: dataset folder not found")
     if threads is not None:
@@ -551,7 +583,7 @@ def evaluate_stiffness_cmd(
         "baselines": baselines,
         "item_median": {"value": median, "source": source},
     }
-    path = out / "stiffness_metrics.json"
+    path = out / METRICS_FILE
     atomic_write_text(path, json.dumps(payload, indent=1) + "\n")
     click.echo(f"wrote {path}")
 

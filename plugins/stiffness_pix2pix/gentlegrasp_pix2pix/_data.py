@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -133,6 +134,27 @@ def _read_png(path: Path, *, dtypes: tuple[type, ...], channels: int) -> np.ndar
     return img
 
 
+def read_dataset_meta(root: str | Path) -> dict[str, Any]:
+    """The checked ``dataset.json`` of a dataset folder; a ValueError naming the folder or file
+    otherwise. Cheap (no samples read), so commands call it before loading a model."""
+    root = Path(root)
+    meta_path = root / "dataset.json"
+    if not root.is_dir():
+        raise ValueError(f"{root}: dataset folder not found")
+    if not meta_path.is_file():
+        raise ValueError(
+            f"{meta_path}: {'not a regular file' if meta_path.exists() else 'missing'}; not a gentlegrasp dataset (expected format {DATASET_FORMAT!r})"
+        )
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{meta_path}: not valid JSON ({e})") from None
+    if not isinstance(meta, dict) or meta.get("format") != DATASET_FORMAT:
+        got = meta.get("format") if isinstance(meta, dict) else None
+        raise ValueError(f"{meta_path}: format {got!r}, expected {DATASET_FORMAT!r}")
+    return meta
+
+
 class StiffnessDataset:
     """Reads a ``gentlegrasp.dataset/1`` folder (see docs/pix2stiffness.md).
 
@@ -159,20 +181,7 @@ class StiffnessDataset:
     ) -> None:
         self.root = Path(root)
         self.cfg = cfg
-        meta_path = self.root / "dataset.json"
-        if not self.root.is_dir():
-            raise ValueError(f"{self.root}: dataset folder not found")
-        if not meta_path.is_file():
-            raise ValueError(
-                f"{meta_path}: {'not a regular file' if meta_path.exists() else 'missing'}; not a gentlegrasp dataset (expected format {DATASET_FORMAT!r})"
-            )
-        try:
-            self.meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ValueError(f"{meta_path}: not valid JSON ({e})") from None
-        if not isinstance(self.meta, dict) or self.meta.get("format") != DATASET_FORMAT:
-            got = self.meta.get("format") if isinstance(self.meta, dict) else None
-            raise ValueError(f"{meta_path}: format {got!r}, expected {DATASET_FORMAT!r}")
+        self.meta = read_dataset_meta(self.root)
         self.depth_scale_m = float(self.meta.get("depth_scale_mm", 1.0)) / 1000.0
         sdir = self.root / "samples"
         dirs = (

@@ -26,6 +26,8 @@ __all__ = ["DEFAULT_CHECKPOINT", "Pix2StiffnessConfig", "Pix2StiffnessEstimator"
 
 #: The shipped checkpoint the estimator uses when no ``checkpoint`` option is given.
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "weights" / "default.safetensors"
+#: The largest ``batch_size`` option.
+MAX_BATCH_SIZE = 1024
 
 
 class Pix2StiffnessConfig(StrictModel):
@@ -45,7 +47,7 @@ class Pix2StiffnessConfig(StrictModel):
 
     checkpoint: str | None = None
     device: Literal["auto", "cpu", "cuda"] = "auto"
-    batch_size: int = Field(default=8, ge=1, le=1024)
+    batch_size: int = Field(default=8, ge=1, le=MAX_BATCH_SIZE)
     resize: Literal["resize", "error"] = "resize"
     warmup: bool = True
     threads: int | None = Field(default=None, ge=1, le=256)

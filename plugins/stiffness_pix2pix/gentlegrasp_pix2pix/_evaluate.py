@@ -109,12 +109,20 @@ def _public(p: dict[str, Any]) -> dict[str, Any]:
 
 
 def check_data_folder(data: str | Path) -> None:
-    """A missing evaluation folder is an error that says how to make one."""
+    """A missing evaluation folder is an error that says how to make one; a file, or a folder
+    without a valid ``dataset.json``, is refused too (before any model is loaded)."""
+    from ._data import read_dataset_meta
+
+    if Path(data).exists() and not Path(data).is_dir():
+        raise ValueError(
+            f"--data {data}: is a file, not a dataset folder (one made by `gentlegrasp generate`)"
+        )
     if not Path(data).is_dir():
         raise ValueError(
             f"{data}: dataset folder not found; make a test split with "
             f"`gentlegrasp generate --backend pybullet --split unknown --scenes 200 --out {data}`"
         )
+    read_dataset_meta(data)
 
 
 def _open_dataset(data: str | Path, cfg: Any, **kw: Any) -> Any:

@@ -1,0 +1,121 @@
+"""`evaluate stiffness` refuses an --out that would damage another folder (the dataset itself,
+a folder inside it, any folder holding other files), names --batch-size in its error, and
+reports bad --data (a file, no dataset.json) before importing torch."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_pix2pix_train import write_dataset
+
+import gentlegrasp
+import gentlegrasp_pix2pix
+from gentlegrasp.cli import main
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("evout") / "data", n=2)
+
+
+def _tree(p: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(p)): f.read_bytes() for f in sorted(p.rglob("*")) if f.is_file()}
+
+
+def _error(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(["evaluate", "stiffness", "--device", "cpu", *args])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2, err
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
+    return err
+
+
+def test_out_must_be_new_empty_or_its_own_output(data, tmp_path, capsys) -> None:
+    """Was: `--data D --out D` wrote stiffness_metrics.json into the dataset, after which
+    `generate --out D` refused D (\"holds foreign files\")."""
+    before = _tree(data)
+    err = _error(["--data", str(data), "--out", str(data)], capsys)
+    assert f"--out {data}: inside the dataset --data {data}" in err
+    err = _error(["--data", str(data), "--out", str(data / "metrics")], capsys)
+    assert "inside the dataset" in err
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    err = _error(["--data", str(data), "--out", str(other)], capsys)
+    assert f"--out {other}: folder is not empty and is not an `evaluate stiffness` output" in err
+    assert "(notes.txt)" in err
+    assert _tree(data) == before and not (data / "metrics").exists()
+    assert _tree(other) == {"notes.txt": b"mine"}
+
+
+def test_batch_size_error_names_the_option(data, tmp_path, capsys) -> None:
+    """Was: `error: Input should be less than or equal to 1024` (pydantic's text alone)."""
+    err = _error(["--data", str(data), "--out", str(tmp_path / "o"), "--batch-size", "1000000000"],
+                 capsys)  # fmt: skip
+    assert err == "error: --batch-size: expected 1-1024, got 1000000000"
+    assert not (tmp_path / "o").exists()
+
+
+PROBE = """
+import sys
+from gentlegrasp.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit as e:
+    print("exit", e.code)
+print("torch imported:", "torch" in sys.modules)
+"""
+
+
+@pytest.mark.parametrize("bad", ["file", "no_dataset_json"])
+def test_bad_data_is_reported_before_importing_torch(tmp_path, bad) -> None:
+    """A file given as --data said "dataset folder not found; make one with ... --out afile";
+    a folder without dataset.json was found only after torch and the model loaded (1.2-2.4 s)."""
+    core = Path(gentlegrasp.__file__).parents[1]
+    plugins = Path(gentlegrasp_pix2pix.__file__).parents[2]
+    roots = [core, *sorted(p for p in plugins.iterdir() if p.is_dir())]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
+    target = tmp_path / "afile"
+    if bad == "file":
+        target.write_text("x")
+    else:
+        target.mkdir()
+        (target / "samples").mkdir()
+    args = ["evaluate", "stiffness", "--data", str(target), "--out", str(tmp_path / "o")]
+    proc = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True,
+                          env=env, timeout=120)  # fmt: skip
+    assert proc.stdout.splitlines() == ["exit 2", "torch imported: False"], proc
+    needle = {
+        "file": f"error: --data {target}: is a file, not a dataset folder",
+        "no_dataset_json": f"error: {target / 'dataset.json'}: missing; not a gentlegrasp dataset",
+    }[bad]
+    assert proc.stderr.startswith(needle), proc.stderr
+    assert "make a test split" not in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_its_own_output_folder_is_accepted(data, tmp_path, capsys, monkeypatch) -> None:
+    """An earlier output (stiffness_metrics.json alone) passes the --out check; the run then
+    goes on (stopped here at the first model load, to stay fast)."""
+    from gentlegrasp_pix2pix import _evaluate
+
+    own = tmp_path / "own"
+    own.mkdir()
+    (own / "stiffness_metrics.json").write_text(json.dumps({"results": []}))
+
+    class Reached(Exception):
+        pass
+
+    def stop(*a, **k):
+        raise Reached
+
+    monkeypatch.setattr(_evaluate, "evaluate_checkpoint", stop)
+    with pytest.raises(Reached):
+        main(["evaluate", "stiffness", "--device", "cpu", "--data", str(data), "--out", str(own)])
