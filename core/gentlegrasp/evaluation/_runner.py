@@ -216,6 +216,17 @@ def _done_scenes(out: Path, scenes: int) -> set[int]:
     return done
 
 
+def _read_done_scenes(out: Path, scenes: int) -> dict[int, dict[str, Any]]:
+    """The records of the finished scenes below ``scenes`` (their figure images loaded once
+    to check them); a damaged file is a one-line error naming it."""
+    kept = {i: _read_scene(out, i) for i in sorted(_done_scenes(out, scenes))}
+    for i in kept:
+        npz = _scene_path(out, i).with_suffix(".npz")
+        if i < FIGURE_SCENES and npz.exists():
+            _load_scene_npz(npz)
+    return kept
+
+
 def _run_scene(index: int, out: str) -> tuple[int, int]:
     """Evaluate scene ``index`` and write its file; returns (index, attempts)."""
     from ._episode import run_clutter_episode, run_single_scene
@@ -433,15 +444,18 @@ def run_evaluation(
         raise UserError(f"--workers: expected >= 1, got {workers}")
     out = Path(out)
     check_out_dir(out, args)
+    # the finished scenes are read back first, so a damaged file stops the run before any
+    # work (and before a Ray starts)
+    kept = _read_done_scenes(out, args.scenes)
     with contextlib.ExitStack() as stack:
         session = None
-        if ray is not None and len(_done_scenes(out, args.scenes)) < args.scenes:
+        if ray is not None and len(kept) < args.scenes:
             from .._ray import ray_session
 
             session = stack.enter_context(
                 ray_session(None if ray == "local" else ray, num_cpus=workers)
             )
-        return _run_evaluation(args, out, workers or 1, progress, echo, session, workers)
+        return _run_evaluation(args, out, workers or 1, progress, echo, session, workers, kept)
 
 
 def _run_evaluation(
@@ -452,6 +466,7 @@ def _run_evaluation(
     echo: Any,
     session: Any,
     actors: int | None,
+    kept: dict[int, dict[str, Any]],
 ) -> dict[str, Any]:
     fresh_dir = not out.exists()
     fresh = not (out / "manifest.json").exists()
@@ -459,7 +474,7 @@ def _run_evaluation(
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
     try:
-        return _run(args, out, workers, progress, echo, session, actors)
+        return _run(args, out, workers, progress, echo, kept, session, actors)
     except BaseException:
         if fresh and not any((out / "scenes").glob("*.json")):
             _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint: no trace
@@ -482,6 +497,7 @@ def _run(
     workers: int,
     progress: bool,
     echo: Any,
+    kept: dict[int, dict[str, Any]],
     session: Any = None,
     actors: int | None = None,
 ) -> dict[str, Any]:
@@ -490,14 +506,7 @@ def _run(
     (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
     _cleanup_tmp(out / "scenes")
-    done = _done_scenes(out, args.scenes)
-    todo = [i for i in range(args.scenes) if i not in done]
-    # the finished scenes are read back now, so a damaged file stops the run before any work
-    kept = {i: _read_scene(out, i) for i in sorted(done)}
-    for i in sorted(done):
-        npz = _scene_path(out, i).with_suffix(".npz")
-        if i < FIGURE_SCENES and npz.exists():
-            _load_scene_npz(npz)
+    todo = [i for i in range(args.scenes) if i not in kept]
     done0 = args.scenes - len(todo)
     if done0:
         echo(f"{out}: resuming, {done0}/{args.scenes} scenes already done")
