@@ -312,3 +312,18 @@ def test_sigterm_ends_a_ray_driver_with_one_line_and_resumable_output(tmp_path, 
     assert 1 <= len(done) <= 3 and all(n.isdigit() for n in done), done  # no temporary left
     for n in done:
         assert all((cut / "samples" / n / f).is_file() for f in SAMPLE_FILES)
+
+
+def test_a_local_ray_off_loopback_is_warned_about(capsys):
+    """Should a Ray version ignore the loopback switch, the command says where it listens."""
+    from types import SimpleNamespace
+
+    from gentlegrasp._ray import _warn_unless_loopback
+
+    for ip, warned in (("127.0.0.1", False), ("::1", False), ("192.0.2.2", True)):
+        fake = SimpleNamespace(util=SimpleNamespace(get_node_ip_address=lambda ip=ip: ip))
+        _warn_unless_loopback(fake)
+        err = capsys.readouterr().err
+        assert (
+            f"warning: --ray: the local Ray listens on {ip}, not only 127.0.0.1" in err
+        ) is warned
