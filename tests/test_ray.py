@@ -41,6 +41,9 @@ if os.getppid() == int(os.environ.get("GG_TEST_PARENT", "-1")):
     d._write_ray_sample = _write
 """
 
+#: as KILL_DRIVER, but a SIGTERM to itself (what `timeout`, systemd or a batch system send)
+TERM_DRIVER = KILL_DRIVER.replace("signal.SIGKILL", "signal.SIGTERM")
+
 
 def _tree(root: Path) -> dict[str, bytes]:
     return {
@@ -204,3 +207,123 @@ def test_worker_errors_reach_the_driver_as_one_line(local_ray):
     assert e.value.exit_code == 1
     assert "a Ray worker failed (ValueError: math domain error)" in str(e.value)
     assert set(got) <= {(4, 2.0), (9, 3.0)}  # what finished before the failure, if anything
+
+
+def _listening_sockets_of(pids: set[int]) -> list[tuple[int, str, int]]:
+    """``(pid, ip, port)`` of every TCP socket in LISTEN state that one of ``pids`` holds
+    (linux ``/proc/net/tcp`` and ``tcp6``, decoded here independently of Ray)."""
+    import ipaddress
+
+    listening: dict[str, tuple[str, int]] = {}  # socket inode -> (ip, port)
+    for name in ("tcp", "tcp6"):
+        path = Path("/proc/net") / name
+        if not path.exists():
+            continue
+        for line in path.read_text().splitlines()[1:]:
+            f = line.split()
+            if f[3] != "0A":  # TCP_LISTEN
+                continue
+            hexip, hexport = f[1].split(":")
+            raw = bytes.fromhex(hexip)  # 32-bit words in host (little-endian) order
+            raw = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
+            ip = ipaddress.ip_address(raw)
+            ip = getattr(ip, "ipv4_mapped", None) or ip  # ::ffff:127.0.0.1 is 127.0.0.1
+            listening[f[9]] = (str(ip), int(hexport, 16))
+    found = []
+    for pid in pids:
+        try:
+            fds = list(Path(f"/proc/{pid}/fd").iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                target = os.readlink(fd)
+            except OSError:
+                continue
+            if target.startswith("socket:[") and target[8:-1] in listening:
+                found.append((pid, *listening[target[8:-1]]))
+    return found
+
+
+def _descendants(root: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        children.setdefault(ppid, []).append(int(d.name))
+    out, todo = {root}, [root]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            if c not in out:
+                out.add(c)
+                todo.append(c)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs linux /proc/net/tcp")
+def test_the_local_ray_listens_on_loopback_only(local_ray):
+    """Ray has no authentication: the local Ray that `--ray` starts (GCS, raylet, agents,
+    the actors and this driver) must not listen on any other interface."""
+    import ipaddress
+    import math
+
+    from gentlegrasp._ray import ray_map
+    from gentlegrasp.dataset import _check_args
+
+    seen: list[list[tuple[int, str, int]]] = []
+
+    def look(_item: int, _result: float) -> None:  # runs while the actors are alive
+        seen.append(_listening_sockets_of(_descendants(os.getpid())))
+
+    ray_map(local_ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
+            items=[4, 9], actors=2, on_result=look)  # fmt: skip
+    socks = [s for found in seen for s in found]
+    pids = {pid for pid, _, _ in socks}
+    assert len(pids) >= 4, socks  # driver, gcs_server, raylet, actors: really looked at them
+    assert [s for s in socks if not ipaddress.ip_address(s[1]).is_loopback] == []
+
+
+def test_sigterm_ends_a_ray_driver_with_one_line_and_resumable_output(tmp_path, capsys):
+    """SIGTERM to `generate --ray` ends it like the local run: exit 143, one line, the
+    complete samples kept, no Ray process left; it was a C++ stack trace and exit 134."""
+    cut, site = tmp_path / "cut", tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(TERM_DRIVER)
+    env = dict(os.environ, GG_TEST_PARENT=str(os.getpid()))
+    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
+    tmp_ray = Path(tempfile.mkdtemp(prefix="ggray-", dir="/tmp"))
+    env["RAY_TMPDIR"] = str(tmp_ray)
+    cmd = [sys.executable, "-m", "gentlegrasp.cli", "generate", *GEN, "--scenes", "3",
+           "--out", str(cut), "--no-progress", "--ray", "--workers", "2"]  # fmt: skip
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
+        deadline = time.time() + 30
+        while _ray_processes_of(str(tmp_ray)) and time.time() < deadline:
+            time.sleep(0.5)
+        assert not _ray_processes_of(str(tmp_ray)), "the driver's Ray processes live on"
+    finally:
+        shutil.rmtree(tmp_ray, ignore_errors=True)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr.strip() == "terminated", proc.stderr
+    done = sorted(d.name for d in (cut / "samples").iterdir())
+    assert 1 <= len(done) <= 3 and all(n.isdigit() for n in done), done  # no temporary left
+    for n in done:
+        assert all((cut / "samples" / n / f).is_file() for f in SAMPLE_FILES)
+
+
+def test_a_local_ray_off_loopback_is_warned_about(capsys):
+    """Should a Ray version ignore the loopback switch, the command says where it listens."""
+    from types import SimpleNamespace
+
+    from gentlegrasp._ray import _warn_unless_loopback
+
+    for ip, warned in (("127.0.0.1", False), ("::1", False), ("192.0.2.2", True)):
+        fake = SimpleNamespace(util=SimpleNamespace(get_node_ip_address=lambda ip=ip: ip))
+        _warn_unless_loopback(fake)
+        err = capsys.readouterr().err
+        assert (
+            f"warning: --ray: the local Ray listens on {ip}, not only 127.0.0.1" in err
+        ) is warned

@@ -44,10 +44,18 @@ class _Group(click.Group):
         return super().get_command(ctx, name)
 
     def invoke(self, ctx: click.Context) -> Any:
+        # click reports an EOFError as "aborted", exit 130, like Ctrl-C; from a command it is
+        # a cut file that some reader did not name (a 0-byte .npz raises it inside NumPy)
         try:
             return super().invoke(ctx)
         except KeyboardInterrupt as exc:  # past click, which would print an empty line first
             raise _Interrupted from exc
+        except EOFError as e:
+            raise UserError(
+                f"unexpected end of a file while reading it ({e or 'EOFError'}): a file this "
+                "command reads is empty or cut short; rerun with GENTLEGRASP_TRACEBACK=1 to see "
+                "which"
+            ) from e
 
 
 class _Interrupted(BaseException):
@@ -393,6 +401,13 @@ def generate_cmd(
     from .dataset import GenerateArgs, generate
     from .dataset import export_aligned as export
 
+    names = tuple(n.strip() for raw in item_list for n in raw.split(","))
+    if "" in names:  # `--items ""` or `--items a,,b` was dropped and --split used instead
+        bad = next(raw for raw in item_list if "" in (n.strip() for n in raw.split(",")))
+        raise UserError(
+            f"--items: empty item name in {bad!r}; give catalog names separated by commas "
+            "(`gentlegrasp items` lists them), or leave --items out to draw from --split"
+        )
     args = GenerateArgs(
         backend=backend,
         split=split,
@@ -401,7 +416,7 @@ def generate_cmd(
         size=size,
         mode=mode,
         items_per_scene=items_per_scene,
-        items=tuple(n.strip() for raw in item_list for n in raw.split(",") if n.strip()),
+        items=names,
         profile=profile,
     )
     info = generate(args, out_dir, workers=workers, progress=not no_progress, ray=ray)

@@ -18,10 +18,13 @@ class PluginError(Exception):
 
 
 class Terminated(BaseException):
-    """SIGTERM (or SIGHUP) arrived while an output folder was being built: raised in the main
-    thread so that the half-built folder is removed; the CLI exits with 128 + the signal."""
+    """SIGTERM (or SIGHUP), raised in the main thread where the process must clean up before
+    it goes: a half-built output folder is removed, the ``--ray`` driver ends its actors and its
+    local Ray. Not an :class:`Exception`, so no ``except Exception`` swallows it, and not a
+    ``KeyboardInterrupt``, which click reports as "aborted". The console entry point prints
+    ``terminated`` and exits with 128 + the signal (143 for SIGTERM)."""
 
-    def __init__(self, signum: int) -> None:
+    def __init__(self, signum: int = 15) -> None:
         super().__init__(signum)
         self.signum = signum
         self.exit_code = 128 + signum

@@ -198,6 +198,35 @@ def _scene_path(out: Path, index: int) -> Path:
     return out / "scenes" / f"{index:06d}.json"
 
 
+def _done_scenes(out: Path, scenes: int) -> set[int]:
+    """Indices below ``scenes`` whose scene file exists: one listing of ``scenes/``, so a
+    resume costs what the folder holds, not one ``stat`` per asked-for scene."""
+    try:
+        names = os.listdir(out / "scenes")
+    except (FileNotFoundError, NotADirectoryError):
+        return set()
+    done = set()
+    for name in names:
+        stem, _, ext = name.partition(".")
+        if ext != "json" or not stem.isascii() or not stem.isdigit():
+            continue
+        i = int(stem)
+        if i < scenes and _scene_path(out, i).name == name and (out / "scenes" / name).is_file():
+            done.add(i)
+    return done
+
+
+def _read_done_scenes(out: Path, scenes: int) -> dict[int, dict[str, Any]]:
+    """The records of the finished scenes below ``scenes`` (their figure images loaded once
+    to check them); a damaged file is a one-line error naming it."""
+    kept = {i: _read_scene(out, i) for i in sorted(_done_scenes(out, scenes))}
+    for i in kept:
+        npz = _scene_path(out, i).with_suffix(".npz")
+        if i < FIGURE_SCENES and npz.exists():
+            _load_scene_npz(npz)
+    return kept
+
+
 def _run_scene(index: int, out: str) -> tuple[int, int]:
     """Evaluate scene ``index`` and write its file; returns (index, attempts)."""
     from ._episode import run_clutter_episode, run_single_scene
@@ -343,9 +372,41 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
+def _damaged_scene(path: Path, why: str) -> UserError:
+    """The one-line error for a scene file that cannot be read back (the run's own writes are
+    atomic, so this is damage from outside: a disk, a copy, an editor)."""
+    json_path = path.with_suffix(".json")
+    also = f" and {path}" if path != json_path else " and its .npz (if any)"
+    return UserError(
+        f"{path}: damaged scene file ({why}); delete {json_path}{also}, then run the same "
+        f"command again to evaluate scene {int(path.stem)} anew"
+    )
+
+
+def _read_scene(out: Path, index: int) -> dict[str, Any]:
+    """The record of a finished scene, or a :func:`_damaged_scene` error naming its file."""
+    path = _scene_path(out, index)
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise _damaged_scene(path, f"{type(e).__name__}: {e}") from None
+    if not isinstance(record, dict) or not all(
+        isinstance(record.get(k), list) for k in ("attempts", "episodes", "items")
+    ):
+        raise _damaged_scene(path, "not a scene record: no attempts / episodes / items lists")
+    return record
+
+
 def _load_scene_npz(path: Path) -> dict[str, Any]:
-    with np.load(path, allow_pickle=False) as z:
-        return {k.replace("__", "/"): z[k] for k in z.files}
+    """A scene's images (figure scenes only), or a :func:`_damaged_scene` error. A 0-byte or
+    cut file raises ``EOFError`` inside NumPy, which click would report as "aborted"."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k.replace("__", "/"): z[k] for k in z.files}
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:
+        raise _damaged_scene(path, f"{type(e).__name__}: {e or 'empty or cut file'}") from None
 
 
 def _cleanup_tmp(folder: Path) -> None:
@@ -383,15 +444,18 @@ def run_evaluation(
         raise UserError(f"--workers: expected >= 1, got {workers}")
     out = Path(out)
     check_out_dir(out, args)
+    # the finished scenes are read back first, so a damaged file stops the run before any
+    # work (and before a Ray starts)
+    kept = _read_done_scenes(out, args.scenes)
     with contextlib.ExitStack() as stack:
         session = None
-        if ray is not None and any(not _scene_path(out, i).is_file() for i in range(args.scenes)):
+        if ray is not None and len(kept) < args.scenes:
             from .._ray import ray_session
 
             session = stack.enter_context(
                 ray_session(None if ray == "local" else ray, num_cpus=workers)
             )
-        return _run_evaluation(args, out, workers or 1, progress, echo, session, workers)
+        return _run_evaluation(args, out, workers or 1, progress, echo, session, workers, kept)
 
 
 def _run_evaluation(
@@ -402,6 +466,7 @@ def _run_evaluation(
     echo: Any,
     session: Any,
     actors: int | None,
+    kept: dict[int, dict[str, Any]],
 ) -> dict[str, Any]:
     fresh_dir = not out.exists()
     fresh = not (out / "manifest.json").exists()
@@ -409,7 +474,7 @@ def _run_evaluation(
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
     try:
-        return _run(args, out, workers, progress, echo, session, actors)
+        return _run(args, out, workers, progress, echo, kept, session, actors)
     except BaseException:
         if fresh and not any((out / "scenes").glob("*.json")):
             _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint: no trace
@@ -432,6 +497,7 @@ def _run(
     workers: int,
     progress: bool,
     echo: Any,
+    kept: dict[int, dict[str, Any]],
     session: Any = None,
     actors: int | None = None,
 ) -> dict[str, Any]:
@@ -440,7 +506,7 @@ def _run(
     (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
     _cleanup_tmp(out / "scenes")
-    todo = [i for i in range(args.scenes) if not _scene_path(out, i).is_file()]
+    todo = [i for i in range(args.scenes) if i not in kept]
     done0 = args.scenes - len(todo)
     if done0:
         echo(f"{out}: resuming, {done0}/{args.scenes} scenes already done")
@@ -501,7 +567,7 @@ def _run(
     wall = time.perf_counter() - t0
     cpu = _cpu_seconds() - cpu0
 
-    scenes = [json.loads(_scene_path(out, i).read_text()) for i in range(args.scenes)]
+    scenes = [kept[i] if i in kept else _read_scene(out, i) for i in range(args.scenes)]
     records = [r for s in scenes for r in s["attempts"]]
     episodes = [e for s in scenes for e in s["episodes"]]
     lines = "".join(json.dumps(r, sort_keys=True) + "\n" for r in records)
