@@ -297,9 +297,10 @@ def test_detect_checks_the_header_before_decoding(d, tmp_path, monkeypatch, caps
     """The 100 MP image is refused from its PNG header alone: the decoder is never called."""
 
     def no_decode(*a, **k):
-        raise AssertionError("cv2.imread called on an oversized image")
+        raise AssertionError("OpenCV's decoder called on an oversized image")
 
     monkeypatch.setattr(cv2, "imread", no_decode)
+    monkeypatch.setattr(cv2, "imdecode", no_decode)
     line = error_line(
         *call(
             ["detect", "--depth", d / "huge.png", "--px-per-m", 300, "--out", tmp_path / "o"],

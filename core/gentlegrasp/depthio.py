@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import struct
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from .types import CameraIntrinsics
 
 __all__ = [
     "DEPTH_SUFFIXES",
+    "MAX_IMAGE_FILE_BYTES",
     "MAX_INTRINSICS_BYTES",
     "MAX_PIXELS",
     "MAX_PX_PER_M",
@@ -104,6 +106,68 @@ def _check_size(path: Path, what: str, W: int, H: int) -> None:
         )
 
 
+#: Largest image file read (bytes): an uncompressed 8 MP image of 8 bytes per pixel, plus room
+#: for metadata. Files are read whole by Python and decoded from memory (see
+#: :func:`gentlegrasp.io.decode_image`).
+MAX_IMAGE_FILE_BYTES = MAX_PIXELS * 8 + (16 << 20)
+
+
+def _read_bytes(path: Path, what: str) -> bytes:
+    """The whole file, at most :data:`MAX_IMAGE_FILE_BYTES`; UserError naming ``what``."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_IMAGE_FILE_BYTES + 1)
+    except OSError as e:
+        raise UserError(f"{_label(what, path)}: cannot read ({e.strerror})") from None
+    if len(data) > MAX_IMAGE_FILE_BYTES:
+        raise UserError(
+            f"{_label(what, path)}: larger than the {MAX_IMAGE_FILE_BYTES >> 20} MiB allowed for "
+            "an image file of at most 8 MP"
+        )
+    return data
+
+
+def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
+    """Walk a PNG's chunks (lengths, CRCs, an IDAT, the closing IEND) before libpng sees it, so
+    that a truncated or corrupt file is one UserError (libpng would also print its own
+    ``libpng error: ...`` line on stderr)."""
+    pos, n, idat = 8, len(data), False
+    while True:
+        if pos + 12 > n:
+            raise UserError(
+                f"{_label(what, path)}: broken PNG (truncated: the file ends after {n} bytes, "
+                "before the IEND chunk)"
+            )
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        ctype = data[pos + 4 : pos + 8]
+        end = pos + 8 + length
+        if length > 0x7FFFFFFF or end + 4 > n:
+            raise UserError(
+                f"{_label(what, path)}: broken PNG (truncated: chunk {ctype.decode('latin-1')!r} "
+                f"at byte {pos} needs {length} bytes, the file ends after {n})"
+            )
+        (crc,) = struct.unpack(">I", data[end : end + 4])
+        if zlib.crc32(data[pos + 4 : end]) != crc:
+            raise UserError(
+                f"{_label(what, path)}: broken PNG (CRC error in chunk "
+                f"{ctype.decode('latin-1')!r} at byte {pos}: the file is corrupt)"
+            )
+        idat = idat or ctype == b"IDAT"
+        pos = end + 4
+        if ctype == b"IEND":
+            break
+    if not idat:
+        raise UserError(f"{_label(what, path)}: broken PNG (no image data: no IDAT chunk)")
+
+
+def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:
+    from .io import decode_image
+
+    data = _read_bytes(path, what)
+    _check_png_chunks(data, path, what)
+    return decode_image(data, flags)
+
+
 def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     """``(width, height, bit_depth, channels, colour_name)`` from a PNG's IHDR chunk, without
     decoding the pixels. ``what`` names the option in messages (e.g. ``"--depth"``). Raises
@@ -150,7 +214,7 @@ def read_grey_png(path: Path, what: str, *, expect: tuple[int, int] | None = Non
         raise UserError(f"{_label(what, path)}: {grey_rule}, got {colour} ({channels} channels)")
     if bits not in (8, 16):
         raise UserError(f"{_label(what, path)}: expected an 8- or 16-bit grey PNG, got {bits}-bit")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    img = _decode_png(path, what, cv2.IMREAD_UNCHANGED)
     if img is None or img.shape[:2] != (H, W):
         raise UserError(f"{_label(what, path)}: broken PNG (the pixel data cannot be decoded)")
     if img.ndim == 3:
@@ -262,14 +326,16 @@ def _read_npz(path: Path, what: str) -> np.ndarray:
 def _read_cv2(path: Path, what: str, kind: str) -> np.ndarray:
     import cv2
 
+    from .io import decode_image
+
     if kind == "TIFF":
         _check_size(path, what, *_tiff_size(path, what))
-    elif not cv2.haveImageReader(str(path)):
+    img = decode_image(_read_bytes(path, what), cv2.IMREAD_UNCHANGED)
+    if img is None and kind == "OpenEXR" and not _have_exr():
         raise UserError(
             f"{_label(what, path)}: this OpenCV build cannot read {kind} files; save the depth "
             "as .npy (float metres), a float .tiff or a 16-bit PNG (millimetres)"
         )
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise UserError(f"{_label(what, path)}: broken {kind} (the pixel data cannot be decoded)")
     if img.ndim == 3:
@@ -284,6 +350,20 @@ def _read_cv2(path: Path, what: str, kind: str) -> np.ndarray:
             )
     _check_size(path, what, img.shape[1], img.shape[0])
     return img
+
+
+def _have_exr() -> bool:
+    """Whether this OpenCV decodes OpenEXR (asked with a tiny EXR of its own, never the user's
+    file name: OpenCV crashes on a name that is not valid UTF-8)."""
+    import cv2
+
+    from .io import decode_image
+
+    try:
+        ok, buf = cv2.imencode(".exr", np.zeros((1, 1), np.float32))
+    except cv2.error:
+        return False
+    return bool(ok) and decode_image(buf.tobytes(), cv2.IMREAD_UNCHANGED) is not None
 
 
 def _to_metres(
@@ -424,7 +504,12 @@ def read_rgb(
             else ("an empty file" if not head else "a file that is not an image")
         )
         raise UserError(f"{_label(what, path)}: expected a colour image (PNG or JPEG), got {got}")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if kind == "PNG":
+        img = _decode_png(path, what, cv2.IMREAD_COLOR)
+    else:
+        from .io import decode_image
+
+        img = decode_image(_read_bytes(path, what), cv2.IMREAD_COLOR)
     if img is None:
         raise UserError(f"{_label(what, path)}: broken {kind} (the pixel data cannot be decoded)")
     if img.dtype != np.uint8:

@@ -22,6 +22,7 @@ __all__ = [
     "MAX_FILE_BYTES",
     "atomic_write_bytes",
     "atomic_write_text",
+    "decode_image",
     "encode_png",
     "load_json_file",
     "read_png",
@@ -103,6 +104,21 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
     atomic_write_bytes(path, data)
 
 
+def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
+    """Decode image file bytes with OpenCV (``cv2.imdecode``; ``flags`` default
+    ``IMREAD_UNCHANGED``); None when OpenCV cannot decode them.
+
+    Read the bytes with Python (``Path.read_bytes``) and decode them here instead of passing a
+    path to ``cv2.imread`` / ``cv2.imwrite`` / ``cv2.haveImageReader``: OpenCV's Python binding
+    crashes the process (segmentation fault) on a file name that is not valid UTF-8."""
+    import cv2
+
+    if not data:
+        return None
+    buf = np.frombuffer(data, np.uint8)
+    return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED if flags is None else flags)
+
+
 def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
     """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file."""
     import cv2
@@ -110,7 +126,11 @@ def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"{p}: file not found")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED if flags is None else flags)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise ValueError(f"{p}: cannot read ({e.strerror or e})") from None
+    img = decode_image(data, flags)
     if img is None:
         raise ValueError(f"{p}: not a readable image")
     if img.ndim == 3:

@@ -200,6 +200,21 @@ def _find_input(root: Path, recorded: str) -> Path | None:
     return None
 
 
+def _read_image(path: Path, flags: int) -> np.ndarray | None:
+    """A picture / depth file of a detect output, or None when it cannot be read or decoded (the
+    scene then falls back as its note says). Never passes the name to OpenCV: see
+    :func:`gentlegrasp.io.decode_image`."""
+    from ..depthio import MAX_IMAGE_FILE_BYTES
+    from ..io import decode_image
+
+    try:
+        if path.stat().st_size > MAX_IMAGE_FILE_BYTES:
+            return None
+        return decode_image(path.read_bytes(), flags)
+    except OSError:
+        return None
+
+
 def load_detect(root: Path) -> Scene:
     """A detect output as a scene (see the module docstring)."""
     import cv2
@@ -229,7 +244,7 @@ def load_detect(root: Path) -> Scene:
     pic = root / "grasps.png"
     rgb = None
     if pic.is_file() and _inside(root, pic):
-        img = cv2.imread(str(pic), cv2.IMREAD_COLOR)
+        img = _read_image(pic, cv2.IMREAD_COLOR)
         if img is not None and img.shape[:2] == (H, W):
             rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
     if rgb is None:
@@ -238,7 +253,7 @@ def load_detect(root: Path) -> Scene:
     m = _KIND_16.search(str(doc.get("depth_kind", "")))
     src = _find_input(root, str(doc.get("depth_file", ""))) if doc.get("depth_file") else None
     if m and src is not None:
-        raw = cv2.imread(str(src), cv2.IMREAD_UNCHANGED)
+        raw = _read_image(src, cv2.IMREAD_UNCHANGED)
         if raw is not None and raw.shape == (H, W) and raw.dtype == np.uint16:
             depth = raw.astype(np.float32) * np.float32(float(m.group(1)))
             depth[raw == 0] = np.nan
