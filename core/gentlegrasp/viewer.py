@@ -19,6 +19,8 @@ import errno
 import ipaddress
 import socket
 import sys
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -96,27 +98,46 @@ def _warn(msg: str) -> None:
     print(f"warning: {msg}", file=sys.stderr, flush=True)
 
 
+_ALLOWED_HOSTS = (
+    "expected an IP address of this machine, e.g. 127.0.0.1 (local only, the default) or "
+    "0.0.0.0 (all interfaces)"
+)
+
+
+def bind_address(host: str) -> str:
+    """The address the server binds for ``--host``: ``localhost`` is 127.0.0.1 and an
+    IPv4-mapped IPv6 address (``::ffff:127.0.0.1``) is its IPv4 address (asyncio's server
+    binds IPv6 sockets IPv6-only, where a mapped address cannot be bound). UserError for
+    anything that is not an IP address."""
+    if host == "localhost":
+        return "127.0.0.1"
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        raise UserError(f"--host {host!r}: not an IP address; {_ALLOWED_HOSTS}") from None
+    mapped = getattr(ip, "ipv4_mapped", None)
+    return str(mapped if mapped is not None else ip)
+
+
 def check_bind(host: str, port: int, *, tries: int = 100) -> tuple[int, bool]:
     """Check ``host`` / ``port`` before the server starts (viser itself would hang or raise in
     its thread): ``host`` an IP address of this machine or ``localhost``, ``port`` 0-65535
     (0 = any free port). Returns ``(port, loopback)``: the first free port from ``port`` up
-    (within ``tries``) and whether ``host`` is local-only. Raises UserError naming the option."""
+    (within ``tries``) and whether ``host`` is local-only. The test binds as the server will
+    (the :func:`bind_address`, IPv6 sockets IPv6-only, as asyncio does). Raises UserError
+    naming the option."""
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise UserError(f"--port {port!r}: expected a port number 0 to 65535 (0 = any free port)")
-    allowed = "expected an IP address of this machine, e.g. 127.0.0.1 (local only, the default) or 0.0.0.0 (all interfaces)"
-    if host == "localhost":
-        addr = "127.0.0.1"
-    else:
-        try:
-            addr = str(ipaddress.ip_address(host))
-        except ValueError:
-            raise UserError(f"--host {host!r}: not an IP address; {allowed}") from None
+    allowed = _ALLOWED_HOSTS
+    addr = bind_address(host)
     ip = ipaddress.ip_address(addr)
     family = socket.AF_INET6 if ip.version == 6 else socket.AF_INET
 
     def try_bind(p: int) -> OSError | None:
         with socket.socket(family, socket.SOCK_STREAM) as s:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as asyncio's server does
+            if family == socket.AF_INET6 and hasattr(socket, "IPPROTO_IPV6"):
+                s.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)  # as asyncio does
             try:
                 s.bind((addr, p))
             except OSError as e:
@@ -143,9 +164,8 @@ def start_server(host: str, port: int) -> tuple[Any, str]:
     """Check ``host`` / ``port`` (:func:`check_bind`), start a viser server with the viewer's
     theme and print the warnings (port moved, non-loopback host); returns ``(server, url)``."""
     free, loopback = check_bind(host, port)
-    import viser
-
-    server = viser.ViserServer(host=host, port=free, verbose=False)
+    addr = bind_address(host)
+    server = _start_viser(addr, free, host=host)
     actual = server.get_port()
     if port != 0 and actual != port:
         _warn(f"port {port} is in use; the viewer moved to port {actual}")
@@ -155,8 +175,57 @@ def start_server(host: str, port: int) -> tuple[Any, str]:
             f"authentication, anyone who can reach port {actual} here can see it; use the "
             "default 127.0.0.1 (with an SSH tunnel for remote viewing) unless that is intended"
         )
-    shown = f"[{host}]" if ":" in host else host
+    shown = f"[{addr}]" if ":" in addr else addr
     return server, f"http://{shown}:{actual}"
+
+
+#: Longest wait for viser's server to start (it normally takes about 0.1 s).
+START_TIMEOUT_S = 20.0
+
+
+def _start_viser(addr: str, port: int, *, host: str) -> Any:
+    """``viser.ViserServer(addr, port)``, or a UserError within about a second when it cannot
+    listen. viser's constructor waits forever for its server thread, which gives up silently
+    when no port from ``port`` up can be bound (e.g. taken between :func:`check_bind` and
+    here): the constructor runs in a helper thread, and when viser's own thread has ended
+    without the server being ready, or after :data:`START_TIMEOUT_S`, this raises."""
+    import viser
+
+    box: dict[str, Any] = {}
+
+    def make() -> None:
+        try:
+            box["server"] = viser.ViserServer(host=addr, port=port, verbose=False)
+        except BaseException as e:  # reported by the caller's thread
+            box["error"] = e
+
+    before = set(threading.enumerate())
+    helper = threading.Thread(target=make, name="gentlegrasp-viser-start", daemon=True)
+    helper.start()
+    t0 = time.monotonic()
+    seen = False  # whether viser's server thread was seen running
+    while True:
+        helper.join(0.02)
+        if not helper.is_alive():
+            break
+        alive = [t for t in threading.enumerate() if t not in before and t is not helper]
+        seen = seen or bool(alive)
+        waited = time.monotonic() - t0
+        if (not alive and (seen or waited > 1.0)) or waited > START_TIMEOUT_S:
+            raise UserError(
+                f"--host {host} --port {port}: the viewer's server could not listen there "
+                f"(its start gave up after {waited:.1f} s); give a free port, or 0, and an "
+                f"address of this machine; {_ALLOWED_HOSTS}"
+            )
+    if "error" in box:
+        e = box["error"]
+        if isinstance(e, OSError):
+            raise UserError(
+                f"--host {host} --port {port}: the viewer's server cannot listen "
+                f"({e.strerror or e})"
+            ) from None
+        raise e
+    return box["server"]
 
 
 def serve(
