@@ -235,7 +235,7 @@ class SceneConfig(StrictModel):
         for i, name in enumerate(items):
             if name not in known:
                 close = difflib.get_close_matches(name[:100], known, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
+                hint = f"; did you mean {close[0]!r}?" if close else "."
                 raise ValueError(
                     f"unknown catalog item {short_repr(name)} (entry {i}){hint} "
                     f"Known items: {', '.join(known)}. (`gentlegrasp items` lists them.)"

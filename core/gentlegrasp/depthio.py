@@ -194,9 +194,16 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     return width, height, bit_depth, channels, name
 
 
-def read_grey_png(path: Path, what: str, *, expect: tuple[int, int] | None = None) -> np.ndarray:
+def read_grey_png(
+    path: Path,
+    what: str,
+    *,
+    expect: tuple[int, int] | None = None,
+    kind: str = "depth image",
+) -> np.ndarray:
     """Decode a grey 8- or 16-bit PNG: one channel, or three equal channels (a grey picture
     saved as RGB). Size at most :data:`MAX_PIXELS` and ``== expect`` (H, W) when given.
+    ``kind`` names what the file should be in messages (e.g. ``"grey stiffness image"``).
 
     Returns (H, W) uint8 or uint16."""
     import cv2
@@ -225,7 +232,7 @@ def read_grey_png(path: Path, what: str, *, expect: tuple[int, int] | None = Non
         ):
             raise UserError(
                 f"{_label(what, path)}: {grey_rule}, got {colour} (3 channels) with different "
-                "channels (a colour picture, not a depth image)"
+                f"channels (a colour picture, not a {kind})"
             )
         img = np.ascontiguousarray(img[..., 0])
     expected = np.uint16 if bits == 16 else np.uint8
@@ -389,8 +396,32 @@ def _to_metres(
     else:
         raise UserError(f"{_label(what, path)}: unsupported dtype {raw.dtype}")
     with np.errstate(invalid="ignore"):
-        depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+        missing = ~np.isfinite(depth) | (depth <= 0)
+    if missing.all():
+        raise UserError(f"{_label(what, path)}: {_no_valid_pixel(raw)}")
+    depth[missing] = np.nan
     return np.ascontiguousarray(depth), kind
+
+
+def _no_valid_pixel(raw: np.ndarray) -> str:
+    """Why an array holds no valid depth: how many pixels are NaN, infinite, negative, zero."""
+    n = raw.size
+    with np.errstate(invalid="ignore"):
+        if raw.dtype.kind == "f":
+            counts = {
+                "NaN": int(np.isnan(raw).sum()),
+                "infinite": int(np.isinf(raw).sum()),
+                "negative": int((raw < 0).sum()),
+                "0": int((raw == 0).sum()),
+            }
+            allowed = "depth in metres > 0 (NaN, inf, 0 and negative values mark missing pixels)"
+        else:
+            counts = {"negative": int((raw < 0).sum()), "0": int((raw == 0).sum())}
+            allowed = "depth in --depth-scale units > 0 (0 = missing)"
+    if counts["0"] == n:
+        return f"no valid pixel (every pixel is 0 = missing); expected {allowed}"
+    got = ", ".join(f"{c} {k}" for k, c in counts.items() if c)
+    return f"no valid pixel: of {n} pixels, {got}; expected {allowed}"
 
 
 def read_depth(

@@ -21,6 +21,7 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_FILE_BYTES",
     "atomic_write_bytes",
+    "atomic_write_files",
     "atomic_write_text",
     "decode_image",
     "encode_png",
@@ -52,14 +53,9 @@ def _target_mode(path: Path) -> int:
         return 0o666 & ~_umask()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
-
-    The file gets the usual permissions (those of the file it replaces, else 0o666 less the
-    umask), not ``mkstemp``'s 0o600. On any error the temporary file is removed and the error
-    (e.g. ``OSError`` ENOSPC) propagates; ``path`` is then unchanged."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _write_temp(path: Path, data: bytes) -> str:
+    """``data`` written and fsynced to a new temporary file next to ``path`` (with the
+    permissions ``path`` will get); returns its name. On any error it is removed."""
     mode = _target_mode(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -69,10 +65,51 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        raise
+    return tmp
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
+
+    The file gets the usual permissions (those of the file it replaces, else 0o666 less the
+    umask), not ``mkstemp``'s 0o600. On any error the temporary file is removed and the error
+    (e.g. ``OSError`` ENOSPC) propagates; ``path`` is then unchanged."""
+    atomic_write_files({path: data})
+
+
+def atomic_write_files(files: dict[str | Path, bytes]) -> None:
+    """Write several files all or nothing (as far as the file system allows): every file goes
+    to a temporary file first (in its own folder, created if missing), and only when all are
+    written are they renamed into place, in the order given. On an error while writing (e.g.
+    ``OSError`` ENOSPC: a full disk) the temporary files, and the folders this call created,
+    are removed and the error propagates; no target is changed."""
+    paths = [Path(p) for p in files]
+    created: list[Path] = []
+    for parent in dict.fromkeys(p.parent for p in paths):
+        missing = []
+        q = parent
+        while not q.exists() and q.parent != q:
+            missing.append(q)
+            q = q.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        created.extend(missing)  # deepest first
+    temps: list[str] = []
+    try:
+        for path, data in zip(paths, files.values(), strict=True):
+            temps.append(_write_temp(path, data))
+        for tmp, path in zip(temps, paths, strict=True):
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp in temps:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        for q in created:
+            with contextlib.suppress(OSError):
+                q.rmdir()  # only when still empty
         raise
 
 

@@ -480,7 +480,7 @@ class Registry:
                 family,
                 name,
                 list(entries),
-                [r for r in self.records.values() if r.error or r.warnings],
+                [r for r in self.records.values() if r.error or r.warnings or r.disabled],
             )
         )
 
@@ -519,14 +519,18 @@ def unknown_name_message(
     shown = short_repr(name)
     msg = f"{where}: unknown {kind} {shown}" if where else f"unknown {kind} {shown}"
     close = difflib.get_close_matches(clip(str(name), 100), known, n=1)
-    if close:
-        msg += f"; did you mean {close[0]!r}?"
+    msg += f"; did you mean {close[0]!r}?" if close else "."
     msg += f" Registered: {', '.join(known) if known else '(none)'}."
     failed = list(failed)
-    bad = [r.name for r in failed if r.error]
+    off = sorted(r.name for r in failed if r.disabled)
+    if off:
+        msg += (
+            f" (Disabled by {DISABLE_ENV}: {', '.join(off)}; a disabled plugin registers nothing.)"
+        )
+    bad = [r.name for r in failed if r.error and not r.disabled]
     if bad:
         msg += f" (Plugins that failed to load: {', '.join(bad)}; see `gentlegrasp plugins`.)"
-    warned = [r.name for r in failed if not r.error and r.warnings]
+    warned = [r.name for r in failed if not r.error and not r.disabled and r.warnings]
     if warned:
         msg += f" (Plugins with warnings, e.g. a misspelled hook: {', '.join(warned)}; see `gentlegrasp plugins`.)"
     return msg

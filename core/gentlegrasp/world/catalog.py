@@ -918,7 +918,7 @@ def get_item(name: str) -> Item:
         if isinstance(name, str) and name in CATALOG:
             return CATALOG[name]
     close = difflib.get_close_matches(str(name), list(CATALOG), n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
+    hint = f"; did you mean {close[0]!r}?" if close else "."
     raise ValueError(
         f"unknown catalog item {name!r}{hint} Known items: {', '.join(CATALOG)}. "
         "(`gentlegrasp items` lists them with their source.)"

@@ -6,8 +6,12 @@ with the ``files`` sensor): image sizes come from the file header before decodin
 :data:`MAX_PIXELS` pixels), the ``--intrinsics`` JSON is schema-checked (integer sizes, finite
 positive focal lengths), float options must be finite, and ``--out`` must be a writable folder.
 ``--estimator NAME`` builds a registered stiffness estimator through the core registry (this
-plugin imports no other plugin) and runs it on the image, with its own preprocessing.
-Nothing is written unless the run succeeds (``grasps.png`` first, ``candidates.json`` last).
+plugin imports no other plugin) and runs it on the image, with its own preprocessing;
+``--scorer NAME`` takes any registered grasp scorer the same way (one that needs a simulator
+or its segmentation image is refused, saying so).
+Nothing is written unless the run succeeds: every output file goes to a temporary file first and
+all are renamed into place together (``candidates.json`` last; see
+:func:`gentlegrasp.io.atomic_write_files`).
 """
 
 from __future__ import annotations
@@ -222,6 +226,90 @@ def _load_config(path: Path | None, scorer: str) -> tuple[dict[str, Any], dict[s
     return data, gripper
 
 
+#: detect's options that set a scorer option: option key -> command-line option
+_CLI_OPTIONS = {
+    "top_k": "--top-k",
+    "heights": "--heights",
+    "roi": "--roi",
+    "margin": "--margin",
+    "threads": "--threads",
+    "px_per_m": "--px-per-m",
+}
+
+
+def _scorer_entry(name: Any) -> Any:
+    """The registration of ``--scorer NAME`` (any registered grasp scorer); UserError for an
+    unknown name (listing the registered ones) or one that cannot run on a depth image."""
+    from gentlegrasp.plugins import get_registry
+
+    entry = get_registry().get("grasp_scorers", name, where="--scorer")
+    if getattr(entry.factory, "needs_backend", False):
+        raise UserError(
+            f"--scorer {name}: needs a simulator backend and cannot run on a depth image file; "
+            "use it in a pipeline (`gentlegrasp run`), or pick another scorer "
+            "(`gentlegrasp plugins` lists them)"
+        )
+    return entry
+
+
+def _check_cli_options(entry: Any, cli: dict[str, Any], shown: dict[str, Any]) -> None:
+    """Each scorer option set by a detect option (``cli``: key -> value; ``shown``: key -> the
+    value as the user gave it), checked alone against the scorer's options so the error names
+    the command-line option and the scorer's real range."""
+    from pydantic import ValidationError
+
+    from gentlegrasp.validation import short_repr
+
+    model = entry.config
+    for key, value in cli.items():
+        opt = _CLI_OPTIONS[key]
+        if model is None or key not in model.model_fields:
+            has = ", ".join(model.model_fields) if model is not None else "none"
+            raise UserError(
+                f"{opt}: scorer {entry.name!r} has no option {key!r} (its options: {has})"
+            )
+        try:
+            model.model_validate({key: value})
+        except ValidationError as e:
+            errs = [x for x in e.errors() if tuple(x.get("loc", ()))[:1] == (key,)]
+            if errs:
+                msg = str(errs[0].get("msg", "invalid value")).removeprefix("Value error, ")
+                raise UserError(
+                    f"{opt} {short_repr(shown.get(key, value))}: {msg} (scorer {entry.name!r}, "
+                    f"option {key})"
+                ) from None
+
+
+def _check_depth_only(options: Any, where: str, scorer: str) -> None:
+    """Scorer options that need the simulator's segmentation image (detect has none)."""
+    if options is None:
+        return
+    for key, value in options.model_dump().items():
+        if value == "segmentation":
+            raise UserError(
+                f"{where}.{key}: 'segmentation' needs the simulator's segmentation image; "
+                f"detect has only the depth image (set {key}: depth / all, or run scorer "
+                f"{scorer!r} in a simulator pipeline)"
+            )
+
+
+def _check_scale(options: Any, source: str | None) -> None:
+    """The image scale against the FGE graspability Gaussian: ``gaussian_sigma`` metres at
+    ``px_per_m`` must be at most the engine's :data:`MAX_SIGMA_PX` pixels. ``source`` names
+    where the scale came from (None: from the intrinsics, checked by the scorer)."""
+    from ._templates import MAX_SIGMA_PX
+
+    gs = getattr(options, "gaussian_sigma", None)
+    scale = getattr(options, "px_per_m", None)
+    if source is None or not gs or not scale or gs * scale <= MAX_SIGMA_PX:
+        return
+    raise UserError(
+        f"{source} {scale:g}: too large for the graspability Gaussian (gaussian_sigma {gs:g} m "
+        f"is {gs * scale:.4g} px at this scale, the engine takes at most {MAX_SIGMA_PX:g} px); "
+        f"give at most {MAX_SIGMA_PX / gs:g} px/m, or a smaller gaussian_sigma in --config"
+    )
+
+
 def _build_estimator(name: str, checkpoint: Path | None) -> Any:
     """Build a registered stiffness estimator by name through the core registry (so this
     plugin never imports another plugin). ``checkpoint`` becomes its ``checkpoint`` option."""
@@ -246,6 +334,13 @@ def _build_estimator(name: str, checkpoint: Path | None) -> Any:
     except (ValueError, OSError) as e:
         detail = " ".join(str(e).split())
         raise UserError(f"--estimator {name}: {detail}") from None
+
+
+def _needs_stiffness(scorer: str) -> str:
+    return (
+        f"--scorer {scorer} needs --stiffness FILE (8-bit PNG, stiffness = value / 255) "
+        "or --estimator NAME (e.g. pix2stiffness) to estimate one from the depth image"
+    )
 
 
 def run_detect(
@@ -294,10 +389,8 @@ def run_detect(
     import numpy as np
 
     from gentlegrasp.config import GripperConfig, validate_model
-    from gentlegrasp.io import atomic_write_bytes, atomic_write_text
+    from gentlegrasp.io import atomic_write_files
     from gentlegrasp.types import Frame, GripperSpec, StiffnessMap
-
-    from ._options import FGEOptions, StiffnessFGEOptions
 
     for name, v in (
         ("--px-per-m", px_per_m),
@@ -323,11 +416,9 @@ def run_detect(
         raise UserError("give either --stiffness FILE or --estimator NAME, not both")
     if checkpoint is not None and estimator is None:
         raise UserError("--checkpoint needs --estimator (e.g. --estimator pix2stiffness)")
+    entry = _scorer_entry(scorer)
     if stiffness is None and estimator is None and scorer == "stiffness_fge":
-        raise UserError(
-            "--scorer stiffness_fge needs --stiffness FILE (8-bit PNG, stiffness = value / 255) "
-            "or --estimator NAME (e.g. pix2stiffness) to estimate one from the depth image"
-        )
+        raise UserError(_needs_stiffness(scorer))
     d, depth_kind = read_depth(
         Path(depth),
         what="--depth",
@@ -381,23 +472,38 @@ def run_detect(
                 )
     if px_per_m is not None:
         opts.setdefault("px_per_m", px_per_m)
+    cli: dict[str, Any] = {}
+    if px_per_m is not None and gpx is None:
+        cli["px_per_m"] = px_per_m
     if top_k is not None:
-        opts["top_k"] = top_k
+        cli["top_k"] = top_k
     if heights_m is not None:
-        opts["heights"] = heights_m
+        cli["heights"] = heights_m
     if region is not None:
-        opts["roi"] = list(region)
+        cli["roi"] = list(region)
     if margin:
-        opts["margin"] = margin
+        cli["margin"] = margin
     if threads is not None:
-        opts["threads"] = threads
-    model = StiffnessFGEOptions if scorer == "stiffness_fge" else FGEOptions
+        cli["threads"] = threads
+    _check_cli_options(entry, cli, {"heights": heights, "roi": roi})
+    opts.update(cli)
     where = f"{config}: scorer" if config is not None else "options"
-    options = validate_model(model, opts, where=where)
-    if config is not None and (options.roi is not None or options.margin):
+    if entry.config is None:
+        if opts:
+            raise UserError(f"{where}: scorer {scorer!r} takes no options, got {sorted(opts)}")
+        options = None
+    else:
+        options = validate_model(entry.config, opts, where=where)
+    _check_depth_only(options, where, scorer)
+    if px_per_m is not None:
+        _check_scale(options, "--px-per-m")
+    elif config is not None and gpx is None and "px_per_m" in opts:
+        _check_scale(options, f"{config}: px_per_m")
+    roi_opt = getattr(options, "roi", None)
+    if config is not None and (roi_opt is not None or getattr(options, "margin", 0)):
         # the region may come from the config file: checked against the image here too
         check_region(
-            None if options.roi is None else list(options.roi),
+            None if roi_opt is None else list(roi_opt),
             options.margin,
             (H, W),
             roi_name=f"{config}: roi" if region is None else "--roi",
@@ -410,9 +516,18 @@ def run_detect(
     except ValueError as e:
         raise UserError(f"{gwhere}: {e}") from None
 
+    try:
+        sc = entry.factory(options) if entry.config is not None else entry.factory()
+    except (ValueError, TypeError) as e:
+        raise UserError(f"--scorer {scorer}: {' '.join(str(e).split())}") from None
+    if getattr(sc, "needs_stiffness", False) is True and stiffness is None and estimator is None:
+        raise UserError(_needs_stiffness(scorer))
+
     S = None
     if stiffness is not None:
-        simg = read_grey_png(Path(stiffness), "--stiffness", expect=(H, W))
+        simg = read_grey_png(
+            Path(stiffness), "--stiffness", expect=(H, W), kind="grey stiffness image"
+        )
         full = 255.0 if simg.dtype == np.uint8 else 65535.0
         S = StiffnessMap(
             (simg.astype(np.float32) / np.float32(full)).astype(np.float32), source=str(stiffness)
@@ -423,7 +538,6 @@ def run_detect(
     import cv2
 
     from ._draw import depth_to_rgb, draw_grasps
-    from ._scorer import FGEScorer, StiffnessFGEScorer
 
     raw_frame = Frame(
         rgb=colour if colour is not None else np.zeros((H, W, 3), np.uint8),
@@ -448,11 +562,13 @@ def run_detect(
 
         d = inpaint_depth(d)
     frame = raw_frame.replace(depth=d)
-    sc = StiffnessFGEScorer(options) if scorer == "stiffness_fge" else FGEScorer(options)
     try:
         cands = sc.score(frame, S, gripper)
     except ValueError as e:
-        raise UserError(f"{scorer}: {e}") from None
+        msg = " ".join(str(e).split()).removeprefix(f"{scorer}: ")
+        if heights is not None and msg.startswith("height"):
+            raise UserError(f"--heights {heights}: {msg}") from None
+        raise UserError(f"--scorer {scorer}: {msg}") from None
 
     picture = out / "grasps.png"
     files: dict[str, bytes] = {}
@@ -468,7 +584,7 @@ def run_detect(
         "estimator": estimator,
         "checkpoint": None if checkpoint is None else str(checkpoint),
         "intrinsics": K.to_dict(),
-        "options": options.model_dump(),
+        "options": options.model_dump() if options is not None else {},
         "gripper_px": None if gpx is None else list(gpx),
         "gripper": g.model_dump(),
         "picture": str(picture),
@@ -495,14 +611,13 @@ def run_detect(
     )
     if not ok:
         raise RuntimeError("could not encode grasps.png")
+    files["grasps.png"] = png.tobytes()
+    files["candidates.json"] = text.encode("utf-8")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        # the pictures and maps first, the JSON (which names them) last: a failure leaves no
-        # JSON behind
-        for name, data in files.items():
-            atomic_write_bytes(out / name, data)
-        atomic_write_bytes(picture, png.tobytes())
-        atomic_write_text(out / "candidates.json", text)
+        # all or nothing: every file is written to a temporary file first and renamed into
+        # place only when all are written (the JSON, which names the others, last); a failure
+        # (e.g. a full disk) leaves --out as it was
+        atomic_write_files({out / name: data for name, data in files.items()})
     except OSError as e:
         raise UserError(f"--out {out}: cannot write ({e.strerror or e})") from None
     return doc
@@ -536,7 +651,13 @@ def run_detect(
     help="the estimator's checkpoint (pix2stiffness: a .safetensors; default: the shipped one)",
 )
 @click.option(
-    "--scorer", type=click.Choice(["fge", "stiffness_fge"]), default="fge", show_default=True
+    "--scorer",
+    default="fge",
+    show_default=True,
+    metavar="NAME",
+    help="registered grasp scorer (`gentlegrasp plugins` lists them: fge, stiffness_fge, "
+    "stiffness_stability, and those of installed plugins); stiffness_fge / "
+    "stiffness_stability need --stiffness or --estimator",
 )
 @click.option(
     "--stiffness",
@@ -554,7 +675,8 @@ def run_detect(
     "--px-per-m",
     type=PositiveFinite(max=MAX_PX_PER_M),
     default=None,
-    help="fixed image scale in pixels per metre (instead of --intrinsics), at most 1e9",
+    help="fixed image scale in pixels per metre (instead of --intrinsics); at most 300 px per "
+    "gaussian_sigma: 7500 with the default gaussian_sigma 0.04 m",
 )
 @click.option(
     "--config",
@@ -586,7 +708,8 @@ def run_detect(
     "--top-k",
     type=click.IntRange(min=1),
     default=None,
-    help="number of grasps (default: the scorer's top_k)",
+    help="number of grasps, 1 to the scorer's limit: 1000 for fge / stiffness_fge / "
+    "stiffness_stability (default: the scorer's top_k, 5)",
 )
 @click.option(
     "--inpaint", is_flag=True, help="fill missing depth first (paper §5 fast digital inpainting)"

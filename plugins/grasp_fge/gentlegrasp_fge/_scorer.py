@@ -15,7 +15,7 @@ from ._engine import LevelSpec, Peak, encode_levels, evaluate, hand_cells, quant
 from ._images import _threshold, auto_tip_depth, check_depth, clutter_levels, support_depth
 from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions
-from ._templates import make_templates
+from ._templates import MAX_SIGMA_PX, make_templates
 
 __all__ = ["FGEScorer", "Prepared", "StiffnessFGEScorer", "grasp_pose_cam"]
 
@@ -234,7 +234,8 @@ class FGEScorer:
                     if t - gd <= 0:
                         raise ValueError(
                             f"{self.name}: height {h:g} m above the support (depth {support:.4g} m) "
-                            "puts the grasp behind the camera"
+                            "puts the grasp behind the camera; heights must be below "
+                            f"{support - gd:.4g} m ({(support - gd) * 1000:.0f} mm) here"
                         )
                 contact_levels = [t - gd for t in tips]
             elif o.mode == "single":
@@ -280,6 +281,14 @@ class FGEScorer:
         levels = []
         for t in tips:
             ppm = self._scale(frame, t, gripper)
+            if o.gaussian_sigma * ppm > MAX_SIGMA_PX:
+                how = "px_per_m" if o.px_per_m is not None else "focal length / depth"
+                raise ValueError(
+                    f"{self.name}: image scale {ppm:.4g} px/m ({how}) makes gaussian_sigma "
+                    f"{o.gaussian_sigma:g} m {o.gaussian_sigma * ppm:.4g} px, above the engine's "
+                    f"{MAX_SIGMA_PX:g} px; use at most {MAX_SIGMA_PX / o.gaussian_sigma:g} px/m, "
+                    "or a smaller gaussian_sigma"
+                )
             T = make_templates(
                 gripper, px_per_m=ppm, orientations=o.orientations, opening=o.opening
             )

@@ -112,6 +112,10 @@ def make_templates(
     return HandTemplates(h, g, t, int(orientations), float(px_per_m), op)
 
 
+#: Largest Gaussian sigma the engine smooths with, pixels (a 1801-pixel kernel).
+MAX_SIGMA_PX = 300.0
+
+
 def gaussian_weights(sigma_px: float) -> tuple[np.ndarray, int]:
     """Integer 1-D Gaussian weights and the 2-D normaliser ``sum(w) ** 2``.
 
@@ -122,7 +126,7 @@ def gaussian_weights(sigma_px: float) -> tuple[np.ndarray, int]:
     """
     if not (math.isfinite(sigma_px) and sigma_px > 0):
         raise ValueError(f"gaussian sigma: expected a positive number of pixels, got {sigma_px}")
-    if sigma_px > 300:
+    if sigma_px > MAX_SIGMA_PX:
         raise ValueError(f"gaussian sigma: {sigma_px:.4g} px is too large (max 300 px)")
     R = max(1, int(math.ceil(3.0 * sigma_px)))
     k = np.arange(-R, R + 1, dtype=np.float64)
@@ -146,7 +150,7 @@ def box3_widths(sigma_px: float) -> tuple[int, int, int]:
     """
     if not (math.isfinite(sigma_px) and sigma_px > 0):
         raise ValueError(f"smoothing sigma: expected a positive number of pixels, got {sigma_px}")
-    if sigma_px > 300:
+    if sigma_px > MAX_SIGMA_PX:
         raise ValueError(f"smoothing sigma: {sigma_px:.4g} px is too large (max 300 px)")
     ideal = math.sqrt(4.0 * sigma_px**2 + 1.0)
     wl = max(1, int(math.floor(ideal)))
