@@ -205,13 +205,13 @@ def _start_viser(addr: str, port: int, *, host: str) -> Any:
     t0 = time.monotonic()
     seen = False  # whether viser's server thread was seen running
     while True:
-        helper.join(0.02)
+        helper.join(0.005)
         if not helper.is_alive():
             break
         alive = [t for t in threading.enumerate() if t not in before and t is not helper]
         seen = seen or bool(alive)
         waited = time.monotonic() - t0
-        if (not alive and (seen or waited > 1.0)) or waited > START_TIMEOUT_S:
+        if (not alive and (seen or waited > 3.0)) or waited > START_TIMEOUT_S:
             raise UserError(
                 f"--host {host} --port {port}: the viewer's server could not listen there "
                 f"(its start gave up after {waited:.1f} s); give a free port, or 0, and an "
