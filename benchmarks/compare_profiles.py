@@ -34,9 +34,12 @@ def _rot_deg(A: np.ndarray, B: np.ndarray) -> float:
 
 
 def _read(d: Path, name: str) -> np.ndarray:
-    import cv2
+    from gentlegrasp.io import decode_image  # never a path to OpenCV: it crashes on non-UTF-8
 
-    img = cv2.imread(str(d / name), cv2.IMREAD_UNCHANGED)
+    try:
+        img = decode_image((d / name).read_bytes())
+    except OSError:
+        img = None
     if img is None:
         raise RuntimeError(f"{d / name}: cannot read")
     return img
