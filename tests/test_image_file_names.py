@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import subprocess
 import sys
 import textwrap
+import zlib
 from pathlib import Path
 
 import cv2
@@ -166,6 +168,63 @@ def test_broken_png_is_one_error_line(tmp_path, capfd, cut, expected):
         with pytest.raises(UserError, match=expected) as e:
             reader(p)
         assert str(p) in str(e.value)
+    out, err = capfd.readouterr()
+    assert "libpng" not in out + err and err == "", err
+
+
+def _hand_png(width, height, raw, *, interlace=0, bits=8) -> bytes:
+    """A grey PNG written by hand (not by OpenCV): IHDR, one IDAT holding ``raw``, IEND."""
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, bits, 0, 0, 0, interlace)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(raw))
+        + chunk(b"IEND", b"")
+    )
+
+
+def _adam7_raw(width: int, height: int, value: int) -> bytes:
+    """Filtered scanlines of an 8-bit grey Adam7 image, pass by pass (PNG spec, §8.2)."""
+    out = b""
+    for x0, y0, dx, dy in (
+        (0, 0, 8, 8),
+        (4, 0, 8, 8),
+        (0, 4, 4, 8),
+        (2, 0, 4, 4),
+        (0, 2, 2, 4),
+        (1, 0, 2, 2),
+        (0, 1, 1, 2),
+    ):
+        cols = len(range(x0, width, dx))
+        rows = len(range(y0, height, dy))
+        if cols and rows:
+            out += (b"\x00" + bytes([value]) * cols) * rows
+    return out
+
+
+@pytest.mark.parametrize("interlace", [0, 1], ids=["plain", "adam7"])
+def test_png_with_less_data_than_its_header_is_one_error_line(tmp_path, capfd, interlace):
+    """Complete chunks and CRCs but fewer pixels than the header's size (the review's case:
+    libpng printed ``libpng error: Not enough image data``): one UserError, nothing on stderr;
+    the same file with all its data reads, so the size the check expects is libpng's."""
+    from gentlegrasp.depthio import read_depth
+    from gentlegrasp.errors import UserError
+
+    Wd, Hd = 13, 11
+    raw = _adam7_raw(Wd, Hd, 40) if interlace else (b"\x00" + bytes([40]) * Wd) * Hd
+    good = tmp_path / "good.png"
+    good.write_bytes(_hand_png(Wd, Hd, raw, interlace=interlace))
+    depth, _ = read_depth(good, height_scale=0.001)
+    np.testing.assert_allclose(depth, np.full((Hd, Wd), 1.0 - 0.04), rtol=1e-6)
+    short = tmp_path / "short.png"
+    short.write_bytes(_hand_png(Wd, Hd, raw[:-1], interlace=interlace))
+    capfd.readouterr()
+    with pytest.raises(UserError, match=rf"holds {len(raw) - 1} of the {len(raw)} bytes"):
+        read_depth(short, height_scale=0.001)
     out, err = capfd.readouterr()
     assert "libpng" not in out + err and err == "", err
 

@@ -131,7 +131,7 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
     """Walk a PNG's chunks (lengths, CRCs, an IDAT, the closing IEND) before libpng sees it, so
     that a truncated or corrupt file is one UserError (libpng would also print its own
     ``libpng error: ...`` line on stderr)."""
-    pos, n, idat = 8, len(data), False
+    pos, n, idat = 8, len(data), []
     while True:
         if pos + 12 > n:
             raise UserError(
@@ -152,12 +152,73 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
                 f"{_label(what, path)}: broken PNG (CRC error in chunk "
                 f"{ctype.decode('latin-1')!r} at byte {pos}: the file is corrupt)"
             )
-        idat = idat or ctype == b"IDAT"
+        if ctype == b"IDAT":
+            idat.append(memoryview(data)[pos + 8 : end])
         pos = end + 4
         if ctype == b"IEND":
             break
     if not idat:
         raise UserError(f"{_label(what, path)}: broken PNG (no image data: no IDAT chunk)")
+    need = _png_raw_size(data)
+    got = _inflated_size(idat, need, path, what)
+    if got < need:
+        W, H = struct.unpack(">II", data[16:24])
+        raise UserError(
+            f"{_label(what, path)}: broken PNG (its image data holds {got} of the {need} bytes "
+            f"its {W}x{H} header needs: truncated or corrupt)"
+        )
+
+
+_ADAM7 = (
+    (0, 0, 8, 8),
+    (4, 0, 8, 8),
+    (0, 4, 4, 8),
+    (2, 0, 4, 4),
+    (0, 2, 2, 4),
+    (1, 0, 2, 2),
+    (0, 1, 1, 2),
+)
+_PNG_SAMPLES = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}  # samples per pixel (palette: one index)
+
+
+def _png_raw_size(data: bytes) -> int:
+    """Bytes of filtered scanlines a PNG's IHDR calls for (Adam7 interlacing included)."""
+    W, H, bits, colour, _comp, _filt, interlace = struct.unpack(">IIBBBBB", data[16:29])
+    bpp = _PNG_SAMPLES.get(colour, 4) * bits
+
+    def size(w: int, h: int) -> int:
+        return 0 if w == 0 or h == 0 else h * (1 + (w * bpp + 7) // 8)
+
+    if interlace != 1:
+        return size(W, H)
+    return sum(
+        size(max(0, -(-(W - x0) // dx)), max(0, -(-(H - y0) // dy))) for x0, y0, dx, dy in _ADAM7
+    )
+
+
+def _inflated_size(parts: list[memoryview], need: int, path: Path, what: str) -> int:
+    """How many bytes the IDAT zlib stream inflates to, counted up to ``need``; the output is
+    counted, not kept (64 KiB of input, at most 4 MiB of output at a time)."""
+    z, got = zlib.decompressobj(), 0
+    try:
+        for part in parts:
+            for off in range(0, len(part), 1 << 16):
+                buf: Any = part[off : off + (1 << 16)]
+                while buf:
+                    got += len(z.decompress(buf, 4 << 20))
+                    if got >= need or z.eof:
+                        return got
+                    buf = z.unconsumed_tail
+        while not z.eof and got < need:  # output still held back by max_length
+            out = z.decompress(b"", 4 << 20)
+            if not out:
+                break
+            got += len(out)
+    except zlib.error as e:
+        raise UserError(
+            f"{_label(what, path)}: broken PNG (its compressed image data is corrupt: {e})"
+        ) from None
+    return got
 
 
 def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:
