@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import struct
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from .types import CameraIntrinsics
 
 __all__ = [
     "DEPTH_SUFFIXES",
+    "MAX_IMAGE_FILE_BYTES",
     "MAX_INTRINSICS_BYTES",
     "MAX_PIXELS",
     "MAX_PX_PER_M",
@@ -104,6 +106,129 @@ def _check_size(path: Path, what: str, W: int, H: int) -> None:
         )
 
 
+#: Largest image file read (bytes): an uncompressed 8 MP image of 8 bytes per pixel, plus room
+#: for metadata. Files are read whole by Python and decoded from memory (see
+#: :func:`gentlegrasp.io.decode_image`).
+MAX_IMAGE_FILE_BYTES = MAX_PIXELS * 8 + (16 << 20)
+
+
+def _read_bytes(path: Path, what: str) -> bytes:
+    """The whole file, at most :data:`MAX_IMAGE_FILE_BYTES`; UserError naming ``what``."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_IMAGE_FILE_BYTES + 1)
+    except OSError as e:
+        raise UserError(f"{_label(what, path)}: cannot read ({e.strerror})") from None
+    if len(data) > MAX_IMAGE_FILE_BYTES:
+        raise UserError(
+            f"{_label(what, path)}: larger than the {MAX_IMAGE_FILE_BYTES >> 20} MiB allowed for "
+            "an image file of at most 8 MP"
+        )
+    return data
+
+
+def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
+    """Walk a PNG's chunks (lengths, CRCs, an IDAT, the closing IEND) before libpng sees it, so
+    that a truncated or corrupt file is one UserError (libpng would also print its own
+    ``libpng error: ...`` line on stderr)."""
+    pos, n, idat = 8, len(data), []
+    while True:
+        if pos + 12 > n:
+            raise UserError(
+                f"{_label(what, path)}: broken PNG (truncated: the file ends after {n} bytes, "
+                "before the IEND chunk)"
+            )
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        ctype = data[pos + 4 : pos + 8]
+        end = pos + 8 + length
+        if length > 0x7FFFFFFF or end + 4 > n:
+            raise UserError(
+                f"{_label(what, path)}: broken PNG (truncated: chunk {ctype.decode('latin-1')!r} "
+                f"at byte {pos} needs {length} bytes, the file ends after {n})"
+            )
+        (crc,) = struct.unpack(">I", data[end : end + 4])
+        if zlib.crc32(data[pos + 4 : end]) != crc:
+            raise UserError(
+                f"{_label(what, path)}: broken PNG (CRC error in chunk "
+                f"{ctype.decode('latin-1')!r} at byte {pos}: the file is corrupt)"
+            )
+        if ctype == b"IDAT":
+            idat.append(memoryview(data)[pos + 8 : end])
+        pos = end + 4
+        if ctype == b"IEND":
+            break
+    if not idat:
+        raise UserError(f"{_label(what, path)}: broken PNG (no image data: no IDAT chunk)")
+    need = _png_raw_size(data)
+    got = _inflated_size(idat, need, path, what)
+    if got < need:
+        W, H = struct.unpack(">II", data[16:24])
+        raise UserError(
+            f"{_label(what, path)}: broken PNG (its image data holds {got} of the {need} bytes "
+            f"its {W}x{H} header needs: truncated or corrupt)"
+        )
+
+
+_ADAM7 = (
+    (0, 0, 8, 8),
+    (4, 0, 8, 8),
+    (0, 4, 4, 8),
+    (2, 0, 4, 4),
+    (0, 2, 2, 4),
+    (1, 0, 2, 2),
+    (0, 1, 1, 2),
+)
+_PNG_SAMPLES = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}  # samples per pixel (palette: one index)
+
+
+def _png_raw_size(data: bytes) -> int:
+    """Bytes of filtered scanlines a PNG's IHDR calls for (Adam7 interlacing included)."""
+    W, H, bits, colour, _comp, _filt, interlace = struct.unpack(">IIBBBBB", data[16:29])
+    bpp = _PNG_SAMPLES.get(colour, 4) * bits
+
+    def size(w: int, h: int) -> int:
+        return 0 if w == 0 or h == 0 else h * (1 + (w * bpp + 7) // 8)
+
+    if interlace != 1:
+        return size(W, H)
+    return sum(
+        size(max(0, -(-(W - x0) // dx)), max(0, -(-(H - y0) // dy))) for x0, y0, dx, dy in _ADAM7
+    )
+
+
+def _inflated_size(parts: list[memoryview], need: int, path: Path, what: str) -> int:
+    """How many bytes the IDAT zlib stream inflates to, counted up to ``need``; the output is
+    counted, not kept (64 KiB of input, at most 4 MiB of output at a time)."""
+    z, got = zlib.decompressobj(), 0
+    try:
+        for part in parts:
+            for off in range(0, len(part), 1 << 16):
+                buf: Any = part[off : off + (1 << 16)]
+                while buf:
+                    got += len(z.decompress(buf, 4 << 20))
+                    if got >= need or z.eof:
+                        return got
+                    buf = z.unconsumed_tail
+        while not z.eof and got < need:  # output still held back by max_length
+            out = z.decompress(b"", 4 << 20)
+            if not out:
+                break
+            got += len(out)
+    except zlib.error as e:
+        raise UserError(
+            f"{_label(what, path)}: broken PNG (its compressed image data is corrupt: {e})"
+        ) from None
+    return got
+
+
+def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:
+    from .io import decode_image
+
+    data = _read_bytes(path, what)
+    _check_png_chunks(data, path, what)
+    return decode_image(data, flags)
+
+
 def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     """``(width, height, bit_depth, channels, colour_name)`` from a PNG's IHDR chunk, without
     decoding the pixels. ``what`` names the option in messages (e.g. ``"--depth"``). Raises
@@ -130,9 +255,16 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     return width, height, bit_depth, channels, name
 
 
-def read_grey_png(path: Path, what: str, *, expect: tuple[int, int] | None = None) -> np.ndarray:
+def read_grey_png(
+    path: Path,
+    what: str,
+    *,
+    expect: tuple[int, int] | None = None,
+    kind: str = "depth image",
+) -> np.ndarray:
     """Decode a grey 8- or 16-bit PNG: one channel, or three equal channels (a grey picture
     saved as RGB). Size at most :data:`MAX_PIXELS` and ``== expect`` (H, W) when given.
+    ``kind`` names what the file should be in messages (e.g. ``"grey stiffness image"``).
 
     Returns (H, W) uint8 or uint16."""
     import cv2
@@ -150,7 +282,7 @@ def read_grey_png(path: Path, what: str, *, expect: tuple[int, int] | None = Non
         raise UserError(f"{_label(what, path)}: {grey_rule}, got {colour} ({channels} channels)")
     if bits not in (8, 16):
         raise UserError(f"{_label(what, path)}: expected an 8- or 16-bit grey PNG, got {bits}-bit")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    img = _decode_png(path, what, cv2.IMREAD_UNCHANGED)
     if img is None or img.shape[:2] != (H, W):
         raise UserError(f"{_label(what, path)}: broken PNG (the pixel data cannot be decoded)")
     if img.ndim == 3:
@@ -161,7 +293,7 @@ def read_grey_png(path: Path, what: str, *, expect: tuple[int, int] | None = Non
         ):
             raise UserError(
                 f"{_label(what, path)}: {grey_rule}, got {colour} (3 channels) with different "
-                "channels (a colour picture, not a depth image)"
+                f"channels (a colour picture, not a {kind})"
             )
         img = np.ascontiguousarray(img[..., 0])
     expected = np.uint16 if bits == 16 else np.uint8
@@ -262,14 +394,16 @@ def _read_npz(path: Path, what: str) -> np.ndarray:
 def _read_cv2(path: Path, what: str, kind: str) -> np.ndarray:
     import cv2
 
+    from .io import decode_image
+
     if kind == "TIFF":
         _check_size(path, what, *_tiff_size(path, what))
-    elif not cv2.haveImageReader(str(path)):
+    img = decode_image(_read_bytes(path, what), cv2.IMREAD_UNCHANGED)
+    if img is None and kind == "OpenEXR" and not _have_exr():
         raise UserError(
             f"{_label(what, path)}: this OpenCV build cannot read {kind} files; save the depth "
             "as .npy (float metres), a float .tiff or a 16-bit PNG (millimetres)"
         )
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise UserError(f"{_label(what, path)}: broken {kind} (the pixel data cannot be decoded)")
     if img.ndim == 3:
@@ -284,6 +418,20 @@ def _read_cv2(path: Path, what: str, kind: str) -> np.ndarray:
             )
     _check_size(path, what, img.shape[1], img.shape[0])
     return img
+
+
+def _have_exr() -> bool:
+    """Whether this OpenCV decodes OpenEXR (asked with a tiny EXR of its own, never the user's
+    file name: OpenCV crashes on a name that is not valid UTF-8)."""
+    import cv2
+
+    from .io import decode_image
+
+    try:
+        ok, buf = cv2.imencode(".exr", np.zeros((1, 1), np.float32))
+    except cv2.error:
+        return False
+    return bool(ok) and decode_image(buf.tobytes(), cv2.IMREAD_UNCHANGED) is not None
 
 
 def _to_metres(
@@ -309,8 +457,32 @@ def _to_metres(
     else:
         raise UserError(f"{_label(what, path)}: unsupported dtype {raw.dtype}")
     with np.errstate(invalid="ignore"):
-        depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+        missing = ~np.isfinite(depth) | (depth <= 0)
+    if missing.all():
+        raise UserError(f"{_label(what, path)}: {_no_valid_pixel(raw)}")
+    depth[missing] = np.nan
     return np.ascontiguousarray(depth), kind
+
+
+def _no_valid_pixel(raw: np.ndarray) -> str:
+    """Why an array holds no valid depth: how many pixels are NaN, infinite, negative, zero."""
+    n = raw.size
+    with np.errstate(invalid="ignore"):
+        if raw.dtype.kind == "f":
+            counts = {
+                "NaN": int(np.isnan(raw).sum()),
+                "infinite": int(np.isinf(raw).sum()),
+                "negative": int((raw < 0).sum()),
+                "0": int((raw == 0).sum()),
+            }
+            allowed = "depth in metres > 0 (NaN, inf, 0 and negative values mark missing pixels)"
+        else:
+            counts = {"negative": int((raw < 0).sum()), "0": int((raw == 0).sum())}
+            allowed = "depth in --depth-scale units > 0 (0 = missing)"
+    if counts["0"] == n:
+        return f"no valid pixel (every pixel is 0 = missing); expected {allowed}"
+    got = ", ".join(f"{c} {k}" for k, c in counts.items() if c)
+    return f"no valid pixel: of {n} pixels, {got}; expected {allowed}"
 
 
 def read_depth(
@@ -424,7 +596,12 @@ def read_rgb(
             else ("an empty file" if not head else "a file that is not an image")
         )
         raise UserError(f"{_label(what, path)}: expected a colour image (PNG or JPEG), got {got}")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if kind == "PNG":
+        img = _decode_png(path, what, cv2.IMREAD_COLOR)
+    else:
+        from .io import decode_image
+
+        img = decode_image(_read_bytes(path, what), cv2.IMREAD_COLOR)
     if img is None:
         raise UserError(f"{_label(what, path)}: broken {kind} (the pixel data cannot be decoded)")
     if img.dtype != np.uint8:

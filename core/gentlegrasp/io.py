@@ -25,9 +25,11 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_FILE_BYTES",
     "atomic_write_bytes",
+    "atomic_write_files",
     "atomic_write_text",
     "check_input_file",
     "check_replaceable",
+    "decode_image",
     "output_folder",
     "encode_png",
     "load_json_file",
@@ -58,14 +60,9 @@ def _target_mode(path: Path) -> int:
         return 0o666 & ~_umask()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
-
-    The file gets the usual permissions (those of the file it replaces, else 0o666 less the
-    umask), not ``mkstemp``'s 0o600. On any error the temporary file is removed and the error
-    (e.g. ``OSError`` ENOSPC) propagates; ``path`` is then unchanged."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _write_temp(path: Path, data: bytes) -> str:
+    """``data`` written and fsynced to a new temporary file next to ``path`` (with the
+    permissions ``path`` will get); returns its name. On any error it is removed."""
     mode = _target_mode(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -75,10 +72,51 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        raise
+    return tmp
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
+
+    The file gets the usual permissions (those of the file it replaces, else 0o666 less the
+    umask), not ``mkstemp``'s 0o600. On any error the temporary file is removed and the error
+    (e.g. ``OSError`` ENOSPC) propagates; ``path`` is then unchanged."""
+    atomic_write_files({path: data})
+
+
+def atomic_write_files(files: dict[str | Path, bytes]) -> None:
+    """Write several files all or nothing (as far as the file system allows): every file goes
+    to a temporary file first (in its own folder, created if missing), and only when all are
+    written are they renamed into place, in the order given. On an error while writing (e.g.
+    ``OSError`` ENOSPC: a full disk) the temporary files, and the folders this call created,
+    are removed and the error propagates; no target is changed."""
+    paths = [Path(p) for p in files]
+    created: list[Path] = []
+    for parent in dict.fromkeys(p.parent for p in paths):
+        missing = []
+        q = parent
+        while not q.exists() and q.parent != q:
+            missing.append(q)
+            q = q.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        created.extend(missing)  # deepest first
+    temps: list[str] = []
+    try:
+        for path, data in zip(paths, files.values(), strict=True):
+            temps.append(_write_temp(path, data))
+        for tmp, path in zip(temps, paths, strict=True):
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp in temps:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        for q in created:
+            with contextlib.suppress(OSError):
+                q.rmdir()  # only when still empty
         raise
 
 
@@ -196,12 +234,17 @@ def output_folder(
     target = _folder_target(out)
     check_replaceable(out, markers, option=option)
     tmp: Path | None = None
+    created: list[Path] = []  # parent folders made here, removed again if the output fails
     with _terminate_raises():
         try:
             # a mount point (a container's volume) cannot be renamed: built inside it instead
             mounted = target.is_dir() and os.path.ismount(target)
             where = target if mounted else target.parent
             try:
+                p = where
+                while not os.path.lexists(p) and p != p.parent:
+                    created.append(p)
+                    p = p.parent
                 where.mkdir(parents=True, exist_ok=True)
                 with _signals_blocked():
                     tmp = Path(
@@ -220,10 +263,14 @@ def output_folder(
                     os.chmod(tmp, _dir_mode(target))
                     _swap_in(tmp, target, out, option)
                 tmp = None
+                created = []
         finally:
-            if tmp is not None:
-                with _signals_blocked():
+            with _signals_blocked():
+                if tmp is not None:
                     shutil.rmtree(tmp, ignore_errors=True)
+                for c in created:  # innermost first; only while still empty
+                    with contextlib.suppress(OSError):
+                        os.rmdir(c)
 
 
 def _move_in(tmp: Path, target: Path, out: str | Path, option: str) -> None:
@@ -307,6 +354,21 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
     atomic_write_bytes(path, data)
 
 
+def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
+    """Decode image file bytes with OpenCV (``cv2.imdecode``; ``flags`` default
+    ``IMREAD_UNCHANGED``); None when OpenCV cannot decode them.
+
+    Read the bytes with Python (``Path.read_bytes``) and decode them here instead of passing a
+    path to ``cv2.imread`` / ``cv2.imwrite`` / ``cv2.haveImageReader``: OpenCV's Python binding
+    crashes the process (segmentation fault) on a file name that is not valid UTF-8."""
+    import cv2
+
+    if not data:
+        return None
+    buf = np.frombuffer(data, np.uint8)
+    return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED if flags is None else flags)
+
+
 def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
     """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file."""
     import cv2
@@ -314,7 +376,11 @@ def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"{p}: file not found")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED if flags is None else flags)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise ValueError(f"{p}: cannot read ({e.strerror or e})") from None
+    img = decode_image(data, flags)
     if img is None:
         raise ValueError(f"{p}: not a readable image")
     if img.ndim == 3:

@@ -908,7 +908,7 @@ def get_item(name: str) -> Item:
         if isinstance(name, str) and name in CATALOG:
             return CATALOG[name]
     close = difflib.get_close_matches(str(name), list(CATALOG), n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
+    hint = f"; did you mean {close[0]!r}?" if close else "."
     raise ValueError(
         f"unknown catalog item {name!r}{hint} Known items: {', '.join(CATALOG)}. "
         "(`gentlegrasp items` lists them with their source.)"
@@ -924,7 +924,7 @@ def check_item_name(name: str, entry: str = "") -> None:
     known = item_names()
     if name not in known:
         close = difflib.get_close_matches(name[:100], known, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
+        hint = f"; did you mean {close[0]!r}?" if close else "."
         raise ValueError(
             f"unknown catalog item {short_repr(name)}{entry}{hint} "
             f"Known items: {', '.join(known)}. (`gentlegrasp items` lists them.)"
