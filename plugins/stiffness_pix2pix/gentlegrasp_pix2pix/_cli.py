@@ -99,6 +99,16 @@ def _load_config_file(path: Path) -> dict[str, Any]:
         raise UserError(
             f"{path}: expected a mapping of training options, got {type(data).__name__}"
         )
+    for key, sub in (("model", None), ("augment", None), ("preprocess", "model")):
+        holder = data if sub is None else data.get(sub)
+        if isinstance(holder, dict) and key in holder and not isinstance(holder[key], dict):
+            from gentlegrasp.validation import short_repr
+
+            name = key if sub is None else f"{sub}.{key}"
+            raise UserError(
+                f"{path}: {name}: expected a mapping of options, got "
+                f"{type(holder[key]).__name__} {short_repr(holder[key])}"
+            )
     return data
 
 
@@ -126,10 +136,18 @@ def build_train_config(
 
     file_cfg = _load_config_file(config_file) if config_file else {}
     where = f"{config_file}: " if config_file else "train options: "
+    file_preset = (file_cfg.get("model") or {}).get("preset")
+    if file_preset is not None and not isinstance(file_preset, str):
+        raise UserError(f"{config_file}: model.preset: expected a preset name, got {file_preset!r}")
+    if preset is not None and file_preset is not None and file_preset != preset:
+        raise UserError(
+            f"--preset {preset} conflicts with {config_file}: model.preset {file_preset!r}; "
+            "give the preset in one place"
+        )
     if saved is not None:
         values = saved
     else:
-        name = preset or (file_cfg.get("model") or {}).get("preset") or DEFAULT_PRESET
+        name = preset or file_preset or DEFAULT_PRESET
         if name not in PRESETS:
             raise UserError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
         values = {"model": {**PRESETS[name], "preset": name}, **CLI_TRAIN_DEFAULTS}
@@ -155,6 +173,169 @@ def build_train_config(
                 err=True,
             )
     return validate_model(TrainConfig, values, where=where)
+
+
+#: What ``gentlegrasp train`` writes into a run folder (anything else there is foreign).
+RUN_ENTRIES = frozenset(
+    {
+        "config.json",
+        "loss_log.csv",
+        "loss.png",
+        "index.html",
+        "samples",
+        "checkpoints",
+        "model.safetensors",
+        "model.json",
+        "tensorboard",
+    }
+)
+
+
+def _is_main_rank() -> bool:
+    import os
+
+    return os.environ.get("RANK", "0") == "0"
+
+
+def _no_cuda_possible() -> bool:
+    """True where no CUDA (or ROCm) device can exist: Linux without a GPU driver's device
+    nodes, or macOS; checked without importing torch."""
+    import glob
+    import sys
+
+    if sys.platform == "darwin":
+        return True
+    if not sys.platform.startswith("linux"):
+        return False
+    return not (glob.glob("/dev/nvidia*") or Path("/dev/kfd").exists())
+
+
+def _check_data_arg(data: Path) -> None:
+    if data.is_dir():
+        return
+    if data.exists() or data.is_symlink():
+        what = "a broken symbolic link" if not data.exists() else "a file"
+        raise UserError(
+            f"--data {data}: is {what}, not a dataset folder; give the folder that "
+            "`gentlegrasp generate --out FOLDER` made (it holds dataset.json and samples/)"
+        )
+    raise UserError(
+        f"--data {data}: dataset folder not found; make one with "
+        f"`gentlegrasp generate --backend pybullet --scenes 1000 --out {data}`"
+    )
+
+
+def _check_train_out(out: Path, *, resume: bool) -> Path | None:
+    """Refuse an --out that training would damage; returns the checkpoint to resume from
+    (``--resume`` on a run that has one), else None (a new run). Imports no torch.
+
+    A new, empty, or never-checkpointed run folder starts a new run; a folder with anything
+    but a run's files, a run without ``--resume``, or a finished run without its
+    ``checkpoints/last.safetensors`` is refused: an existing run is never overwritten."""
+    from gentlegrasp.pipeline import check_out_dir
+
+    check_out_dir(out)  # a file, a broken link or an unwritable folder
+    if not out.exists():
+        return None
+    try:
+        entries = {
+            p.name
+            for p in out.iterdir()
+            if not (p.name.startswith(".") and p.name.endswith(".tmp"))
+        }
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot list the folder ({e.strerror or e})") from None
+    if not entries:
+        return None
+    if "dataset.json" in entries:
+        raise UserError(
+            f"--out {out}: holds a dataset (dataset.json), not a training run; training "
+            "writes its run into a new or empty folder of its own: choose another --out"
+        )
+    foreign = sorted(entries - RUN_ENTRIES)
+    if foreign or not entries & {"config.json", "model.safetensors", "checkpoints"}:
+        shown = ", ".join((foreign or sorted(entries))[:5])
+        more = len(foreign or entries) - 5
+        raise UserError(
+            f"--out {out}: not empty and not a training run (holds {shown}"
+            f"{f' and {more} more' if more > 0 else ''}); choose a new or empty folder"
+        )
+    state = out / "checkpoints" / "last.safetensors"
+    if state.is_file():
+        if not resume:
+            raise UserError(
+                f"--out {out}: already holds a training run ({state}); pass --resume to "
+                "continue it, or choose a new --out"
+            )
+        return state
+    if (out / "model.safetensors").exists():
+        raise UserError(
+            f"--out {out}: holds a trained model ({out / 'model.safetensors'}) but no "
+            f"{state} to {'resume from' if resume else 'continue from'}; an existing run is "
+            "never overwritten: choose a new --out"
+        )
+    if _is_main_rank():
+        click.echo(
+            f"note: {out} holds a run that stopped before its first checkpoint; starting it again",
+            err=True,
+        )
+    return None
+
+
+def _read_train_state(state: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(train config, state)`` from a training checkpoint's header (no torch, no tensors)."""
+    from ._config import saved_train_state
+    from ._estimator import read_checkpoint_header
+
+    try:
+        _, meta = read_checkpoint_header(state)
+        if meta.get("kind") != "train_state":
+            raise ValueError(f"{state}: checkpoint kind {meta.get('kind')!r}, expected train_state")
+        try:
+            info = json.loads(meta.get("info", ""))
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{state}: corrupt checkpoint metadata ({e})") from None
+        return saved_train_state(info, state)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+
+
+def _check_resume(
+    state: Path, saved: Any, st: dict[str, Any], cfg: Any, ds: Any, out: Path
+) -> None:
+    """What :func:`train` would refuse on resume, checked before torch is imported."""
+    from ._config import TrainConfig, config_differences
+
+    try:
+        saved_cfg = TrainConfig.model_validate(saved)
+    except ValueError as e:
+        raise UserError(f"{state}: invalid training config in checkpoint: {e}") from None
+    diffs = config_differences(saved_cfg, cfg)
+    if diffs:
+        raise UserError(
+            f"{state}: cannot resume with a different configuration: " + "; ".join(diffs)
+        )
+    if st["n_samples"] != len(ds):
+        raise UserError(
+            f"{state}: the run was trained on {st['n_samples']} samples, {ds.root} gives "
+            f"{len(ds)}; resume on the same data"
+        )
+    saved_fp = st.get("data_fingerprint")
+    fp = ds.fingerprint()
+    if saved_fp is not None and saved_fp != fp:
+        raise UserError(
+            f"{state}: the run was trained on other data ({st.get('data')}, fingerprint "
+            f"{str(saved_fp)[:12]}), {ds.root} has fingerprint {fp[:12]} (dataset.json or "
+            "sample files differ); resume on the same data"
+        )
+    done, total = int(st["epoch"]), cfg.total_epochs
+    if done >= total and (out / "model.safetensors").exists():
+        raise UserError(
+            f"--out {out}: the run is already trained for {done} epochs"
+            f"{'' if done == total else f', more than the {total} asked for'}; to train "
+            f"further pass --resume with --epochs above {done} (or --n-epochs / "
+            "--n-epochs-decay), or choose a new --out"
+        )
 
 
 @click.command("train")
@@ -193,7 +374,7 @@ def build_train_config(
 @_int_opt("--n-epochs-decay", lo=0, help="epochs of linear decay to 0")
 @_int_opt("--size", lo=32, help="square working resolution (multiple of 2**num_downs)")
 @_int_opt("--batch-size", lo=1, help="[4]")
-@_int_opt("--seed")
+@_int_opt("--seed", lo=0, help="random seed [0]")
 @_int_opt("--max-samples", lo=1, help="use only the first N samples")
 @_int_opt("--ngf", lo=1)
 @_int_opt("--ndf", lo=1)
@@ -325,21 +506,16 @@ def train_cmd(
     }
     if augment is not None:
         train_opts["augment"] = {"enabled": augment}
-    saved = None
-    state = out / "checkpoints" / "last.safetensors"
-    if not Path(data).is_dir():
+    _check_data_arg(data)
+    if device == "cuda" and _no_cuda_possible():
         raise UserError(
-            f"--data {data}: dataset folder not found; make one with "
-            f"`gentlegrasp generate --backend pybullet --scenes 1000 --out {data}`"
+            "--device cuda: this machine has no NVIDIA/AMD GPU driver (no /dev/nvidia*, "
+            "/dev/kfd); use --device auto or cpu"
         )
-    from gentlegrasp.pipeline import check_out_dir
-
-    check_out_dir(out)  # a file, a broken link or an unwritable folder: before any loading
-    if resume and state.exists():
-        from ._checkpoint import load_checkpoint  # torch: imported only once needed
-        from ._train import _saved_train_state
-
-        saved, _ = _saved_train_state(load_checkpoint(state, kinds=("train_state",)), state)
+    state = _check_train_out(out, resume=resume)  # the run state to resume, or None
+    saved = saved_st = None
+    if state is not None:
+        saved, saved_st = _read_train_state(state)
         if preset is not None and preset != saved["model"].get("preset"):
             raise UserError(
                 f"{state}: the run used preset {saved['model'].get('preset')!r}, not {preset!r}"
@@ -353,10 +529,16 @@ def train_cmd(
     )
     from ._data import StiffnessDataset  # no torch: bad data is reported in about a second
 
-    StiffnessDataset(
+    ds = StiffnessDataset(
         data, cfg.model, depth_source=cfg.depth_source, max_samples=cfg.max_samples, cache=False
     )
-    if cfg.init_generator is not None and not (resume and state.exists()):
+    ds.check_files()  # headers of every used PNG: a bad file fails before the run starts
+    note = ds.missing_note()
+    if note is not None and _is_main_rank():
+        click.echo(f"note: {note}", err=True)
+    if state is not None:
+        _check_resume(state, saved, saved_st, cfg, ds, out)
+    elif cfg.init_generator is not None:
         from ._estimator import check_checkpoint_header  # no torch: a bad path fails fast
 
         try:

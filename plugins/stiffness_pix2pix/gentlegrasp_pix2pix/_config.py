@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from gentlegrasp.config import StrictModel
+from gentlegrasp.config import StrictModel as _BaseStrictModel
 
 __all__ = [
     "INPUT_CHANNELS",
@@ -29,6 +29,35 @@ INPUT_CHANNELS: dict[str, int] = {"depth": 1, "rgb": 3, "rgbd": 4}
 #: Every option model here refuses NaN and +-inf for float options (``lambda_L1: inf`` would
 #: otherwise pass ``ge=0`` and make every weight non-finite after one step).
 _FINITE = ConfigDict(allow_inf_nan=False)
+
+
+def _is_number_type(tp: Any) -> bool:
+    """``int``, ``float`` or an optional one (``int | None``)."""
+    import typing
+
+    if tp in (int, float):
+        return True
+    args = typing.get_args(tp)
+    return (
+        bool(args)
+        and all(a in (int, float, type(None)) for a in args)
+        and bool(set(args) & {int, float})
+    )
+
+
+class StrictModel(_BaseStrictModel):
+    """The core's StrictModel, also refusing a boolean for a number (pydantic's lax mode
+    reads ``batch_size: true`` as 1)."""
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_for_number(cls, v: Any, info: ValidationInfo) -> Any:
+        if isinstance(v, bool) and info.field_name is not None:
+            field = cls.model_fields.get(info.field_name)
+            if field is not None and _is_number_type(field.annotation):
+                kind = "a number" if "float" in str(field.annotation) else "an integer"
+                raise ValueError(f"expected {kind}, got the boolean {str(v).lower()}")
+        return v
 
 
 class PreprocessOptions(StrictModel):
@@ -215,7 +244,7 @@ class TrainConfig(StrictModel):
     n_epochs: int = Field(default=100, ge=0, description="epochs at the initial learning rate")
     n_epochs_decay: int = Field(default=100, ge=0, description="epochs of linear decay to 0")
     batch_size: int = Field(default=1, ge=1, le=1024)
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**63 - 1)
     depth_source: Literal["auto", "noisy", "ideal"] = Field(
         default="auto",
         description="depth_noisy.png (noisy), depth.png (ideal), auto: noisy if present",
@@ -255,3 +284,40 @@ class TrainConfig(StrictModel):
 
 #: TrainConfig keys that may change when a run is resumed (extending or re-paced training).
 RESUMABLE_CHANGES = frozenset({"n_epochs", "n_epochs_decay", "save_every_steps", "sample_images"})
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def config_differences(saved: TrainConfig, new: TrainConfig) -> list[str]:
+    """``key: saved -> new`` for every setting that differs and may not change on resume."""
+    a, b = _flatten(saved.model_dump(mode="json")), _flatten(new.model_dump(mode="json"))
+    return [
+        f"{k}: {a.get(k)!r} -> {b.get(k)!r}"
+        for k in sorted(set(a) | set(b))
+        if a.get(k) != b.get(k) and k not in RESUMABLE_CHANGES and k != "model.preset"
+    ]
+
+
+def saved_train_state(info: Any, path: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(train, state)`` of a training-state checkpoint's ``info``, checked for shape
+    (readable errors naming ``path``)."""
+    train_info = info.get("train") if isinstance(info, dict) else None
+    st = info.get("state") if isinstance(info, dict) else None
+    if not isinstance(train_info, dict) or not isinstance(train_info.get("model"), dict):
+        raise ValueError(f"{path}: corrupt training state: 'info.train' is not a training config")
+    need = {"epoch": int, "batch": int, "step": int, "n_samples": int, "rng": dict}
+    if not isinstance(st, dict) or any(not isinstance(st.get(k), t) for k, t in need.items()):
+        raise ValueError(
+            f"{path}: corrupt training state: 'info.state' needs integer epoch, batch, step, "
+            "n_samples and an rng object"
+        )
+    return train_info, st

@@ -133,6 +133,80 @@ def _read_png(path: Path, *, dtypes: tuple[type, ...], channels: int) -> np.ndar
     return img
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+
+
+def png_header(path: Path, *, dtype: type, channels: int) -> tuple[int, int]:
+    """``(width, height)`` of the PNG ``path`` from its header, after checking, without
+    decoding, what :func:`_read_png` would refuse later: a missing file, a file that is not a
+    PNG, one cut short (no IEND chunk at its end), another bit depth or channel count.
+    Raises ``ValueError`` naming the file."""
+    want = f"{np.dtype(dtype).name} PNG with {channels} channel(s)"
+    try:
+        with open(path, "rb") as f:
+            head = f.read(33)
+            f.seek(0, 2)
+            size = f.tell()
+            f.seek(max(0, size - 12))
+            tail = f.read(12)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: missing; expected a {want}") from None
+    except IsADirectoryError:
+        raise ValueError(f"{path}: is a folder; expected a {want}") from None
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
+    if len(head) < 33 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise ValueError(f"{path}: not a PNG file; expected a {want}")
+    if tail != _PNG_IEND:
+        raise ValueError(f"{path}: truncated PNG (no IEND chunk at its end); expected a {want}")
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    bits, color = head[24], head[25]
+    # what OpenCV's IMREAD_UNCHANGED gives: grey (type 0) of <= 8 bits -> uint8, of 16 ->
+    # uint16, one channel; RGB (2) and palette (3) -> 3 channels; with alpha (4, 6) -> 2 / 4
+    got_dtype = np.uint16 if bits == 16 else np.uint8
+    got_channels = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(color, 0)
+    if got_dtype != dtype or got_channels != channels:
+        raise ValueError(
+            f"{path}: {bits}-bit PNG of colour type {color} ({np.dtype(got_dtype).name}, "
+            f"{got_channels} channel(s)); expected a {want}"
+        )
+    if width == 0 or height == 0:
+        raise ValueError(f"{path}: empty {width}x{height} image; expected a {want}")
+    return width, height
+
+
+def _check_meta(meta: dict, path: Path) -> None:
+    """The fields of ``dataset.json`` that training reads or reports: types and ranges."""
+    import math
+
+    def bad(key: str, what: str) -> ValueError:
+        return ValueError(f"{path}: {key!r} must be {what}, got {meta[key]!r}")
+
+    def is_int(v: object) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    if "depth_scale_mm" in meta:
+        v = meta["depth_scale_mm"]
+        if not (is_int(v) or isinstance(v, float)) or not math.isfinite(v) or v <= 0:
+            raise bad("depth_scale_mm", "a finite number > 0 (millimetres per depth PNG unit)")
+    if "size" in meta:
+        v = meta["size"]
+        if not (isinstance(v, list) and len(v) == 2 and all(is_int(x) and x > 0 for x in v)):
+            raise bad("size", "[width, height], two integers > 0")
+    if "scenes" in meta and not (is_int(meta["scenes"]) and meta["scenes"] >= 0):
+        raise bad("scenes", "an integer >= 0")
+    if "seed" in meta and not is_int(meta["seed"]):
+        raise bad("seed", "an integer")
+    if "stiffness_tones" in meta and not (
+        is_int(meta["stiffness_tones"]) and meta["stiffness_tones"] >= 1
+    ):
+        raise bad("stiffness_tones", "an integer >= 1")
+    for key in ("split", "backend", "mode"):
+        if key in meta and not isinstance(meta[key], str):
+            raise bad(key, "a string")
+
+
 class StiffnessDataset:
     """Reads a ``gentlegrasp.dataset/1`` folder (see docs/pix2stiffness.md).
 
@@ -173,6 +247,7 @@ class StiffnessDataset:
         if not isinstance(self.meta, dict) or self.meta.get("format") != DATASET_FORMAT:
             got = self.meta.get("format") if isinstance(self.meta, dict) else None
             raise ValueError(f"{meta_path}: format {got!r}, expected {DATASET_FORMAT!r}")
+        _check_meta(self.meta, meta_path)
         self.depth_scale_m = float(self.meta.get("depth_scale_mm", 1.0)) / 1000.0
         sdir = self.root / "samples"
         dirs = (
@@ -182,6 +257,7 @@ class StiffnessDataset:
         )
         if not dirs:
             raise ValueError(f"{sdir}: no samples found")
+        self.n_found = len(dirs)  # sample folders present (before max_samples)
         if max_samples is not None:
             dirs = dirs[:max_samples]
         self.dirs = dirs
@@ -197,6 +273,34 @@ class StiffnessDataset:
 
     def __len__(self) -> int:
         return len(self.dirs)
+
+    def check_files(self) -> None:
+        """Check every used sample's PNGs from their headers (see :func:`png_header`), and
+        that its depth / RGB image has the size of its stiffness.png: a bad file is reported
+        before training starts, in about a millisecond per sample."""
+        for d in self.dirs:
+            w, h = png_header(d / "stiffness.png", dtype=np.uint8, channels=1)
+            others = []
+            if self.uses_depth:
+                others.append((self.depth_file, np.uint16, 1))
+            if self.uses_rgb:
+                others.append(("rgb.png", np.uint8, 3))
+            for name, dtype, ch in others:
+                ow, oh = png_header(d / name, dtype=dtype, channels=ch)
+                if (ow, oh) != (w, h):
+                    raise ValueError(
+                        f"{d / name}: size {ow}x{oh} differs from stiffness.png {w}x{h}"
+                    )
+
+    def missing_note(self) -> str | None:
+        """A note when ``dataset.json`` counts more scenes than ``samples/`` holds."""
+        want = self.meta.get("scenes")
+        if isinstance(want, int) and self.n_found < want:
+            return (
+                f"{self.root}/dataset.json lists {want} scenes but {self.root}/samples holds "
+                f"{self.n_found} sample folders; training on the {len(self)} there"
+            )
+        return None
 
     def fingerprint(self) -> str:
         """SHA-256 (hex) identifying the data this dataset yields, without reading images:

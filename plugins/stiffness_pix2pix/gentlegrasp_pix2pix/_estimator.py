@@ -63,11 +63,17 @@ _MAX_HEADER_BYTES = 16 << 20
 
 
 def check_checkpoint_header(path: str | Path) -> Path:
+    """Check, without torch, that ``path`` names a pix2stiffness checkpoint (see
+    :func:`read_checkpoint_header`); returns the resolved file."""
+    return read_checkpoint_header(path)[0]
+
+
+def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
     """Check, without torch and without reading the tensors, that ``path`` names a
     pix2stiffness checkpoint: a ``.safetensors`` file (or a run folder holding
     ``model.safetensors``) whose header says format ``gentlegrasp.pix2stiffness/1``.
 
-    Returns the resolved file; raises ``ValueError`` naming the path and what is expected, so
+    Returns the resolved file and the header's ``__metadata__``; raises ``ValueError`` naming the path and what is expected, so
     ``gentlegrasp validate`` catches what loading would refuse later. The tensors themselves
     (finite, in bounds) are checked when the estimator loads them.
     """
@@ -120,7 +126,7 @@ def check_checkpoint_header(path: str | Path) -> Path:
             f"{p}: not a pix2stiffness checkpoint (metadata format {fmt!r}, expected "
             "'gentlegrasp.pix2stiffness/1')"
         )
-    return p
+    return p, meta
 
 
 def _fold_batchnorm(G: torch.nn.Module) -> torch.nn.Module:

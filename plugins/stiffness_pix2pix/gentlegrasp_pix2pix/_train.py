@@ -51,7 +51,7 @@ from ._checkpoint import (
     optimizer_tensors,
     save_checkpoint,
 )
-from ._config import RESUMABLE_CHANGES, TrainConfig
+from ._config import TrainConfig, config_differences, saved_train_state
 from ._data import StiffnessDataset
 from ._dist import Distributed, Precision, launched_by_torchrun, rank_seed, resolve_precision
 from ._networks import GANLoss, define_D, define_G
@@ -100,16 +100,7 @@ def _check_losses(losses: dict[str, torch.Tensor], *, step: int, epoch: int, it:
 
 def _saved_train_state(ck: Any, path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(train, state)`` of a training-state checkpoint, checked for shape (readable errors)."""
-    train_info, st = ck.info.get("train"), ck.info.get("state")
-    if not isinstance(train_info, dict) or not isinstance(train_info.get("model"), dict):
-        raise ValueError(f"{path}: corrupt training state: 'info.train' is not a training config")
-    need = {"epoch": int, "batch": int, "step": int, "n_samples": int, "rng": dict}
-    if not isinstance(st, dict) or any(not isinstance(st.get(k), t) for k, t in need.items()):
-        raise ValueError(
-            f"{path}: corrupt training state: 'info.state' needs integer epoch, batch, step, "
-            "n_samples and an rng object"
-        )
-    return train_info, st
+    return saved_train_state(ck.info, path)
 
 
 @dataclass
@@ -141,27 +132,6 @@ def lr_factor(epoch: int, n_epochs: int, n_epochs_decay: int) -> float:
     """The reference's linear policy (epoch 0-based): constant for ``n_epochs`` epochs, then
     linearly to 1/(n_epochs_decay+1) over ``n_epochs_decay`` epochs."""
     return 1.0 - max(0, epoch + 1 - n_epochs) / float(n_epochs_decay + 1)
-
-
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
-def config_differences(saved: TrainConfig, new: TrainConfig) -> list[str]:
-    """``key: saved -> new`` for every setting that differs and may not change on resume."""
-    a, b = _flatten(saved.model_dump(mode="json")), _flatten(new.model_dump(mode="json"))
-    return [
-        f"{k}: {a.get(k)!r} -> {b.get(k)!r}"
-        for k in sorted(set(a) | set(b))
-        if a.get(k) != b.get(k) and k not in RESUMABLE_CHANGES and k != "model.preset"
-    ]
 
 
 class _StopFlag:
@@ -274,7 +244,8 @@ def train(
 
     Args:
         data: dataset folder (format ``gentlegrasp.dataset/1``).
-        out: run folder (created). Without ``resume`` it must not hold a checkpoint yet.
+        out: run folder (created). Without ``resume`` it must not hold a checkpoint yet, and
+            never a model.safetensors without its checkpoint (a run is never overwritten).
         config: the full training configuration. With ``resume`` it must match the saved one
             except for n_epochs, n_epochs_decay, save_every_steps and sample_images.
         resume: continue from ``out/checkpoints/last.safetensors`` (starts fresh if absent).
@@ -352,6 +323,11 @@ def _train(
     if state_path.exists() and not resume:
         raise ValueError(
             f"{out}: already holds a training run ({state_path}); pass --resume or choose a new --out"
+        )
+    if model_path.exists() and not state_path.exists():
+        raise ValueError(
+            f"{out}: holds a trained model ({model_path}) but no {state_path} to resume from; "
+            "an existing run is never overwritten: choose a new --out"
         )
     if threads is not None:
         torch.set_num_threads(threads)
@@ -459,6 +435,11 @@ def _train(
                 torch.manual_seed(rank_seed(config.seed * 1_000_003 + step, dist_ctx.rank))
         if scaler is not None and isinstance(st.get("amp_scaler"), dict):
             scaler.load_state_dict(st["amp_scaler"])
+        if epoch > config.total_epochs and model_path.exists():
+            raise ValueError(
+                f"{out}: the run is already trained for {epoch} epochs, more than the "
+                f"{config.total_epochs} asked for; pass a larger --epochs to continue it"
+            )
         if console and epoch >= config.total_epochs:
             console.print(
                 f"{out}: already trained for {epoch} of {config.total_epochs} epochs; "
@@ -472,6 +453,7 @@ def _train(
         console.print(f"no checkpoint in {ckpt_dir}; starting a new run")
 
     created_out = not out.exists()
+    was_empty = created_out or not any(out.iterdir())  # everything in it will be this call's
     if main:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(
@@ -811,7 +793,7 @@ def _train(
                 if halt:
                     interrupted = epoch < config.total_epochs
                     break
-    except NonFiniteLossError as e:
+    except ValueError as e:  # a non-finite loss, or a sample file that cannot be read
         failed = e
     finally:
         if prog is not None:
@@ -820,11 +802,22 @@ def _train(
         if tb is not None:
             tb.close()
     if failed is not None:
-        if created_out and not state_path.exists() and main:
+        kind = NonFiniteLossError if isinstance(failed, NonFiniteLossError) else ValueError
+        if was_empty and not state_path.exists() and main:
             import shutil
 
-            shutil.rmtree(out, ignore_errors=True)  # this call made it; nothing worth keeping
-            raise NonFiniteLossError(f"{failed} (removed the new run folder {out})") from None
+            # this call made everything in it; nothing worth keeping, no half-made run left
+            if created_out:
+                shutil.rmtree(out, ignore_errors=True)
+                raise kind(f"{failed} (removed the new run folder {out})") from None
+            for p in out.iterdir():
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
+            raise kind(f"{failed} (emptied the run folder {out} again)") from None
+        if kind is ValueError:
+            raise failed
         raise NonFiniteLossError(
             f"{failed}; the last checkpoint {state_path} is left as it was"
             if state_path.exists()
