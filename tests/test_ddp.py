@@ -102,6 +102,7 @@ def test_two_processes_stopped_by_one_rank_and_resumed_match_one_process(
     log = tmp_path / "a.log"
     assert _torchrun(run, log, site=site) != 0  # the workers exit 130 (interrupted)
     assert "interrupted after step 3" in log.read_text(), log.read_text()  # rank 0's message
+    assert "FutureWarning" not in log.read_text()  # was: DDP's deprecated broadcast_buffers
     assert len(_log(two)) == 3  # rank 0 alone logs: 3 rows, not 6
     ck = load_file(two / "checkpoints" / "last.safetensors")
     assert "rng.torch.rank1" in ck  # every rank's generator is kept for the resume
@@ -227,3 +228,36 @@ def test_mixed_precision_step_runs_end_to_end_with_cpu_bf16_standing_in(
     assert res.steps == 4 and res.epochs_done == 2
     assert len(seen) == 4 and all(np.isfinite(list(v.values())).all() for v in seen)
     assert len(_log(tmp_path / "r")) == 4
+
+
+def test_torchrun_summary_gets_the_error_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Under torchrun ($TORCHELASTIC_ERROR_FILE set) the one-line error also goes into the
+    worker's error file, in the format torchrun's summary prints (was: "To enable traceback
+    see: ...")."""
+    err = tmp_path / "attempt_0" / "1" / "error.json"
+    monkeypatch.setenv("TORCHELASTIC_ERROR_FILE", str(err))
+    code, out, text = run_main(
+        ["train", "--data", tmp_path / "nonexist", "--out", tmp_path / "tt2"], capsys
+    )
+    assert code == 2 and text.startswith("error: ") and "dataset folder not found" in text
+    assert len(text.strip().splitlines()) == 1 and not out, text
+    msg = json.loads(err.read_text())["message"]
+    assert msg["message"] == text.strip()
+    assert msg["extraInfo"]["py_callstack"] == text.strip()
+    int(msg["extraInfo"]["timestamp"])
+
+
+def test_torchrun_bad_input_fails_before_the_group_with_one_line_per_rank(tmp_path: Path) -> None:
+    """Each rank's error is its one line, and torchrun's summary box names it (torchrun's own
+    traceback above the box cannot be changed; docs/scaling.md says how to read it)."""
+    log = tmp_path / "t.log"
+    args = ["--preset", "tiny", "--data", str(tmp_path / "nonexist"), "--out", str(tmp_path / "o")]
+    assert _torchrun([*args, "--epochs", "1"], log) == 1
+    text = log.read_text()
+    want = "error: --data " + str(tmp_path / "nonexist") + ": dataset folder not found"
+    assert any(ln.startswith(want) for ln in text.splitlines()), text
+    assert f"traceback : {want}" in text, text  # the Root Cause entry of the summary
+    assert "To enable traceback see" not in text.split("Root Cause")[-1], text
+    assert not (tmp_path / "o").exists()

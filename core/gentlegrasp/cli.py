@@ -679,6 +679,22 @@ def _passive_omp_threads() -> None:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
+def _error(msg: str) -> None:
+    """Print the one-line ``error: ...``; under torchrun also into the worker's error file
+    (``$TORCHELASTIC_ERROR_FILE``), so torchrun's failure summary names it instead of
+    "To enable traceback see: ..."."""
+    line = f"error: {msg}"
+    click.echo(line, err=True)
+    path = os.environ.get("TORCHELASTIC_ERROR_FILE")
+    if path:
+        try:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            info = {"py_callstack": line, "timestamp": str(int(time.time()))}  # its format
+            Path(path).write_text(json.dumps({"message": {"message": line, "extraInfo": info}}))
+        except OSError:
+            pass  # the summary then falls back to torchrun's own text
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors print one line ``error: ...`` on stderr and exit with
     status 2 (1 for a plugin fault that is not the input's); no traceback unless
@@ -698,15 +714,15 @@ def main(argv: list[str] | None = None) -> None:
             click.echo(e.ctx.get_help())  # a bare group (`gentlegrasp`, `gentlegrasp evaluate`)
             sys.exit(0)
         where = f" (see: {e.ctx.command_path} --help)" if e.ctx is not None else ""
-        click.echo(f"error: {_one_line(e.format_message())}{where}", err=True)
+        _error(f"{_one_line(e.format_message())}{where}")
         sys.exit(2)
     except click.ClickException as e:
-        click.echo(f"error: {_one_line(e.format_message())}", err=True)
+        _error(_one_line(e.format_message()))
         sys.exit(e.exit_code)
     except UserError as e:
         if os.environ.get("GENTLEGRASP_TRACEBACK"):
             traceback.print_exception(e)
-        click.echo(f"error: {_one_line(str(e))}", err=True)
+        _error(_one_line(str(e)))
         sys.exit(e.exit_code)
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)

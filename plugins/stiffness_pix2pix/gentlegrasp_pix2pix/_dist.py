@@ -193,7 +193,7 @@ class Distributed:
         from torch.nn.parallel import DistributedDataParallel
 
         ids = [self.device.index] if self.device.type == "cuda" else None
-        return DistributedDataParallel(module, device_ids=ids, broadcast_buffers=broadcast_buffers)
+        return DistributedDataParallel(module, device_ids=ids, **_buffer_sync(broadcast_buffers))
 
     def sum(self, values: Sequence[float | torch.Tensor]) -> list[float]:
         """Element-wise sum of ``values`` over the ranks (one all-reduce)."""
@@ -226,6 +226,21 @@ class Distributed:
 
         if self._owns and dist.is_initialized():
             dist.destroy_process_group()
+
+
+def _buffer_sync(sync: bool) -> dict[str, bool]:
+    """DistributedDataParallel's keyword for syncing buffers from rank 0 in every forward:
+    ``forward_sync_buffers`` where torch has it (it deprecates ``broadcast_buffers`` with a
+    FutureWarning in every run), else ``broadcast_buffers``. The new flag also syncs the
+    buffers once at wrapping where ``broadcast_buffers=False`` did not; every rank builds the
+    networks from the same seed or checkpoint, so that copies identical values."""
+    import inspect
+
+    from torch.nn.parallel import DistributedDataParallel
+
+    params = inspect.signature(DistributedDataParallel.__init__).parameters
+    key = "forward_sync_buffers" if "forward_sync_buffers" in params else "broadcast_buffers"
+    return {key: sync}
 
 
 def rank_seed(seed: int, rank: int) -> int:
