@@ -263,6 +263,40 @@ def ref_peaks(levels_maps, K, H, W, top_k, r_px):
     return picks
 
 
+def _levels_and_refs(
+    depth, stiff, K, specs, *, kind, min_contact, slip, smoothing, outside=True
+) -> tuple[list, list, list, list]:
+    """Per height ``(tip, h, g, t, sigma)`` of ``specs``: the package's contact / collision
+    images and level spec, and the reference's maps from its own images (``ref_images``)."""
+    Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
+    contacts, collisions, levels, refs = [], [], [], []
+    for tip, h, g, t, sig in specs:
+        pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
+        contacts.append(pt)
+        collisions.append(pc)
+        It, Ic = ref_images(depth, tip, 0.004)
+        T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+        levels.append(LevelSpec(T, min_contact_px=min_contact, sigma_px=sig, smoothing=smoothing))
+        refs.append(
+            ref_maps(
+                It,
+                Ic,
+                h,
+                g,
+                t,
+                K,
+                kind=kind,
+                sigma=sig,
+                Sq=Sq,
+                min_contact=min_contact,
+                outside_collision=outside,
+                slip=slip,
+                smoothing=smoothing,
+            )
+        )
+    return contacts, collisions, levels, refs
+
+
 # ----------------------------------------------------------------------------- tests
 CASES = [
     # kind, scene, H, W, K, (h, g, t), sigma, holes, outside
@@ -367,31 +401,16 @@ def test_clutter_levels_topk_nms_match_bruteforce(kind, monkeypatch):
     top = float(np.nanmin(depth))
     tips = [min(top + 0.008 + 0.003 * i, 0.498) for i in range(3)]
     specs = [(6, 1, 1, 1.2), (7, 1, 1, 1.5), (7, 2, 2, 1.5)]
-    contacts, collisions, levels, refs = [], [], [], []
-    Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
-    for tip, (h, g, t, sig) in zip(tips, specs, strict=True):
-        pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
-        contacts.append(pt)
-        collisions.append(pc)
-        It, Ic = ref_images(depth, tip, 0.004)
-        T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
-        levels.append(LevelSpec(T, min_contact_px=2, sigma_px=sig, smoothing=smoothing))
-        refs.append(
-            ref_maps(
-                It,
-                Ic,
-                h,
-                g,
-                t,
-                K,
-                kind=kind,
-                sigma=sig,
-                Sq=Sq,
-                min_contact=2,
-                slip=0.6 if kind == "mean_stiffness" else None,
-                smoothing=smoothing,
-            )
-        )
+    contacts, collisions, levels, refs = _levels_and_refs(
+        depth,
+        stiff,
+        K,
+        [(tip, *spec) for tip, spec in zip(tips, specs, strict=True)],
+        kind=kind,
+        min_contact=2,
+        slip=0.6 if kind == "mean_stiffness" else None,
+        smoothing=smoothing,
+    )
     # bound_min 0: exercise the per-map top-k bound (used on large maps) on these small maps too
     for bound_min, top_k, r in [
         (b, k, r) for b in (10**9, 0) for k, r in ((5, 3.0), (8, 0.0), (3, 7.5))
@@ -752,31 +771,17 @@ def test_degenerate_templates_and_thin_images_match_bruteforce(kind, shape):
         slip = None if case == 0 else 0.6
         outside = case != 1
         smoothing = "box3" if case == 2 else "gaussian"
-        Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
-        contacts, collisions, levels, refs = [], [], [], []
-        for tip, h, g, t, sig in specs:
-            pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
-            contacts.append(pt)
-            collisions.append(pc)
-            It, Ic = ref_images(depth, tip, 0.004)
-            T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
-            levels.append(LevelSpec(T, min_contact_px=1, sigma_px=sig, smoothing=smoothing))
-            refs.append(
-                ref_maps(
-                    It,
-                    Ic,
-                    h,
-                    g,
-                    t,
-                    K,
-                    kind=kind,
-                    sigma=sig,
-                    Sq=Sq,
-                    outside_collision=outside,
-                    slip=slip,
-                    smoothing=smoothing,
-                )
-            )
+        contacts, collisions, levels, refs = _levels_and_refs(
+            depth,
+            stiff,
+            K,
+            specs,
+            kind=kind,
+            min_contact=1,
+            slip=slip,
+            outside=outside,
+            smoothing=smoothing,
+        )
         peaks, _ = evaluate(
             encode_levels(contacts, collisions),
             levels,
