@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 #: The largest ``--seed``: scene seeds come from ``numpy.random.SeedSequence([seed, index])``,
 #: which takes non-negative integers; the harness's seeds are 32-bit.
@@ -105,3 +106,19 @@ def user_errors(prog: str) -> Iterator[None]:
         msg = " ".join(str(e).split())
         print(f"{prog}: error: {msg}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+def json_lines(
+    path: Path, text: str, error: type[Exception] = ValueError
+) -> Iterator[tuple[int, Any]]:
+    """``(line number, value)`` for each line of JSON-lines ``text`` (the contents of ``path``),
+    blank lines skipped; ``error`` naming the file and line for a line that is not JSON (a
+    truncated or foreign file)."""
+    for n, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            value = json.loads(line)
+        except ValueError as e:
+            raise error(f"{path}:{n}: not a JSON record (truncated?) ({e})") from None
+        yield n, value

@@ -12,7 +12,6 @@ stiffness and l_c against FGE's, and how eq8's long grasps end. Numbers for docs
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 from collections import defaultdict
@@ -35,15 +34,11 @@ KEYS = (
 def load(run: Path) -> list[dict]:
     """The attempt records of run folder ``run``; ``ValueError`` naming the file and line for a
     line that is not one (a truncated or foreign file)."""
+    from _args import json_lines
+
     path = run / "attempts.jsonl"
     rows = []
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            r = json.loads(line)
-        except ValueError as e:
-            raise ValueError(f"{path}:{n}: not a JSON record (truncated?) ({e})") from None
+    for n, r in json_lines(path, path.read_text(encoding="utf-8")):
         missing = [k for k in KEYS if not isinstance(r, dict) or k not in r]
         if missing:
             raise ValueError(f"{path}:{n}: not an attempt record (missing {', '.join(missing)})")

@@ -132,6 +132,8 @@ class BadInput(ValueError):
 def _probe_rows(path: Path) -> list[dict]:
     """The executed candidates of a probe file that have features; :class:`BadInput` naming the
     file (and line) for a missing, unreadable, truncated or foreign file."""
+    from _args import json_lines
+
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
@@ -139,13 +141,7 @@ def _probe_rows(path: Path) -> list[dict]:
     keys = ("stability", "success", "deformation_rate_pct", "pool_score", "item")
     feats = ("alignment", "pad_contact", "torque_arm", "contact_ratio", "width", "deformation")
     rows = []
-    for n, line in enumerate(text.splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            r = json.loads(line)
-        except ValueError as e:
-            raise BadInput(f"{path}:{n}: not a JSON record (truncated?) ({e})") from None
+    for n, r in json_lines(path, text, BadInput):
         if not isinstance(r, dict) or [k for k in keys if k not in r]:
             raise BadInput(f"{path}:{n}: not a record of `stability_probe.py` (needs {keys})")
         st = r["stability"]

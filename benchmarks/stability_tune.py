@@ -414,17 +414,13 @@ def _is_num(v: Any) -> bool:
 def _parse(path: Path, text: str) -> list[dict]:
     """The records in ``text`` (the contents of collect file ``path``), each checked for what
     ``simulate``, ``oracle`` and ``fill`` read; :class:`BadInput` naming the file and line."""
+    from _args import json_lines
+
     from gentlegrasp_fge._stability import GraspFeatures
 
     features = [f.name for f in dataclasses.fields(GraspFeatures)]
     out = []
-    for n, line in enumerate(text.splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            r = json.loads(line)
-        except ValueError as e:
-            raise BadInput(f"{path}:{n}: not a JSON record ({e})") from None
+    for n, r in json_lines(path, text, BadInput):
         missing = [k for k in _RECORD_KEYS if not isinstance(r, dict) or k not in r]
         if missing:
             raise BadInput(
