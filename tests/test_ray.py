@@ -14,6 +14,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from _cli_helpers import run_main
@@ -64,29 +65,38 @@ def _ray_processes_of(session_dir_marker: str) -> list[int]:
     return pids
 
 
-def test_generate_on_ray_is_the_local_dataset_and_resumes_after_a_killed_driver(tmp_path, capsys):
-    ref, cut, site = tmp_path / "ref", tmp_path / "cut", tmp_path / "site"
-    generate(GEN_ARGS, ref, progress=False)  # the local run, one process
-
+def _generate_on_ray(site: Path, driver: str, out: Path, **run: Any) -> subprocess.CompletedProcess:
+    """``generate --ray`` of 3 scenes on 2 workers into ``out``, in a subprocess that loads
+    ``driver`` as its ``sitecustomize`` (from folder ``site``, made here) and has its own Ray
+    session folder; returns once that session's processes are gone (asserted: Ray's reaper ends
+    the local cluster of a dead driver, within 30 s). ``run``: ``subprocess.run``'s output
+    arguments."""
     site.mkdir()
-    (site / "sitecustomize.py").write_text(KILL_DRIVER)
+    (site / "sitecustomize.py").write_text(driver)
     env = dict(os.environ, GG_TEST_PARENT=str(os.getpid()))
     env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
     # this run's own Ray session folder, to find its processes (short: Ray's socket paths)
     tmp_ray = Path(tempfile.mkdtemp(prefix="ggray-", dir="/tmp"))
     env["RAY_TMPDIR"] = str(tmp_ray)
     cmd = [sys.executable, "-m", "gentlegrasp.cli", "generate", *GEN, "--scenes", "3",
-           "--out", str(cut), "--no-progress", "--ray", "--workers", "2"]  # fmt: skip
+           "--out", str(out), "--no-progress", "--ray", "--workers", "2"]  # fmt: skip
     try:
-        with open(tmp_path / "cut.log", "wb") as log:
-            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, timeout=240)
-        # Ray's reaper ends the local cluster of a dead driver: nothing left running
+        proc = subprocess.run(cmd, env=env, timeout=240, **run)
         deadline = time.time() + 30
         while _ray_processes_of(str(tmp_ray)) and time.time() < deadline:
             time.sleep(0.5)
-        assert not _ray_processes_of(str(tmp_ray)), "the killed driver's Ray processes live on"
+        assert not _ray_processes_of(str(tmp_ray)), "the driver's Ray processes live on"
     finally:
         shutil.rmtree(tmp_ray, ignore_errors=True)
+    return proc
+
+
+def test_generate_on_ray_is_the_local_dataset_and_resumes_after_a_killed_driver(tmp_path, capsys):
+    ref, cut, site = tmp_path / "ref", tmp_path / "cut", tmp_path / "site"
+    generate(GEN_ARGS, ref, progress=False)  # the local run, one process
+
+    with open(tmp_path / "cut.log", "wb") as log:
+        proc = _generate_on_ray(site, KILL_DRIVER, cut, stdout=log, stderr=subprocess.STDOUT)
     assert proc.returncode == -signal.SIGKILL, (tmp_path / "cut.log").read_text()
     samples = cut / "samples"
     done = sorted(d.name for d in samples.glob("[0-9]*"))
@@ -290,22 +300,7 @@ def test_sigterm_ends_a_ray_driver_with_one_line_and_resumable_output(tmp_path, 
     """SIGTERM to `generate --ray` ends it like the local run: exit 143, one line, the
     complete samples kept, no Ray process left; it was a C++ stack trace and exit 134."""
     cut, site = tmp_path / "cut", tmp_path / "site"
-    site.mkdir()
-    (site / "sitecustomize.py").write_text(TERM_DRIVER)
-    env = dict(os.environ, GG_TEST_PARENT=str(os.getpid()))
-    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
-    tmp_ray = Path(tempfile.mkdtemp(prefix="ggray-", dir="/tmp"))
-    env["RAY_TMPDIR"] = str(tmp_ray)
-    cmd = [sys.executable, "-m", "gentlegrasp.cli", "generate", *GEN, "--scenes", "3",
-           "--out", str(cut), "--no-progress", "--ray", "--workers", "2"]  # fmt: skip
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
-        deadline = time.time() + 30
-        while _ray_processes_of(str(tmp_ray)) and time.time() < deadline:
-            time.sleep(0.5)
-        assert not _ray_processes_of(str(tmp_ray)), "the driver's Ray processes live on"
-    finally:
-        shutil.rmtree(tmp_ray, ignore_errors=True)
+    proc = _generate_on_ray(site, TERM_DRIVER, cut, capture_output=True, text=True)
     assert proc.returncode == 143, proc.stderr
     assert proc.stderr.strip() == "terminated", proc.stderr
     done = sorted(d.name for d in (cut / "samples").iterdir())
