@@ -1,10 +1,15 @@
-"""Run gentlegrasp's console entry point in-process, for the CLI tests."""
+"""Run gentlegrasp's console entry point in-process or in a subprocess, for the CLI tests."""
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
 from typing import Any
 
 from gentlegrasp.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def run_main(args: list[Any], capsys: Any) -> tuple[int, str, str]:
@@ -18,6 +23,46 @@ def run_main(args: list[Any], capsys: Any) -> tuple[int, str, str]:
         code = e.code if isinstance(e.code, int) else 1
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def run_with_detect(args: list[Any], monkeypatch: Any, capsys: Any) -> tuple[int, str, str]:
+    """:func:`run_main` with the fge plugin's ``detect`` on the root CLI (other tests may have
+    loaded the root CLI against a registry without the fge plugin)."""
+    from gentlegrasp.cli import cli
+    from gentlegrasp_fge._detect import detect_command
+
+    monkeypatch.setitem(cli.commands, "detect", detect_command)
+    return run_main(args, capsys)
+
+
+def detect_candidates(args: list[Any], out: Path, monkeypatch: Any, capsys: Any) -> dict:
+    """``ARGS --out OUT`` (a ``detect`` command line) that must succeed; the ``candidates.json``
+    it wrote."""
+    code, _, err = run_with_detect([*args, "--out", out], monkeypatch, capsys)
+    assert code == 0, err
+    return json.loads((out / "candidates.json").read_text())
+
+
+def error_line(code: int, out: str, err: str) -> str:
+    """The one ``error:`` line (either case) of a rejected command (exit 2, no traceback)."""
+    assert code == 2, f"exit {code}\nstdout: {out}\nstderr: {err}"
+    assert "Traceback" not in out + err
+    lines = [ln for ln in err.splitlines() if ln.lower().startswith("error:")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def checkout_env(**extra: str) -> dict[str, str]:
+    """``os.environ`` plus ``extra``, with this checkout's code (``core`` and every plugin
+    folder) first on ``PYTHONPATH`` and the caller's ``PYTHONPATH`` after it: for subprocesses
+    that must run the code under test."""
+    env = dict(os.environ, **extra)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(REPO / "core")]
+        + [str(p) for p in sorted((REPO / "plugins").iterdir()) if p.is_dir()]
+        + [env.get("PYTHONPATH", "")]
+    )
+    return env
 
 
 #: A small `gentlegrasp run` pipeline: PyBullet, 96 x 96 SR305, oracle map, the re-rank scorer

@@ -21,10 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from _cli_helpers import run_main
-
-from gentlegrasp.cli import cli
-from gentlegrasp_fge._detect import detect_command
+from _cli_helpers import detect_candidates, error_line, run_with_detect
 
 REPO = Path(__file__).resolve().parents[1]
 H, W = 48, 64
@@ -123,23 +120,6 @@ def d(tmp_path_factory) -> Path:
     (p / "K_binary.json").write_bytes(b"\xff\xfe\x00\x01garbage")
     (p / "a_file").write_text("not a folder")
     return p
-
-
-def call(args: list[str], monkeypatch, capsys) -> tuple[int, str, str]:
-    """Run the console entry point in-process; returns (exit status, stdout, stderr). Any
-    exception other than SystemExit escapes and fails the test with its traceback."""
-    # other tests may have loaded the root CLI against a registry without the fge plugin
-    monkeypatch.setitem(cli.commands, "detect", detect_command)
-    return run_main(args, capsys)
-
-
-def error_line(code: int, out: str, err: str) -> str:
-    """The one ``error:`` line of a rejected command (exit 2, no traceback)."""
-    assert code == 2, f"exit {code}\nstdout: {out}\nstderr: {err}"
-    assert "Traceback" not in out + err
-    lines = [ln for ln in err.splitlines() if ln.lower().startswith("error:")]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def listing(p: Path) -> list[str]:
@@ -285,7 +265,7 @@ def test_detect_rejects_hostile_input(d, tmp_path, monkeypatch, capsys, args, na
     if "--out" not in args:
         args += ["--out", out]
     before = {p: p.read_bytes() for p in d.iterdir() if p.is_file()}
-    line = error_line(*call(["detect", *args], monkeypatch, capsys))
+    line = error_line(*run_with_detect(["detect", *args], monkeypatch, capsys))
     for name in names:
         assert name in line, line
     assert "every pixel is 0" not in line or "zeros" in str(args)
@@ -302,7 +282,7 @@ def test_detect_checks_the_header_before_decoding(d, tmp_path, monkeypatch, caps
     monkeypatch.setattr(cv2, "imread", no_decode)
     monkeypatch.setattr(cv2, "imdecode", no_decode)
     line = error_line(
-        *call(
+        *run_with_detect(
             ["detect", "--depth", d / "huge.png", "--px-per-m", 300, "--out", tmp_path / "o"],
             monkeypatch,
             capsys,
@@ -324,7 +304,7 @@ def test_detect_out_not_writable(d, tmp_path, monkeypatch, capsys):
         lambda p, m, **k: False if Path(p) == ro and m & os.W_OK else real_access(p, m, **k),
     )
     line = error_line(
-        *call(
+        *run_with_detect(
             ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ro],
             monkeypatch,
             capsys,
@@ -337,7 +317,7 @@ def test_detect_out_not_writable(d, tmp_path, monkeypatch, capsys):
 def test_detect_out_read_only_for_real(d, unwritable, monkeypatch, capsys):
     """A folder nobody may write into (chattr +i, so also as root): refused, nothing created."""
     line = error_line(
-        *call(
+        *run_with_detect(
             ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", unwritable / "sub"],
             monkeypatch,
             capsys,
@@ -358,15 +338,13 @@ def test_detect_reads_hand_written_16_bit_pngs(d, tmp_path, monkeypatch, capsys)
     (tmp_path / "stiff16.png").write_bytes(
         png_bytes(W, H, 16, 0, b"".join(b"\x00" + r.tobytes() for r in stiff))
     )
-    code, out, err = call(
+    doc = detect_candidates(
         ["detect", "--depth", tmp_path / "hand.png", "--intrinsics", d / "K.json"]
-        + ["--scorer", "stiffness_fge", "--stiffness", tmp_path / "stiff16.png"]
-        + ["--out", tmp_path / "o"],
+        + ["--scorer", "stiffness_fge", "--stiffness", tmp_path / "stiff16.png"],
+        tmp_path / "o",
         monkeypatch,
         capsys,
     )
-    assert code == 0, err
-    doc = json.loads((tmp_path / "o" / "candidates.json").read_text())
     assert doc["intrinsics"]["width"] == W and doc["missing_pixels"] == 0
     assert doc["candidates"] and doc["candidates"][0]["info"]["mean_stiffness"] == pytest.approx(
         0.2
@@ -501,7 +479,7 @@ VIEW_CASES = [
 def test_view_rejects_malformed_results(tmp_path, monkeypatch, capsys, spec, names):
     folder = write_result(tmp_path / "run", **spec)
     before = listing(folder)
-    line = error_line(*call(["view", folder, "--port", "0"], monkeypatch, capsys))
+    line = error_line(*run_with_detect(["view", folder, "--port", "0"], monkeypatch, capsys))
     for name in names:
         assert name in line, line
     assert listing(folder) == before
@@ -536,7 +514,7 @@ def test_view_rejects_broken_files(tmp_path, monkeypatch, capsys, make, names):
     elif make == "result_fifo":
         (folder / "result.json").unlink()
         os.mkfifo(folder / "result.json")
-    line = error_line(*call(["view", folder], monkeypatch, capsys))
+    line = error_line(*run_with_detect(["view", folder], monkeypatch, capsys))
     for name in names:
         assert name in line, line
 
@@ -648,7 +626,9 @@ def test_detect_device_files_are_not_called_folders(d, tmp_path, monkeypatch, ca
     """A device (or pipe) was reported as "is a folder", which it is not."""
     if "--depth" not in args:
         args = ["--depth", d / "depth.png", *args]
-    line = error_line(*call(["detect", *args, "--out", tmp_path / "o"], monkeypatch, capsys))
+    line = error_line(
+        *run_with_detect(["detect", *args, "--out", tmp_path / "o"], monkeypatch, capsys)
+    )
     assert needle in line and "folder" not in line
     assert not (tmp_path / "o").exists()
 
@@ -657,5 +637,5 @@ def test_detect_empty_out_is_refused(d, tmp_path, monkeypatch, capsys):
     """`--out ""` is the current folder for pathlib: detect wrote its results there."""
     monkeypatch.chdir(tmp_path)
     args = ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ""]
-    line = error_line(*call(args, monkeypatch, capsys))
+    line = error_line(*run_with_detect(args, monkeypatch, capsys))
     assert "Invalid value for '--out': empty path" in line and listing(tmp_path) == []

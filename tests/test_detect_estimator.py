@@ -15,18 +15,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from _cli_helpers import run_main
-
-from gentlegrasp.cli import cli
-from gentlegrasp_fge._detect import detect_command
+from _cli_helpers import run_with_detect
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data" / "real"
-
-
-def call(args, monkeypatch, capsys) -> tuple[int, str, str]:
-    monkeypatch.setitem(cli.commands, "detect", detect_command)
-    return run_main(args, capsys)
 
 
 BASE = ["detect", "--depth", DATA / "depth_000.png", "--intrinsics", DATA / "intrinsics.json"]
@@ -34,7 +26,7 @@ BASE = ["detect", "--depth", DATA / "depth_000.png", "--intrinsics", DATA / "int
 
 def test_pix2stiffness_on_a_recorded_depth_png(tmp_path, monkeypatch, capsys):
     out = tmp_path / "o"
-    code, stdout, err = call(
+    code, stdout, err = run_with_detect(
         BASE + ["--estimator", "pix2stiffness", "--scorer", "stiffness_fge", "--out", out],
         monkeypatch,
         capsys,
@@ -63,7 +55,7 @@ def test_pix2stiffness_on_a_recorded_depth_png(tmp_path, monkeypatch, capsys):
 
 def test_any_registered_estimator_and_the_scorer_sees_its_map(tmp_path, monkeypatch, capsys):
     out = tmp_path / "c"
-    code, _, err = call(
+    code, _, err = run_with_detect(
         BASE + ["--estimator", "constant", "--scorer", "stiffness_fge", "--out", out],
         monkeypatch,
         capsys,
@@ -98,7 +90,7 @@ def test_bad_estimator_input(tmp_path, monkeypatch, capsys, extra, names):
     (tmp_path / "bad.safetensors").write_bytes(b"not a checkpoint")
     extra = [e.format(t=tmp_path) for e in extra]
     out = tmp_path / "o"
-    code, stdout, err = call(BASE + extra + ["--out", out], monkeypatch, capsys)
+    code, stdout, err = run_with_detect(BASE + extra + ["--out", out], monkeypatch, capsys)
     lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
     assert code == 2 and len(lines) == 1 and "Traceback" not in err, stdout + err
     for n in names:
@@ -112,7 +104,7 @@ def test_npy_metres_and_png_millimetres_give_the_same_grasps(tmp_path, monkeypat
     cv2.imwrite(str(tmp_path / "d3.png"), np.repeat(mm[..., None], 3, axis=2))
     docs = []
     for src in (DATA / "depth_000.png", tmp_path / "d.npy", tmp_path / "d3.png"):
-        code, _, err = call(
+        code, _, err = run_with_detect(
             ["detect", "--depth", src, "--intrinsics", DATA / "intrinsics.json", "--inpaint"]
             + ["--out", tmp_path / src.stem],
             monkeypatch,

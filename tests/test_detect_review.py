@@ -14,11 +14,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from _cli_helpers import run_main
+from _cli_helpers import checkout_env, detect_candidates, error_line, run_with_detect
 
-from gentlegrasp.cli import cli
 from gentlegrasp.hookspecs import hookimpl
-from gentlegrasp_fge._detect import detect_command
 
 REPO = Path(__file__).resolve().parents[1]
 H, W = 48, 64
@@ -42,31 +40,16 @@ def d(tmp_path) -> Path:
     return p
 
 
-def call(args, monkeypatch, capsys):
-    monkeypatch.setitem(cli.commands, "detect", detect_command)
-    return run_main(args, capsys)
-
-
-def error_line(code: int, out: str, err: str) -> str:
-    assert code == 2, f"exit {code}\nstdout: {out}\nstderr: {err}"
-    assert "Traceback" not in out + err
-    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
-    assert len(lines) == 1, err
-    return lines[0]
-
-
 # ----------------------------------------------------------------------------- item 2: --scorer
 def test_detect_runs_stiffness_stability(d, tmp_path, monkeypatch, capsys):
     """The registered stiffness_stability scorer runs (it was refused by a fixed choice list)."""
-    code, out, err = call(
+    doc = detect_candidates(
         ["detect", "--depth", d / "depth.png", "--intrinsics", d / "K.json"]
-        + ["--scorer", "stiffness_stability", "--stiffness", d / "stiff.png"]
-        + ["--out", tmp_path / "o"],
+        + ["--scorer", "stiffness_stability", "--stiffness", d / "stiff.png"],
+        tmp_path / "o",
         monkeypatch,
         capsys,
     )
-    assert code == 0, err
-    doc = json.loads((tmp_path / "o" / "candidates.json").read_text())
     assert doc["scorer"] == "stiffness_stability" and doc["candidates"]
     assert "pool" in doc["options"]  # its own options model, not FGE's
 
@@ -104,19 +87,18 @@ def test_detect_runs_a_third_party_scorer(d, tmp_path, monkeypatch, capsys):
     reg = get_registry()
     reg.register_plugin(Plugin(), name="centre_test_plugin")
     try:
-        code, out, err = call(
+        doc = detect_candidates(
             ["detect", "--depth", d / "depth.png", "--intrinsics", d / "K.json"]
-            + ["--scorer", "centre_test", "--top-k", 7, "--out", tmp_path / "o"],
+            + ["--scorer", "centre_test", "--top-k", 7],
+            tmp_path / "o",
             monkeypatch,
             capsys,
         )
-        assert code == 0, err
         assert seen == {"top_k": 7, "stiffness": None}
-        doc = json.loads((tmp_path / "o" / "candidates.json").read_text())
         assert doc["scorer"] == "centre_test" and doc["candidates"][0]["row"] == H // 2
         # a detect option the scorer has no option for names both
         line = error_line(
-            *call(
+            *run_with_detect(
                 ["detect", "--depth", d / "depth.png", "--intrinsics", d / "K.json"]
                 + ["--scorer", "centre_test", "--margin", 2, "--out", tmp_path / "o2"],
                 monkeypatch,
@@ -144,7 +126,7 @@ def test_detect_scorer_errors(d, tmp_path, monkeypatch, capsys, args, names):
     (d / "seg.yaml").write_text("contact_source: segmentation\n")
     args = [a.format(d=d) if isinstance(a, str) else a for a in args]
     line = error_line(
-        *call(
+        *run_with_detect(
             ["detect", "--depth", d / "depth.png", "--intrinsics", d / "K.json", *args]
             + ["--out", tmp_path / "o"],
             monkeypatch,
@@ -187,7 +169,7 @@ def test_detect_scorer_errors(d, tmp_path, monkeypatch, capsys, args, names):
 def test_detect_messages_name_the_option(d, tmp_path, monkeypatch, capsys, args, names, absent):
     args = [a.format(d=d) for a in args]
     line = error_line(
-        *call(
+        *run_with_detect(
             ["detect", "--depth", d / "depth.png", *args, "--out", tmp_path / "o"],
             monkeypatch,
             capsys,
@@ -202,14 +184,14 @@ def test_detect_messages_name_the_option(d, tmp_path, monkeypatch, capsys, args,
 def test_px_per_m_limit_in_the_message_works(d, tmp_path, monkeypatch, capsys):
     """The limit the message gives is one that runs (and the next step above is refused)."""
     base = ["detect", "--depth", d / "depth.png", "--out", tmp_path / "o"]
-    code, out, err = call([*base, "--px-per-m", 7500], monkeypatch, capsys)
+    code, out, err = run_with_detect([*base, "--px-per-m", 7500], monkeypatch, capsys)
     assert code == 0, err
-    line = error_line(*call([*base, "--px-per-m", 7501], monkeypatch, capsys))
+    line = error_line(*run_with_detect([*base, "--px-per-m", 7501], monkeypatch, capsys))
     assert "at most 7500 px/m" in line
 
 
 def test_top_k_help_says_the_real_range(monkeypatch, capsys):
-    code, out, err = call(["detect", "--help"], monkeypatch, capsys)
+    code, out, err = run_with_detect(["detect", "--help"], monkeypatch, capsys)
     assert code == 0
     text = " ".join(out.split())
     assert "1 to the scorer's limit: 1000" in text
@@ -234,7 +216,7 @@ def test_npy_without_valid_depth_says_what_is_wrong(
 ):
     np.save(tmp_path / "bad.npy", values)
     line = error_line(
-        *call(
+        *run_with_detect(
             ["detect", "--depth", tmp_path / "bad.npy", "--intrinsics", d / "K.json"]
             + ["--out", tmp_path / "o"],
             monkeypatch,
@@ -289,13 +271,13 @@ def test_detect_full_disk_leaves_nothing(d, tmp_path, monkeypatch, capsys):
     out = tmp_path / "new" / "o"
     args = ["detect", "--depth", d / "depth.png", "--intrinsics", d / "K.json"]
     args += ["--scorer", "stiffness_fge", "--estimator", "constant"]
-    line = error_line(*call([*args, "--out", out], monkeypatch, capsys))
+    line = error_line(*run_with_detect([*args, "--out", out], monkeypatch, capsys))
     assert "No space left on device" in line
     assert not (tmp_path / "new").exists()
     old = tmp_path / "old"
     old.mkdir()
     (old / "grasps.png").write_bytes(b"earlier run")
-    error_line(*call([*args, "--out", old], monkeypatch, capsys))
+    error_line(*run_with_detect([*args, "--out", old], monkeypatch, capsys))
     assert sorted(p.name for p in old.iterdir()) == ["grasps.png"]
     assert (old / "grasps.png").read_bytes() == b"earlier run"
 
@@ -307,12 +289,7 @@ def test_detect_full_tmpfs_for_real(d, tmp_path):
     """The review's repro: a 300 KiB tmpfs, pix2stiffness + stiffness_fge: nothing written."""
     full = tmp_path / "full"
     full.mkdir()
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(REPO / "core")]
-        + [str(p) for p in sorted((REPO / "plugins").iterdir()) if p.is_dir()]
-        + [env.get("PYTHONPATH", "")]
-    )
+    env = checkout_env()
     cmd = (
         f"mount -t tmpfs -o size=300k t {full} && {sys.executable} -m gentlegrasp.cli detect "
         f"--depth {REPO}/tests/data/real/depth_000.png --intrinsics "

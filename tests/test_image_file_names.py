@@ -15,32 +15,21 @@ import subprocess
 import sys
 import textwrap
 import zlib
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from _cli_helpers import checkout_env
 
-REPO = Path(__file__).resolve().parents[1]
 H, W = 48, 64
 BAD = b"\xff"  # not valid UTF-8 in any position
-
-
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(REPO / "core")]
-        + [str(p) for p in sorted((REPO / "plugins").iterdir()) if p.is_dir()]
-        + [env.get("PYTHONPATH", "")]
-    )
-    return env
 
 
 def _run(code: str, *args: bytes) -> subprocess.CompletedProcess:
     """``code`` in a fresh interpreter, with ``args`` (bytes: file names) as ``sys.argv[1:]``."""
     return subprocess.run(
         [sys.executable, "-X", "faulthandler", "-c", textwrap.dedent(code), *args],
-        env=_env(),
+        env=checkout_env(),
         capture_output=True,
         timeout=120,
     )

@@ -4,26 +4,13 @@ its server thread), and a server that cannot bind is one error within seconds, n
 
 from __future__ import annotations
 
-import os
 import select
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(REPO / "core")]
-        + [str(p) for p in sorted((REPO / "plugins").iterdir()) if p.is_dir()]
-        + [env.get("PYTHONPATH", "")]
-    )
-    return env
+from _cli_helpers import checkout_env
 
 
 def test_check_bind_and_viewer_take_an_ipv4_mapped_loopback():
@@ -67,7 +54,7 @@ def test_view_ipv4_mapped_host_prints_the_url(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=_env(),
+        env=checkout_env(),
     )
     try:
         deadline = time.monotonic() + 60
