@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +65,34 @@ def checkout_env(**extra: str) -> dict[str, str]:
         + [env.get("PYTHONPATH", "")]
     )
     return env
+
+
+#: run by :func:`refused_before_torch`: the console entry point, then its exit status and
+#: whether it imported torch
+NO_TORCH_PROBE = """
+import sys
+from gentlegrasp.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit as e:
+    print("exit", e.code)
+print("torch imported:", "torch" in sys.modules)
+"""
+
+
+def refused_before_torch(args: list[str]) -> subprocess.CompletedProcess:
+    """``gentlegrasp ARGS`` in a fresh interpreter (this checkout's code), asserted to exit with
+    status 2 without importing torch (checked by module, not by a timer); the finished process
+    (``stderr``: its message)."""
+    proc = subprocess.run(
+        [sys.executable, "-c", NO_TORCH_PROBE, *args],
+        capture_output=True,
+        text=True,
+        env=checkout_env(),
+        timeout=120,
+    )
+    assert proc.stdout.splitlines() == ["exit 2", "torch imported: False"], proc
+    return proc
 
 
 #: A small `gentlegrasp run` pipeline: PyBullet, 96 x 96 SR305, oracle map, the re-rank scorer

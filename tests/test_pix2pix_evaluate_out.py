@@ -5,16 +5,12 @@ reports bad --data (a file, no dataset.json) before importing torch."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from _cli_helpers import refused_before_torch
 from test_pix2pix_train import write_dataset
 
-import gentlegrasp
-import gentlegrasp_pix2pix
 from gentlegrasp.cli import main
 
 
@@ -63,25 +59,10 @@ def test_batch_size_error_names_the_option(data, tmp_path, capsys) -> None:
     assert not (tmp_path / "o").exists()
 
 
-PROBE = """
-import sys
-from gentlegrasp.cli import main
-try:
-    main(sys.argv[1:])
-except SystemExit as e:
-    print("exit", e.code)
-print("torch imported:", "torch" in sys.modules)
-"""
-
-
 @pytest.mark.parametrize("bad", ["file", "no_dataset_json"])
 def test_bad_data_is_reported_before_importing_torch(tmp_path, bad) -> None:
     """A file given as --data said "dataset folder not found; make one with ... --out afile";
     a folder without dataset.json was found only after torch and the model loaded (1.2-2.4 s)."""
-    core = Path(gentlegrasp.__file__).parents[1]
-    plugins = Path(gentlegrasp_pix2pix.__file__).parents[2]
-    roots = [core, *sorted(p for p in plugins.iterdir() if p.is_dir())]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
     target = tmp_path / "afile"
     if bad == "file":
         target.write_text("x")
@@ -89,9 +70,7 @@ def test_bad_data_is_reported_before_importing_torch(tmp_path, bad) -> None:
         target.mkdir()
         (target / "samples").mkdir()
     args = ["evaluate", "stiffness", "--data", str(target), "--out", str(tmp_path / "o")]
-    proc = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True,
-                          env=env, timeout=120)  # fmt: skip
-    assert proc.stdout.splitlines() == ["exit 2", "torch imported: False"], proc
+    proc = refused_before_torch(args)
     needle = {
         "file": f"error: --data {target}: is a file, not a dataset folder",
         "no_dataset_json": f"error: {target / 'dataset.json'}: missing; not a gentlegrasp dataset",

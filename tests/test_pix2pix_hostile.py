@@ -16,12 +16,12 @@ import click
 import numpy as np
 import pytest
 import torch
+from _cli_helpers import checkout_env, refused_before_torch
 from safetensors.torch import save as st_save
 from test_pix2pix_train import tiny_config, write_dataset
 
 import gentlegrasp
 import gentlegrasp.cli
-import gentlegrasp_pix2pix
 from gentlegrasp.cli import main
 from gentlegrasp_pix2pix import (
     Pix2StiffnessConfig,
@@ -289,10 +289,7 @@ def test_nonfinite_network_output_is_an_error(setup: dict[str, Path]) -> None:
 
 def test_real_process_prints_one_line(setup: dict[str, Path], tmp_path: Path) -> None:
     """The console script itself (not CliRunner): one stderr line, status 2."""
-    core = Path(gentlegrasp.__file__).parents[1]
-    plugins = Path(gentlegrasp_pix2pix.__file__).parents[2]  # this checkout's plugins/
-    roots = [core, *sorted(p for p in plugins.iterdir() if p.is_dir())]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
+    env = checkout_env()
     out = tmp_path / "never"
     args = ["train", "--data", str(setup["data"]), "--out", str(out), "--lambda-L1", "inf"]
     proc = subprocess.run(
@@ -380,38 +377,16 @@ def test_bad_out_is_refused_before_any_work(
     assert (tmp_path / "a_file").read_text() == "keep me"
 
 
-NO_TORCH_PROBE = """
-import sys
-from gentlegrasp.cli import main
-try:
-    main(sys.argv[1:])
-except SystemExit as e:
-    print("exit", e.code)
-print("torch imported:", "torch" in sys.modules)
-"""
-
-
 @pytest.mark.parametrize("bad", ["data", "option"])
 def test_train_reports_bad_data_and_options_before_importing_torch(
     setup: dict[str, Path], tmp_path: Path, bad: str
 ) -> None:
     """Bad --data / options are reported before torch is imported (seconds on a busy
     machine): the "within about a second" rule. Checked by module, not by a timer."""
-    core = Path(gentlegrasp.__file__).parents[1]
-    plugins = Path(gentlegrasp_pix2pix.__file__).parents[2]
-    roots = [core, *sorted(p for p in plugins.iterdir() if p.is_dir())]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
     data = setup["empty"] if bad == "data" else setup["data"]
     args = ["train", "--data", str(data), "--out", str(tmp_path / "never")]
     if bad == "option":
         args += ["--beta1", "1"]
-    proc = subprocess.run(
-        [sys.executable, "-c", NO_TORCH_PROBE, *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-    )
-    assert proc.stdout.splitlines() == ["exit 2", "torch imported: False"], proc
+    proc = refused_before_torch(args)
     needle = "dataset.json: missing" if bad == "data" else "beta1"
     assert proc.stderr.startswith("error: ") and needle in proc.stderr, proc.stderr

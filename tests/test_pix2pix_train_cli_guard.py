@@ -6,22 +6,19 @@ malformed --config values, bad dataset.json fields and sample files, torchrun's 
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import click
 import numpy as np
 import pytest
+from _cli_helpers import refused_before_torch
 from test_pix2pix_hostile import _run, _tree, assert_one_line_error
 from test_pix2pix_train import tiny_config, write_dataset
 
 import gentlegrasp
 import gentlegrasp.cli
-import gentlegrasp_pix2pix
 from gentlegrasp.io import write_png
 from gentlegrasp_pix2pix import plugin as p2p_plugin
 from gentlegrasp_pix2pix._data import StiffnessDataset
@@ -269,17 +266,6 @@ def test_failure_during_training_leaves_no_half_made_run(
     assert list(empty.iterdir()) == []
 
 
-NO_TORCH_PROBE = """
-import sys
-from gentlegrasp.cli import main
-try:
-    main(sys.argv[1:])
-except SystemExit as e:
-    print("exit", e.code)
-print("torch imported:", "torch" in sys.modules)
-"""
-
-
 @pytest.mark.parametrize("case", ["cuda", "holds_run", "resume_lr", "resume_data", "bad_png"])
 def test_errors_come_before_importing_torch(
     setup: dict[str, Path], tmp_path: Path, case: str
@@ -289,10 +275,6 @@ def test_errors_come_before_importing_torch(
 
     if case == "cuda" and not _no_cuda_possible():
         pytest.skip("this machine may have a CUDA GPU")
-    core = Path(gentlegrasp.__file__).parents[1]
-    plugins = Path(gentlegrasp_pix2pix.__file__).parents[2]
-    roots = [core, *sorted(p for p in plugins.iterdir() if p.is_dir())]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, roots))}
     run = _copy_run(setup, tmp_path)
     data, out, extra = setup["data"], tmp_path / "never", []
     needle = {
@@ -316,14 +298,7 @@ def test_errors_come_before_importing_torch(
         data = _bad_sample(tmp_path, setup, "text")[0]
     before = _tree(run)
     args = ["train", "--data", str(data), "--out", str(out), *extra]
-    proc = subprocess.run(
-        [sys.executable, "-c", NO_TORCH_PROBE, *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-    )
-    assert proc.stdout.splitlines() == ["exit 2", "torch imported: False"], proc
+    proc = refused_before_torch(args)
     assert proc.stderr.startswith("error: ") and needle in proc.stderr, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert _tree(run) == before
