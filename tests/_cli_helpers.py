@@ -95,6 +95,16 @@ def refused_before_torch(args: list[str]) -> subprocess.CompletedProcess:
     return proc
 
 
+#: The fake world's smallest `gentlegrasp run` config (the ``registry`` fixture's plugins).
+FAKE_RUN_YAML = """\
+backend: {type: fake}
+sensor: {type: fake_cam, width: 64, height: 48}
+estimator: {type: constant, value: 0.4}
+scorer: {type: highest}
+scene: {mode: table, seed: 1}
+"""
+
+
 #: A small `gentlegrasp run` pipeline: PyBullet, 96 x 96 SR305, oracle map, the re-rank scorer
 #: compared with FGE, one executed grasp on an unknown item (shared by the demo and viewer tests).
 RUN_PIPELINE_YAML = """

@@ -6,6 +6,7 @@ with exit status 2 -- not click's multi-line "Usage: ... Try ... Error:" block -
 from __future__ import annotations
 
 import pytest
+from _cli_helpers import FAKE_RUN_YAML
 
 from gentlegrasp.cli import main
 from gentlegrasp.errors import UserError
@@ -62,13 +63,7 @@ def _one_line_error(code: int, err: str) -> str:
     return lines[0]
 
 
-GOOD = """\
-backend: {type: fake}
-sensor: {type: fake_cam, width: 64, height: 48}
-estimator: {type: constant, value: 0.4}
-scorer: {type: highest}
-scene: {mode: table, seed: 1}
-"""
+GOOD = FAKE_RUN_YAML
 
 
 @pytest.fixture

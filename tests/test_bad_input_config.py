@@ -17,18 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli_helpers import FAKE_RUN_YAML
 
 import gentlegrasp.plugins as plugins_mod
 from gentlegrasp.cli import main
 
-GOOD = """\
-backend: {type: fake}
-sensor: {type: fake_cam, width: 64, height: 48}
-estimator: {type: constant, value: 0.4}
-scorer: {type: highest}
-scene: {mode: table, seed: 1}
-execute: {force: 62.5}
-"""
+GOOD = FAKE_RUN_YAML + "execute: {force: 62.5}\n"
 
 
 def laughs(levels: int = 9) -> str:

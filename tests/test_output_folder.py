@@ -14,18 +14,13 @@ from pathlib import Path
 
 import pytest
 from _catalog_helpers import EXAMPLES
+from _cli_helpers import FAKE_RUN_YAML
 
 from gentlegrasp.cli import main
 from gentlegrasp.errors import Terminated, UserError
 from gentlegrasp.io import output_folder
 
-GOOD = """\
-backend: {type: fake}
-sensor: {type: fake_cam, width: 64, height: 48}
-estimator: {type: constant, value: 0.4}
-scorer: {type: highest}
-scene: {mode: table, seed: 1}
-"""
+GOOD = FAKE_RUN_YAML
 
 
 def _cli(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:
