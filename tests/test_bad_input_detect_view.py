@@ -292,25 +292,30 @@ def test_detect_checks_the_header_before_decoding(d, tmp_path, monkeypatch, caps
 
 
 def test_detect_out_not_writable(d, tmp_path, monkeypatch, capsys):
-    """A read-only --out folder is refused before any work (os.access, so also as root when
-    simulated) and its contents are left as they were."""
+    """--out in a folder where no new folder can be made (the output is built next to OUT) is
+    refused before any work (simulated by refusing ``mkdtemp`` there, so also as root) and the
+    folder is left as it was. (Before, ``os.access(OUT)`` was checked: the wrong folder.)"""
+    import tempfile
+
     ro = tmp_path / "ro"
     ro.mkdir()
     (ro / "keep.txt").write_text("x")
-    real_access = os.access
-    monkeypatch.setattr(
-        os,
-        "access",
-        lambda p, m, **k: False if Path(p) == ro and m & os.W_OK else real_access(p, m, **k),
-    )
+    real_mkdtemp = tempfile.mkdtemp
+
+    def mkdtemp(*a, dir=None, **k):
+        if dir is not None and Path(dir) == ro:
+            raise PermissionError(13, "Permission denied")
+        return real_mkdtemp(*a, dir=dir, **k)
+
+    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp)
     line = error_line(
         *run_with_detect(
-            ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ro],
+            ["detect", "--depth", d / "depth.png", "--px-per-m", 300, "--out", ro / "o"],
             monkeypatch,
             capsys,
         )
     )
-    assert "--out" in line and "not writable" in line
+    assert f"--out {ro / 'o'}: cannot write in {ro} (Permission denied)" in line, line
     assert listing(ro) == ["keep.txt"]
 
 
@@ -323,7 +328,8 @@ def test_detect_out_read_only_for_real(d, unwritable, monkeypatch, capsys):
             capsys,
         )
     )
-    assert "--out" in line and "not writable" in line and listing(unwritable) == []
+    assert f"--out {unwritable / 'sub'}: cannot write in {unwritable}" in line, line
+    assert listing(unwritable) == []
 
 
 def test_detect_reads_hand_written_16_bit_pngs(d, tmp_path, monkeypatch, capsys):

@@ -274,12 +274,97 @@ def test_detect_full_disk_leaves_nothing(d, tmp_path, monkeypatch, capsys):
     line = error_line(*run_with_detect([*args, "--out", out], monkeypatch, capsys))
     assert "No space left on device" in line
     assert not (tmp_path / "new").exists()
+    # an existing earlier output (before: a folder holding only grasps.png, which was refused
+    # before any work, so the full disk on an existing output was never reached)
     old = tmp_path / "old"
-    old.mkdir()
-    (old / "grasps.png").write_bytes(b"earlier run")
-    error_line(*run_with_detect([*args, "--out", old], monkeypatch, capsys))
-    assert sorted(p.name for p in old.iterdir()) == ["grasps.png"]
-    assert (old / "grasps.png").read_bytes() == b"earlier run"
+    monkeypatch.setattr(gio, "_write_temp", real)
+    detect_candidates(args, old, monkeypatch, capsys)
+    before = {p.name: p.read_bytes() for p in old.iterdir()}
+    assert sorted(before) == ["candidates.json", "grasps.png", "stiffness.npy", "stiffness.png"]
+    monkeypatch.setattr(gio, "_write_temp", full)
+    line = error_line(*run_with_detect([*args, "--out", old], monkeypatch, capsys))
+    assert "No space left on device" in line
+    assert {p.name: p.read_bytes() for p in old.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in", "old"]  # no .old.xxxx.tmp
+
+
+# ------------------------------------------------------- a rerun never deletes what is not its own
+def _detect_args(d: Path) -> list:
+    return ["detect", "--depth", d / "depth.png", "--intrinsics", d / "K.json"]
+
+
+def test_detect_refuses_an_out_holding_its_inputs(d, tmp_path, monkeypatch, capsys):
+    """The review's repro: the inputs kept in OUT, `detect` once (an earlier output), then
+    `detect --depth S/depth.png --out S` again: before, exit 0 and S held only candidates.json
+    and grasps.png (the inputs deleted with the old folder)."""
+    import gentlegrasp_fge._detect as det
+
+    s = tmp_path / "S"
+    shutil.copytree(d, s)
+    inputs = sorted(p.name for p in s.iterdir())
+    detect_candidates(_detect_args(d), tmp_path / "x", monkeypatch, capsys)
+    for p in (tmp_path / "x").iterdir():  # S as the old code's first `detect --out S` left it
+        p.rename(s / p.name)
+    before = {p.name: p.read_bytes() for p in s.iterdir()}
+    read, real_read = [], det.read_depth
+    monkeypatch.setattr(det, "read_depth", lambda *a, **k: read.append(1) or real_read(*a, **k))
+    args = ["detect", "--depth", s / "depth.png", "--intrinsics", s / "K.json", "--out", s]
+    line = error_line(*run_with_detect(args, monkeypatch, capsys))
+    assert f"--out {s}: the input {s / 'depth.png'} lies inside it" in line, line
+    assert not read  # refused before any work
+    assert {p.name: p.read_bytes() for p in s.iterdir()} == before
+    assert set(inputs) < set(before)
+
+
+@pytest.mark.parametrize("what", ["run output", "notes"])
+def test_detect_refuses_an_out_holding_files_it_does_not_write(
+    d, tmp_path, monkeypatch, capsys, what
+):
+    """Before: a `run` output (result.json, frame.npz, ... and a candidates.json of an earlier
+    `detect --depth R/depth_mm.png --out R`) or a user's notes next to a detect output were
+    deleted by a detect rerun, silently."""
+    out = tmp_path / "R"
+    detect_candidates(_detect_args(d), out, monkeypatch, capsys)
+    extra = ["result.json", "frame.npz"] if what == "run output" else ["notes.txt"]
+    for name in extra:
+        (out / name).write_text("keep me")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    line = error_line(*run_with_detect([*_detect_args(d), "--out", out], monkeypatch, capsys))
+    assert f"--out {out}: holds {', '.join(sorted(extra))}, not written by this command" in line
+    assert "choose another folder or remove them" in line
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["R", "in"]
+
+
+def test_detect_checks_that_the_parent_of_out_is_writable_up_front(
+    d, tmp_path, monkeypatch, capsys
+):
+    """OUT is built next to it: an existing, writable OUT in a folder where no new folder can
+    be made is refused before any work (before: only `os.access(OUT)` was checked, so the whole
+    detection ran and failed at the end). The parent is made unwritable by refusing
+    ``mkdtemp`` there (root, who runs these tests, passes any ``chmod``)."""
+    import tempfile
+
+    import gentlegrasp_fge._detect as det
+
+    out = tmp_path / "ro" / "o"
+    detect_candidates(_detect_args(d), out, monkeypatch, capsys)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real = tempfile.mkdtemp
+
+    def read_only(*a, dir=None, **k):
+        if dir is not None and Path(dir) == out.parent:
+            raise PermissionError(13, "Permission denied")
+        return real(*a, dir=dir, **k)
+
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
+    read = []
+    real_read = det.read_depth
+    monkeypatch.setattr(det, "read_depth", lambda *a, **k: read.append(1) or real_read(*a, **k))
+    line = error_line(*run_with_detect([*_detect_args(d), "--out", out], monkeypatch, capsys))
+    assert f"cannot write in {out.parent} (Permission denied)" in line, line
+    assert not read  # before: read, scored, then "cannot create a folder" at the end
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
 @pytest.mark.skipif(
@@ -304,3 +389,24 @@ def test_detect_full_tmpfs_for_real(d, tmp_path):
     assert "rc=2" in r.stdout, (r.stdout, r.stderr)
     assert r.stdout.strip().endswith("rc=2"), r.stdout  # `ls -A` printed nothing
     assert "No space left on device" in r.stderr
+
+
+@pytest.mark.skipif(shutil.which("chattr") is None, reason="needs chattr")
+def test_detect_in_an_immutable_parent_is_refused_up_front(d, tmp_path, monkeypatch, capsys):
+    """For real: an earlier output, itself writable, in a folder made immutable (chattr +i, so
+    also as root). Before: the whole detection ran, then "cannot create a folder" at the end."""
+    import gentlegrasp_fge._detect as det
+
+    out = tmp_path / "p" / "o"
+    detect_candidates(_detect_args(d), out, monkeypatch, capsys)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    if subprocess.run(["chattr", "+i", str(out.parent)], capture_output=True).returncode:
+        pytest.skip("chattr +i refused (not root, or a file system without it)")
+    try:
+        read, real_read = [], det.read_depth
+        monkeypatch.setattr(det, "read_depth", lambda *a, **k: read.append(1) or real_read(*a, **k))
+        line = error_line(*run_with_detect([*_detect_args(d), "--out", out], monkeypatch, capsys))
+    finally:
+        subprocess.run(["chattr", "-i", str(out.parent)], check=True)
+    assert f"--out {out}: cannot write in {out.parent}" in line, line
+    assert not read and {p.name: p.read_bytes() for p in out.iterdir()} == before

@@ -1,7 +1,9 @@
 """Whole output folders (`gentlegrasp.io.output_folder`, used by `run`, `demo`, `items add` and
 `detect`): built next to OUT and swapped in at the end, so an error, Ctrl-C or SIGTERM leaves OUT
 as it was and no hidden temporary folder; a rerun leaves no stale file of the earlier output; the
-new folder's mode follows the umask; a folder that is not an earlier output is never replaced."""
+new folder's mode follows the umask; a folder that is not an earlier output, or holds anything
+the command does not write, one of its inputs or the current folder, is never replaced; a signal
+at the swap ends the command with the old or the new output complete, nothing left beside it."""
 
 from __future__ import annotations
 
@@ -55,12 +57,12 @@ def world(registry, monkeypatch, tmp_path):
 # ------------------------------------------------------------------------------- the helper
 def test_output_folder_swaps_in_and_drops_stale_files(tmp_path):
     out = tmp_path / "o"
-    with output_folder(out, markers=("r.json",)) as tmp:
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
         (tmp / "r.json").write_text("1")
         (tmp / "stale.png").write_text("x")
         assert not out.exists()  # nothing at OUT until the block ends
     assert _listing(out) == {"r.json": b"1", "stale.png": b"x"}
-    with output_folder(out, markers=("r.json",)) as tmp:
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
         (tmp / "r.json").write_text("2")
     assert _listing(out) == {"r.json": b"2"}  # before: stale.png stayed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
@@ -133,9 +135,11 @@ def test_run_rerun_replaces_the_whole_folder(world, capsys, monkeypatch):
     monkeypatch.chdir(world)
     out = world / "out" / "r"
     assert _cli(capsys, "run", "cfg.yaml", "--out", out)[0] == 0
-    (out / "grasps_v0.png").write_bytes(b"of an earlier version")
+    # what an earlier run of a recorded sequence wrote (a name `run` writes, so replaceable)
+    (out / "frame_001").mkdir()
+    (out / "frame_001" / "result.json").write_text("{}")
     assert _cli(capsys, "run", "cfg.yaml", "--out", out)[0] == 0
-    assert not (out / "grasps_v0.png").exists()  # before: the stale file stayed
+    assert not (out / "frame_001").exists()  # before: the stale folder stayed
     assert _siblings(out) == []
     assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~_umask()  # before: 0o700
 
@@ -291,12 +295,331 @@ def test_output_folder_on_a_mount_point_exchanges_the_entries(tmp_path, monkeypa
     (out / "stale.png").write_text("x")
     real = os.path.ismount
     monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
-    with pytest.raises(KeyboardInterrupt), output_folder(out, markers=("r.json",)) as tmp:
+    owns = ("*.png",)
+    with (
+        pytest.raises(KeyboardInterrupt),
+        output_folder(out, markers=("r.json",), owns=owns) as tmp,
+    ):
         assert tmp.parent == out
         (tmp / "r.json").write_text("new")
         raise KeyboardInterrupt
     assert _listing(out) == {"r.json": b"old", "stale.png": b"x"}
-    with output_folder(out, markers=("r.json",)) as tmp:
+    with output_folder(out, markers=("r.json",), owns=owns) as tmp:
         (tmp / "r.json").write_text("new")
     assert _listing(out) == {"r.json": b"new"} and sorted(os.listdir(out)) == ["r.json"]
     assert sorted(os.listdir(tmp_path)) == ["volume"]
+
+
+# ------------------------------------------- a rerun deletes nothing the command did not write
+def test_output_folder_refuses_entries_it_does_not_own(tmp_path):
+    """Before: one marker file was enough, and notes the user kept next to it (or inside one of
+    the output's sub-folders) were deleted with the old folder."""
+    out = tmp_path / "o"
+    (out / "frame_000").mkdir(parents=True)
+    (out / "r.json").write_text("old")
+    (out / "frame_000" / "r.json").write_text("old")
+    owns = ("*.png", "frame_[0-9][0-9][0-9]/r.json")
+    with output_folder(out, markers=("r.json",), owns=owns) as tmp:  # all its own: replaced
+        (tmp / "r.json").write_text("new")
+    assert _listing(out) == {"r.json": b"new"}
+    (out / "frame_000").mkdir()
+    (out / "frame_000" / "notes.txt").write_text("mine")
+    (out / "notes.txt").write_text("mine")
+    (out / "data").mkdir()
+    before = _listing(out)
+    with (
+        pytest.raises(
+            UserError,
+            match=r"--out .*o: holds data/, frame_000/notes.txt, notes.txt, not written by this "
+            r"command; .* choose another folder or remove them",
+        ),
+        output_folder(out, markers=("r.json",), owns=owns),
+    ):
+        pytest.fail("must not start")
+    assert _listing(out) == before and (out / "data").is_dir() and _siblings(out) == []
+
+
+@pytest.mark.parametrize("where", ["in", "in/deeper", "link"])
+def test_output_folder_refuses_an_input_inside_out(tmp_path, where):
+    out = tmp_path / "o"
+    (out / "in" / "deeper").mkdir(parents=True)
+    (out / "r.json").write_text("old")
+    (out / where.replace("link", "in") / "depth.png").write_text("input")
+    (tmp_path / "link").symlink_to(out / "in")
+    src = tmp_path / "link" / "depth.png" if where == "link" else out / where / "depth.png"
+    with (
+        pytest.raises(UserError, match=f"--out .*o: the input {src} lies inside it"),
+        output_folder(out, markers=("r.json",), owns=("**",), inputs=[None, src]),
+    ):
+        pytest.fail("must not start")
+    assert (src).read_text() == "input"
+
+
+@pytest.mark.parametrize("cwd", [".", "sub"])
+def test_output_folder_refuses_the_current_folder(tmp_path, monkeypatch, cwd):
+    """Before: `--out .` renamed the shell's current folder away and deleted it."""
+    out = tmp_path / "o"
+    (out / "sub").mkdir(parents=True)
+    (out / "r.json").write_text("old")
+    monkeypatch.chdir(out / cwd)
+    with (
+        pytest.raises(UserError, match=r"--out \.: is or holds the current folder"),
+        output_folder(".", markers=("r.json",), owns=("sub/**",)),
+    ):
+        pytest.fail("must not start")
+    assert _listing(out) == {"r.json": b"old"}
+
+
+def test_a_deleted_current_folder_is_one_line(tmp_path, monkeypatch, capsys):
+    """Before: `FileNotFoundError` traceback (os.path.abspath) on a rerun from the shell whose
+    folder `--out .` had deleted."""
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    with pytest.raises(UserError, match=r"--out \.: the current folder no longer exists"):
+        output_folder(".", markers=("r.json",)).__enter__()
+    code, _, err = _cli(capsys, "view", "x")  # Path.resolve elsewhere: the same one line
+    assert code == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+
+
+def test_run_refuses_an_out_holding_other_files_or_its_inputs(world, capsys, monkeypatch):
+    import gentlegrasp.pipeline as pipeline_mod
+
+    ran = []
+    monkeypatch.setattr(pipeline_mod.Pipeline, "run", lambda *a, **k: ran.append(1))
+    monkeypatch.chdir(world)
+    out = world / "out" / "r"
+    out.mkdir()
+    (out / "result.json").write_text("{}")
+    (out / "cfg.yaml").write_text(GOOD)  # the config kept in OUT
+    before = _listing(out)
+    code, _, err = _cli(capsys, "run", out / "cfg.yaml", "--out", out)
+    assert code == 2 and f"the input {out / 'cfg.yaml'} lies inside it" in err, err
+    code, _, err = _cli(capsys, "run", "cfg.yaml", "--out", out)
+    assert code == 2 and "holds cfg.yaml, not written by this command" in err, err
+    # a `files` sensor replaying OUT's own depth_mm.png (a name `run` writes)
+    (out / "cfg.yaml").unlink()
+    (out / "depth_mm.png").write_bytes(b"recorded")
+    real = Path(__file__).parent / "data" / "real"
+    (world / "files.yaml").write_text(
+        f"sensor: {{type: files, depth: '{out}/depth_*.png', intrinsics: "
+        f"'{real}/intrinsics.json'}}\nscorer: {{type: highest}}\nexecute: {{enabled: false}}\n"
+    )
+    before = _listing(out)
+    code, _, err = _cli(capsys, "run", "files.yaml", "--out", out)
+    assert code == 2 and f"the input {out / 'depth_mm.png'} lies inside it" in err, err
+    assert not ran and _listing(out) == before and _siblings(out) == []
+
+
+# ------------------------------------------------------- signals at the swap (review item 2)
+@pytest.fixture
+def other_thread():
+    """A second thread, as every command has (OpenBLAS, ...): a signal that the main thread
+    blocks with ``pthread_sigmask`` goes to it, and Python still raises in the main thread."""
+    import threading
+
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait, daemon=True)
+    t.start()
+    yield t
+    stop.set()
+    t.join()
+
+
+def _signal_now(signum: int) -> None:
+    os.kill(os.getpid(), signum)
+    for _ in range(10_000):  # some bytecodes, where Python runs a pending handler
+        pass
+
+
+def _ended_by(exc: BaseException) -> int:
+    return 128 + signal.SIGINT if isinstance(exc, KeyboardInterrupt) else exc.exit_code
+
+
+END_SIGNALS = [signal.SIGINT, signal.SIGTERM, signal.SIGHUP]
+
+
+def _old_output(tmp_path: Path) -> Path:
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "r.json").write_text("old")
+    (out / "a.png").write_text("old")
+    return out
+
+
+@pytest.mark.parametrize("signum", END_SIGNALS, ids=["INT", "TERM", "HUP"])
+@pytest.mark.parametrize("mounted", [False, True], ids=["folder", "mount-point"])
+def test_a_signal_after_the_first_rename_ends_with_the_new_output(
+    tmp_path, monkeypatch, other_thread, signum, mounted
+):
+    """Before: KeyboardInterrupt between the two renames: no OUT at all (the new folder deleted,
+    the old one only as a hidden .o.xxxx.old); on a mount point OUT half old, half new."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    if mounted:
+        real_ismount = os.path.ismount
+        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    real, sent = os.rename, []
+
+    def rename(a, b, *k, **kw):
+        real(a, b, *k, **kw)
+        if not sent:
+            sent.append((a, b))
+            _signal_now(signum)
+
+    monkeypatch.setattr(io_mod.os, "rename", rename)
+    before = signal.getsignal(signum)
+    with (
+        pytest.raises((KeyboardInterrupt, Terminated)) as e,
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+        (tmp / "b.png").write_text("new")
+    assert sent and _ended_by(e.value) == 128 + signum
+    assert _listing(out) == {"b.png": b"new", "r.json": b"new"}
+    assert sorted(os.listdir(out)) == ["b.png", "r.json"]  # no hidden folder left inside
+    assert sorted(os.listdir(tmp_path)) == ["o"]
+    assert signal.getsignal(signum) == before
+
+
+@pytest.mark.parametrize("signum", END_SIGNALS, ids=["INT", "TERM", "HUP"])
+@pytest.mark.parametrize("mounted", [False, True], ids=["folder", "mount-point"])
+def test_a_signal_before_the_first_rename_keeps_the_old_output(
+    tmp_path, monkeypatch, other_thread, signum, mounted
+):
+    """The signal comes while the swap's hidden folder is made: the swap is cancelled, OUT
+    keeps the old output, nothing is left. Before: an empty .o.xxxx.old left beside OUT."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    if mounted:
+        real_ismount = os.path.ismount
+        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    real = io_mod.tempfile.mkdtemp
+
+    def mkdtemp(*a, **k):
+        made = real(*a, **k)
+        if k.get("suffix") == ".old":
+            _signal_now(signum)
+        return made
+
+    monkeypatch.setattr(io_mod.tempfile, "mkdtemp", mkdtemp)
+    with (
+        pytest.raises((KeyboardInterrupt, Terminated)) as e,
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+    assert _ended_by(e.value) == 128 + signum
+    assert _listing(out) == {"a.png": b"old", "r.json": b"old"}
+    assert sorted(os.listdir(out)) == ["a.png", "r.json"]
+    assert sorted(os.listdir(tmp_path)) == ["o"]
+
+
+@pytest.mark.parametrize("signum", END_SIGNALS, ids=["INT", "TERM", "HUP"])
+def test_a_signal_while_the_old_output_is_removed_lets_it_finish(
+    tmp_path, monkeypatch, other_thread, signum
+):
+    """Before: Ctrl-C while a large old output was deleted: exit 130 with .o.xxxx.old left."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    real = io_mod._remove_tree
+
+    def remove_tree(path):
+        _signal_now(signum)
+        return real(path)
+
+    monkeypatch.setattr(io_mod, "_remove_tree", remove_tree)
+    with (
+        pytest.raises((KeyboardInterrupt, Terminated)) as e,
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+    assert _ended_by(e.value) == 128 + signum
+    assert _listing(out) == {"r.json": b"new"} and sorted(os.listdir(tmp_path)) == ["o"]
+
+
+@pytest.mark.parametrize("mounted", [False, True], ids=["folder", "mount-point"])
+def test_an_error_in_the_swap_rolls_it_back(tmp_path, monkeypatch, mounted):
+    """Any exception, not only an OSError, between the renames: OUT as it was. Before: a
+    RuntimeError in the second rename left no OUT (on a mount point: half of it)."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    if mounted:
+        real_ismount = os.path.ismount
+        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    real, calls = os.rename, []
+
+    def rename(a, b, *k, **kw):
+        calls.append(1)
+        if len(calls) == (3 if mounted else 2):
+            raise RuntimeError("boom")
+        real(a, b, *k, **kw)
+
+    monkeypatch.setattr(io_mod.os, "rename", rename)
+    with (
+        pytest.raises(RuntimeError, match="boom"),
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+        (tmp / "b.png").write_text("new")
+    assert _listing(out) == {"a.png": b"old", "r.json": b"old"}
+    assert sorted(os.listdir(out)) == ["a.png", "r.json"]
+    assert sorted(os.listdir(tmp_path)) == ["o"]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+def test_run_signalled_at_the_swap_exits_with_the_new_output(
+    world, capsys, monkeypatch, other_thread, signum
+):
+    """The review's swapint.py on `run`: the signal right after the old OUT is renamed away.
+    Before: exit 130 and no OUT (only a hidden .r.xxxx.old)."""
+    import gentlegrasp.io as io_mod
+
+    monkeypatch.chdir(world)
+    out = world / "out" / "r"
+    assert _cli(capsys, "run", "cfg.yaml", "--out", out)[0] == 0
+    names = sorted(_listing(out))
+    (out / "frame_001").mkdir()  # of an earlier run of a sequence: gone afterwards
+    (out / "frame_001" / "result.json").write_text("{}")
+    real = os.rename
+
+    def rename(a, b, *k, **kw):
+        real(a, b, *k, **kw)
+        if str(b).endswith(".old"):
+            _signal_now(signum)
+
+    monkeypatch.setattr(io_mod.os, "rename", rename)
+    code, _, err = _cli(capsys, "run", "cfg.yaml", "--out", out)
+    assert (code, err) == (128 + signum, f"{'terminated' if signum == 15 else 'interrupted'}\n")
+    assert sorted(_listing(out)) == names and _siblings(out) == []
+
+
+def test_items_add_force_replaces_only_its_own_files(tmp_path):
+    """`items add --force` replaces DEST whole: the mesh the old item.yaml names goes (also
+    under another name than this time's), a file the user put there stops it, and so does a
+    mesh read from inside DEST."""
+    import shutil
+
+    from gentlegrasp.world.mesh_import import add_mesh_item
+
+    kw = dict(name="blk", hardness={"default": 30}, out_dir=tmp_path / "cat", units="cm")
+    kw.update(mass=0.03, decomposition="hull")
+    other = tmp_path / "block_v2.obj"
+    shutil.copyfile(EXAMPLES / "l_block.obj", other)
+    dest = add_mesh_item(EXAMPLES / "l_block.obj", **kw)
+    assert (dest / "l_block.obj").is_file()
+    add_mesh_item(other, force=True, **kw)  # the old mesh l_block.obj is its own too
+    assert (dest / "block_v2.obj").is_file() and not (dest / "l_block.obj").exists()
+    (dest / "notes.md").write_text("where the mesh came from")
+    before = _listing(dest)
+    with pytest.raises(UserError, match=r"--force .*blk: holds notes.md, not written by"):
+        add_mesh_item(other, force=True, **kw)
+    (dest / "notes.md").unlink()
+    before = _listing(dest)
+    with pytest.raises(UserError, match=r"the input .*blk/block_v2.obj lies inside it"):
+        add_mesh_item(dest / "block_v2.obj", force=True, **kw)
+    assert _listing(dest) == before and sorted(os.listdir(tmp_path / "cat")) == ["blk"]

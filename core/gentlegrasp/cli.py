@@ -224,10 +224,13 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
     """
     from .config import load_config
     from .io import output_folder
-    from .pipeline import RUN_MARKERS, Pipeline, check_out_dir
+    from .pipeline import RUN_MARKERS, RUN_OWNS, Pipeline, check_out_dir, config_inputs
 
     cfg = load_config(config)
-    check_out_dir(out_dir, replaces=RUN_MARKERS)  # before any simulation
+    # before any simulation: OUT is replaced as a whole, so it must hold nothing but an earlier
+    # output of `run`, and no input (the config, the files it names) may lie inside it
+    inputs = [config, *config_inputs(cfg)]
+    check_out_dir(out_dir, replaces=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs)
     t0 = time.perf_counter()
 
     live = None
@@ -242,7 +245,7 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
     # leaves the old OUT as it was, a rerun no stale file of the earlier one
     with (
         Pipeline.from_config(cfg, source=str(config)) as pipe,
-        output_folder(out_dir, markers=RUN_MARKERS) as tmp,
+        output_folder(out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs) as tmp,
     ):
         if view:
             from ._viewer.live import LiveView
@@ -804,6 +807,20 @@ def main(argv: list[str] | None = None) -> None:
     except Terminated as e:
         click.echo("terminated", err=True)
         sys.exit(e.exit_code)
+    except FileNotFoundError:
+        if not _cwd_gone():
+            raise
+        # a relative path (abspath, Path.resolve) needs the current folder, deleted meanwhile
+        _error("the current folder no longer exists (deleted?); cd to an existing folder")
+        sys.exit(2)
+
+
+def _cwd_gone() -> bool:
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        return True
+    return False
 
 
 if __name__ == "__main__":

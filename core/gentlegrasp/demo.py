@@ -25,7 +25,7 @@ from ._viewer.layout import safe_name, write_scene_folder
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
 from .errors import ConfigError, UserError
 from .io import atomic_write_text, output_folder, write_png
-from .pipeline import Pipeline, check_out_dir, px_per_m
+from .pipeline import Pipeline, check_out_dir, config_inputs, px_per_m
 from .plugins import Registry, get_registry
 from .protocols import GraspScorer
 from .types import SceneSpec
@@ -79,6 +79,8 @@ def load_demo_config(
 
 #: The file that marks a folder as an earlier demo output (replaced as a whole).
 DEMO_MARKERS = ("demo.json",)
+#: What `gentlegrasp demo` writes into OUT: a rerun replaces OUT only when it holds nothing else.
+DEMO_OWNS = ("demo.json", "figure6.png", "scenes/*/frame.npz", "scenes/*/*/result.json")
 
 #: Most scenes per item ``--poses`` may ask for (each is a full simulation of every item).
 MAX_POSES = 100
@@ -167,7 +169,8 @@ def run_demo(
             "--poses", f"expected 1-{MAX_POSES} scenes per item (the paper used 7), got {poses}"
         )
     # before any simulation; OUT is built next to it and swapped in when the results are ready
-    out = check_out_dir(out, replaces=DEMO_MARKERS)
+    inputs = [config, *config_inputs(cfg)]
+    out = check_out_dir(out, replaces=DEMO_MARKERS, owns=DEMO_OWNS, inputs=inputs)
 
     t_start = time.perf_counter()
     pipe = Pipeline.from_config(cfg, registry=reg, source="demo")
@@ -180,7 +183,7 @@ def run_demo(
     columns: list[list[np.ndarray]] = []
     # one swap at the end: an error or interrupt leaves OUT as it was (never scene folders of
     # this run next to demo.json of an earlier one), a rerun no stale scene folder
-    with output_folder(out, markers=DEMO_MARKERS) as tmp:
+    with output_folder(out, markers=DEMO_MARKERS, owns=DEMO_OWNS, inputs=inputs) as tmp:
         try:
             for k in range(poses):
                 for i, name in enumerate(names):

@@ -135,17 +135,57 @@ def _raise_terminated(signum: int, _frame: Any) -> None:
     raise Terminated(signum)
 
 
-@contextlib.contextmanager
-def _signals_blocked() -> Iterator[None]:
-    """Hold back SIGINT / SIGTERM / SIGHUP (delivered when the block ends) where POSIX allows."""
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
+def _ends_the_command(handler: Any) -> bool:
+    """Whether ``handler`` (a saved signal disposition) ends the command: the default (the
+    process dies), Ctrl-C's ``KeyboardInterrupt`` or :class:`Terminated`."""
+    return handler in (signal.SIG_DFL, None, signal.default_int_handler, _raise_terminated)
+
+
+def _deliver(signum: int) -> None:
+    """Act on ``signum`` as its (restored) disposition says: call the Python handler (which
+    raises ``KeyboardInterrupt`` / :class:`Terminated`), or raise the signal for the default."""
+    handler = signal.getsignal(signum)
+    if handler == signal.SIG_IGN:
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _END_SIGNALS)
+    if callable(handler):
+        handler(signum, None)
+    else:  # SIG_DFL (or set outside Python): the process ends with the signal
+        signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[list[int]]:
+    """Hold back SIGINT / SIGTERM / SIGHUP: Python-level handlers only record them (the list
+    yielded: those that would end the command), and when the block ends, whatever the way, the
+    old handlers are restored and the first one recorded is delivered (so Ctrl-C then raises
+    ``KeyboardInterrupt``). Blocking them with ``pthread_sigmask`` does not work: it holds them
+    back only from the calling thread and the kernel hands them to another one (OpenBLAS...),
+    after which Python still runs the handler in the main thread. Only the main thread can set
+    handlers; elsewhere signals are not held back (they reach the main thread's handlers)."""
+    got: list[int] = []  # those whose handler ends the command
+    other: list[int] = []  # those with a handler of someone else's, called at the end
+    saved: dict[int, Any] = {}
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+
+    def record(signum: int, _frame: Any) -> None:
+        handler = saved.get(signum)
+        if handler == signal.SIG_IGN or signum in got or signum in other:
+            return
+        (got if _ends_the_command(handler) else other).append(signum)
+
     try:
-        yield
+        for sig in _END_SIGNALS:
+            saved[sig] = signal.signal(sig, record)
+        yield got
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for sig, handler in saved.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+        for sig in other:
+            _deliver(sig)
+        if got:
+            _deliver(got[0])
 
 
 @contextlib.contextmanager
@@ -167,30 +207,119 @@ def _terminate_raises() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
-def _folder_target(out: str | Path) -> Path:
+def _abspath(path: str | Path, option: str) -> str:
+    """``os.path.abspath``, with a one-line ``UserError`` when the current folder is gone."""
+    try:
+        return os.path.abspath(path)
+    except FileNotFoundError:
+        raise UserError(
+            f"{option} {path}: the current folder no longer exists (deleted?); "
+            "cd to an existing folder"
+        ) from None
+
+
+def _folder_target(out: str | Path, option: str = "--out") -> Path:
     """The absolute path that is replaced: ``out`` itself, or where ``out`` links to."""
-    p = Path(os.path.abspath(out))
+    p = Path(_abspath(out, option))
     return Path(os.path.realpath(p)) if p.is_symlink() else p
 
 
-def check_replaceable(out: str | Path, markers: Sequence[str], *, option: str = "--out") -> None:
-    """Refuse (``UserError``) an existing ``out`` that would be replaced but is not a previous
-    output: a non-empty folder holding none of ``markers`` (relative paths of regular files, e.g.
-    ``result.json``), so that a mistyped ``--out ~`` never deletes anyone's files."""
-    p = _folder_target(out)
+def _inside(path: str, folder: str) -> bool:
+    """Whether ``path`` is ``folder`` or lies under it (both absolute, links resolved)."""
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
+
+
+def _foreign(folder: Path, patterns: Sequence[str], prefix: str = "", limit: int = 4) -> list[str]:
+    """Entries of ``folder`` (relative names, a folder with a trailing ``/``) that no pattern
+    owns, at most ``limit``. A pattern is a ``/``-separated path of ``fnmatch`` patterns: a file
+    is owned by a pattern without ``/`` matching its name; a folder by ``NAME/**`` (all its
+    contents), or when every entry in it is owned by the rest of the ``NAME/...`` patterns."""
+    from fnmatch import fnmatchcase
+
+    found: list[str] = []
+    with os.scandir(folder) as it:
+        entries = sorted(it, key=lambda e: e.name)
+    for e in entries:
+        if len(found) >= limit:
+            break
+        if e.is_dir(follow_symlinks=False):
+            subs = [
+                pat.split("/", 1)[1]
+                for pat in patterns
+                if "/" in pat and fnmatchcase(e.name, pat.split("/", 1)[0])
+            ]
+            if "**" in subs:
+                continue
+            if not subs:
+                found.append(f"{prefix}{e.name}/")
+                continue
+            found += _foreign(Path(e.path), subs, f"{prefix}{e.name}/", limit - len(found))
+        elif not any("/" not in pat and fnmatchcase(e.name, pat) for pat in patterns):
+            found.append(prefix + e.name)
+    return found[:limit]
+
+
+def check_replaceable(
+    out: str | Path,
+    markers: Sequence[str],
+    *,
+    owns: Sequence[str] = (),
+    inputs: Sequence[str | Path | None] = (),
+    option: str = "--out",
+) -> None:
+    """Refuse (``UserError``) an ``out`` that replacing as a whole would lose files with:
+
+    * ``out`` is, or holds, the current folder (the shell would be left in a deleted folder);
+    * one of ``inputs`` (the command's input files or folders; None entries are skipped) lies
+      inside ``out``;
+    * an existing non-empty ``out`` is not an earlier output: it holds none of ``markers``
+      (relative paths of regular files, e.g. ``result.json``), or an entry that the command
+      does not write itself: every entry must match ``owns`` or ``markers`` (see
+      :func:`_foreign` for the patterns), so that neither a mistyped ``--out ~`` nor a rerun
+      into a folder holding the user's files (or another command's output) deletes them."""
+    p = _folder_target(out, option)
+    real = os.path.realpath(p)
+    try:
+        cwd = os.path.realpath(os.getcwd())
+    except FileNotFoundError:
+        cwd = None  # the current folder is gone: it cannot lie in OUT
+    if cwd is not None and _inside(cwd, real):
+        raise UserError(
+            f"{option} {out}: is or holds the current folder {cwd}; it would be replaced as a "
+            "whole (and the shell left in a deleted folder): choose another folder"
+        )
+    for src in inputs:
+        if src is None or str(src) == "":
+            continue
+        if _inside(os.path.realpath(_abspath(src, option)), real):
+            raise UserError(
+                f"{option} {out}: the input {src} lies inside it, and {out} is replaced as a "
+                f"whole: choose another {option} (or move the input out of it)"
+            )
     if not p.is_dir():
         return
     try:
         entries = sorted(e.name for e in os.scandir(p))
+        if not entries:
+            return
+        if not any((p / m).is_file() for m in markers):
+            shown = ", ".join(entries[:3]) + (
+                f" and {len(entries) - 3} more" if len(entries) > 3 else ""
+            )
+            raise UserError(
+                f"{option} {out}: not an earlier output (no file {' or '.join(markers)}) and "
+                f"not empty ({shown}); it would be replaced as a whole: choose a new or empty "
+                "folder"
+            )
+        foreign = _foreign(p, tuple(markers) + tuple(owns))
     except OSError as exc:
         raise UserError(f"{option} {out}: cannot list the folder ({exc.strerror or exc})") from None
-    if not entries or any((p / m).is_file() for m in markers):
-        return
-    shown = ", ".join(entries[:3]) + (f" and {len(entries) - 3} more" if len(entries) > 3 else "")
-    raise UserError(
-        f"{option} {out}: not an earlier output (no file {' or '.join(markers)}) and not empty "
-        f"({shown}); it would be replaced as a whole: choose a new or empty folder"
-    )
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (" and more" if len(foreign) > 3 else "")
+        raise UserError(
+            f"{option} {out}: holds {shown}, not written by this command; {out} is replaced as "
+            "a whole, which would delete them: choose another folder or remove them"
+        )
 
 
 def _dir_mode(target: Path) -> int:
@@ -214,9 +343,18 @@ def _remove_tree(path: Path) -> bool:
     return not os.path.lexists(path)
 
 
+class _Cancelled(Exception):
+    """A signal that ends the command came before the swap started: OUT is left as it was."""
+
+
 @contextlib.contextmanager
 def output_folder(
-    out: str | Path, *, markers: Sequence[str] = (), option: str = "--out"
+    out: str | Path,
+    *,
+    markers: Sequence[str] = (),
+    owns: Sequence[str] = (),
+    inputs: Sequence[str | Path | None] = (),
+    option: str = "--out",
 ) -> Iterator[Path]:
     """Build an output folder in one go: yields a new, empty temporary folder next to ``out``
     (``.NAME.xxxx.tmp``) to write into; when the block ends without an error it replaces
@@ -225,14 +363,21 @@ def output_folder(
     Ctrl-C, SIGTERM or SIGHUP (which raise :class:`~gentlegrasp.errors.Terminated` meanwhile)
     the temporary folder is removed and ``out`` is left as it was.
 
-    An existing ``out`` must be empty or hold one of ``markers`` (:func:`check_replaceable`); a
+    The swap and the removal of the old folder run with those signals held back (Python-level
+    handlers that record them, :func:`_signals_deferred`): one that comes before the first
+    rename cancels the swap (``out`` keeps the old output), a later one lets the swap and the
+    removal finish; then it is delivered (``KeyboardInterrupt``, ``Terminated``: exit 130 / 143 /
+    129 with the old or the new output complete in place). An error in the swap rolls it back.
+
+    ``out`` must pass :func:`check_replaceable` (``markers``, ``owns``: what the command writes;
+    ``inputs``: its input paths, which must not lie inside ``out``; not the current folder); a
     symbolic link is followed (its target is replaced). The new folder gets the old one's mode,
     else 0o777 less the umask. A mount point (which cannot be renamed) is built in a hidden folder
     inside it and its entries are exchanged instead (one rename each). Creating the folder or
     swapping it in raises ``UserError`` naming ``option``; errors of the block propagate
     unchanged."""
-    target = _folder_target(out)
-    check_replaceable(out, markers, option=option)
+    target = _folder_target(out, option)
+    check_replaceable(out, markers, owns=owns, inputs=inputs, option=option)
     tmp: Path | None = None
     created: list[Path] = []  # parent folders made here, removed again if the output fails
     with _terminate_raises():
@@ -240,32 +385,39 @@ def output_folder(
             # a mount point (a container's volume) cannot be renamed: built inside it instead
             mounted = target.is_dir() and os.path.ismount(target)
             where = target if mounted else target.parent
-            try:
-                p = where
-                while not os.path.lexists(p) and p != p.parent:
-                    created.append(p)
-                    p = p.parent
-                where.mkdir(parents=True, exist_ok=True)
-                with _signals_blocked():
+            with _signals_deferred():
+                try:
+                    p = where
+                    while not os.path.lexists(p) and p != p.parent:
+                        created.append(p)
+                        p = p.parent
+                    where.mkdir(parents=True, exist_ok=True)
                     tmp = Path(
                         tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=where)
                     )
-            except OSError as exc:
-                raise UserError(
-                    f"{option} {out}: cannot create a folder in {where} "
-                    f"({exc.strerror or exc}); choose a writable folder"
-                ) from None
+                except OSError as exc:
+                    raise UserError(
+                        f"{option} {out}: cannot create a folder in {where} "
+                        f"({exc.strerror or exc}); choose a writable folder"
+                    ) from None
             yield tmp
-            with _signals_blocked():
+            with _signals_deferred() as got:
                 if mounted:
-                    _move_in(tmp, target, out, option)
+                    old = _move_in(tmp, target, out, option, got)
                 else:
                     os.chmod(tmp, _dir_mode(target))
-                    _swap_in(tmp, target, out, option)
+                    old = _swap_in(tmp, target, out, option, got)
                 tmp = None
                 created = []
+                # the new output is in place: removing the old one is finished before a signal
+                # held back meanwhile is delivered (never an "interrupted" exit with leftovers)
+                if old is not None and not _remove_tree(old):
+                    sys.stderr.write(
+                        f"warning: {option} {out}: could not remove the previous output, "
+                        f"left in {old}\n"
+                    )
         finally:
-            with _signals_blocked():
+            with _signals_deferred():
                 if tmp is not None:
                     shutil.rmtree(tmp, ignore_errors=True)
                 for c in created:  # innermost first; only while still empty
@@ -273,61 +425,76 @@ def output_folder(
                         os.rmdir(c)
 
 
-def _move_in(tmp: Path, target: Path, out: str | Path, option: str) -> None:
+def _move_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[int]) -> Path:
     """For a mount point: the old entries moved into a hidden folder, the new ones moved in (one
-    rename each, signals held back), then the old ones removed."""
-    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
-    moved: list[str] = []
+    rename each), rolled back on any error; returns the hidden folder with the old entries."""
     try:
-        for name in sorted(set(os.listdir(target)) - {tmp.name, old.name}):
-            os.rename(target / name, old / name)
-            moved.append(name)
-        for name in sorted(os.listdir(tmp)):
-            os.rename(tmp / name, target / name)
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
     except OSError as exc:
-        for name in moved:  # put back what was there
-            with contextlib.suppress(OSError):
-                os.replace(old / name, target / name)
         raise UserError(
             f"{option} {out}: could not put the new output in place ({exc.strerror or exc})"
         ) from None
-    os.rmdir(tmp)
-    if not _remove_tree(old):
-        sys.stderr.write(
-            f"warning: {option} {out}: could not remove the previous output, left in {old}\n"
-        )
+    moved_out: list[str] = []
+    moved_in: list[str] = []
+    try:
+        if got:
+            raise _Cancelled
+        for name in sorted(set(os.listdir(target)) - {tmp.name, old.name}):
+            os.rename(target / name, old / name)
+            moved_out.append(name)
+        for name in sorted(os.listdir(tmp)):
+            os.rename(tmp / name, target / name)
+            moved_in.append(name)
+    except BaseException as exc:
+        for name in moved_in:  # take out what came in, put back what was there
+            with contextlib.suppress(OSError):
+                os.rename(target / name, tmp / name)
+        for name in moved_out:
+            with contextlib.suppress(OSError):
+                os.rename(old / name, target / name)
+        with contextlib.suppress(OSError):
+            old.rmdir()
+        if isinstance(exc, OSError):
+            raise UserError(
+                f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
+                "the old one is unchanged"
+            ) from None
+        raise
+    with contextlib.suppress(OSError):
+        os.rmdir(tmp)
+    return old
 
 
-def _swap_in(tmp: Path, target: Path, out: str | Path, option: str) -> None:
+def _swap_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[int]) -> Path | None:
+    """The old ``target`` renamed onto an empty hidden placeholder, ``tmp`` renamed to
+    ``target``; rolled back on any error. Returns the folder holding the old output, if any."""
     old: Path | None = None
+    renamed = False
     try:
         if os.path.lexists(target):
             old = Path(
                 tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
             )
+        if got:
+            raise _Cancelled
+        if old is not None:
             os.rename(target, old)  # onto the empty placeholder: one rename
-        try:
-            os.rename(tmp, target)
-        except OSError:
-            if old is not None:
-                os.rename(old, target)
-                old = None
-            raise
-    except OSError as exc:
-        if old is not None and not os.path.lexists(target):
+            renamed = True
+        os.rename(tmp, target)
+    except BaseException as exc:
+        if renamed and not os.path.lexists(target):
             with contextlib.suppress(OSError):
-                os.rename(old, target)
-        with contextlib.suppress(OSError):
-            if old is not None and old.is_dir() and not any(old.iterdir()):
-                old.rmdir()
-        raise UserError(
-            f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
-            "the old one is unchanged"
-        ) from None
-    if old is not None and not _remove_tree(old):
-        sys.stderr.write(
-            f"warning: {option} {out}: could not remove the previous output, left in {old}\n"
-        )
+                os.rename(old, target)  # type: ignore[arg-type]
+        if old is not None:
+            with contextlib.suppress(OSError):
+                old.rmdir()  # the placeholder, once empty again
+        if isinstance(exc, OSError):
+            raise UserError(
+                f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
+                "the old one is unchanged"
+            ) from None
+        raise
+    return old
 
 
 def encode_png(image: np.ndarray, params: Sequence[int] = ()) -> bytes:

@@ -28,7 +28,14 @@ import numpy as np
 from .config import PipelineConfig, check_scene_file, clip
 from .depthio import write_depth_png
 from .errors import ConfigError, UserError
-from .io import atomic_write_bytes, atomic_write_text, check_replaceable, output_folder, write_png
+from .io import (
+    _abspath,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_replaceable,
+    output_folder,
+    write_png,
+)
 from .plugins import Registration, Registry, get_registry
 from .preprocess import inpaint_depth
 from .protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
@@ -63,26 +70,83 @@ class StageError(UserError):
 
 #: Files that mark a folder as an earlier output of `gentlegrasp run` (replaced as a whole).
 RUN_MARKERS = ("result.json", "frame_000/result.json")
+#: The files `gentlegrasp run` writes into OUT (and, for a recorded sequence, into each
+#: OUT/frame_NNN/): a rerun replaces OUT only when it holds nothing else (see
+#: :func:`gentlegrasp.io.check_replaceable`).
+RUN_FILES = (
+    "result.json",
+    "frame.npz",
+    "depth_mm.png",
+    "rgb.png",
+    "depth.png",
+    "stiffness.png",
+    "stiffness_gt.png",
+    "grasps.png",
+    "overview.png",
+)
+RUN_OWNS = RUN_FILES + tuple(f"frame_[0-9][0-9][0-9]*/{n}" for n in RUN_FILES)
+
+
+def config_inputs(cfg: Any) -> list[str]:
+    """The paths a pipeline (or demo) config's stage options and ``scene.load`` name that exist
+    (files, folders, the files a glob pattern matches), e.g. a ``files`` sensor's recordings or
+    a checkpoint: the inputs that must not lie inside the output folder, which is replaced as a
+    whole."""
+    import glob
+
+    found: list[str] = []
+
+    def walk(v: Any) -> None:
+        if isinstance(v, dict):
+            for x in v.values():
+                walk(x)
+        elif isinstance(v, list | tuple):
+            for x in v:
+                walk(x)
+        elif isinstance(v, str) and v.strip() and "\0" not in v:
+            p = os.path.expanduser(v)
+            try:
+                if any(ch in v for ch in "*?["):
+                    found.extend(glob.glob(p, recursive=True)[:10000])
+                elif os.path.lexists(p):
+                    found.append(p)
+            except (OSError, ValueError):
+                pass
+
+    stages = [getattr(cfg, k, None) for k in ("backend", "sensor", "estimator", "scorer")]
+    stages += list((getattr(cfg, "compare", None) or {}).values())  # a demo config's
+    walk([s.options for s in stages if s is not None])  # not the type names: "fge" is no file
+    scene = getattr(cfg, "scene", None)
+    walk(getattr(scene, "load", None))
+    return found
 
 
 def check_out_dir(
-    out: str | Path, *, option: str = "--out", replaces: Sequence[str] | None = None
+    out: str | Path,
+    *,
+    option: str = "--out",
+    replaces: Sequence[str] | None = None,
+    owns: Sequence[str] = (),
+    inputs: Sequence[str | Path | None] = (),
 ) -> Path:
     """Fail early (before any simulation) when ``out`` cannot become an output folder: it is an
     existing file, lies under a file, or its nearest existing folder is not writable. With
     ``replaces`` (marker files; the output is built next to ``out`` and swapped in, see
-    :func:`gentlegrasp.io.output_folder`) the parent must be writable and an existing non-empty
-    ``out`` must be an earlier output holding one of them. Creates nothing."""
+    :func:`gentlegrasp.io.output_folder`) the parent must be writable and ``out`` must pass
+    :func:`gentlegrasp.io.check_replaceable`: an existing non-empty ``out`` is an earlier output
+    holding one of the markers and nothing but what the command writes (``owns``), none of
+    ``inputs`` lies inside it and it is not the current folder. Creates nothing."""
     if str(out).strip() == "":
         raise UserError(f"{option}: empty path; expected an output folder (new or existing)")
     out = Path(out)
+    _abspath(out, option)  # a relative path in a deleted current folder: one line
     anc = out
     try:
         if out.exists() and not out.is_dir():
             raise UserError(f"{option} {out}: exists and is not a folder")
         anc = out if out.exists() or out.is_symlink() else out.parent
         if replaces is not None and out.exists() and not os.path.ismount(out):  # built next to it
-            anc = Path(os.path.abspath(os.path.realpath(out) if out.is_symlink() else out)).parent
+            anc = Path(_abspath(os.path.realpath(out) if out.is_symlink() else out, option)).parent
         while not anc.exists() and anc != anc.parent:
             if anc.is_symlink():
                 raise UserError(
@@ -100,7 +164,7 @@ def check_out_dir(
             f"({exc.strerror or exc}); choose a writable folder"
         ) from None
     if replaces is not None:
-        check_replaceable(out, replaces, option=option)
+        check_replaceable(out, replaces, owns=owns, inputs=inputs, option=option)
     return out
 
 
@@ -347,8 +411,9 @@ class Pipeline:
         path. The folder is built next to ``out_dir`` and replaces it in one swap
         (:func:`gentlegrasp.io.output_folder`), so a failure or an interrupt leaves no
         half-written output and a rerun no stale file of the earlier one."""
-        out = check_out_dir(out_dir, replaces=RUN_MARKERS)
-        with output_folder(out, markers=RUN_MARKERS) as tmp:
+        inputs = config_inputs(self.config)
+        out = check_out_dir(out_dir, replaces=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs)
+        with output_folder(out, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs) as tmp:
             self.write_into(result, tmp)
         return out / "result.json"
 

@@ -53,8 +53,6 @@ def add_mesh_item(
     dest = out_root / name
     if (dest.exists() or dest.is_symlink()) and not force:
         raise ConfigError(f"{dest}: already exists (use --force to replace it)")
-    if dest.exists():
-        check_replaceable(dest, ITEM_MARKERS, option="--force")
     if src.suffix.lower() == ".gltf":
         raise ConfigError(f"{src}: .gltf files refer to other files; export a .glb instead")
     hardness = dict(hardness)
@@ -63,6 +61,12 @@ def add_mesh_item(
         paint = Path(hardness["vertex_map"])
         paint = paint if paint.is_absolute() else src.parent / paint
         hardness["vertex_map"] = paint.name
+    # DEST is replaced as a whole: it may hold only what `items add` writes (this time, or the
+    # mesh and vertex map the old item.yaml names), and the mesh may not be read from inside it
+    owns = [*ITEM_MARKERS, "collision_*.obj", src.name, *([paint.name] if paint else [])]
+    owns += _item_files(dest / "item.yaml")
+    inputs = [src, paint]
+    check_replaceable(dest, ITEM_MARKERS, owns=owns, inputs=inputs, option="--force")
     entry: dict[str, Any] = {
         "name": name,
         "title": title or name.replace("_", " "),
@@ -87,7 +91,7 @@ def add_mesh_item(
     pieces = item.collision_meshes()
     # built next to DEST and swapped in at the end: an error or interrupt leaves DEST as it was
     try:
-        with output_folder(dest, markers=ITEM_MARKERS) as tmp:
+        with output_folder(dest, markers=ITEM_MARKERS, owns=owns, inputs=inputs) as tmp:
             shutil.copyfile(src, tmp / src.name)
             if paint is not None:
                 shutil.copyfile(paint, tmp / paint.name)
@@ -109,3 +113,21 @@ def add_mesh_item(
             f"{dest}: cannot write the item folder ({exc.strerror or exc}); nothing was changed"
         ) from None
     return dest
+
+
+def _item_files(item_yaml: Path) -> list[str]:
+    """The file names (no folders) an existing item.yaml written by `items add` names: its
+    mesh and vertex map. Nothing when it is missing or unreadable."""
+    import yaml
+
+    from ..io import read_text_file
+
+    try:
+        doc = yaml.safe_load(read_text_file(item_yaml, what="item file"))
+        names = []
+        for entry in doc.get("items") or []:
+            names.append((entry.get("geometry") or {}).get("file"))
+            names.append((entry.get("hardness") or {}).get("vertex_map"))
+    except (ConfigError, yaml.YAMLError, AttributeError, TypeError):
+        return []
+    return [n for n in names if isinstance(n, str) and n and "/" not in n and n != ".."]

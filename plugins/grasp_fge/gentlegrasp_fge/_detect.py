@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -35,12 +34,14 @@ from gentlegrasp.depthio import (  # re-exported for callers of this module
     read_rgb,
 )
 from gentlegrasp.errors import UserError
-from gentlegrasp.io import check_replaceable, output_folder
+from gentlegrasp.io import output_folder
 
 __all__ = ["MAX_PIXELS", "MAX_INTRINSICS_BYTES", "detect_command", "read_png_header", "run_detect"]
 
 #: The file that marks a folder as an earlier `detect` output (replaced as a whole).
 DETECT_MARKERS = ("candidates.json",)
+#: Everything `detect` writes into OUT: a rerun replaces OUT only when it holds nothing else.
+DETECT_OWNS = ("candidates.json", "grasps.png", "stiffness.png", "stiffness.npy")
 
 
 class PositiveFinite(click.ParamType):
@@ -193,9 +194,14 @@ def check_region(
     return box  # type: ignore[return-value]
 
 
-def _check_out(out: Path) -> None:
-    """``--out`` must be a folder we can write, or a path whose nearest existing parent is one.
-    Creates nothing."""
+def _check_out(out: Path, inputs: list[Path | None]) -> None:
+    """``--out`` must be a folder or a path whose nearest existing parent is one, and be
+    replaceable as :func:`gentlegrasp.io.output_folder` replaces it: its parent writable (the
+    new output is built next to it), an existing OUT an earlier `detect` output holding
+    nothing else, none of ``inputs`` inside it (the same check as `run`,
+    :func:`gentlegrasp.pipeline.check_out_dir`). Creates nothing."""
+    from gentlegrasp.pipeline import check_out_dir
+
     p = out
     while not p.exists() and not p.is_symlink():
         if p.parent == p:
@@ -206,10 +212,7 @@ def _check_out(out: Path) -> None:
     if not p.is_dir():
         what = "is a file" if p == out else f"is inside {p}, which is a file"
         raise UserError(f"--out {out}: {what}; expected a folder (new or existing)")
-    if not os.access(p, os.W_OK | os.X_OK):
-        where = "" if p == out else f" (its parent {p})"
-        raise UserError(f"--out {out}: folder{where} is not writable")
-    check_replaceable(out, DETECT_MARKERS)  # OUT is replaced as a whole
+    check_out_dir(out, replaces=DETECT_MARKERS, owns=DETECT_OWNS, inputs=inputs)
 
 
 def _load_config(path: Path | None, scorer: str) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -416,7 +419,8 @@ def run_detect(
     gpx = parse_gripper_px(gripper_px) if gripper_px is not None else None
     heights_m = parse_heights(heights) if heights is not None else None
     out = Path(out)
-    _check_out(out)
+    inputs = [depth, rgb, stiffness, intrinsics, config, checkpoint]
+    _check_out(out, inputs)
     if stiffness is not None and estimator is not None:
         raise UserError("give either --stiffness FILE or --estimator NAME, not both")
     if checkpoint is not None and estimator is None:
@@ -621,7 +625,7 @@ def run_detect(
     try:
         # built next to OUT and swapped in as a whole: a failure (e.g. a full disk) or an
         # interrupt leaves OUT as it was, a rerun no stale stiffness.* of an earlier one
-        with output_folder(out, markers=DETECT_MARKERS) as tmp:
+        with output_folder(out, markers=DETECT_MARKERS, owns=DETECT_OWNS, inputs=inputs) as tmp:
             for name, data in files.items():
                 atomic_write_bytes(tmp / name, data)
     except OSError as e:
