@@ -82,3 +82,26 @@ def test_library_import_and_main_keep_pythons_ctrl_c():
         [sys.executable, "-c", code], capture_output=True, text=True, env=_env(), timeout=120
     )
     assert r.returncode == 0, r.stderr
+
+
+def test_plugin_commands_follow_a_replaced_registry(registry, monkeypatch, capsys):
+    """The root group loads the plugin commands of the registry in use: a first call under a
+    test's registry (no entry points, so no ``evaluate stiffness``) must not hide the real
+    registry's commands from later calls in the same process (was: order-dependent failures,
+    "No such command 'stiffness'")."""
+    import gentlegrasp.plugins as plugins_mod
+    from gentlegrasp.cli import main
+
+    def status(argv: list[str]) -> int:
+        try:
+            main(argv)
+        except SystemExit as e:
+            return int(e.code or 0)
+        return 0
+
+    real = plugins_mod.get_registry()
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
+    assert status(["plugins"]) == 0
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", real)
+    capsys.readouterr()
+    assert status(["evaluate", "stiffness", "--help"]) == 0, capsys.readouterr().err

@@ -26,14 +26,16 @@ __all__ = ["cli", "main"]
 
 
 class _Group(click.Group):
-    """Loads plugin commands on first use, so ``--help`` lists them."""
+    """Loads plugin commands on first use, so ``--help`` lists them (again when the registry
+    was replaced, e.g. by a test's registry, so that no earlier one's commands are missing)."""
 
-    _loaded = False
+    _loaded_from: object = None
 
     def _ensure(self) -> None:
-        if not self._loaded:
-            self._loaded = True
-            get_registry().add_commands(self)
+        reg = get_registry()
+        if self._loaded_from is not reg:
+            self._loaded_from = reg
+            reg.add_commands(self)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         self._ensure()
