@@ -304,3 +304,18 @@ def test_errors_come_before_importing_torch(
     assert _tree(run) == before
     if out != run:
         assert not out.exists()
+
+
+def test_another_ranks_write_probe_is_not_a_foreign_entry(tmp_path, monkeypatch):
+    """Under torchrun every rank checks the same --out at once: one rank's write probe (left
+    in place here, as the other rank sees it) must not make the folder "not empty and not a
+    training run" (was: the 2-process DDP test failed now and then in CI)."""
+    import gentlegrasp.pipeline as pipeline_mod
+    from gentlegrasp_pix2pix._cli import _check_train_out
+
+    out = tmp_path / "run"
+    out.mkdir()
+    monkeypatch.setattr(pipeline_mod.os, "rmdir", lambda p: None)  # the probe stays
+    assert _check_train_out(out, resume=False) is None
+    assert [p.name for p in out.iterdir()]  # the first rank's probe is there
+    assert _check_train_out(out, resume=False) is None
