@@ -623,3 +623,34 @@ def test_items_add_force_replaces_only_its_own_files(tmp_path):
     with pytest.raises(UserError, match=r"the input .*blk/block_v2.obj lies inside it"):
         add_mesh_item(dest / "block_v2.obj", force=True, **kw)
     assert _listing(dest) == before and sorted(os.listdir(tmp_path / "cat")) == ["blk"]
+
+
+# ------------------------------------------------------------------ second review (f8 round)
+@pytest.mark.parametrize("mounted", [False, True], ids=["folder", "mount-point"])
+def test_files_added_to_out_while_the_command_works_are_kept(tmp_path, monkeypatch, mounted):
+    """Before: the 'only its own entries' check ran only before the work, and a file the user
+    put into OUT meanwhile was deleted with the old output. Now OUT is left as it was and the new
+    output is kept aside under the name the error gives."""
+    import gentlegrasp.io as io_mod
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "r.json").write_text("old")
+    if mounted:
+        real = os.path.ismount
+        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
+    with (
+        pytest.raises(UserError) as e,
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+        (out / "notes.txt").write_text("mine")  # written by the user while the command works
+    msg = str(e.value)
+    assert "changed while the command worked, now holds notes.txt, not written by this" in msg
+    kept = (out if mounted else tmp_path) / "o.new"
+    assert msg.endswith(f"left as it was and the new output kept in {kept}"), msg
+    assert "\n" not in msg
+    assert (out / "notes.txt").read_text() == "mine" and (out / "r.json").read_text() == "old"
+    assert _listing(kept) == {"r.json": b"new"}
+    hidden = [n for n in os.listdir(out.parent) + os.listdir(out) if n.startswith(".")]
+    assert hidden == []

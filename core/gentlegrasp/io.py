@@ -229,7 +229,13 @@ def _inside(path: str, folder: str) -> bool:
     return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
 
 
-def _foreign(folder: Path, patterns: Sequence[str], prefix: str = "", limit: int = 4) -> list[str]:
+def _foreign(
+    folder: Path,
+    patterns: Sequence[str],
+    prefix: str = "",
+    limit: int = 4,
+    exclude: Sequence[str] = (),
+) -> list[str]:
     """Entries of ``folder`` (relative names, a folder with a trailing ``/``) that no pattern
     owns, at most ``limit``. A pattern is a ``/``-separated path of ``fnmatch`` patterns: a file
     is owned by a pattern without ``/`` matching its name; a folder by ``NAME/**`` (all its
@@ -238,7 +244,7 @@ def _foreign(folder: Path, patterns: Sequence[str], prefix: str = "", limit: int
 
     found: list[str] = []
     with os.scandir(folder) as it:
-        entries = sorted(it, key=lambda e: e.name)
+        entries = sorted((e for e in it if e.name not in exclude), key=lambda e: e.name)
     for e in entries:
         if len(found) >= limit:
             break
@@ -296,30 +302,59 @@ def check_replaceable(
                 f"{option} {out}: the input {src} lies inside it, and {out} is replaced as a "
                 f"whole: choose another {option} (or move the input out of it)"
             )
+    why = _not_replaceable(p, markers, owns)
+    if why:
+        raise UserError(f"{option} {out}: {why}")
+
+
+def _not_replaceable(
+    p: Path, markers: Sequence[str], owns: Sequence[str], exclude: Sequence[str] = ()
+) -> str:
+    """Why the folder ``p`` may not be replaced as a whole ('' when it may): not empty and not
+    an earlier output (no marker), or holding an entry that no pattern of ``markers`` /
+    ``owns`` owns. Entries named in ``exclude`` (the command's own temporary folder) are
+    skipped."""
     if not p.is_dir():
-        return
+        return ""
     try:
-        entries = sorted(e.name for e in os.scandir(p))
+        entries = sorted(e.name for e in os.scandir(p) if e.name not in exclude)
         if not entries:
-            return
+            return ""
         if not any((p / m).is_file() for m in markers):
             shown = ", ".join(entries[:3]) + (
                 f" and {len(entries) - 3} more" if len(entries) > 3 else ""
             )
-            raise UserError(
-                f"{option} {out}: not an earlier output (no file {' or '.join(markers)}) and "
+            return (
+                f"not an earlier output (no file {' or '.join(markers)}) and "
                 f"not empty ({shown}); it would be replaced as a whole: choose a new or empty "
                 "folder"
             )
-        foreign = _foreign(p, tuple(markers) + tuple(owns))
+        foreign = _foreign(p, tuple(markers) + tuple(owns), exclude=exclude)
     except OSError as exc:
-        raise UserError(f"{option} {out}: cannot list the folder ({exc.strerror or exc})") from None
+        return f"cannot list the folder ({exc.strerror or exc})"
     if foreign:
         shown = ", ".join(foreign[:3]) + (" and more" if len(foreign) > 3 else "")
-        raise UserError(
-            f"{option} {out}: holds {shown}, not written by this command; {out} is replaced as "
+        return (
+            f"holds {shown}, not written by this command; it is replaced as "
             "a whole, which would delete them: choose another folder or remove them"
         )
+    return ""
+
+
+def _keep_aside(tmp: Path, target: Path) -> Path:
+    """Rename the finished new output ``tmp`` to a free visible name next to it
+    (``OUT.new``, ``OUT.new-2``, ...) so that it survives; returns where it is (``tmp`` itself
+    when even that rename fails)."""
+    for i in range(1, 1000):
+        dest = tmp.parent / (f"{target.name}.new" + (f"-{i}" if i > 1 else ""))
+        if os.path.lexists(dest):
+            continue
+        try:
+            os.rename(tmp, dest)
+        except OSError:
+            return tmp
+        return dest
+    return tmp
 
 
 def _dir_mode(target: Path) -> int:
@@ -402,6 +437,16 @@ def output_folder(
                     ) from None
             yield tmp
             with _signals_deferred() as got:
+                # files may have turned up in OUT while the command worked: never delete them
+                why = _not_replaceable(target, markers, owns, exclude=(tmp.name,))
+                if why:
+                    kept = _keep_aside(tmp, target)
+                    tmp = None
+                    created = []
+                    raise UserError(
+                        f"{option} {out}: changed while the command worked, now {why}; {out} is "
+                        f"left as it was and the new output kept in {kept}"
+                    )
                 if mounted:
                     old = _move_in(tmp, target, out, option, got)
                 else:
