@@ -654,3 +654,51 @@ def test_files_added_to_out_while_the_command_works_are_kept(tmp_path, monkeypat
     assert _listing(kept) == {"r.json": b"new"}
     hidden = [n for n in os.listdir(out.parent) + os.listdir(out) if n.startswith(".")]
     assert hidden == []
+
+
+def test_run_clutter_config_twice_into_one_out(tmp_path, monkeypatch, capsys):
+    """Before: every stage-option string naming an existing path was an input, so the scorer's
+    ``mode: clutter`` was taken for the folder ``clutter`` that the first run wrote, and the
+    second run into it failed ('the input clutter lies inside it')."""
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "clutter_mujoco.yaml"
+    assert "mode: clutter" in cfg.read_text()
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        code, _out, err = _cli(capsys, "run", cfg, "--out", "clutter", "--no-execute")
+        assert code == 0, err
+        assert json.loads((tmp_path / "clutter" / "result.json").read_text())
+    assert sorted(os.listdir(tmp_path)) == ["clutter"]
+
+
+def test_config_inputs_takes_only_options_that_are_paths(tmp_path, monkeypatch):
+    """Options that are paths by name (checkpoint, cache_dir, ...) or by the plugin's field
+    (typed Path, or marked as a path like the files sensor's depth / intrinsics) are inputs; a
+    choice that happens to name an existing folder is not."""
+    from pydantic import BaseModel, Field
+
+    from gentlegrasp.config import StageConfig
+    from gentlegrasp.pipeline import _path_option, config_inputs
+
+    monkeypatch.chdir(tmp_path)
+    for name in ("clutter", "single", "cuda", "rec", "ck.safetensors", "cache", "in.json"):
+        (tmp_path / name).mkdir()
+
+    class Cfg:
+        backend = StageConfig(type="mujoco", cache_dir="cache", mode="single")
+        sensor = StageConfig(type="files", depth="rec", intrinsics="in.json")
+        estimator = StageConfig(type="pix2stiffness", checkpoint="ck.safetensors", device="cuda")
+        scorer = StageConfig(type="stiffness_fge", mode="clutter", extra={"weights_file": "rec"})
+        scene = None
+
+    assert sorted(config_inputs(Cfg())) == ["cache", "ck.safetensors", "in.json", "rec", "rec"]
+
+    class Model(BaseModel):
+        where: Path
+        maybe: list[Path] | None = None
+        marked: str = Field("", json_schema_extra={"path": True})
+        mode: str = "clutter"
+
+    f = Model.model_fields
+    assert _path_option("where", f["where"]) and _path_option("maybe", f["maybe"])
+    assert _path_option("marked", f["marked"]) and not _path_option("mode", f["mode"])
+    assert _path_option("mesh_file") and _path_option("cache_dir") and not _path_option("model")

@@ -87,22 +87,78 @@ RUN_FILES = (
 RUN_OWNS = RUN_FILES + tuple(f"frame_[0-9][0-9][0-9]*/{n}" for n in RUN_FILES)
 
 
+#: Words of a stage-option name that say its value is a path (``checkpoint``, ``cache_dir``,
+#: ``mesh_file``...): only such options (and those the plugin declares as paths) are inputs.
+_PATH_WORDS = frozenset(
+    {
+        "path", "paths", "file", "files", "folder", "folders", "dir", "dirs", "directory",
+        "load", "checkpoint", "ckpt", "weights", "mesh", "meshes",
+    }
+)  # fmt: skip
+#: The plugin family of each stage of a pipeline config (a demo config's ``compare``: scorers).
+_STAGE_FAMILIES = {
+    "backend": "backends",
+    "sensor": "sensors",
+    "estimator": "stiffness_estimators",
+    "scorer": "grasp_scorers",
+}
+
+
+def _declares_path(tp: Any) -> bool:
+    """Whether the type annotation ``tp`` is, or holds (``Path | None``, ``list[Path]``), a
+    ``pathlib`` path type."""
+    import typing
+    from pathlib import PurePath
+
+    if isinstance(tp, type) and issubclass(tp, PurePath):
+        return True
+    return any(_declares_path(a) for a in typing.get_args(tp))
+
+
+def _path_option(name: Any, field: Any = None) -> bool:
+    """Whether the option ``name`` (with ``field``, the plugin's pydantic field, if known) holds
+    paths: its name has a word of :data:`_PATH_WORDS`, or the field is typed ``Path`` or marked
+    ``json_schema_extra={"path": True}``."""
+    import re
+
+    if set(re.split(r"[\W_]+", str(name).lower())) & _PATH_WORDS:
+        return True
+    if field is None:
+        return False
+    extra = getattr(field, "json_schema_extra", None)
+    if isinstance(extra, dict) and extra.get("path"):
+        return True
+    return _declares_path(getattr(field, "annotation", None))
+
+
+def _stage_fields(family: str, stage: Any) -> dict[str, Any]:
+    """The pydantic fields of the plugin that ``stage`` names ({} when it is unknown)."""
+    try:
+        from .plugins import get_registry
+
+        model = get_registry().get(family, stage.type).config
+        return dict(model.model_fields) if model is not None else {}
+    except Exception:  # an unknown plugin is reported when the pipeline is built
+        return {}
+
+
 def config_inputs(cfg: Any) -> list[str]:
-    """The paths a pipeline (or demo) config's stage options and ``scene.load`` name that exist
-    (files, folders, the files a glob pattern matches), e.g. a ``files`` sensor's recordings or
-    a checkpoint: the inputs that must not lie inside the output folder, which is replaced as a
-    whole."""
+    """The paths that a pipeline (or demo) config names and that exist (files, folders, the
+    files a glob pattern matches), e.g. a ``files`` sensor's recordings, a checkpoint or
+    ``scene.load``: the inputs that must not lie inside the output folder, which is replaced as
+    a whole. Only options that are paths by declaration count (see :func:`_path_option`), never
+    a choice such as ``mode: clutter`` that happens to name a folder in the working folder."""
     import glob
 
     found: list[str] = []
 
-    def walk(v: Any) -> None:
+    def take(v: Any) -> None:  # every string in a path option's value
         if isinstance(v, dict):
             for x in v.values():
-                walk(x)
+                take(x)
         elif isinstance(v, list | tuple):
             for x in v:
-                walk(x)
+                take(x)
         elif isinstance(v, str) and v.strip() and "\0" not in v:
             p = os.path.expanduser(v)
             try:
@@ -113,11 +169,25 @@ def config_inputs(cfg: Any) -> list[str]:
             except (OSError, ValueError):
                 pass
 
-    stages = [getattr(cfg, k, None) for k in ("backend", "sensor", "estimator", "scorer")]
-    stages += list((getattr(cfg, "compare", None) or {}).values())  # a demo config's
-    walk([s.options for s in stages if s is not None])  # not the type names: "fge" is no file
+    def walk(options: Any, fields: dict[str, Any]) -> None:  # only the options named as paths
+        if not isinstance(options, dict):
+            return
+        for k, v in options.items():
+            if _path_option(k, fields.get(k) if isinstance(k, str) else None):
+                take(v)
+            elif isinstance(v, dict):
+                walk(v, {})
+            elif isinstance(v, list | tuple):
+                for x in v:
+                    walk(x, {})
+
+    stages = [(f, getattr(cfg, k, None)) for k, f in _STAGE_FAMILIES.items()]
+    stages += [("grasp_scorers", s) for s in (getattr(cfg, "compare", None) or {}).values()]
+    for family, stage in stages:
+        if stage is not None:  # the options, not the type names: "fge" is no file
+            walk(stage.options, _stage_fields(family, stage))
     scene = getattr(cfg, "scene", None)
-    walk(getattr(scene, "load", None))
+    take(getattr(scene, "load", None))
     return found
 
 

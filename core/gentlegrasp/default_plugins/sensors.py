@@ -158,12 +158,18 @@ class FilesConfig(StrictModel):
     """Options of the ``files`` sensor. Relative paths are relative to the working folder."""
 
     depth: str = Field(
+        json_schema_extra={"path": True},  # an input: never inside a run's --out
         description="depth image file, glob pattern (e.g. 'rec/depth_*.png') or folder; frames "
-        "are replayed in file-name order"
+        "are replayed in file-name order",
     )
-    intrinsics: str = Field(description="camera intrinsics JSON {width, height, fx, fy, cx, cy}")
+    intrinsics: str = Field(
+        json_schema_extra={"path": True},
+        description="camera intrinsics JSON {width, height, fx, fy, cx, cy}",
+    )
     rgb: str | None = Field(
-        default=None, description="colour images (file, glob or folder), one per depth image"
+        default=None,
+        json_schema_extra={"path": True},
+        description="colour images (file, glob or folder), one per depth image",
     )
     depth_scale: float = Field(
         default=0.001,
