@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import stat
 from pathlib import Path
@@ -702,3 +703,25 @@ def test_config_inputs_takes_only_options_that_are_paths(tmp_path, monkeypatch):
     assert _path_option("where", f["where"]) and _path_option("maybe", f["maybe"])
     assert _path_option("marked", f["marked"]) and not _path_option("mode", f["mode"])
     assert _path_option("mesh_file") and _path_option("cache_dir") and not _path_option("model")
+
+
+@pytest.mark.parametrize("name", ["frame_000 (copy)", "frame_001_best", "frame_12", "frame_00a"])
+def test_run_owns_only_the_frame_folders_it_writes(tmp_path, name):
+    """Before: ``frame_[0-9][0-9][0-9]*`` owned any folder starting with three digits, so a copy
+    the user made of a frame (``frame_000 (copy)/``) was deleted by the next run."""
+    from gentlegrasp.pipeline import RUN_MARKERS, RUN_OWNS
+
+    out = tmp_path / "o"
+    for sub in ("frame_000", "frame_1234", name):
+        (out / sub).mkdir(parents=True)
+        (out / sub / "result.json").write_text("{}")
+    with (
+        pytest.raises(UserError, match=rf"holds {re.escape(name)}/, not written by this"),
+        output_folder(out, markers=RUN_MARKERS, owns=RUN_OWNS),
+    ):
+        pytest.fail("must not start")
+    (out / name / "result.json").unlink()
+    (out / name).rmdir()
+    with output_folder(out, markers=RUN_MARKERS, owns=RUN_OWNS) as tmp:  # frame_NNN(N): own
+        (tmp / "result.json").write_text("new")
+    assert _listing(out) == {"result.json": b"new"}

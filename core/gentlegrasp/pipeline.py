@@ -84,7 +84,10 @@ RUN_FILES = (
     "grasps.png",
     "overview.png",
 )
-RUN_OWNS = RUN_FILES + tuple(f"frame_[0-9][0-9][0-9]*/{n}" for n in RUN_FILES)
+#: ``frame_NNN`` (``f"frame_{i:03d}"``): 3 to 7 digits and nothing else, so that a copy the
+#: user made (``frame_000 (copy)/``, ``frame_001_best/``) is not taken for the command's own.
+_FRAME_DIRS = tuple("frame_" + "[0-9]" * k for k in range(3, 8))
+RUN_OWNS = RUN_FILES + tuple(f"{d}/{n}" for d in _FRAME_DIRS for n in RUN_FILES)
 
 
 #: Words of a stage-option name that say its value is a path (``checkpoint``, ``cache_dir``,
