@@ -725,3 +725,82 @@ def test_run_owns_only_the_frame_folders_it_writes(tmp_path, name):
     with output_folder(out, markers=RUN_MARKERS, owns=RUN_OWNS) as tmp:  # frame_NNN(N): own
         (tmp / "result.json").write_text("new")
     assert _listing(out) == {"result.json": b"new"}
+
+
+@pytest.fixture
+def bind_mount(tmp_path):
+    """``tmp_path/o``: a bind mount (of ``tmp_path/src``, same filesystem) holding an earlier
+    output; unmounted after."""
+    import shutil
+    import subprocess
+
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("needs root and mount(8) for a real bind mount")
+    src, out = tmp_path / "src", tmp_path / "o"
+    src.mkdir()
+    out.mkdir()
+    (src / "r.json").write_text("old")
+    (src / "a.png").write_text("old")
+    r = subprocess.run(["mount", "--bind", str(src), str(out)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"mount --bind is not allowed here: {r.stderr.strip()}")
+    assert not os.path.ismount(out)  # what the swap relied on before
+    yield out
+    subprocess.run(["umount", str(out)], check=True)
+
+
+@pytest.mark.parametrize("seen", [True, False], ids=["mount-table", "after-EBUSY"])
+def test_a_bind_mount_gets_the_new_output(bind_mount, monkeypatch, seen):
+    """Before: os.path.ismount is False for a bind mount from the same filesystem, so after all
+    the work the rename gave EBUSY and the finished output was thrown away. Now it is seen in
+    the mount table, or (``seen`` False: the table does not list it) the EBUSY falls back to
+    exchanging the entries."""
+    import gentlegrasp.io as io_mod
+
+    out = bind_mount
+    if not seen:
+        monkeypatch.setattr(io_mod, "_mount_points", set)
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("new")
+        (tmp / "sub").mkdir()
+        (tmp / "sub" / "b.png").write_text("new")
+    assert _listing(out) == {"r.json": b"new", "sub/b.png": b"new"}
+    assert sorted(os.listdir(out)) == ["r.json", "sub"]
+    assert sorted(os.listdir(out.parent)) == ["o", "src"]
+
+
+@pytest.mark.parametrize("mounted", [False, True], ids=["folder", "mount-point"])
+def test_a_failed_swap_keeps_the_new_output(tmp_path, monkeypatch, mounted):
+    """Before: an OSError in the swap removed the finished new output. Now the error names the
+    folder it is kept in; OUT is unchanged."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    if mounted:
+        real_ismount = os.path.ismount
+        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    real, calls = os.rename, []
+
+    def rename(a, b, *k, **kw):
+        calls.append(1)
+        if len(calls) == (3 if mounted else 2):
+            raise PermissionError(errno.EACCES, "Permission denied")
+        real(a, b, *k, **kw)
+
+    monkeypatch.setattr(io_mod.os, "rename", rename)
+    with (
+        pytest.raises(UserError) as e,
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+    monkeypatch.setattr(io_mod.os, "rename", real)
+    kept = (out if mounted else tmp_path) / "o.new"
+    assert str(e.value) == (
+        f"--out {out}: could not put the new output in place (Permission denied); the old one "
+        f"is unchanged, the new one kept in {kept}"
+    )
+    assert _listing(kept) == {"r.json": b"new"}
+    assert {k: v for k, v in _listing(out).items() if not k.startswith("o.new")} == {
+        "a.png": b"old",
+        "r.json": b"old",
+    }

@@ -4,8 +4,10 @@ half-written file, and bounded reads (size- and depth-capped text and JSON) for 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import re
 import shutil
 import signal
 import stat
@@ -378,6 +380,28 @@ def _remove_tree(path: Path) -> bool:
     return not os.path.lexists(path)
 
 
+def _mount_points() -> set[str]:
+    """The mount points of this process's mount namespace (``/proc/self/mountinfo``; empty
+    where there is none)."""
+    try:
+        with open("/proc/self/mountinfo", encoding="utf-8", errors="surrogateescape") as f:
+            lines = f.read().splitlines()
+    except OSError:
+        return set()
+    points = set()
+    for line in lines:
+        fields = line.split(" ")
+        if len(fields) > 4:  # octal escapes: \040 space, \011 tab, \012 newline, \134 backslash
+            points.add(re.sub(r"\\([0-7]{3})", lambda m: chr(int(m[1], 8)), fields[4]))
+    return points
+
+
+def _is_mount_point(path: Path) -> bool:
+    """Whether ``path`` is a mount point: ``os.path.ismount`` (another device), or listed in
+    the mount table (a bind mount from the same filesystem, which ``ismount`` misses)."""
+    return os.path.ismount(path) or os.path.realpath(path) in _mount_points()
+
+
 class _Cancelled(Exception):
     """A signal that ends the command came before the swap started: OUT is left as it was."""
 
@@ -418,7 +442,7 @@ def output_folder(
     with _terminate_raises():
         try:
             # a mount point (a container's volume) cannot be renamed: built inside it instead
-            mounted = target.is_dir() and os.path.ismount(target)
+            mounted = target.is_dir() and _is_mount_point(target)
             where = target if mounted else target.parent
             with _signals_deferred():
                 try:
@@ -447,11 +471,28 @@ def output_folder(
                         f"{option} {out}: changed while the command worked, now {why}; {out} is "
                         f"left as it was and the new output kept in {kept}"
                     )
-                if mounted:
-                    old = _move_in(tmp, target, out, option, got)
-                else:
-                    os.chmod(tmp, _dir_mode(target))
-                    old = _swap_in(tmp, target, out, option, got)
+                try:
+                    if mounted:
+                        old = _move_in(tmp, target, got)
+                    else:
+                        os.chmod(tmp, _dir_mode(target))
+                        try:
+                            old = _swap_in(tmp, target, got)
+                        except OSError as exc:
+                            if exc.errno not in (errno.EBUSY, errno.EXDEV):
+                                raise
+                            # a mount point that was not recognised: exchange the entries
+                            tmp = _copy_inside(tmp, target)
+                            old = _move_in(tmp, target, got)
+                except OSError as exc:
+                    kept = _keep_aside(tmp, target)
+                    tmp = None
+                    created = []
+                    raise UserError(
+                        f"{option} {out}: could not put the new output in place "
+                        f"({exc.strerror or exc}); the old one is unchanged, the new one kept "
+                        f"in {kept}"
+                    ) from None
                 tmp = None
                 created = []
                 # the new output is in place: removing the old one is finished before a signal
@@ -470,15 +511,24 @@ def output_folder(
                         os.rmdir(c)
 
 
-def _move_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[int]) -> Path:
-    """For a mount point: the old entries moved into a hidden folder, the new ones moved in (one
-    rename each), rolled back on any error; returns the hidden folder with the old entries."""
+def _copy_inside(tmp: Path, target: Path) -> Path:
+    """A copy of the new output ``tmp`` in a hidden folder inside the mount point ``target``
+    (renaming across a mount point fails), ``tmp`` removed once it is complete; returns it."""
+    inner = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target))
     try:
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
-    except OSError as exc:
-        raise UserError(
-            f"{option} {out}: could not put the new output in place ({exc.strerror or exc})"
-        ) from None
+        shutil.copytree(tmp, inner, symlinks=True, dirs_exist_ok=True)
+    except BaseException:
+        shutil.rmtree(inner, ignore_errors=True)
+        raise
+    shutil.rmtree(tmp, ignore_errors=True)
+    return inner
+
+
+def _move_in(tmp: Path, target: Path, got: list[int]) -> Path:
+    """For a mount point: the old entries moved into a hidden folder, the new ones moved in (one
+    rename each), rolled back on any error (re-raised); returns the hidden folder with the old
+    entries."""
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
     moved_out: list[str] = []
     moved_in: list[str] = []
     try:
@@ -490,7 +540,7 @@ def _move_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[in
         for name in sorted(os.listdir(tmp)):
             os.rename(tmp / name, target / name)
             moved_in.append(name)
-    except BaseException as exc:
+    except BaseException:
         for name in moved_in:  # take out what came in, put back what was there
             with contextlib.suppress(OSError):
                 os.rename(target / name, tmp / name)
@@ -499,20 +549,16 @@ def _move_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[in
                 os.rename(old / name, target / name)
         with contextlib.suppress(OSError):
             old.rmdir()
-        if isinstance(exc, OSError):
-            raise UserError(
-                f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
-                "the old one is unchanged"
-            ) from None
         raise
     with contextlib.suppress(OSError):
         os.rmdir(tmp)
     return old
 
 
-def _swap_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[int]) -> Path | None:
+def _swap_in(tmp: Path, target: Path, got: list[int]) -> Path | None:
     """The old ``target`` renamed onto an empty hidden placeholder, ``tmp`` renamed to
-    ``target``; rolled back on any error. Returns the folder holding the old output, if any."""
+    ``target``; rolled back on any error (re-raised). Returns the folder holding the old output,
+    if any."""
     old: Path | None = None
     renamed = False
     try:
@@ -526,18 +572,13 @@ def _swap_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[in
             os.rename(target, old)  # onto the empty placeholder: one rename
             renamed = True
         os.rename(tmp, target)
-    except BaseException as exc:
+    except BaseException:
         if renamed and not os.path.lexists(target):
             with contextlib.suppress(OSError):
                 os.rename(old, target)  # type: ignore[arg-type]
         if old is not None:
             with contextlib.suppress(OSError):
                 old.rmdir()  # the placeholder, once empty again
-        if isinstance(exc, OSError):
-            raise UserError(
-                f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
-                "the old one is unchanged"
-            ) from None
         raise
     return old
 
