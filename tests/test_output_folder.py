@@ -804,3 +804,33 @@ def test_a_failed_swap_keeps_the_new_output(tmp_path, monkeypatch, mounted):
         "a.png": b"old",
         "r.json": b"old",
     }
+
+
+def test_leftovers_of_a_killed_command_on_a_mount_point_do_not_block_a_rerun(
+    tmp_path, monkeypatch, capsys
+):
+    """After a kill -9 at the swap on a mount point, its .o.xxxx.tmp / .o.xxxx.old stayed in OUT
+    and every rerun refused OUT as 'holds .o.abcd.old/, not written by this command'. Now a
+    stale .tmp is removed and an .old (the previous output) is named in a warning and replaced
+    with the rest; a look-alike that is not such a folder still blocks."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    real_ismount = os.path.ismount
+    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    (out / ".o.k1ll.tmp").mkdir()
+    (out / ".o.k1ll.tmp" / "r.json").write_text("half")
+    (out / ".o.k2ll.old").mkdir()
+    (out / ".o.k2ll.old" / "r.json").write_text("older")
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("new")
+    assert sorted(os.listdir(out)) == ["r.json"] and _listing(out) == {"r.json": b"new"}
+    err = capsys.readouterr().err
+    assert ".o.k2ll.old holds an earlier output left by an interrupted command" in err
+    assert ".o.k1ll" not in err
+    (out / ".o.k3ll.old").write_text("a file, not our folder")
+    with (
+        pytest.raises(UserError, match=r"holds \.o\.k3ll\.old, not written by this command"),
+        output_folder(out, markers=("r.json",), owns=("*.png",)),
+    ):
+        pytest.fail("must not start")

@@ -318,6 +318,7 @@ def _not_replaceable(
     skipped."""
     if not p.is_dir():
         return ""
+    exclude = (*exclude, *(x.name for x in _leftovers(p)))
     try:
         entries = sorted(e.name for e in os.scandir(p) if e.name not in exclude)
         if not entries:
@@ -341,6 +342,25 @@ def _not_replaceable(
             "a whole, which would delete them: choose another folder or remove them"
         )
     return ""
+
+
+def _leftovers(folder: Path) -> list[Path]:
+    """The hidden folders ``.NAME.xxxx.tmp`` / ``.NAME.xxxx.old`` that :func:`output_folder`
+    makes inside a mount point ``folder`` (named NAME), left there when a command was killed
+    (``kill -9``, a crash): its own entries, not the user's."""
+    pre = f".{folder.name}."
+    try:
+        with os.scandir(folder) as it:
+            return sorted(
+                Path(e.path)
+                for e in it
+                if e.name.startswith(pre)
+                and e.name.endswith((".tmp", ".old"))
+                and len(e.name) > len(pre) + 4
+                and e.is_dir(follow_symlinks=False)
+            )
+    except OSError:
+        return []
 
 
 def _keep_aside(tmp: Path, target: Path) -> Path:
@@ -444,6 +464,16 @@ def output_folder(
             # a mount point (a container's volume) cannot be renamed: built inside it instead
             mounted = target.is_dir() and _is_mount_point(target)
             where = target if mounted else target.parent
+            if mounted:  # what a killed command left inside: a half-built output is removed
+                for left in _leftovers(target):
+                    if left.name.endswith(".tmp"):
+                        _remove_tree(left)
+                    else:
+                        sys.stderr.write(
+                            f"warning: {option} {out}: {left.name} holds an earlier output left "
+                            "by an interrupted command; it is replaced with the rest (move it "
+                            "out of the folder first to keep it)\n"
+                        )
             with _signals_deferred():
                 try:
                     p = where
