@@ -595,7 +595,8 @@ def test_run_signalled_at_the_swap_exits_with_the_new_output(
 
     monkeypatch.setattr(io_mod.os, "rename", rename)
     code, _, err = _cli(capsys, "run", "cfg.yaml", "--out", out)
-    assert (code, err) == (128 + signum, f"{'terminated' if signum == 15 else 'interrupted'}\n")
+    ended = "terminated" if signum == 15 else "interrupted"
+    assert (code, err) == (128 + signum, f"--out {out}: finishing the output folder...\n{ended}\n")
     assert sorted(_listing(out)) == names and _siblings(out) == []
 
 
@@ -834,3 +835,40 @@ def test_leftovers_of_a_killed_command_on_a_mount_point_do_not_block_a_rerun(
         output_folder(out, markers=("r.json",), owns=("*.png",)),
     ):
         pytest.fail("must not start")
+
+
+def test_a_second_signal_stops_a_slow_removal_of_the_old_output(tmp_path, monkeypatch, capsys):
+    """The review's slow.py: the old output removed slowly (a slow disk), Ctrl-C pressed three
+    times. Before: the repeats were dropped and the command went on removing until done. Now
+    the first says 'finishing the output folder...', the second stops the removal, says where
+    the old output is left, and the command ends (KeyboardInterrupt) with the new one in place."""
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "r.json").write_text("old")
+    for i in range(40):
+        (out / f"f{i:02d}.png").write_text("old")
+    real_unlink, n = os.unlink, []
+
+    def slow_unlink(p, *a, **k):
+        n.append(1)
+        if len(n) in (3, 6, 9):  # Ctrl-C #1, #2, #3 while the old output is being removed
+            os.kill(os.getpid(), signal.SIGINT)
+        return real_unlink(p, *a, **k)
+
+    with (
+        pytest.raises(KeyboardInterrupt),
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+        monkeypatch.setattr(os, "unlink", slow_unlink)
+    monkeypatch.setattr(os, "unlink", real_unlink)
+    assert _listing(out) == {"r.json": b"new"}
+    err = capsys.readouterr().err
+    assert err.count("finishing the output folder...") == 1, err
+    (old,) = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
+    assert (
+        f"--out {out}: stopped removing the previous output (signalled again): it is left in {old}"
+        in err
+    ), err
+    assert 6 <= len(n) < 20 and len(list(old.iterdir())) > 20  # stopped early, the rest left
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

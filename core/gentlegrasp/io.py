@@ -155,16 +155,31 @@ def _deliver(signum: int) -> None:
         signal.raise_signal(signum)
 
 
+class _Held(list):  # type: ignore[type-arg]
+    """The signals :func:`_signals_deferred` held back (those that end the command, in order);
+    while ``abortable`` (a slow removal that may be left unfinished) a second one raises
+    :class:`_Abort` where the main thread is."""
+
+    abortable = False
+
+
+class _Abort(BaseException):
+    """A second signal that ends the command came while a removal was ``abortable``."""
+
+
 @contextlib.contextmanager
-def _signals_deferred() -> Iterator[list[int]]:
+def _signals_deferred(note: str = "") -> Iterator[_Held]:
     """Hold back SIGINT / SIGTERM / SIGHUP: Python-level handlers only record them (the list
     yielded: those that would end the command), and when the block ends, whatever the way, the
     old handlers are restored and the first one recorded is delivered (so Ctrl-C then raises
-    ``KeyboardInterrupt``). Blocking them with ``pthread_sigmask`` does not work: it holds them
+    ``KeyboardInterrupt``). ``note`` is written to stderr (once) on the first one held back. A
+    repeat is dropped, except while the list's ``abortable`` is set: then it raises
+    :class:`_Abort` (the block stops what it was doing; the first one is still delivered at the
+    end). Blocking them with ``pthread_sigmask`` does not work: it holds them
     back only from the calling thread and the kernel hands them to another one (OpenBLAS...),
     after which Python still runs the handler in the main thread. Only the main thread can set
     handlers; elsewhere signals are not held back (they reach the main thread's handlers)."""
-    got: list[int] = []  # those whose handler ends the command
+    got = _Held()  # those whose handler ends the command
     other: list[int] = []  # those with a handler of someone else's, called at the end
     saved: dict[int, Any] = {}
     if threading.current_thread() is not threading.main_thread():
@@ -173,9 +188,19 @@ def _signals_deferred() -> Iterator[list[int]]:
 
     def record(signum: int, _frame: Any) -> None:
         handler = saved.get(signum)
-        if handler == signal.SIG_IGN or signum in got or signum in other:
+        if handler == signal.SIG_IGN or signum in other:
             return
-        (got if _ends_the_command(handler) else other).append(signum)
+        if not _ends_the_command(handler):
+            other.append(signum)
+            return
+        if got:
+            if got.abortable:
+                raise _Abort
+            return
+        got.append(signum)
+        if note:
+            sys.stderr.write(note + "\n")
+            sys.stderr.flush()
 
     try:
         for sig in _END_SIGNALS:
@@ -490,7 +515,7 @@ def output_folder(
                         f"({exc.strerror or exc}); choose a writable folder"
                     ) from None
             yield tmp
-            with _signals_deferred() as got:
+            with _signals_deferred(f"{option} {out}: finishing the output folder...") as got:
                 # files may have turned up in OUT while the command worked: never delete them
                 why = _not_replaceable(target, markers, owns, exclude=(tmp.name,))
                 if why:
@@ -527,15 +552,36 @@ def output_folder(
                 created = []
                 # the new output is in place: removing the old one is finished before a signal
                 # held back meanwhile is delivered (never an "interrupted" exit with leftovers)
-                if old is not None and not _remove_tree(old):
-                    sys.stderr.write(
-                        f"warning: {option} {out}: could not remove the previous output, "
-                        f"left in {old}\n"
-                    )
+                if old is not None:
+                    got.abortable = True  # a second signal stops the removal
+                    aborted = False
+                    try:
+                        gone = _remove_tree(old)
+                    except _Abort:
+                        gone, aborted = False, True
+                        sys.stderr.write(
+                            f"{option} {out}: stopped removing the previous output (signalled "
+                            f"again): it is left in {old}\n"
+                        )
+                    finally:
+                        got.abortable = False
+                    if not gone and not aborted:
+                        sys.stderr.write(
+                            f"warning: {option} {out}: could not remove the previous output, "
+                            f"left in {old}\n"
+                        )
         finally:
-            with _signals_deferred():
+            with _signals_deferred() as held:
                 if tmp is not None:
-                    shutil.rmtree(tmp, ignore_errors=True)
+                    held.abortable = True
+                    try:
+                        shutil.rmtree(tmp, ignore_errors=True)
+                    except _Abort:
+                        sys.stderr.write(
+                            f"{option} {out}: stopped removing the unfinished new output "
+                            f"(signalled again): it is left in {tmp}\n"
+                        )
+                    held.abortable = False
                 for c in created:  # innermost first; only while still empty
                     with contextlib.suppress(OSError):
                         os.rmdir(c)
