@@ -872,3 +872,22 @@ def test_a_second_signal_stops_a_slow_removal_of_the_old_output(tmp_path, monkey
     ), err
     assert 6 <= len(n) < 20 and len(list(old.iterdir())) > 20  # stopped early, the rest left
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_dotdot_after_a_link_is_resolved_as_the_kernel_does(tmp_path, monkeypatch):
+    """``l/../x`` with ``l`` -> ``a/b/c`` is ``a/b/x`` to the kernel; before, abspath folded the
+    ``..`` first (``x`` next to ``l``), so the output went elsewhere than where `ls` shows it
+    and an input written that way was not seen inside OUT."""
+    (tmp_path / "a" / "b" / "c").mkdir(parents=True)
+    (tmp_path / "l").symlink_to(tmp_path / "a" / "b" / "c")
+    monkeypatch.chdir(tmp_path)
+    with output_folder("l/../x", markers=("r.json",)) as tmp:
+        (tmp / "r.json").write_text("new")
+    assert _listing(tmp_path / "a" / "b" / "x") == {"r.json": b"new"}
+    assert not (tmp_path / "x").exists()
+    (tmp_path / "a" / "b" / "x" / "in.json").write_text("{}")
+    with (
+        pytest.raises(UserError, match=r"the input l/\.\./x/in\.json lies inside it"),
+        output_folder(tmp_path / "a" / "b" / "x", markers=("r.json",), inputs=["l/../x/in.json"]),
+    ):
+        pytest.fail("must not start")

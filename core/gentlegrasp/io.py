@@ -245,10 +245,21 @@ def _abspath(path: str | Path, option: str) -> str:
         ) from None
 
 
+def _realpath(path: str | Path, option: str) -> str:
+    """``os.path.realpath`` (links resolved as the kernel does: ``link/..`` is the link
+    target's parent, which ``abspath`` first would spell away), with a one-line ``UserError``
+    when the current folder is gone."""
+    try:
+        return os.path.realpath(path)
+    except FileNotFoundError:
+        _abspath(path, option)  # raises the one-line error when the cwd is gone
+        raise
+
+
 def _folder_target(out: str | Path, option: str = "--out") -> Path:
-    """The absolute path that is replaced: ``out`` itself, or where ``out`` links to."""
-    p = Path(_abspath(out, option))
-    return Path(os.path.realpath(p)) if p.is_symlink() else p
+    """The absolute path that is replaced: ``out`` (its folder's links resolved), or where
+    ``out`` links to."""
+    return Path(_realpath(out, option))
 
 
 def _inside(path: str, folder: str) -> bool:
@@ -324,7 +335,7 @@ def check_replaceable(
     for src in inputs:
         if src is None or str(src) == "":
             continue
-        if _inside(os.path.realpath(_abspath(src, option)), real):
+        if _inside(_realpath(src, option), real):
             raise UserError(
                 f"{option} {out}: the input {src} lies inside it, and {out} is replaced as a "
                 f"whole: choose another {option} (or move the input out of it)"

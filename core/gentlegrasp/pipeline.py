@@ -30,6 +30,7 @@ from .depthio import write_depth_png
 from .errors import ConfigError, UserError
 from .io import (
     _abspath,
+    _realpath,
     atomic_write_bytes,
     atomic_write_text,
     check_replaceable,
@@ -219,7 +220,7 @@ def check_out_dir(
             raise UserError(f"{option} {out}: exists and is not a folder")
         anc = out if out.exists() or out.is_symlink() else out.parent
         if replaces is not None and out.exists() and not os.path.ismount(out):  # built next to it
-            anc = Path(_abspath(os.path.realpath(out) if out.is_symlink() else out, option)).parent
+            anc = Path(_realpath(out, option)).parent
         while not anc.exists() and anc != anc.parent:
             if anc.is_symlink():
                 raise UserError(
