@@ -891,3 +891,32 @@ def test_dotdot_after_a_link_is_resolved_as_the_kernel_does(tmp_path, monkeypatc
         output_folder(tmp_path / "a" / "b" / "x", markers=("r.json",), inputs=["l/../x/in.json"]),
     ):
         pytest.fail("must not start")
+
+
+def test_items_add_force_messages_name_what_to_change(tmp_path, capsys):
+    """Before: 'choose another --force' for a mesh inside DEST, and with DEST a regular file the
+    refusal came after all the work as 'could not put the new output in place (Is a directory)'."""
+    import shutil
+
+    from gentlegrasp.world import mesh_import
+
+    cat = tmp_path / "cat"
+    (cat / "f").parent.mkdir()
+    (cat / "f").write_text("a file")
+    argv = ["items", "add", EXAMPLES / "l_block.obj", "--name", "f", "--out", cat, "--force"]
+    argv += ["--units", "cm", "--mass", "0.03", "--stiffness", "30", "--decomposition", "hull"]
+    code, _, err = _cli(capsys, *argv)
+    assert code == 2 and f"--force {cat / 'f'}: is a file, not a folder" in err, err
+    assert "choose another item folder (--out) or item name (or remove the file)" in err
+    assert len(err.strip().splitlines()) == 1 and (cat / "f").read_text() == "a file"
+    with pytest.raises(UserError, match=r"is a file, not a folder"):
+        output_folder(cat / "f", markers=("r.json",)).__enter__()
+    (cat / "f").unlink()
+    kw = dict(name="blk", hardness={"default": 30}, out_dir=cat, units="cm", mass=0.03)
+    dest = mesh_import.add_mesh_item(EXAMPLES / "l_block.obj", decomposition="hull", **kw)
+    shutil.copyfile(EXAMPLES / "l_block.obj", dest / "mine.obj")
+    with pytest.raises(UserError) as e:
+        mesh_import.add_mesh_item(dest / "mine.obj", force=True, decomposition="hull", **kw)
+    assert str(e.value).endswith(
+        "choose another item folder (--out) or item name (or move the input out of it)"
+    ), e.value

@@ -310,8 +310,12 @@ def check_replaceable(
     owns: Sequence[str] = (),
     inputs: Sequence[str | Path | None] = (),
     option: str = "--out",
+    choose: str = "",
 ) -> None:
-    """Refuse (``UserError``) an ``out`` that replacing as a whole would lose files with:
+    """Refuse (``UserError``) an ``out`` that replacing as a whole would lose files with
+    (``choose``: what the messages tell the user to pick instead, default ``another OPTION``):
+
+    * ``out`` exists and is not a folder (a file, a link to one);
 
     * ``out`` is, or holds, the current folder (the shell would be left in a deleted folder);
     * one of ``inputs`` (the command's input files or folders; None entries are skipped) lies
@@ -323,6 +327,11 @@ def check_replaceable(
       into a folder holding the user's files (or another command's output) deletes them."""
     p = _folder_target(out, option)
     real = os.path.realpath(p)
+    if os.path.lexists(p) and not p.is_dir():
+        raise UserError(
+            f"{option} {out}: is a file, not a folder; it would be replaced as a whole: "
+            f"choose {choose or 'another ' + option} (or remove the file)"
+        )
     try:
         cwd = os.path.realpath(os.getcwd())
     except FileNotFoundError:
@@ -338,7 +347,7 @@ def check_replaceable(
         if _inside(_realpath(src, option), real):
             raise UserError(
                 f"{option} {out}: the input {src} lies inside it, and {out} is replaced as a "
-                f"whole: choose another {option} (or move the input out of it)"
+                f"whole: choose {choose or 'another ' + option} (or move the input out of it)"
             )
     why = _not_replaceable(p, markers, owns)
     if why:

@@ -66,7 +66,14 @@ def add_mesh_item(
     owns = [*ITEM_MARKERS, "collision_*.obj", src.name, *([paint.name] if paint else [])]
     owns += _item_files(dest / "item.yaml")
     inputs = [src, paint]
-    check_replaceable(dest, ITEM_MARKERS, owns=owns, inputs=inputs, option="--force")
+    check_replaceable(
+        dest,
+        ITEM_MARKERS,
+        owns=owns,
+        inputs=inputs,
+        option="--force",
+        choose="another item folder (--out) or item name",
+    )
     entry: dict[str, Any] = {
         "name": name,
         "title": title or name.replace("_", " "),
