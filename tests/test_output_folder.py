@@ -920,3 +920,27 @@ def test_items_add_force_messages_name_what_to_change(tmp_path, capsys):
     assert str(e.value).endswith(
         "choose another item folder (--out) or item name (or move the input out of it)"
     ), e.value
+
+
+def test_a_second_command_on_the_same_out_is_refused(tmp_path):
+    """Before: two commands writing one OUT at once both reported success and the last one won.
+    Now the first holds a lock (.o.lock next to OUT, removed after) and the second is refused
+    before it starts; OUT ends with the first one's output."""
+    out = _old_output(tmp_path)
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("first")
+        assert (tmp_path / ".o.lock").is_file()
+        with (
+            pytest.raises(
+                UserError,
+                match=rf"--out {re.escape(str(out))}: another gentlegrasp command is writing "
+                rf"{re.escape(str(out))} \(it holds {re.escape(str(tmp_path / '.o.lock'))}\)",
+            ),
+            output_folder(out, markers=("r.json",), owns=("*.png",)),
+        ):
+            pytest.fail("must not start")
+    assert _listing(out) == {"r.json": b"first"} and sorted(os.listdir(tmp_path)) == ["o"]
+    (tmp_path / ".o.lock").write_text("")  # left by a killed command: not locked, no obstacle
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("again")
+    assert _listing(out) == {"r.json": b"again"} and sorted(os.listdir(tmp_path)) == ["o"]

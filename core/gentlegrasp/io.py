@@ -467,6 +467,50 @@ def _is_mount_point(path: Path) -> bool:
     return os.path.ismount(path) or os.path.realpath(path) in _mount_points()
 
 
+@contextlib.contextmanager
+def _out_lock(target: Path, out: str | Path, option: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``.NAME.lock`` next to ``target`` (removed after), so that
+    a second command writing the same OUT at the same time is refused instead of both reporting
+    success and the last one winning. Where the lock file cannot be made (a read-only parent of
+    a mount point) or ``flock`` is not supported, no lock is taken."""
+    import fcntl
+
+    path = target.parent / f".{target.name}.lock"
+    fd = -1
+    for _ in range(100):  # another command may remove the file between our open and flock
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        except OSError:
+            fd = -1
+            break
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise UserError(
+                f"{option} {out}: another gentlegrasp command is writing {out} (it holds {path}); "
+                "wait for it to finish or choose another folder"
+            ) from None
+        except OSError:
+            os.close(fd)
+            fd = -1
+            break
+        try:
+            if os.fstat(fd).st_ino == os.stat(path).st_ino:
+                break  # locked the file that is there now
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+        fd = -1
+    try:
+        yield
+    finally:
+        if fd >= 0:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+            os.close(fd)
+
+
 class _Cancelled(Exception):
     """A signal that ends the command came before the swap started: OUT is left as it was."""
 
@@ -504,21 +548,11 @@ def output_folder(
     check_replaceable(out, markers, owns=owns, inputs=inputs, option=option)
     tmp: Path | None = None
     created: list[Path] = []  # parent folders made here, removed again if the output fails
-    with _terminate_raises():
+    with _terminate_raises(), contextlib.ExitStack() as lock:
         try:
             # a mount point (a container's volume) cannot be renamed: built inside it instead
             mounted = target.is_dir() and _is_mount_point(target)
             where = target if mounted else target.parent
-            if mounted:  # what a killed command left inside: a half-built output is removed
-                for left in _leftovers(target):
-                    if left.name.endswith(".tmp"):
-                        _remove_tree(left)
-                    else:
-                        sys.stderr.write(
-                            f"warning: {option} {out}: {left.name} holds an earlier output left "
-                            "by an interrupted command; it is replaced with the rest (move it "
-                            "out of the folder first to keep it)\n"
-                        )
             with _signals_deferred():
                 try:
                     p = where
@@ -526,6 +560,7 @@ def output_folder(
                         created.append(p)
                         p = p.parent
                     where.mkdir(parents=True, exist_ok=True)
+                    lock.enter_context(_out_lock(target, out, option))
                     tmp = Path(
                         tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=where)
                     )
@@ -534,6 +569,18 @@ def output_folder(
                         f"{option} {out}: cannot create a folder in {where} "
                         f"({exc.strerror or exc}); choose a writable folder"
                     ) from None
+            if mounted:  # what a killed command left inside: a half-built output is removed
+                for left in _leftovers(target):
+                    if left == tmp:
+                        continue
+                    if left.name.endswith(".tmp"):
+                        _remove_tree(left)
+                    else:
+                        sys.stderr.write(
+                            f"warning: {option} {out}: {left.name} holds an earlier output left "
+                            "by an interrupted command; it is replaced with the rest (move it "
+                            "out of the folder first to keep it)\n"
+                        )
             yield tmp
             with _signals_deferred(f"{option} {out}: finishing the output folder...") as got:
                 # files may have turned up in OUT while the command worked: never delete them
@@ -602,6 +649,7 @@ def output_folder(
                             f"(signalled again): it is left in {tmp}\n"
                         )
                     held.abortable = False
+                lock.close()  # the lock file out of the parent folders made here
                 for c in created:  # innermost first; only while still empty
                     with contextlib.suppress(OSError):
                         os.rmdir(c)
