@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import stat
 from pathlib import Path
@@ -594,7 +595,8 @@ def test_run_signalled_at_the_swap_exits_with_the_new_output(
 
     monkeypatch.setattr(io_mod.os, "rename", rename)
     code, _, err = _cli(capsys, "run", "cfg.yaml", "--out", out)
-    assert (code, err) == (128 + signum, f"{'terminated' if signum == 15 else 'interrupted'}\n")
+    ended = "terminated" if signum == 15 else "interrupted"
+    assert (code, err) == (128 + signum, f"--out {out}: finishing the output folder...\n{ended}\n")
     assert sorted(_listing(out)) == names and _siblings(out) == []
 
 
@@ -623,3 +625,322 @@ def test_items_add_force_replaces_only_its_own_files(tmp_path):
     with pytest.raises(UserError, match=r"the input .*blk/block_v2.obj lies inside it"):
         add_mesh_item(dest / "block_v2.obj", force=True, **kw)
     assert _listing(dest) == before and sorted(os.listdir(tmp_path / "cat")) == ["blk"]
+
+
+# ------------------------------------------------------------------ second review (f8 round)
+@pytest.mark.parametrize("mounted", [False, True], ids=["folder", "mount-point"])
+def test_files_added_to_out_while_the_command_works_are_kept(tmp_path, monkeypatch, mounted):
+    """Before: the 'only its own entries' check ran only before the work, and a file the user
+    put into OUT meanwhile was deleted with the old output. Now OUT is left as it was and the new
+    output is kept aside under the name the error gives."""
+    import gentlegrasp.io as io_mod
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "r.json").write_text("old")
+    if mounted:
+        real = os.path.ismount
+        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
+    with (
+        pytest.raises(UserError) as e,
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+        (out / "notes.txt").write_text("mine")  # written by the user while the command works
+    msg = str(e.value)
+    assert "changed while the command worked, now holds notes.txt, not written by this" in msg
+    kept = (out if mounted else tmp_path) / "o.new"
+    assert msg.endswith(f"left as it was and the new output kept in {kept}"), msg
+    assert "\n" not in msg
+    assert (out / "notes.txt").read_text() == "mine" and (out / "r.json").read_text() == "old"
+    assert _listing(kept) == {"r.json": b"new"}
+    hidden = [n for n in os.listdir(out.parent) + os.listdir(out) if n.startswith(".")]
+    assert hidden == []
+
+
+def test_run_clutter_config_twice_into_one_out(tmp_path, monkeypatch, capsys):
+    """Before: every stage-option string naming an existing path was an input, so the scorer's
+    ``mode: clutter`` was taken for the folder ``clutter`` that the first run wrote, and the
+    second run into it failed ('the input clutter lies inside it')."""
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "clutter_mujoco.yaml"
+    assert "mode: clutter" in cfg.read_text()
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        code, _out, err = _cli(capsys, "run", cfg, "--out", "clutter", "--no-execute")
+        assert code == 0, err
+        assert json.loads((tmp_path / "clutter" / "result.json").read_text())
+    assert sorted(os.listdir(tmp_path)) == ["clutter"]
+
+
+def test_config_inputs_takes_only_options_that_are_paths(tmp_path, monkeypatch):
+    """Options that are paths by name (checkpoint, cache_dir, ...) or by the plugin's field
+    (typed Path, or marked as a path like the files sensor's depth / intrinsics) are inputs; a
+    choice that happens to name an existing folder is not."""
+    from pydantic import BaseModel, Field
+
+    from gentlegrasp.config import StageConfig
+    from gentlegrasp.pipeline import _path_option, config_inputs
+
+    monkeypatch.chdir(tmp_path)
+    for name in ("clutter", "single", "cuda", "rec", "ck.safetensors", "cache", "in.json"):
+        (tmp_path / name).mkdir()
+
+    class Cfg:
+        backend = StageConfig(type="mujoco", cache_dir="cache", mode="single")
+        sensor = StageConfig(type="files", depth="rec", intrinsics="in.json")
+        estimator = StageConfig(type="pix2stiffness", checkpoint="ck.safetensors", device="cuda")
+        scorer = StageConfig(type="stiffness_fge", mode="clutter", extra={"weights_file": "rec"})
+        scene = None
+
+    assert sorted(config_inputs(Cfg())) == ["cache", "ck.safetensors", "in.json", "rec", "rec"]
+
+    class Model(BaseModel):
+        where: Path
+        maybe: list[Path] | None = None
+        marked: str = Field("", json_schema_extra={"path": True})
+        mode: str = "clutter"
+
+    f = Model.model_fields
+    assert _path_option("where", f["where"]) and _path_option("maybe", f["maybe"])
+    assert _path_option("marked", f["marked"]) and not _path_option("mode", f["mode"])
+    assert _path_option("mesh_file") and _path_option("cache_dir") and not _path_option("model")
+
+
+@pytest.mark.parametrize("name", ["frame_000 (copy)", "frame_001_best", "frame_12", "frame_00a"])
+def test_run_owns_only_the_frame_folders_it_writes(tmp_path, name):
+    """Before: ``frame_[0-9][0-9][0-9]*`` owned any folder starting with three digits, so a copy
+    the user made of a frame (``frame_000 (copy)/``) was deleted by the next run."""
+    from gentlegrasp.pipeline import RUN_MARKERS, RUN_OWNS
+
+    out = tmp_path / "o"
+    for sub in ("frame_000", "frame_1234", name):
+        (out / sub).mkdir(parents=True)
+        (out / sub / "result.json").write_text("{}")
+    with (
+        pytest.raises(UserError, match=rf"holds {re.escape(name)}/, not written by this"),
+        output_folder(out, markers=RUN_MARKERS, owns=RUN_OWNS),
+    ):
+        pytest.fail("must not start")
+    (out / name / "result.json").unlink()
+    (out / name).rmdir()
+    with output_folder(out, markers=RUN_MARKERS, owns=RUN_OWNS) as tmp:  # frame_NNN(N): own
+        (tmp / "result.json").write_text("new")
+    assert _listing(out) == {"result.json": b"new"}
+
+
+@pytest.fixture
+def bind_mount(tmp_path):
+    """``tmp_path/o``: a bind mount (of ``tmp_path/src``, same filesystem) holding an earlier
+    output; unmounted after."""
+    import shutil
+    import subprocess
+
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("needs root and mount(8) for a real bind mount")
+    src, out = tmp_path / "src", tmp_path / "o"
+    src.mkdir()
+    out.mkdir()
+    (src / "r.json").write_text("old")
+    (src / "a.png").write_text("old")
+    r = subprocess.run(["mount", "--bind", str(src), str(out)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"mount --bind is not allowed here: {r.stderr.strip()}")
+    assert not os.path.ismount(out)  # what the swap relied on before
+    yield out
+    subprocess.run(["umount", str(out)], check=True)
+
+
+@pytest.mark.parametrize("seen", [True, False], ids=["mount-table", "after-EBUSY"])
+def test_a_bind_mount_gets_the_new_output(bind_mount, monkeypatch, seen):
+    """Before: os.path.ismount is False for a bind mount from the same filesystem, so after all
+    the work the rename gave EBUSY and the finished output was thrown away. Now it is seen in
+    the mount table, or (``seen`` False: the table does not list it) the EBUSY falls back to
+    exchanging the entries."""
+    import gentlegrasp.io as io_mod
+
+    out = bind_mount
+    if not seen:
+        monkeypatch.setattr(io_mod, "_mount_points", set)
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("new")
+        (tmp / "sub").mkdir()
+        (tmp / "sub" / "b.png").write_text("new")
+    assert _listing(out) == {"r.json": b"new", "sub/b.png": b"new"}
+    assert sorted(os.listdir(out)) == ["r.json", "sub"]
+    assert sorted(os.listdir(out.parent)) == ["o", "src"]
+
+
+@pytest.mark.parametrize("mounted", [False, True], ids=["folder", "mount-point"])
+def test_a_failed_swap_keeps_the_new_output(tmp_path, monkeypatch, mounted):
+    """Before: an OSError in the swap removed the finished new output. Now the error names the
+    folder it is kept in; OUT is unchanged."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    if mounted:
+        real_ismount = os.path.ismount
+        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    real, calls = os.rename, []
+
+    def rename(a, b, *k, **kw):
+        calls.append(1)
+        if len(calls) == (3 if mounted else 2):
+            raise PermissionError(errno.EACCES, "Permission denied")
+        real(a, b, *k, **kw)
+
+    monkeypatch.setattr(io_mod.os, "rename", rename)
+    with (
+        pytest.raises(UserError) as e,
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+    monkeypatch.setattr(io_mod.os, "rename", real)
+    kept = (out if mounted else tmp_path) / "o.new"
+    assert str(e.value) == (
+        f"--out {out}: could not put the new output in place (Permission denied); the old one "
+        f"is unchanged, the new one kept in {kept}"
+    )
+    assert _listing(kept) == {"r.json": b"new"}
+    assert {k: v for k, v in _listing(out).items() if not k.startswith("o.new")} == {
+        "a.png": b"old",
+        "r.json": b"old",
+    }
+
+
+def test_leftovers_of_a_killed_command_on_a_mount_point_do_not_block_a_rerun(
+    tmp_path, monkeypatch, capsys
+):
+    """After a kill -9 at the swap on a mount point, its .o.xxxx.tmp / .o.xxxx.old stayed in OUT
+    and every rerun refused OUT as 'holds .o.abcd.old/, not written by this command'. Now a
+    stale .tmp is removed and an .old (the previous output) is named in a warning and replaced
+    with the rest; a look-alike that is not such a folder still blocks."""
+    import gentlegrasp.io as io_mod
+
+    out = _old_output(tmp_path)
+    real_ismount = os.path.ismount
+    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    (out / ".o.k1ll.tmp").mkdir()
+    (out / ".o.k1ll.tmp" / "r.json").write_text("half")
+    (out / ".o.k2ll.old").mkdir()
+    (out / ".o.k2ll.old" / "r.json").write_text("older")
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("new")
+    assert sorted(os.listdir(out)) == ["r.json"] and _listing(out) == {"r.json": b"new"}
+    err = capsys.readouterr().err
+    assert ".o.k2ll.old holds an earlier output left by an interrupted command" in err
+    assert ".o.k1ll" not in err
+    (out / ".o.k3ll.old").write_text("a file, not our folder")
+    with (
+        pytest.raises(UserError, match=r"holds \.o\.k3ll\.old, not written by this command"),
+        output_folder(out, markers=("r.json",), owns=("*.png",)),
+    ):
+        pytest.fail("must not start")
+
+
+def test_a_second_signal_stops_a_slow_removal_of_the_old_output(tmp_path, monkeypatch, capsys):
+    """The review's slow.py: the old output removed slowly (a slow disk), Ctrl-C pressed three
+    times. Before: the repeats were dropped and the command went on removing until done. Now
+    the first says 'finishing the output folder...', the second stops the removal, says where
+    the old output is left, and the command ends (KeyboardInterrupt) with the new one in place."""
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "r.json").write_text("old")
+    for i in range(40):
+        (out / f"f{i:02d}.png").write_text("old")
+    real_unlink, n = os.unlink, []
+
+    def slow_unlink(p, *a, **k):
+        n.append(1)
+        if len(n) in (3, 6, 9):  # Ctrl-C #1, #2, #3 while the old output is being removed
+            os.kill(os.getpid(), signal.SIGINT)
+        return real_unlink(p, *a, **k)
+
+    with (
+        pytest.raises(KeyboardInterrupt),
+        output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
+    ):
+        (tmp / "r.json").write_text("new")
+        monkeypatch.setattr(os, "unlink", slow_unlink)
+    monkeypatch.setattr(os, "unlink", real_unlink)
+    assert _listing(out) == {"r.json": b"new"}
+    err = capsys.readouterr().err
+    assert err.count("finishing the output folder...") == 1, err
+    (old,) = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
+    assert (
+        f"--out {out}: stopped removing the previous output (signalled again): it is left in {old}"
+        in err
+    ), err
+    assert 6 <= len(n) < 20 and len(list(old.iterdir())) > 20  # stopped early, the rest left
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_dotdot_after_a_link_is_resolved_as_the_kernel_does(tmp_path, monkeypatch):
+    """``l/../x`` with ``l`` -> ``a/b/c`` is ``a/b/x`` to the kernel; before, abspath folded the
+    ``..`` first (``x`` next to ``l``), so the output went elsewhere than where `ls` shows it
+    and an input written that way was not seen inside OUT."""
+    (tmp_path / "a" / "b" / "c").mkdir(parents=True)
+    (tmp_path / "l").symlink_to(tmp_path / "a" / "b" / "c")
+    monkeypatch.chdir(tmp_path)
+    with output_folder("l/../x", markers=("r.json",)) as tmp:
+        (tmp / "r.json").write_text("new")
+    assert _listing(tmp_path / "a" / "b" / "x") == {"r.json": b"new"}
+    assert not (tmp_path / "x").exists()
+    (tmp_path / "a" / "b" / "x" / "in.json").write_text("{}")
+    with (
+        pytest.raises(UserError, match=r"the input l/\.\./x/in\.json lies inside it"),
+        output_folder(tmp_path / "a" / "b" / "x", markers=("r.json",), inputs=["l/../x/in.json"]),
+    ):
+        pytest.fail("must not start")
+
+
+def test_items_add_force_messages_name_what_to_change(tmp_path, capsys):
+    """Before: 'choose another --force' for a mesh inside DEST, and with DEST a regular file the
+    refusal came after all the work as 'could not put the new output in place (Is a directory)'."""
+    import shutil
+
+    from gentlegrasp.world import mesh_import
+
+    cat = tmp_path / "cat"
+    (cat / "f").parent.mkdir()
+    (cat / "f").write_text("a file")
+    argv = ["items", "add", EXAMPLES / "l_block.obj", "--name", "f", "--out", cat, "--force"]
+    argv += ["--units", "cm", "--mass", "0.03", "--stiffness", "30", "--decomposition", "hull"]
+    code, _, err = _cli(capsys, *argv)
+    assert code == 2 and f"--force {cat / 'f'}: is a file, not a folder" in err, err
+    assert "choose another item folder (--out) or item name (or remove the file)" in err
+    assert len(err.strip().splitlines()) == 1 and (cat / "f").read_text() == "a file"
+    with pytest.raises(UserError, match=r"is a file, not a folder"):
+        output_folder(cat / "f", markers=("r.json",)).__enter__()
+    (cat / "f").unlink()
+    kw = dict(name="blk", hardness={"default": 30}, out_dir=cat, units="cm", mass=0.03)
+    dest = mesh_import.add_mesh_item(EXAMPLES / "l_block.obj", decomposition="hull", **kw)
+    shutil.copyfile(EXAMPLES / "l_block.obj", dest / "mine.obj")
+    with pytest.raises(UserError) as e:
+        mesh_import.add_mesh_item(dest / "mine.obj", force=True, decomposition="hull", **kw)
+    assert str(e.value).endswith(
+        "choose another item folder (--out) or item name (or move the input out of it)"
+    ), e.value
+
+
+def test_a_second_command_on_the_same_out_is_refused(tmp_path):
+    """Before: two commands writing one OUT at once both reported success and the last one won.
+    Now the first holds a lock (.o.lock next to OUT, removed after) and the second is refused
+    before it starts; OUT ends with the first one's output."""
+    out = _old_output(tmp_path)
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("first")
+        assert (tmp_path / ".o.lock").is_file()
+        with (
+            pytest.raises(
+                UserError,
+                match=rf"--out {re.escape(str(out))}: another gentlegrasp command is writing "
+                rf"{re.escape(str(out))} \(it holds {re.escape(str(tmp_path / '.o.lock'))}\)",
+            ),
+            output_folder(out, markers=("r.json",), owns=("*.png",)),
+        ):
+            pytest.fail("must not start")
+    assert _listing(out) == {"r.json": b"first"} and sorted(os.listdir(tmp_path)) == ["o"]
+    (tmp_path / ".o.lock").write_text("")  # left by a killed command: not locked, no obstacle
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("again")
+    assert _listing(out) == {"r.json": b"again"} and sorted(os.listdir(tmp_path)) == ["o"]

@@ -4,8 +4,10 @@ half-written file, and bounded reads (size- and depth-capped text and JSON) for 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import re
 import shutil
 import signal
 import stat
@@ -153,16 +155,31 @@ def _deliver(signum: int) -> None:
         signal.raise_signal(signum)
 
 
+class _Held(list):  # type: ignore[type-arg]
+    """The signals :func:`_signals_deferred` held back (those that end the command, in order);
+    while ``abortable`` (a slow removal that may be left unfinished) a second one raises
+    :class:`_Abort` where the main thread is."""
+
+    abortable = False
+
+
+class _Abort(BaseException):
+    """A second signal that ends the command came while a removal was ``abortable``."""
+
+
 @contextlib.contextmanager
-def _signals_deferred() -> Iterator[list[int]]:
+def _signals_deferred(note: str = "") -> Iterator[_Held]:
     """Hold back SIGINT / SIGTERM / SIGHUP: Python-level handlers only record them (the list
     yielded: those that would end the command), and when the block ends, whatever the way, the
     old handlers are restored and the first one recorded is delivered (so Ctrl-C then raises
-    ``KeyboardInterrupt``). Blocking them with ``pthread_sigmask`` does not work: it holds them
+    ``KeyboardInterrupt``). ``note`` is written to stderr (once) on the first one held back. A
+    repeat is dropped, except while the list's ``abortable`` is set: then it raises
+    :class:`_Abort` (the block stops what it was doing; the first one is still delivered at the
+    end). Blocking them with ``pthread_sigmask`` does not work: it holds them
     back only from the calling thread and the kernel hands them to another one (OpenBLAS...),
     after which Python still runs the handler in the main thread. Only the main thread can set
     handlers; elsewhere signals are not held back (they reach the main thread's handlers)."""
-    got: list[int] = []  # those whose handler ends the command
+    got = _Held()  # those whose handler ends the command
     other: list[int] = []  # those with a handler of someone else's, called at the end
     saved: dict[int, Any] = {}
     if threading.current_thread() is not threading.main_thread():
@@ -171,9 +188,19 @@ def _signals_deferred() -> Iterator[list[int]]:
 
     def record(signum: int, _frame: Any) -> None:
         handler = saved.get(signum)
-        if handler == signal.SIG_IGN or signum in got or signum in other:
+        if handler == signal.SIG_IGN or signum in other:
             return
-        (got if _ends_the_command(handler) else other).append(signum)
+        if not _ends_the_command(handler):
+            other.append(signum)
+            return
+        if got:
+            if got.abortable:
+                raise _Abort
+            return
+        got.append(signum)
+        if note:
+            sys.stderr.write(note + "\n")
+            sys.stderr.flush()
 
     try:
         for sig in _END_SIGNALS:
@@ -218,10 +245,21 @@ def _abspath(path: str | Path, option: str) -> str:
         ) from None
 
 
+def _realpath(path: str | Path, option: str) -> str:
+    """``os.path.realpath`` (links resolved as the kernel does: ``link/..`` is the link
+    target's parent, which ``abspath`` first would spell away), with a one-line ``UserError``
+    when the current folder is gone."""
+    try:
+        return os.path.realpath(path)
+    except FileNotFoundError:
+        _abspath(path, option)  # raises the one-line error when the cwd is gone
+        raise
+
+
 def _folder_target(out: str | Path, option: str = "--out") -> Path:
-    """The absolute path that is replaced: ``out`` itself, or where ``out`` links to."""
-    p = Path(_abspath(out, option))
-    return Path(os.path.realpath(p)) if p.is_symlink() else p
+    """The absolute path that is replaced: ``out`` (its folder's links resolved), or where
+    ``out`` links to."""
+    return Path(_realpath(out, option))
 
 
 def _inside(path: str, folder: str) -> bool:
@@ -229,7 +267,13 @@ def _inside(path: str, folder: str) -> bool:
     return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
 
 
-def _foreign(folder: Path, patterns: Sequence[str], prefix: str = "", limit: int = 4) -> list[str]:
+def _foreign(
+    folder: Path,
+    patterns: Sequence[str],
+    prefix: str = "",
+    limit: int = 4,
+    exclude: Sequence[str] = (),
+) -> list[str]:
     """Entries of ``folder`` (relative names, a folder with a trailing ``/``) that no pattern
     owns, at most ``limit``. A pattern is a ``/``-separated path of ``fnmatch`` patterns: a file
     is owned by a pattern without ``/`` matching its name; a folder by ``NAME/**`` (all its
@@ -238,7 +282,7 @@ def _foreign(folder: Path, patterns: Sequence[str], prefix: str = "", limit: int
 
     found: list[str] = []
     with os.scandir(folder) as it:
-        entries = sorted(it, key=lambda e: e.name)
+        entries = sorted((e for e in it if e.name not in exclude), key=lambda e: e.name)
     for e in entries:
         if len(found) >= limit:
             break
@@ -266,8 +310,12 @@ def check_replaceable(
     owns: Sequence[str] = (),
     inputs: Sequence[str | Path | None] = (),
     option: str = "--out",
+    choose: str = "",
 ) -> None:
-    """Refuse (``UserError``) an ``out`` that replacing as a whole would lose files with:
+    """Refuse (``UserError``) an ``out`` that replacing as a whole would lose files with
+    (``choose``: what the messages tell the user to pick instead, default ``another OPTION``):
+
+    * ``out`` exists and is not a folder (a file, a link to one);
 
     * ``out`` is, or holds, the current folder (the shell would be left in a deleted folder);
     * one of ``inputs`` (the command's input files or folders; None entries are skipped) lies
@@ -279,6 +327,11 @@ def check_replaceable(
       into a folder holding the user's files (or another command's output) deletes them."""
     p = _folder_target(out, option)
     real = os.path.realpath(p)
+    if os.path.lexists(p) and not p.is_dir():
+        raise UserError(
+            f"{option} {out}: is a file, not a folder; it would be replaced as a whole: "
+            f"choose {choose or 'another ' + option} (or remove the file)"
+        )
     try:
         cwd = os.path.realpath(os.getcwd())
     except FileNotFoundError:
@@ -291,35 +344,84 @@ def check_replaceable(
     for src in inputs:
         if src is None or str(src) == "":
             continue
-        if _inside(os.path.realpath(_abspath(src, option)), real):
+        if _inside(_realpath(src, option), real):
             raise UserError(
                 f"{option} {out}: the input {src} lies inside it, and {out} is replaced as a "
-                f"whole: choose another {option} (or move the input out of it)"
+                f"whole: choose {choose or 'another ' + option} (or move the input out of it)"
             )
+    why = _not_replaceable(p, markers, owns)
+    if why:
+        raise UserError(f"{option} {out}: {why}")
+
+
+def _not_replaceable(
+    p: Path, markers: Sequence[str], owns: Sequence[str], exclude: Sequence[str] = ()
+) -> str:
+    """Why the folder ``p`` may not be replaced as a whole ('' when it may): not empty and not
+    an earlier output (no marker), or holding an entry that no pattern of ``markers`` /
+    ``owns`` owns. Entries named in ``exclude`` (the command's own temporary folder) are
+    skipped."""
     if not p.is_dir():
-        return
+        return ""
+    exclude = (*exclude, *(x.name for x in _leftovers(p)))
     try:
-        entries = sorted(e.name for e in os.scandir(p))
+        entries = sorted(e.name for e in os.scandir(p) if e.name not in exclude)
         if not entries:
-            return
+            return ""
         if not any((p / m).is_file() for m in markers):
             shown = ", ".join(entries[:3]) + (
                 f" and {len(entries) - 3} more" if len(entries) > 3 else ""
             )
-            raise UserError(
-                f"{option} {out}: not an earlier output (no file {' or '.join(markers)}) and "
+            return (
+                f"not an earlier output (no file {' or '.join(markers)}) and "
                 f"not empty ({shown}); it would be replaced as a whole: choose a new or empty "
                 "folder"
             )
-        foreign = _foreign(p, tuple(markers) + tuple(owns))
+        foreign = _foreign(p, tuple(markers) + tuple(owns), exclude=exclude)
     except OSError as exc:
-        raise UserError(f"{option} {out}: cannot list the folder ({exc.strerror or exc})") from None
+        return f"cannot list the folder ({exc.strerror or exc})"
     if foreign:
         shown = ", ".join(foreign[:3]) + (" and more" if len(foreign) > 3 else "")
-        raise UserError(
-            f"{option} {out}: holds {shown}, not written by this command; {out} is replaced as "
+        return (
+            f"holds {shown}, not written by this command; it is replaced as "
             "a whole, which would delete them: choose another folder or remove them"
         )
+    return ""
+
+
+def _leftovers(folder: Path) -> list[Path]:
+    """The hidden folders ``.NAME.xxxx.tmp`` / ``.NAME.xxxx.old`` that :func:`output_folder`
+    makes inside a mount point ``folder`` (named NAME), left there when a command was killed
+    (``kill -9``, a crash): its own entries, not the user's."""
+    pre = f".{folder.name}."
+    try:
+        with os.scandir(folder) as it:
+            return sorted(
+                Path(e.path)
+                for e in it
+                if e.name.startswith(pre)
+                and e.name.endswith((".tmp", ".old"))
+                and len(e.name) > len(pre) + 4
+                and e.is_dir(follow_symlinks=False)
+            )
+    except OSError:
+        return []
+
+
+def _keep_aside(tmp: Path, target: Path) -> Path:
+    """Rename the finished new output ``tmp`` to a free visible name next to it
+    (``OUT.new``, ``OUT.new-2``, ...) so that it survives; returns where it is (``tmp`` itself
+    when even that rename fails)."""
+    for i in range(1, 1000):
+        dest = tmp.parent / (f"{target.name}.new" + (f"-{i}" if i > 1 else ""))
+        if os.path.lexists(dest):
+            continue
+        try:
+            os.rename(tmp, dest)
+        except OSError:
+            return tmp
+        return dest
+    return tmp
 
 
 def _dir_mode(target: Path) -> int:
@@ -341,6 +443,72 @@ def _remove_tree(path: Path) -> bool:
 
     shutil.rmtree(path, onerror=retry)
     return not os.path.lexists(path)
+
+
+def _mount_points() -> set[str]:
+    """The mount points of this process's mount namespace (``/proc/self/mountinfo``; empty
+    where there is none)."""
+    try:
+        with open("/proc/self/mountinfo", encoding="utf-8", errors="surrogateescape") as f:
+            lines = f.read().splitlines()
+    except OSError:
+        return set()
+    points = set()
+    for line in lines:
+        fields = line.split(" ")
+        if len(fields) > 4:  # octal escapes: \040 space, \011 tab, \012 newline, \134 backslash
+            points.add(re.sub(r"\\([0-7]{3})", lambda m: chr(int(m[1], 8)), fields[4]))
+    return points
+
+
+def _is_mount_point(path: Path) -> bool:
+    """Whether ``path`` is a mount point: ``os.path.ismount`` (another device), or listed in
+    the mount table (a bind mount from the same filesystem, which ``ismount`` misses)."""
+    return os.path.ismount(path) or os.path.realpath(path) in _mount_points()
+
+
+@contextlib.contextmanager
+def _out_lock(target: Path, out: str | Path, option: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``.NAME.lock`` next to ``target`` (removed after), so that
+    a second command writing the same OUT at the same time is refused instead of both reporting
+    success and the last one winning. Where the lock file cannot be made (a read-only parent of
+    a mount point) or ``flock`` is not supported, no lock is taken."""
+    import fcntl
+
+    path = target.parent / f".{target.name}.lock"
+    fd = -1
+    for _ in range(100):  # another command may remove the file between our open and flock
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        except OSError:
+            fd = -1
+            break
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise UserError(
+                f"{option} {out}: another gentlegrasp command is writing {out} (it holds {path}); "
+                "wait for it to finish or choose another folder"
+            ) from None
+        except OSError:
+            os.close(fd)
+            fd = -1
+            break
+        try:
+            if os.fstat(fd).st_ino == os.stat(path).st_ino:
+                break  # locked the file that is there now
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+        fd = -1
+    try:
+        yield
+    finally:
+        if fd >= 0:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+            os.close(fd)
 
 
 class _Cancelled(Exception):
@@ -380,10 +548,10 @@ def output_folder(
     check_replaceable(out, markers, owns=owns, inputs=inputs, option=option)
     tmp: Path | None = None
     created: list[Path] = []  # parent folders made here, removed again if the output fails
-    with _terminate_raises():
+    with _terminate_raises(), contextlib.ExitStack() as lock:
         try:
             # a mount point (a container's volume) cannot be renamed: built inside it instead
-            mounted = target.is_dir() and os.path.ismount(target)
+            mounted = target.is_dir() and _is_mount_point(target)
             where = target if mounted else target.parent
             with _signals_deferred():
                 try:
@@ -392,6 +560,7 @@ def output_folder(
                         created.append(p)
                         p = p.parent
                     where.mkdir(parents=True, exist_ok=True)
+                    lock.enter_context(_out_lock(target, out, option))
                     tmp = Path(
                         tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=where)
                     )
@@ -400,40 +569,110 @@ def output_folder(
                         f"{option} {out}: cannot create a folder in {where} "
                         f"({exc.strerror or exc}); choose a writable folder"
                     ) from None
+            if mounted:  # what a killed command left inside: a half-built output is removed
+                for left in _leftovers(target):
+                    if left == tmp:
+                        continue
+                    if left.name.endswith(".tmp"):
+                        _remove_tree(left)
+                    else:
+                        sys.stderr.write(
+                            f"warning: {option} {out}: {left.name} holds an earlier output left "
+                            "by an interrupted command; it is replaced with the rest (move it "
+                            "out of the folder first to keep it)\n"
+                        )
             yield tmp
-            with _signals_deferred() as got:
-                if mounted:
-                    old = _move_in(tmp, target, out, option, got)
-                else:
-                    os.chmod(tmp, _dir_mode(target))
-                    old = _swap_in(tmp, target, out, option, got)
+            with _signals_deferred(f"{option} {out}: finishing the output folder...") as got:
+                # files may have turned up in OUT while the command worked: never delete them
+                why = _not_replaceable(target, markers, owns, exclude=(tmp.name,))
+                if why:
+                    kept = _keep_aside(tmp, target)
+                    tmp = None
+                    created = []
+                    raise UserError(
+                        f"{option} {out}: changed while the command worked, now {why}; {out} is "
+                        f"left as it was and the new output kept in {kept}"
+                    )
+                try:
+                    if mounted:
+                        old = _move_in(tmp, target, got)
+                    else:
+                        os.chmod(tmp, _dir_mode(target))
+                        try:
+                            old = _swap_in(tmp, target, got)
+                        except OSError as exc:
+                            if exc.errno not in (errno.EBUSY, errno.EXDEV):
+                                raise
+                            # a mount point that was not recognised: exchange the entries
+                            tmp = _copy_inside(tmp, target)
+                            old = _move_in(tmp, target, got)
+                except OSError as exc:
+                    kept = _keep_aside(tmp, target)
+                    tmp = None
+                    created = []
+                    raise UserError(
+                        f"{option} {out}: could not put the new output in place "
+                        f"({exc.strerror or exc}); the old one is unchanged, the new one kept "
+                        f"in {kept}"
+                    ) from None
                 tmp = None
                 created = []
                 # the new output is in place: removing the old one is finished before a signal
                 # held back meanwhile is delivered (never an "interrupted" exit with leftovers)
-                if old is not None and not _remove_tree(old):
-                    sys.stderr.write(
-                        f"warning: {option} {out}: could not remove the previous output, "
-                        f"left in {old}\n"
-                    )
+                if old is not None:
+                    got.abortable = True  # a second signal stops the removal
+                    aborted = False
+                    try:
+                        gone = _remove_tree(old)
+                    except _Abort:
+                        gone, aborted = False, True
+                        sys.stderr.write(
+                            f"{option} {out}: stopped removing the previous output (signalled "
+                            f"again): it is left in {old}\n"
+                        )
+                    finally:
+                        got.abortable = False
+                    if not gone and not aborted:
+                        sys.stderr.write(
+                            f"warning: {option} {out}: could not remove the previous output, "
+                            f"left in {old}\n"
+                        )
         finally:
-            with _signals_deferred():
+            with _signals_deferred() as held:
                 if tmp is not None:
-                    shutil.rmtree(tmp, ignore_errors=True)
+                    held.abortable = True
+                    try:
+                        shutil.rmtree(tmp, ignore_errors=True)
+                    except _Abort:
+                        sys.stderr.write(
+                            f"{option} {out}: stopped removing the unfinished new output "
+                            f"(signalled again): it is left in {tmp}\n"
+                        )
+                    held.abortable = False
+                lock.close()  # the lock file out of the parent folders made here
                 for c in created:  # innermost first; only while still empty
                     with contextlib.suppress(OSError):
                         os.rmdir(c)
 
 
-def _move_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[int]) -> Path:
-    """For a mount point: the old entries moved into a hidden folder, the new ones moved in (one
-    rename each), rolled back on any error; returns the hidden folder with the old entries."""
+def _copy_inside(tmp: Path, target: Path) -> Path:
+    """A copy of the new output ``tmp`` in a hidden folder inside the mount point ``target``
+    (renaming across a mount point fails), ``tmp`` removed once it is complete; returns it."""
+    inner = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target))
     try:
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
-    except OSError as exc:
-        raise UserError(
-            f"{option} {out}: could not put the new output in place ({exc.strerror or exc})"
-        ) from None
+        shutil.copytree(tmp, inner, symlinks=True, dirs_exist_ok=True)
+    except BaseException:
+        shutil.rmtree(inner, ignore_errors=True)
+        raise
+    shutil.rmtree(tmp, ignore_errors=True)
+    return inner
+
+
+def _move_in(tmp: Path, target: Path, got: list[int]) -> Path:
+    """For a mount point: the old entries moved into a hidden folder, the new ones moved in (one
+    rename each), rolled back on any error (re-raised); returns the hidden folder with the old
+    entries."""
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
     moved_out: list[str] = []
     moved_in: list[str] = []
     try:
@@ -445,7 +684,7 @@ def _move_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[in
         for name in sorted(os.listdir(tmp)):
             os.rename(tmp / name, target / name)
             moved_in.append(name)
-    except BaseException as exc:
+    except BaseException:
         for name in moved_in:  # take out what came in, put back what was there
             with contextlib.suppress(OSError):
                 os.rename(target / name, tmp / name)
@@ -454,20 +693,16 @@ def _move_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[in
                 os.rename(old / name, target / name)
         with contextlib.suppress(OSError):
             old.rmdir()
-        if isinstance(exc, OSError):
-            raise UserError(
-                f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
-                "the old one is unchanged"
-            ) from None
         raise
     with contextlib.suppress(OSError):
         os.rmdir(tmp)
     return old
 
 
-def _swap_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[int]) -> Path | None:
+def _swap_in(tmp: Path, target: Path, got: list[int]) -> Path | None:
     """The old ``target`` renamed onto an empty hidden placeholder, ``tmp`` renamed to
-    ``target``; rolled back on any error. Returns the folder holding the old output, if any."""
+    ``target``; rolled back on any error (re-raised). Returns the folder holding the old output,
+    if any."""
     old: Path | None = None
     renamed = False
     try:
@@ -481,18 +716,13 @@ def _swap_in(tmp: Path, target: Path, out: str | Path, option: str, got: list[in
             os.rename(target, old)  # onto the empty placeholder: one rename
             renamed = True
         os.rename(tmp, target)
-    except BaseException as exc:
+    except BaseException:
         if renamed and not os.path.lexists(target):
             with contextlib.suppress(OSError):
                 os.rename(old, target)  # type: ignore[arg-type]
         if old is not None:
             with contextlib.suppress(OSError):
                 old.rmdir()  # the placeholder, once empty again
-        if isinstance(exc, OSError):
-            raise UserError(
-                f"{option} {out}: could not put the new output in place ({exc.strerror or exc}); "
-                "the old one is unchanged"
-            ) from None
         raise
     return old
 
