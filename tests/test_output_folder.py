@@ -944,3 +944,71 @@ def test_a_second_command_on_the_same_out_is_refused(tmp_path):
     with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
         (tmp / "r.json").write_text("again")
     assert _listing(out) == {"r.json": b"again"} and sorted(os.listdir(tmp_path)) == ["o"]
+
+
+def test_a_killed_commands_build_next_to_a_plain_out_is_removed_by_the_rerun(tmp_path, capsys):
+    """Before: a ``kill -9`` while the new output was built left ``.o.xxxx.tmp`` next to OUT,
+    and no rerun removed or named it. Under the lock a rerun knows it is stale and removes it;
+    an earlier output left aside (``.o.xxxx.old``) is kept and named."""
+    out = _old_output(tmp_path)
+    stale = tmp_path / ".o.k1ll3d00.tmp"
+    stale.mkdir()
+    (stale / "r.json").write_text("half")
+    aside = tmp_path / ".o.k1ll3d01.old"
+    aside.mkdir()
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("new")
+    assert _listing(out) == {"r.json": b"new"}
+    assert sorted(os.listdir(tmp_path)) == [".o.k1ll3d01.old", "o"]
+    assert ".o.k1ll3d01.old holds an earlier output" in capsys.readouterr().err
+
+
+def _fake_mount(monkeypatch, out: Path) -> None:
+    import gentlegrasp.io as io_mod
+
+    real = os.path.ismount
+    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
+
+
+def test_a_second_command_on_a_mount_point_is_refused_without_a_parent_lock_file(
+    tmp_path, monkeypatch
+):
+    """A mount point is locked on itself (its parent may be read-only, so no lock file): a
+    second command is refused, and it never removes the first one's build inside OUT (before:
+    with no lock it took that build for a killed command's and removed it, and the first
+    command swapped in only what it wrote afterwards)."""
+    out = _old_output(tmp_path)
+    _fake_mount(monkeypatch, out)
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
+        (tmp / "r.json").write_text("first")
+        assert not (tmp_path / ".o.lock").exists()
+        with (
+            pytest.raises(UserError, match="another gentlegrasp command is writing"),
+            output_folder(out, markers=("r.json",), owns=("*.png",)),
+        ):
+            pytest.fail("must not start")
+        assert tmp.is_dir()
+        (tmp / "b.png").write_text("first")
+    assert _listing(out) == {"r.json": b"first", "b.png": b"first"}
+
+
+def test_without_any_lock_another_commands_build_is_left_alone(tmp_path, monkeypatch):
+    """Where no lock can be taken (``flock`` not supported), a command neither removes nor
+    moves away another command's build inside a mount point."""
+    import fcntl
+
+    out = _old_output(tmp_path)
+    _fake_mount(monkeypatch, out)
+
+    def unsupported(fd, op):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", unsupported)
+    with output_folder(out, markers=("r.json",), owns=("*.png",)) as first:
+        (first / "r.json").write_text("first")
+        with output_folder(out, markers=("r.json",), owns=("*.png",)) as second:
+            (second / "r.json").write_text("second")
+        assert first.is_dir() and (first / "r.json").read_text() == "first"
+        assert _listing(out) == {"r.json": b"second", first.name + "/r.json": b"first"}
+        (first / "b.png").write_text("first")
+    assert _listing(out) == {"r.json": b"first", "b.png": b"first"}

@@ -389,13 +389,14 @@ def _not_replaceable(
     return ""
 
 
-def _leftovers(folder: Path) -> list[Path]:
+def _leftovers(folder: Path, where: Path | None = None) -> list[Path]:
     """The hidden folders ``.NAME.xxxx.tmp`` / ``.NAME.xxxx.old`` that :func:`output_folder`
-    makes inside a mount point ``folder`` (named NAME), left there when a command was killed
-    (``kill -9``, a crash): its own entries, not the user's."""
+    makes for the output folder ``folder`` (named NAME) in ``where`` (default: inside it, a mount
+    point; a plain OUT's are next to it), left there when a command was killed (``kill -9``, a
+    crash) or is still running: its own entries, not the user's."""
     pre = f".{folder.name}."
     try:
-        with os.scandir(folder) as it:
+        with os.scandir(folder if where is None else where) as it:
             return sorted(
                 Path(e.path)
                 for e in it
@@ -467,14 +468,42 @@ def _is_mount_point(path: Path) -> bool:
     return os.path.ismount(path) or os.path.realpath(path) in _mount_points()
 
 
+def _busy(out: str | Path, option: str, what: Path) -> UserError:
+    return UserError(
+        f"{option} {out}: another gentlegrasp command is writing {out} (it holds {what}); "
+        "wait for it to finish or choose another folder"
+    )
+
+
 @contextlib.contextmanager
-def _out_lock(target: Path, out: str | Path, option: str) -> Iterator[None]:
-    """Hold an exclusive ``flock`` on ``.NAME.lock`` next to ``target`` (removed after), so that
-    a second command writing the same OUT at the same time is refused instead of both reporting
-    success and the last one winning. Where the lock file cannot be made (a read-only parent of
-    a mount point) or ``flock`` is not supported, no lock is taken."""
+def _out_lock(target: Path, out: str | Path, option: str, mounted: bool) -> Iterator[bool]:
+    """Hold an exclusive ``flock`` so that a second command writing the same OUT at the same
+    time is refused instead of both reporting success and the last one winning: on the mount
+    point ``target`` itself (it is never renamed; no file is needed in a parent that may be
+    read-only), else on ``.NAME.lock`` next to ``target`` (removed after). Yields whether a lock
+    is held (not where ``flock`` is not supported or the lock file cannot be made)."""
     import fcntl
 
+    if mounted:
+        try:
+            dfd = os.open(target, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        except OSError:
+            dfd = -1
+        if dfd >= 0:
+            try:
+                fcntl.flock(dfd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(dfd)
+                raise _busy(out, option, target) from None
+            except OSError:
+                os.close(dfd)
+                dfd = -1
+        try:
+            yield dfd >= 0
+        finally:
+            if dfd >= 0:
+                os.close(dfd)
+        return
     path = target.parent / f".{target.name}.lock"
     fd = -1
     for _ in range(100):  # another command may remove the file between our open and flock
@@ -487,10 +516,7 @@ def _out_lock(target: Path, out: str | Path, option: str) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise UserError(
-                f"{option} {out}: another gentlegrasp command is writing {out} (it holds {path}); "
-                "wait for it to finish or choose another folder"
-            ) from None
+            raise _busy(out, option, path) from None
         except OSError:
             os.close(fd)
             fd = -1
@@ -503,7 +529,7 @@ def _out_lock(target: Path, out: str | Path, option: str) -> Iterator[None]:
         os.close(fd)
         fd = -1
     try:
-        yield
+        yield fd >= 0
     finally:
         if fd >= 0:
             with contextlib.suppress(OSError):
@@ -560,7 +586,7 @@ def output_folder(
                         created.append(p)
                         p = p.parent
                     where.mkdir(parents=True, exist_ok=True)
-                    lock.enter_context(_out_lock(target, out, option))
+                    locked = lock.enter_context(_out_lock(target, out, option, mounted))
                     tmp = Path(
                         tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=where)
                     )
@@ -569,18 +595,26 @@ def output_folder(
                         f"{option} {out}: cannot create a folder in {where} "
                         f"({exc.strerror or exc}); choose a writable folder"
                     ) from None
-            if mounted:  # what a killed command left inside: a half-built output is removed
-                for left in _leftovers(target):
-                    if left == tmp:
-                        continue
-                    if left.name.endswith(".tmp"):
-                        _remove_tree(left)
-                    else:
-                        sys.stderr.write(
-                            f"warning: {option} {out}: {left.name} holds an earlier output left "
-                            "by an interrupted command; it is replaced with the rest (move it "
-                            "out of the folder first to keep it)\n"
+            # what a killed command left (inside a mount point, else next to OUT): only under
+            # the lock, which proves that no other command is building it now. A half-built
+            # output is removed; an earlier output left aside is named (inside a mount point
+            # it is replaced with the rest)
+            for left in _leftovers(target, None if mounted else where) if locked else []:
+                if left == tmp:
+                    continue
+                if left.name.endswith(".tmp"):
+                    _remove_tree(left)
+                else:
+                    sys.stderr.write(
+                        f"warning: {option} {out}: {left} holds an earlier output left by an "
+                        "interrupted command; "
+                        + (
+                            "it is replaced with the rest (move it out of the folder first to "
+                            "keep it)\n"
+                            if mounted
+                            else "it is kept (remove it when it is not needed)\n"
                         )
+                    )
             yield tmp
             with _signals_deferred(f"{option} {out}: finishing the output folder...") as got:
                 # files may have turned up in OUT while the command worked: never delete them
@@ -678,7 +712,9 @@ def _move_in(tmp: Path, target: Path, got: list[int]) -> Path:
     try:
         if got:
             raise _Cancelled
-        for name in sorted(set(os.listdir(target)) - {tmp.name, old.name}):
+        # another command's unfinished build (no lock could be taken) is not ours to remove
+        others = {p.name for p in _leftovers(target) if p.name.endswith(".tmp")}
+        for name in sorted(set(os.listdir(target)) - {tmp.name, old.name} - others):
             os.rename(target / name, old / name)
             moved_out.append(name)
         for name in sorted(os.listdir(tmp)):
