@@ -288,14 +288,12 @@ def test_items_add_folder_follows_the_umask_and_force_replaces_it_whole(tmp_path
 
 def test_output_folder_on_a_mount_point_exchanges_the_entries(tmp_path, monkeypatch):
     """A container's volume cannot be renamed away: the new output is built inside it."""
-    import gentlegrasp.io as io_mod
 
     out = tmp_path / "volume"
     out.mkdir()
     (out / "r.json").write_text("old")
     (out / "stale.png").write_text("x")
-    real = os.path.ismount
-    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
+    _fake_mount(monkeypatch, out)
     owns = ("*.png",)
     with (
         pytest.raises(KeyboardInterrupt),
@@ -441,6 +439,33 @@ def _ended_by(exc: BaseException) -> int:
 END_SIGNALS = [signal.SIGINT, signal.SIGTERM, signal.SIGHUP]
 
 
+def _fake_mount(monkeypatch, out: Path) -> None:
+    """``out`` taken for a mount point (``os.path.ismount``), every other path as it is."""
+    import gentlegrasp.io as io_mod
+
+    real = os.path.ismount
+    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
+
+
+def _fail_the_swap(monkeypatch, out: Path, mounted: bool, exc: BaseException):
+    """``out`` a (fake) mount point or not; the swap's rename that moves the new output in
+    (the 2nd rename, the 3rd on a mount point) raises ``exc``. Returns the real ``os.rename``."""
+    import gentlegrasp.io as io_mod
+
+    if mounted:
+        _fake_mount(monkeypatch, out)
+    real, calls = os.rename, []
+
+    def rename(a, b, *k, **kw):
+        calls.append(1)
+        if len(calls) == (3 if mounted else 2):
+            raise exc
+        real(a, b, *k, **kw)
+
+    monkeypatch.setattr(io_mod.os, "rename", rename)
+    return real
+
+
 def _old_output(tmp_path: Path) -> Path:
     out = tmp_path / "o"
     out.mkdir()
@@ -460,8 +485,7 @@ def test_a_signal_after_the_first_rename_ends_with_the_new_output(
 
     out = _old_output(tmp_path)
     if mounted:
-        real_ismount = os.path.ismount
-        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+        _fake_mount(monkeypatch, out)
     real, sent = os.rename, []
 
     def rename(a, b, *k, **kw):
@@ -496,8 +520,7 @@ def test_a_signal_before_the_first_rename_keeps_the_old_output(
 
     out = _old_output(tmp_path)
     if mounted:
-        real_ismount = os.path.ismount
-        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+        _fake_mount(monkeypatch, out)
     real = io_mod.tempfile.mkdtemp
 
     def mkdtemp(*a, **k):
@@ -546,21 +569,8 @@ def test_a_signal_while_the_old_output_is_removed_lets_it_finish(
 def test_an_error_in_the_swap_rolls_it_back(tmp_path, monkeypatch, mounted):
     """Any exception, not only an OSError, between the renames: OUT as it was. Before: a
     RuntimeError in the second rename left no OUT (on a mount point: half of it)."""
-    import gentlegrasp.io as io_mod
-
     out = _old_output(tmp_path)
-    if mounted:
-        real_ismount = os.path.ismount
-        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
-    real, calls = os.rename, []
-
-    def rename(a, b, *k, **kw):
-        calls.append(1)
-        if len(calls) == (3 if mounted else 2):
-            raise RuntimeError("boom")
-        real(a, b, *k, **kw)
-
-    monkeypatch.setattr(io_mod.os, "rename", rename)
+    _fail_the_swap(monkeypatch, out, mounted, RuntimeError("boom"))
     with (
         pytest.raises(RuntimeError, match="boom"),
         output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
@@ -633,14 +643,12 @@ def test_files_added_to_out_while_the_command_works_are_kept(tmp_path, monkeypat
     """Before: the 'only its own entries' check ran only before the work, and a file the user
     put into OUT meanwhile was deleted with the old output. Now OUT is left as it was and the new
     output is kept aside under the name the error gives."""
-    import gentlegrasp.io as io_mod
 
     out = tmp_path / "o"
     out.mkdir()
     (out / "r.json").write_text("old")
     if mounted:
-        real = os.path.ismount
-        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
+        _fake_mount(monkeypatch, out)
     with (
         pytest.raises(UserError) as e,
         output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
@@ -777,18 +785,9 @@ def test_a_failed_swap_keeps_the_new_output(tmp_path, monkeypatch, mounted):
     import gentlegrasp.io as io_mod
 
     out = _old_output(tmp_path)
-    if mounted:
-        real_ismount = os.path.ismount
-        monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
-    real, calls = os.rename, []
-
-    def rename(a, b, *k, **kw):
-        calls.append(1)
-        if len(calls) == (3 if mounted else 2):
-            raise PermissionError(errno.EACCES, "Permission denied")
-        real(a, b, *k, **kw)
-
-    monkeypatch.setattr(io_mod.os, "rename", rename)
+    real = _fail_the_swap(
+        monkeypatch, out, mounted, PermissionError(errno.EACCES, "Permission denied")
+    )
     with (
         pytest.raises(UserError) as e,
         output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp,
@@ -814,11 +813,9 @@ def test_leftovers_of_a_killed_command_on_a_mount_point_do_not_block_a_rerun(
     and every rerun refused OUT as 'holds .o.abcd.old/, not written by this command'. Now a
     stale .tmp is removed and an .old (the previous output) is named in a warning and replaced
     with the rest; a look-alike that is not such a folder still blocks."""
-    import gentlegrasp.io as io_mod
 
     out = _old_output(tmp_path)
-    real_ismount = os.path.ismount
-    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    _fake_mount(monkeypatch, out)
     (out / ".o.k1ll.tmp").mkdir()
     (out / ".o.k1ll.tmp" / "r.json").write_text("half")
     (out / ".o.k2ll.old").mkdir()
@@ -961,13 +958,6 @@ def test_a_killed_commands_build_next_to_a_plain_out_is_removed_by_the_rerun(tmp
     assert _listing(out) == {"r.json": b"new"}
     assert sorted(os.listdir(tmp_path)) == [".o.k1ll3d01.old", "o"]
     assert ".o.k1ll3d01.old holds an earlier output" in capsys.readouterr().err
-
-
-def _fake_mount(monkeypatch, out: Path) -> None:
-    import gentlegrasp.io as io_mod
-
-    real = os.path.ismount
-    monkeypatch.setattr(io_mod.os.path, "ismount", lambda p: Path(p) == out or real(p))
 
 
 def test_a_second_command_on_a_mount_point_is_refused_without_a_parent_lock_file(

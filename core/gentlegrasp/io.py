@@ -484,20 +484,24 @@ def _out_lock(target: Path, out: str | Path, option: str, mounted: bool) -> Iter
     is held (not where ``flock`` is not supported or the lock file cannot be made)."""
     import fcntl
 
-    if mounted:
+    def locked(path: Path, flags: int) -> int:
+        """An fd of ``path`` holding the lock; -1 where it cannot be opened or locked."""
         try:
-            dfd = os.open(target, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+            fd = os.open(path, flags | os.O_CLOEXEC, 0o666)
         except OSError:
-            dfd = -1
-        if dfd >= 0:
-            try:
-                fcntl.flock(dfd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(dfd)
-                raise _busy(out, option, target) from None
-            except OSError:
-                os.close(dfd)
-                dfd = -1
+            return -1
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise _busy(out, option, path) from None
+        except OSError:
+            os.close(fd)
+            return -1
+        return fd
+
+    if mounted:
+        dfd = locked(target, os.O_RDONLY | os.O_DIRECTORY)
         try:
             yield dfd >= 0
         finally:
@@ -507,19 +511,8 @@ def _out_lock(target: Path, out: str | Path, option: str, mounted: bool) -> Iter
     path = target.parent / f".{target.name}.lock"
     fd = -1
     for _ in range(100):  # another command may remove the file between our open and flock
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
-        except OSError:
-            fd = -1
-            break
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise _busy(out, option, path) from None
-        except OSError:
-            os.close(fd)
-            fd = -1
+        fd = locked(path, os.O_RDWR | os.O_CREAT)
+        if fd < 0:
             break
         try:
             if os.fstat(fd).st_ino == os.stat(path).st_ino:
