@@ -40,6 +40,8 @@ __all__ = [
     "check_intrinsics",
     "read_depth",
     "read_intrinsics",
+    "png_channels",
+    "png_ihdr",
     "read_png_header",
     "read_rgb",
     "write_depth_png",
@@ -229,6 +231,20 @@ def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:
     return decode_image(data, flags)
 
 
+def png_ihdr(head: bytes) -> tuple[int, int, int, int] | None:
+    """``(width, height, bit_depth, colour_type)`` from a PNG's first 33 bytes (signature and
+    IHDR chunk); None when they are not those."""
+    if len(head) < 33 or not head.startswith(_PNG_SIGNATURE) or head[12:16] != b"IHDR":
+        return None
+    return struct.unpack(">IIBB", head[16:26])
+
+
+def png_channels(colour_type: int) -> int:
+    """Channels OpenCV decodes a PNG of ``colour_type`` to (``IMREAD_UNCHANGED``; palette as
+    RGB), 0 for a type PNG does not define."""
+    return _PNG_COLOUR.get(colour_type, (0, ""))[0]
+
+
 def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     """``(width, height, bit_depth, channels, colour_name)`` from a PNG's IHDR chunk, without
     decoding the pixels. ``what`` names the option in messages (e.g. ``"--depth"``). Raises
@@ -244,9 +260,10 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
             else ("an empty file" if not head else "a file that is not an image")
         )
         raise UserError(f"{_label(what, path)}: expected a PNG file, got {got}")
-    if len(head) < 33 or head[12:16] != b"IHDR":
+    ihdr = png_ihdr(head)
+    if ihdr is None:
         raise UserError(f"{_label(what, path)}: broken PNG (no IHDR header)")
-    width, height, bit_depth, colour = struct.unpack(">IIBB", head[16:26])
+    width, height, bit_depth, colour = ihdr
     if width == 0 or height == 0 or colour not in _PNG_COLOUR:
         raise UserError(
             f"{_label(what, path)}: broken PNG header ({width}x{height}, colour type {colour})"

@@ -134,7 +134,6 @@ def _read_png(path: Path, *, dtypes: tuple[type, ...], channels: int) -> np.ndar
     return img
 
 
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 
 
@@ -143,6 +142,8 @@ def png_header(path: Path, *, dtype: type, channels: int) -> tuple[int, int]:
     decoding, what :func:`_read_png` would refuse later: a missing file, a file that is not a
     PNG, one cut short (no IEND chunk at its end), another bit depth or channel count.
     Raises ``ValueError`` naming the file."""
+    from gentlegrasp.depthio import png_channels, png_ihdr
+
     want = f"{np.dtype(dtype).name} PNG with {channels} channel(s)"
     try:
         with open(path, "rb") as f:
@@ -157,16 +158,15 @@ def png_header(path: Path, *, dtype: type, channels: int) -> tuple[int, int]:
         raise ValueError(f"{path}: is a folder; expected a {want}") from None
     except OSError as e:
         raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
-    if len(head) < 33 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+    ihdr = png_ihdr(head)
+    if ihdr is None:
         raise ValueError(f"{path}: not a PNG file; expected a {want}")
     if tail != _PNG_IEND:
         raise ValueError(f"{path}: truncated PNG (no IEND chunk at its end); expected a {want}")
-    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-    bits, color = head[24], head[25]
-    # what OpenCV's IMREAD_UNCHANGED gives: grey (type 0) of <= 8 bits -> uint8, of 16 ->
-    # uint16, one channel; RGB (2) and palette (3) -> 3 channels; with alpha (4, 6) -> 2 / 4
+    width, height, bits, color = ihdr
+    # what OpenCV's IMREAD_UNCHANGED gives: <= 8 bits -> uint8, 16 -> uint16
     got_dtype = np.uint16 if bits == 16 else np.uint8
-    got_channels = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(color, 0)
+    got_channels = png_channels(color)
     if got_dtype != dtype or got_channels != channels:
         raise ValueError(
             f"{path}: {bits}-bit PNG of colour type {color} ({np.dtype(got_dtype).name}, "
