@@ -34,6 +34,7 @@ __all__ = [
     "decode_image",
     "output_folder",
     "encode_png",
+    "is_temporary",
     "load_json_file",
     "read_png",
     "read_text_file",
@@ -60,6 +61,13 @@ def _target_mode(path: Path) -> int:
         return stat.S_IMODE(os.stat(path).st_mode)
     except OSError:
         return 0o666 & ~_umask()
+
+
+def is_temporary(name: str) -> bool:
+    """Whether a folder entry is one of the hidden temporary files or folders the project's
+    writers make (``.NAME.xxxx.tmp``: atomic writes, output folders being built, write probes),
+    which listings of an output folder pass over."""
+    return name.startswith(".") and name.endswith(".tmp")
 
 
 def _write_temp(path: Path, data: bytes) -> str:

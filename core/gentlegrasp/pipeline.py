@@ -230,8 +230,8 @@ def check_out_dir(
             anc = anc.parent
         if not anc.is_dir():
             raise UserError(f"{option} {out}: {anc} is a file, not a folder")
-        # ".tmp" like every temporary entry, which listings of a run folder pass over (another
-        # rank of the same torchrun checks the same --out at the same moment)
+        # ".tmp": a temporary entry (`io.is_temporary`), which listings of a run folder pass
+        # over (another rank of the same torchrun checks the same --out at the same moment)
         probe = tempfile.mkdtemp(prefix=".gentlegrasp-write-test-", suffix=".tmp", dir=anc)
         os.rmdir(probe)
     except OSError as exc:

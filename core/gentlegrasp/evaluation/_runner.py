@@ -32,7 +32,7 @@ import numpy as np
 
 from .._progress import progress_bar
 from ..errors import UserError
-from ..io import atomic_write_bytes, atomic_write_text
+from ..io import atomic_write_bytes, atomic_write_text, is_temporary
 from ..types import GripperSpec, SceneSpec
 from ._stages import StageSpec
 
@@ -328,9 +328,7 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
         raise UserError(f"--out {out}: exists and is not a folder")
     if not out.exists():
         return
-    entries = {
-        p.name for p in out.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))
-    }
+    entries = {p.name for p in out.iterdir() if not is_temporary(p.name)}
     if not entries:
         return
     manifest = out / "manifest.json"

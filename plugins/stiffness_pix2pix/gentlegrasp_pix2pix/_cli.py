@@ -10,6 +10,7 @@ from typing import Any
 import click
 
 from gentlegrasp.errors import UserError
+from gentlegrasp.io import is_temporary
 
 from ._config import PRESETS
 
@@ -238,11 +239,7 @@ def _check_train_out(out: Path, *, resume: bool) -> Path | None:
     if not out.exists():
         return None
     try:
-        entries = {
-            p.name
-            for p in out.iterdir()
-            if not (p.name.startswith(".") and p.name.endswith(".tmp"))
-        }
+        entries = {p.name for p in out.iterdir() if not is_temporary(p.name)}
     except OSError as e:
         raise UserError(f"--out {out}: cannot list the folder ({e.strerror or e})") from None
     if not entries:
@@ -581,9 +578,7 @@ def _check_metrics_out(out: Path, data: Path) -> None:
     if not out.is_dir():
         return
     foreign = sorted(
-        p.name
-        for p in out.iterdir()
-        if p.name != METRICS_FILE and not (p.name.startswith(".") and p.name.endswith(".tmp"))
+        p.name for p in out.iterdir() if p.name != METRICS_FILE and not is_temporary(p.name)
     )
     if foreign:
         raise UserError(
