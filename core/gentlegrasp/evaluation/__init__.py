@@ -25,6 +25,7 @@ _WHERE = {
     "StageSpec": "_stages",
     "parse_stage": "_stages",
     "scorer_preset": "_stages",
+    "stage_provenance": "_stages",
     "bootstrap_indices": "_summary",
     "bootstrap_paired_difference": "_summary",
     "bootstrap_ratio": "_summary",
@@ -55,5 +56,6 @@ __all__ = [
     "run_single_scene",
     "scene_seed",
     "scorer_preset",
+    "stage_provenance",
     "summarise",
 ]

@@ -2,8 +2,9 @@
 
 Layout of ``--out`` (``gentlegrasp.evaluate/1``)::
 
-    manifest.json        the run's arguments (resolved stages); a folder made with other
-                         arguments is refused
+    manifest.json        the run's arguments, and per stage the plugin, its distribution
+                         and version and the options with every default filled in; a folder
+                         made with other arguments or other plugin versions is refused
     scenes/NNNNNN.json   one file per scene, written atomically when the scene is complete
     scenes/NNNNNN.npz    arrays of the Figure-6 sheet (first scenes only)
     attempts.jsonl       one record per attempt, in (scene, estimator, scorer, attempt) order
@@ -322,8 +323,74 @@ def _close_ray_worker() -> None:
 
 
 # ---------------------------------------------------------------------------------- driver
+#: Each stage field of :class:`EvalArgs`: its plugin family and command-line option.
+_STAGE_ROLES = (
+    ("backend", "backends", "--backend"),
+    ("scorers", "grasp_scorers", "--scorer"),
+    ("estimators", "stiffness_estimators", "--estimator"),
+)
+
+
+def manifest_stages(args: EvalArgs) -> dict[str, Any]:
+    """The manifest's ``stages``: per stage of ``args`` its :func:`stage_provenance` (plugin,
+    distribution, version, resolved options) as the registry gives it now."""
+    from ..plugins import get_registry
+    from ._stages import stage_provenance
+
+    reg = get_registry()
+    out: dict[str, Any] = {}
+    for key, family, _ in _STAGE_ROLES:
+        value = getattr(args, key)
+        if isinstance(value, StageSpec):
+            out[key] = stage_provenance(value, family, reg)
+        else:
+            out[key] = [stage_provenance(st, family, reg) for st in value]
+    return out
+
+
+def _stage_change(have: Any, want: dict[str, Any]) -> str | None:
+    """The first stage whose plugin (name, distribution, version) or resolved options differ
+    between a manifest's ``stages`` (``have``) and now (``want``), in words; None if none."""
+    from ..plugins import PluginRecord
+
+    def made(p: dict[str, Any]) -> str:
+        rec = PluginRecord(p.get("plugin"), p.get("distribution"), p.get("version"), module="")
+        return f"plugin {rec.label}"
+
+    if not isinstance(have, dict):
+        return f"unreadable stages record {json.dumps(have)[:200]}"
+    for key, _, option in _STAGE_ROLES:
+        h, w = have.get(key), want[key]
+        hs = [h] if isinstance(h, dict) else h
+        ws = [w] if isinstance(w, dict) else w
+        if not isinstance(hs, list) or len(hs) != len(ws):
+            return f"{option}: the folder records {json.dumps(h)[:300]}"
+        for a, b in zip(hs, ws, strict=True):
+            who = f"{option} {b['label']} ({b['type']!r})"
+            if not isinstance(a, dict):
+                return f"{who}: the folder records {json.dumps(a)[:300]}"
+            ident = ("plugin", "distribution", "version")
+            if tuple(a.get(k) for k in ident) != tuple(b[k] for k in ident):
+                return f"{who}: the folder's scenes were made with {made(a)}, now {made(b)}"
+            ao, bo = a.get("options"), b["options"]
+            if ao != bo:
+                ao = ao if isinstance(ao, dict) else {}
+                diffs = "; ".join(
+                    f"{k}: folder has {json.dumps(ao.get(k))}, now {json.dumps(bo.get(k))}"
+                    for k in sorted(set(ao) | set(bo))
+                    if ao.get(k) != bo.get(k)
+                )
+                return (
+                    f"{who}: its options resolve otherwise now ({diffs or 'unreadable record'}; "
+                    "a changed default?)"
+                )
+    return None
+
+
 def check_out_dir(out: Path, args: EvalArgs) -> None:
-    """Refuse a folder that holds anything but an evaluation made with the same arguments."""
+    """Refuse a folder that holds anything but an evaluation made with the same arguments and,
+    where its manifest records them (manifests written before they were recorded do not, and
+    resume on their arguments alone), the same plugin versions and resolved options."""
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
     if not out.exists():
@@ -357,6 +424,13 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
             f"--out {out}: holds an evaluation made with other arguments ({desc})"[:1500]
             + "; use another --out"
         )
+    if "stages" in existing:
+        change = _stage_change(existing["stages"], manifest_stages(args))
+        if change is not None:
+            raise UserError(
+                f"--out {out}: {change}; resuming would mix the two in one summary. Start anew "
+                f"with another --out (or delete {out}), or go back to what made it to finish it"
+            )
 
 
 def _cpu_seconds() -> float:
@@ -468,9 +542,14 @@ def _run_evaluation(
 ) -> dict[str, Any]:
     fresh_dir = not out.exists()
     fresh = not (out / "manifest.json").exists()
-    manifest = {"format": EVAL_FORMAT, "args": args.identity()}
+    manifest = {"format": EVAL_FORMAT, "args": args.identity(), "stages": manifest_stages(args)}
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
+    else:  # a manifest from before stages were recorded: record them from here on
+        old = json.loads((out / "manifest.json").read_text())
+        if "stages" not in old:
+            manifest["stages_recorded_after_scenes"] = len(kept)
+            atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
     try:
         return _run(args, out, workers, progress, echo, kept, session, actors)
     except BaseException:
@@ -581,6 +660,7 @@ def _run(
         seed=args.seed,
     )
     summary["args"] = args.identity()
+    summary["stages"] = manifest_stages(args)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True))
     atomic_write_text(out / "summary.md", summary_markdown(summary))
     atomic_write_text(out / "summary.csv", summary_csv(summary))

@@ -27,7 +27,14 @@ from ..config import load_yaml, validate_model
 from ..errors import ConfigError
 from ..plugins import Registry
 
-__all__ = ["CLUTTER_PRESET_OPTIONS", "SCORER_PRESETS", "StageSpec", "parse_stage", "scorer_preset"]
+__all__ = [
+    "CLUTTER_PRESET_OPTIONS",
+    "SCORER_PRESETS",
+    "StageSpec",
+    "parse_stage",
+    "scorer_preset",
+    "stage_provenance",
+]
 
 _LABEL_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_\-]*)=(.+)$")
 
@@ -173,3 +180,28 @@ def parse_stage(
     elif options:
         raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
     return StageSpec(label=label, type=stype, options=options, source=source)
+
+
+def stage_provenance(spec: StageSpec, family: str, registry: Registry) -> dict[str, Any]:
+    """What builds stage ``spec`` now: its label and type, the plugin that registered it with
+    that plugin's distribution name and version (None for a plugin registered in-process),
+    and the options as the plugin's own model resolves them (every default filled in, JSON
+    values, else their ``repr``; ``{}`` for a plugin without an options model). ``evaluate grasps`` records it in
+    its manifest and refuses a resume whose stages resolve otherwise."""
+    reg = registry.get(family, spec.type, where=spec.source)
+    rec = registry.records.get(reg.plugin)
+    resolved: dict[str, Any] = {}
+    if reg.config is not None:
+        model = validate_model(reg.config, spec.options, where=f"{spec.source}: options")
+        try:
+            resolved = json.loads(model.model_dump_json())
+        except ValueError:  # a value pydantic cannot write as JSON: its repr, still compared
+            resolved = {k: repr(v) for k, v in model}
+    return {
+        "label": spec.label,
+        "type": spec.type,
+        "plugin": reg.plugin,
+        "distribution": rec.distribution if rec is not None else None,
+        "version": rec.version if rec is not None else None,
+        "options": resolved,
+    }

@@ -1,0 +1,161 @@
+"""`evaluate grasps` records, per stage, the plugin, its distribution and version and the
+options with every default filled in (manifest.json, summary.json); a resume whose stages
+resolve otherwise (another plugin version, a changed default) is refused with one line naming
+the stage, while a manifest from before these were recorded resumes on its arguments alone
+(review defect 9). Runs on the test suite's fake world: about a second per evaluation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import FakePlugin
+from pydantic import Field
+
+from gentlegrasp import StiffnessMap, hookimpl
+from gentlegrasp.cli import main
+from gentlegrasp.config import StrictModel
+from gentlegrasp.plugins import get_registry
+
+
+class _Level(StrictModel):
+    level: float = Field(default=0.25, ge=0.0, le=1.0)
+    label: str = "flat"
+
+
+class _LevelLater(StrictModel):  # the same plugin after an upgrade that changed a default
+    level: float = Field(default=0.5, ge=0.0, le=1.0)
+    label: str = "flat"
+
+
+class _Flat:
+    def __init__(self, cfg: StrictModel) -> None:
+        self.level = cfg.level
+
+    def estimate(self, frame):
+        return StiffnessMap(np.full(frame.shape, self.level, np.float32), source="flat")
+
+
+def _flat_plugin(model: type[StrictModel]) -> object:
+    class P:
+        @hookimpl
+        def register_stiffness_estimators(self, register):
+            register("flat_test", _Flat, config=model)
+
+    return P()
+
+
+@pytest.fixture
+def world():
+    reg = get_registry()
+    reg.register_plugin(FakePlugin(), name="fake-world")
+    reg.register_plugin(_flat_plugin(_Level), name="flat-test")
+    try:
+        yield reg
+    finally:
+        for name in ("flat-test", "fake-world"):
+            if name in reg.records:
+                reg.unregister_plugin(name)
+
+
+def _argv(out: Path, *est: str) -> list[str]:
+    return [
+        "evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64",
+        "--scorer", "highest", *[a for e in est for a in ("--estimator", e)],
+        "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+
+
+def _tree(p: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(p)): f.read_bytes() for f in sorted(p.rglob("*")) if f.is_file()}
+
+
+def _refused(argv: list[str], capsys) -> str:
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2, err
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
+    return err
+
+
+def test_the_manifest_records_plugins_versions_and_resolved_options(world, tmp_path, capsys):
+    out = tmp_path / "e"
+    (tmp_path / "half.yaml").write_text("{type: constant}\n")
+    main(_argv(out, "flat_test", str(tmp_path / "half.yaml")))
+    man = json.loads((out / "manifest.json").read_text())
+    st = man["stages"]
+    assert st["backend"] == {
+        "label": "fake", "type": "fake", "plugin": "fake-world", "distribution": None,
+        "version": None, "options": {},
+    }  # fmt: skip
+    flat, half = st["estimators"]
+    assert flat["plugin"] == "flat-test" and flat["options"] == {"level": 0.25, "label": "flat"}
+    assert man["args"]["estimators"][0]["options"] == {}  # what was given: nothing
+    # a bundled stage: the core's distribution and its installed version, the default filled
+    from importlib.metadata import version
+
+    assert half["label"] == "half" and half["type"] == "constant"
+    assert (half["distribution"], half["version"]) == ("gentlegrasp", version("gentlegrasp"))
+    assert half["options"] == {"value": 0.5}
+    assert json.loads((out / "summary.json").read_text())["stages"] == st
+    capsys.readouterr()
+    main(_argv(out, "flat_test", str(tmp_path / "half.yaml")))  # nothing changed: resumes
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+
+
+def test_a_resume_with_another_plugin_version_is_refused(world, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    before = _tree(out)
+    rec = world.records["gentlegrasp.estimators"]
+    was = rec.version
+    monkeypatch.setattr(rec, "version", "99.0")  # as after `pip install -U`
+    err = _refused(_argv(out, "constant"), capsys)
+    assert (
+        f"--out {out}: --estimator constant ('constant'): the folder's scenes were made with "
+        f"plugin gentlegrasp.estimators (gentlegrasp {was}), now plugin "
+        "gentlegrasp.estimators (gentlegrasp 99.0); resuming would mix the two"
+    ) in err
+    assert "Start anew with another --out" in err
+    assert _tree(out) == before  # nothing written
+
+
+def test_a_resume_whose_defaults_changed_is_refused(world, tmp_path, capsys):
+    out = tmp_path / "e"
+    main(_argv(out, "flat_test"))
+    before = _tree(out)
+    world.unregister_plugin("flat-test")
+    world.register_plugin(_flat_plugin(_LevelLater), name="flat-test")  # the upgraded plugin
+    err = _refused(_argv(out, "flat_test"), capsys)
+    assert (
+        "--estimator flat_test ('flat_test'): its options resolve otherwise now "
+        "(level: folder has 0.25, now 0.5; a changed default?)"
+    ) in err
+    assert _tree(out) == before
+    # the user's given options are what they were: the arguments alone would have matched
+    assert json.loads(before["manifest.json"])["args"]["estimators"][0]["options"] == {}
+
+
+def test_a_manifest_from_before_stages_were_recorded_still_resumes(world, tmp_path, capsys):
+    """Such a manifest records the arguments (labels, types, given options) only; they are
+    checked as before, and the stages are recorded from this resume on."""
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    path = out / "manifest.json"
+    man = json.loads(path.read_text())
+    stages = man.pop("stages")
+    path.write_text(json.dumps(man, indent=1))
+    capsys.readouterr()
+    main(_argv(out, "constant"))
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+    now = json.loads(path.read_text())
+    assert now["stages"] == stages and now["stages_recorded_after_scenes"] == 1
+    assert now["args"] == man["args"]
+    # other arguments are still refused for such a folder
+    path.write_text(json.dumps(man, indent=1))
+    err = _refused([*_argv(out, "constant"), "--seed", "1"], capsys)
+    assert "holds an evaluation made with other arguments (seed: folder has 0" in err
