@@ -42,7 +42,7 @@ def build_args(
     from ..plugins import get_registry
     from ..world import validate_item_names
     from ._runner import EvalArgs
-    from ._stages import parse_stage
+    from ._stages import check_labels, parse_stage
 
     reg = registry or get_registry()
     if mode not in ("single", "clutter"):
@@ -87,14 +87,8 @@ def build_args(
         for v in (estimators or ("pix2stiffness",))
     )
     be = parse_stage(backend, "backends", reg, option="--backend")
-    for what, stages in (("--scorer", sc), ("--estimator", es)):
-        seen: set[str] = set()
-        for st in stages:
-            if st.label in seen:
-                raise UserError(
-                    f"{what}: label {st.label!r} given twice; name them apart with LABEL=VALUE"
-                )
-            seen.add(st.label)
+    check_labels("--scorer", sc)
+    check_labels("--estimator", es)
     return EvalArgs(
         backend=be,
         scorers=sc,

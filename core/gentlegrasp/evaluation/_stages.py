@@ -31,6 +31,7 @@ __all__ = [
     "CLUTTER_PRESET_OPTIONS",
     "SCORER_PRESETS",
     "StageSpec",
+    "check_labels",
     "parse_stage",
     "scorer_preset",
     "stage_provenance",
@@ -205,3 +206,14 @@ def stage_provenance(spec: StageSpec, family: str, registry: Registry) -> dict[s
         "version": rec.version if rec is not None else None,
         "options": resolved,
     }
+
+
+def check_labels(option: str, stages: tuple[StageSpec, ...] | list[StageSpec]) -> None:
+    """Refuse two stages of one option under the same label (they would share a table row)."""
+    seen: set[str] = set()
+    for st in stages:
+        if st.label in seen:
+            raise ConfigError(
+                f"{option}: label {st.label!r} given twice; name them apart with LABEL=VALUE"
+            )
+        seen.add(st.label)

@@ -605,7 +605,17 @@ def evaluate_group() -> None:
     "checkpoints",
     multiple=True,
     type=click.Path(path_type=Path),
-    help="model .safetensors or run folder; repeat to compare (e.g. RGB vs depth) [shipped default]",
+    help="model .safetensors or run folder; repeat to compare (e.g. RGB vs depth) [the shipped "
+    "default, unless --estimator is given]",
+)
+@click.option(
+    "--estimator",
+    "estimators",
+    multiple=True,
+    help="Repeatable: any registered stiffness estimator (a third party's too, e.g. "
+    "pix2stiffness, constant, ground_truth), a YAML file {type: NAME, ...options}, or "
+    "LABEL=any of these, as `evaluate grasps --estimator` takes them; each gets every sample as "
+    "the Frame the pipeline gives it (depth inpainted).",
 )
 @click.option(
     "--train-data",
@@ -624,12 +634,17 @@ def evaluate_group() -> None:
 )
 @_int_opt("--batch-size", lo=1, default="8", show_default=True)
 @_int_opt("--max-samples", lo=1)
-@click.option("--depth-source", type=click.Choice(["auto", "noisy", "ideal"]), help="[as trained]")
+@click.option(
+    "--depth-source",
+    type=click.Choice(["auto", "noisy", "ideal"]),
+    help="[checkpoints: as trained; estimators: auto = depth_noisy.png if there]",
+)
 @_int_opt("--threads", lo=1, help="torch CPU threads")
 @_user_errors
 def evaluate_stiffness_cmd(
     data: Path,
     checkpoints: tuple[Path, ...],
+    estimators: tuple[str, ...],
     train_data: Path | None,
     out: Path,
     device: str,
@@ -638,7 +653,8 @@ def evaluate_stiffness_cmd(
     depth_source: str | None,
     threads: int | None,
 ) -> None:
-    """Table-1 metrics of a checkpoint, item-pixel metrics and baselines on the same data.
+    """Table-1 metrics of checkpoints or any stiffness estimators, item-pixel metrics and
+    baselines on the same data, in one table.
 
     RMSE is eq. 11, MSSIM eq. 12 (10x10 evenly divided regions, SSIM from each region's global
     statistics), SSIM the standard sliding-window one (Gaussian 11x11, sigma 1.5). "items"
@@ -646,6 +662,13 @@ def evaluate_stiffness_cmd(
     95 % interval over scenes) and the SSIM map averaged over them. Baseline rows: all zeros,
     and the training set's median item stiffness painted on the true item mask (from
     --train-data, else from the checkpoint's metadata). Repeat --checkpoint to compare runs.
+
+    --estimator scores any registered estimator, a plugin's too: each sample becomes the Frame
+    a simulated sensor gives the pipeline (rgb, the depth of --depth-source with NaN where
+    missing, intrinsics and pose from meta.json / dataset.json, segmentation, ground-truth
+    stiffness), inpainted as the pipeline does, and estimate() is called on it. --device and
+    --batch-size apply to --checkpoint; an estimator takes its own options (a YAML file).
+    `--estimator {type: pix2stiffness, checkpoint: RUN}` scores what --checkpoint RUN scores.
     Writes OUT/stiffness_metrics.json.
     """
     from rich.console import Console
@@ -660,6 +683,7 @@ def evaluate_stiffness_cmd(
         check_data_folder,
         evaluate_baselines,
         evaluate_checkpoint,
+        evaluate_estimator,
         item_median_from_data,
     )
 
@@ -670,11 +694,17 @@ def evaluate_stiffness_cmd(
         raise UserError(f"--batch-size: expected 1-{MAX_BATCH_SIZE}, got {batch_size}")
     if train_data is not None and not train_data.is_dir():
         raise UserError(f"--train-data {train_data}: dataset folder not found")
+    from gentlegrasp.evaluation import check_labels, parse_stage
+    from gentlegrasp.plugins import get_registry
+
+    reg = get_registry()  # every --estimator resolved and validated before anything runs
+    stages = [parse_stage(v, "stiffness_estimators", reg, option="--estimator") for v in estimators]
+    check_labels("--estimator", stages)
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
-    paths = list(checkpoints) or [DEFAULT_CHECKPOINT]
+    paths = list(checkpoints) or ([] if stages else [DEFAULT_CHECKPOINT])
     results = [
         evaluate_checkpoint(
             data,
@@ -686,6 +716,16 @@ def evaluate_stiffness_cmd(
             progress=True,
         )
         for ck in paths
+    ] + [
+        evaluate_estimator(
+            data,
+            st,
+            registry=reg,
+            max_samples=max_samples,
+            depth_source=depth_source,
+            progress=True,
+        )
+        for st in stages
     ]
     median, source = None, None
     if train_data is not None:
@@ -706,11 +746,12 @@ def evaluate_stiffness_cmd(
         return "" if not c else f" [{c[0]:.1f}, {c[1]:.1f}]"
 
     table = Table(
-        title=f"pix2stiffness on {data} ({results[0]['n']} images, split "
+        title=f"stiffness on {data} ({results[0]['n']} images, split "
         f"{results[0]['dataset_split']}); items = ground-truth pixels with s > 0"
     )
+    first = "checkpoint / estimator / baseline" if stages else "checkpoint / baseline"
     for col in (
-        "checkpoint / baseline",
+        first,
         "input",
         "RMSE",
         "MSSIM",
@@ -718,9 +759,7 @@ def evaluate_stiffness_cmd(
         "RMSE items [95% CI]",
         "MSSIM items",
     ):
-        table.add_column(
-            col, justify="left" if col in ("checkpoint / baseline", "input") else "right"
-        )
+        table.add_column(col, justify="left" if col in (first, "input") else "right")
 
     def row(name: str, inp: str, m: dict[str, Any], style: str = "") -> None:
         cells = [
@@ -735,7 +774,12 @@ def evaluate_stiffness_cmd(
         table.add_row(name, inp, *cells)
 
     for r in results:
-        row("/".join(Path(r["checkpoint"]).parts[-2:]), r["input"], r["metrics"])
+        name = (
+            r["estimator"]
+            if r["kind"] == "estimator"
+            else "/".join(Path(r["checkpoint"]).parts[-2:])
+        )
+        row(name, r["input"], r["metrics"])
     for b in baselines:
         name = "baseline: all zeros"
         if b["baseline"] == "median_on_items":
@@ -748,8 +792,9 @@ def evaluate_stiffness_cmd(
         console = Console(width=130)  # logs and pipes: do not squeeze the table to 80 columns
     console.print(table)
     if median is None:
+        why = "the checkpoint predates recording it" if paths else "no checkpoint records it"
         click.echo(
-            "note: no training-set median item stiffness (the checkpoint predates recording it); "
+            f"note: no training-set median item stiffness ({why}); "
             "pass --train-data TRAIN_SPLIT for the constant-on-items baseline"
         )
     else:

@@ -351,9 +351,10 @@ class StiffnessDataset:
     def uses_rgb(self) -> bool:
         return self.cfg.input in ("rgb", "rgbd")
 
-    def read_depth_m(self, i: int) -> np.ndarray:
-        """Sample ``i``'s depth in metres, (H, W) float32, NaN where the PNG holds 0."""
-        path = self.dirs[i] / self.depth_file
+    def read_depth_m(self, i: int, *, file: str | None = None) -> np.ndarray:
+        """Sample ``i``'s depth in metres, (H, W) float32, NaN where the PNG holds 0: of
+        ``depth_source``'s PNG, or of the sample's ``file`` (e.g. ``depth.png``)."""
+        path = self.dirs[i] / (file or self.depth_file)
         raw = _read_png(path, dtypes=(np.uint16,), channels=1)
         d = raw.astype(np.float32) * np.float32(self.depth_scale_m)
         d[raw == 0] = np.nan

@@ -13,10 +13,14 @@ a tone of at least 1/10, the background is 0).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from gentlegrasp.types import Frame, StiffnessMap
 
 from ._metrics import mssim_regions, rmse_255, ssim_gaussian, ssim_items
 
@@ -27,7 +31,9 @@ __all__ = [
     "check_data_folder",
     "evaluate_baselines",
     "evaluate_checkpoint",
+    "evaluate_estimator",
     "item_median_from_data",
+    "sample_frame",
     "score_image",
 ]
 
@@ -132,6 +138,48 @@ def _open_dataset(data: str | Path, cfg: Any, **kw: Any) -> Any:
     return StiffnessDataset(data, cfg, **kw)
 
 
+@contextmanager
+def _progress(enabled: bool, title: str, total: int) -> Iterator[Callable[[int], None]]:
+    """``advance(n)`` of a transient rich progress bar (a no-op when not ``enabled``)."""
+    if not enabled:
+        yield lambda n: None
+        return
+    from rich.progress import Progress
+
+    prog = Progress(transient=True)
+    prog.start()
+    task = prog.add_task(title, total=total)
+    try:
+        yield lambda n: prog.update(task, advance=n)
+    finally:
+        prog.stop()
+
+
+def _score_dataset(
+    ds: Any,
+    predict: Callable[[list[int]], list[np.ndarray]],
+    *,
+    batch_size: int,
+    progress: bool,
+    title: str,
+) -> list[dict[str, Any]]:
+    """:func:`score_image` of every sample of ``ds``: ``predict(indices)`` gives one (h, w)
+    stiffness map in [0, 1] per index, resized to the sample's H x W and compared with its
+    ``stiffness.png`` there, both on 0-255 (not rounded)."""
+    from ._data import resize_plane
+
+    per: list[dict[str, Any]] = []
+    with _progress(progress, title, len(ds)) as advance:
+        for s in range(0, len(ds), batch_size):
+            idx = list(range(s, min(s + batch_size, len(ds))))
+            for i, yi in zip(idx, predict(idx), strict=True):
+                gt = ds.read_target(i).astype(np.float64)
+                pred = np.clip(resize_plane(yi, gt.shape), 0.0, 1.0).astype(np.float64) * 255.0
+                per.append({"sample": ds.dirs[i].name, **score_image(gt, pred)})
+            advance(len(idx))
+    return per
+
+
 def evaluate_checkpoint(
     data: str | Path,
     checkpoint: str | Path,
@@ -154,7 +202,6 @@ def evaluate_checkpoint(
         "mssim_items"}, "per_sample": [...]}`` (see :data:`DEFINITIONS`); ``item_median`` is the
         training set's median item stiffness in [0, 1] recorded in the checkpoint (or None).
     """
-    from ._data import resize_plane
     from ._estimator import Pix2StiffnessConfig, Pix2StiffnessEstimator
 
     t0 = time.perf_counter()
@@ -168,30 +215,15 @@ def evaluate_checkpoint(
     if src not in ("auto", "noisy", "ideal"):
         src = "auto"
     ds = _open_dataset(data, cfg, depth_source=src, max_samples=max_samples, cache=False)
-    per: list[dict[str, Any]] = []
-    prog = None
-    if progress:
-        from rich.progress import Progress
-
-        prog = Progress(transient=True)
-        prog.start()
-        task = prog.add_task(f"evaluate {est.checkpoint_path.name}", total=len(ds))
-    try:
-        for s in range(0, len(ds), batch_size):
-            idx = list(range(s, min(s + batch_size, len(ds))))
-            x = np.stack([ds.base(i)[0] for i in idx])
-            y = est.predict(x)
-            for i, yi in zip(idx, y, strict=True):
-                gt = ds.read_target(i).astype(np.float64)
-                pred = np.clip(resize_plane(yi, gt.shape), 0.0, 1.0).astype(np.float64) * 255.0
-                per.append({"sample": ds.dirs[i].name, **score_image(gt, pred)})
-            if prog is not None:
-                prog.update(task, advance=len(idx))
-    finally:
-        if prog is not None:
-            prog.stop()
-    median = trained.get("item_stiffness_median")
+    per = _score_dataset(
+        ds,
+        lambda idx: list(est.predict(np.stack([ds.base(i)[0] for i in idx]))),
+        batch_size=batch_size,
+        progress=progress,
+        title=f"evaluate {est.checkpoint_path.name}",
+    )
     return {
+        "kind": "checkpoint",
         "checkpoint": str(est.checkpoint_path),
         "data": str(Path(data)),
         "dataset_split": ds.meta.get("split"),
@@ -200,7 +232,180 @@ def evaluate_checkpoint(
         "n": len(per),
         "depth_source": ds.depth_source,
         "seconds": time.perf_counter() - t0,
-        "item_median": float(median) if isinstance(median, (int, float)) else None,
+        "item_median": _recorded_median(est),
+        "metrics": _aggregate(per),
+        "definitions": DEFINITIONS,
+        "per_sample": [_public(p) for p in per],
+    }
+
+
+def _recorded_median(est: Any) -> float | None:
+    """The training set's median item stiffness a pix2stiffness checkpoint records, or None."""
+    trained = est.checkpoint_info.get("trained")
+    median = trained.get("item_stiffness_median") if isinstance(trained, dict) else None
+    return float(median) if isinstance(median, (int, float)) else None
+
+
+def sample_frame(ds: Any, i: int) -> Frame:
+    """Sample ``i`` of dataset ``ds`` as the Frame a simulated sensor gives the pipeline's
+    estimator: ``rgb.png``; the depth of ``ds.depth_source`` in metres (NaN where the PNG
+    holds 0) and ``depth.png`` as ``depth_ideal``; the intrinsics and ``T_world_cam`` of the
+    sample's ``meta.json`` (else ``dataset.json``'s intrinsics and the identity pose);
+    ``seg.png`` as ``segmentation`` and ``stiffness.png / 255`` as ``stiffness_gt`` (what the
+    ``ground_truth`` oracle reads); ``meta`` = the sample's ``meta.json`` plus its folder.
+    The depth is not inpainted here (:func:`evaluate_estimator` does that, as the pipeline
+    does). Raises ``ValueError`` naming the sample."""
+    import json
+
+    from gentlegrasp.io import read_png
+    from gentlegrasp.types import CameraIntrinsics
+
+    d = ds.dirs[i]
+    meta_path = d / "meta.json"
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8")) if meta_path.is_file() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{meta_path}: unreadable sample metadata ({e})") from None
+    meta = meta if isinstance(meta, dict) else {}
+    intr = meta.get("intrinsics", ds.meta.get("intrinsics"))
+    if not isinstance(intr, dict):
+        raise ValueError(
+            f"{d}: no camera intrinsics (neither {meta_path.name} nor {ds.root / 'dataset.json'} "
+            "has an 'intrinsics' mapping); an estimator is given a Frame, which needs them"
+        )
+    try:
+        K = CameraIntrinsics.from_dict(intr)
+        T = np.asarray(meta.get("T_world_cam", np.eye(4)), dtype=np.float64)
+        target = ds.read_target(i)
+        ideal = d / "depth.png"
+        seg = d / "seg.png"
+        return Frame(
+            rgb=ds.read_rgb(i),
+            depth=ds.read_depth_m(i),
+            intrinsics=K,
+            T_world_cam=T,
+            segmentation=read_png(seg).astype(np.int32) if seg.is_file() else None,
+            stiffness_gt=target.astype(np.float32) / np.float32(255.0),
+            depth_ideal=ds.read_depth_m(i, file="depth.png") if ideal.is_file() else None,
+            meta={**meta, "sample": str(d)},
+        )
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{d}: cannot make a frame of this sample: {e}") from None
+
+
+def _estimator_who(stage: Any, registry: Any) -> str:
+    """How messages name an ``--estimator`` stage, as ``run`` names its estimator
+    (``estimator 'TYPE' (plugin NAME (DIST VERSION))``), after the label when it differs."""
+    entry = registry.get("stiffness_estimators", stage.type, where=stage.source)
+    who = f"estimator {stage.type!r} ({registry.describe(entry)})"
+    return who if stage.label == stage.type else f"--estimator {stage.label}: {who}"
+
+
+def evaluate_estimator(
+    data: str | Path,
+    stage: Any,
+    *,
+    registry: Any = None,
+    max_samples: int | None = None,
+    depth_source: str | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """The metrics of :func:`evaluate_checkpoint` for any registered stiffness estimator.
+
+    ``stage`` is a resolved ``--estimator`` value (a
+    :class:`gentlegrasp.evaluation.StageSpec` from
+    :func:`gentlegrasp.evaluation.parse_stage`). The estimator is built once; each sample
+    becomes a Frame (:func:`sample_frame`), inpainted as the pipeline does (the core's
+    ``preprocess`` defaults: :func:`gentlegrasp.preprocess.inpaint_depth`, 100 iterations),
+    and ``estimate(frame)`` is called on it, one frame at a time. ``depth_source``
+    (``auto``: noisy if the first sample has it) picks the depth PNG. A failing factory or
+    ``estimate()``, a return that is no StiffnessMap or has another shape, raises
+    :class:`gentlegrasp.pipeline.StageError` worded as ``run``'s, naming the plugin (and the
+    sample).
+
+    Returns the keys of :func:`evaluate_checkpoint` (``kind`` ``"estimator"``, ``input``
+    ``"frame"``) plus ``estimator`` (the label) and ``stage``: the plugin, its distribution,
+    version and the options with every default filled in.
+    """
+    from gentlegrasp.config import PreprocessConfig
+    from gentlegrasp.errors import ConfigError
+    from gentlegrasp.evaluation import stage_provenance
+    from gentlegrasp.pipeline import StageError, _stage_failure
+    from gentlegrasp.plugins import get_registry
+    from gentlegrasp.preprocess import inpaint_depth
+    from gentlegrasp.protocols import StiffnessEstimator
+
+    from ._config import ModelConfig
+    from ._estimator import Pix2StiffnessEstimator
+
+    t0 = time.perf_counter()
+    reg = registry or get_registry()
+    who = _estimator_who(stage, reg)
+    provenance = stage_provenance(stage, "stiffness_estimators", reg)
+    entry = reg.get("stiffness_estimators", stage.type, where=stage.source)
+    ds = _open_dataset(
+        data,
+        ModelConfig(),
+        depth_source=depth_source or "auto",
+        max_samples=max_samples,
+        cache=False,
+    )
+    try:
+        est = entry.build(stage.options, where=stage.source)
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+        raise _stage_failure(who, "its factory", exc) from exc
+    if not isinstance(est, StiffnessEstimator):
+        raise StageError(
+            f"{who}: the factory built {type(est).__name__}, which does not satisfy "
+            "StiffnessEstimator (missing: estimate)",
+            exit_code=1,
+        )
+    iterations = PreprocessConfig().inpaint_iterations
+
+    def predict(idx: list[int]) -> list[np.ndarray]:
+        (i,) = idx
+        frame = sample_frame(ds, i)
+        frame = frame.replace(depth=inpaint_depth(frame.depth, iterations=iterations))
+        step = f"estimator.estimate() on {ds.dirs[i]}"
+        try:
+            S = est.estimate(frame)
+        except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+            raise _stage_failure(who, step, exc) from exc
+        if not isinstance(S, StiffnessMap):
+            raise StageError(
+                f"{who}: estimate() returned {type(S).__name__}, expected StiffnessMap "
+                f"({ds.dirs[i]})",
+                exit_code=1,
+            )
+        if S.shape != frame.shape:
+            raise StageError(
+                f"{who}: estimate() returned a {S.shape} stiffness map for a {frame.shape} "
+                f"frame ({ds.dirs[i]})",
+                exit_code=1,
+            )
+        return [S.values]
+
+    per = _score_dataset(
+        ds, predict, batch_size=1, progress=progress, title=f"evaluate {stage.label}"
+    )
+    result: dict[str, Any] = {
+        "kind": "estimator",
+        "estimator": stage.label,
+        "stage": provenance,
+    }
+    if isinstance(est, Pix2StiffnessEstimator):
+        result["checkpoint"] = str(est.checkpoint_path)
+    return {
+        **result,
+        "data": str(Path(data)),
+        "dataset_split": ds.meta.get("split"),
+        "input": "frame",
+        "n": len(per),
+        "depth_source": ds.depth_source,
+        "seconds": time.perf_counter() - t0,
+        "item_median": _recorded_median(est) if "checkpoint" in result else None,
         "metrics": _aggregate(per),
         "definitions": DEFINITIONS,
         "per_sample": [_public(p) for p in per],

@@ -1,0 +1,230 @@
+"""`evaluate stiffness --estimator`: any registered stiffness estimator (a third party's too)
+gets Table-1 metrics in the same table as the checkpoints (review defect 2). The estimator
+gets every sample as the pipeline's Frame (depth inpainted); `--estimator pix2stiffness` of a
+checkpoint scores what `--checkpoint` scores; a failing plugin is one line naming it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from _cli_helpers import run_main
+from test_pix2pix_train import tiny_config, write_dataset
+
+from gentlegrasp import StiffnessMap, hookimpl
+from gentlegrasp.io import read_png
+from gentlegrasp.plugins import get_registry
+from gentlegrasp.preprocess import inpaint_depth
+from gentlegrasp_pix2pix import train
+
+torch.set_num_threads(1)
+
+#: What the test estimators saw, per instance (the "recorder" keeps its frames here).
+SEEN: list = []
+
+
+class _Recorder:
+    """Stiffness 0.4 everywhere; remembers every frame it was given."""
+
+    def estimate(self, frame):
+        SEEN.append(frame)
+        return StiffnessMap(np.full(frame.shape, 0.4, np.float32), source="recorder")
+
+
+class _Misbehaves:
+    def __init__(self, how: str) -> None:
+        self.how = how
+
+    def estimate(self, frame):
+        if self.how == "raise":
+            raise RuntimeError("boom in estimate")
+        if self.how == "valueerror":
+            raise ValueError("cannot read this frame")
+        if self.how == "array":
+            return np.zeros(frame.shape, np.float32)
+        return StiffnessMap(np.zeros((4, 4), np.float32), source="small")  # "shape"
+
+
+class _FactoryFails:
+    def __init__(self) -> None:
+        raise RuntimeError("no licence for this estimator")
+
+
+class _TestPlugin:
+    @hookimpl
+    def register_stiffness_estimators(self, register):
+        register("recorder", _Recorder)
+        for how in ("raise", "valueerror", "array", "shape"):
+            register(f"bad_{how}", lambda how=how: _Misbehaves(how))
+        register("factory_fails", _FactoryFails)
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("p2p_est")
+    train_data = write_dataset(root / "train", n=4, seed=0)
+    test_data = write_dataset(root / "test", n=5, seed=7)
+    run = root / "run"
+    train(train_data, run, tiny_config(n_epochs=1, n_epochs_decay=0), device="cpu", progress=False)
+    (root / "p2s.yaml").write_text(f"{{type: pix2stiffness, checkpoint: {run}, device: cpu}}\n")
+    return {"root": root, "test": test_data, "run": run}
+
+
+@pytest.fixture
+def plugin():
+    reg = get_registry()
+    reg.register_plugin(_TestPlugin(), name="evst-test")
+    rec = reg.records["evst-test"]
+    rec.distribution, rec.version = "gg-evst-test", "1.2.3"  # as an installed distribution
+    SEEN.clear()
+    try:
+        yield reg
+    finally:
+        reg.unregister_plugin("evst-test")
+
+
+def _cmd(data: Path, out: Path, *args: str) -> list[str]:
+    return ["evaluate", "stiffness", "--data", str(data), "--out", str(out), "--device", "cpu",
+            *args]  # fmt: skip
+
+
+def _ok(argv: list[str], capsys) -> tuple[str, dict]:
+    code, out, err = run_main(argv, capsys)
+    assert code == 0, err
+    return out, json.loads(
+        (Path(argv[argv.index("--out") + 1]) / "stiffness_metrics.json").read_text()
+    )
+
+
+def test_pix2stiffness_as_an_estimator_scores_what_its_checkpoint_scores(setup, capsys):
+    """Both read the same samples and preprocess them alike (the pipeline's inpainting, 100
+    iterations, is the checkpoint's own); the estimator runs one frame at a time, so the
+    checkpoint run at --batch-size 1 is the same arithmetic: equal to the last bit. At the
+    default --batch-size 8 the CPU convolutions are oneDNN's instead of PyTorch's native ones
+    (pix2stiffness uses those for batches of <= 2): equal up to float rounding."""
+    out, rep = _ok(
+        _cmd(setup["test"], setup["root"] / "o1", "--checkpoint", str(setup["run"]),
+             "--batch-size", "1", "--estimator", str(setup["root"] / "p2s.yaml")),
+        capsys,
+    )  # fmt: skip
+    ck, est = rep["results"]
+    assert (ck["kind"], est["kind"], est["estimator"]) == ("checkpoint", "estimator", "p2s")
+    assert ck["per_sample"] == est["per_sample"] and ck["metrics"] == est["metrics"]
+    assert est["checkpoint"] == ck["checkpoint"] and est["item_median"] == ck["item_median"]
+    assert est["stage"]["options"]["checkpoint"] == str(setup["run"])
+    assert est["stage"]["options"]["resize"] == "resize"  # defaults filled in
+    assert "checkpoint / estimator / baseline" in out and "│ p2s " in out
+    _, rep8 = _ok(_cmd(setup["test"], setup["root"] / "o8", "--checkpoint", str(setup["run"])),
+                  capsys)  # fmt: skip
+    (ck8,) = rep8["results"]
+    for k, v in est["metrics"].items():
+        if isinstance(v, float):
+            assert ck8["metrics"][k] == pytest.approx(v, abs=1e-3), k
+
+
+def _plain_rmse(data: Path, value: float) -> tuple[float, float]:
+    """Mean per-image RMSE and the item-pixel RMSE of a constant map (a float32 stiffness, as
+    a StiffnessMap holds it), from the PNGs alone."""
+    value = float(np.float32(value))
+    gts = [
+        read_png(d / "stiffness.png").astype(np.float64)
+        for d in sorted((data / "samples").iterdir())
+    ]
+    per = [np.sqrt(np.mean((g - 255.0 * value) ** 2)) for g in gts]
+    items = np.concatenate([g[g > 0] for g in gts])
+    return float(np.mean(per)), float(np.sqrt(np.mean((items - 255.0 * value) ** 2)))
+
+
+def test_a_third_party_estimator_gets_the_pipelines_frame_and_table_1_metrics(
+    setup, plugin, capsys
+):
+    data = setup["test"]
+    (setup["root"] / "c4.yaml").write_text("{type: constant, value: 0.4}\n")
+    out, rep = _ok(
+        _cmd(data, setup["root"] / "o2", "--estimator", "recorder", "--estimator",
+             str(setup["root"] / "c4.yaml"), "--estimator", "oracle=ground_truth"),
+        capsys,
+    )  # fmt: skip
+    rec, c4, oracle = rep["results"]
+    assert [r["estimator"] for r in rep["results"]] == ["recorder", "c4", "oracle"]
+    want_rmse, want_items = _plain_rmse(data, 0.4)
+    for r in (rec, c4):
+        assert r["metrics"]["rmse"] == pytest.approx(want_rmse, rel=1e-9)
+        assert r["metrics"]["rmse_items"] == pytest.approx(want_items, rel=1e-9)
+        assert r["n"] == 5 and r["input"] == "frame" and r["depth_source"] == "noisy"
+    assert oracle["metrics"]["rmse"] == pytest.approx(0.0, abs=1e-4)
+    assert oracle["metrics"]["mssim"] == pytest.approx(1.0)
+    assert rec["stage"] == {
+        "label": "recorder", "type": "recorder", "plugin": "evst-test",
+        "distribution": "gg-evst-test", "version": "1.2.3", "options": {},
+    }  # fmt: skip
+    assert c4["stage"]["options"] == {"value": 0.4}
+    assert [b["baseline"] for b in rep["baselines"]] == ["zeros"]  # no checkpoint: no median
+    assert "no checkpoint records it" in out and "│ recorder " in out
+    # the frames: what a simulated sensor gives the pipeline's estimator, depth inpainted
+    meta = json.loads((data / "dataset.json").read_text())
+    dirs = sorted((data / "samples").iterdir())
+    assert len(SEEN) == 5
+    for f, d in zip(SEEN, dirs, strict=True):
+        raw = read_png(d / "depth_noisy.png")
+        depth = raw.astype(np.float32) * np.float32(0.001)
+        depth[raw == 0] = np.nan
+        assert np.isnan(depth).any() and not np.isnan(f.depth).any()
+        np.testing.assert_array_equal(f.depth, inpaint_depth(depth, iterations=100))
+        ideal = read_png(d / "depth.png").astype(np.float32) * np.float32(0.001)
+        np.testing.assert_array_equal(f.depth_ideal, ideal)
+        np.testing.assert_array_equal(f.rgb, read_png(d / "rgb.png"))
+        np.testing.assert_array_equal(f.segmentation, read_png(d / "seg.png").astype(np.int32))
+        assert np.abs(f.stiffness_gt * 255 - read_png(d / "stiffness.png")).max() < 1e-4
+        assert f.intrinsics.to_dict() == meta["intrinsics"]
+        np.testing.assert_array_equal(f.T_world_cam, np.eye(4))  # meta.json has no pose
+        assert f.meta["sample"] == str(d)
+    # --depth-source ideal: depth.png is the frame's depth
+    SEEN.clear()
+    _ok(_cmd(data, setup["root"] / "o3", "--estimator", "recorder", "--depth-source", "ideal",
+             "--max-samples", "2"), capsys)  # fmt: skip
+    assert len(SEEN) == 2
+    ideal = read_png(dirs[0] / "depth.png").astype(np.float32) * np.float32(0.001)
+    np.testing.assert_array_equal(SEEN[0].depth, ideal)
+
+
+@pytest.mark.parametrize(
+    ("name", "code", "tail"),
+    [
+        ("bad_raise", 1, "failed in estimator.estimate() on {s}: RuntimeError: boom in estimate "
+         "(a bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"),
+        ("bad_valueerror", 2, "failed in estimator.estimate() on {s}: ValueError: cannot read "
+         "this frame"),
+        ("bad_array", 1, ": estimate() returned ndarray, expected StiffnessMap ({s})"),
+        ("bad_shape", 1, ": estimate() returned a (4, 4) stiffness map for a (40, 40) frame ({s})"),
+        ("factory_fails", 1, "failed in its factory: RuntimeError: no licence for this estimator (a "
+         "bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"),
+    ],
+)  # fmt: skip
+def test_a_failing_plugin_is_one_line_naming_it(setup, plugin, capsys, name, code, tail):
+    out = setup["root"] / f"x_{name}"
+    got, stdout, err = run_main(_cmd(setup["test"], out, "--estimator", f"b={name}"), capsys)
+    assert got == code, err
+    assert "Traceback" not in stdout + err and err.count("\n") == 1, err
+    who = f"error: --estimator b: estimator {name!r} (plugin evst-test (gg-evst-test 1.2.3))"
+    sample = setup["test"] / "samples" / "000000"
+    assert err.strip() == who + ("" if tail.startswith(":") else " ") + tail.format(s=sample)
+    assert not out.exists()  # nothing written
+
+
+def test_bad_estimator_values_are_refused_before_anything_runs(setup, plugin, capsys):
+    base = _cmd(setup["test"], setup["root"] / "x", "--checkpoint", str(setup["run"]))
+    for args, want in (
+        (["--estimator", "nosuch"], "--estimator: unknown stiffness estimator 'nosuch'"),
+        (["--estimator", "constant", "--estimator", "constant"],
+         "--estimator: label 'constant' given twice; name them apart with LABEL=VALUE"),
+        (["--estimator", str(setup["root"] / "bad.yaml")], "bad.yaml: value"),
+    ):  # fmt: skip
+        (setup["root"] / "bad.yaml").write_text("{type: constant, value: 2}\n")
+        code, out, err = run_main([*base, *args], capsys)
+        assert code == 2 and "Traceback" not in out + err, err
+        assert err.startswith("error: ") and err.count("\n") == 1 and want in err, err
+        assert not (setup["root"] / "x").exists()
