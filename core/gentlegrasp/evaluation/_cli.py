@@ -14,7 +14,8 @@ __all__ = ["build_args", "evaluate_group", "grasps_cmd"]
 
 @click.group("evaluate")
 def evaluate_group() -> None:
-    """Evaluate grasps (`evaluate grasps`) and, from plugins, stiffness estimators."""
+    """Evaluate grasps (`evaluate grasps`) and, from plugins, stiffness estimators (the
+    pix2pix plugin's `evaluate stiffness`: checkpoints or any registered estimator)."""
 
 
 def build_args(
