@@ -14,7 +14,8 @@ __all__ = ["build_args", "evaluate_group", "grasps_cmd"]
 
 @click.group("evaluate")
 def evaluate_group() -> None:
-    """Evaluate grasps (`evaluate grasps`) and, from plugins, stiffness estimators."""
+    """Evaluate grasps (`evaluate grasps`) and, from plugins, stiffness estimators (the
+    pix2pix plugin's `evaluate stiffness`: checkpoints or any registered estimator)."""
 
 
 def build_args(
@@ -42,7 +43,7 @@ def build_args(
     from ..plugins import get_registry
     from ..world import validate_item_names
     from ._runner import EvalArgs
-    from ._stages import parse_stage
+    from ._stages import check_labels, parse_stage
 
     reg = registry or get_registry()
     if mode not in ("single", "clutter"):
@@ -87,14 +88,8 @@ def build_args(
         for v in (estimators or ("pix2stiffness",))
     )
     be = parse_stage(backend, "backends", reg, option="--backend")
-    for what, stages in (("--scorer", sc), ("--estimator", es)):
-        seen: set[str] = set()
-        for st in stages:
-            if st.label in seen:
-                raise UserError(
-                    f"{what}: label {st.label!r} given twice; name them apart with LABEL=VALUE"
-                )
-            seen.add(st.label)
+    check_labels("--scorer", sc)
+    check_labels("--estimator", es)
     return EvalArgs(
         backend=be,
         scorers=sc,
