@@ -56,11 +56,11 @@ def test_stage_not_satisfying_protocol_is_reported(registry):
             register("not_a_scorer", object)
 
     registry.register_plugin(P(), name="p")
-    cfg = validate_config({**CFG, "scorer": {"type": "not_a_scorer"}}, registry=registry)
+    # `object` cannot have a score method: `validate` already knows (the same message as `run`)
     with pytest.raises(
         StageError, match="scorer 'not_a_scorer' .plugin p.: .*does not satisfy GraspScorer"
     ):
-        Pipeline.from_config(cfg, registry=registry)
+        validate_config({**CFG, "scorer": {"type": "not_a_scorer"}}, registry=registry)
 
 
 def test_inpaint_keeps_valid_pixels_and_fills_linear_ramp():

@@ -194,6 +194,7 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             raise ConfigError(
                 f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
             )
+        _check_protocol(section, stage, entry, reg, source)
     if cfg.backend is None:
         _check_without_backend(cfg, source, reg)
     else:
@@ -222,6 +223,27 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
     if cfg.scene.load is not None:
         check_scene_file(cfg.scene.load, where=f"{source}: scene.load")
     return cfg
+
+
+def _check_protocol(section: str, stage: StageConfig, entry: Any, reg: Any, source: str) -> None:
+    """Refuse a stage whose factory is a class that certainly lacks a member of the section's
+    Protocol (:func:`gentlegrasp.protocols.known_missing`): ``run`` would refuse what it builds,
+    with the same message and exit status 1."""
+    from . import protocols
+
+    proto = {
+        "backend": protocols.Backend,
+        "sensor": protocols.Sensor,
+        "estimator": protocols.StiffnessEstimator,
+        "scorer": protocols.GraspScorer,
+    }[section]
+    missing = protocols.known_missing(proto, entry.factory)
+    if missing:
+        from .pipeline import unsatisfied
+
+        who = f"{source}: {section} {stage.type!r} ({reg.describe(entry)})"
+        what = f"its factory is the class {entry.factory.__name__}"
+        raise unsatisfied(who, what, proto, missing)
 
 
 def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:

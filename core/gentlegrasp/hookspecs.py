@@ -45,7 +45,10 @@ def register_sensors(register: Register) -> None:
 
     A sensor turns a backend's ideal render into what a real camera would deliver (noise, missing
     pixels, its own intrinsics). The built object must satisfy :class:`gentlegrasp.protocols.Sensor`:
-    ``capture(backend) -> Frame``.
+    an attribute ``intrinsics`` (:class:`~gentlegrasp.types.CameraIntrinsics`) and
+    ``capture(backend, T_world_cam=None) -> Frame`` (``T_world_cam`` defaults to
+    ``backend.observation_pose()``; ``backend`` is None in a perception-only pipeline, for a
+    sensor whose factory sets ``needs_backend = False``).
 
     Example::
 

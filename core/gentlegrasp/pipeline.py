@@ -39,7 +39,7 @@ from .io import (
 )
 from .plugins import Registration, Registry, get_registry
 from .preprocess import inpaint_depth
-from .protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
+from .protocols import Backend, GraspScorer, Sensor, StiffnessEstimator, missing_members
 from .types import (
     Frame,
     GraspCandidate,
@@ -67,6 +67,17 @@ class StageError(UserError):
     def __init__(self, message: str, *, exit_code: int = 2) -> None:
         super().__init__(message)
         self.exit_code = exit_code
+
+
+def unsatisfied(who: str, what: str, proto: type, missing: Sequence[str]) -> StageError:
+    """The error for a stage whose object does not satisfy ``proto``: ``who`` is
+    ``"section 'name' (plugin P (DIST VERSION))"``, ``what`` says what was built (``"the factory
+    built Synthetic"``); a bug in the plugin, exit status 1 (``run`` and ``validate`` alike)."""
+    return StageError(
+        f"{who}: {what}, which does not satisfy {proto.__name__} "
+        f"(missing: {', '.join(missing) or '?'}; see docs/plugins.md, Hooks)",
+        exit_code=1,
+    )
 
 
 #: Files that mark a folder as an earlier output of `gentlegrasp run` (replaced as a whole).
@@ -324,12 +335,8 @@ class Pipeline:
             except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
                 raise _stage_failure(who[section], "its factory", exc) from exc
             if not isinstance(obj, proto):
-                missing = [m for m in dir(proto) if not m.startswith("_") and not hasattr(obj, m)]
-                raise StageError(
-                    f"{who[section]}: the factory built {type(obj).__name__}, which does not "
-                    f"satisfy {proto.__name__} (missing: {', '.join(missing) or '?'})",
-                    exit_code=1,
-                )
+                built_ = f"the factory built {type(obj).__name__}"
+                raise unsatisfied(who[section], built_, proto, missing_members(proto, obj))
             built.append(obj)
             return obj
 

@@ -18,7 +18,15 @@ from .types import (
     StiffnessMap,
 )
 
-__all__ = ["Backend", "GraspScorer", "Sensor", "StiffnessEstimator"]
+__all__ = [
+    "Backend",
+    "GraspScorer",
+    "Sensor",
+    "StiffnessEstimator",
+    "known_missing",
+    "missing_members",
+    "protocol_members",
+]
 
 
 @runtime_checkable
@@ -71,3 +79,38 @@ class GraspScorer(Protocol):
     def score(
         self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
     ) -> list[GraspCandidate]: ...
+
+
+def protocol_members(proto: type) -> list[str]:
+    """The public members a Protocol asks for, in declaration order: its methods and its
+    annotation-only attributes (``Sensor.intrinsics``), which ``dir(proto)`` does not show."""
+    names: dict[str, None] = {}
+    for klass in reversed(proto.__mro__):
+        if klass is object or not getattr(klass, "_is_protocol", False) or klass is Protocol:
+            continue
+        for n in (*klass.__dict__.get("__annotations__", {}), *klass.__dict__):
+            if not n.startswith("_"):
+                names[n] = None
+    return list(names)
+
+
+def missing_members(proto: type, obj: object) -> list[str]:
+    """The members of ``proto`` (see :func:`protocol_members`) that ``obj`` lacks."""
+    return [m for m in protocol_members(proto) if not hasattr(obj, m)]
+
+
+def known_missing(proto: type, factory: object) -> list[str]:
+    """The members of ``proto`` that what ``factory`` builds lacks, as far as that is certain
+    without calling it: only for a class whose instances cannot gain attributes (no
+    ``__init__``, ``__new__``, ``__getattr__`` or metaclass of its own), so that every
+    instance attribute is a class attribute; else ``[]`` (``__init__`` may set them)."""
+    if not isinstance(factory, type) or type(factory) is not type:
+        return []
+    if (
+        factory.__init__ is not object.__init__  # type: ignore[misc]
+        or factory.__new__ is not object.__new__
+        or factory.__getattribute__ is not object.__getattribute__
+        or hasattr(factory, "__getattr__")
+    ):
+        return []
+    return missing_members(proto, factory)

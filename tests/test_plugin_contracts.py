@@ -1,0 +1,137 @@
+"""What the core asks of a plugin's objects and options, and where it says so: the Protocol
+check sees every member (also annotation-only ones), ``validate`` refuses what ``run`` will
+refuse when that is certain without building, the docs' hook table lists every member."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gentlegrasp import CameraIntrinsics, Frame, hookimpl
+from gentlegrasp.config import validate_config
+from gentlegrasp.pipeline import Pipeline, StageError
+from gentlegrasp.protocols import (
+    Backend,
+    GraspScorer,
+    Sensor,
+    StiffnessEstimator,
+    known_missing,
+    protocol_members,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+CFG = {
+    "backend": {"type": "none"},
+    "sensor": {"type": "no_intrinsics"},
+    "scorer": {"type": "highest"},
+    "execute": {"enabled": False},
+}
+
+
+def _frame() -> Frame:
+    K = CameraIntrinsics.from_fov(32, 32, 69.0, 54.0)
+    return Frame(np.zeros((32, 32, 3), np.uint8), np.full((32, 32), 0.5, np.float32), K, np.eye(4))
+
+
+class NoIntrinsics:
+    """Only ``capture``, as the reviewer's sensor: no ``__init__``, so no instance can have
+    ``intrinsics``; known without building it."""
+
+    needs_backend = False
+
+    def capture(self, backend, T_world_cam=None):
+        return _frame()
+
+
+class NoIntrinsicsInit:
+    """The same, with an ``__init__`` that might have set ``intrinsics``: known only once built."""
+
+    needs_backend = False
+
+    def __init__(self) -> None:
+        self.frames = 1
+
+    def capture(self, backend, T_world_cam=None):
+        return _frame()
+
+
+class WithIntrinsics(NoIntrinsicsInit):
+    def __init__(self) -> None:
+        self.intrinsics = _frame().intrinsics
+
+
+class _Plugin:
+    @hookimpl
+    def register_sensors(self, register):
+        register("no_intrinsics", NoIntrinsics)
+        register("no_intrinsics_init", NoIntrinsicsInit)
+        register("with_intrinsics", WithIntrinsics)
+
+
+@pytest.fixture
+def reg(registry):
+    registry.register_plugin(_Plugin(), name="sens")
+    return registry
+
+
+def test_protocol_members_include_annotation_only_attributes():
+    assert protocol_members(Sensor) == ["intrinsics", "capture"]
+    assert protocol_members(Backend) == ["reset", "observation_pose", "render", "execute", "close"]
+    assert protocol_members(StiffnessEstimator) == ["estimate"]
+    assert protocol_members(GraspScorer) == ["score"]
+
+
+def test_known_missing_only_when_certain():
+    assert known_missing(Sensor, NoIntrinsics) == ["intrinsics"]
+    assert known_missing(Sensor, NoIntrinsicsInit) == []  # __init__ may set it
+    assert known_missing(Sensor, WithIntrinsics) == []
+    assert known_missing(Sensor, lambda: None) == []  # a function: unknown until called
+
+
+def test_validate_refuses_a_sensor_class_that_cannot_have_intrinsics(reg):
+    with pytest.raises(StageError) as e:
+        validate_config(CFG, source="sens.yaml", registry=reg)
+    msg = str(e.value)
+    assert e.value.exit_code == 1
+    assert msg.startswith("sens.yaml: sensor 'no_intrinsics' (plugin sens): ")
+    assert "does not satisfy Sensor (missing: intrinsics;" in msg
+
+
+def test_run_names_an_annotation_only_member_that_is_missing(reg):
+    cfg = validate_config({**CFG, "sensor": {"type": "no_intrinsics_init"}}, registry=reg)
+    with pytest.raises(StageError) as e:
+        Pipeline.from_config(cfg, registry=reg, source="sens.yaml")
+    assert e.value.exit_code == 1
+    assert "the factory built NoIntrinsicsInit, which does not satisfy Sensor" in str(e.value)
+    assert "(missing: intrinsics;" in str(e.value)
+
+
+def test_a_sensor_with_intrinsics_runs(reg):
+    cfg = validate_config({**CFG, "sensor": {"type": "with_intrinsics"}}, registry=reg)
+    with Pipeline.from_config(cfg, registry=reg) as pipe:
+        assert pipe.run().chosen is not None
+
+
+def _hook_table() -> dict[str, str]:
+    text = (REPO / "docs" / "plugins.md").read_text()
+    section = text.split("## Hooks", 1)[1].split("\n\n", 2)[1]
+    rows = [r for r in section.splitlines() if r.startswith("| `register_")]
+    return {re.match(r"\| `(register_\w+)", r).group(1): r for r in rows}
+
+
+def test_docs_hook_table_lists_every_hook_and_protocol_member():
+    from gentlegrasp.plugins import FAMILIES
+
+    rows = _hook_table()
+    assert set(rows) == {*FAMILIES.values(), "register_commands"}
+    for hook, proto in (
+        ("register_sensors", Sensor),
+        ("register_stiffness_estimators", StiffnessEstimator),
+        ("register_grasp_scorers", GraspScorer),
+        ("register_backends", Backend),
+    ):
+        for member in protocol_members(proto):
+            assert re.search(rf"\b{member}\b", rows[hook]), (hook, member)
