@@ -9,9 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydantic import BaseModel, ConfigDict, Field
 
 from gentlegrasp import CameraIntrinsics, Frame, hookimpl
 from gentlegrasp.config import validate_config
+from gentlegrasp.errors import ConfigError
 from gentlegrasp.pipeline import Pipeline, StageError
 from gentlegrasp.protocols import (
     Backend,
@@ -135,3 +137,75 @@ def test_docs_hook_table_lists_every_hook_and_protocol_member():
     ):
         for member in protocol_members(proto):
             assert re.search(rf"\b{member}\b", rows[hook]), (hook, member)
+
+
+# ------------------------------------------- unknown option keys of a plain pydantic model
+class _Pad(BaseModel):
+    width: float = 0.02
+
+
+class PlainOptions(BaseModel):  # a plain model (the hook spec allows it): extra="ignore"
+    opening: float = Field(default=0.08, gt=0, le=0.14)
+    pads: list[_Pad] = Field(default_factory=list)
+    names: dict[str, _Pad] = Field(default_factory=dict)  # keys are names, not options
+
+
+class FreeOptions(BaseModel):  # extra="allow" on purpose: the plugin reads model_extra
+    model_config = ConfigDict(extra="allow")
+    opening: float = 0.08
+
+
+class Scorer:
+    def __init__(self, options) -> None:
+        self.options = options
+
+    def score(self, frame, stiffness, gripper):
+        return []
+
+
+class _PlainPlugin:
+    @hookimpl
+    def register_grasp_scorers(self, register):
+        register("plain", Scorer, config=PlainOptions)
+        register("free", Scorer, config=FreeOptions)
+
+
+@pytest.fixture
+def plain(reg):
+    reg.register_plugin(_PlainPlugin(), name="plain-plugin")
+    return reg
+
+
+def test_a_plain_model_refuses_a_misspelt_option_everywhere(plain):
+    cfg = {**CFG, "sensor": {"type": "with_intrinsics"}}
+    with pytest.raises(ConfigError) as e:
+        validate_config({**cfg, "scorer": {"type": "plain", "openingg": 0.05}}, registry=plain)
+    assert str(e.value) == (
+        "<config>: scorer.openingg: unknown option; did you mean 'opening'? "
+        "Allowed: opening, pads, names."
+    )
+    with pytest.raises(ConfigError, match=r"scorer\.pads\[1\]\.widht: unknown option; did you"):
+        validate_config(
+            {**cfg, "scorer": {"type": "plain", "pads": [{}, {"widht": 0.01}]}}, registry=plain
+        )
+    with pytest.raises(ConfigError, match=r"^x\.openingg: unknown option"):  # the factory's check
+        plain.create("grasp_scorers", "plain", {"openingg": 0.05}, where="x")
+    # what the model allows still passes, and a typo next to a bad value is named too
+    built = plain.create("grasp_scorers", "plain", {"opening": 0.05, "names": {"a": {}}})
+    assert built.options.opening == 0.05 and built.options.names["a"].width == 0.02
+    with pytest.raises(ConfigError, match=r"opening: Input should be .*unknown key: s\.top_kk"):
+        plain.create("grasp_scorers", "plain", {"opening": 9, "top_kk": 1}, where="s")
+
+
+def test_evaluate_refuses_a_misspelt_option_of_a_plain_model(plain, tmp_path):
+    from gentlegrasp.evaluation import parse_stage
+
+    f = tmp_path / "mine.yaml"
+    f.write_text("type: plain\nopeningg: 0.05\n")
+    with pytest.raises(ConfigError, match=r"mine.yaml: openingg: unknown option; did you mean"):
+        parse_stage(str(f), "grasp_scorers", plain, option="--scorer")
+
+
+def test_a_model_with_extra_allow_keeps_its_extra_keys(plain):
+    built = plain.create("grasp_scorers", "free", {"colour": "red"})
+    assert built.options.model_extra == {"colour": "red"}

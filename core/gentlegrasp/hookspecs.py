@@ -14,6 +14,8 @@ Each ``register_*`` hook receives a ``register`` callback::
 
 ``factory`` is called with the validated config model (or with nothing when ``config`` is None)
 and returns an object that satisfies the family's Protocol in :mod:`gentlegrasp.protocols`.
+Unknown option keys are refused (as ``extra="forbid"`` does) also for a plain
+``pydantic.BaseModel``, unless the model sets ``extra="allow"``.
 ``description`` (default: the first line of the factory's docstring) is shown by
 ``gentlegrasp plugins``. Give the config model's fields bounds so ``gentlegrasp validate`` can
 reject a bad value before anything runs.

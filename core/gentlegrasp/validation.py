@@ -128,10 +128,15 @@ def format_validation_error(exc: ValidationError, model: type[BaseModel], *, whe
     allowed at that level of nesting, with a did-you-mean. When several values are wrong, the
     first is described and the others' key paths are listed.
     """
+    return _format_errors(exc.errors(), model, where=where)
+
+
+def _format_errors(errors: list[Any], model: type[BaseModel], *, where: str) -> str:
+    """:func:`format_validation_error` of pydantic's error dicts ``errors``."""
     file, sep, keyprefix = where.partition(": ")
     if not sep:
         file, keyprefix = "", where
-    errs = _typo_first(exc.errors(), model)
+    errs = _typo_first(errors, model)
     first = _one_error(errs[0], model, file, keyprefix)
     groups: dict[str, list[str]] = {"also missing": [], "unknown key": [], "more": []}
     for e in errs[1:]:
@@ -178,7 +183,104 @@ def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> Bas
             f"{where.rstrip(': ') or '<config>'}: expected a mapping of options "
             f"(allowed: {_allowed_keys(model)}), got {type(data).__name__} {short_repr(data)}"
         )
+    extra = _unknown_keys(model, data) if _has_lax(model) else []
     try:
-        return model.model_validate(data)
+        out = model.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, model, where=where)) from None
+        raise ConfigError(_format_errors([*exc.errors(), *extra], model, where=where)) from None
+    if extra:
+        raise ConfigError(_format_errors(extra, model, where=where))
+    return out
+
+
+# ------------------------------------------------- unknown keys of a plain pydantic model
+# A plugin's options model may be a plain ``pydantic.BaseModel``, whose default (``extra=
+# "ignore"``) drops unknown keys silently: a typo (``openingg: 0.05``) would leave the default in
+# place. validate_model refuses such keys as ``extra="forbid"`` does, at every level of nesting;
+# a model that sets ``extra="allow"`` takes them on purpose (it reads ``model_extra``).
+
+
+def _lax(model: type[BaseModel]) -> bool:
+    """Whether pydantic itself would drop unknown keys of ``model`` silently."""
+    return model.model_config.get("extra") in (None, "ignore")
+
+
+def _nested(tp: Any) -> tuple[str, type[BaseModel]] | None:
+    """``("one", M)`` for an annotation ``M`` / ``M | None``, ``("many", M)`` for ``list[M]`` /
+    ``tuple[M, ...]`` (also ``| None``); None otherwise (a ``dict[str, M]``'s keys are names,
+    not options; a union of two models is ambiguous)."""
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return ("one", tp)
+    origin = typing.get_origin(tp)
+    if origin in (list, tuple, set, frozenset):
+        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        inner = _nested(args[0]) if len(args) == 1 else None
+        return ("many", inner[1]) if inner is not None and inner[0] == "one" else None
+    if origin is typing.Union or type(tp).__name__ == "UnionType":
+        found = [n for n in map(_nested, typing.get_args(tp)) if n is not None]
+        return found[0] if len(found) == 1 else None
+    return None
+
+
+_LAX_CACHE: dict[type[BaseModel], bool] = {}
+
+
+def _has_lax(model: type[BaseModel], _seen: frozenset[type] = frozenset()) -> bool:
+    """Whether ``model`` or a model nested in it (see :func:`_nested`) is lax (cached)."""
+    if model in _LAX_CACHE:
+        return _LAX_CACHE[model]
+    lax = _lax(model) or any(
+        n[1] not in _seen and _has_lax(n[1], _seen | {model})
+        for n in (_nested(f.annotation) for f in model.model_fields.values())
+        if n is not None
+    )
+    if not _seen:
+        _LAX_CACHE[model] = lax
+    return lax
+
+
+def _input_keys(model: type[BaseModel]) -> dict[str, str] | None:
+    """Input key -> field name of ``model`` (names and aliases); None when an alias is a path
+    (``AliasPath``), which this check does not follow."""
+    cfg = model.model_config
+    by_name = cfg.get("populate_by_name") or cfg.get("validate_by_name")
+    keys: dict[str, str] = {}
+    for name, f in model.model_fields.items():
+        va = f.validation_alias
+        aliases = [a for a in (f.alias,) if a]
+        if isinstance(va, str):
+            aliases.append(va)
+        elif va is not None:
+            choices = getattr(va, "choices", None)
+            if choices is None or not all(isinstance(c, str) for c in choices):
+                return None
+            aliases += choices
+        if not aliases or by_name:
+            keys[name] = name
+        keys.update(dict.fromkeys(aliases, name))
+    return keys
+
+
+def _unknown_keys(model: type[BaseModel], data: Any, loc: tuple[Any, ...] = ()) -> list[Any]:
+    """``extra_forbidden`` errors (as pydantic reports them) for the keys of ``data`` that a lax
+    model (see :func:`_lax`), at any level of nesting, would drop silently."""
+    if not isinstance(data, dict):
+        return []
+    keys = _input_keys(model)
+    errs: list[Any] = []
+    for k, v in data.items():
+        name = keys.get(k) if isinstance(k, str) and keys is not None else k
+        if name is None:
+            if _lax(model):
+                errs.append({"type": "extra_forbidden", "loc": (*loc, k), "input": v})
+            continue
+        f = model.model_fields.get(name) if isinstance(name, str) else None
+        n = _nested(f.annotation) if f is not None else None
+        if n is None:
+            continue
+        if n[0] == "one":
+            errs += _unknown_keys(n[1], v, (*loc, k))
+        elif isinstance(v, list | tuple):
+            for i, x in enumerate(v):
+                errs += _unknown_keys(n[1], x, (*loc, k, i))
+    return errs
