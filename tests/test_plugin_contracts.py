@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pytest
@@ -209,3 +210,52 @@ def test_evaluate_refuses_a_misspelt_option_of_a_plain_model(plain, tmp_path):
 def test_a_model_with_extra_allow_keeps_its_extra_keys(plain):
     built = plain.create("grasp_scorers", "free", {"colour": "red"})
     assert built.options.model_extra == {"colour": "red"}
+
+
+# ------------------------------------- options `evaluate grasps` fills in from the run
+class ModeOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    mode: Literal["a", "b"] = "a"  # the plugin's own meaning of "mode"
+    contact_source: str = "mine"
+
+
+def _mode_scorer(options):
+    return Scorer(options)
+
+
+def _run_scorer(options):
+    return Scorer(options)
+
+
+_run_scorer.run_options = ("mode", "contact_source")
+
+
+class _ModePlugin:
+    @hookimpl
+    def register_grasp_scorers(self, register):
+        register("own_mode", _mode_scorer, config=ModeOptions)
+        register("run_mode", _run_scorer, config=FreeOptions)
+
+
+def test_evaluate_fills_mode_and_contact_source_only_into_scorers_that_ask(registry, tmp_path):
+    from gentlegrasp.evaluation import parse_stage
+
+    registry.register_plugin(_ModePlugin(), name="modes")
+    kw = {"option": "--scorer", "mode": "clutter", "contact_source": "depth"}
+    own = parse_stage("own_mode", "grasp_scorers", registry, **kw)
+    assert own.options == {}  # fields of the same names, not the run's: left alone
+    f = tmp_path / "own.yaml"
+    f.write_text("type: own_mode\nmode: b\n")
+    assert parse_stage(str(f), "grasp_scorers", registry, **kw).options == {"mode": "b"}
+    # a factory with run_options gets them (only those its model has: FreeOptions has neither
+    # as a field, so nothing), the bundled FGE scorers declare both
+    assert parse_stage("run_mode", "grasp_scorers", registry, **kw).options == {}
+    import gentlegrasp_fge.plugin
+
+    registry.register_plugin(gentlegrasp_fge.plugin, name="fge")
+    for name in ("stiffness_fge", "stiffness_stability"):  # registered names, not presets
+        st = parse_stage(name, "grasp_scorers", registry, **kw)
+        assert st.options == {"mode": "clutter", "contact_source": "depth"}, name
+        seg = {**kw, "contact_source": "segmentation"}
+        st = parse_stage(name, "grasp_scorers", registry, **seg)
+        assert st.options == {"mode": "single", "contact_source": "segmentation"}, name

@@ -25,9 +25,16 @@ from typing import Any
 
 from ..config import load_yaml, validate_model
 from ..errors import ConfigError
-from ..plugins import Registry
+from ..plugins import Registration, Registry
 
-__all__ = ["CLUTTER_PRESET_OPTIONS", "SCORER_PRESETS", "StageSpec", "parse_stage", "scorer_preset"]
+__all__ = [
+    "CLUTTER_PRESET_OPTIONS",
+    "RUN_OPTIONS",
+    "SCORER_PRESETS",
+    "StageSpec",
+    "parse_stage",
+    "scorer_preset",
+]
 
 _LABEL_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_\-]*)=(.+)$")
 
@@ -100,15 +107,24 @@ def scorer_preset(
     return d
 
 
-def _run_defaults(model: Any, mode: str, contact_source: str | None) -> dict[str, Any]:
-    """Options a scorer gets from the run when it has them and the user did not set them."""
-    if model is None or contact_source is None:
+#: The options that ``evaluate grasps`` fills in from the run, for a scorer that asks for them.
+RUN_OPTIONS = ("mode", "contact_source")
+
+
+def _run_defaults(reg: Registration, mode: str, contact_source: str | None) -> dict[str, Any]:
+    """Options a scorer gets from the run (``mode``: clutter with depth contacts, else single;
+    ``contact_source``) when its factory asks for them with ``run_options = ("mode",
+    "contact_source")`` (a subset of :data:`RUN_OPTIONS`), its option model has them and the
+    user did not set them. A plugin's fields that merely share the names are left alone."""
+    if reg.config is None or contact_source is None:
         return {}
-    fields = getattr(model, "model_fields", {})
+    wanted = getattr(reg.factory, "run_options", ())
+    wanted = set(wanted) if isinstance(wanted, list | tuple | set | frozenset) else set()
+    fields = getattr(reg.config, "model_fields", {})
     out: dict[str, Any] = {}
-    if "contact_source" in fields:
+    if "contact_source" in wanted and "contact_source" in fields:
         out["contact_source"] = contact_source
-    if "mode" in fields:
+    if "mode" in wanted and "mode" in fields:
         out["mode"] = "clutter" if (mode == "clutter" and contact_source == "depth") else "single"
     return out
 
@@ -147,7 +163,7 @@ def parse_stage(
             base = scorer_preset(stype, mode=mode, contact_source=contact_source or "segmentation")
             stype = base.pop("type")
         reg = registry.get(family, stype, where=f"{path}: type")
-        options = {**_run_defaults(reg.config, mode, contact_source), **base, **data}
+        options = {**_run_defaults(reg, mode, contact_source), **base, **data}
         label = label or path.stem
     elif family == "grasp_scorers" and text in SCORER_PRESETS:
         d = scorer_preset(text, mode=mode, contact_source=contact_source or "segmentation")
@@ -164,7 +180,7 @@ def parse_stage(
                 f"{e}{extra} Or give a YAML file {{type: NAME, ...options}}."
             ) from None
         stype = text
-        options = _run_defaults(reg.config, mode, contact_source)
+        options = _run_defaults(reg, mode, contact_source)
         label = label or text
     if reg.config is not None:
         validate_model(

@@ -35,6 +35,9 @@ def _make_stiffness_stability(options: StiffnessStabilityOptions):
 # read by `gentlegrasp validate`: a config with these scorers and no estimator is refused
 _make_stiffness_fge.needs_stiffness = True  # type: ignore[attr-defined]
 _make_stiffness_stability.needs_stiffness = True  # type: ignore[attr-defined]
+# read by `gentlegrasp evaluate grasps`: `mode` and `contact_source` follow the run unless set
+for _make in (_make_fge, _make_stiffness_fge, _make_stiffness_stability):
+    _make.run_options = ("mode", "contact_source")  # type: ignore[attr-defined]
 
 
 @hookimpl
