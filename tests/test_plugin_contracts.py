@@ -259,3 +259,90 @@ def test_evaluate_fills_mode_and_contact_source_only_into_scorers_that_ask(regis
         seg = {**kw, "contact_source": "segmentation"}
         st = parse_stage(name, "grasp_scorers", registry, **seg)
         assert st.options == {"mode": "single", "contact_source": "segmentation"}, name
+
+
+# ------------------------------------------------ scorer preset names are reserved
+class _PresetNamePlugin:
+    @hookimpl
+    def register_grasp_scorers(self, register):
+        register("rerank", Scorer, config=FreeOptions, description="my rerank")
+        register("mine_ok", Scorer, config=FreeOptions)
+
+
+@pytest.fixture
+def presets(registry):
+    import gentlegrasp_fge.plugin
+
+    registry.register_plugin(gentlegrasp_fge.plugin, name="fge")
+    rec = registry.register_plugin(_PresetNamePlugin(), name="pre")
+    return registry, rec
+
+
+def test_a_scorer_named_like_a_preset_is_refused_as_a_conflict(presets):
+    reg, rec = presets
+    assert rec.status == "conflict" and rec.failed and rec.error is None
+    assert rec.conflicts == [
+        "grasp_scorers 'rerank' is reserved: the scorer preset 'rerank' (stiffness_fge with "
+        "preset options) in `evaluate grasps`, `demo`, `validate` and `run`; rename the scorer"
+    ]
+    assert rec.registered["grasp_scorers"] == ["rerank", "mine_ok"]  # listed as registered
+    assert "rerank" not in reg.names("grasp_scorers") and "mine_ok" in reg.names("grasp_scorers")
+    with pytest.raises(ConfigError) as e:
+        reg.get("grasp_scorers", "rerank", where="--scorer")
+    assert "the registration by plugin pre is refused" in str(e.value)
+    assert "GENTLEGRASP_DISABLE_PLUGINS=pre" in str(e.value)
+    reg.unregister_plugin("pre")  # nothing of it is left behind
+    with pytest.raises(ConfigError, match="unknown grasp scorer 'rerank'"):
+        reg.get("grasp_scorers", "rerank", where="--scorer")
+
+
+def test_every_command_takes_a_preset_name_for_the_preset(presets, tmp_path):
+    from gentlegrasp.demo import load_demo_config
+    from gentlegrasp.evaluation import SCORER_PRESETS, parse_stage
+
+    reg, _ = presets
+    want = {k: v for k, v in SCORER_PRESETS["rerank"].items() if k != "type"}
+    # validate / run
+    cfg = validate_config(
+        {"backend": {"type": "fake"}, "sensor": {"type": "fake_cam"},
+         "estimator": {"type": "ground_truth"}, "scorer": {"type": "rerank", "rerank_pool": 4}},
+        registry=reg,
+    )  # fmt: skip
+    assert cfg.scorer.type == "stiffness_fge"
+    assert cfg.scorer.options == {**want, "rerank_pool": 4}
+    # evaluate grasps
+    st = parse_stage("rerank", "grasp_scorers", reg, option="--scorer", contact_source="depth")
+    assert st.type == "stiffness_fge" and st.options.items() >= want.items()
+    # demo (its scorer and a comparison)
+    f = tmp_path / "demo.yaml"
+    f.write_text(
+        "backend: {type: fake}\nsensor: {type: fake_cam}\nestimator: {type: ground_truth}\n"
+        "scorer: {type: rerank}\ncompare: {other: {type: rerank}}\n"
+    )
+    demo = load_demo_config(f, {}, reg)
+    assert demo.scorer.type == demo.compare["other"].type == "stiffness_fge"
+
+
+def test_plugins_command_reports_a_preset_name_as_a_conflict(tmp_path):
+    from test_core_thirdparty import _cli, _make_dist
+
+    site = tmp_path / "site"
+    site.mkdir()
+    src = """
+        from gentlegrasp import hookimpl
+
+        class S:
+            def score(self, frame, stiffness, gripper):
+                return []
+
+        @hookimpl
+        def register_grasp_scorers(register):
+            register("stability", S)
+    """
+    _make_dist(site, "gg-preset", "gg_preset_plugin", src, ep_name="preset")
+    r = _cli(site, "plugins")
+    assert r.returncode == 1, r.stderr
+    assert "preset  [conflict]  gg-preset 1.2.3" in r.stdout
+    assert "conflict: grasp_scorers 'stability' is reserved: the scorer preset" in r.stdout
+    assert "failed or conflict: preset (gg-preset 1.2.3); skip one with " in r.stderr
+    assert "GENTLEGRASP_DISABLE_PLUGINS=NAME" in r.stderr

@@ -181,7 +181,7 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             f"{source}: top level must be a mapping of sections "
             f"(backend, sensor, estimator, scorer, ...), got {type(data).__name__}"
         )
-    cfg = validate_model(PipelineConfig, data, where=f"{source}: ")
+    cfg = _expand_preset(validate_model(PipelineConfig, data, where=f"{source}: "))
     reg = registry if registry is not None else get_registry()
     for section, family in _STAGE_FAMILIES.items():
         stage: StageConfig | None = getattr(cfg, section)
@@ -223,6 +223,22 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
     if cfg.scene.load is not None:
         check_scene_file(cfg.scene.load, where=f"{source}: scene.load")
     return cfg
+
+
+def _expand_preset(cfg: PipelineConfig) -> PipelineConfig:
+    """``scorer: {type: PRESET, ...}`` for a reserved preset name (``eq8``, ``rerank``,
+    ``stability``; see :func:`gentlegrasp.plugins.reserved_name`) -> the preset's scorer with
+    the preset's options, overridden by the given ones, as in ``evaluate grasps`` and ``demo``.
+    ``mode`` and ``contact_source`` stay the scorer's own defaults unless given (one grasp,
+    as in any config)."""
+    from .evaluation._stages import SCORER_PRESETS
+    from .plugins import reserved_name
+
+    name = cfg.scorer.type
+    if not reserved_name("grasp_scorers", name):
+        return cfg
+    stage = StageConfig.model_validate({**SCORER_PRESETS[name], **cfg.scorer.options})
+    return cfg.model_copy(update={"scorer": stage})
 
 
 def _check_protocol(section: str, stage: StageConfig, entry: Any, reg: Any, source: str) -> None:

@@ -22,7 +22,8 @@ reject a bad value before anything runs.
 
 Names are global per family. When two plugins register the same name neither wins: the name is
 a conflict, and a config that uses it fails (in ``validate`` and ``run``) with an error naming
-both plugins and their distributions. A ``@hookimpl`` function whose name is not one of the hooks
+both plugins and their distributions. The scorer preset names ``eq8``, ``rerank`` and
+``stability`` are reserved: registering one is reported as a conflict and refused. A ``@hookimpl`` function whose name is not one of the hooks
 below is never called; ``gentlegrasp plugins`` shows it as a warning.
 """
 

@@ -193,6 +193,8 @@ class Registry:
         self.records: dict[str, PluginRecord] = {}
         self._entries: dict[str, dict[str, Registration]] = {fam: {} for fam in FAMILIES}
         self._conflicts: dict[str, dict[str, list[Registration]]] = {fam: {} for fam in FAMILIES}
+        #: Registrations refused because their name is reserved (a scorer preset's).
+        self._refused: dict[str, dict[str, list[Registration]]] = {fam: {} for fam in FAMILIES}
 
     # ------------------------------------------------------------------ loading
     def load(self, *, defaults: bool = True, entry_points: bool = True) -> Registry:
@@ -360,6 +362,10 @@ class Registry:
                         self._clear_conflict(r.plugin, fam, n)
             for n in [n for n, r in self._entries[fam].items() if r.plugin == plugin_name]:
                 del self._entries[fam][n]
+            for n, regs in list(self._refused[fam].items()):
+                regs[:] = [r for r in regs if r.plugin != plugin_name]
+                if not regs:
+                    del self._refused[fam][n]
 
     def _clear_conflict(self, plugin_name: str, family: str, name: str) -> None:
         rec = self.records.get(plugin_name)
@@ -398,6 +404,13 @@ class Registry:
             if not description and factory.__doc__:
                 description = factory.__doc__.strip().splitlines()[0]
             reg = Registration(family, name, factory, config, str(description), record.name)
+            reserved = reserved_name(family, name)
+            if reserved:  # listed, but never used: the name means the core's preset everywhere
+                self._refused[family].setdefault(name, []).append(reg)
+                record.conflicts.append(f"{family} {name!r} {reserved}; rename the scorer")
+                record.registered[family].append(name)
+                record.descriptions.setdefault(family, {})[name] = reg.description
+                return
             existing = self._entries[family].get(name)
             if existing is not None and existing.plugin == record.name:
                 raise PluginError(f"{family} {name!r} registered twice by {record.name}")
@@ -474,6 +487,15 @@ class Registry:
             )
         if isinstance(name, str) and name in entries:
             return entries[name]
+        if isinstance(name, str) and name in self._refused[family]:
+            regs = self._refused[family][name]
+            owners = " and ".join(self._label(r.plugin) for r in regs)
+            skip = ",".join(r.plugin for r in regs)
+            raise ConfigError(
+                f"{where}: {family[:-1].replace('_', ' ')} {name!r} {reserved_name(family, name)}; "
+                f"the registration by plugin {owners} is refused (rename it there, or skip it "
+                f"with {DISABLE_ENV}={skip})"
+            )
         raise ConfigError(
             unknown_name_message(
                 where,
@@ -507,6 +529,25 @@ class Registry:
 
     def registrations(self, family: str) -> list[Registration]:
         return [self._entries[_check_family(family)][n] for n in self.names(family)]
+
+
+def reserved_name(family: str, name: str) -> str:
+    """Why ``name`` may not be registered in ``family`` ("" when it may): the scorer presets of
+    :data:`gentlegrasp.evaluation.SCORER_PRESETS` whose stage is another scorer (``rerank`` is
+    ``stiffness_fge`` with options; ``fge`` is the ``fge`` scorer itself, so not reserved) mean
+    the preset in ``evaluate grasps``, ``demo``, ``validate`` and ``run`` alike. A plugin's
+    scorer of that name would be shadowed in some commands and used in others."""
+    if family != "grasp_scorers":
+        return ""
+    from .evaluation._stages import SCORER_PRESETS
+
+    preset = SCORER_PRESETS.get(name)
+    if preset is None or preset["type"] == name:
+        return ""
+    return (
+        f"is reserved: the scorer preset {name!r} ({preset['type']} with preset options) in "
+        "`evaluate grasps`, `demo`, `validate` and `run`"
+    )
 
 
 def unknown_name_message(
