@@ -346,3 +346,74 @@ def test_plugins_command_reports_a_preset_name_as_a_conflict(tmp_path):
     assert "conflict: grasp_scorers 'stability' is reserved: the scorer preset" in r.stdout
     assert "failed or conflict: preset (gg-preset 1.2.3); skip one with " in r.stderr
     assert "GENTLEGRASP_DISABLE_PLUGINS=NAME" in r.stderr
+
+
+# ------------------------------------------- sub-commands a plugin adds to an existing group
+def _root():
+    import click
+
+    @click.group()
+    def root():
+        pass
+
+    @root.group("evaluate")
+    def evaluate():
+        pass
+
+    @evaluate.command("grasps")
+    def grasps():
+        pass
+
+    return root
+
+
+def test_subcommands_added_to_a_group_are_listed_and_cannot_replace(registry):
+    import click
+
+    class Adds:
+        @hookimpl
+        def register_commands(self, cli):
+            cli.commands["evaluate"].add_command(click.Command("mine"))
+            cli.add_command(click.Command("hello"))
+
+    class Replaces:
+        @hookimpl
+        def register_commands(self, cli):
+            cli.commands["evaluate"].add_command(click.Command("grasps"))  # the core's
+            cli.commands["evaluate"].add_command(click.Command("theirs"))
+
+    class Fails:
+        @hookimpl
+        def register_commands(self, cli):
+            cli.commands["evaluate"].add_command(click.Command("half"))
+            raise RuntimeError("boom")
+
+    root = _root()
+    core_grasps = root.commands["evaluate"].commands["grasps"]
+    adds = registry.register_plugin(Adds(), name="adds")
+    repl = registry.register_plugin(Replaces(), name="repl")
+    fails = registry.register_plugin(Fails(), name="fails")
+    registry.add_commands(root)
+    assert adds.commands == ["evaluate mine", "hello"] and adds.error is None
+    assert (
+        repl.error == "register_commands tried to replace the command 'evaluate grasps' of the core"
+    )
+    assert repl.commands == ["evaluate theirs"]  # what it added beside stays
+    assert fails.error.startswith("register_commands failed: RuntimeError: boom")
+    assert root.commands["evaluate"].commands["grasps"] is core_grasps
+    assert sorted(root.commands["evaluate"].commands) == ["grasps", "mine", "theirs"]
+    from gentlegrasp.cli import _plugin_lines
+
+    assert "    command evaluate mine" in _plugin_lines(adds)
+
+
+def test_the_slow_import_warning_says_the_real_times(tmp_path):
+    from test_core_thirdparty import HANGS, _cli, _make_dist
+
+    s = tmp_path / "site"
+    s.mkdir()
+    _make_dist(s, "gg-hangs", "gg_hangs_plugin", HANGS, ep_name="hangs")
+    r = _cli(s, "--help", env={"GENTLEGRASP_PLUGIN_TIMEOUT": "1.5"}, timeout=60)
+    assert r.returncode == 0
+    assert "still importing plugin hangs (gg-hangs 1.2.3) after 0.75 s;" in r.stderr
+    assert "(gives up after 1.5 s)" in r.stderr

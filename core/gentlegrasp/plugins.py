@@ -438,31 +438,34 @@ class Registry:
     def add_commands(self, cli: Any) -> None:
         """Let every loaded plugin add CLI sub-commands; a failing plugin is recorded, not fatal.
 
-        A plugin may add commands but not replace or remove an existing one (the core's or an
-        earlier plugin's): such a change is undone and recorded as the plugin's error.
+        A plugin may add commands, also to an existing group (``evaluate stiffness``), but not
+        replace or remove an existing one (the core's or an earlier plugin's): such a change is
+        undone and recorded as the plugin's error. What it added is listed on its record as
+        ``"NAME"`` or ``"GROUP NAME"``.
         """
         commands: dict[str, Any] = getattr(cli, "commands", {})
-        owners = dict.fromkeys(commands, "the core")
+        owners = {c: "the core" for c in _command_paths(commands)}
         for impl in self.pm.hook.register_commands.get_hookimpls():
             name = self.pm.get_name(impl.plugin)
             rec = self.records.get(name)
-            before = dict(commands)
+            before = _command_tree(commands)
             try:
                 impl.function(cli=cli)
             except Exception as exc:  # noqa: BLE001
                 if rec is not None:
                     rec.error = f"register_commands failed: {_short_error(exc)}"
-                commands.clear()
-                commands.update(before)
+                _restore_commands(commands, before)
                 continue
-            taken = sorted(c for c, obj in before.items() if commands.get(c) is not obj)
-            for c in taken:
-                commands[c] = before[c]
-            if taken and rec is not None:
-                rec.error = "register_commands tried to replace " + ", ".join(
-                    f"the command {c!r} of {owners[c]}" for c in taken
-                )
-            new = sorted(set(commands) - set(before))
+            after = _command_paths(commands)
+            taken = sorted(c for c, obj in _flat(before).items() if after.get(c) is not obj)
+            if taken:
+                _restore_commands(commands, before, keep_new=True)
+                after = _command_paths(commands)
+                if rec is not None:
+                    rec.error = "register_commands tried to replace " + ", ".join(
+                        f"the command {c!r} of {owners[c]}" for c in taken
+                    )
+            new = sorted(set(after) - set(_flat(before)))
             for c in new:
                 owners[c] = f"plugin {self._label(name)}"
             if rec is not None:
@@ -529,6 +532,52 @@ class Registry:
 
     def registrations(self, family: str) -> list[Registration]:
         return [self._entries[_check_family(family)][n] for n in self.names(family)]
+
+
+def _subcommands(obj: Any) -> dict[str, Any] | None:
+    """The sub-commands of a click group (its ``commands`` dict), None for a plain command."""
+    subs = getattr(obj, "commands", None)
+    return subs if isinstance(subs, dict) else None
+
+
+def _command_tree(commands: dict[str, Any]) -> dict[str, tuple[Any, dict[str, Any] | None]]:
+    """A snapshot of ``commands``: name -> (command, a copy of its sub-commands or None)."""
+    return {c: (obj, dict(_subcommands(obj) or {}) or None) for c, obj in commands.items()}
+
+
+def _flat(tree: dict[str, tuple[Any, dict[str, Any] | None]]) -> dict[str, Any]:
+    """``"NAME"`` and ``"GROUP NAME"`` -> command, of a :func:`_command_tree` snapshot."""
+    out = {c: obj for c, (obj, _) in tree.items()}
+    for c, (_, subs) in tree.items():
+        out.update({f"{c} {s}": o for s, o in (subs or {}).items()})
+    return out
+
+
+def _command_paths(commands: dict[str, Any]) -> dict[str, Any]:
+    """``"NAME"`` and ``"GROUP NAME"`` (one level of groups) -> command, as they are now."""
+    return _flat(_command_tree(commands))
+
+
+def _restore_commands(
+    commands: dict[str, Any],
+    before: dict[str, tuple[Any, dict[str, Any] | None]],
+    *,
+    keep_new: bool = False,
+) -> None:
+    """Put the commands (and the groups' sub-commands) of ``before`` back; with ``keep_new``
+    what was added beside them stays, else it is removed too."""
+    added = {c: o for c, o in commands.items() if c not in before} if keep_new else {}
+    commands.clear()
+    commands.update({c: obj for c, (obj, _) in before.items()})
+    commands.update(added)
+    for _c, (obj, subs) in before.items():
+        cur = _subcommands(obj)
+        if cur is None:
+            continue
+        extra = {s: o for s, o in cur.items() if s not in (subs or {})} if keep_new else {}
+        cur.clear()
+        cur.update(subs or {})
+        cur.update(extra)
 
 
 def reserved_name(family: str, name: str) -> str:
@@ -613,22 +662,25 @@ def _timed_import(load: Callable[[], Any], rec: PluginRecord) -> Any:
     :data:`SLOW_IMPORT_S` and, in the main thread where no other alarm is set, a hard timeout."""
     skip = f"{DISABLE_ENV}={rec.name}"
     timeout = _import_timeout()
-
-    def warn() -> None:
-        print(
-            f"warning: still importing plugin {rec.label} after {SLOW_IMPORT_S:.0f} s; "
-            f"if it hangs, press Ctrl-C and skip it with {skip} (gives up after {timeout:.0f} s)",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    timer = threading.Timer(min(SLOW_IMPORT_S, timeout * 0.5), warn)
-    timer.daemon = True
+    delay = min(SLOW_IMPORT_S, timeout * 0.5)  # the warning comes before the timeout
     use_alarm = (
         hasattr(signal, "setitimer")
         and threading.current_thread() is threading.main_thread()
         and signal.getitimer(signal.ITIMER_REAL)[0] == 0
     )
+    # the real numbers: GENTLEGRASP_PLUGIN_TIMEOUT=2 warns after 1 s and gives up after 2 s
+    gives_up = f" (gives up after {timeout:g} s)" if use_alarm else ""
+
+    def warn() -> None:
+        print(
+            f"warning: still importing plugin {rec.label} after {delay:g} s; "
+            f"if it hangs, press Ctrl-C and skip it with {skip}{gives_up}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    timer = threading.Timer(delay, warn)
+    timer.daemon = True
     old_handler = None
     if use_alarm:
 
