@@ -417,3 +417,23 @@ def test_the_slow_import_warning_says_the_real_times(tmp_path):
     assert r.returncode == 0
     assert "still importing plugin hangs (gg-hangs 1.2.3) after 0.75 s;" in r.stderr
     assert "(gives up after 1.5 s)" in r.stderr
+
+
+def test_evaluate_refuses_a_stage_class_that_cannot_satisfy_its_protocol(reg):
+    from gentlegrasp.evaluation import parse_stage
+
+    class P:
+        @hookimpl
+        def register_grasp_scorers(self, register):
+            register("not_a_scorer", NoIntrinsics)
+
+    reg.register_plugin(P(), name="p")
+    with pytest.raises(StageError) as e:
+        parse_stage("not_a_scorer", "grasp_scorers", reg, option="--scorer")
+    assert e.value.exit_code == 1
+    assert str(e.value).startswith(
+        "--scorer not_a_scorer: 'not_a_scorer' (plugin p): its factory is the class "
+        "NoIntrinsics, which does not satisfy GraspScorer (missing: score;"
+    )
+    with pytest.raises(StageError, match=r"\(plugin sens\).*Sensor \(missing: intrinsics;"):
+        parse_stage("no_intrinsics", "sensors", reg, option="--sensor")

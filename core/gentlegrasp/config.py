@@ -38,6 +38,7 @@ __all__ = [
     "PreprocessConfig",
     "SceneConfig",
     "StageConfig",
+    "check_protocol",
     "format_validation_error",
     "load_config",
     "load_json_file",
@@ -194,7 +195,7 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             raise ConfigError(
                 f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
             )
-        _check_protocol(section, stage, entry, reg, source)
+        check_protocol(family, entry, f"{source}: {section} {stage.type!r} ({reg.describe(entry)})")
     if cfg.backend is None:
         _check_without_backend(cfg, source, reg)
     else:
@@ -241,23 +242,22 @@ def _expand_preset(cfg: PipelineConfig) -> PipelineConfig:
     return cfg.model_copy(update={"scorer": stage})
 
 
-def _check_protocol(section: str, stage: StageConfig, entry: Any, reg: Any, source: str) -> None:
-    """Refuse a stage whose factory is a class that certainly lacks a member of the section's
-    Protocol (:func:`gentlegrasp.protocols.known_missing`): ``run`` would refuse what it builds,
-    with the same message and exit status 1."""
+def check_protocol(family: str, entry: Any, who: str) -> None:
+    """Refuse a stage of ``family`` whose factory is a class that certainly lacks a member of
+    the family's Protocol (:func:`gentlegrasp.protocols.known_missing`): ``run`` would refuse
+    what it builds, with the same message (``who``: the stage and its plugin) and exit status 1."""
     from . import protocols
 
     proto = {
-        "backend": protocols.Backend,
-        "sensor": protocols.Sensor,
-        "estimator": protocols.StiffnessEstimator,
-        "scorer": protocols.GraspScorer,
-    }[section]
-    missing = protocols.known_missing(proto, entry.factory)
+        "backends": protocols.Backend,
+        "sensors": protocols.Sensor,
+        "stiffness_estimators": protocols.StiffnessEstimator,
+        "grasp_scorers": protocols.GraspScorer,
+    }.get(family)
+    missing = protocols.known_missing(proto, entry.factory) if proto is not None else []
     if missing:
         from .pipeline import unsatisfied
 
-        who = f"{source}: {section} {stage.type!r} ({reg.describe(entry)})"
         what = f"its factory is the class {entry.factory.__name__}"
         raise unsatisfied(who, what, proto, missing)
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..config import load_yaml, validate_model
+from ..config import check_protocol, load_yaml, validate_model
 from ..errors import ConfigError
 from ..plugins import Registration, Registry
 
@@ -188,4 +188,5 @@ def parse_stage(
         )
     elif options:
         raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
+    check_protocol(family, reg, f"{source}: {stype!r} ({registry.describe(reg)})")
     return StageSpec(label=label, type=stype, options=options, source=source)
