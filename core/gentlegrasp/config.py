@@ -38,6 +38,7 @@ __all__ = [
     "PreprocessConfig",
     "SceneConfig",
     "StageConfig",
+    "check_protocol",
     "format_validation_error",
     "load_config",
     "load_json_file",
@@ -181,7 +182,7 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             f"{source}: top level must be a mapping of sections "
             f"(backend, sensor, estimator, scorer, ...), got {type(data).__name__}"
         )
-    cfg = validate_model(PipelineConfig, data, where=f"{source}: ")
+    cfg = _expand_preset(validate_model(PipelineConfig, data, where=f"{source}: "))
     reg = registry if registry is not None else get_registry()
     for section, family in _STAGE_FAMILIES.items():
         stage: StageConfig | None = getattr(cfg, section)
@@ -194,6 +195,7 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             raise ConfigError(
                 f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
             )
+        check_protocol(family, entry, f"{source}: {section} {stage.type!r} ({reg.describe(entry)})")
     if cfg.backend is None:
         _check_without_backend(cfg, source, reg)
     else:
@@ -222,6 +224,42 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
     if cfg.scene.load is not None:
         check_scene_file(cfg.scene.load, where=f"{source}: scene.load")
     return cfg
+
+
+def _expand_preset(cfg: PipelineConfig) -> PipelineConfig:
+    """``scorer: {type: PRESET, ...}`` for a reserved preset name (``eq8``, ``rerank``,
+    ``stability``; see :func:`gentlegrasp.plugins.reserved_name`) -> the preset's scorer with
+    the preset's options, overridden by the given ones, as in ``evaluate grasps`` and ``demo``.
+    ``mode`` and ``contact_source`` stay the scorer's own defaults unless given (one grasp,
+    as in any config)."""
+    from .evaluation._stages import SCORER_PRESETS
+    from .plugins import reserved_name
+
+    name = cfg.scorer.type
+    if not reserved_name("grasp_scorers", name):
+        return cfg
+    stage = StageConfig.model_validate({**SCORER_PRESETS[name], **cfg.scorer.options})
+    return cfg.model_copy(update={"scorer": stage})
+
+
+def check_protocol(family: str, entry: Any, who: str) -> None:
+    """Refuse a stage of ``family`` whose factory is a class that certainly lacks a member of
+    the family's Protocol (:func:`gentlegrasp.protocols.known_missing`): ``run`` would refuse
+    what it builds, with the same message (``who``: the stage and its plugin) and exit status 1."""
+    from . import protocols
+
+    proto = {
+        "backends": protocols.Backend,
+        "sensors": protocols.Sensor,
+        "stiffness_estimators": protocols.StiffnessEstimator,
+        "grasp_scorers": protocols.GraspScorer,
+    }.get(family)
+    missing = protocols.known_missing(proto, entry.factory) if proto is not None else []
+    if missing:
+        from .pipeline import unsatisfied
+
+        what = f"its factory is the class {entry.factory.__name__}"
+        raise unsatisfied(who, what, proto, missing)
 
 
 def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:

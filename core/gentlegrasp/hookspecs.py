@@ -14,13 +14,16 @@ Each ``register_*`` hook receives a ``register`` callback::
 
 ``factory`` is called with the validated config model (or with nothing when ``config`` is None)
 and returns an object that satisfies the family's Protocol in :mod:`gentlegrasp.protocols`.
+Unknown option keys are refused (as ``extra="forbid"`` does) also for a plain
+``pydantic.BaseModel``, unless the model sets ``extra="allow"``.
 ``description`` (default: the first line of the factory's docstring) is shown by
 ``gentlegrasp plugins``. Give the config model's fields bounds so ``gentlegrasp validate`` can
 reject a bad value before anything runs.
 
 Names are global per family. When two plugins register the same name neither wins: the name is
 a conflict, and a config that uses it fails (in ``validate`` and ``run``) with an error naming
-both plugins and their distributions. A ``@hookimpl`` function whose name is not one of the hooks
+both plugins and their distributions. The scorer preset names ``eq8``, ``rerank`` and
+``stability`` are reserved: registering one is reported as a conflict and refused. A ``@hookimpl`` function whose name is not one of the hooks
 below is never called; ``gentlegrasp plugins`` shows it as a warning.
 """
 
@@ -45,7 +48,10 @@ def register_sensors(register: Register) -> None:
 
     A sensor turns a backend's ideal render into what a real camera would deliver (noise, missing
     pixels, its own intrinsics). The built object must satisfy :class:`gentlegrasp.protocols.Sensor`:
-    ``capture(backend) -> Frame``.
+    an attribute ``intrinsics`` (:class:`~gentlegrasp.types.CameraIntrinsics`) and
+    ``capture(backend, T_world_cam=None) -> Frame`` (``T_world_cam`` defaults to
+    ``backend.observation_pose()``; ``backend`` is None in a perception-only pipeline, for a
+    sensor whose factory sets ``needs_backend = False``).
 
     Example::
 
