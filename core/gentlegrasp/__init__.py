@@ -21,6 +21,7 @@ from .types import (
     SceneSpec,
     SceneState,
     StiffnessMap,
+    grasp_pose_cam,
 )
 
 __version__ = "0.1.0"
@@ -40,6 +41,7 @@ __all__ = [
     "StiffnessMap",
     "UserError",
     "__version__",
+    "grasp_pose_cam",
     "hookimpl",
     "hookspec",
 ]

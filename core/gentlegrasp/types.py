@@ -35,6 +35,7 @@ __all__ = [
     "SceneSpec",
     "SceneState",
     "StiffnessMap",
+    "grasp_pose_cam",
 ]
 
 
@@ -290,6 +291,24 @@ class GraspCandidate:
             d["pose_world"] = self.pose_world.tolist()
         d["info"] = _jsonable(self.info)
         return d
+
+
+def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame) -> np.ndarray:
+    """4x4 gripper pose in the camera frame for a top-down grasp at image position (x=col, y=row).
+
+    Origin: the back-projection of (x, y) at ``depth`` (the fingertip level, camera depth in
+    metres) with the frame's intrinsics; z = the camera's optical axis (approach), x = the
+    closing direction ``(cos angle, sin angle, 0)``, y = z cross x. A scorer's candidate gets
+    ``pose_cam=T`` and ``pose_world=frame.T_world_cam @ T`` (the pose a backend executes).
+    """
+    K = frame.intrinsics
+    T = np.eye(4)
+    c, s = math.cos(angle), math.sin(angle)
+    T[:3, 0] = (c, s, 0.0)
+    T[:3, 1] = (-s, c, 0.0)
+    T[:3, 2] = (0.0, 0.0, 1.0)
+    T[:3, 3] = ((x - K.cx) / K.fx * depth, (y - K.cy) / K.fy * depth, depth)
+    return T
 
 
 #: Why a grasp ended the way it did (:attr:`GraspOutcome.reason`).

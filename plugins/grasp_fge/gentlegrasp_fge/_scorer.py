@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 
 from gentlegrasp.metrics import mean_of_stiffness
-from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap
+from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap, grasp_pose_cam
 
 from ._engine import LevelSpec, Peak, encode_levels, evaluate, hand_cells, quantize_stiffness
 from ._images import _threshold, auto_tip_depth, check_depth, clutter_levels, support_depth
@@ -45,22 +45,6 @@ class _Rect(NamedTuple):
     col: int
     angle: float
     opening: float
-
-
-def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame) -> np.ndarray:
-    """4x4 gripper pose in the camera frame for a top-down grasp at image position (x=col, y=row).
-
-    Origin: the back-projection of (x, y) at ``depth`` (the fingertip level); z = the camera's
-    optical axis (approach), x = the closing direction ``(cos angle, sin angle, 0)``, y = z cross x.
-    """
-    K = frame.intrinsics
-    T = np.eye(4)
-    c, s = math.cos(angle), math.sin(angle)
-    T[:3, 0] = (c, s, 0.0)
-    T[:3, 1] = (-s, c, 0.0)
-    T[:3, 2] = (0.0, 0.0, 1.0)
-    T[:3, 3] = ((x - K.cx) / K.fx * depth, (y - K.cy) / K.fy * depth, depth)
-    return T
 
 
 #: ``threads`` apply only when an evaluated map has at least this many lattice points on
