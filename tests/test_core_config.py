@@ -411,7 +411,9 @@ def test_plugin_returning_bad_data_names_stage_plugin_and_distribution(tmp_path,
     registry.register_plugin(_BadDataPlugin(), record=rec)
     p = _write(tmp_path, GOOD.replace("{type: constant, value: 0.4}", "{type: flat, level: 1.5}"))
     code, _, err = _exit_and_stderr(capsys, "run", str(p), "--out", str(tmp_path / "out"))
-    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    # a value the core refuses while the plugin builds its return value is a bad return: exit 1
+    # like a wrong type or shape (docs/plugins.md, "What the core checks"), not bad input
+    assert code == 1 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert err.startswith(
         "error: estimator 'flat' (plugin flat-plugin (gg-flat 1.2.3)) failed in "
         "estimator.estimate(): ValueError: StiffnessMap.values: values must lie in [0.0, 1.0]"

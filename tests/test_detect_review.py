@@ -58,6 +58,7 @@ def test_detect_runs_a_third_party_scorer(d, tmp_path, monkeypatch, capsys):
     """A scorer registered by another plugin is built through the registry with its options."""
     from pydantic import BaseModel, ConfigDict
 
+    from gentlegrasp import grasp_pose_cam
     from gentlegrasp.plugins import get_registry
     from gentlegrasp.types import GraspCandidate
 
@@ -73,9 +74,17 @@ def test_detect_runs_a_third_party_scorer(d, tmp_path, monkeypatch, capsys):
 
         def score(self, frame, stiffness, gripper):
             seen["top_k"], seen["stiffness"] = self.o.top_k, stiffness
+            T = grasp_pose_cam(W // 2, H // 2, 0.0, 0.46, frame)  # every candidate needs one
             return [
                 GraspCandidate(
-                    row=H // 2, col=W // 2, angle=0.0, opening=0.05, depth=0.46, score=1.0
+                    row=H // 2,
+                    col=W // 2,
+                    angle=0.0,
+                    opening=0.05,
+                    depth=0.46,
+                    score=1.0,
+                    pose_cam=T,
+                    pose_world=frame.T_world_cam @ T,
                 )
             ]
 

@@ -25,7 +25,7 @@ from ._viewer.layout import safe_name, write_scene_folder
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
 from .errors import ConfigError, UserError
 from .io import atomic_write_text, output_folder, write_png
-from .pipeline import Pipeline, check_out_dir, config_inputs, px_per_m
+from .pipeline import Pipeline, build_stage, check_out_dir, config_inputs, px_per_m, stage_who
 from .plugins import Registry, get_registry
 from .protocols import GraspScorer
 from .types import SceneSpec
@@ -175,10 +175,15 @@ def run_demo(
     t_start = time.perf_counter()
     pipe = Pipeline.from_config(cfg, registry=reg, source="demo")
     scorers: dict[str, GraspScorer] = {OURS: pipe.scorer}
-    for label, stage in cfg.compare.items():
-        scorers[label] = reg.create(
-            "grasp_scorers", stage.type, stage.options, where=f"demo: compare.{label}"
-        )
+    try:
+        for label, stage in cfg.compare.items():
+            where = f"demo: compare.{label}"
+            entry = reg.get("grasp_scorers", stage.type, where=f"{where}.type")
+            who = pipe.who[_scorer_key(label)] = stage_who(entry, reg, f"compare.{label}")
+            scorers[label] = build_stage(entry, stage.options, who=who, where=where)
+    except BaseException:
+        pipe.close()
+        raise
     rows: list[dict[str, Any]] = []
     columns: list[list[np.ndarray]] = []
     # one swap at the end: an error or interrupt leaves OUT as it was (never scene folders of
@@ -269,26 +274,43 @@ def _write_summary(tmp, out, cfg, scorers, names, rows, columns, poses, t_start)
     return result
 
 
-def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec, cfg: DemoConfig):
-    """Build the scene, capture, estimate, and let every scorer grasp the same untouched scene."""
-    from .evaluation import grasp_mean_of_stiffness
+def _scorer_key(label: str) -> Any:
+    """The key of scorer ``label`` in the pipeline's :class:`~gentlegrasp.pipeline.StageCalls`."""
+    return "scorer" if label == OURS else ("compare", label)
 
-    pipe.backend.reset(spec)
-    frame = pipe.sensor.capture(pipe.backend)
+
+def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec, cfg: DemoConfig):
+    """Build the scene, capture, estimate, and let every scorer grasp the same untouched scene.
+    Every stage call is checked as in ``gentlegrasp run`` (a failure: its one-line error)."""
+    from .evaluation import grasp_mean_of_stiffness
+    from .types import Frame, GraspOutcome, SceneState
+
+    calls, backend = pipe.calls, pipe.backend
+
+    def reset() -> None:
+        state = calls.call("backend", "backend.reset()", backend.reset, spec)
+        calls.expect("backend", "reset()", state, SceneState)
+
+    reset()
+    frame = calls.call("sensor", "sensor.capture()", pipe.sensor.capture, backend)
+    calls.expect("sensor", "capture()", frame, Frame)
     frame_pp = pipe.preprocess(frame)
-    S = pipe.estimator.estimate(frame_pp) if pipe.estimator is not None else None
+    est = pipe.estimator
+    S = calls.estimate("estimator", est, frame_pp) if est is not None else None
     row: dict[str, Any] = {"scorers": {}}
     chosen = {}
     picks = {}
     for label, scorer in scorers.items():
-        cands = scorer.score(frame_pp, S, pipe.gripper)
+        cands = calls.score(_scorer_key(label), scorer, frame_pp, S, pipe.gripper)
         c = cands[0] if cands else None
         res: dict[str, Any] = {"grasp": c.to_dict() if c else None, "mean_of_stiffness": None}
         if c is not None:
             res["mean_of_stiffness"] = grasp_mean_of_stiffness(c, frame, pipe.gripper)
         if c is not None and cfg.execute.enabled:
-            pipe.backend.reset(spec)
-            res["outcome"] = pipe.backend.execute(c, force=cfg.execute.force).to_dict()
+            reset()
+            force = cfg.execute.force
+            outcome = calls.call("backend", "backend.execute()", backend.execute, c, force=force)
+            res["outcome"] = calls.expect("backend", "execute()", outcome, GraspOutcome).to_dict()
         row["scorers"][label] = res
         chosen[label] = c
         picks[label] = (cands[: cfg.output.top_k], res.get("outcome"))

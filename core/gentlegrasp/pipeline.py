@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import tempfile
 import time
@@ -50,7 +51,16 @@ from .types import (
     StiffnessMap,
 )
 
-__all__ = ["STAGES", "Pipeline", "PipelineResult", "StageError", "check_out_dir"]
+__all__ = [
+    "STAGES",
+    "Pipeline",
+    "PipelineResult",
+    "StageCalls",
+    "StageError",
+    "build_stage",
+    "check_out_dir",
+    "stage_who",
+]
 
 #: The steps of :meth:`Pipeline.run`, in order (``estimate`` / ``execute`` may be skipped).
 STAGES = ("reset", "capture", "preprocess", "estimate", "score", "execute")
@@ -273,14 +283,160 @@ class PipelineResult:
         }
 
 
+#: Value types a stage builds from its own numbers (not read from the user's files): a
+#: ``ValueError`` raised while one of them is built inside a stage call is a bad return value
+#: (exit status 1, like a wrong type or shape), not bad input.
+_RETURNED_TYPES = (StiffnessMap, GraspCandidate, GraspOutcome)
+
+
+def _built_invalid(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised by the validation of a :data:`_RETURNED_TYPES` value (its
+    traceback passes through that class's ``__post_init__``)."""
+    codes = {cls.__post_init__.__code__ for cls in _RETURNED_TYPES}
+    tb = exc.__traceback__
+    while tb is not None:
+        if tb.tb_frame.f_code in codes:
+            return True
+        tb = tb.tb_next
+    return False
+
+
 def _stage_failure(who: str, step: str, exc: BaseException) -> StageError:
-    user_side = isinstance(exc, _USER_SIDE)
+    user_side = isinstance(exc, _USER_SIDE) and not (
+        isinstance(exc, ValueError) and _built_invalid(exc)
+    )
     detail = str(exc) if isinstance(exc, UserError) else f"{type(exc).__name__}: {exc}"
     detail = " ".join(detail.split())  # one line
     hint = "" if user_side else " (a bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"
     return StageError(
         f"{who} failed in {step}: {clip(detail, 400)}{hint}", exit_code=2 if user_side else 1
     )
+
+
+_FAMILY_KIND = {
+    "backends": "backend",
+    "sensors": "sensor",
+    "stiffness_estimators": "estimator",
+    "grasp_scorers": "scorer",
+}
+
+
+def stage_who(entry: Registration, registry: Registry, label: str | None = None) -> str:
+    """How error messages name a stage: ``scorer 'highest' (plugin mine (gentlegrasp-mine
+    0.1.0))``, as ``gentlegrasp run`` does; with ``label`` (e.g. ``"--scorer s_raise"``, the
+    command-line name of a stage whose label differs from its type) that label first."""
+    kind = _FAMILY_KIND.get(entry.family, entry.family)
+    who = f"{kind} {entry.name!r} ({registry.describe(entry)})"
+    return f"{label}: {who}" if label else who
+
+
+def build_stage(
+    entry: Registration, options: dict[str, Any] | None, *, who: str, where: str
+) -> Any:
+    """``entry.build(options)``: invalid options stay the :class:`ConfigError` naming ``where``;
+    anything the factory raises becomes the :class:`StageError` of :func:`_stage_failure`
+    (``WHO failed in its factory: ...``)."""
+    try:
+        return entry.build(options, where=where)
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+        raise _stage_failure(who, "its factory", exc) from exc
+
+
+class StageCalls:
+    """The calls into stages and the checks of what they return, one implementation for
+    ``gentlegrasp run`` (:class:`Pipeline`), ``evaluate grasps``, ``detect`` and ``demo``.
+
+    ``who`` maps a key (``"scorer"``, or ``("scorer", label)`` where several stages of a kind
+    run) to the stage's name for messages (:func:`stage_who`). Every failure is a one-line
+    :class:`StageError` naming the stage and its plugin: an exception raised in the call exits
+    with 2 when it points at the input (``ValueError``, ``OSError``, a user error) and 1
+    otherwise; a bad return value (wrong type, a stiffness map of the wrong shape or with NaN,
+    a candidate without ``pose_world`` or with its centre outside the image) exits with 1.
+    """
+
+    def __init__(self, who: dict[Any, str] | None = None) -> None:
+        self.who: dict[Any, str] = who if who is not None else {}
+
+    def name(self, key: Any) -> str:
+        if key in self.who:
+            return self.who[key]
+        return f"{key[0]} {key[1]!r}" if isinstance(key, tuple) else str(key)
+
+    def call(self, key: Any, step: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        """``fn(*args, **kw)``; its failure becomes a StageError naming the stage."""
+        try:
+            return fn(*args, **kw)
+        except StageError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+            raise _stage_failure(self.name(key), step, exc) from exc
+
+    def bad_return(self, key: Any, what: str) -> StageError:
+        return StageError(f"{self.name(key)}: {what}", exit_code=1)
+
+    def expect(self, key: Any, step: str, value: Any, kind: type | tuple[type, ...]) -> Any:
+        if not isinstance(value, kind):
+            names = (
+                " or ".join(k.__name__ for k in kind) if isinstance(kind, tuple) else kind.__name__
+            )
+            raise self.bad_return(key, f"{step} returned {type(value).__name__}, expected {names}")
+        return value
+
+    def check_map(self, key: Any, stiffness: Any, frame: Frame) -> StiffnessMap:
+        """What ``estimate(frame)`` returned: a StiffnessMap of the frame's shape."""
+        self.expect(key, "estimate()", stiffness, StiffnessMap)
+        if stiffness.shape != frame.shape:
+            raise self.bad_return(
+                key,
+                f"estimate() returned a {stiffness.shape} stiffness map for a {frame.shape} frame",
+            )
+        return stiffness
+
+    def check_candidates(self, key: Any, cands: Any, frame: Frame) -> list[GraspCandidate]:
+        """What ``score(frame, ...)`` returned: a list (or tuple) of GraspCandidates, each with
+        a ``pose_world`` (what a backend executes) and its pixel centre inside the image."""
+        self.expect(key, "score()", cands, (list, tuple))
+        H, W = frame.shape
+        for i, c in enumerate(cands):
+            self.expect(key, "score()", c, GraspCandidate)
+            if c.pose_world is None:
+                raise self.bad_return(
+                    key,
+                    f"score() returned candidate {i} without pose_world; every candidate needs "
+                    "its world pose (T = gentlegrasp.grasp_pose_cam(col, row, angle, depth, "
+                    "frame); pose_world = frame.T_world_cam @ T)",
+                )
+            ok = all(
+                isinstance(v, int | float | np.integer | np.floating) and math.isfinite(v)
+                for v in (c.row, c.col)
+            )
+            if not (ok and 0 <= c.row < H and 0 <= c.col < W):
+                raise self.bad_return(
+                    key,
+                    f"score() returned candidate {i} centred at pixel (row {c.row!r}, col "
+                    f"{c.col!r}), outside the {H} x {W} image (rows 0-{H - 1}, columns "
+                    f"0-{W - 1})",
+                )
+        return list(cands)
+
+    def estimate(self, key: Any, estimator: StiffnessEstimator, frame: Frame) -> StiffnessMap:
+        """``estimator.estimate(frame)``, called and checked."""
+        S = self.call(key, "estimator.estimate()", estimator.estimate, frame)
+        return self.check_map(key, S, frame)
+
+    def score(
+        self,
+        key: Any,
+        scorer: GraspScorer,
+        frame: Frame,
+        stiffness: StiffnessMap | None,
+        gripper: GripperSpec,
+    ) -> list[GraspCandidate]:
+        """``scorer.score(frame, stiffness, gripper)``, called and checked."""
+        cands = self.call(key, "scorer.score()", scorer.score, frame, stiffness, gripper)
+        return self.check_candidates(key, cands, frame)
 
 
 class Pipeline:
@@ -301,8 +457,11 @@ class Pipeline:
     ) -> None:
         self.backend, self.sensor, self.estimator, self.scorer = backend, sensor, estimator, scorer
         self.gripper, self.config, self.source = gripper, config, source
-        #: Per section, ``"section 'name' (plugin P (DIST VERSION))"`` for error messages.
-        self.who: dict[str, str] = dict(who or {})
+        #: Per section, ``"section 'name' (plugin P (DIST VERSION))"`` for error messages (the
+        #: demo adds its compared scorers under ``("compare", label)``).
+        self.who: dict[Any, str] = dict(who or {})
+        #: The stage calls and the checks of their returns (shared with the other commands).
+        self.calls = StageCalls(self.who)
 
     @classmethod
     def from_config(
@@ -382,30 +541,6 @@ class Pipeline:
             return max(int(len(self.sensor)), 1)  # type: ignore[arg-type]
         return 1
 
-    def _call(self, section: str, step: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
-        """Call a stage method; its failure becomes a StageError naming the plugin."""
-        try:
-            return fn(*args, **kw)
-        except KeyboardInterrupt:
-            raise
-        except StageError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
-            who = self.who.get(section, section)
-            raise _stage_failure(who, step, exc) from exc
-
-    def _expect(self, section: str, step: str, value: Any, kind: type | tuple[type, ...]) -> Any:
-        if not isinstance(value, kind):
-            names = (
-                " or ".join(k.__name__ for k in kind) if isinstance(kind, tuple) else kind.__name__
-            )
-            raise StageError(
-                f"{self.who.get(section, section)}: {step} returned {type(value).__name__}, "
-                f"expected {names}",
-                exit_code=1,
-            )
-        return value
-
     def scene_request(self) -> SceneSpec | SceneState:
         sc = self.config.scene
         if sc.load:
@@ -437,9 +572,18 @@ class Pipeline:
         for ``gentlegrasp run --view``."""
         timings: dict[str, float] = {}
 
-        def step(section: str, name: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        def step(
+            section: str,
+            name: str,
+            check: Callable[[Any], Any] | None,
+            fn: Callable[..., Any],
+            *args: Any,
+            **kw: Any,
+        ) -> Any:  # the call, its check (before anyone sees the value), timing and reports
             t = time.perf_counter()
-            value = self._call(section, name, fn, *args, **kw)
+            value = self.calls.call(section, name, fn, *args, **kw)
+            if check is not None:
+                value = check(value)
             key = _STEP_KEY[name]
             timings[key] = round(time.perf_counter() - t, 6)
             if progress is not None:
@@ -448,38 +592,48 @@ class Pipeline:
                 observe(key, value)
             return value
 
+        calls = self.calls
+
+        def expect(section: str, what: str, kind: type) -> Callable[[Any], Any]:
+            return lambda value: calls.expect(section, what, value, kind)
+
         state = None
         if self.backend is not None:
-            request = self.scene_request()
-            state = step("backend", "backend.reset()", self.backend.reset, request)
-            self._expect("backend", "reset()", state, SceneState)
-        frame = step("sensor", "sensor.capture()", self.sensor.capture, self.backend)
-        self._expect("sensor", "capture()", frame, Frame)
-        frame_pp = step("preprocess", "preprocessing", self.preprocess, frame)
+            request, want = self.scene_request(), expect("backend", "reset()", SceneState)
+            state = step("backend", "backend.reset()", want, self.backend.reset, request)
+        want = expect("sensor", "capture()", Frame)
+        frame = step("sensor", "sensor.capture()", want, self.sensor.capture, self.backend)
+        frame_pp = step("preprocess", "preprocessing", None, self.preprocess, frame)
         stiffness = None
         if self.estimator is not None:
-            stiffness = step("estimator", "estimator.estimate()", self.estimator.estimate, frame_pp)
-            self._expect("estimator", "estimate()", stiffness, StiffnessMap)
-            if stiffness.shape != frame.shape:
-                raise StageError(
-                    f"{self.who.get('estimator', 'estimator')}: estimate() returned a "
-                    f"{stiffness.shape} stiffness map for a {frame.shape} frame",
-                    exit_code=1,
-                )
+            stiffness = step(
+                "estimator",
+                "estimator.estimate()",
+                lambda S: calls.check_map("estimator", S, frame),
+                self.estimator.estimate,
+                frame_pp,
+            )
         cands = step(
-            "scorer", "scorer.score()", self.scorer.score, frame_pp, stiffness, self.gripper
+            "scorer",
+            "scorer.score()",
+            lambda cs: calls.check_candidates("scorer", cs, frame_pp),
+            self.scorer.score,
+            frame_pp,
+            stiffness,
+            self.gripper,
         )
-        self._expect("scorer", "score()", cands, list)
-        for c in cands:
-            self._expect("scorer", "score()", c, GraspCandidate)
         outcome = None
         do_exec = self.config.execute.enabled if execute is None else execute
         if do_exec and cands and self.backend is not None:
             force = self.gripper.check_force(self.config.execute.force)
             outcome = step(
-                "backend", "backend.execute()", self.backend.execute, cands[0], force=force
+                "backend",
+                "backend.execute()",
+                expect("backend", "execute()", GraspOutcome),
+                self.backend.execute,
+                cands[0],
+                force=force,
             )
-            self._expect("backend", "execute()", outcome, GraspOutcome)
         return PipelineResult(state, frame, frame_pp, stiffness, cands, outcome, timings)
 
     def write(self, result: PipelineResult, out_dir: str | Path) -> Path:

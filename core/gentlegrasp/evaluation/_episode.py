@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..metrics import mean_of_stiffness
+from ..pipeline import StageCalls
 from ..preprocess import inpaint_depth
 from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
 from ..types import (
@@ -65,6 +66,10 @@ class Stages:
         gripper: the gripper the scorers plan for.
         force: grip force, newtons.
         inpaint_iterations: depth inpainting iterations (0 = no inpainting).
+        calls: the stage calls and the checks of their returns (as in ``gentlegrasp run``):
+            keys ``"backend"``, ``"sensor"``, ``("estimator", label)``, ``("scorer", label)``.
+            A failing stage stops the evaluation with its one-line error; only an exception
+            inside ``backend.execute`` is recorded as a failed attempt (``backend_error``).
     """
 
     backend: Backend
@@ -74,6 +79,30 @@ class Stages:
     gripper: GripperSpec
     force: float = 62.5
     inpaint_iterations: int = 100
+    calls: StageCalls = field(default_factory=StageCalls)
+
+    def reset(self, scene: SceneSpec | SceneState) -> SceneState:
+        """``backend.reset(scene)``, called and checked."""
+        state = self.calls.call("backend", "backend.reset()", self.backend.reset, scene)
+        return self.calls.expect("backend", "reset()", state, SceneState)
+
+    def capture(self, sensor: Sensor) -> Frame:
+        """``sensor.capture(backend)``, called and checked."""
+        frame = self.calls.call("sensor", "sensor.capture()", sensor.capture, self.backend)
+        return self.calls.expect("sensor", "capture()", frame, Frame)
+
+    def estimate(self, label: str, frame: Frame) -> StiffnessMap | None:
+        """Estimator ``label``'s map of ``frame`` (None for the label without an estimator)."""
+        est = self.estimators[label]
+        return None if est is None else self.calls.estimate(("estimator", label), est, frame)
+
+    def score(
+        self, label: str, frame: Frame, stiffness: StiffnessMap | None
+    ) -> list[GraspCandidate]:
+        """Scorer ``label``'s checked candidates."""
+        return self.calls.score(
+            ("scorer", label), self.scorers[label], frame, stiffness, self.gripper
+        )
 
     def preprocess(self, frame: Frame) -> Frame:
         """Paper §5: inpaint missing depth before the estimator and scorer see the frame."""
@@ -198,22 +227,21 @@ def run_single_scene(
     ground-truth and estimated stiffness).
     """
     b = stages.backend
-    state = b.reset(spec)
-    frame = stages.make_sensor(spec.seed).capture(b)
+    state = stages.reset(spec)
+    frame = stages.capture(stages.make_sensor(spec.seed))
     pp = stages.preprocess(frame)
     records: list[dict[str, Any]] = []
     done: dict[tuple, tuple[GraspOutcome | None, str | None]] = {}
     images: dict[str, Any] | None = _images(pp, frame) if keep_images else None
-    for est_label, est in stages.estimators.items():
+    for est_label in stages.estimators:
         t0 = time.perf_counter()
-        S = est.estimate(pp) if est is not None else None
-        _check_map(S, frame, est_label)
+        S = stages.estimate(est_label, pp)
         if images is not None and S is not None:
             images[f"est/{est_label}"] = S.values
         t_est = time.perf_counter() - t0
-        for sc_label, scorer in stages.scorers.items():
+        for sc_label in stages.scorers:
             t1 = time.perf_counter()
-            cands = scorer.score(pp, S, stages.gripper)
+            cands = stages.score(sc_label, pp, S)
             c = cands[0] if cands else None
             outcome, reused, error = None, False, None
             if c is not None:
@@ -221,7 +249,7 @@ def run_single_scene(
                 if key in done:
                     (outcome, error), reused = done[key], True
                 else:
-                    b.reset(spec)
+                    stages.reset(spec)
                     outcome, error = _execute(b, c, stages.force)
                     done[key] = (outcome, error)
             rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
@@ -245,13 +273,6 @@ def _images(pp: Frame, frame: Frame) -> dict[str, Any]:
     if frame.stiffness_gt is not None:
         out["stiffness_gt"] = frame.stiffness_gt
     return out
-
-
-def _check_map(S: StiffnessMap | None, frame: Frame, label: str) -> None:
-    if S is not None and S.shape != frame.shape:
-        raise ValueError(
-            f"estimator {label!r} returned a {S.shape} stiffness map for a {frame.shape} frame"
-        )
 
 
 #: A candidate this close to a grasp that failed on the unchanged scene is the same grasp
@@ -328,9 +349,7 @@ def run_clutter_episode(
             f"clutter mode needs a backend with state() (the scene read back after a grasp); "
             f"{type(b).__name__} has none"
         )
-    est = stages.estimators[estimator]
-    sc = stages.scorers[scorer]
-    state = b.reset(spec)
+    state = stages.reset(spec)
     initial = [it.name for it in state.items]
     sensor = stages.make_sensor(spec.seed)
     records: list[dict[str, Any]] = []
@@ -340,15 +359,14 @@ def run_clutter_episode(
     failed_here: list[GraspCandidate] = []  # failed grasps since the scene last changed
     while state.items and len(records) < cap:
         t0 = time.perf_counter()
-        frame = sensor.capture(b)
+        frame = stages.capture(sensor)
         pp = stages.preprocess(frame)
-        S = est.estimate(pp) if est is not None else None
-        _check_map(S, frame, estimator)
+        S = stages.estimate(estimator, pp)
         if keep_images and images is None:
             images = _images(pp, frame)
             if S is not None:
                 images[f"est/{estimator}"] = S.values
-        cands = sc.score(pp, S, stages.gripper)
+        cands = stages.score(scorer, pp, S)
         c = pick_untried(cands, failed_here)
         outcome, error = _execute(b, c, stages.force) if c is not None else (None, None)
         rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
@@ -358,7 +376,12 @@ def run_clutter_episode(
         removed_out: list[str] = []
         items_before = len(state.items)
         if outcome is not None or error is not None:
-            after = state_fn()
+            after = stages.calls.expect(
+                "backend",
+                "state()",
+                stages.calls.call("backend", "backend.state()", state_fn),
+                SceneState,
+            )
             drop: set[int] = set()
             if outcome is not None and outcome.success and outcome.lifted_item is not None:
                 drop.add(int(outcome.lifted_item))
@@ -374,7 +397,7 @@ def run_clutter_episode(
                 backend=after.backend,
             )
             if (drop or error is not None) and state.items:
-                state = b.reset(state)  # after an error: a clean world at the read-back poses
+                state = stages.reset(state)  # after an error: a clean world at the read-back poses
             if drop:
                 failed_here.clear()  # a changed scene: earlier failures say nothing more
         picked += removed_picked

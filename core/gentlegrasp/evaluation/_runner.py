@@ -145,33 +145,49 @@ def _limit_threads() -> int | None:
 
 
 def _build_stages(args: EvalArgs):
+    """The stages of ``args``, each named in errors as ``gentlegrasp run`` does (a label that
+    differs from the type first: ``--scorer s_raise: scorer 'highest' (plugin mine (dist
+    V))``); a factory's failure is that one-line :class:`StageError`."""
+    from ..pipeline import StageCalls, StageError, build_stage, stage_who
     from ..plugins import get_registry
     from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
     from ._episode import Stages
 
     reg = get_registry()
+    calls = StageCalls()
 
-    def make(family: str, st: StageSpec, proto: type, what: str) -> Any:
-        obj = reg.create(family, st.type, st.options, where=f"{what} {st.label}")
+    def make(family: str, st: StageSpec, proto: type, what: str, key: Any) -> Any:
+        where = f"{what} {st.label}"
+        entry = reg.get(family, st.type, where=where)
+        label = where if what.startswith("--") and st.label != st.type else None
+        who = calls.who[key] = stage_who(entry, reg, label)
+        obj = build_stage(entry, st.options, who=who, where=where)
         if not isinstance(obj, proto):
-            raise UserError(
-                f"{what} {st.label}: {st.type!r} built {type(obj).__name__}, which does not "
-                f"satisfy {proto.__name__}"
+            raise StageError(
+                f"{who}: the factory built {type(obj).__name__}, which does not satisfy "
+                f"{proto.__name__}",
+                exit_code=1,
             )
         return obj
 
     estimators = {
-        e.label: make("stiffness_estimators", e, StiffnessEstimator, "--estimator")
+        e.label: make(
+            "stiffness_estimators", e, StiffnessEstimator, "--estimator", ("estimator", e.label)
+        )
         for e in args.estimators
     }
-    scorers = {s.label: make("grasp_scorers", s, GraspScorer, "--scorer") for s in args.scorers}
-    backend = make("backends", args.backend, Backend, "--backend")
+    scorers = {
+        s.label: make("grasp_scorers", s, GraspScorer, "--scorer", ("scorer", s.label))
+        for s in args.scorers
+    }
+    backend = make("backends", args.backend, Backend, "--backend", "backend")
 
     def make_sensor(seed: int) -> Any:
         return make(
             "sensors",
             StageSpec("sr305", "sr305", {"width": args.size, "height": args.size, "seed": seed}),
             Sensor,
+            "sensor",
             "sensor",
         )
 
@@ -184,6 +200,7 @@ def _build_stages(args: EvalArgs):
         gripper=GripperSpec(),
         force=args.force,
         inpaint_iterations=args.inpaint_iterations,
+        calls=calls,
     )
 
 
@@ -191,7 +208,10 @@ def _worker_init(args: EvalArgs) -> None:
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = "1"
     _WORKER["args"] = args
-    _WORKER["stages"] = _build_stages(args)
+    try:
+        _WORKER["stages"] = _build_stages(args)
+    except Exception as exc:  # noqa: BLE001 - raised by the first scene, as in one process
+        _WORKER["init_error"] = exc  # (an initializer's exception only breaks the pool)
 
 
 def _scene_path(out: Path, index: int) -> Path:
@@ -231,6 +251,8 @@ def _run_scene(index: int, out: str) -> tuple[int, int]:
     """Evaluate scene ``index`` and write its file; returns (index, attempts)."""
     from ._episode import run_clutter_episode, run_single_scene
 
+    if "init_error" in _WORKER:
+        raise _WORKER["init_error"]
     args: EvalArgs = _WORKER["args"]
     stages = _WORKER["stages"]
     spec = args.scene_spec(index)

@@ -318,12 +318,15 @@ def _check_scale(options: Any, source: str | None) -> None:
     )
 
 
-def _build_estimator(name: str, checkpoint: Path | None) -> Any:
+def _build_estimator(name: str, checkpoint: Path | None, calls: Any) -> Any:
     """Build a registered stiffness estimator by name through the core registry (so this
-    plugin never imports another plugin). ``checkpoint`` becomes its ``checkpoint`` option."""
+    plugin never imports another plugin). ``checkpoint`` becomes its ``checkpoint`` option;
+    ``calls`` (a :class:`gentlegrasp.pipeline.StageCalls`) learns the estimator's name."""
+    from gentlegrasp.pipeline import build_stage, stage_who
     from gentlegrasp.plugins import get_registry
 
-    entry = get_registry().get("stiffness_estimators", name, where="--estimator")
+    reg = get_registry()
+    entry = reg.get("stiffness_estimators", name, where="--estimator")
     options: dict[str, Any] = {}
     if checkpoint is not None:
         fields = entry.config.model_fields if entry.config is not None else {}
@@ -335,13 +338,8 @@ def _build_estimator(name: str, checkpoint: Path | None) -> Any:
         if not Path(checkpoint).exists():
             raise UserError(f"--checkpoint {checkpoint}: file not found")
         options["checkpoint"] = str(checkpoint)
-    try:
-        return entry.build(options, where=f"--estimator {name}")
-    except UserError:
-        raise
-    except (ValueError, OSError) as e:
-        detail = " ".join(str(e).split())
-        raise UserError(f"--estimator {name}: {detail}") from None
+    who = calls.who["estimator"] = stage_who(entry, reg)
+    return build_stage(entry, options, who=who, where=f"--estimator {name}")
 
 
 def _needs_stiffness(scorer: str) -> str:
@@ -398,6 +396,8 @@ def run_detect(
 
     from gentlegrasp.config import GripperConfig, validate_model
     from gentlegrasp.io import atomic_write_bytes
+    from gentlegrasp.pipeline import StageCalls, StageError, stage_who
+    from gentlegrasp.plugins import get_registry
     from gentlegrasp.types import Frame, GripperSpec, StiffnessMap
 
     for name, v in (
@@ -443,6 +443,17 @@ def run_detect(
         K = _intrinsics(intrinsics, px_per_m, (H, W), d)
     colour = read_rgb(Path(rgb), what="--rgb", expect=(H, W)) if rgb is not None else None
     opts, gripper_opts = _load_config(config, scorer)
+    if gpx is not None and "px_per_m" not in (entry.config.model_fields if entry.config else {}):
+        scaled = [  # the scorers that take a fixed image scale (px_per_m), e.g. the FGE ones
+            r.name
+            for r in get_registry().registrations("grasp_scorers")
+            if r.config is not None and "px_per_m" in r.config.model_fields
+        ]
+        raise UserError(
+            f"--gripper-px {gripper_px}: applies only to scorers with a fixed image scale "
+            f"(option px_per_m: {', '.join(scaled) or 'none installed'}); scorer {scorer!r} "
+            "has none: give the gripper in metres in --config's gripper section instead"
+        )
     if gpx is not None:
         where = f"{config}: " if config is not None else ""
         mixed = [k for k in _METRE_GRIPPER_KEYS if k in gripper_opts]
@@ -525,10 +536,9 @@ def run_detect(
     except ValueError as e:
         raise UserError(f"{gwhere}: {e}") from None
 
-    try:
-        sc = entry.factory(options) if entry.config is not None else entry.factory()
-    except (ValueError, TypeError) as e:
-        raise UserError(f"--scorer {scorer}: {' '.join(str(e).split())}") from None
+    calls = StageCalls({"scorer": stage_who(entry, get_registry())})
+    args = () if entry.config is None else (options,)
+    sc = calls.call("scorer", "its factory", entry.factory, *args)
     if getattr(sc, "needs_stiffness", False) is True and stiffness is None and estimator is None:
         raise UserError(_needs_stiffness(scorer))
 
@@ -541,7 +551,7 @@ def run_detect(
         S = StiffnessMap(
             (simg.astype(np.float32) / np.float32(full)).astype(np.float32), source=str(stiffness)
         )
-    est = _build_estimator(estimator, checkpoint) if estimator is not None else None
+    est = _build_estimator(estimator, checkpoint, calls) if estimator is not None else None
 
     # the heavy part: all inputs are valid from here on
     import cv2
@@ -555,16 +565,8 @@ def run_detect(
         T_world_cam=np.eye(4),
         meta={"source": str(depth)},
     )
-    if est is not None:
-        try:
-            S = est.estimate(raw_frame)
-        except (ValueError, OSError) as e:
-            raise UserError(f"--estimator {estimator}: {' '.join(str(e).split())}") from None
-        if not isinstance(S, StiffnessMap) or S.shape != (H, W):
-            raise UserError(
-                f"--estimator {estimator}: estimate() returned {type(S).__name__} "
-                f"{getattr(S, 'shape', '')}, expected a StiffnessMap of {(H, W)}"
-            )
+    if est is not None:  # checked as in `gentlegrasp run` (one line naming the plugin)
+        S = calls.estimate("estimator", est, raw_frame)
     n_missing = int(np.isnan(d).sum())
     if inpaint and n_missing:
         from gentlegrasp.preprocess import inpaint_depth
@@ -572,12 +574,13 @@ def run_detect(
         d = inpaint_depth(d)
     frame = raw_frame.replace(depth=d)
     try:
-        cands = sc.score(frame, S, gripper)
-    except ValueError as e:
-        msg = " ".join(str(e).split()).removeprefix(f"{scorer}: ")
-        if heights is not None and msg.startswith("height"):
-            raise UserError(f"--heights {heights}: {msg}") from None
-        raise UserError(f"--scorer {scorer}: {msg}") from None
+        cands = calls.score("scorer", sc, frame, S, gripper)
+    except StageError as e:
+        cause = e.__cause__
+        msg = " ".join(str(cause).split()).removeprefix(f"{scorer}: ")
+        if heights is not None and isinstance(cause, ValueError) and msg.startswith("height"):
+            raise UserError(f"--heights {heights}: {msg}") from None  # the FGE scorers' check
+        raise
 
     picture = out / "grasps.png"
     files: dict[str, bytes] = {}
@@ -774,8 +777,10 @@ def detect_command(**kwargs: Any) -> None:
     to --out."""
     doc = run_detect(**kwargs)
     cands = doc["candidates"]
-    if not cands:
+    if not cands and "heights" in doc["options"]:  # the FGE scorers: grasp heights
         click.echo(f"no grasp found in {kwargs['depth']} (empty scene at this grasp height)")
+    elif not cands:
+        click.echo(f"no grasp found in {kwargs['depth']} (scorer {doc['scorer']!r} returned none)")
     else:
         b = cands[0]
         click.echo(

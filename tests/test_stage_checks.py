@@ -1,0 +1,372 @@
+"""A plugin's failure or bad return value is the same one-line error, naming the stage and the
+plugin, in `run`, `evaluate grasps`, `detect` and `demo` (one core helper,
+`gentlegrasp.pipeline.StageCalls`): an exception raised in the plugin exits with 2 when it
+points at the input (ValueError, OSError, a user error) and 1 otherwise; a bad return value
+(wrong type, a map of the wrong shape or with NaN, a candidate without `pose_world` or centred
+outside the image) exits with 1 everywhere; a tuple of candidates is accepted everywhere."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from _cli_helpers import REPO, checkout_env, run_main, run_with_detect
+
+from gentlegrasp import plugins as plugins_mod
+from gentlegrasp.pipeline import StageError
+from gentlegrasp.plugins import PluginRecord
+
+PLUGIN_SOURCE = """\
+import os
+
+import numpy as np
+from typing import Literal
+
+from gentlegrasp import GraspCandidate, StiffnessMap, UserError, grasp_pose_cam, hookimpl
+from gentlegrasp.config import StrictModel
+
+
+class EstOpts(StrictModel):
+    bad: Literal["none", "raise", "valueerror", "type", "shape", "nan"] = "none"
+
+
+class BadEstimator:
+    def __init__(self, o):
+        self.bad = os.environ.get("GG_BAD_EST", o.bad)  # detect builds it with its defaults
+
+    def estimate(self, frame):
+        v = np.full(frame.shape, 0.5, np.float32)
+        if self.bad == "raise":
+            raise RuntimeError("boom in estimate")
+        if self.bad == "valueerror":
+            raise ValueError("cannot read this frame")
+        if self.bad == "type":
+            return v
+        if self.bad == "shape":
+            return StiffnessMap(v[::2, ::2].copy(), source="bad")
+        if self.bad == "nan":
+            v[0, 0] = np.nan
+        return StiffnessMap(v, source="bad")
+
+
+class ScOpts(StrictModel):
+    bad: Literal["none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty"] = "none"
+
+
+class BadScorer:
+    # the nearest pixel; misbehaves as `bad` after GG_BAD_AFTER good calls (default 0)
+
+    def __init__(self, o):
+        self.bad, self.calls = o.bad, 0
+
+    def score(self, frame, stiffness, gripper):
+        self.calls += 1
+        bad = self.bad if self.calls > int(os.environ.get("GG_BAD_AFTER", "0")) else "none"
+        if bad == "raise":
+            raise RuntimeError("boom in score")
+        if bad == "valueerror":
+            raise ValueError("cannot score this frame")
+        if bad == "empty":
+            return []
+        d = np.nan_to_num(frame.depth, nan=np.inf)
+        r, c = np.unravel_index(np.argmin(d), d.shape)
+        z = float(d[r, c]) + 0.01
+        T = grasp_pose_cam(float(c), float(r), 0.0, z, frame)
+        row, col = (10_000, -5) if bad == "outside" else (int(r), int(c))
+        row = float("nan") if bad == "nanrow" else row
+        g = GraspCandidate(
+            row, col, 0.0, 0.05, z, 1.0, pose_cam=T,
+            pose_world=None if bad == "nopose" else frame.T_world_cam @ T,
+        )
+        if bad == "dict":
+            return [g.to_dict()]
+        return (g,) if bad == "tuple" else [g]
+
+
+def boom(options):
+    raise RuntimeError("factory exploded")
+
+
+def reject(options):
+    raise UserError("bad_reject needs a GPU")
+
+
+@hookimpl
+def register_stiffness_estimators(register):
+    register("bad_est", BadEstimator, config=EstOpts)
+
+
+@hookimpl
+def register_grasp_scorers(register):
+    register("bad_sc", BadScorer, config=ScOpts)
+    register("bad_boom", boom, config=ScOpts)
+    register("bad_reject", reject, config=ScOpts)
+"""
+
+WHO_EST = "estimator 'bad_est' (plugin bad (gg-bad 1.2.3))"
+WHO_SC = "scorer 'bad_sc' (plugin bad (gg-bad 1.2.3))"
+HINT = "(a bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"
+
+#: (stage, misbehaviour) -> (exit status, what the one line says after the stage's name)
+CASES = {
+    ("est", "raise"): (1, "failed in estimator.estimate(): RuntimeError: boom in estimate " + HINT),
+    ("est", "valueerror"): (
+        2,
+        "failed in estimator.estimate(): ValueError: cannot read this frame",
+    ),
+    ("est", "type"): (1, ": estimate() returned ndarray, expected StiffnessMap"),
+    ("est", "shape"): (1, ": estimate() returned a ("),
+    ("est", "nan"): (1, "ValueError: StiffnessMap.values: contains NaN or inf " + HINT),
+    ("sc", "raise"): (1, "failed in scorer.score(): RuntimeError: boom in score " + HINT),
+    ("sc", "valueerror"): (2, "failed in scorer.score(): ValueError: cannot score this frame"),
+    ("sc", "dict"): (1, ": score() returned dict, expected GraspCandidate"),
+    ("sc", "nopose"): (1, ": score() returned candidate 0 without pose_world"),
+    ("sc", "outside"): (1, ": score() returned candidate 0 centred at pixel (row 10000, col -5)"),
+    ("sc", "nanrow"): (1, ": score() returned candidate 0 centred at pixel (row nan,"),
+}
+IDS = [f"{s}-{b}" for s, b in CASES]
+
+
+@pytest.fixture
+def bad_plugin(tmp_path_factory):
+    """The misbehaving plugin's module (also installed as distribution gg-bad by the
+    subprocess test)."""
+    path = tmp_path_factory.mktemp("plugin") / "gg_bad_plugin.py"
+    path.write_text(PLUGIN_SOURCE)
+    spec = importlib.util.spec_from_file_location("gg_bad_plugin", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture
+def world(registry, bad_plugin, monkeypatch):
+    """The fake world (conftest) plus the misbehaving plugin, as the process-wide registry."""
+    rec = PluginRecord(name="bad", distribution="gg-bad", version="1.2.3", module="gg_bad_plugin")
+    registry.register_plugin(bad_plugin, record=rec)
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
+    monkeypatch.delenv("GG_BAD_AFTER", raising=False)
+    return registry
+
+
+def _one_line(code: int, out: str, err: str, want_code: int, *parts: str) -> str:
+    assert code == want_code, f"exit {code}\nstdout: {out}\nstderr: {err}"
+    assert "Traceback" not in out + err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    for p in parts:
+        assert p in lines[0], lines[0]
+    return lines[0]
+
+
+def _stages_yaml(stage: str, bad: str) -> tuple[str, str]:
+    est = f"{{type: bad_est, bad: {bad}}}" if stage == "est" else "{type: bad_est}"
+    sc = f"{{type: bad_sc, bad: {bad}}}" if stage == "sc" else "{type: bad_sc}"
+    return est, sc
+
+
+def _fake_config(path: Path, stages: str) -> Path:
+    """A `run` / `demo` config of the fake world with ``stages`` (estimator, scorer...)."""
+    path.write_text(
+        "backend: {type: fake}\nsensor: {type: fake_cam, width: 64, height: 48}\n"
+        f"{stages}scene: {{mode: table, split: unknown, seed: 0}}\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize("case", list(CASES), ids=IDS)
+def test_run(world, tmp_path, capsys, case):
+    est, sc = _stages_yaml(*case)
+    cfg = _fake_config(tmp_path / "cfg.yaml", f"estimator: {est}\nscorer: {sc}\n")
+    code, want = CASES[case]
+    who = WHO_EST if case[0] == "est" else WHO_SC
+    res = run_main(["run", cfg, "--out", tmp_path / "out"], capsys)
+    line = _one_line(*res, code, f"error: {who}", want)
+    assert "backend" not in line  # a missing pose is the scorer's fault, not the backend's
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("case", list(CASES), ids=IDS)
+def test_evaluate_grasps(world, tmp_path, capsys, case):
+    est, sc = _stages_yaml(*case)
+    (tmp_path / "e.yaml").write_text(est)
+    (tmp_path / "s.yaml").write_text(sc)
+    code, want = CASES[case]
+    label = "--estimator e: " + WHO_EST if case[0] == "est" else "--scorer s: " + WHO_SC
+    out = tmp_path / "ev"
+    res = run_main(
+        ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
+        + ["--scorer", tmp_path / "s.yaml", "--estimator", tmp_path / "e.yaml"]
+        + ["--no-progress", "--out", out],
+        capsys,
+    )
+    _one_line(*res, code, f"error: {label}", want)
+    assert not out.exists()  # a run that failed before its first scene leaves no trace
+
+
+@pytest.mark.parametrize("case", list(CASES), ids=IDS)
+def test_demo(world, tmp_path, capsys, case):
+    est, sc = _stages_yaml(*case)
+    # the misbehaving scorer is the compared one: its name carries the compare label
+    stages = f"estimator: {est}\nscorer: {{type: bad_sc}}\ncompare:\n  other: {sc}\n"
+    cfg = _fake_config(tmp_path / "demo.yaml", stages)
+    code, want = CASES[case]
+    who = WHO_EST if case[0] == "est" else "compare.other: " + WHO_SC
+    res = run_main(
+        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "out"], capsys
+    )
+    _one_line(*res, code, f"error: {who}", want)
+    assert not (tmp_path / "out").exists()
+
+
+DEPTH = ["--depth", REPO / "tests/data/real/depth_000.png"]
+DEPTH += ["--intrinsics", REPO / "tests/data/real/intrinsics.json"]
+
+
+@pytest.mark.parametrize("case", list(CASES), ids=IDS)
+def test_detect(world, tmp_path, monkeypatch, capsys, case):
+    stage, bad = case
+    (tmp_path / "sc.yaml").write_text(f"bad: {bad}\n" if stage == "sc" else "{}\n")
+    code, want = CASES[case]
+    args = ["detect", *DEPTH, "--scorer", "bad_sc", "--config", tmp_path / "sc.yaml"]
+    if stage == "est":
+        args += ["--estimator", "bad_est"]
+        monkeypatch.setenv("GG_BAD_EST", bad)
+    res = run_with_detect([*args, "--out", tmp_path / "out"], monkeypatch, capsys)
+    _one_line(*res, code, f"error: {WHO_EST if stage == 'est' else WHO_SC}", want)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_tuple_of_candidates_is_accepted_everywhere(world, tmp_path, monkeypatch, capsys):
+    (tmp_path / "s.yaml").write_text("{type: bad_sc, bad: tuple}")
+    cfg = _fake_config(tmp_path / "cfg.yaml", "scorer: {type: bad_sc, bad: tuple}\n")
+    assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
+    res = run_main(
+        ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
+        + ["--scorer", tmp_path / "s.yaml", "--estimator", "bad_est", "--no-progress"]
+        + ["--out", tmp_path / "ev"],
+        capsys,
+    )
+    assert res[0] == 0, res
+    (tmp_path / "d.yaml").write_text("bad: tuple\n")
+    res = run_with_detect(
+        ["detect", *DEPTH, "--scorer", "bad_sc", "--config", tmp_path / "d.yaml"]
+        + ["--out", tmp_path / "d"],
+        monkeypatch,
+        capsys,
+    )
+    assert res[0] == 0, res
+    assert len(json.loads((tmp_path / "d" / "candidates.json").read_text())["candidates"]) == 1
+
+
+def test_factories_name_the_option_label_and_the_plugin(world, tmp_path, monkeypatch, capsys):
+    (tmp_path / "mine.yaml").write_text("{type: bad_boom}")
+    base = ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
+    base += ["--estimator", "bad_est", "--no-progress", "--out", tmp_path / "ev"]
+    res = run_main([*base, "--scorer", tmp_path / "mine.yaml"], capsys)
+    _one_line(
+        *res,
+        1,
+        "error: --scorer mine: scorer 'bad_boom' (plugin bad (gg-bad 1.2.3)) failed in its "
+        "factory: RuntimeError: factory exploded " + HINT,
+    )
+    res = run_main([*base, "--scorer", "bad_reject"], capsys)
+    _one_line(
+        *res,
+        2,
+        "error: scorer 'bad_reject' (plugin bad (gg-bad 1.2.3)) failed in its factory: "
+        "bad_reject needs a GPU",
+    )
+    res = run_with_detect(
+        ["detect", *DEPTH, "--scorer", "bad_boom", "--out", tmp_path / "d"], monkeypatch, capsys
+    )
+    _one_line(*res, 1, "error: scorer 'bad_boom' (plugin bad (gg-bad 1.2.3)) failed in its factory")
+
+
+def test_a_failing_scorer_stops_evaluate_and_keeps_the_finished_scenes(
+    world, tmp_path, monkeypatch, capsys
+):
+    (tmp_path / "s.yaml").write_text("{type: bad_sc, bad: raise}")
+    out = tmp_path / "ev"
+    argv = ["evaluate", "grasps", "--backend", "fake", "--scenes", "3", "--size", "64"]
+    argv += ["--scorer", tmp_path / "s.yaml", "--estimator", "bad_est", "--no-progress"]
+    argv += ["--out", out]
+    monkeypatch.setenv("GG_BAD_AFTER", "1")  # scene 0 is scored, scene 1 raises
+    _one_line(*run_main(argv, capsys), 1, "error: --scorer s: " + WHO_SC, "boom in score")
+    assert sorted(p.name for p in (out / "scenes").iterdir()) == ["000000.json", "000000.npz"]
+    assert not (out / "summary.json").exists()
+    monkeypatch.setenv("GG_BAD_AFTER", "100")  # fixed: the same command continues
+    code, stdout, err = run_main(argv, capsys)
+    assert code == 0, err
+    assert "resuming, 1/3 scenes already done" in stdout
+    assert json.loads((out / "run.json").read_text())["runs"][-1]["scenes_run"] == 2
+    assert len((out / "attempts.jsonl").read_text().splitlines()) == 3
+
+
+def test_detect_messages_for_a_scorer_that_is_not_fge(world, tmp_path, monkeypatch, capsys):
+    import gentlegrasp_fge.plugin
+
+    world.register_plugin(gentlegrasp_fge.plugin, name="fge-plugin")
+    res = run_with_detect(
+        ["detect", *DEPTH, "--scorer", "bad_sc", "--gripper-px", "59,11,4"]
+        + ["--out", tmp_path / "o"],
+        monkeypatch,
+        capsys,
+    )
+    line = _one_line(
+        *res,
+        2,
+        "error: --gripper-px 59,11,4: applies only to scorers with a fixed image scale (option "
+        "px_per_m: fge, stiffness_fge, stiffness_stability); scorer 'bad_sc' has none",
+    )
+    assert "options.px_per_m" not in line
+    (tmp_path / "empty.yaml").write_text("bad: empty\n")
+    code, stdout, err = run_with_detect(
+        ["detect", *DEPTH, "--scorer", "bad_sc", "--config", tmp_path / "empty.yaml"]
+        + ["--out", tmp_path / "o"],
+        monkeypatch,
+        capsys,
+    )
+    assert code == 0, err
+    assert "(scorer 'bad_sc' returned none)" in stdout and "height" not in stdout
+
+
+def test_stage_errors_keep_their_exit_status_across_processes():
+    for code in (1, 2):
+        e = pickle.loads(pickle.dumps(StageError("scorer 'x' failed", exit_code=code)))
+        assert isinstance(e, StageError) and e.exit_code == code and str(e) == "scorer 'x' failed"
+
+
+def test_a_factory_failure_with_two_workers_is_one_line(tmp_path):
+    """A factory raising in spawned workers: the first scene reports it (an exception in a
+    pool's initializer only broke the pool: a BrokenProcessPool traceback)."""
+    from test_core_thirdparty import _make_dist
+
+    site = tmp_path / "site"
+    site.mkdir()
+    _make_dist(site, "gg-bad", "gg_bad_plugin", PLUGIN_SOURCE, ep_name="bad")
+    env = checkout_env()
+    env["PYTHONPATH"] = f"{env['PYTHONPATH']}:{site}"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gentlegrasp.cli", "evaluate", "grasps", "--backend", "pybullet"]
+        + ["--scenes", "2", "--workers", "2", "--size", "64", "--scorer", "bad_boom"]
+        + ["--estimator", "bad_est", "--no-progress", "--out", str(tmp_path / "ev")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    _one_line(
+        proc.returncode,
+        proc.stdout,
+        proc.stderr,
+        1,
+        "error: scorer 'bad_boom' (plugin bad (gg-bad 1.2.3)) failed in its factory: "
+        "RuntimeError: factory exploded",
+    )
+    assert not (tmp_path / "ev").exists()
