@@ -370,3 +370,44 @@ def test_a_factory_failure_with_two_workers_is_one_line(tmp_path):
         "RuntimeError: factory exploded",
     )
     assert not (tmp_path / "ev").exists()
+
+
+def test_the_clutter_episode_checks_its_stages_too():
+    """Clutter mode: the scorer's candidates and the backend's read-back scene are checked like
+    everywhere else (a StageError naming the stage), an exception in execute stays data."""
+    import numpy as np
+    from test_evaluate_clutter import SPEC, OneGrasp, ScriptedBackend, _stages
+
+    from gentlegrasp.evaluation import run_clutter_episode
+    from gentlegrasp.types import GraspCandidate
+
+    class NoPose:
+        def score(self, frame, stiffness, gripper):
+            return [GraspCandidate(8, 8, 0.0, 0.08, 0.45, 1.0)]
+
+    class Outside:
+        def score(self, frame, stiffness, gripper):
+            return [GraspCandidate(8, 16, 0.0, 0.08, 0.45, 1.0, pose_world=np.eye(4))]
+
+    for scorer, want in ((NoPose(), "without pose_world"), (Outside(), "(row 8, col 16)")):
+        with pytest.raises(StageError) as e:
+            run_clutter_episode(_stages(ScriptedBackend([]), scorer), SPEC, "none", "s", cap=3)
+        assert e.value.exit_code == 1 and str(e.value).startswith("scorer 's': score()")
+        assert want in str(e.value)
+
+    class BadState(ScriptedBackend):  # reset() is right, the read-back after a grasp is not
+        def reset(self, scene):
+            super().reset(scene)
+            return ScriptedBackend.state(self)
+
+        def state(self):
+            return {"items": self.items}
+
+    b = BadState([("miss",)])
+    with pytest.raises(StageError, match=r"^backend: state\(\) returned dict, expected SceneState"):
+        run_clutter_episode(_stages(b, OneGrasp()), SPEC, "none", "s", cap=3)
+    # an exception inside execute is a recorded failed attempt, not a stop
+    recs, _, _ = run_clutter_episode(
+        _stages(ScriptedBackend([("raise",)])), SPEC, "none", "s", cap=1
+    )
+    assert recs[0]["reason"] == "backend_error"
