@@ -57,6 +57,7 @@ __all__ = [
     "PipelineResult",
     "StageCalls",
     "StageError",
+    "build_checked",
     "build_stage",
     "check_out_dir",
     "stage_who",
@@ -355,6 +356,18 @@ def build_stage(
         raise _stage_failure(who, "its factory", exc) from exc
 
 
+def build_checked(
+    entry: Registration, options: dict[str, Any] | None, proto: type, *, who: str, where: str
+) -> Any:
+    """:func:`build_stage`, then the object checked against ``proto``: one that does not
+    satisfy it is the :func:`unsatisfied` error listing the missing members."""
+    obj = build_stage(entry, options, who=who, where=where)
+    if not isinstance(obj, proto):
+        built = f"the factory built {type(obj).__name__}"
+        raise unsatisfied(who, built, proto, missing_members(proto, obj))
+    return obj
+
+
 class StageCalls:
     """The calls into stages and the checks of what they return, one implementation for
     ``gentlegrasp run`` (:class:`Pipeline`), ``evaluate grasps``, ``detect`` and ``demo``.
@@ -487,15 +500,7 @@ class Pipeline:
             where = f"{source}: {section}"
             entry: Registration = reg.get(family, stage.type, where=f"{where}.type")
             who[section] = f"{section} {stage.type!r} ({reg.describe(entry)})"
-            try:
-                obj = entry.build(stage.options, where=where)
-            except ConfigError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
-                raise _stage_failure(who[section], "its factory", exc) from exc
-            if not isinstance(obj, proto):
-                built_ = f"the factory built {type(obj).__name__}"
-                raise unsatisfied(who[section], built_, proto, missing_members(proto, obj))
+            obj = build_checked(entry, stage.options, proto, who=who[section], where=where)
             built.append(obj)
             return obj
 

@@ -149,7 +149,7 @@ def _build_stages(args: EvalArgs):
     """The stages of ``args``, each named in errors as ``gentlegrasp run`` does (a label that
     differs from the type first: ``--scorer s_raise: scorer 'highest' (plugin mine (dist
     V))``); a factory's failure is that one-line :class:`StageError`."""
-    from ..pipeline import StageCalls, StageError, build_stage, stage_who
+    from ..pipeline import StageCalls, build_checked, stage_who
     from ..plugins import get_registry
     from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
     from ._episode import Stages
@@ -162,14 +162,7 @@ def _build_stages(args: EvalArgs):
         entry = reg.get(family, st.type, where=where)
         label = where if what.startswith("--") and st.label != st.type else None
         who = calls.who[key] = stage_who(entry, reg, label)
-        obj = build_stage(entry, st.options, who=who, where=where)
-        if not isinstance(obj, proto):
-            raise StageError(
-                f"{who}: the factory built {type(obj).__name__}, which does not satisfy "
-                f"{proto.__name__}",
-                exit_code=1,
-            )
-        return obj
+        return build_checked(entry, st.options, proto, who=who, where=where)
 
     estimators = {
         e.label: make(

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from gentlegrasp.types import Frame, StiffnessMap
+from gentlegrasp.types import Frame
 
 from ._metrics import mssim_regions, rmse_255, ssim_gaussian, ssim_items
 
@@ -293,14 +293,6 @@ def sample_frame(ds: Any, i: int) -> Frame:
         raise ValueError(f"{d}: cannot make a frame of this sample: {e}") from None
 
 
-def _estimator_who(stage: Any, registry: Any) -> str:
-    """How messages name an ``--estimator`` stage, as ``run`` names its estimator
-    (``estimator 'TYPE' (plugin NAME (DIST VERSION))``), after the label when it differs."""
-    entry = registry.get("stiffness_estimators", stage.type, where=stage.source)
-    who = f"estimator {stage.type!r} ({registry.describe(entry)})"
-    return who if stage.label == stage.type else f"--estimator {stage.label}: {who}"
-
-
 def evaluate_estimator(
     data: str | Path,
     stage: Any,
@@ -328,9 +320,8 @@ def evaluate_estimator(
     version and the options with every default filled in.
     """
     from gentlegrasp.config import PreprocessConfig
-    from gentlegrasp.errors import ConfigError
     from gentlegrasp.evaluation import stage_provenance
-    from gentlegrasp.pipeline import StageError, _stage_failure
+    from gentlegrasp.pipeline import StageCalls, StageError, build_checked, stage_who
     from gentlegrasp.plugins import get_registry
     from gentlegrasp.preprocess import inpaint_depth
     from gentlegrasp.protocols import StiffnessEstimator
@@ -340,9 +331,10 @@ def evaluate_estimator(
 
     t0 = time.perf_counter()
     reg = registry or get_registry()
-    who = _estimator_who(stage, reg)
     provenance = stage_provenance(stage, "stiffness_estimators", reg)
     entry = reg.get("stiffness_estimators", stage.type, where=stage.source)
+    label = f"--estimator {stage.label}" if stage.label != stage.type else None
+    calls = StageCalls({"estimator": stage_who(entry, reg, label)})
     ds = _open_dataset(
         data,
         ModelConfig(),
@@ -350,18 +342,9 @@ def evaluate_estimator(
         max_samples=max_samples,
         cache=False,
     )
-    try:
-        est = entry.build(stage.options, where=stage.source)
-    except ConfigError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
-        raise _stage_failure(who, "its factory", exc) from exc
-    if not isinstance(est, StiffnessEstimator):
-        raise StageError(
-            f"{who}: the factory built {type(est).__name__}, which does not satisfy "
-            "StiffnessEstimator (missing: estimate)",
-            exit_code=1,
-        )
+    est = build_checked(
+        entry, stage.options, StiffnessEstimator, who=calls.who["estimator"], where=stage.source
+    )
     iterations = PreprocessConfig().inpaint_iterations
 
     def predict(idx: list[int]) -> list[np.ndarray]:
@@ -369,23 +352,11 @@ def evaluate_estimator(
         frame = sample_frame(ds, i)
         frame = frame.replace(depth=inpaint_depth(frame.depth, iterations=iterations))
         step = f"estimator.estimate() on {ds.dirs[i]}"
+        S = calls.call("estimator", step, est.estimate, frame)
         try:
-            S = est.estimate(frame)
-        except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
-            raise _stage_failure(who, step, exc) from exc
-        if not isinstance(S, StiffnessMap):
-            raise StageError(
-                f"{who}: estimate() returned {type(S).__name__}, expected StiffnessMap "
-                f"({ds.dirs[i]})",
-                exit_code=1,
-            )
-        if S.shape != frame.shape:
-            raise StageError(
-                f"{who}: estimate() returned a {S.shape} stiffness map for a {frame.shape} "
-                f"frame ({ds.dirs[i]})",
-                exit_code=1,
-            )
-        return [S.values]
+            return [calls.check_map("estimator", S, frame).values]
+        except StageError as exc:  # the sample named, as for a failing call
+            raise StageError(f"{exc} ({ds.dirs[i]})", exit_code=exc.exit_code) from None
 
     per = _score_dataset(
         ds, predict, batch_size=1, progress=progress, title=f"evaluate {stage.label}"
