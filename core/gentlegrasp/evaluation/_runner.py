@@ -14,15 +14,26 @@ Every scene's seed is a function of ``(--seed, index)``; every (scorer, estimato
 the same scene (and, in single mode, the same capture), so the comparison is paired. A run
 killed at any moment (even SIGKILL) keeps its complete scenes; the same command continues, and
 the summary does not depend on ``--workers`` or on interruptions.
+
+Ctrl-C, SIGTERM or SIGHUP (to the evaluating process alone or to its whole group) end the
+command within about a second, whatever a plugin is doing: the worker processes are ended and
+waited for (no scene file is written after the command has ended), one line ``interrupted`` /
+``terminated``, exit 130 / 143 (129), the finished scenes kept for a resume. The workers ignore
+Ctrl-C (the evaluating process handles it for them) and die with the evaluating process, even
+when it is SIGKILLed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -32,7 +43,13 @@ import numpy as np
 
 from .._progress import progress_bar
 from ..errors import UserError
-from ..io import atomic_write_bytes, atomic_write_text, is_temporary
+from ..io import (
+    _signals_deferred,
+    _terminate_raises,
+    atomic_write_bytes,
+    atomic_write_text,
+    is_temporary,
+)
 from ..types import GripperSpec, SceneSpec
 from ._stages import StageSpec
 
@@ -192,6 +209,110 @@ def _worker_init(args: EvalArgs) -> None:
         os.environ[var] = "1"
     _WORKER["args"] = args
     _WORKER["stages"] = _build_stages(args)
+
+
+def _pool_worker_init(args: EvalArgs, parent_pid: int) -> None:
+    """Initializer of a ``--workers N`` process: die with the evaluating process (even by
+    SIGKILL; ``generate``'s helper), ignore Ctrl-C (it came blocked from
+    :func:`_sigint_blocked`, so one during the start is dropped here, not a
+    ``KeyboardInterrupt`` or a second ``interrupted``), then build the stages."""
+    from ..dataset import _die_with_parent
+
+    _die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _worker_init(args)
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread while it starts worker processes, which inherit the mask
+    (as multiprocessing's resource tracker is started): a Ctrl-C to the whole process group
+    while a worker imports is then not handled there. This process still gets it, through
+    another thread or when the block ends."""
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _stop_workers(pool: ProcessPoolExecutor, grace_s: float = 0.5) -> None:
+    """End ``pool`` now, on an interruption: the queued scenes are cancelled and the worker
+    processes are sent SIGTERM (SIGKILL to those still alive after ``grace_s``) and waited
+    for, instead of ``shutdown``'s wait for the running scenes, which a slow plugin can make
+    minutes long. The scenes they ran are lost; the finished ones are on disk. A second
+    Ctrl-C / SIGTERM meanwhile is held back until the workers are gone. (``_processes`` is the
+    executor's own table of its workers, CPython 3.10-3.14.)"""
+    with _signals_deferred():
+        _end_processes(pool, grace_s)
+
+
+def _end_processes(pool: ProcessPoolExecutor, grace_s: float) -> None:
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+    for p in procs:
+        if p.is_alive():
+            with contextlib.suppress(Exception):
+                p.kill()
+            p.join()
+    pool.shutdown(wait=True)  # the executor's thread, which notices the ended workers
+
+
+def _run_pool(args: EvalArgs, out: Path, todo: list[int], workers: int, advance: Any) -> int:
+    """Evaluate the scenes ``todo`` in ``workers`` spawned processes; ``advance()`` after each.
+    Returns the attempts run. On an interruption the workers are ended at once
+    (:func:`_stop_workers`)."""
+    pool = None
+    attempts = 0
+    try:
+        with _sigint_blocked():
+            pool = ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=get_context("spawn"),
+                initializer=_pool_worker_init,
+                initargs=(args, os.getpid()),
+            )
+            # the spawn context starts the workers in submit(), here, in this thread
+            futures = [pool.submit(_run_scene, i, str(out)) for i in todo]
+        for f in as_completed(futures):
+            try:
+                attempts += f.result()[1]
+            except BrokenProcessPool:
+                err = UserError(
+                    "evaluate grasps: a worker process died abruptly (killed, out of memory or "
+                    "a simulator crash); the finished scenes are kept: run the same command "
+                    "again to finish, with --workers 1 to see the scene's own error"
+                )
+                err.exit_code = 1  # not the input's fault
+                raise err from None
+            advance()
+    except Exception:
+        # an error (a plugin's, a dead worker): the queued scenes are cancelled and the running
+        # ones finish and are kept, as in `generate`; an interruption meanwhile ends them
+        if pool is not None:
+            try:
+                pool.shutdown(wait=True, cancel_futures=True)
+            except BaseException:
+                _stop_workers(pool)
+                raise
+        raise
+    except BaseException:  # Ctrl-C, SIGTERM (Terminated): at once
+        if pool is not None:
+            _stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
+    return attempts
 
 
 def _scene_path(out: Path, index: int) -> Path:
@@ -429,31 +550,34 @@ def run_evaluation(
         ray: run the scenes as Ray tasks: ``"local"`` starts a private local Ray of
             ``workers`` CPUs, anything else is a cluster address. The driver writes every
             scene file, so the summary is the local run's (docs/scaling.md).
+
+    Meanwhile, in the main thread, SIGTERM / SIGHUP raise
+    :class:`~gentlegrasp.errors.Terminated` (as Ctrl-C raises ``KeyboardInterrupt``), so the
+    workers are ended before it propagates.
     """
-    import contextlib
+    with _terminate_raises():
+        if ray is not None:
+            from .._ray import import_ray
 
-    if ray is not None:
-        from .._ray import import_ray
+            import_ray()  # the missing extra is reported before anything is written
+        elif workers is None:
+            workers = 1
+        if workers is not None and workers < 1:
+            raise UserError(f"--workers: expected >= 1, got {workers}")
+        out = Path(out)
+        check_out_dir(out, args)
+        # the finished scenes are read back first, so a damaged file stops the run before any
+        # work (and before a Ray starts)
+        kept = _read_done_scenes(out, args.scenes)
+        with contextlib.ExitStack() as stack:
+            session = None
+            if ray is not None and len(kept) < args.scenes:
+                from .._ray import ray_session
 
-        import_ray()  # the missing extra is reported before anything is written
-    elif workers is None:
-        workers = 1
-    if workers is not None and workers < 1:
-        raise UserError(f"--workers: expected >= 1, got {workers}")
-    out = Path(out)
-    check_out_dir(out, args)
-    # the finished scenes are read back first, so a damaged file stops the run before any
-    # work (and before a Ray starts)
-    kept = _read_done_scenes(out, args.scenes)
-    with contextlib.ExitStack() as stack:
-        session = None
-        if ray is not None and len(kept) < args.scenes:
-            from .._ray import ray_session
-
-            session = stack.enter_context(
-                ray_session(None if ray == "local" else ray, num_cpus=workers)
-            )
-        return _run_evaluation(args, out, workers or 1, progress, echo, session, workers, kept)
+                session = stack.enter_context(
+                    ray_session(None if ray == "local" else ray, num_cpus=workers)
+                )
+            return _run_evaluation(args, out, workers or 1, progress, echo, session, workers, kept)
 
 
 def _run_evaluation(
@@ -552,16 +676,7 @@ def _run(
                 if prev is not None:  # give the caller its torch threads back
                     sys.modules["torch"].set_num_threads(prev)
         elif todo:
-            with ProcessPoolExecutor(
-                max_workers=n_workers,
-                mp_context=get_context("spawn"),
-                initializer=_worker_init,
-                initargs=(args,),
-            ) as pool:
-                futures = [pool.submit(_run_scene, i, str(out)) for i in todo]
-                for f in as_completed(futures):
-                    attempts_run += f.result()[1]
-                    bar.advance(task)
+            attempts_run += _run_pool(args, out, todo, n_workers, lambda: bar.advance(task))
     wall = time.perf_counter() - t0
     cpu = _cpu_seconds() - cpu0
 

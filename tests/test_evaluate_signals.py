@@ -1,0 +1,248 @@
+"""`evaluate grasps` stops at once on Ctrl-C / SIGTERM, also while a plugin is slow in a worker.
+
+The command is started as the console script (argv[0] ``.../gentlegrasp``, as installed) with a
+third-party estimator, installed through a dist-info entry point, whose second call in a
+process sleeps two minutes. Before: SIGINT to the main process alone left it waiting for that
+call; SIGTERM killed it (status -15, no line) and left the workers (one later wrote its scene
+after the command had ended) and the resource tracker running; a Ctrl-C to the whole group
+printed ``interrupted`` three times (each worker too); with one worker SIGTERM gave -15.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from _cli_helpers import checkout_env
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+
+SLOW_PLUGIN = """
+    import os
+    import time
+
+    import numpy as np
+    from gentlegrasp import StiffnessMap, hookimpl
+
+
+    class SlowFlat:
+        '''A flat map; with GG_TEST_SLOW_DIR set, every call after a process's first writes
+        DIR/sleeping-PID and sleeps for two minutes; with GG_TEST_DIE set, it kills its own
+        process instead.'''
+
+        calls = 0
+
+        def __init__(self, config=None):
+            pass
+
+        def estimate(self, frame):
+            SlowFlat.calls += 1
+            if os.environ.get("GG_TEST_DIE") and SlowFlat.calls > 1:
+                os.kill(os.getpid(), 9)
+            where = os.environ.get("GG_TEST_SLOW_DIR")
+            if where and SlowFlat.calls > 1:
+                open(os.path.join(where, f"sleeping-{os.getpid()}"), "w").close()
+                time.sleep(120)
+            return StiffnessMap(np.full(frame.depth.shape, 0.5, np.float32), source="slow")
+
+
+    @hookimpl
+    def register_stiffness_estimators(register):
+        register("slow_flat", SlowFlat, description="flat map, slow after the first call")
+"""
+
+#: what the installed console script runs
+LAUNCHER = """\
+import sys
+from gentlegrasp.cli import main
+if __name__ == "__main__":
+    sys.exit(main())
+"""
+
+
+@pytest.fixture(scope="module")
+def tools(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("evsig")
+    site = root / "site"
+    site.mkdir()
+    (site / "gg_slow_eval.py").write_text(textwrap.dedent(SLOW_PLUGIN))
+    info = site / "gg_slow_eval-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gg-slow-eval\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[gentlegrasp]\nslow_eval = gg_slow_eval\n")
+    (info / "RECORD").write_text("")
+    (root / "bin").mkdir()
+    (root / "bin" / "gentlegrasp").write_text(LAUNCHER)
+    return {"site": site, "command": root / "bin" / "gentlegrasp"}
+
+
+def _env(tools: dict[str, Path], **extra: str) -> dict[str, str]:
+    env = checkout_env(**extra)
+    env["PYTHONPATH"] = os.pathsep.join([env["PYTHONPATH"], str(tools["site"])])
+    env.pop("GENTLEGRASP_DISABLE_PLUGINS", None)
+    return env
+
+
+def _argv(tools: dict[str, Path], out: Path, workers: int) -> list[str]:
+    return [
+        sys.executable, str(tools["command"]), "evaluate", "grasps", "--backend", "pybullet",
+        "--scenes", "3", "--size", "128", "--scorer", "eq8", "--estimator", "slow_flat",
+        "--workers", str(workers), "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+
+
+def _session(sid: int) -> dict[int, str]:
+    """Live (non-zombie) processes of session ``sid``: {pid: start time}. The command is
+    started in a session of its own, which its workers and the resource tracker keep even
+    when they outlive it and are reparented."""
+    found = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        # after the name: state, ppid, pgrp, session, ..., starttime (22nd field of stat)
+        if fields[0] != "Z" and int(fields[3]) == sid:
+            found[int(d.name)] = fields[19]
+    return found
+
+
+def _scenes(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted((out / "scenes").glob("*"))}
+
+
+def _interrupt(tools, tmp_path, *, workers: int, signum: int, group: bool):
+    """Start the command, wait until its finished scenes are on disk and a worker sleeps in the
+    plugin, send ``signum`` (to the main process or its group); returns (status, seconds from
+    the signal to the exit, stdout, stderr, live processes of its session 1 s after the exit,
+    scene files at the exit, out)."""
+    out, slow = tmp_path / "ev", tmp_path / "slow"
+    slow.mkdir()
+    logs = [(tmp_path / "stdout").open("w+"), (tmp_path / "stderr").open("w+")]
+    proc = subprocess.Popen(
+        _argv(tools, out, workers),
+        stdout=logs[0],
+        stderr=logs[1],
+        env=_env(tools, GG_TEST_SLOW_DIR=str(slow)),
+        start_new_session=True,
+    )
+    try:
+        finished = 2 if workers == 2 else 1  # each worker's first scene is fast
+        deadline = time.time() + 240
+        while time.time() < deadline and proc.poll() is None:
+            if len(list((out / "scenes").glob("*.json"))) >= finished and any(slow.iterdir()):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None and any(slow.iterdir()), (proc.poll(), _read(logs))
+        time.sleep(0.3)  # into the sleep
+        if group:
+            os.killpg(proc.pid, signum)
+        else:
+            proc.send_signal(signum)
+        t0 = time.monotonic()
+        try:
+            rc = proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            rc = None
+        took = time.monotonic() - t0
+        at_exit = _scenes(out)
+        time.sleep(1.0)  # a worker left running would still be found; the tracker is gone
+        left = _session(proc.pid)
+        return rc, took, *_read(logs), left, at_exit, out
+    finally:
+        for pid in _session(proc.pid):  # only processes this test started, by id
+            os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for f in logs:
+            f.close()
+
+
+def _read(logs) -> tuple[str, str]:
+    texts = []
+    for f in logs:
+        f.flush()
+        f.seek(0)
+        texts.append(f.read())
+    return texts[0], texts[1]
+
+
+@pytest.mark.parametrize(
+    "signum, group, status, line",
+    [
+        (signal.SIGINT, False, 130, "interrupted"),
+        (signal.SIGTERM, False, 143, "terminated"),
+        (signal.SIGINT, True, 130, "interrupted"),
+    ],
+    ids=["sigint-main", "sigterm-main", "ctrl-c-group"],
+)
+def test_two_workers_stop_at_once_and_keep_the_finished_scenes(
+    tools, tmp_path, signum, group, status, line
+):
+    rc, took, stdout, stderr, left, at_exit, out = _interrupt(
+        tools, tmp_path, workers=2, signum=signum, group=group
+    )
+    assert rc == status, (rc, stdout, stderr)
+    assert took < 3.0
+    assert stderr == f"{line}\n", stderr  # once: not also from each worker, no traceback
+    assert "Traceback" not in stdout
+    assert left == {}, "a worker or the resource tracker outlived the command"
+    done = sorted(n for n in at_exit if n.endswith(".json"))
+    assert len(done) == 2 and not any(n.startswith(".") for n in at_exit), at_exit
+    assert _scenes(out) == at_exit  # nothing written after the command ended
+    if signum == signal.SIGINT and not group:
+        # the same command without the slow plugin continues where it stopped
+        r = subprocess.run(
+            _argv(tools, out, 2), capture_output=True, text=True, env=_env(tools), timeout=240
+        )
+        assert r.returncode == 0, r.stderr
+        assert "resuming, 2/3 scenes already done" in r.stdout
+        now = _scenes(out)
+        assert {n: now[n] for n in at_exit} == at_exit  # kept, not redone
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["args"]["scenes"] == 3
+        assert len((out / "attempts.jsonl").read_text().splitlines()) == 3
+
+
+def test_one_worker_sigterm_is_one_line_and_143(tools, tmp_path):
+    rc, took, stdout, stderr, left, at_exit, _ = _interrupt(
+        tools, tmp_path, workers=1, signum=signal.SIGTERM, group=False
+    )
+    assert (rc, stderr) == (143, "terminated\n"), (rc, stdout, stderr)
+    assert took < 3.0 and left == {}
+    assert sorted(n for n in at_exit if n.endswith(".json")) == ["000000.json"]
+
+
+def test_a_worker_that_dies_is_one_line_and_the_others_are_ended(tools, tmp_path):
+    """Before: a BrokenProcessPool traceback."""
+    out = tmp_path / "ev"
+    proc = subprocess.Popen(
+        _argv(tools, out, 2),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(tools, GG_TEST_DIE="1"),
+        start_new_session=True,
+    )
+    try:
+        stdout, stderr = proc.communicate(timeout=240)
+        time.sleep(1.0)
+        left = _session(proc.pid)
+    finally:
+        for pid in _session(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+    assert proc.returncode == 1, (stdout, stderr)
+    assert stderr.startswith("error: evaluate grasps: a worker process died abruptly"), stderr
+    assert len(stderr.splitlines()) == 1 and "Traceback" not in stdout + stderr
+    assert left == {}
+    assert 1 <= len(list((out / "scenes").glob("*.json"))) <= 2  # the finished ones, kept
