@@ -306,15 +306,6 @@ def pick_untried(
         if n < best_n:
             best, best_n = c, n
     return best
-    for c in cands:
-        if not any(
-            abs(c.row - f.row) <= SAME_GRASP_PX
-            and abs(c.col - f.col) <= SAME_GRASP_PX
-            and abs((c.angle - f.angle + np.pi / 2) % np.pi - np.pi / 2) <= SAME_GRASP_RAD
-            for f in failed
-        ):
-            return c
-    return None
 
 
 def run_clutter_episode(
