@@ -381,6 +381,12 @@ def _check_resume(
 @click.option("--dropout/--no-dropout", "use_dropout", default=None)
 @click.option("--gan-mode", type=click.Choice(["vanilla", "lsgan"]))
 @_float_opt("--lambda-L1", "lambda_L1", lo=0, help="weight of the L1 term [100]")
+@_float_opt(
+    "--l1-item-weight",
+    "l1_item_weight",
+    lo=1,
+    help="factor on the L1 of ground-truth item pixels, >= 1 (the background keeps weight 1) [1]",
+)
 @_float_opt("--lr", lo=0, lo_open=True, help="Adam learning rate [2e-4]")
 @_float_opt("--beta1", lo=0, help="Adam beta1, below 1 [0.5]")
 @click.option("--depth-source", type=click.Choice(["auto", "noisy", "ideal"]))
@@ -441,6 +447,7 @@ def train_cmd(
     use_dropout: bool | None,
     gan_mode: str | None,
     lambda_L1: float | None,
+    l1_item_weight: float | None,
     lr: float | None,
     beta1: float | None,
     depth_source: str | None,
@@ -494,6 +501,7 @@ def train_cmd(
             max_samples=max_samples,
             gan_mode=gan_mode,
             lambda_L1=lambda_L1,
+            l1_item_weight=l1_item_weight,
             lr=lr,
             beta1=beta1,
             depth_source=depth_source,

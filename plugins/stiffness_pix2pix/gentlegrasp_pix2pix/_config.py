@@ -238,6 +238,13 @@ class TrainConfig(StrictModel):
     model: ModelConfig = Field(default_factory=ModelConfig)
     gan_mode: Literal["vanilla", "lsgan"] = "vanilla"
     lambda_L1: float = Field(default=100.0, ge=0.0)
+    l1_item_weight: float = Field(
+        default=1.0,
+        ge=1.0,
+        description="factor on the L1 term of ground-truth item pixels (target stiffness > 0); "
+        "the loss stays the mean over all pixels, so the background term keeps its scale; "
+        "1 = the plain L1 of pix2pix",
+    )
     lr: float = Field(default=2e-4, gt=0.0)
     beta1: float = Field(default=0.5, ge=0.0, lt=1.0)
     beta2: float = Field(default=0.999, ge=0.0, lt=1.0)

@@ -8,6 +8,7 @@ Tensors are NCHW float32; images are scaled to [-1, 1].
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from typing import Literal
 
@@ -19,6 +20,7 @@ from ._config import ModelConfig
 
 __all__ = [
     "GANLoss",
+    "ItemWeightedL1Loss",
     "NLayerDiscriminator",
     "UnetGenerator",
     "UnetSkipConnectionBlock",
@@ -279,6 +281,32 @@ class GANLoss(nn.Module):
 
     def forward(self, prediction: torch.Tensor, target_is_real: bool) -> torch.Tensor:
         return self.loss(prediction, self.get_target_tensor(prediction, target_is_real))
+
+
+class ItemWeightedL1Loss(nn.Module):
+    """L1 with the error on ground-truth item pixels counted ``item_weight`` times.
+
+    ``loss(fake, real)`` on the [-1, 1] scale: ``mean(w * |fake - real|)`` over every pixel,
+    ``w = item_weight`` where ``real > -1`` (target stiffness > 0: an item; the background is
+    exactly -1) and 1 elsewhere. It is divided by the number of pixels, not by ``sum(w)``, so
+    the background term is the same as in the plain L1 and only the item term grows.
+    ``item_weight == 1`` computes ``nn.L1Loss()`` itself (bit-identical to pix2pix's loss).
+    """
+
+    def __init__(self, item_weight: float = 1.0) -> None:
+        super().__init__()
+        w = float(item_weight)
+        if not math.isfinite(w) or w < 1.0:
+            raise ValueError(f"item_weight: expected a finite number >= 1, got {item_weight!r}")
+        self.item_weight = w
+        self.plain = nn.L1Loss()
+
+    def forward(self, fake: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
+        if self.item_weight == 1.0:
+            return self.plain(fake, real)
+        err = (fake.float() - real.float()).abs()
+        w = torch.where(real > -1.0, self.item_weight, 1.0)
+        return (err * w).mean()
 
 
 def init_weights(

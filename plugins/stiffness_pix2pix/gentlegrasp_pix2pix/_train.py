@@ -54,7 +54,7 @@ from ._checkpoint import (
 from ._config import TrainConfig, config_differences, saved_train_state
 from ._data import StiffnessDataset
 from ._dist import Distributed, Precision, launched_by_torchrun, rank_seed, resolve_precision
-from ._networks import GANLoss, define_D, define_G
+from ._networks import GANLoss, ItemWeightedL1Loss, define_D, define_G
 
 __all__ = [
     "NonFiniteLossError",
@@ -358,7 +358,7 @@ def _train(
     G = define_G(mcfg).to(dev)
     D = define_D(mcfg).to(dev)
     criterion_gan = GANLoss(config.gan_mode).to(dev)
-    criterion_l1 = torch.nn.L1Loss()
+    criterion_l1 = ItemWeightedL1Loss(config.l1_item_weight)  # 1: torch.nn.L1Loss itself
     opt_G = torch.optim.Adam(G.parameters(), lr=config.lr, betas=(config.beta1, config.beta2))
     opt_D = torch.optim.Adam(D.parameters(), lr=config.lr, betas=(config.beta1, config.beta2))
     if prec.channels_last:
@@ -550,6 +550,7 @@ def _train(
                 "depth_source": ds.depth_source,
                 "gan_mode": config.gan_mode,
                 "lambda_L1": config.lambda_L1,
+                "l1_item_weight": config.l1_item_weight,
                 "batch_size": bs,
                 "dtype": export_dtype,
                 "init_generator": init_info,
