@@ -1,0 +1,133 @@
+"""``benchmarks/stiffness_bounds.py``: oracle stiffness maps that bound the item-pixel RMSE a
+depth-only model can reach (issue 10 item 4), against hand computations; its bad arguments."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bounds_script(argv: list[str]) -> subprocess.CompletedProcess[str]:
+    """benchmarks/stiffness_bounds.py in a subprocess, this checkout's code on its path."""
+    import os
+
+    env = dict(os.environ)
+    code = [str(ROOT / "core"), str(ROOT / "plugins/stiffness_pix2pix")]
+    env["PYTHONPATH"] = os.pathsep.join([*code, env.get("PYTHONPATH", "")])
+    return subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks/stiffness_bounds.py"), *argv],
+        capture_output=True, text=True, timeout=120, check=False, env=env,
+    )  # fmt: skip
+
+
+def _write_split(root: Path, scenes: list[list[tuple[str, np.ndarray]]]) -> Path:
+    """A dataset folder of 8 x 8 scenes, each a list of (item name, stiffness on its pixels
+    (8, 8) uint8 with 0 off the item); labels 1.. in list order."""
+    from PIL import Image
+
+    (root / "samples").mkdir(parents=True)
+    (root / "dataset.json").write_text("{}")
+    for i, items in enumerate(scenes):
+        d = root / "samples" / f"{i:06d}"
+        d.mkdir()
+        s = np.zeros((8, 8), np.uint8)
+        seg = np.zeros((8, 8), np.uint8)
+        for k, (_, m) in enumerate(items):
+            s[m > 0] = m[m > 0]
+            seg[m > 0] = k + 1
+        Image.fromarray(s).save(d / "stiffness.png")
+        Image.fromarray(seg).save(d / "seg.png")
+        (d / "meta.json").write_text(json.dumps({"items": [{"name": n} for n, _ in items]}))
+    return root
+
+
+def _patch(rows: slice, cols: slice, values: list[int]) -> np.ndarray:
+    m = np.zeros((8, 8), np.uint8)
+    block = m[rows, cols]
+    block[...] = np.resize(np.array(values, np.uint8), block.shape)
+    return m
+
+
+def test_bounds_match_a_hand_computation(tmp_path: Path) -> None:
+    cat = tmp_path / "cat.yaml"
+    cat.write_text(
+        "items:\n  - {name: b1, category: box}\n  - {name: b2, category: box}\n"
+        "  - {name: t1, category: bottle}\n"
+    )
+    # train: box pixels 100 x 4 and 200 x 4 -> box mean 150; bottle 60 x 8 -> 60
+    train = _write_split(
+        tmp_path / "train",
+        [
+            [("b1", _patch(slice(0, 2), slice(0, 2), [100])), ("t1", _patch(slice(4, 6), slice(0, 4), [60]))],
+            [("b2", _patch(slice(0, 2), slice(0, 2), [200]))],
+        ],
+    )  # fmt: skip
+    # test: a box with pixels 120, 80, 120, 80 (mean 100) and a bottle 50, 70 (mean 60)
+    test = _write_split(
+        tmp_path / "test",
+        [[("b2", _patch(slice(0, 2), slice(0, 2), [120, 80])),
+          ("t1", _patch(slice(6, 7), slice(0, 2), [50, 70]))]],
+    )  # fmt: skip
+    out = tmp_path / "b.json"
+    r = _bounds_script(
+        ["--data", str(test), "--train-data", str(train), "--catalog", str(cat), "--out", str(out)]
+    )
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["train"]["class_means"] == {"bottle": 60.0, "box": 150.0}
+    assert res["train"]["median"] == 80.0  # 8 x 60, 4 x 100, 4 x 200: middle pair 60 / 100
+    rows = res["rows"]
+    n = 6  # item pixels of the test scene
+    # structure + class mean: box shifted 100 -> 150 (error 50 on 4 px), bottle 60 -> 60 (0)
+    assert rows["structure + class mean (train)"]["rmse_items"] == pytest.approx(
+        math.sqrt(4 * 50**2 / n)
+    )
+    # own mean: box 100 on 120/80 (error 20 x 4), bottle 60 on 50/70 (10 x 2)
+    assert rows["own mean (oracle)"]["rmse_items"] == pytest.approx(
+        math.sqrt((4 * 20**2 + 2 * 10**2) / n)
+    )
+    # class mean flat: box 150 on 120/80 (30, 70), bottle 60 (10)
+    assert rows["class mean (train)"]["rmse_items"] == pytest.approx(
+        math.sqrt((2 * 30**2 + 2 * 70**2 + 2 * 10**2) / n)
+    )
+    # global train mean (60*8 + 100*4 + 200*4) / 16 = 105: box 100 -> 105, bottle 60 -> 105
+    assert rows["structure + global mean (train)"]["rmse_items"] == pytest.approx(
+        math.sqrt((4 * 5**2 + 2 * 45**2) / n)
+    )
+    # the split's own class means: the structure is exact
+    assert rows["structure + class mean (this split)"]["rmse_items"] == pytest.approx(0.0)
+    # the constant: 80 on 120, 80, 120, 80, 50, 70
+    assert rows["0.314 on true items (train median)"]["rmse_items"] == pytest.approx(
+        math.sqrt((2 * 40**2 + 30**2 + 10**2) / n)
+    )
+    lo, hi = rows["own mean (oracle)"]["rmse_items_ci95"]  # one scene: no spread
+    assert lo == pytest.approx(hi)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--data", "{missing}", "--train-data", "{missing}"], "not a dataset folder"),
+        (["--data", "{empty}", "--train-data", "{empty}"], "no samples"),
+        (["--data", "{empty}"], "the following arguments are required: --train-data"),
+        (["--data", "{empty}", "--train-data", "{empty}", "--out", "{empty}"], "is a folder"),
+    ],
+)
+def test_bounds_bad_arguments(tmp_path: Path, args: list[str], needle: str) -> None:
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "dataset.json").write_text("{}")
+    paths = {"missing": tmp_path / "missing", "empty": tmp_path / "empty"}
+    argv = [a.format(**paths) for a in args]
+    r = _bounds_script(argv)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "stiffness_bounds.py: error:" in lines[0] and needle in lines[0]
+    assert "Traceback" not in r.stderr
