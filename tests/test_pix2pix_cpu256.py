@@ -43,6 +43,13 @@ def test_shipped_train_configs_validate(name: str) -> None:
     assert cfg.model.preprocess.contrast_mode == "height"
     if name == "cpu256_mixed.yaml":
         assert (cfg.model.preset, cfg.model.size, cfg.batch_size) == ("cpu256", 256, 4)
+    if name == "cpu256_items.yaml":  # cpu256_finetune.yaml plus the item weight
+        base = build_train_config(
+            config_file=ROOT / "configs/train/cpu256_finetune.yaml",
+            preset=None, model_opts={}, train_opts={},
+        )  # fmt: skip
+        assert cfg.l1_item_weight == 4.0 and base.l1_item_weight == 1.0
+        assert cfg.model_copy(update={"l1_item_weight": 1.0}) == base
     if name == "depth_height.yaml":
         assert (cfg.model.preset, cfg.model.size) == ("cpu", 128)
 
