@@ -21,15 +21,20 @@ item means, overall and per class; folders may be symlinks, as data/train_mixed'
   class's train mean: perfect within-item structure (edges, corners, bottoms, shoulders), the
   softness only as far as the class tells it. The error on an item is then one constant, its
   mean's distance from the class mean, so this is what a model that places every part exactly
-  but cannot know an unknown item's overall softness from depth reaches;
+  but knows of an unknown item's overall softness only its class reaches (a depth model can
+  know more: the parts in view shift an item's mean; compare ``--checkpoint``'s level part);
 * ``structure + global mean (train)``: the same with the train set's overall item mean;
 * ``structure + class mean (this split)``: the same with the class means of ``--data`` itself
   (the best one value per class in hindsight: the floor of any map whose offsets depend on the
   class alone).
 
+``--checkpoint RUN`` (repeatable) also splits a model's item-pixel error into each item's
+level error and the within-item error (:func:`decompose`; the predictions come from the
+package's estimator, as ``evaluate stiffness`` makes them, the split from the files).
+
 Maps are clipped to [0, 255] (a model's output range). The files are read with Pillow and
-PyYAML, not through the package's readers, so the numbers are independent of the code under
-test.
+PyYAML, not through the package's readers, so the oracle numbers are independent of the code
+under test.
 """
 
 from __future__ import annotations
@@ -225,11 +230,65 @@ def bounds(data_scenes: list[dict], train_scenes: Iterable[dict]) -> dict:
     }
 
 
+def decompose(scenes: list[dict], maps: list[np.ndarray]) -> dict:
+    """A map's item-pixel MSE split into each item's *level* error (its mean residual, the
+    same on all its pixels) and the *within-item* error (the residual about that mean):
+    ``rmse_items**2 = level**2 + within**2``, pooled over the item pixels of all scenes.
+    ``level`` is also what the true map with each item's mean moved to the map's own item
+    mean scores: this map's softness guesses with perfect structure."""
+    lev = within = n = 0.0
+    for sc, m in zip(scenes, maps, strict=True):
+        r = m - sc["s"]
+        for lab in sc["cats"]:
+            px = (sc["seg"] == lab) & (sc["s"] > 0)
+            if px.any():
+                ri = r[px]
+                lev += px.sum() * float(ri.mean()) ** 2
+                within += float(((ri - ri.mean()) ** 2).sum())
+                n += px.sum()
+    return {
+        "rmse_items_labelled": math.sqrt((lev + within) / n),
+        "level": math.sqrt(lev / n),
+        "within_item": math.sqrt(within / n),
+    }
+
+
+def predict_maps(checkpoint: Path, data: Path, scenes: list[dict]) -> list[np.ndarray]:
+    """The checkpoint's maps of ``data`` (0-255, at each sample's size) as ``gentlegrasp
+    evaluate stiffness`` makes them (the depth source it was trained with), in ``scenes``'
+    order. Imports torch."""
+    from gentlegrasp_pix2pix._data import resize_plane
+    from gentlegrasp_pix2pix._estimator import Pix2StiffnessConfig, Pix2StiffnessEstimator
+    from gentlegrasp_pix2pix._evaluate import _open_dataset
+
+    try:
+        est = Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(checkpoint)))
+    except ValueError as e:
+        raise BoundsError(f"--checkpoint {checkpoint}: {e}") from None
+    trained = est.checkpoint_info.get("trained")
+    src = trained.get("depth_source", "auto") if isinstance(trained, dict) else "auto"
+    ds = _open_dataset(data, est.model_config, depth_source=src, cache=False)
+    by_name = {d.name: i for i, d in enumerate(ds.dirs)}
+    out = []
+    for sc in scenes:
+        i = by_name[sc["name"]]
+        y = est.predict(ds.base(i)[0][None])[0]
+        out.append(np.clip(resize_plane(y, sc["s"].shape), 0.0, 1.0).astype(np.float64) * 255)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = ArgumentParser(prog="stiffness_bounds.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, required=True, help="split to score (unknown split)")
     ap.add_argument("--train-data", type=Path, required=True, help="train split (the means)")
     ap.add_argument("--catalog", type=Path, action="append", help="item catalog YAML (repeat)")
+    ap.add_argument(
+        "--checkpoint",
+        type=Path,
+        action="append",
+        default=[],
+        help="also split this model's item error into level and within-item parts (repeat)",
+    )
     ap.add_argument("--out", type=Path, help="also write the numbers as JSON")
     a = ap.parse_args(argv)
     if a.out is not None:
@@ -238,6 +297,10 @@ def main(argv: list[str] | None = None) -> int:
         cats = load_categories(a.catalog or CATALOGS)
         data = list(iter_scenes(a.data, cats, "--data"))
         res = bounds(data, iter_scenes(a.train_data, cats, "--train-data"))
+        res["models"] = {}
+        for ck in a.checkpoint:
+            maps = predict_maps(ck, a.data, data)
+            res["models"][str(ck)] = {**score(data, maps), **decompose(data, maps)}
     except BoundsError as e:
         ap.error(str(e))
     res["data"]["path"], res["train"]["path"] = str(a.data), str(a.train_data)
@@ -252,6 +315,15 @@ def main(argv: list[str] | None = None) -> int:
     for k, r in res["rows"].items():
         lo, hi = r["rmse_items_ci95"]
         print(f"| {k} | {r['rmse']:.2f} | {r['rmse_items']:.2f} [{lo:.1f}, {hi:.1f}] |")
+    if res["models"]:
+        print("\n| model | RMSE items [95% CI] | level part | within-item part |")
+        print("| --- | --- | --- | --- |")
+        for k, r in res["models"].items():
+            lo, hi = r["rmse_items_ci95"]
+            print(
+                f"| {k} | {r['rmse_items']:.2f} [{lo:.1f}, {hi:.1f}] | {r['level']:.2f} | "
+                f"{r['within_item']:.2f} |"
+            )
     if a.out is not None:
         a.out.write_text(json.dumps(res, indent=1) + "\n", encoding="utf-8")
     return 0

@@ -131,3 +131,58 @@ def test_bounds_bad_arguments(tmp_path: Path, args: list[str], needle: str) -> N
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert "stiffness_bounds.py: error:" in lines[0] and needle in lines[0]
     assert "Traceback" not in r.stderr
+
+
+def test_decompose_splits_item_error_into_level_and_within_item() -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from stiffness_bounds import decompose
+
+    s = np.zeros((4, 4))
+    s[0, :2] = [100, 140]  # item 1, mean 120
+    s[2, :3] = [60, 60, 90]  # item 2, mean 70
+    seg = np.zeros((4, 4), np.int64)
+    seg[0, :2], seg[2, :3] = 1, 2
+    pred = s.copy()
+    pred[0, :2] = [130, 130]  # residual +30, -10: level +10, within +-20
+    pred[2, :3] = [50, 50, 50]  # residual -10, -10, -40: level -20, within +10, +10, -20
+    sc = {"s": s, "seg": seg, "cats": {1: "box", 2: "bottle"}}
+    r = decompose([sc], [pred])
+    assert r["level"] == pytest.approx(math.sqrt((2 * 10**2 + 3 * 20**2) / 5))
+    assert r["within_item"] == pytest.approx(math.sqrt((2 * 20**2 + 2 * 10**2 + 20**2) / 5))
+    assert r["rmse_items_labelled"] == pytest.approx(
+        math.sqrt((30**2 + 10**2 + 10**2 + 10**2 + 40**2) / 5)
+    )
+
+
+def test_checkpoint_rows_match_evaluate(tmp_path: Path) -> None:
+    """--checkpoint scores a model's maps: its item RMSE equals `evaluate stiffness`'s on the
+    same split, and level**2 + within**2 adds up to it."""
+    from test_pix2pix_train import write_dataset
+
+    from gentlegrasp_pix2pix import TrainConfig, evaluate_checkpoint, train
+    from gentlegrasp_pix2pix._config import model_config_from_preset
+
+    data = write_dataset(tmp_path / "data", n=4)
+    for d in sorted((data / "samples").iterdir()):  # name the two discs of each scene
+        meta = json.loads((d / "meta.json").read_text())
+        meta["items"] = [{"name": "b1"}, {"name": "t1"}]
+        (d / "meta.json").write_text(json.dumps(meta))
+    cat = tmp_path / "cat.yaml"
+    cat.write_text("items:\n  - {name: b1, category: box}\n  - {name: t1, category: bottle}\n")
+    cfg = TrainConfig(
+        model=model_config_from_preset("tiny"), n_epochs=1, n_epochs_decay=0, batch_size=2,
+        sample_images=0,
+    )  # fmt: skip
+    train(data, tmp_path / "run", cfg, device="cpu", progress=False, verbose=False)
+    out = tmp_path / "b.json"
+    r = _bounds_script(
+        ["--data", str(data), "--train-data", str(data), "--catalog", str(cat),
+         "--checkpoint", str(tmp_path / "run"), "--out", str(out)]
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    m = json.loads(out.read_text())["models"][str(tmp_path / "run")]
+    ev = evaluate_checkpoint(data, tmp_path / "run", device="cpu")["metrics"]
+    assert m["rmse_items"] == pytest.approx(ev["rmse_items"], rel=1e-6)
+    assert m["rmse_items_labelled"] == pytest.approx(m["rmse_items"], rel=1e-9)
+    assert m["level"] ** 2 + m["within_item"] ** 2 == pytest.approx(m["rmse_items"] ** 2)
+    assert m["level"] > 0 and m["within_item"] > 0
