@@ -30,7 +30,8 @@ item means, overall and per class; folders may be symlinks, as data/train_mixed'
 
 ``--checkpoint RUN`` (repeatable) also splits a model's item-pixel error into each item's
 level error and the within-item error (:func:`decompose`; the predictions come from the
-package's estimator, as ``evaluate stiffness`` makes them, the split from the files).
+package's estimator, as ``evaluate stiffness`` makes them, the split from the files), and gives
+each later checkpoint's paired difference from the first (:func:`paired_delta`).
 
 Maps are clipped to [0, 255] (a model's output range). The files are read with Pillow and
 PyYAML, not through the package's readers, so the oracle numbers are independent of the code
@@ -253,6 +254,40 @@ def decompose(scenes: list[dict], maps: list[np.ndarray]) -> dict:
     }
 
 
+def paired_delta(scenes: list[dict], maps: list[np.ndarray], base: list[np.ndarray]) -> dict:
+    """``maps`` minus ``base`` on the same scenes: pooled item RMSE and whole-image RMSE
+    differences with a paired bootstrap 95 % interval (the same resamples as :func:`score`)."""
+
+    def parts(ms: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        sq = np.array(
+            [
+                float(((m - sc["s"])[sc["s"] > 0] ** 2).sum())
+                for sc, m in zip(scenes, ms, strict=True)
+            ]
+        )
+        rm = np.array(
+            [
+                math.sqrt(float(((m - sc["s"]) ** 2).mean()))
+                for sc, m in zip(scenes, ms, strict=True)
+            ]
+        )
+        return sq, rm
+
+    px = np.array([int((sc["s"] > 0).sum()) for sc in scenes], dtype=np.float64)
+    (sq, rm), (sq0, rm0) = parts(maps), parts(base)
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, len(scenes), size=(BOOTSTRAP, len(scenes)))
+    den = np.maximum(px[idx].sum(axis=1), 1)
+    d_items = np.sqrt(sq[idx].sum(axis=1) / den) - np.sqrt(sq0[idx].sum(axis=1) / den)
+    d_rmse = rm[idx].mean(axis=1) - rm0[idx].mean(axis=1)
+    return {
+        "rmse_items": math.sqrt(sq.sum() / px.sum()) - math.sqrt(sq0.sum() / px.sum()),
+        "rmse_items_ci95": [float(v) for v in np.percentile(d_items, [2.5, 97.5])],
+        "rmse": float(rm.mean() - rm0.mean()),
+        "rmse_ci95": [float(v) for v in np.percentile(d_rmse, [2.5, 97.5])],
+    }
+
+
 def predict_maps(checkpoint: Path, data: Path, scenes: list[dict]) -> list[np.ndarray]:
     """The checkpoint's maps of ``data`` (0-255, at each sample's size) as ``gentlegrasp
     evaluate stiffness`` makes them (the depth source it was trained with), in ``scenes``'
@@ -298,9 +333,15 @@ def main(argv: list[str] | None = None) -> int:
         data = list(iter_scenes(a.data, cats, "--data"))
         res = bounds(data, iter_scenes(a.train_data, cats, "--train-data"))
         res["models"] = {}
+        first: list[np.ndarray] | None = None
         for ck in a.checkpoint:
             maps = predict_maps(ck, a.data, data)
-            res["models"][str(ck)] = {**score(data, maps), **decompose(data, maps)}
+            row = {**score(data, maps), **decompose(data, maps)}
+            if first is None:
+                first = maps
+            else:
+                row["minus_first"] = paired_delta(data, maps, first)
+            res["models"][str(ck)] = row
     except BoundsError as e:
         ap.error(str(e))
     res["data"]["path"], res["train"]["path"] = str(a.data), str(a.train_data)
@@ -316,13 +357,21 @@ def main(argv: list[str] | None = None) -> int:
         lo, hi = r["rmse_items_ci95"]
         print(f"| {k} | {r['rmse']:.2f} | {r['rmse_items']:.2f} [{lo:.1f}, {hi:.1f}] |")
     if res["models"]:
-        print("\n| model | RMSE items [95% CI] | level part | within-item part |")
-        print("| --- | --- | --- | --- |")
+        print("\n| model | RMSE items [95% CI] | level part | within-item part | minus the first |")
+        print("| --- | --- | --- | --- | --- |")
         for k, r in res["models"].items():
             lo, hi = r["rmse_items_ci95"]
+            d = r.get("minus_first")
+            vs = "-"
+            if d is not None:
+                (a_lo, a_hi), (b_lo, b_hi) = d["rmse_items_ci95"], d["rmse_ci95"]
+                vs = (
+                    f"items {d['rmse_items']:+.2f} [{a_lo:+.2f}, {a_hi:+.2f}], "
+                    f"RMSE {d['rmse']:+.2f} [{b_lo:+.2f}, {b_hi:+.2f}]"
+                )
             print(
                 f"| {k} | {r['rmse_items']:.2f} [{lo:.1f}, {hi:.1f}] | {r['level']:.2f} | "
-                f"{r['within_item']:.2f} |"
+                f"{r['within_item']:.2f} | {vs} |"
             )
     if a.out is not None:
         a.out.write_text(json.dumps(res, indent=1) + "\n", encoding="utf-8")

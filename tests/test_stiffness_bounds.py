@@ -174,13 +174,24 @@ def test_checkpoint_rows_match_evaluate(tmp_path: Path) -> None:
         sample_images=0,
     )  # fmt: skip
     train(data, tmp_path / "run", cfg, device="cpu", progress=False, verbose=False)
+    cfg2 = cfg.model_copy(update={"seed": 5})
+    train(data, tmp_path / "run2", cfg2, device="cpu", progress=False, verbose=False)
     out = tmp_path / "b.json"
     r = _bounds_script(
         ["--data", str(data), "--train-data", str(data), "--catalog", str(cat),
-         "--checkpoint", str(tmp_path / "run"), "--out", str(out)]
+         "--checkpoint", str(tmp_path / "run"), "--checkpoint", str(tmp_path / "run2"),
+         "--out", str(out)]
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
-    m = json.loads(out.read_text())["models"][str(tmp_path / "run")]
+    models = json.loads(out.read_text())["models"]
+    m, m2 = models[str(tmp_path / "run")], models[str(tmp_path / "run2")]
+    assert "minus_first" not in m
+    d = m2["minus_first"]
+    assert d["rmse_items"] == pytest.approx(m2["rmse_items"] - m["rmse_items"], abs=1e-9)
+    assert d["rmse"] == pytest.approx(m2["rmse"] - m["rmse"], abs=1e-9)
+    assert d["rmse_items"] != 0.0
+    lo, hi = d["rmse_items_ci95"]
+    assert lo <= hi
     ev = evaluate_checkpoint(data, tmp_path / "run", device="cpu")["metrics"]
     assert m["rmse_items"] == pytest.approx(ev["rmse_items"], rel=1e-6)
     assert m["rmse_items_labelled"] == pytest.approx(m["rmse_items"], rel=1e-9)
