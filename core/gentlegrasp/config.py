@@ -232,8 +232,8 @@ def _expand_preset(cfg: PipelineConfig) -> PipelineConfig:
     the preset's options, overridden by the given ones, as in ``evaluate grasps`` and ``demo``.
     ``mode`` and ``contact_source`` stay the scorer's own defaults unless given (one grasp,
     as in any config)."""
-    from .evaluation._stages import SCORER_PRESETS
     from .plugins import reserved_name
+    from .presets import SCORER_PRESETS
 
     name = cfg.scorer.type
     if not reserved_name("grasp_scorers", name):
@@ -256,10 +256,8 @@ def check_protocol(family: str, entry: Any, who: str) -> None:
     }.get(family)
     missing = protocols.known_missing(proto, entry.factory) if proto is not None else []
     if missing:
-        from .pipeline import unsatisfied
-
         what = f"its factory is the class {entry.factory.__name__}"
-        raise unsatisfied(who, what, proto, missing)
+        raise protocols.unsatisfied(who, what, proto, missing)
 
 
 def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:

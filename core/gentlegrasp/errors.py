@@ -28,3 +28,13 @@ class Terminated(BaseException):
         super().__init__(signum)
         self.signum = signum
         self.exit_code = 128 + signum
+
+
+class StageError(UserError):
+    """A stage (a plugin's object) failed or returned the wrong thing; the message names the
+    stage, the registered name, the plugin and its distribution. ``exit_code`` is 2 when the
+    cause looks like bad input (``ValueError``, ``OSError``, a user error) and 1 otherwise."""
+
+    def __init__(self, message: str, *, exit_code: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code

@@ -28,7 +28,7 @@ import numpy as np
 
 from .config import PipelineConfig, check_scene_file, clip
 from .depthio import write_depth_png
-from .errors import ConfigError, UserError
+from .errors import ConfigError, StageError, UserError
 from .io import (
     _abspath,
     _realpath,
@@ -40,7 +40,14 @@ from .io import (
 )
 from .plugins import Registration, Registry, get_registry
 from .preprocess import inpaint_depth
-from .protocols import Backend, GraspScorer, Sensor, StiffnessEstimator, missing_members
+from .protocols import (
+    Backend,
+    GraspScorer,
+    Sensor,
+    StiffnessEstimator,
+    missing_members,
+    unsatisfied,
+)
 from .types import (
     Frame,
     GraspCandidate,
@@ -68,27 +75,6 @@ STAGES = ("reset", "capture", "preprocess", "estimate", "score", "execute")
 
 #: Exceptions from a stage that point at its input (options, files, data): exit status 2.
 _USER_SIDE = (UserError, ValueError, OSError)
-
-
-class StageError(UserError):
-    """A stage (a plugin's object) failed or returned the wrong thing; the message names the
-    stage, the registered name, the plugin and its distribution. ``exit_code`` is 2 when the
-    cause looks like bad input (``ValueError``, ``OSError``, a user error) and 1 otherwise."""
-
-    def __init__(self, message: str, *, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
-
-
-def unsatisfied(who: str, what: str, proto: type, missing: Sequence[str]) -> StageError:
-    """The error for a stage whose object does not satisfy ``proto``: ``who`` is
-    ``"section 'name' (plugin P (DIST VERSION))"``, ``what`` says what was built (``"the factory
-    built Synthetic"``); a bug in the plugin, exit status 1 (``run`` and ``validate`` alike)."""
-    return StageError(
-        f"{who}: {what}, which does not satisfy {proto.__name__} "
-        f"(missing: {', '.join(missing) or '?'}; see docs/plugins.md, Hooks)",
-        exit_code=1,
-    )
 
 
 #: Files that mark a folder as an earlier output of `gentlegrasp run` (replaced as a whole).

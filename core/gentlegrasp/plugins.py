@@ -588,7 +588,7 @@ def reserved_name(family: str, name: str) -> str:
     scorer of that name would be shadowed in some commands and used in others."""
     if family != "grasp_scorers":
         return ""
-    from .evaluation._stages import SCORER_PRESETS
+    from .presets import SCORER_PRESETS
 
     preset = SCORER_PRESETS.get(name)
     if preset is None or preset["type"] == name:

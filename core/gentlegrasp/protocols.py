@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .errors import StageError
 from .types import (
     CameraIntrinsics,
     Frame,
@@ -26,6 +28,7 @@ __all__ = [
     "known_missing",
     "missing_members",
     "protocol_members",
+    "unsatisfied",
 ]
 
 
@@ -114,3 +117,14 @@ def known_missing(proto: type, factory: object) -> list[str]:
     ):
         return []
     return missing_members(proto, factory)
+
+
+def unsatisfied(who: str, what: str, proto: type, missing: Sequence[str]) -> StageError:
+    """The error for a stage whose object does not satisfy ``proto``: ``who`` is
+    ``"section 'name' (plugin P (DIST VERSION))"``, ``what`` says what was built (``"the factory
+    built Synthetic"``); a bug in the plugin, exit status 1 (``run`` and ``validate`` alike)."""
+    return StageError(
+        f"{who}: {what}, which does not satisfy {proto.__name__} "
+        f"(missing: {', '.join(missing) or '?'}; see docs/plugins.md, Hooks)",
+        exit_code=1,
+    )
