@@ -11,16 +11,14 @@ printed ``interrupted`` three times (each worker too); with one worker SIGTERM g
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import pytest
-from _cli_helpers import checkout_env
+from _signal_helpers import install_plugin, interrupt, kill_session, plugin_env, session_processes
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 
@@ -58,36 +56,10 @@ SLOW_PLUGIN = """
         register("slow_flat", SlowFlat, description="flat map, slow after the first call")
 """
 
-#: what the installed console script runs
-LAUNCHER = """\
-import sys
-from gentlegrasp.cli import main
-if __name__ == "__main__":
-    sys.exit(main())
-"""
-
 
 @pytest.fixture(scope="module")
 def tools(tmp_path_factory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("evsig")
-    site = root / "site"
-    site.mkdir()
-    (site / "gg_slow_eval.py").write_text(textwrap.dedent(SLOW_PLUGIN))
-    info = site / "gg_slow_eval-0.1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gg-slow-eval\nVersion: 0.1.0\n")
-    (info / "entry_points.txt").write_text("[gentlegrasp]\nslow_eval = gg_slow_eval\n")
-    (info / "RECORD").write_text("")
-    (root / "bin").mkdir()
-    (root / "bin" / "gentlegrasp").write_text(LAUNCHER)
-    return {"site": site, "command": root / "bin" / "gentlegrasp"}
-
-
-def _env(tools: dict[str, Path], **extra: str) -> dict[str, str]:
-    env = checkout_env(**extra)
-    env["PYTHONPATH"] = os.pathsep.join([env["PYTHONPATH"], str(tools["site"])])
-    env.pop("GENTLEGRASP_DISABLE_PLUGINS", None)
-    return env
+    return install_plugin(tmp_path_factory.mktemp("evsig"), "gg_slow_eval", SLOW_PLUGIN)
 
 
 def _argv(tools: dict[str, Path], out: Path, workers: int) -> list[str]:
@@ -98,83 +70,29 @@ def _argv(tools: dict[str, Path], out: Path, workers: int) -> list[str]:
     ]  # fmt: skip
 
 
-def _session(sid: int) -> dict[int, str]:
-    """Live (non-zombie) processes of session ``sid``: {pid: start time}. The command is
-    started in a session of its own, which its workers and the resource tracker keep even
-    when they outlive it and are reparented."""
-    found = {}
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue
-        # after the name: state, ppid, pgrp, session, ..., starttime (22nd field of stat)
-        if fields[0] != "Z" and int(fields[3]) == sid:
-            found[int(d.name)] = fields[19]
-    return found
-
-
 def _scenes(out: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted((out / "scenes").glob("*"))}
 
 
 def _interrupt(tools, tmp_path, *, workers: int, signum: int, group: bool):
     """Start the command, wait until its finished scenes are on disk and a worker sleeps in the
-    plugin, send ``signum`` (to the main process or its group); returns (status, seconds from
-    the signal to the exit, stdout, stderr, live processes of its session 1 s after the exit,
-    scene files at the exit, out)."""
+    plugin, send ``signum`` (to the main process or its group); returns what
+    :func:`_signal_helpers.interrupt` saw (``at_exit``: the scene files) and out."""
     out, slow = tmp_path / "ev", tmp_path / "slow"
     slow.mkdir()
-    logs = [(tmp_path / "stdout").open("w+"), (tmp_path / "stderr").open("w+")]
-    proc = subprocess.Popen(
+    finished = 2 if workers == 2 else 1  # each worker's first scene is fast
+    got = interrupt(
         _argv(tools, out, workers),
-        stdout=logs[0],
-        stderr=logs[1],
-        env=_env(tools, GG_TEST_SLOW_DIR=str(slow)),
-        start_new_session=True,
+        plugin_env(tools, GG_TEST_SLOW_DIR=str(slow)),
+        tmp_path,
+        ready=lambda: (
+            len(list((out / "scenes").glob("*.json"))) >= finished and any(slow.iterdir())
+        ),
+        snapshot=lambda: _scenes(out),
+        signum=signum,
+        group=group,
     )
-    try:
-        finished = 2 if workers == 2 else 1  # each worker's first scene is fast
-        deadline = time.time() + 240
-        while time.time() < deadline and proc.poll() is None:
-            if len(list((out / "scenes").glob("*.json"))) >= finished and any(slow.iterdir()):
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None and any(slow.iterdir()), (proc.poll(), _read(logs))
-        time.sleep(0.3)  # into the sleep
-        if group:
-            os.killpg(proc.pid, signum)
-        else:
-            proc.send_signal(signum)
-        t0 = time.monotonic()
-        try:
-            rc = proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            rc = None
-        took = time.monotonic() - t0
-        at_exit = _scenes(out)
-        time.sleep(1.0)  # a worker left running would still be found; the tracker is gone
-        left = _session(proc.pid)
-        return rc, took, *_read(logs), left, at_exit, out
-    finally:
-        for pid in _session(proc.pid):  # only processes this test started, by id
-            os.kill(pid, signal.SIGKILL)
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        for f in logs:
-            f.close()
-
-
-def _read(logs) -> tuple[str, str]:
-    texts = []
-    for f in logs:
-        f.flush()
-        f.seek(0)
-        texts.append(f.read())
-    return texts[0], texts[1]
+    return got.rc, got.took, got.stdout, got.stderr, got.left, got.at_exit, out
 
 
 @pytest.mark.parametrize(
@@ -203,7 +121,7 @@ def test_two_workers_stop_at_once_and_keep_the_finished_scenes(
     if signum == signal.SIGINT and not group:
         # the same command without the slow plugin continues where it stopped
         r = subprocess.run(
-            _argv(tools, out, 2), capture_output=True, text=True, env=_env(tools), timeout=240
+            _argv(tools, out, 2), capture_output=True, text=True, env=plugin_env(tools), timeout=240
         )
         assert r.returncode == 0, r.stderr
         assert "resuming, 2/3 scenes already done" in r.stdout
@@ -231,16 +149,15 @@ def test_a_worker_that_dies_is_one_line_and_the_others_are_ended(tools, tmp_path
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=_env(tools, GG_TEST_DIE="1"),
+        env=plugin_env(tools, GG_TEST_DIE="1"),
         start_new_session=True,
     )
     try:
         stdout, stderr = proc.communicate(timeout=240)
         time.sleep(1.0)
-        left = _session(proc.pid)
+        left = session_processes(proc.pid)
     finally:
-        for pid in _session(proc.pid):
-            os.kill(pid, signal.SIGKILL)
+        kill_session(proc)
     assert proc.returncode == 1, (stdout, stderr)
     assert stderr.startswith("error: evaluate grasps: a worker process died abruptly"), stderr
     assert len(stderr.splitlines()) == 1 and "Traceback" not in stdout + stderr
