@@ -20,6 +20,13 @@ read-only folder) stops the run with a :class:`UserError` and removes the half-w
 Worker processes die with the parent (``PR_SET_PDEATHSIG`` on Linux, plus a watchdog thread), so
 a SIGKILLed ``generate --workers N`` leaves no process behind.
 
+Ctrl-C, SIGTERM or SIGHUP (to the generating process alone or to its whole group) end the
+command within about a second, whatever a worker is doing: the workers are ended and waited
+for and the samples they were writing removed (nothing is written after the command has
+ended), one line ``interrupted`` / ``terminated``, exit 130 / 143 (129), the complete samples
+kept for a resume. The workers ignore Ctrl-C (the generating process handles it for them).
+The pool is :mod:`gentlegrasp._workers`', shared with ``evaluate grasps``.
+
 Profiles (``--profile``): ``default`` makes the reference dataset (pinned byte for byte by
 tests/test_dataset_reference.py). ``fast`` (MuJoCo only) trades that for speed: the backend
 options of :data:`FAST_BACKEND_OPTIONS` (longer settle steps, earlier rest checks, one
@@ -41,24 +48,20 @@ import errno
 import json
 import os
 import shutil
-import signal
 import stat
-import sys
 import tempfile
-import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ._progress import progress_bar
+from ._workers import worker_pool
 from .errors import UserError
-from .io import atomic_write_text, encode_png, write_png
+from .io import _signals_deferred, _terminate_raises, atomic_write_text, encode_png, write_png
 from .types import SceneSpec
 
 __all__ = [
@@ -196,40 +199,12 @@ def _draw_items(args: GenerateArgs, seed: int, n: int) -> tuple[str, ...]:
 _WORKER: dict[str, Any] = {}
 
 
-def _watch_parent(parent_pid: int, period_s: float = 0.5) -> None:
-    """Exit this process as soon as ``parent_pid`` is no longer its parent (it died)."""
-    while True:
-        if os.getppid() != parent_pid:
-            os._exit(1)
-        threading.Event().wait(period_s)
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """Make this worker process end when the generating process dies, even by SIGKILL.
-
-    On Linux the kernel sends SIGKILL (``prctl(PR_SET_PDEATHSIG)``); a daemon thread that polls
-    ``os.getppid()`` every 0.5 s covers other systems and the race of a parent that died before
-    the ``prctl`` call. Once the workers are gone, multiprocessing's resource tracker sees its
-    pipe close and exits too."""
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            import ctypes
-
-            pr_set_pdeathsig = 1
-            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
-    if os.getppid() != parent_pid:
-        os._exit(1)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
-
-
-def _pool_worker_init(args: GenerateArgs, parent_pid: int) -> None:
-    """Initializer of a pool worker: die with the parent, leave Ctrl-C to it, build the backend
-    and close it when the worker exits (before interpreter teardown, which the simulators'
-    finalizers do not survive quietly)."""
+def _pool_worker_init(args: GenerateArgs) -> None:
+    """Initializer of a pool worker (after :mod:`gentlegrasp._workers`' signal part): build
+    the backend and close it when the worker exits (before interpreter teardown, which the
+    simulators' finalizers do not survive quietly)."""
     import atexit
 
-    _die_with_parent(parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_init(args)
     atexit.register(_close_worker_backend)
 
@@ -621,39 +596,42 @@ def _os_error(e: OSError, out: Path) -> UserError:
 
 def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, advance: Any) -> None:
     """Make the samples ``todo`` in ``workers`` spawned processes that die with this one. On
-    any error the queued samples are cancelled and the running ones finish before it propagates."""
-    pool = ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=get_context("spawn"),
-        initializer=_pool_worker_init,
-        initargs=(args, os.getpid()),
-    )
-    futures = [pool.submit(_make_sample, i, str(out)) for i in todo]
+    an error the queued samples are cancelled and the running ones finish before it
+    propagates; on an interruption (Ctrl-C, SIGTERM) the workers are ended at once and waited
+    for (:func:`gentlegrasp._workers.worker_pool`), then the samples they were writing are
+    removed."""
     try:
-        for fut in futures:
-            try:
-                fut.result()
-            except BrokenProcessPool:
-                pool.shutdown(wait=True, cancel_futures=True)
-                _remove_partial(out / "samples")
-                # the scenes that were running then: the first unfinished ones (scenes finish
-                # out of order, and a worker may have taken one more from the call queue)
-                ok = [f.done() and not f.cancelled() and f.exception() is None for f in futures]
-                cand = [str(i) for i, good in zip(todo, ok, strict=True) if not good][: workers + 1]
-                which = f"scene {cand[0]}" if len(cand) == 1 else f"one of scenes {', '.join(cand)}"
-                err = UserError(
-                    f"generate: a worker process died abruptly (killed, out of memory or a "
-                    f"simulator crash) while making {which}; the complete samples are kept: "
-                    "run the same command again to finish, with --workers 1 to see the scene's "
-                    "own error"
-                )
-                err.exit_code = 1  # not the input's fault
-                raise err from None
-            advance()
+        with worker_pool(workers, _pool_worker_init, (args,), _make_sample, todo, str(out)) as run:
+            pool, futures = run
+            for fut in futures:
+                try:
+                    fut.result()
+                except BrokenProcessPool:
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise _dead_worker(todo, futures, workers) from None
+                advance()
     except BaseException:
-        pool.shutdown(wait=True, cancel_futures=True)
+        # the workers are gone: what an ended or dead one was writing is removed
+        with _signals_deferred():
+            _remove_partial(out / "samples")
         raise
-    pool.shutdown(wait=True)
+
+
+def _dead_worker(todo: list[int], futures: list[Any], workers: int) -> UserError:
+    """The error of a pool broken by a worker that died (its futures all settled)."""
+    # the scenes that were running then: the first unfinished ones (scenes finish out of
+    # order, and a worker may have taken one more from the call queue)
+    ok = [f.done() and not f.cancelled() and f.exception() is None for f in futures]
+    cand = [str(i) for i, good in zip(todo, ok, strict=True) if not good][: workers + 1]
+    which = f"scene {cand[0]}" if len(cand) == 1 else f"one of scenes {', '.join(cand)}"
+    err = UserError(
+        f"generate: a worker process died abruptly (killed, out of memory or a "
+        f"simulator crash) while making {which}; the complete samples are kept: "
+        "run the same command again to finish, with --workers 1 to see the scene's "
+        "own error"
+    )
+    err.exit_code = 1  # not the input's fault
+    return err
 
 
 def generate(
@@ -676,7 +654,18 @@ def generate(
 
     Raises :class:`UserError` (one line naming the option, file or value) on bad arguments, a
     folder that is foreign, of other arguments or not writable, and on write errors such as a
-    full disk; nothing half-written is left visible then."""
+    full disk; nothing half-written is left visible then.
+
+    Meanwhile, in the main thread, SIGTERM / SIGHUP raise
+    :class:`~gentlegrasp.errors.Terminated` (as Ctrl-C raises ``KeyboardInterrupt``), so the
+    workers are ended and the half-written samples removed before it propagates."""
+    with _terminate_raises():
+        return _generate(args, out, workers, progress, ray)
+
+
+def _generate(
+    args: GenerateArgs, out: str | Path, workers: int | None, progress: bool, ray: str | None
+) -> dict[str, Any]:
     from .plugins import get_registry
 
     if ray is not None:

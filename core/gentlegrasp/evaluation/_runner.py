@@ -29,28 +29,20 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import signal
 import sys
 import time
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._progress import progress_bar
+from .._workers import worker_pool
 from ..errors import UserError
-from ..io import (
-    _signals_deferred,
-    _terminate_raises,
-    atomic_write_bytes,
-    atomic_write_text,
-    is_temporary,
-)
+from ..io import _terminate_raises, atomic_write_bytes, atomic_write_text, is_temporary
 from ..types import GripperSpec, SceneSpec
 from ._stages import StageSpec
 
@@ -225,80 +217,13 @@ def _worker_init(args: EvalArgs) -> None:
         _WORKER["init_error"] = exc  # (an initializer's exception only breaks the pool)
 
 
-def _pool_worker_init(args: EvalArgs, parent_pid: int) -> None:
-    """Initializer of a ``--workers N`` process: die with the evaluating process (even by
-    SIGKILL; ``generate``'s helper), ignore Ctrl-C (it came blocked from
-    :func:`_sigint_blocked`, so one during the start is dropped here, not a
-    ``KeyboardInterrupt`` or a second ``interrupted``), then build the stages."""
-    from ..dataset import _die_with_parent
-
-    _die_with_parent(parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    _worker_init(args)
-
-
-@contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT in this thread while it starts worker processes, which inherit the mask
-    (as multiprocessing's resource tracker is started): a Ctrl-C to the whole process group
-    while a worker imports is then not handled there. This process still gets it, through
-    another thread or when the block ends."""
-    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def _stop_workers(pool: ProcessPoolExecutor, grace_s: float = 0.5) -> None:
-    """End ``pool`` now, on an interruption: the queued scenes are cancelled and the worker
-    processes are sent SIGTERM (SIGKILL to those still alive after ``grace_s``) and waited
-    for, instead of ``shutdown``'s wait for the running scenes, which a slow plugin can make
-    minutes long. The scenes they ran are lost; the finished ones are on disk. A second
-    Ctrl-C / SIGTERM meanwhile is held back until the workers are gone. (``_processes`` is the
-    executor's own table of its workers, CPython 3.10-3.14.)"""
-    with _signals_deferred():
-        _end_processes(pool, grace_s)
-
-
-def _end_processes(pool: ProcessPoolExecutor, grace_s: float) -> None:
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.terminate()
-    deadline = time.monotonic() + grace_s
-    for p in procs:
-        p.join(max(0.0, deadline - time.monotonic()))
-    for p in procs:
-        if p.is_alive():
-            with contextlib.suppress(Exception):
-                p.kill()
-            p.join()
-    pool.shutdown(wait=True)  # the executor's thread, which notices the ended workers
-
-
 def _run_pool(args: EvalArgs, out: Path, todo: list[int], workers: int, advance: Any) -> int:
     """Evaluate the scenes ``todo`` in ``workers`` spawned processes; ``advance()`` after each.
-    Returns the attempts run. On an interruption the workers are ended at once
-    (:func:`_stop_workers`)."""
-    pool = None
+    Returns the attempts run. On an interruption the workers are ended at once; on an error
+    the queued scenes are cancelled and the running ones finish and are kept, as in
+    ``generate`` (:func:`gentlegrasp._workers.worker_pool`)."""
     attempts = 0
-    try:
-        with _sigint_blocked():
-            pool = ProcessPoolExecutor(
-                max_workers=workers,
-                mp_context=get_context("spawn"),
-                initializer=_pool_worker_init,
-                initargs=(args, os.getpid()),
-            )
-            # the spawn context starts the workers in submit(), here, in this thread
-            futures = [pool.submit(_run_scene, i, str(out)) for i in todo]
+    with worker_pool(workers, _worker_init, (args,), _run_scene, todo, str(out)) as (_, futures):
         for f in as_completed(futures):
             try:
                 attempts += f.result()[1]
@@ -311,21 +236,6 @@ def _run_pool(args: EvalArgs, out: Path, todo: list[int], workers: int, advance:
                 err.exit_code = 1  # not the input's fault
                 raise err from None
             advance()
-    except Exception:
-        # an error (a plugin's, a dead worker): the queued scenes are cancelled and the running
-        # ones finish and are kept, as in `generate`; an interruption meanwhile ends them
-        if pool is not None:
-            try:
-                pool.shutdown(wait=True, cancel_futures=True)
-            except BaseException:
-                _stop_workers(pool)
-                raise
-        raise
-    except BaseException:  # Ctrl-C, SIGTERM (Terminated): at once
-        if pool is not None:
-            _stop_workers(pool)
-        raise
-    pool.shutdown(wait=True)
     return attempts
 
 
