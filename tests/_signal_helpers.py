@@ -138,3 +138,25 @@ def read_logs(logs) -> tuple[str, str]:
         f.seek(0)
         texts.append(f.read())
     return texts[0], texts[1]
+
+
+def run_to_the_end(
+    argv: list[str], env: dict[str, str], timeout: float = 240
+) -> tuple[int, str, str, dict[int, str]]:
+    """Run ``argv`` in its own session until it exits: its status, stdout, stderr and the
+    processes of its session still alive a second later (none should be)."""
+    proc = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+        time.sleep(1.0)
+        left = session_processes(proc.pid)
+    finally:
+        kill_session(proc)
+    return proc.returncode, stdout, stderr, left

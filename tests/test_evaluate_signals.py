@@ -14,11 +14,10 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-from _signal_helpers import install_plugin, interrupt, kill_session, plugin_env, session_processes
+from _signal_helpers import install_plugin, interrupt, plugin_env, run_to_the_end
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 
@@ -144,21 +143,10 @@ def test_one_worker_sigterm_is_one_line_and_143(tools, tmp_path):
 def test_a_worker_that_dies_is_one_line_and_the_others_are_ended(tools, tmp_path):
     """Before: a BrokenProcessPool traceback."""
     out = tmp_path / "ev"
-    proc = subprocess.Popen(
-        _argv(tools, out, 2),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=plugin_env(tools, GG_TEST_DIE="1"),
-        start_new_session=True,
+    rc, stdout, stderr, left = run_to_the_end(
+        _argv(tools, out, 2), plugin_env(tools, GG_TEST_DIE="1")
     )
-    try:
-        stdout, stderr = proc.communicate(timeout=240)
-        time.sleep(1.0)
-        left = session_processes(proc.pid)
-    finally:
-        kill_session(proc)
-    assert proc.returncode == 1, (stdout, stderr)
+    assert rc == 1, (stdout, stderr)
     assert stderr.startswith("error: evaluate grasps: a worker process died abruptly"), stderr
     assert len(stderr.splitlines()) == 1 and "Traceback" not in stdout + stderr
     assert left == {}
