@@ -10,7 +10,7 @@ from typing import Literal
 
 import numpy as np
 import pytest
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from gentlegrasp import CameraIntrinsics, Frame, hookimpl
 from gentlegrasp.config import validate_config
@@ -210,6 +210,55 @@ def test_evaluate_refuses_a_misspelt_option_of_a_plain_model(plain, tmp_path):
 def test_a_model_with_extra_allow_keeps_its_extra_keys(plain):
     built = plain.create("grasp_scorers", "free", {"colour": "red"})
     assert built.options.model_extra == {"colour": "red"}
+
+
+class IgnoringOptions(BaseModel):  # extra="ignore" said on purpose: shared config keys dropped
+    model_config = ConfigDict(extra="ignore")
+    opening: float = 0.08
+
+
+class LegacyOptions(BaseModel):  # renames an old key before validation
+    opening: float = 0.08
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_width(cls, data):
+        if isinstance(data, dict) and "width" in data:
+            data = {**data, "opening": data["width"]}
+            del data["width"]
+        return data
+
+
+class NestedOptions(BaseModel):  # plain; options nested in dict values and a fixed tuple
+    per_item: dict[str, _Pad] = Field(default_factory=dict)
+    pair: tuple[_Pad, _Pad] = (_Pad(), _Pad())
+
+
+class _ChosenPlugin:
+    @hookimpl
+    def register_grasp_scorers(self, register):
+        register("ignoring", Scorer, config=IgnoringOptions)
+        register("legacy", Scorer, config=LegacyOptions)
+        register("nested", Scorer, config=NestedOptions)
+
+
+def test_what_a_model_chose_itself_is_respected(reg):
+    """Review: an explicit extra="ignore" and a before-validator that renames a legacy key
+    were refused as unknown options (the raw keys were walked as for an unset extra)."""
+    reg.register_plugin(_ChosenPlugin(), name="chosen")
+    assert reg.create("grasp_scorers", "ignoring", {"note": "shared"}).options.opening == 0.08
+    assert reg.create("grasp_scorers", "legacy", {"width": 0.07}).options.opening == 0.07
+    # (a model that rewrites its input is left to pydantic: its raw keys say nothing)
+
+
+def test_typos_in_dict_values_and_fixed_tuples_are_refused(reg):
+    reg.register_plugin(_ChosenPlugin(), name="chosen")
+    with pytest.raises(ConfigError, match=r"^x\.per_item\.box\.widht: unknown option"):
+        reg.create("grasp_scorers", "nested", {"per_item": {"box": {"widht": 2}}}, where="x")
+    with pytest.raises(ConfigError, match=r"^x\.pair\[1\]\.widht: unknown option"):
+        reg.create("grasp_scorers", "nested", {"pair": [{}, {"widht": 2}]}, where="x")
+    built = reg.create("grasp_scorers", "nested", {"per_item": {"box": {"width": 0.03}}})
+    assert built.options.per_item["box"].width == 0.03
 
 
 # ------------------------------------- options `evaluate grasps` fills in from the run

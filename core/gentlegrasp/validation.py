@@ -196,30 +196,56 @@ def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> Bas
 # ------------------------------------------------- unknown keys of a plain pydantic model
 # A plugin's options model may be a plain ``pydantic.BaseModel``, whose default (``extra=
 # "ignore"``) drops unknown keys silently: a typo (``openingg: 0.05``) would leave the default in
-# place. validate_model refuses such keys as ``extra="forbid"`` does, at every level of nesting;
-# a model that sets ``extra="allow"`` takes them on purpose (it reads ``model_extra``).
+# place. validate_model refuses such keys as ``extra="forbid"`` does, at every level of nesting
+# (models, lists / tuples / dict values of models); a model that sets ``extra`` itself
+# ("allow": it reads ``model_extra``; "ignore": it drops them on purpose) or rewrites its input
+# in a ``mode="before"`` / ``"wrap"`` model validator is left to pydantic.
+
+
+def _rewrites(model: type[BaseModel]) -> bool:
+    """Whether a ``mode="before"`` / ``"wrap"`` model validator of ``model`` sees its input
+    first (and may rename a legacy key, or reshape nested options): its raw keys say nothing."""
+    validators = model.__pydantic_decorators__.model_validators.values()
+    return any(v.info.mode in ("before", "wrap") for v in validators)
 
 
 def _lax(model: type[BaseModel]) -> bool:
-    """Whether pydantic itself would drop unknown keys of ``model`` silently."""
-    return model.model_config.get("extra") in (None, "ignore")
+    """Whether pydantic would drop unknown keys of ``model`` silently *by default*: ``extra``
+    left unset (a model that says ``extra="ignore"`` or ``"allow"`` chose it), and no model
+    validator rewriting its input (:func:`_rewrites`)."""
+    return model.model_config.get("extra") is None and not _rewrites(model)
 
 
-def _nested(tp: Any) -> tuple[str, type[BaseModel]] | None:
-    """``("one", M)`` for an annotation ``M`` / ``M | None``, ``("many", M)`` for ``list[M]`` /
-    ``tuple[M, ...]`` (also ``| None``); None otherwise (a ``dict[str, M]``'s keys are names,
-    not options; a union of two models is ambiguous)."""
+def _nested(tp: Any) -> tuple[str, Any] | None:
+    """How options nest in a field annotated ``tp``: ``("one", M)`` for ``M`` / ``M | None``,
+    ``("many", M)`` for ``list[M]`` / ``tuple[M, ...]`` / sets (also ``| None``), ``("dict",
+    M)`` for ``dict[K, M]`` (its values are options, its keys names), ``("fixed", (M1, M2,
+    ...))`` for a fixed ``tuple[M1, M2]`` (an entry None where it is no model); None otherwise
+    (a union of two models is ambiguous)."""
     if isinstance(tp, type) and issubclass(tp, BaseModel):
         return ("one", tp)
     origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin is tuple and args and Ellipsis not in args and len(args) > 1:
+        inner = [_nested(a) for a in args]
+        models = tuple(n[1] if n is not None and n[0] == "one" else None for n in inner)
+        return ("fixed", models) if any(m is not None for m in models) else None
     if origin in (list, tuple, set, frozenset):
-        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        args = tuple(a for a in args if a is not Ellipsis)
         inner = _nested(args[0]) if len(args) == 1 else None
         return ("many", inner[1]) if inner is not None and inner[0] == "one" else None
+    if origin is dict and len(args) == 2:
+        inner = _nested(args[1])
+        return ("dict", inner[1]) if inner is not None and inner[0] == "one" else None
     if origin is typing.Union or type(tp).__name__ == "UnionType":
-        found = [n for n in map(_nested, typing.get_args(tp)) if n is not None]
+        found = [n for n in map(_nested, args) if n is not None]
         return found[0] if len(found) == 1 else None
     return None
+
+
+def _models(n: tuple[str, Any]) -> list[type[BaseModel]]:
+    """The models a :func:`_nested` result holds."""
+    return [m for m in n[1] if m is not None] if n[0] == "fixed" else [n[1]]
 
 
 _LAX_CACHE: dict[type[BaseModel], bool] = {}
@@ -230,9 +256,10 @@ def _has_lax(model: type[BaseModel], _seen: frozenset[type] = frozenset()) -> bo
     if model in _LAX_CACHE:
         return _LAX_CACHE[model]
     lax = _lax(model) or any(
-        n[1] not in _seen and _has_lax(n[1], _seen | {model})
+        m not in _seen and _has_lax(m, _seen | {model})
         for n in (_nested(f.annotation) for f in model.model_fields.values())
         if n is not None
+        for m in _models(n)
     )
     if not _seen:
         _LAX_CACHE[model] = lax
@@ -264,7 +291,7 @@ def _input_keys(model: type[BaseModel]) -> dict[str, str] | None:
 def _unknown_keys(model: type[BaseModel], data: Any, loc: tuple[Any, ...] = ()) -> list[Any]:
     """``extra_forbidden`` errors (as pydantic reports them) for the keys of ``data`` that a lax
     model (see :func:`_lax`), at any level of nesting, would drop silently."""
-    if not isinstance(data, dict):
+    if not isinstance(data, dict) or _rewrites(model):
         return []
     keys = _input_keys(model)
     errs: list[Any] = []
@@ -280,7 +307,13 @@ def _unknown_keys(model: type[BaseModel], data: Any, loc: tuple[Any, ...] = ()) 
             continue
         if n[0] == "one":
             errs += _unknown_keys(n[1], v, (*loc, k))
-        elif isinstance(v, list | tuple):
+        elif n[0] == "dict" and isinstance(v, dict):
+            for key, x in v.items():
+                errs += _unknown_keys(n[1], x, (*loc, k, key))
+        elif n[0] == "fixed" and isinstance(v, list | tuple):
+            for i, (m, x) in enumerate(zip(n[1], v, strict=False)):
+                errs += _unknown_keys(m, x, (*loc, k, i)) if m is not None else []
+        elif n[0] == "many" and isinstance(v, list | tuple | set | frozenset):
             for i, x in enumerate(v):
                 errs += _unknown_keys(n[1], x, (*loc, k, i))
     return errs
