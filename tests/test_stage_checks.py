@@ -228,7 +228,11 @@ DEPTH = ["--depth", REPO / "tests/data/real/depth_000.png"]
 DEPTH += ["--intrinsics", REPO / "tests/data/real/intrinsics.json"]
 
 
-@pytest.mark.parametrize("case", list(CASES), ids=IDS)
+#: detect executes nothing, so a candidate without pose_world is fine there (tested below)
+DETECT_CASES = [c for c in CASES if c != ("sc", "nopose")]
+
+
+@pytest.mark.parametrize("case", DETECT_CASES, ids=[f"{s}-{b}" for s, b in DETECT_CASES])
 def test_detect(world, tmp_path, monkeypatch, capsys, case):
     stage, bad = case
     (tmp_path / "sc.yaml").write_text(f"bad: {bad}\n" if stage == "sc" else "{}\n")
@@ -240,6 +244,24 @@ def test_detect(world, tmp_path, monkeypatch, capsys, case):
     res = run_with_detect([*args, "--out", tmp_path / "out"], monkeypatch, capsys)
     _one_line(*res, code, f"error: {WHO_EST if stage == 'est' else WHO_SC}", want)
     assert not (tmp_path / "out").exists()
+
+
+def test_pose_world_is_needed_only_where_a_grasp_is_executed(world, tmp_path, monkeypatch, capsys):
+    """Review: perception-only `run` (nothing executed) and `detect` refused a scorer's
+    candidates without pose_world, which only a backend's execute() needs."""
+    stages = "scorer: {type: bad_sc, bad: nopose}\nexecute: {enabled: false}\n"
+    cfg = _fake_config(tmp_path / "cfg.yaml", stages)
+    assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
+    assert (tmp_path / "r" / "result.json").exists()
+    (tmp_path / "d.yaml").write_text("bad: nopose\n")
+    res = run_with_detect(
+        ["detect", *DEPTH, "--scorer", "bad_sc", "--config", tmp_path / "d.yaml"]
+        + ["--out", tmp_path / "d"],
+        monkeypatch,
+        capsys,
+    )
+    assert res[0] == 0, res
+    assert (tmp_path / "d" / "candidates.json").exists()
 
 
 def test_a_tuple_of_candidates_is_accepted_everywhere(world, tmp_path, monkeypatch, capsys):

@@ -404,14 +404,17 @@ class StageCalls:
             )
         return stiffness
 
-    def check_candidates(self, key: Any, cands: Any, frame: Frame) -> list[GraspCandidate]:
+    def check_candidates(
+        self, key: Any, cands: Any, frame: Frame, *, executed: bool = True
+    ) -> list[GraspCandidate]:
         """What ``score(frame, ...)`` returned: a list (or tuple) of GraspCandidates, each with
-        a ``pose_world`` (what a backend executes) and its pixel centre inside the image."""
+        its pixel centre inside the image and, when a backend may execute it (``executed``;
+        not in a perception-only ``run`` or in ``detect``), a ``pose_world``."""
         self.expect(key, "score()", cands, (list, tuple))
         H, W = frame.shape
         for i, c in enumerate(cands):
             self.expect(key, "score()", c, GraspCandidate)
-            if c.pose_world is None:
+            if executed and c.pose_world is None:
                 raise self.bad_return(
                     key,
                     f"score() returned candidate {i} without pose_world; every candidate needs "
@@ -443,10 +446,13 @@ class StageCalls:
         frame: Frame,
         stiffness: StiffnessMap | None,
         gripper: GripperSpec,
+        *,
+        executed: bool = True,
     ) -> list[GraspCandidate]:
-        """``scorer.score(frame, stiffness, gripper)``, called and checked."""
+        """``scorer.score(frame, stiffness, gripper)``, called and checked
+        (:meth:`check_candidates`)."""
         cands = self.call(key, "scorer.score()", scorer.score, frame, stiffness, gripper)
-        return self.check_candidates(key, cands, frame)
+        return self.check_candidates(key, cands, frame, executed=executed)
 
 
 class Pipeline:
@@ -611,18 +617,19 @@ class Pipeline:
                 self.estimator.estimate,
                 frame_pp,
             )
+        do_exec = self.config.execute.enabled if execute is None else execute
+        do_exec = do_exec and self.backend is not None
         cands = step(
             "scorer",
             "scorer.score()",
-            lambda cs: calls.check_candidates("scorer", cs, frame_pp),
+            lambda cs: calls.check_candidates("scorer", cs, frame_pp, executed=do_exec),
             self.scorer.score,
             frame_pp,
             stiffness,
             self.gripper,
         )
         outcome = None
-        do_exec = self.config.execute.enabled if execute is None else execute
-        if do_exec and cands and self.backend is not None:
+        if do_exec and cands:
             force = self.gripper.check_force(self.config.execute.force)
             outcome = step(
                 "backend",

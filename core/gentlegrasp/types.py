@@ -250,7 +250,10 @@ class GraspCandidate:
         score: the scorer's value (larger is better).
         pose_cam: (4, 4) float64 gripper pose in the camera frame (z = approach direction,
             x = closing direction), or None when the frame had no intrinsics.
-        pose_world: (4, 4) float64 gripper pose in the world frame.
+        pose_world: (4, 4) float64 gripper pose in the world frame; required of a scorer's
+            candidates wherever a backend may execute them (``evaluate grasps``, ``demo``, a
+            ``run`` that executes; :func:`grasp_pose_cam` builds it), optional in a
+            perception-only ``run`` and in ``detect``.
         info: extra scorer-specific numbers (JSON-serialisable).
     """
 

@@ -574,7 +574,7 @@ def run_detect(
         d = inpaint_depth(d)
     frame = raw_frame.replace(depth=d)
     try:
-        cands = calls.score("scorer", sc, frame, S, gripper)
+        cands = calls.score("scorer", sc, frame, S, gripper, executed=False)  # nothing executed
     except StageError as e:
         cause = e.__cause__
         msg = " ".join(str(cause).split()).removeprefix(f"{scorer}: ")
