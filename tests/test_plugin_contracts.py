@@ -261,6 +261,101 @@ def test_evaluate_fills_mode_and_contact_source_only_into_scorers_that_ask(regis
         assert st.options == {"mode": "single", "contact_source": "segmentation"}, name
 
 
+class RunOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    mode: Literal["single", "clutter"] = "single"
+    contact_source: Literal["segmentation", "depth"] = "segmentation"
+
+
+def _one_name(options):
+    return Scorer(options)
+
+
+_one_name.run_options = "mode"  # a string: one name, as `__slots__ = "x"`
+
+
+def _bad(value):
+    def factory(options):
+        return Scorer(options)
+
+    factory.run_options = value
+    return factory
+
+
+_BAD_RUN_OPTIONS = (5, ("mdoe",), "mode,contact_source", [b"mode"], {"mode": True})
+
+
+class _RunOptionsPlugin:
+    @hookimpl
+    def register_grasp_scorers(self, register):
+        register("one_name", _one_name, config=RunOptions)
+        register("no_config", _bad("mode"))  # no options model: nothing to fill in
+        for i, value in enumerate(_BAD_RUN_OPTIONS):
+            register(f"bad{i}", _bad(value), config=RunOptions)
+
+
+def test_run_options_as_a_string_is_one_name_and_anything_else_is_refused(registry):
+    """rev6 defect 7: ``run_options = "mode"`` was silently ignored (not a tuple)."""
+    from gentlegrasp.evaluation import parse_stage
+
+    registry.register_plugin(_RunOptionsPlugin(), name="ro")
+    kw = {"option": "--scorer", "mode": "clutter", "contact_source": "depth"}
+    assert parse_stage("one_name", "grasp_scorers", registry, **kw).options == {"mode": "clutter"}
+    assert parse_stage("no_config", "grasp_scorers", registry, **kw).options == {}
+    for i, value in enumerate(_BAD_RUN_OPTIONS):
+        with pytest.raises(StageError) as e:
+            parse_stage(f"b=bad{i}", "grasp_scorers", registry, **kw)
+        assert e.value.exit_code == 1  # the plugin's bug, as a factory missing score()
+        assert str(e.value) == (
+            f"--scorer b: scorer 'bad{i}' (plugin ro): its factory's run_options = {value!r} "
+            "is not one of 'mode', 'contact_source' or a tuple of them, e.g. run_options = "
+            "('mode', 'contact_source') (docs/plugins.md)"
+        )
+
+
+def test_evaluate_warns_once_per_scorer_whose_run_named_options_it_does_not_fill(
+    registry, tmp_path, capsys
+):
+    """rev6 defect 7: a scorer with ``mode`` / ``contact_source`` fields but no opt-in keeps
+    its own defaults; `evaluate grasps` says so, once per scorer, and how to opt in."""
+    import gentlegrasp_fge.plugin
+    from gentlegrasp.evaluation._cli import build_args
+
+    registry.register_plugin(gentlegrasp_fge.plugin, name="fge")
+    registry.register_plugin(_ModePlugin(), name="modes")
+    registry.register_plugin(_RunOptionsPlugin(), name="ro")
+    (tmp_path / "own_b.yaml").write_text("type: own_mode\nmode: b\n")
+    (tmp_path / "own_both.yaml").write_text("type: own_mode\nmode: b\ncontact_source: x\n")
+
+    def warnings(*scorers: str, mode: str = "clutter") -> list[str]:
+        capsys.readouterr()
+        build_args(backend="fake", scorers=scorers, estimators=["constant"], mode=mode,
+                   registry=registry)  # fmt: skip
+        out, err = capsys.readouterr()
+        assert out == ""
+        return err.splitlines()
+
+    fix = (
+        "its factory does not say run_options, so they keep the plugin's defaults. Set "
+        "run_options = ('mode', 'contact_source') on the factory to have them filled in, or "
+        "run_options = () if they are the plugin's own (docs/plugins.md)"
+    )
+    assert warnings("own_mode", "x=own_mode", "fge", "run_mode", "one_name") == [
+        "warning: scorer 'own_mode' (plugin modes) has the option(s) mode, contact_source, "
+        f"which this run does not fill in (mode 'clutter', contact_source 'depth'): {fix}"
+    ]  # one line for the two own_mode stages; fge, run_mode and one_name say run_options
+    assert warnings(str(tmp_path / "own_b.yaml"), mode="single") == [
+        "warning: --scorer own_b: scorer 'own_mode' (plugin modes) has the option(s) "
+        f"contact_source, which this run does not fill in (contact_source 'segmentation'): {fix}"
+    ]  # mode set by the user: not named
+    assert warnings(str(tmp_path / "own_both.yaml")) == []  # both set by the user
+    _mode_scorer.run_options = ()  # the plugin's own mode: opted out, silent
+    try:
+        assert warnings("own_mode") == []
+    finally:
+        del _mode_scorer.run_options
+
+
 # ------------------------------------------------ scorer preset names are reserved
 class _PresetNamePlugin:
     @hookimpl
@@ -419,7 +514,7 @@ def test_the_slow_import_warning_says_the_real_times(tmp_path):
     assert "(gives up after 1.5 s)" in r.stderr
 
 
-def test_evaluate_refuses_a_stage_class_that_cannot_satisfy_its_protocol(reg):
+def test_evaluate_refuses_a_stage_class_that_cannot_satisfy_its_protocol(reg, tmp_path):
     from gentlegrasp.evaluation import parse_stage
 
     class P:
@@ -428,12 +523,18 @@ def test_evaluate_refuses_a_stage_class_that_cannot_satisfy_its_protocol(reg):
             register("not_a_scorer", NoIntrinsics)
 
     reg.register_plugin(P(), name="p")
-    with pytest.raises(StageError) as e:
-        parse_stage("not_a_scorer", "grasp_scorers", reg, option="--scorer")
-    assert e.value.exit_code == 1
-    assert str(e.value).startswith(
-        "--scorer not_a_scorer: 'not_a_scorer' (plugin p): its factory is the class "
-        "NoIntrinsics, which does not satisfy GraspScorer (missing: score;"
-    )
+    tail = "its factory is the class NoIntrinsics, which does not satisfy GraspScorer (missing:"
+    (tmp_path / "mine.yaml").write_text("type: not_a_scorer\n")
+    # named as `evaluate grasps` names a failing stage (rev6 defect 8): the kind, and the
+    # --scorer label first only when it differs from the type
+    for value, who in (
+        ("not_a_scorer", "scorer 'not_a_scorer' (plugin p)"),
+        ("n=not_a_scorer", "--scorer n: scorer 'not_a_scorer' (plugin p)"),
+        (str(tmp_path / "mine.yaml"), "--scorer mine: scorer 'not_a_scorer' (plugin p)"),
+    ):
+        with pytest.raises(StageError) as e:
+            parse_stage(value, "grasp_scorers", reg, option="--scorer")
+        assert e.value.exit_code == 1
+        assert str(e.value).startswith(f"{who}: {tail} score;"), str(e.value)
     with pytest.raises(StageError, match=r"\(plugin sens\).*Sensor \(missing: intrinsics;"):
         parse_stage("no_intrinsics", "sensors", reg, option="--sensor")

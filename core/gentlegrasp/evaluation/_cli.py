@@ -38,12 +38,13 @@ def build_args(
 ):
     """Validate the command's values and resolve every stage (nothing runs, nothing is written).
 
-    Raises :class:`~gentlegrasp.errors.UserError` (or ``ConfigError``) naming the option."""
+    Raises :class:`~gentlegrasp.errors.UserError` (or ``ConfigError``) naming the option; prints
+    the warnings of :func:`~gentlegrasp.evaluation._stages.run_option_warnings` on stderr."""
     from ..dataset import MAX_SCENES
     from ..plugins import get_registry
     from ..world import validate_item_names
     from ._runner import EvalArgs
-    from ._stages import check_labels, parse_stage
+    from ._stages import check_labels, parse_stage, run_option_warnings
 
     reg = registry or get_registry()
     if mode not in ("single", "clutter"):
@@ -90,6 +91,8 @@ def build_args(
     be = parse_stage(backend, "backends", reg, option="--backend")
     check_labels("--scorer", sc)
     check_labels("--estimator", es)
+    for w in run_option_warnings(sc, reg, mode=mode, contact_source=cs):
+        click.echo(f"warning: {w}", err=True)
     return EvalArgs(
         backend=be,
         scorers=sc,

@@ -9,7 +9,8 @@ A value is one of
   ``stability`` (``stiffness_stability``: FGE's candidates ranked by expected outcome);
 * a registered plugin name (any third-party plugin), built with its default options;
 * a YAML file ``{type: NAME, ...options}`` (NAME may be a preset, whose options the file's
-  then override); the label is the file's stem.
+  then override); the label is the file's stem. Inline YAML (``'{type: NAME}'``) is refused
+  with a line that says to write it to a file.
 
 Every stage is validated against the plugin's own option model before anything runs, so an
 unknown name or a bad option fails at once with the file / key / value and what is allowed.
@@ -24,7 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from ..config import check_protocol, load_yaml, validate_model
-from ..errors import ConfigError
+from ..errors import ConfigError, StageError
+from ..pipeline import stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
 
@@ -35,6 +37,7 @@ __all__ = [
     "StageSpec",
     "check_labels",
     "parse_stage",
+    "run_option_warnings",
     "scorer_preset",
     "stage_provenance",
 ]
@@ -79,21 +82,81 @@ def scorer_preset(
 RUN_OPTIONS = ("mode", "contact_source")
 
 
-def _run_defaults(reg: Registration, mode: str, contact_source: str | None) -> dict[str, Any]:
-    """Options a scorer gets from the run (``mode``: clutter with depth contacts, else single;
-    ``contact_source``) when its factory asks for them with ``run_options = ("mode",
-    "contact_source")`` (a subset of :data:`RUN_OPTIONS`), its option model has them and the
-    user did not set them. A plugin's fields that merely share the names are left alone."""
-    if reg.config is None or contact_source is None:
+def _run_options(reg: Registration, who: str) -> frozenset[str]:
+    """The names of :data:`RUN_OPTIONS` that scorer ``reg``'s factory asks for with its
+    ``run_options`` attribute: a tuple / list / set of them, or one of them as a string (like
+    ``__slots__``); absent is none. Anything else is refused as the plugin's bug (exit status 1,
+    as a factory that cannot satisfy its Protocol): ``who`` names the stage."""
+    value = getattr(reg.factory, "run_options", ())
+    names = (value,) if isinstance(value, str) else value
+    if isinstance(names, list | tuple | set | frozenset) and all(
+        isinstance(n, str) and n in RUN_OPTIONS for n in names
+    ):
+        return frozenset(names)
+    raise StageError(
+        f"{who}: its factory's run_options = {value!r} is not one of "
+        f"{', '.join(map(repr, RUN_OPTIONS))} or a tuple of them, e.g. run_options = "
+        f"{RUN_OPTIONS!r} (docs/plugins.md)"[:400],
+        exit_code=1,
+    )
+
+
+def _run_values(mode: str, contact_source: str) -> dict[str, str]:
+    """What the run gives the :data:`RUN_OPTIONS`: ``mode`` is clutter with depth contacts,
+    else single."""
+    clutter = mode == "clutter" and contact_source == "depth"
+    return {"mode": "clutter" if clutter else "single", "contact_source": contact_source}
+
+
+def _run_defaults(
+    reg: Registration, who: str, mode: str, contact_source: str | None
+) -> dict[str, Any]:
+    """Options a scorer gets from the run (:func:`_run_values`) when its factory asks for them
+    with ``run_options`` (:func:`_run_options`), its option model has them and the user did not
+    set them. A plugin's fields that merely share the names are left alone
+    (:func:`run_option_warnings` says so)."""
+    if contact_source is None:
         return {}
-    wanted = getattr(reg.factory, "run_options", ())
-    wanted = set(wanted) if isinstance(wanted, list | tuple | set | frozenset) else set()
+    wanted = _run_options(reg, who)  # checked also for a factory without an options model
+    if reg.config is None:
+        return {}
     fields = getattr(reg.config, "model_fields", {})
-    out: dict[str, Any] = {}
-    if "contact_source" in wanted and "contact_source" in fields:
-        out["contact_source"] = contact_source
-    if "mode" in wanted and "mode" in fields:
-        out["mode"] = "clutter" if (mode == "clutter" and contact_source == "depth") else "single"
+    values = _run_values(mode, contact_source)
+    return {k: values[k] for k in RUN_OPTIONS if k in wanted and k in fields}
+
+
+def run_option_warnings(
+    scorers: tuple[StageSpec, ...] | list[StageSpec],
+    registry: Registry,
+    *,
+    mode: str,
+    contact_source: str,
+) -> list[str]:
+    """One warning per scorer type whose factory has no ``run_options`` attribute although its
+    option model has fields named like :data:`RUN_OPTIONS` (that the user did not set): they
+    keep the plugin's defaults, not the run's values, which is right only if they mean
+    something else (before ``run_options`` existed every scorer got them). The warning says how
+    to opt in, or to opt out (``run_options = ()``, which silences it)."""
+    values = _run_values(mode, contact_source)
+    out: list[str] = []
+    seen: set[str] = set()
+    for st in scorers:
+        reg = registry.get("grasp_scorers", st.type, where=st.source)
+        if st.type in seen or reg.config is None or hasattr(reg.factory, "run_options"):
+            continue
+        fields = getattr(reg.config, "model_fields", {})
+        left = [k for k in RUN_OPTIONS if k in fields and k not in st.options]
+        if not left:
+            continue
+        seen.add(st.type)
+        run = ", ".join(f"{k} {values[k]!r}" for k in left)
+        out.append(
+            f"{_who(reg, registry, '--scorer', st.label)} has the option(s) {', '.join(left)}, "
+            f"which this run does not fill in ({run}): its factory does not say run_options, so "
+            f"they keep the plugin's defaults. Set run_options = {RUN_OPTIONS!r} on the factory "
+            "to have them filled in, or run_options = () if they are the plugin's own "
+            "(docs/plugins.md)"
+        )
     return out
 
 
@@ -116,6 +179,11 @@ def parse_stage(
     path = Path(text)
     is_file = text.endswith((".yaml", ".yml")) or path.is_file()
     source = f"{option} {value}"
+    if not is_file and text.startswith("{"):
+        raise ConfigError(
+            f"{option} {value}: inline YAML is not taken; write the mapping to a YAML file "
+            f"and give its path ({option} FILE.yaml; the file's stem is the label)"
+        )
     if is_file:
         data = load_yaml(path)
         source = str(path)
@@ -131,14 +199,16 @@ def parse_stage(
             base = scorer_preset(stype, mode=mode, contact_source=contact_source or "segmentation")
             stype = base.pop("type")
         reg = registry.get(family, stype, where=f"{path}: type")
-        options = {**_run_defaults(reg, mode, contact_source), **base, **data}
         label = label or path.stem
+        who = _who(reg, registry, option, label)
+        options = {**_run_defaults(reg, who, mode, contact_source), **base, **data}
     elif family == "grasp_scorers" and text in SCORER_PRESETS:
         d = scorer_preset(text, mode=mode, contact_source=contact_source or "segmentation")
         stype = d.pop("type")
         reg = registry.get(family, stype, where=source)
         options = d
         label = label or text
+        who = _who(reg, registry, option, label)
     else:
         try:
             reg = registry.get(family, text, where=option)
@@ -148,16 +218,23 @@ def parse_stage(
                 f"{e}{extra} Or give a YAML file {{type: NAME, ...options}}."
             ) from None
         stype = text
-        options = _run_defaults(reg, mode, contact_source)
         label = label or text
+        who = _who(reg, registry, option, label)
+        options = _run_defaults(reg, who, mode, contact_source)
     if reg.config is not None:
         validate_model(
             reg.config, options, where=f"{source}: " if is_file else f"{source}: options"
         )
     elif options:
         raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
-    check_protocol(family, reg, f"{source}: {stype!r} ({registry.describe(reg)})")
+    check_protocol(family, reg, who)
     return StageSpec(label=label, type=stype, options=options, source=source)
+
+
+def _who(reg: Registration, registry: Registry, option: str, label: str) -> str:
+    """How messages name a stage, as ``evaluate grasps`` names it when it fails at run time:
+    ``scorer 'TYPE' (plugin ...)``, with ``--scorer LABEL: `` first when the label differs."""
+    return stage_who(reg, registry, f"{option} {label}" if label != reg.name else None)
 
 
 def stage_provenance(spec: StageSpec, family: str, registry: Registry) -> dict[str, Any]:
