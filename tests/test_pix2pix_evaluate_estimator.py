@@ -125,6 +125,49 @@ def test_pix2stiffness_as_an_estimator_scores_what_its_checkpoint_scores(setup, 
             assert ck8["metrics"][k] == pytest.approx(v, abs=1e-3), k
 
 
+def test_an_estimator_row_reads_the_depth_source_a_checkpoint_row_its_trained_depth(setup, capsys):
+    """What `evaluate stiffness --help` says (review rev6 defect 5): a --checkpoint row reads
+    the depth its model was trained on, an --estimator row the --depth-source depth (noisy by
+    default); for a model trained on the ideal depth, --depth-source ideal makes the two rows
+    equal to the last bit (at --batch-size 1)."""
+    root = setup["root"]
+    run = root / "run_ideal"
+    train(root / "train", run, tiny_config(n_epochs=1, n_epochs_decay=0, depth_source="ideal"),
+          device="cpu", progress=False)  # fmt: skip
+    (root / "p_ideal.yaml").write_text(f"{{type: pix2stiffness, checkpoint: {run}, device: cpu}}\n")
+    common = ("--checkpoint", str(run), "--batch-size", "1", "--estimator",
+              str(root / "p_ideal.yaml"))  # fmt: skip
+    _, rep = _ok(_cmd(setup["test"], root / "di_default", *common), capsys)
+    ck, est = rep["results"]
+    assert (ck["depth_source"], est["depth_source"]) == ("ideal", "noisy")
+    assert ck["per_sample"] != est["per_sample"]  # not the same input: not the same numbers
+    _, rep = _ok(_cmd(setup["test"], root / "di_ideal", *common, "--depth-source", "ideal"),
+                 capsys)  # fmt: skip
+    ck, est = rep["results"]
+    assert (ck["depth_source"], est["depth_source"]) == ("ideal", "ideal")
+    assert ck["per_sample"] == est["per_sample"] and ck["metrics"] == est["metrics"]
+    code, out, _ = run_main(["evaluate", "stiffness", "--help"], capsys)
+    help_text = " ".join(out.split())
+    assert code == 0 and "for a model trained on the ideal depth give --depth-source ideal" in (
+        help_text
+    )
+
+
+def test_inline_yaml_is_refused_with_a_line_saying_to_use_a_file(setup, capsys):
+    """The help says a YAML file, not inline YAML, as `evaluate grasps` takes it (rev6 defect
+    5): before, the mapping was looked up as an estimator name."""
+    for value in ("{type: constant, value: 0.4}", "c={type: constant}"):
+        code, out, err = run_main(
+            _cmd(setup["test"], setup["root"] / "inl", "--estimator", value), capsys
+        )
+        assert code == 2 and "Traceback" not in out + err and err.count("\n") == 1, err
+        assert err.startswith(f"error: --estimator {value}: inline YAML is not taken; write "
+                              "the mapping to a YAML file and give its path"), err  # fmt: skip
+        assert not (setup["root"] / "inl").exists()
+    code, out, _ = run_main(["evaluate", "stiffness", "--help"], capsys)
+    assert code == 0 and "(not inline YAML)" in " ".join(out.split())
+
+
 def _plain_rmse(data: Path, value: float) -> tuple[float, float]:
     """Mean per-image RMSE and the item-pixel RMSE of a constant map (a float32 stiffness, as
     a StiffnessMap holds it), from the PNGs alone."""

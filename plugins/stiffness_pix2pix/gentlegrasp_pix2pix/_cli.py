@@ -620,10 +620,10 @@ def evaluate_group() -> None:
     "--estimator",
     "estimators",
     multiple=True,
-    help="Repeatable: any registered stiffness estimator (a third party's too, e.g. "
-    "pix2stiffness, constant, ground_truth), a YAML file {type: NAME, ...options}, or "
-    "LABEL=any of these, as `evaluate grasps --estimator` takes them; each gets every sample as "
-    "the Frame the pipeline gives it (depth inpainted).",
+    help="Repeatable: a registered stiffness estimator NAME (a third party's too, e.g. "
+    "pix2stiffness, constant, ground_truth), a YAML file holding {type: NAME, ...options} (not "
+    "inline YAML), or LABEL=either, as `evaluate grasps --estimator` takes them; each gets every "
+    "sample as the Frame the pipeline gives it (the --depth-source depth, inpainted).",
 )
 @click.option(
     "--train-data",
@@ -645,7 +645,8 @@ def evaluate_group() -> None:
 @click.option(
     "--depth-source",
     type=click.Choice(["auto", "noisy", "ideal"]),
-    help="[checkpoints: as trained; estimators: auto = depth_noisy.png if there]",
+    help="for every row [checkpoints: the depth they were trained on; estimators: auto = "
+    "depth_noisy.png if there, the sensor's depth in the pipeline]",
 )
 @_int_opt("--threads", lo=1, help="torch CPU threads")
 @_user_errors
@@ -676,8 +677,13 @@ def evaluate_stiffness_cmd(
     missing, intrinsics and pose from meta.json / dataset.json, segmentation, ground-truth
     stiffness), inpainted as the pipeline does, and estimate() is called on it. --device and
     --batch-size apply to --checkpoint; an estimator takes its own options (a YAML file).
-    `--estimator {type: pix2stiffness, checkpoint: RUN}` scores what --checkpoint RUN scores.
-    Writes OUT/stiffness_metrics.json.
+
+    A --checkpoint row reads the depth its model was trained on, an --estimator row the
+    --depth-source depth (by default the noisy one, which the pipeline's sensor gives). So a
+    file p2s.yaml holding {type: pix2stiffness, checkpoint: RUN} scores what --checkpoint RUN
+    scores only when both read the depth RUN was trained on: the default is the noisy one; for
+    a model trained on the ideal depth give --depth-source ideal. Equal to the last bit with
+    --batch-size 1 on the CPU, else up to float rounding. Writes OUT/stiffness_metrics.json.
     """
     from rich.console import Console
     from rich.table import Table
