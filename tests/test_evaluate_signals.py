@@ -11,12 +11,15 @@ printed ``interrupted`` three times (each worker too); with one worker SIGTERM g
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
+from _cli_helpers import checkout_env
 from _signal_helpers import install_plugin, interrupt, plugin_env, run_to_the_end
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
@@ -151,3 +154,48 @@ def test_a_worker_that_dies_is_one_line_and_the_others_are_ended(tools, tmp_path
     assert len(stderr.splitlines()) == 1 and "Traceback" not in stdout + stderr
     assert left == {}
     assert 1 <= len(list((out / "scenes").glob("*.json"))) <= 2  # the finished ones, kept
+
+
+#: imported by a worker while it starts (unpickling its initializer), where it sends its own
+#: process SIGINT: a Ctrl-C that lands during a worker's imports, without a timing race
+CTRL_C_AT_START = """
+    import os
+    import signal
+
+    if os.environ["GG_TEST_MAIN_PID"] != str(os.getpid()):  # in a starting worker
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+    def init():
+        pass
+
+
+    def work(i):
+        return i * i
+"""
+
+POOL = """
+import os
+import sys
+
+if __name__ == "__main__":
+    os.environ["GG_TEST_MAIN_PID"] = str(os.getpid())
+    import gg_ctrl_c_at_start as m
+    from gentlegrasp._workers import worker_pool
+
+    with worker_pool(2, m.init, (), m.work, range(4)) as (_, futures):
+        print([f.result() for f in futures])
+"""
+
+
+def test_a_ctrl_c_while_a_worker_starts_is_not_its_traceback(tmp_path):
+    """Before: multiprocessing's resource tracker, started by the first worker, unblocked
+    SIGINT in the main thread, so that worker started with it open: a Ctrl-C during its
+    imports was a ``KeyboardInterrupt`` traceback from ``spawn_main`` and a broken pool."""
+    (tmp_path / "gg_ctrl_c_at_start.py").write_text(textwrap.dedent(CTRL_C_AT_START))
+    (tmp_path / "pool.py").write_text(POOL)
+    env = checkout_env()
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env["PYTHONPATH"]])
+    rc, stdout, stderr, left = run_to_the_end([sys.executable, str(tmp_path / "pool.py")], env)
+    assert (rc, stdout, stderr) == (0, "[0, 1, 4, 9]\n", ""), (rc, stdout, stderr)
+    assert left == {}

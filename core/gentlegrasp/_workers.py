@@ -67,10 +67,18 @@ def sigint_blocked() -> Iterator[None]:
     """Block SIGINT in this thread while it starts worker processes, which inherit the mask
     (as multiprocessing's resource tracker is started): a Ctrl-C to the whole process group
     while a worker imports is then not handled there. This process still gets it, through
-    another thread or when the block ends."""
+    another thread or when the block ends; its handler is not changed, so none is lost.
+
+    multiprocessing's resource tracker is started first: its start (by the first spawned
+    worker otherwise) blocks SIGINT and then *unblocks* it in the calling thread, which undid
+    this block, and the workers started with SIGINT open (a Ctrl-C during their imports was
+    a ``KeyboardInterrupt`` traceback from each)."""
     if not hasattr(signal, "pthread_sigmask"):  # not POSIX
         yield
         return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
     old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
