@@ -81,7 +81,8 @@ def kill_session(proc: subprocess.Popen) -> None:
 class Stopped:
     """What :func:`interrupt` saw: exit status (None: still running 15 s after the signal),
     seconds from the signal to the exit, the output, the live processes of the command's
-    session 1 s after the exit, and ``snapshot()`` taken at the exit."""
+    session 1 s after the exit, ``snapshot()`` taken at the exit, and whether the signal was
+    sent a second time (``again``)."""
 
     rc: int | None
     took: float
@@ -89,6 +90,7 @@ class Stopped:
     stderr: str
     left: dict[int, str]
     at_exit: object
+    resent: bool = False
 
 
 def interrupt(
@@ -100,9 +102,11 @@ def interrupt(
     snapshot: Callable[[], object],
     signum: int,
     group: bool,
+    again: Callable[[], bool] | None = None,
 ) -> Stopped:
     """Start ``argv``, wait (up to 240 s) until ``ready()``, send ``signum`` 0.3 s later (to
-    the main process, or to its whole group as a Ctrl-C in a terminal does)."""
+    the main process, or to its whole group as a Ctrl-C in a terminal does); with ``again``,
+    send it once more as soon as ``again()`` holds (checked every 10 ms, up to 10 s)."""
     logs = [(logs_dir / "stdout").open("w+"), (logs_dir / "stderr").open("w+")]
     proc = subprocess.Popen(argv, stdout=logs[0], stderr=logs[1], env=env, start_new_session=True)
     try:
@@ -111,11 +115,16 @@ def interrupt(
             time.sleep(0.05)
         assert proc.poll() is None and ready(), (proc.poll(), read_logs(logs))
         time.sleep(0.3)  # into the slow call
-        if group:
-            os.killpg(proc.pid, signum)
-        else:
-            proc.send_signal(signum)
+        send = (lambda: os.killpg(proc.pid, signum)) if group else lambda: os.kill(proc.pid, signum)
+        send()
         t0 = time.monotonic()
+        resent = False
+        while again is not None and proc.poll() is None and time.monotonic() - t0 < 10:
+            if again():
+                send()
+                resent = True
+                break
+            time.sleep(0.01)
         try:
             rc = proc.wait(timeout=15)
         except subprocess.TimeoutExpired:
@@ -124,7 +133,7 @@ def interrupt(
         at_exit = snapshot()
         time.sleep(1.0)  # a worker left running would still be found; the tracker is gone
         left = session_processes(proc.pid)
-        return Stopped(rc, took, *read_logs(logs), left, at_exit)
+        return Stopped(rc, took, *read_logs(logs), left, at_exit, resent)
     finally:
         kill_session(proc)
         for f in logs:

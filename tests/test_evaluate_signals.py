@@ -25,17 +25,28 @@ from _signal_helpers import install_plugin, interrupt, plugin_env, run_to_the_en
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 
 SLOW_PLUGIN = """
+    import atexit
+    import multiprocessing
     import os
+    import signal
     import time
 
     import numpy as np
     from gentlegrasp import StiffnessMap, hookimpl
 
+    if os.environ.get("GG_TEST_SLOW_EXIT") and multiprocessing.parent_process() is None:
+        atexit.register(time.sleep, 1.5)  # the main process takes its time to exit
+
+
+    def _hold_term(signum, frame):
+        open(os.path.join(os.environ["GG_TEST_SLOW_DIR"], f"termed-{os.getpid()}"), "w").close()
+
 
     class SlowFlat:
         '''A flat map; with GG_TEST_SLOW_DIR set, every call after a process's first writes
-        DIR/sleeping-PID and sleeps for two minutes; with GG_TEST_DIE set, it kills its own
-        process instead.'''
+        DIR/sleeping-PID and sleeps for two minutes (with GG_TEST_HOLD_TERM set, a SIGTERM
+        meanwhile only writes DIR/termed-PID); with GG_TEST_DIE set, it kills its own process
+        instead.'''
 
         calls = 0
 
@@ -48,6 +59,8 @@ SLOW_PLUGIN = """
                 os.kill(os.getpid(), 9)
             where = os.environ.get("GG_TEST_SLOW_DIR")
             if where and SlowFlat.calls > 1:
+                if os.environ.get("GG_TEST_HOLD_TERM"):
+                    signal.signal(signal.SIGTERM, _hold_term)
                 open(os.path.join(where, f"sleeping-{os.getpid()}"), "w").close()
                 time.sleep(120)
             return StiffnessMap(np.full(frame.depth.shape, 0.5, np.float32), source="slow")
@@ -64,9 +77,11 @@ def tools(tmp_path_factory) -> dict[str, Path]:
     return install_plugin(tmp_path_factory.mktemp("evsig"), "gg_slow_eval", SLOW_PLUGIN)
 
 
-def _argv(tools: dict[str, Path], out: Path, workers: int) -> list[str]:
+def _argv(tools: dict[str, Path], out: Path, workers: int, module: bool = False) -> list[str]:
+    """The command line: the console script, or ``python -m gentlegrasp`` with ``module``."""
+    run = ["-m", "gentlegrasp"] if module else [str(tools["command"])]
     return [
-        sys.executable, str(tools["command"]), "evaluate", "grasps", "--backend", "pybullet",
+        sys.executable, *run, "evaluate", "grasps", "--backend", "pybullet",
         "--scenes", "3", "--size", "128", "--scorer", "eq8", "--estimator", "slow_flat",
         "--workers", str(workers), "--no-progress", "--out", str(out),
     ]  # fmt: skip
@@ -76,24 +91,30 @@ def _scenes(out: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted((out / "scenes").glob("*"))}
 
 
-def _interrupt(tools, tmp_path, *, workers: int, signum: int, group: bool):
+def _interrupt(
+    tools, tmp_path, *, workers: int, signum: int, group: bool, again=None, module=False, **env
+):
     """Start the command, wait until its finished scenes are on disk and a worker sleeps in the
-    plugin, send ``signum`` (to the main process or its group); returns what
-    :func:`_signal_helpers.interrupt` saw (``at_exit``: the scene files) and out."""
+    plugin, send ``signum`` (to the main process or its group; ``again``: see
+    :func:`_signal_helpers.interrupt`); returns what that saw (``at_exit``: the scene files)
+    and out."""
     out, slow = tmp_path / "ev", tmp_path / "slow"
     slow.mkdir()
     finished = 2 if workers == 2 else 1  # each worker's first scene is fast
     got = interrupt(
-        _argv(tools, out, workers),
-        plugin_env(tools, GG_TEST_SLOW_DIR=str(slow)),
+        _argv(tools, out, workers, module),
+        plugin_env(tools, GG_TEST_SLOW_DIR=str(slow), **env),
         tmp_path,
         ready=lambda: (
-            len(list((out / "scenes").glob("*.json"))) >= finished and any(slow.iterdir())
+            len(list((out / "scenes").glob("*.json"))) >= finished and any(slow.glob("sleeping-*"))
         ),
         snapshot=lambda: _scenes(out),
         signum=signum,
         group=group,
+        again=again,
     )
+    if again is not None:
+        assert got.resent, (got.rc, got.stderr)  # the second signal was sent
     return got.rc, got.took, got.stdout, got.stderr, got.left, got.at_exit, out
 
 
@@ -141,6 +162,36 @@ def test_one_worker_sigterm_is_one_line_and_143(tools, tmp_path):
     assert (rc, stderr) == (143, "terminated\n"), (rc, stdout, stderr)
     assert took < 3.0 and left == {}
     assert sorted(n for n in at_exit if n.endswith(".json")) == ["000000.json"]
+
+
+@pytest.mark.parametrize("when", ["stopping-workers", "exiting", "exiting-python-m"])
+@pytest.mark.parametrize(
+    "signum, group, status, line",
+    [(signal.SIGTERM, False, 143, "terminated"), (signal.SIGINT, True, 130, "interrupted")],
+    ids=["sigterm-main", "ctrl-c-group"],
+)
+def test_a_second_signal_while_it_stops_keeps_the_status_and_the_line(
+    tools, tmp_path, signum, group, status, line, when
+):
+    """The same signal again while the workers are being ended (a worker that ignores SIGTERM:
+    the 0.5 s before SIGKILL) or while the main process exits after its line (slowly: a plugin's
+    ``atexit``), started as the console script or as ``python -m gentlegrasp``. Before, the
+    one while exiting ended it by the signal (status -15; for Ctrl-C a ``KeyboardInterrupt``
+    traceback from the exit, or -2)."""
+    if when == "stopping-workers":
+        env = {"GG_TEST_HOLD_TERM": "1"}
+        again = lambda: any((tmp_path / "slow").glob("termed-*"))  # noqa: E731
+    else:
+        env = {"GG_TEST_SLOW_EXIT": "1"}
+        again = lambda: f"{line}\n" in (tmp_path / "stderr").read_text()  # noqa: E731
+    rc, took, stdout, stderr, left, at_exit, out = _interrupt(
+        tools, tmp_path, workers=2, signum=signum, group=group, again=again,
+        module=when == "exiting-python-m", **env,
+    )  # fmt: skip
+    assert (rc, stderr) == (status, f"{line}\n"), (rc, stdout, stderr)
+    assert took < 4.0 and left == {}
+    assert len([n for n in at_exit if n.endswith(".json")]) == 2
+    assert _scenes(out) == at_exit
 
 
 def test_a_worker_that_dies_is_one_line_and_the_others_are_ended(tools, tmp_path):

@@ -22,12 +22,17 @@ from _signal_helpers import install_plugin, interrupt, plugin_env, run_to_the_en
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 
 SLOW_BACKEND = """
+    import atexit
+    import multiprocessing
     import os
     import time
 
     from gentlegrasp import hookimpl
     from gentlegrasp_pybullet._backend import PyBulletBackend
     from gentlegrasp_pybullet._config import PyBulletConfig
+
+    if os.environ.get("GG_TEST_SLOW_EXIT") and multiprocessing.parent_process() is None:
+        atexit.register(time.sleep, 1.5)  # the main process takes its time to exit
 
 
     class SlowPyBullet(PyBulletBackend):
@@ -82,7 +87,7 @@ def _samples(out: Path) -> dict[str, dict[str, bytes]]:
     }
 
 
-def _interrupt(tools, tmp_path, *, workers: int, signum: int, group: bool):
+def _interrupt(tools, tmp_path, *, workers: int, signum: int, group: bool, again=None, **env):
     out, slow = tmp_path / "ds", tmp_path / "slow"
     slow.mkdir()
     finished = 2 if workers == 2 else 1  # each worker's first scene is fast
@@ -93,12 +98,13 @@ def _interrupt(tools, tmp_path, *, workers: int, signum: int, group: bool):
 
     got = interrupt(
         _argv(tools, out, workers),
-        plugin_env(tools, GG_TEST_SLOW_DIR=str(slow)),
+        plugin_env(tools, GG_TEST_SLOW_DIR=str(slow), **env),
         tmp_path,
         ready=ready,
         snapshot=lambda: _samples(out),
         signum=signum,
         group=group,
+        again=again,
     )
     return got, out
 
@@ -152,6 +158,20 @@ def test_one_worker_sigterm_is_one_line_and_143(tools, tmp_path):
     assert (got.rc, got.stderr) == (143, "terminated\n"), (got.rc, got.stdout, got.stderr)
     assert got.took < 3.0 and got.left == {}
     assert sorted(got.at_exit) == ["000000"]
+
+
+def test_a_second_sighup_while_it_exits_keeps_129_and_one_line(tools, tmp_path):
+    """The main process exits slowly after its line (a plugin's ``atexit``) and is sent SIGHUP
+    again meanwhile. Before: ended by the signal (status -1)."""
+    got, out = _interrupt(
+        tools, tmp_path, workers=2, signum=signal.SIGHUP, group=False,
+        again=lambda: "terminated\n" in (tmp_path / "stderr").read_text(),
+        GG_TEST_SLOW_EXIT="1",
+    )  # fmt: skip
+    assert got.resent
+    assert (got.rc, got.stderr) == (129, "terminated\n"), (got.rc, got.stdout, got.stderr)
+    assert got.took < 4.0 and got.left == {}
+    assert len(got.at_exit) == 2 and _samples(out) == got.at_exit
 
 
 def test_a_worker_that_dies_is_one_line_and_the_others_are_ended(tools, tmp_path):

@@ -9,7 +9,9 @@ import contextlib
 import json
 import os
 import shlex
+import signal
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -20,6 +22,7 @@ import click
 from . import _startup
 from ._ray import ray_option
 from .errors import Terminated, UserError
+from .io import _END_SIGNALS
 from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry
 
 __all__ = ["cli", "main"]
@@ -804,9 +807,11 @@ def main(argv: list[str] | None = None) -> None:
         _error(_one_line(str(e)))
         sys.exit(e.exit_code)
     except (KeyboardInterrupt, _Interrupted):
+        _ending_on_a_signal()
         click.echo("interrupted", err=True)
         sys.exit(130)
     except Terminated as e:
+        _ending_on_a_signal()
         click.echo("terminated", err=True)
         sys.exit(e.exit_code)
     except FileNotFoundError:
@@ -815,6 +820,19 @@ def main(argv: list[str] | None = None) -> None:
         # a relative path (abspath, Path.resolve) needs the current folder, deleted meanwhile
         _error("the current folder no longer exists (deleted?); cd to an existing folder")
         sys.exit(2)
+
+
+def _ending_on_a_signal() -> None:
+    """The command ends on Ctrl-C / SIGTERM / SIGHUP: from here a repeat (Ctrl-C pressed again,
+    a second ``kill``) is ignored, where it raised again in the exit (a traceback) or, once
+    the default was back, ended the process by that signal (status -2 / -15 to a Python
+    caller, not 130 / 143). Only in the command's own process (the console script, ``python
+    -m gentlegrasp``), not for a program that calls :func:`main`."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    command = _startup._is_the_command() or getattr(spec, "name", "") == "gentlegrasp.__main__"
+    if command and threading.current_thread() is threading.main_thread():
+        for sig in _END_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def _cwd_gone() -> bool:
