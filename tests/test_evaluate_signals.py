@@ -35,7 +35,7 @@ SLOW_PLUGIN = """
     from gentlegrasp import StiffnessMap, hookimpl
 
     if os.environ.get("GG_TEST_SLOW_EXIT") and multiprocessing.parent_process() is None:
-        atexit.register(time.sleep, 1.5)  # the main process takes its time to exit
+        atexit.register(time.sleep, 30)  # an exit that hangs: only the repeat ends it
 
 
     def _hold_term(signum, frame):
@@ -175,7 +175,8 @@ def test_a_second_signal_while_it_stops_keeps_the_status_and_the_line(
 ):
     """The same signal again while the workers are being ended (a worker that ignores SIGTERM:
     the 0.5 s before SIGKILL) or while the main process exits after its line (slowly: a plugin's
-    ``atexit``), started as the console script or as ``python -m gentlegrasp``. Before, the
+    ``atexit`` that would take 30 s: the repeat ends it at once, with the status), started as
+    the console script or as ``python -m gentlegrasp``. Before, the
     one while exiting ended it by the signal (status -15; for Ctrl-C a ``KeyboardInterrupt``
     traceback from the exit, or -2)."""
     if when == "stopping-workers":

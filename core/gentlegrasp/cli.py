@@ -807,11 +807,11 @@ def main(argv: list[str] | None = None) -> None:
         _error(_one_line(str(e)))
         sys.exit(e.exit_code)
     except (KeyboardInterrupt, _Interrupted):
-        _ending_on_a_signal()
+        _ending_on_a_signal(130)
         click.echo("interrupted", err=True)
         sys.exit(130)
     except Terminated as e:
-        _ending_on_a_signal()
+        _ending_on_a_signal(e.exit_code)
         click.echo("terminated", err=True)
         sys.exit(e.exit_code)
     except FileNotFoundError:
@@ -822,17 +822,27 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
 
 
-def _ending_on_a_signal() -> None:
-    """The command ends on Ctrl-C / SIGTERM / SIGHUP: from here a repeat (Ctrl-C pressed again,
-    a second ``kill``) is ignored, where it raised again in the exit (a traceback) or, once
-    the default was back, ended the process by that signal (status -2 / -15 to a Python
-    caller, not 130 / 143). Only in the command's own process (the console script, ``python
-    -m gentlegrasp``), not for a program that calls :func:`main`."""
+def _ending_on_a_signal(status: int) -> None:
+    """The command ends on Ctrl-C / SIGTERM / SIGHUP with ``status``: from here a repeat
+    (Ctrl-C pressed again, a second ``kill``) ends the process at once *with that status*
+    (stdout / stderr flushed, then ``os._exit``), where it raised again in the exit (a
+    traceback) or, once the default was back, ended it by the signal (status -2 / -15 to a
+    Python caller, not 130 / 143). A repeat still ends an exit that hangs (a thread joined at
+    shutdown, a plugin's ``atexit``). Only in the command's own process (the console script,
+    ``python -m gentlegrasp``), not for a program that calls :func:`main`."""
     spec = getattr(sys.modules.get("__main__"), "__spec__", None)
     command = _startup._is_the_command() or getattr(spec, "name", "") == "gentlegrasp.__main__"
-    if command and threading.current_thread() is threading.main_thread():
-        for sig in _END_SIGNALS:
-            signal.signal(sig, signal.SIG_IGN)
+    if not (command and threading.current_thread() is threading.main_thread()):
+        return
+
+    def again(signum: int, frame: object) -> None:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):  # a closed or broken stream: exit anyway
+                stream.flush()
+        os._exit(status)
+
+    for sig in _END_SIGNALS:
+        signal.signal(sig, again)
 
 
 def _cwd_gone() -> bool:
