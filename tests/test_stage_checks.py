@@ -253,15 +253,21 @@ def test_pose_world_is_needed_only_where_a_grasp_is_executed(world, tmp_path, mo
     cfg = _fake_config(tmp_path / "cfg.yaml", stages)
     assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
     assert (tmp_path / "r" / "result.json").exists()
-    (tmp_path / "d.yaml").write_text("bad: nopose\n")
-    res = run_with_detect(
+    res = _detect_bad_scorer("nopose", tmp_path, monkeypatch, capsys)
+    assert res[0] == 0, res
+    assert (tmp_path / "d" / "candidates.json").exists()
+
+
+def _detect_bad_scorer(bad: str, tmp_path, monkeypatch, capsys):
+    """``detect`` of the test depth image with ``bad_sc`` misbehaving as ``bad``, into
+    ``tmp_path / "d"``."""
+    (tmp_path / "d.yaml").write_text(f"bad: {bad}\n")
+    return run_with_detect(
         ["detect", *DEPTH, "--scorer", "bad_sc", "--config", tmp_path / "d.yaml"]
         + ["--out", tmp_path / "d"],
         monkeypatch,
         capsys,
     )
-    assert res[0] == 0, res
-    assert (tmp_path / "d" / "candidates.json").exists()
 
 
 def test_a_tuple_of_candidates_is_accepted_everywhere(world, tmp_path, monkeypatch, capsys):
@@ -275,13 +281,7 @@ def test_a_tuple_of_candidates_is_accepted_everywhere(world, tmp_path, monkeypat
         capsys,
     )
     assert res[0] == 0, res
-    (tmp_path / "d.yaml").write_text("bad: tuple\n")
-    res = run_with_detect(
-        ["detect", *DEPTH, "--scorer", "bad_sc", "--config", tmp_path / "d.yaml"]
-        + ["--out", tmp_path / "d"],
-        monkeypatch,
-        capsys,
-    )
+    res = _detect_bad_scorer("tuple", tmp_path, monkeypatch, capsys)
     assert res[0] == 0, res
     assert len(json.loads((tmp_path / "d" / "candidates.json").read_text())["candidates"]) == 1
 
