@@ -118,15 +118,17 @@ def build_args(
     "scorers",
     multiple=True,
     required=True,
-    help="Repeatable. A preset (fge, eq8, rerank, stability), a registered scorer, a YAML file "
-    "{type: NAME, ...options}, or LABEL=any of these. The first is the paired reference.",
+    help="Repeatable. A preset (fge, eq8, rerank, stability), a registered scorer, the path of a "
+    "YAML file holding {type: NAME, ...options} (not inline YAML), or LABEL=any of these. The "
+    "first is the paired reference.",
 )
 @click.option(
     "--estimator",
     "estimators",
     multiple=True,
-    help="Repeatable: pix2stiffness (default), ground_truth (oracle), constant (blind), a YAML "
-    "file, or LABEL=any of these.",
+    help="Repeatable: pix2stiffness (default), ground_truth (oracle), constant (blind), a "
+    "registered estimator, the path of a YAML file {type: NAME, ...options} (not inline YAML), or "
+    "LABEL=any of these.",
 )
 @click.option(
     "--mode", type=click.Choice(["single", "clutter"]), default="single", show_default=True
