@@ -290,12 +290,11 @@ def _task_error(ray: ModuleType, e: BaseException) -> BaseException:
     else:
         lines = [ln for ln in str(e).splitlines() if ln.strip()]
         msg = lines[-1] if lines else type(e).__name__
-    err = UserError(
+    return UserError(
         f"--ray: a Ray worker failed ({msg}); the complete results are kept, run the same "
-        "command again to finish (without --ray to see the full error)"
+        "command again to finish (without --ray to see the full error)",
+        exit_code=1,  # not the input's fault
     )
-    err.exit_code = 1  # not the input's fault
-    return err
 
 
 def ray_map(

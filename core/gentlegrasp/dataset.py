@@ -624,14 +624,13 @@ def _dead_worker(todo: list[int], futures: list[Any], workers: int) -> UserError
     ok = [f.done() and not f.cancelled() and f.exception() is None for f in futures]
     cand = [str(i) for i, good in zip(todo, ok, strict=True) if not good][: workers + 1]
     which = f"scene {cand[0]}" if len(cand) == 1 else f"one of scenes {', '.join(cand)}"
-    err = UserError(
+    return UserError(
         f"generate: a worker process died abruptly (killed, out of memory or a "
         f"simulator crash) while making {which}; the complete samples are kept: "
         "run the same command again to finish, with --workers 1 to see the scene's "
-        "own error"
+        "own error",
+        exit_code=1,  # not the input's fault
     )
-    err.exit_code = 1  # not the input's fault
-    return err
 
 
 def generate(

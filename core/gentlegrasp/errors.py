@@ -4,9 +4,16 @@ from __future__ import annotations
 
 
 class UserError(Exception):
-    """A problem with the user's input (config, files, options). Message says what and where."""
+    """A problem with the user's input (config, files, options). Message says what and where.
+    Printed as one line; the exit status is 2 unless ``exit_code`` says otherwise (1 for a
+    failure that is not the input's fault: a plugin's bug, a worker that died)."""
 
     exit_code = 2
+
+    def __init__(self, *args: object, exit_code: int | None = None) -> None:
+        super().__init__(*args)
+        if exit_code is not None:
+            self.exit_code = exit_code
 
 
 class ConfigError(UserError):
@@ -34,7 +41,3 @@ class StageError(UserError):
     """A stage (a plugin's object) failed or returned the wrong thing; the message names the
     stage, the registered name, the plugin and its distribution. ``exit_code`` is 2 when the
     cause looks like bad input (``ValueError``, ``OSError``, a user error) and 1 otherwise."""
-
-    def __init__(self, message: str, *, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code

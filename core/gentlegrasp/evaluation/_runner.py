@@ -228,13 +228,12 @@ def _run_pool(args: EvalArgs, out: Path, todo: list[int], workers: int, advance:
             try:
                 attempts += f.result()[1]
             except BrokenProcessPool:
-                err = UserError(
+                raise UserError(
                     "evaluate grasps: a worker process died abruptly (killed, out of memory or "
                     "a simulator crash); the finished scenes are kept: run the same command "
-                    "again to finish, with --workers 1 to see the scene's own error"
-                )
-                err.exit_code = 1  # not the input's fault
-                raise err from None
+                    "again to finish, with --workers 1 to see the scene's own error",
+                    exit_code=1,  # not the input's fault
+                ) from None
             advance()
     return attempts
 
