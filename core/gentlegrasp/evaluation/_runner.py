@@ -162,6 +162,7 @@ def _build_stages(args: EvalArgs):
     from ..plugins import get_registry
     from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
     from ._episode import Stages
+    from ._stages import stage_name
 
     reg = get_registry()
     calls = StageCalls()
@@ -169,8 +170,8 @@ def _build_stages(args: EvalArgs):
     def make(family: str, st: StageSpec, proto: type, what: str, key: Any) -> Any:
         where = f"{what} {st.label}"
         entry = reg.get(family, st.type, where=where)
-        label = where if what.startswith("--") and st.label != st.type else None
-        who = calls.who[key] = stage_who(entry, reg, label)
+        named = stage_name(entry, reg, what, st.label) if what.startswith("--") else None
+        who = calls.who[key] = named or stage_who(entry, reg)
         return build_checked(entry, st.options, proto, who=who, where=where)
 
     estimators = {

@@ -150,8 +150,9 @@ def run_option_warnings(
             continue
         seen.add(st.type)
         run = ", ".join(f"{k} {values[k]!r}" for k in left)
+        who = stage_name(reg, registry, "--scorer", st.label)
         out.append(
-            f"{_who(reg, registry, '--scorer', st.label)} has the option(s) {', '.join(left)}, "
+            f"{who} has the option(s) {', '.join(left)}, "
             f"which this run does not fill in ({run}): its factory does not say run_options, so "
             f"they keep the plugin's defaults. Set run_options = {RUN_OPTIONS!r} on the factory "
             "to have them filled in, or run_options = () if they are the plugin's own "
@@ -200,7 +201,7 @@ def parse_stage(
             stype = base.pop("type")
         reg = registry.get(family, stype, where=f"{path}: type")
         label = label or path.stem
-        who = _who(reg, registry, option, label)
+        who = stage_name(reg, registry, option, label)
         options = {**_run_defaults(reg, who, mode, contact_source), **base, **data}
     elif family == "grasp_scorers" and text in SCORER_PRESETS:
         d = scorer_preset(text, mode=mode, contact_source=contact_source or "segmentation")
@@ -208,7 +209,7 @@ def parse_stage(
         reg = registry.get(family, stype, where=source)
         options = d
         label = label or text
-        who = _who(reg, registry, option, label)
+        who = stage_name(reg, registry, option, label)
     else:
         try:
             reg = registry.get(family, text, where=option)
@@ -219,7 +220,7 @@ def parse_stage(
             ) from None
         stype = text
         label = label or text
-        who = _who(reg, registry, option, label)
+        who = stage_name(reg, registry, option, label)
         options = _run_defaults(reg, who, mode, contact_source)
     if reg.config is not None:
         validate_model(
@@ -231,7 +232,7 @@ def parse_stage(
     return StageSpec(label=label, type=stype, options=options, source=source)
 
 
-def _who(reg: Registration, registry: Registry, option: str, label: str) -> str:
+def stage_name(reg: Registration, registry: Registry, option: str, label: str) -> str:
     """How messages name a stage, as ``evaluate grasps`` names it when it fails at run time:
     ``scorer 'TYPE' (plugin ...)``, with ``--scorer LABEL: `` first when the label differs."""
     return stage_who(reg, registry, f"{option} {label}" if label != reg.name else None)
