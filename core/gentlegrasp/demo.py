@@ -283,17 +283,11 @@ def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec,
     """Build the scene, capture, estimate, and let every scorer grasp the same untouched scene.
     Every stage call is checked as in ``gentlegrasp run`` (a failure: its one-line error)."""
     from .evaluation import grasp_mean_of_stiffness
-    from .types import Frame, GraspOutcome, SceneState
+    from .types import GraspOutcome
 
     calls, backend = pipe.calls, pipe.backend
-
-    def reset() -> None:
-        state = calls.call("backend", "backend.reset()", backend.reset, spec)
-        calls.expect("backend", "reset()", state, SceneState)
-
-    reset()
-    frame = calls.call("sensor", "sensor.capture()", pipe.sensor.capture, backend)
-    calls.expect("sensor", "capture()", frame, Frame)
+    calls.reset("backend", backend, spec)
+    frame = calls.capture("sensor", pipe.sensor, backend)
     frame_pp = pipe.preprocess(frame)
     est = pipe.estimator
     S = calls.estimate("estimator", est, frame_pp) if est is not None else None
@@ -307,7 +301,7 @@ def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec,
         if c is not None:
             res["mean_of_stiffness"] = grasp_mean_of_stiffness(c, frame, pipe.gripper)
         if c is not None and cfg.execute.enabled:
-            reset()
+            calls.reset("backend", backend, spec)
             force = cfg.execute.force
             outcome = calls.call("backend", "backend.execute()", backend.execute, c, force=force)
             res["outcome"] = calls.expect("backend", "execute()", outcome, GraspOutcome).to_dict()

@@ -434,6 +434,16 @@ class StageCalls:
                 )
         return list(cands)
 
+    def reset(self, key: Any, backend: Backend, scene: SceneSpec | SceneState) -> SceneState:
+        """``backend.reset(scene)``, called and checked."""
+        state = self.call(key, "backend.reset()", backend.reset, scene)
+        return self.expect(key, "reset()", state, SceneState)
+
+    def capture(self, key: Any, sensor: Sensor, backend: Backend | None) -> Frame:
+        """``sensor.capture(backend)``, called and checked."""
+        frame = self.call(key, "sensor.capture()", sensor.capture, backend)
+        return self.expect(key, "capture()", frame, Frame)
+
     def estimate(self, key: Any, estimator: StiffnessEstimator, frame: Frame) -> StiffnessMap:
         """``estimator.estimate(frame)``, called and checked."""
         S = self.call(key, "estimator.estimate()", estimator.estimate, frame)

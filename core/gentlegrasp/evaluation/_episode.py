@@ -83,13 +83,11 @@ class Stages:
 
     def reset(self, scene: SceneSpec | SceneState) -> SceneState:
         """``backend.reset(scene)``, called and checked."""
-        state = self.calls.call("backend", "backend.reset()", self.backend.reset, scene)
-        return self.calls.expect("backend", "reset()", state, SceneState)
+        return self.calls.reset("backend", self.backend, scene)
 
     def capture(self, sensor: Sensor) -> Frame:
         """``sensor.capture(backend)``, called and checked."""
-        frame = self.calls.call("sensor", "sensor.capture()", sensor.capture, self.backend)
-        return self.calls.expect("sensor", "capture()", frame, Frame)
+        return self.calls.capture("sensor", sensor, self.backend)
 
     def estimate(self, label: str, frame: Frame) -> StiffnessMap | None:
         """Estimator ``label``'s map of ``frame`` (None for the label without an estimator)."""
