@@ -26,6 +26,7 @@ _WHERE = {
     "check_labels": "_stages",
     "parse_stage": "_stages",
     "scorer_preset": "_stages",
+    "stage_name": "_stages",
     "stage_provenance": "_stages",
     "bootstrap_indices": "_summary",
     "bootstrap_paired_difference": "_summary",
@@ -58,6 +59,7 @@ __all__ = [
     "run_single_scene",
     "scene_seed",
     "scorer_preset",
+    "stage_name",
     "stage_provenance",
     "summarise",
 ]

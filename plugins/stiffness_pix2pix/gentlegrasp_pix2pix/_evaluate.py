@@ -320,8 +320,8 @@ def evaluate_estimator(
     version and the options with every default filled in.
     """
     from gentlegrasp.config import PreprocessConfig
-    from gentlegrasp.evaluation import stage_provenance
-    from gentlegrasp.pipeline import StageCalls, StageError, build_checked, stage_who
+    from gentlegrasp.evaluation import stage_name, stage_provenance
+    from gentlegrasp.pipeline import StageCalls, StageError, build_checked
     from gentlegrasp.plugins import get_registry
     from gentlegrasp.preprocess import inpaint_depth
     from gentlegrasp.protocols import StiffnessEstimator
@@ -333,8 +333,7 @@ def evaluate_estimator(
     reg = registry or get_registry()
     provenance = stage_provenance(stage, "stiffness_estimators", reg)
     entry = reg.get("stiffness_estimators", stage.type, where=stage.source)
-    label = f"--estimator {stage.label}" if stage.label != stage.type else None
-    calls = StageCalls({"estimator": stage_who(entry, reg, label)})
+    calls = StageCalls({"estimator": stage_name(entry, reg, "--estimator", stage.label)})
     ds = _open_dataset(
         data,
         ModelConfig(),
