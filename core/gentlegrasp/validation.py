@@ -14,7 +14,7 @@ import reprlib
 import typing
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 
 from .errors import ConfigError
 
@@ -39,9 +39,86 @@ def clip(text: str, limit: int = 160) -> str:
 
 
 class StrictModel(BaseModel):
-    """Base for option models: unknown keys are errors, values are not silently coerced."""
+    """Base for option models: unknown keys are errors, values are not silently coerced; a
+    boolean is refused where a number is expected (pydantic's lax mode reads ``top_k: true`` as
+    1 and ``false`` as 0), also inside lists / tuples / dict values of numbers (see
+    :func:`_bool_for_number`). Fields annotated ``bool``, ``Any`` or a union with ``bool`` keep
+    taking booleans."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_for_number(cls, v: Any, info: ValidationInfo) -> Any:
+        if info.field_name is not None and isinstance(v, bool | list | tuple | dict):
+            field = cls.model_fields.get(info.field_name)
+            found = _bool_for_number(field.annotation, v) if field is not None else None
+            if found is not None:
+                at, kind, b = found
+                where_ = f" at {at}" if at else ""
+                raise ValueError(f"expected {kind}{where_}, got the boolean {str(b).lower()}")
+        return v
+
+
+def _unwrap(tp: Any) -> Any:
+    """``X`` of ``Annotated[X, ...]``."""
+    while typing.get_origin(tp) is typing.Annotated:
+        tp = typing.get_args(tp)[0]
+    return tp
+
+
+def _is_union(tp: Any) -> bool:
+    return typing.get_origin(tp) is typing.Union or type(tp).__name__ == "UnionType"
+
+
+def _takes_bool(tp: Any) -> bool:
+    """Whether a boolean is a valid value of ``tp`` itself (``bool``, ``Any``, ``object``, a
+    ``Literal`` with a boolean)."""
+    if tp in (bool, Any, object):
+        return True
+    return typing.get_origin(tp) is typing.Literal and any(
+        isinstance(a, bool) for a in typing.get_args(tp)
+    )
+
+
+def _number_kind(tp: Any) -> str | None:
+    """``"an integer"`` / ``"a number"`` when pydantic would read a boolean given for ``tp`` as
+    a number (``int``, ``float``, or a union with one of them and no member taking a boolean,
+    e.g. ``int | None``); None otherwise."""
+    tp = _unwrap(tp)
+    members = [_unwrap(a) for a in typing.get_args(tp)] if _is_union(tp) else [tp]
+    if any(_takes_bool(m) for m in members):
+        return None
+    if float in members:
+        return "a number"
+    return "an integer" if int in members else None
+
+
+def _bool_for_number(tp: Any, v: Any, at: str = "") -> tuple[str, str, bool] | None:
+    """``(position, kind, value)`` of the first boolean in ``v`` that stands where ``tp`` wants a
+    number (:func:`_number_kind`), looking into lists / sets / tuples and dict values (position
+    ``""`` for ``v`` itself, else ``[1]``, ``[0][2]``, ``.key``); None when there is none."""
+    tp = _unwrap(tp)
+    if isinstance(v, bool):
+        kind = _number_kind(tp)
+        return (at, kind, v) if kind is not None else None
+    if _is_union(tp):
+        inner = [a for a in map(_unwrap, typing.get_args(tp)) if typing.get_args(a)]
+        return _bool_for_number(inner[0], v, at) if len(inner) == 1 else None
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is dict and len(args) == 2 and isinstance(v, dict):
+        items: Any = ((f"{at}.{k}", args[1], x) for k, x in v.items())
+    elif origin is tuple and args and Ellipsis not in args and isinstance(v, list | tuple):
+        items = ((f"{at}[{i}]", a, x) for i, (a, x) in enumerate(zip(args, v, strict=False)))
+    elif origin in (list, tuple, set, frozenset) and args and isinstance(v, list | tuple):
+        items = ((f"{at}[{i}]", args[0], x) for i, x in enumerate(v))
+    else:
+        return None
+    for pos, a, x in items:
+        found = _bool_for_number(a, x, pos)
+        if found is not None:
+            return found
+    return None
 
 
 def _loc_str(prefix: str, loc: tuple[Any, ...]) -> str:
@@ -118,6 +195,8 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
     got = err.get("input")
     if isinstance(got, dict | list | tuple) and etype in ("value_error", "too_long", "too_short"):
         return f"{head}: {msg}"
+    if isinstance(got, bool) and etype == "value_error" and "the boolean" in msg:
+        return f"{head}: {msg}"  # StrictModel's "expected a number, got the boolean true"
     return f"{head}: {msg} (got {short_repr(got)})"
 
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
-from gentlegrasp.config import StrictModel as _BaseStrictModel
+from gentlegrasp.config import StrictModel  # refuses a boolean for a number (batch_size: true)
 
 __all__ = [
     "INPUT_CHANNELS",
@@ -29,35 +29,6 @@ INPUT_CHANNELS: dict[str, int] = {"depth": 1, "rgb": 3, "rgbd": 4}
 #: Every option model here refuses NaN and +-inf for float options (``lambda_L1: inf`` would
 #: otherwise pass ``ge=0`` and make every weight non-finite after one step).
 _FINITE = ConfigDict(allow_inf_nan=False)
-
-
-def _is_number_type(tp: Any) -> bool:
-    """``int``, ``float`` or an optional one (``int | None``)."""
-    import typing
-
-    if tp in (int, float):
-        return True
-    args = typing.get_args(tp)
-    return (
-        bool(args)
-        and all(a in (int, float, type(None)) for a in args)
-        and bool(set(args) & {int, float})
-    )
-
-
-class StrictModel(_BaseStrictModel):
-    """The core's StrictModel, also refusing a boolean for a number (pydantic's lax mode
-    reads ``batch_size: true`` as 1)."""
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _no_bool_for_number(cls, v: Any, info: ValidationInfo) -> Any:
-        if isinstance(v, bool) and info.field_name is not None:
-            field = cls.model_fields.get(info.field_name)
-            if field is not None and _is_number_type(field.annotation):
-                kind = "a number" if "float" in str(field.annotation) else "an integer"
-                raise ValueError(f"expected {kind}, got the boolean {str(v).lower()}")
-        return v
 
 
 class PreprocessOptions(StrictModel):
