@@ -8,7 +8,8 @@ positive focal lengths), float options must be finite, and ``--out`` must be a w
 ``--estimator NAME`` builds a registered stiffness estimator through the core registry (this
 plugin imports no other plugin) and runs it on the image, with its own preprocessing;
 ``--scorer NAME`` takes any registered grasp scorer the same way (one that needs a simulator
-or its segmentation image is refused, saying so).
+or its segmentation image is refused, saying so), or a scorer preset (``eq8``, ``rerank``,
+``stability``), expanded as ``evaluate grasps`` does.
 Nothing is written unless the run succeeds: every output file goes to a temporary file first and
 all are renamed into place together (``candidates.json`` last; see
 :func:`gentlegrasp.io.atomic_write_files`).
@@ -245,12 +246,30 @@ _CLI_OPTIONS = {
 }
 
 
+def _scorer_preset(name: str) -> dict[str, Any]:
+    """``--scorer PRESET`` (``fge``, ``eq8``, ``rerank``, ``stability``; see
+    :data:`gentlegrasp.presets.SCORER_PRESETS`) -> the preset's stage ``{type, ...options}``, as
+    ``evaluate grasps``, ``demo``, ``validate`` and ``run`` expand it (one grasp, contacts from
+    the depth: detect has no segmentation); ``{}`` for any other name."""
+    from gentlegrasp.evaluation import SCORER_PRESETS, scorer_preset
+
+    if name not in SCORER_PRESETS:
+        return {}
+    return scorer_preset(name, mode="single", contact_source="depth")
+
+
 def _scorer_entry(name: Any) -> Any:
     """The registration of ``--scorer NAME`` (any registered grasp scorer); UserError for an
-    unknown name (listing the registered ones) or one that cannot run on a depth image."""
+    unknown name (listing the registered ones and the presets) or one that cannot run on a
+    depth image."""
+    from gentlegrasp.errors import ConfigError
     from gentlegrasp.plugins import get_registry
+    from gentlegrasp.presets import SCORER_PRESETS
 
-    entry = get_registry().get("grasp_scorers", name, where="--scorer")
+    try:
+        entry = get_registry().get("grasp_scorers", name, where="--scorer")
+    except ConfigError as e:
+        raise ConfigError(f"{e} Presets: {', '.join(SCORER_PRESETS)}.") from None
     if getattr(entry.factory, "needs_backend", False):
         raise UserError(
             f"--scorer {name}: needs a simulator backend and cannot run on a depth image file; "
@@ -425,8 +444,9 @@ def run_detect(
         raise UserError("give either --stiffness FILE or --estimator NAME, not both")
     if checkpoint is not None and estimator is None:
         raise UserError("--checkpoint needs --estimator (e.g. --estimator pix2stiffness)")
-    entry = _scorer_entry(scorer)
-    if stiffness is None and estimator is None and scorer == "stiffness_fge":
+    preset = _scorer_preset(scorer)  # the preset's options, overridden by --config's
+    entry = _scorer_entry(preset.pop("type", scorer))
+    if stiffness is None and estimator is None and entry.name == "stiffness_fge":
         raise UserError(_needs_stiffness(scorer))
     d, depth_kind = read_depth(
         Path(depth),
@@ -443,6 +463,7 @@ def run_detect(
         K = _intrinsics(intrinsics, px_per_m, (H, W), d)
     colour = read_rgb(Path(rgb), what="--rgb", expect=(H, W)) if rgb is not None else None
     opts, gripper_opts = _load_config(config, scorer)
+    opts = {**preset, **opts}
     if gpx is not None and "px_per_m" not in (entry.config.model_fields if entry.config else {}):
         scaled = [  # the scorers that take a fixed image scale (px_per_m), e.g. the FGE ones
             r.name
@@ -577,7 +598,7 @@ def run_detect(
         cands = calls.score("scorer", sc, frame, S, gripper, executed=False)  # nothing executed
     except StageError as e:
         cause = e.__cause__
-        msg = " ".join(str(cause).split()).removeprefix(f"{scorer}: ")
+        msg = " ".join(str(cause).split()).removeprefix(f"{entry.name}: ")
         if heights is not None and isinstance(cause, ValueError) and msg.startswith("height"):
             raise UserError(f"--heights {heights}: {msg}") from None  # the FGE scorers' check
         raise
@@ -668,9 +689,10 @@ def run_detect(
     default="fge",
     show_default=True,
     metavar="NAME",
-    help="registered grasp scorer (`gentlegrasp plugins` lists them: fge, stiffness_fge, "
-    "stiffness_stability, and those of installed plugins); stiffness_fge / "
-    "stiffness_stability need --stiffness or --estimator",
+    help="a preset (fge, eq8, rerank, stability: as in `evaluate grasps`, docs/fge.md) or a "
+    "registered grasp scorer (`gentlegrasp plugins` lists them: fge, stiffness_fge, "
+    "stiffness_stability, and those of installed plugins); eq8, rerank, stability, "
+    "stiffness_fge and stiffness_stability need --stiffness or --estimator",
 )
 @click.option(
     "--stiffness",

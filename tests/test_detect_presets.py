@@ -1,0 +1,104 @@
+"""``gentlegrasp detect --scorer PRESET`` (eq8, rerank, stability) expands the preset as
+``evaluate grasps``, ``demo``, ``validate`` and ``run`` do, on the README's sample depth PNG."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from _cli_helpers import REPO, detect_candidates, error_line, run_with_detect
+from click.testing import CliRunner
+
+from gentlegrasp_fge._detect import detect_command
+
+REAL = REPO / "tests" / "data" / "real"
+#: Each preset written out (docs/evaluation.md), one grasp with contacts from the depth.
+WRITTEN_OUT = {
+    "eq8": {"type": "stiffness_fge", "single_score": "g_st", "clutter_score": "g_st"},
+    "rerank": {
+        "type": "stiffness_fge",
+        "single_score": "graspability",
+        "rerank": "mean_stiffness",
+        "rerank_pool": 10,
+        "clutter_score": "mean_stiffness",
+    },
+    "stability": {"type": "stiffness_stability"},
+}
+
+
+@pytest.fixture(scope="module")
+def stiffness(tmp_path_factory):
+    """A stiffness PNG the size of the sample depth: soft left, hard right (so the rankings
+    of the presets differ)."""
+    h, w = cv2.imread(str(REAL / "depth_000.png"), cv2.IMREAD_UNCHANGED).shape
+    path = tmp_path_factory.mktemp("stiff") / "stiffness.png"
+    ramp = np.linspace(20, 240, w).astype(np.uint8)
+    cv2.imwrite(str(path), np.tile(ramp, (h, 1)))
+    return path
+
+
+def _args(stiffness, *more):
+    depth, K = REAL / "depth_000.png", REAL / "intrinsics.json"
+    return ["detect", "--depth", depth, "--intrinsics", K, "--stiffness", stiffness, *more]
+
+
+@pytest.mark.parametrize("preset", sorted(WRITTEN_OUT))
+def test_a_preset_is_its_scorer_with_the_preset_options(
+    preset, stiffness, tmp_path, monkeypatch, capsys
+):
+    got = detect_candidates(
+        _args(stiffness, "--scorer", preset), tmp_path / "a", monkeypatch, capsys
+    )
+    stage = dict(WRITTEN_OUT[preset])
+    stype = stage.pop("type")
+    cfg = tmp_path / "preset.yaml"
+    cfg.write_text(yaml.safe_dump({**stage, "mode": "single", "contact_source": "depth"}))
+    args = _args(stiffness, "--scorer", stype, "--config", cfg)
+    ref = detect_candidates(args, tmp_path / "b", monkeypatch, capsys)
+    assert got["scorer"] == preset
+    assert got["options"] == ref["options"]
+    assert got["candidates"] and got["candidates"] == ref["candidates"]
+
+
+def test_rerank_differs_from_eq8_and_config_overrides_the_preset(
+    stiffness, tmp_path, monkeypatch, capsys
+):
+    eq8 = detect_candidates(
+        _args(stiffness, "--scorer", "eq8"), tmp_path / "e", monkeypatch, capsys
+    )
+    rr = detect_candidates(
+        _args(stiffness, "--scorer", "rerank"), tmp_path / "r", monkeypatch, capsys
+    )
+    assert rr["options"]["rerank"] == "mean_stiffness" and eq8["options"]["single_score"] == "g_st"
+    assert [c["score"] for c in rr["candidates"]] != [c["score"] for c in eq8["candidates"]]
+    cfg = tmp_path / "pool.yaml"
+    cfg.write_text("rerank_pool: 3\n")
+    args = _args(stiffness, "--scorer", "rerank", "--config", cfg)
+    doc = detect_candidates(args, tmp_path / "p", monkeypatch, capsys)
+    assert doc["options"]["rerank_pool"] == 3 and doc["options"]["rerank"] == "mean_stiffness"
+
+
+def test_a_stiffness_preset_without_stiffness_and_an_unknown_name(tmp_path, monkeypatch, capsys):
+    base = ["detect", "--depth", REAL / "depth_000.png", "--intrinsics", REAL / "intrinsics.json"]
+    line = error_line(
+        *run_with_detect(
+            [*base, "--scorer", "rerank", "--out", tmp_path / "o"], monkeypatch, capsys
+        )
+    )
+    assert line.startswith("error: --scorer rerank needs --stiffness FILE")
+    line = error_line(
+        *run_with_detect(
+            [*base, "--scorer", "rerankk", "--out", tmp_path / "o"], monkeypatch, capsys
+        )
+    )
+    assert (
+        "unknown grasp scorer 'rerankk'" in line and "Presets: fge, eq8, rerank, stability" in line
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_detect_help_lists_the_presets():
+    r = CliRunner().invoke(detect_command, ["--help"], terminal_width=200)
+    assert r.exit_code == 0
+    assert "a preset (fge, eq8, rerank, stability" in " ".join(r.output.split())
