@@ -140,13 +140,18 @@ def _open_dataset(data: str | Path, cfg: Any, **kw: Any) -> Any:
 
 @contextmanager
 def _progress(enabled: bool, title: str, total: int) -> Iterator[Callable[[int], None]]:
-    """``advance(n)`` of a transient rich progress bar (a no-op when not ``enabled``)."""
+    """``advance(n)`` of a transient rich progress bar (a no-op when not ``enabled``, and when
+    stdout is not a terminal: rich's ``Progress.stop`` ends a non-interactive display with an
+    empty line, all that is left of a transient bar in a pipe or a CI log)."""
     if not enabled:
         yield lambda n: None
         return
     from rich.progress import Progress
 
     prog = Progress(transient=True)
+    if not prog.console.is_interactive:
+        yield lambda n: None
+        return
     prog.start()
     task = prog.add_task(title, total=total)
     try:
