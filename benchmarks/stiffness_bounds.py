@@ -292,9 +292,12 @@ def predict_maps(checkpoint: Path, data: Path, scenes: list[dict]) -> list[np.nd
     """The checkpoint's maps of ``data`` (0-255, at each sample's size) as ``gentlegrasp
     evaluate stiffness`` makes them (the depth source it was trained with), in ``scenes``'
     order. Imports torch."""
-    from gentlegrasp_pix2pix._data import resize_plane
-    from gentlegrasp_pix2pix._estimator import Pix2StiffnessConfig, Pix2StiffnessEstimator
-    from gentlegrasp_pix2pix._evaluate import _open_dataset
+    from gentlegrasp_pix2pix import (  # the package's public API, no private module
+        Pix2StiffnessConfig,
+        Pix2StiffnessEstimator,
+        StiffnessDataset,
+        resize_plane,
+    )
 
     try:
         est = Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(checkpoint)))
@@ -302,7 +305,10 @@ def predict_maps(checkpoint: Path, data: Path, scenes: list[dict]) -> list[np.nd
         raise BoundsError(f"--checkpoint {checkpoint}: {e}") from None
     trained = est.checkpoint_info.get("trained")
     src = trained.get("depth_source", "auto") if isinstance(trained, dict) else "auto"
-    ds = _open_dataset(data, est.model_config, depth_source=src, cache=False)
+    try:  # the folder was read by iter_scenes already; this names a dataset.json it refuses
+        ds = StiffnessDataset(data, est.model_config, depth_source=src, cache=False)
+    except ValueError as e:
+        raise BoundsError(f"--data {data}: {e}") from None
     by_name = {d.name: i for i, d in enumerate(ds.dirs)}
     out = []
     for sc in scenes:

@@ -197,3 +197,27 @@ def test_checkpoint_rows_match_evaluate(tmp_path: Path) -> None:
     assert m["rmse_items_labelled"] == pytest.approx(m["rmse_items"], rel=1e-9)
     assert m["level"] ** 2 + m["within_item"] ** 2 == pytest.approx(m["rmse_items"] ** 2)
     assert m["level"] > 0 and m["within_item"] > 0
+
+
+def test_it_uses_only_the_plugins_public_api() -> None:
+    """--checkpoint imported the private ``gentlegrasp_pix2pix._evaluate._open_dataset``: each
+    name the benchmark takes from the plugin is the package's own (in its ``__all__``), none
+    comes from an underscore module or has an underscore itself."""
+    import ast
+
+    import gentlegrasp_pix2pix
+
+    tree = ast.parse((ROOT / "benchmarks/stiffness_bounds.py").read_text(encoding="utf-8"))
+    taken = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("gentlegrasp_"):
+            assert node.module == "gentlegrasp_pix2pix", node.module
+            taken += [a.name for a in node.names]
+        elif isinstance(node, ast.Import):
+            assert not any(a.name.startswith("gentlegrasp_pix2pix.") for a in node.names)
+    assert taken, "the --checkpoint path takes the estimator from the plugin"
+    assert set(taken) <= set(gentlegrasp_pix2pix.__all__), set(taken) - set(
+        gentlegrasp_pix2pix.__all__
+    )
+    for name in taken:
+        assert getattr(gentlegrasp_pix2pix, name).__doc__, name  # documented where it is public

@@ -11,6 +11,7 @@ Public API (torch is imported only when a torch-backed name is first used)::
         rmse_255, mssim_regions, ssim_gaussian, region_ssim, rmse_items, ssim_items,
         ssim_gaussian_map, evaluate_baselines, item_median_from_data, bootstrap_pooled_rmse,
         load_checkpoint, save_checkpoint, StiffnessDataset, build_input, depth_to_unit,
+        resize_plane,
     )
 """
 
@@ -63,6 +64,7 @@ _LAZY = {
     "StiffnessDataset": "_data",
     "build_input": "_data",
     "depth_to_unit": "_data",
+    "resize_plane": "_data",
 }
 
 __all__ = [
