@@ -76,14 +76,38 @@ def sigint_blocked() -> Iterator[None]:
     if not hasattr(signal, "pthread_sigmask"):  # not POSIX
         yield
         return
-    from multiprocessing import resource_tracker
-
-    resource_tracker.ensure_running()
+    start_resource_tracker()
     old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+#: the resource tracker's warning after a process that held semaphores (the pool's queues)
+#: ended without releasing them, which it then does itself
+_TRACKER_LEAK_WARNING = "ignore:resource_tracker:UserWarning"
+
+
+def start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker (if it is not running) without its warning
+    about leaked semaphores. The tracker outlives this process and cleans up what it left;
+    when a repeated Ctrl-C / SIGTERM cuts the exit short (``os._exit``, see
+    ``gentlegrasp.cli``), the pool's queues still hold their semaphores and the tracker printed
+    ``resource_tracker: There appear to be 5 leaked semaphore objects to clean up at shutdown``
+    and a source line after the command's one line. The tracker takes this interpreter's
+    ``-W`` options (``sys.warnoptions``) when it starts, so the filter is given for its start
+    only."""
+    from multiprocessing import resource_tracker
+
+    added = _TRACKER_LEAK_WARNING not in sys.warnoptions
+    if added:
+        sys.warnoptions.append(_TRACKER_LEAK_WARNING)
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        if added:
+            sys.warnoptions.remove(_TRACKER_LEAK_WARNING)
 
 
 def stop_workers(pool: ProcessPoolExecutor, grace_s: float = 0.5) -> None:
