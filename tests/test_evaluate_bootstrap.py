@@ -48,7 +48,9 @@ def test_pooled_ratio_with_empty_scenes_matches_a_plain_resampling():
 
 def test_paired_difference_matches_a_plain_paired_resampling():
     """The same scenes are drawn for both configurations in every resample (paired), so a
-    shared per-scene offset cancels: the interval is much narrower than unpaired."""
+    shared per-scene offset cancels: the interval is much narrower than unpaired. A scene
+    where one side has no value is left out of both sides, and the resamples draw from the
+    remaining scenes only."""
     rng = np.random.default_rng(4)
     n = 20
     scene_effect = rng.normal(0, 10, size=n)  # hard and easy scenes, the same for both
@@ -57,20 +59,26 @@ def test_paired_difference_matches_a_plain_paired_resampling():
     da, db = np.ones(n), np.ones(n)
     db[3] = 0.0  # a scene where the reference has no value
     b[3] = 0.0
-    v, lo, hi = bootstrap_paired_difference(
-        a, da, b, db, bootstrap_indices(n, resamples=400, seed=5)
-    )
-    assert np.isclose(v, a.mean() - b.sum() / db.sum())
+    v, lo, hi, m = bootstrap_paired_difference(a, da, b, db, resamples=400, seed=5)
+    keep = [k for k in range(n) if k != 3]
+    assert m == n - 1
+    assert np.isclose(v, np.mean([a[k] - b[k] for k in keep]))
     rng = np.random.default_rng(5)
     stats = []
     for _ in range(400):
-        pick = rng.integers(0, n, size=n)
-        sa, sb = sum(da[k] for k in pick), sum(db[k] for k in pick)
-        if sa > 0 and sb > 0:
-            stats.append(sum(a[k] for k in pick) / sa - sum(b[k] for k in pick) / sb)
+        pick = [keep[j] for j in rng.integers(0, n - 1, size=n - 1)]
+        stats.append(sum(a[k] for k in pick) / len(pick) - sum(b[k] for k in pick) / len(pick))
     assert np.allclose((lo, hi), np.percentile(stats, [2.5, 97.5]), atol=1e-12)
     assert lo > 0  # paired: the +1 shift is resolved despite the +-10 scene spread
     assert hi - lo < 2.0
+
+
+def test_paired_difference_needs_two_scenes_for_an_interval():
+    one = np.ones(3)
+    assert bootstrap_paired_difference(
+        np.array([0.9, 0, 0]), np.array([1.0, 0, 0]), one * 0.5, one, seed=0
+    ) == (0.4, None, None, 1)
+    assert bootstrap_paired_difference(one, np.zeros(3), one, one, seed=0) == (None, None, None, 0)
 
 
 def test_interval_agrees_with_the_normal_approximation():

@@ -214,30 +214,10 @@ def grasps_cmd(
         args, out_dir, workers=workers, progress=not no_progress, echo=click.echo, ray=ray
     )
     from rich.console import Console
-    from rich.table import Table
 
-    t = Table(title=f"{mode}: {summary['scenes']} scene(s), {summary['attempts']} attempt(s)")
-    for col in ("scorer", "estimator", "mean of stiffness", "deformation %", "slip", "success"):
-        t.add_column(col, justify="left" if col in ("scorer", "estimator") else "right")
+    from ._summary import console_tables
 
-    def f(e, spec):
-        return (
-            "n/a"
-            if e["value"] is None
-            else f"{format(e['value'], spec)} [{format(e['lo'], spec)}, {format(e['hi'], spec)}]"
-        )
-
-    for c in summary["configs"]:
-        o = c["overall"]
-        t.add_row(
-            c["scorer"],
-            c["estimator"],
-            f(o["mean_of_stiffness"], ".3f"),
-            f(o["deformation_rate_pct"], ".2f"),
-            f(o["slip_rate"], ".0%"),
-            f(o["success_rate"], ".0%"),
-        )
-    Console(width=140).print(t)
+    Console(width=160).print(*console_tables(summary))
     click.echo(
         f"wrote {out_dir / 'summary.md'} (and .json, .csv), {out_dir / 'attempts.jsonl'}, figures"
     )

@@ -1,10 +1,16 @@
-"""Tables from attempt records: per item and overall, with seeded paired bootstrap intervals.
+"""Tables from attempt records: per item and overall, with seeded bootstrap intervals.
 
 Every statistic is a ratio of per-scene sums, ``sum_s num_s / sum_s den_s`` (a mean over the
 attempts of the scenes, or a mean over episodes); its 95 % interval is the percentile interval
 of the same ratio over ``B`` resamples of the scenes with replacement. The resampled scene
 indices are drawn once, ``numpy.random.default_rng(seed).integers(0, n, size=(B, n))``, and used
-for every scorer and statistic (paired: a resample takes the same scenes for all of them).
+for every scorer and statistic (a resample takes the same scenes for all of them).
+
+A comparison against the first scorer is paired: it is taken over the scenes (clutter: the
+episodes, one per scene) in which the statistic is defined for both configurations, and its
+interval resamples those paired scenes (:func:`bootstrap_paired_difference`). A scorer that
+abstains in a scene (``no_grasp``) is compared only where it grasped, and the tables show how
+many scenes each value is over (``n``) and its grasp rate.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ __all__ = [
     "METRICS",
     "bootstrap_indices",
     "bootstrap_ratio",
+    "console_tables",
     "summarise",
     "summary_csv",
     "summary_markdown",
@@ -28,9 +35,21 @@ __all__ = [
 
 BOOTSTRAP_RESAMPLES = 2000
 #: ``|a - b| <= tol`` counts as a tie in the paired comparison.
-TIE_TOL = {"mean_of_stiffness": 1e-3, "deformation_rate_pct": 0.1, "success_rate": 1e-9}
+TIE_TOL = {
+    "mean_of_stiffness": 1e-3,
+    "mean_of_stiffness_held": 1e-3,
+    "deformation_rate_pct": 0.1,
+    "success_rate": 1e-9,
+}
 #: Whether larger is better, per statistic used for win/tie/loss.
-HIGHER_IS_BETTER = {"mean_of_stiffness": True, "deformation_rate_pct": False, "success_rate": True}
+HIGHER_IS_BETTER = {
+    "mean_of_stiffness": True,
+    "mean_of_stiffness_held": True,
+    "deformation_rate_pct": False,
+    "success_rate": True,
+}
+#: ``reason`` of an attempt in which the scorer returned no grasp (``_episode.NO_GRASP``).
+_NO_GRASP = "no_grasp"
 
 
 def bootstrap_indices(n: int, *, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> np.ndarray:
@@ -67,25 +86,36 @@ def bootstrap_paired_difference(
     den_a: np.ndarray,
     num_b: np.ndarray,
     den_b: np.ndarray,
-    idx: np.ndarray,
     *,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = 0,
     level: float = 0.95,
-) -> tuple[float | None, float | None, float | None]:
-    """``(value, lo, hi)`` of the paired difference ``sum(num_a)/sum(den_a) -
-    sum(num_b)/sum(den_b)`` of two configurations on the same scenes: each resample draws the
-    same scenes (``idx``) for both, so the interval is that of the paired difference.
-    Resamples where either denominator is zero are left out; None where one never counts."""
-    arrs = [np.asarray(x, np.float64) for x in (num_a, den_a, num_b, den_b)]
-    na, da, nb, db = arrs
-    if da.sum() <= 0 or db.sum() <= 0:
-        return None, None, None
+) -> tuple[float | None, float | None, float | None, int]:
+    """``(value, lo, hi, n)``: the paired difference of configuration a minus b over the ``n``
+    scenes where both are defined (``den_a > 0`` and ``den_b > 0``), ``sum(num_a)/sum(den_a) -
+    sum(num_b)/sum(den_b)`` over those scenes, and its percentile interval from ``resamples``
+    resamples of those ``n`` scenes with replacement
+    (``default_rng(seed).integers(0, n, size=(resamples, n))``, both sides drawn together).
+
+    A scene where only one side is defined (e.g. a scorer that returned no grasp, or a grasp
+    that slipped and so has no deformation) does not enter the difference. Value None where no
+    scene is defined for both; no interval (lo, hi None) from fewer than 2 paired scenes: one
+    scene's difference resampled is a zero-width interval that says nothing about the spread.
+    """
+    na, da, nb, db = (np.asarray(x, np.float64) for x in (num_a, den_a, num_b, den_b))
+    both = (da > 0) & (db > 0)
+    n = int(both.sum())
+    if n == 0:
+        return None, None, None, 0
+    na, da, nb, db = na[both], da[both], nb[both], db[both]
     value = float(na.sum() / da.sum() - nb.sum() / db.sum())
-    sa, sb = da[idx].sum(axis=1), db[idx].sum(axis=1)
-    ok = (sa > 0) & (sb > 0)
-    stats = na[idx].sum(axis=1)[ok] / sa[ok] - nb[idx].sum(axis=1)[ok] / sb[ok]
+    if n < 2:
+        return value, None, None, n
+    idx = bootstrap_indices(n, resamples=resamples, seed=seed)
+    stats = na[idx].sum(axis=1) / da[idx].sum(axis=1) - nb[idx].sum(axis=1) / db[idx].sum(axis=1)
     a = (1.0 - level) / 2.0 * 100.0
     lo, hi = np.percentile(stats, [a, 100.0 - a])
-    return value, float(lo), float(hi)
+    return value, float(lo), float(hi), n
 
 
 def _b(x: Any) -> float:
@@ -94,8 +124,13 @@ def _b(x: Any) -> float:
 
 #: name -> per-attempt value (None = the attempt does not count for this statistic).
 METRICS: dict[str, Callable[[dict[str, Any]], float | None]] = {
-    # Table 2: mean of ground-truth stiffness under the chosen grasp (eqs 13-14).
+    # Attempts in which the scorer returned a grasp (the rest: no_grasp, nothing executed).
+    "grasp_rate": lambda r: _b(r["reason"] != _NO_GRASP),
+    # Table 2: mean of ground-truth stiffness under the chosen grasp (eqs 13-14), every grasp.
     "mean_of_stiffness": lambda r: r["mean_of_stiffness"],
+    # The same over the held grasps only (success: lifted and still held at the end), so that
+    # a grasp that missed, slipped or dropped the item earns no stiffness credit.
+    "mean_of_stiffness_held": lambda r: r["mean_of_stiffness"] if r["success"] else None,
     # Tables 3/4: eq 15 on contacts that did not slip (None otherwise).
     "deformation_rate_pct": lambda r: r["deformation_rate_pct"],
     # Slip among the attempts in which both pads touched the item.
@@ -141,22 +176,24 @@ def _win_tie_loss(
     mine: list[dict[str, Any]],
     ref: list[dict[str, Any]],
     scenes: list[int],
-    idx: np.ndarray | None = None,
+    *,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = 0,
 ) -> dict[str, Any]:
-    """Per statistic: scenes won / tied / lost against ``ref`` and, with ``idx``, the paired
-    bootstrap difference (``difference``: this minus the reference, with its interval)."""
+    """Per statistic of :data:`TIE_TOL`: the scenes won / tied / lost against ``ref`` and the
+    paired difference (``difference``: this minus the reference, its interval and ``n``), both
+    over the scenes (clutter: episodes) where the statistic is defined for both."""
     out: dict[str, Any] = {}
     diff: dict[str, Any] = {}
     for name in TIE_TOL:
         a_num, a_den = _per_scene(mine, scenes, METRICS[name])
         b_num, b_den = _per_scene(ref, scenes, METRICS[name])
-        if idx is not None:
-            d = bootstrap_paired_difference(a_num, a_den, b_num, b_den, idx)
-            diff[name] = _entry(*d, min(a_den.sum(), b_den.sum()))
+        v, lo, hi, n = bootstrap_paired_difference(
+            a_num, a_den, b_num, b_den, resamples=resamples, seed=seed
+        )
+        diff[name] = _entry(v, lo, hi, n)
         w = t = loss = 0
-        for k in range(len(scenes)):
-            if a_den[k] == 0 or b_den[k] == 0:
-                continue
+        for k in np.flatnonzero((a_den > 0) & (b_den > 0)):
             a, b = a_num[k] / a_den[k], b_num[k] / b_den[k]
             if abs(a - b) <= TIE_TOL[name]:
                 t += 1
@@ -165,8 +202,7 @@ def _win_tie_loss(
             else:
                 loss += 1
         out[name] = {"win": w, "tie": t, "loss": loss}
-    if idx is not None:
-        out["difference"] = diff
+    out["difference"] = diff
     return out
 
 
@@ -184,8 +220,9 @@ def summarise(
 ) -> dict[str, Any]:
     """The summary of a run: for every (scorer, estimator), overall and per item, each
     statistic of :data:`METRICS` with its bootstrap interval; in clutter also attempts per item,
-    failed attempts per episode and the items left; win/tie/loss per scene against the first
-    scorer with the same estimator. Depends only on the records (not on workers or resume)."""
+    failed attempts per episode and the items left; against the first scorer with the same
+    estimator, win/tie/loss and the paired difference over the scenes (clutter: episodes) where
+    both define the statistic. Depends only on the records (not on workers or resume)."""
     idx = bootstrap_indices(len(scenes), resamples=resamples, seed=seed)
     items = sorted(set(items) | {r["item"] for r in records if r["item"]})
     configs = []
@@ -234,74 +271,107 @@ def summarise(
                 }
             if sc != scorers[0]:
                 ref = [r for r in records if r["scorer"] == scorers[0] and r["estimator"] == est]
-                block["vs_first"] = {"against": scorers[0], **_win_tie_loss(mine, ref, scenes, idx)}
+                block["vs_first"] = {
+                    "against": scorers[0],
+                    **_win_tie_loss(mine, ref, scenes, resamples=resamples, seed=seed),
+                }
             configs.append(block)
     return {
-        "format": "gentlegrasp.evaluate.summary/1",
+        "format": "gentlegrasp.evaluate.summary/2",
         "mode": mode,
         "scenes": len(scenes),
         "attempts": len(records),
-        "bootstrap": {"resamples": resamples, "seed": seed, "level": 0.95, "over": "scenes"},
+        "bootstrap": {
+            "resamples": resamples,
+            "seed": seed,
+            "level": 0.95,
+            "over": "scenes",
+            "paired_over": "scenes where both configurations define the statistic",
+        },
         "configs": configs,
     }
 
 
 # ----------------------------------------------------------------------------- tables
+#: (statistic, column, format) of the overall table.
 _COLUMNS = [
-    ("mean_of_stiffness", "mean of stiffness", ".4f"),
+    ("grasp_rate", "grasp rate", ".0%"),
+    ("mean_of_stiffness", "mean of stiffness, all grasps", ".4f"),
+    ("mean_of_stiffness_held", "mean of stiffness, held grasps", ".4f"),
     ("deformation_rate_pct", "deformation %", ".2f"),
     ("slip_rate", "slip", ".0%"),
     ("success_rate", "success", ".0%"),
 ]
+_NAMES = {k: name for k, name, _ in _COLUMNS}
+#: Statistics with a per-item table.
+_PER_ITEM = ("mean_of_stiffness", "mean_of_stiffness_held", "deformation_rate_pct")
+#: Format of a paired difference (success: percentage points).
+_DIFF_SPEC = {
+    "mean_of_stiffness": "+.4f",
+    "mean_of_stiffness_held": "+.4f",
+    "deformation_rate_pct": "+.2f",
+    "success_rate": "+.0%",
+}
 
 
-def _fmt(e: dict[str, Any] | None, spec: str) -> str:
-    if not e or e["value"] is None:
+def _fmt(e: dict[str, Any] | None, spec: str, *, n: bool = True, sep: str = " ") -> str:
+    """``value [lo, hi] (n N)``; ``n/a`` without a value, ``no interval`` without one."""
+    if not e:
         return "n/a"
-    return f"{format(e['value'], spec)} [{format(e['lo'], spec)}, {format(e['hi'], spec)}]"
+    if e["value"] is None:
+        text = "n/a"
+    elif e["lo"] is None:
+        text = f"{format(e['value'], spec)}, no interval"
+    else:
+        text = f"{format(e['value'], spec)} [{format(e['lo'], spec)}, {format(e['hi'], spec)}]"
+    return f"{text}{sep}(n {e['n']})" if n else text
+
+
+def _row(cells: list[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
 
 
 def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
-    """Markdown tables: overall per config, per item per statistic, clutter and win/tie/loss."""
+    """Markdown tables: overall per config, clutter episodes, per item, and against the first
+    scorer win/tie/loss and the paired difference (every value with its ``n``)."""
     lines = [f"# {title or 'gentlegrasp evaluate grasps'}", ""]
     lines.append(
         f"{summary['mode']} mode, {summary['scenes']} scene(s), {summary['attempts']} attempt(s); "
         "values with bootstrap 95 % intervals over scenes "
-        f"({summary['bootstrap']['resamples']} paired resamples)."
+        f"({summary['bootstrap']['resamples']} resamples) and the number of attempts each is "
+        "over (n); paired comparisons are over the scenes both configurations define (n)."
     )
     lines.append("")
     lines.append("## Overall")
     lines.append("")
     head = ["scorer", "estimator", "attempts"] + [c[1] for c in _COLUMNS]
-    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += [_row(head), "|" + "---|" * len(head)]
     for c in summary["configs"]:
         o = c["overall"]
         row = [c["scorer"], c["estimator"], str(o["attempts"])]
-        row += [_fmt(o[k], s) for k, _, s in _COLUMNS]
-        lines.append("| " + " | ".join(row) + " |")
+        row += [_fmt(o.get(k), s) for k, _, s in _COLUMNS]
+        lines.append(_row(row))
     if summary["mode"] == "clutter":
         lines += ["", "## Clutter episodes", ""]
         head = ["scorer", "estimator", "episodes", "attempts per item", "failed attempts",
                 "picked", "fell out", "left in bin", "at cap"]  # fmt: skip
-        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += [_row(head), "|" + "---|" * len(head)]
         for c in summary["configs"]:
             k = c["clutter"]
             lines.append(
-                "| "
-                + " | ".join(
+                _row(
                     [
                         c["scorer"],
                         c["estimator"],
                         str(k["episodes"]),
-                        _fmt(k["attempts_per_item"], ".2f"),
-                        _fmt(k["failed_attempts"], ".2f"),
+                        _fmt(k["attempts_per_item"], ".2f", n=False),
+                        _fmt(k["failed_attempts"], ".2f", n=False),
                         str(k["items_picked"]),
                         str(k["items_fell_out"]),
                         str(k["items_left"]),
                         str(k["episodes_at_cap"]),
                     ]  # fmt: skip
                 )
-                + " |"
             )
         for c in summary["configs"]:
             for scene, names in c["clutter"]["left"].items():
@@ -309,43 +379,77 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
                     f"- {c['scorer']}/{c['estimator']}, scene {scene}: left {', '.join(names)}"
                 )
     items = sorted({it for c in summary["configs"] for it in c["per_item"]})
-    for key, name, spec in _COLUMNS[:2]:
-        lines += ["", f"## Per item: {name}", ""]
+    specs = {k: s for k, _, s in _COLUMNS}
+    for key in _PER_ITEM:
+        lines += ["", f"## Per item: {_NAMES[key]}", ""]
         labels = [f"{c['scorer']}/{c['estimator']}" for c in summary["configs"]]
         lines += ["| item | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
         for it in items:
-            cells = [_fmt(c["per_item"].get(it, {}).get(key), spec) for c in summary["configs"]]
+            cells = [
+                _fmt(c["per_item"].get(it, {}).get(key), specs[key]) for c in summary["configs"]
+            ]
             lines.append(f"| {it} | " + " | ".join(cells) + " |")
     vs = [c for c in summary["configs"] if "vs_first" in c]
     if vs:
         lines += ["", "## Paired per scene against the first scorer (win / tie / loss)", ""]
-        head = ["scorer", "estimator", "against"] + list(TIE_TOL)
-        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        head = ["scorer", "estimator", "against"] + [_NAMES[k] for k in TIE_TOL]
+        lines += [_row(head), "|" + "---|" * len(head)]
         for c in vs:
             v = c["vs_first"]
             cells = [f"{v[k]['win']} / {v[k]['tie']} / {v[k]['loss']}" for k in TIE_TOL]
-            lines.append(
-                "| " + " | ".join([c["scorer"], c["estimator"], v["against"], *cells]) + " |"
-            )
-        with_diff = [c for c in vs if c["vs_first"].get("difference")]
-        if with_diff:
-            lines += [
-                "",
-                "## Paired difference against the first scorer (this - first, 95 % interval)",
-                "",
-            ]
-            lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-            specs = {"mean_of_stiffness": "+.4f", "deformation_rate_pct": "+.2f"}
-            for c in with_diff:
-                v = c["vs_first"]
-                cells = [
-                    _fmt(v["difference"].get(k), specs.get(k, "+.0%"))
-                    for k in TIE_TOL  # success: percentage points
-                ]
-                lines.append(
-                    "| " + " | ".join([c["scorer"], c["estimator"], v["against"], *cells]) + " |"
-                )
+            lines.append(_row([c["scorer"], c["estimator"], v["against"], *cells]))
+        lines += [
+            "",
+            "## Paired difference against the first scorer (this - first over the n scenes "
+            "both define, 95 % interval over those scenes)",
+            "",
+        ]
+        lines += [_row(head), "|" + "---|" * len(head)]
+        for c in vs:
+            v = c["vs_first"]
+            cells = [_fmt(v["difference"].get(k), _DIFF_SPEC[k]) for k in TIE_TOL]
+            lines.append(_row([c["scorer"], c["estimator"], v["against"], *cells]))
     return "\n".join(lines) + "\n"
+
+
+def console_tables(summary: dict[str, Any]) -> list[Any]:
+    """The overall table and, with several scorers, the paired one, as ``rich`` tables (what
+    ``evaluate grasps`` prints): every value with its interval and, below it, its n."""
+    from rich.table import Table
+
+    t = Table(
+        title=f"{summary['mode']}: {summary['scenes']} scene(s), {summary['attempts']} attempt(s)"
+    )
+    t.add_column("scorer")
+    t.add_column("estimator")
+    for _, name, _ in _COLUMNS:
+        t.add_column(name, justify="right")
+    for c in summary["configs"]:
+        o = c["overall"]
+        # three decimals for the mean of stiffness on the console (summary.md: four)
+        cells = [_fmt(o.get(k), s.replace(".4f", ".3f"), sep="\n") for k, _, s in _COLUMNS]
+        t.add_row(c["scorer"], c["estimator"], *cells)
+    out = [t]
+    vs = [c for c in summary["configs"] if "vs_first" in c]
+    if vs:
+        p = Table(
+            title="paired against the first scorer: this - first over the n scenes both "
+            "define; win / tie / loss on those scenes"
+        )
+        for col in ("scorer", "estimator", "against"):
+            p.add_column(col)
+        for k in TIE_TOL:
+            p.add_column(_NAMES[k], justify="right")
+        for c in vs:
+            v = c["vs_first"]
+            cells = [
+                _fmt(v["difference"].get(k), _DIFF_SPEC[k], n=False)
+                + f"\nn {v['difference'][k]['n']}: {v[k]['win']} / {v[k]['tie']} / {v[k]['loss']}"
+                for k in TIE_TOL
+            ]
+            p.add_row(c["scorer"], c["estimator"], v["against"], *cells)
+        out.append(p)
+    return out
 
 
 def summary_csv(summary: dict[str, Any]) -> str:
