@@ -265,11 +265,18 @@ def _grasp_run(name: str, run: Path) -> list[str]:
     if s["mode"] == "clutter":
         lines += ["Clutter episodes:", "", _section(text, "Clutter episodes"), ""]
     lines += ["Attempts by outcome (reason):", "", *_reasons(run), ""]
-    for sec in ("Per item: mean of stiffness", "Per item: deformation %"):
+    for sec in (
+        "Per item: mean of stiffness, all grasps",
+        "Per item: mean of stiffness, held grasps",
+        "Per item: deformation %",
+    ):
         lines += [f"{sec[10:].capitalize()} per item:", "", _section(text, sec), ""]
     lines += ["Paired per scene against FGE (win / tie / loss):", ""]
     lines += [_section(text, "Paired per scene"), ""]
-    lines += ["Paired difference against FGE (this - FGE; bootstrap 95 % interval over scenes):"]
+    lines += [
+        "Paired difference against FGE (this - FGE over the n scenes both define; bootstrap "
+        "95 % interval over those scenes):"
+    ]
     lines += ["", _section(text, "Paired difference"), ""]
     return lines
 
@@ -386,8 +393,12 @@ def main(argv: list[str] | None = None) -> int:
         f"machine: {cpu}, "
         f"{platform.machine()}, 2 cores, no GPU. Wall times are for this shared 2-core machine.",
         "",
-        "How to read it: *mean of stiffness* is eqs 13-14 on the ground-truth map under the "
-        "executed grasp (Table 2's metric); *deformation %* is eq 15 over every grasp with two-pad "
+        "How to read it: *mean of stiffness, all grasps* is eqs 13-14 on the ground-truth map "
+        "under the executed grasp (Table 2's metric, whatever happened to the grasp), *held "
+        "grasps* the same over the successful grasps only; *grasp rate* is the share of attempts "
+        "in which the scorer returned a grasp; every value shows its n, and the paired "
+        "differences are over the n scenes both define; *deformation %* is eq 15 over every grasp "
+        "with two-pad "
         "contact that did not slip while the pads closed (slip is reported apart, never as "
         "deformation; a grasp that dropped in the lift keeps its deformation); *slip* is the share "
         "of contacts that slipped while closing or lifting; *success* is lifted and held. Rows: "
