@@ -74,6 +74,7 @@ def test_demo_writes_table_numbers_and_figure(tmp_path):
     assert "pool_rank" in row["scorers"]["ours"]["grasp"]["info"]
     saved = json.loads((tmp_path / "out" / "demo.json").read_text())
     assert saved["summary"] == res["summary"]
+    assert saved["oracle"] == ["estimator"]  # ground_truth: handed the truth, and says so
     fig = read_png(tmp_path / "out" / "figure6.png")
     assert fig.ndim == 3 and fig.shape[0] > 3 * 96  # three rows: grasps, estimate, ground truth
     assert "vitamin_bottle" in lines[0]

@@ -89,7 +89,8 @@ def test_writes_records_summary_and_figures(reference_run):
     wtl = summary["configs"][1]["vs_first"]["mean_of_stiffness"]
     assert sum(wtl.values()) == 3
     md = (out / "summary.md").read_text()
-    assert "| fge8 | ground_truth | 3 |" in md
+    assert "| fge8 | ground_truth (oracle) | 3 |" in md  # handed the ground truth
+    assert [c["oracle"] for c in summary["configs"]] == [["estimator"], ["estimator"]]
     assert (out / "summary.csv").read_text().startswith("scorer,estimator,item,statistic")
     for fig in ("figure8.png", "figure6.png"):
         assert read_png(out / fig).ndim == 3

@@ -252,6 +252,8 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
         Pipeline.from_config(cfg, source=str(config)) as pipe,
         output_folder(out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs) as tmp,
     ):
+        for k in pipe.oracles:  # result.json's "oracle" records them
+            click.echo(f"note: {pipe.who[k]} is handed the ground truth: an oracle, not a method")
         if view:
             from ._viewer.live import LiveView
 
@@ -472,7 +474,7 @@ def demo_cmd(
     poses: int,
 ) -> None:
     """The main job: the paper's Table 2 / Figure 6 on the unknown items, proposed vs FGE."""
-    from .demo import run_demo
+    from .demo import OURS, run_demo
 
     res = run_demo(
         out=out_dir,
@@ -488,11 +490,22 @@ def demo_cmd(
     from rich.console import Console
     from rich.table import Table
 
+    from .truth import oracle_label
+
     labels = list(res["summary"])
-    t2 = Table(title=f"Table 2: mean of stiffness (eqs 13-14), {res['poses']} pose(s)/item")
+    oracle = res["oracle"]
+    shown = {
+        k: oracle_label(k, ("scorer" if k == OURS else f"compare.{k}") in oracle) for k in labels
+    }
+    est = (
+        f"; estimator {res['config']['estimator']['type']} (oracle)"
+        if "estimator" in oracle
+        else ""
+    )
+    t2 = Table(title=f"Table 2: mean of stiffness (eqs 13-14), {res['poses']} pose(s)/item{est}")
     t2.add_column("item")
     for label in labels:
-        t2.add_column(label, justify="right")
+        t2.add_column(shown[label], justify="right")
     for name, per in res["per_item"].items():
         t2.add_row(name, *[_f(per[label]["mean_of_stiffness"]) for label in labels])
     t2.add_row(
@@ -506,7 +519,9 @@ def demo_cmd(
     t3.add_column("success", justify="right")
     for label in labels:
         sm = res["summary"][label]
-        t3.add_row(label, _f(sm["deformation_rate_pct"], ".2f"), _f(sm["success_rate"], ".0%"))
+        t3.add_row(
+            shown[label], _f(sm["deformation_rate_pct"], ".2f"), _f(sm["success_rate"], ".0%")
+        )
     console = Console(width=120)
     console.print(t2)
     if any(res["summary"][label]["success_rate"] is not None for label in labels):

@@ -28,6 +28,7 @@ from .io import atomic_write_text, output_folder, write_png
 from .pipeline import Pipeline, build_stage, check_out_dir, config_inputs, px_per_m, stage_who
 from .plugins import Registry, get_registry
 from .protocols import GraspScorer
+from .truth import is_oracle, seen_truth
 from .types import SceneSpec
 
 __all__ = ["DemoConfig", "default_demo_config", "load_demo_config", "run_demo"]
@@ -180,6 +181,8 @@ def run_demo(
             where = f"demo: compare.{label}"
             entry = reg.get("grasp_scorers", stage.type, where=f"{where}.type")
             who = pipe.who[_scorer_key(label)] = stage_who(entry, reg, f"compare.{label}")
+            truth = seen_truth(entry.factory, who, "grasp_scorers", stage.options)
+            pipe.calls.truth[_scorer_key(label)] = truth
             scorers[label] = build_stage(entry, stage.options, who=who, where=where)
     except BaseException:
         pipe.close()
@@ -222,7 +225,7 @@ def run_demo(
                     _echo_row(echo, row)
         finally:
             pipe.close()
-        result = _write_summary(tmp, out, cfg, scorers, names, rows, columns, poses, t_start)
+        result = _write_summary(tmp, out, pipe, scorers, names, rows, columns, poses, t_start)
     return result
 
 
@@ -247,7 +250,8 @@ def _name_option(exc: ConfigError, source: str, options: dict[str, str]) -> Conf
     return exc
 
 
-def _write_summary(tmp, out, cfg, scorers, names, rows, columns, poses, t_start) -> dict[str, Any]:
+def _write_summary(tmp, out, pipe, scorers, names, rows, columns, poses, t_start) -> dict[str, Any]:
+    cfg = pipe.config
     summary = {label: _summarise([r["scorers"][label] for r in rows]) for label in scorers}
     per_item = {
         name: {
@@ -266,6 +270,13 @@ def _write_summary(tmp, out, cfg, scorers, names, rows, columns, poses, t_start)
         "items": rows,
         "per_item": per_item,
         "summary": summary,
+        # the stages handed the ground truth: "estimator", "scorer" (ours), "compare.LABEL"
+        "oracle": [
+            k if isinstance(k, str) else f"compare.{k[1]}"
+            for k, st in [("estimator", pipe.estimator)]
+            + [(_scorer_key(label), sc) for label, sc in scorers.items()]
+            if is_oracle(pipe.calls.sees(k, st))
+        ],
         "seconds": round(time.perf_counter() - t_start, 2),
         "figure": "figure6.png",
     }

@@ -48,6 +48,7 @@ from .protocols import (
     missing_members,
     unsatisfied,
 )
+from .truth import GROUND_TRUTH, hidden_truth, is_oracle, seen_truth, withhold_truth
 from .types import (
     Frame,
     GraspCandidate,
@@ -368,6 +369,25 @@ class StageCalls:
 
     def __init__(self, who: dict[Any, str] | None = None) -> None:
         self.who: dict[Any, str] = who if who is not None else {}
+        #: Per key, the ground-truth fields of a Frame its stage is handed
+        #: (:func:`gentlegrasp.truth.seen_truth`); a key without an entry: all of them if the
+        #: stage object says ``needs_ground_truth = True``, else none.
+        self.truth: dict[Any, tuple[str, ...]] = {}
+        self._hidden: dict[Any, tuple[str, ...]] = {}  # withheld from each key's last call
+
+    def sees(self, key: Any, stage: Any = None) -> tuple[str, ...]:
+        """The ground-truth fields the stage of ``key`` (the object ``stage``) is handed."""
+        sees = self.truth.get(key)
+        if sees is None:
+            sees = GROUND_TRUTH if getattr(stage, "needs_ground_truth", False) is True else ()
+        return sees
+
+    def given(self, key: Any, frame: Frame, stage: Any = None) -> Frame:
+        """``frame`` as the stage of ``key`` is handed it: the ground truth it does not see
+        (:meth:`sees`) set to None (:func:`gentlegrasp.truth.withhold_truth`)."""
+        sees = self.sees(key, stage)
+        self._hidden[key] = hidden_truth(frame, sees)
+        return withhold_truth(frame, sees)
 
     def name(self, key: Any) -> str:
         if key in self.who:
@@ -381,7 +401,15 @@ class StageCalls:
         except StageError:
             raise
         except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
-            raise _stage_failure(self.name(key), step, exc) from exc
+            err = _stage_failure(self.name(key), step, exc)
+            hidden = self._hidden.get(key)
+            if hidden and isinstance(exc, AttributeError | TypeError) and "NoneType" in str(exc):
+                names = " and ".join(f"Frame.{k}" for k in hidden)
+                err.args = (
+                    f"{err} ({names} None: the ground truth goes only to a stage whose factory "
+                    "says needs_ground_truth = True, an oracle; docs/plugins.md)",
+                )
+            raise err from exc
 
     def bad_return(self, key: Any, what: str) -> StageError:
         return StageError(f"{self.name(key)}: {what}", exit_code=1)
@@ -446,7 +474,8 @@ class StageCalls:
 
     def estimate(self, key: Any, estimator: StiffnessEstimator, frame: Frame) -> StiffnessMap:
         """``estimator.estimate(frame)``, called and checked."""
-        S = self.call(key, "estimator.estimate()", estimator.estimate, frame)
+        seen = self.given(key, frame, estimator)
+        S = self.call(key, "estimator.estimate()", estimator.estimate, seen)
         return self.check_map(key, S, frame)
 
     def score(
@@ -461,7 +490,8 @@ class StageCalls:
     ) -> list[GraspCandidate]:
         """``scorer.score(frame, stiffness, gripper)``, called and checked
         (:meth:`check_candidates`)."""
-        cands = self.call(key, "scorer.score()", scorer.score, frame, stiffness, gripper)
+        seen = self.given(key, frame, scorer)
+        cands = self.call(key, "scorer.score()", scorer.score, seen, stiffness, gripper)
         return self.check_candidates(key, cands, frame, executed=executed)
 
 
@@ -495,6 +525,7 @@ class Pipeline:
     ) -> Pipeline:
         reg = registry or get_registry()
         who: dict[str, str] = {}
+        truth: dict[str, tuple[str, ...]] = {}
         built: list[Any] = []
 
         def build(section: str, family: str, proto: type) -> Any:
@@ -502,6 +533,7 @@ class Pipeline:
             where = f"{source}: {section}"
             entry: Registration = reg.get(family, stage.type, where=f"{where}.type")
             who[section] = f"{section} {stage.type!r} ({reg.describe(entry)})"
+            truth[section] = seen_truth(entry.factory, who[section], family, stage.options)
             obj = build_checked(entry, stage.options, proto, who=who[section], where=where)
             built.append(obj)
             return obj
@@ -526,7 +558,7 @@ class Pipeline:
                     with contextlib.suppress(Exception):  # already failing
                         close()
             raise
-        return cls(
+        pipe = cls(
             backend=backend,
             sensor=sensor,
             estimator=estimator,
@@ -536,6 +568,14 @@ class Pipeline:
             who=who,
             source=source,
         )
+        pipe.calls.truth.update(truth)
+        return pipe
+
+    @property
+    def oracles(self) -> list[str]:
+        """The sections (``estimator``, ``scorer``) handed the ground truth: oracles."""
+        stages = {"estimator": self.estimator, "scorer": self.scorer}
+        return [k for k, st in stages.items() if is_oracle(self.calls.sees(k, st))]
 
     def __enter__(self) -> Pipeline:
         return self
@@ -625,7 +665,7 @@ class Pipeline:
                 "estimator.estimate()",
                 lambda S: calls.check_map("estimator", S, frame),
                 self.estimator.estimate,
-                frame_pp,
+                calls.given("estimator", frame_pp, self.estimator),
             )
         do_exec = self.config.execute.enabled if execute is None else execute
         do_exec = do_exec and self.backend is not None
@@ -634,7 +674,7 @@ class Pipeline:
             "scorer.score()",
             lambda cs: calls.check_candidates("scorer", cs, frame_pp, executed=do_exec),
             self.scorer.score,
-            frame_pp,
+            calls.given("scorer", frame_pp, self.scorer),
             stiffness,
             self.gripper,
         )
@@ -670,6 +710,7 @@ class Pipeline:
     def _write_into(self, result: PipelineResult, out: Path) -> None:
         d = result.to_dict(top_k=self.config.output.top_k)
         d["config"] = self.config.model_dump(mode="json")
+        d["oracle"] = self.oracles  # the stages handed the ground truth (docs/plugins.md)
         if self.config.output.images:
             d["images"] = write_result_images(
                 result, out, self.gripper, top_k=self.config.output.top_k

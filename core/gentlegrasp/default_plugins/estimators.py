@@ -29,6 +29,8 @@ class GroundTruthEstimator:
 
     #: Needs Frame.stiffness_gt, which only a simulated sensor on a backend provides.
     needs_backend = True
+    #: Handed Frame.stiffness_gt (and segmentation) at all: an oracle, labelled so in tables.
+    needs_ground_truth = True
 
     def estimate(self, frame: Frame) -> StiffnessMap:
         if frame.stiffness_gt is None:

@@ -185,6 +185,7 @@ def grasps_cmd(
     same seeded scenes; writes attempts.jsonl, summary.json/.md/.csv and figures into OUT.
     Resumable: the same command continues an interrupted run."""
     from ._runner import run_evaluation
+    from ._summary import config_label
 
     if workers is not None and workers < 1:
         raise UserError(f"--workers: expected >= 1, got {workers}")
@@ -230,8 +231,8 @@ def grasps_cmd(
     for c in summary["configs"]:
         o = c["overall"]
         t.add_row(
-            c["scorer"],
-            c["estimator"],
+            config_label(c, "scorer"),
+            config_label(c, "estimator"),
             f(o["mean_of_stiffness"], ".3f"),
             f(o["deformation_rate_pct"], ".2f"),
             f(o["slip_rate"], ".0%"),

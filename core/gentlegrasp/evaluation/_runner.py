@@ -161,6 +161,7 @@ def _build_stages(args: EvalArgs):
     from ..pipeline import StageCalls, build_checked, stage_who
     from ..plugins import get_registry
     from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
+    from ..truth import seen_truth
     from ._episode import Stages
     from ._stages import stage_name
 
@@ -172,6 +173,8 @@ def _build_stages(args: EvalArgs):
         entry = reg.get(family, st.type, where=where)
         named = stage_name(entry, reg, what, st.label) if what.startswith("--") else None
         who = calls.who[key] = named or stage_who(entry, reg)
+        cs = args.contact_source
+        calls.truth[key] = seen_truth(entry.factory, who, family, st.options, contact_source=cs)
         return build_checked(entry, st.options, proto, who=who, where=where)
 
     estimators = {
@@ -627,7 +630,7 @@ def _run(
     session: Any = None,
     actors: int | None = None,
 ) -> dict[str, Any]:
-    from ._summary import summarise, summary_csv, summary_markdown
+    from ._summary import mark_oracles, summarise, summary_csv, summary_markdown
 
     (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
@@ -701,6 +704,7 @@ def _run(
     )
     summary["args"] = args.identity()
     summary["stages"] = manifest_stages(args)
+    mark_oracles(summary)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True))
     atomic_write_text(out / "summary.md", summary_markdown(summary))
     atomic_write_text(out / "summary.csv", summary_csv(summary))

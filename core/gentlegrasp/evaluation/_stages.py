@@ -29,6 +29,7 @@ from ..errors import ConfigError, StageError
 from ..pipeline import stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
+from ..truth import needs_ground_truth
 
 __all__ = [
     "CLUTTER_PRESET_OPTIONS",
@@ -242,8 +243,10 @@ def stage_provenance(spec: StageSpec, family: str, registry: Registry) -> dict[s
     """What builds stage ``spec`` now: its label and type, the plugin that registered it with
     that plugin's distribution name and version (None for a plugin registered in-process),
     and the options as the plugin's own model resolves them (every default filled in, JSON
-    values, else their ``repr``; ``{}`` for a plugin without an options model). ``evaluate grasps`` records it in
-    its manifest and refuses a resume whose stages resolve otherwise."""
+    values, else their ``repr``; ``{}`` for a plugin without an options model) and ``oracle``:
+    whether it is handed the ground truth (its factory says ``needs_ground_truth = True``).
+    ``evaluate grasps`` records it in its manifest and refuses a resume whose stages resolve
+    otherwise."""
     reg = registry.get(family, spec.type, where=spec.source)
     rec = registry.records.get(reg.plugin)
     resolved: dict[str, Any] = {}
@@ -260,6 +263,7 @@ def stage_provenance(spec: StageSpec, family: str, registry: Registry) -> dict[s
         "distribution": rec.distribution if rec is not None else None,
         "version": rec.version if rec is not None else None,
         "options": resolved,
+        "oracle": needs_ground_truth(reg.factory, stage_who(reg, registry)),
     }
 
 

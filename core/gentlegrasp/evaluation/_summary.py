@@ -21,6 +21,8 @@ __all__ = [
     "METRICS",
     "bootstrap_indices",
     "bootstrap_ratio",
+    "config_label",
+    "mark_oracles",
     "summarise",
     "summary_csv",
     "summary_markdown",
@@ -246,6 +248,24 @@ def summarise(
     }
 
 
+def mark_oracles(summary: dict[str, Any]) -> None:
+    """Each config's ``oracle``: which of its stages (``scorer``, ``estimator``) were handed the
+    ground truth, from the ``oracle`` of ``summary["stages"]`` (:func:`stage_provenance`)."""
+    stages = summary.get("stages", {})
+    kinds = ("scorer", "estimator")
+    got = {k: {s["label"] for s in stages.get(f"{k}s", []) if s.get("oracle")} for k in kinds}
+    for c in summary["configs"]:
+        c["oracle"] = [k for k in kinds if c[k] in got[k]]
+
+
+def config_label(c: dict[str, Any], kind: str) -> str:
+    """A config's ``scorer`` or ``estimator`` as tables show it: ``LABEL (oracle)`` for a stage
+    that was handed the ground truth (:func:`mark_oracles`)."""
+    from ..truth import oracle_label
+
+    return oracle_label(c[kind], kind in c.get("oracle", ()))
+
+
 # ----------------------------------------------------------------------------- tables
 _COLUMNS = [
     ("mean_of_stiffness", "mean of stiffness", ".4f"),
@@ -276,9 +296,11 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for c in summary["configs"]:
         o = c["overall"]
-        row = [c["scorer"], c["estimator"], str(o["attempts"])]
+        row = [config_label(c, "scorer"), config_label(c, "estimator"), str(o["attempts"])]
         row += [_fmt(o[k], s) for k, _, s in _COLUMNS]
         lines.append("| " + " | ".join(row) + " |")
+    if any(c.get("oracle") for c in summary["configs"]):
+        lines += ["", "(oracle): the stage was handed the simulator's ground truth."]
     if summary["mode"] == "clutter":
         lines += ["", "## Clutter episodes", ""]
         head = ["scorer", "estimator", "episodes", "attempts per item", "failed attempts",

@@ -1,0 +1,243 @@
+"""The simulator's ground truth goes only to stages that declare they need it (review 7,
+defect 4). A third party's estimator that returns ``frame.stiffness_gt`` (the reviewer's
+``e_gt``) scored as a perfect method in `evaluate grasps` and `evaluate stiffness`, and
+nothing marked its row. Now a stage is handed ``Frame.stiffness_gt`` (and, an estimator,
+``Frame.segmentation``) only when its factory says ``needs_ground_truth = True``; its rows,
+manifest and records say ``oracle``. A scorer keeps the segmentation where the scoring
+protocol uses it (segmentation contacts, or an option set to ``'segmentation'``). Runs on the
+test suite's fake world (a second or two per command)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _cli_helpers import FAKE_RUN_YAML, run_main
+from conftest import FakePlugin, HighestPointScorer
+
+from gentlegrasp import StiffnessMap, hookimpl
+from gentlegrasp.config import StrictModel
+from gentlegrasp.pipeline import StageCalls
+from gentlegrasp.plugins import get_registry
+
+#: (stage, segmentation given, stiffness_gt given) for every frame a test stage was handed.
+SEEN: list[tuple[str, bool, bool]] = []
+
+
+def _saw(who: str, frame) -> None:
+    SEEN.append((who, frame.segmentation is not None, frame.stiffness_gt is not None))
+
+
+class PeekGT:
+    """The reviewer's e_gt: returns the frame's ground truth without declaring it."""
+
+    name = "peek_gt"
+
+    def estimate(self, frame):
+        _saw(self.name, frame)
+        return StiffnessMap(frame.stiffness_gt.astype(np.float32), source="peek")
+
+
+class DeclaredGT(PeekGT):
+    """The same, declared: an oracle."""
+
+    name = "declared_gt"
+    needs_ground_truth = True
+
+
+class BadFlag(PeekGT):
+    needs_ground_truth = "yes"
+
+
+class Flat:
+    def estimate(self, frame):
+        _saw("flat", frame)
+        return StiffnessMap(np.full(frame.shape, 0.5, np.float32), source="flat")
+
+
+class PeekScorer(HighestPointScorer):
+    def score(self, frame, stiffness, gripper):
+        _saw("peek_scorer", frame)
+        return super().score(frame, stiffness, gripper)
+
+
+class _Targets(StrictModel):
+    targets: str = "all"
+
+
+class TargetsScorer(PeekScorer):
+    """A scorer with an option of its own that asks for the segmentation."""
+
+    run_options = ()
+
+    def __init__(self, o: _Targets) -> None:
+        self.o = o
+
+
+class _Plugin:
+    @hookimpl
+    def register_stiffness_estimators(self, register):
+        register("peek_gt", PeekGT)
+        register("declared_gt", DeclaredGT)
+        register("bad_flag", BadFlag)
+        register("flat", Flat)
+
+    @hookimpl
+    def register_grasp_scorers(self, register):
+        register("peek_scorer", PeekScorer)
+        register("targets_scorer", TargetsScorer, config=_Targets)
+
+
+@pytest.fixture
+def world():
+    reg = get_registry()
+    reg.register_plugin(FakePlugin(), name="fake-world")
+    reg.register_plugin(_Plugin(), name="gt-test")
+    SEEN.clear()
+    try:
+        yield reg
+    finally:
+        for name in ("gt-test", "fake-world"):
+            if name in reg.records:
+                reg.unregister_plugin(name)
+
+
+def _grasps(out: Path, *args: str) -> list[str]:
+    return ["evaluate", "grasps", "--backend", "fake", "--scenes", "2", "--size", "64",
+            "--no-progress", "--out", str(out), *args]  # fmt: skip
+
+
+def test_an_estimator_reading_the_ground_truth_undeclared_gets_none_and_is_refused(
+    world, tmp_path, capsys
+):
+    """Before: exit 0, and its row equalled ground_truth's (mean of stiffness 0.8 here)."""
+    code, _, err = run_main(
+        _grasps(tmp_path / "e", "--scorer", "highest", "--estimator", "peek_gt"), capsys
+    )
+    assert code == 1, err
+    line = err.strip()
+    assert "\n" not in line and "Traceback" not in line
+    assert line.startswith("error: estimator 'peek_gt' (plugin gt-test) failed in estimator.")
+    assert "AttributeError: 'NoneType' object has no attribute 'astype'" in line
+    assert "Frame.stiffness_gt and Frame.segmentation None: the ground truth goes only to a " \
+        "stage whose factory says needs_ground_truth = True" in line  # fmt: skip
+    assert SEEN == [("peek_gt", False, False)]
+    assert not (tmp_path / "e").exists()  # failed before its first scene: no trace
+
+
+def test_a_declared_oracle_gets_the_truth_and_its_rows_say_oracle(world, tmp_path, capsys):
+    out = tmp_path / "o"
+    code, stdout, err = run_main(
+        _grasps(out, "--scorer", "highest", "--scorer", "peek_scorer",
+                "--estimator", "declared_gt", "--estimator", "flat",
+                "--estimator", "truth=ground_truth"),
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert ("declared_gt", True, True) in SEEN and ("flat", False, False) in SEEN
+    summary = json.loads((out / "summary.json").read_text())
+    oracle = {(c["scorer"], c["estimator"]): c["oracle"] for c in summary["configs"]}
+    assert oracle == {
+        ("highest", "declared_gt"): ["estimator"], ("peek_scorer", "declared_gt"): ["estimator"],
+        ("highest", "flat"): [], ("peek_scorer", "flat"): [],
+        ("highest", "truth"): ["estimator"], ("peek_scorer", "truth"): ["estimator"],
+    }  # fmt: skip
+    manifest = json.loads((out / "manifest.json").read_text())
+    for doc in (summary, manifest):
+        flags = {s["label"]: s["oracle"] for s in doc["stages"]["estimators"]}
+        assert flags == {"declared_gt": True, "flat": False, "truth": True}
+        assert [s["oracle"] for s in doc["stages"]["scorers"]] == [False, False]
+        assert doc["stages"]["backend"]["oracle"] is False
+    md = (out / "summary.md").read_text()
+    assert "| highest | declared_gt (oracle) | 2 |" in md
+    assert "| highest | flat | 2 |" in md and "| highest | truth (oracle) | 2 |" in md
+    assert "(oracle): the stage was handed the simulator's ground truth." in md
+    assert "│ highest     │ declared_gt (oracle) │" in stdout
+    assert "│ highest     │ flat                 │" in stdout
+    # the declared oracle reads what ground_truth reads: the same numbers
+    by = {(c["scorer"], c["estimator"]): c["overall"] for c in summary["configs"]}
+    assert by[("highest", "declared_gt")] == by[("highest", "truth")]
+
+
+@pytest.mark.parametrize(
+    ("args", "scorer_sees_segmentation"),
+    [
+        ([], True),  # single mode: segmentation contacts, the paper's §4.2 protocol
+        (["--contact-source", "depth"], False),
+    ],
+)
+def test_scorers_keep_the_segmentation_only_where_the_protocol_uses_it(
+    world, tmp_path, capsys, args, scorer_sees_segmentation
+):
+    code, _, err = run_main(
+        _grasps(tmp_path / "s", "--scorer", "peek_scorer", "--estimator", "flat", *args), capsys
+    )
+    assert code == 0, err
+    assert set(SEEN) == {("flat", False, False), ("peek_scorer", scorer_sees_segmentation, False)}
+
+
+def test_a_scorer_option_set_to_segmentation_keeps_it(world, tmp_path, capsys):
+    (tmp_path / "tg.yaml").write_text("{type: targets_scorer, targets: segmentation}\n")
+    argv = _grasps(tmp_path / "t", "--contact-source", "depth", "--scorer",
+                   str(tmp_path / "tg.yaml"), "--estimator", "flat")  # fmt: skip
+    code, _, err = run_main(argv, capsys)
+    assert code == 0, err
+    assert ("peek_scorer", True, False) in SEEN  # never the stiffness
+
+
+def test_a_needs_ground_truth_that_is_not_a_bool_is_the_plugins_bug(world, tmp_path, capsys):
+    code, _, err = run_main(
+        _grasps(tmp_path / "b", "--scorer", "highest", "--estimator", "bad_flag"), capsys
+    )
+    assert code == 1, err
+    assert err.strip() == (
+        "error: estimator 'bad_flag' (plugin gt-test): its factory's needs_ground_truth = 'yes' "
+        "is not True or False (docs/plugins.md, 'Ground truth')"
+    )
+    assert SEEN == [] and not (tmp_path / "b").exists()
+
+
+def _run_config(tmp_path: Path, estimator: str) -> Path:
+    cfg = tmp_path / f"{estimator}.yaml"
+    text = FAKE_RUN_YAML.replace("{type: constant, value: 0.4}", f"{{type: {estimator}}}")
+    assert text != FAKE_RUN_YAML
+    cfg.write_text(text)
+    return cfg
+
+
+def test_run_hands_the_truth_only_to_an_oracle_and_says_so(world, tmp_path, capsys):
+    code, stdout, err = run_main(
+        ["run", str(_run_config(tmp_path, "declared_gt")), "--out", str(tmp_path / "r")], capsys
+    )
+    assert code == 0, err
+    assert "note: estimator 'declared_gt' (plugin gt-test) is handed the ground truth: an " \
+        "oracle, not a method" in stdout  # fmt: skip
+    assert json.loads((tmp_path / "r" / "result.json").read_text())["oracle"] == ["estimator"]
+    SEEN.clear()
+    code, _, err = run_main(
+        ["run", str(_run_config(tmp_path, "flat")), "--out", str(tmp_path / "f")], capsys
+    )
+    assert code == 0, err
+    assert json.loads((tmp_path / "f" / "result.json").read_text())["oracle"] == []
+    assert SEEN == [("flat", False, False)]
+    code, _, err = run_main(
+        ["run", str(_run_config(tmp_path, "peek_gt")), "--out", str(tmp_path / "p")], capsys
+    )
+    assert code == 1 and "needs_ground_truth = True" in err, err
+
+
+def test_stage_calls_withhold_the_truth_from_an_undeclared_stage(fake_frame):
+    """The in-process API (a StageCalls without a policy for the key): the stage object's own
+    needs_ground_truth decides; the frame passed in is left as it was."""
+    calls = StageCalls()
+    S = calls.estimate("e", DeclaredGT(), fake_frame)
+    np.testing.assert_array_equal(S.values, fake_frame.stiffness_gt)
+    with pytest.raises(Exception, match="needs_ground_truth = True"):
+        calls.estimate("e2", PeekGT(), fake_frame)
+    assert fake_frame.stiffness_gt is not None and fake_frame.segmentation is not None
+    calls.truth["s"] = ("segmentation",)
+    calls.score("s", PeekScorer(), fake_frame, None, None, executed=False)
+    calls.score("s2", PeekScorer(), fake_frame, None, None, executed=False)
+    assert SEEN[-2:] == [("peek_scorer", True, False), ("peek_scorer", False, False)]
