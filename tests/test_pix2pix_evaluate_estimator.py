@@ -48,6 +48,13 @@ class _Misbehaves:
         return StiffnessMap(np.zeros((4, 4), np.float32), source="small")  # "shape"
 
 
+class _PeekGT:
+    """Review 7's e_gt: returns the sample's ground truth without declaring that it needs it."""
+
+    def estimate(self, frame):
+        return StiffnessMap(frame.stiffness_gt.astype(np.float32), source="peek")
+
+
 class _FactoryFails:
     def __init__(self) -> None:
         raise RuntimeError("no licence for this estimator")
@@ -60,6 +67,7 @@ class _TestPlugin:
         for how in ("raise", "valueerror", "array", "shape"):
             register(f"bad_{how}", lambda how=how: _Misbehaves(how))
         register("factory_fails", _FactoryFails)
+        register("peek_gt", _PeekGT)
 
 
 @pytest.fixture(scope="module")
@@ -202,8 +210,9 @@ def test_a_third_party_estimator_gets_the_pipelines_frame_and_table_1_metrics(
     assert oracle["metrics"]["mssim"] == pytest.approx(1.0)
     assert rec["stage"] == {
         "label": "recorder", "type": "recorder", "plugin": "evst-test",
-        "distribution": "gg-evst-test", "version": "1.2.3", "options": {},
+        "distribution": "gg-evst-test", "version": "1.2.3", "options": {}, "oracle": False,
     }  # fmt: skip
+    assert oracle["stage"]["oracle"] is True and "│ oracle (oracle) " in out
     assert c4["stage"]["options"] == {"value": 0.4}
     assert [b["baseline"] for b in rep["baselines"]] == ["zeros"]  # no checkpoint: no median
     assert "no checkpoint records it" in out and "│ recorder " in out
@@ -220,8 +229,8 @@ def test_a_third_party_estimator_gets_the_pipelines_frame_and_table_1_metrics(
         ideal = read_png(d / "depth.png").astype(np.float32) * np.float32(0.001)
         np.testing.assert_array_equal(f.depth_ideal, ideal)
         np.testing.assert_array_equal(f.rgb, read_png(d / "rgb.png"))
-        np.testing.assert_array_equal(f.segmentation, read_png(d / "seg.png").astype(np.int32))
-        assert np.abs(f.stiffness_gt * 255 - read_png(d / "stiffness.png")).max() < 1e-4
+        # the ground truth only for an oracle (needs_ground_truth; review 7 defect 4)
+        assert f.segmentation is None and f.stiffness_gt is None
         assert f.intrinsics.to_dict() == meta["intrinsics"]
         np.testing.assert_array_equal(f.T_world_cam, np.eye(4))  # meta.json has no pose
         assert f.meta["sample"] == str(d)
@@ -232,6 +241,18 @@ def test_a_third_party_estimator_gets_the_pipelines_frame_and_table_1_metrics(
     assert len(SEEN) == 2
     ideal = read_png(dirs[0] / "depth.png").astype(np.float32) * np.float32(0.001)
     np.testing.assert_array_equal(SEEN[0].depth, ideal)
+
+
+def test_an_undeclared_estimator_reading_the_truth_is_refused(setup, plugin, capsys):
+    """Before (review 7 defect 4) it scored RMSE 0.00, MSSIM 1.0000 as a real method."""
+    out = setup["root"] / "peek"
+    code, _, err = run_main(_cmd(setup["test"], out, "--estimator", "peek_gt"), capsys)
+    assert code == 1, err
+    line = err.strip()
+    assert "\n" not in line and line.startswith("error: estimator 'peek_gt' (plugin evst-test")
+    assert "AttributeError: 'NoneType' object has no attribute 'astype'" in line
+    assert "needs_ground_truth = True" in line
+    assert not (out / "stiffness_metrics.json").exists()
 
 
 @pytest.mark.parametrize(

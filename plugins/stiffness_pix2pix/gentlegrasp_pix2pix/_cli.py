@@ -674,8 +674,9 @@ def evaluate_stiffness_cmd(
 
     --estimator scores any registered estimator, a plugin's too: each sample becomes the Frame
     a simulated sensor gives the pipeline (rgb, the depth of --depth-source with NaN where
-    missing, intrinsics and pose from meta.json / dataset.json, segmentation, ground-truth
-    stiffness), inpainted as the pipeline does, and estimate() is called on it. --device and
+    missing, intrinsics and pose from meta.json / dataset.json; segmentation and ground-truth
+    stiffness only for an oracle, whose factory says needs_ground_truth = True, labelled
+    "(oracle)"), inpainted as the pipeline does, and estimate() is called on it. --device and
     --batch-size apply to --checkpoint; an estimator takes its own options (a YAML file).
 
     A --checkpoint row reads the depth its model was trained on, an --estimator row the
@@ -690,6 +691,7 @@ def evaluate_stiffness_cmd(
 
     from gentlegrasp.io import atomic_write_text
     from gentlegrasp.pipeline import check_out_dir
+    from gentlegrasp.truth import oracle_label
 
     from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE
     from ._evaluate import (
@@ -789,7 +791,7 @@ def evaluate_stiffness_cmd(
 
     for r in results:
         name = (
-            r["estimator"]
+            oracle_label(r["estimator"], r["stage"]["oracle"])
             if r["kind"] == "estimator"
             else "/".join(Path(r["checkpoint"]).parts[-2:])
         )

@@ -257,7 +257,8 @@ def sample_frame(ds: Any, i: int) -> Frame:
     holds 0) and ``depth.png`` as ``depth_ideal``; the intrinsics and ``T_world_cam`` of the
     sample's ``meta.json`` (else ``dataset.json``'s intrinsics and the identity pose);
     ``seg.png`` as ``segmentation`` and ``stiffness.png / 255`` as ``stiffness_gt`` (what the
-    ``ground_truth`` oracle reads); ``meta`` = the sample's ``meta.json`` plus its folder.
+    ``ground_truth`` oracle reads; :func:`evaluate_estimator` hands them only to an oracle,
+    ``needs_ground_truth = True``); ``meta`` = the sample's ``meta.json`` plus its folder.
     The depth is not inpainted here (:func:`evaluate_estimator` does that, as the pipeline
     does). Raises ``ValueError`` naming the sample."""
     import json
@@ -330,6 +331,7 @@ def evaluate_estimator(
     from gentlegrasp.plugins import get_registry
     from gentlegrasp.preprocess import inpaint_depth
     from gentlegrasp.protocols import StiffnessEstimator
+    from gentlegrasp.truth import seen_truth
 
     from ._config import ModelConfig
     from ._estimator import Pix2StiffnessEstimator
@@ -339,6 +341,10 @@ def evaluate_estimator(
     provenance = stage_provenance(stage, "stiffness_estimators", reg)
     entry = reg.get("stiffness_estimators", stage.type, where=stage.source)
     calls = StageCalls({"estimator": stage_name(entry, reg, "--estimator", stage.label)})
+    # the sample's ground truth only for an oracle (needs_ground_truth), which the row says
+    calls.truth["estimator"] = seen_truth(
+        entry.factory, calls.who["estimator"], "stiffness_estimators"
+    )
     ds = _open_dataset(
         data,
         ModelConfig(),
@@ -356,7 +362,7 @@ def evaluate_estimator(
         frame = sample_frame(ds, i)
         frame = frame.replace(depth=inpaint_depth(frame.depth, iterations=iterations))
         step = f"estimator.estimate() on {ds.dirs[i]}"
-        S = calls.call("estimator", step, est.estimate, frame)
+        S = calls.call("estimator", step, est.estimate, calls.given("estimator", frame))
         try:
             return [calls.check_map("estimator", S, frame).values]
         except StageError as exc:  # the sample named, as for a failing call
@@ -368,7 +374,7 @@ def evaluate_estimator(
     result: dict[str, Any] = {
         "kind": "estimator",
         "estimator": stage.label,
-        "stage": provenance,
+        "stage": provenance,  # its "oracle": handed the samples' ground truth
     }
     if isinstance(est, Pix2StiffnessEstimator):
         result["checkpoint"] = str(est.checkpoint_path)
