@@ -232,6 +232,6 @@ def test_a_scorer_that_abstains_gets_no_paired_gain_from_one_scene(tmp_path, cap
     assert c["overall"]["grasp_rate"]["value"] == pytest.approx(1 / 5)
     md = (out / "summary.md").read_text()
     assert "+0.0000, no interval (n 1)" in md
-    assert "| selective_test | ground_truth | 5 | 20% [" in md
+    assert "| selective_test | ground_truth (oracle) | 5 | 20% [" in md
     printed = capsys.readouterr().out
     assert "grasp rate" in printed and "n 1: 0 / 1 / 0" in printed

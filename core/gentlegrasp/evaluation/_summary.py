@@ -27,7 +27,9 @@ __all__ = [
     "METRICS",
     "bootstrap_indices",
     "bootstrap_ratio",
+    "config_label",
     "console_tables",
+    "mark_oracles",
     "summarise",
     "summary_csv",
     "summary_markdown",
@@ -292,6 +294,24 @@ def summarise(
     }
 
 
+def mark_oracles(summary: dict[str, Any]) -> None:
+    """Each config's ``oracle``: which of its stages (``scorer``, ``estimator``) were handed the
+    ground truth, from the ``oracle`` of ``summary["stages"]`` (:func:`stage_provenance`)."""
+    stages = summary.get("stages", {})
+    kinds = ("scorer", "estimator")
+    got = {k: {s["label"] for s in stages.get(f"{k}s", []) if s.get("oracle")} for k in kinds}
+    for c in summary["configs"]:
+        c["oracle"] = [k for k in kinds if c[k] in got[k]]
+
+
+def config_label(c: dict[str, Any], kind: str) -> str:
+    """A config's ``scorer`` or ``estimator`` as tables show it: ``LABEL (oracle)`` for a stage
+    that was handed the ground truth (:func:`mark_oracles`)."""
+    from ..truth import oracle_label
+
+    return oracle_label(c[kind], kind in c.get("oracle", ()))
+
+
 # ----------------------------------------------------------------------------- tables
 #: (statistic, column, format) of the overall table.
 _COLUMNS = [
@@ -348,9 +368,11 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
     lines += [_row(head), "|" + "---|" * len(head)]
     for c in summary["configs"]:
         o = c["overall"]
-        row = [c["scorer"], c["estimator"], str(o["attempts"])]
+        row = [config_label(c, "scorer"), config_label(c, "estimator"), str(o["attempts"])]
         row += [_fmt(o.get(k), s) for k, _, s in _COLUMNS]
         lines.append(_row(row))
+    if any(c.get("oracle") for c in summary["configs"]):
+        lines += ["", "(oracle): the stage was handed the simulator's ground truth."]
     if summary["mode"] == "clutter":
         lines += ["", "## Clutter episodes", ""]
         head = ["scorer", "estimator", "episodes", "attempts per item", "failed attempts",
@@ -428,7 +450,7 @@ def console_tables(summary: dict[str, Any]) -> list[Any]:
         o = c["overall"]
         # three decimals for the mean of stiffness on the console (summary.md: four)
         cells = [_fmt(o.get(k), s.replace(".4f", ".3f"), sep="\n") for k, _, s in _COLUMNS]
-        t.add_row(c["scorer"], c["estimator"], *cells)
+        t.add_row(config_label(c, "scorer"), config_label(c, "estimator"), *cells)
     out = [t]
     vs = [c for c in summary["configs"] if "vs_first" in c]
     if vs:
@@ -447,7 +469,7 @@ def console_tables(summary: dict[str, Any]) -> list[Any]:
                 + f"\nn {v['difference'][k]['n']}: {v[k]['win']} / {v[k]['tie']} / {v[k]['loss']}"
                 for k in TIE_TOL
             ]
-            p.add_row(c["scorer"], c["estimator"], v["against"], *cells)
+            p.add_row(config_label(c, "scorer"), config_label(c, "estimator"), v["against"], *cells)
         out.append(p)
     return out
 
