@@ -98,3 +98,19 @@ def test_its_own_output_folder_is_accepted(data, tmp_path, capsys, monkeypatch) 
     monkeypatch.setattr(_evaluate, "evaluate_checkpoint", stop)
     with pytest.raises(Reached):
         main(["evaluate", "stiffness", "--device", "cpu", "--data", str(data), "--out", str(own)])
+
+
+@pytest.mark.parametrize("command", ["evaluate", "train"])
+@pytest.mark.parametrize("threads", ["100000", "257", "0"])
+def test_threads_is_bounded_before_any_work(data, tmp_path, command, threads) -> None:
+    """Was: `--threads 100000` ended in `RuntimeError: can't start new thread` and a
+    segmentation fault (rc 139) after the evaluation ran, and `train` left config.json and
+    loss_log.csv behind."""
+    out = tmp_path / "o"
+    args = {
+        "evaluate": ["evaluate", "stiffness", "--estimator", "constant"],
+        "train": ["train", "--input", "depth", "--preset", "cpu", "--epochs", "1"],
+    }[command] + ["--data", str(data), "--out", str(out), "--threads", threads]
+    proc = refused_before_torch(args)
+    assert proc.stderr == f"error: --threads: expected an integer 1-256, got '{threads}'\n"
+    assert not out.exists()

@@ -12,7 +12,7 @@ import click
 from gentlegrasp.errors import UserError
 from gentlegrasp.io import is_temporary
 
-from ._config import PRESETS
+from ._config import MAX_THREADS, PRESETS
 
 DEFAULT_PRESET = "cpu"
 
@@ -27,16 +27,20 @@ def _number(
     *,
     lo: float | None = None,
     lo_open: bool = False,
+    hi: float | None = None,
 ) -> Any:
     """A click callback parsing an int / finite float option; a bad value is a one-line
-    :class:`UserError` (``--lr: expected a finite number > 0, got 'nan'``), exit status 2."""
+    :class:`UserError` (``--lr: expected a finite number > 0, got 'nan'``; with ``hi``:
+    ``--threads: expected an integer 1-256, got '100000'``), exit status 2."""
 
     def callback(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
         if value is None:
             return None
         name = param.opts[0] if param.opts else str(param.name)
         what = "an integer" if kind is int else "a finite number"
-        if lo is not None:
+        if lo is not None and hi is not None and not lo_open:
+            what += f" {lo:g}-{hi:g}"
+        elif lo is not None:
             what += f" {'>' if lo_open else '>='} {lo:g}"
         try:
             v = kind(value)
@@ -44,15 +48,15 @@ def _number(
             raise UserError(f"{name}: expected {what}, got {value!r}") from None
         if kind is float and not math.isfinite(v):
             raise UserError(f"{name}: expected {what}, got {value!r}")
-        if lo is not None and (v <= lo if lo_open else v < lo):
+        if (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and v > hi):
             raise UserError(f"{name}: expected {what}, got {value!r}")
         return v
 
     return callback
 
 
-def _int_opt(*decls: str, lo: int | None = None, **kw: Any) -> Any:
-    return click.option(*decls, type=str, metavar="N", callback=_number(int, lo=lo), **kw)
+def _int_opt(*decls: str, lo: int | None = None, hi: int | None = None, **kw: Any) -> Any:
+    return click.option(*decls, type=str, metavar="N", callback=_number(int, lo=lo, hi=hi), **kw)
 
 
 def _float_opt(*decls: str, lo: float | None = None, lo_open: bool = False, **kw: Any) -> Any:
@@ -396,7 +400,7 @@ def _check_resume(
 @click.option(
     "--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True
 )
-@_int_opt("--threads", lo=1, help="torch CPU threads")
+@_int_opt("--threads", lo=1, hi=MAX_THREADS, help=f"torch CPU threads, 1-{MAX_THREADS}")
 @click.option(
     "--amp",
     type=click.Choice(["auto", "off", "bf16", "fp16"]),
@@ -648,7 +652,7 @@ def evaluate_group() -> None:
     help="for every row [checkpoints: the depth they were trained on; estimators: auto = "
     "depth_noisy.png if there, the sensor's depth in the pipeline]",
 )
-@_int_opt("--threads", lo=1, help="torch CPU threads")
+@_int_opt("--threads", lo=1, hi=MAX_THREADS, help=f"torch CPU threads, 1-{MAX_THREADS}")
 @_user_errors
 def evaluate_stiffness_cmd(
     data: Path,

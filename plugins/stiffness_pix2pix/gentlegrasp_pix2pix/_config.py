@@ -15,6 +15,7 @@ from gentlegrasp.config import StrictModel  # refuses a boolean for a number (ba
 
 __all__ = [
     "INPUT_CHANNELS",
+    "MAX_THREADS",
     "PRESETS",
     "AugmentConfig",
     "ModelConfig",
@@ -25,6 +26,10 @@ __all__ = [
 
 #: Input modality -> number of generator input channels (output is always 1 channel).
 INPUT_CHANNELS: dict[str, int] = {"depth": 1, "rgb": 3, "rgbd": 4}
+
+#: The most torch CPU threads ``--threads`` and the estimator's ``threads`` take: torch starts
+#: every one of them (100,000 ended in ``can't start new thread`` and a segfault).
+MAX_THREADS = 256
 
 #: Every option model here refuses NaN and +-inf for float options (``lambda_L1: inf`` would
 #: otherwise pass ``ge=0`` and make every weight non-finite after one step).

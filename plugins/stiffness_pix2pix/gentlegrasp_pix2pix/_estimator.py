@@ -17,7 +17,7 @@ from pydantic import Field, field_validator
 from gentlegrasp.config import StrictModel
 from gentlegrasp.types import Frame, StiffnessMap
 
-from ._config import ModelConfig
+from ._config import MAX_THREADS, ModelConfig
 
 if TYPE_CHECKING:
     import torch
@@ -50,7 +50,7 @@ class Pix2StiffnessConfig(StrictModel):
     batch_size: int = Field(default=8, ge=1, le=MAX_BATCH_SIZE)
     resize: Literal["resize", "error"] = "resize"
     warmup: bool = True
-    threads: int | None = Field(default=None, ge=1, le=256)
+    threads: int | None = Field(default=None, ge=1, le=MAX_THREADS)
 
     @field_validator("checkpoint")
     @classmethod
