@@ -7,11 +7,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from _cli_helpers import refused_before_torch
 from test_pix2pix_train import write_dataset
 
 from gentlegrasp.cli import main
+from gentlegrasp.io import read_png, write_png
 
 
 @pytest.fixture(scope="module")
@@ -113,4 +115,39 @@ def test_threads_is_bounded_before_any_work(data, tmp_path, command, threads) ->
     }[command] + ["--data", str(data), "--out", str(out), "--threads", threads]
     proc = refused_before_torch(args)
     assert proc.stderr == f"error: --threads: expected an integer 1-256, got '{threads}'\n"
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "case", ["checkpoint", "checkpoint_yaml", "run_folder", "train_data", "train_file", "no_items"]
+)
+def test_every_checkpoint_and_train_data_is_checked_before_the_first_row(
+    data, tmp_path, case
+) -> None:
+    """Was: a bad second --checkpoint, or a --train-data folder without dataset.json, was
+    refused only after the earlier rows had been evaluated (3.4-4.2 s on 6 samples, minutes on
+    the 200-scene split), and the --train-data error did not name the option. Now each is one
+    line naming the option and the value, before torch is imported (so before any row)."""
+    from gentlegrasp_pix2pix._estimator import DEFAULT_CHECKPOINT
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "notes.json").write_text("{}")
+    (bad / "notes.yaml").write_text("{type: ones}")
+    empty = write_dataset(tmp_path / "no_items", n=1)  # a dataset whose items have stiffness 0
+    for png in empty.rglob("stiffness.png"):
+        write_png(png, np.zeros_like(read_png(png)))
+    extra, needle = {
+        "checkpoint": (["--checkpoint", "nowhere"], "error: --checkpoint nowhere: checkpoint not found"),
+        "checkpoint_yaml": (["--checkpoint", str(bad / "notes.yaml")], f"error: --checkpoint {bad / 'notes.yaml'}: not a readable safetensors checkpoint"),
+        "run_folder": (["--checkpoint", str(bad)], f"error: --checkpoint {bad}: {bad / 'model.safetensors'}: checkpoint not found"),
+        "train_data": (["--train-data", str(bad)], f"error: --train-data {bad}: {bad / 'dataset.json'}: missing; not a gentlegrasp dataset"),
+        "train_file": (["--train-data", str(bad / "notes.json")], f"error: --train-data {bad / 'notes.json'}: is a file, not a dataset folder"),
+        "no_items": (["--train-data", str(empty)], f"error: --train-data {empty}: no item pixel"),
+    }[case]  # fmt: skip
+    out = tmp_path / "o"
+    args = ["evaluate", "stiffness", "--data", str(data), "--out", str(out), "--device", "cpu",
+            "--checkpoint", str(DEFAULT_CHECKPOINT), *extra]  # fmt: skip
+    proc = refused_before_torch(args)
+    assert proc.stderr.startswith(needle) and proc.stderr.count("\n") == 1, proc.stderr
     assert not out.exists()

@@ -573,6 +573,27 @@ def train_cmd(
         raise SystemExit(130)
 
 
+def _check_folder(path: Path) -> None:
+    """A dataset folder's ``dataset.json`` (a file or a missing folder said in words)."""
+    from ._data import read_dataset_meta
+
+    if path.exists() and not path.is_dir():
+        raise ValueError("is a file, not a dataset folder (one made by `gentlegrasp generate`)")
+    if not path.is_dir():
+        raise ValueError("dataset folder not found")
+    read_dataset_meta(path)
+
+
+def _check_option_value(option: str, value: Path, check: Any) -> Any:
+    """``check(value)``; its ``ValueError`` as a one-line :class:`UserError` naming ``option``
+    and ``value`` (``--checkpoint nowhere: checkpoint not found; expected ...``)."""
+    try:
+        return check(value)
+    except ValueError as e:
+        msg = str(e).removeprefix(f"{value}: ")
+        raise UserError(f"{option} {value}: {msg}") from None
+
+
 #: what ``evaluate stiffness`` writes into --out
 METRICS_FILE = "stiffness_metrics.json"
 
@@ -695,7 +716,7 @@ def evaluate_stiffness_cmd(
     from gentlegrasp.io import atomic_write_text
     from gentlegrasp.pipeline import check_out_dir
 
-    from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE
+    from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE, check_checkpoint_header
     from ._evaluate import (
         PAPER_TABLE1,
         check_data_folder,
@@ -710,19 +731,24 @@ def evaluate_stiffness_cmd(
     _check_metrics_out(out, data)
     if batch_size > MAX_BATCH_SIZE:  # the estimator's limit, named here with its option
         raise UserError(f"--batch-size: expected 1-{MAX_BATCH_SIZE}, got {batch_size}")
-    if train_data is not None and not train_data.is_dir():
-        raise UserError(f"--train-data {train_data}: dataset folder not found")
     from gentlegrasp.evaluation import check_labels, parse_stage
     from gentlegrasp.plugins import get_registry
 
     reg = get_registry()  # every --estimator resolved and validated before anything runs
     stages = [parse_stage(v, "stiffness_estimators", reg, option="--estimator") for v in estimators]
     check_labels("--estimator", stages)
+    paths = list(checkpoints) or ([] if stages else [DEFAULT_CHECKPOINT])
+    for ck in paths:  # every header before the first row runs (no torch; the tensors: on load)
+        _check_option_value("--checkpoint", ck, check_checkpoint_header)
+    median, source = None, None
+    if train_data is not None:  # its dataset.json, samples and median before any row runs
+        _check_option_value("--train-data", train_data, _check_folder)
+        median = _check_option_value("--train-data", train_data, item_median_from_data)
+        source = f"median of --train-data {train_data}"
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
-    paths = list(checkpoints) or ([] if stages else [DEFAULT_CHECKPOINT])
     results = [
         evaluate_checkpoint(
             data,
@@ -745,10 +771,7 @@ def evaluate_stiffness_cmd(
         )
         for st in stages
     ]
-    median, source = None, None
-    if train_data is not None:
-        median, source = item_median_from_data(train_data), f"median of --train-data {train_data}"
-    else:
+    if train_data is None:
         for r in results:
             if r["item_median"] is not None:
                 median = r["item_median"]
