@@ -166,6 +166,25 @@ def test_bad_input_is_refused_clearly(tmp_path, capsys):
     assert (out / "notes.txt").read_text() == "mine"
 
 
+def test_cap_is_bounded_like_scenes(tmp_path, capsys):
+    """Was: `--mode clutter --cap 100000000` was taken, and an episode whose scorer finds no
+    grasp captured and estimated the unchanged bin again until killed (40 s and counting)."""
+    out = tmp_path / "o"
+    base = ["evaluate", "grasps", "--backend", "pybullet", "--mode", "clutter", "--scorer", "fge",
+            "--out", str(out)]  # fmt: skip
+    for value in ("100000000", "201", "0"):
+        t0 = time.perf_counter()
+        err = _fails([*base, "--cap", value], capsys)
+        assert err == f"error: --cap: expected 1-200 attempts per episode, got {value}"
+        assert time.perf_counter() - t0 < 5
+    assert not out.exists()
+    from gentlegrasp.evaluation._cli import build_args
+
+    for cap in (1, 200):  # the bounds themselves are taken
+        assert build_args(backend="pybullet", scorers=["fge"], estimators=["constant"],
+                          mode="clutter", cap=cap).cap == cap  # fmt: skip
+
+
 def test_a_damaged_scene_file_is_named_not_reported_as_ctrl_c(reference_run, tmp_path, capsys):
     """A 0-byte .npz made NumPy raise EOFError, which click turned into "aborted", exit 130;
     a corrupt .json gave a JSONDecodeError traceback. Now: one line naming the file, exit 2,

@@ -9,7 +9,11 @@ import click
 from .._ray import ray_option
 from ..errors import UserError
 
-__all__ = ["build_args", "evaluate_group", "grasps_cmd"]
+__all__ = ["MAX_CAP", "build_args", "evaluate_group", "grasps_cmd"]
+
+#: The most attempts of one clutter episode (``--cap``): 10 x the 20 items a bin holds at most.
+#: Every attempt captures and estimates, even a ``no_grasp`` one, so 10^8 ran for ever.
+MAX_CAP = 200
 
 
 @click.group("evaluate")
@@ -75,9 +79,9 @@ def build_args(
             raise UserError(f"--bin-items: expected 1-20 items per bin, got {num_items}")
         if names:
             num_items = len(names)
-        cap = 3 * num_items if cap is None else cap
-        if cap < 1:
-            raise UserError(f"--cap: expected >= 1 attempts, got {cap}")
+        if cap is not None and not 1 <= cap <= MAX_CAP:
+            raise UserError(f"--cap: expected 1-{MAX_CAP} attempts per episode, got {cap}")
+        cap = min(3 * num_items, MAX_CAP) if cap is None else cap
     else:
         cap = 3 * num_items if cap is None else cap
     sc = tuple(
@@ -151,7 +155,9 @@ def build_args(
 @click.option(
     "--bin-items", "num_items", type=int, default=None, help="Clutter: items per bin [8]."
 )
-@click.option("--cap", type=int, default=None, help="Clutter: attempts per episode [3 x items].")
+@click.option(
+    "--cap", type=int, default=None, help=f"Clutter: attempts per episode, 1-{MAX_CAP} [3 x items]."
+)
 @click.option(
     "--contact-source",
     type=click.Choice(["segmentation", "depth"]),
