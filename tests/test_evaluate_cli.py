@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 
 from gentlegrasp.cli import main
+from gentlegrasp.evaluation import run_evaluation
+from gentlegrasp.evaluation._cli import build_args
 from gentlegrasp.io import read_png
 from gentlegrasp.world import item_names
 
@@ -183,6 +185,46 @@ def test_cap_is_bounded_like_scenes(tmp_path, capsys):
     for cap in (1, 200):  # the bounds themselves are taken
         assert build_args(backend="pybullet", scorers=["fge"], estimators=["constant"],
                           mode="clutter", cap=cap).cap == cap  # fmt: skip
+
+
+def test_workers_is_bounded_as_generate_and_oversubscription_warns(tmp_path, capsys, monkeypatch):
+    """Was: `--workers 100000` was taken silently and started min(workers, scenes) processes
+    (7 torch workers on 2 cores: 19.7 s against 6 s; with --scenes 1000, 1000 processes)."""
+    from gentlegrasp._workers import max_local_workers
+    from gentlegrasp.evaluation import _runner
+
+    out = tmp_path / "o"
+    base = ["evaluate", "grasps", "--backend", "pybullet", "--scorer", "fge", "--out", str(out)]
+    top = max_local_workers()
+    for value in ("100000", str(top + 1), "0"):
+        err = _fails([*base, "--workers", value], capsys)
+        assert err == f"error: --workers: expected 1-{top}, got {value}"
+    assert not out.exists()
+
+    class Stop(Exception):
+        pass
+
+    started = []
+
+    def pool(args, out, todo, workers, advance):
+        started.append(workers)
+        raise Stop
+
+    monkeypatch.setattr(_runner, "usable_cpus", lambda: 2)
+    monkeypatch.setattr(_runner, "_run_pool", pool)
+    lines = []
+    args = build_args(backend="pybullet", scorers=["fge"], estimators=["constant"], scenes=5)
+    with pytest.raises(Stop):
+        run_evaluation(args, tmp_path / "e", workers=top, progress=False, echo=lines.append)
+    assert started == [5]  # min(workers, scenes), as before
+    assert lines == [
+        f"warning: --workers {top}: 5 worker processes on 2 CPU(s); they share the CPUs (the "
+        "results are the same, the wall time longer: --workers 2 is usually fastest)"
+    ]
+    lines.clear()
+    with pytest.raises(Stop):  # no warning where the CPUs suffice
+        run_evaluation(args, tmp_path / "f", workers=2, progress=False, echo=lines.append)
+    assert started == [5, 2] and lines == []
 
 
 def test_a_damaged_scene_file_is_named_not_reported_as_ctrl_c(reference_run, tmp_path, capsys):

@@ -25,6 +25,20 @@ from typing import Any
 from .io import _signals_deferred
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask where the system has one)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def max_local_workers() -> int:
+    """The most local worker processes ``--workers`` takes: 64, or the CPU count where more
+    (each is a process with its own simulator and models: 100,000 would start as many)."""
+    return max(64, os.cpu_count() or 1)
+
+
 def _watch_parent(parent_pid: int, period_s: float = 0.5) -> None:
     """Exit this process as soon as ``parent_pid`` is no longer its parent (it died)."""
     while True:

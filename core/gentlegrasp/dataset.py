@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from ._progress import progress_bar
-from ._workers import worker_pool
+from ._workers import max_local_workers, worker_pool
 from .errors import UserError
 from .io import _signals_deferred, _terminate_raises, atomic_write_text, encode_png, write_png
 from .types import SceneSpec
@@ -524,7 +524,7 @@ def _check_args(args: GenerateArgs, workers: int) -> None:
 
     if not integer(args.scenes) or not 1 <= args.scenes <= MAX_SCENES:
         raise UserError(f"--scenes: expected 1-{MAX_SCENES}, got {args.scenes!r}")
-    max_workers = max(64, os.cpu_count() or 1)
+    max_workers = max_local_workers()
     if not integer(workers) or not 1 <= workers <= max_workers:
         raise UserError(f"--workers: expected 1-{max_workers}, got {workers!r}")
     if not integer(args.seed) or args.seed < 0:

@@ -190,10 +190,9 @@ def grasps_cmd(
     """Paired grasp evaluation (Tables 2-4, Figures 6 and 8): every scorer and estimator on the
     same seeded scenes; writes attempts.jsonl, summary.json/.md/.csv and figures into OUT.
     Resumable: the same command continues an interrupted run."""
-    from ._runner import run_evaluation
+    from ._runner import check_workers, run_evaluation
 
-    if workers is not None and workers < 1:
-        raise UserError(f"--workers: expected >= 1, got {workers}")
+    check_workers(workers, ray)
     if mode == "single":  # one item per scene, one attempt per (scorer, estimator)
         for opt, value in (("--bin-items", num_items), ("--cap", cap)):
             if value is not None:

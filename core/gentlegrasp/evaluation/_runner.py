@@ -40,13 +40,13 @@ from typing import Any
 import numpy as np
 
 from .._progress import progress_bar
-from .._workers import worker_pool
+from .._workers import max_local_workers, usable_cpus, worker_pool
 from ..errors import UserError
 from ..io import _terminate_raises, atomic_write_bytes, atomic_write_text, is_temporary
 from ..types import GripperSpec, SceneSpec
 from ._stages import StageSpec
 
-__all__ = ["EVAL_FORMAT", "EvalArgs", "run_evaluation", "scene_seed"]
+__all__ = ["EVAL_FORMAT", "EvalArgs", "check_workers", "run_evaluation", "scene_seed"]
 
 EVAL_FORMAT = "gentlegrasp.evaluate/1"
 #: Scenes whose images are kept for the Figure-6 sheet.
@@ -527,6 +527,18 @@ def _load_scene_npz(path: Path) -> dict[str, Any]:
         raise _damaged_scene(path, f"{type(e).__name__}: {e or 'empty or cut file'}") from None
 
 
+def check_workers(workers: int | None, ray: str | None) -> None:
+    """``--workers``: 1-:func:`~gentlegrasp._workers.max_local_workers` local processes (as
+    ``generate`` takes them), any number >= 1 of Ray actors (a cluster may have any number of
+    CPUs); a one-line :class:`UserError` otherwise."""
+    if workers is None:
+        return
+    if ray is not None and workers < 1:
+        raise UserError(f"--workers: expected an integer >= 1, got {workers}")
+    if ray is None and not 1 <= workers <= max_local_workers():
+        raise UserError(f"--workers: expected 1-{max_local_workers()}, got {workers}")
+
+
 def _cleanup_tmp(folder: Path) -> None:
     for p in folder.glob(".*.tmp"):
         p.unlink(missing_ok=True)
@@ -561,8 +573,7 @@ def run_evaluation(
             import_ray()  # the missing extra is reported before anything is written
         elif workers is None:
             workers = 1
-        if workers is not None and workers < 1:
-            raise UserError(f"--workers: expected >= 1, got {workers}")
+        check_workers(workers, ray)
         out = Path(out)
         check_out_dir(out, args)
         # the finished scenes are read back first, so a damaged file stops the run before any
@@ -645,6 +656,12 @@ def _run(
 
         workers = actors or _ray.cluster_cpus(session)
     n_workers = max(1, min(workers, len(todo)))
+    if session is None and n_workers > 1 and n_workers > usable_cpus():
+        echo(
+            f"warning: --workers {workers}: {n_workers} worker processes on {usable_cpus()} "
+            "CPU(s); they share the CPUs (the results are the same, the wall time longer: "
+            f"--workers {usable_cpus()} is usually fastest)"
+        )
     with progress_bar(enabled=progress) as bar:
         task = bar.add_task(
             f"{args.mode} / {args.backend.label}", total=args.scenes, completed=done0
