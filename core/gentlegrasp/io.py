@@ -32,6 +32,7 @@ __all__ = [
     "check_input_file",
     "check_replaceable",
     "decode_image",
+    "out_lock",
     "output_folder",
     "encode_png",
     "is_temporary",
@@ -536,6 +537,29 @@ def _out_lock(target: Path, out: str | Path, option: str, mounted: bool) -> Iter
             with contextlib.suppress(OSError):
                 os.unlink(path)
             os.close(fd)
+
+
+@contextlib.contextmanager
+def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
+    """The lock :func:`output_folder` holds, for a command that writes into ``out`` in place
+    (``evaluate grasps``, which resumes): a second command on the same ``out`` at the same time
+    is refused with the same one-line ``UserError``. Parent folders it makes for the lock file
+    are removed again if they are still empty at the end. Yields whether a lock is held."""
+    target = _folder_target(out, option)
+    created = []
+    p = target.parent
+    while not os.path.lexists(p) and p != p.parent:
+        created.append(p)
+        p = p.parent
+    with contextlib.suppress(OSError):  # unwritable: no lock; the command's writes say why
+        target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with _out_lock(target, out, option, target.is_dir() and _is_mount_point(target)) as held:
+            yield held
+    finally:
+        for c in created:  # innermost first; only while still empty
+            with contextlib.suppress(OSError):
+                os.rmdir(c)
 
 
 class _Cancelled(Exception):

@@ -42,7 +42,7 @@ import numpy as np
 from .._progress import progress_bar
 from .._workers import max_local_workers, usable_cpus, worker_pool
 from ..errors import UserError
-from ..io import _terminate_raises, atomic_write_bytes, atomic_write_text, is_temporary
+from ..io import _terminate_raises, atomic_write_bytes, atomic_write_text, is_temporary, out_lock
 from ..types import GripperSpec, SceneSpec
 from ._stages import StageSpec
 
@@ -575,11 +575,13 @@ def run_evaluation(
             workers = 1
         check_workers(workers, ray)
         out = Path(out)
-        check_out_dir(out, args)
-        # the finished scenes are read back first, so a damaged file stops the run before any
-        # work (and before a Ray starts)
-        kept = _read_done_scenes(out, args.scenes)
         with contextlib.ExitStack() as stack:
+            # a second command on the same --out at the same time is refused, as elsewhere
+            stack.enter_context(out_lock(out, "--out"))
+            check_out_dir(out, args)
+            # the finished scenes are read back first, so a damaged file stops the run before
+            # any work (and before a Ray starts)
+            kept = _read_done_scenes(out, args.scenes)
             session = None
             if ray is not None and len(kept) < args.scenes:
                 from .._ray import ray_session
@@ -624,6 +626,7 @@ def _remove_new_run(out: Path, *, remove_dir: bool) -> None:
 
     shutil.rmtree(out / "scenes", ignore_errors=True)
     (out / "manifest.json").unlink(missing_ok=True)
+    (out / "run.json").unlink(missing_ok=True)  # the failed invocation's record
     if remove_dir and out.is_dir() and not any(out.iterdir()):
         out.rmdir()
 
@@ -638,8 +641,6 @@ def _run(
     session: Any = None,
     actors: int | None = None,
 ) -> dict[str, Any]:
-    from ._summary import summarise, summary_csv, summary_markdown
-
     (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
     _cleanup_tmp(out / "scenes")
@@ -650,7 +651,6 @@ def _run(
 
     t0 = time.perf_counter()
     cpu0 = _cpu_seconds()
-    attempts_run = 0
     if session is not None:
         from .. import _ray
 
@@ -662,6 +662,53 @@ def _run(
             "CPU(s); they share the CPUs (the results are the same, the wall time longer: "
             f"--workers {usable_cpus()} is usually fastest)"
         )
+    try:
+        attempts_run = _run_todo(args, out, todo, done0, n_workers, progress, session)
+        wall = time.perf_counter() - t0
+        cpu = _cpu_seconds() - cpu0
+        summary, records = _write_summary(args, out, kept)
+    except BaseException as exc:  # a failed / interrupted invocation is recorded too
+        with contextlib.suppress(Exception):
+            new = sorted(_done_scenes(out, args.scenes) - set(kept))
+            attempts = sum(len(_read_scene(out, i)["attempts"]) for i in new)
+            wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
+            run = _run_record(wall, cpu, attempts, n_workers, session, len(new), done0)
+            _append_run(out, {**run, **_ended_by(exc)})
+        raise
+    run = _run_record(wall, cpu, attempts_run, n_workers, session, len(todo), done0)
+    _append_run(out, {**run, "ended": "completed"})
+    errors = [r for r in records if r["reason"] == "backend_error"]
+    if errors:
+        echo(
+            f"warning: {len(errors)} attempt(s) raised inside the backend (reason "
+            f"'backend_error', counted as failed grasps); first: scene {errors[0]['scene']}, "
+            f"{errors[0]['scorer']}/{errors[0]['estimator']}: {errors[0]['error']}"
+        )
+    per = f", {run['s_per_attempt']:.3f} s per attempt" if attempts_run else ""
+    if attempts_run and run["cpu_s_per_attempt"] is not None:
+        per += f" ({run['cpu_s_per_attempt']:.3f} CPU s)"
+    echo(
+        f"{len(todo)} scene(s), {attempts_run} attempt(s) in {wall:.1f} s wall with "
+        f"{n_workers} {'Ray actor' if session is not None else 'worker'}(s){per}; "
+        f"{len(records)} attempts in total"
+    )
+    return summary
+
+
+def _run_todo(
+    args: EvalArgs,
+    out: Path,
+    todo: list[int],
+    done0: int,
+    n_workers: int,
+    progress: bool,
+    session: Any,
+) -> int:
+    """Evaluate the scenes ``todo`` (in this process, ``n_workers`` local processes or Ray
+    actors); returns the attempts run."""
+    from .. import _ray
+
+    attempts_run = 0
     with progress_bar(enabled=progress) as bar:
         task = bar.add_task(
             f"{args.mode} / {args.backend.label}", total=args.scenes, completed=done0
@@ -698,8 +745,15 @@ def _run(
                     sys.modules["torch"].set_num_threads(prev)
         elif todo:
             attempts_run += _run_pool(args, out, todo, n_workers, lambda: bar.advance(task))
-    wall = time.perf_counter() - t0
-    cpu = _cpu_seconds() - cpu0
+    return attempts_run
+
+
+def _write_summary(
+    args: EvalArgs, out: Path, kept: dict[int, dict[str, Any]]
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """attempts.jsonl, summary.json/.md/.csv and the figures of every scene; returns the
+    summary and the attempt records."""
+    from ._summary import summarise, summary_csv, summary_markdown
 
     scenes = [kept[i] if i in kept else _read_scene(out, i) for i in range(args.scenes)]
     records = [r for s in scenes for r in s["attempts"]]
@@ -722,44 +776,55 @@ def _run(
     atomic_write_text(out / "summary.md", summary_markdown(summary))
     atomic_write_text(out / "summary.csv", summary_csv(summary))
     _figures(out, args, scenes, summary)
+    return summary, records
+
+
+def _run_record(
+    wall: float,
+    cpu: float | None,
+    attempts: int,
+    workers: int,
+    session: Any,
+    scenes_run: int,
+    done0: int,
+) -> dict[str, Any]:
+    """One invocation's entry of ``run.json``."""
+    if session is not None:  # Ray workers are not this process's children: not measured
+        cpu = None
+    return {
+        "wall_s": round(wall, 3),
+        "cpu_s": None if cpu is None else round(cpu, 3),
+        "cpu_s_per_attempt": round(cpu / attempts, 4) if attempts and cpu is not None else None,
+        "workers": workers,
+        "executor": "local" if session is None else "ray",
+        "scenes_run": scenes_run,
+        "attempts_run": attempts,
+        "s_per_attempt": round(wall / attempts, 4) if attempts else None,
+        "scenes_done_before": done0,
+    }
+
+
+def _ended_by(exc: BaseException) -> dict[str, Any]:
+    """How a failed invocation ended, for its ``run.json`` entry: ``interrupted`` (Ctrl-C),
+    ``terminated`` (SIGTERM / SIGHUP) or ``failed`` with the error's line."""
+    from ..errors import Terminated
+
+    if isinstance(exc, KeyboardInterrupt):
+        return {"ended": "interrupted"}
+    if isinstance(exc, Terminated):
+        return {"ended": "terminated"}
+    return {"ended": "failed", "error": (str(exc) or type(exc).__name__)[:500]}
+
+
+def _append_run(out: Path, run: dict[str, Any]) -> None:
+    """Append ``run`` to ``out/run.json`` (an unreadable one is started anew)."""
     runs = []
     if (out / "run.json").is_file():
         try:
             runs = json.loads((out / "run.json").read_text()).get("runs", [])
-        except (json.JSONDecodeError, AttributeError):
+        except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
             runs = []
-    if session is not None:  # Ray workers are not this process's children: not measured
-        cpu = None
-    run = {
-        "wall_s": round(wall, 3),
-        "cpu_s": None if cpu is None else round(cpu, 3),
-        "cpu_s_per_attempt": (
-            round(cpu / attempts_run, 4) if attempts_run and cpu is not None else None
-        ),
-        "workers": n_workers,
-        "executor": "local" if session is None else "ray",
-        "scenes_run": len(todo),
-        "attempts_run": attempts_run,
-        "s_per_attempt": round(wall / attempts_run, 4) if attempts_run else None,
-        "scenes_done_before": done0,
-    }
     atomic_write_text(out / "run.json", json.dumps({"runs": [*runs, run]}, indent=1))
-    errors = [r for r in records if r["reason"] == "backend_error"]
-    if errors:
-        echo(
-            f"warning: {len(errors)} attempt(s) raised inside the backend (reason "
-            f"'backend_error', counted as failed grasps); first: scene {errors[0]['scene']}, "
-            f"{errors[0]['scorer']}/{errors[0]['estimator']}: {errors[0]['error']}"
-        )
-    per = f", {run['s_per_attempt']:.3f} s per attempt" if attempts_run else ""
-    if attempts_run and run["cpu_s_per_attempt"] is not None:
-        per += f" ({run['cpu_s_per_attempt']:.3f} CPU s)"
-    echo(
-        f"{len(todo)} scene(s), {attempts_run} attempt(s) in {wall:.1f} s wall with "
-        f"{n_workers} {'Ray actor' if session is not None else 'worker'}(s){per}; "
-        f"{len(records)} attempts in total"
-    )
-    return summary
 
 
 def _figures(out: Path, args: EvalArgs, scenes: list[dict[str, Any]], summary: dict) -> None:
