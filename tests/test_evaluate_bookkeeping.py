@@ -132,3 +132,33 @@ def test_a_second_command_on_the_same_out_is_refused(world, tmp_path, capsys):
     assert not lock.exists()  # removed by its holder
     assert _main(_argv(out, scenes=1), capsys)[0] == 0  # once it is free, the resume runs
     assert not lock.exists()  # and removed after this command too
+
+
+def test_a_deleted_figure_scene_npz_is_named_on_resume_and_the_advice_works(
+    world, tmp_path, capsys
+):
+    """Was: after `rm OUT/scenes/000003.npz` a resume exited 0 with a figure6 of one scene
+    fewer (281 KB instead of 387 KB), while a 0-byte .npz was an error. Now the missing file is
+    one line naming it, exit 2, nothing changed; deleting the scene's .json as it says
+    evaluates the scene anew, and the summary is the uninterrupted one."""
+    out = tmp_path / "e"
+    assert _main(_argv(out, scenes=5), capsys)[0] == 0  # scenes 0-3 have images, 4 has none
+    scenes = out / "scenes"
+    assert sorted(p.name for p in scenes.glob("*.npz")) == [f"{i:06d}.npz" for i in range(4)]
+    summary = json.loads((out / "summary.json").read_text())
+    assert _main(_argv(out, scenes=5), capsys)[0] == 0  # a complete folder resumes as it was
+    (scenes / "000003.npz").unlink()
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    code, text = _main(_argv(out, scenes=5), capsys)
+    assert code == 2
+    assert text.strip() == (
+        f"error: {scenes / '000003.npz'}: missing (the Figure-6 images of scene 3, written with "
+        f"000003.json); delete {scenes / '000003.json'}, then run the same command again to "
+        "evaluate scene 3 anew"
+    )
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
+    (scenes / "000003.json").unlink()
+    code, text = _main(_argv(out, scenes=5), capsys)
+    assert code == 0 and "resuming, 4/5 scenes already done" in text, text
+    assert (scenes / "000003.npz").is_file()
+    assert json.loads((out / "summary.json").read_text()) == summary

@@ -269,6 +269,12 @@ def _read_done_scenes(out: Path, scenes: int) -> dict[int, dict[str, Any]]:
         npz = _scene_path(out, i).with_suffix(".npz")
         if i < FIGURE_SCENES and npz.exists():
             _load_scene_npz(npz)
+        elif i < FIGURE_SCENES and kept[i]["attempts"]:  # its images were captured and written
+            raise UserError(  # before the .json: deleted since (figure6 would lack the scene)
+                f"{npz}: missing (the Figure-6 images of scene {i}, written with "
+                f"{_scene_path(out, i).name}); delete {_scene_path(out, i)}, then run the same "
+                f"command again to evaluate scene {i} anew"
+            )
     return kept
 
 
