@@ -539,6 +539,16 @@ def _out_lock(target: Path, out: str | Path, option: str, mounted: bool) -> Iter
             os.close(fd)
 
 
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and its parents that do not exist yet, innermost first (what a ``mkdir
+    -p`` makes, to be removed again while still empty)."""
+    missing = []
+    while not os.path.lexists(folder) and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
 @contextlib.contextmanager
 def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
     """The lock :func:`output_folder` holds, for a command that writes into ``out`` in place
@@ -546,11 +556,7 @@ def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
     is refused with the same one-line ``UserError``. Parent folders it makes for the lock file
     are removed again if they are still empty at the end. Yields whether a lock is held."""
     target = _folder_target(out, option)
-    created = []
-    p = target.parent
-    while not os.path.lexists(p) and p != p.parent:
-        created.append(p)
-        p = p.parent
+    created = _missing_folders(target.parent)
     with contextlib.suppress(OSError):  # unwritable: no lock; the command's writes say why
         target.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -606,10 +612,7 @@ def output_folder(
             where = target if mounted else target.parent
             with _signals_deferred():
                 try:
-                    p = where
-                    while not os.path.lexists(p) and p != p.parent:
-                        created.append(p)
-                        p = p.parent
+                    created = _missing_folders(where)
                     where.mkdir(parents=True, exist_ok=True)
                     locked = lock.enter_context(_out_lock(target, out, option, mounted))
                     tmp = Path(
