@@ -12,7 +12,7 @@ import click
 from gentlegrasp.errors import UserError
 from gentlegrasp.io import is_temporary
 
-from ._config import PRESETS
+from ._config import MAX_THREADS, PRESETS
 
 DEFAULT_PRESET = "cpu"
 
@@ -27,16 +27,20 @@ def _number(
     *,
     lo: float | None = None,
     lo_open: bool = False,
+    hi: float | None = None,
 ) -> Any:
     """A click callback parsing an int / finite float option; a bad value is a one-line
-    :class:`UserError` (``--lr: expected a finite number > 0, got 'nan'``), exit status 2."""
+    :class:`UserError` (``--lr: expected a finite number > 0, got 'nan'``; with ``hi``:
+    ``--threads: expected an integer 1-256, got '100000'``), exit status 2."""
 
     def callback(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
         if value is None:
             return None
         name = param.opts[0] if param.opts else str(param.name)
         what = "an integer" if kind is int else "a finite number"
-        if lo is not None:
+        if lo is not None and hi is not None and not lo_open:
+            what += f" {lo:g}-{hi:g}"
+        elif lo is not None:
             what += f" {'>' if lo_open else '>='} {lo:g}"
         try:
             v = kind(value)
@@ -44,15 +48,15 @@ def _number(
             raise UserError(f"{name}: expected {what}, got {value!r}") from None
         if kind is float and not math.isfinite(v):
             raise UserError(f"{name}: expected {what}, got {value!r}")
-        if lo is not None and (v <= lo if lo_open else v < lo):
+        if (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and v > hi):
             raise UserError(f"{name}: expected {what}, got {value!r}")
         return v
 
     return callback
 
 
-def _int_opt(*decls: str, lo: int | None = None, **kw: Any) -> Any:
-    return click.option(*decls, type=str, metavar="N", callback=_number(int, lo=lo), **kw)
+def _int_opt(*decls: str, lo: int | None = None, hi: int | None = None, **kw: Any) -> Any:
+    return click.option(*decls, type=str, metavar="N", callback=_number(int, lo=lo, hi=hi), **kw)
 
 
 def _float_opt(*decls: str, lo: float | None = None, lo_open: bool = False, **kw: Any) -> Any:
@@ -396,7 +400,7 @@ def _check_resume(
 @click.option(
     "--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True
 )
-@_int_opt("--threads", lo=1, help="torch CPU threads")
+@_int_opt("--threads", lo=1, hi=MAX_THREADS, help=f"torch CPU threads, 1-{MAX_THREADS}")
 @click.option(
     "--amp",
     type=click.Choice(["auto", "off", "bf16", "fp16"]),
@@ -569,6 +573,27 @@ def train_cmd(
         raise SystemExit(130)
 
 
+def _check_folder(path: Path) -> None:
+    """A dataset folder's ``dataset.json`` (a file or a missing folder said in words)."""
+    from ._data import read_dataset_meta
+
+    if path.exists() and not path.is_dir():
+        raise ValueError("is a file, not a dataset folder (one made by `gentlegrasp generate`)")
+    if not path.is_dir():
+        raise ValueError("dataset folder not found")
+    read_dataset_meta(path)
+
+
+def _check_option_value(option: str, value: Path, check: Any) -> Any:
+    """``check(value)``; its ``ValueError`` as a one-line :class:`UserError` naming ``option``
+    and ``value`` (``--checkpoint nowhere: checkpoint not found; expected ...``)."""
+    try:
+        return check(value)
+    except ValueError as e:
+        msg = str(e).removeprefix(f"{value}: ")
+        raise UserError(f"{option} {value}: {msg}") from None
+
+
 #: what ``evaluate stiffness`` writes into --out
 METRICS_FILE = "stiffness_metrics.json"
 
@@ -648,7 +673,7 @@ def evaluate_group() -> None:
     help="for every row [checkpoints: the depth they were trained on; estimators: auto = "
     "depth_noisy.png if there, the sensor's depth in the pipeline]",
 )
-@_int_opt("--threads", lo=1, help="torch CPU threads")
+@_int_opt("--threads", lo=1, hi=MAX_THREADS, help=f"torch CPU threads, 1-{MAX_THREADS}")
 @_user_errors
 def evaluate_stiffness_cmd(
     data: Path,
@@ -693,7 +718,7 @@ def evaluate_stiffness_cmd(
     from gentlegrasp.pipeline import check_out_dir
     from gentlegrasp.truth import oracle_label
 
-    from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE
+    from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE, check_checkpoint_header
     from ._evaluate import (
         PAPER_TABLE1,
         check_data_folder,
@@ -708,19 +733,24 @@ def evaluate_stiffness_cmd(
     _check_metrics_out(out, data)
     if batch_size > MAX_BATCH_SIZE:  # the estimator's limit, named here with its option
         raise UserError(f"--batch-size: expected 1-{MAX_BATCH_SIZE}, got {batch_size}")
-    if train_data is not None and not train_data.is_dir():
-        raise UserError(f"--train-data {train_data}: dataset folder not found")
     from gentlegrasp.evaluation import check_labels, parse_stage
     from gentlegrasp.plugins import get_registry
 
     reg = get_registry()  # every --estimator resolved and validated before anything runs
     stages = [parse_stage(v, "stiffness_estimators", reg, option="--estimator") for v in estimators]
     check_labels("--estimator", stages)
+    paths = list(checkpoints) or ([] if stages else [DEFAULT_CHECKPOINT])
+    for ck in paths:  # every header before the first row runs (no torch; the tensors: on load)
+        _check_option_value("--checkpoint", ck, check_checkpoint_header)
+    median, source = None, None
+    if train_data is not None:  # its dataset.json, samples and median before any row runs
+        _check_option_value("--train-data", train_data, _check_folder)
+        median = _check_option_value("--train-data", train_data, item_median_from_data)
+        source = f"median of --train-data {train_data}"
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
-    paths = list(checkpoints) or ([] if stages else [DEFAULT_CHECKPOINT])
     results = [
         evaluate_checkpoint(
             data,
@@ -743,10 +773,7 @@ def evaluate_stiffness_cmd(
         )
         for st in stages
     ]
-    median, source = None, None
-    if train_data is not None:
-        median, source = item_median_from_data(train_data), f"median of --train-data {train_data}"
-    else:
+    if train_data is None:
         for r in results:
             if r["item_median"] is not None:
                 median = r["item_median"]
