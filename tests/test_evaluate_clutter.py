@@ -16,6 +16,7 @@ from gentlegrasp import (
     ItemPose,
     SceneSpec,
     SceneState,
+    grasp_pose_cam,
 )
 from gentlegrasp.evaluation import Stages, run_clutter_episode
 
@@ -93,6 +94,12 @@ class Cam:
         return Frame(np.zeros((16, 16, 3), np.uint8), z, self.intrinsics, np.eye(4), seg)
 
 
+def _grasp(frame, row, col, angle, score) -> GraspCandidate:
+    """A candidate at (row, col) whose pose_world is that grasp (the core checks it)."""
+    T = grasp_pose_cam(col, row, angle, 0.45, frame)
+    return GraspCandidate(row, col, angle, 0.08, 0.45, score, pose_world=frame.T_world_cam @ T)
+
+
 class OneGrasp:
     def __init__(self, none: bool = False) -> None:
         self.none = none
@@ -100,7 +107,7 @@ class OneGrasp:
     def score(self, frame, stiffness, gripper):
         if self.none:
             return []
-        return [GraspCandidate(8, 8, 0.0, 0.08, 0.45, 1.0, pose_world=np.eye(4))]
+        return [_grasp(frame, 8, 8, 0.0, 1.0)]
 
 
 def _stages(backend, scorer=None) -> Stages:
@@ -262,9 +269,9 @@ class Ranked:
 
     def score(self, frame, stiffness, gripper):
         return [
-            GraspCandidate(8, 8, 0.0, 0.08, 0.45, 1.0, pose_world=np.eye(4)),
-            GraspCandidate(11, 5, np.radians(10.0), 0.08, 0.45, 0.9, pose_world=np.eye(4)),
-            GraspCandidate(2, 2, np.pi / 2, 0.08, 0.45, 0.8, pose_world=np.eye(4)),
+            _grasp(frame, 8, 8, 0.0, 1.0),
+            _grasp(frame, 11, 5, np.radians(10.0), 0.9),
+            _grasp(frame, 2, 2, np.pi / 2, 0.8),
         ]
 
 

@@ -55,7 +55,10 @@ class BadEstimator:
 
 
 class ScOpts(StrictModel):
-    bad: Literal["none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty"] = "none"
+    bad: Literal[
+        "none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty",
+        "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel",
+    ] = "none"
 
 
 class BadScorer:
@@ -79,10 +82,23 @@ class BadScorer:
         T = grasp_pose_cam(float(c), float(r), 0.0, z, frame)
         row, col = (10_000, -5) if bad == "outside" else (int(r), int(c))
         row = float("nan") if bad == "nanrow" else row
+        pose = frame.T_world_cam @ T
+        if bad == "liar":  # claims the pixel 8 columns away, executes the nearest pixel
+            col = int(c) + 8 if c + 8 < frame.shape[1] else int(c) - 8
+        if bad == "deeper":  # the claimed depth 5 mm above the executed fingertips
+            z -= 0.005
+        if bad == "tilted":  # approach tilted by 3 degrees about the closing axis
+            a = np.radians(3.0)
+            R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+            pose[:3, :3] = pose[:3, :3] @ R
+        if bad == "subpixel":  # posed at a sub-pixel centre, closing axis turned by pi: fine
+            pose = frame.T_world_cam @ grasp_pose_cam(c + 0.4, r - 0.4, np.pi, z, frame)
         g = GraspCandidate(
             row, col, 0.0, 0.05, z, 1.0, pose_cam=T,
-            pose_world=None if bad == "nopose" else frame.T_world_cam @ T,
+            pose_world=None if bad == "nopose" else pose,
         )
+        if bad in ("nanscore", "nandepth"):  # past the constructor's checks
+            object.__setattr__(g, bad[3:], float("nan"))
         if bad == "dict":
             return [g.to_dict()]
         return (g,) if bad == "tuple" else [g]
@@ -128,7 +144,22 @@ CASES = {
     ("sc", "nopose"): (1, ": score() returned candidate 0 without pose_world"),
     ("sc", "outside"): (1, ": score() returned candidate 0 centred at pixel (row 10000, col -5)"),
     ("sc", "nanrow"): (1, ": score() returned candidate 0 centred at pixel (row nan,"),
+    ("sc", "nanscore"): (
+        1,
+        ": score() returned candidate 0 with an invalid field: GraspCandidate.score: expected a "
+        "finite number, got nan",
+    ),
+    ("sc", "nandepth"): (
+        1,
+        ": score() returned candidate 0 with an invalid field: GraspCandidate.depth: expected a "
+        "positive finite number, got nan",
+    ),
+    ("sc", "liar"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
+    ("sc", "deeper"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
+    ("sc", "tilted"): (1, "approach 3.00 deg, closing axis 0.00 deg off; allowed "),
 }
+#: the pose_world checks: only where a grasp is executed
+POSE_CASES = (("sc", "nopose"), ("sc", "liar"), ("sc", "deeper"), ("sc", "tilted"))
 IDS = [f"{s}-{b}" for s, b in CASES]
 
 
@@ -228,8 +259,9 @@ DEPTH = ["--depth", REPO / "tests/data/real/depth_000.png"]
 DEPTH += ["--intrinsics", REPO / "tests/data/real/intrinsics.json"]
 
 
-#: detect executes nothing, so a candidate without pose_world is fine there (tested below)
-DETECT_CASES = [c for c in CASES if c != ("sc", "nopose")]
+#: detect executes nothing, so a candidate without pose_world, or with one that is not its
+#: grasp, is fine there (tested below)
+DETECT_CASES = [c for c in CASES if c not in POSE_CASES]
 
 
 @pytest.mark.parametrize("case", DETECT_CASES, ids=[f"{s}-{b}" for s, b in DETECT_CASES])
@@ -246,16 +278,94 @@ def test_detect(world, tmp_path, monkeypatch, capsys, case):
     assert not (tmp_path / "out").exists()
 
 
-def test_pose_world_is_needed_only_where_a_grasp_is_executed(world, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("bad", [b for _, b in POSE_CASES])
+def test_pose_world_is_needed_only_where_a_grasp_is_executed(
+    world, tmp_path, monkeypatch, capsys, bad
+):
     """Review: perception-only `run` (nothing executed) and `detect` refused a scorer's
-    candidates without pose_world, which only a backend's execute() needs."""
-    stages = "scorer: {type: bad_sc, bad: nopose}\nexecute: {enabled: false}\n"
+    candidates without pose_world, which only a backend's execute() needs; nor do they check
+    that pose_world is the candidate's grasp."""
+    stages = f"scorer: {{type: bad_sc, bad: {bad}}}\nexecute: {{enabled: false}}\n"
     cfg = _fake_config(tmp_path / "cfg.yaml", stages)
     assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
     assert (tmp_path / "r" / "result.json").exists()
-    res = _detect_bad_scorer("nopose", tmp_path, monkeypatch, capsys)
+    res = _detect_bad_scorer(bad, tmp_path, monkeypatch, capsys)
     assert res[0] == 0, res
     assert (tmp_path / "d" / "candidates.json").exists()
+
+
+def test_a_sub_pixel_pose_and_a_closing_axis_turned_by_pi_are_the_candidates_grasp(
+    world, tmp_path, capsys
+):
+    """pose_world at (col + 0.4, row - 0.4) with the closing axis reversed: within the
+    tolerance (whole-pixel row/col; a parallel gripper closes the same either way), accepted
+    by an executing `run`, `evaluate grasps` and `demo`."""
+    sc = "{type: bad_sc, bad: subpixel}"
+    cfg = _fake_config(tmp_path / "cfg.yaml", f"scorer: {sc}\n")
+    assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
+    assert json.loads((tmp_path / "r" / "result.json").read_text())["outcome"] is not None
+    (tmp_path / "s.yaml").write_text(sc)
+    res = run_main(
+        ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
+        + ["--scorer", tmp_path / "s.yaml", "--estimator", "bad_est", "--no-progress"]
+        + ["--out", tmp_path / "ev"],
+        capsys,
+    )
+    assert res[0] == 0, res
+    cfg = _fake_config(tmp_path / "demo.yaml", f"scorer: {sc}\ncompare:\n  other: {sc}\n")
+    res = run_main(
+        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "demo"], capsys
+    )
+    assert res[0] == 0, res
+
+
+def test_the_pose_world_tolerances(fake_frame):
+    """`StageCalls.check_pose_world` against poses moved by hand: 2 mm + 1 px across the
+    optical axis, 2 mm along it, 1 degree for the approach and the closing axis."""
+    import numpy as np
+
+    from gentlegrasp import GraspCandidate, grasp_pose_cam
+    from gentlegrasp.pipeline import StageCalls
+
+    f = fake_frame
+    row, col, z = 20, 30, 0.5
+    px = z / min(f.intrinsics.fx, f.intrinsics.fy)  # one pixel's footprint at z, metres
+    T = grasp_pose_cam(col, row, 0.0, z, f)
+
+    def check(dx=0.0, dz=0.0, tilt=0.0, turn=0.0):
+        P = T.copy()
+        P[:3, 3] += (dx, 0.0, dz)  # the camera frame is the pose's own (angle 0)
+        a, b = np.radians(tilt), np.radians(turn)
+        tilt_x = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+        turn_z = np.array([[np.cos(b), -np.sin(b), 0], [np.sin(b), np.cos(b), 0], [0, 0, 1]])
+        P[:3, :3] = P[:3, :3] @ tilt_x @ turn_z
+        c = GraspCandidate(row, col, 0.0, 0.05, z, 1.0, pose_world=f.T_world_cam @ P)
+        try:
+            StageCalls().check_candidates("scorer", [c], f)
+        except StageError as e:
+            assert e.exit_code == 1
+            return str(e)
+        return None
+
+    assert check() is None
+    for ok, bad in (
+        (dict(dx=0.002 + 0.99 * px), dict(dx=0.002 + 1.01 * px)),
+        (dict(dx=-0.002 - 0.99 * px), dict(dx=-0.002 - 1.01 * px)),
+        (dict(dz=0.0019), dict(dz=0.0021)),
+        (dict(dz=-0.0019), dict(dz=-0.0021)),
+        (dict(tilt=0.99), dict(tilt=1.01)),
+        (dict(turn=0.99), dict(turn=1.01)),
+        (dict(turn=180.99), dict(turn=181.01)),
+    ):
+        assert check(**ok) is None, ok
+        line = check(**bad)
+        assert line is not None, bad
+        assert line.startswith("scorer: score() returned candidate 0 whose pose_world (origin ")
+        assert f"allowed {1000 * (0.002 + px):.1f} mm across (2 mm + 1 px" in line, line
+        assert "2 mm along, 1 deg" in line and len(line.splitlines()) == 1
+    line = check(dx=0.1)
+    want = f.T_world_cam @ T
+    assert f"(origin [{', '.join(f'{v:.4f}' for v in want[:3, 3])}] m): 100.0 mm across" in line
 
 
 def _detect_bad_scorer(bad: str, tmp_path, monkeypatch, capsys):

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import check_positive
 from .config import PipelineConfig, check_scene_file, clip
 from .depthio import write_depth_png
 from .errors import ConfigError, StageError, UserError
@@ -56,12 +57,16 @@ from .types import (
     SceneSpec,
     SceneState,
     StiffnessMap,
+    grasp_pose_cam,
 )
 
 __all__ = [
     "STAGES",
     "Pipeline",
     "PipelineResult",
+    "POSE_TOL_DEG",
+    "POSE_TOL_M",
+    "POSE_TOL_PX",
     "StageCalls",
     "StageError",
     "build_checked",
@@ -311,6 +316,22 @@ def _stage_failure(who: str, step: str, exc: BaseException) -> StageError:
     )
 
 
+#: How far a candidate's ``pose_world`` may lie from the grasp its own image fields give
+#: (``frame.T_world_cam @ grasp_pose_cam(col, row, angle, depth, frame)``) where a backend
+#: executes it: the origins within ``POSE_TOL_M`` along the camera's optical axis (``depth``)
+#: and ``POSE_TOL_M`` plus ``POSE_TOL_PX`` pixels' footprint at that depth across it
+#: (``row``/``col`` are whole pixels, a scorer may pose a sub-pixel centre), the approach and
+#: closing axes within ``POSE_TOL_DEG``. The bundled scorers stay within 0.69 px across (at
+#: most 0.71 from rounding to the pixel), below 1e-13 mm along and 1.2e-6 degrees (docs/plugins.md).
+POSE_TOL_M = 0.002
+POSE_TOL_PX = 1.0
+POSE_TOL_DEG = 1.0
+
+
+def _xyz(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{float(x):.4f}" for x in v) + "]"
+
+
 _FAMILY_KIND = {
     "backends": "backend",
     "sensors": "sensor",
@@ -363,7 +384,9 @@ class StageCalls:
     :class:`StageError` naming the stage and its plugin: an exception raised in the call exits
     with 2 when it points at the input (``ValueError``, ``OSError``, a user error) and 1
     otherwise; a bad return value (wrong type, a stiffness map of the wrong shape or with NaN,
-    a candidate without ``pose_world`` or with its centre outside the image) exits with 1.
+    a candidate whose fields no longer pass their checks, with its centre outside the image, or,
+    where it may be executed, without ``pose_world`` or with one that is not the grasp of its
+    own ``row``/``col``/``angle``/``depth``) exits with 1.
     """
 
     def __init__(self, who: dict[Any, str] | None = None) -> None:
@@ -407,13 +430,25 @@ class StageCalls:
     def check_candidates(
         self, key: Any, cands: Any, frame: Frame, *, executed: bool = True
     ) -> list[GraspCandidate]:
-        """What ``score(frame, ...)`` returned: a list (or tuple) of GraspCandidates, each with
-        its pixel centre inside the image and, when a backend may execute it (``executed``;
-        not in a perception-only ``run`` or in ``detect``), a ``pose_world``."""
+        """What ``score(frame, ...)`` returned: a list (or tuple) of GraspCandidates, each
+        passing its own checks again (finite ``score``, ``angle`` in [0, pi), positive
+        ``opening``, valid poses: a field set after construction, e.g. with
+        ``object.__setattr__``, is caught here) with a positive finite ``depth``, its pixel
+        centre inside the image and, when a backend may execute it (``executed``; not in a
+        perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
+        image fields (:meth:`check_pose_world`)."""
         self.expect(key, "score()", cands, (list, tuple))
         H, W = frame.shape
         for i, c in enumerate(cands):
             self.expect(key, "score()", c, GraspCandidate)
+            try:  # the constructor's checks, however the object was built or changed since
+                c.__post_init__()
+                check_positive("GraspCandidate.depth", float(c.depth))
+            except (TypeError, ValueError) as exc:
+                detail = " ".join(str(exc).split())
+                raise self.bad_return(
+                    key, f"score() returned candidate {i} with an invalid field: {detail}"
+                ) from None
             if executed and c.pose_world is None:
                 raise self.bad_return(
                     key,
@@ -432,7 +467,44 @@ class StageCalls:
                     f"{c.col!r}), outside the {H} x {W} image (rows 0-{H - 1}, columns "
                     f"0-{W - 1})",
                 )
+            if executed:
+                self.check_pose_world(key, i, c, frame)
         return list(cands)
+
+    def check_pose_world(self, key: Any, i: int, c: GraspCandidate, frame: Frame) -> None:
+        """Candidate ``i``'s ``pose_world`` (what a backend executes) is the grasp that its
+        ``row``/``col``/``angle``/``depth`` describe (what the metrics measure): the pose
+        ``frame.T_world_cam @ grasp_pose_cam(col, row, angle, depth, frame)`` within
+        :data:`POSE_TOL_M`, :data:`POSE_TOL_PX` and :data:`POSE_TOL_DEG` (the closing axis as
+        a line: a parallel gripper turned by pi closes the same way)."""
+        got = c.pose_world
+        if got is None:
+            return
+        want = frame.T_world_cam @ grasp_pose_cam(c.col, c.row, c.angle, c.depth, frame)
+        K = frame.intrinsics
+        across_tol = POSE_TOL_M + POSE_TOL_PX * float(c.depth) / min(K.fx, K.fy)
+        off = frame.T_world_cam[:3, :3].T @ (got[:3, 3] - want[:3, 3])  # in the camera frame
+        across, along = math.hypot(off[0], off[1]), abs(float(off[2]))
+        approach = math.degrees(math.acos(np.clip(got[:3, 2] @ want[:3, 2], -1.0, 1.0)))
+        closing = math.degrees(math.acos(np.clip(abs(got[:3, 0] @ want[:3, 0]), 0.0, 1.0)))
+        if (
+            across <= across_tol
+            and along <= POSE_TOL_M
+            and approach <= POSE_TOL_DEG
+            and closing <= POSE_TOL_DEG
+        ):
+            return
+        raise self.bad_return(
+            key,
+            f"score() returned candidate {i} whose pose_world (origin {_xyz(got[:3, 3])} m) is "
+            f"not the grasp of its row {c.row}, col {c.col}, angle {float(c.angle):.4f}, depth "
+            f"{float(c.depth):.4f} (origin {_xyz(want[:3, 3])} m): {1000 * across:.1f} mm "
+            f"across and {1000 * along:.1f} mm along the optical axis, approach "
+            f"{approach:.2f} deg, closing axis {closing:.2f} deg off; allowed {1000 * across_tol:.1f}"
+            f" mm across ({1000 * POSE_TOL_M:g} mm + {POSE_TOL_PX:g} px at that depth), "
+            f"{1000 * POSE_TOL_M:g} mm along, {POSE_TOL_DEG:g} deg (pose_world = "
+            "frame.T_world_cam @ gentlegrasp.grasp_pose_cam(col, row, angle, depth, frame))",
+        )
 
     def reset(self, key: Any, backend: Backend, scene: SceneSpec | SceneState) -> SceneState:
         """``backend.reset(scene)``, called and checked."""
