@@ -2,8 +2,10 @@
 plugin, in `run`, `evaluate grasps`, `detect` and `demo` (one core helper,
 `gentlegrasp.pipeline.StageCalls`): an exception raised in the plugin exits with 2 when it
 points at the input (ValueError, OSError, a user error) and 1 otherwise; a bad return value
-(wrong type, a map of the wrong shape or with NaN, a candidate without `pose_world` or centred
-outside the image) exits with 1 everywhere; a tuple of candidates is accepted everywhere."""
+(wrong type, a map of the wrong shape or with NaN, a candidate centred outside the image or
+with a field set past the constructor's checks (a NaN score or depth) and, where it is
+executed, one without `pose_world` or with a `pose_world` that is not the grasp of its
+row/col/angle/depth) exits with 1 everywhere; a tuple of candidates is accepted everywhere."""
 
 from __future__ import annotations
 
