@@ -485,8 +485,8 @@ class StageCalls:
         across_tol = POSE_TOL_M + POSE_TOL_PX * float(c.depth) / min(K.fx, K.fy)
         off = frame.T_world_cam[:3, :3].T @ (got[:3, 3] - want[:3, 3])  # in the camera frame
         across, along = math.hypot(off[0], off[1]), abs(float(off[2]))
-        approach = math.degrees(math.acos(np.clip(got[:3, 2] @ want[:3, 2], -1.0, 1.0)))
-        closing = math.degrees(math.acos(np.clip(abs(got[:3, 0] @ want[:3, 0]), 0.0, 1.0)))
+        approach = math.degrees(math.acos(max(-1.0, min(1.0, float(got[:3, 2] @ want[:3, 2])))))
+        closing = math.degrees(math.acos(min(1.0, abs(float(got[:3, 0] @ want[:3, 0])))))
         if (
             across <= across_tol
             and along <= POSE_TOL_M
