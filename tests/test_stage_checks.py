@@ -232,12 +232,7 @@ def test_evaluate_grasps(world, tmp_path, capsys, case):
     code, want = CASES[case]
     label = "--estimator e: " + WHO_EST if case[0] == "est" else "--scorer s: " + WHO_SC
     out = tmp_path / "ev"
-    res = run_main(
-        ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
-        + ["--scorer", tmp_path / "s.yaml", "--estimator", tmp_path / "e.yaml"]
-        + ["--no-progress", "--out", out],
-        capsys,
-    )
+    res = _evaluate_fake(tmp_path / "s.yaml", tmp_path / "e.yaml", out, capsys)
     _one_line(*res, code, f"error: {label}", want)
     assert not out.exists()  # a run that failed before its first scene leaves no trace
 
@@ -307,12 +302,7 @@ def test_a_sub_pixel_pose_and_a_closing_axis_turned_by_pi_are_the_candidates_gra
     assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
     assert json.loads((tmp_path / "r" / "result.json").read_text())["outcome"] is not None
     (tmp_path / "s.yaml").write_text(sc)
-    res = run_main(
-        ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
-        + ["--scorer", tmp_path / "s.yaml", "--estimator", "bad_est", "--no-progress"]
-        + ["--out", tmp_path / "ev"],
-        capsys,
-    )
+    res = _evaluate_fake(tmp_path / "s.yaml", "bad_est", tmp_path / "ev", capsys)
     assert res[0] == 0, res
     cfg = _fake_config(tmp_path / "demo.yaml", f"scorer: {sc}\ncompare:\n  other: {sc}\n")
     res = run_main(
@@ -370,6 +360,15 @@ def test_the_pose_world_tolerances(fake_frame):
     assert f"(origin [{', '.join(f'{v:.4f}' for v in want[:3, 3])}] m): 100.0 mm across" in line
 
 
+def _evaluate_fake(scorer, estimator, out: Path, capsys):
+    """``evaluate grasps`` on one 64 px scene of the fake world."""
+    return run_main(
+        ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
+        + ["--scorer", scorer, "--estimator", estimator, "--no-progress", "--out", out],
+        capsys,
+    )
+
+
 def _detect_bad_scorer(bad: str, tmp_path, monkeypatch, capsys):
     """``detect`` of the test depth image with ``bad_sc`` misbehaving as ``bad``, into
     ``tmp_path / "d"``."""
@@ -386,12 +385,7 @@ def test_a_tuple_of_candidates_is_accepted_everywhere(world, tmp_path, monkeypat
     (tmp_path / "s.yaml").write_text("{type: bad_sc, bad: tuple}")
     cfg = _fake_config(tmp_path / "cfg.yaml", "scorer: {type: bad_sc, bad: tuple}\n")
     assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
-    res = run_main(
-        ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
-        + ["--scorer", tmp_path / "s.yaml", "--estimator", "bad_est", "--no-progress"]
-        + ["--out", tmp_path / "ev"],
-        capsys,
-    )
+    res = _evaluate_fake(tmp_path / "s.yaml", "bad_est", tmp_path / "ev", capsys)
     assert res[0] == 0, res
     res = _detect_bad_scorer("tuple", tmp_path, monkeypatch, capsys)
     assert res[0] == 0, res
