@@ -495,7 +495,10 @@ def test_evaluation_folder_opens_scenes_attempts_and_outcomes(tmp_path, server_o
     assert col.kind == "evaluation" and col.names == ["000000 (frame)", "000001"]
     sc = col.scene("000000 (frame)")
     assert list(sc.picks) == ["fge / pix2stiffness", "eq8 / pix2stiffness"]
-    assert "snack_box" in sc.note and "estimated stiffness: pix2stiffness" in sc.note
+    assert (
+        "snack_box" in sc.note
+        and "estimated stiffness shown: pix2stiffness (also kept: blind)" in sc.note
+    )
     np.testing.assert_allclose(sc.arrays["stiffness"], (sc.arrays["segmentation"] > 0) * 0.6)
     o = sc.picks["eq8 / pix2stiffness"].result["outcomes"][0]
     assert o["success"] is False and o["l_c_m"] == pytest.approx(0.060)

@@ -13,7 +13,7 @@ import numpy as np
 from ..types import GraspCandidate
 from . import colors
 from .geometry import UNIT_CUBE, camera_views, frustum_boxes, gripper_boxes, transform
-from .sources import Collection, Scene
+from .sources import Collection, Scene, _number
 from .text import PanelText
 
 #: Opacity of the candidates that are not selected.
@@ -118,10 +118,22 @@ def _fmt(v: Any, scale: float = 1.0, unit: str = "", spec: str = ".2f") -> str:
     return "n/a" if v is None else str(v)[:60]
 
 
-def describe_outcome(o: dict[str, Any] | None) -> str:
-    """Markdown of a GraspOutcome.to_dict (or why there is none)."""
+#: Why a candidate has no outcome (the Outcome folder's text).
+NOT_EXECUTED = {
+    "detect": "not executed (`gentlegrasp detect` plans grasps, it executes none)",
+    "none": "nothing executed (no grasp candidate was found)",
+    "rank": "not executed (only the chosen grasp, rank 0, of a run is executed)",
+    "off": "not executed (execution was off: `execute.enabled: false` in the run's config)",
+    "unknown": "not executed (the result records no outcome for it)",
+    "live": "not executed yet (the run has not finished `execute`, or execution is off)",
+}
+
+
+def describe_outcome(o: dict[str, Any] | None, why: str = "rank") -> str:
+    """Markdown of a GraspOutcome.to_dict, or (``o`` None) why there is none: a key of
+    :data:`NOT_EXECUTED`."""
     if not isinstance(o, dict):
-        return "**outcome**: not executed (only the chosen grasp, rank 0, of a run is executed)"
+        return f"**outcome**: {NOT_EXECUTED[why]}"
     return "  \n".join(
         [
             f"**success** {_fmt(o.get('success'))} (reason: {_fmt(o.get('reason'))})",
@@ -709,14 +721,21 @@ class SceneView:
     def _outcome_text(self) -> str:
         if self.scene is None:
             return ""
+        if self.col.kind == "detect":
+            return describe_outcome(None, "detect")
         if not self.entries:
-            return describe_outcome(None)
+            return describe_outcome(None, "none")
         e = self.entries[self.selected]
-        return (
-            describe_outcome(e["outcome"])
-            if e["rank"] == 0 or e["outcome"] is not None
-            else ("**outcome**: not executed (only the chosen grasp, rank 0, is executed)")
-        )
+        if e["outcome"] is not None:
+            return describe_outcome(e["outcome"])
+        if e["rank"] > 0:
+            return describe_outcome(None, "rank")
+        if self.col.kind == "run (live)":
+            return describe_outcome(None, "live")
+        cfg = self.scene.picks[e["label"]].result.get("config")
+        ex = cfg.get("execute") if isinstance(cfg, dict) else None
+        off = isinstance(ex, dict) and ex.get("enabled") is False
+        return describe_outcome(None, "off" if off else "unknown")
 
     def box_opacities(self) -> np.ndarray:
         """(B,) opacity of every gripper box as drawn: 1 for the selected candidate's boxes
@@ -747,37 +766,99 @@ class SceneView:
         others.visible = not self.only_selected
 
     def _describe(self, e: dict[str, Any]) -> str:
-        from ..metrics import mean_of_stiffness
-
-        c, a = e["c"], self.scene.arrays
+        c = e["c"]
+        attempt = c.get("attempt")
+        head = f"**{e['label']}**, rank {e['rank']}" + (
+            f" (attempt {attempt})" if isinstance(attempt, int) else ""
+        )
         lines = [
-            f"**{e['label']}**, rank {e['rank']}: **score** {c['score']:.4f}",
+            f"{head}: **score** {c['score']:.4f}",
             f"**pixel** ({c['row']}, {c['col']}), **angle** {c['angle_deg']:.1f} deg",
             f"**opening** {c['opening_m'] * 1000:.1f} mm, **fingertip depth** {c['depth_m'] * 1000:.1f} mm",
         ]
         info = c.get("info") or {}
-        nums = [
+        nums = [  # the mean of stiffness has its own, labelled line below
             f"{k} {v:.4g}"
             for k, v in info.items()
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            if k != "mean_stiffness" and _number(v) is not None
         ]
         if nums:
             lines.append("**scorer info** " + ", ".join(nums[:8]))
-        cand = to_candidate(c)
-        ppm = float(a["K"][0, 0] / max(cand.depth, 1e-6))
-        for key, what in (("stiffness", "estimated"), ("stiffness_gt", "true")):
-            if key in a:
-                try:
-                    m = mean_of_stiffness(
-                        cand,
-                        np.nan_to_num(a[key]).astype(np.float32),
-                        px_per_m=ppm,
-                        finger_width=self.scene.gripper.finger_width,
+        return "  \n".join(lines + self._stiffness_lines(c))
+
+    def _stiffness_lines(self, c: dict[str, Any]) -> list[str]:
+        """The mean of stiffness (eqs 13-14) of candidate ``c``, each number labelled with
+        its map, its mask and where it comes from: the value the output recorded where it
+        recorded one (the scorer's ``info.mean_stiffness`` on the map it got, masked by its
+        contact image I_t; the evaluation's or demo's on the true map), else computed here on
+        the shown frame as the scorer and the evaluation define it (the estimated map masked
+        by the segmentation, as with ``contact_source: segmentation``; the true map, 0 off
+        the items, unmasked); nothing is computed on a frame the grasp was not planned on."""
+        a = self.scene.arrays
+        attempt = c.get("attempt")
+        later = isinstance(attempt, int) and attempt > 0  # clutter: a later capture, not kept
+        rec = c.get("recorded") or {}
+        out = []
+        est = (c.get("info") or {}).get("mean_stiffness")
+        if _number(est) is not None:
+            out.append(
+                f"**mean of stiffness, estimated map** {est:.4f} "
+                "(recorded by the scorer: the map it got, on its contact image I_t)"
+            )
+        elif not later:
+            # an evaluation's pick: its own estimator's map (every kept one is loaded)
+            key = f"est__{c['estimator']}" if c.get("estimator") else "stiffness"
+            mask = item_mask(a)
+            how = "the segmentation" if "segmentation" in a else "the true map > 0"
+            if key in a and mask is not None:
+                m = self._mean_of_stiffness(c, a[key], mask)
+                if m is not None:
+                    out.append(
+                        f"**mean of stiffness, estimated map** {m:.4f} (computed here, I_t = {how})"
                     )
-                    lines.append(f"**mean of stiffness ({what})** {m:.3f}")
-                except (ValueError, IndexError):
-                    pass
-        return "  \n".join(lines)
+            elif key in a:
+                out.append(
+                    "**mean of stiffness, estimated map**: n/a (no segmentation to tell the "
+                    "items from the background)"
+                )
+        if "mean_of_stiffness_true" in rec:
+            v = rec["mean_of_stiffness_true"]
+            out.append(
+                f"**mean of stiffness, true map** {_fmt(v, spec='.4f')} (recorded in {rec['by']})"
+            )
+        elif not later and "stiffness_gt" in a:
+            m = self._mean_of_stiffness(c, a["stiffness_gt"], None)
+            if m is not None:
+                out.append(
+                    f"**mean of stiffness, true map** {m:.4f} "
+                    "(computed here, as the evaluation does)"
+                )
+        if later:
+            out.append(
+                f"**frame**: attempt {attempt} was planned on a later capture, after the "
+                "previous attempts; the cloud and maps are the episode's first capture (the "
+                "evaluation keeps no other), so nothing is computed on them for it"
+            )
+        return out
+
+    def _mean_of_stiffness(
+        self, c: dict[str, Any], stiffness: np.ndarray, contact: np.ndarray | None
+    ) -> float | None:
+        """:func:`gentlegrasp.metrics.mean_of_stiffness` of ``c`` on the shown frame (image
+        scale fx / fingertip depth, as the evaluation), or None when it cannot be computed."""
+        from ..metrics import mean_of_stiffness
+
+        cand = to_candidate(c)
+        try:
+            return mean_of_stiffness(
+                cand,
+                np.nan_to_num(stiffness).astype(np.float32),
+                px_per_m=float(self.scene.arrays["K"][0, 0] / max(cand.depth, 1e-6)),
+                finger_width=self.scene.gripper.finger_width,
+                contact=contact,
+            )
+        except (ValueError, IndexError):
+            return None
 
 
 #: Most points drawn by default: software WebGL draws a 640 x 480 cloud (307 200 points) at

@@ -16,8 +16,14 @@ Layouts (see docs/viewer.md):
   (``gentlegrasp.evaluate/1``) + ``scenes/NNNNNN.json``; every attempt of a scene (scorer x
   estimator) is a pick, its attempts in order its candidates, each with its grasp and outcome;
   the frame comes from
-  ``scenes/NNNNNN.npz`` where the evaluation kept one (its first scenes), else the grasps are
-  drawn above a flat plane.
+  ``scenes/NNNNNN.npz`` where the evaluation kept one (its first scenes; in clutter mode the
+  episode's first capture, before any pick), else the grasps are drawn above a flat plane.
+  Each candidate also carries ``attempt`` and ``estimator``.
+
+What an output recorded about a candidate beyond ``result.json``'s keys is kept in the
+candidate's ``recorded`` dict (``mean_of_stiffness_true``: eqs 13-14 on the true map, as
+``scenes/NNNNNN.json`` or ``demo.json`` give it; ``by``: that file), for the panel to show
+instead of recomputing it.
 
 Frames without a camera pose (detect, evaluation) are shown as seen by a camera looking
 straight down (:func:`topdown_camera`), the table near z = 0; candidates without a
@@ -30,6 +36,7 @@ the detect input depth file that ``candidates.json`` names.
 from __future__ import annotations
 
 import functools
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -183,10 +190,57 @@ def open_folder(folder: str | Path) -> Collection:
                 "gentlegrasp); re-run `gentlegrasp demo` to browse it"
             )
         col = open_collection(scenes, kind="demo")
+        recorded = _demo_recorded(root / "demo.json")
+        for name, load in list(col.loaders.items()):
+            if recorded.get(name):
+                col.loaders[name] = functools.partial(_with_recorded, load, recorded[name])
     else:
         col = open_collection(root)
     col.scene(col.names[0])
     return col
+
+
+def _demo_recorded(path: Path) -> dict[str, dict[str, tuple[dict[str, Any], float | None]]]:
+    """What ``demo.json`` recorded: scene folder name -> scorer label -> (the scorer's chosen
+    grasp, its mean of stiffness on the true map); {} when the file cannot be read (the
+    scenes are shown without the recorded values)."""
+    from .files import _read_json_object
+
+    try:
+        doc = _read_json_object(path)
+    except UserError:
+        return {}
+    out: dict[str, dict[str, tuple[dict[str, Any], float | None]]] = {}
+    for row in doc.get("items") if isinstance(doc.get("items"), list) else []:
+        if not (
+            isinstance(row, dict)
+            and isinstance(row.get("scene_folder"), str)
+            and isinstance(row.get("scorers"), dict)
+        ):
+            continue
+        per = out.setdefault(Path(row["scene_folder"]).name, {})
+        for label, r in row["scorers"].items():
+            if isinstance(r, dict) and isinstance(r.get("grasp"), dict):
+                per[str(label)] = (r["grasp"], _number(r.get("mean_of_stiffness")))
+    return out
+
+
+def _with_recorded(
+    load: Callable[[], Scene], values: dict[str, tuple[dict[str, Any], float | None]]
+) -> Scene:
+    """Scene ``load()`` with demo.json's recorded mean of stiffness (true map) on each
+    scorer's chosen grasp (rank 0), where that grasp is the one demo.json reports."""
+    sc = load()
+    for p in sc.picks.values():
+        g, v = values.get(p.label, (None, None))
+        cands = p.result.get("candidates") or []
+        if g is None or not cands:
+            continue
+        c, ga = cands[0], _number(g.get("angle_deg"))
+        same = (c["row"], c["col"]) == (g.get("row"), g.get("col"))
+        if same and ga is not None and math.isclose(float(c["angle_deg"]), ga, abs_tol=1e-6):
+            c["recorded"] = {"mean_of_stiffness_true": v, "by": "demo.json"}
+    return sc
 
 
 _KIND_16 = re.compile(r"16-bit depth x ([0-9.eE+-]+) m")
@@ -315,8 +369,16 @@ def pose_from_pixel(
 EVAL_FORMAT = "gentlegrasp.evaluate/1"
 
 
-def _eval_outcome(a: dict[str, Any]) -> dict[str, Any]:
-    """An attempt record's outcome in ``GraspOutcome.to_dict`` keys (mm -> m)."""
+def _number(v: Any) -> float | None:
+    """``v`` as a float when it is a finite number (not a bool), else None."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v):
+        return float(v)
+    return None
+
+
+def _eval_outcome(a: dict[str, Any], force: float | None = None) -> dict[str, Any]:
+    """An attempt record's outcome in ``GraspOutcome.to_dict`` keys (mm -> m); ``force``: the
+    grip force of every execution of the evaluation (its manifest's ``args.force``, N)."""
 
     def m(key: str) -> float | None:
         v = a.get(key)
@@ -334,6 +396,7 @@ def _eval_outcome(a: dict[str, Any]) -> dict[str, Any]:
         "slip_lift_m": m("slip_lift_mm"),
         "slipped": a.get("slipped"),
         "dropped": a.get("dropped"),
+        "force_n": force,
     }
 
 
@@ -364,10 +427,15 @@ def _eval_frame(npz: Path | None, fallback: tuple[int, int, float]) -> tuple[dic
             if k in raw and raw[k].shape == (H, W):
                 arrays[k] = raw[k]
         est = sorted(k for k in raw if k.startswith("est__") and raw[k].shape == (H, W))
+        for k in est:  # every estimator's map (the mean of stiffness of its picks' grasps)
+            arrays[k] = raw[k].astype(np.float32)
         if est:
             pick = "est__pix2stiffness" if "est__pix2stiffness" in est else est[0]
-            arrays["stiffness"] = raw[pick].astype(np.float32)
-            note = f"estimated stiffness: {pick[5:]} (also kept: {', '.join(e[5:] for e in est)})"
+            arrays["stiffness"] = arrays[pick]
+            others = [e[5:] for e in est if e != pick]
+            note = f"estimated stiffness shown: {pick[5:]}" + (
+                f" (also kept: {', '.join(others)})" if others else ""
+            )
     else:
         H, W, fx = fallback
         note = (
@@ -391,10 +459,18 @@ def _eval_frame(npz: Path | None, fallback: tuple[int, int, float]) -> tuple[dic
     return arrays, note
 
 
-def _eval_scene(name: str, sj: Path, npz: Path | None, fallback: tuple[int, int, float]) -> Scene:
+def _eval_scene(
+    name: str,
+    sj: Path,
+    npz: Path | None,
+    fallback: tuple[int, int, float],
+    force: float | None = None,
+) -> Scene:
     """One evaluation scene: a pick per scorer x estimator (``SCORER / ESTIMATOR``) whose
-    candidates are its attempts in order, each with its outcome; the frame from ``npz`` when
-    kept."""
+    candidates are its attempts in order, each with its outcome (executed at ``force`` N) and
+    the values the evaluation recorded for it (``recorded``: the mean of stiffness on the true
+    map); the frame from ``npz`` when kept (in clutter mode: the episode's first capture, so an
+    attempt after the first is marked with its ``attempt`` number)."""
     from .files import _read_json_object
 
     doc = _read_json_object(sj)
@@ -446,15 +522,20 @@ def _eval_scene(name: str, sj: Path, npz: Path | None, fallback: tuple[int, int,
             "depth_m": depth,
             "score": score,
             "pose_world": pose_from_pixel(row, col, ang, depth, K, T).tolist(),
-            "info": {"mean_stiffness": a.get("mean_of_stiffness")}
-            if isinstance(a.get("mean_of_stiffness"), (int, float))
-            else {},
+            "info": {},  # the evaluation keeps no scorer info
+            "estimator": pair[1],
+            "attempt": a.get("attempt") if isinstance(a.get("attempt"), int) else None,
+            # eqs 13-14 on the true map, as the evaluation computed it on the attempt's capture
+            "recorded": {
+                "mean_of_stiffness_true": _number(a.get("mean_of_stiffness")),
+                "by": f"scenes/{sj.name}",
+            },
         }
         # one pick per scorer x estimator; its "ranks" are its attempts in order (clutter:
         # the picks one after the other; the kept frame shows the scene before the first)
         res = picks.setdefault(label, Pick(label, {"candidates": [], "outcomes": []})).result
         res["candidates"].append(cand)
-        res["outcomes"].append(_eval_outcome(a))
+        res["outcomes"].append(_eval_outcome(a, force))
     items = doc.get("items")
     head = f"scene {doc.get('scene', name)}" + (
         f": {', '.join(map(str, items))}" if isinstance(items, list) and items else ""
@@ -463,6 +544,13 @@ def _eval_scene(name: str, sj: Path, npz: Path | None, fallback: tuple[int, int,
         note += (
             "  \n" if note else ""
         ) + "ranks of a scorer = its attempts in order (each after the previous pick)"
+    if npz is not None and any(
+        (c.get("attempt") or 0) > 0 for p in picks.values() for c in p.result["candidates"]
+    ):
+        note += (
+            "  \nthe cloud and maps are the first capture, before any pick (the evaluation "
+            "keeps no later capture): attempts after the first were planned on later captures"
+        )
     return Scene(name, arrays, GripperSpec(), picks, head + (f"  \n{note}" if note else ""))
 
 
@@ -483,6 +571,8 @@ def open_evaluation(root: Path) -> Collection:
     if not jsons:
         raise UserError(f"{sdir}: no scene (NNNNNN.json) yet; the evaluation has not finished one")
     npzs = {p.stem: p for p in sdir.glob("[0-9]*.npz") if p.is_file() and _inside(root, p)}
+    args = man.get("args")
+    force = _number(args.get("force")) if isinstance(args, dict) else None
     fallback = (256, 256, 256.0)
     for p in sorted(npzs.values())[:1]:  # the camera of a kept frame, for scenes without one
         from .files import _npz_headers
@@ -496,5 +586,5 @@ def open_evaluation(root: Path) -> Collection:
     for p in jsons:
         name = p.stem + (" (frame)" if p.stem in npzs else "")
         names.append(name)
-        loaders[name] = functools.partial(_eval_scene, name, p, npzs.get(p.stem), fallback)
+        loaders[name] = functools.partial(_eval_scene, name, p, npzs.get(p.stem), fallback, force)
     return Collection("evaluation", root, names, loaders)
