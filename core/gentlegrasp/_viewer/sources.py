@@ -11,7 +11,9 @@ Layouts (see docs/viewer.md):
 * **demo** (``gentlegrasp demo --out``): ``demo.json`` + ``scenes/`` (a collection).
 * **detect** (``gentlegrasp detect --out``): ``candidates.json`` + ``grasps.png``; the depth is
   re-read from the recorded input file when it is a 16-bit PNG still found there, else the
-  candidates are shown above a flat image plane textured with ``grasps.png``.
+  candidates are shown above a flat image plane textured with ``grasps.png`` (shrunk to the
+  depth's size; grey by height, with a note, when it is missing or broken); ``stiffness.npy``
+  is the estimated map.
 * **evaluation** (``gentlegrasp evaluate grasps --out``): ``manifest.json``
   (``gentlegrasp.evaluate/1``) + ``scenes/NNNNNN.json``; every attempt of a scene (scorer x
   estimator) is a pick, its attempts in order its candidates, each with its grasp and outcome;
@@ -241,14 +243,7 @@ def load_detect(root: Path) -> Scene:
     except (ValueError, TypeError) as e:
         raise UserError(f"{cj}: intrinsics: {e}") from None
     H, W = K.height, K.width
-    pic = root / "grasps.png"
-    rgb = None
-    if pic.is_file() and _inside(root, pic):
-        img = _read_image(pic, cv2.IMREAD_COLOR)
-        if img is not None and img.shape[:2] == (H, W):
-            rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    if rgb is None:
-        rgb = np.full((H, W, 3), 160, np.uint8)
+    rgb, pic_note = _detect_picture(root, H, W)
     depth, note = None, ""
     m = _KIND_16.search(str(doc.get("depth_kind", "")))
     src = _find_input(root, str(doc.get("depth_file", ""))) if doc.get("depth_file") else None
@@ -265,6 +260,10 @@ def load_detect(root: Path) -> Scene:
             "the depth input was not found (or is not a 16-bit PNG): the candidates are shown "
             f"above a flat image plane at {z:.3f} m textured with grasps.png"
         )
+    if rgb is None:  # no usable picture: grey by height (near is light), as an evaluation's
+        rgb = grey_by_height(depth)
+    stiff, stiff_note = _detect_stiffness(root, doc, H, W)
+    note = "  \n".join(n for n in (note, pic_note, stiff_note) if n)
     Km = np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1]], float)
     # detect knows no camera pose: a camera looking straight down, the candidates posed from
     # their camera-frame pose (or pixel) in that world, so that up is up in the viewer
@@ -278,10 +277,80 @@ def load_detect(root: Path) -> Scene:
             ang = float(np.radians(c["angle_deg"]))
             c["pose_world"] = pose_from_pixel(c["row"], c["col"], ang, c["depth_m"], Km, T).tolist()
     arrays = {"rgb": rgb, "depth": depth, "K": Km, "size": np.array([W, H]), "T_world_cam": T}
+    if stiff is not None:
+        arrays["stiffness"] = stiff
     result = {"candidates": cands, "outcome": None, **{k: doc.get(k) for k in ("scorer",)}}
     gripper = GripperSpec(**gcfg.model_dump())
     label = str(doc.get("scorer") or "detect")
     return Scene("detect", arrays, gripper, {label: Pick(label, result)}, note)
+
+
+def _detect_picture(root: Path, H: int, W: int) -> tuple[np.ndarray | None, str]:
+    """``grasps.png`` as (H, W, 3) RGB colours of the depth's pixels (detect draws it an integer
+    factor larger than the depth: it is shrunk back, averaging each block), or None and a note
+    saying why not (missing, unreadable, not the depth's aspect ratio)."""
+    import cv2
+
+    pic = root / "grasps.png"
+    if not pic.is_file() or not _inside(root, pic):
+        return None, "no grasps.png: the points are grey by height"
+    img = _read_image(pic, cv2.IMREAD_COLOR)
+    if img is None or img.ndim != 3:
+        return None, "grasps.png cannot be read (not a PNG picture): the points are grey by height"
+    h, w = img.shape[:2]
+    if abs(h * W - w * H) > max(h, w):  # not the depth's aspect ratio, within a pixel
+        return None, (
+            f"grasps.png is {w} x {h}, not the depth's {W} x {H} (or a multiple): "
+            "the points are grey by height"
+        )
+    if (h, w) != (H, W):
+        shrink = h > H or w > W
+        img = cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB), ""
+
+
+def _detect_stiffness(
+    root: Path, doc: dict[str, Any], H: int, W: int
+) -> tuple[np.ndarray | None, str]:
+    """The estimated map detect wrote (``stiffness.npy``, (H, W) in [0, 1], no pickles; only the
+    file in the opened folder), or None and a note when candidates.json names one that is
+    missing or broken (none named and none there: no note)."""
+    from numpy.lib import format as npy
+
+    from ..depthio import MAX_IMAGE_FILE_BYTES
+
+    f = root / "stiffness.npy"
+    named = bool(doc.get("stiffness_npy"))
+    if not f.is_file() or not _inside(root, f):
+        return None, "candidates.json names stiffness.npy, but it is not here" if named else ""
+    why = f"expected a ({H}, {W}) float array, the depth's size"
+    try:
+        if f.stat().st_size > MAX_IMAGE_FILE_BYTES:
+            raise ValueError("too large")
+        with f.open("rb") as fh:
+            version = npy.read_magic(fh)
+            read = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+            shape, _, dtype = read(fh)
+            if tuple(shape) != (H, W) or dtype.kind not in "fiu":
+                raise ValueError(f"{dtype} {tuple(shape)}")
+        S = np.load(f, allow_pickle=False).astype(np.float32)
+    except (OSError, ValueError, EOFError) as e:
+        return None, f"stiffness.npy is not used ({e}; {why})"
+    S[~np.isfinite(S)] = np.nan
+    return S, f"estimated stiffness: stiffness.npy ({doc.get('stiffness_source') or 'detect'})"
+
+
+def grey_by_height(depth: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 grey of a depth image: near (high) is light, the 1st-99th percentile
+    of the valid depths on 220 to 70; invalid pixels 60."""
+    ok = np.isfinite(depth) & (depth > 0)
+    if ok.any():
+        lo, hi = np.percentile(depth[ok], [1, 99])
+        g = 220 - 150 * np.clip((depth - lo) / max(hi - lo, 1e-6), 0, 1)
+        rgb = np.where(ok, np.nan_to_num(g), 60).astype(np.uint8)
+    else:
+        rgb = np.full(depth.shape, 160, np.uint8)
+    return np.repeat(rgb[..., None], 3, axis=2)
 
 
 def topdown_camera(depth: np.ndarray) -> np.ndarray:
@@ -377,16 +446,8 @@ def _eval_frame(npz: Path | None, fallback: tuple[int, int, float]) -> tuple[dic
     K = np.array([[fx, 0, (W - 1) / 2], [0, fx, (H - 1) / 2], [0, 0, 1]], float)
     if "depth" not in arrays:
         arrays["depth"] = np.full((H, W), np.nan, np.float32)
-    d = arrays["depth"]
-    ok = np.isfinite(d) & (d > 0)
-    if ok.any():  # grey by height: near (high) is light
-        lo, hi = np.percentile(d[ok], [1, 99])
-        g = 220 - 150 * np.clip((d - lo) / max(hi - lo, 1e-6), 0, 1)
-        rgb = np.where(ok, np.nan_to_num(g), 60).astype(np.uint8)
-    else:
-        rgb = np.full((H, W), 160, np.uint8)
     arrays.update(
-        rgb=np.repeat(rgb[..., None], 3, axis=2), K=K, size=np.array([W, H]), T_world_cam=np.eye(4)
+        rgb=grey_by_height(arrays["depth"]), K=K, size=np.array([W, H]), T_world_cam=np.eye(4)
     )
     return arrays, note
 
