@@ -496,7 +496,7 @@ def test_view_rejects_malformed_results(tmp_path, monkeypatch, capsys, spec, nam
     [
         ("garbage_npz", ["frame.npz", "unreadable"]),
         ("huge_npz", ["frame.npz", "too large"]),
-        ("no_folder", ["not a folder"]),
+        ("no_folder", ["nope: does not exist"]),  # was "not a folder"
         ("no_result", ["result.json", "not found"]),
         ("result_folder", ["result.json: not a regular file"]),  # was "not found"
         ("result_fifo", ["result.json: not a regular file"]),

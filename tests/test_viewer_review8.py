@@ -5,11 +5,24 @@ half-written or missing folder (8)."""
 from __future__ import annotations
 
 import json
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
 
 import numpy as np
+import pytest
+from _cli_helpers import checkout_env
+from test_viewer import CFG
 
 from gentlegrasp._viewer.scene import modes_of
 from gentlegrasp._viewer.sources import open_folder
+from gentlegrasp._viewer.synthetic import write_synthetic_run
+from gentlegrasp.cli import main
+from gentlegrasp.errors import UserError
 
 
 def _detect_folder(tmp_path, *, scale=2):
@@ -77,3 +90,89 @@ def test_detect_broken_picture_or_map_is_said_in_the_panel(tmp_path):
     sc = open_folder(out).scene("detect")
     assert "grasps.png is 40 x 24, not the depth's 32 x 24" in sc.note
     assert "names stiffness.npy, but it is not here" in sc.note
+
+
+def test_missing_folder_and_evaluation_without_scenes_say_so(tmp_path):
+    with pytest.raises(UserError, match=r"nonexist: does not exist; expected the --out folder"):
+        open_folder(tmp_path / "nonexist")
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(UserError, match=r"afile: not a folder"):
+        open_folder(tmp_path / "afile")
+    ev = tmp_path / "ev"
+    ev.mkdir()
+    (ev / "manifest.json").write_text(json.dumps({"format": "gentlegrasp.evaluate/1"}))
+    with pytest.raises(UserError, match=r"ev: scenes/ is missing; an `evaluate grasps` output"):
+        open_folder(ev)
+    (ev / "manifest.json").write_text(json.dumps({"format": "other.tool/1"}))
+    with pytest.raises(UserError, match="no result.json found"):  # not an evaluation's
+        open_folder(ev)
+
+
+def _url_of(p: subprocess.Popen, timeout: float = 60.0) -> str:
+    """The URL a ``gentlegrasp view`` process prints, once it serves."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([p.stdout], [], [], max(0.0, deadline - time.monotonic()))
+        line = p.stdout.readline() if ready else ""
+        if line.startswith("gentlegrasp viewer: ") or not line:
+            break
+    assert line.startswith("gentlegrasp viewer: http://127.0.0.1:"), (line, p.poll())
+    return line.split()[2]
+
+
+def test_bare_tcp_connects_are_quiet_and_ctrl_c_says_interrupted(tmp_path):
+    """A port check (connect, close) printed websockets' "opening handshake failed" and three
+    chained tracebacks; Ctrl-C while serving printed "(viser) Server stopped" and ended with
+    status 0, where every other command prints ``interrupted`` and ends with 130 (README)."""
+    folder = write_synthetic_run(tmp_path / "run", width=32, height=24, n=2)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gentlegrasp", "view", str(folder), "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=checkout_env(),
+    )
+    try:
+        port = int(_url_of(p).rsplit(":", 1)[1])
+        for _ in range(3):
+            socket.create_connection(("127.0.0.1", port), timeout=10).close()
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+            s.sendall(b"not http\r\n\r\n")
+        page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=30).read()
+        assert b"<html" in page.lower()  # still serving
+        time.sleep(0.5)  # the server's log of those connections, if any, is written by now
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate(timeout=10)
+    assert "Traceback" not in err and "handshake" not in err, err
+    assert err.strip().splitlines()[-1] == "interrupted", err
+    assert p.returncode == 130, (p.returncode, err)
+    assert "Server stopped" not in out, out
+
+
+def test_run_view_ctrl_c_while_serving_is_interrupted(tmp_path, registry, monkeypatch, capsys):
+    """`run --view` serves the result until Ctrl-C: then ``interrupted``, status 130, and the
+    written OUT stays."""
+    import gentlegrasp.plugins as plugins_mod
+    import gentlegrasp.viewer as viewer_mod
+
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
+    stopped = []
+
+    def ctrl_c() -> None:
+        stopped.append(True)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(viewer_mod, "_pause", ctrl_c)
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(CFG)
+    with pytest.raises(SystemExit) as exc:
+        main(["run", str(cfg), "--out", str(tmp_path / "out"), "--view", "--view-port", "0"])
+    captured = capsys.readouterr()
+    assert exc.value.code == 130 and stopped == [True]
+    assert captured.err.strip().splitlines()[-1] == "interrupted"
+    assert "Server stopped" not in captured.out
+    assert (tmp_path / "out" / "result.json").is_file()

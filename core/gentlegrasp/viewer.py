@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import errno
 import ipaddress
+import logging
 import socket
 import sys
 import threading
@@ -191,6 +192,7 @@ def _start_viser(addr: str, port: int, *, host: str) -> Any:
     without the server being ready, or after :data:`START_TIMEOUT_S`, this raises."""
     import viser
 
+    _quiet_handshakes()
     box: dict[str, Any] = {}
 
     def make() -> None:
@@ -239,7 +241,8 @@ def serve(
     UserError before the server starts. Warns on stderr when the port was taken and another one
     is used, and when ``host`` is not a loopback address (the viewer has no authentication).
     The server sends the scene over its websocket; over HTTP it serves only viser's own client
-    files, no file of ``folder`` or anywhere else.
+    files, no file of ``folder`` or anywhere else. With ``block`` it serves until Ctrl-C, then
+    stops the server and raises the ``KeyboardInterrupt`` on (:func:`wait_forever`).
     """
     from ._viewer.sources import open_folder
 
@@ -257,14 +260,35 @@ def serve(
     return server
 
 
+def _pause() -> None:
+    time.sleep(1.0)
+
+
 def wait_forever(server: Any) -> None:
-    """Block until Ctrl-C, then stop ``server``."""
-    import time
+    """Block until Ctrl-C, then stop ``server`` (quietly: without viser's "Server stopped"
+    line) and raise the ``KeyboardInterrupt`` on, so that a command ends as every command does
+    on Ctrl-C: one line ``interrupted``, status 130."""
+    import contextlib
+    import io
 
     try:
         while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
+            _pause()
     finally:
-        server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):  # viser prints "(viser) Server stopped"
+            server.stop()
+
+
+class _QuietHandshakes(logging.Filter):
+    """Drops websockets' "opening handshake failed" records (a traceback chain each): a bare
+    TCP connect (a port check, ``nc -z``, a load balancer's probe) or anything that is not an
+    HTTP request. viser installs a filter like it only once the first HTTP request arrived."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.getMessage() != "opening handshake failed"
+
+
+def _quiet_handshakes() -> None:
+    log = logging.getLogger("websockets.server")
+    if not any(isinstance(f, _QuietHandshakes) for f in log.filters):
+        log.addFilter(_QuietHandshakes())

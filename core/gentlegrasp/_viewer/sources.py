@@ -164,7 +164,8 @@ def open_folder(folder: str | Path) -> Collection:
     that a bad folder fails before a server starts."""
     root = Path(folder)
     if not root.is_dir():
-        raise UserError(f"{root}: not a folder; {USAGE}")
+        gone = not root.exists() and not root.is_symlink()
+        raise UserError(f"{root}: {'does not exist' if gone else 'not a folder'}; {USAGE}")
     if (root / "result.json").exists() or (root / "frame.npz").exists():
         entry = [(root.name or "run", root / "result.json", root / "frame.npz")]
         col = Collection(
@@ -175,6 +176,11 @@ def open_folder(folder: str | Path) -> Collection:
         )
     elif (root / "manifest.json").is_file() and (root / "scenes").is_dir():
         col = open_evaluation(root)
+    elif (root / "manifest.json").is_file() and _is_evaluation(root / "manifest.json"):
+        raise UserError(
+            f"{root}: scenes/ is missing; an `evaluate grasps` output (manifest.json) keeps "
+            "its scenes in scenes/NNNNNN.json (moved or removed?)"
+        )
     elif (root / "candidates.json").exists():
         col = Collection("detect", root, ["detect"], {"detect": lambda: load_detect(root)})
     elif (root / "demo.json").exists():
@@ -189,6 +195,14 @@ def open_folder(folder: str | Path) -> Collection:
         col = open_collection(root)
     col.scene(col.names[0])
     return col
+
+
+def _is_evaluation(manifest: Path) -> bool:
+    """Whether ``manifest`` is an evaluation's (``gentlegrasp.evaluate/1``); a broken one
+    raises its one-line UserError."""
+    from .files import _read_json_object
+
+    return _read_json_object(manifest).get("format") == EVAL_FORMAT
 
 
 _KIND_16 = re.compile(r"16-bit depth x ([0-9.eE+-]+) m")
