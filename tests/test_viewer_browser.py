@@ -3,8 +3,9 @@ software WebGL, driven by Python playwright. Fails (does not skip) when Chromium
 scripts/setup.sh installs it for scripts/test.sh.
 
 Checked on a synthetic 320 x 240 run with 6 candidates (gentlegrasp._viewer.synthetic):
-the page loads, the 3D canvas is not blank, the scene covers at least SCENE_FRACTION of the
-canvas on load (no zooming), clicking the Rank slider changes which gripper is
+the page loads, the 3D canvas is not blank, on load the scene lies left of the GUI panel (at
+most UNDER_PANEL of its pixels under it) and its bounding box covers at least SCENE_FRACTION of
+the canvas part left of the panel (no zooming), clicking the Rank slider changes which gripper is
 highlighted (a pixel difference in the canvas, and back again), clicking a candidate's
 gripper in the 3D canvas selects it (at the server, in the panel and on the canvas), and choosing a stiffness
 colour map in the dropdown changes the image. The screenshots are kept as artifacts in
@@ -21,20 +22,25 @@ import numpy as np
 import pytest
 from _viewer_helpers import project_look_at
 
-from gentlegrasp._viewer.browser import Browser, find_chromium, screenshot
+from gentlegrasp._viewer.browser import (
+    CANVAS_ONLY,
+    PANEL_LEFT_JS,
+    Browser,
+    find_chromium,
+    screenshot,
+)
 from gentlegrasp._viewer.scene import VIEW_FOV
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.viewer import serve
 
-#: Least share of the canvas the scene's bounding box covers on load.
-SCENE_FRACTION = 0.25
+#: Least share of the canvas part left of the GUI panel that the scene's bounding box covers
+#: on load (measured: 58 % at 1200 x 800; before the framing knew the panel the test asked 25 %
+#: of the whole canvas, and 13.5 % of the scene's pixels were under the panel).
+SCENE_FRACTION = 0.4
+#: Most share of the scene's pixels under the GUI panel on load.
+UNDER_PANEL = 0.005
 #: A pixel differs from another when its channels differ by more than this in sum.
 DIFF = 40
-#: Hide every overlay (GUI panel, notifications) so that only the 3D canvas is captured.
-CANVAS_ONLY = (
-    "html.gg-canvas-only * {visibility: hidden !important}"
-    " html.gg-canvas-only canvas {visibility: visible !important}"
-)
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -88,12 +94,13 @@ def _exclusive_pixel(v, W: int, H: int) -> tuple[int, tuple[int, int]]:
     import cv2
 
     P, Q, S, _ = v.box_arrays
+    initial = v.views_for((W, H))["initial"]  # the page's view: framed for its canvas
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / 2
     masks = np.zeros((len(v.entries), H, W), np.uint8)
     for b in range(len(P)):
         R = _rotation(Q[b])
         pts = P[b] + (corners * S[b]) @ R.T
-        xy = _screen(v.views["initial"], VIEW_FOV, W, H, pts)
+        xy = _screen(initial, VIEW_FOV, W, H, pts)
         cv2.fillConvexPoly(masks[v.box_owner[b]], cv2.convexHull(xy.astype(np.int32)), 1)
     masks[:, :, int(W * 0.6) :] = 0  # the panel floats over the right of the canvas
     best = (0.0, -1, (0, 0))
@@ -161,11 +168,18 @@ def test_viewer_in_chromium(tmp_path):
             assert bg.max() < 60, f"the background {bg.tolist()} is not dark"
             scene = np.abs(img0.astype(int) - bg).sum(axis=2) > DIFF
             assert scene.mean() > 0.05, "the canvas is blank (background only)"
+            # framed left of the GUI panel, which floats over the right of the canvas
+            left = int(page.evaluate(PANEL_LEFT_JS))
+            assert 0.5 * img0.shape[1] < left < img0.shape[1], f"no GUI panel found ({left})"
+            under = scene[:, left:].sum() / scene.sum()
+            assert under <= UNDER_PANEL, f"{under:.1%} of the scene is under the panel on load"
             rows, cols = np.nonzero(scene)
-            box = (rows.max() - rows.min() + 1) * (cols.max() - cols.min() + 1) / scene.size
-            assert box >= SCENE_FRACTION, f"scene covers {box:.0%} of the canvas on load"
+            box = (rows.max() - rows.min() + 1) * (cols.max() - cols.min() + 1)
+            box /= scene.shape[0] * left
+            assert box >= SCENE_FRACTION, f"scene covers {box:.0%} of the part left of the panel"
             print(
-                f"on load the scene's box covers {box:.0%} of the canvas, its pixels {scene.mean():.0%}"
+                f"on load the scene's box covers {box:.0%} of the canvas left of the panel "
+                f"(x < {left}), {under:.1%} of its pixels are under the panel"
             )
 
             # the Rank slider, clicked with the mouse (arrow keys would also turn the camera)

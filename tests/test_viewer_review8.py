@@ -5,6 +5,7 @@ half-written or missing folder (8)."""
 from __future__ import annotations
 
 import json
+import math
 import select
 import signal
 import socket
@@ -16,13 +17,16 @@ import urllib.request
 import numpy as np
 import pytest
 from _cli_helpers import checkout_env
+from _viewer_helpers import project_look_at
 from test_viewer import CFG
 
+from gentlegrasp._viewer.geometry import camera_views
 from gentlegrasp._viewer.scene import modes_of
 from gentlegrasp._viewer.sources import open_folder
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.cli import main
 from gentlegrasp.errors import UserError
+from gentlegrasp.viewer import load_result, point_cloud
 
 
 def _detect_folder(tmp_path, *, scale=2):
@@ -176,3 +180,29 @@ def test_run_view_ctrl_c_while_serving_is_interrupted(tmp_path, registry, monkey
     assert captured.err.strip().splitlines()[-1] == "interrupted"
     assert "Server stopped" not in captured.out
     assert (tmp_path / "out" / "result.json").is_file()
+
+
+@pytest.mark.parametrize("panel", [0.0, 350 / 1000, 350 / 1200])
+def test_framed_views_leave_the_panel_free(tmp_path, panel):
+    """The framed views frame the bounds box in the canvas part left of the GUI panel (image x
+    in [-1, 1 - 2 panel], projected with an independent look-at camera), tightly (a corner
+    touches an edge of that part), the box centre in its middle; the sensor view is the
+    capturing camera's whatever the panel. The old views centred the box on the whole canvas:
+    13.5 % of the scene was under the panel at 1200 x 800 (24 % at 1000 x 700)."""
+    folder = write_synthetic_run(tmp_path / "run", width=64, height=48, n=2)
+    data = load_result(folder)
+    pts, _ = point_cloud(data.arrays)
+    T = data.arrays["T_world_cam"]
+    fov, aspect = math.radians(50), 1.45
+    views = camera_views(pts, T, fov=fov, aspect=aspect, margin=1.0, panel=panel)
+    lo, hi = np.percentile(pts, [1, 99], axis=0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])  # fmt: skip
+    for name in ("initial", "top", "side"):
+        xy, zc = project_look_at(views[name], fov, aspect, corners)
+        assert (zc > 0).all()
+        slack = (xy[:, 0].min() + 1, 1 - 2 * panel - xy[:, 0].max(), 1 - np.abs(xy[:, 1]).max())
+        assert min(slack) == pytest.approx(0, abs=1e-9), (name, slack)  # inside, and tight
+        c_xy, _ = project_look_at(views[name], fov, aspect, ((lo + hi) / 2)[None])
+        assert c_xy[0, 0] == pytest.approx(-panel, abs=1e-9) and abs(c_xy[0, 1]) < 1e-9
+    np.testing.assert_allclose(views["sensor"].position, T[:3, 3])

@@ -21,6 +21,22 @@ GL_ARGS = {
 }
 
 
+#: CSS that hides every overlay (GUI panel, notifications) while ``html`` has the class
+#: ``gg-canvas-only``, so that a screenshot shows only the 3D canvas.
+CANVAS_ONLY = (
+    "html.gg-canvas-only * {visibility: hidden !important}"
+    " html.gg-canvas-only canvas {visibility: visible !important}"
+)
+#: JavaScript (for ``page.evaluate``): the left edge, CSS pixels, of viser's control panel (the
+#: tall panel floating over the right of the canvas); the page's width when there is none.
+PANEL_LEFT_JS = """() => { let left = innerWidth;
+  for (const e of document.querySelectorAll('.mantine-Paper-root')) {
+    const r = e.getBoundingClientRect();
+    if (r.height > 0.3 * innerHeight && r.left > 0.3 * innerWidth) left = Math.min(left, r.left);
+  }
+  return left; }"""
+
+
 def chromium_args(gl: str = "swiftshader") -> list[str]:
     """Headless Chromium flags for the software WebGL back end ``gl`` (a key of ``GL_ARGS``)."""
     if gl not in GL_ARGS:

@@ -149,25 +149,43 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def camera_views(
-    pts: np.ndarray, T_world_cam: np.ndarray, *, fov: float, aspect: float, margin: float = 1.08
+    pts: np.ndarray,
+    T_world_cam: np.ndarray,
+    *,
+    fov: float,
+    aspect: float,
+    margin: float = 1.08,
+    panel: float = 0.0,
 ) -> dict[str, View]:
     """Framed views of points (N, 3): ``initial`` (3/4 view from the sensor's side), ``top``,
     ``side`` and ``sensor`` (the capturing camera itself). ``fov``: vertical field of view of
     the viewer, radians; ``aspect`` = width / height. Each view is the least distance at which
-    all corners of the :func:`scene_bounds` box are in view, times ``margin``."""
+    all corners of the :func:`scene_bounds` box are in view, times ``margin``. ``panel``: the
+    share of the canvas' width on the right that a GUI panel covers (0 to 0.9): the framed views
+    frame the box in the part left of it (the camera panned to the right by the distance that
+    puts the box's centre in the middle of that part)."""
     lo, hi = scene_bounds(pts)
     c = (lo + hi) / 2
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                         for z in (lo[2], hi[2])]) - c  # fmt: skip
     ty, tx = np.tan(fov / 2), np.tan(fov / 2) * aspect
+    p = min(max(float(panel), 0.0), 0.9)
 
-    def distance(direction: np.ndarray, up: np.ndarray) -> float:
-        """Least distance from c along ``direction`` at which every bounds corner is in view."""
+    def framed(direction: np.ndarray, up: np.ndarray) -> View:
+        """The camera on the ``direction`` side of c at the least distance D at which every
+        bounds corner q is in view left of the panel: in normalised image x (-1 left, 1 right)
+        the part is [-1, 1 - 2p], centred on -p; panned right by s = p D tx, c is seen at -p
+        and q at (q.r - s) / ((D + q.f) tx), within 1 - p of -p where
+        D >= |q.r + p tx q.f| / ((1 - p) tx) - q.f (and D >= |q.u| / ty - q.f)."""
         f = -direction  # the camera looks back at c
         r = _unit(np.cross(f, up))
         u = np.cross(r, f)
-        need = corners @ f + np.maximum(np.abs(corners @ r) / tx, np.abs(corners @ u) / ty)
-        return max(float(need.max()) * margin, 0.05)
+        qf = corners @ f
+        across = np.abs(corners @ r + p * tx * qf) / ((1 - p) * tx)
+        need = np.maximum(across, np.abs(corners @ u) / ty) - qf
+        D = max(float(need.max()) * margin, 0.05)
+        at = c + r * (p * D * tx)
+        return v(at + direction * D, at, up)
 
     R, t = T_world_cam[:3, :3], T_world_cam[:3, 3]
     cam_up = -R[:, 1]  # image up in the world
@@ -187,8 +205,8 @@ def camera_views(
         return View(tuple(map(float, pos)), tuple(map(float, at)), tuple(map(float, up)))
 
     return {
-        "initial": v(c + oblique * distance(oblique, world_up), c, world_up),
-        "top": v(c + world_up * distance(world_up, top_up), c, top_up),
-        "side": v(c + side * distance(side, world_up), c, world_up),
+        "initial": framed(oblique, world_up),
+        "top": framed(world_up, top_up),
+        "side": framed(side, world_up),
         "sensor": v(t, t + look_dir * depth_c, cam_up),
     }

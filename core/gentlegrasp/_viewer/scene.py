@@ -33,6 +33,23 @@ BOX_MATERIAL: dict[str, Any] = {
 }
 #: Vertical field of view of the viewer's camera, radians.
 VIEW_FOV = math.radians(50.0)
+#: Width (canvas pixels) the GUI panel takes on the right of the canvas: viser's "medium"
+#: control width (20 em = 320 px) and its 15 px margin on either side (measured in Chromium at
+#: 1000, 1200 and 1600 px: the panel spans x = W - 335 to W - 15). The framed views frame the
+#: scene in the part left of it.
+PANEL_PX = 350
+#: Narrower canvases (viser's mobile layout, below Mantine's xs breakpoint of 36 em) show the
+#: panel as a bottom sheet: the whole width is framed.
+PANEL_MIN_CANVAS_PX = 576
+#: The canvas assumed until a page reports its own (viser's initial camera, "Reset View").
+DEFAULT_CANVAS = (1200, 800)
+
+
+def panel_share(width: int) -> float:
+    """The share of a ``width``-pixel canvas the GUI panel covers (0 on a mobile layout)."""
+    return 0.0 if width < PANEL_MIN_CANVAS_PX else min(PANEL_PX / width, 0.6)
+
+
 #: What the cloud can be coloured by: value -> (label, array needed).
 COLOUR_MODES = {
     "rgb": ("RGB", None),
@@ -186,7 +203,8 @@ class SceneView:
         self.frustum: Any = None
         self.entries: list[dict[str, Any]] = []
         self.scene: Scene | None = None
-        self.views: dict[str, Any] = {}
+        self.views: dict[str, Any] = {}  # framed for DEFAULT_CANVAS; per canvas: views_for
+        self._views_by_canvas: dict[tuple[int, int], dict[str, Any]] = {}
         self.box_owner = np.zeros(0, int)
         self.box_arrays: tuple[np.ndarray, ...] | None = None
         self.selected = -1
@@ -462,7 +480,8 @@ class SceneView:
             visible=self.frustum_on,
             **BOX_MATERIAL,
         )
-        self.views = camera_views(self.pts, T, fov=VIEW_FOV, aspect=1.3, margin=1.1)
+        self._views_by_canvas: dict[tuple[int, int], dict[str, Any]] = {}
+        self.views = self.views_for(DEFAULT_CANVAS)
         ic = self.server.initial_camera
         v = self.views["initial"]
         ic.fov = VIEW_FOV
@@ -473,11 +492,28 @@ class SceneView:
         self.scorer_mode = self.scorer_options[0]
         self._draw_candidates()
 
+    def views_for(self, canvas: tuple[int, int]) -> dict[str, Any]:
+        """The camera views (:func:`camera_views`) of the scene on a ``canvas`` (W, H) pixels:
+        its aspect, the scene framed left of the GUI panel (:func:`panel_share`)."""
+        if canvas not in self._views_by_canvas:
+            W, H = canvas
+            T = self.scene.arrays["T_world_cam"] if self.scene is not None else np.eye(4)
+            self._views_by_canvas[canvas] = camera_views(
+                self.pts, T, fov=VIEW_FOV, aspect=W / H, margin=1.1, panel=panel_share(W)
+            )
+        return self._views_by_canvas[canvas]
+
     def set_view(self, which: str, clients: list[Any] | None = None) -> None:
-        v = self.views.get("initial" if which == "framed" else which)
-        if v is None:
+        """Move the clients' cameras (all when ``clients`` is None) to view ``which``, framed
+        for each client's canvas where it has reported one (:func:`track_canvases`)."""
+        if not self.views:
             return
+        sizes = canvases(self.server)
         for c in clients if clients is not None else self.server.get_clients().values():
+            views = self.views_for(sizes[c.client_id]) if c.client_id in sizes else self.views
+            v = views.get("initial" if which == "framed" else which)
+            if v is None:
+                continue
             with c.atomic():
                 c.camera.fov = VIEW_FOV
                 c.camera.position = v.position
@@ -844,6 +880,42 @@ def _density_options(H: int, W: int, auto: int) -> list[str]:
     return out
 
 
+def canvases(server: Any) -> dict[int, tuple[int, int]]:
+    """``{client id: (W, H)}``: the canvas size each page reported in its first camera
+    message (:func:`track_canvases`)."""
+    return getattr(server, "_gentlegrasp_canvases", {})
+
+
+def track_canvases(server: Any) -> None:
+    """Once per server: keep each page's canvas size from its first camera message (sent when
+    it connects, before anyone can turn the camera) and frame the page's camera for it
+    (the view the server currently shows, ``server._gentlegrasp_view``); later camera
+    messages (the user orbiting) change nothing."""
+    if hasattr(server, "_gentlegrasp_canvases"):
+        return
+    sizes: dict[int, tuple[int, int]] = {}
+    server._gentlegrasp_canvases = sizes
+
+    @server.on_client_disconnect
+    def _(client: Any) -> None:
+        sizes.pop(client.client_id, None)
+
+    @server.on_client_connect
+    def _(client: Any) -> None:
+        @client.camera.on_update
+        def _(cam: Any) -> None:
+            W, H = int(cam.image_width), int(cam.image_height)
+            if client.client_id in sizes or W <= 0 or H <= 0:
+                return
+            sizes[client.client_id] = (W, H)
+            view = getattr(server, "_gentlegrasp_view", None)
+            if view is not None:
+                with view.lock:
+                    view.set_view("framed", [client])
+
+
 def build(server: Any, col: Collection) -> SceneView:
     """Populate ``server`` with the viewer for ``col``; returns the state (its GUI handles)."""
-    return SceneView(server, col)
+    track_canvases(server)
+    server._gentlegrasp_view = view = SceneView(server, col)
+    return view
