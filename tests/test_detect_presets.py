@@ -79,6 +79,29 @@ def test_rerank_differs_from_eq8_and_config_overrides_the_preset(
     assert doc["options"]["rerank_pool"] == 3 and doc["options"]["rerank"] == "mean_stiffness"
 
 
+def test_a_pipeline_config_of_the_presets_scorer_type(stiffness, tmp_path, monkeypatch, capsys):
+    """``--scorer rerank --config configs/pipeline.yaml`` (``scorer.type: stiffness_fge``, the
+    preset's own scorer) is taken, its options over the preset's (review 9 defect 9); a type
+    that is neither the name given nor the preset's scorer is still refused, naming both."""
+    cfg = tmp_path / "pipe.yaml"
+    pipe = yaml.safe_load((REPO / "configs" / "pipeline.yaml").read_text())
+    assert pipe["scorer"]["type"] == "stiffness_fge"
+    pipe["scorer"]["rerank_pool"] = 4
+    cfg.write_text(yaml.safe_dump(pipe))
+    args = _args(stiffness, "--scorer", "rerank", "--config", cfg)
+    doc = detect_candidates(args, tmp_path / "p", monkeypatch, capsys)
+    assert doc["scorer"] == "rerank"
+    assert doc["options"]["rerank_pool"] == 4 and doc["options"]["rerank"] == "mean_stiffness"
+    assert doc["options"]["contact_source"] == "depth"
+    pipe["scorer"]["type"] = "stiffness_stability"
+    cfg.write_text(yaml.safe_dump(pipe))
+    args = _args(stiffness, "--scorer", "rerank", "--config", cfg, "--out", tmp_path / "q")
+    line = error_line(*run_with_detect(args, monkeypatch, capsys))
+    assert "scorer.type is 'stiffness_stability' but --scorer is 'rerank'" in line
+    assert "expected 'rerank' or 'stiffness_fge'" in line
+    assert not (tmp_path / "q").exists()
+
+
 def test_a_stiffness_preset_without_stiffness_and_an_unknown_name(tmp_path, monkeypatch, capsys):
     base = ["detect", "--depth", REAL / "depth_000.png", "--intrinsics", REAL / "intrinsics.json"]
     line = error_line(

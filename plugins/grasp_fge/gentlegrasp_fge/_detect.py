@@ -216,7 +216,12 @@ def _check_out(out: Path, inputs: list[Path | None]) -> None:
     check_out_dir(out, replaces=DETECT_MARKERS, owns=DETECT_OWNS, inputs=inputs)
 
 
-def _load_config(path: Path | None, scorer: str) -> tuple[dict[str, Any], dict[str, Any]]:
+def _load_config(
+    path: Path | None, scorer: str, registered: str | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``--config``'s scorer options and ``gripper:`` section. A pipeline config's
+    ``scorer.type`` must be ``--scorer`` or, for a preset, the registered scorer it expands to
+    (``registered``: ``--scorer rerank`` takes ``type: stiffness_fge``)."""
     if path is None:
         return {}, {}
     from gentlegrasp.config import load_yaml
@@ -229,8 +234,12 @@ def _load_config(path: Path | None, scorer: str) -> tuple[dict[str, Any], dict[s
     if "scorer" in data and isinstance(data["scorer"], dict):  # a pipeline config
         stage = dict(data["scorer"])
         typ = stage.pop("type", scorer)
-        if typ != scorer:
-            raise UserError(f"{path}: scorer.type is {typ!r} but --scorer is {scorer!r}")
+        allowed = [scorer] if registered in (None, scorer) else [scorer, registered]
+        if typ not in allowed:
+            want = " or ".join(map(repr, allowed))
+            raise UserError(
+                f"{path}: scorer.type is {typ!r} but --scorer is {scorer!r}: expected {want}"
+            )
         data = stage
     return data, gripper
 
@@ -462,7 +471,7 @@ def run_detect(
     else:
         K = _intrinsics(intrinsics, px_per_m, (H, W), d)
     colour = read_rgb(Path(rgb), what="--rgb", expect=(H, W)) if rgb is not None else None
-    opts, gripper_opts = _load_config(config, scorer)
+    opts, gripper_opts = _load_config(config, scorer, entry.name)
     opts = {**preset, **opts}
     if gpx is not None and "px_per_m" not in (entry.config.model_fields if entry.config else {}):
         scaled = [  # the scorers that take a fixed image scale (px_per_m), e.g. the FGE ones
