@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import typing
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -116,6 +117,55 @@ def test_booleans_stay_where_a_boolean_is_allowed():
     assert _Mixed(count=3, ratio=1).model_dump()["ratio"] == 1.0
     with pytest.raises(ValidationError, match="expected a number, got the boolean false"):
         _Mixed(ratio=False)
+
+
+class _Sub(StrictModel):
+    x: int = 0
+    on: bool = False
+
+
+class _Containers(StrictModel):
+    seq: Sequence[float] = ()
+    table: Mapping[str, int] = {}
+    either: list[int] | tuple[int, int] = []
+    deep: Mapping[str, Sequence[float]] = {}
+    maybe: typing.Optional[typing.Sequence[int]] = None  # noqa: UP045 (the typing spelling)
+    pick: _Sub | dict[str, int] = {}
+    flags: list[int] | list[bool] = []
+    loose: Sequence[Any] = ()
+    sub: _Sub | None = None
+
+
+@pytest.mark.parametrize(
+    "options, expected",
+    [
+        ({"seq": [True]}, "seq: expected a number at [0], got the boolean true"),
+        ({"table": {"x": True}}, "table: expected an integer at .x, got the boolean true"),
+        ({"either": [True]}, "either: expected an integer at [0], got the boolean true"),
+        ({"either": [1, False]}, "either: expected an integer at [1], got the boolean false"),
+        ({"deep": {"k": [0.5, True]}}, "deep: expected a number at .k[1], got the boolean true"),
+        ({"maybe": [3, True]}, "maybe: expected an integer at [1], got the boolean true"),
+        ({"pick": {"x": True}}, "pick: expected an integer at .x, got the boolean true"),
+    ],
+)
+def test_abc_containers_and_unions_of_containers_refuse_a_boolean(options, expected):
+    """``Sequence[float]``, ``Mapping[str, int]`` and ``list[int] | tuple[int, int]`` read
+    ``[true]`` as ``[1.0]`` / ``{x: 1}`` / ``[1]`` before (review 9 defect 10)."""
+    from gentlegrasp.config import validate_model
+    from gentlegrasp.errors import ConfigError
+
+    with pytest.raises(ConfigError) as e:
+        validate_model(_Containers, options, where="p.yaml: scorer")
+    assert str(e.value) == f"p.yaml: scorer.{expected}"
+
+
+def test_abc_containers_keep_booleans_where_a_member_takes_them():
+    m = _Containers(flags=[True], loose=[True, 2], pick={"on": True}, seq=(0.5, 2), table={"a": 1})
+    assert m.flags == [True] and list(m.loose) == [True, 2] and m.pick == _Sub(on=True)
+    assert list(m.seq) == [0.5, 2.0] and dict(m.table) == {"a": 1}
+    with pytest.raises(ValidationError, match="got the boolean true") as e:
+        _Containers(sub={"x": True})  # only the model could take it: it says so itself
+    assert e.value.errors()[0]["loc"] == ("sub", "x")
 
 
 PIPELINE = (REPO / "configs" / "pipeline.yaml").read_text()

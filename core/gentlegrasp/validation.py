@@ -9,9 +9,11 @@ use it without importing each other.
 
 from __future__ import annotations
 
+import collections
 import difflib
 import reprlib
 import typing
+from collections import abc
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
@@ -94,31 +96,103 @@ def _number_kind(tp: Any) -> str | None:
     return "an integer" if int in members else None
 
 
-def _bool_for_number(tp: Any, v: Any, at: str = "") -> tuple[str, str, bool] | None:
-    """``(position, kind, value)`` of the first boolean in ``v`` that stands where ``tp`` wants a
-    number (:func:`_number_kind`), looking into lists / sets / tuples and dict values (position
-    ``""`` for ``v`` itself, else ``[1]``, ``[0][2]``, ``.key``); None when there is none."""
+#: Container origins whose members pydantic validates one by one (``list[int]``,
+#: ``Sequence[float]``, ``Mapping[str, int]``...): a boolean member is read as a number there too.
+_SEQUENCES = frozenset(
+    {list, tuple, set, frozenset, collections.deque}
+    | {abc.Sequence, abc.MutableSequence, abc.Set, abc.MutableSet, abc.Collection, abc.Iterable}
+)
+_MAPPINGS = frozenset(
+    {dict, collections.OrderedDict, collections.defaultdict, abc.Mapping, abc.MutableMapping}
+)
+_SCALARS = (str, bytes, int, float, bool, type(None))
+
+#: :func:`_scan`'s verdicts besides a found boolean: ``v`` fits ``tp`` without reading a boolean
+#: as a number (or it cannot be told), or ``tp`` cannot take ``v`` at all.
+_FITS, _MISFIT = "fits", "misfit"
+
+
+def _refuses(tp: Any, v: Any) -> bool:
+    """Whether pydantic refuses ``v`` (a boolean, list, tuple or dict) for the non-union ``tp``
+    whatever its members (a scalar type for a container, a container for a boolean, a sequence
+    for a dict...); False where it may take it (``Any``, a model for a dict, a custom type)."""
+    origin = typing.get_origin(tp) or tp
+    if isinstance(v, bool):
+        return tp in (str, bytes, type(None)) or origin in _SEQUENCES | _MAPPINGS
+    if tp in _SCALARS or origin is typing.Literal:
+        return True
+    if isinstance(v, dict):
+        return origin in _SEQUENCES
+    return origin in _MAPPINGS or (isinstance(tp, type) and issubclass(tp, BaseModel))
+
+
+def _members(tp: Any, v: Any, at: str) -> list[tuple[str, Any, Any]] | None:
+    """``(position, annotation, value)`` of each member of ``v`` when ``tp`` is a parametrised
+    container that takes a ``v`` of its kind (a mapping for a dict, a sequence or set for a list
+    or tuple; a fixed tuple pairs each position with its own type); None otherwise."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in _MAPPINGS and len(args) == 2 and isinstance(v, dict):
+        return [(f"{at}.{k}", args[1], x) for k, x in v.items()]
+    if not args or not isinstance(v, list | tuple):
+        return None
+    if origin is tuple and Ellipsis not in args:
+        return [(f"{at}[{i}]", a, x) for i, (a, x) in enumerate(zip(args, v, strict=False))]
+    if origin in _SEQUENCES:
+        return [(f"{at}[{i}]", args[0], x) for i, x in enumerate(v)]
+    return None
+
+
+def _scan(tp: Any, v: Any, at: str) -> tuple[str, str, bool] | str:
+    """``(position, kind, value)`` of the first boolean in ``v`` that pydantic would read as a
+    number for ``tp`` (:func:`_number_kind`), else :data:`_FITS` or :data:`_MISFIT`. A union
+    reads a boolean as a number only when no member fits ``v`` as it is and some member reads
+    it so (``list[int] | tuple[int, int]`` with ``[true]``; not ``list[int] | list[bool]``)."""
     tp = _unwrap(tp)
     if isinstance(v, bool):
         kind = _number_kind(tp)
-        return (at, kind, v) if kind is not None else None
+        if kind is not None:
+            return (at, kind, v)
+        options = [_unwrap(m) for m in typing.get_args(tp)] if _is_union(tp) else [tp]
+        return _MISFIT if all(_refuses(m, v) for m in options) else _FITS
     if _is_union(tp):
-        inner = [a for a in map(_unwrap, typing.get_args(tp)) if typing.get_args(a)]
-        return _bool_for_number(inner[0], v, at) if len(inner) == 1 else None
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin is dict and len(args) == 2 and isinstance(v, dict):
-        items: Any = ((f"{at}.{k}", args[1], x) for k, x in v.items())
-    elif origin is tuple and args and Ellipsis not in args and isinstance(v, list | tuple):
-        items = ((f"{at}[{i}]", a, x) for i, (a, x) in enumerate(zip(args, v, strict=False)))
-    elif origin in (list, tuple, set, frozenset) and args and isinstance(v, list | tuple):
-        items = ((f"{at}[{i}]", args[0], x) for i, x in enumerate(v))
-    else:
-        return None
-    for pos, a, x in items:
-        found = _bool_for_number(a, x, pos)
-        if found is not None:
-            return found
-    return None
+        verdicts = [_member_scan(_unwrap(m), v, at) for m in typing.get_args(tp)]
+        if _FITS in verdicts:
+            return _FITS
+        return next((f for f in verdicts if isinstance(f, tuple)), _MISFIT)
+    members = _members(tp, v, at)
+    if members is None:
+        return _MISFIT if _refuses(tp, v) else _FITS
+    verdicts = [
+        _scan(a, x, pos) if isinstance(x, bool | list | tuple | dict) else _FITS
+        for pos, a, x in members
+    ]
+    found = next((f for f in verdicts if isinstance(f, tuple)), None)
+    if found is not None:
+        return found
+    return _MISFIT if _MISFIT in verdicts else _FITS
+
+
+def _member_scan(tp: Any, v: Any, at: str) -> tuple[str, str, bool] | str:
+    """:func:`_scan` of a union member; a :class:`StrictModel` member given a dict fits it only
+    with known keys and no boolean for a number (else it refuses it, saying so itself when no
+    other member takes the dict, and pydantic goes on to the next member)."""
+    if not (isinstance(tp, type) and issubclass(tp, StrictModel) and isinstance(v, dict)):
+        return _scan(tp, v, at)
+    fields = tp.model_fields
+    if any(k not in fields for k in v):
+        return _MISFIT
+    verdicts = [_scan(fields[k].annotation, x, at) for k, x in v.items()]
+    return _FITS if all(f == _FITS for f in verdicts) else _MISFIT
+
+
+def _bool_for_number(tp: Any, v: Any, at: str = "") -> tuple[str, str, bool] | None:
+    """``(position, kind, value)`` of the first boolean in ``v`` that stands where ``tp`` wants a
+    number (:func:`_number_kind`), looking into lists / sets / tuples / sequences and mapping
+    values, ``collections.abc`` ones included, and into each member of a union of them
+    (:func:`_scan`; position ``""`` for ``v`` itself, else ``[1]``, ``[0][2]``, ``.key``); None
+    when there is none."""
+    found = _scan(tp, v, at)
+    return found if isinstance(found, tuple) else None
 
 
 def _loc_str(prefix: str, loc: tuple[Any, ...]) -> str:
