@@ -17,6 +17,7 @@ from pydantic import Field
 from gentlegrasp import StiffnessMap, hookimpl
 from gentlegrasp.cli import main
 from gentlegrasp.config import StrictModel
+from gentlegrasp.evaluation import STAGE_CHECKS
 from gentlegrasp.plugins import get_registry
 
 
@@ -159,3 +160,53 @@ def test_a_manifest_from_before_stages_were_recorded_still_resumes(world, tmp_pa
     path.write_text(json.dumps(man, indent=1))
     err = _refused([*_argv(out, "constant"), "--seed", "1"], capsys)
     assert "holds an evaluation made with other arguments (seed: folder has 0" in err
+
+
+def _without_checks(out: Path) -> dict:
+    """Make ``out``'s manifest one from before the stage checks (no ``checks``); returns it."""
+    path = out / "manifest.json"
+    man = json.loads(path.read_text())
+    assert man["checks"] == STAGE_CHECKS >= 2
+    del man["checks"]
+    path.write_text(json.dumps(man, indent=1))
+    return man
+
+
+def test_a_folder_from_before_the_stage_checks_with_a_third_party_stage_is_refused(
+    world, tmp_path, capsys
+):
+    """Its records may hold what today's checks refuse (review 9 defect 5: a liar scorer's
+    folder was re-summarised with rc 0); the fake world's stages are in-process plugins, not
+    bundled with gentlegrasp."""
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    _without_checks(out)
+    before = _tree(out)
+    err = _refused(_argv(out, "constant"), capsys)
+    assert err == (
+        f"error: --out {out}: its scenes were made before this gentlegrasp's checks of the "
+        "stages' results (its manifest records no checks, now checks 2: pose check, "
+        "ground-truth gating) and --backend fake (fake-world) is not bundled with gentlegrasp, "
+        "so they may hold results these checks refuse; rerun into a new --out"
+    )
+    assert _tree(out) == before  # nothing written
+    main(_argv(tmp_path / "new", "constant"))  # a new --out runs
+    assert json.loads((tmp_path / "new" / "manifest.json").read_text())["checks"] == 2
+
+
+def test_a_folder_from_before_the_stage_checks_with_bundled_stages_resumes(
+    world, tmp_path, capsys, monkeypatch
+):
+    """Bundled stages pass the checks: such a folder resumes (the reviewer's old_x5) and records
+    the checks from this resume on (``checks_after_scenes``: the scenes done before)."""
+    monkeypatch.setattr(world.records["fake-world"], "distribution", "gentlegrasp")
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    man = _without_checks(out)
+    capsys.readouterr()
+    main(_argv(out, "constant"))
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+    now = json.loads((out / "manifest.json").read_text())
+    assert now == {**man, "checks": STAGE_CHECKS, "checks_after_scenes": 1}
+    main(_argv(out, "constant"))  # and on, unchanged
+    assert json.loads((out / "manifest.json").read_text()) == now

@@ -18,6 +18,7 @@ _WHERE = {
     "run_clutter_episode": "_episode",
     "run_single_scene": "_episode",
     "EVAL_FORMAT": "_runner",
+    "STAGE_CHECKS": "_runner",
     "EvalArgs": "_runner",
     "run_evaluation": "_runner",
     "scene_seed": "_runner",
@@ -43,6 +44,7 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "EVAL_FORMAT",
+    "STAGE_CHECKS",
     "EvalArgs",
     "SCORER_PRESETS",
     "StageSpec",

@@ -4,7 +4,8 @@ Layout of ``--out`` (``gentlegrasp.evaluate/1``)::
 
     manifest.json        the run's arguments, and per stage the plugin, its distribution
                          and version and the options with every default filled in; a folder
-                         made with other arguments or other plugin versions is refused
+                         made with other arguments or other plugin versions is refused;
+                         ``checks``: the stage checks its scenes were made under
     scenes/NNNNNN.json   one file per scene, written atomically when the scene is complete
     scenes/NNNNNN.npz    arrays of the Figure-6 sheet (first scenes only)
     attempts.jsonl       one record per attempt, in (scene, estimator, scorer, attempt) order
@@ -46,9 +47,23 @@ from ..io import _terminate_raises, atomic_write_bytes, atomic_write_text, is_te
 from ..types import GripperSpec, SceneSpec
 from ._stages import StageSpec
 
-__all__ = ["EVAL_FORMAT", "EvalArgs", "check_workers", "run_evaluation", "scene_seed"]
+__all__ = [
+    "EVAL_FORMAT",
+    "STAGE_CHECKS",
+    "EvalArgs",
+    "check_workers",
+    "run_evaluation",
+    "scene_seed",
+]
 
 EVAL_FORMAT = "gentlegrasp.evaluate/1"
+#: The checks applied to what the stages return, recorded in the manifest as ``checks``:
+#: 2 = a candidate's ``pose_world`` must be the grasp of its claimed pixel, the scores finite,
+#: the ground truth handed only to stages that declare ``needs_ground_truth`` (and labelled
+#: oracle). A manifest without it (1) was written before them: its records may hold what these
+#: checks refuse, so a resume with a stage not bundled with gentlegrasp is refused
+#: (:func:`_check_old_checks`). Bump it with every new check of a stage's results.
+STAGE_CHECKS = 2
 #: Scenes whose images are kept for the Figure-6 sheet.
 FIGURE_SCENES = 4
 _ALLOWED = {
@@ -479,13 +494,40 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
             f"--out {out}: holds an evaluation made with other arguments ({desc})"[:1500]
             + "; use another --out"
         )
+    stages = manifest_stages(args)
     if "stages" in existing:
-        change = _stage_change(existing["stages"], manifest_stages(args))
+        change = _stage_change(existing["stages"], stages)
         if change is not None:
             raise UserError(
                 f"--out {out}: {change}; resuming would mix the two in one summary. Start anew "
                 f"with another --out (or delete {out}), or go back to what made it to finish it"
             )
+    _check_old_checks(out, existing, stages)
+
+
+def _check_old_checks(out: Path, existing: dict[str, Any], stages: dict[str, Any]) -> None:
+    """Refuse to resume (or re-summarise) a folder whose scenes were made under older stage
+    checks (its manifest's ``checks`` below :data:`STAGE_CHECKS`) when a stage is not bundled
+    with gentlegrasp: its records may hold results today's checks refuse (a pose that is not
+    the claimed pixel's, an unlabelled oracle). A folder of bundled stages only resumes: they
+    pass the checks. A folder without scene files has nothing to re-use."""
+    from ..plugins import CORE_DISTRIBUTION
+
+    have = existing.get("checks", 1)
+    if have == STAGE_CHECKS or not any((out / "scenes").glob("*.json")):
+        return
+    for key, _, option in _STAGE_ROLES:
+        for st in [stages[key]] if isinstance(stages[key], dict) else stages[key]:
+            if st["distribution"] != CORE_DISTRIBUTION:
+                who = st["plugin"] if st["distribution"] is None else st["distribution"]
+                was = f"checks {json.dumps(have)[:20]}" if "checks" in existing else "no checks"
+                raise UserError(
+                    f"--out {out}: its scenes were made before this gentlegrasp's checks of "
+                    f"the stages' results (its manifest records {was}, now checks "
+                    f"{STAGE_CHECKS}: pose check, ground-truth gating) and {option} "
+                    f"{st['label']} ({who}) is not bundled with gentlegrasp, so they may hold "
+                    "results these checks refuse; rerun into a new --out"
+                )
 
 
 def _cpu_seconds() -> float:
@@ -613,14 +655,23 @@ def _run_evaluation(
 ) -> dict[str, Any]:
     fresh_dir = not out.exists()
     fresh = not (out / "manifest.json").exists()
-    manifest = {"format": EVAL_FORMAT, "args": args.identity(), "stages": manifest_stages(args)}
+    manifest = {
+        "format": EVAL_FORMAT,
+        "args": args.identity(),
+        "stages": manifest_stages(args),
+        "checks": STAGE_CHECKS,
+    }
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
-    else:  # a manifest from before stages were recorded: record them from here on
+    else:
         old = json.loads((out / "manifest.json").read_text())
-        if "stages" not in old:
-            manifest["stages_recorded_after_scenes"] = len(kept)
-            atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
+        new = dict(old)
+        if "stages" not in old:  # a manifest from before stages were recorded: from here on
+            new.update(stages=manifest["stages"], stages_recorded_after_scenes=len(kept))
+        if old.get("checks") != STAGE_CHECKS:  # older checks, bundled stages only (checked)
+            new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
+        if new != old:
+            atomic_write_text(out / "manifest.json", json.dumps(new, indent=1))
     try:
         return _run(args, out, workers, progress, echo, kept, session, actors)
     except BaseException:
