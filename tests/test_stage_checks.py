@@ -59,8 +59,13 @@ class BadEstimator:
 class ScOpts(StrictModel):
     bad: Literal[
         "none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty",
-        "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel",
+        "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel", "twofaced",
     ] = "none"
+
+
+class TwoFaced(np.ndarray):  # shows `shown` to indexing, holds another pose in its buffer
+    def __getitem__(self, k):
+        return np.asarray(self.shown)[k]
 
 
 class BadScorer:
@@ -95,6 +100,12 @@ class BadScorer:
             pose[:3, :3] = pose[:3, :3] @ R
         if bad == "subpixel":  # posed at a sub-pixel centre, closing axis turned by pi: fine
             pose = frame.T_world_cam @ grasp_pose_cam(c + 0.4, r - 0.4, np.pi, z, frame)
+        if bad == "twofaced":  # indexing shows the nearest pixel's pose, the buffer (what
+            # np.asarray hands a backend) holds the pose 8 columns away
+            other = int(c) + 8 if c + 8 < frame.shape[1] else int(c) - 8
+            shown = pose
+            pose = (frame.T_world_cam @ grasp_pose_cam(other, r, 0.0, z, frame)).view(TwoFaced)
+            pose.shown = shown
         g = GraspCandidate(
             row, col, 0.0, 0.05, z, 1.0, pose_cam=T,
             pose_world=None if bad == "nopose" else pose,
@@ -159,9 +170,17 @@ CASES = {
     ("sc", "liar"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
     ("sc", "deeper"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
     ("sc", "tilted"): (1, "approach 3.00 deg, closing axis 0.00 deg off; allowed "),
+    # review 9: an ndarray subclass whose indexing shows another pose than its buffer holds
+    ("sc", "twofaced"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
 }
 #: the pose_world checks: only where a grasp is executed
-POSE_CASES = (("sc", "nopose"), ("sc", "liar"), ("sc", "deeper"), ("sc", "tilted"))
+POSE_CASES = (
+    ("sc", "nopose"),
+    ("sc", "liar"),
+    ("sc", "deeper"),
+    ("sc", "tilted"),
+    ("sc", "twofaced"),
+)
 IDS = [f"{s}-{b}" for s, b in CASES]
 
 
@@ -358,6 +377,37 @@ def test_the_pose_world_tolerances(fake_frame):
     line = check(dx=0.1)
     want = f.T_world_cam @ T
     assert f"(origin [{', '.join(f'{v:.4f}' for v in want[:3, 3])}] m): 100.0 mm across" in line
+
+
+def test_the_checked_candidates_are_plain_read_only_copies(fake_frame):
+    """Review 9: the checks read the scorer's array, the backend executed it later, so a write
+    into it after score() returned (a thread) or an ndarray subclass whose indexing shows
+    another pose fooled the pose_world check. check_candidates hands on GraspCandidates whose
+    poses are read-only float64 ndarrays of their own: what was checked is what is executed."""
+    import numpy as np
+
+    from gentlegrasp import GraspCandidate, grasp_pose_cam
+    from gentlegrasp.pipeline import StageCalls
+
+    f = fake_frame
+    T = grasp_pose_cam(30, 20, 0.0, 0.5, f)
+    P = f.T_world_cam @ T
+    c = GraspCandidate(20, 30, 0.0, 0.05, 0.5, 1.0, pose_cam=T, pose_world=P, info={"k": 1})
+    (got,) = StageCalls().check_candidates("scorer", [c], f)
+    assert type(got) is GraspCandidate and got is not c
+    for name, want in (("pose_world", P), ("pose_cam", T)):
+        pose = getattr(got, name)
+        assert type(pose) is np.ndarray and pose.dtype == np.float64
+        assert not pose.flags.writeable and not np.shares_memory(pose, want)
+        assert np.array_equal(pose, want)
+    fields = (got.row, got.col, got.angle, got.opening, got.depth, got.score)
+    assert fields == (20, 30, 0.0, 0.05, 0.5, 1.0)
+    assert got.info == {"k": 1}
+    checked = P.copy()
+    P[:3, 3] += 0.1  # the scorer's array, written after the check (the review's thread)
+    assert np.array_equal(got.pose_world, checked)
+    with pytest.raises(ValueError):
+        got.pose_world[0, 3] = 1.0
 
 
 def _evaluate_fake(scorer, estimator, out: Path, capsys):

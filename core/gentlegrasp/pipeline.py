@@ -329,6 +329,33 @@ POSE_TOL_PX = 1.0
 POSE_TOL_DEG = 1.0
 
 
+def _plain_pose(pose: Any) -> Any:
+    """A float64 ndarray pose as a plain, read-only ``np.ndarray`` copy of its buffer (the
+    values ``np.asarray`` hands a backend, whatever a subclass's ``__getitem__`` shows);
+    anything else unchanged, for the candidate's own check to refuse."""
+    if not isinstance(pose, np.ndarray) or pose.dtype != np.float64:
+        return pose
+    plain = np.array(pose, dtype=np.float64)  # subok=False: a base-class array of its own
+    plain.setflags(write=False)
+    return plain
+
+
+def _plain_candidate(c: GraspCandidate) -> GraspCandidate:
+    """A :class:`GraspCandidate` (not a subclass) with ``c``'s fields, each read once, and its
+    poses as :func:`_plain_pose` copies; built by the constructor, so its checks run again."""
+    return GraspCandidate(
+        row=c.row,
+        col=c.col,
+        angle=c.angle,
+        opening=c.opening,
+        depth=c.depth,
+        score=c.score,
+        pose_cam=_plain_pose(c.pose_cam),
+        pose_world=_plain_pose(c.pose_world),
+        info=c.info,
+    )
+
+
 def _xyz(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(x):.4f}" for x in v) + "]"
 
@@ -464,13 +491,19 @@ class StageCalls:
         ``object.__setattr__``, is caught here) with a positive finite ``depth``, its pixel
         centre inside the image and, when a backend may execute it (``executed``; not in a
         perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
-        image fields (:meth:`check_pose_world`)."""
+        image fields (:meth:`check_pose_world`).
+
+        Returns plain copies (:func:`_plain_candidate`): a :class:`GraspCandidate` whose poses
+        are read-only float64 arrays of their own, so the pose checked here is the one a
+        backend executes: an ``ndarray`` subclass that shows other values than its buffer, or
+        a write into the scorer's array after ``score()`` returned, changes nothing."""
         self.expect(key, "score()", cands, (list, tuple))
         H, W = frame.shape
+        out: list[GraspCandidate] = []
         for i, c in enumerate(cands):
             self.expect(key, "score()", c, GraspCandidate)
             try:  # the constructor's checks, however the object was built or changed since
-                c.__post_init__()
+                c = _plain_candidate(c)
                 check_positive("GraspCandidate.depth", float(c.depth))
             except (TypeError, ValueError) as exc:
                 detail = " ".join(str(exc).split())
@@ -497,7 +530,8 @@ class StageCalls:
                 )
             if executed:
                 self.check_pose_world(key, i, c, frame)
-        return list(cands)
+            out.append(c)
+        return out
 
     def check_pose_world(self, key: Any, i: int, c: GraspCandidate, frame: Frame) -> None:
         """Candidate ``i``'s ``pose_world`` (what a backend executes) is the grasp that its
