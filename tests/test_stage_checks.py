@@ -59,7 +59,7 @@ class BadEstimator:
 class ScOpts(StrictModel):
     bad: Literal[
         "none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty",
-        "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel", "twofaced",
+        "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel", "twofaced", "wide",
     ] = "none"
 
 
@@ -107,7 +107,7 @@ class BadScorer:
             pose = (frame.T_world_cam @ grasp_pose_cam(other, r, 0.0, z, frame)).view(TwoFaced)
             pose.shown = shown
         g = GraspCandidate(
-            row, col, 0.0, 0.05, z, 1.0, pose_cam=T,
+            row, col, 0.0, 0.6 if bad == "wide" else 0.05, z, 1.0, pose_cam=T,
             pose_world=None if bad == "nopose" else pose,
         )
         if bad in ("nanscore", "nandepth"):  # past the constructor's checks
@@ -172,6 +172,12 @@ CASES = {
     ("sc", "tilted"): (1, "approach 3.00 deg, closing axis 0.00 deg off; allowed "),
     # review 9: an ndarray subclass whose indexing shows another pose than its buffer holds
     ("sc", "twofaced"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
+    # review 9: an opening the gripper cannot open to (a backend would clip it)
+    ("sc", "wide"): (
+        1,
+        ": score() returned candidate 0 with opening 600.0 mm, wider than the gripper's "
+        "max_opening 140.0 mm",
+    ),
 }
 #: the pose_world checks: only where a grasp is executed
 POSE_CASES = (

@@ -412,9 +412,10 @@ class StageCalls:
     :class:`StageError` naming the stage and its plugin: an exception raised in the call exits
     with 2 when it points at the input (``ValueError``, ``OSError``, a user error) and 1
     otherwise; a bad return value (wrong type, a stiffness map of the wrong shape or with NaN,
-    a candidate whose fields no longer pass their checks, with its centre outside the image, or,
-    where it may be executed, without ``pose_world`` or with one that is not the grasp of its
-    own ``row``/``col``/``angle``/``depth``) exits with 1.
+    a candidate whose fields no longer pass their checks, with an opening wider than the
+    gripper's ``max_opening`` or its centre outside the image, or, where it may be executed,
+    without ``pose_world`` or with one that is not the grasp of its own
+    ``row``/``col``/``angle``/``depth``) exits with 1.
     """
 
     def __init__(self, who: dict[Any, str] | None = None) -> None:
@@ -483,14 +484,21 @@ class StageCalls:
         return stiffness
 
     def check_candidates(
-        self, key: Any, cands: Any, frame: Frame, *, executed: bool = True
+        self,
+        key: Any,
+        cands: Any,
+        frame: Frame,
+        *,
+        executed: bool = True,
+        gripper: GripperSpec | None = None,
     ) -> list[GraspCandidate]:
         """What ``score(frame, ...)`` returned: a list (or tuple) of GraspCandidates, each
         passing its own checks again (finite ``score``, ``angle`` in [0, pi), positive
         ``opening``, valid poses: a field set after construction, e.g. with
-        ``object.__setattr__``, is caught here) with a positive finite ``depth``, its pixel
-        centre inside the image and, when a backend may execute it (``executed``; not in a
-        perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
+        ``object.__setattr__``, is caught here) with a positive finite ``depth``, an
+        ``opening`` no wider than ``gripper.max_opening`` (where the ``gripper`` is given), its
+        pixel centre inside the image and, when a backend may execute it (``executed``; not in
+        a perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
         image fields (:meth:`check_pose_world`).
 
         Returns plain copies (:func:`_plain_candidate`): a :class:`GraspCandidate` whose poses
@@ -510,6 +518,13 @@ class StageCalls:
                 raise self.bad_return(
                     key, f"score() returned candidate {i} with an invalid field: {detail}"
                 ) from None
+            if gripper is not None and not c.opening <= gripper.max_opening + 1e-9:
+                raise self.bad_return(
+                    key,
+                    f"score() returned candidate {i} with opening {1000 * float(c.opening):.1f} "
+                    f"mm, wider than the gripper's max_opening {1000 * gripper.max_opening:.1f} "
+                    "mm (the fingers open no wider; plan within gripper.max_opening)",
+                )
             if executed and c.pose_world is None:
                 raise self.bad_return(
                     key,
@@ -598,7 +613,7 @@ class StageCalls:
         (:meth:`check_candidates`)."""
         seen = self.given(key, frame, scorer)
         cands = self.call(key, "scorer.score()", scorer.score, seen, stiffness, gripper)
-        return self.check_candidates(key, cands, frame, executed=executed)
+        return self.check_candidates(key, cands, frame, executed=executed, gripper=gripper)
 
 
 class Pipeline:
@@ -778,7 +793,9 @@ class Pipeline:
         cands = step(
             "scorer",
             "scorer.score()",
-            lambda cs: calls.check_candidates("scorer", cs, frame_pp, executed=do_exec),
+            lambda cs: calls.check_candidates(
+                "scorer", cs, frame_pp, executed=do_exec, gripper=self.gripper
+            ),
             self.scorer.score,
             calls.given("scorer", frame_pp, self.scorer),
             stiffness,
