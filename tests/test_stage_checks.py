@@ -416,6 +416,46 @@ def test_the_checked_candidates_are_plain_read_only_copies(fake_frame):
         got.pose_world[0, 3] = 1.0
 
 
+def test_eqs_13_14_measure_the_executed_grasp_not_the_claimed_pixel(fake_frame):
+    """Review 9: within the pose tolerance (2 mm + 1 px) a scorer could claim the stiffer pixel
+    next to the grasp it executes, and eqs 13-14 measured the claim. They (and the target
+    item) are measured at the executed pose's pixel, closing angle and depth now."""
+    import math
+
+    import numpy as np
+
+    from gentlegrasp import GraspCandidate, GripperSpec, grasp_pose_cam
+    from gentlegrasp.evaluation import attempt_record, executed_grasp, grasp_mean_of_stiffness
+    from gentlegrasp.pipeline import StageCalls
+    from gentlegrasp.types import ItemPose, SceneState
+
+    H, W = fake_frame.shape
+    ramp = np.broadcast_to((np.arange(W, dtype=np.float32) + 1) / W, (H, W)).copy()
+    f = fake_frame.replace(stiffness_gt=ramp)  # stiffer to the right, everywhere an object
+    state = SceneState(mode="table", items=(ItemPose("fake_box", np.eye(4)),), seed=0)
+    grip = GripperSpec()
+    row, col, ang, z = 24, 32, 0.7, 0.45
+    pose = f.T_world_cam @ grasp_pose_cam(col, row, ang, z, f)
+    honest = GraspCandidate(row, col, ang, 0.05, z, 1.0, pose_world=pose)
+    # claims one pixel to the right, 0.5 degree more and 1 mm higher: within the tolerance
+    claim = GraspCandidate(row, col + 1, ang + 0.0087, 0.05, z - 0.001, 1.0, pose_world=pose)
+    assert StageCalls().check_candidates("scorer", [claim], f)  # accepted as that grasp
+    assert grasp_mean_of_stiffness(claim, f, grip) > grasp_mean_of_stiffness(honest, f, grip)
+    a = attempt_record(honest, None, f, state, grip)
+    b = attempt_record(claim, None, f, state, grip)
+    assert b["mean_of_stiffness"] == a["mean_of_stiffness"] is not None
+    assert b["target_item"] == a["target_item"] == "fake_box"
+    assert (b["grasp"]["row"], b["grasp"]["col"]) == (row, col + 1)  # the record keeps the claim
+    # the executed grasp: the rounded pixel of a sub-pixel pose, its angle (mod pi) and depth
+    for x, y, a_in, a_out in ((32.4, 23.6, ang, ang), (31.6, 24.4, math.pi + 0.3, 0.3)):
+        P = f.T_world_cam @ grasp_pose_cam(x, y, a_in, z, f)
+        g = executed_grasp(GraspCandidate(0, 0, 0.1, 0.05, 0.3, 1.0, pose_world=P), f)
+        assert (g.row, g.col) == (row, col)
+        assert g.angle == pytest.approx(a_out, abs=1e-12)
+        assert g.depth == pytest.approx(z, abs=1e-12)
+        assert g.opening == 0.05 and g.pose_world is P
+
+
 def _evaluate_fake(scorer, estimator, out: Path, capsys):
     """``evaluate grasps`` on one 64 px scene of the fake world."""
     return run_main(

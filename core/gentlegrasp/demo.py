@@ -293,7 +293,7 @@ def _scorer_key(label: str) -> Any:
 def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec, cfg: DemoConfig):
     """Build the scene, capture, estimate, and let every scorer grasp the same untouched scene.
     Every stage call is checked as in ``gentlegrasp run`` (a failure: its one-line error)."""
-    from .evaluation import grasp_mean_of_stiffness
+    from .evaluation import executed_grasp, grasp_mean_of_stiffness
     from .types import GraspOutcome
 
     calls, backend = pipe.calls, pipe.backend
@@ -310,7 +310,8 @@ def _one_scene(pipe: Pipeline, scorers: dict[str, GraspScorer], spec: SceneSpec,
         c = cands[0] if cands else None
         res: dict[str, Any] = {"grasp": c.to_dict() if c else None, "mean_of_stiffness": None}
         if c is not None:
-            res["mean_of_stiffness"] = grasp_mean_of_stiffness(c, frame, pipe.gripper)
+            done = executed_grasp(c, frame)  # eqs 13-14 at the grasp a backend executes
+            res["mean_of_stiffness"] = grasp_mean_of_stiffness(done, frame, pipe.gripper)
         if c is not None and cfg.execute.enabled:
             calls.reset("backend", backend, spec)
             force = cfg.execute.force

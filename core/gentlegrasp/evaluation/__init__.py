@@ -14,6 +14,7 @@ from typing import Any
 _WHERE = {
     "Stages": "_episode",
     "attempt_record": "_episode",
+    "executed_grasp": "_episode",
     "grasp_mean_of_stiffness": "_episode",
     "run_clutter_episode": "_episode",
     "run_single_scene": "_episode",
@@ -52,6 +53,7 @@ __all__ = [
     "bootstrap_paired_difference",
     "bootstrap_ratio",
     "check_labels",
+    "executed_grasp",
     "grasp_mean_of_stiffness",
     "parse_stage",
     "run_clutter_episode",

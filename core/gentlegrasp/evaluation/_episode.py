@@ -33,6 +33,7 @@ from ..types import (
 __all__ = [
     "Stages",
     "attempt_record",
+    "executed_grasp",
     "grasp_mean_of_stiffness",
     "run_clutter_episode",
     "run_single_scene",
@@ -113,10 +114,46 @@ def _px_per_m(frame: Frame, depth: float) -> float:
     return float(frame.intrinsics.fx / max(depth, 1e-6))
 
 
+def executed_grasp(c: GraspCandidate, frame: Frame) -> GraspCandidate:
+    """``c`` as the backend executes it, in the image: the pixel of its ``pose_world``'s
+    origin (projected with the frame's intrinsics, rounded half up as the bundled scorers
+    round their sub-pixel centres, kept inside the image), the closing angle of its x axis in
+    the image plane (modulo pi) and its camera depth; ``c`` itself without ``pose_world``.
+
+    Eqs 13-14 and the target item are measured here, not at the claimed ``row``/``col``/
+    ``angle``/``depth``, which need only lie within the pose tolerance of the executed grasp
+    (:data:`gentlegrasp.pipeline.POSE_TOL_M`): a scorer gains nothing by claiming a stiffer
+    pixel next to the one it executes. For the bundled scorers both are the same pixel."""
+    if c.pose_world is None:
+        return c
+    T = frame.T_world_cam
+    R_t = T[:3, :3].T
+    p = R_t @ (c.pose_world[:3, 3] - T[:3, 3])  # the origin in the camera frame
+    x_axis = R_t @ c.pose_world[:3, 0]
+    K = frame.intrinsics
+    H, W = frame.shape
+    depth = float(p[2])
+    if not depth > 0:
+        return c
+    col = math.floor(K.fx * float(p[0]) / depth + K.cx + 0.5)
+    row = math.floor(K.fy * float(p[1]) / depth + K.cy + 0.5)
+    angle = math.atan2(float(x_axis[1]), float(x_axis[0])) % math.pi
+    return GraspCandidate(
+        row=min(max(row, 0), H - 1),
+        col=min(max(col, 0), W - 1),
+        angle=0.0 if angle >= math.pi else angle,
+        opening=c.opening,
+        depth=depth,
+        score=c.score,
+        pose_world=c.pose_world,
+    )
+
+
 def grasp_mean_of_stiffness(
     candidate: GraspCandidate, frame: Frame, gripper: GripperSpec
 ) -> float | None:
-    """Eqs 13-14 for ``candidate`` on the frame's ground-truth stiffness map (None without one)."""
+    """Eqs 13-14 for ``candidate`` on the frame's ground-truth stiffness map (None without one);
+    pass the :func:`executed_grasp` to measure what a backend executed."""
     if frame.stiffness_gt is None:
         return None
     return mean_of_stiffness(
@@ -151,7 +188,8 @@ def attempt_record(
 ) -> dict[str, Any]:
     """The per-attempt numbers (lengths in mm, deformation in percent; None = not defined).
     ``error``: the backend raised while executing ``c`` (reason ``backend_error``)."""
-    target = _target_item(frame, c, state) if c is not None else None
+    done = executed_grasp(c, frame) if c is not None else None  # eqs 13-14 measure this grasp
+    target = _target_item(frame, done, state) if done is not None else None
     rec: dict[str, Any] = {
         "item": None,
         "target_item": target,
@@ -173,7 +211,7 @@ def attempt_record(
     }
     if c is None:
         return rec
-    rec["mean_of_stiffness"] = grasp_mean_of_stiffness(c, frame, gripper)
+    rec["mean_of_stiffness"] = grasp_mean_of_stiffness(done, frame, gripper)
     rec["grasp"] = {
         "row": int(c.row),
         "col": int(c.col),
