@@ -59,8 +59,13 @@ class BadEstimator:
 class ScOpts(StrictModel):
     bad: Literal[
         "none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty",
-        "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel",
+        "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel", "twofaced", "wide",
     ] = "none"
+
+
+class TwoFaced(np.ndarray):  # shows `shown` to indexing, holds another pose in its buffer
+    def __getitem__(self, k):
+        return np.asarray(self.shown)[k]
 
 
 class BadScorer:
@@ -95,8 +100,14 @@ class BadScorer:
             pose[:3, :3] = pose[:3, :3] @ R
         if bad == "subpixel":  # posed at a sub-pixel centre, closing axis turned by pi: fine
             pose = frame.T_world_cam @ grasp_pose_cam(c + 0.4, r - 0.4, np.pi, z, frame)
+        if bad == "twofaced":  # indexing shows the nearest pixel's pose, the buffer (what
+            # np.asarray hands a backend) holds the pose 8 columns away
+            other = int(c) + 8 if c + 8 < frame.shape[1] else int(c) - 8
+            shown = pose
+            pose = (frame.T_world_cam @ grasp_pose_cam(other, r, 0.0, z, frame)).view(TwoFaced)
+            pose.shown = shown
         g = GraspCandidate(
-            row, col, 0.0, 0.05, z, 1.0, pose_cam=T,
+            row, col, 0.0, 0.6 if bad == "wide" else 0.05, z, 1.0, pose_cam=T,
             pose_world=None if bad == "nopose" else pose,
         )
         if bad in ("nanscore", "nandepth"):  # past the constructor's checks
@@ -159,9 +170,23 @@ CASES = {
     ("sc", "liar"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
     ("sc", "deeper"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
     ("sc", "tilted"): (1, "approach 3.00 deg, closing axis 0.00 deg off; allowed "),
+    # review 9: an ndarray subclass whose indexing shows another pose than its buffer holds
+    ("sc", "twofaced"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
+    # review 9: an opening the gripper cannot open to (a backend would clip it)
+    ("sc", "wide"): (
+        1,
+        ": score() returned candidate 0 with opening 600.0 mm, wider than the gripper's "
+        "max_opening 140.0 mm",
+    ),
 }
 #: the pose_world checks: only where a grasp is executed
-POSE_CASES = (("sc", "nopose"), ("sc", "liar"), ("sc", "deeper"), ("sc", "tilted"))
+POSE_CASES = (
+    ("sc", "nopose"),
+    ("sc", "liar"),
+    ("sc", "deeper"),
+    ("sc", "tilted"),
+    ("sc", "twofaced"),
+)
 IDS = [f"{s}-{b}" for s, b in CASES]
 
 
@@ -358,6 +383,77 @@ def test_the_pose_world_tolerances(fake_frame):
     line = check(dx=0.1)
     want = f.T_world_cam @ T
     assert f"(origin [{', '.join(f'{v:.4f}' for v in want[:3, 3])}] m): 100.0 mm across" in line
+
+
+def test_the_checked_candidates_are_plain_read_only_copies(fake_frame):
+    """Review 9: the checks read the scorer's array, the backend executed it later, so a write
+    into it after score() returned (a thread) or an ndarray subclass whose indexing shows
+    another pose fooled the pose_world check. check_candidates hands on GraspCandidates whose
+    poses are read-only float64 ndarrays of their own: what was checked is what is executed."""
+    import numpy as np
+
+    from gentlegrasp import GraspCandidate, grasp_pose_cam
+    from gentlegrasp.pipeline import StageCalls
+
+    f = fake_frame
+    T = grasp_pose_cam(30, 20, 0.0, 0.5, f)
+    P = f.T_world_cam @ T
+    c = GraspCandidate(20, 30, 0.0, 0.05, 0.5, 1.0, pose_cam=T, pose_world=P, info={"k": 1})
+    (got,) = StageCalls().check_candidates("scorer", [c], f)
+    assert type(got) is GraspCandidate and got is not c
+    for name, want in (("pose_world", P), ("pose_cam", T)):
+        pose = getattr(got, name)
+        assert type(pose) is np.ndarray and pose.dtype == np.float64
+        assert not pose.flags.writeable and not np.shares_memory(pose, want)
+        assert np.array_equal(pose, want)
+    fields = (got.row, got.col, got.angle, got.opening, got.depth, got.score)
+    assert fields == (20, 30, 0.0, 0.05, 0.5, 1.0)
+    assert got.info == {"k": 1}
+    checked = P.copy()
+    P[:3, 3] += 0.1  # the scorer's array, written after the check (the review's thread)
+    assert np.array_equal(got.pose_world, checked)
+    with pytest.raises(ValueError):
+        got.pose_world[0, 3] = 1.0
+
+
+def test_eqs_13_14_measure_the_executed_grasp_not_the_claimed_pixel(fake_frame):
+    """Review 9: within the pose tolerance (2 mm + 1 px) a scorer could claim the stiffer pixel
+    next to the grasp it executes, and eqs 13-14 measured the claim. They (and the target
+    item) are measured at the executed pose's pixel, closing angle and depth now."""
+    import math
+
+    import numpy as np
+
+    from gentlegrasp import GraspCandidate, GripperSpec, grasp_pose_cam
+    from gentlegrasp.evaluation import attempt_record, executed_grasp, grasp_mean_of_stiffness
+    from gentlegrasp.pipeline import StageCalls
+    from gentlegrasp.types import ItemPose, SceneState
+
+    H, W = fake_frame.shape
+    ramp = np.broadcast_to((np.arange(W, dtype=np.float32) + 1) / W, (H, W)).copy()
+    f = fake_frame.replace(stiffness_gt=ramp)  # stiffer to the right, everywhere an object
+    state = SceneState(mode="table", items=(ItemPose("fake_box", np.eye(4)),), seed=0)
+    grip = GripperSpec()
+    row, col, ang, z = 24, 32, 0.7, 0.45
+    pose = f.T_world_cam @ grasp_pose_cam(col, row, ang, z, f)
+    honest = GraspCandidate(row, col, ang, 0.05, z, 1.0, pose_world=pose)
+    # claims one pixel to the right, 0.5 degree more and 1 mm higher: within the tolerance
+    claim = GraspCandidate(row, col + 1, ang + 0.0087, 0.05, z - 0.001, 1.0, pose_world=pose)
+    assert StageCalls().check_candidates("scorer", [claim], f)  # accepted as that grasp
+    assert grasp_mean_of_stiffness(claim, f, grip) > grasp_mean_of_stiffness(honest, f, grip)
+    a = attempt_record(honest, None, f, state, grip)
+    b = attempt_record(claim, None, f, state, grip)
+    assert b["mean_of_stiffness"] == a["mean_of_stiffness"] is not None
+    assert b["target_item"] == a["target_item"] == "fake_box"
+    assert (b["grasp"]["row"], b["grasp"]["col"]) == (row, col + 1)  # the record keeps the claim
+    # the executed grasp: the rounded pixel of a sub-pixel pose, its angle (mod pi) and depth
+    for x, y, a_in, a_out in ((32.4, 23.6, ang, ang), (31.6, 24.4, math.pi + 0.3, 0.3)):
+        P = f.T_world_cam @ grasp_pose_cam(x, y, a_in, z, f)
+        g = executed_grasp(GraspCandidate(0, 0, 0.1, 0.05, 0.3, 1.0, pose_world=P), f)
+        assert (g.row, g.col) == (row, col)
+        assert g.angle == pytest.approx(a_out, abs=1e-12)
+        assert g.depth == pytest.approx(z, abs=1e-12)
+        assert g.opening == 0.05 and g.pose_world is P
 
 
 def _evaluate_fake(scorer, estimator, out: Path, capsys):

@@ -329,6 +329,33 @@ POSE_TOL_PX = 1.0
 POSE_TOL_DEG = 1.0
 
 
+def _plain_pose(pose: Any) -> Any:
+    """A float64 ndarray pose as a plain, read-only ``np.ndarray`` copy of its buffer (the
+    values ``np.asarray`` hands a backend, whatever a subclass's ``__getitem__`` shows);
+    anything else unchanged, for the candidate's own check to refuse."""
+    if not isinstance(pose, np.ndarray) or pose.dtype != np.float64:
+        return pose
+    plain = np.array(pose, dtype=np.float64)  # subok=False: a base-class array of its own
+    plain.setflags(write=False)
+    return plain
+
+
+def _plain_candidate(c: GraspCandidate) -> GraspCandidate:
+    """A :class:`GraspCandidate` (not a subclass) with ``c``'s fields, each read once, and its
+    poses as :func:`_plain_pose` copies; built by the constructor, so its checks run again."""
+    return GraspCandidate(
+        row=c.row,
+        col=c.col,
+        angle=c.angle,
+        opening=c.opening,
+        depth=c.depth,
+        score=c.score,
+        pose_cam=_plain_pose(c.pose_cam),
+        pose_world=_plain_pose(c.pose_world),
+        info=c.info,
+    )
+
+
 def _xyz(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(x):.4f}" for x in v) + "]"
 
@@ -385,9 +412,10 @@ class StageCalls:
     :class:`StageError` naming the stage and its plugin: an exception raised in the call exits
     with 2 when it points at the input (``ValueError``, ``OSError``, a user error) and 1
     otherwise; a bad return value (wrong type, a stiffness map of the wrong shape or with NaN,
-    a candidate whose fields no longer pass their checks, with its centre outside the image, or,
-    where it may be executed, without ``pose_world`` or with one that is not the grasp of its
-    own ``row``/``col``/``angle``/``depth``) exits with 1.
+    a candidate whose fields no longer pass their checks, with an opening wider than the
+    gripper's ``max_opening`` or its centre outside the image, or, where it may be executed,
+    without ``pose_world`` or with one that is not the grasp of its own
+    ``row``/``col``/``angle``/``depth``) exits with 1.
     """
 
     def __init__(self, who: dict[Any, str] | None = None) -> None:
@@ -456,27 +484,47 @@ class StageCalls:
         return stiffness
 
     def check_candidates(
-        self, key: Any, cands: Any, frame: Frame, *, executed: bool = True
+        self,
+        key: Any,
+        cands: Any,
+        frame: Frame,
+        *,
+        executed: bool = True,
+        gripper: GripperSpec | None = None,
     ) -> list[GraspCandidate]:
         """What ``score(frame, ...)`` returned: a list (or tuple) of GraspCandidates, each
         passing its own checks again (finite ``score``, ``angle`` in [0, pi), positive
         ``opening``, valid poses: a field set after construction, e.g. with
-        ``object.__setattr__``, is caught here) with a positive finite ``depth``, its pixel
-        centre inside the image and, when a backend may execute it (``executed``; not in a
-        perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
-        image fields (:meth:`check_pose_world`)."""
+        ``object.__setattr__``, is caught here) with a positive finite ``depth``, an
+        ``opening`` no wider than ``gripper.max_opening`` (where the ``gripper`` is given), its
+        pixel centre inside the image and, when a backend may execute it (``executed``; not in
+        a perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
+        image fields (:meth:`check_pose_world`).
+
+        Returns plain copies (:func:`_plain_candidate`): a :class:`GraspCandidate` whose poses
+        are read-only float64 arrays of their own, so the pose checked here is the one a
+        backend executes: an ``ndarray`` subclass that shows other values than its buffer, or
+        a write into the scorer's array after ``score()`` returned, changes nothing."""
         self.expect(key, "score()", cands, (list, tuple))
         H, W = frame.shape
+        out: list[GraspCandidate] = []
         for i, c in enumerate(cands):
             self.expect(key, "score()", c, GraspCandidate)
             try:  # the constructor's checks, however the object was built or changed since
-                c.__post_init__()
+                c = _plain_candidate(c)
                 check_positive("GraspCandidate.depth", float(c.depth))
             except (TypeError, ValueError) as exc:
                 detail = " ".join(str(exc).split())
                 raise self.bad_return(
                     key, f"score() returned candidate {i} with an invalid field: {detail}"
                 ) from None
+            if gripper is not None and not c.opening <= gripper.max_opening + 1e-9:
+                raise self.bad_return(
+                    key,
+                    f"score() returned candidate {i} with opening {1000 * float(c.opening):.1f} "
+                    f"mm, wider than the gripper's max_opening {1000 * gripper.max_opening:.1f} "
+                    "mm (the fingers open no wider; plan within gripper.max_opening)",
+                )
             if executed and c.pose_world is None:
                 raise self.bad_return(
                     key,
@@ -497,7 +545,8 @@ class StageCalls:
                 )
             if executed:
                 self.check_pose_world(key, i, c, frame)
-        return list(cands)
+            out.append(c)
+        return out
 
     def check_pose_world(self, key: Any, i: int, c: GraspCandidate, frame: Frame) -> None:
         """Candidate ``i``'s ``pose_world`` (what a backend executes) is the grasp that its
@@ -564,7 +613,7 @@ class StageCalls:
         (:meth:`check_candidates`)."""
         seen = self.given(key, frame, scorer)
         cands = self.call(key, "scorer.score()", scorer.score, seen, stiffness, gripper)
-        return self.check_candidates(key, cands, frame, executed=executed)
+        return self.check_candidates(key, cands, frame, executed=executed, gripper=gripper)
 
 
 class Pipeline:
@@ -744,7 +793,9 @@ class Pipeline:
         cands = step(
             "scorer",
             "scorer.score()",
-            lambda cs: calls.check_candidates("scorer", cs, frame_pp, executed=do_exec),
+            lambda cs: calls.check_candidates(
+                "scorer", cs, frame_pp, executed=do_exec, gripper=self.gripper
+            ),
             self.scorer.score,
             calls.given("scorer", frame_pp, self.scorer),
             stiffness,
