@@ -90,7 +90,7 @@ def test_the_manifest_records_plugins_versions_and_resolved_options(world, tmp_p
     st = man["stages"]
     assert st["backend"] == {
         "label": "fake", "type": "fake", "plugin": "fake-world", "distribution": None,
-        "version": None, "options": {}, "oracle": False,
+        "version": None, "options": {}, "oracle": False, "truth": [],
     }  # fmt: skip
     flat, half = st["estimators"]
     assert flat["plugin"] == "flat-test" and flat["options"] == {"level": 0.25, "label": "flat"}

@@ -76,6 +76,44 @@ class TargetsScorer(PeekScorer):
         self.o = o
 
 
+#: (stage, depth_ideal given, the meta keys) for the frames the review-9 stages were handed.
+META: list[tuple[str, bool, tuple[str, ...]]] = []
+
+
+class MetaRecorder(Flat):
+    """Records whether it got the noise-free depth and which meta keys (review 9 defect 2)."""
+
+    name = "meta_recorder"
+
+    def estimate(self, frame):
+        META.append((self.name, frame.depth_ideal is not None, tuple(sorted(frame.meta))))
+        return super().estimate(frame)
+
+
+class DeclaredMetaRecorder(MetaRecorder):
+    name = "declared_meta_recorder"
+    needs_ground_truth = True
+
+
+class MetaScorer(PeekScorer):
+    def score(self, frame, stiffness, gripper):
+        META.append(("meta_scorer", frame.depth_ideal is not None, tuple(sorted(frame.meta))))
+        return super().score(frame, stiffness, gripper)
+
+
+class _Style(StrictModel):
+    style: str = "segmentation"
+
+
+class StyleScorer(PeekScorer):
+    """Review 9 defect 7: an unrelated option whose value is 'segmentation'."""
+
+    run_options = ()
+
+    def __init__(self, o: _Style) -> None:
+        self.o = o
+
+
 class _Plugin:
     @hookimpl
     def register_stiffness_estimators(self, register):
@@ -83,11 +121,15 @@ class _Plugin:
         register("declared_gt", DeclaredGT)
         register("bad_flag", BadFlag)
         register("flat", Flat)
+        register("meta_recorder", MetaRecorder)
+        register("declared_meta_recorder", DeclaredMetaRecorder)
 
     @hookimpl
     def register_grasp_scorers(self, register):
         register("peek_scorer", PeekScorer)
         register("targets_scorer", TargetsScorer, config=_Targets)
+        register("style_scorer", StyleScorer, config=_Style)
+        register("meta_scorer", MetaScorer)
 
 
 @pytest.fixture
@@ -96,6 +138,7 @@ def world():
     reg.register_plugin(FakePlugin(), name="fake-world")
     reg.register_plugin(_Plugin(), name="gt-test")
     SEEN.clear()
+    META.clear()
     try:
         yield reg
     finally:
@@ -121,8 +164,8 @@ def test_an_estimator_reading_the_ground_truth_undeclared_gets_none_and_is_refus
     assert "\n" not in line and "Traceback" not in line
     assert line.startswith("error: estimator 'peek_gt' (plugin gt-test) failed in estimator.")
     assert "AttributeError: 'NoneType' object has no attribute 'astype'" in line
-    assert "Frame.stiffness_gt and Frame.segmentation None: the ground truth goes only to a " \
-        "stage whose factory says needs_ground_truth = True" in line  # fmt: skip
+    assert "Frame.stiffness_gt, Frame.segmentation and Frame.depth_ideal None: the ground " \
+        "truth goes only to a stage whose factory says needs_ground_truth = True" in line  # fmt: skip
     assert SEEN == [("peek_gt", False, False)]
     assert not (tmp_path / "e").exists()  # failed before its first scene: no trace
 
@@ -185,6 +228,62 @@ def test_a_scorer_option_set_to_segmentation_keeps_it(world, tmp_path, capsys):
     code, _, err = run_main(argv, capsys)
     assert code == 0, err
     assert ("peek_scorer", True, False) in SEEN  # never the stiffness
+
+
+def test_only_the_declared_options_unlock_the_segmentation_and_the_manifest_says_so(
+    world, tmp_path, capsys
+):
+    """Review 9 defect 7: any option whose value was 'segmentation' (the reviewer's ``mode:
+    segmentation``) unlocked the true item mask, and no record said which stage saw it. Now
+    only the run's contact source and the declaring options (``contact_source``, ``targets``)
+    do, and every stage's provenance lists the ground-truth fields it was handed."""
+    (tmp_path / "tg.yaml").write_text("{type: targets_scorer, targets: segmentation}\n")
+    (tmp_path / "st.yaml").write_text("{type: style_scorer, style: segmentation}\n")
+    out = tmp_path / "m"
+    argv = _grasps(out, "--contact-source", "depth", "--scorer", str(tmp_path / "st.yaml"),
+                   "--scorer", str(tmp_path / "tg.yaml"), "--estimator", "flat",
+                   "--estimator", "truth=ground_truth")  # fmt: skip
+    code, _, err = run_main(argv, capsys)
+    assert code == 0, err
+    assert {s for s in SEEN if s[0] == "peek_scorer"} == {
+        ("peek_scorer", False, False),  # style_scorer
+        ("peek_scorer", True, False),  # targets_scorer
+    }
+    assert len([s for s in SEEN if s == ("peek_scorer", False, False)]) == 4  # 2 scenes x 2
+    for doc in ("manifest.json", "summary.json"):
+        stages = json.loads((out / doc).read_text())["stages"]
+        assert {s["label"]: s["truth"] for s in stages["scorers"]} == {
+            "st": [],
+            "tg": ["segmentation"],
+        }
+        assert {s["label"]: s["truth"] for s in stages["estimators"]} == {
+            "flat": [],
+            "truth": ["stiffness_gt", "segmentation", "depth_ideal"],
+        }
+        assert stages["backend"]["truth"] == []
+    # the run's segmentation contacts hand it to every scorer alike, and the records say so
+    out = tmp_path / "seg"
+    code, _, err = run_main(_grasps(out, "--scorer", str(tmp_path / "st.yaml"), "--estimator",
+                                    "flat"), capsys)  # fmt: skip
+    assert code == 0, err
+    stages = json.loads((out / "manifest.json").read_text())["stages"]
+    assert [s["truth"] for s in stages["scorers"]] == [["segmentation"]]
+
+
+def test_evaluate_grasps_withholds_the_ideal_depth_and_the_scene_seed(world, tmp_path, capsys):
+    """Review 9 defect 2: ``depth_ideal`` (noise-free depth, against FGE's noisy SR305 depth)
+    reached every estimator and scorer, and ``meta['seed']`` is the scene's seed (it rebuilds
+    the scene). Now only an oracle gets them."""
+    argv = _grasps(tmp_path / "d", "--scorer", "meta_scorer", "--estimator", "meta_recorder",
+                   "--estimator", "declared_meta_recorder")  # fmt: skip
+    code, _, err = run_main(argv, capsys)
+    assert code == 0, err
+    plain = ("capture", "noise", "noise_scale", "range_m", "sensor")  # the fake has no name
+    assert set(META) == {
+        ("meta_recorder", False, plain),
+        ("meta_scorer", False, plain),
+        ("declared_meta_recorder", True, tuple(sorted((*plain, "seed")))),
+    }
 
 
 def test_a_needs_ground_truth_that_is_not_a_bool_is_the_plugins_bug(world, tmp_path, capsys):

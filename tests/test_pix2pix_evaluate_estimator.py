@@ -55,6 +55,20 @@ class _PeekGT:
         return StiffnessMap(frame.stiffness_gt.astype(np.float32), source="peek")
 
 
+class _DeclaredRecorder(_Recorder):
+    """The recorder as an oracle: it declares that it needs the ground truth."""
+
+    needs_ground_truth = True
+
+
+class _ReadsSample:
+    """Review 9's e_file: reads the answer from the sample folder that ``meta`` named."""
+
+    def estimate(self, frame):
+        s = read_png(Path(frame.meta["sample"]) / "stiffness.png").astype(np.float32) / 255
+        return StiffnessMap(s, source="file")
+
+
 class _FactoryFails:
     def __init__(self) -> None:
         raise RuntimeError("no licence for this estimator")
@@ -68,6 +82,8 @@ class _TestPlugin:
             register(f"bad_{how}", lambda how=how: _Misbehaves(how))
         register("factory_fails", _FactoryFails)
         register("peek_gt", _PeekGT)
+        register("declared_recorder", _DeclaredRecorder)
+        register("reads_sample", _ReadsSample)
 
 
 @pytest.fixture(scope="module")
@@ -211,6 +227,7 @@ def test_a_third_party_estimator_gets_the_pipelines_frame_and_table_1_metrics(
     assert rec["stage"] == {
         "label": "recorder", "type": "recorder", "plugin": "evst-test",
         "distribution": "gg-evst-test", "version": "1.2.3", "options": {}, "oracle": False,
+        "truth": [],
     }  # fmt: skip
     assert oracle["stage"]["oracle"] is True and "│ oracle (oracle) " in out
     assert c4["stage"]["options"] == {"value": 0.4}
@@ -226,14 +243,13 @@ def test_a_third_party_estimator_gets_the_pipelines_frame_and_table_1_metrics(
         depth[raw == 0] = np.nan
         assert np.isnan(depth).any() and not np.isnan(f.depth).any()
         np.testing.assert_array_equal(f.depth, inpaint_depth(depth, iterations=100))
-        ideal = read_png(d / "depth.png").astype(np.float32) * np.float32(0.001)
-        np.testing.assert_array_equal(f.depth_ideal, ideal)
         np.testing.assert_array_equal(f.rgb, read_png(d / "rgb.png"))
-        # the ground truth only for an oracle (needs_ground_truth; review 7 defect 4)
-        assert f.segmentation is None and f.stiffness_gt is None
+        # the ground truth only for an oracle (needs_ground_truth; review 7 defect 4), the
+        # noise-free depth and the answer's meta keys too (review 9 defect 2)
+        assert f.segmentation is None and f.stiffness_gt is None and f.depth_ideal is None
         assert f.intrinsics.to_dict() == meta["intrinsics"]
         np.testing.assert_array_equal(f.T_world_cam, np.eye(4))  # meta.json has no pose
-        assert f.meta["sample"] == str(d)
+        assert f.meta == {"index": json.loads((d / "meta.json").read_text())["index"]}
     # --depth-source ideal: depth.png is the frame's depth
     SEEN.clear()
     _ok(_cmd(data, setup["root"] / "o3", "--estimator", "recorder", "--depth-source", "ideal",
@@ -253,6 +269,56 @@ def test_an_undeclared_estimator_reading_the_truth_is_refused(setup, plugin, cap
     assert "AttributeError: 'NoneType' object has no attribute 'astype'" in line
     assert "needs_ground_truth = True" in line
     assert not (out / "stiffness_metrics.json").exists()
+
+
+def test_only_an_oracle_gets_the_answer_in_meta_and_the_ideal_depth(
+    setup, plugin, tmp_path, capsys
+):
+    """Review 9 defect 2: every estimator got ``meta['sample']`` (the sample folder, which
+    holds stiffness.png: the reviewer's e_file scored RMSE 0.00 unlabelled), ``meta['items']``
+    (names and world poses: e_meta's item RMSE 5.56 against pix2stiffness's 41.31), the
+    scene's seed and ``depth_ideal``. Now only a declared oracle does; a plugin reading the
+    folder is refused in one line that says why, and --depth-source ideal still makes the
+    noise-free depth *the* depth."""
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(setup["test"], data)
+    dirs = sorted((data / "samples").iterdir())
+    for d in dirs:  # what `generate` writes too
+        m = json.loads((d / "meta.json").read_text())
+        m["items"] = [{"name": "sponge", "pose": np.eye(4).tolist()}]
+        (d / "meta.json").write_text(json.dumps(m))
+    code, _, err = run_main(_cmd(data, tmp_path / "f", "--estimator", "reads_sample"), capsys)
+    line = err.strip()
+    assert code == 1 and "\n" not in line and "Traceback" not in line, err
+    assert line.startswith("error: estimator 'reads_sample' (plugin evst-test"), line
+    assert f"failed in estimator.estimate() on {dirs[0]}: KeyError: 'sample'" in line
+    assert line.endswith("(Frame.meta['sample'] withheld: the ground truth goes only to a stage "
+                         "whose factory says needs_ground_truth = True, an oracle; "
+                         "docs/plugins.md)"), line  # fmt: skip
+    assert not (tmp_path / "f" / "stiffness_metrics.json").exists()
+    _, rep = _ok(
+        _cmd(data, tmp_path / "o", "--estimator", "recorder", "--estimator", "declared_recorder",
+             "--max-samples", "2"),
+        capsys,
+    )  # fmt: skip
+    plain, oracle = SEEN[:2], SEEN[2:]
+    truth = [r["stage"]["truth"] for r in rep["results"]]
+    assert truth == [[], ["stiffness_gt", "segmentation", "depth_ideal"]]
+    for f, g, d in zip(plain, oracle, dirs[:2], strict=True):
+        assert f.depth_ideal is None and f.stiffness_gt is None and f.segmentation is None
+        assert set(f.meta) == {"index"}  # no sample, items or seed
+        ideal = read_png(d / "depth.png").astype(np.float32) * np.float32(0.001)
+        np.testing.assert_array_equal(g.depth_ideal, ideal)
+        assert g.meta["sample"] == str(d) and g.meta["items"][0]["name"] == "sponge"
+        assert "seed" in g.meta and g.segmentation is not None and g.stiffness_gt is not None
+    SEEN.clear()
+    _ok(_cmd(data, tmp_path / "i", "--estimator", "recorder", "--depth-source", "ideal",
+             "--max-samples", "1"), capsys)  # fmt: skip
+    ideal = read_png(dirs[0] / "depth.png").astype(np.float32) * np.float32(0.001)
+    np.testing.assert_array_equal(SEEN[0].depth, ideal)
+    assert SEEN[0].depth_ideal is None
 
 
 @pytest.mark.parametrize(

@@ -49,7 +49,7 @@ from .protocols import (
     missing_members,
     unsatisfied,
 )
-from .truth import GROUND_TRUTH, hidden_truth, is_oracle, seen_truth, withhold_truth
+from .truth import GROUND_TRUTH, is_oracle, seen_truth, withheld, withheld_hint, withhold_truth
 from .types import (
     Frame,
     GraspCandidate,
@@ -407,9 +407,10 @@ class StageCalls:
 
     def given(self, key: Any, frame: Frame, stage: Any = None) -> Frame:
         """``frame`` as the stage of ``key`` is handed it: the ground truth it does not see
-        (:meth:`sees`) set to None (:func:`gentlegrasp.truth.withhold_truth`)."""
+        (:meth:`sees`) set to None, the answer's meta keys dropped for a stage that is not an
+        oracle (:func:`gentlegrasp.truth.withhold_truth`)."""
         sees = self.sees(key, stage)
-        self._hidden[key] = hidden_truth(frame, sees)
+        self._hidden[key] = withheld(frame, sees)
         return withhold_truth(frame, sees)
 
     def name(self, key: Any) -> str:
@@ -425,13 +426,9 @@ class StageCalls:
             raise
         except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
             err = _stage_failure(self.name(key), step, exc)
-            hidden = self._hidden.get(key)
-            if hidden and isinstance(exc, AttributeError | TypeError) and "NoneType" in str(exc):
-                names = " and ".join(f"Frame.{k}" for k in hidden)
-                err.args = (
-                    f"{err} ({names} None: the ground truth goes only to a stage whose factory "
-                    "says needs_ground_truth = True, an oracle; docs/plugins.md)",
-                )
+            hint = withheld_hint(self._hidden.get(key, ()), exc)
+            if hint:
+                err.args = (f"{err} ({hint})",)
             raise err from exc
 
     def bad_return(self, key: Any, what: str) -> StageError:

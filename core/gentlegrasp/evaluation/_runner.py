@@ -388,7 +388,8 @@ _STAGE_ROLES = (
 
 def manifest_stages(args: EvalArgs) -> dict[str, Any]:
     """The manifest's ``stages``: per stage of ``args`` its :func:`stage_provenance` (plugin,
-    distribution, version, resolved options) as the registry gives it now."""
+    distribution, version, resolved options, the ground truth it is handed) as the registry
+    gives it now."""
     from ..plugins import get_registry
     from ._stages import stage_provenance
 
@@ -396,10 +397,11 @@ def manifest_stages(args: EvalArgs) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, family, _ in _STAGE_ROLES:
         value = getattr(args, key)
+        cs = args.contact_source
         if isinstance(value, StageSpec):
-            out[key] = stage_provenance(value, family, reg)
+            out[key] = stage_provenance(value, family, reg, contact_source=cs)
         else:
-            out[key] = [stage_provenance(st, family, reg) for st in value]
+            out[key] = [stage_provenance(st, family, reg, contact_source=cs) for st in value]
     return out
 
 

@@ -29,7 +29,7 @@ from ..errors import ConfigError, StageError
 from ..pipeline import stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
-from ..truth import needs_ground_truth
+from ..truth import needs_ground_truth, seen_truth
 
 __all__ = [
     "CLUTTER_PRESET_OPTIONS",
@@ -239,16 +239,21 @@ def stage_name(reg: Registration, registry: Registry, option: str, label: str) -
     return stage_who(reg, registry, f"{option} {label}" if label != reg.name else None)
 
 
-def stage_provenance(spec: StageSpec, family: str, registry: Registry) -> dict[str, Any]:
+def stage_provenance(
+    spec: StageSpec, family: str, registry: Registry, *, contact_source: str | None = None
+) -> dict[str, Any]:
     """What builds stage ``spec`` now: its label and type, the plugin that registered it with
     that plugin's distribution name and version (None for a plugin registered in-process),
     and the options as the plugin's own model resolves them (every default filled in, JSON
-    values, else their ``repr``; ``{}`` for a plugin without an options model) and ``oracle``:
-    whether it is handed the ground truth (its factory says ``needs_ground_truth = True``).
+    values, else their ``repr``; ``{}`` for a plugin without an options model), ``oracle``:
+    whether it is handed the ground truth (its factory says ``needs_ground_truth = True``),
+    and ``truth``: the ground-truth fields of a Frame it is handed in a run whose contact
+    images come from ``contact_source`` (:func:`gentlegrasp.truth.seen_truth`).
     ``evaluate grasps`` records it in its manifest and refuses a resume whose stages resolve
     otherwise."""
     reg = registry.get(family, spec.type, where=spec.source)
     rec = registry.records.get(reg.plugin)
+    who = stage_who(reg, registry)
     resolved: dict[str, Any] = {}
     if reg.config is not None:
         model = validate_model(reg.config, spec.options, where=f"{spec.source}: options")
@@ -263,7 +268,10 @@ def stage_provenance(spec: StageSpec, family: str, registry: Registry) -> dict[s
         "distribution": rec.distribution if rec is not None else None,
         "version": rec.version if rec is not None else None,
         "options": resolved,
-        "oracle": needs_ground_truth(reg.factory, stage_who(reg, registry)),
+        "oracle": needs_ground_truth(reg.factory, who),
+        "truth": list(
+            seen_truth(reg.factory, who, family, spec.options, contact_source=contact_source)
+        ),
     }
 
 
