@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _cli_helpers import refused_before_torch
+from _cli_helpers import refused_before_torch, run_main
 from test_pix2pix_train import write_dataset
 
 from gentlegrasp.cli import main
@@ -151,3 +151,71 @@ def test_every_checkpoint_and_train_data_is_checked_before_the_first_row(
     proc = refused_before_torch(args)
     assert proc.stderr.startswith(needle) and proc.stderr.count("\n") == 1, proc.stderr
     assert not out.exists()
+
+
+#: Where the intruder estimator writes (review 9 defect 6), set by the test.
+_INTRUDE: dict[str, Path] = {}
+
+
+class _Intruder:
+    """Another command's file turns up in --out while `evaluate stiffness` works."""
+
+    def estimate(self, frame):
+        from gentlegrasp import StiffnessMap
+
+        target = _INTRUDE["path"]
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text("{}")
+        return StiffnessMap(np.full(frame.shape, 0.5, np.float32), source="intruder")
+
+
+class _IntruderPlugin:
+    from gentlegrasp import hookimpl
+
+    @hookimpl
+    def register_stiffness_estimators(self, register):
+        register("intruder", _Intruder)
+
+
+def test_a_second_command_on_the_same_out_is_refused(data, tmp_path, capsys) -> None:
+    """Review 9 defect 6: `evaluate stiffness` took no `.OUT.lock`; started with `evaluate
+    grasps --out M`, both said `wrote ...` and M held stiffness_metrics.json next to the
+    evaluation. Now it holds the lock the other commands take and is refused like them."""
+    from gentlegrasp.io import out_lock
+
+    out = tmp_path / "m"
+    with out_lock(out) as held:  # as a running `evaluate grasps` (or any command) holds it
+        assert held
+        err = _error(["--data", str(data), "--out", str(out), "--estimator", "constant"], capsys)
+    lock = tmp_path / ".m.lock"
+    assert err == (
+        f"error: --out {out}: another gentlegrasp command is writing {out} (it holds {lock}); "
+        "wait for it to finish or choose another folder"
+    )
+    assert not out.exists() and not lock.exists()
+    code, _, text = run_main(["evaluate", "stiffness", "--device", "cpu", "--data", str(data),
+                              "--out", str(out), "--estimator", "constant"], capsys)  # fmt: skip
+    assert code == 0, text  # free again: it runs, and removes its lock file
+    assert sorted(p.name for p in out.iterdir()) == ["stiffness_metrics.json"]
+    assert not lock.exists()
+
+
+def test_files_that_turn_up_while_it_works_are_left_alone(data, tmp_path, capsys) -> None:
+    """A command that takes no lock (an older gentlegrasp) writing into --out meanwhile: the
+    folder is checked again before the metrics are written, and left as it is."""
+    from gentlegrasp.plugins import get_registry
+
+    out = tmp_path / "w"
+    _INTRUDE["path"] = out / "manifest.json"
+    reg = get_registry()
+    reg.register_plugin(_IntruderPlugin(), name="intruder-test")
+    try:
+        err = _error(["--data", str(data), "--out", str(out), "--estimator", "intruder"], capsys)
+    finally:
+        reg.unregister_plugin("intruder-test")
+    assert err == (
+        f"error: --out {out}: folder is not empty and is not an `evaluate stiffness` output "
+        "(manifest.json): the files turned up while the command worked; nothing written (the "
+        "table above is the result)"
+    )
+    assert _tree(out) == {"manifest.json": b"{}"}

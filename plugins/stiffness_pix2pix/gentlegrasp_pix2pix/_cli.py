@@ -598,10 +598,12 @@ def _check_option_value(option: str, value: Path, check: Any) -> Any:
 METRICS_FILE = "stiffness_metrics.json"
 
 
-def _check_metrics_out(out: Path, data: Path) -> None:
+def _check_metrics_out(out: Path, data: Path, *, changed: bool = False) -> None:
     """``evaluate stiffness --out`` must be new, empty or an earlier output of the command
     (its ``stiffness_metrics.json`` alone), and not inside ``--data``: written into a dataset,
-    the file made ``generate`` refuse that folder ("holds foreign files")."""
+    the file made ``generate`` refuse that folder ("holds foreign files"). ``changed``: the
+    check again before writing (the command holds the folder's lock, but a command that takes
+    none may have written into it meanwhile)."""
     o, d = out.resolve(), data.resolve()
     if o == d or d in o.parents:
         raise UserError(
@@ -614,10 +616,15 @@ def _check_metrics_out(out: Path, data: Path) -> None:
         p.name for p in out.iterdir() if p.name != METRICS_FILE and not is_temporary(p.name)
     )
     if foreign:
-        raise UserError(
+        what = (
             f"--out {out}: folder is not empty and is not an `evaluate stiffness` output "
-            f"({', '.join(foreign[:5])}{', ...' if len(foreign) > 5 else ''}); choose a new or "
-            f"empty folder, or one holding only {METRICS_FILE}"
+            f"({', '.join(foreign[:5])}{', ...' if len(foreign) > 5 else ''})"
+        )
+        raise UserError(
+            f"{what}: the files turned up while the command worked; nothing written (the table "
+            "above is the result)"
+            if changed
+            else f"{what}; choose a new or empty folder, or one holding only {METRICS_FILE}"
         )
 
 
@@ -711,26 +718,48 @@ def evaluate_stiffness_cmd(
     a model trained on the ideal depth give --depth-source ideal. Equal to the last bit with
     --batch-size 1 on the CPU, else up to float rounding. Writes OUT/stiffness_metrics.json.
     """
+    from gentlegrasp.io import out_lock
+    from gentlegrasp.pipeline import check_out_dir
+
+    from ._evaluate import check_data_folder
+
+    check_data_folder(data)  # missing: says how to make it (`generate --split unknown`)
+    check_out_dir(out)  # before the (minutes-long) evaluation
+    # the lock the other commands take on OUT: a second command writing it now is refused
+    with out_lock(out, "--out"):
+        _check_metrics_out(out, data)
+        _evaluate_stiffness(data, checkpoints, estimators, train_data, out, device, batch_size,
+                            max_samples, depth_source, threads)  # fmt: skip
+
+
+def _evaluate_stiffness(
+    data: Path,
+    checkpoints: tuple[Path, ...],
+    estimators: tuple[str, ...],
+    train_data: Path | None,
+    out: Path,
+    device: str,
+    batch_size: int,
+    max_samples: int | None,
+    depth_source: str | None,
+    threads: int | None,
+) -> None:
+    """:func:`evaluate_stiffness_cmd` under its lock on ``out``."""
     from rich.console import Console
     from rich.table import Table
 
     from gentlegrasp.io import atomic_write_text
-    from gentlegrasp.pipeline import check_out_dir
     from gentlegrasp.truth import oracle_label
 
     from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE, check_checkpoint_header
     from ._evaluate import (
         PAPER_TABLE1,
-        check_data_folder,
         evaluate_baselines,
         evaluate_checkpoint,
         evaluate_estimator,
         item_median_from_data,
     )
 
-    check_data_folder(data)  # missing: says how to make it (`generate --split unknown`)
-    check_out_dir(out)  # before the (minutes-long) evaluation
-    _check_metrics_out(out, data)
     if batch_size > MAX_BATCH_SIZE:  # the estimator's limit, named here with its option
         raise UserError(f"--batch-size: expected 1-{MAX_BATCH_SIZE}, got {batch_size}")
     from gentlegrasp.evaluation import check_labels, parse_stage
@@ -842,6 +871,7 @@ def evaluate_stiffness_cmd(
         )
     else:
         click.echo(f"constant baseline {median:.3f} = {source}")
+    _check_metrics_out(out, data, changed=True)  # files of a command that takes no lock
     out.mkdir(parents=True, exist_ok=True)
     payload = {
         "results": results,
