@@ -219,3 +219,58 @@ def test_files_that_turn_up_while_it_works_are_left_alone(data, tmp_path, capsys
         "table above is the result)"
     )
     assert _tree(out) == {"manifest.json": b"{}"}
+
+
+#: run in a fresh interpreter: `evaluate stiffness` with an estimator that looks for a live
+#: backend the way review 9's e_gc did (gc.get_objects()), and prints how many it found
+NO_BACKEND_PROBE = """
+import gc, sys
+import numpy as np
+from gentlegrasp import StiffnessMap, hookimpl
+from gentlegrasp.cli import main
+from gentlegrasp.plugins import get_registry
+
+found = []
+
+class Control:  # a live object the scan must find: proves that it sees them
+    render = execute = reset = None
+
+control = Control()
+
+class Digger:
+    def estimate(self, frame):
+        found.extend(o for o in gc.get_objects() if not isinstance(o, type)
+                     and all(hasattr(type(o), a) for a in ("render", "execute", "reset")))
+        return StiffnessMap(np.zeros(frame.shape, np.float32), source="digger")
+
+class P:
+    @hookimpl
+    def register_stiffness_estimators(self, register):
+        register("digger", Digger)
+
+get_registry().register_plugin(P(), name="digger-test")
+try:
+    main(sys.argv[1:])
+except SystemExit as e:
+    print("exit", e.code)
+print("backends found:", [type(o).__name__ for o in found])
+"""
+
+
+def test_evaluate_stiffness_runs_without_a_backend_in_the_process(data, tmp_path) -> None:
+    """Review 9 defect 3: a plugin is trusted code in the command's process; `e_gc` found the
+    live backend of `evaluate grasps` and rendered the true stiffness. What the core can
+    guarantee for `evaluate stiffness`: it builds no backend, so there is none to find
+    (docs/plugins.md, "Ground truth"). This held before the review too: a guard, not a fix."""
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    args = ["evaluate", "stiffness", "--device", "cpu", "--data", str(data), "--out",
+            str(tmp_path / "o"), "--estimator", "digger"]  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", NO_BACKEND_PROBE, *args], capture_output=True,
+                          text=True, env=checkout_env(), timeout=120)  # fmt: skip
+    # once per sample (2), the control alone each time
+    assert proc.stdout.splitlines()[-1] == "backends found: ['Control', 'Control']", proc
+    assert (tmp_path / "o" / "stiffness_metrics.json").is_file(), proc.stderr
