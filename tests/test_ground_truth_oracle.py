@@ -313,13 +313,17 @@ def test_run_hands_the_truth_only_to_an_oracle_and_says_so(world, tmp_path, caps
     assert code == 0, err
     assert "note: estimator 'declared_gt' (plugin gt-test) is handed the ground truth: an " \
         "oracle, not a method" in stdout  # fmt: skip
-    assert json.loads((tmp_path / "r" / "result.json").read_text())["oracle"] == ["estimator"]
+    res = json.loads((tmp_path / "r" / "result.json").read_text())
+    assert res["oracle"] == ["estimator"]
+    assert res["truth"] == {"estimator": ["stiffness_gt", "segmentation", "depth_ideal"],
+                            "scorer": []}  # fmt: skip
     SEEN.clear()
     code, _, err = run_main(
         ["run", str(_run_config(tmp_path, "flat")), "--out", str(tmp_path / "f")], capsys
     )
     assert code == 0, err
-    assert json.loads((tmp_path / "f" / "result.json").read_text())["oracle"] == []
+    res = json.loads((tmp_path / "f" / "result.json").read_text())
+    assert res["oracle"] == [] and res["truth"] == {"estimator": [], "scorer": []}
     assert SEEN == [("flat", False, False)]
     code, _, err = run_main(
         ["run", str(_run_config(tmp_path, "peek_gt")), "--out", str(tmp_path / "p")], capsys

@@ -646,6 +646,13 @@ class Pipeline:
         stages = {"estimator": self.estimator, "scorer": self.scorer}
         return [k for k, st in stages.items() if is_oracle(self.calls.sees(k, st))]
 
+    @property
+    def handed(self) -> dict[str, list[str]]:
+        """Per section with a stage (``estimator``, ``scorer``), the ground-truth fields of a
+        Frame that it is handed (:func:`gentlegrasp.truth.seen_truth`)."""
+        stages = {"estimator": self.estimator, "scorer": self.scorer}
+        return {k: list(self.calls.sees(k, st)) for k, st in stages.items() if st is not None}
+
     def __enter__(self) -> Pipeline:
         return self
 
@@ -780,6 +787,7 @@ class Pipeline:
         d = result.to_dict(top_k=self.config.output.top_k)
         d["config"] = self.config.model_dump(mode="json")
         d["oracle"] = self.oracles  # the stages handed the ground truth (docs/plugins.md)
+        d["truth"] = self.handed  # and what of it each stage is handed
         if self.config.output.images:
             d["images"] = write_result_images(
                 result, out, self.gripper, top_k=self.config.output.top_k
