@@ -49,7 +49,7 @@ from .protocols import (
     missing_members,
     unsatisfied,
 )
-from .truth import GROUND_TRUTH, hidden_truth, is_oracle, seen_truth, withhold_truth
+from .truth import GROUND_TRUTH, is_oracle, seen_truth, withheld, withheld_hint, withhold_truth
 from .types import (
     Frame,
     GraspCandidate,
@@ -435,9 +435,10 @@ class StageCalls:
 
     def given(self, key: Any, frame: Frame, stage: Any = None) -> Frame:
         """``frame`` as the stage of ``key`` is handed it: the ground truth it does not see
-        (:meth:`sees`) set to None (:func:`gentlegrasp.truth.withhold_truth`)."""
+        (:meth:`sees`) set to None, the answer's meta keys dropped for a stage that is not an
+        oracle (:func:`gentlegrasp.truth.withhold_truth`)."""
         sees = self.sees(key, stage)
-        self._hidden[key] = hidden_truth(frame, sees)
+        self._hidden[key] = withheld(frame, sees)
         return withhold_truth(frame, sees)
 
     def name(self, key: Any) -> str:
@@ -453,13 +454,9 @@ class StageCalls:
             raise
         except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
             err = _stage_failure(self.name(key), step, exc)
-            hidden = self._hidden.get(key)
-            if hidden and isinstance(exc, AttributeError | TypeError) and "NoneType" in str(exc):
-                names = " and ".join(f"Frame.{k}" for k in hidden)
-                err.args = (
-                    f"{err} ({names} None: the ground truth goes only to a stage whose factory "
-                    "says needs_ground_truth = True, an oracle; docs/plugins.md)",
-                )
+            hint = withheld_hint(self._hidden.get(key, ()), exc)
+            if hint:
+                err.args = (f"{err} ({hint})",)
             raise err from exc
 
     def bad_return(self, key: Any, what: str) -> StageError:
@@ -698,6 +695,13 @@ class Pipeline:
         stages = {"estimator": self.estimator, "scorer": self.scorer}
         return [k for k, st in stages.items() if is_oracle(self.calls.sees(k, st))]
 
+    @property
+    def handed(self) -> dict[str, list[str]]:
+        """Per section with a stage (``estimator``, ``scorer``), the ground-truth fields of a
+        Frame that it is handed (:func:`gentlegrasp.truth.seen_truth`)."""
+        stages = {"estimator": self.estimator, "scorer": self.scorer}
+        return {k: list(self.calls.sees(k, st)) for k, st in stages.items() if st is not None}
+
     def __enter__(self) -> Pipeline:
         return self
 
@@ -834,6 +838,7 @@ class Pipeline:
         d = result.to_dict(top_k=self.config.output.top_k)
         d["config"] = self.config.model_dump(mode="json")
         d["oracle"] = self.oracles  # the stages handed the ground truth (docs/plugins.md)
+        d["truth"] = self.handed  # and what of it each stage is handed
         if self.config.output.images:
             d["images"] = write_result_images(
                 result, out, self.gripper, top_k=self.config.output.top_k
