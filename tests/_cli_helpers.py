@@ -67,6 +67,15 @@ def checkout_env(**extra: str) -> dict[str, str]:
     return env
 
 
+def benchmark_script(name: str, argv: list[str]) -> subprocess.CompletedProcess[str]:
+    """``benchmarks/NAME ARGV`` in a subprocess with this checkout's code on its path
+    (:func:`checkout_env`), not raising on failure."""
+    return subprocess.run(
+        [sys.executable, str(REPO / "benchmarks" / name), *argv],
+        capture_output=True, text=True, timeout=120, check=False, env=checkout_env(),
+    )  # fmt: skip
+
+
 #: run by :func:`refused_before_torch`: the console entry point, then its exit status and
 #: whether it imported torch
 NO_TORCH_PROBE = """

@@ -4,25 +4,19 @@ hand computation on a synthetic split; its refusal of a split without boxes."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+from _cli_helpers import benchmark_script
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 64
 
 
 def _script(argv: list[str]) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ)
-    code = [str(ROOT / "core"), str(ROOT / "plugins/stiffness_pix2pix")]
-    env["PYTHONPATH"] = os.pathsep.join([*code, env.get("PYTHONPATH", "")])
-    return subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks/frame_contrast.py"), *argv],
-        capture_output=True, text=True, timeout=120, check=False, env=env,
-    )  # fmt: skip
+    """benchmarks/frame_contrast.py in a subprocess, this checkout's code on its path."""
+    return benchmark_script("frame_contrast.py", argv)
 
 
 def _split(root: Path, items: list[tuple[str, np.ndarray]]) -> Path:

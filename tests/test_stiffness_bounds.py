@@ -11,21 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli_helpers import benchmark_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bounds_script(argv: list[str]) -> subprocess.CompletedProcess[str]:
     """benchmarks/stiffness_bounds.py in a subprocess, this checkout's code on its path."""
-    import os
-
-    env = dict(os.environ)
-    code = [str(ROOT / "core"), str(ROOT / "plugins/stiffness_pix2pix")]
-    env["PYTHONPATH"] = os.pathsep.join([*code, env.get("PYTHONPATH", "")])
-    return subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks/stiffness_bounds.py"), *argv],
-        capture_output=True, text=True, timeout=120, check=False, env=env,
-    )  # fmt: skip
+    return benchmark_script("stiffness_bounds.py", argv)
 
 
 def _write_split(root: Path, scenes: list[list[tuple[str, np.ndarray]]]) -> Path:
