@@ -60,6 +60,10 @@ def test_intrinsics_from_fov_matches_closed_form():
             dict(stiffness_gt=np.full((6, 8), 1.5, np.float32)),
             "Frame.stiffness_gt: values must lie in [0.0, 1.0]",
         ),
+        # review 10: a meta that is not a dict crashed the core's truth filter later
+        (dict(meta=None), "Frame.meta: expected a dict, got NoneType"),
+        (dict(meta="seed"), "Frame.meta: expected a dict, got str"),
+        (dict(meta=[["seed", 1]]), "Frame.meta: expected a dict, got list"),
     ],
 )
 def test_frame_validation(kw, msg):

@@ -15,10 +15,13 @@ import pickle
 import subprocess
 import sys
 from pathlib import Path
+from typing import Literal
 
 import pytest
 from _cli_helpers import REPO, checkout_env, run_main, run_with_detect
+from conftest import FakeSensor, FakeSensorConfig
 
+from gentlegrasp import hookimpl
 from gentlegrasp import plugins as plugins_mod
 from gentlegrasp.pipeline import StageError
 from gentlegrasp.plugins import PluginRecord
@@ -635,3 +638,55 @@ def test_the_clutter_episode_checks_its_stages_too():
         _stages(ScriptedBackend([("raise",)])), SPEC, "none", "s", cap=1
     )
     assert recs[0]["reason"] == "backend_error"
+
+
+class OddMetaSensorConfig(FakeSensorConfig):
+    meta: Literal["none", "str", "list"] = "none"
+
+
+class OddMetaSensor(FakeSensor):
+    """Captures a Frame and then sets its ``meta`` past the constructor's check."""
+
+    def __init__(self, config: OddMetaSensorConfig) -> None:
+        super().__init__(config)
+        self.meta = {"none": None, "str": "seed", "list": [["seed", 1]]}[config.meta]
+
+    def capture(self, backend, T_world_cam=None):
+        frame = super().capture(backend, T_world_cam)
+        object.__setattr__(frame, "meta", self.meta)
+        return frame
+
+
+class OddMetaPlugin:
+    @hookimpl
+    def register_sensors(self, register):
+        register("odd_cam", OddMetaSensor, config=OddMetaSensorConfig)
+
+
+@pytest.mark.parametrize("meta, kind", [("none", "NoneType"), ("str", "str"), ("list", "list")])
+def test_a_frame_whose_meta_is_not_a_dict_is_the_sensors_bad_return(
+    world, tmp_path, capsys, meta, kind
+):
+    """Review 10: a sensor's Frame with ``meta`` None or a string crashed with a traceback in
+    the core's truth filter; it is the sensor's bad return, one line, exit 1, in `run` and
+    `demo` (the stage check runs the Frame's own checks again)."""
+    rec = PluginRecord(name="odd", distribution="gg-odd", version="0.1", module="gg_odd")
+    world.register_plugin(OddMetaPlugin(), record=rec)
+    who = "sensor 'odd_cam' (plugin odd (gg-odd 0.1))"
+    want = (
+        f"capture() returned a Frame that fails its checks: Frame.meta: expected a dict, got {kind}"
+    )
+    stages = "estimator: {type: bad_est}\nscorer: {type: bad_sc}\n"
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(
+        _fake_config(tmp_path / "base.yaml", stages)
+        .read_text()
+        .replace("{type: fake_cam,", f"{{type: odd_cam, meta: {meta},")
+    )
+    res = run_main(["run", cfg, "--out", tmp_path / "out"], capsys)
+    _one_line(*res, 1, f"error: {who}: {want}")
+    assert not (tmp_path / "out").exists()
+    res = run_main(
+        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d"], capsys
+    )
+    _one_line(*res, 1, f"error: {who}: {want}")

@@ -468,6 +468,13 @@ class StageCalls:
                 " or ".join(k.__name__ for k in kind) if isinstance(kind, tuple) else kind.__name__
             )
             raise self.bad_return(key, f"{step} returned {type(value).__name__}, expected {names}")
+        if isinstance(value, Frame):  # its checks again: a field set after construction
+            try:
+                value.__post_init__()
+            except ValueError as exc:
+                raise self.bad_return(
+                    key, f"{step} returned a Frame that fails its checks: {exc}"
+                ) from None
         return value
 
     def check_map(self, key: Any, stiffness: Any, frame: Frame) -> StiffnessMap:

@@ -127,7 +127,7 @@ class Frame:
         stiffness_gt: optional (H, W) float32 ground-truth stiffness in [0, 1] of the surface
             point seen (0 on background), carried from simulation for oracles and metrics.
         depth_ideal: optional (H, W) float32 noise-free depth in metres (simulation only).
-        meta: free-form JSON-serialisable metadata (backend, seed, item names, ...).
+        meta: a dict of free-form JSON-serialisable metadata (backend, seed, item names, ...).
     """
 
     rgb: np.ndarray
@@ -156,6 +156,8 @@ class Frame:
             check_range("Frame.stiffness_gt", self.stiffness_gt, 0.0, 1.0)
         if self.depth_ideal is not None:
             check_array("Frame.depth_ideal", self.depth_ideal, shape=(H, W), dtype=np.float32)
+        if not isinstance(self.meta, dict):
+            raise ValueError(f"Frame.meta: expected a dict, got {type(self.meta).__name__}")
 
     @property
     def shape(self) -> tuple[int, int]:
