@@ -249,7 +249,9 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
     # OUT is built next to it and replaces it in one swap at the end: an error or an interrupt
     # leaves the old OUT as it was, a rerun no stale file of the earlier one
     with (
-        Pipeline.from_config(cfg, source=str(config)) as pipe,
+        Pipeline.from_config(
+            cfg, source=str(config), execute=False if no_execute else None
+        ) as pipe,
         output_folder(out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs) as tmp,
     ):
         for k in pipe.oracles:  # result.json's "oracle" records them

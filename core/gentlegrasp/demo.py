@@ -174,7 +174,8 @@ def run_demo(
     out = check_out_dir(out, replaces=DEMO_MARKERS, owns=DEMO_OWNS, inputs=inputs)
 
     t_start = time.perf_counter()
-    pipe = Pipeline.from_config(cfg, registry=reg, source="demo")
+    # eqs 13-14 are measured at the grasp the backend executes, executed or not
+    pipe = Pipeline.from_config(cfg, registry=reg, source="demo", execute=True)
     scorers: dict[str, GraspScorer] = {OURS: pipe.scorer}
     try:
         for label, stage in cfg.compare.items():

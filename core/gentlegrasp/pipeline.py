@@ -620,6 +620,20 @@ class StageCalls:
         return self.check_candidates(key, cands, frame, executed=executed, gripper=gripper)
 
 
+def check_backend_gripper(gripper: GripperSpec, backend: Any, who: str, source: str) -> None:
+    """Refuse (exit 2) a config ``gripper`` that opens wider than the gripper the backend
+    executes with (its ``gripper`` attribute, a :class:`GripperSpec`; a backend without one is
+    not checked): the backend would clip the opening while the scorers plan, and eqs 13-14
+    measure, the config's."""
+    own = getattr(backend, "gripper", None)
+    if isinstance(own, GripperSpec) and gripper.max_opening > own.max_opening + 1e-9:
+        raise ConfigError(
+            f"{source}: gripper.max_opening: {gripper.max_opening:g} m is wider than the "
+            f"gripper of {who}, which opens at most {own.max_opening:g} m; give at most "
+            f"{own.max_opening:g} (or leave gripper.max_opening out)"
+        )
+
+
 class Pipeline:
     """A composed pipeline. Build with :meth:`from_config`; use as a context manager or call
     :meth:`close` to free the backend."""
@@ -646,8 +660,16 @@ class Pipeline:
 
     @classmethod
     def from_config(
-        cls, cfg: PipelineConfig, *, registry: Registry | None = None, source: str = "config"
+        cls,
+        cfg: PipelineConfig,
+        *,
+        registry: Registry | None = None,
+        source: str = "config",
+        execute: bool | None = None,
     ) -> Pipeline:
+        """Build the stages of ``cfg``. Where its backend executes grasps (``execute``; None:
+        ``cfg.execute.enabled``), a ``gripper`` wider than the backend's is refused
+        (:func:`check_backend_gripper`)."""
         reg = registry or get_registry()
         who: dict[str, str] = {}
         truth: dict[str, tuple[str, ...]] = {}
@@ -676,6 +698,8 @@ class Pipeline:
             scorer = build("scorer", "grasp_scorers", GraspScorer)
             sensor = build("sensor", "sensors", Sensor)
             backend = build("backend", "backends", Backend) if cfg.backend else None
+            if backend is not None and (cfg.execute.enabled if execute is None else execute):
+                check_backend_gripper(gripper, backend, who["backend"], source)
         except BaseException:
             for obj in built:  # free what was built (a backend may hold a simulator)
                 close = getattr(obj, "close", None)

@@ -37,6 +37,7 @@ from gentlegrasp.types import (
     CameraIntrinsics,
     GraspCandidate,
     GraspOutcome,
+    GripperSpec,
     ItemPose,
     RenderOutput,
     SceneSpec,
@@ -101,6 +102,9 @@ class SimBackend(ABC):
 
     #: backend name (the registry's), used in messages and in :class:`SceneState`
     name: ClassVar[str]
+    #: the gripper it executes with (the 2F-140): :meth:`execute` opens at most
+    #: ``gripper.max_opening``; ``run`` and ``demo`` refuse a config gripper wider than it
+    gripper: ClassVar[GripperSpec] = GRIPPER
 
     def __init__(self, cfg: Any) -> None:
         self.cfg = cfg
