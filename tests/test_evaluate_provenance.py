@@ -210,3 +210,54 @@ def test_a_folder_from_before_the_stage_checks_with_bundled_stages_resumes(
     assert now == {**man, "checks": STAGE_CHECKS, "checks_after_scenes": 1}
     main(_argv(out, "constant"))  # and on, unchanged
     assert json.loads((out / "manifest.json").read_text()) == now
+
+
+def _without_truth(out: Path) -> tuple[dict, dict]:
+    """Drop ``oracle`` and ``truth`` from every stage record of ``out``'s manifest, as in a
+    folder from before they were recorded; returns (the manifest as written, its stages as
+    today's run recorded them)."""
+    path = out / "manifest.json"
+    man = json.loads(path.read_text())
+    stages = man["stages"]
+    old = {
+        key: (
+            {k: v for k, v in recs.items() if k not in ("oracle", "truth")}
+            if isinstance(recs, dict)
+            else [{k: v for k, v in r.items() if k not in ("oracle", "truth")} for r in recs]
+        )
+        for key, recs in stages.items()
+    }
+    man = {**man, "stages": old}
+    path.write_text(json.dumps(man, indent=1))
+    return man, stages
+
+
+@pytest.mark.parametrize("checks", [False, True], ids=["pre-checks", "checks-2-no-truth"])
+def test_a_resume_fills_the_stage_records_without_truth(
+    world, tmp_path, capsys, monkeypatch, checks
+):
+    """Review 10: a resumed pre-check folder (the reviewer's copy of old_x5) got ``checks: 2``
+    but kept stage records without ``truth`` (and ``oracle``); a folder made between the stage
+    checks and the ``truth`` record has ``checks: 2`` and no ``truth`` too. The resume fills
+    them from today's rule, which the scenes from here on are made under, and records from
+    which scene (``truth_recorded_after_scenes``: for the scenes before, what their stages
+    were handed is unknown)."""
+    monkeypatch.setattr(world.records["fake-world"], "distribution", "gentlegrasp")
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    if not checks:
+        _without_checks(out)
+    man, stages = _without_truth(out)
+    assert "truth" not in man["stages"]["scorers"][0]
+    capsys.readouterr()
+    main(_argv(out, "constant"))
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+    now = json.loads((out / "manifest.json").read_text())
+    want = {**man, "stages": stages, "truth_recorded_after_scenes": 1}
+    if not checks:
+        want.update(checks=STAGE_CHECKS, checks_after_scenes=1)
+    assert now == want
+    est = now["stages"]["estimators"][0]
+    assert (est["label"], est["oracle"], est["truth"]) == ("constant", False, [])
+    main(_argv(out, "constant"))  # and on, unchanged
+    assert json.loads((out / "manifest.json").read_text()) == now

@@ -671,6 +671,10 @@ def _run_evaluation(
         new = dict(old)
         if "stages" not in old:  # a manifest from before stages were recorded: from here on
             new.update(stages=manifest["stages"], stages_recorded_after_scenes=len(kept))
+        else:  # stage records from before "oracle" / "truth": today's rule, from here on
+            stages, filled = _with_truth(old["stages"], manifest["stages"])
+            if filled:
+                new.update(stages=stages, truth_recorded_after_scenes=len(kept))
         if old.get("checks") != STAGE_CHECKS:  # older checks, bundled stages only (checked)
             new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
         if new != old:
@@ -681,6 +685,23 @@ def _run_evaluation(
         if fresh and not any((out / "scenes").glob("*.json")):
             _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint: no trace
         raise
+
+
+def _with_truth(have: dict[str, Any], want: dict[str, Any]) -> tuple[dict[str, Any], bool]:
+    """A manifest's ``stages`` (``have``, checked to match ``want`` by :func:`_stage_change`)
+    with each record's missing ``oracle`` / ``truth`` taken from today's ``want``; and whether
+    any was missing."""
+    out, filled = dict(have), False
+    for key, _, _ in _STAGE_ROLES:
+        hs, ws = have[key], want[key]
+        single = isinstance(hs, dict)
+        recs = []
+        for a, b in zip([hs] if single else hs, [ws] if single else ws, strict=True):
+            missing = {k: b[k] for k in ("oracle", "truth") if k not in a}
+            filled = filled or bool(missing)
+            recs.append({**a, **missing})
+        out[key] = recs[0] if single else recs
+    return out, filled
 
 
 def _remove_new_run(out: Path, *, remove_dir: bool) -> None:
