@@ -305,13 +305,24 @@ def _built_invalid(exc: BaseException) -> bool:
     return False
 
 
+def _wrote_read_only(exc: BaseException) -> bool:
+    """Whether ``exc`` is numpy's refusal of a write into a read-only array (one a stage was
+    handed: :meth:`StageCalls.given`, :func:`handed_map`)."""
+    return isinstance(exc, ValueError) and "read-only" in str(exc)
+
+
 def _stage_failure(who: str, step: str, exc: BaseException) -> StageError:
+    wrote = _wrote_read_only(exc)
     user_side = isinstance(exc, _USER_SIDE) and not (
-        isinstance(exc, ValueError) and _built_invalid(exc)
+        isinstance(exc, ValueError) and (wrote or _built_invalid(exc))
     )
     detail = str(exc) if isinstance(exc, UserError) else f"{type(exc).__name__}: {exc}"
     detail = " ".join(detail.split())  # one line
     hint = "" if user_side else " (a bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"
+    if wrote:
+        hint += (
+            " (the arrays a stage is handed are read-only: copy before writing; docs/plugins.md)"
+        )
     return StageError(
         f"{who} failed in {step}: {clip(detail, 400)}{hint}", exit_code=2 if user_side else 1
     )
@@ -403,6 +414,12 @@ def build_checked(
     return obj
 
 
+def handed_map(stiffness: StiffnessMap | None) -> StiffnessMap | None:
+    """The stiffness map as a scorer is handed it: ``values`` a read-only view
+    (:meth:`StiffnessMap.read_only`), so a scorer cannot change it for the next one."""
+    return None if stiffness is None else stiffness.read_only()
+
+
 class StageCalls:
     """The calls into stages and the checks of what they return, one implementation for
     ``gentlegrasp run`` (:class:`Pipeline`), ``evaluate grasps``, ``detect`` and ``demo``.
@@ -436,10 +453,11 @@ class StageCalls:
     def given(self, key: Any, frame: Frame, stage: Any = None) -> Frame:
         """``frame`` as the stage of ``key`` is handed it: the ground truth it does not see
         (:meth:`sees`) set to None, the answer's meta keys dropped for a stage that is not an
-        oracle (:func:`gentlegrasp.truth.withhold_truth`)."""
+        oracle (:func:`gentlegrasp.truth.withhold_truth`), its arrays read-only views
+        (:meth:`Frame.read_only`: a write into them raises, the core's frame stays as it was)."""
         sees = self.sees(key, stage)
         self._hidden[key] = withheld(frame, sees)
-        return withhold_truth(frame, sees)
+        return withhold_truth(frame, sees).read_only()
 
     def name(self, key: Any) -> str:
         if key in self.who:
@@ -609,7 +627,8 @@ class StageCalls:
         """``scorer.score(frame, stiffness, gripper)``, called and checked
         (:meth:`check_candidates`)."""
         seen = self.given(key, frame, scorer)
-        cands = self.call(key, "scorer.score()", scorer.score, seen, stiffness, gripper)
+        S = handed_map(stiffness)
+        cands = self.call(key, "scorer.score()", scorer.score, seen, S, gripper)
         return self.check_candidates(key, cands, frame, executed=executed, gripper=gripper)
 
 
@@ -802,7 +821,7 @@ class Pipeline:
             ),
             self.scorer.score,
             calls.given("scorer", frame_pp, self.scorer),
-            stiffness,
+            handed_map(stiffness),
             self.gripper,
         )
         outcome = None

@@ -8,6 +8,7 @@ OpenCV convention: x right, y down, z forward (depth = z in metres).
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from dataclasses import dataclass, field
@@ -168,6 +169,12 @@ class Frame:
         values.update(changes)
         return Frame(**values)
 
+    def read_only(self) -> Frame:
+        """This frame with read-only views of its arrays (:func:`read_only_view`): the same
+        data, not copied nor validated again. What the core hands a stage, so that a write into
+        ``depth`` / ``rgb`` / ``segmentation`` ... raises instead of changing the core's frame."""
+        return _with_read_only_arrays(self)
+
 
 @dataclass(frozen=True, eq=False)
 class StiffnessMap:
@@ -190,6 +197,29 @@ class StiffnessMap:
     @property
     def shape(self) -> tuple[int, int]:
         return tuple(self.values.shape)  # type: ignore[return-value]
+
+    def read_only(self) -> StiffnessMap:
+        """This map with a read-only view of ``values`` (as :meth:`Frame.read_only`)."""
+        return _with_read_only_arrays(self)
+
+
+def read_only_view(a: Any) -> Any:
+    """A writable ndarray ``a`` as a read-only view of the same data (``a.view()``, no copy);
+    anything else unchanged. A stage can still call ``setflags(write=True)`` on the view: the
+    trusted-plugin limit (docs/plugins.md)."""
+    if isinstance(a, np.ndarray) and a.flags.writeable:
+        a = a.view()
+        a.setflags(write=False)
+    return a
+
+
+def _with_read_only_arrays(obj: Any) -> Any:
+    """A shallow copy of the frozen dataclass ``obj`` whose ndarray fields are
+    :func:`read_only_view`s (``__post_init__`` is not run again: nothing changed)."""
+    new = copy.copy(obj)
+    for k in obj.__dataclass_fields__:
+        object.__setattr__(new, k, read_only_view(getattr(obj, k)))
+    return new
 
 
 @dataclass(frozen=True)
