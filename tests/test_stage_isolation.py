@@ -1,10 +1,13 @@
-"""A stage cannot change what the core or another row sees (review 10, defect 1).
+"""A stage cannot change what the core or another row sees (review 10, defects 1 and 2).
 
 1. The frame and the stiffness map a stage is handed shared their arrays with the core's own
    frame and with the later rows, all writable: the reviewer's ``s_vandal`` zeroed
    ``frame.segmentation`` in place and dropped three other rows to a 0 % grasp rate. Now a
    stage gets read-only views (no copy): a write raises, a plugin that catches it changes
    nothing, one that does not fails with one line (exit 1, the plugin's bug).
+2. One scorer instance served every estimator row of `evaluate grasps`, so the reviewer's
+   ``cacher`` kept the oracle row's map and reused it in a blind row, unlabelled. Now every
+   (estimator, scorer) row has a scorer instance of its own.
 
 Runs on the test suite's fake world (a second or two per command)."""
 
@@ -164,6 +167,24 @@ def test_the_handed_frame_and_map_are_views_not_copies(fake_frame):
         assert np.shares_memory(a, b)
     assert seen.intrinsics is fake_frame.intrinsics and seen.meta == fake_frame.meta
     assert handed.source == S.source and S.values.flags.writeable
+
+
+def test_each_estimator_row_has_a_scorer_of_its_own(world, tmp_path, capsys):
+    """Before: ``cacher / constant`` grasped where ``cacher / ground_truth`` did (the cached
+    true map), not where ``stiffest / constant`` did."""
+    recs = _attempts(tmp_path / "c", capsys, "--scorer", "stiffest", "--scorer", "cacher",
+                     "--estimator", "ground_truth", "--estimator", "constant")  # fmt: skip
+
+    def where(sc: str, est: str) -> list[tuple]:
+        return [
+            (r["grasp"]["row"], r["grasp"]["col"])
+            for r in recs
+            if (r["scorer"], r["estimator"]) == (sc, est)
+        ]
+
+    assert where("stiffest", "ground_truth") != where("stiffest", "constant")  # the test bites
+    assert where("cacher", "ground_truth") == where("stiffest", "ground_truth")
+    assert where("cacher", "constant") == where("stiffest", "constant")
 
 
 def _gripper():

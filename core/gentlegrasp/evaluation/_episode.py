@@ -64,6 +64,9 @@ class Stages:
             the scene seed (the k-th capture uses ``(seed, k)``).
         estimators: label -> estimator (None = the scorer gets no stiffness map).
         scorers: label -> scorer.
+        row_scorers: (estimator label, scorer label) -> the scorer of that row, an instance of
+            its own (``evaluate grasps`` builds one per row, so that nothing a scorer keeps
+            crosses rows); a row without an entry uses ``scorers[label]``.
         gripper: the gripper the scorers plan for.
         force: grip force, newtons.
         inpaint_iterations: depth inpainting iterations (0 = no inpainting).
@@ -78,6 +81,7 @@ class Stages:
     estimators: dict[str, StiffnessEstimator | None]
     scorers: dict[str, GraspScorer]
     gripper: GripperSpec
+    row_scorers: dict[tuple[str, str], GraspScorer] = field(default_factory=dict)
     force: float = 62.5
     inpaint_iterations: int = 100
     calls: StageCalls = field(default_factory=StageCalls)
@@ -96,12 +100,12 @@ class Stages:
         return None if est is None else self.calls.estimate(("estimator", label), est, frame)
 
     def score(
-        self, label: str, frame: Frame, stiffness: StiffnessMap | None
+        self, label: str, frame: Frame, stiffness: StiffnessMap | None, estimator: str
     ) -> list[GraspCandidate]:
-        """Scorer ``label``'s checked candidates."""
-        return self.calls.score(
-            ("scorer", label), self.scorers[label], frame, stiffness, self.gripper
-        )
+        """Scorer ``label``'s checked candidates in the row of ``estimator``."""
+        scorer = self.row_scorers.get((estimator, label))
+        scorer = self.scorers[label] if scorer is None else scorer
+        return self.calls.score(("scorer", label), scorer, frame, stiffness, self.gripper)
 
     def preprocess(self, frame: Frame) -> Frame:
         """Paper §5: inpaint missing depth before the estimator and scorer see the frame."""
@@ -277,7 +281,7 @@ def run_single_scene(
         t_est = time.perf_counter() - t0
         for sc_label in stages.scorers:
             t1 = time.perf_counter()
-            cands = stages.score(sc_label, pp, S)
+            cands = stages.score(sc_label, pp, S, est_label)
             c = cands[0] if cands else None
             outcome, reused, error = None, False, None
             if c is not None:
@@ -393,7 +397,7 @@ def run_clutter_episode(
             images = _images(pp, frame)
             if S is not None:
                 images[f"est/{estimator}"] = S.values
-        cands = stages.score(scorer, pp, S)
+        cands = stages.score(scorer, pp, S, estimator)
         c = pick_untried(cands, failed_here)
         outcome, error = _execute(b, c, stages.force) if c is not None else (None, None)
         rec = attempt_record(c, outcome, frame, state, stages.gripper, error)

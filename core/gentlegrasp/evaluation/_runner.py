@@ -199,10 +199,14 @@ def _build_stages(args: EvalArgs):
         )
         for e in args.estimators
     }
-    scorers = {
-        s.label: make("grasp_scorers", s, GraspScorer, "--scorer", ("scorer", s.label))
+    # one scorer instance per (estimator, scorer) row, so that no state (a cached map: review
+    # 10's `cacher` reused the oracle row's in the blind row) crosses rows
+    row_scorers = {
+        (e.label, s.label): make("grasp_scorers", s, GraspScorer, "--scorer", ("scorer", s.label))
+        for e in args.estimators
         for s in args.scorers
     }
+    scorers = {s.label: row_scorers[args.estimators[0].label, s.label] for s in args.scorers}
     backend = make("backends", args.backend, Backend, "--backend", "backend")
 
     def make_sensor(seed: int) -> Any:
@@ -220,6 +224,7 @@ def _build_stages(args: EvalArgs):
         make_sensor=make_sensor,
         estimators=estimators,
         scorers=scorers,
+        row_scorers=row_scorers,
         gripper=GripperSpec(),
         force=args.force,
         inpaint_iterations=args.inpaint_iterations,
