@@ -742,8 +742,7 @@ class Pipeline:
     @property
     def oracles(self) -> list[str]:
         """The sections (``estimator``, ``scorer``) handed the ground truth: oracles."""
-        stages = {"estimator": self.estimator, "scorer": self.scorer}
-        return [k for k, st in stages.items() if is_oracle(self.calls.sees(k, st))]
+        return [k for k, sees in self.handed.items() if is_oracle(tuple(sees))]
 
     @property
     def handed(self) -> dict[str, list[str]]:

@@ -61,9 +61,10 @@ EVAL_FORMAT = "gentlegrasp.evaluate/1"
 #: 2 = a candidate's ``pose_world`` must be the grasp of its claimed pixel (checked and
 #: executed as one read-only copy), the scores finite, the opening within the gripper's, eqs
 #: 13-14 and the target item measured at the executed pose, the ground truth handed only to
-#: stages that declare ``needs_ground_truth`` (and labelled oracle). A manifest without it (1) was written before them: its records may hold what these
-#: checks refuse, so a resume with a stage not bundled with gentlegrasp is refused
-#: (:func:`_check_old_checks`). Bump it with every new check of a stage's results.
+#: stages that declare ``needs_ground_truth`` (and labelled oracle). A manifest without it
+#: (1) was written before them: its records may hold what these checks refuse, so a resume
+#: with a stage not bundled with gentlegrasp is refused (:func:`_check_old_checks`). Bump it
+#: with every new check of a stage's results.
 STAGE_CHECKS = 2
 #: Scenes whose images are kept for the Figure-6 sheet.
 FIGURE_SCENES = 4

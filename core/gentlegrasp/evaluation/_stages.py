@@ -29,7 +29,7 @@ from ..errors import ConfigError, StageError
 from ..pipeline import stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
-from ..truth import needs_ground_truth, seen_truth
+from ..truth import is_oracle, seen_truth
 
 __all__ = [
     "CLUTTER_PRESET_OPTIONS",
@@ -254,6 +254,7 @@ def stage_provenance(
     reg = registry.get(family, spec.type, where=spec.source)
     rec = registry.records.get(reg.plugin)
     who = stage_who(reg, registry)
+    seen = seen_truth(reg.factory, who, family, spec.options, contact_source=contact_source)
     resolved: dict[str, Any] = {}
     if reg.config is not None:
         model = validate_model(reg.config, spec.options, where=f"{spec.source}: options")
@@ -268,10 +269,8 @@ def stage_provenance(
         "distribution": rec.distribution if rec is not None else None,
         "version": rec.version if rec is not None else None,
         "options": resolved,
-        "oracle": needs_ground_truth(reg.factory, who),
-        "truth": list(
-            seen_truth(reg.factory, who, family, spec.options, contact_source=contact_source)
-        ),
+        "oracle": is_oracle(seen),
+        "truth": list(seen),
     }
 
 
