@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -197,9 +199,26 @@ RUN_ENTRIES = frozenset(
 
 
 def _is_main_rank() -> bool:
-    import os
+    """Whether this process writes the run folder (and prints the notes): the one process, or
+    rank 0 of a torchrun job (:func:`._launch.writes_run_folder`)."""
+    from ._launch import writes_run_folder
 
-    return os.environ.get("RANK", "0") == "0"
+    return writes_run_folder()
+
+
+@contextlib.contextmanager
+def _run_folder_lock(out: Path) -> Iterator[None]:
+    """The lock the other commands take on ``out`` (``.OUT.lock``, :func:`gentlegrasp.io.out_lock`),
+    held by the process that writes the run folder until the run ends (a Ctrl-C's checkpoint
+    included): a second ``train`` (or any command writing OUT) meanwhile is refused in one line.
+    The other ranks of a torchrun job write nothing and take none (rank 0 holds it for them)."""
+    from gentlegrasp.io import out_lock
+
+    if not _is_main_rank():
+        yield
+        return
+    with out_lock(out, "--out"):
+        yield
 
 
 def _no_cuda_possible() -> bool:
@@ -521,54 +540,57 @@ def train_cmd(
             "--device cuda: this machine has no NVIDIA/AMD GPU driver (no /dev/nvidia*, "
             "/dev/kfd); use --device auto or cpu"
         )
-    state = _check_train_out(out, resume=resume)  # the run state to resume, or None
-    saved = saved_st = None
-    if state is not None:
-        saved, saved_st = _read_train_state(state)
-        if preset is not None and preset != saved["model"].get("preset"):
-            raise UserError(
-                f"{state}: the run used preset {saved['model'].get('preset')!r}, not {preset!r}"
-            )
-    cfg = build_train_config(
-        config_file=config_file,
-        preset=preset,
-        model_opts=model_opts,
-        train_opts=train_opts,
-        saved=saved,
-    )
-    from ._data import StiffnessDataset  # no torch: bad data is reported in about a second
+    # a second command on this --out (another train, a --resume of a run still training) is
+    # refused before anything is read or written; rank 0 holds it until the run ends
+    with _run_folder_lock(out):
+        state = _check_train_out(out, resume=resume)  # the run state to resume, or None
+        saved = saved_st = None
+        if state is not None:
+            saved, saved_st = _read_train_state(state)
+            if preset is not None and preset != saved["model"].get("preset"):
+                raise UserError(
+                    f"{state}: the run used preset {saved['model'].get('preset')!r}, not {preset!r}"
+                )
+        cfg = build_train_config(
+            config_file=config_file,
+            preset=preset,
+            model_opts=model_opts,
+            train_opts=train_opts,
+            saved=saved,
+        )
+        from ._data import StiffnessDataset  # no torch: bad data is reported in about a second
 
-    ds = StiffnessDataset(
-        data, cfg.model, depth_source=cfg.depth_source, max_samples=cfg.max_samples, cache=False
-    )
-    ds.check_files()  # headers of every used PNG: a bad file fails before the run starts
-    note = ds.missing_note()
-    if note is not None and _is_main_rank():
-        click.echo(f"note: {note}", err=True)
-    if state is not None:
-        _check_resume(state, saved, saved_st, cfg, ds, out)
-    elif cfg.init_generator is not None:
-        from ._estimator import check_checkpoint_header  # no torch: a bad path fails fast
+        ds = StiffnessDataset(
+            data, cfg.model, depth_source=cfg.depth_source, max_samples=cfg.max_samples, cache=False
+        )
+        ds.check_files()  # headers of every used PNG: a bad file fails before the run starts
+        note = ds.missing_note()
+        if note is not None and _is_main_rank():
+            click.echo(f"note: {note}", err=True)
+        if state is not None:
+            _check_resume(state, saved, saved_st, cfg, ds, out)
+        elif cfg.init_generator is not None:
+            from ._estimator import check_checkpoint_header  # no torch: a bad path fails fast
 
-        try:
-            check_checkpoint_header(cfg.init_generator)
-        except ValueError as e:
-            raise UserError(f"init_generator: {e}") from None
-    from ._train import train  # imports torch (seconds)
+            try:
+                check_checkpoint_header(cfg.init_generator)
+            except ValueError as e:
+                raise UserError(f"init_generator: {e}") from None
+        from ._train import train  # imports torch (seconds)
 
-    result = train(
-        data,
-        out,
-        cfg,
-        resume=resume,
-        device=device,
-        threads=threads,
-        progress=progress,
-        export_dtype=export_dtype,
-        ddp=True if ddp else None,
-        amp=amp,
-        channels_last=channels_last,
-    )
+        result = train(
+            data,
+            out,
+            cfg,
+            resume=resume,
+            device=device,
+            threads=threads,
+            progress=progress,
+            export_dtype=export_dtype,
+            ddp=True if ddp else None,
+            amp=amp,
+            channels_last=channels_last,
+        )
     if result.interrupted:
         raise SystemExit(130)
 

@@ -28,24 +28,19 @@ from typing import Any
 import numpy as np
 import torch
 
+from ._launch import TORCHRUN_ENV, launched_by_torchrun
+
 __all__ = [
     "AMP_MODES",
     "Distributed",
     "DistributedBatchSampler",
     "Precision",
+    "TORCHRUN_ENV",
     "launched_by_torchrun",
     "resolve_precision",
 ]
 
-#: torchrun's variables that a worker process needs
-TORCHRUN_ENV = ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")
 AMP_MODES = ("auto", "off", "bf16", "fp16")
-
-
-def launched_by_torchrun(env: dict[str, str] | None = None) -> bool:
-    """Whether this process runs under torchrun (all of :data:`TORCHRUN_ENV` are set)."""
-    env = os.environ if env is None else env
-    return all(k in env for k in TORCHRUN_ENV)
 
 
 # ------------------------------------------------------------------------------ precision

@@ -1,0 +1,218 @@
+"""`gentlegrasp train` holds the `.OUT.lock` the other commands take on `--out`: a second
+`train` (or a `--resume` of a run still training) is refused in one line, exit 2, before torch
+is imported; the lock is held through the run and a Ctrl-C's checkpoint and released after;
+under torchrun only the process that writes the run folder (rank 0) takes it."""
+
+from __future__ import annotations
+
+import os
+import signal
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import SimpleNamespace
+
+import click
+import pytest
+from _cli_helpers import refused_before_torch, run_main
+from test_ddp import _torchrun
+from test_pix2pix_train import write_dataset
+
+import gentlegrasp.cli
+from gentlegrasp.errors import UserError
+from gentlegrasp.io import out_lock
+from gentlegrasp_pix2pix import plugin as p2p_plugin
+from gentlegrasp_pix2pix._launch import TORCHRUN_ENV, writes_run_folder
+
+#: 6 samples at batch 4: 2 steps an epoch
+TINY = ["--preset", "tiny", "--input", "depth", "--device", "cpu", "--threads", "1",
+        "--batch-size", "4", "--no-progress"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("lock") / "data", n=6)
+
+
+@pytest.fixture
+def cli(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> Callable[..., tuple[int, str, str]]:
+    """``gentlegrasp train ARGS`` in-process on a root group holding this plugin's commands,
+    outside torchrun (the caller's torchrun variables removed)."""
+    root = click.Group("gentlegrasp")
+    p2p_plugin.register_commands(root)
+    monkeypatch.setattr(gentlegrasp.cli, "cli", root)
+    for var in TORCHRUN_ENV:
+        monkeypatch.delenv(var, raising=False)
+    return lambda *args: run_main(["train", *args], capsys)
+
+
+def _busy_line(out: Path) -> str:
+    lock = out.parent / f".{out.name}.lock"
+    return (
+        f"error: --out {out}: another gentlegrasp command is writing {out} (it holds {lock}); "
+        "wait for it to finish or choose another folder"
+    )
+
+
+def _tree(p: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(p)): f.read_bytes() for f in sorted(p.rglob("*")) if f.is_file()}
+
+
+def _held_elsewhere(out: Path) -> bool:
+    """Whether another open of the lock (a second command) would be refused now. (Where it is
+    free, this takes and releases it.)"""
+    try:
+        with out_lock(out):
+            return False
+    except UserError:
+        return True
+
+
+def test_a_second_train_on_a_held_out_is_refused(data: Path, cli, tmp_path: Path) -> None:
+    """Was: a second `train` on the --out of a running one (or its `--resume`) trained too,
+    both writing checkpoints, loss_log.csv and model.safetensors into one folder. Now it is
+    refused with the line the other commands give, and the folder is left as it was."""
+    new = tmp_path / "new"
+    with out_lock(new) as held:  # as a running `train` (or any command) holds it
+        assert held
+        code, out, err = cli("--data", data, "--out", new, "--epochs", "1", *TINY)
+    assert (code, out, err.strip()) == (2, "", _busy_line(new))
+    assert not new.exists() and not (tmp_path / ".new.lock").exists()
+
+    run = tmp_path / "run"  # a run of 1 epoch, then a --resume to 2 while it is held
+    assert cli("--data", data, "--out", run, "--epochs", "1", *TINY)[0] == 0
+    before = _tree(run)
+    with out_lock(run):
+        code, out, err = cli("--data", data, "--out", run, "--epochs", "2", "--resume", *TINY)
+    assert (code, out, err.strip()) == (2, "", _busy_line(run))
+    assert _tree(run) == before
+    code, _, err = cli("--data", data, "--out", run, "--epochs", "2", "--resume", *TINY)
+    assert code == 0, err  # free again: the resume runs
+    assert "resuming" in err and not (tmp_path / ".run.lock").exists()
+
+
+def test_the_refusal_comes_before_torch_is_imported(data: Path, tmp_path: Path) -> None:
+    """Another process holds the lock (flock across processes): the refusal imports no torch."""
+    new = tmp_path / "r"
+    with out_lock(new):
+        proc = refused_before_torch(["train", "--data", str(data), "--out", str(new), *TINY])
+    assert proc.stderr.strip() == _busy_line(new)
+    assert not new.exists()
+
+
+def test_held_through_the_run_and_ctrl_c_checkpoint_then_released(
+    data: Path, cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C in step 1 (mid-epoch): the step finishes, the checkpoint is saved, exit 130. A
+    second command is refused at every step and while every checkpoint is written (the
+    interrupt's included); after the exit the lock is free and `--resume` finishes the run,
+    which releases it again."""
+    import gentlegrasp_pix2pix._train as t
+
+    run = tmp_path / "run"
+    probes: list[tuple[str, bool]] = []
+    check, save = t._check_losses, t.save_checkpoint
+    ctrl_c = [True]
+
+    def check_losses(*a, **k):
+        probes.append(("step", _held_elsewhere(run)))
+        if ctrl_c:  # the first loss check: step 1's D
+            ctrl_c.pop()
+            os.kill(os.getpid(), signal.SIGINT)
+        return check(*a, **k)
+
+    def save_checkpoint(path, *a, **k):
+        probes.append((Path(path).name, _held_elsewhere(run)))
+        return save(path, *a, **k)
+
+    monkeypatch.setattr(t, "_check_losses", check_losses)
+    monkeypatch.setattr(t, "save_checkpoint", save_checkpoint)
+    code, _, err = cli("--data", data, "--out", run, "--epochs", "2", *TINY)
+    assert code == 130, err
+    assert "interrupted after step 1" in err
+    # step 1's two loss checks (D, G), its checkpoint and the generator saved after it
+    want = [("step", True), ("step", True), ("last.safetensors", True)]
+    assert probes == [*want, ("model.safetensors", True)]
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+    probes.clear()
+    code, _, err = cli("--data", data, "--out", run, "--epochs", "2", "--resume", *TINY)
+    assert code == 0, err
+    assert "resuming" in err and (run / "model.safetensors").is_file()
+    # steps 2-4 (two loss checks each), then per epoch the state and the model
+    names = ["step"] * 6 + ["last.safetensors", "model.safetensors"] * 2
+    assert sorted(probes) == sorted((name, True) for name in names)
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+
+@pytest.fixture
+def fake_train(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
+    """``_train.train`` replaced by a recorder (no process group, no training)."""
+    import gentlegrasp_pix2pix._train as t
+
+    calls: list[Path] = []
+
+    def train(data: Path, out: Path, cfg: object, **kw: object) -> SimpleNamespace:
+        calls.append(Path(out))
+        return SimpleNamespace(interrupted=False)
+
+    monkeypatch.setattr(t, "train", train)
+    return calls
+
+
+def _torchrun_env(monkeypatch: pytest.MonkeyPatch, rank: int | None, **only: str) -> None:
+    """torchrun's variables of worker ``rank`` of 2; with ``rank`` None just ``only``."""
+    env = only
+    if rank is not None:
+        env = {"RANK": str(rank), "WORLD_SIZE": "2", "LOCAL_RANK": str(rank)}
+        env.update(MASTER_ADDR="127.0.0.1", MASTER_PORT="29999")
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+
+
+@pytest.mark.parametrize(
+    ("env", "takes"),
+    [
+        ({}, True),  # one process: it writes the run
+        ({"rank": 0}, True),  # torchrun's rank 0 writes the run
+        ({"rank": 1}, False),  # torchrun's other ranks write nothing
+        ({"rank": None, "RANK": "1"}, True),  # RANK alone is no torchrun job: it trains alone
+    ],
+    ids=["one-process", "rank0", "rank1", "RANK-without-torchrun"],
+)
+def test_only_the_process_that_writes_the_run_takes_the_lock(
+    data: Path, cli, fake_train: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    env: dict, takes: bool,
+) -> None:  # fmt: skip
+    """Every torchrun rank runs the same command on the same --out: a lock in every rank would
+    refuse rank 1. Rank 1 (held by its rank 0) goes on; the others are refused."""
+    if env:
+        _torchrun_env(monkeypatch, **env)
+    assert writes_run_folder() is takes
+    out = tmp_path / "o"
+    with out_lock(out):
+        code, _, err = cli("--data", data, "--out", out, "--epochs", "1", *TINY)
+    if takes:
+        assert (code, err.strip(), fake_train) == (2, _busy_line(out), [])
+    else:
+        assert (code, fake_train) == (0, [out]), err
+    assert not out.exists()
+
+
+def test_a_torchrun_job_on_a_held_out_is_refused_by_its_rank_0(data: Path, tmp_path: Path) -> None:
+    """2 torchrun processes on a --out another command holds: rank 0 gives the line and exit 2,
+    torchrun ends rank 1 (which took no lock and wrote nothing)."""
+    out, log = tmp_path / "o", tmp_path / "t.log"
+    with out_lock(out):
+        code = _torchrun(["--data", str(data), "--out", str(out), "--epochs", "1", *TINY], log)
+    text = log.read_text()
+    assert code != 0, text
+    assert _busy_line(out) in text.splitlines(), text
+    assert not out.exists()
+
+
+@pytest.fixture(autouse=True)
+def _no_leftover_locks(tmp_path: Path) -> Iterator[None]:
+    yield
+    assert not list(tmp_path.glob(".*.lock"))
