@@ -3,9 +3,14 @@
 Every number in the page is read from a run's own output files (``summary.json`` / ``summary.md``
 / ``run.json`` of ``gentlegrasp evaluate grasps``, ``stiffness_metrics.json`` of
 ``gentlegrasp evaluate stiffness``, ``summary.json`` of ``benchmarks/stress.py``); a run that is
-missing or unfinished is listed as such. The paper's numbers are quoted from its Tables 1-4.
+missing or unfinished is listed as such, unless the page being replaced (``--previous``, by
+default ``--out`` itself) has that run's section: then the section is carried over unchanged,
+marked "carried over" with the commit it was run at, so a partial rerun (``results.sh RUN ...``)
+refreshes its own runs without dropping the others. The paper's numbers are quoted from its
+Tables 1-4.
 
 Usage: python benchmarks/make_results.py [--results out/results] [--out docs/results.md]
+           [--previous PAGE | --no-previous]
 """
 
 from __future__ import annotations
@@ -141,6 +146,84 @@ arm from the item's centroid and the contact ratio inside the hand. Issue 10's t
 Read them off the paired rows below. docs/eq8.md explains why eq 8 itself gives no gain here."""
 
 
+#: The note put under a carried-over section's heading (and searched for, so that a section
+#: carried over twice is not marked twice).
+CARRIED = "*Not rerun for this page: carried over unchanged from the previous page.*"
+
+
+class Previous:
+    """The sections of the page being replaced, by run: what :func:`main` carries over for runs
+    that ``--results`` does not hold (finished). Parsed from the page's markdown as this script
+    writes it: ``### title`` sections of the grasp runs (up to the next heading, the clutter
+    notes excluded), the at-a-glance rows (``| run |``), Table 1's ``**backend**`` blocks and the
+    stress table's rows."""
+
+    def __init__(self, text: str = "") -> None:
+        self.lines = text.splitlines()
+
+    def grasp(self, title: str) -> list[str] | None:
+        head = f"### {title}"
+        if head not in self.lines:
+            return None
+        i = self.lines.index(head) + 1
+        out: list[str] = []
+        stop = "**" + CLUTTER_NOTES.split("**")[1] + "**"  # the clutter notes' bold opening
+        for line in self.lines[i:]:
+            if line.startswith(("## ", "### ", stop)):
+                break
+            out.append(line)
+        while out and not out[-1].strip():
+            out.pop()
+        body = [x for x in out if x != CARRIED]
+        while body and not body[0].strip():
+            body.pop(0)
+        if any(x.startswith("*Not finished in this session") for x in body):
+            return None  # nothing to carry: the old page had no result either
+        return [head, "", CARRIED, "", *body, ""]
+
+    def glance(self, name: str) -> list[str]:
+        rows = []
+        for line in self.lines:
+            if line.startswith("## Table 1"):
+                break
+            for tag in (f"| {name} |", f"| {name} (carried over) |"):
+                if line.startswith(tag):
+                    rows.append(f"| {name} (carried over) |" + line[len(tag) :])
+        return rows
+
+    def table1(self, backend: str) -> list[str] | None:
+        start = next(
+            (i for i, x in enumerate(self.lines) if x.startswith(f"**{backend}** (")), None
+        )
+        if start is None:
+            return None
+        out: list[str] = []
+        for line in self.lines[start + 1 :]:
+            if line.startswith(("**", "## ")):
+                break
+            out.append(line)
+        body = [x for x in out if x.strip() and x != CARRIED]
+        if not body or body[0].startswith("*") and "not run" in body[0]:
+            return None
+        head = self.lines[start]
+        if "carried over" not in head:
+            head = head[:-1] + ", carried over)" if head.endswith(")") else head
+        return [head, "", CARRIED, "", *body, ""]
+
+    def stress(self, backend: str) -> str | None:
+        on = False
+        for line in self.lines:
+            if line.startswith("## Stress"):
+                on = True
+            elif on and line.startswith(f"| {backend} ") and "not finished" not in line:
+                return (
+                    line
+                    if "(carried over)" in line
+                    else line.replace(f"| {backend} ", f"| {backend} (carried over) ", 1)
+                )
+        return None
+
+
 def _section(md: str, title: str) -> str:
     """The ``## title`` section of a summary.md (without its heading)."""
     out, on = [], False
@@ -204,9 +287,10 @@ def _summary(run: Path) -> tuple[dict[str, Any], str]:
     return s, summary_markdown(s)
 
 
-def _glance(results: Path) -> list[str]:
+def _glance(results: Path, previous: Previous) -> list[str]:
     """One row per finished run and scorer (estimated map): the three headline numbers next to
-    FGE's on the same scenes, with the paired success difference and, in clutter, picks."""
+    FGE's on the same scenes, with the paired success difference and, in clutter, picks; a run
+    that is not finished in ``results`` keeps its rows of the previous page, marked."""
     rows = [
         "| run | scorer | mean of stiffness (x FGE) | deformation % (x FGE) | success "
         "(paired difference to FGE) | clutter: picked / failed attempts per bin |",
@@ -215,6 +299,7 @@ def _glance(results: Path) -> list[str]:
     for name in RUNS:
         run = results / name
         if not (run / "summary.json").is_file():
+            rows += previous.glance(name)
             continue
         s, _ = _summary(run)
         cfg = {(c["scorer"], c["estimator"]): c for c in s["configs"]}
@@ -365,7 +450,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", type=Path, default=ROOT / "out" / "results")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results.md")
+    ap.add_argument(
+        "--previous",
+        type=Path,
+        default=None,
+        help="the page whose sections are carried over for runs that --results does not hold "
+        "finished [--out, if it exists]",
+    )
+    ap.add_argument(
+        "--no-previous", action="store_true", help="carry nothing over: list such runs as not run"
+    )
     a = ap.parse_args(argv)
+    if a.previous is not None and a.no_previous:
+        ap.error("--previous and --no-previous exclude each other")
+    if a.previous is not None and not a.previous.is_file():
+        ap.error(f"--previous {a.previous}: no such file (expected an earlier docs/results.md)")
     # a typo in --results must not overwrite the published page with "not run" tables
     if not a.results.is_dir():
         ap.error(f"--results {a.results}: no such folder (expected the runs of results.sh)")
@@ -384,6 +483,12 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
     cpu = cpu_model()
+    prev_path = None if a.no_previous else (a.previous or (a.out if a.out.is_file() else None))
+    try:
+        previous = Previous(prev_path.read_text(encoding="utf-8") if prev_path else "")
+    except (OSError, UnicodeDecodeError) as e:
+        ap.error(f"--previous {prev_path}: cannot be read ({e})")
+    carried: list[str] = []
     L = [
         "# Results in simulation: Tables 1-4",
         "",
@@ -412,7 +517,7 @@ def main(argv: list[str] | None = None) -> int:
         PAPER,
         "## At a glance (the estimated map, pix2stiffness; FGE on the same scenes)",
         "",
-        *_glance(a.results),
+        *_glance(a.results, previous),
         "",
         "Clutter: 10 bins of 8 unknown items, at most 24 attempts each, so 80 items per run. "
         "Details, intervals, oracle and blind rows below.",
@@ -426,15 +531,25 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for b in ("pybullet", "mujoco"):
         run = a.results / f"table1_{b}"
-        L += [f"**{b}** ({_commit_line(run)[:-1].lower()})", ""] + _table1(run, b)
+        kept = None if (run / "stiffness_metrics.json").is_file() else previous.table1(b)
+        if kept is not None:
+            L += kept
+            carried.append(f"table1_{b}")
+        else:
+            L += [f"**{b}** ({_commit_line(run)[:-1].lower()})", ""] + _table1(run, b)
     L += ["## Tables 2-4: grasping", ""]
     for name in RUNS:
         if name == "clutter_pybullet":
             L += [CLUTTER_NOTES, ""]
         if name == "stability_pybullet":
             L += ["## Issue 10: a stiffness-and-stability scorer", "", STABILITY_NOTES, ""]
-        if (a.results / name).is_dir() or not name.startswith("stability"):
-            L += _grasp_run(name, a.results / name)
+        run = a.results / name
+        kept = None if (run / "summary.json").is_file() else previous.grasp(RUNS[name][0])
+        if kept is not None:
+            L += kept
+            carried.append(name)
+        elif run.is_dir() or not name.startswith("stability"):
+            L += _grasp_run(name, run)
     L += [
         "## Stress: random scenes, one FGE grasp each, every outcome checked",
         "",
@@ -445,9 +560,25 @@ def main(argv: list[str] | None = None) -> int:
         "| backend | attempts | clean | sim_unstable (detected, not reported as results) | "
         "explosion / NaN / out of bounds / error | reasons |",
         "|---|---|---|---|---|---|",
-        *(_stress(n, a.results / n) for n in STRESS),
-        "",
     ]
+    for n in STRESS:
+        kept = None
+        if not (a.results / n / "summary.json").is_file():
+            kept = previous.stress(n[len("stress_") :])
+        if kept is not None:
+            carried.append(n)
+        L.append(kept or _stress(n, a.results / n))
+    L.append("")
+    if carried:
+        at = L.index(PAPER)
+        L[at:at] = [
+            f"*Carried over: {', '.join(carried)}. These runs were not rerun for this page; their "
+            "sections (and at-a-glance rows) are copied unchanged from the previous page and "
+            "name the commit they ran at. Where such a section marks a paired column "
+            '"pre-fix", it predates the paired rule of docs/evaluation.md ("Statistics"). '
+            "Rerun them with `bash benchmarks/results.sh RUN ...`, then this script.*",
+            "",
+        ]
     from gentlegrasp.io import atomic_write_text
 
     atomic_write_text(a.out, "\n".join(L))

@@ -1,0 +1,192 @@
+"""``benchmarks/make_results.py`` on a partial rerun: runs that ``--results`` does not hold
+finished keep their sections of the page being replaced, marked "carried over", instead of
+being dropped as "not run"; finished runs are written from their own files. The previous page
+here is written out by hand (not by the script), so a parser that loses or alters a line of it
+fails."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "benchmarks" / "make_results.py"
+
+PREVIOUS = """\
+# Results in simulation: Tables 1-4
+
+*an old hand-written note*
+
+## At a glance (the estimated map, pix2stiffness; FGE on the same scenes)
+
+| run | scorer | mean of stiffness (x FGE) | deformation % (x FGE) | success | clutter |
+|---|---|---|---|---|---|
+| single_pybullet | fge | 0.111 | 1.1 | 11% |  |
+| single_pybullet | eq8 | 0.222 (x2.00) | 2.2 (x2.00) | 22% (+11% [+1%, +21%]) |  |
+| depth_mujoco | fge | 0.333 | 3.3 | 33% |  |
+
+## Table 1: stiffness estimation (unknown split)
+
+**pybullet** (run at commit `aaaaaaa`)
+
+| rows | RMSE | MSSIM | RMSE items [95 %] | MSSIM items |
+|---|---|---|---|---|
+| pix2stiffness (old.safetensors), 200 images | 12.34 | 0.5678 | 40.00 [39.0, 41.0] | 0.5000 |
+
+**mujoco** (run at commit `aaaaaaa`)
+
+*mujoco: not run in this session.*
+
+## Tables 2-4: grasping
+
+### Table 2 / 3: single item, PyBullet, segmentation contacts
+
+```
+old command
+```
+
+Run at commit `bbbbbbb`.
+
+SENTINEL single_pybullet body line **pre-fix**
+
+| a | b |
+|---|---|
+| 1 | 2 |
+
+### Single item, MuJoCo, depth contacts
+
+Run at commit `ccccccc`.
+
+SENTINEL depth_mujoco body line
+
+**How clutter runs here** (docs/evaluation.md, "Clutter"). old notes that must not be copied
+
+### Table 4: clutter (8 items in the bin), PyBullet, depth contacts
+
+*Not finished in this session (3 scenes done); rerun the command.*
+
+## Stress: random scenes, one FGE grasp each, every outcome checked
+
+| backend | attempts | clean | sim_unstable | other | reasons |
+|---|---|---|---|---|---|
+| pybullet | 1000 | 990 | 10 | explosion 0 | ok 500 |
+| mujoco | not finished (3 attempts logged) | | | | |
+"""
+
+
+def _results(tmp: Path) -> Path:
+    """A results folder holding one finished run (stress_mujoco), so the script has work."""
+    res = tmp / "results"
+    (res / "stress_mujoco").mkdir(parents=True, exist_ok=True)
+    (res / "stress_mujoco" / "summary.json").write_text(
+        json.dumps(
+            {
+                "backend": "mujoco",
+                "attempts": 7,
+                "categories": {"clean": 6, "sim_unstable": 1},
+                "reasons": {"ok": 5, "dropped": 2},
+            }
+        )
+    )
+    return res
+
+
+def _make(tmp: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), "--results", str(_results(tmp)), *extra],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+
+
+def _section(text: str, head: str) -> list[str]:
+    lines = text.splitlines()
+    i = lines.index(head) + 1
+    out = []
+    for line in lines[i:]:
+        if line.startswith(("## ", "### ")):
+            break
+        out.append(line)
+    return out
+
+
+def test_partial_rerun_carries_the_missing_runs_over(tmp_path: Path) -> None:
+    prev = tmp_path / "prev.md"
+    prev.write_text(PREVIOUS)
+    out = tmp_path / "page.md"
+    r = _make(tmp_path, "--out", str(out), "--previous", str(prev))
+    assert r.returncode == 0, r.stderr
+    page = out.read_text()
+    # the grasp sections: every line of the old body, once, under the note
+    sec = _section(page, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
+    assert "*Not rerun for this page: carried over unchanged from the previous page.*" in sec
+    for line in ("old command", "Run at commit `bbbbbbb`.", "| 1 | 2 |"):
+        assert line in sec
+    assert page.count("SENTINEL single_pybullet body line **pre-fix**") == 1
+    sec = _section(page, "### Single item, MuJoCo, depth contacts")
+    assert "SENTINEL depth_mujoco body line" in sec
+    assert not any("old notes that must not be copied" in x for x in sec)
+    assert "old notes that must not be copied" not in page
+    # an unfinished section of the old page is not carried: the run is listed as not finished
+    sec = _section(page, "### Table 4: clutter (8 items in the bin), PyBullet, depth contacts")
+    assert not any("carried over" in x for x in sec)
+    assert any("Not finished in this session (0 scenes done)" in x for x in sec)
+    # at a glance: the old rows, marked; none invented for runs the old page did not have
+    assert "| single_pybullet (carried over) | eq8 | 0.222 (x2.00) | 2.2 (x2.00) |" in page
+    assert "| depth_mujoco (carried over) | fge | 0.333 | 3.3 | 33% |  |" in page
+    assert "| single_mujoco" not in page
+    # Table 1: pybullet's block carried, mujoco's "not run" is not a result to carry
+    assert "**pybullet** (run at commit `aaaaaaa`, carried over)" in page
+    assert "| pix2stiffness (old.safetensors), 200 images | 12.34 | 0.5678 |" in page
+    assert "*mujoco: not run in this session.*" in page
+    # stress: pybullet's old row marked, mujoco's from its new summary.json
+    assert "| pybullet (carried over) | 1000 | 990 | 10 | explosion 0 | ok 500 |" in page
+    assert "| mujoco | 7 | 6 | 1 |" in page
+    # the note at the top names exactly the carried runs; the old hand-written note is gone
+    note = next(x for x in page.splitlines() if x.startswith("*Carried over: "))
+    named = note[len("*Carried over: ") :].split(". ")[0].split(", ")
+    assert named == ["table1_pybullet", "single_pybullet", "depth_mujoco", "stress_pybullet"]
+    assert "an old hand-written note" not in page
+
+    # carried again (the new page as the previous one): still marked once, nothing doubled
+    again = tmp_path / "again.md"
+    r = _make(tmp_path, "--out", str(again), "--previous", str(out))
+    assert r.returncode == 0, r.stderr
+    text = again.read_text()
+    assert text.count("SENTINEL single_pybullet body line") == 1
+    assert "(carried over) (carried over)" not in text
+    assert "carried over, carried over" not in text
+    sec = _section(text, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
+    assert (
+        sec.count("*Not rerun for this page: carried over unchanged from the previous page.*") == 1
+    )
+    assert "| pybullet (carried over) | 1000 | 990 |" in text
+
+
+def test_the_out_page_is_the_default_previous_and_no_previous_drops_it(tmp_path: Path) -> None:
+    out = tmp_path / "page.md"
+    out.write_text(PREVIOUS)
+    r = _make(tmp_path, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "SENTINEL single_pybullet body line" in out.read_text()
+
+    out.write_text(PREVIOUS)
+    r = _make(tmp_path, "--out", str(out), "--no-previous")
+    assert r.returncode == 0, r.stderr
+    page = out.read_text()
+    assert "SENTINEL" not in page and "carried over" not in page
+    assert "*pybullet: not run in this session.*" in page
+
+
+def test_bad_previous_is_one_line(tmp_path: Path) -> None:
+    out = tmp_path / "page.md"
+    r = _make(tmp_path, "--out", str(out), "--previous", str(tmp_path / "nope.md"))
+    assert r.returncode == 2
+    assert "--previous" in r.stderr and "no such file" in r.stderr
+    assert "Traceback" not in r.stderr and not out.exists()
+    r = _make(tmp_path, "--out", str(out), "--previous", str(out), "--no-previous")
+    assert r.returncode == 2 and "exclude each other" in r.stderr
