@@ -2,6 +2,7 @@
 # The runs behind docs/results.md (Tables 1-4 in simulation). Each run is resumable: start the
 # script again after an interruption and every finished scene is kept. Then
 #   .venv/bin/python benchmarks/make_results.py       # writes docs/results.md from out/results/
+# (after a partial rerun, the runs not in out/results keep their old sections, marked "carried over")
 # Usage: bash benchmarks/results.sh [RUN ...]   (default: all runs, in this order)
 # Environment: WORKERS (default 2), SCENES (single, default 49), EPISODES (clutter, default 10).
 set -euo pipefail
