@@ -1,12 +1,14 @@
 """``gentlegrasp view --host`` (hostile CLI review, f1 item 3): an IPv4-mapped loopback address
 is served (it hung silently: asyncio binds IPv6 sockets IPv6-only, viser then waited for ever for
-its server thread), and a server that cannot bind is one error within seconds, never a hang."""
+its server thread), and a server that cannot bind is one error within seconds, never a hang.
+``view`` announces its URL once: viser's own URL panel is not printed."""
 
 from __future__ import annotations
 
 import select
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -70,3 +72,79 @@ def test_view_ipv4_mapped_host_prints_the_url(tmp_path):
     finally:
         p.kill()
         p.communicate(timeout=10)
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "0.0.0.0"])
+def test_view_announces_its_url_once(tmp_path, host):
+    """``gentlegrasp view`` printed two announcements of where it serves: viser's own panel
+    (``HTTP http://...``, ``Websocket ws://...``, printed by its constructor even with
+    ``verbose=False``) and then the viewer's line. Now the viewer's line is the only URL in
+    the whole output (stdout and stderr, until Ctrl-C), and a non-loopback host still warns."""
+    import re
+    import signal
+
+    from gentlegrasp._viewer.synthetic import write_synthetic_run
+
+    folder = write_synthetic_run(tmp_path / "run", width=32, height=24, n=2)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gentlegrasp", "view", str(folder), "--host", host, "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=checkout_env(),
+    )
+    try:
+        deadline = time.monotonic() + 60
+        seen = []
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([p.stdout], [], [], max(0.0, deadline - time.monotonic()))
+            line = p.stdout.readline() if ready else ""
+            seen.append(line)
+            if line.startswith("gentlegrasp viewer: ") or not line:
+                break
+        assert seen[-1].startswith(f"gentlegrasp viewer: http://{host}:"), (seen, p.poll())
+        time.sleep(0.3)
+        p.send_signal(signal.SIGINT)
+        rest, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate(timeout=10)
+    out = "".join(seen) + rest
+    urls = re.findall(r"\b(?:https?|wss?)://\S+", out + err)
+    port = seen[-1].split()[2].rsplit(":", 1)[1]
+    assert urls == [f"http://{host}:{port}"], (out, err)
+    assert "viser" not in out, out
+    warned = f"warning: --host {host} serves this result beyond this machine" in err
+    assert warned == (host == "0.0.0.0") and ("NO authentication" in err) == warned, err
+    assert err.strip().splitlines()[-1] == "interrupted", err
+
+
+def test_only_viser_s_url_panel_is_dropped_and_only_while_it_starts(capsys):
+    """The filter drops one object: the panel titled viser printed by the starting thread.
+    Other prints from that thread (viser's client build or version messages, any error),
+    the same panel from any other thread and everything after the start are printed."""
+    import rich
+    from rich.panel import Panel
+
+    from gentlegrasp.viewer import _without_viser_banner
+
+    real = rich.print
+    banner = Panel("HTTP http://127.0.0.1:1", title="[bold]viser[/bold]")
+    other = []
+    with _without_viser_banner(threading.current_thread()):
+        rich.print(banner)
+        rich.print("(viser) Version mismatch - connection rejected")
+        rich.print(Panel("something else", title="other"))
+        t = threading.Thread(
+            target=lambda: rich.print(Panel("from elsewhere", title="[bold]viser[/bold]"))
+        )
+        t.start()
+        t.join()
+        other.append(rich.print is not real)
+    assert other == [True] and rich.print is real
+    rich.print(Panel("after the start", title="[bold]viser[/bold]"))
+    out = capsys.readouterr().out
+    assert "http://127.0.0.1:1" not in out
+    for text in ("Version mismatch", "something else", "from elsewhere", "after the start"):
+        assert text in out, out

@@ -15,6 +15,7 @@ warning on stderr). Over HTTP only viser's client page is served, no file of the
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import ipaddress
 import logging
@@ -22,6 +23,7 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -203,22 +205,23 @@ def _start_viser(addr: str, port: int, *, host: str) -> Any:
 
     before = set(threading.enumerate())
     helper = threading.Thread(target=make, name="gentlegrasp-viser-start", daemon=True)
-    helper.start()
-    t0 = time.monotonic()
-    seen = False  # whether viser's server thread was seen running
-    while True:
-        helper.join(0.005)
-        if not helper.is_alive():
-            break
-        alive = [t for t in threading.enumerate() if t not in before and t is not helper]
-        seen = seen or bool(alive)
-        waited = time.monotonic() - t0
-        if (not alive and (seen or waited > 3.0)) or waited > START_TIMEOUT_S:
-            raise UserError(
-                f"--host {host} --port {port}: the viewer's server could not listen there "
-                f"(its start gave up after {waited:.1f} s); give a free port, or 0, and an "
-                f"address of this machine; {_ALLOWED_HOSTS}"
-            )
+    with _without_viser_banner(helper):
+        helper.start()
+        t0 = time.monotonic()
+        seen = False  # whether viser's server thread was seen running
+        while True:
+            helper.join(0.005)
+            if not helper.is_alive():
+                break
+            alive = [t for t in threading.enumerate() if t not in before and t is not helper]
+            seen = seen or bool(alive)
+            waited = time.monotonic() - t0
+            if (not alive and (seen or waited > 3.0)) or waited > START_TIMEOUT_S:
+                raise UserError(
+                    f"--host {host} --port {port}: the viewer's server could not listen there "
+                    f"(its start gave up after {waited:.1f} s); give a free port, or 0, and an "
+                    f"address of this machine; {_ALLOWED_HOSTS}"
+                )
     if "error" in box:
         e = box["error"]
         if isinstance(e, OSError):
@@ -228,6 +231,40 @@ def _start_viser(addr: str, port: int, *, host: str) -> Any:
             ) from None
         raise e
     return box["server"]
+
+
+_BANNER_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _without_viser_banner(starter: threading.Thread) -> Iterator[None]:
+    """While viser's server starts in ``starter``: drop the panel with its URLs that
+    ``ViserServer.__init__`` prints with ``rich.print`` whatever ``verbose`` says (viser 1.1
+    has no argument or logger for it), so that the viewer announces its URL once, in its own
+    line. Only that one object is dropped (a ``rich`` Panel titled "viser", printed by
+    ``starter``); anything else viser prints (a client build, a version mismatch) and every
+    other thread's output pass, and errors are raised as ever."""
+    import rich
+    from rich.panel import Panel
+
+    def banner(objects: tuple[Any, ...]) -> bool:
+        if threading.current_thread() is not starter or len(objects) != 1:
+            return False
+        title = getattr(objects[0], "title", None)
+        return isinstance(objects[0], Panel) and str(title or "").startswith("[bold]viser[/bold]")
+
+    with _BANNER_LOCK:  # one patch at a time, so that each restores what it replaced
+        real = rich.print
+
+        def print_but_the_banner(*objects: Any, **kw: Any) -> None:
+            if not banner(objects):
+                real(*objects, **kw)
+
+        rich.print = print_but_the_banner
+        try:
+            yield
+        finally:
+            rich.print = real
 
 
 def serve(
