@@ -21,3 +21,34 @@ def project_look_at(view, fov: float, aspect: float, pts: np.ndarray):
     zc = rel @ f
     t = math.tan(fov / 2)
     return np.stack([(rel @ r) / zc / (t * aspect), (rel @ u) / zc / t], 1), zc
+
+
+def rotation_wxyz(q) -> np.ndarray:
+    """(3, 3) rotation matrix of a unit quaternion (w, x, y, z), textbook formula."""
+    w, x, y, z = (float(a) for a in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def frustum_points(handle) -> np.ndarray:
+    """World end points (2 E, 3) of the edges of a frustum as the viewer draws it (``handle``:
+    its batched-mesh node, one thin box per edge along the box's own z, its length the z
+    scale), read from what the node sends: the instances' poses and scales and the node's
+    pose."""
+    R_node = rotation_wxyz(np.asarray(handle.wxyz, float))
+    t_node = np.asarray(handle.position, float)
+    out = []
+    for c, q, s in zip(
+        np.asarray(handle.batched_positions, float),
+        np.asarray(handle.batched_wxyzs, float),
+        np.asarray(handle.batched_scales, float),
+        strict=True,
+    ):
+        half = rotation_wxyz(q) @ np.array([0.0, 0.0, s[2] / 2])
+        out += [c - half, c + half]
+    return np.asarray(out) @ R_node.T + t_node

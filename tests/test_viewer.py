@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _cli_helpers import RUN_PIPELINE_YAML
-from _viewer_helpers import project_look_at
+from _viewer_helpers import frustum_points, project_look_at
 
 import gentlegrasp.plugins as plugins_mod
 from gentlegrasp._viewer import colors
@@ -124,6 +124,56 @@ def test_every_view_frames_the_cloud(run_dir):
         assert span.max() > 0.8, (name, span)  # fills a good part of the view, not a speck
         np.testing.assert_allclose(views[name].look_at, (lo + hi) / 2, atol=1e-9)
     assert np.allclose(views["sensor"].position, data.arrays["T_world_cam"][:3, 3])
+
+
+def _tight_slack(view, fov, aspect, pts, panel):
+    """(left, right, vertical) room of projected points in the canvas part left of the panel
+    (normalised image x in [-1, 1 - 2 panel], y in [-1, 1]); all >= 0: every point in it."""
+    xy, zc = project_look_at(view, fov, aspect, pts)
+    assert (zc > 0).all()
+    return xy[:, 0].min() + 1, 1 - 2 * panel - xy[:, 0].max(), 1 - np.abs(xy[:, 1]).max()
+
+
+@pytest.mark.parametrize("canvas", [(1000, 700), (1200, 800), (500, 800)])
+def test_framed_views_show_the_camera_frustum(tmp_path, server_of, canvas):
+    """The frustum (the sensor's pyramid, drawn by default) ran off the top of the canvas on
+    load: the framing knew only the cloud's bounds (the apex at image y = 1.07 at 1000 x 700,
+    1.31 at 1200 x 800). The end points of its edges, read from the drawn frustum node,
+    projected with the cameras the server sends (its initial camera for new pages; the framed,
+    top and side views of a canvas), lie in the canvas part left of the GUI panel, and so
+    does the cloud; with the frustum switched off the framed view frames the cloud alone."""
+    from types import SimpleNamespace
+
+    from gentlegrasp._viewer.scene import VIEW_FOV
+
+    folder = write_synthetic_run(tmp_path / "syn", width=160, height=120, n=2)
+    server, h = server_of(folder)
+    v = h["view"]
+    ends = frustum_points(v.frustum)
+    assert len(ends) == 16 and v.frustum.visible
+    lo, hi = np.percentile(v.pts, [1, 99], axis=0)
+    box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                    for z in (lo[2], hi[2])])  # fmt: skip
+    W, H = canvas
+    panel = 350 / W if W >= 576 else 0.0  # the GUI panel: 320 px and margins; none on mobile
+    ic = server.initial_camera  # what a new page starts with: framed for 1200 x 800
+    first = SimpleNamespace(position=ic.position, look_at=ic.look_at, up=ic.up)
+    assert ic.fov == pytest.approx(VIEW_FOV)
+    assert min(_tight_slack(first, VIEW_FOV, 1.5, ends, 350 / 1200)) >= 0
+    for name in ("initial", "top", "side"):
+        view = v.views_for(canvas)[name]
+        for pts in (ends, box):
+            assert min(_tight_slack(view, VIEW_FOV, W / H, pts, panel)) >= 0, name
+    on = v.views_for(canvas)["initial"]
+    v.frustum_cb.value = False  # framed on the cloud alone
+    view = v.views_for(canvas)["initial"]
+    assert not v.frustum.visible and min(_tight_slack(view, VIEW_FOV, W / H, box, panel)) >= 0
+    assert view != on and view.look_at[2] < on.look_at[2]  # centred lower, on the cloud
+    if W >= 576:  # the wide canvases: there the frustum does not fit then (the old framing)
+        assert min(_tight_slack(view, VIEW_FOV, W / H, ends, panel)) < 0
+    v.frustum_cb.value = True
+    view = v.views_for(canvas)["initial"]
+    assert min(_tight_slack(view, VIEW_FOV, W / H, ends, panel)) >= 0
 
 
 def _rot_wxyz(q: np.ndarray) -> np.ndarray:

@@ -5,7 +5,9 @@ scripts/setup.sh installs it for scripts/test.sh.
 Checked on a synthetic 320 x 240 run with 6 candidates (gentlegrasp._viewer.synthetic):
 the page loads, the 3D canvas is not blank, on load the scene lies left of the GUI panel (at
 most UNDER_PANEL of its pixels under it) and its bounding box covers at least SCENE_FRACTION of
-the canvas part left of the panel (no zooming), clicking the Rank slider changes which gripper is
+the canvas part left of the panel (no zooming), the camera frustum is in view (its corners
+projected with the page's camera inside the canvas left of the panel, no scene pixel on the
+canvas' border), clicking the Rank slider changes which gripper is
 highlighted (a pixel difference in the canvas, and back again), clicking a candidate's
 gripper in the 3D canvas selects it (at the server, in the panel and on the canvas), and choosing a stiffness
 colour map in the dropdown changes the image. The screenshots are kept as artifacts in
@@ -17,10 +19,11 @@ import os
 import shutil
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from _viewer_helpers import project_look_at
+from _viewer_helpers import frustum_points, project_look_at
 
 from gentlegrasp._viewer.browser import (
     CANVAS_ONLY,
@@ -181,6 +184,20 @@ def test_viewer_in_chromium(tmp_path):
                 f"on load the scene's box covers {box:.0%} of the canvas left of the panel "
                 f"(x < {left}), {under:.1%} of its pixels are under the panel"
             )
+            # the camera frustum (drawn by default) is in view: its edges' end points, read
+            # from the drawn node and projected with the camera the page shows (as the server
+            # has it from the page), lie in the canvas left of the panel; and nothing drawn
+            # touches the canvas' border (the frustum's apex ran off its top)
+            cam = next(iter(server.get_clients().values())).camera
+            seen_by = SimpleNamespace(
+                position=cam.position, look_at=cam.look_at, up=cam.up_direction
+            )
+            Hc, Wc = img0.shape[:2]
+            xy = _screen(seen_by, float(cam.fov), Wc, Hc, frustum_points(h["view"].frustum))
+            assert (xy[:, 0] >= 0).all() and (xy[:, 0] < left).all(), xy[:, 0]
+            assert (xy[:, 1] >= 0).all() and (xy[:, 1] < Hc).all(), xy[:, 1]
+            border = np.concatenate([scene[0], scene[-1], scene[:, 0], scene[:, -1]])
+            assert not border.any(), f"{border.sum()} border pixels show the scene"
 
             # the Rank slider, clicked with the mouse (arrow keys would also turn the camera)
             # (its track container: the slider's root is a few pixels larger on every side,

@@ -77,6 +77,16 @@ def _quat_z_to(d: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def frustum_corners(fov: float, aspect: float, scale: float) -> np.ndarray:
+    """(5, 3) the apex (the origin) and the 4 image corners of the camera pyramid of
+    :func:`frustum_boxes` in the camera frame (OpenCV: +z forward, +y down)."""
+    h = math.tan(fov / 2)
+    w = h * aspect
+    s = (w * h / 3) ** (1 / 3)
+    w, h, d = w / s * scale, h / s * scale, scale / s
+    return np.array([[0.0, 0.0, 0.0], [-w, -h, d], [w, -h, d], [w, h, d], [-w, h, d]])
+
+
 def frustum_boxes(
     fov: float, aspect: float, scale: float, thickness: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,12 +95,8 @@ def frustum_boxes(
     ``add_camera_frustum``: vertical field of view ``fov`` (rad), ``aspect`` = W / H, its
     volume set by ``scale`` (m); ``thickness`` (m) is each edge's square cross-section.
     Returns centres (8, 3), wxyz quaternions (8, 4) and sizes (8, 3), float32."""
-    h = math.tan(fov / 2)
-    w = h * aspect
-    s = (w * h / 3) ** (1 / 3)
-    w, h, d = w / s * scale, h / s * scale, scale / s
-    corners = np.array([[-w, -h, d], [w, -h, d], [w, h, d], [-w, h, d]])
-    apex = np.zeros(3)
+    apex, *rest = frustum_corners(fov, aspect, scale)
+    corners = np.asarray(rest)
     edges = [(apex, c) for c in corners] + [(corners[k], corners[(k + 1) % 4]) for k in range(4)]
     pos, quat, size = [], [], []
     for a, b in edges:
@@ -156,6 +162,7 @@ def camera_views(
     aspect: float,
     margin: float = 1.08,
     panel: float = 0.0,
+    show: np.ndarray | None = None,
 ) -> dict[str, View]:
     """Framed views of points (N, 3): ``initial`` (3/4 view from the sensor's side), ``top``,
     ``side`` and ``sensor`` (the capturing camera itself). ``fov``: vertical field of view of
@@ -163,11 +170,17 @@ def camera_views(
     all corners of the :func:`scene_bounds` box are in view, times ``margin``. ``panel``: the
     share of the canvas' width on the right that a GUI panel covers (0 to 0.9): the framed views
     frame the box in the part left of it (the camera panned to the right by the distance that
-    puts the box's centre in the middle of that part)."""
+    puts the box's centre in the middle of that part). ``show``: (M, 3) world points drawn
+    besides the cloud (the camera frustum's vertices) that the framed views keep in view too:
+    they are framed with the box's corners, centred on the bounding box of both."""
     lo, hi = scene_bounds(pts)
-    c = (lo + hi) / 2
+    c_cloud = (lo + hi) / 2
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                        for z in (lo[2], hi[2])]) - c  # fmt: skip
+                        for z in (lo[2], hi[2])])  # fmt: skip
+    if show is not None and len(show):
+        corners = np.vstack([corners, np.asarray(show, float).reshape(-1, 3)])
+    c = (corners.min(axis=0) + corners.max(axis=0)) / 2
+    corners = corners - c
     ty, tx = np.tan(fov / 2), np.tan(fov / 2) * aspect
     p = min(max(float(panel), 0.0), 0.9)
 
@@ -199,7 +212,7 @@ def camera_views(
     oblique = _unit(toward * np.cos(elev) + world_up * np.sin(elev))
     side = _unit(toward * np.cos(np.radians(8.0)) + world_up * np.sin(np.radians(8.0)))
     look_dir = R[:, 2]
-    depth_c = max(float((c - t) @ look_dir), 0.05)
+    depth_c = max(float((c_cloud - t) @ look_dir), 0.05)
 
     def v(pos: np.ndarray, at: np.ndarray, up: np.ndarray) -> View:
         return View(tuple(map(float, pos)), tuple(map(float, at)), tuple(map(float, up)))

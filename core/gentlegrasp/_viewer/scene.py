@@ -12,7 +12,14 @@ import numpy as np
 
 from ..types import GraspCandidate
 from . import colors
-from .geometry import UNIT_CUBE, camera_views, frustum_boxes, gripper_boxes, transform
+from .geometry import (
+    UNIT_CUBE,
+    camera_views,
+    frustum_boxes,
+    frustum_corners,
+    gripper_boxes,
+    transform,
+)
 from .sources import Collection, Scene, _number
 from .text import PanelText
 
@@ -213,6 +220,7 @@ class SceneView:
         self.grasps: list[DrawnGripper] = []
         self.cloud: Any = None
         self.frustum: Any = None
+        self.frustum_pts: np.ndarray | None = None
         self.entries: list[dict[str, Any]] = []
         self.scene: Scene | None = None
         self.views: dict[str, Any] = {}  # framed for DEFAULT_CANVAS; per canvas: views_for
@@ -373,6 +381,9 @@ class SceneView:
         self.frustum_on = bool(self.frustum_cb.value)
         if self.frustum is not None:
             self.frustum.visible = self.frustum_on
+            # the framed views frame what is shown from now on (the cameras stay where they are)
+            self._views_by_canvas = {}
+            self.views = self.views_for(DEFAULT_CANVAS)
 
     def _sync_panel(self) -> None:
         """Set every widget and text of the panel from the view's state (after a scene was
@@ -478,9 +489,10 @@ class SceneView:
         # the frustum's edges as thin opaque boxes, drawn with the selected gripper's
         # material (the same shader program: viser's frustum lines would be one more
         # program to compile on a cold page load in software WebGL)
-        fp, fq, fs = frustum_boxes(
-            float(2 * np.arctan(H / (2 * K[1, 1]))), float(W / H), 0.15 * z, 0.003 * z
-        )
+        fov, aspect = float(2 * np.arctan(H / (2 * K[1, 1]))), float(W / H)
+        fp, fq, fs = frustum_boxes(fov, aspect, 0.15 * z, 0.003 * z)
+        #: the drawn frustum's apex and image corners in the world (framed with the cloud)
+        self.frustum_pts = transform(T.astype(float), frustum_corners(fov, aspect, 0.15 * z))
         self.frustum = sc_scene.add_batched_meshes_simple(
             "/camera",
             batched_wxyzs=fq,
@@ -506,12 +518,19 @@ class SceneView:
 
     def views_for(self, canvas: tuple[int, int]) -> dict[str, Any]:
         """The camera views (:func:`camera_views`) of the scene on a ``canvas`` (W, H) pixels:
-        its aspect, the scene framed left of the GUI panel (:func:`panel_share`)."""
+        its aspect, the scene framed left of the GUI panel (:func:`panel_share`); the framed
+        ones show the cloud and, while it is on, the camera frustum."""
         if canvas not in self._views_by_canvas:
             W, H = canvas
             T = self.scene.arrays["T_world_cam"] if self.scene is not None else np.eye(4)
             self._views_by_canvas[canvas] = camera_views(
-                self.pts, T, fov=VIEW_FOV, aspect=W / H, margin=1.1, panel=panel_share(W)
+                self.pts,
+                T,
+                fov=VIEW_FOV,
+                aspect=W / H,
+                margin=1.1,
+                panel=panel_share(W),
+                show=self.frustum_pts if self.frustum_on else None,
             )
         return self._views_by_canvas[canvas]
 
