@@ -176,6 +176,39 @@ def test_framed_views_show_the_camera_frustum(tmp_path, server_of, canvas):
     assert min(_tight_slack(view, VIEW_FOV, W / H, ends, panel)) >= 0
 
 
+def test_a_page_is_framed_for_its_canvas_even_if_its_first_camera_message_was_missed():
+    """viser runs a connect callback on its thread pool after the page's first camera message
+    and then that message's camera callbacks: the one the connect callback registers could
+    miss it (2 of 7 page loads of the browser test here), leaving the page framed for
+    1200 x 800 until its first turn of the camera, which then jumped back to the framed view.
+    The page is framed on connect from the camera it reported, once (not again on its next
+    message)."""
+    import threading
+    from types import SimpleNamespace
+
+    from gentlegrasp._viewer.scene import canvases, track_canvases
+
+    callbacks = {"connect": [], "disconnect": []}
+    server = SimpleNamespace(
+        on_client_connect=lambda fn: callbacks["connect"].append(fn) or fn,
+        on_client_disconnect=lambda fn: callbacks["disconnect"].append(fn) or fn,
+    )
+    framed = []
+    server._gentlegrasp_view = SimpleNamespace(
+        lock=threading.RLock(), set_view=lambda which, clients: framed.append((which, clients))
+    )
+    track_canvases(server)
+    registered = []
+    cam = SimpleNamespace(image_width=1000, image_height=700, on_update=registered.append)
+    client = SimpleNamespace(client_id=3, camera=cam)
+    callbacks["connect"][0](client)  # the first message's camera callbacks have run already
+    assert framed == [("framed", [client])] and canvases(server) == {3: (1000, 700)}
+    registered[0](SimpleNamespace(image_width=640, image_height=480))  # the user turning it
+    assert framed == [("framed", [client])] and canvases(server) == {3: (1000, 700)}
+    callbacks["disconnect"][0](client)
+    assert canvases(server) == {}
+
+
 def _rot_wxyz(q: np.ndarray) -> np.ndarray:
     """(3, 3) rotation of a unit quaternion (w, x, y, z), textbook formula."""
     w, x, y, z = q

@@ -5,7 +5,8 @@ scripts/setup.sh installs it for scripts/test.sh.
 Checked on a synthetic 320 x 240 run with 6 candidates (gentlegrasp._viewer.synthetic):
 the page loads, the 3D canvas is not blank, on load the scene lies left of the GUI panel (at
 most UNDER_PANEL of its pixels under it) and its bounding box covers at least SCENE_FRACTION of
-the canvas part left of the panel (no zooming), the camera frustum is in view (its corners
+the canvas part left of the panel (no zooming), the page is framed for its own canvas, the
+camera frustum is in view (its corners
 projected with the page's camera inside the canvas left of the panel, no scene pixel on the
 canvas' border), clicking the Rank slider changes which gripper is
 highlighted (a pixel difference in the canvas, and back again), clicking a candidate's
@@ -32,7 +33,7 @@ from gentlegrasp._viewer.browser import (
     find_chromium,
     screenshot,
 )
-from gentlegrasp._viewer.scene import VIEW_FOV
+from gentlegrasp._viewer.scene import VIEW_FOV, canvases
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.viewer import serve
 
@@ -188,11 +189,17 @@ def test_viewer_in_chromium(tmp_path):
             # from the drawn node and projected with the camera the page shows (as the server
             # has it from the page), lie in the canvas left of the panel; and nothing drawn
             # touches the canvas' border (the frustum's apex ran off its top)
-            cam = next(iter(server.get_clients().values())).camera
+            client = next(iter(server.get_clients().values()))
+            cam = client.camera
             seen_by = SimpleNamespace(
                 position=cam.position, look_at=cam.look_at, up=cam.up_direction
             )
             Hc, Wc = img0.shape[:2]
+            # the page is framed for its own canvas (not left with the 1200 x 800 default)
+            assert canvases(server) == {client.client_id: (Wc, Hc)}
+            want = h["view"].views_for((Wc, Hc))["initial"]
+            np.testing.assert_allclose(cam.position, want.position, atol=1e-4)
+            np.testing.assert_allclose(cam.look_at, want.look_at, atol=1e-4)
             xy = _screen(seen_by, float(cam.fov), Wc, Hc, frustum_points(h["view"].frustum))
             assert (xy[:, 0] >= 0).all() and (xy[:, 0] < left).all(), xy[:, 0]
             assert (xy[:, 1] >= 0).all() and (xy[:, 1] < Hc).all(), xy[:, 1]

@@ -995,23 +995,33 @@ def track_canvases(server: Any) -> None:
         return
     sizes: dict[int, tuple[int, int]] = {}
     server._gentlegrasp_canvases = sizes
+    first = threading.Lock()
 
     @server.on_client_disconnect
     def _(client: Any) -> None:
         sizes.pop(client.client_id, None)
 
-    @server.on_client_connect
-    def _(client: Any) -> None:
-        @client.camera.on_update
-        def _(cam: Any) -> None:
-            W, H = int(cam.image_width), int(cam.image_height)
+    def frame(client: Any, cam: Any) -> None:
+        """Frame ``client``'s camera for its canvas, once: on the first size it reports."""
+        W, H = int(cam.image_width), int(cam.image_height)
+        with first:
             if client.client_id in sizes or W <= 0 or H <= 0:
                 return
             sizes[client.client_id] = (W, H)
-            view = getattr(server, "_gentlegrasp_view", None)
-            if view is not None:
-                with view.lock:
-                    view.set_view("framed", [client])
+        view = getattr(server, "_gentlegrasp_view", None)
+        if view is not None:
+            with view.lock:
+                view.set_view("framed", [client])
+
+    @server.on_client_connect
+    def _(client: Any) -> None:
+        client.camera.on_update(lambda cam: frame(client, cam))
+        # viser calls this on its thread pool once the page's first camera message arrived
+        # and meanwhile runs the camera callbacks registered for that message: the one just
+        # registered can miss it, and the page was then left framed for DEFAULT_CANVAS until
+        # its first turn of the camera (which jumped back to the framed view). The camera it
+        # reported is framed here too; ``first`` lets one of the two do it.
+        frame(client, client.camera)
 
 
 def build(server: Any, col: Collection) -> SceneView:
