@@ -253,7 +253,7 @@ def _wall(run: Path) -> str:
     parts = len(runs)
     return (
         f"{wall / 60:.1f} min wall for {att} attempts ({wall / max(att, 1):.2f} s each, "
-        f"{runs[-1]['workers']} workers"
+        f"{runs[-1]['workers']} worker{'' if runs[-1]['workers'] == 1 else 's'}"
         + (f", {parts} sessions (resumed)" if parts > 1 else "")
         + ")"
     )
