@@ -149,6 +149,27 @@ Read them off the paired rows below. docs/eq8.md explains why eq 8 itself gives 
 #: The note put under a carried-over section's heading (and searched for, so that a section
 #: carried over twice is not marked twice).
 CARRIED = "*Not rerun for this page: carried over unchanged from the previous page.*"
+#: The note instead when ``--results`` holds the run unfinished (a rerun interrupted or running).
+UNFINISHED = (
+    "*A rerun of this run is not finished in the results folder ({progress}); the previous "
+    "page's result is carried over unchanged.*"
+)
+
+
+def _is_note(line: str) -> bool:
+    return line == CARRIED or line.startswith(UNFINISHED.split("(")[0])
+
+
+def _progress(run: Path) -> str | None:
+    """How far an unfinished run in the results folder got (None: no such folder)."""
+    if not run.is_dir():
+        return None
+    if (run / "scenes").is_dir():
+        return f"{len(list((run / 'scenes').glob('*.json')))} scenes done"
+    if (run / "attempts.jsonl").is_file():
+        with (run / "attempts.jsonl").open() as f:
+            return f"{sum(1 for _ in f)} attempts logged"
+    return "started, nothing finished"
 
 
 class Previous:
@@ -161,7 +182,7 @@ class Previous:
     def __init__(self, text: str = "") -> None:
         self.lines = text.splitlines()
 
-    def grasp(self, title: str) -> list[str] | None:
+    def grasp(self, title: str, note: str = CARRIED) -> list[str] | None:
         head = f"### {title}"
         if head not in self.lines:
             return None
@@ -174,12 +195,12 @@ class Previous:
             out.append(line)
         while out and not out[-1].strip():
             out.pop()
-        body = [x for x in out if x != CARRIED]
+        body = [x for x in out if not _is_note(x)]
         while body and not body[0].strip():
             body.pop(0)
         if any(x.startswith("*Not finished in this session") for x in body):
             return None  # nothing to carry: the old page had no result either
-        return [head, "", CARRIED, "", *body, ""]
+        return [head, "", note, "", *body, ""]
 
     def glance(self, name: str) -> list[str]:
         rows = []
@@ -191,7 +212,7 @@ class Previous:
                     rows.append(f"| {name} (carried over) |" + line[len(tag) :])
         return rows
 
-    def table1(self, backend: str) -> list[str] | None:
+    def table1(self, backend: str, note: str = CARRIED) -> list[str] | None:
         start = next(
             (i for i, x in enumerate(self.lines) if x.startswith(f"**{backend}** (")), None
         )
@@ -202,25 +223,23 @@ class Previous:
             if line.startswith(("**", "## ")):
                 break
             out.append(line)
-        body = [x for x in out if x.strip() and x != CARRIED]
+        body = [x for x in out if x.strip() and not _is_note(x)]
         if not body or body[0].startswith("*") and "not run" in body[0]:
             return None
         head = self.lines[start]
         if "carried over" not in head:
             head = head[:-1] + ", carried over)" if head.endswith(")") else head
-        return [head, "", CARRIED, "", *body, ""]
+        return [head, "", note, "", *body, ""]
 
     def stress(self, backend: str) -> str | None:
         on = False
         for line in self.lines:
             if line.startswith("## Stress"):
                 on = True
-            elif on and line.startswith(f"| {backend} ") and "not finished" not in line:
-                return (
-                    line
-                    if "(carried over)" in line
-                    else line.replace(f"| {backend} ", f"| {backend} (carried over) ", 1)
-                )
+            elif on and line.startswith(f"| {backend} ") and "not finished (" not in line:
+                cells = line.split("|")
+                cells[1] = f" {backend} (carried over) "  # any older mark replaced
+                return "|".join(cells)
         return None
 
 
@@ -489,6 +508,15 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, UnicodeDecodeError) as e:
         ap.error(f"--previous {prev_path}: cannot be read ({e})")
     carried: list[str] = []
+    unfinished: list[str] = []  # of those, the runs whose rerun is not finished
+
+    def note(run: Path) -> str:
+        progress = _progress(run)
+        if progress is None:
+            return CARRIED
+        unfinished.append(run.name)
+        return UNFINISHED.format(progress=progress)
+
     L = [
         "# Results in simulation: Tables 1-4",
         "",
@@ -531,7 +559,9 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for b in ("pybullet", "mujoco"):
         run = a.results / f"table1_{b}"
-        kept = None if (run / "stiffness_metrics.json").is_file() else previous.table1(b)
+        kept = None
+        if not (run / "stiffness_metrics.json").is_file() and previous.table1(b) is not None:
+            kept = previous.table1(b, note(run))
         if kept is not None:
             L += kept
             carried.append(f"table1_{b}")
@@ -544,7 +574,9 @@ def main(argv: list[str] | None = None) -> int:
         if name == "stability_pybullet":
             L += ["## Issue 10: a stiffness-and-stability scorer", "", STABILITY_NOTES, ""]
         run = a.results / name
-        kept = None if (run / "summary.json").is_file() else previous.grasp(RUNS[name][0])
+        kept = None
+        if not (run / "summary.json").is_file() and previous.grasp(RUNS[name][0]) is not None:
+            kept = previous.grasp(RUNS[name][0], note(run))
         if kept is not None:
             L += kept
             carried.append(name)
@@ -567,16 +599,30 @@ def main(argv: list[str] | None = None) -> int:
             kept = previous.stress(n[len("stress_") :])
         if kept is not None:
             carried.append(n)
+            if _progress(a.results / n) is not None:
+                unfinished.append(n)
+                kept = kept.replace(
+                    "(carried over)",
+                    f"(carried over; a rerun is not finished: {_progress(a.results / n)})",
+                    1,
+                )
         L.append(kept or _stress(n, a.results / n))
     L.append("")
     if carried:
         at = L.index(PAPER)
         L[at:at] = [
-            f"*Carried over: {', '.join(carried)}. These runs were not rerun for this page; their "
-            "sections (and at-a-glance rows) are copied unchanged from the previous page and "
+            f"*Carried over: {', '.join(carried)}. None of these has a finished rerun in the "
+            "results folder; their sections (and at-a-glance rows) are copied unchanged from the "
+            "previous page and "
             "name the commit they ran at. Where such a section marks a paired column "
             '"pre-fix", it predates the paired rule of docs/evaluation.md ("Statistics"). '
-            "Rerun them with `bash benchmarks/results.sh RUN ...`, then this script.*",
+            "Rerun them with `bash benchmarks/results.sh RUN ...`, then this script.*"
+            + (
+                f" *Of these, a rerun is in the results folder but not finished: "
+                f"{', '.join(unfinished)} (its section says how far it got).*"
+                if unfinished
+                else ""
+            ),
             "",
         ]
     from gentlegrasp.io import atomic_write_text

@@ -190,3 +190,60 @@ def test_bad_previous_is_one_line(tmp_path: Path) -> None:
     assert "Traceback" not in r.stderr and not out.exists()
     r = _make(tmp_path, "--out", str(out), "--previous", str(out), "--no-previous")
     assert r.returncode == 2 and "exclude each other" in r.stderr
+
+
+def test_an_unfinished_rerun_says_so_and_shows_the_previous_result(tmp_path: Path) -> None:
+    """A rerun interrupted (or still running) is not "not rerun": its section says how far it
+    got, the top note names it, and carrying the page over again marks it once (review 11)."""
+    res = _results(tmp_path)
+    (res / "single_pybullet" / "scenes").mkdir(parents=True)
+    (res / "single_pybullet" / "scenes" / "000000.json").write_text("{}")
+    (res / "stress_pybullet").mkdir()
+    (res / "stress_pybullet" / "attempts.jsonl").write_text("{}\n{}\n{}\n")
+    prev = tmp_path / "prev.md"
+    prev.write_text(PREVIOUS)
+    out = tmp_path / "page.md"
+    r = _make(tmp_path, "--out", str(out), "--previous", str(prev))
+    assert r.returncode == 0, r.stderr
+    page = out.read_text()
+    sec = _section(page, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
+    assert (
+        "*A rerun of this run is not finished in the results folder (1 scenes done); the "
+        "previous page's result is carried over unchanged.*"
+    ) in sec
+    assert not any(x.startswith("*Not rerun for this page") for x in sec)
+    assert "SENTINEL single_pybullet body line **pre-fix**" in sec
+    # a run with no folder in the results keeps the plain note
+    sec = _section(page, "### Single item, MuJoCo, depth contacts")
+    assert "*Not rerun for this page: carried over unchanged from the previous page.*" in sec
+    row = next(x for x in page.splitlines() if x.startswith("| pybullet ("))
+    assert row.startswith(
+        "| pybullet (carried over; a rerun is not finished: 3 attempts logged) | 1000 | 990 |"
+    )
+    note = next(x for x in page.splitlines() if x.startswith("*Carried over: "))
+    assert "not finished: single_pybullet, stress_pybullet (" in note
+
+    # carried again from that page, with nothing in the results: plain notes, one mark each
+    again = tmp_path / "again.md"
+    r = subprocess.run(
+        [sys.executable, str(SCRIPT), "--results", str(tmp_path / "results2"), "--out",
+         str(again), "--previous", str(out)],
+        capture_output=True, text=True, cwd=ROOT, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2 and "no such folder" in r.stderr  # (no results at all: refused)
+    res2 = tmp_path / "results2" / "stress_mujoco"
+    res2.mkdir(parents=True)
+    (res2 / "summary.json").write_text((res / "stress_mujoco" / "summary.json").read_text())
+    r = subprocess.run(
+        [sys.executable, str(SCRIPT), "--results", str(tmp_path / "results2"), "--out",
+         str(again), "--previous", str(out)],
+        capture_output=True, text=True, cwd=ROOT, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    text = again.read_text()
+    sec = _section(text, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
+    notes = [x for x in sec if x.startswith("*")]
+    assert notes[0] == "*Not rerun for this page: carried over unchanged from the previous page.*"
+    assert not any("A rerun of this run" in x for x in sec)
+    assert "| pybullet (carried over) | 1000 | 990 |" in text
+    assert text.count("SENTINEL single_pybullet body line") == 1
