@@ -1,7 +1,8 @@
 """`gentlegrasp train` refusing what would damage a run or a dataset, and bad input reported
 in one line before torch is imported (a hostile CLI review): a finished run without its
-checkpoint, --resume on a complete run, --out a dataset or a foreign folder, --seed -1,
-malformed --config values, bad dataset.json fields and sample files, torchrun's summary."""
+checkpoint, --resume on a complete run, --out a dataset, inside --data or holding it, or a
+foreign folder, --seed -1, malformed --config values, bad dataset.json fields and sample
+files, torchrun's summary."""
 
 from __future__ import annotations
 
@@ -108,6 +109,33 @@ def test_out_that_is_a_dataset_or_foreign_is_refused(
     code, text = run_cli(["train", "--data", ds, "--out", other, "--epochs", "1", *TINY])
     assert_one_line_error(code, text, "not empty and not a training run (holds notes.txt)")
     assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+
+
+def test_out_inside_data_or_data_inside_out_is_refused(
+    setup: dict[str, Path], run_cli: Callable[[list[str]], tuple[int, str]], tmp_path: Path
+) -> None:
+    """Was: `--out D/samples/run` trained (exit 0) and wrote the run into the dataset, after
+    which `train --data D` failed on `D/samples/run/stiffness.png: missing`. Now an --out inside
+    --data (also through a link) and a --data inside --out are refused in one line, exit 2,
+    and nothing is written."""
+    ds = tmp_path / "D"
+    shutil.copytree(setup["data"], ds)
+    (tmp_path / "link").symlink_to(ds / "samples")
+    before = _tree(ds)
+    for out in (ds / "samples" / "run", ds / "new", tmp_path / "link" / "run"):
+        code, text = run_cli(["train", "--data", ds, "--out", out, "--epochs", "1", *TINY])
+        assert_one_line_error(
+            code, text, f"--out {out}: lies inside the dataset --data {ds}", "outside it"
+        )
+        assert _tree(ds) == before and not out.exists()
+    outer = tmp_path  # the folder that holds D
+    code, text = run_cli(["train", "--data", ds, "--out", outer, "--epochs", "1", *TINY])
+    assert_one_line_error(code, text, f"--data {ds}: lies inside --out {outer}")
+    assert _tree(ds) == before
+    from gentlegrasp_pix2pix._cli import _check_out_apart_from_data
+
+    for out in (tmp_path / "D2", tmp_path / "D-run", ds):  # apart (ds itself: dataset.json's)
+        _check_out_apart_from_data(out, ds)
 
 
 BAD_CONFIGS = [

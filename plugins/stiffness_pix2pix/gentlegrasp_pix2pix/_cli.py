@@ -249,6 +249,29 @@ def _check_data_arg(data: Path) -> None:
     )
 
 
+def _check_out_apart_from_data(out: Path, data: Path) -> None:
+    """``--out`` inside ``--data`` or ``--data`` inside ``--out`` (links resolved) is refused:
+    a run folder in the dataset reads as a sample of it (the next ``train --data`` failed on
+    ``samples/run/stiffness.png: missing``, ``generate`` refused the folder), and a dataset in
+    the run folder is foreign to the run. ``--out`` the dataset itself is
+    :func:`_check_train_out`'s (it holds dataset.json)."""
+    from gentlegrasp.io import _inside, _realpath
+
+    o, d = _realpath(out, "--out"), _realpath(data, "--data")
+    if o == d:
+        return
+    if _inside(o, d):
+        raise UserError(
+            f"--out {out}: lies inside the dataset --data {data}; the run folder would be read "
+            "as a sample of the dataset: choose an --out outside it"
+        )
+    if _inside(d, o):
+        raise UserError(
+            f"--data {data}: lies inside --out {out}, the run folder training writes into: "
+            "choose an --out that does not hold the dataset"
+        )
+
+
 def _check_train_out(out: Path, *, resume: bool) -> Path | None:
     """Refuse an --out that training would damage; returns the checkpoint to resume from
     (``--resume`` on a run that has one), else None (a new run). Imports no torch.
@@ -535,6 +558,7 @@ def train_cmd(
     if augment is not None:
         train_opts["augment"] = {"enabled": augment}
     _check_data_arg(data)
+    _check_out_apart_from_data(out, data)
     if device == "cuda" and _no_cuda_possible():
         raise UserError(
             "--device cuda: this machine has no NVIDIA/AMD GPU driver (no /dev/nvidia*, "
