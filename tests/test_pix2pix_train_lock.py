@@ -146,6 +146,60 @@ def test_held_through_the_run_and_ctrl_c_checkpoint_then_released(
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 
+#: ``gentlegrasp train ARGV`` in a fresh interpreter that sends itself ``SIG`` from ``WHERE``:
+#: the dataset's file check (setup, before torch) or step 1's first loss check (training)
+_SIGNAL_ITSELF = """
+import os, signal, sys
+import gentlegrasp_pix2pix._data as d
+import gentlegrasp_pix2pix._train as t
+from gentlegrasp.cli import main
+
+sig, where = getattr(signal, sys.argv[1]), sys.argv[2]
+cls, name = (d.StiffnessDataset, "check_files") if where == "setup" else (t, "_check_losses")
+orig, sent = getattr(cls, name), []
+
+def hook(*a, **k):
+    if not sent:
+        sent.append(os.kill(os.getpid(), sig))
+    return orig(*a, **k)
+
+setattr(cls, name, hook)
+main(sys.argv[3:])
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGHUP", "SIGTERM"])
+@pytest.mark.parametrize(
+    ("where", "code", "line"),
+    [("setup", None, "terminated"), ("training", 130, "interrupted after step 1")],
+)
+def test_sighup_ends_train_as_sigterm_does(
+    data: Path, tmp_path: Path, sig: str, where: str, code: int | None, line: str
+) -> None:
+    """Was (review11): SIGHUP (a closed terminal or ssh session) killed `train` outright: exit
+    129 by the signal, nothing printed, the steps since the last checkpoint lost and the lock
+    file left; SIGTERM before training (setup) did the same. Now, as in the other commands,
+    during setup both end the command ("terminated", 128 + the signal) and once training runs
+    the step finishes and the checkpoint is saved (exit 130, as Ctrl-C); the lock is released."""
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    run = tmp_path / "run"
+    argv = ["train", "--data", str(data), "--out", str(run), "--epochs", "2", *TINY]
+    proc = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_ITSELF, sig, where, *argv],
+        env=checkout_env(), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    want = 128 + getattr(signal, sig) if code is None else code
+    assert proc.returncode == want, proc.stderr
+    assert line in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (run / "checkpoints" / "last.safetensors").is_file() is (where == "training")
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+
 @pytest.fixture
 def fake_train(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
     """``_train.train`` replaced by a recorder (no process group, no training)."""

@@ -565,8 +565,12 @@ def train_cmd(
             "/dev/kfd); use --device auto or cpu"
         )
     # a second command on this --out (another train, a --resume of a run still training) is
-    # refused before anything is read or written; rank 0 holds it until the run ends
-    with _run_folder_lock(out):
+    # refused before anything is read or written; rank 0 holds it until the run ends. SIGTERM /
+    # SIGHUP before training starts end the command as elsewhere (lock released, exit 143 / 129);
+    # once it trains they save a checkpoint as Ctrl-C does (_train._StopFlag)
+    from gentlegrasp.io import _terminate_raises
+
+    with _terminate_raises(), _run_folder_lock(out):
         state = _check_train_out(out, resume=resume)  # the run state to resume, or None
         saved = saved_st = None
         if state is not None:

@@ -43,6 +43,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from gentlegrasp.io import _END_SIGNALS
+
 from ._checkpoint import (
     check_finite_tensors,
     load_checkpoint,
@@ -135,8 +137,9 @@ def lr_factor(epoch: int, n_epochs: int, n_epochs_decay: int) -> float:
 
 
 class _StopFlag:
-    """SIGINT/SIGTERM set a flag (the current step finishes, then a checkpoint is saved);
-    a second signal raises KeyboardInterrupt at once."""
+    """SIGINT / SIGTERM / SIGHUP (a closed terminal or ssh session), the signals that end every
+    command (:data:`gentlegrasp.io._END_SIGNALS`), set a flag (the current step finishes, then a
+    checkpoint is saved); a second signal raises KeyboardInterrupt at once."""
 
     def __init__(self, console: Any) -> None:
         self.requested = False
@@ -150,13 +153,15 @@ class _StopFlag:
         self.requested = True
         self.signum = signum
         if self._console is not None:
-            self._console.print(
-                "[yellow]interrupt: finishing this step and saving a checkpoint (again to abort)[/]"
-            )
+            with contextlib.suppress(OSError):  # a terminal closed (SIGHUP): save all the same
+                self._console.print(
+                    "[yellow]interrupt: finishing this step and saving a checkpoint "
+                    "(again to abort)[/]"
+                )
 
     def __enter__(self) -> _StopFlag:
         if threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
+            for s in _END_SIGNALS:
                 self._old[s] = signal.signal(s, self._handler)
         return self
 
@@ -265,8 +270,8 @@ def train(
         channels_last: NHWC layout of networks and inputs (None: with mixed precision).
 
     Returns:
-        :class:`TrainResult`. Ctrl-C / SIGTERM finish the current step, save a checkpoint and
-        return with ``interrupted=True``.
+        :class:`TrainResult`. Ctrl-C / SIGTERM / SIGHUP finish the current step, save a checkpoint
+        and return with ``interrupted=True``.
 
     Raises:
         NonFiniteLossError: a loss became NaN/inf; the update was not applied and the last
