@@ -146,6 +146,21 @@ def test_held_through_the_run_and_ctrl_c_checkpoint_then_released(
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 
+def test_a_broken_link_in_the_out_path_is_refused(data: Path, cli, tmp_path: Path) -> None:
+    """Was (review11, a regression of the lock): `runs -> mnt/disk/runs` with the disk not
+    mounted, and `train --out runs/exp1` made mnt/disk/runs/exp1 and trained there (exit 0). Now
+    the line of before, exit 2, and nothing is made at the link's target."""
+    (tmp_path / "mnt" / "disk").mkdir(parents=True)
+    (tmp_path / "runs").symlink_to(tmp_path / "mnt" / "disk" / "runs")
+    out = tmp_path / "runs" / "exp1"
+    code, stdout, err = cli("--data", data, "--out", out, "--epochs", "1", *TINY)
+    assert (code, stdout, err.strip()) == (
+        2, "", f"error: --out {out}: {tmp_path / 'runs'} is a broken symbolic link (or a link "
+        "loop); expected a folder (new or existing)",
+    )  # fmt: skip
+    assert list((tmp_path / "mnt" / "disk").iterdir()) == []
+
+
 #: ``gentlegrasp train ARGV`` in a fresh interpreter that sends itself ``SIG`` from ``WHERE``:
 #: the dataset's file check (setup, before torch) or step 1's first loss check (training)
 _SIGNAL_ITSELF = """

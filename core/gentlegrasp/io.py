@@ -271,6 +271,21 @@ def _folder_target(out: str | Path, option: str = "--out") -> Path:
     return Path(_realpath(out, option))
 
 
+def _existing_folder(path: Path, out: str | Path, option: str) -> Path:
+    """``path`` or its nearest existing parent; a missing one on the way that is a symbolic
+    link (broken, or a loop) is refused in one line: a folder made there would be made at the
+    link's target (``runs -> /mnt/disk/runs`` with the disk not mounted: on the root disk)."""
+    anc = path
+    while not anc.exists() and anc != anc.parent:
+        if anc.is_symlink():
+            raise UserError(
+                f"{option} {clip(str(out))}: {clip(str(anc))} is a broken symbolic link "
+                "(or a link loop); expected a folder (new or existing)"
+            )
+        anc = anc.parent
+    return anc
+
+
 def _inside(path: str, folder: str) -> bool:
     """Whether ``path`` is ``folder`` or lies under it (both absolute, links resolved)."""
     return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
@@ -554,8 +569,11 @@ def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
     """The lock :func:`output_folder` holds, for a command that writes into ``out`` in place
     (``evaluate grasps``, which resumes): a second command on the same ``out`` at the same time
     is refused with the same one-line ``UserError``. Parent folders it makes for the lock file
-    are removed again if they are still empty at the end. Yields whether a lock is held."""
+    are removed again if they are still empty at the end. A missing folder on the way that is a
+    broken symbolic link is refused (nothing is made at its target). Yields whether a lock is
+    held."""
     target = _folder_target(out, option)
+    _existing_folder(Path(out), out, option)  # before any mkdir follows a broken link
     created = _missing_folders(target.parent)
     with contextlib.suppress(OSError):  # unwritable: no lock; the command's writes say why
         target.parent.mkdir(parents=True, exist_ok=True)

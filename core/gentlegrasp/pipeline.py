@@ -32,6 +32,7 @@ from .depthio import write_depth_png
 from .errors import ConfigError, StageError, UserError
 from .io import (
     _abspath,
+    _existing_folder,
     _realpath,
     atomic_write_bytes,
     atomic_write_text,
@@ -235,13 +236,7 @@ def check_out_dir(
         anc = out if out.exists() or out.is_symlink() else out.parent
         if replaces is not None and out.exists() and not os.path.ismount(out):  # built next to it
             anc = Path(_realpath(out, option)).parent
-        while not anc.exists() and anc != anc.parent:
-            if anc.is_symlink():
-                raise UserError(
-                    f"{option} {clip(str(out))}: {clip(str(anc))} is a broken symbolic link "
-                    "(or a link loop); expected a folder (new or existing)"
-                )
-            anc = anc.parent
+        anc = _existing_folder(anc, out, option)  # a broken link on the way: one line
         if not anc.is_dir():
             raise UserError(f"{option} {out}: {anc} is a file, not a folder")
         # ".tmp": a temporary entry (`io.is_temporary`), which listings of a run folder pass
