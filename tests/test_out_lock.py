@@ -4,12 +4,129 @@ the way is a broken symbolic link (review11 items 1 and 2)."""
 
 from __future__ import annotations
 
+import errno
+import os
+import shutil
+import subprocess
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 
 from gentlegrasp.errors import UserError
 from gentlegrasp.io import out_lock
+
+
+@pytest.fixture
+def read_only() -> Iterator[Callable[[Path], Path]]:
+    """Makes a folder read-only: mode 0o555, and for root (who writes in it all the same)
+    ``chattr +i`` as well; skips where neither makes it read-only. Undone after the test."""
+    done: list[tuple[Path, bool]] = []
+
+    def make(folder: Path) -> Path:
+        folder.chmod(0o555)
+        immutable = False
+        if os.access(folder, os.W_OK):  # root: the mode is not enforced
+            chattr = shutil.which("chattr")
+            if chattr is None or subprocess.run([chattr, "+i", str(folder)]).returncode != 0:
+                folder.chmod(0o755)
+                pytest.skip("cannot make a read-only folder here (root without chattr +i)")
+            immutable = True
+        done.append((folder, immutable))
+        assert not os.access(folder, os.W_OK)
+        return folder
+
+    yield make
+    for folder, immutable in reversed(done):
+        if immutable:
+            subprocess.run(["chattr", "-i", str(folder)], check=True)
+        folder.chmod(0o755)
+
+
+def _busy(out: Path, held: Path) -> str:
+    return (
+        f"--out {out}: another gentlegrasp command is writing {out} (it holds {held}); wait for "
+        "it to finish or choose another folder"
+    )
+
+
+def test_an_out_in_a_read_only_parent_is_still_locked(
+    tmp_path: Path, read_only: Callable[[Path], Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Was: the lock file `.own.lock` could not be made in the read-only parent and no lock was
+    taken, silently: two `train --resume` on a pre-made folder both trained into it. Now the
+    existing folder itself is locked (as a mount point is): a second command is refused."""
+    out = tmp_path / "imm" / "own"
+    out.mkdir(parents=True)
+    read_only(out.parent)
+    with out_lock(out) as held:
+        assert held
+        with pytest.raises(UserError) as e, out_lock(out):
+            pass
+        assert str(e.value) == _busy(out, out)
+    assert capsys.readouterr().err == ""  # a lock was held: no warning
+    with out_lock(out) as held:  # released
+        assert held
+
+
+def test_a_command_that_cannot_open_the_lock_file_is_refused_by_one_that_could(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first command made `.own.lock` (the parent writable to its user); one that cannot
+    open it (another user: EACCES, as simulated here) locks the folder, which the first holds
+    as well: refused."""
+    out = tmp_path / "p" / "own"
+    out.mkdir(parents=True)
+    lock, real_open = out.parent / ".own.lock", os.open
+
+    def denied(path: object, *a: object, **k: object) -> int:
+        if str(path) == str(lock):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
+        return real_open(path, *a, **k)
+
+    with out_lock(out) as held:
+        assert held and lock.exists()
+        monkeypatch.setattr(os, "open", denied)
+        with pytest.raises(UserError) as e, out_lock(out):
+            pass
+        assert str(e.value) == _busy(out, out)
+        monkeypatch.undo()
+    assert not lock.exists()
+
+
+def test_no_lock_possible_is_said_in_one_warning_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A filesystem without `flock` (ENOLCK): the command goes on, as before it took a lock,
+    and one warning line says that a second command would not be refused. Where OUT cannot be
+    made either (missing, in a read-only parent), nothing is said here: the command's own check
+    gives its one line."""
+    import fcntl
+
+    def no_flock(fd: int, op: int) -> None:
+        raise OSError(errno.ENOLCK, os.strerror(errno.ENOLCK))
+
+    out = tmp_path / "o"
+    out.mkdir()
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    with out_lock(out) as held:
+        assert not held
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"warning: --out {out}: cannot be locked (")
+    assert str(tmp_path / ".o.lock") in lines[0] and os.strerror(errno.ENOLCK) in lines[0]
+    assert lines[0].endswith(f"a second command writing {out} at the same time is not refused")
+    assert not (tmp_path / ".o.lock").exists()
+
+
+def test_no_warning_where_out_cannot_be_made(
+    tmp_path: Path, read_only: Callable[[Path], Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "ro").mkdir()
+    parent = read_only(tmp_path / "ro")
+    with out_lock(parent / "new") as held:
+        assert not held
+    assert capsys.readouterr().err == ""
 
 
 @pytest.mark.parametrize("spelling", ["runs/exp1", "runs/a/b", "runs"])

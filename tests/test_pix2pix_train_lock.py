@@ -15,6 +15,7 @@ import click
 import pytest
 from _cli_helpers import refused_before_torch, run_main
 from test_ddp import _torchrun
+from test_out_lock import read_only  # noqa: F401 (the fixture, used by name)
 from test_pix2pix_train import write_dataset
 
 import gentlegrasp.cli
@@ -144,6 +145,23 @@ def test_held_through_the_run_and_ctrl_c_checkpoint_then_released(
     names = ["step"] * 6 + ["last.safetensors", "model.safetensors"] * 2
     assert sorted(probes) == sorted((name, True) for name in names)
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+
+def test_held_where_the_parent_is_read_only(
+    data: Path, cli, tmp_path: Path, request: pytest.FixtureRequest
+) -> None:
+    """Was (review11): in a read-only parent no `.OUT.lock` could be made and no lock was
+    taken: two `train --resume` on a pre-made folder both trained into it and exited 0. Now the
+    folder itself is locked: the second is refused (naming the folder), nothing is written."""
+    run = tmp_path / "imm" / "own"
+    run.mkdir(parents=True)
+    request.getfixturevalue("read_only")(run.parent)
+    with out_lock(run) as held:  # as a running `train` holds it
+        assert held
+        code, out, err = cli("--data", data, "--out", run, "--epochs", "1", "--resume", *TINY)
+    want = _busy_line(run).replace(str(run.parent / ".own.lock"), str(run))
+    assert (code, out, err.strip()) == (2, "", want)
+    assert list(run.iterdir()) == []
 
 
 def test_a_broken_link_in_the_out_path_is_refused(data: Path, cli, tmp_path: Path) -> None:

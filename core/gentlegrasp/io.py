@@ -500,54 +500,68 @@ def _busy(out: str | Path, option: str, what: Path) -> UserError:
 
 
 @contextlib.contextmanager
-def _out_lock(target: Path, out: str | Path, option: str, mounted: bool) -> Iterator[bool]:
+def _out_lock(
+    target: Path,
+    out: str | Path,
+    option: str,
+    mounted: bool,
+    in_place: bool = False,
+    failed: list[str] | None = None,
+) -> Iterator[bool]:
     """Hold an exclusive ``flock`` so that a second command writing the same OUT at the same
     time is refused instead of both reporting success and the last one winning: on the mount
     point ``target`` itself (it is never renamed; no file is needed in a parent that may be
-    read-only), else on ``.NAME.lock`` next to ``target`` (removed after). Yields whether a lock
-    is held (not where ``flock`` is not supported or the lock file cannot be made)."""
+    read-only), else on ``.NAME.lock`` next to ``target`` (removed after). ``in_place`` (a
+    command that writes into OUT, which is never renamed): an existing ``target`` is locked
+    itself as well, so that a command that cannot make the lock file (a read-only parent) is
+    still refused and refuses. Yields whether a lock is held (not where ``flock`` is not
+    supported, or neither the lock file nor ``target`` can be opened; why: into ``failed``)."""
     import fcntl
 
     def locked(path: Path, flags: int) -> int:
         """An fd of ``path`` holding the lock; -1 where it cannot be opened or locked."""
         try:
             fd = os.open(path, flags | os.O_CLOEXEC, 0o666)
-        except OSError:
+        except OSError as exc:
+            if failed is not None:
+                failed.append(f"{path}: {exc.strerror or exc}")
             return -1
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             raise _busy(out, option, path) from None
-        except OSError:
+        except OSError as exc:  # no flock here (ENOLCK...): nobody holds the lock file
             os.close(fd)
+            if flags & os.O_CREAT:
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
+            if failed is not None:
+                failed.append(f"{path}: flock: {exc.strerror or exc}")
             return -1
         return fd
 
-    if mounted:
-        dfd = locked(target, os.O_RDONLY | os.O_DIRECTORY)
-        try:
-            yield dfd >= 0
-        finally:
-            if dfd >= 0:
-                os.close(dfd)
-        return
+    fd = dfd = -1
     path = target.parent / f".{target.name}.lock"
-    fd = -1
-    for _ in range(100):  # another command may remove the file between our open and flock
-        fd = locked(path, os.O_RDWR | os.O_CREAT)
-        if fd < 0:
-            break
-        try:
-            if os.fstat(fd).st_ino == os.stat(path).st_ino:
-                break  # locked the file that is there now
-        except FileNotFoundError:
-            pass
-        os.close(fd)
-        fd = -1
     try:
-        yield fd >= 0
+        if not mounted:
+            for _ in range(100):  # another command may remove the file between open and flock
+                fd = locked(path, os.O_RDWR | os.O_CREAT)
+                if fd < 0:
+                    break
+                try:
+                    if os.fstat(fd).st_ino == os.stat(path).st_ino:
+                        break  # locked the file that is there now
+                except FileNotFoundError:
+                    pass
+                os.close(fd)
+                fd = -1
+        if mounted or (in_place and target.is_dir()):
+            dfd = locked(target, os.O_RDONLY | os.O_DIRECTORY)
+        yield fd >= 0 or dfd >= 0
     finally:
+        if dfd >= 0:
+            os.close(dfd)
         if fd >= 0:
             with contextlib.suppress(OSError):
                 os.unlink(path)
@@ -567,18 +581,29 @@ def _missing_folders(folder: Path) -> list[Path]:
 @contextlib.contextmanager
 def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
     """The lock :func:`output_folder` holds, for a command that writes into ``out`` in place
-    (``evaluate grasps``, which resumes): a second command on the same ``out`` at the same time
-    is refused with the same one-line ``UserError``. Parent folders it makes for the lock file
-    are removed again if they are still empty at the end. A missing folder on the way that is a
-    broken symbolic link is refused (nothing is made at its target). Yields whether a lock is
-    held."""
+    (``evaluate grasps``, which resumes; ``evaluate stiffness``, ``train``): a second command on
+    the same ``out`` at the same time is refused with the same one-line ``UserError``. An
+    existing ``out`` is locked itself as well, so the lock holds where the lock file cannot be
+    made (a read-only parent); where no lock at all can be taken (no ``flock``) a warning line
+    says so and the command goes on, as it did before it took one. A missing folder on the way
+    that is a broken symbolic link is refused (nothing is made at its target). Parent folders it
+    makes for the lock file are removed again if they are still empty at the end. Yields whether
+    a lock is held."""
     target = _folder_target(out, option)
     _existing_folder(Path(out), out, option)  # before any mkdir follows a broken link
     created = _missing_folders(target.parent)
-    with contextlib.suppress(OSError):  # unwritable: no lock; the command's writes say why
+    with contextlib.suppress(OSError):  # unwritable: the command's own checks say why
         target.parent.mkdir(parents=True, exist_ok=True)
     try:
-        with _out_lock(target, out, option, target.is_dir() and _is_mount_point(target)) as held:
+        mounted = target.is_dir() and _is_mount_point(target)
+        failed: list[str] = []
+        with _out_lock(target, out, option, mounted, in_place=True, failed=failed) as held:
+            # not where OUT cannot be made either (the command's own check gives the one line)
+            if not held and (target.is_dir() or os.access(target.parent, os.W_OK)):
+                sys.stderr.write(
+                    f"warning: {option} {out}: cannot be locked ({'; '.join(failed)}); a second "
+                    f"command writing {out} at the same time is not refused\n"
+                )
             yield held
     finally:
         for c in created:  # innermost first; only while still empty
