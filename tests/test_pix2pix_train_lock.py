@@ -15,6 +15,7 @@ import click
 import pytest
 from _cli_helpers import refused_before_torch, run_main
 from test_ddp import _torchrun
+from test_out_lock import read_only  # noqa: F401 (the fixture, used by name)
 from test_pix2pix_train import write_dataset
 
 import gentlegrasp.cli
@@ -143,6 +144,92 @@ def test_held_through_the_run_and_ctrl_c_checkpoint_then_released(
     # steps 2-4 (two loss checks each), then per epoch the state and the model
     names = ["step"] * 6 + ["last.safetensors", "model.safetensors"] * 2
     assert sorted(probes) == sorted((name, True) for name in names)
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+
+def test_held_where_the_parent_is_read_only(
+    data: Path, cli, tmp_path: Path, request: pytest.FixtureRequest
+) -> None:
+    """Was (review11): in a read-only parent no `.OUT.lock` could be made and no lock was
+    taken: two `train --resume` on a pre-made folder both trained into it and exited 0. Now the
+    folder itself is locked: the second is refused (naming the folder), nothing is written."""
+    run = tmp_path / "imm" / "own"
+    run.mkdir(parents=True)
+    request.getfixturevalue("read_only")(run.parent)
+    with out_lock(run) as held:  # as a running `train` holds it
+        assert held
+        code, out, err = cli("--data", data, "--out", run, "--epochs", "1", "--resume", *TINY)
+    want = _busy_line(run).replace(str(run.parent / ".own.lock"), str(run))
+    assert (code, out, err.strip()) == (2, "", want)
+    assert list(run.iterdir()) == []
+
+
+def test_a_broken_link_in_the_out_path_is_refused(data: Path, cli, tmp_path: Path) -> None:
+    """Was (review11, a regression of the lock): `runs -> mnt/disk/runs` with the disk not
+    mounted, and `train --out runs/exp1` made mnt/disk/runs/exp1 and trained there (exit 0). Now
+    the line of before, exit 2, and nothing is made at the link's target."""
+    (tmp_path / "mnt" / "disk").mkdir(parents=True)
+    (tmp_path / "runs").symlink_to(tmp_path / "mnt" / "disk" / "runs")
+    out = tmp_path / "runs" / "exp1"
+    code, stdout, err = cli("--data", data, "--out", out, "--epochs", "1", *TINY)
+    assert (code, stdout, err.strip()) == (
+        2, "", f"error: --out {out}: {tmp_path / 'runs'} is a broken symbolic link (or a link "
+        "loop); expected a folder (new or existing)",
+    )  # fmt: skip
+    assert list((tmp_path / "mnt" / "disk").iterdir()) == []
+
+
+#: ``gentlegrasp train ARGV`` in a fresh interpreter that sends itself ``SIG`` from ``WHERE``:
+#: the dataset's file check (setup, before torch) or step 1's first loss check (training)
+_SIGNAL_ITSELF = """
+import os, signal, sys
+import gentlegrasp_pix2pix._data as d
+import gentlegrasp_pix2pix._train as t
+from gentlegrasp.cli import main
+
+sig, where = getattr(signal, sys.argv[1]), sys.argv[2]
+cls, name = (d.StiffnessDataset, "check_files") if where == "setup" else (t, "_check_losses")
+orig, sent = getattr(cls, name), []
+
+def hook(*a, **k):
+    if not sent:
+        sent.append(os.kill(os.getpid(), sig))
+    return orig(*a, **k)
+
+setattr(cls, name, hook)
+main(sys.argv[3:])
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGHUP", "SIGTERM"])
+@pytest.mark.parametrize(
+    ("where", "code", "line"),
+    [("setup", None, "terminated"), ("training", 130, "interrupted after step 1")],
+)
+def test_sighup_ends_train_as_sigterm_does(
+    data: Path, tmp_path: Path, sig: str, where: str, code: int | None, line: str
+) -> None:
+    """Was (review11): SIGHUP (a closed terminal or ssh session) killed `train` outright: exit
+    129 by the signal, nothing printed, the steps since the last checkpoint lost and the lock
+    file left; SIGTERM before training (setup) did the same. Now, as in the other commands,
+    during setup both end the command ("terminated", 128 + the signal) and once training runs
+    the step finishes and the checkpoint is saved (exit 130, as Ctrl-C); the lock is released."""
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    run = tmp_path / "run"
+    argv = ["train", "--data", str(data), "--out", str(run), "--epochs", "2", *TINY]
+    proc = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_ITSELF, sig, where, *argv],
+        env=checkout_env(), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    want = 128 + getattr(signal, sig) if code is None else code
+    assert proc.returncode == want, proc.stderr
+    assert line in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (run / "checkpoints" / "last.safetensors").is_file() is (where == "training")
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 
