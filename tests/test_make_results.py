@@ -93,14 +93,14 @@ def _results(tmp: Path) -> Path:
     return res
 
 
-def _make(tmp: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+def _script(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, str(SCRIPT), "--results", str(_results(tmp)), *extra],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
+        [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, cwd=ROOT, timeout=120
     )
+
+
+def _make(tmp: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    return _script("--results", str(_results(tmp)), *extra)
 
 
 def _section(text: str, head: str) -> list[str]:
@@ -225,20 +225,16 @@ def test_an_unfinished_rerun_says_so_and_shows_the_previous_result(tmp_path: Pat
 
     # carried again from that page, with nothing in the results: plain notes, one mark each
     again = tmp_path / "again.md"
-    r = subprocess.run(
-        [sys.executable, str(SCRIPT), "--results", str(tmp_path / "results2"), "--out",
-         str(again), "--previous", str(out)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
-    )  # fmt: skip
+    r = _script(
+        "--results", str(tmp_path / "results2"), "--out", str(again), "--previous", str(out)
+    )
     assert r.returncode == 2 and "no such folder" in r.stderr  # (no results at all: refused)
     res2 = tmp_path / "results2" / "stress_mujoco"
     res2.mkdir(parents=True)
     (res2 / "summary.json").write_text((res / "stress_mujoco" / "summary.json").read_text())
-    r = subprocess.run(
-        [sys.executable, str(SCRIPT), "--results", str(tmp_path / "results2"), "--out",
-         str(again), "--previous", str(out)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
-    )  # fmt: skip
+    r = _script(
+        "--results", str(tmp_path / "results2"), "--out", str(again), "--previous", str(out)
+    )
     assert r.returncode == 0, r.stderr
     text = again.read_text()
     sec = _section(text, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
