@@ -180,7 +180,8 @@ def test_a_broken_link_in_the_out_path_is_refused(data: Path, cli, tmp_path: Pat
 
 
 #: ``gentlegrasp train ARGV`` in a fresh interpreter that sends itself ``SIG`` from ``WHERE``:
-#: the dataset's file check (setup, before torch) or step 1's first loss check (training)
+#: the dataset's file check (setup, before torch) or step 1's first loss check (training);
+#: with IGNORE_SIG set in the environment, SIG is ignored first (as nohup does with SIGHUP)
 _SIGNAL_ITSELF = """
 import os, signal, sys
 import gentlegrasp_pix2pix._data as d
@@ -188,6 +189,8 @@ import gentlegrasp_pix2pix._train as t
 from gentlegrasp.cli import main
 
 sig, where = getattr(signal, sys.argv[1]), sys.argv[2]
+if os.environ.get("IGNORE_SIG"):  # as nohup / `trap '' HUP` leave it
+    signal.signal(sig, signal.SIG_IGN)
 cls, name = (d.StiffnessDataset, "check_files") if where == "setup" else (t, "_check_losses")
 orig, sent = getattr(cls, name), []
 
@@ -230,6 +233,29 @@ def test_sighup_ends_train_as_sigterm_does(
     assert line in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
     assert (run / "checkpoints" / "last.safetensors").is_file() is (where == "training")
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+
+@pytest.mark.parametrize("sig", ["SIGHUP", "SIGINT"])
+def test_an_ignored_signal_leaves_train_running(data: Path, tmp_path: Path, sig: str) -> None:
+    """Was (review12 #1, a regression): under `nohup` (SIGHUP ignored) a SIGHUP stopped the
+    training at the next step ("interrupted", exit 130): `_StopFlag` set its handler on every
+    signal that ends a command, also on one the caller ignores. Now an ignored signal stays
+    ignored (SIGINT too, as a background job's): the run trains to the end, exit 0."""
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    run = tmp_path / "run"
+    argv = ["train", "--data", str(data), "--out", str(run), "--epochs", "2", *TINY]
+    proc = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_ITSELF, sig, "training", *argv],
+        env=checkout_env(IGNORE_SIG="1"), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "interrupt" not in proc.stderr, proc.stderr
+    assert (run / "model.safetensors").is_file()
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 

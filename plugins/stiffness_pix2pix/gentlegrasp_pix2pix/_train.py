@@ -139,7 +139,8 @@ def lr_factor(epoch: int, n_epochs: int, n_epochs_decay: int) -> float:
 class _StopFlag:
     """SIGINT / SIGTERM / SIGHUP (a closed terminal or ssh session), the signals that end every
     command (:data:`gentlegrasp.io._END_SIGNALS`), set a flag (the current step finishes, then a
-    checkpoint is saved); a second signal raises KeyboardInterrupt at once."""
+    checkpoint is saved); a second signal raises KeyboardInterrupt at once. A signal that is
+    ignored (``nohup``, ``trap '' HUP``) stays ignored."""
 
     def __init__(self, console: Any) -> None:
         self.requested = False
@@ -162,7 +163,8 @@ class _StopFlag:
     def __enter__(self) -> _StopFlag:
         if threading.current_thread() is threading.main_thread():
             for s in _END_SIGNALS:
-                self._old[s] = signal.signal(s, self._handler)
+                if signal.getsignal(s) != signal.SIG_IGN:  # nohup / trap '' HUP: left ignored
+                    self._old[s] = signal.signal(s, self._handler)
         return self
 
     def __exit__(self, *exc: object) -> None:
