@@ -274,3 +274,43 @@ def test_evaluate_stiffness_runs_without_a_backend_in_the_process(data, tmp_path
     # once per sample (2), the control alone each time
     assert proc.stdout.splitlines()[-1] == "backends found: ['Control', 'Control']", proc
     assert (tmp_path / "o" / "stiffness_metrics.json").is_file(), proc.stderr
+
+
+#: ``gentlegrasp ARGV`` in a fresh interpreter that sends itself SIG under the lock on --out
+#: (after the --out check, as a `kill` at the first second of the evaluation does)
+_SIGNAL_UNDER_THE_LOCK = """
+import os, signal, sys
+import gentlegrasp_pix2pix._cli as c
+from gentlegrasp.cli import main
+
+sig, orig = getattr(signal, sys.argv[1]), c._check_metrics_out
+
+def hook(*a, **k):
+    orig(*a, **k)
+    os.kill(os.getpid(), sig)
+
+c._check_metrics_out = hook
+main(sys.argv[2:])
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
+def test_sigterm_and_sighup_end_it_in_one_line_and_remove_the_lock(data, tmp_path, sig) -> None:
+    """Was (review12 #4): SIGTERM / SIGHUP killed `evaluate stiffness` outright: exit 143 /
+    129 by the signal, no line, `.OUT.lock` left in the parent. Now they end it as `train` and
+    `evaluate grasps` (`terminated`, 128 + the signal), the lock file removed, nothing written."""
+    import signal
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    out = tmp_path / "o"
+    args = ["evaluate", "stiffness", "--device", "cpu", "--data", str(data), "--out", str(out),
+            "--estimator", "constant"]  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", _SIGNAL_UNDER_THE_LOCK, sig, *args],
+                          capture_output=True, text=True, env=checkout_env(), timeout=120)  # fmt: skip
+    assert proc.returncode == 128 + getattr(signal, sig), proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == "terminated", proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no lock file, no OUT

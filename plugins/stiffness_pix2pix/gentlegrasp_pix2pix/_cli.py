@@ -768,15 +768,16 @@ def evaluate_stiffness_cmd(
     a model trained on the ideal depth give --depth-source ideal. Equal to the last bit with
     --batch-size 1 on the CPU, else up to float rounding. Writes OUT/stiffness_metrics.json.
     """
-    from gentlegrasp.io import out_lock
+    from gentlegrasp.io import _terminate_raises, out_lock
     from gentlegrasp.pipeline import check_out_dir
 
     from ._evaluate import check_data_folder
 
     check_data_folder(data)  # missing: says how to make it (`generate --split unknown`)
     check_out_dir(out)  # before the (minutes-long) evaluation
-    # the lock the other commands take on OUT: a second command writing it now is refused
-    with out_lock(out, "--out"):
+    # the lock the other commands take on OUT: a second command writing it now is refused.
+    # SIGTERM / SIGHUP end the command as elsewhere (`terminated`, 143 / 129, the lock removed)
+    with _terminate_raises(), out_lock(out, "--out"):
         _check_metrics_out(out, data)
         _evaluate_stiffness(data, checkpoints, estimators, train_data, out, device, batch_size,
                             max_samples, depth_source, threads)  # fmt: skip
