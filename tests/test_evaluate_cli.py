@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from test_out_lock import read_only  # noqa: F401 (the fixture, used by name)
 
 from gentlegrasp.cli import main
 from gentlegrasp.evaluation import run_evaluation
@@ -379,3 +380,19 @@ def test_a_third_party_scorer_is_evaluated_like_the_bundled_ones(tmp_path, capsy
     assert rows[1]["grasp"] is not None and rows[1]["reason"] in (
         "ok", "unreachable", "no_contact", "slipped", "dropped", "sim_unstable", "backend_error",
     )  # fmt: skip
+
+
+def test_a_new_out_in_a_read_only_folder_is_one_line(tmp_path, capsys, request):
+    """Was (review12 #3): `evaluate grasps --out RO/new` with RO read-only ended in a
+    PermissionError traceback from the mkdir, exit 1; `train` and `evaluate stiffness` gave
+    one line. Now the same line (`pipeline.check_out_dir`'s write probe), exit 2, nothing made."""
+    parent = tmp_path / "ro"
+    parent.mkdir()
+    request.getfixturevalue("read_only")(parent)
+    out = parent / "new"
+    err = _fails(["evaluate", "grasps", "--backend", "pybullet", "--mode", "single", "--scenes",
+                  "1", "--scorer", "fge", "--size", "64", "--no-progress", "--out", str(out)],
+                 capsys)  # fmt: skip
+    assert err.startswith(f"error: --out {out}: cannot write in {parent} ("), err
+    assert err.endswith("); choose a writable folder") and "\n" not in err, err
+    assert not out.exists()

@@ -638,6 +638,9 @@ def run_evaluation(
         with contextlib.ExitStack() as stack:
             # a second command on the same --out at the same time is refused, as elsewhere
             stack.enter_context(out_lock(out, "--out"))
+            from ..pipeline import check_out_dir as check_writable
+
+            check_writable(out)  # a file, a broken link or an unwritable folder: one line
             check_out_dir(out, args)
             # the finished scenes are read back first, so a damaged file stops the run before
             # any work (and before a Ray starts)
