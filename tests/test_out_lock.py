@@ -148,3 +148,59 @@ def test_a_broken_link_on_the_way_is_refused_and_nothing_made_at_its_target(
     )
     assert list((tmp_path / "mnt" / "disk").iterdir()) == []
     assert not list(tmp_path.glob(".*.lock")) and not list(tmp_path.glob("mnt/**/.*.lock"))
+
+
+@pytest.mark.parametrize("length", [249, 250, 255])
+def test_a_new_out_with_a_long_name_is_locked_too(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], length: int
+) -> None:
+    """Was (review12 #5): a new --out named with 250-255 bytes got no lock, `.NAME.lock` being
+    longer than a file name may be (ENAMETOOLONG): a second command was not refused, and the
+    warning gave the full path three times (about 800 characters). Now such a name gets a
+    shorter lock file (cut + hash, at most 255 bytes): a second command is refused, no warning,
+    no file left; 249 bytes keeps `.NAME.lock`, the name older versions use."""
+    out = tmp_path / ("é" + "n" * (length - 2))  # 2 bytes + length - 2: `length` bytes
+    assert len(os.fsencode(out.name)) == length
+    with out_lock(out) as held:
+        assert held
+        (lock,) = [p for p in tmp_path.iterdir() if p.name.endswith(".lock")]
+        assert len(os.fsencode(lock.name)) <= 255
+        assert (lock.name == f".{out.name}.lock") is (length == 249)
+        with pytest.raises(UserError) as e, out_lock(out):
+            pass
+        assert str(e.value) == _busy(out, lock)
+        out.mkdir()  # made meanwhile, as the command does: the same lock file
+        with pytest.raises(UserError), out_lock(out):
+            pass
+    assert capsys.readouterr().err == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+
+
+def test_two_long_names_that_share_the_cut_do_not_share_a_lock(tmp_path: Path) -> None:
+    """The shortened lock-file names differ by the hash: two commands on two such folders
+    both run (no lock was taken for either before review12)."""
+    a, b = tmp_path / ("n" * 254 + "a"), tmp_path / ("n" * 254 + "b")
+    with out_lock(a) as held_a, out_lock(b) as held_b:
+        assert held_a and held_b
+        assert len([p for p in tmp_path.iterdir() if p.name.endswith(".lock")]) == 2
+
+
+def test_the_no_lock_warning_clips_long_paths(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Was (review12 #5): the warning printed the whole path three times (~800 characters for
+    a 250-byte name); each path is now cut (`validation.clip`, 160 characters)."""
+    import fcntl
+
+    def no_flock(fd: int, op: int) -> None:
+        raise OSError(errno.ENOLCK, os.strerror(errno.ENOLCK))
+
+    out = tmp_path / ("n" * 250)
+    out.mkdir()
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    with out_lock(out) as held:
+        assert not held
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("warning: --out ") and "cannot be locked" in line
+    assert "n" * 200 not in line, line  # every path cut
+    assert line.count("...") == 4, line  # OUT twice, the lock file and OUT in the reasons

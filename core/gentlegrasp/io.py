@@ -499,6 +499,28 @@ def _busy(out: str | Path, option: str, what: Path) -> UserError:
     )
 
 
+#: the longest file name (bytes) of the usual Linux filesystems (ext4, xfs, btrfs, tmpfs)
+_NAME_MAX = 255
+
+
+def _lock_name(name: str) -> str:
+    """The lock file of folder ``name``: ``.NAME.lock``, or where that is longer than a file
+    name may be (``name`` of 250 bytes) ``.`` + the name cut short + ``.`` + 16 hex digits of
+    its SHA-256 + ``.lock``, which always fits and differs between names that share the cut."""
+    raw = os.fsencode(name)
+    if len(raw) + 6 <= _NAME_MAX:  # the name every version uses: commands exclude each other
+        return f".{name}.lock"
+    import hashlib
+
+    digest = hashlib.sha256(raw).hexdigest()[:16]
+    cut = raw[: _NAME_MAX - len(digest) - 7]
+    while cut and cut[-1] & 0xC0 == 0x80:  # not inside a UTF-8 character
+        cut = cut[:-1]
+    if cut and cut[-1] >= 0xC0:
+        cut = cut[:-1]
+    return f".{os.fsdecode(cut)}.{digest}.lock"
+
+
 @contextlib.contextmanager
 def _out_lock(
     target: Path,
@@ -511,7 +533,8 @@ def _out_lock(
     """Hold an exclusive ``flock`` so that a second command writing the same OUT at the same
     time is refused instead of both reporting success and the last one winning: on the mount
     point ``target`` itself (it is never renamed; no file is needed in a parent that may be
-    read-only), else on ``.NAME.lock`` next to ``target`` (removed after). ``in_place`` (a
+    read-only), else on ``.NAME.lock`` next to ``target`` (removed after; a hashed name where
+    that is too long, :func:`_lock_name`). ``in_place`` (a
     command that writes into OUT, which is never renamed): an existing ``target`` is locked
     itself as well, so that a command that cannot make the lock file (a read-only parent) is
     still refused and refuses. Yields whether a lock is held (not where ``flock`` is not
@@ -524,7 +547,7 @@ def _out_lock(
             fd = os.open(path, flags | os.O_CLOEXEC, 0o666)
         except OSError as exc:
             if failed is not None:
-                failed.append(f"{path}: {exc.strerror or exc}")
+                failed.append(f"{clip(str(path))}: {exc.strerror or exc}")
             return -1
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -537,12 +560,12 @@ def _out_lock(
                 with contextlib.suppress(OSError):
                     os.unlink(path)
             if failed is not None:
-                failed.append(f"{path}: flock: {exc.strerror or exc}")
+                failed.append(f"{clip(str(path))}: flock: {exc.strerror or exc}")
             return -1
         return fd
 
     fd = dfd = -1
-    path = target.parent / f".{target.name}.lock"
+    path = target.parent / _lock_name(target.name)
     try:
         if not mounted:
             for _ in range(100):  # another command may remove the file between open and flock
@@ -601,8 +624,8 @@ def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
             # not where OUT cannot be made either (the command's own check gives the one line)
             if not held and (target.is_dir() or os.access(target.parent, os.W_OK)):
                 sys.stderr.write(
-                    f"warning: {option} {out}: cannot be locked ({'; '.join(failed)}); a second "
-                    f"command writing {out} at the same time is not refused\n"
+                    f"warning: {option} {clip(str(out))}: cannot be locked ({'; '.join(failed)}); "
+                    f"a second command writing {clip(str(out))} at the same time is not refused\n"
                 )
             yield held
     finally:
