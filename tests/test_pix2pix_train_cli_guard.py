@@ -352,3 +352,74 @@ def test_another_ranks_write_probe_is_not_a_foreign_entry(tmp_path, monkeypatch)
     assert _check_train_out(out, resume=False) is None
     assert [p.name for p in out.iterdir()]  # the first rank's probe is there
     assert _check_train_out(out, resume=False) is None
+
+
+def _linked_dataset(ds: Path, m: Path, names: list[str]) -> None:
+    """``m``: a dataset whose samples link to ``ds``'s (as data/train_mixed to train_mj's):
+    absolute links, and a relative one for the last name."""
+    (m / "samples").mkdir(parents=True)
+    shutil.copy(ds / "dataset.json", m / "dataset.json")
+    for i, name in enumerate(names):
+        link = m / "samples" / f"d_{name}"
+        if i == len(names) - 1:
+            link.symlink_to(Path("..", "..", ds.name, "samples", name))
+        else:
+            link.symlink_to(ds / "samples" / name)
+
+
+def test_out_inside_the_samples_folder_a_linked_dataset_points_to_is_refused(
+    setup: dict[str, Path], run_cli: Callable[[list[str]], tuple[int, str]], tmp_path: Path
+) -> None:
+    """Was (review12 #2): M/samples/d_* -> D/samples/* (data/train_mixed's layout); `train
+    --data M --out D/samples/run` trained (exit 0) into D's samples folder, after which `train
+    --data D` failed on `D/samples/run/stiffness.png: missing`. Now an --out inside the folder
+    that holds a resolved sample (relative links and a link to the samples folder too) is
+    refused in one line naming that dataset, exit 2, nothing written; `--out D/runX` is not."""
+    from gentlegrasp_pix2pix._cli import _check_out_apart_from_data
+
+    ds = tmp_path / "D"
+    shutil.copytree(setup["data"], ds)
+    names = sorted(p.name for p in (ds / "samples").iterdir())
+    m = tmp_path / "M"
+    _linked_dataset(ds, m, names)
+    whole = tmp_path / "W"  # W/samples -> D/samples
+    whole.mkdir()
+    shutil.copy(ds / "dataset.json", whole / "dataset.json")
+    (whole / "samples").symlink_to(ds / "samples")
+    before = _tree(ds)
+    for data, out in ((m, ds / "samples" / "run"), (m, ds / "samples" / names[0] / "r"),
+                      (whole, ds / "samples" / "run")):  # fmt: skip
+        code, text = run_cli(["train", "--data", data, "--out", out, "--epochs", "1", *TINY])
+        assert_one_line_error(
+            code, text, f"--out {out}: lies inside {ds / 'samples'}, the samples folder of the "
+            f"dataset {ds} that --data {data} links its samples to", "choose an --out outside it",
+        )  # fmt: skip
+        assert _tree(ds) == before and not out.exists()
+    for out in (ds / "runX", tmp_path / "runs" / "r"):  # apart from every sample folder
+        _check_out_apart_from_data(out, m)
+    code, text = run_cli(["train", "--data", m, "--out", m / "run", "--epochs", "1", *TINY])
+    assert_one_line_error(code, text, f"--out {m / 'run'}: lies inside the dataset --data {m}")
+
+
+def test_the_links_of_a_large_mixed_dataset_are_resolved_in_well_under_a_second(
+    tmp_path: Path,
+) -> None:
+    """3,200 links (data/train_mixed's size), into two datasets: the check stays cheap."""
+    import time
+
+    from gentlegrasp_pix2pix._cli import _check_out_apart_from_data, _linked_sample_folders
+
+    m = tmp_path / "M"
+    (m / "samples").mkdir(parents=True)
+    for i in range(3200):
+        src = tmp_path / ("A" if i % 2 else "B") / "samples" / f"{i:06d}"
+        (m / "samples" / f"x_{i:06d}").symlink_to(src)
+    t0 = time.perf_counter()
+    _check_out_apart_from_data(tmp_path / "runs" / "r", m)
+    took = time.perf_counter() - t0
+    assert _linked_sample_folders(m / "samples") == {
+        str(m / "samples"),
+        str(tmp_path / "A" / "samples"),
+        str(tmp_path / "B" / "samples"),
+    }
+    assert took < 0.5, took

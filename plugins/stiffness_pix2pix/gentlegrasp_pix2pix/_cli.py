@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -270,6 +271,45 @@ def _check_out_apart_from_data(out: Path, data: Path) -> None:
             f"--data {data}: lies inside --out {out}, the run folder training writes into: "
             "choose an --out that does not hold the dataset"
         )
+    for folder in _linked_sample_folders(Path(d) / "samples"):
+        if not _inside(folder, d) and _inside(o, folder):
+            f = Path(folder)
+            ds = f.parent if f.name == "samples" else f
+            raise UserError(
+                f"--out {out}: lies inside {folder}, the samples folder of the dataset {ds} "
+                f"that --data {data} links its samples to; the run folder would be read as a "
+                f"sample of {ds}: choose an --out outside it"
+            )
+
+
+def _linked_sample_folders(samples: Path) -> set[str]:
+    """The folders (absolute, links resolved) that hold the samples of the ``samples`` folder
+    of a dataset whose samples are symbolic links (``data/train_mixed``: ``samples/mj_000000 ->
+    data/train_mj/samples/000000``), and ``samples`` itself resolved. One ``readlink`` and one
+    ``lstat`` per link, one ``realpath`` per distinct target folder (3,200 links: ms)."""
+    try:
+        found = {os.path.realpath(samples)}
+        with os.scandir(samples) as it:
+            links = [e.path for e in it if e.is_symlink() and not e.name.startswith(".")]
+    except OSError:  # no samples folder: the dataset check says so
+        return set()
+    resolved: dict[str, str] = {}  # a target's folder -> that folder resolved
+    for link in links:
+        try:
+            target = os.path.join(os.path.dirname(link), os.readlink(link))
+        except OSError:
+            continue
+        parent, name = os.path.split(target.rstrip(os.sep) or os.sep)
+        if name in ("", ".", ".."):  # not NAME at the end: resolved as a whole
+            sample = os.path.realpath(target)
+        else:
+            if parent not in resolved:  # `..` after a link is the link target's parent
+                resolved[parent] = os.path.realpath(parent)
+            sample = os.path.join(resolved[parent], name)
+            if os.path.islink(sample):  # a link to a link: resolved all the way
+                sample = os.path.realpath(sample)
+        found.add(os.path.dirname(sample))
+    return found
 
 
 def _check_train_out(out: Path, *, resume: bool) -> Path | None:
