@@ -423,3 +423,32 @@ def test_the_links_of_a_large_mixed_dataset_are_resolved_in_well_under_a_second(
         str(tmp_path / "B" / "samples"),
     }
     assert took < 0.5, took
+
+
+def test_samples_linked_from_plain_folders_do_not_fence_off_those_folders(tmp_path: Path) -> None:
+    """Was (review 13 #1): F/samples/s* -> home/scan_* (scans kept in an ordinary folder) made
+    every --out under home 'inside the samples folder of the dataset home'. Only a dataset's
+    samples folder (named samples, its parent holding dataset.json) is read as samples, so only
+    that is refused; the same layout with home/samples and home/dataset.json still is."""
+    from gentlegrasp_pix2pix._cli import _check_out_apart_from_data
+
+    home = tmp_path / "home"
+    f = tmp_path / "F"
+    (f / "samples").mkdir(parents=True)
+    (f / "dataset.json").write_text("{}")
+    for i in range(3):
+        (home / f"scan_{i}").mkdir(parents=True)
+        (f / "samples" / f"s{i}").symlink_to(home / f"scan_{i}")
+    _check_out_apart_from_data(home / "runs" / "r1", f)  # accepted
+    # a folder named samples but in no dataset: accepted too
+    (home / "samples").mkdir()
+    (f / "samples" / "s9").symlink_to(home / "samples")
+    (f / "samples" / "s8").symlink_to(home / "samples" / "..")  # resolved as a whole
+    _check_out_apart_from_data(home / "samples" / "run", f)
+    # a real dataset's samples folder is refused
+    (home / "dataset.json").write_text("{}")
+    (f / "samples" / "s7").symlink_to(home / "samples" / "x")
+    from gentlegrasp.errors import UserError
+
+    with pytest.raises(UserError, match="the samples folder of the dataset"):
+        _check_out_apart_from_data(home / "samples" / "run", f)

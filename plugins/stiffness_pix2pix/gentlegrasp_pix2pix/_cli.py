@@ -272,9 +272,13 @@ def _check_out_apart_from_data(out: Path, data: Path) -> None:
             "choose an --out that does not hold the dataset"
         )
     for folder in _linked_sample_folders(Path(d) / "samples"):
+        f = Path(folder)
+        # only a dataset's samples folder is read as samples: one of plain folders (scans kept
+        # in $HOME) is not damaged by a run folder in it (review 13)
+        if f.name != "samples" or not (f.parent / "dataset.json").is_file():
+            continue
         if not _inside(folder, d) and _inside(o, folder):
-            f = Path(folder)
-            ds = f.parent if f.name == "samples" else f
+            ds = f.parent
             raise UserError(
                 f"--out {out}: lies inside {folder}, the samples folder of the dataset {ds} "
                 f"that --data {data} links its samples to; the run folder would be read as a "
