@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import signal
 import subprocess
 
 import numpy as np
@@ -22,6 +23,12 @@ from gentlegrasp import (
 )
 from gentlegrasp.config import StrictModel
 from gentlegrasp.plugins import Registry
+
+# A session started with SIGINT ignored (a script's background job, some CI runners) would make
+# every Ctrl-C test fail, since the commands rightly leave an ignored signal ignored (nohup):
+# the tests run with Python's usual Ctrl-C, which their subprocesses then inherit (review 13).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(autouse=True)
