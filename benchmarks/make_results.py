@@ -182,6 +182,21 @@ class Previous:
     def __init__(self, text: str = "") -> None:
         self.lines = text.splitlines()
 
+    def machine(self) -> str | None:
+        """The machine the previous page names in its header (``machine: CPU, ARCH``)."""
+        for line in self.lines[:10]:
+            if "; machine: " in line:
+                return line.split("; machine: ", 1)[1].split(",")[0].strip() or None
+        return None
+
+    def _with_machine(self, body: list[str], at: int) -> list[str]:
+        """``body`` with a ``Run on MACHINE.`` line at ``at`` (the previous page's machine), unless
+        it has one (carried over twice: the machine it really ran on stays)."""
+        m = self.machine()
+        if m is None or any(x.startswith("Run on ") for x in body):
+            return body
+        return [*body[:at], f"Run on {m}.", *body[at:]]
+
     def grasp(self, title: str, note: str = CARRIED) -> list[str] | None:
         head = f"### {title}"
         if head not in self.lines:
@@ -200,7 +215,8 @@ class Previous:
             body.pop(0)
         if any(x.startswith("*Not finished in this session") for x in body):
             return None  # nothing to carry: the old page had no result either
-        return [head, "", note, "", *body, ""]
+        at = next((i + 1 for i, x in enumerate(body) if x.startswith("Run at commit")), 0)
+        return [head, "", note, "", *self._with_machine(body, at), ""]
 
     def glance(self, name: str) -> list[str]:
         rows = []
@@ -226,6 +242,7 @@ class Previous:
         body = [x for x in out if x.strip() and not _is_note(x)]
         if not body or body[0].startswith("*") and "not run" in body[0]:
             return None
+        body = self._with_machine(body, 0)
         head = self.lines[start]
         if "carried over" not in head:
             head = head[:-1] + ", carried over)" if head.endswith(")") else head
@@ -614,7 +631,7 @@ def main(argv: list[str] | None = None) -> int:
             f"*Carried over: {', '.join(carried)}. None of these has a finished rerun in the "
             "results folder; their sections (and at-a-glance rows) are copied unchanged from the "
             "previous page and "
-            "name the commit they ran at. Where such a section marks a paired column "
+            "name the commit (and machine) they ran at. Where such a section marks a paired column "
             '"pre-fix", it predates the paired rule of docs/evaluation.md ("Statistics"). '
             "Rerun them with `bash benchmarks/results.sh RUN ...`, then this script.*"
             + (

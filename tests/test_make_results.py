@@ -243,3 +243,29 @@ def test_an_unfinished_rerun_says_so_and_shows_the_previous_result(tmp_path: Pat
     assert not any("A rerun of this run" in x for x in sec)
     assert "| pybullet (carried over) | 1000 | 990 |" in text
     assert text.count("SENTINEL single_pybullet body line") == 1
+
+
+def test_a_carried_section_names_the_machine_it_ran_on_once(tmp_path: Path) -> None:
+    """The page's header names the machine of its fresh runs; a carried-over section keeps the
+    machine of the page it came from (a line under its commit), also when carried again from a
+    page written on another machine."""
+    prev = tmp_path / "prev.md"
+    prev.write_text(
+        PREVIOUS.replace(
+            "# Results in simulation: Tables 1-4\n",
+            "# Results in simulation: Tables 1-4\n\nProduced by x (this page was written at `a`); "
+            "machine: Old CPU 9000, x86_64, 2 cores, no GPU.\n",
+        )
+    )
+    out = tmp_path / "page.md"
+    assert _make(tmp_path, "--out", str(out), "--previous", str(prev)).returncode == 0
+    page = out.read_text()
+    sec = _section(page, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
+    assert sec[sec.index("Run at commit `bbbbbbb`.") + 1] == "Run on Old CPU 9000."
+    assert "*mujoco: not run in this session.*" in page  # a not-run block gets no machine
+    assert page.count("Run on Old CPU 9000.") == 3  # single_pybullet, depth_mujoco, table1
+    # carried again from the new page, whose header names this machine: still the old one
+    again = tmp_path / "again.md"
+    assert _make(tmp_path, "--out", str(again), "--previous", str(out)).returncode == 0
+    text = again.read_text()
+    assert text.count("Run on Old CPU 9000.") == 3 and "Run on " + "AMD" not in text
