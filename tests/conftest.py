@@ -24,11 +24,16 @@ from gentlegrasp import (
 from gentlegrasp.config import StrictModel
 from gentlegrasp.plugins import Registry
 
-# A session started with SIGINT ignored (a script's background job, some CI runners) would make
-# every Ctrl-C test fail, since the commands rightly leave an ignored signal ignored (nohup):
-# the tests run with Python's usual Ctrl-C, which their subprocesses then inherit (review 13).
+# A session started with an end signal ignored (SIGINT in a script's background job or on some
+# CI runners, SIGHUP under nohup) would make every test of that signal fail, since the commands
+# rightly leave an ignored signal ignored: the tests run with the usual dispositions (Python's
+# Ctrl-C, the default SIGHUP / SIGTERM), which their subprocesses then inherit (review 13; a
+# fresh-clone `nohup bash .ci/run` failed the 10 SIGHUP tests).
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+for _sig in (signal.SIGHUP, signal.SIGTERM):
+    if signal.getsignal(_sig) is signal.SIG_IGN:
+        signal.signal(_sig, signal.SIG_DFL)
 
 
 @pytest.fixture(autouse=True)
