@@ -20,6 +20,7 @@ import json
 import platform
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -160,6 +161,12 @@ def _is_note(line: str) -> bool:
     return line == CARRIED or line.startswith(UNFINISHED.split("(")[0])
 
 
+def _note(progress: str | None) -> str:
+    """The note of a carried-over section: :data:`CARRIED`, or :data:`UNFINISHED` with how far
+    the rerun in the results folder got (:func:`_progress`)."""
+    return CARRIED if progress is None else UNFINISHED.format(progress=progress)
+
+
 def _progress(run: Path) -> str | None:
     """How far an unfinished run in the results folder got (None: no such folder)."""
     if not run.is_dir():
@@ -181,21 +188,22 @@ class Previous:
 
     def __init__(self, text: str = "") -> None:
         self.lines = text.splitlines()
-
-    def machine(self) -> str | None:
-        """The machine the previous page names in its header (``machine: CPU, ARCH``)."""
-        for line in self.lines[:10]:
-            if "; machine: " in line:
-                return line.split("; machine: ", 1)[1].split(",")[0].strip() or None
-        return None
+        #: the machine the page names in its header (``machine: CPU, ARCH``), if any
+        self.machine = next(
+            (
+                x.split("; machine: ", 1)[1].split(",")[0].strip() or None
+                for x in self.lines[:10]
+                if "; machine: " in x
+            ),
+            None,
+        )
 
     def _with_machine(self, body: list[str], at: int) -> list[str]:
         """``body`` with a ``Run on MACHINE.`` line at ``at`` (the previous page's machine), unless
         it has one (carried over twice: the machine it really ran on stays)."""
-        m = self.machine()
-        if m is None or any(x.startswith("Run on ") for x in body):
+        if self.machine is None or any(x.startswith("Run on ") for x in body):
             return body
-        return [*body[:at], f"Run on {m}.", *body[at:]]
+        return [*body[:at], f"Run on {self.machine}.", *body[at:]]
 
     def grasp(self, title: str, note: str = CARRIED) -> list[str] | None:
         head = f"### {title}"
@@ -248,14 +256,17 @@ class Previous:
             head = head[:-1] + ", carried over)" if head.endswith(")") else head
         return [head, "", note, "", *body, ""]
 
-    def stress(self, backend: str) -> str | None:
+    def stress(self, backend: str, progress: str | None = None) -> str | None:
+        mark = "carried over" + (
+            "" if progress is None else f"; a rerun is not finished: {progress}"
+        )
         on = False
         for line in self.lines:
             if line.startswith("## Stress"):
                 on = True
             elif on and line.startswith(f"| {backend} ") and "not finished (" not in line:
                 cells = line.split("|")
-                cells[1] = f" {backend} (carried over) "  # any older mark replaced
+                cells[1] = f" {backend} ({mark}) "  # any older mark replaced
                 return "|".join(cells)
         return None
 
@@ -527,12 +538,19 @@ def main(argv: list[str] | None = None) -> int:
     carried: list[str] = []
     unfinished: list[str] = []  # of those, the runs whose rerun is not finished
 
-    def note(run: Path) -> str:
+    def carry(run: Path, done: str, section: Callable[[str | None], Any]) -> Any:
+        """The previous page's section of ``run`` (``section(progress)``, None where it has
+        none) when ``run`` lacks its ``done`` file, the run then listed as carried over (and as
+        unfinished where the results folder holds part of a rerun); else None."""
+        if (run / done).is_file():
+            return None
         progress = _progress(run)
-        if progress is None:
-            return CARRIED
-        unfinished.append(run.name)
-        return UNFINISHED.format(progress=progress)
+        kept = section(progress)
+        if kept is not None:
+            carried.append(run.name)
+            if progress is not None:
+                unfinished.append(run.name)
+        return kept
 
     L = [
         "# Results in simulation: Tables 1-4",
@@ -576,12 +594,9 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for b in ("pybullet", "mujoco"):
         run = a.results / f"table1_{b}"
-        kept = None
-        if not (run / "stiffness_metrics.json").is_file() and previous.table1(b) is not None:
-            kept = previous.table1(b, note(run))
+        kept = carry(run, "stiffness_metrics.json", lambda p, b=b: previous.table1(b, _note(p)))
         if kept is not None:
             L += kept
-            carried.append(f"table1_{b}")
         else:
             L += [f"**{b}** ({_commit_line(run)[:-1].lower()})", ""] + _table1(run, b)
     L += ["## Tables 2-4: grasping", ""]
@@ -591,12 +606,10 @@ def main(argv: list[str] | None = None) -> int:
         if name == "stability_pybullet":
             L += ["## Issue 10: a stiffness-and-stability scorer", "", STABILITY_NOTES, ""]
         run = a.results / name
-        kept = None
-        if not (run / "summary.json").is_file() and previous.grasp(RUNS[name][0]) is not None:
-            kept = previous.grasp(RUNS[name][0], note(run))
+        title = RUNS[name][0]
+        kept = carry(run, "summary.json", lambda p, t=title: previous.grasp(t, _note(p)))
         if kept is not None:
             L += kept
-            carried.append(name)
         elif run.is_dir() or not name.startswith("stability"):
             L += _grasp_run(name, run)
     L += [
@@ -611,18 +624,8 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|---|---|",
     ]
     for n in STRESS:
-        kept = None
-        if not (a.results / n / "summary.json").is_file():
-            kept = previous.stress(n[len("stress_") :])
-        if kept is not None:
-            carried.append(n)
-            if _progress(a.results / n) is not None:
-                unfinished.append(n)
-                kept = kept.replace(
-                    "(carried over)",
-                    f"(carried over; a rerun is not finished: {_progress(a.results / n)})",
-                    1,
-                )
+        backend = n[len("stress_") :]
+        kept = carry(a.results / n, "summary.json", lambda p, b=backend: previous.stress(b, p))
         L.append(kept or _stress(n, a.results / n))
     L.append("")
     if carried:
