@@ -103,6 +103,16 @@ def _make(tmp: Path, *extra: str) -> subprocess.CompletedProcess[str]:
     return _script("--results", str(_results(tmp)), *extra)
 
 
+def _page(tmp: Path, previous: str = PREVIOUS) -> tuple[Path, str]:
+    """The page (its path and text) written with ``previous`` as the page it replaces."""
+    prev = tmp / "prev.md"
+    prev.write_text(previous)
+    out = tmp / "page.md"
+    r = _make(tmp, "--out", str(out), "--previous", str(prev))
+    assert r.returncode == 0, r.stderr
+    return out, out.read_text()
+
+
 def _section(text: str, head: str) -> list[str]:
     lines = text.splitlines()
     i = lines.index(head) + 1
@@ -115,12 +125,7 @@ def _section(text: str, head: str) -> list[str]:
 
 
 def test_partial_rerun_carries_the_missing_runs_over(tmp_path: Path) -> None:
-    prev = tmp_path / "prev.md"
-    prev.write_text(PREVIOUS)
-    out = tmp_path / "page.md"
-    r = _make(tmp_path, "--out", str(out), "--previous", str(prev))
-    assert r.returncode == 0, r.stderr
-    page = out.read_text()
+    out, page = _page(tmp_path)
     # the grasp sections: every line of the old body, once, under the note
     sec = _section(page, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
     assert "*Not rerun for this page: carried over unchanged from the previous page.*" in sec
@@ -200,12 +205,7 @@ def test_an_unfinished_rerun_says_so_and_shows_the_previous_result(tmp_path: Pat
     (res / "single_pybullet" / "scenes" / "000000.json").write_text("{}")
     (res / "stress_pybullet").mkdir()
     (res / "stress_pybullet" / "attempts.jsonl").write_text("{}\n{}\n{}\n")
-    prev = tmp_path / "prev.md"
-    prev.write_text(PREVIOUS)
-    out = tmp_path / "page.md"
-    r = _make(tmp_path, "--out", str(out), "--previous", str(prev))
-    assert r.returncode == 0, r.stderr
-    page = out.read_text()
+    out, page = _page(tmp_path)
     sec = _section(page, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
     assert (
         "*A rerun of this run is not finished in the results folder (1 scenes done); the "
@@ -249,17 +249,14 @@ def test_a_carried_section_names_the_machine_it_ran_on_once(tmp_path: Path) -> N
     """The page's header names the machine of its fresh runs; a carried-over section keeps the
     machine of the page it came from (a line under its commit), also when carried again from a
     page written on another machine."""
-    prev = tmp_path / "prev.md"
-    prev.write_text(
+    out, page = _page(
+        tmp_path,
         PREVIOUS.replace(
             "# Results in simulation: Tables 1-4\n",
             "# Results in simulation: Tables 1-4\n\nProduced by x (this page was written at `a`); "
             "machine: Old CPU 9000, x86_64, 2 cores, no GPU.\n",
-        )
+        ),
     )
-    out = tmp_path / "page.md"
-    assert _make(tmp_path, "--out", str(out), "--previous", str(prev)).returncode == 0
-    page = out.read_text()
     sec = _section(page, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
     assert sec[sec.index("Run at commit `bbbbbbb`.") + 1] == "Run on Old CPU 9000."
     assert "*mujoco: not run in this session.*" in page  # a not-run block gets no machine
