@@ -469,9 +469,12 @@ def _stage_change(have: Any, want: dict[str, Any]) -> str | None:
 def check_out_dir(out: Path, args: EvalArgs) -> None:
     """Refuse a folder that holds anything but an evaluation made with the same arguments and,
     where its manifest records them (manifests written before they were recorded do not, and
-    resume on their arguments alone), the same plugin versions and resolved options."""
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a folder")
+    resume on their arguments alone), the same plugin versions and resolved options. First the
+    checks of every output folder (:func:`gentlegrasp.pipeline.check_out_dir`: a file, a broken
+    link or an unwritable folder, one line)."""
+    from ..pipeline import check_out_dir as check_output_folder
+
+    check_output_folder(out)
     if not out.exists():
         return
     entries = {p.name for p in out.iterdir() if not is_temporary(p.name)}
@@ -638,9 +641,6 @@ def run_evaluation(
         with contextlib.ExitStack() as stack:
             # a second command on the same --out at the same time is refused, as elsewhere
             stack.enter_context(out_lock(out, "--out"))
-            from ..pipeline import check_out_dir as check_writable
-
-            check_writable(out)  # a file, a broken link or an unwritable folder: one line
             check_out_dir(out, args)
             # the finished scenes are read back first, so a damaged file stops the run before
             # any work (and before a Ray starts)
