@@ -1,11 +1,47 @@
 """Test helpers for the viewer: where a look-at camera sees world points, written here with
-plain vector algebra (independent of the viewer's own camera code)."""
+plain vector algebra (independent of the viewer's own camera code), and a hand-made detect
+output."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+#: the hand-made detect output's depth image size
+DETECT_H, DETECT_W = 24, 32
+
+
+def write_detect_input(tmp_path: Path) -> tuple[Path, Path]:
+    """A 16-bit depth PNG as `gentlegrasp detect` reads it (a 450 mm box on a 500 mm table) and
+    an empty output folder for it: ``(depth.png, det/)``."""
+    import cv2
+
+    depth_mm = np.full((DETECT_H, DETECT_W), 500, np.uint16)
+    depth_mm[8:16, 10:20] = 450
+    src = tmp_path / "depth.png"
+    cv2.imwrite(str(src), depth_mm)
+    out = tmp_path / "det"
+    out.mkdir()
+    return src, out
+
+
+def detect_doc(src: Path, scorer: str, **candidate: Any) -> dict[str, Any]:
+    """The candidates.json of a detect output of :func:`write_detect_input`'s depth: one
+    candidate at pixel (12, 15) (``candidate``: more fields of it)."""
+    return {
+        "format": "gentlegrasp.candidates/1",
+        "scorer": scorer,
+        "depth_file": str(src),
+        "depth_kind": "16-bit depth x 0.001 m, 0 = missing",
+        "intrinsics": {"width": DETECT_W, "height": DETECT_H, "fx": 30.0, "fy": 30.0,
+                       "cx": 15.5, "cy": 11.5},
+        "gripper": {},
+        "candidates": [{"row": 12, "col": 15, "angle_deg": 0.0, "opening_m": 0.05,
+                        "depth_m": 0.47, "score": 1.0, **candidate}],
+    }  # fmt: skip
 
 
 def project_look_at(view, fov: float, aspect: float, pts: np.ndarray):

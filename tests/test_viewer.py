@@ -15,7 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _cli_helpers import RUN_PIPELINE_YAML
-from _viewer_helpers import frustum_points, project_look_at
+from _viewer_helpers import (
+    DETECT_H,
+    DETECT_W,
+    detect_doc,
+    frustum_points,
+    project_look_at,
+    write_detect_input,
+)
 
 import gentlegrasp.plugins as plugins_mod
 from gentlegrasp._viewer import colors
@@ -485,24 +492,9 @@ def test_demo_output_opens_as_its_scenes(tmp_path):
 def test_detect_output_with_and_without_the_depth_file(tmp_path):
     import cv2
 
-    H, W = 24, 32
-    depth_mm = np.full((H, W), 500, np.uint16)
-    depth_mm[8:16, 10:20] = 450
-    src = tmp_path / "depth.png"
-    cv2.imwrite(str(src), depth_mm)
-    out = tmp_path / "det"
-    out.mkdir()
-    cv2.imwrite(str(out / "grasps.png"), np.full((H, W, 3), 99, np.uint8))
-    doc = {
-        "format": "gentlegrasp.candidates/1",
-        "scorer": "fge",
-        "depth_file": str(src),
-        "depth_kind": "16-bit depth x 0.001 m, 0 = missing",
-        "intrinsics": {"width": W, "height": H, "fx": 30.0, "fy": 30.0, "cx": 15.5, "cy": 11.5},
-        "gripper": {},
-        "candidates": [{"row": 12, "col": 15, "angle_deg": 0.0, "opening_m": 0.05,
-                        "depth_m": 0.47, "score": 1.0, "pose_world": np.eye(4).tolist()}],
-    }  # fmt: skip
+    src, out = write_detect_input(tmp_path)
+    cv2.imwrite(str(out / "grasps.png"), np.full((DETECT_H, DETECT_W, 3), 99, np.uint8))
+    doc = detect_doc(src, "fge", pose_world=np.eye(4).tolist())
     (out / "candidates.json").write_text(json.dumps(doc))
     sc = open_folder(out).scene("detect")
     assert sc.arrays["depth"][12, 15] == pytest.approx(0.45) and "depth from" in sc.note

@@ -17,7 +17,13 @@ import urllib.request
 import numpy as np
 import pytest
 from _cli_helpers import checkout_env
-from _viewer_helpers import project_look_at
+from _viewer_helpers import (
+    DETECT_H,
+    DETECT_W,
+    detect_doc,
+    project_look_at,
+    write_detect_input,
+)
 from test_viewer import CFG
 
 from gentlegrasp._viewer.geometry import camera_views
@@ -34,13 +40,8 @@ def _detect_folder(tmp_path, *, scale=2):
     depth's size (each pixel a scale x scale block), stiffness.npy at the depth's size."""
     import cv2
 
-    H, W = 24, 32
-    depth_mm = np.full((H, W), 500, np.uint16)
-    depth_mm[8:16, 10:20] = 450
-    src = tmp_path / "depth.png"
-    cv2.imwrite(str(src), depth_mm)
-    out = tmp_path / "det"
-    out.mkdir()
+    H, W = DETECT_H, DETECT_W
+    src, out = write_detect_input(tmp_path)
     rng = np.random.default_rng(0)
     small = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)  # RGB
     big = np.repeat(np.repeat(small, scale, axis=0), scale, axis=1)
@@ -48,18 +49,8 @@ def _detect_folder(tmp_path, *, scale=2):
     S = np.zeros((H, W), np.float32)
     S[8:16, 10:20] = 0.75
     np.save(out / "stiffness.npy", S)
-    doc = {
-        "format": "gentlegrasp.candidates/1",
-        "scorer": "stiffness_fge",
-        "depth_file": str(src),
-        "depth_kind": "16-bit depth x 0.001 m, 0 = missing",
-        "intrinsics": {"width": W, "height": H, "fx": 30.0, "fy": 30.0, "cx": 15.5, "cy": 11.5},
-        "gripper": {},
-        "stiffness_npy": str(out / "stiffness.npy"),
-        "stiffness_source": "pix2stiffness",
-        "candidates": [{"row": 12, "col": 15, "angle_deg": 0.0, "opening_m": 0.05,
-                        "depth_m": 0.47, "score": 1.0}],
-    }  # fmt: skip
+    doc = detect_doc(src, "stiffness_fge")
+    doc.update(stiffness_npy=str(out / "stiffness.npy"), stiffness_source="pix2stiffness")
     (out / "candidates.json").write_text(json.dumps(doc))
     return out, small, S
 
