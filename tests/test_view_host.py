@@ -44,30 +44,41 @@ def test_server_that_cannot_bind_is_an_error_not_a_hang():
     assert time.monotonic() - t0 < 5
 
 
-def test_view_ipv4_mapped_host_prints_the_url(tmp_path):
-    """``gentlegrasp view OUT --host ::ffff:127.0.0.1`` prints its URL and serves (it hung
-    silently); the process is stopped after the URL appears."""
-    from test_bad_input_detect_view import write_result
-
-    folder = write_result(tmp_path / "run")
+def _view_until_url(folder, host: str) -> tuple[subprocess.Popen, list[str]]:
+    """Start ``gentlegrasp view FOLDER --host HOST --port 0`` and read its stdout until the
+    viewer's URL line, the end of the output or 60 s of silence (a hang); the lines read (the
+    last one "" when nothing more came)."""
     p = subprocess.Popen(
-        [sys.executable, "-m", "gentlegrasp.cli", "view", str(folder)]
-        + ["--host", "::ffff:127.0.0.1", "--port", "0"],
+        [sys.executable, "-m", "gentlegrasp", "view", str(folder), "--host", host, "--port", "0"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env=checkout_env(),
     )
+    deadline = time.monotonic() + 60
+    seen: list[str] = []
     try:
-        deadline = time.monotonic() + 60
-        line = ""
         while time.monotonic() < deadline:
             ready, _, _ = select.select([p.stdout], [], [], max(0.0, deadline - time.monotonic()))
-            if not ready:
-                break  # the hang: nothing printed
-            line = p.stdout.readline()
+            line = p.stdout.readline() if ready else ""  # not ready: the hang, nothing printed
+            seen.append(line)
             if line.startswith("gentlegrasp viewer: ") or not line:
                 break
+    except BaseException:
+        p.kill()
+        p.communicate(timeout=10)
+        raise
+    return p, seen or [""]
+
+
+def test_view_ipv4_mapped_host_prints_the_url(tmp_path):
+    """``gentlegrasp view OUT --host ::ffff:127.0.0.1`` prints its URL and serves (it hung
+    silently); the process is stopped after the URL appears."""
+    from test_bad_input_detect_view import write_result
+
+    p, seen = _view_until_url(write_result(tmp_path / "run"), "::ffff:127.0.0.1")
+    try:
+        line = seen[-1]
         assert line.startswith("gentlegrasp viewer: http://127.0.0.1:"), (line, p.poll())
     finally:
         p.kill()
@@ -85,23 +96,8 @@ def test_view_announces_its_url_once(tmp_path, host):
 
     from gentlegrasp._viewer.synthetic import write_synthetic_run
 
-    folder = write_synthetic_run(tmp_path / "run", width=32, height=24, n=2)
-    p = subprocess.Popen(
-        [sys.executable, "-m", "gentlegrasp", "view", str(folder), "--host", host, "--port", "0"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=checkout_env(),
-    )
+    p, seen = _view_until_url(write_synthetic_run(tmp_path / "run", width=32, height=24, n=2), host)
     try:
-        deadline = time.monotonic() + 60
-        seen = []
-        while time.monotonic() < deadline:
-            ready, _, _ = select.select([p.stdout], [], [], max(0.0, deadline - time.monotonic()))
-            line = p.stdout.readline() if ready else ""
-            seen.append(line)
-            if line.startswith("gentlegrasp viewer: ") or not line:
-                break
         assert seen[-1].startswith(f"gentlegrasp viewer: http://{host}:"), (seen, p.poll())
         time.sleep(0.3)
         p.send_signal(signal.SIGINT)
