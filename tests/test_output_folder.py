@@ -131,6 +131,53 @@ def test_output_folder_replaces_the_target_of_a_link(tmp_path):
     assert (tmp_path / "real" / "r.json").read_text() == "new"
 
 
+@pytest.mark.parametrize("length", [241, 242, 250, 255])
+def test_output_folder_with_a_long_name_fits_its_temporary_folders(tmp_path, length):
+    """Was: OUT named with 242-255 bytes (a legal name) failed with `cannot create a folder in
+    ... (File name too long)`: the temporary folder `.NAME.xxxxxxxx.tmp` is 14 bytes longer than
+    NAME. Now such a name gets the shortened prefix of the lock file (cut + hash): every hidden
+    entry is at most 255 bytes, the rerun swaps the old output aside and removes it, nothing is
+    left; 241 bytes keeps `.NAME.`, the name older versions use."""
+    out = tmp_path / ("é" + "n" * (length - 2))  # 2 bytes + length - 2: `length` bytes
+    assert len(os.fsencode(out.name)) == length
+    for text in ("first", "second"):
+        with output_folder(out, markers=("r.json",)) as tmp:
+            (tmp / "r.json").write_text(text)
+            hidden = [p.name for p in tmp_path.iterdir() if p.name != out.name]
+            assert all(len(os.fsencode(n)) <= 255 for n in hidden)
+            assert tmp.name.startswith(f".{out.name}.") is (length == 241)
+            assert tmp.name.startswith(".é") and tmp.name.endswith(".tmp")
+    assert _listing(out) == {"r.json": b"second"} and _siblings(out) == []
+
+
+def test_long_names_that_share_the_cut_have_their_own_temporary_folders(tmp_path):
+    """The shortened prefixes differ by the hash: a killed build of one (its `.tmp` left) is
+    not taken for the other's, which both build at the same time."""
+    a, b = tmp_path / ("n" * 250 + "a"), tmp_path / ("n" * 250 + "b")
+    with output_folder(a) as tmp_a:
+        (tmp_a / "r.json").write_text("a")
+        with output_folder(b) as tmp_b:
+            (tmp_b / "r.json").write_text("b")
+        assert tmp_a.is_dir()
+    assert (a / "r.json").read_text() == "a" and (b / "r.json").read_text() == "b"
+    assert sorted(os.listdir(tmp_path)) == sorted([a.name, b.name])
+
+
+def test_a_build_of_a_folder_named_out_dot_something_is_not_outs_leftover(tmp_path):
+    """Was: `--out o` took the hidden `.o.v2.xxxxxxxx.tmp` of a `--out o.v2` running next to it
+    for a killed command's leftover (it starts with `.o.` and ends with `.tmp`) and removed
+    it, and `o.v2` then failed at its swap (`could not put the new output in place (No such
+    file or directory)`). Now NAME's leftovers are `.NAME.` + a dot-free random part + `.tmp`
+    / `.old` only."""
+    with output_folder(tmp_path / "o.v2", markers=("r.json",)) as tmp_v2:
+        (tmp_v2 / "r.json").write_text("v2")
+        with output_folder(tmp_path / "o", markers=("r.json",)) as tmp:
+            (tmp / "r.json").write_text("o")
+        assert tmp_v2.is_dir()
+    assert (tmp_path / "o.v2" / "r.json").read_text() == "v2"
+    assert sorted(os.listdir(tmp_path)) == ["o", "o.v2"]
+
+
 # ------------------------------------------------------------------------------------ `run`
 def test_run_rerun_replaces_the_whole_folder(world, capsys, monkeypatch):
     monkeypatch.chdir(world)
@@ -143,6 +190,16 @@ def test_run_rerun_replaces_the_whole_folder(world, capsys, monkeypatch):
     assert not (out / "frame_001").exists()  # before: the stale folder stayed
     assert _siblings(out) == []
     assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~_umask()  # before: 0o700
+
+
+def test_run_writes_an_out_with_a_255_byte_name(world, capsys, monkeypatch):
+    """Was: `error: --out ...: cannot create a folder in ... (File name too long); choose a
+    writable folder`, exit 2, for a legal 242-255 byte name."""
+    monkeypatch.chdir(world)
+    out = world / "out" / ("r" * 255)
+    code, _, err = _cli(capsys, "run", "cfg.yaml", "--out", out)
+    assert (code, err) == (0, "")
+    assert (out / "result.json").is_file() and _siblings(out) == []
 
 
 def _umask() -> int:

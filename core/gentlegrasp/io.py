@@ -415,19 +415,21 @@ def _not_replaceable(
 
 def _leftovers(folder: Path, where: Path | None = None) -> list[Path]:
     """The hidden folders ``.NAME.xxxx.tmp`` / ``.NAME.xxxx.old`` that :func:`output_folder`
-    makes for the output folder ``folder`` (named NAME) in ``where`` (default: inside it, a mount
-    point; a plain OUT's are next to it), left there when a command was killed (``kill -9``, a
-    crash) or is still running: its own entries, not the user's."""
-    pre = f".{folder.name}."
+    makes for the output folder ``folder`` (named NAME; a shortened prefix for a long name,
+    :func:`_temp_folder`) in ``where`` (default: inside it, a mount point; a plain OUT's are
+    next to it), left there when a command was killed (``kill -9``, a crash) or is still
+    running: its own entries, not the user's. The ``xxxx`` holds no dot, so those of a folder
+    ``NAME.v2`` next to it (``.NAME.v2.xxxx.tmp``, maybe being built right now) are not
+    ``NAME``'s."""
+    own = re.compile(
+        re.escape(_hidden_prefix(folder.name, _TEMP_ROOM)) + r"[A-Za-z0-9_]+\.(tmp|old)"
+    )
     try:
         with os.scandir(folder if where is None else where) as it:
             return sorted(
                 Path(e.path)
                 for e in it
-                if e.name.startswith(pre)
-                and e.name.endswith((".tmp", ".old"))
-                and len(e.name) > len(pre) + 4
-                and e.is_dir(follow_symlinks=False)
+                if own.fullmatch(e.name) and e.is_dir(follow_symlinks=False)
             )
     except OSError:
         return []
@@ -503,22 +505,42 @@ def _busy(out: str | Path, option: str, what: Path) -> UserError:
 _NAME_MAX = 255
 
 
-def _lock_name(name: str) -> str:
-    """The lock file of folder ``name``: ``.NAME.lock``, or where that is longer than a file
-    name may be (``name`` of 250 bytes) ``.`` + the name cut short + ``.`` + 16 hex digits of
-    its SHA-256 + ``.lock``, which always fits and differs between names that share the cut."""
+def _hidden_prefix(name: str, room: int) -> str:
+    """How the hidden entries made for the folder ``name`` start (a lock file, the temporary
+    folders of :func:`output_folder`), ``room`` bytes being what follows: ``.NAME.``, or where
+    that would make an entry longer than a file name may be (``name`` of 240-255 bytes) ``.`` +
+    the name cut short + ``.`` + 16 hex digits of its SHA-256 + ``.``, which always leaves the
+    room and differs between names that share the cut."""
     raw = os.fsencode(name)
-    if len(raw) + 6 <= _NAME_MAX:  # the name every version uses: commands exclude each other
-        return f".{name}.lock"
+    if len(raw) + 2 + room <= _NAME_MAX:  # the name every version uses: commands exclude each other
+        return f".{name}."
     import hashlib
 
     digest = hashlib.sha256(raw).hexdigest()[:16]
-    cut = raw[: _NAME_MAX - len(digest) - 7]
+    cut = raw[: _NAME_MAX - len(digest) - 3 - room]
     while cut and cut[-1] & 0xC0 == 0x80:  # not inside a UTF-8 character
         cut = cut[:-1]
     if cut and cut[-1] >= 0xC0:
         cut = cut[:-1]
-    return f".{os.fsdecode(cut)}.{digest}.lock"
+    return f".{os.fsdecode(cut)}.{digest}."
+
+
+def _lock_name(name: str) -> str:
+    """The lock file of folder ``name``: ``.NAME.lock``, or a shortened name where that is too
+    long (:func:`_hidden_prefix`)."""
+    return _hidden_prefix(name, len("lock")) + "lock"
+
+
+#: what follows the prefix in a temporary folder's name: ``mkdtemp``'s 8 random characters and
+#: the ``.tmp`` / ``.old`` suffix
+_TEMP_ROOM = 8 + 4
+
+
+def _temp_folder(name: str, suffix: str, where: Path) -> Path:
+    """A new empty hidden folder in ``where`` for the output folder ``name``: ``.NAME.xxxxxxxx``
+    + ``suffix`` (``.tmp``: being built; ``.old``: the output it replaces), unique
+    (``mkdtemp``), its name at most 255 bytes (:func:`_hidden_prefix`)."""
+    return Path(tempfile.mkdtemp(prefix=_hidden_prefix(name, _TEMP_ROOM), suffix=suffix, dir=where))
 
 
 @contextlib.contextmanager
@@ -681,9 +703,7 @@ def output_folder(
                     created = _missing_folders(where)
                     where.mkdir(parents=True, exist_ok=True)
                     locked = lock.enter_context(_out_lock(target, out, option, mounted))
-                    tmp = Path(
-                        tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=where)
-                    )
+                    tmp = _temp_folder(target.name, ".tmp", where)
                 except OSError as exc:
                     raise UserError(
                         f"{option} {out}: cannot create a folder in {where} "
@@ -786,7 +806,7 @@ def output_folder(
 def _copy_inside(tmp: Path, target: Path) -> Path:
     """A copy of the new output ``tmp`` in a hidden folder inside the mount point ``target``
     (renaming across a mount point fails), ``tmp`` removed once it is complete; returns it."""
-    inner = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target))
+    inner = _temp_folder(target.name, ".tmp", target)
     try:
         shutil.copytree(tmp, inner, symlinks=True, dirs_exist_ok=True)
     except BaseException:
@@ -800,7 +820,7 @@ def _move_in(tmp: Path, target: Path, got: list[int]) -> Path:
     """For a mount point: the old entries moved into a hidden folder, the new ones moved in (one
     rename each), rolled back on any error (re-raised); returns the hidden folder with the old
     entries."""
-    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target))
+    old = _temp_folder(target.name, ".old", target)
     moved_out: list[str] = []
     moved_in: list[str] = []
     try:
@@ -837,9 +857,7 @@ def _swap_in(tmp: Path, target: Path, got: list[int]) -> Path | None:
     renamed = False
     try:
         if os.path.lexists(target):
-            old = Path(
-                tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
-            )
+            old = _temp_folder(target.name, ".old", target.parent)
         if got:
             raise _Cancelled
         if old is not None:
