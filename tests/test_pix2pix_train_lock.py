@@ -147,6 +147,45 @@ def test_held_through_the_run_and_ctrl_c_checkpoint_then_released(
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 
+def test_the_train_api_is_refused_on_a_held_out(data: Path, tmp_path: Path) -> None:
+    """Was: the Python API `train()` took no lock (only the command did): a `train()` on the
+    --out of a running `train` (or another `train()`, in another process) trained too, both
+    writing into one folder. Now it is refused with the command's line, nothing written."""
+    from test_pix2pix_train import tiny_config
+
+    from gentlegrasp_pix2pix import train
+
+    run = tmp_path / "run"
+    with out_lock(run) as held:  # as a running `train` (or any command) holds it
+        assert held
+        with pytest.raises(UserError) as e:
+            train(data, run, tiny_config(), device="cpu", progress=False, verbose=False)
+    assert f"error: {e.value}" == _busy_line(run)
+    assert not run.exists()
+
+
+def test_the_train_api_holds_the_lock_through_the_run(
+    data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`train()` holds the lock at every step (a second command or `train()` is refused
+    meanwhile) and releases it at the end, lock file removed; the next `train()` runs."""
+    from test_pix2pix_train import tiny_config
+
+    from gentlegrasp_pix2pix import train
+
+    for var in TORCHRUN_ENV:
+        monkeypatch.delenv(var, raising=False)
+    run = tmp_path / "run"
+    probes: list[bool] = []
+    cfg = tiny_config(n_epochs_decay=0)
+    res = train(data, run, cfg, device="cpu", progress=False, verbose=False,
+                on_step=lambda step, losses: probes.append(_held_elsewhere(run)))  # fmt: skip
+    assert res.steps == 3 and probes == [True] * 3  # before: [False] * 3
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+    cfg = tiny_config(n_epochs=2, n_epochs_decay=0)
+    assert train(data, run, cfg, resume=True, device="cpu", progress=False, verbose=False).steps
+
+
 def test_held_where_the_parent_is_read_only(
     data: Path, cli, tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -205,21 +203,6 @@ def _is_main_rank() -> bool:
     from ._launch import writes_run_folder
 
     return writes_run_folder()
-
-
-@contextlib.contextmanager
-def _run_folder_lock(out: Path) -> Iterator[None]:
-    """The lock the other commands take on ``out`` (``.OUT.lock``, :func:`gentlegrasp.io.out_lock`),
-    held by the process that writes the run folder until the run ends (a Ctrl-C's checkpoint
-    included): a second ``train`` (or any command writing OUT) meanwhile is refused in one line.
-    The other ranks of a torchrun job write nothing and take none (rank 0 holds it for them)."""
-    from gentlegrasp.io import out_lock
-
-    if not _is_main_rank():
-        yield
-        return
-    with out_lock(out, "--out"):
-        yield
 
 
 def _no_cuda_possible() -> bool:
@@ -614,7 +597,9 @@ def train_cmd(
     # once it trains they save a checkpoint as Ctrl-C does (_train._StopFlag)
     from gentlegrasp.io import _terminate_raises
 
-    with _terminate_raises(), _run_folder_lock(out):
+    from ._launch import run_folder_lock
+
+    with _terminate_raises(), run_folder_lock(out):
         state = _check_train_out(out, resume=resume)  # the run state to resume, or None
         saved = saved_st = None
         if state is not None:

@@ -4,10 +4,13 @@ imported (``_dist`` re-exports these)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Mapping
+import threading
+from collections.abc import Iterator, Mapping
+from pathlib import Path
 
-__all__ = ["TORCHRUN_ENV", "launched_by_torchrun", "writes_run_folder"]
+__all__ = ["TORCHRUN_ENV", "launched_by_torchrun", "run_folder_lock", "writes_run_folder"]
 
 #: torchrun's variables that a worker process needs
 TORCHRUN_ENV = ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")
@@ -26,3 +29,35 @@ def writes_run_folder(env: Mapping[str, str] | None = None) -> bool:
     torchrun, and its rank 0 is torchrun's ``RANK`` 0). The other ranks only train."""
     env = os.environ if env is None else env
     return not launched_by_torchrun(env) or env["RANK"] == "0"
+
+
+#: the run folders whose lock this thread holds (resolved paths), for :func:`run_folder_lock`
+_held = threading.local()
+
+
+@contextlib.contextmanager
+def run_folder_lock(out: str | Path) -> Iterator[None]:
+    """The lock the other commands take on ``out`` (``.OUT.lock``, :func:`gentlegrasp.io.out_lock`),
+    held by the process that writes the run folder (:func:`writes_run_folder`) until the run
+    ends (a Ctrl-C's checkpoint included): a second ``train`` (the command or the API, in
+    another process) or any command writing OUT meanwhile is refused with the one-line
+    ``UserError`` ("another gentlegrasp command is writing OUT"). The other ranks of a torchrun
+    job write nothing and take none (rank 0 holds it for them). Taken again in the thread that
+    holds it (the command line takes it before its checks, then calls ``train()``), the inner
+    one is the outer one: a second ``flock`` of the same file would refuse the command itself."""
+    if not writes_run_folder():
+        yield
+        return
+    from gentlegrasp.io import _folder_target, out_lock
+
+    key = str(_folder_target(out, "--out"))  # a one-line error where the cwd is gone
+    held: set[str] = _held.__dict__.setdefault("paths", set())
+    if key in held:
+        yield
+        return
+    with out_lock(out, "--out"):
+        held.add(key)
+        try:
+            yield
+        finally:
+            held.discard(key)

@@ -56,6 +56,7 @@ from ._checkpoint import (
 from ._config import TrainConfig, config_differences, saved_train_state
 from ._data import StiffnessDataset
 from ._dist import Distributed, Precision, launched_by_torchrun, rank_seed, resolve_precision
+from ._launch import run_folder_lock
 from ._networks import GANLoss, ItemWeightedL1Loss, define_D, define_G
 
 __all__ = [
@@ -280,25 +281,32 @@ def train(
             checkpoint (end of the previous epoch or ``save_every_steps``) is left as it was.
         ValueError: bad data, configuration, or a checkpoint that does not fit (``--resume``
             on another dataset: its fingerprint, see :meth:`StiffnessDataset.fingerprint`).
+        gentlegrasp.errors.UserError: another process (a ``train()``, a command) writes ``out``
+            now: it holds ``.OUT.lock`` (:func:`._launch.run_folder_lock`), which ``train()``
+            takes in the process that writes the run (rank 0) and holds to the end.
     """
     t_start = time.perf_counter()
     if export_dtype not in ("float32", "float16"):
         raise ValueError(f"export_dtype: expected float32 or float16, got {export_dtype!r}")
     dev = resolve_device(device)
     prec = resolve_precision(dev.type, amp, channels_last)
-    dist_ctx = None
-    if ddp or (ddp is None and launched_by_torchrun()):
-        dist_ctx = Distributed.start(dev)
-        dev = dist_ctx.device
-    try:
-        return _train(
-            data, out, config, resume=resume, dev=dev, threads=threads, progress=progress,
-            verbose=verbose, export_dtype=export_dtype, on_step=on_step, console=console,
-            dist_ctx=dist_ctx, prec=prec, t_start=t_start,
-        )  # fmt: skip
-    finally:
-        if dist_ctx is not None:
-            dist_ctx.close()
+    # the lock of OUT (rank 0 / the one process; the command's own, when it holds it already):
+    # a second train() or command on OUT in another process is refused before anything is
+    # written, and the run holds it to its end
+    with run_folder_lock(out):
+        dist_ctx = None
+        if ddp or (ddp is None and launched_by_torchrun()):
+            dist_ctx = Distributed.start(dev)
+            dev = dist_ctx.device
+        try:
+            return _train(
+                data, out, config, resume=resume, dev=dev, threads=threads, progress=progress,
+                verbose=verbose, export_dtype=export_dtype, on_step=on_step, console=console,
+                dist_ctx=dist_ctx, prec=prec, t_start=t_start,
+            )  # fmt: skip
+        finally:
+            if dist_ctx is not None:
+                dist_ctx.close()
 
 
 def _train(
