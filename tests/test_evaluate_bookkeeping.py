@@ -6,7 +6,9 @@ images were deleted is noticed on resume. The test suite's fake world: about a s
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,8 +19,9 @@ from gentlegrasp.cli import main
 from gentlegrasp.config import StrictModel
 from gentlegrasp.plugins import get_registry
 
-#: estimate() calls left before the `boom` estimator raises (None: never)
-_LEFT: dict[str, int | None] = {"n": None, "interrupt": 0}
+#: estimate() calls left before the `boom` estimator raises (None: never), or instead calls
+#: ``then()`` once and goes on
+_LEFT: dict[str, Any] = {"n": None, "interrupt": 0, "then": None}
 
 
 class _Boom:
@@ -28,6 +31,10 @@ class _Boom:
     def estimate(self, frame):
         if _LEFT["n"] is not None:
             if _LEFT["n"] == 0:
+                if _LEFT["then"] is not None:
+                    then, _LEFT["then"], _LEFT["n"] = _LEFT["then"], None, None
+                    then()
+                    return StiffnessMap(np.full(frame.shape, 0.5, np.float32), source="boom")
                 if _LEFT["interrupt"]:
                     raise KeyboardInterrupt
                 raise RuntimeError("boom at the third scene")
@@ -46,11 +53,11 @@ def world():
     reg = get_registry()
     reg.register_plugin(FakePlugin(), name="fake-world")
     reg.register_plugin(_BoomPlugin(), name="boom-test")
-    _LEFT.update(n=None, interrupt=0)
+    _LEFT.update(n=None, interrupt=0, then=None)
     try:
         yield reg
     finally:
-        _LEFT.update(n=None, interrupt=0)
+        _LEFT.update(n=None, interrupt=0, then=None)
         for name in ("boom-test", "fake-world"):
             if name in reg.records:
                 reg.unregister_plugin(name)
@@ -162,3 +169,47 @@ def test_a_deleted_figure_scene_npz_is_named_on_resume_and_the_advice_works(
     assert code == 0 and "resuming, 4/5 scenes already done" in text, text
     assert (scenes / "000003.npz").is_file()
     assert json.loads((out / "summary.json").read_text()) == summary
+
+
+@pytest.mark.parametrize("how", ["moved", "deleted", "replaced"])
+def test_an_out_moved_or_deleted_while_it_runs_stops_the_run(world, tmp_path, capsys, how):
+    """Was: `--out` moved away (or deleted) during scene 2 of 4: the run made the folder anew
+    at the old path with scenes/000002.json and the next ones, failed at the summary (scenes 0-1
+    missing there) and wrote run.json: a folder with no manifest, silently partial. Now the
+    next write finds that `--out` is no longer the folder the run started in: one line, exit 1
+    (not the arguments' fault), nothing more written in either place; the moved folder resumes
+    where it was."""
+    out, moved = tmp_path / "e", tmp_path / "moved"
+
+    def away() -> None:
+        if how == "deleted":
+            shutil.rmtree(out)
+        else:
+            out.rename(moved)
+            if how == "replaced":  # a new folder of the same name: not the run's either
+                out.mkdir()
+
+    _LEFT.update(n=2, then=away)  # while scene 2 is evaluated (scenes 0 and 1 are written)
+    code, text = _main(_argv(out), capsys)
+    assert (code, text.strip()) == (
+        1,
+        f"error: --out {out}: moved or deleted while the command ran (it is no longer the "
+        "folder the evaluation started writing); stopped, nothing more written: put the "
+        "folder back and run the same command again to finish it",
+    )
+    if how == "replaced":
+        assert list(out.iterdir()) == []
+    else:
+        assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        {"moved": ["moved"], "deleted": [], "replaced": ["e", "moved"]}[how]
+    )
+    if how != "deleted":
+        assert sorted(p.name for p in moved.iterdir()) == ["manifest.json", "scenes"]
+        assert sorted(p.name for p in (moved / "scenes").iterdir()) == [
+            "000000.json", "000000.npz", "000001.json", "000001.npz"
+        ]  # fmt: skip
+        moved.rename(tmp_path / "back") if how == "replaced" else moved.rename(out)
+        back = tmp_path / ("back" if how == "replaced" else "e")
+        code, text = _main(_argv(back), capsys)
+        assert code == 0 and "resuming, 2/4 scenes already done" in text, text

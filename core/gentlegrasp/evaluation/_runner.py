@@ -243,13 +243,16 @@ def _worker_init(args: EvalArgs) -> None:
         _WORKER["init_error"] = exc  # (an initializer's exception only breaks the pool)
 
 
-def _run_pool(args: EvalArgs, out: Path, todo: list[int], workers: int, advance: Any) -> int:
+def _run_pool(
+    args: EvalArgs, out: Path, todo: list[int], workers: int, advance: Any, ident: tuple[int, ...]
+) -> int:
     """Evaluate the scenes ``todo`` in ``workers`` spawned processes; ``advance()`` after each.
     Returns the attempts run. On an interruption the workers are ended at once; on an error
     the queued scenes are cancelled and the running ones finish and are kept, as in
     ``generate`` (:func:`gentlegrasp._workers.worker_pool`)."""
     attempts = 0
-    with worker_pool(workers, _worker_init, (args,), _run_scene, todo, str(out)) as (_, futures):
+    pool = worker_pool(workers, _worker_init, (args,), _run_scene, todo, str(out), ident)
+    with pool as (_, futures):
         for f in as_completed(futures):
             try:
                 attempts += f.result()[1]
@@ -266,6 +269,31 @@ def _run_pool(args: EvalArgs, out: Path, todo: list[int], workers: int, advance:
 
 def _scene_path(out: Path, index: int) -> Path:
     return out / "scenes" / f"{index:06d}.json"
+
+
+def _folder_id(out: Path) -> tuple[int, ...]:
+    """Which folders ``out`` and ``out/scenes`` are (device and inode of each); () where one
+    is gone. The run writes into them only while they are the ones it started writing."""
+    try:
+        a, b = os.stat(out), os.stat(out / "scenes")
+    except OSError:
+        return ()
+    return (a.st_dev, a.st_ino, b.st_dev, b.st_ino)
+
+
+def _check_same_out(out: Path, ident: tuple[int, ...] | None) -> None:
+    """Stop (one line, exit 1: not the arguments' fault) when ``out`` was moved away, deleted
+    or replaced while the run worked (``ident``, :func:`_folder_id`, differs; None: no check),
+    instead of writing the next file, which would make the folder anew at the old path: a
+    scene or ``run.json`` there without the manifest or the finished scenes."""
+    if ident is None or _folder_id(out) == ident:
+        return
+    raise UserError(
+        f"--out {out}: moved or deleted while the command ran (it is no longer the folder the "
+        "evaluation started writing); stopped, nothing more written: put the folder back and "
+        "run the same command again to finish it",
+        exit_code=1,
+    )
 
 
 def _done_scenes(out: Path, scenes: int) -> set[int]:
@@ -303,8 +331,9 @@ def _read_done_scenes(out: Path, scenes: int) -> dict[int, dict[str, Any]]:
     return kept
 
 
-def _run_scene(index: int, out: str) -> tuple[int, int]:
-    """Evaluate scene ``index`` and write its file; returns (index, attempts)."""
+def _run_scene(index: int, out: str, ident: tuple[int, ...] | None = None) -> tuple[int, int]:
+    """Evaluate scene ``index`` and write its file, into ``out`` while it is still the folder
+    ``ident`` names (:func:`_check_same_out`); returns (index, attempts)."""
     from ._episode import run_clutter_episode, run_single_scene
 
     if "init_error" in _WORKER:
@@ -354,6 +383,7 @@ def _run_scene(index: int, out: str) -> tuple[int, int]:
         "episodes": episodes,
         "seconds": round(time.perf_counter() - t0, 3),
     }
+    _check_same_out(Path(out), ident)
     if keep and images:
         import io
 
@@ -380,9 +410,11 @@ def _ray_scene_files(index: int) -> tuple[int, dict[str, bytes]]:
     return attempts, files
 
 
-def _write_ray_scene(out: Path, files: dict[str, bytes]) -> None:
+def _write_ray_scene(out: Path, files: dict[str, bytes], ident: tuple[int, ...]) -> None:
     """Driver side of ``evaluate grasps --ray``: write a returned scene, each file atomically,
-    its ``.json`` (which marks the scene complete) last."""
+    its ``.json`` (which marks the scene complete) last, while ``out`` is the folder ``ident``
+    names."""
+    _check_same_out(out, ident)
     for name in sorted(files, key=lambda n: (n.endswith(".json"), n)):
         if "/" in name or name.startswith("."):
             raise ValueError(f"unexpected scene file name {name!r} from a Ray worker")
@@ -688,10 +720,13 @@ def _run_evaluation(
             new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
         if new != old:
             atomic_write_text(out / "manifest.json", json.dumps(new, indent=1))
+    (out / "scenes").mkdir(exist_ok=True)
+    ident = _folder_id(out)  # from here on, every write checks that OUT is still this folder
     try:
-        return _run(args, out, workers, progress, echo, kept, session, actors)
+        return _run(args, out, workers, progress, echo, kept, ident, session, actors)
     except BaseException:
-        if fresh and not any((out / "scenes").glob("*.json")):
+        gone = _folder_id(out) != ident  # moved or deleted: nothing there is this run's
+        if fresh and not gone and not any((out / "scenes").glob("*.json")):
             _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint: no trace
         raise
 
@@ -731,10 +766,10 @@ def _run(
     progress: bool,
     echo: Any,
     kept: dict[int, dict[str, Any]],
+    ident: tuple[int, ...],
     session: Any = None,
     actors: int | None = None,
 ) -> dict[str, Any]:
-    (out / "scenes").mkdir(parents=True, exist_ok=True)
     _cleanup_tmp(out)
     _cleanup_tmp(out / "scenes")
     todo = [i for i in range(args.scenes) if i not in kept]
@@ -756,9 +791,10 @@ def _run(
             f"--workers {usable_cpus()} is usually fastest)"
         )
     try:
-        attempts_run = _run_todo(args, out, todo, done0, n_workers, progress, session)
+        attempts_run = _run_todo(args, out, todo, done0, n_workers, progress, session, ident)
         wall = time.perf_counter() - t0
         cpu = _cpu_seconds() - cpu0
+        _check_same_out(out, ident)
         summary, records = _write_summary(args, out, kept)
     except BaseException as exc:  # a failed / interrupted invocation is recorded too
         with contextlib.suppress(Exception):
@@ -766,10 +802,10 @@ def _run(
             attempts = sum(len(_read_scene(out, i)["attempts"]) for i in new)
             wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
             run = _run_record(wall, cpu, attempts, n_workers, session, len(new), done0)
-            _append_run(out, {**run, **_ended_by(exc)})
+            _append_run(out, {**run, **_ended_by(exc)}, ident)
         raise
     run = _run_record(wall, cpu, attempts_run, n_workers, session, len(todo), done0)
-    _append_run(out, {**run, "ended": "completed"})
+    _append_run(out, {**run, "ended": "completed"}, ident)
     errors = [r for r in records if r["reason"] == "backend_error"]
     if errors:
         echo(
@@ -796,9 +832,10 @@ def _run_todo(
     n_workers: int,
     progress: bool,
     session: Any,
+    ident: tuple[int, ...],
 ) -> int:
     """Evaluate the scenes ``todo`` (in this process, ``n_workers`` local processes or Ray
-    actors); returns the attempts run."""
+    actors) into ``out`` while it is the folder ``ident`` names; returns the attempts run."""
     from .. import _ray
 
     attempts_run = 0
@@ -810,7 +847,7 @@ def _run_todo(
 
             def write(index: int, result: tuple[int, dict[str, bytes]]) -> None:
                 nonlocal attempts_run
-                _write_ray_scene(out, result[1])
+                _write_ray_scene(out, result[1], ident)
                 attempts_run += result[0]
                 bar.advance(task)
 
@@ -829,7 +866,7 @@ def _run_todo(
             _WORKER["stages"] = _build_stages(args)
             try:
                 for i in todo:
-                    attempts_run += _run_scene(i, str(out))[1]
+                    attempts_run += _run_scene(i, str(out), ident)[1]
                     bar.advance(task)
             finally:
                 _WORKER.pop("stages").backend.close()
@@ -837,7 +874,7 @@ def _run_todo(
                 if prev is not None:  # give the caller its torch threads back
                     sys.modules["torch"].set_num_threads(prev)
         elif todo:
-            attempts_run += _run_pool(args, out, todo, n_workers, lambda: bar.advance(task))
+            attempts_run += _run_pool(args, out, todo, n_workers, lambda: bar.advance(task), ident)
     return attempts_run
 
 
@@ -910,8 +947,10 @@ def _ended_by(exc: BaseException) -> dict[str, Any]:
     return {"ended": "failed", "error": (str(exc) or type(exc).__name__)[:500]}
 
 
-def _append_run(out: Path, run: dict[str, Any]) -> None:
-    """Append ``run`` to ``out/run.json`` (an unreadable one is started anew)."""
+def _append_run(out: Path, run: dict[str, Any], ident: tuple[int, ...]) -> None:
+    """Append ``run`` to ``out/run.json`` (an unreadable one is started anew), while ``out`` is
+    the folder ``ident`` names."""
+    _check_same_out(out, ident)
     runs = []
     if (out / "run.json").is_file():
         try:
