@@ -5,8 +5,9 @@ Every number in the page is read from a run's own output files (``summary.json``
 ``gentlegrasp evaluate stiffness``, ``summary.json`` of ``benchmarks/stress.py``); a run that is
 missing or unfinished is listed as such, unless the page being replaced (``--previous``, by
 default ``--out`` itself) has that run's section: then the section is carried over unchanged,
-marked "carried over" with the commit it was run at, so a partial rerun (``results.sh RUN ...``)
-refreshes its own runs without dropping the others. The paper's numbers are quoted from its
+marked "carried over" with the commit it was run at (and the machine; its at-a-glance and stress
+rows as well), so a partial rerun (``results.sh RUN ...``) refreshes its own runs without
+dropping the others. The paper's numbers are quoted from its
 Tables 1-4.
 
 Usage: python benchmarks/make_results.py [--results out/results] [--out docs/results.md]
@@ -226,14 +227,45 @@ class Previous:
         at = next((i + 1 for i, x in enumerate(body) if x.startswith("Run at commit")), 0)
         return [head, "", note, "", *self._with_machine(body, at), ""]
 
-    def glance(self, name: str) -> list[str]:
+    def origin(self, lines: list[str]) -> str:
+        """Where a carried result came from, for a table row: ``commit `C`, run on MACHINE``,
+        read off its section's (or row's) ``lines``: the commit they name (``commit not
+        recorded`` where none), the machine they name, else the previous page's (none where it
+        names none either)."""
+        commit = next(
+            (x.split("commit `", 1)[1].split("`")[0] for x in lines if "commit `" in x), ""
+        )
+        machine = next(
+            (
+                x[len("Run on ") :].removesuffix(".") if x.startswith("Run on ") else
+                x.split(", run on ", 1)[1]
+                for x in lines
+                if x.startswith("Run on ") or ", run on " in x
+            ),
+            self.machine,
+        )  # fmt: skip
+        return (f"commit `{commit}`" if commit else "commit not recorded") + (
+            f", run on {machine}" if machine else ""
+        )
+
+    def glance(self, name: str, progress: str | None = None) -> list[str]:
+        """The at-a-glance rows of run ``name``, marked carried over with where they came from
+        (:meth:`origin` of its section) and, where ``progress`` says how far a rerun in the
+        results folder got, that it is not finished."""
+        title = RUNS[name][0]
+        mark = f"carried over: {self.origin(self.grasp(title) or [])}" + (
+            "" if progress is None else f"; a rerun is not finished: {progress}"
+        )
         rows = []
         for line in self.lines:
             if line.startswith("## Table 1"):
                 break
-            for tag in (f"| {name} |", f"| {name} (carried over) |"):
-                if line.startswith(tag):
-                    rows.append(f"| {name} (carried over) |" + line[len(tag) :])
+            cells = line.split("|")
+            if len(cells) > 2 and (
+                cells[1].strip() == name or cells[1].startswith(f" {name} (carried over")
+            ):
+                cells[1] = f" {name} ({mark}) "  # any older mark replaced
+                rows.append("|".join(cells))
         return rows
 
     def table1(self, backend: str, note: str = CARRIED) -> list[str] | None:
@@ -257,6 +289,10 @@ class Previous:
         return [head, "", note, "", *body, ""]
 
     def stress(self, backend: str, progress: str | None = None) -> str | None:
+        """The stress row of ``backend``, marked carried over (and not finished, where
+        ``progress`` says how far a rerun got), its ``run at`` cell naming the commit and the
+        machine (:meth:`origin`; a row of a page from before that column names no commit, and
+        no machine either where it was carried over there already)."""
         mark = "carried over" + (
             "" if progress is None else f"; a rerun is not finished: {progress}"
         )
@@ -266,7 +302,14 @@ class Previous:
                 on = True
             elif on and line.startswith(f"| {backend} ") and "not finished (" not in line:
                 cells = line.split("|")
+                if len(cells) >= 9:
+                    at = self.origin([cells[7].strip()])
+                elif "(carried over" in cells[1]:  # from a page before that, which is unknown
+                    at = "commit and machine not recorded"
+                else:  # the previous page's own run, written before the run-at column
+                    at = self.origin([])
                 cells[1] = f" {backend} ({mark}) "  # any older mark replaced
+                cells[7:] = [f" {at} ", ""]
                 return "|".join(cells)
         return None
 
@@ -346,7 +389,7 @@ def _glance(results: Path, previous: Previous) -> list[str]:
     for name in RUNS:
         run = results / name
         if not (run / "summary.json").is_file():
-            rows += previous.glance(name)
+            rows += previous.glance(name, _progress(run))
             continue
         s, _ = _summary(run)
         cfg = {(c["scorer"], c["estimator"]): c for c in s["configs"]}
@@ -441,6 +484,10 @@ def _reasons(run: Path) -> list[str]:
 
 
 def _stress(name: str, run: Path) -> str:
+    """The stress table's row of ``run``, its last cell the commit that ran it (this page's
+    machine, which the header names)."""
+    at = _commit_line(run).removeprefix("Run at ").removesuffix(".")
+    at = "commit not recorded" if at.startswith("Commit of this run not") else at
     p = run / "summary.json"
     if not p.is_file():
         n = (
@@ -448,14 +495,14 @@ def _stress(name: str, run: Path) -> str:
             if (run / "attempts.jsonl").is_file()
             else 0
         )
-        return f"| {name[7:]} | not finished ({n} attempts logged) | | | | |"
+        return f"| {name[7:]} | not finished ({n} attempts logged) | | | | | {at} |"
     s = json.loads(p.read_text())
     c = s["categories"]
     other = {k: v for k, v in c.items() if k not in ("clean", "sim_unstable")}
     return (
         f"| {s['backend']} | {s['attempts']} | {c.get('clean', 0)} | {c.get('sim_unstable', 0)} | "
         f"{', '.join(f'{k} {v}' for k, v in other.items())} | "
-        f"{', '.join(f'{k} {v}' for k, v in s['reasons'].items())} |"
+        f"{', '.join(f'{k} {v}' for k, v in s['reasons'].items())} | {at} |"
     )
 
 
@@ -620,8 +667,8 @@ def main(argv: list[str] | None = None) -> int:
         "```",
         "",
         "| backend | attempts | clean | sim_unstable (detected, not reported as results) | "
-        "explosion / NaN / out of bounds / error | reasons |",
-        "|---|---|---|---|---|---|",
+        "explosion / NaN / out of bounds / error | reasons | run at |",
+        "|---|---|---|---|---|---|---|",
     ]
     for n in STRESS:
         backend = n[len("stress_") :]

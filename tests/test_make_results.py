@@ -141,16 +141,20 @@ def test_partial_rerun_carries_the_missing_runs_over(tmp_path: Path) -> None:
     assert not any("carried over" in x for x in sec)
     assert any("Not finished in this session (0 scenes done)" in x for x in sec)
     # at a glance: the old rows, marked; none invented for runs the old page did not have
-    assert "| single_pybullet (carried over) | eq8 | 0.222 (x2.00) | 2.2 (x2.00) |" in page
-    assert "| depth_mujoco (carried over) | fge | 0.333 | 3.3 | 33% |  |" in page
+    assert (
+        "| single_pybullet (carried over: commit `bbbbbbb`) | eq8 | 0.222 (x2.00) | 2.2 (x2.00) |"
+    ) in page
+    assert "| depth_mujoco (carried over: commit `ccccccc`) | fge | 0.333 | 3.3 | 33% |  |" in page
     assert "| single_mujoco" not in page
     # Table 1: pybullet's block carried, mujoco's "not run" is not a result to carry
     assert "**pybullet** (run at commit `aaaaaaa`, carried over)" in page
     assert "| pix2stiffness (old.safetensors), 200 images | 12.34 | 0.5678 |" in page
     assert "*mujoco: not run in this session.*" in page
     # stress: pybullet's old row marked, mujoco's from its new summary.json
-    assert "| pybullet (carried over) | 1000 | 990 | 10 | explosion 0 | ok 500 |" in page
-    assert "| mujoco | 7 | 6 | 1 |" in page
+    assert (
+        "| pybullet (carried over) | 1000 | 990 | 10 | explosion 0 | ok 500 | commit not recorded |"
+    ) in page  # the old page had no run-at column (and names no machine)
+    assert "| mujoco | 7 | 6 | 1 |  | ok 5, dropped 2 | commit not recorded |" in page
     # the note at the top names exactly the carried runs; the old hand-written note is gone
     note = next(x for x in page.splitlines() if x.startswith("*Carried over: "))
     named = note[len("*Carried over: ") :].split(". ")[0].split(", ")
@@ -164,7 +168,7 @@ def test_partial_rerun_carries_the_missing_runs_over(tmp_path: Path) -> None:
     text = again.read_text()
     assert text.count("SENTINEL single_pybullet body line") == 1
     assert "(carried over) (carried over)" not in text
-    assert "carried over, carried over" not in text
+    assert "carried over, carried over" not in text and text.count("carried over: commit") == 3
     sec = _section(text, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
     assert (
         sec.count("*Not rerun for this page: carried over unchanged from the previous page.*") == 1
@@ -266,3 +270,58 @@ def test_a_carried_section_names_the_machine_it_ran_on_once(tmp_path: Path) -> N
     assert _make(tmp_path, "--out", str(again), "--previous", str(out)).returncode == 0
     text = again.read_text()
     assert text.count("Run on Old CPU 9000.") == 3 and "Run on " + "AMD" not in text
+
+
+def test_stress_and_glance_rows_name_where_they_come_from(tmp_path: Path) -> None:
+    """Was: a stress row named no commit or machine (fresh or carried), and the at-a-glance
+    rows of a run whose rerun is unfinished said only "(carried over)", while the sections say
+    which commit and machine made them and that the rerun is not finished. Now a fresh stress
+    row names its commit (the page's header its machine); a carried row, and a carried
+    at-a-glance row, the commit and machine of the page it came from, once, also when carried
+    again; the glance rows of an unfinished rerun say how far it got, as its section does."""
+    res = _results(tmp_path)
+    (res / "stress_mujoco.commit").write_text("ddddddd\n")  # what results.sh writes
+    (res / "single_pybullet" / "scenes").mkdir(parents=True)
+    (res / "single_pybullet" / "scenes" / "000000.json").write_text("{}")
+    out, page = _page(
+        tmp_path,
+        PREVIOUS.replace(
+            "# Results in simulation: Tables 1-4\n",
+            "# Results in simulation: Tables 1-4\n\nProduced by x (this page was written at `a`); "
+            "machine: Old CPU 9000, x86_64, 2 cores, no GPU.\n",
+        ),
+    )
+    rows = [x for x in page.splitlines() if x.startswith("| ")]
+    pybullet = "| pybullet (carried over) | 1000 | 990 | 10 | explosion 0 | ok 500 |"
+    single = "single_pybullet (carried over: commit `bbbbbbb`, run on Old CPU 9000; a rerun is "
+    assert f"| {single}not finished: 1 scenes done) | eq8 | 0.222 (x2.00) |" in page
+    assert sum(x.startswith(f"| {single}") for x in rows) == 2  # fge and eq8
+    assert "| depth_mujoco (carried over: commit `ccccccc`, run on Old CPU 9000) | fge |" in page
+    assert "| reasons | run at |" in page
+    assert f"{pybullet} commit not recorded, run on Old CPU 9000 |" in rows
+    assert "| mujoco | 7 | 6 | 1 |  | ok 5, dropped 2 | commit `ddddddd` |" in rows
+    assert not any(
+        x.startswith(("| single_pybullet (carried over) ", "| pybullet |")) for x in rows
+    )
+
+    # carried again, no rerun in the results folder: plain marks, the origin kept, not doubled
+    res2 = tmp_path / "results2"
+    (res2 / "table1_mujoco").mkdir(parents=True)
+    again = tmp_path / "again.md"
+    r = _script("--results", str(res2), "--out", str(again), "--previous", str(out))
+    assert r.returncode == 0, r.stderr
+    rows = [x for x in again.read_text().splitlines() if x.startswith("| ")]
+    single = "| single_pybullet (carried over: commit `bbbbbbb`, run on Old CPU 9000) | eq8 |"
+    assert any(x.startswith(single) for x in rows)
+    assert f"{pybullet} commit not recorded, run on Old CPU 9000 |" in rows
+    # the mujoco row of the page before now carried: its commit and that page's machine
+    machine = page.split("; machine: ", 1)[1].split(",")[0]  # this machine's, in its header
+    mujoco = "| mujoco (carried over) | 7 | 6 | 1 |  | ok 5, dropped 2 | commit `ddddddd`, run on "
+    assert f"{mujoco}{machine} |" in rows
+
+    # a row that an old page (no run-at column) had carried over itself: from a page before
+    # that one, whose machine is not the old page's
+    old = PREVIOUS.replace("| pybullet | 1000 |", "| pybullet (carried over) | 1000 |")
+    _, page = _page(tmp_path, old.replace("## At a glance", "x; machine: Old CPU, x\n\n## At a"))
+    assert f"{pybullet} commit and machine not recorded |" in page.splitlines()
+    assert "| depth_mujoco (carried over: commit `ccccccc`, run on Old CPU) |" in page
