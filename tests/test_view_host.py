@@ -48,8 +48,16 @@ def _view_until_url(folder, host: str) -> tuple[subprocess.Popen, list[str]]:
     """Start ``gentlegrasp view FOLDER --host HOST --port 0`` and read its stdout until the
     viewer's URL line, the end of the output or 60 s of silence (a hang); the lines read (the
     last one "" when nothing more came)."""
+    return _until_url(["view", str(folder), "--host", host, "--port", "0"])
+
+
+def _until_url(
+    argv: list[str], until: str = "gentlegrasp viewer: "
+) -> tuple[subprocess.Popen, list[str]]:
+    """Start ``gentlegrasp ARGV`` and read its stdout as :func:`_view_until_url` does, up to
+    the first line that holds ``until``."""
     p = subprocess.Popen(
-        [sys.executable, "-m", "gentlegrasp", "view", str(folder), "--host", host, "--port", "0"],
+        [sys.executable, "-m", "gentlegrasp", *argv],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -62,7 +70,7 @@ def _view_until_url(folder, host: str) -> tuple[subprocess.Popen, list[str]]:
             ready, _, _ = select.select([p.stdout], [], [], max(0.0, deadline - time.monotonic()))
             line = p.stdout.readline() if ready else ""  # not ready: the hang, nothing printed
             seen.append(line)
-            if line.startswith("gentlegrasp viewer: ") or not line:
+            if until in line or not line:
                 break
     except BaseException:
         p.kill()
@@ -114,6 +122,45 @@ def test_view_announces_its_url_once(tmp_path, host):
     warned = f"warning: --host {host} serves this result beyond this machine" in err
     assert warned == (host == "0.0.0.0") and ("NO authentication" in err) == warned, err
     assert err.strip().splitlines()[-1] == "interrupted", err
+
+
+@pytest.mark.parametrize(
+    ("command", "sig"), [("view", "SIGTERM"), ("view", "SIGHUP"), ("run --view", "SIGTERM")]
+)
+def test_sigterm_or_sighup_while_it_serves_prints_terminated(tmp_path, command, sig):
+    """Was: SIGTERM / SIGHUP while `view` (or `run --view`, after its `wrote ...`) served
+    killed it outright: status 143 / 129 by the signal and no line. Now it ends as Ctrl-C
+    does, with the line the commands give for these signals earlier: `terminated`, 143 / 129,
+    the server stopped."""
+    import signal
+
+    from gentlegrasp._viewer.synthetic import write_synthetic_run
+
+    if command == "view":
+        folder = write_synthetic_run(tmp_path / "run", width=32, height=24, n=1)
+        argv = ["view", str(folder), "--port", "0"]
+    else:
+        cfg = tmp_path / "c.yaml"  # the shipped example, as small and quick as it goes
+        cfg.write_text(
+            "backend: {type: pybullet}\nsensor: {type: sr305, width: 64, height: 64, seed: 0}\n"
+            "estimator: {type: ground_truth}\nscorer: {type: fge}\n"
+            "scene: {mode: table, split: unknown, items: [snack_box], seed: 0}\n"
+        )
+        argv = ["run", str(cfg), "--out", str(tmp_path / "out"), "--view", "--view-port", "0"]
+    p, seen = _until_url(argv, until="Ctrl-C to stop")  # `run --view`: after the run
+    try:
+        assert seen[-1].startswith("gentlegrasp viewer: http://"), (seen, p.poll())
+        if command != "view":
+            assert any(x.startswith("wrote ") for x in seen), seen
+        p.send_signal(getattr(signal, sig))
+        _, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate(timeout=10)
+    assert p.returncode == 128 + getattr(signal, sig), (p.returncode, err)  # before: -15 / -1
+    assert err.strip().splitlines()[-1] == "terminated", err
+    assert "Traceback" not in err
 
 
 def test_only_viser_s_url_panel_is_dropped_and_only_while_it_starts(capsys):

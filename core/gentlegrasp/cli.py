@@ -288,11 +288,15 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
         out_view = out_dir
     _warn_failed_plugins()
     if live is not None:
+        from .io import _terminate_raises
         from .viewer import wait_forever
 
-        live.show_folder(out_view)
-        click.echo(f"gentlegrasp viewer: {live.url}  (the result; Ctrl-C to stop)")
-        wait_forever(live.server)
+        # it serves until stopped: SIGTERM / SIGHUP end it with `terminated` (143 / 129) as they
+        # do before `wrote ...` (here they killed it without a line)
+        with _terminate_raises():
+            live.show_folder(out_view)
+            click.echo(f"gentlegrasp viewer: {live.url}  (the result; Ctrl-C to stop)")
+            wait_forever(live.server)
     else:
         click.echo(f"view it: gentlegrasp view {shlex.quote(str(out_view))}")
 

@@ -292,8 +292,11 @@ def serve(
         server.stop()
         raise
     if block:
-        print(f"gentlegrasp viewer: {url}  (Ctrl-C to stop)", flush=True)
-        wait_forever(server)
+        from .io import _terminate_raises
+
+        with _terminate_raises():  # SIGTERM / SIGHUP: `terminated`, not a death without a line
+            print(f"gentlegrasp viewer: {url}  (Ctrl-C to stop)", flush=True)
+            wait_forever(server)
     return server
 
 
@@ -304,7 +307,9 @@ def _pause() -> None:
 def wait_forever(server: Any) -> None:
     """Block until Ctrl-C, then stop ``server`` (quietly: without viser's "Server stopped"
     line) and raise the ``KeyboardInterrupt`` on, so that a command ends as every command does
-    on Ctrl-C: one line ``interrupted``, status 130."""
+    on Ctrl-C: one line ``interrupted``, status 130. The commands call it (and print the line
+    before it) under :func:`gentlegrasp.io._terminate_raises`, so SIGTERM / SIGHUP end it the
+    same way (``terminated``, 143 / 129)."""
     import contextlib
     import io
 
