@@ -75,6 +75,13 @@ SENTINEL depth_mujoco body line
 | mujoco | not finished (3 attempts logged) | | | | |
 """
 
+#: the previous page with a header that names the machine it was written on
+ON_OLD_CPU = PREVIOUS.replace(
+    "# Results in simulation: Tables 1-4\n",
+    "# Results in simulation: Tables 1-4\n\nProduced by x (this page was written at `a`); "
+    "machine: Old CPU 9000, x86_64, 2 cores, no GPU.\n",
+)
+
 
 def _results(tmp: Path) -> Path:
     """A results folder holding one finished run (stress_mujoco), so the script has work."""
@@ -253,14 +260,7 @@ def test_a_carried_section_names_the_machine_it_ran_on_once(tmp_path: Path) -> N
     """The page's header names the machine of its fresh runs; a carried-over section keeps the
     machine of the page it came from (a line under its commit), also when carried again from a
     page written on another machine."""
-    out, page = _page(
-        tmp_path,
-        PREVIOUS.replace(
-            "# Results in simulation: Tables 1-4\n",
-            "# Results in simulation: Tables 1-4\n\nProduced by x (this page was written at `a`); "
-            "machine: Old CPU 9000, x86_64, 2 cores, no GPU.\n",
-        ),
-    )
+    out, page = _page(tmp_path, ON_OLD_CPU)
     sec = _section(page, "### Table 2 / 3: single item, PyBullet, segmentation contacts")
     assert sec[sec.index("Run at commit `bbbbbbb`.") + 1] == "Run on Old CPU 9000."
     assert "*mujoco: not run in this session.*" in page  # a not-run block gets no machine
@@ -283,14 +283,7 @@ def test_stress_and_glance_rows_name_where_they_come_from(tmp_path: Path) -> Non
     (res / "stress_mujoco.commit").write_text("ddddddd\n")  # what results.sh writes
     (res / "single_pybullet" / "scenes").mkdir(parents=True)
     (res / "single_pybullet" / "scenes" / "000000.json").write_text("{}")
-    out, page = _page(
-        tmp_path,
-        PREVIOUS.replace(
-            "# Results in simulation: Tables 1-4\n",
-            "# Results in simulation: Tables 1-4\n\nProduced by x (this page was written at `a`); "
-            "machine: Old CPU 9000, x86_64, 2 cores, no GPU.\n",
-        ),
-    )
+    out, page = _page(tmp_path, ON_OLD_CPU)
     rows = [x for x in page.splitlines() if x.startswith("| ")]
     pybullet = "| pybullet (carried over) | 1000 | 990 | 10 | explosion 0 | ok 500 |"
     single = "single_pybullet (carried over: commit `bbbbbbb`, run on Old CPU 9000; a rerun is "
