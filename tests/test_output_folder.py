@@ -150,6 +150,29 @@ def test_output_folder_with_a_long_name_fits_its_temporary_folders(tmp_path, len
     assert _listing(out) == {"r.json": b"second"} and _siblings(out) == []
 
 
+@pytest.mark.parametrize("length", [247, 248, 255])
+def test_the_new_output_kept_aside_for_a_long_name_is_visible_and_survives(tmp_path, length):
+    """Was: for OUT named with 248-255 bytes, `OUT.new` is longer than a file name may be, so
+    the new output kept aside (OUT changed while the command worked) stayed in the hidden
+    `.NAME.xxxx.tmp`, which the error named and the next run removed as a killed command's
+    leftover. Now it is kept as the cut name + hash + `.new` (247 bytes: `OUT.new`), at most
+    255 bytes, and a rerun leaves it."""
+    out = tmp_path / ("n" * length)
+    out.mkdir()
+    (out / "r.json").write_text("old")
+    with pytest.raises(UserError) as e, output_folder(out, markers=("r.json",)) as tmp:
+        (tmp / "r.json").write_text("new")
+        (out / "notes.txt").write_text("mine")  # written by the user while the command works
+    (kept,) = [p for p in tmp_path.iterdir() if p != out]
+    assert str(e.value).endswith(f"the new output kept in {kept}")
+    assert kept.name.endswith(".new") and len(os.fsencode(kept.name)) <= 255
+    assert (kept.name == f"{out.name}.new") is (length == 247)
+    (out / "notes.txt").unlink()
+    with output_folder(out, markers=("r.json",)) as tmp:
+        (tmp / "r.json").write_text("again")
+    assert _listing(kept) == {"r.json": b"new"} and _listing(out) == {"r.json": b"again"}
+
+
 def test_long_names_that_share_the_cut_have_their_own_temporary_folders(tmp_path):
     """The shortened prefixes differ by the hash: a killed build of one (its `.tmp` left) is
     not taken for the other's, which both build at the same time."""

@@ -437,10 +437,12 @@ def _leftovers(folder: Path, where: Path | None = None) -> list[Path]:
 
 def _keep_aside(tmp: Path, target: Path) -> Path:
     """Rename the finished new output ``tmp`` to a free visible name next to it
-    (``OUT.new``, ``OUT.new-2``, ...) so that it survives; returns where it is (``tmp`` itself
-    when even that rename fails)."""
+    (``OUT.new``, ``OUT.new-2``, ...; for a name too long for that, the cut + hash of
+    :func:`_hidden_prefix` in place of ``OUT``) so that it survives; returns where it is
+    (``tmp`` itself when even that rename fails, a hidden folder a rerun removes)."""
+    base = _hidden_prefix(target.name, len(".new-999") - 2)[1:-1]  # the prefix without dots
     for i in range(1, 1000):
-        dest = tmp.parent / (f"{target.name}.new" + (f"-{i}" if i > 1 else ""))
+        dest = tmp.parent / (f"{base}.new" + (f"-{i}" if i > 1 else ""))
         if os.path.lexists(dest):
             continue
         try:
