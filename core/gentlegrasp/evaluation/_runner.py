@@ -721,14 +721,21 @@ def _run_evaluation(
         if new != old:
             atomic_write_text(out / "manifest.json", json.dumps(new, indent=1))
     (out / "scenes").mkdir(exist_ok=True)
-    ident = _folder_id(out)  # from here on, every write checks that OUT is still this folder
-    try:
-        return _run(args, out, workers, progress, echo, kept, ident, session, actors)
-    except BaseException:
-        gone = _folder_id(out) != ident  # moved or deleted: nothing there is this run's
-        if fresh and not gone and not any((out / "scenes").glob("*.json")):
-            _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint: no trace
-        raise
+    # from here on, every write checks that OUT is still this folder; both are held open
+    # meanwhile, so that their inode numbers stay the same where a filesystem makes them up
+    # while it caches a file (FUSE without use_ino)
+    with contextlib.ExitStack() as pins:
+        for p in (out, out / "scenes"):
+            fd = os.open(p, os.O_RDONLY | os.O_DIRECTORY)
+            pins.callback(os.close, fd)
+        ident = _folder_id(out)
+        try:
+            return _run(args, out, workers, progress, echo, kept, ident, session, actors)
+        except BaseException:
+            gone = _folder_id(out) != ident  # moved or deleted: nothing there is this run's
+            if fresh and not gone and not any((out / "scenes").glob("*.json")):
+                _remove_new_run(out, remove_dir=fresh_dir)  # e.g. a missing checkpoint
+            raise
 
 
 def _with_truth(have: dict[str, Any], want: dict[str, Any]) -> tuple[dict[str, Any], bool]:
