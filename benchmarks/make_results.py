@@ -7,8 +7,7 @@ missing or unfinished is listed as such, unless the page being replaced (``--pre
 default ``--out`` itself) has that run's section: then the section is carried over unchanged,
 marked "carried over" with the commit it was run at (and the machine; its at-a-glance and stress
 rows as well), so a partial rerun (``results.sh RUN ...``) refreshes its own runs without
-dropping the others. The paper's numbers are quoted from its
-Tables 1-4.
+dropping the others. The paper's numbers are quoted from its Tables 1-4.
 
 Usage: python benchmarks/make_results.py [--results out/results] [--out docs/results.md]
            [--previous PAGE | --no-previous]
