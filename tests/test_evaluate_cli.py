@@ -208,7 +208,7 @@ def test_workers_is_bounded_as_generate_and_oversubscription_warns(tmp_path, cap
 
     started = []
 
-    def pool(args, out, todo, workers, advance):
+    def pool(args, out, todo, workers, advance, ident):
         started.append(workers)
         raise Stop
 
