@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import click
 import cv2
@@ -407,6 +408,7 @@ def test_detect_heights_any_number(files):
         + ["--heights", ",".join(str(1 + i) for i in range(29)), "--out", files / "bad"]
     )
     assert isinstance(r.exception, UserError) and "1-28" in str(r.exception)
+    assert "got 29 values" in str(r.exception) and "4 code planes of 7" in str(r.exception)
 
 
 def test_detect_margin_and_roi_restrict_centres(files):
@@ -479,3 +481,127 @@ def test_detect_config_heights_roi_threads_checked(files, yaml, message):
     assert isinstance(r.exception, UserError), repr(r.exception)
     assert message in str(r.exception)
     assert not (files / "bad").exists()
+
+
+# ------------------------------------------------ impossible hands, why no grasp, the scale
+def test_detect_gripper_px_one_pixel_at_any_scale(files):
+    """1 px sizes are the engine's minimum: 1 px / 103 px/m * 103 px/m rounds to just under
+    1 px, which the engine used to refuse deep in the scorer."""
+    out = files / "one"
+    r = invoke(
+        ["--depth", files / "depth.png", "--gripper-px", "1,1,1", "--px-per-m", 103, "--out", out]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    tpx = _doc(out)["candidates"][0]["info"]["template_px"]
+    assert tpx == {"half_opening": 0, "half_width": 0, "thickness": 1}
+
+
+def test_detect_gripper_px_hand_larger_than_the_image(files):
+    """A hand that fits in the image at no orientation is refused before scoring; one that
+    fits only diagonally is not."""
+    for value in ("31,7,100", "31,130,3"):  # 231 px long in a 128 x 96 image; 131 px wide
+        r = invoke(["--depth", files / "depth.png", "--gripper-px", value, "--out", files / "b"])
+        assert isinstance(r.exception, UserError), repr(r.exception)
+        msg = str(r.exception)
+        assert msg.startswith(f"--gripper-px {value}: the hand") and "128x96" in msg, msg
+        assert "\n" not in msg and not (files / "b").exists()
+    # 151 px long: more than the width, less than the diagonal (160 px)
+    r = invoke(["--depth", files / "depth.png", "--gripper-px", "141,1,5", "--out", files / "d"])
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    # with missing: free the outside is free space: no refusal
+    (files / "free.yaml").write_text("missing: free\n")
+    r = invoke(
+        ["--depth", files / "depth.png", "--gripper-px", "31,7,100", "--config"]
+        + [files / "free.yaml", "--out", files / "f"]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+
+
+def test_hand_fits_is_necessary_for_a_grasp():
+    """hand_fits False -> the engine finds no grasp even with contact everywhere and no
+    collision inside the image (its outside colliding); a hand well inside -> one."""
+    from gentlegrasp_fge._engine import LevelSpec, encode_levels, evaluate
+    from gentlegrasp_fge._templates import HandTemplates, hand_fits
+
+    shape = (40, 60)
+    for h, g, t, fits in (
+        (10, 3, 2, True),
+        (25, 3, 4, True),
+        (5, 25, 1, True),
+        (30, 3, 6, False),
+        (5, 35, 1, False),
+    ):
+        T = HandTemplates(h, g, t, 8, 1000.0, 0.01)
+        assert hand_fits(T, shape) is fits, (h, g, t)
+        codes = encode_levels([np.ones(shape, bool)], [np.zeros(shape, bool)])
+        peaks, _ = evaluate(codes, [LevelSpec(T)], top_k=1, outside_collision=True)
+        assert bool(peaks) is fits, (h, g, t)
+
+
+REAL = Path(__file__).parent / "data" / "real"
+
+
+@pytest.mark.parametrize(
+    "args, reason",
+    [
+        (["--heights", "0.01,0.02"], "the fingers collide everywhere"),  # metres typed as mm
+        (["--heights", "100"], "no surface rises above the contact level"),
+        (["--roi", "0,0,3,3"], "no grasp centre allowed by --roi / --margin keeps the whole hand"),
+        (["--gripper-px", "5,11,4"], "the opening (5 px) is narrower than the items"),
+    ],
+)
+def test_detect_says_why_no_grasp(tmp_path, args, reason):
+    """The real 320 x 240 frame (a noisy table): each used to say "empty scene"."""
+    out = tmp_path / "none"
+    r = invoke(
+        ["--depth", REAL / "depth_000.png", "--intrinsics", REAL / "intrinsics.json"]
+        + [*args, "--out", out]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    line = r.output.splitlines()[0]
+    assert line.startswith("no grasp found") and reason in line, line
+    assert "empty scene" not in line
+    assert reason in _doc(out)["no_grasp_reason"]
+    if "--heights" in args:
+        assert "fingertip height(s) " + ", ".join(args[1].split(",")[::-1]) + " mm" in line
+
+
+def test_detect_flat_scene_is_still_empty(files):
+    flat = np.full((H, W), 500, np.uint16)
+    cv2.imwrite(str(files / "flat.png"), flat)
+    r = invoke(["--depth", files / "flat.png", "--px-per-m", 300, "--out", files / "e"])
+    assert "(empty scene at this grasp height)" in r.output
+
+
+def test_detect_gripper_px_opening_wider_than_the_gripper_warns(files, monkeypatch, capsys):
+    """With an image scale, an opening wider than GripperSpec's stroke warns (stderr, one
+    line) and still runs; without one the summary gives the opening in pixels."""
+    from _cli_helpers import run_with_detect
+
+    from gentlegrasp.types import GripperSpec
+
+    d = files / "depth.png"
+    stroke_px = GripperSpec().max_opening * 300
+    wide = f"{int(stroke_px) + 3},7,3"  # 45 px at 300 px/m: 150 mm
+    code, out, err = run_with_detect(
+        ["detect", "--depth", d, "--px-per-m", 300, "--gripper-px", wide, "--out", files / "w"],
+        monkeypatch,
+        capsys,
+    )
+    assert code == 0, err
+    warn = [ln for ln in err.splitlines() if ln.startswith("warning:")]
+    assert len(warn) == 1 and "150 mm, wider than the 2F-140's 140 mm stroke" in warn[0], err
+    assert "opening 150 mm" in out
+    code, out, err = run_with_detect(
+        ["detect", "--depth", d, "--px-per-m", 300, "--gripper-px", "31,7,3", "--out", files / "n"],
+        monkeypatch,
+        capsys,
+    )
+    assert code == 0 and "warning" not in err, err
+    code, out, err = run_with_detect(
+        ["detect", "--depth", d, "--gripper-px", "59,7,3", "--out", files / "m"],
+        monkeypatch,
+        capsys,
+    )
+    assert code == 0 and "warning" not in err, err  # nominal scale: mm are meaningless
+    assert "opening 59 px (no image scale" in out and "mm," not in out.split("opening")[1][:40]

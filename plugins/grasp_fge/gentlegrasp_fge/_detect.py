@@ -148,19 +148,24 @@ def parse_heights(value: Any) -> list[float]:
     """``--heights``: fingertip heights above the support in millimetres, e.g. ``10,20,30``;
     returns metres."""
     what = f"1-{_MAX_HEIGHTS} distinct positive millimetres above the support, e.g. 10,20,30"
+    many = (
+        f" (at most {_MAX_HEIGHTS}: the FGE engine packs the heights into 4 code planes of 7 "
+        "levels, warped together per orientation; run detect again for more)"
+    )
     parts = value.split(",") if isinstance(value, str) else list(value)
     try:
         mm = [float(p) for p in parts]
     except (TypeError, ValueError):
         raise UserError(f"--heights {value!r}: expected {what}") from None
     if not mm or len(mm) > _MAX_HEIGHTS or len(set(mm)) != len(mm):
-        raise UserError(f"--heights {value!r}: expected {what}")
+        why = many if len(mm) > _MAX_HEIGHTS else ""
+        raise UserError(f"--heights {value!r}: got {len(mm)} values; expected {what}{why}")
     if not all(math.isfinite(h) and 0 < h <= 10000 for h in mm):
         raise UserError(f"--heights {value!r}: expected {what} (at most 10000 mm)")
     return [h / 1000.0 for h in mm]
 
 
-_MAX_HEIGHTS = 28  # the engine's limit (gentlegrasp_fge._engine.MAX_LEVELS)
+_MAX_HEIGHTS = 28  # the engine's limit (gentlegrasp_fge._engine.MAX_LEVELS: 4 planes x 7)
 
 
 def check_region(
@@ -377,6 +382,99 @@ def _needs_stiffness(scorer: str) -> str:
     )
 
 
+def _check_hand_px(value: Any, gripper: Any, options: Any, shape: tuple[int, int]) -> None:
+    """``--gripper-px`` against the engine: its templates at the fixed scale (at least
+    :data:`._templates.MIN_OPENING_PX`, by the engine's own :func:`make_templates`) and, when
+    cells outside the image collide, a hand that fits inside the image at some orientation
+    (:func:`._templates.hand_fits`)."""
+    from ._templates import MIN_OPENING_PX, hand_fits, make_templates
+
+    H, W = shape
+    try:
+        T = make_templates(gripper, px_per_m=options.px_per_m, orientations=options.orientations)
+    except ValueError as e:
+        raise UserError(
+            f"--gripper-px {value}: {e}; expected sizes of at least {MIN_OPENING_PX:g} px"
+        ) from None
+    if options.missing == "collision" and not hand_fits(T, (H, W)):
+        length = 2 * (T.half_opening + T.thickness) + 1
+        raise UserError(
+            f"--gripper-px {value}: the hand (opening and both fingers {length} px long, "
+            f"{2 * T.half_width + 1} px wide) fits inside the {W}x{H} image at none of the "
+            f"{T.orientations} orientations, and the image's outside collides (missing: "
+            "collision): expected opening + 2 x finger_thickness and finger_width that fit in "
+            "the image"
+        )
+
+
+def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
+    """Why an FGE scorer (one with :meth:`FGEScorer.prepare`) found no grasp, as far as a few
+    cheap checks tell; None for other scorers. Runs only when there is no grasp: the frame is
+    prepared again and the engine asked for one grasp with parts of the conditions lifted
+    (real images: the scorer's own filters removed them; no collisions: the fingers collide;
+    contact everywhere: the hand never fits around an allowed centre)."""
+    import numpy as np
+
+    from ._engine import encode_levels, evaluate
+
+    o = getattr(sc, "options", None)
+    if not hasattr(sc, "prepare") or not hasattr(o, "missing") or not hasattr(sc, "_centres"):
+        return None
+    try:
+        prep = sc.prepare(frame, S, gripper)
+    except ValueError:
+        return None
+    if prep is None:
+        return "empty scene at this grasp height"
+    if prep.support is not None:
+        mm = ", ".join(f"{(prep.support - t) * 1000:.4g}" for t in prep.tips)
+        where = f"at fingertip height(s) {mm} mm above the support"
+    else:
+        where = "at this grasp height"
+    if not any(c.any() for c in prep.contacts):
+        return (
+            f"no surface rises above the contact level {where} (the pads reach "
+            f"{gripper.grasp_depth * 1000:g} mm above the fingertips)"
+        )
+    centres = sc._centres(frame.shape)
+
+    def found(contacts: list, collisions: list) -> bool:
+        peaks, _ = evaluate(
+            encode_levels(contacts, collisions),
+            prep.levels,
+            top_k=1,
+            outside_collision=o.missing == "collision",
+            centres=centres,
+        )
+        return bool(peaks)
+
+    if found(prep.contacts, prep.collisions):
+        return "the scorer's own filters (e.g. slip_max_ratio, its gates) removed every grasp"
+    free = [np.zeros_like(c) for c in prep.contacts]
+    if not found(prep.contacts, free):
+        T = prep.levels[0].templates
+        if not found([np.ones_like(c) for c in prep.contacts], free):
+            region = " allowed by --roi / --margin" if centres is not None else ""
+            return (
+                f"no grasp centre{region} keeps the whole hand "
+                f"({2 * (T.half_opening + T.thickness) + 1} x {2 * T.half_width + 1} px) "
+                "inside the image, whose outside collides (missing: collision)"
+            )
+        return f"the contact never fills min_contact {o.min_contact:g} of the contact template"
+    above = max(float(np.mean(c)) for c in prep.collisions)
+    if above >= 0.9:
+        return (
+            f"{above:.0%} of the image is above the fingertips {where}: the fingers collide "
+            "everywhere (heights are millimetres above the support)"
+        )
+    T = prep.levels[0].templates
+    return (
+        f"every grasp with contact puts a finger on a surface above the fingertips {where}: "
+        f"the opening ({2 * T.half_opening + 1} px) is narrower than the items, or the fingers "
+        f"({2 * T.half_width + 1} px wide) wider than the gaps between them"
+    )
+
+
 def run_detect(
     *,
     depth: Path,
@@ -445,6 +543,8 @@ def run_detect(
     ):
         raise UserError(f"--threads {threads!r}: expected a whole number 1-64")
     gpx = parse_gripper_px(gripper_px) if gripper_px is not None else None
+    nominal = False  # the image scale is NOMINAL_PX_PER_M (--gripper-px without a scale)
+    warnings: list[str] = []
     heights_m = parse_heights(heights) if heights is not None else None
     out = Path(out)
     inputs = [depth, rgb, stiffness, intrinsics, config, checkpoint]
@@ -493,6 +593,7 @@ def run_detect(
                 f"--gripper-px gives the opening and finger sizes in pixels, but {where}"
                 f"{', '.join(mixed)} also set{'s' if len(mixed) == 1 else ''} them in metres; give one of the two"
             )
+        nominal = px_per_m is None and intrinsics is None
         if px_per_m is not None:
             scale = float(px_per_m)
         elif intrinsics is not None:
@@ -520,6 +621,13 @@ def run_detect(
                     f"--gripper-px {gripper_px!r}: {v} px at {scale:.4g} px/m is {gripper_opts[k]:.3g} m "
                     f"({k}); at most 1 m (give --px-per-m or --intrinsics for the image scale)"
                 )
+        stroke = GripperSpec().max_opening  # the default gripper's (Robotiq 2F-140)
+        if not nominal and gripper_opts["max_opening"] > stroke:
+            warnings.append(
+                f"--gripper-px {gripper_px}: opening {open_w} px at {scale:.4g} px/m is "
+                f"{gripper_opts['max_opening'] * 1000:.0f} mm, wider than the 2F-140's "
+                f"{stroke * 1000:.0f} mm stroke (fine for a gripper of your own)"
+            )
     if px_per_m is not None:
         opts.setdefault("px_per_m", px_per_m)
     cli: dict[str, Any] = {}
@@ -565,6 +673,8 @@ def run_detect(
         gripper = GripperSpec(**g.model_dump())
     except ValueError as e:
         raise UserError(f"{gwhere}: {e}") from None
+    if gpx is not None:
+        _check_hand_px(gripper_px, gripper, options, (H, W))
 
     calls = StageCalls({"scorer": stage_who(entry, get_registry())})
     args = () if entry.config is None else (options,)
@@ -611,6 +721,7 @@ def run_detect(
         if heights is not None and isinstance(cause, ValueError) and msg.startswith("height"):
             raise UserError(f"--heights {heights}: {msg}") from None  # the FGE scorers' check
         raise
+    reason = _no_grasp_reason(sc, frame, S, gripper) if not cands else None
 
     picture = out / "grasps.png"
     files: dict[str, bytes] = {}
@@ -628,11 +739,16 @@ def run_detect(
         "intrinsics": K.to_dict(),
         "options": options.model_dump() if options is not None else {},
         "gripper_px": None if gpx is None else list(gpx),
+        "nominal_scale": nominal,
         "gripper": g.model_dump(),
         "picture": str(picture),
         "drawn": min(draw_top, len(cands)),
         "candidates": [c.to_dict() for c in cands],
     }
+    if reason is not None:
+        doc["no_grasp_reason"] = reason
+    if warnings:
+        doc["warnings"] = warnings
     if est is not None and S is not None:
         import io
 
@@ -807,15 +923,22 @@ def detect_command(**kwargs: Any) -> None:
     """Detect grasps in a depth image file (at most 8 MP); writes candidates.json and grasps.png
     to --out."""
     doc = run_detect(**kwargs)
+    for w in doc.get("warnings", []):
+        click.echo(f"warning: {w}", err=True)
     cands = doc["candidates"]
-    if not cands and "heights" in doc["options"]:  # the FGE scorers: grasp heights
-        click.echo(f"no grasp found in {kwargs['depth']} (empty scene at this grasp height)")
+    if not cands and doc.get("no_grasp_reason"):  # the FGE scorers: why, where known
+        click.echo(f"no grasp found in {kwargs['depth']} ({doc['no_grasp_reason']})")
     elif not cands:
         click.echo(f"no grasp found in {kwargs['depth']} (scorer {doc['scorer']!r} returned none)")
     else:
         b = cands[0]
+        if doc.get("nominal_scale"):  # --gripper-px alone: the metres are nominal, not the pixels
+            px = doc["gripper_px"][0]
+            opening = f"opening {px} px (no image scale: --intrinsics / --px-per-m give mm)"
+        else:
+            opening = f"opening {b['opening_m'] * 1000:.0f} mm"
         click.echo(
             f"{len(cands)} grasp(s); best at row {b['row']}, col {b['col']}, angle {b['angle_deg']:.1f} deg, "
-            f"opening {b['opening_m'] * 1000:.0f} mm, depth {b['depth_m']:.3f} m, score {b['score']:.4f}"
+            f"{opening}, depth {b['depth_m']:.3f} m, score {b['score']:.4f}"
         )
     click.echo(f"wrote {Path(kwargs['out']) / 'candidates.json'} and {doc['picture']}")

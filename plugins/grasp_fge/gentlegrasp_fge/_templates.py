@@ -11,7 +11,19 @@ from gentlegrasp.types import GripperSpec
 
 from ._lattice import orientation_angles
 
-__all__ = ["HandTemplates", "box3_widths", "gaussian_weights", "make_templates", "smoothing_kernel"]
+__all__ = [
+    "MIN_OPENING_PX",
+    "HandTemplates",
+    "box3_widths",
+    "gaussian_weights",
+    "hand_fits",
+    "make_templates",
+    "smoothing_kernel",
+]
+
+#: The smallest opening the contact template takes, pixels (``2h + 1`` with ``h >= 0``); a
+#: finger is at least one pixel wide (``g >= 0``) and thick (``t >= 1``) by rounding.
+MIN_OPENING_PX = 1.0
 
 
 @dataclass(frozen=True)
@@ -101,7 +113,9 @@ def make_templates(
             f"opening: expected {gripper.min_opening}-{gripper.max_opening} m for this gripper, got {op}"
         )
     open_px = op * px_per_m
-    if open_px < 1.0:
+    # a relative tolerance: an opening of N px converted to metres and back (``--gripper-px``)
+    # may come out one rounding step below N
+    if open_px * (1.0 + 1e-9) < MIN_OPENING_PX:
         raise ValueError(
             f"opening: {op} m is {open_px:.3g} px at {px_per_m:.4g} px/m; the contact template needs "
             "at least one pixel (check the intrinsics / px_per_m)"
@@ -110,6 +124,27 @@ def make_templates(
     g = max(0, int(round((gripper.finger_width * px_per_m - 1.0) / 2.0)))
     t = max(1, int(round(gripper.finger_thickness * px_per_m)))
     return HandTemplates(h, g, t, int(orientations), float(px_per_m), op)
+
+
+def hand_fits(templates: HandTemplates, shape: tuple[int, int]) -> bool:
+    """Whether the whole hand (contact template and both fingers, ``2 (h + t) + 1`` lattice
+    cells along the closing direction, ``2g + 1`` across) can lie inside an (H, W) image at one
+    of its orientations at least: a necessary condition for any grasp when cells outside the
+    image collide (``missing: collision``). At orientation k the cells span
+    ``|c| (2 (h + t)) + |s| (2g)`` pixels in x and ``|s| (2 (h + t)) + |c| (2g)`` in y
+    (``c, s`` the quantised cosine and sine of :mod:`._lattice`), and the sampled pixels of a
+    span of ``x`` pixels cover more than ``x`` columns: the hand needs ``x < W`` and ``y < H``.
+    False only when no orientation passes, so a hand that could fit is never refused."""
+    from ._lattice import FRAC, quantized_rotation
+
+    H, W = shape
+    length = 2 * (templates.half_opening + templates.thickness)
+    width = 2 * templates.half_width
+    for a in templates.angles:
+        cq, sq = (abs(v) / FRAC for v in quantized_rotation(float(a)))
+        if cq * length + sq * width < W and sq * length + cq * width < H:
+            return True
+    return False
 
 
 #: Largest Gaussian sigma the engine smooths with, pixels (a 1801-pixel kernel).
