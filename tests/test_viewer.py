@@ -518,6 +518,62 @@ def test_detect_output_with_and_without_the_depth_file(tmp_path):
         open_folder(out)
 
 
+@pytest.mark.parametrize("fmt", ["npy", "tiff", "int_npy", "height8"])
+def test_detect_output_of_any_depth_format_has_its_point_cloud(tmp_path, fmt):
+    """`view` re-reads a detect output's depth with read_depth and the scale options detect
+    recorded: .npy / float TIFF (metres), an integer .npy with --depth-scale and an 8-bit
+    height map (--height-scale / --camera-height), not only 16-bit PNGs."""
+    import cv2
+    from click.testing import CliRunner
+
+    from gentlegrasp.depthio import read_depth
+    from gentlegrasp_fge._detect import detect_command
+
+    mm = cv2.imread(str(Path(__file__).parent / "data" / "real" / "depth_000.png"), -1)
+    metres = np.where(mm > 0, mm.astype(np.float32) / 1000, np.nan).astype(np.float32)
+    extra: list = []
+    if fmt == "npy":
+        src = tmp_path / "d.npy"
+        np.save(src, metres)
+    elif fmt == "tiff":
+        src = tmp_path / "d.tiff"
+        assert cv2.imwrite(str(src), np.nan_to_num(metres, nan=0.0))
+    elif fmt == "int_npy":
+        src = tmp_path / "d_tenth_mm.npy"
+        np.save(src, mm.astype(np.int32) * 10)
+        extra = ["--depth-scale", 0.0001]
+    else:
+        src = tmp_path / "h8.png"
+        top = float(np.nanmin(metres))
+        assert cv2.imwrite(str(src), np.clip((0.65 - np.nan_to_num(metres, nan=0.65)) / 0.002,
+                                             0, 255).astype(np.uint8))  # fmt: skip
+        extra = ["--height-scale", 0.002, "--camera-height", 0.65]
+        assert top > 0
+    out = tmp_path / "det"
+    r = CliRunner().invoke(
+        detect_command,
+        [str(a) for a in ["--depth", src, "--px-per-m", 400, *extra, "--out", out]],
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    sc = open_folder(out).scene("detect")
+    assert sc.note.startswith(f"depth from {src}"), sc.note
+    opts = {"depth_scale": 0.0001} if fmt == "int_npy" else {}
+    if fmt == "height8":
+        opts = {"height_scale": 0.002, "camera_height": 0.65}
+    want, _ = read_depth(src, **opts)
+    np.testing.assert_array_equal(sc.arrays["depth"], want)
+    assert np.nanmax(want) - np.nanmin(want) > 0.05  # not a flat plane
+    # an output written before detect recorded depth_read: the scales come from depth_kind
+    doc = json.loads((out / "candidates.json").read_text())
+    del doc["depth_read"]
+    (out / "candidates.json").write_text(json.dumps(doc))
+    np.testing.assert_array_equal(open_folder(out).scene("detect").arrays["depth"], want)
+    # an unreadable input now: the flat plane, saying why
+    src.write_bytes(b"not a depth image")
+    sc = open_folder(out).scene("detect")
+    assert "cannot be read again" in sc.note and "image plane" in sc.note, sc.note
+
+
 def _write_evaluation(root, *, with_frame=True):
     """A hand-made evaluation folder (the layout of gentlegrasp.evaluation._runner): scene 0
     with its frame (npz) and two scorers' attempts, scene 1 without a frame."""

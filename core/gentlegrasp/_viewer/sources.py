@@ -10,10 +10,11 @@ Layouts (see docs/viewer.md):
   ``SCENE/frame.npz``).
 * **demo** (``gentlegrasp demo --out``): ``demo.json`` + ``scenes/`` (a collection).
 * **detect** (``gentlegrasp detect --out``): ``candidates.json`` + ``grasps.png``; the depth is
-  re-read from the recorded input file when it is a 16-bit PNG still found there, else the
-  candidates are shown above a flat image plane textured with ``grasps.png`` (shrunk to the
-  depth's size; grey by height, with a note, when it is missing or broken); ``stiffness.npy``
-  is the estimated map.
+  re-read from the recorded input file when it is still found there, by
+  :func:`gentlegrasp.depthio.read_depth` with the scale options detect used (every format
+  detect reads), else the candidates are shown above a flat image plane textured with
+  ``grasps.png`` (shrunk to the depth's size; grey by height, with a note, when it is missing
+  or broken); ``stiffness.npy`` is the estimated map.
 * **evaluation** (``gentlegrasp evaluate grasps --out``): ``manifest.json``
   (``gentlegrasp.evaluate/1``) + ``scenes/NNNNNN.json``; every attempt of a scene (scorer x
   estimator) is a pick, its attempts in order its candidates, each with its grasp and outcome;
@@ -259,7 +260,50 @@ def _is_evaluation(manifest: Path) -> bool:
     return _read_json_object(manifest).get("format") == EVAL_FORMAT
 
 
-_KIND_16 = re.compile(r"16-bit depth x ([0-9.eE+-]+) m")
+_KIND_INT = re.compile(r"[0-9]+-bit depth x ([0-9.eE+-]+) m")
+_KIND_8 = re.compile(r"8-bit height map x ([0-9.eE+-]+) m, camera ([0-9.eE+-]+) m")
+_READ_KEYS = ("depth_scale", "height_scale", "camera_height")
+
+
+def _depth_read_options(doc: dict) -> dict:
+    """The :func:`gentlegrasp.depthio.read_depth` options a detect output's depth was read
+    with: its ``depth_read`` (numbers only), or, in older outputs, those its ``depth_kind``
+    names (an integer image's scale, an 8-bit height map's scale and camera height)."""
+    rec = doc.get("depth_read")
+    if isinstance(rec, dict):
+        return {
+            k: float(v)
+            for k, v in rec.items()
+            if k in _READ_KEYS and isinstance(v, (int, float)) and not isinstance(v, bool)
+        }
+    kind = str(doc.get("depth_kind", ""))
+    try:
+        if m := _KIND_8.search(kind):
+            return {"height_scale": float(m.group(1)), "camera_height": float(m.group(2))}
+        if m := _KIND_INT.search(kind):
+            return {"depth_scale": float(m.group(1))}
+    except ValueError:
+        pass
+    return {}
+
+
+def _detect_depth(root: Path, doc: dict, H: int, W: int) -> tuple[np.ndarray | None, str]:
+    """The depth a detect output was made from, re-read from its ``depth_file`` as detect read
+    it, or None and why not (not found, unreadable now, another size)."""
+    from ..depthio import read_depth
+
+    recorded = str(doc.get("depth_file") or "")
+    src = _find_input(root, recorded) if recorded else None
+    if src is None:
+        return None, f"the depth input {recorded or '(none recorded)'} was not found"
+    try:
+        depth, _ = read_depth(src, what="depth_file", **_depth_read_options(doc))
+    except UserError as e:
+        return None, f"the depth input cannot be read again ({' '.join(str(e).split())})"
+    if depth.shape != (H, W):
+        h, w = depth.shape
+        return None, f"the depth input {src} is {w}x{h}, not the recorded {W}x{H}"
+    return depth, f"depth from {src}"
 
 
 def _find_input(root: Path, recorded: str) -> Path | None:
@@ -287,7 +331,6 @@ def _read_image(path: Path, flags: int) -> np.ndarray | None:
 
 def load_detect(root: Path) -> Scene:
     """A detect output as a scene (see the module docstring)."""
-    import cv2
     from pydantic import ValidationError
 
     from ..config import GripperConfig
@@ -312,21 +355,13 @@ def load_detect(root: Path) -> Scene:
         raise UserError(f"{cj}: intrinsics: {e}") from None
     H, W = K.height, K.width
     rgb, pic_note = _detect_picture(root, H, W)
-    depth, note = None, ""
-    m = _KIND_16.search(str(doc.get("depth_kind", "")))
-    src = _find_input(root, str(doc.get("depth_file", ""))) if doc.get("depth_file") else None
-    if m and src is not None:
-        raw = _read_image(src, cv2.IMREAD_UNCHANGED)
-        if raw is not None and raw.shape == (H, W) and raw.dtype == np.uint16:
-            depth = raw.astype(np.float32) * np.float32(float(m.group(1)))
-            depth[raw == 0] = np.nan
-            note = f"depth from {src}"
+    depth, note = _detect_depth(root, doc, H, W)
     if depth is None:
         z = float(np.median([c["depth_m"] for c in cands])) if cands else 0.5
         depth = np.full((H, W), z, np.float32)
         note = (
-            "the depth input was not found (or is not a 16-bit PNG): the candidates are shown "
-            f"above a flat image plane at {z:.3f} m textured with grasps.png"
+            f"{note}: the candidates are shown above a flat image plane at {z:.3f} m textured "
+            "with grasps.png"
         )
     if rgb is None:  # no usable picture: grey by height (near is light), as an evaluation's
         rgb = grey_by_height(depth)

@@ -730,6 +730,12 @@ def run_detect(
         "scorer": scorer,
         "depth_file": str(depth),
         "depth_kind": depth_kind,
+        # how the depth file was read (gentlegrasp.depthio.read_depth): `view` reads it again
+        "depth_read": {
+            "depth_scale": depth_scale,
+            "height_scale": height_scale,
+            "camera_height": camera_height,
+        },
         "missing_pixels": n_missing,
         "inpainted": bool(inpaint and n_missing),
         "rgb_file": None if rgb is None else str(rgb),
