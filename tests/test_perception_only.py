@@ -129,9 +129,13 @@ def test_one_file_writes_the_usual_layout_and_feeds_detect(tmp_path, capsys, mon
     assert code == 0, stdout + err
     assert (out / "result.json").is_file() and (out / "frame.npz").is_file()
     res = json.loads((out / "result.json").read_text())
-    # run's depth_mm.png goes straight into detect and gives the same best grasp
+    # run's depth_mm.png and intrinsics.json go straight into detect (the line docs/fge.md
+    # gives) and give the same best grasp
+    assert res["intrinsics_json"] == "intrinsics.json"
+    K = json.loads((out / "intrinsics.json").read_text())
+    assert json.loads((DATA / "intrinsics.json").read_text()) == K
     code, stdout, err = call(
-        ["detect", "--depth", out / "depth_mm.png", "--intrinsics", DATA / "intrinsics.json"]
+        ["detect", "--depth", out / "depth_mm.png", "--intrinsics", out / "intrinsics.json"]
         + ["--inpaint", "--out", tmp_path / "det"],
         capsys,
     )

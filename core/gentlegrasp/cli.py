@@ -220,8 +220,8 @@ def _warn_failed_plugins() -> None:
     help="Port of --view (0 = any free port; a taken one moves to the next free one).",
 )
 def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port: int) -> None:
-    """Run the pipeline of CONFIG and write OUT/result.json, OUT/frame.npz, OUT/depth_mm.png
-    and pictures. A sensor that replays several recorded frames (``files``, no backend) writes
+    """Run the pipeline of CONFIG and write OUT/result.json, OUT/frame.npz, OUT/depth_mm.png,
+    OUT/intrinsics.json (for `detect --intrinsics`) and pictures. A sensor that replays several recorded frames (``files``, no backend) writes
     them to OUT/frame_000/, OUT/frame_001/, ...
 
     Each step prints its time as it finishes; browse the result with `gentlegrasp view OUT`

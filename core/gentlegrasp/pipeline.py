@@ -93,6 +93,7 @@ RUN_FILES = (
     "result.json",
     "frame.npz",
     "depth_mm.png",
+    "intrinsics.json",
     "rgb.png",
     "depth.png",
     "stiffness.png",
@@ -889,9 +890,14 @@ class Pipeline:
             )
         d["frame"] = "frame.npz"
         write_frame(out / "frame.npz", result.frame, result.stiffness)
-        # the captured depth as a 16-bit PNG in mm: `gentlegrasp detect --depth` reads it
+        # the captured depth as a 16-bit PNG in mm and its camera intrinsics as the JSON
+        # `--intrinsics` reads: `gentlegrasp detect --depth OUT/depth_mm.png --intrinsics
+        # OUT/intrinsics.json` takes the frame as it is
         write_depth_png(out / "depth_mm.png", result.frame.depth)
         d["depth_mm"] = "depth_mm.png"
+        K = result.frame.intrinsics.to_dict()
+        atomic_write_text(out / "intrinsics.json", json.dumps(K, indent=1))
+        d["intrinsics_json"] = "intrinsics.json"
         d["gripper"] = dataclasses.asdict(self.gripper)
         atomic_write_text(out / "result.json", json.dumps(d, indent=1))
 
