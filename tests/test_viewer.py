@@ -390,6 +390,34 @@ def test_a_new_page_gets_the_scene_before_the_panel(tmp_path, server_of):
     assert "rank 0" in v.info.content and "success** yes" in v.outcome.content
 
 
+def test_the_camera_buttons_move_the_camera_under_the_view_lock(tmp_path, server_of):
+    """The Camera buttons (framed / top / side / sensor) call ``set_view`` holding
+    ``view.lock``, as every other caller does (a scene switch, under the lock, replaces the
+    views it reads): while another thread holds the lock, a click waits for it (review 11:
+    it ran at once)."""
+    import threading
+    from types import SimpleNamespace
+
+    from viser import GuiEvent
+
+    _, h = server_of(write_synthetic_run(tmp_path / "syn", width=64, height=48, n=2))
+    v = h["view"]
+    calls, called = [], threading.Event()
+
+    def spy(which, clients=None):
+        calls.append(which)
+        called.set()
+
+    v.set_view = spy  # the button's callback looks it up on the view
+    event = GuiEvent(client=None, client_id=None, target=SimpleNamespace(value="top"))
+    click = threading.Thread(target=lambda: [cb(event) for cb in v.view_btn._impl.update_cb])
+    with v.lock:
+        click.start()
+        assert not called.wait(0.5), "the click moved the camera without the view's lock"
+    assert called.wait(10) and calls == ["top"]
+    click.join(10)
+
+
 def test_a_scene_switch_keeps_the_view_settings_and_resets_density_and_scorer(tmp_path, server_of):
     ev = _two_scene_collection(tmp_path)
     _, h = server_of(ev)

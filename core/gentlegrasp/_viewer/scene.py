@@ -332,7 +332,8 @@ class SceneView:
 
         @self.view_btn.on_click
         def _(event: Any) -> None:
-            self.set_view(event.target.value, [event.client] if event.client else None)
+            with self.lock:  # like every other caller: a scene switch replaces the views
+                self.set_view(event.target.value, [event.client] if event.client else None)
 
     def _on_update(self, handle: Any, fn: Any) -> None:
         """Call ``fn()`` when ``handle`` changes, except while the panel is being set from the
