@@ -8,7 +8,8 @@ most UNDER_PANEL of its pixels under it) and its bounding box covers at least SC
 the canvas part left of the panel (no zooming), the page is framed for its own canvas, the
 camera frustum is in view (its corners
 projected with the page's camera inside the canvas left of the panel, no scene pixel on the
-canvas' border), clicking the Rank slider changes which gripper is
+canvas' border), viser's software-WebGL notification is shown short (over no scene pixel) and
+closes by itself, clicking the Rank slider changes which gripper is
 highlighted (a pixel difference in the canvas, and back again), clicking a candidate's
 gripper in the 3D canvas selects it (at the server, in the panel and on the canvas), and choosing a stiffness
 colour map in the dropdown changes the image. The screenshots are kept as artifacts in
@@ -33,7 +34,7 @@ from gentlegrasp._viewer.browser import (
     find_chromium,
     screenshot,
 )
-from gentlegrasp._viewer.scene import VIEW_FOV, canvases
+from gentlegrasp._viewer.scene import SOFTWARE_NOTICE, SOFTWARE_NOTICE_S, VIEW_FOV, canvases
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.viewer import serve
 
@@ -47,6 +48,10 @@ UNDER_PANEL = 0.005
 DIFF = 40
 
 pytestmark = pytest.mark.timeout(120)
+
+#: JavaScript: [left, top, right, bottom, text] (CSS pixels) of each notification shown.
+NOTICES_JS = """() => [...document.querySelectorAll('.mantine-Notification-root')].map((e) => {
+  const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom, e.innerText]; })"""
 
 ARTIFACTS = (
     Path(
@@ -160,6 +165,18 @@ def test_viewer_in_chromium(tmp_path):
             page.goto(f"http://127.0.0.1:{server.get_port()}/")
             page.add_style_tag(content=CANVAS_ONLY)
             page.wait_for_selector("canvas")
+            # viser's software-WebGL notification, shortened once the page has connected:
+            # readable (its title and text shown) and, checked below, over no scene pixel
+            # (viser's own, 8 lines tall, covered the frustum's apex: 879 scene pixels);
+            # it closes by itself (checked at the end)
+            title, body = SOFTWARE_NOTICE
+
+            def notice():
+                return [n for n in page.evaluate(NOTICES_JS) if title in n[4]]
+
+            _wait_for(lambda: len(notice()) == 1, "the short software-WebGL notice", 20)
+            x0, y0, x1, y1, text = notice()[0]
+            assert body in text and "detected" not in text, text
 
             def drawn() -> bool:
                 img = _canvas(page, shots / "load.png")
@@ -205,6 +222,10 @@ def test_viewer_in_chromium(tmp_path):
             assert (xy[:, 1] >= 0).all() and (xy[:, 1] < Hc).all(), xy[:, 1]
             border = np.concatenate([scene[0], scene[-1], scene[:, 0], scene[:, -1]])
             assert not border.any(), f"{border.sum()} border pixels show the scene"
+            # the software-WebGL notice (read as the page connected) is over no scene pixel
+            covered = scene[int(y0) : int(np.ceil(y1)), int(x0) : int(np.ceil(x1))].sum()
+            assert covered == 0, f"the software-WebGL notice covers {covered} scene pixels"
+            screenshot(page, shots / "load_notice.png")  # the page as loaded, for a person
 
             # the Rank slider, clicked with the mouse (arrow keys would also turn the camera)
             # (its track container: the slider's root is a few pixels larger on every side,
@@ -244,6 +265,11 @@ def test_viewer_in_chromium(tmp_path):
                 d = _changed(img0, img2).mean()
                 assert d > 0.02, f"colouring by {mode} changed only {d:.2%} of the canvas"
             screenshot(page, shots / "panel.png")  # with the GUI, for a person to look at
+            _wait_for(
+                lambda: not page.evaluate(NOTICES_JS),
+                "the software-WebGL notice to close by itself",
+                SOFTWARE_NOTICE_S + 5,
+            )
     finally:
         server.stop()
         shutil.copytree(shots, ARTIFACTS, dirs_exist_ok=True)

@@ -48,6 +48,17 @@ PANEL_PX = 350
 #: Narrower canvases (viser's mobile layout, below Mantine's xs breakpoint of 36 em) show the
 #: panel as a bottom sheet: the whole width is framed.
 PANEL_MIN_CANVAS_PX = 576
+#: viser's client shows its own notification when the page's WebGL is a software renderer
+#: (``BrowserWarning.tsx``: this id, at the canvas' top left, 8 lines tall, never closing on
+#: its own): at 1000 x 700 it covered the framed camera frustum's apex. Every page is sent an
+#: update of it (a no-op where the page has none: Mantine updates only a notification that is
+#: shown): the same notice in two lines, above the framed scene, and closing after
+#: ``SOFTWARE_NOTICE_S`` (or with its close button).
+SOFTWARE_NOTICE_ID = "webgl-software-rendering"
+SOFTWARE_NOTICE = ("Software WebGL (no GPU)", "The 3D view draws slower than on a GPU.")
+#: Seconds the shortened notice stays (from the page's connection; after a cold page load
+#: has settled, so the viewer benchmark's judged frames do not see it close).
+SOFTWARE_NOTICE_S = 10.0
 #: The canvas assumed until a page reports its own (viser's initial camera, "Reset View").
 DEFAULT_CANVAS = (1200, 800)
 
@@ -1025,8 +1036,36 @@ def track_canvases(server: Any) -> None:
         frame(client, client.camera)
 
 
+def shorten_software_notice(server: Any) -> None:
+    """Once per server: send each page that connects the shortened, self-closing form of
+    viser's software-WebGL notification (``SOFTWARE_NOTICE_ID``)."""
+    if getattr(server, "_gentlegrasp_notice", False):
+        return
+    server._gentlegrasp_notice = True
+    from viser import _messages
+
+    title, body = SOFTWARE_NOTICE
+    props = _messages.NotificationProps(
+        title=title,
+        body=body,
+        loading=False,
+        with_close_button=True,
+        auto_close_seconds=SOFTWARE_NOTICE_S,
+        color="orange",
+    )
+
+    @server.on_client_connect
+    def _(client: Any) -> None:
+        # viser has no public handle for a notification its client made; this is the
+        # message a NotificationHandle sends on an update, addressed by the client's id
+        client._websock_connection.queue_message(
+            _messages.NotificationUpdateMessage(SOFTWARE_NOTICE_ID, props)
+        )
+
+
 def build(server: Any, col: Collection) -> SceneView:
     """Populate ``server`` with the viewer for ``col``; returns the state (its GUI handles)."""
     track_canvases(server)
+    shorten_software_notice(server)
     server._gentlegrasp_view = view = SceneView(server, col)
     return view
