@@ -31,7 +31,6 @@ With ``--scale 1 1 --hardness-jitter 0`` every variant has its parent's geometry
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -39,6 +38,10 @@ from typing import Any
 
 import numpy as np
 import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _args import ArgumentParser, check_out_file, int_range, seed_type  # noqa: E402
 
 #: the shipped training catalog, the only parent file
 TRAIN_CATALOG = Path(__file__).resolve().parents[1] / "core/gentlegrasp/world/items/train.yaml"
@@ -203,10 +206,12 @@ def write_variants(path: Path, data: dict[str, Any], header: str = "") -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="item_variants.py", description=__doc__.split("\n\n")[0])
+    ap = ArgumentParser(prog="item_variants.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, required=True, help="catalog YAML to write")
-    ap.add_argument("--per-item", type=int, default=4, help="variants per train item [4]")
-    ap.add_argument("--seed", type=int, default=0, help="random seed [0]")
+    ap.add_argument(
+        "--per-item", type=int_range(1, 99), default=4, help="variants per train item [4]"
+    )
+    ap.add_argument("--seed", type=seed_type, default=0, help="random seed [0]")
     ap.add_argument(
         "--scale", type=float, nargs=2, default=(0.8, 1.25), metavar=("LO", "HI"),
         help="range of each length's factor (log-uniform) [0.8 1.25]",
@@ -215,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         "--hardness-jitter", type=float, default=8.0, help="+- Shore points of the offset [8]"
     )
     a = ap.parse_args(argv)
+    check_out_file(ap, a.out)
     try:
         data = make_variants(
             a.per_item, seed=a.seed, scale=tuple(a.scale), hardness_jitter=a.hardness_jitter

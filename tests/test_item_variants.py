@@ -143,5 +143,9 @@ def test_bad_options_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="hardness_jitter"):
         make_variants(1, hardness_jitter=-1)
     r = benchmark_script("item_variants.py", ["--out", str(tmp_path / "x.yaml"), "--per-item", "0"])
-    assert r.returncode == 2 and "per_item" in r.stderr
+    assert r.returncode == 2 and "--per-item: 0" in r.stderr and "Traceback" not in r.stderr
+    r = benchmark_script("item_variants.py", ["--out", str(tmp_path / "x.yaml"), "--seed", "-1"])
+    assert r.returncode == 2 and "--seed: -1" in r.stderr and "Traceback" not in r.stderr
+    r = benchmark_script("item_variants.py", ["--out", str(tmp_path)])  # a folder
+    assert r.returncode == 2 and "--out" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.yaml").exists()
