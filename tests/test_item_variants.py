@@ -17,17 +17,14 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from item_variants import make_variants, write_variants  # noqa: E402
 
 from gentlegrasp.world import catalog  # noqa: E402
+from gentlegrasp.world._catalog_schema import BottleGeometry  # noqa: E402
 
 ITEMS = ROOT / "core/gentlegrasp/world/items"
+#: the lengths every variant scales, from the catalog schema (not from the generator under test):
+#: a bottle's fields but its type, ovality and base fillet, a box's size
 GEOMETRY = {
-    "bottle": (
-        "radius",
-        "body_height",
-        "shoulder_height",
-        "neck_radius",
-        "neck_height",
-        "cap_radius",
-        "cap_height",
+    "bottle": tuple(
+        k for k in BottleGeometry.model_fields if k not in ("type", "oval", "base_fillet")
     ),
     "box": ("size",),
 }
