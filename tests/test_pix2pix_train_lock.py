@@ -5,6 +5,7 @@ under torchrun only the process that writes the run folder (rank 0) takes it."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 from collections.abc import Callable, Iterator
@@ -362,6 +363,70 @@ def test_a_torchrun_job_on_a_held_out_is_refused_by_its_rank_0(data: Path, tmp_p
     assert code != 0, text
     assert _busy_line(out) in text.splitlines(), text
     assert not out.exists()
+
+
+#: 2 processes (mp.spawn) in a gloo group they set up themselves (no torchrun variables),
+#: each calling ``train(ddp=True)`` on one --out; the parent prints each rank's outcome
+SPAWNED_GROUP = """
+import os, sys
+from pathlib import Path
+import torch.multiprocessing as mp
+
+def worker(rank, store, data, out, q):
+    import torch.distributed as dist
+    from test_pix2pix_train import tiny_config
+    from gentlegrasp_pix2pix import train
+    dist.init_process_group("gloo", init_method="file://" + store, rank=rank, world_size=2)
+    try:
+        res = train(data, out, tiny_config(n_epochs_decay=0), device="cpu", progress=False,
+                    verbose=False, threads=1, ddp=True)
+        q.put((rank, "ok", str(res.steps)))
+    except Exception as e:
+        q.put((rank, type(e).__name__, str(e)))
+    dist.destroy_process_group()
+
+if __name__ == "__main__":
+    store, data, out = sys.argv[1:4]
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    ps = [ctx.Process(target=worker, args=(r, store, data, out, q), daemon=True) for r in range(2)]
+    for p in ps:
+        p.start()
+    got = sorted(q.get(timeout=60) for _ in ps)  # a hung rank: queue.Empty, rc 1
+    for p in ps:
+        p.join(10)
+    for r, what, text in got:
+        print(r, what, text, sep="\t")
+"""
+
+
+@pytest.mark.parametrize("held", [False, True], ids=["free", "held"])
+def test_train_ddp_in_a_group_the_caller_set_up(data: Path, tmp_path: Path, held: bool) -> None:
+    """Was: in a process group the caller initialised (mp.spawn + init_process_group, no
+    torchrun variables) every rank took `.OUT.lock` on the one --out: one rank was refused and
+    the other hung in its first collective or died. Now rank 0 alone takes it; where it is
+    refused, every rank raises its line (no rank waits)."""
+    import subprocess
+    import sys
+
+    script, out = tmp_path / "spawned.py", tmp_path / "o"
+    script.write_text(SPAWNED_GROUP)
+    env = {k: v for k, v in os.environ.items() if k not in TORCHRUN_ENV}
+    tests = str(Path(__file__).parent)
+    env.update(OMP_NUM_THREADS="1", PYTHONPATH=os.pathsep.join([tests, env.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, str(script), str(tmp_path / "store"), str(data), str(out)]
+    with out_lock(out) if held else contextlib.nullcontext():
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=150)
+    assert p.returncode == 0, p.stderr[-3000:]
+    got = [line.split("\t") for line in p.stdout.splitlines()]
+    if held:
+        busy = _busy_line(out).removeprefix("error: ")
+        assert got == [["0", "UserError", busy], ["1", "UserError", busy]], p.stderr[-3000:]
+        assert not out.exists()
+    else:
+        assert got == [["0", "ok", "3"], ["1", "ok", "3"]], p.stderr[-3000:]
+        assert (out / "model.safetensors").is_file()
+        assert (out / "checkpoints" / "last.safetensors").is_file()
 
 
 @pytest.fixture(autouse=True)

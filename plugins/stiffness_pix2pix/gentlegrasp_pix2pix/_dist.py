@@ -211,6 +211,14 @@ class Distributed:
         dist.all_gather(out, t)
         return [o.cpu() for o in out]
 
+    def from_main(self, text: str | None) -> str | None:
+        """Rank 0's ``text`` on every rank (one broadcast; the others' ``text`` is ignored)."""
+        import torch.distributed as dist
+
+        box = [text]
+        dist.broadcast_object_list(box, src=0, device=self.device)
+        return box[0]
+
     def barrier(self) -> None:
         import torch.distributed as dist
 

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from gentlegrasp.errors import UserError
 from gentlegrasp.io import _END_SIGNALS
 
 from ._checkpoint import (
@@ -283,30 +284,53 @@ def train(
             on another dataset: its fingerprint, see :meth:`StiffnessDataset.fingerprint`).
         gentlegrasp.errors.UserError: another process (a ``train()``, a command) writes ``out``
             now: it holds ``.OUT.lock`` (:func:`._launch.run_folder_lock`), which ``train()``
-            takes in the process that writes the run (rank 0) and holds to the end.
+            takes in the process that writes the run (the one process, or rank 0 of the
+            process group: torchrun's or one the caller set up) and holds to the end. With
+            ``ddp`` every rank raises rank 0's refusal (the same line).
     """
     t_start = time.perf_counter()
     if export_dtype not in ("float32", "float16"):
         raise ValueError(f"export_dtype: expected float32 or float16, got {export_dtype!r}")
     dev = resolve_device(device)
     prec = resolve_precision(dev.type, amp, channels_last)
-    # the lock of OUT (rank 0 / the one process; the command's own, when it holds it already):
-    # a second train() or command on OUT in another process is refused before anything is
-    # written, and the run holds it to its end
-    with run_folder_lock(out):
-        dist_ctx = None
-        if ddp or (ddp is None and launched_by_torchrun()):
-            dist_ctx = Distributed.start(dev)
-            dev = dist_ctx.device
-        try:
+    dist_ctx = None
+    if ddp or (ddp is None and launched_by_torchrun()):
+        dist_ctx = Distributed.start(dev)
+        dev = dist_ctx.device
+    try:
+        with contextlib.ExitStack() as held:
+            _lock_out(out, dist_ctx, held)
             return _train(
                 data, out, config, resume=resume, dev=dev, threads=threads, progress=progress,
                 verbose=verbose, export_dtype=export_dtype, on_step=on_step, console=console,
                 dist_ctx=dist_ctx, prec=prec, t_start=t_start,
             )  # fmt: skip
-        finally:
-            if dist_ctx is not None:
-                dist_ctx.close()
+    finally:
+        if dist_ctx is not None:
+            dist_ctx.close()
+
+
+def _lock_out(out: str | Path, dist_ctx: Distributed | None, held: contextlib.ExitStack) -> None:
+    """Take the lock of OUT in the process that writes the run (the one process, or rank 0 of
+    the group: the command's own lock, when it holds it already) into ``held``: a second
+    ``train()`` or command on OUT in another process is refused before anything is written,
+    and the run holds it to its end. In a group, rank 0's outcome reaches every rank (one
+    broadcast, before any collective of the training): a refusal of rank 0 is raised on every
+    rank (the others would wait for it in their first collective)."""
+    if dist_ctx is None:
+        held.enter_context(run_folder_lock(out, writes=True))
+        return
+    refusal: Exception | None = None
+    if dist_ctx.is_main:
+        try:
+            held.enter_context(run_folder_lock(out, writes=True))
+        except Exception as e:  # noqa: BLE001 (given to the other ranks, then raised)
+            refusal = e
+    line = dist_ctx.from_main(None if refusal is None else str(refusal) or type(refusal).__name__)
+    if refusal is not None:
+        raise refusal
+    if line is not None:
+        raise UserError(line)
 
 
 def _train(
