@@ -201,6 +201,39 @@ def test_a_build_of_a_folder_named_out_dot_something_is_not_outs_leftover(tmp_pa
     assert sorted(os.listdir(tmp_path)) == ["o", "o.v2"]
 
 
+def test_a_users_hidden_look_alike_is_no_leftover(tmp_path, monkeypatch, capsys):
+    """Was (review15 D3): any `.o.WORD.tmp` / `.o.WORD.old` was taken for a killed command's
+    leftover: a user's `.o.scratch.tmp` was removed by the next `--out o` without a word and
+    `.o.mynotes.old` got the 'earlier output left by an interrupted command' warning (inside a
+    mount point both were removed). Now only mkdtemp's exact random part (8 of [a-z0-9_]) is
+    ours: a plain OUT's look-alikes are left alone, a mount point's are foreign (refused)."""
+    from gentlegrasp.io import _leftovers, _temp_folder
+
+    made = [_temp_folder("o", sfx, tmp_path) for sfx in (".tmp", ".old") for _ in range(50)]
+    assert _leftovers(tmp_path / "o", tmp_path) == sorted(made)  # what the code creates
+    for p in made:
+        p.rmdir()
+    with output_folder(tmp_path / "o", markers=("r.json",)) as tmp:
+        (tmp / "r.json").write_text("1")
+    users = [".o.scratch.tmp", ".o.mynotes.old", ".o.ABCDEFGH.tmp", ".o.abcdefghi.old"]
+    for name in users:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "precious.txt").write_text("user data")
+    with output_folder(tmp_path / "o", markers=("r.json",)) as tmp:
+        (tmp / "r.json").write_text("2")
+    assert sorted(os.listdir(tmp_path)) == sorted([*users, "o"])
+    assert "interrupted command" not in capsys.readouterr().err
+    (tmp_path / "m").mkdir()
+    out = _old_output(tmp_path / "m")
+    _fake_mount(monkeypatch, out)
+    (out / ".o.scratch.tmp").mkdir()
+    with (
+        pytest.raises(UserError, match=r"holds \.o\.scratch\.tmp/, not written by this command"),
+        output_folder(out, markers=("r.json",), owns=("*.png",)),
+    ):
+        pytest.fail("must not start")
+
+
 # ------------------------------------------------------------------------------------ `run`
 def test_run_rerun_replaces_the_whole_folder(world, capsys, monkeypatch):
     monkeypatch.chdir(world)
@@ -896,19 +929,19 @@ def test_leftovers_of_a_killed_command_on_a_mount_point_do_not_block_a_rerun(
 
     out = _old_output(tmp_path)
     _fake_mount(monkeypatch, out)
-    (out / ".o.k1ll.tmp").mkdir()
-    (out / ".o.k1ll.tmp" / "r.json").write_text("half")
-    (out / ".o.k2ll.old").mkdir()
-    (out / ".o.k2ll.old" / "r.json").write_text("older")
+    (out / ".o.k1ll_000.tmp").mkdir()
+    (out / ".o.k1ll_000.tmp" / "r.json").write_text("half")
+    (out / ".o.k2ll_000.old").mkdir()
+    (out / ".o.k2ll_000.old" / "r.json").write_text("older")
     with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
         (tmp / "r.json").write_text("new")
     assert sorted(os.listdir(out)) == ["r.json"] and _listing(out) == {"r.json": b"new"}
     err = capsys.readouterr().err
-    assert ".o.k2ll.old holds an earlier output left by an interrupted command" in err
-    assert ".o.k1ll" not in err
-    (out / ".o.k3ll.old").write_text("a file, not our folder")
+    assert ".o.k2ll_000.old holds an earlier output left by an interrupted command" in err
+    assert ".o.k1ll_000" not in err
+    (out / ".o.k3ll_000.old").write_text("a file, not our folder")
     with (
-        pytest.raises(UserError, match=r"holds \.o\.k3ll\.old, not written by this command"),
+        pytest.raises(UserError, match=r"holds \.o\.k3ll_000\.old, not written by this command"),
         output_folder(out, markers=("r.json",), owns=("*.png",)),
     ):
         pytest.fail("must not start")

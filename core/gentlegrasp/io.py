@@ -418,11 +418,12 @@ def _leftovers(folder: Path, where: Path | None = None) -> list[Path]:
     makes for the output folder ``folder`` (named NAME; a shortened prefix for a long name,
     :func:`_temp_folder`) in ``where`` (default: inside it, a mount point; a plain OUT's are
     next to it), left there when a command was killed (``kill -9``, a crash) or is still
-    running: its own entries, not the user's. The ``xxxx`` holds no dot, so those of a folder
-    ``NAME.v2`` next to it (``.NAME.v2.xxxx.tmp``, maybe being built right now) are not
-    ``NAME``'s."""
+    running: its own entries, not the user's. The ``xxxx`` is exactly ``mkdtemp``'s random
+    part (:data:`_TEMP_RANDOM`: 8 of ``[a-z0-9_]``, no dot), so those of a folder ``NAME.v2``
+    next to it (``.NAME.v2.xxxx.tmp``, maybe being built right now) are not ``NAME``'s, nor a
+    user's ``.NAME.scratch.tmp`` / ``.NAME.mynotes.old`` (never removed nor named)."""
     own = re.compile(
-        re.escape(_hidden_prefix(folder.name, _TEMP_ROOM)) + r"[A-Za-z0-9_]+\.(tmp|old)"
+        re.escape(_hidden_prefix(folder.name, _TEMP_ROOM)) + _TEMP_RANDOM + r"\.(tmp|old)"
     )
     try:
         with os.scandir(folder if where is None else where) as it:
@@ -533,6 +534,10 @@ def _lock_name(name: str) -> str:
     return _hidden_prefix(name, len("lock")) + "lock"
 
 
+#: the random part of a temporary folder's name: what ``mkdtemp`` writes, exactly 8 of
+#: ``[a-z0-9_]`` (``tempfile._RandomNameSequence``; a test checks it), so that a user's own
+#: ``.NAME.scratch.tmp`` is no leftover of ours
+_TEMP_RANDOM = r"[a-z0-9_]{8}"
 #: what follows the prefix in a temporary folder's name: ``mkdtemp``'s 8 random characters and
 #: the ``.tmp`` / ``.old`` suffix
 _TEMP_ROOM = 8 + 4
