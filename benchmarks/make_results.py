@@ -291,7 +291,9 @@ class Previous:
         """The stress row of ``backend``, marked carried over (and not finished, where
         ``progress`` says how far a rerun got), its ``run at`` cell naming the commit and the
         machine (:meth:`origin`; a row of a page from before that column names no commit, and
-        no machine either where it was carried over there already)."""
+        no machine either where it was carried over there already). A row the previous page
+        carried itself keeps its cell as it is (``commit and machine not recorded`` stays so),
+        so a page made again from the page it wrote is the same."""
         mark = "carried over" + (
             "" if progress is None else f"; a rerun is not finished: {progress}"
         )
@@ -301,7 +303,9 @@ class Previous:
                 on = True
             elif on and line.startswith(f"| {backend} ") and "not finished (" not in line:
                 cells = line.split("|")
-                if len(cells) >= 9:
+                if len(cells) >= 9 and "(carried over" in cells[1]:  # where it came from, kept
+                    at = cells[7].strip()  # (its machine unknown stays so, not this page's)
+                elif len(cells) >= 9:  # the previous page's own run: that page's machine
                     at = self.origin([cells[7].strip()])
                 elif "(carried over" in cells[1]:  # from a page before that, which is unknown
                     at = "commit and machine not recorded"

@@ -318,3 +318,18 @@ def test_stress_and_glance_rows_name_where_they_come_from(tmp_path: Path) -> Non
     _, page = _page(tmp_path, old.replace("## At a glance", "x; machine: Old CPU, x\n\n## At a"))
     assert f"{pybullet} commit and machine not recorded |" in page.splitlines()
     assert "| depth_mujoco (carried over: commit `ccccccc`, run on Old CPU) |" in page
+
+
+def test_a_page_made_again_from_itself_is_the_same(tmp_path: Path) -> None:
+    """Was (review15 D2): made again from the page it wrote (the same results folder), a
+    carried stress row's `commit and machine not recorded` became `commit not recorded, run on
+    MACHINE` (the previous page's machine, not the run's). Now the second page is the first,
+    byte for byte."""
+    old = PREVIOUS.replace("| pybullet | 1000 |", "| pybullet (carried over) | 1000 |")
+    first, page = _page(
+        tmp_path, old.replace("## At a glance", "x; machine: Old CPU, x\n\n## At a")
+    )
+    assert "commit and machine not recorded |" in page
+    (tmp_path / "again").mkdir()
+    _, again = _page(tmp_path / "again", page)
+    assert again == page
