@@ -163,6 +163,40 @@ def test_sigterm_or_sighup_while_it_serves_prints_terminated(tmp_path, command, 
     assert "Traceback" not in err
 
 
+def test_the_serve_api_leaves_sigterm_to_its_caller(tmp_path):
+    """Was (review15 D4): `gentlegrasp.viewer.serve()` called from a user's script turned
+    SIGTERM into a `Terminated: 15` traceback and exit 1. Now only the commands install that
+    handling: the script ends by the signal, as before (-15), with no traceback."""
+    import signal
+
+    from gentlegrasp._viewer.synthetic import write_synthetic_run
+
+    folder = write_synthetic_run(tmp_path / "run", width=32, height=24, n=1)
+    code = f"from gentlegrasp.viewer import serve; serve({str(folder)!r}, port=0)"
+    p = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=checkout_env(),
+    )
+    try:
+        deadline, line = time.monotonic() + 60, ""
+        while time.monotonic() < deadline and "Ctrl-C to stop" not in line:
+            ready, _, _ = select.select([p.stdout], [], [], 1)
+            line = p.stdout.readline() if ready else line
+            assert ready == [] or line, p.stderr.read()
+        assert "Ctrl-C to stop" in line
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate(timeout=10)
+    assert p.returncode == -signal.SIGTERM, (p.returncode, err)  # before: 1
+    assert "Traceback" not in err and "Terminated" not in err, err
+
+
 def test_only_viser_s_url_panel_is_dropped_and_only_while_it_starts(capsys):
     """The filter drops one object: the panel titled viser printed by the starting thread.
     Other prints from that thread (viser's client build or version messages, any error),

@@ -341,9 +341,11 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
     The 3D scene (point cloud, every candidate as a 2F-140 gripper), the stiffness maps and
     the outcome; see docs/viewer.md. Local only (127.0.0.1) unless --host says otherwise.
     """
+    from .io import _terminate_raises
     from .viewer import serve
 
-    serve(folder, host=host, port=port)
+    with _terminate_raises():  # SIGTERM / SIGHUP: `terminated`, not a death without a line
+        serve(folder, host=host, port=port)
 
 
 @cli.command("generate")

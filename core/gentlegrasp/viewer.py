@@ -279,7 +279,9 @@ def serve(
     is used, and when ``host`` is not a loopback address (the viewer has no authentication).
     The server sends the scene over its websocket; over HTTP it serves only viser's own client
     files, no file of ``folder`` or anywhere else. With ``block`` it serves until Ctrl-C, then
-    stops the server and raises the ``KeyboardInterrupt`` on (:func:`wait_forever`).
+    stops the server and raises the ``KeyboardInterrupt`` on (:func:`wait_forever`). SIGTERM /
+    SIGHUP are left to the caller (by default they end the process by the signal, as before);
+    the commands ``view`` and ``run --view`` turn them into ``terminated``, 143 / 129.
     """
     from ._viewer.sources import open_folder
 
@@ -292,11 +294,8 @@ def serve(
         server.stop()
         raise
     if block:
-        from .io import _terminate_raises
-
-        with _terminate_raises():  # SIGTERM / SIGHUP: `terminated`, not a death without a line
-            print(f"gentlegrasp viewer: {url}  (Ctrl-C to stop)", flush=True)
-            wait_forever(server)
+        print(f"gentlegrasp viewer: {url}  (Ctrl-C to stop)", flush=True)
+        wait_forever(server)
     return server
 
 
