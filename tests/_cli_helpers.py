@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -127,3 +128,15 @@ compare:
 scene: {mode: table, split: unknown, seed: 0}
 execute: {enabled: true, force: 62.5}
 """
+
+
+@contextlib.contextmanager
+def reaped(p: subprocess.Popen) -> Any:
+    """Run the block, then kill ``p`` if it is still running (a failed assertion must not leave
+    a served viewer or a command behind)."""
+    try:
+        yield p
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate(timeout=10)

@@ -12,7 +12,7 @@ import threading
 import time
 
 import pytest
-from _cli_helpers import checkout_env
+from _cli_helpers import checkout_env, reaped
 
 
 def test_check_bind_and_viewer_take_an_ipv4_mapped_loopback():
@@ -105,15 +105,11 @@ def test_view_announces_its_url_once(tmp_path, host):
     from gentlegrasp._viewer.synthetic import write_synthetic_run
 
     p, seen = _view_until_url(write_synthetic_run(tmp_path / "run", width=32, height=24, n=2), host)
-    try:
+    with reaped(p):
         assert seen[-1].startswith(f"gentlegrasp viewer: http://{host}:"), (seen, p.poll())
         time.sleep(0.3)
         p.send_signal(signal.SIGINT)
         rest, err = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate(timeout=10)
     out = "".join(seen) + rest
     urls = re.findall(r"\b(?:https?|wss?)://\S+", out + err)
     port = seen[-1].split()[2].rsplit(":", 1)[1]
@@ -148,16 +144,12 @@ def test_sigterm_or_sighup_while_it_serves_prints_terminated(tmp_path, command, 
         )
         argv = ["run", str(cfg), "--out", str(tmp_path / "out"), "--view", "--view-port", "0"]
     p, seen = _until_url(argv, until="Ctrl-C to stop")  # `run --view`: after the run
-    try:
+    with reaped(p):
         assert seen[-1].startswith("gentlegrasp viewer: http://"), (seen, p.poll())
         if command != "view":
             assert any(x.startswith("wrote ") for x in seen), seen
         p.send_signal(getattr(signal, sig))
         _, err = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate(timeout=10)
     assert p.returncode == 128 + getattr(signal, sig), (p.returncode, err)  # before: -15 / -1
     assert err.strip().splitlines()[-1] == "terminated", err
     assert "Traceback" not in err
@@ -180,7 +172,7 @@ def test_the_serve_api_leaves_sigterm_to_its_caller(tmp_path):
         text=True,
         env=checkout_env(),
     )
-    try:
+    with reaped(p):
         deadline, line = time.monotonic() + 60, ""
         while time.monotonic() < deadline and "Ctrl-C to stop" not in line:
             ready, _, _ = select.select([p.stdout], [], [], 1)
@@ -189,10 +181,6 @@ def test_the_serve_api_leaves_sigterm_to_its_caller(tmp_path):
         assert "Ctrl-C to stop" in line
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate(timeout=10)
     assert p.returncode == -signal.SIGTERM, (p.returncode, err)  # before: 1
     assert "Traceback" not in err and "Terminated" not in err, err
 

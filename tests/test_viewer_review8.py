@@ -16,7 +16,7 @@ import urllib.request
 
 import numpy as np
 import pytest
-from _cli_helpers import checkout_env
+from _cli_helpers import checkout_env, reaped
 from _viewer_helpers import (
     DETECT_H,
     DETECT_W,
@@ -127,7 +127,7 @@ def test_bare_tcp_connects_are_quiet_and_ctrl_c_says_interrupted(tmp_path):
         text=True,
         env=checkout_env(),
     )
-    try:
+    with reaped(p):
         port = int(_url_of(p).rsplit(":", 1)[1])
         for _ in range(3):
             socket.create_connection(("127.0.0.1", port), timeout=10).close()
@@ -138,10 +138,6 @@ def test_bare_tcp_connects_are_quiet_and_ctrl_c_says_interrupted(tmp_path):
         time.sleep(0.5)  # the server's log of those connections, if any, is written by now
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate(timeout=10)
     assert "Traceback" not in err and "handshake" not in err, err
     assert err.strip().splitlines()[-1] == "interrupted", err
     assert p.returncode == 130, (p.returncode, err)
