@@ -407,12 +407,30 @@ def _check_hand_px(value: Any, gripper: Any, options: Any, shape: tuple[int, int
         )
 
 
+# the diagnosis asks the engine first on a grid of at most this many grasp centres (a cheap
+# sample: the conditions lifted, most centres are valid and the engine would collect them all)
+_DIAGNOSIS_CENTRES = 4096
+
+
 def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
+    """Why an FGE scorer found no grasp (:func:`_diagnose`), or None: not known (another
+    scorer, or the diagnosis failed: it is best-effort and never fails the command, whose
+    scoring has already succeeded)."""
+    try:
+        return _diagnose(sc, frame, S, gripper)
+    except Exception:  # noqa: BLE001 (MemoryError, cv2.error, a subclass's prepare: no reason)
+        return None
+
+
+def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
     """Why an FGE scorer (one with :meth:`FGEScorer.prepare`) found no grasp, as far as a few
     cheap checks tell; None for other scorers. Runs only when there is no grasp: the frame is
     prepared again and the engine asked for one grasp with parts of the conditions lifted
     (real images: the scorer's own filters removed them; no collisions: the fingers collide;
-    contact everywhere: the hand never fits around an allowed centre)."""
+    contact everywhere: the hand never fits around an allowed centre). Each question goes first
+    to a grid of at most :data:`_DIAGNOSIS_CENTRES` centres (a yes there is a yes), and to every
+    centre only after a no: with the collisions lifted nearly every centre is valid, and the
+    engine would collect them all (10x the scoring's time and memory on large frames)."""
     import numpy as np
 
     from ._engine import encode_levels, evaluate
@@ -437,16 +455,26 @@ def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
             f"{gripper.grasp_depth * 1000:g} mm above the fingertips)"
         )
     centres = sc._centres(frame.shape)
+    H, W = frame.shape
+    step = max(1, math.ceil(math.sqrt(H * W / _DIAGNOSIS_CENTRES)))
+    grid = np.zeros((H, W), bool)
+    grid[::step, ::step] = True
+    if centres is not None:
+        grid &= centres
 
     def found(contacts: list, collisions: list) -> bool:
-        peaks, _ = evaluate(
-            encode_levels(contacts, collisions),
-            prep.levels,
-            top_k=1,
-            outside_collision=o.missing == "collision",
-            centres=centres,
-        )
-        return bool(peaks)
+        codes = encode_levels(contacts, collisions)
+        for where_ in (grid, centres) if step > 1 else (centres,):
+            peaks, _ = evaluate(
+                codes,
+                prep.levels,
+                top_k=1,
+                outside_collision=o.missing == "collision",
+                centres=where_,
+            )
+            if peaks:
+                return True
+        return False
 
     if found(prep.contacts, prep.collisions):
         return "the scorer's own filters (e.g. slip_max_ratio, its gates) removed every grasp"

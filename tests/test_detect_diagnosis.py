@@ -1,0 +1,71 @@
+"""detect's no-grasp diagnosis (review 16 D1): bounded against the scoring, and best-effort."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import cv2
+import numpy as np
+from _cli_helpers import run_with_detect
+
+
+def _ridges(path, size=1000):
+    """A noisy table at 600 mm with 60 mm ridges 200 px wide and 5-10 px gaps: no grasp (the
+    opening is narrower than the ridges, the fingers wider than the gaps)."""
+    rng = np.random.default_rng(0)
+    d = 600 + rng.integers(-1, 2, (size, size))
+    x, k = 0, 0
+    while x < size:
+        d[:, x : x + 200] -= 60
+        x += 200 + (5, 10)[k % 2]
+        k += 1
+    cv2.imwrite(str(path), d.astype(np.uint16))
+    return path
+
+
+def test_the_diagnosis_of_a_large_frame_costs_about_the_scoring(tmp_path, monkeypatch):
+    import gentlegrasp_fge._detect as D
+
+    depth = _ridges(tmp_path / "ridges.png")
+    kw = dict(depth=depth, px_per_m=300.0, threads=1)
+    real = D._no_grasp_reason
+    took = {}
+
+    def timed(*a):
+        t = time.perf_counter()
+        r = real(*a)
+        took["diag"] = time.perf_counter() - t
+        return r
+
+    monkeypatch.setattr(D, "_no_grasp_reason", lambda *a: None)
+    t = time.perf_counter()
+    assert D.run_detect(out=tmp_path / "a", **kw)["candidates"] == []
+    scoring = time.perf_counter() - t
+    monkeypatch.setattr(D, "_no_grasp_reason", timed)
+    doc = D.run_detect(out=tmp_path / "b", **kw)
+    assert doc["candidates"] == [] and doc["no_grasp_reason"]
+    # before: 10-12x the whole command (every centre valid with the collisions lifted)
+    assert took["diag"] < 4 * scoring, (took, scoring)
+
+
+def test_a_failing_diagnosis_gives_the_generic_line_and_every_file(tmp_path, capsys, monkeypatch):
+    import gentlegrasp_fge._engine as E
+
+    depth = _ridges(tmp_path / "ridges.png")
+    calls = []
+
+    def evaluate(*a, **k):  # the diagnosis asks the engine (the scorer has its own import)
+        calls.append(1)
+        raise cv2.error("std::bad_alloc")
+
+    monkeypatch.setattr(E, "evaluate", evaluate)
+    out = tmp_path / "o"
+    code, stdout, err = run_with_detect(
+        ["detect", "--depth", depth, "--px-per-m", "300", "--out", out], monkeypatch, capsys
+    )
+    assert code == 0, err
+    assert calls and "Traceback" not in err
+    assert "scorer 'fge' returned none" in stdout
+    assert (out / "grasps.png").is_file()
+    assert json.loads((out / "candidates.json").read_text())["candidates"] == []
