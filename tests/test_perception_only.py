@@ -5,6 +5,7 @@ result.json / frame.npz / pictures / depth_mm.png per frame, and ``view`` loadin
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -134,11 +135,12 @@ def test_one_file_writes_the_usual_layout_and_feeds_detect(tmp_path, capsys, mon
     assert res["intrinsics_json"] == "intrinsics.json"
     K = json.loads((out / "intrinsics.json").read_text())
     assert json.loads((DATA / "intrinsics.json").read_text()) == K
-    code, stdout, err = call(
-        ["detect", "--depth", out / "depth_mm.png", "--intrinsics", out / "intrinsics.json"]
-        + ["--inpaint", "--out", tmp_path / "det"],
-        capsys,
-    )
+    # the documented line, exactly (docs/fge.md: RUN and DET are the folders)
+    doc = (DATA.parents[2] / "docs" / "fge.md").read_text()
+    line = re.search(r"`gentlegrasp (detect --depth RUN/depth_mm\.png [^`]*)`", doc).group(1)
+    argv = [str(out) + a[3:] if a.startswith("RUN/") else a for a in line.split()]
+    argv = [str(tmp_path / "det") if a == "DET" else a for a in argv]
+    code, stdout, err = call(argv, capsys)
     assert code == 0, err
     det = json.loads((tmp_path / "det" / "candidates.json").read_text())
     best, chosen = det["candidates"][0], res["chosen"]

@@ -892,7 +892,7 @@ class Pipeline:
         write_frame(out / "frame.npz", result.frame, result.stiffness)
         # the captured depth as a 16-bit PNG in mm and its camera intrinsics as the JSON
         # `--intrinsics` reads: `gentlegrasp detect --depth OUT/depth_mm.png --intrinsics
-        # OUT/intrinsics.json` takes the frame as it is
+        # OUT/intrinsics.json --inpaint` takes the frame as it is (docs/fge.md §8)
         write_depth_png(out / "depth_mm.png", result.frame.depth)
         d["depth_mm"] = "depth_mm.png"
         K = result.frame.intrinsics.to_dict()
