@@ -69,3 +69,19 @@ def test_a_failing_diagnosis_gives_the_generic_line_and_every_file(tmp_path, cap
     assert "scorer 'fge' returned none" in stdout
     assert (out / "grasps.png").is_file()
     assert json.loads((out / "candidates.json").read_text())["candidates"] == []
+
+
+def test_items_covering_the_image_are_not_blamed_on_the_heights_units(
+    tmp_path, capsys, monkeypatch
+):
+    """Review 16 D3: 96 % of the image under 200 px ridges, the automatic height: the reason is
+    the opening / the gaps, not "--heights are millimetres"."""
+    depth = _ridges(tmp_path / "ridges.png", 420)
+    code, stdout, err = run_with_detect(
+        ["detect", "--depth", depth, "--px-per-m", "300", "--out", tmp_path / "o"],
+        monkeypatch,
+        capsys,
+    )
+    assert code == 0, err
+    assert "no grasp found" in stdout and "narrower than the items" in stdout, stdout
+    assert "millimetres" not in stdout

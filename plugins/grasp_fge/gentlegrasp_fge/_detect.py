@@ -412,17 +412,17 @@ def _check_hand_px(value: Any, gripper: Any, options: Any, shape: tuple[int, int
 _DIAGNOSIS_CENTRES = 4096
 
 
-def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
+def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) -> str | None:
     """Why an FGE scorer found no grasp (:func:`_diagnose`), or None: not known (another
     scorer, or the diagnosis failed: it is best-effort and never fails the command, whose
     scoring has already succeeded)."""
     try:
-        return _diagnose(sc, frame, S, gripper)
+        return _diagnose(sc, frame, S, gripper, heights)
     except Exception:  # noqa: BLE001 (MemoryError, cv2.error, a subclass's prepare: no reason)
         return None
 
 
-def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
+def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) -> str | None:
     """Why an FGE scorer (one with :meth:`FGEScorer.prepare`) found no grasp, as far as a few
     cheap checks tell; None for other scorers. Runs only when there is no grasp: the frame is
     prepared again and the engine asked for one grasp with parts of the conditions lifted
@@ -430,7 +430,8 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
     contact everywhere: the hand never fits around an allowed centre). Each question goes first
     to a grid of at most :data:`_DIAGNOSIS_CENTRES` centres (a yes there is a yes), and to every
     centre only after a no: with the collisions lifted nearly every centre is valid, and the
-    engine would collect them all (10x the scoring's time and memory on large frames)."""
+    engine would collect them all (10x the scoring's time and memory on large frames).
+    ``heights``: the user's ``--heights`` (None: the automatic height)."""
     import numpy as np
 
     from ._engine import encode_levels, evaluate
@@ -489,12 +490,21 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
                 "inside the image, whose outside collides (missing: collision)"
             )
         return f"the contact never fills min_contact {o.min_contact:g} of the contact template"
-    above = max(float(np.mean(c)) for c in prep.collisions)
-    if above >= 0.9:
-        return (
-            f"{above:.0%} of the image is above the fingertips {where}: the fingers collide "
-            "everywhere (heights are millimetres above the support)"
-        )
+    # metres typed as mm (--heights 0.01,0.02): nearly the whole image above the fingertips
+    above = [float(np.mean(c)) for c in prep.collisions]
+    if (
+        heights is not None
+        and prep.support is not None
+        and max(prep.support - t for t in prep.tips) < 1e-3
+    ):
+        worst = [i for i, a in enumerate(above) if a >= 0.9]
+        if worst:
+            mm = ", ".join(f"{(prep.support - prep.tips[i]) * 1000:.4g}" for i in worst)
+            return (
+                f"{max(above):.0%} of the image is above the fingertips at fingertip height(s) "
+                f"{mm} mm above the support: the fingers collide everywhere (--heights are "
+                "millimetres above the support)"
+            )
     T = prep.levels[0].templates
     return (
         f"every grasp with contact puts a finger on a surface above the fingertips {where}: "
@@ -749,7 +759,7 @@ def run_detect(
         if heights is not None and isinstance(cause, ValueError) and msg.startswith("height"):
             raise UserError(f"--heights {heights}: {msg}") from None  # the FGE scorers' check
         raise
-    reason = _no_grasp_reason(sc, frame, S, gripper) if not cands else None
+    reason = _no_grasp_reason(sc, frame, S, gripper, heights) if not cands else None
 
     picture = out / "grasps.png"
     files: dict[str, bytes] = {}
