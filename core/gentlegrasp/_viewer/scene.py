@@ -4,6 +4,7 @@ stiffness colourings with legends and 2D maps, and the outcome panel."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 from typing import Any
@@ -1038,29 +1039,34 @@ def track_canvases(server: Any) -> None:
 
 def shorten_software_notice(server: Any) -> None:
     """Once per server: send each page that connects the shortened, self-closing form of
-    viser's software-WebGL notification (``SOFTWARE_NOTICE_ID``)."""
+    viser's software-WebGL notification (``SOFTWARE_NOTICE_ID``). Cosmetic, through viser's
+    internals (``_messages.NotificationProps`` / ``NotificationUpdateMessage``, a client's
+    ``_websock_connection``): a viser without them keeps its own long notice."""
     if getattr(server, "_gentlegrasp_notice", False):
         return
     server._gentlegrasp_notice = True
-    from viser import _messages
+    try:
+        from viser import _messages
 
-    title, body = SOFTWARE_NOTICE
-    props = _messages.NotificationProps(
-        title=title,
-        body=body,
-        loading=False,
-        with_close_button=True,
-        auto_close_seconds=SOFTWARE_NOTICE_S,
-        color="orange",
-    )
+        title, body = SOFTWARE_NOTICE
+        props = _messages.NotificationProps(
+            title=title,
+            body=body,
+            loading=False,
+            with_close_button=True,
+            auto_close_seconds=SOFTWARE_NOTICE_S,
+            color="orange",
+        )
+        update = _messages.NotificationUpdateMessage
+    except Exception:  # noqa: BLE001 (another viser's internals: viser's own notice stays)
+        return
 
     @server.on_client_connect
     def _(client: Any) -> None:
         # viser has no public handle for a notification its client made; this is the
         # message a NotificationHandle sends on an update, addressed by the client's id
-        client._websock_connection.queue_message(
-            _messages.NotificationUpdateMessage(SOFTWARE_NOTICE_ID, props)
-        )
+        with contextlib.suppress(Exception):  # another viser's client: its own notice
+            client._websock_connection.queue_message(update(SOFTWARE_NOTICE_ID, props))
 
 
 def build(server: Any, col: Collection) -> SceneView:
