@@ -131,13 +131,17 @@ def test_output_folder_replaces_the_target_of_a_link(tmp_path):
     assert (tmp_path / "real" / "r.json").read_text() == "new"
 
 
-@pytest.mark.parametrize("length", [241, 242, 250, 255])
+# the longest NAME whose temporary folders keep `.NAME.` (io._TEMP_ROOM: 241 before the mark)
+_KEEPS = 255 - 2 - (len("gentlegrasp-") + 8 + 4)
+
+
+@pytest.mark.parametrize("length", [_KEEPS, _KEEPS + 1, 241, 242, 250, 255])
 def test_output_folder_with_a_long_name_fits_its_temporary_folders(tmp_path, length):
     """Was: OUT named with 242-255 bytes (a legal name) failed with `cannot create a folder in
     ... (File name too long)`: the temporary folder `.NAME.xxxxxxxx.tmp` is 14 bytes longer than
     NAME. Now such a name gets the shortened prefix of the lock file (cut + hash): every hidden
     entry is at most 255 bytes, the rerun swaps the old output aside and removes it, nothing is
-    left; 241 bytes keeps `.NAME.`, the name older versions use."""
+    left; 229 bytes (241 before the `gentlegrasp-` mark) keeps `.NAME.`."""
     out = tmp_path / ("é" + "n" * (length - 2))  # 2 bytes + length - 2: `length` bytes
     assert len(os.fsencode(out.name)) == length
     for text in ("first", "second"):
@@ -145,7 +149,7 @@ def test_output_folder_with_a_long_name_fits_its_temporary_folders(tmp_path, len
             (tmp / "r.json").write_text(text)
             hidden = [p.name for p in tmp_path.iterdir() if p.name != out.name]
             assert all(len(os.fsencode(n)) <= 255 for n in hidden)
-            assert tmp.name.startswith(f".{out.name}.") is (length == 241)
+            assert tmp.name.startswith(f".{out.name}.") is (length == _KEEPS)
             assert tmp.name.startswith(".é") and tmp.name.endswith(".tmp")
     assert _listing(out) == {"r.json": b"second"} and _siblings(out) == []
 
@@ -216,6 +220,9 @@ def test_a_users_hidden_look_alike_is_no_leftover(tmp_path, monkeypatch, capsys)
     with output_folder(tmp_path / "o", markers=("r.json",)) as tmp:
         (tmp / "r.json").write_text("1")
     users = [".o.scratch.tmp", ".o.mynotes.old", ".o.ABCDEFGH.tmp", ".o.abcdefghi.old"]
+    # review 16 D5: 8-character words and dates were mkdtemp look-alikes; now the code's names
+    # carry its mark (io._TEMP_MARK)
+    users += [".o.original.tmp", ".o.backup_1.tmp", ".o.20251224.tmp", ".o.20251224.old"]
     for name in users:
         (tmp_path / name).mkdir()
         (tmp_path / name / "precious.txt").write_text("user data")
@@ -929,19 +936,23 @@ def test_leftovers_of_a_killed_command_on_a_mount_point_do_not_block_a_rerun(
 
     out = _old_output(tmp_path)
     _fake_mount(monkeypatch, out)
-    (out / ".o.k1ll_000.tmp").mkdir()
-    (out / ".o.k1ll_000.tmp" / "r.json").write_text("half")
-    (out / ".o.k2ll_000.old").mkdir()
-    (out / ".o.k2ll_000.old" / "r.json").write_text("older")
+    (out / ".o.gentlegrasp-k1ll_000.tmp").mkdir()
+    (out / ".o.gentlegrasp-k1ll_000.tmp" / "r.json").write_text("half")
+    (out / ".o.gentlegrasp-k2ll_000.old").mkdir()
+    (out / ".o.gentlegrasp-k2ll_000.old" / "r.json").write_text("older")
     with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
         (tmp / "r.json").write_text("new")
     assert sorted(os.listdir(out)) == ["r.json"] and _listing(out) == {"r.json": b"new"}
     err = capsys.readouterr().err
-    assert ".o.k2ll_000.old holds an earlier output left by an interrupted command" in err
-    assert ".o.k1ll_000" not in err
-    (out / ".o.k3ll_000.old").write_text("a file, not our folder")
+    assert (
+        ".o.gentlegrasp-k2ll_000.old holds an earlier output left by an interrupted command" in err
+    )
+    assert ".o.gentlegrasp-k1ll_000" not in err
+    (out / ".o.gentlegrasp-k3ll_000.old").write_text("a file, not our folder")
     with (
-        pytest.raises(UserError, match=r"holds \.o\.k3ll_000\.old, not written by this command"),
+        pytest.raises(
+            UserError, match=r"holds \.o\.gentlegrasp-k3ll_000\.old, not written by this command"
+        ),
         output_folder(out, markers=("r.json",), owns=("*.png",)),
     ):
         pytest.fail("must not start")
@@ -1061,16 +1072,16 @@ def test_a_killed_commands_build_next_to_a_plain_out_is_removed_by_the_rerun(tmp
     and no rerun removed or named it. Under the lock a rerun knows it is stale and removes it;
     an earlier output left aside (``.o.xxxx.old``) is kept and named."""
     out = _old_output(tmp_path)
-    stale = tmp_path / ".o.k1ll3d00.tmp"
+    stale = tmp_path / ".o.gentlegrasp-k1ll3d00.tmp"
     stale.mkdir()
     (stale / "r.json").write_text("half")
-    aside = tmp_path / ".o.k1ll3d01.old"
+    aside = tmp_path / ".o.gentlegrasp-k1ll3d01.old"
     aside.mkdir()
     with output_folder(out, markers=("r.json",), owns=("*.png",)) as tmp:
         (tmp / "r.json").write_text("new")
     assert _listing(out) == {"r.json": b"new"}
-    assert sorted(os.listdir(tmp_path)) == [".o.k1ll3d01.old", "o"]
-    assert ".o.k1ll3d01.old holds an earlier output" in capsys.readouterr().err
+    assert sorted(os.listdir(tmp_path)) == [".o.gentlegrasp-k1ll3d01.old", "o"]
+    assert ".o.gentlegrasp-k1ll3d01.old holds an earlier output" in capsys.readouterr().err
 
 
 def test_a_second_command_on_a_mount_point_is_refused_without_a_parent_lock_file(

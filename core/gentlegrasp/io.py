@@ -414,16 +414,20 @@ def _not_replaceable(
 
 
 def _leftovers(folder: Path, where: Path | None = None) -> list[Path]:
-    """The hidden folders ``.NAME.xxxx.tmp`` / ``.NAME.xxxx.old`` that :func:`output_folder`
+    """The hidden folders ``.NAME.gentlegrasp-xxxx.tmp`` / ``.old`` that :func:`output_folder`
     makes for the output folder ``folder`` (named NAME; a shortened prefix for a long name,
     :func:`_temp_folder`) in ``where`` (default: inside it, a mount point; a plain OUT's are
     next to it), left there when a command was killed (``kill -9``, a crash) or is still
-    running: its own entries, not the user's. The ``xxxx`` is exactly ``mkdtemp``'s random
+    running: its own entries, not the user's. The ``gentlegrasp-`` mark (:data:`_TEMP_MARK`)
+    is in no name a user gives by accident, and the ``xxxx`` is exactly ``mkdtemp``'s random
     part (:data:`_TEMP_RANDOM`: 8 of ``[a-z0-9_]``, no dot), so those of a folder ``NAME.v2``
-    next to it (``.NAME.v2.xxxx.tmp``, maybe being built right now) are not ``NAME``'s, nor a
-    user's ``.NAME.scratch.tmp`` / ``.NAME.mynotes.old`` (never removed nor named)."""
+    next to it (``.NAME.v2.gentlegrasp-xxxx.tmp``, maybe being built right now) are not
+    ``NAME``'s, nor a user's ``.NAME.original.tmp`` / ``.NAME.mynotes.old`` (never removed nor
+    named)."""
     own = re.compile(
-        re.escape(_hidden_prefix(folder.name, _TEMP_ROOM)) + _TEMP_RANDOM + r"\.(tmp|old)"
+        re.escape(_hidden_prefix(folder.name, _TEMP_ROOM) + _TEMP_MARK)
+        + _TEMP_RANDOM
+        + r"\.(tmp|old)"
     )
     try:
         with os.scandir(folder if where is None else where) as it:
@@ -538,16 +542,20 @@ def _lock_name(name: str) -> str:
 #: ``[a-z0-9_]`` (``tempfile._RandomNameSequence``; a test checks it), so that a user's own
 #: ``.NAME.scratch.tmp`` is no leftover of ours
 _TEMP_RANDOM = r"[a-z0-9_]{8}"
-#: what follows the prefix in a temporary folder's name: ``mkdtemp``'s 8 random characters and
-#: the ``.tmp`` / ``.old`` suffix
-_TEMP_ROOM = 8 + 4
+#: what every temporary folder's name has after the prefix, before ``mkdtemp``'s random part:
+#: a user's ``.NAME.original.tmp`` / ``.NAME.20251224.tmp`` is no leftover of ours (review 16 D5)
+_TEMP_MARK = "gentlegrasp-"
+#: what follows the prefix in a temporary folder's name: the mark, ``mkdtemp``'s 8 random
+#: characters and the ``.tmp`` / ``.old`` suffix
+_TEMP_ROOM = len(_TEMP_MARK) + 8 + 4
 
 
 def _temp_folder(name: str, suffix: str, where: Path) -> Path:
-    """A new empty hidden folder in ``where`` for the output folder ``name``: ``.NAME.xxxxxxxx``
-    + ``suffix`` (``.tmp``: being built; ``.old``: the output it replaces), unique
-    (``mkdtemp``), its name at most 255 bytes (:func:`_hidden_prefix`)."""
-    return Path(tempfile.mkdtemp(prefix=_hidden_prefix(name, _TEMP_ROOM), suffix=suffix, dir=where))
+    """A new empty hidden folder in ``where`` for the output folder ``name``:
+    ``.NAME.gentlegrasp-xxxxxxxx`` + ``suffix`` (``.tmp``: being built; ``.old``: the output it
+    replaces), unique (``mkdtemp``), its name at most 255 bytes (:func:`_hidden_prefix`)."""
+    prefix = _hidden_prefix(name, _TEMP_ROOM) + _TEMP_MARK
+    return Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=where))
 
 
 @contextlib.contextmanager
