@@ -271,11 +271,14 @@ def _depth_read_options(doc: dict) -> dict:
     names (an integer image's scale, an 8-bit height map's scale and camera height)."""
     rec = doc.get("depth_read")
     if isinstance(rec, dict):
-        return {
-            k: float(v)
-            for k, v in rec.items()
-            if k in _READ_KEYS and isinstance(v, (int, float)) and not isinstance(v, bool)
-        }
+        out = {}
+        for k, v in rec.items():
+            if k in _READ_KEYS and isinstance(v, (int, float)) and not isinstance(v, bool):
+                try:
+                    out[k] = float(v)
+                except OverflowError:  # an edited file's 400-digit integer: a bad value
+                    raise UserError(f"depth_read.{k}: {str(v)[:20]}...: too large") from None
+        return out
     kind = str(doc.get("depth_kind", ""))
     try:
         if m := _KIND_8.search(kind):
