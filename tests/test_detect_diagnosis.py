@@ -85,3 +85,20 @@ def test_items_covering_the_image_are_not_blamed_on_the_heights_units(
     assert code == 0, err
     assert "no grasp found" in stdout and "narrower than the items" in stdout, stdout
     assert "millimetres" not in stdout
+
+
+def test_a_long_heights_value_is_cut_short_in_its_error():
+    """Review 16 D8: the error line repeated the whole value (6.9 MB for a million values)."""
+    import pytest
+
+    from gentlegrasp.errors import UserError
+    from gentlegrasp_fge._detect import parse_heights
+
+    value = ",".join(str(i) for i in range(1, 100001))
+    with pytest.raises(UserError) as e:
+        parse_heights(value)
+    msg = str(e.value)
+    assert "got 100000 values" in msg and len(msg) < 600, len(msg)
+    assert f"({len(repr(value))} characters)" in msg
+    with pytest.raises(UserError, match=r"--heights '10,x': expected"):
+        parse_heights("10,x")  # a short value is shown whole

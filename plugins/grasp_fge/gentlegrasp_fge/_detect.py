@@ -152,16 +152,19 @@ def parse_heights(value: Any) -> list[float]:
         f" (at most {_MAX_HEIGHTS}: the FGE engine packs the heights into 4 code planes of 7 "
         "levels, warped together per orientation; run detect again for more)"
     )
+    shown = repr(value)
+    if len(shown) > 80:  # a million values made a 6.9 MB error line (review 16 D8)
+        shown = f"{shown[:60]}... ({len(shown)} characters)"
     parts = value.split(",") if isinstance(value, str) else list(value)
     try:
         mm = [float(p) for p in parts]
     except (TypeError, ValueError):
-        raise UserError(f"--heights {value!r}: expected {what}") from None
+        raise UserError(f"--heights {shown}: expected {what}") from None
     if not mm or len(mm) > _MAX_HEIGHTS or len(set(mm)) != len(mm):
         why = many if len(mm) > _MAX_HEIGHTS else ""
-        raise UserError(f"--heights {value!r}: got {len(mm)} values; expected {what}{why}")
+        raise UserError(f"--heights {shown}: got {len(mm)} values; expected {what}{why}")
     if not all(math.isfinite(h) and 0 < h <= 10000 for h in mm):
-        raise UserError(f"--heights {value!r}: expected {what} (at most 10000 mm)")
+        raise UserError(f"--heights {shown}: expected {what} (at most 10000 mm)")
     return [h / 1000.0 for h in mm]
 
 
