@@ -593,7 +593,7 @@ def test_detect_output_of_any_depth_format_has_its_point_cloud(tmp_path, fmt):
     assert np.nanmax(want) - np.nanmin(want) > 0.05  # not a flat plane
     # an output written before detect recorded depth_read: the scales come from depth_kind
     doc = json.loads((out / "candidates.json").read_text())
-    del doc["depth_read"]
+    del doc["depth_read"], doc["depth_stat"]  # (neither recorded: no changed-input check)
     (out / "candidates.json").write_text(json.dumps(doc))
     np.testing.assert_array_equal(open_folder(out).scene("detect").arrays["depth"], want)
     # an unreadable input now: the flat plane, saying why

@@ -299,6 +299,15 @@ def _detect_depth(root: Path, doc: dict, H: int, W: int) -> tuple[np.ndarray | N
     src = _find_input(root, recorded) if recorded else None
     if src is None:
         return None, f"the depth input {recorded or '(none recorded)'} was not found"
+    stat = doc.get("depth_stat")
+    if isinstance(stat, dict):  # detect recorded what the file was (older outputs: no check)
+        try:
+            st = src.stat()
+            now = {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
+        except OSError:
+            now = None
+        if now != {k: stat.get(k) for k in ("size", "mtime_ns")}:
+            return None, f"the depth input {src} changed since detect (size / mtime)"
     try:
         depth, _ = read_depth(src, what="depth_file", **_depth_read_options(doc))
     except UserError as e:
