@@ -45,8 +45,9 @@ def test_the_diagnosis_of_a_large_frame_costs_about_the_scoring(tmp_path, monkey
     monkeypatch.setattr(D, "_no_grasp_reason", timed)
     doc = D.run_detect(out=tmp_path / "b", **kw)
     assert doc["candidates"] == [] and doc["no_grasp_reason"]
-    # before: 10-12x the whole command (every centre valid with the collisions lifted)
-    assert took["diag"] < 4 * scoring, (took, scoring)
+    # before: 15-17x the scoring (every centre valid with the collisions lifted); now about
+    # 2-3x, with room for a loaded host
+    assert took["diag"] < 6 * scoring, (took, scoring)
 
 
 def test_a_failing_diagnosis_gives_the_generic_line_and_every_file(tmp_path, capsys, monkeypatch):

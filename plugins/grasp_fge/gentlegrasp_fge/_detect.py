@@ -413,6 +413,8 @@ def _check_hand_px(value: Any, gripper: Any, options: Any, shape: tuple[int, int
 # the diagnosis asks the engine first on a grid of at most this many grasp centres (a cheap
 # sample: the conditions lifted, most centres are valid and the engine would collect them all)
 _DIAGNOSIS_CENTRES = 4096
+# ... and holds the maps of at most about this many pixel-levels at once (see _diagnose)
+_DIAGNOSIS_PIXELS = 1 << 21
 
 
 def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) -> str | None:
@@ -466,21 +468,32 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     if centres is not None:
         grid &= centres
 
-    def found(contacts: list, collisions: list) -> bool:
-        codes = encode_levels(contacts, collisions)
-        for where_ in (grid, centres) if step > 1 else (centres,):
-            peaks, _ = evaluate(
-                codes,
-                prep.levels,
-                top_k=1,
-                outside_collision=o.missing == "collision",
-                centres=where_,
-            )
-            if peaks:
-                return True
+    L = len(prep.levels)
+    # the lifted questions one level at a time where all at once would hold more than
+    # _DIAGNOSIS_PIXELS pixel-levels of maps (28 heights on 1 MP: 10 GB), within that budget
+    groups = [range(L)] if H * W * L <= _DIAGNOSIS_PIXELS else [range(i, i + 1) for i in range(L)]
+    spent = [0]
+
+    def found(contacts: list, collisions: list, lifted: bool = True) -> bool:
+        for lv in groups if lifted else [range(L)]:  # (lifted=False: as the scoring)
+            if lifted:
+                spent[0] += H * W * len(lv)
+                if spent[0] > 8 * _DIAGNOSIS_PIXELS:
+                    raise MemoryError("the diagnosis' budget")  # no reason: the generic line
+            codes = encode_levels([contacts[i] for i in lv], [collisions[i] for i in lv])
+            for where_ in (grid, centres) if step > 1 and lifted else (centres,):
+                peaks, _ = evaluate(
+                    codes,
+                    [prep.levels[i] for i in lv],
+                    top_k=1,
+                    outside_collision=o.missing == "collision",
+                    centres=where_,
+                )
+                if peaks:
+                    return True
         return False
 
-    if found(prep.contacts, prep.collisions):
+    if found(prep.contacts, prep.collisions, lifted=False):
         return "the scorer's own filters (e.g. slip_max_ratio, its gates) removed every grasp"
     free = [np.zeros_like(c) for c in prep.contacts]
     if not found(prep.contacts, free):
