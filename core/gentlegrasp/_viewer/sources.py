@@ -271,11 +271,14 @@ def _depth_read_options(doc: dict) -> dict:
     names (an integer image's scale, an 8-bit height map's scale and camera height)."""
     rec = doc.get("depth_read")
     if isinstance(rec, dict):
-        return {
-            k: float(v)
-            for k, v in rec.items()
-            if k in _READ_KEYS and isinstance(v, (int, float)) and not isinstance(v, bool)
-        }
+        out = {}
+        for k, v in rec.items():
+            if k in _READ_KEYS and isinstance(v, (int, float)) and not isinstance(v, bool):
+                try:
+                    out[k] = float(v)
+                except OverflowError:  # an edited file's 400-digit integer: a bad value
+                    raise UserError(f"depth_read.{k}: {str(v)[:20]}...: too large") from None
+        return out
     kind = str(doc.get("depth_kind", ""))
     try:
         if m := _KIND_8.search(kind):
@@ -296,6 +299,15 @@ def _detect_depth(root: Path, doc: dict, H: int, W: int) -> tuple[np.ndarray | N
     src = _find_input(root, recorded) if recorded else None
     if src is None:
         return None, f"the depth input {recorded or '(none recorded)'} was not found"
+    stat = doc.get("depth_stat")
+    if isinstance(stat, dict):  # detect recorded what the file was (older outputs: no check)
+        try:
+            st = src.stat()
+            now = {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
+        except OSError:
+            now = None
+        if now != {k: stat.get(k) for k in ("size", "mtime_ns")}:
+            return None, f"the depth input {src} changed since detect (size / mtime)"
     try:
         depth, _ = read_depth(src, what="depth_file", **_depth_read_options(doc))
     except UserError as e:

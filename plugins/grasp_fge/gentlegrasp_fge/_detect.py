@@ -152,16 +152,19 @@ def parse_heights(value: Any) -> list[float]:
         f" (at most {_MAX_HEIGHTS}: the FGE engine packs the heights into 4 code planes of 7 "
         "levels, warped together per orientation; run detect again for more)"
     )
+    shown = repr(value)
+    if len(shown) > 80:  # a million values made a 6.9 MB error line (review 16 D8)
+        shown = f"{shown[:60]}... ({len(shown)} characters)"
     parts = value.split(",") if isinstance(value, str) else list(value)
     try:
         mm = [float(p) for p in parts]
     except (TypeError, ValueError):
-        raise UserError(f"--heights {value!r}: expected {what}") from None
+        raise UserError(f"--heights {shown}: expected {what}") from None
     if not mm or len(mm) > _MAX_HEIGHTS or len(set(mm)) != len(mm):
         why = many if len(mm) > _MAX_HEIGHTS else ""
-        raise UserError(f"--heights {value!r}: got {len(mm)} values; expected {what}{why}")
+        raise UserError(f"--heights {shown}: got {len(mm)} values; expected {what}{why}")
     if not all(math.isfinite(h) and 0 < h <= 10000 for h in mm):
-        raise UserError(f"--heights {value!r}: expected {what} (at most 10000 mm)")
+        raise UserError(f"--heights {shown}: expected {what} (at most 10000 mm)")
     return [h / 1000.0 for h in mm]
 
 
@@ -407,12 +410,33 @@ def _check_hand_px(value: Any, gripper: Any, options: Any, shape: tuple[int, int
         )
 
 
-def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
+# the diagnosis asks the engine first on a grid of at most this many grasp centres (a cheap
+# sample: the conditions lifted, most centres are valid and the engine would collect them all)
+_DIAGNOSIS_CENTRES = 4096
+# ... and holds the maps of at most about this many pixel-levels at once (see _diagnose)
+_DIAGNOSIS_PIXELS = 1 << 21
+
+
+def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) -> str | None:
+    """Why an FGE scorer found no grasp (:func:`_diagnose`), or None: not known (another
+    scorer, or the diagnosis failed: it is best-effort and never fails the command, whose
+    scoring has already succeeded)."""
+    try:
+        return _diagnose(sc, frame, S, gripper, heights)
+    except Exception:  # noqa: BLE001 (MemoryError, cv2.error, a subclass's prepare: no reason)
+        return None
+
+
+def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) -> str | None:
     """Why an FGE scorer (one with :meth:`FGEScorer.prepare`) found no grasp, as far as a few
     cheap checks tell; None for other scorers. Runs only when there is no grasp: the frame is
     prepared again and the engine asked for one grasp with parts of the conditions lifted
     (real images: the scorer's own filters removed them; no collisions: the fingers collide;
-    contact everywhere: the hand never fits around an allowed centre)."""
+    contact everywhere: the hand never fits around an allowed centre). Each question goes first
+    to a grid of at most :data:`_DIAGNOSIS_CENTRES` centres (a yes there is a yes), and to every
+    centre only after a no: with the collisions lifted nearly every centre is valid, and the
+    engine would collect them all (10x the scoring's time and memory on large frames).
+    ``heights``: the user's ``--heights`` (None: the automatic height)."""
     import numpy as np
 
     from ._engine import encode_levels, evaluate
@@ -437,18 +461,39 @@ def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
             f"{gripper.grasp_depth * 1000:g} mm above the fingertips)"
         )
     centres = sc._centres(frame.shape)
+    H, W = frame.shape
+    step = max(1, math.ceil(math.sqrt(H * W / _DIAGNOSIS_CENTRES)))
+    grid = np.zeros((H, W), bool)
+    grid[::step, ::step] = True
+    if centres is not None:
+        grid &= centres
 
-    def found(contacts: list, collisions: list) -> bool:
-        peaks, _ = evaluate(
-            encode_levels(contacts, collisions),
-            prep.levels,
-            top_k=1,
-            outside_collision=o.missing == "collision",
-            centres=centres,
-        )
-        return bool(peaks)
+    L = len(prep.levels)
+    # the lifted questions one level at a time where all at once would hold more than
+    # _DIAGNOSIS_PIXELS pixel-levels of maps (28 heights on 1 MP: 10 GB), within that budget
+    groups = [range(L)] if H * W * L <= _DIAGNOSIS_PIXELS else [range(i, i + 1) for i in range(L)]
+    spent = [0]
 
-    if found(prep.contacts, prep.collisions):
+    def found(contacts: list, collisions: list, lifted: bool = True) -> bool:
+        for lv in groups if lifted else [range(L)]:  # (lifted=False: as the scoring)
+            if lifted:
+                spent[0] += H * W * len(lv)
+                if spent[0] > 8 * _DIAGNOSIS_PIXELS:
+                    raise MemoryError("the diagnosis' budget")  # no reason: the generic line
+            codes = encode_levels([contacts[i] for i in lv], [collisions[i] for i in lv])
+            for where_ in (grid, centres) if step > 1 and lifted else (centres,):
+                peaks, _ = evaluate(
+                    codes,
+                    [prep.levels[i] for i in lv],
+                    top_k=1,
+                    outside_collision=o.missing == "collision",
+                    centres=where_,
+                )
+                if peaks:
+                    return True
+        return False
+
+    if found(prep.contacts, prep.collisions, lifted=False):
         return "the scorer's own filters (e.g. slip_max_ratio, its gates) removed every grasp"
     free = [np.zeros_like(c) for c in prep.contacts]
     if not found(prep.contacts, free):
@@ -461,18 +506,36 @@ def _no_grasp_reason(sc: Any, frame: Any, S: Any, gripper: Any) -> str | None:
                 "inside the image, whose outside collides (missing: collision)"
             )
         return f"the contact never fills min_contact {o.min_contact:g} of the contact template"
-    above = max(float(np.mean(c)) for c in prep.collisions)
-    if above >= 0.9:
-        return (
-            f"{above:.0%} of the image is above the fingertips {where}: the fingers collide "
-            "everywhere (heights are millimetres above the support)"
-        )
+    # metres typed as mm (--heights 0.01,0.02): nearly the whole image above the fingertips
+    above = [float(np.mean(c)) for c in prep.collisions]
+    if (
+        heights is not None
+        and prep.support is not None
+        and max(prep.support - t for t in prep.tips) < 1e-3
+    ):
+        worst = [i for i, a in enumerate(above) if a >= 0.9]
+        if worst:
+            mm = ", ".join(f"{(prep.support - prep.tips[i]) * 1000:.4g}" for i in worst)
+            return (
+                f"{max(above):.0%} of the image is above the fingertips at fingertip height(s) "
+                f"{mm} mm above the support: the fingers collide everywhere (--heights are "
+                "millimetres above the support)"
+            )
     T = prep.levels[0].templates
     return (
         f"every grasp with contact puts a finger on a surface above the fingertips {where}: "
         f"the opening ({2 * T.half_opening + 1} px) is narrower than the items, or the fingers "
         f"({2 * T.half_width + 1} px wide) wider than the gaps between them"
     )
+
+
+def _file_stat(path: Path) -> dict[str, int] | None:
+    """``{size, mtime_ns}`` of an input file (None where it cannot be read)."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return None
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
 def run_detect(
@@ -721,7 +784,7 @@ def run_detect(
         if heights is not None and isinstance(cause, ValueError) and msg.startswith("height"):
             raise UserError(f"--heights {heights}: {msg}") from None  # the FGE scorers' check
         raise
-    reason = _no_grasp_reason(sc, frame, S, gripper) if not cands else None
+    reason = _no_grasp_reason(sc, frame, S, gripper, heights) if not cands else None
 
     picture = out / "grasps.png"
     files: dict[str, bytes] = {}
@@ -729,6 +792,8 @@ def run_detect(
         "format": "gentlegrasp.candidates/1",
         "scorer": scorer,
         "depth_file": str(depth),
+        # what the file was: `view` re-reads it and says when it changed since
+        "depth_stat": _file_stat(depth),
         "depth_kind": depth_kind,
         # how the depth file was read (gentlegrasp.depthio.read_depth): `view` reads it again
         "depth_read": {
