@@ -9,8 +9,8 @@ import numpy as np
 from click.testing import CliRunner
 
 
-def test_a_huge_integer_scale_falls_back_to_the_image_plane(tmp_path):
-    from gentlegrasp._viewer.sources import open_folder
+def _detect_a_box(tmp_path):
+    """A 16-bit depth PNG of one box on a table and ``detect``'s output for it."""
     from gentlegrasp_fge._detect import detect_command
 
     d = np.full((96, 128), 600, np.uint16)
@@ -22,6 +22,13 @@ def test_a_huge_integer_scale_falls_back_to_the_image_plane(tmp_path):
         detect_command, ["--depth", str(src), "--px-per-m", "300", "--out", str(out)]
     )
     assert r.exit_code == 0, r.output
+    return d, src, out
+
+
+def test_a_huge_integer_scale_falls_back_to_the_image_plane(tmp_path):
+    from gentlegrasp._viewer.sources import open_folder
+
+    d, src, out = _detect_a_box(tmp_path)
     doc = json.loads((out / "candidates.json").read_text())
     doc["depth_read"]["depth_scale"] = 10**400  # float() of it: OverflowError
     (out / "candidates.json").write_text(json.dumps(doc))
@@ -36,17 +43,8 @@ def test_an_input_edited_to_the_same_size_since_detect_is_not_drawn(tmp_path):
     import os
 
     from gentlegrasp._viewer.sources import open_folder
-    from gentlegrasp_fge._detect import detect_command
 
-    d = np.full((96, 128), 600, np.uint16)
-    d[30:60, 40:80] = 550
-    src = tmp_path / "box.png"
-    cv2.imwrite(str(src), d)
-    out = tmp_path / "det"
-    r = CliRunner().invoke(
-        detect_command, ["--depth", str(src), "--px-per-m", "300", "--out", str(out)]
-    )
-    assert r.exit_code == 0, r.output
+    d, src, out = _detect_a_box(tmp_path)
     assert open_folder(out).scene("detect").note.startswith(f"depth from {src}")
     st = src.stat()
     d[30:60, 40:80] = 500  # the same size, another depth
