@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import cv2
 import numpy as np
@@ -24,30 +23,27 @@ def _ridges(path, size=1000):
     return path
 
 
-def test_the_diagnosis_of_a_large_frame_costs_about_the_scoring(tmp_path, monkeypatch):
+def test_the_diagnosis_of_a_large_frame_asks_the_engine_on_a_grid_first(tmp_path, monkeypatch):
+    """With the collisions lifted nearly every centre is valid, and asking the engine at every
+    centre cost 10-25x the scoring's time and memory on large frames (bad_alloc at 1000 x 1000,
+    28 heights). The lifted questions go to a grid of at most _DIAGNOSIS_CENTRES centres first.
+    Counted, not timed (the time is measured by hand in docs/fge.md §8)."""
     import gentlegrasp_fge._detect as D
+    import gentlegrasp_fge._engine as E
 
     depth = _ridges(tmp_path / "ridges.png")
-    kw = dict(depth=depth, px_per_m=300.0, threads=1)
-    real = D._no_grasp_reason
-    took = {}
+    real, asked = E.evaluate, []
 
-    def timed(*a):
-        t = time.perf_counter()
-        r = real(*a)
-        took["diag"] = time.perf_counter() - t
-        return r
+    def counting(*a, centres=None, **k):  # the diagnosis's engine (the scorer has its own)
+        asked.append(None if centres is None else int(centres.sum()))
+        return real(*a, centres=centres, **k)
 
-    monkeypatch.setattr(D, "_no_grasp_reason", lambda *a: None)
-    t = time.perf_counter()
-    assert D.run_detect(out=tmp_path / "a", **kw)["candidates"] == []
-    scoring = time.perf_counter() - t
-    monkeypatch.setattr(D, "_no_grasp_reason", timed)
-    doc = D.run_detect(out=tmp_path / "b", **kw)
-    assert doc["candidates"] == [] and doc["no_grasp_reason"]
-    # before: 15-17x the scoring (every centre valid with the collisions lifted); now about
-    # 2-3x, with room for a loaded host
-    assert took["diag"] < 6 * scoring, (took, scoring)
+    monkeypatch.setattr(E, "evaluate", counting)
+    doc = D.run_detect(out=tmp_path / "b", depth=depth, px_per_m=300.0, threads=1)
+    assert doc["candidates"] == [] and doc["no_grasp_reason"], doc.get("no_grasp_reason")
+    assert asked and asked[0] is None, asked  # first as the scoring: every centre, real images
+    lifted = asked[1:]
+    assert lifted and all(n is not None and n <= D._DIAGNOSIS_CENTRES for n in lifted), asked
 
 
 def test_a_failing_diagnosis_gives_the_generic_line_and_every_file(tmp_path, capsys, monkeypatch):
