@@ -38,6 +38,7 @@ __all__ = [
     "MAX_PIXELS",
     "MAX_PX_PER_M",
     "check_intrinsics",
+    "file_stat",
     "read_depth",
     "read_intrinsics",
     "png_channels",
@@ -75,6 +76,16 @@ _MAGIC = (
     (b"PK\x03\x04", "zip / .npz"),
     (b"v/1\x01", "OpenEXR"),
 )
+
+
+def file_stat(path: str | Path) -> dict[str, int] | None:
+    """``{size, mtime_ns}`` of an input file (None where it cannot be stat'ed): what ``detect``
+    records of its depth input (``depth_stat``) and ``view`` compares with the file now."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return None
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
 def _label(what: str, path: Path) -> str:

@@ -293,7 +293,7 @@ def _depth_read_options(doc: dict) -> dict:
 def _detect_depth(root: Path, doc: dict, H: int, W: int) -> tuple[np.ndarray | None, str]:
     """The depth a detect output was made from, re-read from its ``depth_file`` as detect read
     it, or None and why not (not found, unreadable now, another size)."""
-    from ..depthio import read_depth
+    from ..depthio import file_stat, read_depth
 
     recorded = str(doc.get("depth_file") or "")
     src = _find_input(root, recorded) if recorded else None
@@ -301,12 +301,8 @@ def _detect_depth(root: Path, doc: dict, H: int, W: int) -> tuple[np.ndarray | N
         return None, f"the depth input {recorded or '(none recorded)'} was not found"
     stat = doc.get("depth_stat")
     if isinstance(stat, dict):  # detect recorded what the file was (older outputs: no check)
-        try:
-            st = src.stat()
-            now = {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
-        except OSError:
-            now = None
-        if now != {k: stat.get(k) for k in ("size", "mtime_ns")}:
+        now = file_stat(src)
+        if now is None or now != {k: stat.get(k) for k in now}:
             return None, f"the depth input {src} changed since detect (size / mtime)"
     try:
         depth, _ = read_depth(src, what="depth_file", **_depth_read_options(doc))

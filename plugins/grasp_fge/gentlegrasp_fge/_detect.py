@@ -28,6 +28,7 @@ from gentlegrasp.depthio import (  # re-exported for callers of this module
     MAX_INTRINSICS_BYTES,
     MAX_PIXELS,
     MAX_PX_PER_M,
+    file_stat,
     read_depth,
     read_grey_png,
     read_intrinsics,
@@ -529,15 +530,6 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     )
 
 
-def _file_stat(path: Path) -> dict[str, int] | None:
-    """``{size, mtime_ns}`` of an input file (None where it cannot be read)."""
-    try:
-        st = Path(path).stat()
-    except OSError:
-        return None
-    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
-
-
 def run_detect(
     *,
     depth: Path,
@@ -793,7 +785,7 @@ def run_detect(
         "scorer": scorer,
         "depth_file": str(depth),
         # what the file was: `view` re-reads it and says when it changed since
-        "depth_stat": _file_stat(depth),
+        "depth_stat": file_stat(depth),
         "depth_kind": depth_kind,
         # how the depth file was read (gentlegrasp.depthio.read_depth): `view` reads it again
         "depth_read": {
