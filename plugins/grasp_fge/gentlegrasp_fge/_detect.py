@@ -401,10 +401,10 @@ def _check_hand_px(value: Any, gripper: Any, options: Any, shape: tuple[int, int
             f"--gripper-px {value}: {e}; expected sizes of at least {MIN_OPENING_PX:g} px"
         ) from None
     if options.missing == "collision" and not hand_fits(T, (H, W)):
-        length = 2 * (T.half_opening + T.thickness) + 1
+        length, width = T.hand_cells
         raise UserError(
             f"--gripper-px {value}: the hand (opening and both fingers {length} px long, "
-            f"{2 * T.half_width + 1} px wide) fits inside the {W}x{H} image at none of the "
+            f"{width} px wide) fits inside the {W}x{H} image at none of the "
             f"{T.orientations} orientations, and the image's outside collides (missing: "
             "collision): expected opening + 2 x finger_thickness and finger_width that fit in "
             "the image"
@@ -473,13 +473,14 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     # the lifted questions one level at a time where all at once would hold more than
     # _DIAGNOSIS_PIXELS pixel-levels of maps (28 heights on 1 MP: 10 GB), within that budget
     groups = [range(L)] if H * W * L <= _DIAGNOSIS_PIXELS else [range(i, i + 1) for i in range(L)]
-    spent = [0]
+    spent = 0
 
     def found(contacts: list, collisions: list, lifted: bool = True) -> bool:
+        nonlocal spent
         for lv in groups if lifted else [range(L)]:  # (lifted=False: as the scoring)
             if lifted:
-                spent[0] += H * W * len(lv)
-                if spent[0] > 8 * _DIAGNOSIS_PIXELS:
+                spent += H * W * len(lv)
+                if spent > 8 * _DIAGNOSIS_PIXELS:
                     raise MemoryError("the diagnosis' budget")  # no reason: the generic line
             codes = encode_levels([contacts[i] for i in lv], [collisions[i] for i in lv])
             for where_ in (grid, centres) if step > 1 and lifted else (centres,):
@@ -497,13 +498,13 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     if found(prep.contacts, prep.collisions, lifted=False):
         return "the scorer's own filters (e.g. slip_max_ratio, its gates) removed every grasp"
     free = [np.zeros_like(c) for c in prep.contacts]
+    T = prep.levels[0].templates
     if not found(prep.contacts, free):
-        T = prep.levels[0].templates
         if not found([np.ones_like(c) for c in prep.contacts], free):
             region = " allowed by --roi / --margin" if centres is not None else ""
             return (
                 f"no grasp centre{region} keeps the whole hand "
-                f"({2 * (T.half_opening + T.thickness) + 1} x {2 * T.half_width + 1} px) "
+                f"({T.hand_cells[0]} x {T.hand_cells[1]} px) "
                 "inside the image, whose outside collides (missing: collision)"
             )
         return f"the contact never fills min_contact {o.min_contact:g} of the contact template"
@@ -522,11 +523,10 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
                 f"{mm} mm above the support: the fingers collide everywhere (--heights are "
                 "millimetres above the support)"
             )
-    T = prep.levels[0].templates
     return (
         f"every grasp with contact puts a finger on a surface above the fingertips {where}: "
         f"the opening ({2 * T.half_opening + 1} px) is narrower than the items, or the fingers "
-        f"({2 * T.half_width + 1} px wide) wider than the gaps between them"
+        f"({T.hand_cells[1]} px wide) wider than the gaps between them"
     )
 
 

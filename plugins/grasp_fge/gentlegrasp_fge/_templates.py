@@ -69,6 +69,12 @@ class HandTemplates:
         return orientation_angles(self.orientations)
 
     @property
+    def hand_cells(self) -> tuple[int, int]:
+        """The whole hand's cells (contact template and both fingers): ``2 (h + t) + 1`` along
+        the closing direction, ``2g + 1`` across."""
+        return 2 * (self.half_opening + self.thickness) + 1, 2 * self.half_width + 1
+
+    @property
     def contact_area(self) -> int:
         """Number of cells of T_t."""
         return (2 * self.half_opening + 1) * (2 * self.half_width + 1)
@@ -138,8 +144,7 @@ def hand_fits(templates: HandTemplates, shape: tuple[int, int]) -> bool:
     from ._lattice import FRAC, quantized_rotation
 
     H, W = shape
-    length = 2 * (templates.half_opening + templates.thickness)
-    width = 2 * templates.half_width
+    length, width = (n - 1 for n in templates.hand_cells)  # spans between the end cells
     for a in templates.angles:
         cq, sq = (abs(v) / FRAC for v in quantized_rotation(float(a)))
         if cq * length + sq * width < W and sq * length + cq * width < H:
