@@ -14,6 +14,7 @@ import json
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -33,6 +34,21 @@ SLOW_BACKEND = """
 
     if os.environ.get("GG_TEST_SLOW_EXIT") and multiprocessing.parent_process() is None:
         atexit.register(time.sleep, 1.5)  # the main process takes its time to exit
+
+
+    class _SlowTeardown:
+        '''Deleted in the interpreter's module teardown, after the atexit functions: takes
+        0.4 s there (torch's and the simulators' teardown takes 0.1 s and more).'''
+
+        def __init__(self):
+            self.sleep = time.sleep  # the module's globals may be gone by then
+
+        def __del__(self):
+            self.sleep(0.4)
+
+
+    if os.environ.get("GG_TEST_SLOW_TEARDOWN") and multiprocessing.parent_process() is None:
+        _slow_teardown = _SlowTeardown()
 
 
     class SlowPyBullet(PyBulletBackend):
@@ -172,6 +188,41 @@ def test_a_second_sighup_while_it_exits_keeps_129_and_one_line(tools, tmp_path):
     assert (got.rc, got.stderr) == (129, "terminated\n"), (got.rc, got.stdout, got.stderr)
     assert got.took < 4.0 and got.left == {}
     assert len(got.at_exit) == 2 and _samples(out) == got.at_exit
+
+
+@pytest.mark.parametrize(
+    "signum, delay, status, line",
+    [
+        (signal.SIGTERM, 0.02, 143, "terminated"),
+        (signal.SIGTERM, 0.1, 143, "terminated"),
+        (signal.SIGINT, 0.05, 130, "interrupted"),
+        (signal.SIGINT, 0.25, 130, "interrupted"),
+    ],
+)
+def test_a_second_signal_soon_after_the_first_keeps_the_status_and_the_line(
+    tools, tmp_path, signum, delay, status, line
+):
+    """The signal sent again ``delay`` s after the first (a second Ctrl-C / ``kill``), while the
+    command ends: in its Python part or in the interpreter's teardown that follows (0.12 s
+    with PyBullet here; made 0.4 s long by the plugin so that every delay lands in the exit).
+    Before: 0.02-0.25 s later it died by the signal (status -15 / -2) after its line, because
+    the teardown puts the default disposition back for Python handlers."""
+    sent = []
+
+    def again() -> bool:  # first called right after the first signal
+        sent.append(time.monotonic())
+        return sent[-1] - sent[0] >= delay
+
+    got, out = _interrupt(
+        tools, tmp_path, workers=1, signum=signum, group=False, again=again,
+        GG_TEST_SLOW_TEARDOWN="1",
+    )  # fmt: skip
+    assert got.resent  # while the command still ran
+    assert (got.rc, got.stderr) == (status, f"{line}\n"), (got.rc, got.stdout, got.stderr)
+    assert got.left == {}
+    # the finished sample, whole, and nothing half-written (no .tmp-*)
+    assert sorted(got.at_exit) == ["000000"] and len(got.at_exit["000000"]) == 6
+    assert _samples(out) == got.at_exit
 
 
 def test_a_worker_that_dies_is_one_line_and_the_others_are_ended(tools, tmp_path):

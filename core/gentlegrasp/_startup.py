@@ -4,10 +4,16 @@ instead of a ``KeyboardInterrupt`` traceback from somewhere in an import.
 
 Installed only when the process is the command (``gentlegrasp ...`` or ``python -m gentlegrasp``),
 never for a program or notebook that imports the package; ``main()`` puts Python's own handler
-back once its error handling is in place."""
+back once its error handling is in place.
+
+Also registered here, first of all ``atexit`` functions so that it runs last (in every
+process, where it does nothing unless :func:`gentlegrasp.cli.main` ends the command on a
+signal): :func:`_last_at_exit`, which keeps a repeated signal from killing a command that
+ends on one (see :func:`ending_on_a_signal`)."""
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import sys
@@ -37,4 +43,34 @@ def uninstall() -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+#: whether the command ends on a signal (:func:`ending_on_a_signal`)
+_ending = False
+
+
+def ending_on_a_signal() -> None:
+    """The command ends on a signal (:func:`gentlegrasp.cli.main`, which has set handlers that
+    end the process with its status on a repeat): from the last ``atexit`` function on,
+    SIGINT / SIGTERM / SIGHUP are ignored (:func:`_last_at_exit`)."""
+    global _ending
+    _ending = True
+
+
+def _last_at_exit() -> None:
+    """After every other ``atexit`` function, when the command ends on a signal: ignore
+    SIGINT / SIGTERM / SIGHUP for the rest of the exit. The interpreter's finalization, which
+    follows (module teardown, 0.1 s and more with the simulators and torch loaded), puts the
+    default disposition back for every signal with a Python handler (not for ignored ones),
+    so a repeat then ended the process by the signal (status -15 / -2 to a Python caller)
+    instead of the line's 143 / 130. Until here a repeat still cuts the exit short with the
+    status (a thread joined at shutdown, a plugin's ``atexit`` that hangs); a teardown that
+    hangs (a C extension's) takes SIGKILL."""
+    if not _ending:
+        return
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            signal.signal(sig, signal.SIG_IGN)
+
+
 install()
+atexit.register(_last_at_exit)  # first registered: run last (atexit runs them in reverse)
