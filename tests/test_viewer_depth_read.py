@@ -52,3 +52,73 @@ def test_an_input_edited_to_the_same_size_since_detect_is_not_drawn(tmp_path):
     os.utime(src, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
     sc = open_folder(out).scene("detect")
     assert "changed since detect" in sc.note and "image plane" in sc.note, sc.note
+
+
+def test_a_relative_depth_file_is_looked_up_in_the_output_folder_only(tmp_path, monkeypatch):
+    """Review 16 D7: a relative ``depth_file`` was tried against the viewer's current folder
+    first, so an unrelated file of the same name there was drawn. Now only the output folder
+    is looked in: a decoy in the current folder is not read, a copy in the output folder is."""
+    import shutil
+
+    from gentlegrasp._viewer.sources import open_folder
+
+    d, src, out = _detect_a_box(tmp_path)
+    doc = json.loads((out / "candidates.json").read_text())
+    doc["depth_file"] = "box.png"  # as older detect outputs recorded a relative --depth
+    del doc["depth_stat"]  # (nor did they record its size / mtime)
+    (out / "candidates.json").write_text(json.dumps(doc))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    decoy = np.full_like(d, 700)
+    decoy[10:20, 10:20] = 650
+    cv2.imwrite(str(elsewhere / "box.png"), decoy)  # of the recorded size: it would be drawn
+    monkeypatch.chdir(elsewhere)
+    sc = open_folder(out).scene("detect")
+    assert "was not found in" in sc.note and "image plane" in sc.note, sc.note
+    assert not np.isclose(sc.arrays["depth"], 0.7).any()  # the decoy's table: not read
+    monkeypatch.chdir(tmp_path)  # where detect ran: not looked in either
+    assert "was not found in" in open_folder(out).scene("detect").note
+    shutil.copy(src, out / "box.png")  # a copy in the output folder is read
+    sc = open_folder(out).scene("detect")
+    assert sc.note.startswith(f"depth from {out / 'box.png'}"), sc.note
+    np.testing.assert_allclose(sc.arrays["depth"], d / 1000.0, rtol=1e-6)
+    assert sc.outside == ()
+
+
+def test_detect_records_its_inputs_absolute_and_view_finds_them_from_anywhere(
+    tmp_path, monkeypatch
+):
+    """``detect --depth box.png`` (relative) records the absolute path, so ``view`` of its
+    output from another folder still draws the depth; the file is outside the output folder
+    (detect refuses inputs inside it): named in the panel, and on stderr when ``view`` serves
+    beyond this machine."""
+    from gentlegrasp._viewer.sources import open_folder
+    from gentlegrasp.viewer import serve
+    from gentlegrasp_fge._detect import detect_command
+
+    d = np.full((96, 128), 600, np.uint16)
+    d[30:60, 40:80] = 550
+    work = tmp_path / "work"
+    work.mkdir()
+    cv2.imwrite(str(work / "box.png"), d)
+    monkeypatch.chdir(work)
+    r = CliRunner().invoke(detect_command, ["--depth", "box.png", "--px-per-m", "300",
+                                            "--out", "det"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    doc = json.loads((work / "det" / "candidates.json").read_text())
+    assert doc["depth_file"] == str(work / "box.png")
+    monkeypatch.chdir(tmp_path)
+    sc = open_folder(work / "det").scene("detect")
+    assert sc.note.startswith(f"depth from {work / 'box.png'}"), sc.note
+    assert sc.outside == (str(work / "box.png"),)
+    np.testing.assert_allclose(sc.arrays["depth"], d / 1000.0, rtol=1e-6)
+    import contextlib
+    import io
+
+    for host, warned in (("127.0.0.1", False), ("0.0.0.0", True)):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            server = serve(work / "det", host=host, port=0, block=False)
+        server.stop()
+        line = f"{work / 'box.png'}, outside {work / 'det'} (the input that its candidates.json"
+        assert (line in err.getvalue()) == warned, err.getvalue()

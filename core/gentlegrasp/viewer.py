@@ -276,7 +276,8 @@ def serve(
 
     Everything is checked first (host, port, the first scene's files): bad input raises
     UserError before the server starts. Warns on stderr when the port was taken and another one
-    is used, and when ``host`` is not a loopback address (the viewer has no authentication).
+    is used, and when ``host`` is not a loopback address (the viewer has no authentication;
+    then also naming a file read from outside ``folder``: a detect output's input depth).
     The server sends the scene over its websocket; over HTTP it serves only viser's own client
     files, no file of ``folder`` or anywhere else. With ``block`` it serves until Ctrl-C, then
     stops the server and raises the ``KeyboardInterrupt`` on (:func:`wait_forever`). SIGTERM /
@@ -285,9 +286,14 @@ def serve(
     """
     from ._viewer.sources import open_folder
 
-    check_bind(host, port)
+    _, loopback = check_bind(host, port)
     data = open_folder(folder)
     server, url = start_server(host, port)
+    for path in [] if loopback else data.scene(data.names[0]).outside:
+        _warn(
+            f"--host {host}: {path}, outside {folder} (the input that its candidates.json "
+            "names), is read and sent to the viewer's clients as the point cloud"
+        )
     try:
         build_scene(server, data)  # its handles in server.gentlegrasp (tests, `run --view`)
     except BaseException:

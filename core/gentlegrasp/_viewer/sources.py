@@ -33,7 +33,9 @@ straight down (:func:`topdown_camera`), the table near z = 0; candidates without
 ``pose_world`` are posed from their pixel, angle and depth (:func:`pose_from_pixel`).
 
 Only files inside the opened folder are read (symlinks leading out of it are skipped), except
-the detect input depth file that ``candidates.json`` names.
+the detect input depth file that ``candidates.json`` names (absolute, as detect records it; a
+relative one only inside the folder, never from the current folder): the scene lists it in
+``Scene.outside`` and ``view`` names it on stderr when it serves beyond this machine.
 """
 
 from __future__ import annotations
@@ -80,6 +82,9 @@ class Scene:
     gripper: GripperSpec
     picks: dict[str, Pick]
     note: str = ""
+    #: files read from outside the opened folder (a detect output's input depth), which
+    #: ``view`` names on stderr when it serves beyond this machine
+    outside: tuple[str, ...] = ()
 
 
 @dataclass
@@ -290,33 +295,43 @@ def _depth_read_options(doc: dict) -> dict:
     return {}
 
 
-def _detect_depth(root: Path, doc: dict, H: int, W: int) -> tuple[np.ndarray | None, str]:
+def _detect_depth(
+    root: Path, doc: dict, H: int, W: int
+) -> tuple[np.ndarray | None, str, Path | None]:
     """The depth a detect output was made from, re-read from its ``depth_file`` as detect read
-    it, or None and why not (not found, unreadable now, another size)."""
+    it, or None and why not (not found, unreadable now, another size); and the file tried
+    (:func:`_find_input`)."""
     from ..depthio import file_stat, read_depth
 
     recorded = str(doc.get("depth_file") or "")
     src = _find_input(root, recorded) if recorded else None
     if src is None:
-        return None, f"the depth input {recorded or '(none recorded)'} was not found"
+        where = "" if Path(recorded).is_absolute() else f" in {root} (looked up there only)"
+        return None, f"the depth input {recorded or '(none recorded)'} was not found{where}", None
     stat = doc.get("depth_stat")
     if isinstance(stat, dict):  # detect recorded what the file was (older outputs: no check)
         now = file_stat(src)
         if now is None or now != {k: stat.get(k) for k in now}:
-            return None, f"the depth input {src} changed since detect (size / mtime)"
+            return None, f"the depth input {src} changed since detect (size / mtime)", src
     try:
         depth, _ = read_depth(src, what="depth_file", **_depth_read_options(doc))
     except UserError as e:
-        return None, f"the depth input cannot be read again ({' '.join(str(e).split())})"
+        return None, f"the depth input cannot be read again ({' '.join(str(e).split())})", src
     if depth.shape != (H, W):
         h, w = depth.shape
-        return None, f"the depth input {src} is {w}x{h}, not the recorded {W}x{H}"
-    return depth, f"depth from {src}"
+        return None, f"the depth input {src} is {w}x{h}, not the recorded {W}x{H}", src
+    return depth, f"depth from {src}", src
 
 
 def _find_input(root: Path, recorded: str) -> Path | None:
+    """The input file a detect output names: an absolute path as it is (detect records them
+    so, and refuses inputs inside its output folder: the file lies outside it); a relative
+    one (older outputs recorded the path as given) in the output folder only, ``root / path``
+    then ``root / name``. Never in the current folder: that is wherever ``view`` was started,
+    not where detect ran, and an unrelated file of the same name there was read (review 16
+    D7)."""
     p = Path(recorded)
-    for cand in [p] if p.is_absolute() else [Path.cwd() / p, root / p, root / p.name]:
+    for cand in [p] if p.is_absolute() else [root / p, root / p.name]:
         if cand.is_file():
             return cand
     return None
@@ -363,7 +378,10 @@ def load_detect(root: Path) -> Scene:
         raise UserError(f"{cj}: intrinsics: {e}") from None
     H, W = K.height, K.width
     rgb, pic_note = _detect_picture(root, H, W)
-    depth, note = _detect_depth(root, doc, H, W)
+    depth, note, src = _detect_depth(root, doc, H, W)
+    outside = (
+        (str(src),) if depth is not None and src is not None and not _inside(root, src) else ()
+    )
     if depth is None:
         z = float(np.median([c["depth_m"] for c in cands])) if cands else 0.5
         depth = np.full((H, W), z, np.float32)
@@ -393,7 +411,7 @@ def load_detect(root: Path) -> Scene:
     result = {"candidates": cands, "outcome": None, **{k: doc.get(k) for k in ("scorer",)}}
     gripper = GripperSpec(**gcfg.model_dump())
     label = str(doc.get("scorer") or "detect")
-    return Scene("detect", arrays, gripper, {label: Pick(label, result)}, note)
+    return Scene("detect", arrays, gripper, {label: Pick(label, result)}, note, outside)
 
 
 def _detect_picture(root: Path, H: int, W: int) -> tuple[np.ndarray | None, str]:

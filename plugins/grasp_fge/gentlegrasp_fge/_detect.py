@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -783,7 +784,9 @@ def run_detect(
     doc = {
         "format": "gentlegrasp.candidates/1",
         "scorer": scorer,
-        "depth_file": str(depth),
+        # absolute (as given, it was relative to this process's folder): `view` finds it
+        # from any folder, and looks a relative one up in the output folder only
+        "depth_file": os.path.abspath(depth),
         # what the file was: `view` re-reads it and says when it changed since
         "depth_stat": file_stat(depth),
         "depth_kind": depth_kind,
@@ -795,8 +798,8 @@ def run_detect(
         },
         "missing_pixels": n_missing,
         "inpainted": bool(inpaint and n_missing),
-        "rgb_file": None if rgb is None else str(rgb),
-        "stiffness_file": None if stiffness is None else str(stiffness),
+        "rgb_file": None if rgb is None else os.path.abspath(rgb),
+        "stiffness_file": None if stiffness is None else os.path.abspath(stiffness),
         "estimator": estimator,
         "checkpoint": None if checkpoint is None else str(checkpoint),
         "intrinsics": K.to_dict(),
