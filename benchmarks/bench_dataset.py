@@ -146,6 +146,7 @@ def _startup_s(args: Any, workers: int) -> float:
 
     from gentlegrasp import dataset
 
+    # profiling-only hook: generate's private worker initializer, timed without samples
     t = time.perf_counter()
     if workers == 1:
         dataset._worker_init(args)
@@ -339,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
 def _check_per_core_args(a: Any, options: dict[str, Any]) -> None:
     """Raise :class:`UserError` where ``generate`` would refuse a ``--per-core`` run of these
     arguments and variant ``options`` (the key ``profile`` is ``GenerateArgs.profile``)."""
-    from gentlegrasp.dataset import FAST_BACKEND_OPTIONS, GenerateArgs, _check_args
+    from gentlegrasp.dataset import FAST_BACKEND_OPTIONS, GenerateArgs, check_args
     from gentlegrasp.errors import UserError
     from gentlegrasp.plugins import get_registry
     from gentlegrasp.validation import validate_model
@@ -353,7 +354,7 @@ def _check_per_core_args(a: Any, options: dict[str, Any]) -> None:
             items_per_scene=a.items, backend_options=tuple(sorted(opts.items())),
             profile=str(profile),
         )  # fmt: skip
-        _check_args(args, 1)
+        check_args(args, 1)
         if args.profile == "fast" and backend not in FAST_BACKEND_OPTIONS:
             raise UserError(f"{what}: --profile fast is defined for mujoco only, not {backend!r}")
         reg = get_registry().get("backends", backend, where="--backends")

@@ -25,7 +25,7 @@ from typing import Any
 
 def _args(backend: str, mode: str, scenes: int, bin_items: int) -> Any:
     """The run's ``EvalArgs`` (``UserError`` / ``ConfigError`` for a bad value)."""
-    from gentlegrasp.evaluation._cli import build_args
+    from gentlegrasp.evaluation import build_args
 
     scorers = ["fge", "eq8"] if mode == "single" else ["fge", "rerank"]
     return build_args(

@@ -58,16 +58,16 @@ from _machine import SPEED_PROBE_NOTE, cpu_model, speed_probe  # noqa: E402
 from gentlegrasp import CameraIntrinsics, Frame, GripperSpec, StiffnessMap  # noqa: E402
 from gentlegrasp.io import atomic_write_text  # noqa: E402
 from gentlegrasp_fge import (  # noqa: E402
+    Q_STIFFNESS,
     FGEOptions,
     FGEScorer,
     StiffnessFGEOptions,
     StiffnessFGEScorer,
     quantize_stiffness,
     quantized_rotation,
+    smoothing_kernel,
+    warp_to_lattice,
 )
-from gentlegrasp_fge._engine import Q_STIFFNESS  # noqa: E402
-from gentlegrasp_fge._lattice import warp_to_lattice  # noqa: E402
-from gentlegrasp_fge._templates import smoothing_kernel  # noqa: E402
 
 SR305_FX_640 = 466.0  # SR305 depth at 640 x 480: ~69 x 54 degree field of view
 
@@ -251,7 +251,11 @@ def fair_for(scorer, frame, stiffness, gripper, probe=None):
         return None, None
     slip = o.slip_max_ratio if o.mode == "clutter" else None
     return fair_best(
-        prep, scorer._kind(), outside_collision=o.missing == "collision", slip=slip, probe=probe
+        prep,
+        scorer.score_kind(),
+        outside_collision=o.missing == "collision",
+        slip=slip,
+        probe=probe,
     )
 
 
@@ -361,7 +365,7 @@ def baseline_for(scorer, frame, stiffness, gripper):
     if prep is None:
         return None
     contacts, collisions, levels = prep.contacts, prep.collisions, prep.levels
-    kind = scorer._kind()
+    kind = scorer.score_kind()
     S_q = quantize_stiffness(prep.stiffness) if kind != "graspability" else None
     slip = o.slip_max_ratio if o.mode == "clutter" else None
     return baseline_best(

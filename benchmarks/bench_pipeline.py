@@ -178,7 +178,7 @@ def child(job_path: Path) -> None:
 
     from gentlegrasp.config import validate_config
     from gentlegrasp.pipeline import Pipeline
-    from gentlegrasp_fge import _scorer
+    from gentlegrasp_fge import _scorer  # profiling-only hook: the engine, timed where it is bound
 
     import_s = (time.perf_counter() - t_import, time.process_time() - c_import)
     wall: dict[str, float] = {}

@@ -44,6 +44,8 @@ def _tree(root: Path) -> dict[str, bytes]:
 
 def bench_generate(backend: str, scenes: int, size: int, work: Path) -> dict[str, Any]:
     """Samples/s of generate: local 1 and 2 workers, Ray with 2 actors on a local Ray."""
+    # benchmark-only: Ray started beforehand so that its start is timed apart (private helper;
+    # users get the same through generate(ray="local"))
     from gentlegrasp._ray import ray_session
     from gentlegrasp.dataset import GenerateArgs, generate
 
@@ -138,11 +140,11 @@ def main() -> None:
     a = ap.parse_args()
     check_backends(ap, [a.backend])
     check_out_file(ap, a.out)
-    from gentlegrasp.dataset import GenerateArgs, _check_args
+    from gentlegrasp.dataset import GenerateArgs, check_args
     from gentlegrasp.errors import UserError
 
     try:  # generate's own range checks, before Ray or any worker starts
-        _check_args(GenerateArgs(backend=a.backend, split="train", scenes=a.scenes, size=a.size), 2)
+        check_args(GenerateArgs(backend=a.backend, split="train", scenes=a.scenes, size=a.size), 2)
     except UserError as e:
         ap.error(str(e))
 

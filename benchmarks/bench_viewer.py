@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 from _machine import SPEED_PROBE_NOTE, cpu_model, speed_probe
 
+# the viewer's own headless-Chromium harness and synthetic run, shared with its tests (private)
 from gentlegrasp._viewer.browser import GL_ARGS, Browser, find_chromium
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.io import atomic_write_text
@@ -478,7 +479,7 @@ def main() -> None:
                 with Browser(width=1024, height=768, gl=args.gl) as b:  # a new profile folder each
                     b.page.add_init_script(sizes)
                     b.page.add_init_script(PROBE)
-                    cpu = CpuSampler(browser_pid(b._profile))
+                    cpu = CpuSampler(browser_pid(b._profile))  # the harness's profile folder
                     cast = Screencast(b.page)
                     for k in range(args.loads):
                         (warm if k else cold).append(one_load(b.page, url, cpu, cast))

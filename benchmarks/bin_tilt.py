@@ -15,7 +15,7 @@ import json
 import numpy as np
 from _args import ArgumentParser, check_backends, positive, seed_type
 
-from gentlegrasp.evaluation._runner import scene_seed
+from gentlegrasp.evaluation import scene_seed
 from gentlegrasp.plugins import get_registry
 from gentlegrasp.types import SceneSpec
 

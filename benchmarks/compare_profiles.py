@@ -129,6 +129,8 @@ def rest_check(options: dict[str, Any], scenes: int, items: int, cache: str) -> 
 
     be = get_registry().create("backends", "mujoco", {"cache_dir": cache, **options})
     moved, pen, steps, stray = [], [], [], 0
+    # diagnostic hook: reads the MuJoCo backend's private state (model / data, settle steps,
+    # item joints) to measure the settled scene; no public name on purpose
     try:
         for i in range(scenes):
             st = be.reset(

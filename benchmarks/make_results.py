@@ -358,8 +358,7 @@ def _summary(run: Path) -> tuple[dict[str, Any], str]:
     checkout's ``gentlegrasp.evaluation.summarise`` (the same records; a summary written by an
     older checkout may lack newer columns, such as the paired difference intervals). Cached:
     the at-a-glance table and the run's section read the same summary."""
-    from gentlegrasp.evaluation import summarise
-    from gentlegrasp.evaluation._summary import summary_markdown
+    from gentlegrasp.evaluation import summarise, summary_markdown
 
     old = json.loads((run / "summary.json").read_text())
     a = old["args"]

@@ -42,6 +42,8 @@ def _wrap(owner: Any, name: str, label: str) -> None:
 
 
 def _instrument(backend: str) -> None:
+    # profiling-only hook: times private phases of the generator and backends by patching them
+    # in their own modules (no public name on purpose: their split is what is measured)
     import gentlegrasp.dataset as ds
     import gentlegrasp.world.camera as cam
     import gentlegrasp.world.simbase as sb

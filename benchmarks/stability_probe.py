@@ -30,11 +30,13 @@ def probe_stages(backend: str, scenes: int, seed: int, split: str = "unknown"):
     stability)``, the FGE and stiffness_stability scorers on segmentation contact images, the
     latter returning its whole candidate pool (``top_k`` 1000, no NMS). Also used by
     stability_tune.py."""
-    from gentlegrasp.evaluation._runner import EvalArgs, _build_stages
-    from gentlegrasp.evaluation._stages import StageSpec
-    from gentlegrasp_fge import FGEOptions, FGEScorer
-    from gentlegrasp_fge._options import StiffnessStabilityOptions
-    from gentlegrasp_fge._stability import StiffnessStabilityScorer
+    from gentlegrasp.evaluation import EvalArgs, StageSpec, build_stages
+    from gentlegrasp_fge import (
+        FGEOptions,
+        FGEScorer,
+        StiffnessStabilityOptions,
+        StiffnessStabilityScorer,
+    )
 
     args = EvalArgs(
         backend=StageSpec(backend, backend, {}),
@@ -44,7 +46,7 @@ def probe_stages(backend: str, scenes: int, seed: int, split: str = "unknown"):
         seed=seed,
         split=split,
     )
-    stages = _build_stages(args)
+    stages = build_stages(args)
     fge = FGEScorer(FGEOptions(contact_source="segmentation"))
     ours = StiffnessStabilityScorer(
         StiffnessStabilityOptions(contact_source="segmentation", top_k=1000, nms_radius=0.0)
@@ -79,7 +81,7 @@ def scored_scenes(stages_: tuple, indices: Iterable[int]) -> Iterator[tuple]:
 
 
 def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> None:
-    from gentlegrasp.evaluation._episode import _execute, attempt_record
+    from gentlegrasp.evaluation import attempt_record, execute_attempt
     from gentlegrasp.io import atomic_write_text
 
     built = probe_stages(backend, scenes, seed)
@@ -108,7 +110,7 @@ def probe(backend: str, scenes: int, seed: int, per_scene: int, out: Path) -> No
             take(rest[int(i)], "random")
         for c, why in chosen:
             b.reset(spec)
-            outcome, error = _execute(b, c, stages.force)
+            outcome, error = execute_attempt(b, c, stages.force)
             rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
             rec.update(
                 scene=index,

@@ -77,7 +77,7 @@ def collect(
     from stability_probe import grasp_key as _key
     from stability_probe import probe_stages, scored_scenes
 
-    from gentlegrasp.evaluation._episode import grasp_mean_of_stiffness
+    from gentlegrasp.evaluation import grasp_mean_of_stiffness
     from gentlegrasp.types import StiffnessMap
 
     meta = {
@@ -285,10 +285,10 @@ def _resume(out: Path, meta: dict) -> set[int]:
 def _executed(stages, spec, state, frame, c) -> dict:
     """Execute candidate ``c`` on the freshly reset scene ``spec``: the attempt fields a collect
     record keeps (success, slip, drop, reason, deformation, mean of stiffness)."""
-    from gentlegrasp.evaluation._episode import _execute, attempt_record
+    from gentlegrasp.evaluation import attempt_record, execute_attempt
 
     stages.backend.reset(spec)
-    outcome, error = _execute(stages.backend, c, stages.force)
+    outcome, error = execute_attempt(stages.backend, c, stages.force)
     a = attempt_record(c, outcome, frame, state, stages.gripper, error)
     keys = ("success", "slipped", "dropped", "reason", "deformation_rate_pct", "mean_of_stiffness")
     return {k: a[k] for k in keys}
@@ -342,9 +342,10 @@ def _oracle_rankings(pool, ungated, gated, gt, gt_feat, key) -> list[list]:
 
 def _choose(rows: list[dict], o: Any) -> dict | None:
     """The scorer's first choice among a scene's pool rows under options ``o``."""
-    from gentlegrasp_fge._stability import GraspFeatures, StiffnessStabilityScorer
+    from gentlegrasp_fge import GraspFeatures, StiffnessStabilityScorer
 
     sc = StiffnessStabilityScorer(o)
+    # tuning hook: replays the scorer's private gates / value / ranking on recorded features
     best, best_key = None, None
     for i, r in enumerate(rows):
         if not r["in_pool"]:
@@ -416,7 +417,7 @@ def _parse(path: Path, text: str) -> list[dict]:
     ``simulate``, ``oracle`` and ``fill`` read; :class:`BadInput` naming the file and line."""
     from _args import json_lines
 
-    from gentlegrasp_fge._stability import GraspFeatures
+    from gentlegrasp_fge import GraspFeatures
 
     features = [f.name for f in dataclasses.fields(GraspFeatures)]
     out = []
@@ -463,7 +464,7 @@ def _check_settings(settings: list[str]) -> None:
     ``StiffnessStabilityOptions`` keys and values."""
     from gentlegrasp.errors import UserError
     from gentlegrasp.validation import validate_model
-    from gentlegrasp_fge._options import StiffnessStabilityOptions
+    from gentlegrasp_fge import StiffnessStabilityOptions
 
     for text in settings:
         try:
@@ -513,7 +514,7 @@ def fill(
     from stability_probe import grasp_key as _key
     from stability_probe import probe_stages, scored_scenes
 
-    from gentlegrasp_fge._options import StiffnessStabilityOptions
+    from gentlegrasp_fge import StiffnessStabilityOptions
 
     rows = _records(path)
     if not rows:
@@ -566,7 +567,7 @@ def fill(
 
 
 def simulate(path: Path, settings: list[str], boot_seed: int = 0) -> None:
-    from gentlegrasp_fge._options import StiffnessStabilityOptions
+    from gentlegrasp_fge import StiffnessStabilityOptions
 
     by_scene = _by_scene(path)
     fge = {s: next((r for r in rs if r["is_fge"]), None) for s, rs in by_scene.items()}
@@ -638,8 +639,7 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
     n_exec = sum(len(by_scene[s]) for s in scenes)
     print(f"{len(scenes)} scenes with FGE's choice executed, {n_exec} executed grasps")
 
-    from gentlegrasp_fge._options import StiffnessStabilityOptions
-    from gentlegrasp_fge._stability import GraspFeatures, StiffnessStabilityScorer
+    from gentlegrasp_fge import GraspFeatures, StiffnessStabilityOptions, StiffnessStabilityScorer
 
     sc = StiffnessStabilityScorer(StiffnessStabilityOptions(contact_source="segmentation"))
 
@@ -655,7 +655,7 @@ def oracle(path: Path, lambdas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05)) -> 
             raise BadInput(
                 f"{path}: scene {r['scene']}: stability features unreadable ({e})"
             ) from None
-        return sc._gates(f, r["opening"])
+        return sc._gates(f, r["opening"])  # tuning hook, as in _choose
 
     def mos(r: dict) -> float:
         return -1.0 if r["gt_mos"] is None else r["gt_mos"]

@@ -51,12 +51,10 @@ CATEGORIES = ("clean", "sim_unstable", "explosion", "nan", "out_of_bounds", "err
 def make_backend(name: str, cache_dir: str | None = None) -> Any:
     """A fresh backend of ``name`` with default options."""
     if name == "pybullet":
-        from gentlegrasp_pybullet import PyBulletConfig
-        from gentlegrasp_pybullet._backend import PyBulletBackend
+        from gentlegrasp_pybullet import PyBulletBackend, PyBulletConfig
 
         return PyBulletBackend(PyBulletConfig(cache_dir=cache_dir))
-    from gentlegrasp_mujoco import MuJoCoConfig
-    from gentlegrasp_mujoco._backend import MuJoCoBackend
+    from gentlegrasp_mujoco import MuJoCoBackend, MuJoCoConfig
 
     return MuJoCoBackend(MuJoCoConfig(cache_dir=cache_dir))
 

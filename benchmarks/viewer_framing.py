@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+# the viewer's own headless-Chromium harness, shared with its tests (private)
 from gentlegrasp._viewer.browser import CANVAS_ONLY, PANEL_LEFT_JS, Browser, screenshot
 from gentlegrasp.viewer import serve
 

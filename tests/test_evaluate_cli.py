@@ -291,7 +291,7 @@ def test_the_resume_scan_lists_the_folder_instead_of_one_stat_per_scene(tmp_path
         raise Stop
 
     monkeypatch.setattr(Path, "is_file", is_file)
-    monkeypatch.setattr(_runner, "_build_stages", stop)  # the scan is done; no scene runs
+    monkeypatch.setattr(_runner, "build_stages", stop)  # the scan is done; no scene runs
     with pytest.raises(Stop):
         run_evaluation(args, tmp_path / "e", progress=False, echo=lambda *_: None)
     assert len(calls) < 10

@@ -169,7 +169,7 @@ def test_no_candidate_counts_as_a_failed_attempt_without_execution():
 @pytest.fixture(scope="module")
 def pybullet_stages():
     from gentlegrasp.evaluation import EvalArgs
-    from gentlegrasp.evaluation._runner import _build_stages
+    from gentlegrasp.evaluation._runner import build_stages
     from gentlegrasp.evaluation._stages import StageSpec
 
     args = EvalArgs(
@@ -179,7 +179,7 @@ def pybullet_stages():
         mode="clutter",
         size=96,
     )
-    st = _build_stages(args)
+    st = build_stages(args)
     yield st
     st.backend.close()
 

@@ -201,18 +201,18 @@ def test_worker_errors_reach_the_driver_as_one_line(local_ray):
     import math
 
     from gentlegrasp._ray import ray_map
-    from gentlegrasp.dataset import _check_args
+    from gentlegrasp.dataset import check_args
     from gentlegrasp.errors import UserError
 
-    bad = GenerateArgs(backend="pybullet", split="train", scenes=0)  # _check_args refuses it
+    bad = GenerateArgs(backend="pybullet", split="train", scenes=0)  # check_args refuses it
     got: list[tuple[int, float]] = []
     ray = local_ray
     with pytest.raises(UserError) as e:
-        ray_map(ray, init=_check_args, init_args=(bad, 1), work=math.sqrt, items=[4, 9],
+        ray_map(ray, init=check_args, init_args=(bad, 1), work=math.sqrt, items=[4, 9],
                 actors=2, on_result=lambda i, r: None)  # fmt: skip
     assert str(e.value) == "--scenes: expected 1-1000000, got 0" and e.value.exit_code == 2
     with pytest.raises(UserError) as e:
-        ray_map(ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
+        ray_map(ray, init=check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
                 items=[4, -1, 9], actors=2, on_result=lambda i, r: got.append((i, r)))  # fmt: skip
     assert e.value.exit_code == 1
     assert "a Ray worker failed (ValueError: math domain error)" in str(e.value)
@@ -281,14 +281,14 @@ def test_the_local_ray_listens_on_loopback_only(local_ray):
     import math
 
     from gentlegrasp._ray import ray_map
-    from gentlegrasp.dataset import _check_args
+    from gentlegrasp.dataset import check_args
 
     seen: list[list[tuple[int, str, int]]] = []
 
     def look(_item: int, _result: float) -> None:  # runs while the actors are alive
         seen.append(_listening_sockets_of(_descendants(os.getpid())))
 
-    ray_map(local_ray, init=_check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
+    ray_map(local_ray, init=check_args, init_args=(GEN_ARGS, 1), work=math.sqrt,
             items=[4, 9], actors=2, on_result=look)  # fmt: skip
     socks = [s for found in seen for s in found]
     pids = {pid for pid, _, _ in socks}

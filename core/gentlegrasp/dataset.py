@@ -69,6 +69,7 @@ __all__ = [
     "FAST_BACKEND_OPTIONS",
     "PROFILES",
     "GenerateArgs",
+    "check_args",
     "generate",
     "iter_samples",
     "load_sample",
@@ -516,7 +517,7 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
     return existing
 
 
-def _check_args(args: GenerateArgs, workers: int) -> None:
+def check_args(args: GenerateArgs, workers: int) -> None:
     """Range checks of every argument, each a one-line :class:`UserError` naming the option."""
 
     def integer(x: Any) -> bool:
@@ -677,7 +678,7 @@ def _generate(
             raise UserError(f"--workers: expected an integer >= 1, got {workers!r}")
     elif workers is None:
         workers = 1
-    _check_args(args, 1 if ray is not None else workers)
+    check_args(args, 1 if ray is not None else workers)
     reg = get_registry()
     reg.get("backends", args.backend, where="--backend")
     if args.profile == "fast" and args.backend not in FAST_BACKEND_OPTIONS:

@@ -14,6 +14,7 @@ from typing import Any
 _WHERE = {
     "Stages": "_episode",
     "attempt_record": "_episode",
+    "execute_attempt": "_episode",
     "executed_grasp": "_episode",
     "grasp_mean_of_stiffness": "_episode",
     "run_clutter_episode": "_episode",
@@ -21,6 +22,7 @@ _WHERE = {
     "EVAL_FORMAT": "_runner",
     "STAGE_CHECKS": "_runner",
     "EvalArgs": "_runner",
+    "build_stages": "_runner",
     "run_evaluation": "_runner",
     "scene_seed": "_runner",
     "SCORER_PRESETS": "_stages",
@@ -34,6 +36,8 @@ _WHERE = {
     "bootstrap_paired_difference": "_summary",
     "bootstrap_ratio": "_summary",
     "summarise": "_summary",
+    "summary_markdown": "_summary",
+    "build_args": "_cli",
 }
 
 
@@ -45,16 +49,19 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "EVAL_FORMAT",
+    "SCORER_PRESETS",
     "STAGE_CHECKS",
     "EvalArgs",
-    "SCORER_PRESETS",
     "StageSpec",
     "Stages",
     "attempt_record",
     "bootstrap_indices",
     "bootstrap_paired_difference",
     "bootstrap_ratio",
+    "build_args",
+    "build_stages",
     "check_labels",
+    "execute_attempt",
     "executed_grasp",
     "grasp_mean_of_stiffness",
     "parse_stage",
@@ -66,4 +73,5 @@ __all__ = [
     "stage_name",
     "stage_provenance",
     "summarise",
+    "summary_markdown",
 ]

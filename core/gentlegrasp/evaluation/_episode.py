@@ -33,6 +33,7 @@ from ..types import (
 __all__ = [
     "Stages",
     "attempt_record",
+    "execute_attempt",
     "executed_grasp",
     "grasp_mean_of_stiffness",
     "run_clutter_episode",
@@ -45,7 +46,9 @@ NO_GRASP = "no_grasp"
 BACKEND_ERROR = "backend_error"
 
 
-def _execute(b: Backend, c: GraspCandidate, force: float) -> tuple[GraspOutcome | None, str | None]:
+def execute_attempt(
+    b: Backend, c: GraspCandidate, force: float
+) -> tuple[GraspOutcome | None, str | None]:
     """``b.execute(c)``; an exception raised inside the backend becomes a recorded failed
     attempt (``backend_error``) instead of ending a long run."""
     try:
@@ -290,7 +293,7 @@ def run_single_scene(
                     (outcome, error), reused = done[key], True
                 else:
                     stages.reset(spec)
-                    outcome, error = _execute(b, c, stages.force)
+                    outcome, error = execute_attempt(b, c, stages.force)
                     done[key] = (outcome, error)
             rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
             rec.update(
@@ -399,7 +402,7 @@ def run_clutter_episode(
                 images[f"est/{estimator}"] = S.values
         cands = stages.score(scorer, pp, S, estimator)
         c = pick_untried(cands, failed_here)
-        outcome, error = _execute(b, c, stages.force) if c is not None else (None, None)
+        outcome, error = execute_attempt(b, c, stages.force) if c is not None else (None, None)
         rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
         if c is not None and not (outcome is not None and outcome.success):
             failed_here.append(c)

@@ -51,6 +51,7 @@ __all__ = [
     "EVAL_FORMAT",
     "STAGE_CHECKS",
     "EvalArgs",
+    "build_stages",
     "check_workers",
     "run_evaluation",
     "scene_seed",
@@ -171,7 +172,7 @@ def _limit_threads() -> int | None:
     return prev
 
 
-def _build_stages(args: EvalArgs):
+def build_stages(args: EvalArgs):
     """The stages of ``args``, each named in errors as ``gentlegrasp run`` does (a label that
     differs from the type first: ``--scorer s_raise: scorer 'highest' (plugin mine (dist
     V))``); a factory's failure is that one-line :class:`StageError`."""
@@ -238,7 +239,7 @@ def _worker_init(args: EvalArgs) -> None:
         os.environ[var] = "1"
     _WORKER["args"] = args
     try:
-        _WORKER["stages"] = _build_stages(args)
+        _WORKER["stages"] = build_stages(args)
     except Exception as exc:  # noqa: BLE001 - raised by the first scene, as in one process
         _WORKER["init_error"] = exc  # (an initializer's exception only breaks the pool)
 
@@ -870,7 +871,7 @@ def _run_todo(
             )
         elif n_workers == 1 and todo:
             _WORKER["args"] = args
-            _WORKER["stages"] = _build_stages(args)
+            _WORKER["stages"] = build_stages(args)
             try:
                 for i in todo:
                     attempts_run += _run_scene(i, str(out), ident)[1]

@@ -17,6 +17,7 @@ from __future__ import annotations
 from gentlegrasp.metrics import mean_of_stiffness  # the one definition of eqs 13-14
 
 from ._engine import (
+    Q_STIFFNESS,
     FGEMaps,
     LevelSpec,
     MapData,
@@ -40,11 +41,12 @@ from ._lattice import (
     lattice_to_image,
     orientation_angles,
     quantized_rotation,
+    warp_to_lattice,
 )
 from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions, StiffnessStabilityOptions
 from ._scorer import FGEScorer, StiffnessFGEScorer, grasp_pose_cam
-from ._stability import StiffnessStabilityScorer
+from ._stability import GraspFeatures, StiffnessStabilityScorer
 from ._templates import (
     HandTemplates,
     box3_widths,
@@ -54,9 +56,11 @@ from ._templates import (
 )
 
 __all__ = [
+    "Q_STIFFNESS",
     "FGEMaps",
     "FGEOptions",
     "FGEScorer",
+    "GraspFeatures",
     "GraspRegion",
     "HandTemplates",
     "LevelSpec",
@@ -87,4 +91,5 @@ __all__ = [
     "smoothing_kernel",
     "support_depth",
     "template_cells",
+    "warp_to_lattice",
 ]

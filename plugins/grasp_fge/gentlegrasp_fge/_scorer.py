@@ -99,7 +99,9 @@ class FGEScorer:
         return FGEOptions()
 
     # ------------------------------------------------------------------ helpers
-    def _kind(self) -> str:
+    def score_kind(self) -> str:
+        """The map this scorer ranks by, as :func:`gentlegrasp_fge.evaluate` takes it:
+        ``graspability`` here, ``g_st`` or ``mean_stiffness`` for the stiffness scorers."""
         return "graspability"
 
     def _check_inputs(
@@ -299,7 +301,7 @@ class FGEScorer:
     def _peaks(self, frame: Frame, prep: Prepared) -> list[Peak]:
         """The FGE engine's best grasps (``options.top_k``, best first) on a prepared frame."""
         o = self.options
-        kind = self._kind()
+        kind = self.score_kind()
         S, levels = prep.stiffness, prep.levels
         slip = o.slip_max_ratio if o.mode == "clutter" else None
         sq = quantize_stiffness(S) if (S is not None and kind != "graspability") else None
@@ -334,7 +336,7 @@ class FGEScorer:
             prep.contacts[p.level],
             prep.collisions[p.level],
             prep.support,
-            self._kind(),
+            self.score_kind(),
             gripper.grasp_depth,
             gripper.finger_width,
             mean_stiffness=mean_stiffness,
@@ -443,7 +445,7 @@ class StiffnessFGEScorer(FGEScorer):
     def _default_options() -> StiffnessFGEOptions:
         return StiffnessFGEOptions()
 
-    def _kind(self) -> str:
+    def score_kind(self) -> str:
         if self.options.mode == "clutter":
             return self.options.clutter_score
         return self.options.single_score
