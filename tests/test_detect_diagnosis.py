@@ -95,7 +95,7 @@ def test_a_long_heights_value_is_cut_short_in_its_error():
     with pytest.raises(UserError) as e:
         parse_heights(value)
     msg = str(e.value)
-    assert "got 100000 values" in msg and len(msg) < 600, len(msg)
+    assert "at most 10000 mm" in msg and len(msg) < 600, len(msg)
     assert f"({len(repr(value))} characters)" in msg
     with pytest.raises(UserError, match=r"--heights '10,x': expected"):
         parse_heights("10,x")  # a short value is shown whole

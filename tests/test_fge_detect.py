@@ -403,12 +403,30 @@ def test_detect_heights_any_number(files):
     )
     assert r.exit_code == 0, r.output + repr(r.exception)
     assert len(_doc(out)["options"]["heights"]) == 12 and _doc(out)["candidates"]
+    # 40 heights: six code planes, more than one warp takes (28 was the cap before)
+    levels = ",".join(str(1 + 1.5 * i) for i in range(40))
+    r = invoke(
+        ["--depth", files / "depth.png", "--px-per-m", 300, "--heights", levels, "--out", out]
+    )
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    assert len(_doc(out)["options"]["heights"]) == 40 and _doc(out)["candidates"]
+
+
+def test_detect_heights_over_the_pixel_level_budget(files, monkeypatch):
+    """More heights than the scorer's pixel-level budget: a UserError (one line, exit 2) naming
+    the count, the frame and how many fit (the budget made small so the test stays fast)."""
+    import gentlegrasp_fge._scorer as scorer
+
+    H, W = cv2.imread(str(files / "depth.png"), cv2.IMREAD_UNCHANGED).shape[:2]
+    monkeypatch.setattr(scorer, "MAX_PIXEL_LEVELS", H * W * 5)
     r = invoke(
         ["--depth", files / "depth.png", "--px-per-m", 300]
-        + ["--heights", ",".join(str(1 + i) for i in range(29)), "--out", files / "bad"]
+        + ["--heights", ",".join(str(1 + i) for i in range(6)), "--out", files / "bad"]
     )
-    assert isinstance(r.exception, UserError) and "1-28" in str(r.exception)
-    assert "got 29 values" in str(r.exception) and "4 code planes of 7" in str(r.exception)
+    assert isinstance(r.exception, UserError), r.output + repr(r.exception)  # exit 2
+    msg = str(r.exception)
+    assert msg.startswith("--heights") and "heights (6)" in msg and f"{W} x {H}" in msg
+    assert "at most 5 heights" in msg
 
 
 def test_detect_margin_and_roi_restrict_centres(files):

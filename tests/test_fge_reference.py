@@ -455,17 +455,29 @@ def test_warp_fallback_is_identical(monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "kind,upper", [("graspability", False), ("mean_stiffness", False), ("graspability", True)]
+    "kind,which,n",
+    [
+        ("graspability", "all", 9),
+        ("mean_stiffness", "all", 9),
+        ("graspability", "last2", 9),
+        ("graspability", "every5", 30),
+        ("g_st", "every5", 30),
+        ("graspability", "last2", 30),
+        ("mean_stiffness", "last2", 30),
+    ],
 )
-def test_many_levels_and_threads_match_bruteforce(kind, upper):
-    """9 heights (more than one uint16 code plane holds) in one evaluation, on 1 and 2 threads,
-    against the reference: same peaks, same order. ``upper``: levels 0-6 have no contact, so
-    every peak comes from the second code plane."""
-    rng = np.random.default_rng(29 if kind == "graspability" else 31)
+def test_many_levels_and_threads_match_bruteforce(kind, which, n):
+    """``n`` heights (9: more than one uint16 code plane holds; 30: five planes, more than one
+    ``cv2.warpAffine`` takes, so warped as a group of 4 and one of a single plane) in one
+    evaluation, on 1 and 2 threads, against the reference: same peaks, same order. ``which``
+    levels have contact: all; the last 2 (every peak from the last code plane: with 30, the
+    single-plane group); every 5th (levels 4, 9, ..., 29: every plane of both groups)."""
+    rng = np.random.default_rng((29 if kind == "graspability" else 31) + n)
     H, W, K = 24, 26, 3
     depth, stiff = make_scene(rng, H, W, "clutter", holes=0.01)
     top = float(np.nanmin(depth))
-    tips = [min(top + 0.006 + 0.002 * i, 0.499) for i in range(9)]
+    step = 0.002 * 9 / n
+    tips = [min(top + 0.006 + step * i, 0.499) for i in range(n)]
     contacts, collisions, levels, refs = [], [], [], []
     Sq = np.rint(stiff.astype(np.float64) * 65535).astype(np.int64)
     slip = 0.6 if kind == "mean_stiffness" else None
@@ -473,12 +485,15 @@ def test_many_levels_and_threads_match_bruteforce(kind, upper):
         h, g, t, sig = 4 + i % 2, 1, 1 + i % 2, 1.3
         pt, pc = contact_collision_images(depth, tip, grasp_depth=0.004)
         It, Ic = ref_images(depth, tip, 0.004)
-        if upper and i < 7:
+        if (which == "last2" and i < n - 2) or (which == "every5" and i % 5 != 4):
             pt, It = np.zeros_like(pt), np.zeros_like(It)
         contacts.append(pt)
         collisions.append(pc)
         T = HandTemplates(h, g, t, K, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
         levels.append(LevelSpec(T, min_contact_px=2, sigma_px=sig))
+        if not It.any():  # no contact cell at this height: no grasp (A_t = 0), nothing to score
+            refs.append([{} for _ in range(K)])
+            continue
         refs.append(
             ref_maps(
                 It, Ic, h, g, t, K, kind=kind, sigma=sig, Sq=Sq, min_contact=2, slip=slip,
@@ -486,9 +501,9 @@ def test_many_levels_and_threads_match_bruteforce(kind, upper):
             )
         )  # fmt: skip
     codes = encode_levels(contacts, collisions)
-    assert codes.shape == (H, W, 2) and codes.dtype == np.uint16
+    assert codes.shape == (H, W, -(-n // 7)) and codes.dtype == np.uint16
     want = ref_peaks(refs, K, H, W, 6, 2.5)
-    assert len(want) > 0 and (not upper or min(w[1] for w in want) >= 7)
+    assert len(want) > 0 and (which != "last2" or min(w[1] for w in want) >= n - 2)
     for threads in (1, 2):
         peaks, _ = evaluate(
             codes,

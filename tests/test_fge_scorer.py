@@ -531,3 +531,37 @@ def test_missing_depth_is_an_obstacle_for_the_fingers():
     assert safe and not any(fingers_on_nan(c) for c in safe)
     free = FGEScorer(FGEOptions(orientations=8, missing="free")).score(fr, None, GRIPPER)
     assert free and fingers_on_nan(free[0])
+
+
+def test_a_height_without_contact_changes_nothing():
+    """Explicit heights: adding one above every item (no contact, so no grasp there) leaves the
+    candidates as they were. Before, the NMS radius was taken at the first height's scale, so a
+    high empty height widened it and dropped candidates."""
+    depth = np.full((128, 128), TABLE, np.float32)
+    for r0, c0 in ((30, 30), (30, 95), (95, 40), (90, 100)):
+        depth[r0 - 6 : r0 + 6, c0 - 9 : c0 + 9] = TABLE - 0.05
+    fr = frame_of(depth)
+    base = [0.03, 0.02, 0.015]
+    want = FGEScorer(FGEOptions(heights=base, top_k=8)).score(fr, None, GRIPPER)
+    got = FGEScorer(FGEOptions(heights=[0.40] + base, top_k=8)).score(fr, None, GRIPPER)
+    assert len(want) > 4
+    key = [(c.score, c.info["center_xy"], c.info["tip_depth_m"]) for c in want]
+    assert [(c.score, c.info["center_xy"], c.info["tip_depth_m"]) for c in got] == key
+
+
+def test_more_heights_than_one_warp_takes():
+    """40 explicit heights (six code planes, two warps per orientation; 28 was the cap): the
+    best grasp is the best of scoring each height on its own."""
+    depth = np.full((128, 128), TABLE, np.float32)
+    for r0, c0, h in ((30, 30, 0.05), (30, 95, 0.03), (95, 40, 0.045), (90, 100, 0.035)):
+        depth[r0 - 6 : r0 + 6, c0 - 9 : c0 + 9] = TABLE - h
+    fr = frame_of(depth)
+    heights = [0.002 + 0.001 * i for i in range(40)]
+    best = FGEScorer(FGEOptions(heights=heights, top_k=1)).score(fr, None, GRIPPER)
+    singles = [
+        FGEScorer(FGEOptions(heights=[h], top_k=1)).score(fr, None, GRIPPER) for h in heights
+    ]
+    # ties go to the higher grasp (the lower level index: heights are evaluated highest first)
+    top = max((c[0] for c in singles if c), key=lambda c: (c.score, -c.info["tip_depth_m"]))
+    assert best and best[0].score == top.score
+    assert best[0].info["tip_depth_m"] == pytest.approx(top.info["tip_depth_m"])

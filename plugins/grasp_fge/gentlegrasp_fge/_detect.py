@@ -148,11 +148,7 @@ def parse_gripper_px(value: Any) -> tuple[int, int, int]:
 def parse_heights(value: Any) -> list[float]:
     """``--heights``: fingertip heights above the support in millimetres, e.g. ``10,20,30``;
     returns metres."""
-    what = f"1-{_MAX_HEIGHTS} distinct positive millimetres above the support, e.g. 10,20,30"
-    many = (
-        f" (at most {_MAX_HEIGHTS}: the FGE engine packs the heights into 4 code planes of 7 "
-        "levels, warped together per orientation; run detect again for more)"
-    )
+    what = "one or more distinct positive millimetres above the support, e.g. 10,20,30"
     shown = repr(value)
     if len(shown) > 80:  # a million values made a 6.9 MB error line (review 16 D8)
         shown = f"{shown[:60]}... ({len(shown)} characters)"
@@ -161,15 +157,11 @@ def parse_heights(value: Any) -> list[float]:
         mm = [float(p) for p in parts]
     except (TypeError, ValueError):
         raise UserError(f"--heights {shown}: expected {what}") from None
-    if not mm or len(mm) > _MAX_HEIGHTS or len(set(mm)) != len(mm):
-        why = many if len(mm) > _MAX_HEIGHTS else ""
-        raise UserError(f"--heights {shown}: got {len(mm)} values; expected {what}{why}")
+    if not mm or len(set(mm)) != len(mm):
+        raise UserError(f"--heights {shown}: got {len(mm)} values; expected {what}")
     if not all(math.isfinite(h) and 0 < h <= 10000 for h in mm):
         raise UserError(f"--heights {shown}: expected {what} (at most 10000 mm)")
     return [h / 1000.0 for h in mm]
-
-
-_MAX_HEIGHTS = 28  # the engine's limit (gentlegrasp_fge._engine.MAX_LEVELS: 4 planes x 7)
 
 
 def check_region(
@@ -959,7 +951,7 @@ def run_detect(
     default=None,
     metavar="MM,MM,...",
     help="explicit grasp heights: fingertip levels in MILLIMETRES above the support (the table "
-    "or bin floor), any number up to 28, e.g. 10,20,30 (replaces the automatic height / search)",
+    "or bin floor), any number, e.g. 10,20,30 (replaces the automatic height / search)",
 )
 @click.option(
     "--margin",

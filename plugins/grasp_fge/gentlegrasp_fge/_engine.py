@@ -153,7 +153,9 @@ def quantize_stiffness(stiffness: np.ndarray) -> np.ndarray:
 #: On the 640 x 480 bins (maps of 150 000-210 000 points, sparse valid points, 96 maps each
 #: kept until phase 2) the block path was 1.06-1.2x slower; on the 256 x 256 frames faster.
 BLOCK_PATH_MAX_POINTS = 65_536
-MAX_LEVELS = 4 * 7  # grasp heights one evaluation takes (4 code planes of 7 levels)
+#: code planes one ``cv2.warpAffine`` call samples (OpenCV's channel limit); an evaluation with
+#: more planes (more than 28 levels) warps them in groups of this many
+WARP_PLANES = 4
 
 
 def encode_levels(contacts: Sequence[np.ndarray], collisions: Sequence[np.ndarray]) -> np.ndarray:
@@ -161,14 +163,14 @@ def encode_levels(contacts: Sequence[np.ndarray], collisions: Sequence[np.ndarra
 
     Bit ``2l`` = contact at level ``l``, bit ``2l + 1`` = collision at level ``l``, the top bit
     (:func:`inside_bit`) = inside the image. (H, W) uint8 for up to 3 levels, uint16 for up to 7;
-    for 8 to :data:`MAX_LEVELS` levels (H, W, P) uint16 with ``P = ceil(levels / 7)`` planes,
+    for 8 or more levels (any number) (H, W, P) uint16 with ``P = ceil(levels / 7)`` planes,
     plane ``p`` holding levels ``7p .. 7p + 6`` (level ``l`` at bits ``2 (l - 7p)`` and
     ``2 (l - 7p) + 1``) and the inside bit.
     """
     L = len(contacts)
-    if len(collisions) != L or not 1 <= L <= MAX_LEVELS:
+    if len(collisions) != L or L < 1:
         raise ValueError(
-            f"expected 1-{MAX_LEVELS} levels of (contact, collision) images, got {L}/{len(collisions)}"
+            f"expected 1 or more levels of (contact, collision) images, got {L}/{len(collisions)}"
         )
     shape = contacts[0].shape
     dtype = np.uint8 if L <= 3 else np.uint16
@@ -676,10 +678,10 @@ def evaluate(
     """
     import cv2
 
-    planar = codes.ndim == 3 and codes.dtype == np.uint16 and 2 <= codes.shape[2] <= 4
+    planar = codes.ndim == 3 and codes.dtype == np.uint16 and codes.shape[2] >= 2
     if not (planar or (codes.ndim == 2 and codes.dtype in (np.uint8, np.uint16))):
         raise ValueError(
-            f"codes: expected an (H, W) uint8/uint16 or (H, W, 2-4) uint16 code image, got "
+            f"codes: expected an (H, W) uint8/uint16 or (H, W, P >= 2) uint16 code image, got "
             f"{codes.dtype} {codes.shape}"
         )
     if not levels:
@@ -742,11 +744,19 @@ def evaluate(
         sum(1 << (2 * (lv % 7) + 1) for lv in in_plane[p]) if outside_collision else 0
         for p in range(n_planes)
     ]
-    outside_code: float | tuple = (
-        tuple(float(v) for v in outside_codes) + (0.0,) * (4 - n_planes)
-        if planar
-        else outside_codes[0]
-    )
+    # the planes warped together (at most WARP_PLANES per cv2.warpAffine) and their border codes
+    if planar:
+        warp_groups = [(p, min(n_planes, p + WARP_PLANES)) for p in range(0, n_planes, WARP_PLANES)]
+        warp_sources = [
+            codes if (a, b) == (0, n_planes) else np.ascontiguousarray(codes[..., a:b])
+            for a, b in warp_groups
+        ]
+        warp_borders: list = [
+            tuple(float(v) for v in outside_codes[a:b]) + (0.0,) * (WARP_PLANES - (b - a))
+            for a, b in warp_groups
+        ]
+    else:
+        warp_sources, warp_borders = [codes], [outside_codes[0]]
     mg = max(lv.templates.half_width for lv in levels)
     mc = max(lv.templates.half_opening + lv.templates.thickness for lv in levels)
     reach = max(lv.templates.reach for lv in levels)
@@ -842,17 +852,19 @@ def evaluate(
         nI, nJ = I1 - I0, J1 - J0
         if nI <= 0 or nJ <= 0:
             return None
-        warped = warp_to_lattice(
-            codes, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, outside_code
-        )
         # the code bytes: one uint8 image per byte of each code plane (byte 2p + b // 8 holds
         # bit b of plane p), so each level's bits are one bitwise_and away
-        if warped.dtype == np.uint8:
-            planes = [warped]
-        else:
-            planes = cv2.split(warped.view(np.uint8).reshape(*warped.shape[:2], -1))
-        top = planes[-1 if warped.dtype == np.uint8 else 1][mg : mg + nI, mc : mc + nJ]
-        ins8 = INS if warped.dtype == np.uint8 else INS >> 8  # the inside and centre bits
+        planes = []
+        for src, border in zip(warp_sources, warp_borders, strict=True):
+            warped = warp_to_lattice(
+                src, cq, sq, I0 - mg, J0 - mc, nI + 2 * mg, nJ + 2 * mc, border
+            )
+            if warped.dtype == np.uint8:
+                planes.append(warped)
+            else:
+                planes.extend(cv2.split(warped.view(np.uint8).reshape(*warped.shape[:2], -1)))
+        top = planes[-1 if codes.dtype == np.uint8 else 1][mg : mg + nI, mc : mc + nJ]
+        ins8 = INS if codes.dtype == np.uint8 else INS >> 8  # the inside and centre bits
         centre_ok = None
         if centres is not None:
             centre_ok = _cmp(_and(top, ins8 >> 1), 0, cv2.CMP_NE)

@@ -59,15 +59,15 @@ class FGEOptions(StrictModel):
     clutter_levels: int = Field(
         default=6,
         ge=1,
-        le=28,
-        description="clutter mode: heights searched (first + 5 lower), at most 28",
+        description="clutter mode: heights searched (first + 5 lower); any number (a frame is "
+        "scored at up to 2^29 pixel-levels: pixels x heights)",
     )
     heights: list[float] | None = Field(
         default=None,
         min_length=1,
-        max_length=28,
         description="explicit grasp heights: fingertip levels in m above the support (the "
-        "support_percentile depth, e.g. the table or bin floor), any number up to 28, "
+        "support_percentile depth, e.g. the table or bin floor), any number (a frame is scored "
+        "at up to 2^29 pixel-levels: pixels x heights), "
         "evaluated highest first; replaces the automatic height (single) or height search (clutter)",
     )
     roi: tuple[int, int, int, int] | None = Field(

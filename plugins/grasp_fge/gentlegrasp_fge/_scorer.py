@@ -54,6 +54,12 @@ class _Rect(NamedTuple):
 #: one; the 640 x 480 ones, 150 000-210 000, 1.1-1.3x). The candidates are the same either way.
 THREADS_MIN_MAP_POINTS = 80_000
 
+#: the most pixel-levels (image pixels x grasp heights) one frame is scored at: the heights'
+#: contact and collision images take 2 bytes per pixel-level, the code image and each
+#: orientation's warped planes 2 bits more; a frame peaked at 3.8 bytes per pixel-level (5000
+#: heights on 320 x 240: 1.46 GB, 10 s), so about 2 GB here. Any number of heights up to this.
+MAX_PIXEL_LEVELS = 2**29
+
 
 def _threads_for(prep: Prepared, threads: int) -> int:
     """The threads the engine gets for a prepared frame: ``threads``, or 1 when its maps are
@@ -253,6 +259,12 @@ class FGEScorer:
                 contact_levels = [c for _, c in pairs]
             if not tips:
                 return None
+            if depth.size * len(tips) > MAX_PIXEL_LEVELS:
+                raise ValueError(
+                    f"{self.name}: heights ({len(tips)}) on a {depth.shape[1]} x "
+                    f"{depth.shape[0]} frame are {depth.size * len(tips):,} pixel-levels, above "
+                    f"the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 2 GB of memory); use at most {MAX_PIXEL_LEVELS // depth.size} heights here"
+                )
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
             for t, c in zip(tips, contact_levels, strict=True):
@@ -303,6 +315,12 @@ class FGEScorer:
         S, levels = prep.stiffness, prep.levels
         slip = o.slip_max_ratio if o.mode == "clutter" else None
         sq = quantize_stiffness(S) if (S is not None and kind != "graspability") else None
+        # explicit heights: the NMS radius at the scale of the highest one with contact (a
+        # height above every item has no grasp and must not widen it); the automatic heights
+        # start where the contact does
+        ref = None
+        if o.heights is not None:
+            ref = next((lv for lv, it in zip(levels, prep.contacts, strict=True) if it.any()), None)
         peaks, _ = evaluate(
             encode_levels(prep.contacts, prep.collisions),
             levels,
@@ -311,7 +329,7 @@ class FGEScorer:
             slip_max_ratio=slip,
             outside_collision=o.missing == "collision",
             top_k=o.top_k,
-            nms_radius_px=o.nms_radius * levels[0].templates.px_per_m,
+            nms_radius_px=o.nms_radius * (ref or levels[0]).templates.px_per_m,
             threads=_threads_for(prep, o.threads),
             centres=self._centres(frame.shape),
         )
