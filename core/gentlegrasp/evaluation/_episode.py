@@ -47,14 +47,19 @@ BACKEND_ERROR = "backend_error"
 
 
 def execute_attempt(
-    b: Backend, c: GraspCandidate, force: float
+    b: Backend, c: GraspCandidate, force: float, calls: StageCalls | None = None
 ) -> tuple[GraspOutcome | None, str | None]:
     """``b.execute(c)``; an exception raised inside the backend becomes a recorded failed
-    attempt (``backend_error``) instead of ending a long run."""
+    attempt (``backend_error``) instead of ending a long run. A return that is not a
+    :class:`GraspOutcome` is the backend's bug, not an outcome: the one-line
+    :class:`~gentlegrasp.errors.StageError` of ``gentlegrasp run`` (``calls``' name of the
+    ``"backend"`` stage, ``execute() returned dict, expected GraspOutcome``, exit status 1)."""
     try:
-        return b.execute(c, force=force), None
+        outcome = b.execute(c, force=force)
     except Exception as e:  # noqa: BLE001 - a backend's failure is data here, not a crash
         return None, f"{type(e).__name__}: {e}"[:500]
+    calls = StageCalls() if calls is None else calls
+    return calls.expect("backend", "execute()", outcome, GraspOutcome), None
 
 
 @dataclass
@@ -293,7 +298,7 @@ def run_single_scene(
                     (outcome, error), reused = done[key], True
                 else:
                     stages.reset(spec)
-                    outcome, error = execute_attempt(b, c, stages.force)
+                    outcome, error = execute_attempt(b, c, stages.force, stages.calls)
                     done[key] = (outcome, error)
             rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
             rec.update(
@@ -402,7 +407,9 @@ def run_clutter_episode(
                 images[f"est/{estimator}"] = S.values
         cands = stages.score(scorer, pp, S, estimator)
         c = pick_untried(cands, failed_here)
-        outcome, error = execute_attempt(b, c, stages.force) if c is not None else (None, None)
+        outcome, error = (
+            execute_attempt(b, c, stages.force, stages.calls) if c is not None else (None, None)
+        )
         rec = attempt_record(c, outcome, frame, state, stages.gripper, error)
         if c is not None and not (outcome is not None and outcome.success):
             failed_here.append(c)
