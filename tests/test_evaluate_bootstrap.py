@@ -143,3 +143,45 @@ def test_summary_statistics_are_paired_and_match_hand_counts():
     assert b["vs_first"]["deformation_rate_pct"] == {"win": 1, "tie": 1, "loss": 0}
     assert set(b["per_item"]) == {"item0", "item1"}
     assert b["per_item"]["item1"]["deformation_rate_pct"]["value"] == 20.0
+
+
+def test_fewer_than_two_scenes_give_no_interval_in_any_output(tmp_path):
+    """Review 17 D7: a statistic that one scene defines got "1.0000 [1.0000, 1.0000] (n 1)" in
+    the tables, summary.csv, summary.json and figure8.png's whiskers, while the paired table
+    said "no interval". The same rule everywhere now: an interval needs 2 scenes with data
+    (however many attempts the one scene holds: a clutter episode)."""
+    from gentlegrasp.evaluation import summary_markdown
+    from gentlegrasp.evaluation._figures import figure8
+    from gentlegrasp.evaluation._summary import summary_csv
+
+    one_scene = np.array([0.0, 3.0, 0.0, 0.0]), np.array([0.0, 4.0, 0.0, 0.0])
+    assert bootstrap_ratio(*one_scene, bootstrap_indices(4, seed=0)) == (0.75, None, None)
+    two = bootstrap_ratio(
+        np.array([0.0, 3.0, 1.0]), np.array([0.0, 4.0, 1.0]), bootstrap_indices(3, seed=0)
+    )
+    assert two[1] < two[2]  # two scenes: an interval
+    # four scenes; "a" holds its grasp in scene 2 only, deforms in scene 2 only; "b" in all
+    recs = [_rec(s, "a", 10.0 if s == 2 else None, 0.4 + 0.1 * s, s == 2) for s in range(4)]
+    recs += [_rec(s, "b", 5.0 + s, 0.7, True) for s in range(4)]
+    s = summarise(
+        recs, [], scenes=[0, 1, 2, 3], scorers=["a", "b"], estimators=["e"], items=[],
+        mode="single", seed=0, resamples=200,
+    )  # fmt: skip
+    a, b = s["configs"]
+    for e in (
+        a["overall"]["mean_of_stiffness_held"],
+        a["overall"]["deformation_rate_pct"],
+        a["per_item"]["item0"]["deformation_rate_pct"],
+    ):
+        assert e["value"] is not None and (e["lo"], e["hi"]) == (None, None), e
+    assert a["overall"]["mean_of_stiffness"]["lo"] is not None  # 4 scenes: an interval
+    # per item, two scenes each: b has intervals, a's item0 deformation (scene 2) has none
+    assert b["per_item"]["item0"]["deformation_rate_pct"]["lo"] is not None
+    md = summary_markdown(s)
+    assert "0.6000, no interval (n 1)" in md and "10.00, no interval (n 1)" in md
+    assert "[0.6000, 0.6000]" not in md and "[10.00, 10.00]" not in md
+    rows = [r.split(",") for r in summary_csv(s).splitlines()]
+    held = [r for r in rows if r[:4] == ["a", "e", "all", "mean_of_stiffness_held"]]
+    assert len(held) == 1 and np.isclose(float(held[0][4]), 0.6) and held[0][5:] == ["", "", "1"]
+    figure8(s, tmp_path / "f8.png")  # no whisker there (it raised a TypeError on None)
+    assert (tmp_path / "f8.png").stat().st_size > 1000

@@ -36,7 +36,8 @@ def _save(fig: Any, path: Path) -> None:
 
 def figure8(summary: dict[str, Any], path: str | Path) -> Path:
     """Per-item deformation rate (eq 15, non-slipping contacts) of every (scorer, estimator),
-    bars with bootstrap 95 % whiskers, plus the overall mean (like the paper's Figure 8)."""
+    bars with bootstrap 95 % whiskers (none where the summary has no interval: fewer than 2
+    scenes), plus the overall mean (like the paper's Figure 8)."""
     plt = _plt()
     configs = summary["configs"]
     items = sorted({it for c in configs for it in c["per_item"]}) + ["all"]
@@ -53,8 +54,9 @@ def figure8(summary: dict[str, Any], path: str | Path) -> Path:
             )
             v = None if not e else e["value"]
             vals.append(np.nan if v is None else v)
-            lo.append(0.0 if v is None else v - e["lo"])
-            hi.append(0.0 if v is None else e["hi"] - v)
+            ok = v is not None and e["lo"] is not None  # no interval: no whisker
+            lo.append(v - e["lo"] if ok else np.nan)
+            hi.append(e["hi"] - v if ok else np.nan)
         ax.bar(
             x - 0.4 + width * (k + 0.5),
             vals,
@@ -67,7 +69,11 @@ def figure8(summary: dict[str, Any], path: str | Path) -> Path:
     ax.set_xticks(x)
     ax.set_xticklabels(items, rotation=30, ha="right")
     ax.set_ylabel("deformation rate (eq 15), %")
-    ax.set_title(f"Deformation per item ({summary['mode']}, {summary['scenes']} scenes; 95 % CI)")
+    ax.set_title(
+        f"Deformation per item ({summary['mode']}, {summary['scenes']} scenes)\n"
+        "95 % interval over scenes (no whisker: fewer than 2 scenes)",
+        fontsize=10,
+    )
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()

@@ -36,6 +36,9 @@ __all__ = [
 ]
 
 BOOTSTRAP_RESAMPLES = 2000
+#: Fewest scenes with data for a bootstrap interval (fewer: ``lo`` / ``hi`` None, "no
+#: interval" in the tables, no whisker in figure8.png).
+MIN_INTERVAL_SCENES = 2
 #: ``|a - b| <= tol`` counts as a tie in the paired comparison.
 TIE_TOL = {
     "mean_of_stiffness": 1e-3,
@@ -70,11 +73,16 @@ def bootstrap_ratio(
         level: interval coverage.
 
     Resamples with a zero denominator are left out; None where no scene has a denominator.
+    No interval (lo, hi None) where fewer than :data:`MIN_INTERVAL_SCENES` scenes have one,
+    the rule of :func:`bootstrap_paired_difference`: one scene resampled (however many attempts
+    it holds) gives a zero-width interval that says nothing about the spread over scenes.
     """
     num, den = np.asarray(num, np.float64), np.asarray(den, np.float64)
     if den.sum() <= 0:
         return None, None, None
     value = float(num.sum() / den.sum())
+    if int((den > 0).sum()) < MIN_INTERVAL_SCENES:
+        return value, None, None
     d = den[idx].sum(axis=1)
     ok = d > 0
     stats = num[idx].sum(axis=1)[ok] / d[ok]
@@ -111,7 +119,7 @@ def bootstrap_paired_difference(
         return None, None, None, 0
     na, da, nb, db = na[both], da[both], nb[both], db[both]
     value = float(na.sum() / da.sum() - nb.sum() / db.sum())
-    if n < 2:
+    if n < MIN_INTERVAL_SCENES:
         return value, None, None, n
     idx = bootstrap_indices(n, resamples=resamples, seed=seed)
     stats = na[idx].sum(axis=1) / da[idx].sum(axis=1) - nb[idx].sum(axis=1) / db[idx].sum(axis=1)
