@@ -235,3 +235,37 @@ def test_a_scorer_that_abstains_gets_no_paired_gain_from_one_scene(tmp_path, cap
     assert "| selective_test | ground_truth (oracle) | 5 | 20% [" in md
     printed = capsys.readouterr().out
     assert "grasp rate" in printed and "n 1: 0 / 1 / 0" in printed
+
+
+def test_a_backend_error_gets_no_grasp_or_stiffness_credit(fake_frame):
+    """Review 17 D8: an attempt whose backend.execute raised (nothing executed) counted in the
+    grasp rate and in "mean of stiffness, all grasps" with the unexecuted grasp's value. It is
+    a failed attempt with no grasp: also for the records of older runs, which carry a value."""
+    from gentlegrasp.evaluation import attempt_record
+    from gentlegrasp.types import GripperSpec, ItemPose, SceneState
+
+    def err(scene, scorer, ms):  # as older runs wrote it: the grasp's value kept
+        return {**_rec(scene, scorer, ms), "reason": "backend_error", "dropped": False}
+
+    recs = [_rec(0, "ref", 0.5, ok=True, dr=10.0), err(0, "sel", 0.9)]
+    recs += [_rec(1, "ref", 0.6, ok=True, dr=20.0), _rec(1, "sel", 0.3, ok=True, dr=5.0)]
+    ref, sel = _summary(recs, [0, 1])["configs"]
+    o = sel["overall"]
+    assert o["backend_errors"] == 1 and o["attempts"] == 2
+    assert o["grasp_rate"]["value"] == 0.5 and o["grasp_rate"]["n"] == 2
+    assert o["mean_of_stiffness"]["value"] == pytest.approx(0.3)  # not (0.9 + 0.3) / 2
+    assert o["mean_of_stiffness"]["n"] == 1 and o["success_rate"]["value"] == 0.5
+    d = sel["vs_first"]["difference"]["mean_of_stiffness"]
+    assert (d["value"], d["n"]) == (pytest.approx(0.3 - 0.6), 1)  # paired on scene 1 only
+    assert sel["vs_first"]["mean_of_stiffness"] == {"win": 0, "tie": 0, "loss": 1}
+    assert sel["vs_first"]["success_rate"] == {"win": 0, "tie": 1, "loss": 1}
+    # a new record: the grasp asked for is kept, no eqs 13-14 value
+    from gentlegrasp.types import GraspCandidate
+
+    state = SceneState(mode="table", items=(ItemPose("fake_box", np.eye(4)),), seed=0)
+    c = GraspCandidate(24, 20, 0.0, 0.05, 0.45, 1.0)
+    ok = attempt_record(c, None, fake_frame, state, GripperSpec())
+    assert ok["mean_of_stiffness"] is not None  # the same grasp, no error: measured
+    rec = attempt_record(c, None, fake_frame, state, GripperSpec(), "RuntimeError: motor fault")
+    assert rec["reason"] == "backend_error" and rec["grasp"]["row"] == 24
+    assert rec["mean_of_stiffness"] is None

@@ -199,7 +199,8 @@ def attempt_record(
     error: str | None = None,
 ) -> dict[str, Any]:
     """The per-attempt numbers (lengths in mm, deformation in percent; None = not defined).
-    ``error``: the backend raised while executing ``c`` (reason ``backend_error``)."""
+    ``error``: the backend raised while executing ``c`` (reason ``backend_error``; ``grasp``
+    records what was asked for, ``mean_of_stiffness`` stays None: nothing was executed)."""
     done = executed_grasp(c, frame) if c is not None else None  # eqs 13-14 measure this grasp
     target = _target_item(frame, done, state) if done is not None else None
     rec: dict[str, Any] = {
@@ -223,7 +224,8 @@ def attempt_record(
     }
     if c is None:
         return rec
-    rec["mean_of_stiffness"] = grasp_mean_of_stiffness(done, frame, gripper)
+    if error is None:  # a grasp the backend raised on was not executed: no eqs 13-14 credit
+        rec["mean_of_stiffness"] = grasp_mean_of_stiffness(done, frame, gripper)
     rec["grasp"] = {
         "row": int(c.row),
         "col": int(c.col),

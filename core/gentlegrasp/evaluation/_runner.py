@@ -818,7 +818,8 @@ def _run(
     if errors:
         echo(
             f"warning: {len(errors)} attempt(s) raised inside the backend (reason "
-            f"'backend_error', counted as failed grasps); first: scene {errors[0]['scene']}, "
+            "'backend_error': failed attempts, no grasp executed, no stiffness credit); first: "
+            f"scene {errors[0]['scene']}, "
             f"{errors[0]['scorer']}/{errors[0]['estimator']}: {errors[0]['error']}"
         )
     per = f", {run['s_per_attempt']:.3f} s per attempt" if attempts_run else ""

@@ -55,6 +55,15 @@ HIGHER_IS_BETTER = {
 }
 #: ``reason`` of an attempt in which the scorer returned no grasp (``_episode.NO_GRASP``).
 _NO_GRASP = "no_grasp"
+#: ``reason`` of an attempt whose ``backend.execute`` raised (``_episode.BACKEND_ERROR``):
+#: nothing was executed, so it is a failed attempt with no grasp and no stiffness credit.
+_BACKEND_ERROR = "backend_error"
+
+
+def _executed(r: dict[str, Any]) -> bool:
+    """Whether a grasp was executed in attempt ``r``: the scorer returned one and the backend
+    did not raise (not ``no_grasp``, not ``backend_error``)."""
+    return r["reason"] not in (_NO_GRASP, _BACKEND_ERROR)
 
 
 def bootstrap_indices(n: int, *, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> np.ndarray:
@@ -134,10 +143,12 @@ def _b(x: Any) -> float:
 
 #: name -> per-attempt value (None = the attempt does not count for this statistic).
 METRICS: dict[str, Callable[[dict[str, Any]], float | None]] = {
-    # Attempts in which the scorer returned a grasp (the rest: no_grasp, nothing executed).
-    "grasp_rate": lambda r: _b(r["reason"] != _NO_GRASP),
-    # Table 2: mean of ground-truth stiffness under the chosen grasp (eqs 13-14), every grasp.
-    "mean_of_stiffness": lambda r: r["mean_of_stiffness"],
+    # Attempts in which a grasp was executed (the rest: no_grasp, the scorer returned none, and
+    # backend_error, the backend raised: nothing executed).
+    "grasp_rate": lambda r: _b(_executed(r)),
+    # Table 2: mean of ground-truth stiffness under the chosen grasp (eqs 13-14), every executed
+    # grasp (a backend_error record of an older run may carry a value: not counted).
+    "mean_of_stiffness": lambda r: r["mean_of_stiffness"] if _executed(r) else None,
     # The same over the held grasps only (success: lifted and still held at the end), so that
     # a grasp that missed, slipped or dropped the item earns no stiffness credit.
     "mean_of_stiffness_held": lambda r: r["mean_of_stiffness"] if r["success"] else None,
@@ -174,7 +185,7 @@ def _stats_block(
 ) -> dict[str, Any]:
     out: dict[str, Any] = {
         "attempts": len(records),
-        "backend_errors": sum(r["reason"] == "backend_error" for r in records),
+        "backend_errors": sum(r["reason"] == _BACKEND_ERROR for r in records),
     }
     for name, f in METRICS.items():
         num, den = _per_scene(records, scenes, f)
