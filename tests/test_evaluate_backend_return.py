@@ -32,14 +32,6 @@ class DictPlugin:
         register("dict_world", DictBackend)
 
 
-@pytest.fixture
-def world(registry, monkeypatch):
-    rec = PluginRecord(name="dw", distribution="gg-dw", version="0.3", module="gg_dw")
-    registry.register_plugin(DictPlugin(), record=rec)
-    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
-    return registry
-
-
 def _one_line(res: tuple[int, str, str]) -> str:
     code, out, err = res
     assert code == 1, (code, out, err)
@@ -49,7 +41,12 @@ def _one_line(res: tuple[int, str, str]) -> str:
     return lines[0]
 
 
-def test_evaluate_gives_runs_line_for_a_wrong_execute_return(world, tmp_path, capsys):
+def test_evaluate_gives_runs_line_for_a_wrong_execute_return(
+    registry, monkeypatch, tmp_path, capsys
+):
+    rec = PluginRecord(name="dw", distribution="gg-dw", version="0.3", module="gg_dw")
+    registry.register_plugin(DictPlugin(), record=rec)
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", registry)
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text(
         "backend: {type: dict_world}\nsensor: {type: fake_cam, width: 64, height: 48}\n"

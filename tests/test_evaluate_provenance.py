@@ -261,3 +261,131 @@ def test_a_resume_fills_the_stage_records_without_truth(
     assert (est["label"], est["oracle"], est["truth"]) == ("constant", False, [])
     main(_argv(out, "constant"))  # and on, unchanged
     assert json.loads((out / "manifest.json").read_text()) == now
+
+
+# ------------------------------------------------------------------ file inputs (review 17 D1)
+class _WeightsOpts(StrictModel):
+    weights: str | None = None  # a path option by its name: the manifest identifies the file
+
+
+class _FromFile:
+    """An estimator whose stiffness level is read from its ``weights`` file (a checkpoint)."""
+
+    def __init__(self, cfg: _WeightsOpts) -> None:
+        self.level = float(Path(cfg.weights).read_text()) if cfg.weights else 0.5
+
+    def estimate(self, frame):
+        return StiffnessMap(np.full(frame.shape, self.level, np.float32), source="file")
+
+
+class _FilePlugin:
+    @hookimpl
+    def register_stiffness_estimators(self, register):
+        register("from_file", _FromFile, config=_WeightsOpts)
+
+
+@pytest.fixture
+def file_world(world, tmp_path, monkeypatch):
+    """The fake world plus ``from_file``, run from ``tmp_path / "a"``, whose
+    ``runs/w.txt`` is the estimator's input; returns (the option file, the input)."""
+    world.register_plugin(_FilePlugin(), name="file-test")
+    (tmp_path / "a" / "runs").mkdir(parents=True)
+    (tmp_path / "a" / "runs" / "w.txt").write_text("0.25\n")
+    (tmp_path / "est.yaml").write_text("{type: from_file, weights: runs/w.txt}\n")
+    monkeypatch.chdir(tmp_path / "a")
+    yield tmp_path / "est.yaml", tmp_path / "a" / "runs" / "w.txt"
+    world.unregister_plugin("file-test")
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_the_manifest_identifies_each_file_input(file_world, tmp_path, world):
+    est, w = file_world
+    out = tmp_path / "e"
+    main(_argv(out, str(est)))
+    st = json.loads((out / "manifest.json").read_text())["stages"]
+    want = {"path": str(w), "kind": "file", "sha256": _sha256(w), "bytes": 5}
+    assert st["estimators"][0]["inputs"] == {"weights": want}
+    assert st["scorers"][0]["inputs"] == {}  # `highest` reads no file
+    assert "inputs" not in st["backend"]  # a backend's cache folder is no input
+    assert json.loads((out / "summary.json").read_text())["stages"] == st
+    # a folder is identified by every file under it (names and contents)
+    from gentlegrasp.evaluation import input_identity
+
+    (w.parent / "sub").mkdir()
+    (w.parent / "sub" / "b.bin").write_bytes(b"\0\1")
+    got = input_identity("runs")
+    assert (got["path"], got["kind"], got["files"], got["bytes"]) == (str(w.parent), "folder", 2, 7)
+    (w.parent / "sub" / "b.bin").write_bytes(b"\0\2")
+    assert input_identity("runs")["sha256"] != got["sha256"]
+    assert input_identity("runs/none.txt") == {
+        "path": str(w.parent / "none.txt"),
+        "kind": "missing",
+    }
+
+
+def test_a_resume_with_another_checkpoint_is_refused(file_world, tmp_path, capsys, monkeypatch):
+    """The reviewer's case: the option file names ``runs/w.txt`` relative to the current folder;
+    resumed from another folder whose ``runs/w.txt`` is another model, the scenes of two models
+    were mixed in one summary (rc 0). Refused now, nothing written; so is a retrained file in
+    place; the same file resumes."""
+    est, w = file_world
+    out = tmp_path / "e"
+    main(_argv(out, str(est)))
+    before = _tree(out)
+    (tmp_path / "b" / "runs").mkdir(parents=True)
+    (tmp_path / "b" / "runs" / "w.txt").write_text("0.75\n")
+    monkeypatch.chdir(tmp_path / "b")
+    err = _refused(_argv(out, str(est)), capsys)
+    assert (
+        f"error: --out {out}: --estimator est ('from_file'): its input weights is not the one "
+        f"the folder's scenes were made with (it resolves to another path: the folder has {w} "
+        f"(file, sha256 {_sha256(w)[:12]}), now {tmp_path / 'b' / 'runs' / 'w.txt'} (file, "
+        "sha256 "
+    ) in err
+    assert "resuming would mix the two in one summary" in err
+    assert _tree(out) == before
+    monkeypatch.chdir(tmp_path / "a")
+    w.write_text("0.30\n")  # retrained in place
+    err = _refused(_argv(out, str(est)), capsys)
+    assert (
+        "its input weights is not the one the folder's scenes were made with (its content " in err
+    )
+    assert _tree(out) == before
+    w.write_text("0.25\n")  # the same bytes again: it resumes
+    capsys.readouterr()
+    main(_argv(out, str(est)))
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+
+
+def test_a_manifest_without_inputs_resumes_and_records_them(file_world, tmp_path, capsys):
+    """A manifest from before the inputs were recorded cannot tell which file made its scenes:
+    it resumes (as a manifest without ``stages`` does) with a warning naming the inputs taken
+    from here on, and records them (``inputs_recorded_after_scenes``), so the next resume is
+    checked."""
+    est, w = file_world
+    out = tmp_path / "e"
+    main(_argv(out, str(est)))
+    path = out / "manifest.json"
+    man = json.loads(path.read_text())
+    stages = json.loads(json.dumps(man["stages"]))
+    for rec in [*man["stages"]["scorers"], *man["stages"]["estimators"]]:
+        del rec["inputs"]
+    path.write_text(json.dumps(man, indent=1))
+    capsys.readouterr()
+    main(_argv(out, str(est)))
+    got = capsys.readouterr().out
+    assert "resuming, 1/1 scenes already done" in got
+    assert (
+        f"warning: --out {out}: its manifest records no identity of the stages' input files "
+        "(made before gentlegrasp recorded them), so the 1 scene(s) done before are not checked "
+        f"against them; recorded from here on: --estimator est: weights = {w} (file, sha256 "
+    ) in got
+    now = json.loads(path.read_text())
+    assert now == {**man, "stages": stages, "inputs_recorded_after_scenes": 1}
+    w.write_text("0.30\n")  # from here on a changed file is refused
+    assert "(its content changed" in _refused(_argv(out, str(est)), capsys)

@@ -19,7 +19,7 @@ import math
 import os
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -162,50 +162,64 @@ def _stage_fields(family: str, stage: Any) -> dict[str, Any]:
         return {}
 
 
+def _path_strings(v: Any, key: str) -> Iterator[tuple[str, str]]:
+    """Every non-blank string in a path option's value ``v`` (nested in dicts and lists), with
+    its key path (``files[0]``, ``paths.rgb``)."""
+    if isinstance(v, dict):
+        for k, x in v.items():
+            yield from _path_strings(x, f"{key}.{k}")
+    elif isinstance(v, list | tuple):
+        for i, x in enumerate(v):
+            yield from _path_strings(x, f"{key}[{i}]")
+    elif isinstance(v, str) and v.strip() and "\0" not in v:
+        yield key, v
+
+
+def path_option_values(
+    options: Any, fields: dict[str, Any], prefix: str = ""
+) -> Iterator[tuple[str, str]]:
+    """``(key path, string)`` of every path in a stage's ``options`` (the plugin's pydantic
+    ``fields``, {} if unknown): the values of the options that are paths by declaration
+    (:func:`_path_option`), also in nested mappings, never a choice such as ``mode: clutter``
+    that happens to name a folder in the working folder."""
+    if not isinstance(options, dict):
+        return
+    for k, v in options.items():
+        key = f"{prefix}{k}"
+        if _path_option(k, fields.get(k) if isinstance(k, str) else None):
+            yield from _path_strings(v, key)
+        elif isinstance(v, dict):
+            yield from path_option_values(v, {}, key + ".")
+        elif isinstance(v, list | tuple):
+            for i, x in enumerate(v):
+                yield from path_option_values(x, {}, f"{key}[{i}].")
+
+
 def config_inputs(cfg: Any) -> list[str]:
     """The paths that a pipeline (or demo) config names and that exist (files, folders, the
     files a glob pattern matches), e.g. a ``files`` sensor's recordings, a checkpoint or
     ``scene.load``: the inputs that must not lie inside the output folder, which is replaced as
-    a whole. Only options that are paths by declaration count (see :func:`_path_option`), never
-    a choice such as ``mode: clutter`` that happens to name a folder in the working folder."""
+    a whole. Only options that are paths by declaration count (:func:`path_option_values`)."""
     import glob
 
     found: list[str] = []
 
-    def take(v: Any) -> None:  # every string in a path option's value
-        if isinstance(v, dict):
-            for x in v.values():
-                take(x)
-        elif isinstance(v, list | tuple):
-            for x in v:
-                take(x)
-        elif isinstance(v, str) and v.strip() and "\0" not in v:
-            p = os.path.expanduser(v)
+    def take(v: Any) -> None:
+        for _, s in _path_strings(v, ""):
+            p = os.path.expanduser(s)
             try:
-                if any(ch in v for ch in "*?["):
+                if any(ch in s for ch in "*?["):
                     found.extend(glob.glob(p, recursive=True)[:10000])
                 elif os.path.lexists(p):
                     found.append(p)
             except (OSError, ValueError):
                 pass
 
-    def walk(options: Any, fields: dict[str, Any]) -> None:  # only the options named as paths
-        if not isinstance(options, dict):
-            return
-        for k, v in options.items():
-            if _path_option(k, fields.get(k) if isinstance(k, str) else None):
-                take(v)
-            elif isinstance(v, dict):
-                walk(v, {})
-            elif isinstance(v, list | tuple):
-                for x in v:
-                    walk(x, {})
-
     stages = [(f, getattr(cfg, k, None)) for k, f in _STAGE_FAMILIES.items()]
     stages += [("grasp_scorers", s) for s in (getattr(cfg, "compare", None) or {}).values()]
     for family, stage in stages:
         if stage is not None:  # the options, not the type names: "fge" is no file
-            walk(stage.options, _stage_fields(family, stage))
+            take([v for _, v in path_option_values(stage.options, _stage_fields(family, stage))])
     scene = getattr(cfg, "scene", None)
     take(getattr(scene, "load", None))
     return found

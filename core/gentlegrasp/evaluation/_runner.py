@@ -485,6 +485,8 @@ def _stage_change(have: Any, want: dict[str, Any]) -> str | None:
             if tuple(a.get(k) for k in ident) != tuple(b[k] for k in ident):
                 return f"{who}: the folder's scenes were made with {made(a)}, now {made(b)}"
             ao, bo = a.get("options"), b["options"]
+            if ao == bo and "inputs" in a and a["inputs"] != b.get("inputs"):
+                return f"{who}: {_input_change(a['inputs'], b.get('inputs') or {})}"
             if ao != bo:
                 ao = ao if isinstance(ao, dict) else {}
                 diffs = "; ".join(
@@ -497,6 +499,39 @@ def _stage_change(have: Any, want: dict[str, Any]) -> str | None:
                     "a changed default?)"
                 )
     return None
+
+
+def _describe_input(rec: Any) -> str:
+    """An :func:`~gentlegrasp.evaluation.input_identity` record in words."""
+    if not isinstance(rec, dict):
+        return f"unreadable record {json.dumps(rec)[:100]}"
+    what = [str(rec.get("kind"))]
+    if rec.get("sha256"):
+        what.append(f"sha256 {str(rec['sha256'])[:12]}")
+    return f"{rec.get('path')} ({', '.join(what)})"
+
+
+def _input_change(have: Any, want: dict[str, Any]) -> str:
+    """The first file input (the option named) whose resolved path or content differs between
+    a manifest's stage record (``have``) and now (``want``), in words."""
+    if not isinstance(have, dict):
+        return f"the folder records its inputs as {json.dumps(have)[:200]}"
+    for key in sorted(set(have) | set(want)):
+        a, b = have.get(key), want.get(key)
+        if a == b:
+            continue
+        if a is None or b is None:
+            return (
+                f"its option {key} names a file input {'now' if a is None else 'no more'} "
+                f"({_describe_input(b if a is None else a)})"
+            )
+        same_path = isinstance(a, dict) and a.get("path") == b.get("path")
+        why = "its content changed" if same_path else "it resolves to another path"
+        return (
+            f"its input {key} is not the one the folder's scenes were made with ({why}: the "
+            f"folder has {_describe_input(a)}, now {_describe_input(b)})"
+        )
+    return "its inputs differ"
 
 
 def check_out_dir(out: Path, args: EvalArgs) -> None:
@@ -713,10 +748,14 @@ def _run_evaluation(
         new = dict(old)
         if "stages" not in old:  # a manifest from before stages were recorded: from here on
             new.update(stages=manifest["stages"], stages_recorded_after_scenes=len(kept))
-        else:  # stage records from before "oracle" / "truth": today's rule, from here on
-            stages, filled = _with_truth(old["stages"], manifest["stages"])
+        else:  # stage records from before "oracle" / "truth" / "inputs": today's, from here on
+            stages, filled = _fill_records(old["stages"], manifest["stages"], ("oracle", "truth"))
             if filled:
                 new.update(stages=stages, truth_recorded_after_scenes=len(kept))
+            stages, filled = _fill_records(new["stages"], manifest["stages"], ("inputs",))
+            if filled:
+                new.update(stages=stages, inputs_recorded_after_scenes=len(kept))
+                _warn_unchecked_inputs(out, filled, len(kept), echo)
         if old.get("checks") != STAGE_CHECKS:  # older checks, bundled stages only (checked)
             new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
         if new != old:
@@ -739,21 +778,43 @@ def _run_evaluation(
             raise
 
 
-def _with_truth(have: dict[str, Any], want: dict[str, Any]) -> tuple[dict[str, Any], bool]:
+def _fill_records(
+    have: dict[str, Any], want: dict[str, Any], keys: tuple[str, ...]
+) -> tuple[dict[str, Any], list[tuple[str, dict[str, Any]]]]:
     """A manifest's ``stages`` (``have``, checked to match ``want`` by :func:`_stage_change`)
-    with each record's missing ``oracle`` / ``truth`` taken from today's ``want``; and whether
-    any was missing."""
-    out, filled = dict(have), False
-    for key, _, _ in _STAGE_ROLES:
+    with each record's missing ``keys`` (of those today's record has) taken from today's
+    ``want``; and the (option, today's record) of each stage that missed any."""
+    out: dict[str, Any] = dict(have)
+    filled: list[tuple[str, dict[str, Any]]] = []
+    for key, _, option in _STAGE_ROLES:
         hs, ws = have[key], want[key]
         single = isinstance(hs, dict)
         recs = []
         for a, b in zip([hs] if single else hs, [ws] if single else ws, strict=True):
-            missing = {k: b[k] for k in ("oracle", "truth") if k not in a}
-            filled = filled or bool(missing)
+            missing = {k: b[k] for k in keys if k not in a and k in b}
+            if missing:
+                filled.append((option, b))
             recs.append({**a, **missing})
         out[key] = recs[0] if single else recs
     return out, filled
+
+
+def _warn_unchecked_inputs(
+    out: Path, filled: list[tuple[str, dict[str, Any]]], done: int, echo: Any
+) -> None:
+    """Say which file inputs a resume of a manifest from before they were recorded takes from
+    here on, unchecked against the ``done`` scenes made before (none: nothing to say)."""
+    named = [
+        f"{option} {rec['label']}: {key} = {_describe_input(ident)}"
+        for option, rec in filled
+        for key, ident in rec.get("inputs", {}).items()
+    ]
+    if done and named:
+        echo(
+            f"warning: --out {out}: its manifest records no identity of the stages' input files "
+            f"(made before gentlegrasp recorded them), so the {done} scene(s) done before are "
+            f"not checked against them; recorded from here on: {'; '.join(named)}"[:1500]
+        )
 
 
 def _remove_new_run(out: Path, *, remove_dir: bool) -> None:

@@ -19,6 +19,7 @@ unknown name or a bad option fails at once with the file / key / value and what 
 from __future__ import annotations
 
 import json
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ from typing import Any
 
 from ..config import check_protocol, load_yaml, validate_model
 from ..errors import ConfigError, StageError
-from ..pipeline import stage_who
+from ..pipeline import path_option_values, stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
 from ..truth import is_oracle, seen_truth
@@ -40,6 +41,8 @@ __all__ = [
     "parse_stage",
     "run_option_warnings",
     "scorer_preset",
+    "input_identity",
+    "stage_inputs",
     "stage_provenance",
 ]
 
@@ -239,6 +242,84 @@ def stage_name(reg: Registration, registry: Registry, option: str, label: str) -
     return stage_who(reg, registry, f"{option} {label}" if label != reg.name else None)
 
 
+#: The plugin families whose file inputs (:func:`stage_inputs`) the manifest records.
+INPUT_FAMILIES = ("grasp_scorers", "stiffness_estimators")
+#: A folder input larger than this (bytes or files) is identified by its listing (relative
+#: names and sizes) instead of its content, so that a start never reads gigabytes.
+INPUT_HASH_MAX_BYTES = 2 << 30
+INPUT_HASH_MAX_FILES = 10_000
+
+
+def _file_sha256(path: str) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _folder_identity(root: str) -> dict[str, Any]:
+    """A folder's ``sha256`` over every file under it (sorted relative names, each file's
+    sha256), its ``files`` and ``bytes``; beyond :data:`INPUT_HASH_MAX_BYTES` /
+    :data:`INPUT_HASH_MAX_FILES` over the names and sizes only (``content: "listing"``)."""
+    import hashlib
+
+    files: list[tuple[str, str, int]] = []
+    for d, dirs, names in os.walk(root):
+        dirs.sort()
+        for n in sorted(names):
+            full = os.path.join(d, n)
+            size = os.path.getsize(full) if os.path.isfile(full) else -1  # a broken link: -1
+            files.append((os.path.relpath(full, root), full, size))
+    total = sum(max(size, 0) for _, _, size in files)
+    listing = total > INPUT_HASH_MAX_BYTES or len(files) > INPUT_HASH_MAX_FILES
+    h = hashlib.sha256()
+    for rel, full, size in files:
+        what = str(size) if listing or size < 0 else _file_sha256(full)
+        h.update(f"{rel}\0{what}\n".encode("utf-8", "surrogateescape"))
+    out = {"kind": "folder", "sha256": h.hexdigest(), "files": len(files), "bytes": total}
+    return {**out, "content": "listing"} if listing else out
+
+
+def input_identity(value: str) -> dict[str, Any]:
+    """What identifies the file input ``value`` names now, resolved as the plugin opens it
+    (``~`` expanded, relative to the current folder): ``path`` (absolute), ``kind`` (``file``,
+    ``folder``, ``glob``, ``missing``, ``other`` or ``unreadable``) and, for a file, folder or
+    glob pattern, the ``sha256`` of its content (a folder: of every file under it, see
+    :func:`_folder_identity`; a pattern: of its matches' names and contents)."""
+    import glob
+
+    p = os.path.expanduser(value)
+    rec: dict[str, Any] = {"path": os.path.abspath(p)}
+    try:
+        if any(ch in value for ch in "*?["):
+            import hashlib
+
+            matches = sorted(glob.glob(p, recursive=True))
+            h = hashlib.sha256()
+            for m in matches:
+                sub = input_identity(m)
+                h.update(f"{sub['path']}\0{sub.get('sha256')}\n".encode("utf-8", "surrogateescape"))
+            return {**rec, "kind": "glob", "sha256": h.hexdigest(), "files": len(matches)}
+        if os.path.isfile(p):
+            return {**rec, "kind": "file", "sha256": _file_sha256(p), "bytes": os.path.getsize(p)}
+        if os.path.isdir(p):
+            return {**rec, **_folder_identity(p)}
+        return {**rec, "kind": "other" if os.path.lexists(p) else "missing"}
+    except (OSError, ValueError) as e:
+        return {**rec, "kind": "unreadable", "error": f"{type(e).__name__}: {e}"[:200]}
+
+
+def stage_inputs(options: dict[str, Any], config: Any) -> dict[str, dict[str, Any]]:
+    """Per file input of a stage (the path options of its resolved ``options``, the plugin's
+    options model ``config`` or None: :func:`gentlegrasp.pipeline.path_option_values`), keyed
+    by the option (``checkpoint``, ``files[0]``): :func:`input_identity`."""
+    fields = dict(getattr(config, "model_fields", {}) or {})
+    return {key: input_identity(v) for key, v in path_option_values(options, fields)}
+
+
 def stage_provenance(
     spec: StageSpec, family: str, registry: Registry, *, contact_source: str | None = None
 ) -> dict[str, Any]:
@@ -248,21 +329,23 @@ def stage_provenance(
     values, else their ``repr``; ``{}`` for a plugin without an options model), ``oracle``:
     whether it is handed the ground truth (its factory says ``needs_ground_truth = True``),
     and ``truth``: the ground-truth fields of a Frame it is handed in a run whose contact
-    images come from ``contact_source`` (:func:`gentlegrasp.truth.seen_truth`).
-    ``evaluate grasps`` records it in its manifest and refuses a resume whose stages resolve
-    otherwise."""
+    images come from ``contact_source`` (:func:`gentlegrasp.truth.seen_truth`); for a scorer or
+    estimator also ``inputs``: what identifies each file it reads (:func:`stage_inputs`: the
+    resolved path and a content hash of a checkpoint). ``evaluate grasps`` records it in its
+    manifest and refuses a resume whose stages resolve otherwise."""
     reg = registry.get(family, spec.type, where=spec.source)
     rec = registry.records.get(reg.plugin)
     who = stage_who(reg, registry)
     seen = seen_truth(reg.factory, who, family, spec.options, contact_source=contact_source)
     resolved: dict[str, Any] = {}
+    paths = spec.options  # where the file inputs are read from: the resolved JSON options
     if reg.config is not None:
         model = validate_model(reg.config, spec.options, where=f"{spec.source}: options")
         try:
-            resolved = json.loads(model.model_dump_json())
+            resolved = paths = json.loads(model.model_dump_json())
         except ValueError:  # a value pydantic cannot write as JSON: its repr, still compared
             resolved = {k: repr(v) for k, v in model}
-    return {
+    out = {
         "label": spec.label,
         "type": spec.type,
         "plugin": reg.plugin,
@@ -272,6 +355,9 @@ def stage_provenance(
         "oracle": is_oracle(seen),
         "truth": list(seen),
     }
+    if family in INPUT_FAMILIES:
+        out["inputs"] = stage_inputs(paths, reg.config)
+    return out
 
 
 def check_labels(option: str, stages: tuple[StageSpec, ...] | list[StageSpec]) -> None:
