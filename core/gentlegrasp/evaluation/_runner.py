@@ -443,8 +443,8 @@ _STAGE_ROLES = (
 
 def manifest_stages(args: EvalArgs) -> dict[str, Any]:
     """The manifest's ``stages``: per stage of ``args`` its :func:`stage_provenance` (plugin,
-    distribution, version, resolved options, the ground truth it is handed) as the registry
-    gives it now."""
+    distribution, version, resolved options, the ground truth it is handed, a scorer's or
+    estimator's file inputs) as the registry gives it now."""
     from ..plugins import get_registry
     from ._stages import stage_provenance
 
@@ -453,10 +453,9 @@ def manifest_stages(args: EvalArgs) -> dict[str, Any]:
     for key, family, _ in _STAGE_ROLES:
         value = getattr(args, key)
         cs = args.contact_source
-        if isinstance(value, StageSpec):
-            out[key] = stage_provenance(value, family, reg, contact_source=cs)
-        else:
-            out[key] = [stage_provenance(st, family, reg, contact_source=cs) for st in value]
+        specs = [value] if isinstance(value, StageSpec) else value
+        recs = [stage_provenance(st, family, reg, contact_source=cs, inputs=True) for st in specs]
+        out[key] = recs[0] if isinstance(value, StageSpec) else recs
     return out
 
 

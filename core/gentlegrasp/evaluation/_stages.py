@@ -321,7 +321,12 @@ def stage_inputs(options: dict[str, Any], config: Any) -> dict[str, dict[str, An
 
 
 def stage_provenance(
-    spec: StageSpec, family: str, registry: Registry, *, contact_source: str | None = None
+    spec: StageSpec,
+    family: str,
+    registry: Registry,
+    *,
+    contact_source: str | None = None,
+    inputs: bool = False,
 ) -> dict[str, Any]:
     """What builds stage ``spec`` now: its label and type, the plugin that registered it with
     that plugin's distribution name and version (None for a plugin registered in-process),
@@ -329,10 +334,11 @@ def stage_provenance(
     values, else their ``repr``; ``{}`` for a plugin without an options model), ``oracle``:
     whether it is handed the ground truth (its factory says ``needs_ground_truth = True``),
     and ``truth``: the ground-truth fields of a Frame it is handed in a run whose contact
-    images come from ``contact_source`` (:func:`gentlegrasp.truth.seen_truth`); for a scorer or
-    estimator also ``inputs``: what identifies each file it reads (:func:`stage_inputs`: the
-    resolved path and a content hash of a checkpoint). ``evaluate grasps`` records it in its
-    manifest and refuses a resume whose stages resolve otherwise."""
+    images come from ``contact_source`` (:func:`gentlegrasp.truth.seen_truth`); with
+    ``inputs``, for a scorer or estimator also ``inputs``: what identifies each file it reads
+    (:func:`stage_inputs`: the resolved path and a content hash of a checkpoint).
+    ``evaluate grasps`` records it (with ``inputs``) in its manifest and refuses a resume whose
+    stages resolve otherwise."""
     reg = registry.get(family, spec.type, where=spec.source)
     rec = registry.records.get(reg.plugin)
     who = stage_who(reg, registry)
@@ -355,7 +361,7 @@ def stage_provenance(
         "oracle": is_oracle(seen),
         "truth": list(seen),
     }
-    if family in INPUT_FAMILIES:
+    if inputs and family in INPUT_FAMILIES:
         out["inputs"] = stage_inputs(paths, reg.config)
     return out
 
