@@ -36,6 +36,9 @@ __all__ = [
 ]
 
 BOOTSTRAP_RESAMPLES = 2000
+#: Fewest scenes with data for a bootstrap interval (fewer: ``lo`` / ``hi`` None, "no
+#: interval" in the tables, no whisker in figure8.png).
+MIN_INTERVAL_SCENES = 2
 #: ``|a - b| <= tol`` counts as a tie in the paired comparison.
 TIE_TOL = {
     "mean_of_stiffness": 1e-3,
@@ -52,6 +55,15 @@ HIGHER_IS_BETTER = {
 }
 #: ``reason`` of an attempt in which the scorer returned no grasp (``_episode.NO_GRASP``).
 _NO_GRASP = "no_grasp"
+#: ``reason`` of an attempt whose ``backend.execute`` raised (``_episode.BACKEND_ERROR``):
+#: nothing was executed, so it is a failed attempt with no grasp and no stiffness credit.
+_BACKEND_ERROR = "backend_error"
+
+
+def _executed(r: dict[str, Any]) -> bool:
+    """Whether a grasp was executed in attempt ``r``: the scorer returned one and the backend
+    did not raise (not ``no_grasp``, not ``backend_error``)."""
+    return r["reason"] not in (_NO_GRASP, _BACKEND_ERROR)
 
 
 def bootstrap_indices(n: int, *, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> np.ndarray:
@@ -70,11 +82,16 @@ def bootstrap_ratio(
         level: interval coverage.
 
     Resamples with a zero denominator are left out; None where no scene has a denominator.
+    No interval (lo, hi None) where fewer than :data:`MIN_INTERVAL_SCENES` scenes have one,
+    the rule of :func:`bootstrap_paired_difference`: one scene resampled (however many attempts
+    it holds) gives a zero-width interval that says nothing about the spread over scenes.
     """
     num, den = np.asarray(num, np.float64), np.asarray(den, np.float64)
     if den.sum() <= 0:
         return None, None, None
     value = float(num.sum() / den.sum())
+    if int((den > 0).sum()) < MIN_INTERVAL_SCENES:
+        return value, None, None
     d = den[idx].sum(axis=1)
     ok = d > 0
     stats = num[idx].sum(axis=1)[ok] / d[ok]
@@ -111,7 +128,7 @@ def bootstrap_paired_difference(
         return None, None, None, 0
     na, da, nb, db = na[both], da[both], nb[both], db[both]
     value = float(na.sum() / da.sum() - nb.sum() / db.sum())
-    if n < 2:
+    if n < MIN_INTERVAL_SCENES:
         return value, None, None, n
     idx = bootstrap_indices(n, resamples=resamples, seed=seed)
     stats = na[idx].sum(axis=1) / da[idx].sum(axis=1) - nb[idx].sum(axis=1) / db[idx].sum(axis=1)
@@ -126,10 +143,12 @@ def _b(x: Any) -> float:
 
 #: name -> per-attempt value (None = the attempt does not count for this statistic).
 METRICS: dict[str, Callable[[dict[str, Any]], float | None]] = {
-    # Attempts in which the scorer returned a grasp (the rest: no_grasp, nothing executed).
-    "grasp_rate": lambda r: _b(r["reason"] != _NO_GRASP),
-    # Table 2: mean of ground-truth stiffness under the chosen grasp (eqs 13-14), every grasp.
-    "mean_of_stiffness": lambda r: r["mean_of_stiffness"],
+    # Attempts in which a grasp was executed (the rest: no_grasp, the scorer returned none, and
+    # backend_error, the backend raised: nothing executed).
+    "grasp_rate": lambda r: _b(_executed(r)),
+    # Table 2: mean of ground-truth stiffness under the chosen grasp (eqs 13-14), every executed
+    # grasp (a backend_error record of an older run may carry a value: not counted).
+    "mean_of_stiffness": lambda r: r["mean_of_stiffness"] if _executed(r) else None,
     # The same over the held grasps only (success: lifted and still held at the end), so that
     # a grasp that missed, slipped or dropped the item earns no stiffness credit.
     "mean_of_stiffness_held": lambda r: r["mean_of_stiffness"] if r["success"] else None,
@@ -166,7 +185,7 @@ def _stats_block(
 ) -> dict[str, Any]:
     out: dict[str, Any] = {
         "attempts": len(records),
-        "backend_errors": sum(r["reason"] == "backend_error" for r in records),
+        "backend_errors": sum(r["reason"] == _BACKEND_ERROR for r in records),
     }
     for name, f in METRICS.items():
         num, den = _per_scene(records, scenes, f)
