@@ -410,10 +410,13 @@ def _glance(results: Path, previous: Previous) -> list[str]:
             cells = [f"{ms:.3f}" + ("" if sc == "fge" else f" (x{ms / fms:.2f})")]
             cells.append(f"{dr:.1f}" + ("" if sc == "fge" else f" (x{dr / fdr:.2f})"))
             d = c.get("vs_first", {}).get("difference", {}).get("success_rate")
-            cells.append(
-                f"{ok:.0%}"
-                + (f" ({d['value']:+.0%} [{d['lo']:+.0%}, {d['hi']:+.0%}])" if d else "")
-            )
+            if d and d.get("lo") is not None:
+                diff = f" ({d['value']:+.0%} [{d['lo']:+.0%}, {d['hi']:+.0%}])"
+            else:  # fewer than 2 paired scenes: no interval (docs/evaluation.md)
+                diff = (
+                    f" ({d['value']:+.0%}, no interval)" if d and d.get("value") is not None else ""
+                )
+            cells.append(f"{ok:.0%}" + diff)
             cl = c.get("clutter")
             cells.append(
                 f"{cl['items_picked']} / {cl['failed_attempts']['value']:.1f}" if cl else ""

@@ -333,3 +333,41 @@ def test_a_page_made_again_from_itself_is_the_same(tmp_path: Path) -> None:
     (tmp_path / "again").mkdir()
     _, again = _page(tmp_path / "again", page)
     assert again == page
+
+
+def test_a_paired_difference_without_interval_is_written_so(tmp_path: Path, monkeypatch) -> None:
+    """A paired success difference from fewer than 2 scenes has lo / hi null (review 17 D7):
+    the at-a-glance row says 'no interval' instead of failing on None."""
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(SCRIPT.parent))  # its `_machine` sits beside it
+    spec = importlib.util.spec_from_file_location("make_results_mod", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    name = next(iter(mod.RUNS))
+    (tmp_path / name).mkdir()
+    (tmp_path / name / "summary.json").write_text("{}")
+
+    def overall(ms, dr, ok):
+        return {
+            "mean_of_stiffness": {"value": ms},
+            "deformation_rate_pct": {"value": dr},
+            "success_rate": {"value": ok},
+        }
+
+    diff = {"success_rate": {"value": 0.0, "lo": None, "hi": None, "n": 1}}
+    summary = {
+        "configs": [
+            {"scorer": "fge", "estimator": "pix2stiffness", "overall": overall(0.6, 8.0, 0.5)},
+            {
+                "scorer": "stability",
+                "estimator": "pix2stiffness",
+                "overall": overall(0.6, 4.0, 0.5),
+                "vs_first": {"difference": diff},
+            },
+        ]
+    }
+    monkeypatch.setattr(mod, "_summary", lambda run: (summary, ""))
+    rows = mod._glance(tmp_path, mod.Previous())
+    row = next(r for r in rows if "| stability |" in r)
+    assert "50% (+0%, no interval)" in row
