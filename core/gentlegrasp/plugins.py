@@ -23,9 +23,11 @@ Safety rules:
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import importlib
 import importlib.metadata as md
+import inspect
 import math
 import os
 import re
@@ -41,7 +43,7 @@ import pluggy
 from pydantic import BaseModel
 
 from . import hookspecs
-from .errors import ConfigError, PluginError
+from .errors import ConfigError, PluginError, Terminated
 from .validation import validate_model
 
 __all__ = [
@@ -181,7 +183,31 @@ def _disabled_names() -> set[str]:
 def _short_error(exc: BaseException) -> str:
     last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
     where = f" (at {last[0].filename}:{last[0].lineno})" if last else ""
-    return f"{type(exc).__name__}: {exc}{where}"
+    return f"{type(exc).__name__}: {_one_line(str(exc))}{where}"
+
+
+def _one_line(text: str) -> str:
+    """``text``'s lines joined with ``"; "`` (pluggy's validation message takes three lines,
+    which broke the ``plugins`` listing and the one-line errors)."""
+    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
+def _defined_at(fn: object) -> str:
+    """`` (at FILE:LINE)`` where the function ``fn`` is defined, "" when unknown."""
+    code = getattr(inspect.unwrap(fn), "__code__", None) if callable(fn) else None
+    return f" (at {code.co_filename}:{code.co_firstlineno})" if code is not None else ""
+
+
+def _check_hook_parameter(impl: Any, param: str) -> None:
+    """Refuse a hook implementation that does not take ``param`` (``def register_sensors():``)
+    before calling it: the call's ``TypeError`` would point at the core's line that calls it,
+    not at the plugin's function."""
+    if param not in impl.argnames:
+        name = impl.function.__name__
+        raise PluginError(
+            f"registration failed: the hook {name}() takes no parameter {param!r}; define it "
+            f"as `def {name}({param}):`{_defined_at(impl.function)}"
+        )
 
 
 class Registry:
@@ -241,19 +267,22 @@ class Registry:
                     rec.disabled = True
                     self.records[name] = rec
                     continue
-                try:
-                    obj = _timed_import(ep.load, rec)
-                except BaseException as exc:  # noqa: BLE001 - a broken plugin must not stop others
-                    if isinstance(exc, KeyboardInterrupt):
-                        raise
-                    rec.error = (
-                        str(exc)
-                        if isinstance(exc, _ImportTimeout)
-                        else f"import failed: {_short_error(exc)}"
-                    )
-                    self.records[rec.name] = rec
-                    continue
-                self.register_plugin(obj, record=rec)
+                # a plugin's print() at import or registration goes to stderr: on stdout it
+                # broke `plugins --json` and any command whose output is piped
+                with contextlib.redirect_stdout(sys.stderr):
+                    try:
+                        obj = _timed_import(ep.load, rec)
+                    except BaseException as exc:  # noqa: BLE001 - a broken plugin must not stop others
+                        if isinstance(exc, KeyboardInterrupt | Terminated):
+                            raise  # Ctrl-C / SIGTERM during a hanging import: the command ends
+                        rec.error = (
+                            str(exc)
+                            if isinstance(exc, _ImportTimeout)
+                            else f"import failed: {_short_error(exc)}"
+                        )
+                        self.records[rec.name] = rec
+                        continue
+                    self.register_plugin(obj, record=rec)
             self._warn_unknown_disabled(disabled, eps)
         return self
 
@@ -302,7 +331,9 @@ class Registry:
         try:
             self.pm.register(plugin, name=record.name)
         except (ValueError, pluggy.PluginValidationError) as exc:
-            record.error = f"validation failed: {exc}"
+            hook = re.search(r"for hook '(\w+)'", str(exc))
+            fn = getattr(plugin, hook.group(1), None) if hook else None
+            record.error = f"validation failed: {_one_line(str(exc))}{_defined_at(fn)}"
             return record
         record.warnings.extend(self._hook_warnings(plugin))
         added: list[tuple[str, str]] = []
@@ -312,6 +343,7 @@ class Registry:
                 for impl in getattr(self.pm.hook, hook).get_hookimpls():
                     if impl.plugin is not plugin:
                         continue
+                    _check_hook_parameter(impl, "register")
                     impl.function(register=self._register_cb(fam, record, added))
         except Exception as exc:  # noqa: BLE001
             self._forget(record.name)
@@ -450,10 +482,15 @@ class Registry:
             rec = self.records.get(name)
             before = _command_tree(commands)
             try:
+                _check_hook_parameter(impl, "cli")
                 impl.function(cli=cli)
             except Exception as exc:  # noqa: BLE001
                 if rec is not None:
-                    rec.error = f"register_commands failed: {_short_error(exc)}"
+                    rec.error = (
+                        str(exc).replace("registration failed", "register_commands failed", 1)
+                        if isinstance(exc, PluginError)
+                        else f"register_commands failed: {_short_error(exc)}"
+                    )
                 _restore_commands(commands, before)
                 continue
             after = _command_paths(commands)
@@ -617,9 +654,9 @@ def unknown_name_message(
         msg += (
             f" (Disabled by {DISABLE_ENV}: {', '.join(off)}; a disabled plugin registers nothing.)"
         )
-    bad = [r.name for r in failed if r.error and not r.disabled]
+    bad = [f"{r.name}: {clip(r.error, 300)}" for r in failed if r.error and not r.disabled]
     if bad:
-        msg += f" (Plugins that failed to load: {', '.join(bad)}; see `gentlegrasp plugins`.)"
+        msg += f" (Plugins that failed to load: {'; '.join(bad)}; see `gentlegrasp plugins`.)"
     warned = [r.name for r in failed if not r.error and not r.disabled and r.warnings]
     if warned:
         msg += f" (Plugins with warnings, e.g. a misspelled hook: {', '.join(warned)}; see `gentlegrasp plugins`.)"
@@ -660,6 +697,8 @@ def _import_timeout() -> float:
 def _timed_import(load: Callable[[], Any], rec: PluginRecord) -> Any:
     """Run ``load()`` (an entry point's import) with a "still importing" warning after
     :data:`SLOW_IMPORT_S` and, in the main thread where no other alarm is set, a hard timeout."""
+    from .io import _terminate_raises
+
     skip = f"{DISABLE_ENV}={rec.name}"
     timeout = _import_timeout()
     delay = min(SLOW_IMPORT_S, timeout * 0.5)  # the warning comes before the timeout
@@ -694,7 +733,10 @@ def _timed_import(load: Callable[[], Any], rec: PluginRecord) -> Any:
         signal.setitimer(signal.ITIMER_REAL, timeout)
     timer.start()
     try:
-        return load()
+        # SIGTERM / SIGHUP raise Terminated (`terminated`, 143 / 129, as Ctrl-C prints
+        # `interrupted`): during a hanging import they ended the command without a line
+        with _terminate_raises():
+            return load()
     finally:
         timer.cancel()
         if use_alarm:
