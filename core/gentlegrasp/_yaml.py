@@ -63,8 +63,21 @@ def _yaml_error(p: str, exc: yaml.YAMLError, text: str = "") -> ConfigError:
         )
     problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
     context = getattr(exc, "context", None)
+    start = getattr(exc, "context_mark", None)
+    if context and start is not None and mark is not None and _before(start, mark):
+        # where the construct the parser was in starts (an unclosed quote or bracket): the
+        # problem mark alone pointed past the mistake, at the end of the file
+        return ConfigError(
+            f"{p}: YAML syntax error at line {start.line + 1}, column {start.column + 1} "
+            f"({clip(str(context), 80)} that starts there): {clip(str(problem), 160)}{at}"
+        )
     what = f"{problem} ({context})" if context else str(problem)
     return ConfigError(f"{p}: YAML syntax error{at}: {clip(what, 240)}")
+
+
+def _before(a: yaml.Mark, b: yaml.Mark) -> bool:
+    """Whether mark ``a`` is earlier in the text than mark ``b``."""
+    return (a.line, a.column) < (b.line, b.column)
 
 
 def _check_events(p: str, text: str) -> None:

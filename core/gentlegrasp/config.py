@@ -97,6 +97,42 @@ class SceneConfig(StrictModel):
             check_item_name(name, f" (entry {i})")
         return items
 
+    @model_validator(mode="after")
+    def _no_ignored_keys(self) -> SceneConfig:
+        """Refuse keys that the rest of the section makes meaningless (they were ignored without
+        a word): ``num_items`` / ``split`` only choose the items drawn when ``items`` is empty
+        (a ``split`` that is each listed item's own is accepted), and a saved scene file
+        (``load``) brings its own items."""
+        given = self.model_fields_set
+        if self.load is not None:  # (its mode and seed are the file's too; `mode: bin` beside
+            # it is tolerated, as configs long wrote the section's usual keys next to `load`)
+            ignored = [k for k in ("items", "num_items", "split") if k in given]
+            if ignored:
+                raise ValueError(
+                    f"load: a saved scene file brings its own items; "
+                    f"{', '.join(f'scene.{k}' for k in ignored)} would be ignored, drop "
+                    f"{'it' if len(ignored) == 1 else 'them'}"
+                )
+            return self
+        if not self.items:
+            return self
+        if "num_items" in given and self.num_items != len(self.items):
+            raise ValueError(
+                f"num_items: {self.num_items} items are drawn from scene.split only when "
+                f"scene.items is empty; scene.items lists {len(self.items)}, so drop one of them"
+            )
+        if "split" in given:
+            from .world.catalog import get_item
+
+            other = [n for n in self.items if get_item(n).split != self.split]
+            if other:
+                raise ValueError(
+                    f"split: {self.split!r} only chooses the items drawn when scene.items is "
+                    f"empty, and scene.items lists {other[0]!r} of split "
+                    f"{get_item(other[0]).split!r}; drop scene.split or scene.items"
+                )
+        return self
+
 
 class ExecuteConfig(StrictModel):
     enabled: bool = True

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import difflib
+import math
 import reprlib
 import typing
 from collections import abc
@@ -43,21 +44,30 @@ def clip(text: str, limit: int = 160) -> str:
 class StrictModel(BaseModel):
     """Base for option models: unknown keys are errors, values are not silently coerced; a
     boolean is refused where a number is expected (pydantic's lax mode reads ``top_k: true`` as
-    1 and ``false`` as 0), also inside lists / tuples / dict values of numbers (see
-    :func:`_bool_for_number`). Fields annotated ``bool``, ``Any`` or a union with ``bool`` keep
-    taking booleans."""
+    1 and ``false`` as 0), and so is a quoted number (``width: "128"``, which lax mode reads as
+    128), also inside lists / tuples / dict values of numbers (see :func:`_bool_for_number`).
+    Fields annotated ``bool``, ``Any`` or a union with ``bool`` keep taking booleans, fields
+    that take a ``str`` keep taking strings.
+
+    Not pydantic's strict mode: it would also refuse a YAML list for a ``tuple`` field and a
+    string for a ``Path``, which configs rely on."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     @field_validator("*", mode="before")
     @classmethod
     def _no_bool_for_number(cls, v: Any, info: ValidationInfo) -> Any:
-        if info.field_name is not None and isinstance(v, bool | list | tuple | dict):
+        if info.field_name is not None and isinstance(v, bool | str | list | tuple | dict):
             field = cls.model_fields.get(info.field_name)
             found = _bool_for_number(field.annotation, v) if field is not None else None
             if found is not None:
                 at, kind, b = found
                 where_ = f" at {at}" if at else ""
+                if isinstance(b, str):
+                    raise ValueError(
+                        f"expected {kind}{where_}, got the string {short_repr(b)}; write the "
+                        "number without quotes"
+                    )
                 raise ValueError(f"expected {kind}{where_}, got the boolean {str(b).lower()}")
         return v
 
@@ -90,6 +100,23 @@ def _number_kind(tp: Any) -> str | None:
     tp = _unwrap(tp)
     members = [_unwrap(a) for a in typing.get_args(tp)] if _is_union(tp) else [tp]
     if any(_takes_bool(m) for m in members):
+        return None
+    if float in members:
+        return "a number"
+    return "an integer" if int in members else None
+
+
+def _quoted_number_kind(tp: Any, v: str) -> str | None:
+    """``"an integer"`` / ``"a number"`` when ``v`` is a number in quotes (``"128"``, ``"62.5"``,
+    which pydantic's lax mode reads as the number) and ``tp`` takes only numbers (``int``,
+    ``float``, optionally ``None``); None otherwise (a ``str`` member takes it, and text that is
+    no number gets pydantic's own "valid number" message)."""
+    members = [_unwrap(a) for a in typing.get_args(tp)] if _is_union(tp) else [tp]
+    if not all(m in (int, float, type(None)) for m in members) or len(v) > 100:
+        return None
+    try:
+        float(v)
+    except ValueError:
         return None
     if float in members:
         return "a number"
@@ -148,6 +175,9 @@ def _scan(tp: Any, v: Any, at: str) -> tuple[str, str, bool] | str:
     reads a boolean as a number only when no member fits ``v`` as it is and some member reads
     it so (``list[int] | tuple[int, int]`` with ``[true]``; not ``list[int] | list[bool]``)."""
     tp = _unwrap(tp)
+    if isinstance(v, str):
+        kind = _quoted_number_kind(tp, v)
+        return (at, kind, v) if kind is not None else _FITS
     if isinstance(v, bool):
         kind = _number_kind(tp)
         if kind is not None:
@@ -163,7 +193,7 @@ def _scan(tp: Any, v: Any, at: str) -> tuple[str, str, bool] | str:
     if members is None:
         return _MISFIT if _refuses(tp, v) else _FITS
     verdicts = [
-        _scan(a, x, pos) if isinstance(x, bool | list | tuple | dict) else _FITS
+        _scan(a, x, pos) if isinstance(x, bool | str | list | tuple | dict) else _FITS
         for pos, a, x in members
     ]
     found = next((f for f in verdicts if isinstance(f, tuple)), None)
@@ -235,6 +265,38 @@ def _allowed_keys(m: type[BaseModel] | None) -> str:
     return ", ".join(m.model_fields) if m is not None else "?"
 
 
+def _nested_hint(owner: type[BaseModel] | None, key: str) -> str:
+    """``"; 'ngf' is an option of 'model': write `model: {ngf: ...}`."`` when ``key``, unknown
+    at this level, is an option of a section nested one level down (a training config's
+    ``model``, a pipeline config's ``scene``); "" otherwise."""
+    found = [
+        name
+        for name, f in (owner.model_fields if owner is not None else {}).items()
+        if (inner := _model_in(f.annotation)) is not None
+        and inner is not owner
+        and key in inner.model_fields
+    ]
+    if not found:
+        return ""
+    if len(found) > 1:
+        return f"; {key!r} is an option of {', '.join(found)}: put it inside one of them."
+    return f"; {key!r} is an option of {found[0]!r}: write `{found[0]}: {{{key}: ...}}`."
+
+
+def _field_prefix(msg: str, owner: type[BaseModel] | None) -> tuple[str, str]:
+    """``("heights", "expected ...")`` for a model validator's message ``"heights: expected
+    ..."`` that starts with a field of ``owner``; ``("", msg)`` otherwise."""
+    key, sep, rest = msg.partition(": ")
+    if sep and owner is not None and key in owner.model_fields:
+        return key, rest
+    return "", msg
+
+
+#: pydantic's error types of a number outside its bounds (``finite_number``, of a field with
+#: ``allow_inf_nan=False``, already says "Input should be a finite number").
+_RANGE_ERRORS = frozenset({"greater_than", "greater_than_equal", "less_than", "less_than_equal"})
+
+
 def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix: str) -> str:
     loc = tuple(err.get("loc", ()))
     path = _loc_str(keyprefix.rstrip(": ").strip(), loc)
@@ -245,7 +307,7 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
         owner = _model_at(model, loc[:-1])
         fields = list(owner.model_fields) if owner is not None else []
         close = difflib.get_close_matches(key[:100], fields, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else "."
+        hint = _nested_hint(owner, key) or (f"; did you mean {close[0]!r}?" if close else ".")
         return f"{head}: unknown option{hint} Allowed: {', '.join(fields) or '(none)'}."
     if etype == "missing":
         return f"{head}: required option is missing"
@@ -266,10 +328,23 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
     msg = str(err.get("msg", "invalid value"))
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
+        key, rest = _field_prefix(msg, _model_at(model, loc))
+        if key:  # a model validator's "heights: ..." -> scorer.heights: ..., as for a field
+            path = _loc_str(keyprefix.rstrip(": ").strip(), (*loc, key))
+            head = f"{file}: {path}" if file else path
+            msg = rest
     got = err.get("input")
+    if isinstance(got, float) and math.isnan(got) and etype in _RANGE_ERRORS:
+        # NaN fails every bound: "less than or equal to 125 (got nan)" read as if it were large
+        return f"{head}: expected a finite number (got nan)"
     if isinstance(got, dict | list | tuple) and etype in ("value_error", "too_long", "too_short"):
         return f"{head}: {msg}"
-    if isinstance(got, bool) and etype == "value_error" and "the boolean" in msg:
+    if etype == "value_error" and (
+        isinstance(got, bool)
+        and "the boolean" in msg
+        or isinstance(got, str)
+        and "the string" in msg
+    ):
         return f"{head}: {msg}"  # StrictModel's "expected a number, got the boolean true"
     return f"{head}: {msg} (got {short_repr(got)})"
 

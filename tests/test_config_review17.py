@@ -1,0 +1,111 @@
+"""Config values and YAML errors (review 17 D11, D12): a quoted number is refused where a number
+is expected (like a boolean), NaN is "not a finite number" (not "less than 125"), a model validator's message
+gets the key path (``scorer.heights:``), contradictory scene keys are refused, and a YAML syntax
+error names where the unclosed quote or bracket starts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from _cli_helpers import REPO, error_line, run_main
+from pydantic import ValidationError
+from test_config_bool_numbers import NUMBER_FIELDS
+
+from gentlegrasp.config import load_yaml_text
+from gentlegrasp.errors import ConfigError
+
+PIPELINE = (REPO / "configs" / "pipeline.yaml").read_text()
+
+
+@pytest.mark.parametrize(
+    "model, name, kind", NUMBER_FIELDS, ids=[f"{m.__name__}.{n}" for m, n, _ in NUMBER_FIELDS]
+)
+def test_a_quoted_number_for_a_number_field_is_refused(model, name, kind):
+    with pytest.raises(ValidationError) as e:
+        model.model_validate({name: "3"})
+    mine = [err for err in e.value.errors() if err["loc"] == (name,)]
+    assert len(mine) == 1, e.value.errors()
+    assert f"expected {kind}, got the string '3'" in mine[0]["msg"]
+
+
+def test_text_fields_still_take_digits():
+    from gentlegrasp.config import SceneConfig, StageConfig
+
+    assert StageConfig.model_validate({"type": "123"}).type == "123"
+    assert SceneConfig.model_validate({"load": "2024.json"}).load == "2024.json"
+
+
+@pytest.mark.parametrize(
+    "old, new, expected",
+    [
+        ("width: 256", 'width: "256"', "sensor.width: expected an integer, got the string '256'; write the number without quotes"),
+        ("force: 62.5", "force: '62.5'", "execute.force: expected a number, got the string '62.5'; write the number without quotes"),
+        ("rerank_pool: 10}", 'rerank_pool: 10, heights: [0.01, "0.02"]}', "scorer.heights: expected a number at [1], got the string '0.02'; write the number without quotes"),
+        ("force: 62.5", "force: .nan", "execute.force: expected a finite number (got nan)"),
+        ("force: 62.5", "force: -.inf", "execute.force: Input should be greater than or equal to 10 (got -inf)"),
+        ("rerank_pool: 10}", "rerank_pool: 10, heights: [0.01, .inf]}", "scorer.heights: expected positive finite metres, got inf"),
+        ("rerank_pool: 10}", "rerank_pool: 10, roi: [5, 5, 1, 1]}", "scorer.roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got [5, 5, 1, 1]"),
+        ("[snack_box], seed: 0}", "[snack_box], seed: 0, num_items: 3}", "scene.num_items: 3 items are drawn from scene.split only when scene.items is empty; scene.items lists 1, so drop one of them"),
+        ("split: unknown", "split: train", "scene.split: 'train' only chooses the items drawn when scene.items is empty, and scene.items lists 'snack_box' of split 'unknown'; drop scene.split or scene.items"),
+        ("items: [snack_box]", "load: scene.json", "scene.load: a saved scene file brings its own items; scene.split would be ignored, drop it"),
+    ],
+)  # fmt: skip
+def test_validate_names_the_key_and_what_is_wrong(tmp_path: Path, capsys, old, new, expected):
+    assert old in PIPELINE
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(PIPELINE.replace(old, new, 1))
+    code, out, err = run_main(["validate", cfg], capsys)
+    assert code == 2
+    assert error_line(code, out, err) == f"error: {cfg}: {expected}"
+
+
+def test_consistent_scene_keys_still_validate(tmp_path: Path, capsys):
+    cfg = tmp_path / "cfg.yaml"
+    for scene in (
+        "{mode: table, split: unknown, items: [snack_box], seed: 0}",  # split of the item
+        "{items: [snack_box], num_items: 1}",
+        "{split: train, num_items: 3}",
+    ):
+        cfg.write_text(
+            PIPELINE.replace("{mode: table, split: unknown, items: [snack_box], seed: 0}", scene)
+        )
+        assert run_main(["validate", cfg], capsys)[0] == 0, scene
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ('backend: {type: "pybullet}\nsensor: {type: sr305}\n', "f.yaml: YAML syntax error at line 1, column 17 (while scanning a quoted scalar that starts there): found unexpected end of stream at line 3, column 1"),
+        ("backend: {type: pybullet\nsensor: {type: sr305}\n", "f.yaml: YAML syntax error at line 1, column 10 (while parsing a flow mapping that starts there): did not find expected ',' or '}' at line 2, column 7"),
+        ("a: [1, 2\nb: 3\n", "f.yaml: YAML syntax error at line 1, column 4 (while parsing a flow sequence that starts there): did not find expected ',' or ']' at line 2, column 2"),
+        ("a: b: c\n", "f.yaml: YAML syntax error at line 1, column 5: mapping values are not allowed"),
+    ],
+)  # fmt: skip
+def test_yaml_error_names_where_the_construct_starts(text, expected):
+    with pytest.raises(ConfigError) as e:
+        load_yaml_text(text, where="f.yaml")
+    assert str(e.value).startswith(expected), str(e.value)
+
+
+def test_a_key_of_a_nested_section_at_the_top_says_where_it_goes(tmp_path: Path, capsys):
+    from gentlegrasp.validation import validate_model
+    from gentlegrasp_pix2pix._config import TrainConfig
+
+    with pytest.raises(ConfigError) as e:
+        validate_model(TrainConfig, {"ngf": 8}, where="train.yaml: ")
+    assert str(e.value).startswith(
+        "train.yaml: ngf: unknown option; 'ngf' is an option of 'model': write `model: {ngf: ...}`."
+    )
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(PIPELINE + "seed: 3\n")
+    line = error_line(*run_main(["validate", cfg], capsys))
+    assert line.startswith(
+        f"error: {cfg}: seed: unknown option; 'seed' is an option of 'scene': write "
+        "`scene: {seed: ...}`. Allowed: backend, sensor,"
+    )
+    cfg.write_text(PIPELINE + "type: fge\n")  # in several sections: no single one is named
+    line = error_line(*run_main(["validate", cfg], capsys))
+    assert "'type' is an option of backend, sensor, estimator, scorer: put it inside one" in line
+    cfg.write_text(PIPELINE + "scorr: {type: fge}\n")  # a typo keeps its did-you-mean
+    assert "did you mean 'scorer'?" in error_line(*run_main(["validate", cfg], capsys))
