@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from _cli_helpers import REPO, error_line, run_main
+from _cli_helpers import REPO, RUN_PIPELINE_YAML, error_line, run_main
 from pydantic import ValidationError
 from test_config_bool_numbers import NUMBER_FIELDS
 
@@ -86,6 +86,39 @@ def test_yaml_error_names_where_the_construct_starts(text, expected):
     with pytest.raises(ConfigError) as e:
         load_yaml_text(text, where="f.yaml")
     assert str(e.value).startswith(expected), str(e.value)
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("- backend\n- sensor\n", "top level must be a mapping of sections"),
+        (RUN_PIPELINE_YAML.replace("seed: 0}", "seed: 0, items: [snack_box]}"), "scene.items: the demo runs one scene per item and pose"),
+        (RUN_PIPELINE_YAML.replace("seed: 0}", "seed: 0, num_items: 2}"), "scene.num_items: the demo runs one scene per item and pose"),
+    ],
+)  # fmt: skip
+def test_demo_config_errors(tmp_path: Path, text, expected):
+    from gentlegrasp.demo import load_demo_config
+    from gentlegrasp.plugins import get_registry
+
+    cfg = tmp_path / "demo.yaml"
+    cfg.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_demo_config(cfg, {}, get_registry())
+    assert str(e.value).startswith(f"{cfg}: {expected}"), str(e.value)
+
+
+def test_demo_config_in_the_docs_validates(tmp_path: Path):
+    """README's `demo --config` example is a config the demo takes."""
+    from gentlegrasp.demo import load_demo_config
+    from gentlegrasp.plugins import get_registry
+
+    readme = (REPO / "README.md").read_text()
+    start = readme.index("```yaml\n# gentlegrasp demo --config") + len("```yaml\n")
+    block = readme[start : readme.index("```", start)]
+    cfg = tmp_path / "demo.yaml"
+    cfg.write_text(block)
+    got = load_demo_config(cfg, {}, get_registry())
+    assert set(got.compare) == {"fge", "paper"}
 
 
 def test_a_key_of_a_nested_section_at_the_top_says_where_it_goes(tmp_path: Path, capsys):

@@ -55,8 +55,10 @@ def load_demo_config(
     """Load (or take the embedded) demo config, apply ``overrides`` per section, validate all."""
     data = default_demo_config() if path is None else load_yaml(path)
     source = "demo defaults" if path is None else str(path)
-    if not isinstance(data, dict):
+    if data is None:  # an empty file: the defaults of every section
         data = {}
+    if not isinstance(data, dict):  # a list: "top level must be a mapping", as in `validate`
+        validate_config(data, source=source, registry=registry)
     for section, value in overrides.items():
         data[section] = {**(data.get(section) or {}), **value} if isinstance(value, dict) else value
     compare = data.pop("compare", None) or {}
@@ -75,6 +77,13 @@ def load_demo_config(
             validate_model(reg.config, stage.options, where=f"{source}: compare.{label}")
     if OURS in cfg.compare:
         raise validate_error(source, f"compare.{OURS}: the label {OURS!r} is reserved for `scorer`")
+    unused = [k for k in ("items", "num_items") if k in cfg.scene.model_fields_set]
+    if unused:  # the demo puts one item per scene, the --item ones or every item of the split
+        raise validate_error(
+            source,
+            f"scene.{unused[0]}: the demo runs one scene per item and pose, of the `--item` "
+            "items (default: every item of scene.split); drop it and give `--item NAME`",
+        )
     return cfg  # type: ignore[return-value]
 
 
