@@ -142,3 +142,32 @@ def test_a_key_of_a_nested_section_at_the_top_says_where_it_goes(tmp_path: Path,
     assert "'type' is an option of backend, sensor, estimator, scorer: put it inside one" in line
     cfg.write_text(PIPELINE + "scorr: {type: fge}\n")  # a typo keeps its did-you-mean
     assert "did you mean 'scorer'?" in error_line(*run_main(["validate", cfg], capsys))
+
+
+def test_a_candidate_row_or_col_must_be_whole():
+    """review 17 D13: `row = 56.7` set after construction was written as 56 to result.json."""
+    import numpy as np
+
+    from gentlegrasp import GraspCandidate
+    from gentlegrasp.errors import StageError
+    from gentlegrasp.pipeline import StageCalls
+    from gentlegrasp.types import CameraIntrinsics, Frame
+
+    with pytest.raises(
+        ValueError, match=r"GraspCandidate.col: expected a whole pixel index, got 3.5"
+    ):
+        GraspCandidate(row=1, col=3.5, angle=0.0, opening=0.05, depth=0.4, score=1.0)
+    for whole in (7, np.int64(7), 7.0, np.float32(7.0)):  # whole values of any numeric type
+        assert GraspCandidate(row=whole, col=2, angle=0.0, opening=0.05, depth=0.4, score=1.0)
+    n = 16
+    K = CameraIntrinsics(n, n, 20.0, 20.0, n / 2, n / 2)
+    frame = Frame(np.zeros((n, n, 3), np.uint8), np.full((n, n), 0.5, np.float32), K, np.eye(4))
+    c = GraspCandidate(row=5, col=6, angle=0.0, opening=0.05, depth=0.4, score=1.0)
+    object.__setattr__(c, "row", 5.7)  # changed after construction, as a plugin may
+    with pytest.raises(StageError) as e:
+        StageCalls({"scorer": "scorer 'x'"}).check_candidates("scorer", [c], frame, executed=False)
+    assert e.value.exit_code == 1
+    assert str(e.value) == (
+        "scorer 'x': score() returned candidate 0 with an invalid field: GraspCandidate.row: "
+        "expected a whole pixel index, got 5.7 (round it)"
+    )

@@ -300,6 +300,16 @@ class GraspCandidate:
     info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name in ("row", "col"):  # pixel indices: 56.7 was kept as 56 in result.json
+            v = getattr(self, name)
+            if (
+                isinstance(v, float | np.floating)
+                and math.isfinite(v)
+                and not float(v).is_integer()
+            ):
+                raise ValueError(
+                    f"GraspCandidate.{name}: expected a whole pixel index, got {v!r} (round it)"
+                )
         if not math.isfinite(self.score):
             raise ValueError(f"GraspCandidate.score: expected a finite number, got {self.score}")
         if not 0 <= self.angle < math.pi + 1e-9:
