@@ -171,3 +171,26 @@ def test_a_candidate_row_or_col_must_be_whole():
         "scorer 'x': score() returned candidate 0 with an invalid field: GraspCandidate.row: "
         "expected a whole pixel index, got 5.7 (round it)"
     )
+
+
+def test_detect_estimator_takes_a_yaml_file(tmp_path: Path, monkeypatch, capsys):
+    """review 17 D13: `detect --estimator FILE.yaml` as `evaluate grasps` takes it."""
+    import json
+
+    import numpy as np
+    from _cli_helpers import run_with_detect
+
+    data = REPO / "tests" / "data" / "real"
+    base = ["detect", "--depth", data / "depth_000.png", "--intrinsics", data / "intrinsics.json"]
+    est = tmp_path / "const3.yaml"
+    est.write_text("type: constant\nvalue: 0.3\n")
+    out = tmp_path / "o"
+    args = [*base, "--estimator", est, "--scorer", "stiffness_fge", "--out", out]
+    code, stdout, err = run_with_detect(args, monkeypatch, capsys)
+    assert code == 0, stdout + err
+    assert np.all(np.load(out / "stiffness.npy") == np.float32(0.3))
+    assert json.loads((out / "candidates.json").read_text())["estimator"] == str(est)
+    est.write_text("type: constant\nvalu: 0.3\n")
+    code, _, err = run_with_detect(args[:-1] + [tmp_path / "o2"], monkeypatch, capsys)
+    assert code == 2
+    assert f"error: {est}: valu: unknown option; did you mean 'value'?" in err

@@ -357,15 +357,19 @@ def _check_scale(options: Any, source: str | None) -> None:
 
 
 def _build_estimator(name: str, checkpoint: Path | None, calls: Any) -> Any:
-    """Build a registered stiffness estimator by name through the core registry (so this
-    plugin never imports another plugin). ``checkpoint`` becomes its ``checkpoint`` option;
-    ``calls`` (a :class:`gentlegrasp.pipeline.StageCalls`) learns the estimator's name."""
+    """Build a stiffness estimator through the core registry (so this plugin never imports
+    another plugin): ``name`` is a registered name or a YAML file ``{type: NAME, ...options}``,
+    as ``evaluate grasps --estimator`` takes it (:func:`gentlegrasp.evaluation.parse_stage`).
+    ``checkpoint`` becomes (or overrides) its ``checkpoint`` option; ``calls`` (a
+    :class:`gentlegrasp.pipeline.StageCalls`) learns the estimator's name."""
+    from gentlegrasp.evaluation import parse_stage
     from gentlegrasp.pipeline import build_stage, stage_who
     from gentlegrasp.plugins import get_registry
 
     reg = get_registry()
-    entry = reg.get("stiffness_estimators", name, where="--estimator")
-    options: dict[str, Any] = {}
+    spec = parse_stage(name, "stiffness_estimators", reg, option="--estimator")
+    entry = reg.get("stiffness_estimators", spec.type, where="--estimator")
+    options: dict[str, Any] = dict(spec.options)
     if checkpoint is not None:
         fields = entry.config.model_fields if entry.config is not None else {}
         if "checkpoint" not in fields:
@@ -378,6 +382,11 @@ def _build_estimator(name: str, checkpoint: Path | None, calls: Any) -> Any:
         options["checkpoint"] = str(checkpoint)
     who = calls.who["estimator"] = stage_who(entry, reg)
     return build_stage(entry, options, who=who, where=f"--estimator {name}")
+
+
+def _is_stage_file(value: str) -> bool:
+    """Whether ``--estimator VALUE`` names a YAML file (as :func:`parse_stage` decides)."""
+    return value.strip().endswith((".yaml", ".yml")) or Path(value.strip()).is_file()
 
 
 def _needs_stiffness(scorer: str) -> str:
@@ -604,6 +613,8 @@ def run_detect(
     heights_m = parse_heights(heights) if heights is not None else None
     out = Path(out)
     inputs = [depth, rgb, stiffness, intrinsics, config, checkpoint]
+    if estimator is not None and _is_stage_file(estimator):
+        inputs.append(estimator)  # an estimator's YAML file is an input like the others
     _check_out(out, inputs)
     if stiffness is not None and estimator is not None:
         raise UserError("give either --stiffness FILE or --estimator NAME, not both")
@@ -800,7 +811,11 @@ def run_detect(
         "inpainted": bool(inpaint and n_missing),
         "rgb_file": None if rgb is None else os.path.abspath(rgb),
         "stiffness_file": None if stiffness is None else os.path.abspath(stiffness),
-        "estimator": estimator,
+        "estimator": (
+            os.path.abspath(estimator)
+            if estimator is not None and _is_stage_file(estimator)
+            else estimator
+        ),
         "checkpoint": None if checkpoint is None else str(checkpoint),
         "intrinsics": K.to_dict(),
         "options": options.model_dump() if options is not None else {},
@@ -866,8 +881,8 @@ def run_detect(
 @click.option(
     "--estimator",
     default=None,
-    help="registered stiffness estimator run on the image (e.g. pix2stiffness, constant); "
-    "writes stiffness.png and stiffness.npy",
+    help="stiffness estimator run on the image: a registered name (e.g. pix2stiffness, "
+    "constant) or a YAML file {type: NAME, ...options}; writes stiffness.png and stiffness.npy",
 )
 @click.option(
     "--checkpoint",
