@@ -29,6 +29,20 @@ def test_a_quoted_number_for_a_number_field_is_refused(model, name, kind):
     assert f"expected {kind}, got the string '3'" in mine[0]["msg"]
 
 
+def test_unquoted_yaml_11_text_numbers_keep_working():
+    """PyYAML (YAML 1.1) reads an unquoted `1e-4` as text; only a string that YAML reads as a
+    number when unquoted was quoted, and only that is refused (`nms_radius: 1e-4` still works;
+    the catalog's own hint for such text stays, tests/test_catalog_files.py)."""
+    from gentlegrasp_fge._options import FGEOptions
+
+    got = load_yaml_text("a: 1e-4\nb: '0.0001'\nc: '1_000'\nd: '.5'\n", where="x")
+    assert got == {"a": "1e-4", "b": "0.0001", "c": "1_000", "d": ".5"}
+    assert FGEOptions.model_validate({"nms_radius": got["a"]}).nms_radius == 1e-4
+    for quoted in ("b", "c", "d"):
+        with pytest.raises(ValidationError, match=f"got the string '{got[quoted]}'"):
+            FGEOptions.model_validate({"nms_radius": got[quoted]})
+
+
 def test_text_fields_still_take_digits():
     from gentlegrasp.config import SceneConfig, StageConfig
 

@@ -106,17 +106,33 @@ def _number_kind(tp: Any) -> str | None:
     return "an integer" if int in members else None
 
 
+_YAML_NUMBER_TAGS = frozenset({"tag:yaml.org,2002:int", "tag:yaml.org,2002:float"})
+_resolver: Any = None
+
+
+def _plain_yaml_number(text: str) -> bool:
+    """Whether YAML (PyYAML's 1.1 rules) reads ``text`` written without quotes as a number:
+    then a string of that text was quoted in the file (or came from JSON, where it is quoted
+    too). ``1e-4`` is text to YAML 1.1 (its floats need a dot and a signed exponent), so an
+    unquoted ``lr: 1e-4`` stays what pydantic makes of it."""
+    global _resolver
+    if _resolver is None:
+        import yaml
+
+        _resolver = (yaml.ScalarNode, yaml.resolver.Resolver())
+    node, res = _resolver
+    return res.resolve(node, text, (True, False)) in _YAML_NUMBER_TAGS
+
+
 def _quoted_number_kind(tp: Any, v: str) -> str | None:
     """``"an integer"`` / ``"a number"`` when ``v`` is a number in quotes (``"128"``, ``"62.5"``,
-    which pydantic's lax mode reads as the number) and ``tp`` takes only numbers (``int``,
-    ``float``, optionally ``None``); None otherwise (a ``str`` member takes it, and text that is
-    no number gets pydantic's own "valid number" message)."""
+    which pydantic's lax mode reads as the number; :func:`_plain_yaml_number`) and ``tp`` takes
+    only numbers (``int``, ``float``, optionally ``None``); None otherwise (a ``str`` member
+    takes it, and text that is no number gets pydantic's own "valid number" message)."""
     members = [_unwrap(a) for a in typing.get_args(tp)] if _is_union(tp) else [tp]
     if not all(m in (int, float, type(None)) for m in members) or len(v) > 100:
         return None
-    try:
-        float(v)
-    except ValueError:
+    if not _plain_yaml_number(v.strip()):  # unquoted text (`1e-4`, `inf`), or no number
         return None
     if float in members:
         return "a number"
