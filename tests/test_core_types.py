@@ -183,3 +183,36 @@ def test_a_closure_the_compliance_cannot_explain_is_slip_not_deformation():
     assert shut.closure_unexplained and shut.deformation_rate is None
     assert GraspOutcome(False, None, 0.05, 0.0, 62.5, reason="dropped").deformation_rate is None
     assert off.to_dict()["closure_unexplained"] is True
+
+
+def test_json_problem_names_the_value_that_is_not_strict_json():
+    """`GraspCandidate.info` is checked after score() (review 17): what `to_dict` writes must
+    be strict JSON; the message names the key path of the first offending value."""
+    import json
+
+    from gentlegrasp.types import _jsonable, json_problem
+
+    cyclic: dict = {}
+    cyclic["me"] = cyclic
+    bad = {
+        "{'s': {1, 2}}": ({"s": {1, 2}}, "I['s']: a set is not JSON"),
+        "nan": ({"x": [1.0, float("nan")]}, "I['x'][1]: nan is not a finite number"),
+        "-inf deep": ({"a": {"b": (0, {"c": -math.inf})}}, "I['a']['b'][1]['c']: -inf is not"),
+        "array nan": ({"a": np.array([[0.5], [np.nan]], np.float32)}, "I['a'][1][0]: nan is"),
+        "object array": ({"o": np.array([object()], dtype=object)}, "I['o'][0]: a object is"),
+        "np.float64 inf": ({"f": np.float64("inf")}, "I['f']: inf is not"),
+        "cycle": (cyclic, "I: nested more than 64 levels deep"),
+        "complex": ({"z": 1j}, "I['z']: a complex is not JSON"),
+    }
+    for case, (value, want) in bad.items():
+        got = json_problem(value, "I")
+        assert got is not None and got.startswith(want), (case, got)
+    good = [
+        {},
+        {"a": np.arange(3), "b": np.float32(0.5), "c": [None, True, "x", 2, 2.5], "d": {"e": ()}},
+        {(1, 2): 3, 4: np.int64(5)},  # keys are written as str()
+        {"deep": np.ones((2, 2), np.float64), "u": np.array(["a", "b"])},
+    ]
+    for value in good:
+        assert json_problem(value, "I") is None, value
+        json.dumps(_jsonable(value), allow_nan=False)  # what to_dict writes: strict JSON

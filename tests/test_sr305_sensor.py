@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gentlegrasp.default_plugins import sensors
-from gentlegrasp.errors import ConfigError
+from gentlegrasp.errors import BackendFault, ConfigError
 from gentlegrasp.plugins import Registry
 from gentlegrasp.types import CameraIntrinsics, ItemPose, RenderOutput
 from gentlegrasp.world import get_item, make_pose, observation_camera_pose, stiffness_image
@@ -140,5 +140,6 @@ def test_bad_backend_output():
             return RenderOutput(out.rgb, out.depth[:-1], out.segmentation, out.stiffness)
 
     s = sensors.SR305Sensor(sensors.SR305Config(width=32, height=24))
-    with pytest.raises(ValueError, match="depth has shape"):
+    # the backend's fault, not the sensor's: the stage calls name the backend (review 17)
+    with pytest.raises(BackendFault, match=r"render\(\) returned depth of shape \(23, 32\)"):
         s.capture(Bad())

@@ -11,17 +11,19 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import pickle
 import subprocess
 import sys
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 import pytest
 from _cli_helpers import REPO, checkout_env, run_main, run_with_detect
-from conftest import FakeSensor, FakeSensorConfig
+from conftest import FakeBackend, FakeSensor, FakeSensorConfig
 
-from gentlegrasp import hookimpl
+from gentlegrasp import Frame, RenderOutput, hookimpl
 from gentlegrasp import plugins as plugins_mod
 from gentlegrasp.pipeline import StageError
 from gentlegrasp.plugins import PluginRecord
@@ -63,6 +65,7 @@ class ScOpts(StrictModel):
     bad: Literal[
         "none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty",
         "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel", "twofaced", "wide",
+        "infoset", "infonan", "infonparray", "infonp",
     ] = "none"
 
 
@@ -115,6 +118,14 @@ class BadScorer:
         )
         if bad in ("nanscore", "nandepth"):  # past the constructor's checks
             object.__setattr__(g, bad[3:], float("nan"))
+        if bad == "infoset":  # review 17: no JSON for a set (a traceback while writing)
+            g.info["s"] = {1, 2}
+        if bad == "infonan":  # review 17: written as a bare NaN, which is not JSON
+            g.info["x"] = float("nan")
+        if bad == "infonparray":
+            g.info["deep"] = {"a": [1.0, np.array([0.5, np.inf], np.float32)]}
+        if bad == "infonp":  # NumPy arrays and scalars are converted: fine
+            g.info.update(arr=np.arange(3), f=np.float32(1.5), ok=[None, True, "x", 2.5])
         if bad == "dict":
             return [g.to_dict()]
         return (g,) if bad == "tuple" else [g]
@@ -175,6 +186,21 @@ CASES = {
     ("sc", "tilted"): (1, "approach 3.00 deg, closing axis 0.00 deg off; allowed "),
     # review 9: an ndarray subclass whose indexing shows another pose than its buffer holds
     ("sc", "twofaced"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
+    # review 17: info must be strict JSON (result.json, candidates.json; no set, no NaN)
+    ("sc", "infoset"): (
+        1,
+        ": score() returned candidate 0 with an invalid field: GraspCandidate.info['s']: a set "
+        "is not JSON (expected dicts, lists, strings, finite numbers, booleans or None",
+    ),
+    ("sc", "infonan"): (
+        1,
+        ": score() returned candidate 0 with an invalid field: GraspCandidate.info['x']: nan is "
+        "not a finite number (JSON has no NaN or inf; use None)",
+    ),
+    ("sc", "infonparray"): (
+        1,
+        "GraspCandidate.info['deep']['a'][1][1]: inf is not a finite number",
+    ),
     # review 9: an opening the gripper cannot open to (a backend would clip it)
     ("sc", "wide"): (
         1,
@@ -491,6 +517,25 @@ def test_a_tuple_of_candidates_is_accepted_everywhere(world, tmp_path, monkeypat
     assert len(json.loads((tmp_path / "d" / "candidates.json").read_text())["candidates"]) == 1
 
 
+def test_numpy_values_in_info_are_json_in_run_and_detect(world, tmp_path, monkeypatch, capsys):
+    """NumPy arrays and scalars in ``info`` pass the info check (review 17) and are written as
+    plain JSON values into result.json and candidates.json (strict: no NaN token)."""
+    cfg = _fake_config(tmp_path / "cfg.yaml", "scorer: {type: bad_sc, bad: infonp}\n")
+    assert run_main(["run", cfg, "--out", tmp_path / "r"], capsys)[0] == 0
+    assert _detect_bad_scorer("infonp", tmp_path, monkeypatch, capsys)[0] == 0
+
+    def no_constant(name):
+        raise AssertionError(f"{name} in a JSON file")
+
+    for path, key in (
+        (tmp_path / "r/result.json", "chosen"),
+        (tmp_path / "d/candidates.json", None),
+    ):
+        doc = json.loads(path.read_text(), parse_constant=no_constant)
+        info = (doc[key] if key else doc["candidates"][0])["info"]
+        assert (info["arr"], info["f"], info["ok"]) == ([0, 1, 2], 1.5, [None, True, "x", 2.5])
+
+
 def test_factories_name_the_option_label_and_the_plugin(world, tmp_path, monkeypatch, capsys):
     (tmp_path / "mine.yaml").write_text("{type: bad_boom}")
     base = ["evaluate", "grasps", "--backend", "fake", "--scenes", "1", "--size", "64"]
@@ -690,3 +735,116 @@ def test_a_frame_whose_meta_is_not_a_dict_is_the_sensors_bad_return(
         ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d"], capsys
     )
     _one_line(*res, 1, f"error: {who}: {want}")
+
+
+class F64Sensor(FakeSensor):
+    """Builds its Frame with a float64 depth inside ``capture()``."""
+
+    def capture(self, backend, T_world_cam=None):
+        f = super().capture(backend, T_world_cam)
+        return Frame(f.rgb, f.depth.astype(np.float64), f.intrinsics, f.T_world_cam)
+
+
+class BadRenderBackend(FakeBackend):
+    """The fake world, whose ``render()`` / ``observation_pose()`` misbehave as
+    ``$GG_BAD_RENDER`` says."""
+
+    def observation_pose(self):
+        if os.environ.get("GG_BAD_RENDER") == "pose":
+            return np.eye(3)
+        return super().observation_pose()
+
+    def render(self, intrinsics, T_world_cam):
+        bad = os.environ.get("GG_BAD_RENDER")
+        if bad == "none":
+            return None
+        if bad == "raise":
+            raise RuntimeError("render exploded")
+        if bad == "valueerror":
+            raise ValueError("no such camera")
+        r = super().render(intrinsics, T_world_cam)
+        if bad == "shape":
+            return RenderOutput(r.rgb, r.depth[:, :-1], r.segmentation, r.stiffness)
+        return r
+
+
+class OddWorldPlugin:
+    @hookimpl
+    def register_sensors(self, register):
+        register("f64_cam", F64Sensor, config=FakeSensorConfig)
+
+    @hookimpl
+    def register_backends(self, register):
+        register("bad_render", BadRenderBackend)
+
+
+@pytest.fixture
+def odd_world(world):
+    rec = PluginRecord(name="odd", distribution="gg-odd", version="0.1", module="gg_odd")
+    world.register_plugin(OddWorldPlugin(), record=rec)
+    return world
+
+
+def test_a_frame_built_wrong_in_capture_is_the_sensors_bad_return(odd_world, tmp_path, capsys):
+    """Review 17: a sensor building its Frame with a float64 depth inside ``capture()`` exited
+    2 (bad input) without the hint, while the same mistake in a StiffnessMap or a
+    GraspCandidate exits 1 with it: a value the core's types refuse while a plugin builds it is
+    a bad return, exit 1, in `run` and `demo`."""
+    who = "sensor 'f64_cam' (plugin odd (gg-odd 0.1))"
+    want = (
+        "failed in sensor.capture(): ValueError: Frame.depth: expected dtype float32, got "
+        "float64 " + HINT
+    )
+    stages = "estimator: {type: bad_est}\nscorer: {type: bad_sc}\n"
+    cfg = _fake_config(tmp_path / "cfg.yaml", stages)
+    cfg.write_text(cfg.read_text().replace("{type: fake_cam,", "{type: f64_cam,"))
+    res = run_main(["run", cfg, "--out", tmp_path / "out"], capsys)
+    _one_line(*res, 1, f"error: {who} {want}")
+    assert not (tmp_path / "out").exists()
+    res = run_main(
+        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d"], capsys
+    )
+    _one_line(*res, 1, f"error: {who} {want}")
+
+
+BACKEND = "backend 'bad_render' (plugin odd (gg-odd 0.1))"
+SR305 = "sensor 'sr305' (plugin gentlegrasp.sensors (gentlegrasp "
+#: $GG_BAD_RENDER -> (exit status, what the line says after the backend's name)
+RENDER_CASES = {
+    "none": (1, ": render() returned NoneType, expected RenderOutput (called in sensor.capture()"),
+    "shape": (
+        1,
+        ": render() returned depth of shape (48, 47), expected an array of shape (48, 48)",
+    ),
+    "pose": (1, ": observation_pose() returned an invalid pose (expected shape (4, 4), got (3, 3)"),
+    "raise": (1, " failed in backend.render(): RuntimeError: render exploded " + HINT),
+    "valueerror": (2, " failed in backend.render(): ValueError: no such camera (called in"),
+}
+
+
+@pytest.mark.parametrize("bad", list(RENDER_CASES))
+def test_a_backends_bad_render_names_the_backend_not_the_sensor(
+    odd_world, tmp_path, monkeypatch, capsys, bad
+):
+    """Review 17: a backend whose render() returned None was reported as the bundled sr305
+    sensor's failure (`sensor 'sr305' (plugin gentlegrasp.sensors ...) failed in
+    sensor.capture(): TypeError: sr305: backend.render returned NoneType`): the line names the
+    backend and its plugin (the sensor only as where it was called), in `run`, `evaluate
+    grasps` and `demo`; a bad return exits 1, an exception by the usual rules."""
+    monkeypatch.setenv("GG_BAD_RENDER", bad)
+    code, want = RENDER_CASES[bad]
+    stages = "estimator: {type: bad_est}\nscorer: {type: bad_sc}\n"
+    cfg = _fake_config(tmp_path / "cfg.yaml", stages)
+    text = cfg.read_text().replace("{type: fake}", "{type: bad_render}")
+    sr305 = "{type: sr305, width: 48, height: 48}"  # evaluate grasps' sensor at --size 48
+    cfg.write_text(text.replace("{type: fake_cam, width: 64, height: 48}", sr305))
+    for args in (
+        ["run", cfg, "--out", tmp_path / "out"],
+        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d"],
+        ["evaluate", "grasps", "--backend", "bad_render", "--scenes", "1", "--size", "48"]
+        + ["--scorer", "bad_sc", "--estimator", "bad_est", "--no-progress"]
+        + ["--out", tmp_path / "ev"],
+    ):
+        line = _one_line(*run_main(args, capsys), code, f"error: {BACKEND}{want}")
+        assert SR305 in line.split("(called in ", 1)[1]  # where, not who
+    assert not any((tmp_path / d).exists() for d in ("out", "d", "ev"))

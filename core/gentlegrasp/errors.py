@@ -41,3 +41,18 @@ class StageError(UserError):
     """A stage (a plugin's object) failed or returned the wrong thing; the message names the
     stage, the registered name, the plugin and its distribution. ``exit_code`` is 2 when the
     cause looks like bad input (``ValueError``, ``OSError``, a user error) and 1 otherwise."""
+
+
+class BackendFault(Exception):
+    """Raised by a stage, in practice a sensor, where the *backend* it calls into failed:
+    ``backend.render()`` raised (``cause``, the backend's exception) or returned the wrong
+    thing (``cause`` None; ``message`` says what, e.g. ``render() returned NoneType, expected
+    RenderOutput``). The core's stage calls (:class:`gentlegrasp.pipeline.StageCalls`) then
+    name the backend and its plugin, not the sensor that called it (review 17: a backend's
+    render() returning None was reported as the bundled ``sr305`` sensor's failure): a bad
+    return exits 1, a raised ``cause`` by the rules of any stage exception."""
+
+    def __init__(self, step: str, message: str = "", cause: BaseException | None = None) -> None:
+        text = message or (f"{type(cause).__name__}: {cause}" if cause is not None else "failed")
+        super().__init__(f"{step}: {text}")
+        self.step, self.message, self.cause = step, message, cause

@@ -29,7 +29,7 @@ import numpy as np
 from ._validate import check_positive
 from .config import PipelineConfig, check_scene_file, clip
 from .depthio import write_depth_png
-from .errors import ConfigError, StageError, UserError
+from .errors import BackendFault, ConfigError, StageError, UserError
 from .io import (
     _abspath,
     _existing_folder,
@@ -60,6 +60,7 @@ from .types import (
     SceneState,
     StiffnessMap,
     grasp_pose_cam,
+    json_problem,
 )
 
 __all__ = [
@@ -285,8 +286,11 @@ class PipelineResult:
 
 #: Value types a stage builds from its own numbers (not read from the user's files): a
 #: ``ValueError`` raised while one of them is built inside a stage call is a bad return value
-#: (exit status 1, like a wrong type or shape), not bad input.
-_RETURNED_TYPES = (StiffnessMap, GraspCandidate, GraspOutcome)
+#: (exit status 1, like a wrong type or shape), not bad input. A sensor's ``Frame`` too
+#: (review 17: a float64 depth built in ``capture()`` was exit 2 without the hint): a sensor
+#: that reads the user's files checks them before it builds the Frame, as ``files`` does
+#: (``read_depth`` / ``read_rgb`` and the intrinsics' size, exit 2 naming the file).
+_RETURNED_TYPES = (Frame, StiffnessMap, GraspCandidate, GraspOutcome)
 
 
 def _built_invalid(exc: BaseException) -> bool:
@@ -466,12 +470,25 @@ class StageCalls:
             return fn(*args, **kw)
         except StageError:
             raise
+        except BackendFault as fault:  # the backend this stage called failed: name it
+            raise self.backend_fault(key, step, fault) from (fault.cause or fault)
         except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
             err = _stage_failure(self.name(key), step, exc)
             hint = withheld_hint(self._hidden.get(key, ()), exc)
             if hint:
                 err.args = (f"{err} ({hint})",)
             raise err from exc
+
+    def backend_fault(self, key: Any, step: str, fault: BackendFault) -> StageError:
+        """The error for a :class:`~gentlegrasp.errors.BackendFault` raised in ``step`` of the
+        stage of ``key``: named for the backend (key ``"backend"``) and its plugin, a raised
+        cause by :func:`_stage_failure`'s rules, a bad return value exit 1."""
+        where = f"called in {step} of {self.name(key)}"
+        if fault.cause is not None:
+            err = _stage_failure(self.name("backend"), fault.step, fault.cause)
+            err.args = (f"{err} ({where})",)
+            return err
+        return self.bad_return("backend", f"{fault.message} ({where})")
 
     def bad_return(self, key: Any, what: str) -> StageError:
         return StageError(f"{self.name(key)}: {what}", exit_code=1)
@@ -513,7 +530,8 @@ class StageCalls:
         """What ``score(frame, ...)`` returned: a list (or tuple) of GraspCandidates, each
         passing its own checks again (finite ``score``, ``angle`` in [0, pi), positive
         ``opening``, valid poses: a field set after construction, e.g. with
-        ``object.__setattr__``, is caught here) with a positive finite ``depth``, an
+        ``object.__setattr__``, is caught here) with a positive finite ``depth``, an ``info``
+        dict that is strict JSON (:func:`gentlegrasp.types.json_problem`: no NaN, no set), an
         ``opening`` no wider than ``gripper.max_opening`` (where the ``gripper`` is given), its
         pixel centre inside the image and, when a backend may execute it (``executed``; not in
         a perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
@@ -531,6 +549,13 @@ class StageCalls:
             try:  # the constructor's checks, however the object was built or changed since
                 c = _plain_candidate(c)
                 check_positive("GraspCandidate.depth", float(c.depth))
+                if not isinstance(c.info, dict):
+                    raise ValueError(
+                        f"GraspCandidate.info: expected a dict, got {type(c.info).__name__}"
+                    )
+                problem = json_problem(c.info, "GraspCandidate.info")
+                if problem is not None:
+                    raise ValueError(problem)
             except (TypeError, ValueError) as exc:
                 detail = " ".join(str(exc).split())
                 raise self.bad_return(

@@ -286,7 +286,9 @@ class GraspCandidate:
             candidates wherever a backend may execute them (``evaluate grasps``, ``demo``, a
             ``run`` that executes; :func:`grasp_pose_cam` builds it), optional in a
             perception-only ``run`` and in ``detect``.
-        info: extra scorer-specific numbers (JSON-serialisable).
+        info: extra scorer-specific numbers: a dict of JSON values (finite numbers, strings,
+            booleans, None, lists, dicts; NumPy arrays and scalars are written as lists and
+            numbers), checked after ``score()`` returns (:func:`json_problem`).
     """
 
     row: int
@@ -620,6 +622,67 @@ class RenderOutput:
     depth: np.ndarray
     segmentation: np.ndarray
     stiffness: np.ndarray
+
+
+#: How deep :func:`json_problem` follows nested dicts and lists (a cycle never ends).
+_JSON_DEPTH = 64
+
+
+def _numpy_json(x: Any) -> Any:
+    """What :func:`_jsonable` writes for a NumPy array or scalar; anything else is no JSON."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"a {type(x).__name__} is not JSON")
+
+
+_STRICT_JSON = json.JSONEncoder(allow_nan=False, default=_numpy_json)
+
+
+def json_problem(x: Any, where: str, _depth: int = 0) -> str | None:
+    """Why ``x``, written as :func:`_jsonable` writes it (NumPy arrays and scalars as their
+    Python values), is not strict JSON, naming the key path from ``where``
+    (``GraspCandidate.info['s']: ...``): a value that is not a dict, list, tuple, string,
+    finite number, boolean or None, or NaN / inf (``json.dumps`` writes a bare ``NaN``, which
+    no JSON reader takes). None when it is JSON."""
+    if _depth == 0:  # the common case, valid JSON, in C: half the time of the walk below
+        try:
+            _STRICT_JSON.encode(x)
+            return None
+        except (TypeError, ValueError, RecursionError):
+            pass  # walked below, to name what is wrong
+    if _depth > _JSON_DEPTH:
+        root = where.split("[", 1)[0]
+        return (
+            f"{root}: nested more than {_JSON_DEPTH} levels deep (a dict or list holding itself?)"
+        )
+    if isinstance(x, np.ndarray):
+        if x.dtype.kind in "biuU" or (x.dtype.kind == "f" and np.isfinite(x).all()):
+            return None
+        x = x.tolist()  # NaN or objects inside: walked below, to name the element
+    elif isinstance(x, np.generic):
+        x = x.item()
+    if x is None or isinstance(x, str | bool | int):
+        return None
+    if isinstance(x, float):
+        if math.isfinite(x):
+            return None
+        return f"{where}: {x} is not a finite number (JSON has no NaN or inf; use None)"
+    if isinstance(x, dict):
+        items: Any = ((f"{where}[{k!r}]", v) for k, v in x.items())
+    elif isinstance(x, list | tuple):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(x))
+    else:
+        return (
+            f"{where}: a {type(x).__name__} is not JSON (expected dicts, lists, strings, finite "
+            "numbers, booleans or None; NumPy arrays and scalars are converted)"
+        )
+    for path, v in items:
+        problem = json_problem(v, path, _depth + 1)
+        if problem is not None:
+            return problem
+    return None
 
 
 def _jsonable(x: Any) -> Any:

@@ -9,9 +9,20 @@ from typing import Any
 import numpy as np
 from pydantic import Field, model_validator
 
+from .._validate import check_pose
 from ..config import StrictModel
+from ..errors import BackendFault
 from ..hookspecs import hookimpl
 from ..types import CameraIntrinsics, Frame, RenderOutput
+
+
+def _from_backend(step: str, fn: Any, *args: Any) -> Any:
+    """``fn(*args)``, a call into the backend: its exception becomes a
+    :class:`~gentlegrasp.errors.BackendFault` (the backend's failure, not the sensor's)."""
+    try:
+        return fn(*args)
+    except Exception as exc:  # noqa: BLE001 - reported naming the backend's plugin
+        raise BackendFault(f"backend.{step}", cause=exc) from exc
 
 
 class SR305Config(StrictModel):
@@ -56,28 +67,44 @@ class SR305Sensor:
 
         from ..world.camera import SR305_RANGE_M, DepthNoiseParams, apply_depth_noise
 
-        if T_world_cam is None:
-            T_world_cam = backend.observation_pose()
-        T = np.asarray(T_world_cam, dtype=np.float64)
-        if T.shape != (4, 4):
-            raise ValueError(f"sr305: T_world_cam must be a (4, 4) pose, got shape {T.shape}")
+        # what the backend does wrong is the backend's fault: a BackendFault, which the
+        # core's stage calls report naming the backend's plugin, not this sensor (review 17)
+        if T_world_cam is None:  # the wrist camera's pose, from the backend
+            pose = _from_backend("observation_pose()", backend.observation_pose)
+            try:
+                T = check_pose("T", np.asarray(pose, dtype=np.float64))
+            except (TypeError, ValueError) as exc:
+                why = str(exc).removeprefix("T: ")
+                raise BackendFault(
+                    "backend.observation_pose()",
+                    f"observation_pose() returned an invalid pose ({why})",
+                ) from None
+        else:
+            T = np.asarray(T_world_cam, dtype=np.float64)
+            if T.shape != (4, 4):
+                raise ValueError(f"sr305: T_world_cam must be a (4, 4) pose, got shape {T.shape}")
         K = self.intrinsics
-        out = backend.render(K, T)
+        out = _from_backend("render()", backend.render, K, T)
         if not isinstance(out, RenderOutput):
-            raise TypeError(
-                f"sr305: backend.render returned {type(out).__name__}, expected RenderOutput"
+            raise BackendFault(
+                "backend.render()",
+                f"render() returned {type(out).__name__}, expected RenderOutput",
             )
         H, W = K.height, K.width
-        for name in ("depth", "segmentation", "stiffness"):
+        for name, want in (
+            ("depth", (H, W)),
+            ("segmentation", (H, W)),
+            ("stiffness", (H, W)),
+            ("rgb", (H, W, 3)),
+        ):
             arr = getattr(out, name)
-            if arr.shape != (H, W):
-                raise ValueError(
-                    f"sr305: backend render {name} has shape {arr.shape}, expected {(H, W)}"
+            if not isinstance(arr, np.ndarray) or arr.shape != want:
+                got = f"shape {arr.shape}" if isinstance(arr, np.ndarray) else type(arr).__name__
+                raise BackendFault(
+                    "backend.render()",
+                    f"render() returned {name} of {got}, expected an array of shape {want} (the "
+                    "sensor's intrinsics)",
                 )
-        if out.rgb.shape != (H, W, 3):
-            raise ValueError(
-                f"sr305: backend render rgb has shape {out.rgb.shape}, expected {(H, W, 3)}"
-            )
         ideal = out.depth.astype(np.float32)
         k = self._captures
         self._captures += 1
