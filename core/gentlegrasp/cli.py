@@ -39,6 +39,7 @@ class _Group(click.Group):
         if self._loaded_from is not reg:
             self._loaded_from = reg
             reg.add_commands(self)
+            _guard_plugin_commands(self, reg)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         self._ensure()
@@ -61,6 +62,61 @@ class _Group(click.Group):
                 "command reads is empty or cut short; rerun with GENTLEGRASP_TRACEBACK=1 to see "
                 "which"
             ) from e
+
+
+#: What a plugin's command may raise as it is: click's own exits and errors (usage, Ctrl-C as
+#: ``Abort``), a :class:`UserError` (its one line, its exit status) and the EOFError that
+#: :meth:`_Group.invoke` turns into one line.
+_COMMAND_PASSES = (
+    UserError,
+    click.exceptions.ClickException,
+    click.exceptions.Exit,
+    click.exceptions.Abort,
+    EOFError,
+)
+
+
+def _guard_plugin_commands(group: click.Group, reg: Any) -> None:
+    """Wrap the callback of every command a plugin added (``register_commands``; its record's
+    ``commands``, ``"NAME"`` or ``"GROUP NAME"``): an exception in it becomes the one line
+    that a stage's failure is (:func:`gentlegrasp.pipeline._stage_failure`) naming the command
+    and the plugin, ``error: command 'NAME' (plugin P (DIST VERSION)) failed in FUNCTION():
+    ...``, exit 2 for a ``ValueError`` / ``OSError``, 1 (with the hint) for anything else
+    (review 17: a traceback). What :data:`_COMMAND_PASSES` lists, Ctrl-C, SIGTERM and
+    ``SystemExit`` pass as they are, and so does an ``OSError`` on stdout or of a deleted
+    current folder, which :func:`main` reports itself. Wrapped once (a later registry finds
+    the callback marked)."""
+    for rec in reg.records.values():
+        for path in rec.commands:
+            cmd: Any = group
+            for part in path.split():
+                cmd = getattr(cmd, "commands", {}).get(part)
+            fn = getattr(cmd, "callback", None)
+            if fn is None or getattr(fn, "_gentlegrasp_plugin", None) is not None:
+                continue
+            cmd.callback = _guarded(fn, f"command {path!r} (plugin {rec.label})")
+
+
+def _guarded(fn: Any, who: str) -> Any:
+    """``fn`` (a plugin command's callback), its failures reported as :func:`_guard_plugin_commands`
+    says."""
+    import functools
+
+    @functools.wraps(fn)
+    def call(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except _COMMAND_PASSES:
+            raise
+        except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+            if isinstance(exc, OSError) and (_on_stdout(exc) or _cwd_gone()):
+                raise
+            from .pipeline import _stage_failure
+
+            raise _stage_failure(who, f"{getattr(fn, '__name__', 'its command')}()", exc) from exc
+
+    call._gentlegrasp_plugin = who  # type: ignore[attr-defined]
+    return call
 
 
 class _Interrupted(BaseException):
