@@ -830,7 +830,7 @@ def test_a_backends_bad_render_names_the_backend_not_the_sensor(
     sensor's failure (`sensor 'sr305' (plugin gentlegrasp.sensors ...) failed in
     sensor.capture(): TypeError: sr305: backend.render returned NoneType`): the line names the
     backend and its plugin (the sensor only as where it was called), in `run`, `evaluate
-    grasps` and `demo`; a bad return exits 1, an exception by the usual rules."""
+    grasps`, `demo` and `generate`; a bad return exits 1, an exception by the usual rules."""
     monkeypatch.setenv("GG_BAD_RENDER", bad)
     code, want = RENDER_CASES[bad]
     stages = "estimator: {type: bad_est}\nscorer: {type: bad_sc}\n"
@@ -844,6 +844,9 @@ def test_a_backends_bad_render_names_the_backend_not_the_sensor(
         ["evaluate", "grasps", "--backend", "bad_render", "--scenes", "1", "--size", "48"]
         + ["--scorer", "bad_sc", "--estimator", "bad_est", "--no-progress"]
         + ["--out", tmp_path / "ev"],
+        # generate called reset() / capture() bare: a traceback (fixq's note)
+        ["generate", "--backend", "bad_render", "--scenes", "1", "--size", "48"]
+        + ["--out", tmp_path / "gen"],
     ):
         line = _one_line(*run_main(args, capsys), code, f"error: {BACKEND}{want}")
         assert SR305 in line.split("(called in ", 1)[1]  # where, not who

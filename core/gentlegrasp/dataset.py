@@ -246,6 +246,7 @@ def _worker_init(args: GenerateArgs) -> None:
     reg = get_registry()
     _WORKER["args"] = args
     _WORKER["registry"] = reg
+    _WORKER.pop("calls", None)  # named for this run's backend (_stage_calls)
     _WORKER["backend"] = reg.create(
         "backends", args.backend, args.backend_config(), where="--backend"
     )
@@ -266,20 +267,38 @@ def _complete_sample(d: Path) -> bool:
     return True
 
 
+def _stage_calls() -> Any:
+    """This process's :class:`~gentlegrasp.pipeline.StageCalls` (made once): the calls and
+    checks of `run`, so a plugin backend's failure or bad return is one line naming it."""
+    calls = _WORKER.get("calls")
+    if calls is None:
+        from .pipeline import StageCalls, stage_who
+
+        reg, args = _WORKER["registry"], _WORKER["args"]
+        calls = _WORKER["calls"] = StageCalls(
+            {
+                "backend": stage_who(reg.get("backends", args.backend, where="--backend"), reg),
+                "sensor": stage_who(reg.get("sensors", "sr305", where="sensor"), reg),
+            }
+        )
+    return calls
+
+
 def _make_sample(index: int, out: str) -> int:
     args: GenerateArgs = _WORKER["args"]
     reg = _WORKER["registry"]
     backend = _WORKER["backend"]
     seed = scene_seed(args.seed, index)
     spec = scene_spec_for(args, seed)
-    state = backend.reset(spec)
+    calls = _stage_calls()
+    state = calls.reset("backend", backend, spec)
     sensor = reg.create(
         "sensors",
         "sr305",
         {"width": args.size, "height": args.height or args.size, "seed": seed},
         where="sensor",
     )
-    frame = sensor.capture(backend)
+    frame = calls.capture("sensor", sensor, backend)
     _publish_sample(
         Path(out), index, lambda tmp: _write_sample(tmp, frame, state, args, index, seed)
     )
