@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import dataclasses
 import os
 import pickle
 import subprocess
@@ -768,6 +769,15 @@ class BadRenderBackend(FakeBackend):
         return r
 
 
+class BadOutcomeBackend(FakeBackend):
+    """The fake world, whose ``execute()`` returns an outcome with a NaN / a set in its info."""
+
+    def execute(self, grasp, *, force):
+        out = super().execute(grasp, force=force)
+        bad = {"nan": float("nan"), "set": {1, 2}}[os.environ.get("GG_BAD_OUTCOME", "nan")]
+        return dataclasses.replace(out, info={"detail": bad})
+
+
 class OddWorldPlugin:
     @hookimpl
     def register_sensors(self, register):
@@ -776,6 +786,7 @@ class OddWorldPlugin:
     @hookimpl
     def register_backends(self, register):
         register("bad_render", BadRenderBackend)
+        register("bad_outcome", BadOutcomeBackend)
 
 
 @pytest.fixture
@@ -851,3 +862,26 @@ def test_a_backends_bad_render_names_the_backend_not_the_sensor(
         line = _one_line(*run_main(args, capsys), code, f"error: {BACKEND}{want}")
         assert SR305 in line.split("(called in ", 1)[1]  # where, not who
     assert not any((tmp_path / d).exists() for d in ("out", "d", "ev"))
+
+
+@pytest.mark.parametrize("bad", ["nan", "set"])
+def test_an_outcome_info_that_is_not_json_is_the_backends_bad_return(
+    odd_world, tmp_path, monkeypatch, capsys, bad
+):
+    """fixq's note on review 17 D3: a backend's GraspOutcome.info went unchecked into
+    result.json / attempts.jsonl (a NaN written as a bare NaN, a set a TypeError traceback):
+    one line naming the backend, exit 1, in `run` and `evaluate grasps`."""
+    monkeypatch.setenv("GG_BAD_OUTCOME", bad)
+    stages = "estimator: {type: bad_est}\nscorer: {type: bad_sc}\n"
+    cfg = _fake_config(tmp_path / "cfg.yaml", stages)
+    cfg.write_text(cfg.read_text().replace("{type: fake}", "{type: bad_outcome}"))
+    who = "backend 'bad_outcome' (plugin odd (gg-odd 0.1))"
+    what = {"nan": "nan is not a finite number", "set": "a set"}[bad]
+    want = f"error: {who}: execute() returned an outcome with GraspOutcome.info['detail']: {what}"
+    for args in (
+        ["run", cfg, "--out", tmp_path / "out"],
+        ["evaluate", "grasps", "--backend", "bad_outcome", "--scenes", "1", "--size", "48"]
+        + ["--scorer", "bad_sc", "--estimator", "bad_est", "--no-progress"]
+        + ["--out", tmp_path / "ev"],
+    ):
+        _one_line(*run_main(args, capsys), 1, want)

@@ -520,6 +520,10 @@ class StageCalls:
                 raise self.bad_return(
                     key, f"{step} returned a Frame that fails its checks: {exc}"
                 ) from None
+        if isinstance(value, GraspOutcome):  # written into result.json / attempts.jsonl
+            problem = json_problem(value.info, "GraspOutcome.info")
+            if problem:
+                raise self.bad_return(key, f"{step} returned an outcome with {problem}")
         return value
 
     def check_map(self, key: Any, stiffness: Any, frame: Frame) -> StiffnessMap:
