@@ -9,9 +9,9 @@ row/col/angle/depth) exits with 1 everywhere; a tuple of candidates is accepted 
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
-import dataclasses
 import os
 import pickle
 import subprocess
