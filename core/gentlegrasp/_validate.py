@@ -56,6 +56,24 @@ _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 _EYE3 = np.eye(3)
 
 
+def poses_ok(value: object, n: int) -> bool:
+    """Whether ``value`` is an (n, 4, 4) float64 stack of which every pose passes
+    :func:`check_pose` (the same tests on the whole stack at once; no message: a caller that
+    gets False checks the poses one by one for the error)."""
+    if not (
+        isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (n, 4, 4)
+    ):
+        return False
+    if not np.isfinite(value).all():
+        return False
+    if not (np.abs(value[:, 3] - _LAST_ROW) <= 1e-9 + 1e-5 * _LAST_ROW).all():
+        return False
+    R = value[:, :3, :3]
+    if not (np.abs(R @ R.transpose(0, 2, 1) - _EYE3) <= 1e-6 + 1e-5 * _EYE3).all():
+        return False
+    return n == 0 or not (np.linalg.det(R) < 0).any()
+
+
 def check_range(name: str, arr: np.ndarray, lo: float, hi: float) -> None:
     """Check that the finite values of ``arr`` lie in [lo, hi]."""
     finite = arr[np.isfinite(arr)]

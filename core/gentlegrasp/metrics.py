@@ -15,13 +15,14 @@ so FGE's and the proposed method's grasps are measured alike.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from ._validate import check_array
 from .types import GraspCandidate
 
-__all__ = ["deformation_rate", "grasp_region_mask", "mean_of_stiffness"]
+__all__ = ["deformation_rate", "grasp_region_mask", "mean_of_stiffness", "mean_of_stiffness_many"]
 
 
 def _region_box(
@@ -82,6 +83,33 @@ def mean_of_stiffness(
         contact: optional (H, W) bool contact image ``I_t``; without it ``I_st = S`` (right when
             S is 0 off the object, as the paper's evaluation with the segmentation as I_t).
     """
+    _check_mean_inputs(stiffness_gt, px_per_m, finger_width, contact)
+    return _mean_in_region(
+        candidate,
+        stiffness_gt,
+        px_per_m,
+        finger_width,
+        None if contact is None else np.asarray(contact, bool),
+    )
+
+
+def mean_of_stiffness_many(
+    candidates: Sequence[GraspCandidate],
+    stiffness_gt: np.ndarray,
+    *,
+    px_per_m: float,
+    finger_width: float,
+    contact: np.ndarray | None = None,
+) -> list[float]:
+    """:func:`mean_of_stiffness` of several candidates on one map (one image scale and contact
+    image): the same values, bit for bit, with the inputs checked once. ``candidates``: any
+    objects with ``row``, ``col``, ``angle`` and ``opening``."""
+    _check_mean_inputs(stiffness_gt, px_per_m, finger_width, contact)
+    c = None if contact is None else np.asarray(contact, bool)
+    return [_mean_in_region(k, stiffness_gt, px_per_m, finger_width, c) for k in candidates]
+
+
+def _check_mean_inputs(stiffness_gt, px_per_m, finger_width, contact) -> None:
     check_array("stiffness_gt", stiffness_gt, shape=(None, None), dtype=(np.float32, np.float64))
     if not (math.isfinite(px_per_m) and px_per_m > 0):
         raise ValueError(f"px_per_m: expected a positive image scale (pixels / m), got {px_per_m}")
@@ -92,12 +120,16 @@ def mean_of_stiffness(
             f"contact: expected shape {stiffness_gt.shape} (the stiffness map's), "
             f"got {np.shape(contact)}"
         )
+
+
+def _mean_in_region(candidate, stiffness_gt, px_per_m, finger_width, contact) -> float:
+    """Eqs 13-14 for one candidate on checked inputs (``contact``: bool or None)."""
     # only the region's bounding box is looked at (the same pixels as grasp_region_mask)
     rs, cs, region = _region_box(
         stiffness_gt.shape, candidate, px_per_m=px_per_m, finger_width=finger_width
     )
     if contact is not None:
-        region = region & np.asarray(contact, bool)[rs, cs]
+        region = region & contact[rs, cs]
     s = stiffness_gt[rs, cs][region].astype(np.float64)
     R = int(np.count_nonzero(s > 0))
     return float(s.sum() / R) if R else 0.0

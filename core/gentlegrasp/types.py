@@ -11,13 +11,14 @@ from __future__ import annotations
 import copy
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ._validate import check_array, check_pose, check_positive, check_range
+from ._validate import check_array, check_pose, check_positive, check_range, poses_ok
 
 __all__ = [
     "CameraIntrinsics",
@@ -36,7 +37,9 @@ __all__ = [
     "SceneSpec",
     "SceneState",
     "StiffnessMap",
+    "grasp_candidates",
     "grasp_pose_cam",
+    "grasp_poses_cam",
 ]
 
 
@@ -344,6 +347,86 @@ def grasp_pose_cam(x: float, y: float, angle: float, depth: float, frame: Frame)
     T[:3, 2] = (0.0, 0.0, 1.0)
     T[:3, 3] = ((x - K.cx) / K.fx * depth, (y - K.cy) / K.fy * depth, depth)
     return T
+
+
+def grasp_poses_cam(
+    xs: np.ndarray, ys: np.ndarray, angles: Sequence[float], depths: np.ndarray, frame: Frame
+) -> np.ndarray:
+    """(n, 4, 4) float64: :func:`grasp_pose_cam` of n grasps at once, bit for bit the same as
+    stacking its results (the same float64 operations per element; cos / sin by ``math`` as
+    there). ``xs``, ``ys``, ``depths``: (n,) float64; ``angles``: n floats."""
+    K = frame.intrinsics
+    c = np.array([math.cos(a) for a in angles], dtype=np.float64)
+    s = np.array([math.sin(a) for a in angles], dtype=np.float64)
+    T = np.zeros((len(c), 4, 4))
+    T[:, 0, 0] = c
+    T[:, 1, 0] = s
+    T[:, 0, 1] = -s
+    T[:, 1, 1] = c
+    T[:, 2, 2] = 1.0
+    T[:, 3, 3] = 1.0
+    T[:, 0, 3] = (xs - K.cx) / K.fx * depths
+    T[:, 1, 3] = (ys - K.cy) / K.fy * depths
+    T[:, 2, 3] = depths
+    return T
+
+
+def grasp_candidates(
+    rows: Sequence[int],
+    cols: Sequence[int],
+    angles: Sequence[float],
+    openings: Sequence[float],
+    depths: Sequence[float],
+    scores: Sequence[float],
+    poses_cam: np.ndarray | None,
+    poses_world: np.ndarray | None,
+    infos: Sequence[dict[str, Any]],
+) -> list[GraspCandidate]:
+    """n :class:`GraspCandidate` at once (a scorer's candidates of one frame): the same objects
+    as ``GraspCandidate(rows[i], cols[i], ..., pose_cam=poses_cam[i], ...)``, with the checks
+    of its ``__post_init__`` done on all of them together (the poses as one (n, 4, 4) float64
+    stack each, or None). When any check fails the candidates are built one by one, so the
+    error is the one the constructor raises for the first bad candidate."""
+    n = len(rows)
+    ok = (
+        all(math.isfinite(v) for v in scores)
+        and all(0 <= a < math.pi + 1e-9 for a in angles)
+        and all(math.isfinite(float(v)) and float(v) > 0 for v in openings)
+        and (poses_cam is None or poses_ok(poses_cam, n))
+        and (poses_world is None or poses_ok(poses_world, n))
+    )
+    if not ok:
+        return [
+            GraspCandidate(
+                rows[i],
+                cols[i],
+                angles[i],
+                openings[i],
+                depths[i],
+                scores[i],
+                None if poses_cam is None else poses_cam[i],
+                None if poses_world is None else poses_world[i],
+                infos[i],
+            )
+            for i in range(n)
+        ]
+    out = []
+    new = object.__new__
+    for i in range(n):
+        c = new(GraspCandidate)
+        c.__dict__.update(
+            row=rows[i],
+            col=cols[i],
+            angle=angles[i],
+            opening=openings[i],
+            depth=depths[i],
+            score=scores[i],
+            pose_cam=None if poses_cam is None else poses_cam[i],
+            pose_world=None if poses_world is None else poses_world[i],
+            info=infos[i],
+        )
+        out.append(c)
+    return out
 
 
 #: Why a grasp ended the way it did (:attr:`GraspOutcome.reason`).

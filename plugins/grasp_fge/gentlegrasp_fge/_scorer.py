@@ -8,11 +8,20 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gentlegrasp.metrics import mean_of_stiffness
-from gentlegrasp.types import Frame, GraspCandidate, GripperSpec, StiffnessMap, grasp_pose_cam
+from gentlegrasp.metrics import mean_of_stiffness, mean_of_stiffness_many
+from gentlegrasp.types import (
+    Frame,
+    GraspCandidate,
+    GripperSpec,
+    StiffnessMap,
+    grasp_candidates,
+    grasp_pose_cam,
+    grasp_poses_cam,
+)
 
 from ._engine import LevelSpec, Peak, encode_levels, evaluate, hand_cells, quantize_stiffness
 from ._images import _threshold, auto_tip_depth, check_depth, clutter_levels, support_depth
+from ._lattice import lattice_source_pixel, quantized_rotation
 from ._metric import GraspRegion
 from ._options import FGEOptions, StiffnessFGEOptions
 from ._templates import MAX_SIGMA_PX, make_templates
@@ -294,7 +303,7 @@ class FGEScorer:
         prep = self.prepare(frame, stiffness, gripper)
         if prep is None:
             return []
-        return [self._candidate_of(p, prep, frame, gripper) for p in self._peaks(frame, prep)]
+        return self._candidates(self._peaks(frame, prep), prep, frame, gripper)
 
     def _peaks(self, frame: Frame, prep: Prepared) -> list[Peak]:
         """The FGE engine's best grasps (``options.top_k``, best first) on a prepared frame."""
@@ -338,6 +347,136 @@ class FGEScorer:
             gripper.grasp_depth,
             gripper.finger_width,
             mean_stiffness=mean_stiffness,
+        )
+
+    def _candidates(
+        self,
+        peaks: list[Peak],
+        prep: Prepared,
+        frame: Frame,
+        gripper: GripperSpec,
+        means: list[float] | None = None,
+    ) -> list[GraspCandidate]:
+        """:meth:`_candidate_of` of every peak (with ``means[i]`` as its known mean of
+        stiffness), the same candidates bit for bit, built together: the hand cells and counts
+        of a height's peaks in one stack, the poses as one (n, 4, 4) array each
+        (:func:`gentlegrasp.types.grasp_poses_cam`), the mean of stiffness with its inputs
+        checked once per height, and the candidates' checks on all of them at once
+        (:func:`gentlegrasp.types.grasp_candidates`). tests/test_fge_candidate_info.py pins it
+        against :meth:`_candidate`."""
+        n = len(peaks)
+        if n == 0:
+            return []
+        H, W = frame.shape
+        kind = self._kind()
+        gd = gripper.grasp_depth
+        missing = self.options.missing == "collision"
+        S = prep.stiffness
+        by_level: dict[int, list[int]] = {}
+        for i, p in enumerate(peaks):
+            by_level.setdefault(p.level, []).append(i)
+        counts: list[tuple[int, int, int]] = [(0, 0, 0)] * n
+        mean = list(means) if means is not None else [0.0] * n
+        for level, idx in by_level.items():
+            T = prep.levels[level].templates
+            h, g, t = T.half_opening, T.half_width, T.thickness
+            rot = [quantized_rotation(float(peaks[i].angle)) for i in idx]
+            cq = np.array([r[0] for r in rot], dtype=np.int64)[:, None, None]
+            sq = np.array([r[1] for r in rot], dtype=np.int64)[:, None, None]
+            li = np.array([peaks[i].li for i in idx], dtype=np.int64)[:, None, None]
+            lj = np.array([peaks[i].lj for i in idx], dtype=np.int64)[:, None, None]
+            # hand_cells of each peak, stacked: (m, 2g + 1, 2(h + t) + 1)
+            rows, cols = lattice_source_pixel(
+                li + np.arange(-g, g + 1)[None, :, None],
+                lj + np.arange(-h - t, h + t + 1)[None, None, :],
+                cq,
+                sq,
+                (H, W),
+            )
+            ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
+            flat = np.where(ok, rows * W + cols, 0)
+            it = prep.contacts[level].reshape(-1)[flat] & ok
+            ic = prep.collisions[level].reshape(-1)[flat] & ok
+            mid = slice(t, t + 2 * h + 1)
+            n_t = np.count_nonzero(it[:, :, mid], axis=(1, 2)).tolist()
+            n_ci = np.count_nonzero(ic[:, :, mid], axis=(1, 2)).tolist()
+            n_ic = np.count_nonzero(ic, axis=(1, 2)).tolist()
+            n_out = (
+                (ok[:, :, mid].shape[1] * ok[:, :, mid].shape[2])
+                - np.count_nonzero(ok[:, :, mid], axis=(1, 2))
+            ).tolist()
+            for k, i in enumerate(idx):
+                counts[i] = (n_t[k], n_ci[k] + (n_out[k] if missing else 0), n_ic[k] - n_ci[k])
+            if S is not None and means is None:
+                got = mean_of_stiffness_many(
+                    [_Rect(peaks[i].row, peaks[i].col, peaks[i].angle, T.opening) for i in idx],
+                    S,
+                    px_per_m=T.px_per_m,
+                    finger_width=gripper.finger_width,
+                    contact=prep.contacts[level],
+                )
+                for k, i in enumerate(idx):
+                    mean[i] = got[k]
+        tips = [float(prep.levels[p.level].tip_depth) for p in peaks]
+        pose_cam = grasp_poses_cam(
+            np.array([p.x for p in peaks], dtype=np.float64),
+            np.array([p.y for p in peaks], dtype=np.float64),
+            [p.angle for p in peaks],
+            np.array(tips, dtype=np.float64),
+            frame,
+        )
+        pose_world = frame.T_world_cam @ pose_cam
+        support = prep.support
+        infos = []
+        for i, p in enumerate(peaks):
+            T = prep.levels[p.level].templates
+            tip = tips[i]
+            n_t, n_c, finger = counts[i]
+            info: dict = {
+                "scorer": self.name,
+                "score_kind": kind,
+                "level": p.level,
+                "angle_index": p.angle_index,
+                "center_xy": [p.x, p.y],
+                "tip_depth_m": tip,
+                "contact_depth_m": tip - gd,
+                "px_per_m": T.px_per_m,
+                "contact_area": n_t,
+                "contact_area_m2": n_t / T.px_per_m**2,
+                "collision_in_grasp_region": n_c,
+                "finger_collision": finger,
+                "template_px": {
+                    "half_opening": T.half_opening,
+                    "half_width": T.half_width,
+                    "thickness": T.thickness,
+                },
+                "region": {
+                    "angle": p.angle,
+                    "li": p.li,
+                    "lj": p.lj,
+                    "half_opening": T.half_opening,
+                    "half_width": T.half_width,
+                    "shape": [H, W],
+                },
+            }
+            if support is not None:
+                info["support_depth_m"] = support
+                info["height"] = support - tip
+            else:
+                info["height"] = None
+            if S is not None:
+                info["mean_stiffness"] = mean[i]
+            infos.append(info)
+        return grasp_candidates(
+            [p.row for p in peaks],
+            [p.col for p in peaks],
+            [p.angle for p in peaks],
+            [prep.levels[p.level].templates.opening for p in peaks],
+            tips,
+            [p.score for p in peaks],
+            pose_cam,
+            pose_world,
+            infos,
         )
 
     def _candidate(
@@ -472,9 +611,12 @@ class StiffnessFGEScorer(FGEScorer):
             for p in peaks
         ]
         ranked = sorted(range(len(peaks)), key=lambda i: (-means[i], i))
+        kept = ranked[: o.top_k]
+        cands = pool._candidates(
+            [peaks[i] for i in kept], prep, frame, gripper, [means[i] for i in kept]
+        )
         out = []
-        for pool_rank in ranked[: o.top_k]:
-            c = pool._candidate_of(peaks[pool_rank], prep, frame, gripper, means[pool_rank])
+        for pool_rank, c in zip(kept, cands, strict=True):
             info = {**c.info, "pool_score": c.score, "pool_rank": pool_rank}
             out.append(dataclasses.replace(c, score=float(means[pool_rank]), info=info))
         return out
