@@ -362,7 +362,7 @@ class FGEScorer:
         of a height's peaks in one stack, the poses as one (n, 4, 4) array each
         (:func:`gentlegrasp.types.grasp_poses_cam`), the mean of stiffness with its inputs
         checked once per height, and the candidates' checks on all of them at once
-        (:func:`gentlegrasp.types.grasp_candidates`). tests/test_fge_candidate_info.py pins it
+        (:func:`gentlegrasp.types.grasp_candidates`). tests/test_fge_candidate_batch.py pins it
         against :meth:`_candidate`."""
         n = len(peaks)
         if n == 0:
@@ -401,10 +401,8 @@ class FGEScorer:
             n_t = np.count_nonzero(it[:, :, mid], axis=(1, 2)).tolist()
             n_ci = np.count_nonzero(ic[:, :, mid], axis=(1, 2)).tolist()
             n_ic = np.count_nonzero(ic, axis=(1, 2)).tolist()
-            n_out = (
-                (ok[:, :, mid].shape[1] * ok[:, :, mid].shape[2])
-                - np.count_nonzero(ok[:, :, mid], axis=(1, 2))
-            ).tolist()
+            ok_mid = ok[:, :, mid]
+            n_out = (ok_mid[0].size - np.count_nonzero(ok_mid, axis=(1, 2))).tolist()
             for k, i in enumerate(idx):
                 counts[i] = (n_t[k], n_ci[k] + (n_out[k] if missing else 0), n_ic[k] - n_ci[k])
             if S is not None and means is None:
