@@ -388,7 +388,7 @@ class FGEScorer:
         if n == 0:
             return []
         H, W = frame.shape
-        kind = self._kind()
+        kind = self.score_kind()
         gd = gripper.grasp_depth
         missing = self.options.missing == "collision"
         S = prep.stiffness
