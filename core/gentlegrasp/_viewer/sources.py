@@ -34,8 +34,9 @@ straight down (:func:`topdown_camera`), the table near z = 0; candidates without
 
 Only files inside the opened folder are read (symlinks leading out of it are skipped), except
 the detect input depth file that ``candidates.json`` names (absolute, as detect records it; a
-relative one only inside the folder, never from the current folder): the scene lists it in
-``Scene.outside`` and ``view`` names it on stderr when it serves beyond this machine.
+relative one only where it resolves inside the folder, never from the current folder): the
+scene lists it, links resolved, in ``Scene.outside`` and ``view`` names it on stderr when it
+serves beyond this machine.
 """
 
 from __future__ import annotations
@@ -304,7 +305,14 @@ def _detect_depth(
     from ..depthio import file_stat, read_depth
 
     recorded = str(doc.get("depth_file") or "")
-    src = _find_input(root, recorded) if recorded else None
+    src, escaped = _find_input(root, recorded) if recorded else (None, None)
+    if escaped is not None:
+        return (
+            None,
+            f"the depth input {recorded} resolves to {escaped}, outside {root}: not read (a "
+            "relative depth_file is looked up in the output folder only)",
+            None,
+        )
     if src is None:
         where = "" if Path(recorded).is_absolute() else f" in {root} (looked up there only)"
         return None, f"the depth input {recorded or '(none recorded)'} was not found{where}", None
@@ -323,18 +331,28 @@ def _detect_depth(
     return depth, f"depth from {src}", src
 
 
-def _find_input(root: Path, recorded: str) -> Path | None:
-    """The input file a detect output names: an absolute path as it is (detect records them
-    so, and refuses inputs inside its output folder: the file lies outside it); a relative
-    one (older outputs recorded the path as given) in the output folder only, ``root / path``
-    then ``root / name``. Never in the current folder: that is wherever ``view`` was started,
-    not where detect ran, and an unrelated file of the same name there was read (review 16
-    D7)."""
+def _find_input(root: Path, recorded: str) -> tuple[Path | None, Path | None]:
+    """The input file a detect output names, links resolved (the path the panel, ``outside``
+    and ``view --host``'s warning show), or None; and, when none is read, the file a relative
+    path resolved to outside the output folder (else None). An absolute path is taken as it is
+    (detect records them so, and refuses inputs inside its output folder: the file lies
+    outside it); a relative one (older outputs recorded the path as given) in the output
+    folder only, ``root / path`` then ``root / name``, and only where it resolves inside it:
+    not ``../x.png`` nor a link in the folder leading out of it (review 18 D3: older outputs'
+    paths were relative to detect's folder, so ``..`` now meets another folder's file). Never
+    in the current folder: that is wherever ``view`` was started, not where detect ran, and an
+    unrelated file of the same name there was read (review 16 D7)."""
     p = Path(recorded)
-    for cand in [p] if p.is_absolute() else [root / p, root / p.name]:
+    if p.is_absolute():
+        return (p.resolve(), None) if p.is_file() else (None, None)
+    escaped = None
+    for cand in (root / p, root / p.name):
         if cand.is_file():
-            return cand
-    return None
+            real = cand.resolve()
+            if _inside(root, real):
+                return real, None
+            escaped = escaped or real
+    return None, escaped
 
 
 def _read_image(path: Path, flags: int) -> np.ndarray | None:

@@ -787,9 +787,10 @@ def run_detect(
     doc = {
         "format": "gentlegrasp.candidates/1",
         "scorer": scorer,
-        # absolute (as given, it was relative to this process's folder): `view` finds it
-        # from any folder, and looks a relative one up in the output folder only
-        "depth_file": os.path.abspath(depth),
+        # the file that was read, links resolved (abspath folded `lnk/..` before the link,
+        # naming another file): `view` finds it from any folder, and looks a relative one
+        # (older outputs) up in the output folder only
+        "depth_file": os.path.realpath(depth),
         # what the file was: `view` re-reads it and says when it changed since
         "depth_stat": file_stat(depth),
         "depth_kind": depth_kind,
@@ -801,10 +802,10 @@ def run_detect(
         },
         "missing_pixels": n_missing,
         "inpainted": bool(inpaint and n_missing),
-        "rgb_file": None if rgb is None else os.path.abspath(rgb),
-        "stiffness_file": None if stiffness is None else os.path.abspath(stiffness),
+        "rgb_file": None if rgb is None else os.path.realpath(rgb),
+        "stiffness_file": None if stiffness is None else os.path.realpath(stiffness),
         "estimator": (
-            os.path.abspath(estimator)
+            os.path.realpath(estimator)
             if estimator is not None and _is_stage_file(estimator)
             else estimator
         ),
