@@ -38,12 +38,16 @@ SLOW_BACKEND = """
 
     class _SlowTeardown:
         '''Deleted in the interpreter's module teardown, after the atexit functions: takes
-        0.4 s there (torch's and the simulators' teardown takes 0.1 s and more).'''
+        0.4 s there (torch's and the simulators' teardown takes 0.1 s and more) and writes
+        $GG_TEST_SLOW_TEARDOWN (a file) first, so a test sees whether the teardown ran.'''
 
         def __init__(self):
             self.sleep = time.sleep  # the module's globals may be gone by then
+            self.mark = os.environ["GG_TEST_SLOW_TEARDOWN"]
 
         def __del__(self):
+            with open(self.mark, "w") as f:
+                f.write("ran")
             self.sleep(0.4)
 
 
@@ -203,10 +207,12 @@ def test_a_second_signal_soon_after_the_first_keeps_the_status_and_the_line(
     tools, tmp_path, signum, delay, status, line
 ):
     """The signal sent again ``delay`` s after the first (a second Ctrl-C / ``kill``), while the
-    command ends: in its Python part or in the interpreter's teardown that follows (0.12 s
-    with PyBullet here; made 0.4 s long by the plugin so that every delay lands in the exit).
-    Before: 0.02-0.25 s later it died by the signal (status -15 / -2) after its line, because
-    the teardown puts the default disposition back for Python handlers."""
+    command ends or after. Before: 0.02-0.25 s later it died by the signal (status -15 / -2)
+    after its line, in the interpreter's teardown (0.12 s with PyBullet here; made 0.4 s long
+    by the plugin), which puts the default disposition back for Python handlers; with the
+    signals ignored there instead (the first fix), a teardown that hangs was unkillable but by
+    SIGKILL (review 18 D1). Now the last atexit function ends the process with the status:
+    the teardown never runs (the plugin's mark is not written), the status and line stay."""
     sent = []
 
     def again() -> bool:  # first called right after the first signal
@@ -215,10 +221,10 @@ def test_a_second_signal_soon_after_the_first_keeps_the_status_and_the_line(
 
     got, out = _interrupt(
         tools, tmp_path, workers=1, signum=signum, group=False, again=again,
-        GG_TEST_SLOW_TEARDOWN="1",
+        GG_TEST_SLOW_TEARDOWN=str(tmp_path / "teardown-ran"),
     )  # fmt: skip
-    assert got.resent  # while the command still ran
     assert (got.rc, got.stderr) == (status, f"{line}\n"), (got.rc, got.stdout, got.stderr)
+    assert not (tmp_path / "teardown-ran").exists()  # ended before the interpreter's teardown
     assert got.left == {}
     # the finished sample, whole, and nothing half-written (no .tmp-*)
     assert sorted(got.at_exit) == ["000000"] and len(got.at_exit["000000"]) == 6

@@ -8,12 +8,13 @@ back once its error handling is in place.
 
 Also registered here, first of all ``atexit`` functions so that it runs last (in every
 process, where it does nothing unless :func:`gentlegrasp.cli.main` ends the command on a
-signal): :func:`_last_at_exit`, which keeps a repeated signal from killing a command that
-ends on one (see :func:`ending_on_a_signal`)."""
+signal): :func:`_last_at_exit`, which ends such a command with its status before the
+interpreter's teardown, where a repeated signal killed it (see :func:`ending_on_a_signal`)."""
 
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import signal
 import sys
@@ -44,32 +45,35 @@ def uninstall() -> None:
 
 
 #: whether the command ends on a signal (:func:`ending_on_a_signal`)
-_ending = False
+_ending: int | None = None
 
 
-def ending_on_a_signal() -> None:
-    """The command ends on a signal (:func:`gentlegrasp.cli.main`, which has set handlers that
-    end the process with its status on a repeat): from the last ``atexit`` function on,
-    SIGINT / SIGTERM / SIGHUP are ignored (:func:`_last_at_exit`)."""
+def ending_on_a_signal(status: int) -> None:
+    """The command ends on a signal with ``status`` (:func:`gentlegrasp.cli.main`, which has
+    set handlers that end the process with it on a repeat): the last ``atexit`` function ends
+    the process with it (:func:`_last_at_exit`)."""
     global _ending
-    _ending = True
+    _ending = status
 
 
 def _last_at_exit() -> None:
-    """After every other ``atexit`` function, when the command ends on a signal: ignore
-    SIGINT / SIGTERM / SIGHUP for the rest of the exit. The interpreter's finalization, which
-    follows (module teardown, 0.1 s and more with the simulators and torch loaded), puts the
-    default disposition back for every signal with a Python handler (not for ignored ones),
-    so a repeat then ended the process by the signal (status -15 / -2 to a Python caller)
-    instead of the line's 143 / 130. Until here a repeat still cuts the exit short with the
-    status (a thread joined at shutdown, a plugin's ``atexit`` that hangs); a teardown that
-    hangs (a C extension's) takes SIGKILL."""
-    if not _ending:
+    """After every other ``atexit`` function, when the command ends on a signal: stdout /
+    stderr flushed, then ``os._exit`` with the command's status, skipping the interpreter's
+    finalization. That finalization (module teardown and ``__del__`` methods: 0.1 s and more
+    with the simulators and torch loaded, and a simulator's GL teardown can hang) puts the
+    default disposition back for every signal with a Python handler, so a repeat there ended
+    the process by the signal (status -15 / -2 to a Python caller) instead of the line's 143 /
+    130; ignoring the signals instead (the first fix) made a hang there unkillable but by
+    SIGKILL (review 18 D1). Until here a repeat cuts the exit short with the status (a thread
+    joined at shutdown, a plugin's ``atexit`` that hangs). The price: ``atexit`` functions
+    registered before gentlegrasp was imported (a sitecustomize's, coverage's) do not run on
+    such an exit."""
+    if _ending is None:
         return
-    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
-        sig = getattr(signal, name, None)
-        if sig is not None:
-            signal.signal(sig, signal.SIG_IGN)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # a closed or broken stream: exit anyway
+            stream.flush()
+    os._exit(_ending)
 
 
 install()

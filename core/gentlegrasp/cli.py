@@ -907,9 +907,9 @@ def _ending_on_a_signal(status: int) -> None:
     (stdout / stderr flushed, then ``os._exit``), where it raised again in the exit (a
     traceback) or, once the default was back, ended it by the signal (status -2 / -15 to a
     Python caller, not 130 / 143). A repeat still ends an exit that hangs (a thread joined at
-    shutdown, a plugin's ``atexit``); after the last ``atexit`` function it is ignored
-    (:func:`gentlegrasp._startup._last_at_exit`: the interpreter's teardown would put the
-    defaults back). Only in the command's own process (the console script,
+    shutdown, a plugin's ``atexit``); the last ``atexit`` function ends the process with the
+    status (:func:`gentlegrasp._startup._last_at_exit`: the interpreter's teardown would put
+    the defaults back, and can hang). Only in the command's own process (the console script,
     ``python -m gentlegrasp``), not for a program that calls :func:`main`."""
     spec = getattr(sys.modules.get("__main__"), "__spec__", None)
     command = _startup._is_the_command() or getattr(spec, "name", "") == "gentlegrasp.__main__"
@@ -924,7 +924,7 @@ def _ending_on_a_signal(status: int) -> None:
 
     for sig in _END_SIGNALS:
         signal.signal(sig, again)
-    _startup.ending_on_a_signal()  # and ignored once the exit is past its atexit functions
+    _startup.ending_on_a_signal(status)  # and the last atexit function exits with it
 
 
 def _cwd_gone() -> bool:
