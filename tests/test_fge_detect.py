@@ -623,3 +623,36 @@ def test_detect_gripper_px_opening_wider_than_the_gripper_warns(files, monkeypat
     )
     assert code == 0 and "warning" not in err, err  # nominal scale: mm are meaningless
     assert "opening 59 px (no image scale" in out and "mm," not in out.split("opening")[1][:40]
+
+
+def test_detect_heights_refusals_are_short_and_name_the_config(files, monkeypatch):
+    """Review 18 D4: the scorer's refusal of too many heights repeated the whole --heights
+    value (42.7 KB for 6991 values); D7: heights from --config over the budget read as a
+    plugin crash naming neither key nor file."""
+    import gentlegrasp_fge._scorer as scorer
+
+    H, W = cv2.imread(str(files / "depth.png"), cv2.IMREAD_UNCHANGED).shape[:2]
+    monkeypatch.setattr(scorer, "MAX_PIXEL_LEVELS", H * W * 5)
+    many = ",".join(f"{1 + 0.01 * i:.2f}" for i in range(400))
+    r = invoke(["--depth", files / "depth.png", "--px-per-m", 300, "--heights", many]
+               + ["--out", files / "bad"])  # fmt: skip
+    assert isinstance(r.exception, UserError), repr(r.exception)
+    msg = str(r.exception)
+    assert len(msg) < 400 and "characters)" in msg and "heights (400)" in msg, msg
+    cfg = files / "h.yaml"
+    cfg.write_text("heights: [" + ", ".join(f"{0.001 * (1 + i)}" for i in range(6)) + "]\n")
+    r = invoke(["--depth", files / "depth.png", "--px-per-m", 300, "--config", cfg]
+               + ["--out", files / "bad2"])  # fmt: skip
+    assert isinstance(r.exception, UserError), repr(r.exception)
+    msg = str(r.exception)
+    assert msg.startswith(f"{cfg}: scorer: heights (6)") and "at most 5 heights" in msg, msg
+
+
+def test_the_no_grasp_line_names_few_heights_and_counts_many():
+    """Review 18 D5: 5000 heights made a 34 KB no-grasp line, distinct heights printed alike."""
+    from gentlegrasp_fge._detect import _heights_mm
+
+    assert _heights_mm([0.01, 0.0125, 0.02]) == "10, 12.5, 20"
+    assert _heights_mm([0.35, 0.34999]) == "350, 349.99"
+    line = _heights_mm([0.3 + 1e-5 * i for i in range(5000)])
+    assert line == "5000 heights, 300-349.99", line

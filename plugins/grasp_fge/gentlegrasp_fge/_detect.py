@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -146,13 +147,31 @@ def parse_gripper_px(value: Any) -> tuple[int, int, int]:
     return nums  # type: ignore[return-value]
 
 
+def _shown(value: Any) -> str:
+    """``value`` as an error line shows it: its repr, cut to 60 characters and its length when
+    longer than 80 (a million ``--heights`` values made a 6.9 MB line, review 16 D8)."""
+    shown = repr(value)
+    return f"{shown[:60]}... ({len(shown)} characters)" if len(shown) > 80 else shown
+
+
+def _heights_mm(heights_m: Sequence[float]) -> str:
+    """Heights in metres as a line shows them, in mm: up to 8 listed (to 0.001 mm, so distinct
+    heights read distinct), more as their count and range (review 18 D5: 5000 heights made a
+    34 KB line of '350, 350, ...')."""
+
+    def mm(h: float) -> str:
+        return f"{h * 1000:.3f}".rstrip("0").rstrip(".")
+
+    if len(heights_m) <= 8:
+        return ", ".join(mm(h) for h in heights_m)
+    return f"{len(heights_m)} heights, {mm(min(heights_m))}-{mm(max(heights_m))}"
+
+
 def parse_heights(value: Any) -> list[float]:
     """``--heights``: fingertip heights above the support in millimetres, e.g. ``10,20,30``;
     returns metres."""
     what = "one or more distinct positive millimetres above the support, e.g. 10,20,30"
-    shown = repr(value)
-    if len(shown) > 80:  # a million values made a 6.9 MB error line (review 16 D8)
-        shown = f"{shown[:60]}... ({len(shown)} characters)"
+    shown = _shown(value)
     parts = value.split(",") if isinstance(value, str) else list(value)
     try:
         mm = [float(p) for p in parts]
@@ -454,7 +473,7 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     if prep is None:
         return "empty scene at this grasp height"
     if prep.support is not None:
-        mm = ", ".join(f"{(prep.support - t) * 1000:.4g}" for t in prep.tips)
+        mm = _heights_mm([prep.support - t for t in prep.tips])
         where = f"at fingertip height(s) {mm} mm above the support"
     else:
         where = "at this grasp height"
@@ -519,7 +538,7 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     ):
         worst = [i for i, a in enumerate(above) if a >= 0.9]
         if worst:
-            mm = ", ".join(f"{(prep.support - prep.tips[i]) * 1000:.4g}" for i in worst)
+            mm = _heights_mm([prep.support - prep.tips[i] for i in worst])
             return (
                 f"{max(above):.0%} of the image is above the fingertips at fingertip height(s) "
                 f"{mm} mm above the support: the fingers collide everywhere (--heights are "
@@ -777,8 +796,11 @@ def run_detect(
     except StageError as e:
         cause = e.__cause__
         msg = " ".join(str(cause).split()).removeprefix(f"{entry.name}: ")
-        if heights is not None and isinstance(cause, ValueError) and msg.startswith("height"):
-            raise UserError(f"--heights {heights}: {msg}") from None  # the FGE scorers' check
+        if isinstance(cause, ValueError) and msg.startswith("height"):  # the FGE scorers' check
+            if heights is not None:
+                raise UserError(f"--heights {_shown(heights)}: {msg}") from None
+            if config is not None:  # heights / clutter_levels from the file (review 18 D7)
+                raise UserError(f"{config}: scorer: {msg}") from None
         raise
     reason = _no_grasp_reason(sc, frame, S, gripper, heights) if not cands else None
 

@@ -60,14 +60,14 @@ class FGEOptions(StrictModel):
         default=6,
         ge=1,
         description="clutter mode: heights searched (first + 5 lower); any number (a frame is "
-        "scored at up to 2^29 pixel-levels: pixels x heights)",
+        "scored at up to 2^27 pixel-levels: pixels x heights)",
     )
     heights: list[float] | None = Field(
         default=None,
         min_length=1,
         description="explicit grasp heights: fingertip levels in m above the support (the "
         "support_percentile depth, e.g. the table or bin floor), any number (a frame is scored "
-        "at up to 2^29 pixel-levels: pixels x heights), "
+        "at up to 2^27 pixel-levels: pixels x heights), "
         "evaluated highest first; replaces the automatic height (single) or height search (clutter)",
     )
     roi: tuple[int, int, int, int] | None = Field(

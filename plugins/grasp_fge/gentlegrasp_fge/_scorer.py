@@ -65,9 +65,12 @@ THREADS_MIN_MAP_POINTS = 80_000
 
 #: the most pixel-levels (image pixels x grasp heights) one frame is scored at: the heights'
 #: contact and collision images take 2 bytes per pixel-level, the code image and each
-#: orientation's warped planes 2 bits more; a frame peaked at 3.8 bytes per pixel-level (5000
-#: heights on 320 x 240: 1.46 GB, 10 s), so about 2 GB here. Any number of heights up to this.
-MAX_PIXEL_LEVELS = 2**29
+#: orientation's warped planes 2 bits more, the maps of heights that cut through items the
+#: rest: 3.8 bytes per pixel-level measured with most heights above the items, 6.7-8.9 with
+#: every height cutting through them (review 18 D6), so about 1.2 GB at this limit. Time grows
+#: with the heights that have contact (2000 of them on 320 x 240: 107 s, AMD EPYC, loaded).
+#: Any number of heights up to this.
+MAX_PIXEL_LEVELS = 2**27
 
 
 def _threads_for(prep: Prepared, threads: int) -> int:
@@ -274,7 +277,7 @@ class FGEScorer:
                 raise ValueError(
                     f"{self.name}: heights ({len(tips)}) on a {depth.shape[1]} x "
                     f"{depth.shape[0]} frame are {depth.size * len(tips):,} pixel-levels, above "
-                    f"the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 2 GB of memory); use at most {MAX_PIXEL_LEVELS // depth.size} heights here"
+                    f"the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 1.2 GB of memory); use at most {MAX_PIXEL_LEVELS // depth.size} heights here"
                 )
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
