@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -147,10 +147,11 @@ def parse_gripper_px(value: Any) -> tuple[int, int, int]:
     return nums  # type: ignore[return-value]
 
 
-def _shown(value: Any) -> str:
-    """``value`` as an error line shows it: its repr, cut to 60 characters and its length when
-    longer than 80 (a million ``--heights`` values made a 6.9 MB line, review 16 D8)."""
-    shown = repr(value)
+def _shown(value: Any, text: Callable[[Any], str] = repr) -> str:
+    """``value`` as an error line shows it: ``text(value)`` (its repr), cut to 60 characters
+    and its length when longer than 80 (a million ``--heights`` values made a 6.9 MB line,
+    review 16 D8)."""
+    shown = text(value)
     return f"{shown[:60]}... ({len(shown)} characters)" if len(shown) > 80 else shown
 
 
@@ -798,7 +799,7 @@ def run_detect(
         msg = " ".join(str(cause).split()).removeprefix(f"{entry.name}: ")
         if isinstance(cause, ValueError) and msg.startswith("height"):  # the FGE scorers' check
             if heights is not None:
-                raise UserError(f"--heights {_shown(heights)}: {msg}") from None
+                raise UserError(f"--heights {_shown(heights, str)}: {msg}") from None
             if config is not None:  # heights / clutter_levels from the file (review 18 D7)
                 raise UserError(f"{config}: scorer: {msg}") from None
         raise
