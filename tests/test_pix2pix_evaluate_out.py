@@ -91,7 +91,7 @@ def test_its_own_output_folder_is_accepted(data, tmp_path, capsys, monkeypatch) 
     own.mkdir()
     (own / "stiffness_metrics.json").write_text(json.dumps({"results": []}))
 
-    class Reached(Exception):
+    class Reached(BaseException):  # not an Exception: plugin commands turn those into one line
         pass
 
     def stop(*a, **k):

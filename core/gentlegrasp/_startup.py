@@ -33,6 +33,18 @@ def _is_the_command() -> bool:
     return os.path.basename(argv0).removesuffix(".exe") == "gentlegrasp"
 
 
+def in_the_command() -> bool:
+    """Whether this is the command's own process, running it (the console script, or
+    ``python -m gentlegrasp`` once ``__main__`` runs), not a program that imports the package
+    nor one of the command's worker processes."""
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:
+        return False
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    return _is_the_command() or getattr(spec, "name", "") == "gentlegrasp.__main__"
+
+
 def install() -> None:
     if _is_the_command() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, _interrupted)

@@ -911,9 +911,7 @@ def _ending_on_a_signal(status: int) -> None:
     status (:func:`gentlegrasp._startup._last_at_exit`: the interpreter's teardown would put
     the defaults back, and can hang). Only in the command's own process (the console script,
     ``python -m gentlegrasp``), not for a program that calls :func:`main`."""
-    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
-    command = _startup._is_the_command() or getattr(spec, "name", "") == "gentlegrasp.__main__"
-    if not (command and threading.current_thread() is threading.main_thread()):
+    if not (_startup.in_the_command() and threading.current_thread() is threading.main_thread()):
         return
 
     def again(signum: int, frame: object) -> None:

@@ -697,6 +697,7 @@ def _import_timeout() -> float:
 def _timed_import(load: Callable[[], Any], rec: PluginRecord) -> Any:
     """Run ``load()`` (an entry point's import) with a "still importing" warning after
     :data:`SLOW_IMPORT_S` and, in the main thread where no other alarm is set, a hard timeout."""
+    from . import _startup
     from .io import _terminate_raises
 
     skip = f"{DISABLE_ENV}={rec.name}"
@@ -734,8 +735,11 @@ def _timed_import(load: Callable[[], Any], rec: PluginRecord) -> Any:
     timer.start()
     try:
         # SIGTERM / SIGHUP raise Terminated (`terminated`, 143 / 129, as Ctrl-C prints
-        # `interrupted`): during a hanging import they ended the command without a line
-        with _terminate_raises():
+        # `interrupted`): during a hanging import they ended the command without a line. In
+        # the command's own process only: a pool worker that a failing run terminates while
+        # it imports must just end (a Terminated there is an 'Exception in initializer'
+        # traceback on the command's stderr)
+        with _terminate_raises() if _startup.in_the_command() else contextlib.nullcontext():
             return load()
     finally:
         timer.cancel()
