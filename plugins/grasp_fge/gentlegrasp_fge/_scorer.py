@@ -372,6 +372,37 @@ class FGEScorer:
             mean_stiffness=mean_stiffness,
         )
 
+    def _info(
+        self, p: Peak, T, kind: str, tip: float, gd: float, support, n_t, n_c, finger, region
+    ) -> dict:
+        """A candidate's ``info`` (the batched and the one-at-a-time build share it)."""
+        info: dict = {
+            "scorer": self.name,
+            "score_kind": kind,
+            "level": p.level,
+            "angle_index": p.angle_index,
+            "center_xy": [p.x, p.y],
+            "tip_depth_m": tip,
+            "contact_depth_m": tip - gd,
+            "px_per_m": T.px_per_m,
+            "contact_area": n_t,
+            "contact_area_m2": n_t / T.px_per_m**2,
+            "collision_in_grasp_region": n_c,
+            "finger_collision": finger,
+            "template_px": {
+                "half_opening": T.half_opening,
+                "half_width": T.half_width,
+                "thickness": T.thickness,
+            },
+            "region": region,
+        }
+        if support is not None:
+            info["support_depth_m"] = support
+            info["height"] = support - tip
+        else:
+            info["height"] = None
+        return info
+
     def _candidates(
         self,
         peaks: list[Peak],
@@ -453,38 +484,15 @@ class FGEScorer:
             T = prep.levels[p.level].templates
             tip = tips[i]
             n_t, n_c, finger = counts[i]
-            info: dict = {
-                "scorer": self.name,
-                "score_kind": kind,
-                "level": p.level,
-                "angle_index": p.angle_index,
-                "center_xy": [p.x, p.y],
-                "tip_depth_m": tip,
-                "contact_depth_m": tip - gd,
-                "px_per_m": T.px_per_m,
-                "contact_area": n_t,
-                "contact_area_m2": n_t / T.px_per_m**2,
-                "collision_in_grasp_region": n_c,
-                "finger_collision": finger,
-                "template_px": {
-                    "half_opening": T.half_opening,
-                    "half_width": T.half_width,
-                    "thickness": T.thickness,
-                },
-                "region": {
-                    "angle": p.angle,
-                    "li": p.li,
-                    "lj": p.lj,
-                    "half_opening": T.half_opening,
-                    "half_width": T.half_width,
-                    "shape": [H, W],
-                },
+            region = {
+                "angle": p.angle,
+                "li": p.li,
+                "lj": p.lj,
+                "half_opening": T.half_opening,
+                "half_width": T.half_width,
+                "shape": [H, W],
             }
-            if support is not None:
-                info["support_depth_m"] = support
-                info["height"] = support - tip
-            else:
-                info["height"] = None
+            info = self._info(p, T, kind, tip, gd, support, n_t, n_c, finger, region)
             if S is not None:
                 info["mean_stiffness"] = mean[i]
             infos.append(info)
@@ -545,31 +553,8 @@ class FGEScorer:
             if self.options.missing == "collision" and not inside
             else 0
         )
-        info: dict = {
-            "scorer": self.name,
-            "score_kind": kind,
-            "level": p.level,
-            "angle_index": p.angle_index,
-            "center_xy": [p.x, p.y],
-            "tip_depth_m": tip,
-            "contact_depth_m": tip - gd,
-            "px_per_m": T.px_per_m,
-            "contact_area": n_t,
-            "contact_area_m2": n_t / T.px_per_m**2,
-            "collision_in_grasp_region": n_c,
-            "finger_collision": int(np.count_nonzero(ic)) - n_ci,
-            "template_px": {
-                "half_opening": T.half_opening,
-                "half_width": T.half_width,
-                "thickness": T.thickness,
-            },
-            "region": region.to_dict(),
-        }
-        if support is not None:
-            info["support_depth_m"] = support
-            info["height"] = support - tip
-        else:
-            info["height"] = None
+        finger = int(np.count_nonzero(ic)) - n_ci
+        info = self._info(p, T, kind, tip, gd, support, n_t, n_c, finger, region.to_dict())
         pose_cam = grasp_pose_cam(p.x, p.y, p.angle, tip, frame)
         cand = GraspCandidate(
             row=p.row,
