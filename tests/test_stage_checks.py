@@ -729,13 +729,7 @@ def test_a_frame_whose_meta_is_not_a_dict_is_the_sensors_bad_return(
         .read_text()
         .replace("{type: fake_cam,", f"{{type: odd_cam, meta: {meta},")
     )
-    res = run_main(["run", cfg, "--out", tmp_path / "out"], capsys)
-    _one_line(*res, 1, f"error: {who}: {want}")
-    assert not (tmp_path / "out").exists()
-    res = run_main(
-        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d"], capsys
-    )
-    _one_line(*res, 1, f"error: {who}: {want}")
+    _run_and_demo_say(cfg, tmp_path, capsys, f"error: {who}: {want}")
 
 
 class F64Sensor(FakeSensor):
@@ -767,6 +761,17 @@ class BadRenderBackend(FakeBackend):
         if bad == "shape":
             return RenderOutput(r.rgb, r.depth[:, :-1], r.segmentation, r.stiffness)
         return r
+
+
+def _run_and_demo_say(cfg, tmp_path, capsys, line: str) -> None:
+    """`run` and `demo` on ``cfg`` both end with the one ``line``, exit 1, no run folder."""
+    res = run_main(["run", cfg, "--out", tmp_path / "out"], capsys)
+    _one_line(*res, 1, line)
+    assert not (tmp_path / "out").exists()
+    res = run_main(
+        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d"], capsys
+    )
+    _one_line(*res, 1, line)
 
 
 class BadOutcomeBackend(FakeBackend):
@@ -809,13 +814,7 @@ def test_a_frame_built_wrong_in_capture_is_the_sensors_bad_return(odd_world, tmp
     stages = "estimator: {type: bad_est}\nscorer: {type: bad_sc}\n"
     cfg = _fake_config(tmp_path / "cfg.yaml", stages)
     cfg.write_text(cfg.read_text().replace("{type: fake_cam,", "{type: f64_cam,"))
-    res = run_main(["run", cfg, "--out", tmp_path / "out"], capsys)
-    _one_line(*res, 1, f"error: {who} {want}")
-    assert not (tmp_path / "out").exists()
-    res = run_main(
-        ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d"], capsys
-    )
-    _one_line(*res, 1, f"error: {who} {want}")
+    _run_and_demo_say(cfg, tmp_path, capsys, f"error: {who} {want}")
 
 
 BACKEND = "backend 'bad_render' (plugin odd (gg-odd 0.1))"
