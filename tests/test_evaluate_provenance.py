@@ -7,6 +7,7 @@ the stage, while a manifest from before these were recorded resumes on its argum
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -269,10 +270,13 @@ class _WeightsOpts(StrictModel):
 
 
 class _FromFile:
-    """An estimator whose stiffness level is read from its ``weights`` file (a checkpoint)."""
+    """An estimator whose stiffness level is read from its ``weights`` file (a checkpoint; a
+    run folder: its ``w.txt``)."""
 
     def __init__(self, cfg: _WeightsOpts) -> None:
-        self.level = float(Path(cfg.weights).read_text()) if cfg.weights else 0.5
+        p = Path(cfg.weights or "")
+        p = p / "w.txt" if cfg.weights and p.is_dir() else p
+        self.level = float(p.read_text()) if cfg.weights else 0.5
 
     def estimate(self, frame):
         return StiffnessMap(np.full(frame.shape, self.level, np.float32), source="file")
@@ -389,3 +393,120 @@ def test_a_manifest_without_inputs_resumes_and_records_them(file_world, tmp_path
     assert now == {**man, "stages": stages, "inputs_recorded_after_scenes": 1}
     w.write_text("0.30\n")  # from here on a changed file is refused
     assert "(its content changed" in _refused(_argv(out, str(est)), capsys)
+
+
+# ------------------------------------------------ file inputs, review 19 D1-D4 (literal paths,
+# the output folder inside the run folder, a folder over the hash limits, one hash per command)
+def test_an_evaluation_inside_its_checkpoint_folder_resumes(file_world, tmp_path, capsys):
+    """Review 19 D1: ``--out RUN/eval`` with the checkpoint folder RUN was refused on every
+    resume ("its content changed": the evaluation's own files were hashed as the model's);
+    the manifest counted the lock file, the summary the scene files. Nothing under --out is
+    part of the identity now; a change to the model itself is still refused."""
+    _, w = file_world
+    (tmp_path / "dir.yaml").write_text("{type: from_file, weights: runs}\n")
+    out = w.parent / "eval"
+    main(_argv(out, str(tmp_path / "dir.yaml")))
+    man = json.loads((out / "manifest.json").read_text())
+    rec = man["stages"]["estimators"][0]["inputs"]["weights"]
+    assert (rec["kind"], rec["files"], rec["bytes"]) == ("folder", 1, 5)
+    assert json.loads((out / "summary.json").read_text())["stages"] == man["stages"]
+    capsys.readouterr()
+    main(_argv(out, str(tmp_path / "dir.yaml")))  # resumes: all scenes done, re-summarised
+    assert json.loads((out / "manifest.json").read_text()) == man
+    w.write_text("0.75\n")  # retrained in place
+    err = _refused(_argv(out, str(tmp_path / "dir.yaml")), capsys)
+    assert "its input weights is not the one" in err and "its content changed" in err, err
+
+
+def test_a_path_with_glob_characters_is_literal(file_world, tmp_path, capsys):
+    """Review 19 D2: a checkpoint ``exp[1]/w.txt`` was hashed as a glob pattern (0 files, the
+    sha256 of nothing, or another path it matched), so a changed model resumed silently."""
+    from gentlegrasp.evaluation import input_identity
+
+    _, w = file_world
+    (w.parent / "exp[1]").mkdir()
+    (w.parent / "exp1").mkdir()  # what the pattern `exp[1]` matches
+    (w.parent / "exp1" / "w.txt").write_text("0.75\n")
+    lit = w.parent / "exp[1]" / "w.txt"
+    lit.write_text("0.25\n")
+    got = input_identity("runs/exp[1]/w.txt")
+    assert got == {"path": str(lit), "kind": "file", "sha256": _sha256(lit), "bytes": 5}
+    assert input_identity("runs/exp[1]")["files"] == 1
+    (tmp_path / "br.yaml").write_text('{type: from_file, weights: "runs/exp[1]/w.txt"}\n')
+    out = tmp_path / "e"
+    main(_argv(out, str(tmp_path / "br.yaml")))
+    rec = json.loads((out / "manifest.json").read_text())["stages"]["estimators"][0]
+    assert rec["inputs"]["weights"] == got
+    lit.write_text("0.50\n")
+    err = _refused(_argv(out, str(tmp_path / "br.yaml")), capsys)
+    assert "its content changed" in err, err
+
+
+def test_a_glob_only_for_an_option_declared_one(tmp_path, monkeypatch):
+    """A pattern is expanded only where the plugin declares the option one (the ``files``
+    sensor's ``depth`` and ``rgb``): there the matches are identified, a literal name that
+    exists first."""
+    from gentlegrasp.default_plugins.sensors import FilesConfig
+    from gentlegrasp.evaluation import input_identity
+    from gentlegrasp.pipeline import glob_option
+
+    fields = FilesConfig.model_fields
+    assert glob_option("depth", fields) and glob_option("rgb", fields)
+    assert not glob_option("intrinsics", fields) and not glob_option("checkpoint", {})
+    monkeypatch.chdir(tmp_path)
+    for n in ("d_0.png", "d_1.png"):
+        (tmp_path / n).write_bytes(n.encode())
+    got = input_identity("d_*.png", glob=True)
+    assert (got["kind"], got["files"], got["bytes"]) == ("glob", 2, 14)
+    assert input_identity("d_*.png")["kind"] == "missing"  # a literal name: nothing there
+    (tmp_path / "d_1.png").write_bytes(b"changed")
+    assert input_identity("d_*.png", glob=True)["sha256"] != got["sha256"]
+
+
+def test_over_the_limits_a_folder_is_identified_by_names_sizes_and_mtimes(tmp_path, monkeypatch):
+    """Review 19 D3: over the hash limits a folder was identified by names and sizes only, so
+    retraining in place (same architecture: identical byte sizes) resumed. The listing holds
+    each file's mtime (ns) now; a rewrite that restores size and mtime is not caught (the
+    documented limit)."""
+    import gentlegrasp.evaluation._stages as st
+    from gentlegrasp.evaluation import input_identity
+
+    monkeypatch.setattr(st, "INPUT_HASH_MAX_FILES", 1)
+    run = tmp_path / "big"
+    run.mkdir()
+    (run / "model.json").write_text("{}")
+    m = run / "model.safetensors"
+    m.write_bytes(b"\0" * 64)
+    os.utime(m, ns=(1_000_000_000, 1_000_000_000))
+    a = input_identity(str(run))
+    assert (a["content"], a["files"], a["bytes"]) == ("listing", 2, 66)
+    m.write_bytes(b"\1" * 64)  # retrained in place: same size, a new mtime
+    os.utime(m, ns=(2_000_000_000, 2_000_000_000))
+    assert input_identity(str(run))["sha256"] != a["sha256"]
+    os.utime(m, ns=(1_000_000_000, 1_000_000_000))  # `touch -r` back: not caught
+    assert input_identity(str(run)) == a
+
+
+def test_each_input_is_hashed_once_per_command(file_world, tmp_path, monkeypatch):
+    """Review 19 D4: the inputs were hashed three times per command (out-folder check,
+    manifest, summary) and once per stage naming them. Two estimators on one folder: its file
+    is read for its hash once."""
+    import builtins
+
+    import gentlegrasp.evaluation._stages as st
+
+    _, w = file_world
+    (tmp_path / "e1.yaml").write_text("{type: from_file, weights: runs}\n")
+    (tmp_path / "e2.yaml").write_text("{type: from_file, weights: runs/}\n")
+    reads: list[str] = []
+
+    def counting_open(path, *a, **k):
+        reads.append(str(path))
+        return builtins.open(path, *a, **k)
+
+    monkeypatch.setattr(st, "open", counting_open, raising=False)
+    out = tmp_path / "e"
+    main(_argv(out, str(tmp_path / "e1.yaml"), str(tmp_path / "e2.yaml")))
+    assert [os.path.realpath(r) for r in reads] == [os.path.realpath(w)]
+    stages = json.loads((out / "summary.json").read_text())["stages"]["estimators"]
+    assert stages[0]["inputs"]["weights"]["sha256"] == stages[1]["inputs"]["weights"]["sha256"]

@@ -529,6 +529,17 @@ def test_run_refuses_an_out_holding_other_files_or_its_inputs(world, capsys, mon
     code, _, err = _cli(capsys, "run", "files.yaml", "--out", out)
     assert code == 2 and f"the input {out / 'depth_mm.png'} lies inside it" in err, err
     assert not ran and _listing(out) == before and _siblings(out) == []
+    # a literal name with glob characters in an option that is no pattern (review 19 D2: it
+    # was globbed, `cam[1].json` matching `cam1.json` only, and the input was not seen)
+    (out / "depth_mm.png").unlink()
+    (out / "cam[1].json").write_text((real / "intrinsics.json").read_text())
+    (world / "files.yaml").write_text(
+        f"sensor: {{type: files, depth: '{real}/depth_000.png', intrinsics: "
+        f"'{out}/cam[1].json'}}\nscorer: {{type: highest}}\nexecute: {{enabled: false}}\n"
+    )
+    code, _, err = _cli(capsys, "run", "files.yaml", "--out", out)
+    assert code == 2 and f"the input {out / 'cam[1].json'} lies inside it" in err, err
+    assert not ran
 
 
 # ------------------------------------------------------- signals at the swap (review item 2)

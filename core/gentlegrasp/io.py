@@ -538,6 +538,13 @@ def _lock_name(name: str) -> str:
     return _hidden_prefix(name, len("lock")) + "lock"
 
 
+def out_lock_file(out: str | Path) -> Path:
+    """The lock file :func:`out_lock` makes next to ``out`` (links resolved as it resolves
+    them): one of the command's own files, as everything under ``out`` is."""
+    target = Path(os.path.realpath(out))
+    return target.parent / _lock_name(target.name)
+
+
 #: the random part of a temporary folder's name: what ``mkdtemp`` writes, exactly 8 of
 #: ``[a-z0-9_]`` (``tempfile._RandomNameSequence``; a test checks it), so that a user's own
 #: ``.NAME.scratch.tmp`` is no leftover of ours

@@ -196,23 +196,35 @@ def path_option_values(
                 yield from path_option_values(x, {}, f"{key}[{i}].")
 
 
+def glob_option(key: str, fields: dict[str, Any]) -> bool:
+    """Whether the path option at ``key`` (a key path of :func:`path_option_values`: its first
+    name is the option) holds glob patterns: the plugin's pydantic field (in ``fields``) is
+    marked ``json_schema_extra={"path": True, "glob": True}``, as the ``files`` sensor's
+    ``depth`` is. Any other path is literal, ``[``, ``*`` and ``?`` included."""
+    import re
+
+    extra = getattr(fields.get(re.split(r"[.\[]", key, maxsplit=1)[0]), "json_schema_extra", None)
+    return isinstance(extra, dict) and extra.get("glob") is True
+
+
 def config_inputs(cfg: Any) -> list[str]:
     """The paths that a pipeline (or demo) config names and that exist (files, folders, the
     files a glob pattern matches), e.g. a ``files`` sensor's recordings, a checkpoint or
     ``scene.load``: the inputs that must not lie inside the output folder, which is replaced as
-    a whole. Only options that are paths by declaration count (:func:`path_option_values`)."""
+    a whole. Only options that are paths by declaration count (:func:`path_option_values`);
+    a value is a glob pattern only for an option declared one (:func:`glob_option`)."""
     import glob
 
     found: list[str] = []
 
-    def take(v: Any) -> None:
+    def take(v: Any, pattern: bool = False) -> None:
         for _, s in _path_strings(v, ""):
             p = os.path.expanduser(s)
             try:
-                if any(ch in s for ch in "*?["):
-                    found.extend(glob.glob(p, recursive=True)[:10000])
-                elif os.path.lexists(p):
+                if os.path.lexists(p):
                     found.append(p)
+                if pattern and any(ch in s for ch in "*?["):
+                    found.extend(glob.glob(p, recursive=True)[:10000])
             except (OSError, ValueError):
                 pass
 
@@ -220,7 +232,9 @@ def config_inputs(cfg: Any) -> list[str]:
     stages += [("grasp_scorers", s) for s in (getattr(cfg, "compare", None) or {}).values()]
     for family, stage in stages:
         if stage is not None:  # the options, not the type names: "fge" is no file
-            take([v for _, v in path_option_values(stage.options, _stage_fields(family, stage))])
+            fields = _stage_fields(family, stage)
+            for key, v in path_option_values(stage.options, fields):
+                take(v, glob_option(key, fields))
     scene = getattr(cfg, "scene", None)
     take(getattr(scene, "load", None))
     return found

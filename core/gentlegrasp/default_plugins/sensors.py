@@ -185,7 +185,7 @@ class FilesConfig(StrictModel):
     """Options of the ``files`` sensor. Relative paths are relative to the working folder."""
 
     depth: str = Field(
-        json_schema_extra={"path": True},  # an input: never inside a run's --out
+        json_schema_extra={"path": True, "glob": True},  # an input: never inside a run's --out
         description="depth image file, glob pattern (e.g. 'rec/depth_*.png') or folder; frames "
         "are replayed in file-name order",
     )
@@ -195,7 +195,7 @@ class FilesConfig(StrictModel):
     )
     rgb: str | None = Field(
         default=None,
-        json_schema_extra={"path": True},
+        json_schema_extra={"path": True, "glob": True},
         description="colour images (file, glob or folder), one per depth image",
     )
     depth_scale: float = Field(

@@ -43,9 +43,16 @@ import numpy as np
 from .._progress import progress_bar
 from .._workers import max_local_workers, usable_cpus, worker_pool
 from ..errors import UserError
-from ..io import _terminate_raises, atomic_write_bytes, atomic_write_text, is_temporary, out_lock
+from ..io import (
+    _terminate_raises,
+    atomic_write_bytes,
+    atomic_write_text,
+    is_temporary,
+    out_lock,
+    out_lock_file,
+)
 from ..types import GripperSpec, SceneSpec
-from ._stages import StageSpec
+from ._stages import StageSpec, input_hash_cache
 
 __all__ = [
     "EVAL_FORMAT",
@@ -441,22 +448,27 @@ _STAGE_ROLES = (
 )
 
 
-def manifest_stages(args: EvalArgs) -> dict[str, Any]:
+def manifest_stages(args: EvalArgs, out: Path | None = None) -> dict[str, Any]:
     """The manifest's ``stages``: per stage of ``args`` its :func:`stage_provenance` (plugin,
     distribution, version, resolved options, the ground truth it is handed, a scorer's or
-    estimator's file inputs) as the registry gives it now."""
+    estimator's file inputs) as the registry gives it now. Nothing under the output folder
+    ``out`` is part of an input's identity (``--out RUN/eval`` with the checkpoint RUN)."""
     from ..plugins import get_registry
     from ._stages import stage_provenance
 
     reg = get_registry()
-    out: dict[str, Any] = {}
+    ex = () if out is None else (out, out_lock_file(out))  # the command's own files
+    stages: dict[str, Any] = {}
     for key, family, _ in _STAGE_ROLES:
         value = getattr(args, key)
         cs = args.contact_source
         specs = [value] if isinstance(value, StageSpec) else value
-        recs = [stage_provenance(st, family, reg, contact_source=cs, inputs=True) for st in specs]
-        out[key] = recs[0] if isinstance(value, StageSpec) else recs
-    return out
+        recs = [
+            stage_provenance(st, family, reg, contact_source=cs, inputs=True, exclude=ex)
+            for st in specs
+        ]
+        stages[key] = recs[0] if isinstance(value, StageSpec) else recs
+    return stages
 
 
 def _stage_change(have: Any, want: dict[str, Any]) -> str | None:
@@ -573,7 +585,7 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
             f"--out {out}: holds an evaluation made with other arguments ({desc})"[:1500]
             + "; use another --out"
         )
-    stages = manifest_stages(args)
+    stages = manifest_stages(args, out)
     if "stages" in existing:
         change = _stage_change(existing["stages"], stages)
         if change is not None:
@@ -708,6 +720,7 @@ def run_evaluation(
         with contextlib.ExitStack() as stack:
             # a second command on the same --out at the same time is refused, as elsewhere
             stack.enter_context(out_lock(out, "--out"))
+            stack.enter_context(input_hash_cache())  # each input file hashed once
             check_out_dir(out, args)
             # the finished scenes are read back first, so a damaged file stops the run before
             # any work (and before a Ray starts)
@@ -737,7 +750,7 @@ def _run_evaluation(
     manifest = {
         "format": EVAL_FORMAT,
         "args": args.identity(),
-        "stages": manifest_stages(args),
+        "stages": manifest_stages(args, out),
         "checks": STAGE_CHECKS,
     }
     if fresh:  # first, so the folder is always recognised
@@ -970,7 +983,7 @@ def _write_summary(
         seed=args.seed,
     )
     summary["args"] = args.identity()
-    summary["stages"] = manifest_stages(args)
+    summary["stages"] = manifest_stages(args, out)
     mark_oracles(summary)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True))
     atomic_write_text(out / "summary.md", summary_markdown(summary))

@@ -18,16 +18,18 @@ unknown name or a bad option fails at once with the file / key / value and what 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..config import check_protocol, load_yaml, validate_model
 from ..errors import ConfigError, StageError
-from ..pipeline import path_option_values, stage_who
+from ..pipeline import glob_option, path_option_values, stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
 from ..truth import is_oracle, seen_truth
@@ -41,6 +43,7 @@ __all__ = [
     "parse_stage",
     "run_option_warnings",
     "scorer_preset",
+    "input_hash_cache",
     "input_identity",
     "stage_inputs",
     "stage_provenance",
@@ -244,80 +247,149 @@ def stage_name(reg: Registration, registry: Registry, option: str, label: str) -
 
 #: The plugin families whose file inputs (:func:`stage_inputs`) the manifest records.
 INPUT_FAMILIES = ("grasp_scorers", "stiffness_estimators")
-#: A folder input larger than this (bytes or files) is identified by its listing (relative
-#: names and sizes) instead of its content, so that a start never reads gigabytes.
+#: A folder (or glob pattern's matches) larger than this (bytes or files) is identified by its
+#: listing (relative names, sizes and mtimes in ns) instead of its content, so that a start
+#: never reads gigabytes.
 INPUT_HASH_MAX_BYTES = 2 << 30
 INPUT_HASH_MAX_FILES = 10_000
+#: While a command runs (:func:`input_hash_cache`): the sha256 of the files it has read, by
+#: (resolved path, size, mtime in ns), so that it hashes each input once, however many stages
+#: name it and however often its record is made (the out-folder check, the manifest, the
+#: summary). None outside: every call reads the files.
+_SHA256_CACHE: dict[tuple[str, int, int], str] | None = None
 
 
-def _file_sha256(path: str) -> str:
+@contextlib.contextmanager
+def input_hash_cache() -> Iterator[None]:
+    """Share file hashes between the :func:`input_identity` calls of one command (nested: the
+    outer one's cache)."""
+    global _SHA256_CACHE
+    outer = _SHA256_CACHE
+    if outer is None:
+        _SHA256_CACHE = {}
+    try:
+        yield
+    finally:
+        _SHA256_CACHE = outer
+
+
+def _file_sha256(path: str, st: os.stat_result | None = None) -> str:
     import hashlib
 
+    cache = _SHA256_CACHE
+    key = ("", 0, 0)
+    if cache is not None:
+        st = os.stat(path) if st is None else st
+        key = (os.path.realpath(path), st.st_size, st.st_mtime_ns)
+        if key in cache:
+            return cache[key]
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while chunk := f.read(1 << 20):
             h.update(chunk)
+    if cache is not None:
+        cache[key] = h.hexdigest()
     return h.hexdigest()
 
 
-def _folder_identity(root: str) -> dict[str, Any]:
-    """A folder's ``sha256`` over every file under it (sorted relative names, each file's
-    sha256), its ``files`` and ``bytes``; beyond :data:`INPUT_HASH_MAX_BYTES` /
-    :data:`INPUT_HASH_MAX_FILES` over the names and sizes only (``content: "listing"``)."""
-    import hashlib
+def _excluded(path: str, exclude: tuple[str, ...]) -> bool:
+    """Whether ``path`` (resolved) is one of the folders ``exclude`` (resolved) or under one."""
+    real = os.path.realpath(path)
+    return any(real == e or real.startswith(e.rstrip(os.sep) + os.sep) for e in exclude)
 
-    files: list[tuple[str, str, int]] = []
+
+def _walk(root: str, exclude: tuple[str, ...]) -> list[tuple[str, str, os.stat_result | None]]:
+    """``(name relative to root, full path, stat or None for a broken link)`` of every file
+    under the folder ``root`` in sorted order, skipping the folders ``exclude``."""
+    files: list[tuple[str, str, os.stat_result | None]] = []
     for d, dirs, names in os.walk(root):
-        dirs.sort()
+        dirs[:] = sorted(x for x in dirs if not _excluded(os.path.join(d, x), exclude))
         for n in sorted(names):
             full = os.path.join(d, n)
-            size = os.path.getsize(full) if os.path.isfile(full) else -1  # a broken link: -1
-            files.append((os.path.relpath(full, root), full, size))
-    total = sum(max(size, 0) for _, _, size in files)
+            if _excluded(full, exclude):
+                continue
+            st = os.stat(full) if os.path.isfile(full) else None
+            files.append((os.path.relpath(full, root), full, st))
+    return files
+
+
+def _files_identity(kind: str, files: list[tuple[str, str, os.stat_result | None]]) -> dict:
+    """``kind``, the ``sha256`` over ``files`` (sorted names, each file's sha256), their number
+    and ``bytes``; beyond :data:`INPUT_HASH_MAX_BYTES` / :data:`INPUT_HASH_MAX_FILES` over the
+    names, sizes and mtimes (ns) only (``content: "listing"``)."""
+    import hashlib
+
+    total = sum(st.st_size for _, _, st in files if st is not None)
     listing = total > INPUT_HASH_MAX_BYTES or len(files) > INPUT_HASH_MAX_FILES
     h = hashlib.sha256()
-    for rel, full, size in files:
-        what = str(size) if listing or size < 0 else _file_sha256(full)
+    for rel, full, st in files:
+        if st is None:  # a broken link
+            what = "-1"
+        elif listing:
+            what = f"{st.st_size} {st.st_mtime_ns}"
+        else:
+            what = _file_sha256(full, st)
         h.update(f"{rel}\0{what}\n".encode("utf-8", "surrogateescape"))
-    out = {"kind": "folder", "sha256": h.hexdigest(), "files": len(files), "bytes": total}
+    out = {"kind": kind, "sha256": h.hexdigest(), "files": len(files), "bytes": total}
     return {**out, "content": "listing"} if listing else out
 
 
-def input_identity(value: str) -> dict[str, Any]:
+def _folder_identity(root: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A folder's identity (:func:`_files_identity`) over every file under it but those under
+    the folders ``exclude``."""
+    return _files_identity("folder", _walk(root, exclude))
+
+
+def input_identity(
+    value: str, *, glob: bool = False, exclude: tuple[str | os.PathLike, ...] = ()
+) -> dict[str, Any]:
     """What identifies the file input ``value`` names now, resolved as the plugin opens it
     (``~`` expanded, relative to the current folder): ``path`` (absolute), ``kind`` (``file``,
     ``folder``, ``glob``, ``missing``, ``other`` or ``unreadable``) and, for a file, folder or
-    glob pattern, the ``sha256`` of its content (a folder: of every file under it, see
-    :func:`_folder_identity`; a pattern: of its matches' names and contents)."""
-    import glob
+    glob pattern, the ``sha256`` of its content (a folder: of every file under it, a pattern:
+    of its matches' names and contents, see :func:`_files_identity`). ``value`` is a literal
+    path (``[``, ``*`` and ``?`` included) unless ``glob`` (an option the plugin documents as
+    a pattern, :func:`gentlegrasp.pipeline.glob_option`) and nothing of that name exists.
+    Files under the folders ``exclude`` (the command's own output folder) never count."""
+    import glob as globbing
 
     p = os.path.expanduser(value)
     rec: dict[str, Any] = {"path": os.path.abspath(p)}
+    ex = tuple(os.path.realpath(os.path.expanduser(os.fspath(e))) for e in exclude)
     try:
-        if any(ch in value for ch in "*?["):
-            import hashlib
-
-            matches = sorted(glob.glob(p, recursive=True))
-            h = hashlib.sha256()
-            for m in matches:
-                sub = input_identity(m)
-                h.update(f"{sub['path']}\0{sub.get('sha256')}\n".encode("utf-8", "surrogateescape"))
-            return {**rec, "kind": "glob", "sha256": h.hexdigest(), "files": len(matches)}
+        if glob and any(ch in value for ch in "*?[") and not os.path.lexists(p):
+            files: list[tuple[str, str, os.stat_result | None]] = []
+            for m in sorted(globbing.glob(p, recursive=True)):
+                if _excluded(m, ex):
+                    continue
+                name = os.path.abspath(m)
+                if os.path.isdir(m):
+                    files += [(os.path.join(name, r), f, st) for r, f, st in _walk(m, ex)]
+                else:
+                    files.append((name, m, os.stat(m) if os.path.isfile(m) else None))
+            return {**rec, **_files_identity("glob", files)}
         if os.path.isfile(p):
             return {**rec, "kind": "file", "sha256": _file_sha256(p), "bytes": os.path.getsize(p)}
         if os.path.isdir(p):
-            return {**rec, **_folder_identity(p)}
+            return {**rec, **_folder_identity(p, ex)}
         return {**rec, "kind": "other" if os.path.lexists(p) else "missing"}
     except (OSError, ValueError) as e:
         return {**rec, "kind": "unreadable", "error": f"{type(e).__name__}: {e}"[:200]}
 
 
-def stage_inputs(options: dict[str, Any], config: Any) -> dict[str, dict[str, Any]]:
+def stage_inputs(
+    options: dict[str, Any], config: Any, *, exclude: tuple[str | os.PathLike, ...] = ()
+) -> dict[str, dict[str, Any]]:
     """Per file input of a stage (the path options of its resolved ``options``, the plugin's
     options model ``config`` or None: :func:`gentlegrasp.pipeline.path_option_values`), keyed
-    by the option (``checkpoint``, ``files[0]``): :func:`input_identity`."""
+    by the option (``checkpoint``, ``files[0]``): :func:`input_identity`, a glob pattern only
+    for an option the plugin declares one (:func:`gentlegrasp.pipeline.glob_option`), never
+    counting the folders ``exclude``."""
     fields = dict(getattr(config, "model_fields", {}) or {})
-    return {key: input_identity(v) for key, v in path_option_values(options, fields)}
+    return {
+        key: input_identity(v, glob=glob_option(key, fields), exclude=exclude)
+        for key, v in path_option_values(options, fields)
+    }
 
 
 def stage_provenance(
@@ -327,6 +399,7 @@ def stage_provenance(
     *,
     contact_source: str | None = None,
     inputs: bool = False,
+    exclude: tuple[str | os.PathLike, ...] = (),
 ) -> dict[str, Any]:
     """What builds stage ``spec`` now: its label and type, the plugin that registered it with
     that plugin's distribution name and version (None for a plugin registered in-process),
@@ -336,7 +409,8 @@ def stage_provenance(
     and ``truth``: the ground-truth fields of a Frame it is handed in a run whose contact
     images come from ``contact_source`` (:func:`gentlegrasp.truth.seen_truth`); with
     ``inputs``, for a scorer or estimator also ``inputs``: what identifies each file it reads
-    (:func:`stage_inputs`: the resolved path and a content hash of a checkpoint).
+    (:func:`stage_inputs`: the resolved path and a content hash of a checkpoint; files under the
+    folders ``exclude``, the command's output folder, never count).
     ``evaluate grasps`` records it (with ``inputs``) in its manifest and refuses a resume whose
     stages resolve otherwise."""
     reg = registry.get(family, spec.type, where=spec.source)
@@ -362,7 +436,7 @@ def stage_provenance(
         "truth": list(seen),
     }
     if inputs and family in INPUT_FAMILIES:
-        out["inputs"] = stage_inputs(paths, reg.config)
+        out["inputs"] = stage_inputs(paths, reg.config, exclude=exclude)
     return out
 
 
