@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from _cli_helpers import run_with_detect
+from _cli_helpers import detect_candidates, run_with_detect
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data" / "real"
@@ -64,6 +64,29 @@ def test_any_registered_estimator_and_the_scorer_sees_its_map(tmp_path, monkeypa
     assert np.all(np.load(out / "stiffness.npy") == np.float32(0.5))
     doc = json.loads((out / "candidates.json").read_text())
     assert doc["candidates"][0]["info"]["mean_stiffness"] == pytest.approx(0.5)
+
+
+def test_the_checkpoint_an_estimator_file_sets_is_recorded(tmp_path, monkeypatch, capsys):
+    """Review 19 D6: ``--estimator FILE.yaml`` whose file sets ``checkpoint`` wrote
+    ``"checkpoint": null`` (read as the shipped weights); the checkpoint read is recorded now
+    (absolute, as the estimator opens it), as ``--checkpoint``'s is; none for the default."""
+    import shutil
+
+    from gentlegrasp_pix2pix._estimator import DEFAULT_CHECKPOINT
+
+    (tmp_path / "ck").mkdir()
+    shutil.copy(DEFAULT_CHECKPOINT, tmp_path / "ck" / "model.safetensors")
+    shutil.copy(DEFAULT_CHECKPOINT.with_suffix(".json"), tmp_path / "ck" / "model.json")
+    (tmp_path / "p2s.yaml").write_text("type: pix2stiffness\ncheckpoint: ck\n")
+    monkeypatch.chdir(tmp_path)
+    cases = [
+        (["--estimator", "p2s.yaml"], str(tmp_path / "ck")),
+        (["--estimator", "pix2stiffness", "--checkpoint", "ck"], str(tmp_path / "ck")),
+        (["--estimator", "pix2stiffness"], None),
+    ]
+    for i, (extra, want) in enumerate(cases):
+        doc = detect_candidates(BASE + extra, tmp_path / f"o{i}", monkeypatch, capsys)
+        assert doc["checkpoint"] == want, extra
 
 
 @pytest.mark.parametrize(

@@ -348,12 +348,14 @@ def _check_scale(options: Any, source: str | None) -> None:
     )
 
 
-def _build_estimator(name: str, checkpoint: Path | None, calls: Any) -> Any:
+def _build_estimator(name: str, checkpoint: Path | None, calls: Any) -> tuple[Any, str | None]:
     """Build a stiffness estimator through the core registry (so this plugin never imports
     another plugin): ``name`` is a registered name or a YAML file ``{type: NAME, ...options}``,
     as ``evaluate grasps --estimator`` takes it (:func:`gentlegrasp.evaluation.parse_stage`).
     ``checkpoint`` becomes (or overrides) its ``checkpoint`` option; ``calls`` (a
-    :class:`gentlegrasp.pipeline.StageCalls`) learns the estimator's name."""
+    :class:`gentlegrasp.pipeline.StageCalls`) learns the estimator's name. Returns the
+    estimator and the checkpoint it was given (``--checkpoint`` or the file's ``checkpoint``,
+    absolute as it opens it; None: its default)."""
     from gentlegrasp.evaluation import parse_stage
     from gentlegrasp.pipeline import build_stage, stage_who
     from gentlegrasp.plugins import get_registry
@@ -373,7 +375,10 @@ def _build_estimator(name: str, checkpoint: Path | None, calls: Any) -> Any:
             raise UserError(f"--checkpoint {checkpoint}: file not found")
         options["checkpoint"] = str(checkpoint)
     who = calls.who["estimator"] = stage_who(entry, reg)
-    return build_stage(entry, options, who=who, where=f"--estimator {name}")
+    est = build_stage(entry, options, who=who, where=f"--estimator {name}")
+    used = options.get("checkpoint")
+    used = os.path.abspath(os.path.expanduser(used)) if isinstance(used, str) else None
+    return est, used
 
 
 def _is_stage_file(value: str) -> bool:
@@ -750,7 +755,9 @@ def run_detect(
         S = StiffnessMap(
             (simg.astype(np.float32) / np.float32(full)).astype(np.float32), source=str(stiffness)
         )
-    est = _build_estimator(estimator, checkpoint, calls) if estimator is not None else None
+    est, used_checkpoint = (
+        _build_estimator(estimator, checkpoint, calls) if estimator is not None else (None, None)
+    )
 
     # the heavy part: all inputs are valid from here on
     import cv2
@@ -809,7 +816,9 @@ def run_detect(
             if estimator is not None and _is_stage_file(estimator)
             else estimator
         ),
-        "checkpoint": None if checkpoint is None else str(checkpoint),
+        # the checkpoint the estimator read (--checkpoint, or the one --estimator FILE.yaml
+        # sets), absolute; None: the estimator's default
+        "checkpoint": used_checkpoint,
         "intrinsics": K.to_dict(),
         "options": options.model_dump() if options is not None else {},
         "gripper_px": None if gpx is None else list(gpx),
