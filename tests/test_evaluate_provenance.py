@@ -510,3 +510,29 @@ def test_each_input_is_hashed_once_per_command(file_world, tmp_path, monkeypatch
     assert [os.path.realpath(r) for r in reads] == [os.path.realpath(w)]
     stages = json.loads((out / "summary.json").read_text())["stages"]["estimators"]
     assert stages[0]["inputs"]["weights"]["sha256"] == stages[1]["inputs"]["weights"]["sha256"]
+
+
+def test_a_checkpoint_folder_is_identified_by_what_the_estimator_reads(tmp_path, monkeypatch):
+    """Review 20 D1: a training run folder counted every file under it, so a second
+    evaluation's output, a lock or a note in it refused every resume. pix2stiffness declares
+    what it reads from such a folder (``folder_reads``: ``model.safetensors``); only that
+    identifies it, and a changed model still does."""
+    from gentlegrasp.evaluation import stage_inputs
+    from gentlegrasp_pix2pix._estimator import Pix2StiffnessConfig
+
+    monkeypatch.chdir(tmp_path)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model.safetensors").write_bytes(b"weights")
+    opts = {"checkpoint": "run"}
+    got = stage_inputs(opts, Pix2StiffnessConfig)["checkpoint"]
+    assert (got["kind"], got["files"]) == ("folder", 1)
+    (run / "eval2").mkdir()
+    (run / "eval2" / "summary.json").write_text("{}")
+    (run / "notes.txt").write_text("retrained? no")
+    (run / ".eval.lock").write_text("")
+    assert stage_inputs(opts, Pix2StiffnessConfig)["checkpoint"] == got
+    (run / "model.safetensors").write_bytes(b"other weights")
+    assert stage_inputs(opts, Pix2StiffnessConfig)["checkpoint"]["sha256"] != got["sha256"]
+    # without the declaration every file counts (a third-party plugin's folder option)
+    assert stage_inputs(opts, None)["checkpoint"]["files"] == 4

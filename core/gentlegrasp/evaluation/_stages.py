@@ -334,14 +334,37 @@ def _files_identity(kind: str, files: list[tuple[str, str, os.stat_result | None
     return {**out, "content": "listing"} if listing else out
 
 
-def _folder_identity(root: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+def _folder_identity(
+    root: str, exclude: tuple[str, ...] = (), reads: tuple[str, ...] | None = None
+) -> dict[str, Any]:
     """A folder's identity (:func:`_files_identity`) over every file under it but those under
-    the folders ``exclude``."""
-    return _files_identity("folder", _walk(root, exclude))
+    the folders ``exclude``; with ``reads`` (the names the plugin reads from such a folder,
+    :func:`folder_reads`), over those of them that exist only."""
+    files = _walk(root, exclude)
+    if reads is not None:
+        files = [f for f in files if f[0] in reads]
+    return _files_identity("folder", files)
+
+
+def folder_reads(key: str, fields: dict[str, Any]) -> tuple[str, ...] | None:
+    """The files a plugin reads from a folder given to the path option at ``key``, as its
+    pydantic field declares them (``json_schema_extra={"path": True, "folder_reads":
+    ["model.safetensors", "model.json"]}``, pix2stiffness's ``checkpoint``): only they identify
+    such a folder, so a lock, an evaluation's output or a note left in a training run folder
+    does not block a resume (review 20 D1). None: every file under the folder counts."""
+    import re
+
+    extra = getattr(fields.get(re.split(r"[.\[]", key, maxsplit=1)[0]), "json_schema_extra", None)
+    reads = extra.get("folder_reads") if isinstance(extra, dict) else None
+    return tuple(str(r) for r in reads) if isinstance(reads, list | tuple) else None
 
 
 def input_identity(
-    value: str, *, glob: bool = False, exclude: tuple[str | os.PathLike, ...] = ()
+    value: str,
+    *,
+    glob: bool = False,
+    exclude: tuple[str | os.PathLike, ...] = (),
+    reads: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """What identifies the file input ``value`` names now, resolved as the plugin opens it
     (``~`` expanded, relative to the current folder): ``path`` (absolute), ``kind`` (``file``,
@@ -350,7 +373,8 @@ def input_identity(
     of its matches' names and contents, see :func:`_files_identity`). ``value`` is a literal
     path (``[``, ``*`` and ``?`` included) unless ``glob`` (an option the plugin documents as
     a pattern, :func:`gentlegrasp.pipeline.glob_option`) and nothing of that name exists.
-    Files under the folders ``exclude`` (the command's own output folder) never count."""
+    Files under the folders ``exclude`` (the command's own output folder) never count, and of
+    a folder only the files ``reads`` names when given (:func:`folder_reads`)."""
     import glob as globbing
 
     p = os.path.expanduser(value)
@@ -371,7 +395,7 @@ def input_identity(
         if os.path.isfile(p):
             return {**rec, "kind": "file", "sha256": _file_sha256(p), "bytes": os.path.getsize(p)}
         if os.path.isdir(p):
-            return {**rec, **_folder_identity(p, ex)}
+            return {**rec, **_folder_identity(p, ex, reads)}
         return {**rec, "kind": "other" if os.path.lexists(p) else "missing"}
     except (OSError, ValueError) as e:
         return {**rec, "kind": "unreadable", "error": f"{type(e).__name__}: {e}"[:200]}
@@ -387,7 +411,9 @@ def stage_inputs(
     counting the folders ``exclude``."""
     fields = dict(getattr(config, "model_fields", {}) or {})
     return {
-        key: input_identity(v, glob=glob_option(key, fields), exclude=exclude)
+        key: input_identity(
+            v, glob=glob_option(key, fields), exclude=exclude, reads=folder_reads(key, fields)
+        )
         for key, v in path_option_values(options, fields)
     }
 

@@ -45,7 +45,11 @@ class Pix2StiffnessConfig(StrictModel):
     than several (their threads wait for each other).
     """
 
-    checkpoint: str | None = None
+    checkpoint: str | None = Field(
+        default=None,
+        # what a run folder is read for (gentlegrasp.evaluation identifies the input by them)
+        json_schema_extra={"path": True, "folder_reads": ["model.safetensors"]},
+    )
     device: Literal["auto", "cpu", "cuda"] = "auto"
     batch_size: int = Field(default=8, ge=1, le=MAX_BATCH_SIZE)
     resize: Literal["resize", "error"] = "resize"
