@@ -650,9 +650,10 @@ def test_detect_heights_refusals_are_short_and_name_the_config(files, monkeypatc
 
 def test_the_no_grasp_line_names_few_heights_and_counts_many():
     """Review 18 D5: 5000 heights made a 34 KB no-grasp line, distinct heights printed alike."""
-    from gentlegrasp_fge._detect import _heights_mm
+    from gentlegrasp_fge._detect import _at_heights
 
-    assert _heights_mm([0.01, 0.0125, 0.02]) == "10, 12.5, 20"
-    assert _heights_mm([0.35, 0.34999]) == "350, 349.99"
-    line = _heights_mm([0.3 + 1e-5 * i for i in range(5000)])
-    assert line == "5000 heights, 300-349.99", line
+    tail = " mm above the support"
+    assert _at_heights([0.01, 0.0125, 0.02]) == "at fingertip height(s) 10, 12.5, 20" + tail
+    assert _at_heights([0.35, 0.34999]) == "at fingertip height(s) 350, 349.99" + tail
+    line = _at_heights([0.3 + 1e-5 * i for i in range(5000)])
+    assert line == "at 5000 fingertip heights, 300-349.99" + tail, line

@@ -155,17 +155,18 @@ def _shown(value: Any, text: Callable[[Any], str] = repr) -> str:
     return f"{shown[:60]}... ({len(shown)} characters)" if len(shown) > 80 else shown
 
 
-def _heights_mm(heights_m: Sequence[float]) -> str:
-    """Heights in metres as a line shows them, in mm: up to 8 listed (to 0.001 mm, so distinct
-    heights read distinct), more as their count and range (review 18 D5: 5000 heights made a
-    34 KB line of '350, 350, ...')."""
+def _at_heights(heights_m: Sequence[float]) -> str:
+    """``at fingertip height(s) A, B mm above the support`` for up to 8 heights (to 0.001 mm, so
+    distinct heights read distinct), ``at N fingertip heights, A-B mm above the support`` for
+    more (review 18 D5: 5000 heights made a 34 KB line of '350, 350, ...')."""
 
     def mm(h: float) -> str:
         return f"{h * 1000:.3f}".rstrip("0").rstrip(".")
 
     if len(heights_m) <= 8:
-        return ", ".join(mm(h) for h in heights_m)
-    return f"{len(heights_m)} heights, {mm(min(heights_m))}-{mm(max(heights_m))}"
+        return f"at fingertip height(s) {', '.join(mm(h) for h in heights_m)} mm above the support"
+    low, high = mm(min(heights_m)), mm(max(heights_m))
+    return f"at {len(heights_m)} fingertip heights, {low}-{high} mm above the support"
 
 
 def parse_heights(value: Any) -> list[float]:
@@ -479,8 +480,7 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     if prep is None:
         return "empty scene at this grasp height"
     if prep.support is not None:
-        mm = _heights_mm([prep.support - t for t in prep.tips])
-        where = f"at fingertip height(s) {mm} mm above the support"
+        where = _at_heights([prep.support - t for t in prep.tips])
     else:
         where = "at this grasp height"
     if not any(c.any() for c in prep.contacts):
@@ -544,11 +544,10 @@ def _diagnose(sc: Any, frame: Any, S: Any, gripper: Any, heights: Any = None) ->
     ):
         worst = [i for i, a in enumerate(above) if a >= 0.9]
         if worst:
-            mm = _heights_mm([prep.support - prep.tips[i] for i in worst])
+            at = _at_heights([prep.support - prep.tips[i] for i in worst])
             return (
-                f"{max(above):.0%} of the image is above the fingertips at fingertip height(s) "
-                f"{mm} mm above the support: the fingers collide everywhere (--heights are "
-                "millimetres above the support)"
+                f"{max(above):.0%} of the image is above the fingertips {at}: the fingers "
+                "collide everywhere (--heights are millimetres above the support)"
             )
     return (
         f"every grasp with contact puts a finger on a surface above the fingertips {where}: "
