@@ -396,3 +396,27 @@ def test_a_new_out_in_a_read_only_folder_is_one_line(tmp_path, capsys, request):
     assert err.startswith(f"error: --out {out}: cannot write in {parent} ("), err
     assert err.endswith("); choose a writable folder") and "\n" not in err, err
     assert not out.exists()
+
+
+def test_the_split_follows_the_items_and_a_contradiction_is_refused(tmp_path, capsys):
+    """Review 19 D7: `--item water_bottle` (a train item) under the default `--split unknown`
+    ran and was reported as the unknown split, while a config with the same is refused. Now
+    the items' own split is the run's, and an explicit --split that contradicts them is one
+    line, exit 2."""
+    from gentlegrasp.evaluation import build_args
+
+    def split_of(**kw):
+        return build_args(backend="pybullet", scorers=["fge"], estimators=["constant"], **kw).split
+
+    assert split_of(split=None, items=["water_bottle"]) == "train"
+    assert split_of(split=None, items=["snack_box"]) == "unknown"
+    assert split_of(split=None) == "unknown"
+    assert split_of(split="train", items=["water_bottle"]) == "train"
+    out = tmp_path / "o"
+    base = ["evaluate", "grasps", "--backend", "pybullet", "--scorer", "fge"]
+    err = _fails([*base, "--item", "water_bottle", "--split", "unknown", "--out", out], capsys)
+    assert err == (
+        "error: --split unknown: --item water_bottle is a train item; give --split train, or "
+        "leave --split out (the items' own split is used)"
+    )
+    assert not out.exists()

@@ -30,7 +30,7 @@ def build_args(
     mode: str = "single",
     scenes: int = 7,
     seed: int = 0,
-    split: str = "unknown",
+    split: str | None = "unknown",
     items: tuple[str, ...] | list[str] = (),
     num_items: int = 8,
     cap: int | None = None,
@@ -46,7 +46,7 @@ def build_args(
     the warnings of :func:`~gentlegrasp.evaluation._stages.run_option_warnings` on stderr."""
     from ..dataset import MAX_SCENES
     from ..plugins import get_registry
-    from ..world import validate_item_names
+    from ..world import get_item, validate_item_names
     from ._runner import EvalArgs
     from ._stages import check_labels, parse_stage, run_option_warnings
 
@@ -74,6 +74,20 @@ def build_args(
             names = tuple(validate_item_names(list(items)))
         except ValueError as e:
             raise UserError(f"--item: {e}") from None
+        # the split the run is reported as (review 19 D7: a train item under the default
+        # --split unknown ran as 'unknown', where a config with the same is refused)
+        own = {n: get_item(n).split for n in names}
+        if split is None:
+            splits = set(own.values())
+            split = splits.pop() if len(splits) == 1 else "unknown"
+        else:
+            wrong = next((n for n in names if own[n] != split), None)
+            if wrong is not None:
+                raise UserError(
+                    f"--split {split}: --item {wrong} is a {own[wrong]} item; give --split "
+                    f"{own[wrong]}, or leave --split out (the items' own split is used)"
+                )
+    split = "unknown" if split is None else split
     if mode == "clutter":
         if not 1 <= num_items <= 20:
             raise UserError(f"--bin-items: expected 1-20 items per bin, got {num_items}")
@@ -144,7 +158,10 @@ def build_args(
 @ray_option
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True)
 @click.option(
-    "--split", type=click.Choice(["train", "unknown"]), default="unknown", show_default=True
+    "--split",
+    type=click.Choice(["train", "unknown"]),
+    default=None,
+    help="Catalog split of the items [the --item items' own split, else unknown].",
 )
 @click.option(
     "--item",
@@ -178,7 +195,7 @@ def grasps_cmd(
     workers: int | None,
     ray: str | None,
     out_dir: Path,
-    split: str,
+    split: str | None,
     items: tuple[str, ...],
     num_items: int,
     cap: int | None,
