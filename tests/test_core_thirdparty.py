@@ -214,6 +214,12 @@ def test_name_hijack_is_an_error_where_the_name_is_used(tmp_path: Path):
     plugins = _by_name(r.stdout)
     assert plugins["aaa"]["status"] == "conflict"
     assert plugins["gentlegrasp.estimators"]["status"] == "conflict"
+    # evaluate grasps warns as validate / run do (review 19 D8: it said nothing); a bad --seed
+    # ends it right after the warning
+    r = _cli(s, "evaluate", "grasps", "--backend", "pybullet", "--scorer", "fge", "--seed", "-1",
+             "--out", str(tmp_path / "ev"))  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert "warning: 2 plugin(s) failed to load or conflict: " in r.stderr, r.stderr
     # disabling the hijacker resolves it
     cfg.write_text(CONFIG.replace("ESTIMATOR", "constant"))
     r = _cli(s, "validate", str(cfg), env={"GENTLEGRASP_DISABLE_PLUGINS": "aaa"})

@@ -246,13 +246,9 @@ def validate_cmd(config: Path) -> None:
 
 
 def _warn_failed_plugins() -> None:
-    failed = get_registry().failed_plugins()
-    if failed:
-        click.echo(
-            f"warning: {len(failed)} plugin(s) failed to load or conflict: "
-            f"{', '.join(r.name for r in failed)}; see `gentlegrasp plugins`",
-            err=True,
-        )
+    from .plugins import warn_failed_plugins
+
+    warn_failed_plugins()
 
 
 @cli.command("run")

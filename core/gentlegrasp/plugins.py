@@ -56,6 +56,7 @@ __all__ = [
     "Registration",
     "Registry",
     "get_registry",
+    "warn_failed_plugins",
 ]
 
 ENTRY_POINT_GROUP = "gentlegrasp"
@@ -762,6 +763,19 @@ def _dist_version(name: str) -> str | None:
 
 
 _REGISTRY: Registry | None = None
+
+
+def warn_failed_plugins() -> None:
+    """One ``warning:`` line on stderr naming the plugins that failed to load or conflict
+    (``validate``, ``run``, ``evaluate grasps``); nothing when there are none."""
+    failed = get_registry().failed_plugins()
+    if failed:
+        print(
+            f"warning: {len(failed)} plugin(s) failed to load or conflict: "
+            f"{', '.join(r.name for r in failed)}; see `gentlegrasp plugins`",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def get_registry(*, reload: bool = False) -> Registry:

@@ -217,6 +217,9 @@ def grasps_cmd(
                     f"{opt}: only for --mode clutter (single mode grasps one item per scene "
                     "once); drop it or add --mode clutter"
                 )
+    from ..plugins import warn_failed_plugins
+
+    warn_failed_plugins()  # as validate / run do (review 19 D8)
     args = build_args(
         backend=backend,
         scorers=scorers,
