@@ -74,6 +74,20 @@ def test_replays_a_glob_in_name_order_with_file_names(rec):
         s.capture(None)
 
 
+def test_a_name_with_glob_characters_that_exists_is_that_file(rec):
+    """fixq's note on review 19: `cam[1].png` was always taken as a pattern (matching
+    `cam1.png`), while evaluate's input identity hashes the literal file: the sensor read one
+    file and the manifest identified another. A name that exists as it is is that file."""
+    import shutil
+
+    shutil.copy(rec / "depth_000.png", rec / "depth_[1].png")
+    shutil.copy(rec / "depth_000.png", rec / "depth_1.png")  # what the pattern would match
+    s = sensor(depth=str(rec / "depth_[1].png"), intrinsics=str(rec / "K.json"))
+    assert len(s) == 1 and s.capture(None).meta["depth_file"].endswith("depth_[1].png")
+    # a pattern that names no file as it is still matches
+    assert len(sensor(depth=str(rec / "depth_00[01]*"), intrinsics=str(rec / "K.json"))) == 2
+
+
 def test_folder_single_file_and_pose(rec):
     assert len(sensor(depth=str(rec), intrinsics=str(rec / "K.json"))) == 3
     T = np.eye(4)

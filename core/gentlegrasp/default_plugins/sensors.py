@@ -3,6 +3,7 @@ and ``files``, which replays recorded depth images (no simulator needed)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -149,13 +150,16 @@ class SR305Sensor:
 def _expand(pattern: str, *, key: str) -> list[Path]:
     """The files a ``files`` sensor option names, sorted by name: one file, a glob pattern, or
     a folder (its image files, see :data:`gentlegrasp.depthio.DEPTH_SUFFIXES`; only those with
-    ``depth`` (or, for ``rgb``, ``rgb``) in their name when some have it)."""
+    ``depth`` (or, for ``rgb``, ``rgb``) in their name when some have it). A name holding glob
+    characters that exists as it is (``cam[1].png``) is that file, not a pattern."""
     import glob
 
     from ..depthio import DEPTH_SUFFIXES
 
     p = Path(pattern).expanduser()
-    if any(ch in pattern for ch in "*?["):
+    # a name with [ ] ? * is a pattern unless a file or folder of that very name exists (as
+    # evaluate's input identity reads it: gentlegrasp.evaluation.input_identity)
+    if any(ch in pattern for ch in "*?[") and not os.path.lexists(p):
         found = sorted(Path(f) for f in glob.glob(str(p), recursive=True) if Path(f).is_file())
         if not found:
             raise ValueError(f"{key}: the pattern {pattern!r} matches no file")
