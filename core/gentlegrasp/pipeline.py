@@ -196,15 +196,22 @@ def path_option_values(
                 yield from path_option_values(x, {}, f"{key}[{i}].")
 
 
-def glob_option(key: str, fields: dict[str, Any]) -> bool:
-    """Whether the path option at ``key`` (a key path of :func:`path_option_values`: its first
-    name is the option) holds glob patterns: the plugin's pydantic field (in ``fields``) is
-    marked ``json_schema_extra={"path": True, "glob": True}``, as the ``files`` sensor's
-    ``depth`` is. Any other path is literal, ``[``, ``*`` and ``?`` included."""
+def path_option_extra(key: str, fields: dict[str, Any]) -> dict[str, Any]:
+    """The ``json_schema_extra`` dict of the plugin's pydantic field (in ``fields``) that the
+    path option at ``key`` belongs to (a key path of :func:`path_option_values`: its first
+    name is the option); {} when it declares none."""
     import re
 
     extra = getattr(fields.get(re.split(r"[.\[]", key, maxsplit=1)[0]), "json_schema_extra", None)
-    return isinstance(extra, dict) and extra.get("glob") is True
+    return extra if isinstance(extra, dict) else {}
+
+
+def glob_option(key: str, fields: dict[str, Any]) -> bool:
+    """Whether the path option at ``key`` holds glob patterns: its field is marked
+    ``json_schema_extra={"path": True, "glob": True}`` (:func:`path_option_extra`), as the
+    ``files`` sensor's ``depth`` is. Any other path is literal, ``[``, ``*`` and ``?``
+    included."""
+    return path_option_extra(key, fields).get("glob") is True
 
 
 def config_inputs(cfg: Any) -> list[str]:

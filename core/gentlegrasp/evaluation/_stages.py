@@ -29,7 +29,7 @@ from typing import Any
 
 from ..config import check_protocol, load_yaml, validate_model
 from ..errors import ConfigError, StageError
-from ..pipeline import glob_option, path_option_values, stage_who
+from ..pipeline import glob_option, path_option_extra, path_option_values, stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
 from ..truth import is_oracle, seen_truth
@@ -352,10 +352,7 @@ def folder_reads(key: str, fields: dict[str, Any]) -> tuple[str, ...] | None:
     ["model.safetensors", "model.json"]}``, pix2stiffness's ``checkpoint``): only they identify
     such a folder, so a lock, an evaluation's output or a note left in a training run folder
     does not block a resume (review 20 D1). None: every file under the folder counts."""
-    import re
-
-    extra = getattr(fields.get(re.split(r"[.\[]", key, maxsplit=1)[0]), "json_schema_extra", None)
-    reads = extra.get("folder_reads") if isinstance(extra, dict) else None
+    reads = path_option_extra(key, fields).get("folder_reads")
     return tuple(str(r) for r in reads) if isinstance(reads, list | tuple) else None
 
 
