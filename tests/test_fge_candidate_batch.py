@@ -189,6 +189,8 @@ def _nan(P):
 @pytest.mark.parametrize(
     "field, bad",
     [
+        ("rows", lambda v: v[:1] + [56.7] + v[2:]),  # a pixel index with a fraction
+        ("cols", lambda v: v[:5] + [np.float64(3.5)]),
         ("scores", lambda v: v[:3] + [math.inf] + v[4:]),
         ("scores", lambda v: v[:1] + [math.nan] + v[2:]),
         ("angles", lambda v: v[:2] + [math.pi + 1e-6] + v[3:]),

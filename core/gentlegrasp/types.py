@@ -272,6 +272,14 @@ class GripperSpec:
         return float(force)
 
 
+def _whole_index(v: Any) -> bool:
+    """Whether ``v`` may stand as a pixel index: not a finite float with a fraction (NaN and
+    other types are left to the later checks)."""
+    return not (
+        isinstance(v, float | np.floating) and math.isfinite(v) and not float(v).is_integer()
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class GraspCandidate:
     """A 4-DoF top-down grasp found in an image.
@@ -307,11 +315,7 @@ class GraspCandidate:
     def __post_init__(self) -> None:
         for name in ("row", "col"):  # pixel indices: 56.7 was kept as 56 in result.json
             v = getattr(self, name)
-            if (
-                isinstance(v, float | np.floating)
-                and math.isfinite(v)
-                and not float(v).is_integer()
-            ):
+            if not _whole_index(v):
                 raise ValueError(
                     f"GraspCandidate.{name}: expected a whole pixel index, got {v!r} (round it)"
                 )
@@ -401,7 +405,9 @@ def grasp_candidates(
     error is the one the constructor raises for the first bad candidate."""
     n = len(rows)
     ok = (
-        all(math.isfinite(v) for v in scores)
+        all(_whole_index(v) for v in rows)
+        and all(_whole_index(v) for v in cols)
+        and all(math.isfinite(v) for v in scores)
         and all(0 <= a < math.pi + 1e-9 for a in angles)
         and all(math.isfinite(float(v)) and float(v) > 0 for v in openings)
         and (poses_cam is None or poses_ok(poses_cam, n))
