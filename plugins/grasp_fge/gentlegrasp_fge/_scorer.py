@@ -277,7 +277,8 @@ class FGEScorer:
                 raise ValueError(
                     f"{self.name}: heights ({len(tips)}) on a {depth.shape[1]} x "
                     f"{depth.shape[0]} frame are {depth.size * len(tips):,} pixel-levels, above "
-                    f"the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 1.2 GB of memory); use at most {MAX_PIXEL_LEVELS // depth.size} heights here"
+                    f"the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 1.2 GB of memory); "
+                    f"use at most {MAX_PIXEL_LEVELS // depth.size} heights here"
                 )
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
@@ -484,15 +485,8 @@ class FGEScorer:
             T = prep.levels[p.level].templates
             tip = tips[i]
             n_t, n_c, finger = counts[i]
-            region = {
-                "angle": p.angle,
-                "li": p.li,
-                "lj": p.lj,
-                "half_opening": T.half_opening,
-                "half_width": T.half_width,
-                "shape": [H, W],
-            }
-            info = self._info(p, T, kind, tip, gd, support, n_t, n_c, finger, region)
+            region = GraspRegion(p.angle, p.li, p.lj, T.half_opening, T.half_width, (H, W))
+            info = self._info(p, T, kind, tip, gd, support, n_t, n_c, finger, region.to_dict())
             if S is not None:
                 info["mean_stiffness"] = mean[i]
             infos.append(info)
