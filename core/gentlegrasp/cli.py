@@ -23,7 +23,7 @@ from . import _startup
 from ._ray import ray_option
 from .errors import Terminated, UserError
 from .io import _END_SIGNALS
-from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry
+from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry, warn_failed_plugins
 
 __all__ = ["cli", "main"]
 
@@ -242,12 +242,6 @@ def validate_cmd(config: Path) -> None:
             "segmentation or simulated sensor"
         )
     click.echo(f"{config}: ok ({stages})")
-    _warn_failed_plugins()
-
-
-def _warn_failed_plugins() -> None:
-    from .plugins import warn_failed_plugins
-
     warn_failed_plugins()
 
 
@@ -338,7 +332,7 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
         click.echo(f"{n} frames in {out_dir}/frame_000 ... frame_{n - 1:03d}")
     else:
         out_view = out_dir
-    _warn_failed_plugins()
+    warn_failed_plugins()
     if live is not None:
         from .io import _terminate_raises
         from .viewer import wait_forever
