@@ -541,7 +541,11 @@ def _lock_name(name: str) -> str:
 def out_lock_file(out: str | Path) -> Path:
     """The lock file :func:`out_lock` makes next to ``out`` (links resolved as it resolves
     them): one of the command's own files, as everything under ``out`` is."""
-    target = Path(os.path.realpath(out))
+    return _lock_path(Path(os.path.realpath(out)))
+
+
+def _lock_path(target: Path) -> Path:
+    """The lock file of the output folder ``target`` (resolved): ``.NAME.lock`` beside it."""
     return target.parent / _lock_name(target.name)
 
 
@@ -609,7 +613,7 @@ def _out_lock(
         return fd
 
     fd = dfd = -1
-    path = target.parent / _lock_name(target.name)
+    path = _lock_path(target)
     try:
         if not mounted:
             for _ in range(100):  # another command may remove the file between open and flock
