@@ -395,6 +395,111 @@ def test_a_manifest_without_inputs_resumes_and_records_them(file_world, tmp_path
     assert "(its content changed" in _refused(_argv(out, str(est)), capsys)
 
 
+# -------------------------------------- a default file read when the option is unset (review 19 D5)
+@pytest.fixture
+def default_world(world, tmp_path, monkeypatch):
+    """The fake world plus ``from_default``, an estimator that reads the file its ``weights``
+    field declares as ``default_file`` when no ``weights`` is given (pix2stiffness's shipped
+    checkpoint, a tracked file a pull can replace); returns that file."""
+    shipped = tmp_path / "pkg" / "default.txt"
+    shipped.parent.mkdir()
+    shipped.write_text("0.25\n")
+
+    class Opts(StrictModel):
+        weights: str | None = Field(
+            default=None, json_schema_extra={"path": True, "default_file": str(shipped)}
+        )
+
+    class FromDefault:
+        def __init__(self, cfg: Opts) -> None:
+            self.level = float(Path(cfg.weights or shipped).read_text())
+
+        def estimate(self, frame):
+            return StiffnessMap(np.full(frame.shape, self.level, np.float32), source="file")
+
+    class Plugin:
+        @hookimpl
+        def register_stiffness_estimators(self, register):
+            register("from_default", FromDefault, config=Opts)
+
+    world.register_plugin(Plugin(), name="default-test")
+    monkeypatch.chdir(tmp_path)
+    yield shipped
+    world.unregister_plugin("default-test")
+
+
+def test_an_unset_checkpoint_is_identified_by_its_default_file(default_world, tmp_path, capsys):
+    """Without ``weights`` the estimator reads its declared default: the manifest identifies
+    that file (``default: true``), and a resume after it was replaced (a pull of new shipped
+    weights) is refused, nothing written; the same file at another path (a new clone) resumes;
+    given ``weights`` the default is not read and not recorded."""
+    shipped = default_world
+    out = tmp_path / "e"
+    main(_argv(out, "from_default"))
+    est = json.loads((out / "manifest.json").read_text())["stages"]["estimators"][0]
+    want = {"path": str(shipped), "kind": "file", "sha256": _sha256(shipped), "bytes": 5}
+    assert est["inputs"] == {"weights": {**want, "default": True}}
+    before = _tree(out)
+    shipped.write_text("0.75\n")
+    err = _refused(_argv(out, "from_default"), capsys)
+    assert (
+        "--estimator from_default ('from_default'): its input weights is not the one the "
+        f"folder's scenes were made with (its content changed: the folder has {shipped} (file, "
+        f"sha256 {want['sha256'][:12]}), now {shipped} (file, sha256 "
+    ) in err
+    assert _tree(out) == before
+    shipped.write_text("0.25\n")
+    capsys.readouterr()
+    main(_argv(out, "from_default"))
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+    # the same default file installed elsewhere (a new clone or venv) is the same input
+    man = json.loads((out / "manifest.json").read_text())
+    man["stages"]["estimators"][0]["inputs"]["weights"]["path"] = "/elsewhere/default.txt"
+    (out / "manifest.json").write_text(json.dumps(man, indent=1))
+    main(_argv(out, "from_default"))
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+    (tmp_path / "w.txt").write_text("0.5\n")
+    (tmp_path / "given.yaml").write_text("{type: from_default, weights: w.txt}\n")
+    main(_argv(tmp_path / "e2", str(tmp_path / "given.yaml")))
+    est = json.loads((tmp_path / "e2" / "manifest.json").read_text())["stages"]["estimators"][0]
+    assert list(est["inputs"]) == ["weights"] and "default" not in est["inputs"]["weights"]
+    assert est["inputs"]["weights"]["path"] == str(tmp_path / "w.txt")
+
+
+def test_a_manifest_without_the_default_file_resumes_and_records_it(
+    default_world, tmp_path, capsys
+):
+    """A manifest written before default files were identified (``inputs: {}`` for an unset
+    checkpoint) resumes with a warning naming the file taken from here on, records it
+    (``default_inputs_recorded_after_scenes``), and the next resume is checked against it."""
+    shipped = default_world
+    out = tmp_path / "e"
+    main(_argv(out, "from_default"))
+    path = out / "manifest.json"
+    man = json.loads(path.read_text())
+    stages = json.loads(json.dumps(man["stages"]))
+    man["stages"]["estimators"][0]["inputs"] = {}
+    path.write_text(json.dumps(man, indent=1))
+    capsys.readouterr()
+    main(_argv(out, "from_default"))
+    got = capsys.readouterr().out
+    assert "resuming, 1/1 scenes already done" in got
+    assert (
+        f"warning: --out {out}: its manifest records no identity of the stages' default input "
+        "files (made before gentlegrasp recorded them), so the 1 scene(s) done before are not "
+        "checked against them; recorded from here on: --estimator from_default: weights = "
+        f"{shipped} (file, sha256 {_sha256(shipped)[:12]})"
+    ) in got
+    now = json.loads(path.read_text())
+    assert now == {**man, "stages": stages, "default_inputs_recorded_after_scenes": 1}
+    capsys.readouterr()
+    main(_argv(out, "from_default"))  # recorded: no second warning, nothing changes
+    assert "warning" not in capsys.readouterr().out
+    assert json.loads(path.read_text()) == now
+    shipped.write_text("0.75\n")
+    assert "(its content changed" in _refused(_argv(out, "from_default"), capsys)
+
+
 # ------------------------------------------------ file inputs, review 19 D1-D4 (literal paths,
 # the output folder inside the run folder, a folder over the hash limits, one hash per command)
 def test_an_evaluation_inside_its_checkpoint_folder_resumes(file_world, tmp_path, capsys):

@@ -496,8 +496,9 @@ def _stage_change(have: Any, want: dict[str, Any]) -> str | None:
             if tuple(a.get(k) for k in ident) != tuple(b[k] for k in ident):
                 return f"{who}: the folder's scenes were made with {made(a)}, now {made(b)}"
             ao, bo = a.get("options"), b["options"]
-            if ao == bo and "inputs" in a and a["inputs"] != b.get("inputs"):
-                return f"{who}: {_input_change(a['inputs'], b.get('inputs') or {})}"
+            change = _input_change(a["inputs"], _as_recorded(a, b)) if "inputs" in a else None
+            if ao == bo and change:
+                return f"{who}: {change}"
             if ao != bo:
                 ao = ao if isinstance(ao, dict) else {}
                 diffs = "; ".join(
@@ -512,6 +513,19 @@ def _stage_change(have: Any, want: dict[str, Any]) -> str | None:
     return None
 
 
+def _as_recorded(have: dict[str, Any], want: dict[str, Any]) -> dict[str, Any]:
+    """Today's stage record ``want``'s inputs less the default files (``"default": true``,
+    :func:`~gentlegrasp.evaluation.stage_inputs`) that the manifest's record ``have`` does not
+    name: a record from before they were identified resumes and gains them
+    (:func:`_fill_default_inputs`)."""
+    had = have.get("inputs")
+    return {
+        k: v
+        for k, v in (want.get("inputs") or {}).items()
+        if not (isinstance(v, dict) and v.get("default")) or (isinstance(had, dict) and k in had)
+    }
+
+
 def _describe_input(rec: Any) -> str:
     """An :func:`~gentlegrasp.evaluation.input_identity` record in words."""
     if not isinstance(rec, dict):
@@ -522,14 +536,25 @@ def _describe_input(rec: Any) -> str:
     return f"{rec.get('path')} ({', '.join(what)})"
 
 
-def _input_change(have: Any, want: dict[str, Any]) -> str:
+def _same_input(a: Any, b: Any) -> bool:
+    """Whether two :func:`~gentlegrasp.evaluation.input_identity` records name the same input:
+    equal, or both a plugin's default file (``"default": true``) with the same content
+    wherever it is installed (a new clone or virtual environment moves it)."""
+    if a == b:
+        return True
+    if isinstance(a, dict) and isinstance(b, dict) and a.get("default") and b.get("default"):
+        return {**a, "path": None} == {**b, "path": None}
+    return False
+
+
+def _input_change(have: Any, want: dict[str, Any]) -> str | None:
     """The first file input (the option named) whose resolved path or content differs between
-    a manifest's stage record (``have``) and now (``want``), in words."""
+    a manifest's stage record (``have``) and now (``want``), in words; None if none does."""
     if not isinstance(have, dict):
         return f"the folder records its inputs as {json.dumps(have)[:200]}"
     for key in sorted(set(have) | set(want)):
         a, b = have.get(key), want.get(key)
-        if a == b:
+        if _same_input(a, b):
             continue
         if a is None or b is None:
             return (
@@ -542,7 +567,7 @@ def _input_change(have: Any, want: dict[str, Any]) -> str:
             f"its input {key} is not the one the folder's scenes were made with ({why}: the "
             f"folder has {_describe_input(a)}, now {_describe_input(b)})"
         )
-    return "its inputs differ"
+    return None
 
 
 def check_out_dir(out: Path, args: EvalArgs) -> None:
@@ -768,6 +793,10 @@ def _run_evaluation(
             if filled:
                 new.update(stages=stages, inputs_recorded_after_scenes=len(kept))
                 _warn_unchecked_inputs(out, filled, len(kept), echo)
+            stages, filled = _fill_default_inputs(new["stages"], manifest["stages"])
+            if filled:
+                new.update(stages=stages, default_inputs_recorded_after_scenes=len(kept))
+                _warn_unchecked_inputs(out, filled, len(kept), echo, what="default input files")
         if old.get("checks") != STAGE_CHECKS:  # older checks, bundled stages only (checked)
             new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
         if new != old:
@@ -790,12 +819,13 @@ def _run_evaluation(
             raise
 
 
-def _fill_records(
-    have: dict[str, Any], want: dict[str, Any], keys: tuple[str, ...]
+def _map_records(
+    have: dict[str, Any], want: dict[str, Any], fill: Any
 ) -> tuple[dict[str, Any], list[tuple[str, dict[str, Any]]]]:
     """A manifest's ``stages`` (``have``, checked to match ``want`` by :func:`_stage_change`)
-    with each record's missing ``keys`` (of those today's record has) taken from today's
-    ``want``; and the (option, today's record) of each stage that missed any."""
+    with each stage record ``a`` updated by ``fill(a, b)`` (``b`` today's record), which gives
+    the keys to set in it ({}: nothing); and the (option, today's record) of each stage that
+    gained something."""
     out: dict[str, Any] = dict(have)
     filled: list[tuple[str, dict[str, Any]]] = []
     for key, _, option in _STAGE_ROLES:
@@ -803,7 +833,7 @@ def _fill_records(
         single = isinstance(hs, dict)
         recs = []
         for a, b in zip([hs] if single else hs, [ws] if single else ws, strict=True):
-            missing = {k: b[k] for k in keys if k not in a and k in b}
+            missing = fill(a, b)
             if missing:
                 filled.append((option, b))
             recs.append({**a, **missing})
@@ -811,11 +841,49 @@ def _fill_records(
     return out, filled
 
 
+def _fill_records(
+    have: dict[str, Any], want: dict[str, Any], keys: tuple[str, ...]
+) -> tuple[dict[str, Any], list[tuple[str, dict[str, Any]]]]:
+    """:func:`_map_records` adding each record's missing ``keys`` (of those today's record
+    has) from today's."""
+    return _map_records(have, want, lambda a, b: {k: b[k] for k in keys if k not in a and k in b})
+
+
+def _fill_default_inputs(
+    have: dict[str, Any], want: dict[str, Any]
+) -> tuple[dict[str, Any], list[tuple[str, dict[str, Any]]]]:
+    """:func:`_map_records` adding to each record's ``inputs`` the default files (today's
+    inputs marked ``"default": true``) it does not name: a manifest from before gentlegrasp
+    identified an unset checkpoint by its shipped file (review 19 D5)."""
+    added: list[dict[str, Any]] = []
+
+    def fill(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+        had = a.get("inputs")
+        if not isinstance(had, dict):
+            return {}
+        add = {
+            k: v
+            for k, v in (b.get("inputs") or {}).items()
+            if k not in had and isinstance(v, dict) and v.get("default")
+        }
+        if add:
+            added.append({**b, "inputs": add})
+        return {"inputs": {**had, **add}} if add else {}
+
+    out, filled = _map_records(have, want, fill)
+    return out, [(option, rec) for (option, _), rec in zip(filled, added, strict=True)]
+
+
 def _warn_unchecked_inputs(
-    out: Path, filled: list[tuple[str, dict[str, Any]]], done: int, echo: Any
+    out: Path,
+    filled: list[tuple[str, dict[str, Any]]],
+    done: int,
+    echo: Any,
+    what: str = "input files",
 ) -> None:
-    """Say which file inputs a resume of a manifest from before they were recorded takes from
-    here on, unchecked against the ``done`` scenes made before (none: nothing to say)."""
+    """Say which file inputs (``what``) a resume of a manifest from before they were recorded
+    takes from here on, unchecked against the ``done`` scenes made before (none: nothing to
+    say)."""
     named = [
         f"{option} {rec['label']}: {key} = {_describe_input(ident)}"
         for option, rec in filled
@@ -823,7 +891,7 @@ def _warn_unchecked_inputs(
     ]
     if done and named:
         echo(
-            f"warning: --out {out}: its manifest records no identity of the stages' input files "
+            f"warning: --out {out}: its manifest records no identity of the stages' {what} "
             f"(made before gentlegrasp recorded them), so the {done} scene(s) done before are "
             f"not checked against them; recorded from here on: {'; '.join(named)}"[:1500]
         )

@@ -405,14 +405,23 @@ def stage_inputs(
     options model ``config`` or None: :func:`gentlegrasp.pipeline.path_option_values`), keyed
     by the option (``checkpoint``, ``files[0]``): :func:`input_identity`, a glob pattern only
     for an option the plugin declares one (:func:`gentlegrasp.pipeline.glob_option`), never
-    counting the folders ``exclude``."""
+    counting the folders ``exclude``; and for an option left unset whose field declares the
+    file the plugin reads then (``json_schema_extra={"path": True, "default_file": PATH}``,
+    pix2stiffness's shipped weights) that file's identity, marked ``"default": true``: a pull
+    that replaces a tracked default is a changed input too (review 19 D5)."""
     fields = dict(getattr(config, "model_fields", {}) or {})
-    return {
+    out = {
         key: input_identity(
             v, glob=glob_option(key, fields), exclude=exclude, reads=folder_reads(key, fields)
         )
         for key, v in path_option_values(options, fields)
     }
+    for key in fields:
+        default = path_option_extra(key, fields).get("default_file")
+        if isinstance(default, str) and isinstance(options, dict) and options.get(key) is None:
+            ident = input_identity(default, exclude=exclude, reads=folder_reads(key, fields))
+            out[key] = {**ident, "default": True}
+    return out
 
 
 def stage_provenance(

@@ -47,8 +47,13 @@ class Pix2StiffnessConfig(StrictModel):
 
     checkpoint: str | None = Field(
         default=None,
-        # what a run folder is read for (gentlegrasp.evaluation identifies the input by them)
-        json_schema_extra={"path": True, "folder_reads": ["model.safetensors"]},
+        # what a run folder is read for, and the file read when unset (gentlegrasp.evaluation
+        # identifies the input by them)
+        json_schema_extra={
+            "path": True,
+            "folder_reads": ["model.safetensors"],
+            "default_file": str(DEFAULT_CHECKPOINT),
+        },
     )
     device: Literal["auto", "cpu", "cuda"] = "auto"
     batch_size: int = Field(default=8, ge=1, le=MAX_BATCH_SIZE)
