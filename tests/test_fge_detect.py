@@ -645,7 +645,34 @@ def test_detect_heights_refusals_are_short_and_name_the_config(files, monkeypatc
                + ["--out", files / "bad2"])  # fmt: skip
     assert isinstance(r.exception, UserError), repr(r.exception)
     msg = str(r.exception)
-    assert msg.startswith(f"{cfg}: scorer: heights (6)") and "at most 5 heights" in msg, msg
+    assert msg.startswith(f"{cfg}: heights (6)") and "at most 5 heights" in msg, msg
+    nested = files / "p.yaml"  # a pipeline config's scorer section
+    nested.write_text("scorer:\n  type: fge\n  " + cfg.read_text())
+    r = invoke(["--depth", files / "depth.png", "--px-per-m", 300, "--config", nested]
+               + ["--out", files / "bad3"])  # fmt: skip
+    assert str(r.exception).startswith(f"{nested}: scorer: heights (6)"), r.exception
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("orientations: -3\n", "orientations: Input should be greater than or equal to 1"),
+        ("contact_source: segmentation\n", "contact_source: 'segmentation' needs"),
+        ("roi: [0, 0, 5000, 10]\n", "roi [0, 0, 5000, 10]: expected x0,y0,x1,y1"),
+    ],
+)
+def test_a_config_error_names_the_key_where_the_file_has_it(files, text, key):
+    """A flat file of scorer options names ``FILE: key``; a pipeline config's ``scorer:``
+    section ``FILE: scorer.key`` (review 19 D8: a flat file's keys were named ``scorer.key``,
+    a key the file does not have)."""
+    flat, nested = files / "flat.yaml", files / "nested.yaml"
+    flat.write_text(text)
+    nested.write_text("scorer:\n  type: fge\n  " + text)
+    for cfg, want in ((flat, f"{flat}: {key}"), (nested, f"{nested}: scorer.{key}")):
+        r = invoke(["--depth", files / "depth.png", "--px-per-m", 300, "--config", cfg]
+                   + ["--out", files / "bad"])  # fmt: skip
+        assert isinstance(r.exception, UserError), repr(r.exception)
+        assert str(r.exception).startswith(want), (str(r.exception), want)
 
 
 def test_the_no_grasp_line_names_few_heights_and_counts_many():

@@ -241,12 +241,14 @@ def _check_out(out: Path, inputs: list[Path | None]) -> None:
 
 def _load_config(
     path: Path | None, scorer: str, registered: str | None = None
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``--config``'s scorer options and ``gripper:`` section. A pipeline config's
+) -> tuple[dict[str, Any], dict[str, Any], str]:
+    """``--config``'s scorer options, ``gripper:`` section and where in the file the options
+    are (``"FILE: scorer."`` for a pipeline config's section, ``"FILE: "`` for a flat file of
+    options, ``""`` without a file: error messages name ``WHERE + key``). A pipeline config's
     ``scorer.type`` must be ``--scorer`` or, for a preset, the registered scorer it expands to
     (``registered``: ``--scorer rerank`` takes ``type: stiffness_fge``)."""
     if path is None:
-        return {}, {}
+        return {}, {}, ""
     from gentlegrasp.config import load_yaml
 
     data = load_yaml(path) or {}
@@ -254,6 +256,7 @@ def _load_config(
         raise UserError(f"{path}: expected a mapping of scorer options, got {type(data).__name__}")
     data = dict(data)
     gripper = data.pop("gripper", None) or {}
+    where = f"{path}: "
     if "scorer" in data and isinstance(data["scorer"], dict):  # a pipeline config
         stage = dict(data["scorer"])
         typ = stage.pop("type", scorer)
@@ -263,8 +266,8 @@ def _load_config(
             raise UserError(
                 f"{path}: scorer.type is {typ!r} but --scorer is {scorer!r}: expected {want}"
             )
-        data = stage
-    return data, gripper
+        data, where = stage, f"{path}: scorer."
+    return data, gripper, where
 
 
 #: detect's options that set a scorer option: option key -> command-line option
@@ -339,14 +342,15 @@ def _check_cli_options(entry: Any, cli: dict[str, Any], shown: dict[str, Any]) -
                 ) from None
 
 
-def _check_depth_only(options: Any, where: str, scorer: str) -> None:
-    """Scorer options that need the simulator's segmentation image (detect has none)."""
+def _check_depth_only(options: Any, at: str, scorer: str) -> None:
+    """Scorer options that need the simulator's segmentation image (detect has none); ``at``
+    the options' place, named before each key (``FILE: scorer.``, ``FILE: ``, ``options.``)."""
     if options is None:
         return
     for key, value in options.model_dump().items():
         if value == "segmentation":
             raise UserError(
-                f"{where}.{key}: 'segmentation' needs the simulator's segmentation image; "
+                f"{at}{key}: 'segmentation' needs the simulator's segmentation image; "
                 f"detect has only the depth image (set {key}: depth / all, or run scorer "
                 f"{scorer!r} in a simulator pipeline)"
             )
@@ -654,7 +658,7 @@ def run_detect(
     else:
         K = _intrinsics(intrinsics, px_per_m, (H, W), d)
     colour = read_rgb(Path(rgb), what="--rgb", expect=(H, W)) if rgb is not None else None
-    opts, gripper_opts = _load_config(config, scorer, entry.name)
+    opts, gripper_opts, at = _load_config(config, scorer, entry.name)
     opts = {**preset, **opts}
     if gpx is not None and "px_per_m" not in (entry.config.model_fields if entry.config else {}):
         scaled = [  # the scorers that take a fixed image scale (px_per_m), e.g. the FGE ones
@@ -728,18 +732,21 @@ def run_detect(
         cli["threads"] = threads
     _check_cli_options(entry, cli, {"heights": heights, "roi": roi})
     opts.update(cli)
-    where = f"{config}: scorer" if config is not None else "options"
+    where = at.removesuffix(".") if config is not None else "options"
     if entry.config is None:
         if opts:
-            raise UserError(f"{where}: scorer {scorer!r} takes no options, got {sorted(opts)}")
+            raise UserError(
+                f"{at.rstrip('.: ') or 'options'}: scorer {scorer!r} takes no options, got "
+                f"{sorted(opts)}"
+            )
         options = None
     else:
         options = validate_model(entry.config, opts, where=where)
-    _check_depth_only(options, where, scorer)
+    _check_depth_only(options, at or "options.", scorer)
     if px_per_m is not None:
         _check_scale(options, "--px-per-m")
     elif config is not None and gpx is None and "px_per_m" in opts:
-        _check_scale(options, f"{config}: px_per_m")
+        _check_scale(options, f"{at}px_per_m")
     roi_opt = getattr(options, "roi", None)
     if config is not None and (roi_opt is not None or getattr(options, "margin", 0)):
         # the region may come from the config file: checked against the image here too
@@ -747,8 +754,8 @@ def run_detect(
             None if roi_opt is None else list(roi_opt),
             options.margin,
             (H, W),
-            roi_name=f"{config}: roi" if region is None else "--roi",
-            margin_name=f"{config}: margin" if not margin else "--margin",
+            roi_name=f"{at}roi" if region is None else "--roi",
+            margin_name=f"{at}margin" if not margin else "--margin",
         )
     gwhere = f"{config}: gripper" if config is not None else "gripper"
     g = validate_model(GripperConfig, gripper_opts, where=gwhere)
@@ -807,7 +814,7 @@ def run_detect(
             if heights is not None:
                 raise UserError(f"--heights {_shown(heights, str)}: {msg}") from None
             if config is not None:  # heights / clutter_levels from the file (review 18 D7)
-                raise UserError(f"{config}: scorer: {msg}") from None
+                raise UserError(f"{at.rstrip('.: ')}: {msg}") from None
         raise
     reason = _no_grasp_reason(sc, frame, S, gripper, heights) if not cands else None
 
