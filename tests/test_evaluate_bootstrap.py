@@ -185,3 +185,56 @@ def test_fewer_than_two_scenes_give_no_interval_in_any_output(tmp_path):
     assert len(held) == 1 and np.isclose(float(held[0][4]), 0.6) and held[0][5:] == ["", "", "1"]
     figure8(s, tmp_path / "f8.png")  # no whisker there (it raised a TypeError on None)
     assert (tmp_path / "f8.png").stat().st_size > 1000
+
+
+def _attempt(scene, reason, *, scorer="a", item="item0", ms=0.5, slipped=False, dropped=False):
+    """A record as `attempt_record` writes it: an executed grasp with two-pad contact
+    (`l_c_mm` set) unless `reason` is `no_contact` (the pads closed on nothing: no l_c) or
+    `no_grasp` (the scorer returned none: nothing executed, no item)."""
+    contact = reason not in ("no_contact", "no_grasp")
+    return {
+        "scene": scene,
+        "scorer": scorer,
+        "estimator": "e",
+        "item": None if reason == "no_grasp" else item,
+        "deformation_rate_pct": 5.0 if contact and not slipped else None,
+        "mean_of_stiffness": None if reason == "no_grasp" else ms,
+        "success": reason == "ok",
+        "reason": reason,
+        "slipped": slipped,
+        "dropped": dropped,
+        "l_c_mm": 40.0 if contact else None,
+    }
+
+
+def test_slip_and_drop_rates_are_over_the_two_pad_contact_attempts():
+    """Review 21 D3: docs/evaluation.md gives the slip and drop rates over "attempts with
+    two-pad contact"; a grasp that never touched the item (no_contact) or was never executed
+    (no_grasp) is neither a slip nor a hold. Hand counts: 3 contact attempts (scene 0 held,
+    scene 1 slipped while closing, scene 2 slipped in the lift and dropped) among 6 attempts."""
+    recs = [
+        _attempt(0, "ok"),
+        _attempt(0, "no_contact"),
+        _attempt(1, "slipped", slipped=True),
+        _attempt(1, "no_grasp"),
+        _attempt(2, "dropped", slipped=True, dropped=True),
+        _attempt(2, "no_contact"),
+    ]
+    s = summarise(
+        recs, [], scenes=[0, 1, 2], scorers=["a"], estimators=["e"], items=[],
+        mode="single", seed=3, resamples=300,
+    )  # fmt: skip
+    (a,) = s["configs"]
+    o = a["overall"]
+    assert o["attempts"] == 6
+    assert (o["slip_rate"]["value"], o["slip_rate"]["n"]) == (2 / 3, 3)  # not 2 / 6
+    assert (o["drop_rate"]["value"], o["drop_rate"]["n"]) == (1 / 3, 3)  # not 1 / 6
+    assert (o["success_rate"]["value"], o["success_rate"]["n"]) == (1 / 6, 6)  # all attempts
+    # the interval resamples the per-scene contact counts: one contact attempt per scene
+    for name, num in (("slip_rate", [0.0, 1.0, 1.0]), ("drop_rate", [0.0, 0.0, 1.0])):
+        lo, hi = _plain_bootstrap(np.array(num), np.ones(3), seed=3, resamples=300)
+        assert np.isclose(o[name]["lo"], lo) and np.isclose(o[name]["hi"], hi), name
+    # per item: item0 holds the 5 executed attempts, 3 of them with contact
+    it = a["per_item"]["item0"]
+    assert (it["slip_rate"]["value"], it["slip_rate"]["n"]) == (2 / 3, 3)
+    assert (it["drop_rate"]["value"], it["drop_rate"]["n"]) == (1 / 3, 3)
