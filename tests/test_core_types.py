@@ -158,6 +158,24 @@ def test_outcome_deformation_only_without_slip_while_closing():
         GraspOutcome(False, None, 0.05, -0.001, 62.5, reason="dropped")
 
 
+def test_slip_thresholds_are_the_documented_3_mm_and_0_1_rad():
+    """Review 21 D9: the thresholds written as numbers (docs/evaluation.md: "more than 3 mm or
+    0.1 rad"), not read from the constants: a 4 mm close-slip is slip and voids eq 15, 2 mm
+    is deformation; the same 3 mm in the lift (slip there keeps eq 15)."""
+    base = dict(success=False, lifted_item=None, l_c=0.05, l_g=0.045, force=62.5)
+    four = GraspOutcome(**base, slip_close=0.004, reason="slipped")
+    assert four.slipped and four.slipped_closing and four.deformation_rate is None
+    two = GraspOutcome(**base, slip_close=0.002, reason="dropped")
+    assert not two.slipped and two.deformation_rate == pytest.approx(10.0)
+    lift4 = GraspOutcome(**base, slip_lift=0.004, dropped=True, reason="dropped")
+    assert lift4.slipped_lift and lift4.deformation_rate == pytest.approx(10.0)
+    assert not GraspOutcome(**base, slip_lift=0.002, reason="dropped").slipped
+    assert GraspOutcome(**base, slip_close_rot=0.12, reason="slipped").slipped_closing
+    assert not GraspOutcome(**base, slip_close_rot=0.08, reason="dropped").slipped
+    assert GraspOutcome(**base, slip_lift_rot=0.12, reason="dropped").slipped_lift
+    assert not GraspOutcome(**base, slip_lift_rot=0.08, reason="dropped").slipped
+
+
 def test_a_closure_the_compliance_cannot_explain_is_slip_not_deformation():
     """In simulation only the contact compliance gives, so closing far past F/k (pads sliding
     off a cap's rim down to l_g = 0, seen in the harness) voids eq 15; a closure within the

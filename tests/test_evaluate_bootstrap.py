@@ -238,3 +238,23 @@ def test_slip_and_drop_rates_are_over_the_two_pad_contact_attempts():
     it = a["per_item"]["item0"]
     assert (it["slip_rate"]["value"], it["slip_rate"]["n"]) == (2 / 3, 3)
     assert (it["drop_rate"]["value"], it["drop_rate"]["n"]) == (1 / 3, 3)
+
+
+def test_tie_tolerances_of_the_paired_counts():
+    """Review 21 D9: docs/evaluation.md: mean of stiffness ties within 0.001, deformation rate
+    within 0.1 (percentage points). Per scene, b against a: scene 0 within the tolerance (tie),
+    scene 1 just above it (b better: win), scene 2 just below it (b worse: loss). Every grasp
+    held, so the held-grasps mean (same 0.001) counts the same."""
+    ms_a, ms_b = [0.5, 0.5, 0.5], [0.5008, 0.5015, 0.4985]
+    dr_a, dr_b = [10.0, 10.0, 10.0], [10.08, 9.85, 10.15]  # lower deformation wins
+    recs = []
+    for s in range(3):
+        recs.append(_attempt(s, "ok", ms=ms_a[s]) | {"deformation_rate_pct": dr_a[s]})
+        recs.append(_attempt(s, "ok", scorer="b", ms=ms_b[s]) | {"deformation_rate_pct": dr_b[s]})
+    s = summarise(
+        recs, [], scenes=[0, 1, 2], scorers=["a", "b"], estimators=["e"], items=[],
+        mode="single", seed=0, resamples=200,
+    )  # fmt: skip
+    b = s["configs"][1]["vs_first"]
+    for name in ("mean_of_stiffness", "mean_of_stiffness_held", "deformation_rate_pct"):
+        assert {k: b[name][k] for k in ("win", "tie", "loss")} == {"win": 1, "tie": 1, "loss": 1}
