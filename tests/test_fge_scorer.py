@@ -510,6 +510,24 @@ def test_min_contact_rejects_grazing_grasps():
         assert min(area) >= max(1, math.ceil(frac * full))
 
 
+@pytest.mark.parametrize("n, grasps", [(4, False), (5, True)])
+def test_min_contact_rounds_up(n, grasps):
+    """docs/fge.md: ``m = max(1, ceil(min_contact |T_t|))``. With ``min_contact |T_t| = 4.5`` a
+    grasp needs 5 contact cells: a speck of 4 pixels (every grasp has A_t <= 4) is never grasped,
+    one of 5 is, with A_t = 5 (``floor`` would admit the 4-pixel speck)."""
+    ppm = 300.0
+    depth = np.full((60, 80), TABLE)
+    depth[30, 38 : 38 + n] = TABLE - 0.04  # one row of n pixels, 40 mm tall
+    T = make_templates(GRIPPER, px_per_m=ppm, orientations=2)
+    full = (2 * T.half_opening + 1) * (2 * T.half_width + 1)
+    opts = FGEOptions(px_per_m=ppm, orientations=2, min_contact=4.5 / full, top_k=50)
+    cands = FGEScorer(opts.model_copy(update={"nms_radius": 0.0})).score(
+        frame_of(depth), None, GRIPPER
+    )
+    assert bool(cands) == grasps
+    assert all(c.info["contact_area"] == 5 for c in cands)
+
+
 def test_missing_depth_is_an_obstacle_for_the_fingers():
     """A 100 x 30 mm bar whose centre is flanked by two bands of missing depth where FGE's fingers
     would go. Default ``missing: collision``: no returned grasp puts a finger cell on a NaN pixel
