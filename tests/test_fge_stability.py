@@ -92,6 +92,24 @@ def test_width_pad_stiffness_closure_and_deformation_of_a_box():
     assert f2.pad_k == pytest.approx(f.pad_k, rel=1e-9)
 
 
+def test_pad_stiffness_is_the_mean_of_k_over_a_mixed_patch():
+    """``k_pad = mean over the patch of k(s)``, not ``k(mean s)``: pad 1's 4 mm patch (cols
+    40..43) is half 0.2 (cols 40, 41) and half 1.0 (cols 42, 43) in every row, so k_pad is
+    (k(0.2) + k(1.0)) / 2 whatever the rows; the law is log-linear, so k(0.6) is about half."""
+    depth, seg, S = _box()
+    S[40:80, 40:42] = 0.2
+    S[40:80, 42:44] = 1.0
+    frame = _frame(depth, seg, S)
+    f = _features(frame, S, 60.0, 80.0, 0.0, tip=0.48)
+    k_soft, k_hard = 4000.0, 80000.0  # the world's law, written out: k_soft (k_hard/k_soft)^u
+    k = [k_soft * (k_hard / k_soft) ** ((s - 0.1) / 0.9) for s in (0.2, 1.0, 0.55)]
+    want = ((k[0] + k[1]) / 2, k[2])
+    assert f.pad_k == pytest.approx(want, rel=1e-9)
+    assert f.pad_score == pytest.approx((0.6, 0.55), abs=1e-9)
+    assert f.closure == pytest.approx(62.5 / want[0] + 62.5 / want[1], rel=1e-9)
+    assert world_k_of_score(0.6) < 0.6 * want[0]  # k(mean s) would be another number
+
+
 def test_square_walls_align_and_a_tilted_face_scores_lower():
     depth, seg, S = _box()
     # the right side is a 45 degree ramp: depth 0.46 at col 120 down to 0.50 at col 160
