@@ -436,6 +436,48 @@ def test_clutter_levels_topk_nms_match_bruteforce(kind, monkeypatch):
                 assert math.hypot(p.y - q.y, p.x - q.x) >= r
 
 
+SLIP_BOUNDARY = [
+    # r, n_c, A_t, kept: the rule keeps n_c - A_t <= r n_c (docs/fge.md, §5.2)
+    (0.5, 5, 2, False),  # r n_c = 2.5: n_c - A_t = 3 = ceil(r n_c) > 2.5
+    (0.5, 5, 3, True),  # 2 = floor(r n_c)
+    (0.6, 4, 1, False),  # r n_c = 2.4: 3 = ceil(r n_c)
+    (0.6, 4, 2, True),
+    (0.5, 6, 3, True),  # r n_c = 3, whole: n_c - A_t = 3 = r n_c is kept
+    (0.5, 6, 2, False),  # 4 > 3
+]
+
+
+@pytest.mark.parametrize("r, n_c, A_t, kept", SLIP_BOUNDARY)
+def test_slip_filter_boundary(r, n_c, A_t, kept):
+    """§5.2's slippage filter at its boundary, on a hand-built pair of images (one orientation,
+    lattice = pixels, a 3 x 5 contact template with its centre on the image centre): ``n_c``
+    collision cells inside the template, ``A_t`` of them contact, the fingers free. The grasp at
+    the centre is kept exactly when ``n_c - A_t <= r n_c``; every other lattice point agrees
+    with the brute-force reference."""
+    H, W, h, g, t = 15, 21, 2, 1, 1
+    Ic = np.zeros((H, W), bool)
+    It = np.zeros((H, W), bool)
+    cells = [(0, b) for b in range(-2, 3)] + [(1, 0)]  # row 0 of the template, then one below
+    for a, b in cells[:n_c]:
+        Ic[H // 2 + a, W // 2 + b] = True
+    for a, b in cells[:A_t]:
+        It[H // 2 + a, W // 2 + b] = True
+    T = HandTemplates(h, g, t, 1, px_per_m=300.0, opening=(2 * h + 1) / 300.0)
+    m = fge_maps(It, Ic, T, slip_max_ratio=r, sigma_px=1.0, smoothing="gaussian").map(0)
+    i, j = -m.li0, -m.lj0  # lattice point (0, 0) samples pixel (H // 2, W // 2)
+    assert (int(m.contact[i, j]), int(m.collision[i, j])) == (A_t, 0)
+    assert (m.score[i, j] >= 0) == kept
+    ref = ref_maps(It, Ic, h, g, t, 1, sigma=1.0, slip=r, smoothing="gaussian")[0]
+    assert (ref[(0, 0)][0] >= 0) == kept
+    n_rows, n_cols = m.score.shape
+    for (li, lj), (sc, _, _) in ref.items():
+        a, b = li - m.li0, lj - m.lj0
+        inside = 0 <= a < n_rows and 0 <= b < n_cols
+        assert (inside and m.score[a, b] >= 0) == (sc >= 0), (li, lj)
+        if sc >= 0:
+            assert m.score[a, b] == pytest.approx(sc, abs=1e-9)
+
+
 def test_warp_fallback_is_identical(monkeypatch):
     """The cv2.remap fallback samples exactly the same pixels as the warpAffine fast path."""
     rng = np.random.default_rng(11)
