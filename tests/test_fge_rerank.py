@@ -76,6 +76,39 @@ def test_rerank_orders_the_fge_pool_by_mean_stiffness(registry):
     assert ours[0].col < 80 and ours[0].score > 0.9
 
 
+def test_rerank_key_reads_the_map_on_the_contact_image_only(registry):
+    """An estimated map is not 0 off the item: here 0.05 on the table and a 1.0 patch on the
+    table beside the bar's soft middle. The key is eqs 13-14 on ``S o I_t``: the table (outside
+    I_t) counts for nothing, so the scores are the loops' values with I_t, the order is theirs
+    and the hard end still wins; S itself, without I_t, would rank the grasps differently."""
+    frame, S0 = _bar_scene()
+    S = S0.values.copy()
+    S[S == 0] = 0.05
+    S[75:100, 110:170] = 1.0  # below the bar (rows 45..74), under the soft middle's grasps
+    S = StiffnessMap(S)
+    g = GripperSpec()
+    common = {"single_score": "graspability", "orientations": 8, "top_k": 12}
+    pool = registry.create("grasp_scorers", "stiffness_fge", common).score(frame, S, g)
+    ours = registry.create(
+        "grasp_scorers", "stiffness_fge", {**common, "rerank": "mean_stiffness", "rerank_pool": 12}
+    ).score(frame, S, g)
+    assert len(ours) == len(pool) == 12
+    ref, bare = [], []
+    for c in pool:
+        It = frame.depth < np.float32(c.depth - g.grasp_depth)
+        ref.append(_rect_mean(c, S.values, c.info["px_per_m"], g.finger_width, It))
+        bare.append(_rect_mean(c, S.values, c.info["px_per_m"], g.finger_width, np.ones_like(It)))
+    want = sorted(range(len(pool)), key=lambda i: (-ref[i], i))
+    assert [c.info["pool_rank"] for c in ours] == want
+    for c in ours:
+        assert c.score == pytest.approx(ref[c.info["pool_rank"]], abs=1e-9)
+        assert c.info["mean_stiffness"] == c.score
+    assert ours[0].col < 80 and ours[0].score > 0.9
+    # the scene tells the two apart: without I_t every value and the order change
+    assert min(abs(a - b) for a, b in zip(ref, bare, strict=True)) > 0.005
+    assert sorted(range(len(pool)), key=lambda i: (-bare[i], i)) != want
+
+
 def test_rerank_options_are_validated(registry):
     from gentlegrasp.errors import ConfigError
 
