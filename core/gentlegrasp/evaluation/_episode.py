@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..metrics import mean_of_stiffness
-from ..pipeline import StageCalls
+from ..pipeline import StageCalls, px_per_m
 from ..preprocess import inpaint_depth
 from ..protocols import Backend, GraspScorer, Sensor, StiffnessEstimator
 from ..types import (
@@ -122,10 +122,6 @@ class Stages:
         return frame.replace(depth=inpaint_depth(frame.depth, iterations=self.inpaint_iterations))
 
 
-def _px_per_m(frame: Frame, depth: float) -> float:
-    return float(frame.intrinsics.fx / max(depth, 1e-6))
-
-
 def executed_grasp(c: GraspCandidate, frame: Frame) -> GraspCandidate:
     """``c`` as the backend executes it, in the image: the pixel of its ``pose_world``'s
     origin (projected with the frame's intrinsics, rounded half up as the bundled scorers
@@ -171,7 +167,7 @@ def grasp_mean_of_stiffness(
     return mean_of_stiffness(
         candidate,
         frame.stiffness_gt,
-        px_per_m=_px_per_m(frame, candidate.depth),
+        px_per_m=px_per_m(frame, candidate.depth),
         finger_width=gripper.finger_width,
     )
 
