@@ -16,6 +16,10 @@ Mutations this file catches (checked by hand): stopping at picks >= 0.97 x the n
 the NMS floor loosened alike), dropping the tie clause (``p.score >= nxt``), and skipping maps
 whose bound only equals the pool's bound (``ub > bound``). On 2 threads A and B are scored in
 one wave, so those cases only check the result, not the stop rule.
+
+A third scene (heights 0, 1, 2) pins the order the tie clause relies on: maps of one bound
+scored lowest height first. Ordering them ``(-ub, -level, k)`` instead stops with a tied pick
+of height 1 before height 0's equal candidate is scored (1 thread; checked by hand).
 """
 
 from __future__ import annotations
@@ -94,3 +98,58 @@ def test_a_later_map_below_the_picks_changes_nothing():
     got, _ = evaluate(codes, LEVELS, kind="g_st", stiffness_q=STIFF, top_k=2, nms_radius_px=6.0)
     assert [(p.level, (p.row, p.col)) for p in got] == [(1, at["bar1"]), (1, at["A2"])]
     assert got[1].score == pytest.approx(62 / AREA, abs=1e-12)
+
+
+def _three_level_scene(tie: int):
+    """Heights 0, 1 and 2 (the same template): height 1 holds a full bar (63) and a bar of best
+    A_t ``tie``, heights 0 and 2 one bar each of best A_t ``tie``, all far apart. Height 1's bound
+    (63) is the largest; heights 0 and 2 share the bound ``tie / 63``."""
+    t = [np.zeros((H, W), bool) for _ in range(3)]
+    _bar(t[1], 8, 10, 23, 0)  # centres 20-22 score 63 (the first wins ties)
+    _bar(t[1], 30, 10, 21, AREA - tie)  # centre column 20
+    _bar(t[0], 20, 80, 21, AREA - tie)  # centre column 90
+    _bar(t[2], 8, 80, 21, AREA - tie)  # centre column 90
+    none = np.zeros((H, W), bool)
+    codes = encode_levels(t, [none] * 3)
+    return codes, {"bar1": (8, 20), "A2": (30, 20), "L0": (20, 90), "L2": (8, 90)}
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_maps_at_one_bound_are_scored_lowest_height_first(threads):
+    """Three scores tie at ``62 / 63``: height 1's second bar, height 0's bar and height 2's bar.
+    The documented tie order (lower height first) makes the answer (height 1's full bar, height
+    0's bar), written down from the construction.
+
+    The early stop's tie clause compares a tied pick with the first map left only, which is
+    sound only if maps of one bound come lowest height first. After height 1 (bound 1) the next
+    bound is 62 / 63, and the first map left must be height 0: its bar then replaces height 1's
+    tied bar, and the search stops before height 2 (which can no longer win). Had height 2 come
+    first at that bound (maps ordered ``(-ub, -level, k)``), height 1's tied pick would rank
+    before it and the search would stop with height 1's bar, never scoring height 0.
+    With one orientation this needs a pick from a map of a larger bound: if every map had the
+    same bound, each tied pick would come from a higher height than the first map left."""
+    codes, at = _three_level_scene(62)
+    levels = [LevelSpec(T, min_contact_px=1)] * 3
+    stats: dict = {}
+    got, _ = evaluate(
+        codes,
+        levels,
+        kind="g_st",
+        stiffness_q=STIFF,
+        top_k=2,
+        nms_radius_px=6.0,
+        threads=threads,
+        stats=stats,
+    )
+    assert [(p.level, (p.row, p.col)) for p in got] == [(1, at["bar1"]), (0, at["L0"])]
+    assert got[0].score == 1.0
+    assert got[1].score == pytest.approx(62 / AREA, abs=1e-12)
+    assert stats["maps"] == 3
+    if threads == 1:  # height 2 (a tie that ranks last) is never scored
+        assert stats["exact"] == 2 and stats["stopped_early"]
+    want, _ = evaluate(
+        codes, levels, kind="g_st", stiffness_q=STIFF, top_k=2, nms_radius_px=6.0, keep_maps=True
+    )
+    assert [(p.level, p.row, p.col, p.score) for p in got] == [
+        (p.level, p.row, p.col, p.score) for p in want
+    ]
