@@ -867,3 +867,46 @@ def test_scalar_ops_keep_shape_and_values(shape, dtype):
         got = _engine._cmp(a, 3, op)
         assert got.dtype == np.uint8 and got.shape == shape
         np.testing.assert_array_equal(got, ref.astype(np.uint8) * 255)
+
+
+# ----------------------------------------------------------------------------- tie order
+@pytest.mark.parametrize("vertical_on", [0, 1])
+@pytest.mark.parametrize("top_k", [1, 2])
+def test_exact_tie_lower_height_before_lower_orientation(vertical_on, top_k):
+    """Two candidates with exactly equal scores: a bar along the image rows (reached by
+    orientation 0) on one height and a bar along the columns (orientation 1, 90 degrees) on the
+    other, far apart. docs/fge.md section 3 ranks ties by lower height level first, then lower
+    orientation index, so height 0's bar ranks first whichever orientation reaches it; with
+    ``vertical_on = 0`` that is a lower height at a higher orientation, which a ranking by
+    orientation before height would put second. Expected picks written down from the
+    construction (no collision pixels, stiffness 1: score = A_t / |T_t| = 62 / 63 for both)."""
+    H = W = 64
+    T2 = HandTemplates(10, 1, 2, 2, px_per_m=1000.0, opening=21 / 1000.0)  # 3 x 21, K = 2
+    horizontal = np.zeros((H, W), bool)
+    horizontal[14:17, 8:29] = True  # rows 14-16, columns 8-28: centre (15, 18)
+    horizontal[15, 18] = False  # A_t = 62 at the centre
+    vertical = np.zeros((H, W), bool)
+    vertical[30:51, 44:47] = True  # rows 30-50, columns 44-46: centre (40, 45)
+    vertical[40, 45] = False
+    t = [vertical, horizontal] if vertical_on == 0 else [horizontal, vertical]
+    centre = {"h": (15, 18), "v": (40, 45)}
+    lv = ["v", "h"] if vertical_on == 0 else ["h", "v"]
+    ang = {"h": 0, "v": 1}
+    none = np.zeros((H, W), bool)
+    codes = encode_levels(t, [none, none])
+    levels = [LevelSpec(T2, min_contact_px=1)] * 2
+    stiff = quantize_stiffness(np.ones((H, W)))
+    want = [(0, ang[lv[0]], centre[lv[0]]), (1, ang[lv[1]], centre[lv[1]])][:top_k]
+    for keep_maps in (False, True):
+        got, _ = evaluate(
+            codes,
+            levels,
+            kind="g_st",
+            stiffness_q=stiff,
+            top_k=top_k,
+            nms_radius_px=6.0,
+            keep_maps=keep_maps,
+        )
+        assert [(p.level, p.angle_index, (p.row, p.col)) for p in got] == want
+        assert [p.score for p in got] == pytest.approx([62 / 63] * top_k, abs=1e-12)
+        assert got[0].score == got[-1].score  # an exact tie, not a near one
