@@ -7,7 +7,7 @@ import pytest
 
 from gentlegrasp.demo import load_demo_config
 from gentlegrasp.errors import ConfigError
-from gentlegrasp.evaluation import parse_stage
+from gentlegrasp.evaluation import parse_stage, scorer_preset
 from gentlegrasp.plugins import get_registry
 
 
@@ -24,6 +24,45 @@ def test_presets_resolve_to_the_paper_scorers():
     assert rr.label == "ours" and rr.type == "stiffness_fge"
     assert rr.options["mode"] == "clutter" and rr.options["clutter_score"] == "mean_stiffness"
     assert (rr.options["rerank"], rr.options["rerank_pool"]) == ("mean_stiffness", 10)
+
+
+def test_only_depth_contacts_in_clutter_get_the_clutter_mode():
+    """docs/evaluation.md: "depth contacts in clutter use the scorer's clutter mode (height
+    search), everything else its single mode". The four (mode, contact source) pairs of the
+    rerank preset, written out by hand: only (clutter, depth) gets mode clutter and the clutter
+    additions (targets, the 20 mm margin, top_k 20); clutter with segmentation contacts stays in
+    the single mode of §4.2 with nothing added."""
+    rerank = {
+        "single_score": "graspability",
+        "rerank": "mean_stiffness",
+        "rerank_pool": 10,
+        "clutter_score": "mean_stiffness",
+    }
+    clutter_extra = {"targets": "segmentation", "clutter_margin": 0.02, "top_k": 20}
+    expected = {
+        ("clutter", "depth"): {
+            **rerank, **clutter_extra, "contact_source": "depth", "mode": "clutter",
+        },
+        ("clutter", "segmentation"): {**rerank, "contact_source": "segmentation", "mode": "single"},
+        ("single", "depth"): {**rerank, "contact_source": "depth", "mode": "single"},
+        ("single", "segmentation"): {**rerank, "contact_source": "segmentation", "mode": "single"},
+    }  # fmt: skip
+    for (mode, source), want in expected.items():  # the preset itself, before any validation
+        got = scorer_preset("rerank", mode=mode, contact_source=source)
+        assert (mode, source, got) == (mode, source, {"type": "stiffness_fge", **want})
+    reg = get_registry()
+    for (mode, source), want in expected.items():  # and as `evaluate grasps` parses --scorer
+        st = parse_stage(
+            "rerank", "grasp_scorers", reg, option="--scorer", mode=mode, contact_source=source
+        )
+        assert (mode, source, st.type, st.options) == (mode, source, "stiffness_fge", want)
+    # the baseline preset has no options of its own: in clutter with segmentation contacts it
+    # is exactly the single-mode FGE of §4.2
+    fge = parse_stage(
+        "fge", "grasp_scorers", reg, option="--scorer", mode="clutter",
+        contact_source="segmentation",
+    )  # fmt: skip
+    assert (fge.type, fge.options) == ("fge", {"contact_source": "segmentation", "mode": "single"})
 
 
 def test_yaml_stage_starts_from_a_preset_and_third_party_names_work(tmp_path, registry):
