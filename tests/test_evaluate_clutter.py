@@ -150,6 +150,21 @@ def test_the_loop_stops_at_the_cap_and_reports_what_is_left():
     assert ep["left"] == ["vitamin_bottle", "soap_box"] and ep["reached_cap"]
 
 
+def test_a_bin_emptied_on_the_last_allowed_attempt_did_not_reach_the_cap():
+    """Three picks with cap 3: the bin is empty after the cap-th attempt, so the episode ended
+    because the bin was empty, not because of the cap (the "at cap" column counts episodes
+    that still had items in the bin when the attempts ran out)."""
+    b = ScriptedBackend([("pick", "gift_box"), ("pick", "soap_box"), ("pick", "vitamin_bottle")])
+    recs, ep, _ = run_clutter_episode(_stages(b), SPEC, "none", "s", cap=3)
+    assert len(recs) == 3 and ep["attempts"] == 3 and b.executed == 3
+    assert ep["picked"] == ["gift_box", "soap_box", "vitamin_bottle"] and ep["left"] == []
+    assert ep["reached_cap"] is False
+    # the same three attempts with one item still in the bin at the end do reach the cap
+    b = ScriptedBackend([("pick", "gift_box"), ("miss",), ("pick", "vitamin_bottle")])
+    recs, ep, _ = run_clutter_episode(_stages(b), SPEC, "none", "s", cap=3)
+    assert len(recs) == 3 and ep["left"] == ["soap_box"] and ep["reached_cap"] is True
+
+
 def test_a_backend_error_is_a_recorded_failed_attempt_and_the_episode_goes_on():
     b = ScriptedBackend([("raise",), ("pick", "gift_box")])
     recs, ep, _ = run_clutter_episode(_stages(b), SPEC, "none", "s", cap=2)
