@@ -368,3 +368,32 @@ def test_a_stiffness_blind_scorer_runs_one_clutter_episode_for_all_estimators(tm
     ]
     be, res = run(OneGrasp())
     assert be.executed == 4 and not any(r["reused_outcome"] for r in res["attempts"])
+
+
+def test_the_same_grasp_test_takes_angles_modulo_pi():
+    """A two-finger grasp at angle a is the grasp at a + pi (the pads swap sides), so
+    ``pick_untried``'s "same grasp" (docs/evaluation.md: within 8 px and 15 degrees) measures
+    the angle difference modulo pi: 0.02 rad and pi - 0.02 rad are 0.04 rad apart, and pi - 14
+    degrees is 14 degrees from 0 (the same grasp) while pi - 16 degrees is 16 degrees from it
+    (another grasp). All candidates sit on the failed grasp's pixel."""
+    from gentlegrasp import GraspCandidate
+    from gentlegrasp.evaluation._episode import pick_untried
+
+    def cand(angle: float, score: float = 1.0) -> GraspCandidate:
+        return GraspCandidate(8, 8, angle, 0.08, 0.45, score)
+
+    failed = cand(0.02)
+    wrapped = cand(np.pi - 0.02, 0.9)  # the failed grasp again, across the 0 / pi wrap
+    other = cand(0.02 + np.radians(40.0), 0.5)
+    # failed once: the twin across the wrap goes after the never-failed grasp, even though it
+    # scores higher; failed twice: it is not tried at all
+    assert pick_untried([wrapped, other], [failed]) is other
+    assert pick_untried([wrapped], [failed, failed]) is None
+    # the other way round: the failed grasp near pi, the candidate near 0
+    assert pick_untried([cand(0.02), other], [cand(np.pi - 0.02)]) is other
+    # 15 degrees measured across the wrap, on both sides of the limit
+    at0 = cand(0.0)
+    near = cand(np.pi - np.radians(14.0), 0.9)
+    far = cand(np.pi - np.radians(16.0), 0.8)
+    assert pick_untried([near, far, other], [at0]) is far
+    assert pick_untried([near, other], [at0]) is other
