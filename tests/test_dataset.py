@@ -346,3 +346,32 @@ def test_png_conversions_equal_the_plain_formulas():
         s.flat[:6] = (np.nan, 0.5 / 255, 1.5 / 255, 1.0, 1.2, -0.1)
         ref = np.clip(np.round(np.nan_to_num(s, nan=0.0) * 255.0), 0, 255).astype(np.uint8)
         assert np.array_equal(stiffness_u8(s), ref)
+
+
+def test_items_are_drawn_without_replacement_while_the_list_allows():
+    """``generate --items``: each scene's ``n`` names come from the list without replacement
+    when ``n`` <= its length (review 24 D8), so 3 of 3 names is the list itself in some order
+    and 3 of 5 are distinct; beyond the list's length names repeat, all from the list."""
+    from gentlegrasp.dataset import scene_spec_for
+    from gentlegrasp.world import item_names
+    from gentlegrasp.world.scene import resolve_items
+
+    names = tuple(item_names("train")[:5])
+    three = GenerateArgs(backend="x", split="train", scenes=1, items_per_scene=3, items=names[:3])
+    for seed in range(30):
+        spec = scene_spec_for(three, seed)
+        # the scene holds exactly these names (its items, not a draw from the split)
+        held = resolve_items(spec, np.random.default_rng(seed))
+        assert sorted(held) == sorted(names[:3]), (seed, held)
+    for mode in ("bin", "mixed"):
+        five = GenerateArgs(
+            backend="x", split="train", scenes=1, mode=mode, items_per_scene=3, items=names
+        )
+        for seed in range(30):
+            spec = scene_spec_for(five, seed)
+            assert len(spec.items) == spec.num_items and set(spec.items) <= set(names)
+            assert len(set(spec.items)) == spec.num_items, (mode, seed, spec.items)
+    two = GenerateArgs(backend="x", split="train", scenes=1, items_per_scene=4, items=names[:2])
+    for seed in range(10):
+        spec = scene_spec_for(two, seed)
+        assert len(spec.items) == 4 and set(spec.items) <= set(names[:2])
