@@ -218,6 +218,54 @@ def test_png_with_less_data_than_its_header_is_one_error_line(tmp_path, capfd, i
     assert "libpng" not in out + err and err == "", err
 
 
+@pytest.mark.parametrize("interlace", [0, 1], ids=["plain", "adam7"])
+def test_png_with_more_data_than_its_header_is_one_error_line(tmp_path, capfd, interlace):
+    """One byte more than the header needs is refused (libpng printed ``libpng warning: IDAT:
+    Too much image data`` and decoded it)."""
+    from gentlegrasp.depthio import read_depth, read_rgb
+    from gentlegrasp.errors import UserError
+
+    Wd, Hd = 13, 11
+    raw = _adam7_raw(Wd, Hd, 40) if interlace else (b"\x00" + bytes([40]) * Wd) * Hd
+    long = tmp_path / "long.png"
+    long.write_bytes(_hand_png(Wd, Hd, raw + b"\x00", interlace=interlace))
+    capfd.readouterr()
+    for reader, kw in ((read_depth, {"height_scale": 0.001}), (read_rgb, {})):
+        with pytest.raises(UserError, match=rf"inflates to more than the {len(raw)} bytes"):
+            reader(long, **kw)
+    out, err = capfd.readouterr()
+    assert "libpng" not in out + err and err == "", err
+
+
+def test_png_decompression_bomb_is_refused_quickly(tmp_path, capfd):
+    """Review 23 D1: a 2000x2000 16-bit header (8 MB of scanlines) over a 1 GiB IDAT stream
+    (1 MB file) took libpng 3 s to inflate, 23 s for 8 GiB; the chunk check stops after 8 MB."""
+    import time
+
+    from gentlegrasp.depthio import read_depth
+    from gentlegrasp.errors import UserError
+
+    c = zlib.compressobj(9)
+    block = bytes(1 << 24)
+    z = b"".join(c.compress(block) for _ in range(64)) + c.flush()
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
+
+    ihdr = struct.pack(">IIBBBBB", 2000, 2000, 16, 0, 0, 0, 0)
+    p = tmp_path / "bomb.png"
+    p.write_bytes(
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", z) + chunk(b"IEND", b"")
+    )
+    capfd.readouterr()
+    t0 = time.perf_counter()
+    with pytest.raises(UserError, match=r"inflates to more than the 8002000 bytes its 2000x2000"):
+        read_depth(p)
+    assert time.perf_counter() - t0 < 1.0
+    out, err = capfd.readouterr()
+    assert "libpng" not in out + err and err == "", err
+
+
 def test_intact_png_still_decodes(tmp_path):
     """Positive control: the chunk walk accepts OpenCV's own PNGs (8 / 16 bit, grey / RGB)."""
     from gentlegrasp.depthio import read_depth, read_rgb

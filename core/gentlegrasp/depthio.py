@@ -173,12 +173,17 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
     if not idat:
         raise UserError(f"{_label(what, path)}: broken PNG (no image data: no IDAT chunk)")
     need = _png_raw_size(data)
-    got = _inflated_size(idat, need, path, what)
+    got = _inflated_size(idat, need + 1, path, what)
+    W, H = struct.unpack(">II", data[16:24])
     if got < need:
-        W, H = struct.unpack(">II", data[16:24])
         raise UserError(
             f"{_label(what, path)}: broken PNG (its image data holds {got} of the {need} bytes "
             f"its {W}x{H} header needs: truncated or corrupt)"
+        )
+    if got > need:  # a decompression bomb, or a corrupt header: libpng would inflate it all
+        raise UserError(
+            f"{_label(what, path)}: broken PNG (its image data inflates to more than the {need} "
+            f"bytes its {W}x{H} header needs: corrupt, or a decompression bomb)"
         )
 
 
@@ -210,20 +215,22 @@ def _png_raw_size(data: bytes) -> int:
 
 
 def _inflated_size(parts: list[memoryview], need: int, path: Path, what: str) -> int:
-    """How many bytes the IDAT zlib stream inflates to, counted up to ``need``; the output is
-    counted, not kept (64 KiB of input, at most 4 MiB of output at a time)."""
+    """How many bytes the IDAT zlib stream inflates to, counted up to ``need`` (the caller asks
+    for one byte more than the header calls for, to tell "too much" from "exact"); the output is
+    counted, not kept (64 KiB of input, at most 4 MiB of output at a time), and inflating stops
+    at ``need``, so a decompression bomb costs no more than a genuine image of its header."""
     z, got = zlib.decompressobj(), 0
     try:
         for part in parts:
             for off in range(0, len(part), 1 << 16):
                 buf: Any = part[off : off + (1 << 16)]
                 while buf:
-                    got += len(z.decompress(buf, 4 << 20))
+                    got += len(z.decompress(buf, min(4 << 20, need - got)))
                     if got >= need or z.eof:
                         return got
                     buf = z.unconsumed_tail
         while not z.eof and got < need:  # output still held back by max_length
-            out = z.decompress(b"", 4 << 20)
+            out = z.decompress(b"", min(4 << 20, need - got))
             if not out:
                 break
             got += len(out)
