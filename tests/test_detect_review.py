@@ -217,8 +217,14 @@ def test_top_k_help_says_the_real_range(monkeypatch, capsys):
             [f"{H * W // 2} infinite", f"{H * W // 2} 0"],
         ),
         (np.full((H, W), -3, np.int16), [f"{H * W} negative", "--depth-scale units"]),
+        # review 23 D7: valid float64 values that the float32 conversion makes inf or 0
+        (np.full((H, W), 1e308), [f"{H * W} too large for float32 (inf after the conversion)"]),
+        (
+            np.concatenate([np.full((H // 2, W), 1e-60), np.full((H // 2, W), -1.0)]),
+            [f"{H * W // 2} too small for float32 (0 after", f"{H * W // 2} negative"],
+        ),
     ],
-    ids=["nan", "negative", "inf_and_zero", "negative_int"],
+    ids=["nan", "negative", "inf_and_zero", "negative_int", "f64_overflow", "f64_underflow"],
 )
 def test_npy_without_valid_depth_says_what_is_wrong(
     d, tmp_path, monkeypatch, capsys, values, names
@@ -235,6 +241,23 @@ def test_npy_without_valid_depth_says_what_is_wrong(
     assert "no valid pixel" in line and "every pixel is 0" not in line, line
     for n in names:
         assert n in line, line
+
+
+def test_no_valid_pixel_counts_the_depth_scale_underflow(d, tmp_path, monkeypatch, capsys):
+    """Review 23 D7: integer depth x a tiny --depth-scale is 0 m in float32; the breakdown said
+    only "1039 0" of 76800 pixels. Now every pixel is counted, as file zeros or underflow."""
+    img = np.full((H, W), 500, np.uint16)
+    img[: H // 4] = 0
+    cv2.imwrite(str(tmp_path / "d.png"), img)
+    args = ["detect", "--depth", tmp_path / "d.png", "--intrinsics", d / "K.json"]
+    line = error_line(
+        *run_with_detect(
+            [*args, "--depth-scale", "1e-308", "--out", tmp_path / "o"], monkeypatch, capsys
+        )
+    )
+    zeros = H // 4 * W
+    assert f"of {H * W} pixels, {zeros} 0, {H * W - zeros} positive but 0 m in float32" in line
+    assert "--depth-scale 1e-308" in line, line
 
 
 def test_unknown_name_messages_have_a_separator(monkeypatch):

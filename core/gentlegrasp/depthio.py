@@ -494,25 +494,39 @@ def _to_metres(
     with np.errstate(invalid="ignore"):
         missing = ~np.isfinite(depth) | (depth <= 0)
     if missing.all():
-        raise UserError(f"{_label(what, path)}: {_no_valid_pixel(raw)}")
+        raise UserError(f"{_label(what, path)}: {_no_valid_pixel(raw, depth, depth_scale)}")
     depth[missing] = np.nan
     return np.ascontiguousarray(depth), kind
 
 
-def _no_valid_pixel(raw: np.ndarray) -> str:
-    """Why an array holds no valid depth: how many pixels are NaN, infinite, negative, zero."""
+def _no_valid_pixel(raw: np.ndarray, depth: np.ndarray, depth_scale: float) -> str:
+    """Why an array holds no valid depth: how many pixels are NaN, infinite, negative, zero in
+    the file (``raw``), and how many valid values the conversion to float32 metres (``depth``;
+    x ``depth_scale`` for integers) made infinite or 0. The counts add up to every pixel."""
     n = raw.size
     with np.errstate(invalid="ignore"):
         if raw.dtype.kind == "f":
+            valid = np.isfinite(raw) & (raw > 0)
             counts = {
                 "NaN": int(np.isnan(raw).sum()),
                 "infinite": int(np.isinf(raw).sum()),
                 "negative": int((raw < 0).sum()),
                 "0": int((raw == 0).sum()),
+                "too large for float32 (inf after the conversion)": int(
+                    (valid & np.isinf(depth)).sum()
+                ),
+                "too small for float32 (0 after the conversion)": int((valid & (depth == 0)).sum()),
             }
             allowed = "depth in metres > 0 (NaN, inf, 0 and negative values mark missing pixels)"
         else:
-            counts = {"negative": int((raw < 0).sum()), "0": int((raw == 0).sum())}
+            valid = raw > 0
+            counts = {
+                "negative": int((raw < 0).sum()),
+                "0": int((raw == 0).sum()),
+                f"positive but 0 m in float32 after x --depth-scale {depth_scale}": int(
+                    (valid & ~(depth > 0)).sum()
+                ),
+            }
             allowed = "depth in --depth-scale units > 0 (0 = missing)"
     if counts["0"] == n:
         return f"no valid pixel (every pixel is 0 = missing); expected {allowed}"
