@@ -98,6 +98,9 @@ def d(tmp_path_factory) -> Path:
     (p / "empty.png").write_bytes(b"")
     (p / "noise.png").write_bytes(bytes(range(256)) * 4)
     (p / "a_folder.png").mkdir()
+    (p / "loop_a.png").symlink_to("loop_b.png")  # a link loop
+    (p / "loop_b.png").symlink_to("loop_a.png")
+    os.mkfifo(p / "fifo.png")
     K = {"width": W, "height": H, "fx": 80.0, "fy": 80.0, "cx": 31.5, "cy": 23.5}
     (p / "K.json").write_text(json.dumps(K))
     bad_k = {
@@ -108,6 +111,13 @@ def d(tmp_path_factory) -> Path:
         "K_fx_zero.json": json.dumps({**K, "fx": 0}),
         "K_fx_huge.json": json.dumps({**K, "fx": 1e300}),
         "K_cy_nan.json": '{"width": 64, "height": 48, "fx": 80, "fy": 80, "cx": 1, "cy": NaN}',
+        # review 23 D3 / D8 (c): a principal point far outside the image, a vanishing focal length
+        "K_cx_huge.json": json.dumps({**K, "cx": 1e308}),
+        "K_cy_far.json": json.dumps({**K, "cy": -10 * H - 1}),
+        "K_fx_tiny.json": json.dumps({**K, "fx": 1e-300, "fy": 1e-300}),
+        "K_fy_below.json": json.dumps({**K, "fy": H / 1000 * 0.99}),
+        # review 23 D9: a key given twice (json keeps the last silently; YAML refuses it)
+        "K_dup.json": json.dumps(K)[:-1] + ', "fx": 1}',
         "K_unknown.json": json.dumps({**K, "fxx": 1}),
         "K_missing.json": json.dumps({k: v for k, v in K.items() if k != "cy"}),
         "K_list.json": json.dumps([K]),
@@ -181,6 +191,15 @@ DETECT_CASES = [
     ("K_fx_zero", ["--depth", D, "--intrinsics", "{d}/K_fx_zero.json"], ["fx", "focal length"]),
     ("K_fx_huge", ["--depth", D, "--intrinsics", "{d}/K_fx_huge.json"], ["fx", "at most"]),
     ("K_cy_nan", ["--depth", D, "--intrinsics", "{d}/K_cy_nan.json"], ["cy", "finite"]),
+    ("K_cx_huge", ["--depth", D, "--intrinsics", "{d}/K_cx_huge.json"], ["cx", "+-640"]),
+    ("K_cy_far", ["--depth", D, "--intrinsics", "{d}/K_cy_far.json"], ["cy -481", "+-480"]),
+    ("K_fx_tiny", ["--depth", D, "--intrinsics", "{d}/K_fx_tiny.json"], ["fx 1e-300", "0.064"]),
+    ("K_fy_below", ["--depth", D, "--intrinsics", "{d}/K_fy_below.json"], ["fy", "0.048"]),
+    (
+        "K_dup",
+        ["--depth", D, "--intrinsics", "{d}/K_dup.json"],
+        ["K_dup.json", "duplicate key 'fx'"],
+    ),
     ("K_unknown", ["--depth", D, "--intrinsics", "{d}/K_unknown.json"], ["'fxx'", "allowed"]),
     ("K_missing_key", ["--depth", D, "--intrinsics", "{d}/K_missing.json"], ["missing key 'cy'"]),
     ("K_list", ["--depth", D, "--intrinsics", "{d}/K_list.json"], ["JSON object", "list"]),
@@ -193,7 +212,23 @@ DETECT_CASES = [
     (
         "depth_folder",
         ["--depth", "{d}/a_folder.png", "--px-per-m", 300],
-        ["--depth", "is a folder"],
+        ["--depth", "is a directory, expected a depth image file"],
+    ),
+    # review 23 D9: the wording of every input reader (it said "file not found" for a loop)
+    (
+        "depth_loop",
+        ["--depth", "{d}/loop_a.png", "--px-per-m", 300],
+        ["--depth", "a broken symbolic link (or a link loop), expected a depth image file"],
+    ),
+    (
+        "depth_fifo",
+        ["--depth", "{d}/fifo.png", "--px-per-m", 300],
+        ["--depth", "not a regular file (a device or pipe?), expected a depth image file"],
+    ),
+    (
+        "rgb_fifo",
+        ["--depth", D, "--px-per-m", 300, "--rgb", "{d}/fifo.png"],
+        ["--rgb", "not a regular file (a device or pipe?), expected a colour image file"],
     ),
     ("depth_empty", ["--depth", "{d}/empty.png", "--px-per-m", 300], ["--depth", "an empty file"]),
     ("depth_noise", ["--depth", "{d}/noise.png", "--px-per-m", 300], ["--depth", "not an image"]),
@@ -620,7 +655,10 @@ def test_view_warns_when_not_loopback_and_when_the_port_moved(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
-        (["--depth", "/dev/zero", "--px-per-m", 300], "--depth /dev/zero: is not a regular file"),
+        (
+            ["--depth", "/dev/zero", "--px-per-m", 300],
+            "--depth /dev/zero: not a regular file (a device or pipe?), expected a depth image file",
+        ),
         (
             ["--intrinsics", "/dev/null"],
             "/dev/null: not a regular file (a device or pipe?), expected a camera intrinsics JSON (--intrinsics)",

@@ -7,6 +7,7 @@ NumPy / OpenCV and compared with what the reader returns.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -109,11 +110,32 @@ def test_folder_single_file_and_pose(rec):
         ({"pose": [[1, 0, 0, 0], [0, 2, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}, "rigid"),
         ({"pose": [[1, 0], [0, 1]]}, "4x4"),
         ({"depth_scale": float("inf")}, "depth_scale"),
+        # review 23 D3: a camera 1e308 m away, a principal point far outside the image
+        (
+            {"pose": [[1, 0, 0, 1e308], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]},
+            "pose: translation [1e+308, 0.0, 0.0] m is not allowed; expected each of x, y, z "
+            "within +-1000 m",
+        ),
+        ({"pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -1000.5], [0, 0, 0, 1]]}, "+-1000 m"),
+        ({"intrinsics": "{d}/K_cx.json"}, "cx 1e+308 is not allowed"),
+        # review 23 D9: the file-kind wording of every input reader, not "file not found"
+        ({"depth": "{d}/loop_a.png"}, "a broken symbolic link (or a link loop), expected a depth"),
+        ({"depth": "{d}/fifo.png"}, "not a regular file (a device or pipe?), expected a depth"),
+        (
+            {"depth": "{d}/depth_000.png", "rgb": "{d}/fifo.png"},
+            "sensor.rgb: "
+            + "{d}/fifo.png: not a regular file (a device or pipe?), expected a colour",
+        ),
     ],
 )
 def test_bad_options_are_config_errors(rec, kw, message):
     (rec / "K_frac.json").write_text(json.dumps({**K, "width": 32.5}))
     (rec / "K_nan.json").write_text(json.dumps(K).replace("40.0", "NaN", 1))
+    (rec / "K_cx.json").write_text(json.dumps({**K, "cx": 1e308}))
+    (rec / "loop_a.png").symlink_to("loop_b.png")
+    (rec / "loop_b.png").symlink_to("loop_a.png")
+    os.mkfifo(rec / "fifo.png")
+    message = message.format(d=rec)
     opts = {"type": "files", "depth": f"{rec}/depth_*", "intrinsics": f"{rec}/K.json"}
     opts.update({k: v.format(d=rec) if isinstance(v, str) else v for k, v in kw.items()})
     data = {

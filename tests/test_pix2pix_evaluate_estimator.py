@@ -358,3 +358,26 @@ def test_bad_estimator_values_are_refused_before_anything_runs(setup, plugin, ca
         assert code == 2 and "Traceback" not in out + err, err
         assert err.startswith("error: ") and err.count("\n") == 1 and want in err, err
         assert not (setup["root"] / "x").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "loop"])
+def test_a_meta_json_that_is_a_pipe_or_a_link_loop_is_not_missing(setup, tmp_path, capsys, kind):
+    """Review 23 D9: ``is_file()`` took a FIFO (or a link loop) for a missing meta.json and fell
+    back to dataset.json's intrinsics (rc 0); now it is the file-kind line of every reader."""
+    import os
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(setup["test"], data)
+    meta = sorted((data / "samples").iterdir())[1] / "meta.json"
+    meta.unlink()
+    if kind == "fifo":
+        os.mkfifo(meta)
+        want = "not a regular file (a device or pipe?), expected a sample metadata file"
+    else:
+        meta.symlink_to("meta.json")
+        want = "a broken symbolic link (or a link loop), expected a sample metadata file"
+    code, _, err = run_main(_cmd(data, tmp_path / "o", "--estimator", "constant"), capsys)
+    line = err.strip()
+    assert code == 2 and "\n" not in line and f"{meta}: {want}" in line, err
+    assert not (tmp_path / "o" / "stiffness_metrics.json").exists()

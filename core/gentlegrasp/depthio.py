@@ -36,7 +36,9 @@ __all__ = [
     "MAX_IMAGE_FILE_BYTES",
     "MAX_INTRINSICS_BYTES",
     "MAX_PIXELS",
+    "MAX_PRINCIPAL_PER_PX",
     "MAX_PX_PER_M",
+    "MIN_FOCAL_PER_PX",
     "check_intrinsics",
     "file_stat",
     "read_depth",
@@ -52,6 +54,12 @@ __all__ = [
 MAX_PIXELS = 8 * 1024 * 1024
 #: Largest focal length / image scale accepted (pixels, or pixels per metre).
 MAX_PX_PER_M = 1e9
+#: Smallest focal length accepted, per pixel of image width (fx) / height (fy): 1 / 1000, a
+#: field of view of 179.8 degrees; below it, projections blow up (fx = 1e-300 put points at 1e300 m).
+MIN_FOCAL_PER_PX = 1e-3
+#: Largest principal point offset accepted, per pixel of image width (cx) / height (cy): a
+#: crop of a larger sensor keeps its centre within a few image sizes.
+MAX_PRINCIPAL_PER_PX = 10.0
 #: An intrinsics JSON is six numbers; anything much larger is not one.
 MAX_INTRINSICS_BYTES = 64 * 1024
 #: File name endings the ``files`` sensor takes as depth images in a folder.
@@ -93,11 +101,12 @@ def _label(what: str, path: Path) -> str:
 
 
 def _head(path: Path, what: str, n: int = 64, expected: str = "file") -> bytes:
-    if not path.exists():
-        raise UserError(f"{_label(what, path)}: file not found")
-    if not path.is_file():
-        kind = "is a folder" if path.is_dir() else "is not a regular file (a device or pipe?)"
-        raise UserError(f"{_label(what, path)}: {kind}, expected a {expected}")
+    from .io import check_input_file
+
+    try:  # the file-kind wording of every input reader: missing, a broken link or link loop,
+        check_input_file(path, what=expected)  # a directory, a device or pipe
+    except UserError as e:
+        raise UserError(f"{what} {e}") from None
     try:
         with open(path, "rb") as f:
             return f.read(n)
@@ -670,8 +679,10 @@ _INTRINSICS_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
 
 def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
     """Schema of an intrinsics JSON: ``width`` / ``height`` whole numbers of pixels
-    (1 ... 1e6), ``fx`` / ``fy`` positive finite pixels, ``cx`` / ``cy`` finite pixels; no other
-    keys. Raises UserError naming the first bad key, its value and what is allowed."""
+    (1 ... 1e6); ``fx`` / ``fy`` pixels from :data:`MIN_FOCAL_PER_PX` x the width / height to
+    :data:`MAX_PX_PER_M`; ``cx`` / ``cy`` pixels within +-:data:`MAX_PRINCIPAL_PER_PX` x the width
+    / height; no other keys. Raises UserError naming the first bad key, its value and what is
+    allowed."""
     unknown = [k for k in data if k not in _INTRINSICS_KEYS]
     if unknown:
         raise UserError(
@@ -691,16 +702,24 @@ def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
                 raise UserError(
                     f"{where}: {k} {v!r} is not allowed; expected a whole number of pixels, 1 to 1000000"
                 )
-        elif k in ("fx", "fy"):
-            if not (number and math.isfinite(v) and 0 < v <= MAX_PX_PER_M):
-                raise UserError(
-                    f"{where}: {k} {v!r} is not allowed; expected a focal length in pixels, "
-                    f"above 0 and at most {MAX_PX_PER_M:g}"
-                )
-        elif not (number and math.isfinite(v)):
-            raise UserError(
-                f"{where}: {k} {v!r} is not allowed; expected a finite number of pixels"
-            )
+        else:  # fx / cx scale with the width, fy / cy with the height (checked above)
+            size_key = "width" if k in ("fx", "cx") else "height"
+            size = data[size_key]
+            if k in ("fx", "fy"):
+                lo = size * MIN_FOCAL_PER_PX
+                if not (number and math.isfinite(v) and lo <= v <= MAX_PX_PER_M):
+                    raise UserError(
+                        f"{where}: {k} {v!r} is not allowed; expected a focal length in pixels, "
+                        f"at least {size_key} x {MIN_FOCAL_PER_PX:g} = {lo:g} (a field of view "
+                        f"under 179.8 degrees) and at most {MAX_PX_PER_M:g}"
+                    )
+            else:
+                hi = size * MAX_PRINCIPAL_PER_PX
+                if not (number and math.isfinite(v) and abs(v) <= hi):
+                    raise UserError(
+                        f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
+                        f"in pixels, within +-{MAX_PRINCIPAL_PER_PX:g} x {size_key} = +-{hi:g}"
+                    )
         vals.append(v)
     w, h, fx, fy, cx, cy = vals
     return CameraIntrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy))
@@ -717,7 +736,10 @@ def read_intrinsics(path: str | Path, *, what: str = "--intrinsics") -> CameraIn
     path = Path(path)
     where = _label(what, path)
     data = load_json_file(
-        path, what=f"camera intrinsics JSON ({what})", max_bytes=MAX_INTRINSICS_BYTES
+        path,
+        what=f"camera intrinsics JSON ({what})",
+        max_bytes=MAX_INTRINSICS_BYTES,
+        unique_keys=True,
     )
     if not isinstance(data, dict):
         raise UserError(

@@ -1022,14 +1022,31 @@ def _human(n: int) -> str:
 
 
 def load_json_file(
-    path: str | Path, *, what: str = "JSON file", max_bytes: int = MAX_FILE_BYTES
+    path: str | Path,
+    *,
+    what: str = "JSON file",
+    max_bytes: int = MAX_FILE_BYTES,
+    unique_keys: bool = False,
 ) -> Any:
     """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth);
-    ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics)."""
+    ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics). With
+    ``unique_keys`` a key given twice in one object is refused, as YAML files' are (``json``
+    keeps the last one silently); off by default, since it slows the parse of large files."""
     p = str(path)
     text = read_text_file(path, what=what, max_bytes=max_bytes)
+
+    def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in items:
+            if k in out:
+                raise ConfigError(
+                    f"{p}: duplicate key {clip(repr(k))} in the {what}; each key may appear once"
+                )
+            out[k] = v
+        return out
+
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=pairs if unique_keys else None)
     except json.JSONDecodeError as exc:
         raise ConfigError(
             f"{p}: not valid JSON (truncated or corrupt?) at line {exc.lineno}, column "

@@ -175,14 +175,26 @@ def _expand(pattern: str, *, key: str) -> list[Path]:
         if not found:
             raise ValueError(f"{key}: the folder {pattern!r} holds no image file")
         return found
-    if not p.is_file():
+    if not os.path.lexists(p):
         raise ValueError(
             f"{key}: {pattern!r}: file not found (expected a file, a glob or a folder)"
         )
+    from ..errors import UserError
+    from ..io import check_input_file
+
+    try:  # a broken link or link loop, a device or pipe: the wording of every input reader
+        check_input_file(p, what="colour image file" if key == "rgb" else "depth image file")
+    except UserError as e:
+        raise ValueError(f"{key}: {e}") from None
     return [p]
 
 
 _RGB_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+#: Largest camera position accepted in a ``files`` sensor's ``pose`` (metres, per axis): a
+#: recording's camera is a few metres from its world origin; 1e308 made every point inf.
+MAX_POSE_TRANSLATION_M = 1e3
 
 
 class FilesConfig(StrictModel):
@@ -211,7 +223,8 @@ class FilesConfig(StrictModel):
     )
     pose: list[list[float]] | None = Field(
         default=None,
-        description="camera pose T_world_cam, a 4x4 rigid transform (default: identity)",
+        description="camera pose T_world_cam, a 4x4 rigid transform, translation within +-1000 m "
+        "(default: identity)",
     )
 
     @model_validator(mode="after")
@@ -241,6 +254,12 @@ class FilesConfig(StrictModel):
             if not (np.allclose(R.T @ R, np.eye(3), atol=1e-4) and np.allclose(T[3], [0, 0, 0, 1])):
                 raise ValueError(
                     "pose: expected a rigid transform (orthonormal rotation, last row 0 0 0 1)"
+                )
+            t = T[:3, 3]
+            if np.abs(t).max() > MAX_POSE_TRANSLATION_M:
+                raise ValueError(
+                    f"pose: translation {t.tolist()} m is not allowed; expected each of x, y, z "
+                    f"within +-{MAX_POSE_TRANSLATION_M:g} m"
                 )
         return self
 

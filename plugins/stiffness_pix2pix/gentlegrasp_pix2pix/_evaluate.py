@@ -261,17 +261,22 @@ def sample_frame(ds: Any, i: int) -> Frame:
     ``needs_ground_truth = True``); ``meta`` = the sample's ``meta.json`` plus its folder.
     The depth is not inpainted here (:func:`evaluate_estimator` does that, as the pipeline
     does). Raises ``ValueError`` naming the sample."""
-    import json
+    import os
 
-    from gentlegrasp.io import read_png
+    from gentlegrasp.errors import UserError
+    from gentlegrasp.io import load_json_file, read_png
     from gentlegrasp.types import CameraIntrinsics
 
     d = ds.dirs[i]
     meta_path = d / "meta.json"
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8")) if meta_path.is_file() else {}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{meta_path}: unreadable sample metadata ({e})") from None
+    try:  # missing = none (dataset.json's intrinsics); a pipe or a link loop is not missing
+        meta = (
+            load_json_file(meta_path, what="sample metadata file (meta.json)")
+            if os.path.lexists(meta_path)
+            else {}
+        )
+    except UserError as e:
+        raise ValueError(str(e)) from None
     meta = meta if isinstance(meta, dict) else {}
     intr = meta.get("intrinsics", ds.meta.get("intrinsics"))
     if not isinstance(intr, dict):
