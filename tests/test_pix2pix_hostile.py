@@ -5,6 +5,7 @@ leaves nothing behind (no run / output folder, an existing run untouched)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import pickle
 import subprocess
@@ -88,15 +89,21 @@ def assert_one_line_error(code: int, text: str, *needles: str) -> None:
 
 
 TRAIN_BAD = [
-    (["--lr", "nan"], "--lr: expected a finite number > 0, got 'nan'"),
+    (["--lr", "nan"], "--lr: expected a finite number > 0 and <= 1, got 'nan'"),
     (["--lr", "inf"], "--lr: expected a finite number > 0"),
     (["--lr", "-1e-4"], "--lr: expected a finite number > 0"),
     (["--lr", "0"], "--lr"),
-    (["--lambda-L1", "inf"], "--lambda-L1: expected a finite number >= 0, got 'inf'"),
+    (["--lambda-L1", "inf"], "--lambda-L1: expected a finite number 0-10000, got 'inf'"),
     (["--lambda-L1", "-1"], "--lambda-L1"),
-    (["--l1-item-weight", "0.5"], "--l1-item-weight: expected a finite number >= 1, got '0.5'"),
-    (["--l1-item-weight", "nan"], "--l1-item-weight: expected a finite number >= 1, got 'nan'"),
-    (["--l1-item-weight", "inf"], "--l1-item-weight: expected a finite number >= 1"),
+    (["--l1-item-weight", "0.5"], "--l1-item-weight: expected a finite number 1-1000, got '0.5'"),
+    (["--l1-item-weight", "nan"], "--l1-item-weight: expected a finite number 1-1000, got 'nan'"),
+    (["--l1-item-weight", "inf"], "--l1-item-weight: expected a finite number 1-1000"),
+    # review 23 D5: 1e308 passed and failed after the first step (exit 1 for the item weight)
+    (["--l1-item-weight", "1e308"], "--l1-item-weight: expected a finite number 1-1000"),
+    (["--l1-item-weight", "1001"], "--l1-item-weight: expected a finite number 1-1000"),
+    (["--lambda-L1", "1e308"], "--lambda-L1: expected a finite number 0-10000, got '1e308'"),
+    (["--lr", "1e308"], "--lr: expected a finite number > 0 and <= 1, got '1e308'"),
+    (["--lr", "1.5"], "--lr: expected a finite number > 0 and <= 1"),
     (["--beta1", "1.5"], "beta1"),
     (["--epochs", "0"], "--epochs: expected an integer >= 1, got '0'"),
     (["--epochs", "two"], "--epochs: expected an integer"),
@@ -161,6 +168,23 @@ def test_resume_with_damaged_state_leaves_run_untouched(
     assert _tree(run) == before
 
 
+def _relabel_dtype(src: Path, dst: Path, key: str, dtype: str) -> Path:
+    """``src`` with tensor ``key``'s dtype in the safetensors header set to ``dtype`` (the same
+    bytes and shape: I32 for F32 reads the float bits as integers), written with json and
+    struct alone, not the code under test."""
+    import struct
+
+    raw = src.read_bytes()
+    n = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8 : 8 + n])
+    assert header[key]["dtype"] == "F32"
+    header[key]["dtype"] = dtype
+    text = json.dumps(header, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 8)
+    dst.write_bytes(struct.pack("<Q", len(text)) + text + raw[8 + n :])
+    return dst
+
+
 def _write_raw_checkpoint(path: Path, tensors: dict[str, torch.Tensor], info: str) -> Path:
     """A safetensors file written without the code under test (safetensors' own writer)."""
     meta = {"format": "gentlegrasp.pix2stiffness/1", "kind": "model", "info": info}
@@ -192,7 +216,27 @@ def bad_checkpoints(setup: dict[str, Path]) -> dict[str, tuple[Path, str]]:
     pkl.write_bytes(pickle.dumps({"G.model.model.0.weight": [1.0, 2.0]}))
     other = root / "other.safetensors"
     other.write_bytes(st_save({"x": torch.zeros(2)}, metadata={"format": "someone/else"}))
+    info_d = ck.info
+    ngf_neg = {**info_d, "model": {**info_d["model"], "ngf": -4}}
+    median_nan = {**info_d, "trained": {**info_d["trained"], "item_stiffness_median": math.nan}}
     return {
+        # review 23 D2: integers in a float tensor's place were cast and loaded without a word
+        "dtype_i32": (
+            _relabel_dtype(good, root / "i32.safetensors", key, "I32"),
+            f"i32.safetensors: tensor {key}: dtype I32, expected F32/F16/BF16",
+        ),
+        # review 23 D10: pydantic's text with a URL; now the key, the value and the range
+        "ngf_neg": (
+            _write_raw_checkpoint(root / "ngf_neg.safetensors", g, json.dumps(ngf_neg)),
+            "ngf_neg.safetensors: invalid checkpoint metadata: info.model.ngf: Input should be "
+            "greater than or equal to 1 (got -4)",
+        ),
+        # review 23 D4: a NaN median reached stiffness_metrics.json as a bare NaN
+        "median_nan": (
+            _write_raw_checkpoint(root / "median_nan.safetensors", g, json.dumps(median_nan)),
+            "median_nan.safetensors: invalid checkpoint metadata: "
+            "info.trained.item_stiffness_median: expected null or a number 0-1",
+        ),
         "folder": (root / "folder", "folder/model.safetensors: checkpoint not found"),
         "missing": (root / "nope.safetensors", "nope.safetensors: checkpoint not found"),
         "truncated": (trunc, "trunc.safetensors: not a readable safetensors checkpoint"),
@@ -227,6 +271,9 @@ def bad_checkpoints(setup: dict[str, Path]) -> dict[str, tuple[Path, str]]:
 
 
 CASES = [
+    "dtype_i32",
+    "ngf_neg",
+    "median_nan",
     "folder",
     "missing",
     "truncated",
@@ -254,6 +301,7 @@ def test_evaluate_bad_checkpoints(
     args = ["evaluate", "stiffness", "--data", str(setup["data"]), "--checkpoint", str(path)]
     code, text = run_cli([*args, "--out", str(out), "--device", "cpu"])
     assert_one_line_error(code, text, needle)
+    assert "pydantic" not in text and "validation error" not in text
     assert not out.exists()
     # the Python API raises ValueError with the same message (the estimator factory too)
     with pytest.raises(ValueError, match="checkpoint|metadata|tensor"):
@@ -304,12 +352,21 @@ def test_real_process_prints_one_line(setup: dict[str, Path], tmp_path: Path) ->
     )
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        "error: --lambda-L1: expected a finite number >= 0, got 'inf'"
+        "error: --lambda-L1: expected a finite number 0-10000, got 'inf'"
     ]
     assert not out.exists()
 
 
-VALIDATE_CASES = ["folder", "missing", "truncated", "junk", "pickle", "foreign"]
+VALIDATE_CASES = [
+    "folder",
+    "missing",
+    "truncated",
+    "junk",
+    "pickle",
+    "foreign",
+    "ngf_neg",
+    "median_nan",
+]
 
 
 @pytest.mark.parametrize("case", [*VALIDATE_CASES, "empty"])
@@ -393,3 +450,61 @@ def test_train_reports_bad_data_and_options_before_importing_torch(
     proc = refused_before_torch(args)
     needle = "dataset.json: missing" if bad == "data" else "beta1"
     assert proc.stderr.startswith("error: ") and needle in proc.stderr, proc.stderr
+
+
+def _copy_dataset(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+@pytest.mark.parametrize(
+    ("file", "damage", "rows", "needle"),
+    [
+        # the last sample cut short: found before any sample is scored (review 23 D6a)
+        ("stiffness.png", "truncate", [], "stiffness.png: truncated PNG (no IEND chunk"),
+        # the 8-byte PNG signature alone: one line, no OpenCV WARN / ERROR lines (D6b)
+        ("depth_noisy.png", "signature", [], "depth_noisy.png: not a PNG file"),
+        ("stiffness.png", "signature", [], "stiffness.png: not a PNG file"),
+        ("rgb.png", "signature", ["--estimator", "constant"], "rgb.png: not a PNG file"),
+        ("depth.png", "signature", ["--estimator", "constant"], "depth.png: not a PNG file"),
+    ],
+)
+def test_evaluate_prescans_sample_files_before_torch(
+    setup: dict[str, Path], tmp_path: Path, file: str, damage: str, rows: list[str], needle: str
+) -> None:
+    """`evaluate stiffness` checks every used sample's PNGs from their headers before a model
+    is loaded, as `train` does; before, it failed only when it reached the sample (after the
+    others were scored), and a signature-only PNG printed OpenCV's WARN and ERROR lines."""
+    data = _copy_dataset(setup["data"], tmp_path / "data")
+    last = sorted(p for p in (data / "samples").iterdir())[-1]
+    assert (last / file).is_file()
+    raw = (last / file).read_bytes()
+    (last / file).write_bytes(raw[:8] if damage == "signature" else raw[: len(raw) // 2])
+    rows = rows or ["--checkpoint", str(setup["run"])]
+    out = tmp_path / "ev"
+    proc = refused_before_torch(
+        ["evaluate", "stiffness", "--data", str(data), *rows, "--out", str(out)]
+    )
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], proc.stderr
+    assert str(last) in lines[0]
+    assert not out.exists()
+
+
+def test_evaluate_writes_strict_json(
+    setup: dict[str, Path], run_cli: Callable[[list[str]], tuple[int, str]], tmp_path: Path
+) -> None:
+    """stiffness_metrics.json parses with a reader that refuses NaN / Infinity (review 23 D4)."""
+    out = tmp_path / "ev"
+    args = ["evaluate", "stiffness", "--data", str(setup["data"]), "--checkpoint"]
+    main([*args, str(setup["run"]), "--out", str(out), "--device", "cpu"])  # run_cli's group
+
+    def refuse(tok: str) -> None:
+        raise ValueError(f"non-finite {tok} in stiffness_metrics.json")
+
+    doc = json.loads((out / "stiffness_metrics.json").read_text(), parse_constant=refuse)
+    assert doc["item_median"]["value"] is not None
+    for f in (setup["run"] / "model.json", setup["run"] / "config.json"):
+        json.loads(f.read_text(), parse_constant=refuse)

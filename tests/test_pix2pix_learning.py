@@ -86,7 +86,10 @@ def test_nonfinite_loss_stops_a_new_run_and_removes_it(tmp_path: Path) -> None:
     data = write_dataset(tmp_path / "data", n=3)
     out = tmp_path / "run"
     with pytest.raises(train_mod.NonFiniteLossError, match=r"step 1 .*G_L1 = inf.*removed"):
-        train(data, out, tiny_config(lambda_L1=1e39), device="cpu", progress=False)
+        # lambda_L1 is bounded (1e4) since review 23; a config past the bound (unvalidated)
+        # still reaches the loss check, the guard for a run that diverges within the bounds
+        cfg = tiny_config().model_copy(update={"lambda_L1": 1e39})
+        train(data, out, cfg, device="cpu", progress=False)
     assert not out.exists()
 
 

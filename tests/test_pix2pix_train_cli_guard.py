@@ -150,6 +150,15 @@ BAD_CONFIGS = [
     ("l1_item_weight: .nan", "l1_item_weight: Input should be a finite number"),
     ("l1_item_weight: .inf", "l1_item_weight: Input should be a finite number"),
     ("l1_item_weight: true", "l1_item_weight: expected a number, got the boolean true"),
+    # review 23 D5: no upper bound let 1e308 reach the float32 loss (exit 1, a run folder left)
+    ("lambda_L1: 1.0e+308", "lambda_L1: Input should be less than or equal to 10000"),
+    ("l1_item_weight: 1.0e+308", "l1_item_weight: Input should be less than or equal to 1000"),
+    ("lr: 2", "lr: Input should be less than or equal to 1"),
+    ("model: {init_gain: 5}", "model.init_gain: Input should be less than or equal to 1"),
+    (
+        "model: {preprocess: {depth_far: 1.0e+308}}",
+        "depth_far: Input should be less than or equal to 100",
+    ),
     ("model: {ngf: false}", "model.ngf: expected an integer, got the boolean false"),
     ("model: {preset: paper}", "--preset tiny conflicts with"),
     ("model: {preset: [1]}", "model.preset: expected a preset name"),

@@ -25,12 +25,14 @@ from typing import Any
 
 import torch
 
-from ._config import ModelConfig
+from ._config import ModelConfig, checked_model_config, parse_checkpoint_info
 
 __all__ = [
     "CHECKPOINT_FORMAT",
     "MAX_ABS_WEIGHT",
+    "FLOAT_DTYPES",
     "Checkpoint",
+    "check_dtype",
     "check_finite_tensors",
     "load_checkpoint",
     "resolve_checkpoint_path",
@@ -56,12 +58,7 @@ class Checkpoint:
 
     @property
     def model_config(self) -> ModelConfig:
-        try:
-            return ModelConfig.model_validate(self.info["model"])
-        except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(
-                f"{self.path}: invalid model config in checkpoint metadata: {e}"
-            ) from None
+        return checked_model_config(self.info, self.path)
 
     def group(self, prefix: str) -> dict[str, torch.Tensor]:
         """Tensors whose names start with ``prefix + '.'``, with the prefix removed."""
@@ -100,9 +97,18 @@ def save_checkpoint(
     path = Path(path)
     if path.suffix != ".safetensors":
         raise ValueError(f"{path}: checkpoint file name must end in .safetensors")
+    from gentlegrasp.types import json_problem
+
     info = _jsonable(info)
+    problem = json_problem(info, "info")
+    if problem is not None:  # strict JSON only: a bare NaN is refused by JSON readers
+        raise ValueError(f"{path}: checkpoint not written: {problem}")
     clean = {k: v.detach().to("cpu").contiguous().clone() for k, v in tensors.items()}
-    meta = {"format": CHECKPOINT_FORMAT, "kind": kind, "info": json.dumps(info, sort_keys=True)}
+    meta = {
+        "format": CHECKPOINT_FORMAT,
+        "kind": kind,
+        "info": json.dumps(info, sort_keys=True, allow_nan=False),
+    }
     data = save(clean, metadata=meta)
     atomic_write_bytes(path, data)
     side = {
@@ -112,7 +118,10 @@ def save_checkpoint(
         "bytes": len(data),
         **info,
     }
-    atomic_write_text(path.with_suffix(".json"), json.dumps(side, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(
+        path.with_suffix(".json"),
+        json.dumps(side, indent=1, sort_keys=True, allow_nan=False) + "\n",
+    )
     return path
 
 
@@ -141,24 +150,9 @@ def load_checkpoint(
     kind = meta.get("kind", "")
     if kind not in kinds:
         raise ValueError(f"{p}: checkpoint kind {kind!r}, expected one of {', '.join(kinds)}")
-    try:
-        info = json.loads(meta.get("info", ""))
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{p}: corrupt checkpoint metadata ({e})") from None
-    if not isinstance(info, dict):
-        raise ValueError(
-            f"{p}: corrupt checkpoint metadata: 'info' must be a JSON object, "
-            f"got {type(info).__name__}"
-        )
-    if not isinstance(info.get("model"), dict):
-        raise ValueError(
-            f"{p}: corrupt checkpoint metadata: 'info.model' must be a JSON object, "
-            f"got {type(info.get('model')).__name__}"
-        )
+    info = parse_checkpoint_info(meta.get("info"), p)  # the error names the file and key
     check_finite_tensors(tensors, source=p)
-    ck = Checkpoint(p, kind, info, tensors)
-    ck.model_config  # noqa: B018 - validate early, error names the file
-    return ck
+    return Checkpoint(p, kind, info, tensors)
 
 
 def check_finite_tensors(
@@ -188,9 +182,16 @@ def check_finite_tensors(
 
 
 def load_state_into(
-    module: torch.nn.Module, state: dict[str, torch.Tensor], *, source: Path, what: str
+    module: torch.nn.Module,
+    state: dict[str, torch.Tensor],
+    *,
+    source: Path,
+    what: str,
+    prefix: str = "",
 ) -> None:
-    """``module.load_state_dict(state)`` with a readable error on any key or shape mismatch."""
+    """``module.load_state_dict(state)`` with a readable error on any key, shape or dtype
+    mismatch (see :func:`check_dtype`); ``prefix`` (``"G."``) names the tensors as the file
+    does."""
     own = module.state_dict()
     missing = [k for k in own if k not in state]
     unexpected = [k for k in state if k not in own]
@@ -199,6 +200,9 @@ def load_state_into(
         for k, v in own.items()
         if k in state and tuple(state[k].shape) != tuple(v.shape)
     ]
+    if not (missing or unexpected or shapes):
+        for k, v in own.items():  # before load_state_dict casts it (I32 read as F32: review 23)
+            check_dtype(f"{prefix}{k}", state[k], v.dtype, source=source)
     if missing or unexpected or shapes:
         parts = []
         if shapes:
@@ -215,6 +219,46 @@ def load_state_into(
         )
     cast = {k: v.to(dtype=own[k].dtype) for k, v in state.items()}
     module.load_state_dict(cast, strict=True)
+
+
+#: Safetensors' names of the dtypes (the file header's spelling).
+_DTYPE_NAMES = {
+    "float32": "F32",
+    "float16": "F16",
+    "bfloat16": "BF16",
+    "float64": "F64",
+    "int64": "I64",
+    "int32": "I32",
+    "int16": "I16",
+    "int8": "I8",
+    "uint8": "U8",
+    "bool": "BOOL",
+}
+
+#: What a floating tensor of a network may be stored as (cast to the network's on load:
+#: ``--export-dtype float16`` writes F16).
+FLOAT_DTYPES = ("F32", "F16", "BF16")
+
+
+def dtype_name(dtype: torch.dtype) -> str:
+    """``torch.float32`` -> ``F32``, as a safetensors header spells it."""
+    name = str(dtype).removeprefix("torch.")
+    return _DTYPE_NAMES.get(name, name.upper())
+
+
+def check_dtype(name: str, t: torch.Tensor, want: torch.dtype, *, source: Path) -> None:
+    """Refuse tensor ``name`` of a checkpoint whose dtype is not what the network's ``want``
+    allows: a floating parameter / statistic takes F32, F16 or BF16 (values cast on load), any
+    other (BatchNorm's I64 ``num_batches_tracked``) exactly ``want``. Integers relabelled as
+    floats' bytes, or the reverse, loaded silently before (``load_state_dict`` casts): a
+    saturated stiffness map."""
+    got = dtype_name(t.dtype)
+    allowed = FLOAT_DTYPES if want.is_floating_point else (dtype_name(want),)
+    if got not in allowed:
+        raise ValueError(
+            f"{source}: tensor {name}: dtype {got}, expected {'/'.join(allowed)} "
+            "(a damaged or foreign checkpoint)"
+        )
 
 
 def optimizer_tensors(opt: torch.optim.Optimizer, prefix: str) -> dict[str, torch.Tensor]:
@@ -249,6 +293,8 @@ def load_optimizer_tensors(
     params = [p for g in opt.param_groups for p in g["params"]]
     for idx, st in state.items():
         for slot in ("exp_avg", "exp_avg_sq"):
+            if slot in st:
+                check_dtype(f"{what}.{idx}.{slot}", st[slot], params[idx].dtype, source=source)
             if slot in st and st[slot].shape != params[idx].shape:
                 raise ValueError(
                     f"{source}: {what} state {idx}.{slot} has shape {tuple(st[slot].shape)}, "

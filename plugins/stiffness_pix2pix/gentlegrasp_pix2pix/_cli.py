@@ -13,7 +13,7 @@ import click
 from gentlegrasp.errors import UserError
 from gentlegrasp.io import is_temporary
 
-from ._config import MAX_THREADS, PRESETS
+from ._config import MAX_L1_ITEM_WEIGHT, MAX_LAMBDA_L1, MAX_LR, MAX_THREADS, PRESETS
 
 DEFAULT_PRESET = "cpu"
 
@@ -43,6 +43,8 @@ def _number(
             what += f" {lo:g}-{hi:g}"
         elif lo is not None:
             what += f" {'>' if lo_open else '>='} {lo:g}"
+            if hi is not None:
+                what += f" and <= {hi:g}"
         try:
             v = kind(value)
         except (TypeError, ValueError):
@@ -60,9 +62,11 @@ def _int_opt(*decls: str, lo: int | None = None, hi: int | None = None, **kw: An
     return click.option(*decls, type=str, metavar="N", callback=_number(int, lo=lo, hi=hi), **kw)
 
 
-def _float_opt(*decls: str, lo: float | None = None, lo_open: bool = False, **kw: Any) -> Any:
+def _float_opt(
+    *decls: str, lo: float | None = None, lo_open: bool = False, hi: float | None = None, **kw: Any
+) -> Any:
     return click.option(
-        *decls, type=str, metavar="X", callback=_number(float, lo=lo, lo_open=lo_open), **kw
+        *decls, type=str, metavar="X", callback=_number(float, lo=lo, lo_open=lo_open, hi=hi), **kw
     )
 
 
@@ -361,11 +365,7 @@ def _read_train_state(state: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         _, meta = read_checkpoint_header(state)
         if meta.get("kind") != "train_state":
             raise ValueError(f"{state}: checkpoint kind {meta.get('kind')!r}, expected train_state")
-        try:
-            info = json.loads(meta.get("info", ""))
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{state}: corrupt checkpoint metadata ({e})") from None
-        return saved_train_state(info, state)
+        return saved_train_state(json.loads(meta["info"]), state)  # parsed and checked
     except ValueError as e:
         raise UserError(str(e)) from None
 
@@ -374,12 +374,12 @@ def _check_resume(
     state: Path, saved: Any, st: dict[str, Any], cfg: Any, ds: Any, out: Path
 ) -> None:
     """What :func:`train` would refuse on resume, checked before torch is imported."""
-    from ._config import TrainConfig, config_differences
+    from ._config import checked_train_config, config_differences
 
     try:
-        saved_cfg = TrainConfig.model_validate(saved)
+        saved_cfg = checked_train_config(saved, state)
     except ValueError as e:
-        raise UserError(f"{state}: invalid training config in checkpoint: {e}") from None
+        raise UserError(str(e)) from None
     diffs = config_differences(saved_cfg, cfg)
     if diffs:
         raise UserError(
@@ -453,14 +453,17 @@ def _check_resume(
 @click.option("--norm", type=click.Choice(["batch", "instance", "none"]))
 @click.option("--dropout/--no-dropout", "use_dropout", default=None)
 @click.option("--gan-mode", type=click.Choice(["vanilla", "lsgan"]))
-@_float_opt("--lambda-L1", "lambda_L1", lo=0, help="weight of the L1 term [100]")
+@_float_opt(
+    "--lambda-L1", "lambda_L1", lo=0, hi=MAX_LAMBDA_L1, help="weight of the L1 term, 0-1e4 [100]"
+)
 @_float_opt(
     "--l1-item-weight",
     "l1_item_weight",
     lo=1,
-    help="factor on the L1 of ground-truth item pixels, >= 1 (the background keeps weight 1) [1]",
+    hi=MAX_L1_ITEM_WEIGHT,
+    help="factor on the L1 of ground-truth item pixels, 1-1000 (the background keeps weight 1) [1]",
 )
-@_float_opt("--lr", lo=0, lo_open=True, help="Adam learning rate [2e-4]")
+@_float_opt("--lr", lo=0, lo_open=True, hi=MAX_LR, help="Adam learning rate, at most 1 [2e-4]")
 @_float_opt("--beta1", lo=0, help="Adam beta1, below 1 [0.5]")
 @click.option("--depth-source", type=click.Choice(["auto", "noisy", "ideal"]))
 @click.option("--augment/--no-augment", default=None, help="training augmentation [on]")
@@ -830,14 +833,18 @@ def _evaluate_stiffness(
 
     from gentlegrasp.io import atomic_write_text
     from gentlegrasp.truth import oracle_label
+    from gentlegrasp.types import json_problem
 
-    from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE, check_checkpoint_header
+    from ._config import ModelConfig, checked_model_config
+    from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE, read_checkpoint_header
     from ._evaluate import (
         PAPER_TABLE1,
+        check_sample_files,
         evaluate_baselines,
         evaluate_checkpoint,
         evaluate_estimator,
         item_median_from_data,
+        trained_depth_source,
     )
 
     if batch_size > MAX_BATCH_SIZE:  # the estimator's limit, named here with its option
@@ -849,13 +856,25 @@ def _evaluate_stiffness(
     stages = [parse_stage(v, "stiffness_estimators", reg, option="--estimator") for v in estimators]
     check_labels("--estimator", stages)
     paths = list(checkpoints) or ([] if stages else [DEFAULT_CHECKPOINT])
+    infos = []
     for ck in paths:  # every header before the first row runs (no torch; the tensors: on load)
-        _check_option_value("--checkpoint", ck, check_checkpoint_header)
+        meta = _check_option_value("--checkpoint", ck, read_checkpoint_header)[1]
+        infos.append(json.loads(meta["info"]))  # parsed and checked by the header's reader
     median, source = None, None
     if train_data is not None:  # its dataset.json, samples and median before any row runs
         _check_option_value("--train-data", train_data, _check_folder)
         median = _check_option_value("--train-data", train_data, item_median_from_data)
         source = f"median of --train-data {train_data}"
+    # every row's sample files from their headers, as `train` does, before torch is imported
+    for info in infos:
+        src = trained_depth_source(info, depth_source)
+        cfg = checked_model_config(info, "")
+        check_sample_files(data, cfg, depth_source=src, max_samples=max_samples)
+    if stages:
+        src = depth_source or "auto"
+        check_sample_files(
+            data, ModelConfig(), depth_source=src, max_samples=max_samples, reads="frame"
+        )
     if threads is not None:
         import torch
 
@@ -959,7 +978,10 @@ def _evaluate_stiffness(
         "item_median": {"value": median, "source": source},
     }
     path = out / METRICS_FILE
-    atomic_write_text(path, json.dumps(payload, indent=1) + "\n")
+    problem = json_problem(payload, METRICS_FILE)  # strict JSON: no bare NaN in the file
+    if problem is not None:
+        raise UserError(f"{path}: not written: {problem} (the table above is the result)")
+    atomic_write_text(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
     click.echo(f"wrote {path}")
 
 

@@ -35,6 +35,24 @@ MAX_THREADS = 256
 #: otherwise pass ``ge=0`` and make every weight non-finite after one step).
 _FINITE = ConfigDict(allow_inf_nan=False)
 
+# Upper bounds of the float options that have no natural one (review 23 D5: `--l1-item-weight
+# 1e308` ended in torch's "value cannot be converted to type float without overflow", exit 1,
+# `--lambda-L1 1e308` / `--lr 1e308` in a non-finite loss after the first step). G's L1 term is
+# a mean of w * |G(x) - s| with |G(x) - s| <= 2 on the [-1, 1] scale, so it is at most
+# 2 * MAX_LAMBDA_L1 * MAX_L1_ITEM_WEIGHT = 2e7 and its gradients' squares (Adam's second moment)
+# stay far below float32's 3.4e38; Adam moves a weight by about lr per step, so lr <= 1 keeps
+# the first steps' weights finite (a run that diverges later is stopped by the loss check).
+#: Largest ``lambda_L1`` (the reference uses 100).
+MAX_LAMBDA_L1 = 1e4
+#: Largest ``l1_item_weight`` (the tables use 4 and 10).
+MAX_L1_ITEM_WEIGHT = 1e3
+#: Largest Adam learning rate ``lr`` (the reference uses 2e-4).
+MAX_LR = 1.0
+#: Largest ``init_gain`` (the reference's normal init uses 0.02, xavier / orthogonal 1).
+MAX_INIT_GAIN = 1.0
+#: Largest ``depth_near`` / ``depth_far`` in metres (float32 depth beyond ~3e38 is inf).
+MAX_DEPTH_M = 100.0
+
 
 class PreprocessOptions(StrictModel):
     """Depth preprocessing (paper §5), applied identically in training and inference.
@@ -58,8 +76,12 @@ class PreprocessOptions(StrictModel):
     height_range: float = Field(
         default=0.3, gt=0.0, le=2.0, description="m, for contrast_mode height"
     )
-    depth_near: float = Field(default=0.2, ge=0.0, description="m, used when contrast is off")
-    depth_far: float = Field(default=1.0, gt=0.0, description="m, used when contrast is off")
+    depth_near: float = Field(
+        default=0.2, ge=0.0, le=MAX_DEPTH_M, description="m, used when contrast is off"
+    )
+    depth_far: float = Field(
+        default=1.0, gt=0.0, le=MAX_DEPTH_M, description="m, used when contrast is off"
+    )
 
     @model_validator(mode="after")
     def _check_range(self) -> PreprocessOptions:
@@ -94,7 +116,7 @@ class ModelConfig(StrictModel):
         "(reference); all: in every decoder block except the outermost (paper's wording)",
     )
     init_type: Literal["normal", "xavier", "kaiming", "orthogonal"] = "normal"
-    init_gain: float = Field(default=0.02, gt=0.0)
+    init_gain: float = Field(default=0.02, gt=0.0, le=MAX_INIT_GAIN)
     preprocess: PreprocessOptions = Field(default_factory=PreprocessOptions)
 
     @property
@@ -213,15 +235,16 @@ class TrainConfig(StrictModel):
 
     model: ModelConfig = Field(default_factory=ModelConfig)
     gan_mode: Literal["vanilla", "lsgan"] = "vanilla"
-    lambda_L1: float = Field(default=100.0, ge=0.0)
+    lambda_L1: float = Field(default=100.0, ge=0.0, le=MAX_LAMBDA_L1)
     l1_item_weight: float = Field(
         default=1.0,
         ge=1.0,
+        le=MAX_L1_ITEM_WEIGHT,
         description="factor on the L1 term of ground-truth item pixels (target stiffness > 0); "
         "the loss stays the mean over all pixels, so the background term keeps its scale; "
         "1 = the plain L1 of pix2pix",
     )
-    lr: float = Field(default=2e-4, gt=0.0)
+    lr: float = Field(default=2e-4, gt=0.0, le=MAX_LR)
     beta1: float = Field(default=0.5, ge=0.0, lt=1.0)
     beta2: float = Field(default=0.999, ge=0.0, lt=1.0)
     n_epochs: int = Field(default=100, ge=0, description="epochs at the initial learning rate")
@@ -304,3 +327,77 @@ def saved_train_state(info: Any, path: Any) -> tuple[dict[str, Any], dict[str, A
             "n_samples and an rng object"
         )
     return train_info, st
+
+
+def checked_model_config(info: Any, path: Any) -> ModelConfig:
+    """The :class:`ModelConfig` of a checkpoint's metadata ``info`` (a dict), after checking the
+    metadata that loading and ``evaluate`` read: ``info.model`` (each option's range), and
+    ``info.trained.item_stiffness_median`` when present (null, or a number in [0, 1]: a NaN
+    there made ``stiffness_metrics.json`` invalid JSON, review 23 D4). Raises ``ValueError``,
+    one line naming ``path``, the key, the value and what is allowed (review 23 D10: it was
+    pydantic's multi-line text with a URL)."""
+    import math
+
+    from pydantic import ValidationError
+
+    from gentlegrasp.validation import format_validation_error, short_repr
+
+    model = info.get("model") if isinstance(info, dict) else None
+    if not isinstance(model, dict):
+        raise ValueError(
+            f"{path}: corrupt checkpoint metadata: 'info.model' must be a JSON object, "
+            f"got {type(model).__name__}"
+        )
+    try:
+        cfg = ModelConfig.model_validate(model)
+    except ValidationError as e:
+        msg = format_validation_error(e, ModelConfig, where="info.model")
+        raise ValueError(f"{path}: invalid checkpoint metadata: {msg}") from None
+    trained = info.get("trained")
+    if isinstance(trained, dict) and "item_stiffness_median" in trained:
+        v = trained["item_stiffness_median"]
+        ok = v is None or (
+            isinstance(v, (int, float))
+            and not isinstance(v, bool)
+            and math.isfinite(v)
+            and 0.0 <= v <= 1.0
+        )
+        if not ok:
+            raise ValueError(
+                f"{path}: invalid checkpoint metadata: info.trained.item_stiffness_median: "
+                "expected null or a number 0-1 (the training set's median item stiffness), "
+                f"got {short_repr(v)}"
+            )
+    return cfg
+
+
+def checked_train_config(train_info: Any, path: Any) -> TrainConfig:
+    """The :class:`TrainConfig` a training state's ``info.train`` holds; one ``ValueError`` line
+    naming ``path``, the key, the value and what is allowed otherwise."""
+    from pydantic import ValidationError
+
+    from gentlegrasp.validation import format_validation_error
+
+    try:
+        return TrainConfig.model_validate(train_info)
+    except ValidationError as e:
+        msg = format_validation_error(e, TrainConfig, where="info.train")
+        raise ValueError(f"{path}: invalid training config in checkpoint: {msg}") from None
+
+
+def parse_checkpoint_info(raw: Any, path: Any) -> dict[str, Any]:
+    """A checkpoint header's ``info`` string as a dict, its model config checked
+    (:func:`checked_model_config`); ``ValueError`` naming ``path`` otherwise."""
+    import json
+
+    try:
+        info = json.loads(raw if isinstance(raw, str) else "")
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: corrupt checkpoint metadata ({e})") from None
+    if not isinstance(info, dict):
+        raise ValueError(
+            f"{path}: corrupt checkpoint metadata: 'info' must be a JSON object, "
+            f"got {type(info).__name__}"
+        )
+    checked_model_config(info, path)
+    return info

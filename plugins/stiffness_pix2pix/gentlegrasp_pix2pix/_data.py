@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -283,17 +283,23 @@ class StiffnessDataset:
     def __len__(self) -> int:
         return len(self.dirs)
 
-    def check_files(self) -> None:
+    def check_files(self, reads: Literal["model", "frame", "target"] = "model") -> None:
         """Check every used sample's PNGs from their headers (see :func:`png_header`), and
         that its depth / RGB image has the size of its stiffness.png: a bad file is reported
-        before training starts, in about a millisecond per sample."""
+        before training or an evaluation starts, in about a millisecond per sample (nothing
+        decoded, so OpenCV prints nothing either). ``reads``: the files read for the model's
+        input (``cfg.input``: the ``depth_source`` PNG and / or rgb.png), for a Frame
+        (``evaluate stiffness --estimator``: rgb.png, the ``depth_source`` PNG, and depth.png
+        where it is there) or for the target alone; stiffness.png always."""
         for d in self.dirs:
             w, h = png_header(d / "stiffness.png", dtype=np.uint8, channels=1)
             others = []
-            if self.uses_depth:
+            if reads == "frame" or (reads == "model" and self.uses_depth):
                 others.append((self.depth_file, np.uint16, 1))
-            if self.uses_rgb:
+            if reads == "frame" or (reads == "model" and self.uses_rgb):
                 others.append(("rgb.png", np.uint8, 3))
+            if reads == "frame" and self.depth_file != "depth.png" and (d / "depth.png").exists():
+                others.append(("depth.png", np.uint16, 1))
             for name, dtype, ch in others:
                 ow, oh = png_header(d / name, dtype=dtype, channels=ch)
                 if (ow, oh) != (w, h):

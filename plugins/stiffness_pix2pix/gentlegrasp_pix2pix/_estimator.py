@@ -17,7 +17,7 @@ from pydantic import Field, field_validator
 from gentlegrasp.config import StrictModel
 from gentlegrasp.types import Frame, StiffnessMap
 
-from ._config import MAX_THREADS, ModelConfig
+from ._config import MAX_THREADS, ModelConfig, parse_checkpoint_info
 
 if TYPE_CHECKING:
     import torch
@@ -84,7 +84,9 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
     pix2stiffness checkpoint: a ``.safetensors`` file (or a run folder holding
     ``model.safetensors``) whose header says format ``gentlegrasp.pix2stiffness/1``.
 
-    Returns the resolved file and the header's ``__metadata__``; raises ``ValueError`` naming the path and what is expected, so
+    Returns the resolved file and the header's ``__metadata__`` (its ``info`` checked by
+    :func:`._config.parse_checkpoint_info`); raises ``ValueError`` naming the path and what is
+    expected, so
     ``gentlegrasp validate`` catches what loading would refuse later. The tensors themselves
     (finite, in bounds) are checked when the estimator loads them.
     """
@@ -137,6 +139,7 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
             f"{p}: not a pix2stiffness checkpoint (metadata format {fmt!r}, expected "
             "'gentlegrasp.pix2stiffness/1')"
         )
+    parse_checkpoint_info(meta.get("info"), p)  # what loading refuses in the metadata
     return p, meta
 
 
@@ -238,7 +241,7 @@ class Pix2StiffnessEstimator:
         if self.config.threads is not None:
             torch.set_num_threads(self.config.threads)
         G = define_G(self.model_config, init=False)
-        load_state_into(G, ck.group("G"), source=ck.path, what="generator")
+        load_state_into(G, ck.group("G"), source=ck.path, what="generator", prefix="G.")
         G = _fold_batchnorm(G.to(self.device).eval())
         self._cpu = self.device.type == "cpu"
         if self._cpu:  # faster convolutions on CPU, the same values (see _forward)

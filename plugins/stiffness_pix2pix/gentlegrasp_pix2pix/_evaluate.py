@@ -29,6 +29,7 @@ __all__ = [
     "DEFINITIONS",
     "bootstrap_pooled_rmse",
     "check_data_folder",
+    "check_sample_files",
     "evaluate_baselines",
     "evaluate_checkpoint",
     "evaluate_estimator",
@@ -131,11 +132,38 @@ def check_data_folder(data: str | Path) -> None:
     read_dataset_meta(data)
 
 
-def _open_dataset(data: str | Path, cfg: Any, **kw: Any) -> Any:
+def _open_dataset(data: str | Path, cfg: Any, *, reads: str = "model", **kw: Any) -> Any:
+    """The dataset, with every used sample's PNGs checked from their headers for what the
+    caller ``reads`` (:meth:`._data.StiffnessDataset.check_files`), as ``train`` does: a
+    broken sample fails in about a second, not when the evaluation reaches it."""
     from ._data import StiffnessDataset
 
     check_data_folder(data)
-    return StiffnessDataset(data, cfg, **kw)
+    ds = StiffnessDataset(data, cfg, **kw)
+    ds.check_files(reads)  # type: ignore[arg-type]
+    return ds
+
+
+def trained_depth_source(info: dict[str, Any], depth_source: str | None) -> str:
+    """The depth a checkpoint row reads: ``depth_source`` if given, else the one the
+    checkpoint's ``info.trained`` records, else ``auto``."""
+    trained = info.get("trained")
+    trained = trained if isinstance(trained, dict) else {}
+    src = depth_source or trained.get("depth_source") or "auto"
+    return src if src in ("auto", "noisy", "ideal") else "auto"
+
+
+def check_sample_files(
+    data: str | Path,
+    cfg: Any,
+    *,
+    depth_source: str,
+    max_samples: int | None,
+    reads: str = "model",
+) -> None:
+    """The pre-scan of :func:`_open_dataset` alone (no torch: ``evaluate stiffness`` runs it
+    for every row before a model is loaded); ``ValueError`` naming the file."""
+    _open_dataset(data, cfg, reads=reads, depth_source=depth_source, max_samples=max_samples)
 
 
 @contextmanager
@@ -214,11 +242,7 @@ def evaluate_checkpoint(
         Pix2StiffnessConfig(checkpoint=str(checkpoint), device=device, batch_size=batch_size)
     )  # type: ignore[arg-type]
     cfg = est.model_config
-    trained = est.checkpoint_info.get("trained")
-    trained = trained if isinstance(trained, dict) else {}
-    src = depth_source or trained.get("depth_source") or "auto"
-    if src not in ("auto", "noisy", "ideal"):
-        src = "auto"
+    src = trained_depth_source(est.checkpoint_info, depth_source)
     ds = _open_dataset(data, cfg, depth_source=src, max_samples=max_samples, cache=False)
     per = _score_dataset(
         ds,
@@ -348,6 +372,7 @@ def evaluate_estimator(
     ds = _open_dataset(
         data,
         ModelConfig(),
+        reads="frame",
         depth_source=depth_source or "auto",
         max_samples=max_samples,
         cache=False,
@@ -398,7 +423,7 @@ def item_median_from_data(data: str | Path, *, max_samples: int | None = None) -
     from ._config import ModelConfig
     from ._data import histogram_median
 
-    ds = _open_dataset(data, ModelConfig(), max_samples=max_samples, cache=False)
+    ds = _open_dataset(data, ModelConfig(), reads="target", max_samples=max_samples, cache=False)
     med = histogram_median(ds.item_stiffness_histogram())
     if med is None:
         raise ValueError(f"{data}: no item pixel (stiffness > 0) in any sample")
@@ -417,7 +442,7 @@ def evaluate_baselines(
     """
     from ._config import ModelConfig
 
-    ds = _open_dataset(data, ModelConfig(), max_samples=max_samples, cache=False)
+    ds = _open_dataset(data, ModelConfig(), reads="target", max_samples=max_samples, cache=False)
     names = ["zeros"] + ([] if item_median is None else ["median_on_items"])
     per: dict[str, list[dict[str, Any]]] = {k: [] for k in names}
     for i in range(len(ds)):

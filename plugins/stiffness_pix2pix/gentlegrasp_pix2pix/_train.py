@@ -54,7 +54,7 @@ from ._checkpoint import (
     optimizer_tensors,
     save_checkpoint,
 )
-from ._config import TrainConfig, config_differences, saved_train_state
+from ._config import TrainConfig, checked_train_config, config_differences, saved_train_state
 from ._data import StiffnessDataset
 from ._dist import Distributed, Precision, launched_by_torchrun, rank_seed, resolve_precision
 from ._launch import run_folder_lock
@@ -425,7 +425,7 @@ def _train(
                 f"this run's ({', '.join(f'{k} {want[k]!r}' for k in net if have[k] != want[k])}"
                 "); only the size may differ"
             )
-        load_state_into(G, init_ck.group("G"), source=init_ck.path, what="generator")
+        load_state_into(G, init_ck.group("G"), source=init_ck.path, what="generator", prefix="G.")
         init_info = {
             "path": str(init_ck.path.resolve()),
             "sha256": hashlib.sha256(init_ck.path.read_bytes()).hexdigest(),
@@ -434,10 +434,7 @@ def _train(
     if resume and state_path.exists():
         ck = load_checkpoint(state_path, kinds=("train_state",))
         train_info, st = _saved_train_state(ck, state_path)
-        try:
-            saved_cfg = TrainConfig.model_validate(train_info)
-        except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(f"{state_path}: invalid training config in checkpoint: {e}") from None
+        saved_cfg = checked_train_config(train_info, state_path)
         diffs = config_differences(saved_cfg, config)
         if diffs:
             raise ValueError(
@@ -455,8 +452,8 @@ def _train(
                 f"{str(saved_fp)[:12]}), {data} has fingerprint {fingerprint[:12]} (dataset.json "
                 "or sample files differ); resume on the same data"
             )
-        load_state_into(G, ck.group("G"), source=state_path, what="generator")
-        load_state_into(D, ck.group("D"), source=state_path, what="discriminator")
+        load_state_into(G, ck.group("G"), source=state_path, what="generator", prefix="G.")
+        load_state_into(D, ck.group("D"), source=state_path, what="discriminator", prefix="D.")
         load_optimizer_tensors(
             opt_G, ck.group("optimizer_G"), source=state_path, what="optimizer_G"
         )
@@ -496,7 +493,8 @@ def _train(
     if main:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(
-            out / "config.json", json.dumps(config.model_dump(mode="json"), indent=1) + "\n"
+            out / "config.json",
+            json.dumps(config.model_dump(mode="json"), indent=1, allow_nan=False) + "\n",
         )
         if step == 0 and log_path.exists():
             log_path.unlink()
