@@ -31,7 +31,7 @@ def _number(
     hi: float | None = None,
 ) -> Any:
     """A click callback parsing an int / finite float option; a bad value is a one-line
-    :class:`UserError` (``--lr: expected a finite number > 0, got 'nan'``; with ``hi``:
+    :class:`UserError` (``--beta1: expected a finite number >= 0, got 'nan'``; with ``hi``:
     ``--threads: expected an integer 1-256, got '100000'``), exit status 2."""
 
     def callback(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
