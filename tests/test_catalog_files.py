@@ -384,6 +384,31 @@ def test_items_add_stiffness_uses_the_bounded_loader(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_several_problems_are_one_line_separated_by_semicolons(tmp_path):
+    """Review 22 D3: every problem of a catalog file is on the one `error:` line, separated by
+    "; " (they used to be joined by "\\n", which the CLI folded into spaces: the next
+    problem's "FILE: items[i]" ran on from the previous message)."""
+    bad_wall = {**BOTTLE, "hardness": {**BOTTLE["hardness"], "wall": 120}}
+    geometry = {k: v for k, v in BOTTLE["geometry"].items() if k != "radius"}
+    bad_key = {**BOTTLE, "name": "tea_tin", "geometry": {**geometry, "radus": 0.033, "oval": 7}}
+    f = tmp_path / "two.yaml"
+    f.write_text(yaml.safe_dump({"format": "gentlegrasp.items/1", "items": [bad_wall, bad_key]}))
+    with pytest.raises(ConfigError) as exc:
+        catalog.load_item_file(f)
+    msg = str(exc.value)
+    assert "\n" not in msg
+    problems = msg.split(f"; {f}: ")
+    assert problems[0].startswith(f"{f}: items[0] (test_bottle).hardness.wall: ")
+    assert problems[0].endswith("(got 120)")
+    assert [p.split(":")[0] for p in problems[1:]] == [
+        f"items[1] (tea_tin).geometry.{key}" for key in ("radius", "oval", "radus")
+    ], msg
+    r = _cli("items", tmp=tmp_path, env_extra={"GENTLEGRASP_ITEMS": str(f)})
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert f"(got 120); {f}: items[1] (tea_tin).geometry.radius: required key" in r.stderr
+    assert f"(got 7); {f}: items[1] (tea_tin).geometry.radus: unknown key" in r.stderr
+
+
 _INTERRUPT_IN_TRIMESH_IMPORT = """
 import os, signal, sys
 class _CtrlC:  # Ctrl-C while trimesh imports its optional parts (inside `except BaseException`)

@@ -315,7 +315,8 @@ _UNION_TAGS = ("bottle", "box", "mesh", *_NUMBER_TAGS)
 
 
 def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
-    """``where.key.path: message (got VALUE)`` lines; unknown keys get a did-you-mean."""
+    """``where.key.path: message (got VALUE)`` per problem, joined by ``"; "`` (one line: the CLI
+    prints one line per error); unknown keys get a did-you-mean."""
     lines: list[str] = []
     seen: set[str] = set()
     for err in exc.errors():
@@ -351,7 +352,7 @@ def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
             inp = err.get("input")
             got = "" if isinstance(inp, dict) else f" (got {inp!r})"
             lines.append(f"{path}: {msg}{got}")
-    return "\n".join(lines)
+    return "; ".join(lines)
 
 
 def _yaml11(err: Any) -> str:
@@ -377,7 +378,8 @@ def validate_catalog_data(data: Any, *, source: str) -> list[tuple[ItemEntry, Ba
     """Validate a parsed catalog file; returns (entry, hardness model) per item.
 
     Raises:
-        ConfigError: one line per problem, ``SOURCE: items[i] (name).key: message (got v)``.
+        ConfigError: one line, ``SOURCE: items[i] (name).key: message (got v)`` per problem,
+            the problems separated by ``"; "``.
     """
     if not isinstance(data, dict):
         raise ConfigError(
@@ -407,5 +409,5 @@ def validate_catalog_data(data: Any, *, source: str) -> list[tuple[ItemEntry, Ba
             continue
         out.append((entry, hard))
     if problems:
-        raise ConfigError("\n".join(problems))
+        raise ConfigError("; ".join(problems))
     return out
