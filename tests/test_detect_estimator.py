@@ -38,6 +38,11 @@ def test_pix2stiffness_on_a_recorded_depth_png(tmp_path, monkeypatch, capsys):
         "stiffness.npy",
         "stiffness.png",
     ]
+    # the closing line names every file written (review 22: it left out stiffness.*)
+    assert stdout.splitlines()[-1] == (
+        f"wrote {out / 'candidates.json'}, {out / 'grasps.png'}, {out / 'stiffness.png'} and "
+        f"{out / 'stiffness.npy'}"
+    )
     S = np.load(out / "stiffness.npy", allow_pickle=False)
     png = cv2.imread(str(out / "stiffness.png"), cv2.IMREAD_UNCHANGED)
     assert S.shape == png.shape == (240, 320) and S.dtype == np.float32
@@ -127,13 +132,18 @@ def test_npy_metres_and_png_millimetres_give_the_same_grasps(tmp_path, monkeypat
     cv2.imwrite(str(tmp_path / "d3.png"), np.repeat(mm[..., None], 3, axis=2))
     docs = []
     for src in (DATA / "depth_000.png", tmp_path / "d.npy", tmp_path / "d3.png"):
-        code, _, err = run_with_detect(
+        out = tmp_path / src.stem
+        code, stdout, err = run_with_detect(
             ["detect", "--depth", src, "--intrinsics", DATA / "intrinsics.json", "--inpaint"]
-            + ["--out", tmp_path / src.stem],
+            + ["--out", out],
             monkeypatch,
             capsys,
         )
         assert code == 0, err
+        # no estimator: the two files, both named
+        assert (
+            stdout.splitlines()[-1] == f"wrote {out / 'candidates.json'} and {out / 'grasps.png'}"
+        )
         docs.append(json.loads((tmp_path / src.stem / "candidates.json").read_text()))
     key = [[(c["row"], c["col"], round(c["angle_deg"], 6)) for c in d["candidates"]] for d in docs]
     assert key[0] == key[1] == key[2] and key[0]

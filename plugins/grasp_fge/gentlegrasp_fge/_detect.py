@@ -1033,7 +1033,7 @@ def run_detect(
 @click.option("--out", type=_OutPath(path_type=Path), required=True, help="output folder")
 def detect_command(**kwargs: Any) -> None:
     """Detect grasps in a depth image file (at most 8 MP); writes candidates.json and grasps.png
-    to --out."""
+    to --out (and stiffness.png / stiffness.npy with --estimator)."""
     doc = run_detect(**kwargs)
     for w in doc.get("warnings", []):
         click.echo(f"warning: {w}", err=True)
@@ -1053,4 +1053,6 @@ def detect_command(**kwargs: Any) -> None:
             f"{len(cands)} grasp(s); best at row {b['row']}, col {b['col']}, angle {b['angle_deg']:.1f} deg, "
             f"{opening}, depth {b['depth_m']:.3f} m, score {b['score']:.4f}"
         )
-    click.echo(f"wrote {Path(kwargs['out']) / 'candidates.json'} and {doc['picture']}")
+    wrote = [str(Path(kwargs["out"]) / "candidates.json"), doc["picture"]]
+    wrote += [doc[k] for k in ("stiffness_png", "stiffness_npy") if k in doc]
+    click.echo(f"wrote {', '.join(wrote[:-1])} and {wrote[-1]}")  # every file, review 22
