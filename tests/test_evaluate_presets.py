@@ -59,3 +59,40 @@ def test_demo_defaults_are_the_presets():
     paper = cfg.compare["paper"]
     assert paper.type == "stiffness_fge" and paper.options["single_score"] == "g_st"
     assert cfg.compare["fge"].options["contact_source"] == "segmentation"
+
+
+def test_the_public_names_the_docs_give_import_from_gentlegrasp_evaluation():
+    """Review 22 D6: docs/evaluation.md, docs/results.md and make_results.py name
+    ``gentlegrasp.evaluation.CLUTTER_PRESET_OPTIONS``, which was missing from the lazy table
+    (AttributeError). Every ``gentlegrasp.evaluation.NAME`` the docs write, and every name of
+    ``__all__``, imports; the two preset tables are gentlegrasp.presets' own objects."""
+    import re
+    from pathlib import Path
+
+    import gentlegrasp.evaluation as ev
+    from gentlegrasp import presets
+
+    root = Path(__file__).resolve().parents[1]
+    texts = [p.read_text() for p in (root / "docs").glob("*.md")]
+    texts.append((root / "benchmarks" / "make_results.py").read_text())
+    named = {m for t in texts for m in re.findall(r"gentlegrasp\.evaluation\.([A-Za-z_]\w*)", t)}
+    named -= {"_cli", "_episode", "_runner", "_stages", "_summary"}  # module paths, not names
+    assert "CLUTTER_PRESET_OPTIONS" in named
+    for name in sorted(named | set(ev.__all__)):
+        assert getattr(ev, name) is not None, name
+    assert ev.CLUTTER_PRESET_OPTIONS is presets.CLUTTER_PRESET_OPTIONS
+    assert ev.SCORER_PRESETS is presets.SCORER_PRESETS
+
+
+def test_the_docs_preset_table_lists_every_preset():
+    """Review 22 D7: docs/evaluation.md's preset table left out ``stability``. Each preset has
+    a row ``| `NAME` | `TYPE`...`` and the form table names it."""
+    from pathlib import Path
+
+    from gentlegrasp.presets import SCORER_PRESETS
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "evaluation.md").read_text()
+    form = next(line for line in doc.splitlines() if line.startswith("| preset | `"))
+    for name, stage in SCORER_PRESETS.items():
+        assert f"\n| `{name}` | `{stage['type']}`" in doc, name
+        assert f"`{name}`" in form, name

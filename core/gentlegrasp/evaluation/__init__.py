@@ -25,6 +25,7 @@ _WHERE = {
     "build_stages": "_runner",
     "run_evaluation": "_runner",
     "scene_seed": "_runner",
+    "CLUTTER_PRESET_OPTIONS": "_stages",
     "SCORER_PRESETS": "_stages",
     "StageSpec": "_stages",
     "check_labels": "_stages",
@@ -52,6 +53,7 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
+    "CLUTTER_PRESET_OPTIONS",
     "EVAL_FORMAT",
     "SCORER_PRESETS",
     "STAGE_CHECKS",
