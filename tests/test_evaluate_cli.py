@@ -420,3 +420,10 @@ def test_the_split_follows_the_items_and_a_contradiction_is_refused(tmp_path, ca
         "leave --split out (the items' own split is used)"
     )
     assert not out.exists()
+    # review 22: "is a unknown item"
+    err = _fails([*base, "--item", "snack_box", "--split", "train", "--out", out], capsys)
+    assert err == (
+        "error: --split train: --item snack_box is an unknown item; give --split unknown, or "
+        "leave --split out (the items' own split is used)"
+    )
+    assert not out.exists()

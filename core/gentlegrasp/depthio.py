@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import UserError
+from .errors import UserError, a_or_an
 from .types import CameraIntrinsics
 
 __all__ = [
@@ -97,7 +97,7 @@ def _head(path: Path, what: str, n: int = 64, expected: str = "file") -> bytes:
         raise UserError(f"{_label(what, path)}: file not found")
     if not path.is_file():
         kind = "is a folder" if path.is_dir() else "is not a regular file (a device or pipe?)"
-        raise UserError(f"{_label(what, path)}: {kind}, expected a {expected}")
+        raise UserError(f"{_label(what, path)}: {kind}, expected {a_or_an(expected)}")
     try:
         with open(path, "rb") as f:
             return f.read(n)
@@ -266,7 +266,7 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     if not head.startswith(_PNG_SIGNATURE):
         kind = _kind(head)
         got = (
-            f"a {kind} file"
+            f"{a_or_an(kind)} file"
             if kind
             else ("an empty file" if not head else "a file that is not an image")
         )
@@ -321,7 +321,7 @@ def read_grey_png(
         ):
             raise UserError(
                 f"{_label(what, path)}: {grey_rule}, got {colour} (3 channels) with different "
-                f"channels (a colour picture, not a {kind})"
+                f"channels (a colour picture, not {a_or_an(kind)})"
             )
         img = np.ascontiguousarray(img[..., 0])
     expected = np.uint16 if bits == 16 else np.uint8
@@ -591,7 +591,7 @@ def read_depth(
         depth, desc = _to_metres(_read_cv2(path, what, kind), path, what, depth_scale, f"{kind}:")
     else:
         got = (
-            f"a {kind} file"
+            f"{a_or_an(kind)} file"
             if kind
             else ("an empty file" if not head else "a file that is not an image")
         )
@@ -619,7 +619,7 @@ def read_rgb(
         _check_size(path, what, W, H)
     elif kind not in ("JPEG", "BMP", "TIFF", "WebP"):
         got = (
-            f"a {kind} file"
+            f"{a_or_an(kind)} file"
             if kind
             else ("an empty file" if not head else "a file that is not an image")
         )

@@ -3,6 +3,17 @@
 from __future__ import annotations
 
 
+def a_or_an(phrase: str) -> str:
+    """``phrase`` after its indefinite article: ``"an unknown item"``, ``"an OpenEXR file"``,
+    ``"a train item"``; for messages whose noun is filled in (review 22: "a unknown item").
+    By the first letter, with the usual English exceptions (``a uint8``, ``a user``, ``a one``)."""
+    w = phrase.lstrip("'\"`").lower()
+    vowel = w[:1] in ("a", "e", "i", "o", "u") and not w.startswith(
+        ("one", "uni", "use", "usu", "utf", "uint", "eu")
+    )
+    return f"{'an' if vowel else 'a'} {phrase}"
+
+
 class UserError(Exception):
     """A problem with the user's input (config, files, options). Message says what and where.
     Printed as one line; the exit status is 2 unless ``exit_code`` says otherwise (1 for a

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, Terminated, UserError
+from .errors import ConfigError, Terminated, UserError, a_or_an
 from .validation import clip
 
 __all__ = [
@@ -975,13 +975,15 @@ def check_input_file(path: str | Path, *, what: str = "file") -> Path:
         if not p.exists():
             if p.is_symlink():
                 raise ConfigError(
-                    f"{p}: a broken symbolic link (or a link loop), expected a {what}"
+                    f"{p}: a broken symbolic link (or a link loop), expected {a_or_an(what)}"
                 )
             raise ConfigError(f"{p}: {what} not found")
         if p.is_dir():
-            raise ConfigError(f"{p}: is a directory, expected a {what}")
+            raise ConfigError(f"{p}: is a directory, expected {a_or_an(what)}")
         if not p.is_file():
-            raise ConfigError(f"{p}: not a regular file (a device or pipe?), expected a {what}")
+            raise ConfigError(
+                f"{p}: not a regular file (a device or pipe?), expected {a_or_an(what)}"
+            )
     except (OSError, ValueError) as exc:  # e.g. a name too long, a NUL byte, no permission
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise ConfigError(f"{clip(str(p))}: cannot read the {what}: {clip(reason)}") from None
@@ -1000,7 +1002,7 @@ def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX
         size = p.stat().st_size
         if size > max_bytes:
             raise ConfigError(
-                f"{p}: {size} bytes is larger than the {_human(max_bytes)} allowed for a {what}"
+                f"{p}: {size} bytes is larger than the {_human(max_bytes)} allowed for {a_or_an(what)}"
             )
         with p.open("rb") as f:
             raw = f.read(max_bytes + 1)
@@ -1010,11 +1012,11 @@ def read_text_file(path: str | Path, *, what: str = "file", max_bytes: int = MAX
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise ConfigError(f"{clip(str(p))}: cannot read the {what}: {clip(reason)}") from None
     if len(raw) > max_bytes:
-        raise ConfigError(f"{p}: larger than the {_human(max_bytes)} allowed for a {what}")
+        raise ConfigError(f"{p}: larger than the {_human(max_bytes)} allowed for {a_or_an(what)}")
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a UTF-8 text file (expected a {what})") from None
+        raise ConfigError(f"{p}: not a UTF-8 text file (expected {a_or_an(what)})") from None
 
 
 def _human(n: int) -> str:

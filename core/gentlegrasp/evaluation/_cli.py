@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from .._ray import ray_option
-from ..errors import UserError
+from ..errors import UserError, a_or_an
 
 __all__ = ["MAX_CAP", "build_args", "evaluate_group", "grasps_cmd"]
 
@@ -84,7 +84,7 @@ def build_args(
             wrong = next((n for n in names if own[n] != split), None)
             if wrong is not None:
                 raise UserError(
-                    f"--split {split}: --item {wrong} is a {own[wrong]} item; give --split "
+                    f"--split {split}: --item {wrong} is {a_or_an(own[wrong])} item; give --split "
                     f"{own[wrong]}, or leave --split out (the items' own split is used)"
                 )
     split = "unknown" if split is None else split
