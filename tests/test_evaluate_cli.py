@@ -302,14 +302,52 @@ def test_a_folder_made_with_other_arguments_is_refused(reference_run, capsys):
     before = {p: p.read_bytes() for p in sorted(ref.rglob("*")) if p.is_file()}
     err = _fails(_argv(tmp, ref, "--seed", "1"), capsys)
     assert (
-        "holds an evaluation made with other arguments (seed: folder has 0, command asks 1)" in err
+        "holds an evaluation made with other arguments (--seed: folder has 0, command asks 1)"
+        in err
     )
     argv = _argv(tmp, ref)
     (tmp / "fge8.yaml").write_text("{type: fge, orientations: 4}\n")  # same path, new content
     err = _fails(argv, capsys)
-    assert "other arguments (scorers:" in err
+    assert "other arguments (--scorer:" in err
     after = {p: p.read_bytes() for p in sorted(ref.rglob("*")) if p.is_file()}
     assert after == before
+
+
+def test_a_resume_names_the_command_line_options(tmp_path, capsys):
+    """Review 22: a resume with another --bin-items said "other arguments (num_items: ...)",
+    the internal key. The folder's manifest is written by hand (nothing runs)."""
+    from gentlegrasp.evaluation import EVAL_FORMAT, build_args
+
+    base = ["--backend", "pybullet", "--scorer", "fge", "--estimator", "constant"]
+    kw = dict(backend="pybullet", scorers=["fge"], estimators=["constant"], mode="clutter")
+    was = build_args(**kw, scenes=1, num_items=3, cap=4, contact_source="depth", size=96)
+    out = tmp_path / "e"
+    out.mkdir()
+    manifest = {"format": EVAL_FORMAT, "args": was.identity()}
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    argv = ["evaluate", "grasps", *base, "--mode", "clutter", "--scenes", "1", "--cap", "4"]
+    argv += ["--size", "96", "--contact-source", "depth", "--out", str(out)]
+    err = _fails([*argv, "--bin-items", "4"], capsys)
+    assert "other arguments (--bin-items: folder has 3, command asks 4); use another --out" in err
+    err = _fails([*argv, "--bin-items", "3", "--force", "50"], capsys)
+    assert "other arguments (--force: folder has 62.5, command asks 50.0)" in err
+
+
+def test_every_identity_key_with_an_option_is_mapped_to_it():
+    """ARG_OPTIONS against the command's own click parameters (name -> first flag)."""
+    from gentlegrasp.evaluation import EvalArgs, build_args
+    from gentlegrasp.evaluation._cli import grasps_cmd
+    from gentlegrasp.evaluation._runner import ARG_OPTIONS
+
+    flags = {p.name: p.opts[0] for p in grasps_cmd.params if p.opts[0].startswith("--")}
+    keys = build_args(backend="pybullet", scorers=["fge"], estimators=["constant"]).identity()
+    assert isinstance(keys, dict) and set(ARG_OPTIONS) <= set(keys)
+    for key in keys:
+        if key in ARG_OPTIONS:
+            assert ARG_OPTIONS[key] == flags[key], key
+        else:  # no option: the key itself is shown
+            assert key not in flags, key
+    assert EvalArgs.__dataclass_fields__.keys() >= set(keys)
 
 
 def test_clutter_run_reports_episodes_consistent_with_its_attempts(tmp_path, capsys):

@@ -160,7 +160,7 @@ def test_a_manifest_from_before_stages_were_recorded_still_resumes(world, tmp_pa
     # other arguments are still refused for such a folder
     path.write_text(json.dumps(man, indent=1))
     err = _refused([*_argv(out, "constant"), "--seed", "1"], capsys)
-    assert "holds an evaluation made with other arguments (seed: folder has 0" in err
+    assert "holds an evaluation made with other arguments (--seed: folder has 0" in err
 
 
 def _without_checks(out: Path) -> dict:

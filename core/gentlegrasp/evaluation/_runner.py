@@ -570,6 +570,25 @@ def _input_change(have: Any, want: dict[str, Any]) -> str | None:
     return None
 
 
+#: The command-line option of each :meth:`EvalArgs.identity` key, for messages (review 22: a
+#: resume with another --bin-items said "num_items"); ``inpaint_iterations`` has none.
+ARG_OPTIONS = {
+    "backend": "--backend",
+    "scorers": "--scorer",
+    "estimators": "--estimator",
+    "mode": "--mode",
+    "scenes": "--scenes",
+    "seed": "--seed",
+    "split": "--split",
+    "items": "--item",
+    "num_items": "--bin-items",
+    "cap": "--cap",
+    "contact_source": "--contact-source",
+    "size": "--size",
+    "force": "--force",
+}
+
+
 def check_out_dir(out: Path, args: EvalArgs) -> None:
     """Refuse a folder that holds anything but an evaluation made with the same arguments and,
     where its manifest records them (manifests written before they were recorded do not, and
@@ -603,7 +622,8 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
     diff = [k for k in want if have.get(k) != want[k]]
     if diff:
         desc = "; ".join(
-            f"{k}: folder has {json.dumps(have.get(k))}, command asks {json.dumps(want[k])}"
+            f"{ARG_OPTIONS.get(k, k)}: folder has {json.dumps(have.get(k))}, "
+            f"command asks {json.dumps(want[k])}"
             for k in diff
         )
         raise UserError(
