@@ -90,3 +90,40 @@ def test_demo_rejects_bad_input(tmp_path):
     cfg.write_text(RUN_PIPELINE_YAML)
     with pytest.raises((ValueError, UserError), match="vitamin_botle"):
         run_demo(out=tmp_path / "o", config=cfg, items=["vitamin_botle"])
+
+
+def test_the_per_item_line_says_why_a_grasp_has_no_deformation_rate():
+    """Review 22: a successful grasp that slipped while closing printed "paper 0.4377 (n/a %)".
+    The line now says what is missing and why (GraspOutcome.deformation_rate's three cases)."""
+    from gentlegrasp.demo import _echo_row
+
+    def outcome(**kw):
+        return {"success": True, "reason": "ok", "slipped_closing": False, **kw}
+
+    row = {
+        "item": "snack_box",
+        "scorers": {
+            "ours": {"mean_of_stiffness": 0.5, "outcome": outcome(deformation_rate_pct=3.14)},
+            "paper": {
+                "mean_of_stiffness": 0.4377,
+                "outcome": outcome(deformation_rate_pct=None, slipped_closing=True),
+            },
+            "fge": {
+                "mean_of_stiffness": 0.25,
+                "outcome": outcome(success=False, reason="no_contact", deformation_rate_pct=None),
+            },
+            "wobbly": {
+                "mean_of_stiffness": None,
+                "outcome": outcome(success=False, reason="sim_unstable", deformation_rate_pct=None),
+            },
+            "plain": {"mean_of_stiffness": 0.3},
+        },
+    }
+    lines: list[str] = []
+    _echo_row(lines.append, row)
+    assert lines == [
+        "       snack_box  mean of stiffness (deformation): ours 0.5000 (3.1 %)   "
+        "paper 0.4377 (no deformation rate: slipped while closing)   "
+        "fge 0.2500 (no deformation rate: no two-pad contact, failed)   "
+        "wobbly n/a (no deformation rate: unstable simulation, failed)   plain 0.3000"
+    ]

@@ -337,12 +337,22 @@ def _fmt(x: float | None, spec: str = ".4f") -> str:
     return "n/a" if x is None else format(x, spec)
 
 
+def _no_rate(outcome: dict[str, Any]) -> str:
+    """Why an executed grasp has no deformation rate (eq 15; ``GraspOutcome.deformation_rate``)."""
+    if outcome.get("reason") == "sim_unstable":
+        return "no deformation rate: unstable simulation"
+    if outcome.get("slipped_closing"):
+        return "no deformation rate: slipped while closing"
+    return "no deformation rate: no two-pad contact"
+
+
 def _echo_row(echo: Any, row: dict[str, Any]) -> None:
     parts = []
     for label, r in row["scorers"].items():
-        dr = (r.get("outcome") or {}).get("deformation_rate_pct")
-        ok = (r.get("outcome") or {}).get("success")
-        tail = "" if "outcome" not in r else f" ({_fmt(dr, '.1f')} %{'' if ok else ', failed'})"
+        o = r.get("outcome") or {}
+        dr = o.get("deformation_rate_pct")
+        rate = _no_rate(o) if dr is None else f"{dr:.1f} %"  # was "(n/a %)" (review 22)
+        tail = "" if "outcome" not in r else f" ({rate}{'' if o.get('success') else ', failed'})"
         parts.append(f"{label} {_fmt(r['mean_of_stiffness'])}{tail}")
     echo(f"{row['item']:>16}  mean of stiffness (deformation): " + "   ".join(parts))
 
