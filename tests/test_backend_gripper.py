@@ -1,5 +1,5 @@
 """Review 10: the simulated backends execute with their own 2F-140 (140 mm), whatever the
-config's ``gripper`` says; `run` and `demo` refuse a config gripper that opens wider than the
+config's ``gripper`` says; `run`, `demo` and `validate` refuse a config gripper that opens wider than the
 backend's (``Backend.gripper``, where the backend has one) before anything runs: one line
 naming the key and both values, exit 2. Before, `run` printed `opening 300.0 mm` for a grasp
 executed at 140 mm and `demo` measured eqs 13-14 over 300 mm."""
@@ -73,6 +73,21 @@ def test_demo_refuses_it_executed_or_not(world, tmp_path, capsys):
         args = ["demo", "--config", cfg, "--item", "snack_box", "--out", tmp_path / "d", *flags]
         _refused(run_main(args, capsys), "demo")  # as demo's other config errors
         assert not (tmp_path / "d").exists()
+
+
+def test_validate_refuses_it_with_runs_line(world, tmp_path, capsys):
+    """Review 22: `validate` said `ok` for the gripper `run` then refused; now the same line,
+    exit 2 (and `ok` where `run` accepts: nothing executed, a backend naming no gripper)."""
+    cfg = _config(tmp_path, "fake_2f140", 0.3)
+    validated = run_main(["validate", cfg], capsys)
+    ran = run_main(["run", cfg, "--out", tmp_path / "o"], capsys)
+    _refused(validated, str(cfg))
+    assert validated[2] == ran[2]
+    for backend, execute in (("fake_2f140", False), ("fake", True)):
+        code, out, err = run_main(
+            ["validate", _config(tmp_path, backend, 0.3, execute=execute)], capsys
+        )
+        assert code == 0 and out.startswith(f"{cfg}: ok ("), (out, err)
 
 
 @pytest.mark.parametrize(

@@ -227,10 +227,12 @@ def _plugins_table(records: list[PluginRecord]) -> None:
 def validate_cmd(config: Path) -> None:
     """Check a pipeline CONFIG (YAML) without running it: stage names (unknown or registered by
     two plugins) and every option, the scene's items or saved scene file, the gripper's ranges
-    and the grip force."""
+    (no wider than the backend's, where it executes) and the grip force."""
     from .config import load_config
+    from .pipeline import check_config_gripper
 
     cfg = load_config(config)
+    check_config_gripper(cfg, source=str(config))  # as `run` does (review 22)
     stages = ", ".join(
         f"{s}={getattr(cfg, s).type}"
         for s in ("backend", "sensor", "estimator", "scorer")

@@ -713,6 +713,42 @@ def check_backend_gripper(gripper: GripperSpec, backend: Any, who: str, source: 
         )
 
 
+def _who(section: str, type_: str, reg: Registry, entry: Registration) -> str:
+    """How messages name a built stage: ``backend 'pybullet' (gentlegrasp-pybullet 0.1.0)``."""
+    return f"{section} {type_!r} ({reg.describe(entry)})"
+
+
+def _config_gripper(cfg: PipelineConfig, source: str) -> GripperSpec:
+    try:
+        return GripperSpec(**cfg.gripper.model_dump())
+    except ValueError as exc:
+        raise ConfigError(f"{source}: gripper: {exc}") from None
+
+
+def check_config_gripper(
+    cfg: PipelineConfig, *, registry: Registry | None = None, source: str = "config"
+) -> None:
+    """The gripper check of :meth:`Pipeline.from_config` alone, for ``gentlegrasp validate``
+    (review 22: it said ``ok`` for a gripper that ``run`` then refused): where the config's
+    backend executes grasps, build the backend (no scene), refuse a ``gripper`` wider than its
+    own (:func:`check_backend_gripper`, the same line) and close it."""
+    gripper = _config_gripper(cfg, source)
+    if cfg.backend is None or not cfg.execute.enabled:
+        return
+    reg = registry or get_registry()
+    stage = cfg.backend
+    entry = reg.get("backends", stage.type, where=f"{source}: backend.type")
+    who = _who("backend", stage.type, reg, entry)
+    backend = build_checked(entry, stage.options, Backend, who=who, where=f"{source}: backend")
+    try:
+        check_backend_gripper(gripper, backend, who, source)
+    finally:
+        close = getattr(backend, "close", None)
+        if callable(close):
+            with contextlib.suppress(Exception):
+                close()
+
+
 class Pipeline:
     """A composed pipeline. Build with :meth:`from_config`; use as a context manager or call
     :meth:`close` to free the backend."""
@@ -758,16 +794,13 @@ class Pipeline:
             stage = getattr(cfg, section)
             where = f"{source}: {section}"
             entry: Registration = reg.get(family, stage.type, where=f"{where}.type")
-            who[section] = f"{section} {stage.type!r} ({reg.describe(entry)})"
+            who[section] = _who(section, stage.type, reg, entry)
             truth[section] = seen_truth(entry.factory, who[section], family, stage.options)
             obj = build_checked(entry, stage.options, proto, who=who[section], where=where)
             built.append(obj)
             return obj
 
-        try:
-            gripper = GripperSpec(**cfg.gripper.model_dump())
-        except ValueError as exc:
-            raise ConfigError(f"{source}: gripper: {exc}") from None
+        gripper = _config_gripper(cfg, source)
         try:
             estimator = (
                 build("estimator", "stiffness_estimators", StiffnessEstimator)
