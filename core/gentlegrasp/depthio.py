@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import UserError
+from .errors import UserError, a_or_an
 from .types import CameraIntrinsics
 
 __all__ = [
@@ -282,7 +282,7 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     if not head.startswith(_PNG_SIGNATURE):
         kind = _kind(head)
         got = (
-            f"a {kind} file"
+            f"{a_or_an(kind)} file"
             if kind
             else ("an empty file" if not head else "a file that is not an image")
         )
@@ -337,7 +337,7 @@ def read_grey_png(
         ):
             raise UserError(
                 f"{_label(what, path)}: {grey_rule}, got {colour} (3 channels) with different "
-                f"channels (a colour picture, not a {kind})"
+                f"channels (a colour picture, not {a_or_an(kind)})"
             )
         img = np.ascontiguousarray(img[..., 0])
     expected = np.uint16 if bits == 16 else np.uint8
@@ -621,7 +621,7 @@ def read_depth(
         depth, desc = _to_metres(_read_cv2(path, what, kind), path, what, depth_scale, f"{kind}:")
     else:
         got = (
-            f"a {kind} file"
+            f"{a_or_an(kind)} file"
             if kind
             else ("an empty file" if not head else "a file that is not an image")
         )
@@ -649,7 +649,7 @@ def read_rgb(
         _check_size(path, what, W, H)
     elif kind not in ("JPEG", "BMP", "TIFF", "WebP"):
         got = (
-            f"a {kind} file"
+            f"{a_or_an(kind)} file"
             if kind
             else ("an empty file" if not head else "a file that is not an image")
         )
