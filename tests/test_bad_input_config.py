@@ -66,7 +66,7 @@ CORPUS: list[tuple[str, str | bytes, list[str]]] = [
     ("deep-block", "".join("  " * i + f"k{i}:\n" for i in range(60)) + "  " * 60 + "v\n", ["nested deeper than 32 levels at line"]),
     ("huge-file", GOOD + "#" * (1 << 20) + "\n", ["larger than the 1 MiB allowed for a config file"]),
     ("many-values", "backend: [" + ",".join(["1"] * 300_000) + "]\n", ["more than 100000 values"]),
-    ("huge-int", sub("seed: 1", "seed: " + "9" * 6000), ["invalid value in the config file", "Exceeds the limit"]),
+    ("huge-int", sub("seed: 1", "seed: " + "9" * 6000), ["invalid value in the config file: an integer of 6000 digits; expected at most 4300 digits"]),
     ("bad-date", sub("seed: 1", "seed: 2001-13-45"), ["invalid value in the config file"]),
     # --- sections and stages
     ("sensor-seed-negative", GOOD.replace("sensor: {type: fake_cam, width: 64, height: 48}", "sensor: {type: sr305, width: 64, height: 48, seed: -5}"), ["sensor.seed: Input should be greater than or equal to 0 (got -5)"]),

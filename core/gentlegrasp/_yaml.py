@@ -14,7 +14,7 @@ import yaml
 
 from .errors import ConfigError
 from .io import MAX_DEPTH, read_text_file
-from .validation import clip, short_repr
+from .validation import clip, parse_error_text, short_repr
 
 __all__ = ["MAX_NODES", "load_yaml_file", "load_yaml_text"]
 
@@ -174,4 +174,4 @@ def load_yaml_text(text: str, *, where: str, what: str = "config file") -> Any:
     except RecursionError:
         raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None
     except (ValueError, OverflowError, TypeError) as exc:  # e.g. an int of 5000 digits, bad date
-        raise ConfigError(f"{p}: invalid value in the {what}: {clip(str(exc))}") from None
+        raise ConfigError(f"{p}: invalid value in the {what}: {parse_error_text(exc)}") from None

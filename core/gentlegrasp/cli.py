@@ -24,6 +24,7 @@ from ._ray import ray_option
 from .errors import Terminated, UserError
 from .io import _END_SIGNALS
 from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry, warn_failed_plugins
+from .validation import shorten
 
 __all__ = ["cli", "main"]
 
@@ -865,7 +866,9 @@ def main(argv: list[str] | None = None) -> None:
             click.echo(e.ctx.get_help())  # a bare group (`gentlegrasp`, `gentlegrasp evaluate`)
             sys.exit(0)
         where = f" (see: {e.ctx.command_path} --help)" if e.ctx is not None else ""
-        _error(f"{_one_line(e.format_message())}{where}")
+        # click echoes the value whole: a 5,000-digit --margin made a 5 KB line (review 23 D10)
+        msg = " ".join(shorten(w) for w in _one_line(e.format_message()).split(" "))
+        _error(f"{msg}{where}")
         sys.exit(2)
     except click.ClickException as e:
         _error(_one_line(e.format_message()))

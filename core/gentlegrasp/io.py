@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError, Terminated, UserError
-from .validation import clip
+from .validation import clip, parse_error_text
 
 __all__ = [
     "MAX_DEPTH",
@@ -1038,7 +1038,7 @@ def load_json_file(
     except RecursionError:
         raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None
     except ValueError as exc:
-        raise ConfigError(f"{p}: invalid value in the {what}: {clip(str(exc))}") from None
+        raise ConfigError(f"{p}: invalid value in the {what}: {parse_error_text(exc)}") from None
     if _json_depth(data) > MAX_DEPTH:
         raise ConfigError(f"{p}: nested deeper than {MAX_DEPTH} levels")
     return data

@@ -12,6 +12,7 @@ from __future__ import annotations
 import collections
 import difflib
 import math
+import re
 import reprlib
 import typing
 from collections import abc
@@ -21,7 +22,15 @@ from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, fie
 
 from .errors import ConfigError
 
-__all__ = ["StrictModel", "clip", "format_validation_error", "short_repr", "validate_model"]
+__all__ = [
+    "StrictModel",
+    "clip",
+    "format_validation_error",
+    "parse_error_text",
+    "shorten",
+    "short_repr",
+    "validate_model",
+]
 
 _repr = reprlib.Repr()
 _repr.maxstring = 60
@@ -39,6 +48,32 @@ def short_repr(value: Any, limit: int = 80) -> str:
 def clip(text: str, limit: int = 160) -> str:
     """``text`` cut to ``limit`` characters (``...`` marks the cut)."""
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def shorten(text: str) -> str:
+    """``text`` as an error line echoes a value: its first 60 characters and its length when it
+    is longer than 80 (a million ``--heights`` values made a 6.9 MB line, review 16 D8; a
+    5,000-digit flag value, review 23 D10)."""
+    return f"{text[:60]}... ({len(text)} characters)" if len(text) > 80 else text
+
+
+#: Python's message for an integer literal past its digit limit (``sys.get_int_max_str_digits``)
+_INT_DIGITS = re.compile(
+    r"Exceeds the limit \((\d+) digits\) for integer string conversion(?:: value has (\d+) digits)?"
+)
+
+
+def parse_error_text(exc: BaseException) -> str:
+    """What a parser's ``ValueError`` says, for a one-line error (cut by :func:`clip`): Python's
+    integer digit limit (a 5,000-digit integer in a YAML or JSON file: "... use
+    sys.set_int_max_str_digits() to increase the limit", review 23 D10) reads as the value and
+    what is allowed, without the interpreter's advice."""
+    text = str(exc)
+    m = _INT_DIGITS.search(text)
+    if m is not None:
+        has = f"{m.group(2)} digits" if m.group(2) else f"more than {m.group(1)} digits"
+        return f"an integer of {has}; expected at most {m.group(1)} digits"
+    return clip(text)
 
 
 class StrictModel(BaseModel):

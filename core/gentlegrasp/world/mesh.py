@@ -246,12 +246,33 @@ def _read_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, tup
             off += len(m.vertices)
         V, F, G = np.concatenate(Vs), np.concatenate(Fs), np.concatenate(Gs)
         names = tuple(name_list)
+    _check_coordinates(path, V)
     # merge coincident vertices (groups share their boundary) -- exact up to 1e-9 file units
     key = np.round(V, 9)
     uniq, inv = np.unique(key, axis=0, return_inverse=True)
     F = inv.reshape(-1)[F]
     keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])
     return uniq, F[keep], G[keep], tuple(names)
+
+
+#: The largest vertex coordinate (file units) a mesh may have: far beyond any graspable item
+#: (a km in mm) and far below the float64 range, where rounding the vertices to merge them
+#: overflowed (``1e308``: numpy RuntimeWarnings, then a wrong "not consistently wound" error,
+#: review 23 D10).
+MAX_COORDINATE = 1e9
+
+
+def _check_coordinates(path: Path, V: np.ndarray) -> None:
+    """Every vertex coordinate finite and within :data:`MAX_COORDINATE` file units, else a
+    one-line error naming the first bad vertex (1-based, as OBJ counts them)."""
+    bad = ~(np.abs(V) <= MAX_COORDINATE).all(axis=1)  # NaN compares False
+    if bad.any():
+        i = int(np.argmax(bad))
+        shown = ", ".join(f"{float(x):g}" for x in V[i])
+        raise ConfigError(
+            f"{path}: vertex {i + 1} ({shown}) is not allowed; expected finite coordinates "
+            f"within +-{MAX_COORDINATE:g} file units"
+        )
 
 
 def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
