@@ -129,9 +129,9 @@ def _int_list(value: Any, n: int, option: str, what: str) -> tuple[int, ...]:
                 raise ValueError
             nums.append(int(p))
     except (TypeError, ValueError):
-        raise UserError(f"{option} {value!r}: expected {what}") from None
+        raise UserError(f"{option} {_shown(value)}: expected {what}") from None
     if len(nums) != n:
-        raise UserError(f"{option} {value!r}: expected {what}")
+        raise UserError(f"{option} {_shown(value)}: expected {what}")
     return tuple(nums)
 
 
@@ -143,16 +143,16 @@ def parse_gripper_px(value: Any) -> tuple[int, int, int]:
     )
     nums = _int_list(value, 3, "--gripper-px", what)
     if min(nums) < 1:
-        raise UserError(f"--gripper-px {value!r}: expected {what}")
+        raise UserError(f"--gripper-px {_shown(value)}: expected {what}")
     return nums  # type: ignore[return-value]
 
 
 def _shown(value: Any, text: Callable[[Any], str] = repr) -> str:
     """``value`` as an error line shows it: ``text(value)`` (its repr), cut to 60 characters
-    and its length when longer than 80 (a million ``--heights`` values made a 6.9 MB line,
-    review 16 D8)."""
-    shown = text(value)
-    return f"{shown[:60]}... ({len(shown)} characters)" if len(shown) > 80 else shown
+    and its length when longer than 80 (:func:`gentlegrasp.validation.shorten`)."""
+    from gentlegrasp.validation import shorten
+
+    return shorten(text(value))
 
 
 def _at_heights(heights_m: Sequence[float]) -> str:
@@ -207,7 +207,7 @@ def check_region(
         box = _int_list(roi, 4, roi_name, what)
         x0, y0, x1, y1 = box
         if not (0 <= x0 < x1 <= W and 0 <= y0 < y1 <= H):
-            raise UserError(f"{roi_name} {roi!r}: expected {what} for this {W}x{H} image")
+            raise UserError(f"{roi_name} {_shown(roi)}: expected {what} for this {W}x{H} image")
     x0, y0, x1, y1 = box if box is not None else (0, 0, W, H)
     if max(y0, margin) >= min(y1, H - margin) or max(x0, margin) >= min(x1, W - margin):
         where = "" if box is None else f" inside {roi_name} {roi}"
@@ -370,6 +370,81 @@ def _check_scale(options: Any, source: str | None) -> None:
         f"{source} {scale:g}: too large for the graspability Gaussian (gaussian_sigma {gs:g} m "
         f"is {gs * scale:.4g} px at this scale, the engine takes at most {MAX_SIGMA_PX:g} px); "
         f"give at most {MAX_SIGMA_PX / gs:g} px/m, or a smaller gaussian_sigma in --config"
+    )
+
+
+def _scale_error(
+    excess: tuple[float, float],
+    frame: Any,
+    gripper: Any,
+    options: Any,
+    *,
+    depth: Path,
+    intrinsics: Path | None,
+    gripper_px: Any,
+    heights: Any,
+    where: str | None,
+) -> str:
+    """The one line for an FGE scorer's image scale that is too fine for ``gaussian_sigma``
+    (:meth:`FGEScorer.scale_excess` gave ``(fingertip depth, px/m)``), naming what set the
+    scale: ``--gripper-px`` (its scale from ``--intrinsics`` and the median depth, or the
+    nominal 1 px = 1 mm); else the focal length of ``--intrinsics`` over the grasp level's
+    depth, which ``--heights`` or ``tip_depth`` fix or the depth image's nearest pixels set
+    (then the too-near pixels are counted and the nearest named). A fixed ``--px-per-m`` /
+    ``px_per_m`` was checked before (:func:`_check_scale`)."""
+    import numpy as np
+
+    from ._templates import MAX_SIGMA_PX
+
+    tip, ppm = excess
+    gs = options.gaussian_sigma
+    too = f"gaussian_sigma {gs:g} m is {gs * ppm:.4g} px, above the engine's {MAX_SIGMA_PX:g} px"
+    smaller = "or a smaller gaussian_sigma in --config"
+    if gripper_px is not None:
+        how = (
+            f"focal length / median depth of --intrinsics {intrinsics}"
+            if intrinsics is not None
+            else "nominal: 1 px = 1 mm"
+        )
+        return (
+            f"--gripper-px {_shown(gripper_px, str)}: at its image scale {ppm:.4g} px/m ({how}) "
+            f"{too}; give --px-per-m at most {MAX_SIGMA_PX / gs:g}, {smaller}"
+        )
+    if options.px_per_m is not None:  # (checked before: a scorer option from elsewhere)
+        return (
+            f"{where or 'options'}: px_per_m {ppm:g}: {too}; give at most "
+            f"{MAX_SIGMA_PX / gs:g} px/m, {smaller}"
+        )
+    K = frame.intrinsics
+    f = math.sqrt(K.fx * K.fy)
+    z = tip - gripper.grasp_depth / 2.0  # the pads' middle: where the scale is taken
+    z_min = gs * f / MAX_SIGMA_PX
+    at = (
+        f"the grasp level {z:.4g} m from the camera, where, at the focal length of "
+        f"--intrinsics {intrinsics} ({f:.4g} px), {too}"
+    )
+    if heights is not None:
+        support = float(tip + max(options.heights))  # tips are support - height
+        h_max = (support - gripper.grasp_depth / 2.0 - z_min) * 1000.0
+        return (
+            f"--heights {_shown(heights, str)}: {(support - tip) * 1000:g} mm above the support "
+            f"(depth {support:.4g} m) puts {at}; expected heights below {h_max:.0f} mm here, "
+            f"{smaller}"
+        )
+    if options.tip_depth is not None:
+        return (
+            f"{where or 'options'}: tip_depth {options.tip_depth:g} puts {at}; expected "
+            f"tip_depth at least {z_min + gripper.grasp_depth / 2.0:.4g} m, {smaller}"
+        )
+    d = frame.depth
+    top = float(np.nanmin(d))
+    near = top + (z_min - z)  # a nearest pixel this deep would put the level at z_min
+    n = int(np.count_nonzero(d < np.float32(near)))
+    r, c = np.unravel_index(int(np.nanargmin(d)), d.shape)
+    return (
+        f"--depth {depth}: {n} pixel{'s' if n != 1 else ''} nearer than {near:.4g} m (the "
+        f"nearest {top:.4g} m, at row {r}, col {c}) put {at}; expected depth of at least "
+        f"{near:.4g} m (mark the near pixels missing), {smaller}"
     )
 
 
@@ -781,6 +856,50 @@ def run_detect(
         S = StiffnessMap(
             (simg.astype(np.float32) / np.float32(full)).astype(np.float32), source=str(stiffness)
         )
+    raw_frame = Frame(
+        rgb=colour if colour is not None else np.zeros((H, W, 3), np.uint8),
+        depth=d,
+        intrinsics=K,
+        T_world_cam=np.eye(4),
+        meta={"source": str(depth)},
+    )
+    n_missing = int(np.isnan(d).sum())
+    if inpaint and n_missing:
+        from gentlegrasp.preprocess import inpaint_depth
+
+        d = inpaint_depth(d)
+    frame = raw_frame.replace(depth=d)
+
+    def user_error(e: StageError) -> UserError | None:
+        """The scorer's failure as the option / file it points at, where known."""
+        cause = e.__cause__
+        msg = " ".join(str(cause).split()).removeprefix(f"{entry.name}: ")
+        if isinstance(cause, ValueError) and msg.startswith("height"):  # the FGE scorers' check
+            if heights is not None:
+                return UserError(f"--heights {_shown(heights, str)}: {msg}")
+            if config is not None:  # heights / clutter_levels from the file (review 18 D7)
+                return UserError(f"{at.rstrip('.: ')}: {msg}")
+        return None
+
+    if hasattr(sc, "scale_excess"):  # the FGE scorers: the image scale before the estimator
+        try:
+            excess = calls.call("scorer", "scorer.score()", sc.scale_excess, frame, gripper)
+        except StageError as e:
+            raise user_error(e) or e from None
+        if excess is not None:
+            raise UserError(
+                _scale_error(
+                    excess,
+                    frame,
+                    gripper,
+                    options,
+                    depth=depth,
+                    intrinsics=intrinsics,
+                    gripper_px=gripper_px,
+                    heights=heights,
+                    where=at.rstrip(".: ") if config is not None else None,
+                )
+            )
     est, used_checkpoint = (
         _build_estimator(estimator, checkpoint, calls) if estimator is not None else (None, None)
     )
@@ -790,32 +909,12 @@ def run_detect(
 
     from ._draw import depth_to_rgb, draw_grasps
 
-    raw_frame = Frame(
-        rgb=colour if colour is not None else np.zeros((H, W, 3), np.uint8),
-        depth=d,
-        intrinsics=K,
-        T_world_cam=np.eye(4),
-        meta={"source": str(depth)},
-    )
     if est is not None:  # checked as in `gentlegrasp run` (one line naming the plugin)
         S = calls.estimate("estimator", est, raw_frame)
-    n_missing = int(np.isnan(d).sum())
-    if inpaint and n_missing:
-        from gentlegrasp.preprocess import inpaint_depth
-
-        d = inpaint_depth(d)
-    frame = raw_frame.replace(depth=d)
     try:
         cands = calls.score("scorer", sc, frame, S, gripper, executed=False)  # nothing executed
     except StageError as e:
-        cause = e.__cause__
-        msg = " ".join(str(cause).split()).removeprefix(f"{entry.name}: ")
-        if isinstance(cause, ValueError) and msg.startswith("height"):  # the FGE scorers' check
-            if heights is not None:
-                raise UserError(f"--heights {_shown(heights, str)}: {msg}") from None
-            if config is not None:  # heights / clutter_levels from the file (review 18 D7)
-                raise UserError(f"{at.rstrip('.: ')}: {msg}") from None
-        raise
+        raise user_error(e) or e from None
     reason = _no_grasp_reason(sc, frame, S, gripper, heights) if not cands else None
 
     picture = out / "grasps.png"

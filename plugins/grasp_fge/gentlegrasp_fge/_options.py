@@ -8,7 +8,25 @@ from pydantic import Field, model_validator
 
 from gentlegrasp.config import StrictModel
 
-__all__ = ["FGEOptions", "StiffnessFGEOptions", "StiffnessStabilityOptions"]
+__all__ = [
+    "MAX_CAMERA_DEPTH_M",
+    "MAX_HEIGHT_M",
+    "MAX_LENGTH_M",
+    "FGEOptions",
+    "StiffnessFGEOptions",
+    "StiffnessStabilityOptions",
+]
+
+#: The most a length of the hand or the scene's items may be (m): the opening, the Gaussian's
+#: sigma, height steps and clearances, distances between candidates, the stability gates' arms
+#: (as the gripper's sizes, :class:`gentlegrasp.config.GripperConfig`, at most 1 m). Larger
+#: values are typing errors (``gaussian_sigma: 1e308`` made an infinite pixel sigma, review
+#: 23 D8) and are refused when the options are validated, naming the key.
+MAX_LENGTH_M = 1.0
+#: The most a grasp height above the support may be (m), as detect's ``--heights`` (10000 mm).
+MAX_HEIGHT_M = 10.0
+#: The farthest fixed fingertip depth ``tip_depth`` (m from the camera).
+MAX_CAMERA_DEPTH_M = 100.0
 
 
 class FGEOptions(StrictModel):
@@ -22,7 +40,10 @@ class FGEOptions(StrictModel):
         default=16, ge=1, le=720, description="hand orientations over 180 degrees"
     )
     opening: float | None = Field(
-        default=None, gt=0, description="finger opening in m (default: the gripper's max_opening)"
+        default=None,
+        gt=0,
+        le=MAX_LENGTH_M,
+        description="finger opening in m (default: the gripper's max_opening)",
     )
     mode: Literal["single", "clutter"] = Field(
         default="single",
@@ -39,11 +60,13 @@ class FGEOptions(StrictModel):
     tip_depth: float | None = Field(
         default=None,
         gt=0,
+        le=MAX_CAMERA_DEPTH_M,
         description="fixed camera depth of the fingertip level in m (single mode); overrides the automatic height",
     )
     height_below_top: float = Field(
         default=0.02,
         ge=0,
+        le=MAX_LENGTH_M,
         description="single mode: contact level this far below the highest point, m",
     )
     support_percentile: float | None = Field(
@@ -53,9 +76,14 @@ class FGEOptions(StrictModel):
         description="percentile of the finite depth taken as the support (table / bin floor); None: no support clamp",
     )
     support_clearance: float = Field(
-        default=0.005, ge=0, description="fingertips stay at least this far above the support, m"
+        default=0.005,
+        ge=0,
+        le=MAX_LENGTH_M,
+        description="fingertips stay at least this far above the support, m",
     )
-    clutter_step: float = Field(default=0.010, gt=0, description="clutter mode: height step, m")
+    clutter_step: float = Field(
+        default=0.010, gt=0, le=MAX_LENGTH_M, description="clutter mode: height step, m"
+    )
     clutter_levels: int = Field(
         default=6,
         ge=1,
@@ -93,6 +121,7 @@ class FGEOptions(StrictModel):
     clutter_min_area: float = Field(
         default=0.0004,
         gt=0,
+        le=MAX_LENGTH_M**2,
         description="clutter mode: item area (m^2) in the contact image that starts the search",
     )
     min_contact: float = Field(
@@ -101,14 +130,19 @@ class FGEOptions(StrictModel):
         lt=1,
         description="minimum fraction of the contact template that must be contact",
     )
-    gaussian_sigma: float = Field(default=0.04, gt=0, description="graspability Gaussian sigma, m")
+    gaussian_sigma: float = Field(
+        default=0.04, gt=0, le=MAX_LENGTH_M, description="graspability Gaussian sigma, m"
+    )
     smoothing: Literal["box3", "gaussian"] = Field(
         default="box3",
         description="graspability filter: box3 (3 box passes, O(1)/pixel Gaussian approximation) or gaussian (sampled)",
     )
     top_k: int = Field(default=5, ge=1, le=1000, description="candidates returned")
     nms_radius: float = Field(
-        default=0.02, ge=0, description="candidates are at least this far apart, m"
+        default=0.02,
+        ge=0,
+        le=MAX_LENGTH_M,
+        description="candidates are at least this far apart, m",
     )
     missing: Literal["collision", "free"] = Field(
         default="collision",
@@ -137,9 +171,11 @@ class FGEOptions(StrictModel):
         if self.heights is not None:
             import math
 
-            bad = [h for h in self.heights if not (math.isfinite(h) and h > 0)]
+            bad = [h for h in self.heights if not (math.isfinite(h) and 0 < h <= MAX_HEIGHT_M)]
             if bad:
-                raise ValueError(f"heights: expected positive finite metres, got {bad[0]!r}")
+                raise ValueError(
+                    f"heights: expected positive metres, at most {MAX_HEIGHT_M:g}, got {bad[0]!r}"
+                )
             if len(set(self.heights)) != len(self.heights):
                 raise ValueError(f"heights: expected distinct values, got {self.heights}")
             if self.support_percentile is None:
@@ -206,7 +242,10 @@ class StiffnessStabilityOptions(FGEOptions):
         description="FGE candidates (by graspability) re-scored per grasp height and orientation",
     )
     pool_nms_radius: float = Field(
-        default=0.015, ge=0, description="the pool's candidates are at least this far apart, m"
+        default=0.015,
+        ge=0,
+        le=MAX_LENGTH_M,
+        description="the pool's candidates are at least this far apart, m",
     )
     force: float = Field(
         default=62.5, gt=0, description="grip force F the closure 2F/k is predicted for, N"
@@ -220,6 +259,7 @@ class StiffnessStabilityOptions(FGEOptions):
     pad_depth: float = Field(
         default=0.004,
         gt=0,
+        le=MAX_LENGTH_M,
         description="a pad presses the surface cells within this distance of its plane, m",
     )
     w_graspability: float = Field(default=1.0, ge=0, description="weight of FGE's graspability G")
@@ -251,7 +291,9 @@ class StiffnessStabilityOptions(FGEOptions):
     w_torque: float = Field(
         default=0.25, ge=0, description="weight of the torque arm r of the grasp axis"
     )
-    torque_ref: float = Field(default=0.03, gt=0, description="torque arm (m) that costs w_torque")
+    torque_ref: float = Field(
+        default=0.03, gt=0, le=MAX_LENGTH_M, description="torque arm (m) that costs w_torque"
+    )
     min_alignment: float = Field(
         default=0.9,
         ge=0,
@@ -273,6 +315,7 @@ class StiffnessStabilityOptions(FGEOptions):
     max_torque_arm: float | None = Field(
         default=None,
         gt=0,
+        le=MAX_LENGTH_M,
         description="gate: largest torque arm of the grasp axis from the item's centroid, m (None: off)",
     )
     max_deformation: float | None = Field(
@@ -283,6 +326,7 @@ class StiffnessStabilityOptions(FGEOptions):
     min_clearance: float = Field(
         default=0.004,
         ge=0,
+        le=MAX_LENGTH_M,
         description="gate: predicted width plus this must fit inside the opening, m",
     )
 

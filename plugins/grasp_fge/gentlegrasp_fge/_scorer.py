@@ -180,6 +180,111 @@ class FGEScorer:
             raise ValueError(f"{self.name}: grasp level at depth {z:.4g} m is behind the camera")
         return math.sqrt(K.fx * K.fy) / z
 
+    def _depth_tips(
+        self,
+        frame: Frame,
+        depth: np.ndarray,
+        support: float | None,
+        gripper: GripperSpec,
+        item: np.ndarray | None,
+        labels: np.ndarray | None,
+    ) -> tuple[list[float], list[float], float | None]:
+        """Fingertip depths and contact levels (m, camera depth) of the grasp heights, for
+        ``contact_source: depth``: ``heights``, else the single-mode height or the clutter
+        search (``item`` / ``labels``: ``targets: segmentation``), and the support depth."""
+        o = self.options
+        gd = gripper.grasp_depth
+        if o.heights is not None:
+            if support is None:
+                support = support_depth(depth, o.support_percentile)
+            heights = sorted(o.heights, reverse=True)
+            tips = [support - h for h in heights]
+            for h, t in zip(heights, tips, strict=True):
+                if t - gd <= 0:
+                    raise ValueError(
+                        f"{self.name}: height {h:g} m above the support (depth {support:.4g} m) "
+                        "puts the grasp behind the camera; heights must be below "
+                        f"{support - gd:.4g} m ({(support - gd) * 1000:.0f} mm) here"
+                    )
+            return tips, [t - gd for t in tips], support
+        if o.mode == "single":
+            tip = o.tip_depth
+            if tip is None:
+                tip = auto_tip_depth(
+                    depth,
+                    grasp_depth=gd,
+                    height_below_top=o.height_below_top,
+                    support_percentile=o.support_percentile,
+                    support_clearance=o.support_clearance,
+                    support=support,
+                    mask=item,
+                )
+            tips = [] if tip is None else [float(tip)]
+            return tips, [t - gd for t in tips], support
+        pairs = clutter_levels(
+            depth,
+            grasp_depth=gd,
+            step=o.clutter_step,
+            levels=o.clutter_levels,
+            min_area_px=lambda t: o.clutter_min_area * self._scale(frame, t, gripper) ** 2,
+            support_percentile=o.support_percentile,
+            support_clearance=o.support_clearance,
+            support=support,
+            labels=labels,
+            contact_margin=o.clutter_margin,
+        )
+        return [t for t, _ in pairs], [c for _, c in pairs], support
+
+    def scale_excess(self, frame: Frame, gripper: GripperSpec) -> tuple[float, float] | None:
+        """The first grasp height whose image scale is too fine for ``gaussian_sigma`` (above
+        the engine's :data:`MAX_SIGMA_PX` pixels), as ``(fingertip depth m, px/m)``; None when
+        every height is fine. The heights are those :meth:`prepare` takes from the frame's
+        depth, found without the stiffness map, so that a caller can check the scale before it
+        estimates one (``detect``: a too-near depth patch failed after the 5 s estimator,
+        review 23 D8). None for ``contact_source`` / ``targets`` ``segmentation``
+        (:meth:`prepare` checks those). Raises ``ValueError`` as :meth:`prepare` does."""
+        o = self.options
+        if o.contact_source != "depth" or o.targets != "all":
+            return None
+        depth = check_depth(frame.depth, name="Frame.depth")
+        support = None
+        if o.support_percentile is not None:
+            support = support_depth(depth, o.support_percentile)
+        tips, _, _ = self._depth_tips(frame, depth, support, gripper, None, None)
+        for t in tips:
+            ppm = self._scale(frame, t, gripper)
+            if o.gaussian_sigma * ppm > MAX_SIGMA_PX:
+                return t, ppm
+        return None
+
+    def _scale_message(
+        self, frame: Frame, depth: np.ndarray, tip: float, ppm: float, gripper: GripperSpec
+    ) -> str:
+        """Why grasp level ``tip`` (px/m ``ppm``) is too fine for ``gaussian_sigma``, and what
+        to change: the px/m limit for a fixed ``px_per_m``; for the intrinsics' scale (focal
+        length / depth, where no px/m can be given) the nearest grasp level the focal length
+        allows and the nearest depth of the frame."""
+        o = self.options
+        gs = o.gaussian_sigma
+        too = (
+            f"makes gaussian_sigma {gs:g} m {gs * ppm:.4g} px, above the engine's "
+            f"{MAX_SIGMA_PX:g} px"
+        )
+        if o.px_per_m is not None:
+            return (
+                f"{self.name}: image scale {ppm:.4g} px/m (px_per_m) {too}; use at most "
+                f"{MAX_SIGMA_PX / gs:g} px/m, or a smaller gaussian_sigma"
+            )
+        K = frame.intrinsics
+        f = math.sqrt(K.fx * K.fy)
+        z = tip - gripper.grasp_depth / 2.0
+        return (
+            f"{self.name}: the grasp level {z:.4g} m from the camera (the nearest depth is "
+            f"{float(np.nanmin(depth)):.4g} m) is {ppm:.4g} px/m at the focal length "
+            f"{f:.4g} px, which {too}; expected a grasp level at least {gs * f / MAX_SIGMA_PX:.4g} "
+            "m from the camera (too-near depth pixels?), or a smaller gaussian_sigma"
+        )
+
     # ------------------------------------------------------------------ main
     def prepare(
         self, frame: Frame, stiffness: StiffnessMap | None, gripper: GripperSpec
@@ -229,48 +334,9 @@ class FGEScorer:
                 item = labels > 0
                 if not item.any():
                     return None
-            if o.heights is not None:
-                if support is None:
-                    support = support_depth(depth, o.support_percentile)
-                heights = sorted(o.heights, reverse=True)
-                tips = [support - h for h in heights]
-                for h, t in zip(heights, tips, strict=True):
-                    if t - gd <= 0:
-                        raise ValueError(
-                            f"{self.name}: height {h:g} m above the support (depth {support:.4g} m) "
-                            "puts the grasp behind the camera; heights must be below "
-                            f"{support - gd:.4g} m ({(support - gd) * 1000:.0f} mm) here"
-                        )
-                contact_levels = [t - gd for t in tips]
-            elif o.mode == "single":
-                tip = o.tip_depth
-                if tip is None:
-                    tip = auto_tip_depth(
-                        depth,
-                        grasp_depth=gd,
-                        height_below_top=o.height_below_top,
-                        support_percentile=o.support_percentile,
-                        support_clearance=o.support_clearance,
-                        support=support,
-                        mask=item,
-                    )
-                tips = [] if tip is None else [float(tip)]
-                contact_levels = [t - gd for t in tips]
-            else:
-                pairs = clutter_levels(
-                    depth,
-                    grasp_depth=gd,
-                    step=o.clutter_step,
-                    levels=o.clutter_levels,
-                    min_area_px=lambda t: o.clutter_min_area * self._scale(frame, t, gripper) ** 2,
-                    support_percentile=o.support_percentile,
-                    support_clearance=o.support_clearance,
-                    support=support,
-                    labels=labels,
-                    contact_margin=o.clutter_margin,
-                )
-                tips = [t for t, _ in pairs]
-                contact_levels = [c for _, c in pairs]
+            tips, contact_levels, support = self._depth_tips(
+                frame, depth, support, gripper, item, labels
+            )
             if not tips:
                 return None
             if depth.size * len(tips) > MAX_PIXEL_LEVELS:
@@ -293,13 +359,7 @@ class FGEScorer:
         for t in tips:
             ppm = self._scale(frame, t, gripper)
             if o.gaussian_sigma * ppm > MAX_SIGMA_PX:
-                how = "px_per_m" if o.px_per_m is not None else "focal length / depth"
-                raise ValueError(
-                    f"{self.name}: image scale {ppm:.4g} px/m ({how}) makes gaussian_sigma "
-                    f"{o.gaussian_sigma:g} m {o.gaussian_sigma * ppm:.4g} px, above the engine's "
-                    f"{MAX_SIGMA_PX:g} px; use at most {MAX_SIGMA_PX / o.gaussian_sigma:g} px/m, "
-                    "or a smaller gaussian_sigma"
-                )
+                raise ValueError(self._scale_message(frame, depth, t, ppm, gripper))
             T = make_templates(
                 gripper, px_per_m=ppm, orientations=o.orientations, opening=o.opening
             )
