@@ -230,7 +230,9 @@ def test_resume_identity_covers_every_generating_argument(tmp_path):
         kw = {**base, "items_per_scene": 1, **change}
         with pytest.raises(UserError) as e:
             generate(GenerateArgs(scenes=1, **kw), out, progress=False)
-        assert f"other arguments ({key}: folder has {was}, command asks {asked})" in str(e.value)
+        named = {"height": "height", "backend_options": "backend_options"}.get(key)
+        named = named or "--" + key.replace("_", "-")  # the command-line option
+        assert f"other arguments ({named}: folder has {was}, command asks {asked})" in str(e.value)
     assert sorted(p.name for p in (out / "samples").iterdir()) == ["000000"]
     info = generate(GenerateArgs(scenes=2, items_per_scene=1, **base), out, progress=False)
     assert info["scenes"] == 2 and [d.name for d in iter_samples(out)] == ["000000", "000001"]
@@ -281,7 +283,9 @@ def test_refuses_foreign_and_mismatched_folders(tmp_path):
     assert (foreign / "notes.txt").read_text() == "mine"
     out = tmp_path / "d"
     generate(GenerateArgs("pybullet", "train", 1, size=32, mode="table"), out, progress=False)
-    with pytest.raises(UserError, match=r"other arguments \(seed: folder has 0, command asks 5\)"):
+    with pytest.raises(
+        UserError, match=r"other arguments \(--seed: folder has 0, command asks 5\)"
+    ):
         generate(
             GenerateArgs("pybullet", "train", 1, seed=5, size=32, mode="table"), out, progress=False
         )
@@ -375,3 +379,23 @@ def test_items_are_drawn_without_replacement_while_the_list_allows():
     for seed in range(10):
         spec = scene_spec_for(two, seed)
         assert len(spec.items) == 4 and set(spec.items) <= set(names[:2])
+
+
+def test_every_identity_key_with_an_option_is_named_by_it():
+    """dataset.ARG_OPTIONS against generate's own click parameters: every key that has a
+    command-line option is named by that option in a refused resume, the others by the key."""
+    from gentlegrasp.cli import cli
+    from gentlegrasp.dataset import ARG_OPTIONS
+
+    cmd = cli.commands["generate"]
+    flags = {o for p in cmd.params for o in p.opts if o.startswith("--")}
+    args = GenerateArgs(backend="pybullet", split="train", scenes=1, items=("a",), profile="fast")
+    keys = set(args.identity())
+    assert set(ARG_OPTIONS) <= keys
+    for key in keys:
+        if key == "fast_profile":
+            assert "--profile fast" in ARG_OPTIONS[key]
+        elif key in ARG_OPTIONS:
+            assert ARG_OPTIONS[key] == "--" + key.replace("_", "-") and ARG_OPTIONS[key] in flags
+        else:  # an argument of the Python API only
+            assert "--" + key.replace("_", "-") not in flags, key

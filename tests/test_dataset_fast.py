@@ -130,7 +130,7 @@ def test_bad_profile_values_are_one_line_errors(tmp_path, capsys):
 
 def test_resuming_with_another_profile_is_refused(fast_ds, capsys):
     err = _cli_error(capsys, "--backend", "mujoco", "--seed", "5", "--out", str(fast_ds))
-    assert "profile: folder has 'fast', command asks 'default'" in err
+    assert "--profile: folder has 'fast', command asks 'default'" in err
 
 
 def test_a_fast_dataset_of_an_older_revision_is_not_resumed(fast_ds, tmp_path):
@@ -145,7 +145,10 @@ def test_a_fast_dataset_of_an_older_revision_is_not_resumed(fast_ds, tmp_path):
     generate(_args(scenes=4), out, workers=1, progress=False)  # the current revision resumes
     del info["args"]["fast_profile"]
     (out / "dataset.json").write_text(json.dumps(info))
-    with pytest.raises(UserError, match=r"fast_profile: folder has None, command asks 2"):
+    with pytest.raises(
+        UserError,
+        match=r"the fast profile's version \(--profile fast\): folder has None, command asks 2",
+    ):
         generate(_args(scenes=5), out, workers=1, progress=False)
 
 

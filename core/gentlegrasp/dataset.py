@@ -491,6 +491,22 @@ def _read_info(info: Path) -> dict[str, Any]:
     return existing
 
 
+#: The command-line option of each :meth:`GenerateArgs.identity` key, for messages (as
+#: ``evaluate grasps`` names its options, review 22); ``height`` and ``backend_options`` are
+#: arguments of the Python API only and keep their names.
+ARG_OPTIONS = {
+    "backend": "--backend",
+    "split": "--split",
+    "seed": "--seed",
+    "size": "--size",
+    "mode": "--mode",
+    "items_per_scene": "--items-per-scene",
+    "items": "--items",
+    "profile": "--profile",
+    "fast_profile": "the fast profile's version (--profile fast)",
+}
+
+
 def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
     """Check that ``out`` is new, empty, or a dataset of the same arguments; returns the
     existing ``dataset.json`` content (None for a new or empty folder)."""
@@ -528,7 +544,8 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
         mismatch["profile"] = (had, args.profile)
     if mismatch:
         desc = ", ".join(
-            f"{k}: folder has {a!r}, command asks {b!r}" for k, (a, b) in mismatch.items()
+            f"{ARG_OPTIONS.get(k, k)}: folder has {a!r}, command asks {b!r}"
+            for k, (a, b) in mismatch.items()
         )
         raise UserError(
             f"{out}: holds a dataset made with other arguments ({desc}); use another --out"
