@@ -63,6 +63,7 @@ from gentlegrasp_fge import (  # noqa: E402
     FGEScorer,
     StiffnessFGEOptions,
     StiffnessFGEScorer,
+    box3_widths,
     quantize_stiffness,
     quantized_rotation,
     smoothing_kernel,
@@ -152,17 +153,89 @@ def rotated_kernels(T, angle: float) -> tuple[np.ndarray, np.ndarray]:
     return contact, fingers
 
 
+def _filter(img: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """float32 correlation with a zero border (OpenCV picks direct or DFT filtering)."""
+    return cv2.filter2D(img, cv2.CV_32F, kernel, borderType=cv2.BORDER_CONSTANT)
+
+
+def _box3(C: np.ndarray, widths) -> np.ndarray:
+    """``C`` (zero outside the image) convolved with three all-ones boxes of ``widths``, in
+    float32 by ``cv2.boxFilter``. Each pass's zero border would cut off what the earlier passes
+    spread beyond the image (near the border that is up to 7 % of the score at 640 x 480), so
+    the image gets a zero margin of the smoothing radius and each pass drops the outer rows /
+    columns that saw its border."""
+    R = sum((w - 1) // 2 for w in widths)
+    G = cv2.copyMakeBorder(C, R, R, R, R, cv2.BORDER_CONSTANT, value=0.0)
+    for w in widths:
+        G = cv2.boxFilter(G, cv2.CV_32F, (w, w), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        r = (w - 1) // 2
+        G = G[r : G.shape[0] - r, r : G.shape[1] - r]
+    return G
+
+
+def fair_maps(prep, kind: str, *, outside_collision: bool, slip: float | None):
+    """The fair baseline's score maps: yields ``(level, angle_index, score)`` per height and
+    orientation, ``score`` a float32 image of the candidates centred on every pixel (-1: not
+    graspable). See :func:`fair_best`."""
+    stiff = prep.stiffness.astype(np.float32) if prep.stiffness is not None else None
+    for level, lv in enumerate(prep.levels):
+        T = lv.templates
+        it = prep.contacts[level].astype(np.float32)
+        ic = prep.collisions[level].astype(np.float32)
+        area = T.contact_area
+        minc = max(1, lv.min_contact_px) - 0.5
+        if kind == "graspability":
+            w, norm = smoothing_kernel(lv.sigma_px, lv.smoothing)
+            w32 = w.astype(np.float32)
+            widths = box3_widths(lv.sigma_px) if lv.smoothing == "box3" else None
+        else:
+            sst = stiff * it
+            pos = (sst > 0).astype(np.float32)
+        # outside the image is collision: Kc * ic_padded = sum(Kc) - Kc * (1 - ic), zero border
+        free = 1.0 - ic if outside_collision else None
+        for k in range(T.orientations):
+            Kt, Kc = rotated_kernels(T, float(T.angles[k]))
+            At = _filter(it, Kt)
+            Ac = np.float32(Kc.sum()) - _filter(free, Kc) if outside_collision else _filter(ic, Kc)
+            C = (At > minc) & (Ac < 0.5)
+            if slip is not None:
+                nc = (
+                    np.float32(Kt.sum()) - _filter(free, Kt)
+                    if outside_collision
+                    else _filter(ic, Kt)
+                )
+                C &= (nc - At) <= slip * nc + 1e-3
+            if kind == "graspability":
+                G = C.astype(np.float32)
+                if widths is not None:  # box3: three box passes, O(1) per pixel
+                    G = _box3(G, widths)
+                else:  # gaussian: one separable pass with the integer kernel
+                    G = cv2.sepFilter2D(G, cv2.CV_32F, w32, w32, borderType=cv2.BORDER_CONSTANT)
+                score = np.where(C, G / np.float32(norm), np.float32(-1))
+            else:
+                Ast = _filter(sst, Kt)
+                if kind == "g_st":
+                    score = np.where(C, Ast / np.float32(area), np.float32(-1))
+                else:
+                    n = _filter(pos, Kt)
+                    mean = np.divide(Ast, n, out=np.zeros_like(Ast), where=n > 0.5)
+                    score = np.where(C, mean, np.float32(-1))
+            yield level, k, score
+
+
 def fair_best(prep, kind: str, *, outside_collision: bool, slip: float | None, probe=None):
     """The straightforward float32 implementation, the way one writes FGE with OpenCV.
 
-    For every height and orientation: rotate the templates on the pixel grid
-    (:func:`rotated_kernels`), correlate the *unrotated* float32 contact / collision images with
-    them by ``cv2.filter2D`` (OpenCV picks direct or DFT filtering by kernel size), threshold
-    (A_t >= min contact, A_c == 0, optional slippage), smooth the collision-free contact map by
-    one float32 ``cv2.sepFilter2D`` with the same 1-D kernel as ours (:func:`smoothing_kernel`),
-    or take the stiffness sums (eqs 6-9, 13-14) by one more ``filter2D``, and arg-max. The image
-    (candidate centres: every pixel) is never rotated or padded beyond the kernel radius (only
-    for ``outside_collision``: a border of collision around the collision image).
+    For every height and orientation (:func:`fair_maps`): rotate the templates on the pixel
+    grid (:func:`rotated_kernels`), correlate the *unrotated* float32 contact / collision images
+    with them by ``cv2.filter2D`` (OpenCV picks direct or DFT filtering by kernel size), with a
+    zero border; where outside the image counts as collision (``outside_collision``), A_c is
+    ``sum(K_c) - filter2D(1 - collision, K_c)`` (and the slippage count likewise with K_t), so
+    nothing is padded. Threshold (A_t >= min contact, A_c == 0, optional slippage), smooth the
+    collision-free contact map as ours does -- ``"box3"`` (the default) by three float32
+    ``cv2.boxFilter`` passes of :func:`box3_widths`, ``"gaussian"`` by one float32
+    ``cv2.sepFilter2D`` with the same integer kernel (:func:`smoothing_kernel`) -- or take the
+    stiffness sums (eqs 6-9, 13-14) by one more ``filter2D``, and arg-max.
 
     The candidates are the same (heights, orientations, templates, thresholds, smoothing,
     score) but the template cells are rounded to the pixel grid around each pixel instead of
@@ -175,59 +248,17 @@ def fair_best(prep, kind: str, *, outside_collision: bool, slip: float | None, p
     """
     best = None
     probed = None
-    stiff = prep.stiffness.astype(np.float32) if prep.stiffness is not None else None
-    for level, lv in enumerate(prep.levels):
-        T = lv.templates
-        it = prep.contacts[level].astype(np.float32)
-        ic = prep.collisions[level].astype(np.float32)
-        H, W = it.shape
-        area = T.contact_area
-        minc = max(1, lv.min_contact_px) - 0.5
-        if kind == "graspability":
-            w, norm = smoothing_kernel(lv.sigma_px, lv.smoothing)
-            w32 = w.astype(np.float32)
-        else:
-            sst = stiff * it
-            pos = (sst > 0).astype(np.float32)
-        R = int(math.ceil(math.hypot(T.half_opening + T.thickness, T.half_width))) + 1
-        icp = cv2.copyMakeBorder(
-            ic, R, R, R, R, cv2.BORDER_CONSTANT, value=1.0 if outside_collision else 0.0
-        )
-        for k in range(T.orientations):
-            Kt, Kc = rotated_kernels(T, float(T.angles[k]))
-            At = cv2.filter2D(it, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)
-            Ac = cv2.filter2D(icp, cv2.CV_32F, Kc, borderType=cv2.BORDER_CONSTANT)[
-                R : R + H, R : R + W
-            ]
-            C = (At > minc) & (Ac < 0.5)
-            if slip is not None:
-                nc = cv2.filter2D(icp, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)[
-                    R : R + H, R : R + W
-                ]
-                C &= (nc - At) <= slip * nc + 1e-3
-            if kind == "graspability":
-                G = cv2.sepFilter2D(
-                    C.astype(np.float32), cv2.CV_32F, w32, w32, borderType=cv2.BORDER_CONSTANT
-                )
-                score = np.where(C, G / np.float32(norm), np.float32(-1))
-            else:
-                Ast = cv2.filter2D(sst, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)
-                if kind == "g_st":
-                    score = np.where(C, Ast / np.float32(area), np.float32(-1))
-                else:
-                    n = cv2.filter2D(pos, cv2.CV_32F, Kt, borderType=cv2.BORDER_CONSTANT)
-                    mean = np.divide(Ast, n, out=np.zeros_like(Ast), where=n > 0.5)
-                    score = np.where(C, mean, np.float32(-1))
-            if probe is not None and probe[:2] == (level, k):
-                r, c = probe[2], probe[3]
-                probed = float(score[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2].max())
-            idx = int(np.argmax(score))
-            m = float(score.flat[idx])
-            if m < 0:
-                continue
-            cand = (-m, level, k) + divmod(idx, W)
-            if best is None or cand < best:
-                best = cand
+    for level, k, score in fair_maps(prep, kind, outside_collision=outside_collision, slip=slip):
+        if probe is not None and probe[:2] == (level, k):
+            r, c = probe[2], probe[3]
+            probed = float(score[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2].max())
+        idx = int(np.argmax(score))
+        m = float(score.flat[idx])
+        if m < 0:
+            continue
+        cand = (-m, level, k) + divmod(idx, score.shape[1])
+        if best is None or cand < best:
+            best = cand
     out = None if best is None else (-best[0],) + best[1:]
     return out, probed
 
