@@ -1,7 +1,8 @@
 """Benchmark of the fge / stiffness_fge scorers against the fair float32 OpenCV baseline.
 
-    python benchmarks/bench_fge.py [--out benchmarks/results/fge.json] [--repeats 20] [--quick]
-                                   [--lattice-reference] [--threads N]
+    python benchmarks/bench_fge.py [--out benchmarks/results/fge.json] [--repeats 20]
+                                   [--baseline-repeats 3] [--quick] [--lattice-reference]
+                                   [--threads N]
 
 Scenes: 256 x 256 and 640 x 480 tables (single height), 256 x 256 and 640 x 480 bins with 6
 clutter heights, and a 640 x 480 bin of 12 items with 11 heights (the setting of public FGE
@@ -15,16 +16,26 @@ them):
 
 * **fair baseline** (:func:`fair_best`, the ratio quoted in the README): FGE the way a competent
   OpenCV user writes it -- per height and orientation the templates are rotated on the pixel
-  grid, the unrotated float32 images are filtered by ``cv2.filter2D`` (OpenCV picks direct or
-  DFT filtering), thresholded, smoothed by one float32 ``cv2.sepFilter2D`` with the same kernel
-  and arg-maxed. Same candidates (heights, orientations, template sizes, thresholds, smoothing,
-  score); its template cells are rounded around each pixel rather than sampled from our rotated
-  lattice, so the check is that our best grasp is a best grasp of it (same height and
-  orientation, within one pixel, score within 5%: :func:`agrees`).
-* **lattice reference** (``--lattice-reference``, opt-in; the old baseline, handicapped: thin
-  upright kernels by ``filter2D`` on the full rotated canvas, about 1.5x the image, and float64
-  smoothing): exactly our definition, so its best grasp must be bit-identical (orientation,
-  lattice point, height, score within 1e-6).
+  grid, the unrotated float32 images are filtered by ``cv2.filter2D`` with a zero border
+  (OpenCV picks direct or DFT filtering; outside-the-image-is-collision as
+  ``sum(K) - filter2D(1 - collision, K)``, no padded canvas), thresholded, smoothed as ours is
+  (``box3``, the default: three float32 ``cv2.boxFilter`` passes; ``gaussian``: one float32
+  ``cv2.sepFilter2D`` with the same integer kernel) and arg-maxed. Same candidates (heights,
+  orientations, template sizes, thresholds, smoothing, score); its template cells are rounded
+  around each pixel rather than sampled from our rotated lattice, so the check is that our best
+  grasp is a best grasp of it (same height and orientation, within one pixel, its score there
+  within 5 % of its maximum and within 30 % of ours: :func:`agrees`; the difference at our
+  point is stored as ``fair_rel_diff_at_ours``). Until review 26 this baseline smoothed box3 by
+  one long ``sepFilter2D`` (101-253 taps) and filtered collisions on a canvas padded by the
+  kernel radius: 1.1-2.5x slower, same maps.
+* **lattice reference** (``--lattice-reference``, opt-in; the stored fge.json has it; the old
+  baseline, handicapped: thin upright kernels by ``filter2D`` on the full rotated canvas, about
+  1.5x the image, and float64 smoothing): exactly our definition, so its best grasp must be
+  bit-identical (orientation, lattice point, height, score within 1e-6): ``lattice_identical``.
+
+Ratios are CPU-time minima (ours: ``--repeats`` runs, default 20; the baseline:
+``--baseline-repeats``, default 3), with the ratio of medians beside them
+(``speedup_fair_cpu_median``). The JSON's ``command`` names every option's value.
 
 With ``--threads N`` (N > 1) our scorer runs on N threads, and the same scorer on one thread is
 timed just before it in the same process (``ours_1_thread``, ``speedup_threads_wall_min``); the
@@ -263,14 +274,44 @@ def fair_best(prep, kind: str, *, outside_collision: bool, slip: float | None, p
     return out, probed
 
 
-def agrees(ours, fair, probed, tol: float = 0.05) -> bool:
+MAX_REL_DIFF_AT_OURS = 0.30
+"""Bound on ``|our score - the baseline's score at our point| / our score`` in :func:`agrees`.
+The two rasterisations of a rotated template differ by up to a pixel per cell, which moves a
+score by up to 22 % on the stored rows (640 x 480 bin, ``fge``: 0.241 against 0.188); a scorer
+whose values are off by more than 30 % (a wrong normaliser, a scale bug) fails."""
+
+
+def rel_diff_at_ours(ours, probed) -> float | None:
+    """``|our best's score - the fair baseline's score within one pixel of it| / our score``
+    (None when either is missing)."""
+    if ours is None or probed is None or probed < 0:
+        return None
+    return abs(ours[0] - probed) / max(abs(ours[0]), 1e-9)
+
+
+def agrees(ours, fair, probed, tol: float = 0.05, rel_tol: float = MAX_REL_DIFF_AT_OURS) -> bool:
     """Our best grasp is a best grasp of the fair baseline: at our best's height and
     orientation, within one pixel of our best's centre (the two rasterisations of a rotated
     template differ by up to a pixel per cell), the baseline scores within ``tol`` (relative) of
-    its own maximum. Both None when nothing is graspable."""
+    its own maximum, and within ``rel_tol`` of our score there (:data:`MAX_REL_DIFF_AT_OURS`).
+    Both None when nothing is graspable.
+
+    What it catches: a scorer that ranks by another map (a skipped or extra stiffness term), a
+    best grasp the baseline finds infeasible or far below its maximum, and score values off by
+    more than ``rel_tol``. What it cannot: a smaller scale error, or a wrong pick among
+    near-equal candidates on a plateau (the 5 % band and the 3 x 3 window admit, on the
+    256 x 256 rows, our 2nd / 3rd NMS candidates and our best turned by one orientation). The
+    exact check is the lattice reference (``--lattice-reference``: bit-identical best) and
+    tests/test_fge_reference.py against a brute-force reference."""
     if ours is None or fair is None:
         return ours is None and fair is None
-    return probed is not None and probed >= fair[0] - tol * max(abs(fair[0]), 1e-9)
+    d = rel_diff_at_ours(ours, probed)
+    return (
+        probed is not None
+        and probed >= fair[0] - tol * max(abs(fair[0]), 1e-9)
+        and d is not None
+        and d <= rel_tol
+    )
 
 
 def fair_for(scorer, frame, stiffness, gripper, probe=None):
@@ -411,8 +452,9 @@ def baseline_for(scorer, frame, stiffness, gripper):
 
 
 # ------------------------------------------------------------------------------------- timing
-def _time(fn, repeats: int) -> dict[str, float]:
-    fn()  # warm-up
+def _time(fn, repeats: int, *, warmup: bool = True) -> dict[str, float]:
+    if warmup:
+        fn()
     wall, cpu = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -469,7 +511,14 @@ def _same_candidates(a, b) -> bool:
     return [key(c) for c in a] == [key(c) for c in b]
 
 
-def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads: int = 1) -> dict:
+def run(
+    repeats: int,
+    baseline_repeats: int,
+    quick: bool,
+    lattice: bool,
+    threads: int = 1,
+    command: str = "python benchmarks/bench_fge.py",
+) -> dict:
     cv2.setNumThreads(1)
     gripper = GripperSpec()
     # name, H, W, items, bin walls, mode, seed, clutter heights; all with SR305-like intrinsics
@@ -524,6 +573,7 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
                 "fair_baseline": fair,
                 "speedup_fair_cpu_min": fair["cpu_min_ms"] / ours["cpu_min_ms"],
                 "speedup_fair_wall_min": fair["wall_min_ms"] / ours["wall_min_ms"],
+                "speedup_fair_cpu_median": fair["cpu_median_ms"] / ours["cpu_median_ms"],
                 "fair_agrees": agrees(ours_best, fair_b, probed),
                 "fair_same_height_orientation": bool(
                     (ours_best is None and fair_b is None)
@@ -537,6 +587,7 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
                 "ours_best_pixel": None if not cands else [cands[0].row, cands[0].col],
                 "fair_best": None if fair_b is None else list(fair_b),
                 "fair_score_at_ours": probed,
+                "fair_rel_diff_at_ours": rel_diff_at_ours(ours_best, probed),
                 "n_candidates": len(cands),
                 "peak_mib_ours": _peak_mib(
                     lambda s=scorer, f=frame, st=stiff: s.score(f, st, gripper)
@@ -550,10 +601,11 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
                 row["speedup_threads_wall_min"] = ours_1["wall_min_ms"] / ours["wall_min_ms"]
                 row["threads_identical"] = _same_candidates(cands, one_cands)
             if lattice:
-                lat_b = baseline_for(scorer, frame, stiff, gripper)
+                lat_b = baseline_for(scorer, frame, stiff, gripper)  # also its warm-up
                 lat = _time(
                     lambda s=scorer, f=frame, st=stiff: baseline_for(s, f, st, gripper),
                     max(1, baseline_repeats // 3),
+                    warmup=False,
                 )
                 row["lattice_reference"] = lat
                 row["speedup_lattice_cpu_min"] = lat["cpu_min_ms"] / ours["cpu_min_ms"]
@@ -569,14 +621,18 @@ def run(repeats: int, baseline_repeats: int, quick: bool, lattice: bool, threads
             rows.append(row)
             print(
                 f"  {name:44s} {sname:14s} ours {ours['cpu_min_ms']:8.2f} ms  "
-                f"fair baseline {fair['cpu_min_ms']:9.1f} ms",
+                f"fair baseline {fair['cpu_min_ms']:9.1f} ms  agrees {row['fair_agrees']}"
+                + (
+                    ""
+                    if row["fair_rel_diff_at_ours"] is None
+                    else f" (score at ours differs by {100 * row['fair_rel_diff_at_ours']:.1f} %)"
+                )
+                + (f"  lattice identical {row['lattice_identical']}" if lattice else ""),
                 flush=True,
             )
     return {
         "benchmark": "fge",
-        "command": "python benchmarks/bench_fge.py"
-        + (" --quick" if quick else "")
-        + (f" --threads {threads}" if threads > 1 else ""),
+        "command": command,
         "threads": threads,
         "repeats": repeats,
         "baseline_repeats": baseline_repeats,
@@ -606,7 +662,8 @@ def print_table(result: dict) -> None:
     unit = "cpu_min_ms" if thr == 1 else "wall_min_ms"
     what = "single thread; CPU ms" if thr == 1 else f"ours on {thr} threads; wall ms"
     tab = Table(title=f"FGE benchmark ({what}, min of repeats; baselines single-threaded)")
-    cols = ["scene", "scorer", "ours ms", "ours med", "fair ms", "x fair", "agrees (same h/o)"]
+    cols = ["scene", "scorer", "ours ms", "ours med", "fair ms", "x fair", "x fair med"]
+    cols += ["agrees (same h/o)", "diff at ours"]
     lattice = any("lattice_reference" in r for r in result["rows"])
     if lattice:
         cols += ["lattice ref ms", "x lattice", "identical"]
@@ -615,16 +672,21 @@ def print_table(result: dict) -> None:
     cols.append("peak MiB ours / fair")
     for col in cols:
         tab.add_column(col, justify="left" if col in ("scene", "scorer") else "right")
+    med = unit.replace("min", "median")
     for r in result["rows"]:
         cells = [
             r["scene"],
             r["scorer"],
             f"{r['ours'][unit]:.2f}",
-            f"{r['ours'][unit.replace('min', 'median')]:.2f}",
+            f"{r['ours'][med]:.2f}",
             f"{r['fair_baseline'][unit]:.1f}",
             f"{r['fair_baseline'][unit] / r['ours'][unit]:.1f}x",
+            f"{r['fair_baseline'][med] / r['ours'][med]:.1f}x",
             ("yes" if r["fair_agrees"] else "NO")
             + (" (yes)" if r["fair_same_height_orientation"] else " (no)"),
+            "-"
+            if r["fair_rel_diff_at_ours"] is None
+            else f"{100 * r['fair_rel_diff_at_ours']:.1f}%",
         ]
         if lattice:
             cells += [
@@ -671,6 +733,12 @@ def stability_rows(repeats: int, quick: bool) -> list[dict]:
     return rows
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the working folder where it lies below it."""
+    rel = os.path.relpath(path)
+    return str(path) if rel.startswith("..") else rel
+
+
 def main(argv: list[str] | None = None) -> int:
     from _args import ArgumentParser, check_out_file, int_range, positive
 
@@ -699,8 +767,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads > 1:
         cv2.setNumThreads(1)  # our threads split orientations; OpenCV stays serial inside each
     probe_before = speed_probe()
+    command = (
+        f"python benchmarks/bench_fge.py --out {_shown(args.out)} --repeats {args.repeats} "
+        f"--baseline-repeats {args.baseline_repeats} --threads {args.threads}"
+        + (" --quick" if args.quick else "")
+        + (" --lattice-reference" if args.lattice_reference else "")
+    )
     result = run(
-        args.repeats, args.baseline_repeats, args.quick, args.lattice_reference, args.threads
+        args.repeats,
+        args.baseline_repeats,
+        args.quick,
+        args.lattice_reference,
+        args.threads,
+        command,
     )
     print_table(result)
     result["stability_rows"] = stability_rows(max(1, args.repeats // 4), args.quick)
