@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from _machine import cpu_model
 from torch.utils.flop_counter import FlopCounterMode
 
 from gentlegrasp_pix2pix import GANLoss, TrainConfig, define_D, define_G, model_config_from_preset
@@ -207,7 +208,8 @@ def main() -> None:
     report: dict[str, Any] = {
         "torch": torch.__version__,
         "threads": args.threads,
-        "machine": platform.processor() or platform.machine(),
+        "machine": cpu_model(),
+        "platform": platform.platform(),
         "command": "python benchmarks/bench_pix2pix.py "
         + " ".join(
             f"--{k.replace('_', '-')} {v}"
