@@ -129,3 +129,15 @@ def test_fair_maps_and_best_match_a_direct_reference(
         assert best[0] == pytest.approx(top, rel=2e-6)
         assert ref[level * 6 + k][2][row, col] == pytest.approx(top, rel=2e-6)
         assert probed == pytest.approx(float(ref[1][2][10:13, 14:17].max()), rel=2e-6, abs=1e-7)
+
+
+def test_agrees_bounds_the_score_difference_at_our_point(bench):
+    fair = (0.50, 0, 3, 10, 10)  # the baseline's best: score, level, orientation, row, col
+    right = (0.52, 0, 3, -1, 4)  # ours there, 4 % off: the rasterisation difference
+    assert bench.agrees(right, fair, 0.50)
+    assert bench.rel_diff_at_ours(right, 0.50) == pytest.approx(0.02 / 0.52)
+    # the right grasp with score values 1.5x too large (a scale bug) passed before review 26
+    assert not bench.agrees((0.75, 0, 3, -1, 4), fair, 0.50)
+    assert not bench.agrees(right, fair, 0.40)  # 20 % below the baseline's maximum
+    assert not bench.agrees(right, fair, -1.0)  # infeasible for the baseline
+    assert bench.agrees(None, None, None) and not bench.agrees(right, None, None)
