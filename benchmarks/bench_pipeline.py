@@ -16,7 +16,8 @@ load and, unless ``warmup: false``, the estimator's warm-up forward), ``cold`` =
 after that, ``warm`` = the median of ``--iters`` further frames. Each stage and sub-stage is timed
 in wall time and in CPU time of the process (all its threads; less inflated by other jobs on a
 shared machine). ``decide`` = inpaint + estimate + score (perceive -> decide, the file read
-excluded). With ``--no-warmup`` each size also runs once more with the estimator's warm-up off, to
+excluded); ``run`` = ``Pipeline.run`` timed whole (the read, decide and the pipeline's own checks
+of the map and candidates), and the targets are judged on ``run``. With ``--no-warmup`` each size also runs once more with the estimator's warm-up off, to
 show what the first frame would pay without it; with ``--passive`` each multi-thread row runs
 again with ``OMP_WAIT_POLICY=PASSIVE`` (torch's idle OpenMP threads sleep instead of spinning,
 which on a loaded machine is what makes 2 threads slower than 1).
@@ -25,7 +26,8 @@ which on a loaded machine is what makes 2 threads slower than 1).
     python benchmarks/bench_pipeline.py --sizes 640x480 --iters 30 --threads 1
 
 Writes a table and benchmarks/results/pipeline.json (``--out``). Issue 11's targets on 2 cores:
-warm decide <= 20 ms at 256 x 256 and <= 80 ms at 640 x 480, cold (first frame) <= 300 ms.
+warm ``run`` <= 20 ms at 256 x 256 and <= 80 ms at 640 x 480, cold (the first frame after
+build) <= 300 ms.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ STAGES = (
     "score.glue",
     "decide",
     "total",
+    "run",
 )
 #: What each stage covers (printed under the table, saved in the JSON).
 STAGE_HELP = {
@@ -75,8 +78,13 @@ STAGE_HELP = {
     "score.glue": "the rest: candidates, poses, mean of stiffness, re-ranking",
     "decide": "perceive -> decide: inpaint + estimate + score",
     "total": "read + decide",
+    "run": "Pipeline.run(execute=False) timed whole: read + decide + the pipeline's own checks "
+    "(check_map, check_candidates, the call bookkeeping); the targets are judged on it",
 }
-#: Issue 11: warm decide (ms) per frame size, and the first frame after start (ms).
+#: Issue 11: warm perceive -> decide (ms) per frame size, and the first frame after start (ms),
+#: judged on ``run`` (``Pipeline.run`` whole, the file read included); "first frame" is the
+#: first after ``build``, which includes the estimator's warm-up forward (import and build are
+#: reported apart; ``--no-warmup`` shows the first frame without the warm-up).
 TARGETS_WARM_MS = {(256, 256): 20.0, (640, 480): 80.0}
 TARGET_COLD_MS = 300.0
 
@@ -217,17 +225,20 @@ def child(job_path: Path) -> None:
     def frame() -> tuple[dict[str, float], dict[str, float]]:
         wall.clear()
         cpu.clear()
+        s, cs = time.perf_counter(), time.process_time()
         res = pipe.run(execute=False)
+        run_wall, run_cpu = time.perf_counter() - s, time.process_time() - cs
         if not res.candidates:
             raise SystemExit("bench_pipeline: no grasp found")
         out = []
-        for d in (wall, cpu):
-            r = {k: d.get(k, 0.0) for k in STAGES if k not in ("decide", "total")}
+        for d, whole in ((wall, run_wall), (cpu, run_cpu)):
+            r = {k: d.get(k, 0.0) for k in STAGES if k not in ("decide", "total", "run")}
             if "estimate.emphasis" in d:
                 r["estimate.post"] = r["estimate"] - r["estimate.emphasis"] - r["estimate.network"]
             r["score.glue"] = r["score"] - r["score.prepare"] - r["score.engine"]
             r["decide"] = r["inpaint"] + r["estimate"] + r["score"]
             r["total"] = r["read"] + r["decide"]
+            r["run"] = whole
             out.append({k: round(v * 1e3, 3) for k, v in r.items()})
         return out[0], out[1]
 
@@ -279,7 +290,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 
 
 def verdicts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Issue 11's targets against each row's warm and cold decide (wall and CPU)."""
+    """Issue 11's targets against each row's warm and cold ``Pipeline.run`` (wall and CPU;
+    ``warm_decide_ms``: the sum of the stages alone, for comparison)."""
     out = []
     for r in rows:
         if not r["warmup"]:
@@ -290,14 +302,16 @@ def verdicts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "threads": _thr(r),
                 "size": r["size"],
                 "warm_target_ms": tw,
-                "warm_ms": r["warm_ms"]["decide"],
-                "warm_cpu_ms": r["warm_cpu_ms"]["decide"],
-                "warm_met_wall": None if tw is None else r["warm_ms"]["decide"] <= tw,
-                "warm_met_cpu": None if tw is None else r["warm_cpu_ms"]["decide"] <= tw,
+                "judged_on": "run",
+                "warm_ms": r["warm_ms"]["run"],
+                "warm_cpu_ms": r["warm_cpu_ms"]["run"],
+                "warm_decide_ms": r["warm_ms"]["decide"],
+                "warm_met_wall": None if tw is None else r["warm_ms"]["run"] <= tw,
+                "warm_met_cpu": None if tw is None else r["warm_cpu_ms"]["run"] <= tw,
                 "cold_target_ms": TARGET_COLD_MS,
-                "cold_ms": r["cold_ms"]["total"],
-                "cold_cpu_ms": r["cold_cpu_ms"]["total"],
-                "cold_met_wall": r["cold_ms"]["total"] <= TARGET_COLD_MS,
+                "cold_ms": r["cold_ms"]["run"],
+                "cold_cpu_ms": r["cold_cpu_ms"]["run"],
+                "cold_met_wall": r["cold_ms"]["run"] <= TARGET_COLD_MS,
                 "build_s": r["build_s"][0],
                 "load_average": r["load_average"],
             }
@@ -385,7 +399,7 @@ def main() -> None:
         w = (
             ""
             if v["warm_target_ms"] is None
-            else f"warm decide {v['warm_ms']:.1f} ms wall / {v['warm_cpu_ms']:.1f} ms CPU "
+            else f"warm Pipeline.run {v['warm_ms']:.1f} ms wall / {v['warm_cpu_ms']:.1f} ms CPU "
             f"(target <= {v['warm_target_ms']:g}: wall {'met' if v['warm_met_wall'] else 'NOT met'}"
             f", CPU {'met' if v['warm_met_cpu'] else 'NOT met'}); "
         )

@@ -55,9 +55,14 @@ def test_bench_pipeline_reports_each_stage(tmp_path):
         assert t["estimate.emphasis"] + t["estimate.network"] <= t["estimate"] + 0.01
         assert t["score.prepare"] + t["score.engine"] <= t["score"] + 0.01
         assert abs(t["decide"] - (t["inpaint"] + t["estimate"] + t["score"])) < 0.01
+        # Pipeline.run timed whole covers the read, the stages and the pipeline's own checks
+        for kind in ("cold_ms", "warm_ms", "cold_cpu_ms", "warm_cpu_ms"):
+            assert r[kind]["run"] >= r[kind]["total"] - 0.01, (kind, r[kind])
     (v,) = doc["verdicts"]  # one per warmed row, no target at 160x120
     assert v["threads"] == "1"
     assert v["warm_target_ms"] is None and v["cold_target_ms"] == 300.0
+    assert v["judged_on"] == "run"  # the targets are judged on Pipeline.run, not on the sum
+    assert v["warm_ms"] == rows[0]["warm_ms"]["run"] and v["cold_ms"] == rows[0]["cold_ms"]["run"]
     assert "estimate.network" in proc.stdout and "cold frame" in proc.stdout
 
 
