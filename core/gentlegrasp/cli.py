@@ -307,7 +307,7 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
         if view:
             from ._viewer.live import LiveView
 
-            live = LiveView(pipe.gripper, port=view_port)
+            live = LiveView(pipe.gripper, port=view_port, out=out_dir, scorer=cfg.scorer.type)
             click.echo(f"gentlegrasp viewer: {live.url}  (shows each stage as it finishes)")
         n = pipe.num_frames
         for i in range(n):

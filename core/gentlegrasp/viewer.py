@@ -71,18 +71,25 @@ def _wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
     return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
-def build_scene(server: Any, data: ViewerData | Any) -> dict[str, Any]:
+def build_scene(server: Any, data: ViewerData | Any, *, keep: bool = False) -> dict[str, Any]:
     """Populate a ``viser.ViserServer`` (replacing what it showed) with a result
     (:class:`ViewerData`) or an opened folder (``_viewer.sources.Collection``); returns the
     handles (for tests): ``cloud``, ``grasps`` (the drawn grippers), ``colour``, ``rank``,
-    ``pick``, ``only``, ``info``, ``outcome`` and ``view`` (the state object)."""
+    ``pick``, ``only``, ``info``, ``outcome`` and ``view`` (the state object). ``keep``: where
+    the server shows a view already, update it in place keeping what its users set
+    (colouring, point size, density, frustum, camera, rank, ...: ``SceneView.replace``), as
+    ``run --view`` does at each stage."""
     from ._viewer.scene import build
     from ._viewer.sources import Collection, Pick, Scene
 
     if isinstance(data, ViewerData):
         sc = Scene("result", data.arrays, data.gripper, {"result": Pick("result", data.result)})
         data = Collection("run", Path("."), ["result"], {"result": lambda: sc})
-    v = build(server, data)
+    v = getattr(server, "_gentlegrasp_view", None) if keep else None
+    if v is not None:
+        v.replace(data)
+    else:
+        v = build(server, data)
     server.gentlegrasp = handles = {
         "cloud": v.cloud,
         "grasps": [h for h in v.grasps if h is not None],

@@ -16,11 +16,24 @@ from .text import PanelText
 class LiveView:
     """A viser server showing a pipeline run as it progresses."""
 
-    def __init__(self, gripper: GripperSpec, *, host: str = "127.0.0.1", port: int = 8080):
+    def __init__(
+        self,
+        gripper: GripperSpec,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        out: str | Path | None = None,
+        scorer: str = "run",
+    ):
+        """``out``: the run's OUT (the panel's Data line names it); ``scorer``: the label of
+        its pick, the name the written result shows (``result.json``'s scorer type)."""
         from ..viewer import start_server
 
         self.server, self.url = start_server(host, port)
         self.gripper = gripper
+        self.out = Path(out) if out is not None else None
+        self.scorer = scorer
+        self.scored = False  # whether the score stage has finished
         self.frame: Frame | None = None
         self.stiffness: StiffnessMap | None = None
         self.cands: list[GraspCandidate] = []
@@ -50,6 +63,7 @@ class LiveView:
                 self.stiffness = value
             elif step == "score" and isinstance(value, list):
                 self.cands = [c for c in value if isinstance(c, GraspCandidate)]
+                self.scored = True
             elif step == "execute" and isinstance(value, GraspOutcome):
                 self.outcome = value
             else:
@@ -60,25 +74,33 @@ class LiveView:
             self._status(f"(viewer: could not show {step}: {type(e).__name__}: {e})")
 
     def _redraw(self) -> None:
-        from ..viewer import build_scene
-
         assert self.frame is not None
         result = {
             "candidates": [c.to_dict() for c in self.cands[:20]],
             "outcome": self.outcome.to_dict() if self.outcome else None,
         }
+        if not self.scored:
+            result["waiting_for"] = "score"  # the panel says so, not "no candidate found"
+        note = "the stages finished so far; OUT is written when the run finishes"
         sc = Scene("live", frame_arrays(self.frame, self.stiffness), self.gripper,
-                   {"run": Pick("run", result)})  # fmt: skip
-        col = Collection("run (live)", Path("."), ["live"], {"live": lambda: sc})
-        self.view = build_scene(self.server, col)["view"]
-        self.status = None
-        self._status(self.log.pop() if self.log else "")
+                   {self.scorer: Pick(self.scorer, result)}, note=note)  # fmt: skip
+        root = self.out if self.out is not None else Path("(not written yet)")
+        self._show(Collection("run (live)", root, ["live"], {"live": lambda: sc}))
+
+    def _show(self, col: Collection) -> None:
+        """Show ``col``: built on the first stage, then updated in place, keeping what the
+        user set (colouring, point size, density, camera, rank, ...; ``SceneView.replace``)."""
+        from ..viewer import build_scene
+
+        first = self.view is None
+        self.view = build_scene(self.server, col, keep=not first)["view"]
+        if first:  # the panel was built anew: the log goes back on top of it
+            self.status = None
+            self._status(self.log.pop() if self.log else "")
 
     def show_folder(self, folder: str | Path) -> None:
-        """Switch to the written result folder."""
-        from ..viewer import build_scene
+        """Switch to the written result folder (keeping what the user set)."""
         from .sources import open_folder
 
-        self.view = build_scene(self.server, open_folder(folder))["view"]
-        self.status = None
+        self._show(open_folder(folder))
         self._status(f"finished: showing {folder}")

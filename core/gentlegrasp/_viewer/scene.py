@@ -162,6 +162,7 @@ NOT_EXECUTED = {
     "off": "not executed (execution was off: `execute.enabled: false` in the run's config)",
     "unknown": "not executed (the result records no outcome for it)",
     "live": "not executed yet (the run has not finished `execute`, or execution is off)",
+    "waiting": "not executed yet (`run --view`: waiting for the `score` stage)",
 }
 
 
@@ -248,6 +249,7 @@ class SceneView:
         self.only_selected = False
         self.stride = 1
         self.density_options = ["every pixel"]
+        self.density_choice: str | None = None  # a *Cloud points* the user chose, else None
         self.scorer_options = [ALL]
         self.scorer_mode = ALL
         self.entry_scorers: list[str] = []
@@ -323,7 +325,12 @@ class SceneView:
             self.stiff_legend = PanelText(gui, legend)
             # the 2D maps are sent on demand (not with the first page: less to decode and lay
             # out before the first frame); once on, they follow the selection
-            self.maps_cb = gui.add_checkbox("2D maps", initial_value=False)
+            self.maps_cb = gui.add_checkbox(
+                "2D maps",
+                initial_value=False,
+                disabled=not self._has_maps(),
+                hint="the stiffness maps as images, with the selected grasp's pads",
+            )
             blank = np.zeros((8, 8, 3), np.uint8)
             self.maps = {
                 m: gui.add_image(blank, label=COLOUR_MODES[m][0], visible=False, format="png")
@@ -386,6 +393,7 @@ class SceneView:
 
     def _on_density(self) -> None:
         stride = _stride_of(str(self.density.value))
+        self.density_choice = str(self.density.value)
         if self.scene is not None and stride != self.stride:
             self.stride = stride
             self._redensify()
@@ -406,7 +414,11 @@ class SceneView:
             self.colour.options = self.modes
             self.colour.value = self.colour_mode
             self.density.options = self.density_options
-            self.density.value = self.density_options[0]
+            self.density.value = _density_name(self.stride)
+            self.scene_dd.options = self.col.names
+            if self.scene_name is not None:
+                self.scene_dd.value = self.scene_name
+            self.maps_cb.disabled = not self._has_maps()
             self.scorer_dd.options = self.scorer_options
             self.scorer_dd.visible = len(self.scorer_options) > 1
             self.scorer_dd.value = self.scorer_mode
@@ -467,12 +479,38 @@ class SceneView:
                 )
                 return
             self.scene_name = name
+            self.density_choice = None
             self._draw_scene(sc)
             self._sync_panel()
 
-    def _draw_scene(self, sc: Scene) -> None:
+    def replace(self, col: Collection) -> None:
+        """Show ``col`` (its first scene) in place of what is shown, as a stage of ``run
+        --view`` adds to the scene: everything the user set is kept (the colouring where the
+        new scene has it, point size, the *Cloud points* choice, frustum, *Show selected
+        only*, the scorer where the new scene has it, the selected rank where it exists, and
+        the cameras, left where the users put them); only the 3D scene and the panel's texts
+        are redrawn (the panel's widgets are not rebuilt)."""
+        with self.lock:
+            self.col = col
+            sc, error = self._open(col.names[0])
+            if sc is None:
+                self.note.content = error
+                return
+            self.scene_name = col.names[0]
+            keep_rank, keep_scorer = self.selected, self.scorer_mode
+            self._draw_scene(sc, keep=True)
+            if keep_scorer in self.scorer_options and keep_scorer != self.scorer_mode:
+                self.scorer_mode = keep_scorer
+                self._draw_candidates()
+            if keep_rank > 0 and self.entries:
+                self.selected = min(keep_rank, len(self.entries) - 1)
+                self._restyle()
+            self._sync_panel()
+
+    def _draw_scene(self, sc: Scene, keep: bool = False) -> None:
         """Draw scene ``sc`` in 3D (cloud, frustum, framing, the first scorer's candidates)
-        from the view's state; reads no widget."""
+        from the view's state; reads no widget. ``keep``: keep the user's *Cloud points*
+        choice and leave the cameras where they are (:meth:`replace`)."""
         self.scene = sc
         a = sc.arrays
         sc_scene = self.server.scene
@@ -483,7 +521,8 @@ class SceneView:
         H, W = a["depth"].shape
         self.auto_stride = display_stride((H, W))
         self.density_options = _density_options(H, W, self.auto_stride)
-        self.stride = self.auto_stride
+        chosen = self.density_choice if keep else None
+        self.stride = _stride_of(chosen) if chosen in self.density_options else self.auto_stride
         self.pts, self.ok = _backproject(a, self.stride)
         z = (
             np.nanmedian(a["depth"][np.isfinite(a["depth"])])
@@ -523,7 +562,8 @@ class SceneView:
         v = self.views["initial"]
         ic.fov = VIEW_FOV
         ic.position, ic.look_at, ic.up = v.position, v.look_at, v.up
-        self.set_view("framed")
+        if not keep:
+            self.set_view("framed")
         picks = list(sc.picks)
         self.scorer_options = ([ALL] if len(picks) > 1 else []) + picks or ["(none)"]
         self.scorer_mode = self.scorer_options[0]
@@ -558,11 +598,27 @@ class SceneView:
             v = views.get("initial" if which == "framed" else which)
             if v is None:
                 continue
+            fov = VIEW_FOV
+            if which == "sensor":
+                fov = self.sensor_fov(sizes.get(c.client_id, DEFAULT_CANVAS))
             with c.atomic():
-                c.camera.fov = VIEW_FOV
+                c.camera.fov = fov
                 c.camera.position = v.position
                 c.camera.look_at = v.look_at
                 c.camera.up_direction = v.up
+
+    def sensor_fov(self, canvas: tuple[int, int]) -> float:
+        """Vertical field of view (radians) of the *sensor* view on a ``canvas`` (W, H): the
+        sensor's own, 2 atan(H / 2 fy) from its intrinsics, so that the captured image fills
+        the canvas' height; widened where the image is wider than the canvas (W / 2 fx over
+        the canvas' aspect), so that all of it is on the canvas."""
+        if self.scene is None:
+            return VIEW_FOV
+        K = self.scene.arrays["K"]
+        H, W = self.scene.arrays["depth"].shape
+        cw, ch = canvas
+        t = max(H / (2 * float(K[1, 1])), W / (2 * float(K[0, 0])) / max(cw / max(ch, 1), 1e-6))
+        return float(2 * math.atan(t))
 
     def _cloud_colours(self) -> np.ndarray:
         img = colour_image(self.scene.arrays, self.colour_mode)
@@ -587,19 +643,25 @@ class SceneView:
             self.cloud.colors = self._cloud_colours()
             self._resize()
 
+    def _has_maps(self) -> bool:
+        """Whether the drawn scene has a stiffness map (else *2D maps* is disabled)."""
+        return any(m in self.modes for m in ("stiffness", "stiffness_gt", "error"))
+
     def _stiffness_legend(self) -> tuple[bool, str]:
         """(whether the viridis bar is shown, the legend's text) of the drawn scene."""
         has = [m for m in ("stiffness", "stiffness_gt", "error") if m in self.modes]
         if self.scene is None:
             return False, ""
         if not has:
-            return False, "no stiffness map in this result"
+            return False, "no stiffness map in this result (so no 2D maps either)"
         e = f"; |error| 0 to {error_scale(self.scene.arrays):.2f}" if "error" in has else ""
-        return True, (
-            "viridis: stiffness 0 (soft, left) to 1 (hard, right)"
-            + e
-            + "; grey = background (no item)"
+        bg = (
+            "; grey = background (no item)"
+            if item_mask(self.scene.arrays) is not None
+            else "; no segmentation or true map here to tell the items from the background: "
+            "the background is coloured by its estimated stiffness too"
         )
+        return True, "viridis: stiffness 0 (soft, left) to 1 (hard, right)" + e + bg
 
     def _legend(self) -> None:
         bar, text = self._stiffness_legend()
@@ -670,13 +732,9 @@ class SceneView:
                     e["colour"] = colors.SCORER_COLORS[
                         e["colour_index"] % len(colors.SCORER_COLORS)
                     ]
-                else:
-                    e["colour"] = tuple(
-                        int(x)
-                        for x in colors.apply(
-                            colors.PLASMA, e["c"]["score"], lo, hi if hi > lo else lo + 1
-                        )
-                    )
+                else:  # one score (one candidate, or all alike): the top colour, no range
+                    v, a, b = (e["c"]["score"], lo, hi) if hi > lo else (1.0, 0.0, 1.0)
+                    e["colour"] = tuple(int(x) for x in colors.apply(colors.PLASMA, v, a, b))
             self._add_grippers()
             self.selected = 0 if self.entries else -1
             self._restyle()
@@ -687,12 +745,16 @@ class SceneView:
             return False, ""
         if self.scorer_mode == ALL:
             names = colors.SCORER_COLOR_NAMES
-            return False, "each scorer's pick: " + ", ".join(
+            return False, "each scorer's pick (all drawn opaque): " + ", ".join(
                 f"{names[k % len(names)]} = {lab}" for k, lab in enumerate(self.entry_scorers)
             )
         if not self.entries:
             return False, ""
         lo, hi = self.score_range
+        if hi <= lo:  # no range to show: the bar would read "X (left) to X (right)"
+            n = len(self.entries)
+            what = "one candidate" if n == 1 else f"all {n} candidates"
+            return False, f"{what}, score {lo:.4g} (drawn in plasma's top colour)"
         return True, f"plasma: score {lo:.4g} (left) to {hi:.4g} (right)"
 
     def _labels(self) -> list[str]:
@@ -737,7 +799,7 @@ class SceneView:
             batched_positions=P_,
             batched_scales=S_,
             batched_colors=C_,
-            batched_opacities=np.full(len(owner), FADED, np.float32),
+            batched_opacities=np.full(len(owner), self._others_opacity(), np.float32),
             opacity=1.0,
             **BOX_MATERIAL,
         )
@@ -783,8 +845,17 @@ class SceneView:
         if self.scene is None:
             return ""
         if not self.entries:
+            if self._waiting():
+                return "Waiting for the `score` stage: the candidates appear when it finishes."
             return "No grasp candidate was found."
         return self._describe(self.entries[self.selected])
+
+    def _waiting(self) -> bool:
+        """Whether the shown scene is a live run's before its ``score`` stage finished (the
+        pick's result says ``waiting_for: score``, :mod:`gentlegrasp._viewer.live`)."""
+        return self.scene is not None and any(
+            p.result.get("waiting_for") == "score" for p in self.scene.picks.values()
+        )
 
     def _outcome_text(self) -> str:
         if self.scene is None:
@@ -792,7 +863,7 @@ class SceneView:
         if self.col.kind == "detect":
             return describe_outcome(None, "detect")
         if not self.entries:
-            return describe_outcome(None, "none")
+            return describe_outcome(None, "waiting" if self._waiting() else "none")
         e = self.entries[self.selected]
         if e["outcome"] is not None:
             return describe_outcome(e["outcome"])
@@ -807,7 +878,8 @@ class SceneView:
 
     def box_opacities(self) -> np.ndarray:
         """(B,) opacity of every gripper box as drawn: 1 for the selected candidate's boxes
-        (in ``/grasps/selected``), :data:`FADED` or 0 (hidden) for the others'."""
+        (in ``/grasps/selected``), :data:`FADED` (1 side by side) or 0 (hidden) for the
+        others'."""
         if self.box_arrays is None:
             return np.zeros(0)
         others, sel = self.batches
@@ -830,8 +902,13 @@ class SceneView:
                 sel.batched_wxyzs = Q_[on]
                 sel.batched_scales = S_[on]
                 sel.batched_colors = C_[on]
-        others.batched_opacities = np.where(on, 0.0, FADED).astype(np.float32)
+        others.batched_opacities = np.where(on, 0.0, self._others_opacity()).astype(np.float32)
         others.visible = not self.only_selected
+
+    def _others_opacity(self) -> float:
+        """Opacity of the candidates that are not selected: :data:`FADED`, but opaque side by
+        side (each scorer's pick, told apart by its colour, is found without stepping)."""
+        return 1.0 if self.scorer_mode == ALL else FADED
 
     def _describe(self, e: dict[str, Any]) -> str:
         c = e["c"]
@@ -845,13 +922,7 @@ class SceneView:
             f"**opening** {c['opening_m'] * 1000:.1f} mm, **fingertip depth** {c['depth_m'] * 1000:.1f} mm",
         ]
         info = c.get("info") or {}
-        nums = [  # the mean of stiffness has its own, labelled line below
-            f"{k} {v:.4g}"
-            for k, v in info.items()
-            if k != "mean_stiffness" and _number(v) is not None
-        ]
-        if nums:
-            lines.append("**scorer info** " + ", ".join(nums[:8]))
+        lines += _info_lines(info if isinstance(info, dict) else {})
         return "  \n".join(lines + self._stiffness_lines(c))
 
     def _stiffness_lines(self, c: dict[str, Any]) -> list[str]:
@@ -929,6 +1000,35 @@ class SceneView:
             return None
 
 
+#: Most numeric ``info`` keys the panel lists (the rest are counted: "... and N more").
+MAX_INFO_KEYS = 16
+#: ``info`` keys listed first: what the score is (``score_kind``) and a re-rank's pool score
+#: (the graspability of its pool, where the shown score is the mean of stiffness).
+INFO_FIRST = ("score_kind", "pool_score", "pool_rank", "graspability")
+
+
+def _info_lines(info: dict[str, Any]) -> list[str]:
+    """The panel's *scorer info* line: the score's kind (``score_kind``; a re-rank's is its
+    pool's, named with its ``pool_score``) and the pool score first, then every numeric key
+    in the scorer's order (``mean_stiffness`` has its own, labelled line); past
+    :data:`MAX_INFO_KEYS` numbers the rest are counted, not dropped silently."""
+    keys = [k for k in INFO_FIRST if k in info] + [k for k in info if k not in INFO_FIRST]
+    kind = info.get("score_kind")
+    kind = kind[:40] if isinstance(kind, str) and kind else None
+    pooled = _number(info.get("pool_score")) is not None
+    head = [f"score kind {kind}"] if kind and not pooled else []
+    nums = [
+        f"{k}{f' ({kind})' if k == 'pool_score' and kind else ''} {info[k]:.4g}"
+        for k in keys
+        if k != "mean_stiffness" and _number(info[k]) is not None
+    ]
+    if not head and not nums:
+        return []
+    more = len(nums) - MAX_INFO_KEYS
+    tail = [f"... and {more} more (result.json's `info`)"] if more > 0 else []
+    return ["**scorer info** " + ", ".join(head + nums[:MAX_INFO_KEYS] + tail)]
+
+
 #: Most points drawn by default: software WebGL draws a 640 x 480 cloud (307 200 points) at
 #: about 1.5 frames/s on a busy 2-core machine, 77 000 points at over 20; the *Cloud points*
 #: dropdown shows every pixel.
@@ -984,13 +1084,14 @@ def _stride_of(choice: str) -> int:
 def _density_options(H: int, W: int, auto: int) -> list[str]:
     """The *Cloud points* choices, the default (``auto`` stride) first."""
 
-    def name(s: int) -> str:
-        if s == 1:
-            return "every pixel"
-        return f"every {s}{'nd' if s == 2 else 'rd' if s == 3 else 'th'} pixel"
+    return [_density_name(auto)] + [_density_name(s) for s in (1, 2, 3, 4) if s != auto]
 
-    out = [name(auto)] + [name(s) for s in (1, 2, 3, 4) if s != auto]
-    return out
+
+def _density_name(s: int) -> str:
+    """The *Cloud points* choice of pixel stride ``s`` (the inverse of :func:`_stride_of`)."""
+    if s == 1:
+        return "every pixel"
+    return f"every {s}{'nd' if s == 2 else 'rd' if s == 3 else 'th'} pixel"
 
 
 def canvases(server: Any) -> dict[int, tuple[int, int]]:
