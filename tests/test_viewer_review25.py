@@ -15,35 +15,18 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import test_viewer_panel_numbers
 from _viewer_helpers import DETECT_H, DETECT_W, detect_doc, write_detect_input
+from test_viewer import CFG  # the fake-world run config (one candidate)
 
 import gentlegrasp.plugins as plugins_mod
 from gentlegrasp._viewer import colors
 from gentlegrasp._viewer.sources import open_folder
 from gentlegrasp._viewer.synthetic import write_synthetic_run
 from gentlegrasp.cli import main
-from gentlegrasp.viewer import build_scene, serve
+from gentlegrasp.viewer import build_scene
 
-CFG = """
-backend: {type: fake}
-sensor: {type: fake_cam, width: 64, height: 48}
-estimator: {type: ground_truth}
-scorer: {type: highest}
-"""
-
-
-@pytest.fixture
-def served():
-    servers = []
-
-    def make(folder):
-        s = serve(folder, port=0, block=False)
-        servers.append(s)
-        return s.gentlegrasp["view"]
-
-    yield make
-    for s in servers:
-        s.stop()
+served = test_viewer_panel_numbers.served  # the fixture: serve(folder) -> its view
 
 
 def _run_view(tmp_path, registry, monkeypatch, act, moves=None):

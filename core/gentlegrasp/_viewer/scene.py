@@ -326,10 +326,7 @@ class SceneView:
             # the 2D maps are sent on demand (not with the first page: less to decode and lay
             # out before the first frame); once on, they follow the selection
             self.maps_cb = gui.add_checkbox(
-                "2D maps",
-                initial_value=False,
-                disabled=not self._has_maps(),
-                hint="the stiffness maps as images, with the selected grasp's pads",
+                "2D maps", initial_value=False, disabled=not self._has_maps()
             )
             blank = np.zeros((8, 8, 3), np.uint8)
             self.maps = {
