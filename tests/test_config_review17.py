@@ -58,7 +58,7 @@ def test_text_fields_still_take_digits():
         ("rerank_pool: 10}", 'rerank_pool: 10, heights: [0.01, "0.02"]}', "scorer.heights: expected a number at [1], got the string '0.02'; write the number without quotes"),
         ("force: 62.5", "force: .nan", "execute.force: expected a finite number (got nan)"),
         ("force: 62.5", "force: -.inf", "execute.force: Input should be greater than or equal to 10 (got -inf)"),
-        ("rerank_pool: 10}", "rerank_pool: 10, heights: [0.01, .inf]}", "scorer.heights: expected positive finite metres, got inf"),
+        ("rerank_pool: 10}", "rerank_pool: 10, heights: [0.01, .inf]}", "scorer.heights: expected positive metres, at most 10, got inf"),
         ("rerank_pool: 10}", "rerank_pool: 10, roi: [5, 5, 1, 1]}", "scorer.roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got [5, 5, 1, 1]"),
         ("[snack_box], seed: 0}", "[snack_box], seed: 0, num_items: 3}", "scene.num_items: 3 items are drawn from scene.split only when scene.items is empty; scene.items lists 1, so drop one of them"),
         ("split: unknown", "split: train", "scene.split: 'train' only chooses the items drawn when scene.items is empty, and scene.items lists 'snack_box' of split 'unknown'; drop scene.split or scene.items"),
