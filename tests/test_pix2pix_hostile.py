@@ -308,6 +308,48 @@ def test_evaluate_bad_checkpoints(
         Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(path), device="cpu"))
 
 
+@pytest.mark.parametrize(
+    ("init_type", "gain"),
+    [("orthogonal", math.sqrt(2)), ("xavier", 1e308), ("lsuv", "big")],
+    ids=["relu_gain", "gain_1e308", "unknown_init"],
+)
+def test_training_only_options_never_refuse_a_checkpoint(
+    setup: dict[str, Path], tmp_path: Path, init_type: str, gain: object
+) -> None:
+    """Review 27 D1: ``init_gain`` sqrt(2) (a ReLU gain) was refused on every load by the
+    training bound; init options play no part at inference, so no value of them refuses a
+    checkpoint, and the predictions equal the original's."""
+    from gentlegrasp_pix2pix._config import checked_model_config
+
+    ck = load_checkpoint(setup["run"] / "model.safetensors")
+    info = {**ck.info, "model": {**ck.info["model"], "init_type": init_type, "init_gain": gain}}
+    path = _write_raw_checkpoint(tmp_path / "gain.safetensors", ck.tensors, json.dumps(info))
+    cfg = checked_model_config(info, path)
+    assert cfg.model_dump(exclude={"init_type", "init_gain"}) == ck.model_config.model_dump(
+        exclude={"init_type", "init_gain"}
+    )
+    if gain == math.sqrt(2):  # a valid value is kept as saved
+        assert (cfg.init_type, cfg.init_gain) == (init_type, gain)
+    x = np.random.default_rng(0).random((1, 1, 32, 32), np.float32)
+    a = Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(path), device="cpu"))
+    b = Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(setup["run"]), device="cpu"))
+    np.testing.assert_array_equal(a.predict(x), b.predict(x))
+
+
+def test_checkpoint_error_names_the_value_once(bad_checkpoints: dict) -> None:
+    """Review 27 D1: the estimator's option error ended in "(got -4) (got 'PATH')"."""
+    from pydantic import ValidationError
+
+    from gentlegrasp.validation import format_validation_error
+
+    path, needle = bad_checkpoints["ngf_neg"]
+    with pytest.raises(ValidationError) as e:
+        Pix2StiffnessConfig(checkpoint=str(path), device="cpu")
+    msg = format_validation_error(e.value, Pix2StiffnessConfig, where="--estimator pix2stiffness")
+    assert msg == f"--estimator pix2stiffness.checkpoint: {path}: {needle.split(': ', 1)[1]}"
+    assert msg.count("(got ") == 1
+
+
 def test_evaluate_bad_options_and_data(
     setup: dict[str, Path], run_cli: Callable[[list[str]], tuple[int, str]]
 ) -> None:

@@ -154,7 +154,10 @@ BAD_CONFIGS = [
     ("lambda_L1: 1.0e+308", "lambda_L1: Input should be less than or equal to 10000"),
     ("l1_item_weight: 1.0e+308", "l1_item_weight: Input should be less than or equal to 1000"),
     ("lr: 2", "lr: Input should be less than or equal to 1"),
-    ("model: {init_gain: 5}", "model.init_gain: Input should be less than or equal to 1"),
+    ("model: {init_gain: 10.5}", "model.init_gain: Input should be less than or equal to 10"),
+    ("lr: 1.01", "lr: Input should be less than or equal to 1"),
+    ("lambda_L1: 10000.5", "lambda_L1: Input should be less than or equal to 10000"),
+    ("l1_item_weight: 1000.5", "l1_item_weight: Input should be less than or equal to 1000"),
     (
         "model: {preprocess: {depth_far: 1.0e+308}}",
         "depth_far: Input should be less than or equal to 100",
@@ -185,6 +188,38 @@ def test_bad_config_values(
     if "preset tiny" not in needle:
         assert "c14.yaml" in msg
     assert not out.exists()
+
+
+#: Review 27 D1 / D7: one value just inside every train float bound is accepted (an upper bound
+#: that is too strict, e.g. init_gain <= 1 refusing a ReLU gain sqrt(2), fails here).
+GOOD_CONFIGS = [
+    "model: {init_type: orthogonal, init_gain: 1.4142135623730951}",
+    "model: {init_type: xavier, init_gain: 10.0}",
+    "lr: 1.0",
+    "lambda_L1: 10000.0",
+    "l1_item_weight: 1000.0",
+    "model: {preprocess: {contrast: false, depth_near: 99.5, depth_far: 100.0}}",
+]
+
+
+@pytest.mark.parametrize("text", GOOD_CONFIGS)
+def test_train_floats_accept_values_inside_their_bounds(tmp_path: Path, text: str) -> None:
+    import yaml
+
+    from gentlegrasp_pix2pix._cli import build_train_config
+
+    cfg = tmp_path / "ok.yaml"
+    cfg.write_text(text + "\n")
+    got = build_train_config(
+        config_file=cfg, preset="tiny", model_opts={}, train_opts={}
+    ).model_dump()
+    want = yaml.safe_load(text)
+    for key, value in want.items():
+        if isinstance(value, dict):
+            for k, v in value.items():
+                assert got[key][k] == (v if not isinstance(v, dict) else {**got[key][k], **v})
+        else:
+            assert got[key] == value
 
 
 def test_seed_option_is_checked(

@@ -397,6 +397,8 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
         and "the string" in msg
     ):
         return f"{head}: {msg}"  # StrictModel's "expected a number, got the boolean true"
+    if etype == "value_error" and isinstance(got, str) and got and msg.startswith(f"{got}: "):
+        return f"{head}: {msg}"  # a validator's "PATH: ..." names the value already (review 27)
     return f"{head}: {msg} (got {short_repr(got)})"
 
 

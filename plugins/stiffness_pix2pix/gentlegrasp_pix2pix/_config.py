@@ -48,8 +48,13 @@ MAX_LAMBDA_L1 = 1e4
 MAX_L1_ITEM_WEIGHT = 1e3
 #: Largest Adam learning rate ``lr`` (the reference uses 2e-4).
 MAX_LR = 1.0
-#: Largest ``init_gain`` (the reference's normal init uses 0.02, xavier / orthogonal 1).
-MAX_INIT_GAIN = 1.0
+#: Largest ``init_gain`` (the reference's normal init uses 0.02, xavier / orthogonal 1; a
+#: ReLU gain ``torch.nn.init.calculate_gain('relu')`` is sqrt(2), review 27 D1). A training
+#: bound only: a checkpoint's ``init_gain`` is never checked on load.
+MAX_INIT_GAIN = 10.0
+#: The ``ModelConfig`` options that only the first weight initialisation reads: a checkpoint's
+#: values are not checked on load (they play no part at inference, review 27 D1).
+TRAINING_ONLY_MODEL_OPTIONS = ("init_type", "init_gain")
 #: Largest ``depth_near`` / ``depth_far`` in metres (float32 depth beyond ~3e38 is inf).
 MAX_DEPTH_M = 100.0
 
@@ -331,11 +336,14 @@ def saved_train_state(info: Any, path: Any) -> tuple[dict[str, Any], dict[str, A
 
 def checked_model_config(info: Any, path: Any) -> ModelConfig:
     """The :class:`ModelConfig` of a checkpoint's metadata ``info`` (a dict), after checking the
-    metadata that loading and ``evaluate`` read: ``info.model`` (each option's range), and
+    metadata that loading and ``evaluate`` read: ``info.model`` (each option's range, except the
+    training-only :data:`TRAINING_ONLY_MODEL_OPTIONS`, which fall back to their defaults when
+    invalid), and
     ``info.trained.item_stiffness_median`` when present (null, or a number in [0, 1]: a NaN
     there made ``stiffness_metrics.json`` invalid JSON, review 23 D4). Raises ``ValueError``,
     one line naming ``path``, the key, the value and what is allowed (review 23 D10: it was
     pydantic's multi-line text with a URL)."""
+    import contextlib
     import math
 
     from pydantic import ValidationError
@@ -348,11 +356,14 @@ def checked_model_config(info: Any, path: Any) -> ModelConfig:
             f"{path}: corrupt checkpoint metadata: 'info.model' must be a JSON object, "
             f"got {type(model).__name__}"
         )
-    try:
-        cfg = ModelConfig.model_validate(model)
+    used = {k: v for k, v in model.items() if k not in TRAINING_ONLY_MODEL_OPTIONS}
+    try:  # what inference uses (shapes, preprocessing); training-only options never refuse
+        cfg = ModelConfig.model_validate(used)
     except ValidationError as e:
         msg = format_validation_error(e, ModelConfig, where="info.model")
         raise ValueError(f"{path}: invalid checkpoint metadata: {msg}") from None
+    with contextlib.suppress(ValidationError):  # saved init options kept when valid
+        cfg = ModelConfig.model_validate(model)
     trained = info.get("trained")
     if isinstance(trained, dict) and "item_stiffness_median" in trained:
         v = trained["item_stiffness_median"]
