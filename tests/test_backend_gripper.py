@@ -12,6 +12,7 @@ from conftest import FakeBackend
 
 from gentlegrasp import GripperSpec, hookimpl
 from gentlegrasp import plugins as plugins_mod
+from gentlegrasp.config import StrictModel
 from gentlegrasp.plugins import PluginRecord
 from gentlegrasp.world import GRIPPER
 
@@ -114,3 +115,118 @@ def test_the_bundled_backends_name_the_gripper_they_execute_with():
     for cls in (PyBulletBackend, MuJoCoBackend):
         assert cls.gripper is GRIPPER
         assert cls.gripper.max_opening == 0.140
+
+
+# --- review 27 D2: `validate` built the backend: a `gui: true` pybullet config on a headless
+# machine ended `validate` with rc 1 and no output (PyBullet's X11 connect ends the process),
+# with a display it opened the GUI window, and a hardware backend would have been connected.
+
+BUILT: list[str] = []
+
+
+class DeclaredBackend(FakeBackend2F140):
+    """A backend class declaring its gripper: `validate` checks it without building it."""
+
+    def __init__(self, config=None) -> None:
+        BUILT.append("declared")
+        super().__init__(config)
+
+
+class GuiOptions(StrictModel):
+    gui: bool = False
+
+
+def _undeclared(config: GuiOptions) -> FakeBackend2F140:
+    """A factory function naming no gripper (its backend does, once built)."""
+    BUILT.append(f"undeclared gui={config.gui}")
+    return FakeBackend2F140(config)
+
+
+class BuildCountPlugin:
+    @hookimpl
+    def register_backends(self, register):
+        register("declared", DeclaredBackend)
+        register("undeclared", _undeclared, config=GuiOptions)
+
+
+@pytest.fixture
+def counting(world):
+    rec = PluginRecord(name="count", distribution="gg-count", version="0.1", module="gg_count")
+    world.register_plugin(BuildCountPlugin(), record=rec)
+    BUILT.clear()
+    return world
+
+
+def test_validate_checks_a_declared_gripper_without_building_the_backend(
+    counting, tmp_path, capsys
+):
+    ok = run_main(["validate", _config(tmp_path, "declared", 0.14)], capsys)
+    assert ok[0] == 0 and ": ok (backend=declared" in ok[1], ok
+    code, out, err = run_main(["validate", _config(tmp_path, "declared", 0.3)], capsys)
+    assert code == 2 and "which opens at most 0.14 m" in err, (code, out, err)
+    assert BUILT == []
+
+
+def test_validate_does_not_build_an_undeclared_gui_backend(counting, tmp_path, capsys):
+    """No declaration: built (and checked) without `gui`, not built with `gui: true`; `run`
+    builds it and refuses the wider gripper there."""
+    cfg = _config(tmp_path, "undeclared", 0.3)
+    code, out, err = run_main(["validate", cfg], capsys)
+    assert code == 2 and "which opens at most 0.14 m" in err, (code, out, err)
+    assert BUILT == ["undeclared gui=False"]
+    BUILT.clear()
+    cfg.write_text(cfg.read_text().replace("{type: undeclared}", "{type: undeclared, gui: true}"))
+    code, out, err = run_main(["validate", cfg], capsys)
+    assert (code, out.strip(), err) == (
+        0,
+        f"{cfg}: ok (backend=undeclared, sensor=fake_cam, scorer=highest)",
+        "",
+    ), (code, out, err)
+    assert BUILT == []
+    code, out, err = run_main(["run", cfg, "--out", tmp_path / "o"], capsys)
+    assert code == 2 and "which opens at most 0.14 m" in err and BUILT == ["undeclared gui=True"]
+
+
+def test_the_bundled_factories_declare_their_backends_gripper():
+    from gentlegrasp_mujoco._backend import MuJoCoBackend
+    from gentlegrasp_mujoco.plugin import _make_backend as make_mujoco
+    from gentlegrasp_pybullet._backend import PyBulletBackend
+    from gentlegrasp_pybullet.plugin import _make_backend as make_pybullet
+
+    assert make_pybullet.gripper == PyBulletBackend.gripper
+    assert make_mujoco.gripper == MuJoCoBackend.gripper
+
+
+def test_a_gui_config_on_a_headless_machine(tmp_path):
+    """`validate` says ok without opening PyBullet; `run` says why in one line (exit 2) before
+    PyBullet's X11 connect, which ended the process with rc 1 and no output."""
+    import subprocess
+    import sys
+
+    from _cli_helpers import REPO, checkout_env
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("DISPLAY / WAYLAND_DISPLAY are how Linux names a display")
+    text = (REPO / "configs" / "oracle_fge.yaml").read_text()
+    assert "backend:   {type: pybullet}" in text
+    cfg = tmp_path / "gui.yaml"
+    cfg.write_text(
+        text.replace("backend:   {type: pybullet}", "backend:   {type: pybullet, gui: true}")
+    )
+    env = checkout_env()
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    cli = [sys.executable, "-m", "gentlegrasp"]
+    v = subprocess.run([*cli, "validate", cfg], env=env, capture_output=True, text=True, timeout=60)
+    assert (v.returncode, v.stdout.strip().split(" (")[0], v.stderr) == (0, f"{cfg}: ok", "")
+    out = tmp_path / "o"
+    r = subprocess.run(
+        [*cli, "run", cfg, "--out", out], env=env, capture_output=True, text=True, timeout=60
+    )
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, (r.returncode, r.stdout, r.stderr)
+    assert lines[0].endswith(
+        "gui: true needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is set; "
+        "use gui: false on a headless machine"
+    )
+    assert not out.exists()

@@ -60,7 +60,8 @@ def test_plugin_options_and_errors(cache):
         reg.create("backends", "pybullet", {"observation_height": 2.0})  # beyond the SR305's range
     with pytest.raises(ConfigError, match="renderer"):
         reg.create("backends", "pybullet", {"renderer": "eevee"})
-    with pytest.raises(ValueError, match="needs gui: true"):
+    # an option error (review 27 D2: `validate`, which no longer builds the backend, says it)
+    with pytest.raises(ConfigError, match="renderer: 'opengl' needs gui: true"):
         reg.create("backends", "pybullet", {"renderer": "opengl"})
     be = reg.create("backends", "pybullet", {"cache_dir": cache})
     try:

@@ -731,7 +731,13 @@ def check_config_gripper(
     """The gripper check of :meth:`Pipeline.from_config` alone, for ``gentlegrasp validate``
     (review 22: it said ``ok`` for a gripper that ``run`` then refused): where the config's
     backend executes grasps, build the backend (no scene), refuse a ``gripper`` wider than its
-    own (:func:`check_backend_gripper`, the same line) and close it."""
+    own (:func:`check_backend_gripper`, the same line) and close it.
+
+    A backend whose factory declares the gripper (a ``gripper`` attribute, as the shipped
+    backends' factories and every :class:`~gentlegrasp.world.simbase.SimBackend` class do) is
+    checked against that declaration and not built; one that does not is not built either
+    where its options say ``gui: true`` (review 27 D2: building opened a window, or on a
+    headless machine ended the process silently; ``run`` still checks it once built)."""
     gripper = _config_gripper(cfg, source)
     if cfg.backend is None or not cfg.execute.enabled:
         return
@@ -739,6 +745,11 @@ def check_config_gripper(
     stage = cfg.backend
     entry = reg.get("backends", stage.type, where=f"{source}: backend.type")
     who = _who("backend", stage.type, reg, entry)
+    if isinstance(getattr(entry.factory, "gripper", None), GripperSpec):
+        check_backend_gripper(gripper, entry.factory, who, source)
+        return
+    if (stage.options or {}).get("gui") is True:
+        return
     backend = build_checked(entry, stage.options, Backend, who=who, where=f"{source}: backend")
     try:
         check_backend_gripper(gripper, backend, who, source)

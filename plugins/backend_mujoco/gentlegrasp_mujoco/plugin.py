@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from gentlegrasp.hookspecs import hookimpl
+from gentlegrasp.types import GripperSpec
 
 from ._config import MuJoCoConfig
 
@@ -12,6 +13,12 @@ def _make_backend(config: MuJoCoConfig):
     from ._backend import MuJoCoBackend
 
     return MuJoCoBackend(config)
+
+
+#: The gripper the backend executes with (``MuJoCoBackend.gripper``, tested equal), declared so
+#: that ``gentlegrasp validate`` checks a config's gripper against it without building the
+#: backend (review 27 D2: building a ``gui: true`` backend opened a window).
+_make_backend.gripper = GripperSpec()  # type: ignore[attr-defined]
 
 
 @hookimpl

@@ -11,6 +11,8 @@ constant force F thus closes by F / k(s_left) + F / k(s_right).
 from __future__ import annotations
 
 import math
+import os
+import sys
 from typing import Any
 
 import numpy as np
@@ -93,6 +95,11 @@ def _pose(pos, quat) -> np.ndarray:
     return T
 
 
+def _has_display() -> bool:
+    """Whether an X11 or Wayland display is named in the environment (Linux)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 class PyBulletBackend(SimBackend):
     """UR5 + Robotiq 2F-140 + wrist SR305 and catalog items in PyBullet (see module docs); the
     scene, execute and lifetime logic is :class:`gentlegrasp.world.simbase.SimBackend`'s."""
@@ -102,9 +109,11 @@ class PyBulletBackend(SimBackend):
 
     def __init__(self, config: PyBulletConfig | None = None) -> None:
         super().__init__(config or PyBulletConfig())
-        if self.cfg.renderer == "opengl" and not self.cfg.gui:
+        if self.cfg.gui and sys.platform.startswith("linux") and not _has_display():
+            # PyBullet's X11 connect ends the process without a word (review 27 D2)
             raise ValueError(
-                "backend 'pybullet': renderer 'opengl' needs gui: true (headless runs use renderer 'tiny')"
+                "backend 'pybullet': gui: true needs a display, and neither DISPLAY nor "
+                "WAYLAND_DISPLAY is set; use gui: false on a headless machine"
             )
         mode = pb.GUI if self.cfg.gui else pb.DIRECT
         try:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from gentlegrasp.config import StrictModel
 
@@ -30,3 +30,13 @@ class PyBulletConfig(StrictModel):
     close_steps: int = Field(default=720, ge=10, le=20000, description="most steps for closing")
     lift_height: float = Field(default=0.15, ge=0.0, le=0.4, description="lift after closing (m)")
     cache_dir: str | None = Field(default=None, description="folder for generated model files")
+
+    @model_validator(mode="after")
+    def _check_renderer(self) -> PyBulletConfig:
+        # here, not in the backend, so that `validate` (which does not build a backend that
+        # declares its gripper, review 27 D2) refuses it too
+        if self.renderer == "opengl" and not self.gui:
+            raise ValueError(
+                "renderer: 'opengl' needs gui: true (headless runs use renderer 'tiny')"
+            )
+        return self

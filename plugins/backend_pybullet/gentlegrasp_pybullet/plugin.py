@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from gentlegrasp.hookspecs import hookimpl
+from gentlegrasp.types import GripperSpec
 
 from ._config import PyBulletConfig
 
@@ -12,6 +13,12 @@ def _make_backend(config: PyBulletConfig):
     from ._backend import PyBulletBackend
 
     return PyBulletBackend(config)
+
+
+#: The gripper the backend executes with (``PyBulletBackend.gripper``, tested equal), declared so
+#: that ``gentlegrasp validate`` checks a config's gripper against it without building the
+#: backend (review 27 D2: building a ``gui: true`` backend opened a window).
+_make_backend.gripper = GripperSpec()  # type: ignore[attr-defined]
 
 
 @hookimpl
