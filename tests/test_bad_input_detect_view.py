@@ -113,7 +113,7 @@ def d(tmp_path_factory) -> Path:
         "K_cy_nan.json": '{"width": 64, "height": 48, "fx": 80, "fy": 80, "cx": 1, "cy": NaN}',
         # review 23 D3 / D8 (c): a principal point far outside the image, a vanishing focal length
         "K_cx_huge.json": json.dumps({**K, "cx": 1e308}),
-        "K_cy_far.json": json.dumps({**K, "cy": -10 * H - 1}),
+        "K_cy_far.json": json.dumps({**K, "cy": -1e6 - 0.5}),
         "K_fx_tiny.json": json.dumps({**K, "fx": 1e-300, "fy": 1e-300}),
         "K_fy_below.json": json.dumps({**K, "fy": H / 1000 * 0.99}),
         # review 23 D9: a key given twice (json keeps the last silently; YAML refuses it)
@@ -191,8 +191,8 @@ DETECT_CASES = [
     ("K_fx_zero", ["--depth", D, "--intrinsics", "{d}/K_fx_zero.json"], ["fx", "focal length"]),
     ("K_fx_huge", ["--depth", D, "--intrinsics", "{d}/K_fx_huge.json"], ["fx", "at most"]),
     ("K_cy_nan", ["--depth", D, "--intrinsics", "{d}/K_cy_nan.json"], ["cy", "finite"]),
-    ("K_cx_huge", ["--depth", D, "--intrinsics", "{d}/K_cx_huge.json"], ["cx", "+-640"]),
-    ("K_cy_far", ["--depth", D, "--intrinsics", "{d}/K_cy_far.json"], ["cy -481", "+-480"]),
+    ("K_cx_huge", ["--depth", D, "--intrinsics", "{d}/K_cx_huge.json"], ["cx", "+-1e+06"]),
+    ("K_cy_far", ["--depth", D, "--intrinsics", "{d}/K_cy_far.json"], ["cy -1000000.5", "+-1e+06"]),
     ("K_fx_tiny", ["--depth", D, "--intrinsics", "{d}/K_fx_tiny.json"], ["fx 1e-300", "0.064"]),
     ("K_fy_below", ["--depth", D, "--intrinsics", "{d}/K_fy_below.json"], ["fy", "0.048"]),
     (
@@ -306,6 +306,28 @@ def test_detect_rejects_hostile_input(d, tmp_path, monkeypatch, capsys, args, na
     assert "every pixel is 0" not in line or "zeros" in str(args)
     assert not out.exists(), listing(out)  # nothing created, nothing half-written
     assert {p: p.read_bytes() for p in d.iterdir() if p.is_file()} == before
+
+
+@pytest.mark.parametrize(
+    "over",
+    [
+        # review 27 D3: a 128 px crop at the right edge of a 3840x2160 sensor, a 1280x32 strip
+        # from the bottom of a 720p frame: cx / cy many image sizes away (+-10 x width refused them)
+        {"width": 128, "height": 128, "fx": 1380.0, "fy": 1380.0, "cx": 1920 - 3712, "cy": 80},
+        {"width": 1280, "height": 32, "fx": 900.0, "fy": 900.0, "cx": 640, "cy": 360 - 688},
+        {"cx": 1e6, "cy": -1e6},  # at the bound
+        {"cx": 999_999.5, "cy": 64 * 10.5},  # just inside, and beyond 10 x the image
+        {"fx": 64 * 1e-3, "fy": 1e9},  # the focal-length bounds themselves
+    ],
+    ids=["crop_4k", "strip_720p", "c_at_bound", "c_inside", "f_bounds"],
+)
+def test_intrinsics_accept_values_inside_the_bounds(over):
+    """Review 27 D7: each intrinsics bound also accepts the values just inside it."""
+    from gentlegrasp.depthio import check_intrinsics
+
+    data = {"width": 64, "height": 48, "fx": 80.0, "fy": 80.0, "cx": 31.5, "cy": 23.5, **over}
+    got = check_intrinsics(data, "K.json")
+    assert [getattr(got, k) for k in data] == list(data.values())
 
 
 def test_detect_checks_the_header_before_decoding(d, tmp_path, monkeypatch, capsys):

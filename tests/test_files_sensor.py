@@ -89,6 +89,18 @@ def test_a_name_with_glob_characters_that_exists_is_that_file(rec):
     assert len(sensor(depth=str(rec / "depth_00[01]*"), intrinsics=str(rec / "K.json"))) == 2
 
 
+@pytest.mark.parametrize(
+    "t", [(1523.4, -812.0, 1.2), (-999_999.5, 0.0, 0.0), (0.0, 0.0, 1e6)], ids=str
+)
+def test_a_pose_in_a_site_or_map_frame(rec, t):
+    """Review 27 D4: +-1000 m refused a camera posed in a map or UTM-like site frame; the
+    bound is 1e6 m, and a pose inside it is replayed as given."""
+    T = np.eye(4)
+    T[:3, 3] = t
+    s = sensor(depth=str(rec / "depth_001.npy"), intrinsics=str(rec / "K.json"), pose=T.tolist())
+    assert np.array_equal(s.capture(None).T_world_cam, T)
+
+
 def test_folder_single_file_and_pose(rec):
     assert len(sensor(depth=str(rec), intrinsics=str(rec / "K.json"))) == 3
     T = np.eye(4)
@@ -114,9 +126,9 @@ def test_folder_single_file_and_pose(rec):
         (
             {"pose": [[1, 0, 0, 1e308], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]},
             "pose: translation [1e+308, 0.0, 0.0] m is not allowed; expected each of x, y, z "
-            "within +-1000 m",
+            "within +-1e+06 m",
         ),
-        ({"pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -1000.5], [0, 0, 0, 1]]}, "+-1000 m"),
+        ({"pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -1e6 - 0.5], [0, 0, 0, 1]]}, "+-1e+06 m"),
         ({"intrinsics": "{d}/K_cx.json"}, "cx 1e+308 is not allowed"),
         # review 23 D9: the file-kind wording of every input reader, not "file not found"
         ({"depth": "{d}/loop_a.png"}, "a broken symbolic link (or a link loop), expected a depth"),

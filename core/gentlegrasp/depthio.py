@@ -36,7 +36,7 @@ __all__ = [
     "MAX_IMAGE_FILE_BYTES",
     "MAX_INTRINSICS_BYTES",
     "MAX_PIXELS",
-    "MAX_PRINCIPAL_PER_PX",
+    "MAX_PRINCIPAL_PX",
     "MAX_PX_PER_M",
     "MIN_FOCAL_PER_PX",
     "check_intrinsics",
@@ -57,9 +57,11 @@ MAX_PX_PER_M = 1e9
 #: Smallest focal length accepted, per pixel of image width (fx) / height (fy): 1 / 1000, a
 #: field of view of 179.8 degrees; below it, projections blow up (fx = 1e-300 put points at 1e300 m).
 MIN_FOCAL_PER_PX = 1e-3
-#: Largest principal point offset accepted, per pixel of image width (cx) / height (cy): a
-#: crop of a larger sensor keeps its centre within a few image sizes.
-MAX_PRINCIPAL_PER_PX = 10.0
+#: Largest principal point offset accepted, in pixels (|cx|, |cy|; the width / height limit):
+#: absolute, not per pixel of the image, since a small crop of a large sensor keeps the
+#: sensor's centre, many crop widths away (review 27 D3: a 128 px crop at the right edge of a
+#: 3840 px sensor has cx = -1792); it still stops cx = 1e308.
+MAX_PRINCIPAL_PX = 1e6
 #: An intrinsics JSON is six numbers; anything much larger is not one.
 MAX_INTRINSICS_BYTES = 64 * 1024
 #: File name endings the ``files`` sensor takes as depth images in a folder.
@@ -680,8 +682,8 @@ _INTRINSICS_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
 def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
     """Schema of an intrinsics JSON: ``width`` / ``height`` whole numbers of pixels
     (1 ... 1e6); ``fx`` / ``fy`` pixels from :data:`MIN_FOCAL_PER_PX` x the width / height to
-    :data:`MAX_PX_PER_M`; ``cx`` / ``cy`` pixels within +-:data:`MAX_PRINCIPAL_PER_PX` x the width
-    / height; no other keys. Raises UserError naming the first bad key, its value and what is
+    :data:`MAX_PX_PER_M`; ``cx`` / ``cy`` pixels within +-:data:`MAX_PRINCIPAL_PX` (negative
+    or beyond the image for a crop); no other keys. Raises UserError naming the first bad key, its value and what is
     allowed."""
     unknown = [k for k in data if k not in _INTRINSICS_KEYS]
     if unknown:
@@ -713,13 +715,11 @@ def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
                         f"at least {size_key} x {MIN_FOCAL_PER_PX:g} = {lo:g} (a field of view "
                         f"under 179.8 degrees) and at most {MAX_PX_PER_M:g}"
                     )
-            else:
-                hi = size * MAX_PRINCIPAL_PER_PX
-                if not (number and math.isfinite(v) and abs(v) <= hi):
-                    raise UserError(
-                        f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
-                        f"in pixels, within +-{MAX_PRINCIPAL_PER_PX:g} x {size_key} = +-{hi:g}"
-                    )
+            elif not (number and math.isfinite(v) and abs(v) <= MAX_PRINCIPAL_PX):
+                raise UserError(
+                    f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
+                    f"in pixels, within +-{MAX_PRINCIPAL_PX:g}"
+                )
         vals.append(v)
     w, h, fx, fy, cx, cy = vals
     return CameraIntrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy))

@@ -192,9 +192,10 @@ def _expand(pattern: str, *, key: str) -> list[Path]:
 _RGB_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
-#: Largest camera position accepted in a ``files`` sensor's ``pose`` (metres, per axis): a
-#: recording's camera is a few metres from its world origin; 1e308 made every point inf.
-MAX_POSE_TRANSLATION_M = 1e3
+#: Largest camera position accepted in a ``files`` sensor's ``pose`` (metres, per axis): 1e308
+#: made every point inf; a site or map frame (UTM-like coordinates, a mobile manipulator's
+#: map) puts the camera kilometres from its origin (review 27 D4: +-1000 m refused them).
+MAX_POSE_TRANSLATION_M = 1e6
 
 
 class FilesConfig(StrictModel):
@@ -223,7 +224,7 @@ class FilesConfig(StrictModel):
     )
     pose: list[list[float]] | None = Field(
         default=None,
-        description="camera pose T_world_cam, a 4x4 rigid transform, translation within +-1000 m "
+        description="camera pose T_world_cam, a 4x4 rigid transform, translation within +-1e6 m "
         "(default: identity)",
     )
 
