@@ -219,20 +219,34 @@ def test_png_with_less_data_than_its_header_is_one_error_line(tmp_path, capfd, i
 
 
 @pytest.mark.parametrize("interlace", [0, 1], ids=["plain", "adam7"])
-def test_png_with_more_data_than_its_header_is_one_error_line(tmp_path, capfd, interlace):
-    """One byte more than the header needs is refused (libpng printed ``libpng warning: IDAT:
-    Too much image data`` and decoded it)."""
-    from gentlegrasp.depthio import read_depth, read_rgb
+def test_png_with_more_data_than_its_header(tmp_path, capfd, interlace):
+    """Review 27 D5: up to PNG_INFLATE_SLACK (64 KiB) more image data than the header needs is
+    read as libpng reads it (it warns ``IDAT: Too much image data`` and decodes the first
+    scanlines; here nothing is printed), one byte beyond that is refused in one line."""
+    from gentlegrasp.depthio import PNG_INFLATE_SLACK, read_depth, read_rgb
     from gentlegrasp.errors import UserError
 
+    assert PNG_INFLATE_SLACK == 64 * 1024
     Wd, Hd = 13, 11
     raw = _adam7_raw(Wd, Hd, 40) if interlace else (b"\x00" + bytes([40]) * Wd) * Hd
-    long = tmp_path / "long.png"
-    long.write_bytes(_hand_png(Wd, Hd, raw + b"\x00", interlace=interlace))
+    good = tmp_path / "good.png"
+    good.write_bytes(_hand_png(Wd, Hd, raw, interlace=interlace))
+    want = {r: r(good, **kw) for r, kw in ((read_depth, {"height_scale": 0.001}), (read_rgb, {}))}
     capfd.readouterr()
+    for extra in (1, 64 * 1024):  # a stray trailing byte; at the slack
+        long = tmp_path / f"long{extra}.png"
+        long.write_bytes(_hand_png(Wd, Hd, raw + b"\x07" * extra, interlace=interlace))
+        np.testing.assert_array_equal(read_depth(long, height_scale=0.001)[0], want[read_depth][0])
+        np.testing.assert_array_equal(read_rgb(long), want[read_rgb])
+    bomb = tmp_path / "over.png"
+    bomb.write_bytes(_hand_png(Wd, Hd, raw + bytes(64 * 1024 + 1), interlace=interlace))
     for reader, kw in ((read_depth, {"height_scale": 0.001}), (read_rgb, {})):
-        with pytest.raises(UserError, match=rf"inflates to more than the {len(raw)} bytes"):
-            reader(long, **kw)
+        with pytest.raises(
+            UserError,
+            match=rf"inflates to more than the {len(raw)} bytes its 13x11 header needs "
+            "plus 64 KiB",
+        ):
+            reader(bomb, **kw)
     out, err = capfd.readouterr()
     assert "libpng" not in out + err and err == "", err
 

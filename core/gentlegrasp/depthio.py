@@ -39,6 +39,7 @@ __all__ = [
     "MAX_PRINCIPAL_PX",
     "MAX_PX_PER_M",
     "MIN_FOCAL_PER_PX",
+    "PNG_INFLATE_SLACK",
     "check_intrinsics",
     "file_stat",
     "read_depth",
@@ -151,11 +152,21 @@ def _read_bytes(path: Path, what: str) -> bytes:
     return data
 
 
-def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
+#: Image data a PNG may inflate to beyond what its header needs (bytes): libpng only warns
+#: ("IDAT: Too much image data") and decodes such a file, so a few stray bytes from an odd
+#: writer are accepted (review 27 D5); more is refused as a decompression bomb, and inflating
+#: stops there.
+PNG_INFLATE_SLACK = 64 * 1024
+
+
+def _check_png_chunks(data: bytes, path: Path, what: str) -> bytes:
     """Walk a PNG's chunks (lengths, CRCs, an IDAT, the closing IEND) before libpng sees it, so
     that a truncated or corrupt file is one UserError (libpng would also print its own
-    ``libpng error: ...`` line on stderr)."""
-    pos, n, idat = 8, len(data), []
+    ``libpng error: ...`` line on stderr). Returns the bytes to decode: ``data``, or, where the
+    image data inflates to at most :data:`PNG_INFLATE_SLACK` bytes more than the header needs,
+    ``data`` with that image data cut to what it needs (libpng would print ``libpng warning:
+    IDAT: Too much image data`` and decode the same pixels)."""
+    pos, n, idat, spans = 8, len(data), [], []
     while True:
         if pos + 12 > n:
             raise UserError(
@@ -178,24 +189,33 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
             )
         if ctype == b"IDAT":
             idat.append(memoryview(data)[pos + 8 : end])
+            spans.append((pos, end + 4))
         pos = end + 4
         if ctype == b"IEND":
             break
     if not idat:
         raise UserError(f"{_label(what, path)}: broken PNG (no image data: no IDAT chunk)")
     need = _png_raw_size(data)
-    got = _inflated_size(idat, need + 1, path, what)
+    got = _inflated_size(idat, need + PNG_INFLATE_SLACK + 1, path, what)
     W, H = struct.unpack(">II", data[16:24])
     if got < need:
         raise UserError(
             f"{_label(what, path)}: broken PNG (its image data holds {got} of the {need} bytes "
             f"its {W}x{H} header needs: truncated or corrupt)"
         )
-    if got > need:  # a decompression bomb, or a corrupt header: libpng would inflate it all
+    if got > need + PNG_INFLATE_SLACK:  # a decompression bomb, or a corrupt header
         raise UserError(
             f"{_label(what, path)}: broken PNG (its image data inflates to more than the {need} "
-            f"bytes its {W}x{H} header needs: corrupt, or a decompression bomb)"
+            f"bytes its {W}x{H} header needs plus {PNG_INFLATE_SLACK >> 10} KiB: corrupt, or a "
+            "decompression bomb)"
         )
+    if got == need:
+        return data
+    # consecutive IDATs (the PNG rule) replaced by one holding just the scanlines needed
+    raw = zlib.decompressobj().decompress(b"".join(idat), need)
+    z = zlib.compress(raw, 1)
+    chunk = struct.pack(">I", len(z)) + b"IDAT" + z + struct.pack(">I", zlib.crc32(b"IDAT" + z))
+    return data[: spans[0][0]] + chunk + data[spans[-1][1] :]
 
 
 _ADAM7 = (
@@ -227,9 +247,10 @@ def _png_raw_size(data: bytes) -> int:
 
 def _inflated_size(parts: list[memoryview], need: int, path: Path, what: str) -> int:
     """How many bytes the IDAT zlib stream inflates to, counted up to ``need`` (the caller asks
-    for one byte more than the header calls for, to tell "too much" from "exact"); the output is
+    for one byte more than it accepts, to tell "too much" from "at most"); the output is
     counted, not kept (64 KiB of input, at most 4 MiB of output at a time), and inflating stops
-    at ``need``, so a decompression bomb costs no more than a genuine image of its header."""
+    at ``need``, so a decompression bomb costs no more than a genuine image of its header (plus
+    :data:`PNG_INFLATE_SLACK`)."""
     z, got = zlib.decompressobj(), 0
     try:
         for part in parts:
@@ -256,8 +277,7 @@ def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:
     from .io import decode_image
 
     data = _read_bytes(path, what)
-    _check_png_chunks(data, path, what)
-    return decode_image(data, flags)
+    return decode_image(_check_png_chunks(data, path, what), flags)
 
 
 def png_ihdr(head: bytes) -> tuple[int, int, int, int] | None:
