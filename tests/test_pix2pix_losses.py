@@ -34,7 +34,9 @@ from gentlegrasp_pix2pix._networks import define_D, define_G
 torch.set_num_threads(1)
 
 _ADAM = torch.optim.Adam  # the real one, for the reference step of D
-LAMBDA = 1.0  # the GAN and L1 parts of G's gradient of one size, so that either is seen
+#: Not 1, so that a step that drops lambda_L1 is seen (review 27 D6: with 1.0 it passed); small
+#: enough that the GAN part of G's gradient stays of a size with the L1 part, and is seen too.
+LAMBDA = 3.0
 
 
 @pytest.fixture(scope="module")
@@ -57,17 +59,22 @@ def _config() -> TrainConfig:
 
 
 def _target_from_png(path: Path, size: int) -> np.ndarray:
-    """stiffness.png as the model's target in [0, 1]: 8-bit grey / 255, area-resized to the
-    model size (docs: area averaging when shrinking)."""
+    """stiffness.png as the model's target in [0, 1]: 8-bit grey / 255, resized to the model
+    size (docs: area averaging when shrinking, bilinear when enlarging); never the identity
+    here (the dataset's images are 40 px, the models 32 or 64 px)."""
     u8 = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     assert u8 is not None and u8.dtype == np.uint8 and u8.ndim == 2, path
-    return cv2.resize(u8.astype(np.float32) / 255.0, (size, size), interpolation=cv2.INTER_AREA)
+    assert u8.shape != (size, size), "the resize must be exercised"
+    interp = cv2.INTER_AREA if size < u8.shape[0] else cv2.INTER_LINEAR
+    return cv2.resize(u8.astype(np.float32) / 255.0, (size, size), interpolation=interp)
 
 
-def test_target_is_the_png_over_255(dataset: Path) -> None:
+@pytest.mark.parametrize("size", [32, 64], ids=["shrunk", "enlarged"])
+def test_target_is_the_png_over_255(dataset: Path, size: int) -> None:
     """D8: the training target is stiffness.png / 255 (tone 10 = 255 -> 1.0; /256 would be
-    off by up to 0.0039), from base() and from get() without augmentation."""
-    cfg = model_config_from_preset("tiny", input="depth")
+    off by up to 0.0039), resized to the model size, from base() and from get() without
+    augmentation."""
+    cfg = model_config_from_preset("tiny", input="depth", size=size)
     ds = StiffnessDataset(dataset, cfg)
     for i in range(len(ds)):
         png = dataset / "samples" / f"{i:06d}" / "stiffness.png"
