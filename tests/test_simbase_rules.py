@@ -222,10 +222,12 @@ def test_lift_success_needs_both_pads_on_the_risen_item(touched):
     assert (out.reason, out.dropped) == ("dropped", True)
 
 
-@pytest.mark.parametrize(("carry", "ok"), [(0.6, True), (0.4, False), (0.0, False)])
+@pytest.mark.parametrize(
+    ("carry", "ok"), [(0.6, True), (0.51, True), (0.49, False), (0.4, False), (0.0, False)]
+)
 def test_lift_success_needs_a_rise_of_more_than_half_the_lift(carry, ok):
     """Both pads on the item after the lift; it rose by ``carry`` x the lift: ``ok`` only above
-    one half."""
+    one half (0.51 / 0.49 pin the half: review 27 D8, ``> 0.45`` or ``> 0.55`` passed before)."""
     out = _grasp(Script(carry=carry))
     assert out.success is ok and out.lifted_item == (0 if ok else None)
     assert out.reason == ("ok" if ok else "dropped")
