@@ -330,6 +330,19 @@ def test_intrinsics_accept_values_inside_the_bounds(over):
     assert [getattr(got, k) for k in data] == list(data.values())
 
 
+@pytest.mark.parametrize(
+    "key, value",
+    [("cx", 1e6 + 0.5), ("cy", -1e6 - 0.5), ("fx", 64e-3 * 0.999), ("fy", 1e9 * 1.001)],
+)
+def test_intrinsics_refuse_values_just_outside_the_bounds(key, value):
+    from gentlegrasp.depthio import check_intrinsics
+    from gentlegrasp.errors import UserError
+
+    data = {"width": 64, "height": 48, "fx": 80.0, "fy": 80.0, "cx": 31.5, "cy": 23.5}
+    with pytest.raises(UserError, match=rf"K\.json: {key} {value!r} is not allowed"):
+        check_intrinsics({**data, key: value}, "K.json")
+
+
 def test_detect_checks_the_header_before_decoding(d, tmp_path, monkeypatch, capsys):
     """The 100 MP image is refused from its PNG header alone: the decoder is never called."""
 

@@ -158,6 +158,43 @@ def test_metre_options_have_an_upper_bound(key, value):
         validate_model(StiffnessStabilityOptions, {key: value}, where="sc.yaml: scorer")
 
 
+#: Review 27 D7: each metre option's bound, with the largest value it accepts (1 m lengths,
+#: 100 m camera depth, 10 m heights); the value just above it is refused.
+METRE_BOUNDS = [
+    ("gaussian_sigma", 1.0),
+    ("opening", 1.0),
+    ("nms_radius", 1.0),
+    ("height_below_top", 1.0),
+    ("support_clearance", 1.0),
+    ("clutter_step", 1.0),
+    ("clutter_min_area", 1.0),
+    ("tip_depth", 100.0),
+    ("heights", 10.0),
+    ("pool_nms_radius", 1.0),
+    ("pad_depth", 1.0),
+    ("torque_ref", 1.0),
+    ("max_torque_arm", 1.0),
+    ("min_clearance", 1.0),
+]
+
+
+@pytest.mark.parametrize("key, bound", METRE_BOUNDS, ids=[k for k, _ in METRE_BOUNDS])
+def test_metre_options_accept_values_up_to_their_bound(key, bound):
+    """A bound that is too strict (review 27's D1 / D3 class) fails here: 0.9 x the bound (an
+    opening of 0.9 m) and the bound itself are accepted, 1.001 x the bound is refused."""
+    from gentlegrasp_fge._options import StiffnessStabilityOptions
+
+    def opts(v: float):
+        value = [0.01, v] if key == "heights" else v
+        return validate_model(StiffnessStabilityOptions, {key: value}, where="sc.yaml: scorer")
+
+    for v in (0.9 * bound, bound):
+        got = getattr(opts(v), key)
+        assert (got[-1] if key == "heights" else got) == v
+    with pytest.raises(ConfigError, match=rf"sc\.yaml: scorer\.{key}: .*(less than|at most)"):
+        opts(bound * 1.001)
+
+
 def test_gaussian_sigma_1e308_in_a_detect_config(d, tmp_path, monkeypatch, capsys):
     cfg = tmp_path / "big.yaml"
     cfg.write_text("gaussian_sigma: 1e+308\n")

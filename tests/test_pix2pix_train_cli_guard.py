@@ -162,6 +162,10 @@ BAD_CONFIGS = [
         "model: {preprocess: {depth_far: 1.0e+308}}",
         "depth_far: Input should be less than or equal to 100",
     ),
+    (
+        "model: {preprocess: {depth_far: 100.5}}",
+        "depth_far: Input should be less than or equal to 100",
+    ),
     ("model: {ngf: false}", "model.ngf: expected an integer, got the boolean false"),
     ("model: {preset: paper}", "--preset tiny conflicts with"),
     ("model: {preset: [1]}", "model.preset: expected a preset name"),
