@@ -36,9 +36,10 @@ __all__ = [
     "MAX_IMAGE_FILE_BYTES",
     "MAX_INTRINSICS_BYTES",
     "MAX_PIXELS",
-    "MAX_PRINCIPAL_PER_PX",
+    "MAX_PRINCIPAL_PX",
     "MAX_PX_PER_M",
     "MIN_FOCAL_PER_PX",
+    "PNG_INFLATE_SLACK",
     "check_intrinsics",
     "file_stat",
     "read_depth",
@@ -57,9 +58,11 @@ MAX_PX_PER_M = 1e9
 #: Smallest focal length accepted, per pixel of image width (fx) / height (fy): 1 / 1000, a
 #: field of view of 179.8 degrees; below it, projections blow up (fx = 1e-300 put points at 1e300 m).
 MIN_FOCAL_PER_PX = 1e-3
-#: Largest principal point offset accepted, per pixel of image width (cx) / height (cy): a
-#: crop of a larger sensor keeps its centre within a few image sizes.
-MAX_PRINCIPAL_PER_PX = 10.0
+#: Largest principal point offset accepted, in pixels (|cx|, |cy|; the width / height limit):
+#: absolute, not per pixel of the image, since a small crop of a large sensor keeps the
+#: sensor's centre, many crop widths away (review 27 D3: a 128 px crop at the right edge of a
+#: 3840 px sensor has cx = -1792); it still stops cx = 1e308.
+MAX_PRINCIPAL_PX = 1e6
 #: An intrinsics JSON is six numbers; anything much larger is not one.
 MAX_INTRINSICS_BYTES = 64 * 1024
 #: File name endings the ``files`` sensor takes as depth images in a folder.
@@ -149,11 +152,21 @@ def _read_bytes(path: Path, what: str) -> bytes:
     return data
 
 
-def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
+#: Image data a PNG may inflate to beyond what its header needs (bytes): libpng only warns
+#: ("IDAT: Too much image data") and decodes such a file, so a few stray bytes from an odd
+#: writer are accepted (review 27 D5); more is refused as a decompression bomb, and inflating
+#: stops there.
+PNG_INFLATE_SLACK = 64 * 1024
+
+
+def _check_png_chunks(data: bytes, path: Path, what: str) -> bytes:
     """Walk a PNG's chunks (lengths, CRCs, an IDAT, the closing IEND) before libpng sees it, so
     that a truncated or corrupt file is one UserError (libpng would also print its own
-    ``libpng error: ...`` line on stderr)."""
-    pos, n, idat = 8, len(data), []
+    ``libpng error: ...`` line on stderr). Returns the bytes to decode: ``data``, or, where the
+    image data inflates to at most :data:`PNG_INFLATE_SLACK` bytes more than the header needs,
+    ``data`` with that image data cut to what it needs (libpng would print ``libpng warning:
+    IDAT: Too much image data`` and decode the same pixels)."""
+    pos, n, idat, spans = 8, len(data), [], []
     while True:
         if pos + 12 > n:
             raise UserError(
@@ -176,24 +189,33 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> None:
             )
         if ctype == b"IDAT":
             idat.append(memoryview(data)[pos + 8 : end])
+            spans.append((pos, end + 4))
         pos = end + 4
         if ctype == b"IEND":
             break
     if not idat:
         raise UserError(f"{_label(what, path)}: broken PNG (no image data: no IDAT chunk)")
     need = _png_raw_size(data)
-    got = _inflated_size(idat, need + 1, path, what)
+    got = _inflated_size(idat, need + PNG_INFLATE_SLACK + 1, path, what)
     W, H = struct.unpack(">II", data[16:24])
     if got < need:
         raise UserError(
             f"{_label(what, path)}: broken PNG (its image data holds {got} of the {need} bytes "
             f"its {W}x{H} header needs: truncated or corrupt)"
         )
-    if got > need:  # a decompression bomb, or a corrupt header: libpng would inflate it all
+    if got > need + PNG_INFLATE_SLACK:  # a decompression bomb, or a corrupt header
         raise UserError(
             f"{_label(what, path)}: broken PNG (its image data inflates to more than the {need} "
-            f"bytes its {W}x{H} header needs: corrupt, or a decompression bomb)"
+            f"bytes its {W}x{H} header needs plus {PNG_INFLATE_SLACK >> 10} KiB: corrupt, or a "
+            "decompression bomb)"
         )
+    if got == need:
+        return data
+    # consecutive IDATs (the PNG rule) replaced by one holding just the scanlines needed
+    raw = zlib.decompressobj().decompress(b"".join(idat), need)
+    z = zlib.compress(raw, 1)
+    chunk = struct.pack(">I", len(z)) + b"IDAT" + z + struct.pack(">I", zlib.crc32(b"IDAT" + z))
+    return data[: spans[0][0]] + chunk + data[spans[-1][1] :]
 
 
 _ADAM7 = (
@@ -225,9 +247,10 @@ def _png_raw_size(data: bytes) -> int:
 
 def _inflated_size(parts: list[memoryview], need: int, path: Path, what: str) -> int:
     """How many bytes the IDAT zlib stream inflates to, counted up to ``need`` (the caller asks
-    for one byte more than the header calls for, to tell "too much" from "exact"); the output is
+    for one byte more than it accepts, to tell "too much" from "at most"); the output is
     counted, not kept (64 KiB of input, at most 4 MiB of output at a time), and inflating stops
-    at ``need``, so a decompression bomb costs no more than a genuine image of its header."""
+    at ``need``, so a decompression bomb costs no more than a genuine image of its header (plus
+    :data:`PNG_INFLATE_SLACK`)."""
     z, got = zlib.decompressobj(), 0
     try:
         for part in parts:
@@ -254,8 +277,7 @@ def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:
     from .io import decode_image
 
     data = _read_bytes(path, what)
-    _check_png_chunks(data, path, what)
-    return decode_image(data, flags)
+    return decode_image(_check_png_chunks(data, path, what), flags)
 
 
 def png_ihdr(head: bytes) -> tuple[int, int, int, int] | None:
@@ -680,8 +702,8 @@ _INTRINSICS_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
 def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
     """Schema of an intrinsics JSON: ``width`` / ``height`` whole numbers of pixels
     (1 ... 1e6); ``fx`` / ``fy`` pixels from :data:`MIN_FOCAL_PER_PX` x the width / height to
-    :data:`MAX_PX_PER_M`; ``cx`` / ``cy`` pixels within +-:data:`MAX_PRINCIPAL_PER_PX` x the width
-    / height; no other keys. Raises UserError naming the first bad key, its value and what is
+    :data:`MAX_PX_PER_M`; ``cx`` / ``cy`` pixels within +-:data:`MAX_PRINCIPAL_PX` (negative
+    or beyond the image for a crop); no other keys. Raises UserError naming the first bad key, its value and what is
     allowed."""
     unknown = [k for k in data if k not in _INTRINSICS_KEYS]
     if unknown:
@@ -713,13 +735,11 @@ def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
                         f"at least {size_key} x {MIN_FOCAL_PER_PX:g} = {lo:g} (a field of view "
                         f"under 179.8 degrees) and at most {MAX_PX_PER_M:g}"
                     )
-            else:
-                hi = size * MAX_PRINCIPAL_PER_PX
-                if not (number and math.isfinite(v) and abs(v) <= hi):
-                    raise UserError(
-                        f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
-                        f"in pixels, within +-{MAX_PRINCIPAL_PER_PX:g} x {size_key} = +-{hi:g}"
-                    )
+            elif not (number and math.isfinite(v) and abs(v) <= MAX_PRINCIPAL_PX):
+                raise UserError(
+                    f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
+                    f"in pixels, within +-{MAX_PRINCIPAL_PX:g}"
+                )
         vals.append(v)
     w, h, fx, fy, cx, cy = vals
     return CameraIntrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy))
