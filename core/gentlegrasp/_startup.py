@@ -63,9 +63,47 @@ _ending: int | None = None
 def ending_on_a_signal(status: int) -> None:
     """The command ends on a signal with ``status`` (:func:`gentlegrasp.cli.main`, which has
     set handlers that end the process with it on a repeat): the last ``atexit`` function ends
-    the process with it (:func:`_last_at_exit`)."""
-    global _ending
+    the process with it (:func:`_last_at_exit`), and the known race of a stopped worker pool
+    at exit prints nothing (:func:`_quiet_pool_exit_race`)."""
+    global _ending, _previous_unraisable
     _ending = status
+    if sys.unraisablehook is not _quiet_pool_exit_race:
+        _previous_unraisable = sys.unraisablehook
+        sys.unraisablehook = _quiet_pool_exit_race
+
+
+_previous_unraisable = sys.unraisablehook
+
+
+def _is_pool_exit_race(exc: BaseException | None, tb: object) -> bool:
+    """``exc`` is ``OSError(EBADF)`` raised through ``concurrent.futures.process._python_exit``:
+    at interpreter exit it wakes each pool's manager thread without the lock that the thread
+    closes the wake-up pipe under, so a pool whose thread is ending then writes to a closed
+    pipe (CPython 3.11; the lock came with gh-125451 in 3.12 / 3.13)."""
+    import errno
+
+    if not isinstance(exc, OSError) or exc.errno != errno.EBADF:
+        return False
+    while tb is not None:
+        code = tb.tb_frame.f_code  # type: ignore[attr-defined]
+        path = code.co_filename.replace("\\", "/")
+        if code.co_name == "_python_exit" and path.endswith("concurrent/futures/process.py"):
+            return True
+        tb = tb.tb_next  # type: ignore[attr-defined]
+    return False
+
+
+def _quiet_pool_exit_race(unraisable: object) -> None:
+    """``sys.unraisablehook`` once the command ends on a signal: the worker pools were
+    stopped, and the interpreter's threading shutdown raising :func:`_is_pool_exit_race` is
+    the CPython race, not an error of the command, so it is not printed after the command's
+    one line (seen once in CI: ``terminated`` then ``Exception ignored in: <module
+    'threading'>`` and an ``OSError: [Errno 9] Bad file descriptor`` traceback). Everything
+    else goes to the hook that was set before."""
+    exc = getattr(unraisable, "exc_value", None)
+    if _ending is not None and _is_pool_exit_race(exc, getattr(unraisable, "exc_traceback", None)):
+        return
+    _previous_unraisable(unraisable)  # type: ignore[arg-type]
 
 
 def _last_at_exit() -> None:
