@@ -60,6 +60,22 @@ LEVELS = [LevelSpec(T, min_contact_px=1), LevelSpec(T, min_contact_px=1)]
 STIFF = quantize_stiffness(np.ones((H, W)))
 
 
+def _two_picks(codes, levels, threads):
+    """The engine's two best G_st picks (NMS radius 6 px) and its stats."""
+    stats: dict = {}
+    got, _ = evaluate(
+        codes,
+        levels,
+        kind="g_st",
+        stiffness_q=STIFF,
+        top_k=2,
+        nms_radius_px=6.0,
+        threads=threads,
+        stats=stats,
+    )
+    return got, stats
+
+
 @pytest.mark.parametrize("a,b", [(61, 62), (62, 62), (60, 61)])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_a_later_map_that_beats_or_ties_the_picks_wins(a, b, threads):
@@ -68,17 +84,7 @@ def test_a_later_map_that_beats_or_ties_the_picks_wins(a, b, threads):
     x the next bound) or a dropped tie clause returns A's second bar instead of B's bar."""
     codes, at = _scene(a, b)
     assert a / b >= 0.97  # the loosened rule would stop before B
-    stats: dict = {}
-    got, _ = evaluate(
-        codes,
-        LEVELS,
-        kind="g_st",
-        stiffness_q=STIFF,
-        top_k=2,
-        nms_radius_px=6.0,
-        threads=threads,
-        stats=stats,
-    )
+    got, stats = _two_picks(codes, LEVELS, threads)
     assert [(p.level, (p.row, p.col)) for p in got] == [(1, at["bar1"]), (0, at["B"])]
     assert got[0].score == 1.0
     assert got[1].score == pytest.approx(b / AREA, abs=1e-12)
@@ -130,17 +136,7 @@ def test_maps_at_one_bound_are_scored_lowest_height_first(threads):
     same bound, each tied pick would come from a higher height than the first map left."""
     codes, at = _three_level_scene(62)
     levels = [LevelSpec(T, min_contact_px=1)] * 3
-    stats: dict = {}
-    got, _ = evaluate(
-        codes,
-        levels,
-        kind="g_st",
-        stiffness_q=STIFF,
-        top_k=2,
-        nms_radius_px=6.0,
-        threads=threads,
-        stats=stats,
-    )
+    got, stats = _two_picks(codes, levels, threads)
     assert [(p.level, (p.row, p.col)) for p in got] == [(1, at["bar1"]), (0, at["L0"])]
     assert got[0].score == 1.0
     assert got[1].score == pytest.approx(62 / AREA, abs=1e-12)

@@ -49,14 +49,21 @@ def registry():
     return Registry().load()
 
 
-def test_rerank_orders_the_fge_pool_by_mean_stiffness(registry):
-    frame, S = _bar_scene()
-    g = GripperSpec()
+def _pool_and_rerank(registry, frame, S, g):
+    """FGE's 12-candidate pool (8 orientations, graspability) and the same pool re-ranked by
+    the mean of stiffness."""
     common = {"single_score": "graspability", "orientations": 8, "top_k": 12}
     pool = registry.create("grasp_scorers", "stiffness_fge", common).score(frame, S, g)
     ours = registry.create(
         "grasp_scorers", "stiffness_fge", {**common, "rerank": "mean_stiffness", "rerank_pool": 12}
     ).score(frame, S, g)
+    return pool, ours
+
+
+def test_rerank_orders_the_fge_pool_by_mean_stiffness(registry):
+    frame, S = _bar_scene()
+    g = GripperSpec()
+    pool, ours = _pool_and_rerank(registry, frame, S, g)
     assert len(ours) == len(pool) == 12
     # the same grasps, reordered: scores are the mean stiffness, non-increasing
     assert sorted((c.row, c.col, c.angle) for c in ours) == sorted(
@@ -87,11 +94,7 @@ def test_rerank_key_reads_the_map_on_the_contact_image_only(registry):
     S[75:100, 110:170] = 1.0  # below the bar (rows 45..74), under the soft middle's grasps
     S = StiffnessMap(S)
     g = GripperSpec()
-    common = {"single_score": "graspability", "orientations": 8, "top_k": 12}
-    pool = registry.create("grasp_scorers", "stiffness_fge", common).score(frame, S, g)
-    ours = registry.create(
-        "grasp_scorers", "stiffness_fge", {**common, "rerank": "mean_stiffness", "rerank_pool": 12}
-    ).score(frame, S, g)
+    pool, ours = _pool_and_rerank(registry, frame, S, g)
     assert len(ours) == len(pool) == 12
     ref, bare = [], []
     for c in pool:

@@ -180,6 +180,24 @@ class FGEScorer:
             raise ValueError(f"{self.name}: grasp level at depth {z:.4g} m is behind the camera")
         return math.sqrt(K.fx * K.fy) / z
 
+    def _single_tip(
+        self, depth: np.ndarray, gd: float, support: float | None, mask: np.ndarray | None
+    ) -> float | None:
+        """The single-mode fingertip depth: ``tip_depth``, else :func:`auto_tip_depth` of the
+        pixels ``mask`` (None: all) for the grasp depth ``gd`` (None where there is none)."""
+        o = self.options
+        if o.tip_depth is not None:
+            return o.tip_depth
+        return auto_tip_depth(
+            depth,
+            grasp_depth=gd,
+            height_below_top=o.height_below_top,
+            support_percentile=o.support_percentile,
+            support_clearance=o.support_clearance,
+            support=support,
+            mask=mask,
+        )
+
     def _depth_tips(
         self,
         frame: Frame,
@@ -208,17 +226,7 @@ class FGEScorer:
                     )
             return tips, [t - gd for t in tips], support
         if o.mode == "single":
-            tip = o.tip_depth
-            if tip is None:
-                tip = auto_tip_depth(
-                    depth,
-                    grasp_depth=gd,
-                    height_below_top=o.height_below_top,
-                    support_percentile=o.support_percentile,
-                    support_clearance=o.support_clearance,
-                    support=support,
-                    mask=item,
-                )
+            tip = self._single_tip(depth, gd, support, item)
             tips = [] if tip is None else [float(tip)]
             return tips, [t - gd for t in tips], support
         pairs = clutter_levels(
@@ -308,17 +316,7 @@ class FGEScorer:
             mask = frame.segmentation > 0
             if not mask.any():
                 return None
-            tip = o.tip_depth
-            if tip is None:
-                tip = auto_tip_depth(
-                    depth,
-                    grasp_depth=gd,
-                    height_below_top=o.height_below_top,
-                    support_percentile=o.support_percentile,
-                    support_clearance=o.support_clearance,
-                    support=support,
-                    mask=mask,
-                )
+            tip = self._single_tip(depth, gd, support, mask)
             if tip is None:  # no depth on the mask: still score the silhouette at the median depth
                 tip = float(np.nanmedian(depth)) + gd
             tips = [float(tip)]
