@@ -197,9 +197,19 @@ def test_the_bundled_factories_declare_their_backends_gripper():
     assert make_mujoco.gripper == MuJoCoBackend.gripper
 
 
-def test_a_gui_config_on_a_headless_machine(tmp_path):
-    """`validate` says ok without opening PyBullet; `run` says why in one line (exit 2) before
-    PyBullet's X11 connect, which ended the process with rc 1 and no output."""
+@pytest.mark.parametrize(
+    "display, why",
+    [
+        (None, "neither DISPLAY nor WAYLAND_DISPLAY is set"),
+        (":97", "DISPLAY :97 names no running X server (/tmp/.X11-unix/X97 is missing)"),
+    ],
+)
+def test_a_gui_config_on_a_headless_machine(tmp_path, display, why):
+    """`validate` and `run` refuse it alike, in one line (exit 2), before PyBullet's X11
+    connect, which ended the process with rc 1 and no output (review 27 D2); a DISPLAY naming
+    no local X server too (review 28 D4), and `validate` no longer says ok where `run` refuses
+    (review 28 D5)."""
+    import os
     import subprocess
     import sys
 
@@ -207,6 +217,8 @@ def test_a_gui_config_on_a_headless_machine(tmp_path):
 
     if not sys.platform.startswith("linux"):
         pytest.skip("DISPLAY / WAYLAND_DISPLAY are how Linux names a display")
+    if display and os.path.exists("/tmp/.X11-unix/X97"):
+        pytest.skip("an X server runs on :97 here")
     text = (REPO / "configs" / "oracle_fge.yaml").read_text()
     assert "backend:   {type: pybullet}" in text
     cfg = tmp_path / "gui.yaml"
@@ -216,17 +228,12 @@ def test_a_gui_config_on_a_headless_machine(tmp_path):
     env = checkout_env()
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)
+    if display:
+        env["DISPLAY"] = display
     cli = [sys.executable, "-m", "gentlegrasp"]
-    v = subprocess.run([*cli, "validate", cfg], env=env, capture_output=True, text=True, timeout=60)
-    assert (v.returncode, v.stdout.strip().split(" (")[0], v.stderr) == (0, f"{cfg}: ok", "")
+    want = f"error: {cfg}: backend.gui: true needs a display, and {why}; use gui: false here"
     out = tmp_path / "o"
-    r = subprocess.run(
-        [*cli, "run", cfg, "--out", out], env=env, capture_output=True, text=True, timeout=60
-    )
-    lines = r.stderr.strip().splitlines()
-    assert r.returncode == 2 and len(lines) == 1, (r.returncode, r.stdout, r.stderr)
-    assert lines[0].endswith(
-        "gui: true needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is set; "
-        "use gui: false on a headless machine"
-    )
+    for argv in (["validate", cfg], ["run", cfg, "--out", out]):
+        r = subprocess.run([*cli, *argv], env=env, capture_output=True, text=True, timeout=60)
+        assert (r.returncode, r.stderr.strip()) == (2, want), (argv[0], r.returncode, r.stderr)
     assert not out.exists()

@@ -48,9 +48,39 @@ def _run(exc: str, ending: bool) -> subprocess.CompletedProcess[str]:
     )
 
 
-def test_the_pool_exit_race_prints_nothing_after_the_line():
-    r = _run('OSError(errno.EBADF, "Bad file descriptor")', ending=True)
+@pytest.mark.parametrize(
+    "exc", ['OSError(errno.EBADF, "Bad file descriptor")', 'OSError("handle is closed")']
+)
+def test_the_pool_exit_race_prints_nothing_after_the_line(exc):
+    r = _run(exc, ending=True)
     assert (r.returncode, r.stderr) == (143, "terminated\n"), (r.returncode, r.stderr)
+
+
+def test_the_same_error_elsewhere_at_exit_is_still_printed():
+    """Only through ``_python_exit``: an EBADF from another object at exit (here a
+    function on the threading module's own exit list, where the race shows) is printed."""
+    code = textwrap.dedent(
+        """
+        import errno, os, threading
+        from gentlegrasp import _startup
+
+        def closing():
+            raise OSError(errno.EBADF, "Bad file descriptor")
+
+        threading._register_atexit(closing)
+        _startup.ending_on_a_signal(143)
+        os.write(2, b"terminated\\n")
+        """
+    )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        p for p in (os.path.join(ROOT, "core"), env.get("PYTHONPATH", "")) if p
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60
+    )
+    assert r.stderr.startswith("terminated\nException ignored in: <module 'threading'"), r.stderr
+    assert "in closing" in r.stderr and "[Errno 9] Bad file descriptor" in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize(

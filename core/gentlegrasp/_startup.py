@@ -76,14 +76,17 @@ _previous_unraisable = sys.unraisablehook
 
 
 def _is_pool_exit_race(exc: BaseException | None, tb: object) -> bool:
-    """``exc`` is ``OSError(EBADF)`` raised through ``concurrent.futures.process._python_exit``:
+    """``exc`` is ``OSError(EBADF)`` or ``OSError("handle is closed")`` raised through
+    ``concurrent.futures.process._python_exit``:
     at interpreter exit it wakes each pool's manager thread without the lock that the thread
     closes the wake-up pipe under, so a pool whose thread is ending then writes to a closed
     pipe (CPython 3.11; the lock came with gh-125451 in 3.12 / 3.13)."""
     import errno
 
-    if not isinstance(exc, OSError) or exc.errno != errno.EBADF:
+    if not isinstance(exc, OSError):
         return False
+    if exc.errno != errno.EBADF and str(exc) != "handle is closed":  # the two ways it shows
+        return False  # (a closed fd; multiprocessing's check of a closed Connection)
     while tb is not None:
         code = tb.tb_frame.f_code  # type: ignore[attr-defined]
         path = code.co_filename.replace("\\", "/")

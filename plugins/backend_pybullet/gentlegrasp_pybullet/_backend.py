@@ -11,8 +11,6 @@ constant force F thus closes by F / k(s_left) + F / k(s_right).
 from __future__ import annotations
 
 import math
-import os
-import sys
 from typing import Any
 
 import numpy as np
@@ -45,7 +43,7 @@ from gentlegrasp.world import (
 from gentlegrasp.world.outcome import StabilityMonitor
 from gentlegrasp.world.simbase import GUARD_DEPTH, SimBackend
 
-from ._config import PyBulletConfig
+from ._config import PyBulletConfig, display_problem
 from ._quiet import quiet_c_output
 
 with quiet_c_output():
@@ -95,11 +93,6 @@ def _pose(pos, quat) -> np.ndarray:
     return T
 
 
-def _has_display() -> bool:
-    """Whether an X11 or Wayland display is named in the environment (Linux)."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 class PyBulletBackend(SimBackend):
     """UR5 + Robotiq 2F-140 + wrist SR305 and catalog items in PyBullet (see module docs); the
     scene, execute and lifetime logic is :class:`gentlegrasp.world.simbase.SimBackend`'s."""
@@ -109,12 +102,9 @@ class PyBulletBackend(SimBackend):
 
     def __init__(self, config: PyBulletConfig | None = None) -> None:
         super().__init__(config or PyBulletConfig())
-        if self.cfg.gui and sys.platform.startswith("linux") and not _has_display():
-            # PyBullet's X11 connect ends the process without a word (review 27 D2)
-            raise ValueError(
-                "backend 'pybullet': gui: true needs a display, and neither DISPLAY nor "
-                "WAYLAND_DISPLAY is set; use gui: false on a headless machine"
-            )
+        problem = display_problem() if self.cfg.gui else None
+        if problem:  # a config built without validation (PyBulletConfig.model_construct)
+            raise ValueError(f"backend 'pybullet': gui: true needs a display, and {problem}")
         mode = pb.GUI if self.cfg.gui else pb.DIRECT
         try:
             with quiet_c_output():

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import re
+import sys
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -39,4 +42,23 @@ class PyBulletConfig(StrictModel):
             raise ValueError(
                 "renderer: 'opengl' needs gui: true (headless runs use renderer 'tiny')"
             )
+        problem = display_problem() if self.gui else None
+        if problem:  # PyBullet's X11 connect ends the process without a word (review 27 D2)
+            raise ValueError(f"gui: true needs a display, and {problem}; use gui: false here")
         return self
+
+
+def display_problem() -> str | None:
+    """Why PyBullet's GUI could not open here (Linux: no ``DISPLAY`` / ``WAYLAND_DISPLAY``, or
+    a local ``DISPLAY`` such as ``:99`` whose X server socket ``/tmp/.X11-unix/X99`` does not
+    exist; review 28 D4), else None. A remote display (``host:0``) is taken as given. Checked
+    with the options, so that ``validate`` and ``run`` refuse it alike (review 28 D5)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    display, wayland = os.environ.get("DISPLAY"), os.environ.get("WAYLAND_DISPLAY")
+    if not display and not wayland:
+        return "neither DISPLAY nor WAYLAND_DISPLAY is set"
+    local = re.fullmatch(r"(?:unix)?:(\d+)(?:\.\d+)?", display or "")
+    if local and not os.path.exists(f"/tmp/.X11-unix/X{local.group(1)}"):
+        return f"DISPLAY {display} names no running X server (/tmp/.X11-unix/X{local.group(1)} is missing)"
+    return None
