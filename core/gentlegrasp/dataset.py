@@ -467,8 +467,10 @@ def _read_info(info: Path) -> dict[str, Any]:
                 f"(at most {MAX_INFO_BYTES}); not a gentlegrasp dataset"
             )
         existing = json.loads(info.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise UserError(f"{info}: corrupt dataset.json ({e})") from None
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the integer digit limit
+        from .validation import parse_error_text
+
+        raise UserError(f"{info}: corrupt dataset.json ({parse_error_text(e)})") from None
     except OSError as e:
         raise UserError(f"{info}: cannot read dataset.json ({e.strerror or e})") from None
     if not isinstance(existing, dict):

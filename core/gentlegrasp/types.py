@@ -700,8 +700,10 @@ class SceneState:
             raise ValueError(f"{p}: scene file not found")
         try:
             d = json.loads(p.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ValueError(f"{p}: corrupt scene file ({e})") from None
+        except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the digit limit
+            from .validation import parse_error_text
+
+            raise ValueError(f"{p}: corrupt scene file ({parse_error_text(e)})") from None
         return cls.from_dict(d, source=str(p))
 
 

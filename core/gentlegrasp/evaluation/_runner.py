@@ -52,6 +52,7 @@ from ..io import (
     out_lock_file,
 )
 from ..types import GripperSpec, SceneSpec
+from ..validation import parse_error_text
 from ._stages import StageSpec, input_hash_cache
 
 __all__ = [
@@ -614,8 +615,8 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
         raise UserError(f"--out {out}: holds foreign files: {', '.join(sorted(foreign))}")
     try:
         existing = json.loads(manifest.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise UserError(f"{manifest}: corrupt manifest ({e})") from None
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the integer digit limit
+        raise UserError(f"{manifest}: corrupt manifest ({parse_error_text(e)})") from None
     if not isinstance(existing, dict) or existing.get("format") != EVAL_FORMAT:
         raise UserError(f"{manifest}: not a {EVAL_FORMAT} run")
     have, want = existing.get("args", {}), args.identity()
@@ -693,8 +694,8 @@ def _read_scene(out: Path, index: int) -> dict[str, Any]:
     path = _scene_path(out, index)
     try:
         record = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise _damaged_scene(path, f"{type(e).__name__}: {e}") from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:  # ValueError: the digit limit too
+        raise _damaged_scene(path, f"{type(e).__name__}: {parse_error_text(e)}") from None
     if not isinstance(record, dict) or not all(
         isinstance(record.get(k), list) for k in ("attempts", "episodes", "items")
     ):

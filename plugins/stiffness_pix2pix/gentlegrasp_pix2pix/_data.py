@@ -221,8 +221,10 @@ def read_dataset_meta(root: str | Path) -> dict[str, Any]:
         )
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{meta_path}: not valid JSON ({e})") from None
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the integer digit limit
+        from gentlegrasp.validation import parse_error_text
+
+        raise ValueError(f"{meta_path}: not valid JSON ({parse_error_text(e)})") from None
     if not isinstance(meta, dict) or meta.get("format") != DATASET_FORMAT:
         got = meta.get("format") if isinstance(meta, dict) else None
         raise ValueError(f"{meta_path}: format {got!r}, expected {DATASET_FORMAT!r}")
