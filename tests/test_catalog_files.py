@@ -401,11 +401,11 @@ def test_several_problems_are_one_line_separated_by_semicolons(tmp_path):
     assert problems[0].startswith(f"{f}: items[0] (test_bottle).hardness.wall: ")
     assert problems[0].endswith("(got 120)")
     assert [p.split(":")[0] for p in problems[1:]] == [
-        f"items[1] (tea_tin).geometry.{key}" for key in ("radius", "oval", "radus")
-    ], msg
+        f"items[1] (tea_tin).geometry.{key}" for key in ("oval", "radus")
+    ], msg  # radius's "required key is missing" is explained by radus (no line of its own)
     r = _cli("items", tmp=tmp_path, env_extra={"GENTLEGRASP_ITEMS": str(f)})
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert f"(got 120); {f}: items[1] (tea_tin).geometry.radius: required key" in r.stderr
+    assert f"(got 120); {f}: items[1] (tea_tin).geometry.oval: " in r.stderr
     assert f"(got 7); {f}: items[1] (tea_tin).geometry.radus: unknown key" in r.stderr
 
 
@@ -596,3 +596,15 @@ def test_add_mesh_item_copies_mesh_and_painted_map_and_loads_back(tmp_path):
     pts = it.mesh().vertices
     assert (it.stiffness_at(pts) == ref.stiffness_at(pts)).all()
     assert set(it.stiffness_at(pts)) == {0.1, 0.8}
+
+
+def test_a_misspelt_key_is_not_also_reported_missing(tmp_path):
+    """``radus`` for ``radius``: the unknown key names the one it should be, so its "required
+    key is missing" line is not shown too (review 22's note; the pipeline configs already
+    merged the two); an unrelated missing key still is."""
+    geometry = {k: v for k, v in BOTTLE["geometry"].items() if k not in ("radius", "neck_height")}
+    f = _file(tmp_path, [{**BOTTLE, "geometry": {**geometry, "radus": 0.03}}])
+    msg = _error(f)
+    assert "geometry.radus: unknown key; did you mean 'radius'?" in msg, msg
+    assert "geometry.radius: required key is missing" not in msg, msg
+    assert "geometry.neck_height: required key is missing" in msg, msg

@@ -319,8 +319,19 @@ def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
     prints one line per error); unknown keys get a did-you-mean."""
     lines: list[str] = []
     seen: set[str] = set()
-    for err in exc.errors():
+    errors = exc.errors()
+    explained = set()  # a missing key that a misspelt one explains ("radus": "radius")
+    for err in errors:
         loc = tuple(err.get("loc", ()))
+        if err["type"] == "extra_forbidden" and loc:
+            owner = _model_at(model, loc)
+            fields = list(owner.model_fields) if owner is not None else []
+            close = difflib.get_close_matches(str(loc[-1]), fields, n=1)
+            explained.update((*loc[:-1], c) for c in close)
+    for err in errors:
+        loc = tuple(err.get("loc", ()))
+        if err["type"] == "missing" and loc in explained:
+            continue
         # drop the tags pydantic inserts for unions ("geometry.bottle.radius", "mass.int")
         number = bool(loc) and loc[-1] in _NUMBER_TAGS
         shown = [p for p in loc if p not in _UNION_TAGS]
