@@ -280,6 +280,15 @@ def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:
     return decode_image(_check_png_chunks(data, path, what), flags)
 
 
+def _what_file(kind: str | None, head: bytes) -> str:
+    """What a file of the wrong kind is, for "expected ..., got ...": ``a JPEG file`` (its
+    :func:`_kind` from the first bytes ``head``), ``an empty file`` or ``a file that is not an
+    image``."""
+    if kind:
+        return f"{a_or_an(kind)} file"
+    return "an empty file" if not head else "a file that is not an image"
+
+
 def png_ihdr(head: bytes) -> tuple[int, int, int, int] | None:
     """``(width, height, bit_depth, colour_type)`` from a PNG's first 33 bytes (signature and
     IHDR chunk); None when they are not those."""
@@ -302,12 +311,7 @@ def read_png_header(path: Path, what: str) -> tuple[int, int, int, int, str]:
     path = Path(path)
     head = _head(path, what, 33, "PNG file")
     if not head.startswith(_PNG_SIGNATURE):
-        kind = _kind(head)
-        got = (
-            f"{a_or_an(kind)} file"
-            if kind
-            else ("an empty file" if not head else "a file that is not an image")
-        )
+        got = _what_file(_kind(head), head)
         raise UserError(f"{_label(what, path)}: expected a PNG file, got {got}")
     ihdr = png_ihdr(head)
     if ihdr is None:
@@ -642,11 +646,7 @@ def read_depth(
     elif kind in ("TIFF", "OpenEXR"):
         depth, desc = _to_metres(_read_cv2(path, what, kind), path, what, depth_scale, f"{kind}:")
     else:
-        got = (
-            f"{a_or_an(kind)} file"
-            if kind
-            else ("an empty file" if not head else "a file that is not an image")
-        )
+        got = _what_file(kind, head)
         raise UserError(
             f"{_label(what, path)}: expected a depth image (16-bit or 8-bit grey PNG, .npy / .npz, "
             f"TIFF or OpenEXR), got {got}"
@@ -670,11 +670,7 @@ def read_rgb(
         W, H, *_ = read_png_header(path, what)
         _check_size(path, what, W, H)
     elif kind not in ("JPEG", "BMP", "TIFF", "WebP"):
-        got = (
-            f"{a_or_an(kind)} file"
-            if kind
-            else ("an empty file" if not head else "a file that is not an image")
-        )
+        got = _what_file(kind, head)
         raise UserError(f"{_label(what, path)}: expected a colour image (PNG or JPEG), got {got}")
     if kind == "PNG":
         img = _decode_png(path, what, cv2.IMREAD_COLOR)
@@ -724,22 +720,20 @@ def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
                 raise UserError(
                     f"{where}: {k} {v!r} is not allowed; expected a whole number of pixels, 1 to 1000000"
                 )
-        else:  # fx / cx scale with the width, fy / cy with the height (checked above)
-            size_key = "width" if k in ("fx", "cx") else "height"
-            size = data[size_key]
-            if k in ("fx", "fy"):
-                lo = size * MIN_FOCAL_PER_PX
-                if not (number and math.isfinite(v) and lo <= v <= MAX_PX_PER_M):
-                    raise UserError(
-                        f"{where}: {k} {v!r} is not allowed; expected a focal length in pixels, "
-                        f"at least {size_key} x {MIN_FOCAL_PER_PX:g} = {lo:g} (a field of view "
-                        f"under 179.8 degrees) and at most {MAX_PX_PER_M:g}"
-                    )
-            elif not (number and math.isfinite(v) and abs(v) <= MAX_PRINCIPAL_PX):
+        elif k in ("fx", "fy"):  # fx scales with the width, fy with the height (checked above)
+            size_key = "width" if k == "fx" else "height"
+            lo = data[size_key] * MIN_FOCAL_PER_PX
+            if not (number and math.isfinite(v) and lo <= v <= MAX_PX_PER_M):
                 raise UserError(
-                    f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
-                    f"in pixels, within +-{MAX_PRINCIPAL_PX:g}"
+                    f"{where}: {k} {v!r} is not allowed; expected a focal length in pixels, "
+                    f"at least {size_key} x {MIN_FOCAL_PER_PX:g} = {lo:g} (a field of view "
+                    f"under 179.8 degrees) and at most {MAX_PX_PER_M:g}"
                 )
+        elif not (number and math.isfinite(v) and abs(v) <= MAX_PRINCIPAL_PX):  # cx / cy
+            raise UserError(
+                f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
+                f"in pixels, within +-{MAX_PRINCIPAL_PX:g}"
+            )
         vals.append(v)
     w, h, fx, fy, cx, cy = vals
     return CameraIntrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy))
