@@ -320,14 +320,16 @@ def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
     lines: list[str] = []
     seen: set[str] = set()
     errors = exc.errors()
-    explained = set()  # a missing key that a misspelt one explains ("radus": "radius")
+    # per unknown key: the allowed keys and the one it is close to ("radus": "radius"), whose
+    # "required key is missing" it explains
+    unknown: dict[tuple[Any, ...], tuple[list[str], list[str]]] = {}
     for err in errors:
         loc = tuple(err.get("loc", ()))
         if err["type"] == "extra_forbidden" and loc:
             owner = _model_at(model, loc)
-            fields = list(owner.model_fields) if owner is not None else []
-            close = difflib.get_close_matches(str(loc[-1]), fields, n=1)
-            explained.update((*loc[:-1], c) for c in close)
+            allowed = list(owner.model_fields) if owner is not None else []
+            unknown[loc] = allowed, difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+    explained = {(*loc[:-1], c) for loc, (_, close) in unknown.items() for c in close}
     for err in errors:
         loc = tuple(err.get("loc", ()))
         if err["type"] == "missing" and loc in explained:
@@ -348,9 +350,7 @@ def _format(exc: ValidationError, model: type[BaseModel], where: str) -> str:
             lines.append(f"{path}: expected a number (got {err.get('input')!r}){_yaml11(err)}")
             continue
         if err["type"] == "extra_forbidden":
-            owner = _model_at(model, loc)
-            allowed = list(owner.model_fields) if owner else []
-            close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+            allowed, close = unknown.get(loc, ([], []))
             hint = f"; did you mean {close[0]!r}?" if close else ""
             lines.append(f"{path}: unknown key{hint} Allowed: {', '.join(allowed)}.")
         elif err["type"] == "missing":
