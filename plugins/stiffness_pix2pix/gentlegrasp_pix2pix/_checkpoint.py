@@ -200,9 +200,6 @@ def load_state_into(
         for k, v in own.items()
         if k in state and tuple(state[k].shape) != tuple(v.shape)
     ]
-    if not (missing or unexpected or shapes):
-        for k, v in own.items():  # before load_state_dict casts it (I32 read as F32: review 23)
-            check_dtype(f"{prefix}{k}", state[k], v.dtype, source=source)
     if missing or unexpected or shapes:
         parts = []
         if shapes:
@@ -217,6 +214,8 @@ def load_state_into(
             f"{source}: {what} weights do not match the configuration stored with them "
             f"(another configuration or a damaged file): " + "; ".join(parts)
         )
+    for k, v in own.items():  # before load_state_dict casts it (I32 read as F32: review 23)
+        check_dtype(f"{prefix}{k}", state[k], v.dtype, source=source)
     cast = {k: v.to(dtype=own[k].dtype) for k, v in state.items()}
     module.load_state_dict(cast, strict=True)
 
