@@ -383,7 +383,7 @@ def _scale_error(
     intrinsics: Path | None,
     gripper_px: Any,
     heights: Any,
-    where: str | None,
+    where: str,
 ) -> str:
     """The one line for an FGE scorer's image scale that is too fine for ``gaussian_sigma``
     (:meth:`FGEScorer.scale_excess` gave ``(fingertip depth, px/m)``), naming what set the
@@ -412,8 +412,7 @@ def _scale_error(
         )
     if options.px_per_m is not None:  # (checked before: a scorer option from elsewhere)
         return (
-            f"{where or 'options'}: px_per_m {ppm:g}: {too}; give at most "
-            f"{MAX_SIGMA_PX / gs:g} px/m, {smaller}"
+            f"{where}: px_per_m {ppm:g}: {too}; give at most {MAX_SIGMA_PX / gs:g} px/m, {smaller}"
         )
     K = frame.intrinsics
     f = math.sqrt(K.fx * K.fy)
@@ -433,7 +432,7 @@ def _scale_error(
         )
     if options.tip_depth is not None:
         return (
-            f"{where or 'options'}: tip_depth {options.tip_depth:g} puts {at}; expected "
+            f"{where}: tip_depth {options.tip_depth:g} puts {at}; expected "
             f"tip_depth at least {z_min + gripper.grasp_depth / 2.0:.4g} m, {smaller}"
         )
     d = frame.depth
@@ -807,13 +806,11 @@ def run_detect(
         cli["threads"] = threads
     _check_cli_options(entry, cli, {"heights": heights, "roi": roi})
     opts.update(cli)
-    where = at.removesuffix(".") if config is not None else "options"
+    where = at.removesuffix(".") if config is not None else "options"  # validate_model's form
+    place = at.rstrip(".: ") or "options"  # the file (and section) the options come from
     if entry.config is None:
         if opts:
-            raise UserError(
-                f"{at.rstrip('.: ') or 'options'}: scorer {scorer!r} takes no options, got "
-                f"{sorted(opts)}"
-            )
+            raise UserError(f"{place}: scorer {scorer!r} takes no options, got {sorted(opts)}")
         options = None
     else:
         options = validate_model(entry.config, opts, where=where)
@@ -878,7 +875,7 @@ def run_detect(
             if heights is not None:
                 return UserError(f"--heights {_shown(heights, str)}: {msg}")
             if config is not None:  # heights / clutter_levels from the file (review 18 D7)
-                return UserError(f"{at.rstrip('.: ')}: {msg}")
+                return UserError(f"{place}: {msg}")
         return None
 
     if hasattr(sc, "scale_excess"):  # the FGE scorers: the image scale before the estimator
@@ -897,7 +894,7 @@ def run_detect(
                     intrinsics=intrinsics,
                     gripper_px=gripper_px,
                     heights=heights,
-                    where=at.rstrip(".: ") if config is not None else None,
+                    where=place,
                 )
             )
     est, used_checkpoint = (
