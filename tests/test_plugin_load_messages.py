@@ -113,6 +113,33 @@ def test_import_failure_reason_in_the_unknown_name_error(tmp_path: Path):
     )
 
 
+SYNTAX_ERROR = """
+    x = 1
+    del (x if x else x)
+"""
+
+
+def test_syntax_error_names_the_plugins_file_and_line(tmp_path: Path):
+    # review 29 D4: the traceback of a SyntaxError ends in <frozen importlib._bootstrap>; the
+    # location is the SyntaxError's own file and line, in the plugin and in a module it imports
+    s = _site(tmp_path, SYNTAX_ERROR)
+    err = _by_name(_cli(s, "plugins", "--json").stdout)["mine"]["error"]
+    assert err == (
+        "import failed: SyntaxError: cannot delete conditional expression "
+        f"(at {s / 'gg_mine_plugin.py'}:3)"
+    )
+    (tmp_path / "site2").mkdir()
+    s2 = tmp_path / "site2"
+    _make_dist(s2, "gg-mine", "gg_mine_plugin", "import gg_mine_helper\n", ep_name="mine")
+    (s2 / "gg_mine_helper.py").write_text("def f(:\n    pass\n")
+    r = _cli(s2, "plugins")
+    assert r.returncode == 1
+    assert f"import failed: SyntaxError: invalid syntax (at {s2 / 'gg_mine_helper.py'}:1)" in (
+        r.stdout
+    )
+    assert "frozen" not in r.stdout
+
+
 def test_print_at_import_goes_to_stderr(tmp_path: Path):
     s = _site(tmp_path, PRINTS)
     r = _cli(s, "plugins", "--json")

@@ -182,8 +182,15 @@ def _disabled_names() -> set[str]:
 
 
 def _short_error(exc: BaseException) -> str:
-    last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
-    where = f" (at {last[0].filename}:{last[0].lineno})" if last else ""
+    """``TYPE: reason (at FILE:LINE)``, FILE:LINE in the plugin's own code: a SyntaxError's
+    own file and line (its traceback ends in importlib's frozen compile step), else the last
+    frame outside ``<frozen ...>`` importlib."""
+    if isinstance(exc, SyntaxError) and exc.filename and exc.lineno:
+        # str() is "MSG (main.py, line 35)": the reason only, the full path in the location
+        return f"{type(exc).__name__}: {_one_line(exc.msg or str(exc))} (at {exc.filename}:{exc.lineno})"
+    frames = traceback.extract_tb(exc.__traceback__) if exc.__traceback__ else []
+    own = [f for f in frames if not f.filename.startswith("<frozen ")] or frames
+    where = f" (at {own[-1].filename}:{own[-1].lineno})" if own else ""
     return f"{type(exc).__name__}: {_one_line(str(exc))}{where}"
 
 
