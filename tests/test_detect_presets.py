@@ -102,6 +102,59 @@ def test_a_pipeline_config_of_the_presets_scorer_type(stiffness, tmp_path, monke
     assert not (tmp_path / "q").exists()
 
 
+def test_a_scorer_file_with_type_as_evaluate_grasps_takes(stiffness, tmp_path, monkeypatch, capsys):
+    """Review 29 D9: ``{type: NAME, ...options}`` (evaluate grasps' --scorer file) is taken when
+    its type is --scorer (or the preset's scorer), and without --scorer its type chooses the
+    scorer; another type, or a type that is no name, is refused naming the forms --config
+    takes."""
+    cfg = tmp_path / "mine.yaml"
+    cfg.write_text("type: stiffness_fge\ntop_k: 3\n")
+    doc = detect_candidates(
+        _args(stiffness, "--scorer", "stiffness_fge", "--config", cfg),
+        tmp_path / "a",
+        monkeypatch,
+        capsys,
+    )
+    assert doc["scorer"] == "stiffness_fge" and doc["options"]["top_k"] == 3
+    assert len(doc["candidates"]) == 3
+    cfg.write_text("type: rerank\nrerank_pool: 4\n")  # a preset, without --scorer
+    doc = detect_candidates(_args(stiffness, "--config", cfg), tmp_path / "b", monkeypatch, capsys)
+    ref = detect_candidates(
+        _args(stiffness, "--scorer", "rerank", "--config", cfg), tmp_path / "c", monkeypatch, capsys
+    )
+    assert doc["scorer"] == "rerank" and doc["options"]["rerank_pool"] == 4
+    assert doc["options"] == ref["options"] and doc["candidates"] == ref["candidates"]
+    assert doc["options"]["rerank"] == "mean_stiffness"  # the preset's, under the file's
+    cfg.write_text("type: stiffness_stability\n")
+    doc = detect_candidates(_args(stiffness, "--config", cfg), tmp_path / "d", monkeypatch, capsys)
+    assert doc["scorer"] == "stiffness_stability"  # the file's type chose the scorer
+    line = error_line(
+        *run_with_detect(
+            _args(stiffness, "--scorer", "fge", "--config", cfg, "--out", tmp_path / "e"),
+            monkeypatch,
+            capsys,
+        )
+    )
+    assert line.startswith(f"error: {cfg}: type is 'stiffness_stability' but --scorer is 'fge'")
+    assert "expected 'fge' (without --scorer the file's type chooses the scorer)" in line
+    cfg.write_text("type: 3\n")
+    line = error_line(
+        *run_with_detect(
+            _args(stiffness, "--config", cfg, "--out", tmp_path / "f"), monkeypatch, capsys
+        )
+    )
+    assert line.startswith(f"error: {cfg}: type: expected the name of a grasp scorer, got 3; ")
+    assert "a scorer file {type: NAME, ...options}" in line and "scorer: section" in line
+    cfg.write_text("type: nosuchscorer\n")
+    line = error_line(
+        *run_with_detect(
+            _args(stiffness, "--config", cfg, "--out", tmp_path / "g"), monkeypatch, capsys
+        )
+    )
+    assert f"{cfg}: type" in line and "unknown grasp scorer 'nosuchscorer'" in line
+    assert not any((tmp_path / x).exists() for x in "efg")
+
+
 def test_a_stiffness_preset_without_stiffness_and_an_unknown_name(tmp_path, monkeypatch, capsys):
     base = ["detect", "--depth", REAL / "depth_000.png", "--intrinsics", REAL / "intrinsics.json"]
     line = error_line(
@@ -125,3 +178,15 @@ def test_detect_help_lists_the_presets():
     r = CliRunner().invoke(detect_command, ["--help"], terminal_width=200)
     assert r.exit_code == 0
     assert "a preset (fge, eq8, rerank, stability" in " ".join(r.output.split())
+
+
+def test_plugins_md_names_the_options_detect_fills_by_name():
+    """Review 29 D10: docs/plugins.md (the plugin author's page) says which scorer options
+    detect's flags set by name: every pair of detect's table, in the detect paragraph."""
+    from gentlegrasp_fge._detect import _CLI_OPTIONS
+
+    text = " ".join((REPO / "docs" / "plugins.md").read_text().split())
+    para = text[text.index("`gentlegrasp detect` (docs/fge.md), unlike") :][:1500]
+    assert "by name" in para
+    for key, flag in _CLI_OPTIONS.items():
+        assert f"`{flag}" in para and f"`{key}`" in para, (flag, key)

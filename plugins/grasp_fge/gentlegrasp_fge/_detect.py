@@ -239,35 +239,54 @@ def _check_out(out: Path, inputs: list[Path | None]) -> None:
     check_out_dir(out, replaces=DETECT_MARKERS, owns=DETECT_OWNS, inputs=inputs)
 
 
-def _load_config(
-    path: Path | None, scorer: str, registered: str | None = None
-) -> tuple[dict[str, Any], dict[str, Any], str]:
-    """``--config``'s scorer options, ``gripper:`` section and where in the file the options
-    are (``"FILE: scorer."`` for a pipeline config's section, ``"FILE: "`` for a flat file of
-    options, ``""`` without a file: error messages name ``WHERE + key``). A pipeline config's
-    ``scorer.type`` must be ``--scorer`` or, for a preset, the registered scorer it expands to
-    (``registered``: ``--scorer rerank`` takes ``type: stiffness_fge``)."""
+#: the forms ``--config`` takes, for the errors that refuse one
+CONFIG_FORMS = (
+    "--config takes scorer options (KEY: VALUE), a scorer file {type: NAME, ...options} as "
+    "`evaluate grasps --scorer` reads it, or a pipeline config's scorer: section, each with an "
+    "optional gripper: section"
+)
+
+
+def _load_config(path: Path | None) -> tuple[dict[str, Any], dict[str, Any], str, str | None]:
+    """``--config``'s scorer options, ``gripper:`` section, where in the file the options are
+    (``"FILE: scorer."`` for a pipeline config's section, ``"FILE: "`` for a flat file of
+    options or a ``{type: NAME, ...options}`` file, ``""`` without a file: error messages name
+    ``WHERE + key``) and the scorer the file names (its ``type`` or ``scorer.type``; None: no
+    type). :func:`_config_scorer` checks that name against ``--scorer``."""
     if path is None:
-        return {}, {}, ""
+        return {}, {}, "", None
     from gentlegrasp.config import load_yaml
 
     data = load_yaml(path) or {}
     if not isinstance(data, dict):
-        raise UserError(f"{path}: expected a mapping of scorer options, got {type(data).__name__}")
+        raise UserError(
+            f"{path}: expected a mapping of scorer options, got {type(data).__name__}; "
+            f"{CONFIG_FORMS}"
+        )
     data = dict(data)
     gripper = data.pop("gripper", None) or {}
     where = f"{path}: "
     if "scorer" in data and isinstance(data["scorer"], dict):  # a pipeline config
-        stage = dict(data["scorer"])
-        typ = stage.pop("type", scorer)
-        allowed = [scorer] if registered in (None, scorer) else [scorer, registered]
-        if typ not in allowed:
-            want = " or ".join(map(repr, allowed))
-            raise UserError(
-                f"{path}: scorer.type is {typ!r} but --scorer is {scorer!r}: expected {want}"
-            )
-        data, where = stage, f"{path}: scorer."
-    return data, gripper, where
+        data, where = dict(data["scorer"]), f"{path}: scorer."
+    typ = data.pop("type", None)
+    if typ is not None and not isinstance(typ, str):
+        raise UserError(
+            f"{where}type: expected the name of a grasp scorer, got {typ!r}; {CONFIG_FORMS}"
+        )
+    return data, gripper, where, typ
+
+
+def _config_scorer(typ: str | None, scorer: str, registered: str, at: str) -> None:
+    """A ``--config`` file's ``type`` (``typ``, found at ``at + "type"``) must be ``--scorer``
+    or, for a preset, the registered scorer it expands to (``registered``: ``--scorer rerank``
+    takes ``type: stiffness_fge``)."""
+    allowed = list(dict.fromkeys([scorer, registered]))
+    if typ is not None and typ not in allowed:
+        want = " or ".join(map(repr, allowed))
+        raise UserError(
+            f"{at}type is {typ!r} but --scorer is {scorer!r}: expected {want} (without "
+            "--scorer the file's type chooses the scorer)"
+        )
 
 
 #: detect's options that set a scorer option: option key -> command-line option
@@ -293,21 +312,21 @@ def _scorer_preset(name: str) -> dict[str, Any]:
     return scorer_preset(name, mode="single", contact_source="depth")
 
 
-def _scorer_entry(name: Any) -> Any:
-    """The registration of ``--scorer NAME`` (any registered grasp scorer); UserError for an
-    unknown name (listing the registered ones and the presets) or one that cannot run on a
-    depth image."""
+def _scorer_entry(name: Any, where: str = "--scorer") -> Any:
+    """The registration of ``--scorer NAME`` (any registered grasp scorer; ``where``: the
+    option or file key that names it); UserError for an unknown name (listing the registered
+    ones and the presets) or one that cannot run on a depth image."""
     from gentlegrasp.errors import ConfigError
     from gentlegrasp.plugins import get_registry
     from gentlegrasp.presets import SCORER_PRESETS
 
     try:
-        entry = get_registry().get("grasp_scorers", name, where="--scorer")
+        entry = get_registry().get("grasp_scorers", name, where=where)
     except ConfigError as e:
         raise ConfigError(f"{e} Presets: {', '.join(SCORER_PRESETS)}.") from None
     if getattr(entry.factory, "needs_backend", False):
         raise UserError(
-            f"--scorer {name}: needs a simulator backend and cannot run on a depth image file; "
+            f"{where} {name if where == '--scorer' else repr(name)}: needs a simulator backend and cannot run on a depth image file; "
             "use it in a pipeline (`gentlegrasp run`), or pick another scorer "
             "(`gentlegrasp plugins` lists them)"
         )
@@ -638,7 +657,7 @@ def run_detect(
     *,
     depth: Path,
     out: Path,
-    scorer: str = "fge",
+    scorer: str | None = None,
     stiffness: Path | None = None,
     estimator: str | None = None,
     checkpoint: Path | None = None,
@@ -714,8 +733,12 @@ def run_detect(
         raise UserError("give either --stiffness FILE or --estimator NAME, not both")
     if checkpoint is not None and estimator is None:
         raise UserError("--checkpoint needs --estimator (e.g. --estimator pix2stiffness)")
+    opts, gripper_opts, at, config_type = _load_config(config)
+    given = scorer is not None
+    scorer = scorer if given else config_type or "fge"  # the file's type chooses, else fge
     preset = _scorer_preset(scorer)  # the preset's options, overridden by --config's
-    entry = _scorer_entry(preset.pop("type", scorer))
+    entry = _scorer_entry(preset.pop("type", scorer), "--scorer" if given else f"{at}type")
+    _config_scorer(config_type, scorer, entry.name, at)
     if stiffness is None and estimator is None and entry.name == "stiffness_fge":
         raise UserError(_needs_stiffness(scorer))
     d, depth_kind = read_depth(
@@ -732,7 +755,6 @@ def run_detect(
     else:
         K = _intrinsics(intrinsics, px_per_m, (H, W), d)
     colour = read_rgb(Path(rgb), what="--rgb", expect=(H, W)) if rgb is not None else None
-    opts, gripper_opts, at = _load_config(config, scorer, entry.name)
     opts = {**preset, **opts}
     if gpx is not None and "px_per_m" not in (entry.config.model_fields if entry.config else {}):
         scaled = [  # the scorers that take a fixed image scale (px_per_m), e.g. the FGE ones
@@ -1019,13 +1041,13 @@ def run_detect(
 )
 @click.option(
     "--scorer",
-    default="fge",
-    show_default=True,
+    default=None,
     metavar="NAME",
     help="a preset (fge, eq8, rerank, stability: as in `evaluate grasps`, docs/fge.md) or a "
     "registered grasp scorer (`gentlegrasp plugins` lists them: fge, stiffness_fge, "
     "stiffness_stability, and those of installed plugins); eq8, rerank, stability, "
-    "stiffness_fge and stiffness_stability need --stiffness or --estimator",
+    "stiffness_fge and stiffness_stability need --stiffness or --estimator (default: "
+    "--config's type, else fge)",
 )
 @click.option(
     "--stiffness",
@@ -1050,7 +1072,9 @@ def run_detect(
     "--config",
     type=click.Path(path_type=Path),
     default=None,
-    help="YAML of scorer options (and an optional 'gripper' section)",
+    help="YAML of scorer options, a scorer file {type: NAME, ...options} as `evaluate grasps "
+    "--scorer` reads it, or a pipeline config (its scorer section); each with an optional "
+    "'gripper' section",
 )
 @click.option(
     "--depth-scale",
