@@ -1,4 +1,5 @@
-"""Colour maps for the viewer: viridis for stiffness, plasma for scores, and colour-bar images.
+"""Colour maps for the viewer: viridis for stiffness, plasma for scores, and colour-bar images
+(the scorers' colours side by side: :mod:`gentlegrasp._palette`, shared with the figures).
 
 The maps are 9-anchor piecewise-linear copies of matplotlib's viridis and plasma (sampled at
 0, 1/8, ..., 1; the largest deviation from the 256-entry originals is under 2 % of full scale),
@@ -25,11 +26,6 @@ PLASMA = np.array(
 )  # fmt: skip
 #: Pixels with no value (background, NaN) in a stiffness colouring.
 NO_VALUE = (120, 120, 128)
-#: Distinct colours for scorers shown side by side, and their names for the panel's legend.
-SCORER_COLORS = [(255, 40, 40), (60, 120, 255), (255, 215, 0), (235, 0, 235), (0, 220, 220),
-                 (255, 140, 0), (40, 200, 60), (245, 245, 245), (150, 90, 255)]  # fmt: skip
-SCORER_COLOR_NAMES = ["red", "blue", "yellow", "magenta", "cyan", "orange", "green", "white",
-                      "violet"]  # fmt: skip
 
 
 def apply(lut: np.ndarray, x: np.ndarray, lo: float = 0.0, hi: float = 1.0) -> np.ndarray:

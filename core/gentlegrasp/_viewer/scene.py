@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .._palette import distinct_colours
 from ..types import GraspCandidate
 from . import colors
 from .geometry import (
@@ -724,11 +725,10 @@ class SceneView:
             scores = np.array([e["c"]["score"] for e in self.entries], float)
             lo, hi = (float(scores.min()), float(scores.max())) if len(scores) else (0.0, 1.0)
             self.score_range = (lo, hi)
+            palette = distinct_colours(len(labels))  # one colour per scorer, any number
             for e in self.entries:
                 if mode == ALL:
-                    e["colour"] = colors.SCORER_COLORS[
-                        e["colour_index"] % len(colors.SCORER_COLORS)
-                    ]
+                    e["colour"] = palette[e["colour_index"]][1]
                 else:  # one score (one candidate, or all alike): the top colour, no range
                     v, a, b = (e["c"]["score"], lo, hi) if hi > lo else (1.0, 0.0, 1.0)
                     e["colour"] = tuple(int(x) for x in colors.apply(colors.PLASMA, v, a, b))
@@ -741,9 +741,9 @@ class SceneView:
         if self.scene is None:
             return False, ""
         if self.scorer_mode == ALL:
-            names = colors.SCORER_COLOR_NAMES
+            names = distinct_colours(len(self.entry_scorers))
             return False, "each scorer's pick (all drawn opaque): " + ", ".join(
-                f"{names[k % len(names)]} = {lab}" for k, lab in enumerate(self.entry_scorers)
+                f"{names[k][0]} = {lab}" for k, lab in enumerate(self.entry_scorers)
             )
         if not self.entries:
             return False, ""

@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
+from ..truth import oracle_label
 from ..types import GripperSpec
 
 #: Most scenes a collection lists.
@@ -619,11 +620,13 @@ def _eval_scene(
     npz: Path | None,
     fallback: tuple[int, int, float],
     force: float | None = None,
+    oracle: tuple[frozenset[str], frozenset[str]] = (frozenset(), frozenset()),
 ) -> Scene:
     """One evaluation scene: a pick per scorer x estimator (``SCORER / ESTIMATOR``) whose
     candidates are its attempts in order, each with its outcome (executed at ``force`` N) and
     the values the evaluation recorded for it (``recorded``: the mean of stiffness on the true
-    map); the frame from ``npz`` when kept (in clutter mode: the episode's first capture, so an
+    map; ``oracle``: the labels of the scorers / estimators handed the ground truth, marked
+    ``(oracle)`` in the pick's label as the tables mark them); the frame from ``npz`` when kept (in clutter mode: the episode's first capture, so an
     attempt after the first is marked with its ``attempt`` number)."""
     from .files import _read_json_object
 
@@ -666,7 +669,7 @@ def _eval_scene(
             raise UserError(f"{where}.grasp: expected finite numbers")
         pair = (str(a.get("scorer", "?")), str(a.get("estimator", "?")))
         counts[pair] = counts.get(pair, 0) + 1
-        label = f"{pair[0]} / {pair[1]}"
+        label = " / ".join(oracle_label(x, x in o) for x, o in zip(pair, oracle, strict=True))
         cand = {
             "row": row,
             "col": col,
@@ -737,8 +740,19 @@ def open_evaluation(root: Path) -> Collection:
                 fx = float(z["fx"]) if "fx" in z.files else float(h["depth"][0][1])
             fallback = (*h["depth"][0], fx)
     names, loaders = [], {}
+    stages = man.get("stages") if isinstance(man.get("stages"), dict) else {}
+    oracle = tuple(
+        frozenset(
+            s["label"]
+            for s in (stages.get(kind) if isinstance(stages.get(kind), list) else [])
+            if isinstance(s, dict) and s.get("oracle") is True and isinstance(s.get("label"), str)
+        )
+        for kind in ("scorers", "estimators")
+    )
     for p in jsons:
         name = p.stem + (" (frame)" if p.stem in npzs else "")
         names.append(name)
-        loaders[name] = functools.partial(_eval_scene, name, p, npzs.get(p.stem), fallback, force)
+        loaders[name] = functools.partial(
+            _eval_scene, name, p, npzs.get(p.stem), fallback, force, oracle
+        )
     return Collection("evaluation", root, names, loaders)

@@ -4,6 +4,7 @@ Figure-6-like sheet of grasps on depth, estimated and ground-truth stiffness."""
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -11,8 +12,10 @@ import numpy as np
 
 __all__ = ["figure6", "figure8"]
 
-#: Grasp colours (RGB 0-255), one per scorer in order.
-COLORS = [(255, 30, 30), (40, 90, 255), (255, 210, 0), (230, 0, 230), (0, 200, 200), (255, 130, 0)]
+#: Legend entries per column before the legend of figure8 / figure6 takes another column.
+LEGEND_ROWS = 20
+#: The legends' line under an oracle's label, as the tables explain it.
+ORACLE_NOTE = "(oracle): handed the simulator's ground truth"
 
 
 def _plt():
@@ -30,7 +33,7 @@ def _save(fig: Any, path: Path) -> None:
     from ..io import atomic_write_bytes
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")  # the legend beside the plot
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -38,13 +41,16 @@ def figure8(summary: dict[str, Any], path: str | Path) -> Path:
     """Per-item deformation rate (eq 15, non-slipping contacts) of every (scorer, estimator),
     bars with bootstrap 95 % whiskers (none where the summary has no interval: fewer than 2
     scenes), plus the overall mean (like the paper's Figure 8)."""
+    from .._palette import distinct_colours
+    from ._summary import config_label
+
     plt = _plt()
     configs = summary["configs"]
     items = sorted({it for c in configs for it in c["per_item"]}) + ["all"]
     n = max(1, len(configs))
     width = 0.8 / n
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(items) + 2), 4.2))
-    cmap = plt.get_cmap("tab10")
+    fig, ax = plt.subplots(figsize=(max(6.0, (0.6 + 0.12 * n) * len(items) + 1), 4.2))
+    palette = distinct_colours(len(configs))
     x = np.arange(len(items))
     for k, c in enumerate(configs):
         vals, lo, hi = [], [], []
@@ -63,8 +69,10 @@ def figure8(summary: dict[str, Any], path: str | Path) -> Path:
             width,
             yerr=[lo, hi],
             capsize=2,
-            color=cmap(k % 10),
-            label=f"{c['scorer']} / {c['estimator']}",
+            color=np.array(palette[k][1]) / 255.0,
+            edgecolor="0.25",  # the pale colours (white, mint) against the white paper
+            linewidth=0.4,
+            label=f"{config_label(c, 'scorer')} / {config_label(c, 'estimator')}",
         )
     ax.set_xticks(x)
     ax.set_xticklabels(items, rotation=30, ha="right")
@@ -74,7 +82,18 @@ def figure8(summary: dict[str, Any], path: str | Path) -> Path:
         "95 % interval over scenes (no whisker: fewer than 2 scenes)",
         fontsize=10,
     )
-    ax.legend(fontsize=8)
+    title = "scorer / estimator"
+    if any(c.get("oracle") for c in configs):
+        title += f"\n{ORACLE_NOTE}"
+    ax.legend(  # outside the axes: over the bars it hid them (review 29 D6)
+        fontsize=8,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        borderaxespad=0.0,
+        ncol=math.ceil(n / LEGEND_ROWS),
+        title=title,
+        title_fontsize=8,
+    )
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     path = Path(path)
@@ -91,17 +110,27 @@ def figure6(
     estimators: list[str],
     finger_width: float,
     finger_thickness: float,
+    oracle_scorers: Collection[str] = (),
+    oracle_estimators: Collection[str] = (),
 ) -> Path:
     """A sheet with one column per scene: the chosen grasp of every scorer (first estimator)
     drawn on the inpainted depth, then every estimator's stiffness map, then the ground truth.
 
     Each entry of ``scenes``: ``{"scene": int, "title": str, "images": {depth, segmentation,
-    stiffness_gt, est/LABEL, fx}, "grasps": {scorer: grasp record or None}}``.
+    stiffness_gt, est/LABEL, fx}, "grasps": {scorer: grasp record or None}}``. Each scorer has
+    its colour of :func:`gentlegrasp._palette.distinct_colours`, named in the legend below the
+    sheet; the labels of ``oracle_scorers`` / ``oracle_estimators`` (the stages handed the
+    ground truth) are marked ``(oracle)`` as in the tables.
     """
+    from matplotlib.patches import Patch
+
     from .. import viz
+    from .._palette import distinct_colours
+    from ..truth import oracle_label
     from ..types import GraspCandidate
 
     plt = _plt()
+    palette = distinct_colours(len(scorers))
     rows = 2 + len(estimators)
     cols = max(1, len(scenes))
     fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.6 * rows), squeeze=False)
@@ -123,7 +152,7 @@ def figure6(
                     0.0,
                 )  # fmt: skip
             )
-            colors.append(COLORS[k % len(COLORS)])
+            colors.append(palette[k][1])
             scales.append(float(im["fx"]) / max(g["depth_m"], 1e-6))
         if cands:
             top = viz.draw_grasps(
@@ -146,17 +175,36 @@ def figure6(
         for i, p in enumerate(panels):
             axes[i, j].imshow(p)
         axes[0, j].set_title(sc["title"], fontsize=8)
-    names = ["red", "blue", "yellow", "magenta", "cyan", "orange"]
-    legend = ", ".join(f"{names[k % len(names)]}: {s}" for k, s in enumerate(scorers))
-    ylabels = [f"grasps on depth\n({estimators[0]})"] + [f"est. ({e})" for e in estimators]
+    est = [oracle_label(e, e in oracle_estimators) for e in estimators]
+    ylabels = [f"grasps on depth\n({est[0]})"] + [f"est. ({e})" for e in est]
     ylabels.append("ground truth")
     for i in range(rows):
         for j in range(cols):
             axes[i, j].set_xticks([])
             axes[i, j].set_yticks([])
         axes[i, 0].set_ylabel(ylabels[i], fontsize=8)
-    fig.suptitle(f"Chosen grasps ({legend})", fontsize=9)
+    fig.suptitle("Chosen grasps (legend below: each scorer's colour)", fontsize=9)
     fig.tight_layout()
+    handles = [
+        Patch(
+            facecolor=np.array(palette[k][1]) / 255.0,
+            edgecolor="0.25",
+            label=f"{oracle_label(s, s in oracle_scorers)} ({palette[k][0]})",
+        )
+        for k, s in enumerate(scorers)
+    ]
+    oracles = any(s in oracle_scorers for s in scorers) or any(
+        e in oracle_estimators for e in estimators
+    )
+    fig.legend(  # below the sheet, any number of scorers (review 29 D6: 6 colour names cycled)
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncol=max(1, min(len(handles), 2 * cols, 6)),
+        fontsize=8,
+        title=f"scorer (colour){'; ' + ORACLE_NOTE if oracles else ''}",
+        title_fontsize=8,
+    )
     path = Path(path)
     _save(fig, path)
     plt.close(fig)

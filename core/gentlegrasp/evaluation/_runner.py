@@ -1153,6 +1153,11 @@ def _figures(out: Path, args: EvalArgs, scenes: list[dict[str, Any]], summary: d
         )
     if sheet:
         g = GripperSpec()
+        stages = summary.get("stages", {})
+        oracle = {  # the stages handed the ground truth, marked as the tables mark them
+            k: [s["label"] for s in stages.get(k, []) if s.get("oracle")]
+            for k in ("scorers", "estimators")
+        }
         figure6(
             sheet,
             out / "figure6.png",
@@ -1160,4 +1165,6 @@ def _figures(out: Path, args: EvalArgs, scenes: list[dict[str, Any]], summary: d
             estimators=[e.label for e in args.estimators],
             finger_width=g.finger_width,
             finger_thickness=g.finger_thickness,
+            oracle_scorers=oracle["scorers"],
+            oracle_estimators=oracle["estimators"],
         )
