@@ -515,20 +515,16 @@ def _table1(run: Path, backend: str) -> list[str]:
     p = run / "stiffness_metrics.json"
     if not p.is_file():
         return [f"*{backend}: not run in this session.*", ""]
+    from gentlegrasp_pix2pix._evaluate import METRIC_COLUMNS, metric_cells
+
     d = json.loads(p.read_text())
-    lines = [
-        "| rows | RMSE | MSSIM | RMSE items [95 %] | MSSIM items |",
-        "|---|---|---|---|---|",
-    ]
+    head = ["rows", *(f"{name} [95 %]" for name, *_ in METRIC_COLUMNS)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 
     def row(label: str, m: dict[str, Any]) -> str:
-        ci = m.get("rmse_items_ci95")
-        ci_s = f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else ""
-        mi = m.get("mssim_items")
-        return (
-            f"| {label} | {m['rmse']:.2f} | {m['mssim']:.4f} | {m['rmse_items']:.2f}{ci_s} | "
-            f"{'n/a' if mi is None else format(mi, '.4f')} |"
-        )
+        # every column's bootstrap interval over the images, as `evaluate stiffness` prints
+        # it (a run before review 29 recorded RMSE items' alone: the others show the value)
+        return "| " + " | ".join([label, *metric_cells(m)]) + " |"
 
     for r in d["results"]:
         lines.append(

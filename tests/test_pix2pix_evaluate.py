@@ -16,6 +16,7 @@ from test_pix2pix_train import tiny_config, write_dataset
 
 from gentlegrasp.io import read_png
 from gentlegrasp_pix2pix import (
+    bootstrap_mean,
     bootstrap_pooled_rmse,
     evaluate_baselines,
     evaluate_checkpoint,
@@ -96,6 +97,23 @@ def test_bootstrap_interval_properties() -> None:
     assert bootstrap_pooled_rmse(sq[:1], px[:1]) is None
 
 
+def test_bootstrap_mean_against_numpy() -> None:
+    """The whole-image metrics' intervals: the mean over the images resampled as for RMSE
+    items (seed 0, 2000 resamples), written out in plain NumPy; None values (no item pixel)
+    left out of each resample's mean."""
+    r = np.random.default_rng(3)
+    vals = r.uniform(0.2, 0.9, 12)
+    idx = np.random.default_rng(0).integers(0, 12, (2000, 12))
+    want = np.percentile(vals[idx].mean(axis=1), [2.5, 97.5])
+    np.testing.assert_allclose(bootstrap_mean(list(vals)), want, rtol=1e-12)
+    some = [None if k % 3 == 0 else float(v) for k, v in enumerate(vals)]
+    ok = np.array([v is not None for v in some])
+    means = [vals[i][ok[i]].mean() for i in idx if ok[i].any()]
+    np.testing.assert_allclose(bootstrap_mean(some), np.percentile(means, [2.5, 97.5]), rtol=1e-12)
+    assert bootstrap_mean([0.5]) is None and bootstrap_mean([0.5, None, None]) is None
+    assert bootstrap_mean([0.5, 0.5, 0.5]) == pytest.approx([0.5, 0.5])
+
+
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("p2p_eval")
@@ -158,6 +176,27 @@ def test_cli_table_baselines_and_median_source(setup: dict[str, Path], tmp_path:
     assert "median recorded in model.safetensors" in res.output
     pa = json.loads((tmp_path / "a" / "stiffness_metrics.json").read_text())
     assert [b["baseline"] for b in pa["baselines"]] == ["zeros", "median_on_items"]
+    # every column has its interval over the images, the zeros row's against plain NumPy
+    gts = _targets(setup["test"])
+    per = np.array([np.sqrt(np.mean(g**2)) for g in gts])
+    idx = np.random.default_rng(0).integers(0, len(gts), (2000, len(gts)))
+    zm = pa["baselines"][0]["metrics"]
+    np.testing.assert_allclose(zm["rmse_ci95"], np.percentile(per[idx].mean(axis=1), [2.5, 97.5]))
+    m = pa["results"][0]["metrics"]
+    for key in ("rmse", "mssim", "ssim", "rmse_items", "mssim_items"):
+        lo, hi = m[f"{key}_ci95"]
+        assert lo <= m[key] <= hi, key
+    # stiffness_metrics.md beside it: the terminal's table, the same values and intervals
+    md = (tmp_path / "a" / "stiffness_metrics.md").read_text()
+    assert "RMSE [95% CI] | MSSIM [95% CI] | SSIM [95% CI] | RMSE items [95% CI]" in md
+    (zrow,) = [ln for ln in md.splitlines() if ln.startswith("| baseline: all zeros |")]
+    cells = [c.strip() for c in zrow.strip("|").split("|")]
+    lo, hi = zm["rmse_ci95"]
+    assert cells[2] == f"{zm['rmse']:.2f} [{lo:.1f}, {hi:.1f}]"
+    lo, hi = zm["ssim_ci95"]
+    assert cells[4] == f"{zm['ssim']:.4f} [{lo:.4f}, {hi:.4f}]"
+    assert "| paper Table 1 | depth | 32.91 | 0.8552 | - | - | - |" in md
+    assert "median recorded in model.safetensors" in md and "stiffness_metrics.md" in res.output
 
     # --train-data wins over the checkpoint's metadata (here: the test split itself)
     res = runner.invoke(

@@ -83,13 +83,14 @@ def test_bad_data_is_reported_before_importing_torch(tmp_path, bad) -> None:
 
 
 def test_its_own_output_folder_is_accepted(data, tmp_path, capsys, monkeypatch) -> None:
-    """An earlier output (stiffness_metrics.json alone) passes the --out check; the run then
+    """An earlier output (stiffness_metrics.json and .md alone) passes the --out check; the run then
     goes on (stopped here at the first model load, to stay fast)."""
     from gentlegrasp_pix2pix import _evaluate
 
     own = tmp_path / "own"
     own.mkdir()
     (own / "stiffness_metrics.json").write_text(json.dumps({"results": []}))
+    (own / "stiffness_metrics.md").write_text("# gentlegrasp evaluate stiffness\n")  # its table
 
     class Reached(BaseException):  # not an Exception: plugin commands turn those into one line
         pass
@@ -196,7 +197,10 @@ def test_a_second_command_on_the_same_out_is_refused(data, tmp_path, capsys) -> 
     code, _, text = run_main(["evaluate", "stiffness", "--device", "cpu", "--data", str(data),
                               "--out", str(out), "--estimator", "constant"], capsys)  # fmt: skip
     assert code == 0, text  # free again: it runs, and removes its lock file
-    assert sorted(p.name for p in out.iterdir()) == ["stiffness_metrics.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "stiffness_metrics.json",
+        "stiffness_metrics.md",
+    ]
     assert not lock.exists()
 
 

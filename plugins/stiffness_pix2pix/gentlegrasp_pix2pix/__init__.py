@@ -10,6 +10,7 @@ Public API (torch is imported only when a torch-backed name is first used)::
         train, TrainResult, evaluate_checkpoint, evaluate_estimator, sample_frame,
         rmse_255, mssim_regions, ssim_gaussian, region_ssim, rmse_items, ssim_items,
         ssim_gaussian_map, evaluate_baselines, item_median_from_data, bootstrap_pooled_rmse,
+        bootstrap_mean,
         load_checkpoint, save_checkpoint, StiffnessDataset, build_input, depth_to_unit,
         resize_plane,
     )
@@ -58,6 +59,7 @@ _LAZY = {
     "evaluate_baselines": "_evaluate",
     "item_median_from_data": "_evaluate",
     "bootstrap_pooled_rmse": "_evaluate",
+    "bootstrap_mean": "_evaluate",
     "load_checkpoint": "_checkpoint",
     "save_checkpoint": "_checkpoint",
     "Checkpoint": "_checkpoint",

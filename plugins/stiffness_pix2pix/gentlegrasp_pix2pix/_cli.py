@@ -678,6 +678,8 @@ def _check_option_value(option: str, value: Path, check: Any) -> Any:
 
 #: what ``evaluate stiffness`` writes into --out
 METRICS_FILE = "stiffness_metrics.json"
+#: ... and the same table as Markdown beside it
+METRICS_MARKDOWN = "stiffness_metrics.md"
 
 
 def _check_metrics_out(out: Path, data: Path, *, changed: bool = False) -> None:
@@ -695,7 +697,9 @@ def _check_metrics_out(out: Path, data: Path, *, changed: bool = False) -> None:
     if not out.is_dir():
         return
     foreign = sorted(
-        p.name for p in out.iterdir() if p.name != METRICS_FILE and not is_temporary(p.name)
+        p.name
+        for p in out.iterdir()
+        if p.name not in (METRICS_FILE, METRICS_MARKDOWN) and not is_temporary(p.name)
     )
     if foreign:
         what = (
@@ -706,7 +710,8 @@ def _check_metrics_out(out: Path, data: Path, *, changed: bool = False) -> None:
             f"{what}: the files turned up while the command worked; nothing written (the table "
             "above is the result)"
             if changed
-            else f"{what}; choose a new or empty folder, or one holding only {METRICS_FILE}"
+            else f"{what}; choose a new or empty folder, or one holding only {METRICS_FILE} "
+            f"and {METRICS_MARKDOWN}"
         )
 
 
@@ -781,8 +786,8 @@ def evaluate_stiffness_cmd(
 
     RMSE is eq. 11, MSSIM eq. 12 (10x10 evenly divided regions, SSIM from each region's global
     statistics), SSIM the standard sliding-window one (Gaussian 11x11, sigma 1.5). "items"
-    columns use only ground-truth item pixels (stiffness > 0): RMSE over them (with a bootstrap
-    95 % interval over scenes) and the SSIM map averaged over them. Baseline rows: all zeros,
+    columns use only ground-truth item pixels (stiffness > 0): RMSE over them and the SSIM map
+    averaged over them. Baseline rows: all zeros,
     and the training set's median item stiffness painted on the true item mask (from
     --train-data, else from the checkpoint's metadata). Repeat --checkpoint to compare runs.
 
@@ -798,7 +803,9 @@ def evaluate_stiffness_cmd(
     file p2s.yaml holding {type: pix2stiffness, checkpoint: RUN} scores what --checkpoint RUN
     scores only when both read the depth RUN was trained on: the default is the noisy one; for
     a model trained on the ideal depth give --depth-source ideal. Equal to the last bit with
-    --batch-size 1 on the CPU, else up to float rounding. Writes OUT/stiffness_metrics.json.
+    --batch-size 1 on the CPU, else up to float rounding. Every value has a bootstrap 95 %
+    interval over the images (2000 resamples, the same for every column). Writes
+    OUT/stiffness_metrics.json and the table as OUT/stiffness_metrics.md.
     """
     from gentlegrasp.io import _terminate_raises, out_lock
     from gentlegrasp.pipeline import check_out_dir
@@ -838,12 +845,14 @@ def _evaluate_stiffness(
     from ._config import ModelConfig, checked_model_config
     from ._estimator import DEFAULT_CHECKPOINT, MAX_BATCH_SIZE, read_checkpoint_header
     from ._evaluate import (
+        METRIC_COLUMNS,
         PAPER_TABLE1,
         check_sample_files,
         evaluate_baselines,
         evaluate_checkpoint,
         evaluate_estimator,
         item_median_from_data,
+        metric_cells,
         trained_depth_source,
     )
 
@@ -909,67 +918,49 @@ def _evaluate_stiffness(
                 break
     baselines = evaluate_baselines(data, item_median=median, max_samples=max_samples)
 
-    def f(v: float | None, spec: str) -> str:
-        return "-" if v is None else format(v, spec)
-
-    def ci(m: dict[str, Any]) -> str:
-        c = m.get("rmse_items_ci95")
-        return "" if not c else f" [{c[0]:.1f}, {c[1]:.1f}]"
-
-    table = Table(
-        title=f"stiffness on {data} ({results[0]['n']} images, split "
+    title = (
+        f"stiffness on {data} ({results[0]['n']} images, split "
         f"{results[0]['dataset_split']}); items = ground-truth pixels with s > 0"
     )
     first = "checkpoint / estimator / baseline" if stages else "checkpoint / baseline"
-    for col in (
-        first,
-        "input",
-        "RMSE",
-        "MSSIM",
-        "SSIM",
-        "RMSE items [95% CI]",
-        "MSSIM items",
-    ):
-        table.add_column(col, justify="left" if col in (first, "input") else "right")
-
-    def row(name: str, inp: str, m: dict[str, Any], style: str = "") -> None:
-        cells = [
-            f(m.get("rmse"), ".2f"),
-            f(m.get("mssim"), ".4f"),
-            f(m.get("ssim"), ".4f"),
-            f(m.get("rmse_items"), ".2f") + ci(m),
-            f(m.get("mssim_items"), ".4f"),
-        ]
-        if style:
-            cells = [f"[{style}]{c}[/]" if c else c for c in cells]
-        table.add_row(name, inp, *cells)
-
+    head = [first, "input", *(f"{name} [95% CI]" for name, *_ in METRIC_COLUMNS)]
+    rows: list[tuple[str, str, list[str], str]] = []  # (name, input, cells, rich style)
     for r in results:
         name = (
             oracle_label(r["estimator"], r["stage"]["oracle"])
             if r["kind"] == "estimator"
             else "/".join(Path(r["checkpoint"]).parts[-2:])
         )
-        row(name, r["input"], r["metrics"])
+        rows.append((name, r["input"], metric_cells(r["metrics"]), ""))
     for b in baselines:
         name = "baseline: all zeros"
         if b["baseline"] == "median_on_items":
             name = f"baseline: {b['value']:.3f} on true items"
-        row(name, "-", b["metrics"], style="cyan")
+        rows.append((name, "-", metric_cells(b["metrics"]), "cyan"))
     for name, v in PAPER_TABLE1.items():
-        row("[dim]paper Table 1[/]", f"[dim]{name}[/]", v, style="dim")
+        rows.append(("paper Table 1", name, metric_cells(v), "dim"))
+    table = Table(title=title)
+    for col in head:
+        table.add_column(col, justify="left" if col in (first, "input") else "right")
+    for name, inp, cells, style in rows:
+        if style == "dim":
+            name, inp = f"[dim]{name}[/]", f"[dim]{inp}[/]"
+        if style:
+            cells = [f"[{style}]{c}[/]" if c else c for c in cells]
+        table.add_row(name, inp, *cells)
     console = Console()
     if not console.is_terminal:
-        console = Console(width=130)  # logs and pipes: do not squeeze the table to 80 columns
+        console = Console(width=190)  # logs and pipes: do not squeeze the table to 80 columns
     console.print(table)
     if median is None:
         why = "the checkpoint predates recording it" if paths else "no checkpoint records it"
-        click.echo(
+        baseline_note = (
             f"note: no training-set median item stiffness ({why}); "
             "pass --train-data TRAIN_SPLIT for the constant-on-items baseline"
         )
     else:
-        click.echo(f"constant baseline {median:.3f} = {source}")
+        baseline_note = f"constant baseline {median:.3f} = {source}"
+    click.echo(baseline_note)
     _check_metrics_out(out, data, changed=True)  # files of a command that takes no lock
     out.mkdir(parents=True, exist_ok=True)
     payload = {
@@ -981,8 +972,40 @@ def _evaluate_stiffness(
     problem = json_problem(payload, METRICS_FILE)  # strict JSON: no bare NaN in the file
     if problem is not None:
         raise UserError(f"{path}: not written: {problem} (the table above is the result)")
+    oracles = any(r["kind"] == "estimator" and r["stage"]["oracle"] for r in results)
+    md = _metrics_markdown(title, head, rows, oracles=oracles, note=baseline_note)
     atomic_write_text(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
-    click.echo(f"wrote {path}")
+    atomic_write_text(out / METRICS_MARKDOWN, md)
+    click.echo(f"wrote {path} and {out / METRICS_MARKDOWN}")
+
+
+def _metrics_markdown(
+    title: str,
+    head: list[str],
+    rows: list[tuple[str, str, list[str], str]],
+    *,
+    oracles: bool,
+    note: str,
+) -> str:
+    """``stiffness_metrics.md``: the terminal's table as Markdown (as `evaluate grasps` writes
+    summary.md beside summary.json)."""
+
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+    out = ["# gentlegrasp evaluate stiffness", "", f"{title}.", ""]
+    out.append(
+        "Values with bootstrap 95 % intervals over the images (scenes: 2000 resamples, seed 0, "
+        "the same for every column); RMSE (eq. 11) on 0-255 and MSSIM (eq. 12) / SSIM means "
+        "over the images, RMSE items over all item pixels, MSSIM items the SSIM map over the "
+        "item pixels. No interval: fewer than 2 images (with item pixels); the paper's rows "
+        "have none. stiffness_metrics.json holds every value and the definitions."
+    )
+    out += ["", line(head), "|" + "---|" * len(head)]
+    out += [line([name, inp, *cells]) for name, inp, cells, _ in rows]
+    if oracles:
+        out += ["", "(oracle): the stage was handed the simulator's ground truth."]
+    return "\n".join([*out, "", note, ""])
 
 
 evaluate_group.add_command(evaluate_stiffness_cmd)

@@ -27,6 +27,7 @@ from ._metrics import mssim_regions, rmse_255, ssim_gaussian, ssim_items
 __all__ = [
     "PAPER_TABLE1",
     "DEFINITIONS",
+    "bootstrap_mean",
     "bootstrap_pooled_rmse",
     "check_data_folder",
     "check_sample_files",
@@ -34,6 +35,8 @@ __all__ = [
     "evaluate_checkpoint",
     "evaluate_estimator",
     "item_median_from_data",
+    "METRIC_COLUMNS",
+    "metric_cells",
     "sample_frame",
     "score_image",
 ]
@@ -47,6 +50,10 @@ DEFINITIONS = {
     "rmse_items": "eq. 11 on 0-255 over all ground-truth item pixels (s > 0) of all images",
     "rmse_items_ci95": "2.5 and 97.5 percentiles of rmse_items over 2000 bootstrap resamples "
     "of the images (scenes), seed 0",
+    "rmse_ci95": "2.5 and 97.5 percentiles of rmse (the mean over the resampled images) over the "
+    "same 2000 bootstrap resamples as rmse_items_ci95; likewise mssim_ci95, ssim_ci95 and "
+    "mssim_items_ci95 (the images with item pixels among the resampled ones); null for fewer "
+    "than 2 images (with item pixels)",
     "mssim": "eq. 12: mean SSIM of 10x10 = 100 evenly divided regions, global region statistics, "
     "C1=(0.01*255)^2, C2=(0.03*255)^2, population variances; mean over images",
     "ssim": "Wang et al. 2004 sliding-window SSIM: Gaussian 11x11, sigma 1.5, population covariance, "
@@ -57,6 +64,31 @@ DEFINITIONS = {
 }
 
 N_BOOT = 2000
+
+
+#: (column, metric key, value format, interval format) of the stiffness table; each key's
+#: interval is KEY_ci95 (RMSE items' format as before the other columns had one)
+METRIC_COLUMNS = (
+    ("RMSE", "rmse", ".2f", ".1f"),
+    ("MSSIM", "mssim", ".4f", ".4f"),
+    ("SSIM", "ssim", ".4f", ".4f"),
+    ("RMSE items", "rmse_items", ".2f", ".1f"),
+    ("MSSIM items", "mssim_items", ".4f", ".4f"),
+)
+
+
+def metric_cells(m: dict[str, Any]) -> list[str]:
+    """The table's cells of metrics ``m``: ``VALUE [LO, HI]`` (the bootstrap 95 % interval
+    over the images), ``VALUE`` without one (one image; the paper's rows; a run before review
+    29 recorded RMSE items' alone), ``-`` without a value."""
+    cells = []
+    for _, key, spec, ci_spec in METRIC_COLUMNS:
+        v, c = m.get(key), m.get(f"{key}_ci95")
+        text = "-" if v is None else format(v, spec)
+        if v is not None and c:
+            text += f" [{format(c[0], ci_spec)}, {format(c[1], ci_spec)}]"
+        cells.append(text)
+    return cells
 
 
 def score_image(gt: np.ndarray, pred: np.ndarray) -> dict[str, Any]:
@@ -85,14 +117,33 @@ def bootstrap_pooled_rmse(
     """95 % percentile interval of ``sqrt(sum sq / sum px)`` over bootstrap resamples of the
     images (each resample draws len(sq) images with replacement). None for fewer than 2
     images or no item pixel."""
+    from gentlegrasp.evaluation import bootstrap_indices
+
     sq, px = np.asarray(sq, dtype=np.float64), np.asarray(px, dtype=np.float64)
     if len(sq) < 2 or px.sum() == 0:
         return None
-    idx = np.random.default_rng(seed).integers(0, len(sq), (n_boot, len(sq)))
+    idx = bootstrap_indices(len(sq), resamples=n_boot, seed=seed)  # the same images: _aggregate
     den = px[idx].sum(axis=1)
     vals = np.sqrt(sq[idx].sum(axis=1)[den > 0] / den[den > 0])
     lo, hi = np.percentile(vals, [2.5, 97.5])
     return float(lo), float(hi)
+
+
+def bootstrap_mean(
+    values: list[float | None], *, n_boot: int = N_BOOT, seed: int = 0
+) -> list[float] | None:
+    """95 % percentile interval of the mean of ``values`` (one per image; None: the image has
+    none, e.g. no item pixel) over the bootstrap resamples of :func:`bootstrap_pooled_rmse`
+    (the same images drawn, seed ``seed``); a resample without a value is left out. None for
+    fewer than 2 images with a value (``gentlegrasp.evaluation.bootstrap_ratio``'s rule)."""
+    from gentlegrasp.evaluation import bootstrap_indices, bootstrap_ratio
+
+    has = np.array([v is not None for v in values], dtype=np.float64)
+    v = np.array([0.0 if x is None else x for x in values], dtype=np.float64)
+    if len(v) < 2:
+        return None
+    _, lo, hi = bootstrap_ratio(v, has, bootstrap_indices(len(v), resamples=n_boot, seed=seed))
+    return None if lo is None or hi is None else [lo, hi]
 
 
 def _aggregate(per: list[dict[str, Any]]) -> dict[str, Any]:
@@ -102,12 +153,16 @@ def _aggregate(per: list[dict[str, Any]]) -> dict[str, Any]:
     ci = bootstrap_pooled_rmse(sq, px)
     return {
         "rmse": float(np.mean([p["rmse"] for p in per])),
+        "rmse_ci95": bootstrap_mean([p["rmse"] for p in per]),
         "rmse_pooled": float(np.sqrt(sum(p["sq"] for p in per) / sum(p["px"] for p in per))),
         "rmse_items": float(np.sqrt(sq.sum() / px.sum())) if px.sum() else None,
         "rmse_items_ci95": None if ci is None else list(ci),
         "mssim": float(np.mean([p["mssim"] for p in per])),
+        "mssim_ci95": bootstrap_mean([p["mssim"] for p in per]),
         "ssim": float(np.mean([p["ssim"] for p in per])),
+        "ssim_ci95": bootstrap_mean([p["ssim"] for p in per]),
         "mssim_items": float(np.mean(items_ssim)) if items_ssim else None,
+        "mssim_items_ci95": bootstrap_mean([p["mssim_items"] for p in per]),
     }
 
 
@@ -231,8 +286,9 @@ def evaluate_checkpoint(
 
     Returns:
         ``{"checkpoint", "data", "input", "n", "depth_source", "seconds", "item_median",
-        "metrics": {"rmse", "rmse_pooled", "rmse_items", "rmse_items_ci95", "mssim", "ssim",
-        "mssim_items"}, "per_sample": [...]}`` (see :data:`DEFINITIONS`); ``item_median`` is the
+        "metrics": {"rmse", "rmse_pooled", "rmse_items", "mssim", "ssim", "mssim_items", and
+        "rmse_ci95", "rmse_items_ci95", "mssim_ci95", "ssim_ci95", "mssim_items_ci95"},
+        "per_sample": [...]}`` (see :data:`DEFINITIONS`); ``item_median`` is the
         training set's median item stiffness in [0, 1] recorded in the checkpoint (or None).
     """
     from ._estimator import Pix2StiffnessConfig, Pix2StiffnessEstimator
