@@ -136,7 +136,8 @@ def test_a_scorer_file_with_type_as_evaluate_grasps_takes(stiffness, tmp_path, m
         )
     )
     assert line.startswith(f"error: {cfg}: type is 'stiffness_stability' but --scorer is 'fge'")
-    assert "expected 'fge' (without --scorer the file's type chooses the scorer)" in line
+    assert "expected 'fge' (without --scorer the file's type chooses the scorer); " in line
+    assert "a scorer file {type: NAME, ...options} as `evaluate grasps --scorer`" in line
     cfg.write_text("type: 3\n")
     line = error_line(
         *run_with_detect(

@@ -285,7 +285,7 @@ def _config_scorer(typ: str | None, scorer: str, registered: str, at: str) -> No
         want = " or ".join(map(repr, allowed))
         raise UserError(
             f"{at}type is {typ!r} but --scorer is {scorer!r}: expected {want} (without "
-            "--scorer the file's type chooses the scorer)"
+            f"--scorer the file's type chooses the scorer); {CONFIG_FORMS}"
         )
 
 
