@@ -61,7 +61,14 @@ import numpy as np
 from ._progress import progress_bar
 from ._workers import max_local_workers, worker_pool
 from .errors import UserError
-from .io import _signals_deferred, _terminate_raises, atomic_write_text, encode_png, write_png
+from .io import (
+    _signals_deferred,
+    _terminate_raises,
+    atomic_write_text,
+    encode_png,
+    loads_json,
+    write_png,
+)
 from .types import SceneSpec
 
 __all__ = [
@@ -466,8 +473,8 @@ def _read_info(info: Path) -> dict[str, Any]:
                 f"{info}: {st.st_size} bytes is too large for a dataset.json "
                 f"(at most {MAX_INFO_BYTES}); not a gentlegrasp dataset"
             )
-        existing = json.loads(info.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the integer digit limit
+        existing = loads_json(info.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, a duplicate key, digit limit
         from .validation import parse_error_text
 
         raise UserError(f"{info}: corrupt dataset.json ({parse_error_text(e)})") from None
@@ -891,11 +898,19 @@ def load_sample(d: str | Path) -> dict[str, Any]:
         m[m == 0] = np.nan
         return m
 
+    try:
+        meta = loads_json((d / "meta.json").read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, a duplicate key, digit limit
+        from .validation import parse_error_text
+
+        raise UserError(
+            f"{d / 'meta.json'}: corrupt sample metadata ({parse_error_text(e)})"
+        ) from None
     return {
         "rgb": read_png(d / "rgb.png"),
         "depth": depth("depth.png"),
         "depth_noisy": depth("depth_noisy.png"),
         "stiffness": read_png(d / "stiffness.png").astype(np.float32) / 255.0,
         "segmentation": read_png(d / "seg.png").astype(np.int32),
-        "meta": json.loads((d / "meta.json").read_text()),
+        "meta": meta,
     }

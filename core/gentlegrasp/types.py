@@ -698,9 +698,11 @@ class SceneState:
         p = Path(path)
         if not p.is_file():
             raise ValueError(f"{p}: scene file not found")
+        from .io import loads_json
+
         try:
-            d = json.loads(p.read_text())
-        except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the digit limit
+            d = loads_json(p.read_text())
+        except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, a duplicate key, digits
             from .validation import parse_error_text
 
             raise ValueError(f"{p}: corrupt scene file ({parse_error_text(e)})") from None

@@ -48,6 +48,7 @@ from ..io import (
     atomic_write_bytes,
     atomic_write_text,
     is_temporary,
+    loads_json,
     out_lock,
     out_lock_file,
 )
@@ -614,8 +615,8 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
     if foreign:
         raise UserError(f"--out {out}: holds foreign files: {', '.join(sorted(foreign))}")
     try:
-        existing = json.loads(manifest.read_text())
-    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the integer digit limit
+        existing = loads_json(manifest.read_text())
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, a duplicate key, digit limit
         raise UserError(f"{manifest}: corrupt manifest ({parse_error_text(e)})") from None
     if not isinstance(existing, dict) or existing.get("format") != EVAL_FORMAT:
         raise UserError(f"{manifest}: not a {EVAL_FORMAT} run")
@@ -693,8 +694,8 @@ def _read_scene(out: Path, index: int) -> dict[str, Any]:
     """The record of a finished scene, or a :func:`_damaged_scene` error naming its file."""
     path = _scene_path(out, index)
     try:
-        record = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as e:  # ValueError: the digit limit too
+        record = loads_json(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:  # ValueError: a duplicate key, digits
         raise _damaged_scene(path, f"{type(e).__name__}: {parse_error_text(e)}") from None
     if not isinstance(record, dict) or not all(
         isinstance(record.get(k), list) for k in ("attempts", "episodes", "items")
@@ -802,7 +803,7 @@ def _run_evaluation(
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
     else:
-        old = json.loads((out / "manifest.json").read_text())
+        old = json.loads((out / "manifest.json").read_text())  # check_out_dir read it strictly
         new = dict(old)
         if "stages" not in old:  # a manifest from before stages were recorded: from here on
             new.update(stages=manifest["stages"], stages_recorded_after_scenes=len(kept))

@@ -399,12 +399,13 @@ def checked_train_config(train_info: Any, path: Any) -> TrainConfig:
 def parse_checkpoint_info(raw: Any, path: Any) -> dict[str, Any]:
     """A checkpoint header's ``info`` string as a dict, its model config checked
     (:func:`checked_model_config`); ``ValueError`` naming ``path`` otherwise."""
-    import json
+    from gentlegrasp.io import loads_json
+    from gentlegrasp.validation import parse_error_text
 
     try:
-        info = json.loads(raw if isinstance(raw, str) else "")
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: corrupt checkpoint metadata ({e})") from None
+        info = loads_json(raw if isinstance(raw, str) else "")
+    except (ValueError, RecursionError) as e:  # JSONDecodeError, a duplicate key, digit limit
+        raise ValueError(f"{path}: corrupt checkpoint metadata ({parse_error_text(e)})") from None
     if not isinstance(info, dict):
         raise ValueError(
             f"{path}: corrupt checkpoint metadata: 'info' must be a JSON object, "

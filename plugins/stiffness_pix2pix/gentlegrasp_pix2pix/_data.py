@@ -7,13 +7,14 @@ the model's working size. Training runs the very same functions on dataset PNGs.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import cv2
 import numpy as np
+
+from gentlegrasp.io import loads_json
 
 from ._config import AugmentConfig, ModelConfig, PreprocessOptions
 
@@ -220,8 +221,8 @@ def read_dataset_meta(root: str | Path) -> dict[str, Any]:
             f"{meta_path}: {'not a regular file' if meta_path.exists() else 'missing'}; not a gentlegrasp dataset (expected format {DATASET_FORMAT!r})"
         )
     try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, the integer digit limit
+        meta = loads_json(meta_path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, a duplicate key, digit limit
         from gentlegrasp.validation import parse_error_text
 
         raise ValueError(f"{meta_path}: not valid JSON ({parse_error_text(e)})") from None

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import struct
 import threading
 import time
@@ -115,9 +114,17 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
             raw = f.read(n)
     except OSError as e:
         raise ValueError(f"{p}: cannot read the checkpoint ({e.strerror or e})") from None
+    from gentlegrasp.io import DuplicateKeyError, loads_json
+    from gentlegrasp.validation import clip
+
     try:
-        header = json.loads(raw.decode("utf-8")) if len(raw) == n else None
-    except (UnicodeDecodeError, json.JSONDecodeError):
+        header = loads_json(raw.decode("utf-8")) if len(raw) == n else None
+    except DuplicateKeyError as e:  # a tensor or metadata key twice: which one loads is unsaid
+        raise ValueError(
+            f"{p}: duplicate key {clip(repr(e.key))} in the checkpoint's safetensors header; "
+            "each key may appear once"
+        ) from None
+    except (UnicodeDecodeError, ValueError, RecursionError):  # JSONDecodeError, digit limit
         header = None
     if isinstance(header, dict):  # the tensors' byte ranges must end where the file does
         ends = [
