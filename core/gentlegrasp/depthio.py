@@ -100,7 +100,7 @@ def file_stat(path: str | Path) -> dict[str, int] | None:
 
 
 def _label(what: str, path: Path) -> str:
-    return f"{what} {path}"
+    return f"{what} {path}" if what else str(path)
 
 
 def _head(path: Path, what: str, n: int = 64, expected: str = "file") -> bytes:
@@ -271,6 +271,15 @@ def _inflated_size(parts: list[memoryview], need: int, path: Path, what: str) ->
             f"{_label(what, path)}: broken PNG (its compressed image data is corrupt: {e})"
         ) from None
     return got
+
+
+def check_png_data(data: bytes, path: Path, what: str = "") -> bytes:
+    """For a file whose bytes start with the PNG signature, :func:`_check_png_chunks` (a
+    UserError naming ``what`` and ``path`` for a truncated or corrupt file, the bytes to decode
+    otherwise); any other file's bytes unchanged, for the decoder to judge."""
+    if len(data) < 33 or not data.startswith(_PNG_SIGNATURE) or data[12:16] != b"IHDR":
+        return data  # not a PNG, or no IHDR: OpenCV refuses it (its log lines silenced)
+    return _check_png_chunks(data, path, what)
 
 
 def _decode_png(path: Path, what: str, flags: int) -> np.ndarray | None:

@@ -928,9 +928,39 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
     atomic_write_bytes(path, data)
 
 
+_CV2_LOG_LOCK = threading.Lock()
+#: [decodes now inside _cv2_quiet, OpenCV's log level before the first of them]
+_CV2_LOG_STATE: list[int] = [0, 0]
+
+
+@contextlib.contextmanager
+def _cv2_quiet(cv2: Any) -> Iterator[None]:
+    """OpenCV's own log lines (``[ WARN:0@0.1] global grfmt_png.cpp:792 ... PNG input buffer is
+    incomplete``, ``[ERROR:...]``) silenced while the block runs: the caller says in one line
+    what is wrong with the file. The level is process-wide, so concurrent blocks share one
+    switch-off and the level is restored once, when the last of them ends, to what it was
+    before the first (a user's own level stays)."""
+    log = cv2.utils.logging
+    with _CV2_LOG_LOCK:
+        if _CV2_LOG_STATE[0] == 0:
+            _CV2_LOG_STATE[1] = log.getLogLevel()
+            log.setLogLevel(log.LOG_LEVEL_SILENT)
+        _CV2_LOG_STATE[0] += 1
+    try:
+        yield
+    finally:
+        with _CV2_LOG_LOCK:
+            _CV2_LOG_STATE[0] -= 1
+            if _CV2_LOG_STATE[0] == 0:
+                log.setLogLevel(_CV2_LOG_STATE[1])
+
+
 def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
     """Decode image file bytes with OpenCV (``cv2.imdecode``; ``flags`` default
-    ``IMREAD_UNCHANGED``); None when OpenCV cannot decode them.
+    ``IMREAD_UNCHANGED``); None when OpenCV cannot decode them. OpenCV's log lines are
+    silenced during the decode (:func:`_cv2_quiet`); libpng's own ``libpng error: ...`` lines
+    are not OpenCV's to silence, so PNG readers check the chunks first
+    (:func:`gentlegrasp.depthio.check_png_data`).
 
     Read the bytes with Python (``Path.read_bytes``) and decode them here instead of passing a
     path to ``cv2.imread`` / ``cv2.imwrite`` / ``cv2.haveImageReader``: OpenCV's Python binding
@@ -940,12 +970,17 @@ def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
     if not data:
         return None
     buf = np.frombuffer(data, np.uint8)
-    return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED if flags is None else flags)
+    with _cv2_quiet(cv2):
+        return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED if flags is None else flags)
 
 
 def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
-    """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file."""
+    """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file. A PNG's
+    chunks and image data are checked first (:func:`gentlegrasp.depthio.check_png_data`), so
+    damaged image data is that one line, without libpng's or OpenCV's lines on stderr."""
     import cv2
+
+    from .depthio import check_png_data
 
     p = Path(path)
     if not p.is_file():
@@ -954,6 +989,10 @@ def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
         data = p.read_bytes()
     except OSError as e:
         raise ValueError(f"{p}: cannot read ({e.strerror or e})") from None
+    try:
+        data = check_png_data(data, p)
+    except UserError as e:
+        raise ValueError(str(e)) from None
     img = decode_image(data, flags)
     if img is None:
         raise ValueError(f"{p}: not a readable image")
