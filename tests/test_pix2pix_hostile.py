@@ -308,6 +308,63 @@ def test_evaluate_bad_checkpoints(
         Pix2StiffnessEstimator(Pix2StiffnessConfig(checkpoint=str(path), device="cpu"))
 
 
+def _stored_as(src: Path, dst: Path, key: str, dtype: torch.dtype) -> Path:
+    """``src`` with tensor ``key`` stored as ``dtype`` (the same values; safetensors' writer)."""
+    from safetensors import safe_open
+
+    with safe_open(str(src), framework="pt") as f:
+        meta = f.metadata()
+        tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - safe_open API
+    tensors[key] = tensors[key].to(dtype)
+    dst.write_bytes(st_save(tensors, metadata=meta))
+    return dst
+
+
+@pytest.mark.parametrize("dtype", ["I32", "F64", "F32"])
+@pytest.mark.parametrize("command", ["detect", "evaluate", "train_resume"])
+def test_a_bad_tensor_dtype_is_refused_before_torch(
+    setup: dict[str, Path], tmp_path: Path, command: str, dtype: str
+) -> None:
+    """An I32 or F64 weight (or BatchNorm's I64 step counter stored as F32) was refused only
+    after torch loaded, 2-2.5 s (the tensors' dtypes were checked against the built network);
+    the safetensors header says the dtypes, so the refusal now comes from it, without torch."""
+    import shutil
+
+    run = shutil.copytree(setup["run"], tmp_path / "run")
+    ck = run / (
+        "checkpoints/last.safetensors" if command == "train_resume" else "model.safetensors"
+    )
+    src = tmp_path / "orig.safetensors"
+    shutil.copy(ck, src)
+    key, want = "G.model.model.0.weight", "F32/F16/BF16"
+    if dtype == "I32":  # the float bits read as integers
+        _relabel_dtype(src, ck, key, "I32")
+    elif dtype == "F64":
+        _stored_as(src, ck, key, torch.float64)
+    else:
+        key, want = "G.model.model.1.model.2.num_batches_tracked", "I64"
+        _stored_as(src, ck, key, torch.float32)
+    if command == "detect":
+        np.save(tmp_path / "d.npy", np.full((64, 64), 0.5, np.float32))
+        k = {"width": 64, "height": 64, "fx": 80.0, "fy": 80.0, "cx": 32.0, "cy": 32.0}
+        (tmp_path / "K.json").write_text(json.dumps(k))
+        args = ["detect", "--depth", str(tmp_path / "d.npy"), "--intrinsics"]
+        args += [str(tmp_path / "K.json"), "--estimator", "pix2stiffness", "--checkpoint", str(ck)]
+        args += ["--out", str(tmp_path / "o")]
+    elif command == "evaluate":
+        args = ["evaluate", "stiffness", "--data", str(setup["data"]), "--checkpoint", str(ck)]
+        args += ["--out", str(tmp_path / "o")]
+    else:
+        args = ["train", "--data", str(setup["data"]), "--out", str(run), "--resume"]
+        args += ["--epochs", "3"]
+    before = _tree(run)
+    proc = refused_before_torch(args)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert f"{ck}: tensor {key}: dtype {dtype}, expected {want} (a damaged" in lines[0], lines[0]
+    assert not (tmp_path / "o").exists() and _tree(run) == before
+
+
 @pytest.mark.parametrize(
     ("init_type", "gain"),
     [("orthogonal", math.sqrt(2)), ("xavier", 1e308), ("lsuv", "big")],

@@ -25,7 +25,13 @@ from typing import Any
 
 import torch
 
-from ._config import ModelConfig, checked_model_config, parse_checkpoint_info
+from ._config import (
+    FLOAT_DTYPES,
+    ModelConfig,
+    checked_model_config,
+    dtype_error,
+    parse_checkpoint_info,
+)
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -234,10 +240,6 @@ _DTYPE_NAMES = {
     "bool": "BOOL",
 }
 
-#: What a floating tensor of a network may be stored as (cast to the network's on load:
-#: ``--export-dtype float16`` writes F16).
-FLOAT_DTYPES = ("F32", "F16", "BF16")
-
 
 def dtype_name(dtype: torch.dtype) -> str:
     """``torch.float32`` -> ``F32``, as a safetensors header spells it."""
@@ -250,14 +252,12 @@ def check_dtype(name: str, t: torch.Tensor, want: torch.dtype, *, source: Path) 
     allows: a floating parameter / statistic takes F32, F16 or BF16 (values cast on load), any
     other (BatchNorm's I64 ``num_batches_tracked``) exactly ``want``. Integers relabelled as
     floats' bytes, or the reverse, loaded silently before (``load_state_dict`` casts): a
-    saturated stiffness map."""
+    saturated stiffness map. Commands check the same rule from the file's header before
+    torch is imported (:func:`._config.header_dtype_problem`)."""
     got = dtype_name(t.dtype)
     allowed = FLOAT_DTYPES if want.is_floating_point else (dtype_name(want),)
     if got not in allowed:
-        raise ValueError(
-            f"{source}: tensor {name}: dtype {got}, expected {'/'.join(allowed)} "
-            "(a damaged or foreign checkpoint)"
-        )
+        raise dtype_error(source, name, got, allowed)
 
 
 def optimizer_tensors(opt: torch.optim.Optimizer, prefix: str) -> dict[str, torch.Tensor]:

@@ -396,6 +396,47 @@ def checked_train_config(train_info: Any, path: Any) -> TrainConfig:
         raise ValueError(f"{path}: invalid training config in checkpoint: {msg}") from None
 
 
+#: What a floating tensor of a network may be stored as (cast to the network's on load:
+#: ``--export-dtype float16`` writes F16); safetensors' spelling.
+FLOAT_DTYPES = ("F32", "F16", "BF16")
+
+
+def dtype_error(path: Any, name: str, got: str, allowed: tuple[str, ...]) -> ValueError:
+    """The error for checkpoint tensor ``name`` stored as ``got`` (a safetensors dtype name)
+    where ``allowed`` are the dtypes it may have: raised from the header before torch loads
+    (:func:`header_dtype_problem`) and, for what the header cannot tell, by the loader."""
+    return ValueError(
+        f"{path}: tensor {name}: dtype {got}, expected {'/'.join(allowed)} "
+        "(a damaged or foreign checkpoint)"
+    )
+
+
+def header_dtype_problem(header: dict[str, Any], path: Any) -> ValueError | None:
+    """The first tensor of a checkpoint's safetensors ``header`` (the file's own JSON, read
+    without torch) whose dtype no network of this plugin takes, as :func:`dtype_error`, else
+    None. The rule is the loader's (``_checkpoint.check_dtype``) with the network's dtypes
+    known by name: BatchNorm's ``num_batches_tracked`` is I64, every other ``G.`` / ``D.``
+    tensor (weights, biases, running statistics) and Adam's ``exp_avg`` / ``exp_avg_sq``
+    moments floating point (:data:`FLOAT_DTYPES`); other tensors (``rng.torch``, Adam's
+    ``step``) are not checked here, as on load."""
+    for name, t in header.items():
+        if name == "__metadata__" or not isinstance(t, dict):
+            continue
+        if name.startswith(("G.", "D.")):
+            integer = name.endswith(".num_batches_tracked")
+        elif name.startswith(("optimizer_G.", "optimizer_D.")):
+            if not name.endswith((".exp_avg", ".exp_avg_sq")):
+                continue
+            integer = False
+        else:
+            continue
+        allowed = ("I64",) if integer else FLOAT_DTYPES
+        got = t.get("dtype")
+        if got not in allowed:
+            return dtype_error(path, name, str(got), allowed)
+    return None
+
+
 def parse_checkpoint_info(raw: Any, path: Any) -> dict[str, Any]:
     """A checkpoint header's ``info`` string as a dict, its model config checked
     (:func:`checked_model_config`); ``ValueError`` naming ``path`` otherwise."""

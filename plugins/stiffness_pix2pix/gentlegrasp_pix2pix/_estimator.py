@@ -16,7 +16,7 @@ from pydantic import Field, field_validator
 from gentlegrasp.config import StrictModel
 from gentlegrasp.types import Frame, StiffnessMap
 
-from ._config import MAX_THREADS, ModelConfig, parse_checkpoint_info
+from ._config import MAX_THREADS, ModelConfig, header_dtype_problem, parse_checkpoint_info
 
 if TYPE_CHECKING:
     import torch
@@ -86,8 +86,10 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
     Returns the resolved file and the header's ``__metadata__`` (its ``info`` checked by
     :func:`._config.parse_checkpoint_info`); raises ``ValueError`` naming the path and what is
     expected, so
-    ``gentlegrasp validate`` catches what loading would refuse later. The tensors themselves
-    (finite, in bounds) are checked when the estimator loads them.
+    ``gentlegrasp validate`` catches what loading would refuse later. The tensors' dtypes are
+    checked from the header (:func:`._config.header_dtype_problem`: an I32 or F64 weight is
+    refused before torch is imported); their values (finite, in bounds) when the estimator
+    loads them.
     """
     expected = "a .safetensors file written by `gentlegrasp train` or a run folder holding model.safetensors"
     if str(path).strip() == "":
@@ -147,6 +149,9 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
             "'gentlegrasp.pix2stiffness/1')"
         )
     parse_checkpoint_info(meta.get("info"), p)  # what loading refuses in the metadata
+    problem = header_dtype_problem(header, p)  # an I32 / F64 weight: refused before torch
+    if problem is not None:
+        raise problem
     return p, meta
 
 
