@@ -237,3 +237,27 @@ def test_a_gui_config_on_a_headless_machine(tmp_path, display, why):
         r = subprocess.run([*cli, *argv], env=env, capture_output=True, text=True, timeout=60)
         assert (r.returncode, r.stderr.strip()) == (2, want), (argv[0], r.returncode, r.stderr)
     assert not out.exists()
+
+
+def test_run_refuses_the_gripper_before_it_says_running(counting, tmp_path, capsys):
+    """Review 22: `run` printed `CFG: running` and built every stage (the estimator's model
+    included) before the gripper refusal. A backend whose factory declares its gripper is
+    now checked first, building nothing, and `running` is printed only when it will run; one
+    that declares none is checked once built, `running` after that check."""
+    for backend in ("declared", "undeclared"):
+        BUILT.clear()
+        cfg = _config(tmp_path, backend, 0.3)
+        code, out, err = run_main(["run", cfg, "--out", tmp_path / backend], capsys)
+        assert code == 2 and "which opens at most 0.14 m" in err, (code, out, err)
+        assert "running" not in out, out
+        want = [] if backend == "declared" else ["undeclared gui=False"]
+        assert want == BUILT
+        assert not (tmp_path / backend).exists()
+        code, out, err = run_main(
+            ["run", _config(tmp_path, backend, 0.14), "--out", tmp_path / backend], capsys
+        )
+        assert code == 0 and out.startswith(f"{cfg}: running\n"), (code, out, err)
+        assert BUILT[-1:] == ["declared" if backend == "declared" else "undeclared gui=False"]
+        # with --no-execute nothing executes: the wider gripper runs, as before
+        code, out, err = run_main(["run", cfg, "--out", tmp_path / backend, "--no-execute"], capsys)
+        assert code == 0 and out.startswith(f"{cfg}: running\n"), (code, out, err)

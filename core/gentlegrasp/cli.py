@@ -278,9 +278,20 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
     """
     from .config import load_config
     from .io import output_folder
-    from .pipeline import RUN_MARKERS, RUN_OWNS, Pipeline, check_out_dir, config_inputs
+    from .pipeline import (
+        RUN_MARKERS,
+        RUN_OWNS,
+        Pipeline,
+        check_declared_gripper,
+        check_out_dir,
+        config_inputs,
+    )
 
     cfg = load_config(config)
+    execute = False if no_execute else None
+    # a gripper wider than the backend's is refused before `running` (as `validate` does);
+    # a backend whose factory declares no gripper is checked once built, `running` after it
+    checked = check_declared_gripper(cfg, source=str(config), execute=execute)
     # before any simulation: OUT is replaced as a whole, so it must hold nothing but an earlier
     # output of `run`, and no input (the config, the files it names) may lie inside it
     inputs = [config, *config_inputs(cfg)]
@@ -294,15 +305,16 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
         if live is not None:
             live.progress(step, seconds)
 
-    click.echo(f"{config}: running")
+    if checked:
+        click.echo(f"{config}: running")
     # OUT is built next to it and replaces it in one swap at the end: an error or an interrupt
     # leaves the old OUT as it was, a rerun no stale file of the earlier one
     with (
-        Pipeline.from_config(
-            cfg, source=str(config), execute=False if no_execute else None
-        ) as pipe,
+        Pipeline.from_config(cfg, source=str(config), execute=execute) as pipe,
         output_folder(out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs) as tmp,
     ):
+        if not checked:
+            click.echo(f"{config}: running")
         for k in pipe.oracles:  # result.json's "oracle" records them
             click.echo(f"note: {pipe.who[k]} is handed the ground truth: an oracle, not a method")
         if view:

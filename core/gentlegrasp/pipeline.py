@@ -725,6 +725,32 @@ def _config_gripper(cfg: PipelineConfig, source: str) -> GripperSpec:
         raise ConfigError(f"{source}: gripper: {exc}") from None
 
 
+def check_declared_gripper(
+    cfg: PipelineConfig,
+    *,
+    registry: Registry | None = None,
+    source: str = "config",
+    execute: bool | None = None,
+) -> bool:
+    """The config's ``gripper`` ranges, and where its backend executes grasps (``execute``;
+    None: ``cfg.execute.enabled``, as :meth:`Pipeline.from_config` takes it) and the backend's
+    factory declares its gripper (a ``gripper`` attribute), the width check of
+    :func:`check_backend_gripper` against that declaration, building nothing. Returns whether
+    that settles it: False where only the built backend can tell (a factory declaring no
+    gripper), for :func:`check_config_gripper` or ``from_config`` to check once built."""
+    gripper = _config_gripper(cfg, source)
+    if cfg.backend is None or not (cfg.execute.enabled if execute is None else execute):
+        return True
+    reg = registry or get_registry()
+    entry = reg.get("backends", cfg.backend.type, where=f"{source}: backend.type")
+    if not isinstance(getattr(entry.factory, "gripper", None), GripperSpec):
+        return False
+    check_backend_gripper(
+        gripper, entry.factory, _who("backend", cfg.backend.type, reg, entry), source
+    )
+    return True
+
+
 def check_config_gripper(
     cfg: PipelineConfig, *, registry: Registry | None = None, source: str = "config"
 ) -> None:
@@ -738,21 +764,17 @@ def check_config_gripper(
     checked against that declaration and not built; one that does not is not built either
     where its options say ``gui: true`` (review 27 D2: building opened a window, or on a
     headless machine ended the process silently; ``run`` still checks it once built)."""
-    gripper = _config_gripper(cfg, source)
-    if cfg.backend is None or not cfg.execute.enabled:
+    if check_declared_gripper(cfg, registry=registry, source=source):
         return
     reg = registry or get_registry()
     stage = cfg.backend
+    if stage is None or (stage.options or {}).get("gui") is True:
+        return
     entry = reg.get("backends", stage.type, where=f"{source}: backend.type")
     who = _who("backend", stage.type, reg, entry)
-    if isinstance(getattr(entry.factory, "gripper", None), GripperSpec):
-        check_backend_gripper(gripper, entry.factory, who, source)
-        return
-    if (stage.options or {}).get("gui") is True:
-        return
     backend = build_checked(entry, stage.options, Backend, who=who, where=f"{source}: backend")
     try:
-        check_backend_gripper(gripper, backend, who, source)
+        check_backend_gripper(_config_gripper(cfg, source), backend, who, source)
     finally:
         close = getattr(backend, "close", None)
         if callable(close):
