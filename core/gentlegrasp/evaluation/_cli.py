@@ -99,7 +99,15 @@ def build_args(
     else:
         cap = 3 * num_items if cap is None else cap
     sc = tuple(
-        parse_stage(v, "grasp_scorers", reg, option="--scorer", mode=mode, contact_source=cs)
+        parse_stage(
+            v,
+            "grasp_scorers",
+            reg,
+            option="--scorer",
+            mode=mode,
+            contact_source=cs,
+            frame=(size, size),  # the SR305 capture of --size
+        )
         for v in scorers
     )
     es = tuple(

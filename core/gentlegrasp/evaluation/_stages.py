@@ -176,9 +176,14 @@ def parse_stage(
     option: str,
     mode: str = "single",
     contact_source: str | None = None,
+    frame: tuple[int, int] | None = None,
 ) -> StageSpec:
     """Resolve one ``--scorer`` / ``--estimator`` / ``--backend`` value (see the module doc)
-    into a validated :class:`StageSpec`; raises :class:`ConfigError` naming ``option``."""
+    into a validated :class:`StageSpec`; raises :class:`ConfigError` naming ``option``. With
+    ``frame`` (width, height of the run's captures), a factory's ``frame_problem(options,
+    width, height)`` (docs/plugins.md) is asked what the options cannot score on such a frame:
+    its text is refused as the options' error (review 20 D3: 3000 ``heights`` in a scorer YAML
+    read as the plugin's failure once the first scene was scored)."""
     text = value.strip()
     label: str | None = None
     m = _LABEL_RE.match(text)
@@ -229,13 +234,21 @@ def parse_stage(
         label = label or text
         who = stage_name(reg, registry, option, label)
         options = _run_defaults(reg, who, mode, contact_source)
+    model = None
     if reg.config is not None:
-        validate_model(
+        model = validate_model(
             reg.config, options, where=f"{source}: " if is_file else f"{source}: options"
         )
     elif options:
         raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
     check_protocol(family, reg, who)
+    check = getattr(reg.factory, "frame_problem", None)
+    if frame is not None and model is not None and callable(check):
+        problem = check(model, *frame)
+        if problem:
+            raise ConfigError(
+                f"{source}: {problem}" if is_file else f"{source}: options: {problem}"
+            )
     return StageSpec(label=label, type=stype, options=options, source=source)
 
 

@@ -73,6 +73,30 @@ THREADS_MIN_MAP_POINTS = 80_000
 MAX_PIXEL_LEVELS = 2**27
 
 
+def heights_budget_problem(n_heights: int, width: int, height: int) -> str | None:
+    """Why ``n_heights`` grasp heights on a ``width`` x ``height`` frame are more than the
+    :data:`MAX_PIXEL_LEVELS` one frame is scored at (``heights (N) on a W x H frame ...; use
+    at most M heights here``); None when they fit."""
+    size = width * height
+    if size * n_heights <= MAX_PIXEL_LEVELS:
+        return None
+    return (
+        f"heights ({n_heights}) on a {width} x {height} frame are {size * n_heights:,} "
+        f"pixel-levels, above the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 1.2 GB of "
+        f"memory); use at most {MAX_PIXEL_LEVELS // size} heights here"
+    )
+
+
+def frame_problem(options: FGEOptions, width: int, height: int) -> str | None:
+    """What ``options`` cannot score on any ``width`` x ``height`` frame, known before a frame
+    exists: explicit ``heights`` over the pixel-level budget (:func:`heights_budget_problem`;
+    the clutter search's heights depend on the depth, and :meth:`FGEScorer.prepare` checks
+    them); None when nothing is known to fail. Read by ``evaluate grasps`` before any scene."""
+    if options.heights is None or options.contact_source != "depth":
+        return None
+    return heights_budget_problem(len(options.heights), width, height)
+
+
 def _threads_for(prep: Prepared, threads: int) -> int:
     """The threads the engine gets for a prepared frame: ``threads``, or 1 when its maps are
     small (:data:`THREADS_MIN_MAP_POINTS`)."""
@@ -337,13 +361,9 @@ class FGEScorer:
             )
             if not tips:
                 return None
-            if depth.size * len(tips) > MAX_PIXEL_LEVELS:
-                raise ValueError(
-                    f"{self.name}: heights ({len(tips)}) on a {depth.shape[1]} x "
-                    f"{depth.shape[0]} frame are {depth.size * len(tips):,} pixel-levels, above "
-                    f"the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 1.2 GB of memory); "
-                    f"use at most {MAX_PIXEL_LEVELS // depth.size} heights here"
-                )
+            problem = heights_budget_problem(len(tips), depth.shape[1], depth.shape[0])
+            if problem is not None:
+                raise ValueError(f"{self.name}: {problem}")
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
             for t, c in zip(tips, contact_levels, strict=True):

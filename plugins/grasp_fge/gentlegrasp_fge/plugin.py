@@ -35,9 +35,22 @@ def _make_stiffness_stability(options: StiffnessStabilityOptions):
 # read by `gentlegrasp validate`: a config with these scorers and no estimator is refused
 _make_stiffness_fge.needs_stiffness = True  # type: ignore[attr-defined]
 _make_stiffness_stability.needs_stiffness = True  # type: ignore[attr-defined]
-# read by `gentlegrasp evaluate grasps`: `mode` and `contact_source` follow the run unless set
+
+
+def _frame_problem(options: FGEOptions, width: int, height: int) -> str | None:
+    """What the options cannot score on a ``width`` x ``height`` frame (explicit heights over
+    the pixel-level budget), None when nothing is known to fail: `evaluate grasps` checks it
+    before any scene, as bad input naming the scorer's YAML file."""
+    from ._scorer import frame_problem
+
+    return frame_problem(options, width, height)
+
+
+# read by `gentlegrasp evaluate grasps`: `mode` and `contact_source` follow the run unless set;
+# `frame_problem` is checked for the run's --size before any scene
 for _make in (_make_fge, _make_stiffness_fge, _make_stiffness_stability):
     _make.run_options = ("mode", "contact_source")  # type: ignore[attr-defined]
+    _make.frame_problem = _frame_problem  # type: ignore[attr-defined]
 
 
 @hookimpl
