@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from fractions import Fraction
 from typing import NamedTuple
 
 import numpy as np
@@ -71,6 +72,16 @@ THREADS_MIN_MAP_POINTS = 80_000
 #: with the heights that have contact (2000 of them on 320 x 240: 107 s, AMD EPYC, loaded).
 #: Any number of heights up to this.
 MAX_PIXEL_LEVELS = 2**27
+
+
+def min_contact_cells(min_contact: float, area: int) -> int:
+    """``m = max(1, ceil(min_contact * |T_t|))``, the least contact cells of a grasp
+    (docs/fge.md), computed exactly: ``min_contact`` is taken as the decimal it is written as
+    (its shortest ``repr``, which reads back as the same float: 0.07 is 7/100), so a product
+    that is a whole number is that number. The float product rounds up one cell too many
+    where it lands just above it (0.07 x 100 is 7.000000000000001 in floating point, whose
+    ceil is 8; the exact rational of the float 0.07 is above 7/100 too)."""
+    return max(1, math.ceil(Fraction(repr(float(min_contact))) * area))
 
 
 def heights_budget_problem(n_heights: int, width: int, height: int) -> str | None:
@@ -384,7 +395,7 @@ class FGEScorer:
             levels.append(
                 LevelSpec(
                     T,
-                    min_contact_px=max(1, math.ceil(o.min_contact * T.contact_area)),
+                    min_contact_px=min_contact_cells(o.min_contact, T.contact_area),
                     sigma_px=o.gaussian_sigma * ppm,
                     tip_depth=t,
                     smoothing=o.smoothing,
