@@ -36,9 +36,12 @@ __all__ = [
     "output_folder",
     "encode_png",
     "is_temporary",
+    "DuplicateKeyError",
     "load_json_file",
+    "loads_json",
     "read_png",
     "read_text_file",
+    "unique_json_object",
     "write_png",
 ]
 
@@ -925,9 +928,39 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
     atomic_write_bytes(path, data)
 
 
+_CV2_LOG_LOCK = threading.Lock()
+#: [decodes now inside _cv2_quiet, OpenCV's log level before the first of them]
+_CV2_LOG_STATE: list[int] = [0, 0]
+
+
+@contextlib.contextmanager
+def _cv2_quiet(cv2: Any) -> Iterator[None]:
+    """OpenCV's own log lines (``[ WARN:0@0.1] global grfmt_png.cpp:792 ... PNG input buffer is
+    incomplete``, ``[ERROR:...]``) silenced while the block runs: the caller says in one line
+    what is wrong with the file. The level is process-wide, so concurrent blocks share one
+    switch-off and the level is restored once, when the last of them ends, to what it was
+    before the first (a user's own level stays)."""
+    log = cv2.utils.logging
+    with _CV2_LOG_LOCK:
+        if _CV2_LOG_STATE[0] == 0:
+            _CV2_LOG_STATE[1] = log.getLogLevel()
+            log.setLogLevel(log.LOG_LEVEL_SILENT)
+        _CV2_LOG_STATE[0] += 1
+    try:
+        yield
+    finally:
+        with _CV2_LOG_LOCK:
+            _CV2_LOG_STATE[0] -= 1
+            if _CV2_LOG_STATE[0] == 0:
+                log.setLogLevel(_CV2_LOG_STATE[1])
+
+
 def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
     """Decode image file bytes with OpenCV (``cv2.imdecode``; ``flags`` default
-    ``IMREAD_UNCHANGED``); None when OpenCV cannot decode them.
+    ``IMREAD_UNCHANGED``); None when OpenCV cannot decode them. OpenCV's log lines are
+    silenced during the decode (:func:`_cv2_quiet`); libpng's own ``libpng error: ...`` lines
+    are not OpenCV's to silence, so PNG readers check the chunks first
+    (:func:`gentlegrasp.depthio.check_png_data`).
 
     Read the bytes with Python (``Path.read_bytes``) and decode them here instead of passing a
     path to ``cv2.imread`` / ``cv2.imwrite`` / ``cv2.haveImageReader``: OpenCV's Python binding
@@ -937,12 +970,17 @@ def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
     if not data:
         return None
     buf = np.frombuffer(data, np.uint8)
-    return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED if flags is None else flags)
+    with _cv2_quiet(cv2):
+        return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED if flags is None else flags)
 
 
 def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
-    """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file."""
+    """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file. A PNG's
+    chunks and image data are checked first (:func:`gentlegrasp.depthio.check_png_data`), so
+    damaged image data is that one line, without libpng's or OpenCV's lines on stderr."""
     import cv2
+
+    from .depthio import check_png_data
 
     p = Path(path)
     if not p.is_file():
@@ -951,6 +989,10 @@ def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
         data = p.read_bytes()
     except OSError as e:
         raise ValueError(f"{p}: cannot read ({e.strerror or e})") from None
+    try:
+        data = check_png_data(data, p)
+    except UserError as e:
+        raise ValueError(str(e)) from None
     img = decode_image(data, flags)
     if img is None:
         raise ValueError(f"{p}: not a readable image")
@@ -1023,36 +1065,63 @@ def _human(n: int) -> str:
     return f"{n >> 20} MiB" if n >= 1 << 20 and n % (1 << 20) == 0 else f"{n} bytes"
 
 
+class DuplicateKeyError(ValueError):
+    """A key given twice in one JSON object (raised by :func:`unique_json_object`); its text is
+    ``duplicate key 'KEY'; each key may appear once``, for a one-line error naming the file."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__(f"duplicate key {clip(repr(key))}; each key may appear once")
+        self.key = key
+
+
+def unique_json_object(items: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``object_pairs_hook`` for :func:`json.loads` that refuses a key given twice in one object
+    (:class:`DuplicateKeyError`; ``json`` keeps the last one silently, YAML files' are refused).
+    One ``dict`` and a length compare per object, the key looked for only when there is one:
+    about 1.4x ``json.loads``'s time (0.4-0.6 ms more on a 178 kB evaluation scene record, read
+    once per scene on resume; 2 us on a dataset.json)."""
+    out = dict(items)
+    if len(out) != len(items):
+        seen: set[str] = set()
+        for k, _ in items:
+            if k in seen:
+                raise DuplicateKeyError(k)
+            seen.add(k)
+    return out
+
+
+def loads_json(text: str | bytes) -> Any:
+    """``json.loads(text)`` refusing duplicate keys (:func:`unique_json_object`): what every
+    reader of a JSON file a user may have written or edited uses. Raises ``ValueError``
+    (``json.JSONDecodeError``, :class:`DuplicateKeyError`, Python's integer digit limit) and
+    ``RecursionError``, for the caller to word with the file's name."""
+    return json.loads(text, object_pairs_hook=unique_json_object)
+
+
 def load_json_file(
     path: str | Path,
     *,
     what: str = "JSON file",
     max_bytes: int = MAX_FILE_BYTES,
-    unique_keys: bool = False,
+    unique_keys: bool = True,
 ) -> Any:
     """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth);
-    ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics). With
-    ``unique_keys`` a key given twice in one object is refused, as YAML files' are (``json``
-    keeps the last one silently); off by default, since it slows the parse of large files."""
+    ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics). A key given
+    twice in one object is refused, as YAML files' are (``json`` keeps the last one silently;
+    :func:`loads_json`); ``unique_keys=False`` keeps the last instead, for a large file the
+    project wrote itself and nobody edits (no reader needs that yet)."""
     p = str(path)
     text = read_text_file(path, what=what, max_bytes=max_bytes)
-
-    def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for k, v in items:
-            if k in out:
-                raise ConfigError(
-                    f"{p}: duplicate key {clip(repr(k))} in the {what}; each key may appear once"
-                )
-            out[k] = v
-        return out
-
     try:
-        data = json.loads(text, object_pairs_hook=pairs if unique_keys else None)
+        data = loads_json(text) if unique_keys else json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(
             f"{p}: not valid JSON (truncated or corrupt?) at line {exc.lineno}, column "
             f"{exc.colno}: {exc.msg}"
+        ) from None
+    except DuplicateKeyError as exc:
+        raise ConfigError(
+            f"{p}: duplicate key {clip(repr(exc.key))} in the {what}; each key may appear once"
         ) from None
     except RecursionError:
         raise ConfigError(f"{p}: nested too deeply (at most {MAX_DEPTH} levels)") from None

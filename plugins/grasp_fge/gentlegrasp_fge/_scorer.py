@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from fractions import Fraction
 from typing import NamedTuple
 
 import numpy as np
@@ -71,6 +72,40 @@ THREADS_MIN_MAP_POINTS = 80_000
 #: with the heights that have contact (2000 of them on 320 x 240: 107 s, AMD EPYC, loaded).
 #: Any number of heights up to this.
 MAX_PIXEL_LEVELS = 2**27
+
+
+def min_contact_cells(min_contact: float, area: int) -> int:
+    """``m = max(1, ceil(min_contact * |T_t|))``, the least contact cells of a grasp
+    (docs/fge.md), computed exactly: ``min_contact`` is taken as the decimal it is written as
+    (its shortest ``repr``, which reads back as the same float: 0.07 is 7/100), so a product
+    that is a whole number is that number. The float product rounds up one cell too many
+    where it lands just above it (0.07 x 100 is 7.000000000000001 in floating point, whose
+    ceil is 8; the exact rational of the float 0.07 is above 7/100 too)."""
+    return max(1, math.ceil(Fraction(repr(float(min_contact))) * area))
+
+
+def heights_budget_problem(n_heights: int, width: int, height: int) -> str | None:
+    """Why ``n_heights`` grasp heights on a ``width`` x ``height`` frame are more than the
+    :data:`MAX_PIXEL_LEVELS` one frame is scored at (``heights (N) on a W x H frame ...; use
+    at most M heights here``); None when they fit."""
+    size = width * height
+    if size * n_heights <= MAX_PIXEL_LEVELS:
+        return None
+    return (
+        f"heights ({n_heights}) on a {width} x {height} frame are {size * n_heights:,} "
+        f"pixel-levels, above the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 1.2 GB of "
+        f"memory); use at most {MAX_PIXEL_LEVELS // size} heights here"
+    )
+
+
+def frame_problem(options: FGEOptions, width: int, height: int) -> str | None:
+    """What ``options`` cannot score on any ``width`` x ``height`` frame, known before a frame
+    exists: explicit ``heights`` over the pixel-level budget (:func:`heights_budget_problem`;
+    the clutter search's heights depend on the depth, and :meth:`FGEScorer.prepare` checks
+    them); None when nothing is known to fail. Read by ``evaluate grasps`` before any scene."""
+    if options.heights is None or options.contact_source != "depth":
+        return None
+    return heights_budget_problem(len(options.heights), width, height)
 
 
 def _threads_for(prep: Prepared, threads: int) -> int:
@@ -337,13 +372,9 @@ class FGEScorer:
             )
             if not tips:
                 return None
-            if depth.size * len(tips) > MAX_PIXEL_LEVELS:
-                raise ValueError(
-                    f"{self.name}: heights ({len(tips)}) on a {depth.shape[1]} x "
-                    f"{depth.shape[0]} frame are {depth.size * len(tips):,} pixel-levels, above "
-                    f"the {MAX_PIXEL_LEVELS:,} one frame is scored at (about 1.2 GB of memory); "
-                    f"use at most {MAX_PIXEL_LEVELS // depth.size} heights here"
-                )
+            problem = heights_budget_problem(len(tips), depth.shape[1], depth.shape[0])
+            if problem is not None:
+                raise ValueError(f"{self.name}: {problem}")
             contacts, collisions = [], []
             nan = np.isnan(depth) if o.missing == "collision" else None
             for t, c in zip(tips, contact_levels, strict=True):
@@ -364,7 +395,7 @@ class FGEScorer:
             levels.append(
                 LevelSpec(
                     T,
-                    min_contact_px=max(1, math.ceil(o.min_contact * T.contact_area)),
+                    min_contact_px=min_contact_cells(o.min_contact, T.contact_area),
                     sigma_px=o.gaussian_sigma * ppm,
                     tip_depth=t,
                     smoothing=o.smoothing,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import struct
 import threading
 import time
@@ -17,7 +16,7 @@ from pydantic import Field, field_validator
 from gentlegrasp.config import StrictModel
 from gentlegrasp.types import Frame, StiffnessMap
 
-from ._config import MAX_THREADS, ModelConfig, parse_checkpoint_info
+from ._config import MAX_THREADS, ModelConfig, header_dtype_problem, parse_checkpoint_info
 
 if TYPE_CHECKING:
     import torch
@@ -87,8 +86,10 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
     Returns the resolved file and the header's ``__metadata__`` (its ``info`` checked by
     :func:`._config.parse_checkpoint_info`); raises ``ValueError`` naming the path and what is
     expected, so
-    ``gentlegrasp validate`` catches what loading would refuse later. The tensors themselves
-    (finite, in bounds) are checked when the estimator loads them.
+    ``gentlegrasp validate`` catches what loading would refuse later. The tensors' dtypes are
+    checked from the header (:func:`._config.header_dtype_problem`: an I32 or F64 weight is
+    refused before torch is imported); their values (finite, in bounds) when the estimator
+    loads them.
     """
     expected = "a .safetensors file written by `gentlegrasp train` or a run folder holding model.safetensors"
     if str(path).strip() == "":
@@ -115,9 +116,17 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
             raw = f.read(n)
     except OSError as e:
         raise ValueError(f"{p}: cannot read the checkpoint ({e.strerror or e})") from None
+    from gentlegrasp.io import DuplicateKeyError, loads_json
+    from gentlegrasp.validation import clip
+
     try:
-        header = json.loads(raw.decode("utf-8")) if len(raw) == n else None
-    except (UnicodeDecodeError, json.JSONDecodeError):
+        header = loads_json(raw.decode("utf-8")) if len(raw) == n else None
+    except DuplicateKeyError as e:  # a tensor or metadata key twice: which one loads is unsaid
+        raise ValueError(
+            f"{p}: duplicate key {clip(repr(e.key))} in the checkpoint's safetensors header; "
+            "each key may appear once"
+        ) from None
+    except (UnicodeDecodeError, ValueError, RecursionError):  # JSONDecodeError, digit limit
         header = None
     if isinstance(header, dict):  # the tensors' byte ranges must end where the file does
         ends = [
@@ -140,6 +149,9 @@ def read_checkpoint_header(path: str | Path) -> tuple[Path, dict[str, Any]]:
             "'gentlegrasp.pix2stiffness/1')"
         )
     parse_checkpoint_info(meta.get("info"), p)  # what loading refuses in the metadata
+    problem = header_dtype_problem(header, p)  # an I32 / F64 weight: refused before torch
+    if problem is not None:
+        raise problem
     return p, meta
 
 
