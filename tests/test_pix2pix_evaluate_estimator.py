@@ -43,6 +43,8 @@ class _Misbehaves:
             raise RuntimeError("boom in estimate")
         if self.how == "valueerror":
             raise ValueError("cannot read this frame")
+        if self.how == "exit0":  # review 29: exit status 0 and no output
+            raise SystemExit(0)
         if self.how == "array":
             return np.zeros(frame.shape, np.float32)
         return StiffnessMap(np.zeros((4, 4), np.float32), source="small")  # "shape"
@@ -78,7 +80,7 @@ class _TestPlugin:
     @hookimpl
     def register_stiffness_estimators(self, register):
         register("recorder", _Recorder)
-        for how in ("raise", "valueerror", "array", "shape"):
+        for how in ("raise", "valueerror", "array", "shape", "exit0"):
             register(f"bad_{how}", lambda how=how: _Misbehaves(how))
         register("factory_fails", _FactoryFails)
         register("peek_gt", _PeekGT)
@@ -328,6 +330,8 @@ def test_only_an_oracle_gets_the_answer_in_meta_and_the_ideal_depth(
          "(a bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"),
         ("bad_valueerror", 2, "failed in estimator.estimate() on {s}: ValueError: cannot read "
          "this frame"),
+        ("bad_exit0", 1, "failed in estimator.estimate() on {s}: SystemExit: 0 (a bug in the "
+         "plugin? GENTLEGRASP_TRACEBACK=1 shows where)"),
         ("bad_array", 1, ": estimate() returned ndarray, expected StiffnessMap ({s})"),
         ("bad_shape", 1, ": estimate() returned a (4, 4) stiffness map for a (40, 40) frame ({s})"),
         ("factory_fails", 1, "failed in its factory: RuntimeError: no licence for this estimator (a "

@@ -40,7 +40,7 @@ from gentlegrasp.config import StrictModel
 
 
 class EstOpts(StrictModel):
-    bad: Literal["none", "raise", "valueerror", "type", "shape", "nan"] = "none"
+    bad: Literal["none", "raise", "valueerror", "type", "shape", "nan", "exit0"] = "none"
 
 
 class BadEstimator:
@@ -51,6 +51,8 @@ class BadEstimator:
         v = np.full(frame.shape, 0.5, np.float32)
         if self.bad == "raise":
             raise RuntimeError("boom in estimate")
+        if self.bad == "exit0":
+            raise SystemExit(0)  # sys.exit(0)
         if self.bad == "valueerror":
             raise ValueError("cannot read this frame")
         if self.bad == "type":
@@ -66,7 +68,7 @@ class ScOpts(StrictModel):
     bad: Literal[
         "none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty",
         "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel", "twofaced", "wide",
-        "infoset", "infonan", "infonparray", "infonp",
+        "infoset", "infonan", "infonparray", "infonp", "exit0", "kbd",
     ] = "none"
 
 
@@ -86,6 +88,10 @@ class BadScorer:
         bad = self.bad if self.calls > int(os.environ.get("GG_BAD_AFTER", "0")) else "none"
         if bad == "raise":
             raise RuntimeError("boom in score")
+        if bad == "exit0":
+            raise SystemExit(0)  # sys.exit(0)
+        if bad == "kbd":
+            raise KeyboardInterrupt
         if bad == "valueerror":
             raise ValueError("cannot score this frame")
         if bad == "empty":
@@ -140,6 +146,10 @@ def reject(options):
     raise UserError("bad_reject needs a GPU")
 
 
+def leave(options):
+    raise SystemExit(0)  # sys.exit(0) in a factory
+
+
 @hookimpl
 def register_stiffness_estimators(register):
     register("bad_est", BadEstimator, config=EstOpts)
@@ -150,6 +160,7 @@ def register_grasp_scorers(register):
     register("bad_sc", BadScorer, config=ScOpts)
     register("bad_boom", boom, config=ScOpts)
     register("bad_reject", reject, config=ScOpts)
+    register("bad_exit", leave, config=ScOpts)
 """
 
 WHO_EST = "estimator 'bad_est' (plugin bad (gg-bad 1.2.3))"
@@ -167,6 +178,9 @@ CASES = {
     ("est", "shape"): (1, ": estimate() returned a ("),
     ("est", "nan"): (1, "ValueError: StiffnessMap.values: contains NaN or inf " + HINT),
     ("sc", "raise"): (1, "failed in scorer.score(): RuntimeError: boom in score " + HINT),
+    # review 29: a plugin's sys.exit(0) ended every command silently with exit status 0
+    ("est", "exit0"): (1, "failed in estimator.estimate(): SystemExit: 0 " + HINT),
+    ("sc", "exit0"): (1, "failed in scorer.score(): SystemExit: 0 " + HINT),
     ("sc", "valueerror"): (2, "failed in scorer.score(): ValueError: cannot score this frame"),
     ("sc", "dict"): (1, ": score() returned dict, expected GraspCandidate"),
     ("sc", "nopose"): (1, ": score() returned candidate 0 without pose_world"),
@@ -561,6 +575,47 @@ def test_factories_name_the_option_label_and_the_plugin(world, tmp_path, monkeyp
     _one_line(*res, 1, "error: scorer 'bad_boom' (plugin bad (gg-bad 1.2.3)) failed in its factory")
 
 
+def test_a_factory_or_stage_calling_sys_exit_is_the_plugins_failure(
+    world, tmp_path, monkeypatch, capsys
+):
+    """Review 29: ``sys.exit(0)`` in a factory ended `run`, `evaluate grasps` and `detect` with
+    exit status 0 and no output (only ``Exception`` was caught); now the stage's one line,
+    exit 1. A ``KeyboardInterrupt`` raised by a stage stays the command's ``interrupted``."""
+    want = "scorer 'bad_exit' (plugin bad (gg-bad 1.2.3)) failed in its factory: SystemExit: 0 "
+    cfg = _fake_config(tmp_path / "cfg.yaml", "scorer: {type: bad_exit}\n")
+    _one_line(*run_main(["run", cfg, "--out", tmp_path / "r"], capsys), 1, "error: " + want + HINT)
+    res = _evaluate_fake("bad_exit", "bad_est", tmp_path / "ev", capsys)
+    _one_line(*res, 1, "error: " + want + HINT)
+    res = run_with_detect(
+        ["detect", *DEPTH, "--scorer", "bad_exit", "--out", tmp_path / "d"], monkeypatch, capsys
+    )
+    _one_line(*res, 1, "error: " + want + HINT)
+    assert not any((tmp_path / d).exists() for d in ("r", "ev", "d"))
+    cfg = _fake_config(tmp_path / "kbd.yaml", "scorer: {type: bad_sc, bad: kbd}\n")
+    code, _, err = run_main(["run", cfg, "--out", tmp_path / "k"], capsys)
+    assert (code, err.strip().splitlines()[-1]) == (130, "interrupted"), err
+
+
+def test_a_backend_calling_sys_exit_in_execute_is_its_failure_not_an_outcome():
+    """``execute_attempt`` records a backend's exception as a failed attempt; a ``SystemExit``
+    is no grasp outcome but the backend's bug: the stage's one line, exit 1 (review 29)."""
+    from gentlegrasp import GraspCandidate
+    from gentlegrasp.evaluation._episode import execute_attempt
+    from gentlegrasp.pipeline import StageCalls
+
+    class Leaves:
+        def execute(self, c, force):
+            raise SystemExit(0)
+
+    calls = StageCalls({"backend": "backend 'leaves' (plugin x (gg-x 1.0))"})
+    with pytest.raises(StageError) as info:
+        execute_attempt(Leaves(), GraspCandidate(1, 1, 0.0, 0.05, 0.4, 1.0), 10.0, calls)
+    assert info.value.exit_code == 1
+    assert str(info.value) == (
+        "backend 'leaves' (plugin x (gg-x 1.0)) failed in backend.execute(): SystemExit: 0 " + HINT
+    )
+
+
 def test_a_failing_scorer_stops_evaluate_and_keeps_the_finished_scenes(
     world, tmp_path, monkeypatch, capsys
 ):
@@ -615,9 +670,21 @@ def test_stage_errors_keep_their_exit_status_across_processes():
         assert isinstance(e, StageError) and e.exit_code == code and str(e) == "scorer 'x' failed"
 
 
-def test_a_factory_failure_with_two_workers_is_one_line(tmp_path):
+@pytest.mark.parametrize(
+    "scorer, want",
+    [
+        ("bad_boom", "failed in its factory: RuntimeError: factory exploded"),
+        ("sc.yaml", "failed in scorer.score(): SystemExit: 0 " + HINT),  # review 29
+    ],
+)
+def test_a_factory_failure_with_two_workers_is_one_line(tmp_path, scorer, want):
     """A factory raising in spawned workers: the first scene reports it (an exception in a
-    pool's initializer only broke the pool: a BrokenProcessPool traceback)."""
+    pool's initializer only broke the pool: a BrokenProcessPool traceback); a scorer's
+    ``sys.exit(0)`` in a worker is its one line, exit 1 (review 29: exit 0, no output)."""
+    (tmp_path / "sc.yaml").write_text("{type: bad_sc, bad: exit0}")
+    who = WHO_SC if scorer == "sc.yaml" else "scorer 'bad_boom' (plugin bad (gg-bad 1.2.3))"
+    label = "--scorer sc: " if scorer == "sc.yaml" else ""
+    scorer = str(tmp_path / scorer) if scorer == "sc.yaml" else scorer
     from test_core_thirdparty import _make_dist
 
     site = tmp_path / "site"
@@ -627,7 +694,7 @@ def test_a_factory_failure_with_two_workers_is_one_line(tmp_path):
     env["PYTHONPATH"] = f"{env['PYTHONPATH']}:{site}"
     proc = subprocess.run(
         [sys.executable, "-m", "gentlegrasp.cli", "evaluate", "grasps", "--backend", "pybullet"]
-        + ["--scenes", "2", "--workers", "2", "--size", "64", "--scorer", "bad_boom"]
+        + ["--scenes", "2", "--workers", "2", "--size", "64", "--scorer", scorer]
         + ["--estimator", "bad_est", "--no-progress", "--out", str(tmp_path / "ev")],
         capture_output=True,
         text=True,
@@ -639,8 +706,7 @@ def test_a_factory_failure_with_two_workers_is_one_line(tmp_path):
         proc.stdout,
         proc.stderr,
         1,
-        "error: scorer 'bad_boom' (plugin bad (gg-bad 1.2.3)) failed in its factory: "
-        "RuntimeError: factory exploded",
+        f"error: {label}{who} {want}",
     )
     assert not (tmp_path / "ev").exists()
 

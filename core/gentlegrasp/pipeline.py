@@ -84,6 +84,13 @@ STAGES = ("reset", "capture", "preprocess", "estimate", "score", "execute")
 #: Exceptions from a stage that point at its input (options, files, data): exit status 2.
 _USER_SIDE = (UserError, ValueError, OSError)
 
+#: What a stage's factory or call may raise that the core reports as the stage's failure
+#: (:func:`_stage_failure`): any exception, and ``SystemExit`` too (review 29: a plugin's
+#: ``sys.exit(0)`` ended ``run`` and ``evaluate`` silently with exit status 0, which a script
+#: takes for success). ``KeyboardInterrupt`` and :class:`~gentlegrasp.errors.Terminated` pass:
+#: the command reports ``interrupted`` / ``terminated``.
+STAGE_FAILURES = (Exception, SystemExit)
+
 
 #: Files that mark a folder as an earlier output of `gentlegrasp run` (replaced as a whole).
 RUN_MARKERS = ("result.json", "frame_000/result.json")
@@ -352,6 +359,7 @@ def _stage_failure(who: str, step: str, exc: BaseException) -> StageError:
         isinstance(exc, ValueError) and (wrote or _built_invalid(exc))
     )
     detail = str(exc) if isinstance(exc, UserError) else f"{type(exc).__name__}: {exc}"
+    detail = detail.rstrip(": ") or type(exc).__name__  # sys.exit(): "SystemExit", no colon
     detail = " ".join(detail.split())  # one line
     hint = "" if user_side else " (a bug in the plugin? GENTLEGRASP_TRACEBACK=1 shows where)"
     if wrote:
@@ -433,7 +441,7 @@ def build_stage(
         return entry.build(options, where=where)
     except ConfigError:
         raise
-    except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
+    except STAGE_FAILURES as exc:  # reported with the plugin's name
         raise _stage_failure(who, "its factory", exc) from exc
 
 
@@ -507,12 +515,17 @@ class StageCalls:
             raise
         except BackendFault as fault:  # the backend this stage called failed: name it
             raise self.backend_fault(key, step, fault) from (fault.cause or fault)
-        except Exception as exc:  # noqa: BLE001 - reported with the plugin's name
-            err = _stage_failure(self.name(key), step, exc)
-            hint = withheld_hint(self._hidden.get(key, ()), exc)
-            if hint:
-                err.args = (f"{err} ({hint})",)
-            raise err from exc
+        except STAGE_FAILURES as exc:  # reported with the plugin's name
+            raise self.failure(key, step, exc) from exc
+
+    def failure(self, key: Any, step: str, exc: BaseException) -> StageError:
+        """The error for ``exc`` raised in ``step`` of the stage of ``key``
+        (:func:`_stage_failure`, with the hint of the ground truth it was not handed)."""
+        err = _stage_failure(self.name(key), step, exc)
+        hint = withheld_hint(self._hidden.get(key, ()), exc)
+        if hint:
+            err.args = (f"{err} ({hint})",)
+        return err
 
     def backend_fault(self, key: Any, step: str, fault: BackendFault) -> StageError:
         """The error for a :class:`~gentlegrasp.errors.BackendFault` raised in ``step`` of the

@@ -53,12 +53,15 @@ def execute_attempt(
     attempt (``backend_error``) instead of ending a long run. A return that is not a
     :class:`GraspOutcome` is the backend's bug, not an outcome: the one-line
     :class:`~gentlegrasp.errors.StageError` of ``gentlegrasp run`` (``calls``' name of the
-    ``"backend"`` stage, ``execute() returned dict, expected GraspOutcome``, exit status 1)."""
+    ``"backend"`` stage, ``execute() returned dict, expected GraspOutcome``, exit status 1), and
+    so is a ``SystemExit`` raised in it (``... failed in backend.execute(): SystemExit: 0``)."""
+    calls = StageCalls() if calls is None else calls
     try:
         outcome = b.execute(c, force=force)
     except Exception as e:  # noqa: BLE001 - a backend's failure is data here, not a crash
         return None, f"{type(e).__name__}: {e}"[:500]
-    calls = StageCalls() if calls is None else calls
+    except SystemExit as e:  # not a failed grasp: the backend's bug, as in `run` (exit 1)
+        raise calls.failure("backend", "backend.execute()", e) from e
     return calls.expect("backend", "execute()", outcome, GraspOutcome), None
 
 
