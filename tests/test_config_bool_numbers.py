@@ -169,15 +169,18 @@ def test_abc_containers_keep_booleans_where_a_member_takes_them():
 
 
 PIPELINE = (REPO / "configs" / "pipeline.yaml").read_text()
+#: what an option error adds to name the stage and its plugin (review 29 D8)
+SCORER = " (scorer 'stiffness_fge', plugin fge (gentlegrasp 0.1.0))"
+SENSOR = " (sensor 'sr305', plugin gentlegrasp.sensors (gentlegrasp 0.1.0))"
 
 
 @pytest.mark.parametrize(
     "old, new, expected",
     [
-        ("rerank_pool: 10}", "rerank_pool: 10, top_k: yes}", "scorer.top_k: expected an integer, got the boolean true"),
+        ("rerank_pool: 10}", "rerank_pool: 10, top_k: yes}", "scorer.top_k: expected an integer, got the boolean true" + SCORER),
         ("force: 62.5", "force: true", "execute.force: expected a number, got the boolean true"),
         ("top_k: 5}", "top_k: no}", "output.top_k: expected an integer, got the boolean false"),
-        ("256, seed: 0}", "256, seed: true}", "sensor.seed: expected an integer, got the boolean true"),
+        ("256, seed: 0}", "256, seed: true}", "sensor.seed: expected an integer, got the boolean true" + SENSOR),
     ],
 )  # fmt: skip
 @pytest.mark.parametrize("command", ["validate", "run"])
@@ -200,5 +203,8 @@ def test_evaluate_grasps_refuses_a_boolean_in_a_scorer_file(tmp_path: Path, caps
     out = tmp_path / "out"
     args = ["evaluate", "grasps", "--backend", "pybullet", "--scorer", scorer, "--out", out]
     line = error_line(*run_main(args, capsys))
-    assert line == f"error: {scorer}: nms_radius: expected a number, got the boolean true"
+    assert line == (
+        f"error: {scorer}: nms_radius: expected a number, got the boolean true "
+        "(scorer 'fge', plugin fge (gentlegrasp 0.1.0))"
+    )
     assert not out.exists()

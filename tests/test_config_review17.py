@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from _cli_helpers import REPO, RUN_PIPELINE_YAML, error_line, run_main
 from pydantic import ValidationError
-from test_config_bool_numbers import NUMBER_FIELDS
+from test_config_bool_numbers import NUMBER_FIELDS, SCORER, SENSOR
 
 from gentlegrasp.config import load_yaml_text
 from gentlegrasp.errors import ConfigError
@@ -53,13 +53,13 @@ def test_text_fields_still_take_digits():
 @pytest.mark.parametrize(
     "old, new, expected",
     [
-        ("width: 256", 'width: "256"', "sensor.width: expected an integer, got the string '256'; write the number without quotes"),
+        ("width: 256", 'width: "256"', "sensor.width: expected an integer, got the string '256'; write the number without quotes" + SENSOR),
         ("force: 62.5", "force: '62.5'", "execute.force: expected a number, got the string '62.5'; write the number without quotes"),
-        ("rerank_pool: 10}", 'rerank_pool: 10, heights: [0.01, "0.02"]}', "scorer.heights: expected a number at [1], got the string '0.02'; write the number without quotes"),
+        ("rerank_pool: 10}", 'rerank_pool: 10, heights: [0.01, "0.02"]}', "scorer.heights: expected a number at [1], got the string '0.02'; write the number without quotes" + SCORER),
         ("force: 62.5", "force: .nan", "execute.force: expected a finite number (got nan)"),
         ("force: 62.5", "force: -.inf", "execute.force: Input should be greater than or equal to 10 (got -inf)"),
-        ("rerank_pool: 10}", "rerank_pool: 10, heights: [0.01, .inf]}", "scorer.heights: expected positive metres, at most 10, got inf"),
-        ("rerank_pool: 10}", "rerank_pool: 10, roi: [5, 5, 1, 1]}", "scorer.roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got [5, 5, 1, 1]"),
+        ("rerank_pool: 10}", "rerank_pool: 10, heights: [0.01, .inf]}", "scorer.heights: expected positive metres, at most 10, got inf" + SCORER),
+        ("rerank_pool: 10}", "rerank_pool: 10, roi: [5, 5, 1, 1]}", "scorer.roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got [5, 5, 1, 1]" + SCORER),
         ("[snack_box], seed: 0}", "[snack_box], seed: 0, num_items: 3}", "scene.num_items: 3 items are drawn from scene.split only when scene.items is empty; scene.items lists 1, so drop one of them"),
         ("split: unknown", "split: train", "scene.split: 'train' only chooses the items drawn when scene.items is empty, and scene.items lists 'snack_box' of split 'unknown'; drop scene.split or scene.items"),
         ("items: [snack_box]", "load: scene.json", "scene.load: a saved scene file brings its own items; scene.split would be ignored, drop it"),
@@ -208,3 +208,43 @@ def test_detect_estimator_takes_a_yaml_file(tmp_path: Path, monkeypatch, capsys)
     code, _, err = run_with_detect(args[:-1] + [tmp_path / "o2"], monkeypatch, capsys)
     assert code == 2
     assert f"error: {est}: valu: unknown option; did you mean 'value'?" in err
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_validate_and_run_name_every_stage_with_bad_options_and_its_plugin(
+    tmp_path: Path, capsys, command
+):
+    """Review 29: only the first stage's bad option was named (one round per stage to fix a
+    config), and an option error named the key but not the stage's plugin."""
+    cfg = tmp_path / "cfg.yaml"
+    text = PIPELINE.replace("seed: 0}", "seed: -1}", 1).replace("rerank_pool: 10}", "top_k: 0}")
+    cfg.write_text(text.replace("{type: pix2stiffness}", "{type: pix2stiffness, device: tpu}"))
+    out = tmp_path / "out"
+    args = [command, cfg] + (["--out", out] if command == "run" else [])
+    line = error_line(*run_main(args, capsys))
+    estimator = " (estimator 'pix2stiffness', plugin pix2pix (gentlegrasp 0.1.0))"
+    assert line.startswith(f"error: {cfg}: sensor.seed: ")
+    assert SENSOR + "; estimator.device: " in line, line
+    assert estimator + "; scorer.top_k: " in line and line.endswith(SCORER), line
+    assert line.count(str(cfg)) == 1 and not out.exists()
+
+
+def test_evaluate_names_the_stage_and_plugin_of_a_bad_option_in_a_yaml(tmp_path: Path, capsys):
+    """Review 29: `evaluate grasps --estimator FILE` / `--scorer FILE` said only
+    ``FILE: level: ...``; now the stage and its plugin too, as `validate` and `detect` do."""
+    (tmp_path / "e.yaml").write_text("{type: constant, value: 2}")
+    (tmp_path / "s.yaml").write_text("{type: fge, top_k: 0}")
+    base = ["evaluate", "grasps", "--backend", "pybullet", "--scenes", "1", "--size", "64"]
+    base += ["--out", tmp_path / "out"]
+    for args, file, owner in (
+        (
+            ["--scorer", "fge", "--estimator", tmp_path / "e.yaml"],
+            "e.yaml",
+            "estimator 'constant', plugin ",
+        ),
+        (["--scorer", tmp_path / "s.yaml"], "s.yaml", "scorer 'fge', plugin fge (gentlegrasp "),
+    ):
+        line = error_line(*run_main([*base, *args], capsys))
+        assert line.startswith(f"error: {tmp_path / file}: "), line
+        assert f") ({owner}" in line and line.endswith(")"), line
+    assert not (tmp_path / "out").exists()

@@ -101,6 +101,18 @@ class MetaScorer(PeekScorer):
         return super().score(frame, stiffness, gripper)
 
 
+class DeclaredScorer(PeekScorer):
+    """A scorer that is an oracle."""
+
+    needs_ground_truth = True
+
+
+class BadRunOptions(HighestPointScorer):
+    """Review 29: run_options as one comma-separated string (not a name, not a tuple)."""
+
+    run_options = "mode,contact_source"
+
+
 class _Style(StrictModel):
     style: str = "segmentation"
 
@@ -130,6 +142,8 @@ class _Plugin:
         register("targets_scorer", TargetsScorer, config=_Targets)
         register("style_scorer", StyleScorer, config=_Style)
         register("meta_scorer", MetaScorer)
+        register("declared_scorer", DeclaredScorer)
+        register("bad_run_options", BadRunOptions)
 
 
 @pytest.fixture
@@ -296,6 +310,79 @@ def test_a_needs_ground_truth_that_is_not_a_bool_is_the_plugins_bug(world, tmp_p
         "is not True or False (docs/plugins.md, 'Ground truth')"
     )
     assert SEEN == [] and not (tmp_path / "b").exists()
+
+
+DATA = Path(__file__).resolve().parent / "data" / "real"
+#: a perception-only config: no simulator, the recorded images of tests/data/real
+NO_SIMULATOR = (
+    "backend: {type: none}\nexecute: {enabled: false}\n"
+    f"sensor: {{type: files, depth: '{DATA}/depth_000.png', intrinsics: '{DATA}/intrinsics.json'}}\n"
+)
+
+
+@pytest.mark.parametrize(
+    "stages, section, name",
+    [
+        ("estimator: {type: declared_gt}\nscorer: {type: highest}\n", "estimator", "declared_gt"),
+        ("scorer: {type: declared_scorer}\n", "scorer", "declared_scorer"),
+    ],
+)
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_an_oracle_without_a_simulator_is_refused_before_anything_runs(
+    world, tmp_path, capsys, command, stages, section, name
+):
+    """Review 29: the docs' oracle (``needs_ground_truth = True``, no ``needs_backend``) in a
+    perception-only config passed `validate`, then `run` failed in ``estimate()`` with an
+    AttributeError on the None ground truth: refused like a stage that needs a backend."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(NO_SIMULATOR + stages)
+    out = tmp_path / "r"
+    args = [command, cfg] + (["--out", out] if command == "run" else [])
+    code, stdout, err = run_main(args, capsys)
+    assert code == 2, stdout + err
+    assert err.strip() == (
+        f"error: {cfg}: {section}.type: {name!r} is an oracle (its factory says "
+        "needs_ground_truth = True) and the ground truth comes from the simulator (no backend: "
+        "perception only; give a simulator backend, e.g. `backend: {type: pybullet}`, or use "
+        + ("an estimator that works on images, e.g. pix2stiffness)" if section == "estimator"
+           else "a scorer, e.g. fge)")
+    )  # fmt: skip
+    assert "running" not in stdout and SEEN == [] and not out.exists()
+    cfg.write_text(NO_SIMULATOR + "estimator: {type: flat}\nscorer: {type: highest}\n")
+    assert run_main(["validate", cfg], capsys)[0] == 0  # a method is fine there
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_validate_refuses_the_bad_declarations_that_the_commands_refuse(
+    world, tmp_path, capsys, command
+):
+    """Review 29: `validate` said ok to ``needs_ground_truth = 'yes'`` (refused by `run` and
+    `evaluate` once running) and to a malformed ``run_options`` (refused by `evaluate
+    grasps`); both are the plugin's bug, refused before anything runs, exit 1, by the
+    commands' own checks."""
+    for stages, want in (
+        (
+            "estimator: {type: bad_flag}\nscorer: {type: highest}\n",
+            "estimator 'bad_flag' (plugin gt-test): its factory's needs_ground_truth = 'yes' is "
+            "not True or False (docs/plugins.md, 'Ground truth')",
+        ),
+        (
+            "estimator: {type: flat}\nscorer: {type: bad_run_options}\n",
+            "scorer 'bad_run_options' (plugin gt-test): its factory's run_options = "
+            "'mode,contact_source' is not one of 'mode', 'contact_source' or a tuple of them, "
+            "e.g. run_options = ('mode', 'contact_source') (docs/plugins.md)",
+        ),
+    ):
+        cfg = tmp_path / "c.yaml"
+        cfg.write_text(
+            "backend: {type: fake}\nsensor: {type: fake_cam, width: 64, height: 48}\n"
+            f"{stages}scene: {{mode: table, seed: 1}}\n"
+        )
+        out = tmp_path / "r"
+        args = [command, cfg] + (["--out", out] if command == "run" else [])
+        code, stdout, err = run_main(args, capsys)
+        assert (code, err.strip()) == (1, f"error: {cfg}: {want}"), stdout + err
+        assert "running" not in stdout and SEEN == [] and not out.exists()
 
 
 def _run_config(tmp_path: Path, estimator: str) -> Path:

@@ -15,7 +15,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ._yaml import MAX_NODES, load_yaml_file, load_yaml_text
-from .errors import ConfigError
+from .errors import ConfigError, UserError
 from .io import MAX_DEPTH, MAX_FILE_BYTES, load_json_file, read_text_file
 from .types import MAX_SCENE_ITEMS
 from .validation import (
@@ -220,18 +220,16 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
         )
     cfg = _expand_preset(validate_model(PipelineConfig, data, where=f"{source}: "))
     reg = registry if registry is not None else get_registry()
+    errors: list[UserError] = []  # every stage's, in one line (review 29: only the first's)
     for section, family in _STAGE_FAMILIES.items():
         stage: StageConfig | None = getattr(cfg, section)
-        if stage is None:
-            continue
-        entry = reg.get(family, stage.type, where=f"{source}: {section}.type")
-        if entry.config is not None:
-            validate_model(entry.config, stage.options, where=f"{source}: {section}")
-        elif stage.options:
-            raise ConfigError(
-                f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
-            )
-        check_protocol(family, entry, f"{source}: {section} {stage.type!r} ({reg.describe(entry)})")
+        if stage is not None:
+            try:
+                _check_stage(section, family, stage, source, reg)
+            except UserError as e:
+                errors.append(e)
+    if errors:
+        raise _joined(errors, source)
     if cfg.backend is None:
         _check_without_backend(cfg, source, reg)
     else:
@@ -260,6 +258,47 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
     if cfg.scene.load is not None:
         check_scene_file(cfg.scene.load, where=f"{source}: scene.load")
     return cfg
+
+
+def _check_stage(section: str, family: str, stage: StageConfig, source: str, reg: Any) -> None:
+    """The config's stage ``section``: a registered type, its options (the error names the
+    stage and its plugin, as ``detect`` names the scorer of an option: ``(estimator 'NAME',
+    plugin P (DIST VERSION))``) and what its factory declares, checked by the functions the
+    commands use: its Protocol (:func:`check_protocol`), ``needs_ground_truth``
+    (:func:`gentlegrasp.truth.needs_ground_truth`) and a scorer's ``run_options`` (as
+    ``evaluate grasps`` reads them): a bad declaration is the plugin's bug, exit status 1."""
+    from .evaluation._stages import _run_options
+    from .pipeline import options_owner
+    from .truth import needs_ground_truth
+
+    entry = reg.get(family, stage.type, where=f"{source}: {section}.type")
+    try:
+        if entry.config is not None:
+            validate_model(entry.config, stage.options, where=f"{source}: {section}")
+        elif stage.options:
+            raise ConfigError(
+                f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
+            )
+    except ConfigError as e:
+        raise ConfigError(f"{e} {options_owner(entry, reg)}") from None
+    who = f"{source}: {section} {stage.type!r} ({reg.describe(entry)})"
+    check_protocol(family, entry, who)
+    needs_ground_truth(entry.factory, who)
+    if family == "grasp_scorers":
+        _run_options(entry, who)
+
+
+def _joined(errors: list[UserError], source: str) -> UserError:
+    """One error for the stages' ``errors``: their messages in one line (each after the first
+    without the repeated ``SOURCE: ``), exit status 2 where one is the config's (bad input),
+    else 1 (a plugin's bad declaration)."""
+    if len(errors) == 1:
+        return errors[0]
+    head = f"{source}: "
+    lines = [str(e) for e in errors]
+    text = "; ".join([lines[0], *(x.removeprefix(head) for x in lines[1:])])
+    user = [e for e in errors if e.exit_code == 2]
+    return (type(user[0]) if user else type(errors[0]))(text, exit_code=2 if user else 1)
 
 
 def _expand_preset(cfg: PipelineConfig) -> PipelineConfig:
@@ -299,7 +338,10 @@ def check_protocol(family: str, entry: Any, who: str) -> None:
 def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:
     """A config without a simulator (perception only) cannot execute grasps, render through
     the backend (sensor ``sr305``), use ground-truth stiffness or segmentation (stages whose
-    factory sets ``needs_backend = True``, or scorer options set to ``'segmentation'``)."""
+    factory sets ``needs_backend = True``, an oracle: an estimator or scorer whose factory says
+    ``needs_ground_truth = True``, or scorer options set to ``'segmentation'``)."""
+    from .truth import needs_ground_truth
+
     how = "(no backend: perception only; give a simulator backend, e.g. `backend: {type: pybullet}`"
     if cfg.execute.enabled:
         raise ConfigError(
@@ -320,6 +362,16 @@ def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:
             raise ConfigError(
                 f"{source}: {section}.type: {stage.type!r} needs a simulator backend {how}, "
                 f"or {alt})"
+            )
+    for section, family in (("estimator", "stiffness_estimators"), ("scorer", "grasp_scorers")):
+        stage = getattr(cfg, section)
+        entry = None if stage is None else reg.get(family, stage.type, where=section)
+        if entry is not None and needs_ground_truth(entry.factory, section):  # review 29
+            alt = "an estimator that works on images, e.g. pix2stiffness"
+            raise ConfigError(
+                f"{source}: {section}.type: {stage.type!r} is an oracle (its factory says "
+                "needs_ground_truth = True) and the ground truth comes from the simulator "
+                f"{how}, or use {alt if section == 'estimator' else 'a scorer, e.g. fge'})"
             )
     for key, value in cfg.scorer.options.items():
         if value == "segmentation":

@@ -29,7 +29,13 @@ from typing import Any
 
 from ..config import check_protocol, load_yaml, validate_model
 from ..errors import ConfigError, StageError
-from ..pipeline import glob_option, path_option_extra, path_option_values, stage_who
+from ..pipeline import (
+    glob_option,
+    options_owner,
+    path_option_extra,
+    path_option_values,
+    stage_who,
+)
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
 from ..truth import is_oracle, seen_truth
@@ -229,12 +235,15 @@ def parse_stage(
         label = label or text
         who = stage_name(reg, registry, option, label)
         options = _run_defaults(reg, who, mode, contact_source)
-    if reg.config is not None:
-        validate_model(
-            reg.config, options, where=f"{source}: " if is_file else f"{source}: options"
-        )
-    elif options:
-        raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
+    try:
+        if reg.config is not None:
+            validate_model(
+                reg.config, options, where=f"{source}: " if is_file else f"{source}: options"
+            )
+        elif options:
+            raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
+    except ConfigError as e:  # naming the stage and its plugin, as validate does (review 29)
+        raise ConfigError(f"{e} {options_owner(reg, registry)}") from None
     check_protocol(family, reg, who)
     return StageSpec(label=label, type=stype, options=options, source=source)
 
