@@ -68,7 +68,7 @@ class ScOpts(StrictModel):
     bad: Literal[
         "none", "raise", "valueerror", "tuple", "dict", "nopose", "outside", "nanrow", "empty",
         "liar", "tilted", "deeper", "nanscore", "nandepth", "subpixel", "twofaced", "wide",
-        "infoset", "infonan", "infonparray", "infonp", "exit0", "kbd",
+        "infoset", "infonan", "infonparray", "infonp", "exit0", "kbd", "badcam",
     ] = "none"
 
 
@@ -119,8 +119,14 @@ class BadScorer:
             shown = pose
             pose = (frame.T_world_cam @ grasp_pose_cam(other, r, 0.0, z, frame)).view(TwoFaced)
             pose.shown = shown
+        cam = T  # pose_cam: the claimed grasp, only pose_world lies (but for badcam)
+        if bad in ("liar", "deeper"):
+            cam = grasp_pose_cam(float(col), float(row), 0.0, z, frame)
+        if bad == "badcam":  # review 29: pose_cam 100 mm off, pose_world right
+            cam = T.copy()
+            cam[0, 3] += 0.1
         g = GraspCandidate(
-            row, col, 0.0, 0.6 if bad == "wide" else 0.05, z, 1.0, pose_cam=T,
+            row, col, 0.0, 0.6 if bad == "wide" else 0.05, z, 1.0, pose_cam=cam,
             pose_world=None if bad == "nopose" else pose,
         )
         if bad in ("nanscore", "nandepth"):  # past the constructor's checks
@@ -199,6 +205,11 @@ CASES = {
     ("sc", "liar"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
     ("sc", "deeper"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
     ("sc", "tilted"): (1, "approach 3.00 deg, closing axis 0.00 deg off; allowed "),
+    # review 29: pose_cam (what detect writes and the viewer draws) was never checked
+    ("sc", "badcam"): (
+        1,
+        ": score() returned candidate 0 whose pose_cam (origin [",
+    ),
     # review 9: an ndarray subclass whose indexing shows another pose than its buffer holds
     ("sc", "twofaced"): (1, ": score() returned candidate 0 whose pose_world (origin ["),
     # review 17: info must be strict JSON (result.json, candidates.json; no set, no NaN)
@@ -427,6 +438,52 @@ def test_the_pose_world_tolerances(fake_frame):
     line = check(dx=0.1)
     want = f.T_world_cam @ T
     assert f"(origin [{', '.join(f'{v:.4f}' for v in want[:3, 3])}] m): 100.0 mm across" in line
+
+
+def test_pose_cam_is_checked_everywhere_with_the_pose_world_tolerances(
+    world, fake_frame, tmp_path, capsys
+):
+    """Review 29: a pose_cam 100 mm from the candidate's grasp (pose_world right) passed `run`,
+    `evaluate grasps` and `detect`, whose candidates.json the viewer draws from pose_cam. Now
+    it is checked wherever candidates are (also where nothing is executed), with pose_world's
+    tolerance, in the camera frame."""
+    from gentlegrasp import GraspCandidate, grasp_pose_cam
+    from gentlegrasp.pipeline import StageCalls
+
+    f = fake_frame
+    row, col, z = 20, 30, 0.5
+    px = z / min(f.intrinsics.fx, f.intrinsics.fy)
+    T = grasp_pose_cam(col, row, 0.0, z, f)
+
+    def check(dx=0.0, dz=0.0):
+        P = T.copy()
+        P[:3, 3] += (dx, 0.0, dz)
+        c = GraspCandidate(row, col, 0.0, 0.05, z, 1.0, pose_cam=P)  # no pose_world
+        try:
+            StageCalls().check_candidates("scorer", [c], f, executed=False)
+        except StageError as e:
+            assert e.exit_code == 1
+            return str(e)
+        return None
+
+    assert check() is None
+    for ok, bad in (
+        (dict(dx=0.002 + 0.99 * px), dict(dx=0.002 + 1.01 * px)),
+        (dict(dz=-0.0019), dict(dz=-0.0021)),
+    ):
+        assert check(**ok) is None, ok
+        line = check(**bad)
+        assert line is not None and len(line.splitlines()) == 1, bad
+        assert line.startswith("scorer: score() returned candidate 0 whose pose_cam (origin ")
+        assert f"allowed {1000 * (0.002 + px):.1f} mm across (2 mm + 1 px" in line, line
+        assert line.endswith(
+            "(pose_cam = gentlegrasp.grasp_pose_cam(col, row, angle, depth, frame))"
+        )
+    stages = "scorer: {type: bad_sc, bad: badcam}\nexecute: {enabled: false}\n"
+    cfg = _fake_config(tmp_path / "cfg.yaml", stages)  # perception only: still checked
+    res = run_main(["run", cfg, "--out", tmp_path / "r"], capsys)
+    _one_line(*res, 1, f"error: {WHO_SC}: score() returned candidate 0 whose pose_cam (origin [")
+    assert not (tmp_path / "r").exists()
 
 
 def test_the_checked_candidates_are_plain_read_only_copies(fake_frame):

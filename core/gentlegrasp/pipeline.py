@@ -382,6 +382,7 @@ def _stage_failure(who: str, step: str, exc: BaseException) -> StageError:
 POSE_TOL_M = 0.002
 POSE_TOL_PX = 1.0
 POSE_TOL_DEG = 1.0
+_EYE3 = np.eye(3)
 
 
 def _plain_pose(pose: Any) -> Any:
@@ -594,9 +595,9 @@ class StageCalls:
         ``object.__setattr__``, is caught here) with a positive finite ``depth``, an ``info``
         dict that is strict JSON (:func:`gentlegrasp.types.json_problem`: no NaN, no set), an
         ``opening`` no wider than ``gripper.max_opening`` (where the ``gripper`` is given), its
-        pixel centre inside the image and, when a backend may execute it (``executed``; not in
-        a perception-only ``run`` or in ``detect``), a ``pose_world`` that is the grasp of its
-        image fields (:meth:`check_pose_world`).
+        pixel centre inside the image, a ``pose_cam`` (where given) and, when a backend may
+        execute it (``executed``; not in a perception-only ``run`` or in ``detect``), a
+        ``pose_world`` that is the grasp of its image fields (:meth:`check_pose_world`).
 
         Returns plain copies (:func:`_plain_candidate`): a :class:`GraspCandidate` whose poses
         are read-only float64 arrays of their own, so the pose checked here is the one a
@@ -647,24 +648,45 @@ class StageCalls:
                     f"{c.col!r}), outside the {H} x {W} image (rows 0-{H - 1}, columns "
                     f"0-{W - 1})",
                 )
-            if executed:
-                self.check_pose_world(key, i, c, frame)
+            if c.pose_cam is not None or (executed and c.pose_world is not None):
+                self.check_pose_world(key, i, c, frame, executed=executed)
             out.append(c)
         return out
 
-    def check_pose_world(self, key: Any, i: int, c: GraspCandidate, frame: Frame) -> None:
-        """Candidate ``i``'s ``pose_world`` (what a backend executes) is the grasp that its
-        ``row``/``col``/``angle``/``depth`` describe (what the metrics measure): the pose
-        ``frame.T_world_cam @ grasp_pose_cam(col, row, angle, depth, frame)`` within
-        :data:`POSE_TOL_M`, :data:`POSE_TOL_PX` and :data:`POSE_TOL_DEG` (the closing axis as
-        a line: a parallel gripper turned by pi closes the same way)."""
-        got = c.pose_world
-        if got is None:
-            return
-        want = frame.T_world_cam @ grasp_pose_cam(c.col, c.row, c.angle, c.depth, frame)
+    def check_pose_world(
+        self, key: Any, i: int, c: GraspCandidate, frame: Frame, *, executed: bool = True
+    ) -> None:
+        """Candidate ``i``'s ``pose_world`` (what a backend executes; checked where
+        ``executed``) and ``pose_cam`` (where given: what ``detect`` writes and the viewer
+        draws; review 29) are the grasp that its ``row``/``col``/``angle``/``depth``
+        describe (what the metrics measure): ``grasp_pose_cam(col, row, angle, depth,
+        frame)``, in the world ``frame.T_world_cam @`` it, within :data:`POSE_TOL_M`,
+        :data:`POSE_TOL_PX` and :data:`POSE_TOL_DEG` (the closing axis as a line: a parallel
+        gripper turned by pi closes the same way)."""
+        cam = grasp_pose_cam(c.col, c.row, c.angle, c.depth, frame)
+        if executed and c.pose_world is not None:
+            want = frame.T_world_cam @ cam
+            R = frame.T_world_cam[:3, :3]
+            self._check_pose(key, i, c, frame, "pose_world", c.pose_world, want, R)
+        if c.pose_cam is not None:
+            self._check_pose(key, i, c, frame, "pose_cam", c.pose_cam, cam, _EYE3)
+
+    def _check_pose(
+        self,
+        key: Any,
+        i: int,
+        c: GraspCandidate,
+        frame: Frame,
+        field: str,
+        got: np.ndarray,
+        want: np.ndarray,
+        R: np.ndarray,
+    ) -> None:
+        """The check of :meth:`check_pose_world` for one pose ``field``: ``got`` against
+        ``want``, in a frame whose rotation from the camera's is ``R``."""
         K = frame.intrinsics
         across_tol = POSE_TOL_M + POSE_TOL_PX * float(c.depth) / min(K.fx, K.fy)
-        off = frame.T_world_cam[:3, :3].T @ (got[:3, 3] - want[:3, 3])  # in the camera frame
+        off = R.T @ (got[:3, 3] - want[:3, 3])  # in the camera frame
         across, along = math.hypot(off[0], off[1]), abs(float(off[2]))
         approach = math.degrees(math.acos(max(-1.0, min(1.0, float(got[:3, 2] @ want[:3, 2])))))
         closing = math.degrees(math.acos(min(1.0, abs(float(got[:3, 0] @ want[:3, 0])))))
@@ -675,16 +697,17 @@ class StageCalls:
             and closing <= POSE_TOL_DEG
         ):
             return
+        how = "" if field == "pose_cam" else "frame.T_world_cam @ "
         raise self.bad_return(
             key,
-            f"score() returned candidate {i} whose pose_world (origin {_xyz(got[:3, 3])} m) is "
+            f"score() returned candidate {i} whose {field} (origin {_xyz(got[:3, 3])} m) is "
             f"not the grasp of its row {c.row}, col {c.col}, angle {float(c.angle):.4f}, depth "
             f"{float(c.depth):.4f} (origin {_xyz(want[:3, 3])} m): {1000 * across:.1f} mm "
             f"across and {1000 * along:.1f} mm along the optical axis, approach "
             f"{approach:.2f} deg, closing axis {closing:.2f} deg off; allowed {1000 * across_tol:.1f}"
             f" mm across ({1000 * POSE_TOL_M:g} mm + {POSE_TOL_PX:g} px at that depth), "
-            f"{1000 * POSE_TOL_M:g} mm along, {POSE_TOL_DEG:g} deg (pose_world = "
-            "frame.T_world_cam @ gentlegrasp.grasp_pose_cam(col, row, angle, depth, frame))",
+            f"{1000 * POSE_TOL_M:g} mm along, {POSE_TOL_DEG:g} deg ({field} = "
+            f"{how}gentlegrasp.grasp_pose_cam(col, row, angle, depth, frame))",
         )
 
     def reset(self, key: Any, backend: Backend, scene: SceneSpec | SceneState) -> SceneState:
