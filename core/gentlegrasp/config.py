@@ -15,7 +15,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ._yaml import MAX_NODES, load_yaml_file, load_yaml_text
-from .errors import ConfigError, UserError
+from .errors import ConfigError, StageError, UserError
 from .io import MAX_DEPTH, MAX_FILE_BYTES, load_json_file, read_text_file
 from .types import MAX_SCENE_ITEMS
 from .validation import (
@@ -36,6 +36,7 @@ __all__ = [
     "OutputConfig",
     "PipelineConfig",
     "PreprocessConfig",
+    "RUN_OPTIONS",
     "SceneConfig",
     "StageConfig",
     "check_protocol",
@@ -45,7 +46,9 @@ __all__ = [
     "load_yaml",
     "load_yaml_file",
     "load_yaml_text",
+    "options_owner",
     "read_text_file",
+    "run_options",
     "clip",
     "short_repr",
     "validate_config",
@@ -260,6 +263,38 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
     return cfg
 
 
+#: The options that ``evaluate grasps`` fills in from the run, for a scorer that asks for them.
+RUN_OPTIONS = ("mode", "contact_source")
+
+
+def run_options(reg: Any, who: str) -> frozenset[str]:
+    """The names of :data:`RUN_OPTIONS` that scorer ``reg``'s factory asks for with its
+    ``run_options`` attribute: a tuple / list / set of them, or one of them as a string (like
+    ``__slots__``); absent is none. Anything else is refused as the plugin's bug (exit status 1,
+    as a factory that cannot satisfy its Protocol): ``who`` names the stage. (``evaluate
+    grasps`` fills them in; ``validate`` and ``run`` check them, review 29.)"""
+    value = getattr(reg.factory, "run_options", ())
+    names = (value,) if isinstance(value, str) else value
+    if isinstance(names, list | tuple | set | frozenset) and all(
+        isinstance(n, str) and n in RUN_OPTIONS for n in names
+    ):
+        return frozenset(names)
+    raise StageError(
+        f"{who}: its factory's run_options = {value!r} is not one of "
+        f"{', '.join(map(repr, RUN_OPTIONS))} or a tuple of them, e.g. run_options = "
+        f"{RUN_OPTIONS!r} (docs/plugins.md)"[:400],
+        exit_code=1,
+    )
+
+
+def options_owner(entry: Any, registry: Any) -> str:
+    """What an option error adds to name the stage whose options they are, as ``detect``
+    names the scorer of an option: ``(estimator 'mine', plugin mine (gentlegrasp-mine 0.1.0))``
+    (review 29: ``validate``, ``run`` and ``evaluate``'s YAML files named only the key)."""
+    kind = _FAMILY_SECTION.get(entry.family, entry.family)
+    return f"({kind} {entry.name!r}, {registry.describe(entry)})"
+
+
 def _check_stage(section: str, family: str, stage: StageConfig, source: str, reg: Any) -> None:
     """The config's stage ``section``: a registered type, its options (the error names the
     stage and its plugin, as ``detect`` names the scorer of an option: ``(estimator 'NAME',
@@ -267,8 +302,6 @@ def _check_stage(section: str, family: str, stage: StageConfig, source: str, reg
     commands use: its Protocol (:func:`check_protocol`), ``needs_ground_truth``
     (:func:`gentlegrasp.truth.needs_ground_truth`) and a scorer's ``run_options`` (as
     ``evaluate grasps`` reads them): a bad declaration is the plugin's bug, exit status 1."""
-    from .evaluation._stages import _run_options
-    from .pipeline import options_owner
     from .truth import needs_ground_truth
 
     entry = reg.get(family, stage.type, where=f"{source}: {section}.type")
@@ -285,7 +318,7 @@ def _check_stage(section: str, family: str, stage: StageConfig, source: str, reg
     check_protocol(family, entry, who)
     needs_ground_truth(entry.factory, who)
     if family == "grasp_scorers":
-        _run_options(entry, who)
+        run_options(entry, who)
 
 
 def _joined(errors: list[UserError], source: str) -> UserError:
@@ -395,3 +428,5 @@ _STAGE_FAMILIES = {
     "estimator": "stiffness_estimators",
     "scorer": "grasp_scorers",
 }
+#: family -> the config section, which is how messages name a stage of it ("estimator", ...)
+_FAMILY_SECTION = {family: section for section, family in _STAGE_FAMILIES.items()}

@@ -74,7 +74,6 @@ __all__ = [
     "StageError",
     "build_checked",
     "build_stage",
-    "options_owner",
     "check_out_dir",
     "stage_who",
 ]
@@ -431,14 +430,6 @@ def stage_who(entry: Registration, registry: Registry, label: str | None = None)
     kind = _FAMILY_KIND.get(entry.family, entry.family)
     who = f"{kind} {entry.name!r} ({registry.describe(entry)})"
     return f"{label}: {who}" if label else who
-
-
-def options_owner(entry: Registration, registry: Registry) -> str:
-    """What an option error adds to name the stage whose options they are, as ``detect``
-    names the scorer of an option: ``(estimator 'mine', plugin mine (gentlegrasp-mine 0.1.0))``
-    (review 29: ``validate``, ``run`` and ``evaluate``'s YAML files named only the key)."""
-    kind = _FAMILY_KIND.get(entry.family, entry.family)
-    return f"({kind} {entry.name!r}, {registry.describe(entry)})"
 
 
 def build_stage(

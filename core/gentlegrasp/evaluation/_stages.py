@@ -27,15 +27,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..config import check_protocol, load_yaml, validate_model
-from ..errors import ConfigError, StageError
-from ..pipeline import (
-    glob_option,
-    options_owner,
-    path_option_extra,
-    path_option_values,
-    stage_who,
-)
+from ..config import RUN_OPTIONS, check_protocol, load_yaml, options_owner, validate_model
+from ..config import run_options as _run_options
+from ..errors import ConfigError
+from ..pipeline import glob_option, path_option_extra, path_option_values, stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
 from ..truth import is_oracle, seen_truth
@@ -89,29 +84,6 @@ def scorer_preset(
     if d["mode"] == "clutter":
         d = {**CLUTTER_PRESET_OPTIONS, **d}
     return d
-
-
-#: The options that ``evaluate grasps`` fills in from the run, for a scorer that asks for them.
-RUN_OPTIONS = ("mode", "contact_source")
-
-
-def _run_options(reg: Registration, who: str) -> frozenset[str]:
-    """The names of :data:`RUN_OPTIONS` that scorer ``reg``'s factory asks for with its
-    ``run_options`` attribute: a tuple / list / set of them, or one of them as a string (like
-    ``__slots__``); absent is none. Anything else is refused as the plugin's bug (exit status 1,
-    as a factory that cannot satisfy its Protocol): ``who`` names the stage."""
-    value = getattr(reg.factory, "run_options", ())
-    names = (value,) if isinstance(value, str) else value
-    if isinstance(names, list | tuple | set | frozenset) and all(
-        isinstance(n, str) and n in RUN_OPTIONS for n in names
-    ):
-        return frozenset(names)
-    raise StageError(
-        f"{who}: its factory's run_options = {value!r} is not one of "
-        f"{', '.join(map(repr, RUN_OPTIONS))} or a tuple of them, e.g. run_options = "
-        f"{RUN_OPTIONS!r} (docs/plugins.md)"[:400],
-        exit_code=1,
-    )
 
 
 def _run_values(mode: str, contact_source: str) -> dict[str, str]:
