@@ -960,7 +960,7 @@ def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
     ``IMREAD_UNCHANGED``); None when OpenCV cannot decode them. OpenCV's log lines are
     silenced during the decode (:func:`_cv2_quiet`); libpng's own ``libpng error: ...`` lines
     are not OpenCV's to silence, so PNG readers check the chunks first
-    (:func:`gentlegrasp.depthio.check_png_data`).
+    (:func:`gentlegrasp._png.check_png_data`).
 
     Read the bytes with Python (``Path.read_bytes``) and decode them here instead of passing a
     path to ``cv2.imread`` / ``cv2.imwrite`` / ``cv2.haveImageReader``: OpenCV's Python binding
@@ -976,11 +976,11 @@ def decode_image(data: bytes, flags: int | None = None) -> np.ndarray | None:
 
 def read_png(path: str | Path, *, flags: int | None = None) -> np.ndarray:
     """Read a PNG unchanged (8/16-bit, grey or RGB); raises ValueError naming the file. A PNG's
-    chunks and image data are checked first (:func:`gentlegrasp.depthio.check_png_data`), so
+    chunks and image data are checked first (:func:`gentlegrasp._png.check_png_data`), so
     damaged image data is that one line, without libpng's or OpenCV's lines on stderr."""
     import cv2
 
-    from .depthio import check_png_data
+    from ._png import check_png_data
 
     p = Path(path)
     if not p.is_file():
