@@ -231,11 +231,16 @@ def test_a_gui_config_on_a_headless_machine(tmp_path, display, why):
     if display:
         env["DISPLAY"] = display
     cli = [sys.executable, "-m", "gentlegrasp"]
-    want = f"error: {cfg}: backend.gui: true needs a display, and {why}; use gui: false here"
+    want = (
+        f"error: {cfg}: backend.gui: true needs a display, and {why}; use gui: false here "
+        "(backend 'pybullet', plugin pybullet (gentlegrasp "  # the stage and plugin (review 29 D8)
+    )
     out = tmp_path / "o"
     for argv in (["validate", cfg], ["run", cfg, "--out", out]):
         r = subprocess.run([*cli, *argv], env=env, capture_output=True, text=True, timeout=60)
-        assert (r.returncode, r.stderr.strip()) == (2, want), (argv[0], r.returncode, r.stderr)
+        err = r.stderr.strip()
+        assert (r.returncode, err[: len(want)]) == (2, want), (argv[0], r.returncode, r.stderr)
+        assert err.endswith("))") and "\n" not in err, (argv[0], r.stderr)
     assert not out.exists()
 
 
