@@ -61,7 +61,14 @@ import numpy as np
 from ._progress import progress_bar
 from ._workers import max_local_workers, worker_pool
 from .errors import UserError
-from .io import _signals_deferred, _terminate_raises, atomic_write_text, encode_png, write_png
+from .io import (
+    _signals_deferred,
+    _terminate_raises,
+    atomic_write_text,
+    encode_png,
+    write_failure,
+    write_png,
+)
 from .types import SceneSpec
 
 __all__ = [
@@ -623,14 +630,10 @@ def _remove_partial(samples: Path) -> None:
 def _os_error(e: OSError, out: Path) -> UserError:
     """A one-line error for an OSError met while generating (disk full, folder turned
     read-only, a file the backend could not read)."""
-    name = str(e.filename) if e.filename else ""
-    reason = e.strerror or str(e)
-    if not name or Path(name).resolve().is_relative_to(out.resolve()):
-        return UserError(
-            f"--out {out}: cannot write {name or 'the dataset'} ({reason}); the complete samples "
-            "are kept, run the same command again to finish"
-        )
-    return UserError(f"{name}: {reason}")
+    err = write_failure(e, out, kept="the complete samples are kept", what="the dataset")
+    if err is not None:
+        return err
+    return UserError(f"{e.filename}: {e.strerror or e}" if e.filename else str(e))
 
 
 def _run_pool(args: GenerateArgs, out: Path, todo: list[int], workers: int, advance: Any) -> None:

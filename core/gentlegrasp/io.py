@@ -39,6 +39,7 @@ __all__ = [
     "load_json_file",
     "read_png",
     "read_text_file",
+    "write_failure",
     "write_png",
 ]
 
@@ -83,9 +84,11 @@ def _write_temp(path: Path, data: bytes) -> str:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(path)  # a full disk (ENOSPC from write) names no file
         raise
     return tmp
 
@@ -133,6 +136,60 @@ def atomic_write_files(files: dict[str | Path, bytes]) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _in_the_way(exc: OSError, out: Path) -> str:
+    """What stands where ``exc`` (ENOTDIR / EISDIR / EEXIST while writing under ``out``) needed
+    a folder or a file: ``'X (a file where a folder belongs)'``; '' when nothing is."""
+    names = [n for n in (exc.filename2, exc.filename) if n]
+    if exc.errno == errno.EISDIR:  # os.replace(tmp, dst): dst, the second name, is the folder
+        for n in names:
+            if os.path.isdir(n) and not is_temporary(Path(n).name):
+                return f"{n} (a folder where a file belongs)"
+    elif exc.errno in (errno.ENOTDIR, errno.EEXIST):  # a file on the way to (or at) a folder
+        for n in names:
+            q = Path(n)
+            for p in [*reversed(q.parents), q]:
+                if p != out and not _inside(str(p), str(out)):
+                    continue
+                if os.path.lexists(p) and not p.is_dir():
+                    return f"{p} (a file where a folder belongs)"
+    return ""
+
+
+def write_failure(
+    exc: OSError,
+    out: str | Path,
+    *,
+    kept: str,
+    rerun: str = "run the same command again to finish",
+    what: str = "the output",
+    option: str = "--out",
+) -> UserError | None:
+    """The one-line error (exit 2) of an ``OSError`` met writing inside the output folder
+    ``out`` (disk full, a folder turned read-only, a file or folder in the way): ``OPTION OUT:
+    cannot write FILE (REASON); KEPT, RERUN``, where something in the way is named with what
+    to remove, so that the rerun advice holds. None when ``exc`` is not about ``out`` (a file
+    elsewhere, a broken pipe on stdout): the caller lets it propagate."""
+    if exc.errno == errno.EPIPE and exc.filename is None:
+        return None
+    names = [str(n) for n in (exc.filename, exc.filename2) if n]
+    name = next((n for n in names if not is_temporary(Path(n).name)), "")
+    if not name and names:  # only the atomic write's temporary file: the file it would become
+        tmp = Path(names[0])
+        name = str(tmp.with_name(re.sub(r"^\.(.+)\.[^.]+\.tmp$", r"\1", tmp.name)))
+    o = Path(out)
+    with contextlib.suppress(OSError, ValueError):
+        o = Path(os.path.abspath(o))
+    if name and not _inside(os.path.abspath(name), str(o)):
+        with contextlib.suppress(OSError, ValueError):  # OUT reached through a link
+            if not _inside(os.path.realpath(name), os.path.realpath(o)):
+                return None
+    reason = exc.strerror or str(exc)
+    way = _in_the_way(exc, o)
+    if way:
+        rerun = f"remove {way}, then {rerun}"
+    return UserError(f"{option} {out}: cannot write {name or what} ({reason}); {kept}, {rerun}")
 
 
 # ------------------------------------------------------------------------- whole output folders

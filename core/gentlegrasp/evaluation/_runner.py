@@ -50,6 +50,7 @@ from ..io import (
     is_temporary,
     out_lock,
     out_lock_file,
+    write_failure,
 )
 from ..types import GripperSpec, SceneSpec
 from ..validation import parse_error_text
@@ -778,7 +779,15 @@ def run_evaluation(
                 session = stack.enter_context(
                     ray_session(None if ray == "local" else ray, num_cpus=workers)
                 )
-            return _run_evaluation(args, out, workers or 1, progress, echo, session, workers, kept)
+            try:
+                return _run_evaluation(
+                    args, out, workers or 1, progress, echo, session, workers, kept
+                )
+            except OSError as exc:  # a scene or summary file (in a worker too): one line
+                err = write_failure(exc, out, kept="the finished scenes are kept")
+                if err is None:
+                    raise
+                raise err from None
 
 
 def _run_evaluation(

@@ -638,21 +638,43 @@ def train_cmd(
                 raise UserError(f"init_generator: {e}") from None
         from ._train import train  # imports torch (seconds)
 
-        result = train(
-            data,
-            out,
-            cfg,
-            resume=resume,
-            device=device,
-            threads=threads,
-            progress=progress,
-            export_dtype=export_dtype,
-            ddp=True if ddp else None,
-            amp=amp,
-            channels_last=channels_last,
-        )
+        try:
+            result = train(
+                data,
+                out,
+                cfg,
+                resume=resume,
+                device=device,
+                threads=threads,
+                progress=progress,
+                export_dtype=export_dtype,
+                ddp=True if ddp else None,
+                amp=amp,
+                channels_last=channels_last,
+            )
+        except OSError as exc:  # a checkpoint, the log or the model: a disk error, one line
+            err = _train_write_failure(exc, out)
+            if err is None:
+                raise
+            raise err from None
     if result.interrupted:
         raise SystemExit(130)
+
+
+def _train_write_failure(exc: OSError, out: Path) -> UserError | None:
+    """The one line of a write in the run folder ``out`` that failed (disk full, a folder
+    turned read-only, a file in the way), saying what is kept and how to go on; None when
+    ``exc`` is not about ``out`` (a dataset file that cannot be read)."""
+    from gentlegrasp.io import write_failure
+
+    if (out / "checkpoints" / "last.safetensors").is_file():
+        kept, rerun = (
+            "the last checkpoint is kept",
+            "run the same command with --resume to continue",
+        )
+    else:
+        kept, rerun = "no checkpoint was saved yet", "run the same command again"
+    return write_failure(exc, out, kept=kept, rerun=rerun)
 
 
 def _check_folder(path: Path) -> None:
@@ -831,7 +853,7 @@ def _evaluate_stiffness(
     from rich.console import Console
     from rich.table import Table
 
-    from gentlegrasp.io import atomic_write_text
+    from gentlegrasp.io import atomic_write_text, write_failure
     from gentlegrasp.truth import oracle_label
     from gentlegrasp.types import json_problem
 
@@ -971,7 +993,6 @@ def _evaluate_stiffness(
     else:
         click.echo(f"constant baseline {median:.3f} = {source}")
     _check_metrics_out(out, data, changed=True)  # files of a command that takes no lock
-    out.mkdir(parents=True, exist_ok=True)
     payload = {
         "results": results,
         "baselines": baselines,
@@ -981,7 +1002,14 @@ def _evaluate_stiffness(
     problem = json_problem(payload, METRICS_FILE)  # strict JSON: no bare NaN in the file
     if problem is not None:
         raise UserError(f"{path}: not written: {problem} (the table above is the result)")
-    atomic_write_text(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
+    except OSError as exc:  # a disk error: one line; the table above holds the numbers
+        err = write_failure(exc, out, kept="the table above is the result")
+        if err is None:
+            raise
+        raise err from None
     click.echo(f"wrote {path}")
 
 
