@@ -1,6 +1,7 @@
 """`evaluate stiffness` shows its progress bars on a terminal only: with stdout a pipe (``| cat``,
 a CI log) each transient bar left an empty line (rich's ``Progress.stop`` ends a
-non-interactive display with one), as ``generate`` / ``evaluate grasps`` do not."""
+non-interactive display with one), as ``generate`` / ``evaluate grasps`` do not. The bars are
+drawn on stderr, as every command's are (review 30 D9); stdout holds the table alone."""
 
 from __future__ import annotations
 
@@ -44,7 +45,8 @@ def test_no_empty_line_when_stdout_is_a_pipe(data, tmp_path):
 def test_the_bars_still_show_on_a_terminal(data, tmp_path):
     leader, follower = os.openpty()
     env = checkout_env(TERM="xterm", COLUMNS="120")
-    with subprocess.Popen(_argv(data, tmp_path / "o"), stdout=follower, env=env) as proc:
+    argv = _argv(data, tmp_path / "o")
+    with subprocess.Popen(argv, stdout=follower, stderr=follower, env=env) as proc:
         os.close(follower)
         shown = b""
         try:
@@ -56,3 +58,26 @@ def test_the_bars_still_show_on_a_terminal(data, tmp_path):
             os.close(leader)
         assert proc.wait(timeout=300) == 0
     assert b"evaluate constant" in shown and b"evaluate low" in shown
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
+def test_the_bars_go_to_stderr_and_stdout_keeps_the_table(data, tmp_path):
+    """stderr a terminal, stdout a pipe: the bars on the terminal, none of them in the pipe."""
+    leader, follower = os.openpty()
+    env = checkout_env(TERM="xterm", COLUMNS="120")
+    argv = _argv(data, tmp_path / "o")
+    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=follower, env=env) as proc:
+        os.close(follower)
+        shown = b""
+        try:
+            while chunk := os.read(leader, 65536):
+                shown += chunk
+        except OSError:  # EIO: the terminal's other end is closed
+            pass
+        finally:
+            os.close(leader)
+        stdout = proc.stdout.read().decode()
+        assert proc.wait(timeout=300) == 0
+    assert b"evaluate constant" in shown and b"evaluate low" in shown
+    assert "evaluate constant" not in stdout and "\x1b[" not in stdout, stdout
+    assert stdout.startswith(f"stiffness on {data}") or f"stiffness on {data}" in stdout

@@ -6,6 +6,7 @@ more through the ``register_commands`` hook (``train``, ``evaluate``, ``detect``
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import shlex
@@ -520,6 +521,7 @@ def generate_cmd(
     show_default=True,
     help="Scenes (random poses) per item; the paper used 7.",
 )
+@click.option("--no-progress", is_flag=True, help="No progress bar (it is drawn on stderr).")
 def demo_cmd(
     out_dir: Path,
     config: Path | None,
@@ -529,6 +531,7 @@ def demo_cmd(
     checkpoint: str | None,
     execute: bool | None,
     poses: int,
+    no_progress: bool,
 ) -> None:
     """The main job: the paper's Table 2 / Figure 6 on the unknown items, proposed vs FGE."""
     from .demo import OURS, run_demo
@@ -543,6 +546,7 @@ def demo_cmd(
         checkpoint=checkpoint,
         poses=poses,
         echo=click.echo,
+        progress=not no_progress,
     )
     from rich.console import Console
     from rich.table import Table
@@ -812,6 +816,80 @@ def _on_stdout(exc: OSError) -> bool:
     return any(u is not None and id(u) in stdout for u in used)
 
 
+class _Guarded:
+    """``sys.stdout`` / ``sys.stderr`` for the length of :func:`main`: a write or flush that
+    fails (a closed pipe, ``> /dev/full``) is recorded in ``error`` instead of raised, and the
+    stream's descriptor is pointed at ``/dev/null``, so that the command finishes its work
+    (review 30 D8: ``run ... | head -1`` lost the whole run, ``generate > /dev/full`` blamed
+    the disk of --out) and :func:`main` reports it at the end. Everything else is the
+    stream's own."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+        self.error: OSError | None = None
+
+    def write(self, text: str) -> int:
+        if not isinstance(text, str):  # as the stream would (click probes it with b"")
+            return self._stream.write(text)
+        if self.error is None:
+            try:
+                return self._stream.write(text)
+            except OSError as exc:
+                self._lost(exc)
+        return len(text)
+
+    def flush(self) -> None:
+        if self.error is None:
+            try:
+                self._stream.flush()
+            except OSError as exc:
+                self._lost(exc)
+
+    def _lost(self, exc: OSError) -> None:
+        self.error = exc
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            fd = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(fd, self._stream.fileno())  # the buffered rest goes there, not raised at exit
+            os.close(fd)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _guarded_streams() -> Any:
+    """:class:`_Guarded` stdout and stderr in place while the block runs (the old ones put
+    back after); yields them."""
+    saved = sys.stdout, sys.stderr
+    out, err = _Guarded(sys.stdout), _Guarded(sys.stderr)
+    sys.stdout, sys.stderr = out, err  # type: ignore[assignment]
+    try:
+        yield out, err
+    finally:
+        if sys.stdout is out:
+            sys.stdout = saved[0]
+        if sys.stderr is err:
+            sys.stderr = saved[1]
+
+
+def _lost_output(out: _Guarded, err: _Guarded) -> None:
+    """After a command that finished: a stdout that went away ends it now, its work done and
+    written: a closed pipe (``| head -1``) with 141, the status of a broken pipe (128 +
+    SIGPIPE), as the shell gives a program the pipe ended; any other error (a full disk
+    behind ``> FILE``) with one line and status 1. A lost stderr alike, without the line."""
+    for stream in (out, err):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    exc = out.error or err.error
+    if exc is None:
+        return
+    if exc.errno == errno.EPIPE:
+        sys.exit(128 + getattr(signal, "SIGPIPE", 13))
+    if out.error is not None:
+        click.echo(f"error: cannot write the output to stdout ({exc.strerror or exc})", err=True)
+    sys.exit(1)
+
+
 def _stdout_error(exc: OSError) -> NoReturn:
     """One line on stderr, exit 1; stdout goes to /dev/null so that Python does not report the
     unwritable stream again at exit."""
@@ -843,6 +921,12 @@ def main(argv: list[str] | None = None) -> None:
     """Console entry point: user errors print one line ``error: ...`` on stderr and exit with
     status 2 (1 for a plugin fault that is not the input's); no traceback unless
     ``GENTLEGRASP_TRACEBACK=1``."""
+    with _guarded_streams() as streams:
+        _main(argv, streams)
+
+
+def _main(argv: list[str] | None, streams: tuple[_Guarded, _Guarded]) -> None:
+    """:func:`main` with its streams guarded (``streams``: :func:`_guarded_streams`)."""
     try:
         _startup.uninstall()  # Ctrl-C raises KeyboardInterrupt again, handled below
         _passive_omp_threads()
@@ -852,13 +936,12 @@ def main(argv: list[str] | None = None) -> None:
             if not _on_stdout(exc):
                 raise
             _stdout_error(exc)
-        try:
-            sys.stdout.flush()  # a full disk or closed pipe on stdout shows here, not at exit
-        except OSError as exc:
-            _stdout_error(exc)
         if isinstance(rc, int) and not isinstance(rc, bool) and rc != 0:
             sys.exit(rc)  # click returns ctx.exit(code) instead of raising in this mode
+        _lost_output(*streams)  # a full disk or closed pipe on stdout shows here, not at exit
     except click.exceptions.Exit as e:
+        if e.exit_code == 0:
+            _lost_output(*streams)
         sys.exit(e.exit_code)
     except click.Abort:
         click.echo("aborted", err=True)

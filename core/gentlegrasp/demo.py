@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 from pydantic import Field
 
+from ._progress import progress_bar, same_terminal
 from ._viewer.layout import safe_name, write_scene_folder
 from .config import PipelineConfig, StageConfig, load_yaml, validate_config, validate_model
 from .errors import ConfigError, UserError
@@ -127,8 +128,10 @@ def run_demo(
     poses: int = 1,
     registry: Registry | None = None,
     echo: Any = print,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """Run the demo on ``poses`` scenes per item; returns what it writes to ``out/demo.json``."""
+    """Run the demo on ``poses`` scenes per item; returns what it writes to ``out/demo.json``.
+    ``progress``: a bar on stderr, advanced per item and pose (the command's, on a terminal)."""
     from .world import item_names, validate_item_names
 
     reg = registry or get_registry()
@@ -202,9 +205,21 @@ def run_demo(
     # one swap at the end: an error or interrupt leaves OUT as it was (never scene folders of
     # this run next to demo.json of an earlier one), a rerun no stale scene folder
     with output_folder(out, markers=DEMO_MARKERS, owns=DEMO_OWNS, inputs=inputs) as tmp:
+        bar = progress_bar(enabled=progress)
+        say = echo
+        if progress and same_terminal():  # each row above the bar, not into its line
+
+            def say(line: str) -> None:
+                from rich.text import Text  # plain: no markup read in an item's name
+
+                bar.console.print(Text(line), highlight=False, soft_wrap=True)
+
         try:
+            bar.start()
+            task = bar.add_task("demo", total=poses * len(names))
             for k in range(poses):
                 for i, name in enumerate(names):
+                    bar.update(task, description=f"{name} (pose {k + 1}/{poses})")
                     t0 = time.perf_counter()
                     spec = SceneSpec(
                         mode=cfg.scene.mode, items=(name,), seed=cfg.scene.seed + i + 1000 * k
@@ -232,8 +247,10 @@ def run_demo(
                         columns.append(
                             _figure_column(frame, frame_pp, S, chosen, pipe.gripper, name)
                         )
-                    _echo_row(echo, row)
+                    _echo_row(say, row)
+                    bar.advance(task)
         finally:
+            bar.stop()  # before the summary is printed
             pipe.close()
         result = _write_summary(tmp, out, pipe, scorers, names, rows, columns, poses, t_start)
     return result

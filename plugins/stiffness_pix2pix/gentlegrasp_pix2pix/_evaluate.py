@@ -168,15 +168,17 @@ def check_sample_files(
 
 @contextmanager
 def _progress(enabled: bool, title: str, total: int) -> Iterator[Callable[[int], None]]:
-    """``advance(n)`` of a transient rich progress bar (a no-op when not ``enabled``, and when
-    stdout is not a terminal: rich's ``Progress.stop`` ends a non-interactive display with an
-    empty line, all that is left of a transient bar in a pipe or a CI log)."""
+    """``advance(n)`` of a transient rich progress bar on stderr, as every command draws its
+    bar (a no-op when not ``enabled``, and when stderr is not a terminal: rich's
+    ``Progress.stop`` ends a non-interactive display with an empty line, all that is left of a
+    transient bar in a pipe or a CI log)."""
     if not enabled:
         yield lambda n: None
         return
+    from rich.console import Console
     from rich.progress import Progress
 
-    prog = Progress(transient=True)
+    prog = Progress(transient=True, console=Console(stderr=True), redirect_stdout=False)
     if not prog.console.is_interactive:
         yield lambda n: None
         return
