@@ -638,21 +638,43 @@ def train_cmd(
                 raise UserError(f"init_generator: {e}") from None
         from ._train import train  # imports torch (seconds)
 
-        result = train(
-            data,
-            out,
-            cfg,
-            resume=resume,
-            device=device,
-            threads=threads,
-            progress=progress,
-            export_dtype=export_dtype,
-            ddp=True if ddp else None,
-            amp=amp,
-            channels_last=channels_last,
-        )
+        try:
+            result = train(
+                data,
+                out,
+                cfg,
+                resume=resume,
+                device=device,
+                threads=threads,
+                progress=progress,
+                export_dtype=export_dtype,
+                ddp=True if ddp else None,
+                amp=amp,
+                channels_last=channels_last,
+            )
+        except OSError as exc:  # a checkpoint, the log or the model: a disk error, one line
+            err = _train_write_failure(exc, out)
+            if err is None:
+                raise
+            raise err from None
     if result.interrupted:
         raise SystemExit(130)
+
+
+def _train_write_failure(exc: OSError, out: Path) -> UserError | None:
+    """The one line of a write in the run folder ``out`` that failed (disk full, a folder
+    turned read-only, a file in the way), saying what is kept and how to go on; None when
+    ``exc`` is not about ``out`` (a dataset file that cannot be read)."""
+    from gentlegrasp.io import write_failure
+
+    if (out / "checkpoints" / "last.safetensors").is_file():
+        kept, rerun = (
+            "the last checkpoint is kept",
+            "run the same command with --resume to continue",
+        )
+    else:
+        kept, rerun = "no checkpoint was saved yet", "run the same command again"
+    return write_failure(exc, out, kept=kept, rerun=rerun)
 
 
 def _check_folder(path: Path) -> None:
@@ -838,7 +860,7 @@ def _evaluate_stiffness(
     from rich.console import Console
     from rich.table import Table
 
-    from gentlegrasp.io import atomic_write_text
+    from gentlegrasp.io import atomic_write_text, write_failure
     from gentlegrasp.truth import oracle_label
     from gentlegrasp.types import json_problem
 
@@ -962,7 +984,6 @@ def _evaluate_stiffness(
         baseline_note = f"constant baseline {median:.3f} = {source}"
     click.echo(baseline_note)
     _check_metrics_out(out, data, changed=True)  # files of a command that takes no lock
-    out.mkdir(parents=True, exist_ok=True)
     payload = {
         "results": results,
         "baselines": baselines,
@@ -974,8 +995,15 @@ def _evaluate_stiffness(
         raise UserError(f"{path}: not written: {problem} (the table above is the result)")
     oracles = any(r["kind"] == "estimator" and r["stage"]["oracle"] for r in results)
     md = _metrics_markdown(title, head, rows, oracles=oracles, note=baseline_note)
-    atomic_write_text(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
-    atomic_write_text(out / METRICS_MARKDOWN, md)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
+        atomic_write_text(out / METRICS_MARKDOWN, md)
+    except OSError as exc:  # a disk error: one line; the table above holds the numbers
+        err = write_failure(exc, out, kept="the table above is the result")
+        if err is None:
+            raise
+        raise err from None
     click.echo(f"wrote {path} and {out / METRICS_MARKDOWN}")
 
 
