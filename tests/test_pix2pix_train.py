@@ -184,6 +184,10 @@ def test_interrupt_and_resume_reproduces_losses(
     a = load_checkpoint(out / "model.safetensors").group("G")
     b = load_checkpoint(full_run / "model.safetensors").group("G")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    # the same files byte for byte (review 30 D11: the header's metadata order varied, so an
+    # evaluation manifest's recorded sha256 refused the retrained model)
+    for name in ("model.safetensors", "model.json"):
+        assert (out / name).read_bytes() == (full_run / name).read_bytes(), name
 
 
 def _frame(depth_m: np.ndarray, rgb: np.ndarray | None = None) -> Frame:

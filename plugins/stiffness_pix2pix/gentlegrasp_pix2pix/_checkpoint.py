@@ -12,7 +12,9 @@ A checkpoint is ``NAME.safetensors`` with
 Next to it ``NAME.json`` holds the same ``info`` (pretty-printed, for people) plus the file's
 SHA-256 (no file name, so the pair can be copied or renamed together). Loading reads the
 safetensors file only, so a stale or missing JSON cannot mislead it.
-Both files are written atomically (temp file + rename), the tensors first.
+Both files are written atomically (temp file + rename), the tensors first. The header's
+metadata keys are written in sorted order, so identical checkpoints are identical files (the
+same SHA-256, which evaluation manifests record).
 """
 
 from __future__ import annotations
@@ -86,6 +88,24 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+def _metadata_in_order(data: bytes) -> bytes:
+    """``data`` (a safetensors file) with its header's ``__metadata__`` keys sorted. safetensors
+    writes them in the order of a Rust ``HashMap``, which differs from call to call, so two
+    identical checkpoints were different files (review 30 D11: an evaluation's manifest, which
+    records the checkpoint's sha256, refused a resume after an identical retraining). The
+    tensor entries (sorted by the library: dtype, then name) and the data are kept as they are;
+    the header is written as the library writes it (compact JSON, padded with spaces to a
+    multiple of 8 bytes), so the result is the file the library writes when its order happens
+    to be the sorted one."""
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8 : 8 + n])  # a dict keeps the entries' order
+    if "__metadata__" in header:
+        header["__metadata__"] = dict(sorted(header["__metadata__"].items()))
+    text = json.dumps(header, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+    text += b" " * (-len(text) % 8)
+    return len(text).to_bytes(8, "little") + text + data[8 + n :]
+
+
 def save_checkpoint(
     path: str | Path, tensors: dict[str, torch.Tensor], info: dict[str, Any], *, kind: str
 ) -> Path:
@@ -109,7 +129,7 @@ def save_checkpoint(
         "kind": kind,
         "info": json.dumps(info, sort_keys=True, allow_nan=False),
     }
-    data = save(clean, metadata=meta)
+    data = _metadata_in_order(save(clean, metadata=meta))
     atomic_write_bytes(path, data)
     side = {
         "format": CHECKPOINT_FORMAT,
