@@ -315,3 +315,33 @@ def test_export_aligned_write_error_is_one_line(tmp_path, capsys, unwritable, ho
     )
     assert "--export-aligned: cannot write " in err and "the dataset itself is complete" in err
     assert list(unwritable.iterdir()) == [] and _complete(out) == ["000000"]
+
+
+def test_a_second_command_on_the_same_out_is_refused_at_once(tmp_path, capsys):
+    """Was (review 30 D6): `generate` took no lock. Two on one new --out: both made every
+    sample, or one deleted the other's `.dataset.json.xxx.tmp` (its atomic write in flight:
+    `cannot write ... (No such file or directory)`) while the other was refused for the
+    `samples/` it found, and the folder was left without dataset.json. Now the lock `train` /
+    `evaluate` take (held here, as a running command holds it) refuses it before it looks at
+    the folder: one line, exit 2, nothing touched."""
+    from gentlegrasp.io import out_lock
+
+    out = tmp_path / "ds"
+    out.mkdir()
+    pending = out / ".dataset.json.k1ll3d00.tmp"  # the running command's write in flight
+    pending.write_text("{}")
+    new = tmp_path / "new" / "ds"  # a new --out (and its parent): not made
+    with out_lock(out) as held, out_lock(new):
+        assert held
+        for o in (out, new):
+            err = _one_line_error(*_cli(capsys, "--scenes", "1", "--out", str(o)))
+            lock = o.parent / f".{o.name}.lock"
+            assert err == (
+                f"error: --out {o}: another gentlegrasp command is writing {o} (it holds "
+                f"{lock}); wait for it to finish or choose another folder\n"
+            )
+        assert sorted(p.name for p in out.iterdir()) == [pending.name]
+    assert not (tmp_path / "new").exists()
+    pending.unlink()
+    assert _cli(capsys, "--scenes", "1", "--out", str(out))[0] == 0  # free: it runs
+    assert (out / "dataset.json").is_file() and sorted(os.listdir(tmp_path)) == ["ds"]

@@ -127,6 +127,10 @@ def test_no_warning_where_out_cannot_be_made(
     with out_lock(parent / "new") as held:
         assert not held
     assert capsys.readouterr().err == ""
+    (tmp_path / "f").write_text("x")  # a parent that is a file (`generate` locks before its
+    with out_lock(tmp_path / "f" / "new") as held:  # check; it said "cannot be locked" too)
+        assert not held
+    assert capsys.readouterr().err == ""
 
 
 @pytest.mark.parametrize("spelling", ["runs/exp1", "runs/a/b", "runs"])

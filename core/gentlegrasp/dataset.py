@@ -61,7 +61,14 @@ import numpy as np
 from ._progress import progress_bar
 from ._workers import max_local_workers, worker_pool
 from .errors import UserError
-from .io import _signals_deferred, _terminate_raises, atomic_write_text, encode_png, write_png
+from .io import (
+    _signals_deferred,
+    _terminate_raises,
+    atomic_write_text,
+    encode_png,
+    out_lock,
+    write_png,
+)
 from .types import SceneSpec
 
 __all__ = [
@@ -726,10 +733,15 @@ def _generate(
         )
     reg.get("sensors", "sr305", where="sensor")
     out = Path(out)
-    existing = _check_out_dir(out, args)
-    stack = contextlib.ExitStack()  # the Ray session, if any: before anything is written
-    session = _open_ray(stack, ray, workers, out, args)
+    # the lock `train` / `evaluate` take on --out, before the folder is looked at: a second
+    # command on the same --out at the same time is refused at once (review 30 D6: two
+    # `generate` both made every sample, or one found the other's `samples/` and the folder
+    # was left without dataset.json); then the Ray session, if any: before anything is written
+    stack = contextlib.ExitStack()
+    stack.enter_context(out_lock(out, "--out"))
     try:
+        existing = _check_out_dir(out, args)
+        session = _open_ray(stack, ray, workers, out, args)
         samples = _prepare_out(out)
     except BaseException:
         stack.close()

@@ -669,8 +669,10 @@ def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
         mounted = target.is_dir() and _is_mount_point(target)
         failed: list[str] = []
         with _out_lock(target, out, option, mounted, in_place=True, failed=failed) as held:
-            # not where OUT cannot be made either (the command's own check gives the one line)
-            if not held and (target.is_dir() or os.access(target.parent, os.W_OK)):
+            # not where OUT cannot be made either (the command's own check gives the one line:
+            # a read-only parent, or one that is a file)
+            writable = target.parent.is_dir() and os.access(target.parent, os.W_OK)
+            if not held and (target.is_dir() or writable):
                 sys.stderr.write(
                     f"warning: {option} {clip(str(out))}: cannot be locked ({'; '.join(failed)}); "
                     f"a second command writing {clip(str(out))} at the same time is not refused\n"
