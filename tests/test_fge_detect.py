@@ -684,3 +684,42 @@ def test_the_no_grasp_line_names_few_heights_and_counts_many():
     assert _at_heights([0.35, 0.34999]) == "at fingertip height(s) 350, 349.99" + tail
     line = _at_heights([0.3 + 1e-5 * i for i in range(5000)])
     assert line == "at 5000 fingertip heights, 300-349.99" + tail, line
+
+
+def test_a_second_detect_on_the_same_out_is_refused_before_it_reads_anything(
+    files, capsys, monkeypatch
+):
+    """Was (review 30 D7): `detect` took --out's lock only at the swap: two on one --out
+    (`--scorer eq8`, then `--scorer fge` 0.3 s later) both printed `wrote ...` and exited 0,
+    and OUT held the second one's only. Now the lock comes first (held here, as a running
+    command holds it): one line, exit 2, the depth file never read, OUT as it was."""
+    from _cli_helpers import error_line, run_with_detect
+
+    import gentlegrasp_fge._detect as det
+    from gentlegrasp.io import out_lock
+
+    out = files / "m"
+    args = ["detect", "--depth", files / "depth.png", "--intrinsics", files / "K.json"]
+    code, _, err = run_with_detect([*args, "--out", out], monkeypatch, capsys)
+    assert code == 0, err
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    read = []
+    real = det.read_depth
+    monkeypatch.setattr(det, "read_depth", lambda *a, **k: read.append(a) or real(*a, **k))
+    with out_lock(out) as held:
+        assert held
+        line = error_line(
+            *run_with_detect(
+                [*args, "--scorer", "eq8", "--stiffness", files / "stiff.png", "--out", out],
+                monkeypatch,
+                capsys,
+            )
+        )
+    assert line == (
+        f"error: --out {out}: another gentlegrasp command is writing {out} (it holds "
+        f"{files / '.m.lock'}); wait for it to finish or choose another folder"
+    )
+    assert read == [] and {p.name: p.read_bytes() for p in out.iterdir()} == before
+    code, _, err = run_with_detect([*args, "--out", out], monkeypatch, capsys)  # free again
+    assert code == 0 and len(read) == 1, err
+    assert not (files / ".m.lock").exists()

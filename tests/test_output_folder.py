@@ -1137,3 +1137,57 @@ def test_without_any_lock_another_commands_build_is_left_alone(tmp_path, monkeyp
         assert _listing(out) == {"r.json": b"second", first.name + "/r.json": b"first"}
         (first / "b.png").write_text("first")
     assert _listing(out) == {"r.json": b"first", "b.png": b"first"}
+
+
+def test_run_is_refused_before_it_builds_its_pipeline(world, capsys, monkeypatch):
+    """Was (review 30 D7): `run` took OUT's lock only at the swap, after its whole pipeline: two
+    runs 2.2 s apart both exited 0 (the last output won), 0.3 s apart the second was refused
+    only after running everything. Now the lock comes first (held here, as a running command
+    holds it): refused before the pipeline is built, OUT left as it was."""
+    from gentlegrasp.io import out_lock
+    from gentlegrasp.pipeline import Pipeline
+
+    monkeypatch.chdir(world)
+    out = world / "out" / "r"
+    assert _cli(capsys, "run", "cfg.yaml", "--out", out)[0] == 0
+    before = _listing(out)
+    built = []
+    real = Pipeline.from_config.__func__
+
+    def recorded(cls, *a, **k):
+        built.append(a)
+        return real(cls, *a, **k)
+
+    monkeypatch.setattr(Pipeline, "from_config", classmethod(recorded))
+    with out_lock(out) as held:
+        assert held
+        code, _, err = _cli(capsys, "run", "cfg.yaml", "--out", out)
+    assert (code, err) == (
+        2,
+        f"error: --out {out}: another gentlegrasp command is writing {out} (it holds "
+        f"{out.parent / '.r.lock'}); wait for it to finish or choose another folder\n",
+    )
+    assert built == [] and _listing(out) == before and _siblings(out) == []
+    assert _cli(capsys, "run", "cfg.yaml", "--out", out)[0] == 0  # free again: it runs
+    assert len(built) == 1 and _siblings(out) == []
+
+
+def test_a_caller_that_holds_the_lock_passes_it_on(tmp_path):
+    """``output_folder(..., locked=)`` under the caller's :func:`out_lock` (what `run` and
+    `detect` do from their start): no second lock (which would refuse the command itself), the
+    leftovers of a killed command still cleaned up under it, and no lock file left after."""
+    from gentlegrasp.io import out_lock
+
+    out = _old_output(tmp_path)
+    stale = tmp_path / ".o.gentlegrasp-k1ll3d00.tmp"
+    stale.mkdir()
+    kw = {"markers": ("r.json",), "owns": ("*.png",)}
+    with out_lock(out) as held, output_folder(out, **kw, locked=held) as tmp:
+        assert held and not stale.exists()
+        (tmp / "r.json").write_text("new")
+        with (
+            pytest.raises(UserError, match="another gentlegrasp command is writing"),
+            output_folder(out, **kw),
+        ):
+            pytest.fail("must not start")
+    assert _listing(out) == {"r.json": b"new"} and sorted(os.listdir(tmp_path)) == ["o"]

@@ -277,7 +277,7 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
     (or watch it happen with --view).
     """
     from .config import load_config
-    from .io import output_folder
+    from .io import out_lock, output_folder
     from .pipeline import RUN_MARKERS, RUN_OWNS, Pipeline, check_out_dir, config_inputs
 
     cfg = load_config(config)
@@ -296,12 +296,17 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
 
     click.echo(f"{config}: running")
     # OUT is built next to it and replaces it in one swap at the end: an error or an interrupt
-    # leaves the old OUT as it was, a rerun no stale file of the earlier one
+    # leaves the old OUT as it was, a rerun no stale file of the earlier one. Its lock first: a
+    # second command on the same OUT is refused at once, before this one builds its pipeline
+    # (review 30 D7: it ran the whole pipeline, then was refused at the swap)
     with (
+        out_lock(out_dir) as locked,
         Pipeline.from_config(
             cfg, source=str(config), execute=False if no_execute else None
         ) as pipe,
-        output_folder(out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs) as tmp,
+        output_folder(
+            out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs, locked=locked
+        ) as tmp,
     ):
         for k in pipe.oracles:  # result.json's "oracle" records them
             click.echo(f"note: {pipe.who[k]} is handed the ground truth: an oracle, not a method")

@@ -652,8 +652,10 @@ def _missing_folders(folder: Path) -> list[Path]:
 @contextlib.contextmanager
 def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
     """The lock :func:`output_folder` holds, for a command that writes into ``out`` in place
-    (``evaluate grasps``, which resumes; ``evaluate stiffness``, ``train``): a second command on
-    the same ``out`` at the same time is refused with the same one-line ``UserError``. An
+    (``evaluate grasps``, which resumes; ``evaluate stiffness``, ``train``, ``generate``) or one
+    that takes it before its work and passes it on to :func:`output_folder` (``run``,
+    ``detect``): a second command on the same ``out`` at the same time is refused with the same
+    one-line ``UserError``. An
     existing ``out`` is locked itself as well, so the lock holds where the lock file cannot be
     made (a read-only parent); where no lock at all can be taken (no ``flock``) a warning line
     says so and the command goes on, as it did before it took one. A missing folder on the way
@@ -696,6 +698,7 @@ def output_folder(
     owns: Sequence[str] = (),
     inputs: Sequence[str | Path | None] = (),
     option: str = "--out",
+    locked: bool | None = None,
 ) -> Iterator[Path]:
     """Build an output folder in one go: yields a new, empty temporary folder next to ``out``
     (``.NAME.xxxx.tmp``) to write into; when the block ends without an error it replaces
@@ -716,7 +719,12 @@ def output_folder(
     else 0o777 less the umask. A mount point (which cannot be renamed) is built in a hidden folder
     inside it and its entries are exchanged instead (one rename each). Creating the folder or
     swapping it in raises ``UserError`` naming ``option``; errors of the block propagate
-    unchanged."""
+    unchanged.
+
+    The lock on ``out`` (:func:`out_lock`) is taken here unless the caller holds it already:
+    ``locked`` is then what :func:`out_lock` yielded (whether a lock is held). A command takes
+    it so before its work (``run``, ``detect``), so that a second command on the same ``out``
+    is refused at once, not after doing all of its work (review 30 D7)."""
     target = _folder_target(out, option)
     check_replaceable(out, markers, owns=owns, inputs=inputs, option=option)
     tmp: Path | None = None
@@ -730,7 +738,8 @@ def output_folder(
                 try:
                     created = _missing_folders(where)
                     where.mkdir(parents=True, exist_ok=True)
-                    locked = lock.enter_context(_out_lock(target, out, option, mounted))
+                    if locked is None:  # else the caller holds out_lock(out)
+                        locked = lock.enter_context(_out_lock(target, out, option, mounted))
                     tmp = _temp_folder(target.name, ".tmp", where)
                 except OSError as exc:
                     raise UserError(

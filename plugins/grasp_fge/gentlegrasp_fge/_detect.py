@@ -38,7 +38,7 @@ from gentlegrasp.depthio import (  # re-exported for callers of this module
     read_rgb,
 )
 from gentlegrasp.errors import UserError
-from gentlegrasp.io import output_folder
+from gentlegrasp.io import out_lock, output_folder
 
 __all__ = ["MAX_PIXELS", "MAX_INTRINSICS_BYTES", "detect_command", "read_png_header", "run_detect"]
 
@@ -657,6 +657,7 @@ def run_detect(
     margin: int = 0,
     roi: Any = None,
     threads: int | None = None,
+    locked: bool | None = None,
 ) -> dict[str, Any]:
     """Run a scorer (and optionally a stiffness estimator) on image files.
 
@@ -673,6 +674,10 @@ def run_detect(
     the gripper's opening and finger sizes are those pixels at that scale. ``heights``: explicit
     grasp heights, millimetres above the support (``"10,20,30"``). ``margin`` / ``roi``: where
     grasp centres may lie (pixels).
+
+    ``locked``: the caller holds :func:`gentlegrasp.io.out_lock` on ``out`` already (what it
+    yielded), as ``gentlegrasp detect`` does from its start, so that a second command on the
+    same ``out`` is refused before any work; None: the lock is taken when the output is written.
 
     Returns the JSON document written. Raises :class:`UserError` for bad input, before any
     heavy work and before anything is written.
@@ -982,7 +987,9 @@ def run_detect(
     try:
         # built next to OUT and swapped in as a whole: a failure (e.g. a full disk) or an
         # interrupt leaves OUT as it was, a rerun no stale stiffness.* of an earlier one
-        with output_folder(out, markers=DETECT_MARKERS, owns=DETECT_OWNS, inputs=inputs) as tmp:
+        with output_folder(
+            out, markers=DETECT_MARKERS, owns=DETECT_OWNS, inputs=inputs, locked=locked
+        ) as tmp:
             for name, data in files.items():
                 atomic_write_bytes(tmp / name, data)
     except OSError as e:
@@ -1130,7 +1137,10 @@ def run_detect(
 def detect_command(**kwargs: Any) -> None:
     """Detect grasps in a depth image file (at most 8 MP); writes candidates.json and grasps.png
     to --out (and stiffness.png / stiffness.npy with --estimator)."""
-    doc = run_detect(**kwargs)
+    # --out's lock before any work: a second command on the same --out is refused at once
+    # (review 30 D7: both ran their whole detection, the last one's output won)
+    with out_lock(kwargs["out"]) as locked:
+        doc = run_detect(**kwargs, locked=locked)
     for w in doc.get("warnings", []):
         click.echo(f"warning: {w}", err=True)
     cands = doc["candidates"]
