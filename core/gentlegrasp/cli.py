@@ -278,7 +278,7 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
     (or watch it happen with --view).
     """
     from .config import load_config
-    from .io import output_folder
+    from .io import out_lock, output_folder
     from .pipeline import (
         RUN_MARKERS,
         RUN_OWNS,
@@ -306,14 +306,18 @@ def run_cmd(config: Path, out_dir: Path, no_execute: bool, view: bool, view_port
         if live is not None:
             live.progress(step, seconds)
 
-    if checked:
-        click.echo(f"{config}: running")
     # OUT is built next to it and replaces it in one swap at the end: an error or an interrupt
-    # leaves the old OUT as it was, a rerun no stale file of the earlier one
-    with (
-        Pipeline.from_config(cfg, source=str(config), execute=execute) as pipe,
-        output_folder(out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs) as tmp,
-    ):
+    # leaves the old OUT as it was, a rerun no stale file of the earlier one. Its lock first: a
+    # second command on the same OUT is refused at once, before this one prints `running` and
+    # builds its pipeline (review 30 D7: it ran the whole pipeline, then was refused at the swap)
+    with contextlib.ExitStack() as stack:
+        locked = stack.enter_context(out_lock(out_dir))
+        if checked:
+            click.echo(f"{config}: running")
+        pipe = stack.enter_context(Pipeline.from_config(cfg, source=str(config), execute=execute))
+        tmp = stack.enter_context(
+            output_folder(out_dir, markers=RUN_MARKERS, owns=RUN_OWNS, inputs=inputs, locked=locked)
+        )
         if not checked:
             click.echo(f"{config}: running")
         for k in pipe.oracles:  # result.json's "oracle" records them

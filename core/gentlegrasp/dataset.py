@@ -67,6 +67,7 @@ from .io import (
     atomic_write_text,
     encode_png,
     loads_json,
+    out_lock,
     write_failure,
     write_png,
 )
@@ -730,10 +731,15 @@ def _generate(
         )
     reg.get("sensors", "sr305", where="sensor")
     out = Path(out)
-    existing = _check_out_dir(out, args)
-    stack = contextlib.ExitStack()  # the Ray session, if any: before anything is written
-    session = _open_ray(stack, ray, workers, out, args)
+    # the lock `train` / `evaluate` take on --out, before the folder is looked at: a second
+    # command on the same --out at the same time is refused at once (review 30 D6: two
+    # `generate` both made every sample, or one found the other's `samples/` and the folder
+    # was left without dataset.json); then the Ray session, if any: before anything is written
+    stack = contextlib.ExitStack()
+    stack.enter_context(out_lock(out, "--out"))
     try:
+        existing = _check_out_dir(out, args)
+        session = _open_ray(stack, ray, workers, out, args)
         samples = _prepare_out(out)
     except BaseException:
         stack.close()
