@@ -33,8 +33,12 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> bytes:
     ``libpng error: ...`` line on stderr). Returns the bytes to decode: ``data``, or, where the
     image data inflates to at most :data:`PNG_INFLATE_SLACK` bytes more than the header needs,
     ``data`` with that image data cut to what it needs (libpng would print ``libpng warning:
-    IDAT: Too much image data`` and decode the same pixels)."""
-    pos, n, idat, spans = 8, len(data), [], []
+    IDAT: Too much image data`` and decode the same pixels). A CRC error is libpng's rule: in a
+    critical chunk (upper-case first letter: IHDR, PLTE, IDAT, IEND) it is refused, in an
+    ancillary one (``tEXt``, ``pHYs``, ...) that chunk is left out of the bytes returned
+    (libpng would print ``libpng warning: tEXt: CRC error``, drop it and decode the image;
+    review 31 D2)."""
+    pos, n, idat, spans, dropped = 8, len(data), [], [], []
     while True:
         if pos + 12 > n:
             raise UserError(
@@ -51,6 +55,10 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> bytes:
             )
         (crc,) = struct.unpack(">I", data[end : end + 4])
         if zlib.crc32(data[pos + 4 : end]) != crc:
+            if ctype[0] & 0x20:  # ancillary (lower-case first letter): dropped, as libpng does
+                dropped.append((pos, end + 4))
+                pos = end + 4
+                continue
             raise UserError(
                 f"{_label(what, path)}: broken PNG (CRC error in chunk "
                 f"{ctype.decode('latin-1')!r} at byte {pos}: the file is corrupt)"
@@ -77,13 +85,21 @@ def _check_png_chunks(data: bytes, path: Path, what: str) -> bytes:
             f"bytes its {W}x{H} header needs plus {PNG_INFLATE_SLACK >> 10} KiB: corrupt, or a "
             "decompression bomb)"
         )
-    if got == need:
+    edits = [(a, b, b"") for a, b in dropped]  # (start, end, bytes put in their place)
+    if got > need:
+        # consecutive IDATs (the PNG rule) replaced by one holding just the scanlines needed
+        raw = zlib.decompressobj().decompress(b"".join(idat), need)
+        z = zlib.compress(raw, 1)
+        chunk = struct.pack(">I", len(z)) + b"IDAT" + z + struct.pack(">I", zlib.crc32(b"IDAT" + z))
+        first, last = spans[0][0], spans[-1][1]
+        edits = [e for e in edits if not first <= e[0] < last] + [(first, last, chunk)]
+    if not edits:
         return data
-    # consecutive IDATs (the PNG rule) replaced by one holding just the scanlines needed
-    raw = zlib.decompressobj().decompress(b"".join(idat), need)
-    z = zlib.compress(raw, 1)
-    chunk = struct.pack(">I", len(z)) + b"IDAT" + z + struct.pack(">I", zlib.crc32(b"IDAT" + z))
-    return data[: spans[0][0]] + chunk + data[spans[-1][1] :]
+    out, at = [], 0
+    for a, b, put in sorted(edits):
+        out += [data[at:a], put]
+        at = b
+    return b"".join(out) + data[at:]
 
 
 _ADAM7 = (
