@@ -83,7 +83,7 @@ CORPUS: list[tuple[str, str | bytes, list[str]]] = [
     ("stage-type-empty", sub("backend: {type: fake}", "backend: {type: ''}"), ["backend.type: unknown backend ''", "Registered: fake"]),
     ("stage-type-huge", sub("{type: fake}", "{type: " + "x" * 200_000 + "}"), ["backend.type: unknown backend 'xxxx", "..."]),
     ("estimator-typo", sub("type: constant", "type: constnt"), ["estimator.type", "did you mean 'constant'?"]),
-    ("estimator-option-typo", sub("value: 0.4", "valeu: 0.4"), ["estimator.valeu: unknown option; did you mean 'value'? Allowed: value."]),
+    ("estimator-option-typo", sub("value: 0.4", "valeu: 0.4"), ["estimator.valeu: unknown option; did you mean 'value'? Allowed: value (estimator 'constant', plugin gentlegrasp.estimators (gentlegrasp "]),
     ("estimator-nan", sub("value: 0.4", "value: .nan"), ["estimator.value", "(got nan)"]),
     ("estimator-inf", sub("value: 0.4", "value: .inf"), ["estimator.value", "less than or equal to 1"]),
     ("estimator-huge-string", sub("value: 0.4", "value: " + "y" * 100_000), ["estimator.value", "valid number", "..."]),

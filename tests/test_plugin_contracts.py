@@ -183,7 +183,7 @@ def test_a_plain_model_refuses_a_misspelt_option_everywhere(plain):
         validate_config({**cfg, "scorer": {"type": "plain", "openingg": 0.05}}, registry=plain)
     assert str(e.value) == (
         "<config>: scorer.openingg: unknown option; did you mean 'opening'? "
-        "Allowed: opening, pads, names. (scorer 'plain', plugin plain-plugin)"
+        "Allowed: opening, pads, names (scorer 'plain', plugin plain-plugin)"
     )
     with pytest.raises(ConfigError, match=r"scorer\.pads\[1\]\.widht: unknown option; did you"):
         validate_config(

@@ -288,11 +288,13 @@ def run_options(reg: Any, who: str) -> frozenset[str]:
 
 
 def options_owner(entry: Any, registry: Any) -> str:
-    """What an option error adds to name the stage whose options they are, as ``detect``
-    names the scorer of an option: ``(estimator 'mine', plugin mine (gentlegrasp-mine 0.1.0))``
-    (review 29: ``validate``, ``run`` and ``evaluate``'s YAML files named only the key)."""
+    """What an option error names as the stage whose options they are, as ``detect`` names
+    the scorer of an option: ``estimator 'mine', plugin mine (gentlegrasp-mine 0.1.0)`` (review
+    29: ``validate``, ``run`` and ``evaluate``'s YAML files named only the key), for
+    :func:`validate_model`'s ``owner``, which puts it in the message's one parenthesised group
+    (review 31 D3)."""
     kind = _FAMILY_SECTION.get(entry.family, entry.family)
-    return f"({kind} {entry.name!r}, {registry.describe(entry)})"
+    return f"{kind} {entry.name!r}, {registry.describe(entry)}"
 
 
 def _check_stage(section: str, family: str, stage: StageConfig, source: str, reg: Any) -> None:
@@ -305,15 +307,14 @@ def _check_stage(section: str, family: str, stage: StageConfig, source: str, reg
     from .truth import needs_ground_truth
 
     entry = reg.get(family, stage.type, where=f"{source}: {section}.type")
-    try:
-        if entry.config is not None:
-            validate_model(entry.config, stage.options, where=f"{source}: {section}")
-        elif stage.options:
-            raise ConfigError(
-                f"{source}: {section}: {stage.type!r} takes no options, got {sorted(stage.options)}"
-            )
-    except ConfigError as e:
-        raise ConfigError(f"{e} {options_owner(entry, reg)}") from None
+    owner = options_owner(entry, reg)
+    if entry.config is not None:
+        validate_model(entry.config, stage.options, where=f"{source}: {section}", owner=owner)
+    elif stage.options:
+        raise ConfigError(
+            f"{source}: {section}: {stage.type!r} takes no options, got "
+            f"{sorted(stage.options)} ({owner})"
+        )
     who = f"{source}: {section} {stage.type!r} ({reg.describe(entry)})"
     check_protocol(family, entry, who)
     needs_ground_truth(entry.factory, who)

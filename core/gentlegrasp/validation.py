@@ -402,17 +402,24 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
     return f"{head}: {msg} (got {short_repr(got)})"
 
 
-def format_validation_error(exc: ValidationError, model: type[BaseModel], *, where: str) -> str:
+def format_validation_error(
+    exc: ValidationError, model: type[BaseModel], *, where: str, owner: str = ""
+) -> str:
     """Turn a pydantic error into one line ``where.key: message (got VALUE)``.
 
     ``where`` is ``"FILE: KEYPREFIX"`` (either part may be empty). Unknown keys list the keys
     allowed at that level of nesting, with a did-you-mean. When several values are wrong, the
-    first is described and the others' key paths are listed.
+    first is described and the others' key paths are listed in one parenthesised group, which
+    ends with ``owner`` where given (what the options belong to: ``estimator 'flat', plugin
+    flat (gentlegrasp-flat 0.1.0)``): ``... Allowed: a, b (also missing: c; estimator 'flat',
+    plugin ...)``, one group and no ``. (`` (review 31 D3).
     """
-    return _format_errors(exc.errors(), model, where=where)
+    return _format_errors(exc.errors(), model, where=where, owner=owner)
 
 
-def _format_errors(errors: list[Any], model: type[BaseModel], *, where: str) -> str:
+def _format_errors(
+    errors: list[Any], model: type[BaseModel], *, where: str, owner: str = ""
+) -> str:
     """:func:`format_validation_error` of pydantic's error dicts ``errors``."""
     file, sep, keyprefix = where.partition(": ")
     if not sep:
@@ -435,7 +442,13 @@ def _format_errors(errors: list[Any], model: type[BaseModel], *, where: str) -> 
             parts.append(
                 f"{kind}{'s' if kind == 'unknown key' and len(uniq) > 1 else ''}: {listed}"
             )
-    return f"{first} ({'; '.join(parts)})" if parts else first
+    if owner:
+        parts.append(owner)
+    if not parts:
+        return first
+    if first.endswith(".") and not first.endswith(".."):  # "Allowed: a, b." -> "Allowed: a, b ("
+        first = first[:-1]
+    return f"{first} ({'; '.join(parts)})"
 
 
 def _typo_first(errs: list[Any], model: type[BaseModel]) -> list[Any]:
@@ -455,22 +468,28 @@ def _typo_first(errs: list[Any], model: type[BaseModel]) -> list[Any]:
     return list(errs)
 
 
-def validate_model(model: type[BaseModel], data: Any, *, where: str = "") -> BaseModel:
-    """Validate ``data`` against ``model``; raise :class:`ConfigError` with a readable message."""
+def validate_model(
+    model: type[BaseModel], data: Any, *, where: str = "", owner: str = ""
+) -> BaseModel:
+    """Validate ``data`` against ``model``; raise :class:`ConfigError` with a readable message
+    (``owner``: what the options belong to, in the message's one parenthesised group; see
+    :func:`format_validation_error`)."""
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(
             f"{where.rstrip(': ') or '<config>'}: expected a mapping of options "
             f"(allowed: {_allowed_keys(model)}), got {type(data).__name__} {short_repr(data)}"
+            + (f" ({owner})" if owner else "")
         )
     extra = _unknown_keys(model, data) if _has_lax(model) else []
     try:
         out = model.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_format_errors([*exc.errors(), *extra], model, where=where)) from None
+        errors = [*exc.errors(), *extra]
+        raise ConfigError(_format_errors(errors, model, where=where, owner=owner)) from None
     if extra:
-        raise ConfigError(_format_errors(extra, model, where=where))
+        raise ConfigError(_format_errors(extra, model, where=where, owner=owner))
     return out
 
 

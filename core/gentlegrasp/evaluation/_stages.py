@@ -213,15 +213,12 @@ def parse_stage(
         who = stage_name(reg, registry, option, label)
         options = _run_defaults(reg, who, mode, contact_source)
     model = None
-    try:
-        if reg.config is not None:
-            model = validate_model(
-                reg.config, options, where=f"{source}: " if is_file else f"{source}: options"
-            )
-        elif options:
-            raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)}")
-    except ConfigError as e:  # naming the stage and its plugin, as validate does (review 29)
-        raise ConfigError(f"{e} {options_owner(reg, registry)}") from None
+    owner = options_owner(reg, registry)  # naming the stage and its plugin, as validate does
+    if reg.config is not None:
+        where = f"{source}: " if is_file else f"{source}: options"
+        model = validate_model(reg.config, options, where=where, owner=owner)
+    elif options:
+        raise ConfigError(f"{source}: {stype!r} takes no options, got {sorted(options)} ({owner})")
     check_protocol(family, reg, who)
     check = getattr(reg.factory, "frame_problem", None)
     if frame is not None and model is not None and callable(check):

@@ -703,7 +703,7 @@ def run_detect(
     """
     import numpy as np
 
-    from gentlegrasp.config import GripperConfig, validate_model
+    from gentlegrasp.config import GripperConfig, options_owner, validate_model
     from gentlegrasp.io import atomic_write_bytes
     from gentlegrasp.pipeline import StageCalls, StageError, stage_who
     from gentlegrasp.plugins import get_registry
@@ -835,12 +835,15 @@ def run_detect(
     opts.update(cli)
     where = at.removesuffix(".") if config is not None else "options"  # validate_model's form
     place = at.rstrip(".: ") or "options"  # the file (and section) the options come from
+    owner = options_owner(entry, get_registry())  # as validate / run / evaluate name the stage
     if entry.config is None:
         if opts:
-            raise UserError(f"{place}: scorer {scorer!r} takes no options, got {sorted(opts)}")
+            raise UserError(
+                f"{place}: scorer {scorer!r} takes no options, got {sorted(opts)} ({owner})"
+            )
         options = None
     else:
-        options = validate_model(entry.config, opts, where=where)
+        options = validate_model(entry.config, opts, where=where, owner=owner)
     _check_depth_only(options, at or "options.", scorer)
     if px_per_m is not None:
         _check_scale(options, "--px-per-m")
