@@ -486,6 +486,65 @@ def test_pose_cam_is_checked_everywhere_with_the_pose_world_tolerances(
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.parametrize("camera_tilt", [0.0, 30.0], ids=["fake_camera", "tilted_camera"])
+def test_a_rotated_pose_cam_is_checked_in_the_camera_frame(fake_frame, camera_tilt):
+    """Review 31: the pose_cam test above only moves the origin; a check that skipped the
+    approach / closing angles of pose_cam, or read its offset through T_world_cam's rotation
+    (pose_world's frame) instead of the identity, passed it. pose_cam turned about the approach
+    axis past 1 deg is refused, within passes, 180 deg (the same parallel grip) passes, 90 deg
+    is refused; tilted likewise; and on a camera tilted 30 deg in the world an offset across the
+    optical axis within tolerance passes (through the camera's rotation 0.5 of it would read as
+    along the axis, over the 2 mm)."""
+    import dataclasses
+
+    from gentlegrasp import GraspCandidate, grasp_pose_cam
+    from gentlegrasp.pipeline import StageCalls
+
+    a = np.radians(camera_tilt)
+    T_world_cam = fake_frame.T_world_cam.copy()
+    T_world_cam[:3, :3] = T_world_cam[:3, :3] @ np.array(
+        [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    )
+    f = dataclasses.replace(fake_frame, T_world_cam=T_world_cam)
+    row, col, z, angle = 20, 30, 0.5, 0.3
+    px = z / min(f.intrinsics.fx, f.intrinsics.fy)
+    T = grasp_pose_cam(col, row, angle, z, f)
+
+    def check(dy=0.0, tilt=0.0, turn=0.0):
+        P = T.copy()
+        P[:3, 3] += (0.0, dy, 0.0)  # across the optical axis, in the camera frame
+        t, b = np.radians(tilt), np.radians(turn)
+        tilt_x = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+        turn_z = np.array([[np.cos(b), -np.sin(b), 0], [np.sin(b), np.cos(b), 0], [0, 0, 1]])
+        P[:3, :3] = P[:3, :3] @ tilt_x @ turn_z  # about the grasp's own axes (z: approach)
+        c = GraspCandidate(row, col, angle, 0.05, z, 1.0, pose_cam=P)  # no pose_world
+        try:
+            StageCalls().check_candidates("scorer", [c], f, executed=False)
+        except StageError as e:
+            assert e.exit_code == 1
+            return str(e)
+        return None
+
+    assert check() is None
+    for ok in (dict(turn=0.9), dict(turn=-0.9), dict(turn=180.0), dict(turn=180.9)):
+        assert check(**ok) is None, ok
+    assert check(tilt=0.9) is None
+    assert check(dy=0.002 + 0.99 * px) is None, "an offset across the axis read as along it"
+    for bad, off in (
+        (dict(turn=1.1), "closing axis 1.10 deg off"),
+        (dict(turn=-1.1), "closing axis 1.10 deg off"),
+        (dict(turn=90.0), "closing axis 90.00 deg off"),
+        (dict(turn=181.1), "closing axis 1.10 deg off"),
+        (dict(tilt=1.1), "approach 1.10 deg"),
+    ):
+        line = check(**bad)
+        assert line is not None, bad
+        assert line.startswith("scorer: score() returned candidate 0 whose pose_cam (origin ")
+        assert off in line and len(line.splitlines()) == 1, (bad, line)
+    assert "approach 0.00 deg, closing axis 1.10 deg off" in check(turn=1.1)
+    assert "0.0 mm along the optical axis" in check(dy=0.002 + 1.01 * px)
+
+
 def test_the_checked_candidates_are_plain_read_only_copies(fake_frame):
     """Review 9: the checks read the scorer's array, the backend executed it later, so a write
     into it after score() returned (a thread) or an ndarray subclass whose indexing shows
