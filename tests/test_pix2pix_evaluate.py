@@ -114,6 +114,77 @@ def test_bootstrap_mean_against_numpy() -> None:
     assert bootstrap_mean([0.5, 0.5, 0.5]) == pytest.approx([0.5, 0.5])
 
 
+def _boot(stat, n: int) -> list[float]:
+    """A bootstrap written another way than the module's: each of the 2000 resamples (seed 0,
+    the documented draw: the same images for every metric) as a count per image; ``stat(w)``
+    the resample's statistic from those counts (None: leave it out)."""
+    draws = np.random.default_rng(0).integers(0, n, (2000, n))
+    stats = []
+    for row in draws:
+        w = np.bincount(row, minlength=n).astype(np.float64)
+        v = stat(w)
+        if v is not None:
+            stats.append(v)
+    return [float(x) for x in np.percentile(stats, [2.5, 97.5])]
+
+
+def _boot_mean(values: list[float | None]) -> list[float]:
+    has = np.array([v is not None for v in values], np.float64)
+    v = np.array([0.0 if x is None else x for x in values])
+
+    def stat(w):
+        return None if (w * has).sum() == 0 else float((w * has * v).sum() / (w * has).sum())
+
+    return _boot(stat, len(values))
+
+
+def test_the_intervals_of_a_real_evaluation_against_an_independent_bootstrap(tmp_path) -> None:
+    """Review 31: the test above re-types the resampling on values it makes up, so it pins
+    the helper, not what ``evaluate stiffness`` feeds it. Here the intervals come from
+    ``evaluate_baselines`` on a dataset (one image without items: mssim_items None there), and
+    each is checked against a bootstrap (counts per image) of per-image values computed from
+    the PNGs here: RMSE in NumPy, SSIM and MSSIM items with scikit-image, MSSIM with the
+    module's region metric; the pooled item RMSE from the squared errors. Every value lies in
+    its interval."""
+    from gentlegrasp.io import write_png
+    from gentlegrasp_pix2pix import mssim_regions
+
+    data = write_dataset(tmp_path / "d", n=7, seed=5)
+    empty = data / "samples" / "000003" / "stiffness.png"  # an image with no item pixel
+    write_png(empty, np.zeros_like(read_png(empty)))
+    gts = _targets(data)
+    assert not (gts[3] > 0).any() and all((g > 0).any() for k, g in enumerate(gts) if k != 3)
+    med = 0.4
+    zeros, const = evaluate_baselines(data, item_median=med)
+    for rep, preds in (
+        (zeros, [np.zeros_like(g) for g in gts]),
+        (const, [np.where(g > 0, 255.0 * med, 0.0) for g in gts]),
+    ):
+        m = rep["metrics"]
+        pairs = list(zip(gts, preds, strict=True))
+        rmse = [float(np.sqrt(np.mean((g - q) ** 2))) for g, q in pairs]
+        ssim = [
+            float(
+                structural_similarity(
+                    g, q, data_range=255, gaussian_weights=True, sigma=1.5,
+                    use_sample_covariance=False,
+                )
+            )
+            for g, q in pairs
+        ]  # fmt: skip
+        items = [_sk_items(g, q, g > 0) if (g > 0).any() else None for g, q in pairs]
+        mssim = [mssim_regions(g, q) for g, q in pairs]
+        for key, per in (("rmse", rmse), ("ssim", ssim), ("mssim_items", items), ("mssim", mssim)):
+            np.testing.assert_allclose(m[f"{key}_ci95"], _boot_mean(per), rtol=1e-9, err_msg=key)
+            assert m[f"{key}_ci95"][0] <= m[key] <= m[f"{key}_ci95"][1], (rep["baseline"], key)
+        sq = np.array([((g - q) ** 2)[g > 0].sum() for g, q in pairs])
+        px = np.array([(g > 0).sum() for g in gts], np.float64)
+        pooled = _boot(lambda w, sq=sq, px=px: float(np.sqrt((w * sq).sum() / (w * px).sum())), 7)
+        np.testing.assert_allclose(m["rmse_items_ci95"], pooled, rtol=1e-9)
+        assert m["rmse_items_ci95"][0] <= m["rmse_items"] <= m["rmse_items_ci95"][1]
+    assert zeros["metrics"]["ssim_ci95"] != zeros["metrics"]["mssim_ci95"]
+
+
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("p2p_eval")
