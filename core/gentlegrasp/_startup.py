@@ -1,10 +1,16 @@
-"""Ctrl-C while the ``gentlegrasp`` command is still starting (importing, before
-:func:`gentlegrasp.cli.main` handles errors): one line ``interrupted`` and exit status 130
-instead of a ``KeyboardInterrupt`` traceback from somewhere in an import.
+"""Ctrl-C, SIGTERM or SIGHUP while the ``gentlegrasp`` command is still starting (importing,
+before :func:`gentlegrasp.cli.main` handles errors): one line ``interrupted`` / ``terminated``
+and exit status 130 / 143 / 129 instead of a ``KeyboardInterrupt`` traceback from somewhere in
+an import, or a death by the signal without a line (review 30 D2: SIGTERM / SIGHUP in the first
+~0.5 s of every command). The same handlers end the command once its result is complete
+(:func:`exiting`).
 
 Installed only when the process is the command (``gentlegrasp ...`` or ``python -m gentlegrasp``),
-never for a program or notebook that imports the package; ``main()`` puts Python's own handler
-back once its error handling is in place.
+never for a program or notebook that imports the package nor in the command's worker processes
+(spawned ones import the package with the command's ``sys.argv``); ``main()`` puts Python's
+own Ctrl-C handler back once its error handling is in place, and has SIGTERM / SIGHUP raise
+:class:`~gentlegrasp.errors.Terminated` through the whole command (:func:`uninstall`). A
+signal that was ignored when the command started (``nohup``, ``trap '' HUP``) stays ignored.
 
 Also registered here, first of all ``atexit`` functions so that it runs last (in every
 process, where it does nothing unless :func:`gentlegrasp.cli.main` ends the command on a
@@ -20,9 +26,21 @@ import signal
 import sys
 
 
-def _interrupted(_signum: int, _frame: object) -> None:
-    os.write(2, b"interrupted\n")
-    os._exit(130)
+def _flush_stdio() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # a closed or broken stream: exit anyway
+            stream.flush()
+
+
+def _ended(signum: int, _frame: object) -> None:
+    """The command ends on this signal at once: its one line and 128 + the signal."""
+    _flush_stdio()
+    os.write(2, b"interrupted\n" if signum == signal.SIGINT else b"terminated\n")
+    os._exit(128 + signum)
+
+
+#: the signals that end the command (Ctrl-C, ``kill``, a closed terminal), where they exist
+_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 
 def _is_the_command() -> bool:
@@ -45,19 +63,53 @@ def in_the_command() -> bool:
     return _is_the_command() or getattr(spec, "name", "") == "gentlegrasp.__main__"
 
 
+def _is_a_worker() -> bool:
+    """A worker process multiprocessing spawned (it imports the package with the command's
+    ``sys.argv`` while it starts): the pool stops it with SIGTERM, which must not print."""
+    return "--multiprocessing-fork" in getattr(sys, "orig_argv", ())
+
+
+def _install(untouched: tuple[object, ...]) -> None:
+    """:func:`_ended` on each signal whose handler is one of ``untouched``."""
+    for sig in _SIGNALS:
+        if signal.getsignal(sig) in untouched:
+            signal.signal(sig, _ended)
+
+
 def install() -> None:
-    if _is_the_command() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, _interrupted)
+    if _is_the_command() and not _is_a_worker():
+        _install((signal.default_int_handler, signal.SIG_DFL))  # not SIG_IGN (nohup)
 
 
-def uninstall() -> None:
-    """Back to Python's handler (``KeyboardInterrupt``), where :func:`install` set ours."""
-    if signal.getsignal(signal.SIGINT) is _interrupted:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+def uninstall(terminate: object = None) -> None:
+    """Back to Python's Ctrl-C handler (``KeyboardInterrupt``) where :func:`install` set ours,
+    and ``terminate`` (``gentlegrasp.io._raise_terminated``) for SIGTERM / SIGHUP, so that
+    they raise :class:`~gentlegrasp.errors.Terminated` wherever the command is (review 30
+    D1: before, only inside an output folder's build, the rest of `run`, `detect` and `demo`
+    died by the signal without a line); without ``terminate``, their default."""
+    for sig in _SIGNALS:
+        if signal.getsignal(sig) is _ended:
+            back = signal.default_int_handler if sig == signal.SIGINT else terminate
+            signal.signal(sig, back if back is not None else signal.SIG_DFL)
 
 
 #: whether the command ends on a signal (:func:`ending_on_a_signal`)
 _ending: int | None = None
+#: the status of a command that ends with its result complete (:func:`exiting`)
+_exit_status: int | None = None
+
+
+def exiting(status: int, handlers: tuple[object, ...]) -> None:
+    """The command's result is complete and it exits with ``status``: from here a first
+    Ctrl-C / SIGTERM / SIGHUP (whose handler is one of ``handlers``, the command's) ends it at
+    once with its line and 130 / 143 / 129, as during the command (review 30 D3: in the exit
+    the defaults were back and it died by the signal, status -15 / -2, no line), and the last
+    ``atexit`` function ends the process with ``status`` before the interpreter's teardown,
+    where every Python handler is reset to the default (:func:`_last_at_exit`). Only in the
+    command's own process and its main thread (the caller checks)."""
+    global _exit_status
+    _exit_status = status
+    _install(handlers)
 
 
 def ending_on_a_signal(status: int) -> None:
@@ -110,9 +162,9 @@ def _quiet_pool_exit_race(unraisable: object) -> None:
 
 
 def _last_at_exit() -> None:
-    """After every other ``atexit`` function, when the command ends on a signal: stdout /
-    stderr flushed, then ``os._exit`` with the command's status, skipping the interpreter's
-    finalization. That finalization (module teardown and ``__del__`` methods: 0.1 s and more
+    """After every other ``atexit`` function, when the command ends on a signal, or with its
+    result complete (:func:`exiting`): stdout / stderr flushed, then ``os._exit`` with the
+    command's status, skipping the interpreter's finalization. That finalization (module teardown and ``__del__`` methods: 0.1 s and more
     with the simulators and torch loaded, and a simulator's GL teardown can hang) puts the
     default disposition back for every signal with a Python handler, so a repeat there ended
     the process by the signal (status -15 / -2 to a Python caller) instead of the line's 143 /
@@ -120,13 +172,15 @@ def _last_at_exit() -> None:
     SIGKILL (review 18 D1). Until here a repeat cuts the exit short with the status (a thread
     joined at shutdown, a plugin's ``atexit`` that hangs). The price: ``atexit`` functions
     registered before gentlegrasp was imported (a sitecustomize's, coverage's) do not run on
-    such an exit."""
-    if _ending is None:
+    such an exit. After a complete result the same holds (a first signal until here gives its
+    line and 130 / 143 / 129, :func:`exiting`; in the teardown it died by the signal), and
+    neither are what the teardown would have finalized (``__del__`` of objects a plugin
+    leaves to it; the commands close their files and workers before)."""
+    status = _ending if _ending is not None else _exit_status
+    if status is None:
         return
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(Exception):  # a closed or broken stream: exit anyway
-            stream.flush()
-    os._exit(_ending)
+    _flush_stdio()
+    os._exit(status)
 
 
 install()

@@ -22,7 +22,7 @@ import click
 from . import _startup
 from ._ray import ray_option
 from .errors import Terminated, UserError
-from .io import _END_SIGNALS
+from .io import _END_SIGNALS, _raise_terminated
 from .plugins import DISABLE_ENV, FAMILIES, PluginRecord, get_registry, warn_failed_plugins
 from .validation import shorten
 
@@ -844,7 +844,10 @@ def main(argv: list[str] | None = None) -> None:
     status 2 (1 for a plugin fault that is not the input's); no traceback unless
     ``GENTLEGRASP_TRACEBACK=1``."""
     try:
-        _startup.uninstall()  # Ctrl-C raises KeyboardInterrupt again, handled below
+        # Ctrl-C raises KeyboardInterrupt again, SIGTERM / SIGHUP Terminated, through the whole
+        # command (in its own process; before, SIGTERM / SIGHUP only while an output folder was
+        # built or a worker pool ran), both handled below
+        _startup.uninstall(_raise_terminated)
         _passive_omp_threads()
         try:
             rc = cli.main(args=argv, prog_name="gentlegrasp", standalone_mode=False)
@@ -858,6 +861,7 @@ def main(argv: list[str] | None = None) -> None:
             _stdout_error(exc)
         if isinstance(rc, int) and not isinstance(rc, bool) and rc != 0:
             sys.exit(rc)  # click returns ctx.exit(code) instead of raising in this mode
+        _exiting_complete()
     except click.exceptions.Exit as e:
         sys.exit(e.exit_code)
     except click.Abort:
@@ -896,6 +900,18 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
 
 
+def _exiting_complete() -> None:
+    """The command succeeded, its output is complete: a first Ctrl-C / SIGTERM / SIGHUP in the
+    exit that follows (the worker pools' threads joined, ``atexit`` functions, the
+    interpreter's teardown) ends it at once with ``interrupted`` / ``terminated`` and 130 /
+    143 / 129, as one during the command does, where it died by the signal (review 30 D3:
+    status -15 / -2, no line; a slow exit made it likely, 1.9 s of ``train``'s). Only in the
+    command's own process (:func:`gentlegrasp._startup.exiting`)."""
+    if _startup.in_the_command() and threading.current_thread() is threading.main_thread():
+        ours = (signal.default_int_handler, _raise_terminated, signal.SIG_DFL)
+        _startup.exiting(0, ours)
+
+
 def _ending_on_a_signal(status: int) -> None:
     """The command ends on Ctrl-C / SIGTERM / SIGHUP with ``status``: from here a repeat
     (Ctrl-C pressed again, a second ``kill``) ends the process at once *with that status*
@@ -910,9 +926,7 @@ def _ending_on_a_signal(status: int) -> None:
         return
 
     def again(signum: int, frame: object) -> None:
-        for stream in (sys.stdout, sys.stderr):
-            with contextlib.suppress(Exception):  # a closed or broken stream: exit anyway
-                stream.flush()
+        _startup._flush_stdio()  # a closed or broken stream: exit anyway
         os._exit(status)
 
     for sig in _END_SIGNALS:
