@@ -220,10 +220,12 @@ def test_a_broken_link_in_the_out_path_is_refused(data: Path, cli, tmp_path: Pat
 
 
 #: ``gentlegrasp train ARGV`` in a fresh interpreter that sends itself ``SIG`` from ``WHERE``:
-#: the dataset's file check (setup, before torch) or step 1's first loss check (training);
-#: with IGNORE_SIG set in the environment, SIG is ignored first (as nohup does with SIGHUP)
+#: the dataset's file check (setup, before torch), step 1's first loss check (training; with
+#: AT_CALL=N in the environment the Nth loss check) or the progress bar's stop (bar); with
+#: IGNORE_SIG set in the environment, SIG is ignored first (as nohup does with SIGHUP)
 _SIGNAL_ITSELF = """
 import os, signal, sys
+import rich.progress
 import gentlegrasp_pix2pix._data as d
 import gentlegrasp_pix2pix._train as t
 from gentlegrasp.cli import main
@@ -231,12 +233,14 @@ from gentlegrasp.cli import main
 sig, where = getattr(signal, sys.argv[1]), sys.argv[2]
 if os.environ.get("IGNORE_SIG"):  # as nohup / `trap '' HUP` leave it
     signal.signal(sig, signal.SIG_IGN)
-cls, name = (d.StiffnessDataset, "check_files") if where == "setup" else (t, "_check_losses")
-orig, sent = getattr(cls, name), []
+hooked = {"setup": (d.StiffnessDataset, "check_files"), "bar": (rich.progress.Progress, "stop")}
+cls, name = hooked.get(where, (t, "_check_losses"))
+orig, calls, at = getattr(cls, name), [], int(os.environ.get("AT_CALL", "1"))
 
 def hook(*a, **k):
-    if not sent:
-        sent.append(os.kill(os.getpid(), sig))
+    calls.append(1)
+    if len(calls) == at:
+        os.kill(os.getpid(), sig)
     return orig(*a, **k)
 
 setattr(cls, name, hook)
@@ -299,6 +303,70 @@ def test_an_ignored_signal_leaves_train_running(data: Path, tmp_path: Path, sig:
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGHUP"])
+def test_a_signal_in_the_last_step_still_ends_with_130(
+    data: Path, tmp_path: Path, sig: str
+) -> None:
+    """Was (review 30 D10): a Ctrl-C / SIGHUP in the last step was taken ("interrupt:
+    finishing this step and saving a checkpoint"), and then the run finished as if none had
+    come: `done: ...`, exit 0. Now the step and its epoch's saves finish, the run is complete,
+    and the command says so and exits 130 as for an interrupt elsewhere (docs/pix2stiffness.md)."""
+    import json
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    run = tmp_path / "run"
+    argv = ["train", "--data", str(data), "--out", str(run), "--epochs", "2", *TINY]
+    proc = subprocess.run(  # 2 epochs of 2 steps; loss check 7 of 8: step 4's (D's)
+        [sys.executable, "-c", _SIGNAL_ITSELF, sig, "training", *argv],
+        env=checkout_env(AT_CALL="7"), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 130, proc.stderr  # before: 0
+    assert "interrupted after the last step (4): the training is complete" in proc.stderr
+    assert "done:" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    state = json.loads((run / "checkpoints" / "last.json").read_text())["state"]
+    assert (state["step"], state["epoch"]) == (4, 2)
+    assert (run / "model.safetensors").is_file()
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+
+def test_sigterm_while_the_bar_stops_ends_its_line_first(data: Path, tmp_path: Path) -> None:
+    """Was (review 30 D9): SIGTERM as train's progress bar stopped (its line drawn on a
+    terminal, not yet ended) raised there, and `terminated` was glued to the bar: `... 4/4
+    0:00:00 eta 0:00:00 L1 53.8terminated`. Now the bar stops first, then the signal ends the
+    command: `terminated` on a line of its own, 143 (the run is complete)."""
+    import pty
+    import re
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    run = tmp_path / "run"
+    opts = [o for o in TINY if o != "--no-progress"]
+    argv = ["train", "--data", str(data), "--out", str(run), "--epochs", "2", *opts]
+    master, slave = pty.openpty()  # stderr a terminal: the bar is drawn as a user sees it
+    with subprocess.Popen(
+        [sys.executable, "-c", _SIGNAL_ITSELF, "SIGTERM", "bar", *argv],
+        env=checkout_env(COLUMNS="100"), stdout=subprocess.DEVNULL, stderr=slave,
+    ) as proc:  # fmt: skip
+        os.close(slave)
+        chunks = []
+        with contextlib.suppress(OSError):  # EIO once the command has ended
+            while chunk := os.read(master, 65536):
+                chunks.append(chunk)
+        os.close(master)
+        proc.wait(timeout=300)
+    text = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", b"".join(chunks).decode(errors="replace"))
+    lines = [ln.strip() for ln in re.split(r"[\r\n]+", text) if ln.strip()]
+    assert proc.returncode == 143, text
+    assert lines[-1] == "terminated", lines[-3:]  # before: '... L1 76.3terminated'
+    assert any("4/4" in ln for ln in lines), lines  # the bar's last frame, whole
+    assert (run / "model.safetensors").is_file()
+
+
 @pytest.fixture
 def fake_train(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
     """``_train.train`` replaced by a recorder (no process group, no training)."""
@@ -308,7 +376,7 @@ def fake_train(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
 
     def train(data: Path, out: Path, cfg: object, **kw: object) -> SimpleNamespace:
         calls.append(Path(out))
-        return SimpleNamespace(interrupted=False)
+        return SimpleNamespace(interrupted=False, stop_requested=False)
 
     monkeypatch.setattr(t, "train", train)
     return calls

@@ -651,7 +651,7 @@ def train_cmd(
             amp=amp,
             channels_last=channels_last,
         )
-    if result.interrupted:
+    if result.interrupted or result.stop_requested:  # also a request in the last step
         raise SystemExit(130)
 
 

@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from gentlegrasp.errors import UserError
-from gentlegrasp.io import _END_SIGNALS
+from gentlegrasp.io import _END_SIGNALS, _signals_deferred
 
 from ._checkpoint import (
     check_finite_tensors,
@@ -119,6 +119,9 @@ class TrainResult:
     model_path: Path
     state_path: Path
     last_losses: dict[str, float] = field(default_factory=dict)
+    #: a stop was requested (Ctrl-C, SIGTERM, SIGHUP), also one in the last step, after which
+    #: the run is complete (``interrupted`` False) and the command still exits 130
+    stop_requested: bool = False
 
 
 def resolve_device(device: str) -> torch.device:
@@ -275,7 +278,8 @@ def train(
 
     Returns:
         :class:`TrainResult`. Ctrl-C / SIGTERM / SIGHUP finish the current step, save a checkpoint
-        and return with ``interrupted=True``.
+        and return with ``interrupted=True`` (``stop_requested`` too; in the last step, where the
+        run is then complete, ``stop_requested`` alone).
 
     Raises:
         NonFiniteLossError: a loss became NaN/inf; the update was not applied and the last
@@ -630,7 +634,6 @@ def _train(
             transient=False,
             expand=False,
         )
-        prog.start()
         task = prog.add_task(
             f"ep {epoch + 1}/{config.total_epochs}", total=total_steps, completed=step, loss=""
         )
@@ -673,8 +676,11 @@ def _train(
 
     halt = False  # the stop request, the same on every rank
     failed: BaseException | None = None
+    stop = _StopFlag(console)
     try:
-        with _StopFlag(console) as stop:
+        if prog is not None:  # inside the try: a signal from here on ends the bar's line
+            prog.start()
+        with stop:
             while epoch < config.total_epochs:
                 lr = config.lr * lr_factor(epoch, config.n_epochs, config.n_epochs_decay)
                 for opt in (opt_G, opt_D):
@@ -835,7 +841,10 @@ def _train(
         failed = e
     finally:
         if prog is not None:
-            prog.stop()
+            # a signal while the bar stops (it joins its refresh thread) waits until the bar's
+            # line is ended: `terminated` was glued to it (review 30 D9: `... L1 53.8terminated`)
+            with _signals_deferred():
+                prog.stop()
         log_file.close()
         if tb is not None:
             tb.close()
@@ -874,12 +883,20 @@ def _train(
         model_path=model_path,
         state_path=state_path,
         last_losses=last,
+        # a request in the last step (or while its epoch was saved) stops nothing: the run is
+        # complete, but it is reported, exit 130 (review 30 D10: `done: ...`, exit 0)
+        stop_requested=halt or stop.requested,
     )
     if console is not None:
         if interrupted:
             console.print(
                 f"[yellow]interrupted[/] after step {step}; checkpoint {state_path}. "
                 "Continue with the same command plus --resume."
+            )
+        elif result.stop_requested:
+            console.print(
+                f"[yellow]interrupted[/] after the last step ({step}): the training is "
+                f"complete, {result.seconds:.1f} s; generator weights {model_path}"
             )
         else:
             console.print(
