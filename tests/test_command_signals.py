@@ -4,8 +4,9 @@ console script, argv[0] ``.../gentlegrasp``): one line ``interrupted`` / ``termi
 
 The signal is sent by the command to itself at a chosen point, through a ``sitecustomize``
 that wraps a function when its module is imported (``GG_AT=module:attr``; ``GG_WHEN``:
-``before`` the call, ``after`` it returns, at ``atexit`` after it returned, or ``import``: while
-the module is imported, or ``teardown``: from a ``__del__`` in the interpreter's teardown)."""
+``before`` the call, ``in_del``: from a ``__del__`` run before the call, ``after`` it returns,
+at ``atexit`` after it returned, or ``import``: while the module is imported, or ``teardown``:
+from a ``__del__`` in the interpreter's teardown)."""
 
 from __future__ import annotations
 
@@ -33,10 +34,18 @@ def _send(kill=os.kill, getpid=os.getpid, sig=_SIG, sleep=time.sleep):
     sleep(3)  # the handler runs here, in the main thread
 
 
+class _SendsWhenDeleted:
+    def __del__(self, kill=os.kill, getpid=os.getpid, sig=_SIG, sleep=time.sleep):
+        kill(getpid(), sig)
+        sleep(0.3)  # the handler runs here, inside __del__
+
+
 def _wrapped(f):
     def call(*a, **k):
         if _WHEN == "before":
             _send()
+        elif _WHEN == "in_del":
+            _SendsWhenDeleted()  # deleted at once: its __del__ runs here
         result = f(*a, **k)
         if _WHEN == "after":
             _send()
@@ -147,6 +156,18 @@ def test_sigterm_or_sighup_before_the_output_folder_is_its_line(
     proc = _command(tmp_path, argv, sig, BUILD, "before")
     _ended_by(proc, sig)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bin", "site"]  # no OUT, no .tmp
+
+
+def test_sigterm_inside_a_finalizer_still_ends_the_command(tmp_path: Path) -> None:
+    """Was (found while fixing review 30 D1): SIGTERM while the main thread ran a ``__del__``
+    (pybullet's ``BulletClient.__del__`` at the end of `run`: 3 of 4 tries) raised
+    `Terminated` there, which Python prints as "Exception ignored in ..." with a traceback and
+    drops: the command went on and exited 0. Now the signal is sent again until it lands
+    outside the finalizer, and the command ends with its line, 143; nothing is written."""
+    proc = _command(tmp_path, RUN, "SIGTERM", BUILD, "in_del")
+    _ended_by(proc, "SIGTERM")
+    assert "Exception ignored" not in proc.stderr, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bin", "site"]
 
 
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP", "SIGINT"])

@@ -142,8 +142,24 @@ _END_SIGNALS = tuple(
 )
 
 
-def _raise_terminated(signum: int, _frame: Any) -> None:
+def _raise_terminated(signum: int, frame: Any) -> None:
+    """Raise :class:`Terminated`, or, where the main thread runs a ``__del__`` (whose
+    exceptions Python prints as "Exception ignored in ..." and drops), send the signal again
+    20 ms later, until it lands outside: at the end of `run`, pybullet's ``BulletClient.__del__``
+    took it in 3 of 4 tries, with that traceback and exit 0 (review 30 D1's fix)."""
+    if _in_a_finalizer(frame):
+        # not a daemon: the exit waits the 20 ms for it (then `_startup`'s handler takes it)
+        threading.Timer(0.02, os.kill, (os.getpid(), signum)).start()
+        return
     raise Terminated(signum)
+
+
+def _in_a_finalizer(frame: Any) -> bool:
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _ends_the_command(handler: Any) -> bool:
