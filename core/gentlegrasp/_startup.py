@@ -164,7 +164,8 @@ def _quiet_pool_exit_race(unraisable: object) -> None:
 def _last_at_exit() -> None:
     """After every other ``atexit`` function, when the command ends on a signal, or with its
     result complete (:func:`exiting`): stdout / stderr flushed, then ``os._exit`` with the
-    command's status, skipping the interpreter's finalization. That finalization (module teardown and ``__del__`` methods: 0.1 s and more
+    command's status, skipping the interpreter's finalization. That finalization (module
+    teardown and ``__del__`` methods: 0.1 s and more
     with the simulators and torch loaded, and a simulator's GL teardown can hang) puts the
     default disposition back for every signal with a Python handler, so a repeat there ended
     the process by the signal (status -15 / -2 to a Python caller) instead of the line's 143 /
@@ -174,8 +175,8 @@ def _last_at_exit() -> None:
     registered before gentlegrasp was imported (a sitecustomize's, coverage's) do not run on
     such an exit. After a complete result the same holds (a first signal until here gives its
     line and 130 / 143 / 129, :func:`exiting`; in the teardown it died by the signal), and
-    neither are what the teardown would have finalized (``__del__`` of objects a plugin
-    leaves to it; the commands close their files and workers before)."""
+    what the teardown would have finalized is not (``__del__`` of objects a plugin leaves to
+    it; the commands close their files and stop their workers before)."""
     status = _ending if _ending is not None else _exit_status
     if status is None:
         return
