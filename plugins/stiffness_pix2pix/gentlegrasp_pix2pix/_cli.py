@@ -657,7 +657,7 @@ def train_cmd(
             if err is None:
                 raise
             raise err from None
-    if result.interrupted:
+    if result.interrupted or result.stop_requested:  # also a request in the last step
         raise SystemExit(130)
 
 
