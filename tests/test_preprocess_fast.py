@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 
 from gentlegrasp.preprocess import (
+    _median,
     contrast_emphasis,
     fit_support_plane,
     height_emphasis,
+    kth_smallest,
     percentile,
     support_depth,
 )
@@ -50,6 +52,47 @@ def test_percentile_edges_fall_back_to_numpy():
     big = rng.random(10000).astype(np.float32)
     for x, q in ((small, 95.0), (big, 0.0), (big, 100.0)):
         assert percentile(x, q) == np.percentile(x, q)
+
+
+def test_kth_smallest_is_numpys_partition():
+    rng = np.random.default_rng(5)
+    cases = []
+    for x in _arrays(rng):
+        n = x.size
+        for k in (n // 100, n // 2, n - 1 - n // 100, int(rng.integers(n // 100, n - n // 100))):
+            cases.append((x, k))
+        holed = x.copy()  # NaN ranks last, as in np.partition: the ranks below it are the numbers'
+        holed[rng.random(n) < 0.01] = np.nan
+        numbers = int(np.count_nonzero(~np.isnan(holed)))
+        cases += [(holed, numbers - 1 - n // 100), (holed, n // 3)]
+    with mock.patch.object(np, "partition", wraps=np.partition) as fallback:
+        got = [kth_smallest(x, k) for x, k in cases]
+    assert fallback.call_count == 0  # every case took the band path
+    for (x, k), g in zip(cases, got, strict=True):
+        w = np.partition(x, k)[k]
+        assert g == w and np.asarray(g).dtype == np.asarray(w).dtype, (x.size, x.dtype, k)
+    # the ends of the ranks and small arrays (np.partition's answer by the fallback)
+    x = rng.random(20000).astype(np.float32)
+    for y, k in ((x, 0), (x, 1), (x, 19998), (x, 19999), (x[:100], 37)):
+        assert kth_smallest(y, k) == np.partition(y, k)[k]
+
+
+def test_median_is_numpys_bit_for_bit():
+    rng = np.random.default_rng(6)
+    for n in (1, 2, 3, 10, 999, 1000, 4096, 4097):
+        signed_zeros = np.where(rng.random(n) < 0.5, -0.0, 0.0)  # np.mean makes -0.0 0.0
+        for x in (
+            rng.normal(size=n),
+            np.round(rng.normal(size=n), 1),
+            -rng.exponential(size=n),
+            signed_zeros,
+        ):
+            w = np.median(x)
+            g = _median(x)
+            assert np.float64(g).tobytes() == np.float64(w).tobytes(), (n, g, w)
+    with_nan = rng.normal(size=50)
+    with_nan[7] = np.nan
+    assert np.isnan(_median(with_nan))
 
 
 def _scene(H: int, W: int, seed: int) -> np.ndarray:

@@ -4,6 +4,7 @@ emphasis, so noisy real (or SR305-simulated) depth looks like the clean training
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -15,6 +16,7 @@ __all__ = [
     "fit_support_plane",
     "height_emphasis",
     "inpaint_depth",
+    "kth_smallest",
     "percentile",
     "preprocess_depth",
     "support_depth",
@@ -180,14 +182,45 @@ def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations:
     _jacobi(out.reshape(-1), ys * out.shape[1] + xs, idx, wts, iterations)
 
 
+def _order_stats(x: np.ndarray, k: int, count: int) -> np.ndarray | None:
+    """The ``count`` (1 or 2) consecutive order statistics of rank ``k``, ``k + 1`` ... of the
+    1-D float array ``x`` (0 = smallest; NaN, which no comparison selects, ranks last), as
+    :func:`np.partition` would place them, without partitioning the whole array; None when the
+    strided sample misses the rank (the caller falls back to :func:`np.partition`).
+
+    A strided sample of ``x`` brackets the rank, one comparison pass counts the values below
+    the band and only the band (a few percent of ``x``) is partitioned: an order statistic is a
+    value of ``x``, so the result is exact, not an estimate."""
+    n = int(x.size)
+    sample = np.sort(x[:: n // 2048])
+    m = sample.size
+    mv = m - int(np.count_nonzero(np.isnan(sample))) if np.isnan(sample[-1]) else m
+    if mv == 0:
+        return None
+    p = k / (n - 1)
+    pos = p * (m - 1)
+    margin = 6.0 * math.sqrt(m * p * (1.0 - p)) + 2.0  # about 6 sigma of a sampled rank
+    # band edges from the sample's numbers (its NaN, sorted last, bound nothing)
+    lo = sample[min(max(int(pos - margin), 0), mv - 1)]
+    hi = sample[min(int(pos + margin) + 1, mv - 1)]
+    below = int(np.count_nonzero(x < lo))
+    band = x[(x >= lo) & (x <= hi)]
+    if not below <= k <= below + band.size - count:
+        return None
+    i = k - below
+    kth = [i, i + 1] if count == 2 else i
+    band.partition(kth)
+    return band[i : i + count]
+
+
 def percentile(x: np.ndarray, q: float) -> float:
     """``np.percentile(x, q)`` (its default, linear interpolation) of a 1-D array of finite
     floats, bit for bit, without partitioning the whole array.
 
     NumPy's answer depends only on ``x.size``, ``q`` and the two order statistics around rank
-    ``(n - 1) q / 100``. Those are found exactly in a band of values around them: a strided
-    sample of ``x`` brackets the rank, one comparison pass counts the values below the band and
-    only the band (a few percent of ``x``) is partitioned. NumPy then interpolates between the
+    ``(n - 1) q / 100``. Those are found exactly by :func:`_order_stats` (a strided sample of
+    ``x`` brackets the rank, one comparison pass counts the values below the band and only the
+    band, a few percent of ``x``, is partitioned). NumPy then interpolates between the
     two values exactly as it would have (``np.quantile`` of the pair at the same weight), so
     the result is the same float. Falls back to ``np.percentile`` for small arrays, ``q`` at 0
     or 100, or a sample that misses the rank (never wrong, only slower).
@@ -204,21 +237,42 @@ def percentile(x: np.ndarray, q: float) -> float:
     k = math.floor(vi)
     if x.ndim != 1 or n < 8192 or not 0 <= k < n - 1:
         return np.percentile(x, q)
-    sample = np.sort(x[:: n // 2048])
-    m = sample.size
-    p = k / (n - 1)
-    pos = p * (m - 1)
-    margin = 6.0 * math.sqrt(m * p * (1.0 - p)) + 2.0  # about 6 sigma of a sampled rank
-    lo = sample[max(int(pos - margin), 0)]
-    hi = sample[min(int(pos + margin) + 1, m - 1)]
-    below = int(np.count_nonzero(x < lo))
-    band = x[(x >= lo) & (x <= hi)]
-    if not below <= k < below + band.size - 1:
+    two = _order_stats(x, k, 2)
+    if two is None:
         return np.percentile(x, q)
-    i = k - below
-    band.partition([i, i + 1])
-    pair = np.array([band[i], band[i + 1]], dtype=x.dtype)
+    pair = np.array(two, dtype=x.dtype)
     return np.quantile(pair, vi - k)
+
+
+def kth_smallest(x: np.ndarray, k: int) -> Any:
+    """``np.partition(x, k)[k]`` (the value of rank ``k``, 0 = smallest) of a 1-D float array
+    without infinities, the same value, without partitioning the whole array
+    (:func:`_order_stats`; ``np.partition`` for small arrays, ``k`` at either end or a sample
+    that misses it). NaN ranks after every number, as in ``np.partition``: for ``k`` below the
+    count of numbers the result is the number of rank ``k``, as without the NaN."""
+    n = int(x.size)
+    if x.ndim == 1 and n >= 8192 and 0 < k < n - 1:
+        one = _order_stats(x, k, 1)
+        if one is not None:
+            return one[0]
+    return np.partition(x, k)[k]
+
+
+def _median(x: np.ndarray) -> float:
+    """``float(np.median(x))`` of a 1-D float64 array, bit for bit, with less overhead: the
+    same partition as NumPy's (the middle rank(s) and the last, whose NaN makes the median
+    NaN), then the middle value or the mean of the two, ``(0 + a + b) / 2`` as ``np.mean``
+    computes it. Other arrays go to ``np.median``."""
+    n = int(x.size)
+    if x.ndim != 1 or x.dtype != np.float64 or n == 0:
+        return float(np.median(x))
+    m = n // 2
+    part = np.partition(x, [m, -1] if n % 2 else [m - 1, m, -1])
+    if np.isnan(part[-1]):
+        return float(part[-1])
+    if n % 2:  # np.mean's sum starts from 0.0 (so -0.0 comes out as 0.0)
+        return float(0.0 + part[m])
+    return float((0.0 + part[m - 1] + part[m]) / 2.0)
 
 
 def contrast_emphasis(
@@ -291,8 +345,8 @@ def fit_support_plane(
         return np.array([0.0, 0.0, 1.0 / max(med, 1e-6)])
     A = np.stack([uu[ok], vv[ok], np.ones(z.size)], axis=1).astype(np.float64)
     w = 1.0 / z
-    sel = z >= np.percentile(z, far_pct)
-    coef = np.array([0.0, 0.0, float(np.median(w[sel]))])
+    sel = z >= percentile(z, far_pct)
+    coef = np.array([0.0, 0.0, _median(w[sel])])
     for _ in range(iterations + 1):
         if sel.sum() < 3:
             break
@@ -300,7 +354,8 @@ def fit_support_plane(
         wp = A @ coef
         zp = np.where(wp > 1e-9, 1.0 / np.maximum(wp, 1e-9), np.inf)
         r = z - zp  # > 0 behind the plane, < 0 in front of it (items)
-        mad = float(np.median(np.abs(r[sel] - np.median(r[sel])))) * 1.4826
+        rs = r[sel]
+        mad = _median(np.abs(rs - _median(rs))) * 1.4826
         new = np.abs(r) < max(tol_m, 3.0 * mad)
         if new.sum() < 3 or np.array_equal(new, sel):
             break

@@ -8,6 +8,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gentlegrasp.preprocess import kth_smallest
+
 __all__ = [
     "auto_tip_depth",
     "check_depth",
@@ -90,11 +92,16 @@ def support_depth(depth: np.ndarray, percentile: float = 99.0) -> float:
 
     Assumes a roughly top-down camera, for which the support is the farthest large surface.
     """
-    finite = depth[np.isfinite(depth)].ravel()
-    if finite.size == 0:
+    n = int(np.count_nonzero(np.isfinite(depth)))
+    if n == 0:
         raise ValueError("depth: no valid pixel (all NaN)")
-    idx = min(finite.size - 1, max(0, int(math.ceil(percentile / 100.0 * finite.size)) - 1))
-    return float(np.partition(finite, idx)[idx])
+    idx = min(n - 1, max(0, int(math.ceil(percentile / 100.0 * n)) - 1))
+    # the finite value of rank idx: NaN ranks after every number (np.partition's order), so
+    # without an infinity it is the value of rank idx of the whole depth, as it is (no copy of
+    # the finite pixels; kth_smallest does not write)
+    whole = n == depth.size or not np.isinf(depth).any()
+    values = depth.ravel() if whole else depth[np.isfinite(depth)]
+    return float(kth_smallest(values, idx))
 
 
 def _top_depth(depth: np.ndarray, mask: np.ndarray | None) -> float | None:
