@@ -605,7 +605,11 @@ def read_depth(
                     "drop --height-scale"
                 )
             depth, desc = _to_metres(img, path, what, depth_scale, "16-bit PNG:")
-            if (depth[img > 0] <= 0).any() or np.isnan(depth[img > 0]).any():
+            # a non-zero value that came out non-positive or NaN: _to_metres made every such
+            # pixel NaN, so a NaN where the file is not 0 (one pass, no copies)
+            bad = np.isnan(depth)
+            bad &= img > 0
+            if bad.any():
                 raise UserError(
                     f"--depth-scale {depth_scale}: depth {int(img.max())} x {depth_scale} m is "
                     "out of float32 range; expected metres per unit, e.g. 0.001"

@@ -147,11 +147,15 @@ class Frame:
         H, W = self.intrinsics.height, self.intrinsics.width
         check_array("Frame.rgb", self.rgb, shape=(H, W, 3), dtype=np.uint8)
         check_array("Frame.depth", self.depth, shape=(H, W), dtype=np.float32)
-        if np.isinf(self.depth).any():
+        # the smallest and largest non-NaN depth (NaN when all are NaN), two passes without a
+        # copy of the finite pixels; an infinite pixel makes one of them infinite
+        d = self.depth
+        lo = np.fmin.reduce(d, axis=None) if d.size else np.float32(np.nan)
+        hi = np.fmax.reduce(d, axis=None) if d.size else np.float32(np.nan)
+        if np.isinf(lo) or np.isinf(hi):
             raise ValueError("Frame.depth: contains inf; mark missing pixels with NaN")
-        finite = self.depth[np.isfinite(self.depth)]
-        if finite.size and finite.min() < 0:
-            raise ValueError(f"Frame.depth: depth must be >= 0 m, got minimum {finite.min():.4g}")
+        if lo < 0:
+            raise ValueError(f"Frame.depth: depth must be >= 0 m, got minimum {lo:.4g}")
         check_pose("Frame.T_world_cam", self.T_world_cam)
         if self.segmentation is not None:
             check_array("Frame.segmentation", self.segmentation, shape=(H, W), dtype=np.int32)
@@ -194,10 +198,15 @@ class StiffnessMap:
     source: str = ""
 
     def __post_init__(self) -> None:
-        check_array("StiffnessMap.values", self.values, shape=(None, None), dtype=np.float32)
-        if not np.all(np.isfinite(self.values)):
-            raise ValueError("StiffnessMap.values: contains NaN or inf")
-        check_range("StiffnessMap.values", self.values, 0.0, 1.0)
+        v = check_array("StiffnessMap.values", self.values, shape=(None, None), dtype=np.float32)
+        if v.size:  # min / max propagate NaN and show an inf: two passes, no temporaries
+            lo, hi = v.min(), v.max()
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                raise ValueError("StiffnessMap.values: contains NaN or inf")
+            if lo < 0.0 or hi > 1.0:
+                raise ValueError(
+                    f"StiffnessMap.values: values must lie in [0.0, 1.0], got [{lo:.4g}, {hi:.4g}]"
+                )
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -676,5 +676,13 @@ class StiffnessFGEScorer(FGEScorer):
         out = []
         for pool_rank, c in zip(kept, cands, strict=True):
             info = {**c.info, "pool_score": c.score, "pool_rank": pool_rank}
-            out.append(dataclasses.replace(c, score=float(means[pool_rank]), info=info))
+            score = float(means[pool_rank])
+            if not math.isfinite(score):  # the constructor's error (never: S is finite)
+                out.append(dataclasses.replace(c, score=score, info=info))
+                continue
+            # c with its score and info replaced: every other field is the one c's checks
+            # passed (no pose checked again), and score is the only one they look at
+            r = object.__new__(GraspCandidate)
+            r.__dict__.update(c.__dict__, score=score, info=info)
+            out.append(r)
         return out

@@ -367,6 +367,7 @@ class Pix2StiffnessEstimator:
         y = self.predict(x)
         maps = []
         for f, yi in zip(frames, y, strict=True):
-            v = np.clip(resize_plane(yi, f.shape), 0.0, 1.0).astype(np.float32)
+            # clip's own float32 array (no second copy)
+            v = np.clip(resize_plane(yi, f.shape), 0.0, 1.0).astype(np.float32, copy=False)
             maps.append(StiffnessMap(v, source="pix2stiffness"))
         return maps
