@@ -516,8 +516,8 @@ def _to_metres(
             depth = raw.astype(np.float32)
         kind = f"{source} float metres, NaN / inf / <= 0 = missing"
     elif raw.dtype.kind in "ui":
-        with np.errstate(over="ignore", invalid="ignore"):
-            depth = (raw.astype(np.float64) * depth_scale).astype(np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):  # the float64 product, in float32
+            depth = np.multiply(raw, depth_scale, dtype=np.float64).astype(np.float32)
         if not np.isfinite(depth).all():
             raise UserError(
                 f"--depth-scale {depth_scale}: depth {raw.max()} x {depth_scale} m is out of "
@@ -526,8 +526,8 @@ def _to_metres(
         kind = f"{source} {raw.dtype.itemsize * 8}-bit depth x {depth_scale} m, 0 = missing"
     else:
         raise UserError(f"{_label(what, path)}: unsupported dtype {raw.dtype}")
-    with np.errstate(invalid="ignore"):
-        missing = ~np.isfinite(depth) | (depth <= 0)
+    with np.errstate(invalid="ignore"):  # (integer depth is finite here)
+        missing = depth <= 0 if raw.dtype.kind in "ui" else ~np.isfinite(depth) | (depth <= 0)
     if missing.all():
         raise UserError(f"{_label(what, path)}: {_no_valid_pixel(raw, depth, depth_scale)}")
     depth[missing] = np.nan

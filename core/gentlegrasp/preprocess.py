@@ -135,15 +135,16 @@ def _neighbours(shape: tuple[int, int], ys: np.ndarray, xs: np.ndarray):
     """(8, n) flat indices of the 8 neighbours of pixels ``(ys, xs)`` (border pixels repeat)
     and the (8,) float32 kernel weights of Oliveira's filter for them."""
     H, W = shape
+    # the three clipped rows (as flat offsets) and columns, each computed once
+    rows = [np.minimum(np.maximum(ys + dy, 0), H - 1) * W for dy in (-1, 0, 1)]
+    cols = [np.minimum(np.maximum(xs + dx, 0), W - 1) for dx in (-1, 0, 1)]
     nbrs, weights = [], []
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
             w = _KERNEL[dy + 1, dx + 1]
             if w == 0:
                 continue
-            yy = np.clip(ys + dy, 0, H - 1)
-            xx = np.clip(xs + dx, 0, W - 1)
-            nbrs.append(yy * W + xx)
+            nbrs.append(rows[dy + 1] + cols[dx + 1])
             weights.append(w)
     return np.stack(nbrs), np.asarray(weights, dtype=np.float32)
 
