@@ -1336,6 +1336,29 @@ def _in_parallel(workers: _Workers | None, fn, items) -> list:
     return [first] + [f.result() for f in futures]
 
 
+def _ranking(score, level, ang, li, lj) -> np.ndarray:
+    """``np.lexsort((lj, li, ang, level, -score))``, the documented ranking (score first, then
+    lower level, orientation, lattice row, column, then the candidates' order), with fewer
+    sorts: one stable sort by score when no two scores are equal (the other keys then never
+    decide), else one stable sort of the other keys packed into one integer under the score
+    (the same order, when they fit in 62 bits; the five-key sort otherwise)."""
+    order = np.argsort(-score, kind="stable")
+    ranked = score[order]
+    if not (ranked[1:] == ranked[:-1]).any() and not (ranked.size and np.isnan(ranked[-1])):
+        return order
+    if score.size:
+        parts = []
+        for v in (level, ang, li, lj):
+            lo = int(v.min())
+            parts.append((v - lo, int(v.max()) - lo + 1))
+        if math.prod(n for _, n in parts) < 1 << 62:
+            key = parts[0][0]
+            for v, n in parts[1:]:
+                key = key * n + v
+            return np.lexsort((key, -score))
+    return np.lexsort((lj, li, ang, level, -score))
+
+
 def _greedy_nms(
     pool: _Pool, angles, top_k: int, r_px: float, floor: float = -math.inf
 ) -> list[Peak]:
@@ -1350,7 +1373,7 @@ def _greedy_nms(
     score, level, ang = a["score"][keep], a["level"][keep], a["angle"][keep]
     li, lj, y, x = a["li"][keep], a["lj"][keep], a["y"][keep], a["x"][keep]
     H, W = pool.shape
-    order = np.lexsort((lj, li, ang, level, -score))  # the documented ranking
+    order = _ranking(score, level, ang, li, lj)
     sy, sx = y[order], x[order]
     alive = np.ones(order.size, bool)
     r2 = r_px * r_px
