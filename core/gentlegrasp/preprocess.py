@@ -253,10 +253,29 @@ def kth_smallest(x: np.ndarray, k: int) -> Any:
     count of numbers the result is the number of rank ``k``, as without the NaN."""
     n = int(x.size)
     if x.ndim == 1 and n >= 8192 and 0 < k < n - 1:
+        tied = _tied_rank(x, k)
+        if tied is not None:
+            return tied
         one = _order_stats(x, k, 1)
-        if one is not None:
+        if one is not None and one[0] != 0:  # (which zero, -0.0 or 0.0: np.partition's)
             return one[0]
     return np.partition(x, k)[k]
+
+
+def _tied_rank(x: np.ndarray, k: int) -> Any:
+    """The value of rank ``k`` of ``x`` when the strided sample shows it among equal values
+    (quantised depth: millimetres) and two counts prove it: ``#(x < c) <= k < #(x <= c)`` for
+    the sampled value ``c`` at that rank; None otherwise (and for ``c`` = 0, whose sign
+    np.partition picks)."""
+    n = int(x.size)
+    sample = np.sort(x[:: n // 2048])
+    i = min(round(k / (n - 1) * (sample.size - 1)), sample.size - 2)
+    c = sample[i]
+    if not (c == sample[i + 1] or (i > 0 and c == sample[i - 1])) or c == 0 or np.isnan(c):
+        return None
+    if int(np.count_nonzero(x < c)) <= k < int(np.count_nonzero(x <= c)):
+        return c
+    return None
 
 
 def _median(x: np.ndarray) -> float:
