@@ -183,7 +183,9 @@ def _diffuse_sparse(out: np.ndarray, ys: np.ndarray, xs: np.ndarray, iterations:
     _jacobi(out.reshape(-1), ys * out.shape[1] + xs, idx, wts, iterations)
 
 
-def _order_stats(x: np.ndarray, k: int, count: int) -> np.ndarray | None:
+def _order_stats(
+    x: np.ndarray, k: int, count: int, sample: np.ndarray | None = None
+) -> np.ndarray | None:
     """The ``count`` (1 or 2) consecutive order statistics of rank ``k``, ``k + 1`` ... of the
     1-D float array ``x`` (0 = smallest; NaN, which no comparison selects, ranks last), as
     :func:`np.partition` would place them, without partitioning the whole array; None when the
@@ -193,7 +195,8 @@ def _order_stats(x: np.ndarray, k: int, count: int) -> np.ndarray | None:
     the band and only the band (a few percent of ``x``) is partitioned: an order statistic is a
     value of ``x``, so the result is exact, not an estimate."""
     n = int(x.size)
-    sample = np.sort(x[:: n // 2048])
+    if sample is None:  # (the caller's, when it has sorted the same strided sample)
+        sample = np.sort(x[:: n // 2048])
     m = sample.size
     mv = m - int(np.count_nonzero(np.isnan(sample))) if np.isnan(sample[-1]) else m
     if mv == 0:
@@ -253,22 +256,22 @@ def kth_smallest(x: np.ndarray, k: int) -> Any:
     count of numbers the result is the number of rank ``k``, as without the NaN."""
     n = int(x.size)
     if x.ndim == 1 and n >= 8192 and 0 < k < n - 1:
-        tied = _tied_rank(x, k)
+        sample = np.sort(x[:: n // 2048])
+        tied = _tied_rank(x, k, sample)
         if tied is not None:
             return tied
-        one = _order_stats(x, k, 1)
+        one = _order_stats(x, k, 1, sample)
         if one is not None and one[0] != 0:  # (which zero, -0.0 or 0.0: np.partition's)
             return one[0]
     return np.partition(x, k)[k]
 
 
-def _tied_rank(x: np.ndarray, k: int) -> Any:
+def _tied_rank(x: np.ndarray, k: int, sample: np.ndarray) -> Any:
     """The value of rank ``k`` of ``x`` when the strided sample shows it among equal values
     (quantised depth: millimetres) and two counts prove it: ``#(x < c) <= k < #(x <= c)`` for
     the sampled value ``c`` at that rank; None otherwise (and for ``c`` = 0, whose sign
-    np.partition picks)."""
+    np.partition picks); ``sample``: the sorted strided sample of :func:`_order_stats`."""
     n = int(x.size)
-    sample = np.sort(x[:: n // 2048])
     i = min(round(k / (n - 1) * (sample.size - 1)), sample.size - 2)
     c = sample[i]
     if not (c == sample[i + 1] or (i > 0 and c == sample[i - 1])) or c == 0 or np.isnan(c):
