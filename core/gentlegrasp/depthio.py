@@ -396,8 +396,8 @@ def _to_metres(
             depth = raw.astype(np.float32)
         kind = f"{source} float metres, NaN / inf / <= 0 = missing"
     elif raw.dtype.kind in "ui":
-        with np.errstate(over="ignore", invalid="ignore"):
-            depth = (raw.astype(np.float64) * depth_scale).astype(np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):  # the float64 product, in float32
+            depth = np.multiply(raw, depth_scale, dtype=np.float64).astype(np.float32)
         if not np.isfinite(depth).all():
             raise UserError(
                 f"--depth-scale {depth_scale}: depth {raw.max()} x {depth_scale} m is out of "
@@ -406,8 +406,8 @@ def _to_metres(
         kind = f"{source} {raw.dtype.itemsize * 8}-bit depth x {depth_scale} m, 0 = missing"
     else:
         raise UserError(f"{_label(what, path)}: unsupported dtype {raw.dtype}")
-    with np.errstate(invalid="ignore"):
-        missing = ~np.isfinite(depth) | (depth <= 0)
+    with np.errstate(invalid="ignore"):  # (integer depth is finite here)
+        missing = depth <= 0 if raw.dtype.kind in "ui" else ~np.isfinite(depth) | (depth <= 0)
     if missing.all():
         raise UserError(f"{_label(what, path)}: {_no_valid_pixel(raw, depth, depth_scale)}")
     depth[missing] = np.nan
@@ -485,7 +485,11 @@ def read_depth(
                     "drop --height-scale"
                 )
             depth, desc = _to_metres(img, path, what, depth_scale, "16-bit PNG:")
-            if (depth[img > 0] <= 0).any() or np.isnan(depth[img > 0]).any():
+            # a non-zero value that came out non-positive or NaN: _to_metres made every such
+            # pixel NaN, so a NaN where the file is not 0 (one pass, no copies)
+            bad = np.isnan(depth)
+            bad &= img > 0
+            if bad.any():
                 raise UserError(
                     f"--depth-scale {depth_scale}: depth {int(img.max())} x {depth_scale} m is "
                     "out of float32 range; expected metres per unit, e.g. 0.001"
