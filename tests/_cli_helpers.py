@@ -140,3 +140,38 @@ def reaped(p: subprocess.Popen) -> Any:
         if p.poll() is None:
             p.kill()
             p.communicate(timeout=10)
+
+
+def on_a_terminal(
+    argv: list[Any],
+    env: dict[str, str],
+    *,
+    stdout_too: bool = False,
+    cwd: Any = None,
+    timeout: float = 300,
+) -> tuple[int, str, str]:
+    """Runs ``argv`` with stderr (and with ``stdout_too`` stdout) on a pseudo-terminal, else
+    stdout a pipe: (status, stdout from the pipe or "", what the terminal showed). The terminal
+    is read on a thread, so that neither side blocks the other."""
+    import threading
+
+    leader, follower = os.openpty()
+    shown = bytearray()
+
+    def read() -> None:
+        try:
+            while chunk := os.read(leader, 65536):
+                shown.extend(chunk)
+        except OSError:  # EIO: the other end is closed
+            pass
+
+    out = follower if stdout_too else subprocess.PIPE
+    with subprocess.Popen(argv, stdout=out, stderr=follower, env=env, cwd=cwd) as p:
+        os.close(follower)
+        t = threading.Thread(target=read, daemon=True)
+        t.start()
+        stdout = "" if p.stdout is None else p.stdout.read().decode()
+        code = p.wait(timeout=timeout)
+        t.join(timeout=10)
+    os.close(leader)
+    return code, stdout, shown.decode(errors="replace")

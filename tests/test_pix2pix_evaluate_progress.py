@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from _cli_helpers import checkout_env
+from _cli_helpers import checkout_env, on_a_terminal
 from test_pix2pix_train import write_dataset
 
 
@@ -43,41 +43,18 @@ def test_no_empty_line_when_stdout_is_a_pipe(data, tmp_path):
 
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_the_bars_still_show_on_a_terminal(data, tmp_path):
-    leader, follower = os.openpty()
     env = checkout_env(TERM="xterm", COLUMNS="120")
-    argv = _argv(data, tmp_path / "o")
-    with subprocess.Popen(argv, stdout=follower, stderr=follower, env=env) as proc:
-        os.close(follower)
-        shown = b""
-        try:
-            while chunk := os.read(leader, 65536):
-                shown += chunk
-        except OSError:  # EIO: the terminal's other end is closed
-            pass
-        finally:
-            os.close(leader)
-        assert proc.wait(timeout=300) == 0
-    assert b"evaluate constant" in shown and b"evaluate low" in shown
+    code, _, shown = on_a_terminal(_argv(data, tmp_path / "o"), env, stdout_too=True)
+    assert code == 0, shown
+    assert "evaluate constant" in shown and "evaluate low" in shown
 
 
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_the_bars_go_to_stderr_and_stdout_keeps_the_table(data, tmp_path):
     """stderr a terminal, stdout a pipe: the bars on the terminal, none of them in the pipe."""
-    leader, follower = os.openpty()
     env = checkout_env(TERM="xterm", COLUMNS="120")
-    argv = _argv(data, tmp_path / "o")
-    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=follower, env=env) as proc:
-        os.close(follower)
-        shown = b""
-        try:
-            while chunk := os.read(leader, 65536):
-                shown += chunk
-        except OSError:  # EIO: the terminal's other end is closed
-            pass
-        finally:
-            os.close(leader)
-        stdout = proc.stdout.read().decode()
-        assert proc.wait(timeout=300) == 0
-    assert b"evaluate constant" in shown and b"evaluate low" in shown
+    code, stdout, shown = on_a_terminal(_argv(data, tmp_path / "o"), env)
+    assert code == 0, shown
+    assert "evaluate constant" in shown and "evaluate low" in shown
     assert "evaluate constant" not in stdout and "\x1b[" not in stdout, stdout
     assert stdout.startswith(f"stiffness on {data}") or f"stiffness on {data}" in stdout

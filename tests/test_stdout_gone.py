@@ -12,7 +12,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import pytest
@@ -98,26 +97,10 @@ def test_generate_in_a_pipe_writes_the_results_alone(tmp_path):
 def _on_a_terminal_stderr(argv: list[str], timeout: float = 300) -> tuple[int, str, str]:
     """Runs ``argv`` with stderr on a pseudo-terminal and stdout a pipe: (status, stdout,
     what the terminal showed)."""
-    leader, follower = os.openpty()
-    shown = bytearray()
-
-    def read() -> None:
-        try:
-            while chunk := os.read(leader, 65536):
-                shown.extend(chunk)
-        except OSError:  # EIO: the other end is closed
-            pass
+    from _cli_helpers import on_a_terminal
 
     env = _env(TERM="xterm", COLUMNS="120")
-    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=follower, env=env, cwd=ROOT) as p:
-        os.close(follower)
-        t = threading.Thread(target=read, daemon=True)
-        t.start()
-        stdout = p.stdout.read().decode()
-        code = p.wait(timeout=timeout)
-        t.join(timeout=10)
-    os.close(leader)
-    return code, stdout, shown.decode(errors="replace")
+    return on_a_terminal(argv, env, cwd=ROOT, timeout=timeout)
 
 
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
