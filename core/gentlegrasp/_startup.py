@@ -63,6 +63,33 @@ def in_the_command() -> bool:
     return _is_the_command() or getattr(spec, "name", "") == "gentlegrasp.__main__"
 
 
+def launched_as_command() -> bool:
+    """Whether the interpreter was started to run the command itself and this is its main
+    thread: the outermost frame is the console script's own module (the file ``sys.argv[0]``
+    names, called ``gentlegrasp``) or ``python -m gentlegrasp``'s ``runpy`` entry, not a host
+    program that set ``sys.argv[0]`` to ``gentlegrasp`` or ran ``gentlegrasp.__main__`` with
+    ``runpy.run_module`` (review 32 D1: a pytest process that called ``main()`` so got its
+    failing status replaced by 0, a runpy host its atexit work skipped). Stricter than
+    :func:`in_the_command`, for what only the command's own process may do to its exit."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or not in_the_command():
+        return False
+    frame = sys._getframe()
+    while frame.f_back is not None:
+        frame = frame.f_back
+    code = frame.f_code
+    if code.co_name == "_run_module_as_main":  # python -m: runpy's entry, __main__ is ours
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        return getattr(spec, "name", "") == "gentlegrasp.__main__"
+    argv0 = sys.argv[0] if sys.argv else ""
+    if code.co_name != "<module>" or not argv0:
+        return False
+    with contextlib.suppress(OSError):
+        return os.path.samefile(code.co_filename, argv0) and _is_the_command()
+    return False
+
+
 def _is_a_worker() -> bool:
     """A worker process multiprocessing spawned (it imports the package with the command's
     ``sys.argv`` while it starts): the pool stops it with SIGTERM, which must not print."""
@@ -176,13 +203,21 @@ def _last_at_exit() -> None:
     such an exit. After a complete result the same holds (a first signal until here gives its
     line and 130 / 143 / 129, :func:`exiting`; in the teardown it died by the signal), and
     what the teardown would have finalized is not (``__del__`` of objects a plugin leaves to
-    it; the commands close their files and stop their workers before)."""
-    status = _ending if _ending is not None else _exit_status
-    if status is None:
-        return
+    it; the commands close their files and stop their workers before) -- unless ``atexit``
+    functions were registered before this module (:data:`_EARLIER_AT_EXIT`): then a success
+    takes the normal teardown, so that they run."""
+    status = _ending
+    if status is None and _exit_status is not None and _EARLIER_AT_EXIT == 0:
+        status = _exit_status
+    if status is None:  # after a success with atexit functions registered before ours (a
+        return  # sitecustomize's: subprocess coverage, review 32 D2), the normal teardown
     _flush_stdio()
     os._exit(status)
 
 
 install()
+#: ``atexit`` functions registered before this module (a sitecustomize's, e.g. coverage's
+#: subprocess measurement): they would run after :func:`_last_at_exit`, so a success then
+#: ends by the interpreter's teardown, not ``os._exit`` (review 32 D2)
+_EARLIER_AT_EXIT = getattr(atexit, "_ncallbacks", lambda: 0)()
 atexit.register(_last_at_exit)  # first registered: run last (atexit runs them in reverse)

@@ -969,6 +969,7 @@ def _main(argv: list[str] | None, streams: tuple[_Guarded, _Guarded]) -> None:
     except click.UsageError as e:
         if isinstance(e, getattr(click.exceptions, "NoArgsIsHelpError", ())) and e.ctx:
             click.echo(e.ctx.get_help())  # a bare group (`gentlegrasp`, `gentlegrasp evaluate`)
+            _lost_output(*streams)  # a full or closed stdout, as after `--help` (review 32 D3)
             sys.exit(0)
         where = f" (see: {e.ctx.command_path} --help)" if e.ctx is not None else ""
         # click echoes the value whole: a 5,000-digit --margin made a 5 KB line (review 23 D10)
@@ -1005,8 +1006,9 @@ def _exiting_complete() -> None:
     interpreter's teardown) ends it at once with ``interrupted`` / ``terminated`` and 130 /
     143 / 129, as one during the command does, where it died by the signal (review 30 D3:
     status -15 / -2, no line; a slow exit made it likely, 1.9 s of ``train``'s). Only in the
-    command's own process (:func:`gentlegrasp._startup.exiting`)."""
-    if _startup.in_the_command() and threading.current_thread() is threading.main_thread():
+    process started to run the command (:func:`gentlegrasp._startup.launched_as_command`;
+    :func:`gentlegrasp._startup.exiting`)."""
+    if _startup.launched_as_command():  # not a host that called main() (review 32 D1)
         ours = (signal.default_int_handler, _raise_terminated, signal.SIG_DFL)
         _startup.exiting(0, ours)
 

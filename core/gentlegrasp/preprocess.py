@@ -227,7 +227,8 @@ def percentile(x: np.ndarray, q: float) -> float:
     band, a few percent of ``x``, is partitioned). NumPy then interpolates between the
     two values exactly as it would have (``np.quantile`` of the pair at the same weight), so
     the result is the same float. Falls back to ``np.percentile`` for small arrays, ``q`` at 0
-    or 100, or a sample that misses the rank (never wrong, only slower).
+    or 100, a sample that misses the rank, or a zero at it (whose sign the band does not
+    keep: review 32 D4) (never wrong, only slower).
 
     Args:
         x: (n,) float32 / float64, no NaN.
@@ -242,7 +243,7 @@ def percentile(x: np.ndarray, q: float) -> float:
     if x.ndim != 1 or n < 8192 or not 0 <= k < n - 1:
         return np.percentile(x, q)
     two = _order_stats(x, k, 2)
-    if two is None:
+    if two is None or 0 in two:  # a zero there may be -0.0 or 0.0: NumPy's own (review 32 D4)
         return np.percentile(x, q)
     pair = np.array(two, dtype=x.dtype)
     return np.quantile(pair, vi - k)

@@ -1,0 +1,109 @@
+"""Review 32: what only the command's own process may do to its exit (``os._exit`` after a
+success, its signal handlers) must not happen to a host program that runs the CLI in-process;
+a bare group's help on a full / closed stdout is reported like ``--help``'s; ``percentile``
+keeps NumPy's sign of a zero at the rank."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from _cli_helpers import checkout_env
+
+
+def _py(code: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        env=checkout_env(),
+        timeout=120,
+        **kw,
+    )
+
+
+def test_a_runpy_host_keeps_its_status_and_atexit():
+    """D1: ``runpy.run_module('gentlegrasp')`` in a host, then ``sys.exit(3)``: the host's
+    status and its own atexit function (before: 0, and the atexit skipped by ``os._exit``)."""
+    r = _py(
+        """
+        import atexit, runpy, sys
+        atexit.register(lambda: print("host atexit ran"))
+        sys.argv = ["gentlegrasp", "plugins"]
+        runpy.run_module("gentlegrasp", run_name="__main__", alter_sys=True)
+        sys.exit(3)
+        """
+    )
+    assert r.returncode == 3, (r.returncode, r.stderr[-500:])
+    assert r.stdout.rstrip().endswith("host atexit ran"), r.stdout[-300:]
+
+
+def test_a_host_with_the_commands_argv0_keeps_its_status(tmp_path):
+    """D1: a program that sets ``sys.argv[0]`` to the console script's path and calls
+    ``main()`` (pytest-console-scripts' in-process mode) keeps its failing status."""
+    script = tmp_path / "host.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import os, sys
+            sys.argv[0] = os.path.join(os.path.dirname(sys.executable), "gentlegrasp")
+            from gentlegrasp.cli import main
+            main(["plugins"])
+            sys.exit(5)
+            """
+        )
+    )
+    r = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=checkout_env(),
+        timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 5, (r.returncode, r.stderr[-500:])
+
+
+def test_the_command_itself_still_exits_0():
+    """Control: ``python -m gentlegrasp plugins`` succeeds with 0. That it is still taken as the
+    command (review 30 D3's exit: a signal right after the result gives its line and 143) is
+    checked by tests/test_command_signals.py, through the console script and ``-m``."""
+    r = subprocess.run(
+        [sys.executable, "-m", "gentlegrasp", "plugins"], capture_output=True, text=True,
+        env=checkout_env(), timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-500:]
+
+
+def test_launched_as_command_is_false_in_this_process():
+    from gentlegrasp import _startup
+
+    assert not _startup.launched_as_command()  # pytest is the host here
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="/dev/full is Linux's")
+def test_a_bare_groups_help_on_a_full_stdout_is_reported():
+    """D3: ``gentlegrasp > /dev/full`` exited 0 with no line; ``--help`` gave 1 and the line."""
+    for argv in (["--help"], []):
+        with open("/dev/full", "w") as full:
+            r = subprocess.run(
+                [sys.executable, "-m", "gentlegrasp", *argv], stdout=full,
+                stderr=subprocess.PIPE, text=True, env=checkout_env(), timeout=120,
+            )  # fmt: skip
+        assert r.returncode == 1, (argv, r.returncode, r.stderr)
+        assert r.stderr.strip() == (
+            "error: cannot write the output to stdout (No space left on device)"
+        ), (argv, r.stderr)
+
+
+def test_percentile_keeps_numpys_sign_of_a_zero():
+    """D4: a zero at the rank came back +0.0 where NumPy gives -0.0 (and the reverse)."""
+    from gentlegrasp.preprocess import percentile
+
+    rng = np.random.default_rng(0)
+    mismatches = 0
+    for seed in range(60):
+        x = np.random.default_rng(seed).choice([-0.0, 0.0, 1.0, -1.0], size=8193 + seed)
+        for q in (28.0, 50.0, rng.uniform(1, 99)):
+            want, got = np.percentile(x, q), percentile(x, q)
+            mismatches += np.asarray(want).tobytes() != np.asarray(got).tobytes()
+    assert mismatches == 0
