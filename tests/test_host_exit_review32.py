@@ -5,6 +5,7 @@ keeps NumPy's sign of a zero at the rank."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -107,3 +108,24 @@ def test_percentile_keeps_numpys_sign_of_a_zero():
             want, got = np.percentile(x, q), percentile(x, q)
             mismatches += np.asarray(want).tobytes() != np.asarray(got).tobytes()
     assert mismatches == 0
+
+
+def test_an_atexit_function_from_before_the_import_still_runs_after_a_success(tmp_path):
+    """D2: a ``sitecustomize`` that registers an ``atexit`` function before gentlegrasp is
+    imported (coverage's subprocess measurement does) had it skipped after every success,
+    by the ``os._exit`` of the command's exit; a success now takes the normal teardown then."""
+    site = tmp_path / "site"
+    site.mkdir()
+    mark = tmp_path / "ran"
+    (site / "sitecustomize.py").write_text(
+        "import atexit, os\n"
+        "atexit.register(lambda: open(os.environ['GG_MARK'], 'w').write('ran'))\n"
+    )
+    env = checkout_env(GG_MARK=str(mark))
+    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
+    r = subprocess.run(
+        [sys.executable, "-m", "gentlegrasp", "plugins"], capture_output=True, text=True,
+        env=env, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-500:]
+    assert mark.read_text() == "ran"
