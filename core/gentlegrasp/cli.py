@@ -419,7 +419,14 @@ def view_cmd(folder: Path, host: str, port: int) -> None:
 @click.option(
     "--split", type=click.Choice(["train", "unknown"]), default="train", show_default=True
 )
-@click.option("--scenes", type=int, required=True, help="Number of scenes (one sample each).")
+@click.option(
+    "--scenes",
+    type=int,
+    required=True,
+    help="Number of scenes (one sample each). Rerun on the same --out to finish or extend it; "
+    "a smaller number there makes only the first N, and the last line says how many of the "
+    "recorded samples the folder holds.",
+)
 @click.option("--out", "out_dir", type=_PathParam(path_type=Path), required=True)
 @ray_option
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -482,7 +489,7 @@ def generate_cmd(
     command again after an interruption and it finishes the missing samples. Bad arguments, a
     folder that is not writable and a full disk end with a one-line error (exit 2) and leave
     only complete samples."""
-    from .dataset import GenerateArgs, generate
+    from .dataset import GenerateArgs, complete_samples, generate
     from .dataset import export_aligned as export
 
     names = tuple(n.strip() for raw in item_list for n in raw.split(","))
@@ -504,7 +511,16 @@ def generate_cmd(
         profile=profile,
     )
     info = generate(args, out_dir, workers=workers, progress=not no_progress, ray=ray)
-    click.echo(f"{out_dir}: {info['scenes']} samples ({backend}, {split}, {size}x{size})")
+    what = f"({backend}, {split}, {size}x{size})"
+    have = complete_samples(out_dir, info["scenes"]) if info["scenes"] > scenes else scenes
+    if have < info["scenes"]:  # a smaller --scenes on a folder that records more (review 32 D5)
+        click.echo(
+            f"{out_dir}: {have} of the {info['scenes']} samples its dataset.json records {what}; "
+            f"run the same command with --scenes {info['scenes']} to make the other "
+            f"{info['scenes'] - have}"
+        )
+    else:
+        click.echo(f"{out_dir}: {info['scenes']} samples {what}")
     if export_aligned:
         click.echo(f"aligned A|B images in {export(out_dir, input=export_aligned)}")
 

@@ -79,6 +79,7 @@ __all__ = [
     "PROFILES",
     "GenerateArgs",
     "check_args",
+    "complete_samples",
     "generate",
     "iter_samples",
     "load_sample",
@@ -259,6 +260,11 @@ def _worker_init(args: GenerateArgs) -> None:
     _WORKER["backend"] = reg.create(
         "backends", args.backend, args.backend_config(), where="--backend"
     )
+
+
+def complete_samples(out: str | Path, scenes: int) -> int:
+    """How many of samples ``0 .. scenes - 1`` of dataset folder ``out`` are complete."""
+    return sum(_complete_sample(Path(out) / "samples" / f"{i:06d}") for i in range(scenes))
 
 
 def _complete_sample(d: Path) -> bool:
