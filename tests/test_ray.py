@@ -111,7 +111,9 @@ def test_generate_on_ray_is_the_local_dataset_and_resumes_after_a_killed_driver(
     argv = ["generate", *GEN, "--scenes", "3", "--out", cut, "--ray", "--workers", "2"]
     code, out, err = run_main(argv, capsys)
     assert code == 0, err
-    assert "3/3" in out  # the progress bar counted the kept sample and the two new ones
+    # the kept sample and the two new ones (the bar is drawn on a terminal's stderr only since
+    # review 30 D9, so the result line says it; the kept one is not made again, below)
+    assert out.strip().splitlines()[-1] == f"{cut}: 3 samples (pybullet, train, 48x48)", out
     assert (samples / done[0] / "meta.json").stat().st_mtime_ns == kept  # not made again
     a, b = _tree(ref), _tree(cut)
     assert sorted(a) == sorted(b)
