@@ -129,3 +129,63 @@ def test_an_atexit_function_from_before_the_import_still_runs_after_a_success(tm
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-500:]
     assert mark.read_text() == "ran"
+
+
+def test_a_host_whose_main_is_interrupted_keeps_its_status_and_atexit(tmp_path):
+    """Review 33 D2: a host (argv[0] the console script's path) whose ``main()`` ends on Ctrl-C
+    got its own later ``sys.exit(5)`` replaced by 130 and its atexit function skipped, since
+    the signal exit's ``os._exit`` was armed by the looser ``in_the_command()``."""
+    mark = tmp_path / "ran"
+    script = tmp_path / "host.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            import atexit, os, sys
+            atexit.register(lambda: open({str(mark)!r}, "w").write("ran"))
+            sys.argv[0] = os.path.join(os.path.dirname(sys.executable), "gentlegrasp")
+            import gentlegrasp.cli as c
+
+            class Interrupted:
+                def main(self, **kw):
+                    raise KeyboardInterrupt
+
+            c.cli = Interrupted()
+            try:
+                c.main(["plugins"])
+            except SystemExit as e:
+                print("host caught", e.code)
+            sys.exit(5)
+            """
+        )
+    )
+    r = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=checkout_env(),
+        timeout=120,
+    )  # fmt: skip
+    assert (r.returncode, r.stdout.strip()) == (5, "host caught 130"), (r.returncode, r.stderr)
+    assert mark.read_text() == "ran"
+
+
+def test_a_zip_run_as_the_command_is_the_command(tmp_path):
+    """Review 33 D1: a zip holding the console script's ``__main__.py`` and named gentlegrasp
+    (how pip's / uv's Windows launchers and a zipapp run it) is the command: its success takes
+    the command's exit (``launched_as_command`` seen true from inside it)."""
+    import zipfile
+
+    stub = tmp_path / "__main__.py"
+    stub.write_text(
+        "import sys\n"
+        "from gentlegrasp import _startup\n"
+        "print('LAUNCHED', _startup.launched_as_command())\n"
+        "from gentlegrasp.cli import main\n"
+        "sys.exit(main())\n"
+    )
+    app = tmp_path / "gentlegrasp"
+    with zipfile.ZipFile(app, "w") as z:
+        z.write(stub, "__main__.py")
+    r = subprocess.run(
+        [sys.executable, str(app), "plugins"], capture_output=True, text=True,
+        env=checkout_env(), timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-500:]
+    assert r.stdout.startswith("LAUNCHED True"), r.stdout[:200]

@@ -79,10 +79,16 @@ def launched_as_command() -> bool:
     while frame.f_back is not None:
         frame = frame.f_back
     code = frame.f_code
+    argv0 = sys.argv[0] if sys.argv else ""
     if code.co_name == "_run_module_as_main":  # python -m: runpy's entry, __main__ is ours
         spec = getattr(sys.modules.get("__main__"), "__spec__", None)
-        return getattr(spec, "name", "") == "gentlegrasp.__main__"
-    argv0 = sys.argv[0] if sys.argv else ""
+        if getattr(spec, "name", "") == "gentlegrasp.__main__":
+            return True
+        # a zip run as the script (pip's / uv's Windows gentlegrasp.exe launcher, a zipapp
+        # named gentlegrasp): runpy runs its __main__.py, which lies inside argv[0] (review 33)
+        main_file = getattr(sys.modules.get("__main__"), "__file__", None) or ""
+        inside = bool(argv0) and main_file.startswith(os.path.join(argv0, ""))
+        return inside and _is_the_command()
     if code.co_name != "<module>" or not argv0:
         return False
     with contextlib.suppress(OSError):

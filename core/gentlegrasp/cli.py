@@ -12,7 +12,6 @@ import os
 import shlex
 import signal
 import sys
-import threading
 import time
 import traceback
 from pathlib import Path
@@ -1039,7 +1038,7 @@ def _ending_on_a_signal(status: int) -> None:
     status (:func:`gentlegrasp._startup._last_at_exit`: the interpreter's teardown would put
     the defaults back, and can hang). Only in the command's own process (the console script,
     ``python -m gentlegrasp``), not for a program that calls :func:`main`."""
-    if not (_startup.in_the_command() and threading.current_thread() is threading.main_thread()):
+    if not _startup.launched_as_command():  # a host that called main() keeps its exit (review 33)
         return
 
     def again(signum: int, frame: object) -> None:
