@@ -637,7 +637,6 @@ def read_intrinsics(path: str | Path, *, what: str = "--intrinsics") -> CameraIn
         path,
         what=f"camera intrinsics JSON ({what})",
         max_bytes=MAX_INTRINSICS_BYTES,
-        unique_keys=True,
     )
     if not isinstance(data, dict):
         raise UserError(

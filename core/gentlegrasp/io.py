@@ -1187,17 +1187,15 @@ def load_json_file(
     *,
     what: str = "JSON file",
     max_bytes: int = MAX_FILE_BYTES,
-    unique_keys: bool = True,
 ) -> Any:
     """Read a JSON file with the same bounds as :func:`load_yaml_file` (size, nesting depth);
     ``max_bytes`` lowers the size cap for small files (e.g. camera intrinsics). A key given
     twice in one object is refused, as YAML files' are (``json`` keeps the last one silently;
-    :func:`loads_json`); ``unique_keys=False`` keeps the last instead, for a large file the
-    project wrote itself and nobody edits (no reader needs that yet)."""
+    :func:`loads_json`)."""
     p = str(path)
     text = read_text_file(path, what=what, max_bytes=max_bytes)
     try:
-        data = loads_json(text) if unique_keys else json.loads(text)
+        data = loads_json(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(
             f"{p}: not valid JSON (truncated or corrupt?) at line {exc.lineno}, column "
