@@ -203,10 +203,8 @@ class StiffnessMap:
             lo, hi = v.min(), v.max()
             if not (np.isfinite(lo) and np.isfinite(hi)):
                 raise ValueError("StiffnessMap.values: contains NaN or inf")
-            if lo < 0.0 or hi > 1.0:
-                raise ValueError(
-                    f"StiffnessMap.values: values must lie in [0.0, 1.0], got [{lo:.4g}, {hi:.4g}]"
-                )
+            if lo < 0.0 or hi > 1.0:  # its message (the values are finite here)
+                check_range("StiffnessMap.values", v, 0.0, 1.0)
 
     @property
     def shape(self) -> tuple[int, int]:
