@@ -878,10 +878,7 @@ class _Guarded:
 
     def _lost(self, exc: OSError) -> None:
         self.error = exc
-        with contextlib.suppress(OSError, ValueError, AttributeError):
-            fd = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(fd, self._stream.fileno())  # the buffered rest goes there, not raised at exit
-            os.close(fd)
+        _to_devnull(self._stream)  # the buffered rest goes there, not raised at exit
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._stream, name)
@@ -917,19 +914,29 @@ def _lost_output(out: _Guarded, err: _Guarded) -> None:
     if exc.errno == errno.EPIPE:
         sys.exit(128 + getattr(signal, "SIGPIPE", 13))
     if out.error is not None:
-        click.echo(f"error: cannot write the output to stdout ({exc.strerror or exc})", err=True)
+        click.echo(_stdout_line(exc), err=True)
     sys.exit(1)
 
 
 def _stdout_error(exc: OSError) -> NoReturn:
     """One line on stderr, exit 1; stdout goes to /dev/null so that Python does not report the
     unwritable stream again at exit."""
-    with contextlib.suppress(OSError, ValueError):
-        fd = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(fd, sys.stdout.fileno())
-        os.close(fd)
-    click.echo(f"error: cannot write the output to stdout ({exc.strerror or exc})", err=True)
+    _to_devnull(sys.stdout)
+    click.echo(_stdout_line(exc), err=True)
     sys.exit(1)
+
+
+def _to_devnull(stream: Any) -> None:
+    """Point ``stream``'s descriptor at ``/dev/null`` (what is still buffered goes there, not
+    into an error at exit); a stream without one is left as it is."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, stream.fileno())
+        os.close(fd)
+
+
+def _stdout_line(exc: OSError) -> str:
+    return f"error: cannot write the output to stdout ({exc.strerror or exc})"
 
 
 def _error(msg: str) -> None:
