@@ -125,3 +125,45 @@ def test_generate_draws_its_bar_on_stderr(tmp_path):
     assert code == 0, shown
     assert "pybullet/train" in shown and "2/2" in shown, shown
     assert stdout.splitlines() == [f"{out}: 2 samples (pybullet, train, 32x32)"], stdout
+
+
+@pytest.mark.parametrize(
+    "argv", [(), ("--help",), ("items",), ("validate", "configs/pipeline.yaml")]
+)
+def test_a_stdout_closed_at_start_is_one_line_not_a_traceback(argv):
+    """``gentlegrasp >&-``: Python starts with ``sys.stdout`` None; every write raised
+    AttributeError (a 40-line traceback). Now the lost output is the same line as a full disk,
+    status 1."""
+    code = (
+        "import os, sys; os.close(1); "
+        f"os.execv(sys.executable, [sys.executable, '-m', 'gentlegrasp', *{list(argv)!r}])"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT,
+        timeout=120,
+    )  # fmt: skip
+    assert "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.strip().splitlines()[-1] == (
+        "error: cannot write the output to stdout (Bad file descriptor)"
+    ), r.stderr
+    assert r.returncode == 1
+
+
+def test_a_file_opened_after_a_closed_stdout_does_not_get_its_descriptor(tmp_path):
+    """With descriptor 1 closed at start, the first file the command opens would be given it,
+    and a C library's print (pybullet's banner) would land in that file. The guard puts
+    /dev/null on it first."""
+    code = (
+        "import os, sys; os.close(1); sys.stdout = None\n"
+        "from gentlegrasp import cli\n"
+        "with cli._guarded_streams():\n"
+        f"    f = open({str(tmp_path / 'x')!r}, 'w')\n"
+        "    print(f.fileno(), os.readlink('/proc/self/fd/1'), file=sys.stderr)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT,
+        timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    fd, target = r.stderr.split()
+    assert int(fd) != 1 and target == os.devnull

@@ -855,13 +855,22 @@ class _Guarded:
     the disk of --out) and :func:`main` reports it at the end. Everything else is the
     stream's own."""
 
-    def __init__(self, stream: Any) -> None:
-        self._stream = stream
+    def __init__(self, stream: Any, fd: int) -> None:
+        # a descriptor closed before the start (``gentlegrasp >&-``) leaves Python's stream
+        # None: every write then raised AttributeError, a traceback. It is reported as a lost
+        # stream at its first write, and the descriptor goes to /dev/null meanwhile, so that no
+        # file the command opens later takes it (where a library's C-level print would land)
+        self._closed = stream is None
+        self._stream = _devnull_stream(fd) if stream is None else stream
         self.error: OSError | None = None
 
     def write(self, text: str) -> int:
         if not isinstance(text, str):  # as the stream would (click probes it with b"")
             return self._stream.write(text)
+        if self._closed:
+            if text and self.error is None:
+                self.error = OSError(errno.EBADF, os.strerror(errno.EBADF))
+            return len(text)
         if self.error is None:
             try:
                 return self._stream.write(text)
@@ -889,7 +898,7 @@ def _guarded_streams() -> Any:
     """:class:`_Guarded` stdout and stderr in place while the block runs (the old ones put
     back after); yields them."""
     saved = sys.stdout, sys.stderr
-    out, err = _Guarded(sys.stdout), _Guarded(sys.stderr)
+    out, err = _Guarded(sys.stdout, 1), _Guarded(sys.stderr, 2)
     sys.stdout, sys.stderr = out, err  # type: ignore[assignment]
     try:
         yield out, err
@@ -924,6 +933,19 @@ def _stdout_error(exc: OSError) -> NoReturn:
     _to_devnull(sys.stdout)
     click.echo(_stdout_line(exc), err=True)
     sys.exit(1)
+
+
+def _devnull_stream(fd: int) -> Any:
+    """A text stream on /dev/null for the standard descriptor ``fd`` that was closed at start:
+    on ``fd`` itself when it is still free, else on a descriptor of its own."""
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.fstat(fd)
+    except OSError:  # still closed: /dev/null takes it
+        os.dup2(null, fd)
+        os.close(null)
+        null = fd
+    return open(null, "w", closefd=null != fd)  # noqa: SIM115 (lives as long as the process)
 
 
 def _to_devnull(stream: Any) -> None:
