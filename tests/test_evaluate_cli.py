@@ -170,6 +170,25 @@ def test_bad_input_is_refused_clearly(tmp_path, capsys):
     assert (out / "notes.txt").read_text() == "mine"
 
 
+def test_every_bad_stage_is_reported_at_once(tmp_path, capsys):
+    """Two bad --scorer files, a bad --estimator and a bad --backend: one line names all four
+    (before: only the first, so a user fixed them one run at a time), exit 2, nothing written."""
+    out = tmp_path / "o"
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text("{type: fge, orientatons: 8}\n")
+    b.write_text("{type: nosuch}\n")
+    argv = ["evaluate", "grasps", "--backend", "pybulet", "--out", str(out), "--scorer", str(a),
+            "--scorer", "stability", "--scorer", str(b), "--estimator", "pix2stifness"]  # fmt: skip
+    err = _fails(argv, capsys)
+    assert len(err.splitlines()) == 1, err
+    wanted = [f"error: {a}: orientatons: unknown option", f"{b}: type: unknown grasp scorer 'nosuch'",
+              "--estimator: unknown stiffness estimator 'pix2stifness'",
+              "--backend: unknown backend 'pybulet'"]  # fmt: skip
+    at = [err.find(w) for w in wanted]
+    assert at[0] == 0 and all(x > y for x, y in zip(at[1:], at, strict=False)), (at, err)
+    assert not out.exists()
+
+
 def test_cap_is_bounded_like_scenes(tmp_path, capsys):
     """Was: `--mode clutter --cap 100000000` was taken, and an episode whose scorer finds no
     grasp captured and estimated the unchanged bin again until killed (40 s and counting)."""

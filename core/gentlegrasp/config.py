@@ -15,7 +15,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ._yaml import MAX_NODES, load_yaml_file, load_yaml_text
-from .errors import ConfigError, StageError, UserError
+from .errors import ConfigError, StageError, UserError, joined
 from .io import MAX_DEPTH, MAX_FILE_BYTES, load_json_file, read_text_file
 from .types import MAX_SCENE_ITEMS
 from .validation import (
@@ -232,7 +232,7 @@ def validate_config(data: Any, *, source: str = "<config>", registry: Any = None
             except UserError as e:
                 errors.append(e)
     if errors:
-        raise _joined(errors, source)
+        raise joined(errors, source)
     if cfg.backend is None:
         _check_without_backend(cfg, source, reg)
     else:
@@ -320,19 +320,6 @@ def _check_stage(section: str, family: str, stage: StageConfig, source: str, reg
     needs_ground_truth(entry.factory, who)
     if family == "grasp_scorers":
         run_options(entry, who)
-
-
-def _joined(errors: list[UserError], source: str) -> UserError:
-    """One error for the stages' ``errors``: their messages in one line (each after the first
-    without the repeated ``SOURCE: ``), exit status 2 where one is the config's (bad input),
-    else 1 (a plugin's bad declaration)."""
-    if len(errors) == 1:
-        return errors[0]
-    head = f"{source}: "
-    lines = [str(e) for e in errors]
-    text = "; ".join([lines[0], *(x.removeprefix(head) for x in lines[1:])])
-    user = [e for e in errors if e.exit_code == 2]
-    return (type(user[0]) if user else type(errors[0]))(text, exit_code=2 if user else 1)
 
 
 def _expand_preset(cfg: PipelineConfig) -> PipelineConfig:

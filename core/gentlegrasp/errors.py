@@ -31,6 +31,19 @@ class ConfigError(UserError):
     """An invalid configuration; the message names the file, key path, value and what is allowed."""
 
 
+def joined(errors: list[UserError], source: str = "") -> UserError:
+    """One error for several inputs' ``errors`` (every stage's, not only the first's): their
+    messages in one line, each after the first without a repeated ``SOURCE: ``; exit status 2
+    where one is the input's fault, else 1 (a plugin's bad declaration)."""
+    if len(errors) == 1:
+        return errors[0]
+    head = f"{source}: " if source else ""
+    lines = [str(e) for e in errors]
+    text = "; ".join([lines[0], *(x.removeprefix(head) if head else x for x in lines[1:])])
+    user = [e for e in errors if e.exit_code == 2]
+    return (type(user[0]) if user else type(errors[0]))(text, exit_code=2 if user else 1)
+
+
 class PluginError(Exception):
     """A plugin failed to import, register or validate."""
 

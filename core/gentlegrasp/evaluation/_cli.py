@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
 from .._ray import ray_option
-from ..errors import UserError, a_or_an
+from ..errors import UserError, a_or_an, joined
 
 __all__ = ["MAX_CAP", "build_args", "evaluate_group", "grasps_cmd"]
 
@@ -48,7 +49,7 @@ def build_args(
     from ..plugins import get_registry
     from ..world import get_item, validate_item_names
     from ._runner import EvalArgs
-    from ._stages import check_labels, parse_stage, run_option_warnings
+    from ._stages import StageSpec, check_labels, parse_stage, run_option_warnings
 
     reg = registry or get_registry()
     if mode not in ("single", "clutter"):
@@ -98,23 +99,31 @@ def build_args(
         cap = min(3 * num_items, MAX_CAP) if cap is None else cap
     else:
         cap = 3 * num_items if cap is None else cap
-    sc = tuple(
-        parse_stage(
-            v,
-            "grasp_scorers",
-            reg,
-            option="--scorer",
-            mode=mode,
-            contact_source=cs,
-            frame=(size, size),  # the SR305 capture of --size
-        )
+    # every --scorer / --estimator / --backend value is checked and all their errors are
+    # reported in one line, as validate does for a config's stages (before: the first only)
+    errors: list[UserError] = []
+
+    def parsed(value: str, family: str, **kw: Any) -> StageSpec | None:
+        try:
+            return parse_stage(value, family, reg, **kw)
+        except UserError as e:
+            errors.append(e)
+            return None
+
+    frame = (size, size)  # the SR305 capture of --size
+    sc = [
+        parsed(v, "grasp_scorers", option="--scorer", mode=mode, contact_source=cs, frame=frame)
         for v in scorers
-    )
-    es = tuple(
-        parse_stage(v, "stiffness_estimators", reg, option="--estimator")
+    ]
+    es = [
+        parsed(v, "stiffness_estimators", option="--estimator")
         for v in (estimators or ("pix2stiffness",))
-    )
-    be = parse_stage(backend, "backends", reg, option="--backend")
+    ]
+    be = parsed(backend, "backends", option="--backend")
+    if errors:
+        raise joined(errors)
+    sc, es = tuple(s for s in sc if s), tuple(e for e in es if e)
+    assert be is not None
     check_labels("--scorer", sc)
     check_labels("--estimator", es)
     for w in run_option_warnings(sc, reg, mode=mode, contact_source=cs):
