@@ -250,17 +250,19 @@ main(sys.argv[3:])
 
 @pytest.mark.parametrize("sig", ["SIGHUP", "SIGTERM"])
 @pytest.mark.parametrize(
-    ("where", "code", "line"),
-    [("setup", None, "terminated"), ("training", 130, "interrupted after step 1")],
+    ("where", "line"),
+    [("setup", "terminated"), ("training", "interrupted after step 1")],
 )
 def test_sighup_ends_train_as_sigterm_does(
-    data: Path, tmp_path: Path, sig: str, where: str, code: int | None, line: str
+    data: Path, tmp_path: Path, sig: str, where: str, line: str
 ) -> None:
     """Was (review11): SIGHUP (a closed terminal or ssh session) killed `train` outright: exit
     129 by the signal, nothing printed, the steps since the last checkpoint lost and the lock
     file left; SIGTERM before training (setup) did the same. Now, as in the other commands,
     during setup both end the command ("terminated", 128 + the signal) and once training runs
-    the step finishes and the checkpoint is saved (exit 130, as Ctrl-C); the lock is released."""
+    the step finishes and the checkpoint is saved; the lock is released. Both exit 128 + the
+    signal (143 / 129; in training it was 130, as for Ctrl-C, until session 10), as every
+    command does, so that a supervisor reads "stopped as asked"."""
     import subprocess
     import sys
 
@@ -272,8 +274,7 @@ def test_sighup_ends_train_as_sigterm_does(
         [sys.executable, "-c", _SIGNAL_ITSELF, sig, where, *argv],
         env=checkout_env(), capture_output=True, text=True, timeout=300,
     )  # fmt: skip
-    want = 128 + getattr(signal, sig) if code is None else code
-    assert proc.returncode == want, proc.stderr
+    assert proc.returncode == 128 + getattr(signal, sig), proc.stderr
     assert line in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
     assert (run / "checkpoints" / "last.safetensors").is_file() is (where == "training")
@@ -303,14 +304,14 @@ def test_an_ignored_signal_leaves_train_running(data: Path, tmp_path: Path, sig:
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGHUP"])
-def test_a_signal_in_the_last_step_still_ends_with_130(
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGHUP", "SIGTERM"])
+def test_a_signal_in_the_last_step_still_ends_with_its_status(
     data: Path, tmp_path: Path, sig: str
 ) -> None:
     """Was (review 30 D10): a Ctrl-C / SIGHUP in the last step was taken ("interrupt:
     finishing this step and saving a checkpoint"), and then the run finished as if none had
     come: `done: ...`, exit 0. Now the step and its epoch's saves finish, the run is complete,
-    and the command says so and exits 130 as for an interrupt elsewhere (docs/pix2stiffness.md)."""
+    and the command says so and exits 128 + the signal as elsewhere (docs/pix2stiffness.md)."""
     import json
     import subprocess
     import sys
@@ -323,7 +324,7 @@ def test_a_signal_in_the_last_step_still_ends_with_130(
         [sys.executable, "-c", _SIGNAL_ITSELF, sig, "training", *argv],
         env=checkout_env(AT_CALL="7"), capture_output=True, text=True, timeout=300,
     )  # fmt: skip
-    assert proc.returncode == 130, proc.stderr  # before: 0
+    assert proc.returncode == 128 + getattr(signal, sig), proc.stderr  # before: 0
     assert "interrupted after the last step (4): the training is complete" in proc.stderr
     assert "done:" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     state = json.loads((run / "checkpoints" / "last.json").read_text())["state"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 from pathlib import Path
 from typing import Any
 
@@ -658,7 +659,9 @@ def train_cmd(
                 raise
             raise err from None
     if result.interrupted or result.stop_requested:  # also a request in the last step
-        raise SystemExit(130)
+        # 128 + the signal, as every command ends (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP): a
+        # supervisor (systemd, Kubernetes, a batch queue) reads 143 as "stopped as asked"
+        raise SystemExit(128 + (result.stop_signal or signal.SIGINT))
 
 
 def _train_write_failure(exc: OSError, out: Path) -> UserError | None:

@@ -120,8 +120,10 @@ class TrainResult:
     state_path: Path
     last_losses: dict[str, float] = field(default_factory=dict)
     #: a stop was requested (Ctrl-C, SIGTERM, SIGHUP), also one in the last step, after which
-    #: the run is complete (``interrupted`` False) and the command still exits 130
+    #: the run is complete (``interrupted`` False) and the command still exits 128 + signal
     stop_requested: bool = False
+    #: the signal that requested it (None: none, or another rank's request under DDP)
+    stop_signal: int | None = None
 
 
 def resolve_device(device: str) -> torch.device:
@@ -884,8 +886,9 @@ def _train(
         state_path=state_path,
         last_losses=last,
         # a request in the last step (or while its epoch was saved) stops nothing: the run is
-        # complete, but it is reported, exit 130 (review 30 D10: `done: ...`, exit 0)
+        # complete, but it is reported, exit 128 + signal (review 30 D10: `done: ...`, exit 0)
         stop_requested=halt or stop.requested,
+        stop_signal=stop.signum,
     )
     if console is not None:
         if interrupted:
