@@ -107,6 +107,12 @@ class DeclaredScorer(PeekScorer):
     needs_ground_truth = True
 
 
+class SimScorer(PeekScorer):
+    """A scorer that reads the simulator (declared, as a sensor or estimator would)."""
+
+    needs_backend = True
+
+
 class BadRunOptions(HighestPointScorer):
     """Review 29: run_options as one comma-separated string (not a name, not a tuple)."""
 
@@ -144,6 +150,7 @@ class _Plugin:
         register("meta_scorer", MetaScorer)
         register("declared_scorer", DeclaredScorer)
         register("bad_run_options", BadRunOptions)
+        register("sim_scorer", SimScorer)
 
 
 @pytest.fixture
@@ -350,6 +357,25 @@ def test_an_oracle_without_a_simulator_is_refused_before_anything_runs(
     assert "running" not in stdout and SEEN == [] and not out.exists()
     cfg.write_text(NO_SIMULATOR + "estimator: {type: flat}\nscorer: {type: highest}\n")
     assert run_main(["validate", cfg], capsys)[0] == 0  # a method is fine there
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_a_scorer_that_needs_a_backend_is_refused_without_one(world, tmp_path, capsys, command):
+    """A scorer factory's ``needs_backend = True`` was not read (only sensors' and
+    estimators'): a perception-only config passed `validate` and `run` built it with no
+    simulator. Refused as an estimator that needs one is."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(NO_SIMULATOR + "estimator: {type: flat}\nscorer: {type: sim_scorer}\n")
+    out = tmp_path / "r"
+    args = [command, cfg] + (["--out", out] if command == "run" else [])
+    code, stdout, err = run_main(args, capsys)
+    assert code == 2, stdout + err
+    assert err.strip() == (
+        f"error: {cfg}: scorer.type: 'sim_scorer' needs a simulator backend (no backend: "
+        "perception only; give a simulator backend, e.g. `backend: {type: pybullet}`, or use a "
+        "scorer that works on images, e.g. fge)"
+    )
+    assert "running" not in stdout and not out.exists()
 
 
 @pytest.mark.parametrize("command", ["validate", "run"])

@@ -358,8 +358,8 @@ def check_protocol(family: str, entry: Any, who: str) -> None:
 
 def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:
     """A config without a simulator (perception only) cannot execute grasps, render through
-    the backend (sensor ``sr305``), use ground-truth stiffness or segmentation (stages whose
-    factory sets ``needs_backend = True``, an oracle: an estimator or scorer whose factory says
+    the backend (sensor ``sr305``), use ground-truth stiffness or segmentation (stages, a
+    sensor, estimator or scorer, whose factory sets ``needs_backend = True``, an oracle: an estimator or scorer whose factory says
     ``needs_ground_truth = True``, or scorer options set to ``'segmentation'``)."""
     from .truth import needs_ground_truth
 
@@ -369,17 +369,22 @@ def _check_without_backend(cfg: PipelineConfig, source: str, reg: Any) -> None:
             f"{source}: execute.enabled: executing a grasp needs a simulator backend; without "
             "one (perception only) set `execute: {enabled: false}`"
         )
-    for section, family in (("sensor", "sensors"), ("estimator", "stiffness_estimators")):
+    alts = {
+        "sensor": "use sensor `files` to replay recorded images",
+        "estimator": "use an estimator that works on images, e.g. pix2stiffness",
+        "scorer": "use a scorer that works on images, e.g. fge",
+    }
+    for section, family in (
+        ("sensor", "sensors"),
+        ("estimator", "stiffness_estimators"),
+        ("scorer", "grasp_scorers"),  # a scorer's declaration too (was not read: left alone)
+    ):
         stage = getattr(cfg, section)
         if stage is None:
             continue
         entry = reg.get(family, stage.type, where=f"{source}: {section}.type")
         if getattr(entry.factory, "needs_backend", section == "sensor"):
-            alt = (
-                "use sensor `files` to replay recorded images"
-                if section == "sensor"
-                else "use an estimator that works on images, e.g. pix2stiffness"
-            )
+            alt = alts[section]
             raise ConfigError(
                 f"{source}: {section}.type: {stage.type!r} needs a simulator backend {how}, "
                 f"or {alt})"
