@@ -161,6 +161,33 @@ def test_training_writes_run(full_run: Path) -> None:
             assert not f.read_bytes().startswith(b"\x80"), f
 
 
+def test_both_optimizers_step_with_the_decayed_lr(
+    dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Review 35 D1: the rate each Adam step uses, G's and D's, not only the one logged."""
+    used: dict[str, list[float]] = {"G": [], "D": []}
+
+    class RecordingAdam(torch.optim.Adam):
+        def step(self, closure: object = None) -> object:
+            first = self.param_groups[0]["params"][0]
+            # G's first conv reads the 1-channel depth input, D's the 2-channel (input, output) pair
+            net = {1: "G", 2: "D"}[first.shape[1]]
+            used[net].append(self.param_groups[0]["lr"])
+            return super().step(closure)
+
+    monkeypatch.setattr(torch.optim, "Adam", RecordingAdam)
+    monkeypatch.setattr("gentlegrasp_pix2pix._report.write_run_report", lambda *a, **k: None)
+    config = tiny_config(n_epochs=1, n_epochs_decay=2, sample_images=0)
+    res = train(dataset, tmp_path / "run", config, device="cpu", progress=False, verbose=False)
+    assert res.steps == 9  # 6 samples at batch 2: 3 steps per epoch, 3 epochs
+    # lr 2e-4 for 1 epoch, then 2e-4 * (1 - 1/3) and 2e-4 * (1 - 2/3): written out by hand
+    want = [2e-4] * 3 + [2e-4 * 2 / 3] * 3 + [2e-4 / 3] * 3
+    assert used["G"] == pytest.approx(want, rel=1e-12)
+    assert used["D"] == pytest.approx(want, rel=1e-12)
+    # loss_log.csv's lr column is the rate the step used
+    assert [float(r[3]) for r in losses(tmp_path / "run")] == pytest.approx(want, rel=1e-12)
+
+
 def test_interrupt_and_resume_reproduces_losses(
     dataset: Path, full_run: Path, tmp_path: Path
 ) -> None:

@@ -761,8 +761,8 @@ def _train(
                     for k in LOSS_NAMES:
                         epoch_sums[k] += last[k]
                     epoch_count += 1
-                    writer.writerow(
-                        [epoch + 1, batch_i, step, _fmt(lr)]
+                    writer.writerow(  # the lr this step's updates used (G's; D's is the same)
+                        [epoch + 1, batch_i, step, _fmt(opt_G.param_groups[0]["lr"])]
                         + [_fmt(last[k]) for k in LOSS_NAMES]
                         + [f"{time.perf_counter() - t0:.4f}"]
                     )
