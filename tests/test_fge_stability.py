@@ -155,6 +155,25 @@ def test_contact_ratio_counts_cells_above_the_pad_top():
     assert f.contact_ratio == pytest.approx(0.5, abs=1e-9)
 
 
+def test_region_stiffness_is_the_mean_over_the_stiff_contact_cells():
+    """Eqs 13-14 on the region's cells (review 35 D2): the mean of S over the cells in contact
+    (depth < tip - grasp_depth) with S > 0, not over the region nor over the collision cells."""
+    depth, seg, S = _box()  # uniform 0.55; the 140 mm region spans cols 10..150, the box 40..119
+    f = _features(_frame(depth, seg, S), S, 60.0, 80.0, 0.0, tip=0.49)
+    assert f.region_stiffness == pytest.approx(0.55, abs=1e-6)
+    S[40:80, 40:80] = 0.3  # left half soft
+    S[40:80, 80:120] = 0.9  # right half hard, its outer 20 mm lower: 0.48 is above the tip
+    depth[40:80, 100:120] = 0.48  # (0.49) but below the contact level (0.47): no contact
+    frame = _frame(depth, seg, S)
+    # per row 40 contact cells at 0.3, 20 at 0.9 (over the collision cells: (0.3 + 0.9) / 2)
+    want = (40 * 0.3 + 20 * 0.9) / 60
+    f = _features(frame, S, 60.0, 80.0, 0.0, tip=0.49)
+    assert f.region_stiffness == pytest.approx(want, abs=1e-6)
+    # a region across the box's top edge (rows 27..53, the box from row 40): the same mean
+    f = _features(frame, S, 40.0, 80.0, 0.0, tip=0.49)
+    assert f.region_stiffness == pytest.approx(want, abs=1e-6)
+
+
 def _bar_scene():
     """A 200 x 30 px bar (0.8 px/mm), 40 mm tall, on a table 0.5 m away; its left 40 % is
     hard (score 1.0) up to column 110, the rest soft (0.2)."""
@@ -183,16 +202,21 @@ def test_scorer_picks_the_hard_end_of_a_soft_bar(registry):
     assert fge and ours
     assert 120 <= fge[0].col <= 140  # FGE: the middle (soft)
     best = ours[0]
-    assert best.col < 110 and min(best.info["stability"]["pad_score"]) > 0.9
-    assert best.info["stability"]["gated"] == []
+    st = best.info["stability"]
+    assert st["gated"] == []
     assert [c.score for c in ours] == sorted((c.score for c in ours), reverse=True)
+    # closing across the bar (along y) with its 27 mm fingers (+-11 px at 0.8 px/mm) inside the
+    # hard end (cols 30..109): pads and region see only score 1.0 (review 35 D2: the sum below
+    # read region_stiffness from this output, so it checked nothing about the term)
+    assert best.angle == pytest.approx(math.pi / 2) and 30 <= best.col - 11 < best.col + 11 < 110
+    assert st["pad_score"] == pytest.approx([1.0, 1.0], abs=1e-6)
+    assert st["region_stiffness"] == pytest.approx(1.0, abs=1e-6)
     # the value is the documented weighted sum of the stored features
     o = StiffnessStabilityOptions()
-    st = best.info["stability"]
     v = (
         o.w_graspability * best.info["pool_score"]
-        + o.w_pad_stiffness * sum(st["pad_score"]) / 2
-        + o.w_region_stiffness * st["region_stiffness"]
+        + o.w_pad_stiffness * 1.0
+        + o.w_region_stiffness * 1.0
         + o.w_alignment * sum(st["alignment"]) / 2
         + o.w_contact_ratio * st["contact_ratio"]
         - o.w_deformation * st["deformation"] / o.deformation_ref
