@@ -616,6 +616,41 @@ def test_eqs_13_14_measure_the_executed_grasp_not_the_claimed_pixel(fake_frame):
         assert g.opening == 0.05 and g.pose_world is P
 
 
+@pytest.mark.parametrize(("row", "col"), [(240, 128), (8, 250), (250, 3), (127, 128)])
+def test_executed_grasp_projects_with_fx_and_fy_on_non_square_pixels(row, col):
+    """Review 35 D3: the SR305 256 x 256 capture has fx 248.32, fy 251.21 (docs/fge.md); a pose
+    built by hand at pixel (row, col) (x = (col - cx) z / fx, y = (row - cy) z / fy) comes back
+    at that pixel, far from the principal point on both axes (fx for the row is 1 px off at
+    row 240)."""
+    import math
+
+    import numpy as np
+
+    from gentlegrasp import CameraIntrinsics, Frame, GraspCandidate
+    from gentlegrasp.evaluation import executed_grasp
+
+    H = W = 256
+    fx, fy, cx, cy = 248.32, 251.21, 127.3, 128.6
+    T = np.eye(4)  # looking down from 0.5 m, offset in x and y
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = (0.1, -0.2, 0.5)
+    f = Frame(
+        rgb=np.zeros((H, W, 3), np.uint8),
+        depth=np.full((H, W), 0.5, np.float32),
+        intrinsics=CameraIntrinsics(W, H, fx, fy, cx, cy),
+        T_world_cam=T,
+    )
+    z, ang = 0.45, 0.3
+    pose_cam = np.eye(4)
+    pose_cam[:3, 0] = (math.cos(ang), math.sin(ang), 0.0)
+    pose_cam[:3, 1] = (-math.sin(ang), math.cos(ang), 0.0)
+    pose_cam[:3, 3] = ((col - cx) * z / fx, (row - cy) * z / fy, z)
+    P = T @ pose_cam
+    g = executed_grasp(GraspCandidate(0, 0, 0.1, 0.05, 0.3, 1.0, pose_world=P), f)
+    assert (g.row, g.col) == (row, col)
+    assert g.depth == pytest.approx(z, abs=1e-12) and g.angle == pytest.approx(ang, abs=1e-12)
+
+
 def _evaluate_fake(scorer, estimator, out: Path, capsys):
     """``evaluate grasps`` on one 64 px scene of the fake world."""
     return run_main(
