@@ -142,6 +142,35 @@ def test_rotation_known_answer(phi):
     assert (best.row, best.col) == (math.floor(cy + 0.5), math.floor(cx + 0.5))
 
 
+@pytest.mark.parametrize(
+    ("percentile", "want"),
+    # nearest rank of the 100 finite depths 0.01 .. 1.00 m: the ceil(p / 100 * 100)-th smallest
+    [
+        (99.0, 0.99),
+        (50.0, 0.50),
+        (100.0, 1.00),
+        (0.0, 0.01),
+        (1.0, 0.01),
+        (1.5, 0.02),
+        (99.5, 1.00),
+    ],
+)
+@pytest.mark.parametrize("missing", ["nan", "nan_and_inf"])
+def test_support_depth_is_the_nearest_rank_percentile_of_the_finite_depth(
+    percentile, want, missing
+):
+    """Review 35 D4: FGE's support depth (tips = support - heights, the support_clearance
+    clamp, info["height"]) on distinct depths, shuffled, with missing pixels that do not count;
+    every other test's support is one constant depth."""
+    from gentlegrasp_fge._images import support_depth
+
+    d = np.random.default_rng(5).permutation(np.arange(1, 101) / 100.0).astype(np.float32)
+    extra = [np.nan] * 7 + ([np.inf, -np.inf, np.inf] if missing == "nan_and_inf" else [np.nan] * 3)
+    depth = np.concatenate([d, np.array(extra, np.float32)])
+    depth = np.random.default_rng(6).permutation(depth).reshape(11, 10)
+    assert support_depth(depth, percentile) == pytest.approx(want, abs=1e-6)
+
+
 def test_pose_and_fields():
     depth, _, _, _ = bar_scene(30)
     T = np.eye(4)
