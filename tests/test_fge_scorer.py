@@ -171,6 +171,28 @@ def test_support_depth_is_the_nearest_rank_percentile_of_the_finite_depth(
     assert support_depth(depth, percentile) == pytest.approx(want, abs=1e-6)
 
 
+@pytest.mark.parametrize(
+    ("shape", "margin", "roi", "rows", "cols"),
+    [  # allowed rows / cols written out: at least `margin` px from every border, inside the roi
+        ((10, 12), 3, None, range(3, 7), range(3, 9)),
+        ((10, 12), 1, None, range(1, 9), range(1, 11)),
+        ((10, 12), 3, [2, 1, 11, 9], range(3, 7), range(3, 9)),
+        ((10, 12), 2, [0, 5, 12, 10], range(5, 8), range(2, 10)),
+        ((10, 12), 0, [4, 0, 6, 10], range(0, 10), range(4, 6)),
+        ((7, 7), 3, None, range(3, 4), range(3, 4)),
+    ],
+)
+def test_margin_and_roi_mask_of_grasp_centres(shape, margin, roi, rows, cols):
+    """Review 35 D5: the mask of allowed grasp centres, at the bottom and right edges too (a
+    margin one pixel too wide there passed every scene test)."""
+    mask = FGEScorer(FGEOptions(margin=margin, roi=roi))._centres(shape)
+    want = np.zeros(shape, bool)
+    for r in rows:
+        for c in cols:
+            want[r, c] = True
+    assert mask is not None and np.array_equal(mask, want)
+
+
 def test_pose_and_fields():
     depth, _, _, _ = bar_scene(30)
     T = np.eye(4)
