@@ -1,6 +1,7 @@
-"""The template counts in a candidate's ``info`` (contact area, collision in the grasp region,
-finger collision) against an explicit loop over the template cells, for random contact /
-collision images and hand-placed peaks at every orientation, inside and across the border."""
+"""The template counts in a candidate's ``info`` (contact area, also in m^2, collision in the
+grasp region, finger collision; and the contact depth) against an explicit loop over the
+template cells, for random contact / collision images and hand-placed peaks at every
+orientation, inside and across the border."""
 
 from __future__ import annotations
 
@@ -66,6 +67,10 @@ def test_candidate_counts_match_a_loop_over_the_cells(missing):
                 c.info["finger_collision"],
             )
             assert got == want[:3], (k, li, lj)
+            # the same count in m^2 at 300 px/m, and the contact level (review 35 D6): the tip
+            # at 0.5 m less the 0.01 m grasp depth passed above
+            assert c.info["contact_area_m2"] == pytest.approx(want[0] / 300.0**2, rel=1e-12)
+            assert c.info["contact_depth_m"] == pytest.approx(0.49, abs=1e-12)
             seen_finger += want[2] > 0
             seen_outside += want[3] > 0
     assert seen_finger > 10 and seen_outside > 10  # the cases this test is for
