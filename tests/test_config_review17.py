@@ -60,6 +60,9 @@ def test_text_fields_still_take_digits():
         ("force: 62.5", "force: -.inf", "execute.force: Input should be greater than or equal to 10 (got -inf)"),
         ("rerank_pool: 10}", "rerank_pool: 10, heights: [0.01, .inf]}", "scorer.heights: expected positive metres, at most 10, got inf" + SCORER),
         ("rerank_pool: 10}", "rerank_pool: 10, roi: [5, 5, 1, 1]}", "scorer.roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got [5, 5, 1, 1]" + SCORER),
+        # review 35 D7: an empty roi (x0 == x1 or y0 == y1) is refused as such, not later as a margin
+        ("rerank_pool: 10}", "rerank_pool: 10, roi: [10, 10, 10, 20]}", "scorer.roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got [10, 10, 10, 20]" + SCORER),
+        ("rerank_pool: 10}", "rerank_pool: 10, roi: [10, 10, 20, 10]}", "scorer.roi: expected x0, y0, x1, y1 with 0 <= x0 < x1 and 0 <= y0 < y1, got [10, 10, 20, 10]" + SCORER),
         ("[snack_box], seed: 0}", "[snack_box], seed: 0, num_items: 3}", "scene.num_items: 3 items are drawn from scene.split only when scene.items is empty; scene.items lists 1, so drop one of them"),
         ("split: unknown", "split: train", "scene.split: 'train' only chooses the items drawn when scene.items is empty, and scene.items lists 'snack_box' of split 'unknown'; drop scene.split or scene.items"),
         ("items: [snack_box]", "load: scene.json", "scene.load: a saved scene file brings its own items; scene.split would be ignored, drop it"),

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli_helpers import run_main
 
 import gentlegrasp.plugins as plugins_mod
 from gentlegrasp import StiffnessMap, hookimpl
@@ -185,6 +186,8 @@ VALIDATE_CATCHES = [
     (("seed: 1", "seed: -1"), ["scene.seed", "greater than or equal to 0", "got -1"]),
     ((None, "gripper: {force_min: 130, force_max: 20}\n"), ["cfg.yaml: gripper:", "force_min (130.0 N) must not exceed force_max (20.0 N)"]),
     ((None, "gripper: {min_opening: 0.2, max_opening: 0.1}\n"), ["cfg.yaml: gripper:", "min_opening (0.2 m) must be smaller than max_opening (0.1 m)"]),
+    # review 35 D7: equal is refused too (a zero-width opening range)
+    ((None, "gripper: {min_opening: 0.1, max_opening: 0.1}\n"), ["cfg.yaml: gripper:", "min_opening (0.1 m) must be smaller than max_opening (0.1 m)"]),
     ((None, "gripper: {force_max: 50}\n"), ["execute.force: 62.5 N is outside the gripper's force range 10.0-50.0 N"]),
     (("seed: 1}", "seed: 1, load: LOAD/missing.json}"), ["scene.load", "missing.json: scene file", "not found"]),
     (("seed: 1}", "seed: 1, load: LOAD}"), ["scene.load", "is a directory"]),
@@ -245,6 +248,26 @@ def test_validate_catches_what_run_would_fail_on(tmp_path, capsys, edit, expecte
     for s in expected:
         s = s.replace("LOAD", str(scenes))
         assert s in err, f"{s!r} not in {err!r}"
+
+
+@pytest.mark.parametrize(
+    "force, gripper",
+    [
+        ("20", "{force_min: 20}"),  # at the gripper's lower bound
+        ("40", "{force_max: 40}"),  # at its upper bound
+        ("40", "{force_min: 40, force_max: 40}"),  # a one-value range
+        ("10", "{}"),  # the default range's lower end, 10 N
+        ("125", "{}"),  # and its upper end, 125 N
+    ],
+)
+def test_validate_accepts_a_force_at_the_ends_of_the_gripper_range(
+    tmp_path, capsys, force, gripper
+):
+    """Review 35 D7: the range is inclusive, force_min <= force <= force_max (every other case
+    was far from the ends)."""
+    text = GOOD.replace("force: 62.5", f"force: {force}") + f"gripper: {gripper}\n"
+    code, out, err = run_main(["validate", _write(tmp_path, text)], capsys)
+    assert (code, err) == (0, "") and "ok (backend=fake" in out
 
 
 def test_validate_refuses_recorded_images_with_a_simulator(tmp_path, capsys):

@@ -179,6 +179,7 @@ def test_support_depth_is_the_nearest_rank_percentile_of_the_finite_depth(
         ((10, 12), 3, [2, 1, 11, 9], range(3, 7), range(3, 9)),
         ((10, 12), 2, [0, 5, 12, 10], range(5, 8), range(2, 10)),
         ((10, 12), 0, [4, 0, 6, 10], range(0, 10), range(4, 6)),
+        ((10, 12), 0, [4, 7, 5, 8], range(7, 8), range(4, 5)),  # a one-pixel roi is allowed
         ((7, 7), 3, None, range(3, 4), range(3, 4)),
     ],
 )
