@@ -121,6 +121,26 @@ def test_single_mode_differences_are_over_the_scenes_both_define():
     assert v["success_rate"] == {"win": 1, "tie": 0, "loss": 3}
 
 
+def test_a_difference_of_exactly_the_tie_tolerance_is_a_tie():
+    """Review 35 D8: ``|a - b| <= TIE_TOL`` (1e-3 for stiffness, 0.1 points for deformation):
+    the differences below are exactly the tolerance in floating point (x - 0.0), one past it
+    twice the tolerance; the sign of a tie does not matter."""
+    records = [  # scene: ref ms / dr, sel ms / dr (all held)
+        _rec(0, "ref", 0.0, ok=True, dr=0.0),
+        _rec(0, "sel", 0.001, ok=True, dr=0.1),  # +tol, +tol: ties
+        _rec(1, "ref", 0.0, ok=True, dr=0.0),
+        _rec(1, "sel", 0.002, ok=True, dr=0.2),  # 2 tol: a stiffness win, a deformation loss
+        _rec(2, "ref", 0.001, ok=True, dr=0.1),
+        _rec(2, "sel", 0.0, ok=True, dr=0.0),  # -tol, -tol: ties
+    ]
+    _, sel = _summary(records, [0, 1, 2])["configs"]
+    v = sel["vs_first"]
+    assert v["mean_of_stiffness"] == {"win": 1, "tie": 2, "loss": 0}
+    assert v["mean_of_stiffness_held"] == {"win": 1, "tie": 2, "loss": 0}
+    assert v["deformation_rate_pct"] == {"win": 0, "tie": 2, "loss": 1}
+    assert v["success_rate"] == {"win": 0, "tie": 3, "loss": 0}
+
+
 def test_clutter_differences_pool_the_attempts_of_the_episodes_both_define():
     # episode (scene) 2: sel never grasps, so it has no stiffness there
     recs = [
