@@ -142,6 +142,58 @@ def test_rotation_known_answer(phi):
     assert (best.row, best.col) == (math.floor(cy + 0.5), math.floor(cx + 0.5))
 
 
+@pytest.mark.parametrize(
+    ("percentile", "want"),
+    # nearest rank of the 100 finite depths 0.01 .. 1.00 m: the ceil(p / 100 * 100)-th smallest
+    [
+        (99.0, 0.99),
+        (50.0, 0.50),
+        (100.0, 1.00),
+        (0.0, 0.01),
+        (1.0, 0.01),
+        (1.5, 0.02),
+        (99.5, 1.00),
+    ],
+)
+@pytest.mark.parametrize("missing", ["nan", "nan_and_inf"])
+def test_support_depth_is_the_nearest_rank_percentile_of_the_finite_depth(
+    percentile, want, missing
+):
+    """Review 35 D4: FGE's support depth (tips = support - heights, the support_clearance
+    clamp, info["height"]) on distinct depths, shuffled, with missing pixels that do not count;
+    every other test's support is one constant depth."""
+    from gentlegrasp_fge._images import support_depth
+
+    d = np.random.default_rng(5).permutation(np.arange(1, 101) / 100.0).astype(np.float32)
+    extra = [np.nan] * 7 + ([np.inf, -np.inf, np.inf] if missing == "nan_and_inf" else [np.nan] * 3)
+    depth = np.concatenate([d, np.array(extra, np.float32)])
+    depth = np.random.default_rng(6).permutation(depth).reshape(11, 10)
+    assert support_depth(depth, percentile) == pytest.approx(want, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("shape", "margin", "roi", "rows", "cols"),
+    [  # allowed rows / cols written out: at least `margin` px from every border, inside the roi
+        ((10, 12), 3, None, range(3, 7), range(3, 9)),
+        ((10, 12), 1, None, range(1, 9), range(1, 11)),
+        ((10, 12), 3, [2, 1, 11, 9], range(3, 7), range(3, 9)),
+        ((10, 12), 2, [0, 5, 12, 10], range(5, 8), range(2, 10)),
+        ((10, 12), 0, [4, 0, 6, 10], range(0, 10), range(4, 6)),
+        ((10, 12), 0, [4, 7, 5, 8], range(7, 8), range(4, 5)),  # a one-pixel roi is allowed
+        ((7, 7), 3, None, range(3, 4), range(3, 4)),
+    ],
+)
+def test_margin_and_roi_mask_of_grasp_centres(shape, margin, roi, rows, cols):
+    """Review 35 D5: the mask of allowed grasp centres, at the bottom and right edges too (a
+    margin one pixel too wide there passed every scene test)."""
+    mask = FGEScorer(FGEOptions(margin=margin, roi=roi))._centres(shape)
+    want = np.zeros(shape, bool)
+    for r in rows:
+        for c in cols:
+            want[r, c] = True
+    assert mask is not None and np.array_equal(mask, want)
+
+
 def test_pose_and_fields():
     depth, _, _, _ = bar_scene(30)
     T = np.eye(4)
