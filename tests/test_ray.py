@@ -4,6 +4,8 @@ when Ray is missing or no cluster answers at the address."""
 
 from __future__ import annotations
 
+import contextlib
+import http.server
 import json
 import os
 import shutil
@@ -12,7 +14,9 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -163,6 +167,66 @@ def test_an_address_where_no_cluster_answers_is_refused_quickly(tmp_path, capsys
     assert f"--ray 127.0.0.1:{port}: no Ray cluster answers there" in err
     assert time.perf_counter() - t0 < 10
     assert not (tmp_path / "g").exists()
+
+
+@contextlib.contextmanager
+def _not_ray(kind: str) -> Iterator[int]:
+    """A port on 127.0.0.1 where something other than Ray listens: an HTTP/1 server (as the
+    dashboard on 8265 is) or a listener that accepts and never answers; yields the port."""
+    if kind == "http":
+        server = http.server.ThreadingHTTPServer(
+            ("127.0.0.1", 0), http.server.BaseHTTPRequestHandler
+        )
+        thread = threading.Thread(target=server.serve_forever, daemon=True)
+        thread.start()
+        try:
+            yield server.server_address[1]
+        finally:
+            server.shutdown()
+            server.server_close()
+    else:
+        with socket.socket() as s:  # the kernel completes the handshake; nobody reads
+            s.bind(("127.0.0.1", 0))
+            s.listen()
+            yield s.getsockname()[1]
+
+
+@pytest.mark.parametrize("kind", ["http", "silent"])
+def test_an_address_where_another_service_listens_is_refused_quickly(tmp_path, kind):
+    """A listening port that is not a Ray GCS (the dashboard's HTTP port, a silent one) is
+    refused in one line, before Ray is started; Ray itself retried for minutes, logging."""
+    with _not_ray(kind) as port:
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [sys.executable, "-m", "gentlegrasp.cli", "generate", *GEN, "--scenes", "1",
+             "--out", str(tmp_path / "g"), "--no-progress", "--ray", f"127.0.0.1:{port}"],
+            capture_output=True, text=True, timeout=90,
+        )  # fmt: skip
+        took = time.perf_counter() - t0
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith(f"error: --ray 127.0.0.1:{port}: this is not a Ray cluster")
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr  # no Ray log lines
+    assert took < 30  # a hang guard: the probe's own limit is 3 s
+    assert not (tmp_path / "g").exists()
+
+
+def test_the_probe_accepts_a_ray_gcs_and_a_grpc_server(local_ray):
+    """What the probe lets through: the GCS of a running Ray (``HOST:PORT``) and a gRPC server
+    as a Ray Client server is (``ray://HOST:10001``)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import grpc
+
+    from gentlegrasp._ray import _probe
+
+    _probe(local_ray.get_runtime_context().gcs_address)
+    server = grpc.server(ThreadPoolExecutor(max_workers=1))
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    try:
+        _probe(f"ray://127.0.0.1:{port}")
+    finally:
+        server.stop(None)
 
 
 @pytest.fixture(scope="module")

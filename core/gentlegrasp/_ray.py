@@ -231,24 +231,76 @@ def _warn_unless_loopback(ray: ModuleType) -> None:
         )
 
 
+#: what a client sends first on an HTTP/2 connection (RFC 9113, 3.4): the preface and an
+#: empty SETTINGS frame (length 0, type 4, no flags, stream 0)
+_H2_CLIENT_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+
+
 def _probe(address: str, timeout_s: float = 3.0) -> None:
-    """Refuse within seconds a ``HOST:PORT`` (or ``ray://HOST:PORT``) that accepts no TCP
-    connection; Ray itself would retry for minutes. ``auto`` and the like are left to Ray."""
+    """Refuse within ``timeout_s`` (about) a ``HOST:PORT`` (or ``ray://HOST:PORT``) where no Ray
+    server answers; Ray itself would retry for minutes. ``auto`` and the like are left to Ray.
+
+    A Ray GCS (``HOST:PORT``) and a Ray Client server (``ray://HOST:10001``) are gRPC servers,
+    so they speak HTTP/2: after the client's connection preface the first frame they send is a
+    SETTINGS frame (RFC 9113, 3.4). Anything else (nothing listens, an HTTP/1 server such as the
+    dashboard on 8265, a listener that never answers) is refused. With ``RAY_USE_TLS`` set the
+    handshake is TLS, so only the TCP connection is checked."""
     import socket
+    import time
 
     hostport = address.removeprefix("ray://").rsplit("/", 1)[0]
     host, sep, port = hostport.rpartition(":")
     if not sep or not port.isdigit():
         return
     host = host.strip("[]") or "127.0.0.1"
+    deadline = time.monotonic() + timeout_s
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout_s):
-            pass
+        conn = socket.create_connection((host, int(port)), timeout=timeout_s)
     except OSError as e:
         raise UserError(
             f"--ray {address}: no Ray cluster answers there ({e.strerror or e}); start one with "
             "`ray start --head` (it prints the address) or give --ray alone for a local Ray"
         ) from None
+    if os.environ.get("RAY_USE_TLS", "0").strip().lower() in ("1", "true"):
+        conn.close()
+        return
+    buf, head = b"", None  # head: the server's first 9 bytes; None if it said nothing in time
+    with conn:
+        try:
+            conn.sendall(_H2_CLIENT_PREFACE)
+            while len(buf) < 9:
+                conn.settimeout(max(0.01, deadline - time.monotonic()))
+                chunk = conn.recv(9 - len(buf))
+                if not chunk:
+                    break
+                buf += chunk
+            head = buf
+        except TimeoutError:
+            pass
+        except OSError:  # reset by the peer
+            head = buf
+    if not _is_h2_settings(head):
+        got = (
+            f"it said nothing in {timeout_s:g} s"
+            if head is None
+            else "it closed the connection"
+            if not head
+            else "it answered, but not in HTTP/2"
+        )
+        raise UserError(
+            f"--ray {address}: this is not a Ray cluster: a service listens there, but not Ray's "
+            f"gRPC ({got}); give the GCS address that `ray start --head` prints (HOST:6379 by "
+            "default, not the dashboard's 8265) or ray://HOST:10001"
+        )
+
+
+def _is_h2_settings(head: bytes | None) -> bool:
+    """Whether ``head`` is the 9-byte header of an HTTP/2 server's first frame: SETTINGS (type
+    4), not an ACK, on stream 0, with a length that is a multiple of 6."""
+    if head is None or len(head) != 9:
+        return False
+    length = int.from_bytes(head[:3], "big")
+    return head[3] == 4 and not head[4] & 1 and head[5:] == bytes(4) and length % 6 == 0
 
 
 def cluster_cpus(ray: ModuleType) -> int:
