@@ -135,3 +135,97 @@ def test_the_docs_preset_table_lists_every_preset():
     for name, stage in SCORER_PRESETS.items():
         assert f"\n| `{name}` | `{stage['type']}`" in doc, name
         assert f"`{name}`" in form, name
+
+
+_DEMO_BASE = """backend: {type: pybullet}
+sensor: {type: sr305, width: 96, height: 96}
+estimator: {type: ground_truth}
+scorer: {type: rerank}
+scene: {mode: table, split: unknown, seed: 0}
+"""
+
+
+def _demo_error(tmp_path, compare: str) -> str:
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(_DEMO_BASE + compare + "\n")
+    with pytest.raises(ConfigError) as e:
+        load_demo_config(cfg, {}, get_registry())
+    return str(e.value).removeprefix(f"{tmp_path}/")
+
+
+def test_a_demo_compare_entry_may_be_a_bare_scorer_name_as_on_the_command_line(tmp_path):
+    """Review 34 D2: ``compare: {fge: fge}`` was refused with "(allowed: ?)". A bare name is
+    the stage ``{type: NAME}``, a preset's name the preset, as ``--scorer NAME`` takes it."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(_DEMO_BASE + "compare: {a: fge, b: eq8, c: stiffness_fge}\n")
+    bare = load_demo_config(cfg, {}, get_registry()).compare
+    cfg.write_text(
+        _DEMO_BASE + "compare: {a: {type: fge}, b: {type: eq8}, c: {type: stiffness_fge}}\n"
+    )
+    assert bare == load_demo_config(cfg, {}, get_registry()).compare
+    assert bare["b"].type == "stiffness_fge" and bare["b"].options["single_score"] == "g_st"
+
+
+def test_a_bad_demo_compare_entry_says_what_an_entry_is(tmp_path):
+    """Review 34 D2: no "(allowed: ?)" placeholder, and ``compare: [1]`` was "a mapping of
+    options (allowed: type)": compare holds labels, each a scorer stage or a scorer's name."""
+    stage = "a scorer stage {type: NAME, ...options} or a NAME alone (NAME: a registered"
+    presets = "or a preset: fge, eq8, rerank, stability)"
+    for compare, head, got in (
+        ("compare: {f: null}", "c.yaml: compare.f: ", "got NoneType None"),
+        ("compare: {a: [1]}", "c.yaml: compare.a: ", "got list [1]"),
+        (
+            "compare: [1]",
+            "c.yaml: compare: expected a mapping of labels to scorers",
+            "got list [1]",
+        ),
+    ):
+        err = _demo_error(tmp_path, compare)
+        assert err.startswith(head), err
+        assert stage in err and presets in err and err.endswith(got), err
+        assert "?" not in err and "allowed: type" not in err, err
+    from gentlegrasp.demo import DemoConfig
+    from gentlegrasp.validation import validate_model
+
+    base = {"backend": {"type": "pybullet"}, "sensor": {"type": "sr305"}, "scorer": {"type": "fge"}}
+    for compare, want in (  # the option models' own messages, where no demo check comes first
+        ({"f": 3}, "c.yaml: compare.f: expected a mapping of options (allowed: type), got int 3"),
+        ([1], "c.yaml: compare: expected a mapping, got list [1]"),
+    ):
+        with pytest.raises(ConfigError) as e:
+            validate_model(DemoConfig, {**base, "compare": compare}, where="c.yaml: ")
+        assert str(e.value) == want
+    err = _demo_error(tmp_path, "compare: {f: eq88}")
+    assert err.startswith("c.yaml: compare.f: unknown grasp scorer 'eq88'; did you mean 'eq8'?")
+
+
+def test_a_misspelt_preset_gets_a_did_you_mean_and_the_presets_everywhere(tmp_path):
+    """Review 34 D3: ``scorer: {type: rerankk}`` in a config, ``compare.f.type`` in a demo
+    config and ``--scorer rerankk`` had no did-you-mean, and the configs' list left out the
+    presets they take."""
+    from gentlegrasp.config import validate_config
+
+    tail = (
+        "Registered: fge, stiffness_fge, stiffness_stability. Presets: fge, eq8, rerank, stability."
+    )
+    data = {"backend": {"type": "pybullet"}, "sensor": {"type": "sr305"}}
+    data["scorer"] = {"type": "rerankk"}
+    with pytest.raises(ConfigError) as e:
+        validate_config(data, source="s.yaml", registry=get_registry())
+    assert (
+        str(e.value)
+        == f"s.yaml: scorer.type: unknown grasp scorer 'rerankk'; did you mean 'rerank'? {tail}"
+    )
+    err = _demo_error(tmp_path, "compare: {f: {type: stabilty}}")
+    assert (
+        err
+        == f"c.yaml: compare.f.type: unknown grasp scorer 'stabilty'; did you mean 'stability'? {tail}"
+    )
+    with pytest.raises(ConfigError) as e:
+        parse_stage("rerankk", "grasp_scorers", get_registry(), option="--scorer")
+    assert str(e.value).startswith(
+        f"--scorer: unknown grasp scorer 'rerankk'; did you mean 'rerank'? {tail} Or"
+    )
+    with pytest.raises(ConfigError) as e:  # other families have no presets
+        parse_stage("ground_truht", "stiffness_estimators", get_registry(), option="--estimator")
+    assert "Presets" not in str(e.value)

@@ -62,18 +62,16 @@ def load_demo_config(
         validate_config(data, source=source, registry=registry)
     for section, value in overrides.items():
         data[section] = {**(data.get(section) or {}), **value} if isinstance(value, dict) else value
-    compare = data.pop("compare", None) or {}
-    # Scorer presets (fge, eq8, rerank) are shared with `gentlegrasp evaluate grasps`.
+    compare = data.pop("compare", None)
+    # Scorer presets (fge, eq8, rerank, stability) are shared with `gentlegrasp evaluate grasps`.
     if isinstance(data.get("scorer"), dict):
         data["scorer"] = expand_scorer_preset(data["scorer"])
-    if isinstance(compare, dict):
-        compare = {
-            k: expand_scorer_preset(v) if isinstance(v, dict) else v for k, v in compare.items()
-        }
+    compare, bare = _compare_stages(compare, source, registry)
     validate_config(data, source=source, registry=registry)
     cfg = validate_model(DemoConfig, {**data, "compare": compare}, where=f"{source}: ")
     for label, stage in cfg.compare.items():
-        reg = registry.get("grasp_scorers", stage.type, where=f"{source}: compare.{label}.type")
+        key = f"compare.{label}" if label in bare else f"compare.{label}.type"
+        reg = registry.get("grasp_scorers", stage.type, where=f"{source}: {key}")
         if reg.config is not None:
             validate_model(reg.config, stage.options, where=f"{source}: compare.{label}")
     if OURS in cfg.compare:
@@ -86,6 +84,42 @@ def load_demo_config(
             "items (default: every item of scene.split); drop it and give `--item NAME`",
         )
     return cfg  # type: ignore[return-value]
+
+
+def _compare_stages(
+    compare: Any, source: str, registry: Registry
+) -> tuple[dict[Any, Any], set[Any]]:
+    """A demo config's ``compare`` (None: empty) as ``{label: stage}`` with the presets expanded,
+    and the labels given as a bare scorer name (``fge: fge``, as ``--scorer fge``: a registered
+    scorer or a preset); an entry that is neither a stage mapping nor a name is refused."""
+    from .presets import SCORER_PRESETS
+    from .validation import short_repr
+
+    if compare is None:
+        return {}, set()
+    what = (
+        "a scorer stage {type: NAME, ...options} or a NAME alone (NAME: a registered scorer: "
+        f"{', '.join(registry.names('grasp_scorers')) or '(none)'}; or a preset: "
+        f"{', '.join(SCORER_PRESETS)})"
+    )
+    if not isinstance(compare, dict):
+        raise validate_error(
+            source,
+            f"compare: expected a mapping of labels to scorers (LABEL: {what}), got "
+            f"{type(compare).__name__} {short_repr(compare)}",
+        )
+    out: dict[Any, Any] = {}
+    bare: set[Any] = set()
+    for label, v in compare.items():
+        if isinstance(v, str):
+            bare.add(label)
+            v = {"type": v}
+        elif not isinstance(v, dict):
+            raise validate_error(
+                source, f"compare.{label}: expected {what}, got {type(v).__name__} {short_repr(v)}"
+            )
+        out[label] = expand_scorer_preset(v)
+    return out, bare
 
 
 #: The file that marks a folder as an earlier demo output (replaced as a whole).

@@ -551,6 +551,7 @@ class Registry:
                 name,
                 list(entries),
                 [r for r in self.records.values() if r.error or r.warnings or r.disabled],
+                presets=_presets_of(family),
             )
         )
 
@@ -644,18 +645,41 @@ def reserved_name(family: str, name: str) -> str:
     )
 
 
+def _presets_of(family: str) -> list[str]:
+    """The preset names that every command takes where it takes a name of ``family`` (the
+    scorer presets of :data:`gentlegrasp.presets.SCORER_PRESETS`; none for other families)."""
+    if family != "grasp_scorers":
+        return []
+    from .presets import SCORER_PRESETS
+
+    return list(SCORER_PRESETS)
+
+
 def unknown_name_message(
-    where: str, family: str, name: object, known: Iterable[str], failed: Iterable[PluginRecord] = ()
+    where: str,
+    family: str,
+    name: object,
+    known: Iterable[str],
+    failed: Iterable[PluginRecord] = (),
+    *,
+    presets: Iterable[str] = (),
 ) -> str:
+    """``WHERE: unknown KIND 'NAME'; did you mean 'X'? Registered: ... [Presets: ...]`` (the
+    did-you-mean looks among the registered names and ``presets``, the names a command also
+    takes; a name is never suggested for itself), then what failed to load."""
     from .validation import clip, short_repr
 
     known = sorted(known)
+    presets = list(presets)
     kind = family[:-1].replace("_", " ")
     shown = short_repr(name)
     msg = f"{where}: unknown {kind} {shown}" if where else f"unknown {kind} {shown}"
-    close = difflib.get_close_matches(clip(str(name), 100), known, n=1)
+    candidates = [n for n in dict.fromkeys([*known, *presets]) if n != name]
+    close = difflib.get_close_matches(clip(str(name), 100), candidates, n=1)
     msg += f"; did you mean {close[0]!r}?" if close else "."
     msg += f" Registered: {', '.join(known) if known else '(none)'}."
+    if presets:
+        msg += f" Presets: {', '.join(presets)}."
     failed = list(failed)
     off = sorted(r.name for r in failed if r.disabled)
     if off:

@@ -297,10 +297,27 @@ def _model_in(tp: Any) -> type[BaseModel] | None:
     return None
 
 
+def _dict_value_model(tp: Any) -> type[BaseModel] | None:
+    """``X`` for a mapping of names to a model (``dict[str, X]``, also ``... | None``)."""
+    if typing.get_origin(tp) in (dict, abc.Mapping):
+        args = typing.get_args(tp)
+        return _model_in(args[1]) if len(args) == 2 else None
+    for arg in typing.get_args(tp):
+        if arg is not type(None) and (m := _dict_value_model(arg)) is not None:
+            return m
+    return None
+
+
 def _model_at(model: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
-    """The (nested) model that holds the keys at ``loc`` (``()`` is ``model`` itself)."""
+    """The (nested) model that holds the keys at ``loc`` (``()`` is ``model`` itself); None
+    where ``loc`` is no model (a list, a mapping of names to models such as a demo config's
+    ``compare``, whose next part is a name, not an option)."""
     cur: type[BaseModel] | None = model
+    entry: type[BaseModel] | None = None  # the model of the names of the mapping just entered
     for part in loc:
+        if entry is not None:  # ``part`` is a name of that mapping
+            cur, entry = entry, None
+            continue
         if cur is None:
             return None
         if isinstance(part, int):
@@ -308,12 +325,14 @@ def _model_at(model: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] |
         f = cur.model_fields.get(str(part))
         if f is None:
             return None
-        cur = _model_in(f.annotation)
-    return cur
+        entry = _dict_value_model(f.annotation)
+        cur = None if entry is not None else _model_in(f.annotation)
+    return cur if entry is None else None
 
 
-def _allowed_keys(m: type[BaseModel] | None) -> str:
-    return ", ".join(m.model_fields) if m is not None else "?"
+def _allowed(m: type[BaseModel] | None) -> str:
+    """`` (allowed: a, b)`` listing the options of ``m``; "" where ``loc`` is no model."""
+    return f" (allowed: {', '.join(m.model_fields)})" if m is not None else ""
 
 
 def _nested_hint(owner: type[BaseModel] | None, key: str) -> str:
@@ -323,7 +342,8 @@ def _nested_hint(owner: type[BaseModel] | None, key: str) -> str:
     found = [
         name
         for name, f in (owner.model_fields if owner is not None else {}).items()
-        if (inner := _model_in(f.annotation)) is not None
+        if _dict_value_model(f.annotation) is None
+        and (inner := _model_in(f.annotation)) is not None
         and inner is not owner
         and key in inner.model_fields
     ]
@@ -368,13 +388,14 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
         owner = _model_at(model, loc[:-1])
         return (
             f"{where_}: key {short_repr(err.get('input'))} is not a name; keys must be strings "
-            f"(allowed here: {_allowed_keys(owner) if owner is not None else 'option names'})"
+            f"(allowed here: {', '.join(owner.model_fields) if owner is not None else 'names'})"
         )
     if etype in ("model_type", "model_attributes_type", "dict_type"):
         owner = _model_at(model, loc)
         return (
-            f"{head}: expected a mapping of options (allowed: {_allowed_keys(owner)}), "
-            f"got {type(err.get('input')).__name__} {short_repr(err.get('input'))}"
+            f"{head}: expected a mapping{' of options' if owner is not None else ''}"
+            f"{_allowed(owner)}, got {type(err.get('input')).__name__} "
+            f"{short_repr(err.get('input'))}"
         )
     msg = str(err.get("msg", "invalid value"))
     if msg.startswith("Value error, "):
@@ -479,7 +500,7 @@ def validate_model(
     if not isinstance(data, dict):
         raise ConfigError(
             f"{where.rstrip(': ') or '<config>'}: expected a mapping of options "
-            f"(allowed: {_allowed_keys(model)}), got {type(data).__name__} {short_repr(data)}"
+            f"{_allowed(model).lstrip()}, got {type(data).__name__} {short_repr(data)}"
             + (f" ({owner})" if owner else "")
         )
     extra = _unknown_keys(model, data) if _has_lax(model) else []

@@ -203,11 +203,8 @@ def parse_stage(
     else:
         try:
             reg = registry.get(family, text, where=option)
-        except ConfigError as e:
-            extra = f" Presets: {', '.join(SCORER_PRESETS)}." if family == "grasp_scorers" else ""
-            raise ConfigError(
-                f"{e}{extra} Or give a YAML file {{type: NAME, ...options}}."
-            ) from None
+        except ConfigError as e:  # for a scorer the message names the presets too
+            raise ConfigError(f"{e} Or give a YAML file {{type: NAME, ...options}}.") from None
         stype = text
         label = label or text
         who = stage_name(reg, registry, option, label)

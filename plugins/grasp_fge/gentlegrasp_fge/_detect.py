@@ -316,14 +316,9 @@ def _scorer_entry(name: Any, where: str = "--scorer") -> Any:
     """The registration of ``--scorer NAME`` (any registered grasp scorer; ``where``: the
     option or file key that names it); UserError for an unknown name (listing the registered
     ones and the presets) or one that cannot run on a depth image."""
-    from gentlegrasp.errors import ConfigError
     from gentlegrasp.plugins import get_registry
-    from gentlegrasp.presets import SCORER_PRESETS
 
-    try:
-        entry = get_registry().get("grasp_scorers", name, where=where)
-    except ConfigError as e:
-        raise ConfigError(f"{e} Presets: {', '.join(SCORER_PRESETS)}.") from None
+    entry = get_registry().get("grasp_scorers", name, where=where)  # unknown: names the presets
     if getattr(entry.factory, "needs_backend", False):
         raise UserError(
             f"{where} {name if where == '--scorer' else repr(name)}: needs a simulator backend and cannot run on a depth image file; "
