@@ -3,7 +3,9 @@ expected and what arrived."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -84,5 +86,37 @@ def check_range(name: str, arr: np.ndarray, lo: float, hi: float) -> None:
 
 
 def check_positive(name: str, value: float) -> None:
-    if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
+    if finite_float(value) is None or value <= 0:
+        raise ValueError(f"{name}: expected a positive finite number, got {number_text(value)}")
+
+
+def finite_float(value: Any) -> float | None:
+    """``value`` as a float when it is a real number (int or float, NumPy's too; not a bool)
+    that is finite as a float, else None: NaN, +-inf, a non-number, and an int beyond float
+    range. JSON allows one: Python's ``json`` reads a 400-digit number as an int, on which
+    ``float()`` and ``math.isfinite`` raise OverflowError and ``np.isfinite`` TypeError."""
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | float | np.integer | np.floating
+    ):
+        return None
+    try:
+        f = float(value)
+    except OverflowError:  # an int beyond float range
+        return None
+    return f if math.isfinite(f) else None
+
+
+def is_finite_number(value: Any) -> bool:
+    """Whether ``value`` is a real number finite as a float (see :func:`finite_float`)."""
+    return finite_float(value) is not None
+
+
+def number_text(value: Any, limit: int = 24) -> str:
+    """``repr(value)`` cut to ``limit`` characters for a message (a 400-digit int as its first
+    digits, ``...`` and its number of digits)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    if isinstance(value, int):
+        return f"{text[: limit - 12]}... ({len(str(abs(value)))} digits)"
+    return text[: limit - 3] + "..."

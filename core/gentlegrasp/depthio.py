@@ -19,7 +19,6 @@ file and what is allowed; sizes are checked from the file header before any pixe
 
 from __future__ import annotations
 
-import math
 import struct
 import zipfile
 from pathlib import Path
@@ -34,6 +33,7 @@ from ._png import (  # noqa: F401  (check_png_data, PNG_INFLATE_SLACK: public he
     _label,
     check_png_data,
 )
+from ._validate import is_finite_number, number_text
 from .errors import UserError, a_or_an
 from .types import CameraIntrinsics
 
@@ -472,8 +472,8 @@ def read_depth(
     """
     path = Path(path)
     for name, v in (("--depth-scale", depth_scale), ("--camera-height", camera_height)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise UserError(f"{name} {v!r}: expected a positive finite number")
+        if not (is_finite_number(v) and v > 0):
+            raise UserError(f"{name} {number_text(v)}: expected a positive finite number")
     head = _head(path, what, 64, "depth image file")
     kind = _kind(head)
     if kind == "PNG":
@@ -502,9 +502,9 @@ def read_depth(
                     "--height-scale (metres per grey level); for depth use a 16-bit PNG in "
                     "millimetres, a .npy in metres or a float TIFF"
                 )
-            if not (math.isfinite(height_scale) and height_scale > 0):
+            if not (is_finite_number(height_scale) and height_scale > 0):
                 raise UserError(
-                    f"--height-scale {height_scale!r}: expected a positive finite number"
+                    f"--height-scale {number_text(height_scale)}: expected a positive finite number"
                 )
             with np.errstate(over="ignore", invalid="ignore"):
                 depth = (camera_height - img.astype(np.float64) * height_scale).astype(np.float32)
@@ -598,24 +598,24 @@ def check_intrinsics(data: dict[str, Any], where: str) -> CameraIntrinsics:
     vals: list[Any] = []
     for k in _INTRINSICS_KEYS:
         v = data[k]
-        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        number = is_finite_number(v)  # not NaN / inf, nor an int beyond float range
         if k in ("width", "height"):
             if not (number and isinstance(v, int) and 1 <= v <= 1_000_000):
                 raise UserError(
-                    f"{where}: {k} {v!r} is not allowed; expected a whole number of pixels, 1 to 1000000"
+                    f"{where}: {k} {number_text(v)} is not allowed; expected a whole number of pixels, 1 to 1000000"
                 )
         elif k in ("fx", "fy"):  # fx scales with the width, fy with the height (checked above)
             size_key = "width" if k == "fx" else "height"
             lo = data[size_key] * MIN_FOCAL_PER_PX
-            if not (number and math.isfinite(v) and lo <= v <= MAX_PX_PER_M):
+            if not (number and lo <= v <= MAX_PX_PER_M):
                 raise UserError(
-                    f"{where}: {k} {v!r} is not allowed; expected a focal length in pixels, "
+                    f"{where}: {k} {number_text(v)} is not allowed; expected a focal length in pixels, "
                     f"at least {size_key} x {MIN_FOCAL_PER_PX:g} = {lo:g} (a field of view "
                     f"under 179.8 degrees) and at most {MAX_PX_PER_M:g}"
                 )
-        elif not (number and math.isfinite(v) and abs(v) <= MAX_PRINCIPAL_PX):  # cx / cy
+        elif not (number and abs(v) <= MAX_PRINCIPAL_PX):  # cx / cy
             raise UserError(
-                f"{where}: {k} {v!r} is not allowed; expected a finite principal point "
+                f"{where}: {k} {number_text(v)} is not allowed; expected a finite principal point "
                 f"in pixels, within +-{MAX_PRINCIPAL_PX:g}"
             )
         vals.append(v)

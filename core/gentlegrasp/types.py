@@ -18,7 +18,15 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import check_array, check_pose, check_positive, check_range, poses_ok
+from ._validate import (
+    check_array,
+    check_pose,
+    check_positive,
+    check_range,
+    finite_float,
+    number_text,
+    poses_ok,
+)
 
 __all__ = [
     "CameraIntrinsics",
@@ -60,9 +68,9 @@ class CameraIntrinsics:
             if not isinstance(v, (int, np.integer)) or v <= 0:
                 raise ValueError(f"CameraIntrinsics.{name}: expected a positive integer, got {v!r}")
         for name in ("fx", "fy"):
-            check_positive(f"CameraIntrinsics.{name}", float(getattr(self, name)))
+            check_positive(f"CameraIntrinsics.{name}", getattr(self, name))
         for name in ("cx", "cy"):
-            if not math.isfinite(float(getattr(self, name))):
+            if finite_float(getattr(self, name)) is None:
                 raise ValueError(f"CameraIntrinsics.{name}: expected a finite number")
 
     @classmethod
@@ -105,6 +113,11 @@ class CameraIntrinsics:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CameraIntrinsics:
         try:
+            for k in ("fx", "fy", "cx", "cy"):  # float() raises OverflowError on a huge int
+                if isinstance(d[k], int) and finite_float(d[k]) is None:
+                    raise ValueError(
+                        f"CameraIntrinsics.{k}: expected a finite number, got {number_text(d[k])}"
+                    )
             return cls(
                 int(d["width"]),
                 int(d["height"]),
