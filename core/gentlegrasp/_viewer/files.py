@@ -25,6 +25,9 @@ MAX_POINTS = 8 * 1024 * 1024
 MAX_RESULT_BYTES = 64 * 1024 * 1024
 
 _Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: a grasp's row / column: a 400-digit one (valid JSON) is no pixel, and float() / NumPy refuse
+#: it (the bound is the largest image side an intrinsics file may name)
+_Pixel = Annotated[int, Field(ge=-1_000_000, le=1_000_000)]
 
 
 class _Info(BaseModel):
@@ -36,8 +39,8 @@ class _Candidate(BaseModel):
     """The keys of a ``result.json`` candidate the viewer uses (others are kept, unchecked)."""
 
     model_config = ConfigDict(extra="allow")
-    row: int
-    col: int
+    row: _Pixel
+    col: _Pixel
     angle_deg: _Finite
     opening_m: Annotated[float, Field(ge=0, allow_inf_nan=False)]
     depth_m: _Finite

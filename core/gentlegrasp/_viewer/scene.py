@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .._palette import distinct_colours
+from .._validate import finite_float
 from ..types import GraspCandidate
 from . import colors
 from .geometry import (
@@ -135,8 +136,8 @@ def modes_of(arrays: dict[str, np.ndarray]) -> list[str]:
 
 def to_candidate(c: dict[str, Any]) -> GraspCandidate:
     """A result.json candidate dict as a GraspCandidate (for drawing and metrics)."""
-    ang = c.get("angle_rad")
-    ang = math.radians(c["angle_deg"]) if not isinstance(ang, (int, float)) else float(ang)
+    ang = finite_float(c.get("angle_rad"))  # None: missing, NaN or a 400-digit int
+    ang = math.radians(c["angle_deg"]) if ang is None else ang
     return GraspCandidate(
         int(c["row"]),
         int(c["col"]),
@@ -150,8 +151,10 @@ def to_candidate(c: dict[str, Any]) -> GraspCandidate:
 def _fmt(v: Any, scale: float = 1.0, unit: str = "", spec: str = ".2f") -> str:
     if isinstance(v, bool):
         return "yes" if v else "no"
-    if isinstance(v, (int, float)) and math.isfinite(v):
-        return f"{v * scale:{spec}}{unit}"
+    if (f := finite_float(v)) is not None:
+        return f"{f * scale:{spec}}{unit}"
+    if isinstance(v, int):  # an int beyond float range (an edited file's 400 digits)
+        return "n/a (not a finite number)"
     return "n/a" if v is None else str(v)[:60]
 
 
@@ -458,6 +461,12 @@ class SceneView:
             return self.col.scene(name), ""
         except UserError as e:
             return None, f"**cannot show {name}**: {e}"
+        except Exception as e:  # noqa: BLE001 - a scene picked in the browser: viser's thread
+            # would only log it; the panel says what failed instead (a bug, not bad input)
+            return None, (
+                f"**cannot show {name}**: {type(e).__name__}: {str(e)[:200]} (a bug in the "
+                "viewer: please report it with the folder)"
+            )
 
     def load_scene(self, name: str) -> None:
         """Show scene ``name``: cloud, frustum, framing, stiffness maps, candidates (the

@@ -51,12 +51,16 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import finite_float, is_finite_number, number_text
 from ..errors import UserError
 from ..truth import oracle_label
 from ..types import GripperSpec
 
 #: Most scenes a collection lists.
 MAX_SCENES = 10000
+#: Largest row / column (either sign) of a grasp pixel read from a file: the largest image side
+#: an intrinsics file may name (a 400-digit row is no pixel; NumPy and float() refuse it).
+MAX_PIXEL_INDEX = 1_000_000
 
 USAGE = (
     "expected the --out folder of `gentlegrasp run` (result.json + frame.npz), `demo` "
@@ -281,10 +285,9 @@ def _depth_read_options(doc: dict) -> dict:
         out = {}
         for k, v in rec.items():
             if k in _READ_KEYS and isinstance(v, (int, float)) and not isinstance(v, bool):
-                try:
-                    out[k] = float(v)
-                except OverflowError:  # an edited file's 400-digit integer: a bad value
-                    raise UserError(f"depth_read.{k}: {str(v)[:20]}...: too large") from None
+                if isinstance(v, int) and not is_finite_number(v):  # an edited 400-digit int
+                    raise UserError(f"depth_read.{k}: {number_text(v)}: too large")
+                out[k] = float(v)
         return out
     kind = str(doc.get("depth_kind", ""))
     try:
@@ -393,9 +396,10 @@ def load_detect(root: Path) -> Scene:
         raise _schema_error(cj, e) from None
     try:
         K = CameraIntrinsics.from_dict(doc.get("intrinsics") or {})
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, OverflowError) as e:  # Overflow: int(1e400) of a width
         raise UserError(f"{cj}: intrinsics: {e}") from None
     H, W = K.height, K.width
+    check_pixels(cj, "intrinsics", W, H)  # before a picture is resized or a plane drawn to it
     rgb, pic_note = _detect_picture(root, H, W)
     depth, note, src = _detect_depth(root, doc, H, W)
     outside = (
@@ -417,9 +421,8 @@ def load_detect(root: Path) -> Scene:
     # their camera-frame pose (or pixel) in that world, so that up is up in the viewer
     T = topdown_camera(depth)
     for c in cands:
-        pc = c.get("pose_cam")
-        P = np.asarray(pc, float) if isinstance(pc, list) else None
-        if P is not None and P.shape == (4, 4) and np.isfinite(P).all():
+        P = _finite_matrix(c.get("pose_cam"))
+        if P is not None and P.shape == (4, 4):
             c["pose_world"] = (T @ P).tolist()
         else:
             ang = float(np.radians(c["angle_deg"]))
@@ -431,6 +434,32 @@ def load_detect(root: Path) -> Scene:
     gripper = GripperSpec(**gcfg.model_dump())
     label = str(doc.get("scorer") or "detect")
     return Scene("detect", arrays, gripper, {label: Pick(label, result)}, note, outside)
+
+
+def check_pixels(where: Path, key: str, W: int, H: int) -> None:
+    """UserError unless a ``W`` x ``H`` image is at most the 8 MP that ``detect`` reads and
+    writes (:data:`gentlegrasp.depthio.MAX_PIXELS`): the size an edited file names is checked
+    before an image of it is allocated."""
+    from ..depthio import MAX_PIXELS
+
+    if W * H > MAX_PIXELS:
+        raise UserError(
+            f"{where}: {key}: {number_text(W)}x{number_text(H)} is above the "
+            f"{MAX_PIXELS // 2**20} MP ({MAX_PIXELS} pixels) that detect writes; expected at most that"
+        )
+
+
+def _finite_matrix(v: Any) -> np.ndarray | None:
+    """``v`` as a float array when it is a list of lists of finite numbers, else None (a huge
+    int, NaN, a string: the caller falls back as for a missing value)."""
+    if not isinstance(v, list) or not all(isinstance(r, list) for r in v):
+        return None
+    if not all(is_finite_number(x) for r in v for x in r):
+        return None
+    try:
+        return np.asarray(v, float)
+    except ValueError:  # ragged rows
+        return None
 
 
 def _detect_picture(root: Path, H: int, W: int) -> tuple[np.ndarray | None, str]:
@@ -533,10 +562,9 @@ EVAL_FORMAT = "gentlegrasp.evaluate/1"
 
 
 def _number(v: Any) -> float | None:
-    """``v`` as a float when it is a finite number (not a bool), else None."""
-    if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v):
-        return float(v)
-    return None
+    """``v`` as a float when it is a finite number (not a bool, nor an int beyond float
+    range), else None."""
+    return finite_float(v)
 
 
 def _eval_outcome(a: dict[str, Any], force: float | None = None) -> dict[str, Any]:
@@ -544,8 +572,8 @@ def _eval_outcome(a: dict[str, Any], force: float | None = None) -> dict[str, An
     grip force of every execution of the evaluation (its manifest's ``args.force``, N)."""
 
     def m(key: str) -> float | None:
-        v = a.get(key)
-        return float(v) / 1000 if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+        v = finite_float(a.get(key))
+        return v / 1000 if v is not None else None
 
     return {
         "success": a.get("success"),
@@ -567,14 +595,21 @@ def _eval_frame(npz: Path | None, fallback: tuple[int, int, float]) -> tuple[dic
     """Arrays of an evaluation scene's ``NNNNNN.npz`` (depth, fx, segmentation, stiffness_gt,
     est__ESTIMATOR maps) in ``frame.npz`` keys, or a flat plane of the ``fallback`` (H, W, fx)
     camera when there is none; and a note for the panel."""
+    from ..depthio import MAX_PIXELS
     from .files import _npz_headers
 
     arrays: dict[str, np.ndarray] = {}
     note = ""
     if npz is not None:
-        for name, (_, dtype) in _npz_headers(npz).items():
+        for name, (shape, dtype) in _npz_headers(npz).items():
             if dtype.hasobject:
                 raise UserError(f"{npz}: array {name!r} holds Python objects (not loaded)")
+            n = int(np.prod(shape, dtype=object))  # no int64 wrap of a forged header's sizes
+            if n > (1 if name == "depth" else 3) * MAX_PIXELS:
+                raise UserError(
+                    f"{npz}: array {name!r} of shape {shape} is too large (a depth image of at "
+                    f"most {MAX_PIXELS} pixels, the 8 MP that detect and evaluate write)"
+                )
         try:
             with np.load(npz, allow_pickle=False) as z:
                 raw = {k: z[k] for k in z.files}
@@ -638,8 +673,8 @@ def _eval_scene(
     depths = []
     for a in attempts:
         g = a.get("grasp") if isinstance(a, dict) else None
-        if isinstance(g, dict) and isinstance(g.get("depth_m"), (int, float)):
-            depths.append(float(g["depth_m"]))
+        if isinstance(g, dict) and (z := finite_float(g.get("depth_m"))) is not None:
+            depths.append(z)
     d = arrays["depth"]
     if not np.isfinite(d).any():  # flat plane just below the grasps
         d[:] = (float(np.median(depths)) if depths else 0.5) + 0.02
@@ -653,13 +688,15 @@ def _eval_scene(
         where = f"{sj}: attempts[{k}]"
         try:
             row, col = int(g["row"]), int(g["col"])
+            if max(abs(row), abs(col)) > MAX_PIXEL_INDEX:
+                raise ValueError("a pixel beyond any image")
             ang = float(np.radians(float(g["angle_deg"])))
             opening, depth, score = (
                 float(g["opening_mm"]) / 1000,
                 float(g["depth_m"]),
                 float(g["score"]),
             )
-        except (TypeError, KeyError, ValueError):
+        except (TypeError, KeyError, ValueError, OverflowError):  # Overflow: a 400-digit int
             if isinstance(a, dict) and a.get("grasp") is None:
                 continue  # no grasp was found: nothing to draw
             raise UserError(
@@ -739,6 +776,7 @@ def open_evaluation(root: Path) -> Collection:
             with np.load(p, allow_pickle=False) as z:
                 fx = float(z["fx"]) if "fx" in z.files else float(h["depth"][0][1])
             fallback = (*h["depth"][0], fx)
+            check_pixels(p, "array 'depth'", fallback[1], fallback[0])  # before a plane of it
     names, loaders = [], {}
     stages = man.get("stages") if isinstance(man.get("stages"), dict) else {}
     oracle = tuple(
