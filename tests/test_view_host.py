@@ -213,3 +213,27 @@ def test_only_viser_s_url_panel_is_dropped_and_only_while_it_starts(capsys):
     assert "http://127.0.0.1:1" not in out
     for text in ("Version mismatch", "something else", "from elsewhere", "after the start"):
         assert text in out, out
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt, SystemExit])
+def test_a_signal_during_the_scene_build_leaves_no_viser_line(tmp_path, monkeypatch, capsys, exc):
+    """Review 37 D4: Ctrl-C (KeyboardInterrupt) or SIGTERM (the commands' SystemExit) while
+    ``serve`` builds the scene stopped the server with viser's "(viser) Server stopped" line
+    before the command's own ``interrupted`` / ``terminated``; it is silenced as after serving.
+    The interruption is raised from ``build_scene`` itself (no timing)."""
+    from gentlegrasp import viewer
+    from gentlegrasp._viewer.synthetic import write_synthetic_run
+
+    folder = write_synthetic_run(tmp_path / "run", width=32, height=24, n=1)
+    stopped = []
+
+    def interrupted(server, data, **kw):
+        stopped.append(server)
+        raise exc()
+
+    monkeypatch.setattr(viewer, "build_scene", interrupted)
+    capsys.readouterr()
+    with pytest.raises(exc):
+        viewer.serve(folder, port=0, block=False)
+    out, err = capsys.readouterr()
+    assert stopped and "Server stopped" not in out + err, (out, err)

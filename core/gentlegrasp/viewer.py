@@ -303,13 +303,21 @@ def serve(
         )
     try:
         build_scene(server, data)  # its handles in server.gentlegrasp (tests, `run --view`)
-    except BaseException:
-        server.stop()
+    except BaseException:  # Ctrl-C / SIGTERM while the scene is built, or bad input
+        stop_quietly(server)  # the command's own line (``interrupted``, ...) is the only one
         raise
     if block:
         print(f"gentlegrasp viewer: {url}  (Ctrl-C to stop)", flush=True)
         wait_forever(server)
     return server
+
+
+def stop_quietly(server: Any) -> None:
+    """Stop ``server`` without viser's "(viser) Server stopped" line on stdout."""
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
 
 
 def _pause() -> None:
@@ -322,15 +330,11 @@ def wait_forever(server: Any) -> None:
     on Ctrl-C: one line ``interrupted``, status 130. The commands call it (and print the line
     before it) under :func:`gentlegrasp.io._terminate_raises`, so SIGTERM / SIGHUP end it the
     same way (``terminated``, 143 / 129)."""
-    import contextlib
-    import io
-
     try:
         while True:
             _pause()
     finally:
-        with contextlib.redirect_stdout(io.StringIO()):  # viser prints "(viser) Server stopped"
-            server.stop()
+        stop_quietly(server)
 
 
 class _QuietHandshakes(logging.Filter):
