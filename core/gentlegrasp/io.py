@@ -653,6 +653,7 @@ def _out_lock(
     mounted: bool,
     in_place: bool = False,
     failed: list[str] | None = None,
+    unmade: list[int] | None = None,
 ) -> Iterator[bool]:
     """Hold an exclusive ``flock`` so that a second command writing the same OUT at the same
     time is refused instead of both reporting success and the last one winning: on the mount
@@ -662,7 +663,8 @@ def _out_lock(
     command that writes into OUT, which is never renamed): an existing ``target`` is locked
     itself as well, so that a command that cannot make the lock file (a read-only parent) is
     still refused and refuses. Yields whether a lock is held (not where ``flock`` is not
-    supported, or neither the lock file nor ``target`` can be opened; why: into ``failed``)."""
+    supported, or neither the lock file nor ``target`` can be opened; why: into ``failed``, and
+    the errno of a lock file that could not be made into ``unmade``)."""
     import fcntl
 
     def locked(path: Path, flags: int) -> int:
@@ -672,6 +674,8 @@ def _out_lock(
         except OSError as exc:
             if failed is not None:
                 failed.append(f"{clip(str(path))}: {exc.strerror or exc}")
+            if unmade is not None and flags & os.O_CREAT:
+                unmade.append(exc.errno or 0)
             return -1
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -725,6 +729,10 @@ def _missing_folders(folder: Path) -> list[Path]:
     return missing
 
 
+#: errnos of a lock file that could not be made next to OUT, where OUT cannot be made either
+_CANNOT_MAKE = frozenset({errno.ENOENT, errno.ENOTDIR, errno.EACCES, errno.EPERM, errno.EROFS})
+
+
 @contextlib.contextmanager
 def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
     """The lock :func:`output_folder` holds, for a command that writes into ``out`` in place
@@ -746,10 +754,13 @@ def out_lock(out: str | Path, option: str = "--out") -> Iterator[bool]:
     try:
         mounted = target.is_dir() and _is_mount_point(target)
         failed: list[str] = []
-        with _out_lock(target, out, option, mounted, in_place=True, failed=failed) as held:
+        unmade: list[int] = []
+        with _out_lock(target, out, option, mounted, True, failed, unmade) as held:
             # not where OUT cannot be made either (the command's own check gives the one line:
-            # a read-only parent, or one that is a file)
+            # a read-only parent, one that is a file, or /proc, where even root's os.access
+            # says writable: review 37 D6): the lock file next to it could not be made either
             writable = target.parent.is_dir() and os.access(target.parent, os.W_OK)
+            writable = writable and not any(e in _CANNOT_MAKE for e in unmade)
             if not held and (target.is_dir() or writable):
                 sys.stderr.write(
                     f"warning: {option} {clip(str(out))}: cannot be locked ({'; '.join(failed)}); "

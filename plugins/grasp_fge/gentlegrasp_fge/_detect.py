@@ -805,9 +805,16 @@ def run_detect(
             ("finger_thickness", finger_h),
         ):
             if gripper_opts[k] > 1.0:
+                if nominal:  # the scale is a guess: the fix is to give the real one
+                    hint = "give --px-per-m or --intrinsics for the image scale"
+                else:  # the scale is the user's: the pixel count is what is wrong
+                    by = (
+                        "--px-per-m" if px_per_m is not None else "--intrinsics at the median depth"
+                    )
+                    hint = f"1 m is {scale:.4g} px at the scale of {by}; give fewer pixels"
                 raise UserError(
                     f"--gripper-px {gripper_px!r}: {v} px at {scale:.4g} px/m is {gripper_opts[k]:.3g} m "
-                    f"({k}); at most 1 m (give --px-per-m or --intrinsics for the image scale)"
+                    f"({k}); at most 1 m ({hint})"
                 )
         stroke = GripperSpec().max_opening  # the default gripper's (Robotiq 2F-140)
         if not nominal and gripper_opts["max_opening"] > stroke:
