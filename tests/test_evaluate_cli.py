@@ -394,6 +394,27 @@ def test_clutter_run_reports_episodes_consistent_with_its_attempts(tmp_path, cap
     assert read_png(out / "figure6.png").ndim == 3
 
 
+def test_a_clutter_stability_run_gives_every_estimator_its_own_episode(tmp_path):
+    """Review 36 D1: ``stability`` reads the map, so in clutter its oracle and blind rows are
+    episodes of their own (before, both were the first estimator's, relabelled and marked
+    ``reused_outcome``); ``fge``, stiffness-blind, is still run once and reused."""
+    out = tmp_path / "c"
+    main([
+        "evaluate", "grasps", "--backend", "pybullet", "--mode", "clutter", "--scenes", "1",
+        "--bin-items", "2", "--cap", "2", "--scorer", "stability", "--scorer", "fge",
+        "--estimator", "ground_truth", "--estimator", "constant", "--size", "64",
+        "--no-progress", "--out", str(out),
+    ])  # fmt: skip
+    rows = _attempts(out)
+    stab = [r for r in rows if r["scorer"] == "stability"]
+    assert {r["estimator"] for r in stab} == {"ground_truth", "constant"}
+    assert not any(r["reused_outcome"] for r in stab)
+    eps = json.loads((out / "scenes" / "000000.json").read_text())["episodes"]
+    assert [bool(e.get("reused")) for e in eps if e["scorer"] == "stability"] == [False, False]
+    fge = [r for r in rows if r["scorer"] == "fge" and r["estimator"] == "constant"]
+    assert fge and all(r["reused_outcome"] for r in fge)
+
+
 def test_the_core_owns_the_evaluate_group_and_plugins_join_it():
     import click
 

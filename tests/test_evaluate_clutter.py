@@ -370,6 +370,62 @@ def test_a_stiffness_blind_scorer_runs_one_clutter_episode_for_all_estimators(tm
     assert be.executed == 4 and not any(r["reused_outcome"] for r in res["attempts"])
 
 
+class BlindButNeedsMap(OneGrasp):
+    """Says ``ignores_stiffness = True`` (as an inherited flag would) and also
+    ``needs_stiffness = True``: it reads the map, so the flag cannot hold."""
+
+    ignores_stiffness = True
+    needs_stiffness = True
+
+
+def _blind_factory():  # a factory that says its scorer needs the map
+    return Blind()
+
+
+_blind_factory.needs_stiffness = True
+
+
+def test_a_scorer_that_needs_the_map_never_counts_as_stiffness_blind(tmp_path):
+    """Review 36 D1: ``needs_stiffness = True`` on the scorer or on its factory wins over an
+    ``ignores_stiffness = True`` (inherited from FGE by ``stability``): the episode is run for
+    every estimator, none is reused."""
+    from gentlegrasp.evaluation import EvalArgs
+    from gentlegrasp.evaluation import _runner as R
+    from gentlegrasp.evaluation._stages import StageSpec
+
+    assert R.stiffness_blind(Blind()) and R.stiffness_blind(Blind(), lambda: None)
+    assert not R.stiffness_blind(OneGrasp())
+    assert not R.stiffness_blind(BlindButNeedsMap())
+    assert not R.stiffness_blind(Blind(), _blind_factory)
+
+    def run(scorer, factory=None):
+        be = ScriptedBackend([("pick", "gift_box"), ("miss",)] * 3)
+        st = _stages(be, scorer)
+        st.estimators = {"e1": None, "e2": None}
+        if factory is not None:
+            st.scorer_factories = {"s": factory}
+        args = EvalArgs(
+            backend=StageSpec("scripted", "scripted"),
+            scorers=(StageSpec("s", "s"),),
+            estimators=(StageSpec("e1", "e1"), StageSpec("e2", "e2")),
+            mode="clutter", items=NAMES, num_items=3, cap=2,
+        )  # fmt: skip
+        R._WORKER.update(args=args, stages=st)
+        (tmp_path / "scenes").mkdir(exist_ok=True)
+        R._run_scene(0, str(tmp_path))
+        import json
+
+        res = json.loads((tmp_path / "scenes" / "000000.json").read_text())
+        return be, res
+
+    for scorer, factory in ((BlindButNeedsMap(), None), (Blind(), _blind_factory)):
+        be, res = run(scorer, factory)
+        assert be.executed == 4  # two episodes of 2 attempts
+        assert [r["estimator"] for r in res["attempts"]] == ["e1", "e1", "e2", "e2"]
+        assert not any(r["reused_outcome"] for r in res["attempts"])
+        assert not any(ep.get("reused") for ep in res["episodes"])
+
+
 def test_the_same_grasp_test_takes_angles_modulo_pi():
     """A two-finger grasp at angle a is the grasp at a + pi (the pads swap sides), so
     ``pick_untried``'s "same grasp" (docs/evaluation.md: within 8 px and 15 degrees) measures

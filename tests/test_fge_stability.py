@@ -371,3 +371,32 @@ def test_pad_combine_min_prefers_two_firm_pads_to_one_hard_one_soft(registry):
     assert sum(pm) / 2 > 0.58 and max(pm) > 0.95 and min(pm) < 0.35
     assert low[0].col >= 150 and min(pl) > 0.5 and sum(pl) / 2 < sum(pm) / 2
     assert low[0].score == pytest.approx(min(pl), abs=1e-9)
+
+
+def test_only_fge_itself_is_stiffness_blind_and_a_subclass_does_not_inherit_it(registry):
+    """Review 36 D1: ``stiffness_stability`` inherited FGE's ``ignores_stiffness = True``, so a
+    clutter run reused its first estimator's episode for the others. Among the bundled scorers
+    only ``fge`` says it; an FGEScorer subclass is ``False`` unless its own body says ``True``."""
+    from gentlegrasp_fge._scorer import FGEScorer
+
+    built = {}
+    for n in ("fge", "stiffness_fge", "stiffness_stability"):
+        reg = registry.get("grasp_scorers", n)
+        built[n] = reg.factory(reg.config())
+    assert {n: s.ignores_stiffness for n, s in built.items()} == {
+        "fge": True,
+        "stiffness_fge": False,
+        "stiffness_stability": False,
+    }
+
+    class ReadsTheMap(FGEScorer):
+        pass
+
+    class SaysBlind(FGEScorer):
+        ignores_stiffness = True
+
+    class Below(SaysBlind):
+        pass
+
+    assert (ReadsTheMap.ignores_stiffness, SaysBlind.ignores_stiffness) == (False, True)
+    assert Below.ignores_stiffness is False

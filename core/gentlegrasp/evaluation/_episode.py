@@ -78,6 +78,9 @@ class Stages:
         row_scorers: (estimator label, scorer label) -> the scorer of that row, an instance of
             its own (``evaluate grasps`` builds one per row, so that nothing a scorer keeps
             crosses rows); a row without an entry uses ``scorers[label]``.
+        scorer_factories: label -> the scorer's registered factory, whose declared attributes
+            (``needs_stiffness``) the clutter runner reads; a label without one is judged by
+            the built scorer alone.
         gripper: the gripper the scorers plan for.
         force: grip force, newtons.
         inpaint_iterations: depth inpainting iterations (0 = no inpainting).
@@ -93,6 +96,7 @@ class Stages:
     scorers: dict[str, GraspScorer]
     gripper: GripperSpec
     row_scorers: dict[tuple[str, str], GraspScorer] = field(default_factory=dict)
+    scorer_factories: dict[str, Any] = field(default_factory=dict)
     force: float = 62.5
     inpaint_iterations: int = 100
     calls: StageCalls = field(default_factory=StageCalls)

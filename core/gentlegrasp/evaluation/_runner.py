@@ -219,6 +219,7 @@ def build_stages(args: EvalArgs):
         for s in args.scorers
     }
     scorers = {s.label: row_scorers[args.estimators[0].label, s.label] for s in args.scorers}
+    factories = {s.label: reg.get("grasp_scorers", s.type).factory for s in args.scorers}
     backend = make("backends", args.backend, Backend, "--backend", "backend")
 
     def make_sensor(seed: int) -> Any:
@@ -237,6 +238,7 @@ def build_stages(args: EvalArgs):
         estimators=estimators,
         scorers=scorers,
         row_scorers=row_scorers,
+        scorer_factories=factories,
         gripper=GripperSpec(),
         force=args.force,
         inpaint_iterations=args.inpaint_iterations,
@@ -342,6 +344,17 @@ def _read_done_scenes(out: Path, scenes: int) -> dict[int, dict[str, Any]]:
     return kept
 
 
+def stiffness_blind(scorer: Any, factory: Any = None) -> bool:
+    """Whether a clutter episode of ``scorer`` may be run once and reused for every estimator:
+    only when the built scorer says ``ignores_stiffness = True`` and neither it nor its
+    ``factory`` says ``needs_stiffness = True`` (a scorer that needs the map reads it, whatever
+    flag it inherited: review 36 D1, ``stability`` inherited FGE's ``True`` and its blind and
+    oracle rows were copies of the first estimator's episode)."""
+    if getattr(scorer, "ignores_stiffness", False) is not True:
+        return False
+    return not any(getattr(x, "needs_stiffness", False) is True for x in (scorer, factory))
+
+
 def _run_scene(index: int, out: str, ident: tuple[int, ...] | None = None) -> tuple[int, int]:
     """Evaluate scene ``index`` and write its file, into ``out`` while it is still the folder
     ``ident`` names (:func:`_check_same_out`); returns (index, attempts)."""
@@ -373,7 +386,8 @@ def _run_scene(index: int, out: str, ident: tuple[int, ...] | None = None) -> tu
                     recs, ep, im = run_clutter_episode(
                         stages, spec, e.label, s.label, cap=args.cap, keep_images=keep
                     )
-                    if getattr(stages.scorers[s.label], "ignores_stiffness", False) is True:
+                    factory = stages.scorer_factories.get(s.label)
+                    if stiffness_blind(stages.scorers[s.label], factory):
                         done[s.label] = (recs, ep)
                 records += recs
                 episodes.append({"scene": index, **ep})

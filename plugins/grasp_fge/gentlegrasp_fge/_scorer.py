@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from fractions import Fraction
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -141,7 +141,13 @@ class FGEScorer:
     needs_stiffness = False
     #: The ranking never reads the stiffness map (it only reports ``info["mean_stiffness"]``):
     #: an evaluation may run one clutter episode for all estimators (see docs/evaluation.md).
+    #: Not inherited: a subclass is ``False`` unless its own body says ``True`` (review 36 D1).
     ignores_stiffness = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "ignores_stiffness" not in cls.__dict__:  # a subclass re-ranks: assume it reads S
+            cls.ignores_stiffness = False
 
     def __init__(self, options: FGEOptions | None = None) -> None:
         self.options = options if options is not None else self._default_options()

@@ -227,6 +227,7 @@ class StiffnessStabilityScorer(FGEScorer):
 
     name = "stiffness_stability"
     needs_stiffness = True
+    ignores_stiffness = False  # its ranking reads the map (pad and region stiffness, 2F/k)
     options: StiffnessStabilityOptions
 
     @staticmethod
