@@ -44,14 +44,20 @@ TIE_TOL = {
     "mean_of_stiffness": 1e-3,
     "mean_of_stiffness_held": 1e-3,
     "deformation_rate_pct": 0.1,
+    "closure_mm": 0.1,
     "success_rate": 1e-9,
 }
+#: Clutter only: the paired per-episode statistics of ``vs_first`` that are not per-attempt
+#: (:data:`METRICS`) but per episode; a tie is the same count.
+EPISODE_TIE_TOL = {"failed_attempts": 0.0}
 #: Whether larger is better, per statistic used for win/tie/loss.
 HIGHER_IS_BETTER = {
     "mean_of_stiffness": True,
     "mean_of_stiffness_held": True,
     "deformation_rate_pct": False,
+    "closure_mm": False,
     "success_rate": True,
+    "failed_attempts": False,
 }
 #: ``reason`` of an attempt in which the scorer returned no grasp (``_episode.NO_GRASP``).
 _NO_GRASP = "no_grasp"
@@ -141,6 +147,14 @@ def _b(x: Any) -> float:
     return 1.0 if x else 0.0
 
 
+def _closure_mm(r: dict[str, Any]) -> float | None:
+    """``l_c_mm - l_g_mm`` where eq 15 is defined (a record without both widths: None)."""
+    lc, lg = r.get("l_c_mm"), r.get("l_g_mm")
+    if r["deformation_rate_pct"] is None or lc is None or lg is None:
+        return None
+    return float(lc) - float(lg)
+
+
 #: name -> per-attempt value (None = the attempt does not count for this statistic).
 METRICS: dict[str, Callable[[dict[str, Any]], float | None]] = {
     # Attempts in which a grasp was executed (the rest: no_grasp, the scorer returned none, and
@@ -154,6 +168,10 @@ METRICS: dict[str, Callable[[dict[str, Any]], float | None]] = {
     "mean_of_stiffness_held": lambda r: r["mean_of_stiffness"] if r["success"] else None,
     # Tables 3/4: eq 15 on contacts that did not slip (None otherwise).
     "deformation_rate_pct": lambda r: r["deformation_rate_pct"],
+    # Eq 15's numerator alone, l_c - l_g in mm, on the same slip-free records: how far the item
+    # was squeezed, which eq 15 divides by the contact width l_c (a wider grasp lowers eq 15
+    # at the same squeeze: review 36 D2).
+    "closure_mm": _closure_mm,
     # Slip among the attempts in which both pads touched the item.
     "slip_rate": lambda r: _b(r["slipped"]) if r["l_c_mm"] else None,
     "drop_rate": lambda r: _b(r["dropped"]) if r["l_c_mm"] else None,
@@ -207,24 +225,49 @@ def _win_tie_loss(
     out: dict[str, Any] = {}
     diff: dict[str, Any] = {}
     for name in TIE_TOL:
-        a_num, a_den = _per_scene(mine, scenes, METRICS[name])
-        b_num, b_den = _per_scene(ref, scenes, METRICS[name])
-        v, lo, hi, n = bootstrap_paired_difference(
-            a_num, a_den, b_num, b_den, resamples=resamples, seed=seed
-        )
-        diff[name] = _entry(v, lo, hi, n)
-        w = t = loss = 0
-        for k in np.flatnonzero((a_den > 0) & (b_den > 0)):
-            a, b = a_num[k] / a_den[k], b_num[k] / b_den[k]
-            if abs(a - b) <= TIE_TOL[name]:
-                t += 1
-            elif (a > b) == HIGHER_IS_BETTER[name]:
-                w += 1
-            else:
-                loss += 1
-        out[name] = {"win": w, "tie": t, "loss": loss}
+        a = _per_scene(mine, scenes, METRICS[name])
+        b = _per_scene(ref, scenes, METRICS[name])
+        diff[name], out[name] = _paired(name, TIE_TOL[name], a, b, resamples, seed)
     out["difference"] = diff
     return out
+
+
+def _paired(
+    name: str,
+    tol: float,
+    a: tuple[np.ndarray, np.ndarray],
+    b: tuple[np.ndarray, np.ndarray],
+    resamples: int,
+    seed: int,
+) -> tuple[dict[str, Any], dict[str, int]]:
+    """The paired difference entry and the win / tie / loss of per-scene ``(num, den)`` a
+    against b, over the scenes where both have a denominator."""
+    (a_num, a_den), (b_num, b_den) = a, b
+    v, lo, hi, n = bootstrap_paired_difference(
+        a_num, a_den, b_num, b_den, resamples=resamples, seed=seed
+    )
+    w = t = loss = 0
+    for k in np.flatnonzero((a_den > 0) & (b_den > 0)):
+        x, y = a_num[k] / a_den[k], b_num[k] / b_den[k]
+        if abs(x - y) <= tol:
+            t += 1
+        elif (x > y) == HIGHER_IS_BETTER[name]:
+            w += 1
+        else:
+            loss += 1
+    return _entry(v, lo, hi, n), {"win": w, "tie": t, "loss": loss}
+
+
+def _episode_arrays(
+    episodes: list[dict[str, Any]], scenes: list[int], key: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per scene: the episode's ``key`` and 1 (0, 0 for a scene without an episode)."""
+    pos = {s: k for k, s in enumerate(scenes)}
+    num, den = np.zeros(len(scenes)), np.zeros(len(scenes))
+    for e in episodes:
+        k = pos[e["scene"]]
+        num[k], den[k] = float(e[key]), 1.0
+    return num, den
 
 
 def summarise(
@@ -296,6 +339,16 @@ def summarise(
                     "against": scorers[0],
                     **_win_tie_loss(mine, ref, scenes, resamples=resamples, seed=seed),
                 }
+                if mode == "clutter":  # per episode: the episodes share the initial bin
+                    first = [e for e in episodes if e["scorer"] == scorers[0]]
+                    for name, tol in EPISODE_TIE_TOL.items():
+                        a = _episode_arrays(eps, scenes, name)
+                        b = _episode_arrays(
+                            [e for e in first if e["estimator"] == est], scenes, name
+                        )
+                        d, wtl = _paired(name, tol, a, b, resamples, seed)
+                        block["vs_first"]["difference"][name] = d
+                        block["vs_first"][name] = wtl
             configs.append(block)
     return {
         "format": "gentlegrasp.evaluate.summary/2",
@@ -338,19 +391,28 @@ _COLUMNS = [
     ("mean_of_stiffness", "mean of stiffness, all grasps", ".4f"),
     ("mean_of_stiffness_held", "mean of stiffness, held grasps", ".4f"),
     ("deformation_rate_pct", "deformation %", ".2f"),
+    ("closure_mm", "closure mm", ".2f"),
     ("slip_rate", "slip", ".0%"),
     ("success_rate", "success", ".0%"),
 ]
-_NAMES = {k: name for k, name, _ in _COLUMNS}
+_NAMES = {k: name for k, name, _ in _COLUMNS} | {"failed_attempts": "failed attempts"}
 #: Statistics with a per-item table.
-_PER_ITEM = ("mean_of_stiffness", "mean_of_stiffness_held", "deformation_rate_pct")
+_PER_ITEM = ("mean_of_stiffness", "mean_of_stiffness_held", "deformation_rate_pct", "closure_mm")
 #: Format of a paired difference (success: percentage points).
 _DIFF_SPEC = {
     "mean_of_stiffness": "+.4f",
     "mean_of_stiffness_held": "+.4f",
     "deformation_rate_pct": "+.2f",
+    "closure_mm": "+.2f",
     "success_rate": "+.0%",
+    "failed_attempts": "+.2f",
 }
+
+
+def _paired_keys(vs: list[dict[str, Any]]) -> list[str]:
+    """The paired statistics the configs ``vs`` carry, in table order (clutter adds
+    ``failed_attempts``)."""
+    return [k for k in (*TIE_TOL, *EPISODE_TIE_TOL) if any(k in c["vs_first"] for c in vs)]
 
 
 def _fmt(e: dict[str, Any] | None, spec: str, *, n: bool = True, sep: str = " ") -> str:
@@ -402,8 +464,8 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
             lines.append(
                 _row(
                     [
-                        c["scorer"],
-                        c["estimator"],
+                        config_label(c, "scorer"),
+                        config_label(c, "estimator"),
                         str(k["episodes"]),
                         _fmt(k["attempts_per_item"], ".2f", n=False),
                         _fmt(k["failed_attempts"], ".2f", n=False),
@@ -417,13 +479,17 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
         for c in summary["configs"]:
             for scene, names in c["clutter"]["left"].items():
                 lines.append(
-                    f"- {c['scorer']}/{c['estimator']}, scene {scene}: left {', '.join(names)}"
+                    f"- {config_label(c, 'scorer')}/{config_label(c, 'estimator')}, scene {scene}: "
+                    f"left {', '.join(names)}"
                 )
     items = sorted({it for c in summary["configs"] for it in c["per_item"]})
     specs = {k: s for k, _, s in _COLUMNS}
     for key in _PER_ITEM:
         lines += ["", f"## Per item: {_NAMES[key]}", ""]
-        labels = [f"{c['scorer']}/{c['estimator']}" for c in summary["configs"]]
+        labels = [
+            f"{config_label(c, 'scorer')}/{config_label(c, 'estimator')}"
+            for c in summary["configs"]
+        ]
         lines += ["| item | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
         for it in items:
             cells = [
@@ -433,12 +499,16 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
     vs = [c for c in summary["configs"] if "vs_first" in c]
     if vs:
         lines += ["", "## Paired per scene against the first scorer (win / tie / loss)", ""]
-        head = ["scorer", "estimator", "against"] + [_NAMES[k] for k in TIE_TOL]
+        keys = _paired_keys(vs)
+        head = ["scorer", "estimator", "against"] + [_NAMES[k] for k in keys]
         lines += [_row(head), "|" + "---|" * len(head)]
         for c in vs:
             v = c["vs_first"]
-            cells = [f"{v[k]['win']} / {v[k]['tie']} / {v[k]['loss']}" for k in TIE_TOL]
-            lines.append(_row([c["scorer"], c["estimator"], v["against"], *cells]))
+            cells = [
+                f"{v[k]['win']} / {v[k]['tie']} / {v[k]['loss']}" if k in v else "n/a" for k in keys
+            ]
+            who = [config_label(c, "scorer"), config_label(c, "estimator"), v["against"]]
+            lines.append(_row([*who, *cells]))
         lines += [
             "",
             "## Paired difference against the first scorer (this - first over the n scenes "
@@ -448,8 +518,9 @@ def summary_markdown(summary: dict[str, Any], *, title: str = "") -> str:
         lines += [_row(head), "|" + "---|" * len(head)]
         for c in vs:
             v = c["vs_first"]
-            cells = [_fmt(v["difference"].get(k), _DIFF_SPEC[k]) for k in TIE_TOL]
-            lines.append(_row([c["scorer"], c["estimator"], v["against"], *cells]))
+            cells = [_fmt(v["difference"].get(k), _DIFF_SPEC[k]) for k in keys]
+            who = [config_label(c, "scorer"), config_label(c, "estimator"), v["against"]]
+            lines.append(_row([*who, *cells]))
     return "\n".join(lines) + "\n"
 
 
@@ -463,12 +534,15 @@ def console_tables(summary: dict[str, Any]) -> list[Any]:
     )
     t.add_column("scorer")
     t.add_column("estimator")
-    for _, name, _ in _COLUMNS:
+    # the closure in mm does not fit the 160 columns beside long labels: it is in the paired
+    # table below, and in summary.md / .json / .csv
+    columns = [col for col in _COLUMNS if col[0] != "closure_mm"]
+    for _, name, _ in columns:
         t.add_column(name, justify="right")
     for c in summary["configs"]:
         o = c["overall"]
         # three decimals for the mean of stiffness on the console (summary.md: four)
-        cells = [_fmt(o.get(k), s.replace(".4f", ".3f"), sep="\n") for k, _, s in _COLUMNS]
+        cells = [_fmt(o.get(k), s.replace(".4f", ".3f"), sep="\n") for k, _, s in columns]
         t.add_row(config_label(c, "scorer"), config_label(c, "estimator"), *cells)
     out = [t]
     vs = [c for c in summary["configs"] if "vs_first" in c]
@@ -479,14 +553,17 @@ def console_tables(summary: dict[str, Any]) -> list[Any]:
         )
         for col in ("scorer", "estimator", "against"):
             p.add_column(col)
-        for k in TIE_TOL:
+        keys = _paired_keys(vs)
+        for k in keys:
             p.add_column(_NAMES[k], justify="right")
         for c in vs:
             v = c["vs_first"]
             cells = [
                 _fmt(v["difference"].get(k), _DIFF_SPEC[k], n=False)
                 + f"\nn {v['difference'][k]['n']}: {v[k]['win']} / {v[k]['tie']} / {v[k]['loss']}"
-                for k in TIE_TOL
+                if k in v
+                else "n/a"
+                for k in keys
             ]
             p.add_row(config_label(c, "scorer"), config_label(c, "estimator"), v["against"], *cells)
         out.append(p)
