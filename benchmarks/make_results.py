@@ -379,6 +379,19 @@ def _summary(run: Path) -> tuple[dict[str, Any], str]:
     return s, summary_markdown(s)
 
 
+def _num(v: float | None, spec: str) -> str:
+    """``v`` formatted, ``n/a`` where the summary has no value (e.g. every grasp slipped: no
+    deformation; no executed grasp: no mean of stiffness), as summary.md writes it."""
+    return "n/a" if v is None else format(v, spec)
+
+
+def _times(v: float | None, ref: float | None) -> str:
+    """`` (xR)``, this over FGE's value; `` (x n/a)`` where either is missing or FGE's is 0."""
+    if v is None or ref is None or ref == 0:
+        return " (x n/a)"
+    return f" (x{v / ref:.2f})"
+
+
 def _glance(results: Path, previous: Previous) -> list[str]:
     """One row per finished run and scorer (estimated map): the three headline numbers next to
     FGE's on the same scenes, with the paired success difference and, in clutter, picks; a run
@@ -407,8 +420,8 @@ def _glance(results: Path, previous: Previous) -> list[str]:
                 o[k]["value"] for k in ("mean_of_stiffness", "deformation_rate_pct", "success_rate")
             )
             fms, fdr = f["mean_of_stiffness"]["value"], f["deformation_rate_pct"]["value"]
-            cells = [f"{ms:.3f}" + ("" if sc == "fge" else f" (x{ms / fms:.2f})")]
-            cells.append(f"{dr:.1f}" + ("" if sc == "fge" else f" (x{dr / fdr:.2f})"))
+            cells = [_num(ms, ".3f") + ("" if sc == "fge" else _times(ms, fms))]
+            cells.append(_num(dr, ".1f") + ("" if sc == "fge" else _times(dr, fdr)))
             d = c.get("vs_first", {}).get("difference", {}).get("success_rate")
             if d and d.get("lo") is not None:
                 diff = f" ({d['value']:+.0%} [{d['lo']:+.0%}, {d['hi']:+.0%}])"
@@ -416,10 +429,12 @@ def _glance(results: Path, previous: Previous) -> list[str]:
                 diff = (
                     f" ({d['value']:+.0%}, no interval)" if d and d.get("value") is not None else ""
                 )
-            cells.append(f"{ok:.0%}" + diff)
+            cells.append(_num(ok, ".0%") + diff)
             cl = c.get("clutter")
             cells.append(
-                f"{cl['items_picked']} / {cl['failed_attempts']['value']:.1f}" if cl else ""
+                f"{cl['items_picked']} / {_num(cl['failed_attempts']['value'], '.1f')}"
+                if cl
+                else ""
             )
             rows.append(f"| {name} | {sc} | " + " | ".join(cells) + " |")
     return rows

@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "benchmarks" / "make_results.py"
 
@@ -371,3 +373,49 @@ def test_a_paired_difference_without_interval_is_written_so(tmp_path: Path, monk
     rows = mod._glance(tmp_path, mod.Previous())
     row = next(r for r in rows if "| stability |" in r)
     assert "50% (+0%, no interval)" in row
+
+
+@pytest.mark.parametrize(
+    ("fge", "stab", "want"),
+    [
+        # every stability grasp slipped: no deformation (review 36 D3: a TypeError traceback)
+        ((0.6, 8.0, 0.5), (0.6, None, 0.0), "| 0.600 (x1.00) | n/a (x n/a) | 0% |"),
+        # no executed stability grasp: no mean of stiffness
+        ((0.6, 8.0, 0.5), (None, None, 0.0), "| n/a (x n/a) | n/a (x n/a) | 0% |"),
+        # FGE without a value, or with a zero deformation (ZeroDivisionError before)
+        ((None, 0.0, 0.5), (0.6, 4.0, 0.5), "| 0.600 (x n/a) | 4.0 (x n/a) | 50% |"),
+    ],
+)
+def test_the_glance_row_says_n_a_for_a_missing_or_zero_value(
+    tmp_path, monkeypatch, fge, stab, want
+):
+    """Review 36 D3: the at-a-glance cell is ``n/a`` where the summary has no value, as
+    summary.md writes ``n/a (n 0)``, and the ratio to FGE ``x n/a`` where FGE's is None or 0."""
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(SCRIPT.parent))
+    spec = importlib.util.spec_from_file_location("make_results_mod", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    name = next(iter(mod.RUNS))
+    (tmp_path / name).mkdir()
+    (tmp_path / name / "summary.json").write_text("{}")
+
+    def overall(ms, dr, ok):
+        return {
+            "mean_of_stiffness": {"value": ms},
+            "deformation_rate_pct": {"value": dr},
+            "success_rate": {"value": ok},
+        }
+
+    summary = {
+        "configs": [
+            {"scorer": "fge", "estimator": "pix2stiffness", "overall": overall(*fge)},
+            {"scorer": "stability", "estimator": "pix2stiffness", "overall": overall(*stab),
+             "clutter": {"items_picked": 0, "failed_attempts": {"value": None}}},
+        ]
+    }  # fmt: skip
+    monkeypatch.setattr(mod, "_summary", lambda run: (summary, ""))
+    rows = mod._glance(tmp_path, mod.Previous())
+    row = next(r for r in rows if "| stability |" in r)
+    assert want in row and row.endswith("| 0 / n/a |")
