@@ -142,9 +142,16 @@ closure 2F/k against the item's width, how square the pad faces are (depth gradi
 arm from the item's centroid and the contact ratio inside the hand. Issue 10's targets:
 - success not below FGE;
 - slip-free deformation <= 50 % of FGE's;
-- mean of stiffness >= 1.19 x FGE's.
+- mean of stiffness >= 1.19 x FGE's;
+- fewer failed attempts than FGE in clutter.
 
-Read them off the paired rows below. docs/eq8.md explains why eq 8 itself gives no gain here."""
+Read them off the paired rows below (clutter: the paired `failed attempts` per bin, when the
+summaries were made with review 36's harness). Deformation here is eq 15, the closure l_c - l_g
+divided by the contact width l_c: this scorer grasps wider (its ranking divides the predicted
+closure by the width), so most of its lower eq 15 is the larger l_c, and the closure in mm
+(`closure mm`, the same records) is FGE's within its paired interval in single mode: PyBullet
+-0.28 mm [-0.90, +0.42], MuJoCo +0.05 mm [-0.52, +0.73] (n 37 each, with l_c 86 vs 61 / 88 vs
+60 mm; these two commands rerun in session 10, docs/fge.md §11, review 36 D2). docs/eq8.md explains why eq 8 itself gives no gain here."""
 
 
 #: The note put under a carried-over section's heading (and searched for, so that a section
