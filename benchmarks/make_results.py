@@ -471,6 +471,7 @@ def _grasp_run(name: str, run: Path) -> list[str]:
         "Per item: mean of stiffness, all grasps",
         "Per item: mean of stiffness, held grasps",
         "Per item: deformation %",
+        "Per item: closure mm",
     ):
         lines += [f"{sec[10:].capitalize()} per item:", "", _section(text, sec), ""]
     lines += ["Paired per scene against FGE (win / tie / loss):", ""]
