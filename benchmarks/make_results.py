@@ -145,8 +145,10 @@ arm from the item's centroid and the contact ratio inside the hand. Issue 10's t
 - mean of stiffness >= 1.19 x FGE's;
 - fewer failed attempts than FGE in clutter.
 
-Read them off the paired rows below (clutter: the paired `failed attempts` per bin, when the
-summaries were made with review 36's harness). Deformation here is eq 15, the closure l_c - l_g
+Read them off the paired rows below (clutter: the paired `failed attempts` per bin, in the
+summaries made with review 36's harness: PyBullet -1.80 [-5.60, +1.50], MuJoCo -0.60 [-5.30,
++3.50] over the 10 bins, both commands rerun in session 10: fewer as a point estimate, not
+established). Deformation here is eq 15, the closure l_c - l_g
 divided by the contact width l_c: this scorer grasps wider (its ranking divides the predicted
 closure by the width), so most of its lower eq 15 is the larger l_c, and the closure in mm
 (`closure mm`, the same records) is FGE's within its paired interval in single mode: PyBullet
