@@ -142,9 +142,18 @@ closure 2F/k against the item's width, how square the pad faces are (depth gradi
 arm from the item's centroid and the contact ratio inside the hand. Issue 10's targets:
 - success not below FGE;
 - slip-free deformation <= 50 % of FGE's;
-- mean of stiffness >= 1.19 x FGE's.
+- mean of stiffness >= 1.19 x FGE's;
+- fewer failed attempts than FGE in clutter.
 
-Read them off the paired rows below. docs/eq8.md explains why eq 8 itself gives no gain here."""
+Read them off the paired rows below (clutter: the paired `failed attempts` per bin, in the
+summaries made with review 36's harness: PyBullet -1.80 [-5.60, +1.50], MuJoCo -0.60 [-5.30,
++3.50] over the 10 bins, both commands rerun in session 10: fewer as a point estimate, not
+established). Deformation here is eq 15, the closure l_c - l_g
+divided by the contact width l_c: this scorer grasps wider (its ranking divides the predicted
+closure by the width), so most of its lower eq 15 is the larger l_c, and the closure in mm
+(`closure mm`, the same records) is FGE's within its paired interval in single mode: PyBullet
+-0.28 mm [-0.90, +0.42], MuJoCo +0.05 mm [-0.52, +0.73] (n 37 each, with l_c 86 vs 61 / 88 vs
+60 mm; these two commands rerun in session 10, docs/fge.md §11, review 36 D2). docs/eq8.md explains why eq 8 itself gives no gain here."""
 
 
 #: The note put under a carried-over section's heading (and searched for, so that a section
@@ -379,6 +388,19 @@ def _summary(run: Path) -> tuple[dict[str, Any], str]:
     return s, summary_markdown(s)
 
 
+def _num(v: float | None, spec: str) -> str:
+    """``v`` formatted, ``n/a`` where the summary has no value (e.g. every grasp slipped: no
+    deformation; no executed grasp: no mean of stiffness), as summary.md writes it."""
+    return "n/a" if v is None else format(v, spec)
+
+
+def _times(v: float | None, ref: float | None) -> str:
+    """`` (xR)``, this over FGE's value; `` (x n/a)`` where either is missing or FGE's is 0."""
+    if v is None or ref is None or ref == 0:
+        return " (x n/a)"
+    return f" (x{v / ref:.2f})"
+
+
 def _glance(results: Path, previous: Previous) -> list[str]:
     """One row per finished run and scorer (estimated map): the three headline numbers next to
     FGE's on the same scenes, with the paired success difference and, in clutter, picks; a run
@@ -407,8 +429,8 @@ def _glance(results: Path, previous: Previous) -> list[str]:
                 o[k]["value"] for k in ("mean_of_stiffness", "deformation_rate_pct", "success_rate")
             )
             fms, fdr = f["mean_of_stiffness"]["value"], f["deformation_rate_pct"]["value"]
-            cells = [f"{ms:.3f}" + ("" if sc == "fge" else f" (x{ms / fms:.2f})")]
-            cells.append(f"{dr:.1f}" + ("" if sc == "fge" else f" (x{dr / fdr:.2f})"))
+            cells = [_num(ms, ".3f") + ("" if sc == "fge" else _times(ms, fms))]
+            cells.append(_num(dr, ".1f") + ("" if sc == "fge" else _times(dr, fdr)))
             d = c.get("vs_first", {}).get("difference", {}).get("success_rate")
             if d and d.get("lo") is not None:
                 diff = f" ({d['value']:+.0%} [{d['lo']:+.0%}, {d['hi']:+.0%}])"
@@ -416,10 +438,12 @@ def _glance(results: Path, previous: Previous) -> list[str]:
                 diff = (
                     f" ({d['value']:+.0%}, no interval)" if d and d.get("value") is not None else ""
                 )
-            cells.append(f"{ok:.0%}" + diff)
+            cells.append(_num(ok, ".0%") + diff)
             cl = c.get("clutter")
             cells.append(
-                f"{cl['items_picked']} / {cl['failed_attempts']['value']:.1f}" if cl else ""
+                f"{cl['items_picked']} / {_num(cl['failed_attempts']['value'], '.1f')}"
+                if cl
+                else ""
             )
             rows.append(f"| {name} | {sc} | " + " | ".join(cells) + " |")
     return rows
@@ -449,6 +473,7 @@ def _grasp_run(name: str, run: Path) -> list[str]:
         "Per item: mean of stiffness, all grasps",
         "Per item: mean of stiffness, held grasps",
         "Per item: deformation %",
+        "Per item: closure mm",
     ):
         lines += [f"{sec[10:].capitalize()} per item:", "", _section(text, sec), ""]
     lines += ["Paired per scene against FGE (win / tie / loss):", ""]
