@@ -88,6 +88,21 @@ def test_saved_scene_renders_the_same_in_both(backends, tmp_path, settle_in, loa
     assert np.nanmedian(np.abs(a.depth - b.depth)[bg]) < 1e-4  # table and bin too
 
 
+def _carton_face_closure(force: float, tip_z: float = 0.095) -> float:
+    """2 F / k of the upright carton pressed on its face by pads whose tips are at ``tip_z``:
+    each pad presses the 27 x 65 mm pad rectangle clipped to the box, and its stiffness is the
+    field's k averaged over that patch (plain geometry, fine grid)."""
+    it = get_item("juice_carton")
+    sx, sy, sz = it.shape.size
+    X, Z = np.meshgrid(
+        np.linspace(-0.0135, 0.0135, 200),
+        np.linspace(tip_z, min(tip_z + 0.065, sz), 200),
+        indexing="ij",
+    )
+    P = np.column_stack([X.ravel(), np.full(X.size, sy / 2), Z.ravel()])
+    return 2 * force / float(np.mean(k_of_score(it.stiffness_at(P))))
+
+
 def test_same_grasp_same_closure_in_both(backends):
     """A soft carton face pressed at 62.5 N: both backends give l_c, l_g and the closure
     2 F / k(patch) to within a few per cent of each other."""
@@ -100,15 +115,26 @@ def test_same_grasp_same_closure_in_both(backends):
     pb, mj = res["pybullet"], res["mujoco"]
     assert mj.l_c == pytest.approx(pb.l_c, abs=5e-4)
     assert mj.l_g == pytest.approx(pb.l_g, abs=5e-4)
-    # each pad presses the carton face over the 27 x 65 mm pad rectangle clipped to the box:
-    # its stiffness is the field's k averaged over that patch (plain geometry, fine grid)
-    it = get_item("juice_carton")
-    sx, sy, sz = it.shape.size
-    X, Z = np.meshgrid(
-        np.linspace(-0.0135, 0.0135, 200), np.linspace(0.095, min(0.16, sz), 200), indexing="ij"
-    )
-    P = np.column_stack([X.ravel(), np.full(X.size, sy / 2), Z.ravel()])
-    expected = 2 * 62.5 / float(np.mean(k_of_score(it.stiffness_at(P))))
+    expected = _carton_face_closure(62.5)
     for out in (pb, mj):
         assert out.l_c - out.l_g == pytest.approx(expected, rel=0.05)
     assert mj.deformation_rate == pytest.approx(pb.deformation_rate, rel=0.05)
+
+
+def test_soft_part_at_full_force_closes_by_the_law_in_both(backends):
+    """Review 38 D1: at 125 N the carton face (score 0.4) lets each pad sink ~15 mm, past the
+    8 mm set-back of the linkage above the pad, so the linkage presses the carton too. It is
+    part of the finger's compliant contact in both backends (in MuJoCo it used to keep the
+    default, rigid solref: the closure stopped at 18.6 mm of 30.1, pad force 77 N, "ok")."""
+    expected = _carton_face_closure(125.0)
+    assert expected / 2 > 0.012  # each pad sinks well past the linkage's 8 mm set-back
+    res = {}
+    for name, be in backends.items():
+        be.reset(SceneState("table", (ItemPose("juice_carton", np.eye(4)),)))
+        g = GraspCandidate(0, 0, 0.0, 0.14, 0.5, 1.0, pose_world=make_pose(R_DOWN, (0, 0, 0.095)))
+        res[name] = out = be.execute(g, force=125.0)
+        assert out.reason == "ok", (name, out.info)
+        assert out.l_c - out.l_g == pytest.approx(expected, rel=0.02), name  # docs/mujoco.md
+    pb, mj = res["pybullet"], res["mujoco"]
+    assert mj.info["pad_force_n"] == pytest.approx([125.0, 125.0], rel=0.01)
+    assert mj.l_g == pytest.approx(pb.l_g, abs=5e-4)

@@ -78,7 +78,7 @@ HIDDEN_GROUP = 5
 #: when the model is reused).
 _MODEL_ATTRS = (
     "_m", "_d", "_arm_q", "_arm_v", "_arm_act", "_fq", "_fv", "_fact", "_pads", "_pad_body",
-    "_robot_bodies", "_item_body", "_item_q", "_item_v", "_geom_label", "_geom_item",
+    "_finger_geoms", "_geom_side", "_robot_bodies", "_item_body", "_item_q", "_item_v", "_geom_label", "_geom_item",
 )  # fmt: skip
 
 
@@ -270,14 +270,27 @@ class MuJoCoBackend(SimBackend):
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("left_pad", "right_pad")]
         )
         self._pad_body = m.geom_bodyid[self._pads]
+        # each finger's colliding geoms (pad, then linkage): one contact surface per finger, as
+        # PyBullet's finger link (its contactStiffness and friction cover the linkage too)
+        coll = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        self._finger_geoms = [
+            np.concatenate(
+                ([p], np.where(coll & (m.geom_bodyid == b) & (np.arange(m.ngeom) != p))[0])
+            )
+            for p, b in zip(self._pads, self._pad_body, strict=True)
+        ]
+        self._geom_side = np.full(m.ngeom, -1, int)
+        for side, gs in enumerate(self._finger_geoms):
+            self._geom_side[gs] = side
+        fgeoms = np.concatenate(self._finger_geoms)
         base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link")
         self._robot_bodies = np.where(m.body_rootid == m.body_rootid[base])[0]
         if not cfg.render_robot:
             m.geom_group[np.isin(m.geom_bodyid, self._robot_bodies)] = HIDDEN_GROUP
         # friction: the pad's and the table's values win (priority), so every pair gets the
         # product of the two materials' coefficients, as PyBullet combines them
-        m.geom_priority[self._pads] = 2
-        m.geom_friction[self._pads, 0] = PAD_FRICTION * ITEM_FRICTION
+        m.geom_priority[fgeoms] = 2
+        m.geom_friction[fgeoms, 0] = PAD_FRICTION * ITEM_FRICTION
         for n in ENV_GEOMS:
             g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
             if g >= 0:
@@ -303,7 +316,6 @@ class MuJoCoBackend(SimBackend):
             gs = np.where(m.geom_bodyid == b)[0]
             self._geom_label[gs] = i + 1
             self._geom_item[gs] = i
-        coll = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         m.geom_friction[(self._geom_item >= 0) & coll, 0] = ITEM_FRICTION * ITEM_FRICTION
         # the two fingers never touch each other (a pad that crossed the other one was held
         # there by their contact, past the joint limit: l_g = -36 mm): finger geoms get their own
@@ -480,8 +492,9 @@ class MuJoCoBackend(SimBackend):
         return max(2, self._steps(0.2))
 
     def _contacts(self) -> list[list[tuple[int, float, np.ndarray, int]]]:
-        """Per pad: (item index or -1, penetration depth m, point on the other surface (world),
-        other body) of its contacts at the current positions (collision detection only)."""
+        """Per finger (its pad and linkage): (item index or -1, penetration depth m, point on
+        the other surface (world), other body) of its contacts at the current positions
+        (collision detection only)."""
         m, d = self._m, self._d
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
@@ -490,15 +503,15 @@ class MuJoCoBackend(SimBackend):
         if n == 0:
             return out
         geoms = d.contact.geom[:n]
-        for k in np.where(np.isin(geoms, self._pads).any(axis=1))[0]:
+        for k in np.where((self._geom_side[geoms] >= 0).any(axis=1))[0]:
             g1, g2 = int(geoms[k, 0]), int(geoms[k, 1])
-            side = 0 if self._pads[0] in (g1, g2) else 1
-            pad_first = g1 == self._pads[side]
-            other = g2 if pad_first else g1
+            finger_first = self._geom_side[g1] >= 0
+            side = int(self._geom_side[g1 if finger_first else g2])
+            other = g2 if finger_first else g1
             dist = float(d.contact.dist[k])
             nrm = d.contact.frame[k, :3]
             # contact.pos lies midway; the other geom's surface point is half the distance away
-            pt = d.contact.pos[k] + (0.5 * dist if pad_first else -0.5 * dist) * nrm
+            pt = d.contact.pos[k] + (0.5 * dist if finger_first else -0.5 * dist) * nrm
             out[side].append(
                 (int(self._geom_item[other]), -dist, np.array(pt), int(m.geom_bodyid[other]))
             )
@@ -507,8 +520,8 @@ class MuJoCoBackend(SimBackend):
     def _set_pad_rigid(self, side: int) -> None:
         w = float(self._m.body_invweight0[self._pad_body[side], 0])
         solref, solimp, _ = pad_solref_solimp(K_RIGID, np.ones(1), w, timestep=self._m.opt.timestep)
-        self._m.geom_solref[self._pads[side]] = solref
-        self._m.geom_solimp[self._pads[side]] = solimp
+        self._m.geom_solref[self._finger_geoms[side]] = solref
+        self._m.geom_solimp[self._finger_geoms[side]] = solimp
 
     def _update_compliance(
         self, contacts: list[list[tuple[int, float, np.ndarray, int]]]
@@ -555,8 +568,8 @@ class MuJoCoBackend(SimBackend):
                 score, n = float(score_of_k(k_pad)), 0
             w = float(m.body_invweight0[self._pad_body[side], 0] + m.body_invweight0[deepest[3], 0])
             solref, solimp, _ = pad_solref_solimp(k_pad, depths, w, timestep=m.opt.timestep)
-            m.geom_solref[self._pads[side]] = solref
-            m.geom_solimp[self._pads[side]] = solimp
+            m.geom_solref[self._finger_geoms[side]] = solref
+            m.geom_solimp[self._finger_geoms[side]] = solimp
             info.append((k_pad, score, n))
         return info
 
@@ -662,12 +675,12 @@ class MuJoCoBackend(SimBackend):
         out = [0.0, 0.0]
         for k in range(d.ncon):
             g1, g2 = d.contact.geom[k]
-            for side in (0, 1):
-                p = self._pads[side]
-                if p in (g1, g2) and self._geom_item[g2 if g1 == p else g1] >= 0:
-                    f = np.zeros(6)
-                    mujoco.mj_contactForce(m, d, k, f)
-                    out[side] += float(f[0])
+            mine = self._geom_side[g1] >= 0
+            side = int(self._geom_side[g1 if mine else g2])
+            if side >= 0 and self._geom_item[g2 if mine else g1] >= 0:
+                f = np.zeros(6)
+                mujoco.mj_contactForce(m, d, k, f)
+                out[side] += float(f[0])
         return out
 
     def _release(self) -> None:

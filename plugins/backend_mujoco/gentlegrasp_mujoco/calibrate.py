@@ -27,8 +27,8 @@ class _BareSolref(MuJoCoBackend):
         info = super()._update_compliance(contacts)
         for side, ci in enumerate(info):
             if ci is not None:
-                self._m.geom_solref[self._pads[side]] = [-ci[0], -2.0 * math.sqrt(ci[0])]
-                self._m.geom_solimp[self._pads[side]] = [0.9, 0.95, 0.001, 0.5, 2.0]
+                self._m.geom_solref[self._finger_geoms[side]] = [-ci[0], -2.0 * math.sqrt(ci[0])]
+                self._m.geom_solimp[self._finger_geoms[side]] = [0.9, 0.95, 0.001, 0.5, 2.0]
         return info
 
 
