@@ -481,7 +481,7 @@ GRIPPER = GripperSpec()
 _COUPLING_H = 0.014
 _HOUSING_H = 0.110
 _HOUSING_BOTTOM = _COUPLING_H + _HOUSING_H  # z of the finger joints in the flange frame
-_LINKAGE_H = 0.035  # finger part above the pad (set back so it never touches)
+_LINKAGE_H = 0.035  # finger part above the pad, set back 8 mm (touches a pad sunk deeper)
 FINGER_LENGTH = _LINKAGE_H + GRIPPER.finger_length
 #: Flange -> TCP (fingertip level, between the pads): 0.224 m along the approach axis.
 TCP_FROM_FLANGE = translation(0.0, 0.0, _HOUSING_BOTTOM + FINGER_LENGTH)

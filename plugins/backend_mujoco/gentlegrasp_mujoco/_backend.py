@@ -2,9 +2,9 @@
 :func:`gentlegrasp.world.scene_mjcf`) and grasps with local compliance.
 
 Local compliance: before every step of a grasp the backend runs MuJoCo's collision detection,
-looks each pad's contact points up in the item's stiffness field, and sets the pad geom's
-``solref`` / ``solimp`` so that the pad obeys ``F = k(s) * depth`` exactly at rest
-(:mod:`gentlegrasp_mujoco._compliance`). A grip at constant force F thus closes by
+looks each pad's contact points up in the item's stiffness field, and sets the ``solref`` /
+``solimp`` of the finger's geoms (pad and linkage) so that the finger obeys ``F = k(s) * depth``
+exactly at rest (:mod:`gentlegrasp_mujoco._compliance`). A grip at constant force F thus closes by
 F / k(s_left) + F / k(s_right), as in the PyBullet backend.
 
 Reused model (option ``reuse_model``, the dataset's fast profile): instead of compiling a new
