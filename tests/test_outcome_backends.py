@@ -51,6 +51,24 @@ def test_pads_sliding_from_the_shoulder_onto_the_neck_is_slip_not_deformation(ba
     assert o.to_dict()["deformation_rate_pct"] is None and o.to_dict()["slipped"]
 
 
+@pytest.mark.parametrize("backend_name", ["pybullet", "mujoco"])
+def test_closing_on_nothing_is_slipped_not_dropped(backend_name, cache):
+    """Review 38 D2: an opening of 60 mm, narrower than the upright 70 mm carton: the guarded
+    approach stops with both pads on the carton's top face, the fingers close to 0 on nothing
+    and still touch the top at rest. That is slip (nothing was held), not a drop."""
+    be = make_backend(backend_name, cache)
+    try:
+        be.reset(SceneState("table", (ItemPose("juice_carton", np.eye(4)),)))
+        g = GraspCandidate(0, 0, 0.0, 0.06, 0.5, 1.0, pose_world=make_pose(R_DOWN, (0, 0, 0.13)))
+        o = be.execute(g, force=62.5)
+    finally:
+        be.close()
+    assert o.info["approach_stopped_m"] > 0.03 and o.info["held_at_rest"]  # on the top face
+    assert o.contact and o.l_g < 0.001
+    assert o.reason == "slipped" and not o.dropped and not o.success
+    assert o.slipped_closing and o.deformation_rate is None
+
+
 def test_mujoco_fingers_stay_at_their_limits(cache):
     """Closing on nothing at the full 125 N, then holding: the finger joints stay within 1.5 mm
     of their lower limit (the issue's grasps ended at l_g = -36 mm: the pads crossed and held

@@ -153,6 +153,31 @@ def test_reasons_first_cause_first():
     assert classify(**kw | {"lifted": False, "close_slip": (0.01, 0.0)}) == "slipped"
     assert classify(**kw | {"lifted": False, "close_slip": (0.0, 0.5)}) == "slipped"
     assert classify(**kw | {"lifted": False, "held_at_rest": False}) == "slipped"
+    assert classify(**kw | {"lifted": False, "closure_unexplained": True}) == "slipped"
+    assert classify(**kw | {"closure_unexplained": True}) == "ok"  # lifted and held wins
+
+
+def test_closing_on_nothing_is_slipped_not_dropped():
+    """Review 38 D2: the pads first touched the carton's top face 60.8 mm apart and closed to
+    0 (nothing between them), still touching the top at rest (held_at_rest). Nothing was held:
+    the reason is slipped, not dropped (which counts in drop_rate)."""
+
+    def outcome(l_c, l_g):
+        m = _report(l_c, l_g, predicted_closure_m=0.0115)
+        return grasp_outcome(
+            m, 62.5, StabilityMonitor(), _tracker(), lifted=None, lift_reachable=True, names=["a"]
+        )
+
+    o = outcome(0.0608, 0.0)
+    assert o.reason == "slipped" and not o.dropped
+    assert o.slipped_closing and o.deformation_rate is None
+    # closed by 40 mm where 11.5 explains it (> 1.5 x 11.5 + 1 mm): slipped too
+    o = outcome(0.07, 0.03)
+    assert o.reason == "slipped" and not o.dropped
+    # the closure the compliance explains, then lost during the lift: dropped
+    o = outcome(0.07, 0.0585)
+    assert o.reason == "dropped" and o.dropped and not o.slipped_closing
+    assert o.deformation_rate == pytest.approx(100 * 0.0115 / 0.07)
 
 
 def _report(l_c, l_g, **kw):

@@ -40,6 +40,7 @@ __all__ = [
     "grasp_candidates",
     "grasp_pose_cam",
     "grasp_poses_cam",
+    "unexplained_closure",
 ]
 
 
@@ -472,6 +473,21 @@ CLOSURE_SLACK_M = 0.001
 CLOSED_M = 0.001
 
 
+def unexplained_closure(l_c: float | None, l_g: float | None, predicted: float | None) -> bool:
+    """The pads closed by more than the compliance explains: from two-pad contact at ``l_c``
+    (m) to ``l_g`` by more than :data:`CLOSURE_FACTOR` x the ``predicted`` closure +
+    :data:`CLOSURE_SLACK_M`, or completely (l_g below :data:`CLOSED_M`: nothing is left
+    between them); False without contact (``l_c`` None or 0) or, for the first rule, without a
+    prediction."""
+    if l_c is None or l_g is None or not l_c > 0:
+        return False
+    if l_g < CLOSED_M:
+        return True
+    if predicted is None:
+        return False
+    return l_c - l_g > CLOSURE_FACTOR * predicted + CLOSURE_SLACK_M
+
+
 @dataclass(frozen=True)
 class GraspOutcome:
     """What happened when a grasp was executed.
@@ -547,15 +563,8 @@ class GraspOutcome:
         """The pads closed by more than the compliance explains (:data:`CLOSURE_FACTOR` x the
         predicted closure + :data:`CLOSURE_SLACK_M`), or closed completely (l_g below
         :data:`CLOSED_M`: nothing is left between them); False without contact or, for the
-        first rule, without a prediction."""
-        if not self.contact:
-            return False
-        if self.l_g < CLOSED_M:  # type: ignore[operator]
-            return True
-        if self.predicted_closure is None:
-            return False
-        closure = self.l_c - self.l_g  # type: ignore[operator]
-        return closure > CLOSURE_FACTOR * self.predicted_closure + CLOSURE_SLACK_M
+        first rule, without a prediction (:func:`unexplained_closure`)."""
+        return unexplained_closure(self.l_c, self.l_g, self.predicted_closure)
 
     @property
     def slipped_closing(self) -> bool:

@@ -40,7 +40,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..types import SLIP_ROTATION_RAD, SLIP_TRANSLATION_M, GraspOutcome, GripperSpec
+from ..types import (
+    SLIP_ROTATION_RAD,
+    SLIP_TRANSLATION_M,
+    GraspOutcome,
+    GripperSpec,
+    unexplained_closure,
+)
 from .catalog import Item, k_of_score, score_of_k
 from .transforms import invert
 
@@ -403,13 +409,15 @@ def classify(
     unstable: bool,
     lift_reachable: bool = True,
     approach_blocked: bool = False,
+    closure_unexplained: bool = False,
 ) -> str:
     """The outcome's reason (:data:`gentlegrasp.types.OUTCOME_REASONS`), first cause first:
     ``sim_unstable`` > ``unreachable`` (no two-pad contact because the guarded approach was
     blocked by an item) > ``no_contact`` (no two-pad contact) > ``unreachable`` (lift path out
     of reach) > ``ok`` (lifted and held) > ``slipped`` (moved beyond the slip thresholds while
-    closing, or lost both-pad contact before the lift) > ``dropped`` (held at rest, lost in the
-    lift)."""
+    closing, closed by more than the compliance explains or completely, on nothing:
+    ``closure_unexplained``, :func:`gentlegrasp.types.unexplained_closure`; or lost both-pad
+    contact before the lift) > ``dropped`` (held at rest, lost in the lift)."""
     if unstable:
         return "sim_unstable"
     if l_c is None:
@@ -421,7 +429,7 @@ def classify(
     slid = close_slip is not None and (
         close_slip[0] > SLIP_TRANSLATION_M or close_slip[1] > SLIP_ROTATION_RAD
     )
-    if slid or not held_at_rest:
+    if slid or closure_unexplained or not held_at_rest:
         return "slipped"
     return "dropped"
 
@@ -460,6 +468,15 @@ def grasp_outcome(
     cs = slip.close_slip(compliance_shift(force, k[0], k[1]))
     ls = slip.lift_slip()
     held_at_rest = bool(m.get("held_at_rest"))
+    unexplained = (
+        l_c is not None
+        and l_g is not None
+        and unexplained_closure(
+            float(np.clip(l_c, 0.0, cap)),
+            float(np.clip(l_g, 0.0, max(0.0, min(l_c, cap)))),
+            m.get("predicted_closure_m"),
+        )
+    )
     reason = classify(
         l_c=l_c,
         held_at_rest=held_at_rest,
@@ -468,6 +485,7 @@ def grasp_outcome(
         unstable=mon.unstable,
         lift_reachable=lift_reachable,
         approach_blocked=m.get("approach_stopped_m") is not None,
+        closure_unexplained=unexplained,
     )
     m["max_item_speed_m_s"] = mon.max_speed
     m["max_item_spin_rad_s"] = mon.max_spin
