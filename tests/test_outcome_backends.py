@@ -69,6 +69,31 @@ def test_closing_on_nothing_is_slipped_not_dropped(backend_name, cache):
     assert o.slipped_closing and o.deformation_rate is None
 
 
+@pytest.mark.parametrize("backend_name", ["pybullet", "mujoco"])
+def test_a_start_pose_inside_an_item_is_unreachable(backend_name, cache):
+    """Review 38 D3: a top-down grasp at z = 0.06 m on the upright 322 mm soda bottle starts
+    0.10 m higher, where the 110 mm housing already sits ~50 mm deep in the bottle's neck and cap
+    (the fingers' tips at 0.16 m, the housing bottom at 0.16 + 0.10 m; the cap's top at 0.322
+    m). The approach is blocked before it starts: unreachable in both backends, nothing closed,
+    no deformation, the bottle untouched (MuJoCo used to close there and report "ok" with a
+    1.9 % deformation, PyBullet "unreachable")."""
+    it = get_item("soda_bottle")
+    assert it.height > 0.16 + 0.10 + 0.02  # the housing bottom starts below the top
+    be = make_backend(backend_name, cache)
+    try:
+        before = be.reset(SceneState("table", (ItemPose("soda_bottle", np.eye(4)),)))
+        g = GraspCandidate(0, 0, 0.0, 0.14, 0.5, 1.0, pose_world=make_pose(R_DOWN, (0, 0, 0.06)))
+        o = be.execute(g, force=62.5)
+        after = be.state()
+    finally:
+        be.close()
+    assert o.reason == "unreachable" and not o.success and not o.contact
+    assert o.l_c is None and o.deformation_rate is None
+    assert o.info["approach_stopped_m"] == pytest.approx(0.10, abs=1e-6)
+    assert o.info["start_penetration_m"] > 0.02 and "start pose" in o.info["detail"]
+    np.testing.assert_allclose(after.items[0].pose, before.items[0].pose, atol=1e-6)
+
+
 def test_mujoco_fingers_stay_at_their_limits(cache):
     """Closing on nothing at the full 125 N, then holding: the finger joints stay within 1.5 mm
     of their lower limit (the issue's grasps ended at l_g = -36 mm: the pads crossed and held

@@ -493,6 +493,11 @@ def grasp_outcome(
         m["detail"] = f"sim unstable: {mon.detail}"
     elif not lift_reachable and l_c is not None:
         m["detail"] = "lift out of reach"
+    elif reason == "unreachable" and "start_penetration_m" in m:
+        m["detail"] = (
+            f"approach blocked: the start pose, {m['approach_stopped_m'] * 1000:.0f} mm above the"
+            f" grasp pose, already cuts {m['start_penetration_m'] * 1000:.0f} mm into an item"
+        )
     elif reason == "unreachable":
         m["detail"] = (
             f"approach blocked: the robot pressed an item {m['approach_stopped_m'] * 1000:.0f} mm"

@@ -244,6 +244,11 @@ class SimBackend(ABC):
         (nothing by default: a simulator that reads them live needs nothing)."""
         return
 
+    def _detect_collisions(self) -> None:
+        """Run collision detection at the current positions without stepping, so that
+        :meth:`_robot_penetration` reports them (after a teleport; :meth:`_sync` by default)."""
+        self._sync()
+
     @contextlib.contextmanager
     def _grasping(self) -> Iterator[None]:
         """Simulator settings for the time of a grasp or a press (nothing by default)."""
@@ -467,6 +472,19 @@ class SimBackend(ABC):
         mon, slip = StabilityMonitor(), SlipTracker()
         self._set_arm(q_pre)
         self._hold_fingers(half)
+        # the arm is teleported to the start pose: if that already cuts into an item, the
+        # approach is blocked before it starts (closing there squeezed whatever the housing
+        # or linkage was stuck in: review 38 D3)
+        self._detect_collisions()
+        start_depth = self._robot_penetration()
+        if start_depth > GUARD_DEPTH:
+            m = no_close()
+            m["approach_stopped_m"] = float(np.linalg.norm(self._tcp()[:3, 3] - T_tcp[:3, 3]))
+            m["start_penetration_m"] = float(start_depth)
+            m["tcp_from_flange"] = TCP_FROM_FLANGE[2, 3]
+            return grasp_outcome(
+                m, F, mon, slip, lifted=None, lift_reachable=True, names=self._names
+            )
         moved = self._move_arm(descend, hold=half, mon=mon, guard=True)
         m = self._close_at_force(F, mon, slip) if not mon.unstable else no_close()
         if moved < len(descend):

@@ -347,6 +347,9 @@ class PyBulletBackend(SimBackend):
             np.array([v[1] for v in vel]).reshape(-1, 3),
         )
 
+    def _detect_collisions(self) -> None:
+        self._p.performCollisionDetection()
+
     def _robot_penetration(self) -> float:
         """Deepest penetration (m) of any robot link (arm, gripper, fingers) into an item (the
         fixed table and bin cannot be pushed: the kinematic arm may pass them)."""
