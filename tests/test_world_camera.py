@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +24,22 @@ def test_intrinsics_fov_and_resize():
     assert (K2.cx, K2.cy) == pytest.approx((127.5, 127.5))
     K3 = sr305_intrinsics(320, 240)  # same aspect: plain resize
     assert K3.fov_deg == pytest.approx((69.0, 54.0))
+
+
+def test_docs_state_the_intrinsics_the_code_gives():
+    """Review 38 D7: docs/world.md said "resized per axis" and fx = 465.9. By hand: fx = 320 /
+    tan 34.5 deg, fy = 240 / tan 27 deg; 96 x 96 is a centre crop to 480 x 480 and one uniform
+    scale 0.2 (a per-axis resize would scale fx by 0.15)."""
+    fx, fy = 320 / math.tan(math.radians(34.5)), 240 / math.tan(math.radians(27.0))
+    K = sr305_intrinsics()
+    assert (K.fx, K.fy) == pytest.approx((fx, fy))
+    K96 = sr305_intrinsics(96, 96)
+    assert (K96.fx, K96.fy) == pytest.approx((0.2 * fx, 0.2 * fy))
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "world.md").read_text()
+    assert "per axis" not in doc.split("## Camera and noise model")[1].split("\n## ")[0]
+    quoted = {float(v) for v in re.findall(r"fx = (\d+\.\d+)", doc)}
+    assert quoted == {round(fx, 2), round(0.2 * fx, 2), round(256 / 480 * fx, 2), 69.84}
+    assert f"fy = {0.2 * fy:.2f}" in doc and f"fy = {fy:.2f}" in doc
 
 
 def _plane(K, z0, tilt_deg=0.0):
