@@ -9,7 +9,9 @@ c65783f, each backend with its own copy of reset / state / _redrop_strays / the 
 preamble) by running this file: ``PYTHONPATH=core:plugins/... python tests/test_simbase_pin.py``
 prints them afresh. Floats compare to 1e-9 relative (1e-12 absolute); images compare by the
 SHA-256 of their bytes (depth and stiffness rounded to 1 um / 1e-6 first). A change of the
-physics on purpose needs a fresh reference, said so in the commit.
+physics on purpose needs a fresh reference, said so in the commit, or a rule in
+:func:`_since_reference` that turns the reference's values into the new ones (each names its
+review defect and checks that the reference's values are the case it covers).
 
 The stored values are the Intel Xeon's (:data:`REFERENCE`) and, per CPU key, other CPUs'
 (``tests/data/simbase_pin_by_cpu.json``), all made with c65783f's code: another CPU moves last
@@ -34,8 +36,15 @@ import pybullet  # noqa: F401
 import pytest
 from _reference_code import cpu_key, expected, made_here, write_reference_json
 
-from gentlegrasp.types import GraspCandidate, ItemPose, SceneSpec, SceneState
+from gentlegrasp.types import (
+    GraspCandidate,
+    ItemPose,
+    SceneSpec,
+    SceneState,
+    unexplained_closure,
+)
 from gentlegrasp.world import BIN, get_item, make_pose, sr305_intrinsics
+from gentlegrasp.world.simbase import GUARD_DEPTH
 
 #: TCP pose for a top-down grasp closing along world y
 R_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -147,6 +156,61 @@ def _measured(d: Any) -> Any:
     return d
 
 
+def _since_reference(want: dict[str, Any], got: dict[str, Any]) -> dict[str, Any]:
+    """The reference record ``want`` (one backend) with the deliberate changes made since
+    :data:`REFERENCE_COMMIT` applied; ``got`` only says which grasps a rule covers, and each rule
+    first checks that the reference's values are such a case.
+
+    * Review 38 D3: a start pose (0.10 m above the grasp pose, where the arm is teleported) that
+      already cuts into an item blocks the approach before the first step: ``unreachable``,
+      nothing closed, no item moved. The reference's guard fired within the approach's first
+      millimetre there (then closed, and MuJoCo called it "slipped" after kicking the items).
+    * Review 38 D2: a ``dropped`` grasp whose closure the compliance does not explain
+      (:func:`gentlegrasp.types.unexplained_closure`) is ``slipped``, ``dropped`` false.
+    """
+    want = json.loads(json.dumps(want))
+    for key, rec in want.items():
+        for gk in ("grasp", "grasp_reloaded"):
+            if gk not in rec:
+                continue
+            w, g = rec[gk], got.get(key, {}).get(gk, {})
+            gi = g.get("info", {})
+            if "start_penetration_m" in gi:  # D3
+                assert w["info"]["approach_stopped_m"] > 0.099, f"{key}.{gk}: not a start-pose case"
+                assert gi["start_penetration_m"] > GUARD_DEPTH
+                assert math.isclose(gi["approach_stopped_m"], 0.10, abs_tol=1e-9)
+                assert gi["detail"].startswith("approach blocked: the start pose, 100 mm above")
+                nothing = dict.fromkeys(
+                    ("lifted_item", "item_name", "l_c_m", "l_g_m", "predicted_closure_m",
+                     "slip_close_m", "slip_close_rad", "slip_lift_m", "slip_lift_rad")
+                )  # fmt: skip
+                rec[gk] = {
+                    **w,
+                    **nothing,
+                    "success": False,
+                    "reason": "unreachable",
+                    "dropped": False,
+                    "info": {
+                        "item": None,
+                        "held_at_rest": False,
+                        "approach_stopped_m": gi["approach_stopped_m"],
+                        "start_penetration_m": gi["start_penetration_m"],
+                        "tcp_from_flange": w["info"]["tcp_from_flange"],
+                        "max_item_speed_m_s": 0.0,
+                        "max_item_spin_rad_s": 0.0,
+                        "detail": gi["detail"],
+                    },
+                }
+                if gk == "grasp":
+                    rec["after_grasp"] = rec["poses"]  # nothing moved
+                continue
+            if w["reason"] == "dropped" and unexplained_closure(
+                w["l_c_m"], w["l_g_m"], w["predicted_closure_m"]
+            ):  # D2
+                w["reason"], w["dropped"] = "slipped", False
+    return want
+
+
 def _close(got: Any, want: Any, where: str) -> None:
     if isinstance(want, dict):
         assert isinstance(got, dict) and sorted(got) == sorted(want), f"{where}: keys differ"
@@ -188,7 +252,7 @@ def _stored() -> dict[str, Any]:
 def test_backend_pinned(tmp_path, backend):
     got = _record(backend, str(tmp_path / "cache"))
     want = expected(_stored(), "simbase pin", _reference_made_here)
-    _close(got, _measured(want[backend]), backend)
+    _close(got, _since_reference(_measured(want[backend]), got), backend)
 
 
 def _reference_text(rec: dict[str, dict[str, Any]]) -> str:
