@@ -138,3 +138,36 @@ def test_soft_part_at_full_force_closes_by_the_law_in_both(backends):
     pb, mj = res["pybullet"], res["mujoco"]
     assert mj.info["pad_force_n"] == pytest.approx([125.0, 125.0], rel=0.01)
     assert mj.l_g == pytest.approx(pb.l_g, abs=5e-4)
+
+
+def test_items_have_the_same_colours_in_both(backends):
+    """Review 38 D4: MuJoCo's lighting (headlight ambient 0.35 + diffuse 0.45, plus a top light
+    of diffuse 0.7) added up to ~1.5x an item's colour and clipped: the tea box's (165, 214,
+    167) rendered (255, 255, 255), as PyBullet's (160, 207, 161). Now MuJoCo lights a render as
+    PyBullet's TinyRenderer does: each item alone on the table, and every item of a bin scene,
+    has the same median colour in both, within 8 of 255 per channel (measured <= 5 alone, <= 7 in the bin)."""
+    K = sr305_intrinsics(128, 128)
+
+    def medians(state):
+        out = {}
+        for name, be in backends.items():
+            be.reset(state)
+            r = be.render(K, be.observation_pose())
+            out[name] = {
+                i: np.median(r.rgb[r.segmentation == i].astype(float), axis=0)
+                for i in range(1, len(state.items) + 1)
+                if (r.segmentation == i).sum() >= 20
+            }
+        return out
+
+    for name in ("tea_box", "cookie_tin", "cracker_box", "tissue_box", "pasta_box", "water_bottle"):
+        m = medians(SceneState("table", (ItemPose(name, np.eye(4)),)))
+        assert m["pybullet"].keys() == m["mujoco"].keys() == {1}, name
+        d = np.abs(m["mujoco"][1] - m["pybullet"][1]).max()
+        assert d <= 8, (name, m)
+    assert m["pybullet"][1][2] > m["pybullet"][1][0] + 30  # a blue bottle, not grey
+    state = backends["pybullet"].reset(SceneSpec(mode="bin", split="train", num_items=4, seed=7))
+    m = medians(state)
+    assert len(m["pybullet"]) >= 3 and m["pybullet"].keys() == m["mujoco"].keys()
+    for i in m["pybullet"]:
+        assert np.abs(m["mujoco"][i] - m["pybullet"][i]).max() <= 8, (i, m)

@@ -156,7 +156,7 @@ def _measured(d: Any) -> Any:
     return d
 
 
-def _since_reference(want: dict[str, Any], got: dict[str, Any]) -> dict[str, Any]:
+def _since_reference(want: dict[str, Any], got: dict[str, Any], backend: str) -> dict[str, Any]:
     """The reference record ``want`` (one backend) with the deliberate changes made since
     :data:`REFERENCE_COMMIT` applied; ``got`` only says which grasps a rule covers, and each rule
     first checks that the reference's values are such a case.
@@ -167,9 +167,15 @@ def _since_reference(want: dict[str, Any], got: dict[str, Any]) -> dict[str, Any
       millimetre there (then closed, and MuJoCo called it "slipped" after kicking the items).
     * Review 38 D2: a ``dropped`` grasp whose closure the compliance does not explain
       (:func:`gentlegrasp.types.unexplained_closure`) is ``slipped``, ``dropped`` false.
+    * Review 38 D4: MuJoCo lights a render as PyBullet does (it clipped light colours to
+      white), so its RGB is not the reference's: MuJoCo's ``render.rgb`` hash is not pinned
+      here (depth, labels and stiffness still are); tests/test_cross_backend.py checks its
+      colours against PyBullet's.
     """
     want = json.loads(json.dumps(want))
     for key, rec in want.items():
+        if backend == "mujoco" and "render" in rec:  # D4
+            rec["render"]["rgb"] = got.get(key, {}).get("render", {}).get("rgb")
         for gk in ("grasp", "grasp_reloaded"):
             if gk not in rec:
                 continue
@@ -252,7 +258,7 @@ def _stored() -> dict[str, Any]:
 def test_backend_pinned(tmp_path, backend):
     got = _record(backend, str(tmp_path / "cache"))
     want = expected(_stored(), "simbase pin", _reference_made_here)
-    _close(got, _since_reference(_measured(want[backend]), got), backend)
+    _close(got, _since_reference(_measured(want[backend]), got, backend), backend)
 
 
 def _reference_text(rec: dict[str, dict[str, Any]]) -> str:

@@ -33,7 +33,17 @@ from .robot import LinkGeometry, Shape
 from .scene import BIN, TABLE
 from .transforms import quat_wxyz, rot_x
 
-__all__ = ["item_mjcf_parts", "robot_mjcf_body", "scene_mjcf"]
+__all__ = ["LIGHT_TOWARDS", "item_mjcf_parts", "robot_mjcf_body", "scene_mjcf"]
+
+#: Lighting as PyBullet's TinyRenderer lights our renders (the PyBullet backend's
+#: ``lightDirection`` towards the light, ambient 0.6, diffuse 0.35, a weak colour-scaled
+#: specular): MuJoCo gets an ambient-only headlight of 0.6 and one directional light along
+#: -LIGHT_TOWARDS, diffuse 0.37 and specular 0.1 (MuJoCo's specular is white and Blinn-Phong;
+#: 0.02 of the diffuse stands in for TinyRenderer's broad, colour-scaled lobe). Median item RGB
+#: then matches PyBullet's within 5 of 255 per channel for every catalog item alone on the table
+#: (it was up to 95 brighter, light colours clipped to white: review 38 D4).
+LIGHT_TOWARDS = (0.3, -0.2, 1.0)
+_LIGHT_DIR = -np.asarray(LIGHT_TOWARDS) / np.linalg.norm(LIGHT_TOWARDS)
 
 
 def _f(v) -> str:
@@ -170,12 +180,14 @@ def scene_mjcf(
                 '<mujoco model="gentlegrasp">',
                 '<compiler angle="radian" autolimits="true"/>',
                 f'<option timestep="{timestep:.6g}" gravity="0 0 -9.81" cone="elliptic" impratio="5"/>',
-                '<visual><quality shadowsize="0"/></visual>',
+                '<visual><quality shadowsize="0"/>'
+                '<headlight ambient="0.6 0.6 0.6" diffuse="0 0 0" specular="0 0 0"/></visual>',
                 "<asset>",
                 *assets.values(),
                 "</asset>",
                 "<worldbody>",
-                '<light name="top" pos="0 0 2.0" dir="0 0 -1" directional="true" castshadow="false"/>',
+                f'<light name="top" pos="0 0 2.0" dir="{_f(_LIGHT_DIR)}" directional="true" '
+                'diffuse="0.37 0.37 0.37" specular="0.1 0.1 0.1" castshadow="false"/>',
                 *env,
                 robot,
                 *bodies,

@@ -243,10 +243,7 @@ class MuJoCoBackend(SimBackend):
         m.opt.iterations = cfg.solver_iterations
         m.vis.map.znear = NEAR / m.stat.extent
         m.vis.map.zfar = FAR / m.stat.extent
-        # soft, shadow-free lighting: the headlight (at the camera) plus the model's top light
-        m.vis.headlight.ambient[:] = 0.35
-        m.vis.headlight.diffuse[:] = 0.45
-        m.vis.headlight.specular[:] = 0.1
+        # lighting: the model's (gentlegrasp.world.mjcf.LIGHT_TOWARDS), as PyBullet's renders
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ARM_JOINT_NAMES]
         self._arm_q = np.array([m.jnt_qposadr[j] for j in jid])
         self._arm_v = np.array([m.jnt_dofadr[j] for j in jid])
