@@ -208,3 +208,51 @@ def test_the_no_lock_warning_clips_long_paths(
     assert line.startswith("warning: --out ") and "cannot be locked" in line
     assert "n" * 200 not in line, line  # every path cut
     assert line.count("...") == 4, line  # OUT twice, the lock file and OUT in the reasons
+
+
+@pytest.mark.parametrize("code", [errno.EACCES, errno.EPERM])
+def test_someone_elses_lock_file_in_the_way_is_warned_about(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], code: int
+) -> None:
+    """Review 39 D1: `.out.lock` is there and belongs to another user (EACCES on the O_CREAT
+    open, as simulated here; or a sticky /tmp with fs.protected_regular); OUT is new and its
+    parent writable, so OUT gets made and the command runs without a lock. Was: no warning
+    (any EACCES was read as "OUT cannot be made either"). Now the one warning line."""
+    out, lock, real_open = tmp_path / "out", tmp_path / ".out.lock", os.open
+    lock.write_text("")
+
+    def denied(path: object, *a: object, **k: object) -> int:
+        if str(path) == str(lock):
+            raise PermissionError(code, os.strerror(code), str(path))
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr(os, "open", denied)
+    with out_lock(out) as held:
+        assert not held
+    monkeypatch.undo()
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0] == (
+        f"warning: --out {out}: cannot be locked ({lock}: {os.strerror(code)}); a second "
+        f"command writing {out} at the same time is not refused"
+    )
+    assert lock.exists()  # someone else's: left alone
+
+
+def test_no_lock_file_and_permission_denied_is_still_cannot_be_made(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The other side of D1: EACCES where no lock file is there (the parent not writable to
+    this user, as simulated here) still means OUT cannot be made: no warning (review 37 D6)."""
+    out, lock, real_open = tmp_path / "out", tmp_path / ".out.lock", os.open
+
+    def denied(path: object, *a: object, **k: object) -> int:
+        if str(path) == str(lock):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr(os, "open", denied)
+    with out_lock(out) as held:
+        assert not held
+    monkeypatch.undo()
+    assert capsys.readouterr().err == ""

@@ -664,7 +664,8 @@ def _out_lock(
     itself as well, so that a command that cannot make the lock file (a read-only parent) is
     still refused and refuses. Yields whether a lock is held (not where ``flock`` is not
     supported, or neither the lock file nor ``target`` can be opened; why: into ``failed``, and
-    the errno of a lock file that could not be made into ``unmade``)."""
+    the errno of a lock file that could not be made into ``unmade``: not EACCES / EPERM where
+    the lock file exists, someone else's)."""
     import fcntl
 
     def locked(path: Path, flags: int) -> int:
@@ -674,7 +675,10 @@ def _out_lock(
         except OSError as exc:
             if failed is not None:
                 failed.append(f"{clip(str(path))}: {exc.strerror or exc}")
-            if unmade is not None and flags & os.O_CREAT:
+            # a lock file that is there (another user's: EACCES / EPERM, or a sticky /tmp with
+            # fs.protected_regular) was not one that could not be made (review 39 D1)
+            there = exc.errno in (errno.EACCES, errno.EPERM) and os.path.lexists(path)
+            if unmade is not None and flags & os.O_CREAT and not there:
                 unmade.append(exc.errno or 0)
             return -1
         try:
@@ -730,6 +734,7 @@ def _missing_folders(folder: Path) -> list[Path]:
 
 
 #: errnos of a lock file that could not be made next to OUT, where OUT cannot be made either
+#: (EACCES / EPERM only where no lock file is there: :func:`_out_lock`'s ``unmade``)
 _CANNOT_MAKE = frozenset({errno.ENOENT, errno.ENOTDIR, errno.EACCES, errno.EPERM, errno.EROFS})
 
 
