@@ -18,9 +18,13 @@ def test_presets_resolve_to_the_paper_scorers():
     eq8 = parse_stage("eq8", "grasp_scorers", reg, option="--scorer", contact_source="segmentation")
     assert eq8.type == "stiffness_fge" and eq8.options["single_score"] == "g_st"
     rr = parse_stage(
-        "ours=rerank", "grasp_scorers", reg, option="--scorer", mode="clutter",
+        "ours=rerank",
+        "grasp_scorers",
+        reg,
+        option="--scorer",
+        mode="clutter",
         contact_source="depth",
-    )  # fmt: skip
+    )
     assert rr.label == "ours" and rr.type == "stiffness_fge"
     assert rr.options["mode"] == "clutter" and rr.options["clutter_score"] == "mean_stiffness"
     assert (rr.options["rerank"], rr.options["rerank_pool"]) == ("mean_stiffness", 10)
@@ -59,9 +63,13 @@ def test_only_depth_contacts_in_clutter_get_the_clutter_mode():
     # the baseline preset has no options of its own: in clutter with segmentation contacts it
     # is exactly the single-mode FGE of §4.2
     fge = parse_stage(
-        "fge", "grasp_scorers", reg, option="--scorer", mode="clutter",
+        "fge",
+        "grasp_scorers",
+        reg,
+        option="--scorer",
+        mode="clutter",
         contact_source="segmentation",
-    )  # fmt: skip
+    )
     assert (fge.type, fge.options) == ("fge", {"contact_source": "segmentation", "mode": "single"})
 
 
@@ -229,3 +237,71 @@ def test_a_misspelt_preset_gets_a_did_you_mean_and_the_presets_everywhere(tmp_pa
     with pytest.raises(ConfigError) as e:  # other families have no presets
         parse_stage("ground_truht", "stiffness_estimators", get_registry(), option="--estimator")
     assert "Presets" not in str(e.value)
+
+
+def test_a_bare_registered_scorer_in_demo_compare_gets_the_demo_run_values(tmp_path):
+    """Review 39 D2: ``named: stiffness_stability`` got ``{}`` (the plugin's default depth
+    contacts) where ``preset: stability``, the same scorer, got segmentation contacts, and
+    ``evaluate grasps --scorer stiffness_stability`` gets them too. Now a bare registered name
+    and ``{type: NAME}`` get the demo's run values (single, segmentation) where the stage does
+    not set them, as `--scorer NAME` does; options the stage gives win."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(
+        _DEMO_BASE + "compare: {preset: stability, named: stiffness_stability, "
+        "long: {type: stiffness_stability}, depth: {type: stiffness_stability, "
+        "contact_source: depth}}\n"
+    )
+    got = load_demo_config(cfg, {}, get_registry()).compare
+    want = {"mode": "single", "contact_source": "segmentation"}  # the demo's §4.2 run
+    assert (got["preset"].type, got["preset"].options) == ("stiffness_stability", want)
+    for label in ("named", "long"):
+        assert (got[label].type, got[label].options) == ("stiffness_stability", want), label
+    assert got["depth"].options == {"mode": "single", "contact_source": "depth"}
+    cli = parse_stage(
+        "stiffness_stability",
+        "grasp_scorers",
+        get_registry(),
+        option="--scorer",
+        contact_source="segmentation",
+    )
+    assert cli.options == got["named"].options
+
+
+@pytest.mark.parametrize(
+    ("section", "want"),
+    [
+        ("compare: {f: {type: [fge]}}", "c.yaml: compare.f.type: Input should be a valid string"),
+        ("compare: {f: {type: {a: 1}}}", "c.yaml: compare.f.type: Input should be a valid string"),
+    ],
+)
+def test_a_demo_compare_type_that_is_not_a_string_is_one_line(tmp_path, section, want):
+    """Review 39 D7: an unhashable ``type`` (a list, a mapping) ended in ``TypeError:
+    unhashable type`` with a traceback from the preset lookup."""
+    assert _demo_error(tmp_path, section).startswith(want)
+
+
+def test_a_demo_scorer_type_that_is_not_a_string_is_one_line(tmp_path):
+    """Review 39 D7, for ``scorer:``: ``{type: {a: 1}}`` was a ``TypeError`` traceback."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(_DEMO_BASE.replace("scorer: {type: rerank}", "scorer: {type: {a: 1}}"))
+    with pytest.raises(ConfigError) as e:
+        load_demo_config(cfg, {}, get_registry())
+    assert str(e.value) == f"{cfg}: scorer.type: Input should be a valid string (got {{'a': 1}})"
+
+
+@pytest.mark.parametrize("section", ["compare: {f: {1: 2, type: fge}}", None])
+def test_a_key_that_is_not_a_name_in_a_stage_says_the_options_are_allowed(tmp_path, section):
+    """Review 39 D6: ``compare.f: key 1 is not a name; ... (allowed here: type)``, as if a
+    stage took no options; the scorer's options are allowed there too."""
+    if section is None:
+        cfg = tmp_path / "c.yaml"
+        cfg.write_text(_DEMO_BASE.replace("scorer: {type: rerank}", "scorer: {type: fge, 1: 2}"))
+        with pytest.raises(ConfigError) as e:
+            load_demo_config(cfg, {}, get_registry())
+        err, where = str(e.value).removeprefix(f"{tmp_path}/"), "scorer"
+    else:
+        err, where = _demo_error(tmp_path, section), "compare.f"
+    assert err == (
+        f"c.yaml: {where}: key 1 is not a name; keys must be strings "
+        "(allowed here: type and the scorer's options)"
+    )

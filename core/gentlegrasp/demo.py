@@ -54,6 +54,8 @@ def load_demo_config(
     path: str | Path | None, overrides: dict[str, Any], registry: Registry
 ) -> DemoConfig:
     """Load (or take the embedded) demo config, apply ``overrides`` per section, validate all."""
+    from .evaluation._stages import _run_defaults
+
     data = default_demo_config() if path is None else load_yaml(path)
     source = "demo defaults" if path is None else str(path)
     if data is None:  # an empty file: the defaults of every section
@@ -69,11 +71,17 @@ def load_demo_config(
     compare, bare = _compare_stages(compare, source, registry)
     validate_config(data, source=source, registry=registry)
     cfg = validate_model(DemoConfig, {**data, "compare": compare}, where=f"{source}: ")
-    for label, stage in cfg.compare.items():
+    for label, stage in list(cfg.compare.items()):
         key = f"compare.{label}" if label in bare else f"compare.{label}.type"
         reg = registry.get("grasp_scorers", stage.type, where=f"{source}: {key}")
+        # the demo's run values for a scorer that asks for them (run_options), as `--scorer
+        # NAME` gets them in `evaluate grasps` (review 39 D2: a bare registered name got the
+        # plugin's default depth contacts where its preset got segmentation ones)
+        who = stage_who(reg, registry, f"{source}: compare.{label}")
+        options = {**_run_defaults(reg, who, DEMO_MODE, DEMO_CONTACTS), **stage.options}
         if reg.config is not None:
-            validate_model(reg.config, stage.options, where=f"{source}: compare.{label}")
+            validate_model(reg.config, options, where=f"{source}: compare.{label}")
+        cfg.compare[label] = StageConfig(type=stage.type, **options)
     if OURS in cfg.compare:
         raise validate_error(source, f"compare.{OURS}: the label {OURS!r} is reserved for `scorer`")
     unused = [k for k in ("items", "num_items") if k in cfg.scene.model_fields_set]
@@ -131,17 +139,27 @@ DEMO_OWNS = ("demo.json", "figure6.png", "scenes/*/frame.npz", "scenes/*/*/resul
 MAX_POSES = 100
 
 
+#: The run values (:data:`gentlegrasp.config.RUN_OPTIONS`) of the demo, the paper's §4.2
+#: evaluation: single items, contact images from the segmentation image. A ``compare:`` scorer
+#: gets them where its stage does not set them: a preset, and a registered scorer whose
+#: factory says ``run_options`` (as ``evaluate grasps --scorer NAME`` fills them in).
+DEMO_MODE = "single"
+DEMO_CONTACTS = "segmentation"
+
+
 def expand_scorer_preset(stage: dict[str, Any]) -> dict[str, Any]:
     """``{type: PRESET, ...overrides}`` -> the preset's stage with the overrides applied
-    (single mode; contact images from the segmentation unless the stage says otherwise)."""
+    (single mode; contact images from the segmentation unless the stage says otherwise). A
+    ``type`` that is not a string is left to the config's validation (one line, review 39 D7:
+    a list or mapping ended in a ``TypeError`` traceback)."""
     from .evaluation import SCORER_PRESETS, scorer_preset
 
     name = stage.get("type")
-    if name not in SCORER_PRESETS:
+    if not isinstance(name, str) or name not in SCORER_PRESETS:
         return stage
     rest = {k: v for k, v in stage.items() if k != "type"}
-    cs = rest.get("contact_source", "segmentation")
-    return {**scorer_preset(name, mode="single", contact_source=cs), **rest}
+    cs = rest.get("contact_source", DEMO_CONTACTS)
+    return {**scorer_preset(name, mode=DEMO_MODE, contact_source=cs), **rest}
 
 
 def validate_error(source: str, msg: str) -> Exception:

@@ -386,9 +386,16 @@ def _one_error(err: dict[str, Any], model: type[BaseModel], file: str, keyprefix
         parent = _loc_str(keyprefix.rstrip(": ").strip(), loc[:-1])
         where_ = f"{file}: {parent}" if file and parent else (file or parent or "<config>")
         owner = _model_at(model, loc[:-1])
+        allowed = ", ".join(owner.model_fields) if owner is not None else "names"
+        if owner is not None and owner.model_config.get("extra") == "allow":
+            # a stage {type: NAME, ...options}: the options are the plugin's (review 39 D6:
+            # "allowed here: type" for compare.LABEL and scorer)
+            section = str(loc[0]) if loc else "stage"
+            kind = "scorer" if section in ("scorer", "compare") else section
+            allowed = f"{allowed} and the {kind}'s options"
         return (
             f"{where_}: key {short_repr(err.get('input'))} is not a name; keys must be strings "
-            f"(allowed here: {', '.join(owner.model_fields) if owner is not None else 'names'})"
+            f"(allowed here: {allowed})"
         )
     if etype in ("model_type", "model_attributes_type", "dict_type"):
         owner = _model_at(model, loc)
