@@ -85,23 +85,34 @@ def check_range(name: str, arr: np.ndarray, lo: float, hi: float) -> None:
         )
 
 
-def check_positive(name: str, value: float) -> None:
-    if finite_float(value) is None or value <= 0:
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a float where it is a positive finite real number (:func:`finite_float`),
+    else a ``ValueError`` naming ``name``."""
+    f = finite_float(value)
+    if f is None or f <= 0:
         raise ValueError(f"{name}: expected a positive finite number, got {number_text(value)}")
+    return f
 
 
 def finite_float(value: Any) -> float | None:
     """``value`` as a float when it is a real number (int or float, NumPy's too; not a bool)
     that is finite as a float, else None: NaN, +-inf, a non-number, and an int beyond float
     range. JSON allows one: Python's ``json`` reads a 400-digit number as an int, on which
-    ``float()`` and ``math.isfinite`` raise OverflowError and ``np.isfinite`` TypeError."""
-    if isinstance(value, bool | np.bool_) or not isinstance(
-        value, int | float | np.integer | np.floating
-    ):
+    ``float()`` and ``math.isfinite`` raise OverflowError and ``np.isfinite`` TypeError.
+    Another object that ``float()`` takes through ``__float__`` counts as well: a 0-d
+    ``ndarray`` of ints or floats (``np.load(...)["fx"]``), ``Decimal``, ``Fraction`` (review
+    39 D3); not a str, bytes, complex or an array of more than one dimension or another dtype."""
+    if isinstance(value, bool | np.bool_ | str | bytes | complex | np.complexfloating):
         return None
+    if not isinstance(value, int | float | np.integer | np.floating):
+        if isinstance(value, np.ndarray):
+            if value.ndim != 0 or value.dtype.kind not in "iuf":
+                return None
+        elif not hasattr(type(value), "__float__"):
+            return None
     try:
         f = float(value)
-    except OverflowError:  # an int beyond float range
+    except (OverflowError, TypeError, ValueError):  # an int beyond float range; a bad __float__
         return None
     return f if math.isfinite(f) else None
 

@@ -67,11 +67,19 @@ class CameraIntrinsics:
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v <= 0:
                 raise ValueError(f"CameraIntrinsics.{name}: expected a positive integer, got {v!r}")
+        # any real number float() takes (a 0-d array from np.load, Decimal, Fraction: review 39
+        # D3), stored as a float; not a bool, str, NaN, inf or an int beyond float range
         for name in ("fx", "fy"):
-            check_positive(f"CameraIntrinsics.{name}", getattr(self, name))
+            f = check_positive(f"CameraIntrinsics.{name}", getattr(self, name))
+            object.__setattr__(self, name, f)
         for name in ("cx", "cy"):
-            if finite_float(getattr(self, name)) is None:
-                raise ValueError(f"CameraIntrinsics.{name}: expected a finite number")
+            v = getattr(self, name)
+            f = finite_float(v)
+            if f is None:
+                raise ValueError(
+                    f"CameraIntrinsics.{name}: expected a finite number, got {number_text(v)}"
+                )
+            object.__setattr__(self, name, f)
 
     @classmethod
     def from_fov(
