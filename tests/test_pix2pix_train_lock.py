@@ -222,7 +222,8 @@ def test_a_broken_link_in_the_out_path_is_refused(data: Path, cli, tmp_path: Pat
 #: ``gentlegrasp train ARGV`` in a fresh interpreter that sends itself ``SIG`` from ``WHERE``:
 #: the dataset's file check (setup, before torch), step 1's first loss check (training; with
 #: AT_CALL=N in the environment the Nth loss check) or the progress bar's stop (bar); with
-#: IGNORE_SIG set in the environment, SIG is ignored first (as nohup does with SIGHUP)
+#: IGNORE_SIG set in the environment, SIG is ignored first (as nohup does with SIGHUP); with
+#: TWICE set, SIG is sent twice in a row (the second one aborts)
 _SIGNAL_ITSELF = """
 import os, signal, sys
 import rich.progress
@@ -241,6 +242,8 @@ def hook(*a, **k):
     calls.append(1)
     if len(calls) == at:
         os.kill(os.getpid(), sig)
+        if os.environ.get("TWICE"):
+            os.kill(os.getpid(), sig)
     return orig(*a, **k)
 
 setattr(cls, name, hook)
@@ -251,7 +254,7 @@ main(sys.argv[3:])
 @pytest.mark.parametrize("sig", ["SIGHUP", "SIGTERM"])
 @pytest.mark.parametrize(
     ("where", "line"),
-    [("setup", "terminated"), ("training", "interrupted after step 1")],
+    [("setup", "terminated"), ("training", "terminated after step 1")],
 )
 def test_sighup_ends_train_as_sigterm_does(
     data: Path, tmp_path: Path, sig: str, where: str, line: str
@@ -325,11 +328,42 @@ def test_a_signal_in_the_last_step_still_ends_with_its_status(
         env=checkout_env(AT_CALL="7"), capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 128 + getattr(signal, sig), proc.stderr  # before: 0
-    assert "interrupted after the last step (4): the training is complete" in proc.stderr
+    ended = "interrupted" if sig == "SIGINT" else "terminated"  # review 39 D4: all interrupted
+    assert f"{ended} after the last step (4): the training is complete" in proc.stderr
     assert "done:" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     state = json.loads((run / "checkpoints" / "last.json").read_text())["state"]
     assert (state["step"], state["epoch"]) == (4, 2)
     assert (run / "model.safetensors").is_file()
+    assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
+
+
+@pytest.mark.parametrize(
+    ("sig", "ended"),
+    [("SIGTERM", "terminated"), ("SIGHUP", "terminated"), ("SIGINT", "interrupted")],
+)
+def test_a_second_signal_aborts_with_that_signals_status(
+    data: Path, tmp_path: Path, sig: str, ended: str
+) -> None:
+    """Review 39 D4: a second SIGTERM (or SIGHUP) raised KeyboardInterrupt whatever the signal
+    was: `interrupted`, exit 130, where a supervisor reads 143 as "stopped as asked". Now the
+    second signal ends the command as that signal ends every command: `terminated` and 143 /
+    129, or `interrupted` and 130 for Ctrl-C; no checkpoint of the unfinished step, the lock
+    released."""
+    import subprocess
+    import sys
+
+    from _cli_helpers import checkout_env
+
+    run = tmp_path / "run"
+    argv = ["train", "--data", str(data), "--out", str(run), "--epochs", "2", *TINY]
+    proc = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_ITSELF, sig, "training", *argv],
+        env=checkout_env(TWICE="1"), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 128 + getattr(signal, sig), proc.stderr
+    assert proc.stderr.splitlines()[-1] == ended, proc.stderr
+    assert "Traceback" not in proc.stderr and "after step" not in proc.stderr, proc.stderr
+    assert not (run / "checkpoints" / "last.safetensors").is_file()
     assert not (tmp_path / ".run.lock").exists() and not _held_elsewhere(run)
 
 

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from gentlegrasp.errors import UserError
+from gentlegrasp.errors import Terminated, UserError
 from gentlegrasp.io import _END_SIGNALS, _signals_deferred
 
 from ._checkpoint import (
@@ -146,8 +146,10 @@ def lr_factor(epoch: int, n_epochs: int, n_epochs_decay: int) -> float:
 class _StopFlag:
     """SIGINT / SIGTERM / SIGHUP (a closed terminal or ssh session), the signals that end every
     command (:data:`gentlegrasp.io._END_SIGNALS`), set a flag (the current step finishes, then a
-    checkpoint is saved); a second signal raises KeyboardInterrupt at once. A signal that is
-    ignored (``nohup``, ``trap '' HUP``) stays ignored."""
+    checkpoint is saved); a second signal ends the command at once, as that signal ends every
+    command: KeyboardInterrupt for SIGINT (`interrupted`, 130), :class:`Terminated` for SIGTERM
+    / SIGHUP (`terminated`, 143 / 129; review 39 D4: it was KeyboardInterrupt, 130, for all).
+    A signal that is ignored (``nohup``, ``trap '' HUP``) stays ignored."""
 
     def __init__(self, console: Any) -> None:
         self.requested = False
@@ -157,7 +159,9 @@ class _StopFlag:
 
     def _handler(self, signum: int, _frame: Any) -> None:
         if self.requested:
-            raise KeyboardInterrupt
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            raise Terminated(signum)
         self.requested = True
         self.signum = signum
         if self._console is not None:
@@ -891,14 +895,17 @@ def _train(
         stop_signal=stop.signum,
     )
     if console is not None:
+        # as the command ends for that signal elsewhere: SIGTERM / SIGHUP `terminated`, Ctrl-C
+        # (or another rank's request) `interrupted` (review 39 D4)
+        ended = "terminated" if stop.signum in (signal.SIGTERM, signal.SIGHUP) else "interrupted"
         if interrupted:
             console.print(
-                f"[yellow]interrupted[/] after step {step}; checkpoint {state_path}. "
+                f"[yellow]{ended}[/] after step {step}; checkpoint {state_path}. "
                 "Continue with the same command plus --resume."
             )
         elif result.stop_requested:
             console.print(
-                f"[yellow]interrupted[/] after the last step ({step}): the training is "
+                f"[yellow]{ended}[/] after the last step ({step}): the training is "
                 f"complete, {result.seconds:.1f} s; generator weights {model_path}"
             )
         else:
