@@ -189,6 +189,39 @@ def test_every_bad_stage_is_reported_at_once(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_joined_stage_errors_read_as_one_sentence_with_the_hint_once(tmp_path, capsys):
+    """Review 39 D5: the joined line read `...stability. Or give a YAML file {type: NAME,
+    ...options}.; --estimator: ...`, the hint three times and `.;` between the parts. Now no
+    part ends in `.` before its `; `, and the hint comes once, at the end."""
+    argv = ["evaluate", "grasps", "--backend", "pybulet", "--scorer", "stabilty", "--estimator",
+            "pix2stifness", "--out", str(tmp_path / "o"), "--scenes", "1"]  # fmt: skip
+    assert _fails(argv, capsys) == (
+        "error: --scorer: unknown grasp scorer 'stabilty'; did you mean 'stability'? "
+        "Registered: fge, stiffness_fge, stiffness_stability. Presets: fge, eq8, rerank, "
+        "stability; --estimator: unknown stiffness estimator 'pix2stifness'; did you mean "
+        "'pix2stiffness'? Registered: constant, ground_truth, pix2stiffness; --backend: unknown "
+        "backend 'pybulet'; did you mean 'pybullet'? Registered: mujoco, pybullet. Or give a "
+        "YAML file {type: NAME, ...options}."
+    )
+    # one bad name alone keeps its own hint
+    one = _fails([*argv[:3], "pybullet", argv[4], "fge", *argv[6:]], capsys)
+    assert one == (
+        "error: --estimator: unknown stiffness estimator 'pix2stifness'; did you mean "
+        "'pix2stiffness'? Registered: constant, ground_truth, pix2stiffness. Or give a YAML "
+        "file {type: NAME, ...options}."
+    )
+
+
+def test_joined_strips_the_trailing_dot_of_each_part_but_the_last():
+    from gentlegrasp.errors import YAML_HINT, ConfigError, joined
+
+    errs = [ConfigError("a: bad."), ConfigError(f"b: bad. {YAML_HINT}"), ConfigError("c: bad.")]
+    hint = YAML_HINT.removesuffix(".")
+    assert str(joined(errs)) == f"a: bad; b: bad. {hint}; c: bad."  # one hint: in place
+    errs.append(ConfigError(f"d: worse? {YAML_HINT}"))
+    assert str(joined(errs)) == f"a: bad; b: bad; c: bad; d: worse? {YAML_HINT}"
+
+
 def test_cap_is_bounded_like_scenes(tmp_path, capsys):
     """Was: `--mode clutter --cap 100000000` was taken, and an episode whose scorer finds no
     grasp captured and estimated the unchanged bin again until killed (40 s and counting)."""

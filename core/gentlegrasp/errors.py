@@ -31,15 +31,29 @@ class ConfigError(UserError):
     """An invalid configuration; the message names the file, key path, value and what is allowed."""
 
 
+#: The hint an unknown ``--scorer`` / ``--estimator`` / ``--backend`` name ends with
+#: (:func:`gentlegrasp.evaluation.parse_stage`); :func:`joined` gives it once, at the end.
+YAML_HINT = "Or give a YAML file {type: NAME, ...options}."
+
+
 def joined(errors: list[UserError], source: str = "") -> UserError:
     """One error for several inputs' ``errors`` (every stage's, not only the first's): their
-    messages in one line, each after the first without a repeated ``SOURCE: ``; exit status 2
-    where one is the input's fault, else 1 (a plugin's bad declaration)."""
+    messages in one line, each after the first without a repeated ``SOURCE: ``, each without
+    its trailing ``.`` before the ``; `` (review 39 D5: ``....;``), and :data:`YAML_HINT` once
+    at the end where several carry it; exit status 2 where one is the input's fault, else 1 (a
+    plugin's bad declaration)."""
     if len(errors) == 1:
         return errors[0]
     head = f"{source}: " if source else ""
     lines = [str(e) for e in errors]
-    text = "; ".join([lines[0], *(x.removeprefix(head) if head else x for x in lines[1:])])
+    lines = [lines[0], *(x.removeprefix(head) if head else x for x in lines[1:])]
+    hinted = sum(x.endswith(f" {YAML_HINT}") for x in lines) > 1
+    if hinted:
+        lines = [x.removesuffix(f" {YAML_HINT}") for x in lines]
+    if hinted:  # the last part's own end, then the hint
+        last = lines[-1].rstrip()
+        lines[-1] = f"{last if last.endswith(('.', '?', '!')) else last + '.'} {YAML_HINT}"
+    text = "; ".join([*(x.rstrip().removesuffix(".") for x in lines[:-1]), lines[-1]])
     user = [e for e in errors if e.exit_code == 2]
     return (type(user[0]) if user else type(errors[0]))(text, exit_code=2 if user else 1)
 

@@ -29,7 +29,7 @@ from typing import Any
 
 from ..config import RUN_OPTIONS, check_protocol, load_yaml, options_owner, validate_model
 from ..config import run_options as _run_options
-from ..errors import ConfigError
+from ..errors import YAML_HINT, ConfigError
 from ..pipeline import glob_option, path_option_extra, path_option_values, stage_who
 from ..plugins import Registration, Registry
 from ..presets import CLUTTER_PRESET_OPTIONS, SCORER_PRESETS
@@ -204,7 +204,7 @@ def parse_stage(
         try:
             reg = registry.get(family, text, where=option)
         except ConfigError as e:  # for a scorer the message names the presets too
-            raise ConfigError(f"{e} Or give a YAML file {{type: NAME, ...options}}.") from None
+            raise ConfigError(f"{e} {YAML_HINT}") from None
         stype = text
         label = label or text
         who = stage_name(reg, registry, option, label)
