@@ -326,6 +326,33 @@ def test_when_every_candidate_failed_on_the_unchanged_scene_nothing_is_executed_
     assert ep["reached_cap"] and ep["left"] == ["gift_box", "soap_box"]
 
 
+def _two_estimator_episode(tmp_path, scorer, factory=None):
+    """One clutter scene of ``scorer`` (scripted: a pick, then misses; cap 2) under two
+    estimators, e1 and e2, through the runner's scene function; ``factory`` as its recorded
+    factory. Returns the backend and the scene's record."""
+    import json
+
+    from gentlegrasp.evaluation import EvalArgs
+    from gentlegrasp.evaluation import _runner as R
+    from gentlegrasp.evaluation._stages import StageSpec
+
+    be = ScriptedBackend([("pick", "gift_box"), ("miss",)] * 3)
+    st = _stages(be, scorer)
+    st.estimators = {"e1": None, "e2": None}
+    if factory is not None:
+        st.scorer_factories = {"s": factory}
+    args = EvalArgs(
+        backend=StageSpec("scripted", "scripted"),
+        scorers=(StageSpec("s", "s"),),
+        estimators=(StageSpec("e1", "e1"), StageSpec("e2", "e2")),
+        mode="clutter", items=NAMES, num_items=3, cap=2,
+    )  # fmt: skip
+    R._WORKER.update(args=args, stages=st)
+    (tmp_path / "scenes").mkdir(exist_ok=True)
+    R._run_scene(0, str(tmp_path))
+    return be, json.loads((tmp_path / "scenes" / "000000.json").read_text())
+
+
 class Blind(OneGrasp):
     """A scorer that declares that its ranking never reads the stiffness map."""
 
@@ -335,29 +362,7 @@ class Blind(OneGrasp):
 def test_a_stiffness_blind_scorer_runs_one_clutter_episode_for_all_estimators(tmp_path):
     """``ignores_stiffness = True``: the episode is run for the first estimator and reused
     (marked) for the others; a scorer without the flag runs once per estimator."""
-    from gentlegrasp.evaluation import EvalArgs
-    from gentlegrasp.evaluation import _runner as R
-    from gentlegrasp.evaluation._stages import StageSpec
-
-    def run(scorer):
-        be = ScriptedBackend([("pick", "gift_box"), ("miss",)] * 3)
-        st = _stages(be, scorer)
-        st.estimators = {"e1": None, "e2": None}
-        args = EvalArgs(
-            backend=StageSpec("scripted", "scripted"),
-            scorers=(StageSpec("s", "s"),),
-            estimators=(StageSpec("e1", "e1"), StageSpec("e2", "e2")),
-            mode="clutter", items=NAMES, num_items=3, cap=2,
-        )  # fmt: skip
-        R._WORKER.update(args=args, stages=st)
-        (tmp_path / "scenes").mkdir(exist_ok=True)
-        R._run_scene(0, str(tmp_path))
-        import json
-
-        res = json.loads((tmp_path / "scenes" / "000000.json").read_text())
-        return be, res
-
-    be, res = run(Blind())
+    be, res = _two_estimator_episode(tmp_path, Blind())
     assert be.executed == 2  # one episode of 2 attempts, not two
     a = res["attempts"]
     assert [r["estimator"] for r in a] == ["e1", "e1", "e2", "e2"]
@@ -366,7 +371,7 @@ def test_a_stiffness_blind_scorer_runs_one_clutter_episode_for_all_estimators(tm
     assert [{k: v for k, v in r.items() if k not in strip} for r in a[:2]] == [
         {k: v for k, v in r.items() if k not in strip} for r in a[2:]
     ]
-    be, res = run(OneGrasp())
+    be, res = _two_estimator_episode(tmp_path, OneGrasp())
     assert be.executed == 4 and not any(r["reused_outcome"] for r in res["attempts"])
 
 
@@ -389,37 +394,15 @@ def test_a_scorer_that_needs_the_map_never_counts_as_stiffness_blind(tmp_path):
     """Review 36 D1: ``needs_stiffness = True`` on the scorer or on its factory wins over an
     ``ignores_stiffness = True`` (inherited from FGE by ``stability``): the episode is run for
     every estimator, none is reused."""
-    from gentlegrasp.evaluation import EvalArgs
     from gentlegrasp.evaluation import _runner as R
-    from gentlegrasp.evaluation._stages import StageSpec
 
     assert R.stiffness_blind(Blind()) and R.stiffness_blind(Blind(), lambda: None)
     assert not R.stiffness_blind(OneGrasp())
     assert not R.stiffness_blind(BlindButNeedsMap())
     assert not R.stiffness_blind(Blind(), _blind_factory)
 
-    def run(scorer, factory=None):
-        be = ScriptedBackend([("pick", "gift_box"), ("miss",)] * 3)
-        st = _stages(be, scorer)
-        st.estimators = {"e1": None, "e2": None}
-        if factory is not None:
-            st.scorer_factories = {"s": factory}
-        args = EvalArgs(
-            backend=StageSpec("scripted", "scripted"),
-            scorers=(StageSpec("s", "s"),),
-            estimators=(StageSpec("e1", "e1"), StageSpec("e2", "e2")),
-            mode="clutter", items=NAMES, num_items=3, cap=2,
-        )  # fmt: skip
-        R._WORKER.update(args=args, stages=st)
-        (tmp_path / "scenes").mkdir(exist_ok=True)
-        R._run_scene(0, str(tmp_path))
-        import json
-
-        res = json.loads((tmp_path / "scenes" / "000000.json").read_text())
-        return be, res
-
     for scorer, factory in ((BlindButNeedsMap(), None), (Blind(), _blind_factory)):
-        be, res = run(scorer, factory)
+        be, res = _two_estimator_episode(tmp_path, scorer, factory)
         assert be.executed == 4  # two episodes of 2 attempts
         assert [r["estimator"] for r in res["attempts"]] == ["e1", "e1", "e2", "e2"]
         assert not any(r["reused_outcome"] for r in res["attempts"])

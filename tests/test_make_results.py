@@ -337,34 +337,42 @@ def test_a_page_made_again_from_itself_is_the_same(tmp_path: Path) -> None:
     assert again == page
 
 
-def test_a_paired_difference_without_interval_is_written_so(tmp_path: Path, monkeypatch) -> None:
-    """A paired success difference from fewer than 2 scenes has lo / hi null (review 17 D7):
-    the at-a-glance row says 'no interval' instead of failing on None."""
+def _glance_module(tmp_path: Path, monkeypatch):
+    """make_results.py loaded as a module (its ``_machine`` sits beside it), with the first
+    run's folder made in ``tmp_path`` so that ``_glance`` reads a (patched) summary for it."""
     import importlib.util
 
-    monkeypatch.syspath_prepend(str(SCRIPT.parent))  # its `_machine` sits beside it
+    monkeypatch.syspath_prepend(str(SCRIPT.parent))
     spec = importlib.util.spec_from_file_location("make_results_mod", SCRIPT)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     name = next(iter(mod.RUNS))
     (tmp_path / name).mkdir()
     (tmp_path / name / "summary.json").write_text("{}")
+    return mod
 
-    def overall(ms, dr, ok):
-        return {
-            "mean_of_stiffness": {"value": ms},
-            "deformation_rate_pct": {"value": dr},
-            "success_rate": {"value": ok},
-        }
+
+def _overall(ms, dr, ok):
+    return {
+        "mean_of_stiffness": {"value": ms},
+        "deformation_rate_pct": {"value": dr},
+        "success_rate": {"value": ok},
+    }
+
+
+def test_a_paired_difference_without_interval_is_written_so(tmp_path: Path, monkeypatch) -> None:
+    """A paired success difference from fewer than 2 scenes has lo / hi null (review 17 D7):
+    the at-a-glance row says 'no interval' instead of failing on None."""
+    mod = _glance_module(tmp_path, monkeypatch)
 
     diff = {"success_rate": {"value": 0.0, "lo": None, "hi": None, "n": 1}}
     summary = {
         "configs": [
-            {"scorer": "fge", "estimator": "pix2stiffness", "overall": overall(0.6, 8.0, 0.5)},
+            {"scorer": "fge", "estimator": "pix2stiffness", "overall": _overall(0.6, 8.0, 0.5)},
             {
                 "scorer": "stability",
                 "estimator": "pix2stiffness",
-                "overall": overall(0.6, 4.0, 0.5),
+                "overall": _overall(0.6, 4.0, 0.5),
                 "vs_first": {"difference": diff},
             },
         ]
@@ -391,27 +399,12 @@ def test_the_glance_row_says_n_a_for_a_missing_or_zero_value(
 ):
     """Review 36 D3: the at-a-glance cell is ``n/a`` where the summary has no value, as
     summary.md writes ``n/a (n 0)``, and the ratio to FGE ``x n/a`` where FGE's is None or 0."""
-    import importlib.util
-
-    monkeypatch.syspath_prepend(str(SCRIPT.parent))
-    spec = importlib.util.spec_from_file_location("make_results_mod", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    name = next(iter(mod.RUNS))
-    (tmp_path / name).mkdir()
-    (tmp_path / name / "summary.json").write_text("{}")
-
-    def overall(ms, dr, ok):
-        return {
-            "mean_of_stiffness": {"value": ms},
-            "deformation_rate_pct": {"value": dr},
-            "success_rate": {"value": ok},
-        }
+    mod = _glance_module(tmp_path, monkeypatch)
 
     summary = {
         "configs": [
-            {"scorer": "fge", "estimator": "pix2stiffness", "overall": overall(*fge)},
-            {"scorer": "stability", "estimator": "pix2stiffness", "overall": overall(*stab),
+            {"scorer": "fge", "estimator": "pix2stiffness", "overall": _overall(*fge)},
+            {"scorer": "stability", "estimator": "pix2stiffness", "overall": _overall(*stab),
              "clutter": {"items_picked": 0, "failed_attempts": {"value": None}}},
         ]
     }  # fmt: skip
