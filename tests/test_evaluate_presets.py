@@ -267,6 +267,26 @@ def test_a_bare_registered_scorer_in_demo_compare_gets_the_demo_run_values(tmp_p
     assert cli.options == got["named"].options
 
 
+def test_the_demo_scorer_gets_the_run_values_its_compare_twin_gets(tmp_path):
+    """Review 40 D1: ``scorer: {type: stiffness_fge}`` kept the plugin's default depth contacts
+    while ``compare: {same: stiffness_fge}`` got the demo's segmentation ones: the table
+    compared two different scorers under one name (4.39 % against 3.93 % deformation). Both
+    are filled alike now; an option the stage gives wins."""
+    cfg = tmp_path / "c.yaml"
+    base = _DEMO_BASE.replace("scorer: {type: rerank}", "scorer: {type: stiffness_fge}")
+    cfg.write_text(base + "compare: {same: stiffness_fge}\n")
+    got = load_demo_config(cfg, {}, get_registry())
+    want = {"mode": "single", "contact_source": "segmentation"}
+    assert (got.scorer.type, got.scorer.options) == ("stiffness_fge", want)
+    assert got.compare["same"].options == got.scorer.options
+    own = "{type: stiffness_fge, contact_source: depth}"
+    cfg.write_text(base.replace("{type: stiffness_fge}", own))
+    assert load_demo_config(cfg, {}, get_registry()).scorer.options == {
+        "mode": "single",
+        "contact_source": "depth",
+    }
+
+
 @pytest.mark.parametrize(
     ("section", "want"),
     [

@@ -71,17 +71,24 @@ def load_demo_config(
     compare, bare = _compare_stages(compare, source, registry)
     validate_config(data, source=source, registry=registry)
     cfg = validate_model(DemoConfig, {**data, "compare": compare}, where=f"{source}: ")
-    for label, stage in list(cfg.compare.items()):
-        key = f"compare.{label}" if label in bare else f"compare.{label}.type"
-        reg = registry.get("grasp_scorers", stage.type, where=f"{source}: {key}")
+
+    def with_run_values(stage: StageConfig, at: str, key: str) -> StageConfig:
         # the demo's run values for a scorer that asks for them (run_options), as `--scorer
         # NAME` gets them in `evaluate grasps` (review 39 D2: a bare registered name got the
-        # plugin's default depth contacts where its preset got segmentation ones)
-        who = stage_who(reg, registry, f"{source}: compare.{label}")
+        # plugin's default depth contacts where its preset got segmentation ones), for
+        # `scorer:` as for every `compare:` entry (review 40 D1: `scorer: {type:
+        # stiffness_fge}` beside `compare: {same: stiffness_fge}` ran two different scorers)
+        reg = registry.get("grasp_scorers", stage.type, where=f"{source}: {key}")
+        who = stage_who(reg, registry, f"{source}: {at}")
         options = {**_run_defaults(reg, who, DEMO_MODE, DEMO_CONTACTS), **stage.options}
         if reg.config is not None:
-            validate_model(reg.config, options, where=f"{source}: compare.{label}")
-        cfg.compare[label] = StageConfig(type=stage.type, **options)
+            validate_model(reg.config, options, where=f"{source}: {at}")
+        return StageConfig(type=stage.type, **options)
+
+    cfg = cfg.model_copy(update={"scorer": with_run_values(cfg.scorer, "scorer", "scorer.type")})
+    for label, stage in list(cfg.compare.items()):
+        key = f"compare.{label}" if label in bare else f"compare.{label}.type"
+        cfg.compare[label] = with_run_values(stage, f"compare.{label}", key)
     if OURS in cfg.compare:
         raise validate_error(source, f"compare.{OURS}: the label {OURS!r} is reserved for `scorer`")
     unused = [k for k in ("items", "num_items") if k in cfg.scene.model_fields_set]
@@ -140,9 +147,10 @@ MAX_POSES = 100
 
 
 #: The run values (:data:`gentlegrasp.config.RUN_OPTIONS`) of the demo, the paper's §4.2
-#: evaluation: single items, contact images from the segmentation image. A ``compare:`` scorer
-#: gets them where its stage does not set them: a preset, and a registered scorer whose
-#: factory says ``run_options`` (as ``evaluate grasps --scorer NAME`` fills them in).
+#: evaluation: single items, contact images from the segmentation image. The ``scorer:`` and
+#: every ``compare:`` scorer get them where their stage does not set them: a preset, and a
+#: registered scorer whose factory says ``run_options`` (as ``evaluate grasps --scorer NAME``
+#: fills them in).
 DEMO_MODE = "single"
 DEMO_CONTACTS = "segmentation"
 
