@@ -232,7 +232,8 @@ def test_resume_identity_covers_every_generating_argument(tmp_path):
             generate(GenerateArgs(scenes=1, **kw), out, progress=False)
         named = {"height": "height", "backend_options": "backend_options"}.get(key)
         named = named or "--" + key.replace("_", "-")  # the command-line option
-        assert f"other arguments ({named}: folder has {was}, command asks {asked})" in str(e.value)
+        # (the backend also brings MuJoCo's lighting revision into the list, after it)
+        assert f"other arguments ({named}: folder has {was}, command asks {asked}" in str(e.value)
     assert sorted(p.name for p in (out / "samples").iterdir()) == ["000000"]
     info = generate(GenerateArgs(scenes=2, items_per_scene=1, **base), out, progress=False)
     assert info["scenes"] == 2 and [d.name for d in iter_samples(out)] == ["000000", "000001"]
@@ -389,12 +390,14 @@ def test_every_identity_key_with_an_option_is_named_by_it():
 
     cmd = cli.commands["generate"]
     flags = {o for p in cmd.params for o in p.opts if o.startswith("--")}
-    args = GenerateArgs(backend="pybullet", split="train", scenes=1, items=("a",), profile="fast")
+    args = GenerateArgs(backend="mujoco", split="train", scenes=1, items=("a",), profile="fast")
     keys = set(args.identity())
     assert set(ARG_OPTIONS) <= keys
     for key in keys:
         if key == "fast_profile":
             assert "--profile fast" in ARG_OPTIONS[key]
+        elif key == "mjcf_lighting":  # no option: the MuJoCo lighting's revision
+            assert "MuJoCo lighting" in ARG_OPTIONS[key]
         elif key in ARG_OPTIONS:
             assert ARG_OPTIONS[key] == "--" + key.replace("_", "-") and ARG_OPTIONS[key] in flags
         else:  # an argument of the Python API only

@@ -152,6 +152,26 @@ def test_a_fast_dataset_of_an_older_revision_is_not_resumed(fast_ds, tmp_path):
         generate(_args(scenes=5), out, workers=1, progress=False)
 
 
+def test_a_mujoco_dataset_of_another_lighting_is_not_resumed(fast_ds, tmp_path):
+    """Review 40 D2: review 38 D4 changed MuJoCo's lights (RGB up to 95 / 255 apart) and a
+    dataset made before resumed silently, mixing two renderings. Its dataset.json records the
+    lighting's revision (2, written out here); one without it (or another) is refused."""
+    import shutil
+
+    out = tmp_path / "lit"
+    shutil.copytree(fast_ds, out)
+    info = json.loads((out / "dataset.json").read_text())
+    assert info["args"]["mjcf_lighting"] == 2
+    del info["args"]["mjcf_lighting"]
+    (out / "dataset.json").write_text(json.dumps(info))
+    with pytest.raises(
+        UserError, match=r"the MuJoCo lighting's revision .*: folder has None, command asks 2"
+    ):
+        generate(_args(scenes=5), out, workers=1, progress=False)
+    pb = GenerateArgs(backend="pybullet", split="train", scenes=1)
+    assert "mjcf_lighting" not in pb.identity()  # PyBullet's lights are its renderer's own
+
+
 def test_resume_remakes_a_sample_left_with_empty_files(fast_ds, tmp_path):
     """What a power cut during a fast run leaves (the sample folder renamed into place, its
     files not yet on disk: empty) is made again on resume, byte for byte, not counted done."""

@@ -144,6 +144,10 @@ class GenerateArgs:
             d.pop("profile")
         else:
             d["fast_profile"] = FAST_PROFILE_VERSION
+        if self.backend == "mujoco":  # its RGB comes from the MJCF's lights (review 40 D2)
+            from .world.mjcf import LIGHTING_REVISION
+
+            d["mjcf_lighting"] = LIGHTING_REVISION
         return d
 
     def backend_config(self) -> dict[str, Any]:
@@ -521,6 +525,8 @@ ARG_OPTIONS = {
     "items": "--items",
     "profile": "--profile",
     "fast_profile": "the fast profile's version (--profile fast)",
+    "mjcf_lighting": "the MuJoCo lighting's revision (2 since review 38 D4 matched PyBullet's "
+    "colours; a dataset of another revision would mix two RGB renderings)",
 }
 
 

@@ -43,6 +43,12 @@ __all__ = ["LIGHT_TOWARDS", "item_mjcf_parts", "robot_mjcf_body", "scene_mjcf"]
 #: then matches PyBullet's within 5 of 255 per channel for every catalog item alone on the table
 #: (it was up to 95 brighter, light colours clipped to white: review 38 D4).
 LIGHT_TOWARDS = (0.3, -0.2, 1.0)
+
+#: Revision of the scene's lighting in this MJCF (what MuJoCo renders RGB with): 2 = lit as
+#: PyBullet's TinyRenderer (review 38 D4; 1 clipped light items to white). A MuJoCo dataset
+#: records it, and one of another revision is not resumed (its RGB would differ).
+LIGHTING_REVISION = 2
+
 _LIGHT_DIR = -np.asarray(LIGHT_TOWARDS) / np.linalg.norm(LIGHT_TOWARDS)
 
 
