@@ -14,7 +14,10 @@ The dataset hashes are the Intel Xeon's (:data:`DATASETS`) and, per CPU key, oth
 simulators. On a CPU with stored hashes the datasets must match them; on another the test
 generates the same datasets with a378770's own code here (``tests/_reference_code.py``, running
 this file with ``--datasets``) and compares with that; without that commit in git it fails and
-says why.
+says why. The MuJoCo dataset is the exception: review 38 D4 changed MuJoCo's lighting on
+purpose, so its hash (the same on both CPUs, as it was at a378770) is 590eb02's code's
+(:data:`MUJOCO_REFERENCE_COMMIT`); its other files were unchanged by the relighting
+(tests/test_dataset_reference.py pins them against the older 87baff2).
 """
 
 from __future__ import annotations
@@ -281,10 +284,12 @@ REFERENCE: dict[str, dict[str, str]] = {
 # sha256[:16] over (relative path, bytes) of every file of
 #   gentlegrasp generate --backend B --split S --scenes 2 --size 64 --items-per-scene 3
 #                        --mode mixed --seed 0
-# computed from the pre-YAML code at a378770.
+# computed from the pre-YAML code at a378770; the MuJoCo one from 590eb02's code, since review
+# 38 D4 relit MuJoCo on purpose (every rgb.png changed) and its dataset.json records the
+# lighting's revision (review 40 D2). At a378770 it was 00c06ab75a58ba43 on both CPUs.
 DATASETS = {
     ("pybullet", "train"): "78e81b7c63082f9c",
-    ("mujoco", "unknown"): "00c06ab75a58ba43",
+    ("mujoco", "unknown"): "4aa608ac696b0cf6",
 }
 
 
@@ -369,18 +374,23 @@ def test_tiny_dataset_byte_identical(tmp_path, monkeypatch, backend, split):
 DATASETS_BY_CPU: dict[str, dict[str, str]] = {
     "AMD EPYC [avx2 fma avx512f]": {
         "pybullet train": "173f7548a314968a",
-        "mujoco unknown": "00c06ab75a58ba43",
+        "mujoco unknown": "4aa608ac696b0cf6",
     },
 }
 #: the code :data:`DATASETS` was computed from (the catalog as Python literals)
 REFERENCE_COMMIT = "a378770d8bab81fe741f8ad587e2066f1f6f382d"
+#: the code the MuJoCo dataset's hash is computed from (its relighting, see :data:`DATASETS`)
+MUJOCO_REFERENCE_COMMIT = "590eb0216ac24f29a8af0c6763680f6503ea5348"
 _HERE: dict[str, str] = {}
 
 
 def _datasets_made_here() -> dict[str, str]:
-    """``{"backend split": hash}`` of the datasets :data:`REFERENCE_COMMIT`'s code writes here."""
+    """``{"backend split": hash}`` of the datasets the reference commits' code writes here:
+    :data:`REFERENCE_COMMIT`'s, and :data:`MUJOCO_REFERENCE_COMMIT`'s for the MuJoCo one."""
     if not _HERE:
         _HERE.update(made_here(REFERENCE_COMMIT, __file__, ["--datasets"]))
+        mujoco = made_here(MUJOCO_REFERENCE_COMMIT, __file__, ["--datasets"])
+        _HERE.update({k: v for k, v in mujoco.items() if k.startswith("mujoco ")})
     return _HERE
 
 
