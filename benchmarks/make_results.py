@@ -145,15 +145,24 @@ arm from the item's centroid and the contact ratio inside the hand. Issue 10's t
 - mean of stiffness >= 1.19 x FGE's;
 - fewer failed attempts than FGE in clutter.
 
-Read them off the paired rows below (clutter: the paired `failed attempts` per bin, in the
-summaries made with review 36's harness: PyBullet -1.80 [-5.60, +1.50], MuJoCo -0.60 [-5.30,
-+3.50] over the 10 bins, both commands rerun in session 10: fewer as a point estimate, not
-established). Deformation here is eq 15, the closure l_c - l_g
-divided by the contact width l_c: this scorer grasps wider (its ranking divides the predicted
-closure by the width), so most of its lower eq 15 is the larger l_c, and the closure in mm
-(`closure mm`, the same records) is FGE's within its paired interval in single mode: PyBullet
--0.28 mm [-0.90, +0.42], MuJoCo +0.05 mm [-0.52, +0.73] (n 37 each, with l_c 86 vs 61 / 88 vs
-60 mm; these two commands rerun in session 10, docs/fge.md §11, review 36 D2). docs/eq8.md explains why eq 8 itself gives no gain here."""
+Read them off the paired rows below. In clutter, the paired `failed attempts` per bin (this -
+FGE over the 10 bins) are PyBullet +1.20 [-1.30, +4.30] (16.8 vs 15.6: more as a point estimate)
+and MuJoCo -0.60 [-5.30, +3.50] (16.2 vs 16.8: fewer); both intervals include 0, so the clutter
+target is neither shown met nor shown missed. The clutter runs are at `f022a0c` (PyBullet) and
+`3b48bdb` (MuJoCo), after review 38's fixes (`a074d35`). Their episodes changed because of the
+start-pose fix: a start pose that already cut into an item used to push the pile before the guard
+fired; now the attempt is `unreachable` and nothing moves, so later attempts see another bin
+(`unreachable`, FGE / stability: PyBullet 11 / 17 -> 17 / 34, MuJoCo 23 / 8 -> 26 / 9). The
+stability scorer now picks 49 vs FGE's 59 of 80 items (PyBullet) and 58 vs 60 (MuJoCo); before
+the fixes it failed 14.4 vs 16.2 attempts per bin and picked 62 vs 52 (PyBullet), 16.3 vs 16.9
+and 57 vs 59 (MuJoCo).
+
+Deformation here is eq 15, the closure l_c - l_g divided by the contact width l_c. This scorer
+grasps wider (its ranking divides the predicted closure by the width), so most of its lower eq 15
+is the larger l_c, and the closure in mm (`closure mm`, the same records) is FGE's within its
+paired interval in single mode: PyBullet -0.28 mm [-0.90, +0.42], MuJoCo +0.05 mm [-0.52, +0.73]
+(n 37 each, with l_c 86 vs 61 / 88 vs 60 mm; docs/fge.md §11, review 36 D2). docs/eq8.md
+explains why eq 8 itself gives no gain here."""
 
 
 #: The note put under a carried-over section's heading (and searched for, so that a section
