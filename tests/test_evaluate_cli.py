@@ -189,6 +189,27 @@ def test_every_bad_stage_is_reported_at_once(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_a_label_given_twice_is_reported_with_the_other_bad_values(tmp_path, capsys):
+    """Review 41 D3: a repeated label is a bad --scorer / --estimator value, yet it was
+    checked only once every value had parsed, so it came on the next run, after the user had
+    fixed the --backend. Now it is in the same line, in the order of the options."""
+    out = tmp_path / "o"
+    argv = ["evaluate", "grasps", "--backend", "nope", "--scorer", "a=fge", "--scorer", "a=eq8",
+            "--estimator", "constant", "--estimator", "constant", "--out", str(out)]  # fmt: skip
+    assert _fails(argv, capsys) == (
+        "error: --scorer: label 'a' given twice; name them apart with LABEL=VALUE; "
+        "--estimator: label 'constant' given twice; name them apart with LABEL=VALUE; "
+        "--backend: unknown backend 'nope'. Registered: mujoco, pybullet. Or give a YAML file "
+        "{type: NAME, ...options}."
+    )
+    # a label among the values that parsed: the unknown one is reported for itself
+    err = _fails([*argv[:3], "pybullet", "--scorer", "a=fge", "--scorer", "a=fgx",
+                  "--out", str(out)], capsys)  # fmt: skip
+    assert err.startswith("error: --scorer: unknown grasp scorer 'fgx'"), err
+    assert "given twice" not in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
 def test_joined_stage_errors_read_as_one_sentence_with_the_hint_once(tmp_path, capsys):
     """Review 39 D5: the joined line read `...stability. Or give a YAML file {type: NAME,
     ...options}.; --estimator: ...`, the hint three times and `.;` between the parts. Now no

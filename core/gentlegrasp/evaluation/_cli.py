@@ -100,7 +100,8 @@ def build_args(
     else:
         cap = 3 * num_items if cap is None else cap
     # every --scorer / --estimator / --backend value is checked and all their errors are
-    # reported in one line, as validate does for a config's stages (before: the first only)
+    # reported in one line, as validate does for a config's stages (before: the first only), a
+    # label given twice among them (review 41 D3: it was reported only on the next run)
     errors: list[UserError] = []
 
     def parsed(value: str, family: str, **kw: Any) -> StageSpec | None:
@@ -110,22 +111,33 @@ def build_args(
             errors.append(e)
             return None
 
+    def labelled(option: str, stages: list[StageSpec | None]) -> tuple[StageSpec, ...]:
+        ok = tuple(st for st in stages if st is not None)
+        try:
+            check_labels(option, ok)  # among the values that parsed
+        except UserError as e:
+            errors.append(e)
+        return ok
+
     frame = (size, size)  # the SR305 capture of --size
-    sc = [
-        parsed(v, "grasp_scorers", option="--scorer", mode=mode, contact_source=cs, frame=frame)
-        for v in scorers
-    ]
-    es = [
-        parsed(v, "stiffness_estimators", option="--estimator")
-        for v in (estimators or ("pix2stiffness",))
-    ]
+    sc = labelled(
+        "--scorer",
+        [
+            parsed(v, "grasp_scorers", option="--scorer", mode=mode, contact_source=cs, frame=frame)
+            for v in scorers
+        ],
+    )
+    es = labelled(
+        "--estimator",
+        [
+            parsed(v, "stiffness_estimators", option="--estimator")
+            for v in (estimators or ("pix2stiffness",))
+        ],
+    )
     be = parsed(backend, "backends", option="--backend")
     if errors:
         raise joined(errors)
-    sc, es = tuple(s for s in sc if s), tuple(e for e in es if e)
     assert be is not None
-    check_labels("--scorer", sc)
-    check_labels("--estimator", es)
     for w in run_option_warnings(sc, reg, mode=mode, contact_source=cs):
         click.echo(f"warning: {w}", err=True)
     return EvalArgs(
