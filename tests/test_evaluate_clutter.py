@@ -436,3 +436,53 @@ def test_the_same_grasp_test_takes_angles_modulo_pi():
     far = cand(np.pi - np.radians(16.0), 0.8)
     assert pick_untried([near, far, other], [at0]) is far
     assert pick_untried([near, other], [at0]) is other
+
+
+def test_a_registered_factory_that_needs_the_map_gets_an_episode_per_estimator(
+    tmp_path, monkeypatch
+):
+    """Review 41 D2: the wiring of a *factory's* ``needs_stiffness`` into a real run
+    (``build_stages`` hands the factories to the clutter runner). A registered scorer whose
+    factory says ``needs_stiffness = True`` and whose instance (FGE's) says ``ignores_stiffness =
+    True``, under two estimators on PyBullet: each estimator runs its own episode, none is
+    reused. The same scorer under a factory without the flag (``fge``) is reused, as the
+    control that the run would reuse a stiffness-blind scorer's episode."""
+    import json
+
+    from gentlegrasp import hookimpl
+    from gentlegrasp import plugins as plugins_mod
+    from gentlegrasp.evaluation import build_args, run_evaluation
+    from gentlegrasp.plugins import Registry
+    from gentlegrasp_fge import FGEOptions
+    from gentlegrasp_fge._scorer import FGEScorer
+
+    def make(options: FGEOptions):  # reads the map, says its factory; FGE's instance does not
+        return FGEScorer(options)
+
+    make.needs_stiffness = True
+    make.run_options = ("mode", "contact_source")  # as the bundled FGE factories
+
+    class NeedsMap:
+        @hookimpl
+        def register_grasp_scorers(self, register):
+            register("fge_needs_map", make, config=FGEOptions)
+
+    reg = Registry().load()
+    reg.register_plugin(NeedsMap(), name="needs-map")
+    monkeypatch.setattr(plugins_mod, "_REGISTRY", reg)
+    assert FGEScorer.ignores_stiffness is True  # else the reuse would not be tempted
+    args = build_args(
+        backend="pybullet", scorers=["fge_needs_map", "fge"],
+        estimators=["ground_truth", "constant"], mode="clutter", scenes=1, num_items=2, cap=2,
+        size=64,
+    )  # fmt: skip
+    out = tmp_path / "e"
+    run_evaluation(args, out, progress=False, echo=lambda *_: None)
+    scene = json.loads((out / "scenes" / "000000.json").read_text())
+    rows = [r for r in scene["attempts"] if r["scorer"] == "fge_needs_map"]
+    assert {r["estimator"] for r in rows} == {"ground_truth", "constant"}
+    assert not any(r["reused_outcome"] for r in rows)
+    eps = [e for e in scene["episodes"] if e["scorer"] == "fge_needs_map"]
+    assert [bool(e.get("reused")) for e in eps] == [False, False]
+    blind = [r for r in scene["attempts"] if r["scorer"] == "fge" and r["estimator"] == "constant"]
+    assert blind and all(r["reused_outcome"] for r in blind)
