@@ -213,6 +213,93 @@ def test_a_folder_from_before_the_stage_checks_with_bundled_stages_resumes(
     assert json.loads((out / "manifest.json").read_text()) == now
 
 
+# ------------------------------------------------------------- world revision (review 41 D1)
+#: What review 38 changed, as the refusal names it (written here, not read from the code).
+REVIEW_38 = (
+    "revision 2, review 38 (a074d35): MuJoCo's finger linkage is in the finger's compliant "
+    "contact, closing on nothing is slipped, a start pose inside an item is unreachable"
+)
+
+
+def _at_revision(out: Path, revision: object) -> dict:
+    """Make ``out``'s manifest one of world revision ``revision`` (None: no key, as before
+    the revision was recorded); returns it."""
+    path = out / "manifest.json"
+    man = json.loads(path.read_text())
+    assert man["world_revision"] == 2  # a new run records today's revision
+    if revision is None:
+        del man["world_revision"]
+    else:
+        man["world_revision"] = revision
+    path.write_text(json.dumps(man, indent=1))
+    return man
+
+
+@pytest.mark.parametrize(
+    ("revision", "was", "why"),
+    [
+        (None, "world revision 1 (its manifest records none: before review 38)", REVIEW_38),
+        (1, "world revision 1", REVIEW_38),
+        (
+            3,
+            "world revision 3",
+            "unknown, this gentlegrasp knows revisions 1-2 (a newer one made it?)",
+        ),
+    ],
+    ids=["no-key", "1", "newer"],
+)
+def test_a_folder_of_another_world_revision_is_not_resumed(
+    world, tmp_path, capsys, revision, was, why
+):
+    """Review 41 D1: a run begun before review 38's outcome rules and physics (a074d35) was
+    finished by the new code with rc 0, its summary mixing attempts of both rule sets (10 of
+    48 attempts of a MuJoCo bin differ). Now a resume (or re-summary) of such a folder is
+    refused in one line, exit 2, nothing written; a new --out runs."""
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    _at_revision(out, revision)
+    before = _tree(out)
+    assert _refused(_argv(out, "constant"), capsys) == (
+        f"error: --out {out}: its scenes were made at {was}, this gentlegrasp is at world "
+        f"revision 2 of the outcome rules and physics. What changed: {why}. An attempt run "
+        "again may be labelled or measured otherwise, so a resume would mix the two in one "
+        "summary; finish it with the gentlegrasp that began it, or use another --out"
+    )
+    assert _tree(out) == before  # nothing written
+    (out / "scenes" / "000000.json").unlink()  # one scene file is enough to refuse
+    (out / "scenes" / "000001.json").write_text("{}")  # (not even one of the asked-for scenes)
+    assert "its scenes were made at world revision" in _refused(_argv(out, "constant"), capsys)
+
+
+@pytest.mark.parametrize("revision", [None, 1])
+def test_a_folder_of_another_world_revision_without_scenes_resumes_at_this_one(
+    world, tmp_path, capsys, revision
+):
+    """No scene file: nothing made under the old rules is re-used, so it runs, and its
+    manifest records today's revision from then on."""
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    man = _at_revision(out, revision)
+    for f in (out / "scenes").iterdir():
+        f.unlink()
+    capsys.readouterr()
+    main(_argv(out, "constant"))
+    assert "1/1 scenes already done" not in capsys.readouterr().out
+    assert (out / "scenes" / "000000.json").is_file()
+    assert json.loads((out / "manifest.json").read_text()) == {**man, "world_revision": 2}
+
+
+def test_a_folder_of_this_world_revision_resumes(world, tmp_path, capsys):
+    out = tmp_path / "e"
+    main(_argv(out, "constant"))
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["world_revision"] == 2 and man["checks"] == STAGE_CHECKS
+    capsys.readouterr()
+    main(_argv(out, "constant"))
+    assert "resuming, 1/1 scenes already done" in capsys.readouterr().out
+    assert json.loads((out / "manifest.json").read_text()) == man
+
+
 def _without_truth(out: Path) -> tuple[dict, dict]:
     """Drop ``oracle`` and ``truth`` from every stage record of ``out``'s manifest, as in a
     folder from before they were recorded; returns (the manifest as written, its stages as

@@ -5,7 +5,9 @@ Layout of ``--out`` (``gentlegrasp.evaluate/1``)::
     manifest.json        the run's arguments, and per stage the plugin, its distribution
                          and version and the options with every default filled in; a folder
                          made with other arguments or other plugin versions is refused;
-                         ``checks``: the stage checks its scenes were made under
+                         ``checks``: the stage checks its scenes were made under;
+                         ``world_revision``: the outcome rules and physics they were made
+                         under (:data:`gentlegrasp.world.outcome.WORLD_REVISION`)
     scenes/NNNNNN.json   one file per scene, written atomically when the scene is complete
     scenes/NNNNNN.npz    arrays of the Figure-6 sheet (first scenes only)
     attempts.jsonl       one record per attempt, in (scene, estimator, scorer, attempt) order
@@ -655,7 +657,43 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
                 f"--out {out}: {change}; resuming would mix the two in one summary. Start anew "
                 f"with another --out (or delete {out}), or go back to what made it to finish it"
             )
+    _check_world_revision(out, existing)
     _check_old_checks(out, existing, stages)
+
+
+def _has_scenes(out: Path) -> bool:
+    """Whether ``out/scenes`` holds a scene file (a folder without one has nothing to re-use)."""
+    return any((out / "scenes").glob("*.json"))
+
+
+def _check_world_revision(out: Path, existing: dict[str, Any]) -> None:
+    """Refuse to resume (or re-summarise) a folder whose scenes were made at another
+    :data:`~gentlegrasp.world.outcome.WORLD_REVISION` (its manifest's ``world_revision``; none:
+    1, before review 38): the same attempt run again may be labelled or measured otherwise, and
+    the summary would mix the two (review 41 D1: a run begun before a074d35 finished after it
+    with rc 0). A folder without scene files resumes and records today's revision."""
+    from ..world.outcome import WORLD_REVISION, WORLD_REVISION_CHANGES
+
+    have = existing.get("world_revision", 1)
+    if have == WORLD_REVISION or not _has_scenes(out):
+        return
+    if "world_revision" in existing:
+        was = f"world revision {json.dumps(have)[:20]}"
+    else:
+        was = "world revision 1 (its manifest records none: before review 38)"
+    if type(have) is int and 1 <= have < WORLD_REVISION:
+        changes = range(have + 1, WORLD_REVISION + 1)
+        what = "; ".join(f"revision {r}, {WORLD_REVISION_CHANGES[r]}" for r in changes)
+    else:
+        what = (
+            f"unknown, this gentlegrasp knows revisions 1-{WORLD_REVISION} (a newer one made it?)"
+        )
+    raise UserError(
+        f"--out {out}: its scenes were made at {was}, this gentlegrasp is at world revision "
+        f"{WORLD_REVISION} of the outcome rules and physics. What changed: {what}. An attempt "
+        "run again may be labelled or measured otherwise, so a resume would mix the two in one "
+        "summary; finish it with the gentlegrasp that began it, or use another --out"
+    )
 
 
 def _check_old_checks(out: Path, existing: dict[str, Any], stages: dict[str, Any]) -> None:
@@ -667,7 +705,7 @@ def _check_old_checks(out: Path, existing: dict[str, Any], stages: dict[str, Any
     from ..plugins import CORE_DISTRIBUTION
 
     have = existing.get("checks", 1)
-    if have == STAGE_CHECKS or not any((out / "scenes").glob("*.json")):
+    if have == STAGE_CHECKS or not _has_scenes(out):
         return
     for key, _, option in _STAGE_ROLES:
         for st in [stages[key]] if isinstance(stages[key], dict) else stages[key]:
@@ -815,6 +853,8 @@ def _run_evaluation(
     actors: int | None,
     kept: dict[int, dict[str, Any]],
 ) -> dict[str, Any]:
+    from ..world.outcome import WORLD_REVISION
+
     fresh_dir = not out.exists()
     fresh = not (out / "manifest.json").exists()
     manifest = {
@@ -822,6 +862,7 @@ def _run_evaluation(
         "args": args.identity(),
         "stages": manifest_stages(args, out),
         "checks": STAGE_CHECKS,
+        "world_revision": WORLD_REVISION,
     }
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
@@ -844,6 +885,8 @@ def _run_evaluation(
                 _warn_unchecked_inputs(out, filled, len(kept), echo, what="default input files")
         if old.get("checks") != STAGE_CHECKS:  # older checks, bundled stages only (checked)
             new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
+        if old.get("world_revision", 1) != WORLD_REVISION:  # no scene files yet (checked)
+            new.update(world_revision=WORLD_REVISION)
         if new != old:
             atomic_write_text(out / "manifest.json", json.dumps(new, indent=1))
     (out / "scenes").mkdir(exist_ok=True)

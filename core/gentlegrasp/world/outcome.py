@@ -57,6 +57,8 @@ __all__ = [
     "PATCH_GRID",
     "PATCH_SLACK",
     "SANE_BOX",
+    "WORLD_REVISION",
+    "WORLD_REVISION_CHANGES",
     "PadPatch",
     "PatchCache",
     "SlipTracker",
@@ -69,6 +71,20 @@ __all__ = [
     "pad_frame",
     "pad_patch",
 ]
+
+#: Revision of the outcome rules (:func:`classify`, :func:`grasp_outcome`) and of the bundled
+#: world's physics that both backends build from (this package and the bundled PyBullet and
+#: MuJoCo backends). Bump it whenever an attempt run twice could be labelled or measured
+#: differently, and say what changed in :data:`WORLD_REVISION_CHANGES`. ``gentlegrasp evaluate
+#: grasps`` records it in its manifest (``world_revision``; a manifest without it is revision 1)
+#: and refuses to resume a folder whose scenes were made at another one (review 41 D1).
+#: 1 = before review 38 (a074d35), 2 = since.
+WORLD_REVISION = 2
+#: What revision N changed against N - 1, in words, for that refusal.
+WORLD_REVISION_CHANGES = {
+    2: "review 38 (a074d35): MuJoCo's finger linkage is in the finger's compliant contact, "
+    "closing on nothing is slipped, a start pose inside an item is unreachable",
+}
 
 #: Grid over the pad face: cell centres across its width x along its length (~2.3 mm cells).
 PATCH_GRID = (12, 28)
