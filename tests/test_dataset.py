@@ -212,18 +212,18 @@ def test_resume_identity_covers_every_generating_argument(tmp_path):
         "height": None,
     }
     changes = [
-        ("backend", dict(backend="mujoco"), "'pybullet'", "'mujoco'"),
-        ("split", dict(split="unknown"), "'train'", "'unknown'"),
+        ("backend", dict(backend="mujoco"), '"pybullet"', '"mujoco"'),
+        ("split", dict(split="unknown"), '"train"', '"unknown"'),
         ("seed", dict(seed=5), "0", "5"),
         ("size", dict(size=40), "32", "40"),
-        ("mode", dict(mode="bin"), "'table'", "'bin'"),
+        ("mode", dict(mode="bin"), '"table"', '"bin"'),
         ("items_per_scene", dict(items_per_scene=2), "1", "2"),
-        ("height", dict(height=24), "None", "24"),
+        ("height", dict(height=24), "null", "24"),
         (
             "backend_options",
             dict(backend_options=(("settle_steps", 50),)),
             "{}",
-            "{'settle_steps': 50}",
+            '{"settle_steps": 50}',
         ),
     ]
     for key, change, was, asked in changes:
@@ -232,8 +232,10 @@ def test_resume_identity_covers_every_generating_argument(tmp_path):
             generate(GenerateArgs(scenes=1, **kw), out, progress=False)
         named = {"height": "height", "backend_options": "backend_options"}.get(key)
         named = named or "--" + key.replace("_", "-")  # the command-line option
-        # (the backend also brings MuJoCo's lighting revision into the list, after it)
-        assert f"other arguments ({named}: folder has {was}, command asks {asked}" in str(e.value)
+        # the values as the file writes them (JSON, review 41 D4); another backend does not
+        # bring MuJoCo's lighting revision in (a pybullet folder has none to compare)
+        assert f"other arguments ({named}: folder has {was}, command asks {asked})" in str(e.value)
+        assert "version" not in str(e.value)
     assert sorted(p.name for p in (out / "samples").iterdir()) == ["000000"]
     info = generate(GenerateArgs(scenes=2, items_per_scene=1, **base), out, progress=False)
     assert info["scenes"] == 2 and [d.name for d in iter_samples(out)] == ["000000", "000001"]
@@ -384,21 +386,100 @@ def test_items_are_drawn_without_replacement_while_the_list_allows():
 
 def test_every_identity_key_with_an_option_is_named_by_it():
     """dataset.ARG_OPTIONS against generate's own click parameters: every key that has a
-    command-line option is named by that option in a refused resume, the others by the key."""
+    command-line option is named by that option in a refused resume, the revisions of the code
+    (VERSION_KEYS, no option) in words, the others by the key."""
     from gentlegrasp.cli import cli
-    from gentlegrasp.dataset import ARG_OPTIONS
+    from gentlegrasp.dataset import ARG_OPTIONS, VERSION_KEYS
 
     cmd = cli.commands["generate"]
     flags = {o for p in cmd.params for o in p.opts if o.startswith("--")}
     args = GenerateArgs(backend="mujoco", split="train", scenes=1, items=("a",), profile="fast")
     keys = set(args.identity())
-    assert set(ARG_OPTIONS) <= keys
+    assert set(ARG_OPTIONS) <= keys and set(VERSION_KEYS) <= keys
+    assert not set(ARG_OPTIONS) & set(VERSION_KEYS)
+    assert VERSION_KEYS["fast_profile"][0] == "the fast profile's version"
+    assert VERSION_KEYS["mjcf_lighting"][0] == "the MuJoCo lighting revision"
     for key in keys:
-        if key == "fast_profile":
-            assert "--profile fast" in ARG_OPTIONS[key]
-        elif key == "mjcf_lighting":  # no option: the MuJoCo lighting's revision
-            assert "MuJoCo lighting" in ARG_OPTIONS[key]
-        elif key in ARG_OPTIONS:
+        if key in ARG_OPTIONS:
             assert ARG_OPTIONS[key] == "--" + key.replace("_", "-") and ARG_OPTIONS[key] in flags
-        else:  # an argument of the Python API only
+        else:  # a revision of the code or an argument of the Python API only
             assert "--" + key.replace("_", "-") not in flags, key
+
+
+def _made_by(out: Path, args: GenerateArgs, **stored) -> Path:
+    """A dataset folder whose dataset.json records ``args`` with ``stored`` over them (a value
+    of None: the key is absent), as a gentlegrasp of another revision would have left it."""
+    import json
+
+    recorded = {**args.identity(), **stored}
+    recorded = {k: v for k, v in recorded.items() if v is not None or k not in stored}
+    (out / "samples").mkdir(parents=True)
+    info = {"format": "gentlegrasp.dataset/1", "args": recorded, "scenes": 0}
+    (out / "dataset.json").write_text(json.dumps(info))
+    return out
+
+
+def _refusal(capsys, out: Path, *argv: str) -> str:
+    from gentlegrasp.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(
+            ["generate", "--scenes", "1", "--size", "32", "--no-progress", "--out", str(out), *argv]
+        )
+    err = capsys.readouterr().err
+    assert e.value.code == 2, err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err[len("error: ") : -1]
+
+
+def test_a_folder_of_another_gentlegrasp_version_says_so(tmp_path, capsys):
+    """Review 41 D4: a folder made by another revision of the code (a key no option sets) was
+    refused as "made with other arguments" with Python reprs (None) and only "use another
+    --out". It gets a sentence of its own: which revision, both values as JSON (none where the
+    key is absent), what would differ, and both ways out (as docs/mujoco.md advises)."""
+    mj = GenerateArgs(backend="mujoco", split="train", scenes=1, size=32)
+    fast = GenerateArgs(backend="mujoco", split="train", scenes=1, size=32, profile="fast")
+    out = _made_by(tmp_path / "lit", mj, mjcf_lighting=None)
+    assert _refusal(capsys, out, "--backend", "mujoco") == (
+        f"{out}: was made by another gentlegrasp version (the MuJoCo lighting revision: folder "
+        "none, this version 2, so its RGB would differ); finish it with the gentlegrasp that "
+        "began it, or use another --out"
+    )
+    out = _made_by(tmp_path / "lit1", mj, mjcf_lighting=1)
+    assert "(the MuJoCo lighting revision: folder 1, this version 2, so its RGB" in _refusal(
+        capsys, out, "--backend", "mujoco"
+    )
+    out = _made_by(tmp_path / "fast", fast, fast_profile=None, mjcf_lighting="2")
+    assert _refusal(capsys, out, "--backend", "mujoco", "--profile", "fast") == (
+        f"{out}: was made by another gentlegrasp version (the fast profile's version: folder "
+        'none, this version 2, so its piles would differ; the MuJoCo lighting revision: folder "2", '
+        "this version 2, so its RGB would differ); finish it with the gentlegrasp that began it, "
+        "or use another --out"
+    )
+
+
+def test_other_arguments_and_another_version_are_both_said(tmp_path, capsys):
+    """Review 41 D4: when an option and a revision of the code both differ, the refusal names
+    both; a revision recorded under another backend or profile is left out (a pybullet folder
+    has no MuJoCo lighting, a default one no fast profile's version)."""
+    mj = GenerateArgs(backend="mujoco", split="train", scenes=1, size=32, seed=3)
+    out = _made_by(tmp_path / "both", mj, mjcf_lighting=None)
+    assert _refusal(capsys, out, "--backend", "mujoco", "--seed", "4") == (
+        f"{out}: holds a dataset made with other arguments (--seed: folder has 3, command asks "
+        "4) and by another gentlegrasp version (the MuJoCo lighting revision: folder none, this "
+        "version 2, so its RGB would differ); finish it with the gentlegrasp that began it and "
+        "the folder's arguments, or use another --out"
+    )
+    pb = GenerateArgs(backend="pybullet", split="train", scenes=1, size=32)
+    out = _made_by(tmp_path / "pb", pb)
+    assert _refusal(capsys, out, "--backend", "mujoco") == (
+        f'{out}: holds a dataset made with other arguments (--backend: folder has "pybullet", '
+        'command asks "mujoco"); use another --out'
+    )
+    out = _made_by(tmp_path / "default", mj, mjcf_lighting=None)
+    err = _refusal(capsys, out, "--backend", "mujoco", "--seed", "3", "--profile", "fast")
+    assert err.startswith(
+        f'{out}: holds a dataset made with other arguments (--profile: folder has "default", '
+        'command asks "fast") and by another gentlegrasp version (the MuJoCo lighting revision:'
+    )
+    assert "fast profile's version" not in err

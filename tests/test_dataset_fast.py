@@ -130,7 +130,7 @@ def test_bad_profile_values_are_one_line_errors(tmp_path, capsys):
 
 def test_resuming_with_another_profile_is_refused(fast_ds, capsys):
     err = _cli_error(capsys, "--backend", "mujoco", "--seed", "5", "--out", str(fast_ds))
-    assert "--profile: folder has 'fast', command asks 'default'" in err
+    assert '--profile: folder has "fast", command asks "default"' in err
 
 
 def test_a_fast_dataset_of_an_older_revision_is_not_resumed(fast_ds, tmp_path):
@@ -147,7 +147,8 @@ def test_a_fast_dataset_of_an_older_revision_is_not_resumed(fast_ds, tmp_path):
     (out / "dataset.json").write_text(json.dumps(info))
     with pytest.raises(
         UserError,
-        match=r"the fast profile's version \(--profile fast\): folder has None, command asks 2",
+        match=r"was made by another gentlegrasp version \(the fast profile's version: folder none, "
+        r"this version 2, so its piles would differ\); finish it with the gentlegrasp",
     ):
         generate(_args(scenes=5), out, workers=1, progress=False)
 
@@ -165,7 +166,9 @@ def test_a_mujoco_dataset_of_another_lighting_is_not_resumed(fast_ds, tmp_path):
     del info["args"]["mjcf_lighting"]
     (out / "dataset.json").write_text(json.dumps(info))
     with pytest.raises(
-        UserError, match=r"the MuJoCo lighting's revision .*: folder has None, command asks 2"
+        UserError,
+        match=r"another gentlegrasp version \(the MuJoCo lighting revision: folder none, this "
+        r"version 2, so its RGB would differ\); finish it",
     ):
         generate(_args(scenes=5), out, workers=1, progress=False)
     pb = GenerateArgs(backend="pybullet", split="train", scenes=1)

@@ -524,10 +524,25 @@ ARG_OPTIONS = {
     "items_per_scene": "--items-per-scene",
     "items": "--items",
     "profile": "--profile",
-    "fast_profile": "the fast profile's version (--profile fast)",
-    "mjcf_lighting": "the MuJoCo lighting's revision (2 since review 38 D4 matched PyBullet's "
-    "colours; a dataset of another revision would mix two RGB renderings)",
 }
+
+#: The identity keys that no option sets: revisions of this code that a dataset records, so
+#: that one made by another gentlegrasp is not resumed (review 41 D4: such a refusal says so,
+#: not "other arguments"). Each: its name in words, what the new samples would differ in, and
+#: the argument (key, value) under which it is recorded; when that argument differs too, the
+#: revision is left out of the message (a pybullet folder has no MuJoCo lighting to compare).
+VERSION_KEYS = {
+    "fast_profile": ("the fast profile's version", "its piles", ("profile", "fast")),
+    "mjcf_lighting": ("the MuJoCo lighting revision", "its RGB", ("backend", "mujoco")),
+}
+
+
+def _json_value(stored: dict[str, Any], key: str) -> str:
+    """``stored[key]`` as JSON for a message (``none`` where the key is absent), cut at 200."""
+    if key not in stored:
+        return "none"
+    text = json.dumps(stored[key])
+    return text if len(text) <= 200 else text[:200] + "..."
 
 
 def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
@@ -557,23 +572,40 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
             f"{out}: holds foreign files next to the dataset: {', '.join(sorted(foreign))}"
         )
     existing = _read_info(info)
-    mismatch = {
-        k: (existing["args"].get(k), v)
-        for k, v in args.identity().items()
-        if existing["args"].get(k) != v
-    }
-    had = existing["args"].get("profile", "default")  # absent = default (see identity())
-    if had != args.profile:
-        mismatch["profile"] = (had, args.profile)
-    if mismatch:
+    stored, want = existing["args"], args.identity()
+    stored = {**stored, "profile": stored.get("profile", "default")}  # absent = default
+    want = {**want, "profile": args.profile}
+    differ = [k for k in want if stored.get(k) != want[k]]  # absent = null, as before
+    arguments = [k for k in differ if k not in VERSION_KEYS]
+    versions = [k for k in differ if k in VERSION_KEYS and VERSION_KEYS[k][2][0] not in arguments]
+    if not arguments and not versions:
+        return existing
+    parts = []
+    if arguments:
         desc = ", ".join(
-            f"{ARG_OPTIONS.get(k, k)}: folder has {a!r}, command asks {b!r}"
-            for k, (a, b) in mismatch.items()
+            f"{ARG_OPTIONS.get(k, k)}: folder has {_json_value(stored, k)}, "
+            f"command asks {_json_value(want, k)}"
+            for k in arguments
         )
-        raise UserError(
-            f"{out}: holds a dataset made with other arguments ({desc}); use another --out"
+        parts.append(f"holds a dataset made with other arguments ({desc})")
+    if versions:
+        desc = "; ".join(
+            f"{VERSION_KEYS[k][0]}: folder {_json_value(stored, k)}, "
+            f"this version {_json_value(want, k)}, so {VERSION_KEYS[k][1]} would differ"
+            for k in versions
         )
-    return existing
+        by = "by" if arguments else "was made by"
+        parts.append(f"{by} another gentlegrasp version ({desc})")
+    if not versions:
+        way_out = "use another --out"
+    elif arguments:
+        way_out = (
+            "finish it with the gentlegrasp that began it and the folder's arguments, "
+            "or use another --out"
+        )
+    else:
+        way_out = "finish it with the gentlegrasp that began it, or use another --out"
+    raise UserError(f"{out}: {' and '.join(parts)}; {way_out}")
 
 
 def check_args(args: GenerateArgs, workers: int) -> None:
