@@ -483,3 +483,18 @@ def test_other_arguments_and_another_version_are_both_said(tmp_path, capsys):
         'command asks "fast") and by another gentlegrasp version (the MuJoCo lighting revision:'
     )
     assert "fast profile's version" not in err
+
+
+def test_a_folder_made_with_items_is_not_resumed_without_them(tmp_path, capsys):
+    """identity() leaves ``items`` out when none are given (so older datasets keep theirs),
+    and the check compared the command's keys only: a folder made with --items resumed
+    without it, its next scenes drawn from the whole split."""
+    from gentlegrasp.world import item_names
+
+    names = tuple(item_names("train")[:2])
+    made = GenerateArgs(backend="pybullet", split="train", scenes=1, size=32, items=names)
+    out = _made_by(tmp_path / "items", made)
+    assert _refusal(capsys, out, "--backend", "pybullet") == (
+        f"{out}: holds a dataset made with other arguments (--items: folder has "
+        f'["{names[0]}", "{names[1]}"], command asks none); use another --out'
+    )

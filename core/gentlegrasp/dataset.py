@@ -575,7 +575,10 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
     stored, want = existing["args"], args.identity()
     stored = {**stored, "profile": stored.get("profile", "default")}  # absent = default
     want = {**want, "profile": args.profile}
-    differ = [k for k in want if stored.get(k) != want[k]]  # absent = null, as before
+    # absent = null, as before; and a folder made with --items is not resumed without it
+    # (identity() leaves the key out then: the scenes would be drawn from the split instead)
+    keys = [*want, *(["items"] if "items" not in want else [])]
+    differ = [k for k in keys if stored.get(k) != want.get(k)]
     arguments = [k for k in differ if k not in VERSION_KEYS]
     versions = [k for k in differ if k in VERSION_KEYS and VERSION_KEYS[k][2][0] not in arguments]
     if not arguments and not versions:
