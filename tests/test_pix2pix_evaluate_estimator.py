@@ -385,3 +385,41 @@ def test_a_meta_json_that_is_a_pipe_or_a_link_loop_is_not_missing(setup, tmp_pat
     line = err.strip()
     assert code == 2 and "\n" not in line and f"{meta}: {want}" in line, err
     assert not (tmp_path / "o" / "stiffness_metrics.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("where", "key", "value", "want"),
+    [
+        ("meta", "fx", "250", "fx: expected a positive finite number, got '250'"),
+        ("meta", "width", 40.9, "width: expected a positive whole number of pixels (an int), "
+         "got 40.9"),
+        ("dataset", "height", 40.0, "height: expected a positive whole number of pixels (an "
+         "int), got 40.0"),
+        ("dataset", "cy", None, "cy: expected a finite number, got None"),
+    ],
+)  # fmt: skip
+def test_bad_intrinsics_of_a_sample_are_one_line_naming_the_file(
+    setup, tmp_path, capsys, where, key, value, want
+):
+    """Review 41 D6: ``CameraIntrinsics.from_dict`` ran int() / float() first, so a meta.json
+    with fx "250" or a width of 40.9 (truncated to 40) was taken; now it is as strict as the
+    constructor and the line names the file the intrinsics came from and the key."""
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(setup["test"], data)
+    info = json.loads((data / "dataset.json").read_text())
+    if where == "meta":
+        path = sorted((data / "samples").iterdir())[0] / "meta.json"
+        meta = json.loads(path.read_text())
+        meta["intrinsics"] = {**info["intrinsics"], key: value}
+        path.write_text(json.dumps(meta))
+    else:
+        path = data / "dataset.json"
+        info["intrinsics"][key] = value
+        path.write_text(json.dumps(info))
+    code, _, err = run_main(_cmd(data, tmp_path / "o", "--estimator", "constant"), capsys)
+    line = err.strip()
+    assert code == 2 and "\n" not in line and "Traceback" not in line, err
+    assert line.endswith(f"{path}: intrinsics: CameraIntrinsics.{want}"), line
+    assert not (tmp_path / "o" / "stiffness_metrics.json").exists()

@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,8 +66,12 @@ class CameraIntrinsics:
     def __post_init__(self) -> None:
         for name in ("width", "height"):
             v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v <= 0:
-                raise ValueError(f"CameraIntrinsics.{name}: expected a positive integer, got {v!r}")
+            # an int (NumPy's too), not a bool; not a float, even 64.0, as check_intrinsics
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v <= 0:
+                raise ValueError(
+                    f"CameraIntrinsics.{name}: expected a positive whole number of pixels "
+                    f"(an int), got {number_text(v)}"
+                )
         # any real number float() takes (a 0-d array from np.load, Decimal, Fraction: review 39
         # D3), stored as a float; not a bool, str, NaN, inf or an int beyond float range
         for name in ("fx", "fy"):
@@ -121,22 +125,19 @@ class CameraIntrinsics:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CameraIntrinsics:
-        try:
-            for k in ("fx", "fy", "cx", "cy"):  # float() raises OverflowError on a huge int
-                if isinstance(d[k], int) and finite_float(d[k]) is None:
-                    raise ValueError(
-                        f"CameraIntrinsics.{k}: expected a finite number, got {number_text(d[k])}"
-                    )
-            return cls(
-                int(d["width"]),
-                int(d["height"]),
-                float(d["fx"]),
-                float(d["fy"]),
-                float(d["cx"]),
-                float(d["cy"]),
+        """The intrinsics of a ``to_dict()`` mapping (a meta.json's or candidates.json's
+        ``intrinsics``), as strict as the constructor: the values are passed as they are (no
+        ``int()`` / ``float()`` that truncated 64.9 or took "250": review 41 D6), and every
+        ``ValueError`` names the key. Other keys are ignored."""
+        keys = ("width", "height", "fx", "fy", "cx", "cy")
+        if not isinstance(d, Mapping):
+            raise ValueError(
+                f"CameraIntrinsics: expected a mapping of {', '.join(keys)}, got {type(d).__name__}"
             )
-        except KeyError as e:
-            raise ValueError(f"CameraIntrinsics: missing key {e.args[0]!r}") from None
+        missing = [k for k in keys if k not in d]
+        if missing:
+            raise ValueError(f"CameraIntrinsics: missing key {missing[0]!r}")
+        return cls(*(d[k] for k in keys))
 
 
 @dataclass(frozen=True, eq=False)

@@ -396,7 +396,7 @@ def load_detect(root: Path) -> Scene:
         raise _schema_error(cj, e) from None
     try:
         K = CameraIntrinsics.from_dict(doc.get("intrinsics") or {})
-    except (ValueError, TypeError, OverflowError) as e:  # Overflow: int(1e400) of a width
+    except ValueError as e:  # naming the key (review 41 D6: no int() / float() of its own)
         raise UserError(f"{cj}: intrinsics: {e}") from None
     H, W = K.height, K.width
     check_pixels(cj, "intrinsics", W, H)  # before a picture is resized or a plane drawn to it

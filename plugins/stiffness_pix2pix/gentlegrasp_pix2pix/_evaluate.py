@@ -366,8 +366,12 @@ def sample_frame(ds: Any, i: int) -> Frame:
             f"{d}: no camera intrinsics (neither {meta_path.name} nor {ds.root / 'dataset.json'} "
             "has an 'intrinsics' mapping); an estimator is given a Frame, which needs them"
         )
-    try:
+    try:  # the file the intrinsics came from named (review 41 D6), not only the sample
         K = CameraIntrinsics.from_dict(intr)
+    except ValueError as e:
+        src = meta_path if "intrinsics" in meta else ds.root / "dataset.json"
+        raise ValueError(f"{src}: intrinsics: {e}") from None
+    try:
         T = np.asarray(meta.get("T_world_cam", np.eye(4)), dtype=np.float64)
         target = ds.read_target(i)
         ideal = d / "depth.png"
