@@ -149,7 +149,8 @@ Read them off the paired rows below. In clutter, the paired `failed attempts` pe
 FGE over the 10 bins) are PyBullet +1.20 [-1.30, +4.30] (16.8 vs 15.6: more as a point estimate)
 and MuJoCo -0.60 [-5.30, +3.50] (16.2 vs 16.8: fewer); both intervals include 0, so the clutter
 target is neither shown met nor shown missed. The clutter runs are at `f022a0c` (PyBullet) and
-`3b48bdb` (MuJoCo), after review 38's fixes (`a074d35`). Their episodes changed because of the
+`3b48bdb` (MuJoCo; rerun at `f6754ca` with every number the same), after review 38's fixes
+(`a074d35`). Their episodes changed because of the
 start-pose fix: a start pose that already cut into an item used to push the pile before the guard
 fired; now the attempt is `unreachable` and nothing moves, so later attempts see another bin
 (`unreachable`, FGE / stability: PyBullet 11 / 17 -> 17 / 34, MuJoCo 23 / 8 -> 26 / 9). The
