@@ -8,6 +8,7 @@ labelled as meta.json lists them, stiffness only on items)."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +83,10 @@ def test_fast_profile_reaches_the_backend_and_skips_per_file_fsync(monkeypatch, 
     real_fsync = ds.os.fsync
 
     def fsync(fd: int) -> None:
-        calls["fsync"] += 1
+        # only this test's folder counts: os.fsync is patched process-wide, and a thread left
+        # by an earlier test in the same process (a lock, a writer) may flush its own file
+        if os.readlink(f"/proc/self/fd/{fd}").startswith(str(tmp_path)):
+            calls["fsync"] += 1
         real_fsync(fd)
 
     monkeypatch.setattr(ds.os, "fsync", fsync)
