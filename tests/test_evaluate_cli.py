@@ -202,11 +202,21 @@ def test_a_label_given_twice_is_reported_with_the_other_bad_values(tmp_path, cap
         "--backend: unknown backend 'nope'. Registered: mujoco, pybullet. Or give a YAML file "
         "{type: NAME, ...options}."
     )
-    # a label among the values that parsed: the unknown one is reported for itself
+    # review 42 D7: a value that does not parse has its label too (LABEL=, a YAML file's
+    # stem): the unknown scorer and the repeated label are both in the line
     err = _fails([*argv[:3], "pybullet", "--scorer", "a=fge", "--scorer", "a=fgx",
                   "--out", str(out)], capsys)  # fmt: skip
     assert err.startswith("error: --scorer: unknown grasp scorer 'fgx'"), err
-    assert "given twice" not in err and len(err.splitlines()) == 1
+    assert (
+        err.endswith("; --scorer: label 'a' given twice; name them apart with LABEL=VALUE")
+        and len(err.splitlines()) == 1
+    ), err
+    err = _fails([*argv[:3], "pybullet", "--scorer", "a=fge", "--scorer", str(tmp_path / "a.yaml"),
+                  "--scorer", "b=fge", "--out", str(out)], capsys)  # fmt: skip
+    assert err == (
+        f"error: {tmp_path / 'a.yaml'}: config file not found; "
+        "--scorer: label 'a' given twice; name them apart with LABEL=VALUE"
+    ), err
     assert not out.exists()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +50,7 @@ def build_args(
     from ..plugins import get_registry
     from ..world import get_item, validate_item_names
     from ._runner import EvalArgs
-    from ._stages import StageSpec, check_labels, parse_stage, run_option_warnings
+    from ._stages import StageSpec, check_labels, parse_stage, run_option_warnings, value_label
 
     reg = registry or get_registry()
     if mode not in ("single", "clutter"):
@@ -111,28 +112,31 @@ def build_args(
             errors.append(e)
             return None
 
-    def labelled(option: str, stages: list[StageSpec | None]) -> tuple[StageSpec, ...]:
-        ok = tuple(st for st in stages if st is not None)
-        try:
-            check_labels(option, ok)  # among the values that parsed
+    def labelled(
+        option: str, values: Sequence[str], stages: list[StageSpec | None]
+    ) -> tuple[StageSpec, ...]:
+        try:  # a value that did not parse has its label too (review 42 D7: a=fge a=fgx)
+            check_labels(
+                option, [st or value_label(v) for v, st in zip(values, stages, strict=True)]
+            )
         except UserError as e:
             errors.append(e)
-        return ok
+        return tuple(st for st in stages if st is not None)
 
     frame = (size, size)  # the SR305 capture of --size
     sc = labelled(
         "--scorer",
+        scorers,
         [
             parsed(v, "grasp_scorers", option="--scorer", mode=mode, contact_source=cs, frame=frame)
             for v in scorers
         ],
     )
+    estimators = estimators or ("pix2stiffness",)
     es = labelled(
         "--estimator",
-        [
-            parsed(v, "stiffness_estimators", option="--estimator")
-            for v in (estimators or ("pix2stiffness",))
-        ],
+        estimators,
+        [parsed(v, "stiffness_estimators", option="--estimator") for v in estimators],
     )
     be = parsed(backend, "backends", option="--backend")
     if errors:

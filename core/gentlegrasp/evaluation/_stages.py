@@ -460,12 +460,27 @@ def stage_provenance(
     return out
 
 
-def check_labels(option: str, stages: tuple[StageSpec, ...] | list[StageSpec]) -> None:
-    """Refuse two stages of one option under the same label (they would share a table row)."""
+def value_label(value: str) -> str:
+    """The label :func:`parse_stage` gives ``value``, read from its syntax alone (``LABEL=``,
+    else a YAML file's stem, else the name), so that a repeated label is found among values
+    that do not parse too (review 42 D7)."""
+    text = value.strip()
+    m = _LABEL_RE.match(text)
+    if m and not Path(text).exists():
+        return m.group(1)
+    if text.endswith((".yaml", ".yml")) or Path(text).is_file():
+        return Path(text).stem
+    return text
+
+
+def check_labels(option: str, stages: tuple[StageSpec | str, ...] | list[StageSpec | str]) -> None:
+    """Refuse two stages of one option under the same label (they would share a table row);
+    a ``str`` stands for a value whose label is known but whose stage did not parse."""
     seen: set[str] = set()
     for st in stages:
-        if st.label in seen:
+        label = st if isinstance(st, str) else st.label
+        if label in seen:
             raise ConfigError(
-                f"{option}: label {st.label!r} given twice; name them apart with LABEL=VALUE"
+                f"{option}: label {label!r} given twice; name them apart with LABEL=VALUE"
             )
-        seen.add(st.label)
+        seen.add(label)
