@@ -235,40 +235,85 @@ def _at_revision(out: Path, revision: object) -> dict:
     return man
 
 
+#: A manifest without the key, in the refusal's words (review 42 D1: not "before review 38").
+UNRECORDED = "gentlegrasp up to 2ca9cd4; revision 1 if the run began before a074d35, 2 after"
+UNKNOWN = "unknown, this gentlegrasp knows revisions 1-2 (a newer one made it?)"
+TWO_WAYS = "finish it with the gentlegrasp that began it, or use another --out"
+
+
+def _argv2(out: Path) -> list[str]:
+    """:func:`_argv` with two scenes, so that a folder can be half done."""
+    argv = _argv(out, "constant")
+    argv[argv.index("--scenes") + 1] = "2"
+    return argv
+
+
 @pytest.mark.parametrize(
-    ("revision", "was", "why"),
+    ("revision", "was", "why", "ways"),
     [
-        (None, "world revision 1 (its manifest records none: before review 38)", REVIEW_38),
-        (1, "world revision 1", REVIEW_38),
         (
-            3,
-            "world revision 3",
-            "unknown, this gentlegrasp knows revisions 1-2 (a newer one made it?)",
+            None,
+            "its manifest does not record the world revision its scenes were made at "
+            f"({UNRECORDED})",
+            REVIEW_38,
+            "finish it with the gentlegrasp that began it, use another --out, or, if the run "
+            'began after a074d35, add "world_revision": 2 to its manifest.json',
         ),
+        (1, "its scenes were made at world revision 1", REVIEW_38, TWO_WAYS),
+        (3, "its scenes were made at world revision 3", UNKNOWN, TWO_WAYS),
+        (True, "its scenes were made at world revision true", UNKNOWN, TWO_WAYS),
     ],
-    ids=["no-key", "1", "newer"],
+    ids=["no-key", "1", "newer", "bool"],
 )
 def test_a_folder_of_another_world_revision_is_not_resumed(
-    world, tmp_path, capsys, revision, was, why
+    world, tmp_path, capsys, revision, was, why, ways
 ):
     """Review 41 D1: a run begun before review 38's outcome rules and physics (a074d35) was
     finished by the new code with rc 0, its summary mixing attempts of both rule sets (10 of
-    48 attempts of a MuJoCo bin differ). Now a resume (or re-summary) of such a folder is
-    refused in one line, exit 2, nothing written; a new --out runs."""
+    48 attempts of a MuJoCo bin differ). Now a resume of such a folder is refused in one line,
+    exit 2, nothing written; a new --out runs. A manifest without the key is not called
+    revision 1 (review 42 D1: every run begun between a074d35 and 2ca9cd4 is revision 2 without
+    it), and a true is not a revision (not described as revision 1's)."""
     out = tmp_path / "e"
-    main(_argv(out, "constant"))
+    main(_argv2(out))
     _at_revision(out, revision)
+    (out / "scenes" / "000001.json").unlink()  # half done: a resume would run scene 1
     before = _tree(out)
-    assert _refused(_argv(out, "constant"), capsys) == (
-        f"error: --out {out}: its scenes were made at {was}, this gentlegrasp is at world "
-        f"revision 2 of the outcome rules and physics. What changed: {why}. An attempt run "
-        "again may be labelled or measured otherwise, so a resume would mix the two in one "
-        "summary; finish it with the gentlegrasp that began it, or use another --out"
+    assert _refused(_argv2(out), capsys) == (
+        f"error: --out {out}: {was}, this gentlegrasp is at world revision 2 of the outcome "
+        f"rules and physics. What changed: {why}. An attempt run again may be labelled or "
+        f"measured otherwise, so a resume would mix the two in one summary; {ways}"
     )
     assert _tree(out) == before  # nothing written
     (out / "scenes" / "000000.json").unlink()  # one scene file is enough to refuse
-    (out / "scenes" / "000001.json").write_text("{}")  # (not even one of the asked-for scenes)
-    assert "its scenes were made at world revision" in _refused(_argv(out, "constant"), capsys)
+    (out / "scenes" / "000007.json").write_text("{}")  # (not even one of the asked-for scenes)
+    assert _refused(_argv2(out), capsys).startswith(f"error: --out {out}: {was}, ")
+
+
+@pytest.mark.parametrize(
+    ("revision", "was"), [(None, f"not recorded ({UNRECORDED})"), (1, "1"), (True, "true")]
+)
+def test_a_finished_folder_of_another_world_revision_is_summarised_with_a_warning(
+    world, tmp_path, capsys, revision, was
+):
+    """Review 42 D1: a finished folder (every asked-for scene's file there) runs no attempt,
+    so nothing can mix: it is re-summarised as it was made, with one warning line naming both
+    revisions, and its manifest keeps the revision its scenes were made at."""
+    out = tmp_path / "e"
+    main(_argv2(out))
+    summary = (out / "summary.json").read_bytes()
+    man = _at_revision(out, revision)
+    (out / "summary.json").unlink()
+    capsys.readouterr()
+    main(_argv2(out))
+    cap = capsys.readouterr()
+    assert "resuming, 2/2 scenes already done" in cap.out
+    assert cap.err.splitlines() == [
+        f"warning: --out {out}: its scenes' world revision is {was}, this gentlegrasp's is 2; "
+        "all 2 scene(s) are done, so nothing is run: re-summarising them as they were made"
+    ]
+    assert (out / "summary.json").read_bytes() == summary
+    assert json.loads((out / "manifest.json").read_text()) == man  # not stamped revision 2
 
 
 @pytest.mark.parametrize("revision", [None, 1])
@@ -276,12 +321,14 @@ def test_a_folder_of_another_world_revision_without_scenes_resumes_at_this_one(
     world, tmp_path, capsys, revision
 ):
     """No scene file: nothing made under the old rules is re-used, so it runs, and its
-    manifest records today's revision from then on."""
+    manifest records today's revision from then on. A stray file in scenes/ that is not a
+    scene's .json is not a scene (review 42 D1: a mutant that counted it survived)."""
     out = tmp_path / "e"
     main(_argv(out, "constant"))
     man = _at_revision(out, revision)
     for f in (out / "scenes").iterdir():
         f.unlink()
+    (out / "scenes" / "notes.txt").write_text("not a scene")
     capsys.readouterr()
     main(_argv(out, "constant"))
     assert "1/1 scenes already done" not in capsys.readouterr().out

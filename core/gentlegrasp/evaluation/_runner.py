@@ -657,7 +657,7 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
                 f"--out {out}: {change}; resuming would mix the two in one summary. Start anew "
                 f"with another --out (or delete {out}), or go back to what made it to finish it"
             )
-    _check_world_revision(out, existing)
+    _check_world_revision(out, existing, args)
     _check_old_checks(out, existing, stages)
 
 
@@ -666,33 +666,58 @@ def _has_scenes(out: Path) -> bool:
     return any((out / "scenes").glob("*.json"))
 
 
-def _check_world_revision(out: Path, existing: dict[str, Any]) -> None:
-    """Refuse to resume (or re-summarise) a folder whose scenes were made at another
+#: The revision of a manifest without ``world_revision``, in words: the gentlegrasps that did
+#: not record it made revision 1 before review 38 and revision 2 after (review 42 D1).
+_UNRECORDED = "gentlegrasp up to 2ca9cd4; revision 1 if the run began before a074d35, 2 after"
+
+
+def _check_world_revision(out: Path, existing: dict[str, Any], args: EvalArgs) -> None:
+    """Refuse to resume a folder whose scenes were made at another
     :data:`~gentlegrasp.world.outcome.WORLD_REVISION` (its manifest's ``world_revision``; none:
-    1, before review 38): the same attempt run again may be labelled or measured otherwise, and
-    the summary would mix the two (review 41 D1: a run begun before a074d35 finished after it
-    with rc 0). A folder without scene files resumes and records today's revision."""
+    not recorded, :data:`_UNRECORDED`): the same attempt run again may be labelled or measured
+    otherwise, and the summary would mix the two (review 41 D1: a run begun before a074d35
+    finished after it with rc 0). A folder without scene files resumes and records today's
+    revision; a finished one (every asked-for scene's file there, nothing to run) is
+    re-summarised as it is, with one warning line on stderr (review 42 D1)."""
     from ..world.outcome import WORLD_REVISION, WORLD_REVISION_CHANGES
 
-    have = existing.get("world_revision", 1)
-    if have == WORLD_REVISION or not _has_scenes(out):
+    recorded = "world_revision" in existing
+    have = existing.get("world_revision")
+    if (type(have) is int and have == WORLD_REVISION) or not _has_scenes(out):
         return
-    if "world_revision" in existing:
-        was = f"world revision {json.dumps(have)[:20]}"
-    else:
-        was = "world revision 1 (its manifest records none: before review 38)"
-    if type(have) is int and 1 <= have < WORLD_REVISION:
-        changes = range(have + 1, WORLD_REVISION + 1)
+    was = json.dumps(have)[:20] if recorded else f"not recorded ({_UNRECORDED})"
+    if len(_done_scenes(out, args.scenes)) == args.scenes:
+        print(
+            f"warning: --out {out}: its scenes' world revision is {was}, this gentlegrasp's is "
+            f"{WORLD_REVISION}; all {args.scenes} scene(s) are done, so nothing is run: "
+            "re-summarising them as they were made",
+            file=sys.stderr,
+        )
+        return
+    since = 1 if not recorded else have
+    if type(since) is int and 1 <= since < WORLD_REVISION:
+        changes = range(since + 1, WORLD_REVISION + 1)
         what = "; ".join(f"revision {r}, {WORLD_REVISION_CHANGES[r]}" for r in changes)
     else:
         what = (
             f"unknown, this gentlegrasp knows revisions 1-{WORLD_REVISION} (a newer one made it?)"
         )
+    if recorded:
+        made = f"its scenes were made at world revision {was}"
+        ways = "finish it with the gentlegrasp that began it, or use another --out"
+    else:
+        made = (
+            "its manifest does not record the world revision its scenes were made at "
+            f"({_UNRECORDED})"
+        )
+        ways = (
+            "finish it with the gentlegrasp that began it, use another --out, or, if the run "
+            'began after a074d35, add "world_revision": 2 to its manifest.json'
+        )
     raise UserError(
-        f"--out {out}: its scenes were made at {was}, this gentlegrasp is at world revision "
-        f"{WORLD_REVISION} of the outcome rules and physics. What changed: {what}. An attempt "
-        "run again may be labelled or measured otherwise, so a resume would mix the two in one "
-        "summary; finish it with the gentlegrasp that began it, or use another --out"
+        f"--out {out}: {made}, this gentlegrasp is at world revision {WORLD_REVISION} of the "
+        f"outcome rules and physics. What changed: {what}. An attempt run again may be "
+        f"labelled or measured otherwise, so a resume would mix the two in one summary; {ways}"
     )
 
 
@@ -885,8 +910,8 @@ def _run_evaluation(
                 _warn_unchecked_inputs(out, filled, len(kept), echo, what="default input files")
         if old.get("checks") != STAGE_CHECKS:  # older checks, bundled stages only (checked)
             new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
-        if old.get("world_revision", 1) != WORLD_REVISION:  # no scene files yet (checked)
-            new.update(world_revision=WORLD_REVISION)
+        if old.get("world_revision") != WORLD_REVISION and not _has_scenes(out):
+            new.update(world_revision=WORLD_REVISION)  # else a finished folder's re-summary
         if new != old:
             atomic_write_text(out / "manifest.json", json.dumps(new, indent=1))
     (out / "scenes").mkdir(exist_ok=True)

@@ -76,8 +76,9 @@ __all__ = [
 #: world's physics that both backends build from (this package and the bundled PyBullet and
 #: MuJoCo backends). Bump it whenever an attempt run twice could be labelled or measured
 #: differently, and say what changed in :data:`WORLD_REVISION_CHANGES`. ``gentlegrasp evaluate
-#: grasps`` records it in its manifest (``world_revision``; a manifest without it is revision 1)
-#: and refuses to resume a folder whose scenes were made at another one (review 41 D1).
+#: grasps`` records it in its manifest (``world_revision``; a manifest without it was written up
+#: to 2ca9cd4: revision 1 if begun before a074d35, 2 after) and refuses to resume a folder whose
+#: scenes were made at another one (review 41 D1; a finished one is re-summarised, review 42 D1).
 #: 1 = before review 38 (a074d35), 2 = since.
 WORLD_REVISION = 2
 #: What revision N changed against N - 1, in words, for that refusal.
