@@ -349,10 +349,51 @@ def _section(md: str, title: str) -> str:
 
 
 def _commit_line(run: Path) -> str:
-    """Which commit ran ``run`` (``results.sh`` writes ``out/results/RUN.commit``)."""
+    """Which commit ran ``run`` (``results.sh`` writes ``out/results/RUN.commit`` once the run
+    exited 0: the commit, and for a resumed run a second line saying so)."""
     p = run.parent / f"{run.name}.commit"
-    c = p.read_text().strip() if p.is_file() else ""
-    return f"Run at commit `{c}`." if c else "Commit of this run not recorded."
+    c, *more = (p.read_text().strip() if p.is_file() else "").splitlines() or [""]
+    also = (
+        f" ({' '.join(x.strip() for x in more if x.strip())})" if any(map(str.strip, more)) else ""
+    )
+    return (
+        f"Run at commit `{c.strip()}`{also}." if c.strip() else "Commit of this run not recorded."
+    )
+
+
+def _world_revision_error(run: Path) -> str | None:
+    """Why finished evaluation ``run`` cannot be published on today's page: its manifest's
+    ``world_revision`` is missing or not :data:`gentlegrasp.world.outcome.WORLD_REVISION`
+    (review 42 D2); None where it is today's. Refused rather than marked: the page compares
+    runs with each other (FGE's rows are the reference of every ratio) and a section carried
+    over keeps no such mark."""
+    from gentlegrasp.world.outcome import WORLD_REVISION
+
+    try:
+        man = json.loads((run / "manifest.json").read_text())
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        return (
+            f"{run / 'manifest.json'}: cannot be read ({type(e).__name__}), so the world "
+            "revision of its scenes is unknown"
+        )
+    have = man.get("world_revision") if isinstance(man, dict) else None
+    if type(have) is int and have == WORLD_REVISION:
+        return None
+    edit = ""
+    if isinstance(man, dict) and "world_revision" in man:
+        was = f"records world revision {json.dumps(have)[:20]}"
+    else:
+        was = (
+            "does not record the world revision (gentlegrasp up to 2ca9cd4; revision 1 if the "
+            "run began before a074d35, 2 after)"
+        )
+        edit = ', or, if it began after a074d35, add "world_revision": 2 to its manifest.json'
+    return (
+        f"{run / 'manifest.json'} {was}, this gentlegrasp is at world revision {WORLD_REVISION}, "
+        f"so its numbers are not today's: rerun it (bash benchmarks/results.sh {run.name}, into "
+        f"an empty {run}){edit}, or move it out of the results folder to carry its previous "
+        "section over"
+    )
 
 
 def _wall(run: Path) -> str:
@@ -605,6 +646,11 @@ def main(argv: list[str] | None = None) -> int:
             f"({', '.join(runs[:3])}, ...); nothing to write"
         )
     check_out_file(ap, a.out)
+    for name in RUNS:  # a finished run at another world revision is refused (review 42 D2)
+        if (a.results / name / "summary.json").is_file():
+            err = _world_revision_error(a.results / name)
+            if err is not None:
+                ap.error(err)
     try:
         commit = subprocess.run(
             ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],

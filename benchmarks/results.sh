@@ -5,6 +5,10 @@
 # (after a partial rerun, the runs not in out/results keep their old sections, marked "carried over")
 # Usage: bash benchmarks/results.sh [RUN ...]   (default: all runs, in this order)
 # Environment: WORKERS (default 2), SCENES (single, default 49), EPISODES (clutter, default 10).
+# out/results/RUN.commit names the commit of the code behind RUN: written only after its
+# commands exited 0 (a refused or failed run keeps the file it had, or none); a run resumed
+# from a folder that existed before says so on a second line, with the commit of the session
+# before where one finished (review 42 D2).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 GG=".venv/bin/gentlegrasp"
@@ -21,7 +25,12 @@ three_scorers=(--scorer fge --scorer eq8 --scorer rerank)
 three_maps=(--estimator pix2stiffness --estimator oracle=ground_truth --estimator blind=constant)
 for r in "${runs[@]}"; do
   mkdir -p "$OUT"
-  git rev-parse --short HEAD > "$OUT/$r.commit" 2>/dev/null || true  # the code behind the run
+  commit="$(git rev-parse --short HEAD 2>/dev/null || true)"  # the code behind the run
+  before=""  # a resumed run: what its folder's earlier sessions are known to have run at
+  if [ -e "$OUT/$r" ]; then
+    before="$(head -n 1 "$OUT/$r.commit" 2>/dev/null || true)"
+    before="resumed at $commit; the folder existed before, last finished at ${before:-a commit not recorded}"
+  fi
   case "$r" in
     table1_pybullet|table1_mujoco)
       b="${r#table1_}"
@@ -53,4 +62,8 @@ for r in "${runs[@]}"; do
         --out "$OUT/$r" ;;
     *) echo "error: unknown run '$r' (known: ${ALL[*]})" >&2; exit 2 ;;
   esac
+  # only now, after every command of the run exited 0 (set -e stops the script otherwise)
+  if [ -n "$commit" ]; then
+    { echo "$commit"; [ -z "$before" ] || echo "$before"; } > "$OUT/$r.commit"
+  fi
 done

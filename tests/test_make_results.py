@@ -412,3 +412,91 @@ def test_the_glance_row_says_n_a_for_a_missing_or_zero_value(
     rows = mod._glance(tmp_path, mod.Previous())
     row = next(r for r in rows if "| stability |" in r)
     assert want in row and row.endswith("| 0 / n/a |")
+
+
+# ------------------------------------------------- world revision and RUN.commit (review 42 D2)
+@pytest.mark.parametrize(
+    ("manifest", "was"),
+    [
+        ({"format": "gentlegrasp.evaluate/1"}, "does not record the world revision (gentlegrasp "
+         "up to 2ca9cd4; revision 1 if the run began before a074d35, 2 after)"),
+        ({"format": "gentlegrasp.evaluate/1", "world_revision": 1}, "records world revision 1"),
+        ({"format": "gentlegrasp.evaluate/1", "world_revision": True}, "records world revision "
+         "true"),
+    ],
+)  # fmt: skip
+def test_a_finished_run_of_another_world_revision_is_refused(tmp_path, manifest, was) -> None:
+    """Review 42 D2: make_results published a finished evaluation whatever world revision its
+    scenes were made at. Now such a run is refused in one line, exit 2, the page not written."""
+    res = _results(tmp_path)
+    run = res / "clutter_mujoco"
+    run.mkdir()
+    (run / "summary.json").write_text("{}")
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    out = tmp_path / "page.md"
+    r = _script("--results", str(res), "--out", str(out), "--no-previous")
+    assert r.returncode == 2 and not out.exists()
+    edit = ', or, if it began after a074d35, add "world_revision": 2 to its manifest.json'
+    assert r.stderr.strip().endswith(
+        f"error: {run / 'manifest.json'} {was}, this gentlegrasp is at world revision 2, so its "
+        "numbers are not today's: rerun it (bash benchmarks/results.sh clutter_mujoco, into an "
+        f"empty {run}){edit if 'does not' in was else ''}, or move it out of the results folder "
+        "to carry its previous section over (see --help)"
+    )
+    assert "\n" not in r.stderr.strip() and "Traceback" not in r.stderr
+
+
+def test_a_run_of_this_world_revision_is_published(tmp_path, monkeypatch) -> None:
+    mod = _glance_module(tmp_path, monkeypatch)
+    run = tmp_path / "clutter_mujoco"
+    run.mkdir()
+    (run / "manifest.json").write_text(json.dumps({"world_revision": 2}))
+    assert mod._world_revision_error(run) is None
+
+
+def _fake_checkout(tmp: Path, rc: int) -> Path:
+    """A git checkout holding results.sh and a ``.venv/bin/gentlegrasp`` that exits ``rc``."""
+    repo = tmp / "repo"
+    (repo / "benchmarks").mkdir(parents=True)
+    (repo / "benchmarks" / "results.sh").write_text((ROOT / "benchmarks/results.sh").read_text())
+    (repo / ".venv" / "bin").mkdir(parents=True)
+    gg = repo / ".venv" / "bin" / "gentlegrasp"
+    gg.write_text(f"#!/bin/sh\nmkdir -p out/results/single_pybullet\nexit {rc}\n")
+    gg.chmod(0o755)
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "benchmarks"], check=True)
+    subprocess.run([*git, "commit", "-qm", "x"], check=True)
+    return repo
+
+
+def _results_sh(repo: Path) -> tuple[int, str]:
+    r = subprocess.run(
+        ["bash", "benchmarks/results.sh", "single_pybullet"], cwd=repo, capture_output=True,
+        text=True, timeout=60,
+    )  # fmt: skip
+    head = subprocess.run(
+        ["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    return r.returncode, head
+
+
+def test_results_sh_stamps_the_commit_only_after_the_run_exits_0(tmp_path) -> None:
+    """Review 42 D2: results.sh wrote RUN.commit before the run, so a refused run was labelled
+    with today's commit. Now a failed run keeps the file it had; a run that exits 0 gets its
+    commit, and a resumed one (its folder there before) says so on a second line."""
+    repo = _fake_checkout(tmp_path, rc=2)
+    stamp = repo / "out" / "results" / "single_pybullet.commit"
+    rc, head = _results_sh(repo)
+    assert rc == 2 and not stamp.exists()  # refused: no commit claimed
+    stamp.write_text("d15638a\n")  # what an earlier, finished session wrote
+    assert _results_sh(repo)[0] == 2 and stamp.read_text() == "d15638a\n"
+    (repo / ".venv" / "bin" / "gentlegrasp").write_text("#!/bin/sh\nexit 0\n")
+    assert _results_sh(repo)[0] == 0
+    assert stamp.read_text() == (
+        f"{head}\nresumed at {head}; the folder existed before, last finished at d15638a\n"
+    )
+    import shutil
+
+    shutil.rmtree(repo / "out" / "results" / "single_pybullet")
+    assert _results_sh(repo)[0] == 0 and stamp.read_text() == f"{head}\n"  # a fresh run
