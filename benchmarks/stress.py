@@ -18,8 +18,13 @@ inpainting -> the plain ``fge`` scorer (no stiffness) -> ``execute`` of the best
 * ``error``: an exception (its message is recorded);
 * ``no_candidate``: the scorer found no grasp (nothing executed; counted as clean).
 
-Writes ``OUT/attempts.jsonl`` (one line per attempt, appended: rerunning with the same
-arguments resumes after the last finished attempt) and ``OUT/summary.json``; prints a table.
+Writes ``OUT/run.json`` (the header: backend, seed, force and the world revision,
+:data:`gentlegrasp.world.outcome.WORLD_REVISION`, that every record depends on),
+``OUT/attempts.jsonl`` (one line per attempt, appended: rerunning with the same arguments, any
+``--attempts``, resumes after the last finished attempt) and ``OUT/summary.json``; prints a
+table. A resume whose header differs, or a folder of records without a header, is refused in one
+line, exit 2, before any work (review 42 D3: a folder of PyBullet attempts at seed 0 was
+continued with MuJoCo at seed 5 and 100 N, rc 0).
 """
 
 from __future__ import annotations
@@ -42,9 +47,11 @@ import numpy as np  # noqa: E402
 from gentlegrasp.io import atomic_write_text  # noqa: E402
 from gentlegrasp.types import SceneSpec  # noqa: E402
 from gentlegrasp.world import GRIPPER  # noqa: E402
-from gentlegrasp.world.outcome import SANE_BOX, opening_ok  # noqa: E402
+from gentlegrasp.world.outcome import SANE_BOX, WORLD_REVISION, opening_ok  # noqa: E402
 
 BACKENDS = ("pybullet", "mujoco")
+#: The header's ``format``: what the records of a stress folder are.
+STRESS_FORMAT = "gentlegrasp.stress/1"
 CATEGORIES = ("clean", "sim_unstable", "explosion", "nan", "out_of_bounds", "error")
 
 
@@ -161,6 +168,62 @@ def summarise(records: list[dict[str, Any]], backend: str) -> dict[str, Any]:
     }
 
 
+def header(backend: str, seed: int, force: float) -> dict[str, Any]:
+    """What every record of a stress folder depends on (``OUT/run.json``)."""
+    return {
+        "format": STRESS_FORMAT,
+        "backend": backend,
+        "seed": seed,
+        "force_n": force,
+        "world_revision": WORLD_REVISION,
+    }
+
+
+def _has_records(log: Path) -> int:
+    """How many attempt records ``log`` holds (0: none, or no file)."""
+    if not log.is_file():
+        return 0
+    n = 0
+    for line in log.read_text().splitlines():
+        try:
+            n += isinstance(json.loads(line), dict)
+        except json.JSONDecodeError:
+            continue
+    return n
+
+
+def check_header(out: Path, want: dict[str, Any]) -> str | None:
+    """Why a stress run of header ``want`` cannot continue in ``out`` (one line), or None:
+    a header that differs in any key, or a folder of records without one."""
+    path = out / "run.json"
+    if not path.exists():
+        n = _has_records(out / "attempts.jsonl")
+        if not n:
+            return None
+        return (
+            f"--out {out}: holds {n} attempt record(s) but no run.json (made before stress.py "
+            "recorded its backend, seed, force and world revision), so what they were made with "
+            f"is unknown; use another --out, or delete {out / 'attempts.jsonl'} to start anew"
+        )
+    try:
+        have = json.loads(path.read_text())
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        return f"{path}: cannot be read ({type(e).__name__}); use another --out"
+    if not isinstance(have, dict):
+        have = {}
+    diff = [k for k in want if have.get(k) != want[k] or type(have.get(k)) is not type(want[k])]
+    if not diff:
+        return None
+    desc = "; ".join(
+        f"{k}: folder has {json.dumps(have.get(k))[:40]}, command asks {json.dumps(want[k])}"
+        for k in diff
+    )
+    return (
+        f"--out {out}: holds a stress run made otherwise ({desc}), so a resume would mix the two "
+        "in one summary; use another --out, or the folder's settings"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     here = str(Path(__file__).resolve().parent)
     if here not in sys.path:  # loaded as a module (tests), not run as a script
@@ -187,7 +250,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"--force: {e}", file=sys.stderr)
         return 2
     check_out_folder(ap, a.out)  # an existing file or a path under one (was FileExistsError)
+    want = header(a.backend, a.seed, a.force)
+    why = check_header(a.out, want) if a.out.is_dir() else None
+    if why is not None:
+        print(f"error: {why}", file=sys.stderr)
+        return 2
     a.out.mkdir(parents=True, exist_ok=True)
+    if not (a.out / "run.json").exists():
+        atomic_write_text(a.out / "run.json", json.dumps(want, indent=1))
     log = a.out / "attempts.jsonl"
     records: list[dict[str, Any]] = []
     if log.is_file():
@@ -223,7 +293,11 @@ def main(argv: list[str] | None = None) -> int:
         backend.close()
         print(file=sys.stderr)
     records.sort(key=lambda r: r["i"])
-    s = summarise(records, a.backend) | {"seed": a.seed, "force_n": a.force}
+    s = summarise(records, a.backend) | {
+        "seed": a.seed,
+        "force_n": a.force,
+        "world_revision": WORLD_REVISION,
+    }
     atomic_write_text(a.out / "summary.json", json.dumps(s, indent=1))
     print(f"backend {a.backend}: {s['attempts']} attempts, seed {a.seed}, {a.force} N")
     for c in CATEGORIES:

@@ -30,6 +30,13 @@ def test_small_stress_run_is_clean(backend, tmp_path, capsys):
     assert stress.main(argv) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["attempts"] == 2
+    assert json.loads((out / "run.json").read_text()) == {  # the header (review 42 D3)
+        "format": "gentlegrasp.stress/1",
+        "backend": backend,
+        "seed": 7,
+        "force_n": 62.5,
+        "world_revision": 2,
+    }
     bad = {k: v for k, v in s["categories"].items() if k not in ("clean", "sim_unstable")}
     assert bad == {"explosion": 0, "nan": 0, "out_of_bounds": 0, "error": 0}
     assert s["categories"]["clean"] == 2  # these seeds: no blow-up at all
@@ -73,3 +80,93 @@ def test_stress_rejects_bad_options(tmp_path, capsys):
     assert stress.main(["--backend", "mujoco", "--attempts", "0", "--out", str(tmp_path)]) == 2
     assert stress.main(["--backend", "mujoco", "--force", "500", "--out", str(tmp_path)]) == 2
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+# ------------------------------------------------------------ the header (review 42 D3)
+class _NoWork(Exception):
+    pass
+
+
+def _folder(tmp_path: Path, header: dict | None, records: int = 2) -> Path:
+    out = tmp_path / "st"
+    out.mkdir()
+    if header is not None:
+        (out / "run.json").write_text(json.dumps(header))
+    lines = [json.dumps({"i": i, "category": "clean", "reason": "ok"}) for i in range(records)]
+    (out / "attempts.jsonl").write_text("".join(x + "\n" for x in lines))
+    return out
+
+
+PB0 = {
+    "format": "gentlegrasp.stress/1",
+    "backend": "pybullet",
+    "seed": 0,
+    "force_n": 62.5,
+    "world_revision": 2,
+}
+
+
+def _refused(stress, argv, out, capsys, monkeypatch) -> str:
+    def no_work(*a, **k):
+        raise _NoWork
+
+    monkeypatch.setattr(stress, "make_backend", no_work)
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    capsys.readouterr()
+    assert stress.main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before  # nothing written
+    return err
+
+
+@pytest.mark.parametrize(
+    ("header", "argv", "diff"),
+    [
+        (
+            PB0,
+            ["--backend", "mujoco", "--attempts", "3", "--seed", "5", "--force", "100"],
+            'backend: folder has "pybullet", command asks "mujoco"; seed: folder has 0, command '
+            "asks 5; force_n: folder has 62.5, command asks 100.0",
+        ),
+        (
+            {**PB0, "world_revision": 1},
+            ["--backend", "pybullet", "--attempts", "3"],
+            "world_revision: folder has 1, command asks 2",
+        ),
+        (
+            {**PB0, "seed": True},  # not seed 1: a true is no seed
+            ["--backend", "pybullet", "--attempts", "3", "--seed", "1"],
+            "seed: folder has true, command asks 1",
+        ),
+    ],
+    ids=["backend-seed-force", "world-revision", "bool-seed"],
+)
+def test_a_resume_of_another_stress_run_is_refused(
+    tmp_path, capsys, monkeypatch, header, argv, diff
+):
+    """Review 42 D3: a folder of PyBullet attempts at seed 0 and 62.5 N was continued with
+    MuJoCo at seed 5 and 100 N, rc 0, and its summary mixed the two. Now one line, exit 2,
+    before any work."""
+    stress = _stress()
+    out = _folder(tmp_path, header)
+    assert _refused(stress, argv, out, capsys, monkeypatch) == (
+        f"error: --out {out}: holds a stress run made otherwise ({diff}), so a resume would mix "
+        "the two in one summary; use another --out, or the folder's settings"
+    )
+
+
+def test_records_without_a_header_are_refused_and_none_start_anew(tmp_path, capsys, monkeypatch):
+    stress = _stress()
+    out = _folder(tmp_path, None)
+    assert _refused(stress, ["--backend", "pybullet"], out, capsys, monkeypatch) == (
+        f"error: --out {out}: holds 2 attempt record(s) but no run.json (made before stress.py "
+        "recorded its backend, seed, force and world revision), so what they were made with is "
+        f"unknown; use another --out, or delete {out / 'attempts.jsonl'} to start anew"
+    )
+    (out / "attempts.jsonl").write_text("")  # no records: a fresh run, which writes the header
+    with pytest.raises(_NoWork):
+        stress.main(["--backend", "pybullet", "--out", str(out)])
+    assert json.loads((out / "run.json").read_text()) == PB0
+    with pytest.raises(_NoWork):  # and the same settings go on
+        stress.main(["--backend", "pybullet", "--attempts", "5", "--out", str(out)])
