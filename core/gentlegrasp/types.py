@@ -72,6 +72,9 @@ class CameraIntrinsics:
                     f"CameraIntrinsics.{name}: expected a positive whole number of pixels "
                     f"(an int), got {number_text(v)}"
                 )
+            # stored as a Python int, as fx is stored as a float, so that a NumPy int never
+            # reaches json.dumps through to_dict() (review 42 D6)
+            object.__setattr__(self, name, int(v))
         # any real number float() takes (a 0-d array from np.load, Decimal, Fraction: review 39
         # D3), stored as a float; not a bool, str, NaN, inf or an int beyond float range
         for name in ("fx", "fy"):
