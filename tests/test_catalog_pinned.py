@@ -350,8 +350,21 @@ def _tree_hash(root: Path) -> str:
     for p in sorted(root.rglob("*")):
         if p.is_file():
             m.update(str(p.relative_to(root)).encode())
-            m.update(p.read_bytes())
+            m.update(_pinned_bytes(p, root))
     return m.hexdigest()[:16]
+
+
+def _pinned_bytes(p: Path, root: Path) -> bytes:
+    """A file's bytes; ``dataset.json``'s with the ``item_hashes`` record (review 42 D4,
+    newer than the reference commits) taken out and written as the generator writes it
+    (``json.dumps(indent=1)``), so that everything else in it stays pinned. The reference
+    code's folders have no such key and hash as they are."""
+    if p.relative_to(root) != Path("dataset.json"):
+        return p.read_bytes()
+    info = json.loads(p.read_text())
+    if info.pop("item_hashes", None) is None:
+        return p.read_bytes()
+    return json.dumps(info, indent=1).encode()
 
 
 @pytest.mark.usefixtures("isolated_catalog")

@@ -19,7 +19,8 @@ that commit in git it fails and says why (``GENTLEGRASP_PIN_UNAVAILABLE=skip`` s
 the data moves ``made_with_commit`` and stores the sets afresh. One such change is excepted
 instead: review 38 D4 relit MuJoCo on purpose, so its ``rgb.png`` is no longer pinned and its
 ``dataset.json`` is compared without the lighting revision it records since (review 40 D2);
-moving the reference would drop the Intel Xeon sets, which cannot be made on this machine.
+moving the reference would drop the Intel Xeon sets, which cannot be made on this machine. For
+the same reason every ``dataset.json`` is compared without its ``item_hashes`` (review 42 D4).
 """
 
 from __future__ import annotations
@@ -74,18 +75,25 @@ def _same_versions() -> str | None:
     return ", ".join(diff) or None
 
 
-def _without_the_lighting_change(out: Path, want: dict, got: dict) -> tuple[dict, dict]:
-    """What of a MuJoCo dataset the reference still pins after review 38 D4 relit MuJoCo on
-    purpose (its lights clipped light items to white; tests/test_cross_backend.py checks the
-    new colours against PyBullet's): every file but ``rgb.png``, and ``dataset.json`` with the
-    lighting revision the dataset now records (review 40 D2) taken out and written as the
-    generator writes it (``json.dumps(indent=1)``), so that everything else in it is pinned."""
+def _without_the_later_records(out: Path, got: dict) -> dict:
+    """``got`` with ``dataset.json``'s hash that of the file without what datasets record since
+    the reference commit, written as the generator writes it (``json.dumps(indent=1)``), so
+    that everything else in it is pinned: the item hashes (review 42 D4, every dataset) and
+    MuJoCo's lighting revision (review 40 D2)."""
     import hashlib
 
     info = json.loads((out / "dataset.json").read_text())
-    assert info["args"].pop("mjcf_lighting") == 2
+    assert set(info.pop("item_hashes")) >= set(info["args"].get("items", ()))
+    if info["args"]["backend"] == "mujoco":
+        assert info["args"].pop("mjcf_lighting") == 2
     old = hashlib.sha256(json.dumps(info, indent=1).encode()).hexdigest()
-    got = {**got, "dataset.json": {**got["dataset.json"], "sha256": old}}
+    return {**got, "dataset.json": {**got["dataset.json"], "sha256": old}}
+
+
+def _without_the_lighting_change(want: dict, got: dict) -> tuple[dict, dict]:
+    """What of a MuJoCo dataset the reference still pins after review 38 D4 relit MuJoCo on
+    purpose (its lights clipped light items to white; tests/test_cross_backend.py checks the
+    new colours against PyBullet's): every file but ``rgb.png``."""
     keep = [f for f in want if not f.endswith("rgb.png")]
     assert len(keep) < len(want)  # the RGB images were there, and are left out
     return {f: want[f] for f in keep}, {f: got[f] for f in got if not f.endswith("rgb.png")}
@@ -109,8 +117,9 @@ def test_generated_files_match_reference(case: str, tmp_path: Path, monkeypatch)
     generate(GenerateArgs(**ref["args"]), out, workers=1, progress=False)
     got = _hash_dataset(out)
     want = expected(ref["by_cpu"], f"dataset reference {case}", lambda: _reference_made_here(case))
+    got = _without_the_later_records(out, got)
     if ref["args"]["backend"] == "mujoco":
-        want, got = _without_the_lighting_change(out, want, got)
+        want, got = _without_the_lighting_change(want, got)
     assert sorted(got) == sorted(want), "different files written"
     arrays = [f for f in want if "array_sha256" in want[f]]
     diff_pixels = [f for f in arrays if got[f]["array_sha256"] != want[f]["array_sha256"]]

@@ -611,6 +611,51 @@ def _check_out_dir(out: Path, args: GenerateArgs) -> dict[str, Any] | None:
     raise UserError(f"{out}: {' and '.join(parts)}; {way_out}")
 
 
+def _item_hashes(
+    out: Path,
+    args: GenerateArgs,
+    existing: dict[str, Any] | None,
+    samples: Path,
+    todo: list[int],
+    scenes: int,
+) -> dict[str, str] | None:
+    """The ``item_hashes`` of ``dataset.json``: :meth:`Item.content_hash` of each item the
+    scenes draw from (``--items``, else the split's), once per run. A resume whose items
+    changed since samples were made is refused (review 42 D4: ``items add --force`` between
+    an interrupted run and its resume mixed two items of one name); one with nothing left to
+    make keeps its record. A folder with samples but without the key (made before review 42)
+    resumes as before and stays without it (None): nothing to compare, and its samples'
+    items are unknown (nor do its ``dataset.json`` bytes, which ``train`` fingerprints,
+    change on a re-run that makes nothing)."""
+    from .world.catalog import item_changes, item_hashes
+
+    if args.items:
+        names, pool = list(args.items), "--items"
+    else:
+        from .world.catalog import item_names
+
+        names, pool = item_names(args.split), f"--split {args.split}"
+    if existing is None:
+        return item_hashes(names)
+    have = existing.get("item_hashes")
+    if have is not None and not todo:
+        return have
+    todo_set = set(todo)
+    made = any(_complete_sample(samples / f"{i:06d}") for i in range(scenes) if i not in todo_set)
+    if not made:
+        return item_hashes(names)
+    if have is None:
+        return None
+    want = item_hashes(names)
+    change = item_changes(have, want, pool=pool)
+    if change is None:
+        return want
+    raise UserError(
+        f"{out}: {change}; a resume would mix two items of one name in one dataset. Restore "
+        "the item as it was (its item.yaml and mesh) to finish it, or use another --out"
+    )
+
+
 def check_args(args: GenerateArgs, workers: int) -> None:
     """Range checks of every argument, each a one-line :class:`UserError` naming the option."""
 
@@ -807,9 +852,12 @@ def _generate(
     info_path = out / "dataset.json"
     synced = False
     try:
-        atomic_write_text(info_path, json.dumps(info, indent=1))
         todo = [i for i in range(args.scenes) if not _complete_sample(samples / f"{i:06d}")]
         done0 = args.scenes - len(todo)
+        hashes = _item_hashes(out, args, existing, samples, todo, info["scenes"])
+        if hashes is not None:
+            info["item_hashes"] = hashes
+        atomic_write_text(info_path, json.dumps(info, indent=1))
 
         with progress_bar(enabled=progress) as bar:
             task = bar.add_task(f"{args.backend}/{args.split}", total=args.scenes, completed=done0)

@@ -156,6 +156,15 @@ class EvalArgs:
             "inpaint_iterations": self.inpaint_iterations,
         }
 
+    def drawn_items(self) -> tuple[list[str], str]:
+        """The catalog names the scenes draw from (single: the cycled items; clutter: the bin's
+        ``--item`` list, else the split's items) and where they come from, for messages."""
+        from ..world import item_names
+
+        if self.items:
+            return list(self.items), "--item"
+        return item_names(self.split), f"--split {self.split}"
+
     def scene_spec(self, index: int) -> SceneSpec:
         """The initial scene of scene ``index``."""
         from ..world import item_names
@@ -659,6 +668,30 @@ def check_out_dir(out: Path, args: EvalArgs) -> None:
             )
     _check_world_revision(out, existing)
     _check_old_checks(out, existing, stages)
+    _check_item_hashes(out, existing, args)
+
+
+def _check_item_hashes(out: Path, existing: dict[str, Any], args: EvalArgs) -> None:
+    """Refuse to resume a run whose drawn items changed since its first scenes (review 42 D4:
+    ``items add --force`` between an interrupted run and its resume gave one summary of two
+    items of one name): the manifest's ``item_hashes`` (:meth:`Item.content_hash` of each) and
+    today's differ. A manifest without them (before review 42) resumes as before: nothing to
+    compare. A folder with no scene or every scene done runs nothing, so mixes nothing."""
+    from ..world.catalog import item_changes, item_hashes
+
+    if "item_hashes" not in existing:
+        return
+    done = len(_done_scenes(out, args.scenes))
+    if done == 0 or done == args.scenes:
+        return
+    names, pool = args.drawn_items()
+    change = item_changes(existing["item_hashes"], item_hashes(names), pool=pool)
+    if change is not None:
+        raise UserError(
+            f"--out {out}: {change}; a resume would mix two items of one name in one summary. "
+            "Restore the item as it was (its item.yaml and mesh) to finish it, or use another "
+            "--out"
+        )
 
 
 def _has_scenes(out: Path) -> bool:
@@ -853,6 +886,7 @@ def _run_evaluation(
     actors: int | None,
     kept: dict[int, dict[str, Any]],
 ) -> dict[str, Any]:
+    from ..world.catalog import item_hashes
     from ..world.outcome import WORLD_REVISION
 
     fresh_dir = not out.exists()
@@ -863,6 +897,8 @@ def _run_evaluation(
         "stages": manifest_stages(args, out),
         "checks": STAGE_CHECKS,
         "world_revision": WORLD_REVISION,
+        # each drawn item's definition, once per run (review 42 D4: checked on resume)
+        "item_hashes": item_hashes(args.drawn_items()[0]),
     }
     if fresh:  # first, so the folder is always recognised
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
@@ -887,6 +923,12 @@ def _run_evaluation(
             new.update(checks=STAGE_CHECKS, checks_after_scenes=len(kept))
         if old.get("world_revision", 1) != WORLD_REVISION:  # no scene files yet (checked)
             new.update(world_revision=WORLD_REVISION)
+        if "item_hashes" not in old:  # a manifest from before review 42: from here on
+            new.update(item_hashes=manifest["item_hashes"])
+            if kept:
+                new.update(item_hashes_recorded_after_scenes=len(kept))
+        elif not kept:  # no scene made with the old items (or none left to make: kept as is)
+            new.update(item_hashes=manifest["item_hashes"])
         if new != old:
             atomic_write_text(out / "manifest.json", json.dumps(new, indent=1))
     (out / "scenes").mkdir(exist_ok=True)

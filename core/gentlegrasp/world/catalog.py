@@ -31,7 +31,8 @@ import difflib
 import hashlib
 import math
 import os
-from dataclasses import dataclass, field
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -59,7 +60,9 @@ __all__ = [
     "check_item_name",
     "get_item",
     "hardness_to_score",
+    "item_changes",
     "item_from_entry",
+    "item_hashes",
     "item_names",
     "item_sources",
     "k_of_score",
@@ -634,6 +637,24 @@ class Item:
             :10
         ]
 
+    def content_hash(self) -> str:
+        """sha256 (hex, first 16) of what the catalog loader resolved for the item: category,
+        mass, shape (a mesh item's regions, units, scale, ... and the bytes of its mesh,
+        collision and paint files, through :attr:`MeshShape.sha`) and looks, but not where its
+        files lie, so a moved catalog folder keeps it. Recorded per drawn item by ``evaluate``
+        and ``generate`` so that a resume after ``items add --force`` is refused (review 42
+        D4); unlike :meth:`digest`, which names cache files, it leaves the paths out."""
+        shape = self.shape
+        if isinstance(shape, MeshShape):
+            shape = replace(
+                shape,
+                file="",
+                collision=None if shape.collision is None else ("",) * len(shape.collision),
+                paint=None if shape.paint is None else "",
+            )
+        text = repr((self.category, self.mass, shape, self.appearance))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
 
 # --------------------------------------------------------------------------- the catalog
 def _rgb(hexstr: str, a: float = 1.0) -> tuple[float, float, float, float]:
@@ -938,3 +959,36 @@ def validate_item_names(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:
 
 def _catalog_digest() -> str:
     return hashlib.sha1("".join(it.digest() for it in CATALOG.values()).encode()).hexdigest()[:10]
+
+
+def item_hashes(names: Iterable[str]) -> dict[str, str]:
+    """``{name: Item.content_hash()}`` of the items ``names`` (each once, in order)."""
+    return {n: get_item(n).content_hash() for n in dict.fromkeys(names)}
+
+
+def item_changes(have: object, want: dict[str, str], *, pool: str) -> str | None:
+    """What differs between the item hashes a folder records (``have``) and today's
+    (``want``, :func:`item_hashes`), in words; None if nothing. ``pool`` names where the
+    items come from in the message (``"--split unknown"``, ``"--item"``)."""
+    if not isinstance(have, dict):
+        import json
+
+        return (
+            "its record of the items drawn (item_hashes) is not a mapping of names to hashes "
+            f"({json.dumps(have)[:80]})"
+        )
+    changed = [n for n in want if n in have and have[n] != want[n]]
+    gone = [n for n in have if n not in want]
+    new = [n for n in want if n not in have]
+    parts = []
+    if changed:
+        s = "s" if len(changed) > 1 else ""
+        parts.append(
+            f"the definition of item{s} {', '.join(changed)} changed since its scenes were "
+            "made (item.yaml, mesh or another of its files: `items add --force`?)"
+        )
+    if gone:
+        parts.append(f"{', '.join(gone)} no longer drawn from {pool} (removed or moved?)")
+    if new:
+        parts.append(f"{', '.join(new)} now drawn from {pool} too (added?)")
+    return "; ".join(parts)[:1000] or None
