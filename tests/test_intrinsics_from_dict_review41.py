@@ -35,13 +35,13 @@ def test_a_good_mapping_gives_the_same_intrinsics_as_the_constructor():
     [
         ("width", 64.9, f"width: {WHOLE} 64.9"),  # was truncated to 64
         ("width", 64.0, f"width: {WHOLE} 64.0"),
-        ("height", "48", f"height: {WHOLE} '48'"),  # was taken
-        ("height", True, f"height: {WHOLE} True"),
+        ("height", "48", f'height: {WHOLE} "48"'),  # was taken; JSON since review 42 D8
+        ("height", True, f"height: {WHOLE} true"),
         ("width", 0, f"width: {WHOLE} 0"),
         pytest.param("width", -(10**400), f"width: {WHOLE} -10000000000... (401 digits)", id="w"),
-        ("fx", "250", "fx: expected a positive finite number, got '250'"),  # was taken
-        ("fx", "abc", "fx: expected a positive finite number, got 'abc'"),  # named no key
-        ("fy", None, "fy: expected a positive finite number, got None"),
+        ("fx", "250", 'fx: expected a positive finite number, got "250"'),  # was taken
+        ("fx", "abc", 'fx: expected a positive finite number, got "abc"'),  # named no key
+        ("fy", None, "fy: expected a positive finite number, got null"),
         ("cx", [31.5], "cx: expected a finite number, got [31.5]"),
         pytest.param(
             "cy",
@@ -58,7 +58,12 @@ def test_from_dict_is_as_strict_as_the_constructor_and_names_the_key(key, value,
     args = [{**K, key: value}[k] for k in K]
     with pytest.raises(ValueError) as c:
         CameraIntrinsics(*args)
-    assert str(c.value) == str(e.value)  # the constructor's own message
+    # the constructor's own message, with the value as Python writes it (from_dict's is the
+    # JSON file's spelling: review 42 D8)
+    json_shown = want.split(" got ")[-1]
+    py_shown = {'"48"': "'48'", "true": "True", '"250"': "'250'", '"abc"': "'abc'", "null": "None"}
+    py = want[: -len(json_shown)] + py_shown.get(json_shown, json_shown)
+    assert str(c.value) == f"CameraIntrinsics.{py}"
 
 
 @pytest.mark.parametrize("value", [64.0, 64.9, True, "64"])
@@ -76,12 +81,13 @@ def test_width_is_refused_where_check_intrinsics_refuses_it(value):
         ({k: v for k, v in K.items() if k != "fy"}, "CameraIntrinsics: missing key 'fy'"),
         (
             [64, 48],
-            "CameraIntrinsics: expected a mapping of width, height, fx, fy, cx, cy, got list",
+            "CameraIntrinsics: expected a mapping of width, height, fx, fy, cx, cy, got an array",
         ),
         (
             "K.json",
-            "CameraIntrinsics: expected a mapping of width, height, fx, fy, cx, cy, got str",
+            "CameraIntrinsics: expected a mapping of width, height, fx, fy, cx, cy, got a string",
         ),
+        (None, "CameraIntrinsics: expected a mapping of width, height, fx, fy, cx, cy, got null"),
     ],
 )
 def test_a_missing_key_or_not_a_mapping_is_said(d, want):
@@ -94,8 +100,10 @@ def test_a_missing_key_or_not_a_mapping_is_said(d, want):
     ("key", "value", "want"),
     [
         ("width", 32.9, f"width: {WHOLE} 32.9"),
-        ("fx", "30", "fx: expected a positive finite number, got '30'"),
-        ("fx", "abc", "fx: expected a positive finite number, got 'abc'"),
+        ("fx", "30", 'fx: expected a positive finite number, got "30"'),
+        ("fx", "abc", 'fx: expected a positive finite number, got "abc"'),
+        ("width", True, f"width: {WHOLE} true"),  # True before review 42 D8
+        ("fx", None, "fx: expected a positive finite number, got null"),
     ],
 )
 def test_the_viewer_names_candidates_json_and_the_key(tmp_path, key, value, want):

@@ -390,12 +390,12 @@ def test_a_meta_json_that_is_a_pipe_or_a_link_loop_is_not_missing(setup, tmp_pat
 @pytest.mark.parametrize(
     ("where", "key", "value", "want"),
     [
-        ("meta", "fx", "250", "fx: expected a positive finite number, got '250'"),
+        ("meta", "fx", "250", 'fx: expected a positive finite number, got "250"'),  # JSON: 42 D8
         ("meta", "width", 40.9, "width: expected a positive whole number of pixels (an int), "
          "got 40.9"),
         ("dataset", "height", 40.0, "height: expected a positive whole number of pixels (an "
          "int), got 40.0"),
-        ("dataset", "cy", None, "cy: expected a finite number, got None"),
+        ("dataset", "cy", None, "cy: expected a finite number, got null"),
     ],
 )  # fmt: skip
 def test_bad_intrinsics_of_a_sample_are_one_line_naming_the_file(
@@ -423,3 +423,29 @@ def test_bad_intrinsics_of_a_sample_are_one_line_naming_the_file(
     assert code == 2 and "\n" not in line and "Traceback" not in line, err
     assert line.endswith(f"{path}: intrinsics: CameraIntrinsics.{want}"), line
     assert not (tmp_path / "o" / "stiffness_metrics.json").exists()
+
+
+@pytest.mark.parametrize(("value", "kind"), [(None, "null"), ([], "an array")])
+def test_a_null_intrinsics_in_meta_json_is_said_not_taken_from_dataset_json(
+    setup, tmp_path, capsys, value, kind
+):
+    """Review 42 D8: ``"intrinsics": null`` in a sample's meta.json said "no camera intrinsics
+    (neither meta.json nor dataset.json has an 'intrinsics' mapping)" though dataset.json has
+    one: the null shadowed it. The sample's own key is its own (a fallback would give it the
+    first sample's camera unsaid), so the line names meta.json and what it holds."""
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(setup["test"], data)
+    assert isinstance(json.loads((data / "dataset.json").read_text())["intrinsics"], dict)
+    path = sorted((data / "samples").iterdir())[0] / "meta.json"
+    meta = json.loads(path.read_text())
+    meta["intrinsics"] = value
+    path.write_text(json.dumps(meta))
+    code, _, err = run_main(_cmd(data, tmp_path / "o", "--estimator", "constant"), capsys)
+    line = err.strip()
+    assert code == 2 and "\n" not in line and "Traceback" not in line, err
+    assert line.endswith(
+        f"{path}: intrinsics: CameraIntrinsics: expected a mapping of width, height, fx, fy, "
+        f"cx, cy, got {kind}"
+    ), line

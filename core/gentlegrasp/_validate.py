@@ -122,6 +122,34 @@ def is_finite_number(value: Any) -> bool:
     return finite_float(value) is not None
 
 
+def json_text(value: Any, limit: int = 24) -> str:
+    """``value`` as a JSON file holds it (``true``, ``"64"``, ``null``) cut to ``limit``
+    characters as :func:`number_text` cuts, for messages about a value read from JSON (review
+    42 D8); a value JSON has no spelling for (a NumPy int, a tuple) as :func:`number_text`."""
+    if value is None or type(value) in (bool, int, float, str, list, dict):
+        import json
+
+        try:
+            text = json.dumps(value)
+        except (TypeError, ValueError):  # a non-JSON value inside a list, an int too long
+            return number_text(value, limit)
+        if len(text) <= limit:
+            return text
+        if type(value) is int:
+            return f"{text[: limit - 12]}... ({len(text.lstrip('-'))} digits)"
+        return text[: limit - 3] + "..."
+    return number_text(value, limit)
+
+
+def json_kind(value: Any) -> str:
+    """What a JSON value is, in words (``null``, ``true``, ``an array``, ``a string``, ``a
+    number``, ``an object``); a Python value JSON does not have as its type's name."""
+    if value is None or type(value) is bool:
+        return json_text(value)
+    kinds = {list: "an array", str: "a string", int: "a number", float: "a number"}
+    return kinds.get(type(value), "an object" if type(value) is dict else type(value).__name__)
+
+
 def number_text(value: Any, limit: int = 24) -> str:
     """``repr(value)`` cut to ``limit`` characters for a message (a 400-digit int as its first
     digits, ``...`` and its number of digits)."""

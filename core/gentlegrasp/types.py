@@ -24,6 +24,8 @@ from ._validate import (
     check_positive,
     check_range,
     finite_float,
+    json_kind,
+    json_text,
     number_text,
     poses_ok,
 )
@@ -64,30 +66,8 @@ class CameraIntrinsics:
     cy: float
 
     def __post_init__(self) -> None:
-        for name in ("width", "height"):
-            v = getattr(self, name)
-            # an int (NumPy's too), not a bool; not a float, even 64.0, as check_intrinsics
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v <= 0:
-                raise ValueError(
-                    f"CameraIntrinsics.{name}: expected a positive whole number of pixels "
-                    f"(an int), got {number_text(v)}"
-                )
-            # stored as a Python int, as fx is stored as a float, so that a NumPy int never
-            # reaches json.dumps through to_dict() (review 42 D6)
-            object.__setattr__(self, name, int(v))
-        # any real number float() takes (a 0-d array from np.load, Decimal, Fraction: review 39
-        # D3), stored as a float; not a bool, str, NaN, inf or an int beyond float range
-        for name in ("fx", "fy"):
-            f = check_positive(f"CameraIntrinsics.{name}", getattr(self, name))
-            object.__setattr__(self, name, f)
-        for name in ("cx", "cy"):
-            v = getattr(self, name)
-            f = finite_float(v)
-            if f is None:
-                raise ValueError(
-                    f"CameraIntrinsics.{name}: expected a finite number, got {number_text(v)}"
-                )
-            object.__setattr__(self, name, f)
+        for name, v in _checked_intrinsics(self.__dict__, number_text).items():
+            object.__setattr__(self, name, v)
 
     @classmethod
     def from_fov(
@@ -132,15 +112,54 @@ class CameraIntrinsics:
         ``intrinsics``), as strict as the constructor: the values are passed as they are (no
         ``int()`` / ``float()`` that truncated 64.9 or took "250": review 41 D6), and every
         ``ValueError`` names the key. Other keys are ignored."""
-        keys = ("width", "height", "fx", "fy", "cx", "cy")
+        keys = _INTRINSICS_KEYS
         if not isinstance(d, Mapping):
             raise ValueError(
-                f"CameraIntrinsics: expected a mapping of {', '.join(keys)}, got {type(d).__name__}"
+                f"CameraIntrinsics: expected a mapping of {', '.join(keys)}, got {json_kind(d)}"
             )
         missing = [k for k in keys if k not in d]
         if missing:
             raise ValueError(f"CameraIntrinsics: missing key {missing[0]!r}")
-        return cls(*(d[k] for k in keys))
+        # the values shown as the JSON file holds them (true, "64", null: review 42 D8)
+        return cls(**_checked_intrinsics({k: d[k] for k in keys}, json_text))
+
+
+_INTRINSICS_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
+
+
+def _checked_intrinsics(d: Mapping[str, Any], show: Any) -> dict[str, Any]:
+    """The six intrinsics of ``d`` as stored (width / height Python ints, the rest floats), or
+    a ``ValueError`` naming the first bad one, its value written by ``show`` (Python's repr
+    for the constructor, JSON for :meth:`CameraIntrinsics.from_dict`)."""
+    out: dict[str, Any] = {}
+    for name in ("width", "height"):
+        v = d[name]
+        # an int (NumPy's too), not a bool; not a float, even 64.0, as check_intrinsics
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v <= 0:
+            raise ValueError(
+                f"CameraIntrinsics.{name}: expected a positive whole number of pixels "
+                f"(an int), got {show(v)}"
+            )
+        # stored as a Python int, as fx is stored as a float, so that a NumPy int never
+        # reaches json.dumps through to_dict() (review 42 D6)
+        out[name] = int(v)
+    # any real number float() takes (a 0-d array from np.load, Decimal, Fraction: review 39
+    # D3), stored as a float; not a bool, str, NaN, inf or an int beyond float range
+    for name in ("fx", "fy"):
+        f = finite_float(d[name])
+        if f is None or f <= 0:
+            raise ValueError(
+                f"CameraIntrinsics.{name}: expected a positive finite number, got {show(d[name])}"
+            )
+        out[name] = f
+    for name in ("cx", "cy"):
+        f = finite_float(d[name])
+        if f is None:
+            raise ValueError(
+                f"CameraIntrinsics.{name}: expected a finite number, got {show(d[name])}"
+            )
+        out[name] = f
+    return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -394,8 +394,13 @@ def load_detect(root: Path) -> Scene:
         gcfg = GripperConfig.model_validate(doc.get("gripper") or {})
     except ValidationError as e:
         raise _schema_error(cj, e) from None
-    try:
-        K = CameraIntrinsics.from_dict(doc.get("intrinsics") or {})
+    if "intrinsics" not in doc:
+        raise UserError(
+            f"{cj}: no 'intrinsics' (a detect output records the camera's width, height, fx, "
+            "fy, cx, cy)"
+        )
+    try:  # null or [] is said as such (review 42 D8: `or {}` made it "missing key 'width'")
+        K = CameraIntrinsics.from_dict(doc["intrinsics"])
     except ValueError as e:  # naming the key (review 41 D6: no int() / float() of its own)
         raise UserError(f"{cj}: intrinsics: {e}") from None
     H, W = K.height, K.width

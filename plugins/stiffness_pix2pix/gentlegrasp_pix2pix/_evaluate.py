@@ -360,8 +360,14 @@ def sample_frame(ds: Any, i: int) -> Frame:
     except UserError as e:
         raise ValueError(str(e)) from None
     meta = meta if isinstance(meta, dict) else {}
-    intr = meta.get("intrinsics", ds.meta.get("intrinsics"))
-    if not isinstance(intr, dict):
+    # a key that is there is the sample's own, null included: it is not taken as absent,
+    # which would give the sample dataset.json's (the first sample's) camera unsaid, and
+    # the message named no cause (review 42 D8: "neither ... has an 'intrinsics' mapping")
+    if "intrinsics" in meta:
+        intr, src = meta["intrinsics"], meta_path
+    elif "intrinsics" in ds.meta:
+        intr, src = ds.meta["intrinsics"], ds.root / "dataset.json"
+    else:
         raise ValueError(
             f"{d}: no camera intrinsics (neither {meta_path.name} nor {ds.root / 'dataset.json'} "
             "has an 'intrinsics' mapping); an estimator is given a Frame, which needs them"
@@ -369,7 +375,6 @@ def sample_frame(ds: Any, i: int) -> Frame:
     try:  # the file the intrinsics came from named (review 41 D6), not only the sample
         K = CameraIntrinsics.from_dict(intr)
     except ValueError as e:
-        src = meta_path if "intrinsics" in meta else ds.root / "dataset.json"
         raise ValueError(f"{src}: intrinsics: {e}") from None
     try:
         T = np.asarray(meta.get("T_world_cam", np.eye(4)), dtype=np.float64)
