@@ -8,7 +8,10 @@
 # out/results/RUN.commit names the commit of the code behind RUN: written only after its
 # commands exited 0 (a refused or failed run keeps the file it had, or none); a run resumed
 # from a folder that existed before says so on a second line, with the commit of the session
-# before where one finished (review 42 D2).
+# before where one finished (review 42 D2). A run that ran nothing (a finished folder, merely
+# re-summarised: its record files, scenes/*.json or stress's attempts.jsonl, are unchanged)
+# keeps its RUN.commit as it was, or none: its records were made at that commit, not at HEAD
+# (review 43 D1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 GG=".venv/bin/gentlegrasp"
@@ -23,11 +26,22 @@ runs=("$@")
 [ ${#runs[@]} -gt 0 ] || runs=("${ALL[@]}")
 three_scorers=(--scorer fge --scorer eq8 --scorer rerank)
 three_maps=(--estimator pix2stiffness --estimator oracle=ground_truth --estimator blind=constant)
+records() {  # the record files of run folder $1 (one cksum line each): a session that ran
+  # anything adds or changes one (attempts.jsonl of an evaluation is rewritten by every
+  # re-summary, so only its scenes count); nothing for a folder without records (table1)
+  if [ -d "$1/scenes" ]; then
+    find "$1/scenes" -maxdepth 1 -type f -name '*.json' -exec cksum {} + | sort
+  elif [ -f "$1/attempts.jsonl" ]; then
+    cksum "$1/attempts.jsonl"
+  fi
+}
 for r in "${runs[@]}"; do
   mkdir -p "$OUT"
   commit="$(git rev-parse --short HEAD 2>/dev/null || true)"  # the code behind the run
   before=""  # a resumed run: what its folder's earlier sessions are known to have run at
+  had=""  # the records the folder held before this session
   if [ -e "$OUT/$r" ]; then
+    had="$(records "$OUT/$r")"
     before="$(head -n 1 "$OUT/$r.commit" 2>/dev/null || true)"
     before="resumed at $commit; the folder existed before, last finished at ${before:-a commit not recorded}"
   fi
@@ -63,7 +77,10 @@ for r in "${runs[@]}"; do
     *) echo "error: unknown run '$r' (known: ${ALL[*]})" >&2; exit 2 ;;
   esac
   # only now, after every command of the run exited 0 (set -e stops the script otherwise)
-  if [ -n "$commit" ]; then
+  if [ -n "$had" ] && [ "$had" = "$(records "$OUT/$r")" ]; then
+    echo "results.sh: $r: nothing left to run (its records are unchanged), so $OUT/$r.commit" \
+      "is kept as it was" >&2
+  elif [ -n "$commit" ]; then
     { echo "$commit"; [ -z "$before" ] || echo "$before"; } > "$OUT/$r.commit"
   fi
 done

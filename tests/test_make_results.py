@@ -500,3 +500,39 @@ def test_results_sh_stamps_the_commit_only_after_the_run_exits_0(tmp_path) -> No
 
     shutil.rmtree(repo / "out" / "results" / "single_pybullet")
     assert _results_sh(repo)[0] == 0 and stamp.read_text() == f"{head}\n"  # a fresh run
+
+
+def test_results_sh_keeps_the_commit_of_a_run_that_ran_nothing(tmp_path) -> None:
+    """Review 43 D1: a finished folder that results.sh merely re-summarised was stamped "run at
+    HEAD (resumed at HEAD ...)", though every scene was made at the commit before. Now a run
+    whose record files are unchanged keeps its RUN.commit; one that made a scene is stamped."""
+    repo = _fake_checkout(tmp_path, rc=0)
+    d = "out/results/single_pybullet/scenes"
+    gg = repo / ".venv" / "bin" / "gentlegrasp"  # makes the first missing one of 2 scenes
+    gg.write_text(
+        f"#!/bin/sh\nmkdir -p {d}\nfor i in 0 1; do [ -f {d}/$i.json ] || "
+        f"{{ echo $i > {d}/$i.json; exit 0; }}; done\nexit 0\n"
+    )
+    stamp = repo / "out" / "results" / "single_pybullet.commit"
+    rc, first = _results_sh(repo)
+    assert rc == 0 and stamp.read_text() == f"{first}\n"  # scene 0: a fresh run
+    rc, _ = _results_sh(repo)  # scene 1: a resume at the same commit
+    resumed = f"{first}\nresumed at {first}; the folder existed before, last finished at {first}\n"
+    assert rc == 0 and stamp.read_text() == resumed
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "commit", "-q", "--allow-empty", "-m", "y"], check=True)
+    r = subprocess.run(
+        ["bash", "benchmarks/results.sh", "single_pybullet"], cwd=repo, capture_output=True,
+        text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0 and stamp.read_text() == resumed  # nothing ran: kept as it was
+    assert "single_pybullet: nothing left to run" in r.stderr
+    stamp.unlink()  # a finished folder of no known commit stays so
+    assert _results_sh(repo)[0] == 0 and not stamp.exists()
+    (repo / d / "1.json").unlink()  # a scene redone at the new commit: stamped with it
+    rc, second = _results_sh(repo)
+    assert rc == 0 and second != first
+    assert stamp.read_text() == (
+        f"{second}\nresumed at {second}; the folder existed before, last finished at a commit "
+        "not recorded\n"
+    )
