@@ -18,13 +18,16 @@ inpainting -> the plain ``fge`` scorer (no stiffness) -> ``execute`` of the best
 * ``error``: an exception (its message is recorded);
 * ``no_candidate``: the scorer found no grasp (nothing executed; counted as clean).
 
-Writes ``OUT/run.json`` (the header: backend, seed, force and the world revision,
-:data:`gentlegrasp.world.outcome.WORLD_REVISION`, that every record depends on),
+Writes ``OUT/run.json`` (the header: backend, seed, force, the world revision,
+:data:`gentlegrasp.world.outcome.WORLD_REVISION`, and the content hash of each item a scene may
+draw, that every record depends on),
 ``OUT/attempts.jsonl`` (one line per attempt, appended: rerunning with the same arguments, any
 ``--attempts``, resumes after the last finished attempt) and ``OUT/summary.json``; prints a
-table. A resume whose header differs, or a folder of records without a header, is refused in one
-line, exit 2, before any work (review 42 D3: a folder of PyBullet attempts at seed 0 was
-continued with MuJoCo at seed 5 and 100 N, rc 0).
+table. A resume whose header differs, whose items changed (with an attempt left to run), or a
+folder of records without a header with an attempt left to run, is refused in one line, exit 2,
+before any work (review 42 D3: a folder of PyBullet attempts at seed 0 was continued with MuJoCo
+at seed 5 and 100 N, rc 0; review 43 D2: items). A headerless folder of every asked-for attempt
+is re-summarised with a warning, a header without records starts anew (review 43 D3).
 """
 
 from __future__ import annotations
@@ -168,60 +171,162 @@ def summarise(records: list[dict[str, Any]], backend: str) -> dict[str, Any]:
     }
 
 
+#: The option behind each header key, for messages (review 43 D3).
+OPTIONS = {
+    "format": "the format",
+    "backend": "--backend",
+    "seed": "--seed",
+    "force_n": "--force",
+    "world_revision": "the world revision",
+}
+#: Where a stress scene draws its items from (``draw_scene``: either split), for messages.
+POOL = "--split train or unknown"
+
+
+def drawn_items() -> list[str]:
+    """The catalog names a stress scene may draw (the items of both splits)."""
+    from gentlegrasp.world import item_names
+
+    return [*item_names("train"), *item_names("unknown")]
+
+
 def header(backend: str, seed: int, force: float) -> dict[str, Any]:
-    """What every record of a stress folder depends on (``OUT/run.json``)."""
+    """What every record of a stress folder depends on (``OUT/run.json``): the settings, the
+    world revision and the content hash of each item a scene may draw (review 43 D2)."""
+    from gentlegrasp.world.catalog import item_hashes
+
     return {
         "format": STRESS_FORMAT,
         "backend": backend,
         "seed": seed,
         "force_n": force,
         "world_revision": WORLD_REVISION,
+        "item_hashes": item_hashes(drawn_items()),
     }
 
 
-def _has_records(log: Path) -> int:
-    """How many attempt records ``log`` holds (0: none, or no file)."""
+def _record_ids(log: Path) -> set[Any]:
+    """The ``i`` of each attempt record ``log`` holds (none: no records, or no file)."""
     if not log.is_file():
-        return 0
-    n = 0
+        return set()
+    ids = set()
     for line in log.read_text().splitlines():
         try:
-            n += isinstance(json.loads(line), dict)
+            r = json.loads(line)
         except json.JSONDecodeError:
             continue
-    return n
+        if isinstance(r, dict):
+            ids.add(r.get("i"))
+    return ids
 
 
-def check_header(out: Path, want: dict[str, Any]) -> str | None:
-    """Why a stress run of header ``want`` cannot continue in ``out`` (one line), or None:
-    a header that differs in any key, or a folder of records without one."""
+def check_header(
+    out: Path, want: dict[str, Any], attempts: int
+) -> tuple[str | None, str | None, dict[str, Any] | None]:
+    """Whether a stress run of header ``want`` and ``attempts`` attempts can go on in ``out``:
+    ``(error, warning, header)``, the error (one line) refusing it, the warning to print, the
+    header to write (None: keep the folder's).
+
+    * No records: a fresh run, whatever header the folder has (it is rewritten).
+    * Records, no header (made before stress.py wrote one): every asked-for attempt recorded
+      re-summarises them with a warning (nothing runs, nothing mixes); else refused.
+    * A header that differs in a setting or the world revision: refused.
+    * Item hashes that differ (an item changed, added or removed since): refused where an
+      attempt is left to run; a header without them (before review 43) gets today's, from here
+      on (``item_hashes_recorded_after_attempts``)."""
+    ids = _record_ids(out / "attempts.jsonl")
+    if not ids:
+        return None, None, want
+    todo = any(i not in ids for i in range(attempts))
     path = out / "run.json"
     if not path.exists():
-        n = _has_records(out / "attempts.jsonl")
-        if not n:
-            return None
+        if not todo:
+            return (
+                None,
+                (
+                    f"warning: {out}: its {len(ids)} attempt record(s) have no run.json (made "
+                    "before stress.py recorded its settings), so what they were made with is "
+                    "unchecked; every asked-for attempt is there, so they are only re-summarised"
+                ),
+                None,
+            )
         return (
-            f"--out {out}: holds {n} attempt record(s) but no run.json (made before stress.py "
-            "recorded its backend, seed, force and world revision), so what they were made with "
-            f"is unknown; use another --out, or delete {out / 'attempts.jsonl'} to start anew"
+            (
+                f"--out {out}: holds {len(ids)} attempt record(s) but no run.json (made before "
+                "stress.py recorded its backend, seed, force and world revision), so what they "
+                f"were made with is unknown; use another --out, or delete {out / 'attempts.jsonl'} "
+                "to start anew (a folder holding every asked-for attempt is re-summarised)"
+            ),
+            None,
+            None,
         )
     try:
         have = json.loads(path.read_text())
     except (OSError, ValueError, UnicodeDecodeError) as e:
-        return f"{path}: cannot be read ({type(e).__name__}); use another --out"
+        return f"{path}: cannot be read ({type(e).__name__}); use another --out", None, None
     if not isinstance(have, dict):
         have = {}
-    diff = [k for k in want if have.get(k) != want[k] or type(have.get(k)) is not type(want[k])]
-    if not diff:
-        return None
-    desc = "; ".join(
-        f"{k}: folder has {json.dumps(have.get(k))[:40]}, command asks {json.dumps(want[k])}"
-        for k in diff
-    )
+    keys = [k for k in want if k != "item_hashes"]
+    diff = [k for k in keys if have.get(k) != want[k] or type(have.get(k)) is not type(want[k])]
+    if diff:
+        desc = "; ".join(
+            f"{OPTIONS[k]}: folder has {json.dumps(have.get(k))[:40]}, command asks "
+            f"{json.dumps(want[k])}"
+            for k in diff
+        )
+        return (
+            (
+                f"--out {out}: holds a stress run made otherwise ({desc}), so a resume would mix "
+                "the two in one summary; use another --out, or the folder's settings"
+            ),
+            None,
+            None,
+        )
+    if not todo:  # nothing runs: nothing mixes, the header stays as it is
+        return None, None, None
+    if "item_hashes" not in have:  # a header from before review 43: checked from here on
+        return None, None, {**have, "item_hashes": want["item_hashes"],
+                            "item_hashes_recorded_after_attempts": len(ids)}  # fmt: skip
+    from gentlegrasp.world.catalog import item_changes
+
+    change = item_changes(have["item_hashes"], want["item_hashes"], pool=POOL)
+    if change is None:
+        return None, None, None
     return (
-        f"--out {out}: holds a stress run made otherwise ({desc}), so a resume would mix the two "
-        "in one summary; use another --out, or the folder's settings"
+        (
+            f"--out {out}: {change}; a resume would mix attempts on two item sets in one summary. "
+            "Undo that change to finish it (restore, remove or re-add the item; for a shipped "
+            "item, use the gentlegrasp that began the run), or use another --out"
+        ),
+        None,
+        None,
     )
+
+
+def _run_todo(a: Any, todo: list[int], records: list[dict[str, Any]], log: Path) -> None:
+    """Run attempts ``todo`` (parsed options ``a``), each record appended to ``records`` and
+    ``log`` as it finishes."""
+    backend = make_backend(a.backend, a.cache_dir)
+    t0 = time.perf_counter()
+    try:
+        with log.open("a") as f:
+            for i in todo:
+                r = run_attempt(backend, a.seed, i, a.force)
+                records.append(r)
+                f.write(json.dumps(r) + "\n")
+                f.flush()
+                n = len(records)
+                bad = sum(x["category"] != "clean" for x in records)
+                el = time.perf_counter() - t0
+                print(
+                    f"\r[{n}/{a.attempts}] not clean {bad}  {el:.0f} s",
+                    end="",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    finally:
+        backend.close()
+        print(file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -251,13 +356,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     check_out_folder(ap, a.out)  # an existing file or a path under one (was FileExistsError)
     want = header(a.backend, a.seed, a.force)
-    why = check_header(a.out, want) if a.out.is_dir() else None
+    why, warn, head = (
+        check_header(a.out, want, a.attempts) if a.out.is_dir() else (None, None, want)
+    )
     if why is not None:
         print(f"error: {why}", file=sys.stderr)
         return 2
+    if warn is not None:
+        print(warn, file=sys.stderr)
     a.out.mkdir(parents=True, exist_ok=True)
-    if not (a.out / "run.json").exists():
-        atomic_write_text(a.out / "run.json", json.dumps(want, indent=1))
+    if head is not None:
+        atomic_write_text(a.out / "run.json", json.dumps(head, indent=1))
     log = a.out / "attempts.jsonl"
     records: list[dict[str, Any]] = []
     if log.is_file():
@@ -269,35 +378,13 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(r, dict) and r.get("i", -1) < a.attempts:
                 records.append(r)
     done = {r["i"] for r in records}
-    backend = make_backend(a.backend, a.cache_dir)
-    t0 = time.perf_counter()
-    try:
-        with log.open("a") as f:
-            for i in range(a.attempts):
-                if i in done:
-                    continue
-                r = run_attempt(backend, a.seed, i, a.force)
-                records.append(r)
-                f.write(json.dumps(r) + "\n")
-                f.flush()
-                n = len(records)
-                bad = sum(x["category"] != "clean" for x in records)
-                el = time.perf_counter() - t0
-                print(
-                    f"\r[{n}/{a.attempts}] not clean {bad}  {el:.0f} s",
-                    end="",
-                    file=sys.stderr,
-                    flush=True,
-                )
-    finally:
-        backend.close()
-        print(file=sys.stderr)
+    todo = [i for i in range(a.attempts) if i not in done]
+    if todo:  # else only re-summarised: no backend started
+        _run_todo(a, todo, records, log)
     records.sort(key=lambda r: r["i"])
-    s = summarise(records, a.backend) | {
-        "seed": a.seed,
-        "force_n": a.force,
-        "world_revision": WORLD_REVISION,
-    }
+    s = summarise(records, a.backend) | {"seed": a.seed, "force_n": a.force}
+    if (a.out / "run.json").exists():  # else made before the header: its revision is unknown
+        s["world_revision"] = WORLD_REVISION
     atomic_write_text(a.out / "summary.json", json.dumps(s, indent=1))
     print(f"backend {a.backend}: {s['attempts']} attempts, seed {a.seed}, {a.force} N")
     for c in CATEGORIES:
