@@ -396,6 +396,36 @@ def _world_revision_error(run: Path) -> str | None:
     )
 
 
+def _stress_revision_error(run: Path) -> str | None:
+    """Why finished stress ``run`` cannot be published on today's page: its ``summary.json``
+    records no world revision, or not today's (review 43 D2; the counterpart of
+    :func:`_world_revision_error`); None where it is today's."""
+    from gentlegrasp.world.outcome import WORLD_REVISION
+
+    p = run / "summary.json"
+    try:
+        s = json.loads(p.read_text())
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        return (
+            f"{p}: cannot be read ({type(e).__name__}), so the world revision of its attempts "
+            "is unknown"
+        )
+    have = s.get("world_revision") if isinstance(s, dict) else None
+    if type(have) is int and have == WORLD_REVISION:
+        return None
+    was = (
+        f"records world revision {json.dumps(have)[:20]}"
+        if isinstance(s, dict) and "world_revision" in s
+        else "does not record the world revision (benchmarks/stress.py before review 42 D3, or "
+        "a folder made before its run.json)"
+    )
+    return (
+        f"{p} {was}, this gentlegrasp is at world revision {WORLD_REVISION}, so its numbers are "
+        f"not today's: rerun it (bash benchmarks/results.sh {run.name}, into an empty {run}), or "
+        "move it out of the results folder to carry its previous row over"
+    )
+
+
 def _wall(run: Path) -> str:
     try:
         runs = json.loads((run / "run.json").read_text())["runs"]
@@ -649,6 +679,11 @@ def main(argv: list[str] | None = None) -> int:
     for name in RUNS:  # a finished run at another world revision is refused (review 42 D2)
         if (a.results / name / "summary.json").is_file():
             err = _world_revision_error(a.results / name)
+            if err is not None:
+                ap.error(err)
+    for name in STRESS:  # and a stress run's (review 43 D2); none there: its row is carried
+        if (a.results / name / "summary.json").is_file():
+            err = _stress_revision_error(a.results / name)
             if err is not None:
                 ap.error(err)
     try:

@@ -96,6 +96,7 @@ def _results(tmp: Path) -> Path:
                 "attempts": 7,
                 "categories": {"clean": 6, "sim_unstable": 1},
                 "reasons": {"ok": 5, "dropped": 2},
+                "world_revision": 2,  # today's (review 43 D2)
             }
         )
     )
@@ -444,6 +445,47 @@ def test_a_finished_run_of_another_world_revision_is_refused(tmp_path, manifest,
         "to carry its previous section over (see --help)"
     )
     assert "\n" not in r.stderr.strip() and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("extra", "was"),
+    [
+        ({}, "does not record the world revision (benchmarks/stress.py before review 42 D3, or a "
+         "folder made before its run.json)"),
+        ({"world_revision": 1}, "records world revision 1"),
+        ({"world_revision": "2"}, 'records world revision "2"'),
+    ],
+)  # fmt: skip
+def test_a_stress_run_of_another_world_revision_is_refused(tmp_path, extra, was) -> None:
+    """Review 43 D2: make_results refused evaluations of another world revision but published a
+    stress run whatever its summary.json recorded. Now refused likewise; with no stress run in
+    the results folder its row is still carried over (the page of today's out/results)."""
+    res = _results(tmp_path)
+    p = res / "stress_mujoco" / "summary.json"
+    s = json.loads(p.read_text())
+    del s["world_revision"]
+    p.write_text(json.dumps(s | extra))
+    out = tmp_path / "page.md"
+    r = _script("--results", str(res), "--out", str(out), "--no-previous")
+    assert r.returncode == 2 and not out.exists()
+    run = res / "stress_mujoco"
+    assert r.stderr.strip().endswith(
+        f"error: {p} {was}, this gentlegrasp is at world revision 2, so its numbers are not "
+        f"today's: rerun it (bash benchmarks/results.sh stress_mujoco, into an empty {run}), or "
+        "move it out of the results folder to carry its previous row over (see --help)"
+    )
+    assert "\n" not in r.stderr.strip() and "Traceback" not in r.stderr
+    import shutil
+
+    shutil.rmtree(run)  # no stress run there: the previous page's rows are carried over
+    (res / "clutter_mujoco").mkdir()  # (so that the folder holds a run of results.sh)
+    prev = tmp_path / "prev.md"
+    prev.write_text(PREVIOUS)
+    r = _script("--results", str(res), "--out", str(out), "--previous", str(prev))
+    assert r.returncode == 0, r.stderr
+    assert "| pybullet (carried over) | 1000 | 990 | 10 | explosion 0 | ok 500 |" in (
+        out.read_text()
+    )
 
 
 def test_a_run_of_this_world_revision_is_published(tmp_path, monkeypatch) -> None:
