@@ -96,6 +96,7 @@ def _results(tmp: Path) -> Path:
                 "attempts": 7,
                 "categories": {"clean": 6, "sim_unstable": 1},
                 "reasons": {"ok": 5, "dropped": 2},
+                "world_revision": 2,  # today's (review 43 D2)
             }
         )
     )
@@ -446,6 +447,47 @@ def test_a_finished_run_of_another_world_revision_is_refused(tmp_path, manifest,
     assert "\n" not in r.stderr.strip() and "Traceback" not in r.stderr
 
 
+@pytest.mark.parametrize(
+    ("extra", "was"),
+    [
+        ({}, "does not record the world revision (benchmarks/stress.py before review 42 D3, or a "
+         "folder made before its run.json)"),
+        ({"world_revision": 1}, "records world revision 1"),
+        ({"world_revision": "2"}, 'records world revision "2"'),
+    ],
+)  # fmt: skip
+def test_a_stress_run_of_another_world_revision_is_refused(tmp_path, extra, was) -> None:
+    """Review 43 D2: make_results refused evaluations of another world revision but published a
+    stress run whatever its summary.json recorded. Now refused likewise; with no stress run in
+    the results folder its row is still carried over (the page of today's out/results)."""
+    res = _results(tmp_path)
+    p = res / "stress_mujoco" / "summary.json"
+    s = json.loads(p.read_text())
+    del s["world_revision"]
+    p.write_text(json.dumps(s | extra))
+    out = tmp_path / "page.md"
+    r = _script("--results", str(res), "--out", str(out), "--no-previous")
+    assert r.returncode == 2 and not out.exists()
+    run = res / "stress_mujoco"
+    assert r.stderr.strip().endswith(
+        f"error: {p} {was}, this gentlegrasp is at world revision 2, so its numbers are not "
+        f"today's: rerun it (bash benchmarks/results.sh stress_mujoco, into an empty {run}), or "
+        "move it out of the results folder to carry its previous row over (see --help)"
+    )
+    assert "\n" not in r.stderr.strip() and "Traceback" not in r.stderr
+    import shutil
+
+    shutil.rmtree(run)  # no stress run there: the previous page's rows are carried over
+    (res / "clutter_mujoco").mkdir()  # (so that the folder holds a run of results.sh)
+    prev = tmp_path / "prev.md"
+    prev.write_text(PREVIOUS)
+    r = _script("--results", str(res), "--out", str(out), "--previous", str(prev))
+    assert r.returncode == 0, r.stderr
+    assert "| pybullet (carried over) | 1000 | 990 | 10 | explosion 0 | ok 500 |" in (
+        out.read_text()
+    )
+
+
 def test_a_run_of_this_world_revision_is_published(tmp_path, monkeypatch) -> None:
     mod = _glance_module(tmp_path, monkeypatch)
     run = tmp_path / "clutter_mujoco"
@@ -500,3 +542,39 @@ def test_results_sh_stamps_the_commit_only_after_the_run_exits_0(tmp_path) -> No
 
     shutil.rmtree(repo / "out" / "results" / "single_pybullet")
     assert _results_sh(repo)[0] == 0 and stamp.read_text() == f"{head}\n"  # a fresh run
+
+
+def test_results_sh_keeps_the_commit_of_a_run_that_ran_nothing(tmp_path) -> None:
+    """Review 43 D1: a finished folder that results.sh merely re-summarised was stamped "run at
+    HEAD (resumed at HEAD ...)", though every scene was made at the commit before. Now a run
+    whose record files are unchanged keeps its RUN.commit; one that made a scene is stamped."""
+    repo = _fake_checkout(tmp_path, rc=0)
+    d = "out/results/single_pybullet/scenes"
+    gg = repo / ".venv" / "bin" / "gentlegrasp"  # makes the first missing one of 2 scenes
+    gg.write_text(
+        f"#!/bin/sh\nmkdir -p {d}\nfor i in 0 1; do [ -f {d}/$i.json ] || "
+        f"{{ echo $i > {d}/$i.json; exit 0; }}; done\nexit 0\n"
+    )
+    stamp = repo / "out" / "results" / "single_pybullet.commit"
+    rc, first = _results_sh(repo)
+    assert rc == 0 and stamp.read_text() == f"{first}\n"  # scene 0: a fresh run
+    rc, _ = _results_sh(repo)  # scene 1: a resume at the same commit
+    resumed = f"{first}\nresumed at {first}; the folder existed before, last finished at {first}\n"
+    assert rc == 0 and stamp.read_text() == resumed
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "commit", "-q", "--allow-empty", "-m", "y"], check=True)
+    r = subprocess.run(
+        ["bash", "benchmarks/results.sh", "single_pybullet"], cwd=repo, capture_output=True,
+        text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0 and stamp.read_text() == resumed  # nothing ran: kept as it was
+    assert "single_pybullet: nothing left to run" in r.stderr
+    stamp.unlink()  # a finished folder of no known commit stays so
+    assert _results_sh(repo)[0] == 0 and not stamp.exists()
+    (repo / d / "1.json").unlink()  # a scene redone at the new commit: stamped with it
+    rc, second = _results_sh(repo)
+    assert rc == 0 and second != first
+    assert stamp.read_text() == (
+        f"{second}\nresumed at {second}; the folder existed before, last finished at a commit "
+        "not recorded\n"
+    )
