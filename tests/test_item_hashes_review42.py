@@ -26,6 +26,13 @@ def _add(capsys, stiffness: str, mass: str = "0.1") -> None:
     reset_catalog()
 
 
+def _source() -> str:
+    """Where rv_ball is defined (``user: .../item.yaml``), as the refusal names it."""
+    from gentlegrasp.world.catalog import get_item
+
+    return get_item("rv_ball").source
+
+
 EVAL = ["evaluate", "grasps", "--backend", "pybullet", "--mode", "single", "--scorer", "fge"]
 EVAL += ["--estimator", "ground_truth", "--item", "rv_ball", "--size", "64", "--scenes", "2"]
 
@@ -45,8 +52,8 @@ def test_evaluate_refuses_a_resume_after_the_item_changed(tmp_path, capsys):
     assert line == (
         f"error: --out {out}: the definition of item rv_ball changed since its scenes were "
         "made (item.yaml, mesh or another of its files: `items add --force`?); a resume would "
-        "mix two items of one name in one summary. Restore the item as it was (its item.yaml "
-        "and mesh) to finish it, or use another --out"
+        "mix two items of one name in one summary. To finish it, restore rv_ball as it was "
+        f"({_source()}), or use another --out"
     )
     assert not (out / "scenes" / "000001.json").exists()
     _add(capsys, "20")  # restored: the same folder resumes and finishes
@@ -88,8 +95,8 @@ def test_generate_refuses_a_resume_after_the_item_changed(tmp_path, capsys):
     assert line == (
         f"error: {out}: the definition of item rv_ball changed since its scenes were made "
         "(item.yaml, mesh or another of its files: `items add --force`?); a resume would mix "
-        "two items of one name in one dataset. Restore the item as it was (its item.yaml and "
-        "mesh) to finish it, or use another --out"
+        "two items of one name in one dataset. To finish it, restore rv_ball as it was "
+        f"({_source()}), or use another --out"
     )
     assert not (out / "samples" / "000001").exists()
     _add(capsys, "20")

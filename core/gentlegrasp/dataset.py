@@ -627,7 +627,7 @@ def _item_hashes(
     resumes as before and stays without it (None): nothing to compare, and its samples'
     items are unknown (nor do its ``dataset.json`` bytes, which ``train`` fingerprints,
     change on a re-run that makes nothing)."""
-    from .world.catalog import item_changes, item_hashes
+    from .world.catalog import item_hashes, item_refusal
 
     if args.items:
         names, pool = list(args.items), "--items"
@@ -647,13 +647,10 @@ def _item_hashes(
     if have is None:
         return None
     want = item_hashes(names)
-    change = item_changes(have, want, pool=pool)
-    if change is None:
+    refusal = item_refusal(have, want, pool=pool, into="dataset")
+    if refusal is None:
         return want
-    raise UserError(
-        f"{out}: {change}; a resume would mix two items of one name in one dataset. Restore "
-        "the item as it was (its item.yaml and mesh) to finish it, or use another --out"
-    )
+    raise UserError(f"{out}: {refusal}")
 
 
 def check_args(args: GenerateArgs, workers: int) -> None:

@@ -677,7 +677,7 @@ def _check_item_hashes(out: Path, existing: dict[str, Any], args: EvalArgs) -> N
     items of one name): the manifest's ``item_hashes`` (:meth:`Item.content_hash` of each) and
     today's differ. A manifest without them (before review 42) resumes as before: nothing to
     compare. A folder with no scene or every scene done runs nothing, so mixes nothing."""
-    from ..world.catalog import item_changes, item_hashes
+    from ..world.catalog import item_hashes, item_refusal
 
     if "item_hashes" not in existing:
         return
@@ -685,13 +685,9 @@ def _check_item_hashes(out: Path, existing: dict[str, Any], args: EvalArgs) -> N
     if done == 0 or done == args.scenes:
         return
     names, pool = args.drawn_items()
-    change = item_changes(existing["item_hashes"], item_hashes(names), pool=pool)
-    if change is not None:
-        raise UserError(
-            f"--out {out}: {change}; a resume would mix two items of one name in one summary. "
-            "Restore the item as it was (its item.yaml and mesh) to finish it, or use another "
-            "--out"
-        )
+    refusal = item_refusal(existing["item_hashes"], item_hashes(names), pool=pool, into="summary")
+    if refusal is not None:
+        raise UserError(f"--out {out}: {refusal}")
 
 
 def _has_scenes(out: Path) -> bool:

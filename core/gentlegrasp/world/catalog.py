@@ -64,6 +64,7 @@ __all__ = [
     "item_from_entry",
     "item_hashes",
     "item_names",
+    "item_refusal",
     "item_sources",
     "k_of_score",
     "load_item_file",
@@ -981,14 +982,57 @@ def item_changes(have: object, want: dict[str, str], *, pool: str) -> str | None
     gone = [n for n in have if n not in want]
     new = [n for n in want if n not in have]
     parts = []
-    if changed:
-        s = "s" if len(changed) > 1 else ""
+    shipped = [n for n in changed if get_item(n).source.startswith("gentlegrasp:")]
+    files = [n for n in changed if n not in shipped]
+    if files:
+        s = "s" if len(files) > 1 else ""
         parts.append(
-            f"the definition of item{s} {', '.join(changed)} changed since its scenes were "
+            f"the definition of item{s} {', '.join(files)} changed since its scenes were "
             "made (item.yaml, mesh or another of its files: `items add --force`?)"
+        )
+    if shipped:
+        s = "s" if len(shipped) > 1 else ""
+        parts.append(
+            f"the shipped item{s} {', '.join(shipped)} changed since its scenes were made "
+            "(another gentlegrasp version?)"
         )
     if gone:
         parts.append(f"{', '.join(gone)} no longer drawn from {pool} (removed or moved?)")
     if new:
         parts.append(f"{', '.join(new)} now drawn from {pool} too (added?)")
     return "; ".join(parts)[:1000] or None
+
+
+def item_refusal(have: object, want: dict[str, str], *, pool: str, into: str) -> str | None:
+    """The refusal of a resume whose items changed (after the folder's name): what differs
+    (:func:`item_changes`), what a resume would mix in one ``into`` ("summary", "dataset",
+    ...) and the way out built from the parts (review 43 D4): a changed item of the user
+    folder, an item file or a plugin is restored (its source is named), a changed shipped item
+    is finished with the gentlegrasp that began the folder, an added item is removed, a gone
+    one restored; or another --out. None if nothing differs."""
+    change = item_changes(have, want, pool=pool)
+    if change is None:
+        return None
+    if not isinstance(have, dict):
+        return f"{change}: cannot check what a resume would mix in one {into}; use another --out"
+    changed = [n for n in want if n in have and have[n] != want[n]]
+    gone = [n for n in have if n not in want]
+    new = [n for n in want if n not in have]
+    ways = []
+    shipped = [n for n in changed if get_item(n).source.startswith("gentlegrasp:")]
+    for n in changed:
+        if n not in shipped:
+            ways.append(f"restore {n} as it was ({get_item(n).source})")
+    if shipped:
+        s = "s" if len(shipped) > 1 else ""
+        ways.append(
+            f"finish it with the gentlegrasp that began it (shipped item{s} {', '.join(shipped)})"
+        )
+    if new:
+        where = " from the catalog, or give it another split" if pool.startswith("--split") else ""
+        ways.append(f"remove {', '.join(new)}{where}")
+    if gone:
+        ways.append(f"restore {', '.join(gone)}")
+    mix = "two items of one name" if changed else "scenes drawn from two sets of items"
+    text = f"{change}; a resume would mix {mix} in one {into}. To finish it, "
+    return (text + " and ".join(ways))[:1500] + ", or use another --out"
