@@ -2,10 +2,13 @@
 changed user item: restore it, naming where it is defined; a changed shipped item: finish
 with the gentlegrasp that began it; an added item: remove it; a gone one: restore it). They
 also take the split path (an item added to or removed from the split), which review 42's
-tests left untried."""
+tests left untried. Review 43 D5: a hash that sees mass, category and looks alone, and a
+finished folder or dataset, which is re-summarised (re-run) without a refusal and keeps the
+hashes (the dataset.json bytes) it records."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -109,3 +112,44 @@ def test_a_changed_shipped_item_is_finished_with_the_gentlegrasp_that_began_it(t
         'names to hashes (["soap_box"]): cannot check what a resume would mix in one '
         "summary; use another --out"
     )
+
+
+# review 43 D5: tests that kill mutants review 42's tests let live
+def test_a_finished_folder_is_resummarised_and_keeps_its_hashes(tmp_path, capsys):
+    out = tmp_path / "done"
+    _add(capsys, "rv_ball")
+    argv = [*EVAL, "--item", "rv_ball", "--out", out]
+    assert run_main(argv, capsys)[0] == 0
+    first = json.loads((out / "manifest.json").read_text())["item_hashes"]
+    _add(capsys, "rv_ball", stiffness="95")
+    code, _, err = run_main(argv, capsys)
+    assert code == 0, err  # every scene done: nothing runs, nothing mixes
+    assert json.loads((out / "manifest.json").read_text())["item_hashes"] == first
+
+
+GEN = ["generate", "--backend", "pybullet", "--items", "rv_ball", "--size", "64", "--scenes", "2"]
+
+
+def test_a_finished_dataset_keeps_its_dataset_json(tmp_path, capsys):
+    out = tmp_path / "ds"
+    _add(capsys, "rv_ball")
+    assert run_main([*GEN, "--out", out], capsys)[0] == 0
+    before = (out / "dataset.json").read_bytes()
+    _add(capsys, "rv_ball", stiffness="95")
+    code, _, err = run_main([*GEN, "--out", out], capsys)
+    assert code == 0, err
+    assert (out / "dataset.json").read_bytes() == before  # train's fingerprint unchanged
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"mass": 0.2}, {"category": "other"}, {"appearance": "looks"}],
+    ids=["mass", "category", "appearance"],
+)
+def test_the_hash_sees_mass_category_and_looks_alone(change):
+    from gentlegrasp.world.catalog import get_item
+
+    it = get_item("soap_box")
+    if "appearance" in change:
+        change = {"appearance": dataclasses.replace(it.appearance, body=(0.5, 0.5, 0.5, 1.0))}
+    assert dataclasses.replace(it, **change).content_hash() != it.content_hash()
