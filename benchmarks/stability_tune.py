@@ -18,10 +18,13 @@ Since re-weighting never changes the pool, any weight or gate setting can be rep
 candidate in turns (among them the ground-truth mean of stiffness and the predicted deformation on
 the true map, whose features are recorded as ``stability_gt``), for the oracle bounds below.
 
-Every record names the backend, split, seed, per-scene count and order it was collected with;
-a scene's records are written in one piece at its end, and rerunning an interrupted collect
-command resumes it (complete scenes are skipped, one cut short is dropped and redone; a file of
-other arguments is refused).
+Every record names the backend, split, seed, per-scene count and order it was collected with,
+and the world it was collected in (``world_revision``: :data:`gentlegrasp.world.outcome.
+WORLD_REVISION`; ``item_hashes``: the content hash of each item of the split); a scene's
+records are written in one piece at its end, and rerunning an interrupted collect command
+resumes it (complete scenes are skipped, one cut short is dropped and redone; a file of other
+arguments, of another world revision or items, or without them, is refused, and so is its
+``fill``).
 
 Fill (executes, on the same scenes, every setting's first choice that a collect file holds
 unexecuted, and appends it; on reading, the executed record replaces the unexecuted one; the
@@ -86,6 +89,7 @@ def collect(
         "seed": seed,
         "per_scene": per_scene,
         "order": order_kind,
+        **_world(split),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a", encoding="utf-8") as fh:
@@ -188,24 +192,64 @@ def collect(
 #: ``fill`` and a resumed ``collect`` refuse a file made with other values.
 _META_KEYS = ("backend", "split", "seed")
 
+#: What defines the world a record's scenes were made in (stored in every record, review 43
+#: D2): the world revision and the content hash of each item of the split; ``fill`` and a
+#: resumed ``collect`` refuse a file of another revision or items, or one without them.
+_WORLD_KEYS = ("world_revision", "item_hashes")
+
+
+def _world(split: str) -> dict:
+    """Today's :data:`_WORLD_KEYS` for scenes drawn from ``split``."""
+    from gentlegrasp.world.catalog import item_hashes, item_names
+    from gentlegrasp.world.outcome import WORLD_REVISION
+
+    return {"world_revision": WORLD_REVISION, "item_hashes": item_hashes(item_names(split))}
+
+
+def _check_world(path: Path, have: dict, split: str, way_out: str) -> None:
+    """:class:`BadInput` unless the file's world revision and item hashes (``have``, from
+    :func:`_file_meta`) are today's for ``split``: its outcomes would mix with other ones."""
+    from gentlegrasp.world.catalog import item_refusal
+    from gentlegrasp.world.outcome import WORLD_REVISION
+
+    want = _world(split)
+    rev = have["world_revision"]
+    if not (type(rev) is int and rev == WORLD_REVISION):
+        raise BadInput(
+            f"{path}: collected at world revision {json.dumps(rev)[:40]}, this gentlegrasp is "
+            f"at world revision {WORLD_REVISION}: its outcomes would mix with other ones; "
+            f"finish it with the gentlegrasp that collected it, or {way_out}"
+        )
+    refusal = item_refusal(
+        have["item_hashes"], want["item_hashes"], pool=f"--split {split}", into="collect file"
+    )
+    if refusal is not None:
+        raise BadInput(f"{path}: {refusal.removesuffix('use another --out')}{way_out}")
+
 
 def _file_meta(path: Path, rows: list[dict]) -> dict:
     """The backend, split and seed (and collect's per_scene / order) that every record of a
     collect file shares; :class:`BadInput` for records without them or with mixed values."""
     meta: dict = {}
     for n, r in enumerate(rows, 1):
-        for k in (*_META_KEYS, "per_scene", "order"):
+        for k in (*_META_KEYS, *_WORLD_KEYS, "per_scene", "order"):
             if k not in r:
                 if k in _META_KEYS:
                     raise BadInput(
                         f"{path}: record {n} has no {k!r} (collected by an older "
                         "stability_tune.py?): cannot check that it matches this command"
                     )
+                if k in _WORLD_KEYS:
+                    raise BadInput(
+                        f"{path}: record {n} has no {k!r} (collected before stability_tune.py "
+                        "recorded the world revision and the items): cannot check that its "
+                        "scenes are today's; collect anew into another file (--out)"
+                    )
                 continue
             if meta.setdefault(k, r[k]) != r[k]:
                 raise BadInput(
-                    f"{path}: record {n} has {k} {r[k]!r}, earlier records {meta[k]!r}: "
-                    "a file mixes runs"
+                    f"{path}: record {n} has {k} {json.dumps(r[k])[:60]}, earlier records "
+                    f"{json.dumps(meta[k])[:60]}: a file mixes runs"
                 )
     return meta
 
@@ -249,7 +293,9 @@ def _resume(out: Path, meta: dict) -> set[int]:
         lines.pop()  # killed mid-write: the last line is cut short
     rows = _parse(out, "".join(lines))
     if rows:
-        _check_meta(out, _file_meta(out, rows), meta)
+        have = _file_meta(out, rows)
+        _check_meta(out, have, {k: meta[k] for k in meta if k not in _WORLD_KEYS})
+        _check_world(out, have, meta["split"], "collect into another --out")
     count: dict[int, int] = {}
     want: dict[int, int] = {}
     for r in rows:
@@ -523,6 +569,7 @@ def fill(
     asked = {"backend": backend, "split": split, "seed": seed}
     _check_meta(path, have, {k: v for k, v in asked.items() if v is not None})
     backend, split, seed = have["backend"], have["split"], have["seed"]
+    _check_world(path, have, split, "collect anew into another file (--out)")
     by_scene = _by_scene(path)
     opts = [
         StiffnessStabilityOptions(contact_source="segmentation", **(json.loads(t) if t else {}))

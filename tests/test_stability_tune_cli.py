@@ -175,8 +175,16 @@ def test_oracle_takes_fge_choices_outside_the_pool(tmp_path):
     assert "1 scenes with FGE's choice executed, 2 executed grasps" in proc.stdout
 
 
+def _world() -> dict:
+    """Today's world revision and train item hashes, as collect records them (review 43 D2)."""
+    from gentlegrasp.world.catalog import item_hashes, item_names
+    from gentlegrasp.world.outcome import WORLD_REVISION
+
+    return {"world_revision": WORLD_REVISION, "item_hashes": item_hashes(item_names("train"))}
+
+
 def _meta(r: dict, **kw) -> dict:
-    return {"backend": "pybullet", "split": "train", "seed": 0, **kw, **r}
+    return {"backend": "pybullet", "split": "train", "seed": 0, **_world(), **kw, **r}
 
 
 def _run_tune(tmp_path, *args, timeout=120):
@@ -213,6 +221,17 @@ def _run_tune(tmp_path, *args, timeout=120):
         (("collect", "--out", "c.jsonl", "--seed", "1"), "collected with --seed 0"),
         (("collect", "--out", "old.jsonl"), "record 1 has no 'backend'"),
         (("collect", "--out", "middle.jsonl"), "scenes [0] are incomplete in the middle"),
+        # review 43 D2: another world revision or items, or none recorded
+        (("fill", "noworld.jsonl"), "record 1 has no 'world_revision' (collected before"),
+        (("collect", "--out", "noworld.jsonl"), "scenes are today's; collect anew into another"),
+        (("fill", "rev.jsonl"), "collected at world revision 999, this gentlegrasp is at"),
+        (("collect", "--out", "rev.jsonl"), "or collect into another --out"),
+        (("fill", "revstr.jsonl"), 'collected at world revision "1", this gentlegrasp'),
+        (("fill", "mixrev.jsonl"), "record 2 has world_revision 999, earlier records"),
+        (("fill", "changed.jsonl"), "would mix two items of one name in one collect file"),
+        (("collect", "--out", "changed.jsonl"), "changed since its scenes were made"),
+        (("collect", "--out", "added.jsonl"), "now drawn from --split train too (added?)"),
+        (("fill", "added.jsonl"), ", or collect anew into another file (--out)"),
     ],
 )
 def test_bad_arguments_and_records_fail_in_one_line(tmp_path, args, words):
@@ -234,6 +253,17 @@ def test_bad_arguments_and_records_fail_in_one_line(tmp_path, args, words):
             {**good[1], "scene": 1, "scene_records": 1},
         ],
     }
+    hashes = _world()["item_hashes"]
+    first = next(iter(hashes))
+    files["noworld.jsonl"] = [
+        {k: v for k, v in r.items() if k not in ("world_revision", "item_hashes")} for r in good
+    ]
+    files["rev.jsonl"] = [{**r, "world_revision": 999} for r in good]
+    files["revstr.jsonl"] = [{**r, "world_revision": "1"} for r in good]
+    files["mixrev.jsonl"] = [good[0], {**good[1], "world_revision": 999}]
+    files["changed.jsonl"] = [{**r, "item_hashes": {**hashes, first: "0" * 16}} for r in good]
+    rest = {n: h for n, h in hashes.items() if n != first}
+    files["added.jsonl"] = [{**r, "item_hashes": rest} for r in good]
     for name, rows in files.items():
         (tmp_path / name).write_text("".join(json.dumps(r) + "\n" for r in rows))
     (tmp_path / "afile").write_text("")
