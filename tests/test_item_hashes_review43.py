@@ -101,7 +101,7 @@ def test_a_changed_shipped_item_is_finished_with_the_gentlegrasp_that_began_it(t
     assert line == (
         f"error: --out {out}: the shipped item soap_box changed since its scenes were made "
         "(another gentlegrasp version?); a resume would mix two items of one name in one "
-        "summary. To finish it, finish it with the gentlegrasp that began it (shipped item "
+        "summary. To finish it, use the gentlegrasp that began it (shipped item "
         "soap_box), or use another --out"
     )
     m["item_hashes"] = ["soap_box"]  # not a mapping: nothing to restore

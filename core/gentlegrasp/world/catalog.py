@@ -1025,9 +1025,7 @@ def item_refusal(have: object, want: dict[str, str], *, pool: str, into: str) ->
             ways.append(f"restore {n} as it was ({get_item(n).source})")
     if shipped:
         s = "s" if len(shipped) > 1 else ""
-        ways.append(
-            f"finish it with the gentlegrasp that began it (shipped item{s} {', '.join(shipped)})"
-        )
+        ways.append(f"use the gentlegrasp that began it (shipped item{s} {', '.join(shipped)})")
     if new:
         where = " from the catalog, or give it another split" if pool.startswith("--split") else ""
         ways.append(f"remove {', '.join(new)}{where}")
