@@ -180,7 +180,7 @@ OPTIONS = {
     "world_revision": "the world revision",
 }
 #: Where a stress scene draws its items from (``draw_scene``: either split), for messages.
-POOL = "--split train or unknown"
+POOL = "the train and unknown splits"
 
 
 def drawn_items() -> list[str]:
@@ -287,20 +287,11 @@ def check_header(
     if "item_hashes" not in have:  # a header from before review 43: checked from here on
         return None, None, {**have, "item_hashes": want["item_hashes"],
                             "item_hashes_recorded_after_attempts": len(ids)}  # fmt: skip
-    from gentlegrasp.world.catalog import item_changes
+    from gentlegrasp.world.catalog import item_refusal
 
-    change = item_changes(have["item_hashes"], want["item_hashes"], pool=POOL)
-    if change is None:
-        return None, None, None
-    return (
-        (
-            f"--out {out}: {change}; a resume would mix attempts on two item sets in one summary. "
-            "Undo that change to finish it (restore, remove or re-add the item; for a shipped "
-            "item, use the gentlegrasp that began the run), or use another --out"
-        ),
-        None,
-        None,
-    )
+    # the message and its way out as evaluate's and generate's (review 43 D4: from what changed)
+    why = item_refusal(have["item_hashes"], want["item_hashes"], pool=POOL, into="summary")
+    return (None if why is None else f"--out {out}: {why}"), None, None
 
 
 def _run_todo(a: Any, todo: list[int], records: list[dict[str, Any]], log: Path) -> None:

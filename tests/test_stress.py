@@ -195,15 +195,15 @@ def test_a_resume_whose_items_changed_is_refused(tmp_path, capsys, monkeypatch):
     assert _refused(
         stress, ["--backend", "pybullet", "--attempts", "3"], out, capsys, monkeypatch
     ) == (
-        f"error: --out {out}: the definition of item {first} changed since its scenes were made "
-        "(item.yaml, mesh or another of its files: `items add --force`?); a resume would mix "
-        "attempts on two item sets in one summary. Undo that change to finish it (restore, "
-        "remove or re-add the item; for a shipped item, use the gentlegrasp that began the "
-        "run), or use another --out"
+        f"error: --out {out}: the shipped item {first} changed since its scenes were made "
+        "(another gentlegrasp version?); a resume would mix two items of one name in one "
+        "summary. To finish it, use the gentlegrasp that began it (shipped item "
+        f"{first}), or use another --out"
     )
     (out / "run.json").write_text(json.dumps({**PB0, "item_hashes": added}))
     err = _refused(stress, ["--backend", "pybullet", "--attempts", "3"], out, capsys, monkeypatch)
-    assert f"{first} now drawn from --split train or unknown too (added?)" in err
+    assert f"{first} now drawn from the train and unknown splits too (added?)" in err
+    assert f"To finish it, remove {first}, or use another --out" in err, err
     # every asked-for attempt there: nothing runs, nothing mixes; re-summarised, header kept
     head = (out / "run.json").read_bytes()
     assert stress.main(["--backend", "pybullet", "--attempts", "2", "--out", str(out)]) == 0
