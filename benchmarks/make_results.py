@@ -361,68 +361,56 @@ def _commit_line(run: Path) -> str:
     )
 
 
-def _world_revision_error(run: Path) -> str | None:
-    """Why finished evaluation ``run`` cannot be published on today's page: its manifest's
-    ``world_revision`` is missing or not :data:`gentlegrasp.world.outcome.WORLD_REVISION`
-    (review 42 D2); None where it is today's. Refused rather than marked: the page compares
-    runs with each other (FGE's rows are the reference of every ratio) and a section carried
-    over keeps no such mark."""
+def _revision_error(
+    p: Path, units: str, missing: str, *, edit: str = "", carried: str = "section"
+) -> str | None:
+    """Why the finished run whose JSON file ``p`` records its ``world_revision`` cannot be
+    published on today's page: the key is missing (``missing`` says which code wrote such
+    files; ``edit`` a way out beside rerunning) or not
+    :data:`gentlegrasp.world.outcome.WORLD_REVISION`; None where it is today's. Refused rather
+    than marked: the page compares runs with each other (FGE's rows are the reference of every
+    ratio) and a ``carried`` part of the page keeps no such mark."""
     from gentlegrasp.world.outcome import WORLD_REVISION
 
+    run = p.parent
     try:
-        man = json.loads((run / "manifest.json").read_text())
+        doc = json.loads(p.read_text())
     except (OSError, ValueError, UnicodeDecodeError) as e:
         return (
-            f"{run / 'manifest.json'}: cannot be read ({type(e).__name__}), so the world "
-            "revision of its scenes is unknown"
+            f"{p}: cannot be read ({type(e).__name__}), so the world revision of its {units} "
+            "is unknown"
         )
-    have = man.get("world_revision") if isinstance(man, dict) else None
+    have = doc.get("world_revision") if isinstance(doc, dict) else None
     if type(have) is int and have == WORLD_REVISION:
         return None
-    edit = ""
-    if isinstance(man, dict) and "world_revision" in man:
-        was = f"records world revision {json.dumps(have)[:20]}"
+    if isinstance(doc, dict) and "world_revision" in doc:
+        was, edit = f"records world revision {json.dumps(have)[:20]}", ""
     else:
-        was = (
-            "does not record the world revision (gentlegrasp up to 2ca9cd4; revision 1 if the "
-            "run began before a074d35, 2 after)"
-        )
-        edit = ', or, if it began after a074d35, add "world_revision": 2 to its manifest.json'
+        was = f"does not record the world revision ({missing})"
     return (
-        f"{run / 'manifest.json'} {was}, this gentlegrasp is at world revision {WORLD_REVISION}, "
-        f"so its numbers are not today's: rerun it (bash benchmarks/results.sh {run.name}, into "
-        f"an empty {run}){edit}, or move it out of the results folder to carry its previous "
-        "section over"
+        f"{p} {was}, this gentlegrasp is at world revision {WORLD_REVISION}, so its numbers are "
+        f"not today's: rerun it (bash benchmarks/results.sh {run.name}, into an empty {run})"
+        f"{edit}, or move it out of the results folder to carry its previous {carried} over"
+    )
+
+
+def _world_revision_error(run: Path) -> str | None:
+    """:func:`_revision_error` of finished evaluation ``run`` (its manifest, review 42 D2)."""
+    return _revision_error(
+        run / "manifest.json",
+        "scenes",
+        "gentlegrasp up to 2ca9cd4; revision 1 if the run began before a074d35, 2 after",
+        edit=', or, if it began after a074d35, add "world_revision": 2 to its manifest.json',
     )
 
 
 def _stress_revision_error(run: Path) -> str | None:
-    """Why finished stress ``run`` cannot be published on today's page: its ``summary.json``
-    records no world revision, or not today's (review 43 D2; the counterpart of
-    :func:`_world_revision_error`); None where it is today's."""
-    from gentlegrasp.world.outcome import WORLD_REVISION
-
-    p = run / "summary.json"
-    try:
-        s = json.loads(p.read_text())
-    except (OSError, ValueError, UnicodeDecodeError) as e:
-        return (
-            f"{p}: cannot be read ({type(e).__name__}), so the world revision of its attempts "
-            "is unknown"
-        )
-    have = s.get("world_revision") if isinstance(s, dict) else None
-    if type(have) is int and have == WORLD_REVISION:
-        return None
-    was = (
-        f"records world revision {json.dumps(have)[:20]}"
-        if isinstance(s, dict) and "world_revision" in s
-        else "does not record the world revision (benchmarks/stress.py before review 42 D3, or "
-        "a folder made before its run.json)"
-    )
-    return (
-        f"{p} {was}, this gentlegrasp is at world revision {WORLD_REVISION}, so its numbers are "
-        f"not today's: rerun it (bash benchmarks/results.sh {run.name}, into an empty {run}), or "
-        "move it out of the results folder to carry its previous row over"
+    """:func:`_revision_error` of finished stress ``run`` (its summary.json, review 43 D2)."""
+    return _revision_error(
+        run / "summary.json",
+        "attempts",
+        "benchmarks/stress.py before review 42 D3, or a folder made before its run.json",
+        carried="row",
     )
 
 
