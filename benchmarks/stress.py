@@ -205,27 +205,29 @@ def header(backend: str, seed: int, force: float) -> dict[str, Any]:
     }
 
 
-def _record_ids(log: Path) -> set[Any]:
-    """The ``i`` of each attempt record ``log`` holds (none: no records, or no file)."""
+def read_records(log: Path) -> list[dict[str, Any]]:
+    """The attempt records ``log`` holds (none: no file); a line cut off by an interrupted run
+    is skipped (its attempt is redone)."""
     if not log.is_file():
-        return set()
-    ids = set()
+        return []
+    records = []
     for line in log.read_text().splitlines():
         try:
             r = json.loads(line)
         except json.JSONDecodeError:
             continue
         if isinstance(r, dict):
-            ids.add(r.get("i"))
-    return ids
+            records.append(r)
+    return records
 
 
 def check_header(
-    out: Path, want: dict[str, Any], attempts: int
+    out: Path, want: dict[str, Any], attempts: int, ids: set[Any]
 ) -> tuple[str | None, str | None, dict[str, Any] | None]:
-    """Whether a stress run of header ``want`` and ``attempts`` attempts can go on in ``out``:
-    ``(error, warning, header)``, the error (one line) refusing it, the warning to print, the
-    header to write (None: keep the folder's).
+    """Whether a stress run of header ``want`` and ``attempts`` attempts can go on in ``out``,
+    whose ``attempts.jsonl`` holds the records numbered ``ids``: ``(error, warning, header)``,
+    the error (one line) refusing it, the warning to print, the header to write (None: keep
+    the folder's).
 
     * No records: a fresh run, whatever header the folder has (it is rewritten).
     * Records, no header (made before stress.py wrote one): every asked-for attempt recorded
@@ -234,7 +236,6 @@ def check_header(
     * Item hashes that differ (an item changed, added or removed since): refused where an
       attempt is left to run; a header without them (before review 43) gets today's, from here
       on (``item_hashes_recorded_after_attempts``)."""
-    ids = _record_ids(out / "attempts.jsonl")
     if not ids:
         return None, None, want
     todo = any(i not in ids for i in range(attempts))
@@ -347,8 +348,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     check_out_folder(ap, a.out)  # an existing file or a path under one (was FileExistsError)
     want = header(a.backend, a.seed, a.force)
+    log = a.out / "attempts.jsonl"
+    kept = read_records(log)  # read once: checked against the header, then resumed
     why, warn, head = (
-        check_header(a.out, want, a.attempts) if a.out.is_dir() else (None, None, want)
+        check_header(a.out, want, a.attempts, {r.get("i") for r in kept})
+        if a.out.is_dir()
+        else (None, None, want)
     )
     if why is not None:
         print(f"error: {why}", file=sys.stderr)
@@ -358,16 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     if head is not None:
         atomic_write_text(a.out / "run.json", json.dumps(head, indent=1))
-    log = a.out / "attempts.jsonl"
-    records: list[dict[str, Any]] = []
-    if log.is_file():
-        for line in log.read_text().splitlines():
-            try:
-                r = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut off by an interrupted run: redone
-            if isinstance(r, dict) and r.get("i", -1) < a.attempts:
-                records.append(r)
+    records = [r for r in kept if r.get("i", -1) < a.attempts]
     done = {r["i"] for r in records}
     todo = [i for i in range(a.attempts) if i not in done]
     if todo:  # else only re-summarised: no backend started
