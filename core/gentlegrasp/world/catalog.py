@@ -967,6 +967,17 @@ def item_hashes(names: Iterable[str]) -> dict[str, str]:
     return {n: get_item(n).content_hash() for n in dict.fromkeys(names)}
 
 
+def _item_diff(
+    have: dict, want: dict[str, str]
+) -> tuple[list[str], list[str], list[str], list[str]]:
+    """The items whose hash changed, split into not shipped and shipped ones, the items gone
+    from ``want`` and those new in it, each in order."""
+    changed = [n for n in want if n in have and have[n] != want[n]]
+    shipped = [n for n in changed if get_item(n).source.startswith("gentlegrasp:")]
+    files = [n for n in changed if n not in shipped]
+    return files, shipped, [n for n in have if n not in want], [n for n in want if n not in have]
+
+
 def item_changes(have: object, want: dict[str, str], *, pool: str) -> str | None:
     """What differs between the item hashes a folder records (``have``) and today's
     (``want``, :func:`item_hashes`), in words; None if nothing. ``pool`` names where the
@@ -978,12 +989,8 @@ def item_changes(have: object, want: dict[str, str], *, pool: str) -> str | None
             "its record of the items drawn (item_hashes) is not a mapping of names to hashes "
             f"({json.dumps(have)[:80]})"
         )
-    changed = [n for n in want if n in have and have[n] != want[n]]
-    gone = [n for n in have if n not in want]
-    new = [n for n in want if n not in have]
+    files, shipped, gone, new = _item_diff(have, want)
     parts = []
-    shipped = [n for n in changed if get_item(n).source.startswith("gentlegrasp:")]
-    files = [n for n in changed if n not in shipped]
     if files:
         s = "s" if len(files) > 1 else ""
         parts.append(
@@ -1015,14 +1022,8 @@ def item_refusal(have: object, want: dict[str, str], *, pool: str, into: str) ->
         return None
     if not isinstance(have, dict):
         return f"{change}: cannot check what a resume would mix in one {into}; use another --out"
-    changed = [n for n in want if n in have and have[n] != want[n]]
-    gone = [n for n in have if n not in want]
-    new = [n for n in want if n not in have]
-    ways = []
-    shipped = [n for n in changed if get_item(n).source.startswith("gentlegrasp:")]
-    for n in changed:
-        if n not in shipped:
-            ways.append(f"restore {n} as it was ({get_item(n).source})")
+    files, shipped, gone, new = _item_diff(have, want)
+    ways = [f"restore {n} as it was ({get_item(n).source})" for n in files]
     if shipped:
         s = "s" if len(shipped) > 1 else ""
         ways.append(f"use the gentlegrasp that began it (shipped item{s} {', '.join(shipped)})")
@@ -1031,6 +1032,6 @@ def item_refusal(have: object, want: dict[str, str], *, pool: str, into: str) ->
         ways.append(f"remove {', '.join(new)}{where}")
     if gone:
         ways.append(f"restore {', '.join(gone)}")
-    mix = "two items of one name" if changed else "scenes drawn from two sets of items"
+    mix = "two items of one name" if files or shipped else "scenes drawn from two sets of items"
     text = f"{change}; a resume would mix {mix} in one {into}. To finish it, "
     return (text + " and ".join(ways))[:1500] + ", or use another --out"
