@@ -640,8 +640,11 @@ def _item_hashes(
     have = existing.get("item_hashes")
     if have is not None and not todo:
         return have
-    todo_set = set(todo)
-    made = any(_complete_sample(samples / f"{i:06d}") for i in range(scenes) if i not in todo_set)
+    # todo lists the incomplete samples below --scenes, so the others are complete; only the
+    # samples an earlier, larger run made beyond it are looked at
+    made = len(todo) < args.scenes or any(
+        _complete_sample(samples / f"{i:06d}") for i in range(args.scenes, scenes)
+    )
     if not made:
         return item_hashes(names)
     if have is None:
