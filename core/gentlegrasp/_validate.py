@@ -4,7 +4,7 @@ expected and what arrived."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -85,12 +85,14 @@ def check_range(name: str, arr: np.ndarray, lo: float, hi: float) -> None:
         )
 
 
-def check_positive(name: str, value: Any) -> float:
+def check_positive(name: str, value: Any, show: Callable[[Any], str] | None = None) -> float:
     """``value`` as a float where it is a positive finite real number (:func:`finite_float`),
-    else a ``ValueError`` naming ``name``."""
+    else a ``ValueError`` naming ``name``, the value written by ``show`` (default
+    :func:`number_text`)."""
     f = finite_float(value)
     if f is None or f <= 0:
-        raise ValueError(f"{name}: expected a positive finite number, got {number_text(value)}")
+        text = (show or number_text)(value)
+        raise ValueError(f"{name}: expected a positive finite number, got {text}")
     return f
 
 

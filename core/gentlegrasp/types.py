@@ -146,12 +146,7 @@ def _checked_intrinsics(d: Mapping[str, Any], show: Any) -> dict[str, Any]:
     # any real number float() takes (a 0-d array from np.load, Decimal, Fraction: review 39
     # D3), stored as a float; not a bool, str, NaN, inf or an int beyond float range
     for name in ("fx", "fy"):
-        f = finite_float(d[name])
-        if f is None or f <= 0:
-            raise ValueError(
-                f"CameraIntrinsics.{name}: expected a positive finite number, got {show(d[name])}"
-            )
-        out[name] = f
+        out[name] = check_positive(f"CameraIntrinsics.{name}", d[name], show)
     for name in ("cx", "cy"):
         f = finite_float(d[name])
         if f is None:
